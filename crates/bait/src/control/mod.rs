@@ -1,0 +1,175 @@
+//! Controllers: the [`Controller`] interface the episode runner drives, the simple robots
+//! `keep-lane` and `scripted-merge`, and the registry [`ControllerKind`] of every controller
+//! selectable by name.
+
+mod simple;
+
+pub use simple::{KeepLane, ScriptedMerge};
+
+use crate::config::{Checker, ConfigError};
+use crate::filter::Posterior;
+use crate::sim::{Control, EpisodeOutcome, JointState};
+use serde::{Deserialize, Serialize};
+
+/// One observed step of the interaction, as the robot sees it afterwards.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Transition {
+    /// State before the step.
+    pub from: JointState,
+    /// The robot action the human saw when choosing (the robot's previous action, held).
+    pub robot_held: Control,
+    /// The robot action applied during the step.
+    pub robot_action: Control,
+    /// The observed human action as a grid index.
+    pub human_action: usize,
+    /// State after the step.
+    pub to: JointState,
+}
+
+/// What a controller sees when it must act.
+#[derive(Debug, Clone, Copy)]
+pub struct Observation<'a> {
+    /// Episode index within the trial (0-based).
+    pub episode: usize,
+    /// Step index within the episode (0-based).
+    pub step: usize,
+    /// Current physical state s^t.
+    pub state: &'a JointState,
+    /// The robot's previous action a_R^{t−1} (zero at the start of an episode).
+    pub robot_prev: Control,
+    /// The hierarchical filter's posterior after the last observed transition.
+    pub posterior: &'a Posterior,
+    /// Whether I_int holds in the current state.
+    pub interacting: bool,
+}
+
+/// A robot policy driven step by step by the episode runner.
+pub trait Controller: Send {
+    /// Chooses the robot action a_R^t.
+    fn act(&mut self, obs: &Observation<'_>) -> Control;
+
+    /// The robot's planned actions from the current step on (first = the action just taken),
+    /// used to predict the human; empty for a controller without a plan (the runner then
+    /// holds the last action).
+    fn plan(&self) -> &[Control] {
+        &[]
+    }
+
+    /// Hears the outcome of the episode that just ended.
+    fn end_episode(&mut self, outcome: &EpisodeOutcome, posterior: &Posterior) {
+        let _ = (outcome, posterior);
+    }
+
+    /// The influence/trust arbitration β in force (None for controllers without one).
+    fn beta(&self) -> Option<f64> {
+        None
+    }
+}
+
+/// Every controller selectable by `--controller NAME`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ControllerKind {
+    /// Stays in its lane, never merges.
+    KeepLane,
+    /// A fixed, predictable merge manoeuvre (the "static" policy of hypothesis H1).
+    ScriptedMerge,
+}
+
+impl ControllerKind {
+    /// Every controller, in report order.
+    pub const ALL: &'static [ControllerKind] = &[ControllerKind::KeepLane, ControllerKind::ScriptedMerge];
+
+    /// The command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            ControllerKind::KeepLane => "keep-lane",
+            ControllerKind::ScriptedMerge => "scripted-merge",
+        }
+    }
+
+    /// Parses a command-line name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.iter().copied().find(|k| k.name() == name)
+    }
+
+    /// A stable small integer for seeding this controller's random streams.
+    pub fn stream_id(self) -> u64 {
+        Self::ALL.iter().position(|&k| k == self).unwrap_or(0) as u64 + 1
+    }
+
+    /// Builds the controller for one trial.
+    pub fn build(self, cfg: &crate::config::Config, seed: u64) -> Box<dyn Controller> {
+        let _ = seed;
+        match self {
+            ControllerKind::KeepLane => Box::new(KeepLane::new(&cfg.controllers.keep_lane, &cfg.world)),
+            ControllerKind::ScriptedMerge => {
+                Box::new(ScriptedMerge::new(&cfg.controllers.scripted_merge, &cfg.world))
+            }
+        }
+    }
+}
+
+/// Settings of `keep-lane`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct KeepLaneConfig {
+    /// Cruise speed (m/s).
+    pub speed: f64,
+    /// Proportional gain on the lateral error (rad/m).
+    pub k_lateral: f64,
+    /// Proportional gain on the heading (rad/rad).
+    pub k_heading: f64,
+    /// Proportional gain on the speed error (1/s).
+    pub k_speed: f64,
+}
+
+impl Default for KeepLaneConfig {
+    fn default() -> Self {
+        Self { speed: 1.5, k_lateral: 0.05, k_heading: 1.0, k_speed: 1.0 }
+    }
+}
+
+impl KeepLaneConfig {
+    fn validate(&self, prefix: &str) -> Result<(), ConfigError> {
+        let c = Checker::new(prefix);
+        c.non_negative("speed", self.speed)?;
+        c.non_negative("k_lateral", self.k_lateral)?;
+        c.non_negative("k_heading", self.k_heading)?;
+        c.non_negative("k_speed", self.k_speed)
+    }
+}
+
+/// Settings of `scripted-merge`: lane keeping toward the human's lane from a fixed step on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScriptedMergeConfig {
+    /// Step at which the merge starts.
+    pub start_step: usize,
+    /// Tracking gains and cruise speed used before and during the merge.
+    pub tracking: KeepLaneConfig,
+}
+
+impl Default for ScriptedMergeConfig {
+    fn default() -> Self {
+        Self { start_step: 0, tracking: KeepLaneConfig::default() }
+    }
+}
+
+/// Controller-specific settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct ControllersConfig {
+    /// `keep-lane`.
+    pub keep_lane: KeepLaneConfig,
+    /// `scripted-merge`.
+    pub scripted_merge: ScriptedMergeConfig,
+}
+
+impl ControllersConfig {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.keep_lane.validate("controllers.keep_lane")?;
+        self.scripted_merge.tracking.validate("controllers.scripted_merge.tracking")
+    }
+}

@@ -1,0 +1,91 @@
+//! The hierarchical particle filter over (φ, z) (paper §IV-A).
+
+use crate::config::{Checker, ConfigError};
+use serde::{Deserialize, Serialize};
+
+/// Posterior summary handed to the planner and the metrics.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Posterior {
+    /// φ̂ = E[φ].
+    pub phi: f64,
+    /// ẑ = E[z], full 5-vector (the three fixed weights included).
+    pub z: [f64; 5],
+    /// The robot's geometric yield belief b_y (eq. belief_proxy).
+    pub b_y: f64,
+}
+
+/// Parameters of the hierarchical filter.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FilterConfig {
+    /// Long-term particles N_φ *[paper: 20]*.
+    pub n_phi: usize,
+    /// Short-term particles per φ-particle N_z *[paper: 50]*.
+    pub n_z: usize,
+    /// History window W *[paper: 5]*.
+    pub window: usize,
+    /// Decay ρ of eq. z_logll_history *[paper: 0.7]*.
+    pub rho: f64,
+    /// Soft-inertia rate α_z of eq. z_weight_update *[paper: 0.8]*.
+    pub alpha_z: f64,
+    /// Temperature T_φ of eq. phi_weight_update *[paper: 3.0]*.
+    pub t_phi: f64,
+    /// Beta-kernel concentration κ *[paper: 50]*.
+    pub kappa: f64,
+    /// Beta-kernel reset probability ε *[paper: 0.02]*.
+    pub reset_prob: f64,
+    /// Beta-kernel reset shape c *[paper: 1.0]*.
+    pub reset_shape: f64,
+    /// Std of the geometric likelihood N(b_y; φ, σ²).
+    pub geo_sigma: f64,
+    /// Resample a layer when ESS < this fraction of its size.
+    pub ess_fraction: f64,
+    /// Liu–West shrinkage a (logit space).
+    pub liu_west_a: f64,
+    /// Fraction of a z-ensemble replaced by prior draws at resampling.
+    pub z_injection: f64,
+    /// Std of the prior p(z | φ) around z_tgt(φ).
+    pub z_prior_std: f64,
+}
+
+impl Default for FilterConfig {
+    fn default() -> Self {
+        Self {
+            n_phi: 20,
+            n_z: 50,
+            window: 5,
+            rho: 0.7,
+            alpha_z: 0.8,
+            t_phi: 3.0,
+            kappa: 50.0,
+            reset_prob: 0.02,
+            reset_shape: 1.0,
+            geo_sigma: 0.1,
+            ess_fraction: 0.5,
+            liu_west_a: 0.98,
+            z_injection: 0.1,
+            z_prior_std: 0.2,
+        }
+    }
+}
+
+impl FilterConfig {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let c = Checker::new("filter");
+        c.at_least("n_phi", self.n_phi, 1)?;
+        c.at_least("n_z", self.n_z, 1)?;
+        c.at_least("window", self.window, 1)?;
+        c.in_open_closed("rho", self.rho, 0.0, 1.0)?;
+        c.in_open_closed("alpha_z", self.alpha_z, 0.0, 1.0)?;
+        c.positive("t_phi", self.t_phi)?;
+        c.positive("kappa", self.kappa)?;
+        c.in_range("reset_prob", self.reset_prob, 0.0, 1.0)?;
+        c.positive("reset_shape", self.reset_shape)?;
+        c.positive("geo_sigma", self.geo_sigma)?;
+        c.in_range("ess_fraction", self.ess_fraction, 0.0, 1.0)?;
+        c.in_range("liu_west_a", self.liu_west_a, 0.0, 1.0)?;
+        c.in_range("z_injection", self.z_injection, 0.0, 1.0)?;
+        c.non_negative("z_prior_std", self.z_prior_std)
+    }
+}

@@ -1,0 +1,173 @@
+//! The instantaneous cost features r̄(s, a_R, a_H) ∈ R⁵ and the human action grid (SPEC §2).
+//!
+//! Each feature is a cost (lower is better) evaluated on the state after the joint action,
+//! normalised to roughly [0, 1]: progress, safety, lane-centre deviation, heading, steering.
+//! The robot action is the robot's previous action, held: the human cannot see the robot's
+//! simultaneous choice.
+
+use crate::config::HumanModelConfig;
+use crate::sim::{Control, JointState, World};
+
+/// Number of features d_z *[paper: 5]*.
+pub const N_FEATURES: usize = 5;
+/// Index of the progress feature.
+pub const PROGRESS: usize = 0;
+/// Index of the safety feature.
+pub const SAFETY: usize = 1;
+
+/// A feature vector r̄.
+pub type Features = [f64; N_FEATURES];
+
+/// The feature map and the human action grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FeatureModel {
+    world: World,
+    actions: Vec<Control>,
+    safety_length: f64,
+    safety_lateral_margin: f64,
+    safety_far_weight: f64,
+    safety_far_length: f64,
+    heading_scale: f64,
+}
+
+impl FeatureModel {
+    /// The feature map of a scene and human model.
+    pub fn new(world: &World, cfg: &HumanModelConfig) -> Self {
+        let actions = cfg
+            .accel_grid
+            .iter()
+            .flat_map(|&u| cfg.steer_grid.iter().map(move |&d| Control::new(d, u)))
+            .collect();
+        Self {
+            world: world.clone(),
+            actions,
+            safety_length: cfg.safety_length,
+            safety_lateral_margin: cfg.safety_lateral_margin,
+            safety_far_weight: cfg.safety_far_weight,
+            safety_far_length: cfg.safety_far_length,
+            heading_scale: cfg.heading_scale,
+        }
+    }
+
+    /// The scene the features are evaluated in.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The action grid (accelerations × steerings, steering varying fastest).
+    pub fn actions(&self) -> &[Control] {
+        &self.actions
+    }
+
+    /// Number of grid actions A.
+    pub fn n_actions(&self) -> usize {
+        self.actions.len()
+    }
+
+    /// The grid action nearest to a continuous control (for a live or replayed driver),
+    /// distances normalised by the control bounds.
+    pub fn nearest_action(&self, c: Control) -> usize {
+        let p = &self.world.human;
+        let d = |a: &Control| {
+            ((a.steer - c.steer) / p.steer_max).powi(2) + ((a.accel - c.accel) / p.accel_max).powi(2)
+        };
+        let mut best = 0;
+        for (i, a) in self.actions.iter().enumerate() {
+            if d(a) < d(&self.actions[best]) {
+                best = i;
+            }
+        }
+        best
+    }
+
+    /// r̄ on the state `next` reached from `s` by the human action `a_h`.
+    #[inline]
+    pub fn features_of(&self, s: &JointState, next: &JointState, a_h: Control) -> Features {
+        let w = &self.world;
+        let hp = &w.human;
+        let progress = -(next.human.x - s.human.x) / (hp.v_max * w.dt);
+        let lateral = (next.robot.y - next.human.y).abs();
+        let gap = ((next.robot.x - next.human.x).abs() - 0.5 * (w.robot.length + hp.length)).max(0.0);
+        let safety = if lateral < 0.5 * (w.robot.width + hp.width) + self.safety_lateral_margin {
+            (-gap / self.safety_length).exp()
+        } else {
+            self.safety_far_weight * (-gap / self.safety_far_length).exp()
+        };
+        let lane = ((next.human.y - w.road.human_lane_y) / (0.5 * w.road.lane_width)).powi(2);
+        let heading = (next.human.theta / self.heading_scale).powi(2);
+        let steering = (a_h.steer / hp.steer_max).powi(2);
+        [progress, safety, lane, heading, steering]
+    }
+
+    /// r̄(s, a_R, a_H) for one human action.
+    #[inline]
+    pub fn features(&self, s: &JointState, a_r: Control, a_h: Control) -> Features {
+        let next = self.world.propagate(s, a_r, a_h);
+        self.features_of(s, &next, a_h)
+    }
+
+    /// The A × 5 feature table of state `s` with the robot's held action `a_r`, into `out`
+    /// (its length must be A). It does not depend on z, so one table serves every particle.
+    pub fn table_into(&self, s: &JointState, a_r: Control, out: &mut [Features]) {
+        debug_assert_eq!(out.len(), self.actions.len());
+        let robot_next = self.world.robot.advance(s.robot, a_r, self.world.dt, self.world.substeps);
+        for (row, &a_h) in out.iter_mut().zip(&self.actions) {
+            let next = JointState {
+                robot: robot_next,
+                human: self.world.human.advance(s.human, a_h, self.world.dt, self.world.substeps),
+            };
+            *row = self.features_of(s, &next, a_h);
+        }
+    }
+
+    /// A freshly allocated feature table (convenience for tests and tools).
+    pub fn table(&self, s: &JointState, a_r: Control) -> Vec<Features> {
+        let mut out = vec![[0.0; N_FEATURES]; self.actions.len()];
+        self.table_into(s, a_r, &mut out);
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{HumanModelConfig, WorldConfig};
+
+    fn model() -> FeatureModel {
+        FeatureModel::new(&World::new(&WorldConfig::default()), &HumanModelConfig::default())
+    }
+
+    #[test]
+    fn grid_has_fifteen_actions_and_nearest_maps_back() {
+        let m = model();
+        assert_eq!(m.n_actions(), 15);
+        for (i, a) in m.actions().iter().enumerate() {
+            assert_eq!(m.nearest_action(*a), i);
+        }
+        assert_eq!(m.actions()[m.nearest_action(Control::new(0.04, 0.3))], Control::new(0.0, 0.25));
+    }
+
+    #[test]
+    fn progress_rewards_acceleration_and_safety_penalises_closing() {
+        let m = model();
+        let mut s = m.world().reset();
+        s.robot.y = 1.0; // robot merged just ahead
+        s.robot.x = 10.0;
+        let slow = m.features(&s, Control::default(), Control::new(0.0, -0.5));
+        let fast = m.features(&s, Control::default(), Control::new(0.0, 0.5));
+        assert!(fast[PROGRESS] < slow[PROGRESS]);
+        assert!(fast[SAFETY] > slow[SAFETY]);
+        assert!(slow[PROGRESS] >= -1.0 && fast[PROGRESS] >= -1.0);
+    }
+
+    #[test]
+    fn table_matches_per_action_features() {
+        let m = model();
+        let s = m.world().reset();
+        let a_r = Control::new(-0.2, 0.1);
+        let t = m.table(&s, a_r);
+        for (row, a) in t.iter().zip(m.actions()) {
+            assert_eq!(*row, m.features(&s, a_r, *a));
+        }
+    }
+}

@@ -1,0 +1,199 @@
+//! The Boltzmann human policy π_H(a | s, z) ∝ exp(−η·zᵀ r̄(s, a_R, a)) (eq. boltzmann_policy):
+//! log-probabilities by log-sum-exp, the expected action, and sampling.
+
+use super::features::{Features, N_FEATURES, PROGRESS, SAFETY};
+use crate::sim::Control;
+use rand::Rng;
+
+/// log Σ exp(x_i), stable for any finite input; −∞ for an empty or all −∞ slice.
+#[inline]
+pub fn log_sum_exp(xs: &[f64]) -> f64 {
+    let m = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if !m.is_finite() {
+        return m;
+    }
+    m + xs.iter().map(|x| (x - m).exp()).sum::<f64>().ln()
+}
+
+/// The full 5-vector z from the two adapted weights and the three fixed ones.
+#[inline]
+pub fn full_z(adapted: [f64; 2], fixed: [f64; 3]) -> [f64; N_FEATURES] {
+    [adapted[0], adapted[1], fixed[0], fixed[1], fixed[2]]
+}
+
+/// −η·zᵀ r̄ for one row.
+#[inline]
+pub fn logit(row: &Features, z: &[f64; N_FEATURES], eta: f64) -> f64 {
+    -eta * row.iter().zip(z).map(|(f, w)| f * w).sum::<f64>()
+}
+
+/// Log-probabilities of every grid action, into `out` (same length as `table`).
+#[inline]
+pub fn log_probs_into(table: &[Features], z: &[f64; N_FEATURES], eta: f64, out: &mut [f64]) {
+    for (o, row) in out.iter_mut().zip(table) {
+        *o = logit(row, z, eta);
+    }
+    let lse = log_sum_exp(out);
+    for o in out.iter_mut() {
+        *o -= lse;
+    }
+}
+
+/// The per-action parts of the logits that do not depend on the adapted weights, so a filter
+/// can evaluate many z quickly: logit(a) = −η·(z_p·progress + z_s·safety + fixed(a)).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SplitRow {
+    /// Progress feature.
+    pub progress: f64,
+    /// Safety feature.
+    pub safety: f64,
+    /// Fixed-weight part Σ_{k≥2} z_k·r̄_k.
+    pub fixed: f64,
+}
+
+impl SplitRow {
+    /// Splits a feature row for fixed weights `z_fixed`.
+    #[inline]
+    pub fn new(row: &Features, z_fixed: [f64; 3]) -> Self {
+        Self {
+            progress: row[PROGRESS],
+            safety: row[SAFETY],
+            fixed: row[2] * z_fixed[0] + row[3] * z_fixed[1] + row[4] * z_fixed[2],
+        }
+    }
+
+    /// −η·zᵀ r̄ for adapted weights `z`.
+    #[inline]
+    pub fn logit(&self, z: [f64; 2], eta: f64) -> f64 {
+        -eta * (z[0] * self.progress + z[1] * self.safety + self.fixed)
+    }
+}
+
+/// log π_H(a_obs | ·) for adapted weights `z` over split rows (no allocation).
+#[inline]
+pub fn log_prob_of(rows: &[SplitRow], observed: usize, z: [f64; 2], eta: f64) -> f64 {
+    let mut m = f64::NEG_INFINITY;
+    for r in rows {
+        m = m.max(r.logit(z, eta));
+    }
+    let s: f64 = rows.iter().map(|r| (r.logit(z, eta) - m).exp()).sum();
+    rows[observed].logit(z, eta) - m - s.ln()
+}
+
+/// The expected action Σ_a π(a)·a (a deterministic surrogate of the human).
+pub fn expected_action(table: &[Features], actions: &[Control], z: &[f64; N_FEATURES], eta: f64) -> Control {
+    let m = table.iter().map(|r| logit(r, z, eta)).fold(f64::NEG_INFINITY, f64::max);
+    let (mut total, mut steer, mut accel) = (0.0, 0.0, 0.0);
+    for (row, a) in table.iter().zip(actions) {
+        let w = (logit(row, z, eta) - m).exp();
+        total += w;
+        steer += w * a.steer;
+        accel += w * a.accel;
+    }
+    Control::new(steer / total, accel / total)
+}
+
+/// The grid action minimising zᵀ r̄ (a best responder; ties go to the first).
+pub fn best_response(table: &[Features], z: &[f64; N_FEATURES]) -> usize {
+    let mut best = 0;
+    let mut best_cost = f64::INFINITY;
+    for (i, row) in table.iter().enumerate() {
+        let c: f64 = row.iter().zip(z).map(|(f, w)| f * w).sum();
+        if c < best_cost {
+            best = i;
+            best_cost = c;
+        }
+    }
+    best
+}
+
+/// Samples a grid action index from π_H by inverse CDF on one uniform draw.
+pub fn sample_action<R: Rng + ?Sized>(table: &[Features], z: &[f64; N_FEATURES], eta: f64, rng: &mut R) -> usize {
+    let m = table.iter().map(|r| logit(r, z, eta)).fold(f64::NEG_INFINITY, f64::max);
+    let total: f64 = table.iter().map(|r| (logit(r, z, eta) - m).exp()).sum();
+    let mut u = rng.random::<f64>() * total;
+    for (i, row) in table.iter().enumerate() {
+        u -= (logit(row, z, eta) - m).exp();
+        if u < 0.0 {
+            return i;
+        }
+    }
+    table.len() - 1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    fn table_strategy() -> impl Strategy<Value = Vec<Features>> {
+        prop::collection::vec(prop::array::uniform5(-2.0f64..2.0), 1..20)
+    }
+
+    proptest! {
+        #[test]
+        fn probabilities_sum_to_one_and_match_brute_force_softmax(
+            table in table_strategy(),
+            z in prop::array::uniform5(0.0f64..2.0),
+            eta in 0.0f64..50.0,
+        ) {
+            let mut lp = vec![0.0; table.len()];
+            log_probs_into(&table, &z, eta, &mut lp);
+            let total: f64 = lp.iter().map(|l| l.exp()).sum();
+            prop_assert!((total - 1.0).abs() < 1e-9);
+            // Brute force: exp(logit) / Σ exp(logit) without any shift.
+            let raw: Vec<f64> = table.iter().map(|r| {
+                let c: f64 = r.iter().zip(&z).map(|(f, w)| f * w).sum();
+                (-eta * c).exp()
+            }).collect();
+            let norm: f64 = raw.iter().sum();
+            for (l, r) in lp.iter().zip(&raw) {
+                prop_assert!((l.exp() - r / norm).abs() < 1e-9);
+            }
+            // The split evaluation agrees.
+            let rows: Vec<SplitRow> = table.iter().map(|r| SplitRow::new(r, [z[2], z[3], z[4]])).collect();
+            for (i, l) in lp.iter().enumerate() {
+                prop_assert!((log_prob_of(&rows, i, [z[0], z[1]], eta) - l).abs() < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn log_sum_exp_does_not_overflow() {
+        assert!((log_sum_exp(&[1000.0, 1000.0]) - (1000.0 + 2f64.ln())).abs() < 1e-12);
+        assert_eq!(log_sum_exp(&[f64::NEG_INFINITY; 3]), f64::NEG_INFINITY);
+        assert!((log_sum_exp(&[-1e6, 0.0]) - 0.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn sampling_follows_the_probabilities() {
+        let table = vec![[0.0; 5], [0.1, 0.0, 0.0, 0.0, 0.0], [0.3, 0.0, 0.0, 0.0, 0.0]];
+        let z = [1.0, 1.0, 1.0, 1.0, 0.1];
+        let mut lp = vec![0.0; 3];
+        log_probs_into(&table, &z, 10.0, &mut lp);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let n = 60_000;
+        let mut counts = [0usize; 3];
+        for _ in 0..n {
+            counts[sample_action(&table, &z, 10.0, &mut rng)] += 1;
+        }
+        for (c, l) in counts.iter().zip(&lp) {
+            let p = l.exp();
+            let se = (p * (1.0 - p) / n as f64).sqrt();
+            assert!(((*c as f64 / n as f64) - p).abs() < 5.0 * se, "{c} vs {p}");
+        }
+        assert_eq!(best_response(&table, &z), 0);
+    }
+
+    #[test]
+    fn expected_action_is_the_probability_weighted_mean() {
+        let table = vec![[0.0; 5], [1.0, 0.0, 0.0, 0.0, 0.0]];
+        let actions = [Control::new(0.0, 0.0), Control::new(0.0, 1.0)];
+        let z = [1.0, 0.0, 0.0, 0.0, 0.0];
+        let e = expected_action(&table, &actions, &z, 1.0);
+        let p1 = (-1.0f64).exp() / (1.0 + (-1.0f64).exp());
+        assert!((e.accel - p1).abs() < 1e-12);
+    }
+}

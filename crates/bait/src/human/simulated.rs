@@ -1,0 +1,255 @@
+//! The simulated ("ground-truth") human of SPEC §3 and paper §V-A.
+//!
+//! It perceives the robot through the geometric yield target (with perception noise), updates
+//! φ^GT by the moving average of eq. belief_proxy only inside the interaction zone, drives z^GT
+//! by the OU step of eq. z_ou toward a non-linear attractor (the baseline z_tgt(φ^GT), a
+//! cautious bias above an entropy threshold, an aggressive spike after a run of low-entropy
+//! steps) and acts by sampling the Boltzmann policy. Its latent state persists across the
+//! episodes of a trial; the robot's filter knows none of the overlays.
+
+use super::features::{FeatureModel, Features};
+use super::latent::{clamp_phi, entropy_bits, ou_step, smoothstep, z_target, YieldProxy};
+use super::policy::{full_z, sample_action};
+use crate::config::{HumanModelConfig, SimulatedHumanConfig};
+use crate::sim::{Control, JointState};
+use rand::Rng;
+use rand_distr::{Beta, Distribution, StandardNormal};
+
+/// Which overlay of the attractor is active at a step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Overlay {
+    /// Baseline z_tgt(φ^GT) only.
+    None,
+    /// Cautious bias toward z_cons (H(φ^GT) above the threshold).
+    Cautious,
+    /// Aggressive spike: z^GT snapped to z_aggr.
+    Spike,
+}
+
+/// The latent state of the simulated human.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimulatedHuman {
+    cfg: SimulatedHumanConfig,
+    proxy: YieldProxy,
+    z_cons: [f64; 2],
+    z_aggr: [f64; 2],
+    z_fixed: [f64; 3],
+    alpha_ou: f64,
+    sigma_z: f64,
+    /// Ground-truth belief φ^GT.
+    phi: f64,
+    /// Ground-truth adapted strategy z^GT (progress, safety).
+    z: [f64; 2],
+    /// Consecutive steps with H(φ^GT) below the spike threshold.
+    low_entropy_run: usize,
+    /// Slow cross-episode belief (used when `slow_belief_rate` > 0).
+    slow_phi: f64,
+    episode_y_sum: f64,
+    episode_y_count: usize,
+    last_overlay: Overlay,
+}
+
+impl SimulatedHuman {
+    /// A new subject: φ^GT ~ Beta(a, b), z^GT = z_tgt(φ^GT).
+    pub fn new<R: Rng + ?Sized>(model: &HumanModelConfig, cfg: &SimulatedHumanConfig, rng: &mut R) -> Self {
+        let phi0 = Beta::new(cfg.phi0_beta[0], cfg.phi0_beta[1]).map_or(0.5, |b| b.sample(rng));
+        Self::with_belief(model, cfg, clamp_phi(phi0))
+    }
+
+    /// A subject with a given initial belief.
+    pub fn with_belief(model: &HumanModelConfig, cfg: &SimulatedHumanConfig, phi0: f64) -> Self {
+        let phi = clamp_phi(phi0);
+        Self {
+            cfg: cfg.clone(),
+            proxy: YieldProxy {
+                gap0: model.yield_gap0,
+                k_gap: model.yield_k_gap,
+                k_rate: model.yield_k_rate,
+                alpha: model.alpha_phi,
+            },
+            z_cons: model.z_cons,
+            z_aggr: model.z_aggr,
+            z_fixed: model.z_fixed,
+            alpha_ou: model.alpha_ou,
+            sigma_z: model.sigma_z,
+            phi,
+            z: z_target(phi, model.z_cons, model.z_aggr),
+            low_entropy_run: 0,
+            slow_phi: phi,
+            episode_y_sum: 0.0,
+            episode_y_count: 0,
+            last_overlay: Overlay::None,
+        }
+    }
+
+    /// Ground-truth belief φ^GT.
+    pub fn phi(&self) -> f64 {
+        self.phi
+    }
+
+    /// Ground-truth adapted strategy z^GT.
+    pub fn z(&self) -> [f64; 2] {
+        self.z
+    }
+
+    /// The overlay applied at the last latent update.
+    pub fn overlay(&self) -> Overlay {
+        self.last_overlay
+    }
+
+    /// Start of an episode: with the slow memory on, the fast belief restarts from it.
+    pub fn begin_episode(&mut self) {
+        if self.cfg.slow_belief_rate > 0.0 {
+            self.phi = self.slow_phi;
+        }
+        self.episode_y_sum = 0.0;
+        self.episode_y_count = 0;
+    }
+
+    /// End of an episode: the slow memory moves toward the episode's mean perceived yield.
+    pub fn end_episode(&mut self) {
+        if self.cfg.slow_belief_rate > 0.0 && self.episode_y_count > 0 {
+            let mean_y = self.episode_y_sum / self.episode_y_count as f64;
+            let r = self.cfg.slow_belief_rate;
+            self.slow_phi = clamp_phi((1.0 - r) * self.slow_phi + r * mean_y);
+        }
+    }
+
+    /// One latent update from the geometry `prev → now` (ġ over Δt): perception and φ^GT
+    /// (only while `interacting`), then z^GT toward the overlaid attractor.
+    pub fn update<R: Rng + ?Sized>(
+        &mut self,
+        prev: &JointState,
+        now: &JointState,
+        dt: f64,
+        interacting: bool,
+        rng: &mut R,
+    ) {
+        let noise: f64 = rng.sample(StandardNormal);
+        let xi = [rng.sample(StandardNormal), rng.sample(StandardNormal)];
+        if interacting {
+            let gap_rate = (now.lateral_gap() - prev.lateral_gap()) / dt;
+            let y = (self.proxy.target(now.lateral_gap(), gap_rate) + self.cfg.perception_noise * noise)
+                .clamp(0.0, 1.0);
+            self.phi = clamp_phi(self.proxy.smooth(self.phi, y));
+            self.episode_y_sum += y;
+            self.episode_y_count += 1;
+        }
+        let h = entropy_bits(self.phi);
+        if h < self.cfg.spike_entropy {
+            self.low_entropy_run += 1;
+        } else {
+            self.low_entropy_run = 0;
+        }
+        if self.low_entropy_run >= self.cfg.spike_window {
+            self.z = self.z_aggr;
+            self.last_overlay = Overlay::Spike;
+            return;
+        }
+        let base = z_target(self.phi, self.z_cons, self.z_aggr);
+        let w = self.cautious_weight(h);
+        let target = [
+            (1.0 - w) * base[0] + w * self.z_cons[0],
+            (1.0 - w) * base[1] + w * self.z_cons[1],
+        ];
+        self.last_overlay = if w > 0.0 { Overlay::Cautious } else { Overlay::None };
+        self.z = ou_step(self.z, target, self.alpha_ou, self.sigma_z, xi);
+    }
+
+    /// Weight of the cautious bias: 0 at the threshold, 1 at H = 1 bit (smoothstep).
+    pub fn cautious_weight(&self, entropy: f64) -> f64 {
+        if entropy <= self.cfg.cautious_entropy {
+            0.0
+        } else {
+            smoothstep((entropy - self.cfg.cautious_entropy) / (1.0 - self.cfg.cautious_entropy))
+        }
+    }
+
+    /// Samples a grid action from π_H(· | s, z^GT) with the robot's held action inside r̄;
+    /// `table` is scratch space of length A.
+    pub fn act<R: Rng + ?Sized>(
+        &self,
+        features: &FeatureModel,
+        s: &JointState,
+        robot_held: Control,
+        table: &mut [Features],
+        rng: &mut R,
+    ) -> usize {
+        features.table_into(s, robot_held, table);
+        sample_action(table, &full_z(self.z, self.z_fixed), self.cfg.eta, rng)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    fn human(phi: f64) -> SimulatedHuman {
+        let cfg = SimulatedHumanConfig { perception_noise: 0.0, ..Default::default() };
+        SimulatedHuman::with_belief(&HumanModelConfig::default(), &cfg, phi)
+    }
+
+    fn far_apart() -> JointState {
+        let mut s = JointState::default();
+        s.robot.y = 10.0;
+        s.robot.x = 13.0;
+        s
+    }
+
+    #[test]
+    fn cautious_bias_starts_exactly_at_its_threshold() {
+        let h = human(0.5);
+        assert_eq!(h.cautious_weight(0.75), 0.0);
+        assert!(h.cautious_weight(0.750_001) > 0.0);
+        assert_eq!(h.cautious_weight(1.0), 1.0);
+        assert!((h.cautious_weight(0.875) - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn spike_fires_on_the_sixth_low_entropy_step_and_not_before() {
+        // φ = 0.05 has H ≈ 0.286 < 0.70; outside the zone φ^GT stays put.
+        let mut h = human(0.05);
+        let s = far_apart();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        for step in 1..=6 {
+            h.update(&s, &s, 1.0, false, &mut rng);
+            if step < 6 {
+                assert_ne!(h.overlay(), Overlay::Spike, "step {step}");
+            } else {
+                assert_eq!(h.overlay(), Overlay::Spike);
+                assert_eq!(h.z(), HumanModelConfig::default().z_aggr);
+            }
+        }
+    }
+
+    #[test]
+    fn belief_moves_only_inside_the_interaction_zone() {
+        let mut h = human(0.5);
+        let s = far_apart();
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        h.update(&s, &s, 1.0, false, &mut rng);
+        assert_eq!(h.phi(), 0.5);
+        h.update(&s, &s, 1.0, true, &mut rng);
+        // Gap 10 m, not closing: y = σ(5) ≈ 0.9933; φ = 0.75·0.5 + 0.25·y.
+        let y = 1.0 / (1.0 + (-5.0f64).exp());
+        assert!((h.phi() - (0.375 + 0.25 * y)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn slow_memory_carries_the_belief_across_episodes() {
+        let cfg = SimulatedHumanConfig { perception_noise: 0.0, slow_belief_rate: 0.5, ..Default::default() };
+        let mut h = SimulatedHuman::with_belief(&HumanModelConfig::default(), &cfg, 0.5);
+        let s = far_apart();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        h.begin_episode();
+        for _ in 0..10 {
+            h.update(&s, &s, 1.0, true, &mut rng);
+        }
+        h.end_episode();
+        h.begin_episode();
+        let y = 1.0 / (1.0 + (-5.0f64).exp());
+        assert!((h.phi() - (0.25 + 0.5 * y)).abs() < 1e-12, "{}", h.phi());
+    }
+}

@@ -1,0 +1,159 @@
+//! Vehicle state and the kinematic bicycle exactly as CARLO integrates it (SPEC §1).
+//!
+//! β = atan(½·tan δ); a = u − friction; v′ = clip(v + a·Δt, v_min, v_max);
+//! θ′ = θ + ((v + v′)/l_r)·sin β·Δt/2; p′ = p + ((v + v′)/2)·Δt·[cos, sin]((θ + θ′)/2 + β),
+//! with l_r = l_f = L/2.
+
+use serde::{Deserialize, Serialize};
+
+/// Pose and speed of one car.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct VehicleState {
+    /// Longitudinal position of the centre (m).
+    pub x: f64,
+    /// Lateral position of the centre (m), positive to the left.
+    pub y: f64,
+    /// Heading (rad), 0 along the road.
+    pub theta: f64,
+    /// Speed (m/s).
+    pub v: f64,
+}
+
+/// One car's control: steering angle and acceleration.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Control {
+    /// Steering δ (rad), positive to the left.
+    pub steer: f64,
+    /// Acceleration command u (m/s²).
+    pub accel: f64,
+}
+
+impl Control {
+    /// A control from (steering, acceleration).
+    pub const fn new(steer: f64, accel: f64) -> Self {
+        Self { steer, accel }
+    }
+}
+
+/// Physical parameters of one car.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleParams {
+    /// Footprint length L (m); l_r = l_f = L/2.
+    pub length: f64,
+    /// Footprint width (m).
+    pub width: f64,
+    /// Minimum speed (m/s).
+    pub v_min: f64,
+    /// Maximum speed (m/s).
+    pub v_max: f64,
+    /// Steering bound (rad).
+    pub steer_max: f64,
+    /// Acceleration bound (m/s²).
+    pub accel_max: f64,
+    /// Constant friction deceleration (m/s²).
+    pub friction: f64,
+}
+
+impl VehicleParams {
+    /// Clips a control to this car's bounds.
+    #[inline]
+    pub fn clip(&self, c: Control) -> Control {
+        Control {
+            steer: c.steer.clamp(-self.steer_max, self.steer_max),
+            accel: c.accel.clamp(-self.accel_max, self.accel_max),
+        }
+    }
+
+    /// One kinematic-bicycle step of length `dt` (the control is clipped to the bounds first).
+    #[inline]
+    pub fn step(&self, s: VehicleState, control: Control, dt: f64) -> VehicleState {
+        let c = self.clip(control);
+        let l_r = 0.5 * self.length;
+        let beta = (0.5 * c.steer.tan()).atan();
+        let a = c.accel - self.friction;
+        let v_new = (s.v + a * dt).clamp(self.v_min, self.v_max);
+        let theta_new = s.theta + ((s.v + v_new) / l_r) * beta.sin() * dt / 2.0;
+        let dir = 0.5 * (s.theta + theta_new) + beta;
+        let dist = 0.5 * (s.v + v_new) * dt;
+        VehicleState {
+            x: s.x + dist * dir.cos(),
+            y: s.y + dist * dir.sin(),
+            theta: theta_new,
+            v: v_new,
+        }
+    }
+
+    /// `substeps` equal steps covering `dt`.
+    #[inline]
+    pub fn advance(&self, s: VehicleState, control: Control, dt: f64, substeps: usize) -> VehicleState {
+        let h = dt / substeps as f64;
+        (0..substeps).fold(s, |st, _| self.step(st, control, h))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params() -> VehicleParams {
+        VehicleParams {
+            length: 8.0,
+            width: 4.0,
+            v_min: 0.0,
+            v_max: 1.75,
+            steer_max: 0.5,
+            accel_max: 0.5,
+            friction: 0.06,
+        }
+    }
+
+    #[test]
+    fn straight_step_matches_hand_computation() {
+        // v' = 1.5 + (0.25 - 0.06) = 1.69; x' = (1.5 + 1.69)/2 = 1.595.
+        let s = params().step(VehicleState { x: 0.0, y: 0.0, theta: 0.0, v: 1.5 }, Control::new(0.0, 0.25), 1.0);
+        assert!((s.v - 1.69).abs() < 1e-12);
+        assert!((s.x - 1.595).abs() < 1e-12);
+        assert_eq!(s.y, 0.0);
+        assert_eq!(s.theta, 0.0);
+    }
+
+    #[test]
+    fn steering_step_matches_hand_computation() {
+        // δ = 0.5: β = atan(0.5·tan 0.5) = 0.266_646_6…; u = 0 → v' = 1.5 − 0.06 = 1.44.
+        let s = params().step(VehicleState { x: 1.0, y: 2.0, theta: 0.1, v: 1.5 }, Control::new(0.5, 0.0), 1.0);
+        let beta = (0.5_f64 * 0.5_f64.tan()).atan();
+        assert!((beta - 0.266_646_6).abs() < 1e-6);
+        let v1 = 1.44;
+        let th1 = 0.1 + ((1.5 + v1) / 4.0) * beta.sin() * 0.5;
+        let d = 0.5 * (1.5 + v1);
+        let dir = 0.5 * (0.1 + th1) + beta;
+        assert!((s.v - v1).abs() < 1e-12);
+        assert!((s.theta - th1).abs() < 1e-12);
+        assert!((s.x - (1.0 + d * dir.cos())).abs() < 1e-12);
+        assert!((s.y - (2.0 + d * dir.sin())).abs() < 1e-12);
+        // Numeric anchors computed by hand: θ' = 0.196 836, x' = 2.345 183, y' = 2.592 776.
+        assert!((s.theta - 0.196_836).abs() < 1e-6, "{}", s.theta);
+        assert!((s.x - 2.345_183).abs() < 1e-6 && (s.y - 2.592_776).abs() < 1e-6);
+    }
+
+    #[test]
+    fn speed_and_controls_are_clipped() {
+        let p = params();
+        let s = p.step(VehicleState { v: 1.7, ..Default::default() }, Control::new(3.0, 9.0), 1.0);
+        assert_eq!(s.v, 1.75);
+        let unclipped = p.step(VehicleState { v: 1.7, ..Default::default() }, Control::new(0.5, 0.5), 1.0);
+        assert_eq!(s, unclipped);
+        let s = p.step(VehicleState { v: 0.1, ..Default::default() }, Control::new(0.0, -0.5), 1.0);
+        assert_eq!(s.v, 0.0);
+    }
+
+    #[test]
+    fn substeps_cover_the_same_time() {
+        let p = params();
+        let s0 = VehicleState { v: 1.0, ..Default::default() };
+        let one = p.advance(s0, Control::new(0.0, 0.3), 1.0, 1);
+        let ten = p.advance(s0, Control::new(0.0, 0.3), 1.0, 10);
+        // Straight line under constant acceleration: trapezoidal integration is exact.
+        assert!((one.x - ten.x).abs() < 1e-12 && (one.v - ten.v).abs() < 1e-12);
+    }
+}
