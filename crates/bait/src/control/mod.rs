@@ -98,9 +98,10 @@ impl ControllerKind {
         Self::ALL.iter().position(|&k| k == self).unwrap_or(0) as u64 + 1
     }
 
-    /// Builds the controller for one trial.
-    pub fn build(self, cfg: &crate::config::Config, seed: u64) -> Box<dyn Controller> {
-        let _ = seed;
+    /// Builds the controller for one trial; `rng` is its own random stream
+    /// (see [`crate::rng::stream`] with [`crate::rng::Purpose::Controller`]).
+    pub fn build(self, cfg: &crate::config::Config, rng: crate::rng::StreamRng) -> Box<dyn Controller> {
+        let _ = rng;
         match self {
             ControllerKind::KeepLane => Box::new(KeepLane::new(&cfg.controllers.keep_lane, &cfg.world)),
             ControllerKind::ScriptedMerge => {
