@@ -1,1 +1,168 @@
-fn main() {}
+//! `bait`: run, reproduce and analyse BAIT experiments from the command line.
+//!
+//! A thin clap layer over `bait-lab`. Exit codes: 0 success, 2 bad input (usage, an invalid
+//! or unreadable configuration, a bad data file), 1 any other failure.
+
+use anyhow::Context;
+use bait::control::ControllerKind;
+use bait::Config;
+use bait_lab::experiment::{run_experiment, Progress, RunPlan};
+use bait_lab::summary::render;
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "bait", version, about = "Belief-Aware Influence and Trust: repeated lane-merge experiments")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(clap::Args)]
+struct Common {
+    /// Number of trials (simulated subjects).
+    #[arg(long)]
+    trials: Option<usize>,
+    /// Episodes per trial.
+    #[arg(long)]
+    episodes: Option<usize>,
+    /// Master seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Configuration file (TOML); missing keys take the paper's defaults.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Worker threads (default: one per core).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run one controller against the simulated human.
+    Run {
+        /// Controller name (see `bait controllers`).
+        #[arg(long)]
+        controller: String,
+        /// Output folder.
+        #[arg(long, default_value = "results/run")]
+        out: PathBuf,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Print the default configuration (every parameter, as TOML).
+    Config,
+    /// List the controllers.
+    Controllers,
+}
+
+/// A failure caused by the user's input: exit code 2.
+#[derive(Debug)]
+struct InputError(String);
+
+impl std::fmt::Display for InputError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for InputError {}
+
+fn input_err(msg: impl Into<String>) -> anyhow::Error {
+    InputError(msg.into()).into()
+}
+
+fn load_config(common: &Common) -> anyhow::Result<Config> {
+    let mut cfg = match &common.config {
+        None => Config::default(),
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| input_err(format!("cannot read {}: {e}", path.display())))?;
+            Config::from_toml_str(&text).map_err(|e| input_err(format!("{}: {e}", path.display())))?
+        }
+    };
+    if let Some(t) = common.trials {
+        cfg.experiment.trials = t;
+    }
+    if let Some(e) = common.episodes {
+        cfg.experiment.episodes = e;
+    }
+    if let Some(s) = common.seed {
+        cfg.experiment.seed = s;
+    }
+    cfg.validate().map_err(|e| input_err(e.to_string()))?;
+    if common.threads == Some(0) {
+        return Err(input_err("invalid value for `--threads`: must be at least 1"));
+    }
+    Ok(cfg)
+}
+
+fn parse_controller(name: &str) -> anyhow::Result<ControllerKind> {
+    ControllerKind::from_name(name).ok_or_else(|| {
+        let names: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).collect();
+        input_err(format!("unknown controller `{name}`; one of: {}", names.join(", ")))
+    })
+}
+
+fn progress_bar(total: u64) -> ProgressBar {
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} trials ({eta} left)")
+            .expect("static template"),
+    );
+    bar
+}
+
+fn run(cfg: &Config, controllers: Vec<ControllerKind>, out: &Path, threads: Option<usize>) -> anyhow::Result<()> {
+    let plan = RunPlan { controllers, out: out.to_path_buf(), threads };
+    let bar = progress_bar((plan.controllers.len() * cfg.experiment.trials) as u64);
+    let started = std::time::Instant::now();
+    let (_, summary) = run_experiment(cfg, &plan, &|p| {
+        if matches!(p, Progress::Resumed) {
+            bar.set_message("resumed");
+        }
+        bar.inc(1);
+    })
+    .with_context(|| format!("running into {}", out.display()))?;
+    bar.finish_and_clear();
+    print!("{}", render(&summary));
+    println!("wrote {} in {:.1} s", out.display(), started.elapsed().as_secs_f64());
+    Ok(())
+}
+
+fn dispatch(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Config => {
+            print!("{}", Config::default().to_toml_string());
+            Ok(())
+        }
+        Command::Controllers => {
+            for k in ControllerKind::ALL {
+                println!("{}", k.name());
+            }
+            Ok(())
+        }
+        Command::Run { controller, out, common } => {
+            let kind = parse_controller(&controller)?;
+            let cfg = load_config(&common)?;
+            run(&cfg, vec![kind], &out, common.threads)
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match dispatch(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            if e.downcast_ref::<InputError>().is_some() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::FAILURE
+            }
+        }
+    }
+}

@@ -4,3 +4,8 @@
 //! records, the estimation metrics of Table I, the statistics, figures and report.
 
 pub mod stats;
+pub mod experiment;
+pub mod metrics;
+pub mod records;
+pub mod runner;
+pub mod summary;

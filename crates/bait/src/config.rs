@@ -341,6 +341,8 @@ pub struct HumanModelConfig {
     pub safety_far_weight: f64,
     /// Length scale of the far-field safety term (m).
     pub safety_far_length: f64,
+    /// Safety feature of an action whose next footprints overlap (a collision barrier).
+    pub safety_collision: f64,
     /// Heading scale of the heading feature (rad).
     pub heading_scale: f64,
     /// Lateral-gap midpoint g₀ of the yield target (m).
@@ -370,6 +372,7 @@ impl Default for HumanModelConfig {
             safety_lateral_margin: 1.0,
             safety_far_weight: 0.05,
             safety_far_length: 10.0,
+            safety_collision: 5.0,
             heading_scale: 0.1,
             yield_gap0: 5.0,
             yield_k_gap: 1.0,
@@ -400,6 +403,7 @@ impl HumanModelConfig {
         c.non_negative("safety_lateral_margin", self.safety_lateral_margin)?;
         c.non_negative("safety_far_weight", self.safety_far_weight)?;
         c.positive("safety_far_length", self.safety_far_length)?;
+        c.non_negative("safety_collision", self.safety_collision)?;
         c.positive("heading_scale", self.heading_scale)?;
         c.finite("yield_gap0", self.yield_gap0)?;
         c.finite("yield_k_gap", self.yield_k_gap)?;
@@ -431,8 +435,11 @@ pub struct SimulatedHumanConfig {
     pub spike_entropy: f64,
     /// … on each of this many consecutive steps *[paper: 6]*.
     pub spike_window: usize,
-    /// Rate of the slow cross-episode belief (0 disables it; see docs/model.md).
+    /// Rate at which the slow cross-episode belief moves, once per episode, toward the
+    /// episode's mean perceived yield (see docs/model.md).
     pub slow_belief_rate: f64,
+    /// Weight of the slow belief in φ^GT = (1 − w)·φ_fast + w·φ_slow (0 disables the memory).
+    pub slow_belief_weight: f64,
 }
 
 impl Default for SimulatedHumanConfig {
@@ -444,7 +451,8 @@ impl Default for SimulatedHumanConfig {
             cautious_entropy: 0.75,
             spike_entropy: 0.70,
             spike_window: 6,
-            slow_belief_rate: 0.0,
+            slow_belief_rate: 0.3,
+            slow_belief_weight: 0.5,
         }
     }
 }
@@ -464,7 +472,8 @@ impl SimulatedHumanConfig {
         )?;
         c.in_range("spike_entropy", self.spike_entropy, 0.0, 1.0)?;
         c.at_least("spike_window", self.spike_window, 1)?;
-        c.in_range("slow_belief_rate", self.slow_belief_rate, 0.0, 1.0)
+        c.in_range("slow_belief_rate", self.slow_belief_rate, 0.0, 1.0)?;
+        c.in_range("slow_belief_weight", self.slow_belief_weight, 0.0, 1.0)
     }
 }
 

@@ -141,19 +141,23 @@ impl KeepLaneConfig {
     }
 }
 
-/// Settings of `scripted-merge`: lane keeping toward the human's lane from a fixed step on.
+/// Settings of `scripted-merge`: lane keeping toward the human's lane from a fixed step on,
+/// with a fixed gap-acceptance rule.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ScriptedMergeConfig {
     /// Step at which the merge starts.
     pub start_step: usize,
+    /// Gap acceptance: the robot heads for the human's lane only while its rear bumper is at
+    /// least this far (m) ahead of the human's front bumper, and back to its own lane otherwise.
+    pub min_gap: f64,
     /// Tracking gains and cruise speed used before and during the merge.
     pub tracking: KeepLaneConfig,
 }
 
 impl Default for ScriptedMergeConfig {
     fn default() -> Self {
-        Self { start_step: 0, tracking: KeepLaneConfig::default() }
+        Self { start_step: 0, min_gap: 1.0, tracking: KeepLaneConfig::default() }
     }
 }
 
@@ -171,6 +175,7 @@ impl ControllersConfig {
     /// Checks every field.
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.keep_lane.validate("controllers.keep_lane")?;
+        Checker::new("controllers.scripted_merge").finite("min_gap", self.scripted_merge.min_gap)?;
         self.scripted_merge.tracking.validate("controllers.scripted_merge.tracking")
     }
 }

@@ -38,12 +38,13 @@ impl Controller for KeepLane {
     }
 }
 
-/// Merges into the human's lane the same way every episode, whatever the human does.
+/// Merges into the human's lane the same way every episode by a fixed gap-acceptance rule.
 #[derive(Debug, Clone)]
 pub struct ScriptedMerge {
     cfg: ScriptedMergeConfig,
     own_lane: f64,
     target_lane: f64,
+    car_length: f64,
     steer_max: f64,
     accel_max: f64,
 }
@@ -55,6 +56,7 @@ impl ScriptedMerge {
             cfg: cfg.clone(),
             own_lane: world.robot_lane_y,
             target_lane: world.human_lane_y,
+            car_length: world.car_length,
             steer_max: world.robot.steer_max,
             accel_max: world.robot.accel_max,
         }
@@ -63,7 +65,10 @@ impl ScriptedMerge {
 
 impl Controller for ScriptedMerge {
     fn act(&mut self, obs: &Observation<'_>) -> Control {
-        let lane = if obs.step >= self.cfg.start_step { self.target_lane } else { self.own_lane };
+        let s = obs.state;
+        let bumper_gap = s.robot.x - s.human.x - self.car_length;
+        let merging = obs.step >= self.cfg.start_step && bumper_gap >= self.cfg.min_gap;
+        let lane = if merging { self.target_lane } else { self.own_lane };
         track_lane(&obs.state.robot, lane, &self.cfg.tracking, self.steer_max, self.accel_max)
     }
 }

@@ -2,6 +2,9 @@
 //!
 //! Each feature is a cost (lower is better) evaluated on the state after the joint action,
 //! normalised to roughly [0, 1]: progress, safety, lane-centre deviation, heading, steering.
+//! Safety is a barrier exp(−gap/ℓ) on the bumper-to-bumper gap while the footprints overlap
+//! laterally, a small far-field term otherwise, and a fixed collision value when the next
+//! footprints overlap (see docs/model.md).
 //! The robot action is the robot's previous action, held: the human cannot see the robot's
 //! simultaneous choice.
 
@@ -27,6 +30,7 @@ pub struct FeatureModel {
     safety_lateral_margin: f64,
     safety_far_weight: f64,
     safety_far_length: f64,
+    safety_collision: f64,
     heading_scale: f64,
 }
 
@@ -45,6 +49,7 @@ impl FeatureModel {
             safety_lateral_margin: cfg.safety_lateral_margin,
             safety_far_weight: cfg.safety_far_weight,
             safety_far_length: cfg.safety_far_length,
+            safety_collision: cfg.safety_collision,
             heading_scale: cfg.heading_scale,
         }
     }
@@ -88,7 +93,9 @@ impl FeatureModel {
         let progress = -(next.human.x - s.human.x) / (hp.v_max * w.dt);
         let lateral = (next.robot.y - next.human.y).abs();
         let gap = ((next.robot.x - next.human.x).abs() - 0.5 * (w.robot.length + hp.length)).max(0.0);
-        let safety = if lateral < 0.5 * (w.robot.width + hp.width) + self.safety_lateral_margin {
+        let safety = if w.collides(next) {
+            self.safety_collision
+        } else if lateral < 0.5 * (w.robot.width + hp.width) + self.safety_lateral_margin {
             (-gap / self.safety_length).exp()
         } else {
             self.safety_far_weight * (-gap / self.safety_far_length).exp()

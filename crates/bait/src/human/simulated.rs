@@ -1,7 +1,10 @@
 //! The simulated ("ground-truth") human of SPEC §3 and paper §V-A.
 //!
 //! It perceives the robot through the geometric yield target (with perception noise), updates
-//! φ^GT by the moving average of eq. belief_proxy only inside the interaction zone, drives z^GT
+//! a fast belief by the moving average of eq. belief_proxy only inside the interaction zone,
+//! keeps a slow cross-episode belief (moved once per episode toward the episode's mean
+//! perceived yield; our addition, see docs/model.md), holds φ^GT = (1 − w)·φ_fast + w·φ_slow,
+//! drives z^GT
 //! by the OU step of eq. z_ou toward a non-linear attractor (the baseline z_tgt(φ^GT), a
 //! cautious bias above an entropy threshold, an aggressive spike after a run of low-entropy
 //! steps) and acts by sampling the Boltzmann policy. Its latent state persists across the
@@ -36,7 +39,9 @@ pub struct SimulatedHuman {
     z_fixed: [f64; 3],
     alpha_ou: f64,
     sigma_z: f64,
-    /// Ground-truth belief φ^GT.
+    /// Fast belief: the moving average of eq. belief_proxy.
+    phi_fast: f64,
+    /// Ground-truth belief φ^GT (the blend of the fast and slow beliefs).
     phi: f64,
     /// Ground-truth adapted strategy z^GT (progress, safety).
     z: [f64; 2],
@@ -72,6 +77,7 @@ impl SimulatedHuman {
             z_fixed: model.z_fixed,
             alpha_ou: model.alpha_ou,
             sigma_z: model.sigma_z,
+            phi_fast: phi,
             phi,
             z: z_target(phi, model.z_cons, model.z_aggr),
             low_entropy_run: 0,
@@ -97,21 +103,29 @@ impl SimulatedHuman {
         self.last_overlay
     }
 
-    /// Start of an episode: with the slow memory on, the fast belief restarts from it.
+    /// The slow cross-episode belief.
+    pub fn slow_phi(&self) -> f64 {
+        self.slow_phi
+    }
+
+    fn blend(&mut self) {
+        let w = self.cfg.slow_belief_weight;
+        self.phi = clamp_phi((1.0 - w) * self.phi_fast + w * self.slow_phi);
+    }
+
+    /// Start of an episode: the per-episode perception tally restarts.
     pub fn begin_episode(&mut self) {
-        if self.cfg.slow_belief_rate > 0.0 {
-            self.phi = self.slow_phi;
-        }
         self.episode_y_sum = 0.0;
         self.episode_y_count = 0;
     }
 
-    /// End of an episode: the slow memory moves toward the episode's mean perceived yield.
+    /// End of an episode: the slow belief moves toward the episode's mean perceived yield.
     pub fn end_episode(&mut self) {
-        if self.cfg.slow_belief_rate > 0.0 && self.episode_y_count > 0 {
+        if self.episode_y_count > 0 {
             let mean_y = self.episode_y_sum / self.episode_y_count as f64;
             let r = self.cfg.slow_belief_rate;
             self.slow_phi = clamp_phi((1.0 - r) * self.slow_phi + r * mean_y);
+            self.blend();
         }
     }
 
@@ -131,7 +145,8 @@ impl SimulatedHuman {
             let gap_rate = (now.lateral_gap() - prev.lateral_gap()) / dt;
             let y = (self.proxy.target(now.lateral_gap(), gap_rate) + self.cfg.perception_noise * noise)
                 .clamp(0.0, 1.0);
-            self.phi = clamp_phi(self.proxy.smooth(self.phi, y));
+            self.phi_fast = clamp_phi(self.proxy.smooth(self.phi_fast, y));
+            self.blend();
             self.episode_y_sum += y;
             self.episode_y_count += 1;
         }
@@ -187,7 +202,7 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     fn human(phi: f64) -> SimulatedHuman {
-        let cfg = SimulatedHumanConfig { perception_noise: 0.0, ..Default::default() };
+        let cfg = SimulatedHumanConfig { perception_noise: 0.0, slow_belief_weight: 0.0, ..Default::default() };
         SimulatedHuman::with_belief(&HumanModelConfig::default(), &cfg, phi)
     }
 
@@ -239,17 +254,22 @@ mod tests {
 
     #[test]
     fn slow_memory_carries_the_belief_across_episodes() {
-        let cfg = SimulatedHumanConfig { perception_noise: 0.0, slow_belief_rate: 0.5, ..Default::default() };
+        let cfg = SimulatedHumanConfig {
+            perception_noise: 0.0,
+            slow_belief_rate: 0.5,
+            slow_belief_weight: 0.5,
+            ..Default::default()
+        };
         let mut h = SimulatedHuman::with_belief(&HumanModelConfig::default(), &cfg, 0.5);
         let s = far_apart();
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        h.begin_episode();
-        for _ in 0..10 {
-            h.update(&s, &s, 1.0, true, &mut rng);
-        }
-        h.end_episode();
-        h.begin_episode();
         let y = 1.0 / (1.0 + (-5.0f64).exp());
-        assert!((h.phi() - (0.25 + 0.5 * y)).abs() < 1e-12, "{}", h.phi());
+        h.begin_episode();
+        h.update(&s, &s, 1.0, true, &mut rng);
+        // Fast belief 0.375 + 0.25·y, slow belief still 0.5.
+        assert!((h.phi() - 0.5 * (0.375 + 0.25 * y + 0.5)).abs() < 1e-12, "{}", h.phi());
+        h.end_episode();
+        // The slow belief moves halfway toward the episode's mean perceived yield.
+        assert!((h.slow_phi() - (0.25 + 0.5 * y)).abs() < 1e-12, "{}", h.slow_phi());
     }
 }

@@ -1,0 +1,194 @@
+//! Per-step and per-episode records, their CSV form, and atomic file writing.
+//!
+//! Files are written to `NAME.tmp` and renamed into place, so a killed run never leaves a
+//! half-written result behind. Floating-point fields use Rust's shortest round-trip
+//! formatting, so the same run gives byte-identical files.
+
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::Path;
+
+/// One row of `steps.csv`: the state at the start of step t, both actions, the ground truth,
+/// the robot's estimate, the prediction errors and the planner's diagnostics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepRecord {
+    /// Controller name.
+    pub controller: String,
+    /// Trial index.
+    pub trial: usize,
+    /// Episode index (0-based).
+    pub episode: usize,
+    /// Step index within the episode (0-based).
+    pub step: usize,
+    /// Robot x (m).
+    pub robot_x: f64,
+    /// Robot y (m).
+    pub robot_y: f64,
+    /// Robot heading (rad).
+    pub robot_theta: f64,
+    /// Robot speed (m/s).
+    pub robot_v: f64,
+    /// Human x (m).
+    pub human_x: f64,
+    /// Human y (m).
+    pub human_y: f64,
+    /// Human heading (rad).
+    pub human_theta: f64,
+    /// Human speed (m/s).
+    pub human_v: f64,
+    /// Robot steering (rad).
+    pub robot_steer: f64,
+    /// Robot acceleration (m/s²).
+    pub robot_accel: f64,
+    /// Human action grid index.
+    pub human_action: usize,
+    /// Human steering (rad).
+    pub human_steer: f64,
+    /// Human acceleration (m/s²).
+    pub human_accel: f64,
+    /// Ground-truth belief φ^GT.
+    pub phi_gt: f64,
+    /// Ground-truth z^GT, progress weight.
+    pub z_gt_progress: f64,
+    /// Ground-truth z^GT, safety weight.
+    pub z_gt_safety: f64,
+    /// Overlay of the simulated human's attractor (none, cautious, spike).
+    pub overlay: String,
+    /// The robot's geometric yield belief b_y after the step.
+    pub b_y: f64,
+    /// Interaction indicator I_int at the start of the step.
+    pub i_int: u8,
+    /// Posterior φ̂ after the step.
+    pub phi_hat: f64,
+    /// Posterior ẑ progress weight after the step.
+    pub z_hat_progress: f64,
+    /// Posterior ẑ safety weight after the step.
+    pub z_hat_safety: f64,
+    /// 1-step displacement error of the predicted human position (m); empty at the last step.
+    pub ade_1: Option<f64>,
+    /// H-step average displacement error (m); empty when fewer than H steps follow.
+    pub ade_h: Option<f64>,
+    /// H-step final displacement error (m); empty when fewer than H steps follow.
+    pub fde_h: Option<f64>,
+    /// Influence/trust arbitration β (empty for controllers without one).
+    pub beta: Option<f64>,
+    /// Planner cost terms of the chosen plan, `name=value` joined by `;` (empty without a planner).
+    pub costs: String,
+    /// Fraction of rollouts excluded by the CVaR gate (empty without a planner).
+    pub gated_fraction: Option<f64>,
+}
+
+/// One row of `episodes.csv`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRecord {
+    /// Controller name.
+    pub controller: String,
+    /// Trial index.
+    pub trial: usize,
+    /// Episode index (0-based).
+    pub episode: usize,
+    /// Human lane progress of the episode.
+    pub lane_progress: f64,
+    /// Merge success.
+    pub merged: bool,
+    /// The episode ended in a collision.
+    pub collision: bool,
+    /// Smallest centre distance (m).
+    pub min_distance: f64,
+    /// φ^GT at the end of the episode.
+    pub phi_gt_end: f64,
+    /// φ̂ at the end of the episode.
+    pub phi_hat_end: f64,
+    /// β in force during the episode (empty for controllers without one).
+    pub beta: Option<f64>,
+    /// Steps the human spent off the road.
+    pub offroad_steps: usize,
+    /// Steps played.
+    pub steps: usize,
+}
+
+/// Wall-clock time of one control step (not part of the deterministic records).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StepTiming {
+    /// Filter update (ms).
+    pub filter_ms: f64,
+    /// Controller decision, i.e. planning (ms).
+    pub plan_ms: f64,
+}
+
+/// Why writing results failed.
+#[derive(Debug, thiserror::Error)]
+pub enum WriteError {
+    /// File system error, with the path.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// CSV serialisation error.
+    #[error("{path}: {source}")]
+    Csv {
+        /// The file.
+        path: String,
+        /// The cause.
+        source: csv::Error,
+    },
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> WriteError + '_ {
+    move |source| WriteError::Io { path: path.display().to_string(), source }
+}
+
+/// Writes `bytes` to `path` atomically (temp file in the same folder, fsync, rename).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+    }
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = std::path::PathBuf::from(tmp);
+    {
+        let mut f = std::fs::File::create(&tmp).map_err(io_err(&tmp))?;
+        f.write_all(bytes).map_err(io_err(&tmp))?;
+        f.sync_all().map_err(io_err(&tmp))?;
+    }
+    std::fs::rename(&tmp, path).map_err(io_err(path))
+}
+
+/// Serialises rows to CSV text with a header line.
+pub fn to_csv<T: Serialize>(rows: &[T], path_for_errors: &Path) -> Result<Vec<u8>, WriteError> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in rows {
+        w.serialize(r).map_err(|source| WriteError::Csv {
+            path: path_for_errors.display().to_string(),
+            source,
+        })?;
+    }
+    w.into_inner().map_err(|e| WriteError::Io {
+        path: path_for_errors.display().to_string(),
+        source: e.into_error(),
+    })
+}
+
+/// Writes rows as a CSV file atomically.
+pub fn write_csv<T: Serialize>(path: &Path, rows: &[T]) -> Result<(), WriteError> {
+    let bytes = to_csv(rows, path)?;
+    write_atomic(path, &bytes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn atomic_write_leaves_no_temp_file() {
+        let dir = std::env::temp_dir().join(format!("bait-records-{}", std::process::id()));
+        let path = dir.join("x.csv");
+        write_atomic(&path, b"a,b\n1,2\n").unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"a,b\n1,2\n");
+        assert!(!dir.join("x.csv.tmp").exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,170 @@
+//! The per-controller summary written to `summary.json` and printed by `bait run`:
+//! task outcomes (lane progress per trial and per episode, merge success, collisions), the
+//! Table I metrics and the step timing.
+
+use crate::experiment::ControllerRun;
+use crate::metrics::{table1, MeanStd};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::fmt::Write;
+
+/// Median and 99th percentile of a timing sample (ms).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Percentiles {
+    /// Median.
+    pub median: f64,
+    /// 99th percentile.
+    pub p99: f64,
+}
+
+impl Percentiles {
+    /// Nearest-rank percentiles of `values` (zeros when empty).
+    pub fn of(mut values: Vec<f64>) -> Self {
+        if values.is_empty() {
+            return Self { median: 0.0, p99: 0.0 };
+        }
+        values.sort_by(f64::total_cmp);
+        let at = |q: f64| values[((q * values.len() as f64).ceil() as usize).clamp(1, values.len()) - 1];
+        Self { median: at(0.5), p99: at(0.99) }
+    }
+}
+
+/// Mean and standard error.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MeanSe {
+    /// Mean.
+    pub mean: f64,
+    /// Standard error of the mean.
+    pub se: f64,
+}
+
+impl From<MeanStd> for MeanSe {
+    fn from(m: MeanStd) -> Self {
+        Self { mean: m.mean, se: m.se() }
+    }
+}
+
+/// Summary of one controller.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ControllerSummary {
+    /// Trials run.
+    pub trials: usize,
+    /// Episodes per trial.
+    pub episodes: usize,
+    /// Total human lane progress per trial (sum over its episodes): mean and SE over trials.
+    pub lane_progress_total: MeanSe,
+    /// Mean human lane progress of each episode index over trials.
+    pub lane_progress_per_episode: Vec<f64>,
+    /// Fraction of all episodes with a successful merge.
+    pub merge_success_rate: f64,
+    /// Merge success rate of each episode index over trials.
+    pub merge_success_per_episode: Vec<f64>,
+    /// Number of episodes that ended in a collision.
+    pub collisions: usize,
+    /// Mean φ^GT at the end of each episode index over trials.
+    pub phi_gt_end_per_episode: Vec<f64>,
+    /// Mean β of each episode index (controllers with an arbiter).
+    pub beta_per_episode: Option<Vec<f64>>,
+    /// Table I: metric → mean (std) over all steps.
+    pub table1: BTreeMap<String, MeanStd>,
+    /// Wall time of one control step, filter plus planner (ms; not deterministic).
+    pub step_time_ms: Percentiles,
+    /// Wall time of the filter update (ms).
+    pub filter_time_ms: Percentiles,
+    /// Wall time of the controller's decision (ms).
+    pub plan_time_ms: Percentiles,
+}
+
+/// The whole summary: controller name → summary.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Per controller, in run order of names (sorted).
+    pub controllers: BTreeMap<String, ControllerSummary>,
+}
+
+fn per_episode(run: &ControllerRun, n: usize, f: impl Fn(&crate::records::EpisodeRecord) -> f64) -> Vec<f64> {
+    let mut sums = vec![0.0; n];
+    let mut counts = vec![0usize; n];
+    for e in run.episodes() {
+        if e.episode < n {
+            sums[e.episode] += f(e);
+            counts[e.episode] += 1;
+        }
+    }
+    sums.iter().zip(&counts).map(|(s, &c)| if c == 0 { 0.0 } else { s / c as f64 }).collect()
+}
+
+/// Summarises one controller's trials.
+pub fn summarise_controller(run: &ControllerRun) -> ControllerSummary {
+    let episodes = run.trials.iter().map(|t| t.episodes.len()).max().unwrap_or(0);
+    let totals: Vec<f64> = run.trials.iter().map(|t| t.episodes.iter().map(|e| e.lane_progress).sum()).collect();
+    let n_eps = run.episodes().count().max(1);
+    let merged = run.episodes().filter(|e| e.merged).count();
+    let has_beta = run.episodes().any(|e| e.beta.is_some());
+    ControllerSummary {
+        trials: run.trials.len(),
+        episodes,
+        lane_progress_total: MeanStd::of(&totals).into(),
+        lane_progress_per_episode: per_episode(run, episodes, |e| e.lane_progress),
+        merge_success_rate: merged as f64 / n_eps as f64,
+        merge_success_per_episode: per_episode(run, episodes, |e| f64::from(u8::from(e.merged))),
+        collisions: run.episodes().filter(|e| e.collision).count(),
+        phi_gt_end_per_episode: per_episode(run, episodes, |e| e.phi_gt_end),
+        beta_per_episode: has_beta.then(|| per_episode(run, episodes, |e| e.beta.unwrap_or(0.0))),
+        table1: table1(run.steps()),
+        step_time_ms: Percentiles::of(run.timing().map(|t| t.filter_ms + t.plan_ms).collect()),
+        filter_time_ms: Percentiles::of(run.timing().map(|t| t.filter_ms).collect()),
+        plan_time_ms: Percentiles::of(run.timing().map(|t| t.plan_ms).collect()),
+    }
+}
+
+/// Summarises every controller.
+pub fn summarise(runs: &[ControllerRun]) -> Summary {
+    Summary {
+        controllers: runs.iter().map(|r| (r.kind.name().to_string(), summarise_controller(r))).collect(),
+    }
+}
+
+/// A plain-text table of the summary for the terminal.
+pub fn render(summary: &Summary) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:<28} {:>16} {:>8} {:>6} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>9}",
+        "controller", "progress ± SE", "merge", "coll", "φBCE", "φMSE", "zMSE", "zcos", "1-ADE", "H-ADE", "H-FDE", "step ms"
+    );
+    for (name, c) in &summary.controllers {
+        let m = |k: &str| c.table1.get(k).map_or(f64::NAN, |v| v.mean);
+        let _ = writeln!(
+            s,
+            "{:<28} {:>9.1} ± {:<4.1} {:>8.3} {:>6} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>9.3}",
+            name,
+            c.lane_progress_total.mean,
+            c.lane_progress_total.se,
+            c.merge_success_rate,
+            c.collisions,
+            m("phi_bce"),
+            m("phi_mse"),
+            m("z_mse"),
+            m("z_cos"),
+            m("ade_1"),
+            m("ade_h"),
+            m("fde_h"),
+            c.step_time_ms.median
+        );
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nearest_rank_percentiles() {
+        let p = Percentiles::of((1..=100).map(f64::from).collect());
+        assert_eq!(p.median, 50.0);
+        assert_eq!(p.p99, 99.0);
+        assert_eq!(Percentiles::of(vec![3.0]).p99, 3.0);
+    }
+}
