@@ -14,7 +14,11 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "bait", version, about = "Belief-Aware Influence and Trust: repeated lane-merge experiments")]
+#[command(
+    name = "bait",
+    version,
+    about = "Belief-Aware Influence and Trust: repeated lane-merge experiments"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -52,10 +56,40 @@ enum Command {
         #[command(flatten)]
         common: Common,
     },
+    /// Reproduce the paper's simulation experiment: every controller, statistics, figures, report.
+    Reproduce {
+        /// Output folder (an interrupted run in it is resumed).
+        #[arg(long, default_value = "results/paper")]
+        out: PathBuf,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Statistical tests on your own long-format CSV (columns subject, condition, value).
+    Stats {
+        /// Which test.
+        #[arg(value_enum)]
+        test: StatsTest,
+        /// The CSV file.
+        file: PathBuf,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
     /// Print the default configuration (every parameter, as TOML).
     Config,
     /// List the controllers.
     Controllers,
+}
+
+/// The tests of `bait stats`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum StatsTest {
+    /// Repeated-measures one-way ANOVA (Greenhouse–Geisser reported) with Bonferroni paired t-tests.
+    Anova,
+    /// Friedman test with Bonferroni-corrected pairwise Wilcoxon signed-rank tests.
+    Friedman,
+    /// Wilcoxon signed-rank tests between every pair of conditions (Bonferroni-corrected).
+    Wilcoxon,
 }
 
 /// A failure caused by the user's input: exit code 2.
@@ -102,21 +136,35 @@ fn load_config(common: &Common) -> anyhow::Result<Config> {
 fn parse_controller(name: &str) -> anyhow::Result<ControllerKind> {
     ControllerKind::from_name(name).ok_or_else(|| {
         let names: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).collect();
-        input_err(format!("unknown controller `{name}`; one of: {}", names.join(", ")))
+        input_err(format!(
+            "unknown controller `{name}`; one of: {}",
+            names.join(", ")
+        ))
     })
 }
 
 fn progress_bar(total: u64) -> ProgressBar {
     let bar = ProgressBar::new(total);
     bar.set_style(
-        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} trials ({eta} left)")
-            .expect("static template"),
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} trials ({eta} left)",
+        )
+        .expect("static template"),
     );
     bar
 }
 
-fn run(cfg: &Config, controllers: Vec<ControllerKind>, out: &Path, threads: Option<usize>) -> anyhow::Result<()> {
-    let plan = RunPlan { controllers, out: out.to_path_buf(), threads };
+fn run(
+    cfg: &Config,
+    controllers: Vec<ControllerKind>,
+    out: &Path,
+    threads: Option<usize>,
+) -> anyhow::Result<()> {
+    let plan = RunPlan {
+        controllers,
+        out: out.to_path_buf(),
+        threads,
+    };
     let bar = progress_bar((plan.controllers.len() * cfg.experiment.trials) as u64);
     let started = std::time::Instant::now();
     let (_, summary) = run_experiment(cfg, &plan, &|p| {
@@ -128,7 +176,72 @@ fn run(cfg: &Config, controllers: Vec<ControllerKind>, out: &Path, threads: Opti
     .with_context(|| format!("running into {}", out.display()))?;
     bar.finish_and_clear();
     print!("{}", render(&summary));
-    println!("wrote {} in {:.1} s", out.display(), started.elapsed().as_secs_f64());
+    println!(
+        "wrote {} in {:.1} s",
+        out.display(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+fn reproduce(cfg: &Config, out: &Path, threads: Option<usize>) -> anyhow::Result<()> {
+    let controllers = bait_lab::reproduce::paper_controllers();
+    let bar = progress_bar((controllers.len() * cfg.experiment.trials) as u64);
+    let started = std::time::Instant::now();
+    let result = bait_lab::reproduce::reproduce(cfg, out.to_path_buf(), threads, &|_| bar.inc(1))
+        .with_context(|| format!("reproducing into {}", out.display()))?;
+    bar.finish_and_clear();
+    print!("{}", render(&result.summary));
+    let a = &result.stats.rm_anova;
+    println!(
+        "rm-ANOVA on total lane progress: F({:.0}, {:.0}) = {:.2}, p = {:.3e}, partial eta^2 = {:.3}",
+        a.df1, a.df2, a.f, a.p, a.partial_eta_sq
+    );
+    println!(
+        "wrote {} (report.md, summary.json, stats.json, figures/) in {:.1} s",
+        out.display(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+fn stats(test: StatsTest, file: &Path, json: bool) -> anyhow::Result<()> {
+    use bait_lab::stats;
+    let reader =
+        std::fs::File::open(file).map_err(|e| input_err(format!("cannot read {}: {e}", file.display())))?;
+    let table = stats::LongTable::from_csv_reader(reader)
+        .map_err(|e| input_err(format!("{}: {e}", file.display())))?;
+    let bad = |e: stats::StatsError| input_err(format!("{}: {e}", file.display()));
+    let (text, value) = match test {
+        StatsTest::Anova => {
+            let a = stats::rm_anova(&table).map_err(bad)?;
+            let t = stats::pairwise_paired_t(&table).map_err(bad)?;
+            let text = format!(
+                "{a}\n{}",
+                t.iter().map(|x| x.to_string()).collect::<Vec<_>>().join("\n")
+            );
+            (text, serde_json::json!({ "rm_anova": a, "posthoc": t }))
+        }
+        StatsTest::Friedman => {
+            let f = stats::friedman(&table).map_err(bad)?;
+            let w = stats::pairwise_wilcoxon(&table).map_err(bad)?;
+            let text = format!(
+                "{f}\n{}",
+                w.iter().map(|x| x.to_string()).collect::<Vec<_>>().join("\n")
+            );
+            (text, serde_json::json!({ "friedman": f, "posthoc": w }))
+        }
+        StatsTest::Wilcoxon => {
+            let w = stats::pairwise_wilcoxon(&table).map_err(bad)?;
+            let text = w.iter().map(|x| x.to_string()).collect::<Vec<_>>().join("\n");
+            (text, serde_json::json!({ "wilcoxon": w }))
+        }
+    };
+    if json {
+        println!("{}", serde_json::to_string_pretty(&value)?);
+    } else {
+        println!("{text}");
+    }
     Ok(())
 }
 
@@ -144,7 +257,16 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Run { controller, out, common } => {
+        Command::Reproduce { out, common } => {
+            let cfg = load_config(&common)?;
+            reproduce(&cfg, &out, common.threads)
+        }
+        Command::Stats { test, file, json } => stats(test, &file, json),
+        Command::Run {
+            controller,
+            out,
+            common,
+        } => {
             let kind = parse_controller(&controller)?;
             let cfg = load_config(&common)?;
             run(&cfg, vec![kind], &out, common.threads)

@@ -85,7 +85,9 @@ pub fn controller_dir(plan: &RunPlan, kind: ControllerKind) -> PathBuf {
 }
 
 fn shard_path(plan: &RunPlan, kind: ControllerKind, trial: usize) -> PathBuf {
-    controller_dir(plan, kind).join("shards").join(format!("trial-{trial:04}.json"))
+    controller_dir(plan, kind)
+        .join("shards")
+        .join(format!("trial-{trial:04}.json"))
 }
 
 fn load_shard(path: &Path, kind: ControllerKind, trial: usize) -> Option<TrialResult> {
@@ -123,7 +125,9 @@ pub fn run_experiment(
     if let Some(n) = plan.threads {
         builder = builder.num_threads(n);
     }
-    let pool = builder.build().map_err(|e| ExperimentError::Pool(e.to_string()))?;
+    let pool = builder
+        .build()
+        .map_err(|e| ExperimentError::Pool(e.to_string()))?;
     let results: Vec<Result<TrialResult, ExperimentError>> = pool.install(|| {
         jobs.par_iter()
             .map(|&(kind, trial)| {
@@ -140,8 +144,14 @@ pub fn run_experiment(
             })
             .collect()
     });
-    let mut runs: Vec<ControllerRun> =
-        plan.controllers.iter().map(|&kind| ControllerRun { kind, trials: Vec::new() }).collect();
+    let mut runs: Vec<ControllerRun> = plan
+        .controllers
+        .iter()
+        .map(|&kind| ControllerRun {
+            kind,
+            trials: Vec::new(),
+        })
+        .collect();
     for r in results {
         let t = r?;
         if let Some(run) = runs.iter_mut().find(|run| run.kind.name() == t.controller) {
@@ -150,9 +160,15 @@ pub fn run_experiment(
     }
     for run in &runs {
         let dir = controller_dir(plan, run.kind);
-        write_csv(&dir.join("episodes.csv"), &run.episodes().cloned().collect::<Vec<_>>())?;
+        write_csv(
+            &dir.join("episodes.csv"),
+            &run.episodes().cloned().collect::<Vec<_>>(),
+        )?;
         write_csv(&dir.join("steps.csv"), &run.steps().cloned().collect::<Vec<_>>())?;
-        write_csv(&dir.join("timing.csv"), &run.timing().copied().collect::<Vec<_>>())?;
+        write_csv(
+            &dir.join("timing.csv"),
+            &run.timing().copied().collect::<Vec<_>>(),
+        )?;
     }
     let summary = summarise(&runs);
     let json = serde_json::to_vec_pretty(&summary).expect("summaries always serialise");

@@ -3,9 +3,13 @@
 //! The runner (trials × episodes × controllers, in parallel), the per-step and per-episode
 //! records, the estimation metrics of Table I, the statistics, figures and report.
 
-pub mod stats;
 pub mod experiment;
 pub mod metrics;
+pub mod paper;
+pub mod plot;
 pub mod records;
+pub mod report;
+pub mod reproduce;
 pub mod runner;
+pub mod stats;
 pub mod summary;

@@ -24,7 +24,11 @@ impl MeanStd {
     pub fn of(values: &[f64]) -> Self {
         let n = values.len();
         if n == 0 {
-            return Self { mean: 0.0, std: 0.0, n };
+            return Self {
+                mean: 0.0,
+                std: 0.0,
+                n,
+            };
         }
         let mean = values.iter().sum::<f64>() / n as f64;
         let var = if n > 1 {
@@ -32,7 +36,11 @@ impl MeanStd {
         } else {
             0.0
         };
-        Self { mean, std: var.sqrt(), n }
+        Self {
+            mean,
+            std: var.sqrt(),
+            n,
+        }
     }
 
     /// Standard error of the mean.
@@ -87,7 +95,11 @@ pub fn table1<'a>(rows: impl IntoIterator<Item = &'a StepRecord>) -> BTreeMap<St
             }
         }
     }
-    TABLE1_METRICS.iter().zip(values).map(|(name, v)| (name.to_string(), MeanStd::of(&v))).collect()
+    TABLE1_METRICS
+        .iter()
+        .zip(values)
+        .map(|(name, v)| (name.to_string(), MeanStd::of(&v)))
+        .collect()
 }
 
 #[cfg(test)]

@@ -69,7 +69,12 @@ struct PendingPrediction {
 
 /// Fills the displacement errors of the episode's step rows from the actual human positions
 /// (`actual[k]` is the human position at step k; the last entry is the final state).
-fn resolve_predictions(steps: &mut [StepRecord], pending: &[PendingPrediction], actual: &[(f64, f64)], horizon: usize) {
+fn resolve_predictions(
+    steps: &mut [StepRecord],
+    pending: &[PendingPrediction],
+    actual: &[(f64, f64)],
+    horizon: usize,
+) {
     for p in pending {
         let err = |k: usize| {
             let (px, py) = p.positions[k];
@@ -96,7 +101,11 @@ pub fn run_trial(cfg: &Config, kind: ControllerKind, trial: usize) -> Result<Tri
     let features = FeatureModel::new(&world, &cfg.human);
     let mut human_rng = stream(seed, trial as u64, cid, Purpose::Human);
     let mut filter_rng = stream(seed, trial as u64, cid, Purpose::Filter);
-    let mut human = SimulatedHuman::new(&cfg.human, &cfg.simulated_human, &mut stream(seed, trial as u64, 0, Purpose::HumanInit));
+    let mut human = SimulatedHuman::new(
+        &cfg.human,
+        &cfg.simulated_human,
+        &mut stream(seed, trial as u64, 0, Purpose::HumanInit),
+    );
     let mut filter = HierarchicalFilter::new(&cfg.filter, &cfg.human, features.clone(), &mut filter_rng);
     let mut controller = kind.build(cfg, stream(seed, trial as u64, cid, Purpose::Controller));
     let horizon = cfg.planner.horizon;
@@ -128,7 +137,14 @@ pub fn run_trial(cfg: &Config, kind: ControllerKind, trial: usize) -> Result<Tri
             let human_control = features.actions()[a_h];
 
             let t_plan = Instant::now();
-            let obs = Observation { episode, step, state: &s, robot_prev: a_r_prev, posterior: &posterior, interacting };
+            let obs = Observation {
+                episode,
+                step,
+                state: &s,
+                robot_prev: a_r_prev,
+                posterior: &posterior,
+                interacting,
+            };
             let a_r = controller.act(&obs);
             let plan_ms = t_plan.elapsed().as_secs_f64() * 1e3;
 
@@ -138,14 +154,33 @@ pub fn run_trial(cfg: &Config, kind: ControllerKind, trial: usize) -> Result<Tri
             if robot_future.is_empty() {
                 robot_future.push(a_r);
             }
-            predict_human(&features, &cfg.human, &posterior, &s, a_r_prev, &robot_future, &mut predicted);
+            predict_human(
+                &features,
+                &cfg.human,
+                &posterior,
+                &s,
+                a_r_prev,
+                &robot_future,
+                &mut predicted,
+            );
 
             let ev = world.step(&s, a_r, human_control);
-            let tr = Transition { from: s, robot_held: a_r_prev, robot_action: a_r, human_action: a_h, to: ev.state };
+            let tr = Transition {
+                from: s,
+                robot_held: a_r_prev,
+                robot_action: a_r,
+                human_action: a_h,
+                to: ev.state,
+            };
             let t_filter = Instant::now();
             filter
                 .update(&tr, world.interacting(&ev.state), &mut filter_rng)
-                .map_err(|e| RunError::Filter { trial, episode, step, message: e.to_string() })?;
+                .map_err(|e| RunError::Filter {
+                    trial,
+                    episode,
+                    step,
+                    message: e.to_string(),
+                })?;
             let filter_ms = t_filter.elapsed().as_secs_f64() * 1e3;
             posterior = filter.posterior();
             outcome.record(&ev);
@@ -220,5 +255,11 @@ pub fn run_trial(cfg: &Config, kind: ControllerKind, trial: usize) -> Result<Tri
             steps: outcome.steps,
         });
     }
-    Ok(TrialResult { controller: name, trial, episodes, steps, timing })
+    Ok(TrialResult {
+        controller: name,
+        trial,
+        episodes,
+        steps,
+        timing,
+    })
 }

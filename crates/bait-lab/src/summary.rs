@@ -21,11 +21,17 @@ impl Percentiles {
     /// Nearest-rank percentiles of `values` (zeros when empty).
     pub fn of(mut values: Vec<f64>) -> Self {
         if values.is_empty() {
-            return Self { median: 0.0, p99: 0.0 };
+            return Self {
+                median: 0.0,
+                p99: 0.0,
+            };
         }
         values.sort_by(f64::total_cmp);
         let at = |q: f64| values[((q * values.len() as f64).ceil() as usize).clamp(1, values.len()) - 1];
-        Self { median: at(0.5), p99: at(0.99) }
+        Self {
+            median: at(0.5),
+            p99: at(0.99),
+        }
     }
 }
 
@@ -40,7 +46,10 @@ pub struct MeanSe {
 
 impl From<MeanStd> for MeanSe {
     fn from(m: MeanStd) -> Self {
-        Self { mean: m.mean, se: m.se() }
+        Self {
+            mean: m.mean,
+            se: m.se(),
+        }
     }
 }
 
@@ -91,13 +100,20 @@ fn per_episode(run: &ControllerRun, n: usize, f: impl Fn(&crate::records::Episod
             counts[e.episode] += 1;
         }
     }
-    sums.iter().zip(&counts).map(|(s, &c)| if c == 0 { 0.0 } else { s / c as f64 }).collect()
+    sums.iter()
+        .zip(&counts)
+        .map(|(s, &c)| if c == 0 { 0.0 } else { s / c as f64 })
+        .collect()
 }
 
 /// Summarises one controller's trials.
 pub fn summarise_controller(run: &ControllerRun) -> ControllerSummary {
     let episodes = run.trials.iter().map(|t| t.episodes.len()).max().unwrap_or(0);
-    let totals: Vec<f64> = run.trials.iter().map(|t| t.episodes.iter().map(|e| e.lane_progress).sum()).collect();
+    let totals: Vec<f64> = run
+        .trials
+        .iter()
+        .map(|t| t.episodes.iter().map(|e| e.lane_progress).sum())
+        .collect();
     let n_eps = run.episodes().count().max(1);
     let merged = run.episodes().filter(|e| e.merged).count();
     let has_beta = run.episodes().any(|e| e.beta.is_some());
@@ -121,7 +137,10 @@ pub fn summarise_controller(run: &ControllerRun) -> ControllerSummary {
 /// Summarises every controller.
 pub fn summarise(runs: &[ControllerRun]) -> Summary {
     Summary {
-        controllers: runs.iter().map(|r| (r.kind.name().to_string(), summarise_controller(r))).collect(),
+        controllers: runs
+            .iter()
+            .map(|r| (r.kind.name().to_string(), summarise_controller(r)))
+            .collect(),
     }
 }
 
@@ -131,7 +150,18 @@ pub fn render(summary: &Summary) -> String {
     let _ = writeln!(
         s,
         "{:<28} {:>16} {:>8} {:>6} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>9}",
-        "controller", "progress ± SE", "merge", "coll", "φBCE", "φMSE", "zMSE", "zcos", "1-ADE", "H-ADE", "H-FDE", "step ms"
+        "controller",
+        "progress ± SE",
+        "merge",
+        "coll",
+        "φBCE",
+        "φMSE",
+        "zMSE",
+        "zcos",
+        "1-ADE",
+        "H-ADE",
+        "H-FDE",
+        "step ms"
     );
     for (name, c) in &summary.controllers {
         let m = |k: &str| c.table1.get(k).map_or(f64::NAN, |v| v.mean);

@@ -341,8 +341,11 @@ pub struct HumanModelConfig {
     pub safety_far_weight: f64,
     /// Length scale of the far-field safety term (m).
     pub safety_far_length: f64,
-    /// Safety feature of an action whose next footprints overlap (a collision barrier).
+    /// Height of the collision barrier: added to the safety feature in proportion to how far
+    /// the gap is below `safety_min_gap` (full height when the next footprints overlap).
     pub safety_collision: f64,
+    /// Bumper-to-bumper gap (m) below which the collision barrier rises (must be > 0).
+    pub safety_min_gap: f64,
     /// Heading scale of the heading feature (rad).
     pub heading_scale: f64,
     /// Lateral-gap midpoint g₀ of the yield target (m).
@@ -373,6 +376,7 @@ impl Default for HumanModelConfig {
             safety_far_weight: 0.05,
             safety_far_length: 10.0,
             safety_collision: 5.0,
+            safety_min_gap: 1.0,
             heading_scale: 0.1,
             yield_gap0: 5.0,
             yield_k_gap: 1.0,
@@ -404,6 +408,7 @@ impl HumanModelConfig {
         c.non_negative("safety_far_weight", self.safety_far_weight)?;
         c.positive("safety_far_length", self.safety_far_length)?;
         c.non_negative("safety_collision", self.safety_collision)?;
+        c.positive("safety_min_gap", self.safety_min_gap)?;
         c.positive("heading_scale", self.heading_scale)?;
         c.finite("yield_gap0", self.yield_gap0)?;
         c.finite("yield_k_gap", self.yield_k_gap)?;

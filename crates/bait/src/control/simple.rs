@@ -45,6 +45,7 @@ pub struct ScriptedMerge {
     own_lane: f64,
     target_lane: f64,
     car_length: f64,
+    lane_width: f64,
     steer_max: f64,
     accel_max: f64,
 }
@@ -57,6 +58,7 @@ impl ScriptedMerge {
             own_lane: world.robot_lane_y,
             target_lane: world.human_lane_y,
             car_length: world.car_length,
+            lane_width: world.lane_width,
             steer_max: world.robot.steer_max,
             accel_max: world.robot.accel_max,
         }
@@ -67,7 +69,10 @@ impl Controller for ScriptedMerge {
     fn act(&mut self, obs: &Observation<'_>) -> Control {
         let s = obs.state;
         let bumper_gap = s.robot.x - s.human.x - self.car_length;
-        let merging = obs.step >= self.cfg.start_step && bumper_gap >= self.cfg.min_gap;
+        // Once its centre is inside the human's lane the robot stays there: swinging back out
+        // in front of a tailgating human would cause the collision the rule is meant to avoid.
+        let in_target_lane = (s.robot.y - self.target_lane).abs() < 0.5 * self.lane_width;
+        let merging = obs.step >= self.cfg.start_step && (in_target_lane || bumper_gap >= self.cfg.min_gap);
         let lane = if merging { self.target_lane } else { self.own_lane };
         track_lane(&obs.state.robot, lane, &self.cfg.tracking, self.steer_max, self.accel_max)
     }

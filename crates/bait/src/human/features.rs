@@ -3,8 +3,9 @@
 //! Each feature is a cost (lower is better) evaluated on the state after the joint action,
 //! normalised to roughly [0, 1]: progress, safety, lane-centre deviation, heading, steering.
 //! Safety is a barrier exp(−gap/ℓ) on the bumper-to-bumper gap while the footprints overlap
-//! laterally, a small far-field term otherwise, and a fixed collision value when the next
-//! footprints overlap (see docs/model.md).
+//! laterally plus a linear collision barrier below a minimum gap, a small far-field term
+//! otherwise, and the barrier's full height when the next footprints overlap (see
+//! docs/model.md).
 //! The robot action is the robot's previous action, held: the human cannot see the robot's
 //! simultaneous choice.
 
@@ -31,6 +32,7 @@ pub struct FeatureModel {
     safety_far_weight: f64,
     safety_far_length: f64,
     safety_collision: f64,
+    safety_min_gap: f64,
     heading_scale: f64,
 }
 
@@ -50,6 +52,7 @@ impl FeatureModel {
             safety_far_weight: cfg.safety_far_weight,
             safety_far_length: cfg.safety_far_length,
             safety_collision: cfg.safety_collision,
+            safety_min_gap: cfg.safety_min_gap,
             heading_scale: cfg.heading_scale,
         }
     }
@@ -93,10 +96,12 @@ impl FeatureModel {
         let progress = -(next.human.x - s.human.x) / (hp.v_max * w.dt);
         let lateral = (next.robot.y - next.human.y).abs();
         let gap = ((next.robot.x - next.human.x).abs() - 0.5 * (w.robot.length + hp.length)).max(0.0);
+        let overlapping = lateral < 0.5 * (w.robot.width + hp.width) + self.safety_lateral_margin;
         let safety = if w.collides(next) {
-            self.safety_collision
-        } else if lateral < 0.5 * (w.robot.width + hp.width) + self.safety_lateral_margin {
+            1.0 + self.safety_collision
+        } else if overlapping {
             (-gap / self.safety_length).exp()
+                + self.safety_collision * (1.0 - gap / self.safety_min_gap).max(0.0)
         } else {
             self.safety_far_weight * (-gap / self.safety_far_length).exp()
         };

@@ -1,0 +1,242 @@
+//! Figure `lane_progress`: total human lane progress per trial (bars, mean ± SE) and mean
+//! progress per episode (one line per controller, ±SE band).
+
+use super::axes::{Axis, Decor, Frame, Legend, Swatch, LABEL_SIZE, TICK_SIZE, TITLE_SIZE};
+use super::palette::{controller_colour, Colour};
+use super::svg::{text_width, Anchor, Stroke, Svg, TextStyle};
+use crate::experiment::ControllerRun;
+use crate::summary::{summarise_controller, ControllerSummary, Summary};
+
+/// Figure title (also the SVG's `<title>`).
+pub(crate) const TITLE: &str = "Human lane progress";
+
+/// Rotation of the controller names under the bars (degrees).
+const NAME_ANGLE: f64 = -35.0;
+
+/// Mean and standard error over trials of each episode index's lane progress.
+fn per_episode_se(run: &ControllerRun, n: usize) -> Vec<f64> {
+    (0..n)
+        .map(|e| {
+            let v: Vec<f64> = run
+                .trials
+                .iter()
+                .filter_map(|t| t.episodes.iter().find(|r| r.episode == e))
+                .map(|r| r.lane_progress)
+                .collect();
+            if v.len() < 2 {
+                return 0.0;
+            }
+            let m = v.iter().sum::<f64>() / v.len() as f64;
+            let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64;
+            (var / v.len() as f64).sqrt()
+        })
+        .collect()
+}
+
+/// Episode-axis ticks: 1 and the multiples of 5 (every episode when there are few).
+pub(crate) fn episode_ticks(n: usize) -> Vec<(f64, String)> {
+    let every = if n <= 10 { 1 } else { 5 };
+    let mut t: Vec<usize> = (1..=n).filter(|e| *e == 1 || e % every == 0).collect();
+    t.dedup();
+    t.into_iter().map(|e| (e as f64, e.to_string())).collect()
+}
+
+/// Draws the figure.
+pub(crate) fn draw(runs: &[ControllerRun], summary: &Summary) -> String {
+    let rows: Vec<(String, ControllerSummary)> = runs
+        .iter()
+        .map(|r| {
+            let name = r.kind.name().to_string();
+            let s = summary
+                .controllers
+                .get(&name)
+                .cloned()
+                .unwrap_or_else(|| summarise_controller(r));
+            (name, s)
+        })
+        .collect();
+    let n = rows.len();
+    let n_eps = rows
+        .iter()
+        .map(|(_, s)| s.lane_progress_per_episode.len())
+        .max()
+        .unwrap_or(0);
+    let se_eps: Vec<Vec<f64>> = runs
+        .iter()
+        .zip(&rows)
+        .map(|(r, (_, s))| per_episode_se(r, s.lane_progress_per_episode.len()))
+        .collect();
+
+    // Left: bars.
+    let (lo, hi) = rows.iter().fold((0.0f64, 0.0f64), |(lo, hi), (_, s)| {
+        let t = s.lane_progress_total;
+        (lo.min(t.mean - t.se), hi.max(t.mean + t.se))
+    });
+    let top = 80.0;
+    let plot_h = 360.0;
+    let pad = |v: f64| {
+        if v == 0.0 {
+            0.0
+        } else {
+            v + 0.08 * (hi - lo).max(1e-9) * v.signum()
+        }
+    };
+    let mut left = Frame {
+        x0: 0.0,
+        y0: top,
+        w: (n as f64 * 64.0).clamp(260.0, 520.0),
+        h: plot_h,
+        x: Axis::fixed(0.0, n as f64),
+        y: Axis::nice(pad(lo), pad(hi), 6),
+    };
+    left.x0 = 28.0 + LABEL_SIZE + left.y_tick_width();
+    let name_w = rows
+        .iter()
+        .map(|(n, _)| text_width(n, TICK_SIZE))
+        .fold(0.0, f64::max);
+    let (sin, cos) = NAME_ANGLE.to_radians().abs().sin_cos();
+    let left_bottom = 14.0 + name_w * sin + TICK_SIZE * cos + 16.0;
+
+    // Right: lines.
+    let (llo, lhi) =
+        rows.iter()
+            .zip(&se_eps)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), ((_, s), se)| {
+                s.lane_progress_per_episode
+                    .iter()
+                    .zip(se.iter().chain(std::iter::repeat(&0.0)))
+                    .fold((lo, hi), |(lo, hi), (m, e)| (lo.min(m - e), hi.max(m + e)))
+            });
+    let mut right = Frame {
+        x0: 0.0,
+        y0: top,
+        w: 560.0,
+        h: plot_h,
+        x: Axis::fixed(0.5, n_eps.max(1) as f64 + 0.5),
+        y: Axis::nice(llo - 0.04 * (lhi - llo), lhi + 0.04 * (lhi - llo), 6),
+    };
+    right.x0 = left.right() + 40.0 + LABEL_SIZE + right.y_tick_width() + 18.0;
+    let legend = Legend {
+        entries: rows
+            .iter()
+            .map(|(name, _)| (Swatch::Fill(controller_colour(name)), name.clone()))
+            .collect(),
+    };
+    let (lw, _) = legend.column_size();
+    let width = right.right() + 24.0 + lw + 20.0;
+    let height = top + plot_h + left_bottom.max(56.0) + 16.0;
+    let mut svg = Svg::new(width, height);
+    svg.text(
+        width / 2.0,
+        34.0,
+        TITLE,
+        TextStyle::new(TITLE_SIZE).anchor(Anchor::Middle),
+    );
+
+    // Bars with SE whiskers.
+    let left_decor = Decor {
+        y_label: Some("Total lane progress per trial (mean ± SE)"),
+        x_ticks: Some(Vec::new()),
+        no_x_grid: true,
+        title: Some("Per trial"),
+        ..Decor::default()
+    };
+    left.grid(&mut svg, &left_decor);
+    let zero = left.py(0.0);
+    for (i, (name, s)) in rows.iter().enumerate() {
+        let c = controller_colour(name);
+        let cx = left.px(i as f64 + 0.5);
+        let bw = left.w / n.max(1) as f64 * 0.62;
+        let t = s.lane_progress_total;
+        let y = left.py(t.mean);
+        svg.rect(
+            cx - bw / 2.0,
+            y,
+            bw,
+            zero - y,
+            Some((c, 0.85)),
+            Some(Stroke::solid(c, 1.0)),
+        );
+        let (ya, yb) = (left.py(t.mean + t.se), left.py(t.mean - t.se));
+        let err = Stroke::solid(Colour::TEXT, 1.4);
+        svg.line(cx, ya, cx, yb, err);
+        svg.line(cx - 7.0, ya, cx + 7.0, ya, err);
+        svg.line(cx - 7.0, yb, cx + 7.0, yb, err);
+        let label = format!("{:.1}", t.mean);
+        let ly = if t.mean >= 0.0 {
+            ya.min(zero) - 6.0
+        } else {
+            yb.max(zero) + 14.0
+        };
+        svg.text(
+            cx,
+            ly,
+            &label,
+            TextStyle::new(11.0).anchor(Anchor::Middle).colour(Colour::AXIS),
+        );
+        svg.text(
+            cx + 4.0,
+            left.bottom() + 14.0,
+            name,
+            TextStyle::new(TICK_SIZE)
+                .anchor(Anchor::End)
+                .rotate(NAME_ANGLE)
+                .colour(Colour::AXIS),
+        );
+    }
+    svg.line(
+        left.x0,
+        zero,
+        left.right(),
+        zero,
+        Stroke::solid(Colour::AXIS, 1.0),
+    );
+    left.axes(&mut svg, &left_decor);
+
+    // Per-episode lines with SE bands.
+    let right_decor = Decor {
+        x_label: Some("Episode"),
+        y_label: Some("Lane progress per episode (mean ± SE)"),
+        x_ticks: Some(episode_ticks(n_eps)),
+        title: Some("Per episode"),
+        ..Decor::default()
+    };
+    right.grid(&mut svg, &right_decor);
+    right.clip(&mut svg);
+    for ((name, s), se) in rows.iter().zip(&se_eps) {
+        let m = &s.lane_progress_per_episode;
+        if se.iter().any(|e| *e > 0.0) {
+            let mut band: Vec<(f64, f64)> = m
+                .iter()
+                .zip(se)
+                .enumerate()
+                .map(|(e, (m, s))| right.pt(e as f64 + 1.0, m + s))
+                .collect();
+            band.extend(
+                m.iter()
+                    .zip(se)
+                    .enumerate()
+                    .rev()
+                    .map(|(e, (m, s))| right.pt(e as f64 + 1.0, m - s)),
+            );
+            svg.polygon(&band, controller_colour(name), 0.15);
+        }
+    }
+    for (name, s) in &rows {
+        let c = controller_colour(name);
+        let pts: Vec<(f64, f64)> = s
+            .lane_progress_per_episode
+            .iter()
+            .enumerate()
+            .map(|(e, v)| right.pt(e as f64 + 1.0, *v))
+            .collect();
+        svg.polyline(&pts, Stroke::solid(c, 2.2));
+        for (x, y) in pts {
+            svg.circle(x, y, 3.0, c, Some(Stroke::solid(Colour::WHITE, 0.8)));
+        }
+    }
+    svg.end_group();
+    right.axes(&mut svg, &right_decor);
+    legend.draw_column(&mut svg, right.right() + 24.0, top);
+    svg.finish(TITLE)
+}

@@ -1,0 +1,155 @@
+//! `bait reproduce`: the paper's simulation experiment in one call — every controller of
+//! SPEC §6 plus the transparent-assertive ablation, the statistics on the trial totals, the
+//! figures and the report.
+//!
+//! Outputs in the folder: `config.toml`, `<controller>/{episodes,steps,timing}.csv` (and the
+//! per-trial shards that make a killed run resumable), `summary.json`, `stats.json`,
+//! `report.md`, `figures/*.{svg,png}`. Everything but the wall-clock timings (`timing.csv`,
+//! the `*_time_ms` fields of `summary.json`, the timing section of `report.md`) is
+//! byte-identical for a given configuration, whatever the thread count and however often
+//! the run was interrupted and resumed.
+
+use crate::experiment::{run_experiment, ControllerRun, ExperimentError, Progress, RunPlan};
+use crate::records::write_atomic;
+use crate::stats::{pairwise_paired_t, rm_anova, LongTable, PairwiseT, RmAnova, StatsError};
+use crate::summary::Summary;
+use bait::control::ControllerKind;
+use bait::Config;
+use serde::Serialize;
+use std::path::PathBuf;
+
+/// The controllers compared by the repeated-measures ANOVA (the paper's Fig. "lane progress").
+pub const ANOVA_CONTROLLERS: [&str; 5] = [
+    "stackelberg",
+    "belief-entropy-stackelberg",
+    "bait-trust",
+    "bait-infl",
+    "bait-adapt",
+];
+
+/// The ablation run beside them.
+pub const ABLATION: &str = "transparent-assertive";
+
+/// Every controller `bait reproduce` runs, in report order.
+pub fn paper_controllers() -> Vec<ControllerKind> {
+    ANOVA_CONTROLLERS
+        .iter()
+        .chain(std::iter::once(&ABLATION))
+        .filter_map(|name| ControllerKind::from_name(name))
+        .collect()
+}
+
+/// The statistics written to `stats.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Stats {
+    /// What was tested.
+    pub dependent_variable: String,
+    /// Conditions of the ANOVA, in order.
+    pub conditions: Vec<String>,
+    /// Repeated-measures one-way ANOVA on the trial totals (subjects = trials).
+    pub rm_anova: RmAnova,
+    /// Bonferroni-corrected paired t-tests between every pair of ANOVA conditions.
+    pub posthoc: Vec<PairwiseT>,
+    /// Paired t-tests of the ablation against bait-trust and bait-infl (Bonferroni over 2).
+    pub ablation: Vec<PairwiseT>,
+}
+
+/// Why a reproduction failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReproduceError {
+    /// Running the trials failed.
+    #[error(transparent)]
+    Experiment(#[from] ExperimentError),
+    /// The statistics could not be computed.
+    #[error("statistics: {0}")]
+    Stats(#[from] StatsError),
+    /// The figures could not be drawn.
+    #[error("figures: {0}")]
+    Plot(#[from] crate::plot::PlotError),
+    /// Writing an output failed.
+    #[error(transparent)]
+    Write(#[from] crate::records::WriteError),
+}
+
+/// Trial totals of the named controllers as a subjects × conditions table.
+pub fn totals_table(runs: &[ControllerRun], names: &[&str]) -> Result<LongTable, StatsError> {
+    let chosen: Vec<&ControllerRun> = names
+        .iter()
+        .filter_map(|n| runs.iter().find(|r| r.kind.name() == *n))
+        .collect();
+    let n_trials = chosen.iter().map(|r| r.trials.len()).min().unwrap_or(0);
+    let subjects = (0..n_trials).map(|t| format!("trial-{t}")).collect();
+    let conditions = chosen.iter().map(|r| r.kind.name().to_string()).collect();
+    let values = (0..n_trials)
+        .map(|t| {
+            chosen
+                .iter()
+                .map(|r| r.trials[t].episodes.iter().map(|e| e.lane_progress).sum())
+                .collect()
+        })
+        .collect();
+    LongTable::from_matrix(subjects, conditions, values)
+}
+
+/// The ANOVA, post-hoc and ablation tests on total lane progress.
+pub fn compute_stats(runs: &[ControllerRun]) -> Result<Stats, StatsError> {
+    let table = totals_table(runs, &ANOVA_CONTROLLERS)?;
+    let rm = rm_anova(&table)?;
+    let posthoc = pairwise_paired_t(&table)?;
+    let ablation = [("bait-trust", ABLATION), ("bait-infl", ABLATION)]
+        .iter()
+        .map(|&(a, b)| {
+            let pair = totals_table(runs, &[a, b])?;
+            let mut t = pairwise_paired_t(&pair)?.remove(0);
+            t.p_bonferroni = (t.p * 2.0).min(1.0);
+            Ok(t)
+        })
+        .collect::<Result<Vec<_>, StatsError>>()?;
+    Ok(Stats {
+        dependent_variable: "total human lane progress per trial".into(),
+        conditions: table.conditions.clone(),
+        rm_anova: rm,
+        posthoc,
+        ablation,
+    })
+}
+
+/// What a reproduction produced.
+#[derive(Debug)]
+pub struct Reproduction {
+    /// Every controller's trials.
+    pub runs: Vec<ControllerRun>,
+    /// The summary.
+    pub summary: Summary,
+    /// The statistics.
+    pub stats: Stats,
+    /// The figure files.
+    pub figures: Vec<PathBuf>,
+}
+
+/// Runs (or resumes) the paper's experiment into `out` and writes every output.
+pub fn reproduce(
+    cfg: &Config,
+    out: PathBuf,
+    threads: Option<usize>,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<Reproduction, ReproduceError> {
+    let plan = RunPlan {
+        controllers: paper_controllers(),
+        out: out.clone(),
+        threads,
+    };
+    let (runs, summary) = run_experiment(cfg, &plan, progress)?;
+    let stats = compute_stats(&runs)?;
+    let json = serde_json::to_vec_pretty(&stats).expect("statistics always serialise");
+    write_atomic(&out.join("stats.json"), &json)?;
+    let figures = crate::plot::write_figures(&runs, &summary, &out.join("figures"))?;
+    let report = crate::report::render_report(cfg, &summary, &stats, &figures, &out);
+    write_atomic(&out.join("report.md"), report.as_bytes())?;
+    Ok(Reproduction {
+        runs,
+        summary,
+        stats,
+        figures,
+    })
+}

@@ -1,0 +1,172 @@
+//! Helpers shared by the tests: ranking with ties, Bonferroni adjustment, pairwise
+//! iteration over conditions, paired differences and the `statrs` tail probabilities.
+
+use super::{LongTable, StatsError};
+use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor, Normal, StudentsT};
+
+/// Average ranks (1-based, ties share the mean of their positions) and tie-group sizes.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Ranks {
+    /// Rank of each input value, in input order; always a multiple of ½.
+    pub ranks: Vec<f64>,
+    /// Sizes of the groups of tied values that have more than one member.
+    pub ties: Vec<usize>,
+}
+
+impl Ranks {
+    /// Σ (t³ − t) over tie groups: the tie term of the Friedman and Wilcoxon corrections.
+    pub fn tie_term(&self) -> u64 {
+        self.ties.iter().map(|&t| (t as u64).pow(3) - t as u64).sum()
+    }
+}
+
+/// Ranks `values` like `scipy.stats.rankdata(method="average")`, with exact-equality ties.
+/// `values` must be finite.
+pub(crate) fn average_ranks(values: &[f64]) -> Ranks {
+    let mut order: Vec<usize> = (0..values.len()).collect();
+    order.sort_by(|&i, &j| values[i].total_cmp(&values[j]));
+    let mut ranks = vec![0.0; values.len()];
+    let mut ties = Vec::new();
+    let mut start = 0;
+    while start < order.len() {
+        let mut end = start + 1;
+        while end < order.len() && values[order[end]] == values[order[start]] {
+            end += 1;
+        }
+        // positions start+1 ..= end (1-based) share their mean
+        let rank = (start + 1 + end) as f64 / 2.0;
+        for &i in &order[start..end] {
+            ranks[i] = rank;
+        }
+        if end - start > 1 {
+            ties.push(end - start);
+        }
+        start = end;
+    }
+    Ranks { ranks, ties }
+}
+
+/// Bonferroni-adjusted p-value for a family of `m` tests: `min(1, p·m)`.
+pub(crate) fn bonferroni(p: f64, m: usize) -> f64 {
+    (p * m as f64).min(1.0)
+}
+
+/// Runs `test` on every pair of conditions `(a, b)`, `a` before `b` in table order, and
+/// returns `(a, b, result)` per pair. A failing pair is reported as [`StatsError::Pair`].
+pub(crate) fn for_each_pair<T>(
+    table: &LongTable,
+    test: impl Fn(&[f64], &[f64]) -> Result<T, StatsError>,
+) -> Result<Vec<(String, String, T)>, StatsError> {
+    let k = table.n_conditions();
+    let columns: Vec<Vec<f64>> = (0..k).map(|c| table.column(c)).collect();
+    let mut out = Vec::with_capacity(k * k.saturating_sub(1) / 2);
+    for i in 0..k {
+        for j in i + 1..k {
+            let (a, b) = (&table.conditions[i], &table.conditions[j]);
+            let result = test(&columns[i], &columns[j]).map_err(|e| StatsError::Pair {
+                a: a.clone(),
+                b: b.clone(),
+                source: Box::new(e),
+            })?;
+            out.push((a.clone(), b.clone(), result));
+        }
+    }
+    Ok(out)
+}
+
+/// `x[i] − y[i]`, after checking equal lengths and finite values.
+pub(crate) fn paired_differences(x: &[f64], y: &[f64]) -> Result<Vec<f64>, StatsError> {
+    if x.len() != y.len() {
+        return Err(StatsError::LengthMismatch {
+            x: x.len(),
+            y: y.len(),
+        });
+    }
+    for (name, sample) in [("x", x), ("y", y)] {
+        if let Some((i, &value)) = sample.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(StatsError::NonFinite {
+                at: format!("{name}[{i}]"),
+                value,
+            });
+        }
+    }
+    Ok(x.iter().zip(y).map(|(a, b)| a - b).collect())
+}
+
+/// Arithmetic mean (callers guarantee a non-empty slice).
+pub(crate) fn mean(values: &[f64]) -> f64 {
+    values.iter().sum::<f64>() / values.len() as f64
+}
+
+fn dist_err(e: impl std::fmt::Display) -> StatsError {
+    StatsError::Distribution(e.to_string())
+}
+
+/// Upper tail `P(F > f)` of the F distribution with `(d1, d2)` degrees of freedom.
+pub(crate) fn f_sf(f: f64, d1: f64, d2: f64) -> Result<f64, StatsError> {
+    Ok(FisherSnedecor::new(d1, d2).map_err(dist_err)?.sf(f))
+}
+
+/// Two-sided `P(|T| > |t|)` of Student's t with `df` degrees of freedom.
+pub(crate) fn t_two_sided(t: f64, df: f64) -> Result<f64, StatsError> {
+    // 2·sf(|t|) is the regularised incomplete beta I_{df/(df+t²)}(df/2, ½): no cancellation
+    Ok((2.0 * StudentsT::new(0.0, 1.0, df).map_err(dist_err)?.sf(t.abs())).min(1.0))
+}
+
+/// Upper tail `P(X > x)` of χ² with `df` degrees of freedom.
+pub(crate) fn chi2_sf(x: f64, df: f64) -> Result<f64, StatsError> {
+    Ok(ChiSquared::new(df).map_err(dist_err)?.sf(x))
+}
+
+/// Two-sided `P(|Z| > |z|)` of the standard normal.
+pub(crate) fn normal_two_sided(z: f64) -> Result<f64, StatsError> {
+    Ok((2.0 * Normal::new(0.0, 1.0).map_err(dist_err)?.sf(z.abs())).min(1.0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn average_ranks_with_ties() {
+        let r = average_ranks(&[3.0, 1.0, 2.0, 2.0, 2.0, 5.0, 1.0]);
+        assert_eq!(r.ranks, [6.0, 1.5, 4.0, 4.0, 4.0, 7.0, 1.5]);
+        assert_eq!(r.ties, [2, 3]);
+        assert_eq!(r.tie_term(), 6 + 24);
+        let r = average_ranks(&[0.5, -1.0]);
+        assert_eq!(r.ranks, [2.0, 1.0]);
+        assert!(r.ties.is_empty());
+        assert!(average_ranks(&[]).ranks.is_empty());
+    }
+
+    #[test]
+    fn bonferroni_caps_at_one() {
+        assert_eq!(bonferroni(0.01, 10), 0.1);
+        assert_eq!(bonferroni(0.2, 10), 1.0);
+        assert_eq!(bonferroni(0.2, 1), 0.2);
+    }
+
+    #[test]
+    fn paired_differences_checks_input() {
+        assert_eq!(paired_differences(&[3.0, 1.0], &[1.0, 1.0]).unwrap(), [2.0, 0.0]);
+        assert!(matches!(
+            paired_differences(&[1.0], &[1.0, 2.0]),
+            Err(StatsError::LengthMismatch { x: 1, y: 2 })
+        ));
+        let e = paired_differences(&[1.0, 2.0], &[1.0, f64::INFINITY]).unwrap_err();
+        assert!(matches!(&e, StatsError::NonFinite { at, .. } if at == "y[1]"));
+    }
+
+    #[test]
+    fn tail_probabilities() {
+        // statrs 0.18's erfc carries ~1e-10 relative error (truncated interval constants)
+        assert!((normal_two_sided(1.959963984540054).unwrap() - 0.05).abs() < 1e-11);
+        assert!((t_two_sided(0.0, 5.0).unwrap() - 1.0).abs() < 1e-15);
+        // χ²(2) survival is exp(−x/2)
+        assert!((chi2_sf(4.0, 2.0).unwrap() - (-2.0f64).exp()).abs() < 1e-15);
+        // F(1, d2) = t(d2)²
+        let p_f = f_sf(2.5f64.powi(2), 1.0, 7.0).unwrap();
+        assert!((p_f - t_two_sided(2.5, 7.0).unwrap()).abs() < 1e-14);
+        assert!(matches!(f_sf(1.0, 0.0, 1.0), Err(StatsError::Distribution(_))));
+    }
+}

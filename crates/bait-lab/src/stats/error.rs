@@ -1,0 +1,128 @@
+//! The error type shared by every statistics routine.
+//!
+//! No routine in [`crate::stats`] panics on user input: malformed files, incomplete designs,
+//! non-finite values and data for which a statistic is undefined (zero variance) are all
+//! reported as a [`StatsError`] that names the offending subject, condition or pair.
+
+/// Why a statistic could not be computed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum StatsError {
+    /// The CSV reader failed (I/O error, malformed quoting, ragged row, invalid UTF-8, …).
+    #[error("CSV error: {0}")]
+    Csv(#[from] csv::Error),
+
+    /// A required column (`subject`, `condition` or `value`) is missing from the CSV header.
+    #[error("CSV header has no `{0}` column (required: subject, condition, value)")]
+    MissingColumn(&'static str),
+
+    /// A required column appears more than once in the CSV header.
+    #[error("CSV header has the `{0}` column more than once")]
+    DuplicateColumn(&'static str),
+
+    /// A `value` cell could not be parsed as a number.
+    #[error("line {line}: value {raw:?} (subject `{subject}`, condition `{condition}`) is not a number")]
+    InvalidNumber {
+        /// 1-based line number in the CSV file.
+        line: u64,
+        /// Subject of the offending row.
+        subject: String,
+        /// Condition of the offending row.
+        condition: String,
+        /// The cell text as read.
+        raw: String,
+    },
+
+    /// A value is NaN or infinite.
+    #[error("{at}: value {value} is not finite")]
+    NonFinite {
+        /// Where the value sits: a subject/condition pair or a slice index.
+        at: String,
+        /// The offending value.
+        value: f64,
+    },
+
+    /// A subject has more than one value for the same condition.
+    #[error("subject `{subject}` has more than one value for condition `{condition}`")]
+    DuplicateObservation {
+        /// The subject.
+        subject: String,
+        /// The repeated condition.
+        condition: String,
+    },
+
+    /// A subject has no value for a condition (the within-subject design must be complete).
+    #[error("subject `{subject}` has no value for condition `{condition}` (every subject needs one value per condition)")]
+    MissingObservation {
+        /// The subject.
+        subject: String,
+        /// The missing condition.
+        condition: String,
+    },
+
+    /// A subject or condition name occurs twice in [`LongTable::from_matrix`](super::LongTable::from_matrix).
+    #[error("{kind} `{name}` is listed more than once")]
+    DuplicateName {
+        /// `"subject"` or `"condition"`.
+        kind: &'static str,
+        /// The repeated name.
+        name: String,
+    },
+
+    /// The value matrix does not match the subject and condition lists.
+    #[error("shape mismatch: {0}")]
+    Shape(String),
+
+    /// Fewer subjects (paired observations) than the statistic needs.
+    #[error("need at least {needed} subjects, got {found}")]
+    TooFewSubjects {
+        /// Minimum required.
+        needed: usize,
+        /// Number present.
+        found: usize,
+    },
+
+    /// Fewer conditions than the statistic needs.
+    #[error("need at least {needed} conditions, got {found}")]
+    TooFewConditions {
+        /// Minimum required.
+        needed: usize,
+        /// Number present.
+        found: usize,
+    },
+
+    /// The two samples of a paired test differ in length.
+    #[error("paired samples differ in length ({x} and {y})")]
+    LengthMismatch {
+        /// Length of the first sample.
+        x: usize,
+        /// Length of the second sample.
+        y: usize,
+    },
+
+    /// The statistic is undefined because the relevant variance is zero
+    /// (e.g. constant paired differences, all values tied, no residual error).
+    #[error("{test}: undefined because {reason}")]
+    ZeroVariance {
+        /// The test that failed (`"rm_anova"`, `"paired t-test"`, …).
+        test: &'static str,
+        /// What is degenerate about the data.
+        reason: &'static str,
+    },
+
+    /// A distribution could not be constructed (internal; should not happen for validated data).
+    #[error("invalid distribution parameters: {0}")]
+    Distribution(String),
+
+    /// A pairwise test failed for one pair of conditions.
+    #[error("{a} vs {b}: {source}")]
+    Pair {
+        /// First condition of the pair.
+        a: String,
+        /// Second condition of the pair.
+        b: String,
+        /// The underlying error.
+        #[source]
+        source: Box<StatsError>,
+    },
+}

@@ -1,0 +1,327 @@
+//! Long-format repeated-measures data: one value per (subject, condition).
+//!
+//! [`LongTable`] is the input of every table-level test. It is built from a long-format CSV
+//! ([`LongTable::from_csv_reader`]) or from a wide matrix ([`LongTable::from_matrix`]); both
+//! enforce a complete within-subject design with finite values. The fields are public for
+//! convenience, so every test re-checks the invariants with [`LongTable::validate`] before
+//! indexing — a hand-built, inconsistent table yields an error, never a panic.
+
+use super::StatsError;
+use serde::Serialize;
+use std::collections::HashMap;
+use std::io::Read;
+
+/// A complete within-subject design: `values[s][c]` is subject `s` under condition `c`.
+///
+/// Subjects and conditions keep their order of first appearance in the input; that order
+/// decides the orientation of pairwise comparisons (`a` before `b`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LongTable {
+    /// Subject (block) identifiers, unique.
+    pub subjects: Vec<String>,
+    /// Condition (treatment) names, unique.
+    pub conditions: Vec<String>,
+    /// `values[subject][condition]`, all finite.
+    pub values: Vec<Vec<f64>>,
+}
+
+/// Required CSV columns, in the order of the fields of a parsed row.
+const COLUMNS: [&str; 3] = ["subject", "condition", "value"];
+
+impl LongTable {
+    /// Builds a table from a wide matrix (`values[subject][condition]`).
+    ///
+    /// # Errors
+    /// [`StatsError::Shape`] if the matrix does not have `subjects.len()` rows of
+    /// `conditions.len()` values, [`StatsError::DuplicateName`] for a repeated name,
+    /// [`StatsError::NonFinite`] for NaN/∞, and [`StatsError::TooFewSubjects`] /
+    /// [`StatsError::TooFewConditions`] if either list is empty.
+    pub fn from_matrix(
+        subjects: Vec<String>,
+        conditions: Vec<String>,
+        values: Vec<Vec<f64>>,
+    ) -> Result<Self, StatsError> {
+        let table = LongTable {
+            subjects,
+            conditions,
+            values,
+        };
+        table.validate()?;
+        Ok(table)
+    }
+
+    /// Reads a long-format CSV with a header naming the columns `subject`, `condition` and
+    /// `value` (any order; names are matched exactly after trimming whitespace).
+    ///
+    /// Other columns are **ignored**, so per-trial metadata (seed, episode, …) may stay in
+    /// the file. Cells are trimmed; `value` must parse as a finite `f64`. Subjects and
+    /// conditions keep their order of first appearance.
+    ///
+    /// # Errors
+    /// [`StatsError::Csv`] for malformed CSV, [`StatsError::MissingColumn`] /
+    /// [`StatsError::DuplicateColumn`] for a bad header, [`StatsError::InvalidNumber`] or
+    /// [`StatsError::NonFinite`] for a bad value, [`StatsError::DuplicateObservation`] /
+    /// [`StatsError::MissingObservation`] for an incomplete design (naming the subject and
+    /// condition), and [`StatsError::TooFewSubjects`] for a file without data rows.
+    pub fn from_csv_reader<R: Read>(reader: R) -> Result<Self, StatsError> {
+        let mut rdr = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(reader);
+        let header = rdr.headers()?.clone();
+        let mut idx = [0usize; 3];
+        for (slot, name) in idx.iter_mut().zip(COLUMNS) {
+            let mut hits = header.iter().enumerate().filter(|(_, h)| *h == name);
+            *slot = hits.next().ok_or(StatsError::MissingColumn(name))?.0;
+            if hits.next().is_some() {
+                return Err(StatsError::DuplicateColumn(name));
+            }
+        }
+
+        let mut subjects = Vec::new();
+        let mut conditions = Vec::new();
+        let mut subject_ix = HashMap::new();
+        let mut condition_ix = HashMap::new();
+        let mut cells: HashMap<(usize, usize), f64> = HashMap::new();
+        for record in rdr.records() {
+            let record = record?;
+            let field = |i: usize| record.get(i).unwrap_or("");
+            let (subject, condition, raw) = (field(idx[0]), field(idx[1]), field(idx[2]));
+            let line = record.position().map_or(0, |p| p.line());
+            let value: f64 = raw.parse().map_err(|_| StatsError::InvalidNumber {
+                line,
+                subject: subject.to_owned(),
+                condition: condition.to_owned(),
+                raw: raw.to_owned(),
+            })?;
+            if !value.is_finite() {
+                return Err(StatsError::NonFinite {
+                    at: cell_name(subject, condition),
+                    value,
+                });
+            }
+            let s = intern(subject, &mut subjects, &mut subject_ix);
+            let c = intern(condition, &mut conditions, &mut condition_ix);
+            if cells.insert((s, c), value).is_some() {
+                return Err(StatsError::DuplicateObservation {
+                    subject: subject.to_owned(),
+                    condition: condition.to_owned(),
+                });
+            }
+        }
+
+        let mut values = Vec::with_capacity(subjects.len());
+        for (s, subject) in subjects.iter().enumerate() {
+            let row = conditions
+                .iter()
+                .enumerate()
+                .map(|(c, condition)| {
+                    cells
+                        .get(&(s, c))
+                        .copied()
+                        .ok_or_else(|| StatsError::MissingObservation {
+                            subject: subject.clone(),
+                            condition: condition.clone(),
+                        })
+                })
+                .collect::<Result<Vec<f64>, _>>()?;
+            values.push(row);
+        }
+        Self::from_matrix(subjects, conditions, values)
+    }
+
+    /// Number of subjects.
+    pub fn n_subjects(&self) -> usize {
+        self.subjects.len()
+    }
+
+    /// Number of conditions.
+    pub fn n_conditions(&self) -> usize {
+        self.conditions.len()
+    }
+
+    /// Checks the invariants: at least one subject and condition, unique names, a
+    /// rectangular matrix matching the name lists, and finite values.
+    ///
+    /// # Errors
+    /// As for [`LongTable::from_matrix`].
+    pub fn validate(&self) -> Result<(), StatsError> {
+        if self.subjects.is_empty() {
+            return Err(StatsError::TooFewSubjects { needed: 1, found: 0 });
+        }
+        if self.conditions.is_empty() {
+            return Err(StatsError::TooFewConditions { needed: 1, found: 0 });
+        }
+        unique_names("subject", &self.subjects)?;
+        unique_names("condition", &self.conditions)?;
+        if self.values.len() != self.subjects.len() {
+            return Err(StatsError::Shape(format!(
+                "{} subjects but {} rows of values",
+                self.subjects.len(),
+                self.values.len()
+            )));
+        }
+        for (subject, row) in self.subjects.iter().zip(&self.values) {
+            if row.len() != self.conditions.len() {
+                return Err(StatsError::Shape(format!(
+                    "subject `{subject}` has {} values for {} conditions",
+                    row.len(),
+                    self.conditions.len()
+                )));
+            }
+            for (condition, &value) in self.conditions.iter().zip(row) {
+                if !value.is_finite() {
+                    return Err(StatsError::NonFinite {
+                        at: cell_name(subject, condition),
+                        value,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Validates the table and checks that it has at least `min_subjects` subjects and
+    /// `min_conditions` conditions — the common precondition of every test.
+    pub(crate) fn require(&self, min_subjects: usize, min_conditions: usize) -> Result<(), StatsError> {
+        self.validate()?;
+        if self.n_subjects() < min_subjects {
+            return Err(StatsError::TooFewSubjects {
+                needed: min_subjects,
+                found: self.n_subjects(),
+            });
+        }
+        if self.n_conditions() < min_conditions {
+            return Err(StatsError::TooFewConditions {
+                needed: min_conditions,
+                found: self.n_conditions(),
+            });
+        }
+        Ok(())
+    }
+
+    /// The values of condition `c` across subjects. `c` must be in range (callers iterate
+    /// over `0..n_conditions()` of a validated table).
+    pub(crate) fn column(&self, c: usize) -> Vec<f64> {
+        self.values.iter().map(|row| row[c]).collect()
+    }
+}
+
+/// Human-readable location of a cell, for error messages.
+fn cell_name(subject: &str, condition: &str) -> String {
+    format!("subject `{subject}`, condition `{condition}`")
+}
+
+/// Index of `name` in `names`, appending it on first appearance.
+fn intern(name: &str, names: &mut Vec<String>, index: &mut HashMap<String, usize>) -> usize {
+    if let Some(&i) = index.get(name) {
+        return i;
+    }
+    names.push(name.to_owned());
+    index.insert(name.to_owned(), names.len() - 1);
+    names.len() - 1
+}
+
+fn unique_names(kind: &'static str, names: &[String]) -> Result<(), StatsError> {
+    let mut seen = std::collections::HashSet::new();
+    match names.iter().find(|n| !seen.insert(n.as_str())) {
+        Some(name) => Err(StatsError::DuplicateName {
+            kind,
+            name: name.clone(),
+        }),
+        None => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<LongTable, StatsError> {
+        LongTable::from_csv_reader(text.as_bytes())
+    }
+
+    #[test]
+    fn reads_any_column_order_and_ignores_extra_columns() {
+        let t = parse(
+            "value, seed ,condition,subject\n\
+             1.5,9,B,s2\n 2,9,A,s2\n3e0,1,A,s1\n-4,1,B,s1\n",
+        )
+        .unwrap();
+        assert_eq!(t.subjects, ["s2", "s1"]);
+        assert_eq!(t.conditions, ["B", "A"]);
+        assert_eq!(t.values, vec![vec![1.5, 2.0], vec![-4.0, 3.0]]);
+    }
+
+    #[test]
+    fn accepts_a_byte_order_mark_and_crlf() {
+        let t = parse("\u{feff}subject,condition,value\r\ns1,A,1\r\ns1,B,2\r\n").unwrap();
+        assert_eq!((t.subjects.len(), t.conditions.len()), (1, 2));
+    }
+
+    #[test]
+    fn header_errors() {
+        assert!(matches!(
+            parse("subject,value\ns,1\n"),
+            Err(StatsError::MissingColumn("condition"))
+        ));
+        assert!(matches!(
+            parse("subject,condition,value,value\ns,a,1,2\n"),
+            Err(StatsError::DuplicateColumn("value"))
+        ));
+        assert!(matches!(
+            parse("subject,condition,value\n"),
+            Err(StatsError::TooFewSubjects { needed: 1, found: 0 })
+        ));
+        assert!(matches!(parse(""), Err(StatsError::MissingColumn("subject"))));
+    }
+
+    #[test]
+    fn value_errors_name_the_cell() {
+        let e = parse("subject,condition,value\ns1,A,1\ns1,B,abc\n").unwrap_err();
+        assert!(
+            matches!(&e, StatsError::InvalidNumber { line: 3, subject, condition, .. }
+            if subject == "s1" && condition == "B")
+        );
+        let e = parse("subject,condition,value\ns1,A,NaN\n").unwrap_err();
+        assert!(matches!(e, StatsError::NonFinite { .. }));
+        assert!(e.to_string().contains("s1"), "{e}");
+        let e = parse("subject,condition,value\ns1,A,inf\n").unwrap_err();
+        assert!(matches!(e, StatsError::NonFinite { .. }));
+        let e = parse("subject,condition,value\ns1,A,\n").unwrap_err();
+        assert!(matches!(e, StatsError::InvalidNumber { .. }));
+        let e = parse("subject,condition,value\ns1,A,1,7\n").unwrap_err();
+        assert!(matches!(e, StatsError::Csv(_)));
+    }
+
+    #[test]
+    fn design_must_be_complete() {
+        let e = parse("subject,condition,value\ns1,A,1\ns1,B,2\ns2,A,3\n").unwrap_err();
+        assert!(matches!(&e, StatsError::MissingObservation { subject, condition }
+            if subject == "s2" && condition == "B"));
+        let e = parse("subject,condition,value\ns1,A,1\ns1,A,2\n").unwrap_err();
+        assert!(
+            matches!(&e, StatsError::DuplicateObservation { subject, condition }
+            if subject == "s1" && condition == "A")
+        );
+    }
+
+    #[test]
+    fn from_matrix_checks_shape_names_and_values() {
+        let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+        let ok = LongTable::from_matrix(s(&["a", "b"]), s(&["x"]), vec![vec![1.0], vec![2.0]]);
+        assert_eq!(ok.unwrap().n_subjects(), 2);
+        let e = LongTable::from_matrix(s(&["a", "b"]), s(&["x"]), vec![vec![1.0]]).unwrap_err();
+        assert!(matches!(e, StatsError::Shape(_)));
+        let e = LongTable::from_matrix(s(&["a"]), s(&["x", "y"]), vec![vec![1.0]]).unwrap_err();
+        assert!(matches!(e, StatsError::Shape(_)));
+        let e = LongTable::from_matrix(s(&["a", "a"]), s(&["x"]), vec![vec![1.0], vec![2.0]]);
+        assert!(matches!(
+            e,
+            Err(StatsError::DuplicateName { kind: "subject", .. })
+        ));
+        let e = LongTable::from_matrix(s(&["a"]), s(&["x"]), vec![vec![f64::NAN]]);
+        assert!(matches!(e, Err(StatsError::NonFinite { .. })));
+        let e = LongTable::from_matrix(vec![], s(&["x"]), vec![]);
+        assert!(matches!(e, Err(StatsError::TooFewSubjects { .. })));
+        let e = LongTable::from_matrix(s(&["a"]), vec![], vec![vec![]]);
+        assert!(matches!(e, Err(StatsError::TooFewConditions { .. })));
+    }
+}
