@@ -1,0 +1,92 @@
+//! End-to-end behaviour of the experiment runner: same seed ⇒ byte-identical records for any
+//! thread count, and a run killed half-way resumes to exactly the uninterrupted result.
+
+use bait::control::ControllerKind;
+use bait::Config;
+use bait_lab::experiment::{run_experiment, RunPlan};
+use std::path::{Path, PathBuf};
+
+fn small_config() -> Config {
+    let mut cfg = Config::default();
+    cfg.experiment.trials = 4;
+    cfg.experiment.episodes = 3;
+    cfg.experiment.steps = 20;
+    cfg.experiment.seed = 11;
+    cfg
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("bait-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn run(cfg: &Config, controllers: &[ControllerKind], out: &Path, threads: usize) {
+    let plan = RunPlan { controllers: controllers.to_vec(), out: out.to_path_buf(), threads: Some(threads) };
+    run_experiment(cfg, &plan, &|_| {}).expect("experiment runs");
+}
+
+fn read(path: &Path) -> Vec<u8> {
+    std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+#[test]
+fn records_are_byte_identical_for_one_and_two_threads() {
+    let cfg = small_config();
+    let kinds = [ControllerKind::ScriptedMerge];
+    let (a, b) = (temp_dir("threads-1"), temp_dir("threads-2"));
+    run(&cfg, &kinds, &a, 1);
+    run(&cfg, &kinds, &b, 2);
+    for f in ["episodes.csv", "steps.csv", "config.toml"] {
+        assert_eq!(read(&a.join(f)), read(&b.join(f)), "{f} differs");
+    }
+    let episodes = String::from_utf8(read(&a.join("episodes.csv"))).unwrap();
+    assert_eq!(episodes.lines().count(), 1 + 4 * 3, "header + trials × episodes");
+    let _ = std::fs::remove_dir_all(&a);
+    let _ = std::fs::remove_dir_all(&b);
+}
+
+#[test]
+fn an_interrupted_run_resumes_to_the_same_bytes() {
+    let cfg = small_config();
+    let kinds = [ControllerKind::KeepLane, ControllerKind::ScriptedMerge];
+    let (full, resumed) = (temp_dir("full"), temp_dir("resumed"));
+    run(&cfg, &kinds, &full, 2);
+    run(&cfg, &kinds, &resumed, 2);
+    // Simulate a kill half-way: the final files and half of the shards are gone, and a
+    // half-written temp file is left behind.
+    for kind in kinds {
+        let dir = resumed.join(kind.name());
+        for f in ["episodes.csv", "steps.csv", "timing.csv"] {
+            std::fs::remove_file(dir.join(f)).unwrap();
+        }
+        for t in [1, 3] {
+            std::fs::remove_file(dir.join("shards").join(format!("trial-{t:04}.json"))).unwrap();
+        }
+        std::fs::write(dir.join("shards").join("trial-0003.json.tmp"), b"{\"trunc").unwrap();
+    }
+    std::fs::remove_file(resumed.join("summary.json")).unwrap();
+    run(&cfg, &kinds, &resumed, 1);
+    for kind in kinds {
+        for f in ["episodes.csv", "steps.csv"] {
+            let p = Path::new(kind.name()).join(f);
+            assert_eq!(read(&full.join(&p)), read(&resumed.join(&p)), "{} differs", p.display());
+        }
+    }
+    let _ = std::fs::remove_dir_all(&full);
+    let _ = std::fs::remove_dir_all(&resumed);
+}
+
+#[test]
+fn a_folder_with_another_configuration_is_refused() {
+    let mut cfg = small_config();
+    cfg.experiment.trials = 1;
+    cfg.experiment.episodes = 1;
+    let out = temp_dir("mismatch");
+    run(&cfg, &[ControllerKind::KeepLane], &out, 1);
+    cfg.experiment.seed += 1;
+    let plan = RunPlan { controllers: vec![ControllerKind::KeepLane], out: out.clone(), threads: Some(1) };
+    let err = run_experiment(&cfg, &plan, &|_| {}).unwrap_err();
+    assert!(err.to_string().contains("different configuration"), "{err}");
+    let _ = std::fs::remove_dir_all(&out);
+}
