@@ -75,6 +75,21 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Time the filter, the planner and a whole control step at the paper's sizes and beyond.
+    Bench {
+        /// Controller to time.
+        #[arg(long, default_value = "bait-adapt")]
+        controller: String,
+        /// Episodes (of the configured steps) played per row.
+        #[arg(long, default_value_t = 2)]
+        episodes: usize,
+        /// Configuration file (TOML).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Print the default configuration (every parameter, as TOML).
     Config,
     /// List the controllers.
@@ -262,6 +277,36 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             reproduce(&cfg, &out, common.threads)
         }
         Command::Stats { test, file, json } => stats(test, &file, json),
+        Command::Bench {
+            controller,
+            episodes,
+            config,
+            json,
+        } => {
+            let kind = parse_controller(&controller)?;
+            let common = Common {
+                trials: None,
+                episodes: None,
+                seed: None,
+                config,
+                threads: None,
+            };
+            let cfg = load_config(&common)?;
+            if episodes == 0 {
+                return Err(input_err("invalid value for `--episodes`: must be at least 1"));
+            }
+            let rows = bait_lab::bench::run_bench(&cfg, kind, &bait_lab::bench::DEFAULT_GRID, episodes)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&rows)?);
+            } else {
+                println!(
+                    "per-step wall time of `{}` (median and p99), one thread:",
+                    kind.name()
+                );
+                print!("{}", bait_lab::bench::render_bench(&rows));
+            }
+            Ok(())
+        }
         Command::Run {
             controller,
             out,

@@ -21,13 +21,26 @@ fn run_with_config(name: &str, toml: &str) -> (i32, String, PathBuf) {
     std::fs::write(&cfg, toml).unwrap();
     let out = dir.join("out");
     let o = bait()
-        .args(["run", "--controller", "keep-lane", "--trials", "1", "--episodes", "1", "--config"])
+        .args([
+            "run",
+            "--controller",
+            "keep-lane",
+            "--trials",
+            "1",
+            "--episodes",
+            "1",
+            "--config",
+        ])
         .arg(&cfg)
         .arg("--out")
         .arg(&out)
         .output()
         .unwrap();
-    (o.status.code().unwrap_or(-1), String::from_utf8_lossy(&o.stderr).into_owned(), out)
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+        out,
+    )
 }
 
 #[test]
@@ -36,14 +49,21 @@ fn bad_configurations_name_the_field_and_exit_2() {
         ("unknown", "[filter]\nn_phii = 20\n", "n_phii"),
         ("negative", "[experiment]\ntrials = -1\n", "trials"),
         ("nan", "[world]\ndt = nan\n", "world.dt"),
-        ("beta", "[controllers.bait_adapt]\ninitial_beta = 1.5\n", "controllers.bait_adapt.initial_beta"),
+        (
+            "beta",
+            "[controllers.bait_adapt]\ninitial_beta = 1.5\n",
+            "controllers.bait_adapt.initial_beta",
+        ),
         ("zero", "[filter]\nn_z = 0\n", "filter.n_z"),
         ("syntax", "[planner\nsamples = 3\n", "planner"),
     ];
     for (name, toml, field) in cases {
         let (code, stderr, out) = run_with_config(name, toml);
         assert_eq!(code, 2, "{name}: {stderr}");
-        assert!(stderr.contains(field), "{name}: error should name `{field}`: {stderr}");
+        assert!(
+            stderr.contains(field),
+            "{name}: error should name `{field}`: {stderr}"
+        );
         assert!(!stderr.contains("panicked"), "{name}: {stderr}");
         assert!(!out.exists(), "{name}: no output may be written");
     }
@@ -61,22 +81,43 @@ fn config_prints_a_loadable_default() {
     let o = bait().arg("config").output().unwrap();
     assert!(o.status.success());
     let text = String::from_utf8(o.stdout).unwrap();
-    assert_eq!(bait::Config::from_toml_str(&text).unwrap(), bait::Config::default());
+    assert_eq!(
+        bait::Config::from_toml_str(&text).unwrap(),
+        bait::Config::default()
+    );
 }
 
 #[test]
 fn a_small_run_writes_its_records() {
     let out = temp("run");
     let o = bait()
-        .args(["run", "--controller", "scripted-merge", "--trials", "2", "--episodes", "2", "--seed", "3", "--out"])
+        .args([
+            "run",
+            "--controller",
+            "scripted-merge",
+            "--trials",
+            "2",
+            "--episodes",
+            "2",
+            "--seed",
+            "3",
+            "--out",
+        ])
         .arg(&out)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    for f in ["config.toml", "episodes.csv", "steps.csv", "timing.csv", "summary.json"] {
+    for f in [
+        "config.toml",
+        "episodes.csv",
+        "steps.csv",
+        "timing.csv",
+        "summary.json",
+    ] {
         assert!(out.join(f).exists(), "{f}");
     }
-    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
     let t1 = &summary["controllers"]["scripted-merge"]["table1"];
     for m in ["phi_bce", "phi_mse", "z_mse", "z_cos", "ade_1", "ade_h", "fde_h"] {
         assert!(t1[m]["mean"].as_f64().is_some_and(f64::is_finite), "{m}");

@@ -3,6 +3,7 @@
 //! The runner (trials × episodes × controllers, in parallel), the per-step and per-episode
 //! records, the estimation metrics of Table I, the statistics, figures and report.
 
+pub mod bench;
 pub mod experiment;
 pub mod metrics;
 pub mod paper;
