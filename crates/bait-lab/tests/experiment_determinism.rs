@@ -22,7 +22,11 @@ fn temp_dir(name: &str) -> PathBuf {
 }
 
 fn run(cfg: &Config, controllers: &[ControllerKind], out: &Path, threads: usize) {
-    let plan = RunPlan { controllers: controllers.to_vec(), out: out.to_path_buf(), threads: Some(threads) };
+    let plan = RunPlan {
+        controllers: controllers.to_vec(),
+        out: out.to_path_buf(),
+        threads: Some(threads),
+    };
     run_experiment(cfg, &plan, &|_| {}).expect("experiment runs");
 }
 
@@ -70,7 +74,12 @@ fn an_interrupted_run_resumes_to_the_same_bytes() {
     for kind in kinds {
         for f in ["episodes.csv", "steps.csv"] {
             let p = Path::new(kind.name()).join(f);
-            assert_eq!(read(&full.join(&p)), read(&resumed.join(&p)), "{} differs", p.display());
+            assert_eq!(
+                read(&full.join(&p)),
+                read(&resumed.join(&p)),
+                "{} differs",
+                p.display()
+            );
         }
     }
     let _ = std::fs::remove_dir_all(&full);
@@ -85,7 +94,11 @@ fn a_folder_with_another_configuration_is_refused() {
     let out = temp_dir("mismatch");
     run(&cfg, &[ControllerKind::KeepLane], &out, 1);
     cfg.experiment.seed += 1;
-    let plan = RunPlan { controllers: vec![ControllerKind::KeepLane], out: out.clone(), threads: Some(1) };
+    let plan = RunPlan {
+        controllers: vec![ControllerKind::KeepLane],
+        out: out.clone(),
+        threads: Some(1),
+    };
     let err = run_experiment(&cfg, &plan, &|_| {}).unwrap_err();
     assert!(err.to_string().contains("different configuration"), "{err}");
     let _ = std::fs::remove_dir_all(&out);

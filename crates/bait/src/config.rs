@@ -83,13 +83,7 @@ impl<'a> Checker<'a> {
     }
 
     /// A finite number in the half-open interval `(lo, hi]`.
-    pub(crate) fn in_open_closed(
-        &self,
-        name: &str,
-        v: f64,
-        lo: f64,
-        hi: f64,
-    ) -> Result<(), ConfigError> {
+    pub(crate) fn in_open_closed(&self, name: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
         self.finite(name, v)?;
         if v > lo && v <= hi {
             Ok(())
@@ -112,7 +106,10 @@ impl<'a> Checker<'a> {
         if lo < hi {
             Ok(())
         } else {
-            Err(self.err(hi_name, format!("must be greater than `{lo_name}` ({lo}), got {hi}")))
+            Err(self.err(
+                hi_name,
+                format!("must be greater than `{lo_name}` ({lo}), got {hi}"),
+            ))
         }
     }
 

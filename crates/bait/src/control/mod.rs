@@ -1,13 +1,20 @@
 //! Controllers: the [`Controller`] interface the episode runner drives, the simple robots
-//! `keep-lane` and `scripted-merge`, and the registry [`ControllerKind`] of every controller
-//! selectable by name.
+//! `keep-lane` and `scripted-merge`, the BAIT controllers (`bait-trust`, `bait-infl`,
+//! `bait-adapt`, `transparent-assertive`; [`bait`]), the Stackelberg baselines
+//! (`stackelberg`, `belief-entropy-stackelberg`; [`stackelberg`]) and the registry
+//! [`ControllerKind`] of every controller selectable by name (SPEC §6).
 
+pub mod bait;
 mod simple;
+pub mod stackelberg;
 
+pub use bait::{AdaptArbiter, Bait, BaitMode};
 pub use simple::{KeepLane, ScriptedMerge};
+pub use stackelberg::{Stackelberg, YieldBelief};
 
 use crate::config::{Checker, ConfigError};
 use crate::filter::Posterior;
+use crate::plan::PlanDiagnostics;
 use crate::sim::{Control, EpisodeOutcome, JointState};
 use serde::{Deserialize, Serialize};
 
@@ -64,6 +71,17 @@ pub trait Controller: Send {
     fn beta(&self) -> Option<f64> {
         None
     }
+
+    /// Called before the first step of every episode (the physical state has reset). The
+    /// planning controllers forget their warm start here; they also do so on their own when
+    /// they see `Observation::step == 0`, so calling it is optional.
+    fn begin_episode(&mut self) {}
+
+    /// Per-step diagnostics of the last plan (named cost breakdown, gate statistics); None
+    /// for controllers without a planner.
+    fn diagnostics(&self) -> Option<&PlanDiagnostics> {
+        None
+    }
 }
 
 /// Every controller selectable by `--controller NAME`.
@@ -74,17 +92,44 @@ pub enum ControllerKind {
     KeepLane,
     /// A fixed, predictable merge manoeuvre (the "static" policy of hypothesis H1).
     ScriptedMerge,
+    /// BAIT with β = 0 (pure trust, eq. cost_tran).
+    BaitTrust,
+    /// BAIT with β = 1 (pure influence, eq. cost_infl).
+    BaitInfl,
+    /// BAIT with β switched between episodes by the success / belief arbiter.
+    BaitAdapt,
+    /// Ablation: BAIT with the belief cost w_e·H(φ̂)² + w_d·φ̂².
+    TransparentAssertive,
+    /// MPPI against a stationary best-responding human, task cost only.
+    Stackelberg,
+    /// `stackelberg` plus the belief-entropy reward on the geometric yield belief.
+    BeliefEntropyStackelberg,
 }
 
 impl ControllerKind {
     /// Every controller, in report order.
-    pub const ALL: &'static [ControllerKind] = &[ControllerKind::KeepLane, ControllerKind::ScriptedMerge];
+    pub const ALL: &'static [ControllerKind] = &[
+        ControllerKind::KeepLane,
+        ControllerKind::ScriptedMerge,
+        ControllerKind::BaitTrust,
+        ControllerKind::BaitInfl,
+        ControllerKind::BaitAdapt,
+        ControllerKind::TransparentAssertive,
+        ControllerKind::Stackelberg,
+        ControllerKind::BeliefEntropyStackelberg,
+    ];
 
     /// The command-line name.
     pub fn name(self) -> &'static str {
         match self {
             ControllerKind::KeepLane => "keep-lane",
             ControllerKind::ScriptedMerge => "scripted-merge",
+            ControllerKind::BaitTrust => "bait-trust",
+            ControllerKind::BaitInfl => "bait-infl",
+            ControllerKind::BaitAdapt => "bait-adapt",
+            ControllerKind::TransparentAssertive => "transparent-assertive",
+            ControllerKind::Stackelberg => "stackelberg",
+            ControllerKind::BeliefEntropyStackelberg => "belief-entropy-stackelberg",
         }
     }
 
@@ -101,12 +146,19 @@ impl ControllerKind {
     /// Builds the controller for one trial; `rng` is its own random stream
     /// (see [`crate::rng::stream`] with [`crate::rng::Purpose::Controller`]).
     pub fn build(self, cfg: &crate::config::Config, rng: crate::rng::StreamRng) -> Box<dyn Controller> {
-        let _ = rng;
         match self {
             ControllerKind::KeepLane => Box::new(KeepLane::new(&cfg.controllers.keep_lane, &cfg.world)),
             ControllerKind::ScriptedMerge => {
                 Box::new(ScriptedMerge::new(&cfg.controllers.scripted_merge, &cfg.world))
             }
+            ControllerKind::BaitTrust => Box::new(Bait::new(BaitMode::Trust, cfg, rng)),
+            ControllerKind::BaitInfl => Box::new(Bait::new(BaitMode::Influence, cfg, rng)),
+            ControllerKind::BaitAdapt => Box::new(Bait::new(BaitMode::Adapt, cfg, rng)),
+            ControllerKind::TransparentAssertive => {
+                Box::new(Bait::new(BaitMode::TransparentAssertive, cfg, rng))
+            }
+            ControllerKind::Stackelberg => Box::new(Stackelberg::new(cfg, false, rng)),
+            ControllerKind::BeliefEntropyStackelberg => Box::new(Stackelberg::new(cfg, true, rng)),
         }
     }
 }
@@ -127,7 +179,12 @@ pub struct KeepLaneConfig {
 
 impl Default for KeepLaneConfig {
     fn default() -> Self {
-        Self { speed: 1.5, k_lateral: 0.05, k_heading: 1.0, k_speed: 1.0 }
+        Self {
+            speed: 1.5,
+            k_lateral: 0.05,
+            k_heading: 1.0,
+            k_speed: 1.0,
+        }
     }
 }
 
@@ -148,8 +205,9 @@ impl KeepLaneConfig {
 pub struct ScriptedMergeConfig {
     /// Step at which the merge starts.
     pub start_step: usize,
-    /// Gap acceptance: the robot heads for the human's lane only while its rear bumper is at
-    /// least this far (m) ahead of the human's front bumper, and back to its own lane otherwise.
+    /// Gap acceptance: until its centre is inside the human's lane, the robot heads for that
+    /// lane only while its rear bumper is at least this far (m) ahead of the human's front
+    /// bumper, and back to its own lane otherwise.
     pub min_gap: f64,
     /// Tracking gains and cruise speed used before and during the merge.
     pub tracking: KeepLaneConfig,
@@ -157,7 +215,73 @@ pub struct ScriptedMergeConfig {
 
 impl Default for ScriptedMergeConfig {
     fn default() -> Self {
-        Self { start_step: 0, min_gap: 1.0, tracking: KeepLaneConfig::default() }
+        Self {
+            start_step: 10,
+            min_gap: 3.0,
+            tracking: KeepLaneConfig::default(),
+        }
+    }
+}
+
+/// Settings of the `bait-adapt` arbiter (paper §V-B, Baselines).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BaitAdaptConfig {
+    /// Sliding window of episodes for the merge success rate *[paper: 5]*.
+    pub window: usize,
+    /// Switch to influence when the success rate is below this *[paper: 0.6]*.
+    pub min_success_rate: f64,
+    /// Switch to influence when φ̂ at the end of an episode exceeds this *[paper: 0.7]*.
+    pub phi_threshold: f64,
+    /// β at the start of a trial *[paper: 0, trust]*.
+    pub initial_beta: f64,
+}
+
+impl Default for BaitAdaptConfig {
+    fn default() -> Self {
+        Self {
+            window: 5,
+            min_success_rate: 0.6,
+            phi_threshold: 0.7,
+            initial_beta: 0.0,
+        }
+    }
+}
+
+impl BaitAdaptConfig {
+    fn validate(&self, prefix: &str) -> Result<(), ConfigError> {
+        let c = Checker::new(prefix);
+        c.at_least("window", self.window, 1)?;
+        c.in_range("min_success_rate", self.min_success_rate, 0.0, 1.0)?;
+        c.in_range("phi_threshold", self.phi_threshold, 0.0, 1.0)?;
+        c.in_range("initial_beta", self.initial_beta, 0.0, 1.0)
+    }
+}
+
+/// Settings of the Stackelberg baselines.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StackelbergConfig {
+    /// The best responder's fixed weights are z_tgt(phi) *[SPEC §6: 0.5]*.
+    pub phi: f64,
+    /// b_y at the start of a trial (belief-entropy variant) *[SPEC §4: 0.5]*.
+    pub initial_yield_belief: f64,
+}
+
+impl Default for StackelbergConfig {
+    fn default() -> Self {
+        Self {
+            phi: 0.5,
+            initial_yield_belief: 0.5,
+        }
+    }
+}
+
+impl StackelbergConfig {
+    fn validate(&self, prefix: &str) -> Result<(), ConfigError> {
+        let c = Checker::new(prefix);
+        c.in_range("phi", self.phi, 0.0, 1.0)?;
+        c.in_range("initial_yield_belief", self.initial_yield_belief, 0.0, 1.0)
     }
 }
 
@@ -169,6 +293,10 @@ pub struct ControllersConfig {
     pub keep_lane: KeepLaneConfig,
     /// `scripted-merge`.
     pub scripted_merge: ScriptedMergeConfig,
+    /// `bait-adapt`.
+    pub bait_adapt: BaitAdaptConfig,
+    /// `stackelberg` and `belief-entropy-stackelberg`.
+    pub stackelberg: StackelbergConfig,
 }
 
 impl ControllersConfig {
@@ -176,6 +304,10 @@ impl ControllersConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.keep_lane.validate("controllers.keep_lane")?;
         Checker::new("controllers.scripted_merge").finite("min_gap", self.scripted_merge.min_gap)?;
-        self.scripted_merge.tracking.validate("controllers.scripted_merge.tracking")
+        self.scripted_merge
+            .tracking
+            .validate("controllers.scripted_merge.tracking")?;
+        self.bait_adapt.validate("controllers.bait_adapt")?;
+        self.stackelberg.validate("controllers.stackelberg")
     }
 }

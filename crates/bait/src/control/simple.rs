@@ -5,10 +5,19 @@ use crate::config::WorldConfig;
 use crate::sim::{Control, VehicleState};
 
 /// Proportional lane and speed tracking toward `lane_y` at the configured speed.
-fn track_lane(s: &VehicleState, lane_y: f64, gains: &KeepLaneConfig, steer_max: f64, accel_max: f64) -> Control {
+fn track_lane(
+    s: &VehicleState,
+    lane_y: f64,
+    gains: &KeepLaneConfig,
+    steer_max: f64,
+    accel_max: f64,
+) -> Control {
     let steer = gains.k_lateral * (lane_y - s.y) - gains.k_heading * s.theta;
     let accel = gains.k_speed * (gains.speed - s.v);
-    Control::new(steer.clamp(-steer_max, steer_max), accel.clamp(-accel_max, accel_max))
+    Control::new(
+        steer.clamp(-steer_max, steer_max),
+        accel.clamp(-accel_max, accel_max),
+    )
 }
 
 /// Holds its own lane at cruise speed; never merges.
@@ -34,7 +43,13 @@ impl KeepLane {
 
 impl Controller for KeepLane {
     fn act(&mut self, obs: &Observation<'_>) -> Control {
-        track_lane(&obs.state.robot, self.lane_y, &self.gains, self.steer_max, self.accel_max)
+        track_lane(
+            &obs.state.robot,
+            self.lane_y,
+            &self.gains,
+            self.steer_max,
+            self.accel_max,
+        )
     }
 }
 
@@ -74,6 +89,12 @@ impl Controller for ScriptedMerge {
         let in_target_lane = (s.robot.y - self.target_lane).abs() < 0.5 * self.lane_width;
         let merging = obs.step >= self.cfg.start_step && (in_target_lane || bumper_gap >= self.cfg.min_gap);
         let lane = if merging { self.target_lane } else { self.own_lane };
-        track_lane(&obs.state.robot, lane, &self.cfg.tracking, self.steer_max, self.accel_max)
+        track_lane(
+            &obs.state.robot,
+            lane,
+            &self.cfg.tracking,
+            self.steer_max,
+            self.accel_max,
+        )
     }
 }

@@ -1,4 +1,19 @@
-//! The hierarchical particle filter over (φ, z) (paper §IV-A).
+//! The hierarchical particle filter over (φ, z) (paper §IV-A, SPEC §4).
+//!
+//! - [`HierarchicalFilter`]: the belief B^t (eq. pf_state) with its predict / update /
+//!   resample steps; [`HierarchicalFilter::posterior`] gives the [`Posterior`] summary;
+//! - [`predict_human`]: the deterministic surrogate prediction of the human trajectory
+//!   used for the ADE / FDE metrics;
+//! - [`resample`]: systematic, stratified and multinomial resampling as pure functions;
+//! - [`weights`]: log-sum-exp, log-weight normalisation, ESS — all weight math.
+
+mod hierarchical;
+mod predict;
+pub mod resample;
+pub mod weights;
+
+pub use hierarchical::{FilterError, HierarchicalFilter, UpdateDiagnostics};
+pub use predict::{expected_action_at, predict_human};
 
 use crate::config::{Checker, ConfigError};
 use serde::{Deserialize, Serialize};
@@ -6,9 +21,9 @@ use serde::{Deserialize, Serialize};
 /// Posterior summary handed to the planner and the metrics.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Posterior {
-    /// φ̂ = E[φ].
+    /// φ̂ = E\[φ\].
     pub phi: f64,
-    /// ẑ = E[z], full 5-vector (the three fixed weights included).
+    /// ẑ = E\[z\], full 5-vector (the three fixed weights included).
     pub z: [f64; 5],
     /// The robot's geometric yield belief b_y (eq. belief_proxy).
     pub b_y: f64,

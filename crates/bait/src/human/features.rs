@@ -122,11 +122,17 @@ impl FeatureModel {
     /// (its length must be A). It does not depend on z, so one table serves every particle.
     pub fn table_into(&self, s: &JointState, a_r: Control, out: &mut [Features]) {
         debug_assert_eq!(out.len(), self.actions.len());
-        let robot_next = self.world.robot.advance(s.robot, a_r, self.world.dt, self.world.substeps);
+        let robot_next = self
+            .world
+            .robot
+            .advance(s.robot, a_r, self.world.dt, self.world.substeps);
         for (row, &a_h) in out.iter_mut().zip(&self.actions) {
             let next = JointState {
                 robot: robot_next,
-                human: self.world.human.advance(s.human, a_h, self.world.dt, self.world.substeps),
+                human: self
+                    .world
+                    .human
+                    .advance(s.human, a_h, self.world.dt, self.world.substeps),
             };
             *row = self.features_of(s, &next, a_h);
         }
@@ -156,7 +162,10 @@ mod tests {
         for (i, a) in m.actions().iter().enumerate() {
             assert_eq!(m.nearest_action(*a), i);
         }
-        assert_eq!(m.actions()[m.nearest_action(Control::new(0.04, 0.3))], Control::new(0.0, 0.25));
+        assert_eq!(
+            m.actions()[m.nearest_action(Control::new(0.04, 0.3))],
+            Control::new(0.0, 0.25)
+        );
     }
 
     #[test]

@@ -151,7 +151,11 @@ mod tests {
 
     #[test]
     fn beta_kernel_drift_is_centred_on_phi() {
-        let k = BetaKernel { kappa: 50.0, reset_prob: 0.0, reset_shape: 1.0 };
+        let k = BetaKernel {
+            kappa: 50.0,
+            reset_prob: 0.0,
+            reset_shape: 1.0,
+        };
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let n = 20_000;
         let mean: f64 = (0..n).map(|_| k.sample(0.3, &mut rng)).sum::<f64>() / n as f64;
@@ -176,7 +180,12 @@ mod tests {
 
     #[test]
     fn yield_target_reads_closing_as_assertive() {
-        let y = YieldProxy { gap0: 5.0, k_gap: 1.0, k_rate: 2.0, alpha: 0.25 };
+        let y = YieldProxy {
+            gap0: 5.0,
+            k_gap: 1.0,
+            k_rate: 2.0,
+            alpha: 0.25,
+        };
         assert!((y.target(5.0, 0.0) - 0.5).abs() < 1e-12);
         assert!(y.target(10.0, 0.0) > 0.99);
         assert!(y.target(5.0, -1.0) < 0.2, "closing fast reads as assertive");

@@ -82,7 +82,10 @@ pub fn log_prob_of(rows: &[SplitRow], observed: usize, z: [f64; 2], eta: f64) ->
 
 /// The expected action Σ_a π(a)·a (a deterministic surrogate of the human).
 pub fn expected_action(table: &[Features], actions: &[Control], z: &[f64; N_FEATURES], eta: f64) -> Control {
-    let m = table.iter().map(|r| logit(r, z, eta)).fold(f64::NEG_INFINITY, f64::max);
+    let m = table
+        .iter()
+        .map(|r| logit(r, z, eta))
+        .fold(f64::NEG_INFINITY, f64::max);
     let (mut total, mut steer, mut accel) = (0.0, 0.0, 0.0);
     for (row, a) in table.iter().zip(actions) {
         let w = (logit(row, z, eta) - m).exp();
@@ -108,8 +111,16 @@ pub fn best_response(table: &[Features], z: &[f64; N_FEATURES]) -> usize {
 }
 
 /// Samples a grid action index from π_H by inverse CDF on one uniform draw.
-pub fn sample_action<R: Rng + ?Sized>(table: &[Features], z: &[f64; N_FEATURES], eta: f64, rng: &mut R) -> usize {
-    let m = table.iter().map(|r| logit(r, z, eta)).fold(f64::NEG_INFINITY, f64::max);
+pub fn sample_action<R: Rng + ?Sized>(
+    table: &[Features],
+    z: &[f64; N_FEATURES],
+    eta: f64,
+    rng: &mut R,
+) -> usize {
+    let m = table
+        .iter()
+        .map(|r| logit(r, z, eta))
+        .fold(f64::NEG_INFINITY, f64::max);
     let total: f64 = table.iter().map(|r| (logit(r, z, eta) - m).exp()).sum();
     let mut u = rng.random::<f64>() * total;
     for (i, row) in table.iter().enumerate() {

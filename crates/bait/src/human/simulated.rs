@@ -202,7 +202,11 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     fn human(phi: f64) -> SimulatedHuman {
-        let cfg = SimulatedHumanConfig { perception_noise: 0.0, slow_belief_weight: 0.0, ..Default::default() };
+        let cfg = SimulatedHumanConfig {
+            perception_noise: 0.0,
+            slow_belief_weight: 0.0,
+            ..Default::default()
+        };
         SimulatedHuman::with_belief(&HumanModelConfig::default(), &cfg, phi)
     }
 
@@ -267,9 +271,17 @@ mod tests {
         h.begin_episode();
         h.update(&s, &s, 1.0, true, &mut rng);
         // Fast belief 0.375 + 0.25·y, slow belief still 0.5.
-        assert!((h.phi() - 0.5 * (0.375 + 0.25 * y + 0.5)).abs() < 1e-12, "{}", h.phi());
+        assert!(
+            (h.phi() - 0.5 * (0.375 + 0.25 * y + 0.5)).abs() < 1e-12,
+            "{}",
+            h.phi()
+        );
         h.end_episode();
         // The slow belief moves halfway toward the episode's mean perceived yield.
-        assert!((h.slow_phi() - (0.25 + 0.5 * y)).abs() < 1e-12, "{}", h.slow_phi());
+        assert!(
+            (h.slow_phi() - (0.25 + 0.5 * y)).abs() < 1e-12,
+            "{}",
+            h.slow_phi()
+        );
     }
 }

@@ -1,7 +1,162 @@
-//! The belief-aware MPPI planner (paper §IV-B).
+//! The belief-aware MPPI planner (paper §IV-B, SPEC §5).
+//!
+//! The planner is split the way Nav2's MPPI controller is, with the algorithm separate from
+//! the data it works on:
+//!
+//! - [`surrogate`]: the deterministic surrogate that rolls the posterior (φ̂, ẑ, b_y) forward
+//!   with the physics — expected Boltzmann human action (or a best responder), joint step,
+//!   eq. belief_proxy for b_y and φ̂, noise-free eq. z_ou for ẑ;
+//! - [`rollout`]: the K × H rollouts as plain structure-of-arrays data;
+//! - [`cost`]: separately weighted, named cost terms (task sub-terms, belief terms), the CVaR
+//!   gate of eq. task_constraint that *wraps* the task term, and the objective that sums them;
+//! - [`mppi`]: the optimiser — sampling around a warm-started nominal, rollouts, weights
+//!   exp(−(J − min J)/λ), weighted-mean update — and its per-step [`PlanDiagnostics`];
+//! - [`Planner`]: the three bundled, as a controller uses them.
+//!
+//! Every number is a field of [`PlannerConfig`]; the paper's values are marked *[paper]*.
 
-use crate::config::{Checker, ConfigError};
+pub mod cost;
+pub mod mppi;
+pub mod rollout;
+pub mod surrogate;
+
+pub use cost::{
+    BeliefShape, BeliefSource, BeliefTerm, CostTerm, CvarGate, Objective, Risk, Scores, StepView, TaskTerm,
+};
+pub use mppi::{Mppi, PlanDiagnostics};
+pub use rollout::Rollouts;
+pub use surrogate::{HumanPredictor, Surrogate, SurrogateState};
+
+use crate::config::{Checker, Config, ConfigError};
+use crate::filter::Posterior;
+use crate::sim::{Control, JointState};
+use rand::Rng;
 use serde::{Deserialize, Serialize};
+
+/// The two weights (w_e, w_d) of a belief cost: entropy weight and directional weight.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BeliefWeights {
+    /// Entropy weight w_e.
+    pub w_e: f64,
+    /// Directional weight w_d.
+    pub w_d: f64,
+}
+
+impl BeliefWeights {
+    fn validate(&self, prefix: &str) -> Result<(), ConfigError> {
+        let c = Checker::new(prefix);
+        c.non_negative("w_e", self.w_e)?;
+        c.non_negative("w_d", self.w_d)
+    }
+}
+
+/// The CVaR gate of eq. task_constraint: M·𝟙[μ + η_r·σ > τ].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CvarConfig {
+    /// Risk aversion η_r *[paper: 1.0]*.
+    pub eta_r: f64,
+    /// Acceptable per-step task cost τ *[paper: 2.5]*.
+    pub tau: f64,
+    /// Penalty M of a gated rollout *[paper: 1e9]*.
+    pub penalty: f64,
+}
+
+impl Default for CvarConfig {
+    fn default() -> Self {
+        Self {
+            eta_r: 1.0,
+            tau: 2.5,
+            penalty: 1e9,
+        }
+    }
+}
+
+impl CvarConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        let c = Checker::new("planner.cvar");
+        c.non_negative("eta_r", self.eta_r)?;
+        c.positive("tau", self.tau)?;
+        c.positive("penalty", self.penalty)
+    }
+}
+
+/// Weights and scales of the task cost c_task *[ours]* (SPEC §5).
+///
+/// Each sub-term is evaluated on the state s^{k+1} reached by a rollout step and the robot
+/// action a_R^k. The scale is set against τ = 2.5 of the CVaR gate: a step with overlapping
+/// footprints costs ≥ `collision` (100), a step touching the other car ≈ `proximity` (5), so
+/// a rollout with either is gated; a normal merging step (lane, heading, effort, speed) costs
+/// well below 1 (at most ≈ 0.6 in the robot's own lane). Against the belief cost (O(1) per
+/// step inside the interaction zone) the lane term is deliberately moderate — 0.5 per step
+/// at the robot's start lane — so that inside the zone the belief term decides how and when
+/// the robot approaches, and outside it the task term alone completes the merge.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TaskCostConfig {
+    /// Cost of a step whose footprints overlap (oriented-rectangle test).
+    pub collision: f64,
+    /// Weight of the proximity barrier `proximity · exp(−clearance / proximity_length)`.
+    pub proximity: f64,
+    /// Length scale of the proximity barrier (m).
+    pub proximity_length: f64,
+    /// Weight of the lane term `lane · ((y_R − y_lane,H) / lane_width)²`.
+    pub lane: f64,
+    /// Weight of the same lane term on the rollout's end state: a cost-to-go for the lane
+    /// deviation left beyond the horizon, outside the CVaR gate. Off (0) by default: any
+    /// value strong enough to make `bait-trust` merge inside the interaction zone (≳ 7) also
+    /// overrides the influence manoeuvre of `bait-infl` and costs BAIT collisions (see the
+    /// planner notes in docs/model.md).
+    pub lane_terminal: f64,
+    /// Weight of the heading term `heading · (θ_R / heading_scale)²`.
+    pub heading: f64,
+    /// Heading scale (rad).
+    pub heading_scale: f64,
+    /// Weight of the steering effort `steer_effort · (δ / δ_max)²`.
+    pub steer_effort: f64,
+    /// Weight of the acceleration effort `accel_effort · (u / u_max)²`.
+    pub accel_effort: f64,
+    /// Weight of the speed term `speed · ((v_max − v_R) / (v_max − v_min))²`.
+    pub speed: f64,
+    /// Cost of a step with the robot's centre off the road.
+    pub offroad: f64,
+}
+
+impl Default for TaskCostConfig {
+    fn default() -> Self {
+        Self {
+            collision: 100.0,
+            proximity: 5.0,
+            proximity_length: 1.0,
+            lane: 0.5,
+            lane_terminal: 0.0,
+            heading: 0.1,
+            heading_scale: 0.5,
+            steer_effort: 0.05,
+            accel_effort: 0.05,
+            speed: 0.2,
+            offroad: 20.0,
+        }
+    }
+}
+
+impl TaskCostConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        let c = Checker::new("planner.task");
+        c.non_negative("collision", self.collision)?;
+        c.non_negative("proximity", self.proximity)?;
+        c.positive("proximity_length", self.proximity_length)?;
+        c.non_negative("lane", self.lane)?;
+        c.non_negative("lane_terminal", self.lane_terminal)?;
+        c.non_negative("heading", self.heading)?;
+        c.positive("heading_scale", self.heading_scale)?;
+        c.non_negative("steer_effort", self.steer_effort)?;
+        c.non_negative("accel_effort", self.accel_effort)?;
+        c.non_negative("speed", self.speed)?;
+        c.non_negative("offroad", self.offroad)
+    }
+}
 
 /// Parameters of the MPPI planner and its cost terms.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -11,19 +166,161 @@ pub struct PlannerConfig {
     pub samples: usize,
     /// Horizon H (steps) *[paper: 5]*.
     pub horizon: usize,
+    /// Std of the Gaussian perturbation of the steering (rad) *[ours]*.
+    pub noise_steer: f64,
+    /// Std of the Gaussian perturbation of the acceleration (m/s²) *[ours]*.
+    pub noise_accel: f64,
+    /// MPPI temperature λ of the weights exp(−(J − min J)/λ) *[ours]*.
+    pub temperature: f64,
+    /// Sample 0 is the unperturbed warm-started nominal *[ours]* (a common MPPI choice: the
+    /// previous plan always competes).
+    pub keep_nominal_sample: bool,
+    /// If the weighted-mean plan is gated while some sample is not, carry out the ungated
+    /// sample of lowest cost instead *[ours]*.
+    pub safe_nominal: bool,
+    /// The surrogate moves b_y and φ̂ (eq. belief_proxy) only on steps whose state satisfies
+    /// I_int, as the simulated human and the filter's geometric channel do *[ours]*.
+    pub gate_latent_by_interaction: bool,
+    /// Influence cost weights of eq. cost_infl *[paper: w_e 0.8, w_d 0.2]*.
+    pub influence: BeliefWeights,
+    /// Trust cost weights of eq. cost_tran *[paper: w_e 0.9, w_d 0.1]*.
+    pub trust: BeliefWeights,
+    /// Weights of the transparent-assertive ablation w_e·H(φ̂)² + w_d·φ̂² *[ours: the trust
+    /// weights, since the ablation only flips the directional regulariser]*.
+    pub transparent_assertive: BeliefWeights,
+    /// Weight w_e of the belief-entropy reward w_e·(1 − H(φ̂))² of the Belief-Entropy
+    /// Stackelberg baseline *[ours: the influence entropy weight, "similar to eq. cost_infl"]*.
+    pub belief_entropy_w_e: f64,
+    /// The CVaR gate.
+    pub cvar: CvarConfig,
+    /// The task cost.
+    pub task: TaskCostConfig,
 }
 
 impl Default for PlannerConfig {
     fn default() -> Self {
-        Self { samples: 100, horizon: 5 }
+        Self {
+            samples: 100,
+            horizon: 5,
+            noise_steer: 0.15,
+            noise_accel: 0.15,
+            temperature: 0.1,
+            keep_nominal_sample: true,
+            safe_nominal: true,
+            gate_latent_by_interaction: true,
+            influence: BeliefWeights { w_e: 0.8, w_d: 0.2 },
+            trust: BeliefWeights { w_e: 0.9, w_d: 0.1 },
+            transparent_assertive: BeliefWeights { w_e: 0.9, w_d: 0.1 },
+            belief_entropy_w_e: 0.8,
+            cvar: CvarConfig::default(),
+            task: TaskCostConfig::default(),
+        }
     }
 }
 
 impl PlannerConfig {
-    /// Checks every field.
+    /// Checks every field; the error names the first offending one.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let c = Checker::new("planner");
         c.at_least("samples", self.samples, 1)?;
-        c.at_least("horizon", self.horizon, 1)
+        c.at_least("horizon", self.horizon, 1)?;
+        c.non_negative("noise_steer", self.noise_steer)?;
+        c.non_negative("noise_accel", self.noise_accel)?;
+        c.positive("temperature", self.temperature)?;
+        self.influence.validate("planner.influence")?;
+        self.trust.validate("planner.trust")?;
+        self.transparent_assertive
+            .validate("planner.transparent_assertive")?;
+        c.non_negative("belief_entropy_w_e", self.belief_entropy_w_e)?;
+        self.cvar.validate()?;
+        self.task.validate()
+    }
+}
+
+/// The optimiser, its objective and its surrogate, bundled as a controller uses them.
+#[derive(Debug, Clone)]
+pub struct Planner {
+    /// The MPPI optimiser (owns the rollouts and all scratch space).
+    pub mppi: Mppi,
+    /// The cost terms.
+    pub objective: Objective,
+    /// The deterministic surrogate the rollouts follow.
+    pub surrogate: Surrogate,
+}
+
+impl Planner {
+    /// A planner for the configured scene with the given human predictor and belief terms.
+    pub fn new(cfg: &Config, predictor: HumanPredictor, belief: Vec<BeliefTerm>) -> Self {
+        let surrogate = Surrogate::new(cfg, predictor);
+        let objective = Objective::new(&cfg.planner, surrogate.world(), belief);
+        let mppi = Mppi::new(&cfg.planner, &surrogate, &objective);
+        Self {
+            mppi,
+            objective,
+            surrogate,
+        }
+    }
+
+    /// Forgets the warm start (call when the physical state resets).
+    pub fn reset(&mut self) {
+        self.mppi.reset();
+    }
+
+    /// One MPPI iteration from the current state, the robot's previous action and the
+    /// posterior; returns the first action of the new nominal.
+    pub fn plan<R: Rng + ?Sized>(
+        &mut self,
+        state: &JointState,
+        robot_prev: Control,
+        posterior: &Posterior,
+        rng: &mut R,
+    ) -> Control {
+        let start = self.surrogate.start(state, robot_prev, posterior);
+        self.mppi.optimize(&start, &self.surrogate, &self.objective, rng)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_papers_values_and_valid() {
+        let c = PlannerConfig::default();
+        c.validate().unwrap();
+        assert_eq!((c.samples, c.horizon), (100, 5));
+        assert_eq!((c.influence.w_e, c.influence.w_d), (0.8, 0.2));
+        assert_eq!((c.trust.w_e, c.trust.w_d), (0.9, 0.1));
+        assert_eq!((c.cvar.eta_r, c.cvar.tau, c.cvar.penalty), (1.0, 2.5, 1e9));
+    }
+
+    #[test]
+    fn validate_names_the_field() {
+        let c = PlannerConfig {
+            temperature: 0.0,
+            ..Default::default()
+        };
+        assert_eq!(c.validate().unwrap_err().field, "planner.temperature");
+        let c = PlannerConfig {
+            task: TaskCostConfig {
+                proximity_length: -1.0,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        assert_eq!(c.validate().unwrap_err().field, "planner.task.proximity_length");
+        let c = PlannerConfig {
+            cvar: CvarConfig {
+                tau: f64::NAN,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        assert_eq!(c.validate().unwrap_err().field, "planner.cvar.tau");
+        let c = PlannerConfig {
+            trust: BeliefWeights { w_e: 0.9, w_d: -0.1 },
+            ..Default::default()
+        };
+        assert_eq!(c.validate().unwrap_err().field, "planner.trust.w_d");
     }
 }

@@ -20,7 +20,13 @@ pub struct OrientedRect {
 impl OrientedRect {
     /// The footprint of a car.
     pub fn of_car(s: &VehicleState, length: f64, width: f64) -> Self {
-        Self { cx: s.x, cy: s.y, theta: s.theta, length, width }
+        Self {
+            cx: s.x,
+            cy: s.y,
+            theta: s.theta,
+            length,
+            width,
+        }
     }
 
     fn axes(&self) -> [(f64, f64); 2] {
@@ -50,14 +56,23 @@ mod tests {
     use super::*;
 
     fn rect(cx: f64, cy: f64, theta: f64) -> OrientedRect {
-        OrientedRect { cx, cy, theta, length: 8.0, width: 4.0 }
+        OrientedRect {
+            cx,
+            cy,
+            theta,
+            length: 8.0,
+            width: 4.0,
+        }
     }
 
     #[test]
     fn aligned_cases() {
         assert!(rect(0.0, 0.0, 0.0).overlaps(&rect(7.9, 0.0, 0.0)));
         assert!(!rect(0.0, 0.0, 0.0).overlaps(&rect(8.1, 0.0, 0.0)));
-        assert!(!rect(0.0, 0.0, 0.0).overlaps(&rect(8.0, 0.0, 0.0)), "touching is not overlap");
+        assert!(
+            !rect(0.0, 0.0, 0.0).overlaps(&rect(8.0, 0.0, 0.0)),
+            "touching is not overlap"
+        );
         assert!(rect(0.0, 0.0, 0.0).overlaps(&rect(0.0, 3.9, 0.0)));
         assert!(!rect(0.0, 0.0, 0.0).overlaps(&rect(0.0, 4.1, 0.0)));
     }

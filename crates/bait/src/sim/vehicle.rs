@@ -110,7 +110,16 @@ mod tests {
     #[test]
     fn straight_step_matches_hand_computation() {
         // v' = 1.5 + (0.25 - 0.06) = 1.69; x' = (1.5 + 1.69)/2 = 1.595.
-        let s = params().step(VehicleState { x: 0.0, y: 0.0, theta: 0.0, v: 1.5 }, Control::new(0.0, 0.25), 1.0);
+        let s = params().step(
+            VehicleState {
+                x: 0.0,
+                y: 0.0,
+                theta: 0.0,
+                v: 1.5,
+            },
+            Control::new(0.0, 0.25),
+            1.0,
+        );
         assert!((s.v - 1.69).abs() < 1e-12);
         assert!((s.x - 1.595).abs() < 1e-12);
         assert_eq!(s.y, 0.0);
@@ -120,7 +129,16 @@ mod tests {
     #[test]
     fn steering_step_matches_hand_computation() {
         // δ = 0.5: β = atan(0.5·tan 0.5) = 0.266_646_6…; u = 0 → v' = 1.5 − 0.06 = 1.44.
-        let s = params().step(VehicleState { x: 1.0, y: 2.0, theta: 0.1, v: 1.5 }, Control::new(0.5, 0.0), 1.0);
+        let s = params().step(
+            VehicleState {
+                x: 1.0,
+                y: 2.0,
+                theta: 0.1,
+                v: 1.5,
+            },
+            Control::new(0.5, 0.0),
+            1.0,
+        );
         let beta = (0.5_f64 * 0.5_f64.tan()).atan();
         assert!((beta - 0.266_646_6).abs() < 1e-6);
         let v1 = 1.44;
@@ -139,18 +157,42 @@ mod tests {
     #[test]
     fn speed_and_controls_are_clipped() {
         let p = params();
-        let s = p.step(VehicleState { v: 1.7, ..Default::default() }, Control::new(3.0, 9.0), 1.0);
+        let s = p.step(
+            VehicleState {
+                v: 1.7,
+                ..Default::default()
+            },
+            Control::new(3.0, 9.0),
+            1.0,
+        );
         assert_eq!(s.v, 1.75);
-        let unclipped = p.step(VehicleState { v: 1.7, ..Default::default() }, Control::new(0.5, 0.5), 1.0);
+        let unclipped = p.step(
+            VehicleState {
+                v: 1.7,
+                ..Default::default()
+            },
+            Control::new(0.5, 0.5),
+            1.0,
+        );
         assert_eq!(s, unclipped);
-        let s = p.step(VehicleState { v: 0.1, ..Default::default() }, Control::new(0.0, -0.5), 1.0);
+        let s = p.step(
+            VehicleState {
+                v: 0.1,
+                ..Default::default()
+            },
+            Control::new(0.0, -0.5),
+            1.0,
+        );
         assert_eq!(s.v, 0.0);
     }
 
     #[test]
     fn substeps_cover_the_same_time() {
         let p = params();
-        let s0 = VehicleState { v: 1.0, ..Default::default() };
+        let s0 = VehicleState {
+            v: 1.0,
+            ..Default::default()
+        };
         let one = p.advance(s0, Control::new(0.0, 0.3), 1.0, 1);
         let ten = p.advance(s0, Control::new(0.0, 0.3), 1.0, 10);
         // Straight line under constant acceleration: trapezoidal integration is exact.

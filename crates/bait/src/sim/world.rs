@@ -97,7 +97,12 @@ fn params_of(car: &CarConfig, cfg: &WorldConfig) -> VehicleParams {
 }
 
 fn start_of(car: &CarConfig) -> VehicleState {
-    VehicleState { x: car.x0, y: car.y0, theta: car.theta0, v: car.v0 }
+    VehicleState {
+        x: car.x0,
+        y: car.y0,
+        theta: car.theta0,
+        v: car.v0,
+    }
 }
 
 /// What one joint step did.
@@ -129,7 +134,10 @@ impl World {
             dt: cfg.dt,
             substeps: cfg.sim_substeps,
             d_interact: cfg.d_interact,
-            start: JointState { robot: start_of(&cfg.robot), human: start_of(&cfg.human) },
+            start: JointState {
+                robot: start_of(&cfg.robot),
+                human: start_of(&cfg.human),
+            },
             offroad_penalty: cfg.offroad_penalty,
             collision_penalty: cfg.collision_penalty,
             merge_lateral_tol: cfg.merge_lateral_tol,
@@ -154,8 +162,11 @@ impl World {
     /// Whether the two footprints overlap.
     #[inline]
     pub fn collides(&self, s: &JointState) -> bool {
-        OrientedRect::of_car(&s.robot, self.robot.length, self.robot.width)
-            .overlaps(&OrientedRect::of_car(&s.human, self.human.length, self.human.width))
+        OrientedRect::of_car(&s.robot, self.robot.length, self.robot.width).overlaps(&OrientedRect::of_car(
+            &s.human,
+            self.human.length,
+            self.human.width,
+        ))
     }
 
     /// Interaction indicator I_int: within d_interact and the robot longitudinally ahead.
@@ -176,7 +187,12 @@ impl World {
         } else {
             next.human.x - s.human.x
         };
-        StepEvent { state: next, lane_progress, collision, human_offroad }
+        StepEvent {
+            state: next,
+            lane_progress,
+            collision,
+            human_offroad,
+        }
     }
 
     /// Merge success of a final state: the robot in the human's lane, aligned, at least one car

@@ -1,0 +1,108 @@
+//! Benchmark of one `HierarchicalFilter::update` at the paper's sizes (N_φ = 20, N_z = 50,
+//! W = 5, A = 15) on a mid-merge state with a full window.
+//!
+//! `cargo bench -p bait --bench filter` reports criterion's estimate and then, from a plain
+//! timing loop of 20 000 updates, the median, p99 and max of a single update.
+
+use bait::config::{HumanModelConfig, WorldConfig};
+use bait::control::Transition;
+use bait::filter::{FilterConfig, HierarchicalFilter};
+use bait::human::FeatureModel;
+use bait::sim::{Control, JointState, VehicleState, World};
+use criterion::Criterion;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::hint::black_box;
+use std::time::Instant;
+
+/// A filter with a full window and a transition in the middle of a merge (robot 8 m ahead,
+/// half-way across, closing the lateral gap), inside the interaction zone.
+fn setup() -> (HierarchicalFilter, Transition, ChaCha8Rng) {
+    let world = World::new(&WorldConfig::default());
+    let human = HumanModelConfig::default();
+    let features = FeatureModel::new(&world, &human);
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let cfg = FilterConfig::default();
+    assert_eq!(
+        (cfg.n_phi, cfg.n_z, cfg.window, features.n_actions()),
+        (20, 50, 5, 15)
+    );
+    let mut filter = HierarchicalFilter::new(&cfg, &human, features.clone(), &mut rng);
+    let from = JointState {
+        robot: VehicleState {
+            x: 18.0,
+            y: 5.0,
+            theta: -0.12,
+            v: 1.5,
+        },
+        human: VehicleState {
+            x: 10.0,
+            y: 0.2,
+            theta: 0.01,
+            v: 1.6,
+        },
+    };
+    let held = Control::new(-0.2, 0.0);
+    let robot = Control::new(-0.15, 0.0);
+    let mut tr = Transition {
+        from,
+        robot_held: held,
+        robot_action: robot,
+        human_action: 0,
+        to: from,
+    };
+    for a in [8, 7, 10, 4, 7] {
+        tr.human_action = a;
+        tr.to = world.propagate(&from, robot, features.actions()[a]);
+        filter
+            .update(&tr, world.interacting(&tr.to), &mut rng)
+            .expect("valid transition");
+    }
+    (filter, tr, rng)
+}
+
+fn bench_update(c: &mut Criterion) {
+    let (mut filter, tr, mut rng) = setup();
+    c.bench_function("filter_update_paper_sizes", |b| {
+        b.iter(|| {
+            filter
+                .update(black_box(&tr), black_box(true), &mut rng)
+                .expect("valid")
+        })
+    });
+}
+
+/// Median / p99 / max of single updates from a plain timing loop.
+fn percentiles() {
+    let (mut filter, tr, mut rng) = setup();
+    for _ in 0..500 {
+        filter.update(&tr, true, &mut rng).expect("valid");
+    }
+    let n = 20_000;
+    let mut t = Vec::with_capacity(n);
+    for _ in 0..n {
+        let start = Instant::now();
+        filter.update(black_box(&tr), true, &mut rng).expect("valid");
+        t.push(start.elapsed().as_secs_f64() * 1e6);
+    }
+    t.sort_by(f64::total_cmp);
+    let q = |p: f64| t[((p * n as f64) as usize).min(n - 1)];
+    println!(
+        "filter update (N_φ = 20, N_z = 50, W = 5, A = 15), {n} single updates: \
+         median {:.1} µs, p90 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
+        q(0.5),
+        q(0.9),
+        q(0.99),
+        t[n - 1]
+    );
+}
+
+fn main() {
+    let mut c = Criterion::default().configure_from_args();
+    bench_update(&mut c);
+    c.final_summary();
+    // Only when benchmarking for real (`cargo bench` passes `--bench`), not in `--test` mode.
+    if std::env::args().any(|a| a == "--bench") {
+        percentiles();
+    }
+}

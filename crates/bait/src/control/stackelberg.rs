@@ -1,0 +1,165 @@
+//! The Stackelberg baselines (paper §V-B, SPEC §6), on the same sampler, horizon, physics and
+//! task cost as BAIT.
+//!
+//! - `stackelberg`: the human is a stationary best responder with fixed weights
+//!   z = z_tgt(φ_fixed) (default φ_fixed = 0.5): at every rollout step it plays
+//!   argmin_a zᵀ r̄(s, a_R, a) over the action grid ([`HumanPredictor::BestResponse`]). Task
+//!   cost and CVaR gate only; the filter is ignored.
+//! - `belief-entropy-stackelberg`: the same plus the belief-entropy reward w_e·(1 − H(φ̂))²
+//!   (as a cost, gated by I_int like C_belief), where φ̂ is the geometric moving average b_y
+//!   *alone*: the controller keeps its own b_y by eq. belief_proxy from the observed geometry
+//!   (initialised once per trial, carried across episodes, updated only while I_int holds when
+//!   `gate_latent_by_interaction` is on — the same convention as the surrogate) and the
+//!   rollouts propagate it by eq. belief_proxy. It does not read the filter's posterior
+//!   *[ours: keeps the baseline independent of the particle filter]*.
+
+use super::{Controller, Observation};
+use crate::config::Config;
+use crate::filter::Posterior;
+use crate::human::latent::{z_target, YieldProxy};
+use crate::human::policy::full_z;
+use crate::plan::{BeliefShape, BeliefSource, BeliefTerm, HumanPredictor, PlanDiagnostics, Planner};
+use crate::rng::StreamRng;
+use crate::sim::{Control, JointState};
+
+/// The robot's own geometric yield belief b_y (eq. belief_proxy), for the baseline that uses
+/// it instead of the filter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct YieldBelief {
+    proxy: YieldProxy,
+    dt: f64,
+    gate: bool,
+    b_y: f64,
+    prev: Option<JointState>,
+}
+
+impl YieldBelief {
+    /// b_y = `initial` at the start of a trial.
+    pub fn new(proxy: YieldProxy, dt: f64, gate_by_interaction: bool, initial: f64) -> Self {
+        Self {
+            proxy,
+            dt,
+            gate: gate_by_interaction,
+            b_y: initial,
+            prev: None,
+        }
+    }
+
+    /// The current b_y.
+    pub fn value(&self) -> f64 {
+        self.b_y
+    }
+
+    /// Forgets the previous state (the physical state resets; b_y itself carries over).
+    pub fn begin_episode(&mut self) {
+        self.prev = None;
+    }
+
+    /// Observes the current state: from the second state of an episode on, y^t from the
+    /// lateral gap and its rate, then eq. belief_proxy (only while `interacting` if gated).
+    pub fn observe(&mut self, now: &JointState, interacting: bool) {
+        if let Some(prev) = self.prev {
+            if interacting || !self.gate {
+                let gap = now.lateral_gap();
+                let y = self.proxy.target(gap, (gap - prev.lateral_gap()) / self.dt);
+                self.b_y = self.proxy.smooth(self.b_y, y);
+            }
+        }
+        self.prev = Some(*now);
+    }
+}
+
+/// A Stackelberg planner, optionally with the belief-entropy reward.
+#[derive(Debug)]
+pub struct Stackelberg {
+    planner: Planner,
+    rng: StreamRng,
+    z: [f64; 5],
+    yield_belief: Option<YieldBelief>,
+}
+
+impl Stackelberg {
+    /// `stackelberg` (`entropy_reward = false`) or `belief-entropy-stackelberg` (`true`) for
+    /// one trial, drawing its noise from `rng`.
+    pub fn new(cfg: &Config, entropy_reward: bool, rng: StreamRng) -> Self {
+        let sc = &cfg.controllers.stackelberg;
+        let h = &cfg.human;
+        let z = full_z(z_target(sc.phi, h.z_cons, h.z_aggr), h.z_fixed);
+        let belief = if entropy_reward {
+            vec![BeliefTerm {
+                shape: BeliefShape::Entropy {
+                    w_e: cfg.planner.belief_entropy_w_e,
+                },
+                source: BeliefSource::YieldBelief,
+                weight: 1.0,
+            }]
+        } else {
+            Vec::new()
+        };
+        let planner = Planner::new(cfg, HumanPredictor::BestResponse { z }, belief);
+        let yield_belief = entropy_reward.then(|| {
+            YieldBelief::new(
+                *planner.surrogate.proxy(),
+                cfg.world.dt,
+                cfg.planner.gate_latent_by_interaction,
+                sc.initial_yield_belief,
+            )
+        });
+        Self {
+            planner,
+            rng,
+            z,
+            yield_belief,
+        }
+    }
+
+    /// The planner (for inspection).
+    pub fn planner(&self) -> &Planner {
+        &self.planner
+    }
+
+    /// The controller's own b_y (belief-entropy variant only).
+    pub fn yield_belief(&self) -> Option<f64> {
+        self.yield_belief.as_ref().map(YieldBelief::value)
+    }
+}
+
+impl Controller for Stackelberg {
+    fn act(&mut self, obs: &Observation<'_>) -> Control {
+        if obs.step == 0 {
+            self.planner.reset();
+            if let Some(yb) = &mut self.yield_belief {
+                yb.begin_episode();
+            }
+        }
+        let b_y = match &mut self.yield_belief {
+            Some(yb) => {
+                yb.observe(obs.state, obs.interacting);
+                yb.value()
+            }
+            None => obs.posterior.b_y,
+        };
+        // The best-responder surrogate ignores φ̂ and ẑ; only b_y matters (to the entropy term).
+        let own = Posterior {
+            phi: b_y,
+            z: self.z,
+            b_y,
+        };
+        self.planner.plan(obs.state, obs.robot_prev, &own, &mut self.rng)
+    }
+
+    fn plan(&self) -> &[Control] {
+        self.planner.mppi.nominal()
+    }
+
+    fn begin_episode(&mut self) {
+        self.planner.reset();
+        if let Some(yb) = &mut self.yield_belief {
+            yb.begin_episode();
+        }
+    }
+
+    fn diagnostics(&self) -> Option<&PlanDiagnostics> {
+        Some(self.planner.mppi.diagnostics())
+    }
+}

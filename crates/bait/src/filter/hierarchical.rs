@@ -1,0 +1,800 @@
+//! The two-layer particle filter B^t = {φ^(i), w_φ^(i), {z^(i,j), w_z^(i,j)}_j}_i
+//! (eq. pf_state) with its prediction, update and resampling steps (paper §IV-A, SPEC §4).
+//!
+//! One call of [`HierarchicalFilter::update`] per observed transition:
+//!
+//! 1. **validate** the transition and compute its A × 5 feature table once (the features do
+//!    not depend on z, so every particle shares it); nothing is mutated if this fails;
+//! 2. **predict**: φ by the mixture-Beta kernel, z by the OU step (eq. z_ou) toward
+//!    z_tgt(φ^{t+1}) of its parent;
+//! 3. **geometric proxy**: y^t from the lateral gap of the end state and its rate, b_y by
+//!    eq. belief_proxy — only while I_int = 1 (see [`HierarchicalFilter::update`]);
+//! 4. push the split feature table and the observed action into the window of the last W
+//!    steps;
+//! 5. **z layer**: ℓ_z over the decayed window (eq. z_logll_history), soft inertia
+//!    (eq. z_weight_update);
+//! 6. **φ layer**: ℓ_φ = log Σ_j exp ℓ_z (eq. phi_logll_history), fused with the geometric
+//!    likelihood N(b_y; φ, σ²) gated by I_int (eq. phi_weight_update);
+//! 7. **resample** each layer when its ESS drops below `ess_fraction · N`: the φ layer by
+//!    Liu–West kernel smoothing in logit space (a child copies its ancestor's z-ensemble),
+//!    each z-ensemble systematically, then a fraction `z_injection` replaced by prior draws
+//!    from p(z | φ^(i));
+//! 8. a layer whose weights all vanish (all −∞ / NaN in log space) is re-initialised from
+//!    its prior instead of ever carrying NaN.
+//!
+//! All buffers are allocated in [`HierarchicalFilter::new`]; `update` allocates nothing.
+
+use super::resample::systematic;
+use super::weights::{
+    ess, fill_uniform, log_normal_pdf, normalise, normalise_log_weights, softmax_into, weights_from_log,
+};
+use super::{FilterConfig, Posterior};
+use crate::config::HumanModelConfig;
+use crate::control::Transition;
+use crate::human::features::{FeatureModel, Features, N_FEATURES};
+use crate::human::latent::{clamp_phi, ou_step, sigmoid, z_target, BetaKernel, YieldProxy};
+use crate::human::policy::{full_z, SplitRow};
+use rand::Rng;
+use rand_distr::{Beta, Distribution, StandardNormal};
+
+/// Why a transition was rejected. The filter is left exactly as it was before the call.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FilterError {
+    /// A coordinate of the `from` or `to` state is NaN or infinite.
+    #[error("non-finite `{which}` state in the transition")]
+    NonFiniteState {
+        /// `"from"` or `"to"`.
+        which: &'static str,
+    },
+    /// The held robot action (the one the human saw) is NaN or infinite.
+    #[error("non-finite held robot action in the transition")]
+    NonFiniteControl,
+    /// The observed human action is not an index of the action grid.
+    #[error("human action index {index} is outside the action grid (A = {n_actions})")]
+    ActionOutOfRange {
+        /// The offending index.
+        index: usize,
+        /// Size A of the grid.
+        n_actions: usize,
+    },
+    /// The state is finite but so extreme that the feature table overflows (e.g. a heading
+    /// of 1e200 rad): the action likelihood cannot be evaluated.
+    #[error("the feature table of the transition is not finite (state outside the human model's range)")]
+    NonFiniteFeatures,
+}
+
+/// What the last [`HierarchicalFilter::update`] did (for logs and tests).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct UpdateDiagnostics {
+    /// ESS of the φ layer after reweighting, before resampling.
+    pub ess_phi: f64,
+    /// Mean ESS of the z-ensembles after reweighting, before resampling.
+    pub mean_ess_z: f64,
+    /// The φ layer was resampled (Liu–West).
+    pub resampled_phi: bool,
+    /// Number of z-ensembles resampled.
+    pub resampled_z: usize,
+    /// The φ layer was re-initialised from its prior (all its weights vanished).
+    pub reinit_phi: bool,
+    /// Number of z-ensembles re-initialised from p(z | φ) (all their likelihoods vanished).
+    pub reinit_z: usize,
+    /// The instantaneous yield target y^t, when the geometric channel was active (I_int = 1).
+    pub yield_target: Option<f64>,
+}
+
+/// The hierarchical particle filter over (φ, z) of paper §IV-A.
+///
+/// The particles, weights and b_y describe the human's latent state, which persists across
+/// the episodes of a trial; only the action window is cleared by
+/// [`begin_episode`](Self::begin_episode). Build one per trial.
+#[derive(Debug, Clone)]
+pub struct HierarchicalFilter {
+    cfg: FilterConfig,
+    features: FeatureModel,
+    kernel: BetaKernel,
+    phi_prior: Option<Beta<f64>>,
+    proxy: YieldProxy,
+    z_cons: [f64; 2],
+    z_aggr: [f64; 2],
+    z_fixed: [f64; 3],
+    alpha_ou: f64,
+    sigma_z: f64,
+    eta: f64,
+    n_phi: usize,
+    n_z: usize,
+    n_actions: usize,
+    window: usize,
+    n_inject: usize,
+
+    /// φ^(i).
+    phi: Vec<f64>,
+    /// w_φ^(i), normalised.
+    w_phi: Vec<f64>,
+    /// z^(i,j) on the two adapted dims; ensemble i is `z[i·N_z .. (i+1)·N_z]`.
+    z: Vec<[f64; 2]>,
+    /// w_z^(i,j), each ensemble normalised.
+    w_z: Vec<f64>,
+    /// Geometric yield belief b_y (eq. belief_proxy).
+    b_y: f64,
+
+    /// Ring buffer of the last W split feature tables (W × A rows).
+    hist_rows: Vec<SplitRow>,
+    /// Observed action of each window slot.
+    hist_obs: Vec<usize>,
+    /// Filled slots (≤ W).
+    hist_len: usize,
+    /// Next slot to write.
+    hist_head: usize,
+    /// ρ^age for age 0 … W−1.
+    decay: Vec<f64>,
+    /// Window slots from newest (age 0) to oldest, refreshed each update.
+    order: Vec<usize>,
+
+    // Scratch, allocated once.
+    table: Vec<Features>,
+    logits: Vec<f64>,
+    pending: Vec<SplitRow>,
+    ll_z: Vec<f64>,
+    soft: Vec<f64>,
+    log_w_phi: Vec<f64>,
+    ancestors: Vec<usize>,
+    phi_tmp: Vec<f64>,
+    z_tmp: Vec<[f64; 2]>,
+    w_z_tmp: Vec<f64>,
+
+    diag: UpdateDiagnostics,
+}
+
+#[inline]
+fn normal2<R: Rng + ?Sized>(rng: &mut R) -> [f64; 2] {
+    [rng.sample(StandardNormal), rng.sample(StandardNormal)]
+}
+
+/// log π_H(a_obs | s, z) of eq. boltzmann_policy over split rows — the same value as
+/// `policy::log_prob_of`, with each logit evaluated once into `buf` (length A).
+#[inline]
+fn log_prob_buffered(rows: &[SplitRow], observed: usize, z: [f64; 2], eta: f64, buf: &mut [f64]) -> f64 {
+    let mut m = f64::NEG_INFINITY;
+    for (b, r) in buf.iter_mut().zip(rows) {
+        *b = r.logit(z, eta);
+        m = m.max(*b);
+    }
+    let s: f64 = buf.iter().map(|&b| (b - m).exp()).sum();
+    buf[observed] - m - s.ln()
+}
+
+#[inline]
+fn logit(p: f64) -> f64 {
+    (p / (1.0 - p)).ln()
+}
+
+impl HierarchicalFilter {
+    /// A filter at its prior: φ^(i) ~ Beta(c, c) with c = `filter.reset_shape` (the kernel's
+    /// reset distribution; uniform for the paper's c = 1), z^(i,j) ~ p(z | φ^(i)) =
+    /// N(z_tgt(φ^(i)), z_prior_std²·I) on the two adapted dims, uniform weights, b_y = 0.5,
+    /// an empty action window.
+    ///
+    /// `filter` should satisfy [`FilterConfig::validate`]; construction never panics (sizes
+    /// of 0 are raised to 1). The likelihood uses the robot's model of the human: `human.eta`,
+    /// the prototypes, the fixed weights, α_ou, σ_z and the yield-target gains.
+    pub fn new<R: Rng + ?Sized>(
+        filter: &FilterConfig,
+        human: &HumanModelConfig,
+        features: FeatureModel,
+        rng: &mut R,
+    ) -> Self {
+        let n_phi = filter.n_phi.max(1);
+        let n_z = filter.n_z.max(1);
+        let window = filter.window.max(1);
+        let n_actions = features.n_actions();
+        let n_inject = ((filter.z_injection * n_z as f64).round().max(0.0) as usize).min(n_z);
+        let mut f = Self {
+            cfg: FilterConfig {
+                n_phi,
+                n_z,
+                window,
+                ..filter.clone()
+            },
+            features,
+            kernel: BetaKernel {
+                kappa: filter.kappa,
+                reset_prob: filter.reset_prob,
+                reset_shape: filter.reset_shape,
+            },
+            phi_prior: Beta::new(filter.reset_shape, filter.reset_shape).ok(),
+            proxy: YieldProxy {
+                gap0: human.yield_gap0,
+                k_gap: human.yield_k_gap,
+                k_rate: human.yield_k_rate,
+                alpha: human.alpha_phi,
+            },
+            z_cons: human.z_cons,
+            z_aggr: human.z_aggr,
+            z_fixed: human.z_fixed,
+            alpha_ou: human.alpha_ou,
+            sigma_z: human.sigma_z,
+            eta: human.eta,
+            n_phi,
+            n_z,
+            n_actions,
+            window,
+            n_inject,
+            phi: vec![0.5; n_phi],
+            w_phi: vec![1.0 / n_phi as f64; n_phi],
+            z: vec![[0.0; 2]; n_phi * n_z],
+            w_z: vec![1.0 / n_z as f64; n_phi * n_z],
+            b_y: 0.5,
+            hist_rows: vec![SplitRow::default(); window * n_actions],
+            hist_obs: vec![0; window],
+            hist_len: 0,
+            hist_head: 0,
+            decay: (0..window).map(|age| filter.rho.powi(age as i32)).collect(),
+            order: vec![0; window],
+            table: vec![[0.0; N_FEATURES]; n_actions],
+            logits: vec![0.0; n_actions],
+            pending: vec![SplitRow::default(); n_actions],
+            ll_z: vec![0.0; n_phi * n_z],
+            soft: vec![0.0; n_z],
+            log_w_phi: vec![0.0; n_phi],
+            ancestors: vec![0; n_phi.max(n_z)],
+            phi_tmp: vec![0.0; n_phi],
+            z_tmp: vec![[0.0; 2]; n_phi * n_z],
+            w_z_tmp: vec![0.0; n_phi * n_z],
+            diag: UpdateDiagnostics::default(),
+        };
+        f.reinit_phi_layer(rng);
+        f
+    }
+
+    /// Start of an episode: the physical state was reset, so the action window is cleared
+    /// (states are not continuous across episodes). Particles, weights and b_y are kept:
+    /// the human's latent state persists across the episodes of a trial.
+    pub fn begin_episode(&mut self) {
+        self.hist_len = 0;
+        self.hist_head = 0;
+    }
+
+    /// The configuration in force (sizes raised to at least 1).
+    pub fn config(&self) -> &FilterConfig {
+        &self.cfg
+    }
+
+    /// The feature model the likelihood is evaluated with.
+    pub fn features(&self) -> &FeatureModel {
+        &self.features
+    }
+
+    /// φ^(i), i = 1 … N_φ.
+    pub fn phi_particles(&self) -> &[f64] {
+        &self.phi
+    }
+
+    /// Normalised w_φ^(i).
+    pub fn phi_weights(&self) -> &[f64] {
+        &self.w_phi
+    }
+
+    /// The z-ensemble {z^(i,j)}_j of φ-particle `i` (adapted dims: progress, safety).
+    /// Panics if `i ≥ N_φ`.
+    pub fn z_particles(&self, i: usize) -> &[[f64; 2]] {
+        &self.z[i * self.n_z..(i + 1) * self.n_z]
+    }
+
+    /// Normalised weights {w_z^(i,j)}_j of ensemble `i`. Panics if `i ≥ N_φ`.
+    pub fn z_weights(&self, i: usize) -> &[f64] {
+        &self.w_z[i * self.n_z..(i + 1) * self.n_z]
+    }
+
+    /// The geometric yield belief b_y (eq. belief_proxy).
+    pub fn b_y(&self) -> f64 {
+        self.b_y
+    }
+
+    /// Number of steps currently in the action window (≤ W).
+    pub fn window_len(&self) -> usize {
+        self.hist_len
+    }
+
+    /// What the last update did.
+    pub fn diagnostics(&self) -> UpdateDiagnostics {
+        self.diag
+    }
+
+    /// The posterior summary: φ̂ = Σ_i w_φ^(i) φ^(i), ẑ = Σ_i w_φ^(i) Σ_j w_z^(i,j) z^(i,j)
+    /// completed to the full 5-vector with the fixed weights, and b_y.
+    pub fn posterior(&self) -> Posterior {
+        let mut phi = 0.0;
+        let mut z = [0.0; 2];
+        for i in 0..self.n_phi {
+            let wi = self.w_phi[i];
+            phi += wi * self.phi[i];
+            let range = i * self.n_z..(i + 1) * self.n_z;
+            for (zj, wj) in self.z[range.clone()].iter().zip(&self.w_z[range]) {
+                z[0] += wi * wj * zj[0];
+                z[1] += wi * wj * zj[1];
+            }
+        }
+        Posterior {
+            phi,
+            z: full_z(z, self.z_fixed),
+            b_y: self.b_y,
+        }
+    }
+
+    /// Assimilates one observed transition (steps 1–8 of the module docs).
+    ///
+    /// `interacting` is I_int for the transition — the runner passes the indicator of the
+    /// end state `tr.to`, the same one the simulated human uses for this step. It gates both
+    /// the geometric channel of eq. phi_weight_update *and* the update of b_y itself: the
+    /// simulated human moves φ^GT only inside the interaction zone, and b_y is the robot's
+    /// mirror of that belief, so it must not drift on geometry the human ignores (e.g. far
+    /// apart, or the robot behind after a failed merge). `tr.robot_action` is not used (its
+    /// effect is already in `tr.to`).
+    ///
+    /// On `Err` nothing has changed and the filter can be used as before.
+    pub fn update<R: Rng + ?Sized>(
+        &mut self,
+        tr: &Transition,
+        interacting: bool,
+        rng: &mut R,
+    ) -> Result<(), FilterError> {
+        self.validate_and_tabulate(tr)?;
+        let mut diag = UpdateDiagnostics::default();
+
+        self.predict(rng);
+
+        if interacting {
+            let y = self.yield_target(tr);
+            // eq. belief_proxy: b_y ← (1 − α_φ)·b_y + α_φ·y^t.
+            self.b_y = self.proxy.smooth(self.b_y, y);
+            diag.yield_target = Some(y);
+        }
+
+        self.push_window(tr.human_action);
+        self.window_log_likelihoods();
+
+        let mut ess_z_sum = 0.0;
+        for i in 0..self.n_phi {
+            let (ll_phi, reinit) = self.reweight_z(i, rng);
+            self.log_w_phi[i] = ll_phi;
+            diag.reinit_z += usize::from(reinit);
+            ess_z_sum += ess(&self.w_z[i * self.n_z..(i + 1) * self.n_z]);
+        }
+        diag.mean_ess_z = ess_z_sum / self.n_phi as f64;
+
+        // eq. phi_weight_update: log w̃ = log w + ℓ_φ/T_φ + I_int/T_φ · log N(b_y; φ, σ²).
+        for i in 0..self.n_phi {
+            let mut lw = self.w_phi[i].ln() + self.log_w_phi[i] / self.cfg.t_phi;
+            if interacting {
+                lw += log_normal_pdf(self.b_y, self.phi[i], self.cfg.geo_sigma) / self.cfg.t_phi;
+            }
+            self.log_w_phi[i] = lw;
+        }
+        diag.reinit_phi = !self.set_phi_log_weights(rng);
+        diag.ess_phi = ess(&self.w_phi);
+
+        if !diag.reinit_phi && diag.ess_phi < self.cfg.ess_fraction * self.n_phi as f64 {
+            self.liu_west(rng);
+            diag.resampled_phi = true;
+        }
+        for i in 0..self.n_phi {
+            let w = &self.w_z[i * self.n_z..(i + 1) * self.n_z];
+            if ess(w) < self.cfg.ess_fraction * self.n_z as f64 {
+                self.resample_z(i, rng);
+                diag.resampled_z += 1;
+            }
+        }
+        self.diag = diag;
+        Ok(())
+    }
+
+    /// Step 1: checks the transition and fills `pending` with its split feature table,
+    /// computed once from (s^t, a_R held). Mutates scratch only.
+    fn validate_and_tabulate(&mut self, tr: &Transition) -> Result<(), FilterError> {
+        if !tr.from.is_finite() {
+            return Err(FilterError::NonFiniteState { which: "from" });
+        }
+        if !tr.to.is_finite() {
+            return Err(FilterError::NonFiniteState { which: "to" });
+        }
+        if !(tr.robot_held.steer.is_finite() && tr.robot_held.accel.is_finite()) {
+            return Err(FilterError::NonFiniteControl);
+        }
+        if tr.human_action >= self.n_actions {
+            return Err(FilterError::ActionOutOfRange {
+                index: tr.human_action,
+                n_actions: self.n_actions,
+            });
+        }
+        self.features.table_into(&tr.from, tr.robot_held, &mut self.table);
+        for (p, row) in self.pending.iter_mut().zip(&self.table) {
+            *p = SplitRow::new(row, self.z_fixed);
+            if !(p.progress.is_finite() && p.safety.is_finite() && p.fixed.is_finite()) {
+                return Err(FilterError::NonFiniteFeatures);
+            }
+        }
+        Ok(())
+    }
+
+    /// Step 2, prediction: φ^{t+1} ~ (1 − ε)·Beta(κφ, κ(1 − φ)) + ε·Beta(c, c), then
+    /// eq. z_ou: z^{t+1} = z + α_ou·(z_tgt(φ^{t+1}) − z) + σ_z·ξ for every child.
+    fn predict<R: Rng + ?Sized>(&mut self, rng: &mut R) {
+        for i in 0..self.n_phi {
+            self.phi[i] = self.kernel.sample(self.phi[i], rng);
+            let tgt = z_target(self.phi[i], self.z_cons, self.z_aggr);
+            for z in &mut self.z[i * self.n_z..(i + 1) * self.n_z] {
+                *z = ou_step(*z, tgt, self.alpha_ou, self.sigma_z, normal2(rng));
+            }
+        }
+    }
+
+    /// Step 3: the noise-free yield target y^t = σ(k_g·(g − g₀) + k_c·ġ) with g the lateral
+    /// gap of the end state and ġ = (g(to) − g(from))/Δt (as the simulated human perceives
+    /// it, without its perception noise).
+    fn yield_target(&self, tr: &Transition) -> f64 {
+        let gap = tr.to.lateral_gap();
+        let rate = (gap - tr.from.lateral_gap()) / self.features.world().dt;
+        let y = self.proxy.target(gap, rate);
+        if y.is_finite() {
+            y
+        } else {
+            0.5
+        }
+    }
+
+    /// Step 4: the pending split table and the observed action enter the window.
+    fn push_window(&mut self, observed: usize) {
+        let a = self.n_actions;
+        let slot = self.hist_head;
+        self.hist_rows[slot * a..(slot + 1) * a].copy_from_slice(&self.pending);
+        self.hist_obs[slot] = observed;
+        self.hist_head = (slot + 1) % self.window;
+        self.hist_len = (self.hist_len + 1).min(self.window);
+        for age in 0..self.hist_len {
+            self.order[age] = (self.hist_head + self.window - 1 - age) % self.window;
+        }
+    }
+
+    /// Step 5a, eq. z_logll_history for every particle:
+    /// ℓ_z^(i,j) = Σ_{τ=t−W+1}^{t} ρ^{t−τ} log π_H(a^τ | s^τ, z^(i,j)), evaluated with the
+    /// particle's *current* z on every step of the window. NaN (only possible when logits
+    /// overflow) is stored as −∞.
+    fn window_log_likelihoods(&mut self) {
+        let a = self.n_actions;
+        let eta = self.eta;
+        let rows = &self.hist_rows;
+        let obs = &self.hist_obs;
+        let steps = &self.order[..self.hist_len];
+        let decay = &self.decay;
+        let buf = &mut self.logits;
+        for (ll, z) in self.ll_z.iter_mut().zip(&self.z) {
+            let mut l = 0.0;
+            for (age, &slot) in steps.iter().enumerate() {
+                l += decay[age] * log_prob_buffered(&rows[slot * a..(slot + 1) * a], obs[slot], *z, eta, buf);
+            }
+            *ll = if l.is_nan() { f64::NEG_INFINITY } else { l };
+        }
+    }
+
+    /// Step 5b and 6a for ensemble `i`: eq. z_weight_update,
+    /// w_z ← (1 − α_z)·w_z + α_z·softmax(ℓ_z) (softmax by log-sum-exp), and returns
+    /// ℓ_φ^(i) of eq. phi_logll_history with a flag telling whether the ensemble had to be
+    /// re-initialised.
+    ///
+    /// ℓ_φ^(i) = log Σ_j exp ℓ_z^(i,j) is implemented as the paper writes it: unweighted and
+    /// without −log N_z. Every ensemble has the same N_z, so the missing −log N_z is a shift
+    /// common to all i and cancels when the φ weights are normalised. If every ℓ_z of the
+    /// ensemble is −∞ the ensemble carries no usable particle: it is redrawn from
+    /// p(z | φ^(i)) with uniform weights and ℓ_φ^(i) = −∞.
+    fn reweight_z<R: Rng + ?Sized>(&mut self, i: usize, rng: &mut R) -> (f64, bool) {
+        let range = i * self.n_z..(i + 1) * self.n_z;
+        let ll = &self.ll_z[range.clone()];
+        match softmax_into(ll, &mut self.soft) {
+            Some(lse) => {
+                let az = self.cfg.alpha_z;
+                let w = &mut self.w_z[range];
+                for (wj, sj) in w.iter_mut().zip(&self.soft) {
+                    *wj = (1.0 - az) * *wj + az * sj;
+                }
+                if !normalise(w) {
+                    fill_uniform(w);
+                }
+                (lse, false)
+            }
+            None => {
+                self.reinit_z_ensemble(i, rng);
+                (f64::NEG_INFINITY, true)
+            }
+        }
+    }
+
+    /// Normalises `log_w_phi` into `w_phi`; if every weight vanished, re-initialises the
+    /// whole filter from its prior (step 8) and returns `false`.
+    fn set_phi_log_weights<R: Rng + ?Sized>(&mut self, rng: &mut R) -> bool {
+        let lse = normalise_log_weights(&mut self.log_w_phi);
+        if lse == f64::NEG_INFINITY || !weights_from_log(&self.log_w_phi, &mut self.w_phi) {
+            self.reinit_phi_layer(rng);
+            false
+        } else {
+            true
+        }
+    }
+
+    /// A draw from p(z | φ) = N(z_tgt(φ), z_prior_std²·I).
+    fn sample_z_prior<R: Rng + ?Sized>(&self, phi: f64, rng: &mut R) -> [f64; 2] {
+        let tgt = z_target(phi, self.z_cons, self.z_aggr);
+        let xi = normal2(rng);
+        let s = self.cfg.z_prior_std;
+        [tgt[0] + s * xi[0], tgt[1] + s * xi[1]]
+    }
+
+    /// Redraws ensemble `i` from p(z | φ^(i)) with uniform weights.
+    fn reinit_z_ensemble<R: Rng + ?Sized>(&mut self, i: usize, rng: &mut R) {
+        let phi = self.phi[i];
+        for j in 0..self.n_z {
+            self.z[i * self.n_z + j] = self.sample_z_prior(phi, rng);
+        }
+        fill_uniform(&mut self.w_z[i * self.n_z..(i + 1) * self.n_z]);
+    }
+
+    /// Redraws the whole hierarchy from its prior: φ^(i) ~ Beta(c, c), every ensemble from
+    /// p(z | φ^(i)), uniform weights. b_y is geometric evidence, not a particle, and is kept.
+    fn reinit_phi_layer<R: Rng + ?Sized>(&mut self, rng: &mut R) {
+        for i in 0..self.n_phi {
+            let draw = match &self.phi_prior {
+                Some(b) => b.sample(rng),
+                None => rng.random::<f64>(),
+            };
+            self.phi[i] = clamp_phi(draw);
+            self.reinit_z_ensemble(i, rng);
+        }
+        fill_uniform(&mut self.w_phi);
+    }
+
+    /// Step 7, φ layer: Liu–West kernel smoothing in logit space. With x = logit φ, the
+    /// weighted mean x̄ and variance V, each child of ancestor k (systematic draw on w_φ)
+    /// gets x' = a·x_k + (1 − a)·x̄ + √((1 − a²)·V)·ξ — the shrinkage keeps the mean and the
+    /// variance of the cloud — and copies the ancestor's z-ensemble and z-weights. The φ
+    /// weights become uniform.
+    fn liu_west<R: Rng + ?Sized>(&mut self, rng: &mut R) {
+        let a = self.cfg.liu_west_a;
+        let (n_phi, n_z) = (self.n_phi, self.n_z);
+        for (x, &p) in self.phi_tmp.iter_mut().zip(&self.phi) {
+            *x = logit(clamp_phi(p));
+        }
+        let mean: f64 = self.phi_tmp.iter().zip(&self.w_phi).map(|(x, w)| w * x).sum();
+        let var: f64 = self
+            .phi_tmp
+            .iter()
+            .zip(&self.w_phi)
+            .map(|(x, w)| w * (x - mean).powi(2))
+            .sum();
+        let sd = ((1.0 - a * a).max(0.0) * var.max(0.0)).sqrt();
+        let anc = &mut self.ancestors[..n_phi];
+        systematic(&self.w_phi, rng, anc);
+        for c in 0..n_phi {
+            let k = self.ancestors[c];
+            let xi: f64 = rng.sample(StandardNormal);
+            let x = a * self.phi_tmp[k] + (1.0 - a) * mean + sd * xi;
+            self.phi[c] = clamp_phi(sigmoid(x));
+            self.z_tmp[c * n_z..(c + 1) * n_z].copy_from_slice(&self.z[k * n_z..(k + 1) * n_z]);
+            self.w_z_tmp[c * n_z..(c + 1) * n_z].copy_from_slice(&self.w_z[k * n_z..(k + 1) * n_z]);
+        }
+        std::mem::swap(&mut self.z, &mut self.z_tmp);
+        std::mem::swap(&mut self.w_z, &mut self.w_z_tmp);
+        fill_uniform(&mut self.w_phi);
+    }
+
+    /// Step 7, z layer for ensemble `i`: systematic resampling, uniform weights, then
+    /// partial injection — `round(z_injection · N_z)` particles, at evenly spaced positions
+    /// with a random offset (so every ancestor loses children in proportion), are replaced
+    /// by draws from the prior p(z | φ^(i)).
+    fn resample_z<R: Rng + ?Sized>(&mut self, i: usize, rng: &mut R) {
+        let n_z = self.n_z;
+        let range = i * n_z..(i + 1) * n_z;
+        let anc = &mut self.ancestors[..n_z];
+        systematic(&self.w_z[range.clone()], rng, anc);
+        let tmp = &mut self.z_tmp[..n_z];
+        for (t, &k) in tmp.iter_mut().zip(anc.iter()) {
+            *t = self.z[i * n_z + k];
+        }
+        self.z[range.clone()].copy_from_slice(&self.z_tmp[..n_z]);
+        fill_uniform(&mut self.w_z[range]);
+        if self.n_inject > 0 {
+            let phi = self.phi[i];
+            let u: f64 = rng.random();
+            let step = n_z as f64 / self.n_inject as f64;
+            for k in 0..self.n_inject {
+                let pos = (((k as f64 + u) * step) as usize).min(n_z - 1);
+                self.z[i * n_z + pos] = self.sample_z_prior(phi, rng);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::WorldConfig;
+    use crate::filter::weights::is_normalised;
+    use crate::human::policy::log_prob_of;
+    use crate::sim::{Control, World};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    fn small() -> (HierarchicalFilter, ChaCha8Rng) {
+        let cfg = FilterConfig {
+            n_phi: 6,
+            n_z: 10,
+            ..Default::default()
+        };
+        let human = HumanModelConfig::default();
+        let features = FeatureModel::new(&World::new(&WorldConfig::default()), &human);
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        (HierarchicalFilter::new(&cfg, &human, features, &mut rng), rng)
+    }
+
+    fn transition(f: &HierarchicalFilter, action: usize) -> Transition {
+        let world = f.features().world();
+        let from = world.reset();
+        let robot = Control::new(-0.1, 0.0);
+        let human = f.features().actions()[action];
+        Transition {
+            from,
+            robot_held: Control::default(),
+            robot_action: robot,
+            human_action: action,
+            to: world.propagate(&from, robot, human),
+        }
+    }
+
+    fn assert_healthy(f: &HierarchicalFilter) {
+        assert!(is_normalised(f.phi_weights(), 1e-9), "{:?}", f.phi_weights());
+        for i in 0..f.config().n_phi {
+            assert!(is_normalised(f.z_weights(i), 1e-9));
+            assert!(f
+                .z_particles(i)
+                .iter()
+                .all(|z| z[0].is_finite() && z[1].is_finite()));
+        }
+        assert!(f.phi_particles().iter().all(|&p| p > 0.0 && p < 1.0));
+    }
+
+    #[test]
+    fn z_ensemble_whose_likelihoods_all_vanish_is_reinitialised_from_its_prior() {
+        let (mut f, mut rng) = small();
+        f.update(&transition(&f, 7), true, &mut rng).unwrap();
+        let n_z = f.n_z;
+        f.ll_z[2 * n_z..3 * n_z].fill(f64::NEG_INFINITY);
+        f.ll_z[3 * n_z..4 * n_z].fill(f64::NAN);
+        let before: Vec<[f64; 2]> = f.z_particles(0).to_vec();
+        let (l2, r2) = f.reweight_z(2, &mut rng);
+        let (l3, r3) = f.reweight_z(3, &mut rng);
+        assert!(r2 && r3);
+        assert_eq!((l2, l3), (f64::NEG_INFINITY, f64::NEG_INFINITY));
+        assert!(f.z_weights(2).iter().all(|&w| (w - 0.1).abs() < 1e-15));
+        // Redrawn around z_tgt(φ^(2)), not left where they were.
+        let tgt = z_target(f.phi[2], f.z_cons, f.z_aggr);
+        let mean = f
+            .z_particles(2)
+            .iter()
+            .fold([0.0; 2], |m, z| [m[0] + z[0] / 10.0, m[1] + z[1] / 10.0]);
+        assert!(
+            (mean[0] - tgt[0]).abs() < 0.3 && (mean[1] - tgt[1]).abs() < 0.3,
+            "{mean:?} vs {tgt:?}"
+        );
+        assert_eq!(f.z_particles(0), &before[..], "other ensembles untouched");
+        assert_healthy(&f);
+    }
+
+    #[test]
+    fn phi_layer_whose_weights_all_vanish_is_reinitialised_from_its_prior() {
+        let (mut f, mut rng) = small();
+        for _ in 0..3 {
+            f.update(&transition(&f, 7), true, &mut rng).unwrap();
+        }
+        let b_y = f.b_y();
+        f.log_w_phi.fill(f64::NEG_INFINITY);
+        f.log_w_phi[0] = f64::NAN;
+        assert!(!f.set_phi_log_weights(&mut rng));
+        assert_healthy(&f);
+        assert!(f.phi_weights().iter().all(|&w| (w - 1.0 / 6.0).abs() < 1e-15));
+        assert!(f.z_weights(0).iter().all(|&w| (w - 0.1).abs() < 1e-15));
+        assert_eq!(f.b_y(), b_y, "b_y is evidence, not a particle");
+        // The filter keeps working afterwards.
+        f.update(&transition(&f, 3), true, &mut rng).unwrap();
+        assert_healthy(&f);
+    }
+
+    #[test]
+    fn liu_west_preserves_the_logit_mean_in_expectation() {
+        let (mut f, mut rng) = small();
+        let n = 4000;
+        let mut acc = 0.0;
+        let target_mean;
+        {
+            for (i, p) in f.phi.iter_mut().enumerate() {
+                *p = 0.1 + 0.15 * i as f64;
+            }
+            let w = [0.05, 0.1, 0.4, 0.2, 0.15, 0.1];
+            f.w_phi.copy_from_slice(&w);
+            target_mean = f.phi.iter().zip(&w).map(|(p, w)| w * logit(*p)).sum::<f64>();
+        }
+        let (phi0, w0) = (f.phi.clone(), f.w_phi.clone());
+        for _ in 0..n {
+            f.phi.copy_from_slice(&phi0);
+            f.w_phi.copy_from_slice(&w0);
+            f.liu_west(&mut rng);
+            acc += f.phi.iter().map(|&p| logit(p)).sum::<f64>() / 6.0;
+        }
+        assert!(
+            (acc / n as f64 - target_mean).abs() < 0.02,
+            "{} vs {target_mean}",
+            acc / n as f64
+        );
+        assert!(is_normalised(&f.w_phi, 1e-12));
+    }
+
+    #[test]
+    fn window_is_capped_and_cleared_per_episode() {
+        let (mut f, mut rng) = small();
+        for k in 0..8 {
+            f.update(&transition(&f, k % 15), false, &mut rng).unwrap();
+            assert_eq!(f.window_len(), (k + 1).min(5));
+        }
+        // Newest slot holds the last observed action.
+        assert_eq!(f.hist_obs[f.order[0]], 7);
+        assert_eq!(f.hist_obs[f.order[4]], 3);
+        let post = f.posterior();
+        f.begin_episode();
+        assert_eq!(f.window_len(), 0);
+        assert_eq!(f.posterior(), post, "latent state persists across episodes");
+    }
+
+    #[test]
+    fn window_likelihood_matches_a_direct_sum() {
+        let (mut f, mut rng) = small();
+        let mut trs = Vec::new();
+        for k in 0..7 {
+            let tr = transition(&f, (3 * k) % 15);
+            trs.push(tr);
+            f.update(&tr, false, &mut rng).unwrap();
+        }
+        f.window_log_likelihoods();
+        let z = f.z[13];
+        let mut direct = 0.0;
+        for (age, tr) in trs.iter().rev().take(5).enumerate() {
+            let table = f.features().table(&tr.from, tr.robot_held);
+            let rows: Vec<SplitRow> = table.iter().map(|r| SplitRow::new(r, f.z_fixed)).collect();
+            direct += 0.7f64.powi(age as i32) * log_prob_of(&rows, tr.human_action, z, f.eta);
+        }
+        assert!((f.ll_z[13] - direct).abs() < 1e-12, "{} vs {direct}", f.ll_z[13]);
+    }
+
+    #[test]
+    fn buffered_log_prob_matches_the_policy_module() {
+        let (f, _) = small();
+        let tr = transition(&f, 4);
+        let table = f.features().table(&tr.from, tr.robot_held);
+        let rows: Vec<SplitRow> = table.iter().map(|r| SplitRow::new(r, f.z_fixed)).collect();
+        let mut buf = vec![0.0; rows.len()];
+        for (z, a) in [([0.2, 1.0], 0), ([1.0, 0.5], 14), ([-3.0, 7.0], 7)] {
+            let x = log_prob_buffered(&rows, a, z, 10.0, &mut buf);
+            assert!((x - log_prob_of(&rows, a, z, 10.0)).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn b_y_moves_only_while_interacting() {
+        let (mut f, mut rng) = small();
+        let tr = transition(&f, 7);
+        f.update(&tr, false, &mut rng).unwrap();
+        assert_eq!(f.b_y(), 0.5);
+        assert_eq!(f.diagnostics().yield_target, None);
+        f.update(&tr, true, &mut rng).unwrap();
+        let g = tr.to.lateral_gap();
+        let y = sigmoid(1.0 * (g - 5.0) + 2.0 * (g - tr.from.lateral_gap()));
+        assert!((f.b_y() - (0.75 * 0.5 + 0.25 * y)).abs() < 1e-12);
+        assert_eq!(f.diagnostics().yield_target, Some(y));
+    }
+}

@@ -1,0 +1,268 @@
+//! The deterministic surrogate of paper §IV-B: a noise-free forward model of the posterior
+//! moments that every MPPI rollout follows.
+//!
+//! A rollout starts from the filter's posterior (φ̂, ẑ, b_y) and the current physical state.
+//! At each horizon step k it
+//!
+//! 1. predicts the human action — for BAIT the *expected* action of the Boltzmann policy
+//!    π_H(· | s^k, ẑ^k) (eq. boltzmann_policy; the paper writes a_H ~ π_H, we take the mean so
+//!    the surrogate stays deterministic *[ours, SPEC §5]*); for the Stackelberg baselines the
+//!    best response argmin_a zᵀ r̄ of a stationary human with fixed z. The feature table uses
+//!    the robot's previous action, held (the human cannot see the simultaneous choice) — the
+//!    same convention as the filter and the simulated human;
+//! 2. advances both cars with the joint physics step ([`World::propagate`], eq. momdp f_p);
+//! 3. reads the yield target y^k = σ(k_g(g − g₀) + k_c·ġ) from the predicted lateral gap g and
+//!    its rate, moves b_y by eq. belief_proxy and φ̂ by the same moving average, and moves ẑ by
+//!    the noise-free step of eq. z_ou toward z_tgt(φ̂^{k+1}).
+//!
+//! With [`PlannerConfig::gate_latent_by_interaction`](super::PlannerConfig) (default on) step 3
+//! moves b_y and φ̂ only when I_int holds on s^{k+1}, the way the simulated human updates φ^GT
+//! and the filter fuses the geometric channel *[ours]*. ẑ always relaxes toward z_tgt(φ̂).
+
+use crate::config::Config;
+use crate::filter::Posterior;
+use crate::human::features::{FeatureModel, Features, N_FEATURES};
+use crate::human::latent::{clamp_phi, ou_step, z_target, YieldProxy};
+use crate::human::policy::{best_response, expected_action, full_z};
+use crate::sim::{Control, JointState, World};
+
+/// How a rollout predicts the human's action.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum HumanPredictor {
+    /// The expected action of the Boltzmann policy under the surrogate's ẑ^k, with
+    /// rationality η (BAIT; [`crate::config::HumanModelConfig::eta`]).
+    ExpectedBoltzmann {
+        /// Rationality η.
+        eta: f64,
+    },
+    /// A stationary best responder with fixed weights z (the Stackelberg baselines).
+    BestResponse {
+        /// The fixed full 5-vector z.
+        z: [f64; N_FEATURES],
+    },
+}
+
+/// The surrogate state carried along one rollout.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurrogateState {
+    /// Physical state s^k.
+    pub state: JointState,
+    /// The robot action the human sees at step k (a_R^{k−1}, held).
+    pub held: Control,
+    /// Belief estimate φ̂^k.
+    pub phi: f64,
+    /// Strategy estimate ẑ^k (full 5-vector; only the two adapted entries move).
+    pub z: [f64; N_FEATURES],
+    /// Geometric yield belief b_y^k.
+    pub b_y: f64,
+}
+
+/// What one surrogate step produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurrogateStep {
+    /// The surrogate state at k + 1.
+    pub next: SurrogateState,
+    /// The predicted human action a_H^k.
+    pub human: Control,
+    /// I_int on s^{k+1}.
+    pub interacting: bool,
+}
+
+/// The deterministic forward model of the rollouts.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Surrogate {
+    features: FeatureModel,
+    predictor: HumanPredictor,
+    proxy: YieldProxy,
+    z_cons: [f64; 2],
+    z_aggr: [f64; 2],
+    z_fixed: [f64; 3],
+    alpha_ou: f64,
+    gate_latent: bool,
+}
+
+impl Surrogate {
+    /// The surrogate of a configuration with the given human predictor.
+    pub fn new(cfg: &Config, predictor: HumanPredictor) -> Self {
+        let world = World::new(&cfg.world);
+        let h = &cfg.human;
+        Self {
+            features: FeatureModel::new(&world, h),
+            predictor,
+            proxy: YieldProxy {
+                gap0: h.yield_gap0,
+                k_gap: h.yield_k_gap,
+                k_rate: h.yield_k_rate,
+                alpha: h.alpha_phi,
+            },
+            z_cons: h.z_cons,
+            z_aggr: h.z_aggr,
+            z_fixed: h.z_fixed,
+            alpha_ou: h.alpha_ou,
+            gate_latent: cfg.planner.gate_latent_by_interaction,
+        }
+    }
+
+    /// The scene.
+    pub fn world(&self) -> &World {
+        self.features.world()
+    }
+
+    /// The feature map (and the human action grid).
+    pub fn features(&self) -> &FeatureModel {
+        &self.features
+    }
+
+    /// The human predictor.
+    pub fn predictor(&self) -> HumanPredictor {
+        self.predictor
+    }
+
+    /// The geometric yield proxy (eq. belief_proxy).
+    pub fn proxy(&self) -> &YieldProxy {
+        &self.proxy
+    }
+
+    /// The rollout start from the current state, the robot's previous action and the
+    /// posterior. Non-finite or out-of-range moments are repaired so a rollout never sees a
+    /// NaN: φ̂ is clamped into (0, 1), b_y into [0, 1], a non-finite ẑ becomes z_tgt(φ̂).
+    pub fn start(&self, state: &JointState, robot_prev: Control, posterior: &Posterior) -> SurrogateState {
+        let phi = clamp_phi(posterior.phi);
+        let b_y = if posterior.b_y.is_finite() {
+            posterior.b_y.clamp(0.0, 1.0)
+        } else {
+            0.5
+        };
+        let z = if posterior.z.iter().all(|v| v.is_finite()) {
+            posterior.z
+        } else {
+            full_z(z_target(phi, self.z_cons, self.z_aggr), self.z_fixed)
+        };
+        SurrogateState {
+            state: *state,
+            held: robot_prev,
+            phi,
+            z,
+            b_y,
+        }
+    }
+
+    /// The predicted human action at `s` (step (i)); `table` is scratch of length A.
+    #[inline]
+    pub fn human_action(&self, s: &SurrogateState, table: &mut [Features]) -> Control {
+        self.features.table_into(&s.state, s.held, table);
+        let actions = self.features.actions();
+        match self.predictor {
+            HumanPredictor::ExpectedBoltzmann { eta } => expected_action(table, actions, &s.z, eta),
+            HumanPredictor::BestResponse { z } => actions[best_response(table, &z)],
+        }
+    }
+
+    /// The latent update of step (iii) from the geometry `before → after`: y^k, then b_y and
+    /// φ̂ by eq. belief_proxy (if not gated off), then ẑ by noise-free eq. z_ou.
+    #[inline]
+    pub fn latent_step(
+        &self,
+        s: &SurrogateState,
+        after: &JointState,
+        interacting: bool,
+    ) -> (f64, f64, [f64; N_FEATURES]) {
+        let (mut phi, mut b_y) = (s.phi, s.b_y);
+        if interacting || !self.gate_latent {
+            let gap = after.lateral_gap();
+            let rate = (gap - s.state.lateral_gap()) / self.world().dt;
+            let y = self.proxy.target(gap, rate);
+            b_y = self.proxy.smooth(b_y, y);
+            phi = clamp_phi(self.proxy.smooth(phi, y));
+        }
+        let adapted = ou_step(
+            [s.z[0], s.z[1]],
+            z_target(phi, self.z_cons, self.z_aggr),
+            self.alpha_ou,
+            0.0,
+            [0.0, 0.0],
+        );
+        let mut z = s.z;
+        z[0] = adapted[0];
+        z[1] = adapted[1];
+        (phi, b_y, z)
+    }
+
+    /// One surrogate step (i)–(iii) with robot action `a_r` (clipped to the robot's bounds).
+    #[inline]
+    pub fn step(&self, s: &SurrogateState, a_r: Control, table: &mut [Features]) -> SurrogateStep {
+        let a_r = self.world().robot.clip(a_r);
+        let human = self.human_action(s, table);
+        let after = self.world().propagate(&s.state, a_r, human);
+        let interacting = self.world().interacting(&after);
+        let (phi, b_y, z) = self.latent_step(s, &after, interacting);
+        SurrogateStep {
+            next: SurrogateState {
+                state: after,
+                held: a_r,
+                phi,
+                z,
+                b_y,
+            },
+            human,
+            interacting,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::human::latent::sigmoid;
+
+    fn surrogate() -> (Config, Surrogate) {
+        let cfg = Config::default();
+        let s = Surrogate::new(&cfg, HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta });
+        (cfg, s)
+    }
+
+    #[test]
+    fn latent_step_follows_belief_proxy_and_noise_free_ou() {
+        let (cfg, sur) = surrogate();
+        let h = &cfg.human;
+        let mut before = sur.world().reset();
+        before.robot.y = 8.0;
+        let mut after = before;
+        after.robot.y = 7.0; // gap 8 → 7: ġ = −1 m/s
+        let s = SurrogateState {
+            state: before,
+            held: Control::default(),
+            phi: 0.3,
+            z: [0.4, 0.9, 1.0, 1.0, 0.1],
+            b_y: 0.6,
+        };
+        let (phi, b_y, z) = sur.latent_step(&s, &after, true);
+        let y = sigmoid(h.yield_k_gap * (7.0 - h.yield_gap0) + h.yield_k_rate * (7.0 - 8.0) / 1.0);
+        assert!((b_y - (0.75 * 0.6 + 0.25 * y)).abs() < 1e-15);
+        assert!((phi - (0.75 * 0.3 + 0.25 * y)).abs() < 1e-15);
+        let tgt = z_target(phi, h.z_cons, h.z_aggr);
+        assert!((z[0] - (0.4 + 0.5 * (tgt[0] - 0.4))).abs() < 1e-15);
+        assert!((z[1] - (0.9 + 0.5 * (tgt[1] - 0.9))).abs() < 1e-15);
+        assert_eq!(&z[2..], &[1.0, 1.0, 0.1]);
+        // Outside the interaction zone b_y and φ̂ hold; ẑ still relaxes.
+        let (phi2, b2, z2) = sur.latent_step(&s, &after, false);
+        assert_eq!((phi2, b2), (0.3, 0.6));
+        let tgt = z_target(0.3, h.z_cons, h.z_aggr);
+        assert!((z2[0] - (0.4 + 0.5 * (tgt[0] - 0.4))).abs() < 1e-15);
+    }
+
+    #[test]
+    fn start_repairs_bad_posteriors() {
+        let (_, sur) = surrogate();
+        let s0 = sur.world().reset();
+        let p = Posterior {
+            phi: f64::NAN,
+            z: [f64::NAN; 5],
+            b_y: 7.0,
+        };
+        let st = sur.start(&s0, Control::default(), &p);
+        assert!(st.phi > 0.0 && st.phi < 1.0);
+        assert_eq!(st.b_y, 1.0);
+        assert!(st.z.iter().all(|v| v.is_finite()));
+    }
+}

@@ -1,0 +1,195 @@
+//! The CVaR gate (eq. task_constraint) excludes unsafe rollouts from the MPPI update, and the
+//! planner falls back to the least-violating rollout when every rollout is gated.
+
+use bait::filter::Posterior;
+use bait::human::latent::z_target;
+use bait::human::policy::full_z;
+use bait::plan::{BeliefTerm, HumanPredictor, Mppi, Objective, Surrogate, SurrogateState};
+use bait::sim::{Control, JointState};
+use bait::Config;
+
+/// A scene where the robot has merged 1.5 m (bumper to bumper) ahead of a faster human. The
+/// surrogate human has η = 0, so its expected action is the mean of the action grid (coast):
+/// a robot that brakes is on a collision course, one that accelerates away is safe.
+fn collision_course() -> (Config, Surrogate, Objective, SurrogateState) {
+    let mut cfg = Config::default();
+    cfg.human.eta = 0.0;
+    let surrogate = Surrogate::new(&cfg, HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta });
+    let objective = Objective::new(
+        &cfg.planner,
+        surrogate.world(),
+        BeliefTerm::arbitrated(&cfg.planner, 1.0),
+    );
+    let mut s: JointState = surrogate.world().reset();
+    s.robot.x = s.human.x + cfg.world.car_length + 1.5;
+    s.robot.y = s.human.y;
+    s.robot.v = cfg.world.robot.v_min;
+    s.human.v = cfg.world.human.v0;
+    let z = full_z(
+        z_target(0.5, cfg.human.z_cons, cfg.human.z_aggr),
+        cfg.human.z_fixed,
+    );
+    let start = surrogate.start(
+        &s,
+        Control::default(),
+        &Posterior {
+            phi: 0.5,
+            z,
+            b_y: 0.5,
+        },
+    );
+    (cfg, surrogate, objective, start)
+}
+
+const BRAKE: Control = Control::new(0.0, -0.5);
+const ESCAPE: Control = Control::new(0.0, 0.5);
+
+#[test]
+fn a_rollout_on_a_collision_course_gets_zero_weight_while_safe_ones_share_it() {
+    let (cfg, surrogate, objective, start) = collision_course();
+    let mut mppi = Mppi::new(&cfg.planner, &surrogate, &objective);
+    let k_n = cfg.planner.samples;
+    for k in 0..k_n {
+        // Even rollouts brake; odd ones accelerate away, with a small steering spread so
+        // they are not all identical.
+        let c = if k % 2 == 0 {
+            BRAKE
+        } else {
+            Control::new(0.002 * (k as f64 - 50.0) / 50.0, ESCAPE.accel)
+        };
+        mppi.rollouts_mut()
+            .sequence_mut(k)
+            .iter_mut()
+            .for_each(|a| *a = c);
+    }
+    mppi.evaluate(&start, &surrogate, &objective);
+    // The braking rollouts reach overlapping footprints; the escaping ones never come close.
+    let world = surrogate.world();
+    let ro = mppi.rollouts();
+    assert!((0..ro.horizon()).any(|t| world.collides(&ro.states[ro.idx(0, t)])));
+    assert!((0..ro.horizon()).all(|t| !world.collides(&ro.states[ro.idx(1, t)])));
+    for k in 0..k_n {
+        let risk = mppi.scores().risk[k];
+        assert_eq!(risk.gated, k % 2 == 0, "rollout {k}: μ + η_r·σ = {}", risk.value);
+    }
+    let first = mppi.update();
+    let w = mppi.weights();
+    for (k, &wk) in w.iter().enumerate() {
+        if k % 2 == 0 {
+            assert!(wk == 0.0 || wk < 1e-300, "unsafe rollout {k} has weight {wk}");
+        } else {
+            assert!(wk > 0.0, "safe rollout {k} has no weight");
+        }
+    }
+    assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+    assert!(!mppi.diagnostics().fallback);
+    assert_eq!(mppi.diagnostics().gated_fraction, 0.5);
+    assert!(
+        (first.accel - ESCAPE.accel).abs() < 1e-12,
+        "the update follows the safe rollouts only"
+    );
+}
+
+#[test]
+fn when_every_rollout_is_gated_the_least_violating_one_is_taken_and_recorded() {
+    let (cfg, surrogate, objective, start) = collision_course();
+    let mut mppi = Mppi::new(&cfg.planner, &surrogate, &objective);
+    let k_n = cfg.planner.samples;
+    for k in 0..k_n {
+        // All brake, some harder than others (harder braking collides sooner).
+        let c = Control::new(0.0, -0.5 + 0.3 * k as f64 / k_n as f64);
+        mppi.rollouts_mut()
+            .sequence_mut(k)
+            .iter_mut()
+            .for_each(|a| *a = c);
+    }
+    mppi.evaluate(&start, &surrogate, &objective);
+    assert!(mppi.scores().risk.iter().all(|r| r.gated));
+    let best = (0..k_n)
+        .min_by(|&a, &b| {
+            mppi.scores().risk[a]
+                .value
+                .total_cmp(&mppi.scores().risk[b].value)
+        })
+        .unwrap();
+    mppi.update();
+    let d = mppi.diagnostics();
+    assert!(d.fallback);
+    assert_eq!(d.fallback_index, Some(best));
+    assert_eq!(d.gated_fraction, 1.0);
+    assert_eq!(
+        mppi.nominal(),
+        mppi.rollouts().sequence(best),
+        "the nominal is that rollout, not an average"
+    );
+    assert_eq!(mppi.weights()[best], 1.0);
+}
+
+#[test]
+fn mppi_iterations_escape_a_collision_course_and_the_plan_is_not_gated() {
+    let (cfg, surrogate, objective, start) = collision_course();
+    let mut mppi = Mppi::new(&cfg.planner, &surrogate, &objective);
+    let mut rng = bait::rng::stream(7, 0, 0, bait::rng::Purpose::Controller);
+    // The nominal starts at rest, which brakes under friction: every sample near it is gated
+    // and the fallback fires. Iterating at the same state (no warm-start shift) the planner
+    // climbs out.
+    mppi.sample(&mut rng);
+    mppi.evaluate(&start, &surrogate, &objective);
+    mppi.update();
+    assert!(mppi.diagnostics().fallback);
+    for _ in 0..4 {
+        mppi.sample(&mut rng);
+        mppi.evaluate(&start, &surrogate, &objective);
+        mppi.update();
+        mppi.diagnose(&start, &surrogate, &objective);
+        mppi.repair(&start, &surrogate, &objective);
+    }
+    let d = mppi.diagnostics();
+    assert!(
+        mppi.nominal()[0].accel > 0.0,
+        "first action {:?}",
+        mppi.nominal()[0]
+    );
+    assert!(!d.risk().gated, "the chosen plan is gated: {:?}", d.risk());
+    assert!(d.gated_fraction > 0.0, "some samples were on a collision course");
+    let names = d.term_names();
+    assert!(names.contains(&"task.collision") && names.contains(&"belief.influence"));
+    assert!(d
+        .term_by_name("task.collision")
+        .unwrap()
+        .iter()
+        .all(|&c| c == 0.0));
+    assert!(d.breakdown_string().contains("task.proximity="));
+}
+
+#[test]
+fn a_gated_weighted_mean_is_replaced_by_the_best_ungated_sample() {
+    let (mut cfg, _, _, _) = collision_course();
+    // A temperature so large that the penalty M no longer separates the weights: the weighted
+    // mean is then dominated by the (gated) braking samples.
+    cfg.planner.temperature = 1e15;
+    let surrogate = Surrogate::new(&cfg, HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta });
+    let objective = Objective::new(
+        &cfg.planner,
+        surrogate.world(),
+        BeliefTerm::arbitrated(&cfg.planner, 1.0),
+    );
+    let (_, _, _, start) = collision_course();
+    let mut mppi = Mppi::new(&cfg.planner, &surrogate, &objective);
+    for k in 0..cfg.planner.samples {
+        let c = if k == 17 { ESCAPE } else { BRAKE };
+        mppi.rollouts_mut()
+            .sequence_mut(k)
+            .iter_mut()
+            .for_each(|a| *a = c);
+    }
+    mppi.evaluate(&start, &surrogate, &objective);
+    mppi.update();
+    mppi.diagnose(&start, &surrogate, &objective);
+    assert!(mppi.diagnostics().risk().gated, "the weighted mean brakes");
+    assert!(mppi.repair(&start, &surrogate, &objective));
+    let d = mppi.diagnostics();
+    assert_eq!(d.replaced_by, Some(17));
+    assert!(!d.risk().gated);
+    assert!(mppi.nominal().iter().all(|a| *a == ESCAPE));
+}
