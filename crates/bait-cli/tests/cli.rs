@@ -124,3 +124,33 @@ fn a_small_run_writes_its_records() {
     }
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn stats_runs_on_a_long_format_csv_and_rejects_a_broken_one() {
+    let fixture = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../bait-lab/tests/fixtures/stats/small_8x3.csv"
+    );
+    for test in ["anova", "friedman", "wilcoxon"] {
+        let o = bait().args(["stats", test, fixture, "--json"]).output().unwrap();
+        assert!(
+            o.status.success(),
+            "{test}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert!(v.is_object(), "{test}");
+    }
+    let dir = temp("stats");
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.csv");
+    std::fs::write(&bad, "subject,condition,value\ns1,a,1\ns1,b,2\ns2,a,3\n").unwrap();
+    let o = bait().args(["stats", "anova"]).arg(&bad).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("s2"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -4,7 +4,7 @@
 use crate::metrics::TABLE1_METRICS;
 use crate::paper;
 use crate::reproduce::Stats;
-use crate::summary::Summary;
+use crate::summary::{ControllerSummary, Summary};
 use bait::Config;
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
@@ -17,13 +17,21 @@ fn p_text(p: f64) -> String {
     }
 }
 
-/// Renders the report; figure paths are made relative to `out`.
+/// The summary's controllers in `order` (names missing from `order` follow, sorted).
+fn ordered<'a>(summary: &'a Summary, order: &[&str]) -> Vec<(&'a String, &'a ControllerSummary)> {
+    let mut rows: Vec<_> = summary.controllers.iter().collect();
+    rows.sort_by_key(|(name, _)| order.iter().position(|o| o == name).unwrap_or(order.len()));
+    rows
+}
+
+/// Renders the report, controllers in `order`; figure paths are made relative to `out`.
 pub fn render_report(
     cfg: &Config,
     summary: &Summary,
     stats: &Stats,
     figures: &[PathBuf],
     out: &Path,
+    order: &[&str],
 ) -> String {
     let mut s = String::new();
     let e = &cfg.experiment;
@@ -48,7 +56,7 @@ pub fn render_report(
         "| controller | ours: mean ± SE | paper | merge success | collisions | eps 1–5 | eps 16–20 |"
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|");
-    for (name, c) in &summary.controllers {
+    for (name, c) in ordered(summary, order) {
         let paper = paper::LANE_PROGRESS
             .iter()
             .find(|(n, _, _)| n == name)
@@ -65,13 +73,13 @@ pub fn render_report(
             c.lane_progress_total.mean, c.lane_progress_total.se, c.merge_success_rate, c.collisions
         );
     }
-    let mut order: Vec<(&String, f64)> = summary
+    let mut ranking: Vec<(&String, f64)> = summary
         .controllers
         .iter()
         .map(|(n, c)| (n, c.lane_progress_total.mean))
         .collect();
-    order.sort_by(|a, b| b.1.total_cmp(&a.1));
-    let ours: Vec<String> = order.iter().map(|(n, m)| format!("{n} ({m:.0})")).collect();
+    ranking.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let ours: Vec<String> = ranking.iter().map(|(n, m)| format!("{n} ({m:.0})")).collect();
     let _ = writeln!(
         s,
         "\nOrdering, ours: {}.  \nPaper (H1): {}.\n",
@@ -119,7 +127,7 @@ pub fn render_report(
         "| controller | source | φ BCE | φ MSE | z MSE | z cos | 1-ADE | H-ADE | H-FDE |"
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
-    for (name, c) in &summary.controllers {
+    for (name, c) in ordered(summary, order) {
         let cells: Vec<String> = TABLE1_METRICS
             .iter()
             .map(|m| {
@@ -144,7 +152,7 @@ pub fn render_report(
         "| controller | median (ms) | p99 (ms) | filter median | plan median | paper 110 ms ÷ median |"
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|");
-    for (name, c) in &summary.controllers {
+    for (name, c) in ordered(summary, order) {
         let t = &c.step_time_ms;
         let ratio = if t.median > 0.0 {
             paper::STEP_TIME_S * 1e3 / t.median

@@ -144,7 +144,8 @@ pub fn reproduce(
     let json = serde_json::to_vec_pretty(&stats).expect("statistics always serialise");
     write_atomic(&out.join("stats.json"), &json)?;
     let figures = crate::plot::write_figures(&runs, &summary, &out.join("figures"))?;
-    let report = crate::report::render_report(cfg, &summary, &stats, &figures, &out);
+    let order: Vec<&str> = plan.controllers.iter().map(|k| k.name()).collect();
+    let report = crate::report::render_report(cfg, &summary, &stats, &figures, &out, &order);
     write_atomic(&out.join("report.md"), report.as_bytes())?;
     Ok(Reproduction {
         runs,
