@@ -57,32 +57,23 @@ fn overlay_name(o: Overlay) -> &'static str {
     }
 }
 
-/// Predictions made at each step of the current episode, resolved once the future is known.
-struct PendingPrediction {
-    /// Index of the step row the errors belong to.
-    row: usize,
-    /// Step at which the prediction was made.
-    step: usize,
-    /// Predicted human positions for t+1 … t+H.
-    positions: Vec<(f64, f64)>,
-}
-
-/// Fills the displacement errors of the episode's step rows from the actual human positions
-/// (`actual[k]` is the human position at step k; the last entry is the final state).
+/// Fills the displacement errors of an episode's step rows. `predicted[t·H + k]` is the human
+/// position predicted at step t for step t + 1 + k; `actual[t]` is the human position at step t
+/// (the last entry is the final state). Rows whose horizon runs past the episode get no H-step
+/// errors; the last row gets no 1-step error.
 fn resolve_predictions(
     steps: &mut [StepRecord],
-    pending: &[PendingPrediction],
+    predicted: &[(f64, f64)],
     actual: &[(f64, f64)],
     horizon: usize,
 ) {
-    for p in pending {
+    for (t, row) in steps.iter_mut().enumerate() {
         let err = |k: usize| {
-            let (px, py) = p.positions[k];
-            let (ax, ay) = actual[p.step + 1 + k];
+            let (px, py) = predicted[t * horizon + k];
+            let (ax, ay) = actual[t + 1 + k];
             (px - ax).hypot(py - ay)
         };
-        let available = actual.len().saturating_sub(p.step + 1).min(p.positions.len());
-        let row = &mut steps[p.row];
+        let available = actual.len().saturating_sub(t + 1).min(horizon);
         if available >= 1 {
             row.ade_1 = Some(err(0));
         }
@@ -114,6 +105,8 @@ pub fn run_trial(cfg: &Config, kind: ControllerKind, trial: usize) -> Result<Tri
     let mut table: Vec<Features> = vec![[0.0; N_FEATURES]; features.n_actions()];
     let mut predicted: Vec<JointState> = vec![JointState::default(); horizon];
     let mut robot_future: Vec<Control> = Vec::with_capacity(horizon);
+    let mut predictions: Vec<(f64, f64)> = Vec::with_capacity(cfg.experiment.steps * horizon);
+    let mut actual: Vec<(f64, f64)> = Vec::with_capacity(cfg.experiment.steps + 1);
     let mut episodes = Vec::with_capacity(cfg.experiment.episodes);
     let mut steps: Vec<StepRecord> = Vec::with_capacity(cfg.experiment.episodes * cfg.experiment.steps);
     let mut timing = Vec::with_capacity(cfg.experiment.episodes * cfg.experiment.steps);
@@ -128,8 +121,9 @@ pub fn run_trial(cfg: &Config, kind: ControllerKind, trial: usize) -> Result<Tri
         filter.begin_episode();
         controller.begin_episode();
         let episode_start = steps.len();
-        let mut pending: Vec<PendingPrediction> = Vec::with_capacity(cfg.experiment.steps);
-        let mut actual: Vec<(f64, f64)> = vec![(s.human.x, s.human.y)];
+        predictions.clear();
+        actual.clear();
+        actual.push((s.human.x, s.human.y));
         for step in 0..cfg.experiment.steps {
             let interacting = world.interacting(&s);
             human.update(&s_prev, &s, world.dt, interacting, &mut human_rng);
@@ -187,11 +181,7 @@ pub fn run_trial(cfg: &Config, kind: ControllerKind, trial: usize) -> Result<Tri
 
             let diag = controller.diagnostics();
             let z_gt = human.z();
-            pending.push(PendingPrediction {
-                row: steps.len() - episode_start,
-                step,
-                positions: predicted.iter().map(|p| (p.human.x, p.human.y)).collect(),
-            });
+            predictions.extend(predicted.iter().map(|p| (p.human.x, p.human.y)));
             steps.push(StepRecord {
                 controller: name.clone(),
                 trial,
@@ -235,7 +225,7 @@ pub fn run_trial(cfg: &Config, kind: ControllerKind, trial: usize) -> Result<Tri
                 break;
             }
         }
-        resolve_predictions(&mut steps[episode_start..], &pending, &actual, horizon);
+        resolve_predictions(&mut steps[episode_start..], &predictions, &actual, horizon);
         outcome.finish(&world, &s);
         human.end_episode();
         let beta = controller.beta();
