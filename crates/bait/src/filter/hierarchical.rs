@@ -202,12 +202,7 @@ impl HierarchicalFilter {
                 reset_shape: filter.reset_shape,
             },
             phi_prior: Beta::new(filter.reset_shape, filter.reset_shape).ok(),
-            proxy: YieldProxy {
-                gap0: human.yield_gap0,
-                k_gap: human.yield_k_gap,
-                k_rate: human.yield_k_rate,
-                alpha: human.alpha_phi,
-            },
+            proxy: YieldProxy::from_config(human),
             z_cons: human.z_cons,
             z_aggr: human.z_aggr,
             z_fixed: human.z_fixed,

@@ -83,6 +83,16 @@ pub struct YieldProxy {
 }
 
 impl YieldProxy {
+    /// The proxy of a human model (g₀, k_g, k_c, α_φ).
+    pub fn from_config(cfg: &crate::config::HumanModelConfig) -> Self {
+        Self {
+            gap0: cfg.yield_gap0,
+            k_gap: cfg.yield_k_gap,
+            k_rate: cfg.yield_k_rate,
+            alpha: cfg.alpha_phi,
+        }
+    }
+
     /// Instantaneous yield target from the lateral gap g and its rate ġ (opening > 0).
     #[inline]
     pub fn target(&self, gap: f64, gap_rate: f64) -> f64 {

@@ -66,12 +66,7 @@ impl SimulatedHuman {
         let phi = clamp_phi(phi0);
         Self {
             cfg: cfg.clone(),
-            proxy: YieldProxy {
-                gap0: model.yield_gap0,
-                k_gap: model.yield_k_gap,
-                k_rate: model.yield_k_rate,
-                alpha: model.alpha_phi,
-            },
+            proxy: YieldProxy::from_config(model),
             z_cons: model.z_cons,
             z_aggr: model.z_aggr,
             z_fixed: model.z_fixed,

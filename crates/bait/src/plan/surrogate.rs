@@ -89,12 +89,7 @@ impl Surrogate {
         Self {
             features: FeatureModel::new(&world, h),
             predictor,
-            proxy: YieldProxy {
-                gap0: h.yield_gap0,
-                k_gap: h.yield_k_gap,
-                k_rate: h.yield_k_rate,
-                alpha: h.alpha_phi,
-            },
+            proxy: YieldProxy::from_config(h),
             z_cons: h.z_cons,
             z_aggr: h.z_aggr,
             z_fixed: h.z_fixed,
