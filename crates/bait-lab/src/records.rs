@@ -145,7 +145,21 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> WriteError + '_ {
 }
 
 /// Writes `bytes` to `path` atomically (temp file in the same folder, fsync, rename).
+///
+/// Refuses to replace anything but a regular file: renaming over a device such as
+/// `/dev/null` would silently destroy it.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
+    if let Ok(meta) = std::fs::symlink_metadata(path) {
+        if !meta.file_type().is_file() {
+            return Err(WriteError::Io {
+                path: path.display().to_string(),
+                source: std::io::Error::new(
+                    std::io::ErrorKind::AlreadyExists,
+                    "exists and is not a regular file; refusing to replace it",
+                ),
+            });
+        }
+    }
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     }
@@ -184,6 +198,16 @@ pub fn write_csv<T: Serialize>(path: &Path, rows: &[T]) -> Result<(), WriteError
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn atomic_write_refuses_to_replace_a_non_regular_file() {
+        let dir = std::env::temp_dir().join(format!("bait-records-dir-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let err = write_atomic(&dir, b"x").unwrap_err();
+        assert!(err.to_string().contains("not a regular file"), "{err}");
+        assert!(dir.is_dir());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn atomic_write_leaves_no_temp_file() {
