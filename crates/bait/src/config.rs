@@ -3,7 +3,7 @@
 //! One struct per component; [`Config`] gathers them and is what a TOML file holds
 //! (`bait config` prints the defaults). Every struct rejects unknown keys, and
 //! [`Config::validate`] names the offending field (`planner.samples`, …) for any value that is
-//! out of range or not finite. Numbers marked *[paper]* are the paper's §V values; the rest are
+//! out of range or not finite. Numbers marked *\[paper\]* are the paper's §V values; the rest are
 //! the choices documented in `docs/model.md`.
 
 use serde::{Deserialize, Serialize};
@@ -140,11 +140,11 @@ impl<'a> Checker<'a> {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ExperimentConfig {
-    /// Independent trials (simulated subjects) *[paper: 30]*.
+    /// Independent trials (simulated subjects) *\[paper: 30\]*.
     pub trials: usize,
-    /// Consecutive episodes per trial *[paper: 20]*.
+    /// Consecutive episodes per trial *\[paper: 20\]*.
     pub episodes: usize,
-    /// Decision steps per episode *[paper: 75]*.
+    /// Decision steps per episode *\[paper: 75\]*.
     pub steps: usize,
     /// Master seed; every random stream is derived from it.
     pub seed: u64,
@@ -211,7 +211,7 @@ impl CarConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct WorldConfig {
-    /// Decision step Δt (s) *[paper: 1]*.
+    /// Decision step Δt (s) *\[paper: 1\]*.
     pub dt: f64,
     /// Physics sub-steps per decision step (1 = integrate at Δt).
     pub sim_substeps: usize,
@@ -231,7 +231,7 @@ pub struct WorldConfig {
     pub car_width: f64,
     /// Constant friction deceleration (m/s²) of CARLO.
     pub friction: f64,
-    /// Interaction-zone radius d_interact (m) *[paper: 25]*.
+    /// Interaction-zone radius d_interact (m) *\[paper: 25\]*.
     pub d_interact: f64,
     /// Lane progress charged for a step off the road.
     pub offroad_penalty: f64,
@@ -351,11 +351,11 @@ pub struct HumanModelConfig {
     pub yield_k_gap: f64,
     /// Gap-rate gain k_c of the yield target (s/m).
     pub yield_k_rate: f64,
-    /// Smoothing rate α_φ of eq. belief_proxy *[paper: 0.25]*.
+    /// Smoothing rate α_φ of eq. belief_proxy *\[paper: 0.25\]*.
     pub alpha_phi: f64,
-    /// Mean-reversion rate α_ou of eq. z_ou *[paper: 0.5]*.
+    /// Mean-reversion rate α_ou of eq. z_ou *\[paper: 0.5\]*.
     pub alpha_ou: f64,
-    /// OU noise σ_z of eq. z_ou *[paper: 0.1]*.
+    /// OU noise σ_z of eq. z_ou *\[paper: 0.1\]*.
     pub sigma_z: f64,
 }
 
@@ -431,11 +431,11 @@ pub struct SimulatedHumanConfig {
     pub perception_noise: f64,
     /// Beta(a, b) of the initial φ^GT of a trial.
     pub phi0_beta: [f64; 2],
-    /// Cautious bias starts above this belief entropy (bits) *[paper: 0.75]*.
+    /// Cautious bias starts above this belief entropy (bits) *\[paper: 0.75\]*.
     pub cautious_entropy: f64,
-    /// Aggressive spike: belief entropy below this (bits) *[paper: 0.70]* …
+    /// Aggressive spike: belief entropy below this (bits) *\[paper: 0.70\]* …
     pub spike_entropy: f64,
-    /// … on each of this many consecutive steps *[paper: 6]*.
+    /// … on each of this many consecutive steps *\[paper: 6\]*.
     pub spike_window: usize,
     /// Rate at which the slow cross-episode belief moves, once per episode, toward the
     /// episode's mean perceived yield (see docs/model.md).

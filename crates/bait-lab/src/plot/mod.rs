@@ -94,7 +94,7 @@ impl Road {
 pub struct FigureOptions {
     /// Road drawn under the trajectories.
     pub road: Road,
-    /// Reference step time drawn in the timing figure (ms) *[paper: 110]*.
+    /// Reference step time drawn in the timing figure (ms) *\[paper: 110\]*.
     pub reference_step_ms: f64,
     /// Trial whose belief traces are shown.
     pub belief_trial: usize,

@@ -21,9 +21,9 @@ use crate::rng::StreamRng;
 use crate::sim::{Control, EpisodeOutcome};
 use std::collections::VecDeque;
 
-/// β of pure trust (`bait-trust`; eq. BAIT-adapt) *[paper]*.
+/// β of pure trust (`bait-trust`; eq. BAIT-adapt) *\[paper\]*.
 pub const TRUST_BETA: f64 = 0.0;
-/// β of pure influence (`bait-infl`; eq. BAIT-adapt) *[paper]*.
+/// β of pure influence (`bait-infl`; eq. BAIT-adapt) *\[paper\]*.
 pub const INFLUENCE_BETA: f64 = 1.0;
 
 /// Which BAIT variant.
@@ -42,7 +42,7 @@ pub enum BaitMode {
 /// The episode-level β arbiter of `bait-adapt` (paper §V-B, Baselines).
 ///
 /// With fewer than `window` finished episodes the success rate is taken over the episodes
-/// played so far *[ours]*.
+/// played so far *\[ours\]*.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AdaptArbiter {
     cfg: BaitAdaptConfig,

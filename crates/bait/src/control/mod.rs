@@ -227,13 +227,13 @@ impl Default for ScriptedMergeConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BaitAdaptConfig {
-    /// Sliding window of episodes for the merge success rate *[paper: 5]*.
+    /// Sliding window of episodes for the merge success rate *\[paper: 5\]*.
     pub window: usize,
-    /// Switch to influence when the success rate is below this *[paper: 0.6]*.
+    /// Switch to influence when the success rate is below this *\[paper: 0.6\]*.
     pub min_success_rate: f64,
-    /// Switch to influence when φ̂ at the end of an episode exceeds this *[paper: 0.7]*.
+    /// Switch to influence when φ̂ at the end of an episode exceeds this *\[paper: 0.7\]*.
     pub phi_threshold: f64,
-    /// β at the start of a trial *[paper: 0, trust]*.
+    /// β at the start of a trial *\[paper: 0, trust\]*.
     pub initial_beta: f64,
 }
 

@@ -11,7 +11,7 @@
 //!   (initialised once per trial, carried across episodes, updated only while I_int holds when
 //!   `gate_latent_by_interaction` is on — the same convention as the surrogate) and the
 //!   rollouts propagate it by eq. belief_proxy. It does not read the filter's posterior
-//!   *[ours: keeps the baseline independent of the particle filter]*.
+//!   *\[ours: keeps the baseline independent of the particle filter\]*.
 
 use super::{Controller, Observation};
 use crate::config::Config;

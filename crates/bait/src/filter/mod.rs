@@ -33,23 +33,23 @@ pub struct Posterior {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FilterConfig {
-    /// Long-term particles N_φ *[paper: 20]*.
+    /// Long-term particles N_φ *\[paper: 20\]*.
     pub n_phi: usize,
-    /// Short-term particles per φ-particle N_z *[paper: 50]*.
+    /// Short-term particles per φ-particle N_z *\[paper: 50\]*.
     pub n_z: usize,
-    /// History window W *[paper: 5]*.
+    /// History window W *\[paper: 5\]*.
     pub window: usize,
-    /// Decay ρ of eq. z_logll_history *[paper: 0.7]*.
+    /// Decay ρ of eq. z_logll_history *\[paper: 0.7\]*.
     pub rho: f64,
-    /// Soft-inertia rate α_z of eq. z_weight_update *[paper: 0.8]*.
+    /// Soft-inertia rate α_z of eq. z_weight_update *\[paper: 0.8\]*.
     pub alpha_z: f64,
-    /// Temperature T_φ of eq. phi_weight_update *[paper: 3.0]*.
+    /// Temperature T_φ of eq. phi_weight_update *\[paper: 3.0\]*.
     pub t_phi: f64,
-    /// Beta-kernel concentration κ *[paper: 50]*.
+    /// Beta-kernel concentration κ *\[paper: 50\]*.
     pub kappa: f64,
-    /// Beta-kernel reset probability ε *[paper: 0.02]*.
+    /// Beta-kernel reset probability ε *\[paper: 0.02\]*.
     pub reset_prob: f64,
-    /// Beta-kernel reset shape c *[paper: 1.0]*.
+    /// Beta-kernel reset shape c *\[paper: 1.0\]*.
     pub reset_shape: f64,
     /// Std of the geometric likelihood N(b_y; φ, σ²).
     pub geo_sigma: f64,

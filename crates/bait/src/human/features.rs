@@ -12,7 +12,7 @@
 use crate::config::HumanModelConfig;
 use crate::sim::{Control, JointState, World};
 
-/// Number of features d_z *[paper: 5]*.
+/// Number of features d_z *\[paper: 5\]*.
 pub const N_FEATURES: usize = 5;
 /// Index of the progress feature.
 pub const PROGRESS: usize = 0;

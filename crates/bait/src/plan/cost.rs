@@ -53,7 +53,7 @@ pub trait CostTerm {
     fn cost(&self, step: &StepView<'_>) -> f64;
 }
 
-/// The sub-terms of the task cost c_task *[ours]*; see [`super::TaskCostConfig`] for the
+/// The sub-terms of the task cost c_task *\[ours\]*; see [`super::TaskCostConfig`] for the
 /// scales. Each variant carries its weight and the geometry it needs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum TaskTerm {

@@ -13,7 +13,7 @@
 //!   exp(−(J − min J)/λ), weighted-mean update — and its per-step [`PlanDiagnostics`];
 //! - [`Planner`]: the three bundled, as a controller uses them.
 //!
-//! Every number is a field of [`PlannerConfig`]; the paper's values are marked *[paper]*.
+//! Every number is a field of [`PlannerConfig`]; the paper's values are marked *\[paper\]*.
 
 pub mod cost;
 pub mod mppi;
@@ -55,11 +55,11 @@ impl BeliefWeights {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CvarConfig {
-    /// Risk aversion η_r *[paper: 1.0]*.
+    /// Risk aversion η_r *\[paper: 1.0\]*.
     pub eta_r: f64,
-    /// Acceptable per-step task cost τ *[paper: 2.5]*.
+    /// Acceptable per-step task cost τ *\[paper: 2.5\]*.
     pub tau: f64,
-    /// Penalty M of a gated rollout *[paper: 1e9]*.
+    /// Penalty M of a gated rollout *\[paper: 1e9\]*.
     pub penalty: f64,
 }
 
@@ -82,7 +82,7 @@ impl CvarConfig {
     }
 }
 
-/// Weights and scales of the task cost c_task *[ours]* (SPEC §5).
+/// Weights and scales of the task cost c_task *\[ours\]* (SPEC §5).
 ///
 /// Each sub-term is evaluated on the state s^{k+1} reached by a rollout step and the robot
 /// action a_R^k. The scale is set against τ = 2.5 of the CVaR gate: a step with overlapping
@@ -162,34 +162,34 @@ impl TaskCostConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlannerConfig {
-    /// Sampled sequences K *[paper: 100]*.
+    /// Sampled sequences K *\[paper: 100\]*.
     pub samples: usize,
-    /// Horizon H (steps) *[paper: 5]*.
+    /// Horizon H (steps) *\[paper: 5\]*.
     pub horizon: usize,
-    /// Std of the Gaussian perturbation of the steering (rad) *[ours]*.
+    /// Std of the Gaussian perturbation of the steering (rad) *\[ours\]*.
     pub noise_steer: f64,
-    /// Std of the Gaussian perturbation of the acceleration (m/s²) *[ours]*.
+    /// Std of the Gaussian perturbation of the acceleration (m/s²) *\[ours\]*.
     pub noise_accel: f64,
-    /// MPPI temperature λ of the weights exp(−(J − min J)/λ) *[ours]*.
+    /// MPPI temperature λ of the weights exp(−(J − min J)/λ) *\[ours\]*.
     pub temperature: f64,
-    /// Sample 0 is the unperturbed warm-started nominal *[ours]* (a common MPPI choice: the
+    /// Sample 0 is the unperturbed warm-started nominal *\[ours\]* (a common MPPI choice: the
     /// previous plan always competes).
     pub keep_nominal_sample: bool,
     /// If the weighted-mean plan is gated while some sample is not, carry out the ungated
-    /// sample of lowest cost instead *[ours]*.
+    /// sample of lowest cost instead *\[ours\]*.
     pub safe_nominal: bool,
     /// The surrogate moves b_y and φ̂ (eq. belief_proxy) only on steps whose state satisfies
-    /// I_int, as the simulated human and the filter's geometric channel do *[ours]*.
+    /// I_int, as the simulated human and the filter's geometric channel do *\[ours\]*.
     pub gate_latent_by_interaction: bool,
-    /// Influence cost weights of eq. cost_infl *[paper: w_e 0.8, w_d 0.2]*.
+    /// Influence cost weights of eq. cost_infl *\[paper: w_e 0.8, w_d 0.2\]*.
     pub influence: BeliefWeights,
-    /// Trust cost weights of eq. cost_tran *[paper: w_e 0.9, w_d 0.1]*.
+    /// Trust cost weights of eq. cost_tran *\[paper: w_e 0.9, w_d 0.1\]*.
     pub trust: BeliefWeights,
     /// Weights of the transparent-assertive ablation w_e·H(φ̂)² + w_d·φ̂² *[ours: the trust
     /// weights, since the ablation only flips the directional regulariser]*.
     pub transparent_assertive: BeliefWeights,
     /// Weight w_e of the belief-entropy reward w_e·(1 − H(φ̂))² of the Belief-Entropy
-    /// Stackelberg baseline *[ours: the influence entropy weight, "similar to eq. cost_infl"]*.
+    /// Stackelberg baseline *\[ours: the influence entropy weight, "similar to eq. cost_infl"\]*.
     pub belief_entropy_w_e: f64,
     /// The CVaR gate.
     pub cvar: CvarConfig,

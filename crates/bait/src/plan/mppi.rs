@@ -7,7 +7,7 @@
 //! 2. [`Mppi::sample`] — K sequences of length H: nominal + Gaussian noise (std
 //!    `noise_steer`, `noise_accel`), clipped to the robot's control bounds. The noise is drawn
 //!    sequentially from the caller's generator, so a seed fixes the result. With
-//!    `keep_nominal_sample` sample 0 is the nominal itself *[ours]*;
+//!    `keep_nominal_sample` sample 0 is the nominal itself *\[ours\]*;
 //! 3. [`Mppi::evaluate`] — every sequence rolled out through the [`Surrogate`] and scored by
 //!    the [`Objective`];
 //! 4. [`Mppi::update`] — weights w_k ∝ exp(−(J_k − min J)/λ), the new nominal is the weighted
@@ -15,13 +15,13 @@
 //!    CVaR gate carries M = 10⁹ in J_k, so its weight underflows to exactly 0. **If every
 //!    rollout is gated** the weights would again be spread over unsafe rollouts; instead the
 //!    nominal becomes the least-violating rollout (smallest μ + η_r·σ) and the fallback is
-//!    recorded *[ours, SPEC §5]*;
+//!    recorded *\[ours, SPEC §5\]*;
 //! 5. [`Mppi::diagnose`] — the new nominal is rolled out once more and scored, giving the
 //!    per-step, per-term breakdown of the plan actually chosen ([`PlanDiagnostics`]);
 //! 6. [`Mppi::repair`] — the weighted mean of safe sequences is not itself one of them and
 //!    can be gated. With `safe_nominal` (default) a gated nominal is replaced by the
 //!    lowest-cost ungated sample, so the plan carried out is always one the gate accepts
-//!    whenever any sample is *[ours]*; the replacement is recorded.
+//!    whenever any sample is *\[ours\]*; the replacement is recorded.
 //!
 //! Everything is allocated in [`Mppi::new`]; the loop itself does not allocate. The library
 //! reads no clocks: plan time is measured by the caller.

@@ -6,7 +6,7 @@
 //!
 //! 1. predicts the human action — for BAIT the *expected* action of the Boltzmann policy
 //!    π_H(· | s^k, ẑ^k) (eq. boltzmann_policy; the paper writes a_H ~ π_H, we take the mean so
-//!    the surrogate stays deterministic *[ours, SPEC §5]*); for the Stackelberg baselines the
+//!    the surrogate stays deterministic *\[ours, SPEC §5\]*); for the Stackelberg baselines the
 //!    best response argmin_a zᵀ r̄ of a stationary human with fixed z. The feature table uses
 //!    the robot's previous action, held (the human cannot see the simultaneous choice) — the
 //!    same convention as the filter and the simulated human;
@@ -17,7 +17,7 @@
 //!
 //! With [`PlannerConfig::gate_latent_by_interaction`](super::PlannerConfig) (default on) step 3
 //! moves b_y and φ̂ only when I_int holds on s^{k+1}, the way the simulated human updates φ^GT
-//! and the filter fuses the geometric channel *[ours]*. ẑ always relaxes toward z_tgt(φ̂).
+//! and the filter fuses the geometric channel *\[ours\]*. ẑ always relaxes toward z_tgt(φ̂).
 
 use crate::config::Config;
 use crate::filter::Posterior;
