@@ -3,7 +3,8 @@
 //!
 //! Each row plays real episodes of `bait-adapt` against the simulated human on the calling
 //! thread (the runner's own per-step timers), so the numbers are those of the experiment,
-//! not of a synthetic loop.
+//! not of a synthetic loop. From `planner.parallel_min_samples` samples on, the planner's
+//! rollouts run on the rayon pool.
 
 use crate::runner::{run_trial, RunError};
 use crate::summary::Percentiles;

@@ -181,6 +181,9 @@ pub struct PlannerConfig {
     /// The surrogate moves b_y and φ̂ (eq. belief_proxy) only on steps whose state satisfies
     /// I_int, as the simulated human and the filter's geometric channel do *\[ours\]*.
     pub gate_latent_by_interaction: bool,
+    /// Roll the K sequences out in parallel on the rayon pool when K is at least this
+    /// (0: always sequentially). Results are identical either way.
+    pub parallel_min_samples: usize,
     /// Influence cost weights of eq. cost_infl *\[paper: w_e 0.8, w_d 0.2\]*.
     pub influence: BeliefWeights,
     /// Trust cost weights of eq. cost_tran *\[paper: w_e 0.9, w_d 0.1\]*.
@@ -208,6 +211,7 @@ impl Default for PlannerConfig {
             keep_nominal_sample: true,
             safe_nominal: true,
             gate_latent_by_interaction: true,
+            parallel_min_samples: 1000,
             influence: BeliefWeights { w_e: 0.8, w_d: 0.2 },
             trust: BeliefWeights { w_e: 0.9, w_d: 0.1 },
             transparent_assertive: BeliefWeights { w_e: 0.9, w_d: 0.1 },

@@ -162,6 +162,7 @@ pub struct Mppi {
     temperature: f64,
     keep_nominal: bool,
     safe_nominal: bool,
+    parallel_min_samples: usize,
     bounds: VehicleParams,
     nominal: Vec<Control>,
     warm: bool,
@@ -209,6 +210,7 @@ impl Mppi {
             temperature: cfg.temperature,
             keep_nominal: cfg.keep_nominal_sample,
             safe_nominal: cfg.safe_nominal,
+            parallel_min_samples: cfg.parallel_min_samples,
             bounds: surrogate.world().robot,
             nominal: vec![Control::default(); h],
             warm: false,
@@ -290,7 +292,11 @@ impl Mppi {
 
     /// Step 3: roll every sequence out from `start` and score it.
     pub fn evaluate(&mut self, start: &SurrogateState, surrogate: &Surrogate, objective: &Objective) {
-        self.rollouts.run(start, surrogate, &mut self.table);
+        if self.parallel_min_samples > 0 && self.rollouts.samples() >= self.parallel_min_samples {
+            self.rollouts.run_parallel(start, surrogate);
+        } else {
+            self.rollouts.run(start, surrogate, &mut self.table);
+        }
         objective.score(&self.rollouts, &mut self.scores);
     }
 

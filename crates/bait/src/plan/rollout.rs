@@ -105,21 +105,113 @@ impl Rollouts {
         }
     }
 
+    /// [`Rollouts::run`] with the rollouts shared out over the rayon pool. The result is the
+    /// same as the sequential run (each rollout is a deterministic function of its sequence);
+    /// each worker allocates one A-row scratch table per batch, so use it for large K only.
+    pub fn run_parallel(&mut self, start: &SurrogateState, surrogate: &Surrogate) {
+        use rayon::prelude::*;
+        self.start = *start;
+        let (h, start) = (self.h, self.start);
+        let n_actions = surrogate.features().n_actions();
+        (
+            self.actions.par_chunks_mut(h),
+            self.human_actions.par_chunks_mut(h),
+            self.states.par_chunks_mut(h),
+            self.phi.par_chunks_mut(h),
+            self.b_y.par_chunks_mut(h),
+            self.z.par_chunks_mut(h),
+            self.interacting.par_chunks_mut(h),
+        )
+            .into_par_iter()
+            .for_each_init(
+                || vec![[0.0; crate::human::N_FEATURES]; n_actions],
+                |table, (actions, human, states, phi, b_y, z, interacting)| {
+                    let out = RolloutSlices {
+                        actions,
+                        human,
+                        states,
+                        phi,
+                        b_y,
+                        z,
+                        interacting,
+                    };
+                    roll(&start, surrogate, out, table);
+                },
+            );
+    }
+
     /// Rolls sequence `k` out from the stored start.
     pub fn run_one(&mut self, k: usize, surrogate: &Surrogate, table: &mut [Features]) {
-        let mut s = self.start;
-        for t in 0..self.h {
-            let i = self.idx(k, t);
-            let step = surrogate.step(&s, self.actions[i], table);
-            // Store the clipped action actually applied.
-            self.actions[i] = step.next.held;
-            self.human_actions[i] = step.human;
-            self.states[i] = step.next.state;
-            self.phi[i] = step.next.phi;
-            self.b_y[i] = step.next.b_y;
-            self.z[i] = [step.next.z[0], step.next.z[1]];
-            self.interacting[i] = step.interacting;
-            s = step.next;
+        let r = k * self.h..(k + 1) * self.h;
+        let out = RolloutSlices {
+            actions: &mut self.actions[r.clone()],
+            human: &mut self.human_actions[r.clone()],
+            states: &mut self.states[r.clone()],
+            phi: &mut self.phi[r.clone()],
+            b_y: &mut self.b_y[r.clone()],
+            z: &mut self.z[r.clone()],
+            interacting: &mut self.interacting[r],
+        };
+        roll(&self.start, surrogate, out, table);
+    }
+}
+
+/// One rollout's H entries of every array.
+struct RolloutSlices<'a> {
+    actions: &'a mut [Control],
+    human: &'a mut [Control],
+    states: &'a mut [JointState],
+    phi: &'a mut [f64],
+    b_y: &'a mut [f64],
+    z: &'a mut [[f64; 2]],
+    interacting: &'a mut [bool],
+}
+
+/// Rolls one sequence (`out.actions`) out from `start`, filling the rest of `out`.
+fn roll(start: &SurrogateState, surrogate: &Surrogate, out: RolloutSlices<'_>, table: &mut [Features]) {
+    let mut s = *start;
+    for t in 0..out.actions.len() {
+        let step = surrogate.step(&s, out.actions[t], table);
+        // Store the clipped action actually applied.
+        out.actions[t] = step.next.held;
+        out.human[t] = step.human;
+        out.states[t] = step.next.state;
+        out.phi[t] = step.next.phi;
+        out.b_y[t] = step.next.b_y;
+        out.z[t] = [step.next.z[0], step.next.z[1]];
+        out.interacting[t] = step.interacting;
+        s = step.next;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::filter::Posterior;
+    use crate::plan::HumanPredictor;
+    use crate::Config;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn parallel_rollouts_equal_sequential_ones() {
+        let cfg = Config::default();
+        let surrogate = Surrogate::new(&cfg, HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta });
+        let posterior = Posterior {
+            phi: 0.4,
+            z: [0.6, 0.75, 1.0, 1.0, 0.1],
+            b_y: 0.6,
+        };
+        let start = surrogate.start(&surrogate.world().reset(), Control::default(), &posterior);
+        let (k, h) = (64, 5);
+        let mut seq = Rollouts::new(k, h);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for a in seq.actions.iter_mut() {
+            *a = Control::new(rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5));
         }
+        let mut par = seq.clone();
+        let mut table = vec![[0.0; crate::human::N_FEATURES]; surrogate.features().n_actions()];
+        seq.run(&start, &surrogate, &mut table);
+        par.run_parallel(&start, &surrogate);
+        assert_eq!(seq, par);
     }
 }
