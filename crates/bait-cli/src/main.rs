@@ -300,8 +300,11 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 println!("{}", serde_json::to_string_pretty(&rows)?);
             } else {
                 println!(
-                    "per-step wall time of `{}` (median and p99), one thread:",
-                    kind.name()
+                    "per-step wall time of `{}` (median and p99); the planner's rollouts run on {} threads \
+                     when K >= {}:",
+                    kind.name(),
+                    rayon::current_num_threads(),
+                    cfg.planner.parallel_min_samples
                 );
                 print!("{}", bait_lab::bench::render_bench(&rows));
             }
