@@ -351,6 +351,10 @@ pub struct HumanModelConfig {
     pub yield_k_gap: f64,
     /// Gap-rate gain k_c of the yield target (s/m).
     pub yield_k_rate: f64,
+    /// Lead gain k_r of the yield target (1/m; 0 leaves the robot's longitudinal lead out).
+    pub yield_k_lead: f64,
+    /// Lead midpoint r₀ of the yield target (m, robot centre ahead of the human's).
+    pub yield_lead0: f64,
     /// Smoothing rate α_φ of eq. belief_proxy *\[paper: 0.25\]*.
     pub alpha_phi: f64,
     /// Mean-reversion rate α_ou of eq. z_ou *\[paper: 0.5\]*.
@@ -378,6 +382,8 @@ impl Default for HumanModelConfig {
             yield_gap0: 5.0,
             yield_k_gap: 1.0,
             yield_k_rate: 2.0,
+            yield_k_lead: 0.0,
+            yield_lead0: 13.0,
             alpha_phi: 0.25,
             alpha_ou: 0.5,
             sigma_z: 0.1,
@@ -410,6 +416,8 @@ impl HumanModelConfig {
         c.finite("yield_gap0", self.yield_gap0)?;
         c.finite("yield_k_gap", self.yield_k_gap)?;
         c.finite("yield_k_rate", self.yield_k_rate)?;
+        c.finite("yield_k_lead", self.yield_k_lead)?;
+        c.finite("yield_lead0", self.yield_lead0)?;
         c.in_open_closed("alpha_phi", self.alpha_phi, 0.0, 1.0)?;
         c.in_open_closed("alpha_ou", self.alpha_ou, 0.0, 1.0)?;
         c.non_negative("sigma_z", self.sigma_z)

@@ -75,12 +75,7 @@ fn run(seed: u64, phi0: f64, episodes: usize, dynamics: PhiDynamics) -> Scores {
         reset_prob: 0.0,
         reset_shape: 1.0,
     };
-    let proxy = YieldProxy {
-        gap0: human.yield_gap0,
-        k_gap: human.yield_k_gap,
-        k_rate: human.yield_k_rate,
-        alpha: human.alpha_phi,
-    };
+    let proxy = YieldProxy::from_config(&human);
     let mut phi = phi0;
     let mut z = z_target(phi, human.z_cons, human.z_aggr);
     let prior_z = z_target(0.5, human.z_cons, human.z_aggr);
@@ -98,8 +93,7 @@ fn run(seed: u64, phi0: f64, episodes: usize, dynamics: PhiDynamics) -> Scores {
                     PhiDynamics::Kernel => phi = truth_kernel.sample(phi, &mut rng_h),
                     PhiDynamics::Geometric => {
                         if world.interacting(&s) {
-                            let g = s.lateral_gap();
-                            let y = proxy.target(g, (g - prev.lateral_gap()) / world.dt);
+                            let y = proxy.observe(&prev, &s, world.dt);
                             phi = clamp_phi(proxy.smooth(phi, y));
                         }
                     }

@@ -205,12 +205,7 @@ fn trust_holds_a_wider_lateral_gap_than_influence() {
     let h = &cfg.human;
     let world = World::new(&cfg.world);
     let features = FeatureModel::new(&world, h);
-    let proxy = bait::human::YieldProxy {
-        gap0: h.yield_gap0,
-        k_gap: h.yield_k_gap,
-        k_rate: h.yield_k_rate,
-        alpha: h.alpha_phi,
-    };
+    let proxy = bait::human::YieldProxy::from_config(h);
     let final_gap = |k: ControllerKind| {
         let mut c = k.build(&cfg, stream(1, 0, k.stream_id(), Purpose::Controller));
         let mut yb = bait::control::YieldBelief::new(proxy, cfg.world.dt, true, 0.5);

@@ -60,8 +60,7 @@ impl YieldBelief {
     pub fn observe(&mut self, now: &JointState, interacting: bool) {
         if let Some(prev) = self.prev {
             if interacting || !self.gate {
-                let gap = now.lateral_gap();
-                let y = self.proxy.target(gap, (gap - prev.lateral_gap()) / self.dt);
+                let y = self.proxy.observe(&prev, now, self.dt);
                 self.b_y = self.proxy.smooth(self.b_y, y);
             }
         }

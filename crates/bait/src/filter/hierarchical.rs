@@ -427,9 +427,7 @@ impl HierarchicalFilter {
     /// gap of the end state and ġ = (g(to) − g(from))/Δt (as the simulated human perceives
     /// it, without its perception noise).
     fn yield_target(&self, tr: &Transition) -> f64 {
-        let gap = tr.to.lateral_gap();
-        let rate = (gap - tr.from.lateral_gap()) / self.features.world().dt;
-        let y = self.proxy.target(gap, rate);
+        let y = self.proxy.observe(&tr.from, &tr.to, self.features.world().dt);
         if y.is_finite() {
             y
         } else {

@@ -69,7 +69,10 @@ impl BetaKernel {
     }
 }
 
-/// Parameters of the geometric yield target y^t = σ(k_g·(g − g₀) + k_c·ġ).
+/// Parameters of the geometric yield target y^t = σ(k_g·(g − g₀) + k_c·ġ + k_r·(r − r₀)),
+/// g the lateral gap, ġ its rate (opening > 0), r the robot's longitudinal lead x_R − x_H.
+/// The lead term (k_r = 0 by default) lets a merge that leaves the human room read as
+/// accommodating (see docs/model.md).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct YieldProxy {
     /// Gap midpoint g₀ (m).
@@ -78,6 +81,10 @@ pub struct YieldProxy {
     pub k_gap: f64,
     /// Gap-rate gain k_c (s/m).
     pub k_rate: f64,
+    /// Lead gain k_r (1/m).
+    pub k_lead: f64,
+    /// Lead midpoint r₀ (m).
+    pub lead0: f64,
     /// Smoothing rate α_φ of eq. belief_proxy.
     pub alpha: f64,
 }
@@ -89,14 +96,25 @@ impl YieldProxy {
             gap0: cfg.yield_gap0,
             k_gap: cfg.yield_k_gap,
             k_rate: cfg.yield_k_rate,
+            k_lead: cfg.yield_k_lead,
+            lead0: cfg.yield_lead0,
             alpha: cfg.alpha_phi,
         }
     }
 
-    /// Instantaneous yield target from the lateral gap g and its rate ġ (opening > 0).
+    /// Instantaneous yield target from the lateral gap g, its rate ġ (opening > 0) and the
+    /// robot's longitudinal lead r.
     #[inline]
-    pub fn target(&self, gap: f64, gap_rate: f64) -> f64 {
-        sigmoid(self.k_gap * (gap - self.gap0) + self.k_rate * gap_rate)
+    pub fn target(&self, gap: f64, gap_rate: f64, lead: f64) -> f64 {
+        sigmoid(self.k_gap * (gap - self.gap0) + self.k_rate * gap_rate + self.k_lead * (lead - self.lead0))
+    }
+
+    /// The yield target of the step `prev → now` of length `dt`: the gap, lead and gap rate
+    /// of `now`.
+    #[inline]
+    pub fn observe(&self, prev: &crate::sim::JointState, now: &crate::sim::JointState, dt: f64) -> f64 {
+        let gap = now.lateral_gap();
+        self.target(gap, (gap - prev.lateral_gap()) / dt, now.robot.x - now.human.x)
     }
 
     /// eq. belief_proxy: b ← (1 − α_φ)·b + α_φ·y.
@@ -194,11 +212,17 @@ mod tests {
             gap0: 5.0,
             k_gap: 1.0,
             k_rate: 2.0,
+            k_lead: 0.5,
+            lead0: 13.0,
             alpha: 0.25,
         };
-        assert!((y.target(5.0, 0.0) - 0.5).abs() < 1e-12);
-        assert!(y.target(10.0, 0.0) > 0.99);
-        assert!(y.target(5.0, -1.0) < 0.2, "closing fast reads as assertive");
+        assert!((y.target(5.0, 0.0, 13.0) - 0.5).abs() < 1e-12);
+        assert!(y.target(10.0, 0.0, 13.0) > 0.99);
+        assert!(y.target(5.0, -1.0, 13.0) < 0.2, "closing fast reads as assertive");
+        assert!(
+            (y.target(0.0, 0.0, 23.0) - 0.5).abs() < 1e-12,
+            "room offsets a close merge"
+        );
         assert_eq!(y.smooth(0.5, 1.0), 0.625);
     }
 }

@@ -137,9 +137,7 @@ impl SimulatedHuman {
         let noise: f64 = rng.sample(StandardNormal);
         let xi = [rng.sample(StandardNormal), rng.sample(StandardNormal)];
         if interacting {
-            let gap_rate = (now.lateral_gap() - prev.lateral_gap()) / dt;
-            let y = (self.proxy.target(now.lateral_gap(), gap_rate) + self.cfg.perception_noise * noise)
-                .clamp(0.0, 1.0);
+            let y = (self.proxy.observe(prev, now, dt) + self.cfg.perception_noise * noise).clamp(0.0, 1.0);
             self.phi_fast = clamp_phi(self.proxy.smooth(self.phi_fast, y));
             self.blend();
             self.episode_y_sum += y;

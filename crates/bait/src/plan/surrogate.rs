@@ -164,9 +164,7 @@ impl Surrogate {
     ) -> (f64, f64, [f64; N_FEATURES]) {
         let (mut phi, mut b_y) = (s.phi, s.b_y);
         if interacting || !self.gate_latent {
-            let gap = after.lateral_gap();
-            let rate = (gap - s.state.lateral_gap()) / self.world().dt;
-            let y = self.proxy.target(gap, rate);
+            let y = self.proxy.observe(&s.state, after, self.world().dt);
             b_y = self.proxy.smooth(b_y, y);
             phi = clamp_phi(self.proxy.smooth(phi, y));
         }
