@@ -32,7 +32,8 @@ use super::{FilterConfig, Posterior};
 use crate::config::HumanModelConfig;
 use crate::control::Transition;
 use crate::human::features::{FeatureModel, Features, N_FEATURES};
-use crate::human::latent::{clamp_phi, ou_step, sigmoid, z_target, BetaKernel, YieldProxy};
+use crate::human::latent::StrategyModel;
+use crate::human::latent::{clamp_phi, ou_step, sigmoid, BetaKernel, YieldProxy};
 use crate::human::policy::{full_z, SplitRow};
 use rand::Rng;
 use rand_distr::{Beta, Distribution, StandardNormal};
@@ -94,11 +95,7 @@ pub struct HierarchicalFilter {
     kernel: BetaKernel,
     phi_prior: Option<Beta<f64>>,
     proxy: YieldProxy,
-    z_cons: [f64; 2],
-    z_aggr: [f64; 2],
-    z_fixed: [f64; 3],
-    alpha_ou: f64,
-    sigma_z: f64,
+    strategy: StrategyModel,
     eta: f64,
     n_phi: usize,
     n_z: usize,
@@ -203,11 +200,7 @@ impl HierarchicalFilter {
             },
             phi_prior: Beta::new(filter.reset_shape, filter.reset_shape).ok(),
             proxy: YieldProxy::from_config(human),
-            z_cons: human.z_cons,
-            z_aggr: human.z_aggr,
-            z_fixed: human.z_fixed,
-            alpha_ou: human.alpha_ou,
-            sigma_z: human.sigma_z,
+            strategy: StrategyModel::from_config(human),
             eta: human.eta,
             n_phi,
             n_z,
@@ -311,7 +304,7 @@ impl HierarchicalFilter {
         }
         Posterior {
             phi,
-            z: full_z(z, self.z_fixed),
+            z: full_z(z, self.strategy.z_fixed),
             b_y: self.b_y,
         }
     }
@@ -403,7 +396,7 @@ impl HierarchicalFilter {
         }
         self.features.table_into(&tr.from, tr.robot_held, &mut self.table);
         for (p, row) in self.pending.iter_mut().zip(&self.table) {
-            *p = SplitRow::new(row, self.z_fixed);
+            *p = SplitRow::new(row, self.strategy.z_fixed);
             if !(p.progress.is_finite() && p.safety.is_finite() && p.fixed.is_finite()) {
                 return Err(FilterError::NonFiniteFeatures);
             }
@@ -416,9 +409,15 @@ impl HierarchicalFilter {
     fn predict<R: Rng + ?Sized>(&mut self, rng: &mut R) {
         for i in 0..self.n_phi {
             self.phi[i] = self.kernel.sample(self.phi[i], rng);
-            let tgt = z_target(self.phi[i], self.z_cons, self.z_aggr);
+            let tgt = self.strategy.target(self.phi[i]);
             for z in &mut self.z[i * self.n_z..(i + 1) * self.n_z] {
-                *z = ou_step(*z, tgt, self.alpha_ou, self.sigma_z, normal2(rng));
+                *z = ou_step(
+                    *z,
+                    tgt,
+                    self.strategy.alpha_ou,
+                    self.strategy.sigma_z,
+                    normal2(rng),
+                );
             }
         }
     }
@@ -515,7 +514,7 @@ impl HierarchicalFilter {
 
     /// A draw from p(z | φ) = N(z_tgt(φ), z_prior_std²·I).
     fn sample_z_prior<R: Rng + ?Sized>(&self, phi: f64, rng: &mut R) -> [f64; 2] {
-        let tgt = z_target(phi, self.z_cons, self.z_aggr);
+        let tgt = self.strategy.target(phi);
         let xi = normal2(rng);
         let s = self.cfg.z_prior_std;
         [tgt[0] + s * xi[0], tgt[1] + s * xi[1]]
@@ -667,7 +666,7 @@ mod tests {
         assert_eq!((l2, l3), (f64::NEG_INFINITY, f64::NEG_INFINITY));
         assert!(f.z_weights(2).iter().all(|&w| (w - 0.1).abs() < 1e-15));
         // Redrawn around z_tgt(φ^(2)), not left where they were.
-        let tgt = z_target(f.phi[2], f.z_cons, f.z_aggr);
+        let tgt = f.strategy.target(f.phi[2]);
         let mean = f
             .z_particles(2)
             .iter()
@@ -758,7 +757,10 @@ mod tests {
         let mut direct = 0.0;
         for (age, tr) in trs.iter().rev().take(5).enumerate() {
             let table = f.features().table(&tr.from, tr.robot_held);
-            let rows: Vec<SplitRow> = table.iter().map(|r| SplitRow::new(r, f.z_fixed)).collect();
+            let rows: Vec<SplitRow> = table
+                .iter()
+                .map(|r| SplitRow::new(r, f.strategy.z_fixed))
+                .collect();
             direct += 0.7f64.powi(age as i32) * log_prob_of(&rows, tr.human_action, z, f.eta);
         }
         assert!((f.ll_z[13] - direct).abs() < 1e-12, "{} vs {direct}", f.ll_z[13]);
@@ -769,7 +771,10 @@ mod tests {
         let (f, _) = small();
         let tr = transition(&f, 4);
         let table = f.features().table(&tr.from, tr.robot_held);
-        let rows: Vec<SplitRow> = table.iter().map(|r| SplitRow::new(r, f.z_fixed)).collect();
+        let rows: Vec<SplitRow> = table
+            .iter()
+            .map(|r| SplitRow::new(r, f.strategy.z_fixed))
+            .collect();
         let mut buf = vec![0.0; rows.len()];
         for (z, a) in [([0.2, 1.0], 0), ([1.0, 0.5], 14), ([-3.0, 7.0], 7)] {
             let x = log_prob_buffered(&rows, a, z, 10.0, &mut buf);

@@ -43,6 +43,42 @@ pub fn ou_step(z: [f64; 2], target: [f64; 2], alpha_ou: f64, sigma_z: f64, xi: [
     ]
 }
 
+/// The strategy side of the human model shared by the filter, the planner's surrogate and
+/// the simulated human: the prototypes of z_tgt(φ), the fixed weights and the OU step
+/// (eq. z_ou).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StrategyModel {
+    /// Conservative prototype (z_progress, z_safety).
+    pub z_cons: [f64; 2],
+    /// Aggressive prototype (z_progress, z_safety).
+    pub z_aggr: [f64; 2],
+    /// Fixed weights of the lane, heading and steering features.
+    pub z_fixed: [f64; 3],
+    /// Mean-reversion rate α_ou.
+    pub alpha_ou: f64,
+    /// OU noise σ_z.
+    pub sigma_z: f64,
+}
+
+impl StrategyModel {
+    /// The strategy model of a human model configuration.
+    pub fn from_config(cfg: &crate::config::HumanModelConfig) -> Self {
+        Self {
+            z_cons: cfg.z_cons,
+            z_aggr: cfg.z_aggr,
+            z_fixed: cfg.z_fixed,
+            alpha_ou: cfg.alpha_ou,
+            sigma_z: cfg.sigma_z,
+        }
+    }
+
+    /// z_tgt(φ) of these prototypes.
+    #[inline]
+    pub fn target(&self, phi: f64) -> [f64; 2] {
+        z_target(phi, self.z_cons, self.z_aggr)
+    }
+}
+
 /// Parameters of the mixture-Beta φ kernel (paper §IV-A, prediction step).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BetaKernel {

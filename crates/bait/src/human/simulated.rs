@@ -14,6 +14,7 @@ use super::features::{FeatureModel, Features};
 use super::latent::{clamp_phi, entropy_bits, ou_step, smoothstep, z_target, YieldProxy};
 use super::policy::{full_z, sample_action};
 use crate::config::{HumanModelConfig, SimulatedHumanConfig};
+use crate::human::latent::StrategyModel;
 use crate::sim::{Control, JointState};
 use rand::Rng;
 use rand_distr::{Beta, Distribution, StandardNormal};
@@ -34,11 +35,7 @@ pub enum Overlay {
 pub struct SimulatedHuman {
     cfg: SimulatedHumanConfig,
     proxy: YieldProxy,
-    z_cons: [f64; 2],
-    z_aggr: [f64; 2],
-    z_fixed: [f64; 3],
-    alpha_ou: f64,
-    sigma_z: f64,
+    strategy: StrategyModel,
     /// Fast belief: the moving average of eq. belief_proxy.
     phi_fast: f64,
     /// Ground-truth belief φ^GT (the blend of the fast and slow beliefs).
@@ -67,11 +64,7 @@ impl SimulatedHuman {
         Self {
             cfg: cfg.clone(),
             proxy: YieldProxy::from_config(model),
-            z_cons: model.z_cons,
-            z_aggr: model.z_aggr,
-            z_fixed: model.z_fixed,
-            alpha_ou: model.alpha_ou,
-            sigma_z: model.sigma_z,
+            strategy: StrategyModel::from_config(model),
             phi_fast: phi,
             phi,
             z: z_target(phi, model.z_cons, model.z_aggr),
@@ -150,18 +143,18 @@ impl SimulatedHuman {
             self.low_entropy_run = 0;
         }
         if self.low_entropy_run >= self.cfg.spike_window {
-            self.z = self.z_aggr;
+            self.z = self.strategy.z_aggr;
             self.last_overlay = Overlay::Spike;
             return;
         }
-        let base = z_target(self.phi, self.z_cons, self.z_aggr);
+        let base = self.strategy.target(self.phi);
         let w = self.cautious_weight(h);
         let target = [
-            (1.0 - w) * base[0] + w * self.z_cons[0],
-            (1.0 - w) * base[1] + w * self.z_cons[1],
+            (1.0 - w) * base[0] + w * self.strategy.z_cons[0],
+            (1.0 - w) * base[1] + w * self.strategy.z_cons[1],
         ];
         self.last_overlay = if w > 0.0 { Overlay::Cautious } else { Overlay::None };
-        self.z = ou_step(self.z, target, self.alpha_ou, self.sigma_z, xi);
+        self.z = ou_step(self.z, target, self.strategy.alpha_ou, self.strategy.sigma_z, xi);
     }
 
     /// Weight of the cautious bias: 0 at the threshold, 1 at H = 1 bit (smoothstep).
@@ -184,7 +177,7 @@ impl SimulatedHuman {
         rng: &mut R,
     ) -> usize {
         features.table_into(s, robot_held, table);
-        sample_action(table, &full_z(self.z, self.z_fixed), self.cfg.eta, rng)
+        sample_action(table, &full_z(self.z, self.strategy.z_fixed), self.cfg.eta, rng)
     }
 }
 

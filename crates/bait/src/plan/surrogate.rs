@@ -22,7 +22,8 @@
 use crate::config::Config;
 use crate::filter::Posterior;
 use crate::human::features::{FeatureModel, Features, N_FEATURES};
-use crate::human::latent::{clamp_phi, ou_step, z_target, YieldProxy};
+use crate::human::latent::StrategyModel;
+use crate::human::latent::{clamp_phi, ou_step, YieldProxy};
 use crate::human::policy::{best_response, expected_action, full_z};
 use crate::sim::{Control, JointState, World};
 
@@ -74,10 +75,7 @@ pub struct Surrogate {
     features: FeatureModel,
     predictor: HumanPredictor,
     proxy: YieldProxy,
-    z_cons: [f64; 2],
-    z_aggr: [f64; 2],
-    z_fixed: [f64; 3],
-    alpha_ou: f64,
+    strategy: StrategyModel,
     gate_latent: bool,
 }
 
@@ -90,10 +88,7 @@ impl Surrogate {
             features: FeatureModel::new(&world, h),
             predictor,
             proxy: YieldProxy::from_config(h),
-            z_cons: h.z_cons,
-            z_aggr: h.z_aggr,
-            z_fixed: h.z_fixed,
-            alpha_ou: h.alpha_ou,
+            strategy: StrategyModel::from_config(h),
             gate_latent: cfg.planner.gate_latent_by_interaction,
         }
     }
@@ -131,7 +126,7 @@ impl Surrogate {
         let z = if posterior.z.iter().all(|v| v.is_finite()) {
             posterior.z
         } else {
-            full_z(z_target(phi, self.z_cons, self.z_aggr), self.z_fixed)
+            full_z(self.strategy.target(phi), self.strategy.z_fixed)
         };
         SurrogateState {
             state: *state,
@@ -170,8 +165,8 @@ impl Surrogate {
         }
         let adapted = ou_step(
             [s.z[0], s.z[1]],
-            z_target(phi, self.z_cons, self.z_aggr),
-            self.alpha_ou,
+            self.strategy.target(phi),
+            self.strategy.alpha_ou,
             0.0,
             [0.0, 0.0],
         );
@@ -233,14 +228,14 @@ mod tests {
         let y = sigmoid(h.yield_k_gap * (7.0 - h.yield_gap0) + h.yield_k_rate * (7.0 - 8.0) / 1.0);
         assert!((b_y - (0.75 * 0.6 + 0.25 * y)).abs() < 1e-15);
         assert!((phi - (0.75 * 0.3 + 0.25 * y)).abs() < 1e-15);
-        let tgt = z_target(phi, h.z_cons, h.z_aggr);
+        let tgt = crate::human::latent::z_target(phi, h.z_cons, h.z_aggr);
         assert!((z[0] - (0.4 + 0.5 * (tgt[0] - 0.4))).abs() < 1e-15);
         assert!((z[1] - (0.9 + 0.5 * (tgt[1] - 0.9))).abs() < 1e-15);
         assert_eq!(&z[2..], &[1.0, 1.0, 0.1]);
         // Outside the interaction zone b_y and φ̂ hold; ẑ still relaxes.
         let (phi2, b2, z2) = sur.latent_step(&s, &after, false);
         assert_eq!((phi2, b2), (0.3, 0.6));
-        let tgt = z_target(0.3, h.z_cons, h.z_aggr);
+        let tgt = crate::human::latent::z_target(0.3, h.z_cons, h.z_aggr);
         assert!((z2[0] - (0.4 + 0.5 * (tgt[0] - 0.4))).abs() < 1e-15);
     }
 
