@@ -149,39 +149,39 @@ pub fn render(summary: &Summary) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{:<28} {:>16} {:>8} {:>6} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>9}",
-        "controller",
-        "progress ± SE",
-        "merge",
-        "coll",
-        "φBCE",
-        "φMSE",
-        "zMSE",
-        "zcos",
-        "1-ADE",
-        "H-ADE",
-        "H-FDE",
-        "step ms"
+        "{:<28} {:>16} {:>8} {:>6} {:>16} {:>9} {:>9}",
+        "controller", "progress ± SE", "merge", "coll", "step ms median", "p99", "filter"
     );
     for (name, c) in &summary.controllers {
-        let m = |k: &str| c.table1.get(k).map_or(f64::NAN, |v| v.mean);
         let _ = writeln!(
             s,
-            "{:<28} {:>9.1} ± {:<4.1} {:>8.3} {:>6} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>9.3}",
+            "{:<28} {:>9.1} ± {:<4.1} {:>8.3} {:>6} {:>16.3} {:>9.3} {:>9.3}",
             name,
             c.lane_progress_total.mean,
             c.lane_progress_total.se,
             c.merge_success_rate,
             c.collisions,
-            m("phi_bce"),
-            m("phi_mse"),
-            m("z_mse"),
-            m("z_cos"),
-            m("ade_1"),
-            m("ade_h"),
-            m("fde_h"),
-            c.step_time_ms.median
+            c.step_time_ms.median,
+            c.step_time_ms.p99,
+            c.filter_time_ms.median
         );
+    }
+    let _ = writeln!(s, "\nTable I, step-wise mean (std):");
+    let _ = write!(s, "{:<28}", "controller");
+    for m in crate::metrics::TABLE1_METRICS {
+        let _ = write!(s, " {m:>15}");
+    }
+    let _ = writeln!(s);
+    for (name, c) in &summary.controllers {
+        let _ = write!(s, "{name:<28}");
+        for m in crate::metrics::TABLE1_METRICS {
+            let cell = c
+                .table1
+                .get(m)
+                .map_or("—".to_string(), |v| format!("{:.3} ({:.3})", v.mean, v.std));
+            let _ = write!(s, " {cell:>15}");
+        }
+        let _ = writeln!(s);
     }
     s
 }
