@@ -72,13 +72,13 @@ pub fn cosine(a: [f64; 2], b: [f64; 2]) -> f64 {
 
 /// The per-step values of every Table I metric for one step row (None where undefined).
 pub fn step_metrics(r: &StepRecord) -> [Option<f64>; 7] {
-    let zg = [r.z_gt_progress, r.z_gt_safety];
     let zh = [r.z_hat_progress, r.z_hat_safety];
+    let zg = r.z_gt_progress.zip(r.z_gt_safety).map(|(p, s)| [p, s]);
     [
-        Some(bce(r.phi_gt, r.phi_hat)),
-        Some((r.phi_gt - r.phi_hat).powi(2)),
-        Some(((zg[0] - zh[0]).powi(2) + (zg[1] - zh[1]).powi(2)) / 2.0),
-        Some(cosine(zg, zh)),
+        r.phi_gt.map(|p| bce(p, r.phi_hat)),
+        r.phi_gt.map(|p| (p - r.phi_hat).powi(2)),
+        zg.map(|zg| ((zg[0] - zh[0]).powi(2) + (zg[1] - zh[1]).powi(2)) / 2.0),
+        zg.map(|zg| cosine(zg, zh)),
         r.ade_1,
         r.ade_h,
         r.fde_h,

@@ -46,12 +46,12 @@ pub struct StepRecord {
     pub human_steer: f64,
     /// Human acceleration (m/s²).
     pub human_accel: f64,
-    /// Ground-truth belief φ^GT.
-    pub phi_gt: f64,
+    /// Ground-truth belief φ^GT (empty for a human whose latent state is unknown).
+    pub phi_gt: Option<f64>,
     /// Ground-truth z^GT, progress weight.
-    pub z_gt_progress: f64,
+    pub z_gt_progress: Option<f64>,
     /// Ground-truth z^GT, safety weight.
-    pub z_gt_safety: f64,
+    pub z_gt_safety: Option<f64>,
     /// Overlay of the simulated human's attractor (none, cautious, spike).
     pub overlay: String,
     /// The robot's geometric yield belief b_y after the step.
@@ -96,7 +96,7 @@ pub struct EpisodeRecord {
     /// Smallest centre distance (m).
     pub min_distance: f64,
     /// φ^GT at the end of the episode.
-    pub phi_gt_end: f64,
+    pub phi_gt_end: Option<f64>,
     /// φ̂ at the end of the episode.
     pub phi_hat_end: f64,
     /// β in force during the episode (empty for controllers without one).

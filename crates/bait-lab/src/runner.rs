@@ -10,7 +10,7 @@ use crate::records::{EpisodeRecord, StepRecord, StepTiming};
 use bait::control::{ControllerKind, Observation, Transition};
 use bait::filter::{predict_human, HierarchicalFilter, Posterior};
 use bait::human::simulated::Overlay;
-use bait::human::{FeatureModel, Features, SimulatedHuman, N_FEATURES};
+use bait::human::{FeatureModel, HumanAgent, HumanView, SimulatedAgent, SimulatedHuman};
 use bait::rng::{stream, Purpose};
 use bait::sim::{Control, EpisodeOutcome, JointState, World};
 use bait::Config;
@@ -35,6 +35,20 @@ pub struct TrialResult {
 /// Why a trial could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
+    /// The human chose an action outside the grid.
+    #[error(
+        "trial {trial}, episode {episode}, step {step}: the human chose action {action}, outside the grid"
+    )]
+    Human {
+        /// Trial index.
+        trial: usize,
+        /// Episode index.
+        episode: usize,
+        /// Step index.
+        step: usize,
+        /// The action index.
+        action: usize,
+    },
     /// The filter rejected an observation.
     #[error("trial {trial}, episode {episode}, step {step}: {message}")]
     Filter {
@@ -84,25 +98,45 @@ fn resolve_predictions(
     }
 }
 
-/// Runs one trial of `kind` and returns its records. Deterministic in (config, kind, trial).
-pub fn run_trial(cfg: &Config, kind: ControllerKind, trial: usize) -> Result<TrialResult, RunError> {
+/// The simulated human of `trial` under `kind`: the subject (its initial belief) depends on
+/// the trial only, its noise stream on the trial and the controller.
+pub fn simulated_subject(cfg: &Config, kind: ControllerKind, trial: usize) -> SimulatedAgent {
     let seed = cfg.experiment.seed;
-    let cid = kind.stream_id();
-    let world = World::new(&cfg.world);
-    let features = FeatureModel::new(&world, &cfg.human);
-    let mut human_rng = stream(seed, trial as u64, cid, Purpose::Human);
-    let mut filter_rng = stream(seed, trial as u64, cid, Purpose::Filter);
-    let mut human = SimulatedHuman::new(
+    let human = SimulatedHuman::new(
         &cfg.human,
         &cfg.simulated_human,
         &mut stream(seed, trial as u64, 0, Purpose::HumanInit),
     );
+    SimulatedAgent::new(
+        human,
+        stream(seed, trial as u64, kind.stream_id(), Purpose::Human),
+        cfg.human.n_actions(),
+    )
+}
+
+/// Runs one trial of `kind` against the simulated human and returns its records.
+/// Deterministic in (config, kind, trial).
+pub fn run_trial(cfg: &Config, kind: ControllerKind, trial: usize) -> Result<TrialResult, RunError> {
+    run_trial_with(cfg, kind, trial, &mut simulated_subject(cfg, kind, trial))
+}
+
+/// Runs one trial of `kind` against any human (a simulated, replayed or live driver).
+pub fn run_trial_with(
+    cfg: &Config,
+    kind: ControllerKind,
+    trial: usize,
+    human: &mut dyn HumanAgent,
+) -> Result<TrialResult, RunError> {
+    let seed = cfg.experiment.seed;
+    let cid = kind.stream_id();
+    let world = World::new(&cfg.world);
+    let features = FeatureModel::new(&world, &cfg.human);
+    let mut filter_rng = stream(seed, trial as u64, cid, Purpose::Filter);
     let mut filter = HierarchicalFilter::new(&cfg.filter, &cfg.human, features.clone(), &mut filter_rng);
     let mut controller = kind.build(cfg, stream(seed, trial as u64, cid, Purpose::Controller));
     let horizon = cfg.planner.horizon;
     let name = kind.name().to_string();
 
-    let mut table: Vec<Features> = vec![[0.0; N_FEATURES]; features.n_actions()];
     let mut predicted: Vec<JointState> = vec![JointState::default(); horizon];
     let mut robot_future: Vec<Control> = Vec::with_capacity(horizon);
     let mut predictions: Vec<(f64, f64)> = Vec::with_capacity(cfg.experiment.steps * horizon);
@@ -126,8 +160,21 @@ pub fn run_trial(cfg: &Config, kind: ControllerKind, trial: usize) -> Result<Tri
         actual.push((s.human.x, s.human.y));
         for step in 0..cfg.experiment.steps {
             let interacting = world.interacting(&s);
-            human.update(&s_prev, &s, world.dt, interacting, &mut human_rng);
-            let a_h = human.act(&features, &s, a_r_prev, &mut table, &mut human_rng);
+            let a_h = human.act(&HumanView {
+                features: &features,
+                prev: &s_prev,
+                state: &s,
+                robot_held: a_r_prev,
+                interacting,
+            });
+            if a_h >= features.n_actions() {
+                return Err(RunError::Human {
+                    trial,
+                    episode,
+                    step,
+                    action: a_h,
+                });
+            }
             let human_control = features.actions()[a_h];
 
             let t_plan = Instant::now();
@@ -180,7 +227,7 @@ pub fn run_trial(cfg: &Config, kind: ControllerKind, trial: usize) -> Result<Tri
             outcome.record(&ev);
 
             let diag = controller.diagnostics();
-            let z_gt = human.z();
+            let truth = human.ground_truth();
             predictions.extend(predicted.iter().map(|p| (p.human.x, p.human.y)));
             steps.push(StepRecord {
                 controller: name.clone(),
@@ -200,10 +247,10 @@ pub fn run_trial(cfg: &Config, kind: ControllerKind, trial: usize) -> Result<Tri
                 human_action: a_h,
                 human_steer: human_control.steer,
                 human_accel: human_control.accel,
-                phi_gt: human.phi(),
-                z_gt_progress: z_gt[0],
-                z_gt_safety: z_gt[1],
-                overlay: overlay_name(human.overlay()).to_string(),
+                phi_gt: truth.map(|t| t.phi),
+                z_gt_progress: truth.map(|t| t.z[0]),
+                z_gt_safety: truth.map(|t| t.z[1]),
+                overlay: truth.map_or("", |t| overlay_name(t.overlay)).to_string(),
                 b_y: posterior.b_y,
                 i_int: u8::from(interacting),
                 phi_hat: posterior.phi,
@@ -238,7 +285,7 @@ pub fn run_trial(cfg: &Config, kind: ControllerKind, trial: usize) -> Result<Tri
             merged: outcome.merged,
             collision: outcome.collision,
             min_distance: outcome.min_distance,
-            phi_gt_end: human.phi(),
+            phi_gt_end: human.ground_truth().map(|t| t.phi),
             phi_hat_end: posterior.phi,
             beta,
             offroad_steps: outcome.offroad_steps,

@@ -70,8 +70,9 @@ pub struct ControllerSummary {
     pub merge_success_per_episode: Vec<f64>,
     /// Number of episodes that ended in a collision.
     pub collisions: usize,
-    /// Mean φ^GT at the end of each episode index over trials.
-    pub phi_gt_end_per_episode: Vec<f64>,
+    /// Mean φ^GT at the end of each episode index over trials (humans with a known latent
+    /// state only).
+    pub phi_gt_end_per_episode: Option<Vec<f64>>,
     /// Mean β of each episode index (controllers with an arbiter).
     pub beta_per_episode: Option<Vec<f64>>,
     /// Table I: metric → mean (std) over all steps.
@@ -91,12 +92,17 @@ pub struct Summary {
     pub controllers: BTreeMap<String, ControllerSummary>,
 }
 
-fn per_episode(run: &ControllerRun, n: usize, f: impl Fn(&crate::records::EpisodeRecord) -> f64) -> Vec<f64> {
+/// Mean of `f` for each episode index over the trials that have a value (0 where none has).
+fn per_episode(
+    run: &ControllerRun,
+    n: usize,
+    f: impl Fn(&crate::records::EpisodeRecord) -> Option<f64>,
+) -> Vec<f64> {
     let mut sums = vec![0.0; n];
     let mut counts = vec![0usize; n];
     for e in run.episodes() {
-        if e.episode < n {
-            sums[e.episode] += f(e);
+        if let Some(v) = f(e).filter(|_| e.episode < n) {
+            sums[e.episode] += v;
             counts[e.episode] += 1;
         }
     }
@@ -117,16 +123,17 @@ pub fn summarise_controller(run: &ControllerRun) -> ControllerSummary {
     let n_eps = run.episodes().count().max(1);
     let merged = run.episodes().filter(|e| e.merged).count();
     let has_beta = run.episodes().any(|e| e.beta.is_some());
+    let has_truth = run.episodes().any(|e| e.phi_gt_end.is_some());
     ControllerSummary {
         trials: run.trials.len(),
         episodes,
         lane_progress_total: MeanStd::of(&totals).into(),
-        lane_progress_per_episode: per_episode(run, episodes, |e| e.lane_progress),
+        lane_progress_per_episode: per_episode(run, episodes, |e| Some(e.lane_progress)),
         merge_success_rate: merged as f64 / n_eps as f64,
-        merge_success_per_episode: per_episode(run, episodes, |e| f64::from(u8::from(e.merged))),
+        merge_success_per_episode: per_episode(run, episodes, |e| Some(f64::from(u8::from(e.merged)))),
         collisions: run.episodes().filter(|e| e.collision).count(),
-        phi_gt_end_per_episode: per_episode(run, episodes, |e| e.phi_gt_end),
-        beta_per_episode: has_beta.then(|| per_episode(run, episodes, |e| e.beta.unwrap_or(0.0))),
+        phi_gt_end_per_episode: has_truth.then(|| per_episode(run, episodes, |e| e.phi_gt_end)),
+        beta_per_episode: has_beta.then(|| per_episode(run, episodes, |e| e.beta)),
         table1: table1(run.steps()),
         step_time_ms: Percentiles::of(run.timing().map(|t| t.filter_ms + t.plan_ms).collect()),
         filter_time_ms: Percentiles::of(run.timing().map(|t| t.filter_ms).collect()),

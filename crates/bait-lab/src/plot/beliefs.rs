@@ -45,7 +45,8 @@ pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
     let (lo, hi) = traces
         .iter()
         .flatten()
-        .flat_map(|s| [s.phi_gt, s.phi_hat])
+        .flat_map(|s| [s.phi_gt, Some(s.phi_hat)])
+        .flatten()
         .filter(|v| v.is_finite())
         .fold((0.0f64, 1.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
     // Headroom above the data for the episode numbers.
@@ -148,7 +149,7 @@ pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
         let gt: Vec<_> = steps
             .iter()
             .enumerate()
-            .map(|(i, s)| f.pt(i as f64, s.phi_gt))
+            .filter_map(|(i, s)| s.phi_gt.map(|p| f.pt(i as f64, p)))
             .collect();
         let hat: Vec<_> = steps
             .iter()
@@ -156,7 +157,9 @@ pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
             .map(|(i, s)| f.pt(i as f64, s.phi_hat))
             .collect();
         svg.polyline(&hat, hat_stroke(colour));
-        svg.polyline(&gt, GT);
+        if !gt.is_empty() {
+            svg.polyline(&gt, GT);
+        }
         svg.end_group();
         if steps.is_empty() {
             f.no_data(

@@ -1,11 +1,14 @@
 //! The human side: cost features r̄, the Boltzmann policy (eq. boltzmann_policy), the latent
-//! kernels (eq. z_ou, the mixture-Beta φ kernel, eq. belief_proxy) and the simulated human.
+//! kernels (eq. z_ou, the mixture-Beta φ kernel, eq. belief_proxy), the simulated human and
+//! the [`HumanAgent`] interface through which the runner drives any human.
 
+pub mod agent;
 pub mod features;
 pub mod latent;
 pub mod policy;
 pub mod simulated;
 
+pub use agent::{GroundTruth, HumanAgent, HumanView, SimulatedAgent};
 pub use features::{FeatureModel, Features, N_FEATURES};
 pub use latent::{entropy_bits, BetaKernel, YieldProxy};
 pub use simulated::SimulatedHuman;

@@ -1,0 +1,60 @@
+//! Any human can be driven by the runner: a driver without a known latent state (here one
+//! that replays a fixed action pattern, as a log or a live driver would) runs end to end, its
+//! records leave the ground truth empty, and Table I keeps only the metrics it can compute.
+
+use bait::control::ControllerKind;
+use bait::human::{HumanAgent, HumanView};
+use bait::sim::Control;
+use bait::Config;
+use bait_lab::metrics::table1;
+use bait_lab::runner::{run_trial, run_trial_with};
+
+/// Accelerates gently and holds its lane, as a recorded driver might.
+struct ReplayedDriver {
+    steps: usize,
+}
+
+impl HumanAgent for ReplayedDriver {
+    fn act(&mut self, view: &HumanView<'_>) -> usize {
+        self.steps += 1;
+        let accel = if self.steps % 3 == 0 { 0.0 } else { 0.25 };
+        view.features
+            .nearest_action(Control::new(-0.2 * view.state.human.theta, accel))
+    }
+}
+
+fn small() -> Config {
+    let mut cfg = Config::default();
+    cfg.experiment.trials = 1;
+    cfg.experiment.episodes = 2;
+    cfg.experiment.steps = 15;
+    cfg
+}
+
+#[test]
+fn a_driver_without_ground_truth_runs_end_to_end() {
+    let cfg = small();
+    let mut driver = ReplayedDriver { steps: 0 };
+    let t = run_trial_with(&cfg, ControllerKind::BaitAdapt, 0, &mut driver).unwrap();
+    assert_eq!(t.episodes.len(), 2);
+    assert_eq!(driver.steps, t.steps.len());
+    assert!(t
+        .steps
+        .iter()
+        .all(|r| r.phi_gt.is_none() && r.z_gt_progress.is_none() && r.overlay.is_empty()));
+    assert!(t.steps.iter().all(|r| r.phi_hat.is_finite() && r.b_y.is_finite()));
+    let m = table1(&t.steps);
+    assert_eq!(m["phi_mse"].n, 0, "no ground truth, no φ error");
+    assert_eq!(m["z_cos"].n, 0);
+    assert!(m["ade_1"].n > 0 && m["ade_1"].mean.is_finite());
+}
+
+#[test]
+fn the_simulated_subject_reports_its_ground_truth() {
+    let t = run_trial(&small(), ControllerKind::ScriptedMerge, 0).unwrap();
+    assert!(t
+        .steps
+        .iter()
+        .all(|r| r.phi_gt.is_some_and(|p| p > 0.0 && p < 1.0)));
+    assert!(t.episodes.iter().all(|e| e.phi_gt_end.is_some()));
+}
