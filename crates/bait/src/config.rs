@@ -521,7 +521,9 @@ pub enum LoadError {
 impl Config {
     /// Parses a TOML document (missing keys take their defaults) and validates it.
     pub fn from_toml_str(text: &str) -> Result<Self, LoadError> {
-        let config: Config = toml::from_str(text).map_err(|e| LoadError::Parse(e.to_string()))?;
+        let de = toml::de::Deserializer::parse(text).map_err(|e| LoadError::Parse(e.to_string()))?;
+        let config: Config = serde_path_to_error::deserialize(de)
+            .map_err(|e| LoadError::Parse(format!("at `{}`: {}", e.path(), e.inner())))?;
         config.validate()?;
         Ok(config)
     }
@@ -558,7 +560,7 @@ mod tests {
     #[test]
     fn unknown_key_is_rejected_by_name() {
         let err = Config::from_toml_str("[filter]\nn_phii = 3\n").unwrap_err();
-        assert!(err.to_string().contains("n_phii"), "{err}");
+        assert!(err.to_string().contains("`filter.n_phii`"), "{err}");
     }
 
     #[test]
