@@ -14,6 +14,42 @@ pub(crate) const PANEL_TITLE_SIZE: f64 = 15.0;
 pub(crate) const TITLE_SIZE: f64 = 20.0;
 /// Legend text size (px).
 pub(crate) const LEGEND_SIZE: f64 = 13.0;
+/// Angle of the controller names under a categorical axis (degrees).
+pub(crate) const NAME_ANGLE: f64 = -35.0;
+
+/// The figure title, centred at the top.
+pub(crate) fn figure_title(svg: &mut Svg, width: f64, title: &str) {
+    svg.text(
+        width / 2.0,
+        34.0,
+        title,
+        TextStyle::new(TITLE_SIZE).anchor(Anchor::Middle),
+    );
+}
+
+/// Vertical extent (px) of the longest of `names` written at [`NAME_ANGLE`].
+pub(crate) fn rotated_names_height<'a>(names: impl IntoIterator<Item = &'a str>) -> f64 {
+    let widest = names
+        .into_iter()
+        .map(|n| text_width(n, TICK_SIZE))
+        .fold(0.0, f64::max);
+    let (sin, cos) = NAME_ANGLE.to_radians().abs().sin_cos();
+    widest * sin + TICK_SIZE * cos
+}
+
+/// A controller name under a categorical axis, ending at (`cx`, `y`) and written at
+/// [`NAME_ANGLE`].
+pub(crate) fn rotated_name(svg: &mut Svg, cx: f64, y: f64, name: &str) {
+    svg.text(
+        cx + 4.0,
+        y,
+        name,
+        TextStyle::new(TICK_SIZE)
+            .anchor(Anchor::End)
+            .rotate(NAME_ANGLE)
+            .colour(Colour::AXIS),
+    );
+}
 
 /// How data values map onto an axis.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,7 +1,7 @@
 //! Figure `beliefs`: the simulated human's belief φ^GT and the filter's estimate φ̂ over every
 //! step of one trial, per controller, with the episode boundaries marked.
 
-use super::axes::{Axis, Decor, Frame, Legend, Swatch, LABEL_SIZE, TITLE_SIZE};
+use super::axes::{figure_title, Axis, Decor, Frame, Legend, Swatch, LABEL_SIZE};
 use super::palette::{controller_colour, Colour};
 use super::svg::{Anchor, Stroke, Svg, TextStyle};
 use super::FigureOptions;
@@ -75,12 +75,7 @@ pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
     let height = first_top + runs.len() as f64 * pitch + 16.0;
     let mut svg = Svg::new(width, height);
     let title = format!("{TITLE}, trial {}", opts.belief_trial);
-    svg.text(
-        width / 2.0,
-        34.0,
-        &title,
-        TextStyle::new(TITLE_SIZE).anchor(Anchor::Middle),
-    );
+    figure_title(&mut svg, width, &title);
     svg.text(
         width / 2.0,
         58.0,

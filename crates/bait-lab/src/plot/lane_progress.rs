@@ -1,17 +1,17 @@
 //! Figure `lane_progress`: total human lane progress per trial (bars, mean ± SE) and mean
 //! progress per episode (one line per controller, ±SE band).
 
-use super::axes::{Axis, Decor, Frame, Legend, Swatch, LABEL_SIZE, TICK_SIZE, TITLE_SIZE};
+use super::axes::{
+    figure_title, rotated_name, rotated_names_height, Axis, Decor, Frame, Legend, Swatch, LABEL_SIZE,
+};
 use super::palette::{controller_colour, Colour};
-use super::svg::{text_width, Anchor, Stroke, Svg, TextStyle};
+use super::svg::{Anchor, Stroke, Svg, TextStyle};
 use crate::experiment::ControllerRun;
 use crate::summary::{summarise_controller, ControllerSummary, Summary};
 
 /// Figure title (also the SVG's `<title>`).
 pub(crate) const TITLE: &str = "Human lane progress";
 
-/// Rotation of the controller names under the bars (degrees).
-const NAME_ANGLE: f64 = -35.0;
 
 /// Mean and standard error over trials of each episode index's lane progress.
 fn per_episode_se(run: &ControllerRun, n: usize) -> Vec<f64> {
@@ -90,12 +90,7 @@ pub(crate) fn draw(runs: &[ControllerRun], summary: &Summary) -> String {
         y: Axis::nice(pad(lo), pad(hi), 6),
     };
     left.x0 = 28.0 + LABEL_SIZE + left.y_tick_width();
-    let name_w = rows
-        .iter()
-        .map(|(n, _)| text_width(n, TICK_SIZE))
-        .fold(0.0, f64::max);
-    let (sin, cos) = NAME_ANGLE.to_radians().abs().sin_cos();
-    let left_bottom = 14.0 + name_w * sin + TICK_SIZE * cos + 16.0;
+    let left_bottom = 14.0 + rotated_names_height(rows.iter().map(|(n, _)| n.as_ref())) + 16.0;
 
     // Right: lines.
     let (llo, lhi) =
@@ -126,12 +121,7 @@ pub(crate) fn draw(runs: &[ControllerRun], summary: &Summary) -> String {
     let width = right.right() + 24.0 + lw + 20.0;
     let height = top + plot_h + left_bottom.max(56.0) + 16.0;
     let mut svg = Svg::new(width, height);
-    svg.text(
-        width / 2.0,
-        34.0,
-        TITLE,
-        TextStyle::new(TITLE_SIZE).anchor(Anchor::Middle),
-    );
+    figure_title(&mut svg, width, TITLE);
 
     // Bars with SE whiskers.
     let left_decor = Decor {
@@ -174,15 +164,7 @@ pub(crate) fn draw(runs: &[ControllerRun], summary: &Summary) -> String {
             &label,
             TextStyle::new(11.0).anchor(Anchor::Middle).colour(Colour::AXIS),
         );
-        svg.text(
-            cx + 4.0,
-            left.bottom() + 14.0,
-            name,
-            TextStyle::new(TICK_SIZE)
-                .anchor(Anchor::End)
-                .rotate(NAME_ANGLE)
-                .colour(Colour::AXIS),
-        );
+        rotated_name(&mut svg, cx, left.bottom() + 14.0, name);
     }
     svg.line(
         left.x0,

@@ -1,16 +1,16 @@
 //! Figure `timing`: the distribution of the wall time of one control step (filter update plus
 //! the controller's decision) per controller, on a log scale, against the paper's budget.
 
-use super::axes::{Axis, Decor, Frame, Legend, Swatch, LABEL_SIZE, TICK_SIZE, TITLE_SIZE};
+use super::axes::{
+    figure_title, rotated_name, rotated_names_height, Axis, Decor, Frame, Legend, Swatch, LABEL_SIZE,
+};
 use super::palette::{controller_colour, Colour};
-use super::svg::{text_width, Anchor, Stroke, Svg, TextStyle};
+use super::svg::{Anchor, Stroke, Svg, TextStyle};
 use super::FigureOptions;
 use crate::experiment::ControllerRun;
 
 /// Figure title (also the SVG's `<title>`).
 pub(crate) const TITLE: &str = "Time per control step";
-
-const NAME_ANGLE: f64 = -35.0;
 
 /// The quantiles a box shows (nearest rank, as in `summary.json`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -107,21 +107,11 @@ pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
         ],
     };
     let (lw, _) = legend.column_size();
-    let names_w = runs
-        .iter()
-        .map(|r| text_width(r.kind.name(), TICK_SIZE))
-        .fold(0.0, f64::max);
-    let (sin, cos) = NAME_ANGLE.to_radians().abs().sin_cos();
-    let bottom = 14.0 + names_w * sin + TICK_SIZE * cos + 20.0;
+    let bottom = 14.0 + rotated_names_height(runs.iter().map(|r| r.kind.name())) + 20.0;
     let width = f.right() + 24.0 + lw + 20.0;
     let height = top + plot_h + bottom;
     let mut svg = Svg::new(width, height);
-    svg.text(
-        width / 2.0,
-        34.0,
-        TITLE,
-        TextStyle::new(TITLE_SIZE).anchor(Anchor::Middle),
-    );
+    figure_title(&mut svg, width, TITLE);
     svg.text(
         width / 2.0,
         56.0,
@@ -178,15 +168,7 @@ pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
         let name = run.kind.name();
         let c = controller_colour(name);
         let cx = f.px(i as f64 + 0.5);
-        svg.text(
-            cx + 4.0,
-            f.bottom() + 14.0,
-            name,
-            TextStyle::new(TICK_SIZE)
-                .anchor(Anchor::End)
-                .rotate(NAME_ANGLE)
-                .colour(Colour::AXIS),
-        );
+        rotated_name(&mut svg, cx, f.bottom() + 14.0, name);
         let Some(s) = s else {
             svg.text(
                 cx,

@@ -1,7 +1,7 @@
 //! Figure `trajectories`: per controller, the robot's and the human's x–y paths in the early
 //! episodes next to the late ones, on the road.
 
-use super::axes::{Axis, Decor, Frame, Legend, Swatch, LABEL_SIZE, TITLE_SIZE};
+use super::axes::{figure_title, Axis, Decor, Frame, Legend, Swatch, LABEL_SIZE};
 use super::palette::{controller_colour, Colour};
 use super::svg::{Anchor, Stroke, Svg, TextStyle};
 use super::{FigureOptions, Road};
@@ -144,12 +144,7 @@ pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
     let plot_w = (width - x0 - gap - 24.0) / 2.0;
     let height = first_top + runs.len() as f64 * pitch + 20.0;
     let mut svg = Svg::new(width, height);
-    svg.text(
-        width / 2.0,
-        34.0,
-        TITLE,
-        TextStyle::new(TITLE_SIZE).anchor(Anchor::Middle),
-    );
+    figure_title(&mut svg, width, TITLE);
     let legend = Legend {
         entries: vec![
             (Swatch::Line(Stroke::solid(ROBOT, 2.6)), "robot, mean path".into()),
