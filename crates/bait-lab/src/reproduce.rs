@@ -11,7 +11,7 @@
 
 use crate::experiment::{run_experiment, ControllerRun, ExperimentError, Progress, RunPlan};
 use crate::records::write_atomic;
-use crate::stats::{pairwise_paired_t, rm_anova, LongTable, PairwiseT, RmAnova, StatsError};
+use crate::stats::{bonferroni, pairwise_paired_t, rm_anova, LongTable, PairwiseT, RmAnova, StatsError};
 use crate::summary::Summary;
 use bait::control::ControllerKind;
 use bait::Config;
@@ -96,12 +96,13 @@ pub fn compute_stats(runs: &[ControllerRun]) -> Result<Stats, StatsError> {
     let table = totals_table(runs, &ANOVA_CONTROLLERS)?;
     let rm = rm_anova(&table)?;
     let posthoc = pairwise_paired_t(&table)?;
-    let ablation = [("bait-trust", ABLATION), ("bait-infl", ABLATION)]
+    let ablation_pairs = [("bait-trust", ABLATION), ("bait-infl", ABLATION)];
+    let ablation = ablation_pairs
         .iter()
         .map(|&(a, b)| {
             let pair = totals_table(runs, &[a, b])?;
             let mut t = pairwise_paired_t(&pair)?.remove(0);
-            t.p_bonferroni = (t.p * 2.0).min(1.0);
+            t.p_bonferroni = bonferroni(t.p, ablation_pairs.len());
             Ok(t)
         })
         .collect::<Result<Vec<_>, StatsError>>()?;

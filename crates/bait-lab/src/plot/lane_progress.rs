@@ -12,7 +12,6 @@ use crate::summary::{summarise_controller, ControllerSummary, Summary};
 /// Figure title (also the SVG's `<title>`).
 pub(crate) const TITLE: &str = "Human lane progress";
 
-
 /// Mean and standard error over trials of each episode index's lane progress.
 fn per_episode_se(run: &ControllerRun, n: usize) -> Vec<f64> {
     (0..n)

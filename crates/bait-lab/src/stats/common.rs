@@ -47,7 +47,7 @@ pub(crate) fn average_ranks(values: &[f64]) -> Ranks {
 }
 
 /// Bonferroni-adjusted p-value for a family of `m` tests: `min(1, p·m)`.
-pub(crate) fn bonferroni(p: f64, m: usize) -> f64 {
+pub fn bonferroni(p: f64, m: usize) -> f64 {
     (p * m as f64).min(1.0)
 }
 

@@ -29,6 +29,7 @@ mod ttest;
 mod wilcoxon;
 
 pub use anova::{rm_anova, RmAnova};
+pub use common::bonferroni;
 pub use error::StatsError;
 pub use friedman::{friedman, Friedman};
 pub use table::LongTable;
