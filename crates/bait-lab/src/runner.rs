@@ -8,11 +8,11 @@
 
 use crate::records::{EpisodeRecord, StepRecord, StepTiming};
 use bait::control::{ControllerKind, Observation, Transition};
-use bait::filter::{predict_human, HierarchicalFilter, Posterior};
+use bait::filter::{HierarchicalFilter, Posterior, TrajectoryPredictor};
 use bait::human::simulated::Overlay;
 use bait::human::{FeatureModel, HumanAgent, HumanView, SimulatedAgent, SimulatedHuman};
 use bait::rng::{stream, Purpose};
-use bait::sim::{Control, EpisodeOutcome, JointState, World};
+use bait::sim::{Control, EpisodeOutcome, World};
 use bait::Config;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -137,7 +137,7 @@ pub fn run_trial_with(
     let horizon = cfg.planner.horizon;
     let name = kind.name().to_string();
 
-    let mut predicted: Vec<JointState> = vec![JointState::default(); horizon];
+    let mut predictor = TrajectoryPredictor::new(features.n_actions(), horizon);
     let mut robot_future: Vec<Control> = Vec::with_capacity(horizon);
     let mut predictions: Vec<(f64, f64)> = Vec::with_capacity(cfg.experiment.steps * horizon);
     let mut actual: Vec<(f64, f64)> = Vec::with_capacity(cfg.experiment.steps + 1);
@@ -195,15 +195,7 @@ pub fn run_trial_with(
             if robot_future.is_empty() {
                 robot_future.push(a_r);
             }
-            predict_human(
-                &features,
-                &cfg.human,
-                &posterior,
-                &s,
-                a_r_prev,
-                &robot_future,
-                &mut predicted,
-            );
+            let predicted = predictor.predict(&features, &cfg.human, &posterior, &s, a_r_prev, &robot_future);
 
             let ev = world.step(&s, a_r, human_control);
             let tr = Transition {

@@ -2,7 +2,7 @@
 //!
 //! - [`HierarchicalFilter`]: the belief B^t (eq. pf_state) with its predict / update /
 //!   resample steps; [`HierarchicalFilter::posterior`] gives the [`Posterior`] summary;
-//! - [`predict_human`]: the deterministic surrogate prediction of the human trajectory
+//! - [`TrajectoryPredictor`]: the deterministic surrogate prediction of the human trajectory
 //!   used for the ADE / FDE metrics;
 //! - [`resample`]: systematic, stratified and multinomial resampling as pure functions;
 //! - [`weights`]: log-sum-exp, log-weight normalisation, ESS — all weight math.
@@ -13,7 +13,7 @@ pub mod resample;
 pub mod weights;
 
 pub use hierarchical::{FilterError, HierarchicalFilter, UpdateDiagnostics};
-pub use predict::{expected_action_at, predict_human};
+pub use predict::TrajectoryPredictor;
 
 use crate::config::{Checker, ConfigError};
 use serde::{Deserialize, Serialize};

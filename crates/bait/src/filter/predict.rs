@@ -4,12 +4,12 @@
 
 use super::Posterior;
 use crate::config::HumanModelConfig;
-use crate::human::features::FeatureModel;
+use crate::human::features::{FeatureModel, Features, N_FEATURES};
 use crate::human::latent::{clamp_phi, ou_step, z_target};
-use crate::human::policy::{full_z, logit};
+use crate::human::policy::{expected_action, full_z};
 use crate::sim::{Control, JointState};
 
-/// Predicts the joint state for steps 1 … H = `out.len()` from `start` = s^t.
+/// Predicts the joint states for steps 1 … H from `start` = s^t.
 ///
 /// At predicted step k (0-based):
 /// 1. ẑ takes the noise-free OU step (eq. z_ou with ξ = 0) toward z_tgt(φ̂) — *before* it is
@@ -22,75 +22,56 @@ use crate::sim::{Control, JointState};
 /// 3. both cars take the physics step, the robot with `robot_plan[k]` — the last planned
 ///    action when the plan is shorter than H, `robot_held` when it is empty.
 ///
-/// φ̂ is held fixed over the horizon. Nothing is allocated; never panics (non-finite inputs
-/// give non-finite predictions).
-pub fn predict_human(
-    features: &FeatureModel,
-    human: &HumanModelConfig,
-    posterior: &Posterior,
-    start: &JointState,
-    robot_held: Control,
-    robot_plan: &[Control],
-    out: &mut [JointState],
-) {
-    let world = features.world();
-    let target = z_target(clamp_phi(posterior.phi), human.z_cons, human.z_aggr);
-    let fixed = [posterior.z[2], posterior.z[3], posterior.z[4]];
-    let mut z = [posterior.z[0], posterior.z[1]];
-    let mut s = *start;
-    let mut seen = robot_held;
-    for (k, o) in out.iter_mut().enumerate() {
-        let a_r = robot_plan
-            .get(k)
-            .or(robot_plan.last())
-            .copied()
-            .unwrap_or(robot_held);
-        z = ou_step(z, target, human.alpha_ou, 0.0, [0.0; 2]);
-        let a_h = expected_action_at(features, &s, seen, &full_z(z, fixed), human.eta);
-        s = world.propagate(&s, a_r, a_h);
-        *o = s;
-        seen = a_r;
-    }
+/// φ̂ is held fixed over the horizon. Never panics (non-finite inputs give non-finite
+/// predictions); allocates only in [`TrajectoryPredictor::new`].
+#[derive(Debug, Clone)]
+pub struct TrajectoryPredictor {
+    table: Vec<Features>,
+    out: Vec<JointState>,
 }
 
-/// Σ_a π_H(a | s, z)·a with the features computed action by action and an online
-/// log-sum-exp (no feature table needed). Equal to `policy::expected_action` on the table of
-/// `s`; falls back to the grid mean (the uniform policy) if every logit is −∞ / NaN.
-pub fn expected_action_at(
-    features: &FeatureModel,
-    s: &JointState,
-    robot_held: Control,
-    z: &[f64; 5],
-    eta: f64,
-) -> Control {
-    let (mut m, mut total, mut steer, mut accel) = (f64::NEG_INFINITY, 0.0, 0.0, 0.0);
-    for &a in features.actions() {
-        let l = logit(&features.features(s, robot_held, a), z, eta);
-        if l.is_nan() || l == f64::NEG_INFINITY {
-            continue;
-        }
-        if l > m {
-            let scale = (m - l).exp();
-            total = total * scale + 1.0;
-            steer = steer * scale + a.steer;
-            accel = accel * scale + a.accel;
-            m = l;
-        } else {
-            let w = (l - m).exp();
-            total += w;
-            steer += w * a.steer;
-            accel += w * a.accel;
+impl TrajectoryPredictor {
+    /// Buffers for `horizon` predicted steps over a grid of `n_actions` actions.
+    pub fn new(n_actions: usize, horizon: usize) -> Self {
+        Self {
+            table: vec![[0.0; N_FEATURES]; n_actions],
+            out: vec![JointState::default(); horizon],
         }
     }
-    if total > 0.0 && total.is_finite() {
-        Control::new(steer / total, accel / total)
-    } else {
-        let n = features.n_actions().max(1) as f64;
-        let (s_sum, a_sum) = features
-            .actions()
-            .iter()
-            .fold((0.0, 0.0), |(x, y), a| (x + a.steer, y + a.accel));
-        Control::new(s_sum / n, a_sum / n)
+
+    /// The predicted joint states for steps 1 … H.
+    pub fn predict(
+        &mut self,
+        features: &FeatureModel,
+        human: &HumanModelConfig,
+        posterior: &Posterior,
+        start: &JointState,
+        robot_held: Control,
+        robot_plan: &[Control],
+    ) -> &[JointState] {
+        let world = features.world();
+        if self.table.len() != features.n_actions() {
+            self.table = vec![[0.0; N_FEATURES]; features.n_actions()];
+        }
+        let target = z_target(clamp_phi(posterior.phi), human.z_cons, human.z_aggr);
+        let fixed = [posterior.z[2], posterior.z[3], posterior.z[4]];
+        let mut z = [posterior.z[0], posterior.z[1]];
+        let mut s = *start;
+        let mut seen = robot_held;
+        for (k, o) in self.out.iter_mut().enumerate() {
+            let a_r = robot_plan
+                .get(k)
+                .or(robot_plan.last())
+                .copied()
+                .unwrap_or(robot_held);
+            z = ou_step(z, target, human.alpha_ou, 0.0, [0.0; 2]);
+            features.table_into(&s, seen, &mut self.table);
+            let a_h = expected_action(&self.table, features.actions(), &full_z(z, fixed), human.eta);
+            s = world.propagate(&s, a_r, a_h);
+            *o = s;
+            seen = a_r;
+        }
+        &self.out
     }
 }
 
@@ -98,7 +79,6 @@ pub fn expected_action_at(
 mod tests {
     use super::*;
     use crate::config::WorldConfig;
-    use crate::human::policy::expected_action;
     use crate::sim::World;
 
     fn setup() -> (FeatureModel, HumanModelConfig) {
@@ -107,25 +87,6 @@ mod tests {
             FeatureModel::new(&World::new(&WorldConfig::default()), &human),
             human,
         )
-    }
-
-    #[test]
-    fn online_expected_action_matches_the_table_version() {
-        let (fm, human) = setup();
-        let mut s = fm.world().reset();
-        s.robot.y = 3.0;
-        s.robot.x = 9.0;
-        let held = Control::new(-0.2, 0.1);
-        for z in [
-            [0.2, 1.0, 1.0, 1.0, 0.1],
-            [1.0, 0.5, 1.0, 1.0, 0.1],
-            [3.0, -2.0, 0.0, 5.0, 1.0],
-        ] {
-            let table = fm.table(&s, held);
-            let a = expected_action(&table, fm.actions(), &z, human.eta);
-            let b = expected_action_at(&fm, &s, held, &z, human.eta);
-            assert!((a.steer - b.steer).abs() < 1e-12 && (a.accel - b.accel).abs() < 1e-12);
-        }
     }
 
     #[test]
@@ -139,8 +100,9 @@ mod tests {
         let start = fm.world().reset();
         let held = Control::new(0.0, 0.1);
         let plan = [Control::new(-0.2, 0.0), Control::new(-0.1, 0.2)];
-        let mut out = [JointState::default(); 4];
-        predict_human(&fm, &human, &post, &start, held, &plan, &mut out);
+        let mut predictor = TrajectoryPredictor::new(fm.n_actions(), 4);
+        let out = predictor.predict(&fm, &human, &post, &start, held, &plan);
+        assert_eq!(out.len(), 4);
 
         // Hand recursion.
         let tgt = z_target(0.8, human.z_cons, human.z_aggr);
@@ -168,8 +130,8 @@ mod tests {
         };
         let start = fm.world().reset();
         let held = Control::new(0.1, 0.0);
-        let mut out = [JointState::default(); 2];
-        predict_human(&fm, &human, &post, &start, held, &[], &mut out);
+        let mut predictor = TrajectoryPredictor::new(fm.n_actions(), 2);
+        let out = predictor.predict(&fm, &human, &post, &start, held, &[]);
         let r1 = fm.world().robot.advance(start.robot, held, 1.0, 1);
         assert_eq!(out[0].robot, r1);
         let bad = Posterior {
@@ -177,7 +139,9 @@ mod tests {
             z: [f64::NAN; 5],
             b_y: 0.5,
         };
-        predict_human(&fm, &human, &bad, &start, held, &[], &mut out);
-        predict_human(&fm, &human, &post, &start, held, &[], &mut []);
+        predictor.predict(&fm, &human, &bad, &start, held, &[]);
+        assert!(TrajectoryPredictor::new(fm.n_actions(), 0)
+            .predict(&fm, &human, &post, &start, held, &[])
+            .is_empty());
     }
 }

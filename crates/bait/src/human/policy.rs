@@ -80,20 +80,34 @@ pub fn log_prob_of(rows: &[SplitRow], observed: usize, z: [f64; 2], eta: f64) ->
     rows[observed].logit(z, eta) - m - s.ln()
 }
 
-/// The expected action Σ_a π(a)·a (a deterministic surrogate of the human).
+/// The expected action Σ_a π(a)·a (a deterministic surrogate of the human). NaN logits get
+/// no weight; if no action has a usable weight (every logit −∞ or NaN) the uniform policy's
+/// mean action is returned, so the result is always finite for a finite grid.
 pub fn expected_action(table: &[Features], actions: &[Control], z: &[f64; N_FEATURES], eta: f64) -> Control {
     let m = table
         .iter()
         .map(|r| logit(r, z, eta))
+        .filter(|l| !l.is_nan())
         .fold(f64::NEG_INFINITY, f64::max);
     let (mut total, mut steer, mut accel) = (0.0, 0.0, 0.0);
     for (row, a) in table.iter().zip(actions) {
         let w = (logit(row, z, eta) - m).exp();
+        if w.is_nan() {
+            continue;
+        }
         total += w;
         steer += w * a.steer;
         accel += w * a.accel;
     }
-    Control::new(steer / total, accel / total)
+    if total > 0.0 && total.is_finite() {
+        Control::new(steer / total, accel / total)
+    } else {
+        let n = actions.len().max(1) as f64;
+        let (s_sum, a_sum) = actions
+            .iter()
+            .fold((0.0, 0.0), |(x, y), a| (x + a.steer, y + a.accel));
+        Control::new(s_sum / n, a_sum / n)
+    }
 }
 
 /// The grid action minimising zᵀ r̄ (a best responder; ties go to the first).
@@ -196,6 +210,18 @@ mod tests {
             assert!(((*c as f64 / n as f64) - p).abs() < 5.0 * se, "{c} vs {p}");
         }
         assert_eq!(best_response(&table, &z), 0);
+    }
+
+    #[test]
+    fn expected_action_falls_back_to_the_uniform_mean_without_usable_logits() {
+        let table = vec![[0.0; 5], [1.0, 0.0, 0.0, 0.0, 0.0]];
+        let actions = [Control::new(0.0, -0.5), Control::new(0.1, 0.5)];
+        for z in [[f64::NAN; 5], [f64::INFINITY, 0.0, 0.0, 0.0, 0.0]] {
+            let e = expected_action(&table, &actions, &z, 1.0);
+            assert!(e.steer.is_finite() && e.accel.is_finite(), "{e:?}");
+        }
+        let nan = expected_action(&table, &actions, &[f64::NAN; 5], 1.0);
+        assert_eq!(nan, Control::new(0.05, 0.0));
     }
 
     #[test]
