@@ -231,24 +231,18 @@ fn stats(test: StatsTest, file: &Path, json: bool) -> anyhow::Result<()> {
         StatsTest::Anova => {
             let a = stats::rm_anova(&table).map_err(bad)?;
             let t = stats::pairwise_paired_t(&table).map_err(bad)?;
-            let text = format!(
-                "{a}\n{}",
-                t.iter().map(|x| x.to_string()).collect::<Vec<_>>().join("\n")
-            );
+            let text = format!("{a}\n{}", stats::render_pairwise_t(&t));
             (text, serde_json::json!({ "rm_anova": a, "posthoc": t }))
         }
         StatsTest::Friedman => {
             let f = stats::friedman(&table).map_err(bad)?;
             let w = stats::pairwise_wilcoxon(&table).map_err(bad)?;
-            let text = format!(
-                "{f}\n{}",
-                w.iter().map(|x| x.to_string()).collect::<Vec<_>>().join("\n")
-            );
+            let text = format!("{f}\n{}", stats::render_pairwise_wilcoxon(&w));
             (text, serde_json::json!({ "friedman": f, "posthoc": w }))
         }
         StatsTest::Wilcoxon => {
             let w = stats::pairwise_wilcoxon(&table).map_err(bad)?;
-            let text = w.iter().map(|x| x.to_string()).collect::<Vec<_>>().join("\n");
+            let text = stats::render_pairwise_wilcoxon(&w);
             (text, serde_json::json!({ "wilcoxon": w }))
         }
     };
