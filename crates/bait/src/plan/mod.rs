@@ -104,10 +104,10 @@ pub struct TaskCostConfig {
     /// Weight of the lane term `lane · ((y_R − y_lane,H) / lane_width)²`.
     pub lane: f64,
     /// Weight of the same lane term on the rollout's end state: a cost-to-go for the lane
-    /// deviation left beyond the horizon, outside the CVaR gate. Off (0) by default: any
-    /// value strong enough to make `bait-trust` merge inside the interaction zone (≳ 7) also
-    /// overrides the influence manoeuvre of `bait-infl` and costs BAIT collisions (see the
-    /// planner notes in docs/model.md).
+    /// deviation left beyond the horizon, outside the CVaR gate. The default 7 is the lane
+    /// weight 0.5 times the ≈ 14 steps a full-lane merge takes at the robot's top speed and
+    /// the heading scale; without it the 5-step horizon never sees a merge pay off and
+    /// `bait-trust` stays in its lane (docs/model.md §7).
     pub lane_terminal: f64,
     /// Weight of the heading term `heading · (θ_R / heading_scale)²`.
     pub heading: f64,
@@ -130,7 +130,7 @@ impl Default for TaskCostConfig {
             proximity: 5.0,
             proximity_length: 1.0,
             lane: 0.5,
-            lane_terminal: 0.0,
+            lane_terminal: 7.0,
             heading: 0.1,
             heading_scale: 0.5,
             steer_effort: 0.05,
