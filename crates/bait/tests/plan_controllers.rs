@@ -197,8 +197,9 @@ fn bait_adapt_switches_beta_through_end_episode() {
 
 /// A crude stand-in for the filter: φ̂ follows the geometric yield belief b_y (eq.
 /// belief_proxy on the observed geometry), ẑ = z_tgt(φ̂). Inside the interaction zone the
-/// trust cost drives the belief to the yielding side the robot starts on (it holds a wide
-/// lateral gap), while the influence cost keeps it uncertain (the robot closes toward g₀).
+/// Over the first 20 steps the trust cost keeps the belief on the predictable side the robot
+/// starts on (it closes the lateral gap slowly), while the influence cost drives it toward
+/// uncertainty (the robot closes toward g₀ sooner).
 #[test]
 fn trust_holds_a_wider_lateral_gap_than_influence() {
     let cfg = Config::default();
