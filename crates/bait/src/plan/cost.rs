@@ -12,8 +12,9 @@
 //! where c_task is the sum of the per-step [`TaskTerm`]s, C_belief the sum of the
 //! [`BeliefTerm`]s (eq. BAIT-adapt and its variants), μ_k, σ_k the mean and (population)
 //! standard deviation of c_task over the rollout's H steps (eq. task_constraint), and c_end
-//! the optional terminal lane cost ([`TaskTerm::LaneTerminal`], weight 0 by default), which
-//! is a soft cost outside the gate.
+//! the terminal lane cost ([`TaskTerm::LaneTerminal`], weight 7 by default: a cost-to-go for
+//! the lane deviation left beyond the horizon, docs/model.md §7), which is a soft cost outside
+//! the gate.
 //!
 //! **Deviation (SPEC §5):** the paper's eq. task_constraint replaces the task cost by the gate
 //! alone. Outside the interaction zone C_belief is 0, so with the gate alone every feasible
