@@ -38,6 +38,17 @@ fn closed_loop(
     steps: usize,
     seed: u64,
 ) -> (Vec<Control>, Vec<JointState>) {
+    closed_loop_with(cfg, controller, &mut |_, _| *post, steps, seed)
+}
+
+/// [`closed_loop`] with the posterior of each step given by `posterior_of(state, interacting)`.
+fn closed_loop_with(
+    cfg: &Config,
+    controller: &mut dyn Controller,
+    posterior_of: &mut dyn FnMut(&JointState, bool) -> Posterior,
+    steps: usize,
+    seed: u64,
+) -> (Vec<Control>, Vec<JointState>) {
     let world = World::new(&cfg.world);
     let features = FeatureModel::new(&world, &cfg.human);
     let mut rng = stream(seed, 0, 0, Purpose::Human);
@@ -48,6 +59,7 @@ fn closed_loop(
     controller.begin_episode();
     for step in 0..steps {
         let interacting = world.interacting(&s);
+        let post = posterior_of(&s, interacting);
         human.update(&prev, &s, world.dt, interacting, &mut rng);
         let a_h = features.actions()[human.act(&features, &s, a_prev, &mut table, &mut rng)];
         let obs = Observation {
@@ -55,7 +67,7 @@ fn closed_loop(
             step,
             state: &s,
             robot_prev: a_prev,
-            posterior: post,
+            posterior: &post,
             interacting,
         };
         let a = controller.act(&obs);
@@ -196,44 +208,23 @@ fn bait_adapt_switches_beta_through_end_episode() {
 }
 
 /// A crude stand-in for the filter: φ̂ follows the geometric yield belief b_y (eq.
-/// belief_proxy on the observed geometry), ẑ = z_tgt(φ̂). Inside the interaction zone the
-/// Over the first 20 steps the trust cost keeps the belief on the predictable side the robot
+/// belief_proxy on the observed geometry), ẑ = z_tgt(φ̂). Inside the interaction zone, over
+/// the first 20 steps, the trust cost keeps the belief on the predictable side the robot
 /// starts on (it closes the lateral gap slowly), while the influence cost drives it toward
 /// uncertainty (the robot closes toward g₀ sooner).
 #[test]
 fn trust_holds_a_wider_lateral_gap_than_influence() {
     let cfg = Config::default();
-    let h = &cfg.human;
-    let world = World::new(&cfg.world);
-    let features = FeatureModel::new(&world, h);
-    let proxy = bait::human::YieldProxy::from_config(h);
+    let proxy = bait::human::YieldProxy::from_config(&cfg.human);
     let final_gap = |k: ControllerKind| {
         let mut c = k.build(&cfg, stream(1, 0, k.stream_id(), Purpose::Controller));
         let mut yb = bait::control::YieldBelief::new(proxy, cfg.world.dt, true, 0.5);
-        let mut rng = stream(4, 0, 0, Purpose::Human);
-        let mut human = SimulatedHuman::with_belief(h, &cfg.simulated_human, 0.5);
-        let mut table: Vec<Features> = vec![[0.0; N_FEATURES]; features.n_actions()];
-        let (mut s, mut prev, mut a_prev) = (world.reset(), world.reset(), Control::default());
-        for step in 0..20 {
-            let interacting = world.interacting(&s);
-            yb.observe(&s, interacting);
-            let post = posterior(&cfg, bait::human::latent::clamp_phi(yb.value()));
-            human.update(&prev, &s, world.dt, interacting, &mut rng);
-            let a_h = features.actions()[human.act(&features, &s, a_prev, &mut table, &mut rng)];
-            let obs = Observation {
-                episode: 0,
-                step,
-                state: &s,
-                robot_prev: a_prev,
-                posterior: &post,
-                interacting,
-            };
-            let a = c.act(&obs);
-            prev = s;
-            s = world.step(&s, a, a_h).state;
-            a_prev = a;
-        }
-        s.lateral_gap()
+        let mut posterior_of = |s: &JointState, interacting: bool| {
+            yb.observe(s, interacting);
+            posterior(&cfg, bait::human::latent::clamp_phi(yb.value()))
+        };
+        let (_, states) = closed_loop_with(&cfg, c.as_mut(), &mut posterior_of, 20, 4);
+        states.last().expect("the start state").lateral_gap()
     };
     let trust = final_gap(ControllerKind::BaitTrust);
     let infl = final_gap(ControllerKind::BaitInfl);
