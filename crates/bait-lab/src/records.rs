@@ -4,6 +4,9 @@
 //! half-written result behind. Floating-point fields use Rust's shortest round-trip
 //! formatting, so the same run gives byte-identical files.
 
+use bait::human::simulated::Overlay;
+use bait::human::GroundTruth;
+use bait::session::{EpisodeSummary, StepReport};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::Path;
@@ -105,6 +108,86 @@ pub struct EpisodeRecord {
     pub offroad_steps: usize,
     /// Steps played.
     pub steps: usize,
+}
+
+fn overlay_name(o: Overlay) -> &'static str {
+    match o {
+        Overlay::None => "none",
+        Overlay::Cautious => "cautious",
+        Overlay::Spike => "spike",
+    }
+}
+
+impl StepRecord {
+    /// The row of a step the session reported, with the human's latent state when known;
+    /// the prediction errors are left empty (they are known when the episode closes).
+    pub fn from_report(
+        controller: &str,
+        trial: usize,
+        r: &StepReport<'_>,
+        truth: Option<GroundTruth>,
+    ) -> Self {
+        let s = &r.from;
+        Self {
+            controller: controller.to_string(),
+            trial,
+            episode: r.episode,
+            step: r.step,
+            robot_x: s.robot.x,
+            robot_y: s.robot.y,
+            robot_theta: s.robot.theta,
+            robot_v: s.robot.v,
+            human_x: s.human.x,
+            human_y: s.human.y,
+            human_theta: s.human.theta,
+            human_v: s.human.v,
+            robot_steer: r.robot_action.steer,
+            robot_accel: r.robot_action.accel,
+            human_action: r.human_action,
+            human_steer: r.human_control.steer,
+            human_accel: r.human_control.accel,
+            phi_gt: truth.map(|t| t.phi),
+            z_gt_progress: truth.map(|t| t.z[0]),
+            z_gt_safety: truth.map(|t| t.z[1]),
+            overlay: truth.map_or("", |t| overlay_name(t.overlay)).to_string(),
+            b_y: r.posterior.b_y,
+            i_int: u8::from(r.interacting),
+            phi_hat: r.posterior.phi,
+            z_hat_progress: r.posterior.z[0],
+            z_hat_safety: r.posterior.z[1],
+            ade_1: None,
+            ade_h: None,
+            fde_h: None,
+            beta: r.beta,
+            costs: r.costs.map(ToString::to_string).unwrap_or_default(),
+            gated_fraction: r.costs.map(|c| c.gated_fraction),
+        }
+    }
+}
+
+impl EpisodeRecord {
+    /// The row of a closed episode, with the human's latent state at its end when known.
+    pub fn from_summary(
+        controller: &str,
+        trial: usize,
+        e: &EpisodeSummary,
+        truth: Option<GroundTruth>,
+    ) -> Self {
+        Self {
+            controller: controller.to_string(),
+            trial,
+            episode: e.episode,
+            lane_progress: e.outcome.lane_progress,
+            merged: e.outcome.merged,
+            collision: e.outcome.collision,
+            min_distance: e.outcome.min_distance,
+            phi_gt_end: truth.map(|t| t.phi),
+            phi_hat_end: e.posterior.phi,
+            beta: e.beta,
+            offroad_steps: e.outcome.offroad_steps,
+            steps: e.outcome.steps,
+        }
+    }
 }
 
 /// Wall-clock time of one control step (not part of the deterministic records).

@@ -1,21 +1,22 @@
-//! The episode runner: drives one trial (a simulated subject meeting one controller for all
-//! episodes), with the hierarchical filter running as an observer under every controller.
+//! The episode runner: drives one trial (a human meeting one controller for all episodes)
+//! through the one closed loop, [`bait::session::Session`], and tells observers what
+//! happened, as argmin's executor does.
 //!
-//! Step t: the simulated human updates its latent state from the geometry and samples a_H^t
-//! (seeing the robot's previous action); the controller chooses a_R^t from s^t and the
-//! filter's posterior; the world steps; the filter hears the transition; the records, the
-//! estimation errors of Table I and the predictions for 1-ADE / H-ADE / H-FDE are kept.
+//! Step t: the human perceives s^{t−1} → s^t and chooses a_H^t (seeing the robot's previous
+//! action); the session's controller has chosen a_R^t from s^t and the filter's posterior;
+//! the world steps; the session's filter hears the transition and the controller plans
+//! a_R^{t+1}. Records ([`RecordObserver`]), the displacement errors of 1-ADE / H-ADE / H-FDE
+//! ([`PredictionObserver`]) and timing ([`TimingObserver`]) are observers of this loop; a
+//! caller adds its own (a progress bar, a live plot) through [`run_trial_observed`].
 
 use crate::records::{EpisodeRecord, StepRecord, StepTiming};
-use bait::control::{ControllerKind, Observation, Transition};
-use bait::filter::{HierarchicalFilter, Posterior, TrajectoryPredictor};
-use bait::human::simulated::Overlay;
-use bait::human::{FeatureModel, HumanAgent, HumanView, SimulatedAgent, SimulatedHuman};
+use bait::control::{Controller, ControllerKind};
+use bait::human::{GroundTruth, HumanAgent, HumanView, SimulatedAgent, SimulatedHuman};
 use bait::rng::{stream, Purpose};
-use bait::sim::{Control, EpisodeOutcome, World};
+use bait::session::{EpisodeSummary, HumanInput, Session, SessionError, StepReport};
+use bait::sim::World;
 use bait::Config;
 use serde::{Deserialize, Serialize};
-use std::time::Instant;
 
 /// Everything one trial produced.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -49,52 +50,189 @@ pub enum RunError {
         /// The action index.
         action: usize,
     },
-    /// The filter rejected an observation.
-    #[error("trial {trial}, episode {episode}, step {step}: {message}")]
-    Filter {
+    /// The session (its filter) rejected an observation.
+    #[error("trial {trial}, episode {episode}, step {step}: {source}")]
+    Session {
         /// Trial index.
         trial: usize,
         /// Episode index.
         episode: usize,
         /// Step index.
         step: usize,
-        /// The filter's message.
-        message: String,
+        /// What the session said.
+        source: SessionError,
     },
 }
 
-fn overlay_name(o: Overlay) -> &'static str {
-    match o {
-        Overlay::None => "none",
-        Overlay::Cautious => "cautious",
-        Overlay::Spike => "spike",
+/// The robot of a trial: any controller, with the name its records carry and the id of its
+/// random streams (the filter's stream is derived from it; see [`bait::rng::stream`]).
+pub struct Robot<'a> {
+    /// The controller, built for this trial.
+    pub controller: &'a mut dyn Controller,
+    /// Name in the records.
+    pub name: &'a str,
+    /// Random-stream id ([`ControllerKind::stream_id`] for the built-in controllers).
+    pub stream_id: u64,
+}
+
+/// What observers hear after every step.
+#[derive(Debug, Clone, Copy)]
+pub struct StepContext<'a> {
+    /// Controller name.
+    pub controller: &'a str,
+    /// Trial index.
+    pub trial: usize,
+    /// The step as the session reported it.
+    pub report: &'a StepReport<'a>,
+    /// The human's latent state after it chose a_H^t (None when unknown).
+    pub truth: Option<GroundTruth>,
+}
+
+/// What observers hear after every episode.
+#[derive(Debug, Clone, Copy)]
+pub struct EpisodeContext<'a> {
+    /// Controller name.
+    pub controller: &'a str,
+    /// Trial index.
+    pub trial: usize,
+    /// The closed episode.
+    pub summary: &'a EpisodeSummary,
+    /// The human's latent state at the end of the episode (None when unknown).
+    pub truth: Option<GroundTruth>,
+}
+
+/// An observer of the loop (records, metrics, timing, progress).
+pub trait TrialObserver {
+    /// After every step.
+    fn on_step(&mut self, ctx: &StepContext<'_>) {
+        let _ = ctx;
+    }
+    /// After every episode.
+    fn on_episode(&mut self, ctx: &EpisodeContext<'_>) {
+        let _ = ctx;
     }
 }
 
-/// Fills the displacement errors of an episode's step rows. `predicted[t·H + k]` is the human
-/// position predicted at step t for step t + 1 + k; `actual[t]` is the human position at step t
-/// (the last entry is the final state). Rows whose horizon runs past the episode get no H-step
-/// errors; the last row gets no 1-step error.
-fn resolve_predictions(
-    steps: &mut [StepRecord],
-    predicted: &[(f64, f64)],
-    actual: &[(f64, f64)],
+/// Keeps a [`StepRecord`] per step and an [`EpisodeRecord`] per episode.
+#[derive(Debug, Clone, Default)]
+pub struct RecordObserver {
+    /// Step rows, in order.
+    pub steps: Vec<StepRecord>,
+    /// Episode rows, in order.
+    pub episodes: Vec<EpisodeRecord>,
+}
+
+impl TrialObserver for RecordObserver {
+    fn on_step(&mut self, ctx: &StepContext<'_>) {
+        self.steps.push(StepRecord::from_report(
+            ctx.controller,
+            ctx.trial,
+            ctx.report,
+            ctx.truth,
+        ));
+    }
+    fn on_episode(&mut self, ctx: &EpisodeContext<'_>) {
+        self.episodes.push(EpisodeRecord::from_summary(
+            ctx.controller,
+            ctx.trial,
+            ctx.summary,
+            ctx.truth,
+        ));
+    }
+}
+
+/// The displacement errors of one step's prediction (None where the episode ends too soon).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PredictionErrors {
+    /// 1-step error (m).
+    pub ade_1: Option<f64>,
+    /// H-step average error (m).
+    pub ade_h: Option<f64>,
+    /// H-step final error (m).
+    pub fde_h: Option<f64>,
+}
+
+/// Scores each step's predicted human trajectory against what the human then did (SPEC §7):
+/// `errors[i]` belongs to the i-th step observed, resolved when its episode closes.
+#[derive(Debug, Clone, Default)]
+pub struct PredictionObserver {
+    /// Errors per step, in order.
+    pub errors: Vec<PredictionErrors>,
     horizon: usize,
-) {
-    for (t, row) in steps.iter_mut().enumerate() {
-        let err = |k: usize| {
-            let (px, py) = predicted[t * horizon + k];
-            let (ax, ay) = actual[t + 1 + k];
-            (px - ax).hypot(py - ay)
-        };
-        let available = actual.len().saturating_sub(t + 1).min(horizon);
-        if available >= 1 {
-            row.ade_1 = Some(err(0));
+    /// Positions predicted in the open episode: step t's H predictions at `t·H ..`.
+    predicted: Vec<(f64, f64)>,
+    /// Human positions of the open episode: s^0 … s^T.
+    actual: Vec<(f64, f64)>,
+}
+
+impl PredictionObserver {
+    /// An observer for predictions over `horizon` steps.
+    pub fn new(horizon: usize) -> Self {
+        Self {
+            horizon,
+            ..Self::default()
         }
-        if available >= horizon {
-            row.ade_h = Some((0..horizon).map(err).sum::<f64>() / horizon as f64);
-            row.fde_h = Some(err(horizon - 1));
+    }
+
+    /// Step t's errors: rows whose horizon runs past the episode get no H-step errors; the
+    /// last row gets no 1-step error.
+    fn resolve(&mut self) {
+        let h = self.horizon;
+        let steps = self.actual.len().saturating_sub(1);
+        for t in 0..steps {
+            let err = |k: usize| {
+                let (px, py) = self.predicted[t * h + k];
+                let (ax, ay) = self.actual[t + 1 + k];
+                (px - ax).hypot(py - ay)
+            };
+            let available = self.actual.len().saturating_sub(t + 1).min(h);
+            let mut e = PredictionErrors::default();
+            if available >= 1 && h >= 1 {
+                e.ade_1 = Some(err(0));
+            }
+            if available >= h && h >= 1 {
+                e.ade_h = Some((0..h).map(err).sum::<f64>() / h as f64);
+                e.fde_h = Some(err(h - 1));
+            }
+            self.errors.push(e);
         }
+        self.predicted.clear();
+        self.actual.clear();
+    }
+}
+
+impl TrialObserver for PredictionObserver {
+    fn on_step(&mut self, ctx: &StepContext<'_>) {
+        let r = ctx.report;
+        if self.actual.is_empty() {
+            self.actual.push((r.from.human.x, r.from.human.y));
+        }
+        let h = self.horizon;
+        self.predicted.extend((0..h).map(|k| {
+            r.predicted
+                .get(k)
+                .map_or((f64::NAN, f64::NAN), |p| (p.human.x, p.human.y))
+        }));
+        self.actual.push((r.to.human.x, r.to.human.y));
+    }
+    fn on_episode(&mut self, _ctx: &EpisodeContext<'_>) {
+        self.resolve();
+    }
+}
+
+/// Keeps the wall-clock time of every step's filter update and plan.
+#[derive(Debug, Clone, Default)]
+pub struct TimingObserver {
+    /// One entry per step.
+    pub timing: Vec<StepTiming>,
+}
+
+impl TrialObserver for TimingObserver {
+    fn on_step(&mut self, ctx: &StepContext<'_>) {
+        self.timing.push(StepTiming {
+            filter_ms: ctx.report.filter_ms,
+            plan_ms: ctx.report.plan_ms,
+        });
     }
 }
 
@@ -117,178 +255,141 @@ pub fn simulated_subject(cfg: &Config, kind: ControllerKind, trial: usize) -> Si
 /// Runs one trial of `kind` against the simulated human and returns its records.
 /// Deterministic in (config, kind, trial).
 pub fn run_trial(cfg: &Config, kind: ControllerKind, trial: usize) -> Result<TrialResult, RunError> {
-    run_trial_with(cfg, kind, trial, &mut simulated_subject(cfg, kind, trial))
+    let mut controller = build_controller(cfg, kind, trial);
+    run_trial_with(
+        cfg,
+        Robot {
+            controller: &mut *controller,
+            name: kind.name(),
+            stream_id: kind.stream_id(),
+        },
+        trial,
+        &mut simulated_subject(cfg, kind, trial),
+    )
 }
 
-/// Runs one trial of `kind` against any human (a simulated, replayed or live driver).
+/// A built-in controller for `trial`, on its own random stream.
+pub fn build_controller(cfg: &Config, kind: ControllerKind, trial: usize) -> Box<dyn Controller> {
+    kind.build(
+        cfg,
+        stream(
+            cfg.experiment.seed,
+            trial as u64,
+            kind.stream_id(),
+            Purpose::Controller,
+        ),
+    )
+}
+
+/// Runs one trial of any robot against any human (a simulated, replayed or live driver) and
+/// returns its records.
 pub fn run_trial_with(
     cfg: &Config,
-    kind: ControllerKind,
+    robot: Robot<'_>,
     trial: usize,
     human: &mut dyn HumanAgent,
 ) -> Result<TrialResult, RunError> {
+    let mut records = RecordObserver::default();
+    let mut predictions = PredictionObserver::new(cfg.planner.horizon);
+    let mut timing = TimingObserver::default();
+    let name = robot.name.to_string();
+    run_trial_observed(
+        cfg,
+        robot,
+        trial,
+        human,
+        &mut [&mut records, &mut predictions, &mut timing],
+    )?;
+    let mut steps = records.steps;
+    for (row, e) in steps.iter_mut().zip(&predictions.errors) {
+        row.ade_1 = e.ade_1;
+        row.ade_h = e.ade_h;
+        row.fde_h = e.fde_h;
+    }
+    Ok(TrialResult {
+        controller: name,
+        trial,
+        episodes: records.episodes,
+        steps,
+        timing: timing.timing,
+    })
+}
+
+/// Drives one trial through a [`Session`] and tells `observers` about every step and
+/// episode; the episodes and steps per episode are those of `cfg.experiment`.
+pub fn run_trial_observed(
+    cfg: &Config,
+    robot: Robot<'_>,
+    trial: usize,
+    human: &mut dyn HumanAgent,
+    observers: &mut [&mut dyn TrialObserver],
+) -> Result<(), RunError> {
     let seed = cfg.experiment.seed;
-    let cid = kind.stream_id();
     let world = World::new(&cfg.world);
-    let features = FeatureModel::new(&world, &cfg.human);
-    let mut filter_rng = stream(seed, trial as u64, cid, Purpose::Filter);
-    let mut filter = HierarchicalFilter::new(&cfg.filter, &cfg.human, features.clone(), &mut filter_rng);
-    let mut controller = kind.build(cfg, stream(seed, trial as u64, cid, Purpose::Controller));
-    let horizon = cfg.planner.horizon;
-    let name = kind.name().to_string();
-
-    let mut predictor = TrajectoryPredictor::new(features.n_actions(), horizon);
-    let mut robot_future: Vec<Control> = Vec::with_capacity(horizon);
-    let mut predictions: Vec<(f64, f64)> = Vec::with_capacity(cfg.experiment.steps * horizon);
-    let mut actual: Vec<(f64, f64)> = Vec::with_capacity(cfg.experiment.steps + 1);
-    let mut episodes = Vec::with_capacity(cfg.experiment.episodes);
-    let mut steps: Vec<StepRecord> = Vec::with_capacity(cfg.experiment.episodes * cfg.experiment.steps);
-    let mut timing = Vec::with_capacity(cfg.experiment.episodes * cfg.experiment.steps);
-    let mut posterior: Posterior = filter.posterior();
-
+    let filter_rng = stream(seed, trial as u64, robot.stream_id, Purpose::Filter);
+    let name = robot.name;
+    let mut session = Session::new(cfg, robot.controller, filter_rng);
     for episode in 0..cfg.experiment.episodes {
-        let mut s = world.reset();
-        let mut s_prev = s;
-        let mut a_r_prev = Control::default();
-        let mut outcome = EpisodeOutcome::start(&s);
+        let start = world.reset();
         human.begin_episode();
-        filter.begin_episode();
-        controller.begin_episode();
-        let episode_start = steps.len();
-        predictions.clear();
-        actual.clear();
-        actual.push((s.human.x, s.human.y));
-        for step in 0..cfg.experiment.steps {
-            let interacting = world.interacting(&s);
+        let session_err = |step: usize| {
+            move |source: SessionError| RunError::Session {
+                trial,
+                episode,
+                step,
+                source,
+            }
+        };
+        let mut decision = session.begin_episode(start).map_err(session_err(0))?;
+        let mut prev = start;
+        let mut state = start;
+        let mut step = 0;
+        loop {
             let a_h = human.act(&HumanView {
-                features: &features,
-                prev: &s_prev,
-                state: &s,
-                robot_held: a_r_prev,
-                interacting,
+                features: session.features(),
+                prev: &prev,
+                state: &state,
+                robot_held: session.robot_held(),
+                interacting: session.interacting(),
             });
-            if a_h >= features.n_actions() {
+            let Some(&human_control) = session.features().actions().get(a_h) else {
                 return Err(RunError::Human {
                     trial,
                     episode,
                     step,
                     action: a_h,
                 });
-            }
-            let human_control = features.actions()[a_h];
-
-            let t_plan = Instant::now();
-            let obs = Observation {
-                episode,
-                step,
-                state: &s,
-                robot_prev: a_r_prev,
-                posterior: &posterior,
-                interacting,
             };
-            let a_r = controller.act(&obs);
-            let plan_ms = t_plan.elapsed().as_secs_f64() * 1e3;
-
-            // Predict the human over the horizon from the current posterior and the robot's plan.
-            robot_future.clear();
-            robot_future.extend(controller.plan().iter().copied().take(horizon));
-            if robot_future.is_empty() {
-                robot_future.push(a_r);
-            }
-            let predicted = predictor.predict(&features, &cfg.human, &posterior, &s, a_r_prev, &robot_future);
-
-            let ev = world.step(&s, a_r, human_control);
-            let tr = Transition {
-                from: s,
-                robot_held: a_r_prev,
-                robot_action: a_r,
-                human_action: a_h,
-                to: ev.state,
-            };
-            let t_filter = Instant::now();
-            filter
-                .update(&tr, world.interacting(&ev.state), &mut filter_rng)
-                .map_err(|e| RunError::Filter {
-                    trial,
-                    episode,
-                    step,
-                    message: e.to_string(),
-                })?;
-            let filter_ms = t_filter.elapsed().as_secs_f64() * 1e3;
-            posterior = filter.posterior();
-            outcome.record(&ev);
-
-            let diag = controller.diagnostics();
-            let truth = human.ground_truth();
-            predictions.extend(predicted.iter().map(|p| (p.human.x, p.human.y)));
-            steps.push(StepRecord {
-                controller: name.clone(),
+            let next_state = world.propagate(&state, decision.control, human_control);
+            let report = session
+                .step(next_state, HumanInput::Grid(a_h))
+                .map_err(session_err(step))?;
+            let ctx = StepContext {
+                controller: name,
                 trial,
-                episode,
-                step,
-                robot_x: s.robot.x,
-                robot_y: s.robot.y,
-                robot_theta: s.robot.theta,
-                robot_v: s.robot.v,
-                human_x: s.human.x,
-                human_y: s.human.y,
-                human_theta: s.human.theta,
-                human_v: s.human.v,
-                robot_steer: a_r.steer,
-                robot_accel: a_r.accel,
-                human_action: a_h,
-                human_steer: human_control.steer,
-                human_accel: human_control.accel,
-                phi_gt: truth.map(|t| t.phi),
-                z_gt_progress: truth.map(|t| t.z[0]),
-                z_gt_safety: truth.map(|t| t.z[1]),
-                overlay: truth.map_or("", |t| overlay_name(t.overlay)).to_string(),
-                b_y: posterior.b_y,
-                i_int: u8::from(interacting),
-                phi_hat: posterior.phi,
-                z_hat_progress: posterior.z[0],
-                z_hat_safety: posterior.z[1],
-                ade_1: None,
-                ade_h: None,
-                fde_h: None,
-                beta: controller.beta(),
-                costs: diag.map(|d| d.breakdown_string()).unwrap_or_default(),
-                gated_fraction: diag.map(|d| d.gated_fraction),
-            });
-            timing.push(StepTiming { filter_ms, plan_ms });
-            actual.push((ev.state.human.x, ev.state.human.y));
-            s_prev = s;
-            s = ev.state;
-            a_r_prev = a_r;
-            if ev.collision {
-                break;
+                report: &report,
+                truth: human.ground_truth(),
+            };
+            for o in observers.iter_mut() {
+                o.on_step(&ctx);
             }
+            let Some(next) = report.next else { break };
+            decision = next;
+            prev = state;
+            state = next_state;
+            step += 1;
         }
-        resolve_predictions(&mut steps[episode_start..], &predictions, &actual, horizon);
-        outcome.finish(&world, &s);
         human.end_episode();
-        let beta = controller.beta();
-        controller.end_episode(&outcome, &posterior);
-        episodes.push(EpisodeRecord {
-            controller: name.clone(),
+        let summary = session.end_episode().map_err(session_err(step))?;
+        let ctx = EpisodeContext {
+            controller: name,
             trial,
-            episode,
-            lane_progress: outcome.lane_progress,
-            merged: outcome.merged,
-            collision: outcome.collision,
-            min_distance: outcome.min_distance,
-            phi_gt_end: human.ground_truth().map(|t| t.phi),
-            phi_hat_end: posterior.phi,
-            beta,
-            offroad_steps: outcome.offroad_steps,
-            steps: outcome.steps,
-        });
+            summary: &summary,
+            truth: human.ground_truth(),
+        };
+        for o in observers.iter_mut() {
+            o.on_episode(&ctx);
+        }
     }
-    Ok(TrialResult {
-        controller: name,
-        trial,
-        episodes,
-        steps,
-        timing,
-    })
+    Ok(())
 }

@@ -7,7 +7,7 @@ use bait::human::{HumanAgent, HumanView};
 use bait::sim::Control;
 use bait::Config;
 use bait_lab::metrics::table1;
-use bait_lab::runner::{run_trial, run_trial_with};
+use bait_lab::runner::{build_controller, run_trial, run_trial_with, Robot};
 
 /// Accelerates gently and holds its lane, as a recorded driver might.
 struct ReplayedDriver {
@@ -35,7 +35,14 @@ fn small() -> Config {
 fn a_driver_without_ground_truth_runs_end_to_end() {
     let cfg = small();
     let mut driver = ReplayedDriver { steps: 0 };
-    let t = run_trial_with(&cfg, ControllerKind::BaitAdapt, 0, &mut driver).unwrap();
+    let kind = ControllerKind::BaitAdapt;
+    let mut controller = build_controller(&cfg, kind, 0);
+    let robot = Robot {
+        controller: &mut *controller,
+        name: kind.name(),
+        stream_id: kind.stream_id(),
+    };
+    let t = run_trial_with(&cfg, robot, 0, &mut driver).unwrap();
     assert_eq!(t.episodes.len(), 2);
     assert_eq!(driver.steps, t.steps.len());
     assert!(t

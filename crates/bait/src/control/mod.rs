@@ -84,6 +84,37 @@ pub trait Controller: Send {
     }
 }
 
+/// Generates the forwarding impl of [`Controller`] for a pointer type to a controller.
+macro_rules! forward_controller {
+    ($ty:ty) => {
+        impl<C: Controller + ?Sized> Controller for $ty {
+            fn act(&mut self, obs: &Observation<'_>) -> Control {
+                (**self).act(obs)
+            }
+            fn plan(&self) -> &[Control] {
+                (**self).plan()
+            }
+            fn end_episode(&mut self, outcome: &EpisodeOutcome, posterior: &Posterior) {
+                (**self).end_episode(outcome, posterior)
+            }
+            fn beta(&self) -> Option<f64> {
+                (**self).beta()
+            }
+            fn begin_episode(&mut self) {
+                (**self).begin_episode()
+            }
+            fn diagnostics(&self) -> Option<&PlanDiagnostics> {
+                (**self).diagnostics()
+            }
+        }
+    };
+}
+
+// A boxed controller (what `ControllerKind::build` returns) and a borrowed one (a driver
+// that keeps ownership) are controllers too, so `Session` takes either.
+forward_controller!(Box<C>);
+forward_controller!(&mut C);
+
 /// Every controller selectable by `--controller NAME`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]

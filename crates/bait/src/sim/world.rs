@@ -177,7 +177,13 @@ impl World {
 
     /// One joint step with the outcome it earns.
     pub fn step(&self, s: &JointState, a_robot: Control, a_human: Control) -> StepEvent {
-        let next = self.propagate(s, a_robot, a_human);
+        self.event(s, &self.propagate(s, a_robot, a_human))
+    }
+
+    /// The outcome earned by the step `s → next`, however `next` was reached (this model's
+    /// physics, a live driver's, a real car's).
+    pub fn event(&self, s: &JointState, next: &JointState) -> StepEvent {
+        let next = *next;
         let collision = self.collides(&next);
         let human_offroad = !self.road.on_road(next.human.y);
         let lane_progress = if collision {
@@ -193,6 +199,28 @@ impl World {
             collision,
             human_offroad,
         }
+    }
+
+    /// The action of `actions` whose one-step prediction of the human car from `from` lands
+    /// nearest `to`'s human car (position in metres, heading scaled by the car length, speed
+    /// by Δt): the grid action that best explains an observed motion whose control is
+    /// unknown. The first of equally near actions wins; never panics (non-finite distances
+    /// lose to finite ones, and an empty grid gives 0).
+    pub fn closest_human_action(&self, from: &JointState, to: &JointState, actions: &[Control]) -> usize {
+        let target = to.human;
+        let scale = self.human.length;
+        let mut best = (0, f64::INFINITY);
+        for (i, &a) in actions.iter().enumerate() {
+            let p = self.human.advance(from.human, a, self.dt, self.substeps);
+            let d = (p.x - target.x).powi(2)
+                + (p.y - target.y).powi(2)
+                + ((p.theta - target.theta) * scale).powi(2)
+                + ((p.v - target.v) * self.dt).powi(2);
+            if d < best.1 {
+                best = (i, d);
+            }
+        }
+        best.0
     }
 
     /// Merge success of a final state: the robot in the human's lane, aligned, at least one car
