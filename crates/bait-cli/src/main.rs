@@ -148,6 +148,13 @@ fn load_config(common: &Common) -> anyhow::Result<Config> {
     Ok(cfg)
 }
 
+/// Refuses, as bad input, a run of `controllers` controllers that would not fit in memory.
+fn check_memory(cfg: &Config, controllers: usize, threads: Option<usize>) -> anyhow::Result<()> {
+    let threads = threads.unwrap_or_else(rayon::current_num_threads);
+    bait_lab::budget::check(cfg, controllers, threads).map_err(|e| input_err(e.to_string()))?;
+    Ok(())
+}
+
 fn parse_controller(name: &str) -> anyhow::Result<ControllerKind> {
     ControllerKind::from_name(name).ok_or_else(|| {
         let names: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).collect();
@@ -175,6 +182,7 @@ fn run(
     out: &Path,
     threads: Option<usize>,
 ) -> anyhow::Result<()> {
+    check_memory(cfg, controllers.len(), threads)?;
     let plan = RunPlan {
         controllers,
         out: out.to_path_buf(),
@@ -201,6 +209,7 @@ fn run(
 
 fn reproduce(cfg: &Config, out: &Path, threads: Option<usize>) -> anyhow::Result<()> {
     let controllers = bait_lab::reproduce::paper_controllers();
+    check_memory(cfg, controllers.len(), threads)?;
     let bar = progress_bar((controllers.len() * cfg.experiment.trials) as u64);
     let started = std::time::Instant::now();
     let result = bait_lab::reproduce::reproduce(cfg, out.to_path_buf(), threads, &|_| bar.inc(1))

@@ -131,15 +131,71 @@ fn stats_runs_on_a_long_format_csv_and_rejects_a_broken_one() {
         env!("CARGO_MANIFEST_DIR"),
         "/../bait-lab/tests/fixtures/stats/small_8x3.csv"
     );
-    for test in ["anova", "friedman", "wilcoxon"] {
+    // The SciPy / statsmodels values of the same data (scripts/stats_fixtures.py).
+    let expected: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../bait-lab/tests/fixtures/stats/small_8x3.json"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    let close = |got: &serde_json::Value, want: &serde_json::Value, what: &str| {
+        let (g, w) = (got.as_f64().unwrap(), want.as_f64().unwrap());
+        assert!(
+            (g - w).abs() <= 1e-9 * w.abs().max(1.0),
+            "{what}: {g} against SciPy's {w}"
+        );
+    };
+    let run = |test: &str| -> serde_json::Value {
         let o = bait().args(["stats", test, fixture, "--json"]).output().unwrap();
         assert!(
             o.status.success(),
             "{test}: {}",
             String::from_utf8_lossy(&o.stderr)
         );
-        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-        assert!(v.is_object(), "{test}");
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let anova = run("anova");
+    for key in ["f", "p", "partial_eta_sq", "epsilon_gg", "p_gg"] {
+        close(&anova["rm_anova"][key], &expected["rm_anova"][key], key);
+    }
+    for (got, want) in anova["posthoc"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(expected["pairwise_t"].as_array().unwrap())
+    {
+        assert_eq!((&got["a"], &got["b"]), (&want["a"], &want["b"]));
+        close(&got["t"], &want["t"], "t");
+        close(&got["p_bonferroni"], &want["p_bonferroni"], "t-test p_bonferroni");
+    }
+    let friedman = run("friedman");
+    close(
+        &friedman["friedman"]["chi2"],
+        &expected["friedman"]["chi2"],
+        "chi2",
+    );
+    close(
+        &friedman["friedman"]["p"],
+        &expected["friedman"]["p"],
+        "friedman p",
+    );
+    let wilcoxon = run("wilcoxon");
+    let pairs = wilcoxon["wilcoxon"].as_array().unwrap();
+    assert_eq!(pairs.len(), 3);
+    for (got, want) in pairs
+        .iter()
+        .zip(expected["pairwise_wilcoxon"].as_array().unwrap())
+    {
+        assert_eq!((&got["a"], &got["b"]), (&want["a"], &want["b"]));
+        close(&got["statistic"], &want["statistic"], "W");
+        close(&got["p"], &want["p"], "wilcoxon p");
+        close(
+            &got["p_bonferroni"],
+            &want["p_bonferroni"],
+            "wilcoxon p_bonferroni",
+        );
     }
     let dir = temp("stats");
     std::fs::create_dir_all(&dir).unwrap();
@@ -153,4 +209,29 @@ fn stats_runs_on_a_long_format_csv_and_rejects_a_broken_one() {
         String::from_utf8_lossy(&o.stderr)
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn absurd_sizes_are_refused_before_anything_is_allocated() {
+    for (name, toml, field) in [
+        (
+            "steps",
+            "[experiment]\nsteps = 100000000000\n",
+            "experiment.steps",
+        ),
+        (
+            "particles",
+            "[filter]\nn_phi = 100000\nn_z = 100000\n",
+            "filter.n_phi",
+        ),
+    ] {
+        let (code, stderr, out) = run_with_config(name, toml);
+        assert_eq!(code, 2, "{name}: {stderr}");
+        assert!(
+            stderr.contains(field) && stderr.contains("available"),
+            "{name}: {stderr}"
+        );
+        assert!(!out.join("steps.csv").exists());
+        let _ = std::fs::remove_dir_all(&out);
+    }
 }

@@ -23,6 +23,9 @@ pub enum ExperimentError {
     /// The output folder holds a run with another configuration.
     #[error("{0} holds a run made with a different configuration; choose another --out or delete it")]
     ConfigMismatch(String),
+    /// The run would not fit in memory.
+    #[error(transparent)]
+    Memory(#[from] crate::budget::MemoryError),
     /// The thread pool could not be built.
     #[error("thread pool: {0}")]
     Pool(String),
@@ -115,6 +118,8 @@ pub fn run_experiment(
     plan: &RunPlan,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<(Vec<ControllerRun>, Summary), ExperimentError> {
+    let threads = plan.threads.unwrap_or_else(rayon::current_num_threads);
+    crate::budget::check(cfg, plan.controllers.len(), threads)?;
     claim_output(cfg, &plan.out)?;
     let jobs: Vec<(ControllerKind, usize)> = plan
         .controllers

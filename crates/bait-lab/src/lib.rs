@@ -4,6 +4,7 @@
 //! records, the estimation metrics of Table I, the statistics, figures and report.
 
 pub mod bench;
+pub mod budget;
 pub mod experiment;
 pub mod metrics;
 pub mod paper;

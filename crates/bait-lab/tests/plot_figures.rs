@@ -218,7 +218,7 @@ fn writes_every_figure_as_svg_and_png() {
 }
 
 #[test]
-fn full_size_run_with_every_controller() {
+fn full_size_synthetic_records_of_every_controller_give_every_figure() {
     let kinds = [
         ControllerKind::BaitTrust,
         ControllerKind::BaitInfl,

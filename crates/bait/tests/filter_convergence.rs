@@ -2,7 +2,7 @@
 //! generative model (paper §IV-A):
 //!
 //! - *action channel*: φ drifts by the mixture-Beta kernel (slower than the filter assumes:
-//!   κ = 400, no resets), z follows the OU step of eq. z_ou toward z_tgt(φ), actions are
+//!   κ = 5000, no resets), z follows the OU step of eq. z_ou toward z_tgt(φ), actions are
 //!   sampled from the Boltzmann policy with the filter's η on states produced by a scripted
 //!   merging robot and the human driving with those actions (`World::step`); the geometric
 //!   channel is off (I_int = false) because φ here is not tied to the geometry;

@@ -158,11 +158,8 @@ fn extreme_posteriors_do_not_produce_nan() {
             );
             assert!(states.iter().all(JointState::is_finite));
             let d = c.diagnostics().unwrap();
-            assert!(
-                d.plan_cost().is_finite() || d.risk().gated,
-                "{} φ̂ = {phi}",
-                k.name()
-            );
+            // A gated plan costs M = 1e9 more, which is still finite.
+            assert!(d.plan_cost().is_finite(), "{} φ̂ = {phi}", k.name());
             assert!(d.terms().all(|(_, v)| v.iter().all(|x| x.is_finite())));
         }
     }

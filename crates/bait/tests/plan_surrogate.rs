@@ -4,7 +4,7 @@
 //! what it produced.
 
 use bait::filter::Posterior;
-use bait::human::latent::{clamp_phi, entropy_bits, ou_step, sigmoid, z_target};
+use bait::human::latent::{clamp_phi, ou_step, sigmoid, z_target};
 use bait::human::policy::{best_response, expected_action, full_z};
 use bait::human::FeatureModel;
 use bait::plan::cost::{cost_infl, cost_trust};
@@ -102,7 +102,7 @@ fn surrogate_rollout_matches_the_equations_step_by_step() {
         let expect =
             beta * cost_infl(p, cfg.planner.influence) + (1.0 - beta) * cost_trust(p, cfg.planner.trust);
         assert!((scores.belief_of(0)[t] - expect).abs() < 1e-12);
-        assert!(entropy_bits(p) > 0.0);
+        assert!(p > 0.0 && p < 1.0, "the surrogate keeps φ̂ inside (0, 1): {p}");
     }
 }
 

@@ -1,0 +1,221 @@
+//! The memory a run needs, estimated from its configuration before anything is allocated,
+//! so that an absurd size (`experiment.steps = 1e11`, `filter.n_phi = n_z = 1e5`) is refused
+//! with an error naming the field instead of aborting the process when an allocation fails.
+//!
+//! The estimate counts what grows with the configuration: the filter of every trial running
+//! at once (one per worker thread), the planner's rollouts and scores of those trials, and the
+//! records that an experiment keeps until it writes them (every step of every trial of every
+//! controller, with their serialised shard and CSV bytes). Constant overheads are ignored.
+
+use bait::Config;
+use std::fmt;
+
+/// Bytes per filter particle (φ, z, weights, log-likelihoods, resampling scratch).
+const FILTER_BYTES_PER_PARTICLE: u64 = 96;
+/// Bytes per planner rollout step and cost term (states, actions, latents, per-term scores).
+const PLANNER_BYTES_PER_SAMPLE_STEP: u64 = 160;
+/// Bytes per planner rollout step and objective term.
+const PLANNER_BYTES_PER_TERM: u64 = 8;
+/// Bytes per step record kept in memory, with its shard JSON and CSV row while written.
+const RECORD_BYTES_PER_STEP: u64 = 1_600;
+
+/// What a run is estimated to need, by part (bytes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MemoryEstimate {
+    /// Filters of the trials running at once.
+    pub filter: u64,
+    /// Planners of the trials running at once.
+    pub planner: u64,
+    /// Records kept until written.
+    pub records: u64,
+}
+
+impl MemoryEstimate {
+    /// Everything.
+    pub fn total(&self) -> u64 {
+        self.filter
+            .saturating_add(self.planner)
+            .saturating_add(self.records)
+    }
+}
+
+/// Formats a byte count in binary units.
+fn human(bytes: u64) -> String {
+    const UNITS: [&str; 6] = ["B", "KiB", "MiB", "GiB", "TiB", "PiB"];
+    let mut value = bytes as f64;
+    let mut unit = 0;
+    while value >= 1024.0 && unit + 1 < UNITS.len() {
+        value /= 1024.0;
+        unit += 1;
+    }
+    format!("{value:.1} {}", UNITS[unit])
+}
+
+impl fmt::Display for MemoryEstimate {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{} (filter {}, planner {}, records {})",
+            human(self.total()),
+            human(self.filter),
+            human(self.planner),
+            human(self.records)
+        )
+    }
+}
+
+/// A run that would not fit in memory.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "invalid value for `{field}`: the run would need about {estimate}, but {} is available; \
+     reduce `{field}`",
+    human(*available)
+)]
+pub struct MemoryError {
+    /// The dotted path of the field that drives the largest part of the estimate.
+    pub field: &'static str,
+    /// The estimate.
+    pub estimate: MemoryEstimate,
+    /// The memory available (bytes).
+    pub available: u64,
+}
+
+/// The memory a run of `controllers` controllers on `threads` worker threads needs.
+pub fn estimate(cfg: &Config, controllers: usize, threads: usize) -> MemoryEstimate {
+    let e = &cfg.experiment;
+    let concurrent = (threads.max(1) as u64).min((controllers as u64).saturating_mul(e.trials as u64).max(1));
+    let particles = (cfg.filter.n_phi as u64).saturating_mul(cfg.filter.n_z as u64);
+    let filter = particles
+        .saturating_mul(FILTER_BYTES_PER_PARTICLE)
+        .saturating_mul(concurrent);
+    let sample_steps = (cfg.planner.samples as u64).saturating_mul(cfg.planner.horizon as u64);
+    let planner = sample_steps
+        .saturating_mul(PLANNER_BYTES_PER_SAMPLE_STEP + 16 * PLANNER_BYTES_PER_TERM)
+        .saturating_mul(concurrent);
+    let steps = (controllers as u64)
+        .saturating_mul(e.trials as u64)
+        .saturating_mul(e.episodes as u64)
+        .saturating_mul(e.steps as u64);
+    MemoryEstimate {
+        filter,
+        planner,
+        records: steps.saturating_mul(RECORD_BYTES_PER_STEP),
+    }
+}
+
+/// The memory the system says is available (`MemAvailable` of /proc/meminfo), or None where
+/// it cannot be read.
+pub fn available_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib.saturating_mul(1024))
+}
+
+/// The field whose size drives the largest part of `estimate`: the one furthest above its
+/// default within that part.
+fn culprit(cfg: &Config, estimate: &MemoryEstimate) -> &'static str {
+    let d = Config::default();
+    let ratio = |v: usize, default: usize| v as f64 / default.max(1) as f64;
+    if estimate.filter >= estimate.planner && estimate.filter >= estimate.records {
+        if ratio(cfg.filter.n_phi, d.filter.n_phi) >= ratio(cfg.filter.n_z, d.filter.n_z) {
+            "filter.n_phi"
+        } else {
+            "filter.n_z"
+        }
+    } else if estimate.planner >= estimate.records {
+        if ratio(cfg.planner.samples, d.planner.samples) >= ratio(cfg.planner.horizon, d.planner.horizon) {
+            "planner.samples"
+        } else {
+            "planner.horizon"
+        }
+    } else {
+        let e = &cfg.experiment;
+        let candidates = [
+            ("experiment.trials", ratio(e.trials, d.experiment.trials)),
+            ("experiment.episodes", ratio(e.episodes, d.experiment.episodes)),
+            ("experiment.steps", ratio(e.steps, d.experiment.steps)),
+        ];
+        candidates
+            .iter()
+            .fold(candidates[0], |best, &c| if c.1 > best.1 { c } else { best })
+            .0
+    }
+}
+
+/// Refuses a run whose estimate exceeds `available` bytes.
+pub fn check_against(
+    cfg: &Config,
+    controllers: usize,
+    threads: usize,
+    available: u64,
+) -> Result<MemoryEstimate, MemoryError> {
+    let estimate = estimate(cfg, controllers, threads);
+    if estimate.total() > available {
+        return Err(MemoryError {
+            field: culprit(cfg, &estimate),
+            estimate,
+            available,
+        });
+    }
+    Ok(estimate)
+}
+
+/// Refuses a run that would not fit in the memory available now (no check where the
+/// available memory cannot be read).
+pub fn check(cfg: &Config, controllers: usize, threads: usize) -> Result<MemoryEstimate, MemoryError> {
+    match available_memory() {
+        Some(available) => check_against(cfg, controllers, threads, available),
+        None => Ok(estimate(cfg, controllers, threads)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GIB: u64 = 1 << 30;
+
+    #[test]
+    fn the_paper_experiment_fits_in_a_few_hundred_megabytes() {
+        let e = check_against(&Config::default(), 6, 2, 4 * GIB).unwrap();
+        assert!(e.total() > 100 << 20 && e.total() < GIB, "{e}");
+    }
+
+    #[test]
+    fn absurd_sizes_name_their_field() {
+        let mut cfg = Config::default();
+        cfg.experiment.steps = 100_000_000_000;
+        let err = check_against(&cfg, 1, 2, 24 * GIB).unwrap_err();
+        assert_eq!(err.field, "experiment.steps");
+        assert!(err.to_string().contains("experiment.steps"), "{err}");
+
+        let mut cfg = Config::default();
+        cfg.filter.n_phi = 100_000;
+        cfg.filter.n_z = 100_000;
+        assert_eq!(
+            check_against(&cfg, 1, 2, 24 * GIB).unwrap_err().field,
+            "filter.n_phi"
+        );
+        cfg.filter.n_phi = 20;
+        assert_eq!(
+            check_against(&cfg, 1, 2, 24 * GIB).unwrap_err().field,
+            "filter.n_z"
+        );
+
+        let mut cfg = Config::default();
+        cfg.planner.samples = 1_000_000_000;
+        assert_eq!(
+            check_against(&cfg, 1, 2, 24 * GIB).unwrap_err().field,
+            "planner.samples"
+        );
+    }
+
+    #[test]
+    fn the_estimate_saturates_instead_of_overflowing() {
+        let mut cfg = Config::default();
+        cfg.experiment.trials = usize::MAX;
+        cfg.experiment.steps = usize::MAX;
+        assert_eq!(estimate(&cfg, 6, 2).total(), u64::MAX);
+    }
+}
