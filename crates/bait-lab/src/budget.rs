@@ -198,6 +198,7 @@ mod tests {
             "filter.n_phi"
         );
         cfg.filter.n_phi = 20;
+        cfg.filter.n_z = 1_000_000_000;
         assert_eq!(
             check_against(&cfg, 1, 2, 24 * GIB).unwrap_err().field,
             "filter.n_z"

@@ -520,6 +520,19 @@ pub enum LoadError {
 
 impl Config {
     /// Parses a TOML document (missing keys take their defaults) and validates it.
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use bait::Config;
+    ///
+    /// let cfg = Config::from_toml_str("[filter]\nn_phi = 40\n").unwrap();
+    /// assert_eq!((cfg.filter.n_phi, cfg.filter.n_z), (40, 50));
+    ///
+    /// // A bad value names its field.
+    /// let err = Config::from_toml_str("[filter]\nrho = 1.5\n").unwrap_err();
+    /// assert!(err.to_string().contains("filter.rho"), "{err}");
+    /// ```
     pub fn from_toml_str(text: &str) -> Result<Self, LoadError> {
         let de = toml::de::Deserializer::parse(text).map_err(|e| LoadError::Parse(e.to_string()))?;
         let config: Config = serde_path_to_error::deserialize(de)

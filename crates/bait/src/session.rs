@@ -67,7 +67,7 @@ use crate::config::Config;
 use crate::control::{Controller, Observation, Transition};
 use crate::filter::{FilterError, HierarchicalFilter, Posterior, TrajectoryPredictor};
 use crate::human::FeatureModel;
-use crate::plan::PlanDiagnostics;
+pub use crate::plan::CostSummary;
 use crate::rng::StreamRng;
 use crate::sim::{Control, EpisodeOutcome, JointState, World};
 use std::fmt;
@@ -104,56 +104,6 @@ pub struct Decision {
     pub control: Control,
     /// Wall-clock time of the controller's `act` (ms).
     pub plan_ms: f64,
-}
-
-/// The named cost breakdown and gate statistics of the plan that produced a step's robot
-/// action (per term, the sum over the horizon of the chosen rollout).
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct CostSummary {
-    /// (term name, Σ_k cost) for every term of the objective, in objective order.
-    pub terms: Vec<(&'static str, f64)>,
-    /// μ + η_r·σ of the task cost of the chosen rollout (eq. task_constraint).
-    pub task_risk: f64,
-    /// The chosen rollout was gated.
-    pub gated: bool,
-    /// Fraction of the K sampled rollouts excluded by the CVaR gate.
-    pub gated_fraction: f64,
-    /// Every rollout was gated and the least-violating one was taken.
-    pub fallback: bool,
-}
-
-impl CostSummary {
-    /// Refills `self` from a plan's diagnostics, reusing its buffer.
-    fn fill_from(&mut self, diag: &PlanDiagnostics) {
-        self.terms.clear();
-        self.terms.extend(
-            diag.terms()
-                .map(|(name, values)| (name, values.iter().sum::<f64>())),
-        );
-        let risk = diag.risk();
-        self.task_risk = risk.value;
-        self.gated = risk.gated;
-        self.gated_fraction = diag.gated_fraction;
-        self.fallback = diag.fallback;
-    }
-}
-
-impl fmt::Display for CostSummary {
-    /// `name=value;…;task_risk=…;gated=0|1;gated_fraction=…;fallback=0|1`, the format of the
-    /// `costs` column of `steps.csv`.
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        for (name, value) in &self.terms {
-            write!(f, "{name}={value:.6};")?;
-        }
-        write!(
-            f,
-            "task_risk={:.6};gated={};gated_fraction={:.4};fallback={}",
-            self.task_risk,
-            u8::from(self.gated),
-            self.gated_fraction,
-            u8::from(self.fallback)
-        )
-    }
 }
 
 /// What a plan left for the step it produced: kept while the next plan is made.

@@ -159,7 +159,9 @@ fn mppi_iterations_escape_a_collision_course_and_the_plan_is_not_gated() {
         .unwrap()
         .iter()
         .all(|&c| c == 0.0));
-    assert!(d.breakdown_string().contains("task.proximity="));
+    let mut costs = bait::plan::CostSummary::default();
+    costs.fill_from(d);
+    assert!(costs.to_string().contains("task.proximity="));
 }
 
 #[test]

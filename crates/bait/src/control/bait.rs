@@ -134,6 +134,11 @@ impl Bait {
         &self.planner
     }
 
+    /// The planner, to register a cost term ([`Planner::register_term`]).
+    pub fn planner_mut(&mut self) -> &mut Planner {
+        &mut self.planner
+    }
+
     /// The arbiter of `bait-adapt`.
     pub fn arbiter(&self) -> Option<&AdaptArbiter> {
         self.arbiter.as_ref()

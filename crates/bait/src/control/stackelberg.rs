@@ -117,6 +117,11 @@ impl Stackelberg {
         &self.planner
     }
 
+    /// The planner, to register a cost term ([`Planner::register_term`]).
+    pub fn planner_mut(&mut self) -> &mut Planner {
+        &mut self.planner
+    }
+
     /// The controller's own b_y (belief-entropy variant only).
     pub fn yield_belief(&self) -> Option<f64> {
         self.yield_belief.as_ref().map(YieldBelief::value)

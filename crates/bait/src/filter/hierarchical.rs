@@ -320,6 +320,32 @@ impl HierarchicalFilter {
     /// effect is already in `tr.to`).
     ///
     /// On `Err` nothing has changed and the filter can be used as before.
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use bait::control::Transition;
+    /// use bait::filter::HierarchicalFilter;
+    /// use bait::human::FeatureModel;
+    /// use bait::rng::{stream, Purpose};
+    /// use bait::sim::{Control, World};
+    /// use bait::Config;
+    ///
+    /// let cfg = Config::default();
+    /// let world = World::new(&cfg.world);
+    /// let features = FeatureModel::new(&world, &cfg.human);
+    /// let mut rng = stream(0, 0, 1, Purpose::Filter);
+    /// let mut filter = HierarchicalFilter::new(&cfg.filter, &cfg.human, features.clone(), &mut rng);
+    ///
+    /// // The human brakes hard while the robot holds its lane.
+    /// let from = world.reset();
+    /// let brake = features.nearest_action(Control::new(0.0, -0.5));
+    /// let to = world.propagate(&from, Control::default(), features.actions()[brake]);
+    /// let tr = Transition { from, robot_held: Control::default(), robot_action: Control::default(), human_action: brake, to };
+    /// filter.update(&tr, world.interacting(&to), &mut rng).unwrap();
+    /// let p = filter.posterior();
+    /// assert!(p.phi > 0.0 && p.phi < 1.0 && p.z.iter().all(|z| z.is_finite()));
+    /// ```
     pub fn update<R: Rng + ?Sized>(
         &mut self,
         tr: &Transition,

@@ -32,6 +32,7 @@ use crate::filter::Posterior;
 use crate::sim::{Control, JointState};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
+use std::fmt;
 
 /// The two weights (w_e, w_d) of a belief cost: entropy weight and directional weight.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -253,6 +254,14 @@ pub struct Planner {
 }
 
 impl Planner {
+    /// Registers a user's cost term on the objective (see [`CostTerm`]): it is scored on every
+    /// rollout step, inside the CVaR gate or not as the term says, and appears by name in the
+    /// plan's breakdown.
+    pub fn register_term(&mut self, term: std::sync::Arc<dyn CostTerm>) {
+        self.objective.register(term);
+        self.mppi.fit_objective(&self.objective);
+    }
+
     /// A planner for the configured scene with the given human predictor and belief terms.
     pub fn new(cfg: &Config, predictor: HumanPredictor, belief: Vec<BeliefTerm>) -> Self {
         let surrogate = Surrogate::new(cfg, predictor);
@@ -272,6 +281,28 @@ impl Planner {
 
     /// One MPPI iteration from the current state, the robot's previous action and the
     /// posterior; returns the first action of the new nominal.
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use bait::filter::Posterior;
+    /// use bait::plan::{BeliefTerm, HumanPredictor, Planner};
+    /// use bait::rng::{stream, Purpose};
+    /// use bait::sim::{Control, World};
+    /// use bait::Config;
+    ///
+    /// let cfg = Config::default();
+    /// let mut planner = Planner::new(
+    ///     &cfg,
+    ///     HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta },
+    ///     BeliefTerm::arbitrated(&cfg.planner, 1.0), // β = 1: pure influence
+    /// );
+    /// let posterior = Posterior { phi: 0.8, z: [0.84, 0.6, 1.0, 1.0, 0.1], b_y: 0.8 };
+    /// let state = World::new(&cfg.world).reset();
+    /// let mut rng = stream(0, 0, 1, Purpose::Controller);
+    /// let a = planner.plan(&state, Control::default(), &posterior, &mut rng);
+    /// assert!(a.steer.abs() <= cfg.world.robot.steer_max && a.accel.abs() <= cfg.world.robot.accel_max);
+    /// ```
     pub fn plan<R: Rng + ?Sized>(
         &mut self,
         state: &JointState,
@@ -281,6 +312,56 @@ impl Planner {
     ) -> Control {
         let start = self.surrogate.start(state, robot_prev, posterior);
         self.mppi.optimize(&start, &self.surrogate, &self.objective, rng)
+    }
+}
+
+/// The named cost breakdown and gate statistics of the plan that produced a step's robot
+/// action (per term, the sum over the horizon of the chosen rollout).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct CostSummary {
+    /// (term name, Σ_k cost) for every term of the objective, in objective order.
+    pub terms: Vec<(&'static str, f64)>,
+    /// μ + η_r·σ of the task cost of the chosen rollout (eq. task_constraint).
+    pub task_risk: f64,
+    /// The chosen rollout was gated.
+    pub gated: bool,
+    /// Fraction of the K sampled rollouts excluded by the CVaR gate.
+    pub gated_fraction: f64,
+    /// Every rollout was gated and the least-violating one was taken.
+    pub fallback: bool,
+}
+
+impl CostSummary {
+    /// Refills `self` from a plan's diagnostics, reusing its buffer.
+    pub fn fill_from(&mut self, diag: &PlanDiagnostics) {
+        self.terms.clear();
+        self.terms.extend(
+            diag.terms()
+                .map(|(name, values)| (name, values.iter().sum::<f64>())),
+        );
+        let risk = diag.risk();
+        self.task_risk = risk.value;
+        self.gated = risk.gated;
+        self.gated_fraction = diag.gated_fraction;
+        self.fallback = diag.fallback;
+    }
+}
+
+impl fmt::Display for CostSummary {
+    /// `name=value;…;task_risk=…;gated=0|1;gated_fraction=…;fallback=0|1`, the format of the
+    /// `costs` column of `steps.csv`.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (name, value) in &self.terms {
+            write!(f, "{name}={value:.6};")?;
+        }
+        write!(
+            f,
+            "task_risk={:.6};gated={};gated_fraction={:.4};fallback={}",
+            self.task_risk,
+            u8::from(self.gated),
+            self.gated_fraction,
+            u8::from(self.fallback)
+        )
     }
 }
 

@@ -130,28 +130,6 @@ impl PlanDiagnostics {
     pub fn predicted_states(&self) -> &[JointState] {
         &self.rollout.states
     }
-
-    /// Each term's contribution to the chosen plan's objective (its sum over the horizon),
-    /// then the gate's reading, as `name=value` joined by `;`:
-    /// `task.collision=…;…;belief.trust=…;task_risk=μ+η_rσ;gated=0|1;gated_fraction=…;fallback=0|1`.
-    /// Allocates (meant for records, not for the planning loop).
-    pub fn breakdown_string(&self) -> String {
-        use std::fmt::Write;
-        let mut out = String::new();
-        for (name, values) in self.terms() {
-            let _ = write!(out, "{name}={:.6};", values.iter().sum::<f64>());
-        }
-        let risk = self.risk();
-        let _ = write!(
-            out,
-            "task_risk={:.6};gated={};gated_fraction={:.4};fallback={}",
-            risk.value,
-            u8::from(risk.gated),
-            self.gated_fraction,
-            u8::from(self.fallback)
-        );
-        out
-    }
 }
 
 /// The MPPI optimiser and all its buffers.
@@ -220,6 +198,14 @@ impl Mppi {
             table: vec![[0.0; N_FEATURES]; surrogate.features().n_actions()],
             diag: PlanDiagnostics::new(objective, h),
         }
+    }
+
+    /// Resizes the score buffers and the diagnostics for `objective` (after a term was
+    /// registered on it).
+    pub fn fit_objective(&mut self, objective: &Objective) {
+        let (k, h) = (self.rollouts.samples(), self.rollouts.horizon());
+        self.scores = objective.scores(k, h);
+        self.diag = PlanDiagnostics::new(objective, h);
     }
 
     /// Forgets the warm start: the nominal returns to rest and the next call does not shift.

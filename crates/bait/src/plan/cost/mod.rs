@@ -1,0 +1,253 @@
+//! Separately weighted, named cost terms and the CVaR gate (paper §IV-B, SPEC §5).
+//!
+//! Like Nav2's MPPI critics, every term scores each rollout step on its own and the
+//! [`Objective`] keeps every term's value per step ([`Scores`]), so the chosen plan carries a
+//! named breakdown. Unlike Nav2 there is no shared mutable "critic data": the [`CvarGate`]
+//! *wraps* the task term — it consumes the per-step task cost c_task of a rollout directly.
+//!
+//! The objective of rollout k (eq. general_objective with the documented deviation below) is
+//!
+//! J_k = Σ_t c_task(k, t) + c_end(k) + Σ_t C_belief(k, t) + M·𝟙[μ_k + η_r·σ_k > τ],
+//!
+//! where c_task is the sum of the per-step [`TaskTerm`]s, C_belief the sum of the
+//! [`BeliefTerm`]s (eq. BAIT-adapt and its variants), μ_k, σ_k the mean and (population)
+//! standard deviation of c_task over the rollout's H steps (eq. task_constraint), and c_end
+//! the terminal lane cost ([`TaskTerm::LaneTerminal`], weight 7 by default: a cost-to-go for
+//! the lane deviation left beyond the horizon, docs/model.md §7), which is a soft cost outside
+//! the gate.
+//!
+//! **Deviation (SPEC §5):** the paper's eq. task_constraint replaces the task cost by the gate
+//! alone. Outside the interaction zone C_belief is 0, so with the gate alone every feasible
+//! rollout would cost 0 and the planner would have no direction; we therefore keep the task
+//! cost both as a soft cost (Σ_t c_task) and as the hard gate.
+
+mod belief;
+mod gate;
+mod scores;
+mod task;
+
+pub use belief::{
+    cost_entropy, cost_infl, cost_transparent_assertive, cost_trust, BeliefShape, BeliefSource, BeliefTerm,
+};
+pub use gate::{CvarGate, Risk};
+pub use scores::Scores;
+pub use task::{box_clearance, TaskTerm};
+
+use super::rollout::Rollouts;
+use super::PlannerConfig;
+use crate::sim::{Control, JointState, World};
+use std::sync::Arc;
+
+/// What a cost term sees of one rollout step t: s^t, s^{t+1}, a_R^t and the surrogate's
+/// latent estimates after the step.
+#[derive(Debug, Clone, Copy)]
+pub struct StepView<'a> {
+    /// s^t.
+    pub before: &'a JointState,
+    /// s^{t+1}.
+    pub after: &'a JointState,
+    /// a_R^t (clipped).
+    pub action: Control,
+    /// φ̂^{t+1}.
+    pub phi: f64,
+    /// b_y^{t+1}.
+    pub b_y: f64,
+    /// I_int(s^{t+1}).
+    pub interacting: bool,
+    /// t is the last horizon step (s^{t+1} is the rollout's end state).
+    pub terminal: bool,
+}
+
+/// One separately weighted term of the objective, scored per rollout step: the extension
+/// point for a user's own cost (a jerk or comfort term, say), registered on the objective with
+/// [`Objective::register`] (or [`crate::plan::Planner::register_term`]) from any crate. Its
+/// value appears by name in the per-step breakdown (the `costs` column of `steps.csv`).
+///
+/// # Examples
+///
+/// ```
+/// use bait::plan::{CostTerm, StepView};
+///
+/// /// Squared lateral acceleration v²·sin β / l_r of the robot, an in-cabin comfort cost.
+/// #[derive(Debug)]
+/// struct Comfort { weight: f64, half_length: f64 }
+///
+/// impl CostTerm for Comfort {
+///     fn name(&self) -> &'static str { "comfort.lateral" }
+///     fn cost(&self, step: &StepView<'_>) -> f64 {
+///         let beta = (0.5 * step.action.steer.tan()).atan();
+///         let a_lat = step.after.robot.v.powi(2) * beta.sin() / self.half_length;
+///         self.weight * a_lat * a_lat
+///     }
+/// }
+/// assert!(!Comfort { weight: 1.0, half_length: 4.0 }.in_gate());
+/// ```
+pub trait CostTerm: Send + Sync + std::fmt::Debug {
+    /// The term's name in breakdowns and logs (`task.lane`, `belief.influence`, …).
+    fn name(&self) -> &'static str;
+    /// The (weighted) cost of one rollout step.
+    fn cost(&self, step: &StepView<'_>) -> f64;
+    /// Whether the term is part of c_task, inside the CVaR gate of eq. task_constraint (its
+    /// values enter μ and σ); otherwise it is a soft cost added to J_k only.
+    fn in_gate(&self) -> bool {
+        false
+    }
+}
+
+/// The planner's objective: task sub-terms wrapped by the CVaR gate, the terms a user
+/// registered (inside the gate or soft, as each says), plus belief terms.
+///
+/// # Examples
+///
+/// ```
+/// use bait::plan::{BeliefTerm, CostTerm, Objective, StepView};
+/// use bait::sim::World;
+/// use bait::Config;
+///
+/// #[derive(Debug)]
+/// struct Speeding;
+/// impl CostTerm for Speeding {
+///     fn name(&self) -> &'static str { "user.speeding" }
+///     fn cost(&self, step: &StepView<'_>) -> f64 { (step.after.robot.v - 1.2).max(0.0) }
+/// }
+///
+/// let cfg = Config::default();
+/// let world = World::new(&cfg.world);
+/// let mut objective = Objective::new(&cfg.planner, &world, BeliefTerm::arbitrated(&cfg.planner, 0.0));
+/// objective.register(std::sync::Arc::new(Speeding));
+/// assert!(objective.term_names().contains(&"user.speeding"));
+/// ```
+#[derive(Debug, Clone)]
+pub struct Objective {
+    /// The task sub-terms; with the registered terms in the gate, their sum is c_task.
+    pub task: Vec<TaskTerm>,
+    /// Terms registered by the user, in registration order.
+    pub custom: Vec<Arc<dyn CostTerm>>,
+    /// The gate wrapping c_task.
+    pub gate: CvarGate,
+    /// The belief terms; their sum is C_belief.
+    pub belief: Vec<BeliefTerm>,
+}
+
+impl PartialEq for Objective {
+    /// Equal built-in terms and the same registered terms (the same instances).
+    fn eq(&self, other: &Self) -> bool {
+        self.task == other.task
+            && self.gate == other.gate
+            && self.belief == other.belief
+            && self.custom.len() == other.custom.len()
+            && self
+                .custom
+                .iter()
+                .zip(&other.custom)
+                .all(|(a, b)| Arc::ptr_eq(a, b))
+    }
+}
+
+impl Objective {
+    /// The configured task cost and gate with the given belief terms.
+    pub fn new(cfg: &PlannerConfig, world: &World, belief: Vec<BeliefTerm>) -> Self {
+        Self {
+            task: TaskTerm::all(&cfg.task, world),
+            custom: Vec::new(),
+            gate: CvarGate::new(&cfg.cvar),
+            belief,
+        }
+    }
+
+    /// Adds a user's term after the built-in task terms. Buffers sized for the objective
+    /// (see [`Objective::scores`]) must be made again; [`crate::plan::Planner::register_term`]
+    /// does so.
+    pub fn register(&mut self, term: Arc<dyn CostTerm>) {
+        self.custom.push(term);
+    }
+
+    /// Every term before the belief terms (task, then registered), in breakdown order.
+    fn leading_terms(&self) -> impl Iterator<Item = &dyn CostTerm> {
+        self.task
+            .iter()
+            .map(|t| t as &dyn CostTerm)
+            .chain(self.custom.iter().map(|t| &**t))
+    }
+
+    /// Number of terms (task, registered, then belief).
+    pub fn n_terms(&self) -> usize {
+        self.task.len() + self.custom.len() + self.belief.len()
+    }
+
+    /// The term names in breakdown order.
+    pub fn term_names(&self) -> Vec<&'static str> {
+        self.leading_terms()
+            .map(CostTerm::name)
+            .chain(self.belief.iter().map(CostTerm::name))
+            .collect()
+    }
+
+    /// Sets the arbitration β of eq. BAIT-adapt: influence terms get weight β, trust terms
+    /// 1 − β; other terms are left alone.
+    pub fn set_beta(&mut self, beta: f64) {
+        for t in &mut self.belief {
+            match t.shape {
+                BeliefShape::Influence(_) => t.weight = beta,
+                BeliefShape::Trust(_) => t.weight = 1.0 - beta,
+                _ => {}
+            }
+        }
+    }
+
+    /// Storage matching this objective for K × H steps.
+    pub fn scores(&self, k: usize, h: usize) -> Scores {
+        Scores::new(self.task.len() + self.custom.len(), self.belief.len(), k, h)
+    }
+
+    /// Scores every rollout step and every rollout (no allocation).
+    pub fn score(&self, ro: &Rollouts, out: &mut Scores) {
+        let (k_n, h) = (ro.samples(), ro.horizon());
+        let n_task = self.task.len() + self.custom.len();
+        assert!(
+            out.k == k_n && out.h == h && out.n_task == n_task && out.n_belief == self.belief.len(),
+            "score buffers do not match the rollouts and the objective"
+        );
+        let kh = k_n * h;
+        for k in 0..k_n {
+            for t in 0..h {
+                let i = ro.idx(k, t);
+                let view = StepView {
+                    before: ro.before(k, t),
+                    after: &ro.states[i],
+                    action: ro.actions[i],
+                    phi: ro.phi[i],
+                    b_y: ro.b_y[i],
+                    interacting: ro.interacting[i],
+                    terminal: t + 1 == h,
+                };
+                let (mut task, mut soft) = (0.0, 0.0);
+                for (j, term) in self.leading_terms().enumerate() {
+                    let v = term.cost(&view);
+                    out.terms[j * kh + i] = v;
+                    if term.in_gate() {
+                        task += v;
+                    } else {
+                        soft += v;
+                    }
+                }
+                let mut belief = 0.0;
+                for (j, term) in self.belief.iter().enumerate() {
+                    let v = term.cost(&view);
+                    out.terms[(n_task + j) * kh + i] = v;
+                    belief += v;
+                }
+                out.task[i] = task;
+                out.task_soft[i] = soft;
+                out.belief[i] = belief;
+            }
+            let risk = self.gate.risk(out.task_of(k));
+            let soft: f64 = out.task_of(k).iter().sum::<f64>()
+                + out.task_soft_of(k).iter().sum::<f64>()
+                + out.belief_of(k).iter().sum::<f64>();
+            let total = soft + self.gate.penalty_of(&risk);
+            out.risk[k] = risk;
+            out.total[k] = if total.is_finite() { total } else { f64::INFINITY };
+        }
+    }
+}

@@ -1,0 +1,308 @@
+//! The task cost c_task (SPEC §5, *[ours]*): the per-step [`TaskTerm`]s that the CVaR gate
+//! wraps (collision proximity, lane, heading, control effort) and the terminal lane cost
+//! outside it, with the box clearance they use.
+
+use super::{CostTerm, StepView};
+use crate::plan::TaskCostConfig;
+use crate::sim::{JointState, OrientedRect, World};
+
+/// The sub-terms of the task cost c_task *\[ours\]*; see [`super::TaskCostConfig`] for the
+/// scales. Each variant carries its weight and the geometry it needs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TaskTerm {
+    /// `weight` when the footprints on s^{t+1} overlap (oriented-rectangle test).
+    Collision {
+        /// Cost of an overlapping step.
+        weight: f64,
+        /// Robot footprint (length, width).
+        robot: (f64, f64),
+        /// Human footprint (length, width).
+        human: (f64, f64),
+    },
+    /// Barrier `weight · exp(−c / length)` on the clearance c between the footprints'
+    /// axis-aligned bounding boxes (negative when they interpenetrate): the bumper gap when
+    /// the cars overlap laterally, the side gap when they overlap longitudinally. The boxes
+    /// of rotated footprints include the heading, so the clearance never exceeds the true one.
+    Proximity {
+        /// Barrier weight.
+        weight: f64,
+        /// Barrier length scale (m).
+        length: f64,
+        /// Robot footprint (length, width).
+        robot: (f64, f64),
+        /// Human footprint (length, width).
+        human: (f64, f64),
+    },
+    /// `weight · ((y_R − lane_y) / lane_width)²`: distance to the human's lane centre.
+    Lane {
+        /// Weight.
+        weight: f64,
+        /// Centre of the human's lane (m).
+        lane_y: f64,
+        /// Lane width (m).
+        lane_width: f64,
+    },
+    /// `weight · ((y_R − lane_y) / lane_width)²` on the rollout's end state only: a
+    /// cost-to-go for the lane deviation left at the end of the horizon. It is a soft cost
+    /// outside the CVaR gate (it is not a per-step cost and would otherwise gate every
+    /// rollout that starts far from the lane).
+    LaneTerminal {
+        /// Weight.
+        weight: f64,
+        /// Centre of the human's lane (m).
+        lane_y: f64,
+        /// Lane width (m).
+        lane_width: f64,
+    },
+    /// `weight · (θ_R / scale)²`.
+    Heading {
+        /// Weight.
+        weight: f64,
+        /// Heading scale (rad).
+        scale: f64,
+    },
+    /// `weight · (δ / δ_max)²`.
+    SteerEffort {
+        /// Weight.
+        weight: f64,
+        /// Steering bound (rad).
+        steer_max: f64,
+    },
+    /// `weight · (u / u_max)²`.
+    AccelEffort {
+        /// Weight.
+        weight: f64,
+        /// Acceleration bound (m/s²).
+        accel_max: f64,
+    },
+    /// `weight · ((v_max − v_R) / (v_max − v_min))²`.
+    Speed {
+        /// Weight.
+        weight: f64,
+        /// Robot speed bounds (m/s).
+        v_min: f64,
+        /// Robot speed bounds (m/s).
+        v_max: f64,
+    },
+    /// `weight` when the robot's centre is off the road.
+    Offroad {
+        /// Cost of an off-road step.
+        weight: f64,
+        /// Road edges (m).
+        y_min: f64,
+        /// Road edges (m).
+        y_max: f64,
+    },
+}
+
+/// Half extents (along x, along y) of a car's footprint at heading θ.
+#[inline]
+fn half_extents(theta: f64, (length, width): (f64, f64)) -> (f64, f64) {
+    let (s, c) = theta.sin_cos();
+    (
+        0.5 * (length * c.abs() + width * s.abs()),
+        0.5 * (length * s.abs() + width * c.abs()),
+    )
+}
+
+/// Clearance between the axis-aligned bounding boxes of the two footprints (m): the larger
+/// of the longitudinal and lateral box gaps, negative when the boxes overlap.
+#[inline]
+pub fn box_clearance(s: &JointState, robot: (f64, f64), human: (f64, f64)) -> f64 {
+    let (rx, ry) = half_extents(s.robot.theta, robot);
+    let (hx, hy) = half_extents(s.human.theta, human);
+    let dx = (s.robot.x - s.human.x).abs() - rx - hx;
+    let dy = (s.robot.y - s.human.y).abs() - ry - hy;
+    dx.max(dy)
+}
+
+impl TaskTerm {
+    /// Every task sub-term of a configuration, in breakdown order.
+    pub fn all(cfg: &TaskCostConfig, world: &World) -> Vec<TaskTerm> {
+        let robot = (world.robot.length, world.robot.width);
+        let human = (world.human.length, world.human.width);
+        vec![
+            TaskTerm::Collision {
+                weight: cfg.collision,
+                robot,
+                human,
+            },
+            TaskTerm::Proximity {
+                weight: cfg.proximity,
+                length: cfg.proximity_length,
+                robot,
+                human,
+            },
+            TaskTerm::Lane {
+                weight: cfg.lane,
+                lane_y: world.road.human_lane_y,
+                lane_width: world.road.lane_width,
+            },
+            TaskTerm::LaneTerminal {
+                weight: cfg.lane_terminal,
+                lane_y: world.road.human_lane_y,
+                lane_width: world.road.lane_width,
+            },
+            TaskTerm::Heading {
+                weight: cfg.heading,
+                scale: cfg.heading_scale,
+            },
+            TaskTerm::SteerEffort {
+                weight: cfg.steer_effort,
+                steer_max: world.robot.steer_max,
+            },
+            TaskTerm::AccelEffort {
+                weight: cfg.accel_effort,
+                accel_max: world.robot.accel_max,
+            },
+            TaskTerm::Speed {
+                weight: cfg.speed,
+                v_min: world.robot.v_min,
+                v_max: world.robot.v_max,
+            },
+            TaskTerm::Offroad {
+                weight: cfg.offroad,
+                y_min: world.road.y_min,
+                y_max: world.road.y_max,
+            },
+        ]
+    }
+}
+
+impl CostTerm for TaskTerm {
+    /// Every task term is part of the per-step c_task that the CVaR gate reads, but the
+    /// terminal lane cost.
+    fn in_gate(&self) -> bool {
+        !matches!(self, TaskTerm::LaneTerminal { .. })
+    }
+
+    fn name(&self) -> &'static str {
+        match self {
+            TaskTerm::Collision { .. } => "task.collision",
+            TaskTerm::Proximity { .. } => "task.proximity",
+            TaskTerm::Lane { .. } => "task.lane",
+            TaskTerm::LaneTerminal { .. } => "task.lane_terminal",
+            TaskTerm::Heading { .. } => "task.heading",
+            TaskTerm::SteerEffort { .. } => "task.steer_effort",
+            TaskTerm::AccelEffort { .. } => "task.accel_effort",
+            TaskTerm::Speed { .. } => "task.speed",
+            TaskTerm::Offroad { .. } => "task.offroad",
+        }
+    }
+
+    #[inline]
+    fn cost(&self, st: &StepView<'_>) -> f64 {
+        let s = st.after;
+        match *self {
+            TaskTerm::Collision { weight, robot, human } => {
+                let r = OrientedRect::of_car(&s.robot, robot.0, robot.1);
+                let h = OrientedRect::of_car(&s.human, human.0, human.1);
+                if r.overlaps(&h) {
+                    weight
+                } else {
+                    0.0
+                }
+            }
+            TaskTerm::Proximity {
+                weight,
+                length,
+                robot,
+                human,
+            } => weight * (-box_clearance(s, robot, human) / length).exp(),
+            TaskTerm::Lane {
+                weight,
+                lane_y,
+                lane_width,
+            } => weight * ((s.robot.y - lane_y) / lane_width).powi(2),
+            TaskTerm::LaneTerminal {
+                weight,
+                lane_y,
+                lane_width,
+            } => {
+                if st.terminal {
+                    weight * ((s.robot.y - lane_y) / lane_width).powi(2)
+                } else {
+                    0.0
+                }
+            }
+            TaskTerm::Heading { weight, scale } => weight * (s.robot.theta / scale).powi(2),
+            TaskTerm::SteerEffort { weight, steer_max } => weight * (st.action.steer / steer_max).powi(2),
+            TaskTerm::AccelEffort { weight, accel_max } => weight * (st.action.accel / accel_max).powi(2),
+            TaskTerm::Speed { weight, v_min, v_max } => {
+                weight * ((v_max - s.robot.v) / (v_max - v_min)).powi(2)
+            }
+            TaskTerm::Offroad { weight, y_min, y_max } => {
+                if (y_min..=y_max).contains(&s.robot.y) {
+                    0.0
+                } else {
+                    weight
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::WorldConfig;
+    use crate::plan::PlannerConfig;
+    use crate::sim::Control;
+
+    #[test]
+    fn task_terms_scale_against_tau() {
+        let world = World::new(&WorldConfig::default());
+        let cfg = PlannerConfig::default();
+        let terms = TaskTerm::all(&cfg.task, &world);
+        let task = |s: &JointState, a: Control| {
+            let v = StepView {
+                before: s,
+                after: s,
+                action: a,
+                phi: 0.5,
+                b_y: 0.5,
+                interacting: true,
+                terminal: false,
+            };
+            terms.iter().map(|t| t.cost(&v)).sum::<f64>()
+        };
+        // Overlapping footprints: far above τ.
+        let mut s = world.reset();
+        s.robot.y = 0.0;
+        s.robot.x = 6.0;
+        assert!(task(&s, Control::default()) > 40.0 * cfg.cvar.tau);
+        // Merged 13 m ahead, aligned, at speed: well below τ.
+        s.robot.x = 13.0;
+        assert!(task(&s, Control::default()) < 0.2 * cfg.cvar.tau);
+        // In its own lane at the start with a hard steer: still well below τ.
+        let s = world.reset();
+        assert!(task(&s, Control::new(-0.5, 0.5)) < 0.4 * cfg.cvar.tau);
+        // Lane cost by hand: 0.5·(10/10)² at the start.
+        let lane = terms.iter().find(|t| t.name() == "task.lane").unwrap();
+        let v = StepView {
+            before: &s,
+            after: &s,
+            action: Control::default(),
+            phi: 0.5,
+            b_y: 0.5,
+            interacting: true,
+            terminal: false,
+        };
+        assert!((lane.cost(&v) - 0.5).abs() < 1e-15);
+    }
+
+    #[test]
+    fn box_clearance_is_the_bumper_gap_when_aligned() {
+        let mut s = JointState::default();
+        s.robot.x = 12.0;
+        assert!((box_clearance(&s, (8.0, 4.0), (8.0, 4.0)) - 4.0).abs() < 1e-12);
+        s.robot.x = 3.0;
+        s.robot.y = 5.0;
+        assert!((box_clearance(&s, (8.0, 4.0), (8.0, 4.0)) - 1.0).abs() < 1e-12);
+        s.robot.theta = 0.5;
+        assert!(
+            box_clearance(&s, (8.0, 4.0), (8.0, 4.0)) < 1.0,
+            "a rotated car is wider"
+        );
+    }
+}
