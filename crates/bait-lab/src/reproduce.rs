@@ -19,23 +19,23 @@ use serde::Serialize;
 use std::path::PathBuf;
 
 /// The controllers compared by the repeated-measures ANOVA (the paper's Fig. "lane progress").
-pub const ANOVA_CONTROLLERS: [&str; 5] = [
-    "stackelberg",
-    "belief-entropy-stackelberg",
-    "bait-trust",
-    "bait-infl",
-    "bait-adapt",
+pub const ANOVA_CONTROLLERS: [ControllerKind; 5] = [
+    ControllerKind::Stackelberg,
+    ControllerKind::BeliefEntropyStackelberg,
+    ControllerKind::BaitTrust,
+    ControllerKind::BaitInfl,
+    ControllerKind::BaitAdapt,
 ];
 
 /// The ablation run beside them.
-pub const ABLATION: &str = "transparent-assertive";
+pub const ABLATION: ControllerKind = ControllerKind::TransparentAssertive;
 
 /// Every controller `bait reproduce` runs, in report order.
 pub fn paper_controllers() -> Vec<ControllerKind> {
     ANOVA_CONTROLLERS
         .iter()
-        .chain(std::iter::once(&ABLATION))
-        .filter_map(|name| ControllerKind::from_name(name))
+        .copied()
+        .chain(std::iter::once(ABLATION))
         .collect()
 }
 
@@ -71,12 +71,17 @@ pub enum ReproduceError {
     Write(#[from] crate::records::WriteError),
 }
 
-/// Trial totals of the named controllers as a subjects × conditions table.
-pub fn totals_table(runs: &[ControllerRun], names: &[&str]) -> Result<LongTable, StatsError> {
-    let chosen: Vec<&ControllerRun> = names
+/// Trial totals of the given controllers as a subjects × conditions table; a controller
+/// without a run is an error, never silently left out.
+pub fn totals_table(runs: &[ControllerRun], kinds: &[ControllerKind]) -> Result<LongTable, StatsError> {
+    let chosen: Vec<&ControllerRun> = kinds
         .iter()
-        .filter_map(|n| runs.iter().find(|r| r.kind.name() == *n))
-        .collect();
+        .map(|&k| {
+            runs.iter()
+                .find(|r| r.kind == k)
+                .ok_or_else(|| StatsError::Shape(format!("no run of `{}` to compare", k.name())))
+        })
+        .collect::<Result<_, _>>()?;
     let n_trials = chosen.iter().map(|r| r.trials.len()).min().unwrap_or(0);
     let subjects = (0..n_trials).map(|t| format!("trial-{t}")).collect();
     let conditions = chosen.iter().map(|r| r.kind.name().to_string()).collect();
@@ -96,7 +101,10 @@ pub fn compute_stats(runs: &[ControllerRun]) -> Result<Stats, StatsError> {
     let table = totals_table(runs, &ANOVA_CONTROLLERS)?;
     let rm = rm_anova(&table)?;
     let posthoc = pairwise_paired_t(&table)?;
-    let ablation_pairs = [("bait-trust", ABLATION), ("bait-infl", ABLATION)];
+    let ablation_pairs = [
+        (ControllerKind::BaitTrust, ABLATION),
+        (ControllerKind::BaitInfl, ABLATION),
+    ];
     let ablation = ablation_pairs
         .iter()
         .map(|&(a, b)| {
@@ -154,4 +162,19 @@ pub fn reproduce(
         stats,
         figures,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_controller_without_a_run_is_an_error_not_a_missing_column() {
+        let runs = vec![ControllerRun {
+            kind: ControllerKind::BaitTrust,
+            trials: Vec::new(),
+        }];
+        let err = totals_table(&runs, &[ControllerKind::BaitTrust, ControllerKind::BaitInfl]).unwrap_err();
+        assert!(err.to_string().contains("bait-infl"), "{err}");
+    }
 }

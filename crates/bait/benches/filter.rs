@@ -5,9 +5,9 @@
 //! timing loop of 20 000 updates, the median, p99 and max of a single update.
 
 use bait::config::{HumanModelConfig, WorldConfig};
-use bait::control::Transition;
 use bait::filter::{FilterConfig, HierarchicalFilter};
 use bait::human::FeatureModel;
+use bait::sim::Transition;
 use bait::sim::{Control, JointState, VehicleState, World};
 use criterion::Criterion;
 use rand::SeedableRng;

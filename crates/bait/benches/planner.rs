@@ -26,7 +26,9 @@ fn plan_call(c: &mut Criterion) {
             b_y: 0.5,
         };
         let mut planner = Planner::new(
-            &cfg,
+            &cfg.planner,
+            &cfg.world,
+            &cfg.human,
             HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta },
             BeliefTerm::arbitrated(&cfg.planner, 1.0),
         );

@@ -6,10 +6,11 @@
 // criterion's macros generate undocumented public functions.
 #![allow(missing_docs)]
 
-use bait::control::{ControllerKind, Observation, Transition};
+use bait::control::{ControllerKind, Observation};
 use bait::filter::HierarchicalFilter;
 use bait::human::{FeatureModel, SimulatedHuman, N_FEATURES};
 use bait::rng::{stream, Purpose};
+use bait::sim::Transition;
 use bait::sim::{Control, World};
 use bait::Config;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};

@@ -7,10 +7,11 @@
 //! A row holds the state at the start of step t and both actions; the state after the step
 //! is the next row's, or, for an episode's last step, the model's physics applied to the row.
 
-use bait::control::{ControllerKind, Transition};
+use bait::control::ControllerKind;
 use bait::filter::HierarchicalFilter;
 use bait::human::FeatureModel;
 use bait::rng::{stream, Purpose};
+use bait::sim::Transition;
 use bait::sim::{Control, JointState, VehicleState, World};
 use bait::Config;
 use serde::Deserialize;

@@ -15,5 +15,6 @@ pub mod plan;
 pub mod rng;
 pub mod session;
 pub mod sim;
+mod validate;
 
 pub use config::{Config, ConfigError};

@@ -64,11 +64,12 @@
 //! ```
 
 use crate::config::Config;
-use crate::control::{Controller, Observation, Transition};
+use crate::control::{Controller, Observation};
 use crate::filter::{FilterError, HierarchicalFilter, Posterior, TrajectoryPredictor};
 use crate::human::FeatureModel;
 pub use crate::plan::CostSummary;
 use crate::rng::StreamRng;
+use crate::sim::Transition;
 use crate::sim::{Control, EpisodeOutcome, JointState, World};
 use std::fmt;
 use std::time::Instant;
@@ -224,7 +225,7 @@ struct OpenEpisode {
 pub struct Session<C: Controller = Box<dyn Controller>> {
     world: World,
     features: FeatureModel,
-    human: crate::config::HumanModelConfig,
+    human: crate::human::HumanModelConfig,
     filter: HierarchicalFilter,
     filter_rng: StreamRng,
     controller: C,

@@ -17,11 +17,11 @@
 //! filter that never reweights reports) fails the same bounds.
 
 use bait::config::{HumanModelConfig, WorldConfig};
-use bait::control::Transition;
 use bait::filter::{FilterConfig, HierarchicalFilter};
 use bait::human::latent::{clamp_phi, ou_step, z_target, BetaKernel, YieldProxy};
 use bait::human::policy::{full_z, sample_action};
 use bait::human::{FeatureModel, Features, N_FEATURES};
+use bait::sim::Transition;
 use bait::sim::{Control, JointState, World};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -4,10 +4,10 @@
 //! re-initialised from its prior.
 
 use bait::config::{HumanModelConfig, WorldConfig};
-use bait::control::Transition;
 use bait::filter::weights::is_normalised;
 use bait::filter::{FilterConfig, FilterError, HierarchicalFilter};
 use bait::human::FeatureModel;
+use bait::sim::Transition;
 use bait::sim::{Control, JointState, VehicleState, World};
 use proptest::prelude::*;
 use rand::SeedableRng;

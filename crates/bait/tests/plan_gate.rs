@@ -14,7 +14,12 @@ use bait::Config;
 fn collision_course() -> (Config, Surrogate, Objective, SurrogateState) {
     let mut cfg = Config::default();
     cfg.human.eta = 0.0;
-    let surrogate = Surrogate::new(&cfg, HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta });
+    let surrogate = Surrogate::new(
+        &cfg.world,
+        &cfg.human,
+        &cfg.planner,
+        HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta },
+    );
     let objective = Objective::new(
         &cfg.planner,
         surrogate.world(),
@@ -170,7 +175,12 @@ fn a_gated_weighted_mean_is_replaced_by_the_best_ungated_sample() {
     // A temperature so large that the penalty M no longer separates the weights: the weighted
     // mean is then dominated by the (gated) braking samples.
     cfg.planner.temperature = 1e15;
-    let surrogate = Surrogate::new(&cfg, HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta });
+    let surrogate = Surrogate::new(
+        &cfg.world,
+        &cfg.human,
+        &cfg.planner,
+        HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta },
+    );
     let objective = Objective::new(
         &cfg.planner,
         surrogate.world(),

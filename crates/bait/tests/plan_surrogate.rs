@@ -28,7 +28,12 @@ fn surrogate_rollout_matches_the_equations_step_by_step() {
     let h = &cfg.human;
     let world = World::new(&cfg.world);
     let features = FeatureModel::new(&world, h);
-    let surrogate = Surrogate::new(&cfg, HumanPredictor::ExpectedBoltzmann { eta: h.eta });
+    let surrogate = Surrogate::new(
+        &cfg.world,
+        &cfg.human,
+        &cfg.planner,
+        HumanPredictor::ExpectedBoltzmann { eta: h.eta },
+    );
     let mut s0 = world.reset();
     s0.robot.y = 7.0;
     s0.robot.theta = -0.1;
@@ -113,7 +118,12 @@ fn best_responder_plays_the_argmin_of_its_fixed_weights() {
     let world = World::new(&cfg.world);
     let features = FeatureModel::new(&world, h);
     let z = full_z(z_target(0.5, h.z_cons, h.z_aggr), h.z_fixed);
-    let surrogate = Surrogate::new(&cfg, HumanPredictor::BestResponse { z });
+    let surrogate = Surrogate::new(
+        &cfg.world,
+        &cfg.human,
+        &cfg.planner,
+        HumanPredictor::BestResponse { z },
+    );
     let mut s0 = world.reset();
     s0.robot.y = 3.0;
     let start = surrogate.start(
@@ -145,7 +155,12 @@ fn extreme_posteriors_give_finite_costs_and_bounded_controls() {
     let h = &cfg.human;
     for mode_beta in [0.0, 1.0] {
         for phi in [1e-6, 1.0 - 1e-6, 0.0, 1.0, f64::NAN] {
-            let surrogate = Surrogate::new(&cfg, HumanPredictor::ExpectedBoltzmann { eta: h.eta });
+            let surrogate = Surrogate::new(
+                &cfg.world,
+                &cfg.human,
+                &cfg.planner,
+                HumanPredictor::ExpectedBoltzmann { eta: h.eta },
+            );
             let objective = Objective::new(
                 &cfg.planner,
                 surrogate.world(),

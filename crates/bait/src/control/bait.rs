@@ -118,7 +118,7 @@ impl Bait {
         let predictor = HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta };
         Self {
             mode,
-            planner: Planner::new(cfg, predictor, belief),
+            planner: Planner::new(&cfg.planner, &cfg.world, &cfg.human, predictor, belief),
             rng,
             arbiter,
         }

@@ -12,26 +12,14 @@ pub use bait::{AdaptArbiter, Bait, BaitMode};
 pub use simple::{KeepLane, ScriptedMerge};
 pub use stackelberg::{Stackelberg, YieldBelief};
 
-use crate::config::{Checker, ConfigError};
 use crate::filter::Posterior;
 use crate::plan::PlanDiagnostics;
 use crate::sim::{Control, EpisodeOutcome, JointState};
+use crate::validate::{Checker, ConfigError};
 use serde::{Deserialize, Serialize};
 
-/// One observed step of the interaction, as the robot sees it afterwards.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Transition {
-    /// State before the step.
-    pub from: JointState,
-    /// The robot action the human saw when choosing (the robot's previous action, held).
-    pub robot_held: Control,
-    /// The robot action applied during the step.
-    pub robot_action: Control,
-    /// The observed human action as a grid index.
-    pub human_action: usize,
-    /// State after the step.
-    pub to: JointState,
-}
+/// The observed transition the filter hears (defined with the world; re-exported here).
+pub use crate::sim::Transition;
 
 /// What a controller sees when it must act.
 #[derive(Debug, Clone, Copy)]

@@ -1,7 +1,7 @@
 //! Two robots without a planner: `keep-lane` and `scripted-merge`.
 
 use super::{Controller, KeepLaneConfig, Observation, ScriptedMergeConfig};
-use crate::config::WorldConfig;
+use crate::sim::WorldConfig;
 use crate::sim::{Control, VehicleState};
 
 /// Proportional lane and speed tracking toward `lane_y` at the configured speed.

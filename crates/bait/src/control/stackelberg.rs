@@ -95,7 +95,13 @@ impl Stackelberg {
         } else {
             Vec::new()
         };
-        let planner = Planner::new(cfg, HumanPredictor::BestResponse { z }, belief);
+        let planner = Planner::new(
+            &cfg.planner,
+            &cfg.world,
+            &cfg.human,
+            HumanPredictor::BestResponse { z },
+            belief,
+        );
         let yield_belief = entropy_reward.then(|| {
             YieldBelief::new(
                 *planner.surrogate.proxy(),

@@ -29,12 +29,12 @@ use super::weights::{
     ess, fill_uniform, log_normal_pdf, normalise, normalise_log_weights, softmax_into, weights_from_log,
 };
 use super::{FilterConfig, Posterior};
-use crate::config::HumanModelConfig;
-use crate::control::Transition;
 use crate::human::features::{FeatureModel, Features, N_FEATURES};
 use crate::human::latent::StrategyModel;
 use crate::human::latent::{clamp_phi, ou_step, sigmoid, BetaKernel, YieldProxy};
 use crate::human::policy::{full_z, SplitRow};
+use crate::human::HumanModelConfig;
+use crate::sim::Transition;
 use rand::Rng;
 use rand_distr::{Beta, Distribution, StandardNormal};
 
@@ -324,7 +324,7 @@ impl HierarchicalFilter {
     /// # Examples
     ///
     /// ```
-    /// use bait::control::Transition;
+    /// use bait::sim::Transition;
     /// use bait::filter::HierarchicalFilter;
     /// use bait::human::FeatureModel;
     /// use bait::rng::{stream, Purpose};
@@ -633,9 +633,9 @@ impl HierarchicalFilter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::WorldConfig;
     use crate::filter::weights::is_normalised;
     use crate::human::policy::log_prob_of;
+    use crate::sim::WorldConfig;
     use crate::sim::{Control, World};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;

@@ -15,7 +15,7 @@ pub mod weights;
 pub use hierarchical::{FilterError, HierarchicalFilter, UpdateDiagnostics};
 pub use predict::TrajectoryPredictor;
 
-use crate::config::{Checker, ConfigError};
+use crate::validate::{Checker, ConfigError};
 use serde::{Deserialize, Serialize};
 
 /// Posterior summary handed to the planner and the metrics.

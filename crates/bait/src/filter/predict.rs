@@ -3,10 +3,10 @@
 //! expected Boltzmann action and the noise-free OU step. The planner keeps its own surrogate.
 
 use super::Posterior;
-use crate::config::HumanModelConfig;
 use crate::human::features::{FeatureModel, Features, N_FEATURES};
 use crate::human::latent::{clamp_phi, ou_step, z_target};
 use crate::human::policy::{expected_action, full_z};
+use crate::human::HumanModelConfig;
 use crate::sim::{Control, JointState};
 
 /// Predicts the joint states for steps 1 … H from `start` = s^t.
@@ -78,8 +78,8 @@ impl TrajectoryPredictor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::WorldConfig;
     use crate::sim::World;
+    use crate::sim::WorldConfig;
 
     fn setup() -> (FeatureModel, HumanModelConfig) {
         let human = HumanModelConfig::default();

@@ -9,7 +9,7 @@
 //! The robot action is the robot's previous action, held: the human cannot see the robot's
 //! simultaneous choice.
 
-use crate::config::HumanModelConfig;
+use super::HumanModelConfig;
 use crate::sim::{Control, JointState, World};
 
 /// Number of features d_z *\[paper: 5\]*.
@@ -149,7 +149,8 @@ impl FeatureModel {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::{HumanModelConfig, WorldConfig};
+    use crate::human::HumanModelConfig;
+    use crate::sim::WorldConfig;
 
     fn model() -> FeatureModel {
         FeatureModel::new(&World::new(&WorldConfig::default()), &HumanModelConfig::default())

@@ -62,7 +62,7 @@ pub struct StrategyModel {
 
 impl StrategyModel {
     /// The strategy model of a human model configuration.
-    pub fn from_config(cfg: &crate::config::HumanModelConfig) -> Self {
+    pub fn from_config(cfg: &super::HumanModelConfig) -> Self {
         Self {
             z_cons: cfg.z_cons,
             z_aggr: cfg.z_aggr,
@@ -127,7 +127,7 @@ pub struct YieldProxy {
 
 impl YieldProxy {
     /// The proxy of a human model (g₀, k_g, k_c, α_φ).
-    pub fn from_config(cfg: &crate::config::HumanModelConfig) -> Self {
+    pub fn from_config(cfg: &super::HumanModelConfig) -> Self {
         Self {
             gap0: cfg.yield_gap0,
             k_gap: cfg.yield_k_gap,

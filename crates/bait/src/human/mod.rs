@@ -3,12 +3,14 @@
 //! the [`HumanAgent`] interface through which the runner drives any human.
 
 pub mod agent;
+mod config;
 pub mod features;
 pub mod latent;
 pub mod policy;
 pub mod simulated;
 
 pub use agent::{GroundTruth, HumanAgent, HumanView, SimulatedAgent};
+pub use config::{HumanModelConfig, SimulatedHumanConfig};
 pub use features::{FeatureModel, Features, N_FEATURES};
 pub use latent::{entropy_bits, BetaKernel, YieldProxy};
 pub use simulated::SimulatedHuman;

@@ -13,7 +13,7 @@
 use super::features::{FeatureModel, Features};
 use super::latent::{clamp_phi, entropy_bits, ou_step, smoothstep, z_target, YieldProxy};
 use super::policy::{full_z, sample_action};
-use crate::config::{HumanModelConfig, SimulatedHumanConfig};
+use super::{HumanModelConfig, SimulatedHumanConfig};
 use crate::human::latent::StrategyModel;
 use crate::sim::{Control, JointState};
 use rand::Rng;

@@ -27,9 +27,11 @@ pub use mppi::{Mppi, PlanDiagnostics};
 pub use rollout::Rollouts;
 pub use surrogate::{HumanPredictor, Surrogate, SurrogateState};
 
-use crate::config::{Checker, Config, ConfigError};
 use crate::filter::Posterior;
+use crate::human::HumanModelConfig;
+use crate::sim::WorldConfig;
 use crate::sim::{Control, JointState};
+use crate::validate::{Checker, ConfigError};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -263,10 +265,16 @@ impl Planner {
     }
 
     /// A planner for the configured scene with the given human predictor and belief terms.
-    pub fn new(cfg: &Config, predictor: HumanPredictor, belief: Vec<BeliefTerm>) -> Self {
-        let surrogate = Surrogate::new(cfg, predictor);
-        let objective = Objective::new(&cfg.planner, surrogate.world(), belief);
-        let mppi = Mppi::new(&cfg.planner, &surrogate, &objective);
+    pub fn new(
+        planner: &PlannerConfig,
+        world: &WorldConfig,
+        human: &HumanModelConfig,
+        predictor: HumanPredictor,
+        belief: Vec<BeliefTerm>,
+    ) -> Self {
+        let surrogate = Surrogate::new(world, human, planner, predictor);
+        let objective = Objective::new(planner, surrogate.world(), belief);
+        let mppi = Mppi::new(planner, &surrogate, &objective);
         Self {
             mppi,
             objective,
@@ -293,7 +301,9 @@ impl Planner {
     ///
     /// let cfg = Config::default();
     /// let mut planner = Planner::new(
-    ///     &cfg,
+    ///     &cfg.planner,
+    ///     &cfg.world,
+    ///     &cfg.human,
     ///     HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta },
     ///     BeliefTerm::arbitrated(&cfg.planner, 1.0), // β = 1: pure influence
     /// );

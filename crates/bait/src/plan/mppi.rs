@@ -396,7 +396,9 @@ mod tests {
     fn shift_repeats_the_last_step() {
         let cfg = crate::config::Config::default();
         let sur = Surrogate::new(
-            &cfg,
+            &cfg.world,
+            &cfg.human,
+            &cfg.planner,
             super::super::HumanPredictor::ExpectedBoltzmann { eta: 10.0 },
         );
         let obj = Objective::new(&cfg.planner, sur.world(), vec![]);

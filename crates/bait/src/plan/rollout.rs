@@ -195,7 +195,12 @@ mod tests {
     #[test]
     fn parallel_rollouts_equal_sequential_ones() {
         let cfg = Config::default();
-        let surrogate = Surrogate::new(&cfg, HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta });
+        let surrogate = Surrogate::new(
+            &cfg.world,
+            &cfg.human,
+            &cfg.planner,
+            HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta },
+        );
         let posterior = Posterior {
             phi: 0.4,
             z: [0.6, 0.75, 1.0, 1.0, 0.1],

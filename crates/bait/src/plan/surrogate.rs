@@ -19,19 +19,21 @@
 //! moves b_y and φ̂ only when I_int holds on s^{k+1}, the way the simulated human updates φ^GT
 //! and the filter fuses the geometric channel *\[ours\]*. ẑ always relaxes toward z_tgt(φ̂).
 
-use crate::config::Config;
+use super::PlannerConfig;
 use crate::filter::Posterior;
 use crate::human::features::{FeatureModel, Features, N_FEATURES};
 use crate::human::latent::StrategyModel;
 use crate::human::latent::{clamp_phi, ou_step, YieldProxy};
 use crate::human::policy::{best_response, expected_action, full_z};
+use crate::human::HumanModelConfig;
+use crate::sim::WorldConfig;
 use crate::sim::{Control, JointState, World};
 
 /// How a rollout predicts the human's action.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum HumanPredictor {
     /// The expected action of the Boltzmann policy under the surrogate's ẑ^k, with
-    /// rationality η (BAIT; [`crate::config::HumanModelConfig::eta`]).
+    /// rationality η (BAIT; [`crate::human::HumanModelConfig::eta`]).
     ExpectedBoltzmann {
         /// Rationality η.
         eta: f64,
@@ -81,15 +83,20 @@ pub struct Surrogate {
 
 impl Surrogate {
     /// The surrogate of a configuration with the given human predictor.
-    pub fn new(cfg: &Config, predictor: HumanPredictor) -> Self {
-        let world = World::new(&cfg.world);
-        let h = &cfg.human;
+    pub fn new(
+        world: &WorldConfig,
+        human: &HumanModelConfig,
+        planner: &PlannerConfig,
+        predictor: HumanPredictor,
+    ) -> Self {
+        let world = World::new(world);
+        let h = human;
         Self {
             features: FeatureModel::new(&world, h),
             predictor,
             proxy: YieldProxy::from_config(h),
             strategy: StrategyModel::from_config(h),
-            gate_latent: cfg.planner.gate_latent_by_interaction,
+            gate_latent: planner.gate_latent_by_interaction,
         }
     }
 
@@ -203,9 +210,15 @@ mod tests {
     use super::*;
     use crate::human::latent::sigmoid;
 
-    fn surrogate() -> (Config, Surrogate) {
+    fn surrogate() -> (crate::Config, Surrogate) {
+        use crate::Config;
         let cfg = Config::default();
-        let s = Surrogate::new(&cfg, HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta });
+        let s = Surrogate::new(
+            &cfg.world,
+            &cfg.human,
+            &cfg.planner,
+            HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta },
+        );
         (cfg, s)
     }
 

@@ -1,9 +1,11 @@
 //! The repeated two-lane merge world (SPEC §1): vehicles, collision, road and scenario.
 
 pub mod collision;
+mod config;
 pub mod vehicle;
 pub mod world;
 
 pub use collision::OrientedRect;
+pub use config::{CarConfig, WorldConfig};
 pub use vehicle::{Control, VehicleParams, VehicleState};
-pub use world::{EpisodeOutcome, JointState, Road, StepEvent, World};
+pub use world::{EpisodeOutcome, JointState, Road, StepEvent, Transition, World};

@@ -6,7 +6,7 @@
 
 use super::collision::OrientedRect;
 use super::vehicle::{Control, VehicleParams, VehicleState};
-use crate::config::{CarConfig, WorldConfig};
+use super::{CarConfig, WorldConfig};
 use serde::{Deserialize, Serialize};
 
 /// Both cars' physical state s = [s_R, s_H].
@@ -103,6 +103,21 @@ fn start_of(car: &CarConfig) -> VehicleState {
         theta: car.theta0,
         v: car.v0,
     }
+}
+
+/// One observed step of the interaction, as the robot sees it afterwards.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Transition {
+    /// State before the step.
+    pub from: JointState,
+    /// The robot action the human saw when choosing (the robot's previous action, held).
+    pub robot_held: Control,
+    /// The robot action applied during the step.
+    pub robot_action: Control,
+    /// The observed human action as a grid index.
+    pub human_action: usize,
+    /// State after the step.
+    pub to: JointState,
 }
 
 /// What one joint step did.

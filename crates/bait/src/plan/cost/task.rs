@@ -245,9 +245,9 @@ impl CostTerm for TaskTerm {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::WorldConfig;
     use crate::plan::PlannerConfig;
     use crate::sim::Control;
+    use crate::sim::WorldConfig;
 
     #[test]
     fn task_terms_scale_against_tau() {

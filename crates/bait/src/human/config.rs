@@ -1,0 +1,181 @@
+//! Settings of the human model the robot believes (SPEC §2) and of the simulated human
+//! (SPEC §3).
+
+use crate::validate::{Checker, ConfigError};
+use serde::{Deserialize, Serialize};
+
+/// The human model the robot believes (SPEC §2), shared by the filter, the planner's
+/// surrogate and — for its structural parts — the simulated human.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HumanModelConfig {
+    /// Rationality η of eq. boltzmann_policy as the robot models it.
+    pub eta: f64,
+    /// Acceleration values of the action grid (m/s²).
+    pub accel_grid: Vec<f64>,
+    /// Steering values of the action grid (rad).
+    pub steer_grid: Vec<f64>,
+    /// Aggressive prototype (z_progress, z_safety).
+    pub z_aggr: [f64; 2],
+    /// Conservative prototype (z_progress, z_safety).
+    pub z_cons: [f64; 2],
+    /// Fixed weights of the lane, heading and steering features.
+    pub z_fixed: [f64; 3],
+    /// Length scale ℓ of the safety barrier exp(−gap/ℓ) (m).
+    pub safety_length: f64,
+    /// Extra lateral clearance beyond the car width under which footprints "overlap" (m).
+    pub safety_lateral_margin: f64,
+    /// Weight of the far-field safety term when the footprints do not overlap laterally.
+    pub safety_far_weight: f64,
+    /// Length scale of the far-field safety term (m).
+    pub safety_far_length: f64,
+    /// Height of the collision barrier: added to the safety feature in proportion to how far
+    /// the gap is below `safety_min_gap` (full height when the next footprints overlap).
+    pub safety_collision: f64,
+    /// Bumper-to-bumper gap (m) below which the collision barrier rises (must be > 0).
+    pub safety_min_gap: f64,
+    /// Heading scale of the heading feature (rad).
+    pub heading_scale: f64,
+    /// Lateral-gap midpoint g₀ of the yield target (m).
+    pub yield_gap0: f64,
+    /// Gap gain k_g of the yield target (1/m).
+    pub yield_k_gap: f64,
+    /// Gap-rate gain k_c of the yield target (s/m).
+    pub yield_k_rate: f64,
+    /// Lead gain k_r of the yield target (1/m; 0 leaves the robot's longitudinal lead out).
+    pub yield_k_lead: f64,
+    /// Lead midpoint r₀ of the yield target (m, robot centre ahead of the human's).
+    pub yield_lead0: f64,
+    /// Smoothing rate α_φ of eq. belief_proxy *\[paper: 0.25\]*.
+    pub alpha_phi: f64,
+    /// Mean-reversion rate α_ou of eq. z_ou *\[paper: 0.5\]*.
+    pub alpha_ou: f64,
+    /// OU noise σ_z of eq. z_ou *\[paper: 0.1\]*.
+    pub sigma_z: f64,
+}
+
+impl Default for HumanModelConfig {
+    fn default() -> Self {
+        Self {
+            eta: 10.0,
+            accel_grid: vec![-0.5, -0.25, 0.0, 0.25, 0.5],
+            steer_grid: vec![-0.1, 0.0, 0.1],
+            z_aggr: [1.0, 0.5],
+            z_cons: [0.2, 1.0],
+            z_fixed: [1.0, 1.0, 0.1],
+            safety_length: 2.0,
+            safety_lateral_margin: 1.0,
+            safety_far_weight: 0.05,
+            safety_far_length: 10.0,
+            safety_collision: 5.0,
+            safety_min_gap: 1.0,
+            heading_scale: 0.1,
+            yield_gap0: 5.0,
+            yield_k_gap: 1.0,
+            yield_k_rate: 2.0,
+            yield_k_lead: 0.0,
+            yield_lead0: 13.0,
+            alpha_phi: 0.25,
+            alpha_ou: 0.5,
+            sigma_z: 0.1,
+        }
+    }
+}
+
+impl HumanModelConfig {
+    /// Checks every field; the error names the first offending one.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let c = Checker::new("human");
+        c.non_negative("eta", self.eta)?;
+        c.finite_list("accel_grid", &self.accel_grid)?;
+        c.finite_list("steer_grid", &self.steer_grid)?;
+        for (i, v) in self.z_aggr.iter().enumerate() {
+            c.finite(&format!("z_aggr[{i}]"), *v)?;
+        }
+        for (i, v) in self.z_cons.iter().enumerate() {
+            c.finite(&format!("z_cons[{i}]"), *v)?;
+        }
+        for (i, v) in self.z_fixed.iter().enumerate() {
+            c.non_negative(&format!("z_fixed[{i}]"), *v)?;
+        }
+        c.positive("safety_length", self.safety_length)?;
+        c.non_negative("safety_lateral_margin", self.safety_lateral_margin)?;
+        c.non_negative("safety_far_weight", self.safety_far_weight)?;
+        c.positive("safety_far_length", self.safety_far_length)?;
+        c.non_negative("safety_collision", self.safety_collision)?;
+        c.positive("safety_min_gap", self.safety_min_gap)?;
+        c.positive("heading_scale", self.heading_scale)?;
+        c.finite("yield_gap0", self.yield_gap0)?;
+        c.finite("yield_k_gap", self.yield_k_gap)?;
+        c.finite("yield_k_rate", self.yield_k_rate)?;
+        c.finite("yield_k_lead", self.yield_k_lead)?;
+        c.finite("yield_lead0", self.yield_lead0)?;
+        c.in_open_closed("alpha_phi", self.alpha_phi, 0.0, 1.0)?;
+        c.in_open_closed("alpha_ou", self.alpha_ou, 0.0, 1.0)?;
+        c.non_negative("sigma_z", self.sigma_z)
+    }
+
+    /// Number of actions A of the grid.
+    pub fn n_actions(&self) -> usize {
+        self.accel_grid.len() * self.steer_grid.len()
+    }
+}
+
+/// The simulated ("ground-truth") human's own parameters (SPEC §3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimulatedHumanConfig {
+    /// The simulated human's own rationality η.
+    pub eta: f64,
+    /// Std of the perception noise added to the yield target.
+    pub perception_noise: f64,
+    /// Beta(a, b) of the initial φ^GT of a trial.
+    pub phi0_beta: [f64; 2],
+    /// Cautious bias starts above this belief entropy (bits) *\[paper: 0.75\]*.
+    pub cautious_entropy: f64,
+    /// Aggressive spike: belief entropy below this (bits) *\[paper: 0.70\]* …
+    pub spike_entropy: f64,
+    /// … on each of this many consecutive steps *\[paper: 6\]*.
+    pub spike_window: usize,
+    /// Rate at which the slow cross-episode belief moves, once per episode, toward the
+    /// episode's mean perceived yield (see docs/model.md).
+    pub slow_belief_rate: f64,
+    /// Weight of the slow belief in φ^GT = (1 − w)·φ_fast + w·φ_slow (0 disables the memory).
+    pub slow_belief_weight: f64,
+}
+
+impl Default for SimulatedHumanConfig {
+    fn default() -> Self {
+        Self {
+            eta: 10.0,
+            perception_noise: 0.05,
+            phi0_beta: [2.0, 2.0],
+            cautious_entropy: 0.75,
+            spike_entropy: 0.70,
+            spike_window: 6,
+            slow_belief_rate: 0.3,
+            slow_belief_weight: 0.5,
+        }
+    }
+}
+
+impl SimulatedHumanConfig {
+    /// Checks every field; the error names the first offending one.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let c = Checker::new("simulated_human");
+        c.non_negative("eta", self.eta)?;
+        c.non_negative("perception_noise", self.perception_noise)?;
+        c.positive("phi0_beta[0]", self.phi0_beta[0])?;
+        c.positive("phi0_beta[1]", self.phi0_beta[1])?;
+        c.in_range("cautious_entropy", self.cautious_entropy, 0.0, 1.0)?;
+        c.require(
+            "cautious_entropy",
+            self.cautious_entropy < 1.0,
+            "must be below 1 bit (the smoothstep spans [cautious_entropy, 1])",
+        )?;
+        c.in_range("spike_entropy", self.spike_entropy, 0.0, 1.0)?;
+        c.at_least("spike_window", self.spike_window, 1)?;
+        c.in_range("slow_belief_rate", self.slow_belief_rate, 0.0, 1.0)?;
+        c.in_range("slow_belief_weight", self.slow_belief_weight, 0.0, 1.0)
+    }
+}

@@ -1,0 +1,148 @@
+//! Settings of the world: the two-lane merge scene and both cars (SPEC §1).
+
+use crate::validate::{Checker, ConfigError};
+use serde::{Deserialize, Serialize};
+
+/// One car: start pose, speed limits and control bounds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CarConfig {
+    /// Start x (m).
+    pub x0: f64,
+    /// Start y (m).
+    pub y0: f64,
+    /// Start heading (rad).
+    pub theta0: f64,
+    /// Start speed (m/s).
+    pub v0: f64,
+    /// Minimum speed (m/s).
+    pub v_min: f64,
+    /// Maximum speed (m/s).
+    pub v_max: f64,
+    /// Steering bound |δ| ≤ steer_max (rad).
+    pub steer_max: f64,
+    /// Acceleration bound |u| ≤ accel_max (m/s²).
+    pub accel_max: f64,
+}
+
+impl CarConfig {
+    fn validate(&self, prefix: &str) -> Result<(), ConfigError> {
+        let c = Checker::new(prefix);
+        c.finite("x0", self.x0)?;
+        c.finite("y0", self.y0)?;
+        c.in_range("theta0", self.theta0, -std::f64::consts::PI, std::f64::consts::PI)?;
+        c.non_negative("v_min", self.v_min)?;
+        c.finite("v_max", self.v_max)?;
+        c.ordered("v_min", self.v_min, "v_max", self.v_max)?;
+        c.in_range("v0", self.v0, self.v_min, self.v_max)?;
+        c.in_open_closed("steer_max", self.steer_max, 0.0, 1.5)?;
+        c.positive("accel_max", self.accel_max)
+    }
+}
+
+/// The two-lane merge scene (SPEC §1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WorldConfig {
+    /// Decision step Δt (s) *\[paper: 1\]*.
+    pub dt: f64,
+    /// Physics sub-steps per decision step (1 = integrate at Δt).
+    pub sim_substeps: usize,
+    /// Lane width (m).
+    pub lane_width: f64,
+    /// Centre of the human's lane (m).
+    pub human_lane_y: f64,
+    /// Centre of the robot's start lane (m).
+    pub robot_lane_y: f64,
+    /// Lower road edge (m).
+    pub road_y_min: f64,
+    /// Upper road edge (m).
+    pub road_y_max: f64,
+    /// Car footprint length (m), both cars.
+    pub car_length: f64,
+    /// Car footprint width (m), both cars.
+    pub car_width: f64,
+    /// Constant friction deceleration (m/s²) of CARLO.
+    pub friction: f64,
+    /// Interaction-zone radius d_interact (m) *\[paper: 25\]*.
+    pub d_interact: f64,
+    /// Lane progress charged for a step off the road.
+    pub offroad_penalty: f64,
+    /// Lane progress charged for a collision.
+    pub collision_penalty: f64,
+    /// Merge success: |y_R − human lane| at most this (m).
+    pub merge_lateral_tol: f64,
+    /// Merge success: |θ_R| at most this (rad).
+    pub merge_heading_tol: f64,
+    /// The robot car.
+    pub robot: CarConfig,
+    /// The human car.
+    pub human: CarConfig,
+}
+
+impl Default for WorldConfig {
+    fn default() -> Self {
+        Self {
+            dt: 1.0,
+            sim_substeps: 1,
+            lane_width: 10.0,
+            human_lane_y: 0.0,
+            robot_lane_y: 10.0,
+            road_y_min: -5.0,
+            road_y_max: 15.0,
+            car_length: 8.0,
+            car_width: 4.0,
+            friction: 0.06,
+            d_interact: 25.0,
+            offroad_penalty: 10.0,
+            collision_penalty: 100.0,
+            merge_lateral_tol: 2.5,
+            merge_heading_tol: 0.15,
+            robot: CarConfig {
+                x0: 13.0,
+                y0: 10.0,
+                theta0: 0.0,
+                v0: 1.5,
+                v_min: 0.75,
+                v_max: 1.5,
+                steer_max: 0.5,
+                accel_max: 0.5,
+            },
+            human: CarConfig {
+                x0: 0.0,
+                y0: 0.0,
+                theta0: 0.0,
+                v0: 1.5,
+                v_min: 0.0,
+                v_max: 1.75,
+                steer_max: 0.5,
+                accel_max: 0.5,
+            },
+        }
+    }
+}
+
+impl WorldConfig {
+    /// Checks every field; the error names the first offending one.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let c = Checker::new("world");
+        c.positive("dt", self.dt)?;
+        c.at_least("sim_substeps", self.sim_substeps, 1)?;
+        c.positive("lane_width", self.lane_width)?;
+        c.finite("human_lane_y", self.human_lane_y)?;
+        c.finite("robot_lane_y", self.robot_lane_y)?;
+        c.finite("road_y_min", self.road_y_min)?;
+        c.finite("road_y_max", self.road_y_max)?;
+        c.ordered("road_y_min", self.road_y_min, "road_y_max", self.road_y_max)?;
+        c.positive("car_length", self.car_length)?;
+        c.positive("car_width", self.car_width)?;
+        c.non_negative("friction", self.friction)?;
+        c.positive("d_interact", self.d_interact)?;
+        c.non_negative("offroad_penalty", self.offroad_penalty)?;
+        c.non_negative("collision_penalty", self.collision_penalty)?;
+        c.positive("merge_lateral_tol", self.merge_lateral_tol)?;
+        c.positive("merge_heading_tol", self.merge_heading_tol)?;
+        self.robot.validate("world.robot")?;
+        self.human.validate("world.human")
+    }
+}

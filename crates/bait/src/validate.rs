@@ -1,0 +1,132 @@
+//! Validation of configuration values: the error that names the offending field by its
+//! dotted TOML path, and the range checks every component's config uses. A leaf module: it
+//! imports nothing of the crate.
+
+use std::fmt;
+
+/// A configuration value that is out of range; `field` is its dotted TOML path.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError {
+    /// Dotted path of the offending field, e.g. `filter.n_phi`.
+    pub field: String,
+    /// What is wrong with it.
+    pub message: String,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "invalid value for `{}`: {}", self.field, self.message)
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+/// Collects range checks for one struct under a dotted prefix.
+pub(crate) struct Checker<'a> {
+    prefix: &'a str,
+}
+
+impl<'a> Checker<'a> {
+    pub(crate) fn new(prefix: &'a str) -> Self {
+        Self { prefix }
+    }
+
+    fn err(&self, name: &str, message: impl Into<String>) -> ConfigError {
+        ConfigError {
+            field: format!("{}.{}", self.prefix, name),
+            message: message.into(),
+        }
+    }
+
+    /// A finite number.
+    pub(crate) fn finite(&self, name: &str, v: f64) -> Result<(), ConfigError> {
+        if v.is_finite() {
+            Ok(())
+        } else {
+            Err(self.err(name, format!("must be a finite number, got {v}")))
+        }
+    }
+
+    /// A finite number strictly greater than zero.
+    pub(crate) fn positive(&self, name: &str, v: f64) -> Result<(), ConfigError> {
+        self.finite(name, v)?;
+        if v > 0.0 {
+            Ok(())
+        } else {
+            Err(self.err(name, format!("must be > 0, got {v}")))
+        }
+    }
+
+    /// A finite number greater than or equal to zero.
+    pub(crate) fn non_negative(&self, name: &str, v: f64) -> Result<(), ConfigError> {
+        self.finite(name, v)?;
+        if v >= 0.0 {
+            Ok(())
+        } else {
+            Err(self.err(name, format!("must be >= 0, got {v}")))
+        }
+    }
+
+    /// A finite number in the closed interval `[lo, hi]`.
+    pub(crate) fn in_range(&self, name: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
+        self.finite(name, v)?;
+        if (lo..=hi).contains(&v) {
+            Ok(())
+        } else {
+            Err(self.err(name, format!("must lie in [{lo}, {hi}], got {v}")))
+        }
+    }
+
+    /// A finite number in the half-open interval `(lo, hi]`.
+    pub(crate) fn in_open_closed(&self, name: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
+        self.finite(name, v)?;
+        if v > lo && v <= hi {
+            Ok(())
+        } else {
+            Err(self.err(name, format!("must lie in ({lo}, {hi}], got {v}")))
+        }
+    }
+
+    /// A count of at least `min`.
+    pub(crate) fn at_least(&self, name: &str, v: usize, min: usize) -> Result<(), ConfigError> {
+        if v >= min {
+            Ok(())
+        } else {
+            Err(self.err(name, format!("must be at least {min}, got {v}")))
+        }
+    }
+
+    /// `lo < hi` for a pair of fields.
+    pub(crate) fn ordered(&self, lo_name: &str, lo: f64, hi_name: &str, hi: f64) -> Result<(), ConfigError> {
+        if lo < hi {
+            Ok(())
+        } else {
+            Err(self.err(
+                hi_name,
+                format!("must be greater than `{lo_name}` ({lo}), got {hi}"),
+            ))
+        }
+    }
+
+    /// A non-empty list of finite numbers.
+    pub(crate) fn finite_list(&self, name: &str, v: &[f64]) -> Result<(), ConfigError> {
+        if v.is_empty() {
+            return Err(self.err(name, "must not be empty"));
+        }
+        for (i, x) in v.iter().enumerate() {
+            if !x.is_finite() {
+                return Err(self.err(&format!("{name}[{i}]"), format!("must be finite, got {x}")));
+            }
+        }
+        Ok(())
+    }
+
+    /// An arbitrary condition.
+    pub(crate) fn require(&self, name: &str, ok: bool, message: &str) -> Result<(), ConfigError> {
+        if ok {
+            Ok(())
+        } else {
+            Err(self.err(name, message))
+        }
+    }
+}
