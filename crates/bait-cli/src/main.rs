@@ -13,6 +13,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+mod ros;
+
 #[derive(Parser)]
 #[command(
     name = "bait",
@@ -94,6 +96,11 @@ enum Command {
     Config,
     /// List the controllers.
     Controllers,
+    /// BAIT on a vehicle over ROS 2 (pure Rust DDS): the node, and a demo in a network namespace.
+    Ros {
+        #[command(subcommand)]
+        action: ros::RosAction,
+    },
 }
 
 /// The tests of `bait stats`.
@@ -271,6 +278,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             reproduce(&cfg, &out, common.threads)
         }
         Command::Stats { test, file, json } => stats(test, &file, json),
+        Command::Ros { action } => ros::ros(action),
         Command::Bench {
             controller,
             episodes,

@@ -496,6 +496,44 @@ impl<C: Controller> Session<C> {
         })
     }
 
+    /// Re-anchors the open episode at an observed state after the driver lost the loop for a
+    /// while (a vehicle's safety stop: stale or invalid inputs, an emergency stop): s^t
+    /// becomes `observed`, the control the robot held becomes `applied` (what the car did
+    /// meanwhile, e.g. the stop command), and a_R^t is re-planned from there. The filter hears
+    /// nothing of the gap and the step index does not advance, so every step the filter
+    /// learns from is one decision step Δt long. On `Err` nothing has changed.
+    pub fn resync(&mut self, observed: JointState, applied: Control) -> Result<Decision, SessionError> {
+        let open = self.open.as_mut().ok_or(SessionError::NoEpisode)?;
+        if open.over {
+            return Err(SessionError::EpisodeOver(self.episode));
+        }
+        if !observed.is_finite() {
+            return Err(SessionError::NonFiniteState { which: "observed" });
+        }
+        if !(applied.steer.is_finite() && applied.accel.is_finite()) {
+            return Err(SessionError::NonFiniteControl);
+        }
+        open.state = observed;
+        open.robot_held = applied;
+        Ok(self.decide())
+    }
+
+    /// Replaces the robot's control of the step in flight, a_R^t, by the one the driver
+    /// actually applies (a fallback such as the last safe plan's next action when planning
+    /// overran its deadline), so the filter hears the transition the car made. The plan's
+    /// diagnostics stay those of the overrun plan. Refused without an open, running episode.
+    pub fn override_action(&mut self, applied: Control) -> Result<(), SessionError> {
+        let open = self.open.ok_or(SessionError::NoEpisode)?;
+        if open.over {
+            return Err(SessionError::EpisodeOver(self.episode));
+        }
+        if !(applied.steer.is_finite() && applied.accel.is_finite()) {
+            return Err(SessionError::NonFiniteControl);
+        }
+        self.slots[self.current].decision.control = applied;
+        Ok(())
+    }
+
     /// Closes the open episode: merge success is judged on its final state, and the
     /// controller hears the outcome and the posterior (the `bait-adapt` arbiter sets β for
     /// the next episode). It may be called before the step limit (an aborted episode).

@@ -1,0 +1,180 @@
+//! `bait ros`: the BAIT node on a vehicle over ROS 2, and a self-contained demo of it.
+
+use crate::{input_err, load_config, Common};
+use bait_ros::RosConfig;
+use std::ffi::OsString;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+/// What `bait ros` does.
+#[derive(clap::Subcommand)]
+pub(crate) enum RosAction {
+    /// Run the BAIT node against the vehicle's ROS 2 graph (topics, QoS, road frame and
+    /// safety limits from --ros-config).
+    Run {
+        /// Node configuration (TOML; `bait ros config` prints the defaults).
+        #[arg(long)]
+        ros_config: Option<PathBuf>,
+        /// Stop after this many episodes (default: run until killed).
+        #[arg(long)]
+        max_episodes: Option<usize>,
+        /// Steps per episode.
+        #[arg(long)]
+        steps: Option<usize>,
+        /// Records folder (steps.csv, episodes.csv, safety.csv, ros_summary.json).
+        #[arg(long, default_value = "results/ros")]
+        out: PathBuf,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// The node, a simulated vehicle and a simulated human car over DDS, inside a network
+    /// namespace of their own.
+    Demo {
+        /// Steps per episode.
+        #[arg(long, default_value_t = 75)]
+        steps: usize,
+        /// Episodes.
+        #[arg(long, default_value_t = 2)]
+        episodes: usize,
+        /// Control period (s); the simulated cars run the scene at world.dt per period.
+        #[arg(long)]
+        period: Option<f64>,
+        /// Node configuration (TOML).
+        #[arg(long)]
+        ros_config: Option<PathBuf>,
+        /// Model configuration (TOML).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Records folder.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print the default node configuration (TOML).
+    Config,
+}
+
+fn load_ros_config(path: Option<&Path>) -> anyhow::Result<RosConfig> {
+    match path {
+        None => Ok(RosConfig::default()),
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| input_err(format!("cannot read {}: {e}", path.display())))?;
+            RosConfig::from_toml_str(&text).map_err(|e| input_err(format!("{}: {e}", path.display())))
+        }
+    }
+}
+
+pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
+    match action {
+        RosAction::Config => {
+            print!("{}", RosConfig::default().to_toml_string());
+            Ok(())
+        }
+        RosAction::Run {
+            ros_config,
+            max_episodes,
+            steps,
+            out,
+            common,
+        } => {
+            let cfg = load_ros_config(ros_config.as_deref())?;
+            let mut model = load_config(&common)?;
+            if let Some(s) = steps {
+                model.experiment.steps = s;
+            }
+            model.validate().map_err(|e| input_err(e.to_string()))?;
+            let mut node = bait_ros::node::BaitNode::new(&cfg, &model, Some(&out))?;
+            if let Some(n) = max_episodes {
+                node.bridge_mut().set_max_episodes(n);
+            }
+            eprintln!(
+                "bait ros: node `{}` on domain {} ({}), period {} s; waiting for odometry on {} and {}",
+                cfg.node_name,
+                cfg.domain_id,
+                if cfg.loopback_only {
+                    "loopback only"
+                } else {
+                    "all interfaces"
+                },
+                cfg.period,
+                cfg.topics.ego_odom.name,
+                cfg.topics.human_odom.name
+            );
+            let summary = node.run(&AtomicBool::new(false));
+            println!("{}", serde_json::to_string_pretty(&summary)?);
+            Ok(())
+        }
+        RosAction::Demo {
+            steps,
+            episodes,
+            period,
+            ros_config,
+            config,
+            out,
+            json,
+        } => {
+            let mut cfg = load_ros_config(ros_config.as_deref())?;
+            if let Some(p) = period {
+                cfg.period = p;
+            }
+            // The demo's nodes only ever talk over the namespace's loopback.
+            cfg.loopback_only = true;
+            cfg.validate().map_err(|e| input_err(e.to_string()))?;
+            let common = Common {
+                trials: None,
+                episodes: Some(episodes),
+                seed: None,
+                config,
+                threads: None,
+            };
+            let mut model = load_config(&common)?;
+            model.experiment.steps = steps;
+            model.validate().map_err(|e| input_err(e.to_string()))?;
+            if episodes == 0 || steps == 0 {
+                return Err(input_err("`--steps` and `--episodes` must be at least 1"));
+            }
+            if !bait_ros::netns::reexecuted() {
+                let args: Vec<OsString> = std::env::args_os().skip(1).collect();
+                let status = bait_ros::netns::reexec_isolated(&args)
+                    .map_err(|e| anyhow::anyhow!("cannot run `unshare` for a network namespace: {e}"))?;
+                return match status.code() {
+                    Some(0) => Ok(()),
+                    Some(2) => Err(input_err("the demo refused its input (see above)")),
+                    code => Err(anyhow::anyhow!(
+                        "the demo failed inside its network namespace (exit {code:?}); it needs \
+                         root or unprivileged user namespaces for `unshare --net`"
+                    )),
+                };
+            }
+            bait_ros::netns::prepare()?;
+            let summary = bait_ros::demo::run(&cfg, &model, episodes, out.as_deref())?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&summary)?);
+            } else {
+                let r = &summary.run;
+                println!(
+                    "bait ros demo ({} in a network namespace with only {:?}): {} episodes, {} steps, \
+                     {} commands published ({} stops), merged {}, collisions {}, watchdog stops {}, \
+                     overruns {}; step latency median {:.2} ms, p99 {:.2} ms at a {} s period",
+                    cfg.controller,
+                    summary.interfaces,
+                    r.episodes,
+                    r.steps,
+                    r.commands_published,
+                    r.stop_commands,
+                    r.merged,
+                    r.collisions,
+                    r.watchdog_stops,
+                    r.overruns,
+                    r.step_latency_ms.median,
+                    r.step_latency_ms.p99,
+                    r.period_s
+                );
+            }
+            Ok(())
+        }
+    }
+}

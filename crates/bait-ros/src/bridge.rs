@@ -1,0 +1,690 @@
+//! The vehicle bridge's logic, free of DDS: it drives one [`bait::session::Session`] at the
+//! control period from the latest odometry and decides, every tick, the command to send.
+//!
+//! Each tick ([`Bridge::tick`]):
+//!
+//! 1. both inputs are judged by their watchdogs ([`OdomInput`]); a latched emergency stop,
+//!    a missing, stale or invalid input means a **stop** (full brake, zero steering). A stop
+//!    for stale or invalid data is a *watchdog stop*: counted and logged when it begins, and
+//!    logged again when fresh data resumes driving;
+//! 2. otherwise, between episodes, a pending start request opens the next episode at the
+//!    observed state ([`Session::begin_episode`]); in an episode, the observed state ends the
+//!    step in flight ([`Session::step`] with [`HumanInput::Unknown`]: the human's grid action
+//!    is inferred from its motion) and the report's next control is sent. After a stop inside
+//!    an episode the loop is re-anchored at the observed state ([`Session::resync`]) instead;
+//! 3. the episode ends on its step count (or a collision) inside the session, or when the
+//!    robot has merged (`end_on_merge`); its records go to `steps.csv`/`episodes.csv`, the
+//!    same rows as `bait run` writes, without ground truth;
+//! 4. if the step (filter + plan) overran `plan_budget · period`, the last safe plan's next
+//!    action is sent instead ([`Session::override_action`], so the filter hears what the car
+//!    did) and the overrun is logged.
+//!
+//! Every safety event goes to `safety.csv` (time, episode, step, event, detail).
+
+use crate::config::RosConfig;
+use crate::input::{Health, OdomInput, Rejection};
+use crate::msg::{DiagnosticStatus, KeyValue, Odometry};
+use bait::control::ControllerKind;
+use bait::rng::{stream, Purpose};
+use bait::session::{HumanInput, Session};
+use bait::sim::{Control, JointState, World};
+use bait::Config;
+use bait_lab::records::{write_atomic, write_csv, EpisodeRecord, StepRecord, WriteError};
+use bait_lab::runner::{build_controller, EpisodeContext, PredictionObserver, StepContext, TrialObserver};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Why the node sends a stop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StopReason {
+    /// No episode is open.
+    Idle,
+    /// An input has not delivered its first valid message (startup).
+    Startup,
+    /// An input is stale or invalid.
+    Watchdog,
+    /// The emergency stop is latched.
+    EStop,
+}
+
+impl StopReason {
+    /// Snake-case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            StopReason::Idle => "idle",
+            StopReason::Startup => "startup",
+            StopReason::Watchdog => "watchdog",
+            StopReason::EStop => "estop",
+        }
+    }
+}
+
+/// The command of one tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Command {
+    /// Drive with the robot's control; `speed` is the speed the model expects after Δt.
+    Drive {
+        /// Steering and acceleration.
+        control: Control,
+        /// Target speed (road frame, m/s).
+        speed: f64,
+    },
+    /// Full brake, zero steering.
+    Stop(StopReason),
+}
+
+impl Command {
+    /// Whether this is a stop.
+    pub fn is_stop(&self) -> bool {
+        matches!(self, Command::Stop(_))
+    }
+}
+
+/// One line of `safety.csv`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SafetyEvent {
+    /// Seconds since the node started.
+    pub t: f64,
+    /// Episode index (the next one between episodes).
+    pub episode: usize,
+    /// Step index in the episode (empty between episodes).
+    pub step: Option<usize>,
+    /// `watchdog_stop`, `resume`, `estop_latched`, `estop_reset`, `overrun`, `session_error`,
+    /// `episode_start`, `episode_end`.
+    pub event: String,
+    /// Details (which input and why, the plan time, …).
+    pub detail: String,
+}
+
+/// Counters and timings of a run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct BridgeStats {
+    /// Steps the session took.
+    pub steps: usize,
+    /// Episodes closed.
+    pub episodes: usize,
+    /// Commands sent (stops included).
+    pub commands: usize,
+    /// Stop commands sent.
+    pub stop_commands: usize,
+    /// Watchdog stops begun.
+    pub watchdog_stops: usize,
+    /// Emergency stops latched.
+    pub estops: usize,
+    /// Planning overruns.
+    pub overruns: usize,
+    /// Episodes that ended merged.
+    pub merged: usize,
+    /// Episodes that ended in a collision.
+    pub collisions: usize,
+    /// Wall time of each session step (filter + plan, ms).
+    pub step_ms: Vec<f64>,
+}
+
+/// The bridge: session, watchdogs, e-stop latch, records.
+pub struct Bridge {
+    cfg: RosConfig,
+    controller: String,
+    world: World,
+    session: Session,
+    ego: OdomInput,
+    human: OdomInput,
+    estop_input: bool,
+    estop_latched: bool,
+    start_requested: bool,
+    /// An episode is open and the last tick did not step it (a stop): re-anchor first.
+    paused: bool,
+    /// The stop in force at the last tick (None while driving).
+    stopped: Option<StopReason>,
+    /// The plan behind the last command sent: the fallback when planning overruns.
+    last_plan: Vec<Control>,
+    last_step_ms: f64,
+    last_overrun: bool,
+    max_episodes: Option<usize>,
+    out: Option<PathBuf>,
+    predictions: PredictionObserver,
+    /// Step rows (with prediction errors once their episode closed).
+    pub steps: Vec<StepRecord>,
+    /// Episode rows.
+    pub episodes: Vec<EpisodeRecord>,
+    /// Safety log.
+    pub events: Vec<SafetyEvent>,
+    /// Counters.
+    pub stats: BridgeStats,
+    started: Instant,
+}
+
+impl std::fmt::Debug for Bridge {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Bridge")
+            .field("stats", &self.stats)
+            .field("session", &self.session)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The full brake of the model, zero steering: what the car does during a stop, as the
+/// filter is told when the loop is re-anchored.
+fn model_stop(world: &World) -> Control {
+    Control::new(0.0, -world.robot.accel_max)
+}
+
+impl Bridge {
+    /// A bridge for the node configuration `cfg` (validated) and the model `model`
+    /// (validated), writing its records into `out` when given. The controller and the filter
+    /// use the random streams of `bait run`'s trial `cfg.trial`.
+    pub fn new(cfg: &RosConfig, model: &Config, out: Option<&Path>) -> Self {
+        let kind = ControllerKind::from_name(&cfg.controller).unwrap_or(ControllerKind::BaitAdapt);
+        let controller = build_controller(model, kind, cfg.trial);
+        let filter_rng = stream(
+            model.experiment.seed,
+            cfg.trial as u64,
+            kind.stream_id(),
+            Purpose::Filter,
+        );
+        let session = Session::new(model, controller, filter_rng);
+        let mut ego = OdomInput::new(cfg);
+        let mut human = OdomInput::new(cfg);
+        ego.set_jump_check(false);
+        human.set_jump_check(false);
+        Self {
+            cfg: cfg.clone(),
+            controller: kind.name().to_string(),
+            world: World::new(&model.world),
+            session,
+            ego,
+            human,
+            estop_input: false,
+            estop_latched: false,
+            start_requested: false,
+            paused: false,
+            stopped: None,
+            last_plan: Vec::new(),
+            last_step_ms: 0.0,
+            last_overrun: false,
+            max_episodes: None,
+            out: out.map(Path::to_path_buf),
+            predictions: PredictionObserver::new(model.planner.horizon),
+            steps: Vec::new(),
+            episodes: Vec::new(),
+            events: Vec::new(),
+            stats: BridgeStats::default(),
+            started: Instant::now(),
+        }
+    }
+
+    /// Refuses start requests after `n` episodes.
+    pub fn set_max_episodes(&mut self, n: usize) {
+        self.max_episodes = Some(n);
+    }
+
+    /// All the episodes asked for are done (never without a limit).
+    pub fn finished(&self) -> bool {
+        self.max_episodes
+            .is_some_and(|n| self.stats.episodes >= n && self.session.state().is_none())
+    }
+
+    /// The session (posterior, episode, step).
+    pub fn session(&self) -> &Session {
+        &self.session
+    }
+
+    /// An ego odometry arrived at `now`.
+    pub fn ego_odom(&mut self, msg: &Odometry, now: Instant) -> Option<Rejection> {
+        self.ego.receive(msg, now)
+    }
+
+    /// A human-car odometry arrived at `now`.
+    pub fn human_odom(&mut self, msg: &Odometry, now: Instant) -> Option<Rejection> {
+        self.human.receive(msg, now)
+    }
+
+    /// The emergency-stop input: true latches the stop.
+    pub fn estop(&mut self, asserted: bool) {
+        self.estop_input = asserted;
+        if asserted && !self.estop_latched {
+            self.estop_latched = true;
+            self.stats.estops += 1;
+            self.log("estop_latched", String::new());
+        }
+    }
+
+    /// An explicit reset of the emergency stop; refused (and logged) while the e-stop input
+    /// still reads true. Returns whether the latch is released.
+    pub fn estop_reset(&mut self) -> bool {
+        if !self.estop_latched {
+            return true;
+        }
+        if self.estop_input {
+            self.log("estop_reset_refused", "the e-stop input is still asserted".into());
+            return false;
+        }
+        self.estop_latched = false;
+        self.log("estop_reset", String::new());
+        true
+    }
+
+    /// Whether the emergency stop is latched.
+    pub fn estop_latched(&self) -> bool {
+        self.estop_latched
+    }
+
+    /// Asks for the next episode to start at the next tick with fresh inputs.
+    pub fn request_start(&mut self) {
+        if self.max_episodes.is_some_and(|n| self.stats.episodes >= n) {
+            self.log("episode_start_refused", "all episodes are done".into());
+            return;
+        }
+        if self.session.state().is_none() {
+            self.start_requested = true;
+        }
+    }
+
+    fn log(&mut self, event: &str, detail: String) {
+        self.events.push(SafetyEvent {
+            t: self.started.elapsed().as_secs_f64(),
+            episode: self.session.episode(),
+            step: self.session.step_index(),
+            event: event.to_string(),
+            detail,
+        });
+    }
+
+    /// The control period's work at `now`: the command to send.
+    pub fn tick(&mut self, now: Instant) -> Command {
+        let command = self.decide(now);
+        self.stats.commands += 1;
+        if let Command::Stop(reason) = command {
+            self.stats.stop_commands += 1;
+            if self.session.state().is_some() {
+                self.paused = true;
+            }
+            self.stopped = Some(reason);
+        } else {
+            self.stopped = None;
+        }
+        command
+    }
+
+    fn decide(&mut self, now: Instant) -> Command {
+        if self.estop_latched {
+            return Command::Stop(StopReason::EStop);
+        }
+        let (ego, human) = (self.ego.health(now), self.human.health(now));
+        let (Some(robot), Some(human_state)) = (ego.fresh(), human.fresh()) else {
+            let missing = matches!(ego, Health::Missing) || matches!(human, Health::Missing);
+            let reason = if missing && self.stopped != Some(StopReason::Watchdog) {
+                StopReason::Startup
+            } else {
+                StopReason::Watchdog
+            };
+            if reason == StopReason::Watchdog && self.stopped != Some(StopReason::Watchdog) {
+                self.stats.watchdog_stops += 1;
+                self.log("watchdog_stop", format!("ego {ego}; human {human}"));
+            }
+            return Command::Stop(reason);
+        };
+        if self.stopped == Some(StopReason::Watchdog) {
+            self.log("resume", "both odometries fresh".into());
+        }
+        let state = JointState {
+            robot,
+            human: human_state,
+        };
+        if self.session.state().is_none() {
+            if !self.start_requested {
+                return Command::Stop(StopReason::Idle);
+            }
+            self.start_requested = false;
+            return match self.session.begin_episode(state) {
+                Ok(d) => {
+                    self.log("episode_start", String::new());
+                    self.ego.set_jump_check(true);
+                    self.human.set_jump_check(true);
+                    self.paused = false;
+                    self.remember_plan(d.control);
+                    self.drive(d.control, &state)
+                }
+                Err(e) => {
+                    self.log("session_error", e.to_string());
+                    Command::Stop(StopReason::Idle)
+                }
+            };
+        }
+        if self.paused {
+            self.paused = false;
+            return match self.session.resync(state, model_stop(&self.world)) {
+                Ok(d) => {
+                    self.remember_plan(d.control);
+                    self.drive(d.control, &state)
+                }
+                Err(e) => {
+                    self.log("session_error", e.to_string());
+                    self.close_episode();
+                    Command::Stop(StopReason::Idle)
+                }
+            };
+        }
+        self.step(state)
+    }
+
+    /// Ends the step in flight at the observed `state`.
+    fn step(&mut self, state: JointState) -> Command {
+        let t = Instant::now();
+        let outcome = match self.session.step(state, HumanInput::Unknown) {
+            Ok(report) => {
+                let elapsed_ms = t.elapsed().as_secs_f64() * 1e3;
+                self.steps.push(StepRecord::from_report(
+                    &self.controller,
+                    self.cfg.trial,
+                    &report,
+                    None,
+                ));
+                self.predictions.on_step(&StepContext {
+                    controller: &self.controller,
+                    trial: self.cfg.trial,
+                    report: &report,
+                    truth: None,
+                });
+                let merged = self.cfg.end_on_merge && !report.collision && self.world.merged(&report.to);
+                Ok((report.next, merged, elapsed_ms))
+            }
+            Err(e) => Err(e),
+        };
+        let (next, merged, elapsed_ms) = match outcome {
+            Ok(o) => o,
+            Err(e) => {
+                self.log("session_error", e.to_string());
+                self.close_episode();
+                return Command::Stop(StopReason::Idle);
+            }
+        };
+        self.stats.steps += 1;
+        self.stats.step_ms.push(elapsed_ms);
+        self.last_step_ms = elapsed_ms;
+        let next = match next {
+            Some(d) if !merged => d,
+            _ => {
+                self.close_episode();
+                return Command::Stop(StopReason::Idle);
+            }
+        };
+        let budget_ms = self.cfg.watchdog.plan_budget * self.cfg.period * 1e3;
+        self.last_overrun = elapsed_ms > budget_ms;
+        let control = if self.last_overrun {
+            // The last safe plan was made one step ago: its second action is the one it meant
+            // for now; a one-action plan holds its action.
+            let fallback = self
+                .last_plan
+                .get(1)
+                .or(self.last_plan.first())
+                .copied()
+                .unwrap_or_else(|| model_stop(&self.world));
+            self.stats.overruns += 1;
+            self.log(
+                "overrun",
+                format!(
+                    "step took {elapsed_ms:.1} ms > {budget_ms:.1} ms; sent the last safe plan's next action (steer {:.4}, accel {:.4})",
+                    fallback.steer, fallback.accel
+                ),
+            );
+            if self.session.override_action(fallback).is_err() {
+                return Command::Stop(StopReason::Idle);
+            }
+            // The fallback plan moves on by one action.
+            if !self.last_plan.is_empty() {
+                self.last_plan.remove(0);
+            }
+            fallback
+        } else {
+            self.remember_plan(next.control);
+            next.control
+        };
+        self.drive(control, &state)
+    }
+
+    fn remember_plan(&mut self, control: Control) {
+        self.last_plan.clear();
+        self.last_plan.extend_from_slice(self.session.controller().plan());
+        if self.last_plan.is_empty() {
+            self.last_plan.push(control);
+        }
+    }
+
+    fn drive(&self, control: Control, state: &JointState) -> Command {
+        let c = self.world.robot.clip(control);
+        let p = &self.world.robot;
+        let speed = (state.robot.v + (c.accel - p.friction) * self.world.dt).clamp(p.v_min, p.v_max);
+        Command::Drive { control: c, speed }
+    }
+
+    /// Closes the open episode, appends its records and writes the files.
+    fn close_episode(&mut self) {
+        let Ok(summary) = self.session.end_episode() else {
+            return;
+        };
+        self.predictions.on_episode(&EpisodeContext {
+            controller: &self.controller,
+            trial: self.cfg.trial,
+            summary: &summary,
+            truth: None,
+        });
+        let first = self.steps.len() - summary.outcome.steps.min(self.steps.len());
+        for (row, e) in self.steps[first..].iter_mut().zip(&self.predictions.errors) {
+            row.ade_1 = e.ade_1;
+            row.ade_h = e.ade_h;
+            row.fde_h = e.fde_h;
+        }
+        self.predictions.errors.clear();
+        self.episodes.push(EpisodeRecord::from_summary(
+            &self.controller,
+            self.cfg.trial,
+            &summary,
+            None,
+        ));
+        self.stats.episodes += 1;
+        self.stats.merged += usize::from(summary.outcome.merged);
+        self.stats.collisions += usize::from(summary.outcome.collision);
+        self.ego.set_jump_check(false);
+        self.human.set_jump_check(false);
+        self.paused = false;
+        self.events.push(SafetyEvent {
+            t: self.started.elapsed().as_secs_f64(),
+            episode: summary.episode,
+            step: Some(summary.outcome.steps),
+            event: "episode_end".into(),
+            detail: format!(
+                "steps {}, merged {}, collision {}",
+                summary.outcome.steps, summary.outcome.merged, summary.outcome.collision
+            ),
+        });
+        if let Err(e) = self.write_records() {
+            self.log("write_error", e.to_string());
+        }
+    }
+
+    /// Writes `steps.csv`, `episodes.csv` and `safety.csv` into the output folder (atomically;
+    /// nothing without a folder).
+    pub fn write_records(&self) -> Result<(), WriteError> {
+        let Some(out) = &self.out else {
+            return Ok(());
+        };
+        std::fs::create_dir_all(out).map_err(|source| WriteError::Io {
+            path: out.display().to_string(),
+            source,
+        })?;
+        write_csv(&out.join("steps.csv"), &self.steps)?;
+        write_csv(&out.join("episodes.csv"), &self.episodes)?;
+        write_csv(&out.join("safety.csv"), &self.events)?;
+        let stats = serde_json::to_vec_pretty(&self.summary()).unwrap_or_default();
+        write_atomic(&out.join("ros_summary.json"), &stats)
+    }
+
+    /// The run's summary (what `bait ros` prints).
+    pub fn summary(&self) -> RunSummary {
+        let mut ms = self.stats.step_ms.clone();
+        ms.sort_by(f64::total_cmp);
+        let q = |p: f64| {
+            if ms.is_empty() {
+                0.0
+            } else {
+                ms[((ms.len() - 1) as f64 * p).round() as usize]
+            }
+        };
+        let rejected = |input: &OdomInput| {
+            Rejection::ALL
+                .iter()
+                .zip(input.rejections)
+                .map(|(r, n)| (r.name().to_string(), n))
+                .collect()
+        };
+        RunSummary {
+            steps: self.stats.steps,
+            episodes: self.stats.episodes,
+            commands_published: self.stats.commands,
+            stop_commands: self.stats.stop_commands,
+            merged: self.stats.merged,
+            collisions: self.stats.collisions,
+            watchdog_stops: self.stats.watchdog_stops,
+            estops: self.stats.estops,
+            overruns: self.stats.overruns,
+            period_s: self.cfg.period,
+            step_latency_ms: Latency {
+                median: q(0.5),
+                p99: q(0.99),
+                max: ms.last().copied().unwrap_or(0.0),
+            },
+            rejected_ego: rejected(&self.ego),
+            rejected_human: rejected(&self.human),
+        }
+    }
+
+    /// The diagnostics of the last tick: φ̂, ẑ, b_y, β, cost terms, gate, plan time, safety.
+    pub fn diagnostics(&self, command: &Command, now: Instant) -> DiagnosticStatus {
+        let p = self.session.posterior();
+        let mut values = Vec::with_capacity(24);
+        let mut kv = |k: &str, v: String| {
+            values.push(KeyValue {
+                key: k.into(),
+                value: v,
+            })
+        };
+        let phase = if self.session.state().is_some() {
+            "episode"
+        } else {
+            "idle"
+        };
+        kv("phase", phase.into());
+        kv("episode", self.session.episode().to_string());
+        kv("episodes_done", self.stats.episodes.to_string());
+        kv(
+            "step",
+            self.session.step_index().map_or(String::new(), |s| s.to_string()),
+        );
+        kv("phi_hat", format!("{:.6}", p.phi));
+        kv(
+            "z_hat",
+            p.z.iter()
+                .map(|z| format!("{z:.6}"))
+                .collect::<Vec<_>>()
+                .join(","),
+        );
+        kv("b_y", format!("{:.6}", p.b_y));
+        kv(
+            "beta",
+            self.session
+                .controller()
+                .beta()
+                .map_or(String::new(), |b| format!("{b:.6}")),
+        );
+        let (costs, gated, gated_fraction) = match self.session.controller().diagnostics() {
+            Some(d) => {
+                let terms: Vec<String> = d
+                    .terms()
+                    .map(|(name, v)| format!("{name}={:.6}", v.iter().sum::<f64>()))
+                    .collect();
+                (
+                    terms.join(";"),
+                    u8::from(d.risk().gated).to_string(),
+                    format!("{:.4}", d.gated_fraction),
+                )
+            }
+            None => (String::new(), String::new(), String::new()),
+        };
+        kv("costs", costs);
+        kv("gated", gated);
+        kv("gated_fraction", gated_fraction);
+        kv("step_ms", format!("{:.3}", self.last_step_ms));
+        kv("overrun", u8::from(self.last_overrun).to_string());
+        kv("overruns", self.stats.overruns.to_string());
+        let stop = match command {
+            Command::Stop(r) => r.name(),
+            Command::Drive { .. } => "",
+        };
+        kv("stop", stop.into());
+        kv("ego_odom", self.ego.health(now).to_string());
+        kv("human_odom", self.human.health(now).to_string());
+        kv("estop_latched", u8::from(self.estop_latched).to_string());
+        kv("watchdog_stops", self.stats.watchdog_stops.to_string());
+        kv("commands_published", self.stats.commands.to_string());
+        let level = match command {
+            Command::Drive { .. } => DiagnosticStatus::OK,
+            Command::Stop(StopReason::Idle | StopReason::Startup) => DiagnosticStatus::WARN,
+            Command::Stop(_) => DiagnosticStatus::ERROR,
+        };
+        DiagnosticStatus {
+            level,
+            name: format!("{}: bait", self.cfg.node_name),
+            message: if stop.is_empty() {
+                "driving".into()
+            } else {
+                format!("stop ({stop})")
+            },
+            hardware_id: self.controller.clone(),
+            values,
+        }
+    }
+}
+
+/// Step latency statistics (ms).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Latency {
+    /// Median.
+    pub median: f64,
+    /// 99th percentile (nearest rank).
+    pub p99: f64,
+    /// Maximum.
+    pub max: f64,
+}
+
+/// What a run of the node did.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct RunSummary {
+    /// Session steps.
+    pub steps: usize,
+    /// Episodes closed.
+    pub episodes: usize,
+    /// Commands published (stops included).
+    pub commands_published: usize,
+    /// Stop commands published.
+    pub stop_commands: usize,
+    /// Episodes ending merged.
+    pub merged: usize,
+    /// Episodes ending in a collision.
+    pub collisions: usize,
+    /// Watchdog stops begun.
+    pub watchdog_stops: usize,
+    /// Emergency stops latched.
+    pub estops: usize,
+    /// Planning overruns.
+    pub overruns: usize,
+    /// Control period (s).
+    pub period_s: f64,
+    /// Wall time of a session step (filter + plan).
+    pub step_latency_ms: Latency,
+    /// Rejected ego odometry messages per kind.
+    pub rejected_ego: std::collections::BTreeMap<String, u64>,
+    /// Rejected human-car odometry messages per kind.
+    pub rejected_human: std::collections::BTreeMap<String, u64>,
+}

@@ -1,0 +1,467 @@
+//! The node's configuration: DDS domain, topics and their QoS, the map → road transform, the
+//! control period, the watchdog, the output adapter and the episode protocol.
+//!
+//! Loaded from TOML (missing keys take the defaults below, unknown keys are refused) and
+//! validated; every error names the dotted path of the offending field, like the model's
+//! [`bait::Config`]. `bait ros config` prints the defaults.
+
+use bait::config::ConfigError;
+use serde::{Deserialize, Serialize};
+
+fn bad(field: &str, message: impl Into<String>) -> ConfigError {
+    ConfigError {
+        field: field.to_string(),
+        message: message.into(),
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(bad(field, format!("must be a finite number > 0, got {v}")))
+    }
+}
+
+fn finite(field: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(bad(field, format!("must be a finite number, got {v}")))
+    }
+}
+
+/// DDS reliability of a topic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Reliability {
+    /// Retransmitted until acknowledged (ROS 2's default).
+    Reliable,
+    /// Sent once (ROS 2's sensor-data profile).
+    BestEffort,
+}
+
+/// DDS durability of a topic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Durability {
+    /// Late joiners get nothing old.
+    Volatile,
+    /// Late joiners get the last `depth` samples.
+    TransientLocal,
+}
+
+/// One topic: its ROS 2 name and QoS.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TopicConfig {
+    /// Absolute ROS 2 topic name, e.g. `/bait/ego/odom`.
+    pub name: String,
+    /// Reliability.
+    pub reliability: Reliability,
+    /// Durability.
+    pub durability: Durability,
+    /// History depth (KEEP_LAST).
+    pub depth: usize,
+}
+
+impl TopicConfig {
+    fn new(name: &str, reliability: Reliability) -> Self {
+        Self {
+            name: name.to_string(),
+            reliability,
+            durability: Durability::Volatile,
+            depth: 10,
+        }
+    }
+
+    /// The topic name split into (namespace, base name), as ros2-client wants it.
+    pub fn split(&self) -> (&str, &str) {
+        match self.name.rfind('/') {
+            Some(0) => ("/", &self.name[1..]),
+            Some(i) => (&self.name[..i], &self.name[i + 1..]),
+            None => ("/", &self.name),
+        }
+    }
+
+    fn validate(&self, field: &str) -> Result<(), ConfigError> {
+        let name_ok = self.name.starts_with('/')
+            && self.name.len() > 1
+            && !self.name.ends_with('/')
+            && !self.name.contains("//")
+            && self.name[1..].split('/').all(|part| {
+                part.chars()
+                    .next()
+                    .is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
+                    && part.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+            });
+        if !name_ok {
+            return Err(bad(
+                &format!("{field}.name"),
+                format!(
+                    "`{}` is not an absolute ROS 2 topic name (/a/b_c: letters, digits, \
+                     underscores; each part starting with a letter or underscore)",
+                    self.name
+                ),
+            ));
+        }
+        if !(1..=1000).contains(&self.depth) {
+            return Err(bad(
+                &format!("{field}.depth"),
+                format!("must be in 1..=1000, got {}", self.depth),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Every topic the node uses.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Topics {
+    /// Ego (robot car) odometry in, `nav_msgs/msg/Odometry`.
+    pub ego_odom: TopicConfig,
+    /// Human-car odometry in, `nav_msgs/msg/Odometry`.
+    pub human_odom: TopicConfig,
+    /// Emergency stop in, `std_msgs/msg/Bool` (true latches the stop).
+    pub estop: TopicConfig,
+    /// Emergency-stop reset in, `std_msgs/msg/Bool` (true releases a latched stop once the
+    /// e-stop input itself reads false).
+    pub estop_reset: TopicConfig,
+    /// Episode start in, `std_msgs/msg/Bool` (true starts the next episode).
+    pub episode_start: TopicConfig,
+    /// Robot command out, `ackermann_msgs/msg/AckermannDriveStamped`.
+    pub command: TopicConfig,
+    /// Diagnostics out, `diagnostic_msgs/msg/DiagnosticArray`.
+    pub diagnostics: TopicConfig,
+    /// PACMod 3 steering out, `pacmod3_msgs/msg/SteeringCmd`.
+    pub pacmod_steering: TopicConfig,
+    /// PACMod 3 accelerator out, `pacmod3_msgs/msg/SystemCmdFloat`.
+    pub pacmod_accel: TopicConfig,
+    /// PACMod 3 brake out, `pacmod3_msgs/msg/SystemCmdFloat`.
+    pub pacmod_brake: TopicConfig,
+}
+
+impl Default for Topics {
+    fn default() -> Self {
+        use Reliability::Reliable;
+        Self {
+            ego_odom: TopicConfig::new("/bait/ego/odom", Reliable),
+            human_odom: TopicConfig::new("/bait/human/odom", Reliable),
+            estop: TopicConfig::new("/bait/estop", Reliable),
+            estop_reset: TopicConfig::new("/bait/estop_reset", Reliable),
+            episode_start: TopicConfig::new("/bait/episode_start", Reliable),
+            command: TopicConfig::new("/bait/cmd", Reliable),
+            diagnostics: TopicConfig::new("/diagnostics", Reliable),
+            pacmod_steering: TopicConfig::new("/pacmod/steering_cmd", Reliable),
+            pacmod_accel: TopicConfig::new("/pacmod/accel_cmd", Reliable),
+            pacmod_brake: TopicConfig::new("/pacmod/brake_cmd", Reliable),
+        }
+    }
+}
+
+impl Topics {
+    fn validate(&self) -> Result<(), ConfigError> {
+        let all = [
+            ("topics.ego_odom", &self.ego_odom),
+            ("topics.human_odom", &self.human_odom),
+            ("topics.estop", &self.estop),
+            ("topics.estop_reset", &self.estop_reset),
+            ("topics.episode_start", &self.episode_start),
+            ("topics.command", &self.command),
+            ("topics.diagnostics", &self.diagnostics),
+            ("topics.pacmod_steering", &self.pacmod_steering),
+            ("topics.pacmod_accel", &self.pacmod_accel),
+            ("topics.pacmod_brake", &self.pacmod_brake),
+        ];
+        for (field, t) in all {
+            t.validate(field)?;
+        }
+        for (i, (field, t)) in all.iter().enumerate() {
+            if let Some((other, _)) = all[..i].iter().find(|(_, u)| u.name == t.name) {
+                return Err(bad(
+                    &format!("{field}.name"),
+                    format!("`{}` is already the name of `{other}`", t.name),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The map → road transform: where the merge lane's frame sits in the map (UTM or local)
+/// frame. A map point p becomes the road point R(−heading)·(p − origin)·scale, a map yaw ψ
+/// becomes θ = ψ − heading, and a speed v becomes v·scale.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RoadFrameConfig {
+    /// Map x of the road origin (m; e.g. a UTM easting).
+    pub origin_x: f64,
+    /// Map y of the road origin (m; e.g. a UTM northing).
+    pub origin_y: f64,
+    /// Map yaw of the road's +x axis, the merge lane's direction (rad, counter-clockwise
+    /// from map +x).
+    pub heading: f64,
+    /// Model metres per map metre (1 on a full-size scene; < 1 when a scaled-down scene is
+    /// driven on a larger lot, or > 1 the other way round).
+    pub scale: f64,
+}
+
+impl Default for RoadFrameConfig {
+    fn default() -> Self {
+        Self {
+            origin_x: 0.0,
+            origin_y: 0.0,
+            heading: 0.0,
+            scale: 1.0,
+        }
+    }
+}
+
+/// The safety layer's limits.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WatchdogConfig {
+    /// An odometry older than this many control periods (by arrival time) is stale.
+    pub stale_periods: f64,
+    /// Largest plausible distance between consecutive odometry messages of one car (road
+    /// frame, m); a larger jump is invalid.
+    pub max_jump: f64,
+    /// Largest plausible speed (road frame, m/s); a faster odometry is invalid.
+    pub max_speed: f64,
+    /// Deceleration the stop command asks for (m/s², > 0): the Ackermann `acceleration` of a
+    /// stop is −stop_decel.
+    pub stop_decel: f64,
+    /// Planning overruns when the step (filter + plan) takes longer than this fraction of the
+    /// control period; the last safe plan's next action is used instead.
+    pub plan_budget: f64,
+}
+
+impl Default for WatchdogConfig {
+    fn default() -> Self {
+        Self {
+            stale_periods: 2.0,
+            max_jump: 5.0,
+            max_speed: 10.0,
+            stop_decel: 3.0,
+            plan_budget: 1.0,
+        }
+    }
+}
+
+/// Which low-level command the node sends besides the Ackermann command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Adapter {
+    /// Only `ackermann_msgs/msg/AckermannDriveStamped`.
+    Ackermann,
+    /// Also PACMod 3 steering, accelerator and brake commands.
+    Pacmod3,
+}
+
+/// The output adapter.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputConfig {
+    /// `ackermann` or `pacmod3`.
+    pub adapter: Adapter,
+    /// Steering-wheel angle per road-wheel angle (PACMod steers the wheel).
+    pub steering_ratio: f64,
+    /// Steering-wheel rate limit sent to PACMod (rad/s).
+    pub steering_rate: f64,
+    /// Acceleration (m/s²) at full accelerator pedal (command 1.0).
+    pub accel_full: f64,
+    /// Deceleration (m/s²) at full brake (command 1.0).
+    pub brake_full: f64,
+}
+
+impl Default for OutputConfig {
+    fn default() -> Self {
+        Self {
+            adapter: Adapter::Ackermann,
+            steering_ratio: 16.0,
+            steering_rate: 3.3,
+            accel_full: 2.0,
+            brake_full: 3.0,
+        }
+    }
+}
+
+/// The whole node.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RosConfig {
+    /// DDS domain id (ROS_DOMAIN_ID), 0–232.
+    pub domain_id: u16,
+    /// ROS 2 node name.
+    pub node_name: String,
+    /// Controller that drives the car (see `bait controllers`).
+    pub controller: String,
+    /// Trial index: picks the controller's and the filter's random streams, as in `bait run`.
+    pub trial: usize,
+    /// Control period Δt (s); on a vehicle it should equal the model's `world.dt`.
+    pub period: f64,
+    /// `header.frame_id` that odometry must carry (the map frame).
+    pub frame_id: String,
+    /// End an episode as soon as the robot has merged (as well as on its step count).
+    pub end_on_merge: bool,
+    /// Only the loopback interface carries DDS (discovery and data); turn off to reach other
+    /// machines of the vehicle's network.
+    pub loopback_only: bool,
+    /// Topics and QoS.
+    pub topics: Topics,
+    /// Map → road transform.
+    pub road: RoadFrameConfig,
+    /// Safety limits.
+    pub watchdog: WatchdogConfig,
+    /// Output adapter.
+    pub output: OutputConfig,
+}
+
+impl Default for RosConfig {
+    fn default() -> Self {
+        Self {
+            domain_id: 0,
+            node_name: "bait".to_string(),
+            controller: "bait-adapt".to_string(),
+            trial: 0,
+            period: 1.0,
+            frame_id: "map".to_string(),
+            end_on_merge: true,
+            loopback_only: true,
+            topics: Topics::default(),
+            road: RoadFrameConfig::default(),
+            watchdog: WatchdogConfig::default(),
+            output: OutputConfig::default(),
+        }
+    }
+}
+
+/// Why a node configuration could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum RosConfigError {
+    /// The TOML did not parse or named an unknown key.
+    #[error("{0}")]
+    Parse(String),
+    /// A value is out of range.
+    #[error("{0}")]
+    Invalid(#[from] ConfigError),
+}
+
+impl RosConfig {
+    /// Parses a TOML document (missing keys take their defaults) and validates it.
+    pub fn from_toml_str(text: &str) -> Result<Self, RosConfigError> {
+        let de = toml::de::Deserializer::parse(text).map_err(|e| RosConfigError::Parse(e.to_string()))?;
+        let cfg: RosConfig = serde_path_to_error::deserialize(de)
+            .map_err(|e| RosConfigError::Parse(format!("at `{}`: {}", e.path(), e.inner())))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// The configuration as TOML.
+    pub fn to_toml_string(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    /// Checks every field; the error names the first offending one.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.domain_id > 232 {
+            return Err(bad(
+                "domain_id",
+                format!("must be in 0..=232, got {}", self.domain_id),
+            ));
+        }
+        let node_ok = self
+            .node_name
+            .chars()
+            .next()
+            .is_some_and(|c| c.is_ascii_alphabetic())
+            && self
+                .node_name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_');
+        if !node_ok {
+            return Err(bad(
+                "node_name",
+                format!(
+                    "`{}` is not a ROS 2 node name (a letter, then letters, digits, underscores)",
+                    self.node_name
+                ),
+            ));
+        }
+        if bait::control::ControllerKind::from_name(&self.controller).is_none() {
+            return Err(bad(
+                "controller",
+                format!("unknown controller `{}`", self.controller),
+            ));
+        }
+        positive("period", self.period)?;
+        if self.period > 60.0 {
+            return Err(bad(
+                "period",
+                format!("must be at most 60 s, got {}", self.period),
+            ));
+        }
+        if self.frame_id.is_empty() {
+            return Err(bad("frame_id", "must not be empty"));
+        }
+        self.topics.validate()?;
+        finite("road.origin_x", self.road.origin_x)?;
+        finite("road.origin_y", self.road.origin_y)?;
+        finite("road.heading", self.road.heading)?;
+        positive("road.scale", self.road.scale)?;
+        let w = &self.watchdog;
+        positive("watchdog.stale_periods", w.stale_periods)?;
+        positive("watchdog.max_jump", w.max_jump)?;
+        positive("watchdog.max_speed", w.max_speed)?;
+        positive("watchdog.stop_decel", w.stop_decel)?;
+        positive("watchdog.plan_budget", w.plan_budget)?;
+        let o = &self.output;
+        positive("output.steering_ratio", o.steering_ratio)?;
+        positive("output.steering_rate", o.steering_rate)?;
+        positive("output.accel_full", o.accel_full)?;
+        positive("output.brake_full", o.brake_full)?;
+        Ok(())
+    }
+
+    /// How long an odometry stays fresh (s).
+    pub fn stale_after(&self) -> f64 {
+        self.watchdog.stale_periods * self.period
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_round_trip_and_validate() {
+        let cfg = RosConfig::default();
+        cfg.validate().unwrap();
+        assert_eq!(RosConfig::from_toml_str(&cfg.to_toml_string()).unwrap(), cfg);
+    }
+
+    #[test]
+    fn errors_name_the_field() {
+        let field = |text: &str| match RosConfig::from_toml_str(text).unwrap_err() {
+            RosConfigError::Invalid(e) => e.field,
+            RosConfigError::Parse(m) => m,
+        };
+        assert_eq!(field("period = -1.0"), "period");
+        assert_eq!(field("[watchdog]\nstale_periods = nan"), "watchdog.stale_periods");
+        assert_eq!(field("[road]\nscale = 0.0"), "road.scale");
+        assert_eq!(field("[topics.ego_odom]\nname = \"odom\"\nreliability = \"reliable\"\ndurability = \"volatile\"\ndepth = 5"), "topics.ego_odom.name");
+        assert_eq!(field("[topics.command]\nname = \"/bait/ego/odom\"\nreliability = \"reliable\"\ndurability = \"volatile\"\ndepth = 5"), "topics.command.name");
+        assert_eq!(field("controller = \"nope\""), "controller");
+        assert!(field("[output]\nadapter = \"can\"").contains("output.adapter"));
+        assert!(field("[watchdog]\nstale = 1.0").contains("watchdog"));
+    }
+
+    #[test]
+    fn topic_names_split_into_namespace_and_base() {
+        let t = TopicConfig::new("/bait/ego/odom", Reliability::Reliable);
+        assert_eq!(t.split(), ("/bait/ego", "odom"));
+        let t = TopicConfig::new("/diagnostics", Reliability::Reliable);
+        assert_eq!(t.split(), ("/", "diagnostics"));
+    }
+}

@@ -1,0 +1,359 @@
+//! The ROS 2 node: DDS subscriptions and publications around a [`Bridge`], ticking at the
+//! control period.
+//!
+//! ros2-client and RustDDS provide the ROS 2 graph with no ROS installation. The node
+//! subscribes to both odometries, the e-stop, its reset and the episode start, and publishes
+//! every period an `AckermannDriveStamped` command, a `DiagnosticArray` and, with the
+//! `pacmod3` adapter, PACMod 3 steering, accelerator and brake commands. With
+//! `loopback_only` (the default) the DDS participant uses only the loopback interface.
+
+use crate::bridge::{Bridge, Command, RunSummary};
+use crate::config::{Adapter, Durability, Reliability, RosConfig, TopicConfig};
+use crate::input::RoadFrame;
+use crate::msg::{
+    AckermannDrive, AckermannDriveStamped, Bool, DiagnosticArray, Header, Odometry, RosMessage, SteeringCmd,
+    SystemCmdFloat, Time,
+};
+use bait::Config;
+use ros2_client::{Context, Name, Node, NodeName, NodeOptions, Publisher, QosProfile, Subscription};
+use std::net::{IpAddr, Ipv4Addr};
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// Why the node could not start or run.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    /// DDS refused to create an entity.
+    #[error("DDS: {0}")]
+    Dds(String),
+    /// A name was refused by ros2-client.
+    #[error("name `{name}`: {message}")]
+    Name {
+        /// The name.
+        name: String,
+        /// Why.
+        message: String,
+    },
+}
+
+fn dds_err(e: impl std::fmt::Debug) -> NodeError {
+    NodeError::Dds(format!("{e:?}"))
+}
+
+/// A ros2-client context on `domain_id`; with `loopback_only`, DDS uses only 127.0.0.1 for
+/// multicast and the unicast locators it announces.
+pub fn context(domain_id: u16, loopback_only: bool) -> Result<Context, NodeError> {
+    let mut builder = rustdds::DomainParticipantBuilder::new(domain_id);
+    if loopback_only {
+        builder = builder.with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)]);
+    }
+    let participant = builder.build().map_err(dds_err)?;
+    Context::from_domain_participant(participant).map_err(dds_err)
+}
+
+/// A node named `name` in the root namespace.
+pub fn new_node(ctx: &Context, name: &str) -> Result<Node, NodeError> {
+    let node_name = NodeName::new("/", name).map_err(|e| NodeError::Name {
+        name: name.to_string(),
+        message: format!("{e:?}"),
+    })?;
+    ctx.new_node(node_name, NodeOptions::new().enable_rosout(false))
+        .map_err(dds_err)
+}
+
+/// The ros2-client QoS of a topic configuration.
+pub fn qos(t: &TopicConfig) -> QosProfile {
+    let base =
+        QosProfile::subscription_default().history(ros2_client::qos::History::KeepLast { depth: t.depth });
+    let base = match t.reliability {
+        Reliability::Reliable => base.reliability_reliable(ros2_client::qos::WhenFull::DEFAULT),
+        Reliability::BestEffort => base.reliability_best_effort(),
+    };
+    base.durability(match t.durability {
+        Durability::Volatile => ros2_client::qos::Durability::Volatile,
+        Durability::TransientLocal => ros2_client::qos::Durability::TransientLocal,
+    })
+}
+
+fn topic<M: RosMessage>(node: &mut Node, t: &TopicConfig) -> Result<rustdds::Topic, NodeError> {
+    let (ns, base) = t.split();
+    let name = Name::new(ns, base).map_err(|e| NodeError::Name {
+        name: t.name.clone(),
+        message: format!("{e:?}"),
+    })?;
+    node.create_topic(&name, M::type_name(), &qos(t)).map_err(dds_err)
+}
+
+/// A subscription to `t`.
+pub fn subscribe<M: RosMessage>(node: &mut Node, t: &TopicConfig) -> Result<Subscription<M>, NodeError> {
+    let tp = topic::<M>(node, t)?;
+    node.create_subscription(&tp, None).map_err(dds_err)
+}
+
+/// A publisher on `t`.
+pub fn advertise<M: RosMessage>(node: &mut Node, t: &TopicConfig) -> Result<Publisher<M>, NodeError> {
+    let tp = topic::<M>(node, t)?;
+    node.create_publisher(&tp, None).map_err(dds_err)
+}
+
+/// Every message waiting on `sub`, oldest first (read errors, e.g. an undecodable sample,
+/// are counted and skipped).
+pub fn drain<M: RosMessage>(sub: &Subscription<M>, errors: &mut u64) -> Vec<M> {
+    let mut out = Vec::new();
+    loop {
+        match sub.take() {
+            Ok(Some((m, _))) => out.push(m),
+            Ok(None) => break,
+            Err(_) => {
+                *errors += 1;
+                if errors.is_multiple_of(1000) {
+                    break;
+                }
+            }
+        }
+        if out.len() > 10_000 {
+            break;
+        }
+    }
+    out
+}
+
+struct Pacmod {
+    steering: Publisher<SteeringCmd>,
+    accel: Publisher<SystemCmdFloat>,
+    brake: Publisher<SystemCmdFloat>,
+}
+
+/// The BAIT node.
+pub struct BaitNode {
+    cfg: RosConfig,
+    bridge: Bridge,
+    frame: RoadFrame,
+    _node: Node,
+    ego: Subscription<Odometry>,
+    human: Subscription<Odometry>,
+    estop: Subscription<Bool>,
+    estop_reset: Subscription<Bool>,
+    start: Subscription<Bool>,
+    command: Publisher<AckermannDriveStamped>,
+    diagnostics: Publisher<DiagnosticArray>,
+    pacmod: Option<Pacmod>,
+    /// Samples that could not be read (malformed CDR).
+    pub read_errors: u64,
+    /// Messages that could not be published.
+    pub publish_errors: u64,
+}
+
+impl std::fmt::Debug for BaitNode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BaitNode")
+            .field("bridge", &self.bridge)
+            .finish_non_exhaustive()
+    }
+}
+
+impl BaitNode {
+    /// Creates the node, its subscriptions and publications. `cfg` and `model` must be
+    /// validated; records go to `out` when given.
+    pub fn new(cfg: &RosConfig, model: &Config, out: Option<&Path>) -> Result<Self, NodeError> {
+        let ctx = context(cfg.domain_id, cfg.loopback_only)?;
+        let mut node = new_node(&ctx, &cfg.node_name)?;
+        let t = &cfg.topics;
+        let pacmod = match cfg.output.adapter {
+            Adapter::Ackermann => None,
+            Adapter::Pacmod3 => Some(Pacmod {
+                steering: advertise(&mut node, &t.pacmod_steering)?,
+                accel: advertise(&mut node, &t.pacmod_accel)?,
+                brake: advertise(&mut node, &t.pacmod_brake)?,
+            }),
+        };
+        Ok(Self {
+            bridge: Bridge::new(cfg, model, out),
+            frame: RoadFrame::new(cfg.road),
+            ego: subscribe(&mut node, &t.ego_odom)?,
+            human: subscribe(&mut node, &t.human_odom)?,
+            estop: subscribe(&mut node, &t.estop)?,
+            estop_reset: subscribe(&mut node, &t.estop_reset)?,
+            start: subscribe(&mut node, &t.episode_start)?,
+            command: advertise(&mut node, &t.command)?,
+            diagnostics: advertise(&mut node, &t.diagnostics)?,
+            pacmod,
+            _node: node,
+            cfg: cfg.clone(),
+            read_errors: 0,
+            publish_errors: 0,
+        })
+    }
+
+    /// The bridge (records, counters, session).
+    pub fn bridge(&self) -> &Bridge {
+        &self.bridge
+    }
+
+    /// Mutable access to the bridge (e.g. to limit the episodes).
+    pub fn bridge_mut(&mut self) -> &mut Bridge {
+        &mut self.bridge
+    }
+
+    /// Reads everything that arrived.
+    pub fn receive(&mut self) {
+        let now = Instant::now();
+        for m in drain(&self.ego, &mut self.read_errors) {
+            self.bridge.ego_odom(&m, now);
+        }
+        for m in drain(&self.human, &mut self.read_errors) {
+            self.bridge.human_odom(&m, now);
+        }
+        for m in drain(&self.estop, &mut self.read_errors) {
+            self.bridge.estop(m.data);
+        }
+        for m in drain(&self.estop_reset, &mut self.read_errors) {
+            if m.data {
+                self.bridge.estop_reset();
+            }
+        }
+        for m in drain(&self.start, &mut self.read_errors) {
+            if m.data {
+                self.bridge.request_start();
+            }
+        }
+    }
+
+    /// One control period's work: read, decide, publish. Returns the command sent.
+    pub fn tick(&mut self) -> Command {
+        self.receive();
+        let now = Instant::now();
+        let command = self.bridge.tick(now);
+        self.publish(&command, now);
+        command
+    }
+
+    fn publish(&mut self, command: &Command, now: Instant) {
+        let header = Header {
+            stamp: Time::now(),
+            frame_id: "base_link".to_string(),
+        };
+        let msg = ackermann(command, self.cfg.watchdog.stop_decel, &self.frame, header.clone());
+        if self.command.publish(msg).is_err() {
+            self.publish_errors += 1;
+        }
+        if let Some(p) = &self.pacmod {
+            let (steer, accel, brake) = pacmod3(command, &self.cfg, header.clone());
+            let ok = p.steering.publish(steer).is_ok()
+                & p.accel.publish(accel).is_ok()
+                & p.brake.publish(brake).is_ok();
+            if !ok {
+                self.publish_errors += 1;
+            }
+        }
+        let diag = DiagnosticArray {
+            header,
+            status: vec![self.bridge.diagnostics(command, now)],
+        };
+        if self.diagnostics.publish(diag).is_err() {
+            self.publish_errors += 1;
+        }
+    }
+
+    /// Runs at the control period until `shutdown` is set or the bridge has finished its
+    /// episodes; returns the summary (the records are written at the end of every episode
+    /// and once more here).
+    pub fn run(&mut self, shutdown: &AtomicBool) -> RunSummary {
+        let period = Duration::from_secs_f64(self.cfg.period);
+        let mut next = Instant::now() + period;
+        while !shutdown.load(Ordering::Relaxed) && !self.bridge.finished() {
+            self.receive();
+            let now = Instant::now();
+            if now >= next {
+                self.tick();
+                next += period;
+                if next < now {
+                    // A tick overran a whole period: keep the phase, skip the missed ticks.
+                    let behind = now.duration_since(next).as_secs_f64() / period.as_secs_f64();
+                    next += period.mul_f64(behind.ceil());
+                }
+            } else {
+                std::thread::sleep((next - now).min(Duration::from_millis(2)));
+            }
+        }
+        let _ = self.bridge.write_records();
+        self.bridge.summary()
+    }
+}
+
+/// The Ackermann command of a tick: a stop is zero steering, zero speed and −`stop_decel`.
+pub fn ackermann(
+    command: &Command,
+    stop_decel: f64,
+    frame: &RoadFrame,
+    header: Header,
+) -> AckermannDriveStamped {
+    let drive = match *command {
+        Command::Drive { control, speed } => {
+            // Road-frame speed back to map metres per second.
+            let (_, _, _, map_speed) = frame.to_map(&bait::sim::VehicleState {
+                v: speed,
+                ..Default::default()
+            });
+            AckermannDrive {
+                steering_angle: control.steer as f32,
+                steering_angle_velocity: 0.0,
+                speed: map_speed as f32,
+                acceleration: control.accel as f32,
+                jerk: 0.0,
+            }
+        }
+        Command::Stop(_) => AckermannDrive {
+            steering_angle: 0.0,
+            steering_angle_velocity: 0.0,
+            speed: 0.0,
+            acceleration: -(stop_decel as f32),
+            jerk: 0.0,
+        },
+    };
+    AckermannDriveStamped { header, drive }
+}
+
+/// The PACMod 3 commands of a tick: steering-wheel angle, accelerator and brake pedal
+/// fractions; a stop is zero steering, no throttle and full brake.
+pub fn pacmod3(
+    command: &Command,
+    cfg: &RosConfig,
+    header: Header,
+) -> (SteeringCmd, SystemCmdFloat, SystemCmdFloat) {
+    let o = &cfg.output;
+    let (wheel, throttle, brake) = match *command {
+        Command::Drive { control, .. } => (
+            control.steer * o.steering_ratio,
+            (control.accel / o.accel_full).clamp(0.0, 1.0),
+            (-control.accel / o.brake_full).clamp(0.0, 1.0),
+        ),
+        Command::Stop(_) => (0.0, 0.0, 1.0),
+    };
+    let system = |command: f64| SystemCmdFloat {
+        header: header.clone(),
+        enable: true,
+        ignore_overrides: false,
+        clear_override: false,
+        command: command as f32,
+    };
+    (
+        SteeringCmd {
+            header: header.clone(),
+            enable: true,
+            ignore_overrides: false,
+            clear_override: false,
+            command: wheel as f32,
+            rotation_rate: o.steering_rate as f32,
+        },
+        system(throttle),
+        system(brake),
+    )
+}
+
+/// Whether an Ackermann command is the stop [`ackermann`] sends (zero steering and speed,
+/// a deceleration of at least `stop_decel`).
+pub fn is_stop(d: &AckermannDrive, stop_decel: f64) -> bool {
+    d.steering_angle == 0.0 && d.speed == 0.0 && f64::from(d.acceleration) <= -stop_decel + 1e-6
+}
