@@ -688,3 +688,105 @@ pub struct RunSummary {
     /// Rejected human-car odometry messages per kind.
     pub rejected_human: std::collections::BTreeMap<String, u64>,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::input::RoadFrame;
+    use crate::sim::odometry;
+    use std::time::Duration;
+
+    fn feed(b: &mut Bridge, cfg: &RosConfig, s: &JointState, at: Instant) {
+        let frame = RoadFrame::new(cfg.road);
+        assert_eq!(
+            b.ego_odom(&odometry(&frame, cfg, &s.robot, "base_link"), at),
+            None
+        );
+        assert_eq!(b.human_odom(&odometry(&frame, cfg, &s.human, "h"), at), None);
+    }
+
+    fn bridge(budget: f64) -> (Bridge, RosConfig, Config) {
+        let mut cfg = RosConfig::default();
+        cfg.watchdog.plan_budget = budget;
+        let mut model = Config::default();
+        model.experiment.steps = 4;
+        (Bridge::new(&cfg, &model, None), cfg, model)
+    }
+
+    #[test]
+    fn startup_stops_until_both_odometries_and_a_start_request() {
+        let (mut b, cfg, model) = bridge(1.0);
+        let s = World::new(&model.world).reset();
+        let t = Instant::now();
+        b.request_start();
+        assert_eq!(b.tick(t), Command::Stop(StopReason::Startup));
+        let frame = RoadFrame::new(cfg.road);
+        b.ego_odom(&odometry(&frame, &cfg, &s.robot, "base_link"), t);
+        assert_eq!(b.tick(t), Command::Stop(StopReason::Startup));
+        b.human_odom(&odometry(&frame, &cfg, &s.human, "h"), t);
+        assert!(!b.tick(t).is_stop());
+        assert_eq!(b.stats.watchdog_stops, 0);
+    }
+
+    #[test]
+    fn an_overrun_sends_the_last_safe_plans_next_action_and_is_recorded() {
+        // Budget: a nanosecond of the period, so every step overruns.
+        let (mut b, cfg, model) = bridge(1e-9);
+        let world = World::new(&model.world);
+        let mut s = world.reset();
+        let mut t = Instant::now();
+        feed(&mut b, &cfg, &s, t);
+        b.request_start();
+        let Command::Drive { control: first, .. } = b.tick(t) else {
+            panic!("the episode should start")
+        };
+        let plan = b.session().controller().plan().to_vec();
+        assert!(plan.len() >= 2);
+        assert_eq!(first, plan[0]);
+        s = world.propagate(&s, first, Control::default());
+        t += Duration::from_secs(1);
+        feed(&mut b, &cfg, &s, t);
+        let Command::Drive { control, .. } = b.tick(t) else {
+            panic!("still driving")
+        };
+        assert_eq!(control, world.robot.clip(plan[1]));
+        assert_eq!(b.stats.overruns, 1);
+        assert!(b.events.iter().any(|e| e.event == "overrun"));
+        // The filter hears the action the car was sent: the next step's record carries it.
+        s = world.propagate(&s, control, Control::default());
+        t += Duration::from_secs(1);
+        feed(&mut b, &cfg, &s, t);
+        b.tick(t);
+        assert_eq!(b.steps[1].robot_steer, plan[1].steer);
+        assert_eq!(b.steps[1].robot_accel, plan[1].accel);
+    }
+
+    #[test]
+    fn an_episode_ends_on_its_step_count_and_writes_the_records() {
+        let (mut b, cfg, model) = bridge(1.0);
+        let dir = std::env::temp_dir().join(format!("bait-ros-bridge-{}", std::process::id()));
+        b.out = Some(dir.clone());
+        let world = World::new(&model.world);
+        let mut s = world.reset();
+        let mut t = Instant::now();
+        feed(&mut b, &cfg, &s, t);
+        b.request_start();
+        let mut command = b.tick(t);
+        let mut ticks = 1;
+        while let Command::Drive { control, .. } = command {
+            s = world.propagate(&s, control, Control::default());
+            t += Duration::from_secs(1);
+            feed(&mut b, &cfg, &s, t);
+            command = b.tick(t);
+            ticks += 1;
+        }
+        assert_eq!(command, Command::Stop(StopReason::Idle));
+        assert_eq!((ticks, b.stats.steps, b.stats.episodes), (5, 4, 1));
+        let steps = std::fs::read_to_string(dir.join("steps.csv")).unwrap();
+        assert_eq!(steps.lines().count(), 5);
+        assert!(steps.starts_with("controller,trial,episode,step,robot_x"));
+        let episodes = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
+        assert_eq!(episodes.lines().count(), 2);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -183,7 +183,7 @@ impl OdomInput {
 
     /// Judges a message that arrived at `now`; returns the rejection, if any.
     pub fn receive(&mut self, msg: &Odometry, now: Instant) -> Option<Rejection> {
-        let verdict = self.judge(msg);
+        let verdict = self.judge(msg, now);
         match verdict {
             Ok((state, stamp)) => {
                 self.last = Some((state, stamp, now));
@@ -203,7 +203,7 @@ impl OdomInput {
         }
     }
 
-    fn judge(&mut self, msg: &Odometry) -> Result<(VehicleState, f64), Rejection> {
+    fn judge(&mut self, msg: &Odometry, now: Instant) -> Result<(VehicleState, f64), Rejection> {
         let p = &msg.pose.pose;
         let q = &p.orientation;
         let lin = &msg.twist.twist.linear;
@@ -221,9 +221,12 @@ impl OdomInput {
         ];
         let q_norm = (q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w).sqrt();
         if values.iter().any(|v| !v.is_finite()) || !(0.5..=1.5).contains(&q_norm) {
+            // The stream is broken: the next valid message starts a new reference.
+            self.reference = None;
             return Err(Rejection::NonFinite);
         }
         if msg.header.frame_id != self.frame_id {
+            self.reference = None;
             return Err(Rejection::WrongFrame);
         }
         let stamp = msg.header.stamp.as_secs_f64();
@@ -236,7 +239,12 @@ impl OdomInput {
         if !state.x.is_finite() || !state.y.is_finite() || !state.v.is_finite() {
             return Err(Rejection::NonFinite);
         }
-        let reference = self.reference.replace(state);
+        // A jump is measured between consecutive messages of an unbroken stream; after a gap
+        // (the last accepted message is stale) the car may have moved on legitimately.
+        let gap = self
+            .last
+            .is_none_or(|(_, _, at)| now.saturating_duration_since(at) > self.stale_after);
+        let reference = self.reference.replace(state).filter(|_| !gap);
         if state.v.abs() > self.max_speed {
             return Err(Rejection::Speed);
         }

@@ -122,6 +122,9 @@ pub fn isolate_test(name: &str) -> bool {
         );
         return false;
     }
+    // One namespace at a time: the tests time a control loop, so they do not share the CPU.
+    static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _guard = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let exe = std::env::current_exe().expect("the test binary's path");
     let out = Command::new("unshare")
         .args(unshare_args())

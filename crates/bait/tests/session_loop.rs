@@ -191,3 +191,40 @@ fn bad_calls_and_observations_change_nothing() {
     assert_eq!(e.outcome.steps, cfg.experiment.steps);
     assert_eq!(s.episode(), 1);
 }
+
+#[test]
+fn resync_reanchors_without_a_filter_update_and_override_changes_the_action_heard() {
+    let cfg = small();
+    let world = World::new(&cfg.world);
+    let mut s = session(&cfg, ControllerKind::BaitAdapt, 5);
+    assert_eq!(
+        s.resync(world.reset(), Control::default()).unwrap_err(),
+        SessionError::NoEpisode
+    );
+    let start = world.reset();
+    let control = s.begin_episode(start).unwrap().control;
+    let first = world.propagate(&start, control, Control::default());
+    s.step(first, HumanInput::Grid(0)).unwrap();
+    let before = s.posterior();
+    // A gap: the car braked for a while and is observed elsewhere.
+    let mut moved = first;
+    moved.robot.x += 3.0;
+    moved.human.x += 2.0;
+    let brake = Control::new(0.0, -0.5);
+    assert_eq!(
+        s.resync(moved, Control::new(f64::NAN, 0.0)).unwrap_err(),
+        SessionError::NonFiniteControl
+    );
+    let d = s.resync(moved, brake).unwrap();
+    assert_eq!(s.posterior(), before, "the filter hears nothing of the gap");
+    assert_eq!(s.step_index(), Some(1));
+    assert_eq!(s.state(), Some(moved));
+    assert_eq!(s.robot_held(), brake);
+    // The car applies another action than planned: the step reports the applied one.
+    let applied = Control::new(0.0, 0.1);
+    assert_ne!(applied, d.control);
+    s.override_action(applied).unwrap();
+    let next = world.propagate(&moved, applied, Control::default());
+    let r = s.step(next, HumanInput::Grid(0)).unwrap();
+    assert_eq!((r.step, r.robot_action, r.from), (1, applied, moved));
+}

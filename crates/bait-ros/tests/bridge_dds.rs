@@ -1,0 +1,458 @@
+//! The BAIT node over real DDS (RustDDS participants on the loopback of a network namespace
+//! each test creates): odometry in, commands out at the period; the watchdog; the e-stop
+//! latch and reset; bad messages; the PACMod 3 adapter.
+//!
+//! A test rig plays the vehicle: its own ROS 2 node publishes both odometries (the scene's
+//! start poses moving along the road) and the e-stop/start topics, and subscribes to the
+//! node's command, PACMod and diagnostics topics. The rig and the node share one thread, so
+//! the timeline (when odometry stops, when the first stop command arrives) is exact.
+
+use bait::sim::{JointState, World};
+use bait_ros::config::Adapter;
+use bait_ros::input::RoadFrame;
+use bait_ros::msg::{AckermannDriveStamped, Bool, DiagnosticArray, Odometry, SystemCmdFloat, Time};
+use bait_ros::netns::isolate_test;
+use bait_ros::node::{advertise, context, drain, is_stop, new_node, subscribe, BaitNode};
+use bait_ros::sim::odometry;
+use bait_ros::RosConfig;
+use ros2_client::{Node, Publisher, Subscription};
+use std::time::{Duration, Instant};
+
+const PERIOD: f64 = 0.1;
+
+struct Rig {
+    cfg: RosConfig,
+    node: BaitNode,
+    frame: RoadFrame,
+    _test_node: Node,
+    ego: Publisher<Odometry>,
+    human: Publisher<Odometry>,
+    estop: Publisher<Bool>,
+    estop_reset: Publisher<Bool>,
+    start: Publisher<Bool>,
+    commands: Subscription<AckermannDriveStamped>,
+    brake: Subscription<SystemCmdFloat>,
+    diagnostics: Subscription<DiagnosticArray>,
+    t0: Instant,
+    next_tick: Instant,
+    last_odom: Instant,
+    scene: JointState,
+    /// Odometry is published while true.
+    feeding: bool,
+    /// (time since t0, command) as received over DDS.
+    received: Vec<(f64, AckermannDriveStamped)>,
+    brakes: Vec<f32>,
+    /// (time since t0, the command was a stop) of every tick, as the node decided it.
+    ticks: Vec<(f64, bool)>,
+    diags: Vec<DiagnosticArray>,
+    errors: u64,
+    /// Time of the last odometry published.
+    last_published: f64,
+}
+
+impl Rig {
+    fn new(adapter: Adapter) -> Self {
+        let mut cfg = RosConfig {
+            period: PERIOD,
+            ..RosConfig::default()
+        };
+        cfg.output.adapter = adapter;
+        // A map frame away from the road frame: UTM-like origin, lane heading north-east.
+        cfg.road.origin_x = 500_000.0;
+        cfg.road.origin_y = 4_400_000.0;
+        cfg.road.heading = 0.7;
+        let mut model = bait::Config::default();
+        model.experiment.steps = 10_000;
+        // A lighter planner: the tests time the loop, not the planner.
+        model.planner.samples = 64;
+        let node = BaitNode::new(&cfg, &model, None).unwrap();
+        let ctx = context(cfg.domain_id, true).unwrap();
+        let mut test_node = new_node(&ctx, "vehicle_rig").unwrap();
+        let t = &cfg.topics;
+        let now = Instant::now();
+        Self {
+            ego: advertise(&mut test_node, &t.ego_odom).unwrap(),
+            human: advertise(&mut test_node, &t.human_odom).unwrap(),
+            estop: advertise(&mut test_node, &t.estop).unwrap(),
+            estop_reset: advertise(&mut test_node, &t.estop_reset).unwrap(),
+            start: advertise(&mut test_node, &t.episode_start).unwrap(),
+            commands: subscribe(&mut test_node, &t.command).unwrap(),
+            brake: subscribe(&mut test_node, &t.pacmod_brake).unwrap(),
+            diagnostics: subscribe(&mut test_node, &t.diagnostics).unwrap(),
+            _test_node: test_node,
+            frame: RoadFrame::new(cfg.road),
+            scene: World::new(&model.world).reset(),
+            node,
+            cfg,
+            t0: now,
+            next_tick: now,
+            last_odom: now,
+            feeding: false,
+            received: Vec::new(),
+            brakes: Vec::new(),
+            ticks: Vec::new(),
+            diags: Vec::new(),
+            errors: 0,
+            last_published: f64::NAN,
+        }
+    }
+
+    fn now(&self) -> f64 {
+        self.t0.elapsed().as_secs_f64()
+    }
+
+    /// Runs the node and the rig for `secs`; `bad` may replace the ego odometry message.
+    fn run_with(&mut self, secs: f64, mut bad: impl FnMut(&mut Odometry)) {
+        let end = Instant::now() + Duration::from_secs_f64(secs);
+        while Instant::now() < end {
+            let now = Instant::now();
+            if self.feeding && now.duration_since(self.last_odom) >= Duration::from_millis(20) {
+                // Both cars move along the road at their speed (model time = wall time × 10).
+                let dt = now.duration_since(self.last_odom).as_secs_f64() * 10.0;
+                self.scene.robot.x += self.scene.robot.v * dt;
+                self.scene.human.x += self.scene.human.v * dt;
+                self.last_odom = now;
+                let mut ego = odometry(&self.frame, &self.cfg, &self.scene.robot, "base_link");
+                bad(&mut ego);
+                let _ = self.ego.publish(ego);
+                let _ = self.human.publish(odometry(
+                    &self.frame,
+                    &self.cfg,
+                    &self.scene.human,
+                    "human_base_link",
+                ));
+                self.last_published = self.now();
+            }
+            // The node reads its subscriptions continuously and ticks at the period, as
+            // `BaitNode::run` does.
+            self.node.receive();
+            if now >= self.next_tick {
+                let command = self.node.tick();
+                self.ticks.push((self.now(), command.is_stop()));
+                self.next_tick += Duration::from_secs_f64(PERIOD);
+            }
+            let t = self.now();
+            for c in drain(&self.commands, &mut self.errors) {
+                self.received.push((t, c));
+            }
+            self.brakes
+                .extend(drain(&self.brake, &mut self.errors).iter().map(|b| b.command));
+            self.diags.extend(drain(&self.diagnostics, &mut self.errors));
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    fn run(&mut self, secs: f64) {
+        self.run_with(secs, |_| {});
+    }
+
+    fn start_episode(&mut self) {
+        self.last_odom = Instant::now();
+        self.feeding = true;
+        self.run(0.3);
+        self.start.publish(Bool { data: true }).unwrap();
+        self.run(0.4);
+    }
+
+    fn is_stop(&self, c: &AckermannDriveStamped) -> bool {
+        is_stop(&c.drive, self.cfg.watchdog.stop_decel)
+    }
+
+    /// Commands received after `t`.
+    fn since(&self, t: f64) -> impl Iterator<Item = &(f64, AckermannDriveStamped)> {
+        self.received.iter().filter(move |(at, _)| *at > t)
+    }
+
+    /// Waits (running) until every participant has matched: the rig hears the node's
+    /// commands, and the node hears the rig (an e-stop reset is harmless before any e-stop).
+    fn discover(&mut self) {
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while self.received.is_empty() {
+            assert!(Instant::now() < deadline, "DDS discovery did not complete");
+            self.run(0.05);
+        }
+        self.run(0.3);
+    }
+}
+
+#[test]
+fn bridge_takes_odometry_and_commands_at_the_period_over_dds() {
+    if !isolate_test("bridge_takes_odometry_and_commands_at_the_period_over_dds") {
+        return;
+    }
+    let mut rig = Rig::new(Adapter::Pacmod3);
+    rig.discover();
+    // Startup: without odometry every command is a stop, and PACMod brakes fully.
+    rig.run(0.5);
+    assert!(rig.received.len() >= 4);
+    assert!(rig.received.iter().all(|(_, c)| rig.is_stop(c)));
+    assert!(!rig.brakes.is_empty() && rig.brakes.iter().all(|&b| b == 1.0));
+    // Odometry alone does not start an episode: still stops.
+    rig.last_odom = Instant::now();
+    rig.feeding = true;
+    let before_start = rig.now();
+    rig.run(0.4);
+    assert!(rig.since(before_start).all(|(_, c)| rig.is_stop(c)));
+    rig.start.publish(Bool { data: true }).unwrap();
+    let started = rig.now();
+    rig.run(2.0);
+    let driving: Vec<f64> = rig
+        .since(started)
+        .filter(|(_, c)| !rig.is_stop(c))
+        .map(|(t, _)| *t)
+        .collect();
+    assert!(driving.len() >= 15, "{} driving commands in 2 s", driving.len());
+    assert!(
+        driving[0] - started < 3.0 * PERIOD,
+        "first drive {:.3} s after the start",
+        driving[0] - started
+    );
+    // Commands arrive at the control period (median gap within half a period of it).
+    let mut gaps: Vec<f64> = driving.windows(2).map(|w| w[1] - w[0]).collect();
+    gaps.sort_by(f64::total_cmp);
+    let median = gaps[gaps.len() / 2];
+    assert!((median - PERIOD).abs() < 0.5 * PERIOD, "median gap {median:.3} s");
+    // Driving commands carry the controller's control within the car's bounds, in base_link.
+    let world = World::new(&bait::Config::default().world);
+    for (_, c) in rig.since(started).filter(|(_, c)| !rig.is_stop(c)) {
+        assert!(f64::from(c.drive.steering_angle.abs()) <= world.robot.steer_max + 1e-6);
+        assert!(f64::from(c.drive.acceleration.abs()) <= world.robot.accel_max + 1e-6);
+        assert_eq!(c.header.frame_id, "base_link");
+    }
+    // PACMod gets commands too, no longer full brake.
+    assert!(rig.brakes.iter().any(|&b| b < 1.0));
+    // The session heard the steps, in the road frame (start poses back from the UTM frame).
+    let b = rig.node.bridge();
+    assert!(b.stats.steps >= 15);
+    let first = &b.steps[0];
+    assert!((first.robot_y - 10.0).abs() < 1e-6 && (first.human_y).abs() < 1e-6);
+    assert!(first.robot_x >= 13.0 - 1e-6 && first.robot_theta.abs() < 1e-9);
+    // Diagnostics carry the posterior, β, cost terms, gate and timing.
+    let last = rig.diags.last().unwrap();
+    let status = &last.status[0];
+    for key in [
+        "phi_hat",
+        "z_hat",
+        "b_y",
+        "beta",
+        "costs",
+        "gated",
+        "gated_fraction",
+        "step_ms",
+        "overrun",
+    ] {
+        assert!(status.value(key).is_some(), "diagnostics lack `{key}`");
+    }
+    let phi: f64 = status.value("phi_hat").unwrap().parse().unwrap();
+    assert!(phi > 0.0 && phi < 1.0);
+    assert!(status.value("costs").unwrap().contains("task.lane="));
+}
+
+#[test]
+fn watchdog_stops_on_stale_odometry_and_resumes_with_fresh_data() {
+    if !isolate_test("watchdog_stops_on_stale_odometry_and_resumes_with_fresh_data") {
+        return;
+    }
+    let mut rig = Rig::new(Adapter::Ackermann);
+    rig.discover();
+    rig.start_episode();
+    rig.run(0.5);
+    assert!(rig.received.iter().rev().take(3).all(|(_, c)| !rig.is_stop(c)));
+    let steps_before = rig.node.bridge().stats.steps;
+    // The odometry publisher stops.
+    rig.feeding = false;
+    let last_odom = rig.last_published;
+    rig.run(0.6);
+    let first_stop = rig
+        .since(last_odom)
+        .find(|(_, c)| rig.is_stop(c))
+        .map(|(t, _)| *t)
+        .expect("a stop command after the odometry stopped");
+    let stale_after = rig.cfg.stale_after();
+    // Never a stop while the data is younger than 2 periods; the node's first stop is the
+    // first tick after that (ticks come every period; a slow machine may delay one).
+    let first_stop_tick = rig
+        .ticks
+        .iter()
+        .find(|(t, stop)| *t > last_odom && *stop)
+        .map(|(t, _)| *t)
+        .unwrap();
+    assert!(
+        rig.ticks
+            .iter()
+            .filter(|(t, _)| *t > last_odom && *t < last_odom + stale_after)
+            .all(|(_, stop)| !stop),
+        "stopped before the data was stale"
+    );
+    assert!(first_stop_tick - last_odom > stale_after);
+    assert!(
+        first_stop_tick - last_odom <= stale_after + 2.0 * PERIOD,
+        "first stop {:.3} s after the last odometry",
+        first_stop_tick - last_odom
+    );
+    // Over DDS: the stop arrives, and every command from it until fresh data is a stop.
+    assert!(first_stop >= first_stop_tick);
+    assert!(rig.since(first_stop - 1e-9).all(|(_, c)| rig.is_stop(c)));
+    let steps_paused = rig.node.bridge().stats.steps;
+    // The data returns.
+    rig.last_odom = Instant::now();
+    rig.feeding = true;
+    rig.run(0.05);
+    let returned = rig.now() - 0.05;
+    rig.run(0.6);
+    let resume = rig
+        .since(returned)
+        .find(|(_, c)| !rig.is_stop(c))
+        .map(|(t, _)| *t)
+        .expect("driving resumes with fresh odometry");
+    assert!(
+        resume - returned <= 2.0 * PERIOD + 0.05,
+        "resumed {:.3} s after the data returned",
+        resume - returned
+    );
+    let b = rig.node.bridge();
+    assert_eq!(b.stats.watchdog_stops, 1);
+    assert!(b.stats.steps > steps_paused);
+    let events: Vec<&str> = b.events.iter().map(|e| e.event.as_str()).collect();
+    let stop_at = events.iter().position(|&e| e == "watchdog_stop").expect("logged");
+    assert!(events[stop_at..].contains(&"resume"));
+    eprintln!(
+        "watchdog timeline (s since the rig started; period {PERIOD} s, stale after {stale_after} s): \
+         last odometry {last_odom:.3}, first stop tick {first_stop_tick:.3} (+{:.3}), first stop command received over DDS {first_stop:.3}, data back {returned:.3}, \
+         first driving command {resume:.3} (+{:.3}); steps before/while stopped/after: {steps_before}/{steps_paused}/{}; \
+         logged: {}",
+        first_stop_tick - last_odom,
+        resume - returned,
+        b.stats.steps,
+        b.events
+            .iter()
+            .filter(|e| e.event == "watchdog_stop" || e.event == "resume")
+            .map(|e| format!("{} at {:.3} ({})", e.event, e.t, e.detail))
+            .collect::<Vec<_>>()
+            .join("; ")
+    );
+}
+
+#[test]
+fn emergency_stop_latches_until_an_explicit_reset() {
+    if !isolate_test("emergency_stop_latches_until_an_explicit_reset") {
+        return;
+    }
+    let mut rig = Rig::new(Adapter::Ackermann);
+    rig.discover();
+    rig.start_episode();
+    assert!(!rig.is_stop(&rig.received.last().unwrap().1));
+    rig.estop.publish(Bool { data: true }).unwrap();
+    rig.run(0.05);
+    let pressed = rig.now();
+    rig.run(0.4);
+    assert!(rig.since(pressed + PERIOD).all(|(_, c)| rig.is_stop(c)));
+    // Released: still latched.
+    rig.estop.publish(Bool { data: false }).unwrap();
+    rig.run(0.05);
+    let released = rig.now();
+    rig.run(0.4);
+    assert!(rig.since(released).count() >= 3);
+    assert!(rig.since(released).all(|(_, c)| rig.is_stop(c)));
+    // A reset while the e-stop is asserted again is refused.
+    rig.estop.publish(Bool { data: true }).unwrap();
+    rig.run(0.05);
+    rig.estop_reset.publish(Bool { data: true }).unwrap();
+    rig.run(0.05);
+    let refused = rig.now();
+    rig.run(0.3);
+    assert!(rig.since(refused).all(|(_, c)| rig.is_stop(c)));
+    assert!(rig.node.bridge().estop_latched());
+    // Released and reset: driving resumes.
+    rig.estop.publish(Bool { data: false }).unwrap();
+    rig.run(0.05);
+    rig.estop_reset.publish(Bool { data: true }).unwrap();
+    rig.run(0.05);
+    let reset = rig.now();
+    rig.run(0.4);
+    assert!(rig.since(reset).any(|(_, c)| !rig.is_stop(c)));
+    let b = rig.node.bridge();
+    assert!(!b.estop_latched());
+    let events: Vec<&str> = b.events.iter().map(|e| e.event.as_str()).collect();
+    assert!(events.contains(&"estop_latched"));
+    assert!(events.contains(&"estop_reset_refused"));
+    assert!(events.contains(&"estop_reset"));
+}
+
+#[test]
+fn bad_messages_stop_the_car_or_are_dropped() {
+    if !isolate_test("bad_messages_stop_the_car_or_are_dropped") {
+        return;
+    }
+    let mut rig = Rig::new(Adapter::Ackermann);
+    rig.discover();
+    rig.start_episode();
+    let drive_ok = |rig: &Rig, t: f64| rig.since(t).any(|(_, c)| !rig.is_stop(c));
+    let all_stop = |rig: &Rig, t: f64| rig.since(t).all(|(_, c)| rig.is_stop(c));
+    assert!(drive_ok(&rig, 0.0));
+
+    // NaN poses: stop until valid data returns.
+    let t = rig.now();
+    rig.run_with(0.4, |m| m.pose.pose.position.x = f64::NAN);
+    assert!(all_stop(&rig, t + PERIOD + 0.03), "NaN poses must stop the car");
+    let t = rig.now();
+    rig.run(0.4);
+    assert!(drive_ok(&rig, t));
+
+    // A wrong frame: stop.
+    let t = rig.now();
+    rig.run_with(0.4, |m| m.header.frame_id = "odom".into());
+    assert!(
+        all_stop(&rig, t + PERIOD + 0.03),
+        "a wrong frame must stop the car"
+    );
+    let t = rig.now();
+    rig.run(0.4);
+    assert!(drive_ok(&rig, t));
+
+    // Out-of-order stamps (every other message stamped a second in the past): dropped and
+    // counted; the in-order ones keep the car driving.
+    let mut flip = false;
+    let t = rig.now();
+    rig.run_with(0.5, |m| {
+        flip = !flip;
+        if flip {
+            m.header.stamp = Time::from_secs_f64(m.header.stamp.as_secs_f64() - 1.0);
+        }
+    });
+    assert!(rig.since(t).count() >= 3);
+    assert!(
+        rig.since(t).all(|(_, c)| !rig.is_stop(c)),
+        "out-of-order stamps alone must not stop the car"
+    );
+
+    // A jump beyond physical bounds: stop.
+    let t = rig.now();
+    rig.run_with(0.1, |m| m.pose.pose.position.x += 100.0);
+    rig.run_with(0.3, |m| {
+        m.pose.pose.position.x += if flip_sign() { 100.0 } else { -100.0 }
+    });
+    assert!(
+        rig.since(t + PERIOD + 0.03).any(|(_, c)| rig.is_stop(c)),
+        "a jump must stop the car"
+    );
+
+    let s = rig.node.bridge().summary();
+    assert!(s.rejected_ego["non_finite"] >= 10);
+    assert!(s.rejected_ego["wrong_frame"] >= 10);
+    assert!(s.rejected_ego["out_of_order"] >= 2);
+    assert!(s.rejected_ego["jump"] >= 1);
+    assert_eq!(s.rejected_human.values().sum::<u64>(), 0);
+    assert!(s.watchdog_stops >= 3);
+    // Nothing non-finite reached the records.
+    for r in &rig.node.bridge().steps {
+        assert!(r.robot_x.is_finite() && r.phi_hat.is_finite() && r.b_y.is_finite());
+    }
+}
+
+/// Alternates true/false across calls (a position that keeps jumping back and forth).
+fn flip_sign() -> bool {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    static FLIP: AtomicBool = AtomicBool::new(false);
+    !FLIP.fetch_xor(true, Ordering::Relaxed)
+}
