@@ -154,3 +154,63 @@ fn stats_runs_on_a_long_format_csv_and_rejects_a_broken_one() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn ros_demo_runs_the_nodes_over_dds_in_a_namespace_of_its_own() {
+    let netns = Command::new("unshare")
+        .args(["--net", "true"])
+        .status()
+        .is_ok_and(|s| s.success())
+        || Command::new("unshare")
+            .args(["--map-root-user", "--net", "true"])
+            .status()
+            .is_ok_and(|s| s.success());
+    if !netns {
+        eprintln!("\n*** SKIPPED: no network namespace can be created here (`unshare --net`) ***\n");
+        return;
+    }
+    let o = bait()
+        .args([
+            "ros",
+            "demo",
+            "--steps",
+            "6",
+            "--episodes",
+            "2",
+            "--period",
+            "0.1",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["episodes"], 2);
+    assert_eq!(v["steps"], 12);
+    assert!(v["commands_published"].as_u64().unwrap() >= 12);
+    assert_eq!(v["collisions"], 0);
+    assert_eq!(v["watchdog_stops"], 0);
+    assert_eq!(v["interfaces"], serde_json::json!(["lo"]));
+    assert!(v["step_latency_ms"]["median"].as_f64().unwrap() > 0.0);
+    assert!(v["human_decisions"].as_u64().unwrap() >= 12);
+}
+
+#[test]
+fn ros_rejects_bad_node_settings_naming_the_field() {
+    let o = bait().args(["ros", "demo", "--period=-1"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("`period`"));
+    let cfg = temp("ros-bad.toml");
+    std::fs::write(&cfg, "[watchdog]\nstale_periods = 0.0\n").unwrap();
+    let o = bait()
+        .args(["ros", "demo", "--ros-config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("watchdog.stale_periods"));
+    let o = bait().args(["ros", "config"]).output().unwrap();
+    assert!(o.status.success());
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("stale_periods = 2.0") && text.contains("[topics.ego_odom]"));
+}
