@@ -86,6 +86,13 @@ pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
                 model.experiment.steps = s;
             }
             model.validate().map_err(|e| input_err(e.to_string()))?;
+            if (cfg.period - model.world.dt).abs() > 1e-9 {
+                eprintln!(
+                    "warning: the control period ({} s) differs from the model's world.dt ({} s): \
+                     the filter and the planner assume one step of world.dt per period",
+                    cfg.period, model.world.dt
+                );
+            }
             let mut node = bait_ros::node::BaitNode::new(&cfg, &model, Some(&out))?;
             if let Some(n) = max_episodes {
                 node.bridge_mut().set_max_episodes(n);

@@ -19,7 +19,9 @@
 //!    action is sent instead ([`Session::override_action`], so the filter hears what the car
 //!    did) and the overrun is logged.
 //!
-//! Every safety event goes to `safety.csv` (time, episode, step, event, detail).
+//! Every safety event goes to `safety.csv` (time, episode, step, event, detail). With an output
+//! folder the files are rewritten (atomically) after every step, so a killed node loses at
+//! most the step in flight.
 
 use crate::config::RosConfig;
 use crate::input::{Health, OdomInput, Rejection};
@@ -402,6 +404,10 @@ impl Bridge {
         };
         self.stats.steps += 1;
         self.stats.step_ms.push(elapsed_ms);
+        // A killed node loses at most the step in flight.
+        if let Err(e) = self.write_records() {
+            self.log("write_error", e.to_string());
+        }
         self.last_step_ms = elapsed_ms;
         let next = match next {
             Some(d) if !merged => d,

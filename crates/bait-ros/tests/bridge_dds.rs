@@ -146,12 +146,19 @@ impl Rig {
         self.run_with(secs, |_| {});
     }
 
+    /// Feeds odometry and asks for an episode until the node drives (a start published
+    /// before discovery matched the node's reader would be lost).
     fn start_episode(&mut self) {
         self.last_odom = Instant::now();
         self.feeding = true;
         self.run(0.3);
-        self.start.publish(Bool { data: true }).unwrap();
-        self.run(0.4);
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while !self.ticks.last().is_some_and(|(_, stop)| !stop) {
+            assert!(Instant::now() < deadline, "the episode did not start");
+            self.start.publish(Bool { data: true }).unwrap();
+            self.run(0.3);
+        }
+        self.run(0.3);
     }
 
     fn is_stop(&self, c: &AckermannDriveStamped) -> bool {
@@ -193,9 +200,18 @@ fn bridge_takes_odometry_and_commands_at_the_period_over_dds() {
     let before_start = rig.now();
     rig.run(0.4);
     assert!(rig.since(before_start).all(|(_, c)| rig.is_stop(c)));
-    rig.start.publish(Bool { data: true }).unwrap();
-    let started = rig.now();
-    rig.run(2.0);
+    // (Repeated if it was published before discovery matched the node's reader.)
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let started = loop {
+        rig.start.publish(Bool { data: true }).unwrap();
+        let at = rig.now();
+        rig.run(0.3);
+        if rig.ticks.iter().any(|(t, stop)| *t > at && !stop) {
+            break at;
+        }
+        assert!(Instant::now() < deadline, "the episode did not start");
+    };
+    rig.run(1.7);
     let driving: Vec<f64> = rig
         .since(started)
         .filter(|(_, c)| !rig.is_stop(c))

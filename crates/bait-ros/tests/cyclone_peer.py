@@ -226,6 +226,7 @@ def drive(seconds):
     commands = []
     sent = 0
     started = None
+    last_start = 0.0
     t0 = time.time()
     # The scene's start poses (road frame = map frame in the test), both cars at 1.5 m/s.
     ego, human = [13.0, 10.0], [0.0, 0.0]
@@ -241,9 +242,13 @@ def drive(seconds):
         ego_w.write(odometry(ego[0], ego[1], 0.0, v))
         human_w.write(odometry(human[0], human[1], 0.0, v))
         sent += 1
-        if started is None and now - t0 > 1.0:
+        # Ask for the episode every half second (a start sent before discovery matched the
+        # bridge's reader is lost; the bridge ignores starts while an episode is open).
+        if now - t0 > 1.0 and (started is None or now - last_start > 0.5):
             start_w.write(Bool(data=True))
-            started = now
+            last_start = now
+            if started is None:
+                started = now
         for s in cmd_r.take(N=100):
             if isinstance(s, AckermannDriveStamped):
                 d = s.drive
