@@ -153,7 +153,7 @@ impl Rig {
         self.feeding = true;
         self.run(0.3);
         let deadline = Instant::now() + Duration::from_secs(10);
-        while !self.ticks.last().is_some_and(|(_, stop)| !stop) {
+        while self.ticks.last().is_none_or(|(_, stop)| *stop) {
             assert!(Instant::now() < deadline, "the episode did not start");
             self.start.publish(Bool { data: true }).unwrap();
             self.run(0.3);
