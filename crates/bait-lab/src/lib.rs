@@ -5,6 +5,7 @@
 
 pub mod bench;
 pub mod experiment;
+pub mod label;
 pub mod metrics;
 pub mod paper;
 pub mod plot;

@@ -1,0 +1,919 @@
+//! Pseudo-labels (φ̂^GT, ẑ^GT) for drivers whose latent state is unknown, by joint trajectory
+//! optimisation (paper §V "Estimation Robustness", eq. pseudo_label).
+//!
+//! Each participant × condition sequence (every recorded step of a trial, episodes in play
+//! order) is labelled by minimising [`objective::Objective`] with `argmin`'s L-BFGS (Moré–
+//! Thuente line search) and the analytic gradient. The feature table r̄(s^t, a_R held, a) of
+//! every grid action is rebuilt from the recorded state with the run's human model
+//! (`config.toml` of the records folder); the robot action held is the robot's previous
+//! action within the episode, zero at its first step (`docs/model.md` §2). Sequences run in
+//! parallel (rayon) and each solve is sequential, so labels do not depend on the number of
+//! threads.
+//!
+//! [`label_folder`] reads a records folder (`bait run`, `bait reproduce` or `bait study
+//! export` output), [`write_labels`] writes `labels.csv` and the per-sequence objective and
+//! convergence beside it.
+
+pub mod config;
+pub mod objective;
+
+pub use config::LabelConfig;
+pub use objective::{CachedObjective, Objective, SequenceData, Terms, VARS_PER_STEP};
+
+use crate::metrics::{table1, MeanStd, TABLE1_METRICS};
+use crate::records::{read_csv, write_csv, ReadError, StepRecord, WriteError};
+use argmin::core::{Executor, State, TerminationReason, TerminationStatus};
+use argmin::solver::linesearch::MoreThuenteLineSearch;
+use argmin::solver::quasinewton::LBFGS;
+use bait::config::Config;
+use bait::human::latent::{sigmoid, StrategyModel};
+use bait::human::policy::SplitRow;
+use bait::human::{FeatureModel, Features, N_FEATURES};
+use bait::sim::{Control, JointState, VehicleState, World};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Why labelling failed as a whole (a single bad sequence is reported, not fatal).
+#[derive(Debug, thiserror::Error)]
+pub enum LabelError {
+    /// No `steps.csv` in the folder or its sub-folders.
+    #[error("no steps.csv in {0} or its sub-folders")]
+    NoRecords(String),
+    /// A records file could not be read.
+    #[error(transparent)]
+    Read(#[from] ReadError),
+    /// The folder's `config.toml` is invalid.
+    #[error("{path}: {message}")]
+    Config {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// Writing the output failed.
+    #[error(transparent)]
+    Write(#[from] WriteError),
+}
+
+/// The human model the likelihood uses: the feature map, the strategy prototypes and η.
+#[derive(Debug, Clone)]
+pub struct HumanModel {
+    /// Feature map and action grid.
+    pub features: FeatureModel,
+    /// Prototypes, fixed weights.
+    pub strategy: StrategyModel,
+    /// Rationality η.
+    pub eta: f64,
+}
+
+impl HumanModel {
+    /// The human model of an experiment configuration (the robot's model of the human).
+    pub fn from_config(cfg: &Config) -> Self {
+        Self {
+            features: FeatureModel::new(&World::new(&cfg.world), &cfg.human),
+            strategy: StrategyModel::from_config(&cfg.human),
+            eta: cfg.human.eta,
+        }
+    }
+}
+
+/// The labels of one step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LabelRecord {
+    /// Condition (the records' controller name).
+    pub condition: String,
+    /// Trial (participant).
+    pub trial: usize,
+    /// Episode index.
+    pub episode: usize,
+    /// Step index within the episode.
+    pub step: usize,
+    /// Pseudo-label φ̂^GT.
+    pub phi_label: f64,
+    /// Pseudo-label ẑ^GT, progress weight.
+    pub z_progress_label: f64,
+    /// Pseudo-label ẑ^GT, safety weight.
+    pub z_safety_label: f64,
+}
+
+/// The objective and convergence of one sequence.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SequenceReport {
+    /// Condition.
+    pub condition: String,
+    /// Trial (participant).
+    pub trial: usize,
+    /// Steps labelled (0 when the sequence was rejected).
+    pub steps: usize,
+    /// Final objective J (empty when rejected).
+    pub objective: Option<f64>,
+    /// Its action NLL term.
+    pub nll: Option<f64>,
+    /// Its coupling term.
+    pub coupling: Option<f64>,
+    /// Its anchor term.
+    pub anchor: Option<f64>,
+    /// Its φ smoothness term.
+    pub smooth_phi: Option<f64>,
+    /// Its z smoothness term.
+    pub smooth_z: Option<f64>,
+    /// L-BFGS iterations.
+    pub iterations: u64,
+    /// Root-mean-square gradient per variable at the end.
+    pub grad_rms: Option<f64>,
+    /// The solver met a tolerance (not the iteration limit, not an error).
+    pub converged: bool,
+    /// Why the solver stopped, or why the sequence was rejected.
+    pub status: String,
+}
+
+/// The labels of one sequence and its report.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SequenceLabels {
+    /// Per step, in play order (empty when the sequence was rejected).
+    pub labels: Vec<LabelRecord>,
+    /// Objective and convergence.
+    pub report: SequenceReport,
+}
+
+/// Every sequence of a records folder, labelled.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Labelling {
+    /// One entry per (condition, trial), sorted by condition then trial.
+    pub sequences: Vec<SequenceLabels>,
+}
+
+impl Labelling {
+    /// Every step label, sequence by sequence.
+    pub fn labels(&self) -> impl Iterator<Item = &LabelRecord> {
+        self.sequences.iter().flat_map(|s| &s.labels)
+    }
+
+    /// Every sequence report.
+    pub fn reports(&self) -> impl Iterator<Item = &SequenceReport> {
+        self.sequences.iter().map(|s| &s.report)
+    }
+
+    /// Labels keyed by (condition, trial, episode, step).
+    pub fn index(&self) -> BTreeMap<(String, usize, usize, usize), &LabelRecord> {
+        self.labels()
+            .map(|l| ((l.condition.clone(), l.trial, l.episode, l.step), l))
+            .collect()
+    }
+}
+
+/// Why one sequence cannot be labelled.
+fn reject(condition: &str, trial: usize, status: String) -> SequenceLabels {
+    SequenceLabels {
+        labels: Vec::new(),
+        report: SequenceReport {
+            condition: condition.to_string(),
+            trial,
+            steps: 0,
+            objective: None,
+            nll: None,
+            coupling: None,
+            anchor: None,
+            smooth_phi: None,
+            smooth_z: None,
+            iterations: 0,
+            grad_rms: None,
+            converged: false,
+            status,
+        },
+    }
+}
+
+/// Builds the objective's data from the steps of one sequence (sorted by episode, step).
+///
+/// Errors (a message) for a gap in the steps, an action outside the grid, a non-finite
+/// state, control or b_y, or a state whose features are not finite.
+pub fn sequence_data(steps: &[&StepRecord], model: &HumanModel) -> Result<SequenceData, String> {
+    let n_actions = model.features.n_actions();
+    let mut data = SequenceData {
+        rows: Vec::with_capacity(steps.len() * n_actions),
+        n_actions,
+        observed: Vec::with_capacity(steps.len()),
+        anchor: Vec::with_capacity(steps.len()),
+        episode_start: Vec::with_capacity(steps.len()),
+    };
+    let mut table: Vec<Features> = vec![[0.0; N_FEATURES]; n_actions];
+    let z_fixed = model.strategy.z_fixed;
+    for (i, r) in steps.iter().enumerate() {
+        let at = format!("episode {} step {}", r.episode, r.step);
+        let prev = i.checked_sub(1).map(|j| steps[j]);
+        let start = prev.is_none_or(|p| p.episode != r.episode);
+        if start && r.step != 0 {
+            return Err(format!("{at}: the episode does not start at step 0"));
+        }
+        if let Some(p) = prev.filter(|_| !start) {
+            if r.step != p.step + 1 {
+                return Err(format!("{at}: follows step {} (a step is missing)", p.step));
+            }
+        }
+        if r.human_action >= n_actions {
+            return Err(format!(
+                "{at}: human action {} is outside the grid of {n_actions}",
+                r.human_action
+            ));
+        }
+        let values = [
+            r.robot_x,
+            r.robot_y,
+            r.robot_theta,
+            r.robot_v,
+            r.human_x,
+            r.human_y,
+            r.human_theta,
+            r.human_v,
+            r.robot_steer,
+            r.robot_accel,
+            r.b_y,
+        ];
+        if values.iter().any(|v| !v.is_finite()) {
+            return Err(format!("{at}: a non-finite state, robot control or b_y"));
+        }
+        let state = JointState {
+            robot: VehicleState {
+                x: r.robot_x,
+                y: r.robot_y,
+                theta: r.robot_theta,
+                v: r.robot_v,
+            },
+            human: VehicleState {
+                x: r.human_x,
+                y: r.human_y,
+                theta: r.human_theta,
+                v: r.human_v,
+            },
+        };
+        let held = match prev {
+            Some(p) if !start => Control::new(p.robot_steer, p.robot_accel),
+            _ => Control::default(),
+        };
+        model.features.table_into(&state, held, &mut table);
+        if table.iter().flatten().any(|f| !f.is_finite()) {
+            return Err(format!("{at}: the features of the recorded state are not finite"));
+        }
+        data.rows
+            .extend(table.iter().map(|row| SplitRow::new(row, z_fixed)));
+        data.observed.push(r.human_action);
+        // b_y recorded at t has seen s^t → s^{t+1}; the belief the human acted on at t is the
+        // one after the previous step (the first step's own value at the sequence start).
+        data.anchor.push(prev.map_or(r.b_y, |p| p.b_y).clamp(0.0, 1.0));
+        data.episode_start.push(start);
+    }
+    Ok(data)
+}
+
+/// The starting point: φ̂ = b_y (in logit space, kept off 0 and 1), ẑ = z_tgt(b_y).
+pub fn initial_point(data: &SequenceData, strategy: &StrategyModel) -> Vec<f64> {
+    let mut x = Vec::with_capacity(VARS_PER_STEP * data.len());
+    for &b in &data.anchor {
+        let p = b.clamp(1e-3, 1.0 - 1e-3);
+        let z = strategy.target(p);
+        x.extend([(p / (1.0 - p)).ln(), z[0], z[1]]);
+    }
+    x
+}
+
+/// Solves eq. pseudo_label for one sequence's data.
+pub fn solve(data: &SequenceData, model: &HumanModel, cfg: &LabelConfig) -> Result<SolveResult, String> {
+    let objective = Objective {
+        data,
+        cfg,
+        strategy: model.strategy,
+        eta: model.eta,
+    };
+    let x0 = initial_point(data, &model.strategy);
+    let n = x0.len().max(1) as f64;
+    let solver = LBFGS::new(MoreThuenteLineSearch::new(), cfg.memory)
+        .with_tolerance_grad(cfg.tol_grad * n.sqrt())
+        .and_then(|s| s.with_tolerance_cost(cfg.tol_cost * data.len().max(1) as f64))
+        .map_err(|e| e.to_string())?;
+    let result = Executor::new(CachedObjective::new(objective), solver)
+        .configure(|state| state.param(x0).max_iters(cfg.max_iters))
+        .run()
+        .map_err(|e| format!("L-BFGS failed: {e}"))?;
+    let state = result.state();
+    let x = state
+        .get_best_param()
+        .cloned()
+        .ok_or_else(|| "L-BFGS returned no parameters".to_string())?;
+    if x.iter().any(|v| !v.is_finite()) {
+        return Err("L-BFGS produced non-finite parameters".into());
+    }
+    let mut grad = vec![0.0; x.len()];
+    let terms = objective.evaluate(&x, Some(&mut grad));
+    let grad_rms = (grad.iter().map(|g| g * g).sum::<f64>() / n).sqrt();
+    let status = state.get_termination_status();
+    let converged = matches!(
+        status,
+        TerminationStatus::Terminated(TerminationReason::SolverConverged)
+    );
+    Ok(SolveResult {
+        x,
+        terms,
+        iterations: state.get_iter(),
+        grad_rms,
+        converged,
+        status: status.to_string(),
+    })
+}
+
+/// The optimum of one sequence.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolveResult {
+    /// Parameters (u, ẑ_progress, ẑ_safety) per step.
+    pub x: Vec<f64>,
+    /// The objective's terms at `x`.
+    pub terms: Terms,
+    /// Iterations.
+    pub iterations: u64,
+    /// Root-mean-square gradient per variable at `x`.
+    pub grad_rms: f64,
+    /// A tolerance was met.
+    pub converged: bool,
+    /// The solver's termination status.
+    pub status: String,
+}
+
+impl SolveResult {
+    /// φ̂ and ẑ per step.
+    pub fn latents(&self) -> impl Iterator<Item = (f64, [f64; 2])> + '_ {
+        self.x
+            .chunks_exact(VARS_PER_STEP)
+            .map(|c| (sigmoid(c[0]), [c[1], c[2]]))
+    }
+}
+
+/// Labels one (condition, trial) sequence; a bad sequence gives a rejected report.
+pub fn label_sequence(
+    condition: &str,
+    trial: usize,
+    steps: &[&StepRecord],
+    model: &HumanModel,
+    cfg: &LabelConfig,
+) -> SequenceLabels {
+    let data = match sequence_data(steps, model) {
+        Ok(d) if !d.is_empty() => d,
+        Ok(_) => return reject(condition, trial, "rejected: no steps".into()),
+        Err(e) => return reject(condition, trial, format!("rejected: {e}")),
+    };
+    let r = match solve(&data, model, cfg) {
+        Ok(r) => r,
+        Err(e) => return reject(condition, trial, format!("failed: {e}")),
+    };
+    let labels = steps
+        .iter()
+        .zip(r.latents())
+        .map(|(s, (phi, z))| LabelRecord {
+            condition: condition.to_string(),
+            trial,
+            episode: s.episode,
+            step: s.step,
+            phi_label: phi,
+            z_progress_label: z[0],
+            z_safety_label: z[1],
+        })
+        .collect();
+    SequenceLabels {
+        labels,
+        report: SequenceReport {
+            condition: condition.to_string(),
+            trial,
+            steps: data.len(),
+            objective: Some(r.terms.total()),
+            nll: Some(r.terms.nll),
+            coupling: Some(r.terms.coupling),
+            anchor: Some(r.terms.anchor),
+            smooth_phi: Some(r.terms.smooth_phi),
+            smooth_z: Some(r.terms.smooth_z),
+            iterations: r.iterations,
+            grad_rms: Some(r.grad_rms),
+            converged: r.converged,
+            status: r.status,
+        },
+    }
+}
+
+/// Labels every (condition, trial) sequence of a set of step records, in parallel over
+/// sequences. Rows are grouped by (controller, trial) and sorted by (episode, step).
+pub fn label_steps(steps: &[StepRecord], model: &HumanModel, cfg: &LabelConfig) -> Labelling {
+    let mut groups: BTreeMap<(&str, usize), Vec<&StepRecord>> = BTreeMap::new();
+    for s in steps {
+        groups
+            .entry((s.controller.as_str(), s.trial))
+            .or_default()
+            .push(s);
+    }
+    let mut groups: Vec<((&str, usize), Vec<&StepRecord>)> = groups.into_iter().collect();
+    for (_, rows) in &mut groups {
+        rows.sort_by_key(|r| (r.episode, r.step));
+    }
+    let sequences = groups
+        .par_iter()
+        .map(|((condition, trial), rows)| label_sequence(condition, *trial, rows, model, cfg))
+        .collect();
+    Labelling { sequences }
+}
+
+/// The records of one condition folder and the configuration it was recorded with.
+#[derive(Debug, Clone)]
+pub struct ConditionRecords {
+    /// The folder holding `steps.csv`.
+    pub dir: PathBuf,
+    /// Its step rows.
+    pub steps: Vec<StepRecord>,
+    /// The configuration (`config.toml` of the folder or of the records root; defaults if
+    /// neither exists).
+    pub config: Config,
+    /// Where `config` came from (a path, or "defaults").
+    pub config_source: String,
+}
+
+/// The folders of a records root that hold `steps.csv`: the root itself (a `bait run`
+/// folder), or else its sub-folders (a `bait reproduce` or `bait study export` folder), sorted.
+pub fn condition_dirs(root: &Path) -> Result<Vec<PathBuf>, LabelError> {
+    if root.join("steps.csv").is_file() {
+        return Ok(vec![root.to_path_buf()]);
+    }
+    let entries = std::fs::read_dir(root).map_err(|source| ReadError::Io {
+        path: root.display().to_string(),
+        source,
+    })?;
+    let mut dirs: Vec<PathBuf> = entries
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.join("steps.csv").is_file())
+        .collect();
+    dirs.sort();
+    if dirs.is_empty() {
+        return Err(LabelError::NoRecords(root.display().to_string()));
+    }
+    Ok(dirs)
+}
+
+fn load_config(path: &Path) -> Result<Config, LabelError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ReadError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    Config::from_toml_str(&text).map_err(|e| LabelError::Config {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })
+}
+
+/// Reads every condition folder of a records root with its configuration.
+pub fn read_records(root: &Path) -> Result<Vec<ConditionRecords>, LabelError> {
+    let mut out = Vec::new();
+    for dir in condition_dirs(root)? {
+        let steps = read_csv::<StepRecord>(&dir.join("steps.csv"))?;
+        let (config, config_source) = [dir.join("config.toml"), root.join("config.toml")]
+            .into_iter()
+            .find(|p| p.is_file())
+            .map(|p| load_config(&p).map(|c| (c, p.display().to_string())))
+            .transpose()?
+            .unwrap_or_else(|| (Config::default(), "defaults".to_string()));
+        out.push(ConditionRecords {
+            dir,
+            steps,
+            config,
+            config_source,
+        });
+    }
+    Ok(out)
+}
+
+/// Labels every sequence of every condition folder, each with its own configuration's
+/// human model.
+pub fn label_records(records: &[ConditionRecords], cfg: &LabelConfig) -> Labelling {
+    let mut sequences = Vec::new();
+    for r in records {
+        let model = HumanModel::from_config(&r.config);
+        sequences.extend(label_steps(&r.steps, &model, cfg).sequences);
+    }
+    sequences
+        .sort_by(|a, b| (&a.report.condition, a.report.trial).cmp(&(&b.report.condition, b.report.trial)));
+    Labelling { sequences }
+}
+
+/// Reads and labels a records folder.
+pub fn label_folder(
+    root: &Path,
+    cfg: &LabelConfig,
+) -> Result<(Vec<ConditionRecords>, Labelling), LabelError> {
+    let records = read_records(root)?;
+    let labelling = label_records(&records, cfg);
+    Ok((records, labelling))
+}
+
+/// The convergence file written beside a labels file: `labels.csv` → `labels_convergence.csv`.
+pub fn convergence_path(labels: &Path) -> PathBuf {
+    let stem = labels
+        .file_stem()
+        .map_or("labels".into(), |s| s.to_string_lossy().into_owned());
+    labels.with_file_name(format!("{stem}_convergence.csv"))
+}
+
+/// Writes `labels` (one row per step) and its convergence file, each atomically.
+pub fn write_labels(path: &Path, labelling: &Labelling) -> Result<PathBuf, WriteError> {
+    write_csv(path, &labelling.labels().cloned().collect::<Vec<_>>())?;
+    let conv = convergence_path(path);
+    write_csv(&conv, &labelling.reports().cloned().collect::<Vec<_>>())?;
+    Ok(conv)
+}
+
+/// Step records whose ground-truth columns are replaced by the labels (steps without a
+/// label lose their ground truth), so [`crate::metrics::table1`] gives Table I against the
+/// pseudo-labels, as the paper's in-person rows are computed.
+pub fn with_labels_as_truth(steps: &[StepRecord], labels: &Labelling) -> Vec<StepRecord> {
+    let index = labels.index();
+    steps
+        .iter()
+        .map(|s| {
+            let l = index.get(&(s.controller.clone(), s.trial, s.episode, s.step));
+            let mut r = s.clone();
+            r.phi_gt = l.map(|l| l.phi_label);
+            r.z_gt_progress = l.map(|l| l.z_progress_label);
+            r.z_gt_safety = l.map(|l| l.z_safety_label);
+            r
+        })
+        .collect()
+}
+
+/// Step records whose estimate columns are replaced by the labels (steps without a label are
+/// dropped), so [`crate::metrics::table1`] scores the labels against the ground truth.
+pub fn with_labels_as_estimate(steps: &[StepRecord], labels: &Labelling) -> Vec<StepRecord> {
+    let index = labels.index();
+    steps
+        .iter()
+        .filter_map(|s| {
+            let l = index.get(&(s.controller.clone(), s.trial, s.episode, s.step))?;
+            let mut r = s.clone();
+            r.phi_hat = l.phi_label;
+            r.z_hat_progress = l.z_progress_label;
+            r.z_hat_safety = l.z_safety_label;
+            Some(r)
+        })
+        .collect()
+}
+
+/// For one condition: the labels scored against the ground truth (where it is known) and
+/// Table I of the filter against the ground truth and against the labels.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ConditionCheck {
+    /// Condition.
+    pub condition: String,
+    /// Sequences labelled and converged, of all sequences.
+    pub sequences: usize,
+    /// Sequences whose solver met a tolerance.
+    pub converged: usize,
+    /// Labels against the truth: φ MSE, z MSE, z cos (as Table I; None without truth).
+    pub labels_vs_truth: Option<BTreeMap<String, MeanStd>>,
+    /// Table I of the filter against the truth (None without truth).
+    pub table1_truth: Option<BTreeMap<String, MeanStd>>,
+    /// Table I of the filter against the labels.
+    pub table1_labels: BTreeMap<String, MeanStd>,
+}
+
+/// Scores the labels of every condition (see [`ConditionCheck`]).
+pub fn check_labels(records: &[ConditionRecords], labelling: &Labelling) -> Vec<ConditionCheck> {
+    let mut out = Vec::new();
+    for r in records {
+        let mut conditions: Vec<&str> = r.steps.iter().map(|s| s.controller.as_str()).collect();
+        conditions.sort_unstable();
+        conditions.dedup();
+        for condition in conditions {
+            let steps: Vec<StepRecord> = r
+                .steps
+                .iter()
+                .filter(|s| s.controller == condition)
+                .cloned()
+                .collect();
+            let reports: Vec<&SequenceReport> = labelling
+                .reports()
+                .filter(|rep| rep.condition == condition)
+                .collect();
+            let has_truth = steps.iter().any(|s| s.phi_gt.is_some());
+            let as_estimate = with_labels_as_estimate(&steps, labelling);
+            out.push(ConditionCheck {
+                condition: condition.to_string(),
+                sequences: reports.len(),
+                converged: reports.iter().filter(|rep| rep.converged).count(),
+                labels_vs_truth: has_truth.then(|| table1(&as_estimate)),
+                table1_truth: has_truth.then(|| table1(&steps)),
+                table1_labels: table1(&with_labels_as_truth(&steps, labelling)),
+            });
+        }
+    }
+    out
+}
+
+/// The checks as text tables (Markdown).
+pub fn render_checks(checks: &[ConditionCheck]) -> String {
+    let cell = |m: Option<&MeanStd>| m.map_or("–".to_string(), |m| format!("{:.3} ({:.3})", m.mean, m.std));
+    let mut s = String::new();
+    if checks.iter().any(|c| c.labels_vs_truth.is_some()) {
+        s.push_str("Pseudo-labels against the ground truth (step-wise mean (std)):\n\n");
+        s.push_str("| condition | converged | φ MSE | z MSE | z cos |\n|---|---|---|---|---|\n");
+        for c in checks {
+            let Some(t) = &c.labels_vs_truth else { continue };
+            s.push_str(&format!(
+                "| {} | {}/{} | {} | {} | {} |\n",
+                c.condition,
+                c.converged,
+                c.sequences,
+                cell(t.get("phi_mse")),
+                cell(t.get("z_mse")),
+                cell(t.get("z_cos"))
+            ));
+        }
+        s.push('\n');
+    }
+    s.push_str("Table I of the filter, against the pseudo-labels and (where known) the ground truth:\n\n");
+    s.push_str("| condition | against | φ BCE | φ MSE | z MSE | z cos | 1-ADE | H-ADE | H-FDE |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|\n");
+    for c in checks {
+        let mut rows = vec![("labels", &c.table1_labels)];
+        if let Some(t) = &c.table1_truth {
+            rows.push(("truth", t));
+        }
+        for (against, t) in rows {
+            s.push_str(&format!("| {} | {against} |", c.condition));
+            for m in TABLE1_METRICS {
+                s.push_str(&format!(" {} |", cell(t.get(m))));
+            }
+            s.push('\n');
+        }
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bait::human::policy::log_prob_of;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn strategy() -> StrategyModel {
+        StrategyModel::from_config(&bait::config::HumanModelConfig::default())
+    }
+
+    fn model() -> HumanModel {
+        HumanModel::from_config(&Config::default())
+    }
+
+    /// A synthetic sequence of `episodes` × `steps` with random feature rows (spread `spread`)
+    /// whose actions are drawn from π(· | z_true); b_y = φ_true plus noise.
+    fn synthetic(
+        episodes: usize,
+        steps: usize,
+        spread: f64,
+        offset_scale: f64,
+        seed: u64,
+    ) -> (SequenceData, Vec<f64>, Vec<[f64; 2]>) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let s = strategy();
+        let eta = 10.0;
+        let n_actions = 15;
+        let mut data = SequenceData {
+            rows: Vec::new(),
+            n_actions,
+            observed: Vec::new(),
+            anchor: Vec::new(),
+            episode_start: Vec::new(),
+        };
+        let (mut phis, mut zs) = (Vec::new(), Vec::new());
+        let t_all = (episodes * steps) as f64;
+        for e in 0..episodes {
+            // a per-episode offset of z from its prototype that only the actions reveal
+            let offset = if e % 2 == 0 { [0.25, -0.2] } else { [-0.1, 0.15] };
+            let offset = [offset_scale * offset[0], offset_scale * offset[1]];
+            for k in 0..steps {
+                let t = (e * steps + k) as f64;
+                let phi = 0.5 + 0.35 * (std::f64::consts::TAU * t / t_all).sin();
+                let tgt = s.target(phi);
+                let z = [tgt[0] + offset[0], tgt[1] + offset[1]];
+                let rows: Vec<SplitRow> = (0..n_actions)
+                    .map(|_| SplitRow {
+                        progress: spread * rng.random_range(-1.0..1.0),
+                        safety: spread * rng.random_range(-1.0..1.0),
+                        fixed: rng.random_range(0.0..0.2),
+                    })
+                    .collect();
+                // inverse-CDF draw from π(· | z)
+                let u: f64 = rng.random();
+                let mut acc = 0.0;
+                let mut a = n_actions - 1;
+                for (i, _) in rows.iter().enumerate() {
+                    acc += log_prob_of(&rows, i, z, eta).exp();
+                    if u < acc {
+                        a = i;
+                        break;
+                    }
+                }
+                data.rows.extend(rows);
+                data.observed.push(a);
+                data.anchor
+                    .push((phi + 0.03 * rng.random_range(-1.0..1.0)).clamp(0.0, 1.0));
+                data.episode_start.push(k == 0);
+                phis.push(phi);
+                zs.push(z);
+            }
+        }
+        (data, phis, zs)
+    }
+
+    fn objective<'a>(data: &'a SequenceData, cfg: &'a LabelConfig) -> Objective<'a> {
+        Objective {
+            data,
+            cfg,
+            strategy: strategy(),
+            eta: 10.0,
+        }
+    }
+
+    #[test]
+    fn gradient_matches_central_finite_differences() {
+        let (data, _, _) = synthetic(3, 6, 0.5, 1.0, 1);
+        let cfg = LabelConfig::default();
+        let obj = objective(&data, &cfg);
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        // a point away from the start, with logits on both sides of 0
+        let x: Vec<f64> = initial_point(&data, &obj.strategy)
+            .iter()
+            .map(|v| v + rng.random_range(-0.6..0.6))
+            .collect();
+        let mut g = vec![0.0; x.len()];
+        obj.evaluate(&x, Some(&mut g));
+        let h = 1e-6;
+        let mut worst: f64 = 0.0;
+        for i in 0..x.len() {
+            let (mut xp, mut xm) = (x.clone(), x.clone());
+            xp[i] += h;
+            xm[i] -= h;
+            let fd = (obj.evaluate(&xp, None).total() - obj.evaluate(&xm, None).total()) / (2.0 * h);
+            let err = (fd - g[i]).abs() / (1.0 + g[i].abs());
+            worst = worst.max(err);
+        }
+        assert!(worst < 1e-6, "worst relative gradient error {worst}");
+    }
+
+    #[test]
+    fn the_terms_are_the_equation() {
+        let (data, _, _) = synthetic(2, 3, 0.5, 1.0, 3);
+        let cfg = LabelConfig::default();
+        let obj = objective(&data, &cfg);
+        let x = initial_point(&data, &obj.strategy);
+        let t = obj.evaluate(&x, None);
+        // at the start φ̂ = b_y (anchor 0 up to the logit clamp) and ẑ = z_tgt(φ̂) (coupling 0)
+        assert!(t.anchor < 1e-9 && t.coupling < 1e-9, "{t:?}");
+        let nll: f64 = (0..data.len())
+            .map(|k| {
+                let rows = &data.rows[k * 15..(k + 1) * 15];
+                -log_prob_of(rows, data.observed[k], [x[3 * k + 1], x[3 * k + 2]], 10.0)
+            })
+            .sum();
+        assert!((t.nll - nll).abs() < 1e-9, "{} vs {nll}", t.nll);
+        // z smoothness skips the episode boundary (step 3 starts episode 2), φ's does not
+        let z_smooth: f64 = [1, 2, 4, 5]
+            .iter()
+            .map(|&k| {
+                let d0 = x[3 * k + 1] - x[3 * (k - 1) + 1];
+                let d1 = x[3 * k + 2] - x[3 * (k - 1) + 2];
+                cfg.smooth_z * (d0 * d0 + d1 * d1)
+            })
+            .sum();
+        assert!((t.smooth_z - z_smooth).abs() < 1e-9);
+        let phi_smooth: f64 = (1..6)
+            .map(|k| cfg.smooth_phi * (sigmoid(x[3 * k]) - sigmoid(x[3 * (k - 1)])).powi(2))
+            .sum();
+        assert!((t.smooth_phi - phi_smooth).abs() < 1e-9);
+    }
+
+    /// φ MSE, z MSE, mean z cosine of the labels, and the z MSE of the prototype z_tgt(φ̂).
+    fn errors(r: &SolveResult, m: &HumanModel, phis: &[f64], zs: &[[f64; 2]]) -> [f64; 4] {
+        let n = phis.len() as f64;
+        let mut e = [0.0; 4];
+        for ((phi, z), (pt, zt)) in r.latents().zip(phis.iter().zip(zs)) {
+            let prior = m.strategy.target(phi);
+            e[0] += (phi - pt).powi(2) / n;
+            e[1] += ((z[0] - zt[0]).powi(2) + (z[1] - zt[1]).powi(2)) / (2.0 * n);
+            e[2] += crate::metrics::cosine(z, *zt) / n;
+            e[3] += ((prior[0] - zt[0]).powi(2) + (prior[1] - zt[1]).powi(2)) / (2.0 * n);
+        }
+        e
+    }
+
+    #[test]
+    fn a_synthetic_sequence_with_known_latents_is_recovered() {
+        // latents that follow the model's hierarchy: z on its prototype z_tgt(φ)
+        let (data, phis, zs) = synthetic(4, 40, 0.8, 0.0, 7);
+        let m = model();
+        let r = solve(&data, &m, &LabelConfig::default()).unwrap();
+        assert!(r.converged, "{}", r.status);
+        let [phi_mse, z_mse, z_cos, _] = errors(&r, &m, &phis, &zs);
+        assert!(phi_mse < 0.002, "φ MSE {phi_mse}");
+        assert!(z_mse < 0.002, "z MSE {z_mse}");
+        assert!(z_cos > 0.995, "z cos {z_cos}");
+    }
+
+    #[test]
+    fn the_actions_move_z_off_its_prototype_when_the_coupling_lets_them() {
+        // z off its prototype by a per-episode offset only the actions reveal
+        let (data, phis, zs) = synthetic(4, 40, 0.8, 1.0, 7);
+        let m = model();
+        let loose = LabelConfig {
+            lambda_z: 0.5,
+            ..LabelConfig::default()
+        };
+        let r = solve(&data, &m, &loose).unwrap();
+        let [phi_mse, z_mse, _, z_mse_prototype] = errors(&r, &m, &phis, &zs);
+        assert!(phi_mse < 0.005, "φ MSE {phi_mse}");
+        assert!(
+            z_mse < 0.3 * z_mse_prototype,
+            "z MSE {z_mse} vs prototype {z_mse_prototype}"
+        );
+        // with the default coupling the prior holds z nearer its prototype
+        let tight = solve(&data, &m, &LabelConfig::default()).unwrap();
+        let [_, z_mse_tight, _, _] = errors(&tight, &m, &phis, &zs);
+        assert!(z_mse < z_mse_tight, "{z_mse} vs {z_mse_tight}");
+    }
+
+    #[test]
+    fn an_all_one_action_sequence_gives_finite_labels() {
+        let m = model();
+        let cfg = LabelConfig::default();
+        // real feature tables of a recorded-looking episode, always full throttle straight
+        let full = m
+            .features
+            .actions()
+            .iter()
+            .position(|a| a.accel == 0.5 && a.steer == 0.0)
+            .unwrap();
+        let mut steps = Vec::new();
+        let mut s = m.features.world().reset();
+        for k in 0..30 {
+            let a = m.features.actions()[full];
+            steps.push(step_record(k, &s, full, a));
+            s = m.features.world().propagate(&s, Control::default(), a);
+        }
+        let refs: Vec<&StepRecord> = steps.iter().collect();
+        let out = label_sequence("x", 0, &refs, &m, &cfg);
+        assert_eq!(out.labels.len(), 30, "{}", out.report.status);
+        for l in &out.labels {
+            assert!(
+                l.phi_label.is_finite() && l.z_progress_label.is_finite() && l.z_safety_label.is_finite()
+            );
+            assert!((0.0..=1.0).contains(&l.phi_label));
+        }
+        assert!(out.report.objective.unwrap().is_finite());
+        // an action the grid cannot hold is rejected, not labelled
+        steps[3].human_action = 99;
+        let refs: Vec<&StepRecord> = steps.iter().collect();
+        let bad = label_sequence("x", 0, &refs, &m, &cfg);
+        assert!(bad.labels.is_empty() && bad.report.status.contains("outside the grid"));
+    }
+
+    fn step_record(step: usize, s: &JointState, action: usize, a: Control) -> StepRecord {
+        StepRecord {
+            controller: "x".into(),
+            trial: 0,
+            episode: 0,
+            step,
+            robot_x: s.robot.x,
+            robot_y: s.robot.y,
+            robot_theta: s.robot.theta,
+            robot_v: s.robot.v,
+            human_x: s.human.x,
+            human_y: s.human.y,
+            human_theta: s.human.theta,
+            human_v: s.human.v,
+            robot_steer: 0.0,
+            robot_accel: 0.0,
+            human_action: action,
+            human_steer: a.steer,
+            human_accel: a.accel,
+            phi_gt: None,
+            z_gt_progress: None,
+            z_gt_safety: None,
+            overlay: String::new(),
+            b_y: 0.9,
+            i_int: 1,
+            phi_hat: 0.5,
+            z_hat_progress: 0.6,
+            z_hat_safety: 0.75,
+            ade_1: None,
+            ade_h: None,
+            fde_h: None,
+            beta: None,
+            costs: String::new(),
+            gated_fraction: None,
+        }
+    }
+}
