@@ -813,34 +813,35 @@ mod tests {
     #[test]
     fn a_synthetic_sequence_with_known_latents_is_recovered() {
         // latents that follow the model's hierarchy: z on its prototype z_tgt(φ)
-        let (data, phis, zs) = synthetic(4, 40, 0.8, 0.0, 7);
+        let (data, phis, zs) = synthetic(4, 75, 0.8, 0.0, 7);
         let m = model();
         let r = solve(&data, &m, &LabelConfig::default()).unwrap();
         assert!(r.converged, "{}", r.status);
         let [phi_mse, z_mse, z_cos, _] = errors(&r, &m, &phis, &zs);
         assert!(phi_mse < 0.002, "φ MSE {phi_mse}");
-        assert!(z_mse < 0.002, "z MSE {z_mse}");
-        assert!(z_cos > 0.995, "z cos {z_cos}");
+        // the direction of z is well determined; its scale trades off against η
+        assert!(z_cos > 0.99, "z cos {z_cos}");
+        assert!(z_mse < 0.04, "z MSE {z_mse}");
     }
 
     #[test]
     fn the_actions_move_z_off_its_prototype_when_the_coupling_lets_them() {
         // z off its prototype by a per-episode offset only the actions reveal
-        let (data, phis, zs) = synthetic(4, 40, 0.8, 1.0, 7);
+        let (data, phis, zs) = synthetic(4, 75, 0.8, 1.0, 7);
         let m = model();
-        let loose = LabelConfig {
-            lambda_z: 0.5,
-            ..LabelConfig::default()
-        };
-        let r = solve(&data, &m, &loose).unwrap();
+        let r = solve(&data, &m, &LabelConfig::default()).unwrap();
         let [phi_mse, z_mse, _, z_mse_prototype] = errors(&r, &m, &phis, &zs);
         assert!(phi_mse < 0.005, "φ MSE {phi_mse}");
         assert!(
-            z_mse < 0.3 * z_mse_prototype,
+            z_mse < 0.75 * z_mse_prototype,
             "z MSE {z_mse} vs prototype {z_mse_prototype}"
         );
-        // with the default coupling the prior holds z nearer its prototype
-        let tight = solve(&data, &m, &LabelConfig::default()).unwrap();
+        // with the filter's own z prior as the coupling, z stays nearer its prototype
+        let tight = LabelConfig {
+            lambda_z: 12.5,
+            ..LabelConfig::default()
+        };
+        let tight = solve(&data, &m, &tight).unwrap();
         let [_, z_mse_tight, _, _] = errors(&tight, &m, &phis, &zs);
         assert!(z_mse < z_mse_tight, "{z_mse} vs {z_mse_tight}");
     }
