@@ -90,10 +90,54 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Pseudo-labels (φ, z) for every recorded sequence by joint trajectory optimisation
+    /// (eq. pseudo_label).
+    Label {
+        /// Records folder (`bait run`, `bait reproduce` or `bait study export` output).
+        dir: PathBuf,
+        /// Labels file (default DIR/labels.csv); the objective and convergence per sequence go
+        /// beside it (`<name>_convergence.csv`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        label: LabelArgs,
+    },
+    /// The user study.
+    Study {
+        #[command(subcommand)]
+        command: StudyCommand,
+    },
     /// Print the default configuration (every parameter, as TOML).
     Config,
     /// List the controllers.
     Controllers,
+}
+
+/// Settings of the pseudo-label optimisation.
+#[derive(clap::Args)]
+struct LabelArgs {
+    /// Labelling settings (TOML with a `[label]` table); missing keys take the defaults.
+    #[arg(long)]
+    label_config: Option<PathBuf>,
+    /// Worker threads (default: one per core).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+/// `bait study …`
+#[derive(Subcommand)]
+enum StudyCommand {
+    /// The paper's §VI on an exported study: lane progress and Likert tests, in-person
+    /// Table I against pseudo-labels, figures, OUT/report.md and OUT/stats.json.
+    Analyze {
+        /// Exported study folder (`<condition>/steps.csv`, `likert.csv`, `participants.csv`).
+        dir: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        label: LabelArgs,
+    },
 }
 
 /// The tests of `bait stats`.
@@ -254,6 +298,90 @@ fn stats(test: StatsTest, file: &Path, json: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The labelling settings and a thread pool sized by `--threads`.
+fn label_setup(args: &LabelArgs) -> anyhow::Result<(bait_lab::label::LabelConfig, rayon::ThreadPool)> {
+    let cfg = match &args.label_config {
+        None => bait_lab::label::LabelConfig::default(),
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| input_err(format!("cannot read {}: {e}", path.display())))?;
+            bait_lab::label::LabelConfig::from_toml_str(&text)
+                .map_err(|e| input_err(format!("{}: {e}", path.display())))?
+        }
+    };
+    if args.threads == Some(0) {
+        return Err(input_err("invalid value for `--threads`: must be at least 1"));
+    }
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = args.threads {
+        pool = pool.num_threads(n);
+    }
+    Ok((cfg, pool.build()?))
+}
+
+fn label(dir: &Path, out: Option<PathBuf>, args: &LabelArgs) -> anyhow::Result<()> {
+    use bait_lab::label;
+    let (cfg, pool) = label_setup(args)?;
+    let started = std::time::Instant::now();
+    let (records, labelling) = pool
+        .install(|| label::label_folder(dir, &cfg))
+        .map_err(|e| input_err(e.to_string()))?;
+    let seconds = started.elapsed().as_secs_f64();
+    let out = out.unwrap_or_else(|| dir.join("labels.csv"));
+    let conv = label::write_labels(&out, &labelling)?;
+    for r in &records {
+        println!("{}: human model from {}", r.dir.display(), r.config_source);
+    }
+    for rep in labelling.reports().filter(|r| r.steps == 0) {
+        println!(
+            "not labelled: {} trial {}: {}",
+            rep.condition, rep.trial, rep.status
+        );
+    }
+    print!(
+        "{}",
+        label::render_checks(&label::check_labels(&records, &labelling))
+    );
+    let steps: usize = labelling.reports().map(|r| r.steps).sum();
+    println!(
+        "labelled {} sequences ({steps} steps) in {seconds:.1} s on {} threads; wrote {} and {}",
+        labelling.sequences.len(),
+        pool.current_num_threads(),
+        out.display(),
+        conv.display()
+    );
+    Ok(())
+}
+
+fn study_analyze(dir: &Path, out: &Path, args: &LabelArgs) -> anyhow::Result<()> {
+    use bait_lab::study::{analyze_folder, StudyError};
+    let (cfg, pool) = label_setup(args)?;
+    let started = std::time::Instant::now();
+    let result = pool
+        .install(|| analyze_folder(dir, out, &cfg))
+        .map_err(|e| match e {
+            StudyError::Write(_) | StudyError::Plot(_) => anyhow::Error::new(e),
+            other => input_err(other.to_string()),
+        })?;
+    let a = &result.analysis;
+    println!(
+        "{} participants, conditions {}; {} exclusions (listed in the report)",
+        a.participants.len(),
+        a.conditions.join(", "),
+        a.exclusions.len()
+    );
+    for n in &a.notes {
+        println!("note: {n}");
+    }
+    println!(
+        "wrote {} ({} files) in {:.1} s",
+        out.join("report.md").display(),
+        result.files.len(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
 fn dispatch(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Config => {
@@ -271,6 +399,14 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             reproduce(&cfg, &out, common.threads)
         }
         Command::Stats { test, file, json } => stats(test, &file, json),
+        Command::Label {
+            dir,
+            out,
+            label: args,
+        } => label(&dir, out, &args),
+        Command::Study { command } => match command {
+            StudyCommand::Analyze { dir, out, label } => study_analyze(&dir, &out, &label),
+        },
         Command::Bench {
             controller,
             episodes,

@@ -14,4 +14,5 @@ pub mod report;
 pub mod reproduce;
 pub mod runner;
 pub mod stats;
+pub mod study;
 pub mod summary;

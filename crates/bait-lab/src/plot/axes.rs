@@ -239,6 +239,8 @@ pub(crate) struct Decor<'a> {
     pub no_x_tick_labels: bool,
     /// No vertical grid lines.
     pub no_x_grid: bool,
+    /// No vertical ticks, labels or horizontal grid lines (a categorical vertical axis).
+    pub no_y_ticks: bool,
     /// Panel title, left-aligned above the frame.
     pub title: Option<&'a str>,
     /// Colour of a small square drawn before the title.
@@ -304,7 +306,7 @@ impl Frame {
                 svg.line(self.x0, y, self.right(), y, minor);
             }
         }
-        for (v, _) in self.y_ticks() {
+        for (v, _) in self.y_ticks().into_iter().filter(|_| !decor.no_y_ticks) {
             let y = self.py(v);
             svg.line(self.x0, y, self.right(), y, grid);
         }
@@ -335,7 +337,7 @@ impl Frame {
                 svg.text(x, self.bottom() + 19.0, &label, tick_style.anchor(Anchor::Middle));
             }
         }
-        for (v, label) in self.y_ticks() {
+        for (v, label) in self.y_ticks().into_iter().filter(|_| !decor.no_y_ticks) {
             let y = self.py(v);
             svg.line(self.x0 - 5.0, y, self.x0, y, axis);
             svg.text(

@@ -41,10 +41,26 @@ fn trial_steps(run: &ControllerRun, trial: usize) -> Vec<&StepRecord> {
 
 /// Draws the figure.
 pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
-    let traces: Vec<Vec<&StepRecord>> = runs.iter().map(|r| trial_steps(r, opts.belief_trial)).collect();
-    let (lo, hi) = traces
+    let panels: Vec<(&str, Vec<&StepRecord>)> = runs
         .iter()
-        .flatten()
+        .map(|r| (r.kind.name(), trial_steps(r, opts.belief_trial)))
+        .collect();
+    let title = format!("{TITLE}, trial {}", opts.belief_trial);
+    let empty = format!("no steps recorded for trial {}", opts.belief_trial);
+    draw_traces(&panels, &title, PHI_GT, &empty)
+}
+
+/// Draws one panel per (name, steps in play order): the reference φ (the `phi_gt` column,
+/// legend `reference`) over the estimate φ̂; `empty` is shown in a panel without steps.
+pub(crate) fn draw_traces(
+    panels: &[(&str, Vec<&StepRecord>)],
+    title: &str,
+    reference: &str,
+    empty: &str,
+) -> String {
+    let (lo, hi) = panels
+        .iter()
+        .flat_map(|(_, s)| s)
         .flat_map(|s| [s.phi_gt, Some(s.phi_hat)])
         .flatten()
         .filter(|v| v.is_finite())
@@ -55,7 +71,7 @@ pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
     } else {
         Axis::nice(lo, hi + 0.17 * (hi - lo), 4)
     };
-    let max_steps = traces.iter().map(Vec::len).max().unwrap_or(0).max(1);
+    let max_steps = panels.iter().map(|(_, s)| s.len()).max().unwrap_or(0).max(1);
 
     let width = 1400.0;
     let plot_h = 150.0;
@@ -72,10 +88,9 @@ pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
     };
     let x0 = 26.0 + LABEL_SIZE + probe.y_tick_width();
     let plot_w = width - x0 - legend_w - 20.0;
-    let height = first_top + runs.len() as f64 * pitch + 16.0;
+    let height = first_top + panels.len() as f64 * pitch + 16.0;
     let mut svg = Svg::new(width, height);
-    let title = format!("{TITLE}, trial {}", opts.belief_trial);
-    figure_title(&mut svg, width, &title);
+    figure_title(&mut svg, width, title);
     svg.text(
         width / 2.0,
         58.0,
@@ -83,8 +98,8 @@ pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
         TextStyle::new(12.0).anchor(Anchor::Middle).colour(Colour::MUTED),
     );
 
-    for (row, (run, steps)) in runs.iter().zip(&traces).enumerate() {
-        let name = run.kind.name();
+    for (row, (name, steps)) in panels.iter().enumerate() {
+        let name = *name;
         let colour = controller_colour(name);
         let f = Frame {
             x0,
@@ -94,7 +109,7 @@ pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
             x: Axis::fixed(0.0, (max_steps as f64 - 1.0).max(1.0)),
             y,
         };
-        let last = row + 1 == runs.len();
+        let last = row + 1 == panels.len();
         let decor = Decor {
             x_label: last.then_some("Step of the trial (all episodes in order)"),
             y_label: Some("belief φ"),
@@ -157,19 +172,16 @@ pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
         }
         svg.end_group();
         if steps.is_empty() {
-            f.no_data(
-                &mut svg,
-                &format!("no steps recorded for trial {}", opts.belief_trial),
-            );
+            f.no_data(&mut svg, empty);
         }
         f.axes(&mut svg, &decor);
         let legend = Legend {
             entries: vec![
-                (Swatch::Line(GT), PHI_GT.into()),
+                (Swatch::Line(GT), reference.into()),
                 (Swatch::Line(hat_stroke(colour)), PHI_HAT.into()),
             ],
         };
         legend.draw_column(&mut svg, f.right() + 14.0, f.y0);
     }
-    svg.finish(&title)
+    svg.finish(title)
 }

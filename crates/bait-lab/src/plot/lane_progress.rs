@@ -7,7 +7,7 @@ use super::axes::{
 use super::palette::{controller_colour, Colour};
 use super::svg::{Anchor, Stroke, Svg, TextStyle};
 use crate::experiment::ControllerRun;
-use crate::summary::{summarise_controller, ControllerSummary, Summary};
+use crate::summary::{summarise_controller, MeanSe, Summary};
 
 /// Figure title (also the SVG's `<title>`).
 pub(crate) const TITLE: &str = "Human lane progress";
@@ -40,9 +40,22 @@ pub(crate) fn episode_ticks(n: usize) -> Vec<(f64, String)> {
     t.into_iter().map(|e| (e as f64, e.to_string())).collect()
 }
 
-/// Draws the figure.
+/// One bar and one line of the figure: a controller or a study condition.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct ProgressSeries {
+    /// Controller or condition name (also picks the colour).
+    pub name: String,
+    /// Total lane progress per trial or participant: mean and SE.
+    pub total: MeanSe,
+    /// Mean progress of each episode index.
+    pub per_episode: Vec<f64>,
+    /// Its standard error (0 where fewer than two values).
+    pub per_episode_se: Vec<f64>,
+}
+
+/// Draws the figure of an experiment's controllers.
 pub(crate) fn draw(runs: &[ControllerRun], summary: &Summary) -> String {
-    let rows: Vec<(String, ControllerSummary)> = runs
+    let rows: Vec<ProgressSeries> = runs
         .iter()
         .map(|r| {
             let name = r.kind.name().to_string();
@@ -51,24 +64,26 @@ pub(crate) fn draw(runs: &[ControllerRun], summary: &Summary) -> String {
                 .get(&name)
                 .cloned()
                 .unwrap_or_else(|| summarise_controller(r));
-            (name, s)
+            ProgressSeries {
+                per_episode_se: per_episode_se(r, s.lane_progress_per_episode.len()),
+                name,
+                total: s.lane_progress_total,
+                per_episode: s.lane_progress_per_episode,
+            }
         })
         .collect();
+    draw_series(&rows, "trial")
+}
+
+/// Draws the figure for any series; `unit` names what a total is taken over ("trial",
+/// "participant").
+pub(crate) fn draw_series(rows: &[ProgressSeries], unit: &str) -> String {
     let n = rows.len();
-    let n_eps = rows
-        .iter()
-        .map(|(_, s)| s.lane_progress_per_episode.len())
-        .max()
-        .unwrap_or(0);
-    let se_eps: Vec<Vec<f64>> = runs
-        .iter()
-        .zip(&rows)
-        .map(|(r, (_, s))| per_episode_se(r, s.lane_progress_per_episode.len()))
-        .collect();
+    let n_eps = rows.iter().map(|s| s.per_episode.len()).max().unwrap_or(0);
 
     // Left: bars.
-    let (lo, hi) = rows.iter().fold((0.0f64, 0.0f64), |(lo, hi), (_, s)| {
-        let t = s.lane_progress_total;
+    let (lo, hi) = rows.iter().fold((0.0f64, 0.0f64), |(lo, hi), s| {
+        let t = s.total;
         (lo.min(t.mean - t.se), hi.max(t.mean + t.se))
     });
     let top = 80.0;
@@ -89,18 +104,17 @@ pub(crate) fn draw(runs: &[ControllerRun], summary: &Summary) -> String {
         y: Axis::nice(pad(lo), pad(hi), 6),
     };
     left.x0 = 28.0 + LABEL_SIZE + left.y_tick_width();
-    let left_bottom = 14.0 + rotated_names_height(rows.iter().map(|(n, _)| n.as_ref())) + 16.0;
+    let left_bottom = 14.0 + rotated_names_height(rows.iter().map(|s| s.name.as_ref())) + 16.0;
 
     // Right: lines.
-    let (llo, lhi) =
-        rows.iter()
-            .zip(&se_eps)
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), ((_, s), se)| {
-                s.lane_progress_per_episode
-                    .iter()
-                    .zip(se.iter().chain(std::iter::repeat(&0.0)))
-                    .fold((lo, hi), |(lo, hi), (m, e)| (lo.min(m - e), hi.max(m + e)))
-            });
+    let (llo, lhi) = rows
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| {
+            s.per_episode
+                .iter()
+                .zip(s.per_episode_se.iter().chain(std::iter::repeat(&0.0)))
+                .fold((lo, hi), |(lo, hi), (m, e)| (lo.min(m - e), hi.max(m + e)))
+        });
     let mut right = Frame {
         x0: 0.0,
         y0: top,
@@ -113,7 +127,7 @@ pub(crate) fn draw(runs: &[ControllerRun], summary: &Summary) -> String {
     let legend = Legend {
         entries: rows
             .iter()
-            .map(|(name, _)| (Swatch::Fill(controller_colour(name)), name.clone()))
+            .map(|s| (Swatch::Fill(controller_colour(&s.name)), s.name.clone()))
             .collect(),
     };
     let (lw, _) = legend.column_size();
@@ -123,20 +137,23 @@ pub(crate) fn draw(runs: &[ControllerRun], summary: &Summary) -> String {
     figure_title(&mut svg, width, TITLE);
 
     // Bars with SE whiskers.
+    let y_label = format!("Total lane progress per {unit} (mean ± SE)");
+    let panel_title = format!("Per {unit}");
     let left_decor = Decor {
-        y_label: Some("Total lane progress per trial (mean ± SE)"),
+        y_label: Some(&y_label),
         x_ticks: Some(Vec::new()),
         no_x_grid: true,
-        title: Some("Per trial"),
+        title: Some(&panel_title),
         ..Decor::default()
     };
     left.grid(&mut svg, &left_decor);
     let zero = left.py(0.0);
-    for (i, (name, s)) in rows.iter().enumerate() {
+    for (i, s) in rows.iter().enumerate() {
+        let name = &s.name;
         let c = controller_colour(name);
         let cx = left.px(i as f64 + 0.5);
         let bw = left.w / n.max(1) as f64 * 0.62;
-        let t = s.lane_progress_total;
+        let t = s.total;
         let y = left.py(t.mean);
         svg.rect(
             cx - bw / 2.0,
@@ -184,8 +201,8 @@ pub(crate) fn draw(runs: &[ControllerRun], summary: &Summary) -> String {
     };
     right.grid(&mut svg, &right_decor);
     right.clip(&mut svg);
-    for ((name, s), se) in rows.iter().zip(&se_eps) {
-        let m = &s.lane_progress_per_episode;
+    for s in rows {
+        let (name, m, se) = (&s.name, &s.per_episode, &s.per_episode_se);
         if se.iter().any(|e| *e > 0.0) {
             let mut band: Vec<(f64, f64)> = m
                 .iter()
@@ -203,10 +220,10 @@ pub(crate) fn draw(runs: &[ControllerRun], summary: &Summary) -> String {
             svg.polygon(&band, controller_colour(name), 0.15);
         }
     }
-    for (name, s) in &rows {
-        let c = controller_colour(name);
+    for s in rows {
+        let c = controller_colour(&s.name);
         let pts: Vec<(f64, f64)> = s
-            .lane_progress_per_episode
+            .per_episode
             .iter()
             .enumerate()
             .map(|(e, v)| right.pt(e as f64 + 1.0, *v))

@@ -22,11 +22,15 @@
 mod axes;
 mod beliefs;
 mod lane_progress;
+mod likert;
 mod palette;
 mod svg;
 mod timing;
 mod trajectories;
 
+pub(crate) use beliefs::draw_traces;
+pub(crate) use lane_progress::{draw_series as draw_progress_series, ProgressSeries};
+pub(crate) use likert::{draw as draw_likert, LikertPanel};
 pub use palette::{controller_colour, Colour};
 
 use crate::experiment::ControllerRun;
@@ -183,13 +187,18 @@ pub fn write_figures_with(
     })?;
     let mut paths = Vec::with_capacity(2 * figures.len());
     for fig in &figures {
-        let png = svg::render_png(&fig.svg, opts.png_scale, fig.name)?;
-        let svg_path = dir.join(format!("{}.svg", fig.name));
-        write_atomic(&svg_path, fig.svg.as_bytes())?;
-        paths.push(svg_path);
-        let png_path = dir.join(format!("{}.png", fig.name));
-        write_atomic(&png_path, &png)?;
-        paths.push(png_path);
+        paths.extend(write_figure(dir, fig.name, &fig.svg, opts.png_scale)?);
     }
     Ok(paths)
+}
+
+/// Writes one figure as `NAME.svg` and `NAME.png` into `dir` (which must exist), each file
+/// atomically; returns both paths.
+pub fn write_figure(dir: &Path, name: &str, svg: &str, png_scale: f32) -> Result<[PathBuf; 2], PlotError> {
+    let png = svg::render_png(svg, png_scale, name)?;
+    let svg_path = dir.join(format!("{name}.svg"));
+    write_atomic(&svg_path, svg.as_bytes())?;
+    let png_path = dir.join(format!("{name}.png"));
+    write_atomic(&png_path, &png)?;
+    Ok([svg_path, png_path])
 }

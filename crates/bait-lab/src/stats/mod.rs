@@ -9,7 +9,8 @@
 //! * [`friedman()`]: Friedman's rank test with tie correction (as
 //!   `scipy.stats.friedmanchisquare`);
 //! * [`wilcoxon()`] / [`pairwise_wilcoxon`]: Wilcoxon signed-rank tests with SciPy's
-//!   exact / permutation / normal switch (as `scipy.stats.wilcoxon`, SciPy ≥ 1.15).
+//!   exact / permutation / normal switch (as `scipy.stats.wilcoxon`, SciPy ≥ 1.15);
+//! * [`spearman()`]: Spearman's rank correlation (as `scipy.stats.spearmanr`).
 //!
 //! All tests are two-sided. Results derive [`serde::Serialize`] and implement
 //! [`std::fmt::Display`]; [`render_pairwise_t`] and [`render_pairwise_wilcoxon`] format
@@ -24,6 +25,7 @@ mod friedman;
 #[cfg(test)]
 mod proptests;
 mod render;
+mod spearman;
 mod table;
 mod ttest;
 mod wilcoxon;
@@ -32,6 +34,7 @@ pub use anova::{rm_anova, RmAnova};
 pub use common::bonferroni;
 pub use error::StatsError;
 pub use friedman::{friedman, Friedman};
+pub use spearman::{spearman, Spearman};
 pub use table::LongTable;
 pub use ttest::{paired_t, pairwise_paired_t, render_pairwise_t, PairedT, PairwiseT};
 pub use wilcoxon::{

@@ -1,0 +1,407 @@
+//! Reading an exported study folder and deciding, per analysis, which participants are
+//! complete. Nothing is dropped silently: every participant left out of an analysis gets an
+//! [`Exclusion`] with the reason.
+//!
+//! The folder (`bait study export`, or `bait reproduce` output plus the two files below):
+//!
+//! * `<condition>/episodes.csv`, `<condition>/steps.csv` — `bait run`'s records, trial =
+//!   participant;
+//! * `likert.csv` — long format `participant,condition,order,item,value`, items `comfort`,
+//!   `discomfort` (raw), `trust`, `anticipation`, and optionally `discomfort_reversed`
+//!   (8 − raw, checked against the raw rating); other columns are ignored;
+//! * `participants.csv` — `participant,order` with the conditions in the order driven,
+//!   separated by `;` (other columns, e.g. demographics, are ignored). Optional.
+
+use super::{LIKERT_ITEMS, LIKERT_POINTS, REVERSED_ITEM, REVERSE_CODED};
+use crate::label::{read_records, ConditionRecords, LabelError};
+use crate::records::{read_csv, EpisodeRecord, ReadError};
+use serde::Serialize;
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+/// Why a study folder could not be read at all.
+#[derive(Debug, thiserror::Error)]
+pub enum StudyError {
+    /// The records could not be read.
+    #[error(transparent)]
+    Records(#[from] LabelError),
+    /// A records file could not be read.
+    #[error(transparent)]
+    Read(#[from] ReadError),
+    /// `likert.csv` or `participants.csv` is malformed as a whole.
+    #[error("{path}: {message}")]
+    Format {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// Writing an output failed.
+    #[error(transparent)]
+    Write(#[from] crate::records::WriteError),
+    /// Drawing a figure failed.
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
+}
+
+/// A participant left out of one analysis, and why.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+pub struct Exclusion {
+    /// Participant id.
+    pub participant: String,
+    /// The analysis (`lane progress`, `likert: trust`, `table I: bait-trust`, …).
+    pub analysis: String,
+    /// Why.
+    pub reason: String,
+}
+
+/// One rating as read (the value kept as text until it is checked).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rating {
+    /// Participant id.
+    pub participant: String,
+    /// Condition.
+    pub condition: String,
+    /// Item.
+    pub item: String,
+    /// The cell as written.
+    pub raw: String,
+    /// Line in `likert.csv`.
+    pub line: u64,
+}
+
+/// An exported study.
+#[derive(Debug, Clone)]
+pub struct Study {
+    /// Conditions, in the order used for tables and pairwise tests.
+    pub conditions: Vec<String>,
+    /// Every participant id seen anywhere, sorted (numerically where possible).
+    pub participants: Vec<String>,
+    /// Episodes each participant should have per condition.
+    pub expected_episodes: usize,
+    /// Per condition folder: the steps and configuration.
+    pub records: Vec<ConditionRecords>,
+    /// Episodes per (condition, participant), sorted by episode.
+    pub episodes: BTreeMap<(String, String), Vec<EpisodeRecord>>,
+    /// Every rating row.
+    pub ratings: Vec<Rating>,
+    /// Order of conditions per participant (from `participants.csv`).
+    pub orders: BTreeMap<String, Vec<String>>,
+    /// Problems with the folder that exclude no one (a missing file, a missing condition).
+    pub notes: Vec<String>,
+}
+
+/// Sort key that puts `2` before `10` and numbers before other ids.
+pub fn participant_key(id: &str) -> (u8, u64, String) {
+    match id.parse::<u64>() {
+        Ok(n) => (0, n, String::new()),
+        Err(_) => (1, 0, id.to_string()),
+    }
+}
+
+fn format_err(path: &Path, message: impl Into<String>) -> StudyError {
+    StudyError::Format {
+        path: path.display().to_string(),
+        message: message.into(),
+    }
+}
+
+/// The index of each required column of a CSV header.
+fn columns(path: &Path, headers: &csv::StringRecord, names: &[&str]) -> Result<Vec<usize>, StudyError> {
+    names
+        .iter()
+        .map(|name| {
+            headers
+                .iter()
+                .position(|h| h.trim() == *name)
+                .ok_or_else(|| format_err(path, format!("the header has no `{name}` column")))
+        })
+        .collect()
+}
+
+fn read_ratings(path: &Path) -> Result<Vec<Rating>, StudyError> {
+    let file = std::fs::File::open(path).map_err(|source| ReadError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    let mut reader = csv::ReaderBuilder::new().flexible(true).from_reader(file);
+    let headers = reader
+        .headers()
+        .map_err(|e| format_err(path, e.to_string()))?
+        .clone();
+    let idx = columns(path, &headers, &["participant", "condition", "item", "value"])?;
+    let mut out = Vec::new();
+    for row in reader.records() {
+        let row = row.map_err(|e| format_err(path, e.to_string()))?;
+        let line = row.position().map_or(0, |p| p.line());
+        let cell = |i: usize| row.get(idx[i]).unwrap_or("").trim().to_string();
+        out.push(Rating {
+            participant: cell(0),
+            condition: cell(1),
+            item: cell(2),
+            raw: cell(3),
+            line,
+        });
+    }
+    Ok(out)
+}
+
+fn read_orders(path: &Path) -> Result<BTreeMap<String, Vec<String>>, StudyError> {
+    let file = std::fs::File::open(path).map_err(|source| ReadError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    let mut reader = csv::ReaderBuilder::new().flexible(true).from_reader(file);
+    let headers = reader
+        .headers()
+        .map_err(|e| format_err(path, e.to_string()))?
+        .clone();
+    let idx = columns(path, &headers, &["participant", "order"])?;
+    let mut out = BTreeMap::new();
+    for row in reader.records() {
+        let row = row.map_err(|e| format_err(path, e.to_string()))?;
+        let id = row.get(idx[0]).unwrap_or("").trim().to_string();
+        let order = row
+            .get(idx[1])
+            .unwrap_or("")
+            .split(';')
+            .map(str::trim)
+            .filter(|c| !c.is_empty())
+            .map(str::to_string)
+            .collect();
+        out.insert(id, order);
+    }
+    Ok(out)
+}
+
+/// Conditions in the order of the controller list when they are controller names (the
+/// paper's trust, infl, adapt), then any others by name.
+fn condition_order(names: BTreeSet<String>) -> Vec<String> {
+    let rank = |n: &str| {
+        bait::control::ControllerKind::ALL
+            .iter()
+            .position(|k| k.name() == n)
+            .unwrap_or(usize::MAX)
+    };
+    let mut v: Vec<String> = names.into_iter().collect();
+    v.sort_by(|a, b| (rank(a), a).cmp(&(rank(b), b)));
+    v
+}
+
+impl Study {
+    /// Reads a study folder. Missing `likert.csv` or `participants.csv` are notes, not errors.
+    pub fn read(dir: &Path) -> Result<Self, StudyError> {
+        let records = read_records(dir)?;
+        let mut notes = Vec::new();
+        let mut episodes: BTreeMap<(String, String), Vec<EpisodeRecord>> = BTreeMap::new();
+        let mut conditions = BTreeSet::new();
+        let mut participants = BTreeSet::new();
+        let mut expected_from_config = None;
+        for r in &records {
+            let path = r.dir.join("episodes.csv");
+            let rows: Vec<EpisodeRecord> = if path.is_file() {
+                read_csv(&path)?
+            } else {
+                notes.push(format!("{} is missing", path.display()));
+                Vec::new()
+            };
+            for e in rows {
+                conditions.insert(e.controller.clone());
+                participants.insert(e.trial.to_string());
+                episodes
+                    .entry((e.controller.clone(), e.trial.to_string()))
+                    .or_default()
+                    .push(e);
+            }
+            for s in &r.steps {
+                conditions.insert(s.controller.clone());
+                participants.insert(s.trial.to_string());
+            }
+            if r.config_source != "defaults" {
+                expected_from_config = Some(r.config.experiment.episodes);
+            }
+        }
+        for v in episodes.values_mut() {
+            v.sort_by_key(|e| e.episode);
+        }
+        let likert = dir.join("likert.csv");
+        let ratings = if likert.is_file() {
+            read_ratings(&likert)?
+        } else {
+            notes.push("likert.csv is missing: no Likert analysis".into());
+            Vec::new()
+        };
+        let orders_path = dir.join("participants.csv");
+        let orders = if orders_path.is_file() {
+            read_orders(&orders_path)?
+        } else {
+            notes.push("participants.csv is missing: the order of conditions is unknown".into());
+            BTreeMap::new()
+        };
+        for r in &ratings {
+            participants.insert(r.participant.clone());
+            conditions.insert(r.condition.clone());
+        }
+        for (p, order) in &orders {
+            participants.insert(p.clone());
+            conditions.extend(order.iter().cloned());
+        }
+        let recorded: BTreeSet<&String> = episodes.keys().map(|(c, _)| c).collect();
+        for c in &conditions {
+            if !recorded.contains(c) {
+                notes.push(format!("condition `{c}` has no recorded episodes"));
+            }
+        }
+        let expected_episodes =
+            expected_from_config.unwrap_or_else(|| episodes.values().map(Vec::len).max().unwrap_or(0));
+        let mut participants: Vec<String> = participants.into_iter().filter(|p| !p.is_empty()).collect();
+        participants.sort_by_key(|p| participant_key(p));
+        Ok(Self {
+            conditions: condition_order(conditions),
+            participants,
+            expected_episodes,
+            records,
+            episodes,
+            ratings,
+            orders,
+            notes,
+        })
+    }
+
+    /// Why participant `p` has not completed condition `c` (None when complete: every
+    /// expected episode, numbered 0…n−1).
+    pub fn incomplete(&self, p: &str, c: &str) -> Option<String> {
+        let Some(eps) = self.episodes.get(&(c.to_string(), p.to_string())) else {
+            return Some(format!("no episodes recorded for `{c}`"));
+        };
+        let numbered = eps.iter().enumerate().all(|(i, e)| e.episode == i);
+        if eps.len() < self.expected_episodes || !numbered {
+            return Some(format!(
+                "finished {} of {} episodes of `{c}`",
+                eps.len().min(self.expected_episodes),
+                self.expected_episodes
+            ));
+        }
+        None
+    }
+
+    /// The participants who completed every condition, and an exclusion for each other one.
+    pub fn complete_participants(&self, analysis: &str) -> (Vec<String>, Vec<Exclusion>) {
+        let mut keep = Vec::new();
+        let mut out = Vec::new();
+        for p in &self.participants {
+            let reasons: Vec<String> = self
+                .conditions
+                .iter()
+                .filter_map(|c| self.incomplete(p, c))
+                .collect();
+            if reasons.is_empty() {
+                keep.push(p.clone());
+            } else {
+                out.push(Exclusion {
+                    participant: p.clone(),
+                    analysis: analysis.to_string(),
+                    reason: reasons.join("; "),
+                });
+            }
+        }
+        (keep, out)
+    }
+
+    /// The checked ratings of one item: participant → condition → value (reverse-coded for
+    /// discomfort), for the participants with a valid rating in every condition, and an
+    /// exclusion for each other one.
+    pub fn item_ratings(&self, item: &str) -> (BTreeMap<String, BTreeMap<String, f64>>, Vec<Exclusion>) {
+        let analysis = format!("likert: {item}");
+        let mut by_participant: BTreeMap<&str, BTreeMap<&str, Vec<&Rating>>> = BTreeMap::new();
+        let mut reversed: BTreeMap<(&str, &str), Vec<&Rating>> = BTreeMap::new();
+        for r in &self.ratings {
+            if r.item == item {
+                by_participant
+                    .entry(&r.participant)
+                    .or_default()
+                    .entry(&r.condition)
+                    .or_default()
+                    .push(r);
+            } else if item == REVERSE_CODED && r.item == REVERSED_ITEM {
+                reversed
+                    .entry((&r.participant, &r.condition))
+                    .or_default()
+                    .push(r);
+            }
+        }
+        let mut keep = BTreeMap::new();
+        let mut out = Vec::new();
+        for p in &self.participants {
+            let mut values = BTreeMap::new();
+            let mut reasons = Vec::new();
+            for c in &self.conditions {
+                let rows = by_participant
+                    .get(p.as_str())
+                    .and_then(|m| m.get(c.as_str()))
+                    .map_or(&[][..], |v| v.as_slice());
+                match rows {
+                    [] => reasons.push(format!("no `{item}` rating for `{c}`")),
+                    [r] => match parse_rating(&r.raw) {
+                        Err(e) => {
+                            reasons.push(format!("`{item}` for `{c}` (likert.csv line {}): {e}", r.line))
+                        }
+                        Ok(v) => {
+                            let check = reversed.get(&(p.as_str(), c.as_str()));
+                            let bad_reversed = check.is_some_and(|rows| {
+                                rows.iter()
+                                    .any(|rr| parse_rating(&rr.raw).ok() != Some(reverse(v)))
+                            });
+                            if bad_reversed {
+                                reasons.push(format!(
+                                    "`{REVERSED_ITEM}` for `{c}` is not {} − the raw rating {v}",
+                                    LIKERT_POINTS + 1
+                                ));
+                            } else {
+                                let v = if item == REVERSE_CODED { reverse(v) } else { v };
+                                values.insert(c.clone(), v);
+                            }
+                        }
+                    },
+                    many => reasons.push(format!("{} `{item}` ratings for `{c}`", many.len())),
+                }
+            }
+            if reasons.is_empty() {
+                keep.insert(p.clone(), values);
+            } else if !self.ratings.is_empty() {
+                out.push(Exclusion {
+                    participant: p.clone(),
+                    analysis: analysis.clone(),
+                    reason: reasons.join("; "),
+                });
+            }
+        }
+        (keep, out)
+    }
+
+    /// Ratings with an item name that is not one of the four (or the reversed discomfort).
+    pub fn unknown_items(&self) -> Vec<String> {
+        let mut v: Vec<String> = self
+            .ratings
+            .iter()
+            .filter(|r| !LIKERT_ITEMS.contains(&r.item.as_str()) && r.item != REVERSED_ITEM)
+            .map(|r| format!("likert.csv line {}: unknown item `{}`", r.line, r.item))
+            .collect();
+        v.dedup();
+        v
+    }
+}
+
+/// The reverse-coded value of a rating on the 7-point scale: 8 − v.
+pub fn reverse(v: f64) -> f64 {
+    f64::from(LIKERT_POINTS) + 1.0 - v
+}
+
+/// A rating must be an integer 1…7.
+fn parse_rating(raw: &str) -> Result<f64, String> {
+    let v: f64 = raw.parse().map_err(|_| format!("`{raw}` is not a number"))?;
+    if v.fract() != 0.0 || !(1.0..=f64::from(LIKERT_POINTS)).contains(&v) {
+        return Err(format!("{raw} is outside the scale 1–{LIKERT_POINTS}"));
+    }
+    Ok(v)
+}
