@@ -10,6 +10,18 @@ Usage (from the repository root)::
     pip install scipy pingouin statsmodels pandas numpy
     python3 scripts/stats_fixtures.py
 
+It also writes ``likert.csv``, ``participants.csv`` and ``reference.json`` of the
+fixture study ``crates/bait-lab/tests/fixtures/study/`` (checked by
+``crates/bait-lab/tests/study_analyze.rs``). That folder's records (``config.toml``,
+``<condition>/{episodes,steps}.csv``) come from ``bait run`` and are committed; to
+regenerate them::
+
+    printf '[experiment]\nsteps = 4\n' > /tmp/fx.toml
+    for c in bait-trust bait-infl bait-adapt; do
+      bait run --controller $c --trials 6 --episodes 2 --config /tmp/fx.toml --out /tmp/fx/$c
+    done
+    # copy /tmp/fx/<c>/{episodes,steps}.csv and one config.toml into the fixture folder
+
 Everything is deterministic (fixed NumPy seeds). The library versions used are
 recorded in ``manifest.json`` because reference values (notably SciPy's Wilcoxon
 exact/permutation/asymptotic switch) depend on them.
@@ -30,6 +42,7 @@ Reference sources:
 from __future__ import annotations
 
 import io
+import itertools
 import json
 import math
 import sys
@@ -236,6 +249,98 @@ def subject_ids(n: int) -> list[str]:
     return [f"s{i:02d}" for i in range(1, n + 1)]
 
 
+# --------------------------------------------------------------------------- study fixture
+
+STUDY = ROOT / "crates" / "bait-lab" / "tests" / "fixtures" / "study"
+STUDY_CONDITIONS = ["bait-trust", "bait-infl", "bait-adapt"]
+LIKERT_ITEMS = ["comfort", "discomfort", "trust", "anticipation"]
+
+
+def pairwise_wilcoxon_ref(x: np.ndarray, conditions: list[str]) -> list[dict]:
+    pairs = list(combinations(range(len(conditions)), 2))
+    out = []
+    for i, j in pairs:
+        w = wilcoxon_ref(x[:, i], x[:, j])
+        w.update({"a": conditions[i], "b": conditions[j], "p_bonferroni": min(1.0, w["p"] * len(pairs))})
+        out.append(w)
+    return out
+
+
+def friedman_ref(x: np.ndarray) -> dict:
+    r = st.friedmanchisquare(*[x[:, j] for j in range(x.shape[1])])
+    return {"chi2": float(r.statistic), "df": float(x.shape[1] - 1), "p": float(r.pvalue)}
+
+
+def study_fixture() -> None:
+    """Likert ratings and counterbalanced orders for the 6-participant fixture study, and the
+    SciPy reference of `bait study analyze` on it (lane progress totals from the committed
+    episodes.csv; Likert with discomfort reverse-coded; Spearman of comfort and reverse-coded
+    discomfort over every participant x condition)."""
+    participants = list(range(6))
+    orders = list(itertools.permutations(STUDY_CONDITIONS))
+    rng = np.random.default_rng(613)
+    centre = {
+        "comfort": [5.0, 2.5, 4.0],
+        "discomfort": [3.0, 5.0, 4.5],
+        "trust": [5.0, 2.0, 3.5],
+        "anticipation": [6.0, 4.0, 4.0],
+    }
+    ratings = {
+        item: np.clip(np.rint(np.array(c) + rng.normal(0, 1.1, size=(6, 3))), 1, 7)
+        for item, c in centre.items()
+    }
+    with io.open(STUDY / "participants.csv", "w", encoding="utf-8", newline="\n") as fh:
+        fh.write("participant,order,age\n")
+        for p in participants:
+            fh.write(f"{p},{';'.join(orders[p % len(orders)])},{25 + p}\n")
+    with io.open(STUDY / "likert.csv", "w", encoding="utf-8", newline="\n") as fh:
+        fh.write("participant,condition,order,item,value\n")
+        for p in participants:
+            for k, c in enumerate(orders[p % len(orders)]):
+                j = STUDY_CONDITIONS.index(c)
+                for item in LIKERT_ITEMS:
+                    v = int(ratings[item][p, j])
+                    fh.write(f"{p},{c},{k + 1},{item},{v}\n")
+                    if item == "discomfort":
+                        fh.write(f"{p},{c},{k + 1},discomfort_reversed,{8 - v}\n")
+
+    # lane progress totals from the records as committed
+    totals = np.zeros((6, 3))
+    for j, c in enumerate(STUDY_CONDITIONS):
+        ep = pd.read_csv(STUDY / c / "episodes.csv")
+        for p in participants:
+            totals[p, j] = float(ep[ep["trial"] == p]["lane_progress"].sum())
+    ref: dict = {
+        "conditions": STUDY_CONDITIONS,
+        "lane_progress": {
+            "totals": totals.tolist(),
+            "friedman": friedman_ref(totals),
+            "wilcoxon": pairwise_wilcoxon_ref(totals, STUDY_CONDITIONS),
+        },
+        "likert": {},
+    }
+    # read the ratings back as written
+    lk = pd.read_csv(STUDY / "likert.csv")
+    analysed = {}
+    for item in LIKERT_ITEMS:
+        x = np.zeros((6, 3))
+        for p in participants:
+            for j, c in enumerate(STUDY_CONDITIONS):
+                v = lk[(lk["participant"] == p) & (lk["condition"] == c) & (lk["item"] == item)]["value"]
+                x[p, j] = float(v.iloc[0])
+        if item == "discomfort":
+            x = 8.0 - x
+        analysed[item] = x
+        ref["likert"][item] = {
+            "median": {c: float(np.median(x[:, j])) for j, c in enumerate(STUDY_CONDITIONS)},
+            "friedman": friedman_ref(x),
+            "wilcoxon": pairwise_wilcoxon_ref(x, STUDY_CONDITIONS),
+        }
+    r = st.spearmanr(analysed["comfort"].ravel(), analysed["discomfort"].ravel())
+    ref["spearman_comfort_discomfort"] = {"rho": float(r.statistic), "p": float(r.pvalue), "n": 18}
+    dump(STUDY / "reference.json", ref)
+
+
 # --------------------------------------------------------------------------- data sets
 
 
@@ -350,6 +455,7 @@ def main() -> None:
         "pairs": pairs,
     }
     dump(OUT / "manifest.json", manifest)
+    study_fixture()
     print(f"wrote {len(tables)} tables and {len(pairs)} pairs to {OUT.relative_to(ROOT)}")
 
 

@@ -268,6 +268,26 @@ impl Study {
         })
     }
 
+    /// The conditions with any recorded episode, in table order.
+    pub fn recorded_conditions(&self) -> Vec<String> {
+        let recorded: BTreeSet<&String> = self.episodes.keys().map(|(c, _)| c).collect();
+        self.conditions
+            .iter()
+            .filter(|c| recorded.contains(c))
+            .cloned()
+            .collect()
+    }
+
+    /// The conditions with any rating, in table order.
+    pub fn rated_conditions(&self) -> Vec<String> {
+        let rated: BTreeSet<&String> = self.ratings.iter().map(|r| &r.condition).collect();
+        self.conditions
+            .iter()
+            .filter(|c| rated.contains(c))
+            .cloned()
+            .collect()
+    }
+
     /// Why participant `p` has not completed condition `c` (None when complete: every
     /// expected episode, numbered 0…n−1).
     pub fn incomplete(&self, p: &str, c: &str) -> Option<String> {
@@ -285,16 +305,14 @@ impl Study {
         None
     }
 
-    /// The participants who completed every condition, and an exclusion for each other one.
+    /// The participants who completed every recorded condition, and an exclusion for each
+    /// other one.
     pub fn complete_participants(&self, analysis: &str) -> (Vec<String>, Vec<Exclusion>) {
         let mut keep = Vec::new();
         let mut out = Vec::new();
+        let conditions = self.recorded_conditions();
         for p in &self.participants {
-            let reasons: Vec<String> = self
-                .conditions
-                .iter()
-                .filter_map(|c| self.incomplete(p, c))
-                .collect();
+            let reasons: Vec<String> = conditions.iter().filter_map(|c| self.incomplete(p, c)).collect();
             if reasons.is_empty() {
                 keep.push(p.clone());
             } else {
@@ -309,7 +327,7 @@ impl Study {
     }
 
     /// The checked ratings of one item: participant → condition → value (reverse-coded for
-    /// discomfort), for the participants with a valid rating in every condition, and an
+    /// discomfort), for the participants with a valid rating in every rated condition, and an
     /// exclusion for each other one.
     pub fn item_ratings(&self, item: &str) -> (BTreeMap<String, BTreeMap<String, f64>>, Vec<Exclusion>) {
         let analysis = format!("likert: {item}");
@@ -332,10 +350,11 @@ impl Study {
         }
         let mut keep = BTreeMap::new();
         let mut out = Vec::new();
+        let conditions = self.rated_conditions();
         for p in &self.participants {
             let mut values = BTreeMap::new();
             let mut reasons = Vec::new();
-            for c in &self.conditions {
+            for c in &conditions {
                 let rows = by_participant
                     .get(p.as_str())
                     .and_then(|m| m.get(c.as_str()))

@@ -75,6 +75,8 @@ impl<T> From<Result<T, StatsError>> for Computed<T> {
 /// Lane progress across conditions.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LaneProgress {
+    /// Conditions with records.
+    pub conditions: Vec<String>,
     /// Participants analysed.
     pub participants: Vec<String>,
     /// Total per participant, per condition: mean, std, n.
@@ -94,6 +96,8 @@ pub struct LaneProgress {
 /// One Likert item across conditions.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LikertItem {
+    /// Conditions with ratings.
+    pub conditions: Vec<String>,
     /// Participants analysed.
     pub participants: Vec<String>,
     /// Median per condition, as analysed (discomfort reverse-coded).
@@ -181,9 +185,10 @@ fn lane_progress(study: &Study, exclusions: &mut Vec<Exclusion>) -> LaneProgress
     let (keep, out) = study.complete_participants("lane progress");
     exclusions.extend(out);
     let n = study.expected_episodes;
+    let conditions = study.recorded_conditions();
     let mut totals: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
     let mut per_episode: BTreeMap<String, Vec<MeanStd>> = BTreeMap::new();
-    for c in &study.conditions {
+    for c in &conditions {
         let mut by_episode: Vec<Vec<f64>> = vec![Vec::new(); n];
         for p in &keep {
             let eps = &study.episodes[&(c.clone(), p.clone())];
@@ -195,16 +200,16 @@ fn lane_progress(study: &Study, exclusions: &mut Vec<Exclusion>) -> LaneProgress
         }
         per_episode.insert(c.clone(), by_episode.iter().map(|v| MeanStd::of(v)).collect());
     }
-    let summary = study
-        .conditions
+    let summary = conditions
         .iter()
         .map(|c| {
             let v: Vec<f64> = totals.values().filter_map(|m| m.get(c).copied()).collect();
             (c.clone(), MeanStd::of(&v))
         })
         .collect();
-    let table = long_table(&study.conditions, &totals);
+    let table = long_table(&conditions, &totals);
     LaneProgress {
+        conditions,
         participants: keep,
         totals: summary,
         per_episode,
@@ -233,7 +238,8 @@ fn likert_item(study: &Study, item: &str, exclusions: &mut Vec<Exclusion>) -> Li
     let mut median_as_analysed = BTreeMap::new();
     let mut median_raw = BTreeMap::new();
     let mut counts = BTreeMap::new();
-    for c in &study.conditions {
+    let conditions = study.rated_conditions();
+    for c in &conditions {
         let v = column(c);
         let m = median(&v);
         median_as_analysed.insert(c.clone(), m);
@@ -251,8 +257,9 @@ fn likert_item(study: &Study, item: &str, exclusions: &mut Vec<Exclusion>) -> Li
         }
         counts.insert(c.clone(), n);
     }
-    let table = long_table(&study.conditions, &values);
+    let table = long_table(&conditions, &values);
     LikertItem {
+        conditions,
         participants: values.keys().cloned().collect(),
         median: median_as_analysed,
         median_raw,
@@ -288,7 +295,7 @@ fn estimation_tables(
         .map(|r| ((r.condition.clone(), r.trial.to_string()), r))
         .collect();
     let mut out = BTreeMap::new();
-    for c in &study.conditions {
+    for c in &study.recorded_conditions() {
         let analysis = format!("table I: {c}");
         let mut keep = BTreeSet::new();
         for p in &study.participants {

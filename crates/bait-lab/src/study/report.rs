@@ -47,7 +47,7 @@ pub fn write_figures(
                 let l = a.likert.get(*item)?;
                 Some(LikertPanel {
                     title,
-                    bars: a
+                    bars: l
                         .conditions
                         .iter()
                         .filter_map(|c| l.counts.get(c).map(|n| (c.as_str(), n.as_slice())))
@@ -59,6 +59,7 @@ pub fn write_figures(
         files.extend(write_figure(dir, "likert", &svg, PNG_SCALE)?);
     }
     let series: Vec<ProgressSeries> = a
+        .lane_progress
         .conditions
         .iter()
         .map(|c| {
@@ -215,7 +216,7 @@ pub fn render(a: &StudyAnalysis, figures: &[PathBuf], out: &Path) -> String {
         "## Lane progress\n\n{} participants complete in every condition.\n\n| condition | total per participant (mean ± SE) |\n|---|---|",
         lp.participants.len()
     );
-    for c in &a.conditions {
+    for c in &lp.conditions {
         let t = lp.totals[c];
         let _ = writeln!(s, "| {c} | {:.2} ± {:.2} |", t.mean, t.se());
     }
@@ -279,7 +280,7 @@ pub fn render(a: &StudyAnalysis, figures: &[PathBuf], out: &Path) -> String {
             s.push_str(
                 "| condition | median (reverse-coded) | median (raw) | paper (raw) |\n|---|---|---|---|\n",
             );
-            for c in &a.conditions {
+            for c in &l.conditions {
                 let _ = writeln!(
                     s,
                     "| {c} | {} | {} | {} |",
@@ -290,7 +291,7 @@ pub fn render(a: &StudyAnalysis, figures: &[PathBuf], out: &Path) -> String {
             }
         } else {
             s.push_str("| condition | median | paper |\n|---|---|---|\n");
-            for c in &a.conditions {
+            for c in &l.conditions {
                 let _ = writeln!(s, "| {c} | {} | {} |", l.median[c], paper_median(item, c));
             }
         }

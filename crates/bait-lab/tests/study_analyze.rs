@@ -1,0 +1,327 @@
+//! `bait study analyze` on the fixture study `tests/fixtures/study/` (6 participants × 3
+//! conditions × 2 episodes × 4 steps, recorded by `bait run`; ratings and the SciPy reference
+//! from `scripts/stats_fixtures.py`), and on damaged copies of it: a participant missing a
+//! condition, a participant who did not finish, a rating out of range, a whole condition
+//! missing. Damaged data is analysed with what is complete and every exclusion is listed.
+
+use bait_lab::label::LabelConfig;
+use bait_lab::stats::{friedman, LongTable, PairwiseWilcoxon};
+use bait_lab::study::{analyze_folder, Computed, StudyAnalysis};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+const REL: f64 = 1e-9;
+
+fn fixture() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/study")
+}
+
+fn temp(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("bait-study-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Copies the fixture study into `dst`.
+fn copy_fixture(dst: &Path) {
+    for entry in walk(&fixture()) {
+        let rel = entry.strip_prefix(fixture()).unwrap();
+        let to = dst.join(rel);
+        std::fs::create_dir_all(to.parent().unwrap()).unwrap();
+        std::fs::copy(&entry, &to).unwrap();
+    }
+}
+
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// Keeps the lines of a CSV file (header always) for which `keep(line)` holds.
+fn filter_lines(path: &Path, keep: impl Fn(&str) -> bool) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let mut out = format!("{}\n", lines.next().unwrap());
+    for l in lines.filter(|l| keep(l)) {
+        out.push_str(l);
+        out.push('\n');
+    }
+    std::fs::write(path, out).unwrap();
+}
+
+#[derive(Deserialize)]
+struct FriedmanRef {
+    chi2: f64,
+    p: f64,
+}
+
+#[derive(Deserialize)]
+struct WilcoxonRef {
+    a: String,
+    b: String,
+    statistic: f64,
+    p: f64,
+    p_bonferroni: f64,
+}
+
+#[derive(Deserialize)]
+struct LaneRef {
+    totals: Vec<Vec<f64>>,
+    friedman: FriedmanRef,
+    wilcoxon: Vec<WilcoxonRef>,
+}
+
+#[derive(Deserialize)]
+struct ItemRef {
+    median: BTreeMap<String, f64>,
+    friedman: FriedmanRef,
+    wilcoxon: Vec<WilcoxonRef>,
+}
+
+#[derive(Deserialize)]
+struct SpearmanRef {
+    rho: f64,
+    p: f64,
+}
+
+#[derive(Deserialize)]
+struct Reference {
+    conditions: Vec<String>,
+    lane_progress: LaneRef,
+    likert: BTreeMap<String, ItemRef>,
+    spearman_comfort_discomfort: SpearmanRef,
+}
+
+fn reference() -> Reference {
+    serde_json::from_str(&std::fs::read_to_string(fixture().join("reference.json")).unwrap()).unwrap()
+}
+
+fn close(a: f64, b: f64, what: &str) {
+    assert!(
+        (a - b).abs() <= REL * b.abs().max(1e-12) + 1e-12,
+        "{what}: {a} vs SciPy {b}"
+    );
+}
+
+fn check_wilcoxon(ours: &Computed<Vec<PairwiseWilcoxon>>, theirs: &[WilcoxonRef], what: &str) {
+    let ours = ours.value().unwrap_or_else(|| panic!("{what}: {ours:?}"));
+    assert_eq!(ours.len(), theirs.len(), "{what}");
+    for (o, t) in ours.iter().zip(theirs) {
+        assert_eq!((&o.a, &o.b), (&t.a, &t.b), "{what}");
+        close(o.statistic, t.statistic, &format!("{what} {}-{} W", o.a, o.b));
+        close(o.p, t.p, &format!("{what} {}-{} p", o.a, o.b));
+        close(
+            o.p_bonferroni,
+            t.p_bonferroni,
+            &format!("{what} {}-{} p_bonf", o.a, o.b),
+        );
+    }
+}
+
+fn analyze(dir: &Path, out: &Path) -> StudyAnalysis {
+    analyze_folder(dir, out, &LabelConfig::default())
+        .unwrap()
+        .analysis
+}
+
+#[test]
+fn the_fixture_study_matches_scipy() {
+    let out = temp("fixture");
+    let a = analyze(&fixture(), &out);
+    let r = reference();
+    assert_eq!(a.conditions, r.conditions);
+    assert!(a.exclusions.is_empty(), "{:?}", a.exclusions);
+    let lp = &a.lane_progress;
+    assert_eq!(lp.participants.len(), 6);
+    let f = lp.friedman.value().unwrap();
+    close(f.chi2, r.lane_progress.friedman.chi2, "lane progress χ²");
+    close(f.p, r.lane_progress.friedman.p, "lane progress p");
+    check_wilcoxon(&lp.wilcoxon, &r.lane_progress.wilcoxon, "lane progress");
+    for (j, c) in r.conditions.iter().enumerate() {
+        let mean = r.lane_progress.totals.iter().map(|row| row[j]).sum::<f64>() / 6.0;
+        close(lp.totals[c].mean, mean, "lane progress mean");
+    }
+    for (item, want) in &r.likert {
+        let l = &a.likert[item];
+        assert_eq!(l.median, want.median, "{item} medians");
+        let f = l.friedman.value().unwrap();
+        close(f.chi2, want.friedman.chi2, &format!("{item} χ²"));
+        close(f.p, want.friedman.p, &format!("{item} p"));
+        check_wilcoxon(&l.wilcoxon, &want.wilcoxon, item);
+    }
+    let rho = a.discomfort_consistency.value().unwrap();
+    close(rho.rho, r.spearman_comfort_discomfort.rho, "Spearman ρ");
+    close(rho.p, r.spearman_comfort_discomfort.p, "Spearman p");
+
+    // stats.json has exactly the keys
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("stats.json")).unwrap()).unwrap();
+    let keys = |v: &serde_json::Value| -> Vec<String> {
+        let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
+        k.sort();
+        k
+    };
+    assert_eq!(keys(&stats), ["lane_progress", "likert", "table1"]);
+    assert_eq!(keys(&stats["lane_progress"]), ["friedman", "wilcoxon"]);
+    assert_eq!(keys(&stats["lane_progress"]["friedman"]), ["chi2", "p"]);
+    for w in stats["lane_progress"]["wilcoxon"].as_array().unwrap() {
+        assert_eq!(keys(w), ["a", "b", "p", "p_bonferroni", "statistic"]);
+    }
+    assert_eq!(
+        keys(&stats["likert"]),
+        ["anticipation", "comfort", "discomfort", "trust"]
+    );
+    for item in ["comfort", "discomfort", "trust", "anticipation"] {
+        let l = &stats["likert"][item];
+        assert_eq!(keys(l), ["friedman", "median", "wilcoxon"]);
+        assert_eq!(keys(&l["friedman"]), ["chi2", "df", "p"]);
+        assert_eq!(keys(&l["median"]), ["bait-adapt", "bait-infl", "bait-trust"]);
+    }
+    close(
+        stats["likert"]["trust"]["friedman"]["chi2"].as_f64().unwrap(),
+        r.likert["trust"].friedman.chi2,
+        "stats.json trust χ²",
+    );
+    for c in ["bait-trust", "bait-infl", "bait-adapt"] {
+        let t = &stats["table1"][c];
+        assert_eq!(
+            keys(t),
+            ["ade_1", "ade_h", "fde_h", "phi_bce", "phi_mse", "z_cos", "z_mse"]
+        );
+        assert_eq!(keys(&t["phi_mse"]), ["mean", "std"]);
+        assert!(t["phi_mse"]["mean"].as_f64().unwrap().is_finite());
+    }
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("nothing was excluded"), "{report}");
+    assert!(report.contains("14.04"), "the paper's trust χ² is beside ours");
+    for fig in ["likert.png", "lane_progress.png", "phi_labels/participant_0.png"] {
+        assert!(out.join("figures").join(fig).is_file(), "{fig}");
+    }
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn damaged_data_is_analysed_with_what_is_complete_and_every_exclusion_is_listed() {
+    let dir = temp("damaged");
+    copy_fixture(&dir);
+    // participant 5 has no records for bait-infl
+    for f in ["episodes.csv", "steps.csv"] {
+        filter_lines(&dir.join("bait-infl").join(f), |l| !l.starts_with("bait-infl,5,"));
+    }
+    // participant 4 did not finish bait-adapt (its second episode is missing)
+    for f in ["episodes.csv", "steps.csv"] {
+        filter_lines(&dir.join("bait-adapt").join(f), |l| {
+            !l.starts_with("bait-adapt,4,1,")
+        });
+    }
+    // participant 3 rated trust of bait-trust 9 on the 7-point scale
+    let likert = dir.join("likert.csv");
+    let text = std::fs::read_to_string(&likert).unwrap();
+    let damaged: Vec<String> = text
+        .lines()
+        .map(|l| {
+            if l.starts_with("3,bait-trust,") && l.contains(",trust,") {
+                let mut cells: Vec<&str> = l.split(',').collect();
+                cells[4] = "9";
+                cells.join(",")
+            } else {
+                l.to_string()
+            }
+        })
+        .collect();
+    std::fs::write(&likert, damaged.join("\n") + "\n").unwrap();
+
+    let out = dir.join("out");
+    let a = analyze(&dir, &out);
+    let excluded = |analysis: &str| -> Vec<(String, String)> {
+        a.exclusions
+            .iter()
+            .filter(|e| e.analysis == analysis)
+            .map(|e| (e.participant.clone(), e.reason.clone()))
+            .collect()
+    };
+    let lane = excluded("lane progress");
+    assert_eq!(lane.len(), 2, "{lane:?}");
+    assert_eq!(lane[0].0, "4");
+    assert!(
+        lane[0].1.contains("finished 1 of 2 episodes of `bait-adapt`"),
+        "{lane:?}"
+    );
+    assert_eq!(lane[1].0, "5");
+    assert!(
+        lane[1].1.contains("no episodes recorded for `bait-infl`"),
+        "{lane:?}"
+    );
+    let trust = excluded("likert: trust");
+    assert_eq!(trust.len(), 1, "{trust:?}");
+    assert_eq!(trust[0].0, "3");
+    assert!(trust[0].1.contains("outside the scale"), "{trust:?}");
+    assert!(excluded("likert: comfort").is_empty());
+    assert_eq!(excluded("table I: bait-infl").len(), 1);
+    assert_eq!(excluded("table I: bait-adapt").len(), 1);
+    assert!(excluded("table I: bait-trust").is_empty());
+
+    // the lane-progress tests use exactly the four complete participants
+    let r = reference();
+    let lp = &a.lane_progress;
+    assert_eq!(lp.participants, ["0", "1", "2", "3"]);
+    let complete = LongTable::from_matrix(
+        lp.participants.clone(),
+        r.conditions.clone(),
+        r.lane_progress.totals[..4].to_vec(),
+    )
+    .unwrap();
+    let want = friedman(&complete).unwrap();
+    let got = lp.friedman.value().unwrap();
+    close(got.chi2, want.chi2, "χ² over the complete participants");
+    assert_eq!(a.likert["trust"].participants, ["0", "1", "2", "4", "5"]);
+    assert_eq!(a.likert["comfort"].participants.len(), 6);
+
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for needle in [
+        "| 4 | lane progress | finished 1 of 2 episodes of `bait-adapt` |",
+        "| 5 | lane progress | no episodes recorded for `bait-infl` |",
+        "| 3 | likert: trust |",
+    ] {
+        assert!(report.contains(needle), "missing `{needle}` in\n{report}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_condition_missing_from_the_records_leaves_the_others_analysed() {
+    let dir = temp("missing-condition");
+    copy_fixture(&dir);
+    std::fs::remove_dir_all(dir.join("bait-adapt")).unwrap();
+    let out = dir.join("out");
+    let a = analyze(&dir, &out);
+    assert!(
+        a.notes
+            .iter()
+            .any(|n| n.contains("`bait-adapt` has no recorded episodes")),
+        "{:?}",
+        a.notes
+    );
+    let lp = &a.lane_progress;
+    assert_eq!(lp.conditions, ["bait-trust", "bait-infl"]);
+    assert_eq!(lp.participants.len(), 6);
+    // Friedman needs three conditions; the one pair is still tested
+    assert!(matches!(lp.friedman, Computed::NotComputed(_)));
+    assert_eq!(lp.wilcoxon.value().unwrap().len(), 1);
+    // the ratings of all three conditions are still analysed
+    assert!(a.likert["trust"].friedman.value().is_some());
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("stats.json")).unwrap()).unwrap();
+    assert!(stats["lane_progress"]["friedman"]["chi2"].is_null());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
