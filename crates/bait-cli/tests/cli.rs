@@ -154,3 +154,100 @@ fn stats_runs_on_a_long_format_csv_and_rejects_a_broken_one() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+fn study_fixture() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../bait-lab/tests/fixtures/study")
+}
+
+#[test]
+fn label_writes_labels_and_convergence_and_rejects_a_bad_label_config() {
+    let dir = temp("label-cli");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("labels.csv");
+    let o = bait()
+        .args([
+            "label",
+            study_fixture().to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .args(["--threads", "1"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(stdout.contains("Table I of the filter"), "{stdout}");
+    let labels = std::fs::read_to_string(&out).unwrap();
+    assert!(labels.starts_with("condition,trial,episode,step,phi_label,z_progress_label,z_safety_label\n"));
+    // 3 conditions × 6 participants × 2 episodes × 4 steps
+    assert_eq!(labels.lines().count(), 1 + 3 * 6 * 2 * 4);
+    let conv = std::fs::read_to_string(dir.join("labels_convergence.csv")).unwrap();
+    assert_eq!(conv.lines().count(), 1 + 18);
+    assert!(conv.lines().skip(1).all(|l| l.contains(",true,")), "{conv}");
+
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[label]\nlambda_z = -1\n").unwrap();
+    let o = bait()
+        .args([
+            "label",
+            study_fixture().to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .args(["--label-config", bad.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("label.lambda_z"));
+    let o = bait()
+        .args(["label", dir.join("nothing").to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn study_analyze_writes_the_report_and_rejects_a_folder_without_records() {
+    let dir = temp("study-cli");
+    let out = dir.join("out");
+    let o = bait()
+        .args([
+            "study",
+            "analyze",
+            study_fixture().to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "report.md",
+        "stats.json",
+        "details.json",
+        "labels.csv",
+        "figures/likert.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = bait()
+        .args([
+            "study",
+            "analyze",
+            empty.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no steps.csv"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

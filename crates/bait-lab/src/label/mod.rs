@@ -568,7 +568,7 @@ pub fn with_labels_as_estimate(steps: &[StepRecord], labels: &Labelling) -> Vec<
 pub struct ConditionCheck {
     /// Condition.
     pub condition: String,
-    /// Sequences labelled and converged, of all sequences.
+    /// Sequences of the condition.
     pub sequences: usize,
     /// Sequences whose solver met a tolerance.
     pub converged: usize,
