@@ -3,6 +3,7 @@
 //! from `scripts/stats_fixtures.py`), and on damaged copies of it: a participant missing a
 //! condition, a participant who did not finish, a rating out of range, a whole condition
 //! missing. Damaged data is analysed with what is complete and every exclusion is listed.
+//! Labels do not depend on the number of threads.
 
 use bait_lab::label::LabelConfig;
 use bait_lab::stats::{friedman, LongTable, PairwiseWilcoxon};
@@ -324,4 +325,20 @@ fn a_condition_missing_from_the_records_leaves_the_others_analysed() {
         serde_json::from_str(&std::fs::read_to_string(out.join("stats.json")).unwrap()).unwrap();
     assert!(stats["lane_progress"]["friedman"]["chi2"].is_null());
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn labels_do_not_depend_on_the_number_of_threads() {
+    let label = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| bait_lab::label::label_folder(&fixture(), &LabelConfig::default()))
+            .unwrap()
+            .1
+    };
+    let one = label(1);
+    assert_eq!(one.sequences.len(), 18);
+    assert_eq!(one, label(3));
 }
