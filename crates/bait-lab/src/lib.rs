@@ -6,6 +6,7 @@
 pub mod bench;
 pub mod budget;
 pub mod experiment;
+pub mod label;
 pub mod metrics;
 pub mod paper;
 pub mod plot;
@@ -14,4 +15,5 @@ pub mod report;
 pub mod reproduce;
 pub mod runner;
 pub mod stats;
+pub mod study;
 pub mod summary;
