@@ -145,6 +145,8 @@ pub struct Bridge {
     last_overrun: bool,
     max_episodes: Option<usize>,
     out: Option<PathBuf>,
+    /// The resolved model and node configurations, written next to the records.
+    configs: [String; 2],
     predictions: PredictionObserver,
     /// Step rows (with prediction errors once their episode closed).
     pub steps: Vec<StepRecord>,
@@ -207,6 +209,7 @@ impl Bridge {
             last_overrun: false,
             max_episodes: None,
             out: out.map(Path::to_path_buf),
+            configs: [model.to_toml_string(), cfg.to_toml_string()],
             predictions: PredictionObserver::new(model.planner.horizon),
             steps: Vec::new(),
             episodes: Vec::new(),
@@ -510,8 +513,9 @@ impl Bridge {
         }
     }
 
-    /// Writes `steps.csv`, `episodes.csv` and `safety.csv` into the output folder (atomically;
-    /// nothing without a folder).
+    /// Writes `config.toml` (the model), `ros.toml` (the node), `steps.csv`, `episodes.csv`,
+    /// `safety.csv` and `ros_summary.json` into the output folder (atomically; nothing without
+    /// a folder).
     pub fn write_records(&self) -> Result<(), WriteError> {
         let Some(out) = &self.out else {
             return Ok(());
@@ -520,6 +524,8 @@ impl Bridge {
             path: out.display().to_string(),
             source,
         })?;
+        write_atomic(&out.join("config.toml"), self.configs[0].as_bytes())?;
+        write_atomic(&out.join("ros.toml"), self.configs[1].as_bytes())?;
         write_csv(&out.join("steps.csv"), &self.steps)?;
         write_csv(&out.join("episodes.csv"), &self.episodes)?;
         write_csv(&out.join("safety.csv"), &self.events)?;
