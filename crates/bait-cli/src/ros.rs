@@ -1,6 +1,7 @@
 //! `bait ros`: the BAIT node on a vehicle over ROS 2, and a self-contained demo of it.
 
 use crate::{input_err, load_config, Common};
+use anyhow::Context;
 use bait_ros::RosConfig;
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
@@ -94,6 +95,9 @@ pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
                 );
             }
             let mut node = bait_ros::node::BaitNode::new(&cfg, &model, Some(&out))?;
+            node.bridge()
+                .write_records()
+                .with_context(|| format!("writing into {}", out.display()))?;
             if let Some(n) = max_episodes {
                 node.bridge_mut().set_max_episodes(n);
             }
