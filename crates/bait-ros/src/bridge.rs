@@ -275,15 +275,18 @@ impl Bridge {
         self.estop_latched
     }
 
-    /// Asks for the next episode to start at the next tick with fresh inputs.
-    pub fn request_start(&mut self) {
+    /// Asks for the next episode to start at the next tick with fresh inputs; refused (with
+    /// the reason) while an episode is open or when all are done.
+    pub fn request_start(&mut self) -> Result<(), &'static str> {
         if self.max_episodes.is_some_and(|n| self.stats.episodes >= n) {
             self.log("episode_start_refused", "all episodes are done".into());
-            return;
+            return Err("all episodes are done");
         }
-        if self.session.state().is_none() {
-            self.start_requested = true;
+        if self.session.state().is_some() {
+            return Err("an episode is open");
         }
+        self.start_requested = true;
+        Ok(())
     }
 
     fn log(&mut self, event: &str, detail: String) {
@@ -730,7 +733,7 @@ mod tests {
         let (mut b, cfg, model) = bridge(1.0);
         let s = World::new(&model.world).reset();
         let t = Instant::now();
-        b.request_start();
+        b.request_start().unwrap();
         assert_eq!(b.tick(t), Command::Stop(StopReason::Startup));
         let frame = RoadFrame::new(cfg.road);
         b.ego_odom(&odometry(&frame, &cfg, &s.robot, "base_link"), t);
@@ -748,7 +751,7 @@ mod tests {
         let mut s = world.reset();
         let mut t = Instant::now();
         feed(&mut b, &cfg, &s, t);
-        b.request_start();
+        b.request_start().unwrap();
         let Command::Drive { control: first, .. } = b.tick(t) else {
             panic!("the episode should start")
         };
@@ -782,7 +785,7 @@ mod tests {
         let mut s = world.reset();
         let mut t = Instant::now();
         feed(&mut b, &cfg, &s, t);
-        b.request_start();
+        b.request_start().unwrap();
         let mut command = b.tick(t);
         let mut ticks = 1;
         while let Command::Drive { control, .. } = command {

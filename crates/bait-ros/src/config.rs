@@ -189,6 +189,41 @@ impl Topics {
     }
 }
 
+/// How ROS 2 services map onto DDS topics; it must match the RMW of the ROS 2 graph.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ServiceMapping {
+    /// RPC over DDS "enhanced" (rmw_fastrtps, the default RMW of Humble and Jazzy).
+    Enhanced,
+    /// The mapping of rmw_cyclonedds.
+    Cyclone,
+    /// RPC over DDS "basic".
+    Basic,
+}
+
+/// The node's ROS 2 services (`std_srvs/srv/Trigger`), alternatives to the start and reset
+/// topics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Services {
+    /// Starts the next episode (refused while one is open or all are done).
+    pub episode_start: TopicConfig,
+    /// Releases a latched emergency stop (refused while the e-stop input reads true).
+    pub estop_reset: TopicConfig,
+    /// Service mapping of the ROS 2 graph.
+    pub mapping: ServiceMapping,
+}
+
+impl Default for Services {
+    fn default() -> Self {
+        Self {
+            episode_start: TopicConfig::new("/bait/start_episode", Reliability::Reliable),
+            estop_reset: TopicConfig::new("/bait/reset_estop", Reliability::Reliable),
+            mapping: ServiceMapping::Enhanced,
+        }
+    }
+}
+
 /// The map → road transform: where the merge lane's frame sits in the map (UTM or local)
 /// frame. A map point p becomes the road point R(−heading)·(p − origin)·scale, a map yaw ψ
 /// becomes θ = ψ − heading, and a speed v becomes v·scale.
@@ -310,6 +345,8 @@ pub struct RosConfig {
     pub loopback_only: bool,
     /// Topics and QoS.
     pub topics: Topics,
+    /// Services.
+    pub services: Services,
     /// Map → road transform.
     pub road: RoadFrameConfig,
     /// Safety limits.
@@ -330,6 +367,7 @@ impl Default for RosConfig {
             end_on_merge: true,
             loopback_only: true,
             topics: Topics::default(),
+            services: Services::default(),
             road: RoadFrameConfig::default(),
             watchdog: WatchdogConfig::default(),
             output: OutputConfig::default(),
@@ -406,6 +444,14 @@ impl RosConfig {
             return Err(bad("frame_id", "must not be empty"));
         }
         self.topics.validate()?;
+        self.services.episode_start.validate("services.episode_start")?;
+        self.services.estop_reset.validate("services.estop_reset")?;
+        if self.services.episode_start.name == self.services.estop_reset.name {
+            return Err(bad(
+                "services.estop_reset.name",
+                "must differ from services.episode_start.name",
+            ));
+        }
         finite("road.origin_x", self.road.origin_x)?;
         finite("road.origin_y", self.road.origin_y)?;
         finite("road.heading", self.road.heading)?;

@@ -375,6 +375,27 @@ pub struct SteeringCmd {
 
 ros_message!(SteeringCmd, "pacmod3_msgs/msg/SteeringCmd");
 
+/// `std_srvs/srv/Trigger` request (empty: rosidl gives an empty request its placeholder
+/// `uint8 structure_needs_at_least_one_member`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct TriggerRequest {
+    /// The placeholder byte.
+    pub structure_needs_at_least_one_member: u8,
+}
+
+impl Message for TriggerRequest {}
+
+/// `std_srvs/srv/Trigger` response.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct TriggerResponse {
+    /// `bool success`.
+    pub success: bool,
+    /// `string message`.
+    pub message: String,
+}
+
+impl Message for TriggerResponse {}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -2,20 +2,23 @@
 //! control period.
 //!
 //! ros2-client and RustDDS provide the ROS 2 graph with no ROS installation. The node
-//! subscribes to both odometries, the e-stop, its reset and the episode start, and publishes
+//! subscribes to both odometries, the e-stop, its reset and the episode start (also offered
+//! as `std_srvs/srv/Trigger` services), and publishes
 //! every period an `AckermannDriveStamped` command, a `DiagnosticArray` and, with the
 //! `pacmod3` adapter, PACMod 3 steering, accelerator and brake commands. With
 //! `loopback_only` (the default) the DDS participant uses only the loopback interface.
 
 use crate::bridge::{Bridge, Command, RunSummary};
-use crate::config::{Adapter, Durability, Reliability, RosConfig, TopicConfig};
+use crate::config::{Adapter, Durability, Reliability, RosConfig, ServiceMapping, TopicConfig};
 use crate::input::RoadFrame;
 use crate::msg::{
     AckermannDrive, AckermannDriveStamped, Bool, DiagnosticArray, Header, Odometry, RosMessage, SteeringCmd,
-    SystemCmdFloat, Time,
+    SystemCmdFloat, Time, TriggerRequest, TriggerResponse,
 };
 use bait::Config;
-use ros2_client::{Context, Name, Node, NodeName, NodeOptions, Publisher, QosProfile, Subscription};
+use ros2_client::{
+    Context, Name, Node, NodeName, NodeOptions, Publisher, QosProfile, Server, ServiceTypeName, Subscription,
+};
 use std::net::{IpAddr, Ipv4Addr};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -77,12 +80,8 @@ pub fn qos(t: &TopicConfig) -> QosProfile {
 }
 
 fn topic<M: RosMessage>(node: &mut Node, t: &TopicConfig) -> Result<rustdds::Topic, NodeError> {
-    let (ns, base) = t.split();
-    let name = Name::new(ns, base).map_err(|e| NodeError::Name {
-        name: t.name.clone(),
-        message: format!("{e:?}"),
-    })?;
-    node.create_topic(&name, M::type_name(), &qos(t)).map_err(dds_err)
+    node.create_topic(&ros_name(t)?, M::type_name(), &qos(t))
+        .map_err(dds_err)
 }
 
 /// A subscription to `t`.
@@ -119,6 +118,40 @@ pub fn drain<M: RosMessage>(sub: &Subscription<M>, errors: &mut u64) -> Vec<M> {
     out
 }
 
+/// The ros2-client mapping of a configured service mapping.
+pub fn service_mapping(m: ServiceMapping) -> ros2_client::ServiceMapping {
+    match m {
+        ServiceMapping::Enhanced => ros2_client::ServiceMapping::Enhanced,
+        ServiceMapping::Cyclone => ros2_client::ServiceMapping::Cyclone,
+        ServiceMapping::Basic => ros2_client::ServiceMapping::Basic,
+    }
+}
+
+/// The ROS 2 name of a service or topic configuration.
+pub fn ros_name(t: &TopicConfig) -> Result<Name, NodeError> {
+    let (ns, base) = t.split();
+    Name::new(ns, base).map_err(|e| NodeError::Name {
+        name: t.name.clone(),
+        message: format!("{e:?}"),
+    })
+}
+
+/// A `std_srvs/srv/Trigger` server on `t`.
+pub fn trigger_server(
+    node: &mut Node,
+    t: &TopicConfig,
+    mapping: ServiceMapping,
+) -> Result<Server<TriggerRequest, TriggerResponse>, NodeError> {
+    node.create_server(
+        service_mapping(mapping),
+        &ros_name(t)?,
+        &ServiceTypeName::new("std_srvs", "Trigger"),
+        qos(t),
+        qos(t),
+    )
+    .map_err(dds_err)
+}
+
 struct Pacmod {
     steering: Publisher<SteeringCmd>,
     accel: Publisher<SystemCmdFloat>,
@@ -136,6 +169,8 @@ pub struct BaitNode {
     estop: Subscription<Bool>,
     estop_reset: Subscription<Bool>,
     start: Subscription<Bool>,
+    start_service: Server<TriggerRequest, TriggerResponse>,
+    reset_service: Server<TriggerRequest, TriggerResponse>,
     command: Publisher<AckermannDriveStamped>,
     diagnostics: Publisher<DiagnosticArray>,
     pacmod: Option<Pacmod>,
@@ -176,6 +211,8 @@ impl BaitNode {
             estop: subscribe(&mut node, &t.estop)?,
             estop_reset: subscribe(&mut node, &t.estop_reset)?,
             start: subscribe(&mut node, &t.episode_start)?,
+            start_service: trigger_server(&mut node, &cfg.services.episode_start, cfg.services.mapping)?,
+            reset_service: trigger_server(&mut node, &cfg.services.estop_reset, cfg.services.mapping)?,
             command: advertise(&mut node, &t.command)?,
             diagnostics: advertise(&mut node, &t.diagnostics)?,
             pacmod,
@@ -215,7 +252,37 @@ impl BaitNode {
         }
         for m in drain(&self.start, &mut self.read_errors) {
             if m.data {
-                self.bridge.request_start();
+                let _ = self.bridge.request_start();
+            }
+        }
+        while let Ok(Some((id, _))) = self.start_service.receive_request() {
+            let response = match self.bridge.request_start() {
+                Ok(()) => TriggerResponse {
+                    success: true,
+                    message: "the episode starts at the next tick with fresh odometry".into(),
+                },
+                Err(why) => TriggerResponse {
+                    success: false,
+                    message: why.into(),
+                },
+            };
+            if self.start_service.send_response(id, response).is_err() {
+                self.publish_errors += 1;
+            }
+        }
+        while let Ok(Some((id, _))) = self.reset_service.receive_request() {
+            let success = self.bridge.estop_reset();
+            let message = if success {
+                "released"
+            } else {
+                "refused: the e-stop input is still asserted"
+            };
+            let response = TriggerResponse {
+                success,
+                message: message.into(),
+            };
+            if self.reset_service.send_response(id, response).is_err() {
+                self.publish_errors += 1;
             }
         }
     }

@@ -10,12 +10,17 @@
 use bait::sim::{JointState, World};
 use bait_ros::config::Adapter;
 use bait_ros::input::RoadFrame;
-use bait_ros::msg::{AckermannDriveStamped, Bool, DiagnosticArray, Odometry, SystemCmdFloat, Time};
+use bait_ros::msg::{
+    AckermannDriveStamped, Bool, DiagnosticArray, Odometry, SystemCmdFloat, Time, TriggerRequest,
+    TriggerResponse,
+};
 use bait_ros::netns::isolate_test;
-use bait_ros::node::{advertise, context, drain, is_stop, new_node, subscribe, BaitNode};
+use bait_ros::node::{
+    advertise, context, drain, is_stop, new_node, qos, ros_name, service_mapping, subscribe, BaitNode,
+};
 use bait_ros::sim::odometry;
 use bait_ros::RosConfig;
-use ros2_client::{Node, Publisher, Subscription};
+use ros2_client::{Client, Node, Publisher, ServiceTypeName, Subscription};
 use std::time::{Duration, Instant};
 
 const PERIOD: f64 = 0.1;
@@ -24,7 +29,7 @@ struct Rig {
     cfg: RosConfig,
     node: BaitNode,
     frame: RoadFrame,
-    _test_node: Node,
+    test_node: Node,
     ego: Publisher<Odometry>,
     human: Publisher<Odometry>,
     estop: Publisher<Bool>,
@@ -79,7 +84,7 @@ impl Rig {
             commands: subscribe(&mut test_node, &t.command).unwrap(),
             brake: subscribe(&mut test_node, &t.pacmod_brake).unwrap(),
             diagnostics: subscribe(&mut test_node, &t.diagnostics).unwrap(),
-            _test_node: test_node,
+            test_node,
             frame: RoadFrame::new(cfg.road),
             scene: World::new(&model.world).reset(),
             node,
@@ -471,4 +476,77 @@ fn flip_sign() -> bool {
     use std::sync::atomic::{AtomicBool, Ordering};
     static FLIP: AtomicBool = AtomicBool::new(false);
     !FLIP.fetch_xor(true, Ordering::Relaxed)
+}
+
+impl Rig {
+    fn trigger_client(
+        &mut self,
+        service: &bait_ros::config::TopicConfig,
+    ) -> Client<TriggerRequest, TriggerResponse> {
+        self.test_node
+            .create_client(
+                service_mapping(self.cfg.services.mapping),
+                &ros_name(service).unwrap(),
+                &ServiceTypeName::new("std_srvs", "Trigger"),
+                qos(service),
+                qos(service),
+            )
+            .unwrap()
+    }
+
+    /// Calls a Trigger service (retrying until discovery lets a request through) while the
+    /// rig and the node run.
+    fn call(&mut self, client: &Client<TriggerRequest, TriggerResponse>) -> TriggerResponse {
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            assert!(Instant::now() < deadline, "no response from the service");
+            let id = client.send_request(TriggerRequest::default()).unwrap();
+            let wait = Instant::now() + Duration::from_millis(300);
+            while Instant::now() < wait {
+                self.run(0.01);
+                if let Ok(Some((got, response))) = client.receive_response() {
+                    if got == id {
+                        return response;
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn services_start_an_episode_and_reset_the_emergency_stop() {
+    if !isolate_test("services_start_an_episode_and_reset_the_emergency_stop") {
+        return;
+    }
+    let mut rig = Rig::new(Adapter::Ackermann);
+    let start = rig.trigger_client(&rig.cfg.services.episode_start.clone());
+    let reset = rig.trigger_client(&rig.cfg.services.estop_reset.clone());
+    rig.discover();
+    rig.last_odom = Instant::now();
+    rig.feeding = true;
+    rig.run(0.3);
+    let r = rig.call(&start);
+    assert!(r.success, "{}", r.message);
+    let called = rig.now();
+    rig.run(0.5);
+    assert!(
+        rig.since(called).any(|(_, c)| !rig.is_stop(c)),
+        "the service started the episode"
+    );
+    let again = rig.call(&start);
+    assert!(!again.success && again.message.contains("open"));
+    // The e-stop latches; the reset service refuses while it is asserted, then releases.
+    rig.estop.publish(Bool { data: true }).unwrap();
+    rig.run(0.3);
+    assert!(rig.node.bridge().estop_latched());
+    assert!(!rig.call(&reset).success);
+    rig.estop.publish(Bool { data: false }).unwrap();
+    rig.run(0.3);
+    assert!(rig.node.bridge().estop_latched());
+    let released = rig.call(&reset);
+    assert!(released.success, "{}", released.message);
+    let at = rig.now();
+    rig.run(0.4);
+    assert!(rig.since(at).any(|(_, c)| !rig.is_stop(c)));
 }
