@@ -24,6 +24,11 @@
 //! 4. [`Session::end_episode`] closes the episode (merge success on the final state) and lets
 //!    the controller hear its outcome.
 //!
+//! A driver that loses the loop for a while (a vehicle's safety stop) re-anchors the open
+//! episode at the state it observes next with [`Session::resync`] instead of stepping over the
+//! gap; one that applies another control than planned (a fallback when planning overran) says
+//! so with [`Session::override_action`] before the step ends.
+//!
 //! The human's latent state persists across the episodes of a trial, so one `Session` serves
 //! all of them: the filter's particles, b_y and the controller's arbiter carry over, only the
 //! physical state resets. The same inputs give the same outputs: a log replayed through a
