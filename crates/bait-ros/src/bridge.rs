@@ -145,6 +145,8 @@ pub struct Bridge {
     last_overrun: bool,
     max_episodes: Option<usize>,
     out: Option<PathBuf>,
+    /// The resolved model and node configurations, written next to the records.
+    configs: [String; 2],
     predictions: PredictionObserver,
     /// Step rows (with prediction errors once their episode closed).
     pub steps: Vec<StepRecord>,
@@ -207,6 +209,7 @@ impl Bridge {
             last_overrun: false,
             max_episodes: None,
             out: out.map(Path::to_path_buf),
+            configs: [model.to_toml_string(), cfg.to_toml_string()],
             predictions: PredictionObserver::new(model.planner.horizon),
             steps: Vec::new(),
             episodes: Vec::new(),
@@ -272,15 +275,18 @@ impl Bridge {
         self.estop_latched
     }
 
-    /// Asks for the next episode to start at the next tick with fresh inputs.
-    pub fn request_start(&mut self) {
+    /// Asks for the next episode to start at the next tick with fresh inputs; refused (with
+    /// the reason) while an episode is open or when all are done.
+    pub fn request_start(&mut self) -> Result<(), &'static str> {
         if self.max_episodes.is_some_and(|n| self.stats.episodes >= n) {
             self.log("episode_start_refused", "all episodes are done".into());
-            return;
+            return Err("all episodes are done");
         }
-        if self.session.state().is_none() {
-            self.start_requested = true;
+        if self.session.state().is_some() {
+            return Err("an episode is open");
         }
+        self.start_requested = true;
+        Ok(())
     }
 
     fn log(&mut self, event: &str, detail: String) {
@@ -510,8 +516,9 @@ impl Bridge {
         }
     }
 
-    /// Writes `steps.csv`, `episodes.csv` and `safety.csv` into the output folder (atomically;
-    /// nothing without a folder).
+    /// Writes `config.toml` (the model), `ros.toml` (the node), `steps.csv`, `episodes.csv`,
+    /// `safety.csv` and `ros_summary.json` into the output folder (atomically; nothing without
+    /// a folder).
     pub fn write_records(&self) -> Result<(), WriteError> {
         let Some(out) = &self.out else {
             return Ok(());
@@ -520,6 +527,8 @@ impl Bridge {
             path: out.display().to_string(),
             source,
         })?;
+        write_atomic(&out.join("config.toml"), self.configs[0].as_bytes())?;
+        write_atomic(&out.join("ros.toml"), self.configs[1].as_bytes())?;
         write_csv(&out.join("steps.csv"), &self.steps)?;
         write_csv(&out.join("episodes.csv"), &self.episodes)?;
         write_csv(&out.join("safety.csv"), &self.events)?;
@@ -724,7 +733,7 @@ mod tests {
         let (mut b, cfg, model) = bridge(1.0);
         let s = World::new(&model.world).reset();
         let t = Instant::now();
-        b.request_start();
+        b.request_start().unwrap();
         assert_eq!(b.tick(t), Command::Stop(StopReason::Startup));
         let frame = RoadFrame::new(cfg.road);
         b.ego_odom(&odometry(&frame, &cfg, &s.robot, "base_link"), t);
@@ -742,7 +751,7 @@ mod tests {
         let mut s = world.reset();
         let mut t = Instant::now();
         feed(&mut b, &cfg, &s, t);
-        b.request_start();
+        b.request_start().unwrap();
         let Command::Drive { control: first, .. } = b.tick(t) else {
             panic!("the episode should start")
         };
@@ -776,7 +785,7 @@ mod tests {
         let mut s = world.reset();
         let mut t = Instant::now();
         feed(&mut b, &cfg, &s, t);
-        b.request_start();
+        b.request_start().unwrap();
         let mut command = b.tick(t);
         let mut ticks = 1;
         while let Command::Drive { control, .. } = command {
