@@ -342,3 +342,45 @@ fn labels_do_not_depend_on_the_number_of_threads() {
     assert_eq!(one.sequences.len(), 18);
     assert_eq!(one, label(3));
 }
+
+#[test]
+fn participants_named_by_id_are_joined_to_their_records_by_number() {
+    // As `bait study export` writes it: ids in likert.csv and participants.csv, the number
+    // (the records' trial) in participants.csv.
+    let dir = temp("ids");
+    copy_fixture(&dir);
+    let id = |n: &str| format!("P-{n}");
+    let likert = std::fs::read_to_string(dir.join("likert.csv")).unwrap();
+    let renamed: String = likert
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            if i == 0 {
+                format!("{l}\n")
+            } else {
+                let (p, rest) = l.split_once(',').unwrap();
+                format!("{},{rest}\n", id(p))
+            }
+        })
+        .collect();
+    std::fs::write(dir.join("likert.csv"), renamed).unwrap();
+    let people = std::fs::read_to_string(dir.join("participants.csv")).unwrap();
+    let mut lines = people.lines();
+    let mut out = format!("{},number\n", lines.next().unwrap());
+    for l in lines {
+        let (p, rest) = l.split_once(',').unwrap();
+        out.push_str(&format!("{},{rest},{p}\n", id(p)));
+    }
+    std::fs::write(dir.join("participants.csv"), out).unwrap();
+
+    let by_number = analyze(&fixture(), &temp("ids-ref"));
+    let by_id = analyze(&dir, &temp("ids-out"));
+    assert!(by_id.exclusions.is_empty(), "{:?}", by_id.exclusions);
+    for item in ["comfort", "discomfort", "trust", "anticipation"] {
+        assert_eq!(by_id.likert[item].median, by_number.likert[item].median, "{item}");
+    }
+    assert_eq!(
+        by_id.lane_progress.participants,
+        by_number.lane_progress.participants
+    );
+}

@@ -10,7 +10,9 @@
 //!   `discomfort` (raw), `trust`, `anticipation`, and optionally `discomfort_reversed`
 //!   (8 − raw, checked against the raw rating); other columns are ignored;
 //! * `participants.csv` — `participant,order` with the conditions in the order driven,
-//!   separated by `;` (other columns, e.g. demographics, are ignored). Optional.
+//!   separated by `;`, and optionally `number`: the participant's number, which is the
+//!   records' `trial` (a `bait study export` names participants by id in `likert.csv`; with
+//!   `number` every file is keyed by it). Other columns (demographics) are ignored. Optional.
 
 use super::{LIKERT_ITEMS, LIKERT_POINTS, REVERSED_ITEM, REVERSE_CODED};
 use crate::label::{read_records, ConditionRecords, LabelError};
@@ -146,7 +148,12 @@ fn read_ratings(path: &Path) -> Result<Vec<Rating>, StudyError> {
     Ok(out)
 }
 
-fn read_orders(path: &Path) -> Result<BTreeMap<String, Vec<String>>, StudyError> {
+/// The order of conditions per participant, and — when `participants.csv` has a `number`
+/// column, as `bait study export` writes — each participant id's number, which is the
+/// `trial` of the records.
+type Orders = (BTreeMap<String, Vec<String>>, BTreeMap<String, String>);
+
+fn read_orders(path: &Path) -> Result<Orders, StudyError> {
     let file = std::fs::File::open(path).map_err(|source| ReadError::Io {
         path: path.display().to_string(),
         source,
@@ -157,10 +164,20 @@ fn read_orders(path: &Path) -> Result<BTreeMap<String, Vec<String>>, StudyError>
         .map_err(|e| format_err(path, e.to_string()))?
         .clone();
     let idx = columns(path, &headers, &["participant", "order"])?;
+    let number = headers.iter().position(|h| h.trim() == "number");
     let mut out = BTreeMap::new();
+    let mut numbers = BTreeMap::new();
     for row in reader.records() {
         let row = row.map_err(|e| format_err(path, e.to_string()))?;
-        let id = row.get(idx[0]).unwrap_or("").trim().to_string();
+        let mut id = row.get(idx[0]).unwrap_or("").trim().to_string();
+        if let Some(n) = number
+            .and_then(|i| row.get(i))
+            .map(str::trim)
+            .filter(|n| !n.is_empty())
+        {
+            numbers.insert(id, n.to_string());
+            id = n.to_string();
+        }
         let order = row
             .get(idx[1])
             .unwrap_or("")
@@ -171,7 +188,7 @@ fn read_orders(path: &Path) -> Result<BTreeMap<String, Vec<String>>, StudyError>
             .collect();
         out.insert(id, order);
     }
-    Ok(out)
+    Ok((out, numbers))
 }
 
 /// Conditions in the order of the controller list when they are controller names (the
@@ -225,19 +242,26 @@ impl Study {
             v.sort_by_key(|e| e.episode);
         }
         let likert = dir.join("likert.csv");
-        let ratings = if likert.is_file() {
+        let mut ratings = if likert.is_file() {
             read_ratings(&likert)?
         } else {
             notes.push("likert.csv is missing: no Likert analysis".into());
             Vec::new()
         };
         let orders_path = dir.join("participants.csv");
-        let orders = if orders_path.is_file() {
+        let (orders, numbers) = if orders_path.is_file() {
             read_orders(&orders_path)?
         } else {
             notes.push("participants.csv is missing: the order of conditions is unknown".into());
-            BTreeMap::new()
+            (BTreeMap::new(), BTreeMap::new())
         };
+        // A study export names participants by id in likert.csv and by number (the records'
+        // trial) in the records: key everything by the number.
+        for r in &mut ratings {
+            if let Some(n) = numbers.get(&r.participant) {
+                r.participant = n.clone();
+            }
+        }
         for r in &ratings {
             participants.insert(r.participant.clone());
             conditions.insert(r.condition.clone());
