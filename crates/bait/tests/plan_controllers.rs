@@ -208,22 +208,36 @@ fn bait_adapt_switches_beta_through_end_episode() {
 /// belief_proxy on the observed geometry), ẑ = z_tgt(φ̂). Inside the interaction zone, over
 /// the first 20 steps, the trust cost keeps the belief on the predictable side the robot
 /// starts on (it closes the lateral gap slowly), while the influence cost drives it toward
-/// uncertainty (the robot closes toward g₀ sooner).
+/// uncertainty (the robot closes toward g₀ sooner): the mean lateral gap is wider under trust
+/// for every one of five seeds, and by more than 1 m on average.
 #[test]
 fn trust_holds_a_wider_lateral_gap_than_influence() {
     let cfg = Config::default();
     let proxy = bait::human::YieldProxy::from_config(&cfg.human);
-    let final_gap = |k: ControllerKind| {
-        let mut c = k.build(&cfg, stream(1, 0, k.stream_id(), Purpose::Controller));
+    let mean_gap = |k: ControllerKind, seed: u64| {
+        let mut c = k.build(&cfg, stream(seed, 0, k.stream_id(), Purpose::Controller));
         let mut yb = bait::control::YieldBelief::new(proxy, cfg.world.dt, true, 0.5);
         let mut posterior_of = |s: &JointState, interacting: bool| {
             yb.observe(s, interacting);
             posterior(&cfg, bait::human::latent::clamp_phi(yb.value()))
         };
-        let (_, states) = closed_loop_with(&cfg, c.as_mut(), &mut posterior_of, 20, 4);
-        states.last().expect("the start state").lateral_gap()
+        let (_, states) = closed_loop_with(&cfg, c.as_mut(), &mut posterior_of, 20, seed + 3);
+        states.iter().map(JointState::lateral_gap).sum::<f64>() / states.len() as f64
     };
-    let trust = final_gap(ControllerKind::BaitTrust);
-    let infl = final_gap(ControllerKind::BaitInfl);
-    assert!(trust > infl + 1.0, "trust {trust:.2} m, influence {infl:.2} m");
+    // Not a property of one random stream: the planners' noise and the human's actions are
+    // drawn anew for each seed.
+    let mut margin = 0.0;
+    for seed in 1..=5 {
+        let trust = mean_gap(ControllerKind::BaitTrust, seed);
+        let infl = mean_gap(ControllerKind::BaitInfl, seed);
+        assert!(
+            trust > infl,
+            "seed {seed}: mean gap trust {trust:.2} m, influence {infl:.2} m"
+        );
+        margin += (trust - infl) / 5.0;
+    }
+    assert!(
+        margin > 1.0,
+        "trust's gap exceeds influence's by only {margin:.2} m on average"
+    );
 }
