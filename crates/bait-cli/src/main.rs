@@ -90,10 +90,53 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Parameter sweeps: a grid of config overrides × controllers × trials, in shards.
+    Sweep(SweepArgs),
     /// Print the default configuration (every parameter, as TOML).
     Config,
     /// List the controllers.
     Controllers,
+}
+
+/// `bait sweep GRID.toml --out DIR [--shard K/N]`, or one of its subcommands.
+#[derive(clap::Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+struct SweepArgs {
+    #[command(subcommand)]
+    action: Option<SweepAction>,
+    /// Grid file: a config file (the base) plus a `[grid]` table of "dotted.path" = [values]
+    /// and an optional `controllers` list.
+    #[arg(required = true)]
+    grid: Option<PathBuf>,
+    /// Output folder (an interrupted sweep in it is resumed).
+    #[arg(long, required = true)]
+    out: Option<PathBuf>,
+    /// Run only shard K of N (0 <= K < N): every N-th work unit from unit K.
+    #[arg(long, default_value = "0/1")]
+    shard: String,
+    /// Worker threads (default: one per core).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+#[derive(Subcommand)]
+enum SweepAction {
+    /// Collect the finished shards into per-point summaries and the tidy table sweep.csv.
+    Merge {
+        /// The sweep's output folder.
+        dir: PathBuf,
+    },
+    /// Write Slurm scripts: an array job of one shard per task and a dependent merge job.
+    Slurm {
+        /// Grid file.
+        grid: PathBuf,
+        /// Output folder of the sweep (the scripts go to DIR/slurm/).
+        #[arg(long)]
+        out: PathBuf,
+        /// Number of array tasks (shards).
+        #[arg(long)]
+        array_size: usize,
+    },
 }
 
 /// The tests of `bait stats`.
@@ -254,6 +297,83 @@ fn stats(test: StatsTest, file: &Path, json: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn sweep_err(e: bait_lab::sweep::SweepError) -> anyhow::Error {
+    if e.is_input() {
+        input_err(e.to_string())
+    } else {
+        e.into()
+    }
+}
+
+/// `path` made absolute against the current folder (the Slurm jobs run elsewhere).
+fn absolute(path: &Path) -> anyhow::Result<PathBuf> {
+    Ok(std::path::absolute(path)?)
+}
+
+fn sweep(args: SweepArgs) -> anyhow::Result<()> {
+    use bait_lab::sweep;
+    match args.action {
+        Some(SweepAction::Merge { dir }) => {
+            let merged = sweep::merge(&dir, None).map_err(sweep_err)?;
+            for (point, summary) in merged.grid.points.iter().zip(&merged.summaries) {
+                let overrides: Vec<String> = point
+                    .overrides
+                    .iter()
+                    .map(|(k, v)| format!("{k} = {v}"))
+                    .collect();
+                println!("point {:04}: {}", point.index, overrides.join(", "));
+                print!("{}", render(summary));
+                println!();
+            }
+            println!("wrote {}", merged.table.display());
+            Ok(())
+        }
+        Some(SweepAction::Slurm {
+            grid,
+            out,
+            array_size,
+        }) => {
+            let bait = std::env::current_exe().context("locating the bait executable")?;
+            let submit = sweep::write_slurm(&absolute(&grid)?, &absolute(&out)?, array_size, &bait)
+                .map_err(sweep_err)?;
+            println!(
+                "wrote {}; submit with: bash {}",
+                submit.display(),
+                submit.display()
+            );
+            Ok(())
+        }
+        None => {
+            let (Some(grid_path), Some(out)) = (args.grid, args.out) else {
+                return Err(input_err("usage: bait sweep GRID.toml --out DIR [--shard K/N]"));
+            };
+            if args.threads == Some(0) {
+                return Err(input_err("invalid value for `--threads`: must be at least 1"));
+            }
+            let shard: sweep::Shard = args.shard.parse().map_err(sweep_err)?;
+            let grid = sweep::Grid::load(&grid_path).map_err(sweep_err)?;
+            let total = grid.units().len();
+            let bar = progress_bar(total.div_ceil(shard.count) as u64);
+            let started = std::time::Instant::now();
+            let report =
+                sweep::run_shard(&grid, &out, shard, args.threads, &|_| bar.inc(1)).map_err(sweep_err)?;
+            bar.finish_and_clear();
+            println!(
+                "shard {}/{}: {} of {} work units ({} run, {} already done) into {} in {:.1} s",
+                shard.index,
+                shard.count,
+                report.units,
+                total,
+                report.finished,
+                report.resumed,
+                out.display(),
+                started.elapsed().as_secs_f64()
+            );
+            Ok(())
+        }
+    }
+}
+
 fn dispatch(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Config => {
@@ -271,6 +391,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             reproduce(&cfg, &out, common.threads)
         }
         Command::Stats { test, file, json } => stats(test, &file, json),
+        Command::Sweep(args) => sweep(args),
         Command::Bench {
             controller,
             episodes,

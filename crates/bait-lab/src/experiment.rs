@@ -96,8 +96,33 @@ fn load_shard(path: &Path, kind: ControllerKind, trial: usize) -> Option<TrialRe
     (t.controller == kind.name() && t.trial == trial).then_some(t)
 }
 
-/// Checks (or writes) the resolved configuration of the output folder.
-fn claim_output(cfg: &Config, out: &Path) -> Result<(), ExperimentError> {
+/// Whether the shard of (`kind`, `trial`) in the plan's folder holds a finished trial.
+pub fn trial_done(plan: &RunPlan, kind: ControllerKind, trial: usize) -> bool {
+    load_shard(&shard_path(plan, kind, trial), kind, trial).is_some()
+}
+
+/// One trial of the plan: loaded from its shard when an earlier run finished it, otherwise
+/// run now and saved at once (atomically) as its shard. The folder must have been claimed
+/// for `cfg` ([`claim_output`]).
+pub fn run_or_resume_trial(
+    cfg: &Config,
+    plan: &RunPlan,
+    kind: ControllerKind,
+    trial: usize,
+) -> Result<(TrialResult, Progress), ExperimentError> {
+    let path = shard_path(plan, kind, trial);
+    if let Some(done) = load_shard(&path, kind, trial) {
+        return Ok((done, Progress::Resumed));
+    }
+    let result = run_trial(cfg, kind, trial)?;
+    let bytes = serde_json::to_vec(&result).expect("trial results always serialise");
+    write_atomic(&path, &bytes)?;
+    Ok((result, Progress::Finished))
+}
+
+/// Checks (or writes) the resolved configuration of the output folder: a folder holds the
+/// runs of one configuration only.
+pub fn claim_output(cfg: &Config, out: &Path) -> Result<(), ExperimentError> {
     let path = out.join("config.toml");
     let text = cfg.to_toml_string();
     match std::fs::read_to_string(&path) {
@@ -131,15 +156,8 @@ pub fn run_experiment(
     let results: Vec<Result<TrialResult, ExperimentError>> = pool.install(|| {
         jobs.par_iter()
             .map(|&(kind, trial)| {
-                let path = shard_path(plan, kind, trial);
-                if let Some(done) = load_shard(&path, kind, trial) {
-                    progress(Progress::Resumed);
-                    return Ok(done);
-                }
-                let result = run_trial(cfg, kind, trial)?;
-                let bytes = serde_json::to_vec(&result).expect("trial results always serialise");
-                write_atomic(&path, &bytes)?;
-                progress(Progress::Finished);
+                let (result, how) = run_or_resume_trial(cfg, plan, kind, trial)?;
+                progress(how);
                 Ok(result)
             })
             .collect()

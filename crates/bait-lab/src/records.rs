@@ -1,6 +1,6 @@
 //! Per-step and per-episode records, their CSV form, and atomic file writing.
 //!
-//! Files are written to `NAME.tmp` and renamed into place, so a killed run never leaves a
+//! Files are written to a temporary `NAME.<pid>-<n>.tmp` and renamed into place, so a killed run never leaves a
 //! half-written result behind. Floating-point fields use Rust's shortest round-trip
 //! formatting, so the same run gives byte-identical files.
 
@@ -246,8 +246,12 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     }
+    // A name of its own per writer, so processes writing the same file at once (the shards
+    // of a sweep claiming a shared config) never write into each other's temporary file.
+    static WRITES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = WRITES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
+    tmp.push(format!(".{}-{n}.tmp", std::process::id()));
     let tmp = std::path::PathBuf::from(tmp);
     {
         let mut f = std::fs::File::create(&tmp).map_err(io_err(&tmp))?;
@@ -298,7 +302,11 @@ mod tests {
         let path = dir.join("x.csv");
         write_atomic(&path, b"a,b\n1,2\n").unwrap();
         assert_eq!(std::fs::read(&path).unwrap(), b"a,b\n1,2\n");
-        assert!(!dir.join("x.csv.tmp").exists());
+        let names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, ["x.csv"], "only the file itself is left");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -142,7 +142,10 @@ fn check_files(paths: &[PathBuf], dir: &std::path::Path) {
             assert!(paths.contains(&p), "{} not returned", p.display());
             let len = std::fs::metadata(&p).unwrap().len();
             assert!(len > 5_000, "{} is only {len} bytes", p.display());
-            assert!(!dir.join(format!("{name}.{ext}.tmp")).exists());
+            let leftover = std::fs::read_dir(dir)
+                .unwrap()
+                .any(|e| e.unwrap().file_name().to_string_lossy().ends_with(".tmp"));
+            assert!(!leftover, "a temporary file is left in {}", dir.display());
         }
         let png = std::fs::read(dir.join(format!("{name}.png"))).unwrap();
         let img = Pixmap::decode_png(&png).unwrap_or_else(|e| panic!("{name}.png does not decode: {e}"));

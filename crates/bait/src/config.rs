@@ -533,6 +533,53 @@ impl Config {
         toml::to_string(self).expect("a Config always serialises to TOML")
     }
 
+    /// The configuration as a TOML table (every parameter, sections as sub-tables).
+    pub fn to_toml_table(&self) -> toml::Table {
+        toml::Table::try_from(self).expect("a Config always serialises to a TOML table")
+    }
+
+    /// The value of one parameter by its dotted path (`planner.samples`), or of a whole
+    /// section (`planner.cvar`) as a table; None when no such parameter exists.
+    pub fn get_path(&self, path: &str) -> Option<toml::Value> {
+        let table = self.to_toml_table();
+        let mut parts = path.split('.');
+        let mut value = table.get(parts.next()?)?;
+        for part in parts {
+            value = value.as_table()?.get(part)?;
+        }
+        Some(value.clone())
+    }
+
+    /// A copy with the parameter at the dotted `path` set to `value`, parsed and validated
+    /// exactly as a TOML file is ([`Config::from_toml_str`]): an unknown path, a value of the
+    /// wrong type or out of range is an error naming the field. An integer given for a
+    /// floating-point parameter is taken as that number. Only parameters (leaves) can be
+    /// set, not whole sections.
+    pub fn with_path(&self, path: &str, value: toml::Value) -> Result<Self, LoadError> {
+        let unknown = || LoadError::Parse(format!("unknown parameter `{path}`"));
+        let mut table = self.to_toml_table();
+        let mut parts: Vec<&str> = path.split('.').collect();
+        let leaf = parts.pop().filter(|l| !l.is_empty()).ok_or_else(unknown)?;
+        let mut section = &mut table;
+        for part in parts {
+            section = section
+                .get_mut(part)
+                .and_then(toml::Value::as_table_mut)
+                .ok_or_else(unknown)?;
+        }
+        let slot = section.get_mut(leaf).ok_or_else(unknown)?;
+        if slot.is_table() {
+            return Err(LoadError::Parse(format!(
+                "`{path}` is a section, not a parameter: set its fields one by one"
+            )));
+        }
+        *slot = match (&*slot, value) {
+            (toml::Value::Float(_), toml::Value::Integer(i)) => toml::Value::Float(i as f64),
+            (_, v) => v,
+        };
+        Self::from_toml_str(&toml::to_string(&table).map_err(|e| LoadError::Parse(e.to_string()))?)
+    }
+
     /// Checks every field; the error names the first offending one.
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.experiment.validate()?;
@@ -555,6 +602,31 @@ mod tests {
         c.validate().unwrap();
         let back = Config::from_toml_str(&c.to_toml_string()).unwrap();
         assert_eq!(c, back);
+    }
+
+    #[test]
+    fn a_parameter_is_read_and_set_by_its_dotted_path() {
+        let c = Config::default();
+        assert_eq!(c.get_path("planner.samples"), Some(toml::Value::Integer(100)));
+        assert!(c.get_path("planner.cvar").unwrap().is_table());
+        assert_eq!(c.get_path("planner.nope"), None);
+        let d = c.with_path("planner.samples", toml::Value::Integer(50)).unwrap();
+        assert_eq!(d.planner.samples, 50);
+        let d = c.with_path("human.alpha_phi", toml::Value::Integer(1)).unwrap();
+        assert_eq!(d.human.alpha_phi, 1.0);
+        let err = c
+            .with_path("human.alpha_phi", toml::Value::Float(1.5))
+            .unwrap_err();
+        assert!(err.to_string().contains("human.alpha_phi"), "{err}");
+        let err = c
+            .with_path("planner.samples", toml::Value::String("many".into()))
+            .unwrap_err();
+        assert!(err.to_string().contains("planner.samples"), "{err}");
+        let err = c
+            .with_path("planner.sample", toml::Value::Integer(5))
+            .unwrap_err();
+        assert!(err.to_string().contains("planner.sample"), "{err}");
+        assert!(c.with_path("planner.cvar", toml::Value::Integer(5)).is_err());
     }
 
     #[test]

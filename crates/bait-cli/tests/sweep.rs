@@ -1,0 +1,150 @@
+//! `bait sweep` end to end: the Slurm array script, run task by task as Slurm would run it
+//! (one `SLURM_ARRAY_TASK_ID` per task) and followed by its merge job, gives the bytes of
+//! the whole grid run by one `bait sweep`; bad grids and shards exit 2.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bait() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_bait"))
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("bait-cli-sweep-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+const GRID: &str = r#"
+[experiment]
+trials = 2
+episodes = 2
+steps = 10
+[filter]
+n_phi = 6
+n_z = 8
+[grid]
+"simulated_human.eta" = [2.0, 10.0]
+"controllers.scripted_merge.start_step" = [0, 5]
+controllers = ["keep-lane", "scripted-merge"]
+"#;
+
+fn ok(cmd: &mut Command) -> String {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{:?}: {}",
+        cmd,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn read(p: &Path) -> Vec<u8> {
+    std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+#[test]
+fn the_slurm_array_and_merge_jobs_give_the_bytes_of_one_machine() {
+    let dir = temp_dir("slurm");
+    let grid = dir.join("grid.toml");
+    std::fs::write(&grid, GRID).unwrap();
+    let (whole, array) = (dir.join("whole"), dir.join("array"));
+    ok(bait().arg("sweep").arg(&grid).arg("--out").arg(&whole));
+    ok(bait().args(["sweep", "merge"]).arg(&whole));
+
+    let said = ok(bait()
+        .args(["sweep", "slurm"])
+        .arg(&grid)
+        .arg("--out")
+        .arg(&array)
+        .args(["--array-size", "3"]));
+    assert!(said.contains("submit.sh"), "{said}");
+    let slurm = array.join("slurm");
+    let shard = std::fs::read_to_string(slurm.join("shard.sbatch")).unwrap();
+    assert!(shard.contains("#SBATCH --array=0-2\n"), "{shard}");
+    assert!(std::fs::read_to_string(slurm.join("submit.sh"))
+        .unwrap()
+        .contains("--dependency=afterok:"));
+    // What Slurm does with the array: tasks 0, 1, 2 of `--array=0-2`, in any order.
+    for task in ["2", "0", "1"] {
+        let out = Command::new("bash")
+            .arg(slurm.join("shard.sbatch"))
+            .env("SLURM_ARRAY_TASK_ID", task)
+            .env("SLURM_CPUS_PER_TASK", "2")
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "task {task}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let said = String::from_utf8(out.stdout).unwrap();
+        assert!(said.contains(&format!("shard {task}/3:")), "{said}");
+    }
+    ok(Command::new("bash").arg(slurm.join("merge.sbatch")));
+    assert_eq!(read(&array.join("sweep.csv")), read(&whole.join("sweep.csv")));
+    for point in ["0000", "0001", "0002", "0003"] {
+        for f in [
+            "keep-lane/steps.csv",
+            "scripted-merge/episodes.csv",
+            "config.toml",
+        ] {
+            let rel = Path::new("points").join(point).join(f);
+            assert_eq!(
+                read(&array.join(&rel)),
+                read(&whole.join(&rel)),
+                "{}",
+                rel.display()
+            );
+        }
+    }
+    let rows = String::from_utf8(read(&array.join("sweep.csv"))).unwrap();
+    assert_eq!(rows.lines().count(), 1 + 4 * 2 * 2);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_grids_and_shards_exit_2() {
+    let dir = temp_dir("bad");
+    let grid = dir.join("grid.toml");
+    std::fs::write(&grid, GRID.replace("[2.0, 10.0]", "[2.0, -1.0]")).unwrap();
+    let out = bait()
+        .arg("sweep")
+        .arg(&grid)
+        .arg("--out")
+        .arg(dir.join("o"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("simulated_human.eta"));
+    std::fs::write(&grid, GRID).unwrap();
+    for shard in ["3/3", "a/b", "1/0"] {
+        let out = bait()
+            .arg("sweep")
+            .arg(&grid)
+            .arg("--out")
+            .arg(dir.join("o"))
+            .args(["--shard", shard])
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{shard}");
+    }
+    let out = bait()
+        .args(["sweep", "merge"])
+        .arg(dir.join("missing"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let out = bait()
+        .args(["sweep", "slurm"])
+        .arg(&grid)
+        .arg("--out")
+        .arg(dir.join("o"))
+        .args(["--array-size", "0"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let _ = std::fs::remove_dir_all(&dir);
+}

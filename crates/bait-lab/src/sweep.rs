@@ -1,0 +1,708 @@
+//! Parameter sweeps: a grid of configuration overrides × controllers × trials, cut into
+//! deterministic work units that any number of machines run as shards, then merged into
+//! exactly the files one machine running the whole grid writes.
+//!
+//! A grid file is a configuration file (the base) plus a `[grid]` table. Each `[grid]` key
+//! is a quoted dotted configuration path and its value the list of values to sweep; an
+//! optional `controllers` list in `[grid]` names the controllers (default: the six of
+//! `bait reproduce`):
+//!
+//! ```toml
+//! [experiment]
+//! trials = 2
+//! [grid]
+//! "planner.samples" = [50, 100]
+//! "human.alpha_phi" = [0.2, 0.25]
+//! controllers = ["bait-trust", "bait-adapt"]
+//! ```
+//!
+//! The grid points are the Cartesian product of the axes (keys in sorted order, the last
+//! varying fastest; each point's configuration is validated like a file, so a bad value
+//! names its field). The work units are (point, controller, trial) in that nesting order,
+//! and each is seeded exactly as `bait run` seeds that trial of that controller under the
+//! point's configuration ([`crate::runner::run_trial`]). Shard K of N ([`Shard`]) runs every
+//! N-th unit from unit K. A unit is saved atomically the moment it finishes, so a finished
+//! unit is never recomputed and a killed shard, run again, resumes.
+//!
+//! The output folder:
+//!
+//! - `grid.toml`: the grid file (every shard and the merge check that they share one grid);
+//! - `points/NNNN/config.toml`: the resolved configuration of grid point NNNN;
+//! - `points/NNNN/<controller>/shards/trial-TTTT.json`: the finished work units;
+//!
+//! and after [`merge`], per point the files of `bait reproduce` without its figures
+//! (`<controller>/{episodes,steps,timing}.csv`, `summary.json`, and `stats.json` when the
+//! point ran all six controllers with at least two trials), plus `sweep.csv`: the tidy
+//! table, one row per (point, controller, trial) with the point's override values. All but
+//! the wall-clock timings (`timing.csv`, the `*_time_ms` fields of `summary.json`) are
+//! byte-identical however the units were sharded, interrupted and resumed.
+
+use crate::experiment::{
+    claim_output, run_experiment, run_or_resume_trial, trial_done, ExperimentError, Progress, RunPlan,
+};
+use crate::metrics::{table1, TABLE1_METRICS};
+use crate::records::{write_atomic, WriteError};
+use crate::reproduce::{compute_stats, paper_controllers};
+use crate::stats::StatsError;
+use bait::control::ControllerKind;
+use bait::Config;
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+
+/// The copy of the grid file in a sweep's output folder.
+pub const GRID_FILE: &str = "grid.toml";
+
+/// The tidy table of a merged sweep.
+pub const TABLE_FILE: &str = "sweep.csv";
+
+/// Why a sweep could not run or merge.
+#[derive(Debug, thiserror::Error)]
+pub enum SweepError {
+    /// The grid file is malformed or names a bad value.
+    #[error("{0}")]
+    Grid(String),
+    /// A `--shard` that is not K/N with 0 ≤ K < N.
+    #[error("invalid shard `{0}`: expected K/N with 0 <= K < N (e.g. 0/4)")]
+    Shard(String),
+    /// A file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Read {
+        /// The file.
+        path: String,
+        /// What went wrong.
+        source: std::io::Error,
+    },
+    /// The output folder holds a sweep of another grid.
+    #[error("{0} holds a sweep of a different grid; choose another --out or delete it")]
+    GridMismatch(String),
+    /// `merge` found work units that no shard has finished.
+    #[error(
+        "{missing} of {total} work units are not finished (first: {first}); run the missing shards first"
+    )]
+    Incomplete {
+        /// Unfinished units.
+        missing: usize,
+        /// All units.
+        total: usize,
+        /// The first unfinished unit.
+        first: String,
+    },
+    /// Running or loading the trials failed.
+    #[error(transparent)]
+    Experiment(#[from] ExperimentError),
+    /// Writing a file failed.
+    #[error(transparent)]
+    Write(#[from] WriteError),
+    /// The statistics of a point could not be computed.
+    #[error("statistics: {0}")]
+    Stats(#[from] StatsError),
+}
+
+impl SweepError {
+    /// The error is the user's input (a bad grid file, shard, or folder), not a failure.
+    pub fn is_input(&self) -> bool {
+        matches!(
+            self,
+            SweepError::Grid(_)
+                | SweepError::Shard(_)
+                | SweepError::Read { .. }
+                | SweepError::GridMismatch(_)
+                | SweepError::Incomplete { .. }
+                | SweepError::Experiment(ExperimentError::ConfigMismatch(_))
+        )
+    }
+}
+
+/// One swept parameter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Axis {
+    /// Dotted configuration path.
+    pub path: String,
+    /// The values it takes, in file order.
+    pub values: Vec<toml::Value>,
+}
+
+/// One grid point: its overrides and the resolved configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Point {
+    /// Index in the grid (the folder `points/NNNN`).
+    pub index: usize,
+    /// (path, value) of every axis.
+    pub overrides: Vec<(String, toml::Value)>,
+    /// The base configuration with the overrides applied, validated.
+    pub config: Config,
+}
+
+/// One work unit: a trial of a controller at a grid point.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Unit {
+    /// Grid point index.
+    pub point: usize,
+    /// Controller.
+    pub controller: ControllerKind,
+    /// Trial index.
+    pub trial: usize,
+}
+
+impl std::fmt::Display for Unit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "point {}, {}, trial {}",
+            self.point,
+            self.controller.name(),
+            self.trial
+        )
+    }
+}
+
+/// Shard K of N: the units whose index is K modulo N.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    /// K, from 0.
+    pub index: usize,
+    /// N, at least 1.
+    pub count: usize,
+}
+
+impl Shard {
+    /// The whole grid as one shard.
+    pub const WHOLE: Shard = Shard { index: 0, count: 1 };
+
+    /// Whether unit number `unit` belongs to this shard.
+    pub fn contains(&self, unit: usize) -> bool {
+        unit % self.count == self.index
+    }
+}
+
+impl FromStr for Shard {
+    type Err = SweepError;
+
+    /// Parses `K/N`.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let bad = || SweepError::Shard(s.to_string());
+        let (k, n) = s.split_once('/').ok_or_else(bad)?;
+        let index: usize = k.trim().parse().map_err(|_| bad())?;
+        let count: usize = n.trim().parse().map_err(|_| bad())?;
+        if count == 0 || index >= count {
+            return Err(bad());
+        }
+        Ok(Shard { index, count })
+    }
+}
+
+/// A parsed grid file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Grid {
+    /// The base configuration (the file without `[grid]`).
+    pub base: Config,
+    /// The swept parameters, in sorted path order.
+    pub axes: Vec<Axis>,
+    /// The controllers run at every point.
+    pub controllers: Vec<ControllerKind>,
+    /// Every grid point, in index order.
+    pub points: Vec<Point>,
+    source: String,
+}
+
+fn value_text(v: &toml::Value) -> String {
+    match v {
+        toml::Value::String(s) => s.clone(),
+        other => other.to_string(),
+    }
+}
+
+impl Grid {
+    /// Parses and validates a grid file: the base configuration, every axis, every point.
+    pub fn from_toml_str(text: &str) -> Result<Self, SweepError> {
+        let bad = |msg: String| SweepError::Grid(msg);
+        let mut table: toml::Table = text.parse().map_err(|e| bad(format!("{e}")))?;
+        let grid = match table.remove("grid") {
+            Some(toml::Value::Table(t)) => t,
+            Some(_) => return Err(bad("`grid` must be a table".into())),
+            None => {
+                return Err(bad(
+                    "no [grid] table: a grid file is a config file plus a [grid] table".into(),
+                ))
+            }
+        };
+        let base_text = toml::to_string(&table).map_err(|e| bad(e.to_string()))?;
+        let base = Config::from_toml_str(&base_text).map_err(|e| bad(format!("base configuration: {e}")))?;
+        let mut controllers = paper_controllers();
+        let mut axes = Vec::new();
+        for (key, value) in grid {
+            if key == "controllers" {
+                let names = value.as_array().filter(|a| !a.is_empty()).ok_or_else(|| {
+                    bad("`grid.controllers` must be a non-empty list of controller names".into())
+                })?;
+                controllers = names
+                    .iter()
+                    .map(|n| {
+                        n.as_str().and_then(ControllerKind::from_name).ok_or_else(|| {
+                            let all: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).collect();
+                            bad(format!(
+                                "`grid.controllers`: unknown controller {n}; one of: {}",
+                                all.join(", ")
+                            ))
+                        })
+                    })
+                    .collect::<Result<_, _>>()?;
+                let mut seen = controllers.clone();
+                seen.sort();
+                seen.dedup();
+                if seen.len() != controllers.len() {
+                    return Err(bad("`grid.controllers` names a controller twice".into()));
+                }
+                continue;
+            }
+            let values = match value {
+                toml::Value::Array(a) if !a.is_empty() => a,
+                _ => {
+                    return Err(bad(format!(
+                        "`grid.\"{key}\"` must be a non-empty list of values"
+                    )))
+                }
+            };
+            match base.get_path(&key) {
+                None => return Err(bad(format!("`grid.\"{key}\"`: unknown parameter `{key}`"))),
+                Some(toml::Value::Table(_)) => {
+                    return Err(bad(format!(
+                        "`grid.\"{key}\"`: `{key}` is a section; sweep its parameters one by one"
+                    )))
+                }
+                Some(_) => {}
+            }
+            axes.push(Axis { path: key, values });
+        }
+        let n_points = axes.iter().map(|a| a.values.len()).product::<usize>();
+        let mut points = Vec::with_capacity(n_points);
+        for index in 0..n_points {
+            let mut rest = index;
+            let mut picks = vec![0; axes.len()];
+            for (pick, axis) in picks.iter_mut().zip(&axes).rev() {
+                *pick = rest % axis.values.len();
+                rest /= axis.values.len();
+            }
+            let mut config = base.clone();
+            let mut overrides = Vec::with_capacity(axes.len());
+            for (axis, &pick) in axes.iter().zip(&picks) {
+                let value = axis.values[pick].clone();
+                config = config.with_path(&axis.path, value.clone()).map_err(|e| {
+                    bad(format!(
+                        "grid point {index} (`{}` = {}): {e}",
+                        axis.path,
+                        value_text(&value)
+                    ))
+                })?;
+                overrides.push((axis.path.clone(), value));
+            }
+            points.push(Point {
+                index,
+                overrides,
+                config,
+            });
+        }
+        Ok(Grid {
+            base,
+            axes,
+            controllers,
+            points,
+            source: text.to_string(),
+        })
+    }
+
+    /// Reads and parses a grid file.
+    pub fn load(path: &Path) -> Result<Self, SweepError> {
+        let text = std::fs::read_to_string(path).map_err(|source| SweepError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml_str(&text).map_err(|e| match e {
+            SweepError::Grid(msg) => SweepError::Grid(format!("{}: {msg}", path.display())),
+            other => other,
+        })
+    }
+
+    /// Every work unit, in order: point, then controller, then trial.
+    pub fn units(&self) -> Vec<Unit> {
+        self.points
+            .iter()
+            .flat_map(|p| {
+                self.controllers.iter().flat_map(move |&controller| {
+                    (0..p.config.experiment.trials).map(move |trial| Unit {
+                        point: p.index,
+                        controller,
+                        trial,
+                    })
+                })
+            })
+            .collect()
+    }
+
+    /// The run plan of one grid point: its folder under `out`, the grid's controllers.
+    pub fn plan(&self, out: &Path, point: usize, threads: Option<usize>) -> RunPlan {
+        RunPlan {
+            controllers: self.controllers.clone(),
+            out: point_dir(out, point),
+            threads,
+        }
+    }
+}
+
+/// The folder of grid point `index`.
+pub fn point_dir(out: &Path, index: usize) -> PathBuf {
+    out.join("points").join(format!("{index:04}"))
+}
+
+/// What one shard did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ShardReport {
+    /// Units in the shard.
+    pub units: usize,
+    /// Units run now.
+    pub finished: usize,
+    /// Units an earlier run had finished.
+    pub resumed: usize,
+}
+
+/// Writes the grid file into `out` or checks that the copy there is the same grid.
+fn claim_grid(grid: &Grid, out: &Path) -> Result<(), SweepError> {
+    let path = out.join(GRID_FILE);
+    match std::fs::read_to_string(&path) {
+        Ok(existing) if existing == grid.source => Ok(()),
+        Ok(_) => Err(SweepError::GridMismatch(out.display().to_string())),
+        Err(_) => Ok(write_atomic(&path, grid.source.as_bytes())?),
+    }
+}
+
+fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool, SweepError> {
+    let mut builder = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = threads {
+        builder = builder.num_threads(n);
+    }
+    builder
+        .build()
+        .map_err(|e| SweepError::Experiment(ExperimentError::Pool(e.to_string())))
+}
+
+/// Runs (or resumes) the units of `shard` into `out` on `threads` worker threads (None: one
+/// per core), telling `progress` about each.
+pub fn run_shard(
+    grid: &Grid,
+    out: &Path,
+    shard: Shard,
+    threads: Option<usize>,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<ShardReport, SweepError> {
+    claim_grid(grid, out)?;
+    let plans: Vec<RunPlan> = grid
+        .points
+        .iter()
+        .map(|p| grid.plan(out, p.index, threads))
+        .collect();
+    for (point, plan) in grid.points.iter().zip(&plans) {
+        claim_output(&point.config, &plan.out)?;
+    }
+    let units: Vec<Unit> = grid
+        .units()
+        .into_iter()
+        .enumerate()
+        .filter(|(i, _)| shard.contains(*i))
+        .map(|(_, u)| u)
+        .collect();
+    let outcomes: Vec<Result<Progress, ExperimentError>> = pool(threads)?.install(|| {
+        units
+            .par_iter()
+            .map(|u| {
+                let cfg = &grid.points[u.point].config;
+                let (_, how) = run_or_resume_trial(cfg, &plans[u.point], u.controller, u.trial)?;
+                progress(how);
+                Ok(how)
+            })
+            .collect()
+    });
+    let mut report = ShardReport {
+        units: units.len(),
+        finished: 0,
+        resumed: 0,
+    };
+    for o in outcomes {
+        match o? {
+            Progress::Finished => report.finished += 1,
+            Progress::Resumed => report.resumed += 1,
+        }
+    }
+    Ok(report)
+}
+
+/// What a merge wrote.
+#[derive(Debug, Clone)]
+pub struct Merged {
+    /// The grid.
+    pub grid: Grid,
+    /// Per point, its summary (in point order).
+    pub summaries: Vec<crate::summary::Summary>,
+    /// The tidy table.
+    pub table: PathBuf,
+}
+
+/// Collects the finished units of the sweep in `out` into per-point records and summaries
+/// and the tidy table `sweep.csv`. Fails, naming the first, if any unit is unfinished.
+pub fn merge(out: &Path, threads: Option<usize>) -> Result<Merged, SweepError> {
+    let grid = Grid::load(&out.join(GRID_FILE))?;
+    let units = grid.units();
+    let missing: Vec<&Unit> = units
+        .iter()
+        .filter(|u| !trial_done(&grid.plan(out, u.point, None), u.controller, u.trial))
+        .collect();
+    if let Some(first) = missing.first() {
+        return Err(SweepError::Incomplete {
+            missing: missing.len(),
+            total: units.len(),
+            first: first.to_string(),
+        });
+    }
+    let mut table = csv::Writer::from_writer(Vec::new());
+    let mut header: Vec<String> = vec!["point".into()];
+    header.extend(grid.axes.iter().map(|a| a.path.clone()));
+    header.extend(
+        [
+            "controller",
+            "trial",
+            "episodes",
+            "lane_progress",
+            "merges",
+            "collisions",
+        ]
+        .iter()
+        .map(|s| s.to_string()),
+    );
+    header.extend(TABLE1_METRICS.iter().map(|m| m.to_string()));
+    let csv_err = |e: csv::Error| {
+        SweepError::Write(WriteError::Io {
+            path: out.join(TABLE_FILE).display().to_string(),
+            source: std::io::Error::other(e.to_string()),
+        })
+    };
+    table.write_record(&header).map_err(csv_err)?;
+    let paper = paper_controllers();
+    let mut summaries = Vec::with_capacity(grid.points.len());
+    for point in &grid.points {
+        let plan = grid.plan(out, point.index, threads);
+        let (runs, summary) = run_experiment(&point.config, &plan, &|_| {})?;
+        if paper.iter().all(|k| grid.controllers.contains(k)) && point.config.experiment.trials >= 2 {
+            let stats = compute_stats(&runs)?;
+            let json = serde_json::to_vec_pretty(&stats).expect("statistics always serialise");
+            write_atomic(&plan.out.join("stats.json"), &json)?;
+        }
+        for run in &runs {
+            for t in &run.trials {
+                let mut row = vec![point.index.to_string()];
+                row.extend(point.overrides.iter().map(|(_, v)| value_text(v)));
+                row.push(run.kind.name().to_string());
+                row.push(t.trial.to_string());
+                row.push(t.episodes.len().to_string());
+                row.push(
+                    t.episodes
+                        .iter()
+                        .map(|e| e.lane_progress)
+                        .sum::<f64>()
+                        .to_string(),
+                );
+                row.push(t.episodes.iter().filter(|e| e.merged).count().to_string());
+                row.push(t.episodes.iter().filter(|e| e.collision).count().to_string());
+                let metrics = table1(&t.steps);
+                row.extend(TABLE1_METRICS.iter().map(|m| match metrics.get(*m) {
+                    Some(v) if v.n > 0 => v.mean.to_string(),
+                    _ => String::new(),
+                }));
+                table.write_record(&row).map_err(csv_err)?;
+            }
+        }
+        summaries.push(summary);
+    }
+    let bytes = table
+        .into_inner()
+        .map_err(|e| csv_err(csv::Error::from(e.into_error())))?;
+    let path = out.join(TABLE_FILE);
+    write_atomic(&path, &bytes)?;
+    Ok(Merged {
+        grid,
+        summaries,
+        table: path,
+    })
+}
+
+/// The files of a Slurm submission of a sweep (see [`slurm_scripts`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SlurmScripts {
+    /// `shard.sbatch`: the array job, one shard per task.
+    pub shard: String,
+    /// `merge.sbatch`: the merge, run once every task has succeeded.
+    pub merge: String,
+    /// `submit.sh`: submits the array and the dependent merge job.
+    pub submit: String,
+}
+
+/// `s` quoted for a POSIX shell.
+fn shell_quote(s: &str) -> String {
+    format!("'{}'", s.replace('\'', r"'\''"))
+}
+
+/// The Slurm scripts of a sweep of the grid file `grid` into `out` as an array of
+/// `array_size` tasks (task K runs shard K/`array_size`, with the task's CPUs as threads)
+/// plus a merge job that depends on all of them; `bait` is the command to run. Paths should
+/// be absolute, since the jobs run wherever Slurm starts them.
+pub fn slurm_scripts(grid: &Path, out: &Path, array_size: usize, bait: &Path) -> SlurmScripts {
+    let q = |p: &Path| shell_quote(&p.display().to_string());
+    let (grid, outq, bait) = (q(grid), q(out), q(bait));
+    let logs = out.join("slurm").join("logs");
+    let last = array_size.saturating_sub(1);
+    let shard = format!(
+        "#!/usr/bin/env bash
+#SBATCH --job-name=bait-sweep
+#SBATCH --array=0-{last}
+#SBATCH --cpus-per-task=1
+#SBATCH --output={logs}/shard-%a.out
+# One shard of the sweep per array task: task K runs the work units K, K + {array_size}, K + 2*{array_size}, ...
+# A task that is killed or requeued resumes: finished units are never recomputed.
+set -euo pipefail
+exec {bait} sweep {grid} --out {outq} --shard \"${{SLURM_ARRAY_TASK_ID}}/{array_size}\" --threads \"${{SLURM_CPUS_PER_TASK:-1}}\"
+",
+        logs = logs.display(),
+    );
+    let merge = format!(
+        "#!/usr/bin/env bash
+#SBATCH --job-name=bait-sweep-merge
+#SBATCH --cpus-per-task=1
+#SBATCH --output={logs}/merge.out
+# Collects the shards into per-point summaries and the tidy table sweep.csv.
+set -euo pipefail
+exec {bait} sweep merge {outq}
+",
+        logs = logs.display(),
+    );
+    let slurm = out.join("slurm");
+    let submit = format!(
+        "#!/usr/bin/env bash
+# Submits the sweep: the array job, then the merge once every array task has succeeded.
+set -euo pipefail
+mkdir -p {logs}
+array=$(sbatch --parsable {shard_file})
+array=${{array%%;*}}
+merge=$(sbatch --parsable --dependency=afterok:\"$array\" {merge_file})
+echo \"submitted array job $array and merge job ${{merge%%;*}}\"
+",
+        logs = shell_quote(&logs.display().to_string()),
+        shard_file = shell_quote(&slurm.join("shard.sbatch").display().to_string()),
+        merge_file = shell_quote(&slurm.join("merge.sbatch").display().to_string()),
+    );
+    SlurmScripts { shard, merge, submit }
+}
+
+/// Checks the grid, copies it to `out/grid.toml` (the copy the jobs read), writes the Slurm
+/// scripts of [`slurm_scripts`] to `out/slurm/` and returns the path of `submit.sh`.
+pub fn write_slurm(
+    grid_path: &Path,
+    out: &Path,
+    array_size: usize,
+    bait: &Path,
+) -> Result<PathBuf, SweepError> {
+    let grid = Grid::load(grid_path)?;
+    if array_size == 0 {
+        return Err(SweepError::Grid(
+            "invalid value for `--array-size`: must be at least 1".into(),
+        ));
+    }
+    claim_grid(&grid, out)?;
+    let scripts = slurm_scripts(&out.join(GRID_FILE), out, array_size, bait);
+    let dir = out.join("slurm");
+    write_atomic(&dir.join("shard.sbatch"), scripts.shard.as_bytes())?;
+    write_atomic(&dir.join("merge.sbatch"), scripts.merge.as_bytes())?;
+    let submit = dir.join("submit.sh");
+    write_atomic(&submit, scripts.submit.as_bytes())?;
+    Ok(submit)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GRID: &str = r#"
+[experiment]
+trials = 3
+[grid]
+"planner.samples" = [50, 100]
+"human.alpha_phi" = [0.2, 0.25, 0.3]
+controllers = ["keep-lane", "scripted-merge"]
+"#;
+
+    #[test]
+    fn points_are_the_product_of_the_axes_last_key_fastest() {
+        let g = Grid::from_toml_str(GRID).unwrap();
+        assert_eq!(g.axes[0].path, "human.alpha_phi", "axes in sorted order");
+        assert_eq!(g.points.len(), 6);
+        let p = &g.points[1];
+        assert_eq!((p.config.human.alpha_phi, p.config.planner.samples), (0.2, 100));
+        let p = &g.points[4];
+        assert_eq!((p.config.human.alpha_phi, p.config.planner.samples), (0.3, 50));
+        assert_eq!(g.base.experiment.trials, 3);
+        assert_eq!(g.units().len(), 6 * 2 * 3);
+        assert_eq!(
+            g.units()[7],
+            Unit {
+                point: 1,
+                controller: ControllerKind::KeepLane,
+                trial: 1
+            }
+        );
+    }
+
+    #[test]
+    fn controllers_default_to_the_six_of_reproduce() {
+        let g = Grid::from_toml_str("[grid]\n\"planner.samples\" = [10]\n").unwrap();
+        assert_eq!(g.controllers, paper_controllers());
+        assert_eq!(g.controllers.len(), 6);
+    }
+
+    #[test]
+    fn bad_grids_name_the_field() {
+        let err = |text: &str| Grid::from_toml_str(text).unwrap_err().to_string();
+        assert!(err("[grid]\n\"planner.sample\" = [1]\n").contains("planner.sample"));
+        assert!(err("[grid]\n\"human.alpha_phi\" = [0.2, 1.5]\n").contains("human.alpha_phi"));
+        assert!(err("[grid]\n\"planner.samples\" = []\n").contains("non-empty"));
+        assert!(err("[grid]\n\"planner.cvar\" = [1]\n").contains("section"));
+        assert!(err("[grid]\ncontrollers = [\"nope\"]\n").contains("nope"));
+        assert!(err("[planner]\nsamples = 0\n[grid]\n").contains("planner.samples"));
+        assert!(err("[experiment]\ntrials = 2\n").contains("[grid]"));
+    }
+
+    #[test]
+    fn shards_partition_the_units() {
+        assert_eq!("1/4".parse::<Shard>().unwrap(), Shard { index: 1, count: 4 });
+        for bad in ["4/4", "1/0", "x/2", "3", "-1/2"] {
+            assert!(bad.parse::<Shard>().is_err(), "{bad}");
+        }
+        let shards: Vec<Shard> = (0..4).map(|index| Shard { index, count: 4 }).collect();
+        for unit in 0..37 {
+            assert_eq!(shards.iter().filter(|s| s.contains(unit)).count(), 1);
+        }
+        assert!(shards[2].contains(6) && !shards[2].contains(7));
+    }
+
+    #[test]
+    fn slurm_scripts_run_one_shard_per_array_task() {
+        let s = slurm_scripts(
+            Path::new("/g/grid.toml"),
+            Path::new("/o/it's"),
+            4,
+            Path::new("/bin/bait"),
+        );
+        assert!(s.shard.contains("#SBATCH --array=0-3\n"));
+        assert!(s.shard.contains("--shard \"${SLURM_ARRAY_TASK_ID}/4\""));
+        assert!(s.shard.contains(r"--out '/o/it'\''s'"));
+        assert!(s.merge.contains("sweep merge '/o/it'\\''s'"));
+        assert!(s.submit.contains("--dependency=afterok:\"$array\""));
+    }
+}
