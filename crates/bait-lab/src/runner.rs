@@ -239,6 +239,13 @@ impl TrialObserver for TimingObserver {
 /// The simulated human of `trial` under `kind`: the subject (its initial belief) depends on
 /// the trial only, its noise stream on the trial and the controller.
 pub fn simulated_subject(cfg: &Config, kind: ControllerKind, trial: usize) -> SimulatedAgent {
+    simulated_subject_on(cfg, kind.stream_id(), trial)
+}
+
+/// The simulated human of `trial` facing a robot whose random streams have the id
+/// `stream_id` (a built-in controller's [`ControllerKind::stream_id`], or any other id for a
+/// robot of one's own): the subject depends on the trial only, its noise on both.
+pub fn simulated_subject_on(cfg: &Config, stream_id: u64, trial: usize) -> SimulatedAgent {
     let seed = cfg.experiment.seed;
     let human = SimulatedHuman::new(
         &cfg.human,
@@ -247,7 +254,7 @@ pub fn simulated_subject(cfg: &Config, kind: ControllerKind, trial: usize) -> Si
     );
     SimulatedAgent::new(
         human,
-        stream(seed, trial as u64, kind.stream_id(), Purpose::Human),
+        stream(seed, trial as u64, stream_id, Purpose::Human),
         cfg.human.n_actions(),
     )
 }

@@ -246,6 +246,10 @@ pub enum SessionError {
     /// A human control with a NaN or infinite component.
     #[error("the human's control is not finite")]
     NonFiniteControl,
+    /// A robot control given to [`Session::override_control`] with a NaN or infinite
+    /// component.
+    #[error("the robot's control is not finite")]
+    NonFiniteRobotControl,
     /// A grid index outside the human model's grid.
     #[error("human action {index} is outside the grid of {n_actions} actions")]
     ActionOutOfRange {
@@ -414,6 +418,26 @@ impl<C: Controller> Session<C> {
             over: self.steps_per_episode == 0,
         });
         Ok(self.decide())
+    }
+
+    /// Replaces a_R^t, the robot's control for the step in flight, by `control` (clipped to
+    /// the robot's bounds) and returns the control now in force. For a driver in which
+    /// someone other than the session's controller drives the robot (a learning agent, a
+    /// teleoperator) while the filter, the episode bookkeeping and the diagnostics run as
+    /// usual: the filter hears the overridden control in the step's transition. The plan
+    /// diagnostics of the step stay those of the controller's own decision. On `Err`
+    /// nothing has changed.
+    pub fn override_control(&mut self, control: Control) -> Result<Control, SessionError> {
+        let open = self.open.ok_or(SessionError::NoEpisode)?;
+        if open.over {
+            return Err(SessionError::EpisodeOver(self.episode));
+        }
+        if !(control.steer.is_finite() && control.accel.is_finite()) {
+            return Err(SessionError::NonFiniteRobotControl);
+        }
+        let clipped = self.world.robot.clip(control);
+        self.slots[self.current].decision.control = clipped;
+        Ok(clipped)
     }
 
     /// Feeds the observed end of step t: the joint state s^{t+1} and the human's action a_H^t.

@@ -191,3 +191,38 @@ fn bad_calls_and_observations_change_nothing() {
     assert_eq!(e.outcome.steps, cfg.experiment.steps);
     assert_eq!(s.episode(), 1);
 }
+
+#[test]
+fn an_overridden_control_is_the_one_the_filter_hears() {
+    let cfg = small();
+    let world = World::new(&cfg.world);
+    let kind = ControllerKind::KeepLane;
+    let (mut driven, mut replay) = (session(&cfg, kind, 0), session(&cfg, kind, 0));
+    let start = world.reset();
+    assert_eq!(
+        driven.override_control(Control::new(0.1, 0.0)).unwrap_err(),
+        SessionError::NoEpisode
+    );
+    let planned = driven.begin_episode(start).unwrap().control;
+    replay.begin_episode(start).unwrap();
+    assert_eq!(
+        driven.override_control(Control::new(f64::NAN, 0.0)).unwrap_err(),
+        SessionError::NonFiniteRobotControl
+    );
+    let wanted = Control::new(0.2, 100.0);
+    let applied = driven.override_control(wanted).unwrap();
+    assert_eq!(applied.steer, 0.2);
+    assert_eq!(applied.accel, world.robot.accel_max, "clipped to the bound");
+    assert_ne!(applied, planned);
+    let next = world.propagate(&start, applied, Control::default());
+    let r = driven.step(next, HumanInput::Grid(4)).unwrap();
+    assert_eq!(r.robot_action, applied);
+    let r = replay.step(next, HumanInput::Grid(4)).unwrap();
+    assert_eq!(r.robot_action, planned);
+    // The next step is heard with the overridden control as the one the human saw: the
+    // same observation leaves another posterior than after the controller's own plan.
+    let then = world.propagate(&next, Control::default(), Control::default());
+    assert_eq!(driven.robot_held(), applied);
+    let heard = driven.step(then, HumanInput::Grid(4)).unwrap().posterior;
+    assert_ne!(replay.step(then, HumanInput::Grid(4)).unwrap().posterior, heard);
+}

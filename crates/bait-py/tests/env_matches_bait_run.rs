@@ -1,0 +1,121 @@
+//! The environment is the loop of `bait run`: driven with the controls `bait run
+//! --controller scripted-merge` recorded, on that controller's random streams and the same
+//! seed, it passes through the same states, the human takes the same actions and the filter
+//! ends each step with the same posterior, episode after episode with the same subject and
+//! again with the next one.
+
+use bait::control::ControllerKind;
+use bait::sim::Control;
+use bait::Config;
+use bait_lab::runner::run_trial;
+use bait_py::env::{EnvError, MergeEnv, AGENT_STREAM_ID};
+
+fn cfg() -> Config {
+    let mut cfg = Config::default();
+    cfg.experiment.episodes = 3;
+    cfg.experiment.steps = 30;
+    cfg.experiment.seed = 9;
+    cfg
+}
+
+fn replay(env: &mut MergeEnv, cfg: &Config, kind: ControllerKind, trial: usize) {
+    let run = run_trial(cfg, kind, trial).unwrap();
+    for episode in 0..cfg.experiment.episodes {
+        assert_eq!(env.episode(), episode);
+        let rows: Vec<_> = run.steps.iter().filter(|r| r.episode == episode).collect();
+        for (i, row) in rows.iter().enumerate() {
+            let s = env.state();
+            assert_eq!(
+                [
+                    s.robot.x,
+                    s.robot.y,
+                    s.robot.theta,
+                    s.robot.v,
+                    s.human.x,
+                    s.human.y,
+                    s.human.theta,
+                    s.human.v
+                ],
+                [
+                    row.robot_x,
+                    row.robot_y,
+                    row.robot_theta,
+                    row.robot_v,
+                    row.human_x,
+                    row.human_y,
+                    row.human_theta,
+                    row.human_v
+                ],
+                "trial {trial}, episode {episode}, step {i}"
+            );
+            let out = env.step(Control::new(row.robot_steer, row.robot_accel)).unwrap();
+            assert_eq!(out.human_action, row.human_action);
+            assert_eq!(
+                (out.posterior.phi, out.posterior.b_y),
+                (row.phi_hat, row.b_y),
+                "trial {trial}, episode {episode}, step {i}"
+            );
+            let last = i + 1 == rows.len();
+            assert_eq!(out.truncated || out.collision, last);
+        }
+        let rec = &run.episodes[episode];
+        assert_eq!(rec.steps, rows.len());
+        assert!(matches!(env.step(Control::default()), Err(EnvError::NeedsReset)));
+        if episode + 1 < cfg.experiment.episodes {
+            env.reset(None, false);
+        }
+    }
+}
+
+#[test]
+fn the_same_seed_and_actions_give_the_trajectory_of_bait_run() {
+    let cfg = cfg();
+    for kind in [ControllerKind::ScriptedMerge, ControllerKind::KeepLane] {
+        let mut env = MergeEnv::new(&cfg, kind.stream_id());
+        env.reset(Some(cfg.experiment.seed), false);
+        replay(&mut env, &cfg, kind, 0);
+        env.reset(None, true);
+        assert_eq!(env.subject(), 1);
+        replay(&mut env, &cfg, kind, 1);
+    }
+}
+
+#[test]
+fn another_seed_or_stream_gives_another_trajectory() {
+    let cfg = cfg();
+    let kind = ControllerKind::ScriptedMerge;
+    let run = run_trial(&cfg, kind, 0).unwrap();
+    let first = &run.steps[0];
+    let action = Control::new(first.robot_steer, first.robot_accel);
+    let human_actions = |env: &mut MergeEnv| -> Vec<usize> {
+        (0..20).map(|_| env.step(action).unwrap().human_action).collect()
+    };
+    let expected: Vec<usize> = {
+        let mut env = MergeEnv::new(&cfg, kind.stream_id());
+        env.reset(Some(9), false);
+        human_actions(&mut env)
+    };
+    let mut env = MergeEnv::new(&cfg, kind.stream_id());
+    env.reset(Some(9), false);
+    assert_eq!(human_actions(&mut env), expected, "reseeding reproduces");
+    env.reset(Some(10), false);
+    assert_ne!(human_actions(&mut env), expected);
+    let mut env = MergeEnv::new(&cfg, AGENT_STREAM_ID);
+    env.reset(Some(9), false);
+    assert_ne!(human_actions(&mut env), expected);
+}
+
+#[test]
+fn the_reward_is_minus_the_named_task_costs() {
+    let cfg = cfg();
+    let mut env = MergeEnv::new(&cfg, AGENT_STREAM_ID);
+    env.reset(Some(1), false);
+    let out = env.step(Control::new(0.3, 1.0)).unwrap();
+    let names: Vec<&str> = out.costs.iter().map(|(n, _)| *n).collect();
+    assert_eq!(names, env.cost_names());
+    assert!(names.contains(&"task.lane") && names.contains(&"task.collision"));
+    let total: f64 = out.costs.iter().map(|(_, c)| c).sum();
+    assert_eq!(out.reward, -total);
+    assert!(out.reward < 0.0);
+    assert_eq!(out.action.steer, cfg.world.robot.steer_max.min(0.3));
+}
