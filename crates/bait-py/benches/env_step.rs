@@ -2,6 +2,9 @@
 //! physics, filter update, reward), the baseline of the Python overhead measured by
 //! `crates/bait-py/bench/step_overhead.py`.
 
+// criterion_group! generates undocumented functions.
+#![allow(missing_docs)]
+
 use bait::sim::Control;
 use bait::Config;
 use bait_py::env::{MergeEnv, AGENT_STREAM_ID};

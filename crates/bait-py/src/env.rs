@@ -209,12 +209,16 @@ impl MergeEnv {
             interacting: session.interacting(),
         });
         let n_actions = session.features().n_actions();
-        let human_control = session.features().actions().get(a_h).copied().ok_or(
-            SessionError::ActionOutOfRange {
-                index: a_h,
-                n_actions,
-            },
-        )?;
+        let human_control =
+            session
+                .features()
+                .actions()
+                .get(a_h)
+                .copied()
+                .ok_or(SessionError::ActionOutOfRange {
+                    index: a_h,
+                    n_actions,
+                })?;
         let next = self.world.propagate(&self.state, action, human_control);
         let report = session.step(next, bait::session::HumanInput::Grid(a_h))?;
         let over = report.next.is_none();

@@ -1,0 +1,69 @@
+"""``RepeatedMergeEnv``: the repeated lane merge as a Gymnasium environment.
+
+The agent drives the robot car against the simulated human of ``bait run``, through the one
+closed loop (``bait::session::Session``: its filter and episode bookkeeping run every step).
+
+- **Repeated interaction:** ``reset()`` starts the next episode with the *same* human, whose
+  latent state persists (and so does the robot's filter); ``reset(options={"new_subject":
+  True})`` meets the next simulated subject; ``reset(seed=s)`` starts again from the first
+  subject of seed ``s``.
+- **Observation:** both cars' states ``[x_R, y_R, theta_R, v_R, x_H, y_H, theta_H, v_H]``,
+  followed by the filter's posterior ``[phi, z_0..z_4, b_y]`` when ``posterior=True``.
+- **Action:** ``[steer, accel]`` within the robot's bounds (clipped to them).
+- **Reward:** minus the task cost of the step (the planner's task terms scored on the real
+  step); ``info["costs"]`` has the named terms, and ``info`` also the lane progress, merge
+  and collision.
+- **Termination:** ``terminated`` on a collision, ``truncated`` at the step limit
+  (``experiment.steps``).
+
+With ``streams="scripted-merge"`` (any built-in controller), the human and the filter use
+that controller's random streams, so the same seed and the same actions reproduce
+``bait run --controller scripted-merge`` step for step.
+"""
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from . import Config, MergeEnvCore
+
+
+class RepeatedMergeEnv(gymnasium.Env):
+    """The agent drives the robot car; see the module docs."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, config=None, posterior=False, streams=None):
+        """``config``: a :class:`bait.Config` (default: the paper's); ``posterior``: add the
+        filter's posterior to the observation; ``streams``: a built-in controller whose random
+        streams to share (None: the agent's own)."""
+        if config is None:
+            config = Config.default()
+        self._core = MergeEnvCore(config, streams, posterior)
+        low, high = self._core.action_bounds
+        self.action_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
+        n = self._core.obs_size
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float64)
+        self.max_episode_steps = self._core.max_steps
+        self.cost_names = tuple(self._core.cost_names)
+        self._seed = config.experiment.seed
+
+    def reset(self, *, seed=None, options=None):
+        """Start an episode: with the same human, a new one (``options={"new_subject":
+        True}``) or, given ``seed``, the first subject of that seed."""
+        super().reset(seed=seed)
+        new_subject = bool((options or {}).get("new_subject", False))
+        obs, info = self._core.reset(seed, new_subject)
+        return obs, info
+
+    def step(self, action):
+        """One decision step: ``(obs, reward, terminated, truncated, info)``."""
+        return self._core.step(np.asarray(action, dtype=np.float64))
+
+    @property
+    def config(self):
+        """The configuration in force."""
+        return self._core.config
+
+
+gymnasium.register(id="bait/RepeatedMerge-v0", entry_point="bait.gym:RepeatedMergeEnv")

@@ -1,0 +1,1070 @@
+//! The pyo3 layer: the extension module `bait._bait`, re-exported by the pure-Python package
+//! `bait` (`python/bait/__init__.py`).
+//!
+//! Arrays in and out are NumPy float64: a joint state is `[x_R, y_R, θ_R, v_R, x_H, y_H, θ_H,
+//! v_H]`, a control `[steer, accel]`, a posterior `[φ̂, ẑ_0 … ẑ_4, b_y]`. Every error a
+//! caller can cause is a Python exception (ValueError for a bad value, naming the field for
+//! a configuration), never a panic.
+
+use crate::columns::to_columns;
+use crate::env::{MergeEnv, AGENT_STREAM_ID};
+use bait::control::{Controller, ControllerKind, Observation, Transition};
+use bait::filter::{HierarchicalFilter, Posterior};
+use bait::human::FeatureModel;
+use bait::rng::{stream, Purpose, StreamRng};
+use bait::session::{HumanInput, Session, StepReport};
+use bait::sim::{Control, JointState, VehicleState, World};
+use bait::Config;
+use bait_lab::runner::{build_controller, run_trial};
+use bait_lab::sweep;
+use numpy::{PyArray1, PyArray2, PyReadonlyArray1};
+use pyo3::exceptions::{PyAttributeError, PyKeyError, PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
+use rayon::prelude::*;
+use std::path::Path;
+
+fn value_err(e: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+// ---------------------------------------------------------------- conversions
+
+fn toml_to_py(py: Python<'_>, v: &toml::Value) -> PyResult<Py<PyAny>> {
+    Ok(match v {
+        toml::Value::String(s) => s.into_pyobject(py)?.into_any().unbind(),
+        toml::Value::Integer(i) => i.into_pyobject(py)?.into_any().unbind(),
+        toml::Value::Float(f) => f.into_pyobject(py)?.into_any().unbind(),
+        toml::Value::Boolean(b) => PyBool::new(py, *b).to_owned().into_any().unbind(),
+        toml::Value::Datetime(d) => d.to_string().into_pyobject(py)?.into_any().unbind(),
+        toml::Value::Array(a) => {
+            let items = a
+                .iter()
+                .map(|x| toml_to_py(py, x))
+                .collect::<PyResult<Vec<_>>>()?;
+            PyList::new(py, items)?.into_any().unbind()
+        }
+        toml::Value::Table(t) => {
+            let d = PyDict::new(py);
+            for (k, x) in t {
+                d.set_item(k, toml_to_py(py, x)?)?;
+            }
+            d.into_any().unbind()
+        }
+    })
+}
+
+fn py_to_toml(v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
+    if v.is_instance_of::<PyBool>() {
+        return Ok(toml::Value::Boolean(v.extract()?));
+    }
+    if v.is_instance_of::<PyInt>() {
+        return Ok(toml::Value::Integer(v.extract()?));
+    }
+    if v.is_instance_of::<PyFloat>() {
+        return Ok(toml::Value::Float(v.extract()?));
+    }
+    if v.is_instance_of::<PyString>() {
+        return Ok(toml::Value::String(v.extract()?));
+    }
+    if let Ok(d) = v.cast::<PyDict>() {
+        let mut t = toml::Table::new();
+        for (k, x) in d.iter() {
+            t.insert(k.extract()?, py_to_toml(&x)?);
+        }
+        return Ok(toml::Value::Table(t));
+    }
+    if v.is_instance_of::<PyList>() || v.is_instance_of::<PyTuple>() || v.hasattr("tolist")? {
+        let items = if v.hasattr("tolist")? {
+            v.call_method0("tolist")?
+        } else {
+            v.clone()
+        };
+        if !items.is_instance_of::<PyList>() && !items.is_instance_of::<PyTuple>() {
+            // A NumPy scalar: its `tolist()` is a Python number.
+            return py_to_toml(&items);
+        }
+        let mut a = Vec::new();
+        for x in items.try_iter()? {
+            a.push(py_to_toml(&x?)?);
+        }
+        return Ok(toml::Value::Array(a));
+    }
+    Err(value_err(format!(
+        "cannot use a {} as a configuration value",
+        v.get_type().name()?
+    )))
+}
+
+fn floats<const N: usize>(v: &Bound<'_, PyAny>, what: &str) -> PyResult<[f64; N]> {
+    let values: Vec<f64> = if let Ok(a) = v.extract::<PyReadonlyArray1<'_, f64>>() {
+        a.as_slice()
+            .map(<[f64]>::to_vec)
+            .unwrap_or_else(|_| a.as_array().to_vec())
+    } else if let Ok(a) = v.extract::<PyReadonlyArray1<'_, f32>>() {
+        a.as_array().iter().map(|&x| f64::from(x)).collect()
+    } else {
+        v.extract()
+            .map_err(|_| value_err(format!("{what} must be a sequence of {N} numbers")))?
+    };
+    values
+        .try_into()
+        .map_err(|v: Vec<f64>| value_err(format!("{what} must have {N} numbers, got {}", v.len())))
+}
+
+fn state_from(v: &Bound<'_, PyAny>) -> PyResult<JointState> {
+    let s = floats::<8>(v, "a joint state")?;
+    Ok(JointState {
+        robot: VehicleState {
+            x: s[0],
+            y: s[1],
+            theta: s[2],
+            v: s[3],
+        },
+        human: VehicleState {
+            x: s[4],
+            y: s[5],
+            theta: s[6],
+            v: s[7],
+        },
+    })
+}
+
+fn state_values(s: &JointState) -> [f64; 8] {
+    [
+        s.robot.x,
+        s.robot.y,
+        s.robot.theta,
+        s.robot.v,
+        s.human.x,
+        s.human.y,
+        s.human.theta,
+        s.human.v,
+    ]
+}
+
+fn state_to<'py>(py: Python<'py>, s: &JointState) -> Bound<'py, PyArray1<f64>> {
+    PyArray1::from_slice(py, &state_values(s))
+}
+
+fn control_from(v: &Bound<'_, PyAny>) -> PyResult<Control> {
+    let [steer, accel] = floats::<2>(v, "a control [steer, accel]")?;
+    Ok(Control::new(steer, accel))
+}
+
+fn control_to<'py>(py: Python<'py>, c: Control) -> Bound<'py, PyArray1<f64>> {
+    PyArray1::from_slice(py, &[c.steer, c.accel])
+}
+
+fn posterior_values(p: &Posterior) -> [f64; 7] {
+    [p.phi, p.z[0], p.z[1], p.z[2], p.z[3], p.z[4], p.b_y]
+}
+
+fn posterior_to<'py>(py: Python<'py>, p: &Posterior) -> Bound<'py, PyArray1<f64>> {
+    PyArray1::from_slice(py, &posterior_values(p))
+}
+
+fn posterior_from(v: &Bound<'_, PyAny>) -> PyResult<Posterior> {
+    let p = floats::<7>(v, "a posterior [phi, z0..z4, b_y]")?;
+    Ok(Posterior {
+        phi: p[0],
+        z: [p[1], p[2], p[3], p[4], p[5]],
+        b_y: p[6],
+    })
+}
+
+fn controls_to<'py>(py: Python<'py>, plan: &[Control]) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let rows: Vec<Vec<f64>> = plan.iter().map(|c| vec![c.steer, c.accel]).collect();
+    if rows.is_empty() {
+        return Ok(numpy::PyArray2::zeros(py, [0, 2], false));
+    }
+    PyArray2::from_vec2(py, &rows).map_err(value_err)
+}
+
+fn kind_of(name: &str) -> PyResult<ControllerKind> {
+    ControllerKind::from_name(name).ok_or_else(|| {
+        let names: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).collect();
+        value_err(format!(
+            "unknown controller `{name}`; one of: {}",
+            names.join(", ")
+        ))
+    })
+}
+
+fn config_of(config: Option<PyRef<'_, PyConfig>>) -> Config {
+    config.map(|c| c.inner.clone()).unwrap_or_default()
+}
+
+fn costs_dict<'py>(py: Python<'py>, terms: &[(&'static str, f64)]) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (name, value) in terms {
+        d.set_item(*name, *value)?;
+    }
+    Ok(d)
+}
+
+fn json_to_py(py: Python<'_>, v: &serde_json::Value) -> PyResult<Py<PyAny>> {
+    Ok(match v {
+        serde_json::Value::Null => py.None(),
+        serde_json::Value::Bool(b) => PyBool::new(py, *b).to_owned().into_any().unbind(),
+        serde_json::Value::Number(n) => match (n.as_i64(), n.as_u64()) {
+            (Some(i), _) => i.into_pyobject(py)?.into_any().unbind(),
+            (None, Some(u)) => u.into_pyobject(py)?.into_any().unbind(),
+            _ => n
+                .as_f64()
+                .unwrap_or(f64::NAN)
+                .into_pyobject(py)?
+                .into_any()
+                .unbind(),
+        },
+        serde_json::Value::String(s) => s.into_pyobject(py)?.into_any().unbind(),
+        other => other.to_string().into_pyobject(py)?.into_any().unbind(),
+    })
+}
+
+fn columns_dict<'py, T: serde::Serialize>(py: Python<'py>, records: &[T]) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (name, values) in to_columns(records) {
+        let items = values
+            .iter()
+            .map(|v| json_to_py(py, v))
+            .collect::<PyResult<Vec<_>>>()?;
+        d.set_item(name, PyList::new(py, items)?)?;
+    }
+    Ok(d)
+}
+
+// ---------------------------------------------------------------- Config
+
+/// Every parameter of an experiment, validated exactly as a TOML file is.
+///
+/// `Config.default()`, `Config.from_toml(text)`, `.to_toml()`; parameters by attribute
+/// (`cfg.planner.samples = 50`) or by dotted path (`cfg["planner.samples"]`); a bad value
+/// raises ValueError naming the field and leaves the configuration unchanged.
+#[pyclass(name = "Config", module = "bait")]
+pub struct PyConfig {
+    inner: Config,
+}
+
+impl PyConfig {
+    fn get_value(&self, py: Python<'_>, path: &str) -> PyResult<Py<PyAny>> {
+        let v = self
+            .inner
+            .get_path(path)
+            .ok_or_else(|| PyAttributeError::new_err(format!("no configuration parameter `{path}`")))?;
+        toml_to_py(py, &v)
+    }
+
+    fn set_value(&mut self, path: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
+        let v = py_to_toml(value)?;
+        self.inner = self.inner.with_path(path, v).map_err(value_err)?;
+        Ok(())
+    }
+
+    fn attribute(slf: &Bound<'_, Self>, path: String) -> PyResult<Py<PyAny>> {
+        let py = slf.py();
+        let is_section = slf.borrow().inner.get_path(&path).is_some_and(|v| v.is_table());
+        if is_section {
+            let section = PySection {
+                config: slf.clone().unbind(),
+                prefix: path,
+            };
+            Ok(Py::new(py, section)?.into_any())
+        } else {
+            slf.borrow().get_value(py, &path)
+        }
+    }
+}
+
+#[pymethods]
+impl PyConfig {
+    /// The paper's defaults.
+    #[staticmethod]
+    fn default() -> Self {
+        Self {
+            inner: Config::default(),
+        }
+    }
+
+    /// Parses a TOML document (missing keys take their defaults) and validates it.
+    #[staticmethod]
+    fn from_toml(text: &str) -> PyResult<Self> {
+        Ok(Self {
+            inner: Config::from_toml_str(text).map_err(value_err)?,
+        })
+    }
+
+    /// Every parameter as a TOML document.
+    fn to_toml(&self) -> String {
+        self.inner.to_toml_string()
+    }
+
+    /// Every parameter as nested dicts.
+    fn to_dict(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        toml_to_py(py, &toml::Value::Table(self.inner.to_toml_table()))
+    }
+
+    /// The value at a dotted path.
+    fn get(&self, py: Python<'_>, path: &str) -> PyResult<Py<PyAny>> {
+        self.get_value(py, path)
+    }
+
+    /// Sets the parameter at a dotted path (ValueError naming the field if invalid).
+    fn set(&mut self, path: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.set_value(path, value)
+    }
+
+    /// An independent copy.
+    fn copy(&self) -> Self {
+        Self {
+            inner: self.inner.clone(),
+        }
+    }
+
+    fn __copy__(&self) -> Self {
+        self.copy()
+    }
+
+    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
+        self.copy()
+    }
+
+    /// Pickles as its TOML text (for `copy`, `gymnasium.make`, Ray and multiprocessing).
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        let from_toml = slf.get_type().getattr("from_toml")?;
+        Ok((from_toml, (slf.borrow().inner.to_toml_string(),)))
+    }
+
+    fn __getitem__(&self, py: Python<'_>, path: &str) -> PyResult<Py<PyAny>> {
+        self.get_value(py, path)
+            .map_err(|_| PyKeyError::new_err(path.to_string()))
+    }
+
+    fn __setitem__(&mut self, path: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.set_value(path, value)
+    }
+
+    fn __getattr__(slf: &Bound<'_, Self>, name: String) -> PyResult<Py<PyAny>> {
+        Self::attribute(slf, name)
+    }
+
+    fn __dir__(&self) -> Vec<String> {
+        let mut names: Vec<String> = self.inner.to_toml_table().keys().cloned().collect();
+        names.extend(
+            ["default", "from_toml", "to_toml", "to_dict", "get", "set", "copy"]
+                .iter()
+                .map(|s| s.to_string()),
+        );
+        names
+    }
+
+    fn __eq__(&self, other: PyRef<'_, PyConfig>) -> bool {
+        self.inner == other.inner
+    }
+
+    fn __repr__(&self) -> String {
+        format!("bait.Config.from_toml('''\n{}''')", self.inner.to_toml_string())
+    }
+}
+
+/// A section of a [`PyConfig`] (`cfg.planner`, `cfg.planner.cvar`): attribute reads and
+/// writes go to the configuration by dotted path.
+#[pyclass(name = "ConfigSection", module = "bait")]
+pub struct PySection {
+    config: Py<PyConfig>,
+    prefix: String,
+}
+
+#[pymethods]
+impl PySection {
+    fn __getattr__(&self, py: Python<'_>, name: &str) -> PyResult<Py<PyAny>> {
+        PyConfig::attribute(self.config.bind(py), format!("{}.{name}", self.prefix))
+    }
+
+    fn __setattr__(&self, py: Python<'_>, name: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.config
+            .bind(py)
+            .borrow_mut()
+            .set_value(&format!("{}.{name}", self.prefix), value)
+    }
+
+    fn __dir__(&self, py: Python<'_>) -> Vec<String> {
+        match self.config.bind(py).borrow().inner.get_path(&self.prefix) {
+            Some(toml::Value::Table(t)) => t.keys().cloned().collect(),
+            _ => Vec::new(),
+        }
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> String {
+        let value = self.config.bind(py).borrow().inner.get_path(&self.prefix);
+        format!(
+            "[{}]\n{}",
+            self.prefix,
+            value.map(|v| v.to_string()).unwrap_or_default()
+        )
+    }
+}
+
+// ---------------------------------------------------------------- World
+
+/// The two-lane merge scene: start state, physics, the human's action grid.
+#[pyclass(name = "World", module = "bait")]
+pub struct PyWorld {
+    world: World,
+    features: FeatureModel,
+}
+
+#[pymethods]
+impl PyWorld {
+    #[new]
+    #[pyo3(signature = (config = None))]
+    fn new(config: Option<PyRef<'_, PyConfig>>) -> Self {
+        let cfg = config_of(config);
+        let world = World::new(&cfg.world);
+        Self {
+            features: FeatureModel::new(&world, &cfg.human),
+            world,
+        }
+    }
+
+    /// s^0, the state every episode starts from.
+    fn reset<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        state_to(py, &self.world.reset())
+    }
+
+    /// One decision step of both cars.
+    fn propagate<'py>(
+        &self,
+        py: Python<'py>,
+        state: &Bound<'py, PyAny>,
+        robot: &Bound<'py, PyAny>,
+        human: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let s = self
+            .world
+            .propagate(&state_from(state)?, control_from(robot)?, control_from(human)?);
+        Ok(state_to(py, &s))
+    }
+
+    /// The human model's action grid, one [steer, accel] row per action.
+    fn human_actions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        controls_to(py, self.features.actions())
+    }
+
+    /// I_int: the cars interact in this state.
+    fn interacting(&self, state: &Bound<'_, PyAny>) -> PyResult<bool> {
+        Ok(self.world.interacting(&state_from(state)?))
+    }
+
+    /// The robot has merged in this state.
+    fn merged(&self, state: &Bound<'_, PyAny>) -> PyResult<bool> {
+        Ok(self.world.merged(&state_from(state)?))
+    }
+
+    /// The footprints overlap.
+    fn collides(&self, state: &Bound<'_, PyAny>) -> PyResult<bool> {
+        Ok(self.world.collides(&state_from(state)?))
+    }
+}
+
+// ---------------------------------------------------------------- Filter
+
+/// The hierarchical particle filter over (φ, z), updated one observed transition at a time.
+#[pyclass(name = "Filter", module = "bait")]
+pub struct PyFilter {
+    filter: HierarchicalFilter,
+    rng: StreamRng,
+    world: World,
+}
+
+#[pymethods]
+impl PyFilter {
+    /// A filter drawn from its prior; its random stream is `bait::rng::stream(seed, trial,
+    /// stream, Filter)` (a built-in controller's stream id reproduces that controller's
+    /// filter in `bait run`).
+    #[new]
+    #[pyo3(signature = (config = None, seed = 0, trial = 0, stream_id = 0))]
+    fn new(config: Option<PyRef<'_, PyConfig>>, seed: u64, trial: u64, stream_id: u64) -> Self {
+        let cfg = config_of(config);
+        let world = World::new(&cfg.world);
+        let features = FeatureModel::new(&world, &cfg.human);
+        let mut rng = stream(seed, trial, stream_id, Purpose::Filter);
+        let filter = HierarchicalFilter::new(&cfg.filter, &cfg.human, features, &mut rng);
+        Self { filter, rng, world }
+    }
+
+    /// Call at the start of every episode (the physical state resets).
+    fn begin_episode(&mut self) {
+        self.filter.begin_episode();
+    }
+
+    /// Hears one transition (s^t, a_R^{t−1} the human saw, a_R^t, a_H^t as a grid index,
+    /// s^{t+1}) and returns the posterior [φ̂, ẑ_0 … ẑ_4, b_y].
+    #[pyo3(signature = (from_state, robot_held, robot_action, human_action, to_state))]
+    fn update<'py>(
+        &mut self,
+        py: Python<'py>,
+        from_state: &Bound<'py, PyAny>,
+        robot_held: &Bound<'py, PyAny>,
+        robot_action: &Bound<'py, PyAny>,
+        human_action: usize,
+        to_state: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let n_actions = self.filter.features().n_actions();
+        if human_action >= n_actions {
+            return Err(value_err(format!(
+                "human action {human_action} is outside the grid of {n_actions} actions"
+            )));
+        }
+        let tr = Transition {
+            from: state_from(from_state)?,
+            robot_held: control_from(robot_held)?,
+            robot_action: control_from(robot_action)?,
+            human_action,
+            to: state_from(to_state)?,
+        };
+        let interacting = self.world.interacting(&tr.to);
+        self.filter
+            .update(&tr, interacting, &mut self.rng)
+            .map_err(value_err)?;
+        Ok(posterior_to(py, &self.filter.posterior()))
+    }
+
+    /// The posterior [φ̂, ẑ_0 … ẑ_4, b_y].
+    fn posterior<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        posterior_to(py, &self.filter.posterior())
+    }
+
+    /// The φ particles.
+    fn phi_particles<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.filter.phi_particles())
+    }
+
+    /// The φ particles' normalised weights.
+    fn phi_weights<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.filter.phi_weights())
+    }
+}
+
+// ---------------------------------------------------------------- Planner
+
+fn plan_dict<'py>(py: Python<'py>, control: Control, c: &dyn Controller) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("control", control_to(py, control))?;
+    d.set_item("plan", controls_to(py, c.plan())?)?;
+    match c.diagnostics() {
+        Some(diag) => {
+            let terms: Vec<(&'static str, f64)> = diag
+                .terms()
+                .map(|(name, values)| (name, values.iter().sum::<f64>()))
+                .collect();
+            d.set_item("costs", costs_dict(py, &terms)?)?;
+            d.set_item("gated_fraction", diag.gated_fraction)?;
+        }
+        None => d.set_item("costs", py.None())?,
+    }
+    d.set_item("beta", c.beta())?;
+    Ok(d)
+}
+
+/// A controller (by default `bait-adapt`, the belief-aware MPPI planner) asked for the
+/// robot's control from a state and a posterior.
+#[pyclass(name = "Planner", module = "bait", unsendable)]
+pub struct PyPlanner {
+    controller: Box<dyn Controller>,
+    world: World,
+}
+
+#[pymethods]
+impl PyPlanner {
+    /// The controller `controller` of trial `trial` on its `bait run` random stream.
+    #[new]
+    #[pyo3(signature = (controller = "bait-adapt", config = None, trial = 0))]
+    fn new(controller: &str, config: Option<PyRef<'_, PyConfig>>, trial: usize) -> PyResult<Self> {
+        let kind = kind_of(controller)?;
+        let cfg = config_of(config);
+        Ok(Self {
+            controller: build_controller(&cfg, kind, trial),
+            world: World::new(&cfg.world),
+        })
+    }
+
+    /// Plans from `state` and `posterior` ([φ̂, ẑ_0 … ẑ_4, b_y]) after the robot's previous
+    /// control `robot_prev`; returns {control, plan (H × 2), costs (per term, summed over
+    /// the horizon; None without a planner), gated_fraction, beta}. `step` 0 starts an
+    /// episode (the warm start is forgotten).
+    #[pyo3(signature = (state, posterior, robot_prev = None, step = 1, episode = 0))]
+    fn plan<'py>(
+        &mut self,
+        py: Python<'py>,
+        state: &Bound<'py, PyAny>,
+        posterior: &Bound<'py, PyAny>,
+        robot_prev: Option<&Bound<'py, PyAny>>,
+        step: usize,
+        episode: usize,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let state = state_from(state)?;
+        let posterior = posterior_from(posterior)?;
+        let robot_prev = robot_prev.map(control_from).transpose()?.unwrap_or_default();
+        if !state.is_finite() || !posterior_values(&posterior).iter().all(|x| x.is_finite()) {
+            return Err(value_err("the state and the posterior must be finite"));
+        }
+        let control = self.controller.act(&Observation {
+            episode,
+            step,
+            state: &state,
+            robot_prev,
+            posterior: &posterior,
+            interacting: self.world.interacting(&state),
+        });
+        plan_dict(py, control, &*self.controller)
+    }
+
+    /// Forgets the warm start (a new episode).
+    fn reset(&mut self) {
+        self.controller.begin_episode();
+    }
+}
+
+// ---------------------------------------------------------------- Session
+
+fn report_dict<'py>(py: Python<'py>, r: &StepReport<'_>) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("episode", r.episode)?;
+    d.set_item("step", r.step)?;
+    d.set_item("from_state", state_to(py, &r.from))?;
+    d.set_item("to_state", state_to(py, &r.to))?;
+    d.set_item("robot_action", control_to(py, r.robot_action))?;
+    d.set_item("human_action", r.human_action)?;
+    d.set_item("human_control", control_to(py, r.human_control))?;
+    d.set_item("human_source", format!("{:?}", r.human_source).to_lowercase())?;
+    d.set_item("interacting", r.interacting)?;
+    d.set_item("posterior", posterior_to(py, &r.posterior))?;
+    d.set_item("beta", r.beta)?;
+    match r.costs {
+        Some(c) => {
+            d.set_item("costs", costs_dict(py, &c.terms)?)?;
+            d.set_item("gated", c.gated)?;
+        }
+        None => d.set_item("costs", py.None())?,
+    }
+    let predicted: Vec<Vec<f64>> = r.predicted.iter().map(|s| vec![s.human.x, s.human.y]).collect();
+    d.set_item(
+        "predicted_human",
+        if predicted.is_empty() {
+            PyArray2::zeros(py, [0, 2], false)
+        } else {
+            PyArray2::from_vec2(py, &predicted).map_err(value_err)?
+        },
+    )?;
+    d.set_item("plan_ms", r.plan_ms)?;
+    d.set_item("filter_ms", r.filter_ms)?;
+    d.set_item("lane_progress", r.lane_progress)?;
+    d.set_item("collision", r.collision)?;
+    d.set_item("human_offroad", r.human_offroad)?;
+    d.set_item("next", r.next.map(|n| control_to(py, n.control)))?;
+    Ok(d)
+}
+
+/// The step API (`bait::session::Session`): one controller facing one human for the
+/// episodes of a trial, fed one observed step at a time.
+#[pyclass(name = "Session", module = "bait", unsendable)]
+pub struct PySession {
+    session: Session<Box<dyn Controller>>,
+}
+
+#[pymethods]
+impl PySession {
+    /// A session of `controller` for trial `trial`, on the random streams `bait run` gives
+    /// that trial (the configuration's seed).
+    #[new]
+    #[pyo3(signature = (controller = "bait-adapt", config = None, trial = 0))]
+    fn new(controller: &str, config: Option<PyRef<'_, PyConfig>>, trial: usize) -> PyResult<Self> {
+        let kind = kind_of(controller)?;
+        let cfg = config_of(config);
+        let filter_rng = stream(
+            cfg.experiment.seed,
+            trial as u64,
+            kind.stream_id(),
+            Purpose::Filter,
+        );
+        Ok(Self {
+            session: Session::new(&cfg, build_controller(&cfg, kind, trial), filter_rng),
+        })
+    }
+
+    /// Opens the next episode at `state` and returns the robot's first control.
+    fn begin_episode<'py>(
+        &mut self,
+        py: Python<'py>,
+        state: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let d = self
+            .session
+            .begin_episode(state_from(state)?)
+            .map_err(value_err)?;
+        Ok(control_to(py, d.control))
+    }
+
+    /// Feeds the observed state s^{t+1} and the human's action: a grid index, a control
+    /// [steer, accel], or None (inferred from the motion). Returns the step's report; its
+    /// `next` is the robot's next control, None once the episode is over.
+    #[pyo3(signature = (observed, human = None))]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        observed: &Bound<'py, PyAny>,
+        human: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let observed = state_from(observed)?;
+        let input = match human {
+            None => HumanInput::Unknown,
+            Some(h) if h.is_instance_of::<PyInt>() => HumanInput::Grid(
+                h.extract::<usize>()
+                    .map_err(|_| value_err("a human grid action must be a non-negative integer"))?,
+            ),
+            Some(h) => HumanInput::Continuous(control_from(h)?),
+        };
+        let report = self.session.step(observed, input).map_err(value_err)?;
+        report_dict(py, &report)
+    }
+
+    /// Replaces the robot's control for the step in flight (clipped to the bounds).
+    fn override_control<'py>(
+        &mut self,
+        py: Python<'py>,
+        control: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let c = self
+            .session
+            .override_control(control_from(control)?)
+            .map_err(value_err)?;
+        Ok(control_to(py, c))
+    }
+
+    /// Closes the episode: {episode, lane_progress, merged, collision, min_distance,
+    /// offroad_steps, steps, posterior, beta}.
+    fn end_episode<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let e = self.session.end_episode().map_err(value_err)?;
+        let d = PyDict::new(py);
+        d.set_item("episode", e.episode)?;
+        d.set_item("lane_progress", e.outcome.lane_progress)?;
+        d.set_item("merged", e.outcome.merged)?;
+        d.set_item("collision", e.outcome.collision)?;
+        d.set_item("min_distance", e.outcome.min_distance)?;
+        d.set_item("offroad_steps", e.outcome.offroad_steps)?;
+        d.set_item("steps", e.outcome.steps)?;
+        d.set_item("posterior", posterior_to(py, &e.posterior))?;
+        d.set_item("beta", e.beta)?;
+        Ok(d)
+    }
+
+    /// The posterior after the last step.
+    #[getter]
+    fn posterior<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        posterior_to(py, &self.session.posterior())
+    }
+
+    /// The robot's previous control (what the human sees).
+    #[getter]
+    fn robot_held<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        control_to(py, self.session.robot_held())
+    }
+
+    /// I_int in the current state.
+    #[getter]
+    fn interacting(&self) -> bool {
+        self.session.interacting()
+    }
+
+    /// Index of the open (or next) episode.
+    #[getter]
+    fn episode(&self) -> usize {
+        self.session.episode()
+    }
+
+    /// The open episode is over and waits for end_episode().
+    #[getter]
+    fn episode_over(&self) -> bool {
+        self.session.episode_over()
+    }
+}
+
+// ---------------------------------------------------------------- batch runs and sweeps
+
+/// Runs `trials` trials of `controller` against the simulated human (as `bait run`) and
+/// returns (episodes, steps): the records as dicts of columns, ready for
+/// `pandas.DataFrame`.
+#[pyfunction]
+#[pyo3(signature = (controller, trials = None, episodes = None, seed = None, config = None, steps = None))]
+fn run<'py>(
+    py: Python<'py>,
+    controller: &str,
+    trials: Option<usize>,
+    episodes: Option<usize>,
+    seed: Option<u64>,
+    config: Option<PyRef<'py, PyConfig>>,
+    steps: Option<usize>,
+) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
+    let kind = kind_of(controller)?;
+    let mut cfg = config_of(config);
+    let mut set = |path: &str, v: Option<u64>| -> PyResult<()> {
+        if let Some(v) = v {
+            let value = i64::try_from(v).map_err(value_err)?;
+            cfg = cfg
+                .with_path(path, toml::Value::Integer(value))
+                .map_err(value_err)?;
+        }
+        Ok(())
+    };
+    set("experiment.trials", trials.map(|t| t as u64))?;
+    set("experiment.episodes", episodes.map(|e| e as u64))?;
+    set("experiment.steps", steps.map(|s| s as u64))?;
+    if let Some(seed) = seed {
+        cfg.experiment.seed = seed;
+    }
+    let results = py
+        .detach(|| {
+            (0..cfg.experiment.trials)
+                .into_par_iter()
+                .map(|t| run_trial(&cfg, kind, t))
+                .collect::<Result<Vec<_>, _>>()
+        })
+        .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    let episodes: Vec<_> = results.iter().flat_map(|t| t.episodes.iter().cloned()).collect();
+    let steps: Vec<_> = results.iter().flat_map(|t| t.steps.iter().cloned()).collect();
+    Ok((columns_dict(py, &episodes)?, columns_dict(py, &steps)?))
+}
+
+fn sweep_err(e: sweep::SweepError) -> PyErr {
+    if e.is_input() {
+        value_err(e)
+    } else {
+        PyRuntimeError::new_err(e.to_string())
+    }
+}
+
+/// The number of work units of a grid file.
+#[pyfunction]
+fn sweep_units(grid: &str) -> PyResult<usize> {
+    Ok(sweep::Grid::load(Path::new(grid))
+        .map_err(sweep_err)?
+        .units()
+        .len())
+}
+
+/// Runs (or resumes) shard `index`/`count` of the sweep of `grid` into `out` (as `bait sweep
+/// GRID --out OUT --shard index/count`); returns {units, finished, resumed}.
+#[pyfunction]
+#[pyo3(signature = (grid, out, index = 0, count = 1, threads = None))]
+fn sweep_shard<'py>(
+    py: Python<'py>,
+    grid: &str,
+    out: &str,
+    index: usize,
+    count: usize,
+    threads: Option<usize>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let shard: sweep::Shard = format!("{index}/{count}").parse().map_err(sweep_err)?;
+    if threads == Some(0) {
+        return Err(value_err("threads must be at least 1"));
+    }
+    let grid = sweep::Grid::load(Path::new(grid)).map_err(sweep_err)?;
+    let report = py
+        .detach(|| sweep::run_shard(&grid, Path::new(out), shard, threads, &|_| {}))
+        .map_err(sweep_err)?;
+    let d = PyDict::new(py);
+    d.set_item("units", report.units)?;
+    d.set_item("finished", report.finished)?;
+    d.set_item("resumed", report.resumed)?;
+    Ok(d)
+}
+
+/// Merges the finished shards in `out` (as `bait sweep merge OUT`); returns the path of the
+/// tidy table.
+#[pyfunction]
+#[pyo3(signature = (out, threads = None))]
+fn sweep_merge(py: Python<'_>, out: &str, threads: Option<usize>) -> PyResult<String> {
+    let merged = py
+        .detach(|| sweep::merge(Path::new(out), threads))
+        .map_err(sweep_err)?;
+    Ok(merged.table.display().to_string())
+}
+
+// ---------------------------------------------------------------- the environment core
+
+/// The Rust side of `bait.gym.RepeatedMergeEnv` (see `bait_py::env`).
+#[pyclass(name = "MergeEnvCore", module = "bait", unsendable)]
+pub struct PyMergeEnv {
+    env: MergeEnv,
+    with_posterior: bool,
+}
+
+impl PyMergeEnv {
+    fn observation<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let mut obs = state_values(&self.env.state()).to_vec();
+        if self.with_posterior {
+            let p = self.env.posterior().unwrap_or(Posterior {
+                phi: 0.5,
+                z: [0.0; 5],
+                b_y: 0.5,
+            });
+            obs.extend_from_slice(&posterior_values(&p));
+        }
+        PyArray1::from_vec(py, obs)
+    }
+
+    fn base_info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        d.set_item("subject", self.env.subject())?;
+        d.set_item("episode", self.env.episode())?;
+        if let Some(p) = self.env.posterior() {
+            d.set_item("posterior", posterior_to(py, &p))?;
+        }
+        Ok(d)
+    }
+}
+
+#[pymethods]
+impl PyMergeEnv {
+    /// `streams`: the built-in controller whose random streams the human and the filter use
+    /// (as in `bait run --controller NAME`), or None for the agent's own.
+    #[new]
+    #[pyo3(signature = (config = None, streams = None, posterior = false))]
+    fn new(config: Option<PyRef<'_, PyConfig>>, streams: Option<&str>, posterior: bool) -> PyResult<Self> {
+        let cfg = config_of(config);
+        let stream_id = streams
+            .map(kind_of)
+            .transpose()?
+            .map_or(AGENT_STREAM_ID, |k| k.stream_id());
+        Ok(Self {
+            env: MergeEnv::new(&cfg, stream_id),
+            with_posterior: posterior,
+        })
+    }
+
+    /// Observation length: 8, or 15 with the posterior.
+    #[getter]
+    fn obs_size(&self) -> usize {
+        if self.with_posterior {
+            15
+        } else {
+            8
+        }
+    }
+
+    /// The robot's control bounds: ([−steer_max, −accel_max], [steer_max, accel_max]).
+    #[getter]
+    fn action_bounds(&self) -> ([f64; 2], [f64; 2]) {
+        let r = &self.env.world().robot;
+        ([-r.steer_max, -r.accel_max], [r.steer_max, r.accel_max])
+    }
+
+    /// Steps per episode.
+    #[getter]
+    fn max_steps(&self) -> usize {
+        self.env.config().experiment.steps
+    }
+
+    /// The names of the reward's cost terms.
+    #[getter]
+    fn cost_names(&self) -> Vec<&'static str> {
+        self.env.cost_names()
+    }
+
+    /// The configuration in force (its seed is the last one given to reset).
+    #[getter]
+    fn config(&self) -> PyConfig {
+        PyConfig {
+            inner: self.env.config().clone(),
+        }
+    }
+
+    /// Starts an episode: (observation, info).
+    #[pyo3(signature = (seed = None, new_subject = false))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<u64>,
+        new_subject: bool,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyDict>)> {
+        self.env.reset(seed, new_subject);
+        Ok((self.observation(py), self.base_info(py)?))
+    }
+
+    /// One step: (observation, reward, terminated, truncated, info).
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: &Bound<'py, PyAny>,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, f64, bool, bool, Bound<'py, PyDict>)> {
+        let out = self.env.step(control_from(action)?).map_err(value_err)?;
+        let info = self.base_info(py)?;
+        info.set_item("step", out.step)?;
+        info.set_item("costs", costs_dict(py, &out.costs)?)?;
+        info.set_item("task_cost", -out.reward)?;
+        info.set_item("lane_progress", out.lane_progress)?;
+        info.set_item("merged", out.merged)?;
+        info.set_item("collision", out.collision)?;
+        info.set_item("human_offroad", out.human_offroad)?;
+        info.set_item("human_action", out.human_action)?;
+        info.set_item("robot_action", control_to(py, out.action))?;
+        Ok((
+            self.observation(py),
+            out.reward,
+            out.collision,
+            out.truncated,
+            info,
+        ))
+    }
+}
+
+/// Mean wall time (s) of `n` bare Rust environment steps with a fixed action (no Python in
+/// the loop), the baseline of the Python overhead benchmark.
+#[pyfunction]
+#[pyo3(signature = (n, config = None, seed = 0))]
+fn bench_rust_steps(py: Python<'_>, n: usize, config: Option<PyRef<'_, PyConfig>>, seed: u64) -> f64 {
+    let cfg = config_of(config);
+    py.detach(|| {
+        let mut env = MergeEnv::new(&cfg, AGENT_STREAM_ID);
+        env.reset(Some(seed), false);
+        let action = Control::new(0.05, 0.5);
+        let started = std::time::Instant::now();
+        for _ in 0..n {
+            match env.step(action) {
+                Ok(out) if !(out.truncated || out.collision) => {}
+                _ => {
+                    env.reset(None, false);
+                }
+            }
+        }
+        started.elapsed().as_secs_f64() / n.max(1) as f64
+    })
+}
+
+/// The controller names.
+#[pyfunction]
+fn controllers() -> Vec<&'static str> {
+    ControllerKind::ALL.iter().map(|k| k.name()).collect()
+}
+
+/// The extension module `bait._bait`.
+#[pymodule]
+#[pyo3(name = "_bait")]
+fn bait_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyConfig>()?;
+    m.add_class::<PySection>()?;
+    m.add_class::<PyWorld>()?;
+    m.add_class::<PyFilter>()?;
+    m.add_class::<PyPlanner>()?;
+    m.add_class::<PySession>()?;
+    m.add_class::<PyMergeEnv>()?;
+    m.add_function(wrap_pyfunction!(run, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_units, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_shard, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_merge, m)?)?;
+    m.add_function(wrap_pyfunction!(bench_rust_steps, m)?)?;
+    m.add_function(wrap_pyfunction!(controllers, m)?)?;
+    Ok(())
+}

@@ -1,0 +1,102 @@
+"""bait.Config: defaults, TOML both ways, every parameter by attribute, validated as in Rust."""
+
+import pytest
+
+import bait
+
+
+def leaves(d, prefix=""):
+    for k, v in d.items():
+        path = f"{prefix}{k}"
+        if isinstance(v, dict):
+            yield from leaves(v, path + ".")
+        else:
+            yield path, v
+
+
+def test_defaults_round_trip_through_toml():
+    cfg = bait.Config.default()
+    text = cfg.to_toml()
+    assert "[planner]" in text
+    assert bait.Config.from_toml(text) == cfg
+    assert bait.Config.from_toml("[planner]\nsamples = 7\n").planner.samples == 7
+
+
+def test_every_parameter_is_an_attribute_and_can_be_set_back():
+    cfg = bait.Config.default()
+    paths = list(leaves(cfg.to_dict()))
+    assert len(paths) > 60
+    for path, value in paths:
+        node = cfg
+        for part in path.split("."):
+            node = getattr(node, part)
+        assert node == value, path
+        assert cfg[path] == value
+        *sections, leaf = path.split(".")
+        owner = cfg
+        for part in sections:
+            owner = getattr(owner, part)
+        setattr(owner, leaf, value)
+    assert cfg == bait.Config.default()
+
+
+def test_setting_a_parameter_changes_the_config():
+    cfg = bait.Config.default()
+    cfg.planner.samples = 50
+    cfg.planner.cvar.tau = 3
+    cfg["human.alpha_phi"] = 0.2
+    assert (cfg.planner.samples, cfg.planner.cvar.tau, cfg.human.alpha_phi) == (50, 3.0, 0.2)
+    assert isinstance(cfg.planner.cvar.tau, float)
+    assert "samples = 50" in cfg.to_toml()
+    assert cfg != bait.Config.default()
+    copy = cfg.copy()
+    copy.planner.samples = 60
+    assert cfg.planner.samples == 50
+
+
+@pytest.mark.parametrize(
+    "path, value",
+    [
+        ("human.alpha_phi", 1.5),
+        ("planner.samples", 0),
+        ("planner.samples", "many"),
+        ("world.dt", float("nan")),
+        ("filter.n_phi", -3),
+        ("planner.cvar.tau", [1, 2]),
+    ],
+)
+def test_a_bad_value_raises_value_error_naming_the_field(path, value):
+    cfg = bait.Config.default()
+    *sections, leaf = path.split(".")
+    owner = cfg
+    for part in sections:
+        owner = getattr(owner, part)
+    with pytest.raises(ValueError, match=path.replace(".", r"\.")):
+        setattr(owner, leaf, value)
+    assert cfg == bait.Config.default(), "nothing changed"
+
+
+def test_unknown_names_and_bad_files_are_refused():
+    cfg = bait.Config.default()
+    with pytest.raises(AttributeError):
+        cfg.planner.sampels
+    with pytest.raises(ValueError, match="planner.sampels"):
+        cfg.planner.sampels = 3
+    with pytest.raises(KeyError):
+        cfg["nope.nothing"]
+    with pytest.raises(ValueError, match="section"):
+        cfg["planner.cvar"] = 1
+    with pytest.raises(ValueError, match=r"filter\.n_phii"):
+        bait.Config.from_toml("[filter]\nn_phii = 3\n")
+    with pytest.raises(ValueError, match=r"human\.alpha_phi"):
+        bait.Config.from_toml("[human]\nalpha_phi = 1.5\n")
+
+
+def test_a_config_pickles_and_copies():
+    import copy
+    import pickle
+
+    cfg = bait.Config.default()
+    cfg.planner.samples = 42
+    for other in (pickle.loads(pickle.dumps(cfg)), copy.deepcopy(cfg), copy.copy(cfg)):
+        assert other == cfg and other.planner.samples == 42

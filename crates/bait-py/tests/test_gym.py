@@ -1,0 +1,90 @@
+"""bait.gym.RepeatedMergeEnv: the Gymnasium contract, repeated interaction with one human,
+rewards and termination, and the trajectory of `bait run` for the same seed and actions."""
+
+import gymnasium
+import numpy as np
+import pandas as pd
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import bait
+from bait.gym import RepeatedMergeEnv
+
+
+@pytest.mark.parametrize("posterior", [False, True])
+def test_check_env_passes(small, posterior):
+    check_env(RepeatedMergeEnv(small, posterior=posterior), skip_render_check=True)
+    env = gymnasium.make("bait/RepeatedMerge-v0", config=small, posterior=posterior)
+    check_env(env.unwrapped, skip_render_check=True)
+    assert env.observation_space.shape == ((15,) if posterior else (8,))
+
+
+def test_the_same_seed_and_actions_give_the_trajectory_of_bait_run(small):
+    _, steps = bait.run("scripted-merge", config=small)
+    st = pd.DataFrame(steps)
+    env = RepeatedMergeEnv(small, posterior=True, streams="scripted-merge")
+    obs, info = env.reset(seed=small.experiment.seed)
+    for trial, by_trial in st.groupby("trial"):
+        if trial > 0:
+            obs, info = env.reset(options={"new_subject": True})
+        assert info["subject"] == trial
+        for episode, rows in by_trial.groupby("episode"):
+            if episode > 0:
+                obs, info = env.reset()
+            assert (info["subject"], info["episode"]) == (trial, episode)
+            for row in rows.itertuples():
+                assert list(obs[:8]) == [getattr(row, f) for f in bait.STATE_FIELDS]
+                obs, reward, terminated, truncated, info = env.step([row.robot_steer, row.robot_accel])
+                assert info["human_action"] == row.human_action
+                assert (obs[8], obs[14]) == (row.phi_hat, row.b_y)
+            assert truncated and not terminated
+
+
+def test_reset_keeps_the_human_and_new_subject_draws_another(small):
+    env = RepeatedMergeEnv(small, posterior=True)
+    obs, info = env.reset(seed=5)
+    prior = obs[8:].copy()
+    for _ in range(small.experiment.steps):
+        obs, *_ , info = env.step(np.array([0.0, 0.2], dtype=np.float32))
+    end = obs[8:].copy()
+    assert not np.array_equal(end, prior)
+    obs, info = env.reset()
+    assert (info["subject"], info["episode"]) == (0, 1)
+    assert np.array_equal(obs[8:], end), "the belief carries over to the next episode"
+    assert np.array_equal(obs[:8], bait.World(small).reset()), "the physical state resets"
+    obs, info = env.reset(options={"new_subject": True})
+    assert (info["subject"], info["episode"]) == (1, 0)
+    fresh = RepeatedMergeEnv(small, posterior=True)
+    fresh.reset(seed=5)
+    obs2, _ = fresh.reset(options={"new_subject": True})
+    assert np.array_equal(obs, obs2)
+    assert not np.array_equal(obs[8:], end)
+    obs3, info = env.reset(seed=5)
+    assert info["subject"] == 0 and np.array_equal(obs3[8:], prior), "a seed starts again"
+
+
+def test_reward_is_minus_the_named_task_costs_and_truncation_at_the_step_limit(small):
+    env = RepeatedMergeEnv(small)
+    env.reset(seed=0)
+    for t in range(small.experiment.steps):
+        obs, reward, terminated, truncated, info = env.step(np.array([0.05, 9.0], dtype=np.float32))
+        assert reward == -sum(info["costs"].values()) == -info["task_cost"]
+        assert set(info["costs"]) == set(env.cost_names)
+        assert {"lane_progress", "merged", "collision"} <= set(info)
+        assert info["robot_action"][1] == small.world.robot.accel_max, "clipped to the bound"
+        assert truncated == (t == small.experiment.steps - 1) and not terminated
+    with pytest.raises(ValueError, match="reset"):
+        env.step(np.zeros(2, dtype=np.float32))
+
+
+def test_a_collision_terminates(small):
+    small.experiment.steps = 40
+    env = RepeatedMergeEnv(small)
+    env.reset(seed=0)
+    for _ in range(40):
+        obs, reward, terminated, truncated, info = env.step(np.array([-0.5, -0.5], dtype=np.float32))
+        assert terminated == info["collision"]
+        if terminated:
+            break
+    assert terminated and not truncated
+    assert info["costs"]["task.collision"] > 0

@@ -1,0 +1,101 @@
+"""The library from Python: the filter, the planner, the step API and batch runs, checked
+against the records of the batch runner (`bait run`)."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import bait
+
+
+def test_run_returns_pandas_ready_columns_and_is_deterministic(small):
+    episodes, steps = bait.run("scripted-merge", config=small)
+    ep = pd.DataFrame(episodes)
+    st = pd.DataFrame(steps)
+    assert list(ep.columns[:5]) == ["controller", "trial", "episode", "lane_progress", "merged"]
+    assert len(ep) == 2 * 2 and len(st) == 2 * 2 * 20
+    assert st["phi_hat"].between(0, 1).all()
+    assert st["phi_gt"].notna().all()
+    again = pd.DataFrame(bait.run("scripted-merge", config=small)[1])
+    pd.testing.assert_frame_equal(st, again)
+    other = pd.DataFrame(bait.run("scripted-merge", config=small, seed=4)[1])
+    assert not st["human_action"].equals(other["human_action"])
+    with pytest.raises(ValueError, match="unknown controller"):
+        bait.run("nope", config=small)
+    with pytest.raises(ValueError, match="experiment.trials"):
+        bait.run("keep-lane", trials=0, config=small)
+
+
+def test_a_session_replays_the_batch_runner(small):
+    """The step API fed the states and human actions `bait run` recorded plans the same robot
+    controls and ends each step with the same posterior."""
+    small.experiment.trials = 1
+    small.experiment.steps = 8
+    _, steps = bait.run("bait-trust", config=small)
+    st = pd.DataFrame(steps)
+    world = bait.World(small)
+    actions = world.human_actions()
+    session = bait.Session("bait-trust", small, trial=0)
+    for _, rows in st.groupby("episode"):
+        state = world.reset()
+        control = session.begin_episode(state)
+        for row in rows.itertuples():
+            assert np.allclose(state, [getattr(row, f) for f in bait.STATE_FIELDS], rtol=0, atol=0)
+            assert (control[0], control[1]) == (row.robot_steer, row.robot_accel)
+            nxt = world.propagate(state, control, actions[row.human_action])
+            report = session.step(nxt, int(row.human_action))
+            assert report["posterior"][0] == row.phi_hat
+            assert report["posterior"][6] == row.b_y
+            assert set(report["costs"]) >= {"task.lane", "task.collision"}
+            state, control = nxt, report["next"]
+        assert control is None, "the episode ends at its step count"
+        summary = session.end_episode()
+        assert summary["steps"] == len(rows)
+    with pytest.raises(ValueError, match="no episode"):
+        session.step(state, 0)
+
+
+def test_the_filter_hears_a_transition_and_refuses_a_bad_one(small):
+    world = bait.World(small)
+    f = bait.Filter(small, seed=1)
+    prior = f.posterior()
+    assert prior.shape == (7,)
+    s0 = world.reset()
+    robot, human = np.array([0.0, 0.3]), world.human_actions()[3]
+    s1 = world.propagate(s0, robot, human)
+    post = f.update(s0, np.zeros(2), robot, 3, s1)
+    assert post.shape == (7,) and 0 < post[0] < 1
+    assert not np.array_equal(post, prior)
+    w = f.phi_weights()
+    assert w.shape == f.phi_particles().shape == (small.filter.n_phi,)
+    assert abs(w.sum() - 1) < 1e-9
+    with pytest.raises(ValueError, match="outside the grid"):
+        f.update(s0, np.zeros(2), robot, 999, s1)
+    bad = s1.copy()
+    bad[0] = np.nan
+    with pytest.raises(ValueError):
+        f.update(s0, np.zeros(2), robot, 3, bad)
+    with pytest.raises(ValueError, match="8 numbers"):
+        f.update(s0[:5], np.zeros(2), robot, 3, s1)
+    assert np.array_equal(f.posterior(), post), "a refused update changes nothing"
+
+
+def test_the_planner_plans_from_a_posterior(small):
+    world = bait.World(small)
+    state = world.reset()
+    prior = bait.Filter(small).posterior()
+    planner = bait.Planner("bait-trust", small)
+    plan = planner.plan(state, prior, step=0)
+    bounds = np.array([small.world.robot.steer_max, small.world.robot.accel_max])
+    assert plan["control"].shape == (2,) and np.all(np.abs(plan["control"]) <= bounds)
+    assert plan["plan"].shape == (small.planner.horizon, 2)
+    assert "task.lane" in plan["costs"] and plan["beta"] is not None
+    sure = prior.copy()
+    sure[0] = 0.99
+    other = bait.Planner("bait-trust", small).plan(state, sure, step=0)
+    assert not np.array_equal(other["plan"], plan["plan"]), "the posterior steers the plan"
+    nan = prior.copy()
+    nan[0] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        planner.plan(state, nan)
+    assert bait.Planner("keep-lane", small).plan(state, prior)["costs"] is None

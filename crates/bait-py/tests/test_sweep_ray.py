@@ -1,0 +1,82 @@
+"""Sweeps from Python: shards run as tasks on a local Ray cluster (`ray.init(num_cpus=2)`),
+merged, give the bytes of the whole grid run as one shard; a rerun recomputes nothing."""
+
+import filecmp
+import os
+import subprocess
+import sys
+
+import pytest
+
+import bait
+
+ray = pytest.importorskip("ray") if os.environ.get("BAIT_REQUIRE_RAY") != "1" else __import__("ray")
+from bait import sweep_ray  # noqa: E402
+
+GRID = """
+[experiment]
+trials = 2
+episodes = 2
+steps = 10
+seed = 4
+[filter]
+n_phi = 6
+n_z = 8
+[grid]
+"human.alpha_phi" = [0.2, 0.3]
+"simulated_human.eta" = [2.0, 10.0]
+controllers = ["keep-lane", "scripted-merge"]
+"""
+
+
+def deterministic_files(out):
+    files = ["sweep.csv", "grid.toml"]
+    for point in sorted(os.listdir(os.path.join(out, "points"))):
+        for c in ("keep-lane", "scripted-merge"):
+            files += [f"points/{point}/{c}/episodes.csv", f"points/{point}/{c}/steps.csv"]
+    return files
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+def test_four_ray_shards_merge_to_the_bytes_of_one_machine(tmp_path, cluster):
+    grid = tmp_path / "grid.toml"
+    grid.write_text(GRID)
+    whole, on_ray = tmp_path / "whole", tmp_path / "ray"
+    assert bait.sweep_units(str(grid)) == 4 * 2 * 2
+    report = bait.sweep_shard(str(grid), str(whole))
+    assert report == {"units": 16, "finished": 16, "resumed": 0}
+    bait.sweep_merge(str(whole))
+
+    reports, table = sweep_ray.run_sweep(str(grid), str(on_ray), shards=4)
+    assert [r["units"] for r in reports] == [4, 4, 4, 4]
+    assert sum(r["finished"] for r in reports) == 16
+    assert table == str(on_ray / "sweep.csv")
+    files = deterministic_files(str(whole))
+    assert len(files) == 2 + 4 * 2 * 2
+    match, mismatch, errors = filecmp.cmpfiles(whole, on_ray, files, shallow=False)
+    assert (mismatch, errors) == ([], [])
+
+    # Resumed: nothing is recomputed, and the merge gives the same bytes again.
+    os.remove(on_ray / "sweep.csv")
+    assert sweep_ray.main([str(grid), "--out", str(on_ray), "--shards", "4"]) == 0
+    reports, _ = sweep_ray.run_sweep(str(grid), str(on_ray), shards=4)
+    assert sum(r["resumed"] for r in reports) == 16
+    assert filecmp.cmp(whole / "sweep.csv", on_ray / "sweep.csv", shallow=False)
+
+
+def test_a_bad_grid_exits_2(tmp_path):
+    grid = tmp_path / "grid.toml"
+    grid.write_text(GRID.replace("[0.2, 0.3]", "[0.2, 1.3]"))
+    done = subprocess.run(
+        [sys.executable, "-m", "bait.sweep_ray", str(grid), "--out", str(tmp_path / "o"), "--num-cpus", "1"],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 2, done.stderr
+    assert "human.alpha_phi" in done.stderr
