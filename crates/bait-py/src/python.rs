@@ -719,7 +719,8 @@ impl PySession {
         let observed = state_from(observed)?;
         let input = match human {
             None => HumanInput::Unknown,
-            Some(h) if h.is_instance_of::<PyInt>() => HumanInput::Grid(
+            // A Python or NumPy integer is a grid index.
+            Some(h) if h.is_instance_of::<PyInt>() || h.extract::<i64>().is_ok() => HumanInput::Grid(
                 h.extract::<usize>()
                     .map_err(|_| value_err("a human grid action must be a non-negative integer"))?,
             ),

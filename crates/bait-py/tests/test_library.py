@@ -43,7 +43,8 @@ def test_a_session_replays_the_batch_runner(small):
             assert np.allclose(state, [getattr(row, f) for f in bait.STATE_FIELDS], rtol=0, atol=0)
             assert (control[0], control[1]) == (row.robot_steer, row.robot_accel)
             nxt = world.propagate(state, control, actions[row.human_action])
-            report = session.step(nxt, int(row.human_action))
+            report = session.step(nxt, np.int64(row.human_action))
+            assert report["human_source"] == "grid"
             assert report["posterior"][0] == row.phi_hat
             assert report["posterior"][6] == row.b_y
             assert set(report["costs"]) >= {"task.lane", "task.collision"}
@@ -53,6 +54,15 @@ def test_a_session_replays_the_batch_runner(small):
         assert summary["steps"] == len(rows)
     with pytest.raises(ValueError, match="no episode"):
         session.step(state, 0)
+    session.begin_episode(world.reset())
+    with pytest.raises(ValueError, match="non-negative"):
+        session.step(world.reset(), -1)
+    with pytest.raises(ValueError, match="outside the grid"):
+        session.step(world.reset(), 10_000)
+    report = session.step(world.propagate(world.reset(), np.zeros(2), actions[2]), None)
+    assert report["human_source"] == "inferred" and report["human_action"] == 2
+    report = session.step(world.propagate(report["to_state"], report["next"], actions[1]), actions[1] + 0.01)
+    assert report["human_source"] == "mapped" and report["human_action"] == 1
 
 
 def test_the_filter_hears_a_transition_and_refuses_a_bad_one(small):

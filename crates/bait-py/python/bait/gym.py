@@ -46,7 +46,6 @@ class RepeatedMergeEnv(gymnasium.Env):
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float64)
         self.max_episode_steps = self._core.max_steps
         self.cost_names = tuple(self._core.cost_names)
-        self._seed = config.experiment.seed
 
     def reset(self, *, seed=None, options=None):
         """Start an episode: with the same human, a new one (``options={"new_subject":
