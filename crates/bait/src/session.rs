@@ -24,6 +24,10 @@
 //! 4. [`Session::end_episode`] closes the episode (merge success on the final state) and lets
 //!    the controller hear its outcome.
 //!
+//! A driver whose robot is driven from outside (a learning agent, a teleoperator) puts that
+//! control in force with [`Session::override_control`] before feeding the step; the filter
+//! hears it and the bookkeeping runs as usual.
+//!
 //! The human's latent state persists across the episodes of a trial, so one `Session` serves
 //! all of them: the filter's particles, b_y and the controller's arbiter carry over, only the
 //! physical state resets. The same inputs give the same outputs: a log replayed through a

@@ -26,7 +26,7 @@ def run_sweep(grid, out, shards=None, address=None, num_cpus=None, threads=1):
         if address:
             ray.init(address=address)
         else:
-            ray.init(num_cpus=num_cpus)
+            ray.init(num_cpus=num_cpus, include_dashboard=False)
     if shards is None:
         shards = max(1, int(ray.cluster_resources().get("CPU", 1)))
     shards = max(1, min(shards, units))
