@@ -16,7 +16,7 @@
 //!    robot has merged (`end_on_merge`); its records go to `steps.csv`/`episodes.csv`, the
 //!    same rows as `bait run` writes, without ground truth;
 //! 4. if the step (filter + plan) overran `plan_budget · period`, the last safe plan's next
-//!    action is sent instead ([`Session::override_action`], so the filter hears what the car
+//!    action is sent instead ([`Session::override_control`], so the filter hears what the car
 //!    did) and the overrun is logged.
 //!
 //! Every safety event goes to `safety.csv` (time, episode, step, event, detail). With an output
@@ -441,7 +441,7 @@ impl Bridge {
                     fallback.steer, fallback.accel
                 ),
             );
-            if self.session.override_action(fallback).is_err() {
+            if self.session.override_control(fallback).is_err() {
                 return Command::Stop(StopReason::Idle);
             }
             // The fallback plan moves on by one action.

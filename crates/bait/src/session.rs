@@ -27,7 +27,10 @@
 //! A driver that loses the loop for a while (a vehicle's safety stop) re-anchors the open
 //! episode at the state it observes next with [`Session::resync`] instead of stepping over the
 //! gap; one that applies another control than planned (a fallback when planning overran) says
-//! so with [`Session::override_action`] before the step ends.
+//! so with [`Session::override_control`] before the step ends.
+//! So does a driver whose robot is driven from outside (a learning agent, a teleoperator) puts that
+//! control in force with [`Session::override_control`] before feeding the step; the filter
+//! hears it and the bookkeeping runs as usual.
 //!
 //! The human's latent state persists across the episodes of a trial, so one `Session` serves
 //! all of them: the filter's particles, b_y and the controller's arbiter carry over, only the
@@ -202,6 +205,10 @@ pub enum SessionError {
     /// A human control with a NaN or infinite component.
     #[error("the human's control is not finite")]
     NonFiniteControl,
+    /// A robot control given to [`Session::override_control`] with a NaN or infinite
+    /// component.
+    #[error("the robot's control is not finite")]
+    NonFiniteRobotControl,
     /// A grid index outside the human model's grid.
     #[error("human action {index} is outside the grid of {n_actions} actions")]
     ActionOutOfRange {
@@ -372,6 +379,28 @@ impl<C: Controller> Session<C> {
         Ok(self.decide())
     }
 
+    /// Replaces a_R^t, the robot's control for the step in flight, by `control` (clipped to
+    /// the robot's bounds) and returns the control now in force. For a driver in which
+    /// someone other than the session's controller drives the robot (a learning agent, a
+    /// teleoperator), or that applies another control than planned (the last safe plan's next
+    /// action when planning overran its deadline), while the filter, the episode bookkeeping
+    /// and the diagnostics run as usual: the filter hears the overridden control in the step's
+    /// transition. The plan
+    /// diagnostics of the step stay those of the controller's own decision. On `Err`
+    /// nothing has changed.
+    pub fn override_control(&mut self, control: Control) -> Result<Control, SessionError> {
+        let open = self.open.ok_or(SessionError::NoEpisode)?;
+        if open.over {
+            return Err(SessionError::EpisodeOver(self.episode));
+        }
+        if !(control.steer.is_finite() && control.accel.is_finite()) {
+            return Err(SessionError::NonFiniteRobotControl);
+        }
+        let clipped = self.world.robot.clip(control);
+        self.slots[self.current].decision.control = clipped;
+        Ok(clipped)
+    }
+
     /// Feeds the observed end of step t: the joint state s^{t+1} and the human's action a_H^t.
     /// Updates the filter and the episode's outcome, then plans a_R^{t+1} unless the episode
     /// is over. On `Err` nothing has changed.
@@ -472,22 +501,6 @@ impl<C: Controller> Session<C> {
         open.state = observed;
         open.robot_held = applied;
         Ok(self.decide())
-    }
-
-    /// Replaces the robot's control of the step in flight, a_R^t, by the one the driver
-    /// actually applies (a fallback such as the last safe plan's next action when planning
-    /// overran its deadline), so the filter hears the transition the car made. The plan's
-    /// diagnostics stay those of the overrun plan. Refused without an open, running episode.
-    pub fn override_action(&mut self, applied: Control) -> Result<(), SessionError> {
-        let open = self.open.ok_or(SessionError::NoEpisode)?;
-        if open.over {
-            return Err(SessionError::EpisodeOver(self.episode));
-        }
-        if !(applied.steer.is_finite() && applied.accel.is_finite()) {
-            return Err(SessionError::NonFiniteControl);
-        }
-        self.slots[self.current].decision.control = applied;
-        Ok(())
     }
 
     /// Closes the open episode: merge success is judged on its final state, and the
