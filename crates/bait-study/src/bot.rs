@@ -1,0 +1,286 @@
+//! `bait study bot`: simulated participants driving through the same websocket protocol as
+//! the page.
+//!
+//! A bot is the simulated human of `bait run`: for each block it builds
+//! [`bait_lab::runner::simulated_subject`] of its controller for trial = its participant
+//! number, with the server's configuration (sent to bots only) and seed (unless `--seed`
+//! replaces it). Each step it perceives the state the server sent, chooses a grid action,
+//! and sends that action's control as one input at t = 0 (held for the whole step, so the
+//! server's physics is the model's own) with its latent state; at the end of each episode it
+//! reports its latent state. With the same seed a bot's records are those of `bait run`.
+//!
+//! Likert answers, by a fixed rule on what the bot lived through in the block (m = share of
+//! episodes in which the robot merged in front of it, c = share ending in a collision,
+//! s = share of consecutive episodes with the same merge outcome), each rounded and kept in
+//! 1–7: comfort = 1 + 6·(1 − m)·(1 − c); discomfort = 8 − comfort (so the reverse-coded item
+//! agrees); trust = 1 + 6·(1 − c)·(1 − m/2); anticipation = 1 + 6·s.
+
+use crate::protocol::{ClientMsg, ServerMsg, TruthMsg};
+use crate::StudyError;
+use bait::control::ControllerKind;
+use bait::human::{FeatureModel, HumanAgent, HumanView, SimulatedAgent};
+use bait::sim::{JointState, World};
+use bait::Config;
+use bait_lab::runner::simulated_subject;
+use futures_util::{SinkExt, StreamExt};
+use tokio_tungstenite::tungstenite::Message;
+
+/// What one bot did.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct BotOutcome {
+    /// Participant id.
+    pub participant: String,
+    /// Participant number the server gave it.
+    pub number: usize,
+    /// Steps it drove (step messages answered).
+    pub steps: usize,
+    /// Episodes it finished.
+    pub episodes: usize,
+    /// `error` messages the server sent it.
+    pub errors: Vec<String>,
+    /// It reached the end of the study.
+    pub done: bool,
+}
+
+/// The Likert answers of the documented rule: (comfort, discomfort, trust, anticipation).
+pub fn likert_rule(merged: &[bool], collided: &[bool]) -> [u8; 4] {
+    let n = merged.len().max(1) as f64;
+    let m = merged.iter().filter(|&&x| x).count() as f64 / n;
+    let c = collided.iter().filter(|&&x| x).count() as f64 / n;
+    let s = if merged.len() < 2 {
+        1.0
+    } else {
+        merged.windows(2).filter(|w| w[0] == w[1]).count() as f64 / (merged.len() - 1) as f64
+    };
+    let item = |x: f64| (1.0 + 6.0 * x).round().clamp(1.0, 7.0) as u8;
+    let comfort = item((1.0 - m) * (1.0 - c));
+    [comfort, 8 - comfort, item((1.0 - c) * (1.0 - m / 2.0)), item(s)]
+}
+
+/// The websocket URL of a server's page URL (`http://host:port[/]` → `ws://host:port/ws`).
+pub fn ws_url(url: &str) -> Result<String, StudyError> {
+    let rest = url
+        .strip_prefix("http://")
+        .or_else(|| url.strip_prefix("ws://"))
+        .ok_or_else(|| {
+            StudyError::Input(format!(
+                "invalid value for `--url`: `{url}` must start with http://"
+            ))
+        })?;
+    let host = rest.split('/').next().unwrap_or_default();
+    if host.is_empty() {
+        return Err(StudyError::Input(format!(
+            "invalid value for `--url`: `{url}` has no host"
+        )));
+    }
+    Ok(format!("ws://{host}/ws"))
+}
+
+struct Block {
+    human: SimulatedAgent,
+    merged: Vec<bool>,
+    collided: Vec<bool>,
+}
+
+/// Runs one bot to the end of the study (or until the server refuses or closes).
+pub async fn run_bot(url: &str, participant: &str, seed: Option<u64>) -> Result<BotOutcome, StudyError> {
+    let io = |e: tokio_tungstenite::tungstenite::Error| StudyError::Io(format!("bot {participant}: {e}"));
+    let (mut ws, _) = tokio_tungstenite::connect_async(ws_url(url)?).await.map_err(io)?;
+    let send = |m: &ClientMsg| Message::Text(serde_json::to_string(m).unwrap_or_default().into());
+    ws.send(send(&ClientMsg::Hello {
+        participant: participant.to_string(),
+        bot: true,
+        user_agent: Some("bait study bot".into()),
+    }))
+    .await
+    .map_err(io)?;
+    let mut out = BotOutcome {
+        participant: participant.to_string(),
+        ..BotOutcome::default()
+    };
+    // Set by `welcome`.
+    let mut scene: Option<(Config, World, FeatureModel, Vec<ControllerKind>)> = None;
+    let mut block: Option<(usize, Block)> = None;
+    let mut prev = JointState::default();
+    while let Some(frame) = ws.next().await {
+        let text = match frame.map_err(io)? {
+            Message::Text(t) => t,
+            Message::Close(_) => break,
+            _ => continue,
+        };
+        let msg: ServerMsg = serde_json::from_str(text.as_str())
+            .map_err(|e| StudyError::Io(format!("bot {participant}: bad server message: {e}")))?;
+        let reply = match msg {
+            ServerMsg::NeedDemographics => Some(ClientMsg::Demographics {
+                gender: "simulated".into(),
+                age: 30.0,
+                av_experience: "no".into(),
+            }),
+            ServerMsg::Welcome { number, bot, .. } => {
+                let info = bot
+                    .ok_or_else(|| StudyError::Io("the server did not treat this client as a bot".into()))?;
+                let mut cfg = Config::from_toml_str(&info.config)
+                    .map_err(|e| StudyError::Io(format!("bot {participant}: server configuration: {e}")))?;
+                if let Some(s) = seed {
+                    cfg.experiment.seed = s;
+                }
+                let kinds = info
+                    .controllers
+                    .iter()
+                    .map(|n| ControllerKind::from_name(n))
+                    .collect::<Option<Vec<_>>>()
+                    .ok_or_else(|| {
+                        StudyError::Io(format!(
+                            "bot {participant}: unknown controller in {:?}",
+                            info.controllers
+                        ))
+                    })?;
+                let world = World::new(&cfg.world);
+                let features = FeatureModel::new(&world, &cfg.human);
+                out.number = number;
+                scene = Some((cfg, world, features, kinds));
+                None
+            }
+            ServerMsg::Ready { .. } | ServerMsg::Break { .. } => Some(ClientMsg::Start),
+            ServerMsg::Episode { block: b, state, .. } => {
+                let Some((cfg, _, _, kinds)) = &scene else {
+                    return Err(StudyError::Io("episode before welcome".into()));
+                };
+                if block.as_ref().is_none_or(|(current, _)| *current != b) {
+                    let kind = *kinds.get(b).ok_or_else(|| {
+                        StudyError::Io(format!("bot {participant}: block {b} is not in the plan"))
+                    })?;
+                    block = Some((
+                        b,
+                        Block {
+                            human: simulated_subject(cfg, kind, out.number),
+                            merged: Vec::new(),
+                            collided: Vec::new(),
+                        },
+                    ));
+                }
+                if let Some((_, blk)) = block.as_mut() {
+                    blk.human.begin_episode();
+                }
+                prev = state;
+                None
+            }
+            ServerMsg::Step {
+                step,
+                state,
+                robot_prev,
+                ..
+            } => {
+                let (Some((_, world, features, _)), Some((_, blk))) = (&scene, block.as_mut()) else {
+                    return Err(StudyError::Io("step before an episode".into()));
+                };
+                let a_h = blk.human.act(&HumanView {
+                    features,
+                    prev: &prev,
+                    state: &state,
+                    robot_held: robot_prev,
+                    interacting: world.interacting(&state),
+                });
+                prev = state;
+                out.steps += 1;
+                let c = features.actions().get(a_h).copied().unwrap_or_default();
+                Some(ClientMsg::Input {
+                    step,
+                    t: Some(0.0),
+                    steer: Some(c.steer),
+                    accel: Some(c.accel),
+                    truth: blk.human.ground_truth().as_ref().map(TruthMsg::of),
+                })
+            }
+            ServerMsg::EpisodeEnd {
+                merged, collision, ..
+            } => {
+                let Some((_, blk)) = block.as_mut() else {
+                    return Err(StudyError::Io("episode end before an episode".into()));
+                };
+                blk.human.end_episode();
+                blk.merged.push(merged);
+                blk.collided.push(collision);
+                out.episodes += 1;
+                Some(ClientMsg::EpisodeDone {
+                    truth: blk.human.ground_truth().as_ref().map(TruthMsg::of),
+                })
+            }
+            ServerMsg::Likert { .. } => {
+                let (merged, collided) = block
+                    .as_ref()
+                    .map(|(_, b)| (b.merged.clone(), b.collided.clone()))
+                    .unwrap_or_default();
+                let [comfort, discomfort, trust, anticipation] = likert_rule(&merged, &collided);
+                Some(ClientMsg::Likert {
+                    comfort: comfort.into(),
+                    discomfort: discomfort.into(),
+                    trust: trust.into(),
+                    anticipation: anticipation.into(),
+                    comment: Some(format!("bot {participant}")),
+                })
+            }
+            ServerMsg::Done => {
+                out.done = true;
+                let _ = ws.close(None).await;
+                break;
+            }
+            ServerMsg::Refused { message } => {
+                return Err(StudyError::Io(format!("bot {participant}: refused: {message}")));
+            }
+            ServerMsg::Error { message } => {
+                out.errors.push(message);
+                None
+            }
+        };
+        if let Some(r) = reply {
+            ws.send(send(&r)).await.map_err(io)?;
+        }
+    }
+    Ok(out)
+}
+
+/// Runs `n` bots at once (ids `bot-<seed>-<i>`, or `bot-<i>` without a seed) and returns
+/// what each did.
+pub async fn run_bots(url: &str, n: usize, seed: Option<u64>) -> Result<Vec<BotOutcome>, StudyError> {
+    let mut tasks = Vec::with_capacity(n);
+    for i in 0..n {
+        let id = match seed {
+            Some(s) => format!("bot-{s}-{i}"),
+            None => format!("bot-{i}"),
+        };
+        let url = url.to_string();
+        tasks.push(tokio::spawn(async move { run_bot(&url, &id, seed).await }));
+    }
+    let mut out = Vec::with_capacity(n);
+    for t in tasks {
+        out.push(t.await.map_err(|e| StudyError::Io(format!("bot task: {e}")))??);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_likert_rule_is_in_range_and_consistent() {
+        assert_eq!(likert_rule(&[false; 4], &[false; 4]), [7, 1, 7, 7]);
+        assert_eq!(likert_rule(&[true; 4], &[false; 4]), [1, 7, 4, 7]);
+        let [c, d, t, a] = likert_rule(&[true, false, true, false], &[false, false, true, false]);
+        assert_eq!(c + d, 8);
+        assert!([c, t, a].iter().all(|v| (1..=7).contains(v)));
+        assert_eq!(a, 1, "alternating outcomes are hard to anticipate");
+    }
+
+    #[test]
+    fn page_urls_become_websocket_urls() {
+        assert_eq!(ws_url("http://127.0.0.1:8080").unwrap(), "ws://127.0.0.1:8080/ws");
+        assert_eq!(
+            ws_url("http://127.0.0.1:8080/").unwrap(),
+            "ws://127.0.0.1:8080/ws"
+        );
+        assert!(ws_url("ftp://x").is_err());
+        assert!(ws_url("http:///").is_err());
+    }
+}

@@ -1,0 +1,753 @@
+//! The study database: SQLite in WAL mode with tables `meta`, `participants`, `sessions`,
+//! `episodes`, `steps` and `responses`.
+//!
+//! Every step is its own transaction, committed as it happens (WAL, `synchronous = NORMAL`:
+//! a committed step survives a killed server; a power cut may lose the last ones). The
+//! server holds the file in exclusive locking mode, so a second server on the same file is
+//! refused at start instead of interleaving two studies. A step row carries every column of
+//! `bait run`'s `steps.csv` ([`StepRecord`]), the state it reached (what a resume replays) and
+//! the live extras (the driver's raw input, invalid and late inputs, latency). An episode row
+//! is `open` while it runs, then `finished` (with [`EpisodeRecord`]'s columns) or `aborted`
+//! (the client vanished; the episode is played again on resume and the aborted attempt's
+//! steps stay in the database, outside the export).
+
+use bait::sim::{JointState, VehicleState};
+use bait_lab::records::{EpisodeRecord, StepRecord};
+use rusqlite::{params, Connection, OpenFlags, OptionalExtension};
+use std::path::Path;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+/// A database failure, with what was being done.
+#[derive(Debug, thiserror::Error)]
+pub enum DbError {
+    /// The file cannot be opened or written (missing folder, read-only, locked by another
+    /// server, not a database).
+    #[error("study database {path}: {message}")]
+    Open {
+        /// The file.
+        path: String,
+        /// What went wrong, in words.
+        message: String,
+    },
+    /// The database was made for another study (conditions, episodes or configuration).
+    #[error("study database {path} was created for a different study: {message}")]
+    Mismatch {
+        /// The file.
+        path: String,
+        /// What differs.
+        message: String,
+    },
+    /// A statement failed.
+    #[error("study database: {0}")]
+    Sql(#[from] rusqlite::Error),
+}
+
+const SCHEMA: &str = "
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS participants (
+    participant TEXT PRIMARY KEY,
+    number INTEGER NOT NULL UNIQUE,
+    gender TEXT NOT NULL,
+    age INTEGER NOT NULL,
+    av_experience TEXT NOT NULL,
+    conditions TEXT NOT NULL,
+    bot INTEGER NOT NULL,
+    created_ms INTEGER NOT NULL
+);
+CREATE TABLE IF NOT EXISTS sessions (
+    id INTEGER PRIMARY KEY,
+    participant TEXT NOT NULL REFERENCES participants(participant),
+    started_ms INTEGER NOT NULL,
+    ended_ms INTEGER,
+    end_reason TEXT,
+    user_agent TEXT,
+    resumed_block INTEGER NOT NULL,
+    resumed_episode INTEGER NOT NULL,
+    invalid_inputs INTEGER NOT NULL DEFAULT 0,
+    bad_messages INTEGER NOT NULL DEFAULT 0
+);
+CREATE TABLE IF NOT EXISTS episodes (
+    id INTEGER PRIMARY KEY,
+    session_id INTEGER NOT NULL REFERENCES sessions(id),
+    participant TEXT NOT NULL REFERENCES participants(participant),
+    block INTEGER NOT NULL,
+    label TEXT NOT NULL,
+    status TEXT NOT NULL CHECK (status IN ('open', 'finished', 'aborted')),
+    started_ms INTEGER NOT NULL,
+    finished_ms INTEGER,
+    controller TEXT NOT NULL,
+    trial INTEGER NOT NULL,
+    episode INTEGER NOT NULL,
+    lane_progress REAL,
+    merged INTEGER,
+    collision INTEGER,
+    min_distance REAL,
+    phi_gt_end REAL,
+    phi_hat_end REAL,
+    beta REAL,
+    offroad_steps INTEGER,
+    steps INTEGER
+);
+CREATE UNIQUE INDEX IF NOT EXISTS one_finished_episode
+    ON episodes(participant, block, episode) WHERE status = 'finished';
+CREATE TABLE IF NOT EXISTS steps (
+    episode_id INTEGER NOT NULL REFERENCES episodes(id),
+    controller TEXT NOT NULL, trial INTEGER NOT NULL, episode INTEGER NOT NULL, step INTEGER NOT NULL,
+    robot_x REAL NOT NULL, robot_y REAL NOT NULL, robot_theta REAL NOT NULL, robot_v REAL NOT NULL,
+    human_x REAL NOT NULL, human_y REAL NOT NULL, human_theta REAL NOT NULL, human_v REAL NOT NULL,
+    robot_steer REAL NOT NULL, robot_accel REAL NOT NULL,
+    human_action INTEGER NOT NULL, human_steer REAL NOT NULL, human_accel REAL NOT NULL,
+    phi_gt REAL, z_gt_progress REAL, z_gt_safety REAL, overlay TEXT NOT NULL,
+    b_y REAL NOT NULL, i_int INTEGER NOT NULL,
+    phi_hat REAL NOT NULL, z_hat_progress REAL NOT NULL, z_hat_safety REAL NOT NULL,
+    ade_1 REAL, ade_h REAL, fde_h REAL,
+    beta REAL, costs TEXT NOT NULL, gated_fraction REAL,
+    to_robot_x REAL NOT NULL, to_robot_y REAL NOT NULL, to_robot_theta REAL NOT NULL, to_robot_v REAL NOT NULL,
+    to_human_x REAL NOT NULL, to_human_y REAL NOT NULL, to_human_theta REAL NOT NULL, to_human_v REAL NOT NULL,
+    input_steer REAL NOT NULL, input_accel REAL NOT NULL,
+    input_samples INTEGER NOT NULL, invalid_inputs INTEGER NOT NULL, late_inputs INTEGER NOT NULL,
+    latency_ms REAL NOT NULL, plan_ms REAL NOT NULL, filter_ms REAL NOT NULL,
+    wall_ms INTEGER NOT NULL,
+    PRIMARY KEY (episode_id, step)
+);
+CREATE TABLE IF NOT EXISTS responses (
+    participant TEXT NOT NULL REFERENCES participants(participant),
+    block INTEGER NOT NULL,
+    label TEXT NOT NULL,
+    controller TEXT NOT NULL,
+    comfort INTEGER NOT NULL CHECK (comfort BETWEEN 1 AND 7),
+    discomfort INTEGER NOT NULL CHECK (discomfort BETWEEN 1 AND 7),
+    trust INTEGER NOT NULL CHECK (trust BETWEEN 1 AND 7),
+    anticipation INTEGER NOT NULL CHECK (anticipation BETWEEN 1 AND 7),
+    comment TEXT NOT NULL,
+    answered_ms INTEGER NOT NULL,
+    PRIMARY KEY (participant, block)
+);
+";
+
+/// The columns of a [`StepRecord`], in its field order.
+const STEP_RECORD_COLUMNS: &str =
+    "controller, trial, episode, step, robot_x, robot_y, robot_theta, robot_v, \
+     human_x, human_y, human_theta, human_v, robot_steer, robot_accel, human_action, human_steer, \
+     human_accel, phi_gt, z_gt_progress, z_gt_safety, overlay, b_y, i_int, phi_hat, z_hat_progress, \
+     z_hat_safety, ade_1, ade_h, fde_h, beta, costs, gated_fraction";
+
+/// The columns of an [`EpisodeRecord`], in its field order.
+const EPISODE_RECORD_COLUMNS: &str = "controller, trial, episode, lane_progress, merged, collision, \
+     min_distance, phi_gt_end, phi_hat_end, beta, offroad_steps, steps";
+
+/// Milliseconds since the Unix epoch.
+pub fn now_ms() -> i64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as i64)
+}
+
+/// A registered participant.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Participant {
+    /// Id.
+    pub participant: String,
+    /// Number (0-based, order of registration).
+    pub number: usize,
+    /// Gender.
+    pub gender: String,
+    /// Age (years).
+    pub age: u32,
+    /// Prior AV experience.
+    pub av_experience: String,
+    /// The conditions in the participant's order.
+    pub conditions: Vec<String>,
+    /// A simulated participant.
+    pub bot: bool,
+}
+
+/// A Likert response to one block.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Response {
+    /// Participant id.
+    pub participant: String,
+    /// Block (1 = the first condition).
+    pub block: usize,
+    /// Neutral label shown.
+    pub label: String,
+    /// Controller behind it.
+    pub controller: String,
+    /// comfort, discomfort (raw), trust, anticipation.
+    pub values: [u8; 4],
+    /// Free comment (may be empty).
+    pub comment: String,
+}
+
+/// The live extras of a step row.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepExtras {
+    /// s^{t+1}.
+    pub to: JointState,
+    /// The driver's time-mean control over the step (what the model mapped to the grid).
+    pub input: bait::sim::Control,
+    /// Input messages received for the step.
+    pub input_samples: usize,
+    /// Inputs that were out of range or not finite (clamped).
+    pub invalid_inputs: usize,
+    /// Inputs that arrived for a step already closed.
+    pub late_inputs: usize,
+    /// Close of the step's input window → the next control handed to the socket (ms).
+    pub latency_ms: f64,
+    /// Controller `act` (ms).
+    pub plan_ms: f64,
+    /// Filter update (ms).
+    pub filter_ms: f64,
+}
+
+/// The study database.
+#[derive(Debug)]
+pub struct StudyDb {
+    conn: Connection,
+}
+
+fn open_error(path: &Path, e: &rusqlite::Error) -> DbError {
+    let message = match e.sqlite_error_code() {
+        Some(rusqlite::ErrorCode::ReadOnly) => {
+            "the file is read-only: the server needs to write it".to_string()
+        }
+        Some(rusqlite::ErrorCode::DatabaseBusy | rusqlite::ErrorCode::DatabaseLocked) => {
+            "the database is locked (is another `bait study serve` using it?)".to_string()
+        }
+        Some(rusqlite::ErrorCode::NotADatabase) => "the file is not a SQLite database".to_string(),
+        Some(rusqlite::ErrorCode::CannotOpen) => format!("cannot open it ({e})"),
+        _ => e.to_string(),
+    };
+    DbError::Open {
+        path: path.display().to_string(),
+        message,
+    }
+}
+
+impl StudyDb {
+    /// Opens (or creates) the database for writing, in WAL mode, holding it exclusively;
+    /// `study` is the description of the study (conditions, episodes, configuration) that a
+    /// database made earlier must match.
+    pub fn open(path: &Path, study: &[(&str, String)]) -> Result<Self, DbError> {
+        let err = |e: rusqlite::Error| open_error(path, &e);
+        if let Ok(meta) = std::fs::metadata(path) {
+            if meta.permissions().readonly() {
+                return Err(DbError::Open {
+                    path: path.display().to_string(),
+                    message: "the file is read-only: the server needs to write it".into(),
+                });
+            }
+        }
+        let conn = Connection::open_with_flags(
+            path,
+            OpenFlags::SQLITE_OPEN_READ_WRITE
+                | OpenFlags::SQLITE_OPEN_CREATE
+                | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        )
+        .map_err(err)?;
+        conn.busy_timeout(Duration::from_millis(500)).map_err(err)?;
+        conn.pragma_update(None, "locking_mode", "EXCLUSIVE")
+            .map_err(err)?;
+        let mode: String = conn
+            .query_row("PRAGMA journal_mode = WAL", [], |r| r.get(0))
+            .map_err(err)?;
+        if !mode.eq_ignore_ascii_case("wal") {
+            return Err(DbError::Open {
+                path: path.display().to_string(),
+                message: format!("cannot switch to WAL mode (journal mode is {mode})"),
+            });
+        }
+        conn.pragma_update(None, "synchronous", "NORMAL").map_err(err)?;
+        conn.pragma_update(None, "foreign_keys", "ON").map_err(err)?;
+        // The first write takes the exclusive lock: a locked or read-only file fails here.
+        conn.execute_batch(&format!("BEGIN IMMEDIATE; {SCHEMA} COMMIT;"))
+            .map_err(err)?;
+        let db = Self { conn };
+        db.check_study(path, study)?;
+        Ok(db)
+    }
+
+    /// Opens an existing database for reading (export).
+    pub fn open_read_only(path: &Path) -> Result<Self, DbError> {
+        if !path.is_file() {
+            return Err(DbError::Open {
+                path: path.display().to_string(),
+                message: "no such file".into(),
+            });
+        }
+        let conn = Connection::open_with_flags(
+            path,
+            OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        )
+        .map_err(|e| open_error(path, &e))?;
+        conn.busy_timeout(Duration::from_millis(500))
+            .map_err(|e| open_error(path, &e))?;
+        let db = Self { conn };
+        // Fails clearly when the file is not a study database or a server holds it.
+        db.conn
+            .query_row("SELECT count(*) FROM participants", [], |r| r.get::<_, i64>(0))
+            .map_err(|e| open_error(path, &e))?;
+        Ok(db)
+    }
+
+    fn check_study(&self, path: &Path, study: &[(&str, String)]) -> Result<(), DbError> {
+        for (key, value) in study {
+            let stored: Option<String> = self
+                .conn
+                .query_row("SELECT value FROM meta WHERE key = ?1", [key], |r| r.get(0))
+                .optional()?;
+            match stored {
+                None => {
+                    self.conn.execute(
+                        "INSERT INTO meta (key, value) VALUES (?1, ?2)",
+                        params![key, value],
+                    )?;
+                }
+                Some(s) if &s == value => {}
+                Some(s) => {
+                    let short = |t: &str| t.lines().next().unwrap_or("").to_string();
+                    return Err(DbError::Mismatch {
+                        path: path.display().to_string(),
+                        message: format!(
+                            "`{key}` is `{}` there and `{}` now (use a new --db file)",
+                            short(&s),
+                            short(value)
+                        ),
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// A value of the `meta` table.
+    pub fn meta(&self, key: &str) -> Result<Option<String>, DbError> {
+        Ok(self
+            .conn
+            .query_row("SELECT value FROM meta WHERE key = ?1", [key], |r| r.get(0))
+            .optional()?)
+    }
+
+    /// The participant with this id.
+    pub fn participant(&self, id: &str) -> Result<Option<Participant>, DbError> {
+        Ok(self
+            .conn
+            .query_row(
+                "SELECT participant, number, gender, age, av_experience, conditions, bot \
+                 FROM participants WHERE participant = ?1",
+                [id],
+                participant_row,
+            )
+            .optional()?)
+    }
+
+    /// Every participant, by number.
+    pub fn participants(&self) -> Result<Vec<Participant>, DbError> {
+        let mut st = self.conn.prepare(
+            "SELECT participant, number, gender, age, av_experience, conditions, bot \
+             FROM participants ORDER BY number",
+        )?;
+        let rows = st.query_map([], participant_row)?;
+        Ok(rows.collect::<Result<_, _>>()?)
+    }
+
+    /// Registers a participant under the next number; `order` maps the number to the
+    /// conditions in the participant's order.
+    pub fn register(
+        &mut self,
+        id: &str,
+        gender: &str,
+        age: u32,
+        av_experience: &str,
+        bot: bool,
+        order: impl FnOnce(usize) -> Vec<String>,
+    ) -> Result<Participant, DbError> {
+        let tx = self.conn.transaction()?;
+        let number: i64 = tx.query_row("SELECT count(*) FROM participants", [], |r| r.get(0))?;
+        let conditions = order(number as usize);
+        tx.execute(
+            "INSERT INTO participants (participant, number, gender, age, av_experience, conditions, bot, created_ms) \
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+            params![id, number, gender, age, av_experience, conditions.join(";"), bot, now_ms()],
+        )?;
+        tx.commit()?;
+        Ok(Participant {
+            participant: id.to_string(),
+            number: number as usize,
+            gender: gender.to_string(),
+            age,
+            av_experience: av_experience.to_string(),
+            conditions,
+            bot,
+        })
+    }
+
+    /// Opens a session row; returns its id.
+    pub fn begin_session(
+        &self,
+        participant: &str,
+        user_agent: &str,
+        block: usize,
+        episode: usize,
+    ) -> Result<i64, DbError> {
+        self.conn.execute(
+            "INSERT INTO sessions (participant, started_ms, user_agent, resumed_block, resumed_episode) \
+             VALUES (?1, ?2, ?3, ?4, ?5)",
+            params![participant, now_ms(), user_agent, block, episode],
+        )?;
+        Ok(self.conn.last_insert_rowid())
+    }
+
+    /// Closes a session row.
+    pub fn end_session(
+        &self,
+        id: i64,
+        reason: &str,
+        invalid_inputs: usize,
+        bad_messages: usize,
+    ) -> Result<(), DbError> {
+        self.conn.execute(
+            "UPDATE sessions SET ended_ms = ?2, end_reason = ?3, invalid_inputs = ?4, bad_messages = ?5 WHERE id = ?1",
+            params![id, now_ms(), reason, invalid_inputs, bad_messages],
+        )?;
+        Ok(())
+    }
+
+    /// Marks every episode a crashed server left `open` as aborted (at start).
+    pub fn abort_open_episodes(&self) -> Result<usize, DbError> {
+        Ok(self
+            .conn
+            .execute("UPDATE episodes SET status = 'aborted' WHERE status = 'open'", [])?)
+    }
+
+    /// Opens an episode row; returns its id.
+    #[allow(clippy::too_many_arguments)]
+    pub fn begin_episode(
+        &self,
+        session: i64,
+        participant: &str,
+        block: usize,
+        label: &str,
+        controller: &str,
+        trial: usize,
+        episode: usize,
+    ) -> Result<i64, DbError> {
+        self.conn.execute(
+            "INSERT INTO episodes (session_id, participant, block, label, status, started_ms, controller, trial, episode) \
+             VALUES (?1, ?2, ?3, ?4, 'open', ?5, ?6, ?7, ?8)",
+            params![session, participant, block, label, now_ms(), controller, trial, episode],
+        )?;
+        Ok(self.conn.last_insert_rowid())
+    }
+
+    /// Commits one step.
+    pub fn insert_step(&self, episode_id: i64, r: &StepRecord, x: &StepExtras) -> Result<(), DbError> {
+        self.conn.execute(
+            &format!(
+                "INSERT INTO steps (episode_id, {STEP_RECORD_COLUMNS}, \
+                 to_robot_x, to_robot_y, to_robot_theta, to_robot_v, to_human_x, to_human_y, to_human_theta, to_human_v, \
+                 input_steer, input_accel, input_samples, invalid_inputs, late_inputs, latency_ms, plan_ms, filter_ms, wall_ms) \
+                 VALUES ({})",
+                (1..=50).map(|i| format!("?{i}")).collect::<Vec<_>>().join(", ")
+            ),
+            params![
+                episode_id,
+                r.controller,
+                r.trial,
+                r.episode,
+                r.step,
+                r.robot_x,
+                r.robot_y,
+                r.robot_theta,
+                r.robot_v,
+                r.human_x,
+                r.human_y,
+                r.human_theta,
+                r.human_v,
+                r.robot_steer,
+                r.robot_accel,
+                r.human_action,
+                r.human_steer,
+                r.human_accel,
+                r.phi_gt,
+                r.z_gt_progress,
+                r.z_gt_safety,
+                r.overlay,
+                r.b_y,
+                r.i_int,
+                r.phi_hat,
+                r.z_hat_progress,
+                r.z_hat_safety,
+                r.ade_1,
+                r.ade_h,
+                r.fde_h,
+                r.beta,
+                r.costs,
+                r.gated_fraction,
+                x.to.robot.x,
+                x.to.robot.y,
+                x.to.robot.theta,
+                x.to.robot.v,
+                x.to.human.x,
+                x.to.human.y,
+                x.to.human.theta,
+                x.to.human.v,
+                x.input.steer,
+                x.input.accel,
+                x.input_samples,
+                x.invalid_inputs,
+                x.late_inputs,
+                x.latency_ms,
+                x.plan_ms,
+                x.filter_ms,
+                now_ms(),
+            ],
+        )?;
+        Ok(())
+    }
+
+    /// Closes an episode as finished, with its record and the prediction errors of its
+    /// steps (`errors[t]` = (ade_1, ade_h, fde_h) of step t), in one transaction.
+    pub fn finish_episode(
+        &mut self,
+        episode_id: i64,
+        e: &EpisodeRecord,
+        errors: &[(Option<f64>, Option<f64>, Option<f64>)],
+    ) -> Result<(), DbError> {
+        let tx = self.conn.transaction()?;
+        tx.execute(
+            "UPDATE episodes SET status = 'finished', finished_ms = ?2, lane_progress = ?3, merged = ?4, \
+             collision = ?5, min_distance = ?6, phi_gt_end = ?7, phi_hat_end = ?8, beta = ?9, \
+             offroad_steps = ?10, steps = ?11 WHERE id = ?1",
+            params![
+                episode_id,
+                now_ms(),
+                e.lane_progress,
+                e.merged,
+                e.collision,
+                e.min_distance,
+                e.phi_gt_end,
+                e.phi_hat_end,
+                e.beta,
+                e.offroad_steps,
+                e.steps
+            ],
+        )?;
+        {
+            let mut st = tx.prepare(
+                "UPDATE steps SET ade_1 = ?3, ade_h = ?4, fde_h = ?5 WHERE episode_id = ?1 AND step = ?2",
+            )?;
+            for (t, (a1, ah, fh)) in errors.iter().enumerate() {
+                st.execute(params![episode_id, t, a1, ah, fh])?;
+            }
+        }
+        tx.commit()?;
+        Ok(())
+    }
+
+    /// Sets φ^GT at the end of a finished episode (a bot reports it after the episode).
+    pub fn set_episode_truth(&self, episode_id: i64, phi_gt_end: f64) -> Result<(), DbError> {
+        self.conn.execute(
+            "UPDATE episodes SET phi_gt_end = ?2 WHERE id = ?1",
+            params![episode_id, phi_gt_end],
+        )?;
+        Ok(())
+    }
+
+    /// Marks an episode aborted (the client vanished).
+    pub fn abort_episode(&self, episode_id: i64) -> Result<(), DbError> {
+        self.conn.execute(
+            "UPDATE episodes SET status = 'aborted', finished_ms = ?2 WHERE id = ?1 AND status = 'open'",
+            params![episode_id, now_ms()],
+        )?;
+        Ok(())
+    }
+
+    /// Ids of a participant's finished episodes of `block`, by episode index.
+    pub fn finished_episodes(&self, participant: &str, block: usize) -> Result<Vec<(usize, i64)>, DbError> {
+        let mut st = self.conn.prepare(
+            "SELECT episode, id FROM episodes WHERE participant = ?1 AND block = ?2 AND status = 'finished' ORDER BY episode",
+        )?;
+        let rows = st.query_map(params![participant, block], |r| {
+            Ok((r.get::<_, usize>(0)?, r.get(1)?))
+        })?;
+        Ok(rows.collect::<Result<_, _>>()?)
+    }
+
+    /// The logged steps of an episode for a replay: (s^{t+1}, grid action, robot control).
+    pub fn replay_steps(
+        &self,
+        episode_id: i64,
+    ) -> Result<Vec<(JointState, usize, bait::sim::Control)>, DbError> {
+        let mut st = self.conn.prepare(
+            "SELECT to_robot_x, to_robot_y, to_robot_theta, to_robot_v, to_human_x, to_human_y, to_human_theta, \
+             to_human_v, human_action, robot_steer, robot_accel FROM steps WHERE episode_id = ?1 ORDER BY step",
+        )?;
+        let rows = st.query_map([episode_id], |r| {
+            let v = |i: usize, j: usize| -> rusqlite::Result<VehicleState> {
+                Ok(VehicleState {
+                    x: r.get(i)?,
+                    y: r.get(i + 1)?,
+                    theta: r.get(j)?,
+                    v: r.get(j + 1)?,
+                })
+            };
+            Ok((
+                JointState {
+                    robot: v(0, 2)?,
+                    human: v(4, 6)?,
+                },
+                r.get(8)?,
+                bait::sim::Control::new(r.get(9)?, r.get(10)?),
+            ))
+        })?;
+        Ok(rows.collect::<Result<_, _>>()?)
+    }
+
+    /// Stores a block's Likert answers.
+    pub fn insert_response(&self, r: &Response) -> Result<(), DbError> {
+        let [c, d, t, a] = r.values;
+        self.conn.execute(
+            "INSERT OR REPLACE INTO responses (participant, block, label, controller, comfort, discomfort, trust, \
+             anticipation, comment, answered_ms) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
+            params![r.participant, r.block, r.label, r.controller, c, d, t, a, r.comment, now_ms()],
+        )?;
+        Ok(())
+    }
+
+    /// Whether the participant has answered the Likert items of `block`.
+    pub fn has_response(&self, participant: &str, block: usize) -> Result<bool, DbError> {
+        Ok(self
+            .conn
+            .query_row(
+                "SELECT 1 FROM responses WHERE participant = ?1 AND block = ?2",
+                params![participant, block],
+                |_| Ok(()),
+            )
+            .optional()?
+            .is_some())
+    }
+
+    /// Every response, by participant number and block.
+    pub fn responses(&self) -> Result<Vec<Response>, DbError> {
+        let mut st = self.conn.prepare(
+            "SELECT r.participant, r.block, r.label, r.controller, r.comfort, r.discomfort, r.trust, r.anticipation, \
+             r.comment FROM responses r JOIN participants p USING (participant) ORDER BY p.number, r.block",
+        )?;
+        let rows = st.query_map([], |r| {
+            Ok(Response {
+                participant: r.get(0)?,
+                block: r.get(1)?,
+                label: r.get(2)?,
+                controller: r.get(3)?,
+                values: [r.get(4)?, r.get(5)?, r.get(6)?, r.get(7)?],
+                comment: r.get(8)?,
+            })
+        })?;
+        Ok(rows.collect::<Result<_, _>>()?)
+    }
+
+    /// The finished episodes of `controller` in blocks ≥ 1 (not the practice), by trial and
+    /// episode, with their ids.
+    pub fn episode_records(&self, controller: &str) -> Result<Vec<(i64, EpisodeRecord)>, DbError> {
+        let mut st = self.conn.prepare(&format!(
+            "SELECT id, {EPISODE_RECORD_COLUMNS} FROM episodes \
+             WHERE controller = ?1 AND block >= 1 AND status = 'finished' ORDER BY trial, episode"
+        ))?;
+        let rows = st.query_map([controller], |r| {
+            Ok((
+                r.get(0)?,
+                EpisodeRecord {
+                    controller: r.get(1)?,
+                    trial: r.get(2)?,
+                    episode: r.get(3)?,
+                    lane_progress: r.get(4)?,
+                    merged: r.get(5)?,
+                    collision: r.get(6)?,
+                    min_distance: r.get(7)?,
+                    phi_gt_end: r.get(8)?,
+                    phi_hat_end: r.get(9)?,
+                    beta: r.get(10)?,
+                    offroad_steps: r.get(11)?,
+                    steps: r.get(12)?,
+                },
+            ))
+        })?;
+        Ok(rows.collect::<Result<_, _>>()?)
+    }
+
+    /// The step records of an episode, by step.
+    pub fn step_records(&self, episode_id: i64) -> Result<Vec<StepRecord>, DbError> {
+        let mut st = self.conn.prepare(&format!(
+            "SELECT {STEP_RECORD_COLUMNS} FROM steps WHERE episode_id = ?1 ORDER BY step"
+        ))?;
+        let rows = st.query_map([episode_id], |r| {
+            Ok(StepRecord {
+                controller: r.get(0)?,
+                trial: r.get(1)?,
+                episode: r.get(2)?,
+                step: r.get(3)?,
+                robot_x: r.get(4)?,
+                robot_y: r.get(5)?,
+                robot_theta: r.get(6)?,
+                robot_v: r.get(7)?,
+                human_x: r.get(8)?,
+                human_y: r.get(9)?,
+                human_theta: r.get(10)?,
+                human_v: r.get(11)?,
+                robot_steer: r.get(12)?,
+                robot_accel: r.get(13)?,
+                human_action: r.get(14)?,
+                human_steer: r.get(15)?,
+                human_accel: r.get(16)?,
+                phi_gt: r.get(17)?,
+                z_gt_progress: r.get(18)?,
+                z_gt_safety: r.get(19)?,
+                overlay: r.get(20)?,
+                b_y: r.get(21)?,
+                i_int: r.get(22)?,
+                phi_hat: r.get(23)?,
+                z_hat_progress: r.get(24)?,
+                z_hat_safety: r.get(25)?,
+                ade_1: r.get(26)?,
+                ade_h: r.get(27)?,
+                fde_h: r.get(28)?,
+                beta: r.get(29)?,
+                costs: r.get(30)?,
+                gated_fraction: r.get(31)?,
+            })
+        })?;
+        Ok(rows.collect::<Result<_, _>>()?)
+    }
+
+    /// Step latencies (ms) of `controller`'s steps, in order of commit.
+    pub fn latencies(&self, controller: &str) -> Result<Vec<f64>, DbError> {
+        let mut st = self
+            .conn
+            .prepare("SELECT latency_ms FROM steps WHERE controller = ?1 ORDER BY rowid")?;
+        let rows = st.query_map([controller], |r| r.get(0))?;
+        Ok(rows.collect::<Result<_, _>>()?)
+    }
+
+    /// A single number from a query (for checks and reports).
+    pub fn count(&self, sql: &str) -> Result<i64, DbError> {
+        Ok(self.conn.query_row(sql, [], |r| r.get(0))?)
+    }
+}
+
+fn participant_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<Participant> {
+    let conditions: String = r.get(5)?;
+    Ok(Participant {
+        participant: r.get(0)?,
+        number: r.get(1)?,
+        gender: r.get(2)?,
+        age: r.get(3)?,
+        av_experience: r.get(4)?,
+        conditions: conditions
+            .split(';')
+            .filter(|s| !s.is_empty())
+            .map(String::from)
+            .collect(),
+        bot: r.get(6)?,
+    })
+}

@@ -1,0 +1,724 @@
+//! One participant's session on the server: the study protocol (demographics, practice,
+//! the conditions in counterbalanced order, Likert items, breaks), the live physics and the
+//! closed loop, which is [`bait::session::Session`] and nothing else.
+//!
+//! A driver runs on its own thread, fed the client's messages by the websocket task. Each
+//! Δt it opens a window of `step_ms`, collects the driver's inputs, integrates them
+//! ([`crate::physics`]), hands the observed state and the time-mean control to
+//! [`Session::step`], sends the robot's next control, and commits the step. On resume it
+//! rebuilds the block's session with the same random streams as the batch runner
+//! (`bait_lab::runner::build_controller`, the filter's stream of
+//! `bait_lab::runner::run_trial_observed`, trial = participant number) and replays the
+//! block's finished episodes from the log through it, which restores the filter and the
+//! controller exactly; an episode the client left unfinished is played again from its start.
+
+use crate::db::{DbError, Participant, Response, StepExtras, StudyDb};
+use crate::physics::{advance, overall_mean, part_means, Sample};
+use crate::protocol::{
+    clamp_input, likert_value, BotInfo, ClientMsg, PlanEntry, ServerMsg, WorldView, LIKERT_ITEMS,
+};
+use crate::Study;
+use bait::control::ControllerKind;
+use bait::rng::{stream, Purpose};
+use bait::session::{HumanInput, Session};
+use bait::sim::{Control, World};
+use bait_lab::records::{EpisodeRecord, StepRecord};
+use bait_lab::runner::{build_controller, EpisodeContext, PredictionObserver, StepContext, TrialObserver};
+use std::collections::HashSet;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+/// What the websocket task hands a driver.
+#[derive(Debug)]
+pub enum Inbound {
+    /// A parsed message and when it arrived.
+    Msg(Instant, ClientMsg),
+    /// A frame that could not be used (why).
+    Bad(String),
+}
+
+/// What a driver hands the websocket task.
+#[derive(Debug)]
+pub enum Outbound {
+    /// A text frame.
+    Text(String),
+    /// Close the socket.
+    Close,
+}
+
+/// Everything the drivers share.
+pub struct Shared {
+    /// The study.
+    pub study: Study,
+    /// The database.
+    pub db: Mutex<StudyDb>,
+    /// Participants with a live session.
+    pub active: Mutex<HashSet<String>>,
+    /// The server is stopping.
+    pub stopping: AtomicBool,
+}
+
+impl Shared {
+    fn db(&self) -> MutexGuard<'_, StudyDb> {
+        self.db.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+}
+
+/// Why a driver stopped before the end.
+#[derive(Debug)]
+enum Stop {
+    /// The client went away.
+    Gone,
+    /// The server is stopping.
+    Stopping,
+    /// The database failed.
+    Db(DbError),
+    /// The loop refused an observation (a bug or a bad configuration).
+    Session(String),
+}
+
+impl From<DbError> for Stop {
+    fn from(e: DbError) -> Self {
+        Stop::Db(e)
+    }
+}
+
+/// Removes the participant from the live set when the driver ends.
+struct ActiveGuard<'a> {
+    shared: &'a Shared,
+    id: String,
+}
+
+impl Drop for ActiveGuard<'_> {
+    fn drop(&mut self) {
+        self.shared
+            .active
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .remove(&self.id);
+    }
+}
+
+/// A block of the plan: the practice (block 0) or a condition.
+#[derive(Debug, Clone)]
+struct Block {
+    kind: ControllerKind,
+    label: String,
+    episodes: usize,
+}
+
+struct Driver<'a> {
+    shared: &'a Shared,
+    inbox: Receiver<Inbound>,
+    out: tokio::sync::mpsc::UnboundedSender<Outbound>,
+    bad_messages: usize,
+    invalid_inputs: usize,
+}
+
+/// Runs one client's session to its end; never panics on client input.
+pub fn run(shared: Arc<Shared>, inbox: Receiver<Inbound>, out: tokio::sync::mpsc::UnboundedSender<Outbound>) {
+    let mut d = Driver {
+        shared: &shared,
+        inbox,
+        out,
+        bad_messages: 0,
+        invalid_inputs: 0,
+    };
+    d.session();
+    d.send_close();
+}
+
+fn label_of(position: usize) -> String {
+    let letter = (b'A' + (position % 26) as u8) as char;
+    if position < 26 {
+        format!("Vehicle {letter}")
+    } else {
+        format!("Vehicle {letter}{}", position / 26)
+    }
+}
+
+fn valid_id(id: &str) -> bool {
+    !id.is_empty() && id.len() <= 64 && id.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+}
+
+impl Driver<'_> {
+    fn send(&self, msg: &ServerMsg) {
+        let _ = self.out.send(Outbound::Text(msg.to_json()));
+    }
+
+    fn send_close(&self) {
+        let _ = self.out.send(Outbound::Close);
+    }
+
+    fn error(&self, message: impl Into<String>) {
+        self.send(&ServerMsg::Error {
+            message: message.into(),
+        });
+    }
+
+    /// The next usable message before `deadline` (None when it passes). Bad frames are
+    /// answered with an error and counted.
+    fn next(&mut self, deadline: Option<Instant>) -> Result<Option<(Instant, ClientMsg)>, Stop> {
+        loop {
+            if self.shared.stopping.load(Ordering::Relaxed) {
+                return Err(Stop::Stopping);
+            }
+            // Wake up at least every 100 ms to notice a stopping server.
+            let slice = Duration::from_millis(100);
+            let wait = match deadline {
+                Some(d) => {
+                    let now = Instant::now();
+                    if now >= d {
+                        return Ok(None);
+                    }
+                    (d - now).min(slice)
+                }
+                None => slice,
+            };
+            match self.inbox.recv_timeout(wait) {
+                Ok(Inbound::Msg(at, m)) => return Ok(Some((at, m))),
+                Ok(Inbound::Bad(why)) => {
+                    self.bad_messages += 1;
+                    eprintln!("study: refused a client message: {why}");
+                    self.error(why);
+                }
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => return Err(Stop::Gone),
+            }
+        }
+    }
+
+    /// Waits for a message `want` accepts, answering others with an error (inputs are
+    /// dropped silently: a page sends them whenever it can).
+    fn expect<T>(&mut self, mut want: impl FnMut(&mut Self, ClientMsg) -> Option<T>) -> Result<T, Stop> {
+        loop {
+            let Some((_, m)) = self.next(None)? else { continue };
+            if matches!(m, ClientMsg::Input { .. } | ClientMsg::EpisodeDone { .. }) {
+                continue;
+            }
+            if let Some(t) = want(self, m) {
+                return Ok(t);
+            }
+        }
+    }
+
+    fn session(&mut self) {
+        let (id, bot, user_agent) = match self.expect(|d, m| match m {
+            ClientMsg::Hello {
+                participant,
+                bot,
+                user_agent,
+            } if valid_id(&participant) => Some((participant, bot, user_agent.unwrap_or_default())),
+            ClientMsg::Hello { .. } => {
+                d.error("the participant id must be 1-64 letters, digits, '-', '_' or '.'");
+                None
+            }
+            _ => {
+                d.error("expected `hello` first");
+                None
+            }
+        }) {
+            Ok(x) => x,
+            Err(_) => return,
+        };
+        if !self
+            .shared
+            .active
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .insert(id.clone())
+        {
+            self.send(&ServerMsg::Refused {
+                message: format!(
+                    "participant {id} is already connected in another tab or window: close it first, then reload this page"
+                ),
+            });
+            return;
+        }
+        let _guard = ActiveGuard {
+            shared: self.shared,
+            id: id.clone(),
+        };
+        let mut session_id = None;
+        let result = self.participant(&id, bot, &user_agent, &mut session_id);
+        let reason = match &result {
+            Ok(()) => "done".to_string(),
+            Err(Stop::Gone) => "client vanished".into(),
+            Err(Stop::Stopping) => "server stopped".into(),
+            Err(Stop::Db(e)) => {
+                eprintln!("study: participant {id}: {e}");
+                self.send(&ServerMsg::Refused {
+                    message: format!(
+                        "the server cannot store the study data ({e}); please call the experimenter"
+                    ),
+                });
+                format!("database error: {e}")
+            }
+            Err(Stop::Session(e)) => {
+                eprintln!("study: participant {id}: {e}");
+                self.send(&ServerMsg::Refused {
+                    message: format!("the server stopped this session ({e}); please call the experimenter"),
+                });
+                format!("loop error: {e}")
+            }
+        };
+        if let Some(sid) = session_id {
+            if let Err(e) = self
+                .shared
+                .db()
+                .end_session(sid, &reason, self.invalid_inputs, self.bad_messages)
+            {
+                eprintln!("study: participant {id}: closing the session row: {e}");
+            }
+        }
+    }
+
+    fn register(&mut self, id: &str, bot: bool) -> Result<Participant, Stop> {
+        self.send(&ServerMsg::NeedDemographics);
+        let (gender, age, av) = self.expect(|d, m| match m {
+            ClientMsg::Demographics {
+                gender,
+                age,
+                av_experience,
+            } => {
+                let gender = gender.trim().to_string();
+                let av = av_experience.trim().to_ascii_lowercase();
+                if gender.is_empty() || gender.len() > 64 {
+                    d.error("gender: 1-64 characters");
+                    None
+                } else if !(age.fract() == 0.0 && (0.0..=120.0).contains(&age)) {
+                    d.error(format!(
+                        "age must be a whole number of years from 0 to 120, got {age}"
+                    ));
+                    None
+                } else if av != "yes" && av != "no" {
+                    d.error("av_experience must be `yes` or `no`");
+                    None
+                } else {
+                    Some((gender, age as u32, av))
+                }
+            }
+            _ => {
+                d.error("expected `demographics`");
+                None
+            }
+        })?;
+        let study = &self.shared.study;
+        let participant = self.shared.db().register(id, &gender, age, &av, bot, |number| {
+            study
+                .counterbalance
+                .order(number)
+                .iter()
+                .map(|&i| study.conditions[i].name().to_string())
+                .collect()
+        })?;
+        Ok(participant)
+    }
+
+    fn participant(
+        &mut self,
+        id: &str,
+        bot: bool,
+        user_agent: &str,
+        session_id: &mut Option<i64>,
+    ) -> Result<(), Stop> {
+        let existing = self.shared.db().participant(id)?;
+        let resumed = existing.is_some();
+        let p = match existing {
+            Some(p) => p,
+            None => self.register(id, bot)?,
+        };
+        let study = &self.shared.study;
+        let mut blocks = vec![Block {
+            kind: ControllerKind::KeepLane,
+            label: "Practice".into(),
+            episodes: 1,
+        }];
+        for (i, name) in p.conditions.iter().enumerate() {
+            let Some(kind) = ControllerKind::from_name(name) else {
+                return Err(Stop::Session(format!(
+                    "unknown controller `{name}` in the participant's order"
+                )));
+            };
+            blocks.push(Block {
+                kind,
+                label: label_of(i),
+                episodes: study.episodes,
+            });
+        }
+        // Where to go on: the first block with an unfinished episode or a missing response.
+        let mut at = (blocks.len(), 0);
+        for (b, block) in blocks.iter().enumerate() {
+            let done = self.shared.db().finished_episodes(&p.participant, b)?.len();
+            let answered = b == 0 || self.shared.db().has_response(&p.participant, b)?;
+            if done < block.episodes || !answered {
+                at = (b, done.min(block.episodes));
+                break;
+            }
+        }
+        *session_id = Some(
+            self.shared
+                .db()
+                .begin_session(&p.participant, user_agent, at.0, at.1)?,
+        );
+        let cfg = &study.cfg;
+        let world = World::new(&cfg.world);
+        self.send(&ServerMsg::Welcome {
+            participant: p.participant.clone(),
+            number: p.number,
+            resumed,
+            block: at.0,
+            episode: at.1,
+            step_ms: study.step_ms,
+            steps: cfg.experiment.steps,
+            world: WorldView {
+                road_y_min: cfg.world.road_y_min,
+                road_y_max: cfg.world.road_y_max,
+                lane_width: cfg.world.lane_width,
+                car_length: cfg.world.car_length,
+                car_width: cfg.world.car_width,
+                dt: cfg.world.dt,
+                steer_max: world.human.steer_max,
+                accel_max: world.human.accel_max,
+                v_min: world.human.v_min,
+                v_max: world.human.v_max,
+                friction: world.human.friction,
+            },
+            plan: blocks
+                .iter()
+                .map(|b| PlanEntry {
+                    label: b.label.clone(),
+                    episodes: b.episodes,
+                })
+                .collect(),
+            bot: p.bot.then(|| BotInfo {
+                controllers: blocks.iter().map(|b| b.kind.name().to_string()).collect(),
+                config: cfg.to_toml_string(),
+            }),
+        });
+        let sid = session_id.unwrap_or_default();
+        for b in at.0..blocks.len() {
+            let first_episode = if b == at.0 { at.1 } else { 0 };
+            if b == at.0 {
+                self.send(&ServerMsg::Ready {
+                    block: b,
+                    label: blocks[b].label.clone(),
+                });
+                self.wait_start()?;
+            }
+            self.block(&p, sid, b, &blocks[b], first_episode)?;
+            if b >= 1 && !self.shared.db().has_response(&p.participant, b)? {
+                self.likert(&p, b, &blocks[b])?;
+            }
+            if let Some(next) = blocks.get(b + 1) {
+                self.send(&ServerMsg::Break {
+                    next_label: next.label.clone(),
+                });
+                self.wait_start()?;
+            }
+        }
+        self.send(&ServerMsg::Done);
+        Ok(())
+    }
+
+    fn wait_start(&mut self) -> Result<(), Stop> {
+        self.expect(|d, m| match m {
+            ClientMsg::Start => Some(()),
+            _ => {
+                d.error("expected `start`");
+                None
+            }
+        })
+    }
+
+    /// The block's session, rebuilt and replayed through its finished episodes.
+    fn block(
+        &mut self,
+        p: &Participant,
+        sid: i64,
+        b: usize,
+        block: &Block,
+        first: usize,
+    ) -> Result<(), Stop> {
+        let cfg = &self.shared.study.cfg;
+        let kind = block.kind;
+        let controller = build_controller(cfg, kind, p.number);
+        let filter_rng = stream(
+            cfg.experiment.seed,
+            p.number as u64,
+            kind.stream_id(),
+            Purpose::Filter,
+        );
+        let mut session = Session::new(cfg, controller, filter_rng);
+        let world = World::new(&cfg.world);
+        let finished = self.shared.db().finished_episodes(&p.participant, b)?;
+        for &(episode, eid) in finished.iter().take(first) {
+            let log = self.shared.db().replay_steps(eid)?;
+            let mut control = session
+                .begin_episode(world.reset())
+                .map_err(|e| Stop::Session(e.to_string()))?
+                .control;
+            for (t, (to, action, logged)) in log.iter().enumerate() {
+                if control != *logged {
+                    eprintln!(
+                        "study: participant {}: the replay of block {b} episode {episode} step {t} plans another robot \
+                         control than the log ({control:?} vs {logged:?})",
+                        p.participant
+                    );
+                }
+                let r = session
+                    .step(*to, HumanInput::Grid(*action))
+                    .map_err(|e| Stop::Session(e.to_string()))?;
+                if let Some(d) = r.next {
+                    control = d.control;
+                }
+            }
+            session.end_episode().map_err(|e| Stop::Session(e.to_string()))?;
+        }
+        for episode in first..block.episodes {
+            let eid = self.shared.db().begin_episode(
+                sid,
+                &p.participant,
+                b,
+                &block.label,
+                kind.name(),
+                p.number,
+                episode,
+            )?;
+            let result = self.episode(p, b, block, episode, eid, &world, &mut session);
+            if result.is_err() {
+                self.shared.db().abort_episode(eid)?;
+            }
+            result?;
+        }
+        Ok(())
+    }
+
+    /// One live episode: countdown, then `steps` windows of `step_ms`.
+    #[allow(clippy::too_many_arguments)]
+    fn episode(
+        &mut self,
+        p: &Participant,
+        b: usize,
+        block: &Block,
+        episode: usize,
+        eid: i64,
+        world: &World,
+        session: &mut Session,
+    ) -> Result<(), Stop> {
+        let study = &self.shared.study;
+        let cfg = &study.cfg;
+        let name = block.kind.name();
+        let start = world.reset();
+        self.send(&ServerMsg::Episode {
+            block: b,
+            label: block.label.clone(),
+            episode,
+            episodes: block.episodes,
+            countdown_ms: study.countdown_ms,
+            state: start,
+        });
+        let countdown_end = Instant::now() + Duration::from_millis(study.countdown_ms);
+        while self.next(Some(countdown_end))?.is_some() {}
+        let mut decision = session
+            .begin_episode(start)
+            .map_err(|e| Stop::Session(e.to_string()))?;
+        let window_ms = study.step_ms as f64;
+        let parts = world.substeps.max(1);
+        let (steer_max, accel_max) = (world.human.steer_max, world.human.accel_max);
+        let mut predictions = PredictionObserver::new(cfg.planner.horizon);
+        let mut held = Control::default();
+        let mut state = start;
+        let mut step = 0;
+        let mut t_sent = Instant::now();
+        self.send(&ServerMsg::Step {
+            step,
+            state,
+            robot_control: decision.control,
+            robot_prev: session.robot_held(),
+            human_control: Control::default(),
+            latency_ms: 0.0,
+        });
+        loop {
+            // The window of step t: inputs tagged t until step_ms after its message.
+            let deadline = t_sent + Duration::from_millis(study.step_ms);
+            let mut samples: Vec<Sample> = Vec::new();
+            let (mut invalid, mut late) = (0, 0);
+            let mut truth = None;
+            while let Some((at, m)) = self.next(Some(deadline))? {
+                match m {
+                    ClientMsg::Input {
+                        step: s,
+                        t,
+                        steer,
+                        accel,
+                        truth: tr,
+                    } if s == step => {
+                        let (c, bad) = clamp_input(steer, accel, steer_max, accel_max);
+                        if bad {
+                            invalid += 1;
+                        }
+                        let arrived = at.saturating_duration_since(t_sent).as_secs_f64() * 1e3;
+                        let offset = t
+                            .filter(|t| t.is_finite())
+                            .unwrap_or(arrived)
+                            .clamp(0.0, window_ms);
+                        samples.push((offset, c));
+                        if let Some(tr) = tr {
+                            truth = tr.to_truth();
+                        }
+                    }
+                    ClientMsg::Input { .. } => late += 1,
+                    ClientMsg::EpisodeDone { .. } => {}
+                    _ => self.error("unexpected message while driving"),
+                }
+            }
+            let t_close = Instant::now();
+            if invalid > 0 {
+                self.invalid_inputs += invalid;
+                eprintln!(
+                    "study: participant {} block {b} episode {episode} step {step}: {invalid} input(s) out of range \
+                     or not finite, clamped",
+                    p.participant
+                );
+            }
+            samples.sort_by(|x, y| x.0.total_cmp(&y.0));
+            let means = part_means(held, &samples, window_ms, parts);
+            held = samples.last().map_or(held, |s| s.1);
+            let mean = overall_mean(&means);
+            let observed = advance(world, &state, decision.control, &means);
+            let report = session
+                .step(observed, HumanInput::Continuous(mean))
+                .map_err(|e| Stop::Session(e.to_string()))?;
+            let record = StepRecord::from_report(name, p.number, &report, truth);
+            predictions.on_step(&StepContext {
+                controller: name,
+                trial: p.number,
+                report: &report,
+                truth,
+            });
+            let (plan_ms, filter_ms, next) = (report.plan_ms, report.filter_ms, report.next);
+            // Send first (the next control, or the end), then commit the step.
+            let summary = match next {
+                Some(d) => {
+                    decision = d;
+                    let t_next = Instant::now();
+                    self.send(&ServerMsg::Step {
+                        step: step + 1,
+                        state: observed,
+                        robot_control: d.control,
+                        robot_prev: session.robot_held(),
+                        human_control: mean,
+                        latency_ms: t_close.elapsed().as_secs_f64() * 1e3,
+                    });
+                    t_sent = t_next;
+                    None
+                }
+                None => {
+                    let summary = session.end_episode().map_err(|e| Stop::Session(e.to_string()))?;
+                    self.send(&ServerMsg::EpisodeEnd {
+                        episode,
+                        state: observed,
+                        lane_progress: summary.outcome.lane_progress,
+                        merged: summary.outcome.merged,
+                        collision: summary.outcome.collision,
+                    });
+                    Some(summary)
+                }
+            };
+            let extras = StepExtras {
+                to: observed,
+                input: mean,
+                input_samples: samples.len(),
+                invalid_inputs: invalid,
+                late_inputs: late,
+                latency_ms: t_close.elapsed().as_secs_f64() * 1e3,
+                plan_ms,
+                filter_ms,
+            };
+            self.shared.db().insert_step(eid, &record, &extras)?;
+            let Some(summary) = summary else {
+                state = observed;
+                step += 1;
+                continue;
+            };
+            predictions.on_episode(&EpisodeContext {
+                controller: name,
+                trial: p.number,
+                summary: &summary,
+                truth: None,
+            });
+            let errors: Vec<_> = predictions
+                .errors
+                .iter()
+                .map(|e| (e.ade_1, e.ade_h, e.fde_h))
+                .collect();
+            let rec = EpisodeRecord::from_summary(name, p.number, &summary, None);
+            self.shared.db().finish_episode(eid, &rec, &errors)?;
+            break;
+        }
+        // A bot reports its latent state at the end of the episode; the page just confirms.
+        let wait = Instant::now() + Duration::from_millis(self.shared.study.episode_done_timeout_ms);
+        while let Some((_, m)) = self.next(Some(wait))? {
+            if let ClientMsg::EpisodeDone { truth } = m {
+                if let Some(t) = truth.and_then(|t| t.to_truth()) {
+                    self.shared.db().set_episode_truth(eid, t.phi)?;
+                }
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    /// The four Likert items and a comment for block `b`, asked again until valid.
+    fn likert(&mut self, p: &Participant, b: usize, block: &Block) -> Result<(), Stop> {
+        let ask = ServerMsg::Likert {
+            block: b,
+            label: block.label.clone(),
+            items: LIKERT_ITEMS
+                .iter()
+                .map(|(id, text)| (id.to_string(), text.to_string()))
+                .collect(),
+        };
+        self.send(&ask);
+        let response = self.expect(|d, m| match m {
+            ClientMsg::Likert {
+                comfort,
+                discomfort,
+                trust,
+                anticipation,
+                comment,
+            } => {
+                let given = [comfort, discomfort, trust, anticipation];
+                let mut values = [0u8; 4];
+                for (i, (v, (item, _))) in given.iter().zip(LIKERT_ITEMS).enumerate() {
+                    match likert_value(item, *v) {
+                        Ok(x) => values[i] = x,
+                        Err(e) => {
+                            d.error(e);
+                            d.send(&ask);
+                            return None;
+                        }
+                    }
+                }
+                let comment: String = comment.unwrap_or_default().trim().chars().take(4000).collect();
+                Some(Response {
+                    participant: p.participant.clone(),
+                    block: b,
+                    label: block.label.clone(),
+                    controller: block.kind.name().to_string(),
+                    values,
+                    comment,
+                })
+            }
+            _ => {
+                d.error("expected `likert`");
+                None
+            }
+        })?;
+        self.shared.db().insert_response(&response)?;
+        Ok(())
+    }
+}

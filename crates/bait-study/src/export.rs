@@ -1,0 +1,153 @@
+//! `bait study export`: the database as files the rest of the project reads unchanged.
+//!
+//! - `DIR/<condition>/episodes.csv` and `steps.csv`: `bait run`'s format exactly
+//!   ([`EpisodeRecord`], [`StepRecord`]), trial = participant number, the finished episodes
+//!   of the conditions only (not the practice, not aborted attempts); the ground-truth
+//!   columns are empty for people and filled for bots;
+//! - `DIR/likert.csv`: `participant,condition,order,item,value`, long format, one row per
+//!   item, with `discomfort` raw and `discomfort_reversed` (8 − raw) marked as the
+//!   reverse-coded item;
+//! - `DIR/comments.csv`: `participant,condition,order,comment`;
+//! - `DIR/participants.csv`: `participant,number,gender,age,av_experience,bot,order` (the
+//!   conditions in the participant's order, `;`-joined);
+//! - `DIR/config.toml`: the study's configuration.
+//!
+//! Every file is written atomically.
+
+use crate::db::StudyDb;
+use crate::StudyError;
+use bait_lab::records::{write_atomic, write_csv, EpisodeRecord, StepRecord};
+use serde::Serialize;
+use std::path::Path;
+
+/// A row of `likert.csv`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LikertRow {
+    /// Participant id.
+    pub participant: String,
+    /// Controller.
+    pub condition: String,
+    /// Position of the condition in the participant's order (1 = first).
+    pub order: usize,
+    /// comfort, discomfort, discomfort_reversed, trust or anticipation.
+    pub item: String,
+    /// 1–7.
+    pub value: u8,
+}
+
+#[derive(Serialize)]
+struct CommentRow<'a> {
+    participant: &'a str,
+    condition: &'a str,
+    order: usize,
+    comment: &'a str,
+}
+
+#[derive(Serialize)]
+struct ParticipantRow<'a> {
+    participant: &'a str,
+    number: usize,
+    gender: &'a str,
+    age: u32,
+    av_experience: &'a str,
+    bot: bool,
+    order: String,
+}
+
+/// What an export wrote.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ExportSummary {
+    /// (condition, episodes, steps) per condition.
+    pub conditions: Vec<(String, usize, usize)>,
+    /// Participants.
+    pub participants: usize,
+    /// Likert rows.
+    pub likert_rows: usize,
+}
+
+/// The Likert rows of the database, in participant and block order.
+pub fn likert_rows(db: &StudyDb) -> Result<Vec<LikertRow>, StudyError> {
+    let mut rows = Vec::new();
+    for r in db.responses()? {
+        let [comfort, discomfort, trust, anticipation] = r.values;
+        for (item, value) in [
+            ("comfort", comfort),
+            ("discomfort", discomfort),
+            ("discomfort_reversed", 8 - discomfort),
+            ("trust", trust),
+            ("anticipation", anticipation),
+        ] {
+            rows.push(LikertRow {
+                participant: r.participant.clone(),
+                condition: r.controller.clone(),
+                order: r.block,
+                item: item.into(),
+                value,
+            });
+        }
+    }
+    Ok(rows)
+}
+
+/// The records of one condition: (episodes, steps).
+pub fn condition_records(
+    db: &StudyDb,
+    condition: &str,
+) -> Result<(Vec<EpisodeRecord>, Vec<StepRecord>), StudyError> {
+    let mut episodes = Vec::new();
+    let mut steps = Vec::new();
+    for (id, e) in db.episode_records(condition)? {
+        steps.extend(db.step_records(id)?);
+        episodes.push(e);
+    }
+    Ok((episodes, steps))
+}
+
+/// Exports the database at `db_path` into `out`.
+pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
+    let db = StudyDb::open_read_only(db_path)?;
+    let conditions = db.meta("conditions")?.unwrap_or_default();
+    let mut summary = ExportSummary::default();
+    for condition in conditions.split(',').filter(|c| !c.is_empty()) {
+        let (episodes, steps) = condition_records(&db, condition)?;
+        let dir = out.join(condition);
+        write_csv(&dir.join("episodes.csv"), &episodes)?;
+        write_csv(&dir.join("steps.csv"), &steps)?;
+        summary
+            .conditions
+            .push((condition.to_string(), episodes.len(), steps.len()));
+    }
+    let likert = likert_rows(&db)?;
+    write_csv(&out.join("likert.csv"), &likert)?;
+    summary.likert_rows = likert.len();
+    let responses = db.responses()?;
+    let comments: Vec<CommentRow<'_>> = responses
+        .iter()
+        .map(|r| CommentRow {
+            participant: &r.participant,
+            condition: &r.controller,
+            order: r.block,
+            comment: &r.comment,
+        })
+        .collect();
+    write_csv(&out.join("comments.csv"), &comments)?;
+    let participants = db.participants()?;
+    let rows: Vec<ParticipantRow<'_>> = participants
+        .iter()
+        .map(|p| ParticipantRow {
+            participant: &p.participant,
+            number: p.number,
+            gender: &p.gender,
+            age: p.age,
+            av_experience: &p.av_experience,
+            bot: p.bot,
+            order: p.conditions.join(";"),
+        })
+        .collect();
+    write_csv(&out.join("participants.csv"), &rows)?;
+    summary.participants = rows.len();
+    if let Some(cfg) = db.meta("config")? {
+        write_atomic(&out.join("config.toml"), cfg.as_bytes())?;
+    }
+    Ok(summary)
+}

@@ -1,0 +1,188 @@
+//! `bait study`: the live user study of paper §VI. A person drives the human car in the
+//! browser (a wheel and pedals through the Gamepad API, or the keyboard) against BAIT,
+//! episode after episode, one controller after another in counterbalanced order, and rates
+//! each controller on the paper's four Likert items.
+//!
+//! - [`server`]: the axum server (the page, embedded in the binary, and the websocket);
+//! - [`driver`]: one participant's protocol and the closed loop, [`bait::session::Session`];
+//! - [`physics`]: the person's continuous input, integrated with sub-steps, and the one
+//!   action per Δt the model sees;
+//! - [`db`]: the SQLite database (WAL, one transaction per step);
+//! - [`protocol`]: the websocket messages;
+//! - [`counterbalance`]: the condition orders;
+//! - [`bot`]: simulated participants (the simulated human of `bait run`) over the same
+//!   protocol, for end-to-end tests and load;
+//! - [`export`]: the database as `bait run`'s CSV files plus the Likert answers.
+
+pub mod bot;
+pub mod counterbalance;
+pub mod db;
+pub mod driver;
+pub mod export;
+pub mod physics;
+pub mod protocol;
+pub mod server;
+
+use bait::control::ControllerKind;
+use bait::Config;
+use counterbalance::Counterbalance;
+
+/// Why a study command failed.
+#[derive(Debug, thiserror::Error)]
+pub enum StudyError {
+    /// A bad option or file given by the user (exit code 2).
+    #[error("{0}")]
+    Input(String),
+    /// The database.
+    #[error(transparent)]
+    Db(#[from] db::DbError),
+    /// Writing the export.
+    #[error(transparent)]
+    Write(#[from] bait_lab::records::WriteError),
+    /// A network or file failure.
+    #[error("{0}")]
+    Io(String),
+}
+
+impl StudyError {
+    /// The failure was caused by the user's input (a flag, a file, the database file).
+    pub fn is_input(&self) -> bool {
+        matches!(
+            self,
+            StudyError::Input(_) | StudyError::Db(db::DbError::Open { .. } | db::DbError::Mismatch { .. })
+        )
+    }
+}
+
+/// The study a server runs.
+#[derive(Debug, Clone)]
+pub struct Study {
+    /// The configuration (the same as the simulation's; `experiment.episodes` is the
+    /// episodes per condition).
+    pub cfg: Config,
+    /// The conditions (controllers).
+    pub conditions: Vec<ControllerKind>,
+    /// Episodes per condition.
+    pub episodes: usize,
+    /// Wall-clock length of one Δt (ms).
+    pub step_ms: u64,
+    /// Countdown before each episode (ms).
+    pub countdown_ms: u64,
+    /// How long the server waits for the client's `episode_done` (ms).
+    pub episode_done_timeout_ms: u64,
+    /// The condition orders.
+    pub counterbalance: Counterbalance,
+}
+
+/// The options of a study, as the command line gives them.
+#[derive(Debug, Clone)]
+pub struct StudyOptions {
+    /// Episodes per condition.
+    pub episodes: usize,
+    /// Controller names, comma-separated.
+    pub conditions: String,
+    /// Wall-clock length of one Δt (ms).
+    pub step_ms: u64,
+    /// Countdown before each episode (ms).
+    pub countdown_ms: u64,
+    /// Use every permutation of the conditions when there are at most this many, a
+    /// balanced Latin square otherwise.
+    pub max_permutations: usize,
+}
+
+impl Default for StudyOptions {
+    /// The paper's study: 20 episodes against each of bait-trust, bait-infl, bait-adapt,
+    /// Δt = 1 s of wall time, a 3 s countdown, every permutation of up to 24.
+    fn default() -> Self {
+        Self {
+            episodes: 20,
+            conditions: "bait-trust,bait-infl,bait-adapt".into(),
+            step_ms: 1000,
+            countdown_ms: 3000,
+            max_permutations: 24,
+        }
+    }
+}
+
+impl Study {
+    /// A checked study of a validated configuration.
+    pub fn new(mut cfg: Config, opts: &StudyOptions) -> Result<Self, StudyError> {
+        let mut conditions = Vec::new();
+        for name in opts
+            .conditions
+            .split(',')
+            .map(str::trim)
+            .filter(|s| !s.is_empty())
+        {
+            let kind = ControllerKind::from_name(name).ok_or_else(|| {
+                let names: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).collect();
+                StudyError::Input(format!(
+                    "invalid value for `--conditions`: unknown controller `{name}`; one of: {}",
+                    names.join(", ")
+                ))
+            })?;
+            if conditions.contains(&kind) {
+                return Err(StudyError::Input(format!(
+                    "invalid value for `--conditions`: `{name}` is listed twice"
+                )));
+            }
+            conditions.push(kind);
+        }
+        if conditions.is_empty() {
+            return Err(StudyError::Input(
+                "invalid value for `--conditions`: no controller given".into(),
+            ));
+        }
+        if opts.episodes == 0 {
+            return Err(StudyError::Input(
+                "invalid value for `--episodes`: must be at least 1".into(),
+            ));
+        }
+        if !(1..=60_000).contains(&opts.step_ms) {
+            return Err(StudyError::Input(
+                "invalid value for `--step-ms`: must be from 1 to 60000".into(),
+            ));
+        }
+        if opts.countdown_ms > 60_000 {
+            return Err(StudyError::Input(
+                "invalid value for `--countdown-ms`: at most 60000".into(),
+            ));
+        }
+        if opts.max_permutations == 0 {
+            return Err(StudyError::Input(
+                "invalid value for `--max-permutations`: must be at least 1".into(),
+            ));
+        }
+        cfg.experiment.episodes = opts.episodes;
+        cfg.validate().map_err(|e| StudyError::Input(e.to_string()))?;
+        Ok(Self {
+            counterbalance: Counterbalance::new(conditions.len(), opts.max_permutations),
+            cfg,
+            conditions,
+            episodes: opts.episodes,
+            step_ms: opts.step_ms,
+            countdown_ms: opts.countdown_ms,
+            episode_done_timeout_ms: 5000,
+        })
+    }
+
+    /// What a database made for this study records about it (checked on every start).
+    pub fn description(&self) -> Vec<(&'static str, String)> {
+        vec![
+            (
+                "conditions",
+                self.conditions
+                    .iter()
+                    .map(|k| k.name())
+                    .collect::<Vec<_>>()
+                    .join(","),
+            ),
+            ("episodes", self.episodes.to_string()),
+            (
+                "max_permutations_rows",
+                self.counterbalance.rows().len().to_string(),
+            ),
+            ("config", self.cfg.to_toml_string()),
+        ]
+    }
+}

@@ -1,0 +1,424 @@
+//! The websocket protocol between the study page (or a bot) and the server: JSON text
+//! frames, one message each, tagged by `type`.
+//!
+//! The server leads; the client answers:
+//!
+//! | server → client | client → server |
+//! |---|---|
+//! | | `hello` {participant, bot?, user_agent?} |
+//! | `need_demographics` (a new participant) | `demographics` {gender, age, av_experience} |
+//! | `welcome` {number, resumed, world, plan, …} | |
+//! | `ready` {label, …} (a condition is about to begin) | `start` |
+//! | `episode` {countdown_ms, state, …} | |
+//! | `step` {step, state, robot_control, …} every Δt | `input` {step, t, steer, accel} any number of times |
+//! | `episode_end` {lane_progress, merged, collision} | `episode_done` {truth?} |
+//! | `likert` {items} | `likert` {comfort, discomfort, trust, anticipation, comment?} |
+//! | `break` {next_label} | `start` |
+//! | `done` | |
+//! | `refused` {message} (then the socket closes), `error` {message} | |
+//!
+//! Inputs are physical: steering δ (rad, positive to the left) and acceleration u (m/s²),
+//! with `t` the time (ms) since the client received the step's `step` message. Conditions are
+//! shown as neutral labels ("Vehicle A", …); only a client that says `bot: true` is told the
+//! controller names and the configuration (so a simulated participant can seed itself as
+//! `bait run` does).
+
+use bait::human::simulated::Overlay;
+use bait::human::GroundTruth;
+use bait::sim::{Control, JointState};
+use serde::{Deserialize, Serialize};
+
+/// Largest accepted message (bytes); larger frames are refused without being parsed.
+pub const MAX_MESSAGE_BYTES: usize = 16 * 1024;
+
+/// The four Likert items of paper §VI, in order: (id, wording).
+pub const LIKERT_ITEMS: [(&str, &str); 4] = [
+    (
+        "comfort",
+        "I felt comfortable driving alongside this autonomous vehicle (AV)",
+    ),
+    (
+        "discomfort",
+        "Interacting with this AV made me feel tense or uneasy",
+    ),
+    (
+        "trust",
+        "I trusted this AV to behave safely during our interactions",
+    ),
+    ("anticipation", "I could anticipate what AV was going to do next"),
+];
+
+/// A simulated participant's latent state, as a bot reports it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TruthMsg {
+    /// φ^GT.
+    pub phi: f64,
+    /// z^GT (progress, safety).
+    pub z: [f64; 2],
+    /// `none`, `cautious` or `spike`.
+    pub overlay: String,
+}
+
+impl TruthMsg {
+    /// The message of a ground truth.
+    pub fn of(t: &GroundTruth) -> Self {
+        Self {
+            phi: t.phi,
+            z: t.z,
+            overlay: match t.overlay {
+                Overlay::None => "none",
+                Overlay::Cautious => "cautious",
+                Overlay::Spike => "spike",
+            }
+            .to_string(),
+        }
+    }
+
+    /// The ground truth it carries, when it is finite and names a known overlay.
+    pub fn to_truth(&self) -> Option<GroundTruth> {
+        let overlay = match self.overlay.as_str() {
+            "none" => Overlay::None,
+            "cautious" => Overlay::Cautious,
+            "spike" => Overlay::Spike,
+            _ => return None,
+        };
+        (self.phi.is_finite() && self.z.iter().all(|z| z.is_finite())).then_some(GroundTruth {
+            phi: self.phi,
+            z: self.z,
+            overlay,
+        })
+    }
+}
+
+/// A message from the page or a bot.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum ClientMsg {
+    /// Opens the participant's session.
+    Hello {
+        /// The participant id typed by the experimenter.
+        participant: String,
+        /// A simulated participant (told the controller names).
+        #[serde(default)]
+        bot: bool,
+        /// The browser's user agent, for the sessions table.
+        #[serde(default)]
+        user_agent: Option<String>,
+    },
+    /// Demographics of a new participant.
+    Demographics {
+        /// Gender, as the participant describes it.
+        gender: String,
+        /// Age in years.
+        age: f64,
+        /// Prior experience riding in or driving alongside autonomous vehicles (`yes`/`no`).
+        av_experience: String,
+    },
+    /// Ready: begin the condition (after `ready`) or leave the break.
+    Start,
+    /// The driver's input at time `t` (ms since the step's `step` message arrived).
+    Input {
+        /// The step the input belongs to.
+        step: usize,
+        /// Offset within the step (ms); missing or not finite: the time it arrived.
+        #[serde(default)]
+        t: Option<f64>,
+        /// Steering δ (rad); null (a NaN in JavaScript) counts as invalid.
+        steer: Option<f64>,
+        /// Acceleration u (m/s²); null counts as invalid.
+        accel: Option<f64>,
+        /// A bot's latent state after choosing this input.
+        #[serde(default)]
+        truth: Option<TruthMsg>,
+    },
+    /// The client saw the end of the episode.
+    EpisodeDone {
+        /// A bot's latent state at the end of the episode.
+        #[serde(default)]
+        truth: Option<TruthMsg>,
+    },
+    /// The answers after a condition (each an integer 1–7).
+    Likert {
+        /// Comfort.
+        comfort: f64,
+        /// Discomfort (raw; reverse-coded at export).
+        discomfort: f64,
+        /// Trust.
+        trust: f64,
+        /// Anticipation.
+        anticipation: f64,
+        /// Optional free comment.
+        #[serde(default)]
+        comment: Option<String>,
+    },
+}
+
+/// The scene, for drawing.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct WorldView {
+    /// Lower road edge (m).
+    pub road_y_min: f64,
+    /// Upper road edge (m).
+    pub road_y_max: f64,
+    /// Lane width (m).
+    pub lane_width: f64,
+    /// Car length (m).
+    pub car_length: f64,
+    /// Car width (m).
+    pub car_width: f64,
+    /// Δt (s).
+    pub dt: f64,
+    /// Human steering bound (rad).
+    pub steer_max: f64,
+    /// Human acceleration bound (m/s²).
+    pub accel_max: f64,
+    /// Human speed bounds (m/s).
+    pub v_min: f64,
+    /// Human speed bounds (m/s).
+    pub v_max: f64,
+    /// Friction deceleration (m/s²).
+    pub friction: f64,
+}
+
+/// One block of the participant's plan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanEntry {
+    /// Neutral label ("Practice", "Vehicle A", …).
+    pub label: String,
+    /// Episodes in it.
+    pub episodes: usize,
+}
+
+/// What a bot is told beyond the page.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BotInfo {
+    /// Controller of each block of the plan (practice first).
+    pub controllers: Vec<String>,
+    /// The server's configuration (TOML).
+    pub config: String,
+}
+
+/// A message to the page or a bot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum ServerMsg {
+    /// A new participant: ask for demographics.
+    NeedDemographics,
+    /// The participant's session is open.
+    Welcome {
+        /// Participant id.
+        participant: String,
+        /// Participant number (0-based order of registration; the trial of the records).
+        number: usize,
+        /// The participant had begun before; `block`/`episode` say where it goes on.
+        resumed: bool,
+        /// Block index to go on with (0 = practice).
+        block: usize,
+        /// Episode index within it.
+        episode: usize,
+        /// Wall-clock length of one Δt (ms).
+        step_ms: u64,
+        /// Steps per episode.
+        steps: usize,
+        /// The scene.
+        world: WorldView,
+        /// Practice, then the conditions in this participant's order.
+        plan: Vec<PlanEntry>,
+        /// For bots only.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        bot: Option<BotInfo>,
+    },
+    /// A block is about to begin: wait for `start`.
+    Ready {
+        /// Block index.
+        block: usize,
+        /// Its label.
+        label: String,
+    },
+    /// An episode begins after a countdown.
+    Episode {
+        /// Block index.
+        block: usize,
+        /// Its label.
+        label: String,
+        /// Episode index within the block.
+        episode: usize,
+        /// Episodes in the block.
+        episodes: usize,
+        /// Countdown before the first step (ms).
+        countdown_ms: u64,
+        /// s^0.
+        state: JointState,
+    },
+    /// Step t begins: the state s^t and the robot's control held for the step.
+    Step {
+        /// t.
+        step: usize,
+        /// s^t.
+        state: JointState,
+        /// a_R^t, held for the step.
+        robot_control: Control,
+        /// a_R^{t−1}, which the human sees when choosing a_H^t.
+        robot_prev: Control,
+        /// The human's control applied last step (its time mean).
+        human_control: Control,
+        /// Server time from the close of the last step to this message (ms).
+        latency_ms: f64,
+    },
+    /// The episode is over.
+    EpisodeEnd {
+        /// Episode index.
+        episode: usize,
+        /// The final state.
+        state: JointState,
+        /// Human lane progress.
+        lane_progress: f64,
+        /// The robot merged.
+        merged: bool,
+        /// A collision ended it.
+        collision: bool,
+    },
+    /// Rate the vehicle just driven with.
+    Likert {
+        /// Block index.
+        block: usize,
+        /// Its label.
+        label: String,
+        /// (id, wording) of the items.
+        items: Vec<(String, String)>,
+    },
+    /// A break before the next block.
+    Break {
+        /// The next block's label.
+        next_label: String,
+    },
+    /// The study is complete.
+    Done,
+    /// The session is refused (the socket closes).
+    Refused {
+        /// Why.
+        message: String,
+    },
+    /// A message was not understood or not valid now (the session goes on).
+    Error {
+        /// What was wrong.
+        message: String,
+    },
+}
+
+impl ServerMsg {
+    /// The JSON text of the message.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).unwrap_or_else(|e| format!("{{\"type\":\"error\",\"message\":\"{e}\"}}"))
+    }
+}
+
+/// Parses a client's text frame, refusing oversized ones before parsing.
+pub fn parse_client(text: &str) -> Result<ClientMsg, String> {
+    if text.len() > MAX_MESSAGE_BYTES {
+        return Err(format!(
+            "message of {} bytes refused (limit {MAX_MESSAGE_BYTES})",
+            text.len()
+        ));
+    }
+    serde_json::from_str(text).map_err(|e| format!("malformed message: {e}"))
+}
+
+/// One Likert answer, checked: an integer from 1 to 7.
+pub fn likert_value(item: &str, value: f64) -> Result<u8, String> {
+    if value.fract() == 0.0 && (1.0..=7.0).contains(&value) {
+        Ok(value as u8)
+    } else {
+        Err(format!("`{item}` must be an integer from 1 to 7, got {value}"))
+    }
+}
+
+/// A driver input clamped to the car's bounds: (control, the input was out of range or not
+/// finite). A missing or non-finite component becomes 0 (no steering, no pedal).
+pub fn clamp_input(
+    steer: Option<f64>,
+    accel: Option<f64>,
+    steer_max: f64,
+    accel_max: f64,
+) -> (Control, bool) {
+    let fix = |v: Option<f64>, max: f64| match v {
+        Some(v) if v.is_finite() => (v.clamp(-max, max), v.abs() > max),
+        _ => (0.0, true),
+    };
+    let (s, bad_s) = fix(steer, steer_max);
+    let (a, bad_a) = fix(accel, accel_max);
+    (Control::new(s, a), bad_s || bad_a)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn messages_parse_and_bad_ones_are_refused() {
+        let m = parse_client(r#"{"type":"input","step":3,"t":12.5,"steer":0.1,"accel":-0.2}"#).unwrap();
+        assert_eq!(
+            m,
+            ClientMsg::Input {
+                step: 3,
+                t: Some(12.5),
+                steer: Some(0.1),
+                accel: Some(-0.2),
+                truth: None
+            }
+        );
+        // JavaScript's JSON.stringify(NaN) is null: parsed, then counted invalid.
+        let m = parse_client(r#"{"type":"input","step":0,"steer":null,"accel":1e300}"#).unwrap();
+        let ClientMsg::Input { steer, accel, .. } = m else {
+            panic!()
+        };
+        assert_eq!(
+            clamp_input(steer, accel, 0.5, 0.5),
+            (Control::new(0.0, 0.5), true)
+        );
+        assert_eq!(
+            clamp_input(Some(0.1), Some(-0.5), 0.5, 0.5),
+            (Control::new(0.1, -0.5), false)
+        );
+        for bad in [
+            "",
+            "{",
+            "null",
+            r#"{"type":"fly"}"#,
+            r#"{"type":"input","step":-1}"#,
+            "[1,2]",
+        ] {
+            assert!(parse_client(bad).is_err(), "{bad}");
+        }
+        let huge = format!(
+            r#"{{"type":"hello","participant":"{}"}}"#,
+            "x".repeat(MAX_MESSAGE_BYTES)
+        );
+        assert!(parse_client(&huge).unwrap_err().contains("refused"));
+    }
+
+    #[test]
+    fn likert_values_are_integers_from_one_to_seven() {
+        assert_eq!(likert_value("trust", 1.0), Ok(1));
+        assert_eq!(likert_value("trust", 7.0), Ok(7));
+        for bad in [0.0, 8.0, 3.5, f64::NAN, -1.0] {
+            assert!(likert_value("trust", bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn server_messages_are_tagged_json() {
+        let s = ServerMsg::Break {
+            next_label: "Vehicle B".into(),
+        }
+        .to_json();
+        assert_eq!(s, r#"{"type":"break","next_label":"Vehicle B"}"#);
+        let back: ServerMsg = serde_json::from_str(&s).unwrap();
+        assert_eq!(
+            back,
+            ServerMsg::Break {
+                next_label: "Vehicle B".into()
+            }
+        );
+    }
+}

@@ -1,0 +1,178 @@
+//! The study server: the page (HTML and JavaScript embedded in the binary, no build step) at
+//! `/`, the websocket at `/ws`, one [`driver`](crate::driver) thread per connected client.
+//! It binds loopback unless told otherwise.
+
+use crate::db::StudyDb;
+use crate::driver::{self, Inbound, Outbound, Shared};
+use crate::protocol::{parse_client, MAX_MESSAGE_BYTES};
+use crate::{Study, StudyError};
+use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::State;
+use axum::http::header;
+use axum::response::{Html, IntoResponse};
+use axum::routing::get;
+use axum::Router;
+use futures_util::{SinkExt, StreamExt};
+use std::collections::HashSet;
+use std::net::SocketAddr;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// The page.
+pub const INDEX_HTML: &str = include_str!("../assets/index.html");
+/// The page's script.
+pub const STUDY_JS: &str = include_str!("../assets/study.js");
+
+/// Frames beyond this size close the connection at the transport (the participant resumes
+/// on reconnecting); frames between [`MAX_MESSAGE_BYTES`] and this are answered with an
+/// error and the session goes on.
+const TRANSPORT_LIMIT: usize = 4 * MAX_MESSAGE_BYTES;
+
+/// A running study server.
+pub struct Server {
+    addr: SocketAddr,
+    shared: Arc<Shared>,
+    shutdown: Option<tokio::sync::oneshot::Sender<()>>,
+    task: tokio::task::JoinHandle<()>,
+}
+
+impl Server {
+    /// Opens the database (a clear error when it is locked, read-only or made for another
+    /// study), binds `host:port` (port 0: any free port) and starts serving.
+    pub async fn start(db: &Path, host: &str, port: u16, study: Study) -> Result<Self, StudyError> {
+        let database = StudyDb::open(db, &study.description())?;
+        let aborted = database.abort_open_episodes()?;
+        if aborted > 0 {
+            eprintln!("study: {aborted} episode(s) left open by an earlier run marked aborted; they will be played again");
+        }
+        let shared = Arc::new(Shared {
+            study,
+            db: Mutex::new(database),
+            active: Mutex::new(HashSet::new()),
+            stopping: AtomicBool::new(false),
+        });
+        let listener = tokio::net::TcpListener::bind((host, port))
+            .await
+            .map_err(|e| StudyError::Input(format!("cannot listen on {host}:{port}: {e}")))?;
+        let addr = listener
+            .local_addr()
+            .map_err(|e| StudyError::Io(format!("listening socket: {e}")))?;
+        let app = Router::new()
+            .route("/", get(|| async { Html(INDEX_HTML) }))
+            .route(
+                "/study.js",
+                get(|| async {
+                    (
+                        [(header::CONTENT_TYPE, "text/javascript; charset=utf-8")],
+                        STUDY_JS,
+                    )
+                }),
+            )
+            .route("/ws", get(ws_upgrade))
+            .with_state(shared.clone());
+        let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+        let task = tokio::spawn(async move {
+            let served = axum::serve(listener, app)
+                .with_graceful_shutdown(async {
+                    let _ = rx.await;
+                })
+                .await;
+            if let Err(e) = served {
+                eprintln!("study: server: {e}");
+            }
+        });
+        Ok(Self {
+            addr,
+            shared,
+            shutdown: Some(tx),
+            task,
+        })
+    }
+
+    /// The bound address.
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// The page's URL.
+    pub fn url(&self) -> String {
+        format!("http://{}/", self.addr)
+    }
+
+    /// Stops accepting, ends every live session (their open episodes are marked aborted)
+    /// and closes the database.
+    pub async fn stop(mut self) {
+        self.shared.stopping.store(true, Ordering::Relaxed);
+        if let Some(tx) = self.shutdown.take() {
+            let _ = tx.send(());
+        }
+        let _ = tokio::time::timeout(Duration::from_secs(5), &mut self.task).await;
+        let until = Instant::now() + Duration::from_secs(10);
+        while Arc::strong_count(&self.shared) > 1 && Instant::now() < until {
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+    }
+
+    /// Serves until the task ends (for the command line, which stops on Ctrl-C).
+    pub async fn run_until_ctrl_c(self) -> Result<(), StudyError> {
+        tokio::signal::ctrl_c()
+            .await
+            .map_err(|e| StudyError::Io(format!("waiting for Ctrl-C: {e}")))?;
+        eprintln!("study: stopping");
+        self.stop().await;
+        Ok(())
+    }
+}
+
+async fn ws_upgrade(ws: WebSocketUpgrade, State(shared): State<Arc<Shared>>) -> impl IntoResponse {
+    ws.max_message_size(TRANSPORT_LIMIT)
+        .max_frame_size(TRANSPORT_LIMIT)
+        .on_upgrade(move |socket| client(socket, shared))
+}
+
+/// One websocket: frames in to the driver thread, the driver's messages out.
+async fn client(socket: WebSocket, shared: Arc<Shared>) {
+    let (mut sink, mut stream) = socket.split();
+    let (in_tx, in_rx) = std::sync::mpsc::channel::<Inbound>();
+    let (out_tx, mut out_rx) = tokio::sync::mpsc::unbounded_channel::<Outbound>();
+    let spawned = std::thread::Builder::new()
+        .name("study-participant".into())
+        .spawn(move || driver::run(shared, in_rx, out_tx));
+    if let Err(e) = spawned {
+        eprintln!("study: cannot start a participant thread: {e}");
+        return;
+    }
+    let writer = tokio::spawn(async move {
+        while let Some(m) = out_rx.recv().await {
+            match m {
+                Outbound::Text(t) => {
+                    if sink.send(Message::Text(t.into())).await.is_err() {
+                        break;
+                    }
+                }
+                Outbound::Close => {
+                    let _ = sink.send(Message::Close(None)).await;
+                    break;
+                }
+            }
+        }
+    });
+    while let Some(frame) = stream.next().await {
+        let inbound = match frame {
+            Ok(Message::Text(t)) => match parse_client(t.as_str()) {
+                Ok(m) => Inbound::Msg(Instant::now(), m),
+                Err(e) => Inbound::Bad(e),
+            },
+            Ok(Message::Binary(_)) => Inbound::Bad("binary frames are not part of the protocol".into()),
+            Ok(Message::Close(_)) | Err(_) => break,
+            Ok(_) => continue,
+        };
+        if in_tx.send(inbound).is_err() {
+            break;
+        }
+    }
+    drop(in_tx);
+    let _ = writer.await;
+}

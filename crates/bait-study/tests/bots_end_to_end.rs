@@ -1,0 +1,91 @@
+//! Bots through the real server, database and export: their records are `bait run`'s
+//! records for the same trial, byte for byte; the Likert answers and the participants'
+//! counterbalanced orders reach the export.
+
+mod common;
+
+use bait::control::ControllerKind;
+use bait_lab::records::to_csv;
+use bait_lab::runner::run_trial;
+use bait_study::bot::{likert_rule, run_bots};
+use bait_study::db::StudyDb;
+use bait_study::export::export;
+use std::path::Path;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bot_records_are_bait_runs_records_and_reach_the_export() {
+    let dir = common::temp_dir("e2e");
+    let db = dir.join("study.sqlite");
+    let study = common::small_study("bait-trust,bait-adapt", 2, 6, 100);
+    let cfg = study.cfg.clone();
+    let server = common::serve(&db, study).await;
+    let bots = run_bots(&server.url(), 2, None).await.unwrap();
+    server.stop().await;
+    for b in &bots {
+        assert!(b.done, "{b:?}");
+        assert!(b.errors.is_empty(), "{b:?}");
+        // Practice (1 episode) + 2 conditions × 2 episodes, 6 steps each.
+        assert_eq!((b.episodes, b.steps), (5, 30));
+    }
+    let out = dir.join("export");
+    let summary = export(&db, &out).unwrap();
+    assert_eq!(summary.participants, 2);
+    for kind in [ControllerKind::BaitTrust, ControllerKind::BaitAdapt] {
+        let name = kind.name();
+        let mut expected_steps = Vec::new();
+        let mut expected_episodes = Vec::new();
+        for trial in 0..2 {
+            let r = run_trial(&cfg, kind, trial).unwrap();
+            expected_steps.extend(r.steps);
+            expected_episodes.extend(r.episodes);
+        }
+        let read = |f: &str| std::fs::read(out.join(name).join(f)).unwrap();
+        assert_eq!(
+            String::from_utf8(read("steps.csv")).unwrap(),
+            String::from_utf8(to_csv(&expected_steps, Path::new("x")).unwrap()).unwrap(),
+            "{name}: steps.csv is bait run's"
+        );
+        assert_eq!(
+            read("episodes.csv"),
+            to_csv(&expected_episodes, Path::new("x")).unwrap(),
+            "{name}: episodes.csv is bait run's"
+        );
+    }
+    // Likert: 2 participants × 2 conditions × 5 rows, the bot's rule, discomfort reversed.
+    let likert = std::fs::read_to_string(out.join("likert.csv")).unwrap();
+    let mut lines = likert.lines();
+    assert_eq!(lines.next(), Some("participant,condition,order,item,value"));
+    let rows: Vec<Vec<String>> = lines.map(|l| l.split(',').map(String::from).collect()).collect();
+    assert_eq!(rows.len(), 20);
+    let db_read = StudyDb::open_read_only(&db).unwrap();
+    for p in db_read.participants().unwrap() {
+        for (pos, condition) in p.conditions.iter().enumerate() {
+            let (episodes, _) = bait_study::export::condition_records(&db_read, condition).unwrap();
+            let mine: Vec<_> = episodes.iter().filter(|e| e.trial == p.number).collect();
+            let merged: Vec<bool> = mine.iter().map(|e| e.merged).collect();
+            let collided: Vec<bool> = mine.iter().map(|e| e.collision).collect();
+            let [c, d, t, a] = likert_rule(&merged, &collided);
+            let value = |item: &str| {
+                rows.iter()
+                    .find(|r| r[0] == p.participant && r[1] == *condition && r[3] == item)
+                    .map(|r| (r[2].parse::<usize>().unwrap(), r[4].parse::<u8>().unwrap()))
+                    .unwrap()
+            };
+            assert_eq!(value("comfort"), (pos + 1, c));
+            assert_eq!(value("discomfort"), (pos + 1, d));
+            assert_eq!(value("discomfort_reversed"), (pos + 1, 8 - d));
+            assert_eq!(value("trust"), (pos + 1, t));
+            assert_eq!(value("anticipation"), (pos + 1, a));
+        }
+    }
+    // Participants 0 and 1 get the two orders of two conditions.
+    let participants = std::fs::read_to_string(out.join("participants.csv")).unwrap();
+    assert!(participants.starts_with("participant,number,gender,age,av_experience,bot,order\n"));
+    let orders: Vec<&str> = participants
+        .lines()
+        .skip(1)
+        .map(|l| l.rsplit(',').next().unwrap())
+        .collect();
+    assert_eq!(orders, ["bait-trust;bait-adapt", "bait-adapt;bait-trust"]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
