@@ -90,10 +90,71 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The user study (paper §VI): serve it to people in the browser, drive it with bots, export it.
+    Study {
+        #[command(subcommand)]
+        command: StudyCommand,
+    },
     /// Print the default configuration (every parameter, as TOML).
     Config,
     /// List the controllers.
     Controllers,
+}
+
+/// The subcommands of `bait study`.
+#[derive(Subcommand)]
+enum StudyCommand {
+    /// Serve the study page and its websocket (loopback unless --host says otherwise).
+    Serve {
+        /// The study database (SQLite, created if missing; a participant id resumes in it).
+        #[arg(long)]
+        db: PathBuf,
+        /// Address to bind.
+        #[arg(long, default_value = "127.0.0.1")]
+        host: String,
+        /// Port (0: any free port).
+        #[arg(long, default_value_t = 8080)]
+        port: u16,
+        /// Wall-clock length of one decision step Δt (ms).
+        #[arg(long, default_value_t = 1000)]
+        step_ms: u64,
+        /// Episodes per condition.
+        #[arg(long, default_value_t = 20)]
+        episodes: usize,
+        /// The conditions (controllers), comma-separated.
+        #[arg(long, default_value = "bait-trust,bait-infl,bait-adapt")]
+        conditions: String,
+        /// Countdown before each episode (ms).
+        #[arg(long, default_value_t = 3000)]
+        countdown_ms: u64,
+        /// Use every permutation of the conditions up to this many, a balanced Latin square beyond.
+        #[arg(long, default_value_t = 24)]
+        max_permutations: usize,
+        /// Configuration file (TOML); missing keys take the paper's defaults.
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// Simulated participants (the simulated human of `bait run`) over the websocket protocol.
+    Bot {
+        /// The server's URL, e.g. http://127.0.0.1:8080.
+        #[arg(long)]
+        url: String,
+        /// Number of bots driving at once.
+        #[arg(long, default_value_t = 1)]
+        participants: usize,
+        /// Seed of the simulated humans (default: the server's experiment seed, as `bait run`).
+        #[arg(long)]
+        seed: Option<u64>,
+    },
+    /// Export the database: <condition>/{episodes,steps}.csv as `bait run` writes them, likert.csv, participants.csv.
+    Export {
+        /// The study database.
+        #[arg(long)]
+        db: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 /// The tests of `bait stats`.
@@ -254,8 +315,102 @@ fn stats(test: StatsTest, file: &Path, json: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn study_err(e: bait_study::StudyError) -> anyhow::Error {
+    if e.is_input() {
+        input_err(e.to_string())
+    } else {
+        anyhow::Error::new(e)
+    }
+}
+
+fn study(command: StudyCommand) -> anyhow::Result<()> {
+    let runtime = tokio::runtime::Runtime::new().context("starting the async runtime")?;
+    match command {
+        StudyCommand::Serve {
+            db,
+            host,
+            port,
+            step_ms,
+            episodes,
+            conditions,
+            countdown_ms,
+            max_permutations,
+            config,
+        } => {
+            let common = Common {
+                trials: None,
+                episodes: None,
+                seed: None,
+                config,
+                threads: None,
+            };
+            let cfg = load_config(&common)?;
+            let opts = bait_study::StudyOptions {
+                episodes,
+                conditions,
+                step_ms,
+                countdown_ms,
+                max_permutations,
+            };
+            let study = bait_study::Study::new(cfg, &opts).map_err(study_err)?;
+            runtime.block_on(async {
+                let server = bait_study::server::Server::start(&db, &host, port, study)
+                    .await
+                    .map_err(study_err)?;
+                println!("study page: {}", server.url());
+                println!(
+                    "database: {} (Ctrl-C stops; a participant id resumes where it left)",
+                    db.display()
+                );
+                server.run_until_ctrl_c().await.map_err(study_err)
+            })
+        }
+        StudyCommand::Bot {
+            url,
+            participants,
+            seed,
+        } => {
+            if participants == 0 {
+                return Err(input_err(
+                    "invalid value for `--participants`: must be at least 1",
+                ));
+            }
+            let started = std::time::Instant::now();
+            let bots = runtime
+                .block_on(bait_study::bot::run_bots(&url, participants, seed))
+                .map_err(study_err)?;
+            let steps: usize = bots.iter().map(|b| b.steps).sum();
+            let episodes: usize = bots.iter().map(|b| b.episodes).sum();
+            let errors: usize = bots.iter().map(|b| b.errors.len()).sum();
+            let done = bots.iter().filter(|b| b.done).count();
+            println!(
+                "{done}/{participants} bots finished: {episodes} episodes, {steps} steps driven, {errors} error messages, {:.1} s",
+                started.elapsed().as_secs_f64()
+            );
+            if done < participants {
+                anyhow::bail!("{} bot(s) did not finish the study", participants - done);
+            }
+            Ok(())
+        }
+        StudyCommand::Export { db, out } => {
+            let summary = bait_study::export::export(&db, &out).map_err(study_err)?;
+            for (condition, episodes, steps) in &summary.conditions {
+                println!("{condition}: {episodes} episodes, {steps} steps");
+            }
+            println!(
+                "{} participants, {} Likert rows; wrote {}",
+                summary.participants,
+                summary.likert_rows,
+                out.display()
+            );
+            Ok(())
+        }
+    }
+}
+
 fn dispatch(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Study { command } => study(command),
         Command::Config => {
             print!("{}", Config::default().to_toml_string());
             Ok(())

@@ -542,12 +542,15 @@ impl Driver<'_> {
             latency_ms: 0.0,
         });
         loop {
-            // The window of step t: inputs tagged t until step_ms after its message.
+            // The window of step t: inputs tagged t until step_ms after its message, and not
+            // before the client's first input for it (a lagging client is waited for, up to
+            // one more step_ms; then its last input is held).
             let deadline = t_sent + Duration::from_millis(study.step_ms);
+            let grace = deadline + Duration::from_millis(study.step_ms);
             let mut samples: Vec<Sample> = Vec::new();
             let (mut invalid, mut late) = (0, 0);
             let mut truth = None;
-            while let Some((at, m)) = self.next(Some(deadline))? {
+            while let Some((at, m)) = self.next(Some(if samples.is_empty() { grace } else { deadline }))? {
                 match m {
                     ClientMsg::Input {
                         step: s,

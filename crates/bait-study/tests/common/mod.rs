@@ -37,3 +37,158 @@ pub fn small_study(conditions: &str, episodes: usize, steps: usize, step_ms: u64
 pub async fn serve(db: &std::path::Path, study: Study) -> Server {
     Server::start(db, "127.0.0.1", 0, study).await.unwrap()
 }
+
+use bait_study::protocol::ServerMsg;
+use futures_util::{SinkExt, StreamExt};
+use std::time::Duration;
+use tokio_tungstenite::tungstenite::Message;
+
+/// A raw websocket client speaking the protocol by hand.
+pub struct Client {
+    ws: tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>,
+}
+
+impl Client {
+    /// Connects to a server's websocket.
+    pub async fn connect(server: &Server) -> Self {
+        let (ws, _) = tokio_tungstenite::connect_async(format!("ws://{}/ws", server.addr()))
+            .await
+            .unwrap();
+        Self { ws }
+    }
+
+    /// Sends a text frame.
+    pub async fn send_text(&mut self, text: &str) {
+        self.ws.send(Message::Text(text.into())).await.unwrap();
+    }
+
+    /// Sends a message given as JSON.
+    pub async fn send(&mut self, v: serde_json::Value) {
+        self.send_text(&v.to_string()).await;
+    }
+
+    /// Sends a frame, telling whether the socket took it.
+    pub async fn try_send(&mut self, m: Message) -> bool {
+        self.ws.send(m).await.is_ok()
+    }
+
+    /// The next server message (None when the socket closes); fails after 10 s.
+    pub async fn recv(&mut self) -> Option<ServerMsg> {
+        loop {
+            let frame = tokio::time::timeout(Duration::from_secs(10), self.ws.next())
+                .await
+                .expect("the server answers within 10 s");
+            match frame {
+                Some(Ok(Message::Text(t))) => return Some(serde_json::from_str(t.as_str()).unwrap()),
+                Some(Ok(Message::Close(_))) | None | Some(Err(_)) => return None,
+                Some(Ok(_)) => continue,
+            }
+        }
+    }
+
+    /// Skips messages until one `pred` accepts.
+    pub async fn until(&mut self, mut pred: impl FnMut(&ServerMsg) -> bool) -> ServerMsg {
+        loop {
+            let m = self.recv().await.expect("socket open");
+            if pred(&m) {
+                return m;
+            }
+        }
+    }
+
+    /// Closes the socket abruptly (drops the connection).
+    pub async fn vanish(self) {
+        drop(self.ws);
+    }
+}
+
+/// Says hello as a person and answers the demographics when asked.
+pub async fn hello(c: &mut Client, id: &str) -> ServerMsg {
+    c.send(serde_json::json!({"type": "hello", "participant": id}))
+        .await;
+    let m = c.recv().await.unwrap();
+    if m == ServerMsg::NeedDemographics {
+        c.send(serde_json::json!({"type": "demographics", "gender": "f", "age": 31, "av_experience": "yes"}))
+            .await;
+        return c.recv().await.unwrap();
+    }
+    m
+}
+
+/// Where a scripted person stops: (block, episode, step) — it vanishes after sending the
+/// input of that step.
+pub type StopAt = Option<(usize, usize, usize)>;
+
+/// A scripted person: a constant input each step, Likert answers 5, 3, 6, 2; returns
+/// whether it reached the end.
+pub async fn scripted_person(server: &Server, id: &str, stop_at: StopAt) -> bool {
+    let mut c = Client::connect(server).await;
+    hello(&mut c, id).await;
+    let mut block = 0;
+    let mut episode = 0;
+    loop {
+        let Some(m) = c.recv().await else { return false };
+        match m {
+            ServerMsg::Ready { .. } | ServerMsg::Break { .. } => c.send(serde_json::json!({"type": "start"})).await,
+            ServerMsg::Episode { block: b, episode: e, .. } => {
+                block = b;
+                episode = e;
+            }
+            ServerMsg::Step { step, .. } => {
+                c.send(serde_json::json!({"type": "input", "step": step, "t": 0.0, "steer": 0.02, "accel": 0.3}))
+                    .await;
+                if stop_at == Some((block, episode, step)) {
+                    // Let the server take the input, then drop the connection mid-step.
+                    tokio::time::sleep(Duration::from_millis(5)).await;
+                    c.vanish().await;
+                    return false;
+                }
+            }
+            ServerMsg::EpisodeEnd { .. } => c.send(serde_json::json!({"type": "episode_done"})).await,
+            ServerMsg::Likert { .. } => {
+                c.send(serde_json::json!({"type": "likert", "comfort": 5, "discomfort": 3, "trust": 6, "anticipation": 2}))
+                    .await
+            }
+            ServerMsg::Done => return true,
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+}
+
+/// Lets a scripted person drive on `server` until `stop_at`, stops the server there (the
+/// episode in flight is lost), and starts a new server on the same database.
+pub async fn serve_again_after(
+    server: Server,
+    db: &std::path::Path,
+    study: Study,
+    stop_at: (usize, usize, usize),
+) -> Server {
+    let mut c = Client::connect(&server).await;
+    hello(&mut c, "P01").await;
+    let (mut block, mut episode) = (0, 0);
+    loop {
+        match c.recv().await.expect("open") {
+            ServerMsg::Ready { .. } | ServerMsg::Break { .. } => c.send(serde_json::json!({"type": "start"})).await,
+            ServerMsg::Episode { block: b, episode: e, .. } => {
+                block = b;
+                episode = e;
+            }
+            ServerMsg::Step { step, .. } => {
+                c.send(serde_json::json!({"type": "input", "step": step, "t": 0.0, "steer": 0.02, "accel": 0.3}))
+                    .await;
+                if (block, episode, step) == stop_at {
+                    break;
+                }
+            }
+            ServerMsg::EpisodeEnd { .. } => c.send(serde_json::json!({"type": "episode_done"})).await,
+            ServerMsg::Likert { .. } => {
+                c.send(serde_json::json!({"type": "likert", "comfort": 5, "discomfort": 3, "trust": 6, "anticipation": 2}))
+                    .await
+            }
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+    server.stop().await;
+    drop(c);
+    serve(db, study).await
+}

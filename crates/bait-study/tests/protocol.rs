@@ -1,0 +1,190 @@
+//! The protocol under bad input: a second live tab is refused; malformed, oversized and
+//! binary frames are answered with an error and the session goes on (a frame beyond the
+//! transport limit drops only that connection); NaN and out-of-range inputs are clamped and
+//! counted; Likert values outside 1–7 are refused and asked again; bad demographics are
+//! refused; the server keeps serving throughout.
+
+mod common;
+
+use bait_study::db::StudyDb;
+use bait_study::protocol::ServerMsg;
+use common::{hello, Client};
+use serde_json::json;
+use tokio_tungstenite::tungstenite::Message;
+
+fn is_error(m: &ServerMsg) -> bool {
+    matches!(m, ServerMsg::Error { .. })
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_input_never_breaks_a_session_or_the_database() {
+    let dir = common::temp_dir("protocol");
+    let db = dir.join("study.sqlite");
+    let server = common::serve(&db, common::small_study("bait-trust", 1, 3, 40)).await;
+
+    // Bad first messages and bad demographics.
+    let mut c = Client::connect(&server).await;
+    c.send_text("{not json").await;
+    assert!(is_error(&c.recv().await.unwrap()));
+    c.send(json!({"type": "start"})).await;
+    assert!(is_error(&c.recv().await.unwrap()), "hello comes first");
+    c.send(json!({"type": "hello", "participant": "../etc/passwd"}))
+        .await;
+    assert!(is_error(&c.recv().await.unwrap()), "ids are plain");
+    c.send(json!({"type": "hello", "participant": "P1"})).await;
+    assert_eq!(c.recv().await.unwrap(), ServerMsg::NeedDemographics);
+    c.send(json!({"type": "demographics", "gender": "m", "age": 300, "av_experience": "yes"}))
+        .await;
+    assert!(is_error(&c.recv().await.unwrap()));
+    c.send(json!({"type": "demographics", "gender": "m", "age": 40, "av_experience": "maybe"}))
+        .await;
+    assert!(is_error(&c.recv().await.unwrap()));
+    c.send(json!({"type": "demographics", "gender": "m", "age": 40, "av_experience": "no"}))
+        .await;
+    assert!(matches!(
+        c.recv().await.unwrap(),
+        ServerMsg::Welcome { resumed: false, .. }
+    ));
+
+    // A second tab for the same participant is refused and closed.
+    let mut second = Client::connect(&server).await;
+    second.send(json!({"type": "hello", "participant": "P1"})).await;
+    let ServerMsg::Refused { message } = second.recv().await.unwrap() else {
+        panic!()
+    };
+    assert!(message.contains("already connected"), "{message}");
+    assert!(second.recv().await.is_none(), "the refused socket is closed");
+
+    // Oversized (beyond the message limit) and binary frames: an error, the session goes on.
+    c.until(|m| matches!(m, ServerMsg::Ready { .. })).await;
+    let big = json!({"type": "start", "pad": "x".repeat(20_000)}).to_string();
+    c.send_text(&big).await;
+    assert!(is_error(&c.recv().await.unwrap()));
+    assert!(c.try_send(Message::Binary(vec![1u8, 2, 3].into())).await);
+    assert!(is_error(&c.recv().await.unwrap()));
+    c.send(json!({"type": "start"})).await;
+
+    // Practice and the condition: NaN (null), huge and wrong-step inputs.
+    let mut steps = 0;
+    loop {
+        match c.recv().await.unwrap() {
+            ServerMsg::Step { step, .. } => {
+                steps += 1;
+                c.send(json!({"type": "input", "step": step, "t": 0.0, "steer": null, "accel": 1e300}))
+                    .await;
+                c.send(json!({"type": "input", "step": step + 7, "steer": 0.0, "accel": 0.0}))
+                    .await;
+                c.send(json!({"type": "input", "step": step, "t": "soon", "steer": 0.0}))
+                    .await;
+            }
+            ServerMsg::EpisodeEnd { .. } => c.send(json!({"type": "episode_done"})).await,
+            ServerMsg::Break { .. } => c.send(json!({"type": "start"})).await,
+            ServerMsg::Error { .. } | ServerMsg::Episode { .. } => {}
+            ServerMsg::Likert { .. } => break,
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+    assert_eq!(steps, 6);
+    // Likert values outside 1–7 or fractional: refused, asked again.
+    for bad in [json!(8), json!(0), json!(3.5), json!(-1)] {
+        c.send(json!({"type": "likert", "comfort": bad, "discomfort": 2, "trust": 3, "anticipation": 4}))
+            .await;
+        assert!(is_error(&c.recv().await.unwrap()));
+        assert!(matches!(c.recv().await.unwrap(), ServerMsg::Likert { .. }));
+    }
+    c.send(json!({"type": "likert", "comfort": 7, "discomfort": 2, "trust": 3, "anticipation": 4, "comment": " ok "}))
+        .await;
+    assert_eq!(c.recv().await.unwrap(), ServerMsg::Done);
+
+    // A frame beyond the transport limit drops that connection only.
+    let mut rude = Client::connect(&server).await;
+    rude.send(json!({"type": "hello", "participant": "P2"})).await;
+    assert_eq!(rude.recv().await.unwrap(), ServerMsg::NeedDemographics);
+    let _ = rude.try_send(Message::Text("x".repeat(200_000).into())).await;
+    assert!(rude.recv().await.is_none(), "closed");
+    let mut after = Client::connect(&server).await;
+    assert!(
+        matches!(hello(&mut after, "P3").await, ServerMsg::Welcome { .. }),
+        "the server still serves"
+    );
+    server.stop().await;
+
+    let db = StudyDb::open_read_only(&db).unwrap();
+    // Every step stored once, each with its clamped input (steer 0, accel at the bound).
+    assert_eq!(db.count("SELECT count(*) FROM steps").unwrap(), 6);
+    assert_eq!(
+        db.count("SELECT count(*) FROM steps WHERE input_steer = 0.0 AND input_accel = 0.5")
+            .unwrap(),
+        6
+    );
+    assert_eq!(db.count("SELECT sum(invalid_inputs) FROM steps").unwrap(), 6);
+    // Inputs tagged with another step are counted, not applied (the last step's may arrive
+    // after its window closed).
+    assert!(db.count("SELECT sum(late_inputs) FROM steps").unwrap() >= 4);
+    assert_eq!(
+        db.count("SELECT count(*) FROM responses WHERE comfort = 7 AND comment = 'ok'")
+            .unwrap(),
+        1
+    );
+    assert_eq!(
+        db.count("SELECT count(*) FROM participants WHERE participant = 'P2'")
+            .unwrap(),
+        0,
+        "P2 never registered"
+    );
+    assert_eq!(
+        db.count("SELECT count(*) FROM sessions WHERE participant = 'P1' AND end_reason = 'done'")
+            .unwrap(),
+        1
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_locked_read_only_foreign_or_mismatched_database_is_a_clear_error_at_start() {
+    let dir = common::temp_dir("dbopen");
+    let db = dir.join("study.sqlite");
+    let study = || common::small_study("bait-trust", 1, 3, 40);
+    let first = common::serve(&db, study()).await;
+    let err = bait_study::server::Server::start(&db, "127.0.0.1", 0, study())
+        .await
+        .err()
+        .unwrap();
+    assert!(err.is_input());
+    assert!(err.to_string().contains("locked"), "{err}");
+    first.stop().await;
+
+    let other =
+        bait_study::server::Server::start(&db, "127.0.0.1", 0, common::small_study("bait-infl", 1, 3, 40))
+            .await
+            .err()
+            .unwrap();
+    assert!(other.to_string().contains("different study"), "{other}");
+
+    let mut perms = std::fs::metadata(&db).unwrap().permissions();
+    perms.set_readonly(true);
+    std::fs::set_permissions(&db, perms.clone()).unwrap();
+    let ro = bait_study::server::Server::start(&db, "127.0.0.1", 0, study())
+        .await
+        .err()
+        .unwrap();
+    assert!(ro.to_string().contains("read-only"), "{ro}");
+    #[allow(clippy::permissions_set_readonly_false)]
+    perms.set_readonly(false);
+    std::fs::set_permissions(&db, perms).unwrap();
+    // After all that, the database is intact and serves again.
+    common::serve(&db, study()).await.stop().await;
+
+    let junk = dir.join("junk.sqlite");
+    std::fs::write(
+        &junk,
+        b"this is not a database, just some text that is long enough to look like a header",
+    )
+    .unwrap();
+    let e = bait_study::server::Server::start(&junk, "127.0.0.1", 0, study())
+        .await
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("not a SQLite database"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,0 +1,96 @@
+//! Resume: a participant whose client vanished mid-episode, or whose server was stopped
+//! mid-episode, goes on at the first unfinished episode with the filter and controller
+//! restored by replaying the log, so the exported records are those of an uninterrupted
+//! session, with no duplicated or lost step.
+
+mod common;
+
+use bait_study::db::StudyDb;
+use bait_study::export::export;
+
+const CONDITIONS: &str = "bait-adapt,bait-infl";
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_interrupted_participant_resumes_with_the_state_restored() {
+    let dir = common::temp_dir("resume");
+    let study = || common::small_study(CONDITIONS, 2, 5, 30);
+
+    // Uninterrupted.
+    let db_a = dir.join("a.sqlite");
+    let server = common::serve(&db_a, study()).await;
+    assert!(common::scripted_person(&server, "P01", None).await);
+    server.stop().await;
+
+    // The client vanishes in block 1, episode 1, step 2; then the server is stopped in
+    // block 2, episode 0, step 3 and started again.
+    let db_b = dir.join("b.sqlite");
+    let server = common::serve(&db_b, study()).await;
+    assert!(!common::scripted_person(&server, "P01", Some((1, 1, 2))).await);
+    // Wait until the server has noticed and released the participant.
+    let mut c = common::Client::connect(&server).await;
+    let welcome = loop {
+        let m = common::hello(&mut c, "P01").await;
+        if !matches!(m, bait_study::protocol::ServerMsg::Refused { .. }) {
+            break m;
+        }
+        c = common::Client::connect(&server).await;
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    };
+    let bait_study::protocol::ServerMsg::Welcome {
+        resumed,
+        block,
+        episode,
+        ..
+    } = welcome
+    else {
+        panic!("{welcome:?}")
+    };
+    assert!(resumed);
+    assert_eq!((block, episode), (1, 1), "goes on at the unfinished episode");
+    c.vanish().await;
+    tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+    let stopper = {
+        let server = common::serve_again_after(server, &db_b, study(), (2, 0, 3)).await;
+        server
+    };
+    assert!(common::scripted_person(&stopper, "P01", None).await);
+    stopper.stop().await;
+
+    let (out_a, out_b) = (dir.join("out-a"), dir.join("out-b"));
+    export(&db_a, &out_a).unwrap();
+    export(&db_b, &out_b).unwrap();
+    for condition in CONDITIONS.split(',') {
+        for file in ["episodes.csv", "steps.csv"] {
+            let a = std::fs::read_to_string(out_a.join(condition).join(file)).unwrap();
+            let b = std::fs::read_to_string(out_b.join(condition).join(file)).unwrap();
+            assert_eq!(
+                a, b,
+                "{condition}/{file}: the resumed session's records are the uninterrupted ones"
+            );
+            if file == "steps.csv" {
+                assert_eq!(
+                    a.lines().count(),
+                    1 + 2 * 5,
+                    "{condition}: 2 episodes × 5 steps, once each"
+                );
+            }
+        }
+    }
+    for file in ["likert.csv", "participants.csv"] {
+        assert_eq!(
+            std::fs::read(out_a.join(file)).unwrap(),
+            std::fs::read(out_b.join(file)).unwrap(),
+            "{file}"
+        );
+    }
+    // The interrupted attempts stay in the database, marked aborted, outside the export.
+    let db = StudyDb::open_read_only(&db_b).unwrap();
+    assert_eq!(
+        db.count("SELECT count(*) FROM episodes WHERE status = 'aborted'")
+            .unwrap(),
+        2
+    );
+    assert!(db.count("SELECT count(*) FROM steps").unwrap() > 1 + 2 * 2 * 5);
+    assert_eq!(db.count("SELECT count(*) FROM sessions").unwrap(), 4);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
