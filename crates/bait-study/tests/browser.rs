@@ -1,0 +1,384 @@
+//! The study page in real headless Chromium (Debian's `chromium`, driven over the DevTools
+//! protocol): a short protocol (practice, 2 conditions × 2 episodes, `--step-ms` 50) driven
+//! once with keyboard events and once with a stubbed `navigator.getGamepads` injected before
+//! the page loads; the demographics and Likert forms are filled in the page; what reached
+//! the database is checked, and a screenshot of the driving view is saved to
+//! `target/study-screenshot.png`.
+
+mod common;
+
+use bait_study::db::StudyDb;
+use chromiumoxide::browser::{Browser, BrowserConfig};
+use chromiumoxide::cdp::browser_protocol::input::{DispatchKeyEventParams, DispatchKeyEventType};
+use chromiumoxide::cdp::browser_protocol::page::AddScriptToEvaluateOnNewDocumentParams;
+use chromiumoxide::page::ScreenshotParams;
+use chromiumoxide::Page;
+use futures_util::StreamExt;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+const CHROMIUM: &str = "/usr/bin/chromium";
+const STEPS: usize = 6;
+
+/// A gamepad whose wheel is turned right (axis 0 = 0.6) with the throttle fully pressed
+/// (axis 2, inverted pedals: −1 = pressed) and the brake released (axis 3 = +1).
+const GAMEPAD_STUB: &str = r#"
+Object.defineProperty(navigator, "getGamepads", {
+  configurable: true,
+  value: () => [{ id: "Stub wheel (G29 layout)", index: 0, connected: true, mapping: "",
+                  timestamp: performance.now(), axes: [0.6, 0.0, -1.0, 1.0], buttons: [] }],
+});
+"#;
+
+fn is_root() -> bool {
+    std::fs::read_to_string("/proc/self/status")
+        .map(|s| {
+            s.lines()
+                .any(|l| l.starts_with("Uid:") && l.split_whitespace().nth(1) == Some("0"))
+        })
+        .unwrap_or(false)
+}
+
+async fn eval_bool(page: &Page, js: &str) -> bool {
+    page.evaluate(js)
+        .await
+        .ok()
+        .and_then(|r| r.into_value::<bool>().ok())
+        .unwrap_or(false)
+}
+
+async fn eval_string(page: &Page, js: &str) -> String {
+    page.evaluate(js).await.unwrap().into_value::<String>().unwrap()
+}
+
+async fn screen(page: &Page) -> String {
+    eval_string(
+        page,
+        "document.querySelector('.screen.on') ? document.querySelector('.screen.on').id : ''",
+    )
+    .await
+}
+
+async fn wait_screen(page: &Page, id: &str) {
+    let until = Instant::now() + Duration::from_secs(20);
+    while screen(page).await != id {
+        assert!(
+            Instant::now() < until,
+            "the page never showed `{id}` (on `{}`)",
+            screen(page).await
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
+async fn key_down(page: &Page, key: &str, code: i64) {
+    page.execute(
+        DispatchKeyEventParams::builder()
+            .r#type(DispatchKeyEventType::KeyDown)
+            .key(key)
+            .code(key)
+            .windows_virtual_key_code(code)
+            .build()
+            .unwrap(),
+    )
+    .await
+    .unwrap();
+}
+
+/// Drives the whole protocol in the page as participant `id`; Likert answers per block are
+/// `answers[block - 1]`; saves a screenshot of the driving view when asked.
+/// With `keyboard`, the throttle and left steering are held down from the first screen with
+/// the Start button on.
+async fn participant(
+    page: &Page,
+    url: &str,
+    id: &str,
+    answers: &[[u8; 4]],
+    screenshot: Option<&Path>,
+    keyboard: bool,
+) {
+    page.goto(url).await.unwrap();
+    page.find_element("#participant")
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap()
+        .type_str(id)
+        .await
+        .unwrap();
+    page.find_element("#connect")
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    wait_screen(page, "demographics").await;
+    page.find_element("#gender")
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap()
+        .type_str("female")
+        .await
+        .unwrap();
+    page.find_element("#age")
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap()
+        .type_str("29")
+        .await
+        .unwrap();
+    page.evaluate("document.getElementById('av').value = 'yes'")
+        .await
+        .unwrap();
+    page.find_element("#demo-submit")
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    let mut shot_taken = screenshot.is_none();
+    let until = Instant::now() + Duration::from_secs(90);
+    loop {
+        assert!(Instant::now() < until, "the protocol did not finish");
+        match screen(page).await.as_str() {
+            "ready" => {
+                if keyboard {
+                    key_down(page, "ArrowUp", 38).await;
+                    key_down(page, "ArrowLeft", 37).await;
+                }
+                page.find_element("#start").await.unwrap().click().await.unwrap();
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+            "drive" => {
+                let text = eval_string(page, "document.body.innerText").await;
+                assert!(
+                    !text.contains("bait"),
+                    "controller names never reach the page: {text}"
+                );
+                if !shot_taken
+                    && eval_bool(page, "app.driving && app.step >= 3 && app.label !== 'Practice'").await
+                {
+                    let png = page
+                        .screenshot(ScreenshotParams::builder().build())
+                        .await
+                        .unwrap();
+                    std::fs::write(screenshot.unwrap(), png).unwrap();
+                    shot_taken = true;
+                }
+                tokio::time::sleep(Duration::from_millis(10)).await;
+            }
+            "likert" => {
+                let title = eval_string(page, "document.getElementById('likert-title').textContent").await;
+                let block = if title.contains("Vehicle A") { 1 } else { 2 };
+                let items = eval_string(page, "document.getElementById('likert-items').innerText").await;
+                assert!(
+                    items.contains("I felt comfortable driving alongside this autonomous vehicle (AV)"),
+                    "{items}"
+                );
+                assert!(
+                    items.contains("I could anticipate what AV was going to do next"),
+                    "{items}"
+                );
+                for (item, value) in ["comfort", "discomfort", "trust", "anticipation"]
+                    .iter()
+                    .zip(answers[block - 1])
+                {
+                    page.find_element(format!("input[name=\"{item}\"][value=\"{value}\"]"))
+                        .await
+                        .unwrap()
+                        .click()
+                        .await
+                        .unwrap();
+                }
+                page.find_element("#comment")
+                    .await
+                    .unwrap()
+                    .click()
+                    .await
+                    .unwrap()
+                    .type_str(&format!("block {block}"))
+                    .await
+                    .unwrap();
+                page.find_element("#likert-submit")
+                    .await
+                    .unwrap()
+                    .click()
+                    .await
+                    .unwrap();
+                let until = Instant::now() + Duration::from_secs(10);
+                while screen(page).await == "likert" {
+                    assert!(Instant::now() < until, "the Likert form was not accepted");
+                    tokio::time::sleep(Duration::from_millis(20)).await;
+                }
+            }
+            "break" => {
+                page.find_element("#break-continue")
+                    .await
+                    .unwrap()
+                    .click()
+                    .await
+                    .unwrap();
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+            "done" => break,
+            "refused" => panic!(
+                "{}",
+                eval_string(page, "document.getElementById('refused-message').textContent").await
+            ),
+            _ => tokio::time::sleep(Duration::from_millis(20)).await,
+        }
+    }
+    assert!(shot_taken);
+}
+
+/// (input_steer, input_accel) of every step a participant drove in the conditions.
+fn inputs(db: &StudyDb, id: &str) -> Vec<(f64, f64)> {
+    let n = db
+        .count(&format!(
+            "SELECT count(*) FROM steps s JOIN episodes e ON s.episode_id = e.id \
+             WHERE e.participant = '{id}' AND e.block >= 1 AND e.status = 'finished'"
+        ))
+        .unwrap();
+    assert_eq!(
+        n as usize,
+        2 * 2 * STEPS,
+        "{id}: every step of 2 conditions × 2 episodes stored once"
+    );
+    let mut out = Vec::new();
+    for k in 0..n {
+        let q = |col: &str| {
+            format!(
+                "SELECT CAST({col} * 1000000000 AS INTEGER) FROM steps s JOIN episodes e ON s.episode_id = e.id \
+                 WHERE e.participant = '{id}' AND e.block >= 1 AND e.status = 'finished' ORDER BY s.rowid LIMIT 1 OFFSET {k}"
+            )
+        };
+        out.push((
+            db.count(&q("input_steer")).unwrap() as f64 / 1e9,
+            db.count(&q("input_accel")).unwrap() as f64 / 1e9,
+        ));
+    }
+    out
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_page_runs_the_protocol_in_chromium_with_a_keyboard_and_a_gamepad() {
+    assert!(
+        Path::new(CHROMIUM).exists(),
+        "{CHROMIUM} is missing: apt-get install -y chromium (.ci/run installs it)"
+    );
+    let dir = common::temp_dir("browser");
+    let db_path = dir.join("study.sqlite");
+    let server = common::serve(
+        &db_path,
+        common::small_study("bait-trust,bait-adapt", 2, STEPS, 50),
+    )
+    .await;
+    let url = server.url();
+
+    let profile = dir.join("profile");
+    let mut config = BrowserConfig::builder()
+        .chrome_executable(CHROMIUM)
+        .user_data_dir(&profile)
+        .window_size(1280, 800)
+        .viewport(None)
+        .args([
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+        ]);
+    if is_root() {
+        config = config.no_sandbox();
+    }
+    let (mut browser, mut handler) = Browser::launch(config.build().unwrap()).await.unwrap();
+    let events = tokio::spawn(async move { while handler.next().await.is_some() {} });
+
+    // Keyboard: throttle and left steering held from the start.
+    let page = browser.new_page("about:blank").await.unwrap();
+    let shot = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../target/study-screenshot.png");
+    participant(
+        &page,
+        &url,
+        "K1",
+        &[[6, 2, 5, 3], [2, 6, 3, 5]],
+        Some(&shot),
+        true,
+    )
+    .await;
+    page.close().await.unwrap();
+
+    // Gamepad, stubbed before the page loads.
+    let page = browser.new_page("about:blank").await.unwrap();
+    page.execute(AddScriptToEvaluateOnNewDocumentParams::new(GAMEPAD_STUB))
+        .await
+        .unwrap();
+    participant(&page, &url, "G1", &[[7, 1, 7, 7], [1, 7, 1, 1]], None, false).await;
+    assert!(
+        eval_string(&page, "document.getElementById('device-status').textContent")
+            .await
+            .contains("Stub wheel")
+    );
+    page.close().await.unwrap();
+
+    browser.close().await.unwrap();
+    let _ = browser.wait().await;
+    events.abort();
+    server.stop().await;
+
+    let db = StudyDb::open_read_only(&db_path).unwrap();
+    let k1 = db.participant("K1").unwrap().unwrap();
+    assert_eq!(
+        (k1.gender.as_str(), k1.age, k1.av_experience.as_str()),
+        ("female", 29, "yes")
+    );
+    let g1 = db.participant("G1").unwrap().unwrap();
+    assert_eq!(k1.conditions, ["bait-trust", "bait-adapt"]);
+    assert_eq!(
+        g1.conditions,
+        ["bait-adapt", "bait-trust"],
+        "the second participant gets the other order"
+    );
+    let responses = db.responses().unwrap();
+    let values: Vec<(&str, usize, &str, [u8; 4], &str)> = responses
+        .iter()
+        .map(|r| {
+            (
+                r.participant.as_str(),
+                r.block,
+                r.controller.as_str(),
+                r.values,
+                r.comment.as_str(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        values,
+        [
+            ("K1", 1, "bait-trust", [6, 2, 5, 3], "block 1"),
+            ("K1", 2, "bait-adapt", [2, 6, 3, 5], "block 2"),
+            ("G1", 1, "bait-adapt", [7, 1, 7, 7], "block 1"),
+            ("G1", 2, "bait-trust", [1, 7, 1, 1], "block 2"),
+        ]
+    );
+    // The keyboard held up and left: full throttle, full left steering (smoothed up during
+    // the practice), in every step of the conditions.
+    for (steer, accel) in inputs(&db, "K1") {
+        assert_eq!((steer, accel), (0.5, 0.5));
+    }
+    // The wheel at 0.6 to the right and the throttle pressed: δ = −0.6·0.5 rad, u = 0.5.
+    for (steer, accel) in inputs(&db, "G1") {
+        assert_eq!((steer, accel), (-0.3, 0.5));
+    }
+    assert!(
+        std::fs::metadata(&shot).unwrap().len() > 10_000,
+        "a real screenshot"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
