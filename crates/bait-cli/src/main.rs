@@ -127,6 +127,9 @@ enum StudyCommand {
         /// Countdown before each episode (ms).
         #[arg(long, default_value_t = 3000)]
         countdown_ms: u64,
+        /// A step waits at most this much longer than --step-ms for the client's first input (ms).
+        #[arg(long, default_value_t = 500)]
+        input_grace_ms: u64,
         /// Use every permutation of the conditions up to this many, a balanced Latin square beyond.
         #[arg(long, default_value_t = 24)]
         max_permutations: usize,
@@ -334,6 +337,7 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
             episodes,
             conditions,
             countdown_ms,
+            input_grace_ms,
             max_permutations,
             config,
         } => {
@@ -350,6 +354,7 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
                 conditions,
                 step_ms,
                 countdown_ms,
+                input_grace_ms,
                 max_permutations,
             };
             let study = bait_study::Study::new(cfg, &opts).map_err(study_err)?;

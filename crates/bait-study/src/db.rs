@@ -413,8 +413,13 @@ impl StudyDb {
         Ok(())
     }
 
-    /// Marks every episode a crashed server left `open` as aborted (at start).
+    /// Marks every episode a crashed server left `open` as aborted, and its sessions as
+    /// ended by the crash (at start); returns the episodes.
     pub fn abort_open_episodes(&self) -> Result<usize, DbError> {
+        self.conn.execute(
+            "UPDATE sessions SET end_reason = 'the server stopped without closing it' WHERE ended_ms IS NULL",
+            [],
+        )?;
         Ok(self
             .conn
             .execute("UPDATE episodes SET status = 'aborted' WHERE status = 'open'", [])?)

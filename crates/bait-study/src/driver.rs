@@ -544,9 +544,9 @@ impl Driver<'_> {
         loop {
             // The window of step t: inputs tagged t until step_ms after its message, and not
             // before the client's first input for it (a lagging client is waited for, up to
-            // one more step_ms; then its last input is held).
+            // input_grace_ms more; then its last input is held).
             let deadline = t_sent + Duration::from_millis(study.step_ms);
-            let grace = deadline + Duration::from_millis(study.step_ms);
+            let grace = deadline + Duration::from_millis(study.input_grace_ms);
             let mut samples: Vec<Sample> = Vec::new();
             let (mut invalid, mut late) = (0, 0);
             let mut truth = None;

@@ -70,6 +70,8 @@ pub struct Study {
     pub countdown_ms: u64,
     /// How long the server waits for the client's `episode_done` (ms).
     pub episode_done_timeout_ms: u64,
+    /// How much longer than `step_ms` a step waits for the client's first input (ms).
+    pub input_grace_ms: u64,
     /// The condition orders.
     pub counterbalance: Counterbalance,
 }
@@ -85,6 +87,9 @@ pub struct StudyOptions {
     pub step_ms: u64,
     /// Countdown before each episode (ms).
     pub countdown_ms: u64,
+    /// A step closes `step_ms` after its message, but not before the client's first input
+    /// for it has arrived, waiting at most this much longer (ms); then the last input is held.
+    pub input_grace_ms: u64,
     /// Use every permutation of the conditions when there are at most this many, a
     /// balanced Latin square otherwise.
     pub max_permutations: usize,
@@ -92,13 +97,15 @@ pub struct StudyOptions {
 
 impl Default for StudyOptions {
     /// The paper's study: 20 episodes against each of bait-trust, bait-infl, bait-adapt,
-    /// Δt = 1 s of wall time, a 3 s countdown, every permutation of up to 24.
+    /// Δt = 1 s of wall time, a 3 s countdown, 500 ms of grace for a lagging client's input,
+    /// every permutation of up to 24.
     fn default() -> Self {
         Self {
             episodes: 20,
             conditions: "bait-trust,bait-infl,bait-adapt".into(),
             step_ms: 1000,
             countdown_ms: 3000,
+            input_grace_ms: 500,
             max_permutations: 24,
         }
     }
@@ -148,6 +155,11 @@ impl Study {
                 "invalid value for `--countdown-ms`: at most 60000".into(),
             ));
         }
+        if opts.input_grace_ms > 60_000 {
+            return Err(StudyError::Input(
+                "invalid value for `--input-grace-ms`: at most 60000".into(),
+            ));
+        }
         if opts.max_permutations == 0 {
             return Err(StudyError::Input(
                 "invalid value for `--max-permutations`: must be at least 1".into(),
@@ -163,6 +175,7 @@ impl Study {
             step_ms: opts.step_ms,
             countdown_ms: opts.countdown_ms,
             episode_done_timeout_ms: 5000,
+            input_grace_ms: opts.input_grace_ms,
         })
     }
 

@@ -150,6 +150,29 @@ async fn participant(
                 if keyboard {
                     key_down(page, "ArrowUp", 38).await;
                     key_down(page, "ArrowLeft", 37).await;
+                    // The keys are smoothed: steering and pedal ramp up to full, through
+                    // values in between.
+                    let (mut between, until) = (false, Instant::now() + Duration::from_secs(5));
+                    loop {
+                        let steer = eval_string(page, "String(keyboard.steer)")
+                            .await
+                            .parse::<f64>()
+                            .unwrap();
+                        let pedal = eval_string(page, "String(keyboard.pedal)")
+                            .await
+                            .parse::<f64>()
+                            .unwrap();
+                        between |= steer > 0.0 && steer < 1.0;
+                        if steer == 1.0 && pedal == 1.0 {
+                            break;
+                        }
+                        assert!(
+                            Instant::now() < until,
+                            "the keyboard input never reached full ({steer}, {pedal})"
+                        );
+                        tokio::time::sleep(Duration::from_millis(5)).await;
+                    }
+                    assert!(between, "the keyboard steering is smoothed");
                 }
                 page.find_element("#start").await.unwrap().click().await.unwrap();
                 tokio::time::sleep(Duration::from_millis(50)).await;
@@ -367,8 +390,7 @@ async fn the_page_runs_the_protocol_in_chromium_with_a_keyboard_and_a_gamepad() 
             ("G1", 2, "bait-trust", [1, 7, 1, 1], "block 2"),
         ]
     );
-    // The keyboard held up and left: full throttle, full left steering (smoothed up during
-    // the practice), in every step of the conditions.
+    // The keyboard held up and left: full throttle, full left steering in every step.
     for (steer, accel) in inputs(&db, "K1") {
         assert_eq!((steer, accel), (0.5, 0.5));
     }

@@ -27,6 +27,7 @@ pub fn small_study(conditions: &str, episodes: usize, steps: usize, step_ms: u64
             conditions: conditions.into(),
             step_ms,
             countdown_ms: 0,
+            input_grace_ms: 500,
             max_permutations: 24,
         },
     )
