@@ -399,8 +399,14 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
         }
         StudyCommand::Export { db, out } => {
             let summary = bait_study::export::export(&db, &out).map_err(study_err)?;
-            for (condition, episodes, steps) in &summary.conditions {
-                println!("{condition}: {episodes} episodes, {steps} steps");
+            for c in &summary.conditions {
+                let latency = c.latency_ms.map_or(String::new(), |(median, p99)| {
+                    format!("; step latency median {median:.2} ms, p99 {p99:.2} ms")
+                });
+                println!(
+                    "{}: {} episodes, {} steps{latency}",
+                    c.condition, c.episodes, c.steps
+                );
             }
             println!(
                 "{} participants, {} Likert rows; wrote {}",

@@ -725,11 +725,13 @@ impl StudyDb {
         Ok(rows.collect::<Result<_, _>>()?)
     }
 
-    /// Step latencies (ms) of `controller`'s steps, in order of commit.
+    /// Step latencies (ms) of every stored step of `controller` (conditions only, every
+    /// attempt), in order of commit.
     pub fn latencies(&self, controller: &str) -> Result<Vec<f64>, DbError> {
-        let mut st = self
-            .conn
-            .prepare("SELECT latency_ms FROM steps WHERE controller = ?1 ORDER BY rowid")?;
+        let mut st = self.conn.prepare(
+            "SELECT s.latency_ms FROM steps s JOIN episodes e ON s.episode_id = e.id \
+             WHERE s.controller = ?1 AND e.block >= 1 ORDER BY s.rowid",
+        )?;
         let rows = st.query_map([controller], |r| r.get(0))?;
         Ok(rows.collect::<Result<_, _>>()?)
     }

@@ -54,11 +54,25 @@ struct ParticipantRow<'a> {
     order: String,
 }
 
+/// One condition's part of an export.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ConditionSummary {
+    /// Controller.
+    pub condition: String,
+    /// Finished episodes exported.
+    pub episodes: usize,
+    /// Their steps.
+    pub steps: usize,
+    /// Median and 99th percentile of the stored step latency (input window closed → next
+    /// control sent, ms) over every step of the condition, None without steps.
+    pub latency_ms: Option<(f64, f64)>,
+}
+
 /// What an export wrote.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct ExportSummary {
-    /// (condition, episodes, steps) per condition.
-    pub conditions: Vec<(String, usize, usize)>,
+    /// Per condition.
+    pub conditions: Vec<ConditionSummary>,
     /// Participants.
     pub participants: usize,
     /// Likert rows.
@@ -113,9 +127,15 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
         let dir = out.join(condition);
         write_csv(&dir.join("episodes.csv"), &episodes)?;
         write_csv(&dir.join("steps.csv"), &steps)?;
-        summary
-            .conditions
-            .push((condition.to_string(), episodes.len(), steps.len()));
+        let mut latency = db.latencies(condition)?;
+        latency.sort_by(f64::total_cmp);
+        let quantile = |q: f64| latency[((latency.len() - 1) as f64 * q).round() as usize];
+        summary.conditions.push(ConditionSummary {
+            condition: condition.to_string(),
+            episodes: episodes.len(),
+            steps: steps.len(),
+            latency_ms: (!latency.is_empty()).then(|| (quantile(0.5), quantile(0.99))),
+        });
     }
     let likert = likert_rows(&db)?;
     write_csv(&out.join("likert.csv"), &likert)?;

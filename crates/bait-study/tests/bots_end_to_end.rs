@@ -30,6 +30,16 @@ async fn bot_records_are_bait_runs_records_and_reach_the_export() {
     let out = dir.join("export");
     let summary = export(&db, &out).unwrap();
     assert_eq!(summary.participants, 2);
+    let counts: Vec<(&str, usize, usize)> = summary
+        .conditions
+        .iter()
+        .map(|c| (c.condition.as_str(), c.episodes, c.steps))
+        .collect();
+    assert_eq!(counts, [("bait-trust", 4, 24), ("bait-adapt", 4, 24)]);
+    for c in &summary.conditions {
+        let (median, p99) = c.latency_ms.unwrap();
+        assert!(median >= 0.0 && p99 >= median, "{c:?}");
+    }
     for kind in [ControllerKind::BaitTrust, ControllerKind::BaitAdapt] {
         let name = kind.name();
         let mut expected_steps = Vec::new();

@@ -1,7 +1,8 @@
 //! The study page in real headless Chromium (Debian's `chromium`, driven over the DevTools
 //! protocol): a short protocol (practice, 2 conditions × 2 episodes, `--step-ms` 50) driven
 //! once with keyboard events and once with a stubbed `navigator.getGamepads` injected before
-//! the page loads; the demographics and Likert forms are filled in the page; what reached
+//! the page loads (calibrated on the page's calibration screen first); the demographics and
+//! Likert forms are filled in the page; what reached
 //! the database is checked, and a screenshot of the driving view is saved to
 //! `target/study-screenshot.png`.
 
@@ -20,15 +21,87 @@ use std::time::{Duration, Instant};
 const CHROMIUM: &str = "/usr/bin/chromium";
 const STEPS: usize = 6;
 
-/// A gamepad whose wheel is turned right (axis 0 = 0.6) with the throttle fully pressed
-/// (axis 2, inverted pedals: −1 = pressed) and the brake released (axis 3 = +1).
+/// A gamepad whose axes the test sets in `window.__axes`: the wheel on axis 0, the throttle
+/// on axis 1 and the brake on axis 2 (not the page's default layout, so only a calibration
+/// makes it drive right), pedals reading +1 at rest and −1 pressed.
 const GAMEPAD_STUB: &str = r#"
+window.__axes = [0.0, 1.0, 1.0, 0.0];
 Object.defineProperty(navigator, "getGamepads", {
   configurable: true,
-  value: () => [{ id: "Stub wheel (G29 layout)", index: 0, connected: true, mapping: "",
-                  timestamp: performance.now(), axes: [0.6, 0.0, -1.0, 1.0], buttons: [] }],
+  value: () => [{ id: "Stub wheel", index: 0, connected: true, mapping: "",
+                  timestamp: performance.now(), axes: window.__axes.slice(), buttons: [] }],
 });
 "#;
+
+/// Sets the stub's axes and waits until the calibration screen has shown them (so its poll
+/// has seen them).
+async fn set_axes(page: &Page, axes: &str) {
+    page.evaluate(format!("window.__axes = {axes}")).await.unwrap();
+    let shown = "document.getElementById('axes').textContent === gamepad().id + '\\n' + \
+                 window.__axes.map((v, i) => `axis ${i}: ${v.toFixed(3)}`).join('\\n')";
+    let until = Instant::now() + Duration::from_secs(5);
+    while !eval_bool(page, shown).await {
+        assert!(
+            Instant::now() < until,
+            "the calibration screen never showed the axes {axes}"
+        );
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
+
+async fn click(page: &Page, selector: &str) {
+    page.find_element(selector).await.unwrap().click().await.unwrap();
+}
+
+/// Clicks the calibration's Next button and waits for the stage it leads to.
+async fn cal_next(page: &Page, stage: u32) {
+    click(page, "#cal-next").await;
+    let until = Instant::now() + Duration::from_secs(5);
+    while !eval_bool(page, &format!("cal.stage === {stage}")).await {
+        assert!(
+            Instant::now() < until,
+            "the calibration never reached stage {stage}"
+        );
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
+
+/// The calibration screen: wheel to both stops, pedals released, throttle, brake.
+async fn calibrate(page: &Page) {
+    click(page, "#calibrate-open").await;
+    wait_screen(page, "calibration").await;
+    set_axes(page, "[0.0, 1.0, 1.0, 0.0]").await;
+    cal_next(page, 1).await;
+    set_axes(page, "[-1.0, 1.0, 1.0, 0.0]").await;
+    set_axes(page, "[1.0, 1.0, 1.0, 0.0]").await;
+    cal_next(page, 2).await;
+    set_axes(page, "[0.0, 1.0, 1.0, 0.0]").await;
+    cal_next(page, 3).await;
+    set_axes(page, "[0.0, -1.0, 1.0, 0.0]").await;
+    cal_next(page, 4).await;
+    set_axes(page, "[0.0, 1.0, -1.0, 0.0]").await;
+    cal_next(page, 0).await;
+    let pad = eval_string(page, "JSON.stringify([pad.steerAxis, pad.throttleAxis, pad.brakeAxis, pad.steerMin, pad.steerMax, pad.throttleRest, pad.throttleFull, pad.brakeRest, pad.brakeFull])").await;
+    assert_eq!(
+        pad, "[0,1,2,-1,1,1,-1,1,-1]",
+        "the calibration found the axes and their ranges"
+    );
+    click(page, "#cal-done").await;
+    wait_screen(page, "ready").await;
+    // Now the wheel turned right to 0.6, the throttle pressed, the brake released.
+    page.evaluate("window.__axes = [0.6, -1.0, 1.0, 0.0]")
+        .await
+        .unwrap();
+}
+
+/// How the participant drives.
+#[derive(Clone, Copy, PartialEq)]
+enum Input {
+    /// Arrow keys.
+    Keyboard,
+    /// The stubbed gamepad, calibrated first.
+    Gamepad,
+}
 
 fn is_root() -> bool {
     std::fs::read_to_string("/proc/self/status")
@@ -86,17 +159,18 @@ async fn key_down(page: &Page, key: &str, code: i64) {
 }
 
 /// Drives the whole protocol in the page as participant `id`; Likert answers per block are
-/// `answers[block - 1]`; saves a screenshot of the driving view when asked.
-/// With `keyboard`, the throttle and left steering are held down from the first screen with
-/// the Start button on.
+/// `answers[block - 1]`; saves a screenshot of the driving view when asked. With the
+/// keyboard, the throttle and left steering are held down from the first screen with the
+/// Start button on; the gamepad is calibrated there.
 async fn participant(
     page: &Page,
     url: &str,
     id: &str,
     answers: &[[u8; 4]],
     screenshot: Option<&Path>,
-    keyboard: bool,
+    input: Input,
 ) {
+    let mut set_up = false;
     page.goto(url).await.unwrap();
     page.find_element("#participant")
         .await
@@ -147,7 +221,10 @@ async fn participant(
         assert!(Instant::now() < until, "the protocol did not finish");
         match screen(page).await.as_str() {
             "ready" => {
-                if keyboard {
+                if input == Input::Gamepad && !set_up {
+                    calibrate(page).await;
+                }
+                if input == Input::Keyboard && !set_up {
                     key_down(page, "ArrowUp", 38).await;
                     key_down(page, "ArrowLeft", 37).await;
                     // The keys are smoothed: steering and pedal ramp up to full, through
@@ -174,6 +251,7 @@ async fn participant(
                     }
                     assert!(between, "the keyboard steering is smoothed");
                 }
+                set_up = true;
                 page.find_element("#start").await.unwrap().click().await.unwrap();
                 tokio::time::sleep(Duration::from_millis(50)).await;
             }
@@ -332,7 +410,7 @@ async fn the_page_runs_the_protocol_in_chromium_with_a_keyboard_and_a_gamepad() 
         "K1",
         &[[6, 2, 5, 3], [2, 6, 3, 5]],
         Some(&shot),
-        true,
+        Input::Keyboard,
     )
     .await;
     page.close().await.unwrap();
@@ -342,7 +420,15 @@ async fn the_page_runs_the_protocol_in_chromium_with_a_keyboard_and_a_gamepad() 
     page.execute(AddScriptToEvaluateOnNewDocumentParams::new(GAMEPAD_STUB))
         .await
         .unwrap();
-    participant(&page, &url, "G1", &[[7, 1, 7, 7], [1, 7, 1, 1]], None, false).await;
+    participant(
+        &page,
+        &url,
+        "G1",
+        &[[7, 1, 7, 7], [1, 7, 1, 1]],
+        None,
+        Input::Gamepad,
+    )
+    .await;
     assert!(
         eval_string(&page, "document.getElementById('device-status').textContent")
             .await
@@ -394,7 +480,8 @@ async fn the_page_runs_the_protocol_in_chromium_with_a_keyboard_and_a_gamepad() 
     for (steer, accel) in inputs(&db, "K1") {
         assert_eq!((steer, accel), (0.5, 0.5));
     }
-    // The wheel at 0.6 to the right and the throttle pressed: δ = −0.6·0.5 rad, u = 0.5.
+    // The calibrated wheel at 0.6 to the right and the throttle pressed: δ = −0.6·0.5 rad,
+    // u = 0.5.
     for (steer, accel) in inputs(&db, "G1") {
         assert_eq!((steer, accel), (-0.3, 0.5));
     }
