@@ -24,6 +24,7 @@
 //!
 //! All buffers are allocated in [`HierarchicalFilter::new`]; `update` allocates nothing.
 
+use super::likelihood::{window_log_likelihoods, Scratch, Window};
 use super::resample::systematic;
 use super::weights::{
     ess, fill_uniform, log_normal_pdf, normalise, normalise_log_weights, softmax_into, weights_from_log,
@@ -129,7 +130,7 @@ pub struct HierarchicalFilter {
 
     // Scratch, allocated once.
     table: Vec<Features>,
-    logits: Vec<f64>,
+    likelihood: Scratch,
     pending: Vec<SplitRow>,
     ll_z: Vec<f64>,
     soft: Vec<f64>,
@@ -145,19 +146,6 @@ pub struct HierarchicalFilter {
 #[inline]
 fn normal2<R: Rng + ?Sized>(rng: &mut R) -> [f64; 2] {
     [rng.sample(StandardNormal), rng.sample(StandardNormal)]
-}
-
-/// log π_H(a_obs | s, z) of eq. boltzmann_policy over split rows — the same value as
-/// `policy::log_prob_of`, with each logit evaluated once into `buf` (length A).
-#[inline]
-fn log_prob_buffered(rows: &[SplitRow], observed: usize, z: [f64; 2], eta: f64, buf: &mut [f64]) -> f64 {
-    let mut m = f64::NEG_INFINITY;
-    for (b, r) in buf.iter_mut().zip(rows) {
-        *b = r.logit(z, eta);
-        m = m.max(*b);
-    }
-    let s: f64 = buf.iter().map(|&b| (b - m).exp()).sum();
-    buf[observed] - m - s.ln()
 }
 
 #[inline]
@@ -219,7 +207,7 @@ impl HierarchicalFilter {
             decay: (0..window).map(|age| filter.rho.powi(age as i32)).collect(),
             order: vec![0; window],
             table: vec![[0.0; N_FEATURES]; n_actions],
-            logits: vec![0.0; n_actions],
+            likelihood: Scratch::new(n_actions),
             pending: vec![SplitRow::default(); n_actions],
             ll_z: vec![0.0; n_phi * n_z],
             soft: vec![0.0; n_z],
@@ -452,20 +440,14 @@ impl HierarchicalFilter {
     /// particle's *current* z on every step of the window. NaN (only possible when logits
     /// overflow) is stored as −∞.
     fn window_log_likelihoods(&mut self) {
-        let a = self.n_actions;
-        let eta = self.eta;
-        let rows = &self.hist_rows;
-        let obs = &self.hist_obs;
-        let steps = &self.order[..self.hist_len];
-        let decay = &self.decay;
-        let buf = &mut self.logits;
-        for (ll, z) in self.ll_z.iter_mut().zip(&self.z) {
-            let mut l = 0.0;
-            for (age, &slot) in steps.iter().enumerate() {
-                l += decay[age] * log_prob_buffered(&rows[slot * a..(slot + 1) * a], obs[slot], *z, eta, buf);
-            }
-            *ll = if l.is_nan() { f64::NEG_INFINITY } else { l };
-        }
+        let window = Window {
+            rows: &self.hist_rows,
+            n_actions: self.n_actions,
+            slots: &self.order[..self.hist_len],
+            observed: &self.hist_obs,
+            decay: &self.decay,
+        };
+        window_log_likelihoods(&self.z, &window, self.eta, &mut self.likelihood, &mut self.ll_z);
     }
 
     /// Step 5b and 6a for ensemble `i`: eq. z_weight_update,
@@ -767,7 +749,7 @@ mod tests {
     }
 
     #[test]
-    fn buffered_log_prob_matches_the_policy_module() {
+    fn simd_log_prob_matches_the_policy_module() {
         let (f, _) = small();
         let tr = transition(&f, 4);
         let table = f.features().table(&tr.from, tr.robot_held);
@@ -775,10 +757,21 @@ mod tests {
             .iter()
             .map(|r| SplitRow::new(r, f.strategy.z_fixed))
             .collect();
-        let mut buf = vec![0.0; rows.len()];
-        for (z, a) in [([0.2, 1.0], 0), ([1.0, 0.5], 14), ([-3.0, 7.0], 7)] {
-            let x = log_prob_buffered(&rows, a, z, 10.0, &mut buf);
-            assert!((x - log_prob_of(&rows, a, z, 10.0)).abs() < 1e-12);
+        let mut buf = Scratch::new(rows.len());
+        let zs = [[0.2, 1.0], [1.0, 0.5], [-3.0, 7.0]];
+        for a in [0, 14, 7] {
+            let window = Window {
+                rows: &rows,
+                n_actions: rows.len(),
+                slots: &[0],
+                observed: &[a],
+                decay: &[1.0],
+            };
+            let mut out = [0.0; 3];
+            window_log_likelihoods(&zs, &window, 10.0, &mut buf, &mut out);
+            for (z, x) in zs.iter().zip(out) {
+                assert!((x - log_prob_of(&rows, a, *z, 10.0)).abs() < 1e-12);
+            }
         }
     }
 

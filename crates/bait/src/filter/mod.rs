@@ -8,6 +8,7 @@
 //! - [`weights`]: log-sum-exp, log-weight normalisation, ESS — all weight math.
 
 mod hierarchical;
+mod likelihood;
 mod predict;
 pub mod resample;
 pub mod weights;

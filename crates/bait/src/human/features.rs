@@ -10,6 +10,8 @@
 //! simultaneous choice.
 
 use crate::config::HumanModelConfig;
+use crate::sim::collision::OrientedBox;
+use crate::sim::vehicle::PreparedControl;
 use crate::sim::{Control, JointState, World};
 
 /// Number of features d_z *\[paper: 5\]*.
@@ -27,6 +29,8 @@ pub type Features = [f64; N_FEATURES];
 pub struct FeatureModel {
     world: World,
     actions: Vec<Control>,
+    /// The grid actions prepared for the human car's step (clipped, slip angle evaluated).
+    prepared: Vec<PreparedControl>,
     safety_length: f64,
     safety_lateral_margin: f64,
     safety_far_weight: f64,
@@ -39,14 +43,16 @@ pub struct FeatureModel {
 impl FeatureModel {
     /// The feature map of a scene and human model.
     pub fn new(world: &World, cfg: &HumanModelConfig) -> Self {
-        let actions = cfg
+        let actions: Vec<Control> = cfg
             .accel_grid
             .iter()
             .flat_map(|&u| cfg.steer_grid.iter().map(move |&d| Control::new(d, u)))
             .collect();
+        let prepared = actions.iter().map(|&a| world.human.prepare(a)).collect();
         Self {
             world: world.clone(),
             actions,
+            prepared,
             safety_length: cfg.safety_length,
             safety_lateral_margin: cfg.safety_lateral_margin,
             safety_far_weight: cfg.safety_far_weight,
@@ -92,12 +98,31 @@ impl FeatureModel {
     #[inline]
     pub fn features_of(&self, s: &JointState, next: &JointState, a_h: Control) -> Features {
         let w = &self.world;
+        self.features_with_robot_box(
+            s,
+            next,
+            a_h,
+            &OrientedBox::of_car(&next.robot, w.robot.length, w.robot.width),
+        )
+    }
+
+    /// [`FeatureModel::features_of`] with the robot's footprint on `next` given (one robot
+    /// footprint serves a whole table).
+    #[inline]
+    fn features_with_robot_box(
+        &self,
+        s: &JointState,
+        next: &JointState,
+        a_h: Control,
+        robot_box: &OrientedBox,
+    ) -> Features {
+        let w = &self.world;
         let hp = &w.human;
         let progress = -(next.human.x - s.human.x) / (hp.v_max * w.dt);
         let lateral = (next.robot.y - next.human.y).abs();
         let gap = ((next.robot.x - next.human.x).abs() - 0.5 * (w.robot.length + hp.length)).max(0.0);
         let overlapping = lateral < 0.5 * (w.robot.width + hp.width) + self.safety_lateral_margin;
-        let safety = if w.collides(next) {
+        let safety = if robot_box.overlaps_car(&next.human, hp.length, hp.width) {
             1.0 + self.safety_collision
         } else if overlapping {
             (-gap / self.safety_length).exp()
@@ -122,19 +147,15 @@ impl FeatureModel {
     /// (its length must be A). It does not depend on z, so one table serves every particle.
     pub fn table_into(&self, s: &JointState, a_r: Control, out: &mut [Features]) {
         debug_assert_eq!(out.len(), self.actions.len());
-        let robot_next = self
-            .world
-            .robot
-            .advance(s.robot, a_r, self.world.dt, self.world.substeps);
-        for (row, &a_h) in out.iter_mut().zip(&self.actions) {
+        let w = &self.world;
+        let robot_next = w.robot.advance(s.robot, a_r, w.dt, w.substeps);
+        let robot_box = OrientedBox::of_car(&robot_next, w.robot.length, w.robot.width);
+        for ((row, &a_h), p) in out.iter_mut().zip(&self.actions).zip(&self.prepared) {
             let next = JointState {
                 robot: robot_next,
-                human: self
-                    .world
-                    .human
-                    .advance(s.human, a_h, self.world.dt, self.world.substeps),
+                human: w.human.advance_prepared(s.human, p, w.dt, w.substeps),
             };
-            *row = self.features_of(s, &next, a_h);
+            *row = self.features_with_robot_box(s, &next, a_h, &robot_box);
         }
     }
 

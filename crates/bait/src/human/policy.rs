@@ -15,6 +15,112 @@ pub fn log_sum_exp(xs: &[f64]) -> f64 {
     m + xs.iter().map(|x| (x - m).exp()).sum::<f64>().ln()
 }
 
+/// 1.5·2⁵²: adding it to a double of magnitude < 2⁵¹ rounds it to the nearest integer, which
+/// then sits in the low bits of the sum (the exponent trick of branch-free exp).
+const ROUND_MAGIC: f64 = 6_755_399_441_055_744.0;
+/// ln 2 split in a high part with 21 trailing zero bits (so n·LN2_HI is exact for |n| < 2¹¹)
+/// and the rest (fdlibm's constants).
+const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
+const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
+
+/// eˣ without branches or library calls, so that a loop over independent lanes vectorises.
+///
+/// Cody–Waite reduction x = n·ln 2 + r with |r| ≤ ln 2 / 2, degree-13 Taylor polynomial of eʳ
+/// (truncation < 5·10⁻¹⁸), scaling by 2ⁿ through the exponent bits. Within 2 ulp of the
+/// correctly rounded eˣ; 0 below −708, +∞ above 709, NaN for NaN. Only IEEE add, multiply and
+/// integer bit operations are used, so every SIMD width gives the same bits.
+#[inline(always)]
+pub fn exp_branchless(x: f64) -> f64 {
+    // NaN stays NaN.
+    let xc = x.clamp(-708.0, 709.0);
+    let t = xc * std::f64::consts::LOG2_E + ROUND_MAGIC;
+    let n = t - ROUND_MAGIC;
+    let r = (xc - n * LN2_HI) - n * LN2_LO;
+    // 1/k! for k = 13 … 2.
+    const C: [f64; 12] = [
+        1.0 / 6_227_020_800.0,
+        1.0 / 479_001_600.0,
+        1.0 / 39_916_800.0,
+        1.0 / 3_628_800.0,
+        1.0 / 362_880.0,
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+    ];
+    let mut p = C[0];
+    for c in &C[1..] {
+        p = p * r + c;
+    }
+    p = p * r + 1.0;
+    p = p * r + 1.0;
+    let scale = f64::from_bits(t.to_bits().wrapping_sub(ROUND_MAGIC.to_bits()).wrapping_add(1023) << 52);
+    let y = p * scale;
+    if x < -708.0 {
+        0.0
+    } else if x > 709.0 {
+        f64::INFINITY
+    } else {
+        y
+    }
+}
+
+/// ln x without branches or library calls, so that a loop over independent lanes vectorises.
+///
+/// x = 2ᵉ·m with m ∈ [√½, √2), ln m = 2·atanh u with u = (m − 1)/(m + 1), |u| ≤ 0.172, by its
+/// series to u²³ (truncation < 10⁻¹⁷). Within 2 ulp of the correctly rounded ln x for every
+/// positive x (subnormals included); ln 0 = −∞, ln +∞ = +∞, NaN for negative x and NaN.
+#[inline(always)]
+pub fn ln_branchless(x: f64) -> f64 {
+    const TWO_54: f64 = 18_014_398_509_481_984.0;
+    let sub = x < f64::MIN_POSITIVE;
+    let xs = if sub { x * TWO_54 } else { x };
+    let bits = xs.to_bits();
+    // The biased exponent as a double, by the same exponent trick: 2⁵² + e_biased − 2⁵².
+    let e_biased = f64::from_bits(0x4330_0000_0000_0000 | ((bits >> 52) & 0x7ff)) - 4_503_599_627_370_496.0;
+    let m = f64::from_bits((bits & 0x000f_ffff_ffff_ffff) | 0x3ff0_0000_0000_0000);
+    let big = m > std::f64::consts::SQRT_2;
+    let m = if big { 0.5 * m } else { m };
+    let e = e_biased - 1023.0 + if big { 1.0 } else { 0.0 } - if sub { 54.0 } else { 0.0 };
+    let u = (m - 1.0) / (m + 1.0);
+    let u2 = u * u;
+    // 1/(2k + 1) for k = 11 … 1.
+    const C: [f64; 11] = [
+        1.0 / 23.0,
+        1.0 / 21.0,
+        1.0 / 19.0,
+        1.0 / 17.0,
+        1.0 / 15.0,
+        1.0 / 13.0,
+        1.0 / 11.0,
+        1.0 / 9.0,
+        1.0 / 7.0,
+        1.0 / 5.0,
+        1.0 / 3.0,
+    ];
+    let mut p = C[0];
+    for c in &C[1..] {
+        p = p * u2 + c;
+    }
+    let ln_m = 2.0 * u + 2.0 * u * (u2 * p);
+    let y = e * LN2_HI + (ln_m + e * LN2_LO);
+    if x == 0.0 {
+        f64::NEG_INFINITY
+    } else if x == f64::INFINITY {
+        f64::INFINITY
+    } else if x > 0.0 {
+        y
+    } else {
+        f64::NAN
+    }
+}
+
+/// Actions per block of [`expected_action`].
+pub const EXPECTATION_CHUNK: usize = 16;
+
 /// The full 5-vector z from the two adapted weights and the three fixed ones.
 #[inline]
 pub fn full_z(adapted: [f64; 2], fixed: [f64; 3]) -> [f64; N_FEATURES] {
@@ -83,6 +189,9 @@ pub fn log_prob_of(rows: &[SplitRow], observed: usize, z: [f64; 2], eta: f64) ->
 /// The expected action Σ_a π(a)·a (a deterministic surrogate of the human). NaN logits get
 /// no weight; if no action has a usable weight (every logit −∞ or NaN) the uniform policy's
 /// mean action is returned, so the result is always finite for a finite grid.
+///
+/// The weights exp(l_a − max l) are evaluated [`EXPECTATION_CHUNK`] actions at a time with
+/// [`exp_branchless`] (a loop that vectorises); the sums run over the actions in order.
 pub fn expected_action(table: &[Features], actions: &[Control], z: &[f64; N_FEATURES], eta: f64) -> Control {
     let m = table
         .iter()
@@ -90,14 +199,26 @@ pub fn expected_action(table: &[Features], actions: &[Control], z: &[f64; N_FEAT
         .filter(|l| !l.is_nan())
         .fold(f64::NEG_INFINITY, f64::max);
     let (mut total, mut steer, mut accel) = (0.0, 0.0, 0.0);
-    for (row, a) in table.iter().zip(actions) {
-        let w = (logit(row, z, eta) - m).exp();
-        if w.is_nan() {
-            continue;
+    let mut w = [0.0; EXPECTATION_CHUNK];
+    for (rows, acts) in table
+        .chunks(EXPECTATION_CHUNK)
+        .zip(actions.chunks(EXPECTATION_CHUNK))
+    {
+        let w = &mut w[..rows.len()];
+        for (wi, row) in w.iter_mut().zip(rows) {
+            *wi = logit(row, z, eta) - m;
         }
-        total += w;
-        steer += w * a.steer;
-        accel += w * a.accel;
+        for wi in w.iter_mut() {
+            *wi = exp_branchless(*wi);
+        }
+        for (&wi, a) in w.iter().zip(acts) {
+            if wi.is_nan() {
+                continue;
+            }
+            total += wi;
+            steer += wi * a.steer;
+            accel += wi * a.accel;
+        }
     }
     if total > 0.0 && total.is_finite() {
         Control::new(steer / total, accel / total)
@@ -183,6 +304,49 @@ mod tests {
                 prop_assert!((log_prob_of(&rows, i, [z[0], z[1]], eta) - l).abs() < 1e-9);
             }
         }
+    }
+
+    #[test]
+    fn branchless_exp_and_ln_match_the_library_to_two_ulp() {
+        let ulps = |a: f64, b: f64| ((a - b) / b).abs() / f64::EPSILON;
+        let mut x: f64 = -707.9;
+        while x < 708.9 {
+            assert!(ulps(exp_branchless(x), x.exp()) <= 2.0, "exp({x})");
+            x += 0.0137;
+        }
+        for x in [0.0, -1e-300, 1e-18, -0.3465, 0.3466, -708.0 + 1e-9] {
+            assert!(ulps(exp_branchless(x), x.exp()) <= 2.0, "exp({x})");
+        }
+        assert_eq!(exp_branchless(-800.0), 0.0);
+        assert_eq!(exp_branchless(f64::NEG_INFINITY), 0.0);
+        assert_eq!(exp_branchless(800.0), f64::INFINITY);
+        assert!(exp_branchless(f64::NAN).is_nan());
+        let mut x: f64 = 1e-310;
+        while x < 1e300 {
+            let want = x.ln();
+            if want == 0.0 {
+                assert!(ln_branchless(x).abs() <= f64::EPSILON);
+            } else {
+                assert!(ulps(ln_branchless(x), want) <= 2.0, "ln({x})");
+            }
+            x *= 1.0173;
+        }
+        for x in [
+            1.0,
+            2.0,
+            15.0,
+            std::f64::consts::SQRT_2,
+            1.0 + 1e-15,
+            0.999_999_999,
+        ] {
+            assert!(
+                (ln_branchless(x) - x.ln()).abs() <= 2.0 * f64::EPSILON * x.ln().abs().max(1e-300),
+                "ln({x})"
+            );
+        }
+        assert_eq!(ln_branchless(0.0), f64::NEG_INFINITY);
+        assert_eq!(ln_branchless(f64::INFINITY), f64::INFINITY);
+        assert!(ln_branchless(-1.0).is_nan() && ln_branchless(f64::NAN).is_nan());
     }
 
     #[test]

@@ -98,10 +98,14 @@ impl Rollouts {
     }
 
     /// Rolls every sequence out from `start` through the surrogate (`table`: scratch of A rows).
+    /// The first predicted human action depends on the start alone, so it is computed once
+    /// and shared by every rollout.
     pub fn run(&mut self, start: &SurrogateState, surrogate: &Surrogate, table: &mut [Features]) {
         self.start = *start;
+        let first = surrogate.human_action(start, table);
         for k in 0..self.k {
-            self.run_one(k, surrogate, table);
+            let out = self.slices(k);
+            roll(start, surrogate, out, table, Some(first));
         }
     }
 
@@ -113,6 +117,7 @@ impl Rollouts {
         self.start = *start;
         let (h, start) = (self.h, self.start);
         let n_actions = surrogate.features().n_actions();
+        let first = surrogate.human_action(&start, &mut vec![[0.0; crate::human::N_FEATURES]; n_actions]);
         (
             self.actions.par_chunks_mut(h),
             self.human_actions.par_chunks_mut(h),
@@ -135,15 +140,22 @@ impl Rollouts {
                         z,
                         interacting,
                     };
-                    roll(&start, surrogate, out, table);
+                    roll(&start, surrogate, out, table, Some(first));
                 },
             );
     }
 
     /// Rolls sequence `k` out from the stored start.
     pub fn run_one(&mut self, k: usize, surrogate: &Surrogate, table: &mut [Features]) {
+        let start = self.start;
+        let out = self.slices(k);
+        roll(&start, surrogate, out, table, None);
+    }
+
+    /// Rollout `k`'s H entries of every array.
+    fn slices(&mut self, k: usize) -> RolloutSlices<'_> {
         let r = k * self.h..(k + 1) * self.h;
-        let out = RolloutSlices {
+        RolloutSlices {
             actions: &mut self.actions[r.clone()],
             human: &mut self.human_actions[r.clone()],
             states: &mut self.states[r.clone()],
@@ -151,8 +163,7 @@ impl Rollouts {
             b_y: &mut self.b_y[r.clone()],
             z: &mut self.z[r.clone()],
             interacting: &mut self.interacting[r],
-        };
-        roll(&self.start, surrogate, out, table);
+        }
     }
 }
 
@@ -167,11 +178,21 @@ struct RolloutSlices<'a> {
     interacting: &'a mut [bool],
 }
 
-/// Rolls one sequence (`out.actions`) out from `start`, filling the rest of `out`.
-fn roll(start: &SurrogateState, surrogate: &Surrogate, out: RolloutSlices<'_>, table: &mut [Features]) {
+/// Rolls one sequence (`out.actions`) out from `start`, filling the rest of `out`;
+/// `first` is the surrogate's human action at `start` when already known.
+fn roll(
+    start: &SurrogateState,
+    surrogate: &Surrogate,
+    out: RolloutSlices<'_>,
+    table: &mut [Features],
+    first: Option<Control>,
+) {
     let mut s = *start;
     for t in 0..out.actions.len() {
-        let step = surrogate.step(&s, out.actions[t], table);
+        let step = match first {
+            Some(human) if t == 0 => surrogate.step_with_human(&s, out.actions[t], human),
+            _ => surrogate.step(&s, out.actions[t], table),
+        };
         // Store the clipped action actually applied.
         out.actions[t] = step.next.held;
         out.human[t] = step.human;

@@ -179,8 +179,16 @@ impl Surrogate {
     /// One surrogate step (i)–(iii) with robot action `a_r` (clipped to the robot's bounds).
     #[inline]
     pub fn step(&self, s: &SurrogateState, a_r: Control, table: &mut [Features]) -> SurrogateStep {
-        let a_r = self.world().robot.clip(a_r);
         let human = self.human_action(s, table);
+        self.step_with_human(s, a_r, human)
+    }
+
+    /// Steps (ii)–(iii) with the human action of step (i) already known: `human` must be
+    /// [`Surrogate::human_action`] of `s` (it does not depend on `a_r`, so rollouts from a
+    /// common state share it).
+    #[inline]
+    pub fn step_with_human(&self, s: &SurrogateState, a_r: Control, human: Control) -> SurrogateStep {
+        let a_r = self.world().robot.clip(a_r);
         let after = self.world().propagate(&s.state, a_r, human);
         let interacting = self.world().interacting(&after);
         let (phi, b_y, z) = self.latent_step(s, &after, interacting);

@@ -29,22 +29,80 @@ impl OrientedRect {
         }
     }
 
-    fn axes(&self) -> [(f64, f64); 2] {
-        let (s, c) = self.theta.sin_cos();
-        [(c, s), (-s, c)]
+    /// Whether the two rectangles overlap (touching counts as no overlap).
+    pub fn overlaps(&self, other: &OrientedRect) -> bool {
+        OrientedBox::new(self).overlaps(&OrientedBox::new(other))
+    }
+}
+
+/// An [`OrientedRect`] with its axes evaluated once, for repeated overlap tests against it
+/// (one sine and cosine per rectangle instead of per axis).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OrientedBox {
+    cx: f64,
+    cy: f64,
+    half_length: f64,
+    half_width: f64,
+    /// Unit axes along and across the heading.
+    axes: [(f64, f64); 2],
+    /// Circumradius ½·√(L² + W²).
+    radius: f64,
+}
+
+impl OrientedBox {
+    /// The box of a rectangle.
+    #[inline]
+    pub fn new(r: &OrientedRect) -> Self {
+        let (s, c) = r.theta.sin_cos();
+        Self {
+            cx: r.cx,
+            cy: r.cy,
+            half_length: 0.5 * r.length,
+            half_width: 0.5 * r.width,
+            axes: [(c, s), (-s, c)],
+            radius: 0.5 * r.length.hypot(r.width),
+        }
+    }
+
+    /// The box of a car's footprint.
+    #[inline]
+    pub fn of_car(s: &VehicleState, length: f64, width: f64) -> Self {
+        Self::new(&OrientedRect::of_car(s, length, width))
+    }
+
+    /// Whether a car's footprint overlaps this box; the car's axes are evaluated only when
+    /// the circumradius test does not already separate them. Same result as
+    /// [`OrientedBox::overlaps`] with [`OrientedBox::of_car`].
+    #[inline]
+    pub fn overlaps_car(&self, car: &VehicleState, length: f64, width: f64) -> bool {
+        let d = (car.x - self.cx, car.y - self.cy);
+        let reach = (self.radius + 0.5 * length.hypot(width)) * (1.0 + 1e-6);
+        if d.0 * d.0 + d.1 * d.1 > reach * reach {
+            return false;
+        }
+        self.overlaps(&Self::of_car(car, length, width))
     }
 
     /// Half-extent of the projection of this rectangle onto a unit axis.
+    #[inline]
     fn projected_radius(&self, axis: (f64, f64)) -> f64 {
-        let [u, w] = self.axes();
-        0.5 * self.length * (u.0 * axis.0 + u.1 * axis.1).abs()
-            + 0.5 * self.width * (w.0 * axis.0 + w.1 * axis.1).abs()
+        let [u, w] = self.axes;
+        self.half_length * (u.0 * axis.0 + u.1 * axis.1).abs()
+            + self.half_width * (w.0 * axis.0 + w.1 * axis.1).abs()
     }
 
-    /// Whether the two rectangles overlap (touching counts as no overlap).
-    pub fn overlaps(&self, other: &OrientedRect) -> bool {
+    /// Whether the two rectangles overlap (touching counts as no overlap), by the separating
+    /// axis theorem on the four edge normals. Centres farther apart than the sum of the
+    /// circumradii (with a 10⁻⁶ relative margin, far above rounding) cannot overlap and skip
+    /// the axis tests.
+    #[inline]
+    pub fn overlaps(&self, other: &OrientedBox) -> bool {
         let d = (other.cx - self.cx, other.cy - self.cy);
-        self.axes().into_iter().chain(other.axes()).all(|axis| {
+        let reach = (self.radius + other.radius) * (1.0 + 1e-6);
+        if d.0 * d.0 + d.1 * d.1 > reach * reach {
+            return false;
+        }
+        self.axes.into_iter().chain(other.axes).all(|axis| {
             let dist = (d.0 * axis.0 + d.1 * axis.1).abs();
             dist < self.projected_radius(axis) + other.projected_radius(axis)
         })
@@ -88,6 +146,32 @@ mod tests {
         let diag = rect(7.0, 5.5, std::f64::consts::FRAC_PI_4);
         assert!(!rect(0.0, 0.0, 0.0).overlaps(&diag));
         assert!(rect(0.0, 0.0, 0.0).overlaps(&rect(6.0, 4.5, std::f64::consts::FRAC_PI_4)));
+    }
+
+    /// The SAT test written out directly, axes recomputed for every projection.
+    fn reference_overlap(a: &OrientedRect, b: &OrientedRect) -> bool {
+        let axes = |r: &OrientedRect| [(r.theta.cos(), r.theta.sin()), (-r.theta.sin(), r.theta.cos())];
+        let radius = |r: &OrientedRect, ax: (f64, f64)| {
+            let [u, w] = axes(r);
+            0.5 * r.length * (u.0 * ax.0 + u.1 * ax.1).abs() + 0.5 * r.width * (w.0 * ax.0 + w.1 * ax.1).abs()
+        };
+        let d = (b.cx - a.cx, b.cy - a.cy);
+        axes(a)
+            .into_iter()
+            .chain(axes(b))
+            .all(|ax| (d.0 * ax.0 + d.1 * ax.1).abs() < radius(a, ax) + radius(b, ax))
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn boxed_test_with_early_exit_matches_the_plain_sat(
+            x in -12.0f64..12.0, y in -12.0f64..12.0, ta in -3.2f64..3.2, tb in -3.2f64..3.2,
+            la in 1.0f64..9.0, wa in 0.5f64..5.0,
+        ) {
+            let a = OrientedRect { cx: 0.0, cy: 0.0, theta: ta, length: la, width: wa };
+            let b = rect(x, y, tb);
+            proptest::prop_assert_eq!(a.overlaps(&b), reference_overlap(&a, &b));
+        }
     }
 
     #[test]

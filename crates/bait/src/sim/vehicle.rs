@@ -64,16 +64,33 @@ impl VehicleParams {
         }
     }
 
+    /// The state-independent part of a step with `control`: the clipped control, the net
+    /// acceleration u − friction, the slip angle β = atan(½·tan δ) and sin β.
+    #[inline]
+    pub fn prepare(&self, control: Control) -> PreparedControl {
+        let c = self.clip(control);
+        let beta = (0.5 * c.steer.tan()).atan();
+        PreparedControl {
+            accel: c.accel - self.friction,
+            beta,
+            sin_beta: beta.sin(),
+        }
+    }
+
     /// One kinematic-bicycle step of length `dt` (the control is clipped to the bounds first).
     #[inline]
     pub fn step(&self, s: VehicleState, control: Control, dt: f64) -> VehicleState {
-        let c = self.clip(control);
+        self.step_prepared(s, &self.prepare(control), dt)
+    }
+
+    /// [`VehicleParams::step`] with the control prepared by [`VehicleParams::prepare`]
+    /// (identical result; a fixed action grid prepares its controls once).
+    #[inline]
+    pub fn step_prepared(&self, s: VehicleState, p: &PreparedControl, dt: f64) -> VehicleState {
         let l_r = 0.5 * self.length;
-        let beta = (0.5 * c.steer.tan()).atan();
-        let a = c.accel - self.friction;
-        let v_new = (s.v + a * dt).clamp(self.v_min, self.v_max);
-        let theta_new = s.theta + ((s.v + v_new) / l_r) * beta.sin() * dt / 2.0;
-        let dir = 0.5 * (s.theta + theta_new) + beta;
+        let v_new = (s.v + p.accel * dt).clamp(self.v_min, self.v_max);
+        let theta_new = s.theta + ((s.v + v_new) / l_r) * p.sin_beta * dt / 2.0;
+        let dir = 0.5 * (s.theta + theta_new) + p.beta;
         let dist = 0.5 * (s.v + v_new) * dt;
         VehicleState {
             x: s.x + dist * dir.cos(),
@@ -86,9 +103,32 @@ impl VehicleParams {
     /// `substeps` equal steps covering `dt`.
     #[inline]
     pub fn advance(&self, s: VehicleState, control: Control, dt: f64, substeps: usize) -> VehicleState {
-        let h = dt / substeps as f64;
-        (0..substeps).fold(s, |st, _| self.step(st, control, h))
+        self.advance_prepared(s, &self.prepare(control), dt, substeps)
     }
+
+    /// [`VehicleParams::advance`] with a prepared control (identical result).
+    #[inline]
+    pub fn advance_prepared(
+        &self,
+        s: VehicleState,
+        p: &PreparedControl,
+        dt: f64,
+        substeps: usize,
+    ) -> VehicleState {
+        let h = dt / substeps as f64;
+        (0..substeps).fold(s, |st, _| self.step_prepared(st, p, h))
+    }
+}
+
+/// A control with its state-independent step terms evaluated ([`VehicleParams::prepare`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PreparedControl {
+    /// Net acceleration u − friction of the clipped control (m/s²).
+    pub accel: f64,
+    /// Slip angle β = atan(½·tan δ) of the clipped steering (rad).
+    pub beta: f64,
+    /// sin β.
+    pub sin_beta: f64,
 }
 
 #[cfg(test)]

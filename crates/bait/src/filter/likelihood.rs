@@ -1,0 +1,267 @@
+//! The window log-likelihood of eq. z_logll_history for every z-particle, laid out for SIMD.
+//!
+//! ℓ_z^(i,j) = Σ_age ρ^age · log π_H(a^τ | s^τ, z^(i,j)) with the Boltzmann policy of
+//! eq. boltzmann_policy, log π_H(a_obs) = l_obs − m − ln Σ_a exp(l_a − m), l_a the logits and m
+//! their maximum (log-sum-exp with one max pass). The feature rows do not depend on z: each
+//! window step holds one split table ([`SplitRow`]) shared by every particle.
+//!
+//! Particles are processed in blocks of [`BLOCK`] as a structure of arrays (one SIMD lane
+//! per particle, every sum running over the actions inside its lane), with the branch-free
+//! [`exp_branchless`] and [`ln_branchless`], so the loops vectorise; the whole pass runs
+//! under the widest instruction set the CPU offers (`pulp` dispatch). Lanes never mix, so the
+//! result is the same for every instruction set and every chunking; it differs from the
+//! library `exp`/`ln` by rounding only (docs/model.md, Performance).
+
+use crate::human::policy::{exp_branchless, ln_branchless, SplitRow};
+
+/// Particles per block: the block's logits (A × BLOCK) stay in the L1 cache.
+pub const BLOCK: usize = 64;
+
+/// The action window as the filter stores it: a ring of split feature tables.
+#[derive(Debug, Clone, Copy)]
+pub struct Window<'a> {
+    /// Split feature tables, slot by slot (`n_actions` rows each).
+    pub rows: &'a [SplitRow],
+    /// Grid size A.
+    pub n_actions: usize,
+    /// The filled slots from newest (age 0) to oldest.
+    pub slots: &'a [usize],
+    /// The observed action index of each slot (< A).
+    pub observed: &'a [usize],
+    /// ρ^age for age 0, 1, … (at least as long as `slots`).
+    pub decay: &'a [f64],
+}
+
+impl Window<'_> {
+    /// (split table, observed action, ρ^age) of each filled step, newest first.
+    #[inline(always)]
+    fn steps(&self) -> impl Iterator<Item = (&[SplitRow], usize, f64)> + '_ {
+        let a = self.n_actions;
+        self.slots
+            .iter()
+            .zip(self.decay)
+            .map(move |(&slot, &d)| (&self.rows[slot * a..(slot + 1) * a], self.observed[slot], d))
+    }
+}
+
+/// Scratch of [`window_log_likelihoods`] for one block of particles, allocated once.
+#[derive(Debug, Clone)]
+pub struct Scratch {
+    /// Logits, action-major: `logits[a · BLOCK + j]`.
+    logits: Vec<f64>,
+    z0: Vec<f64>,
+    z1: Vec<f64>,
+    max: Vec<f64>,
+    sum: Vec<f64>,
+}
+
+impl Scratch {
+    /// Scratch for a grid of `n_actions` actions.
+    pub fn new(n_actions: usize) -> Self {
+        Self {
+            logits: vec![0.0; n_actions * BLOCK],
+            z0: vec![0.0; BLOCK],
+            z1: vec![0.0; BLOCK],
+            max: vec![0.0; BLOCK],
+            sum: vec![0.0; BLOCK],
+        }
+    }
+}
+
+/// ℓ_z of every particle `z` into `out` (same length) over `window`, with rationality
+/// `eta`. NaN (only possible when logits overflow) is stored as −∞. Allocates nothing
+/// (`scratch` must be made for the window's A).
+pub fn window_log_likelihoods(
+    z: &[[f64; 2]],
+    window: &Window<'_>,
+    eta: f64,
+    scratch: &mut Scratch,
+    out: &mut [f64],
+) {
+    debug_assert_eq!(z.len(), out.len());
+    debug_assert!(scratch.logits.len() >= window.n_actions * BLOCK);
+    pulp::Arch::new().dispatch(WindowPass {
+        z,
+        window,
+        eta,
+        scratch,
+        out,
+    });
+}
+
+/// The arguments of [`window_log_likelihoods`], run under pulp's widest instruction set.
+struct WindowPass<'a, 'w> {
+    z: &'a [[f64; 2]],
+    window: &'a Window<'w>,
+    eta: f64,
+    scratch: &'a mut Scratch,
+    out: &'a mut [f64],
+}
+
+impl pulp::WithSimd for WindowPass<'_, '_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let Self {
+            z,
+            window,
+            eta,
+            scratch,
+            out,
+        } = self;
+        for (zs, os) in z.chunks(BLOCK).zip(out.chunks_mut(BLOCK)) {
+            block(zs, window, eta, scratch, os);
+        }
+    }
+}
+
+/// ℓ_z of one block of at most [`BLOCK`] particles into `out`. Every loop runs over the
+/// particles of the block (one SIMD lane per particle); the sums over actions and over the
+/// window stay in order inside each lane.
+#[inline(always)]
+fn block(z: &[[f64; 2]], window: &Window<'_>, eta: f64, scratch: &mut Scratch, out: &mut [f64]) {
+    let n = z.len();
+    let a_n = window.n_actions;
+    let z0 = &mut scratch.z0[..n];
+    let z1 = &mut scratch.z1[..n];
+    for ((p, q), zj) in z0.iter_mut().zip(z1.iter_mut()).zip(z) {
+        *p = zj[0];
+        *q = zj[1];
+    }
+    let max = &mut scratch.max[..n];
+    let sum = &mut scratch.sum[..n];
+    out.fill(0.0);
+    for (rows, observed, decay) in window.steps() {
+        max.fill(f64::NEG_INFINITY);
+        for (a, r) in rows.iter().enumerate() {
+            let (p, s, f) = (r.progress, r.safety, r.fixed);
+            let logits = &mut scratch.logits[a * BLOCK..a * BLOCK + n];
+            for (((b, m), &x0), &x1) in logits.iter_mut().zip(max.iter_mut()).zip(&*z0).zip(&*z1) {
+                // SplitRow::logit.
+                let v = -eta * (x0 * p + x1 * s + f);
+                *b = v;
+                *m = if v > *m { v } else { *m };
+            }
+        }
+        sum.fill(0.0);
+        for a in 0..a_n {
+            let logits = &scratch.logits[a * BLOCK..a * BLOCK + n];
+            for ((acc, &b), &m) in sum.iter_mut().zip(logits).zip(&*max) {
+                *acc += exp_branchless(b - m);
+            }
+        }
+        // log π_H(a_obs) = (l_obs − m) − ln Σ_a exp(l_a − m).
+        let obs = &scratch.logits[observed * BLOCK..observed * BLOCK + n];
+        for (((o, &b), &m), &s) in out.iter_mut().zip(obs).zip(&*max).zip(&*sum) {
+            *o += decay * (b - m - ln_branchless(s));
+        }
+    }
+    for o in out.iter_mut() {
+        if o.is_nan() {
+            *o = f64::NEG_INFINITY;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The textbook formula: log π(a_obs) = −η zᵀr̄_obs − ln Σ_a exp(−η zᵀr̄_a), summed over the
+    /// window with weights ρ^age, one particle at a time, with the library exp and ln.
+    fn reference(
+        z: [f64; 2],
+        table: &[Vec<[f64; 5]>],
+        obs: &[usize],
+        fixed: [f64; 3],
+        eta: f64,
+        rho: f64,
+    ) -> f64 {
+        let zfull = [z[0], z[1], fixed[0], fixed[1], fixed[2]];
+        let cost = |r: &[f64; 5]| r.iter().zip(&zfull).map(|(f, w)| f * w).sum::<f64>();
+        table
+            .iter()
+            .zip(obs)
+            .enumerate()
+            .map(|(age, (rows, &o))| {
+                let norm: f64 = rows.iter().map(|r| (-eta * cost(r)).exp()).sum();
+                rho.powi(age as i32) * (-eta * cost(&rows[o]) - norm.ln())
+            })
+            .sum()
+    }
+
+    proptest! {
+        #[test]
+        fn optimised_likelihood_matches_the_textbook_formula(
+            n_particles in 1usize..40,
+            n_actions in 1usize..20,
+            n_steps in 1usize..6,
+            seed in any::<u64>(),
+            eta in 0.1f64..20.0,
+            rho in 0.1f64..1.0,
+        ) {
+            use rand::{Rng, SeedableRng};
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let fixed = [rng.random_range(0.0..2.0), rng.random_range(0.0..2.0), rng.random_range(0.0..0.5)];
+            let table: Vec<Vec<[f64; 5]>> = (0..n_steps)
+                .map(|_| (0..n_actions).map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.5))).collect())
+                .collect();
+            let obs: Vec<usize> = (0..n_steps).map(|_| rng.random_range(0..n_actions)).collect();
+            let z: Vec<[f64; 2]> = (0..n_particles)
+                .map(|_| [rng.random_range(-0.5..2.5), rng.random_range(-0.5..2.5)])
+                .collect();
+            // Stored as a ring whose newest step sits in the middle, as the filter's does.
+            let head = seed as usize % n_steps;
+            let slots: Vec<usize> = (0..n_steps).map(|age| (head + age) % n_steps).collect();
+            let mut rows = vec![SplitRow::default(); n_steps * n_actions];
+            let mut observed = vec![0; n_steps];
+            for (age, &slot) in slots.iter().enumerate() {
+                for (a, r) in table[age].iter().enumerate() {
+                    rows[slot * n_actions + a] = SplitRow::new(r, fixed);
+                }
+                observed[slot] = obs[age];
+            }
+            let decay: Vec<f64> = (0..n_steps).map(|age| rho.powi(age as i32)).collect();
+            let window = Window { rows: &rows, n_actions, slots: &slots, observed: &observed, decay: &decay };
+            let mut scratch = Scratch::new(n_actions);
+            let mut out = vec![0.0; n_particles];
+            window_log_likelihoods(&z, &window, eta, &mut scratch, &mut out);
+            for (zj, got) in z.iter().zip(&out) {
+                let want = reference(*zj, &table, &obs, fixed, eta, rho);
+                prop_assert!((got - want).abs() <= 1e-12 * want.abs().max(1.0), "{got} vs {want}");
+            }
+        }
+    }
+
+    #[test]
+    fn overflowing_logits_give_minus_infinity_not_nan() {
+        let rows = [
+            SplitRow {
+                progress: 1e308,
+                safety: 0.0,
+                fixed: 0.0,
+            },
+            SplitRow::default(),
+        ];
+        let window = Window {
+            rows: &rows,
+            n_actions: 2,
+            slots: &[0],
+            observed: &[1],
+            decay: &[1.0],
+        };
+        let mut scratch = Scratch::new(2);
+        let mut out = [0.0; 3];
+        window_log_likelihoods(
+            &[[-10.0, 0.0], [1.0, 1.0], [0.0, 0.0]],
+            &window,
+            10.0,
+            &mut scratch,
+            &mut out,
+        );
+        assert_eq!(out[0], f64::NEG_INFINITY);
+        assert!(out[1].is_finite() && (out[2] + 2f64.ln()).abs() < 1e-15);
+    }
+}
