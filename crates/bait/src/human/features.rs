@@ -9,6 +9,7 @@
 //! The robot action is the robot's previous action, held: the human cannot see the robot's
 //! simultaneous choice.
 
+use super::policy::exp_branchless;
 use crate::config::HumanModelConfig;
 use crate::sim::collision::OrientedBox;
 use crate::sim::vehicle::PreparedControl;
@@ -23,6 +24,22 @@ pub const SAFETY: usize = 1;
 
 /// A feature vector r̄.
 pub type Features = [f64; N_FEATURES];
+
+/// Actions per block of [`FeatureModel::table_into`].
+const TABLE_CHUNK: usize = 16;
+
+/// The safety barrier of one action before its exponential.
+#[derive(Debug, Clone, Copy, Default)]
+struct Barrier {
+    /// The next footprints overlap.
+    collides: bool,
+    /// The footprints overlap laterally.
+    overlapping: bool,
+    /// Bumper-to-bumper gap (m, ≥ 0).
+    gap: f64,
+    /// −gap/ℓ while overlapping laterally, −gap/ℓ_far otherwise.
+    exponent: f64,
+}
 
 /// The feature map and the human action grid.
 #[derive(Debug, Clone, PartialEq)]
@@ -98,42 +115,59 @@ impl FeatureModel {
     #[inline]
     pub fn features_of(&self, s: &JointState, next: &JointState, a_h: Control) -> Features {
         let w = &self.world;
-        self.features_with_robot_box(
-            s,
-            next,
-            a_h,
-            &OrientedBox::of_car(&next.robot, w.robot.length, w.robot.width),
-        )
+        let robot_box = OrientedBox::of_car(&next.robot, w.robot.length, w.robot.width);
+        let (mut row, barrier) = self.features_before_barrier(s, next, a_h, &robot_box);
+        row[SAFETY] = self.safety(&barrier, exp_branchless(barrier.exponent));
+        row
     }
 
-    /// [`FeatureModel::features_of`] with the robot's footprint on `next` given (one robot
-    /// footprint serves a whole table).
-    #[inline]
-    fn features_with_robot_box(
+    /// r̄ with the safety entry left at 0, and what the safety barrier needs: the robot's
+    /// footprint on `next` is given (one robot footprint serves a whole table), and the
+    /// barrier's exponential is left to the caller so a table evaluates its A exponentials
+    /// in one vectorised loop.
+    #[inline(always)]
+    fn features_before_barrier(
         &self,
         s: &JointState,
         next: &JointState,
         a_h: Control,
         robot_box: &OrientedBox,
-    ) -> Features {
+    ) -> (Features, Barrier) {
         let w = &self.world;
         let hp = &w.human;
         let progress = -(next.human.x - s.human.x) / (hp.v_max * w.dt);
         let lateral = (next.robot.y - next.human.y).abs();
         let gap = ((next.robot.x - next.human.x).abs() - 0.5 * (w.robot.length + hp.length)).max(0.0);
         let overlapping = lateral < 0.5 * (w.robot.width + hp.width) + self.safety_lateral_margin;
-        let safety = if robot_box.overlaps_car(&next.human, hp.length, hp.width) {
-            1.0 + self.safety_collision
-        } else if overlapping {
-            (-gap / self.safety_length).exp()
-                + self.safety_collision * (1.0 - gap / self.safety_min_gap).max(0.0)
-        } else {
-            self.safety_far_weight * (-gap / self.safety_far_length).exp()
+        let barrier = Barrier {
+            collides: robot_box.overlaps_car(&next.human, hp.length, hp.width),
+            overlapping,
+            gap,
+            exponent: -gap
+                / if overlapping {
+                    self.safety_length
+                } else {
+                    self.safety_far_length
+                },
         };
         let lane = ((next.human.y - w.road.human_lane_y) / (0.5 * w.road.lane_width)).powi(2);
         let heading = (next.human.theta / self.heading_scale).powi(2);
         let steering = (a_h.steer / hp.steer_max).powi(2);
-        [progress, safety, lane, heading, steering]
+        ([progress, 0.0, lane, heading, steering], barrier)
+    }
+
+    /// The safety feature from its barrier and `e` = exp(`barrier.exponent`): the barrier's
+    /// full height on a collision, exp(−gap/ℓ) plus the linear collision barrier while the
+    /// footprints overlap laterally, the far-field term w_far·exp(−gap/ℓ_far) otherwise.
+    #[inline(always)]
+    fn safety(&self, barrier: &Barrier, e: f64) -> f64 {
+        if barrier.collides {
+            1.0 + self.safety_collision
+        } else if barrier.overlapping {
+            e + self.safety_collision * (1.0 - barrier.gap / self.safety_min_gap).max(0.0)
+        } else {
+            self.safety_far_weight * e
+        }
     }
 
     /// r̄(s, a_R, a_H) for one human action.
@@ -145,17 +179,40 @@ impl FeatureModel {
 
     /// The A × 5 feature table of state `s` with the robot's held action `a_r`, into `out`
     /// (its length must be A). It does not depend on z, so one table serves every particle.
+    #[inline(always)]
     pub fn table_into(&self, s: &JointState, a_r: Control, out: &mut [Features]) {
         debug_assert_eq!(out.len(), self.actions.len());
         let w = &self.world;
         let robot_next = w.robot.advance(s.robot, a_r, w.dt, w.substeps);
         let robot_box = OrientedBox::of_car(&robot_next, w.robot.length, w.robot.width);
-        for ((row, &a_h), p) in out.iter_mut().zip(&self.actions).zip(&self.prepared) {
-            let next = JointState {
-                robot: robot_next,
-                human: w.human.advance_prepared(s.human, p, w.dt, w.substeps),
-            };
-            *row = self.features_with_robot_box(s, &next, a_h, &robot_box);
+        let mut barriers = [Barrier::default(); TABLE_CHUNK];
+        let mut e = [0.0; TABLE_CHUNK];
+        for ((rows, acts), preps) in out
+            .chunks_mut(TABLE_CHUNK)
+            .zip(self.actions.chunks(TABLE_CHUNK))
+            .zip(self.prepared.chunks(TABLE_CHUNK))
+        {
+            let n = rows.len();
+            for ((((row, &a_h), p), b), x) in rows
+                .iter_mut()
+                .zip(acts)
+                .zip(preps)
+                .zip(&mut barriers)
+                .zip(&mut e)
+            {
+                let next = JointState {
+                    robot: robot_next,
+                    human: w.human.advance_prepared(s.human, p, w.dt, w.substeps),
+                };
+                (*row, *b) = self.features_before_barrier(s, &next, a_h, &robot_box);
+                *x = b.exponent;
+            }
+            for x in e[..n].iter_mut() {
+                *x = exp_branchless(*x);
+            }
+            for ((row, b), &x) in rows.iter_mut().zip(&barriers).zip(&e) {
+                row[SAFETY] = self.safety(b, x);
+            }
         }
     }
 

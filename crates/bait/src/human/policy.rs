@@ -192,6 +192,7 @@ pub fn log_prob_of(rows: &[SplitRow], observed: usize, z: [f64; 2], eta: f64) ->
 ///
 /// The weights exp(l_a − max l) are evaluated [`EXPECTATION_CHUNK`] actions at a time with
 /// [`exp_branchless`] (a loop that vectorises); the sums run over the actions in order.
+#[inline(always)]
 pub fn expected_action(table: &[Features], actions: &[Control], z: &[f64; N_FEATURES], eta: f64) -> Control {
     let m = table
         .iter()

@@ -105,7 +105,13 @@ impl Rollouts {
         let first = surrogate.human_action(start, table);
         for k in 0..self.k {
             let out = self.slices(k);
-            roll(start, surrogate, out, table, Some(first));
+            pulp::Arch::new().dispatch(Roll {
+                start,
+                surrogate,
+                out,
+                table,
+                first: Some(first),
+            });
         }
     }
 
@@ -140,7 +146,13 @@ impl Rollouts {
                         z,
                         interacting,
                     };
-                    roll(&start, surrogate, out, table, Some(first));
+                    pulp::Arch::new().dispatch(Roll {
+                        start: &start,
+                        surrogate,
+                        out,
+                        table,
+                        first: Some(first),
+                    });
                 },
             );
     }
@@ -149,7 +161,13 @@ impl Rollouts {
     pub fn run_one(&mut self, k: usize, surrogate: &Surrogate, table: &mut [Features]) {
         let start = self.start;
         let out = self.slices(k);
-        roll(&start, surrogate, out, table, None);
+        pulp::Arch::new().dispatch(Roll {
+            start: &start,
+            surrogate,
+            out,
+            table,
+            first: None,
+        });
     }
 
     /// Rollout `k`'s H entries of every array.
@@ -178,8 +196,36 @@ struct RolloutSlices<'a> {
     interacting: &'a mut [bool],
 }
 
-/// Rolls one sequence (`out.actions`) out from `start`, filling the rest of `out`;
-/// `first` is the surrogate's human action at `start` when already known.
+/// One rollout to run under `pulp`'s dispatch, so the surrogate's loops (inlined into it)
+/// are compiled for the widest instruction set the CPU offers: `out.actions` rolled out from
+/// `start`, filling the rest of `out`; `first` is the surrogate's human action at `start`
+/// when already known; `table` is scratch of A rows.
+struct Roll<'a, 'o> {
+    start: &'a SurrogateState,
+    surrogate: &'a Surrogate,
+    out: RolloutSlices<'o>,
+    table: &'a mut [Features],
+    first: Option<Control>,
+}
+
+impl pulp::WithSimd for Roll<'_, '_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let Self {
+            start,
+            surrogate,
+            out,
+            table,
+            first,
+        } = self;
+        roll(start, surrogate, out, table, first);
+    }
+}
+
+/// The body of [`Roll`].
+#[inline(always)]
 fn roll(
     start: &SurrogateState,
     surrogate: &Surrogate,

@@ -138,7 +138,7 @@ impl Surrogate {
     }
 
     /// The predicted human action at `s` (step (i)); `table` is scratch of length A.
-    #[inline]
+    #[inline(always)]
     pub fn human_action(&self, s: &SurrogateState, table: &mut [Features]) -> Control {
         self.features.table_into(&s.state, s.held, table);
         let actions = self.features.actions();
@@ -177,7 +177,7 @@ impl Surrogate {
     }
 
     /// One surrogate step (i)–(iii) with robot action `a_r` (clipped to the robot's bounds).
-    #[inline]
+    #[inline(always)]
     pub fn step(&self, s: &SurrogateState, a_r: Control, table: &mut [Features]) -> SurrogateStep {
         let human = self.human_action(s, table);
         self.step_with_human(s, a_r, human)
@@ -186,7 +186,7 @@ impl Surrogate {
     /// Steps (ii)–(iii) with the human action of step (i) already known: `human` must be
     /// [`Surrogate::human_action`] of `s` (it does not depend on `a_r`, so rollouts from a
     /// common state share it).
-    #[inline]
+    #[inline(always)]
     pub fn step_with_human(&self, s: &SurrogateState, a_r: Control, human: Control) -> SurrogateStep {
         let a_r = self.world().robot.clip(a_r);
         let after = self.world().propagate(&s.state, a_r, human);

@@ -60,7 +60,7 @@ impl OrientedBox {
             half_length: 0.5 * r.length,
             half_width: 0.5 * r.width,
             axes: [(c, s), (-s, c)],
-            radius: 0.5 * r.length.hypot(r.width),
+            radius: 0.5 * (r.length * r.length + r.width * r.width).sqrt(),
         }
     }
 
@@ -76,7 +76,7 @@ impl OrientedBox {
     #[inline]
     pub fn overlaps_car(&self, car: &VehicleState, length: f64, width: f64) -> bool {
         let d = (car.x - self.cx, car.y - self.cy);
-        let reach = (self.radius + 0.5 * length.hypot(width)) * (1.0 + 1e-6);
+        let reach = (self.radius + 0.5 * (length * length + width * width).sqrt()) * (1.0 + 1e-6);
         if d.0 * d.0 + d.1 * d.1 > reach * reach {
             return false;
         }
