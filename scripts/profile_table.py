@@ -55,6 +55,11 @@ def frames(lines):
     return out
 
 
+# The branch-free exp/ln live in policy.rs but serve every caller: their samples go to the
+# caller's kind.
+SHARED = ("exp_branchless", "ln_branchless")
+
+
 def classify(fr):
     phase = "bookkeeping"
     for sym, src in reversed(fr):
@@ -63,7 +68,13 @@ def classify(fr):
             phase = hit
             break
     kind = "bookkeeping"
+    if any("Objective::score" in sym for sym, _ in fr):
+        kind = "costs"
     for sym, src in fr:
+        if kind == "costs":
+            break
+        if any(k in sym for k in SHARED):
+            continue
         hit = next((k for k, keys in KINDS if any(x in sym or x in src for x in keys)), None)
         if hit:
             kind = hit

@@ -89,6 +89,9 @@ enum Command {
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
+        /// Also draw the scaling figure (bench_scaling.svg / .png) into this folder.
+        #[arg(long)]
+        figure: Option<PathBuf>,
     },
     /// Print the default configuration (every parameter, as TOML).
     Config,
@@ -276,6 +279,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             episodes,
             config,
             json,
+            figure,
         } => {
             let kind = parse_controller(&controller)?;
             let common = Common {
@@ -301,6 +305,11 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                     cfg.planner.parallel_min_samples
                 );
                 print!("{}", bait_lab::bench::render_bench(&rows));
+            }
+            if let Some(dir) = figure {
+                for path in bait_lab::plot::write_bench_figure(&rows, &dir)? {
+                    eprintln!("wrote {}", path.display());
+                }
             }
             Ok(())
         }

@@ -4,7 +4,8 @@
 //! Each row plays real episodes of `bait-adapt` against the simulated human on the calling
 //! thread (the runner's own per-step timers), so the numbers are those of the experiment,
 //! not of a synthetic loop. From `planner.parallel_min_samples` samples on, the planner's
-//! rollouts run on the rayon pool.
+//! rollouts run on the rayon pool (`threads` in each row); below it, everything runs on the
+//! calling thread.
 
 use crate::runner::{run_trial, RunError};
 use crate::summary::Percentiles;
@@ -24,22 +25,36 @@ pub struct BenchRow {
     pub n_z: usize,
     /// Steps timed.
     pub steps: usize,
+    /// Threads the row's planner used (1 below `planner.parallel_min_samples`, the rayon
+    /// pool's size from there on); the filter always runs on one thread.
+    pub threads: usize,
     /// Filter update (ms).
     pub filter_ms: Percentiles,
     /// Planner decision (ms).
     pub plan_ms: Percentiles,
     /// Whole control step, filter plus planner (ms).
     pub step_ms: Percentiles,
+    /// The paper's 110 ms per step divided by the median step time (how many times faster).
+    pub ratio_to_paper: f64,
 }
 
-/// The default grid: the paper's sizes, then K ∈ {1 000, 10 000}, then larger particle sets.
-pub const DEFAULT_GRID: [(usize, usize, usize); 5] = [
+/// The default grid: the paper's sizes (K = 100, N_φ × N_z = 20 × 50), then K scaled at the
+/// paper's particles, then N_φ·N_z scaled at the paper's K.
+pub const DEFAULT_GRID: [(usize, usize, usize); 8] = [
     (100, 20, 50),
+    (300, 20, 50),
     (1_000, 20, 50),
+    (3_000, 20, 50),
     (10_000, 20, 50),
+    (100, 20, 100),
     (100, 40, 100),
     (100, 100, 100),
 ];
+
+/// K of the paper (the particle sweep's K).
+pub const PAPER_SAMPLES: usize = 100;
+/// N_φ·N_z of the paper (the K sweep's particle count).
+pub const PAPER_PARTICLES: usize = 20 * 50;
 
 /// Times `episodes` episodes of `controller` for each (K, N_φ, N_z) of `grid`.
 pub fn run_bench(
@@ -57,14 +72,19 @@ pub fn run_bench(
             cfg.experiment.episodes = episodes;
             let trial = run_trial(&cfg, controller, 0)?;
             let t = &trial.timing;
+            let parallel =
+                cfg.planner.parallel_min_samples > 0 && samples >= cfg.planner.parallel_min_samples;
+            let step_ms = Percentiles::of(t.iter().map(|x| x.filter_ms + x.plan_ms).collect());
             Ok(BenchRow {
                 samples,
                 n_phi,
                 n_z,
                 steps: t.len(),
+                threads: if parallel { rayon::current_num_threads() } else { 1 },
                 filter_ms: Percentiles::of(t.iter().map(|x| x.filter_ms).collect()),
                 plan_ms: Percentiles::of(t.iter().map(|x| x.plan_ms).collect()),
-                step_ms: Percentiles::of(t.iter().map(|x| x.filter_ms + x.plan_ms).collect()),
+                ratio_to_paper: crate::paper::STEP_TIME_S * 1e3 / step_ms.median.max(1e-9),
+                step_ms,
             })
         })
         .collect()
@@ -75,18 +95,19 @@ pub fn render_bench(rows: &[BenchRow]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{:>7} {:>5} {:>5} {:>6} | {:>9} {:>9} | {:>9} {:>9} | {:>9} {:>9} | {:>8}",
-        "K", "N_phi", "N_z", "steps", "filter", "p99", "plan", "p99", "step", "p99", "vs 110ms"
+        "{:>7} {:>5} {:>5} {:>6} {:>7} | {:>9} {:>9} | {:>9} {:>9} | {:>9} {:>9} | {:>8}",
+        "K", "N_phi", "N_z", "steps", "threads", "filter", "p99", "plan", "p99", "step", "p99", "vs 110ms"
     );
     for r in rows {
-        let ratio = crate::paper::STEP_TIME_S * 1e3 / r.step_ms.median.max(1e-9);
+        let ratio = r.ratio_to_paper;
         let _ = writeln!(
             s,
-            "{:>7} {:>5} {:>5} {:>6} | {:>7.3}ms {:>7.3}ms | {:>7.3}ms {:>7.3}ms | {:>7.3}ms {:>7.3}ms | {:>7.0}x",
+            "{:>7} {:>5} {:>5} {:>6} {:>7} | {:>7.3}ms {:>7.3}ms | {:>7.3}ms {:>7.3}ms | {:>7.3}ms {:>7.3}ms | {:>7.0}x",
             r.samples,
             r.n_phi,
             r.n_z,
             r.steps,
+            r.threads,
             r.filter_ms.median,
             r.filter_ms.p99,
             r.plan_ms.median,
@@ -97,4 +118,35 @@ pub fn render_bench(rows: &[BenchRow]) -> String {
         );
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rows_report_threads_and_the_ratio_to_the_paper() {
+        let mut cfg = Config::default();
+        cfg.experiment.steps = 4;
+        cfg.planner.parallel_min_samples = 16;
+        let rows = run_bench(&cfg, ControllerKind::BaitAdapt, &[(8, 2, 3), (16, 2, 3)], 1).unwrap();
+        assert_eq!(
+            (rows[0].samples, rows[0].n_phi, rows[0].n_z, rows[0].steps),
+            (8, 2, 3, 4)
+        );
+        assert_eq!(rows[0].threads, 1);
+        assert_eq!(rows[1].threads, rayon::current_num_threads());
+        for r in &rows {
+            assert!((r.ratio_to_paper - 110.0 / r.step_ms.median).abs() <= 1e-9 * r.ratio_to_paper);
+        }
+        let json = serde_json::to_value(&rows).unwrap();
+        for key in ["samples", "n_phi", "n_z", "threads", "ratio_to_paper"] {
+            assert!(json[0].get(key).is_some(), "{key}");
+        }
+        for key in ["step_ms", "filter_ms", "plan_ms"] {
+            assert!(json[0][key].get("median").is_some() && json[0][key].get("p99").is_some());
+        }
+        let table = render_bench(&rows);
+        assert!(table.contains("threads") && table.lines().count() == 3, "{table}");
+    }
 }

@@ -21,6 +21,7 @@
 
 mod axes;
 mod beliefs;
+mod bench_scaling;
 mod lane_progress;
 mod palette;
 mod svg;
@@ -155,6 +156,33 @@ pub fn draw_figures(
             svg: timing::draw(runs, opts),
         },
     ])
+}
+
+/// Basename of the `bait bench` scaling figure.
+pub const BENCH_FIGURE_NAME: &str = "bench_scaling";
+
+/// Writes the `bait bench` figure — step time against K at the paper's particles, filter
+/// time against N_φ·N_z at the paper's K, log–log with the linear-scaling line and the
+/// paper's 110 ms — as `bench_scaling.svg` and `.png` into `dir` (created if missing),
+/// atomically, and returns the two paths.
+pub fn write_bench_figure(rows: &[crate::bench::BenchRow], dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
+    let opts = FigureOptions::default();
+    let svg = bench_scaling::draw(
+        rows,
+        crate::bench::PAPER_SAMPLES,
+        crate::bench::PAPER_PARTICLES,
+        opts.reference_step_ms,
+    );
+    let png = svg::render_png(&svg, opts.png_scale, BENCH_FIGURE_NAME)?;
+    std::fs::create_dir_all(dir).map_err(|source| WriteError::Io {
+        path: dir.display().to_string(),
+        source,
+    })?;
+    let svg_path = dir.join(format!("{BENCH_FIGURE_NAME}.svg"));
+    write_atomic(&svg_path, svg.as_bytes())?;
+    let png_path = dir.join(format!("{BENCH_FIGURE_NAME}.png"));
+    write_atomic(&png_path, &png)?;
+    Ok(vec![svg_path, png_path])
 }
 
 /// Writes every figure with the paper's options; see [`write_figures_with`].

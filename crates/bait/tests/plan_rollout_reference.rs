@@ -1,0 +1,137 @@
+//! The optimised rollouts (shared first step, prepared grid controls, boxed collision test with
+//! its early exit, vectorised branch-free exponentials, `pulp` dispatch) against a
+//! straightforward reference written from the textbook formulas: per action the joint
+//! physics step and the five features of SPEC §2 with the library `exp`, the expected action
+//! Σ_a a·exp(−η zᵀr̄_a) / Σ_a exp(−η zᵀr̄_a) without any shift, then the physics step and the
+//! latent step. Agreement to 1e-12 relative on random starts, posteriors and sequences.
+
+use bait::config::Config;
+use bait::filter::Posterior;
+use bait::plan::{HumanPredictor, Rollouts, Surrogate, SurrogateState};
+use bait::sim::{Control, JointState, VehicleState};
+use proptest::prelude::*;
+
+/// r̄(s, a_R, a_H) by the formulas of SPEC §2, one action at a time.
+fn reference_features(
+    cfg: &Config,
+    sur: &Surrogate,
+    s: &JointState,
+    held: Control,
+    a_h: Control,
+) -> [f64; 5] {
+    let w = sur.world();
+    let h = &cfg.human;
+    let next = w.propagate(s, held, a_h);
+    let progress = -(next.human.x - s.human.x) / (w.human.v_max * w.dt);
+    let lateral = (next.robot.y - next.human.y).abs();
+    let gap = ((next.robot.x - next.human.x).abs() - 0.5 * (w.robot.length + w.human.length)).max(0.0);
+    let safety = if w.collides(&next) {
+        1.0 + h.safety_collision
+    } else if lateral < 0.5 * (w.robot.width + w.human.width) + h.safety_lateral_margin {
+        (-gap / h.safety_length).exp() + h.safety_collision * (1.0 - gap / h.safety_min_gap).max(0.0)
+    } else {
+        h.safety_far_weight * (-gap / h.safety_far_length).exp()
+    };
+    let lane = ((next.human.y - w.road.human_lane_y) / (0.5 * w.road.lane_width)).powi(2);
+    let heading = (next.human.theta / h.heading_scale).powi(2);
+    let steering = (a_h.steer / w.human.steer_max).powi(2);
+    [progress, safety, lane, heading, steering]
+}
+
+/// One reference rollout: the states s^{t+1} and predicted human actions.
+fn reference_rollout(
+    cfg: &Config,
+    sur: &Surrogate,
+    start: &SurrogateState,
+    actions: &[Control],
+) -> Vec<(JointState, Control)> {
+    let eta = cfg.human.eta;
+    let mut s = *start;
+    let mut out = Vec::new();
+    for &a in actions {
+        let a_r = sur.world().robot.clip(a);
+        let (mut norm, mut steer, mut accel) = (0.0, 0.0, 0.0);
+        for &a_h in sur.features().actions() {
+            let r = reference_features(cfg, sur, &s.state, s.held, a_h);
+            let weight = (-eta * r.iter().zip(&s.z).map(|(f, z)| f * z).sum::<f64>()).exp();
+            norm += weight;
+            steer += weight * a_h.steer;
+            accel += weight * a_h.accel;
+        }
+        let human = Control::new(steer / norm, accel / norm);
+        let after = sur.world().propagate(&s.state, a_r, human);
+        let interacting = sur.world().interacting(&after);
+        let (phi, b_y, z) = sur.latent_step(&s, &after, interacting);
+        out.push((after, human));
+        s = SurrogateState {
+            state: after,
+            held: a_r,
+            phi,
+            z,
+            b_y,
+        };
+    }
+    out
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-12 * a.abs().max(b.abs()).max(1.0)
+}
+
+fn car() -> impl Strategy<Value = VehicleState> {
+    (-5.0f64..25.0, -1.0f64..11.0, -0.3f64..0.3, 0.0f64..1.75).prop_map(|(x, y, theta, v)| VehicleState {
+        x,
+        y,
+        theta,
+        v,
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    #[test]
+    fn optimised_rollouts_match_the_reference(
+        robot in car(),
+        human in car(),
+        held in (-0.5f64..0.5, -0.5f64..0.5),
+        phi in 0.01f64..0.99,
+        z in (0.0f64..2.0, 0.0f64..2.0),
+        b_y in 0.0f64..1.0,
+        seq in prop::collection::vec((-0.7f64..0.7, -0.7f64..0.7), 24),
+    ) {
+        let cfg = Config::default();
+        let sur = Surrogate::new(&cfg, HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta });
+        let posterior = Posterior { phi, z: [z.0, z.1, 1.0, 1.0, 0.1], b_y };
+        let start = sur.start(&JointState { robot, human }, Control::new(held.0, held.1), &posterior);
+        let (k, h) = (4, 6);
+        let mut ro = Rollouts::new(k, h);
+        for (a, &(d, u)) in ro.actions.iter_mut().zip(&seq) {
+            *a = Control::new(d, u);
+        }
+        let sequences: Vec<Vec<Control>> = (0..k).map(|i| ro.sequence(i).to_vec()).collect();
+        let mut table = vec![[0.0; 5]; sur.features().n_actions()];
+        ro.run(&start, &sur, &mut table);
+        let mut par = Rollouts::new(k, h);
+        par.actions.clone_from(&sequences.concat());
+        par.run_parallel(&start, &sur);
+        prop_assert_eq!(&ro, &par);
+        for (i, seq) in sequences.iter().enumerate() {
+            for (t, (state, human)) in reference_rollout(&cfg, &sur, &start, seq).into_iter().enumerate() {
+                let j = ro.idx(i, t);
+                let got = ro.states[j];
+                for (g, w) in [
+                    (got.human.x, state.human.x),
+                    (got.human.y, state.human.y),
+                    (got.human.theta, state.human.theta),
+                    (got.human.v, state.human.v),
+                    (ro.human_actions[j].steer, human.steer),
+                    (ro.human_actions[j].accel, human.accel),
+                ] {
+                    prop_assert!(close(g, w), "rollout {i} step {t}: {g} vs {w}");
+                }
+                prop_assert_eq!(got.robot, state.robot);
+            }
+        }
+    }
+}
