@@ -236,6 +236,48 @@ mod tests {
     }
 
     #[test]
+    fn every_instruction_set_gives_the_same_bits() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let n_actions = 15;
+        let rows: Vec<SplitRow> = (0..3 * n_actions)
+            .map(|_| SplitRow {
+                progress: rng.random_range(-1.0..0.0),
+                safety: rng.random_range(0.0..6.0),
+                fixed: rng.random_range(0.0..2.0),
+            })
+            .collect();
+        let window = Window {
+            rows: &rows,
+            n_actions,
+            slots: &[1, 0, 2],
+            observed: &[3, 14, 7],
+            decay: &[1.0, 0.7, 0.49],
+        };
+        let z: Vec<[f64; 2]> = (0..203)
+            .map(|_| [rng.random_range(-0.5..2.5), rng.random_range(-0.5..2.5)])
+            .collect();
+        let run = |arch: pulp::Arch| {
+            let mut scratch = Scratch::new(n_actions);
+            let mut out = vec![0.0; z.len()];
+            arch.dispatch(WindowPass {
+                z: &z,
+                window: &window,
+                eta: 10.0,
+                scratch: &mut scratch,
+                out: &mut out,
+            });
+            out.iter().map(|x| x.to_bits()).collect::<Vec<u64>>()
+        };
+        let scalar = run(pulp::Arch::Scalar);
+        assert_eq!(run(pulp::Arch::new()), scalar);
+        #[cfg(target_arch = "x86_64")]
+        if let Some(v3) = pulp::x86::V3::try_new() {
+            assert_eq!(run(pulp::Arch::V3(v3)), scalar);
+        }
+    }
+
+    #[test]
     fn overflowing_logits_give_minus_infinity_not_nan() {
         let rows = [
             SplitRow {
