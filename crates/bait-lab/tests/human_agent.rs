@@ -17,7 +17,7 @@ struct ReplayedDriver {
 impl HumanAgent for ReplayedDriver {
     fn act(&mut self, view: &HumanView<'_>) -> usize {
         self.steps += 1;
-        let accel = if self.steps % 3 == 0 { 0.0 } else { 0.25 };
+        let accel = if self.steps.is_multiple_of(3) { 0.0 } else { 0.25 };
         view.features
             .nearest_action(Control::new(-0.2 * view.state.human.theta, accel))
     }
