@@ -17,11 +17,200 @@ fn p_text(p: f64) -> String {
     }
 }
 
+/// `p < 0.001` or `p = 0.123`.
+fn p_relation(p: f64) -> String {
+    if p < 0.001 {
+        "p < 0.001".into()
+    } else {
+        format!("p = {p:.3}")
+    }
+}
+
 /// The summary's controllers in `order` (names missing from `order` follow, sorted).
 fn ordered<'a>(summary: &'a Summary, order: &[&str]) -> Vec<(&'a String, &'a ControllerSummary)> {
     let mut rows: Vec<_> = summary.controllers.iter().collect();
     rows.sort_by_key(|(name, _)| order.iter().position(|o| o == name).unwrap_or(order.len()));
     rows
+}
+
+/// One of the paper's §V findings, checked against a reproduction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Finding {
+    /// What the paper reports (or the issue requires), in words.
+    pub claim: String,
+    /// The paper's figure, where it gives one.
+    pub paper: String,
+    /// What we measured.
+    pub ours: String,
+    /// Whether our measurement reproduces the claim (`None` when a controller is missing).
+    pub reproduced: Option<bool>,
+}
+
+/// The post-hoc or ablation test between `a` and `b` (either order), with the sign of the
+/// mean difference turned to `a − b`.
+fn pair<'a>(stats: &'a Stats, a: &str, b: &str) -> Option<(f64, &'a crate::stats::PairwiseT)> {
+    stats.posthoc.iter().chain(&stats.ablation).find_map(|t| {
+        if t.a == a && t.b == b {
+            Some((t.mean_diff, t))
+        } else if t.a == b && t.b == a {
+            Some((-t.mean_diff, t))
+        } else {
+            None
+        }
+    })
+}
+
+/// Mean of the first (`late` = false) or last five entries of a per-episode series.
+fn five(series: &[f64], late: bool) -> f64 {
+    let n = series.len().min(5);
+    if n == 0 {
+        return f64::NAN;
+    }
+    let part = if late {
+        &series[series.len() - n..]
+    } else {
+        &series[..n]
+    };
+    part.iter().sum::<f64>() / n as f64
+}
+
+/// Significance level of the post-hoc claims ("≈" means p above it, "above" p below the
+/// strict one) *\[paper: Bonferroni-corrected, α = 0.05; "all pairwise p < 0.001"\]*.
+const ALPHA: f64 = 0.05;
+/// The strict level of the paper's "p < 0.001" claims.
+const ALPHA_STRICT: f64 = 0.001;
+
+/// Checks every §V finding of the paper (and the mechanism behind it) against a reproduction:
+/// the post-hoc relations, collisions, magnitudes, the exploitation mechanism from the
+/// per-episode summary, and Table I's estimation accuracy for the BAIT variants.
+pub fn findings(summary: &Summary, stats: &Stats) -> Vec<Finding> {
+    let mut out = Vec::new();
+    let c = |n: &str| summary.controllers.get(n);
+    // Post-hoc relations on the trial totals.
+    let same = |a: &str, b: &str| {
+        let ours = pair(stats, a, b).map(|(d, t)| {
+            (
+                format!("Δ = {d:.1}, {}", p_relation(t.p_bonferroni)),
+                t.p_bonferroni > ALPHA,
+            )
+        });
+        Finding {
+            claim: format!("{a} ≈ {b}"),
+            paper: "p > 0.05".into(),
+            ours: ours.as_ref().map_or("—".into(), |o| o.0.clone()),
+            reproduced: ours.map(|o| o.1),
+        }
+    };
+    let above = |a: &str, b: &str| {
+        let ours = pair(stats, a, b).map(|(d, t)| {
+            (
+                format!("Δ = {d:.1}, {}", p_relation(t.p_bonferroni)),
+                d > 0.0 && t.p_bonferroni < ALPHA_STRICT,
+            )
+        });
+        Finding {
+            claim: format!("{a} > {b}"),
+            paper: "p < 0.001".into(),
+            ours: ours.as_ref().map_or("—".into(), |o| o.0.clone()),
+            reproduced: ours.map(|o| o.1),
+        }
+    };
+    out.push(same("stackelberg", "bait-trust"));
+    for a in ["stackelberg", "bait-trust"] {
+        for b in ["bait-infl", "belief-entropy-stackelberg"] {
+            out.push(above(a, b));
+        }
+    }
+    out.push(same("bait-infl", "belief-entropy-stackelberg"));
+    out.push(above("stackelberg", "bait-adapt"));
+    out.push(above("bait-trust", "bait-adapt"));
+    out.push(above("bait-adapt", "bait-infl"));
+    out.push(above("bait-adapt", "belief-entropy-stackelberg"));
+    out.push(same("transparent-assertive", "bait-trust"));
+    out.push(above("transparent-assertive", "bait-infl"));
+    // Collisions.
+    let collisions: usize = summary.controllers.values().map(|c| c.collisions).sum();
+    out.push(Finding {
+        claim: "no collision".into(),
+        paper: "—".into(),
+        ours: format!("{collisions} in all controllers' episodes"),
+        reproduced: Some(collisions == 0),
+    });
+    // Magnitudes.
+    let gap = c("bait-trust")
+        .zip(c("bait-infl"))
+        .map(|(t, i)| t.lane_progress_total.mean - i.lane_progress_total.mean);
+    out.push(Finding {
+        claim: "bait-trust − bait-infl ≥ 300".into(),
+        paper: format!("{:.0}", paper::LANE_PROGRESS[0].1 - paper::LANE_PROGRESS[1].1),
+        ours: gap.map_or("—".into(), |g| format!("{g:.0}")),
+        reproduced: gap.map(|g| g >= 300.0),
+    });
+    out.push(Finding {
+        claim: "RM-ANOVA F ≥ 100".into(),
+        paper: format!("{:.2}", paper::ANOVA_F),
+        ours: format!("{:.2}", stats.rm_anova.f),
+        reproduced: Some(stats.rm_anova.f >= 100.0),
+    });
+    // Mechanism: the static policies are read as yielding and exploited.
+    for n in ["stackelberg", "bait-trust"] {
+        let phi = c(n)
+            .and_then(|c| c.phi_gt_end_per_episode.as_ref())
+            .map(|v| five(v, true));
+        out.push(Finding {
+            claim: format!(
+                "{n}: the human believes the robot yields (mean φ^GT at the end of episodes 16–20 > 0.6)"
+            ),
+            paper: "\"the human becomes assertive upon perceiving that the robot will yield\"".into(),
+            ours: phi.map_or("—".into(), |p| format!("{p:.2}")),
+            reproduced: phi.map(|p| p > 0.6),
+        });
+        let merge = c(n).map(|c| {
+            (
+                five(&c.merge_success_per_episode, false),
+                five(&c.merge_success_per_episode, true),
+            )
+        });
+        out.push(Finding {
+            claim: format!("{n}: merge success falls by ≥ 0.15 from episodes 1–5 to 16–20"),
+            paper: "secures the merge early, then the human exploits it".into(),
+            ours: merge.map_or("—".into(), |(e, l)| format!("{e:.2} → {l:.2}")),
+            reproduced: merge.map(|(e, l)| e - l >= 0.15),
+        });
+    }
+    for n in ["bait-infl", "belief-entropy-stackelberg"] {
+        let late = c(n).map(|c| five(&c.merge_success_per_episode, true));
+        out.push(Finding {
+            claim: format!("{n}: influence holds (merge success in episodes 16–20 ≥ 0.6)"),
+            paper: "maintains influence".into(),
+            ours: late.map_or("—".into(), |l| format!("{l:.2}")),
+            reproduced: late.map(|l| l >= 0.6),
+        });
+    }
+    // Estimation (Table I).
+    for n in ["bait-trust", "bait-infl", "bait-adapt"] {
+        let m = |k: &str| c(n).and_then(|c| c.table1.get(k)).map(|v| v.mean);
+        let row = paper::table1_row(n);
+        for (k, label, col, ok) in [
+            (
+                "phi_mse",
+                "φ MSE ≤ 0.06",
+                1,
+                (|v: f64| v <= 0.06) as fn(f64) -> bool,
+            ),
+            ("z_cos", "z cos ≥ 0.93", 3, |v| v >= 0.93),
+            ("ade_h", "H-ADE ≤ 0.7", 5, |v| v <= 0.7),
+        ] {
+            let v = m(k);
+            out.push(Finding {
+                claim: format!("{n}: {label}"),
+                paper: row.map_or("—".into(), |r| format!("{:.2}", r[col].0)),
+                ours: v.map_or("—".into(), |v| format!("{v:.3}")),
+                reproduced: v.map(ok),
+            });
+        }
+    }
+    out
 }
 
 /// Renders the report, controllers in `order`; figure paths are made relative to `out`.
@@ -50,27 +239,52 @@ pub fn render_report(
         cfg.filter.n_z
     );
 
+    let found = findings(summary, stats);
+    let n_ok = found.iter().filter(|f| f.reproduced == Some(true)).count();
+    let _ = writeln!(
+        s,
+        "## Findings of paper §V: {n_ok} of {} reproduced\n",
+        found.len()
+    );
+    let _ = writeln!(s, "| finding | paper | ours | reproduced |");
+    let _ = writeln!(s, "|---|---|---|---|");
+    for f in &found {
+        let verdict = match f.reproduced {
+            Some(true) => "yes",
+            Some(false) => "**no**",
+            None => "— (not run)",
+        };
+        let _ = writeln!(s, "| {} | {} | {} | {verdict} |", f.claim, f.paper, f.ours);
+    }
+    let _ = writeln!(s);
+
     let _ = writeln!(s, "## Task performance: total human lane progress per trial\n");
     let _ = writeln!(
         s,
-        "| controller | ours: mean ± SE | paper | merge success | collisions | eps 1–5 | eps 16–20 |"
+        "| controller | ours: mean ± SE | paper | merge success | collisions | progress eps 1–5 | eps 16–20 | merge eps 1–5 → 16–20 | φ^GT at episode end, 1–5 → 16–20 |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
     for (name, c) in ordered(summary, order) {
         let paper = paper::LANE_PROGRESS
             .iter()
             .find(|(n, _, _)| n == name)
             .map(|(_, m, se)| se.map_or(format!("{m:.2}"), |se| format!("{m:.2} ± {se:.2}")))
             .unwrap_or_else(|| "—".into());
-        let early =
-            c.lane_progress_per_episode.iter().take(5).sum::<f64>() / 5f64.min(c.episodes as f64).max(1.0);
-        let late_n = c.episodes.min(5);
-        let late =
-            c.lane_progress_per_episode.iter().rev().take(late_n).sum::<f64>() / (late_n.max(1) as f64);
+        let early = five(&c.lane_progress_per_episode, false);
+        let late = five(&c.lane_progress_per_episode, true);
+        let merge = &c.merge_success_per_episode;
+        let phi = c.phi_gt_end_per_episode.as_ref().map_or("—".into(), |v| {
+            format!("{:.2} → {:.2}", five(v, false), five(v, true))
+        });
         let _ = writeln!(
             s,
-            "| {name} | {:.1} ± {:.1} | {paper} | {:.3} | {} | {early:.1} | {late:.1} |",
-            c.lane_progress_total.mean, c.lane_progress_total.se, c.merge_success_rate, c.collisions
+            "| {name} | {:.1} ± {:.1} | {paper} | {:.3} | {} | {early:.1} | {late:.1} | {:.2} → {:.2} | {phi} |",
+            c.lane_progress_total.mean,
+            c.lane_progress_total.se,
+            c.merge_success_rate,
+            c.collisions,
+            five(merge, false),
+            five(merge, true)
         );
     }
     let mut ranking: Vec<(&String, f64)> = summary
@@ -179,4 +393,151 @@ pub fn render_report(
         let _ = writeln!(s, "![{stem}]({})\n", rel.display());
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::reproduce::ANOVA_CONTROLLERS;
+    use crate::stats::{bonferroni, pairwise_paired_t, rm_anova, LongTable};
+    use crate::summary::{MeanSe, Percentiles};
+
+    /// A controller summary with the given totals' mean, per-episode merge success and
+    /// end-of-episode φ^GT.
+    fn controller(mean: f64, merge: [f64; 2], phi: [f64; 2]) -> ControllerSummary {
+        let series = |v: [f64; 2]| (0..20).map(|e| if e < 10 { v[0] } else { v[1] }).collect();
+        let table1 = [("phi_mse", 0.03), ("z_cos", 0.95), ("ade_h", 0.6)]
+            .into_iter()
+            .map(|(k, v)| {
+                (
+                    k.to_string(),
+                    crate::metrics::MeanStd {
+                        mean: v,
+                        std: 0.0,
+                        n: 1,
+                    },
+                )
+            })
+            .collect();
+        let zero = Percentiles {
+            median: 0.0,
+            p99: 0.0,
+        };
+        ControllerSummary {
+            trials: 8,
+            episodes: 20,
+            lane_progress_total: MeanSe { mean, se: 1.0 },
+            lane_progress_per_episode: vec![mean / 20.0; 20],
+            merge_success_rate: 0.5,
+            merge_success_per_episode: series(merge),
+            collisions: 0,
+            phi_gt_end_per_episode: Some(series(phi)),
+            beta_per_episode: None,
+            table1,
+            step_time_ms: zero,
+            filter_time_ms: zero,
+            plan_time_ms: zero,
+        }
+    }
+
+    /// Stats over 8 subjects whose totals are `means` plus a per-subject offset and noise.
+    fn stats(means: &[(&str, f64)]) -> Stats {
+        let values: Vec<Vec<f64>> = (0..8)
+            .map(|s| {
+                ANOVA_CONTROLLERS
+                    .iter()
+                    .enumerate()
+                    .map(|(i, n)| {
+                        let m = means.iter().find(|(c, _)| c == n).map_or(0.0, |x| x.1);
+                        m + 10.0 * s as f64 + (((s * 7 + i * 3) * (s + i + 1)) % 11) as f64
+                    })
+                    .collect()
+            })
+            .collect();
+        let subjects = (0..8).map(|s| format!("s{s}")).collect();
+        let conditions = ANOVA_CONTROLLERS.iter().map(|s| s.to_string()).collect();
+        let table = LongTable::from_matrix(subjects, conditions, values.clone()).unwrap();
+        let ta = |name: &str| means.iter().find(|(c, _)| *c == name).map_or(0.0, |x| x.1);
+        let ablation = ["bait-trust", "bait-infl"]
+            .iter()
+            .map(|&a| {
+                let rows = (0..8)
+                    .map(|s| {
+                        vec![
+                            ta(a) + 10.0 * s as f64,
+                            ta(ABLATION_NAME) + 10.0 * s as f64 + (s % 3) as f64,
+                        ]
+                    })
+                    .collect();
+                let pair = LongTable::from_matrix(
+                    (0..8).map(|s| format!("s{s}")).collect(),
+                    vec![a.to_string(), ABLATION_NAME.to_string()],
+                    rows,
+                )
+                .unwrap();
+                let mut t = pairwise_paired_t(&pair).unwrap().remove(0);
+                t.p_bonferroni = bonferroni(t.p, 2);
+                t
+            })
+            .collect();
+        Stats {
+            dependent_variable: "total".into(),
+            conditions: table.conditions.clone(),
+            rm_anova: rm_anova(&table).unwrap(),
+            posthoc: pairwise_paired_t(&table).unwrap(),
+            ablation,
+        }
+    }
+
+    const ABLATION_NAME: &str = crate::reproduce::ABLATION;
+
+    #[test]
+    fn findings_report_the_paper_pattern_as_reproduced_and_a_broken_one_as_not() {
+        let paperlike = [
+            ("stackelberg", 2000.0),
+            ("bait-trust", 2000.5),
+            ("bait-adapt", 1800.0),
+            ("bait-infl", 1600.0),
+            ("belief-entropy-stackelberg", 1600.5),
+            (ABLATION_NAME, 2000.2),
+        ];
+        let exploited = ([0.8, 0.4], [0.5, 0.9]);
+        let holds = ([0.7, 0.8], [0.5, 0.5]);
+        let summary = |means: &[(&str, f64)]| Summary {
+            controllers: means
+                .iter()
+                .map(|&(n, m)| {
+                    let (merge, phi) = if n == "bait-infl" || n == "belief-entropy-stackelberg" {
+                        holds
+                    } else {
+                        exploited
+                    };
+                    (n.to_string(), controller(m, merge, phi))
+                })
+                .collect(),
+        };
+        let found = findings(&summary(&paperlike), &stats(&paperlike));
+        let failed: Vec<_> = found.iter().filter(|f| f.reproduced != Some(true)).collect();
+        assert!(failed.is_empty(), "{failed:#?}");
+        assert!(found.iter().any(|f| f.claim == "stackelberg ≈ bait-trust"));
+
+        // adapt level with trust: the two "trust > adapt"-style claims fail, nothing else.
+        let mut flat = paperlike;
+        flat[2].1 = 2000.0;
+        let found = findings(&summary(&flat), &stats(&flat));
+        let failed: Vec<&str> = found
+            .iter()
+            .filter(|f| f.reproduced != Some(true))
+            .map(|f| f.claim.as_str())
+            .collect();
+        assert_eq!(failed, ["stackelberg > bait-adapt", "bait-trust > bait-adapt"]);
+    }
+
+    #[test]
+    fn early_and_late_means_take_five_episodes() {
+        let v: Vec<f64> = (0..20).map(f64::from).collect();
+        assert_eq!(five(&v, false), 2.0);
+        assert_eq!(five(&v, true), 17.0);
+        assert!(five(&[], true).is_nan());
+    }
 }

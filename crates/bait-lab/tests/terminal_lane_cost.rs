@@ -1,7 +1,9 @@
 //! The terminal lane cost is what lets `bait-trust` merge (docs/model.md §7): with the default
-//! weight the trust planner completes merges; with the weight at 0 its 5-step horizon never
-//! sees a merge pay off against the trust cost of crossing φ̂ = 0.5, and the robot stays out of
-//! the human's lane in the same episodes.
+//! weight the trust planner completes its first-episode merge, while the subject is still
+//! unsure of it (in later episodes the human, who has read it as yielding, may block it:
+//! docs/model.md §7.1); with the weight at 0 its 5-step horizon never sees a merge pay off
+//! against the trust cost of crossing φ̂ = 0.5, and the robot stays out of the human's lane in
+//! every episode.
 
 use bait::control::ControllerKind;
 use bait::Config;
@@ -32,10 +34,7 @@ fn bait_trust_merges_with_the_terminal_lane_cost_and_not_without() {
     assert_eq!(Config::default().planner.task.lane_terminal, 7.0);
     let with = episodes_of_trust(7.0);
     let without = episodes_of_trust(0.0);
-    assert!(
-        with.iter().all(|&(merged, _)| merged),
-        "with the terminal cost: {with:?}"
-    );
+    assert!(with[0].0, "with the terminal cost, first episode: {with:?}");
     assert!(
         without.iter().all(|&(merged, closest)| !merged && closest > 5.0),
         "without it the robot keeps out of the human's lane (|y_R| > 5 m): {without:?}"

@@ -379,9 +379,9 @@ impl Default for HumanModelConfig {
             safety_collision: 5.0,
             safety_min_gap: 1.0,
             heading_scale: 0.1,
-            yield_gap0: 5.0,
-            yield_k_gap: 1.0,
-            yield_k_rate: 2.0,
+            yield_gap0: -5.0,
+            yield_k_gap: 0.2,
+            yield_k_rate: 3.0,
             yield_k_lead: 0.0,
             yield_lead0: 13.0,
             alpha_phi: 0.25,
@@ -450,6 +450,11 @@ pub struct SimulatedHumanConfig {
     pub slow_belief_rate: f64,
     /// Weight of the slow belief in φ^GT = (1 − w)·φ_fast + w·φ_slow (0 disables the memory).
     pub slow_belief_weight: f64,
+    /// The simulated human's own smoothing rate α_φ of its fast belief (eq. belief_proxy);
+    /// unset, it is the modelled human's `human.alpha_phi`. Set it to test a human whose
+    /// belief moves at another rate than the robot's filter assumes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub alpha_phi: Option<f64>,
 }
 
 impl Default for SimulatedHumanConfig {
@@ -463,6 +468,7 @@ impl Default for SimulatedHumanConfig {
             spike_window: 6,
             slow_belief_rate: 0.3,
             slow_belief_weight: 0.5,
+            alpha_phi: None,
         }
     }
 }
@@ -483,7 +489,11 @@ impl SimulatedHumanConfig {
         c.in_range("spike_entropy", self.spike_entropy, 0.0, 1.0)?;
         c.at_least("spike_window", self.spike_window, 1)?;
         c.in_range("slow_belief_rate", self.slow_belief_rate, 0.0, 1.0)?;
-        c.in_range("slow_belief_weight", self.slow_belief_weight, 0.0, 1.0)
+        c.in_range("slow_belief_weight", self.slow_belief_weight, 0.0, 1.0)?;
+        match self.alpha_phi {
+            Some(a) => c.in_open_closed("alpha_phi", a, 0.0, 1.0),
+            None => Ok(()),
+        }
     }
 }
 

@@ -178,14 +178,15 @@ fn action_evidence_tracks_a_slowly_drifting_human() {
 
 /// Both channels, 300 steps per run, I_int from the world.
 ///
-/// Measured (these seeds): filter φ MSE ≈ 0.011, z MSE ≈ 0.017 (the z floor is about the OU
-/// stationary variance σ_z²/(1 − (1 − α_ou)²) ≈ 0.013 of the truth around its attractor);
-/// prior-only φ ≈ 0.159, z ≈ 0.081. Over 24 seeds per start: 0.008 / 0.016, worst single
-/// run 0.018 / 0.022.
+/// Measured (these seeds, the closing-rate-dominated yield target of docs/model.md §7.1):
+/// filter φ MSE ≈ 0.003, z MSE ≈ 0.014 (the z floor is about the OU stationary variance
+/// σ_z²/(1 − (1 − α_ou)²) ≈ 0.013 of the truth around its attractor); prior-only φ ≈ 0.059,
+/// z ≈ 0.036 (the scripted merge now reads between ≈ 0.3 and 0.95, so the truth stays nearer
+/// the prior than with the level-dominated target, where the bounds were 0.03 / 0.025).
 #[test]
 fn geometric_and_action_evidence_track_the_belief_closely() {
     let m = mean_scores(&[(0, 0.1), (1, 0.9)], PhiDynamics::Geometric);
-    let (phi_bound, z_bound) = (0.03, 0.025);
+    let (phi_bound, z_bound) = (0.012, 0.017);
     assert!(m.phi_mse < phi_bound, "φ MSE {} ≥ {phi_bound}", m.phi_mse);
     assert!(m.z_mse < z_bound, "z MSE {} ≥ {z_bound}", m.z_mse);
     assert!(

@@ -2,9 +2,11 @@
 //! task cost as BAIT.
 //!
 //! - `stackelberg`: the human is a stationary best responder with fixed weights
-//!   z = z_tgt(φ_fixed) (default φ_fixed = 0.5): at every rollout step it plays
-//!   argmin_a zᵀ r̄(s, a_R, a) over the action grid ([`HumanPredictor::BestResponse`]). Task
-//!   cost and CVaR gate only; the filter is ignored.
+//!   z = z_tgt(φ_fixed) (default φ_fixed = 0.5): at every rollout step k it plays
+//!   argmin_a zᵀ r̄(s^k, a_R^k, a) over the action grid against the leader's *committed*
+//!   action a_R^k of that step ([`HumanPredictor::BestResponse`]; the follower of the
+//!   Stackelberg game, as in Sadigh et al. 2016, per step to the current planned action).
+//!   Task cost and CVaR gate only; the filter is ignored.
 //! - `belief-entropy-stackelberg`: the same plus the belief-entropy reward w_e·(1 − H(φ̂))²
 //!   (as a cost, gated by I_int like C_belief), where φ̂ is the geometric moving average b_y
 //!   *alone*: the controller keeps its own b_y by eq. belief_proxy from the observed geometry
@@ -160,5 +162,51 @@ impl Controller for Stackelberg {
 
     fn diagnostics(&self) -> Option<&PlanDiagnostics> {
         Some(self.planner.mppi.diagnostics())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::human::policy::best_response;
+    use crate::plan::Surrogate;
+
+    /// The follower of the Stackelberg surrogate best-responds to the action the leader
+    /// commits to at the same step, not to the leader's previous action.
+    #[test]
+    fn follower_best_responds_to_the_committed_action() {
+        let cfg = Config::default();
+        let h = &cfg.human;
+        let z = full_z(
+            z_target(cfg.controllers.stackelberg.phi, h.z_cons, h.z_aggr),
+            h.z_fixed,
+        );
+        let sur = Surrogate::new(&cfg, HumanPredictor::BestResponse { z });
+        // The robot half into the human's lane, just ahead of it, with a held zero action.
+        let mut state = sur.world().reset();
+        state.robot.x = state.human.x + 9.0;
+        state.robot.y = 4.5;
+        state.robot.theta = -0.3;
+        let start = sur.start(
+            &state,
+            Control::default(),
+            &Posterior {
+                phi: 0.5,
+                z,
+                b_y: 0.5,
+            },
+        );
+        let mut table = vec![[0.0; crate::human::N_FEATURES]; sur.features().n_actions()];
+        let held = sur.features().actions()[best_response(&sur.features().table(&state, start.held), &z)];
+        let mut differs = false;
+        for &(steer, accel) in &[(-0.5, -0.5), (-0.5, 0.5), (0.5, -0.5), (0.0, -0.5)] {
+            let committed = Control::new(steer, accel);
+            let step = sur.step(&start, committed, &mut table);
+            let expected =
+                sur.features().actions()[best_response(&sur.features().table(&state, committed), &z)];
+            assert_eq!(step.human, expected, "committed {committed:?}");
+            differs |= step.human != held;
+        }
+        assert!(differs, "some committed action changes the follower's response");
     }
 }

@@ -791,7 +791,8 @@ mod tests {
         assert_eq!(f.diagnostics().yield_target, None);
         f.update(&tr, true, &mut rng).unwrap();
         let g = tr.to.lateral_gap();
-        let y = sigmoid(1.0 * (g - 5.0) + 2.0 * (g - tr.from.lateral_gap()));
+        let h = HumanModelConfig::default();
+        let y = sigmoid(h.yield_k_gap * (g - h.yield_gap0) + h.yield_k_rate * (g - tr.from.lateral_gap()));
         assert!((f.b_y() - (0.75 * 0.5 + 0.25 * y)).abs() < 1e-12);
         assert_eq!(f.diagnostics().yield_target, Some(y));
     }

@@ -63,7 +63,10 @@ impl SimulatedHuman {
         let phi = clamp_phi(phi0);
         Self {
             cfg: cfg.clone(),
-            proxy: YieldProxy::from_config(model),
+            proxy: YieldProxy {
+                alpha: cfg.alpha_phi.unwrap_or(model.alpha_phi),
+                ..YieldProxy::from_config(model)
+            },
             strategy: StrategyModel::from_config(model),
             phi_fast: phi,
             phi,
@@ -196,6 +199,12 @@ mod tests {
         SimulatedHuman::with_belief(&HumanModelConfig::default(), &cfg, phi)
     }
 
+    /// The yield target of a robot holding its lane 10 m to the side (gap not closing).
+    fn still_robot_yield() -> f64 {
+        let m = HumanModelConfig::default();
+        crate::human::latent::sigmoid(m.yield_k_gap * (10.0 - m.yield_gap0))
+    }
+
     fn far_apart() -> JointState {
         let mut s = JointState::default();
         s.robot.y = 10.0;
@@ -237,9 +246,24 @@ mod tests {
         h.update(&s, &s, 1.0, false, &mut rng);
         assert_eq!(h.phi(), 0.5);
         h.update(&s, &s, 1.0, true, &mut rng);
-        // Gap 10 m, not closing: y = σ(5) ≈ 0.9933; φ = 0.75·0.5 + 0.25·y.
-        let y = 1.0 / (1.0 + (-5.0f64).exp());
+        // Gap 10 m, not closing: y = σ(k_g·(10 − g₀)); φ = 0.75·0.5 + 0.25·y.
+        let y = still_robot_yield();
         assert!((h.phi() - (0.375 + 0.25 * y)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn its_own_belief_rate_overrides_the_modelled_one() {
+        let cfg = SimulatedHumanConfig {
+            perception_noise: 0.0,
+            slow_belief_weight: 0.0,
+            alpha_phi: Some(0.2),
+            ..Default::default()
+        };
+        let mut h = SimulatedHuman::with_belief(&HumanModelConfig::default(), &cfg, 0.5);
+        let s = far_apart();
+        h.update(&s, &s, 1.0, true, &mut ChaCha8Rng::seed_from_u64(2));
+        let y = still_robot_yield();
+        assert!((h.phi() - (0.8 * 0.5 + 0.2 * y)).abs() < 1e-12, "{}", h.phi());
     }
 
     #[test]
@@ -253,7 +277,7 @@ mod tests {
         let mut h = SimulatedHuman::with_belief(&HumanModelConfig::default(), &cfg, 0.5);
         let s = far_apart();
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let y = 1.0 / (1.0 + (-5.0f64).exp());
+        let y = still_robot_yield();
         h.begin_episode();
         h.update(&s, &s, 1.0, true, &mut rng);
         // Fast belief 0.375 + 0.25·y, slow belief still 0.5.

@@ -7,9 +7,11 @@
 //! 1. predicts the human action — for BAIT the *expected* action of the Boltzmann policy
 //!    π_H(· | s^k, ẑ^k) (eq. boltzmann_policy; the paper writes a_H ~ π_H, we take the mean so
 //!    the surrogate stays deterministic *\[ours, SPEC §5\]*); for the Stackelberg baselines the
-//!    best response argmin_a zᵀ r̄ of a stationary human with fixed z. The feature table uses
-//!    the robot's previous action, held (the human cannot see the simultaneous choice) — the
-//!    same convention as the filter and the simulated human;
+//!    best response argmin_a zᵀ r̄ of a stationary human with fixed z. The Boltzmann feature
+//!    table uses the robot's previous action, held (the human cannot see the simultaneous
+//!    choice) — the same convention as the filter and the simulated human; the Stackelberg
+//!    follower instead responds to the leader's committed action a_R^k (the leader moves
+//!    first; Sadigh et al. 2016);
 //! 2. advances both cars with the joint physics step ([`World::propagate`], eq. momdp f_p);
 //! 3. reads the yield target y^k = σ(k_g(g − g₀) + k_c·ġ) from the predicted lateral gap g and
 //!    its rate, moves b_y by eq. belief_proxy and φ̂ by the same moving average, and moves ẑ by
@@ -36,7 +38,9 @@ pub enum HumanPredictor {
         /// Rationality η.
         eta: f64,
     },
-    /// A stationary best responder with fixed weights z (the Stackelberg baselines).
+    /// A stationary best responder with fixed weights z (the Stackelberg baselines): the
+    /// follower of a Stackelberg game, it plays argmin_a zᵀ r̄(s, a_R^k, a) against the
+    /// leader's committed action a_R^k of the same rollout step.
     BestResponse {
         /// The fixed full 5-vector z.
         z: [f64; N_FEATURES],
@@ -137,14 +141,22 @@ impl Surrogate {
         }
     }
 
-    /// The predicted human action at `s` (step (i)); `table` is scratch of length A.
+    /// The predicted human action at `s` when the robot commits to `a_r` at this step (step
+    /// (i)); `table` is scratch of length A. The Boltzmann human sees the robot's previous
+    /// action (`s.held`); the Stackelberg follower best-responds to the leader's committed
+    /// action `a_r`.
     #[inline]
-    pub fn human_action(&self, s: &SurrogateState, table: &mut [Features]) -> Control {
-        self.features.table_into(&s.state, s.held, table);
+    pub fn human_action(&self, s: &SurrogateState, a_r: Control, table: &mut [Features]) -> Control {
         let actions = self.features.actions();
         match self.predictor {
-            HumanPredictor::ExpectedBoltzmann { eta } => expected_action(table, actions, &s.z, eta),
-            HumanPredictor::BestResponse { z } => actions[best_response(table, &z)],
+            HumanPredictor::ExpectedBoltzmann { eta } => {
+                self.features.table_into(&s.state, s.held, table);
+                expected_action(table, actions, &s.z, eta)
+            }
+            HumanPredictor::BestResponse { z } => {
+                self.features.table_into(&s.state, a_r, table);
+                actions[best_response(table, &z)]
+            }
         }
     }
 
@@ -180,7 +192,7 @@ impl Surrogate {
     #[inline]
     pub fn step(&self, s: &SurrogateState, a_r: Control, table: &mut [Features]) -> SurrogateStep {
         let a_r = self.world().robot.clip(a_r);
-        let human = self.human_action(s, table);
+        let human = self.human_action(s, a_r, table);
         let after = self.world().propagate(&s.state, a_r, human);
         let interacting = self.world().interacting(&after);
         let (phi, b_y, z) = self.latent_step(s, &after, interacting);
