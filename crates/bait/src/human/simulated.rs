@@ -251,6 +251,25 @@ mod tests {
         assert!((h.phi() - (0.375 + 0.25 * y)).abs() < 1e-12);
     }
 
+    /// The default yield target is dominated by the closing rate (docs/model.md §7.1): a robot
+    /// holding its position reads as yielding wherever it is, even merged; the fastest merge
+    /// (≈ 0.72 m/s lateral) reads as assertive once the robot's centre is over the lane line.
+    #[test]
+    fn holding_reads_as_yielding_and_closing_fast_as_assertive() {
+        let proxy = YieldProxy::from_config(&HumanModelConfig::default());
+        let fastest = -1.5 * 0.5f64.sin();
+        for gap in [0.0, 2.5, 5.0, 7.5, 10.0] {
+            assert!(proxy.target(gap, 0.0, 13.0) > 0.7, "holding at {gap} m");
+        }
+        for gap in [0.0, 2.5, 4.9] {
+            assert!(proxy.target(gap, fastest, 13.0) < 0.5, "closing fast at {gap} m");
+        }
+        assert!(
+            proxy.target(8.0, fastest, 13.0) > 0.5,
+            "closing fast, still in its own lane"
+        );
+    }
+
     #[test]
     fn its_own_belief_rate_overrides_the_modelled_one() {
         let cfg = SimulatedHumanConfig {
