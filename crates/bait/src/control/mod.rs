@@ -139,7 +139,7 @@ impl ControllerKind {
     ];
 
     /// The command-line name.
-    pub fn name(self) -> &'static str {
+    pub const fn name(self) -> &'static str {
         match self {
             ControllerKind::KeepLane => "keep-lane",
             ControllerKind::ScriptedMerge => "scripted-merge",

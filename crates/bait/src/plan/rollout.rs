@@ -98,11 +98,13 @@ impl Rollouts {
     }
 
     /// Rolls every sequence out from `start` through the surrogate (`table`: scratch of A rows).
-    /// The first predicted human action depends on the start alone, so it is computed once
-    /// and shared by every rollout.
+    /// Unless the predicted human responds to the robot's committed action (the Stackelberg
+    /// follower), the first predicted human action depends on the start alone, so it is
+    /// computed once and shared by every rollout.
     pub fn run(&mut self, start: &SurrogateState, surrogate: &Surrogate, table: &mut [Features]) {
         self.start = *start;
-        let first = surrogate.human_action(start, table);
+        let first =
+            (!surrogate.responds_to_commitment()).then(|| surrogate.human_action(start, start.held, table));
         for k in 0..self.k {
             let out = self.slices(k);
             pulp::Arch::new().dispatch(Roll {
@@ -110,7 +112,7 @@ impl Rollouts {
                 surrogate,
                 out,
                 table,
-                first: Some(first),
+                first,
             });
         }
     }
@@ -123,7 +125,13 @@ impl Rollouts {
         self.start = *start;
         let (h, start) = (self.h, self.start);
         let n_actions = surrogate.features().n_actions();
-        let first = surrogate.human_action(&start, &mut vec![[0.0; crate::human::N_FEATURES]; n_actions]);
+        let first = (!surrogate.responds_to_commitment()).then(|| {
+            surrogate.human_action(
+                &start,
+                start.held,
+                &mut vec![[0.0; crate::human::N_FEATURES]; n_actions],
+            )
+        });
         (
             self.actions.par_chunks_mut(h),
             self.human_actions.par_chunks_mut(h),
@@ -151,7 +159,7 @@ impl Rollouts {
                         surrogate,
                         out,
                         table,
-                        first: Some(first),
+                        first,
                     });
                 },
             );
