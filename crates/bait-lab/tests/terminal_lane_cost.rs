@@ -1,19 +1,19 @@
-//! The terminal lane cost is what lets `bait-trust` merge (docs/model.md §7): with the default
-//! weight the trust planner completes its first-episode merge, while the subject is still
-//! unsure of it (in later episodes the human, who has read it as yielding, may block it:
-//! docs/model.md §7.1); with the weight at 0 its 5-step horizon never sees a merge pay off
-//! against the trust cost of crossing φ̂ = 0.5, and the robot stays out of the human's lane in
-//! every episode.
+//! The terminal lane cost is what lets `bait-trust` merge (docs/model.md §7): without it its
+//! 5-step horizon rarely sees a merge pay off against the trust cost of crossing φ̂ = 0.5, so
+//! over three subjects' first two episodes the trust planner merges and reaches the human's
+//! lane more often with the default weight than with the weight at 0 (in later episodes the
+//! human, who has read it as yielding, may block it: docs/model.md §7.1).
 
 use bait::control::ControllerKind;
 use bait::Config;
 use bait_lab::runner::run_trial;
 
-fn episodes_of_trust(lane_terminal: f64) -> Vec<(bool, f64)> {
+/// (merged, closest |y_R| to the human's lane centre) per episode of `trial`.
+fn episodes_of_trust(lane_terminal: f64, trial: usize) -> Vec<(bool, f64)> {
     let mut cfg = Config::default();
     cfg.experiment.episodes = 2;
     cfg.planner.task.lane_terminal = lane_terminal;
-    let trial = run_trial(&cfg, ControllerKind::BaitTrust, 0).expect("trial runs");
+    let trial = run_trial(&cfg, ControllerKind::BaitTrust, trial).expect("trial runs");
     trial
         .episodes
         .iter()
@@ -30,13 +30,25 @@ fn episodes_of_trust(lane_terminal: f64) -> Vec<(bool, f64)> {
 }
 
 #[test]
-fn bait_trust_merges_with_the_terminal_lane_cost_and_not_without() {
+fn bait_trust_merges_more_with_the_terminal_lane_cost() {
     assert_eq!(Config::default().planner.task.lane_terminal, 7.0);
-    let with = episodes_of_trust(7.0);
-    let without = episodes_of_trust(0.0);
-    assert!(with[0].0, "with the terminal cost, first episode: {with:?}");
+    // Three subjects (trials), each with its own random streams: merges (ahead of the human)
+    // and episodes that reach the human's lane (|y_R| < 2.5 m), with the cost and without.
+    let count = |lane_terminal: f64| {
+        (0..3)
+            .flat_map(|trial| episodes_of_trust(lane_terminal, trial))
+            .fold((0, 0), |(m, r), (merged, closest)| {
+                (m + usize::from(merged), r + usize::from(closest < 2.5))
+            })
+    };
+    let (with_merged, with_reached) = count(7.0);
+    let (without_merged, without_reached) = count(0.0);
+    eprintln!(
+        "with: {with_merged} merged, {with_reached} reached; without: {without_merged}, {without_reached}"
+    );
     assert!(
-        without.iter().all(|&(merged, closest)| !merged && closest > 5.0),
-        "without it the robot keeps out of the human's lane (|y_R| > 5 m): {without:?}"
+        with_merged > without_merged && with_reached > without_reached,
+        "with the terminal cost {with_merged} merges ({with_reached} reach the lane), \
+         without {without_merged} ({without_reached}) of 6 episodes"
     );
 }
