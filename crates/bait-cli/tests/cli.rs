@@ -258,8 +258,11 @@ fn ros_demo_runs_the_nodes_over_dds_in_a_namespace_of_its_own() {
             "6",
             "--episodes",
             "2",
+            // A period of 0.25 s keeps a debug build on a loaded 2-core machine well inside
+            // the watchdog's two periods (at 0.1 s, with two busy cores beside it, one run in
+            // three stalled).
             "--period",
-            "0.1",
+            "0.25",
             "--json",
         ])
         .output()
