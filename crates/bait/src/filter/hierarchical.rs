@@ -156,7 +156,7 @@ fn logit(p: f64) -> f64 {
 impl HierarchicalFilter {
     /// A filter at its prior: φ^(i) ~ Beta(c, c) with c = `filter.reset_shape` (the kernel's
     /// reset distribution; uniform for the paper's c = 1), z^(i,j) ~ p(z | φ^(i)) =
-    /// N(z_tgt(φ^(i)), z_prior_std²·I) on the two adapted dims, uniform weights, b_y = 0.5,
+    /// N(z_tgt(φ^(i)), z_prior_std²·I) on the two adapted dims, uniform weights, b_y = `filter.initial_yield_belief`,
     /// an empty action window.
     ///
     /// `filter` should satisfy [`FilterConfig::validate`]; construction never panics (sizes
@@ -199,7 +199,7 @@ impl HierarchicalFilter {
             w_phi: vec![1.0 / n_phi as f64; n_phi],
             z: vec![[0.0; 2]; n_phi * n_z],
             w_z: vec![1.0 / n_z as f64; n_phi * n_z],
-            b_y: 0.5,
+            b_y: filter.initial_yield_belief,
             hist_rows: vec![SplitRow::default(); window * n_actions],
             hist_obs: vec![0; window],
             hist_len: 0,

@@ -62,6 +62,9 @@ pub struct FilterConfig {
     pub z_injection: f64,
     /// Std of the prior p(z | φ) around z_tgt(φ).
     pub z_prior_std: f64,
+    /// The robot's yield belief b_y at the start of a trial (eq. belief_proxy) *\[SPEC §4:
+    /// 0.5\]*.
+    pub initial_yield_belief: f64,
 }
 
 impl Default for FilterConfig {
@@ -81,6 +84,7 @@ impl Default for FilterConfig {
             liu_west_a: 0.98,
             z_injection: 0.1,
             z_prior_std: 0.2,
+            initial_yield_belief: 0.5,
         }
     }
 }
@@ -102,6 +106,7 @@ impl FilterConfig {
         c.in_range("ess_fraction", self.ess_fraction, 0.0, 1.0)?;
         c.in_range("liu_west_a", self.liu_west_a, 0.0, 1.0)?;
         c.in_range("z_injection", self.z_injection, 0.0, 1.0)?;
-        c.non_negative("z_prior_std", self.z_prior_std)
+        c.non_negative("z_prior_std", self.z_prior_std)?;
+        c.in_range("initial_yield_belief", self.initial_yield_belief, 0.0, 1.0)
     }
 }
