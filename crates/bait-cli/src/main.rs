@@ -300,6 +300,17 @@ fn load_config(common: &Common) -> anyhow::Result<Config> {
     Ok(cfg)
 }
 
+/// A configuration from an optional file alone (no experiment overrides).
+fn load_config_file(config: Option<PathBuf>) -> anyhow::Result<Config> {
+    load_config(&Common {
+        trials: None,
+        episodes: None,
+        seed: None,
+        config,
+        threads: None,
+    })
+}
+
 /// Refuses, as bad input, a run of `controllers` controllers that would not fit in memory.
 fn check_memory(cfg: &Config, controllers: usize, threads: Option<usize>) -> anyhow::Result<()> {
     let threads = threads.unwrap_or_else(rayon::current_num_threads);
@@ -600,14 +611,7 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
             max_permutations,
             config,
         } => {
-            let common = Common {
-                trials: None,
-                episodes: None,
-                seed: None,
-                config,
-                threads: None,
-            };
-            let cfg = load_config(&common)?;
+            let cfg = load_config_file(config)?;
             let opts = bait_study::StudyOptions {
                 episodes,
                 conditions,
@@ -711,14 +715,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             figure,
         } => {
             let kind = parse_controller(&controller)?;
-            let common = Common {
-                trials: None,
-                episodes: None,
-                seed: None,
-                config,
-                threads: None,
-            };
-            let cfg = load_config(&common)?;
+            let cfg = load_config_file(config)?;
             if episodes == 0 {
                 return Err(input_err("invalid value for `--episodes`: must be at least 1"));
             }
