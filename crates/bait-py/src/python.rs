@@ -8,11 +8,12 @@
 
 use crate::columns::to_columns;
 use crate::env::{MergeEnv, AGENT_STREAM_ID};
-use bait::control::{Controller, ControllerKind, Observation, Transition};
+use bait::control::{Controller, ControllerKind, Observation};
 use bait::filter::{HierarchicalFilter, Posterior};
 use bait::human::FeatureModel;
 use bait::rng::{stream, Purpose, StreamRng};
 use bait::session::{HumanInput, Session, StepReport};
+use bait::sim::Transition;
 use bait::sim::{Control, JointState, VehicleState, World};
 use bait::Config;
 use bait_lab::runner::{build_controller, run_trial};

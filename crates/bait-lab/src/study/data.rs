@@ -121,7 +121,8 @@ fn columns(path: &Path, headers: &csv::StringRecord, names: &[&str]) -> Result<V
         .collect()
 }
 
-fn read_ratings(path: &Path) -> Result<Vec<Rating>, StudyError> {
+/// A flexible CSV reader on `path` and its header row.
+fn open_csv(path: &Path) -> Result<(csv::Reader<std::fs::File>, csv::StringRecord), StudyError> {
     let file = std::fs::File::open(path).map_err(|source| ReadError::Io {
         path: path.display().to_string(),
         source,
@@ -131,6 +132,11 @@ fn read_ratings(path: &Path) -> Result<Vec<Rating>, StudyError> {
         .headers()
         .map_err(|e| format_err(path, e.to_string()))?
         .clone();
+    Ok((reader, headers))
+}
+
+fn read_ratings(path: &Path) -> Result<Vec<Rating>, StudyError> {
+    let (mut reader, headers) = open_csv(path)?;
     let idx = columns(path, &headers, &["participant", "condition", "item", "value"])?;
     let mut out = Vec::new();
     for row in reader.records() {
@@ -154,15 +160,7 @@ fn read_ratings(path: &Path) -> Result<Vec<Rating>, StudyError> {
 type Orders = (BTreeMap<String, Vec<String>>, BTreeMap<String, String>);
 
 fn read_orders(path: &Path) -> Result<Orders, StudyError> {
-    let file = std::fs::File::open(path).map_err(|source| ReadError::Io {
-        path: path.display().to_string(),
-        source,
-    })?;
-    let mut reader = csv::ReaderBuilder::new().flexible(true).from_reader(file);
-    let headers = reader
-        .headers()
-        .map_err(|e| format_err(path, e.to_string()))?
-        .clone();
+    let (mut reader, headers) = open_csv(path)?;
     let idx = columns(path, &headers, &["participant", "order"])?;
     let number = headers.iter().position(|h| h.trim() == "number");
     let mut out = BTreeMap::new();

@@ -18,9 +18,6 @@ use crate::sim::{Control, EpisodeOutcome, JointState};
 use crate::validate::{Checker, ConfigError};
 use serde::{Deserialize, Serialize};
 
-/// The observed transition the filter hears (defined with the world; re-exported here).
-pub use crate::sim::Transition;
-
 /// What a controller sees when it must act.
 #[derive(Debug, Clone, Copy)]
 pub struct Observation<'a> {
