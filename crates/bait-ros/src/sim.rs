@@ -72,6 +72,24 @@ impl SimClock {
             model_per_wall: model.world.dt / cfg.period,
         }
     }
+
+    /// Advances a simulated car's `state` under `control` by the model time that passed
+    /// since `last` (a `held` car stays where it is).
+    fn advance(
+        &self,
+        last: &mut Instant,
+        params: &VehicleParams,
+        state: &mut VehicleState,
+        control: Control,
+        held: bool,
+    ) {
+        let now = Instant::now();
+        let h = now.duration_since(*last).as_secs_f64() * self.model_per_wall;
+        *last = now;
+        if !held {
+            *state = params.step(*state, control, h);
+        }
+    }
 }
 
 /// The simulated robot car.
@@ -131,12 +149,8 @@ impl VehicleSim {
                 }
                 control = Control::new(f64::from(c.drive.steering_angle), f64::from(c.drive.acceleration));
             }
-            let now = Instant::now();
-            let h = now.duration_since(last).as_secs_f64() * self.clock.model_per_wall;
-            last = now;
-            if !held {
-                state = self.params.step(state, control, h);
-            }
+            self.clock
+                .advance(&mut last, &self.params, &mut state, control, held);
             let _ = self
                 .odom
                 .publish(odometry(&self.frame, &self.cfg, &state, "base_link"));
@@ -248,12 +262,8 @@ impl HumanCarSim {
                 robot_held = Control::new(f64::from(c.drive.steering_angle), f64::from(c.drive.acceleration));
                 prev = now_state;
             }
-            let now = Instant::now();
-            let h = now.duration_since(last).as_secs_f64() * self.clock.model_per_wall;
-            last = now;
-            if !held {
-                state = self.params.step(state, control, h);
-            }
+            self.clock
+                .advance(&mut last, &self.params, &mut state, control, held);
             let _ = self
                 .odom
                 .publish(odometry(&self.frame, &self.cfg, &state, "human_base_link"));
