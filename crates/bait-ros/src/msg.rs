@@ -12,7 +12,8 @@
 //! `diagnostic_msgs` as in ROS 2 `common_interfaces`/`rcl_interfaces` (Humble–Jazzy, unchanged
 //! since Foxy); `ackermann_msgs` 2.x (`ros-drivers/ackermann_msgs`); `pacmod3_msgs` 1.x
 //! (`astuff/pacmod3_msgs`, the ROS 2 messages of the PACMod 3 driver), whose command messages
-//! carry `header, enable, ignore_overrides, clear_override` followed by the command fields.
+//! carry `header, enable, ignore_overrides, clear_override` followed by the command fields
+//! (`float64`, as in the package's 1.0.0 `msg/SystemCmdFloat.msg` and `msg/SteeringCmd.msg`).
 //! The crate's tests check each layout byte for byte against Eclipse Cyclone DDS's Python
 //! binding (an independent CDR implementation).
 
@@ -350,8 +351,8 @@ pub struct SystemCmdFloat {
     pub ignore_overrides: bool,
     /// `bool clear_override`.
     pub clear_override: bool,
-    /// `float32 command`.
-    pub command: f32,
+    /// `float64 command`.
+    pub command: f64,
 }
 
 ros_message!(SystemCmdFloat, "pacmod3_msgs/msg/SystemCmdFloat");
@@ -367,10 +368,10 @@ pub struct SteeringCmd {
     pub ignore_overrides: bool,
     /// `bool clear_override`.
     pub clear_override: bool,
-    /// `float32 command`: steering-wheel angle (rad).
-    pub command: f32,
-    /// `float32 rotation_rate`: steering-wheel rate limit (rad/s).
-    pub rotation_rate: f32,
+    /// `float64 command`: steering-wheel angle (rad).
+    pub command: f64,
+    /// `float64 rotation_rate`: steering-wheel rate limit (rad/s).
+    pub rotation_rate: f64,
 }
 
 ros_message!(SteeringCmd, "pacmod3_msgs/msg/SteeringCmd");

@@ -403,7 +403,7 @@ pub fn pacmod3(
         enable: true,
         ignore_overrides: false,
         clear_override: false,
-        command: command as f32,
+        command,
     };
     (
         SteeringCmd {
@@ -411,8 +411,8 @@ pub fn pacmod3(
             enable: true,
             ignore_overrides: false,
             clear_override: false,
-            command: wheel as f32,
-            rotation_rate: o.steering_rate as f32,
+            command: wheel,
+            rotation_rate: o.steering_rate,
         },
         system(throttle),
         system(brake),

@@ -46,7 +46,7 @@ struct Rig {
     feeding: bool,
     /// (time since t0, command) as received over DDS.
     received: Vec<(f64, AckermannDriveStamped)>,
-    brakes: Vec<f32>,
+    brakes: Vec<f64>,
     /// (time since t0, the command was a stop) of every tick, as the node decided it.
     ticks: Vec<(f64, bool)>,
     diags: Vec<DiagnosticArray>,

@@ -139,7 +139,7 @@ class SystemCmdFloat(IdlStruct, typename="pacmod3_msgs::msg::dds_::SystemCmdFloa
     enable: bool
     ignore_overrides: bool
     clear_override: bool
-    command: t.float32
+    command: t.float64
 
 
 @dataclass
@@ -148,8 +148,8 @@ class SteeringCmd(IdlStruct, typename="pacmod3_msgs::msg::dds_::SteeringCmd_"):
     enable: bool
     ignore_overrides: bool
     clear_override: bool
-    command: t.float32
-    rotation_rate: t.float32
+    command: t.float64
+    rotation_rate: t.float64
 
 
 def header(frame="map", sec=1700000000, nanosec=123456789):
