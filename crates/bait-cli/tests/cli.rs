@@ -1,22 +1,25 @@
 //! The `bait` binary as a user meets it: bad configurations exit with code 2 and an error
 //! naming the field, without writing anything; a small run writes its records.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
+use tempfile::TempDir;
 
 fn bait() -> Command {
     Command::new(env!("CARGO_BIN_EXE_bait"))
 }
 
-fn temp(name: &str) -> PathBuf {
-    let p = std::env::temp_dir().join(format!("bait-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&p);
-    p
+/// A fresh temporary folder, removed when the returned guard is dropped.
+fn temp(name: &str) -> TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("bait-cli-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
-fn run_with_config(name: &str, toml: &str) -> (i32, String, PathBuf) {
-    let dir = temp(name);
-    std::fs::create_dir_all(&dir).unwrap();
+/// Runs `bait run` with the configuration `toml`, written into `dir`, and `dir/out` as the
+/// output folder: (exit code, stderr, output folder).
+fn run_with_config(dir: &Path, toml: &str) -> (i32, String, PathBuf) {
     let cfg = dir.join("bad.toml");
     std::fs::write(&cfg, toml).unwrap();
     let out = dir.join("out");
@@ -58,7 +61,8 @@ fn bad_configurations_name_the_field_and_exit_2() {
         ("syntax", "[planner\nsamples = 3\n", "planner"),
     ];
     for (name, toml, field) in cases {
-        let (code, stderr, out) = run_with_config(name, toml);
+        let tmp = temp(name);
+        let (code, stderr, out) = run_with_config(tmp.path(), toml);
         assert_eq!(code, 2, "{name}: {stderr}");
         assert!(
             stderr.contains(field),
@@ -89,7 +93,8 @@ fn config_prints_a_loadable_default() {
 
 #[test]
 fn a_small_run_writes_its_records() {
-    let out = temp("run");
+    let tmp = temp("run");
+    let out = tmp.path().join("out");
     let o = bait()
         .args([
             "run",
@@ -122,7 +127,6 @@ fn a_small_run_writes_its_records() {
     for m in ["phi_bce", "phi_mse", "z_mse", "z_cos", "ade_1", "ade_h", "fde_h"] {
         assert!(t1[m]["mean"].as_f64().is_some_and(f64::is_finite), "{m}");
     }
-    let _ = std::fs::remove_dir_all(&out);
 }
 
 #[test]
@@ -197,9 +201,8 @@ fn stats_runs_on_a_long_format_csv_and_rejects_a_broken_one() {
             "wilcoxon p_bonferroni",
         );
     }
-    let dir = temp("stats");
-    std::fs::create_dir_all(&dir).unwrap();
-    let bad = dir.join("bad.csv");
+    let tmp = temp("stats");
+    let bad = tmp.path().join("bad.csv");
     std::fs::write(&bad, "subject,condition,value\ns1,a,1\ns1,b,2\ns2,a,3\n").unwrap();
     let o = bait().args(["stats", "anova"]).arg(&bad).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
@@ -208,7 +211,6 @@ fn stats_runs_on_a_long_format_csv_and_rejects_a_broken_one() {
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -225,14 +227,14 @@ fn absurd_sizes_are_refused_before_anything_is_allocated() {
             "filter.n_phi",
         ),
     ] {
-        let (code, stderr, out) = run_with_config(name, toml);
+        let tmp = temp(name);
+        let (code, stderr, out) = run_with_config(tmp.path(), toml);
         assert_eq!(code, 2, "{name}: {stderr}");
         assert!(
             stderr.contains(field) && stderr.contains("available"),
             "{name}: {stderr}"
         );
         assert!(!out.join("steps.csv").exists());
-        let _ = std::fs::remove_dir_all(&out);
     }
 }
 
@@ -284,7 +286,8 @@ fn ros_rejects_bad_node_settings_naming_the_field() {
     let o = bait().args(["ros", "demo", "--period=-1"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("`period`"));
-    let cfg = temp("ros-bad.toml");
+    let tmp = temp("ros-bad");
+    let cfg = tmp.path().join("ros.toml");
     std::fs::write(&cfg, "[watchdog]\nstale_periods = 0.0\n").unwrap();
     let o = bait()
         .args(["ros", "demo", "--ros-config"])
@@ -305,8 +308,8 @@ fn study_fixture() -> PathBuf {
 
 #[test]
 fn label_writes_labels_and_convergence_and_rejects_a_bad_label_config() {
-    let dir = temp("label-cli");
-    std::fs::create_dir_all(&dir).unwrap();
+    let tmp = temp("label-cli");
+    let dir = tmp.path();
     let out = dir.join("labels.csv");
     let o = bait()
         .args([
@@ -352,12 +355,12 @@ fn label_writes_labels_and_convergence_and_rejects_a_bad_label_config() {
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
 fn study_analyze_writes_the_report_and_rejects_a_folder_without_records() {
-    let dir = temp("study-cli");
+    let tmp = temp("study-cli");
+    let dir = tmp.path();
     let out = dir.join("out");
     let o = bait()
         .args([
@@ -393,5 +396,4 @@ fn study_analyze_writes_the_report_and_rejects_a_folder_without_records() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("no steps.csv"));
-    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -2,18 +2,20 @@
 //! (one `SLURM_ARRAY_TASK_ID` per task) and followed by its merge job, gives the bytes of
 //! the whole grid run by one `bait sweep`; bad grids and shards exit 2.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
+use tempfile::TempDir;
 
 fn bait() -> Command {
     Command::new(env!("CARGO_BIN_EXE_bait"))
 }
 
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("bait-cli-sweep-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A fresh temporary folder, removed when the returned guard is dropped.
+fn temp_dir(name: &str) -> TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("bait-cli-sweep-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 const GRID: &str = r#"
@@ -47,7 +49,8 @@ fn read(p: &Path) -> Vec<u8> {
 
 #[test]
 fn the_slurm_array_and_merge_jobs_give_the_bytes_of_one_machine() {
-    let dir = temp_dir("slurm");
+    let tmp = temp_dir("slurm");
+    let dir = tmp.path();
     let grid = dir.join("grid.toml");
     std::fs::write(&grid, GRID).unwrap();
     let (whole, array) = (dir.join("whole"), dir.join("array"));
@@ -102,12 +105,12 @@ fn the_slurm_array_and_merge_jobs_give_the_bytes_of_one_machine() {
     }
     let rows = String::from_utf8(read(&array.join("sweep.csv"))).unwrap();
     assert_eq!(rows.lines().count(), 1 + 4 * 2 * 2);
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn bad_grids_and_shards_exit_2() {
-    let dir = temp_dir("bad");
+    let tmp = temp_dir("bad");
+    let dir = tmp.path();
     let grid = dir.join("grid.toml");
     std::fs::write(&grid, GRID.replace("[2.0, 10.0]", "[2.0, -1.0]")).unwrap();
     let out = bait()
@@ -146,5 +149,4 @@ fn bad_grids_and_shards_exit_2() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -324,17 +324,25 @@ mod tests {
 
     #[test]
     fn atomic_write_refuses_to_replace_a_non_regular_file() {
-        let dir = std::env::temp_dir().join(format!("bait-records-dir-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let tmp = tempfile::Builder::new()
+            .prefix("bait-records-")
+            .tempdir()
+            .unwrap();
+        let dir = tmp.path().join("a-folder");
+        std::fs::create_dir(&dir).unwrap();
         let err = write_atomic(&dir, b"x").unwrap_err();
         assert!(err.to_string().contains("not a regular file"), "{err}");
         assert!(dir.is_dir());
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn atomic_write_leaves_no_temp_file() {
-        let dir = std::env::temp_dir().join(format!("bait-records-{}", std::process::id()));
+        let tmp = tempfile::Builder::new()
+            .prefix("bait-records-")
+            .tempdir()
+            .unwrap();
+        // A folder that does not exist yet: the write makes it.
+        let dir = tmp.path().join("records");
         let path = dir.join("x.csv");
         write_atomic(&path, b"a,b\n1,2\n").unwrap();
         assert_eq!(std::fs::read(&path).unwrap(), b"a,b\n1,2\n");
@@ -343,6 +351,5 @@ mod tests {
             .map(|e| e.unwrap().file_name())
             .collect();
         assert_eq!(names, ["x.csv"], "only the file itself is left");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

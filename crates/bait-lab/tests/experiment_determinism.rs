@@ -4,7 +4,7 @@
 use bait::control::ControllerKind;
 use bait::Config;
 use bait_lab::experiment::{run_experiment, RunPlan};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 fn small_config() -> Config {
     let mut cfg = Config::default();
@@ -15,10 +15,12 @@ fn small_config() -> Config {
     cfg
 }
 
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("bait-test-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+/// A fresh temporary folder, removed when the returned guard is dropped.
+fn temp_dir(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("bait-test-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 fn run(cfg: &Config, controllers: &[ControllerKind], out: &Path, threads: usize) {
@@ -38,7 +40,8 @@ fn read(path: &Path) -> Vec<u8> {
 fn records_are_byte_identical_for_one_and_two_threads() {
     let cfg = small_config();
     let kinds = [ControllerKind::ScriptedMerge];
-    let (a, b) = (temp_dir("threads-1"), temp_dir("threads-2"));
+    let tmp = temp_dir("threads");
+    let (a, b) = (tmp.path().join("threads-1"), tmp.path().join("threads-2"));
     run(&cfg, &kinds, &a, 1);
     run(&cfg, &kinds, &b, 2);
     for f in ["episodes.csv", "steps.csv", "config.toml"] {
@@ -46,15 +49,15 @@ fn records_are_byte_identical_for_one_and_two_threads() {
     }
     let episodes = String::from_utf8(read(&a.join("episodes.csv"))).unwrap();
     assert_eq!(episodes.lines().count(), 1 + 4 * 3, "header + trials × episodes");
-    let _ = std::fs::remove_dir_all(&a);
-    let _ = std::fs::remove_dir_all(&b);
 }
 
 #[test]
 fn an_interrupted_run_resumes_to_the_same_bytes() {
     let cfg = small_config();
     let kinds = [ControllerKind::KeepLane, ControllerKind::ScriptedMerge];
-    let (full, resumed) = (temp_dir("full"), temp_dir("resumed"));
+    let tmp = temp_dir("resume");
+    // The resumed run reuses its own folder, as a rerun after a kill does.
+    let (full, resumed) = (tmp.path().join("full"), tmp.path().join("resumed"));
     run(&cfg, &kinds, &full, 2);
     run(&cfg, &kinds, &resumed, 2);
     // Simulate a kill half-way: the final files and half of the shards are gone, and a
@@ -82,8 +85,6 @@ fn an_interrupted_run_resumes_to_the_same_bytes() {
             );
         }
     }
-    let _ = std::fs::remove_dir_all(&full);
-    let _ = std::fs::remove_dir_all(&resumed);
 }
 
 #[test]
@@ -91,7 +92,8 @@ fn a_folder_with_another_configuration_is_refused() {
     let mut cfg = small_config();
     cfg.experiment.trials = 1;
     cfg.experiment.episodes = 1;
-    let out = temp_dir("mismatch");
+    let tmp = temp_dir("mismatch");
+    let out = tmp.path().join("out");
     run(&cfg, &[ControllerKind::KeepLane], &out, 1);
     cfg.experiment.seed += 1;
     let plan = RunPlan {
@@ -101,5 +103,4 @@ fn a_folder_with_another_configuration_is_refused() {
     };
     let err = run_experiment(&cfg, &plan, &|_| {}).unwrap_err();
     assert!(err.to_string().contains("different configuration"), "{err}");
-    let _ = std::fs::remove_dir_all(&out);
 }

@@ -129,8 +129,12 @@ fn runs(kinds: &[ControllerKind], trials: usize, episodes: usize, steps: usize) 
         .collect()
 }
 
-fn temp_dir(tag: &str) -> PathBuf {
-    std::env::temp_dir().join(format!("bait-plot-{tag}-{}", std::process::id()))
+/// A fresh temporary folder, removed when the returned guard is dropped.
+fn temp_dir(tag: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("bait-plot-{tag}-"))
+        .tempdir()
+        .unwrap()
 }
 
 /// Checks the eight files and returns them.
@@ -165,7 +169,8 @@ fn writes_every_figure_as_svg_and_png() {
     let runs = runs(&[ControllerKind::KeepLane, ControllerKind::BaitTrust], 2, 20, 6);
     let summary = summarise(&runs);
     let keep = std::env::var_os("BAIT_PLOT_KEEP").map(|d| PathBuf::from(d).join("small"));
-    let dir = keep.clone().unwrap_or_else(|| temp_dir("small").join("figures"));
+    let tmp = temp_dir("small");
+    let dir = keep.unwrap_or_else(|| tmp.path().join("figures"));
     let paths = write_figures(&runs, &summary, &dir).unwrap();
     check_files(&paths, &dir);
     let svg = |name: &str| std::fs::read_to_string(dir.join(format!("{name}.svg"))).unwrap();
@@ -215,9 +220,6 @@ fn writes_every_figure_as_svg_and_png() {
         }
         assert!(s.matches("<text").count() >= 10, "{name}.svg has too little text");
     }
-    if keep.is_none() {
-        std::fs::remove_dir_all(temp_dir("small")).unwrap();
-    }
 }
 
 #[test]
@@ -235,7 +237,8 @@ fn full_size_synthetic_records_of_every_controller_give_every_figure() {
     let runs = runs(&kinds, 4, 20, 75);
     let summary = summarise(&runs);
     let keep = std::env::var_os("BAIT_PLOT_KEEP").map(PathBuf::from);
-    let dir = keep.clone().unwrap_or_else(|| temp_dir("full"));
+    let tmp = temp_dir("full");
+    let dir = keep.unwrap_or_else(|| tmp.path().join("figures"));
     // Rasterising is slow in debug builds; 1× keeps this test quick (the small case checks 2×).
     let opts = FigureOptions {
         png_scale: 1.0,
@@ -246,9 +249,6 @@ fn full_size_synthetic_records_of_every_controller_give_every_figure() {
     // Individual paths are capped, so the trajectory SVG stays small.
     let traj = std::fs::metadata(dir.join("trajectories.svg")).unwrap().len();
     assert!(traj < 3_000_000, "trajectories.svg is {traj} bytes");
-    if keep.is_none() {
-        std::fs::remove_dir_all(&dir).unwrap();
-    }
 }
 
 #[test]
@@ -259,7 +259,8 @@ fn a_controller_without_data_still_gets_its_panels() {
         trials: Vec::new(),
     });
     let summary = summarise(&runs);
-    let dir = temp_dir("empty");
+    let tmp = temp_dir("empty");
+    let dir = tmp.path().join("figures");
     let opts = FigureOptions {
         belief_trial: 0,
         png_scale: 1.0,
@@ -271,13 +272,14 @@ fn a_controller_without_data_still_gets_its_panels() {
     assert!(traj.contains("no episodes"));
     let timing = std::fs::read_to_string(dir.join("timing.svg")).unwrap();
     assert!(timing.contains("no data"));
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
 fn no_runs_is_an_error() {
     let summary = summarise(&[]);
-    let err = write_figures(&[], &summary, &temp_dir("none")).unwrap_err();
+    let tmp = temp_dir("none");
+    let dir = tmp.path().join("figures");
+    let err = write_figures(&[], &summary, &dir).unwrap_err();
     assert!(matches!(err, PlotError::NoRuns));
-    assert!(!temp_dir("none").exists());
+    assert!(!dir.exists());
 }

@@ -18,11 +18,12 @@ fn fixture() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/study")
 }
 
-fn temp(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("bait-study-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh temporary folder, removed when the returned guard is dropped.
+fn temp(tag: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("bait-study-{tag}-"))
+        .tempdir()
+        .unwrap()
 }
 
 /// Copies the fixture study into `dst`.
@@ -137,8 +138,9 @@ fn analyze(dir: &Path, out: &Path) -> StudyAnalysis {
 
 #[test]
 fn the_fixture_study_matches_scipy() {
-    let out = temp("fixture");
-    let a = analyze(&fixture(), &out);
+    let tmp = temp("fixture");
+    let out = tmp.path();
+    let a = analyze(&fixture(), out);
     let r = reference();
     assert_eq!(a.conditions, r.conditions);
     assert!(a.exclusions.is_empty(), "{:?}", a.exclusions);
@@ -208,13 +210,13 @@ fn the_fixture_study_matches_scipy() {
     for fig in ["likert.png", "lane_progress.png", "phi_labels/participant_0.png"] {
         assert!(out.join("figures").join(fig).is_file(), "{fig}");
     }
-    std::fs::remove_dir_all(&out).unwrap();
 }
 
 #[test]
 fn damaged_data_is_analysed_with_what_is_complete_and_every_exclusion_is_listed() {
-    let dir = temp("damaged");
-    copy_fixture(&dir);
+    let tmp = temp("damaged");
+    let dir = tmp.path();
+    copy_fixture(dir);
     // participant 5 has no records for bait-infl
     for f in ["episodes.csv", "steps.csv"] {
         filter_lines(&dir.join("bait-infl").join(f), |l| !l.starts_with("bait-infl,5,"));
@@ -296,13 +298,13 @@ fn damaged_data_is_analysed_with_what_is_complete_and_every_exclusion_is_listed(
     ] {
         assert!(report.contains(needle), "missing `{needle}` in\n{report}");
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
 fn a_condition_missing_from_the_records_leaves_the_others_analysed() {
-    let dir = temp("missing-condition");
-    copy_fixture(&dir);
+    let tmp = temp("missing-condition");
+    let dir = tmp.path();
+    copy_fixture(dir);
     std::fs::remove_dir_all(dir.join("bait-adapt")).unwrap();
     let out = dir.join("out");
     let a = analyze(&dir, &out);
@@ -324,7 +326,6 @@ fn a_condition_missing_from_the_records_leaves_the_others_analysed() {
     let stats: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("stats.json")).unwrap()).unwrap();
     assert!(stats["lane_progress"]["friedman"]["chi2"].is_null());
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -347,7 +348,8 @@ fn labels_do_not_depend_on_the_number_of_threads() {
 fn participants_named_by_id_are_joined_to_their_records_by_number() {
     // As `bait study export` writes it: ids in likert.csv and participants.csv, the number
     // (the records' trial) in participants.csv.
-    let dir = temp("ids");
+    let tmp = temp("ids");
+    let dir = tmp.path().join("records");
     copy_fixture(&dir);
     let id = |n: &str| format!("P-{n}");
     let likert = std::fs::read_to_string(dir.join("likert.csv")).unwrap();
@@ -373,8 +375,8 @@ fn participants_named_by_id_are_joined_to_their_records_by_number() {
     }
     std::fs::write(dir.join("participants.csv"), out).unwrap();
 
-    let by_number = analyze(&fixture(), &temp("ids-ref"));
-    let by_id = analyze(&dir, &temp("ids-out"));
+    let by_number = analyze(&fixture(), &tmp.path().join("out-ref"));
+    let by_id = analyze(&dir, &tmp.path().join("out-ids"));
     assert!(by_id.exclusions.is_empty(), "{:?}", by_id.exclusions);
     for item in ["comfort", "discomfort", "trust", "anticipation"] {
         assert_eq!(by_id.likert[item].median, by_number.likert[item].median, "{item}");

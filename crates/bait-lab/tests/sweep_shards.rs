@@ -6,7 +6,7 @@ use bait::control::ControllerKind;
 use bait_lab::experiment::Progress;
 use bait_lab::runner::run_trial;
 use bait_lab::sweep::{merge, point_dir, run_shard, Grid, Shard, SweepError, TABLE_FILE};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 const GRID: &str = r#"
@@ -24,10 +24,12 @@ n_z = 8
 controllers = ["keep-lane", "scripted-merge"]
 "#;
 
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("bait-sweep-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+/// A fresh temporary folder, removed when the returned guard is dropped.
+fn temp_dir(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("bait-sweep-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 fn read(path: &Path) -> Vec<u8> {
@@ -71,7 +73,8 @@ fn four_shards_merge_to_the_bytes_of_one_machine_and_resume() {
     let grid = Grid::from_toml_str(GRID).unwrap();
     let units = grid.units().len();
     assert_eq!(units, 4 * 2 * 3);
-    let (whole, sharded) = (temp_dir("whole"), temp_dir("sharded"));
+    let tmp = temp_dir("shards");
+    let (whole, sharded) = (tmp.path().join("whole"), tmp.path().join("sharded"));
 
     assert_eq!(counted_shard(&grid, &whole, Shard::WHOLE), (units, 0));
     merge(&whole, Some(1)).unwrap();
@@ -148,7 +151,4 @@ fn four_shards_merge_to_the_bytes_of_one_machine_and_resume() {
     let err = run_shard(&other, &sharded, Shard::WHOLE, Some(1), &|_| {}).unwrap_err();
     assert!(matches!(err, SweepError::GridMismatch(_)), "{err}");
     assert!(err.is_input());
-
-    let _ = std::fs::remove_dir_all(&whole);
-    let _ = std::fs::remove_dir_all(&sharded);
 }

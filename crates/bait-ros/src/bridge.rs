@@ -779,7 +779,12 @@ mod tests {
     #[test]
     fn an_episode_ends_on_its_step_count_and_writes_the_records() {
         let (mut b, cfg, model) = bridge(1.0);
-        let dir = std::env::temp_dir().join(format!("bait-ros-bridge-{}", std::process::id()));
+        let tmp = tempfile::Builder::new()
+            .prefix("bait-ros-bridge-")
+            .tempdir()
+            .unwrap();
+        // A folder that does not exist yet: the bridge makes it.
+        let dir = tmp.path().join("records");
         b.out = Some(dir.clone());
         let world = World::new(&model.world);
         let mut s = world.reset();
@@ -802,6 +807,5 @@ mod tests {
         assert!(steps.starts_with("controller,trial,episode,step,robot_x"));
         let episodes = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
         assert_eq!(episodes.lines().count(), 2);
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

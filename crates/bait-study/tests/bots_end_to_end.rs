@@ -14,7 +14,8 @@ use std::path::Path;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bot_records_are_bait_runs_records_and_reach_the_export() {
-    let dir = common::temp_dir("e2e");
+    let tmp = common::temp_dir("e2e");
+    let dir = tmp.path();
     let db = dir.join("study.sqlite");
     let study = common::small_study("bait-trust,bait-adapt", 2, 6, 100);
     let cfg = study.cfg.clone();
@@ -97,5 +98,4 @@ async fn bot_records_are_bait_runs_records_and_reach_the_export() {
         .map(|l| l.rsplit(',').next().unwrap())
         .collect();
     assert_eq!(orders, ["bait-trust;bait-adapt", "bait-adapt;bait-trust"]);
-    std::fs::remove_dir_all(&dir).unwrap();
 }

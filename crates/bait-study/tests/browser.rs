@@ -372,7 +372,8 @@ async fn the_page_runs_the_protocol_in_chromium_with_a_keyboard_and_a_gamepad() 
         Path::new(CHROMIUM).exists(),
         "{CHROMIUM} is missing: apt-get install -y chromium (.ci/run installs it)"
     );
-    let dir = common::temp_dir("browser");
+    let tmp = common::temp_dir("browser");
+    let dir = tmp.path();
     let db_path = dir.join("study.sqlite");
     let server = common::serve(
         &db_path,
@@ -489,5 +490,6 @@ async fn the_page_runs_the_protocol_in_chromium_with_a_keyboard_and_a_gamepad() 
         std::fs::metadata(&shot).unwrap().len() > 10_000,
         "a real screenshot"
     );
-    std::fs::remove_dir_all(&dir).unwrap();
+    // The browser is gone, so its profile can be removed.
+    tmp.close().unwrap();
 }

@@ -18,7 +18,8 @@ fn is_error(m: &ServerMsg) -> bool {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bad_input_never_breaks_a_session_or_the_database() {
-    let dir = common::temp_dir("protocol");
+    let tmp = common::temp_dir("protocol");
+    let dir = tmp.path();
     let db = dir.join("study.sqlite");
     let server = common::serve(&db, common::small_study("bait-trust", 1, 3, 40)).await;
 
@@ -137,12 +138,12 @@ async fn bad_input_never_breaks_a_session_or_the_database() {
             .unwrap(),
         1
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_locked_read_only_foreign_or_mismatched_database_is_a_clear_error_at_start() {
-    let dir = common::temp_dir("dbopen");
+    let tmp = common::temp_dir("dbopen");
+    let dir = tmp.path();
     let db = dir.join("study.sqlite");
     let study = || common::small_study("bait-trust", 1, 3, 40);
     let first = common::serve(&db, study()).await;
@@ -186,5 +187,4 @@ async fn a_locked_read_only_foreign_or_mismatched_database_is_a_clear_error_at_s
         .err()
         .unwrap();
     assert!(e.to_string().contains("not a SQLite database"), "{e}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }

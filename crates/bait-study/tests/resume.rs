@@ -12,7 +12,8 @@ const CONDITIONS: &str = "bait-adapt,bait-infl";
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_interrupted_participant_resumes_with_the_state_restored() {
-    let dir = common::temp_dir("resume");
+    let tmp = common::temp_dir("resume");
+    let dir = tmp.path();
     let study = || common::small_study(CONDITIONS, 2, 5, 30);
 
     // Uninterrupted.
@@ -92,5 +93,4 @@ async fn an_interrupted_participant_resumes_with_the_state_restored() {
     );
     assert!(db.count("SELECT count(*) FROM steps").unwrap() > 1 + 2 * 2 * 5);
     assert_eq!(db.count("SELECT count(*) FROM sessions").unwrap(), 4);
-    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -6,14 +6,14 @@
 use bait::Config;
 use bait_study::server::Server;
 use bait_study::{Study, StudyOptions};
-use std::path::PathBuf;
+use tempfile::TempDir;
 
-/// A fresh temporary folder.
-pub fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("bait-study-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A fresh temporary folder, removed when the returned guard is dropped.
+pub fn temp_dir(name: &str) -> TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("bait-study-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 /// A short study: `steps` steps per episode, `episodes` per condition.
