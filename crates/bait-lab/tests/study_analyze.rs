@@ -245,7 +245,7 @@ fn damaged_data_is_analysed_with_what_is_complete_and_every_exclusion_is_listed(
     std::fs::write(&likert, damaged.join("\n") + "\n").unwrap();
 
     let out = dir.join("out");
-    let a = analyze(&dir, &out);
+    let a = analyze(dir, &out);
     let excluded = |analysis: &str| -> Vec<(String, String)> {
         a.exclusions
             .iter()
@@ -307,7 +307,7 @@ fn a_condition_missing_from_the_records_leaves_the_others_analysed() {
     copy_fixture(dir);
     std::fs::remove_dir_all(dir.join("bait-adapt")).unwrap();
     let out = dir.join("out");
-    let a = analyze(&dir, &out);
+    let a = analyze(dir, &out);
     assert!(
         a.notes
             .iter()
