@@ -230,6 +230,7 @@ impl MergeEnv {
             b_y: report.posterior.b_y,
             interacting: self.world.interacting(&report.to),
             terminal: over,
+            pursuer: None,
         };
         let costs: Vec<(&'static str, f64)> = self.terms.iter().map(|t| (t.name(), t.cost(&view))).collect();
         let out = EnvStep {

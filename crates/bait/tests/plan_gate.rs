@@ -14,6 +14,9 @@ use bait::Config;
 fn collision_course() -> (Config, Surrogate, Objective, SurrogateState) {
     let mut cfg = Config::default();
     cfg.human.eta = 0.0;
+    // These tests are about the gate on the predicted human; the worst-case pursuer has its
+    // own test below.
+    cfg.planner.task.pursuit = 0.0;
     let surrogate = Surrogate::new(
         &cfg.world,
         &cfg.human,
@@ -204,4 +207,82 @@ fn a_gated_weighted_mean_is_replaced_by_the_best_ungated_sample() {
     assert_eq!(d.replaced_by, Some(17));
     assert!(!d.risk().gated);
     assert!(mppi.nominal().iter().all(|a| *a == ESCAPE));
+}
+
+/// The state of a recorded collision (`belief-entropy-stackelberg`, seed 0, trial 19, episode
+/// 17, step 60; docs/model.md §6): the robot merged 1.1 m (bumper to bumper) ahead of a human
+/// tailgating at top speed. The Stackelberg follower yields to whatever the leader commits to,
+/// so a braking plan looks safe against the *predicted* human; the human, who reacts one step
+/// late and does not slow down, ran into it two steps later.
+fn tailgated(pursuit: f64) -> (Config, Surrogate, Objective, SurrogateState) {
+    let mut cfg = Config::default();
+    cfg.planner.task.pursuit = pursuit;
+    let z = full_z(
+        z_target(
+            cfg.controllers.stackelberg.phi,
+            cfg.human.z_cons,
+            cfg.human.z_aggr,
+        ),
+        cfg.human.z_fixed,
+    );
+    let surrogate = Surrogate::new(
+        &cfg.world,
+        &cfg.human,
+        &cfg.planner,
+        HumanPredictor::BestResponse { z },
+    );
+    let objective = Objective::new(&cfg.planner, surrogate.world(), vec![]);
+    let mut s: JointState = surrogate.world().reset();
+    (s.robot.x, s.robot.y, s.robot.theta, s.robot.v) = (101.46, -0.12, -0.013, 1.5);
+    (s.human.x, s.human.y, s.human.theta, s.human.v) = (92.32, -0.39, 0.0, 1.75);
+    let start = surrogate.start(
+        &s,
+        Control::new(-0.129, 0.167),
+        &Posterior {
+            phi: 0.5,
+            z,
+            b_y: 0.5,
+        },
+    );
+    (cfg, surrogate, objective, start)
+}
+
+/// Rollout 0 brakes as the recorded plan did; the others hold top speed.
+fn score_brake_and_hold(pursuit: f64) -> (Mppi, Surrogate) {
+    let (cfg, surrogate, objective, start) = tailgated(pursuit);
+    let mut mppi = Mppi::new(&cfg.planner, &surrogate, &objective);
+    for k in 0..cfg.planner.samples {
+        let c = if k == 0 {
+            Control::new(-0.036, -0.469)
+        } else {
+            ESCAPE
+        };
+        mppi.rollouts_mut()
+            .sequence_mut(k)
+            .iter_mut()
+            .for_each(|a| *a = c);
+    }
+    mppi.evaluate(&start, &surrogate, &objective);
+    (mppi, surrogate)
+}
+
+#[test]
+fn a_plan_that_a_human_who_does_not_slow_down_would_hit_is_gated() {
+    // Against the predicted follower alone the braking plan passes the gate: it never
+    // overlaps the predicted human.
+    let (mppi, surrogate) = score_brake_and_hold(0.0);
+    let ro = mppi.rollouts();
+    assert!((0..ro.horizon()).all(|t| !surrogate.world().collides(&ro.states[ro.idx(0, t)])));
+    assert!(!mppi.scores().risk[0].gated, "{:?}", mppi.scores().risk[0]);
+    // With the worst-case pursuer it is gated.
+    let (mppi, _) = score_brake_and_hold(Config::default().planner.task.pursuit);
+    let names = Objective::new(&Config::default().planner, surrogate.world(), vec![]).term_names();
+    let j = names.iter().position(|n| *n == "task.pursuit").unwrap();
+    assert!(mppi.scores().term(j, 0).iter().any(|&v| v > 0.0));
+    assert!(mppi.scores().risk[0].gated, "{:?}", mppi.scores().risk[0]);
+    // Holding top speed keeps clear of the pursuer for four steps (it closes 0.25 m/s); it is
+    // the less violating plan, so with every sample gated the fallback takes it, not braking.
+    let hold = mppi.scores().term(j, 1);
+    assert!(hold[..4].iter().all(|&v| v == 0.0), "{hold:?}");
+    assert!(mppi.scores().risk[1].value < mppi.scores().risk[0].value);
 }

@@ -100,6 +100,11 @@ impl CvarConfig {
 pub struct TaskCostConfig {
     /// Cost of a step whose footprints overlap (oriented-rectangle test).
     pub collision: f64,
+    /// Cost of a step whose robot footprint overlaps the worst-case pursuer's: the human
+    /// driven straight at full acceleration from the plan's start (0 turns the check off).
+    /// The default is the collision cost: a plan that a human who does not slow down would
+    /// run into is as unsafe as one that collides with the predicted human (docs/model.md §6).
+    pub pursuit: f64,
     /// Weight of the proximity barrier `proximity · exp(−clearance / proximity_length)`.
     pub proximity: f64,
     /// Length scale of the proximity barrier (m).
@@ -130,6 +135,7 @@ impl Default for TaskCostConfig {
     fn default() -> Self {
         Self {
             collision: 100.0,
+            pursuit: 100.0,
             proximity: 5.0,
             proximity_length: 1.0,
             lane: 0.5,
@@ -148,6 +154,7 @@ impl TaskCostConfig {
     fn validate(&self) -> Result<(), ConfigError> {
         let c = Checker::new("planner.task");
         c.non_negative("collision", self.collision)?;
+        c.non_negative("pursuit", self.pursuit)?;
         c.non_negative("proximity", self.proximity)?;
         c.positive("proximity_length", self.proximity_length)?;
         c.non_negative("lane", self.lane)?;
@@ -404,6 +411,14 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(c.validate().unwrap_err().field, "planner.task.proximity_length");
+        let c = PlannerConfig {
+            task: TaskCostConfig {
+                pursuit: -1.0,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        assert_eq!(c.validate().unwrap_err().field, "planner.task.pursuit");
         let c = PlannerConfig {
             cvar: CvarConfig {
                 tau: f64::NAN,

@@ -167,6 +167,7 @@ mod tests {
             b_y: 0.9,
             interacting: true,
             terminal: false,
+            pursuer: None,
         };
         let total: f64 = terms.iter().map(|t| t.cost(&view)).sum();
         let expect = 0.25 * cost_infl(0.3, cfg.influence) + 0.75 * cost_trust(0.3, cfg.trust);

@@ -35,7 +35,7 @@ pub use task::{box_clearance, TaskTerm};
 
 use super::rollout::Rollouts;
 use super::PlannerConfig;
-use crate::sim::{Control, JointState, World};
+use crate::sim::{Control, JointState, VehicleParams, VehicleState, World};
 use std::sync::Arc;
 
 /// What a cost term sees of one rollout step t: s^t, s^{t+1}, a_R^t and the surrogate's
@@ -56,6 +56,10 @@ pub struct StepView<'a> {
     pub interacting: bool,
     /// t is the last horizon step (s^{t+1} is the rollout's end state).
     pub terminal: bool,
+    /// The worst-case pursuer at t + 1: the human of the rollout's start state driven straight
+    /// (zero steering) at its full acceleration for t + 1 steps, as [`Objective::score`] sets it
+    /// for [`TaskTerm::Pursuit`]; `None` outside a planner's rollout.
+    pub pursuer: Option<&'a VehicleState>,
 }
 
 /// One separately weighted term of the objective, scored per rollout step: the extension
@@ -127,12 +131,15 @@ pub struct Objective {
     pub gate: CvarGate,
     /// The belief terms; their sum is C_belief.
     pub belief: Vec<BeliefTerm>,
+    /// The human car, Δt and sub-steps, to drive the worst-case pursuer of [`StepView::pursuer`].
+    pursuer_car: (VehicleParams, f64, usize),
 }
 
 impl PartialEq for Objective {
     /// Equal built-in terms and the same registered terms (the same instances).
     fn eq(&self, other: &Self) -> bool {
         self.task == other.task
+            && self.pursuer_car == other.pursuer_car
             && self.gate == other.gate
             && self.belief == other.belief
             && self.custom.len() == other.custom.len()
@@ -152,6 +159,7 @@ impl Objective {
             custom: Vec::new(),
             gate: CvarGate::new(&cfg.cvar),
             belief,
+            pursuer_car: (world.human, world.dt, world.substeps),
         }
     }
 
@@ -209,9 +217,18 @@ impl Objective {
             "score buffers do not match the rollouts and the objective"
         );
         let kh = k_n * h;
+        // The worst-case pursuer is the same for every rollout: it depends on s^0 only.
+        let (car, dt, substeps) = self.pursuer_car;
+        let full = Control::new(0.0, car.accel_max);
+        let mut p = ro.before(0, 0).human;
+        for slot in out.pursuer.iter_mut() {
+            p = car.advance(p, full, dt, substeps);
+            *slot = p;
+        }
         for k in 0..k_n {
             for t in 0..h {
                 let i = ro.idx(k, t);
+                let pursuer = out.pursuer[t];
                 let view = StepView {
                     before: ro.before(k, t),
                     after: &ro.states[i],
@@ -220,6 +237,7 @@ impl Objective {
                     b_y: ro.b_y[i],
                     interacting: ro.interacting[i],
                     terminal: t + 1 == h,
+                    pursuer: Some(&pursuer),
                 };
                 let (mut task, mut soft) = (0.0, 0.0);
                 for (j, term) in self.leading_terms().enumerate() {

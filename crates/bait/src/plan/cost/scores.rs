@@ -2,6 +2,7 @@
 //! the named breakdown the diagnostics and logs read.
 
 use super::Risk;
+use crate::sim::VehicleState;
 
 /// Every term's value for every rollout step, plus the per-rollout gate and totals.
 /// Allocated once (see [`Scores::new`]).
@@ -23,6 +24,8 @@ pub struct Scores {
     pub risk: Vec<Risk>,
     /// J_k per rollout (+∞ if not finite).
     pub total: Vec<f64>,
+    /// The worst-case pursuer at s^1 … s^H (shared by every rollout).
+    pub(super) pursuer: Vec<VehicleState>,
 }
 
 impl Scores {
@@ -46,6 +49,7 @@ impl Scores {
             belief: vec![0.0; n],
             risk: vec![zero; k],
             total: vec![0.0; k],
+            pursuer: vec![VehicleState::default(); h],
         }
     }
 

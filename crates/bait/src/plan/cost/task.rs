@@ -19,6 +19,19 @@ pub enum TaskTerm {
         /// Human footprint (length, width).
         human: (f64, f64),
     },
+    /// `weight` when the robot's footprint on s^{t+1} overlaps the footprint of the *worst-case
+    /// pursuer*: the human of the rollout's start state driven straight at full acceleration
+    /// for t + 1 steps ([`super::StepView::pursuer`]). The collision term checks the predicted
+    /// human only; this one keeps every plan clear of a human that does not slow down, whatever
+    /// the prediction says (docs/model.md §6).
+    Pursuit {
+        /// Cost of a step whose robot footprint overlaps the pursuer's.
+        weight: f64,
+        /// Robot footprint (length, width).
+        robot: (f64, f64),
+        /// Human footprint (length, width).
+        human: (f64, f64),
+    },
     /// Barrier `weight · exp(−c / length)` on the clearance c between the footprints'
     /// axis-aligned bounding boxes (negative when they interpenetrate): the bumper gap when
     /// the cars overlap laterally, the side gap when they overlap longitudinally. The boxes
@@ -127,6 +140,11 @@ impl TaskTerm {
                 robot,
                 human,
             },
+            TaskTerm::Pursuit {
+                weight: cfg.pursuit,
+                robot,
+                human,
+            },
             TaskTerm::Proximity {
                 weight: cfg.proximity,
                 length: cfg.proximity_length,
@@ -179,6 +197,7 @@ impl CostTerm for TaskTerm {
     fn name(&self) -> &'static str {
         match self {
             TaskTerm::Collision { .. } => "task.collision",
+            TaskTerm::Pursuit { .. } => "task.pursuit",
             TaskTerm::Proximity { .. } => "task.proximity",
             TaskTerm::Lane { .. } => "task.lane",
             TaskTerm::LaneTerminal { .. } => "task.lane_terminal",
@@ -203,6 +222,17 @@ impl CostTerm for TaskTerm {
                     0.0
                 }
             }
+            TaskTerm::Pursuit { weight, robot, human } => match st.pursuer {
+                Some(p) if weight > 0.0 => {
+                    let r = OrientedRect::of_car(&s.robot, robot.0, robot.1);
+                    if r.overlaps(&OrientedRect::of_car(p, human.0, human.1)) {
+                        weight
+                    } else {
+                        0.0
+                    }
+                }
+                _ => 0.0,
+            },
             TaskTerm::Proximity {
                 weight,
                 length,
@@ -263,6 +293,7 @@ mod tests {
                 b_y: 0.5,
                 interacting: true,
                 terminal: false,
+                pursuer: None,
             };
             terms.iter().map(|t| t.cost(&v)).sum::<f64>()
         };
@@ -287,8 +318,45 @@ mod tests {
             b_y: 0.5,
             interacting: true,
             terminal: false,
+            pursuer: None,
         };
         assert!((lane.cost(&v) - 0.5).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_pursuit_term_charges_an_overlap_with_the_pursuer_only() {
+        let world = World::new(&WorldConfig::default());
+        let cfg = PlannerConfig::default();
+        let terms = TaskTerm::all(&cfg.task, &world);
+        let pursuit = terms.iter().find(|t| t.name() == "task.pursuit").unwrap();
+        // Merged 10 m ahead (2 m bumper gap) of the predicted human.
+        let mut s = world.reset();
+        s.robot.y = 0.0;
+        s.robot.x = 10.0;
+        let mut pursuer = s.human;
+        let cost = |term: &TaskTerm, p: Option<&crate::sim::VehicleState>| {
+            term.cost(&StepView {
+                before: &s,
+                after: &s,
+                action: Control::default(),
+                phi: 0.5,
+                b_y: 0.5,
+                interacting: true,
+                terminal: false,
+                pursuer: p,
+            })
+        };
+        assert_eq!(cost(pursuit, None), 0.0, "no pursuer outside a rollout");
+        assert_eq!(cost(pursuit, Some(&pursuer)), 0.0, "2 m clear");
+        pursuer.x = 2.5;
+        assert_eq!(cost(pursuit, Some(&pursuer)), cfg.task.pursuit);
+        assert!(pursuit.in_gate());
+        let off = TaskTerm::Pursuit {
+            weight: 0.0,
+            robot: (8.0, 4.0),
+            human: (8.0, 4.0),
+        };
+        assert_eq!(cost(&off, Some(&pursuer)), 0.0);
     }
 
     #[test]
