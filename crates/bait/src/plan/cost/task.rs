@@ -279,22 +279,31 @@ mod tests {
     use crate::sim::Control;
     use crate::sim::WorldConfig;
 
+    /// A step that stays at `s` under `action`, at φ = b_y = 0.5, interacting.
+    fn view<'a>(
+        s: &'a JointState,
+        action: Control,
+        pursuer: Option<&'a crate::sim::VehicleState>,
+    ) -> StepView<'a> {
+        StepView {
+            before: s,
+            after: s,
+            action,
+            phi: 0.5,
+            b_y: 0.5,
+            interacting: true,
+            terminal: false,
+            pursuer,
+        }
+    }
+
     #[test]
     fn task_terms_scale_against_tau() {
         let world = World::new(&WorldConfig::default());
         let cfg = PlannerConfig::default();
         let terms = TaskTerm::all(&cfg.task, &world);
         let task = |s: &JointState, a: Control| {
-            let v = StepView {
-                before: s,
-                after: s,
-                action: a,
-                phi: 0.5,
-                b_y: 0.5,
-                interacting: true,
-                terminal: false,
-                pursuer: None,
-            };
+            let v = view(s, a, None);
             terms.iter().map(|t| t.cost(&v)).sum::<f64>()
         };
         // Overlapping footprints: far above τ.
@@ -310,17 +319,7 @@ mod tests {
         assert!(task(&s, Control::new(-0.5, 0.5)) < 0.4 * cfg.cvar.tau);
         // Lane cost by hand: 0.5·(10/10)² at the start.
         let lane = terms.iter().find(|t| t.name() == "task.lane").unwrap();
-        let v = StepView {
-            before: &s,
-            after: &s,
-            action: Control::default(),
-            phi: 0.5,
-            b_y: 0.5,
-            interacting: true,
-            terminal: false,
-            pursuer: None,
-        };
-        assert!((lane.cost(&v) - 0.5).abs() < 1e-15);
+        assert!((lane.cost(&view(&s, Control::default(), None)) - 0.5).abs() < 1e-15);
     }
 
     #[test]
@@ -335,16 +334,7 @@ mod tests {
         s.robot.x = 10.0;
         let mut pursuer = s.human;
         let cost = |term: &TaskTerm, p: Option<&crate::sim::VehicleState>| {
-            term.cost(&StepView {
-                before: &s,
-                after: &s,
-                action: Control::default(),
-                phi: 0.5,
-                b_y: 0.5,
-                interacting: true,
-                terminal: false,
-                pursuer: p,
-            })
+            term.cost(&view(&s, Control::default(), p))
         };
         assert_eq!(cost(pursuit, None), 0.0, "no pursuer outside a rollout");
         assert_eq!(cost(pursuit, Some(&pursuer)), 0.0, "2 m clear");
