@@ -1,15 +1,64 @@
-//! The optimised rollouts (shared first step, prepared grid controls, boxed collision test with
-//! its early exit, vectorised branch-free exponentials, `pulp` dispatch) against a
+//! The optimised rollouts (shared first step, prepared grid controls, the grid's human cars
+//! advanced side by side with the branch-free sine and cosine, boxed collision test with its
+//! early exit, vectorised branch-free exponentials, `pulp` dispatch) against a
 //! straightforward reference written from the textbook formulas: per action the joint
-//! physics step and the five features of SPEC §2 with the library `exp`, the expected action
+//! physics step (library `sin`, `cos`, `tan`, `atan`), the separating-axis overlap test and
+//! the five features of SPEC §2 with the library `exp`, the expected action
 //! Σ_a a·exp(−η zᵀr̄_a) / Σ_a exp(−η zᵀr̄_a) without any shift, then the physics step and the
 //! latent step. Agreement to 1e-12 relative on random starts, posteriors and sequences.
 
 use bait::config::Config;
 use bait::filter::Posterior;
 use bait::plan::{HumanPredictor, Rollouts, Surrogate, SurrogateState};
-use bait::sim::{Control, JointState, VehicleState};
+use bait::sim::{Control, JointState, VehicleParams, VehicleState};
 use proptest::prelude::*;
+
+/// One kinematic-bicycle step of SPEC §1 with the library's trigonometry.
+fn reference_car(p: &VehicleParams, s: VehicleState, c: Control, dt: f64) -> VehicleState {
+    let c = p.clip(c);
+    let beta = (0.5 * c.steer.tan()).atan();
+    let v = (s.v + (c.accel - p.friction) * dt).clamp(p.v_min, p.v_max);
+    let theta = s.theta + ((s.v + v) / (0.5 * p.length)) * beta.sin() * dt / 2.0;
+    let dir = 0.5 * (s.theta + theta) + beta;
+    let dist = 0.5 * (s.v + v) * dt;
+    VehicleState {
+        x: s.x + dist * dir.cos(),
+        y: s.y + dist * dir.sin(),
+        theta,
+        v,
+    }
+}
+
+/// The joint physics step (both cars, `substeps` equal steps) with the library's trigonometry.
+fn reference_propagate(sur: &Surrogate, s: &JointState, a_r: Control, a_h: Control) -> JointState {
+    let w = sur.world();
+    let h = w.dt / w.substeps as f64;
+    let (mut robot, mut human) = (s.robot, s.human);
+    for _ in 0..w.substeps {
+        robot = reference_car(&w.robot, robot, a_r, h);
+        human = reference_car(&w.human, human, a_h, h);
+    }
+    JointState { robot, human }
+}
+
+/// Footprint overlap by the separating axis theorem with the library's trigonometry.
+fn reference_collides(sur: &Surrogate, s: &JointState) -> bool {
+    let w = sur.world();
+    let cars = [
+        (s.robot, w.robot.length, w.robot.width),
+        (s.human, w.human.length, w.human.width),
+    ];
+    let axes = |c: &VehicleState| [(c.theta.cos(), c.theta.sin()), (-c.theta.sin(), c.theta.cos())];
+    let radius = |(c, l, wd): &(VehicleState, f64, f64), ax: (f64, f64)| {
+        let [u, v] = axes(c);
+        0.5 * l * (u.0 * ax.0 + u.1 * ax.1).abs() + 0.5 * wd * (v.0 * ax.0 + v.1 * ax.1).abs()
+    };
+    let d = (s.human.x - s.robot.x, s.human.y - s.robot.y);
+    axes(&s.robot)
+        .into_iter()
+        .chain(axes(&s.human))
+        .all(|ax| (d.0 * ax.0 + d.1 * ax.1).abs() < radius(&cars[0], ax) + radius(&cars[1], ax))
+}
 
 /// r̄(s, a_R, a_H) by the formulas of SPEC §2, one action at a time.
 fn reference_features(
@@ -21,11 +70,11 @@ fn reference_features(
 ) -> [f64; 5] {
     let w = sur.world();
     let h = &cfg.human;
-    let next = w.propagate(s, held, a_h);
+    let next = reference_propagate(sur, s, held, a_h);
     let progress = -(next.human.x - s.human.x) / (w.human.v_max * w.dt);
     let lateral = (next.robot.y - next.human.y).abs();
     let gap = ((next.robot.x - next.human.x).abs() - 0.5 * (w.robot.length + w.human.length)).max(0.0);
-    let safety = if w.collides(&next) {
+    let safety = if reference_collides(sur, &next) {
         1.0 + h.safety_collision
     } else if lateral < 0.5 * (w.robot.width + w.human.width) + h.safety_lateral_margin {
         (-gap / h.safety_length).exp() + h.safety_collision * (1.0 - gap / h.safety_min_gap).max(0.0)
@@ -59,7 +108,7 @@ fn reference_rollout(
             accel += weight * a_h.accel;
         }
         let human = Control::new(steer / norm, accel / norm);
-        let after = sur.world().propagate(&s.state, a_r, human);
+        let after = reference_propagate(sur, &s.state, a_r, human);
         let interacting = sur.world().interacting(&after);
         let (phi, b_y, z) = sur.latent_step(&s, &after, interacting);
         out.push((after, human));
@@ -121,6 +170,10 @@ proptest! {
                 let j = ro.idx(i, t);
                 let got = ro.states[j];
                 for (g, w) in [
+                    (got.robot.x, state.robot.x),
+                    (got.robot.y, state.robot.y),
+                    (got.robot.theta, state.robot.theta),
+                    (got.robot.v, state.robot.v),
                     (got.human.x, state.human.x),
                     (got.human.y, state.human.y),
                     (got.human.theta, state.human.theta),
@@ -130,7 +183,6 @@ proptest! {
                 ] {
                     prop_assert!(close(g, w), "rollout {i} step {t}: {g} vs {w}");
                 }
-                prop_assert_eq!(got.robot, state.robot);
             }
         }
     }

@@ -12,7 +12,7 @@
 use super::policy::exp_branchless;
 use super::HumanModelConfig;
 use crate::sim::collision::OrientedBox;
-use crate::sim::vehicle::PreparedControl;
+use crate::sim::vehicle::{CarLanes, PreparedControl, PreparedGrid, LANES};
 use crate::sim::{Control, JointState, World};
 
 /// Number of features d_z *\[paper: 5\]*.
@@ -25,8 +25,8 @@ pub const SAFETY: usize = 1;
 /// A feature vector r̄.
 pub type Features = [f64; N_FEATURES];
 
-/// Actions per block of [`FeatureModel::table_into`].
-const TABLE_CHUNK: usize = 16;
+/// Actions per block of [`FeatureModel::table_into`] (the human cars advanced side by side).
+const TABLE_CHUNK: usize = LANES;
 
 /// The safety barrier of one action before its exponential.
 #[derive(Debug, Clone, Copy, Default)]
@@ -46,8 +46,9 @@ struct Barrier {
 pub struct FeatureModel {
     world: World,
     actions: Vec<Control>,
-    /// The grid actions prepared for the human car's step (clipped, slip angle evaluated).
-    prepared: Vec<PreparedControl>,
+    /// The grid actions prepared for the human car's step (clipped, slip angle evaluated),
+    /// as arrays for [`VehicleParams::advance_lanes`](crate::sim::VehicleParams::advance_lanes).
+    prepared: PreparedGrid,
     safety_length: f64,
     safety_lateral_margin: f64,
     safety_far_weight: f64,
@@ -65,7 +66,8 @@ impl FeatureModel {
             .iter()
             .flat_map(|&u| cfg.steer_grid.iter().map(move |&d| Control::new(d, u)))
             .collect();
-        let prepared = actions.iter().map(|&a| world.human.prepare(a)).collect();
+        let prepared: Vec<PreparedControl> = actions.iter().map(|&a| world.human.prepare(a)).collect();
+        let prepared = PreparedGrid::new(&prepared);
         Self {
             world: world.clone(),
             actions,
@@ -187,22 +189,27 @@ impl FeatureModel {
         let robot_box = OrientedBox::of_car(&robot_next, w.robot.length, w.robot.width);
         let mut barriers = [Barrier::default(); TABLE_CHUNK];
         let mut e = [0.0; TABLE_CHUNK];
-        for ((rows, acts), preps) in out
+        let mut humans = CarLanes::default();
+        let p = &self.prepared;
+        for ((((rows, acts), accel), beta), sin_beta) in out
             .chunks_mut(TABLE_CHUNK)
             .zip(self.actions.chunks(TABLE_CHUNK))
-            .zip(self.prepared.chunks(TABLE_CHUNK))
+            .zip(p.accel.chunks(TABLE_CHUNK))
+            .zip(p.beta.chunks(TABLE_CHUNK))
+            .zip(p.sin_beta.chunks(TABLE_CHUNK))
         {
             let n = rows.len();
-            for ((((row, &a_h), p), b), x) in rows
+            w.human
+                .advance_lanes(s.human, accel, beta, sin_beta, w.dt, w.substeps, &mut humans);
+            for (i, ((row, &a_h), (b, x))) in rows
                 .iter_mut()
                 .zip(acts)
-                .zip(preps)
-                .zip(&mut barriers)
-                .zip(&mut e)
+                .zip(barriers.iter_mut().zip(&mut e))
+                .enumerate()
             {
                 let next = JointState {
                     robot: robot_next,
-                    human: w.human.advance_prepared(s.human, p, w.dt, w.substeps),
+                    human: humans.get(i),
                 };
                 (*row, *b) = self.features_before_barrier(s, &next, a_h, &robot_box);
                 *x = b.exponent;

@@ -1,5 +1,6 @@
 //! Oriented-rectangle overlap by the separating axis theorem (SPEC §1).
 
+use super::trig::sin_cos;
 use super::vehicle::VehicleState;
 
 /// An oriented rectangle: centre, heading and full length/width.
@@ -29,8 +30,24 @@ impl OrientedRect {
         }
     }
 
-    /// Whether the two rectangles overlap (touching counts as no overlap).
+    /// Circumradius ½·√(L² + W²).
+    #[inline]
+    fn radius(&self) -> f64 {
+        0.5 * (self.length * self.length + self.width * self.width).sqrt()
+    }
+
+    /// Whether the two rectangles overlap (touching counts as no overlap). The circumradius
+    /// test of [`OrientedBox::overlaps`] runs before either box's axes are evaluated.
+    #[inline]
     pub fn overlaps(&self, other: &OrientedRect) -> bool {
+        if OrientedBox::apart(
+            other.cx - self.cx,
+            other.cy - self.cy,
+            self.radius(),
+            other.radius(),
+        ) {
+            return false;
+        }
         OrientedBox::new(self).overlaps(&OrientedBox::new(other))
     }
 }
@@ -53,14 +70,14 @@ impl OrientedBox {
     /// The box of a rectangle.
     #[inline]
     pub fn new(r: &OrientedRect) -> Self {
-        let (s, c) = r.theta.sin_cos();
+        let (s, c) = sin_cos(r.theta);
         Self {
             cx: r.cx,
             cy: r.cy,
             half_length: 0.5 * r.length,
             half_width: 0.5 * r.width,
             axes: [(c, s), (-s, c)],
-            radius: 0.5 * (r.length * r.length + r.width * r.width).sqrt(),
+            radius: r.radius(),
         }
     }
 
@@ -75,12 +92,23 @@ impl OrientedBox {
     /// [`OrientedBox::overlaps`] with [`OrientedBox::of_car`].
     #[inline]
     pub fn overlaps_car(&self, car: &VehicleState, length: f64, width: f64) -> bool {
-        let d = (car.x - self.cx, car.y - self.cy);
-        let reach = (self.radius + 0.5 * (length * length + width * width).sqrt()) * (1.0 + 1e-6);
-        if d.0 * d.0 + d.1 * d.1 > reach * reach {
+        if Self::apart(
+            car.x - self.cx,
+            car.y - self.cy,
+            self.radius,
+            0.5 * (length * length + width * width).sqrt(),
+        ) {
             return false;
         }
         self.overlaps(&Self::of_car(car, length, width))
+    }
+
+    /// Centres (dx, dy) apart farther than the sum of the circumradii, with a 10⁻⁶ relative
+    /// margin far above rounding: the rectangles cannot overlap.
+    #[inline(always)]
+    fn apart(dx: f64, dy: f64, radius_a: f64, radius_b: f64) -> bool {
+        let reach = (radius_a + radius_b) * (1.0 + 1e-6);
+        dx * dx + dy * dy > reach * reach
     }
 
     /// Half-extent of the projection of this rectangle onto a unit axis.
@@ -98,8 +126,7 @@ impl OrientedBox {
     #[inline]
     pub fn overlaps(&self, other: &OrientedBox) -> bool {
         let d = (other.cx - self.cx, other.cy - self.cy);
-        let reach = (self.radius + other.radius) * (1.0 + 1e-6);
-        if d.0 * d.0 + d.1 * d.1 > reach * reach {
+        if Self::apart(d.0, d.1, self.radius, other.radius) {
             return false;
         }
         self.axes.into_iter().chain(other.axes).all(|axis| {

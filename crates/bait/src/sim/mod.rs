@@ -2,6 +2,7 @@
 
 pub mod collision;
 mod config;
+pub mod trig;
 pub mod vehicle;
 pub mod world;
 

@@ -4,6 +4,7 @@
 //! θ′ = θ + ((v + v′)/l_r)·sin β·Δt/2; p′ = p + ((v + v′)/2)·Δt·[cos, sin]((θ + θ′)/2 + β),
 //! with l_r = l_f = L/2.
 
+use super::trig::{sin_cos, sin_cos_branchless, SIN_COS_LIMIT};
 use serde::{Deserialize, Serialize};
 
 /// Pose and speed of one car.
@@ -92,9 +93,10 @@ impl VehicleParams {
         let theta_new = s.theta + ((s.v + v_new) / l_r) * p.sin_beta * dt / 2.0;
         let dir = 0.5 * (s.theta + theta_new) + p.beta;
         let dist = 0.5 * (s.v + v_new) * dt;
+        let (sin, cos) = sin_cos(dir);
         VehicleState {
-            x: s.x + dist * dir.cos(),
-            y: s.y + dist * dir.sin(),
+            x: s.x + dist * cos,
+            y: s.y + dist * sin,
             theta: theta_new,
             v: v_new,
         }
@@ -117,6 +119,116 @@ impl VehicleParams {
     ) -> VehicleState {
         let h = dt / substeps as f64;
         (0..substeps).fold(s, |st, _| self.step_prepared(st, p, h))
+    }
+}
+
+/// Most cars [`VehicleParams::advance_lanes`] advances at once.
+pub const LANES: usize = 16;
+
+/// Up to [`LANES`] cars side by side, as a structure of arrays (lane i is one car).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CarLanes {
+    /// Longitudinal positions (m).
+    pub x: [f64; LANES],
+    /// Lateral positions (m).
+    pub y: [f64; LANES],
+    /// Headings (rad).
+    pub theta: [f64; LANES],
+    /// Speeds (m/s).
+    pub v: [f64; LANES],
+}
+
+impl CarLanes {
+    /// The car of lane `i`.
+    #[inline(always)]
+    pub fn get(&self, i: usize) -> VehicleState {
+        VehicleState {
+            x: self.x[i],
+            y: self.y[i],
+            theta: self.theta[i],
+            v: self.v[i],
+        }
+    }
+}
+
+/// Prepared controls as a structure of arrays (the fields of [`PreparedControl`], one slice
+/// each, all of the same length).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PreparedGrid {
+    /// Net accelerations u − friction.
+    pub accel: Vec<f64>,
+    /// Slip angles β.
+    pub beta: Vec<f64>,
+    /// sin β.
+    pub sin_beta: Vec<f64>,
+}
+
+impl PreparedGrid {
+    /// The prepared controls, split into arrays.
+    pub fn new(controls: &[PreparedControl]) -> Self {
+        Self {
+            accel: controls.iter().map(|p| p.accel).collect(),
+            beta: controls.iter().map(|p| p.beta).collect(),
+            sin_beta: controls.iter().map(|p| p.sin_beta).collect(),
+        }
+    }
+}
+
+impl VehicleParams {
+    /// [`VehicleParams::advance_prepared`] of one start under each of n ≤ [`LANES`] prepared
+    /// controls (`accel`, `beta`, `sin_beta`: the [`PreparedGrid`] fields of those controls),
+    /// car i into lane i of `out`. Bit for bit the result of `advance_prepared` lane by lane,
+    /// but the loops run over the lanes with the branch-free sine and cosine, so they
+    /// vectorise; a lane whose direction is beyond [`SIN_COS_LIMIT`] is repaired with the
+    /// library's, as [`sin_cos`] does.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    pub fn advance_lanes(
+        &self,
+        start: VehicleState,
+        accel: &[f64],
+        beta: &[f64],
+        sin_beta: &[f64],
+        dt: f64,
+        substeps: usize,
+        out: &mut CarLanes,
+    ) {
+        let n = accel.len().min(LANES);
+        let (accel, beta, sin_beta) = (&accel[..n], &beta[..n], &sin_beta[..n]);
+        let h = dt / substeps as f64;
+        let l_r = 0.5 * self.length;
+        out.x[..n].fill(start.x);
+        out.y[..n].fill(start.y);
+        out.theta[..n].fill(start.theta);
+        out.v[..n].fill(start.v);
+        let mut dir = [0.0; LANES];
+        let mut dist = [0.0; LANES];
+        let mut sin = [0.0; LANES];
+        let mut cos = [0.0; LANES];
+        for _ in 0..substeps {
+            // step_prepared, lane by lane.
+            for i in 0..n {
+                let (v, theta) = (out.v[i], out.theta[i]);
+                let v_new = (v + accel[i] * h).clamp(self.v_min, self.v_max);
+                let theta_new = theta + ((v + v_new) / l_r) * sin_beta[i] * h / 2.0;
+                dir[i] = 0.5 * (theta + theta_new) + beta[i];
+                dist[i] = 0.5 * (v + v_new) * h;
+                out.theta[i] = theta_new;
+                out.v[i] = v_new;
+            }
+            for i in 0..n {
+                (sin[i], cos[i]) = sin_cos_branchless(dir[i]);
+            }
+            for i in 0..n {
+                if !(dir[i].abs() < SIN_COS_LIMIT) {
+                    (sin[i], cos[i]) = dir[i].sin_cos();
+                }
+            }
+            for i in 0..n {
+                out.x[i] += dist[i] * cos[i];
+                out.y[i] += dist[i] * sin[i];
+            }
+        }
     }
 }
 
@@ -224,6 +336,43 @@ mod tests {
             1.0,
         );
         assert_eq!(s.v, 0.0);
+    }
+
+    #[test]
+    fn lanes_advance_bit_for_bit_as_one_car_at_a_time() {
+        let p = params();
+        let controls: Vec<PreparedControl> = (0..11)
+            .map(|i| p.prepare(Control::new(-0.6 + 0.12 * i as f64, 0.5 - 0.1 * i as f64)))
+            .collect();
+        let grid = PreparedGrid::new(&controls);
+        // The last start's heading is beyond the branch-free range: the library repairs it.
+        for theta in [0.0, 0.3, -2.9, 40.0, 3.0e6] {
+            let s0 = VehicleState {
+                x: 1.0,
+                y: -2.0,
+                theta,
+                v: 1.2,
+            };
+            for substeps in [1, 3] {
+                let mut lanes = CarLanes::default();
+                p.advance_lanes(
+                    s0,
+                    &grid.accel,
+                    &grid.beta,
+                    &grid.sin_beta,
+                    0.7,
+                    substeps,
+                    &mut lanes,
+                );
+                for (i, c) in controls.iter().enumerate() {
+                    assert_eq!(
+                        lanes.get(i),
+                        p.advance_prepared(s0, c, 0.7, substeps),
+                        "{theta} {i}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

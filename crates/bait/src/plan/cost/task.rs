@@ -98,7 +98,7 @@ pub enum TaskTerm {
 /// Half extents (along x, along y) of a car's footprint at heading θ.
 #[inline]
 fn half_extents(theta: f64, (length, width): (f64, f64)) -> (f64, f64) {
-    let (s, c) = theta.sin_cos();
+    let (s, c) = crate::sim::trig::sin_cos(theta);
     (
         0.5 * (length * c.abs() + width * s.abs()),
         0.5 * (length * s.abs() + width * c.abs()),
