@@ -28,11 +28,10 @@ pub type Features = [f64; N_FEATURES];
 /// Actions per block of [`FeatureModel::table_into`] (the human cars advanced side by side).
 const TABLE_CHUNK: usize = LANES;
 
-/// The safety barrier of one action before its exponential.
+/// The safety barrier of one action before its exponential (and before the footprint
+/// overlap test, which a table runs in a loop of its own so the rest vectorises).
 #[derive(Debug, Clone, Copy, Default)]
 struct Barrier {
-    /// The next footprints overlap.
-    collides: bool,
     /// The footprints overlap laterally.
     overlapping: bool,
     /// Bumper-to-bumper gap (m, ≥ 0).
@@ -118,23 +117,25 @@ impl FeatureModel {
     pub fn features_of(&self, s: &JointState, next: &JointState, a_h: Control) -> Features {
         let w = &self.world;
         let robot_box = OrientedBox::of_car(&next.robot, w.robot.length, w.robot.width);
-        let (mut row, barrier) = self.features_before_barrier(s, next, a_h, &robot_box);
-        row[SAFETY] = self.safety(&barrier, exp_branchless(barrier.exponent));
+        let (mut row, barrier) = self.features_before_barrier(s, next, a_h);
+        let collides = self.collides(&robot_box, &next.human);
+        row[SAFETY] = self.safety(collides, &barrier, exp_branchless(barrier.exponent));
         row
     }
 
-    /// r̄ with the safety entry left at 0, and what the safety barrier needs: the robot's
-    /// footprint on `next` is given (one robot footprint serves a whole table), and the
-    /// barrier's exponential is left to the caller so a table evaluates its A exponentials
-    /// in one vectorised loop.
+    /// Whether the human car's footprint overlaps the robot's (`robot_box`: one robot
+    /// footprint serves a whole table).
     #[inline(always)]
-    fn features_before_barrier(
-        &self,
-        s: &JointState,
-        next: &JointState,
-        a_h: Control,
-        robot_box: &OrientedBox,
-    ) -> (Features, Barrier) {
+    fn collides(&self, robot_box: &OrientedBox, human: &crate::sim::VehicleState) -> bool {
+        let hp = &self.world.human;
+        robot_box.overlaps_car(human, hp.length, hp.width)
+    }
+
+    /// r̄ with the safety entry left at 0, and what the safety barrier needs besides the
+    /// footprint overlap test ([`FeatureModel::collides`]); the barrier's exponential is left
+    /// to the caller so a table evaluates its A exponentials in one vectorised loop.
+    #[inline(always)]
+    fn features_before_barrier(&self, s: &JointState, next: &JointState, a_h: Control) -> (Features, Barrier) {
         let w = &self.world;
         let hp = &w.human;
         let progress = -(next.human.x - s.human.x) / (hp.v_max * w.dt);
@@ -142,7 +143,6 @@ impl FeatureModel {
         let gap = ((next.robot.x - next.human.x).abs() - 0.5 * (w.robot.length + hp.length)).max(0.0);
         let overlapping = lateral < 0.5 * (w.robot.width + hp.width) + self.safety_lateral_margin;
         let barrier = Barrier {
-            collides: robot_box.overlaps_car(&next.human, hp.length, hp.width),
             overlapping,
             gap,
             exponent: -gap
@@ -158,12 +158,13 @@ impl FeatureModel {
         ([progress, 0.0, lane, heading, steering], barrier)
     }
 
-    /// The safety feature from its barrier and `e` = exp(`barrier.exponent`): the barrier's
-    /// full height on a collision, exp(−gap/ℓ) plus the linear collision barrier while the
-    /// footprints overlap laterally, the far-field term w_far·exp(−gap/ℓ_far) otherwise.
+    /// The safety feature from the overlap test, its barrier and `e` = exp(`barrier.exponent`):
+    /// the barrier's full height on a collision, exp(−gap/ℓ) plus the linear collision barrier
+    /// while the footprints overlap laterally, the far-field term w_far·exp(−gap/ℓ_far)
+    /// otherwise.
     #[inline(always)]
-    fn safety(&self, barrier: &Barrier, e: f64) -> f64 {
-        if barrier.collides {
+    fn safety(&self, collides: bool, barrier: &Barrier, e: f64) -> f64 {
+        if collides {
             1.0 + self.safety_collision
         } else if barrier.overlapping {
             e + self.safety_collision * (1.0 - barrier.gap / self.safety_min_gap).max(0.0)
@@ -211,14 +212,14 @@ impl FeatureModel {
                     robot: robot_next,
                     human: humans.get(i),
                 };
-                (*row, *b) = self.features_before_barrier(s, &next, a_h, &robot_box);
+                (*row, *b) = self.features_before_barrier(s, &next, a_h);
                 *x = b.exponent;
             }
             for x in e[..n].iter_mut() {
                 *x = exp_branchless(*x);
             }
-            for ((row, b), &x) in rows.iter_mut().zip(&barriers).zip(&e) {
-                row[SAFETY] = self.safety(b, x);
+            for (i, ((row, b), &x)) in rows.iter_mut().zip(&barriers).zip(&e).enumerate() {
+                row[SAFETY] = self.safety(self.collides(&robot_box, &humans.get(i)), b, x);
             }
         }
     }

@@ -25,8 +25,8 @@ const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
 
 /// eˣ without branches or library calls, so that a loop over independent lanes vectorises.
 ///
-/// Cody–Waite reduction x = n·ln 2 + r with |r| ≤ ln 2 / 2, degree-13 Taylor polynomial of eʳ
-/// (truncation < 5·10⁻¹⁸), scaling by 2ⁿ through the exponent bits. Within 2 ulp of the
+/// Cody–Waite reduction x = n·ln 2 + r with |r| ≤ ln 2 / 2, degree-11 near-minimax polynomial
+/// of eʳ (approximation error < 3.2·10⁻¹⁸), scaling by 2ⁿ through the exponent bits. Within 2 ulp of the
 /// correctly rounded eˣ; 0 below −708, +∞ above 709, NaN for NaN. Only IEEE add, multiply and
 /// integer bit operations are used, so every SIMD width gives the same bits.
 #[inline(always)]
@@ -36,27 +36,29 @@ pub fn exp_branchless(x: f64) -> f64 {
     let t = xc * std::f64::consts::LOG2_E + ROUND_MAGIC;
     let n = t - ROUND_MAGIC;
     let r = (xc - n * LN2_HI) - n * LN2_LO;
-    // 1/k! for k = 13 … 2.
-    const C: [f64; 12] = [
-        1.0 / 6_227_020_800.0,
-        1.0 / 479_001_600.0,
-        1.0 / 39_916_800.0,
-        1.0 / 3_628_800.0,
-        1.0 / 362_880.0,
-        1.0 / 40_320.0,
-        1.0 / 5_040.0,
-        1.0 / 720.0,
-        1.0 / 120.0,
-        1.0 / 24.0,
-        1.0 / 6.0,
-        0.5,
+    // Degree-11 near-minimax (Chebyshev) fit of eʳ on [−ln 2 / 2, ln 2 / 2]: eʳ ≈ 1 + r + r²·q(r)
+    // with q's coefficients C[k] of rᵏ (those of 1 and r round to 1); approximation error
+    // below 3.2·10⁻¹⁸. q is evaluated by Estrin's scheme, whose short dependency chains let
+    // the lanes of a loop overlap in the pipeline.
+    const C: [f64; 10] = [
+        5.000_000_000_000_019e-1,
+        1.666_666_666_666_668e-1,
+        4.166_666_666_648_81e-2,
+        8.333_333_333_319_601e-3,
+        1.388_888_895_231_477_5e-3,
+        1.984_126_989_004_711_3e-4,
+        2.480_148_548_232_849_4e-5,
+        2.755_724_091_857_897e-6,
+        2.763_263_963_904_103e-7,
+        2.511_003_760_596_377_7e-8,
     ];
-    let mut p = C[0];
-    for c in &C[1..] {
-        p = p * r + c;
-    }
-    p = p * r + 1.0;
-    p = p * r + 1.0;
+    let r2 = r * r;
+    let r4 = r2 * r2;
+    let r8 = r4 * r4;
+    let b0 = (C[0] + C[1] * r) + (C[2] + C[3] * r) * r2;
+    let b1 = (C[4] + C[5] * r) + (C[6] + C[7] * r) * r2;
+    let q = (b0 + b1 * r4) + (C[8] + C[9] * r) * r8;
+    let p = 1.0 + (r + r2 * q);
     let scale = f64::from_bits(t.to_bits().wrapping_sub(ROUND_MAGIC.to_bits()).wrapping_add(1023) << 52);
     let y = p * scale;
     if x < -708.0 {

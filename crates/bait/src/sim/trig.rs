@@ -54,11 +54,12 @@ pub fn sin_cos_branchless(x: f64) -> (f64, f64) {
     let q = t.to_bits();
     let r = ((x - n * PIO2_1) - n * PIO2_2) - n * PIO2_3 - n * PIO2_3T;
     let z = r * r;
-    // __kernel_sin(r, 0, 0).
-    let ps = S[1] + z * (S[2] + z * (S[3] + z * (S[4] + z * S[5])));
+    let z2 = z * z;
+    // __kernel_sin(r, 0, 0) and __kernel_cos(r, 0), their inner polynomials by Estrin's
+    // scheme (short dependency chains, so the lanes of a loop overlap in the pipeline).
+    let ps = (S[1] + z * S[2]) + z2 * ((S[3] + z * S[4]) + z2 * S[5]);
     let sin_r = r + z * r * (S[0] + z * ps);
-    // __kernel_cos(r, 0).
-    let pc = z * (C[0] + z * (C[1] + z * (C[2] + z * (C[3] + z * (C[4] + z * C[5])))));
+    let pc = z * ((C[0] + z * C[1]) + z2 * ((C[2] + z * C[3]) + z2 * (C[4] + z * C[5])));
     let hz = 0.5 * z;
     let w = 1.0 - hz;
     let cos_r = w + (((1.0 - w) - hz) + z * pc);
