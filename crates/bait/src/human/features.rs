@@ -135,7 +135,12 @@ impl FeatureModel {
     /// footprint overlap test ([`FeatureModel::collides`]); the barrier's exponential is left
     /// to the caller so a table evaluates its A exponentials in one vectorised loop.
     #[inline(always)]
-    fn features_before_barrier(&self, s: &JointState, next: &JointState, a_h: Control) -> (Features, Barrier) {
+    fn features_before_barrier(
+        &self,
+        s: &JointState,
+        next: &JointState,
+        a_h: Control,
+    ) -> (Features, Barrier) {
         let w = &self.world;
         let hp = &w.human;
         let progress = -(next.human.x - s.human.x) / (hp.v_max * w.dt);

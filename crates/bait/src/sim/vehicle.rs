@@ -220,9 +220,10 @@ impl VehicleParams {
                 (sin[i], cos[i]) = sin_cos_branchless(dir[i]);
             }
             for i in 0..n {
-                if !(dir[i].abs() < SIN_COS_LIMIT) {
-                    (sin[i], cos[i]) = dir[i].sin_cos();
+                if dir[i].abs() < SIN_COS_LIMIT {
+                    continue;
                 }
+                (sin[i], cos[i]) = dir[i].sin_cos();
             }
             for i in 0..n {
                 out.x[i] += dist[i] * cos[i];
