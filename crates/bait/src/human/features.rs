@@ -12,7 +12,7 @@
 use super::policy::exp_branchless;
 use super::HumanModelConfig;
 use crate::sim::collision::OrientedBox;
-use crate::sim::vehicle::PreparedControl;
+use crate::sim::vehicle::{CarLanes, PreparedControl, PreparedGrid, LANES};
 use crate::sim::{Control, JointState, World};
 
 /// Number of features d_z *\[paper: 5\]*.
@@ -25,14 +25,13 @@ pub const SAFETY: usize = 1;
 /// A feature vector r̄.
 pub type Features = [f64; N_FEATURES];
 
-/// Actions per block of [`FeatureModel::table_into`].
-const TABLE_CHUNK: usize = 16;
+/// Actions per block of [`FeatureModel::table_into`] (the human cars advanced side by side).
+const TABLE_CHUNK: usize = LANES;
 
-/// The safety barrier of one action before its exponential.
+/// The safety barrier of one action before its exponential (and before the footprint
+/// overlap test, which a table runs in a loop of its own so the rest vectorises).
 #[derive(Debug, Clone, Copy, Default)]
 struct Barrier {
-    /// The next footprints overlap.
-    collides: bool,
     /// The footprints overlap laterally.
     overlapping: bool,
     /// Bumper-to-bumper gap (m, ≥ 0).
@@ -46,8 +45,9 @@ struct Barrier {
 pub struct FeatureModel {
     world: World,
     actions: Vec<Control>,
-    /// The grid actions prepared for the human car's step (clipped, slip angle evaluated).
-    prepared: Vec<PreparedControl>,
+    /// The grid actions prepared for the human car's step (clipped, slip angle evaluated),
+    /// as arrays for [`VehicleParams::advance_lanes`](crate::sim::VehicleParams::advance_lanes).
+    prepared: PreparedGrid,
     safety_length: f64,
     safety_lateral_margin: f64,
     safety_far_weight: f64,
@@ -65,7 +65,8 @@ impl FeatureModel {
             .iter()
             .flat_map(|&u| cfg.steer_grid.iter().map(move |&d| Control::new(d, u)))
             .collect();
-        let prepared = actions.iter().map(|&a| world.human.prepare(a)).collect();
+        let prepared: Vec<PreparedControl> = actions.iter().map(|&a| world.human.prepare(a)).collect();
+        let prepared = PreparedGrid::new(&prepared);
         Self {
             world: world.clone(),
             actions,
@@ -116,22 +117,29 @@ impl FeatureModel {
     pub fn features_of(&self, s: &JointState, next: &JointState, a_h: Control) -> Features {
         let w = &self.world;
         let robot_box = OrientedBox::of_car(&next.robot, w.robot.length, w.robot.width);
-        let (mut row, barrier) = self.features_before_barrier(s, next, a_h, &robot_box);
-        row[SAFETY] = self.safety(&barrier, exp_branchless(barrier.exponent));
+        let (mut row, barrier) = self.features_before_barrier(s, next, a_h);
+        let collides = self.collides(&robot_box, &next.human);
+        row[SAFETY] = self.safety(collides, &barrier, exp_branchless(barrier.exponent));
         row
     }
 
-    /// r̄ with the safety entry left at 0, and what the safety barrier needs: the robot's
-    /// footprint on `next` is given (one robot footprint serves a whole table), and the
-    /// barrier's exponential is left to the caller so a table evaluates its A exponentials
-    /// in one vectorised loop.
+    /// Whether the human car's footprint overlaps the robot's (`robot_box`: one robot
+    /// footprint serves a whole table).
+    #[inline(always)]
+    fn collides(&self, robot_box: &OrientedBox, human: &crate::sim::VehicleState) -> bool {
+        let hp = &self.world.human;
+        robot_box.overlaps_car(human, hp.length, hp.width)
+    }
+
+    /// r̄ with the safety entry left at 0, and what the safety barrier needs besides the
+    /// footprint overlap test ([`FeatureModel::collides`]); the barrier's exponential is left
+    /// to the caller so a table evaluates its A exponentials in one vectorised loop.
     #[inline(always)]
     fn features_before_barrier(
         &self,
         s: &JointState,
         next: &JointState,
         a_h: Control,
-        robot_box: &OrientedBox,
     ) -> (Features, Barrier) {
         let w = &self.world;
         let hp = &w.human;
@@ -140,7 +148,6 @@ impl FeatureModel {
         let gap = ((next.robot.x - next.human.x).abs() - 0.5 * (w.robot.length + hp.length)).max(0.0);
         let overlapping = lateral < 0.5 * (w.robot.width + hp.width) + self.safety_lateral_margin;
         let barrier = Barrier {
-            collides: robot_box.overlaps_car(&next.human, hp.length, hp.width),
             overlapping,
             gap,
             exponent: -gap
@@ -156,12 +163,13 @@ impl FeatureModel {
         ([progress, 0.0, lane, heading, steering], barrier)
     }
 
-    /// The safety feature from its barrier and `e` = exp(`barrier.exponent`): the barrier's
-    /// full height on a collision, exp(−gap/ℓ) plus the linear collision barrier while the
-    /// footprints overlap laterally, the far-field term w_far·exp(−gap/ℓ_far) otherwise.
+    /// The safety feature from the overlap test, its barrier and `e` = exp(`barrier.exponent`):
+    /// the barrier's full height on a collision, exp(−gap/ℓ) plus the linear collision barrier
+    /// while the footprints overlap laterally, the far-field term w_far·exp(−gap/ℓ_far)
+    /// otherwise.
     #[inline(always)]
-    fn safety(&self, barrier: &Barrier, e: f64) -> f64 {
-        if barrier.collides {
+    fn safety(&self, collides: bool, barrier: &Barrier, e: f64) -> f64 {
+        if collides {
             1.0 + self.safety_collision
         } else if barrier.overlapping {
             e + self.safety_collision * (1.0 - barrier.gap / self.safety_min_gap).max(0.0)
@@ -187,31 +195,36 @@ impl FeatureModel {
         let robot_box = OrientedBox::of_car(&robot_next, w.robot.length, w.robot.width);
         let mut barriers = [Barrier::default(); TABLE_CHUNK];
         let mut e = [0.0; TABLE_CHUNK];
-        for ((rows, acts), preps) in out
+        let mut humans = CarLanes::default();
+        let p = &self.prepared;
+        for ((((rows, acts), accel), beta), sin_beta) in out
             .chunks_mut(TABLE_CHUNK)
             .zip(self.actions.chunks(TABLE_CHUNK))
-            .zip(self.prepared.chunks(TABLE_CHUNK))
+            .zip(p.accel.chunks(TABLE_CHUNK))
+            .zip(p.beta.chunks(TABLE_CHUNK))
+            .zip(p.sin_beta.chunks(TABLE_CHUNK))
         {
             let n = rows.len();
-            for ((((row, &a_h), p), b), x) in rows
+            w.human
+                .advance_lanes(s.human, accel, beta, sin_beta, w.dt, w.substeps, &mut humans);
+            for (i, ((row, &a_h), (b, x))) in rows
                 .iter_mut()
                 .zip(acts)
-                .zip(preps)
-                .zip(&mut barriers)
-                .zip(&mut e)
+                .zip(barriers.iter_mut().zip(&mut e))
+                .enumerate()
             {
                 let next = JointState {
                     robot: robot_next,
-                    human: w.human.advance_prepared(s.human, p, w.dt, w.substeps),
+                    human: humans.get(i),
                 };
-                (*row, *b) = self.features_before_barrier(s, &next, a_h, &robot_box);
+                (*row, *b) = self.features_before_barrier(s, &next, a_h);
                 *x = b.exponent;
             }
             for x in e[..n].iter_mut() {
                 *x = exp_branchless(*x);
             }
-            for ((row, b), &x) in rows.iter_mut().zip(&barriers).zip(&e) {
-                row[SAFETY] = self.safety(b, x);
+            for (i, ((row, b), &x)) in rows.iter_mut().zip(&barriers).zip(&e).enumerate() {
+                row[SAFETY] = self.safety(self.collides(&robot_box, &humans.get(i)), b, x);
             }
         }
     }
