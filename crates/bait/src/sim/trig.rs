@@ -6,8 +6,10 @@
 //! |n| < 2²⁰) and evaluates fdlibm's minimax kernels `__kernel_sin` / `__kernel_cos` on r
 //! (error < 1 ulp each), then picks and signs the pair by the quadrant n mod 4. Only IEEE
 //! add, multiply and integer bit operations are used, so every SIMD width gives the same
-//! bits. The reduction is accurate for |x| < [`SIN_COS_LIMIT`]; [`sin_cos`] falls back to the
-//! library beyond it, and a vectorised caller repairs such lanes afterwards the same way.
+//! bits. The reduced argument is one rounded double (fdlibm carries its tail into the
+//! kernels), so the results are within 1 ulp of the library's for |x| < 10 (the physics'
+//! angles) and within 2 ulp up to [`SIN_COS_LIMIT`]; [`sin_cos`] falls back to the library
+//! beyond it, and a vectorised caller repairs such lanes afterwards the same way.
 
 /// Arguments below this magnitude are reduced exactly enough by [`sin_cos_branchless`]
 /// (|n| < 2²⁰ quadrants).
@@ -45,8 +47,8 @@ const C: [f64; 6] = [
 ];
 
 /// (sin x, cos x) without branches or library calls, for |x| < [`SIN_COS_LIMIT`] (within
-/// 1 ulp of the correctly rounded values there; NaN for NaN and ±∞; meaningless beyond the
-/// limit, see [`sin_cos`]).
+/// 1 ulp of the library's for |x| < 10 and 2 ulp up to the limit; sin(±0) = ±0; NaN for NaN
+/// and ±∞; meaningless beyond the limit, see [`sin_cos`]).
 #[inline(always)]
 pub fn sin_cos_branchless(x: f64) -> (f64, f64) {
     let t = x * INV_PIO2 + ROUND_MAGIC;
@@ -58,7 +60,8 @@ pub fn sin_cos_branchless(x: f64) -> (f64, f64) {
     // __kernel_sin(r, 0, 0) and __kernel_cos(r, 0), their inner polynomials by Estrin's
     // scheme (short dependency chains, so the lanes of a loop overlap in the pipeline).
     let ps = (S[1] + z * S[2]) + z2 * ((S[3] + z * S[4]) + z2 * S[5]);
-    let sin_r = r + z * r * (S[0] + z * ps);
+    // sin r has the sign of r; the copy keeps sin(−0) = −0 (r + z·r·(…) gives +0 there).
+    let sin_r = (r + z * r * (S[0] + z * ps)).copysign(r);
     let pc = z * ((C[0] + z * C[1]) + z2 * ((C[2] + z * C[3]) + z2 * (C[4] + z * C[5])));
     let hz = 0.5 * z;
     let w = 1.0 - hz;
@@ -135,6 +138,68 @@ mod tests {
                 (s - x.sin()).abs() <= 2.0 * f64::EPSILON && (c - x.cos()).abs() <= 2.0 * f64::EPSILON,
                 "{x}"
             );
+        }
+    }
+
+    /// |got − want| in units in the last place of `want` (the smallest subnormal at 0).
+    fn ulp_error(got: f64, want: f64) -> f64 {
+        if got == want {
+            return 0.0;
+        }
+        let a = want.abs();
+        let ulp = if a < f64::MIN_POSITIVE {
+            f64::from_bits(1)
+        } else {
+            f64::from_bits(a.to_bits() + 1) - a
+        };
+        (got - want).abs() / ulp
+    }
+
+    /// The larger of the sine's and the cosine's error against the library at `x`.
+    fn worst_ulp_error(x: f64) -> f64 {
+        let (s, c) = sin_cos(x);
+        let (ws, wc) = x.sin_cos();
+        ulp_error(s, ws).max(ulp_error(c, wc))
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn within_one_ulp_of_the_library_in_the_physics_range(x in -10.0f64..10.0) {
+            proptest::prop_assert!(worst_ulp_error(x) <= 1.0, "{x}");
+        }
+
+        #[test]
+        fn within_two_ulp_of_the_library_below_the_limit(
+            x in -SIN_COS_LIMIT..SIN_COS_LIMIT,
+            // Every magnitude below the limit, subnormals included.
+            bits in 0u64..SIN_COS_LIMIT.to_bits(),
+            negative: bool,
+        ) {
+            let y = if negative { -f64::from_bits(bits) } else { f64::from_bits(bits) };
+            proptest::prop_assert!(worst_ulp_error(x) <= 2.0, "{x}");
+            proptest::prop_assert!(worst_ulp_error(y) <= 2.0, "{y}");
+        }
+
+        #[test]
+        fn near_multiples_of_a_quarter_turn_the_reduction_keeps_its_accuracy(
+            k in 1u32..636_000,
+            offset in -3i64..=3,
+            negative: bool,
+        ) {
+            // Within 3 ulp of ±k·π/2, where x − n·π/2 cancels the most.
+            let x0 = f64::from(k) * std::f64::consts::FRAC_PI_2;
+            let x = f64::from_bits(x0.to_bits().wrapping_add_signed(offset));
+            let x = if negative { -x } else { x };
+            proptest::prop_assert!(worst_ulp_error(x) <= 2.0, "{x}");
+        }
+    }
+
+    #[test]
+    fn zeros_keep_their_sign() {
+        for x in [0.0f64, -0.0] {
+            let (s, c) = sin_cos(x);
+            assert_eq!(s.to_bits(), x.to_bits(), "sin({x})");
+            assert_eq!(c, 1.0);
         }
     }
 
