@@ -193,6 +193,10 @@ impl VehicleParams {
         substeps: usize,
         out: &mut CarLanes,
     ) {
+        debug_assert!(
+            accel.len() <= LANES && beta.len() == accel.len() && sin_beta.len() == accel.len(),
+            "advance_lanes takes at most {LANES} controls, as three slices of one length"
+        );
         let n = accel.len().min(LANES);
         let (accel, beta, sin_beta) = (&accel[..n], &beta[..n], &sin_beta[..n]);
         let h = dt / substeps as f64;
