@@ -1,10 +1,10 @@
 //! The task cost c_task (SPEC §5, *[ours]*): the per-step [`TaskTerm`]s that the CVaR gate
-//! wraps (collision proximity, lane, heading, control effort) and the terminal lane cost
+//! wraps (collision, worst-case pursuer, proximity, lane, heading, control effort) and the terminal lane cost
 //! outside it, with the box clearance they use.
 
 use super::{CostTerm, StepView};
 use crate::plan::TaskCostConfig;
-use crate::sim::{JointState, OrientedRect, World};
+use crate::sim::{JointState, OrientedRect, VehicleState, World};
 
 /// The sub-terms of the task cost c_task *\[ours\]*; see [`super::TaskCostConfig`] for the
 /// scales. Each variant carries its weight and the geometry it needs.
@@ -106,6 +106,24 @@ pub enum TaskTerm {
         /// Road edges (m).
         y_max: f64,
     },
+}
+
+/// `weight` if the footprints of the robot car and of `other` overlap (oriented-rectangle
+/// test), else 0.
+#[inline]
+fn overlap_cost(
+    weight: f64,
+    robot: &VehicleState,
+    (robot_length, robot_width): (f64, f64),
+    other: &VehicleState,
+    (other_length, other_width): (f64, f64),
+) -> f64 {
+    let r = OrientedRect::of_car(robot, robot_length, robot_width);
+    if r.overlaps(&OrientedRect::of_car(other, other_length, other_width)) {
+        weight
+    } else {
+        0.0
+    }
 }
 
 /// Half extents (along x, along y) of a car's footprint at heading θ.
@@ -214,23 +232,10 @@ impl CostTerm for TaskTerm {
         let s = st.after;
         match *self {
             TaskTerm::Collision { weight, robot, human } => {
-                let r = OrientedRect::of_car(&s.robot, robot.0, robot.1);
-                let h = OrientedRect::of_car(&s.human, human.0, human.1);
-                if r.overlaps(&h) {
-                    weight
-                } else {
-                    0.0
-                }
+                overlap_cost(weight, &s.robot, robot, &s.human, human)
             }
             TaskTerm::Pursuit { weight, robot, human } => match st.pursuer {
-                Some(p) if weight > 0.0 => {
-                    let r = OrientedRect::of_car(&s.robot, robot.0, robot.1);
-                    if r.overlaps(&OrientedRect::of_car(p, human.0, human.1)) {
-                        weight
-                    } else {
-                        0.0
-                    }
-                }
+                Some(p) if weight > 0.0 => overlap_cost(weight, &s.robot, robot, p, human),
                 _ => 0.0,
             },
             TaskTerm::Proximity {
