@@ -15,7 +15,10 @@
 //!
 //! The reward of a step is the negative task cost c_task of the robot's action and the
 //! state it led to, the named sub-terms of [`TaskTerm::all`] (the planner's own task cost,
-//! scored on the real step; the terminal lane term on the episode's last step).
+//! scored on the real step; the terminal lane term on the episode's last step). The
+//! worst-case pursuer of `task.pursuit` is a planning-time check of a plan against a human
+//! who keeps accelerating; on the real step the human's actual move is known, so that term
+//! is always 0 here and `task.collision` charges a real overlap.
 
 use bait::control::{Controller, Observation};
 use bait::filter::Posterior;
