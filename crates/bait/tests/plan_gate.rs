@@ -5,7 +5,7 @@ use bait::filter::Posterior;
 use bait::human::latent::z_target;
 use bait::human::policy::full_z;
 use bait::plan::{BeliefTerm, HumanPredictor, Mppi, Objective, Surrogate, SurrogateState};
-use bait::sim::{Control, JointState};
+use bait::sim::{Control, JointState, OrientedRect};
 use bait::Config;
 
 /// A scene where the robot has merged 1.5 m (bumper to bumper) ahead of a faster human. The
@@ -213,8 +213,9 @@ fn a_gated_weighted_mean_is_replaced_by_the_best_ungated_sample() {
 /// 17, step 60; docs/model.md §6): the robot merged 1.1 m (bumper to bumper) ahead of a human
 /// tailgating at top speed. The Stackelberg follower yields to whatever the leader commits to,
 /// so a braking plan looks safe against the *predicted* human; the human, who reacts one step
-/// late and does not slow down, ran into it two steps later.
-fn tailgated(pursuit: f64) -> (Config, Surrogate, Objective, SurrogateState) {
+/// late and does not slow down, ran into it two steps later. `human` is the human's (x, v):
+/// (92.32, 1.75) as recorded.
+fn tailgated(pursuit: f64, human: (f64, f64)) -> (Config, Surrogate, Objective, SurrogateState) {
     let mut cfg = Config::default();
     cfg.planner.task.pursuit = pursuit;
     let z = full_z(
@@ -234,7 +235,7 @@ fn tailgated(pursuit: f64) -> (Config, Surrogate, Objective, SurrogateState) {
     let objective = Objective::new(&cfg.planner, surrogate.world(), vec![]);
     let mut s: JointState = surrogate.world().reset();
     (s.robot.x, s.robot.y, s.robot.theta, s.robot.v) = (101.46, -0.12, -0.013, 1.5);
-    (s.human.x, s.human.y, s.human.theta, s.human.v) = (92.32, -0.39, 0.0, 1.75);
+    (s.human.x, s.human.y, s.human.theta, s.human.v) = (human.0, -0.39, 0.0, human.1);
     let start = surrogate.start(
         &s,
         Control::new(-0.129, 0.167),
@@ -247,9 +248,12 @@ fn tailgated(pursuit: f64) -> (Config, Surrogate, Objective, SurrogateState) {
     (cfg, surrogate, objective, start)
 }
 
+/// The recorded human's (x, v).
+const RECORDED_HUMAN: (f64, f64) = (92.32, 1.75);
+
 /// Rollout 0 brakes as the recorded plan did; the others hold top speed.
-fn score_brake_and_hold(pursuit: f64) -> (Mppi, Surrogate) {
-    let (cfg, surrogate, objective, start) = tailgated(pursuit);
+fn score_brake_and_hold(pursuit: f64, human: (f64, f64)) -> (Mppi, Surrogate) {
+    let (cfg, surrogate, objective, start) = tailgated(pursuit, human);
     let mut mppi = Mppi::new(&cfg.planner, &surrogate, &objective);
     for k in 0..cfg.planner.samples {
         let c = if k == 0 {
@@ -270,12 +274,12 @@ fn score_brake_and_hold(pursuit: f64) -> (Mppi, Surrogate) {
 fn a_plan_that_a_human_who_does_not_slow_down_would_hit_is_gated() {
     // Against the predicted follower alone the braking plan passes the gate: it never
     // overlaps the predicted human.
-    let (mppi, surrogate) = score_brake_and_hold(0.0);
+    let (mppi, surrogate) = score_brake_and_hold(0.0, RECORDED_HUMAN);
     let ro = mppi.rollouts();
     assert!((0..ro.horizon()).all(|t| !surrogate.world().collides(&ro.states[ro.idx(0, t)])));
     assert!(!mppi.scores().risk[0].gated, "{:?}", mppi.scores().risk[0]);
     // With the worst-case pursuer it is gated.
-    let (mppi, _) = score_brake_and_hold(Config::default().planner.task.pursuit);
+    let (mppi, _) = score_brake_and_hold(Config::default().planner.task.pursuit, RECORDED_HUMAN);
     let names = Objective::new(&Config::default().planner, surrogate.world(), vec![]).term_names();
     let j = names.iter().position(|n| *n == "task.pursuit").unwrap();
     assert!(mppi.scores().term(j, 0).iter().any(|&v| v > 0.0));
@@ -285,4 +289,43 @@ fn a_plan_that_a_human_who_does_not_slow_down_would_hit_is_gated() {
     let hold = mppi.scores().term(j, 1);
     assert!(hold[..4].iter().all(|&v| v == 0.0), "{hold:?}");
     assert!(mppi.scores().risk[1].value < mppi.scores().risk[0].value);
+}
+
+#[test]
+fn the_pursuer_is_the_start_human_driven_straight_at_full_acceleration_one_step_ahead() {
+    let cfg = Config::default();
+    let weight = cfg.planner.task.pursuit;
+    let (mut charged, mut clear) = (0, 0);
+    // The recorded tailgater at top speed, and slower humans farther back that reach the
+    // braking robot only by accelerating.
+    for human in [RECORDED_HUMAN, (90.0, 1.0), (89.0, 1.2), (91.0, 0.8)] {
+        let (mppi, surrogate) = score_brake_and_hold(weight, human);
+        let w = surrogate.world();
+        let ro = mppi.rollouts();
+        let names = Objective::new(&cfg.planner, w, vec![]).term_names();
+        let j = names.iter().position(|n| *n == "task.pursuit").unwrap();
+        // The pursuer by hand: s^0's human under (steer 0, accel_max), once per step.
+        let full = Control::new(0.0, w.human.accel_max);
+        let mut pursuer = ro.before(0, 0).human;
+        for t in 0..ro.horizon() {
+            pursuer = w.human.advance(pursuer, full, w.dt, w.substeps);
+            let hp = OrientedRect::of_car(&pursuer, w.human.length, w.human.width);
+            for k in [0, 1] {
+                let robot = ro.states[ro.idx(k, t)].robot;
+                let hits = OrientedRect::of_car(&robot, w.robot.length, w.robot.width).overlaps(&hp);
+                let cost = mppi.scores().term(j, k)[t];
+                assert_eq!(
+                    cost,
+                    if hits { weight } else { 0.0 },
+                    "human {human:?} rollout {k} step {t}"
+                );
+                if hits {
+                    charged += 1;
+                } else {
+                    clear += 1;
+                }
+            }
+        }
+    }
+    assert!(charged > 0 && clear > 0, "{charged} charged, {clear} clear steps");
 }
