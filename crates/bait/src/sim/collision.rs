@@ -48,7 +48,7 @@ impl OrientedRect {
         ) {
             return false;
         }
-        OrientedBox::new(self).overlaps(&OrientedBox::new(other))
+        OrientedBox::new(self).axes_overlap(&OrientedBox::new(other))
     }
 }
 
@@ -92,15 +92,11 @@ impl OrientedBox {
     /// [`OrientedBox::overlaps`] with [`OrientedBox::of_car`].
     #[inline]
     pub fn overlaps_car(&self, car: &VehicleState, length: f64, width: f64) -> bool {
-        if Self::apart(
-            car.x - self.cx,
-            car.y - self.cy,
-            self.radius,
-            0.5 * (length * length + width * width).sqrt(),
-        ) {
+        let rect = OrientedRect::of_car(car, length, width);
+        if Self::apart(rect.cx - self.cx, rect.cy - self.cy, self.radius, rect.radius()) {
             return false;
         }
-        self.overlaps(&Self::of_car(car, length, width))
+        self.axes_overlap(&Self::new(&rect))
     }
 
     /// Centres (dx, dy) apart farther than the sum of the circumradii, with a 10⁻⁶ relative
@@ -125,10 +121,14 @@ impl OrientedBox {
     /// the axis tests.
     #[inline]
     pub fn overlaps(&self, other: &OrientedBox) -> bool {
+        !Self::apart(other.cx - self.cx, other.cy - self.cy, self.radius, other.radius)
+            && self.axes_overlap(other)
+    }
+
+    /// The separating axis test proper: no edge normal of either rectangle separates them.
+    #[inline]
+    fn axes_overlap(&self, other: &OrientedBox) -> bool {
         let d = (other.cx - self.cx, other.cy - self.cy);
-        if Self::apart(d.0, d.1, self.radius, other.radius) {
-            return false;
-        }
         self.axes.into_iter().chain(other.axes).all(|axis| {
             let dist = (d.0 * axis.0 + d.1 * axis.1).abs();
             dist < self.projected_radius(axis) + other.projected_radius(axis)
