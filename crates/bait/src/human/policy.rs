@@ -26,9 +26,10 @@ const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
 /// eˣ without branches or library calls, so that a loop over independent lanes vectorises.
 ///
 /// Cody–Waite reduction x = n·ln 2 + r with |r| ≤ ln 2 / 2, degree-11 near-minimax polynomial
-/// of eʳ (approximation error < 3.2·10⁻¹⁸), scaling by 2ⁿ through the exponent bits. Within 2 ulp of the
-/// correctly rounded eˣ; 0 below −708, +∞ above 709, NaN for NaN. Only IEEE add, multiply and
-/// integer bit operations are used, so every SIMD width gives the same bits.
+/// of eʳ (approximation error < 1.2·10⁻¹⁷ with its coefficients as doubles, about 0.05 ulp),
+/// scaling by 2ⁿ through the exponent bits. Within 2 ulp of the correctly rounded eˣ; 0 below
+/// −708, +∞ above 709, NaN for NaN. Only IEEE add, multiply and integer bit operations are
+/// used, so every SIMD width gives the same bits.
 #[inline(always)]
 pub fn exp_branchless(x: f64) -> f64 {
     // NaN stays NaN.
@@ -37,9 +38,10 @@ pub fn exp_branchless(x: f64) -> f64 {
     let n = t - ROUND_MAGIC;
     let r = (xc - n * LN2_HI) - n * LN2_LO;
     // Degree-11 near-minimax (Chebyshev) fit of eʳ on [−ln 2 / 2, ln 2 / 2]: eʳ ≈ 1 + r + r²·q(r)
-    // with q's coefficients C[k] of rᵏ (those of 1 and r round to 1); approximation error
-    // below 3.2·10⁻¹⁸. q is evaluated by Estrin's scheme, whose short dependency chains let
-    // the lanes of a loop overlap in the pipeline.
+    // with q's coefficients C[k] of rᵏ (those of 1 and r round to 1); approximation error of
+    // the polynomial with these double coefficients, evaluated exactly: below 1.2·10⁻¹⁷
+    // (largest near r = −0.335). q is evaluated by Estrin's scheme, whose short dependency
+    // chains let the lanes of a loop overlap in the pipeline.
     const C: [f64; 10] = [
         5.000_000_000_000_019e-1,
         1.666_666_666_666_668e-1,
