@@ -113,12 +113,9 @@ fn when_every_rollout_is_gated_the_least_violating_one_is_taken_and_recorded() {
     }
     mppi.evaluate(&start, &surrogate, &objective);
     assert!(mppi.scores().risk.iter().all(|r| r.gated));
+    // Least-violating: the smallest mean task cost.
     let best = (0..k_n)
-        .min_by(|&a, &b| {
-            mppi.scores().risk[a]
-                .value
-                .total_cmp(&mppi.scores().risk[b].value)
-        })
+        .min_by(|&a, &b| mppi.scores().risk[a].mean.total_cmp(&mppi.scores().risk[b].mean))
         .unwrap();
     mppi.update();
     let d = mppi.diagnostics();
@@ -289,6 +286,27 @@ fn a_plan_that_a_human_who_does_not_slow_down_would_hit_is_gated() {
     let hold = mppi.scores().term(j, 1);
     assert!(hold[..4].iter().all(|&v| v == 0.0), "{hold:?}");
     assert!(mppi.scores().risk[1].value < mppi.scores().risk[0].value);
+}
+
+#[test]
+fn with_every_plan_gated_the_fallback_takes_fewer_overlapping_steps_not_hard_braking() {
+    // The recorded tailgater 0.46 m closer: holding top speed overlaps the pursuer in four
+    // steps, braking in all five. μ + η_r σ scores the braking plan lower (five equal
+    // overlaps have no spread); the fallback must still take the plan that violates less.
+    let (mut mppi, surrogate) = score_brake_and_hold(Config::default().planner.task.pursuit, (93.0, 1.75));
+    let names = Objective::new(&Config::default().planner, surrogate.world(), vec![]).term_names();
+    let j = names.iter().position(|n| *n == "task.pursuit").unwrap();
+    let overlaps = |k: usize| mppi.scores().term(j, k).iter().filter(|&&v| v > 0.0).count();
+    assert_eq!((overlaps(0), overlaps(1)), (5, 4));
+    let risk = &mppi.scores().risk;
+    assert!(risk.iter().all(|r| r.gated));
+    assert!(
+        risk[0].value < risk[1].value,
+        "the gate's own measure prefers braking"
+    );
+    assert_eq!(mppi.update(), ESCAPE);
+    assert!(mppi.diagnostics().fallback);
+    assert_ne!(mppi.diagnostics().fallback_index, Some(0));
 }
 
 #[test]

@@ -286,8 +286,9 @@ impl Mppi {
         objective.score(&self.rollouts, &mut self.scores);
     }
 
-    /// Step 4: MPPI weights and the new nominal (weighted mean, or the least-violating
-    /// rollout if every rollout is gated). Returns the first action.
+    /// Step 4: MPPI weights and the new nominal (weighted mean, or, if every rollout is
+    /// gated, the least-violating one: smallest mean task cost μ, ties broken by μ + η_r σ).
+    /// Returns the first action.
     pub fn update(&mut self) -> Control {
         let k_n = self.rollouts.samples();
         let h = self.rollouts.horizon();
@@ -300,7 +301,13 @@ impl Mppi {
                 .risk
                 .iter()
                 .enumerate()
-                .min_by(|a, b| a.1.value.total_cmp(&b.1.value))
+                // Least-violating: the smallest mean task cost, which grows with every step
+                // that violates (μ + η_r σ does not: five overlapping steps score below four).
+                .min_by(|a, b| {
+                    a.1.mean
+                        .total_cmp(&b.1.mean)
+                        .then(a.1.value.total_cmp(&b.1.value))
+                })
                 .map_or(0, |(i, _)| i);
             self.weights.iter_mut().for_each(|w| *w = 0.0);
             self.weights[best] = 1.0;
