@@ -340,6 +340,11 @@ pub struct RosConfig {
     pub frame_id: String,
     /// End an episode as soon as the robot has merged (as well as on its step count).
     pub end_on_merge: bool,
+    /// Control periods for which a node whose episodes are all done keeps publishing a stop
+    /// (and its diagnostics) before it exits: the car is left commanded to stop, and the final
+    /// diagnostics (`episodes_done`) are sent more than once, so a subscriber that misses one
+    /// sample still sees the end. 0 exits at once.
+    pub final_stop_periods: u32,
     /// Only the loopback interface carries DDS (discovery and data); turn off to reach other
     /// machines of the vehicle's network.
     pub loopback_only: bool,
@@ -365,6 +370,7 @@ impl Default for RosConfig {
             period: 1.0,
             frame_id: "map".to_string(),
             end_on_merge: true,
+            final_stop_periods: 5,
             loopback_only: true,
             topics: Topics::default(),
             services: Services::default(),
@@ -501,6 +507,7 @@ mod tests {
         assert_eq!(field("controller = \"nope\""), "controller");
         assert!(field("[output]\nadapter = \"can\"").contains("output.adapter"));
         assert!(field("[watchdog]\nstale = 1.0").contains("watchdog"));
+        assert!(field("final_stop_periods = -1").contains("final_stop_periods"));
     }
 
     #[test]

@@ -324,8 +324,8 @@ impl BaitNode {
     }
 
     /// Runs at the control period until `shutdown` is set or the bridge has finished its
-    /// episodes; returns the summary (the records are written at the end of every episode
-    /// and once more here).
+    /// episodes (then publishes a stop for `final_stop_periods` more periods); returns the
+    /// summary (the records are written at the end of every episode and once more here).
     pub fn run(&mut self, shutdown: &AtomicBool) -> RunSummary {
         let period = Duration::from_secs_f64(self.cfg.period);
         let mut next = Instant::now() + period;
@@ -342,6 +342,18 @@ impl BaitNode {
                 }
             } else {
                 std::thread::sleep((next - now).min(Duration::from_millis(2)));
+            }
+        }
+        // All episodes done: hold the car at a stop for `final_stop_periods` more ticks, so
+        // the last command and the final diagnostics do not rest on one sample that a busy
+        // machine may drop as the node's writers go away.
+        if self.bridge.finished() {
+            for _ in 0..self.cfg.final_stop_periods {
+                if shutdown.load(Ordering::Relaxed) {
+                    break;
+                }
+                std::thread::sleep(period);
+                self.tick();
             }
         }
         let _ = self.bridge.write_records();

@@ -550,3 +550,43 @@ fn services_start_an_episode_and_reset_the_emergency_stop() {
     rig.run(0.4);
     assert!(rig.since(at).any(|(_, c)| !rig.is_stop(c)));
 }
+
+#[test]
+fn a_node_whose_episodes_are_done_holds_the_car_at_a_stop_before_it_exits() {
+    if !isolate_test("a_node_whose_episodes_are_done_holds_the_car_at_a_stop_before_it_exits") {
+        return;
+    }
+    let mut rig = Rig::new(Adapter::Ackermann);
+    rig.discover();
+    let before = rig.node.bridge().summary();
+    // No episode open and none left to play: `run` skips the control loop and publishes
+    // `final_stop_periods` stops (with diagnostics) before it returns.
+    rig.node.bridge_mut().set_max_episodes(0);
+    let started = rig.now();
+    let after = rig.node.run(&std::sync::atomic::AtomicBool::new(false));
+    let n = rig.cfg.final_stop_periods as usize;
+    assert_eq!(n, 5);
+    assert_eq!(after.commands_published - before.commands_published, n);
+    assert_eq!(after.stop_commands - before.stop_commands, n);
+    assert!(
+        rig.now() - started >= n as f64 * PERIOD * 0.9,
+        "one stop a period"
+    );
+    // They arrive over DDS, every one a stop, with the final diagnostics.
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let mut stops = 0;
+    let mut done_diags = 0;
+    while (stops < n || done_diags == 0) && Instant::now() < deadline {
+        for c in drain(&rig.commands, &mut rig.errors) {
+            assert!(is_stop(&c.drive, rig.cfg.watchdog.stop_decel));
+            stops += 1;
+        }
+        done_diags += drain(&rig.diagnostics, &mut rig.errors)
+            .iter()
+            .filter(|d| d.status.iter().any(|s| s.value("episodes_done") == Some("0")))
+            .count();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(stops >= n, "{stops} of {n} final stops arrived");
+    assert!(done_diags > 0);
+}
