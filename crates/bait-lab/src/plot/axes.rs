@@ -376,6 +376,20 @@ impl Frame {
         }
     }
 
+    /// Draws the dashed reference line (the paper's figure) across the frame at data value
+    /// `v`; returns its pixel y for the caller's label.
+    pub fn reference_line(&self, svg: &mut Svg, v: f64) -> f64 {
+        let y = self.py(v);
+        svg.line(
+            self.x0,
+            y,
+            self.right(),
+            y,
+            Stroke::solid(Colour::VERMILLION, 1.6).dashed("7,4"),
+        );
+        y
+    }
+
     /// Writes `message` in the middle of an empty frame.
     pub fn no_data(&self, svg: &mut Svg, message: &str) {
         svg.text(

@@ -73,14 +73,7 @@ fn panel(svg: &mut Svg, x0: f64, top: f64, s: &Series, x_label: &str, title: &st
         f.axes(svg, &decor);
         return f.right();
     }
-    let yr = f.py(reference);
-    svg.line(
-        f.x0,
-        yr,
-        f.right(),
-        yr,
-        Stroke::solid(Colour::VERMILLION, 1.6).dashed("7,4"),
-    );
+    let yr = f.reference_line(svg, reference);
     svg.text(
         f.x0 + 6.0,
         yr - 6.0,

@@ -125,14 +125,7 @@ pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
         ..Decor::default()
     };
     f.grid(&mut svg, &decor);
-    let yr = f.py(reference);
-    svg.line(
-        f.x0,
-        yr,
-        f.right(),
-        yr,
-        Stroke::solid(Colour::VERMILLION, 1.6).dashed("7,4"),
-    );
+    let yr = f.reference_line(&mut svg, reference);
     // Label the reference line over the slot whose box lies farthest from it.
     let distance = |s: &Option<BoxStats>| {
         s.map_or(f64::INFINITY, |s| {
