@@ -1,11 +1,13 @@
-//! The optimised rollouts (shared first step, prepared grid controls, the grid's human cars
+//! The optimised rollouts (shared first step, prepared grid controls, each robot action prepared
+//! once with the branch-free tan and atan, the grid's human cars
 //! advanced side by side with the branch-free sine and cosine, boxed collision test with its
 //! early exit, vectorised branch-free exponentials, `pulp` dispatch) against a
 //! straightforward reference written from the textbook formulas: per action the joint
 //! physics step (library `sin`, `cos`, `tan`, `atan`), the separating-axis overlap test and
 //! the five features of SPEC §2 with the library `exp`, the expected action
-//! Σ_a a·exp(−η zᵀr̄_a) / Σ_a exp(−η zᵀr̄_a) without any shift, then the physics step and the
-//! latent step. Agreement to 1e-12 relative on random starts, posteriors and sequences.
+//! Σ_a a·exp(−η zᵀr̄_a) / Σ_a exp(−η zᵀr̄_a) without any shift, then the physics step, I_int
+//! with the library `hypot` and the latent step. Agreement to 1e-12 relative on random
+//! starts, posteriors and sequences (states, human actions, φ̂, b_y; I_int equal).
 
 use bait::config::Config;
 use bait::filter::Posterior;
@@ -87,13 +89,22 @@ fn reference_features(
     [progress, safety, lane, heading, steering]
 }
 
-/// One reference rollout: the states s^{t+1} and predicted human actions.
+/// One step of a reference rollout.
+struct ReferenceStep {
+    state: JointState,
+    human: Control,
+    phi: f64,
+    b_y: f64,
+    interacting: bool,
+}
+
+/// One reference rollout: the states s^{t+1}, predicted human actions and latents.
 fn reference_rollout(
     cfg: &Config,
     sur: &Surrogate,
     start: &SurrogateState,
     actions: &[Control],
-) -> Vec<(JointState, Control)> {
+) -> Vec<ReferenceStep> {
     let eta = cfg.human.eta;
     let mut s = *start;
     let mut out = Vec::new();
@@ -109,9 +120,17 @@ fn reference_rollout(
         }
         let human = Control::new(steer / norm, accel / norm);
         let after = reference_propagate(sur, &s.state, a_r, human);
-        let interacting = sur.world().interacting(&after);
+        // I_int with the library's hypot.
+        let d = (after.robot.x - after.human.x).hypot(after.robot.y - after.human.y);
+        let interacting = d < sur.world().d_interact && after.robot.x > after.human.x;
         let (phi, b_y, z) = sur.latent_step(&s, &after, interacting);
-        out.push((after, human));
+        out.push(ReferenceStep {
+            state: after,
+            human,
+            phi,
+            b_y,
+            interacting,
+        });
         s = SurrogateState {
             state: after,
             held: a_r,
@@ -166,9 +185,11 @@ proptest! {
         par.run_parallel(&start, &sur);
         prop_assert_eq!(&ro, &par);
         for (i, seq) in sequences.iter().enumerate() {
-            for (t, (state, human)) in reference_rollout(&cfg, &sur, &start, seq).into_iter().enumerate() {
+            for (t, want) in reference_rollout(&cfg, &sur, &start, seq).into_iter().enumerate() {
+                let (state, human) = (want.state, want.human);
                 let j = ro.idx(i, t);
                 let got = ro.states[j];
+                prop_assert_eq!(ro.interacting[j], want.interacting, "rollout {} step {}", i, t);
                 for (g, w) in [
                     (got.robot.x, state.robot.x),
                     (got.robot.y, state.robot.y),
@@ -180,6 +201,8 @@ proptest! {
                     (got.human.v, state.human.v),
                     (ro.human_actions[j].steer, human.steer),
                     (ro.human_actions[j].accel, human.accel),
+                    (ro.phi[j], want.phi),
+                    (ro.b_y[j], want.b_y),
                 ] {
                     prop_assert!(close(g, w), "rollout {i} step {t}: {g} vs {w}");
                 }

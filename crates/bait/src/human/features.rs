@@ -28,18 +28,6 @@ pub type Features = [f64; N_FEATURES];
 /// Actions per block of [`FeatureModel::table_into`] (the human cars advanced side by side).
 const TABLE_CHUNK: usize = LANES;
 
-/// The safety barrier of one action before its exponential (and before the footprint
-/// overlap test, which a table runs in a loop of its own so the rest vectorises).
-#[derive(Debug, Clone, Copy, Default)]
-struct Barrier {
-    /// The footprints overlap laterally.
-    overlapping: bool,
-    /// Bumper-to-bumper gap (m, ≥ 0).
-    gap: f64,
-    /// −gap/ℓ while overlapping laterally, −gap/ℓ_far otherwise.
-    exponent: f64,
-}
-
 /// The feature map and the human action grid.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FeatureModel {
@@ -48,6 +36,8 @@ pub struct FeatureModel {
     /// The grid actions prepared for the human car's step (clipped, slip angle evaluated),
     /// as arrays for [`VehicleParams::advance_lanes`](crate::sim::VehicleParams::advance_lanes).
     prepared: PreparedGrid,
+    /// The steering feature (δ / δ_max)² of every grid action (it depends on the action alone).
+    steering: Vec<f64>,
     safety_length: f64,
     safety_lateral_margin: f64,
     safety_far_weight: f64,
@@ -67,10 +57,15 @@ impl FeatureModel {
             .collect();
         let prepared: Vec<PreparedControl> = actions.iter().map(|&a| world.human.prepare(a)).collect();
         let prepared = PreparedGrid::new(&prepared);
+        let steering = actions
+            .iter()
+            .map(|a| (a.steer / world.human.steer_max).powi(2))
+            .collect();
         Self {
             world: world.clone(),
             actions,
             prepared,
+            steering,
             safety_length: cfg.safety_length,
             safety_lateral_margin: cfg.safety_lateral_margin,
             safety_far_weight: cfg.safety_far_weight,
@@ -117,10 +112,12 @@ impl FeatureModel {
     pub fn features_of(&self, s: &JointState, next: &JointState, a_h: Control) -> Features {
         let w = &self.world;
         let robot_box = OrientedBox::of_car(&next.robot, w.robot.length, w.robot.width);
-        let (mut row, barrier) = self.features_before_barrier(s, next, a_h);
-        let collides = self.collides(&robot_box, &next.human);
-        row[SAFETY] = self.safety(collides, &barrier, exp_branchless(barrier.exponent));
-        row
+        let mut human = CarLanes::default();
+        human.set(0, next.human);
+        let steering = [(a_h.steer / w.human.steer_max).powi(2)];
+        let mut row = [[0.0; N_FEATURES]];
+        self.rows_into(s, &next.robot, &robot_box, &human, &steering, &mut row);
+        row[0]
     }
 
     /// Whether the human car's footprint overlaps the robot's (`robot_box`: one robot
@@ -131,48 +128,71 @@ impl FeatureModel {
         robot_box.overlaps_car(human, hp.length, hp.width)
     }
 
-    /// r̄ with the safety entry left at 0, and what the safety barrier needs besides the
-    /// footprint overlap test ([`FeatureModel::collides`]); the barrier's exponential is left
-    /// to the caller so a table evaluates its A exponentials in one vectorised loop.
+    /// The feature rows of n ≤ [`LANES`] human cars (`humans`, lane i reached from `s` by the
+    /// action whose steering feature is `steering[i]`) against one robot car on the next
+    /// state (`robot_next`, its footprint `robot_box`), into `rows` (length n). The lanes go
+    /// through as a structure of arrays: the barrier's gaps, exponents and exponentials in
+    /// loops of their own that vectorise, the footprint overlap test (with its early exit) in
+    /// the loop that writes the rows.
     #[inline(always)]
-    fn features_before_barrier(
+    fn rows_into(
         &self,
         s: &JointState,
-        next: &JointState,
-        a_h: Control,
-    ) -> (Features, Barrier) {
+        robot_next: &crate::sim::VehicleState,
+        robot_box: &OrientedBox,
+        humans: &CarLanes,
+        steering: &[f64],
+        rows: &mut [Features],
+    ) {
+        let n = rows.len().min(LANES);
+        let (rows, steering) = (&mut rows[..n], &steering[..n]);
         let w = &self.world;
         let hp = &w.human;
-        let progress = -(next.human.x - s.human.x) / (hp.v_max * w.dt);
-        let lateral = (next.robot.y - next.human.y).abs();
-        let gap = ((next.robot.x - next.human.x).abs() - 0.5 * (w.robot.length + hp.length)).max(0.0);
-        let overlapping = lateral < 0.5 * (w.robot.width + hp.width) + self.safety_lateral_margin;
-        let barrier = Barrier {
-            overlapping,
-            gap,
-            exponent: -gap
-                / if overlapping {
+        let progress_scale = hp.v_max * w.dt;
+        let half_lengths = 0.5 * (w.robot.length + hp.length);
+        let lateral_limit = 0.5 * (w.robot.width + hp.width) + self.safety_lateral_margin;
+        let half_lane = 0.5 * w.road.lane_width;
+        // The safety barrier before its exponential: bumper-to-bumper gap (m, ≥ 0), whether
+        // the footprints overlap laterally, and −gap/ℓ (overlapping) or −gap/ℓ_far.
+        let mut gap = [0.0; LANES];
+        let mut overlapping = [false; LANES];
+        let mut e = [0.0; LANES];
+        for i in 0..n {
+            let lateral = (robot_next.y - humans.y[i]).abs();
+            gap[i] = ((robot_next.x - humans.x[i]).abs() - half_lengths).max(0.0);
+            overlapping[i] = lateral < lateral_limit;
+            e[i] = -gap[i]
+                / if overlapping[i] {
                     self.safety_length
                 } else {
                     self.safety_far_length
-                },
-        };
-        let lane = ((next.human.y - w.road.human_lane_y) / (0.5 * w.road.lane_width)).powi(2);
-        let heading = (next.human.theta / self.heading_scale).powi(2);
-        let steering = (a_h.steer / hp.steer_max).powi(2);
-        ([progress, 0.0, lane, heading, steering], barrier)
+                };
+        }
+        for x in e[..n].iter_mut() {
+            *x = exp_branchless(*x);
+        }
+        for (i, row) in rows.iter_mut().enumerate() {
+            let collides = self.collides(robot_box, &humans.get(i));
+            *row = [
+                -(humans.x[i] - s.human.x) / progress_scale,
+                self.safety(collides, overlapping[i], gap[i], e[i]),
+                ((humans.y[i] - w.road.human_lane_y) / half_lane).powi(2),
+                (humans.theta[i] / self.heading_scale).powi(2),
+                steering[i],
+            ];
+        }
     }
 
-    /// The safety feature from the overlap test, its barrier and `e` = exp(`barrier.exponent`):
-    /// the barrier's full height on a collision, exp(−gap/ℓ) plus the linear collision barrier
-    /// while the footprints overlap laterally, the far-field term w_far·exp(−gap/ℓ_far)
-    /// otherwise.
+    /// The safety feature from the overlap test, the barrier (lateral overlap, gap) and `e` =
+    /// its exponential: the barrier's full height on a collision, exp(−gap/ℓ) plus the linear
+    /// collision barrier while the footprints overlap laterally, the far-field term
+    /// w_far·exp(−gap/ℓ_far) otherwise.
     #[inline(always)]
-    fn safety(&self, collides: bool, barrier: &Barrier, e: f64) -> f64 {
+    fn safety(&self, collides: bool, overlapping: bool, gap: f64, e: f64) -> f64 {
         if collides {
             1.0 + self.safety_collision
-        } else if barrier.overlapping {
-            e + self.safety_collision * (1.0 - barrier.gap / self.safety_min_gap).max(0.0)
+        } else if overlapping {
+            e + self.safety_collision * (1.0 - gap / self.safety_min_gap).max(0.0)
         } else {
             self.safety_far_weight * e
         }
@@ -189,43 +209,31 @@ impl FeatureModel {
     /// (its length must be A). It does not depend on z, so one table serves every particle.
     #[inline(always)]
     pub fn table_into(&self, s: &JointState, a_r: Control, out: &mut [Features]) {
+        self.table_into_prepared(s, &self.world.robot.prepare(a_r), out);
+    }
+
+    /// [`FeatureModel::table_into`] with the robot's held action prepared by
+    /// [`VehicleParams::prepare`](crate::sim::VehicleParams::prepare) of the robot car
+    /// (identical result; a rollout prepares each robot action once, for its own step and as
+    /// the action the human sees at the next).
+    #[inline(always)]
+    pub fn table_into_prepared(&self, s: &JointState, a_r: &PreparedControl, out: &mut [Features]) {
         debug_assert_eq!(out.len(), self.actions.len());
         let w = &self.world;
-        let robot_next = w.robot.advance(s.robot, a_r, w.dt, w.substeps);
+        let robot_next = w.robot.advance_prepared(s.robot, a_r, w.dt, w.substeps);
         let robot_box = OrientedBox::of_car(&robot_next, w.robot.length, w.robot.width);
-        let mut barriers = [Barrier::default(); TABLE_CHUNK];
-        let mut e = [0.0; TABLE_CHUNK];
         let mut humans = CarLanes::default();
         let p = &self.prepared;
-        for ((((rows, acts), accel), beta), sin_beta) in out
+        for ((((rows, accel), beta), sin_beta), steering) in out
             .chunks_mut(TABLE_CHUNK)
-            .zip(self.actions.chunks(TABLE_CHUNK))
             .zip(p.accel.chunks(TABLE_CHUNK))
             .zip(p.beta.chunks(TABLE_CHUNK))
             .zip(p.sin_beta.chunks(TABLE_CHUNK))
+            .zip(self.steering.chunks(TABLE_CHUNK))
         {
-            let n = rows.len();
             w.human
                 .advance_lanes(s.human, accel, beta, sin_beta, w.dt, w.substeps, &mut humans);
-            for (i, ((row, &a_h), (b, x))) in rows
-                .iter_mut()
-                .zip(acts)
-                .zip(barriers.iter_mut().zip(&mut e))
-                .enumerate()
-            {
-                let next = JointState {
-                    robot: robot_next,
-                    human: humans.get(i),
-                };
-                (*row, *b) = self.features_before_barrier(s, &next, a_h);
-                *x = b.exponent;
-            }
-            for x in e[..n].iter_mut() {
-                *x = exp_branchless(*x);
-            }
-            for (i, ((row, b), &x)) in rows.iter_mut().zip(&barriers).zip(&e).enumerate() {
-                row[SAFETY] = self.safety(self.collides(&robot_box, &humans.get(i)), b, x);
-            }
+            self.rows_into(s, &robot_next, &robot_box, &humans, steering, rows);
         }
     }
 

@@ -25,7 +25,7 @@ pub use cost::{
 };
 pub use mppi::{Mppi, PlanDiagnostics};
 pub use rollout::Rollouts;
-pub use surrogate::{HumanPredictor, Surrogate, SurrogateState};
+pub use surrogate::{HumanPredictor, RobotAction, Surrogate, SurrogateState};
 
 use crate::filter::Posterior;
 use crate::human::HumanModelConfig;

@@ -278,12 +278,14 @@ impl Mppi {
 
     /// Step 3: roll every sequence out from `start` and score it.
     pub fn evaluate(&mut self, start: &SurrogateState, surrogate: &Surrogate, objective: &Objective) {
-        if self.parallel_min_samples > 0 && self.rollouts.samples() >= self.parallel_min_samples {
+        let parallel = self.parallel_min_samples > 0 && self.rollouts.samples() >= self.parallel_min_samples;
+        if parallel {
             self.rollouts.run_parallel(start, surrogate);
+            objective.score_parallel(&self.rollouts, &mut self.scores);
         } else {
             self.rollouts.run(start, surrogate, &mut self.table);
+            objective.score(&self.rollouts, &mut self.scores);
         }
-        objective.score(&self.rollouts, &mut self.scores);
     }
 
     /// Step 4: MPPI weights and the new nominal (weighted mean, or, if every rollout is

@@ -242,11 +242,16 @@ fn roll(
     first: Option<Control>,
 ) {
     let mut s = *start;
+    // Each robot action is prepared once: for its own step, then as the action the human
+    // sees at the next one.
+    let mut held = surrogate.world().robot.prepare(start.held);
     for t in 0..out.actions.len() {
+        let a_r = surrogate.robot_action(out.actions[t]);
         let step = match first {
-            Some(human) if t == 0 => surrogate.step_with_human(&s, out.actions[t], human),
-            _ => surrogate.step(&s, out.actions[t], table),
+            Some(human) if t == 0 => surrogate.step_with_human_prepared(&s, &a_r, human),
+            _ => surrogate.step_prepared(&s, &held, &a_r, table),
         };
+        held = a_r.prepared;
         // Store the clipped action actually applied.
         out.actions[t] = step.next.held;
         out.human[t] = step.human;

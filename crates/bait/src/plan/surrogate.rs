@@ -28,6 +28,7 @@ use crate::human::latent::StrategyModel;
 use crate::human::latent::{clamp_phi, ou_step, YieldProxy};
 use crate::human::policy::{best_response, expected_action, full_z};
 use crate::human::HumanModelConfig;
+use crate::sim::vehicle::PreparedControl;
 use crate::sim::WorldConfig;
 use crate::sim::{Control, JointState, World};
 
@@ -156,22 +157,46 @@ impl Surrogate {
         matches!(self.predictor, HumanPredictor::BestResponse { .. })
     }
 
+    /// A robot action clipped to the robot's bounds, with its state-independent step terms
+    /// ([`VehicleParams::prepare`](crate::sim::VehicleParams::prepare)).
+    #[inline(always)]
+    pub fn robot_action(&self, a_r: Control) -> RobotAction {
+        let robot = &self.world().robot;
+        RobotAction {
+            control: robot.clip(a_r),
+            prepared: robot.prepare(a_r),
+        }
+    }
+
     /// The predicted human action at `s` when the robot commits to `a_r` at this step (step
     /// (i)); `table` is scratch of length A. The Boltzmann human sees the robot's previous
     /// action (`s.held`); the Stackelberg follower best-responds to the leader's committed
     /// action `a_r`.
     #[inline(always)]
     pub fn human_action(&self, s: &SurrogateState, a_r: Control, table: &mut [Features]) -> Control {
+        let seen = if self.responds_to_commitment() {
+            a_r
+        } else {
+            s.held
+        };
+        self.human_action_prepared(s, &self.world().robot.prepare(seen), table)
+    }
+
+    /// [`Surrogate::human_action`] with the robot action the human responds to already
+    /// prepared: `seen` is the prepared `s.held` for the Boltzmann human, the prepared
+    /// committed action for the Stackelberg follower.
+    #[inline(always)]
+    fn human_action_prepared(
+        &self,
+        s: &SurrogateState,
+        seen: &PreparedControl,
+        table: &mut [Features],
+    ) -> Control {
         let actions = self.features.actions();
+        self.features.table_into_prepared(&s.state, seen, table);
         match self.predictor {
-            HumanPredictor::ExpectedBoltzmann { eta } => {
-                self.features.table_into(&s.state, s.held, table);
-                expected_action(table, actions, &s.z, eta)
-            }
-            HumanPredictor::BestResponse { z } => {
-                self.features.table_into(&s.state, a_r, table);
-                actions[best_response(table, &z)]
-            }
+            HumanPredictor::ExpectedBoltzmann { eta } => expected_action(table, actions, &s.z, eta),
+            HumanPredictor::BestResponse { z } => actions[best_response(table, &z)],
         }
     }
 
@@ -204,27 +229,57 @@ impl Surrogate {
     }
 
     /// One surrogate step (i)–(iii) with robot action `a_r` (clipped to the robot's bounds).
-    #[inline(always)]
+    #[inline]
     pub fn step(&self, s: &SurrogateState, a_r: Control, table: &mut [Features]) -> SurrogateStep {
-        let a_r = self.world().robot.clip(a_r);
-        let human = self.human_action(s, a_r, table);
-        self.step_with_human(s, a_r, human)
+        let held = self.world().robot.prepare(s.held);
+        self.step_prepared(s, &held, &self.robot_action(a_r), table)
+    }
+
+    /// [`Surrogate::step`] with the robot actions prepared: `held` is `s.held` prepared by the
+    /// robot car, `a_r` the step's action from [`Surrogate::robot_action`]. A rollout passes
+    /// the previous step's `a_r.prepared` as `held`, so each robot action is prepared once.
+    #[inline(always)]
+    pub fn step_prepared(
+        &self,
+        s: &SurrogateState,
+        held: &PreparedControl,
+        a_r: &RobotAction,
+        table: &mut [Features],
+    ) -> SurrogateStep {
+        let seen = if self.responds_to_commitment() {
+            &a_r.prepared
+        } else {
+            held
+        };
+        let human = self.human_action_prepared(s, seen, table);
+        self.step_with_human_prepared(s, a_r, human)
     }
 
     /// Steps (ii)–(iii) with the human action of step (i) already known: `human` must be
     /// [`Surrogate::human_action`] of `s` and (clipped) `a_r`; unless the predictor
     /// [responds to the commitment](Surrogate::responds_to_commitment) it does not depend on
     /// `a_r`, so rollouts from a common state share it.
-    #[inline(always)]
+    #[inline]
     pub fn step_with_human(&self, s: &SurrogateState, a_r: Control, human: Control) -> SurrogateStep {
-        let a_r = self.world().robot.clip(a_r);
-        let after = self.world().propagate(&s.state, a_r, human);
-        let interacting = self.world().interacting(&after);
+        self.step_with_human_prepared(s, &self.robot_action(a_r), human)
+    }
+
+    /// [`Surrogate::step_with_human`] with the robot action prepared ([`Surrogate::robot_action`]).
+    #[inline(always)]
+    pub fn step_with_human_prepared(
+        &self,
+        s: &SurrogateState,
+        a_r: &RobotAction,
+        human: Control,
+    ) -> SurrogateStep {
+        let world = self.world();
+        let after = world.propagate_prepared(&s.state, &a_r.prepared, &world.human.prepare(human));
+        let interacting = world.interacting(&after);
         let (phi, b_y, z) = self.latent_step(s, &after, interacting);
         SurrogateStep {
             next: SurrogateState {
                 state: after,
-                held: a_r,
+                held: a_r.control,
                 phi,
                 z,
                 b_y,
@@ -233,6 +288,16 @@ impl Surrogate {
             interacting,
         }
     }
+}
+
+/// A robot action of a rollout step: clipped, and prepared for the physics
+/// ([`Surrogate::robot_action`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotAction {
+    /// The action clipped to the robot's bounds.
+    pub control: Control,
+    /// Its state-independent step terms.
+    pub prepared: PreparedControl,
 }
 
 #[cfg(test)]

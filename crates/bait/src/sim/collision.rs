@@ -99,6 +99,27 @@ impl OrientedBox {
         self.axes_overlap(&Self::new(&rect))
     }
 
+    /// Half extents (along x, along y) of the axis-aligned bounding box of this rectangle.
+    #[inline]
+    pub fn aabb_half_extents(&self) -> (f64, f64) {
+        let (c, s) = self.axes[0];
+        (
+            self.half_length * c.abs() + self.half_width * s.abs(),
+            self.half_length * s.abs() + self.half_width * c.abs(),
+        )
+    }
+
+    /// Clearance between the axis-aligned bounding boxes of the two rectangles (m): the
+    /// larger of the longitudinal and lateral gaps, negative when the boxes overlap.
+    #[inline]
+    pub fn aabb_clearance(&self, other: &OrientedBox) -> f64 {
+        let (ax, ay) = self.aabb_half_extents();
+        let (bx, by) = other.aabb_half_extents();
+        let dx = (self.cx - other.cx).abs() - ax - bx;
+        let dy = (self.cy - other.cy).abs() - ay - by;
+        dx.max(dy)
+    }
+
     /// Centres (dx, dy) apart farther than the sum of the circumradii, with a 10⁻⁶ relative
     /// margin far above rounding: the rectangles cannot overlap.
     #[inline(always)]

@@ -88,6 +88,94 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     }
 }
 
+/// tan x = sin x / cos x from [`sin_cos_branchless`], for |x| < [`SIN_COS_LIMIT`] (within 3 ulp
+/// of the library's; meaningless beyond the limit, see [`tan`]).
+#[inline(always)]
+pub fn tan_branchless(x: f64) -> f64 {
+    let (s, c) = sin_cos_branchless(x);
+    s / c
+}
+
+/// tan x: [`tan_branchless`] for |x| < [`SIN_COS_LIMIT`], the library beyond (and for
+/// non-finite x).
+#[inline(always)]
+pub fn tan(x: f64) -> f64 {
+    if x.abs() < SIN_COS_LIMIT {
+        tan_branchless(x)
+    } else {
+        x.tan()
+    }
+}
+
+/// fdlibm's `atan` coefficients aT[0] … aT[10].
+const AT: [f64; 11] = [
+    f64::from_bits(0x3fd5_5555_5555_550d),
+    f64::from_bits(0xbfc9_9999_9998_ebc4),
+    f64::from_bits(0x3fc2_4924_9200_83ff),
+    f64::from_bits(0xbfbc_71c6_fe23_1671),
+    f64::from_bits(0x3fb7_45cd_c54c_206e),
+    f64::from_bits(0xbfb3_b0f2_af74_9a6d),
+    f64::from_bits(0x3fb1_0d66_a0d0_3d51),
+    f64::from_bits(0xbfad_de2d_52de_fd9a),
+    f64::from_bits(0x3fa9_7b4b_2476_0deb),
+    f64::from_bits(0xbfa2_b444_2c6a_6c2f),
+    f64::from_bits(0x3f90_ad3a_e322_da11),
+];
+/// atan(0.5), atan(1), atan(1.5), π/2 as head and tail (fdlibm's atanhi, atanlo).
+const ATAN_HI: [f64; 4] = [
+    f64::from_bits(0x3fdd_ac67_0561_bb4f),
+    f64::from_bits(0x3fe9_21fb_5444_2d18),
+    f64::from_bits(0x3fef_730b_d281_f69b),
+    f64::from_bits(0x3ff9_21fb_5444_2d18),
+];
+const ATAN_LO: [f64; 4] = [
+    f64::from_bits(0x3c7a_2b7f_222f_65e2),
+    f64::from_bits(0x3c81_a626_3314_5c07),
+    f64::from_bits(0x3c70_0788_7af0_cbbd),
+    f64::from_bits(0x3c91_a626_3314_5c07),
+];
+
+/// atan x without branches or library calls: fdlibm's `atan` with its five argument ranges
+/// chosen by selects instead of branches (|x| < 7/16 unreduced; below 11/16, 19/16, 39/16
+/// reduced around 0.5, 1, 1.5; beyond, π/2 − atan(1/|x|)) and the same polynomial, so
+/// within 1 ulp of the correctly rounded value; atan(±0) = ±0; NaN for NaN; ±π/2 for ±∞.
+#[inline(always)]
+pub fn atan_branchless(x: f64) -> f64 {
+    let a = x.abs();
+    let (r0, r1, r2) = (a < 0.4375, a < 0.6875, a < 1.1875);
+    let r3 = a < 2.4375;
+    // Reduced argument t = (a − c) / (1 + c·a) for c ∈ {0.5, 1, 1.5}, −1/a beyond; the
+    // numerators and denominators of fdlibm (2a − 1)/(2 + a), (a − 1)/(a + 1), (a − 1.5)/(1 + 1.5a).
+    let (num, den) = if r1 {
+        (2.0 * a - 1.0, 2.0 + a)
+    } else if r2 {
+        (a - 1.0, a + 1.0)
+    } else if r3 {
+        (a - 1.5, 1.0 + 1.5 * a)
+    } else {
+        (-1.0, a)
+    };
+    let t = if r0 { a } else { num / den };
+    let (hi, lo) = if r0 {
+        (0.0, 0.0)
+    } else if r1 {
+        (ATAN_HI[0], ATAN_LO[0])
+    } else if r2 {
+        (ATAN_HI[1], ATAN_LO[1])
+    } else if r3 {
+        (ATAN_HI[2], ATAN_LO[2])
+    } else {
+        (ATAN_HI[3], ATAN_LO[3])
+    };
+    let z = t * t;
+    let w = z * z;
+    let s1 = z * (AT[0] + w * (AT[2] + w * (AT[4] + w * (AT[6] + w * (AT[8] + w * AT[10])))));
+    let s2 = w * (AT[1] + w * (AT[3] + w * (AT[5] + w * (AT[7] + w * AT[9]))));
+    // hi = lo = 0 gives fdlibm's unreduced t − t·(s1 + s2) exactly.
+    let y = hi - ((t * (s1 + s2) - lo) - t);
+    y.copysign(x)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -214,5 +302,55 @@ mod tests {
             let (s, c) = sin_cos_branchless(x);
             assert!(s.is_nan() && c.is_nan());
         }
+    }
+
+    /// The larger of |got − want| in ulps of `want` (see `ulp_error`).
+    fn atan_tan_errors(x: f64) -> (f64, f64) {
+        (
+            ulp_error(atan_branchless(x), x.atan()),
+            ulp_error(tan(x), x.tan()),
+        )
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn atan_within_one_ulp_of_the_library(
+            x in -1.0e3f64..1.0e3,
+            bits in 0u64..f64::INFINITY.to_bits(),
+            negative: bool,
+        ) {
+            let y = if negative { -f64::from_bits(bits) } else { f64::from_bits(bits) };
+            proptest::prop_assert!(atan_tan_errors(x).0 <= 1.0, "{x}");
+            proptest::prop_assert!(atan_tan_errors(y).0 <= 1.0, "{y}");
+        }
+
+        #[test]
+        fn tan_within_three_ulp_of_the_library(x in -10.0f64..10.0) {
+            proptest::prop_assert!(atan_tan_errors(x).1 <= 3.0, "{x}");
+        }
+    }
+
+    #[test]
+    fn atan_at_range_edges_zeros_and_infinities() {
+        // Both sides of every range boundary, and a sweep of the physics' slip angles.
+        for edge in [0.4375f64, 0.6875, 1.1875, 2.4375] {
+            for k in -4i64..=4 {
+                let x = f64::from_bits(edge.to_bits().wrapping_add_signed(k));
+                assert!(atan_tan_errors(x).0 <= 1.0, "{x}");
+                assert!(atan_tan_errors(-x).0 <= 1.0, "{x}");
+            }
+        }
+        let mut x = -3.0;
+        while x < 3.0 {
+            assert!(atan_tan_errors(x).0 <= 1.0, "{x}");
+            x += 1.0e-5;
+        }
+        assert_eq!(atan_branchless(0.0).to_bits(), 0.0f64.to_bits());
+        assert_eq!(atan_branchless(-0.0).to_bits(), (-0.0f64).to_bits());
+        assert_eq!(atan_branchless(f64::INFINITY), std::f64::consts::FRAC_PI_2);
+        assert_eq!(atan_branchless(f64::NEG_INFINITY), -std::f64::consts::FRAC_PI_2);
+        assert!(atan_branchless(f64::NAN).is_nan());
+        assert_eq!(tan(3.0e6), 3.0e6f64.tan());
+        assert!(tan(f64::NAN).is_nan());
     }
 }

@@ -4,7 +4,7 @@
 //! θ′ = θ + ((v + v′)/l_r)·sin β·Δt/2; p′ = p + ((v + v′)/2)·Δt·[cos, sin]((θ + θ′)/2 + β),
 //! with l_r = l_f = L/2.
 
-use super::trig::{sin_cos, sin_cos_branchless, SIN_COS_LIMIT};
+use super::trig::{atan_branchless, sin_cos, sin_cos_branchless, tan, SIN_COS_LIMIT};
 use serde::{Deserialize, Serialize};
 
 /// Pose and speed of one car.
@@ -66,15 +66,16 @@ impl VehicleParams {
     }
 
     /// The state-independent part of a step with `control`: the clipped control, the net
-    /// acceleration u − friction, the slip angle β = atan(½·tan δ) and sin β.
-    #[inline]
+    /// acceleration u − friction, the slip angle β = atan(½·tan δ) and sin β (the branch-free
+    /// [`tan`](super::trig::tan), [`atan_branchless`] and [`sin_cos`] of [`super::trig`]).
+    #[inline(always)]
     pub fn prepare(&self, control: Control) -> PreparedControl {
         let c = self.clip(control);
-        let beta = (0.5 * c.steer.tan()).atan();
+        let beta = atan_branchless(0.5 * tan(c.steer));
         PreparedControl {
             accel: c.accel - self.friction,
             beta,
-            sin_beta: beta.sin(),
+            sin_beta: sin_cos(beta).0,
         }
     }
 
@@ -139,6 +140,15 @@ pub struct CarLanes {
 }
 
 impl CarLanes {
+    /// Puts `car` into lane `i`.
+    #[inline(always)]
+    pub fn set(&mut self, i: usize, car: VehicleState) {
+        self.x[i] = car.x;
+        self.y[i] = car.y;
+        self.theta[i] = car.theta;
+        self.v[i] = car.v;
+    }
+
     /// The car of lane `i`.
     #[inline(always)]
     pub fn get(&self, i: usize) -> VehicleState {

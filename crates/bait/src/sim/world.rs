@@ -5,7 +5,7 @@
 //! the human module and persists across episodes.
 
 use super::collision::OrientedRect;
-use super::vehicle::{Control, VehicleParams, VehicleState};
+use super::vehicle::{Control, PreparedControl, VehicleParams, VehicleState};
 use super::{CarConfig, WorldConfig};
 use serde::{Deserialize, Serialize};
 
@@ -168,9 +168,25 @@ impl World {
     /// Advances both cars by one decision step (physics only, no outcome bookkeeping).
     #[inline]
     pub fn propagate(&self, s: &JointState, a_robot: Control, a_human: Control) -> JointState {
+        self.propagate_prepared(s, &self.robot.prepare(a_robot), &self.human.prepare(a_human))
+    }
+
+    /// [`World::propagate`] with both controls prepared by [`VehicleParams::prepare`] of
+    /// their car (identical result; a rollout prepares each robot action once).
+    #[inline(always)]
+    pub fn propagate_prepared(
+        &self,
+        s: &JointState,
+        robot: &PreparedControl,
+        human: &PreparedControl,
+    ) -> JointState {
         JointState {
-            robot: self.robot.advance(s.robot, a_robot, self.dt, self.substeps),
-            human: self.human.advance(s.human, a_human, self.dt, self.substeps),
+            robot: self
+                .robot
+                .advance_prepared(s.robot, robot, self.dt, self.substeps),
+            human: self
+                .human
+                .advance_prepared(s.human, human, self.dt, self.substeps),
         }
     }
 
@@ -184,10 +200,12 @@ impl World {
         ))
     }
 
-    /// Interaction indicator I_int: within d_interact and the robot longitudinally ahead.
+    /// Interaction indicator I_int: within d_interact and the robot longitudinally ahead (the
+    /// squared distance against d_interact², without the square root).
     #[inline]
     pub fn interacting(&self, s: &JointState) -> bool {
-        s.distance() < self.d_interact && s.robot.x > s.human.x
+        let (dx, dy) = (s.robot.x - s.human.x, s.robot.y - s.human.y);
+        dx * dx + dy * dy < self.d_interact * self.d_interact && s.robot.x > s.human.x
     }
 
     /// One joint step with the outcome it earns.

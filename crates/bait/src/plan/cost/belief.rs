@@ -9,29 +9,26 @@ use crate::plan::{BeliefWeights, PlannerConfig};
 /// eq. cost_infl: C_infl = w_e(1 − H(φ))² + w_d·φ².
 #[inline]
 pub fn cost_infl(phi: f64, w: BeliefWeights) -> f64 {
-    let h = entropy_bits(phi);
-    w.w_e * (1.0 - h).powi(2) + w.w_d * phi * phi
+    BeliefShape::Influence(w).value(phi)
 }
 
 /// eq. cost_tran: C_trust = w_e·H(φ)² + w_d(1 − φ)².
 #[inline]
 pub fn cost_trust(phi: f64, w: BeliefWeights) -> f64 {
-    let h = entropy_bits(phi);
-    w.w_e * h * h + w.w_d * (1.0 - phi).powi(2)
+    BeliefShape::Trust(w).value(phi)
 }
 
 /// The transparent-assertive ablation (paper §V-C): w_e·H(φ)² + w_d·φ².
 #[inline]
 pub fn cost_transparent_assertive(phi: f64, w: BeliefWeights) -> f64 {
-    let h = entropy_bits(phi);
-    w.w_e * h * h + w.w_d * phi * phi
+    BeliefShape::TransparentAssertive(w).value(phi)
 }
 
 /// The belief-entropy reward of the Belief-Entropy Stackelberg baseline, as a cost:
 /// w_e·(1 − H(φ))².
 #[inline]
 pub fn cost_entropy(phi: f64, w_e: f64) -> f64 {
-    w_e * (1.0 - entropy_bits(phi)).powi(2)
+    BeliefShape::Entropy { w_e }.value(phi)
 }
 
 /// The shape of a belief term.
@@ -54,11 +51,18 @@ impl BeliefShape {
     /// The unweighted value at belief `phi`.
     #[inline]
     pub fn value(&self, phi: f64) -> f64 {
+        self.value_given_entropy(phi, entropy_bits(phi))
+    }
+
+    /// The unweighted value at belief `phi` whose entropy H(φ) (bits) is `h` (the planner
+    /// evaluates H once per step for every term reading the same belief).
+    #[inline]
+    pub fn value_given_entropy(&self, phi: f64, h: f64) -> f64 {
         match *self {
-            BeliefShape::Influence(w) => cost_infl(phi, w),
-            BeliefShape::Trust(w) => cost_trust(phi, w),
-            BeliefShape::TransparentAssertive(w) => cost_transparent_assertive(phi, w),
-            BeliefShape::Entropy { w_e } => cost_entropy(phi, w_e),
+            BeliefShape::Influence(w) => w.w_e * (1.0 - h).powi(2) + w.w_d * phi * phi,
+            BeliefShape::Trust(w) => w.w_e * h * h + w.w_d * (1.0 - phi).powi(2),
+            BeliefShape::TransparentAssertive(w) => w.w_e * h * h + w.w_d * phi * phi,
+            BeliefShape::Entropy { w_e } => w_e * (1.0 - h).powi(2),
         }
     }
 }
@@ -114,14 +118,29 @@ impl CostTerm for BeliefTerm {
 
     #[inline]
     fn cost(&self, st: &StepView<'_>) -> f64 {
+        self.cost_given_entropy(st, entropy_bits)
+    }
+}
+
+impl BeliefTerm {
+    /// The belief this term reads at a step.
+    #[inline]
+    pub fn belief(&self, st: &StepView<'_>) -> f64 {
+        match self.source {
+            BeliefSource::Phi => st.phi,
+            BeliefSource::YieldBelief => st.b_y,
+        }
+    }
+
+    /// [`CostTerm::cost`] with the belief's entropy taken from `entropy` (called only while
+    /// I_int holds, with [`BeliefTerm::belief`]; the planner caches it per step and source).
+    #[inline]
+    pub fn cost_given_entropy(&self, st: &StepView<'_>, entropy: impl FnOnce(f64) -> f64) -> f64 {
         if !st.interacting {
             return 0.0;
         }
-        let phi = match self.source {
-            BeliefSource::Phi => st.phi,
-            BeliefSource::YieldBelief => st.b_y,
-        };
-        self.weight * self.shape.value(phi)
+        let phi = self.belief(st);
+        self.weight * self.shape.value_given_entropy(phi, entropy(phi))
     }
 }
 

@@ -31,10 +31,12 @@ pub use belief::{
 };
 pub use gate::{CvarGate, Risk};
 pub use scores::Scores;
-pub use task::{box_clearance, TaskTerm};
+pub use task::{box_clearance, Footprints, TaskTerm};
 
 use super::rollout::Rollouts;
 use super::PlannerConfig;
+use crate::human::latent::entropy_bits;
+use crate::sim::collision::OrientedBox;
 use crate::sim::{Control, JointState, VehicleParams, VehicleState, World};
 use std::sync::Arc;
 
@@ -133,6 +135,8 @@ pub struct Objective {
     pub belief: Vec<BeliefTerm>,
     /// The human car, Δt and sub-steps, to drive the worst-case pursuer of [`StepView::pursuer`].
     pursuer_car: (VehicleParams, f64, usize),
+    /// The robot's and the human's footprint (length, width), for [`Footprints`].
+    footprint_dims: ((f64, f64), (f64, f64)),
 }
 
 impl PartialEq for Objective {
@@ -140,6 +144,7 @@ impl PartialEq for Objective {
     fn eq(&self, other: &Self) -> bool {
         self.task == other.task
             && self.pursuer_car == other.pursuer_car
+            && self.footprint_dims == other.footprint_dims
             && self.gate == other.gate
             && self.belief == other.belief
             && self.custom.len() == other.custom.len()
@@ -160,6 +165,10 @@ impl Objective {
             gate: CvarGate::new(&cfg.cvar),
             belief,
             pursuer_car: (world.human, world.dt, world.substeps),
+            footprint_dims: (
+                (world.robot.length, world.robot.width),
+                (world.human.length, world.human.width),
+            ),
         }
     }
 
@@ -210,27 +219,225 @@ impl Objective {
 
     /// Scores every rollout step and every rollout (no allocation).
     pub fn score(&self, ro: &Rollouts, out: &mut Scores) {
+        self.score_with(ro, out, false);
+    }
+
+    /// [`Objective::score`] with the rollouts shared out over the rayon pool (the same result:
+    /// each rollout's scores depend on that rollout alone).
+    pub fn score_parallel(&self, ro: &Rollouts, out: &mut Scores) {
+        self.score_with(ro, out, true);
+    }
+
+    fn score_with(&self, ro: &Rollouts, out: &mut Scores, parallel: bool) {
         let (k_n, h) = (ro.samples(), ro.horizon());
         let n_task = self.task.len() + self.custom.len();
         assert!(
             out.k == k_n && out.h == h && out.n_task == n_task && out.n_belief == self.belief.len(),
             "score buffers do not match the rollouts and the objective"
         );
-        let kh = k_n * h;
         // The worst-case pursuer is the same for every rollout: it depends on s^0 only.
         let (car, dt, substeps) = self.pursuer_car;
         let full = Control::new(0.0, car.accel_max);
         let mut p = ro.before(0, 0).human;
         for slot in out.pursuer.iter_mut() {
             p = car.advance(p, full, dt, substeps);
-            *slot = p;
+            *slot = (p, OrientedBox::of_car(&p, car.length, car.width));
         }
-        for k in 0..k_n {
+        let n_terms = out.n_terms();
+        let pursuer = &out.pursuer;
+        let score = |(k, (terms, task, task_soft, belief, risk, total))| {
+            self.score_rollout(
+                ro,
+                k,
+                pursuer,
+                RolloutScores {
+                    terms,
+                    task,
+                    task_soft,
+                    belief,
+                    risk,
+                    total,
+                },
+            );
+        };
+        if parallel {
+            use rayon::prelude::*;
+            (
+                out.terms.par_chunks_mut(n_terms * h),
+                out.task.par_chunks_mut(h),
+                out.task_soft.par_chunks_mut(h),
+                out.belief.par_chunks_mut(h),
+                out.risk.par_iter_mut(),
+                out.total.par_iter_mut(),
+            )
+                .into_par_iter()
+                .enumerate()
+                .for_each(score);
+        } else {
+            out.terms
+                .chunks_mut(n_terms * h)
+                .zip(out.task.chunks_mut(h))
+                .zip(out.task_soft.chunks_mut(h))
+                .zip(out.belief.chunks_mut(h))
+                .zip(out.risk.iter_mut())
+                .zip(out.total.iter_mut())
+                .map(|(((((a, b), c), d), e), f)| (a, b, c, d, e, f))
+                .enumerate()
+                .for_each(score);
+        }
+    }
+
+    /// Scores rollout `k` into its share of the buffers; `pursuer` is the worst-case pursuer
+    /// and its footprint at every horizon step.
+    #[inline]
+    fn score_rollout(
+        &self,
+        ro: &Rollouts,
+        k: usize,
+        pursuer: &[(VehicleState, OrientedBox)],
+        out: RolloutScores<'_>,
+    ) {
+        let h = ro.horizon();
+        let n_task = self.task.len() + self.custom.len();
+        let (robot_dims, human_dims) = self.footprint_dims;
+        for (t, (pursuer_state, pursuer_box)) in pursuer.iter().enumerate().take(h) {
+            let i = ro.idx(k, t);
+            let view = StepView {
+                before: ro.before(k, t),
+                after: &ro.states[i],
+                action: ro.actions[i],
+                phi: ro.phi[i],
+                b_y: ro.b_y[i],
+                interacting: ro.interacting[i],
+                terminal: t + 1 == h,
+                pursuer: Some(pursuer_state),
+            };
+            // The footprints' axes once for every task term that tests them.
+            let footprints = Footprints::with_pursuer(view.after, robot_dims, human_dims, Some(*pursuer_box));
+            let (mut task, mut soft) = (0.0, 0.0);
+            let builtin = self
+                .task
+                .iter()
+                .map(|term| (term.in_gate(), term.cost_in(&view, Some(&footprints))));
+            let custom = self.custom.iter().map(|term| (term.in_gate(), term.cost(&view)));
+            for (j, (in_gate, v)) in builtin.chain(custom).enumerate() {
+                out.terms[j * h + t] = v;
+                if in_gate {
+                    task += v;
+                } else {
+                    soft += v;
+                }
+            }
+            // H(φ̂) and H(b_y) once per step for every belief term reading them.
+            let mut entropy = [None; 2];
+            let mut belief = 0.0;
+            for (j, term) in self.belief.iter().enumerate() {
+                let cached = &mut entropy[term.source as usize];
+                let v = term.cost_given_entropy(&view, |x| *cached.get_or_insert_with(|| entropy_bits(x)));
+                out.terms[(n_task + j) * h + t] = v;
+                belief += v;
+            }
+            out.task[t] = task;
+            out.task_soft[t] = soft;
+            out.belief[t] = belief;
+        }
+        let risk = self.gate.risk(out.task);
+        let soft: f64 =
+            out.task.iter().sum::<f64>() + out.task_soft.iter().sum::<f64>() + out.belief.iter().sum::<f64>();
+        let total = soft + self.gate.penalty_of(&risk);
+        *out.risk = risk;
+        *out.total = if total.is_finite() { total } else { f64::INFINITY };
+    }
+}
+
+/// One rollout's share of the [`Scores`] buffers.
+struct RolloutScores<'a> {
+    /// The rollout's term values, `[term][t]`.
+    terms: &'a mut [f64],
+    task: &'a mut [f64],
+    task_soft: &'a mut [f64],
+    belief: &'a mut [f64],
+    risk: &'a mut Risk,
+    total: &'a mut f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::filter::Posterior;
+    use crate::plan::{HumanPredictor, Surrogate};
+    use crate::Config;
+    use rand::{Rng, SeedableRng};
+
+    /// Squared steering, registered as a user's soft term.
+    #[derive(Debug)]
+    struct Steering;
+    impl CostTerm for Steering {
+        fn name(&self) -> &'static str {
+            "user.steering"
+        }
+        fn cost(&self, step: &StepView<'_>) -> f64 {
+            step.action.steer * step.action.steer
+        }
+    }
+
+    /// The scored breakdown (footprints built once per step, entropies cached per step, no
+    /// dynamic dispatch for the built-in terms; in parallel or not) is bit for bit what each
+    /// term's own [`CostTerm::cost`] gives on the step's view.
+    #[test]
+    fn scores_equal_each_terms_own_cost_in_parallel_or_not() {
+        let cfg = Config::default();
+        let sur = Surrogate::new(
+            &cfg.world,
+            &cfg.human,
+            &cfg.planner,
+            HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta },
+        );
+        let mut belief = BeliefTerm::arbitrated(&cfg.planner, 0.3);
+        belief.push(BeliefTerm {
+            shape: BeliefShape::Entropy { w_e: 0.8 },
+            source: BeliefSource::YieldBelief,
+            weight: 1.0,
+        });
+        let mut objective = Objective::new(&cfg.planner, sur.world(), belief);
+        objective.register(Arc::new(Steering));
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut state = sur.world().reset();
+        // Close enough that some rollouts collide, overlap the pursuer or leave the road.
+        state.robot.x = 7.0;
+        state.robot.y = 4.0;
+        let posterior = Posterior {
+            phi: 0.4,
+            z: [0.6, 0.75, 1.0, 1.0, 0.1],
+            b_y: 0.6,
+        };
+        let start = sur.start(&state, Control::default(), &posterior);
+        let (k, h) = (48, 5);
+        let mut ro = Rollouts::new(k, h);
+        for a in ro.actions.iter_mut() {
+            *a = Control::new(rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5));
+        }
+        let mut table = vec![[0.0; crate::human::N_FEATURES]; sur.features().n_actions()];
+        ro.run(&start, &sur, &mut table);
+        let mut seq = objective.scores(k, h);
+        let mut par = objective.scores(k, h);
+        objective.score(&ro, &mut seq);
+        objective.score_parallel(&ro, &mut par);
+        assert_eq!(seq, par);
+        let (car, dt, substeps) = objective.pursuer_car;
+        let names = objective.term_names();
+        let terms: Vec<&dyn CostTerm> = objective
+            .leading_terms()
+            .chain(objective.belief.iter().map(|t| t as &dyn CostTerm))
+            .collect();
+        let mut nonzero = vec![false; terms.len()];
+        for kk in 0..k {
+            let mut pursuer = start.state.human;
             for t in 0..h {
-                let i = ro.idx(k, t);
-                let pursuer = out.pursuer[t];
+                pursuer = car.advance(pursuer, Control::new(0.0, car.accel_max), dt, substeps);
+                let i = ro.idx(kk, t);
                 let view = StepView {
-                    before: ro.before(k, t),
+                    before: ro.before(kk, t),
                     after: &ro.states[i],
                     action: ro.actions[i],
                     phi: ro.phi[i],
@@ -239,33 +446,21 @@ impl Objective {
                     terminal: t + 1 == h,
                     pursuer: Some(&pursuer),
                 };
-                let (mut task, mut soft) = (0.0, 0.0);
-                for (j, term) in self.leading_terms().enumerate() {
-                    let v = term.cost(&view);
-                    out.terms[j * kh + i] = v;
-                    if term.in_gate() {
-                        task += v;
-                    } else {
-                        soft += v;
-                    }
+                for (j, term) in terms.iter().enumerate() {
+                    let want = term.cost(&view);
+                    assert_eq!(
+                        seq.term(j, kk)[t].to_bits(),
+                        want.to_bits(),
+                        "{} k {kk} t {t}",
+                        names[j]
+                    );
+                    nonzero[j] |= want != 0.0;
                 }
-                let mut belief = 0.0;
-                for (j, term) in self.belief.iter().enumerate() {
-                    let v = term.cost(&view);
-                    out.terms[(n_task + j) * kh + i] = v;
-                    belief += v;
-                }
-                out.task[i] = task;
-                out.task_soft[i] = soft;
-                out.belief[i] = belief;
             }
-            let risk = self.gate.risk(out.task_of(k));
-            let soft: f64 = out.task_of(k).iter().sum::<f64>()
-                + out.task_soft_of(k).iter().sum::<f64>()
-                + out.belief_of(k).iter().sum::<f64>();
-            let total = soft + self.gate.penalty_of(&risk);
-            out.risk[k] = risk;
-            out.total[k] = if total.is_finite() { total } else { f64::INFINITY };
+        }
+        // Every term but the off-road one was exercised.
+        for (j, name) in names.iter().enumerate() {
+            assert!(nonzero[j] || *name == "task.offroad", "{name} is 0 on every step");
         }
     }
 }

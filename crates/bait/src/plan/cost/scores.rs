@@ -2,6 +2,7 @@
 //! the named breakdown the diagnostics and logs read.
 
 use super::Risk;
+use crate::sim::collision::OrientedBox;
 use crate::sim::VehicleState;
 
 /// Every term's value for every rollout step, plus the per-rollout gate and totals.
@@ -12,7 +13,8 @@ pub struct Scores {
     pub(super) h: usize,
     pub(super) n_task: usize,
     pub(super) n_belief: usize,
-    /// Term values, laid out `[term][k * H + t]` (task terms first, then belief terms).
+    /// Term values, laid out `[k][term][t]` (rollout k's terms one after the other, task
+    /// terms first, then belief terms; each term's H steps contiguous).
     pub terms: Vec<f64>,
     /// c_task per step (the gated task terms), K × H.
     pub task: Vec<f64>,
@@ -24,8 +26,8 @@ pub struct Scores {
     pub risk: Vec<Risk>,
     /// J_k per rollout (+∞ if not finite).
     pub total: Vec<f64>,
-    /// The worst-case pursuer at s^1 … s^H (shared by every rollout).
-    pub(super) pursuer: Vec<VehicleState>,
+    /// The worst-case pursuer at s^1 … s^H and its footprint (shared by every rollout).
+    pub(super) pursuer: Vec<(VehicleState, OrientedBox)>,
 }
 
 impl Scores {
@@ -49,7 +51,13 @@ impl Scores {
             belief: vec![0.0; n],
             risk: vec![zero; k],
             total: vec![0.0; k],
-            pursuer: vec![VehicleState::default(); h],
+            pursuer: vec![
+                (
+                    VehicleState::default(),
+                    OrientedBox::of_car(&VehicleState::default(), 0.0, 0.0)
+                );
+                h
+            ],
         }
     }
 
@@ -65,7 +73,7 @@ impl Scores {
 
     /// Per-step values of term `j` for rollout `k` (length H).
     pub fn term(&self, j: usize, k: usize) -> &[f64] {
-        let base = j * self.k * self.h + k * self.h;
+        let base = (k * self.n_terms() + j) * self.h;
         &self.terms[base..base + self.h]
     }
 

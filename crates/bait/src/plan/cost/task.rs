@@ -3,8 +3,10 @@
 //! outside it, with the box clearance they use.
 
 use super::{CostTerm, StepView};
+use crate::human::policy::exp_branchless;
 use crate::plan::TaskCostConfig;
-use crate::sim::{JointState, OrientedRect, VehicleState, World};
+use crate::sim::collision::OrientedBox;
+use crate::sim::{JointState, World};
 
 /// The sub-terms of the task cost c_task *\[ours\]*; see [`super::TaskCostConfig`] for the
 /// scales. Each variant carries its weight and the geometry it needs.
@@ -108,43 +110,65 @@ pub enum TaskTerm {
     },
 }
 
-/// `weight` if the footprints of the robot car and of `other` overlap (oriented-rectangle
-/// test), else 0.
-#[inline]
-fn overlap_cost(
-    weight: f64,
-    robot: &VehicleState,
-    (robot_length, robot_width): (f64, f64),
-    other: &VehicleState,
-    (other_length, other_width): (f64, f64),
-) -> f64 {
-    let r = OrientedRect::of_car(robot, robot_length, robot_width);
-    if r.overlaps(&OrientedRect::of_car(other, other_length, other_width)) {
-        weight
-    } else {
-        0.0
-    }
+/// A step's footprints with their axes evaluated once for every task term that tests them:
+/// the robot's and the human's on s^{t+1} and the worst-case pursuer's, for one pair of
+/// car dimensions (robot (length, width), human (length, width)).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Footprints {
+    dims: ((f64, f64), (f64, f64)),
+    robot: OrientedBox,
+    human: OrientedBox,
+    pursuer: Option<OrientedBox>,
 }
 
-/// Half extents (along x, along y) of a car's footprint at heading θ.
-#[inline]
-fn half_extents(theta: f64, (length, width): (f64, f64)) -> (f64, f64) {
-    let (s, c) = crate::sim::trig::sin_cos(theta);
-    (
-        0.5 * (length * c.abs() + width * s.abs()),
-        0.5 * (length * s.abs() + width * c.abs()),
-    )
+impl Footprints {
+    /// The footprints of `st.after` and `st.pursuer` for the given car dimensions.
+    #[inline]
+    pub fn of(st: &StepView<'_>, robot: (f64, f64), human: (f64, f64)) -> Self {
+        let pursuer = st.pursuer.map(|p| OrientedBox::of_car(p, human.0, human.1));
+        Self::with_pursuer(st.after, robot, human, pursuer)
+    }
+
+    /// The footprints of `s` with the pursuer's box already built (with the human's
+    /// dimensions): the planner builds each pursuer box once for every rollout.
+    #[inline]
+    pub fn with_pursuer(
+        s: &JointState,
+        robot: (f64, f64),
+        human: (f64, f64),
+        pursuer: Option<OrientedBox>,
+    ) -> Self {
+        Self {
+            dims: (robot, human),
+            robot: OrientedBox::of_car(&s.robot, robot.0, robot.1),
+            human: OrientedBox::of_car(&s.human, human.0, human.1),
+            pursuer,
+        }
+    }
+
+    /// `given` if it was built for these dimensions, else the footprints built afresh into
+    /// `fresh`.
+    #[inline]
+    fn for_dims<'a>(
+        given: Option<&'a Self>,
+        fresh: &'a mut Option<Self>,
+        st: &StepView<'_>,
+        robot: (f64, f64),
+        human: (f64, f64),
+    ) -> &'a Self {
+        match given {
+            Some(fp) if fp.dims == (robot, human) => fp,
+            _ => fresh.insert(Self::of(st, robot, human)),
+        }
+    }
 }
 
 /// Clearance between the axis-aligned bounding boxes of the two footprints (m): the larger
 /// of the longitudinal and lateral box gaps, negative when the boxes overlap.
 #[inline]
 pub fn box_clearance(s: &JointState, robot: (f64, f64), human: (f64, f64)) -> f64 {
-    let (rx, ry) = half_extents(s.robot.theta, robot);
-    let (hx, hy) = half_extents(s.human.theta, human);
-    let dx = (s.robot.x - s.human.x).abs() - rx - hx;
-    let dy = (s.robot.y - s.human.y).abs() - ry - hy;
-    dx.max(dy)
+    let r = OrientedBox::of_car(&s.robot, robot.0, robot.1);
+    r.aabb_clearance(&OrientedBox::of_car(&s.human, human.0, human.1))
 }
 
 impl TaskTerm {
@@ -229,13 +253,36 @@ impl CostTerm for TaskTerm {
 
     #[inline]
     fn cost(&self, st: &StepView<'_>) -> f64 {
+        self.cost_in(st, None)
+    }
+}
+
+impl TaskTerm {
+    /// [`CostTerm::cost`] with the step's footprints already built (the planner builds them
+    /// once per step for the collision, pursuit and proximity terms); `footprints` built for
+    /// other car dimensions than the term's are ignored.
+    #[inline]
+    pub fn cost_in(&self, st: &StepView<'_>, footprints: Option<&Footprints>) -> f64 {
         let s = st.after;
+        let mut fresh = None;
         match *self {
             TaskTerm::Collision { weight, robot, human } => {
-                overlap_cost(weight, &s.robot, robot, &s.human, human)
+                let fp = Footprints::for_dims(footprints, &mut fresh, st, robot, human);
+                if fp.robot.overlaps(&fp.human) {
+                    weight
+                } else {
+                    0.0
+                }
             }
             TaskTerm::Pursuit { weight, robot, human } => match st.pursuer {
-                Some(p) if weight > 0.0 => overlap_cost(weight, &s.robot, robot, p, human),
+                Some(_) if weight > 0.0 => {
+                    let fp = Footprints::for_dims(footprints, &mut fresh, st, robot, human);
+                    if fp.pursuer.is_some_and(|p| fp.robot.overlaps(&p)) {
+                        weight
+                    } else {
+                        0.0
+                    }
+                }
                 _ => 0.0,
             },
             TaskTerm::Proximity {
@@ -243,7 +290,10 @@ impl CostTerm for TaskTerm {
                 length,
                 robot,
                 human,
-            } => weight * (-box_clearance(s, robot, human) / length).exp(),
+            } => {
+                let fp = Footprints::for_dims(footprints, &mut fresh, st, robot, human);
+                weight * exp_branchless(-fp.robot.aabb_clearance(&fp.human) / length)
+            }
             TaskTerm::Lane {
                 weight,
                 lane_y,
