@@ -128,7 +128,7 @@ impl FeatureModel {
         robot_box.overlaps_car(human, hp.length, hp.width)
     }
 
-    /// The feature rows of n ≤ [`LANES`] human cars (`humans`, lane i reached from `s` by the
+    /// The feature rows of n ≤ [`LANES`] human cars (`humans`, lane i < n reached from `s` by the
     /// action whose steering feature is `steering[i]`) against one robot car on the next
     /// state (`robot_next`, its footprint `robot_box`), into `rows` (length n). The lanes go
     /// through as a structure of arrays: the barrier's gaps, exponents and exponentials in
@@ -154,10 +154,12 @@ impl FeatureModel {
         let half_lane = 0.5 * w.road.lane_width;
         // The safety barrier before its exponential: bumper-to-bumper gap (m, ≥ 0), whether
         // the footprints overlap laterally, and −gap/ℓ (overlapping) or −gap/ℓ_far.
+        // Over all LANES lanes (lanes n.. are ignored): a constant trip count vectorises
+        // without a scalar remainder.
         let mut gap = [0.0; LANES];
         let mut overlapping = [false; LANES];
         let mut e = [0.0; LANES];
-        for i in 0..n {
+        for i in 0..LANES {
             let lateral = (robot_next.y - humans.y[i]).abs();
             gap[i] = ((robot_next.x - humans.x[i]).abs() - half_lengths).max(0.0);
             overlapping[i] = lateral < lateral_limit;
@@ -168,7 +170,7 @@ impl FeatureModel {
                     self.safety_far_length
                 };
         }
-        for x in e[..n].iter_mut() {
+        for x in e.iter_mut() {
             *x = exp_branchless(*x);
         }
         for (i, row) in rows.iter_mut().enumerate() {

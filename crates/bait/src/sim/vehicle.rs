@@ -190,7 +190,9 @@ impl VehicleParams {
     /// car i into lane i of `out`. Bit for bit the result of `advance_prepared` lane by lane,
     /// but the loops run over the lanes with the branch-free sine and cosine, so they
     /// vectorise; a lane whose direction is beyond [`SIN_COS_LIMIT`] is repaired with the
-    /// library's, as [`sin_cos`] does.
+    /// library's, as [`sin_cos`] does. The loops always run over all [`LANES`] lanes (a
+    /// constant trip count vectorises without a scalar remainder); lanes n.. hold the start
+    /// advanced under zero controls, to be ignored.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     pub fn advance_lanes(
@@ -208,20 +210,25 @@ impl VehicleParams {
             "advance_lanes takes at most {LANES} controls, as three slices of one length"
         );
         let n = accel.len().min(LANES);
-        let (accel, beta, sin_beta) = (&accel[..n], &beta[..n], &sin_beta[..n]);
+        let pad = |src: &[f64]| {
+            let mut lanes = [0.0; LANES];
+            lanes[..n].copy_from_slice(&src[..n]);
+            lanes
+        };
+        let (accel, beta, sin_beta) = (pad(accel), pad(beta), pad(sin_beta));
         let h = dt / substeps as f64;
         let l_r = 0.5 * self.length;
-        out.x[..n].fill(start.x);
-        out.y[..n].fill(start.y);
-        out.theta[..n].fill(start.theta);
-        out.v[..n].fill(start.v);
+        out.x.fill(start.x);
+        out.y.fill(start.y);
+        out.theta.fill(start.theta);
+        out.v.fill(start.v);
         let mut dir = [0.0; LANES];
         let mut dist = [0.0; LANES];
         let mut sin = [0.0; LANES];
         let mut cos = [0.0; LANES];
         for _ in 0..substeps {
             // step_prepared, lane by lane.
-            for i in 0..n {
+            for i in 0..LANES {
                 let (v, theta) = (out.v[i], out.theta[i]);
                 let v_new = (v + accel[i] * h).clamp(self.v_min, self.v_max);
                 let theta_new = theta + ((v + v_new) / l_r) * sin_beta[i] * h / 2.0;
@@ -230,7 +237,7 @@ impl VehicleParams {
                 out.theta[i] = theta_new;
                 out.v[i] = v_new;
             }
-            for i in 0..n {
+            for i in 0..LANES {
                 (sin[i], cos[i]) = sin_cos_branchless(dir[i]);
             }
             for i in 0..n {
@@ -239,7 +246,7 @@ impl VehicleParams {
                 }
                 (sin[i], cos[i]) = dir[i].sin_cos();
             }
-            for i in 0..n {
+            for i in 0..LANES {
                 out.x[i] += dist[i] * cos[i];
                 out.y[i] += dist[i] * sin[i];
             }
