@@ -11,7 +11,7 @@
 
 use super::policy::exp_branchless;
 use super::HumanModelConfig;
-use crate::sim::collision::OrientedBox;
+use crate::sim::collision::{OrientedBox, OrientedRect};
 use crate::sim::vehicle::{CarLanes, PreparedControl, PreparedGrid, LANES};
 use crate::sim::{Control, JointState, World};
 
@@ -120,14 +120,6 @@ impl FeatureModel {
         row[0]
     }
 
-    /// Whether the human car's footprint overlaps the robot's (`robot_box`: one robot
-    /// footprint serves a whole table).
-    #[inline(always)]
-    fn collides(&self, robot_box: &OrientedBox, human: &crate::sim::VehicleState) -> bool {
-        let hp = &self.world.human;
-        robot_box.overlaps_car(human, hp.length, hp.width)
-    }
-
     /// The feature rows of n ≤ [`LANES`] human cars (`humans`, lane i < n reached from `s` by the
     /// action whose steering feature is `steering[i]`) against one robot car on the next
     /// state (`robot_next`, its footprint `robot_box`), into `rows` (length n). The lanes go
@@ -159,7 +151,12 @@ impl FeatureModel {
         let mut gap = [0.0; LANES];
         let mut overlapping = [false; LANES];
         let mut e = [0.0; LANES];
+        // The footprint overlap test's early exit: centres farther apart than the
+        // circumradii (`OrientedBox::overlaps_car`, one lane at a time).
+        let human_radius = OrientedRect::of_car(&humans.get(0), hp.length, hp.width).radius();
+        let mut reach = [false; LANES];
         for i in 0..LANES {
+            reach[i] = robot_box.within_reach(humans.x[i], humans.y[i], human_radius);
             let lateral = (robot_next.y - humans.y[i]).abs();
             gap[i] = ((robot_next.x - humans.x[i]).abs() - half_lengths).max(0.0);
             overlapping[i] = lateral < lateral_limit;
@@ -174,7 +171,7 @@ impl FeatureModel {
             *x = exp_branchless(*x);
         }
         for (i, row) in rows.iter_mut().enumerate() {
-            let collides = self.collides(robot_box, &humans.get(i));
+            let collides = reach[i] && robot_box.reached_car_overlaps(&humans.get(i), hp.length, hp.width);
             *row = [
                 -(humans.x[i] - s.human.x) / progress_scale,
                 self.safety(collides, overlapping[i], gap[i], e[i]),

@@ -32,7 +32,7 @@ impl OrientedRect {
 
     /// Circumradius ½·√(L² + W²).
     #[inline]
-    fn radius(&self) -> f64 {
+    pub fn radius(&self) -> f64 {
         0.5 * (self.length * self.length + self.width * self.width).sqrt()
     }
 
@@ -93,10 +93,23 @@ impl OrientedBox {
     #[inline]
     pub fn overlaps_car(&self, car: &VehicleState, length: f64, width: f64) -> bool {
         let rect = OrientedRect::of_car(car, length, width);
-        if Self::apart(rect.cx - self.cx, rect.cy - self.cy, self.radius, rect.radius()) {
-            return false;
-        }
-        self.axes_overlap(&Self::new(&rect))
+        self.within_reach(rect.cx, rect.cy, rect.radius()) && self.axes_overlap(&Self::new(&rect))
+    }
+
+    /// Whether a rectangle of circumradius `radius` centred at (`x`, `y`) can overlap this
+    /// box: false when the centres are farther apart than the sum of the circumradii (the
+    /// early exit of [`OrientedBox::overlaps_car`], branch-free, so a loop over many cars
+    /// vectorises).
+    #[inline(always)]
+    pub fn within_reach(&self, x: f64, y: f64, radius: f64) -> bool {
+        !Self::apart(x - self.cx, y - self.cy, self.radius, radius)
+    }
+
+    /// [`OrientedBox::overlaps_car`] for a car already found [within
+    /// reach](OrientedBox::within_reach): the separating axis test alone.
+    #[inline]
+    pub fn reached_car_overlaps(&self, car: &VehicleState, length: f64, width: f64) -> bool {
+        self.axes_overlap(&Self::new(&OrientedRect::of_car(car, length, width)))
     }
 
     /// Half extents (along x, along y) of the axis-aligned bounding box of this rectangle.
