@@ -2,6 +2,7 @@
 //! attractor z_tgt(φ), the OU step (eq. z_ou), the mixture-Beta φ kernel, the geometric yield
 //! target y^t and its moving average b_y (eq. belief_proxy).
 
+use super::policy::exp_branchless;
 use rand::Rng;
 use rand_distr::{Beta, Distribution};
 
@@ -160,13 +161,14 @@ impl YieldProxy {
     }
 }
 
-/// The logistic function.
+/// The logistic function, with the branch-free [`exp_branchless`] (within 2 ulp of the
+/// library `exp`; the surrogate evaluates it on every rollout step).
 #[inline]
 pub fn sigmoid(x: f64) -> f64 {
     if x >= 0.0 {
-        1.0 / (1.0 + (-x).exp())
+        1.0 / (1.0 + exp_branchless(-x))
     } else {
-        let e = x.exp();
+        let e = exp_branchless(x);
         e / (1.0 + e)
     }
 }

@@ -195,26 +195,35 @@ pub fn log_prob_of(rows: &[SplitRow], observed: usize, z: [f64; 2], eta: f64) ->
 /// mean action is returned, so the result is always finite for a finite grid.
 ///
 /// The weights exp(l_a − max l) are evaluated [`EXPECTATION_CHUNK`] actions at a time with
-/// [`exp_branchless`] (a loop that vectorises); the sums run over the actions in order.
+/// [`exp_branchless`], always over the whole chunk (a loop of constant trip count that
+/// vectorises without a scalar remainder; lanes past the last action are ignored); the sums
+/// run over the actions in order. The logits of the first chunk (every logit, for A ≤
+/// [`EXPECTATION_CHUNK`]) are computed once, in the pass that finds their maximum.
 #[inline(always)]
 pub fn expected_action(table: &[Features], actions: &[Control], z: &[f64; N_FEATURES], eta: f64) -> Control {
-    let m = table
-        .iter()
-        .map(|r| logit(r, z, eta))
-        .filter(|l| !l.is_nan())
-        .fold(f64::NEG_INFINITY, f64::max);
-    let (mut total, mut steer, mut accel) = (0.0, 0.0, 0.0);
     let mut w = [0.0; EXPECTATION_CHUNK];
-    for (rows, acts) in table
+    let mut m = f64::NEG_INFINITY;
+    for (i, row) in table.iter().enumerate() {
+        let l = logit(row, z, eta);
+        if let Some(wi) = w.get_mut(i) {
+            *wi = l;
+        }
+        // `f64::max` ignores a NaN operand, so NaN logits never become the maximum.
+        m = m.max(l);
+    }
+    let (mut total, mut steer, mut accel) = (0.0, 0.0, 0.0);
+    for (chunk, (rows, acts)) in table
         .chunks(EXPECTATION_CHUNK)
         .zip(actions.chunks(EXPECTATION_CHUNK))
+        .enumerate()
     {
-        let w = &mut w[..rows.len()];
-        for (wi, row) in w.iter_mut().zip(rows) {
-            *wi = logit(row, z, eta) - m;
+        if chunk > 0 {
+            for (wi, row) in w.iter_mut().zip(rows) {
+                *wi = logit(row, z, eta);
+            }
         }
         for wi in w.iter_mut() {
-            *wi = exp_branchless(*wi);
+            *wi = exp_branchless(*wi - m);
         }
         for (&wi, a) in w.iter().zip(acts) {
             if wi.is_nan() {
