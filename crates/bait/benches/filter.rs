@@ -1,8 +1,9 @@
 //! Benchmark of one `HierarchicalFilter::update` at the paper's sizes (N_φ = 20, N_z = 50,
-//! W = 5, A = 15) on a mid-merge state with a full window.
+//! W = 5, A = 15) and at 100 × 100 particles, on a mid-merge state with a full window.
 //!
-//! `cargo bench -p bait --bench filter` reports criterion's estimate and then, from a plain
-//! timing loop of 20 000 updates, the median, p99 and max of a single update.
+//! `cargo bench -p bait --bench filter` reports criterion's estimates and then, from a plain
+//! timing loop of 20 000 updates at the paper's sizes, the median, p99 and max of a single
+//! update.
 
 use bait::config::{HumanModelConfig, WorldConfig};
 use bait::filter::{FilterConfig, HierarchicalFilter};
@@ -15,18 +16,20 @@ use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
 use std::time::Instant;
 
-/// A filter with a full window and a transition in the middle of a merge (robot 8 m ahead,
-/// half-way across, closing the lateral gap), inside the interaction zone.
-fn setup() -> (HierarchicalFilter, Transition, ChaCha8Rng) {
+/// A filter of N_φ × N_z particles with a full window and a transition in the middle of a
+/// merge (robot 8 m ahead, half-way across, closing the lateral gap), inside the interaction
+/// zone.
+fn setup(n_phi: usize, n_z: usize) -> (HierarchicalFilter, Transition, ChaCha8Rng) {
     let world = World::new(&WorldConfig::default());
     let human = HumanModelConfig::default();
     let features = FeatureModel::new(&world, &human);
     let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let cfg = FilterConfig::default();
-    assert_eq!(
-        (cfg.n_phi, cfg.n_z, cfg.window, features.n_actions()),
-        (20, 50, 5, 15)
-    );
+    let cfg = FilterConfig {
+        n_phi,
+        n_z,
+        ..FilterConfig::default()
+    };
+    assert_eq!((cfg.window, features.n_actions()), (5, 15));
     let mut filter = HierarchicalFilter::new(&cfg, &human, features.clone(), &mut rng);
     let from = JointState {
         robot: VehicleState {
@@ -62,19 +65,24 @@ fn setup() -> (HierarchicalFilter, Transition, ChaCha8Rng) {
 }
 
 fn bench_update(c: &mut Criterion) {
-    let (mut filter, tr, mut rng) = setup();
-    c.bench_function("filter_update_paper_sizes", |b| {
-        b.iter(|| {
-            filter
-                .update(black_box(&tr), black_box(true), &mut rng)
-                .expect("valid")
-        })
-    });
+    for (name, n_phi, n_z) in [
+        ("filter_update_paper_sizes", 20, 50),
+        ("filter_update_100x100", 100, 100),
+    ] {
+        let (mut filter, tr, mut rng) = setup(n_phi, n_z);
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                filter
+                    .update(black_box(&tr), black_box(true), &mut rng)
+                    .expect("valid")
+            })
+        });
+    }
 }
 
 /// Median / p99 / max of single updates from a plain timing loop.
 fn percentiles() {
-    let (mut filter, tr, mut rng) = setup();
+    let (mut filter, tr, mut rng) = setup(20, 50);
     for _ in 0..500 {
         filter.update(&tr, true, &mut rng).expect("valid");
     }

@@ -24,7 +24,7 @@
 //!
 //! All buffers are allocated in [`HierarchicalFilter::new`]; `update` allocates nothing.
 
-use super::likelihood::{window_log_likelihoods, Scratch, Window};
+use super::likelihood::{window_log_likelihoods, LogitRow, Scratch, Window};
 use super::resample::systematic;
 use super::weights::{
     ess, fill_uniform, log_normal_pdf, normalise, normalise_log_weights, softmax_into, weights_from_log,
@@ -59,8 +59,9 @@ pub enum FilterError {
         /// Size A of the grid.
         n_actions: usize,
     },
-    /// The state is finite but so extreme that the feature table overflows (e.g. a heading
-    /// of 1e200 rad): the action likelihood cannot be evaluated.
+    /// The state is finite but so extreme that the feature table, or the table scaled by the
+    /// rationality η, overflows (e.g. a heading of 1e200 rad): the action likelihood cannot
+    /// be evaluated.
     #[error("the feature table of the transition is not finite (state outside the human model's range)")]
     NonFiniteFeatures,
 }
@@ -115,8 +116,8 @@ pub struct HierarchicalFilter {
     /// Geometric yield belief b_y (eq. belief_proxy).
     b_y: f64,
 
-    /// Ring buffer of the last W split feature tables (W × A rows).
-    hist_rows: Vec<SplitRow>,
+    /// Ring buffer of the last W logit tables (W × A rows).
+    hist_rows: Vec<LogitRow>,
     /// Observed action of each window slot.
     hist_obs: Vec<usize>,
     /// Filled slots (≤ W).
@@ -131,7 +132,7 @@ pub struct HierarchicalFilter {
     // Scratch, allocated once.
     table: Vec<Features>,
     likelihood: Scratch,
-    pending: Vec<SplitRow>,
+    pending: Vec<LogitRow>,
     ll_z: Vec<f64>,
     soft: Vec<f64>,
     log_w_phi: Vec<f64>,
@@ -151,6 +152,31 @@ fn normal2<R: Rng + ?Sized>(rng: &mut R) -> [f64; 2] {
 #[inline]
 fn logit(p: f64) -> f64 {
     (p / (1.0 - p)).ln()
+}
+
+/// Steps 5b and 6a for every ensemble (eq. z_weight_update, eq. phi_logll_history into
+/// `log_w_phi`), run under pulp's widest instruction set; gives the number of re-initialised
+/// ensembles and the sum of their ESS after reweighting.
+struct ZLayerPass<'a, R: ?Sized> {
+    filter: &'a mut HierarchicalFilter,
+    rng: &'a mut R,
+}
+
+impl<R: Rng + ?Sized> pulp::WithSimd for ZLayerPass<'_, R> {
+    type Output = (usize, f64);
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> (usize, f64) {
+        let Self { filter: f, rng } = self;
+        let (mut reinit, mut ess_sum) = (0, 0.0);
+        for i in 0..f.n_phi {
+            let (ll_phi, fresh) = f.reweight_z(i, rng);
+            f.log_w_phi[i] = ll_phi;
+            reinit += usize::from(fresh);
+            ess_sum += ess(&f.w_z[i * f.n_z..(i + 1) * f.n_z]);
+        }
+        (reinit, ess_sum)
+    }
 }
 
 impl HierarchicalFilter {
@@ -200,7 +226,7 @@ impl HierarchicalFilter {
             z: vec![[0.0; 2]; n_phi * n_z],
             w_z: vec![1.0 / n_z as f64; n_phi * n_z],
             b_y: filter.initial_yield_belief,
-            hist_rows: vec![SplitRow::default(); window * n_actions],
+            hist_rows: vec![LogitRow::default(); window * n_actions],
             hist_obs: vec![0; window],
             hist_len: 0,
             hist_head: 0,
@@ -208,7 +234,7 @@ impl HierarchicalFilter {
             order: vec![0; window],
             table: vec![[0.0; N_FEATURES]; n_actions],
             likelihood: Scratch::new(n_actions),
-            pending: vec![SplitRow::default(); n_actions],
+            pending: vec![LogitRow::default(); n_actions],
             ll_z: vec![0.0; n_phi * n_z],
             soft: vec![0.0; n_z],
             log_w_phi: vec![0.0; n_phi],
@@ -334,6 +360,9 @@ impl HierarchicalFilter {
     /// let p = filter.posterior();
     /// assert!(p.phi > 0.0 && p.phi < 1.0 && p.z.iter().all(|z| z.is_finite()));
     /// ```
+    // One frame of its own, so profiles attribute its time to the filter
+    // (scripts/profile_table.py); one call per step.
+    #[inline(never)]
     pub fn update<R: Rng + ?Sized>(
         &mut self,
         tr: &Transition,
@@ -355,13 +384,8 @@ impl HierarchicalFilter {
         self.push_window(tr.human_action);
         self.window_log_likelihoods();
 
-        let mut ess_z_sum = 0.0;
-        for i in 0..self.n_phi {
-            let (ll_phi, reinit) = self.reweight_z(i, rng);
-            self.log_w_phi[i] = ll_phi;
-            diag.reinit_z += usize::from(reinit);
-            ess_z_sum += ess(&self.w_z[i * self.n_z..(i + 1) * self.n_z]);
-        }
+        let (reinit_z, ess_z_sum) = pulp::Arch::new().dispatch(ZLayerPass { filter: self, rng });
+        diag.reinit_z = reinit_z;
         diag.mean_ess_z = ess_z_sum / self.n_phi as f64;
 
         // eq. phi_weight_update: log w̃ = log w + ℓ_φ/T_φ + I_int/T_φ · log N(b_y; φ, σ²).
@@ -390,8 +414,8 @@ impl HierarchicalFilter {
         Ok(())
     }
 
-    /// Step 1: checks the transition and fills `pending` with its split feature table,
-    /// computed once from (s^t, a_R held). Mutates scratch only.
+    /// Step 1: checks the transition and fills `pending` with its logit table (the split
+    /// feature table scaled by −η), computed once from (s^t, a_R held). Mutates scratch only.
     fn validate_and_tabulate(&mut self, tr: &Transition) -> Result<(), FilterError> {
         if !tr.from.is_finite() {
             return Err(FilterError::NonFiniteState { which: "from" });
@@ -410,8 +434,8 @@ impl HierarchicalFilter {
         }
         self.features.table_into(&tr.from, tr.robot_held, &mut self.table);
         for (p, row) in self.pending.iter_mut().zip(&self.table) {
-            *p = SplitRow::new(row, self.strategy.z_fixed);
-            if !(p.progress.is_finite() && p.safety.is_finite() && p.fixed.is_finite()) {
+            *p = LogitRow::new(&SplitRow::new(row, self.strategy.z_fixed), self.eta);
+            if !(p.progress.is_finite() && p.safety.is_finite() && p.offset.is_finite()) {
                 return Err(FilterError::NonFiniteFeatures);
             }
         }
@@ -448,7 +472,7 @@ impl HierarchicalFilter {
         }
     }
 
-    /// Step 4: the pending split table and the observed action enter the window.
+    /// Step 4: the pending logit table and the observed action enter the window.
     fn push_window(&mut self, observed: usize) {
         let a = self.n_actions;
         let slot = self.hist_head;
@@ -473,7 +497,7 @@ impl HierarchicalFilter {
             observed: &self.hist_obs,
             decay: &self.decay,
         };
-        window_log_likelihoods(&self.z, &window, self.eta, &mut self.likelihood, &mut self.ll_z);
+        window_log_likelihoods(&self.z, &window, &mut self.likelihood, &mut self.ll_z);
     }
 
     /// Step 5b and 6a for ensemble `i`: eq. z_weight_update,
@@ -486,6 +510,7 @@ impl HierarchicalFilter {
     /// common to all i and cancels when the φ weights are normalised. If every ℓ_z of the
     /// ensemble is −∞ the ensemble carries no usable particle: it is redrawn from
     /// p(z | φ^(i)) with uniform weights and ℓ_φ^(i) = −∞.
+    #[inline(always)]
     fn reweight_z<R: Rng + ?Sized>(&mut self, i: usize, rng: &mut R) -> (f64, bool) {
         let range = i * self.n_z..(i + 1) * self.n_z;
         let ll = &self.ll_z[range.clone()];
@@ -783,18 +808,19 @@ mod tests {
             .iter()
             .map(|r| SplitRow::new(r, f.strategy.z_fixed))
             .collect();
+        let logit_rows: Vec<LogitRow> = rows.iter().map(|r| LogitRow::new(r, 10.0)).collect();
         let mut buf = Scratch::new(rows.len());
         let zs = [[0.2, 1.0], [1.0, 0.5], [-3.0, 7.0]];
         for a in [0, 14, 7] {
             let window = Window {
-                rows: &rows,
+                rows: &logit_rows,
                 n_actions: rows.len(),
                 slots: &[0],
                 observed: &[a],
                 decay: &[1.0],
             };
             let mut out = [0.0; 3];
-            window_log_likelihoods(&zs, &window, 10.0, &mut buf, &mut out);
+            window_log_likelihoods(&zs, &window, &mut buf, &mut out);
             for (z, x) in zs.iter().zip(out) {
                 assert!((x - log_prob_of(&rows, a, *z, 10.0)).abs() < 1e-12);
             }

@@ -3,25 +3,57 @@
 //! ℓ_z^(i,j) = Σ_age ρ^age · log π_H(a^τ | s^τ, z^(i,j)) with the Boltzmann policy of
 //! eq. boltzmann_policy, log π_H(a_obs) = l_obs − m − ln Σ_a exp(l_a − m), l_a the logits and m
 //! their maximum (log-sum-exp with one max pass). The feature rows do not depend on z: each
-//! window step holds one split table ([`SplitRow`]) shared by every particle.
+//! window step holds one table of [`LogitRow`]s (the logit of each action as an affine function
+//! of the two adapted weights, −η already multiplied in) shared by every particle.
 //!
 //! Particles are processed in blocks of [`BLOCK`] as a structure of arrays (one SIMD lane
-//! per particle, every sum running over the actions inside its lane), with the branch-free
-//! [`exp_branchless`] and [`ln_branchless`], so the loops vectorise; the whole pass runs
-//! under the widest instruction set the CPU offers (`pulp` dispatch). Lanes never mix, so the
-//! result is the same for every instruction set and every chunking; it differs from the
-//! library `exp`/`ln` by rounding only (docs/model.md, Performance).
+//! per particle, every sum running over the actions inside its lane), with the branch-free,
+//! fused [`exp_fused`] and [`ln_fused`], so the loops vectorise; the whole pass runs under the
+//! widest instruction set the CPU offers (`pulp` dispatch). Lanes never mix and every
+//! multiply-add is fused (rounded once on every machine), so the result is the same for every
+//! instruction set and every chunking; it differs from the textbook formula with the library
+//! `exp`/`ln` by rounding only (docs/model.md, Performance).
 
-use crate::human::policy::{exp_branchless, ln_branchless, SplitRow};
+use crate::human::policy::{exp_fused, ln_fused, SplitRow};
 
 /// Particles per block: the block's logits (A × BLOCK) stay in the L1 cache.
 pub const BLOCK: usize = 64;
 
-/// The action window as the filter stores it: a ring of split feature tables.
+/// The logit of one action as an affine function of the adapted weights z = (z_p, z_s):
+/// l(z) = z_p·progress + z_s·safety + offset, evaluated as two fused multiply-adds.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LogitRow {
+    /// −η times the progress feature.
+    pub progress: f64,
+    /// −η times the safety feature.
+    pub safety: f64,
+    /// −η times the fixed-weight part Σ_{k≥2} z_k·r̄_k.
+    pub offset: f64,
+}
+
+impl LogitRow {
+    /// The row of eq. boltzmann_policy's logit −η·zᵀr̄ for rationality `eta`.
+    #[inline]
+    pub fn new(row: &SplitRow, eta: f64) -> Self {
+        Self {
+            progress: -eta * row.progress,
+            safety: -eta * row.safety,
+            offset: -eta * row.fixed,
+        }
+    }
+
+    /// l(z) for adapted weights `z`.
+    #[inline(always)]
+    pub fn logit(&self, z0: f64, z1: f64) -> f64 {
+        z0.mul_add(self.progress, z1.mul_add(self.safety, self.offset))
+    }
+}
+
+/// The action window as the filter stores it: a ring of logit tables.
 #[derive(Debug, Clone, Copy)]
 pub struct Window<'a> {
-    /// Split feature tables, slot by slot (`n_actions` rows each).
-    pub rows: &'a [SplitRow],
+    /// Logit tables, slot by slot (`n_actions` rows each).
+    pub rows: &'a [LogitRow],
     /// Grid size A.
     pub n_actions: usize,
     /// The filled slots from newest (age 0) to oldest.
@@ -33,9 +65,9 @@ pub struct Window<'a> {
 }
 
 impl Window<'_> {
-    /// (split table, observed action, ρ^age) of each filled step, newest first.
+    /// (logit table, observed action, ρ^age) of each filled step, newest first.
     #[inline(always)]
-    fn steps(&self) -> impl Iterator<Item = (&[SplitRow], usize, f64)> + '_ {
+    fn steps(&self) -> impl Iterator<Item = (&[LogitRow], usize, f64)> + '_ {
         let a = self.n_actions;
         self.slots
             .iter()
@@ -68,22 +100,15 @@ impl Scratch {
     }
 }
 
-/// ℓ_z of every particle `z` into `out` (same length) over `window`, with rationality
-/// `eta`. NaN (only possible when logits overflow) is stored as −∞. Allocates nothing
-/// (`scratch` must be made for the window's A).
-pub fn window_log_likelihoods(
-    z: &[[f64; 2]],
-    window: &Window<'_>,
-    eta: f64,
-    scratch: &mut Scratch,
-    out: &mut [f64],
-) {
+/// ℓ_z of every particle `z` into `out` (same length) over `window`. NaN (only possible when
+/// logits overflow) is stored as −∞. Allocates nothing (`scratch` must be made for the
+/// window's A).
+pub fn window_log_likelihoods(z: &[[f64; 2]], window: &Window<'_>, scratch: &mut Scratch, out: &mut [f64]) {
     debug_assert_eq!(z.len(), out.len());
     debug_assert!(scratch.logits.len() >= window.n_actions * BLOCK);
     pulp::Arch::new().dispatch(WindowPass {
         z,
         window,
-        eta,
         scratch,
         out,
     });
@@ -93,7 +118,6 @@ pub fn window_log_likelihoods(
 struct WindowPass<'a, 'w> {
     z: &'a [[f64; 2]],
     window: &'a Window<'w>,
-    eta: f64,
     scratch: &'a mut Scratch,
     out: &'a mut [f64],
 }
@@ -106,12 +130,11 @@ impl pulp::WithSimd for WindowPass<'_, '_> {
         let Self {
             z,
             window,
-            eta,
             scratch,
             out,
         } = self;
         for (zs, os) in z.chunks(BLOCK).zip(out.chunks_mut(BLOCK)) {
-            block(zs, window, eta, scratch, os);
+            block(zs, window, scratch, os);
         }
     }
 }
@@ -120,9 +143,8 @@ impl pulp::WithSimd for WindowPass<'_, '_> {
 /// particles of the block (one SIMD lane per particle); the sums over actions and over the
 /// window stay in order inside each lane.
 #[inline(always)]
-fn block(z: &[[f64; 2]], window: &Window<'_>, eta: f64, scratch: &mut Scratch, out: &mut [f64]) {
+fn block(z: &[[f64; 2]], window: &Window<'_>, scratch: &mut Scratch, out: &mut [f64]) {
     let n = z.len();
-    let a_n = window.n_actions;
     let z0 = &mut scratch.z0[..n];
     let z1 = &mut scratch.z1[..n];
     for ((p, q), zj) in z0.iter_mut().zip(z1.iter_mut()).zip(z) {
@@ -135,26 +157,24 @@ fn block(z: &[[f64; 2]], window: &Window<'_>, eta: f64, scratch: &mut Scratch, o
     for (rows, observed, decay) in window.steps() {
         max.fill(f64::NEG_INFINITY);
         for (a, r) in rows.iter().enumerate() {
-            let (p, s, f) = (r.progress, r.safety, r.fixed);
             let logits = &mut scratch.logits[a * BLOCK..a * BLOCK + n];
             for (((b, m), &x0), &x1) in logits.iter_mut().zip(max.iter_mut()).zip(&*z0).zip(&*z1) {
-                // SplitRow::logit.
-                let v = -eta * (x0 * p + x1 * s + f);
+                let v = r.logit(x0, x1);
                 *b = v;
                 *m = if v > *m { v } else { *m };
             }
         }
         sum.fill(0.0);
-        for a in 0..a_n {
+        for a in 0..rows.len() {
             let logits = &scratch.logits[a * BLOCK..a * BLOCK + n];
             for ((acc, &b), &m) in sum.iter_mut().zip(logits).zip(&*max) {
-                *acc += exp_branchless(b - m);
+                *acc += exp_fused(b - m);
             }
         }
         // log π_H(a_obs) = (l_obs − m) − ln Σ_a exp(l_a − m).
         let obs = &scratch.logits[observed * BLOCK..observed * BLOCK + n];
         for (((o, &b), &m), &s) in out.iter_mut().zip(obs).zip(&*max).zip(&*sum) {
-            *o += decay * (b - m - ln_branchless(s));
+            *o = decay.mul_add(b - m - ln_fused(s), *o);
         }
     }
     for o in out.iter_mut() {
@@ -215,11 +235,11 @@ mod tests {
             // Stored as a ring whose newest step sits in the middle, as the filter's does.
             let head = seed as usize % n_steps;
             let slots: Vec<usize> = (0..n_steps).map(|age| (head + age) % n_steps).collect();
-            let mut rows = vec![SplitRow::default(); n_steps * n_actions];
+            let mut rows = vec![LogitRow::default(); n_steps * n_actions];
             let mut observed = vec![0; n_steps];
             for (age, &slot) in slots.iter().enumerate() {
                 for (a, r) in table[age].iter().enumerate() {
-                    rows[slot * n_actions + a] = SplitRow::new(r, fixed);
+                    rows[slot * n_actions + a] = LogitRow::new(&SplitRow::new(r, fixed), eta);
                 }
                 observed[slot] = obs[age];
             }
@@ -227,7 +247,7 @@ mod tests {
             let window = Window { rows: &rows, n_actions, slots: &slots, observed: &observed, decay: &decay };
             let mut scratch = Scratch::new(n_actions);
             let mut out = vec![0.0; n_particles];
-            window_log_likelihoods(&z, &window, eta, &mut scratch, &mut out);
+            window_log_likelihoods(&z, &window, &mut scratch, &mut out);
             for (zj, got) in z.iter().zip(&out) {
                 let want = reference(*zj, &table, &obs, fixed, eta, rho);
                 prop_assert!((got - want).abs() <= 1e-12 * want.abs().max(1.0), "{got} vs {want}");
@@ -240,11 +260,14 @@ mod tests {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         let n_actions = 15;
-        let rows: Vec<SplitRow> = (0..3 * n_actions)
-            .map(|_| SplitRow {
-                progress: rng.random_range(-1.0..0.0),
-                safety: rng.random_range(0.0..6.0),
-                fixed: rng.random_range(0.0..2.0),
+        let rows: Vec<LogitRow> = (0..3 * n_actions)
+            .map(|_| {
+                let split = SplitRow {
+                    progress: rng.random_range(-1.0..0.0),
+                    safety: rng.random_range(0.0..6.0),
+                    fixed: rng.random_range(0.0..2.0),
+                };
+                LogitRow::new(&split, 10.0)
             })
             .collect();
         let window = Window {
@@ -263,7 +286,6 @@ mod tests {
             arch.dispatch(WindowPass {
                 z: &z,
                 window: &window,
-                eta: 10.0,
                 scratch: &mut scratch,
                 out: &mut out,
             });
@@ -279,13 +301,14 @@ mod tests {
 
     #[test]
     fn overflowing_logits_give_minus_infinity_not_nan() {
+        // l = −10³⁰⁸·z_p overflows to +∞ for z_p = −10: +∞ − max is NaN.
         let rows = [
-            SplitRow {
-                progress: 1e308,
+            LogitRow {
+                progress: -1e308,
                 safety: 0.0,
-                fixed: 0.0,
+                offset: 0.0,
             },
-            SplitRow::default(),
+            LogitRow::default(),
         ];
         let window = Window {
             rows: &rows,
@@ -299,7 +322,6 @@ mod tests {
         window_log_likelihoods(
             &[[-10.0, 0.0], [1.0, 1.0], [0.0, 0.0]],
             &window,
-            10.0,
             &mut scratch,
             &mut out,
         );

@@ -8,6 +8,51 @@
 //!   (a −∞ normaliser, `None` or `false`) and leave the decision — re-initialisation from
 //!   the prior — to the caller;
 //! - linear weights handed out by the filter are finite, non-negative and sum to one.
+//!
+//! Sums over particles run in [`LANES`] fixed partial sums (element k goes to partial sum
+//! k mod [`LANES`], the partial sums are added in order at the end), so that they vectorise
+//! while giving the same bits for every SIMD width; maxima are exact in any order. The
+//! softmax exponentiates once per particle with the branch-free [`exp_fused`]; the filter
+//! calls it under `pulp` dispatch (without FMA, `mul_add` is the library's software `fma`).
+
+use crate::human::policy::exp_fused;
+
+/// Partial sums of [`lane_sum`] and [`ess`].
+pub const LANES: usize = 8;
+
+/// Σ xs in [`LANES`] partial sums (element k into partial sum k mod [`LANES`]), added in
+/// order at the end: the same bits for any SIMD width.
+#[inline(always)]
+pub fn lane_sum(xs: &[f64]) -> f64 {
+    let mut acc = [0.0; LANES];
+    let mut chunks = xs.chunks_exact(LANES);
+    for c in &mut chunks {
+        for (a, x) in acc.iter_mut().zip(c) {
+            *a += x;
+        }
+    }
+    for (a, x) in acc.iter_mut().zip(chunks.remainder()) {
+        *a += x;
+    }
+    acc.iter().sum()
+}
+
+/// max over `xs` with NaN read as −∞ (exact in any order); −∞ for an empty slice.
+#[inline(always)]
+fn sane_max(xs: &[f64]) -> f64 {
+    let mut acc = [f64::NEG_INFINITY; LANES];
+    let mut chunks = xs.chunks_exact(LANES);
+    for c in &mut chunks {
+        for (a, &x) in acc.iter_mut().zip(c) {
+            *a = if x > *a { x } else { *a };
+        }
+    }
+    for (a, &x) in acc.iter_mut().zip(chunks.remainder()) {
+        *a = if x > *a { x } else { *a };
+    }
+    acc.iter()
+        .fold(f64::NEG_INFINITY, |m, &x| if x > m { x } else { m })
+}
 
 /// A log-weight read robustly: NaN becomes −∞.
 #[inline]
@@ -67,24 +112,35 @@ pub fn normalise_log_weights(log_w: &mut [f64]) -> f64 {
 /// Softmax of `logits` into `out` (same length) via log-sum-exp, returning the log
 /// normaliser, or `None` (and `out` untouched) when every logit is −∞ / NaN.
 /// A +∞ logit takes its share of the whole mass (see [`normalise_log_weights`]).
+///
+/// With m the largest logit, e_j = exp(l_j − m) ([`exp_fused`], once per logit), S = Σ_j e_j
+/// ([`lane_sum`]): out_j = e_j / S and log normaliser m + ln S.
+#[inline(always)]
 pub fn softmax_into(logits: &[f64], out: &mut [f64]) -> Option<f64> {
     debug_assert_eq!(logits.len(), out.len());
-    let n_pos_inf = logits.iter().filter(|&&x| x == f64::INFINITY).count();
-    if n_pos_inf > 0 {
+    let m = sane_max(logits);
+    if m == f64::NEG_INFINITY {
+        return None;
+    }
+    if m == f64::INFINITY {
+        let n_pos_inf = logits.iter().filter(|&&x| x == f64::INFINITY).count();
         let share = 1.0 / n_pos_inf as f64;
         for (o, &x) in out.iter_mut().zip(logits) {
             *o = if x == f64::INFINITY { share } else { 0.0 };
         }
         return Some(f64::INFINITY);
     }
-    let lse = log_sum_exp(logits);
-    if lse == f64::NEG_INFINITY {
-        return None;
-    }
     for (o, &x) in out.iter_mut().zip(logits) {
-        *o = (sane(x) - lse).exp();
+        // NaN stays NaN through exp_fused and is then read as no mass.
+        let e = exp_fused(x - m);
+        *o = if e.is_nan() { 0.0 } else { e };
     }
-    Some(lse)
+    // S ≥ 1: the largest logit contributes exp(0) = 1.
+    let s = lane_sum(out);
+    for o in out.iter_mut() {
+        *o /= s;
+    }
+    Some(m + s.ln())
 }
 
 /// Linear weights from normalised log-weights: `w[i] = exp(log_w[i])`, then renormalised
@@ -102,16 +158,16 @@ pub fn weights_from_log(log_w: &[f64], w: &mut [f64]) -> bool {
     }
 }
 
-/// Renormalises linear weights in place so that they sum to one. Negative or NaN entries
-/// count as zero. Returns `false` (weights untouched apart from that clean-up) when the sum
-/// is not a positive finite number.
+/// Renormalises linear weights in place so that they sum to one ([`lane_sum`]). Negative or
+/// NaN entries count as zero. Returns `false` (weights untouched apart from that clean-up)
+/// when the sum is not a positive finite number.
+#[inline(always)]
 pub fn normalise(w: &mut [f64]) -> bool {
     for x in w.iter_mut() {
-        if x.is_nan() || *x < 0.0 {
-            *x = 0.0;
-        }
+        // Written so that NaN (every comparison false) also becomes 0.
+        *x = if *x >= 0.0 { *x } else { 0.0 };
     }
-    let total: f64 = w.iter().sum();
+    let total = lane_sum(w);
     if !(total.is_finite() && total > 0.0) {
         return false;
     }
@@ -129,9 +185,23 @@ pub fn fill_uniform(w: &mut [f64]) {
 }
 
 /// Effective sample size (Σ w)² / Σ w² (= 1 / Σ w² for normalised weights), in [1, N] for
-/// any non-degenerate weights; 0 when the weights are all zero or not finite.
+/// any non-degenerate weights; 0 when the weights are all zero or not finite. Both sums run in
+/// [`LANES`] partial sums like [`lane_sum`].
+#[inline(always)]
 pub fn ess(w: &[f64]) -> f64 {
-    let (s, s2) = w.iter().fold((0.0, 0.0), |(s, s2), &x| (s + x, s2 + x * x));
+    let (mut s, mut s2) = ([0.0; LANES], [0.0; LANES]);
+    let mut chunks = w.chunks_exact(LANES);
+    for c in &mut chunks {
+        for ((a, b), &x) in s.iter_mut().zip(s2.iter_mut()).zip(c) {
+            *a += x;
+            *b += x * x;
+        }
+    }
+    for ((a, b), &x) in s.iter_mut().zip(s2.iter_mut()).zip(chunks.remainder()) {
+        *a += x;
+        *b += x * x;
+    }
+    let (s, s2): (f64, f64) = (s.iter().sum(), s2.iter().sum());
     if s2 > 0.0 && s.is_finite() && s2.is_finite() {
         s * s / s2
     } else {

@@ -42,18 +42,7 @@ pub fn exp_branchless(x: f64) -> f64 {
     // the polynomial with these double coefficients, evaluated exactly: below 1.2·10⁻¹⁷
     // (largest near r = −0.335). q is evaluated by Estrin's scheme, whose short dependency
     // chains let the lanes of a loop overlap in the pipeline.
-    const C: [f64; 10] = [
-        5.000_000_000_000_019e-1,
-        1.666_666_666_666_668e-1,
-        4.166_666_666_648_81e-2,
-        8.333_333_333_319_601e-3,
-        1.388_888_895_231_477_5e-3,
-        1.984_126_989_004_711_3e-4,
-        2.480_148_548_232_849_4e-5,
-        2.755_724_091_857_897e-6,
-        2.763_263_963_904_103e-7,
-        2.511_003_760_596_377_7e-8,
-    ];
+    const C: [f64; 10] = EXP_Q;
     let r2 = r * r;
     let r4 = r2 * r2;
     let r8 = r4 * r4;
@@ -91,26 +80,113 @@ pub fn ln_branchless(x: f64) -> f64 {
     let e = e_biased - 1023.0 + if big { 1.0 } else { 0.0 } - if sub { 54.0 } else { 0.0 };
     let u = (m - 1.0) / (m + 1.0);
     let u2 = u * u;
-    // 1/(2k + 1) for k = 11 … 1.
-    const C: [f64; 11] = [
-        1.0 / 23.0,
-        1.0 / 21.0,
-        1.0 / 19.0,
-        1.0 / 17.0,
-        1.0 / 15.0,
-        1.0 / 13.0,
-        1.0 / 11.0,
-        1.0 / 9.0,
-        1.0 / 7.0,
-        1.0 / 5.0,
-        1.0 / 3.0,
-    ];
+    const C: [f64; 11] = LN_SERIES;
     let mut p = C[0];
     for c in &C[1..] {
         p = p * u2 + c;
     }
     let ln_m = 2.0 * u + 2.0 * u * (u2 * p);
     let y = e * LN2_HI + (ln_m + e * LN2_LO);
+    if x == 0.0 {
+        f64::NEG_INFINITY
+    } else if x == f64::INFINITY {
+        f64::INFINITY
+    } else if x > 0.0 {
+        y
+    } else {
+        f64::NAN
+    }
+}
+
+/// The coefficients `C[k]` of rᵏ in q(r) of [`exp_branchless`]'s eʳ ≈ 1 + r + r²·q(r).
+const EXP_Q: [f64; 10] = [
+    5.000_000_000_000_019e-1,
+    1.666_666_666_666_668e-1,
+    4.166_666_666_648_81e-2,
+    8.333_333_333_319_601e-3,
+    1.388_888_895_231_477_5e-3,
+    1.984_126_989_004_711_3e-4,
+    2.480_148_548_232_849_4e-5,
+    2.755_724_091_857_897e-6,
+    2.763_263_963_904_103e-7,
+    2.511_003_760_596_377_7e-8,
+];
+
+/// eˣ as [`exp_branchless`] (same reduction, polynomial coefficients and special values)
+/// with every multiply-add fused (`f64::mul_add`) and q(r) by Horner's scheme: 17
+/// floating-point operations instead of 34, for the filter, which evaluates one per particle,
+/// action and window step.
+///
+/// A fused multiply-add is rounded once on every machine, so every SIMD width gives the same
+/// bits; it differs from [`exp_branchless`] by rounding only. Within 2 ulp of the correctly
+/// rounded eˣ; 0 below −708, +∞ above 709, NaN for NaN. Fast only where the code is compiled
+/// with FMA (pulp's V3 and V4 dispatch); without it `mul_add` is the library's software `fma`.
+#[inline(always)]
+pub fn exp_fused(x: f64) -> f64 {
+    // Out-of-range and NaN arguments are overridden below (NaN propagates), so no clamp.
+    let t = x.mul_add(std::f64::consts::LOG2_E, ROUND_MAGIC);
+    let n = t - ROUND_MAGIC;
+    let r = (-n).mul_add(LN2_HI, x);
+    let r = (-n).mul_add(LN2_LO, r);
+    // q by Horner's scheme: every step multiplies a running value, so no constant register
+    // has to be copied (fused multiply-adds overwrite an operand); the lanes of a loop are
+    // independent, so the longer dependency chain than Estrin's overlaps across iterations.
+    let mut q = EXP_Q[9];
+    for c in EXP_Q[..9].iter().rev() {
+        q = q.mul_add(r, *c);
+    }
+    let p = 1.0 + (r * r).mul_add(q, r);
+    let scale = f64::from_bits(t.to_bits().wrapping_sub(ROUND_MAGIC.to_bits()).wrapping_add(1023) << 52);
+    let y = p * scale;
+    if x < -708.0 {
+        0.0
+    } else if x > 709.0 {
+        f64::INFINITY
+    } else {
+        y
+    }
+}
+
+/// 1/(2k + 1) for k = 11 … 1: the series of atanh in [`ln_branchless`] and [`ln_fused`].
+const LN_SERIES: [f64; 11] = [
+    1.0 / 23.0,
+    1.0 / 21.0,
+    1.0 / 19.0,
+    1.0 / 17.0,
+    1.0 / 15.0,
+    1.0 / 13.0,
+    1.0 / 11.0,
+    1.0 / 9.0,
+    1.0 / 7.0,
+    1.0 / 5.0,
+    1.0 / 3.0,
+];
+
+/// ln x as [`ln_branchless`] (same reduction, series and special values) with every
+/// multiply-add fused (`f64::mul_add`), the companion of [`exp_fused`]. Every SIMD width gives
+/// the same bits; within 2 ulp of the correctly rounded ln x for every positive x; ln 0 = −∞,
+/// ln +∞ = +∞, NaN for negative x and NaN.
+#[inline(always)]
+pub fn ln_fused(x: f64) -> f64 {
+    const TWO_54: f64 = 18_014_398_509_481_984.0;
+    let sub = x < f64::MIN_POSITIVE;
+    let xs = if sub { x * TWO_54 } else { x };
+    let bits = xs.to_bits();
+    let e_biased = f64::from_bits(0x4330_0000_0000_0000 | ((bits >> 52) & 0x7ff)) - 4_503_599_627_370_496.0;
+    let m = f64::from_bits((bits & 0x000f_ffff_ffff_ffff) | 0x3ff0_0000_0000_0000);
+    let big = m > std::f64::consts::SQRT_2;
+    let m = if big { 0.5 * m } else { m };
+    let e = e_biased - 1023.0 + if big { 1.0 } else { 0.0 } - if sub { 54.0 } else { 0.0 };
+    let u = (m - 1.0) / (m + 1.0);
+    let u2 = u * u;
+    let mut p = LN_SERIES[0];
+    for c in &LN_SERIES[1..] {
+        p = p.mul_add(u2, *c);
+    }
+    let two_u = 2.0 * u;
+    let ln_m = two_u.mul_add(u2 * p, two_u);
+    // e·LN2_HI is exact (|e| < 2¹¹), so fusing it changes nothing but one rounding.
+    let y = e.mul_add(LN2_HI, e.mul_add(LN2_LO, ln_m));
     if x == 0.0 {
         f64::NEG_INFINITY
     } else if x == f64::INFINITY {
@@ -313,26 +389,35 @@ mod tests {
 
     #[test]
     fn branchless_exp_and_ln_match_the_library_to_two_ulp() {
+        exp_and_ln_match_the_library_to_two_ulp(exp_branchless, ln_branchless);
+    }
+
+    #[test]
+    fn fused_exp_and_ln_match_the_library_to_two_ulp() {
+        exp_and_ln_match_the_library_to_two_ulp(exp_fused, ln_fused);
+    }
+
+    fn exp_and_ln_match_the_library_to_two_ulp(exp: fn(f64) -> f64, ln: fn(f64) -> f64) {
         let ulps = |a: f64, b: f64| ((a - b) / b).abs() / f64::EPSILON;
         let mut x: f64 = -707.9;
         while x < 708.9 {
-            assert!(ulps(exp_branchless(x), x.exp()) <= 2.0, "exp({x})");
+            assert!(ulps(exp(x), x.exp()) <= 2.0, "exp({x})");
             x += 0.0137;
         }
         for x in [0.0, -1e-300, 1e-18, -0.3465, 0.3466, -708.0 + 1e-9] {
-            assert!(ulps(exp_branchless(x), x.exp()) <= 2.0, "exp({x})");
+            assert!(ulps(exp(x), x.exp()) <= 2.0, "exp({x})");
         }
-        assert_eq!(exp_branchless(-800.0), 0.0);
-        assert_eq!(exp_branchless(f64::NEG_INFINITY), 0.0);
-        assert_eq!(exp_branchless(800.0), f64::INFINITY);
-        assert!(exp_branchless(f64::NAN).is_nan());
+        assert_eq!(exp(-800.0), 0.0);
+        assert_eq!(exp(f64::NEG_INFINITY), 0.0);
+        assert_eq!(exp(800.0), f64::INFINITY);
+        assert!(exp(f64::NAN).is_nan());
         let mut x: f64 = 1e-310;
         while x < 1e300 {
             let want = x.ln();
             if want == 0.0 {
-                assert!(ln_branchless(x).abs() <= f64::EPSILON);
+                assert!(ln(x).abs() <= f64::EPSILON);
             } else {
-                assert!(ulps(ln_branchless(x), want) <= 2.0, "ln({x})");
+                assert!(ulps(ln(x), want) <= 2.0, "ln({x})");
             }
             x *= 1.0173;
         }
@@ -345,13 +430,13 @@ mod tests {
             0.999_999_999,
         ] {
             assert!(
-                (ln_branchless(x) - x.ln()).abs() <= 2.0 * f64::EPSILON * x.ln().abs().max(1e-300),
+                (ln(x) - x.ln()).abs() <= 2.0 * f64::EPSILON * x.ln().abs().max(1e-300),
                 "ln({x})"
             );
         }
-        assert_eq!(ln_branchless(0.0), f64::NEG_INFINITY);
-        assert_eq!(ln_branchless(f64::INFINITY), f64::INFINITY);
-        assert!(ln_branchless(-1.0).is_nan() && ln_branchless(f64::NAN).is_nan());
+        assert_eq!(ln(0.0), f64::NEG_INFINITY);
+        assert_eq!(ln(f64::INFINITY), f64::INFINITY);
+        assert!(ln(-1.0).is_nan() && ln(f64::NAN).is_nan());
     }
 
     #[test]
