@@ -28,6 +28,7 @@ use super::likelihood::{window_log_likelihoods, LogitRow, Scratch, Window};
 use super::resample::systematic;
 use super::weights::{
     ess, fill_uniform, log_normal_pdf, normalise, normalise_log_weights, softmax_into, weights_from_log,
+    LANES,
 };
 use super::{FilterConfig, Posterior};
 use crate::human::features::{FeatureModel, Features, N_FEATURES};
@@ -310,11 +311,18 @@ impl HierarchicalFilter {
         for i in 0..self.n_phi {
             let wi = self.w_phi[i];
             phi += wi * self.phi[i];
+            // Σ_j w_z^(i,j) z^(i,j) in LANES fixed partial sums per dimension (as lane_sum).
             let range = i * self.n_z..(i + 1) * self.n_z;
-            for (zj, wj) in self.z[range.clone()].iter().zip(&self.w_z[range]) {
-                z[0] += wi * wj * zj[0];
-                z[1] += wi * wj * zj[1];
+            let (mut s0, mut s1) = ([0.0; LANES], [0.0; LANES]);
+            let (zs, ws) = (&self.z[range.clone()], &self.w_z[range]);
+            for (zc, wc) in zs.chunks(LANES).zip(ws.chunks(LANES)) {
+                for (((a, b), zj), wj) in s0.iter_mut().zip(s1.iter_mut()).zip(zc).zip(wc) {
+                    *a += wj * zj[0];
+                    *b += wj * zj[1];
+                }
             }
+            z[0] += wi * s0.iter().sum::<f64>();
+            z[1] += wi * s1.iter().sum::<f64>();
         }
         Posterior {
             phi,

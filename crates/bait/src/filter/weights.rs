@@ -114,7 +114,7 @@ pub fn normalise_log_weights(log_w: &mut [f64]) -> f64 {
 /// A +∞ logit takes its share of the whole mass (see [`normalise_log_weights`]).
 ///
 /// With m the largest logit, e_j = exp(l_j − m) ([`exp_fused`], once per logit), S = Σ_j e_j
-/// ([`lane_sum`]): out_j = e_j / S and log normaliser m + ln S.
+/// ([`lane_sum`]): out_j = e_j · (1/S) and log normaliser m + ln S.
 #[inline(always)]
 pub fn softmax_into(logits: &[f64], out: &mut [f64]) -> Option<f64> {
     debug_assert_eq!(logits.len(), out.len());
@@ -137,8 +137,9 @@ pub fn softmax_into(logits: &[f64], out: &mut [f64]) -> Option<f64> {
     }
     // S ≥ 1: the largest logit contributes exp(0) = 1.
     let s = lane_sum(out);
+    let inv = 1.0 / s;
     for o in out.iter_mut() {
-        *o /= s;
+        *o *= inv;
     }
     Some(m + s.ln())
 }
@@ -171,8 +172,17 @@ pub fn normalise(w: &mut [f64]) -> bool {
     if !(total.is_finite() && total > 0.0) {
         return false;
     }
-    for x in w.iter_mut() {
-        *x /= total;
+    // One division: the weights are scaled by 1/total (within an ulp of w / total). A total
+    // below 1/f64::MAX would make the reciprocal overflow; divide then.
+    if total >= 1.0 / f64::MAX {
+        let inv = 1.0 / total;
+        for x in w.iter_mut() {
+            *x *= inv;
+        }
+    } else {
+        for x in w.iter_mut() {
+            *x /= total;
+        }
     }
     true
 }
@@ -274,6 +284,53 @@ mod tests {
         assert_eq!(out, [7.0; 2]);
         assert_eq!(softmax_into(&[f64::INFINITY, 0.0], &mut out), Some(f64::INFINITY));
         assert_eq!(out, [1.0, 0.0]);
+    }
+
+    /// Softmax, inertia mix, renormalisation and ESS of one ensemble, as the filter's z layer
+    /// runs them, under the instruction set it is dispatched with.
+    struct ZLayerOps<'a> {
+        logits: &'a [f64],
+        prior: &'a [f64],
+    }
+
+    impl pulp::WithSimd for ZLayerOps<'_> {
+        type Output = Vec<u64>;
+
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) -> Vec<u64> {
+            let mut soft = vec![0.0; self.logits.len()];
+            let lse = softmax_into(self.logits, &mut soft).unwrap();
+            let mut w: Vec<f64> = self
+                .prior
+                .iter()
+                .zip(&soft)
+                .map(|(p, s)| 0.2 * p + 0.8 * s)
+                .collect();
+            assert!(normalise(&mut w));
+            let mut bits: Vec<u64> = w.iter().chain(&soft).map(|x| x.to_bits()).collect();
+            bits.extend([lse.to_bits(), ess(&w).to_bits(), lane_sum(self.logits).to_bits()]);
+            bits
+        }
+    }
+
+    #[test]
+    fn every_instruction_set_gives_the_same_weight_bits() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for n in [1, 7, 8, 9, 50, 203] {
+            let logits: Vec<f64> = (0..n).map(|_| rng.random_range(-60.0..5.0)).collect();
+            let prior: Vec<f64> = (0..n).map(|_| rng.random_range(0.0..1.0)).collect();
+            let ops = || ZLayerOps {
+                logits: &logits,
+                prior: &prior,
+            };
+            let scalar = pulp::Arch::Scalar.dispatch(ops());
+            assert_eq!(pulp::Arch::new().dispatch(ops()), scalar, "n = {n}");
+            #[cfg(target_arch = "x86_64")]
+            if let Some(v3) = pulp::x86::V3::try_new() {
+                assert_eq!(pulp::Arch::V3(v3).dispatch(ops()), scalar, "n = {n}");
+            }
+        }
     }
 
     #[test]

@@ -112,38 +112,38 @@ const EXP_Q: [f64; 10] = [
     2.511_003_760_596_377_7e-8,
 ];
 
-/// eˣ as [`exp_branchless`] (same reduction, polynomial coefficients and special values)
-/// with every multiply-add fused (`f64::mul_add`) and q(r) by Horner's scheme: 17
-/// floating-point operations instead of 34, for the filter, which evaluates one per particle,
-/// action and window step.
+/// eˣ for the shifted arguments x = l − max l ≤ 0 of a log-sum-exp (the filter's likelihood
+/// and softmax evaluate one per particle, action and window step): [`exp_branchless`]'s
+/// reduction and polynomial coefficients with every multiply-add fused (`f64::mul_add`) and
+/// eʳ by Horner's scheme, 16 floating-point operations instead of 34.
 ///
-/// A fused multiply-add is rounded once on every machine, so every SIMD width gives the same
-/// bits; it differs from [`exp_branchless`] by rounding only. Within 2 ulp of the correctly
-/// rounded eˣ; 0 below −708, +∞ above 709, NaN for NaN. Fast only where the code is compiled
-/// with FMA (pulp's V3 and V4 dispatch); without it `mul_add` is the library's software `fma`.
+/// Within 2 ulp of the correctly rounded eˣ for −708 ≤ x ≤ 709; 0 below −708 (−∞ included),
+/// NaN for NaN. There is no overflow test: above 709 the result is meaningless (no caller
+/// passes x > 0). A fused multiply-add is rounded once on every machine, so every SIMD width
+/// gives the same bits. Fast only where the code is compiled with FMA (pulp's V3 and V4
+/// dispatch); without it `mul_add` is the library's software `fma`.
 #[inline(always)]
 pub fn exp_fused(x: f64) -> f64 {
-    // Out-of-range and NaN arguments are overridden below (NaN propagates), so no clamp.
+    // Below −708 the exponent bits are wrong and the result is replaced by 0 (NaN
+    // propagates), so no clamp.
     let t = x.mul_add(std::f64::consts::LOG2_E, ROUND_MAGIC);
     let n = t - ROUND_MAGIC;
     let r = (-n).mul_add(LN2_HI, x);
     let r = (-n).mul_add(LN2_LO, r);
-    // q by Horner's scheme: every step multiplies a running value, so no constant register
-    // has to be copied (fused multiply-adds overwrite an operand); the lanes of a loop are
-    // independent, so the longer dependency chain than Estrin's overlaps across iterations.
+    // eʳ ≈ 1 + r·(1 + r·q(r)) by Horner's scheme: every step multiplies a running value, so
+    // no constant register has to be copied (a fused multiply-add overwrites an operand); the
+    // lanes of a loop are independent, so the long dependency chain overlaps across
+    // iterations.
     let mut q = EXP_Q[9];
     for c in EXP_Q[..9].iter().rev() {
         q = q.mul_add(r, *c);
     }
-    let p = 1.0 + (r * r).mul_add(q, r);
+    let p = q.mul_add(r, 1.0).mul_add(r, 1.0);
     let scale = f64::from_bits(t.to_bits().wrapping_sub(ROUND_MAGIC.to_bits()).wrapping_add(1023) << 52);
-    let y = p * scale;
     if x < -708.0 {
         0.0
-    } else if x > 709.0 {
-        f64::INFINITY
     } else {
-        y
+        p * scale
     }
 }
 
@@ -390,11 +390,14 @@ mod tests {
     #[test]
     fn branchless_exp_and_ln_match_the_library_to_two_ulp() {
         exp_and_ln_match_the_library_to_two_ulp(exp_branchless, ln_branchless);
+        assert_eq!(exp_branchless(800.0), f64::INFINITY);
     }
 
     #[test]
     fn fused_exp_and_ln_match_the_library_to_two_ulp() {
         exp_and_ln_match_the_library_to_two_ulp(exp_fused, ln_fused);
+        // The largest term of a shifted log-sum-exp is exactly 1.
+        assert_eq!(exp_fused(0.0), 1.0);
     }
 
     fn exp_and_ln_match_the_library_to_two_ulp(exp: fn(f64) -> f64, ln: fn(f64) -> f64) {
@@ -409,7 +412,6 @@ mod tests {
         }
         assert_eq!(exp(-800.0), 0.0);
         assert_eq!(exp(f64::NEG_INFINITY), 0.0);
-        assert_eq!(exp(800.0), f64::INFINITY);
         assert!(exp(f64::NAN).is_nan());
         let mut x: f64 = 1e-310;
         while x < 1e300 {
