@@ -9,8 +9,8 @@
 //!    z_tgt(φ^{t+1}) of its parent;
 //! 3. **geometric proxy**: y^t from the lateral gap of the end state and its rate, b_y by
 //!    eq. belief_proxy — only while I_int = 1 (see [`HierarchicalFilter::update`]);
-//! 4. push the split feature table and the observed action into the window of the last W
-//!    steps;
+//! 4. push the logit table (the split feature table times −η) and the observed action into
+//!    the window of the last W steps;
 //! 5. **z layer**: ℓ_z over the decayed window (eq. z_logll_history), soft inertia
 //!    (eq. z_weight_update);
 //! 6. **φ layer**: ℓ_φ = log Σ_j exp ℓ_z (eq. phi_logll_history), fused with the geometric
