@@ -15,7 +15,9 @@ the innermost frame that names one:
 - boltzmann: `human/policy.rs` and the filter's window likelihood (`log_prob_*`,
   `window_log_likelihoods`), their `exp`/`ln`;
 - physics: `sim/vehicle.rs`, `World::propagate`;
-- costs: `plan/cost.rs` (task terms, belief costs, CVaR gate);
+- costs: `plan::cost` (task terms, belief costs, CVaR gate) and what they call; a cost sample
+  counts for the planner even when its stack does not reach the planner's frames (the scores
+  run in a rayon job);
 - weights+resampling: `filter/weights.rs`, `filter/resample.rs`, the filter's predict step
   (Beta kernel, OU noise), Liu-West, MPPI weights and sampling noise;
 - bookkeeping: everything else (runner, records, formatting, allocation, I/O).
@@ -26,7 +28,8 @@ import sys
 
 PHASES = [
     ("filter", ("HierarchicalFilter::update",)),
-    ("plan", ("Controller>::act", "Mppi::", "Planner::", "control::bait::", "control::stackelberg::")),
+    ("plan", ("Controller>::act", "Mppi::", "Planner::", "control::bait::", "control::stackelberg::",
+              "plan::cost::")),
     ("predictor", ("TrajectoryPredictor::predict",)),
     ("human-sim", ("SimulatedAgent", "SimulatedHuman")),
 ]
@@ -35,7 +38,7 @@ KINDS = [
     ("boltzmann", ("policy.rs", "log_prob_buffered", "window_log_likelihoods", "log_likelihood", "boltzmann")),
     ("features", ("features.rs", "collision.rs", "feature_")),
     ("physics", ("vehicle.rs", "World::propagate", "world.rs")),
-    ("costs", ("cost.rs",)),
+    ("costs", ("plan::cost::",)),
     ("weights+resampling", ("weights.rs", "resample.rs", "latent.rs", "liu_west", "resample_z", "reweight_z",
                             "HierarchicalFilter::predict", "mppi_weights", "Mppi::sample", "Mppi::update",
                             "rand", "Beta", "StandardNormal")),
