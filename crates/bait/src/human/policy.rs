@@ -61,13 +61,10 @@ pub fn exp_branchless(x: f64) -> f64 {
     }
 }
 
-/// ln x without branches or library calls, so that a loop over independent lanes vectorises.
-///
-/// x = 2ᵉ·m with m ∈ [√½, √2), ln m = 2·atanh u with u = (m − 1)/(m + 1), |u| ≤ 0.172, by its
-/// series to u²³ (truncation < 10⁻¹⁷). Within 2 ulp of the correctly rounded ln x for every
-/// positive x (subnormals included); ln 0 = −∞, ln +∞ = +∞, NaN for negative x and NaN.
+/// The argument reduction of [`ln_branchless`] and [`ln_fused`]: x = 2ᵉ·m with m ∈ [√½, √2)
+/// (subnormals scaled by 2⁵⁴ first), as (e, u = (m − 1)/(m + 1)). Branch-free.
 #[inline(always)]
-pub fn ln_branchless(x: f64) -> f64 {
+fn ln_reduce(x: f64) -> (f64, f64) {
     const TWO_54: f64 = 18_014_398_509_481_984.0;
     let sub = x < f64::MIN_POSITIVE;
     let xs = if sub { x * TWO_54 } else { x };
@@ -78,15 +75,13 @@ pub fn ln_branchless(x: f64) -> f64 {
     let big = m > std::f64::consts::SQRT_2;
     let m = if big { 0.5 * m } else { m };
     let e = e_biased - 1023.0 + if big { 1.0 } else { 0.0 } - if sub { 54.0 } else { 0.0 };
-    let u = (m - 1.0) / (m + 1.0);
-    let u2 = u * u;
-    const C: [f64; 11] = LN_SERIES;
-    let mut p = C[0];
-    for c in &C[1..] {
-        p = p * u2 + c;
-    }
-    let ln_m = 2.0 * u + 2.0 * u * (u2 * p);
-    let y = e * LN2_HI + (ln_m + e * LN2_LO);
+    (e, (m - 1.0) / (m + 1.0))
+}
+
+/// `y` (ln x of a positive finite x) with ln's special values: ln 0 = −∞, ln +∞ = +∞, NaN for
+/// negative x and NaN.
+#[inline(always)]
+fn ln_special_values(x: f64, y: f64) -> f64 {
     if x == 0.0 {
         f64::NEG_INFINITY
     } else if x == f64::INFINITY {
@@ -96,6 +91,25 @@ pub fn ln_branchless(x: f64) -> f64 {
     } else {
         f64::NAN
     }
+}
+
+/// ln x without branches or library calls, so that a loop over independent lanes vectorises.
+///
+/// x = 2ᵉ·m with m ∈ [√½, √2), ln m = 2·atanh u with u = (m − 1)/(m + 1), |u| ≤ 0.172, by its
+/// series to u²³ (truncation < 10⁻¹⁷). Within 2 ulp of the correctly rounded ln x for every
+/// positive x (subnormals included); ln 0 = −∞, ln +∞ = +∞, NaN for negative x and NaN.
+#[inline(always)]
+pub fn ln_branchless(x: f64) -> f64 {
+    let (e, u) = ln_reduce(x);
+    let u2 = u * u;
+    const C: [f64; 11] = LN_SERIES;
+    let mut p = C[0];
+    for c in &C[1..] {
+        p = p * u2 + c;
+    }
+    let ln_m = 2.0 * u + 2.0 * u * (u2 * p);
+    let y = e * LN2_HI + (ln_m + e * LN2_LO);
+    ln_special_values(x, y)
 }
 
 /// The coefficients `C[k]` of rᵏ in q(r) of [`exp_branchless`]'s eʳ ≈ 1 + r + r²·q(r).
@@ -168,16 +182,7 @@ const LN_SERIES: [f64; 11] = [
 /// ln +∞ = +∞, NaN for negative x and NaN.
 #[inline(always)]
 pub fn ln_fused(x: f64) -> f64 {
-    const TWO_54: f64 = 18_014_398_509_481_984.0;
-    let sub = x < f64::MIN_POSITIVE;
-    let xs = if sub { x * TWO_54 } else { x };
-    let bits = xs.to_bits();
-    let e_biased = f64::from_bits(0x4330_0000_0000_0000 | ((bits >> 52) & 0x7ff)) - 4_503_599_627_370_496.0;
-    let m = f64::from_bits((bits & 0x000f_ffff_ffff_ffff) | 0x3ff0_0000_0000_0000);
-    let big = m > std::f64::consts::SQRT_2;
-    let m = if big { 0.5 * m } else { m };
-    let e = e_biased - 1023.0 + if big { 1.0 } else { 0.0 } - if sub { 54.0 } else { 0.0 };
-    let u = (m - 1.0) / (m + 1.0);
+    let (e, u) = ln_reduce(x);
     let u2 = u * u;
     let mut p = LN_SERIES[0];
     for c in &LN_SERIES[1..] {
@@ -187,15 +192,7 @@ pub fn ln_fused(x: f64) -> f64 {
     let ln_m = two_u.mul_add(u2 * p, two_u);
     // e·LN2_HI is exact (|e| < 2¹¹), so fusing it changes nothing but one rounding.
     let y = e.mul_add(LN2_HI, e.mul_add(LN2_LO, ln_m));
-    if x == 0.0 {
-        f64::NEG_INFINITY
-    } else if x == f64::INFINITY {
-        f64::INFINITY
-    } else if x > 0.0 {
-        y
-    } else {
-        f64::NAN
-    }
+    ln_special_values(x, y)
 }
 
 /// Actions per block of [`expected_action`].

@@ -64,6 +64,24 @@ pub struct StepView<'a> {
     pub pursuer: Option<&'a VehicleState>,
 }
 
+impl<'a> StepView<'a> {
+    /// Step `t` of rollout `k` of `ro`, with the worst-case pursuer at t + 1.
+    #[inline(always)]
+    pub fn of_rollout(ro: &'a Rollouts, k: usize, t: usize, pursuer: &'a VehicleState) -> Self {
+        let i = ro.idx(k, t);
+        StepView {
+            before: ro.before(k, t),
+            after: &ro.states[i],
+            action: ro.actions[i],
+            phi: ro.phi[i],
+            b_y: ro.b_y[i],
+            interacting: ro.interacting[i],
+            terminal: t + 1 == ro.horizon(),
+            pursuer: Some(pursuer),
+        }
+    }
+}
+
 /// One separately weighted term of the objective, scored per rollout step: the extension
 /// point for a user's own cost (a jerk or comfort term, say), registered on the objective with
 /// [`Objective::register`] (or [`crate::plan::Planner::register_term`]) from any crate. Its
@@ -301,17 +319,7 @@ impl Objective {
         let n_task = self.task.len() + self.custom.len();
         let (robot_dims, human_dims) = self.footprint_dims;
         for (t, (pursuer_state, pursuer_box)) in pursuer.iter().enumerate().take(h) {
-            let i = ro.idx(k, t);
-            let view = StepView {
-                before: ro.before(k, t),
-                after: &ro.states[i],
-                action: ro.actions[i],
-                phi: ro.phi[i],
-                b_y: ro.b_y[i],
-                interacting: ro.interacting[i],
-                terminal: t + 1 == h,
-                pursuer: Some(pursuer_state),
-            };
+            let view = StepView::of_rollout(ro, k, t, pursuer_state);
             // The footprints' axes once for every task term that tests them.
             let footprints = Footprints::with_pursuer(view.after, robot_dims, human_dims, Some(*pursuer_box));
             let (mut task, mut soft) = (0.0, 0.0);
@@ -435,17 +443,7 @@ mod tests {
             let mut pursuer = start.state.human;
             for t in 0..h {
                 pursuer = car.advance(pursuer, Control::new(0.0, car.accel_max), dt, substeps);
-                let i = ro.idx(kk, t);
-                let view = StepView {
-                    before: ro.before(kk, t),
-                    after: &ro.states[i],
-                    action: ro.actions[i],
-                    phi: ro.phi[i],
-                    b_y: ro.b_y[i],
-                    interacting: ro.interacting[i],
-                    terminal: t + 1 == h,
-                    pursuer: Some(&pursuer),
-                };
+                let view = StepView::of_rollout(&ro, kk, t, &pursuer);
                 for (j, term) in terms.iter().enumerate() {
                     let want = term.cost(&view);
                     assert_eq!(
