@@ -67,7 +67,7 @@ impl VehicleParams {
 
     /// The state-independent part of a step with `control`: the clipped control, the net
     /// acceleration u − friction, the slip angle β = atan(½·tan δ) and sin β (the branch-free
-    /// [`tan`](super::trig::tan), [`atan_branchless`] and [`sin_cos`] of [`super::trig`]).
+    /// [`tan`], [`atan_branchless`] and [`sin_cos`] of [`super::trig`]).
     #[inline(always)]
     pub fn prepare(&self, control: Control) -> PreparedControl {
         let c = self.clip(control);

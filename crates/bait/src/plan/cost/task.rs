@@ -8,7 +8,7 @@ use crate::plan::TaskCostConfig;
 use crate::sim::collision::OrientedBox;
 use crate::sim::{JointState, World};
 
-/// The sub-terms of the task cost c_task *\[ours\]*; see [`super::TaskCostConfig`] for the
+/// The sub-terms of the task cost c_task *\[ours\]*; see [`TaskCostConfig`] for the
 /// scales. Each variant carries its weight and the geometry it needs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum TaskTerm {
