@@ -1,5 +1,6 @@
 //! End-to-end behaviour of the experiment runner: same seed ⇒ byte-identical records for any
-//! thread count, and a run killed half-way resumes to exactly the uninterrupted result.
+//! thread count (also through the planner's parallel rollouts and scoring), and a run killed
+//! half-way resumes to exactly the uninterrupted result.
 
 use bait::control::ControllerKind;
 use bait::Config;
@@ -49,6 +50,49 @@ fn records_are_byte_identical_for_one_and_two_threads() {
     }
     let episodes = String::from_utf8(read(&a.join("episodes.csv"))).unwrap();
     assert_eq!(episodes.lines().count(), 1 + 4 * 3, "header + trials × episodes");
+}
+
+#[test]
+fn planners_give_the_same_bytes_on_their_parallel_and_sequential_paths() {
+    // A small planner that takes its parallel rollout and scoring path (K ≥
+    // parallel_min_samples), on one and on two threads, against the sequential path.
+    let mut cfg = small_config();
+    cfg.experiment.trials = 2;
+    cfg.experiment.episodes = 2;
+    cfg.experiment.steps = 12;
+    cfg.planner.samples = 24;
+    cfg.filter.n_phi = 6;
+    cfg.filter.n_z = 10;
+    let kinds = [ControllerKind::BaitAdapt, ControllerKind::Stackelberg];
+    let tmp = temp_dir("parallel-plan");
+    let mut parallel = cfg.clone();
+    parallel.planner.parallel_min_samples = 1;
+    let mut sequential = cfg;
+    sequential.planner.parallel_min_samples = 0;
+    let (p1, p2, s1) = (
+        tmp.path().join("p1"),
+        tmp.path().join("p2"),
+        tmp.path().join("s1"),
+    );
+    run(&parallel, &kinds, &p1, 1);
+    run(&parallel, &kinds, &p2, 2);
+    run(&sequential, &kinds, &s1, 1);
+    for kind in kinds {
+        let p = Path::new(kind.name()).join("steps.csv");
+        let reference = read(&p1.join(&p));
+        assert_eq!(
+            reference,
+            read(&p2.join(&p)),
+            "{}: 1 and 2 threads differ",
+            p.display()
+        );
+        assert_eq!(
+            reference,
+            read(&s1.join(&p)),
+            "{}: parallel and sequential differ",
+            p.display()
+        );
+    }
 }
 
 #[test]
