@@ -20,38 +20,38 @@ use crate::human::policy::exp_fused;
 /// Partial sums of [`lane_sum`] and [`ess`].
 pub const LANES: usize = 8;
 
+/// Folds `xs` into [`LANES`] accumulators, element k into accumulator k mod [`LANES`] in
+/// order: the skeleton of [`lane_sum`], [`ess`] and the softmax's maximum, which vectorises
+/// and gives the same bits for any SIMD width.
+#[inline(always)]
+fn lane_fold<A: Copy>(xs: &[f64], init: A, f: impl Fn(A, f64) -> A) -> [A; LANES] {
+    let mut acc = [init; LANES];
+    let mut chunks = xs.chunks_exact(LANES);
+    for c in &mut chunks {
+        for (a, &x) in acc.iter_mut().zip(c) {
+            *a = f(*a, x);
+        }
+    }
+    for (a, &x) in acc.iter_mut().zip(chunks.remainder()) {
+        *a = f(*a, x);
+    }
+    acc
+}
+
 /// Σ xs in [`LANES`] partial sums (element k into partial sum k mod [`LANES`]), added in
 /// order at the end: the same bits for any SIMD width.
 #[inline(always)]
 pub fn lane_sum(xs: &[f64]) -> f64 {
-    let mut acc = [0.0; LANES];
-    let mut chunks = xs.chunks_exact(LANES);
-    for c in &mut chunks {
-        for (a, x) in acc.iter_mut().zip(c) {
-            *a += x;
-        }
-    }
-    for (a, x) in acc.iter_mut().zip(chunks.remainder()) {
-        *a += x;
-    }
-    acc.iter().sum()
+    lane_fold(xs, 0.0, |a, x| a + x).iter().sum()
 }
 
 /// max over `xs` with NaN read as −∞ (exact in any order); −∞ for an empty slice.
 #[inline(always)]
 fn sane_max(xs: &[f64]) -> f64 {
-    let mut acc = [f64::NEG_INFINITY; LANES];
-    let mut chunks = xs.chunks_exact(LANES);
-    for c in &mut chunks {
-        for (a, &x) in acc.iter_mut().zip(c) {
-            *a = if x > *a { x } else { *a };
-        }
-    }
-    for (a, &x) in acc.iter_mut().zip(chunks.remainder()) {
-        *a = if x > *a { x } else { *a };
-    }
-    acc.iter()
-        .fold(f64::NEG_INFINITY, |m, &x| if x > m { x } else { m })
+    let larger = |m: f64, x: f64| if x > m { x } else { m };
+    lane_fold(xs, f64::NEG_INFINITY, larger)
+        .iter()
+        .fold(f64::NEG_INFINITY, |m, &x| larger(m, x))
 }
 
 /// A log-weight read robustly: NaN becomes −∞.
@@ -199,19 +199,9 @@ pub fn fill_uniform(w: &mut [f64]) {
 /// [`LANES`] partial sums like [`lane_sum`].
 #[inline(always)]
 pub fn ess(w: &[f64]) -> f64 {
-    let (mut s, mut s2) = ([0.0; LANES], [0.0; LANES]);
-    let mut chunks = w.chunks_exact(LANES);
-    for c in &mut chunks {
-        for ((a, b), &x) in s.iter_mut().zip(s2.iter_mut()).zip(c) {
-            *a += x;
-            *b += x * x;
-        }
-    }
-    for ((a, b), &x) in s.iter_mut().zip(s2.iter_mut()).zip(chunks.remainder()) {
-        *a += x;
-        *b += x * x;
-    }
-    let (s, s2): (f64, f64) = (s.iter().sum(), s2.iter().sum());
+    let acc = lane_fold(w, (0.0, 0.0), |(s, s2), x| (s + x, s2 + x * x));
+    let s: f64 = acc.iter().map(|a| a.0).sum();
+    let s2: f64 = acc.iter().map(|a| a.1).sum();
     if s2 > 0.0 && s.is_finite() && s2.is_finite() {
         s * s / s2
     } else {
