@@ -97,17 +97,19 @@ impl Rollouts {
         }
     }
 
-    /// Rolls every sequence out from `start` through the surrogate (`table`: scratch of A rows).
-    /// Unless the predicted human responds to the robot's committed action (the Stackelberg
-    /// follower), the first predicted human action depends on the start alone, so it is
-    /// computed once and shared by every rollout.
+    /// Rolls every sequence out from `start` through the surrogate (`table`: scratch of A rows),
+    /// [`BLOCK`] rollouts side by side. Unless the predicted human responds to the robot's
+    /// committed action (the Stackelberg follower), the first predicted human action depends
+    /// on the start alone, so it is computed once and shared by every rollout.
     pub fn run(&mut self, start: &SurrogateState, surrogate: &Surrogate, table: &mut [Features]) {
         self.start = *start;
         let first =
             (!surrogate.responds_to_commitment()).then(|| surrogate.human_action(start, start.held, table));
-        for k in 0..self.k {
-            let out = self.slices(k);
-            pulp::Arch::new().dispatch(Roll {
+        let h = self.h;
+        for k in (0..self.k).step_by(BLOCK) {
+            let out = self.slices(k..(k + BLOCK).min(self.k));
+            pulp::Arch::new().dispatch(Roll::<BLOCK> {
+                horizon: h,
                 start,
                 surrogate,
                 out,
@@ -117,13 +119,15 @@ impl Rollouts {
         }
     }
 
-    /// [`Rollouts::run`] with the rollouts shared out over the rayon pool. The result is the
-    /// same as the sequential run (each rollout is a deterministic function of its sequence);
-    /// each worker allocates one A-row scratch table per batch, so use it for large K only.
+    /// [`Rollouts::run`] with the blocks of rollouts shared out over the rayon pool. The result
+    /// is the same as the sequential run (each rollout is a deterministic function of its
+    /// sequence); each worker allocates one A-row scratch table per batch, so use it for large
+    /// K only.
     pub fn run_parallel(&mut self, start: &SurrogateState, surrogate: &Surrogate) {
         use rayon::prelude::*;
         self.start = *start;
         let (h, start) = (self.h, self.start);
+        let chunk = h * BLOCK;
         let n_actions = surrogate.features().n_actions();
         let first = (!surrogate.responds_to_commitment()).then(|| {
             surrogate.human_action(
@@ -133,13 +137,13 @@ impl Rollouts {
             )
         });
         (
-            self.actions.par_chunks_mut(h),
-            self.human_actions.par_chunks_mut(h),
-            self.states.par_chunks_mut(h),
-            self.phi.par_chunks_mut(h),
-            self.b_y.par_chunks_mut(h),
-            self.z.par_chunks_mut(h),
-            self.interacting.par_chunks_mut(h),
+            self.actions.par_chunks_mut(chunk),
+            self.human_actions.par_chunks_mut(chunk),
+            self.states.par_chunks_mut(chunk),
+            self.phi.par_chunks_mut(chunk),
+            self.b_y.par_chunks_mut(chunk),
+            self.z.par_chunks_mut(chunk),
+            self.interacting.par_chunks_mut(chunk),
         )
             .into_par_iter()
             .for_each_init(
@@ -154,7 +158,8 @@ impl Rollouts {
                         z,
                         interacting,
                     };
-                    pulp::Arch::new().dispatch(Roll {
+                    pulp::Arch::new().dispatch(Roll::<BLOCK> {
+                        horizon: h,
                         start: &start,
                         surrogate,
                         out,
@@ -167,9 +172,10 @@ impl Rollouts {
 
     /// Rolls sequence `k` out from the stored start.
     pub fn run_one(&mut self, k: usize, surrogate: &Surrogate, table: &mut [Features]) {
-        let start = self.start;
-        let out = self.slices(k);
-        pulp::Arch::new().dispatch(Roll {
+        let (h, start) = (self.h, self.start);
+        let out = self.slices(k..k + 1);
+        pulp::Arch::new().dispatch(Roll::<1> {
+            horizon: h,
             start: &start,
             surrogate,
             out,
@@ -178,9 +184,9 @@ impl Rollouts {
         });
     }
 
-    /// Rollout `k`'s H entries of every array.
-    fn slices(&mut self, k: usize) -> RolloutSlices<'_> {
-        let r = k * self.h..(k + 1) * self.h;
+    /// The H entries of every array of the rollouts `ks`.
+    fn slices(&mut self, ks: std::ops::Range<usize>) -> RolloutSlices<'_> {
+        let r = ks.start * self.h..ks.end * self.h;
         RolloutSlices {
             actions: &mut self.actions[r.clone()],
             human: &mut self.human_actions[r.clone()],
@@ -193,7 +199,11 @@ impl Rollouts {
     }
 }
 
-/// One rollout's H entries of every array.
+/// Rollouts advanced side by side by [`Rollouts::run`]: the robot actions' preparation and
+/// both cars' physics of this many rollouts run in loops over them (two AVX2 vectors of f64).
+pub const BLOCK: usize = 8;
+
+/// The H entries of every array of n consecutive rollouts (rollout-major).
 struct RolloutSlices<'a> {
     actions: &'a mut [Control],
     human: &'a mut [Control],
@@ -204,11 +214,12 @@ struct RolloutSlices<'a> {
     interacting: &'a mut [bool],
 }
 
-/// One rollout to run under `pulp`'s dispatch, so the surrogate's loops (inlined into it)
-/// are compiled for the widest instruction set the CPU offers: `out.actions` rolled out from
-/// `start`, filling the rest of `out`; `first` is the surrogate's human action at `start`
-/// when already known; `table` is scratch of A rows.
-struct Roll<'a, 'o> {
+/// Up to L rollouts to run side by side under `pulp`'s dispatch, so the surrogate's loops
+/// (inlined into it) are compiled for the widest instruction set the CPU offers: `out.actions`
+/// rolled out from `start`, filling the rest of `out`; `first` is the surrogate's human action
+/// at `start` when already known; `table` is scratch of A rows.
+struct Roll<'a, 'o, const L: usize> {
+    horizon: usize,
     start: &'a SurrogateState,
     surrogate: &'a Surrogate,
     out: RolloutSlices<'o>,
@@ -216,51 +227,70 @@ struct Roll<'a, 'o> {
     first: Option<Control>,
 }
 
-impl pulp::WithSimd for Roll<'_, '_> {
+impl<const L: usize> pulp::WithSimd for Roll<'_, '_, L> {
     type Output = ();
 
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
         let Self {
+            horizon,
             start,
             surrogate,
             out,
             table,
             first,
         } = self;
-        roll(start, surrogate, out, table, first);
+        roll::<L>(horizon, start, surrogate, out, table, first);
     }
 }
 
-/// The body of [`Roll`].
+/// The body of [`Roll`]: the n ≤ L rollouts of `out` (`h` steps each), step by step in lockstep. Lanes n.. repeat rollout n − 1 and are not stored.
 #[inline(always)]
-fn roll(
+fn roll<const L: usize>(
+    h: usize,
     start: &SurrogateState,
     surrogate: &Surrogate,
     out: RolloutSlices<'_>,
     table: &mut [Features],
     first: Option<Control>,
 ) {
-    let mut s = *start;
+    let n = out.actions.len() / h.max(1);
+    if n == 0 {
+        return;
+    }
+    let mut s = [*start; L];
     // Each robot action is prepared once: for its own step, then as the action the human
     // sees at the next one.
-    let mut held = surrogate.world().robot.prepare(start.held);
-    for t in 0..out.actions.len() {
-        let a_r = surrogate.robot_action(out.actions[t]);
-        let step = match first {
-            Some(human) if t == 0 => surrogate.step_with_human_prepared(&s, &a_r, human),
-            _ => surrogate.step_prepared(&s, &held, &a_r, table),
+    let mut held = [surrogate.world().robot.prepare(start.held); L];
+    for t in 0..h {
+        let a_r = surrogate.robot_actions(&std::array::from_fn(|i| out.actions[i.min(n - 1) * h + t]));
+        let human: [Control; L] = match first {
+            Some(human) if t == 0 => [human; L],
+            _ => {
+                let mut human = [Control::default(); L];
+                for i in 0..n {
+                    human[i] = surrogate.human_action_given(&s[i], &held[i], &a_r[i], table);
+                }
+                for i in n..L {
+                    human[i] = human[n - 1];
+                }
+                human
+            }
         };
-        held = a_r.prepared;
-        // Store the clipped action actually applied.
-        out.actions[t] = step.next.held;
-        out.human[t] = step.human;
-        out.states[t] = step.next.state;
-        out.phi[t] = step.next.phi;
-        out.b_y[t] = step.next.b_y;
-        out.z[t] = [step.next.z[0], step.next.z[1]];
-        out.interacting[t] = step.interacting;
-        s = step.next;
+        let steps = surrogate.step_with_humans(&s, &a_r, &human);
+        for (i, step) in steps.iter().enumerate().take(n) {
+            let j = i * h + t;
+            // Store the clipped action actually applied.
+            out.actions[j] = step.next.held;
+            out.human[j] = step.human;
+            out.states[j] = step.next.state;
+            out.phi[j] = step.next.phi;
+            out.b_y[j] = step.next.b_y;
+            out.z[j] = [step.next.z[0], step.next.z[1]];
+            out.interacting[j] = step.interacting;
+        }
+        s = steps.map(|step| step.next);
+        held = a_r.map(|a| a.prepared);
     }
 }
 

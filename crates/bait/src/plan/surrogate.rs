@@ -161,11 +161,19 @@ impl Surrogate {
     /// ([`VehicleParams::prepare`](crate::sim::VehicleParams::prepare)).
     #[inline(always)]
     pub fn robot_action(&self, a_r: Control) -> RobotAction {
+        self.robot_actions(&[a_r])[0]
+    }
+
+    /// [`Surrogate::robot_action`] of L actions side by side (bit for bit the same; the
+    /// preparation's loops run over the lanes).
+    #[inline(always)]
+    pub fn robot_actions<const L: usize>(&self, a_r: &[Control; L]) -> [RobotAction; L] {
         let robot = &self.world().robot;
-        RobotAction {
-            control: robot.clip(a_r),
-            prepared: robot.prepare(a_r),
-        }
+        let prepared = robot.prepare_lanes(a_r);
+        std::array::from_fn(|i| RobotAction {
+            control: robot.clip(a_r[i]),
+            prepared: prepared[i],
+        })
     }
 
     /// The predicted human action at `s` when the robot commits to `a_r` at this step (step
@@ -232,27 +240,29 @@ impl Surrogate {
     #[inline]
     pub fn step(&self, s: &SurrogateState, a_r: Control, table: &mut [Features]) -> SurrogateStep {
         let held = self.world().robot.prepare(s.held);
-        self.step_prepared(s, &held, &self.robot_action(a_r), table)
+        let a_r = self.robot_action(a_r);
+        let human = self.human_action_given(s, &held, &a_r, table);
+        self.step_with_human_prepared(s, &a_r, human)
     }
 
-    /// [`Surrogate::step`] with the robot actions prepared: `held` is `s.held` prepared by the
-    /// robot car, `a_r` the step's action from [`Surrogate::robot_action`]. A rollout passes
-    /// the previous step's `a_r.prepared` as `held`, so each robot action is prepared once.
+    /// Step (i) with the robot actions prepared: `held` is `s.held` prepared by the robot car,
+    /// `a_r` the step's action from [`Surrogate::robot_action`]. The Boltzmann human responds
+    /// to `held`, the Stackelberg follower to `a_r`. A rollout passes the previous step's
+    /// `a_r.prepared` as `held`, so each robot action is prepared once.
     #[inline(always)]
-    pub fn step_prepared(
+    pub fn human_action_given(
         &self,
         s: &SurrogateState,
         held: &PreparedControl,
         a_r: &RobotAction,
         table: &mut [Features],
-    ) -> SurrogateStep {
+    ) -> Control {
         let seen = if self.responds_to_commitment() {
             &a_r.prepared
         } else {
             held
         };
-        let human = self.human_action_prepared(s, seen, table);
-        self.step_with_human_prepared(s, a_r, human)
+        self.human_action_prepared(s, seen, table)
     }
 
     /// Steps (ii)–(iii) with the human action of step (i) already known: `human` must be
@@ -272,21 +282,41 @@ impl Surrogate {
         a_r: &RobotAction,
         human: Control,
     ) -> SurrogateStep {
+        self.step_with_humans(&[*s], &[*a_r], &[human])[0]
+    }
+
+    /// [`Surrogate::step_with_human_prepared`] of L rollouts side by side (rollout i from
+    /// `s[i]` under `a_r[i]` and `human[i]`), bit for bit the result rollout by rollout: the
+    /// human actions' preparation and both cars' physics run in loops over the lanes, so they
+    /// vectorise; the latent update runs lane by lane.
+    #[inline(always)]
+    pub fn step_with_humans<const L: usize>(
+        &self,
+        s: &[SurrogateState; L],
+        a_r: &[RobotAction; L],
+        human: &[Control; L],
+    ) -> [SurrogateStep; L] {
         let world = self.world();
-        let after = world.propagate_prepared(&s.state, &a_r.prepared, &world.human.prepare(human));
-        let interacting = world.interacting(&after);
-        let (phi, b_y, z) = self.latent_step(s, &after, interacting);
-        SurrogateStep {
-            next: SurrogateState {
-                state: after,
-                held: a_r.control,
-                phi,
-                z,
-                b_y,
-            },
-            human,
-            interacting,
-        }
+        let after = world.propagate_prepared_lanes(
+            &s.map(|s| s.state),
+            &a_r.map(|a| a.prepared),
+            &world.human.prepare_lanes(human),
+        );
+        std::array::from_fn(|i| {
+            let interacting = world.interacting(&after[i]);
+            let (phi, b_y, z) = self.latent_step(&s[i], &after[i], interacting);
+            SurrogateStep {
+                next: SurrogateState {
+                    state: after[i],
+                    held: a_r[i].control,
+                    phi,
+                    z,
+                    b_y,
+                },
+                human: human[i],
+                interacting,
+            }
+        })
     }
 }
 

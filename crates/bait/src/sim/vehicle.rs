@@ -4,7 +4,7 @@
 //! θ′ = θ + ((v + v′)/l_r)·sin β·Δt/2; p′ = p + ((v + v′)/2)·Δt·[cos, sin]((θ + θ′)/2 + β),
 //! with l_r = l_f = L/2.
 
-use super::trig::{atan_branchless, sin_cos, sin_cos_branchless, tan, SIN_COS_LIMIT};
+use super::trig::{atan_branchless, sin_cos_branchless, tan_branchless, SIN_COS_LIMIT};
 use serde::{Deserialize, Serialize};
 
 /// Pose and speed of one car.
@@ -67,40 +67,52 @@ impl VehicleParams {
 
     /// The state-independent part of a step with `control`: the clipped control, the net
     /// acceleration u − friction, the slip angle β = atan(½·tan δ) and sin β (the branch-free
-    /// [`tan`], [`atan_branchless`] and [`sin_cos`] of [`super::trig`]).
+    /// [`tan`](super::trig::tan), [`atan_branchless`] and [`sin_cos`](super::trig::sin_cos) of [`super::trig`]).
     #[inline(always)]
     pub fn prepare(&self, control: Control) -> PreparedControl {
-        let c = self.clip(control);
-        let beta = atan_branchless(0.5 * tan(c.steer));
-        PreparedControl {
-            accel: c.accel - self.friction,
-            beta,
-            sin_beta: sin_cos(beta).0,
+        self.prepare_lanes(&[control])[0]
+    }
+
+    /// [`VehicleParams::prepare`] of L controls side by side: bit for bit the result of
+    /// `prepare` control by control, but the branch-free tangent, arctangent and sine run in
+    /// loops over the lanes, so they vectorise; a lane beyond [`SIN_COS_LIMIT`] (or NaN) is
+    /// repaired with the library's, as [`tan`](super::trig::tan) and [`sin_cos`](super::trig::sin_cos) do.
+    #[inline(always)]
+    pub fn prepare_lanes<const L: usize>(&self, controls: &[Control; L]) -> [PreparedControl; L] {
+        let c = controls.map(|c| self.clip(c));
+        let mut tan = [0.0; L];
+        for i in 0..L {
+            tan[i] = tan_branchless(c[i].steer);
         }
+        for i in 0..L {
+            if !(c[i].steer.abs() < SIN_COS_LIMIT) {
+                tan[i] = c[i].steer.tan();
+            }
+        }
+        let mut beta = [0.0; L];
+        for i in 0..L {
+            beta[i] = atan_branchless(0.5 * tan[i]);
+        }
+        let mut sin_beta = [0.0; L];
+        for i in 0..L {
+            sin_beta[i] = sin_cos_branchless(beta[i]).0;
+        }
+        for i in 0..L {
+            if !(beta[i].abs() < SIN_COS_LIMIT) {
+                sin_beta[i] = beta[i].sin_cos().0;
+            }
+        }
+        std::array::from_fn(|i| PreparedControl {
+            accel: c[i].accel - self.friction,
+            beta: beta[i],
+            sin_beta: sin_beta[i],
+        })
     }
 
     /// One kinematic-bicycle step of length `dt` (the control is clipped to the bounds first).
     #[inline]
     pub fn step(&self, s: VehicleState, control: Control, dt: f64) -> VehicleState {
-        self.step_prepared(s, &self.prepare(control), dt)
-    }
-
-    /// [`VehicleParams::step`] with the control prepared by [`VehicleParams::prepare`]
-    /// (identical result; a fixed action grid prepares its controls once).
-    #[inline]
-    pub fn step_prepared(&self, s: VehicleState, p: &PreparedControl, dt: f64) -> VehicleState {
-        let l_r = 0.5 * self.length;
-        let v_new = (s.v + p.accel * dt).clamp(self.v_min, self.v_max);
-        let theta_new = s.theta + ((s.v + v_new) / l_r) * p.sin_beta * dt / 2.0;
-        let dir = 0.5 * (s.theta + theta_new) + p.beta;
-        let dist = 0.5 * (s.v + v_new) * dt;
-        let (sin, cos) = sin_cos(dir);
-        VehicleState {
-            x: s.x + dist * cos,
-            y: s.y + dist * sin,
-            theta: theta_new,
-            v: v_new,
-        }
+        self.advance(s, control, dt, 1)
     }
 
     /// `substeps` equal steps covering `dt`.
@@ -109,8 +121,9 @@ impl VehicleParams {
         self.advance_prepared(s, &self.prepare(control), dt, substeps)
     }
 
-    /// [`VehicleParams::advance`] with a prepared control (identical result).
-    #[inline]
+    /// [`VehicleParams::advance`] with the control prepared by [`VehicleParams::prepare`]
+    /// (identical result; a fixed action grid prepares its controls once).
+    #[inline(always)]
     pub fn advance_prepared(
         &self,
         s: VehicleState,
@@ -118,28 +131,108 @@ impl VehicleParams {
         dt: f64,
         substeps: usize,
     ) -> VehicleState {
+        self.advance_prepared_lanes(&[s], &[*p], dt, substeps)[0]
+    }
+
+    /// [`VehicleParams::advance_prepared`] of L cars side by side, car i from `starts[i]` under
+    /// `controls[i]`: bit for bit the result car by car, with the loops over the lanes
+    /// ([`VehicleParams::advance_lanes`] for one start under many controls).
+    #[inline(always)]
+    pub fn advance_prepared_lanes<const L: usize>(
+        &self,
+        starts: &[VehicleState; L],
+        controls: &[PreparedControl; L],
+        dt: f64,
+        substeps: usize,
+    ) -> [VehicleState; L] {
+        let mut cars = CarLanes::<L>::default();
+        for (i, s) in starts.iter().enumerate() {
+            cars.set(i, *s);
+        }
+        let accel = controls.map(|p| p.accel);
+        let beta = controls.map(|p| p.beta);
+        let sin_beta = controls.map(|p| p.sin_beta);
         let h = dt / substeps as f64;
-        (0..substeps).fold(s, |st, _| self.step_prepared(st, p, h))
+        for _ in 0..substeps {
+            self.step_lanes(&mut cars, &accel, &beta, &sin_beta, h, L);
+        }
+        std::array::from_fn(|i| cars.get(i))
+    }
+
+    /// One step of length `h` of every lane of `cars` under its prepared control (β = atan(½·tan
+    /// δ) already in `beta`, `sin_beta`): v′ = clip(v + a·h), θ′ = θ + ((v + v′)/l_r)·sin β·h/2,
+    /// p′ = p + ((v + v′)/2)·h·[cos, sin]((θ + θ′)/2 + β). The loops run over all L lanes with
+    /// the branch-free sine and cosine, so they vectorise; a lane i < `repair` whose direction
+    /// is beyond [`SIN_COS_LIMIT`] (or NaN) is repaired with the library's, as
+    /// [`sin_cos`](super::trig::sin_cos) does.
+    #[inline(always)]
+    fn step_lanes<const L: usize>(
+        &self,
+        cars: &mut CarLanes<L>,
+        accel: &[f64; L],
+        beta: &[f64; L],
+        sin_beta: &[f64; L],
+        h: f64,
+        repair: usize,
+    ) {
+        let l_r = 0.5 * self.length;
+        let mut dir = [0.0; L];
+        let mut dist = [0.0; L];
+        let mut sin = [0.0; L];
+        let mut cos = [0.0; L];
+        for i in 0..L {
+            let (v, theta) = (cars.v[i], cars.theta[i]);
+            let v_new = (v + accel[i] * h).clamp(self.v_min, self.v_max);
+            let theta_new = theta + ((v + v_new) / l_r) * sin_beta[i] * h / 2.0;
+            dir[i] = 0.5 * (theta + theta_new) + beta[i];
+            dist[i] = 0.5 * (v + v_new) * h;
+            cars.theta[i] = theta_new;
+            cars.v[i] = v_new;
+        }
+        for i in 0..L {
+            (sin[i], cos[i]) = sin_cos_branchless(dir[i]);
+        }
+        for i in 0..repair.min(L) {
+            if dir[i].abs() < SIN_COS_LIMIT {
+                continue;
+            }
+            (sin[i], cos[i]) = dir[i].sin_cos();
+        }
+        for i in 0..L {
+            cars.x[i] += dist[i] * cos[i];
+            cars.y[i] += dist[i] * sin[i];
+        }
     }
 }
 
 /// Most cars [`VehicleParams::advance_lanes`] advances at once.
 pub const LANES: usize = 16;
 
-/// Up to [`LANES`] cars side by side, as a structure of arrays (lane i is one car).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct CarLanes {
+/// L cars side by side (by default [`LANES`]), as a structure of arrays (lane i is one car).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CarLanes<const L: usize = LANES> {
     /// Longitudinal positions (m).
-    pub x: [f64; LANES],
+    pub x: [f64; L],
     /// Lateral positions (m).
-    pub y: [f64; LANES],
+    pub y: [f64; L],
     /// Headings (rad).
-    pub theta: [f64; LANES],
+    pub theta: [f64; L],
     /// Speeds (m/s).
-    pub v: [f64; LANES],
+    pub v: [f64; L],
 }
 
-impl CarLanes {
+impl<const L: usize> Default for CarLanes<L> {
+    fn default() -> Self {
+        Self {
+            x: [0.0; L],
+            y: [0.0; L],
+            theta: [0.0; L],
+            v: [0.0; L],
+        }
+    }
+}
+
+impl<const L: usize> CarLanes<L> {
     /// Puts `car` into lane `i`.
     #[inline(always)]
     pub fn set(&mut self, i: usize, car: VehicleState) {
@@ -217,39 +310,12 @@ impl VehicleParams {
         };
         let (accel, beta, sin_beta) = (pad(accel), pad(beta), pad(sin_beta));
         let h = dt / substeps as f64;
-        let l_r = 0.5 * self.length;
         out.x.fill(start.x);
         out.y.fill(start.y);
         out.theta.fill(start.theta);
         out.v.fill(start.v);
-        let mut dir = [0.0; LANES];
-        let mut dist = [0.0; LANES];
-        let mut sin = [0.0; LANES];
-        let mut cos = [0.0; LANES];
         for _ in 0..substeps {
-            // step_prepared, lane by lane.
-            for i in 0..LANES {
-                let (v, theta) = (out.v[i], out.theta[i]);
-                let v_new = (v + accel[i] * h).clamp(self.v_min, self.v_max);
-                let theta_new = theta + ((v + v_new) / l_r) * sin_beta[i] * h / 2.0;
-                dir[i] = 0.5 * (theta + theta_new) + beta[i];
-                dist[i] = 0.5 * (v + v_new) * h;
-                out.theta[i] = theta_new;
-                out.v[i] = v_new;
-            }
-            for i in 0..LANES {
-                (sin[i], cos[i]) = sin_cos_branchless(dir[i]);
-            }
-            for i in 0..n {
-                if dir[i].abs() < SIN_COS_LIMIT {
-                    continue;
-                }
-                (sin[i], cos[i]) = dir[i].sin_cos();
-            }
-            for i in 0..LANES {
-                out.x[i] += dist[i] * cos[i];
-                out.y[i] += dist[i] * sin[i];
-            }
+            self.step_lanes(out, &accel, &beta, &sin_beta, h, n);
         }
     }
 }

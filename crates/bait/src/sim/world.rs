@@ -180,14 +180,29 @@ impl World {
         robot: &PreparedControl,
         human: &PreparedControl,
     ) -> JointState {
-        JointState {
-            robot: self
-                .robot
-                .advance_prepared(s.robot, robot, self.dt, self.substeps),
-            human: self
-                .human
-                .advance_prepared(s.human, human, self.dt, self.substeps),
-        }
+        self.propagate_prepared_lanes(&[*s], &[*robot], &[*human])[0]
+    }
+
+    /// [`World::propagate_prepared`] of L joint states side by side (state i under `robot[i]`
+    /// and `human[i]`), bit for bit the result state by state
+    /// ([`VehicleParams::advance_prepared_lanes`]).
+    #[inline(always)]
+    pub fn propagate_prepared_lanes<const L: usize>(
+        &self,
+        s: &[JointState; L],
+        robot: &[PreparedControl; L],
+        human: &[PreparedControl; L],
+    ) -> [JointState; L] {
+        let robots = self
+            .robot
+            .advance_prepared_lanes(&s.map(|s| s.robot), robot, self.dt, self.substeps);
+        let humans = self
+            .human
+            .advance_prepared_lanes(&s.map(|s| s.human), human, self.dt, self.substeps);
+        std::array::from_fn(|i| JointState {
+            robot: robots[i],
+            human: humans[i],
+        })
     }
 
     /// Whether the two footprints overlap.
