@@ -178,7 +178,7 @@ proptest! {
             *a = Control::new(d, u);
         }
         let sequences: Vec<Vec<Control>> = (0..k).map(|i| ro.sequence(i).to_vec()).collect();
-        let mut table = vec![[0.0; 5]; sur.features().n_actions()];
+        let mut table = bait::human::features::FeatureTable::new(sur.features().n_actions());
         ro.run(&start, &sur, &mut table);
         let mut par = Rollouts::new(k, h);
         par.actions.clone_from(&sequences.concat());

@@ -4,6 +4,7 @@
 //! what it produced.
 
 use bait::filter::Posterior;
+use bait::human::features::FeatureTable;
 use bait::human::latent::{clamp_phi, ou_step, sigmoid, z_target};
 use bait::human::policy::{best_response, expected_action, full_z};
 use bait::human::FeatureModel;
@@ -48,7 +49,7 @@ fn surrogate_rollout_matches_the_equations_step_by_step() {
     let seq = sequence();
     let mut ro = Rollouts::new(1, seq.len());
     ro.sequence_mut(0).copy_from_slice(&seq);
-    let mut table = vec![[0.0; 5]; features.n_actions()];
+    let mut table = FeatureTable::new(features.n_actions());
     ro.start = start;
     ro.run_one(0, &surrogate, &mut table);
 
@@ -56,7 +57,7 @@ fn surrogate_rollout_matches_the_equations_step_by_step() {
     let (mut s, mut held, mut phi, mut b_y, mut z) = (s0, held0, posterior.phi, posterior.b_y, posterior.z);
     for (t, &a) in seq.iter().enumerate() {
         // (i) expected Boltzmann action under ẑ^t, the human seeing a_R^{t−1}.
-        let tab = features.table(&s, held);
+        let tab = FeatureTable::from_rows(&features.table(&s, held));
         let a_h = expected_action(&tab, features.actions(), &z, h.eta);
         // (ii) joint physics step.
         let next = world.propagate(&s, a, a_h);
@@ -139,10 +140,10 @@ fn best_responder_plays_the_argmin_of_its_fixed_weights() {
     let mut ro = Rollouts::new(1, seq.len());
     ro.sequence_mut(0).copy_from_slice(&seq);
     ro.start = start;
-    ro.run_one(0, &surrogate, &mut vec![[0.0; 5]; features.n_actions()]);
+    ro.run_one(0, &surrogate, &mut FeatureTable::new(features.n_actions()));
     let (mut s, mut held) = (s0, Control::default());
     for (t, &a) in seq.iter().enumerate() {
-        let a_h = features.actions()[best_response(&features.table(&s, held), &z)];
+        let a_h = features.actions()[best_response(&FeatureTable::from_rows(&features.table(&s, held)), &z)];
         assert_eq!(ro.human_actions[ro.idx(0, t)], a_h, "step {t}");
         s = world.propagate(&s, a, a_h);
         held = a;

@@ -179,6 +179,7 @@ impl Controller for Stackelberg {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::human::features::FeatureTable;
     use crate::human::policy::best_response;
     use crate::plan::Surrogate;
 
@@ -212,14 +213,19 @@ mod tests {
                 b_y: 0.5,
             },
         );
-        let mut table = vec![[0.0; crate::human::N_FEATURES]; sur.features().n_actions()];
-        let held = sur.features().actions()[best_response(&sur.features().table(&state, start.held), &z)];
+        let mut table = FeatureTable::new(sur.features().n_actions());
+        let held = sur.features().actions()[best_response(
+            &FeatureTable::from_rows(&sur.features().table(&state, start.held)),
+            &z,
+        )];
         let mut differs = false;
         for &(steer, accel) in &[(-0.5, -0.5), (-0.5, 0.5), (0.5, -0.5), (0.0, -0.5)] {
             let committed = Control::new(steer, accel);
             let step = sur.step(&start, committed, &mut table);
-            let expected =
-                sur.features().actions()[best_response(&sur.features().table(&state, committed), &z)];
+            let expected = sur.features().actions()[best_response(
+                &FeatureTable::from_rows(&sur.features().table(&state, committed)),
+                &z,
+            )];
             assert_eq!(step.human, expected, "committed {committed:?}");
             differs |= step.human != held;
         }

@@ -3,7 +3,7 @@
 //! expected Boltzmann action and the noise-free OU step. The planner keeps its own surrogate.
 
 use super::Posterior;
-use crate::human::features::{FeatureModel, Features, N_FEATURES};
+use crate::human::features::{FeatureModel, FeatureTable};
 use crate::human::latent::{clamp_phi, ou_step, z_target};
 use crate::human::policy::{expected_action, full_z};
 use crate::human::HumanModelConfig;
@@ -26,7 +26,7 @@ use crate::sim::{Control, JointState};
 /// predictions); allocates only in [`TrajectoryPredictor::new`].
 #[derive(Debug, Clone)]
 pub struct TrajectoryPredictor {
-    table: Vec<Features>,
+    table: FeatureTable,
     out: Vec<JointState>,
 }
 
@@ -34,7 +34,7 @@ impl TrajectoryPredictor {
     /// Buffers for `horizon` predicted steps over a grid of `n_actions` actions.
     pub fn new(n_actions: usize, horizon: usize) -> Self {
         Self {
-            table: vec![[0.0; N_FEATURES]; n_actions],
+            table: FeatureTable::new(n_actions),
             out: vec![JointState::default(); horizon],
         }
     }
@@ -50,8 +50,8 @@ impl TrajectoryPredictor {
         robot_plan: &[Control],
     ) -> &[JointState] {
         let world = features.world();
-        if self.table.len() != features.n_actions() {
-            self.table = vec![[0.0; N_FEATURES]; features.n_actions()];
+        if self.table.n_actions() != features.n_actions() {
+            self.table = FeatureTable::new(features.n_actions());
         }
         let target = z_target(clamp_phi(posterior.phi), human.z_cons, human.z_aggr);
         let fixed = [posterior.z[2], posterior.z[3], posterior.z[4]];
@@ -65,7 +65,7 @@ impl TrajectoryPredictor {
                 .copied()
                 .unwrap_or(robot_held);
             z = ou_step(z, target, human.alpha_ou, 0.0, [0.0; 2]);
-            features.table_into(&s, seen, &mut self.table);
+            features.lane_table_into(&s, &world.robot.prepare(seen), &mut self.table);
             let a_h = expected_action(&self.table, features.actions(), &full_z(z, fixed), human.eta);
             s = world.propagate(&s, a_r, a_h);
             *o = s;
@@ -112,7 +112,7 @@ mod tests {
         let seen = [held, plan[0], plan[1], plan[1]];
         for k in 0..4 {
             z = [z[0] + 0.5 * (tgt[0] - z[0]), z[1] + 0.5 * (tgt[1] - z[1])];
-            let table = fm.table(&s, seen[k]);
+            let table = FeatureTable::from_rows(&fm.table(&s, seen[k]));
             let a_h = expected_action(&table, fm.actions(), &full_z(z, human.z_fixed), human.eta);
             s = fm.world().propagate(&s, robot[k], a_h);
             assert!((out[k].human.x - s.human.x).abs() < 1e-12 && (out[k].human.y - s.human.y).abs() < 1e-12);

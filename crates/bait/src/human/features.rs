@@ -13,7 +13,7 @@ use super::policy::exp_branchless;
 use super::HumanModelConfig;
 use crate::sim::collision::{OrientedBox, OrientedRect};
 use crate::sim::vehicle::{CarLanes, PreparedControl, PreparedGrid, LANES};
-use crate::sim::{Control, JointState, World};
+use crate::sim::{Control, JointState, VehicleState, World};
 
 /// Number of features d_z *\[paper: 5\]*.
 pub const N_FEATURES: usize = 5;
@@ -27,6 +27,70 @@ pub type Features = [f64; N_FEATURES];
 
 /// Actions per block of [`FeatureModel::table_into`] (the human cars advanced side by side).
 const TABLE_CHUNK: usize = LANES;
+
+/// The features of up to [`LANES`] grid actions as a structure of arrays: `lanes[k][i]` is
+/// feature k of the block's action i.
+pub type FeatureLanes = [[f64; LANES]; N_FEATURES];
+
+/// The A × 5 feature table of one state in blocks of [`LANES`] actions, as structures of
+/// arrays ([`FeatureLanes`]), so that a policy over it runs in loops over the actions that
+/// vectorise. Lanes past the last action of the last block hold values to be ignored (and
+/// tables compare equal when their rows do).
+#[derive(Debug, Clone)]
+pub struct FeatureTable {
+    blocks: Vec<FeatureLanes>,
+    n_actions: usize,
+}
+
+impl PartialEq for FeatureTable {
+    fn eq(&self, other: &Self) -> bool {
+        self.n_actions == other.n_actions && (0..self.n_actions).all(|a| self.row(a) == other.row(a))
+    }
+}
+
+impl FeatureTable {
+    /// Zeroed storage for `n_actions` grid actions.
+    pub fn new(n_actions: usize) -> Self {
+        Self {
+            blocks: vec![[[0.0; LANES]; N_FEATURES]; n_actions.div_ceil(LANES)],
+            n_actions,
+        }
+    }
+
+    /// The table of the feature rows `rows` (row a: grid action a).
+    pub fn from_rows(rows: &[Features]) -> Self {
+        let mut table = Self::new(rows.len());
+        for (a, row) in rows.iter().enumerate() {
+            for (k, f) in row.iter().enumerate() {
+                table.blocks[a / LANES][k][a % LANES] = *f;
+            }
+        }
+        table
+    }
+
+    /// Number of grid actions A.
+    #[inline]
+    pub fn n_actions(&self) -> usize {
+        self.n_actions
+    }
+
+    /// The blocks with the number of actions each holds (`LANES`, the last one possibly fewer).
+    #[inline(always)]
+    pub fn blocks(&self) -> impl Iterator<Item = (&FeatureLanes, usize)> + '_ {
+        let a = self.n_actions;
+        self.blocks
+            .iter()
+            .enumerate()
+            .map(move |(b, lanes)| (lanes, (a - b * LANES).min(LANES)))
+    }
+
+    /// The feature row r̄ of grid action `a` (< A).
+    #[inline]
+    pub fn row(&self, a: usize) -> Features {
+        let lanes = &self.blocks[a / LANES];
+        std::array::from_fn(|k| lanes[k][a % LANES])
+    }
+}
 
 /// The feature map and the human action grid.
 #[derive(Debug, Clone, PartialEq)]
@@ -115,29 +179,27 @@ impl FeatureModel {
         let mut human = CarLanes::default();
         human.set(0, next.human);
         let steering = [(a_h.steer / w.human.steer_max).powi(2)];
-        let mut row = [[0.0; N_FEATURES]];
-        self.rows_into(s, &next.robot, &robot_box, &human, &steering, &mut row);
-        row[0]
+        let mut lanes = [[0.0; LANES]; N_FEATURES];
+        self.lanes_into(s, &next.robot, &robot_box, &human, &steering, &mut lanes);
+        std::array::from_fn(|k| lanes[k][0])
     }
 
-    /// The feature rows of n ≤ [`LANES`] human cars (`humans`, lane i < n reached from `s` by the
+    /// The features of n ≤ [`LANES`] human cars (`humans`, lane i < n reached from `s` by the
     /// action whose steering feature is `steering[i]`) against one robot car on the next
-    /// state (`robot_next`, its footprint `robot_box`), into `rows` (length n). The lanes go
-    /// through as a structure of arrays: the barrier's gaps, exponents and exponentials in
-    /// loops of their own that vectorise, the footprint overlap test (with its early exit) in
-    /// the loop that writes the rows.
+    /// state (`robot_next`, its footprint `robot_box`), into the lanes of `out`. Every loop
+    /// but the footprint overlap test (reached only by the lanes within reach) runs over all
+    /// [`LANES`] lanes, so it vectorises; lanes n.. hold values to be ignored.
     #[inline(always)]
-    fn rows_into(
+    fn lanes_into(
         &self,
         s: &JointState,
-        robot_next: &crate::sim::VehicleState,
+        robot_next: &VehicleState,
         robot_box: &OrientedBox,
         humans: &CarLanes,
         steering: &[f64],
-        rows: &mut [Features],
+        out: &mut FeatureLanes,
     ) {
-        let n = rows.len().min(LANES);
-        let (rows, steering) = (&mut rows[..n], &steering[..n]);
+        let n = steering.len().min(LANES);
         let w = &self.world;
         let hp = &w.human;
         let progress_scale = hp.v_max * w.dt;
@@ -146,8 +208,6 @@ impl FeatureModel {
         let half_lane = 0.5 * w.road.lane_width;
         // The safety barrier before its exponential: bumper-to-bumper gap (m, ≥ 0), whether
         // the footprints overlap laterally, and −gap/ℓ (overlapping) or −gap/ℓ_far.
-        // Over all LANES lanes (lanes n.. are ignored): a constant trip count vectorises
-        // without a scalar remainder.
         let mut gap = [0.0; LANES];
         let mut overlapping = [false; LANES];
         let mut e = [0.0; LANES];
@@ -170,30 +230,43 @@ impl FeatureModel {
         for x in e.iter_mut() {
             *x = exp_branchless(*x);
         }
-        for (i, row) in rows.iter_mut().enumerate() {
-            let collides = reach[i] && robot_box.reached_car_overlaps(&humans.get(i), hp.length, hp.width);
-            *row = [
-                -(humans.x[i] - s.human.x) / progress_scale,
-                self.safety(collides, overlapping[i], gap[i], e[i]),
-                ((humans.y[i] - w.road.human_lane_y) / half_lane).powi(2),
-                (humans.theta[i] / self.heading_scale).powi(2),
-                steering[i],
-            ];
+        let [progress, safety, lane, heading, steer] = out;
+        for (p, x) in progress.iter_mut().zip(&humans.x) {
+            *p = -(x - s.human.x) / progress_scale;
         }
+        for i in 0..LANES {
+            safety[i] = self.barrier(overlapping[i], gap[i], e[i]);
+        }
+        // A collision takes the barrier's full height; the separating-axis test runs only for
+        // the lanes within reach.
+        for i in 0..n {
+            if reach[i] && robot_box.reached_car_overlaps(&humans.get(i), hp.length, hp.width) {
+                safety[i] = 1.0 + self.safety_collision;
+            }
+        }
+        for (l, y) in lane.iter_mut().zip(&humans.y) {
+            *l = ((y - w.road.human_lane_y) / half_lane).powi(2);
+        }
+        for (h, theta) in heading.iter_mut().zip(&humans.theta) {
+            *h = (theta / self.heading_scale).powi(2);
+        }
+        steer[..n].copy_from_slice(&steering[..n]);
+        steer[n..].fill(0.0);
     }
 
-    /// The safety feature from the overlap test, the barrier (lateral overlap, gap) and `e` =
-    /// its exponential: the barrier's full height on a collision, exp(−gap/ℓ) plus the linear
-    /// collision barrier while the footprints overlap laterally, the far-field term
-    /// w_far·exp(−gap/ℓ_far) otherwise.
+    /// The safety feature of a step without a collision, from the barrier (lateral overlap,
+    /// gap) and `e` = its exponential: exp(−gap/ℓ) plus the linear collision barrier while
+    /// the footprints overlap laterally, the far-field term w_far·exp(−gap/ℓ_far) otherwise
+    /// (a collision takes the barrier's full height, 1 + the collision barrier's). Both cases
+    /// are evaluated and one selected, so a loop over lanes vectorises.
     #[inline(always)]
-    fn safety(&self, collides: bool, overlapping: bool, gap: f64, e: f64) -> f64 {
-        if collides {
-            1.0 + self.safety_collision
-        } else if overlapping {
-            e + self.safety_collision * (1.0 - gap / self.safety_min_gap).max(0.0)
+    fn barrier(&self, overlapping: bool, gap: f64, e: f64) -> f64 {
+        let near = e + self.safety_collision * (1.0 - gap / self.safety_min_gap).max(0.0);
+        let far = self.safety_far_weight * e;
+        if overlapping {
+            near
         } else {
-            self.safety_far_weight * e
+            far
         }
     }
 
@@ -213,27 +286,69 @@ impl FeatureModel {
 
     /// [`FeatureModel::table_into`] with the robot's held action prepared by
     /// [`VehicleParams::prepare`](crate::sim::VehicleParams::prepare) of the robot car
-    /// (identical result; a rollout prepares each robot action once, for its own step and as
-    /// the action the human sees at the next).
+    /// (identical result).
     #[inline(always)]
     pub fn table_into_prepared(&self, s: &JointState, a_r: &PreparedControl, out: &mut [Features]) {
         debug_assert_eq!(out.len(), self.actions.len());
+        let (robot_next, robot_box) = self.robot_after(s, a_r);
+        let mut lanes = [[0.0; LANES]; N_FEATURES];
+        for (b, rows) in out.chunks_mut(TABLE_CHUNK).enumerate() {
+            self.block_into(s, &robot_next, &robot_box, b, &mut lanes);
+            for (i, row) in rows.iter_mut().enumerate() {
+                *row = std::array::from_fn(|k| lanes[k][i]);
+            }
+        }
+    }
+
+    /// The feature table of state `s` with the robot's held action prepared as in
+    /// [`FeatureModel::table_into_prepared`], in blocks of lanes (`out` made for A actions):
+    /// the layout the planner's policies read. A rollout prepares each robot action once, for
+    /// its own step and as the action the human sees at the next.
+    #[inline(always)]
+    pub fn lane_table_into(&self, s: &JointState, a_r: &PreparedControl, out: &mut FeatureTable) {
+        debug_assert_eq!(out.n_actions, self.actions.len());
+        let (robot_next, robot_box) = self.robot_after(s, a_r);
+        for (b, lanes) in out.blocks.iter_mut().enumerate() {
+            self.block_into(s, &robot_next, &robot_box, b, lanes);
+        }
+    }
+
+    /// The robot car after the step from `s` under its held action `a_r`, and its footprint.
+    #[inline(always)]
+    fn robot_after(&self, s: &JointState, a_r: &PreparedControl) -> (VehicleState, OrientedBox) {
         let w = &self.world;
         let robot_next = w.robot.advance_prepared(s.robot, a_r, w.dt, w.substeps);
-        let robot_box = OrientedBox::of_car(&robot_next, w.robot.length, w.robot.width);
-        let mut humans = CarLanes::default();
+        (
+            robot_next,
+            OrientedBox::of_car(&robot_next, w.robot.length, w.robot.width),
+        )
+    }
+
+    /// Block `b` of the feature table (grid actions b·[`LANES`] …) of state `s` into `lanes`,
+    /// the robot car after the step being `robot_next` with footprint `robot_box`.
+    #[inline(always)]
+    fn block_into(
+        &self,
+        s: &JointState,
+        robot_next: &VehicleState,
+        robot_box: &OrientedBox,
+        b: usize,
+        lanes: &mut FeatureLanes,
+    ) {
+        let w = &self.world;
+        let r = b * TABLE_CHUNK..((b + 1) * TABLE_CHUNK).min(self.actions.len());
         let p = &self.prepared;
-        for ((((rows, accel), beta), sin_beta), steering) in out
-            .chunks_mut(TABLE_CHUNK)
-            .zip(p.accel.chunks(TABLE_CHUNK))
-            .zip(p.beta.chunks(TABLE_CHUNK))
-            .zip(p.sin_beta.chunks(TABLE_CHUNK))
-            .zip(self.steering.chunks(TABLE_CHUNK))
-        {
-            w.human
-                .advance_lanes(s.human, accel, beta, sin_beta, w.dt, w.substeps, &mut humans);
-            self.rows_into(s, &robot_next, &robot_box, &humans, steering, rows);
-        }
+        let mut humans = CarLanes::default();
+        w.human.advance_lanes(
+            s.human,
+            &p.accel[r.clone()],
+            &p.beta[r.clone()],
+            &p.sin_beta[r.clone()],
+            w.dt,
+            w.substeps,
+            &mut humans,
+        );
+        self.lanes_into(s, robot_next, robot_box, &humans, &self.steering[r], lanes);
     }
 
     /// A freshly allocated feature table (convenience for tests and tools).
@@ -278,6 +393,30 @@ mod tests {
         assert!(fast[PROGRESS] < slow[PROGRESS]);
         assert!(fast[SAFETY] > slow[SAFETY]);
         assert!(slow[PROGRESS] >= -1.0 && fast[PROGRESS] >= -1.0);
+    }
+
+    #[test]
+    fn lane_table_holds_the_rows_of_the_table_over_two_blocks() {
+        let cfg = HumanModelConfig {
+            steer_grid: vec![-0.5, -0.25, 0.0, 0.25, 0.5],
+            ..HumanModelConfig::default()
+        };
+        let m = FeatureModel::new(&World::new(&WorldConfig::default()), &cfg);
+        assert!(m.n_actions() > LANES && !m.n_actions().is_multiple_of(LANES));
+        let held = Control::new(0.2, -0.1);
+        // Far apart, then the robot cutting in just ahead (barrier, overlaps).
+        for (x, y) in [(30.0, 10.0), (9.0, 2.5), (5.0, 0.5)] {
+            let mut s = m.world().reset();
+            s.robot.x = x;
+            s.robot.y = y;
+            let mut lanes = FeatureTable::new(m.n_actions());
+            m.lane_table_into(&s, &m.world().robot.prepare(held), &mut lanes);
+            for (a, row) in m.table(&s, held).iter().enumerate() {
+                assert_eq!(lanes.row(a), *row, "{x} {y} {a}");
+                assert_eq!(*row, m.features(&s, held, m.actions()[a]), "{x} {y} {a}");
+            }
+            assert_eq!(FeatureTable::from_rows(&m.table(&s, held)), lanes);
+        }
     }
 
     #[test]

@@ -1,7 +1,8 @@
 //! The Boltzmann human policy π_H(a | s, z) ∝ exp(−η·zᵀ r̄(s, a_R, a)) (eq. boltzmann_policy):
 //! log-probabilities by log-sum-exp, the expected action, and sampling.
 
-use super::features::{Features, N_FEATURES, PROGRESS, SAFETY};
+use super::features::{FeatureLanes, FeatureTable, Features, N_FEATURES, PROGRESS, SAFETY};
+use crate::sim::vehicle::LANES;
 use crate::sim::Control;
 use rand::Rng;
 
@@ -195,9 +196,6 @@ pub fn ln_fused(x: f64) -> f64 {
     ln_special_values(x, y)
 }
 
-/// Actions per block of [`expected_action`].
-pub const EXPECTATION_CHUNK: usize = 16;
-
 /// The full 5-vector z from the two adapted weights and the three fixed ones.
 #[inline]
 pub fn full_z(adapted: [f64; 2], fixed: [f64; 3]) -> [f64; N_FEATURES] {
@@ -263,38 +261,61 @@ pub fn log_prob_of(rows: &[SplitRow], observed: usize, z: [f64; 2], eta: f64) ->
     rows[observed].logit(z, eta) - m - s.ln()
 }
 
+/// The costs zᵀ r̄ of the [`LANES`] actions of one block, each summed over the features in
+/// order (the sum of [`logit`]).
+#[inline(always)]
+fn block_costs(lanes: &FeatureLanes, z: &[f64; N_FEATURES]) -> [f64; LANES] {
+    let mut c = [-0.0; LANES];
+    for (f, w) in lanes.iter().zip(z) {
+        for (ci, fi) in c.iter_mut().zip(f) {
+            *ci += fi * w;
+        }
+    }
+    c
+}
+
 /// The expected action Σ_a π(a)·a (a deterministic surrogate of the human). NaN logits get
 /// no weight; if no action has a usable weight (every logit −∞ or NaN) the uniform policy's
 /// mean action is returned, so the result is always finite for a finite grid.
 ///
-/// The weights exp(l_a − max l) are evaluated [`EXPECTATION_CHUNK`] actions at a time with
-/// [`exp_branchless`], always over the whole chunk (a loop of constant trip count that
-/// vectorises without a scalar remainder; lanes past the last action are ignored); the sums
-/// run over the actions in order. The logits of the first chunk (every logit, for A ≤
-/// [`EXPECTATION_CHUNK`]) are computed once, in the pass that finds their maximum.
+/// The logits, their maximum and the weights exp(l_a − max l) ([`exp_branchless`]) are
+/// evaluated a block of [`LANES`] actions at a time, always over the whole block (loops of
+/// constant trip count that vectorise; lanes past the last action are ignored); the sums
+/// run over the actions in order. The logits of the first block (every logit, for A ≤
+/// [`LANES`]) are computed once, in the pass that finds their maximum.
 #[inline(always)]
-pub fn expected_action(table: &[Features], actions: &[Control], z: &[f64; N_FEATURES], eta: f64) -> Control {
-    let mut w = [0.0; EXPECTATION_CHUNK];
+pub fn expected_action(
+    table: &FeatureTable,
+    actions: &[Control],
+    z: &[f64; N_FEATURES],
+    eta: f64,
+) -> Control {
+    let logits = |lanes: &FeatureLanes| block_costs(lanes, z).map(|c| -eta * c);
+    let mut first = [f64::NEG_INFINITY; LANES];
     let mut m = f64::NEG_INFINITY;
-    for (i, row) in table.iter().enumerate() {
-        let l = logit(row, z, eta);
-        if let Some(wi) = w.get_mut(i) {
-            *wi = l;
+    for (b, (lanes, n)) in table.blocks().enumerate() {
+        let mut l = logits(lanes);
+        for li in &mut l[n..] {
+            *li = f64::NEG_INFINITY;
         }
-        // `f64::max` ignores a NaN operand, so NaN logits never become the maximum.
-        m = m.max(l);
-    }
-    let (mut total, mut steer, mut accel) = (0.0, 0.0, 0.0);
-    for (chunk, (rows, acts)) in table
-        .chunks(EXPECTATION_CHUNK)
-        .zip(actions.chunks(EXPECTATION_CHUNK))
-        .enumerate()
-    {
-        if chunk > 0 {
-            for (wi, row) in w.iter_mut().zip(rows) {
-                *wi = logit(row, z, eta);
+        // `f64::max` ignores a NaN operand, so NaN logits never become the maximum; the
+        // maximum of the block by halving (the order does not change it).
+        let mut half = l;
+        let mut width = LANES;
+        while width > 1 {
+            width /= 2;
+            for i in 0..width {
+                half[i] = half[i].max(half[i + width]);
             }
         }
+        m = m.max(half[0]);
+        if b == 0 {
+            first = l;
+        }
+    }
+    let (mut total, mut steer, mut accel) = (0.0, 0.0, 0.0);
+    for (b, ((lanes, _), acts)) in table.blocks().zip(actions.chunks(LANES)).enumerate() {
+        let mut w = if b == 0 { first } else { logits(lanes) };
         for wi in w.iter_mut() {
             *wi = exp_branchless(*wi - m);
         }
@@ -318,15 +339,18 @@ pub fn expected_action(table: &[Features], actions: &[Control], z: &[f64; N_FEAT
     }
 }
 
-/// The grid action minimising zᵀ r̄ (a best responder; ties go to the first).
-pub fn best_response(table: &[Features], z: &[f64; N_FEATURES]) -> usize {
+/// The grid action minimising zᵀ r̄ (a best responder; ties go to the first, NaN costs
+/// never win).
+#[inline(always)]
+pub fn best_response(table: &FeatureTable, z: &[f64; N_FEATURES]) -> usize {
     let mut best = 0;
     let mut best_cost = f64::INFINITY;
-    for (i, row) in table.iter().enumerate() {
-        let c: f64 = row.iter().zip(z).map(|(f, w)| f * w).sum();
-        if c < best_cost {
-            best = i;
-            best_cost = c;
+    for (b, (lanes, n)) in table.blocks().enumerate() {
+        for (i, &c) in block_costs(lanes, z).iter().enumerate().take(n) {
+            if c < best_cost {
+                best = b * LANES + i;
+                best_cost = c;
+            }
         }
     }
     best
@@ -471,7 +495,7 @@ mod tests {
             let se = (p * (1.0 - p) / n as f64).sqrt();
             assert!(((*c as f64 / n as f64) - p).abs() < 5.0 * se, "{c} vs {p}");
         }
-        assert_eq!(best_response(&table, &z), 0);
+        assert_eq!(best_response(&FeatureTable::from_rows(&table), &z), 0);
     }
 
     #[test]
@@ -479,11 +503,39 @@ mod tests {
         let table = vec![[0.0; 5], [1.0, 0.0, 0.0, 0.0, 0.0]];
         let actions = [Control::new(0.0, -0.5), Control::new(0.1, 0.5)];
         for z in [[f64::NAN; 5], [f64::INFINITY, 0.0, 0.0, 0.0, 0.0]] {
-            let e = expected_action(&table, &actions, &z, 1.0);
+            let e = expected_action(&FeatureTable::from_rows(&table), &actions, &z, 1.0);
             assert!(e.steer.is_finite() && e.accel.is_finite(), "{e:?}");
         }
-        let nan = expected_action(&table, &actions, &[f64::NAN; 5], 1.0);
+        let nan = expected_action(&FeatureTable::from_rows(&table), &actions, &[f64::NAN; 5], 1.0);
         assert_eq!(nan, Control::new(0.05, 0.0));
+    }
+
+    #[test]
+    fn policies_over_two_blocks_match_the_textbook_formulas() {
+        use rand::Rng;
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for n in [1, 15, 16, 17, 40] {
+            let rows: Vec<Features> = (0..n)
+                .map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.5)))
+                .collect();
+            let actions: Vec<Control> = (0..n)
+                .map(|_| Control::new(rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5)))
+                .collect();
+            let z = [1.3, 0.7, 1.0, 1.0, 0.1];
+            let table = FeatureTable::from_rows(&rows);
+            let cost = |r: &Features| r.iter().zip(&z).map(|(f, w)| f * w).sum::<f64>();
+            let w: Vec<f64> = rows.iter().map(|r| (-2.0 * cost(r)).exp()).collect();
+            let total: f64 = w.iter().sum();
+            let want_steer = w.iter().zip(&actions).map(|(w, a)| w * a.steer).sum::<f64>() / total;
+            let want_accel = w.iter().zip(&actions).map(|(w, a)| w * a.accel).sum::<f64>() / total;
+            let got = expected_action(&table, &actions, &z, 2.0);
+            assert!(
+                (got.steer - want_steer).abs() < 1e-12 && (got.accel - want_accel).abs() < 1e-12,
+                "{n}"
+            );
+            let argmin = (0..n).fold(0, |b, i| if cost(&rows[i]) < cost(&rows[b]) { i } else { b });
+            assert_eq!(best_response(&table, &z), argmin, "{n}");
+        }
     }
 
     #[test]
@@ -491,7 +543,7 @@ mod tests {
         let table = vec![[0.0; 5], [1.0, 0.0, 0.0, 0.0, 0.0]];
         let actions = [Control::new(0.0, 0.0), Control::new(0.0, 1.0)];
         let z = [1.0, 0.0, 0.0, 0.0, 0.0];
-        let e = expected_action(&table, &actions, &z, 1.0);
+        let e = expected_action(&FeatureTable::from_rows(&table), &actions, &z, 1.0);
         let p1 = (-1.0f64).exp() / (1.0 + (-1.0f64).exp());
         assert!((e.accel - p1).abs() < 1e-12);
     }

@@ -30,7 +30,7 @@ use super::cost::{Objective, Risk, Scores};
 use super::rollout::Rollouts;
 use super::surrogate::{Surrogate, SurrogateState};
 use super::PlannerConfig;
-use crate::human::features::{Features, N_FEATURES};
+use crate::human::features::FeatureTable;
 use crate::sim::{Control, JointState, VehicleParams};
 use rand::Rng;
 use rand_distr::StandardNormal;
@@ -147,7 +147,7 @@ pub struct Mppi {
     rollouts: Rollouts,
     scores: Scores,
     weights: Vec<f64>,
-    table: Vec<Features>,
+    table: FeatureTable,
     diag: PlanDiagnostics,
 }
 
@@ -195,7 +195,7 @@ impl Mppi {
             rollouts: Rollouts::new(k, h),
             scores: objective.scores(k, h),
             weights: vec![0.0; k],
-            table: vec![[0.0; N_FEATURES]; surrogate.features().n_actions()],
+            table: FeatureTable::new(surrogate.features().n_actions()),
             diag: PlanDiagnostics::new(objective, h),
         }
     }

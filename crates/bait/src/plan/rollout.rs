@@ -7,7 +7,7 @@
 //! overwritten afterwards.
 
 use super::surrogate::{Surrogate, SurrogateState};
-use crate::human::features::Features;
+use crate::human::features::FeatureTable;
 use crate::sim::{Control, JointState};
 
 /// K rollouts of H steps.
@@ -97,11 +97,11 @@ impl Rollouts {
         }
     }
 
-    /// Rolls every sequence out from `start` through the surrogate (`table`: scratch of A rows),
+    /// Rolls every sequence out from `start` through the surrogate (`table`: scratch made for A actions),
     /// [`BLOCK`] rollouts side by side. Unless the predicted human responds to the robot's
     /// committed action (the Stackelberg follower), the first predicted human action depends
     /// on the start alone, so it is computed once and shared by every rollout.
-    pub fn run(&mut self, start: &SurrogateState, surrogate: &Surrogate, table: &mut [Features]) {
+    pub fn run(&mut self, start: &SurrogateState, surrogate: &Surrogate, table: &mut FeatureTable) {
         self.start = *start;
         let first =
             (!surrogate.responds_to_commitment()).then(|| surrogate.human_action(start, start.held, table));
@@ -121,7 +121,7 @@ impl Rollouts {
 
     /// [`Rollouts::run`] with the blocks of rollouts shared out over the rayon pool. The result
     /// is the same as the sequential run (each rollout is a deterministic function of its
-    /// sequence); each worker allocates one A-row scratch table per batch, so use it for large
+    /// sequence); each worker allocates one scratch table per batch, so use it for large
     /// K only.
     pub fn run_parallel(&mut self, start: &SurrogateState, surrogate: &Surrogate) {
         use rayon::prelude::*;
@@ -129,13 +129,8 @@ impl Rollouts {
         let (h, start) = (self.h, self.start);
         let chunk = h * BLOCK;
         let n_actions = surrogate.features().n_actions();
-        let first = (!surrogate.responds_to_commitment()).then(|| {
-            surrogate.human_action(
-                &start,
-                start.held,
-                &mut vec![[0.0; crate::human::N_FEATURES]; n_actions],
-            )
-        });
+        let first = (!surrogate.responds_to_commitment())
+            .then(|| surrogate.human_action(&start, start.held, &mut FeatureTable::new(n_actions)));
         (
             self.actions.par_chunks_mut(chunk),
             self.human_actions.par_chunks_mut(chunk),
@@ -147,7 +142,7 @@ impl Rollouts {
         )
             .into_par_iter()
             .for_each_init(
-                || vec![[0.0; crate::human::N_FEATURES]; n_actions],
+                || FeatureTable::new(n_actions),
                 |table, (actions, human, states, phi, b_y, z, interacting)| {
                     let out = RolloutSlices {
                         actions,
@@ -171,7 +166,7 @@ impl Rollouts {
     }
 
     /// Rolls sequence `k` out from the stored start.
-    pub fn run_one(&mut self, k: usize, surrogate: &Surrogate, table: &mut [Features]) {
+    pub fn run_one(&mut self, k: usize, surrogate: &Surrogate, table: &mut FeatureTable) {
         let (h, start) = (self.h, self.start);
         let out = self.slices(k..k + 1);
         pulp::Arch::new().dispatch(Roll::<1> {
@@ -217,13 +212,13 @@ struct RolloutSlices<'a> {
 /// Up to L rollouts to run side by side under `pulp`'s dispatch, so the surrogate's loops
 /// (inlined into it) are compiled for the widest instruction set the CPU offers: `out.actions`
 /// rolled out from `start`, filling the rest of `out`; `first` is the surrogate's human action
-/// at `start` when already known; `table` is scratch of A rows.
+/// at `start` when already known; `table` is scratch made for A actions.
 struct Roll<'a, 'o, const L: usize> {
     horizon: usize,
     start: &'a SurrogateState,
     surrogate: &'a Surrogate,
     out: RolloutSlices<'o>,
-    table: &'a mut [Features],
+    table: &'a mut FeatureTable,
     first: Option<Control>,
 }
 
@@ -251,7 +246,7 @@ fn roll<const L: usize>(
     start: &SurrogateState,
     surrogate: &Surrogate,
     out: RolloutSlices<'_>,
-    table: &mut [Features],
+    table: &mut FeatureTable,
     first: Option<Control>,
 ) {
     let n = out.actions.len() / h.max(1);
@@ -324,7 +319,7 @@ mod tests {
             *a = Control::new(rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5));
         }
         let mut par = seq.clone();
-        let mut table = vec![[0.0; crate::human::N_FEATURES]; surrogate.features().n_actions()];
+        let mut table = FeatureTable::new(surrogate.features().n_actions());
         seq.run(&start, &surrogate, &mut table);
         par.run_parallel(&start, &surrogate);
         assert_eq!(seq, par);

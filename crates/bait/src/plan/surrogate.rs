@@ -23,7 +23,7 @@
 
 use super::PlannerConfig;
 use crate::filter::Posterior;
-use crate::human::features::{FeatureModel, Features, N_FEATURES};
+use crate::human::features::{FeatureModel, FeatureTable, N_FEATURES};
 use crate::human::latent::StrategyModel;
 use crate::human::latent::{clamp_phi, ou_step, YieldProxy};
 use crate::human::policy::{best_response, expected_action, full_z};
@@ -177,11 +177,11 @@ impl Surrogate {
     }
 
     /// The predicted human action at `s` when the robot commits to `a_r` at this step (step
-    /// (i)); `table` is scratch of length A. The Boltzmann human sees the robot's previous
+    /// (i)); `table` is scratch made for A actions. The Boltzmann human sees the robot's previous
     /// action (`s.held`); the Stackelberg follower best-responds to the leader's committed
     /// action `a_r`.
     #[inline(always)]
-    pub fn human_action(&self, s: &SurrogateState, a_r: Control, table: &mut [Features]) -> Control {
+    pub fn human_action(&self, s: &SurrogateState, a_r: Control, table: &mut FeatureTable) -> Control {
         let seen = if self.responds_to_commitment() {
             a_r
         } else {
@@ -198,10 +198,10 @@ impl Surrogate {
         &self,
         s: &SurrogateState,
         seen: &PreparedControl,
-        table: &mut [Features],
+        table: &mut FeatureTable,
     ) -> Control {
         let actions = self.features.actions();
-        self.features.table_into_prepared(&s.state, seen, table);
+        self.features.lane_table_into(&s.state, seen, table);
         match self.predictor {
             HumanPredictor::ExpectedBoltzmann { eta } => expected_action(table, actions, &s.z, eta),
             HumanPredictor::BestResponse { z } => actions[best_response(table, &z)],
@@ -238,7 +238,7 @@ impl Surrogate {
 
     /// One surrogate step (i)–(iii) with robot action `a_r` (clipped to the robot's bounds).
     #[inline]
-    pub fn step(&self, s: &SurrogateState, a_r: Control, table: &mut [Features]) -> SurrogateStep {
+    pub fn step(&self, s: &SurrogateState, a_r: Control, table: &mut FeatureTable) -> SurrogateStep {
         let held = self.world().robot.prepare(s.held);
         let a_r = self.robot_action(a_r);
         let human = self.human_action_given(s, &held, &a_r, table);
@@ -255,7 +255,7 @@ impl Surrogate {
         s: &SurrogateState,
         held: &PreparedControl,
         a_r: &RobotAction,
-        table: &mut [Features],
+        table: &mut FeatureTable,
     ) -> Control {
         let seen = if self.responds_to_commitment() {
             &a_r.prepared

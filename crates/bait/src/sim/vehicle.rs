@@ -85,9 +85,10 @@ impl VehicleParams {
             tan[i] = tan_branchless(c[i].steer);
         }
         for i in 0..L {
-            if !(c[i].steer.abs() < SIN_COS_LIMIT) {
-                tan[i] = c[i].steer.tan();
+            if c[i].steer.abs() < SIN_COS_LIMIT {
+                continue;
             }
+            tan[i] = c[i].steer.tan();
         }
         let mut beta = [0.0; L];
         for i in 0..L {
@@ -98,9 +99,10 @@ impl VehicleParams {
             sin_beta[i] = sin_cos_branchless(beta[i]).0;
         }
         for i in 0..L {
-            if !(beta[i].abs() < SIN_COS_LIMIT) {
-                sin_beta[i] = beta[i].sin_cos().0;
+            if beta[i].abs() < SIN_COS_LIMIT {
+                continue;
             }
+            sin_beta[i] = beta[i].sin_cos().0;
         }
         std::array::from_fn(|i| PreparedControl {
             accel: c[i].accel - self.friction,
@@ -283,7 +285,7 @@ impl VehicleParams {
     /// car i into lane i of `out`. Bit for bit the result of `advance_prepared` lane by lane,
     /// but the loops run over the lanes with the branch-free sine and cosine, so they
     /// vectorise; a lane whose direction is beyond [`SIN_COS_LIMIT`] is repaired with the
-    /// library's, as [`sin_cos`] does. The loops always run over all [`LANES`] lanes (a
+    /// library's, as [`sin_cos`](super::trig::sin_cos) does. The loops always run over all [`LANES`] lanes (a
     /// constant trip count vectorises without a scalar remainder); lanes n.. hold the start
     /// advanced under zero controls, to be ignored.
     #[inline(always)]

@@ -425,7 +425,7 @@ mod tests {
         for a in ro.actions.iter_mut() {
             *a = Control::new(rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5));
         }
-        let mut table = vec![[0.0; crate::human::N_FEATURES]; sur.features().n_actions()];
+        let mut table = crate::human::features::FeatureTable::new(sur.features().n_actions());
         ro.run(&start, &sur, &mut table);
         let mut seq = objective.scores(k, h);
         let mut par = objective.scores(k, h);
