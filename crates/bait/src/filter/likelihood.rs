@@ -1,8 +1,11 @@
 //! The window log-likelihood of eq. z_logll_history for every z-particle, laid out for SIMD.
 //!
 //! ℓ_z^(i,j) = Σ_age ρ^age · log π_H(a^τ | s^τ, z^(i,j)) with the Boltzmann policy of
-//! eq. boltzmann_policy, log π_H(a_obs) = l_obs − m − ln Σ_a exp(l_a − m), l_a the logits and m
-//! their maximum (log-sum-exp with one max pass). The feature rows do not depend on z: each
+//! eq. boltzmann_policy, log π_H(a_obs) = −ln Σ_a exp(l_a − l_obs), l_a the logits: the
+//! log-sum-exp shifted by the observed action's logit, so one pass over the actions evaluates
+//! it (a maximum would need a pass of its own). Where that sum overflows (an observed action
+//! more than e⁷⁰⁹ times less likely than another) the lane is evaluated again shifted by the
+//! maximum, l_obs − m − ln Σ_a exp(l_a − m). The feature rows do not depend on z: each
 //! window step holds one table of [`LogitRow`]s (the logit of each action as an affine function
 //! of the two adapted weights, −η already multiplied in) shared by every particle.
 //!
@@ -16,7 +19,7 @@
 
 use crate::human::policy::{exp_fused, ln_fused, SplitRow};
 
-/// Particles per block: the block's logits (A × BLOCK) stay in the L1 cache.
+/// Particles per block (the lanes of the block's loops).
 pub const BLOCK: usize = 64;
 
 /// The logit of one action as an affine function of the adapted weights z = (z_p, z_s):
@@ -79,33 +82,35 @@ impl Window<'_> {
 /// Scratch of [`window_log_likelihoods`] for one block of particles, allocated once.
 #[derive(Debug, Clone)]
 pub struct Scratch {
-    /// Logits, action-major: `logits[a · BLOCK + j]`.
-    logits: Vec<f64>,
     z0: Vec<f64>,
     z1: Vec<f64>,
-    max: Vec<f64>,
+    /// The observed action's logit of each particle.
+    shift: Vec<f64>,
     sum: Vec<f64>,
 }
 
+impl Default for Scratch {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 impl Scratch {
-    /// Scratch for a grid of `n_actions` actions.
-    pub fn new(n_actions: usize) -> Self {
+    /// Scratch for one block of particles.
+    pub fn new() -> Self {
         Self {
-            logits: vec![0.0; n_actions * BLOCK],
             z0: vec![0.0; BLOCK],
             z1: vec![0.0; BLOCK],
-            max: vec![0.0; BLOCK],
+            shift: vec![0.0; BLOCK],
             sum: vec![0.0; BLOCK],
         }
     }
 }
 
 /// ℓ_z of every particle `z` into `out` (same length) over `window`. NaN (only possible when
-/// logits overflow) is stored as −∞. Allocates nothing (`scratch` must be made for the
-/// window's A).
+/// logits overflow) is stored as −∞. Allocates nothing.
 pub fn window_log_likelihoods(z: &[[f64; 2]], window: &Window<'_>, scratch: &mut Scratch, out: &mut [f64]) {
     debug_assert_eq!(z.len(), out.len());
-    debug_assert!(scratch.logits.len() >= window.n_actions * BLOCK);
     pulp::Arch::new().dispatch(WindowPass {
         z,
         window,
@@ -151,30 +156,33 @@ fn block(z: &[[f64; 2]], window: &Window<'_>, scratch: &mut Scratch, out: &mut [
         *p = zj[0];
         *q = zj[1];
     }
-    let max = &mut scratch.max[..n];
+    let shift = &mut scratch.shift[..n];
     let sum = &mut scratch.sum[..n];
     out.fill(0.0);
     for (rows, observed, decay) in window.steps() {
-        max.fill(f64::NEG_INFINITY);
-        for (a, r) in rows.iter().enumerate() {
-            let logits = &mut scratch.logits[a * BLOCK..a * BLOCK + n];
-            for (((b, m), &x0), &x1) in logits.iter_mut().zip(max.iter_mut()).zip(&*z0).zip(&*z1) {
-                let v = r.logit(x0, x1);
-                *b = v;
-                *m = if v > *m { v } else { *m };
-            }
+        // log π_H(a_obs) = −ln Σ_a exp(l_a − l_obs): the observed logit is the shift.
+        let obs = &rows[observed];
+        for ((m, &x0), &x1) in shift.iter_mut().zip(&*z0).zip(&*z1) {
+            *m = obs.logit(x0, x1);
         }
         sum.fill(0.0);
-        for a in 0..rows.len() {
-            let logits = &scratch.logits[a * BLOCK..a * BLOCK + n];
-            for ((acc, &b), &m) in sum.iter_mut().zip(logits).zip(&*max) {
-                *acc += exp_fused(b - m);
+        for r in rows {
+            for (((acc, &m), &x0), &x1) in sum.iter_mut().zip(&*shift).zip(&*z0).zip(&*z1) {
+                *acc += exp_fused(r.logit(x0, x1) - m);
             }
         }
-        // log π_H(a_obs) = (l_obs − m) − ln Σ_a exp(l_a − m).
-        let obs = &scratch.logits[observed * BLOCK..observed * BLOCK + n];
-        for (((o, &b), &m), &s) in out.iter_mut().zip(obs).zip(&*max).zip(&*sum) {
-            *o = decay.mul_add(b - m - ln_fused(s), *o);
+        // log π_H(a_obs) of each lane; an overflowed sum (or NaN) again, shifted by the maximum.
+        for s in sum.iter_mut() {
+            *s = -ln_fused(*s);
+        }
+        for (j, lp) in sum.iter_mut().enumerate() {
+            if *lp > f64::NEG_INFINITY {
+                continue;
+            }
+            *lp = log_prob_by_max(rows, observed, z0[j], z1[j]);
+        }
+        for (o, &lp) in out.iter_mut().zip(&*sum) {
+            *o = decay.mul_add(lp, *o);
         }
     }
     for o in out.iter_mut() {
@@ -182,6 +190,14 @@ fn block(z: &[[f64; 2]], window: &Window<'_>, scratch: &mut Scratch, out: &mut [
             *o = f64::NEG_INFINITY;
         }
     }
+}
+
+/// log π_H(a_obs) = l_obs − m − ln Σ_a exp(l_a − m) with m the maximum logit, for one
+/// particle: the rare lanes whose shift by the observed logit overflows.
+fn log_prob_by_max(rows: &[LogitRow], observed: usize, z0: f64, z1: f64) -> f64 {
+    let m = rows.iter().fold(f64::NEG_INFINITY, |m, r| m.max(r.logit(z0, z1)));
+    let sum: f64 = rows.iter().map(|r| exp_fused(r.logit(z0, z1) - m)).sum();
+    rows[observed].logit(z0, z1) - m - ln_fused(sum)
 }
 
 #[cfg(test)]
@@ -245,7 +261,7 @@ mod tests {
             }
             let decay: Vec<f64> = (0..n_steps).map(|age| rho.powi(age as i32)).collect();
             let window = Window { rows: &rows, n_actions, slots: &slots, observed: &observed, decay: &decay };
-            let mut scratch = Scratch::new(n_actions);
+            let mut scratch = Scratch::new();
             let mut out = vec![0.0; n_particles];
             window_log_likelihoods(&z, &window, &mut scratch, &mut out);
             for (zj, got) in z.iter().zip(&out) {
@@ -281,7 +297,7 @@ mod tests {
             .map(|_| [rng.random_range(-0.5..2.5), rng.random_range(-0.5..2.5)])
             .collect();
         let run = |arch: pulp::Arch| {
-            let mut scratch = Scratch::new(n_actions);
+            let mut scratch = Scratch::new();
             let mut out = vec![0.0; z.len()];
             arch.dispatch(WindowPass {
                 z: &z,
@@ -297,6 +313,35 @@ mod tests {
         if let Some(v3) = pulp::x86::V3::try_new() {
             assert_eq!(run(pulp::Arch::V3(v3)), scalar);
         }
+    }
+
+    #[test]
+    fn an_observed_action_beyond_the_shifts_range_keeps_its_finite_log_probability() {
+        // l = (1000, 0) for z_p = −1, the observed action the second: e^(l − l_obs) overflows,
+        // and the lane is evaluated again shifted by the maximum, log π = −1000 − ln(1 + e⁻¹⁰⁰⁰).
+        let rows = [
+            LogitRow {
+                progress: -1000.0,
+                safety: 0.0,
+                offset: 0.0,
+            },
+            LogitRow::default(),
+        ];
+        let window = Window {
+            rows: &rows,
+            n_actions: 2,
+            slots: &[0],
+            observed: &[1],
+            decay: &[0.5],
+        };
+        let mut out = [0.0; 2];
+        window_log_likelihoods(&[[-1.0, 0.0], [1.0, 0.0]], &window, &mut Scratch::new(), &mut out);
+        assert_eq!(out[0], -500.0);
+        assert!(
+            (out[1] - 0.5 * -(1.0 + (-1000.0f64).exp()).ln()).abs() < 1e-15,
+            "{}",
+            out[1]
+        );
     }
 
     #[test]
@@ -317,7 +362,7 @@ mod tests {
             observed: &[1],
             decay: &[1.0],
         };
-        let mut scratch = Scratch::new(2);
+        let mut scratch = Scratch::new();
         let mut out = [0.0; 3];
         window_log_likelihoods(
             &[[-10.0, 0.0], [1.0, 1.0], [0.0, 0.0]],

@@ -102,13 +102,23 @@ pub struct FeatureModel {
     prepared: PreparedGrid,
     /// The steering feature (δ / δ_max)² of every grid action (it depends on the action alone).
     steering: Vec<f64>,
-    safety_length: f64,
     safety_lateral_margin: f64,
     safety_far_weight: f64,
-    safety_far_length: f64,
     safety_collision: f64,
-    safety_min_gap: f64,
+    /// The reciprocals the feature lanes multiply by (a division per lane would queue on the
+    /// divider): 1/(v_max·Δt), 1/(½·lane width), 1/heading scale, 1/ℓ, 1/ℓ_far, 1/min gap.
+    inv: Reciprocals,
+}
+
+/// See [`FeatureModel`]'s `inv`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Reciprocals {
+    progress_scale: f64,
+    half_lane: f64,
     heading_scale: f64,
+    safety_length: f64,
+    safety_far_length: f64,
+    safety_min_gap: f64,
 }
 
 impl FeatureModel {
@@ -130,13 +140,17 @@ impl FeatureModel {
             actions,
             prepared,
             steering,
-            safety_length: cfg.safety_length,
             safety_lateral_margin: cfg.safety_lateral_margin,
             safety_far_weight: cfg.safety_far_weight,
-            safety_far_length: cfg.safety_far_length,
             safety_collision: cfg.safety_collision,
-            safety_min_gap: cfg.safety_min_gap,
-            heading_scale: cfg.heading_scale,
+            inv: Reciprocals {
+                progress_scale: 1.0 / (world.human.v_max * world.dt),
+                half_lane: 1.0 / (0.5 * world.road.lane_width),
+                heading_scale: 1.0 / cfg.heading_scale,
+                safety_length: 1.0 / cfg.safety_length,
+                safety_far_length: 1.0 / cfg.safety_far_length,
+                safety_min_gap: 1.0 / cfg.safety_min_gap,
+            },
         }
     }
 
@@ -202,10 +216,9 @@ impl FeatureModel {
         let n = steering.len().min(LANES);
         let w = &self.world;
         let hp = &w.human;
-        let progress_scale = hp.v_max * w.dt;
+        let inv = &self.inv;
         let half_lengths = 0.5 * (w.robot.length + hp.length);
         let lateral_limit = 0.5 * (w.robot.width + hp.width) + self.safety_lateral_margin;
-        let half_lane = 0.5 * w.road.lane_width;
         // The safety barrier before its exponential: bumper-to-bumper gap (m, ≥ 0), whether
         // the footprints overlap laterally, and −gap/ℓ (overlapping) or −gap/ℓ_far.
         let mut gap = [0.0; LANES];
@@ -221,10 +234,10 @@ impl FeatureModel {
             gap[i] = ((robot_next.x - humans.x[i]).abs() - half_lengths).max(0.0);
             overlapping[i] = lateral < lateral_limit;
             e[i] = -gap[i]
-                / if overlapping[i] {
-                    self.safety_length
+                * if overlapping[i] {
+                    inv.safety_length
                 } else {
-                    self.safety_far_length
+                    inv.safety_far_length
                 };
         }
         for x in e.iter_mut() {
@@ -232,7 +245,7 @@ impl FeatureModel {
         }
         let [progress, safety, lane, heading, steer] = out;
         for (p, x) in progress.iter_mut().zip(&humans.x) {
-            *p = -(x - s.human.x) / progress_scale;
+            *p = -(x - s.human.x) * inv.progress_scale;
         }
         for i in 0..LANES {
             safety[i] = self.barrier(overlapping[i], gap[i], e[i]);
@@ -245,10 +258,10 @@ impl FeatureModel {
             }
         }
         for (l, y) in lane.iter_mut().zip(&humans.y) {
-            *l = ((y - w.road.human_lane_y) / half_lane).powi(2);
+            *l = ((y - w.road.human_lane_y) * inv.half_lane).powi(2);
         }
         for (h, theta) in heading.iter_mut().zip(&humans.theta) {
-            *h = (theta / self.heading_scale).powi(2);
+            *h = (theta * inv.heading_scale).powi(2);
         }
         steer[..n].copy_from_slice(&steering[..n]);
         steer[n..].fill(0.0);
@@ -261,7 +274,7 @@ impl FeatureModel {
     /// are evaluated and one selected, so a loop over lanes vectorises.
     #[inline(always)]
     fn barrier(&self, overlapping: bool, gap: f64, e: f64) -> f64 {
-        let near = e + self.safety_collision * (1.0 - gap / self.safety_min_gap).max(0.0);
+        let near = e + self.safety_collision * (1.0 - gap * self.inv.safety_min_gap).max(0.0);
         let far = self.safety_far_weight * e;
         if overlapping {
             near

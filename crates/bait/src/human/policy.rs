@@ -127,20 +127,19 @@ const EXP_Q: [f64; 10] = [
     2.511_003_760_596_377_7e-8,
 ];
 
-/// eˣ for the shifted arguments x = l − max l ≤ 0 of a log-sum-exp (the filter's likelihood
-/// and softmax evaluate one per particle, action and window step): [`exp_branchless`]'s
-/// reduction and polynomial coefficients with every multiply-add fused (`f64::mul_add`) and
-/// eʳ by Horner's scheme, 16 floating-point operations instead of 34.
+/// eˣ for the shifted arguments x = l − l_ref of a log-sum-exp (the filter's likelihood and
+/// softmax evaluate one per particle, action and window step): [`exp_branchless`]'s reduction
+/// and polynomial coefficients with every multiply-add fused (`f64::mul_add`) and eʳ by
+/// Horner's scheme, 16 floating-point operations instead of 34.
 ///
 /// Within 2 ulp of the correctly rounded eˣ for −708 ≤ x ≤ 709; 0 below −708 (−∞ included),
-/// NaN for NaN. There is no overflow test: above 709 the result is meaningless (no caller
-/// passes x > 0). A fused multiply-add is rounded once on every machine, so every SIMD width
-/// gives the same bits. Fast only where the code is compiled with FMA (pulp's V3 and V4
-/// dispatch); without it `mul_add` is the library's software `fma`.
+/// +∞ above 709, NaN for NaN. A fused multiply-add is rounded once on every machine, so every
+/// SIMD width gives the same bits. Fast only where the code is compiled with FMA (pulp's V3
+/// and V4 dispatch); without it `mul_add` is the library's software `fma`.
 #[inline(always)]
 pub fn exp_fused(x: f64) -> f64 {
-    // Below −708 the exponent bits are wrong and the result is replaced by 0 (NaN
-    // propagates), so no clamp.
+    // Outside [−708, 709] the exponent bits are wrong and the result is replaced by 0 or +∞
+    // (NaN propagates), so no clamp.
     let t = x.mul_add(std::f64::consts::LOG2_E, ROUND_MAGIC);
     let n = t - ROUND_MAGIC;
     let r = (-n).mul_add(LN2_HI, x);
@@ -157,6 +156,8 @@ pub fn exp_fused(x: f64) -> f64 {
     let scale = f64::from_bits(t.to_bits().wrapping_sub(ROUND_MAGIC.to_bits()).wrapping_add(1023) << 52);
     if x < -708.0 {
         0.0
+    } else if x > 709.0 {
+        f64::INFINITY
     } else {
         p * scale
     }
@@ -442,6 +443,9 @@ mod tests {
         }
         assert_eq!(exp(-800.0), 0.0);
         assert_eq!(exp(f64::NEG_INFINITY), 0.0);
+        for x in [709.5, 800.0, 1e5, f64::INFINITY] {
+            assert_eq!(exp(x), f64::INFINITY, "exp({x})");
+        }
         assert!(exp(f64::NAN).is_nan());
         let mut x: f64 = 1e-310;
         while x < 1e300 {

@@ -177,7 +177,8 @@ impl VehicleParams {
         h: f64,
         repair: usize,
     ) {
-        let l_r = 0.5 * self.length;
+        // 1/l_r once: the lanes multiply (a division per lane would queue on the divider).
+        let inv_l_r = 1.0 / (0.5 * self.length);
         let mut dir = [0.0; L];
         let mut dist = [0.0; L];
         let mut sin = [0.0; L];
@@ -185,7 +186,7 @@ impl VehicleParams {
         for i in 0..L {
             let (v, theta) = (cars.v[i], cars.theta[i]);
             let v_new = (v + accel[i] * h).clamp(self.v_min, self.v_max);
-            let theta_new = theta + ((v + v_new) / l_r) * sin_beta[i] * h / 2.0;
+            let theta_new = theta + ((v + v_new) * inv_l_r) * sin_beta[i] * h / 2.0;
             dir[i] = 0.5 * (theta + theta_new) + beta[i];
             dist[i] = 0.5 * (v + v_new) * h;
             cars.theta[i] = theta_new;
