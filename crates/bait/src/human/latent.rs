@@ -162,14 +162,18 @@ impl YieldProxy {
 }
 
 /// The logistic function, with the branch-free [`exp_branchless`] (within 2 ulp of the
-/// library `exp`; the surrogate evaluates it on every rollout step).
-#[inline]
+/// library `exp`; the surrogate evaluates it on every rollout step): 1/(1 + e^−x) for x ≥ 0,
+/// e^x/(1 + e^x) below. One exponential of −|x| serves both, and both quotients are evaluated
+/// and one selected, so a loop over lanes vectorises.
+#[inline(always)]
 pub fn sigmoid(x: f64) -> f64 {
+    let e = exp_branchless(-x.abs());
+    let pos = 1.0 / (1.0 + e);
+    let neg = e / (1.0 + e);
     if x >= 0.0 {
-        1.0 / (1.0 + exp_branchless(-x))
+        pos
     } else {
-        let e = exp_branchless(x);
-        e / (1.0 + e)
+        neg
     }
 }
 

@@ -217,23 +217,41 @@ impl Surrogate {
         after: &JointState,
         interacting: bool,
     ) -> (f64, f64, [f64; N_FEATURES]) {
-        let (mut phi, mut b_y) = (s.phi, s.b_y);
-        if interacting || !self.gate_latent {
-            let y = self.proxy.observe(&s.state, after, self.world().dt);
-            b_y = self.proxy.smooth(b_y, y);
-            phi = clamp_phi(self.proxy.smooth(phi, y));
+        self.latent_steps(&[*s], &[*after], &[interacting])[0]
+    }
+
+    /// [`Surrogate::latent_step`] of L rollouts side by side, bit for bit the result rollout by
+    /// rollout: the yield targets (and their logistic function) in a loop over the lanes.
+    #[inline(always)]
+    pub fn latent_steps<const L: usize>(
+        &self,
+        s: &[SurrogateState; L],
+        after: &[JointState; L],
+        interacting: &[bool; L],
+    ) -> [(f64, f64, [f64; N_FEATURES]); L] {
+        let dt = self.world().dt;
+        let mut y = [0.0; L];
+        for ((y, s), after) in y.iter_mut().zip(s).zip(after) {
+            *y = self.proxy.observe(&s.state, after, dt);
         }
-        let adapted = ou_step(
-            [s.z[0], s.z[1]],
-            self.strategy.target(phi),
-            self.strategy.alpha_ou,
-            0.0,
-            [0.0, 0.0],
-        );
-        let mut z = s.z;
-        z[0] = adapted[0];
-        z[1] = adapted[1];
-        (phi, b_y, z)
+        std::array::from_fn(|i| {
+            let (mut phi, mut b_y) = (s[i].phi, s[i].b_y);
+            if interacting[i] || !self.gate_latent {
+                b_y = self.proxy.smooth(b_y, y[i]);
+                phi = clamp_phi(self.proxy.smooth(phi, y[i]));
+            }
+            let adapted = ou_step(
+                [s[i].z[0], s[i].z[1]],
+                self.strategy.target(phi),
+                self.strategy.alpha_ou,
+                0.0,
+                [0.0, 0.0],
+            );
+            let mut z = s[i].z;
+            z[0] = adapted[0];
+            z[1] = adapted[1];
+            (phi, b_y, z)
+        })
     }
 
     /// One surrogate step (i)–(iii) with robot action `a_r` (clipped to the robot's bounds).
@@ -302,9 +320,10 @@ impl Surrogate {
             &a_r.map(|a| a.prepared),
             &world.human.prepare_lanes(human),
         );
+        let interacting = after.map(|after| world.interacting(&after));
+        let latent = self.latent_steps(s, &after, &interacting);
         std::array::from_fn(|i| {
-            let interacting = world.interacting(&after[i]);
-            let (phi, b_y, z) = self.latent_step(&s[i], &after[i], interacting);
+            let (phi, b_y, z) = latent[i];
             SurrogateStep {
                 next: SurrogateState {
                     state: after[i],
@@ -314,7 +333,7 @@ impl Surrogate {
                     b_y,
                 },
                 human: human[i],
-                interacting,
+                interacting: interacting[i],
             }
         })
     }
