@@ -319,10 +319,19 @@ impl FeatureModel {
     /// its own step and as the action the human sees at the next.
     #[inline(always)]
     pub fn lane_table_into(&self, s: &JointState, a_r: &PreparedControl, out: &mut FeatureTable) {
+        let w = &self.world;
+        self.lane_table_after(s, &w.robot.advance_prepared(s.robot, a_r, w.dt, w.substeps), out);
+    }
+
+    /// [`FeatureModel::lane_table_into`] with the robot car after the step under its held
+    /// action already advanced (`robot_next`; rollouts advance theirs side by side).
+    #[inline(always)]
+    pub fn lane_table_after(&self, s: &JointState, robot_next: &VehicleState, out: &mut FeatureTable) {
         debug_assert_eq!(out.n_actions, self.actions.len());
-        let (robot_next, robot_box) = self.robot_after(s, a_r);
+        let w = &self.world;
+        let robot_box = OrientedBox::of_car(robot_next, w.robot.length, w.robot.width);
         for (b, lanes) in out.blocks.iter_mut().enumerate() {
-            self.block_into(s, &robot_next, &robot_box, b, lanes);
+            self.block_into(s, robot_next, &robot_box, b, lanes);
         }
     }
 

@@ -261,16 +261,7 @@ fn roll<const L: usize>(
         let a_r = surrogate.robot_actions(&std::array::from_fn(|i| out.actions[i.min(n - 1) * h + t]));
         let human: [Control; L] = match first {
             Some(human) if t == 0 => [human; L],
-            _ => {
-                let mut human = [Control::default(); L];
-                for i in 0..n {
-                    human[i] = surrogate.human_action_given(&s[i], &held[i], &a_r[i], table);
-                }
-                for i in n..L {
-                    human[i] = human[n - 1];
-                }
-                human
-            }
+            _ => surrogate.human_actions(&s, &held, &a_r, n, table),
         };
         let steps = surrogate.step_with_humans(&s, &a_r, &human);
         for (i, step) in steps.iter().enumerate().take(n) {

@@ -30,7 +30,7 @@ use crate::human::policy::{best_response, expected_action, full_z};
 use crate::human::HumanModelConfig;
 use crate::sim::vehicle::PreparedControl;
 use crate::sim::WorldConfig;
-use crate::sim::{Control, JointState, World};
+use crate::sim::{Control, JointState, VehicleState, World};
 
 /// How a rollout predicts the human's action.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -200,12 +200,63 @@ impl Surrogate {
         seen: &PreparedControl,
         table: &mut FeatureTable,
     ) -> Control {
+        let w = self.world();
+        self.human_action_after(
+            s,
+            &w.robot.advance_prepared(s.state.robot, seen, w.dt, w.substeps),
+            table,
+        )
+    }
+
+    /// [`Surrogate::human_action_prepared`] with the robot car already advanced under the
+    /// action the human responds to (`robot_next`).
+    #[inline(always)]
+    fn human_action_after(
+        &self,
+        s: &SurrogateState,
+        robot_next: &VehicleState,
+        table: &mut FeatureTable,
+    ) -> Control {
         let actions = self.features.actions();
-        self.features.lane_table_into(&s.state, seen, table);
+        self.features.lane_table_after(&s.state, robot_next, table);
         match self.predictor {
             HumanPredictor::ExpectedBoltzmann { eta } => expected_action(table, actions, &s.z, eta),
             HumanPredictor::BestResponse { z } => actions[best_response(table, &z)],
         }
+    }
+
+    /// Step (i) of L rollouts side by side: rollout i's predicted human action at `s[i]`,
+    /// `held[i]` being its `s[i].held` prepared and `a_r[i]` its committed action (see
+    /// [`Surrogate::human_action_given`]); only the first `n` rollouts are evaluated, the rest
+    /// repeat rollout n − 1. The robot cars the humans respond to advance in a loop over the
+    /// lanes, the feature tables one rollout at a time.
+    #[inline(always)]
+    pub fn human_actions<const L: usize>(
+        &self,
+        s: &[SurrogateState; L],
+        held: &[PreparedControl; L],
+        a_r: &[RobotAction; L],
+        n: usize,
+        table: &mut FeatureTable,
+    ) -> [Control; L] {
+        let w = self.world();
+        let seen = if self.responds_to_commitment() {
+            a_r.map(|a| a.prepared)
+        } else {
+            *held
+        };
+        let robots = w
+            .robot
+            .advance_prepared_lanes(&s.map(|s| s.state.robot), &seen, w.dt, w.substeps);
+        let n = n.clamp(1, L);
+        let mut human = [Control::default(); L];
+        for i in 0..n {
+            human[i] = self.human_action_after(&s[i], &robots[i], table);
+        }
+        for i in n..L {
+            human[i] = human[n - 1];
+        }
+        human
     }
 
     /// The latent update of step (iii) from the geometry `before → after`: y^k, then b_y and
