@@ -8,8 +8,10 @@ Usage:
     perf script -i prof.data -F comm,ip,sym,srcline --inline | scripts/profile_table.py
 
 Each sample is read leaf first (inlined frames included). Its *phase* is the outermost frame
-that names one (filter update, planner, trajectory predictor, simulated human); its *kind* is
-the innermost frame that names one:
+that names one (filter update, planner, trajectory predictor, simulated human; a planner frame
+is also one in the rollouts' or the surrogate's source, because perf's unwinding can stop in
+the rollouts' `pulp` dispatch frame before it reaches the planner's); its *kind* is the
+innermost frame that names one:
 
 - features: `human/features.rs`, the feature-side collision test;
 - boltzmann: `human/policy.rs` and the filter's window likelihood (`log_prob_*`,
@@ -29,7 +31,7 @@ import sys
 PHASES = [
     ("filter", ("HierarchicalFilter::update",)),
     ("plan", ("Controller>::act", "Mppi::", "Planner::", "control::bait::", "control::stackelberg::",
-              "plan::cost::")),
+              "plan::cost::", "rollout.rs", "surrogate.rs", "mppi.rs")),
     ("predictor", ("TrajectoryPredictor::predict",)),
     ("human-sim", ("SimulatedAgent", "SimulatedHuman")),
 ]
