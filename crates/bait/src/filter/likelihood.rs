@@ -315,25 +315,35 @@ mod tests {
         }
     }
 
-    #[test]
-    fn an_observed_action_beyond_the_shifts_range_keeps_its_finite_log_probability() {
-        // l = (1000, 0) for z_p = −1, the observed action the second: e^(l − l_obs) overflows,
-        // and the lane is evaluated again shifted by the maximum, log π = −1000 − ln(1 + e⁻¹⁰⁰⁰).
-        let rows = [
+    /// Two actions: the first with logit `progress`·z_p, the second with logit 0.
+    fn two_actions(progress: f64) -> [LogitRow; 2] {
+        [
             LogitRow {
-                progress: -1000.0,
+                progress,
                 safety: 0.0,
                 offset: 0.0,
             },
             LogitRow::default(),
-        ];
-        let window = Window {
-            rows: &rows,
+        ]
+    }
+
+    /// A window of one step over `rows` (two actions) in which the second action was observed.
+    fn one_step_observing_the_second<'a>(rows: &'a [LogitRow; 2], decay: &'a [f64]) -> Window<'a> {
+        Window {
+            rows,
             n_actions: 2,
             slots: &[0],
             observed: &[1],
-            decay: &[0.5],
-        };
+            decay,
+        }
+    }
+
+    #[test]
+    fn an_observed_action_beyond_the_shifts_range_keeps_its_finite_log_probability() {
+        // l = (1000, 0) for z_p = −1, the observed action the second: e^(l − l_obs) overflows,
+        // and the lane is evaluated again shifted by the maximum, log π = −1000 − ln(1 + e⁻¹⁰⁰⁰).
+        let rows = two_actions(-1000.0);
+        let window = one_step_observing_the_second(&rows, &[0.5]);
         let mut out = [0.0; 2];
         window_log_likelihoods(&[[-1.0, 0.0], [1.0, 0.0]], &window, &mut Scratch::new(), &mut out);
         assert_eq!(out[0], -500.0);
@@ -347,21 +357,8 @@ mod tests {
     #[test]
     fn overflowing_logits_give_minus_infinity_not_nan() {
         // l = −10³⁰⁸·z_p overflows to +∞ for z_p = −10: +∞ − max is NaN.
-        let rows = [
-            LogitRow {
-                progress: -1e308,
-                safety: 0.0,
-                offset: 0.0,
-            },
-            LogitRow::default(),
-        ];
-        let window = Window {
-            rows: &rows,
-            n_actions: 2,
-            slots: &[0],
-            observed: &[1],
-            decay: &[1.0],
-        };
+        let rows = two_actions(-1e308);
+        let window = one_step_observing_the_second(&rows, &[1.0]);
         let mut scratch = Scratch::new();
         let mut out = [0.0; 3];
         window_log_likelihoods(

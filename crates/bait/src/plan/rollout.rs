@@ -194,8 +194,10 @@ impl Rollouts {
     }
 }
 
-/// Rollouts advanced side by side by [`Rollouts::run`]: the robot actions' preparation and
-/// both cars' physics of this many rollouts run in loops over them (two AVX2 vectors of f64).
+/// Rollouts advanced side by side by [`Rollouts::run`]: the preparation of their robot and
+/// human actions, both cars' physics (and the robot cars the humans respond to) and the yield
+/// targets of this many rollouts run in loops over them (two AVX2 vectors of f64); the feature
+/// tables and the policies over them run one rollout at a time.
 pub const BLOCK: usize = 8;
 
 /// The H entries of every array of n consecutive rollouts (rollout-major).

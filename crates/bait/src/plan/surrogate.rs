@@ -356,8 +356,8 @@ impl Surrogate {
 
     /// [`Surrogate::step_with_human_prepared`] of L rollouts side by side (rollout i from
     /// `s[i]` under `a_r[i]` and `human[i]`), bit for bit the result rollout by rollout: the
-    /// human actions' preparation and both cars' physics run in loops over the lanes, so they
-    /// vectorise; the latent update runs lane by lane.
+    /// human actions' preparation, both cars' physics and the yield targets run in loops over
+    /// the lanes, so they vectorise.
     #[inline(always)]
     pub fn step_with_humans<const L: usize>(
         &self,
