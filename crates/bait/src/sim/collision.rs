@@ -1,6 +1,6 @@
 //! Oriented-rectangle overlap by the separating axis theorem (SPEC §1).
 
-use super::trig::sin_cos;
+use super::trig::{sin_cos_branchless, SIN_COS_LIMIT};
 use super::vehicle::VehicleState;
 
 /// An oriented rectangle: centre, heading and full length/width.
@@ -67,18 +67,41 @@ pub struct OrientedBox {
 }
 
 impl OrientedBox {
-    /// The box of a rectangle.
+    /// The box of a rectangle (its axes by [`sin_cos`](super::trig::sin_cos)).
     #[inline]
     pub fn new(r: &OrientedRect) -> Self {
-        let (s, c) = sin_cos(r.theta);
-        Self {
-            cx: r.cx,
-            cy: r.cy,
-            half_length: 0.5 * r.length,
-            half_width: 0.5 * r.width,
-            axes: [(c, s), (-s, c)],
-            radius: r.radius(),
+        Self::new_lanes(&[*r])[0]
+    }
+
+    /// [`OrientedBox::new`] of L rectangles side by side, bit for bit the result one at a
+    /// time: the branch-free sines and cosines and the circumradii in loops over the lanes, so
+    /// they vectorise; a heading beyond [`SIN_COS_LIMIT`] (or NaN) is repaired with the
+    /// library's, as [`sin_cos`](super::trig::sin_cos) does.
+    #[inline(always)]
+    pub fn new_lanes<const L: usize>(r: &[OrientedRect; L]) -> [Self; L] {
+        let mut sin = [0.0; L];
+        let mut cos = [0.0; L];
+        for i in 0..L {
+            (sin[i], cos[i]) = sin_cos_branchless(r[i].theta);
         }
+        for i in 0..L {
+            if r[i].theta.abs() < SIN_COS_LIMIT {
+                continue;
+            }
+            (sin[i], cos[i]) = r[i].theta.sin_cos();
+        }
+        let radius = r.map(|r| r.radius());
+        std::array::from_fn(|i| {
+            let (s, c) = (sin[i], cos[i]);
+            Self {
+                cx: r[i].cx,
+                cy: r[i].cy,
+                half_length: 0.5 * r[i].length,
+                half_width: 0.5 * r[i].width,
+                axes: [(c, s), (-s, c)],
+                radius: radius[i],
+            }
+        })
     }
 
     /// The box of a car's footprint.

@@ -36,7 +36,7 @@ pub use task::{box_clearance, Footprints, TaskTerm};
 use super::rollout::Rollouts;
 use super::PlannerConfig;
 use crate::human::latent::entropy_bits;
-use crate::sim::collision::OrientedBox;
+use crate::sim::collision::{OrientedBox, OrientedRect};
 use crate::sim::{Control, JointState, VehicleParams, VehicleState, World};
 use std::sync::Arc;
 
@@ -263,12 +263,13 @@ impl Objective {
         }
         let n_terms = out.n_terms();
         let pursuer = &out.pursuer;
-        let score = |(k, (terms, task, task_soft, belief, risk, total))| {
-            self.score_rollout(
+        let score = |(b, (terms, task, task_soft, belief, risk, total))| {
+            pulp::Arch::new().dispatch(ScoreBlock::<SCORE_LANES> {
+                objective: self,
                 ro,
-                k,
+                k0: b * SCORE_LANES,
                 pursuer,
-                RolloutScores {
+                out: BlockScores {
                     terms,
                     task,
                     task_soft,
@@ -276,97 +277,155 @@ impl Objective {
                     risk,
                     total,
                 },
-            );
+            });
         };
+        let (per_term, per_step) = (n_terms * h * SCORE_LANES, h * SCORE_LANES);
         if parallel {
             use rayon::prelude::*;
             (
-                out.terms.par_chunks_mut(n_terms * h),
-                out.task.par_chunks_mut(h),
-                out.task_soft.par_chunks_mut(h),
-                out.belief.par_chunks_mut(h),
-                out.risk.par_iter_mut(),
-                out.total.par_iter_mut(),
+                out.terms.par_chunks_mut(per_term),
+                out.task.par_chunks_mut(per_step),
+                out.task_soft.par_chunks_mut(per_step),
+                out.belief.par_chunks_mut(per_step),
+                out.risk.par_chunks_mut(SCORE_LANES),
+                out.total.par_chunks_mut(SCORE_LANES),
             )
                 .into_par_iter()
                 .enumerate()
                 .for_each(score);
         } else {
             out.terms
-                .chunks_mut(n_terms * h)
-                .zip(out.task.chunks_mut(h))
-                .zip(out.task_soft.chunks_mut(h))
-                .zip(out.belief.chunks_mut(h))
-                .zip(out.risk.iter_mut())
-                .zip(out.total.iter_mut())
+                .chunks_mut(per_term)
+                .zip(out.task.chunks_mut(per_step))
+                .zip(out.task_soft.chunks_mut(per_step))
+                .zip(out.belief.chunks_mut(per_step))
+                .zip(out.risk.chunks_mut(SCORE_LANES))
+                .zip(out.total.chunks_mut(SCORE_LANES))
                 .map(|(((((a, b), c), d), e), f)| (a, b, c, d, e, f))
                 .enumerate()
                 .for_each(score);
         }
     }
 
-    /// Scores rollout `k` into its share of the buffers; `pursuer` is the worst-case pursuer
-    /// and its footprint at every horizon step.
-    #[inline]
-    fn score_rollout(
+    /// Scores the n ≤ L rollouts k0 … k0 + n − 1 into their share of the buffers, step by
+    /// step side by side; `pursuer` is the worst-case pursuer and its footprint at every
+    /// horizon step. The footprints and the built-in task terms run in loops over the
+    /// rollouts ([`OrientedBox::new_lanes`], [`TaskTerm::cost_lanes`]), the registered and the
+    /// belief terms rollout by rollout; every sum runs in the same order as for one rollout.
+    #[inline(always)]
+    fn score_block<const L: usize>(
         &self,
         ro: &Rollouts,
-        k: usize,
+        k0: usize,
         pursuer: &[(VehicleState, OrientedBox)],
-        out: RolloutScores<'_>,
+        out: BlockScores<'_>,
     ) {
+        let n = out.total.len().min(L);
+        if n == 0 {
+            return;
+        }
         let h = ro.horizon();
         let n_task = self.task.len() + self.custom.len();
+        let n_terms = n_task + self.belief.len();
         let (robot_dims, human_dims) = self.footprint_dims;
         for (t, (pursuer_state, pursuer_box)) in pursuer.iter().enumerate().take(h) {
-            let view = StepView::of_rollout(ro, k, t, pursuer_state);
+            // Lanes n.. repeat rollout n − 1 and are not stored.
+            let views: [StepView<'_>; L] =
+                std::array::from_fn(|i| StepView::of_rollout(ro, k0 + i.min(n - 1), t, pursuer_state));
             // The footprints' axes once for every task term that tests them.
-            let footprints = Footprints::with_pursuer(view.after, robot_dims, human_dims, Some(*pursuer_box));
-            let (mut task, mut soft) = (0.0, 0.0);
-            let builtin = self
-                .task
-                .iter()
-                .map(|term| (term.in_gate(), term.cost_in(&view, Some(&footprints))));
-            let custom = self.custom.iter().map(|term| (term.in_gate(), term.cost(&view)));
-            for (j, (in_gate, v)) in builtin.chain(custom).enumerate() {
-                out.terms[j * h + t] = v;
-                if in_gate {
-                    task += v;
-                } else {
-                    soft += v;
+            let robots = OrientedBox::new_lanes(
+                &views.map(|v| OrientedRect::of_car(&v.after.robot, robot_dims.0, robot_dims.1)),
+            );
+            let humans = OrientedBox::new_lanes(
+                &views.map(|v| OrientedRect::of_car(&v.after.human, human_dims.0, human_dims.1)),
+            );
+            let footprints: [Footprints; L] = std::array::from_fn(|i| {
+                Footprints::from_boxes(robot_dims, human_dims, [robots[i], humans[i]], Some(*pursuer_box))
+            });
+            let (mut task, mut soft) = ([0.0; L], [0.0; L]);
+            let mut add = |j: usize, in_gate: bool, v: &[f64; L]| {
+                for i in 0..n {
+                    out.terms[(i * n_terms + j) * h + t] = v[i];
+                    if in_gate {
+                        task[i] += v[i];
+                    } else {
+                        soft[i] += v[i];
+                    }
                 }
+            };
+            for (j, term) in self.task.iter().enumerate() {
+                add(j, term.in_gate(), &term.cost_lanes(&views, Some(&footprints)));
             }
-            // H(φ̂) and H(b_y) once per step for every belief term reading them.
-            let mut entropy = [None; 2];
-            let mut belief = 0.0;
-            for (j, term) in self.belief.iter().enumerate() {
-                let cached = &mut entropy[term.source as usize];
-                let v = term.cost_given_entropy(&view, |x| *cached.get_or_insert_with(|| entropy_bits(x)));
-                out.terms[(n_task + j) * h + t] = v;
-                belief += v;
+            for (j, term) in self.custom.iter().enumerate() {
+                add(self.task.len() + j, term.in_gate(), &views.map(|v| term.cost(&v)));
             }
-            out.task[t] = task;
-            out.task_soft[t] = soft;
-            out.belief[t] = belief;
+            for (i, view) in views.iter().enumerate().take(n) {
+                // H(φ̂) and H(b_y) once per step for every belief term reading them.
+                let mut entropy = [None; 2];
+                let mut belief = 0.0;
+                for (j, term) in self.belief.iter().enumerate() {
+                    let cached = &mut entropy[term.source as usize];
+                    let v = term.cost_given_entropy(view, |x| *cached.get_or_insert_with(|| entropy_bits(x)));
+                    out.terms[(i * n_terms + n_task + j) * h + t] = v;
+                    belief += v;
+                }
+                out.task[i * h + t] = task[i];
+                out.task_soft[i * h + t] = soft[i];
+                out.belief[i * h + t] = belief;
+            }
         }
-        let risk = self.gate.risk(out.task);
-        let soft: f64 =
-            out.task.iter().sum::<f64>() + out.task_soft.iter().sum::<f64>() + out.belief.iter().sum::<f64>();
-        let total = soft + self.gate.penalty_of(&risk);
-        *out.risk = risk;
-        *out.total = if total.is_finite() { total } else { f64::INFINITY };
+        for i in 0..n {
+            let steps = i * h..(i + 1) * h;
+            let risk = self.gate.risk(&out.task[steps.clone()]);
+            let soft: f64 = out.task[steps.clone()].iter().sum::<f64>()
+                + out.task_soft[steps.clone()].iter().sum::<f64>()
+                + out.belief[steps].iter().sum::<f64>();
+            let total = soft + self.gate.penalty_of(&risk);
+            out.risk[i] = risk;
+            out.total[i] = if total.is_finite() { total } else { f64::INFINITY };
+        }
     }
 }
 
-/// One rollout's share of the [`Scores`] buffers.
-struct RolloutScores<'a> {
-    /// The rollout's term values, `[term][t]`.
+/// Rollouts [`Objective::score`] scores side by side (as many as the rollouts advance
+/// together, [`super::rollout::BLOCK`]).
+const SCORE_LANES: usize = super::rollout::BLOCK;
+
+/// [`Objective::score_block`] under `pulp`'s dispatch, so the scoring's loops (inlined into
+/// it) are compiled for the widest instruction set the CPU offers.
+struct ScoreBlock<'a, const L: usize> {
+    objective: &'a Objective,
+    ro: &'a Rollouts,
+    k0: usize,
+    pursuer: &'a [(VehicleState, OrientedBox)],
+    out: BlockScores<'a>,
+}
+
+impl<const L: usize> pulp::WithSimd for ScoreBlock<'_, L> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let Self {
+            objective,
+            ro,
+            k0,
+            pursuer,
+            out,
+        } = self;
+        objective.score_block::<L>(ro, k0, pursuer, out);
+    }
+}
+
+/// Consecutive rollouts' share of the [`Scores`] buffers (rollout-major, as in [`Scores`]).
+struct BlockScores<'a> {
+    /// The rollouts' term values, `[k][term][t]`.
     terms: &'a mut [f64],
     task: &'a mut [f64],
     task_soft: &'a mut [f64],
     belief: &'a mut [f64],
-    risk: &'a mut Risk,
-    total: &'a mut f64,
+    risk: &'a mut [Risk],
+    total: &'a mut [f64],
 }
 
 #[cfg(test)]
@@ -420,7 +479,8 @@ mod tests {
             b_y: 0.6,
         };
         let start = sur.start(&state, Control::default(), &posterior);
-        let (k, h) = (48, 5);
+        // Not a multiple of the 8 rollouts scored side by side: the last block is partial.
+        let (k, h) = (45, 5);
         let mut ro = Rollouts::new(k, h);
         for a in ro.actions.iter_mut() {
             *a = Control::new(rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5));
@@ -455,6 +515,34 @@ mod tests {
                     nonzero[j] |= want != 0.0;
                 }
             }
+            // The step sums and the rollout's total, in the order of the terms.
+            let n_task = objective.task.len() + objective.custom.len();
+            let gated: Vec<bool> = objective.leading_terms().map(|t| t.in_gate()).collect();
+            let mut sums = [0.0; 3];
+            for t in 0..h {
+                let (mut task, mut soft, mut belief) = (0.0, 0.0, 0.0);
+                for j in 0..terms.len() {
+                    let v = seq.term(j, kk)[t];
+                    match gated.get(j) {
+                        Some(true) => task += v,
+                        Some(false) => soft += v,
+                        None => belief += v,
+                    }
+                }
+                assert_eq!(
+                    [seq.task_of(kk)[t], seq.task_soft_of(kk)[t], seq.belief_of(kk)[t]],
+                    [task, soft, belief]
+                );
+                assert_eq!(n_task, gated.len());
+                sums = [sums[0] + task, sums[1] + soft, sums[2] + belief];
+            }
+            let risk = objective.gate.risk(seq.task_of(kk));
+            let total = sums[0] + sums[1] + sums[2] + objective.gate.penalty_of(&risk);
+            assert_eq!(
+                seq.total[kk],
+                if total.is_finite() { total } else { f64::INFINITY }
+            );
+            assert_eq!(seq.risk[kk], risk);
         }
         // Every term but the off-road one was exercised.
         for (j, name) in names.iter().enumerate() {

@@ -5,7 +5,7 @@
 use super::{CostTerm, StepView};
 use crate::human::policy::exp_branchless;
 use crate::plan::TaskCostConfig;
-use crate::sim::collision::OrientedBox;
+use crate::sim::collision::{OrientedBox, OrientedRect};
 use crate::sim::{JointState, World};
 
 /// The sub-terms of the task cost c_task *\[ours\]*; see [`TaskCostConfig`] for the
@@ -138,10 +138,27 @@ impl Footprints {
         human: (f64, f64),
         pursuer: Option<OrientedBox>,
     ) -> Self {
+        let cars = OrientedBox::new_lanes(&[
+            OrientedRect::of_car(&s.robot, robot.0, robot.1),
+            OrientedRect::of_car(&s.human, human.0, human.1),
+        ]);
+        Self::from_boxes(robot, human, cars, pursuer)
+    }
+
+    /// The footprints from the robot's and the human's boxes (`cars`, built with the
+    /// dimensions `robot` and `human`) and the pursuer's: the planner builds the boxes of
+    /// many rollouts' steps side by side ([`OrientedBox::new_lanes`]).
+    #[inline(always)]
+    pub fn from_boxes(
+        robot: (f64, f64),
+        human: (f64, f64),
+        cars: [OrientedBox; 2],
+        pursuer: Option<OrientedBox>,
+    ) -> Self {
         Self {
             dims: (robot, human),
-            robot: OrientedBox::of_car(&s.robot, robot.0, robot.1),
-            human: OrientedBox::of_car(&s.human, human.0, human.1),
+            robot: cars[0],
+            human: cars[1],
             pursuer,
         }
     }
@@ -263,67 +280,117 @@ impl TaskTerm {
     /// other car dimensions than the term's are ignored.
     #[inline]
     pub fn cost_in(&self, st: &StepView<'_>, footprints: Option<&Footprints>) -> f64 {
-        let s = st.after;
-        let mut fresh = None;
+        self.cost_lanes(&[*st], footprints.map(std::array::from_ref))[0]
+    }
+
+    /// [`TaskTerm::cost_in`] of L steps side by side (`footprints[i]` built for `st[i]`), bit
+    /// for bit the result step by step: the variant is matched once, and the arithmetic of
+    /// every term but the overlap tests runs in loops over the lanes, so it vectorises.
+    #[inline(always)]
+    pub fn cost_lanes<const L: usize>(
+        &self,
+        st: &[StepView<'_>; L],
+        footprints: Option<&[Footprints; L]>,
+    ) -> [f64; L] {
+        let mut out = [0.0; L];
         match *self {
             TaskTerm::Collision { weight, robot, human } => {
-                let fp = Footprints::for_dims(footprints, &mut fresh, st, robot, human);
-                if fp.robot.overlaps(&fp.human) {
-                    weight
-                } else {
-                    0.0
+                for (i, o) in out.iter_mut().enumerate() {
+                    let mut fresh = None;
+                    let fp =
+                        Footprints::for_dims(footprints.map(|f| &f[i]), &mut fresh, &st[i], robot, human);
+                    *o = if fp.robot.overlaps(&fp.human) { weight } else { 0.0 };
                 }
             }
-            TaskTerm::Pursuit { weight, robot, human } => match st.pursuer {
-                Some(_) if weight > 0.0 => {
-                    let fp = Footprints::for_dims(footprints, &mut fresh, st, robot, human);
-                    if fp.pursuer.is_some_and(|p| fp.robot.overlaps(&p)) {
-                        weight
-                    } else {
-                        0.0
-                    }
+            TaskTerm::Pursuit { weight, robot, human } => {
+                for (i, o) in out.iter_mut().enumerate() {
+                    *o = match st[i].pursuer {
+                        Some(_) if weight > 0.0 => {
+                            let mut fresh = None;
+                            let fp = Footprints::for_dims(
+                                footprints.map(|f| &f[i]),
+                                &mut fresh,
+                                &st[i],
+                                robot,
+                                human,
+                            );
+                            if fp.pursuer.is_some_and(|p| fp.robot.overlaps(&p)) {
+                                weight
+                            } else {
+                                0.0
+                            }
+                        }
+                        _ => 0.0,
+                    };
                 }
-                _ => 0.0,
-            },
+            }
             TaskTerm::Proximity {
                 weight,
                 length,
                 robot,
                 human,
             } => {
-                let fp = Footprints::for_dims(footprints, &mut fresh, st, robot, human);
-                weight * exp_branchless(-fp.robot.aabb_clearance(&fp.human) / length)
+                let mut x = [0.0; L];
+                for (i, x) in x.iter_mut().enumerate() {
+                    let mut fresh = None;
+                    let fp =
+                        Footprints::for_dims(footprints.map(|f| &f[i]), &mut fresh, &st[i], robot, human);
+                    *x = -fp.robot.aabb_clearance(&fp.human) / length;
+                }
+                for (o, x) in out.iter_mut().zip(x) {
+                    *o = weight * exp_branchless(x);
+                }
             }
             TaskTerm::Lane {
                 weight,
                 lane_y,
                 lane_width,
-            } => weight * ((s.robot.y - lane_y) / lane_width).powi(2),
+            } => {
+                for (o, st) in out.iter_mut().zip(st) {
+                    *o = weight * ((st.after.robot.y - lane_y) / lane_width).powi(2);
+                }
+            }
             TaskTerm::LaneTerminal {
                 weight,
                 lane_y,
                 lane_width,
             } => {
-                if st.terminal {
-                    weight * ((s.robot.y - lane_y) / lane_width).powi(2)
-                } else {
-                    0.0
+                for (o, st) in out.iter_mut().zip(st) {
+                    let v = weight * ((st.after.robot.y - lane_y) / lane_width).powi(2);
+                    *o = if st.terminal { v } else { 0.0 };
                 }
             }
-            TaskTerm::Heading { weight, scale } => weight * (s.robot.theta / scale).powi(2),
-            TaskTerm::SteerEffort { weight, steer_max } => weight * (st.action.steer / steer_max).powi(2),
-            TaskTerm::AccelEffort { weight, accel_max } => weight * (st.action.accel / accel_max).powi(2),
+            TaskTerm::Heading { weight, scale } => {
+                for (o, st) in out.iter_mut().zip(st) {
+                    *o = weight * (st.after.robot.theta / scale).powi(2);
+                }
+            }
+            TaskTerm::SteerEffort { weight, steer_max } => {
+                for (o, st) in out.iter_mut().zip(st) {
+                    *o = weight * (st.action.steer / steer_max).powi(2);
+                }
+            }
+            TaskTerm::AccelEffort { weight, accel_max } => {
+                for (o, st) in out.iter_mut().zip(st) {
+                    *o = weight * (st.action.accel / accel_max).powi(2);
+                }
+            }
             TaskTerm::Speed { weight, v_min, v_max } => {
-                weight * ((v_max - s.robot.v) / (v_max - v_min)).powi(2)
+                for (o, st) in out.iter_mut().zip(st) {
+                    *o = weight * ((v_max - st.after.robot.v) / (v_max - v_min)).powi(2);
+                }
             }
             TaskTerm::Offroad { weight, y_min, y_max } => {
-                if (y_min..=y_max).contains(&s.robot.y) {
-                    0.0
-                } else {
-                    weight
+                for (o, st) in out.iter_mut().zip(st) {
+                    *o = if (y_min..=y_max).contains(&st.after.robot.y) {
+                        0.0
+                    } else {
+                        weight
+                    };
                 }
             }
         }
+        out
     }
 }
 
