@@ -25,9 +25,6 @@ pub const SAFETY: usize = 1;
 /// A feature vector r̄.
 pub type Features = [f64; N_FEATURES];
 
-/// Actions per block of [`FeatureModel::table_into`] (the human cars advanced side by side).
-const TABLE_CHUNK: usize = LANES;
-
 /// The features of up to [`LANES`] grid actions as a structure of arrays: `lanes[k][i]` is
 /// feature k of the block's action i.
 pub type FeatureLanes = [[f64; LANES]; N_FEATURES];
@@ -97,17 +94,31 @@ impl FeatureTable {
 pub struct FeatureModel {
     world: World,
     actions: Vec<Control>,
-    /// The grid actions prepared for the human car's step (clipped, slip angle evaluated),
-    /// as arrays for [`VehicleParams::advance_lanes`](crate::sim::VehicleParams::advance_lanes).
-    prepared: PreparedGrid,
-    /// The steering feature (δ / δ_max)² of every grid action (it depends on the action alone).
-    steering: Vec<f64>,
+    /// The action grid in blocks of [`LANES`] actions, prepared for the human car's step.
+    grid: Vec<GridBlock>,
     safety_lateral_margin: f64,
     safety_far_weight: f64,
     safety_collision: f64,
     /// The reciprocals the feature lanes multiply by (a division per lane would queue on the
     /// divider): 1/(v_max·Δt), 1/(½·lane width), 1/heading scale, 1/ℓ, 1/ℓ_far, 1/min gap.
     inv: Reciprocals,
+}
+
+/// One block of the human action grid, prepared for the human car's step and padded to
+/// [`LANES`] lanes (lanes `n`.. hold zero controls and features to be ignored), so that the
+/// loops over it have a constant trip count.
+#[derive(Debug, Clone, PartialEq)]
+struct GridBlock {
+    /// Net accelerations u − friction.
+    accel: [f64; LANES],
+    /// Slip angles β.
+    beta: [f64; LANES],
+    /// sin β.
+    sin_beta: [f64; LANES],
+    /// The steering feature (δ / δ_max)² (it depends on the action alone).
+    steering: [f64; LANES],
+    /// Actions in the block.
+    n: usize,
 }
 
 /// See [`FeatureModel`]'s `inv`.
@@ -129,17 +140,34 @@ impl FeatureModel {
             .iter()
             .flat_map(|&u| cfg.steer_grid.iter().map(move |&d| Control::new(d, u)))
             .collect();
-        let prepared: Vec<PreparedControl> = actions.iter().map(|&a| world.human.prepare(a)).collect();
-        let prepared = PreparedGrid::new(&prepared);
-        let steering = actions
-            .iter()
-            .map(|a| (a.steer / world.human.steer_max).powi(2))
+        let grid = actions
+            .chunks(LANES)
+            .map(|block| {
+                let n = block.len();
+                let prepared =
+                    PreparedGrid::new(&block.iter().map(|&a| world.human.prepare(a)).collect::<Vec<_>>());
+                let pad = |src: &[f64]| {
+                    let mut lanes = [0.0; LANES];
+                    lanes[..n].copy_from_slice(src);
+                    lanes
+                };
+                let steering: Vec<f64> = block
+                    .iter()
+                    .map(|a| (a.steer / world.human.steer_max).powi(2))
+                    .collect();
+                GridBlock {
+                    accel: pad(&prepared.accel),
+                    beta: pad(&prepared.beta),
+                    sin_beta: pad(&prepared.sin_beta),
+                    steering: pad(&steering),
+                    n,
+                }
+            })
             .collect();
         Self {
             world: world.clone(),
             actions,
-            prepared,
-            steering,
+            grid,
             safety_lateral_margin: cfg.safety_lateral_margin,
             safety_far_weight: cfg.safety_far_weight,
             safety_collision: cfg.safety_collision,
@@ -192,28 +220,29 @@ impl FeatureModel {
         let robot_box = OrientedBox::of_car(&next.robot, w.robot.length, w.robot.width);
         let mut human = CarLanes::default();
         human.set(0, next.human);
-        let steering = [(a_h.steer / w.human.steer_max).powi(2)];
+        let mut steering = [0.0; LANES];
+        steering[0] = (a_h.steer / w.human.steer_max).powi(2);
         let mut lanes = [[0.0; LANES]; N_FEATURES];
-        self.lanes_into(s, &next.robot, &robot_box, &human, &steering, &mut lanes);
+        self.lanes_into(s, (&next.robot, &robot_box), &human, (&steering, 1), &mut lanes);
         std::array::from_fn(|k| lanes[k][0])
     }
 
-    /// The features of n ≤ [`LANES`] human cars (`humans`, lane i < n reached from `s` by the
-    /// action whose steering feature is `steering[i]`) against one robot car on the next
-    /// state (`robot_next`, its footprint `robot_box`), into the lanes of `out`. Every loop
+    /// The features of the first n ≤ [`LANES`] human cars of `humans` (lane i < n reached from
+    /// `s` by the action whose steering feature is `steering.0[i]`, n = `steering.1`; lanes n..
+    /// of `steering.0` are 0) against one robot car on the next state (`robot`: the car and its
+    /// footprint), into the lanes of `out`. Every loop
     /// but the footprint overlap test (reached only by the lanes within reach) runs over all
     /// [`LANES`] lanes, so it vectorises; lanes n.. hold values to be ignored.
     #[inline(always)]
     fn lanes_into(
         &self,
         s: &JointState,
-        robot_next: &VehicleState,
-        robot_box: &OrientedBox,
+        (robot_next, robot_box): (&VehicleState, &OrientedBox),
         humans: &CarLanes,
-        steering: &[f64],
+        (steering, n): (&[f64; LANES], usize),
         out: &mut FeatureLanes,
     ) {
-        let n = steering.len().min(LANES);
+        let n = n.min(LANES);
         let w = &self.world;
         let hp = &w.human;
         let inv = &self.inv;
@@ -263,8 +292,7 @@ impl FeatureModel {
         for (h, theta) in heading.iter_mut().zip(&humans.theta) {
             *h = (theta * inv.heading_scale).powi(2);
         }
-        steer[..n].copy_from_slice(&steering[..n]);
-        steer[n..].fill(0.0);
+        *steer = *steering;
     }
 
     /// The safety feature of a step without a collision, from the barrier (lateral overlap,
@@ -305,7 +333,7 @@ impl FeatureModel {
         debug_assert_eq!(out.len(), self.actions.len());
         let (robot_next, robot_box) = self.robot_after(s, a_r);
         let mut lanes = [[0.0; LANES]; N_FEATURES];
-        for (b, rows) in out.chunks_mut(TABLE_CHUNK).enumerate() {
+        for (b, rows) in out.chunks_mut(LANES).enumerate() {
             self.block_into(s, &robot_next, &robot_box, b, &mut lanes);
             for (i, row) in rows.iter_mut().enumerate() {
                 *row = std::array::from_fn(|k| lanes[k][i]);
@@ -358,19 +386,19 @@ impl FeatureModel {
         lanes: &mut FeatureLanes,
     ) {
         let w = &self.world;
-        let r = b * TABLE_CHUNK..((b + 1) * TABLE_CHUNK).min(self.actions.len());
-        let p = &self.prepared;
+        let g = &self.grid[b];
         let mut humans = CarLanes::default();
-        w.human.advance_lanes(
+        w.human.advance_lanes_padded(
             s.human,
-            &p.accel[r.clone()],
-            &p.beta[r.clone()],
-            &p.sin_beta[r.clone()],
+            &g.accel,
+            &g.beta,
+            &g.sin_beta,
+            g.n,
             w.dt,
             w.substeps,
             &mut humans,
         );
-        self.lanes_into(s, robot_next, robot_box, &humans, &self.steering[r], lanes);
+        self.lanes_into(s, (robot_next, robot_box), &humans, (&g.steering, g.n), lanes);
     }
 
     /// A freshly allocated feature table (convenience for tests and tools).

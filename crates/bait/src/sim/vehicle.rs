@@ -311,14 +311,40 @@ impl VehicleParams {
             lanes[..n].copy_from_slice(&src[..n]);
             lanes
         };
-        let (accel, beta, sin_beta) = (pad(accel), pad(beta), pad(sin_beta));
+        self.advance_lanes_padded(
+            start,
+            &pad(accel),
+            &pad(beta),
+            &pad(sin_beta),
+            n,
+            dt,
+            substeps,
+            out,
+        );
+    }
+
+    /// [`VehicleParams::advance_lanes`] with the n controls already padded to [`LANES`]
+    /// lanes (lanes n.. are ignored; a fixed action grid pads its blocks once).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    pub fn advance_lanes_padded(
+        &self,
+        start: VehicleState,
+        accel: &[f64; LANES],
+        beta: &[f64; LANES],
+        sin_beta: &[f64; LANES],
+        n: usize,
+        dt: f64,
+        substeps: usize,
+        out: &mut CarLanes,
+    ) {
         let h = dt / substeps as f64;
         out.x.fill(start.x);
         out.y.fill(start.y);
         out.theta.fill(start.theta);
         out.v.fill(start.v);
         for _ in 0..substeps {
-            self.step_lanes(out, &accel, &beta, &sin_beta, h, n);
+            self.step_lanes(out, accel, beta, sin_beta, h, n.min(LANES));
         }
     }
 }
