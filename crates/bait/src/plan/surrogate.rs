@@ -225,11 +225,13 @@ impl Surrogate {
         }
     }
 
-    /// Step (i) of L rollouts side by side: rollout i's predicted human action at `s[i]`,
-    /// `held[i]` being its `s[i].held` prepared and `a_r[i]` its committed action (see
-    /// [`Surrogate::human_action_given`]); only the first `n` rollouts are evaluated, the rest
-    /// repeat rollout n − 1. The robot cars the humans respond to advance in a loop over the
-    /// lanes, the feature tables one rollout at a time.
+    /// Step (i) of L rollouts side by side: rollout i's predicted human action at `s[i]`, with
+    /// the robot actions prepared: `held[i]` is `s[i].held` prepared by the robot car, `a_r[i]`
+    /// the step's action from [`Surrogate::robot_actions`]. The Boltzmann human responds to
+    /// `held[i]`, the Stackelberg follower to `a_r[i]`; a rollout passes the previous step's
+    /// prepared actions as `held`, so each robot action is prepared once. Only the first `n`
+    /// rollouts are evaluated, the rest repeat rollout n − 1. The robot cars the humans respond
+    /// to advance in a loop over the lanes, the feature tables one rollout at a time.
     #[inline(always)]
     pub fn human_actions<const L: usize>(
         &self,
@@ -310,28 +312,8 @@ impl Surrogate {
     pub fn step(&self, s: &SurrogateState, a_r: Control, table: &mut FeatureTable) -> SurrogateStep {
         let held = self.world().robot.prepare(s.held);
         let a_r = self.robot_action(a_r);
-        let human = self.human_action_given(s, &held, &a_r, table);
+        let human = self.human_actions(&[*s], &[held], &[a_r], 1, table)[0];
         self.step_with_human_prepared(s, &a_r, human)
-    }
-
-    /// Step (i) with the robot actions prepared: `held` is `s.held` prepared by the robot car,
-    /// `a_r` the step's action from [`Surrogate::robot_action`]. The Boltzmann human responds
-    /// to `held`, the Stackelberg follower to `a_r`. A rollout passes the previous step's
-    /// `a_r.prepared` as `held`, so each robot action is prepared once.
-    #[inline(always)]
-    pub fn human_action_given(
-        &self,
-        s: &SurrogateState,
-        held: &PreparedControl,
-        a_r: &RobotAction,
-        table: &mut FeatureTable,
-    ) -> Control {
-        let seen = if self.responds_to_commitment() {
-            &a_r.prepared
-        } else {
-            held
-        };
-        self.human_action_prepared(s, seen, table)
     }
 
     /// Steps (ii)–(iii) with the human action of step (i) already known: `human` must be
