@@ -17,10 +17,13 @@
 //! instruction set and every chunking; it differs from the textbook formula with the library
 //! `exp`/`ln` by rounding only (docs/model.md, Performance).
 
-use crate::human::policy::{exp_fused, ln_fused, SplitRow};
+use crate::human::policy::{exp_fused, exp_fused_lanes, ln_fused, SplitRow};
 
 /// Particles per block (the lanes of the block's loops).
 pub const BLOCK: usize = 64;
+
+/// Actions whose exponentials one pass over a block interleaves.
+const GROUP: usize = 5;
 
 /// The logit of one action as an affine function of the adapted weights z = (z_p, z_s):
 /// l(z) = z_p·progress + z_s·safety + offset, evaluated as two fused multiply-adds.
@@ -166,7 +169,16 @@ fn block(z: &[[f64; 2]], window: &Window<'_>, scratch: &mut Scratch, out: &mut [
             *m = obs.logit(x0, x1);
         }
         sum.fill(0.0);
-        for r in rows {
+        // GROUP actions per pass over the block (`exp_fused_lanes`): each lane's operands are
+        // loaded and its sum stored once per group; the sum still runs in the actions' order.
+        let mut groups = rows.chunks_exact(GROUP);
+        for g in &mut groups {
+            for (((acc, &m), &x0), &x1) in sum.iter_mut().zip(&*shift).zip(&*z0).zip(&*z1) {
+                let e = exp_fused_lanes::<GROUP>(std::array::from_fn(|i| g[i].logit(x0, x1) - m));
+                *acc = e.iter().fold(*acc, |s, &e| s + e);
+            }
+        }
+        for r in groups.remainder() {
             for (((acc, &m), &x0), &x1) in sum.iter_mut().zip(&*shift).zip(&*z0).zip(&*z1) {
                 *acc += exp_fused(r.logit(x0, x1) - m);
             }

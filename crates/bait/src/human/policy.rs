@@ -138,29 +138,48 @@ const EXP_Q: [f64; 10] = [
 /// and V4 dispatch); without it `mul_add` is the library's software `fma`.
 #[inline(always)]
 pub fn exp_fused(x: f64) -> f64 {
+    exp_fused_lanes([x])[0]
+}
+
+/// [`exp_fused`] of N independent arguments, each step of the evaluation written for all N
+/// before the next, so a loop body that needs N exponentials holds N independent dependency
+/// chains and loads its operands once. Each lane gives [`exp_fused`]'s bits.
+#[inline(always)]
+pub fn exp_fused_lanes<const N: usize>(x: [f64; N]) -> [f64; N] {
     // Outside [−708, 709] the exponent bits are wrong and the result is replaced by 0 or +∞
     // (NaN propagates), so no clamp.
-    let t = x.mul_add(std::f64::consts::LOG2_E, ROUND_MAGIC);
-    let n = t - ROUND_MAGIC;
-    let r = (-n).mul_add(LN2_HI, x);
-    let r = (-n).mul_add(LN2_LO, r);
+    let t = x.map(|x| x.mul_add(std::f64::consts::LOG2_E, ROUND_MAGIC));
+    let mut r = [0.0; N];
+    for i in 0..N {
+        let n = t[i] - ROUND_MAGIC;
+        r[i] = (-n).mul_add(LN2_LO, (-n).mul_add(LN2_HI, x[i]));
+    }
     // eʳ ≈ 1 + r·(1 + r·q(r)) by Horner's scheme: every step multiplies a running value, so
-    // no constant register has to be copied (a fused multiply-add overwrites an operand); the
-    // lanes of a loop are independent, so the long dependency chain overlaps across
-    // iterations.
-    let mut q = EXP_Q[9];
+    // no constant register has to be copied (a fused multiply-add overwrites an operand).
+    let mut q = [EXP_Q[9]; N];
     for c in EXP_Q[..9].iter().rev() {
-        q = q.mul_add(r, *c);
+        for i in 0..N {
+            q[i] = q[i].mul_add(r[i], *c);
+        }
     }
-    let p = q.mul_add(r, 1.0).mul_add(r, 1.0);
-    let scale = f64::from_bits(t.to_bits().wrapping_sub(ROUND_MAGIC.to_bits()).wrapping_add(1023) << 52);
-    if x < -708.0 {
-        0.0
-    } else if x > 709.0 {
-        f64::INFINITY
-    } else {
-        p * scale
+    let mut out = [0.0; N];
+    for i in 0..N {
+        let p = q[i].mul_add(r[i], 1.0).mul_add(r[i], 1.0);
+        let scale = f64::from_bits(
+            t[i].to_bits()
+                .wrapping_sub(ROUND_MAGIC.to_bits())
+                .wrapping_add(1023)
+                << 52,
+        );
+        out[i] = if x[i] < -708.0 {
+            0.0
+        } else if x[i] > 709.0 {
+            f64::INFINITY
+        } else {
+            p * scale
+        };
     }
+    out
 }
 
 /// 1/(2k + 1) for k = 11 … 1: the series of atanh in [`ln_branchless`] and [`ln_fused`].
@@ -429,6 +448,17 @@ mod tests {
         exp_and_ln_match_the_library_to_two_ulp(exp_fused, ln_fused);
         // The largest term of a shifted log-sum-exp is exactly 1.
         assert_eq!(exp_fused(0.0), 1.0);
+    }
+
+    #[test]
+    fn every_lane_of_the_lockstep_exp_is_the_one_lane_exp() {
+        let x = [-3.25, 0.0, f64::NEG_INFINITY, 709.5, -707.9, f64::NAN, 0.3466];
+        let lanes = exp_fused_lanes(x);
+        for (&x, e) in x.iter().zip(lanes) {
+            let one = exp_fused(x);
+            assert!(e.to_bits() == one.to_bits() || (e.is_nan() && one.is_nan()), "exp({x})");
+        }
+        assert!((lanes[0] - (-3.25f64).exp()).abs() < 1e-16);
     }
 
     fn exp_and_ln_match_the_library_to_two_ulp(exp: fn(f64) -> f64, ln: fn(f64) -> f64) {
