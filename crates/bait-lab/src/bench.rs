@@ -36,6 +36,8 @@ pub struct BenchRow {
     pub step_ms: Percentiles,
     /// The paper's 110 ms per step divided by the median step time (how many times faster).
     pub ratio_to_paper: f64,
+    /// The instruction set the hot loops ran under ([`bait::simd_level`]).
+    pub simd: &'static str,
 }
 
 /// The default grid: the paper's sizes (K = 100, N_φ × N_z = 20 × 50), then K scaled at the
@@ -85,14 +87,19 @@ pub fn run_bench(
                 plan_ms: Percentiles::of(t.iter().map(|x| x.plan_ms).collect()),
                 ratio_to_paper: crate::paper::STEP_TIME_S * 1e3 / step_ms.median.max(1e-9),
                 step_ms,
+                simd: bait::simd_level(),
             })
         })
         .collect()
 }
 
-/// The rows as a text table, with the speed-up over the paper's 0.11 s per step.
+/// The rows as a text table, with the speed-up over the paper's 0.11 s per step, under a
+/// line naming the instruction set they ran under.
 pub fn render_bench(rows: &[BenchRow]) -> String {
     let mut s = String::new();
+    if let Some(r) = rows.first() {
+        let _ = writeln!(s, "instruction set: {}", r.simd);
+    }
     let _ = writeln!(
         s,
         "{:>7} {:>5} {:>5} {:>6} {:>7} | {:>9} {:>9} | {:>9} {:>9} | {:>9} {:>9} | {:>8}",
@@ -140,13 +147,18 @@ mod tests {
             assert!((r.ratio_to_paper - 110.0 / r.step_ms.median).abs() <= 1e-9 * r.ratio_to_paper);
         }
         let json = serde_json::to_value(&rows).unwrap();
-        for key in ["samples", "n_phi", "n_z", "threads", "ratio_to_paper"] {
+        for key in ["samples", "n_phi", "n_z", "threads", "ratio_to_paper", "simd"] {
             assert!(json[0].get(key).is_some(), "{key}");
         }
         for key in ["step_ms", "filter_ms", "plan_ms"] {
             assert!(json[0][key].get("median").is_some() && json[0][key].get("p99").is_some());
         }
+        assert_eq!(json[0]["simd"], bait::simd_level());
         let table = render_bench(&rows);
-        assert!(table.contains("threads") && table.lines().count() == 3, "{table}");
+        assert!(
+            table.starts_with(&format!("instruction set: {}\n", bait::simd_level())),
+            "{table}"
+        );
+        assert!(table.contains("threads") && table.lines().count() == 4, "{table}");
     }
 }

@@ -18,3 +18,35 @@ pub mod sim;
 mod validate;
 
 pub use config::{Config, ConfigError};
+
+/// The instruction set the hot loops (filter likelihood and z layer, rollouts, scoring) run
+/// under on this machine: the widest that `pulp` dispatches to, e.g. `"x86-64-v3 (AVX2, FMA)"`.
+/// Results are the same bits on every one; their speed is not.
+pub fn simd_level() -> &'static str {
+    struct Name;
+    impl pulp::WithSimd for Name {
+        type Output = &'static str;
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) -> &'static str {
+            std::any::type_name::<S>()
+        }
+    }
+    let name = pulp::Arch::new().dispatch(Name);
+    match name.rsplit("::").next().unwrap_or(name) {
+        "V4" => "x86-64-v4 (AVX-512)",
+        "V3" => "x86-64-v3 (AVX2, FMA)",
+        "Scalar" => "scalar",
+        _ => name,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_dispatched_instruction_set_has_a_readable_name() {
+        let name = super::simd_level();
+        assert!(!name.is_empty());
+        #[cfg(target_arch = "x86_64")]
+        assert!(name.starts_with("x86-64-v") || name == "scalar", "{name}");
+    }
+}

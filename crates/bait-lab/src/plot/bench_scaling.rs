@@ -193,6 +193,7 @@ mod tests {
             plan_ms: p(step - filter),
             step_ms: p(step),
             ratio_to_paper: 110.0 / step,
+            simd: "scalar",
         }
     }
 

@@ -456,7 +456,10 @@ mod tests {
         let lanes = exp_fused_lanes(x);
         for (&x, e) in x.iter().zip(lanes) {
             let one = exp_fused(x);
-            assert!(e.to_bits() == one.to_bits() || (e.is_nan() && one.is_nan()), "exp({x})");
+            assert!(
+                e.to_bits() == one.to_bits() || (e.is_nan() && one.is_nan()),
+                "exp({x})"
+            );
         }
         assert!((lanes[0] - (-3.25f64).exp()).abs() < 1e-16);
     }
