@@ -17,7 +17,7 @@
 //! instruction set and every chunking; it differs from the textbook formula with the library
 //! `exp`/`ln` by rounding only (docs/model.md, Performance).
 
-use crate::human::policy::{exp_fused, exp_fused_lanes, ln_fused, SplitRow};
+use crate::human::policy::{exp_fused, ln_fused, ExpKernel, SplitRow};
 
 /// Particles per block (the lanes of the block's loops).
 pub const BLOCK: usize = 64;
@@ -161,6 +161,7 @@ fn block(z: &[[f64; 2]], window: &Window<'_>, scratch: &mut Scratch, out: &mut [
     }
     let shift = &mut scratch.shift[..n];
     let sum = &mut scratch.sum[..n];
+    let kernel = ExpKernel::opaque();
     out.fill(0.0);
     for (rows, observed, decay) in window.steps() {
         // log π_H(a_obs) = −ln Σ_a exp(l_a − l_obs): the observed logit is the shift.
@@ -169,19 +170,10 @@ fn block(z: &[[f64; 2]], window: &Window<'_>, scratch: &mut Scratch, out: &mut [
             *m = obs.logit(x0, x1);
         }
         sum.fill(0.0);
-        // GROUP actions per pass over the block (`exp_fused_lanes`): each lane's operands are
-        // loaded and its sum stored once per group; the sum still runs in the actions' order.
-        let mut groups = rows.chunks_exact(GROUP);
-        for g in &mut groups {
-            for (((acc, &m), &x0), &x1) in sum.iter_mut().zip(&*shift).zip(&*z0).zip(&*z1) {
-                let e = exp_fused_lanes::<GROUP>(std::array::from_fn(|i| g[i].logit(x0, x1) - m));
-                *acc = e.iter().fold(*acc, |s, &e| s + e);
-            }
-        }
-        for r in groups.remainder() {
-            for (((acc, &m), &x0), &x1) in sum.iter_mut().zip(&*shift).zip(&*z0).zip(&*z1) {
-                *acc += exp_fused(r.logit(x0, x1) - m);
-            }
+        if shifted_logits_in_range(rows, obs, z0, z1) {
+            add_exponentials::<false>(rows, sum, shift, z0, z1, &kernel);
+        } else {
+            add_exponentials::<true>(rows, sum, shift, z0, z1, &kernel);
         }
         // log π_H(a_obs) of each lane; an overflowed sum (or NaN) again, shifted by the maximum.
         for s in sum.iter_mut() {
@@ -202,6 +194,70 @@ fn block(z: &[[f64; 2]], window: &Window<'_>, scratch: &mut Scratch, out: &mut [
             *o = f64::NEG_INFINITY;
         }
     }
+}
+
+/// Adds Σ_a exp(l_a − shift) of every lane to `sum`, GROUP actions per pass over the block
+/// (each lane's operands are loaded and its sum stored once per group; the sum still runs in
+/// the actions' order). `CHECKED` = false leaves out the exponential's range tests, for
+/// blocks whose every shifted logit lies in [−708, 709] ([`shifted_logits_in_range`]): the
+/// same bits.
+#[inline(always)]
+fn add_exponentials<const CHECKED: bool>(
+    rows: &[LogitRow],
+    sum: &mut [f64],
+    shift: &[f64],
+    z0: &[f64],
+    z1: &[f64],
+    kernel: &ExpKernel,
+) {
+    let mut groups = rows.chunks_exact(GROUP);
+    for g in &mut groups {
+        for (((acc, &m), &x0), &x1) in sum.iter_mut().zip(shift).zip(z0).zip(z1) {
+            let e = exp_lanes::<CHECKED, GROUP>(kernel, std::array::from_fn(|i| g[i].logit(x0, x1) - m));
+            *acc = e.iter().fold(*acc, |s, &e| s + e);
+        }
+    }
+    for r in groups.remainder() {
+        for (((acc, &m), &x0), &x1) in sum.iter_mut().zip(shift).zip(z0).zip(z1) {
+            *acc += exp_lanes::<CHECKED, 1>(kernel, [r.logit(x0, x1) - m])[0];
+        }
+    }
+}
+
+/// [`ExpKernel::lanes`], or for `CHECKED` = false [`ExpKernel::lanes_in_range`].
+#[inline(always)]
+fn exp_lanes<const CHECKED: bool, const N: usize>(kernel: &ExpKernel, x: [f64; N]) -> [f64; N] {
+    if CHECKED {
+        kernel.lanes(x)
+    } else {
+        kernel.lanes_in_range(x)
+    }
+}
+
+/// Whether every lane's shifted logits l_a − l_obs, as computed, lie in [−708, 709]. A bound
+/// on their exact values, |z_p|·max_a |p_a − p_obs| + |z_s|·max_a |s_a − s_obs| +
+/// max_a |o_a − o_obs|, must stay below 700, and one on the logits themselves below 10¹², so
+/// that the rounding of the two fused multiply-adds and the subtraction (at most a few ulp
+/// of the logits, < 10⁻³) cannot carry a value past the range. NaN or infinite inputs fail the
+/// test.
+#[inline(always)]
+fn shifted_logits_in_range(rows: &[LogitRow], obs: &LogitRow, z0: &[f64], z1: &[f64]) -> bool {
+    let (mut dp, mut ds, mut doff) = (0.0f64, 0.0f64, 0.0f64);
+    let (mut mp, mut ms, mut moff) = (0.0f64, 0.0f64, 0.0f64);
+    for r in rows {
+        dp = dp.max((r.progress - obs.progress).abs());
+        ds = ds.max((r.safety - obs.safety).abs());
+        doff = doff.max((r.offset - obs.offset).abs());
+        mp = mp.max(r.progress.abs());
+        ms = ms.max(r.safety.abs());
+        moff = moff.max(r.offset.abs());
+    }
+    z0.iter().zip(z1).all(|(&x0, &x1)| {
+        let (a0, a1) = (x0.abs(), x1.abs());
+        let spread = a0 * dp + a1 * ds + doff;
+        let size = a0 * mp + a1 * ms + moff;
+        spread <= 700.0 && size <= 1e12
+    })
 }
 
 /// log π_H(a_obs) = l_obs − m − ln Σ_a exp(l_a − m) with m the maximum logit, for one
@@ -381,5 +437,50 @@ mod tests {
         );
         assert_eq!(out[0], f64::NEG_INFINITY);
         assert!(out[1].is_finite() && (out[2] + 2f64.ln()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_range_test_passes_only_blocks_whose_shifted_logits_stay_in_range() {
+        let rows = two_actions(-1.0);
+        let obs = rows[1];
+        assert!(shifted_logits_in_range(&rows, &obs, &[1.0, -650.0], &[0.0, 3.0]));
+        // |z_p|·|Δp| = 701 in one lane fails the whole block, whatever the other lanes.
+        assert!(!shifted_logits_in_range(&rows, &obs, &[1.0, -701.0], &[0.0, 0.0]));
+        // A small spread on huge logits fails too (rounding could carry it out of range).
+        let huge = [
+            LogitRow {
+                progress: 2e12,
+                safety: 0.0,
+                offset: 0.0,
+            },
+            LogitRow {
+                progress: 2e12 - 1.0,
+                safety: 0.0,
+                offset: 0.0,
+            },
+        ];
+        assert!(!shifted_logits_in_range(&huge, &huge[1], &[1.0], &[0.0]));
+        assert!(!shifted_logits_in_range(&rows, &obs, &[f64::NAN], &[0.0]));
+        assert!(!shifted_logits_in_range(&rows, &obs, &[f64::INFINITY], &[0.0]));
+    }
+
+    #[test]
+    fn blocks_with_and_without_the_range_tests_give_the_same_bits() {
+        // Lane 0 alone puts its block out of range: the second block's lanes (in range) must
+        // give the bits they give in a block of their own.
+        let rows = two_actions(-1000.0);
+        let window = one_step_observing_the_second(&rows, &[0.5]);
+        let z: Vec<[f64; 2]> = (0..BLOCK + 3).map(|j| [-0.5 + 0.01 * j as f64, 0.0]).collect();
+        let mut wide = vec![0.0; z.len()];
+        let mut mixed = z.clone();
+        mixed[0] = [-1.0, 0.0];
+        window_log_likelihoods(&z, &window, &mut Scratch::new(), &mut wide);
+        let mut out = vec![0.0; z.len()];
+        window_log_likelihoods(&mixed, &window, &mut Scratch::new(), &mut out);
+        assert!(shifted_logits_in_range(&rows, &rows[1], &[z[1][0]], &[0.0]));
+        assert!(!shifted_logits_in_range(&rows, &rows[1], &[mixed[0][0]], &[0.0]));
+        for j in 1..z.len() {
+            assert_eq!(out[j].to_bits(), wide[j].to_bits(), "particle {j}");
+        }
     }
 }

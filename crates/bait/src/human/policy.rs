@@ -138,48 +138,90 @@ const EXP_Q: [f64; 10] = [
 /// and V4 dispatch); without it `mul_add` is the library's software `fma`.
 #[inline(always)]
 pub fn exp_fused(x: f64) -> f64 {
-    exp_fused_lanes([x])[0]
+    ExpKernel::FUSED.lanes([x])[0]
 }
 
-/// [`exp_fused`] of N independent arguments, each step of the evaluation written for all N
-/// before the next, so a loop body that needs N exponentials holds N independent dependency
-/// chains and loads its operands once. Each lane gives [`exp_fused`]'s bits.
-#[inline(always)]
-pub fn exp_fused_lanes<const N: usize>(x: [f64; N]) -> [f64; N] {
-    // Outside [−708, 709] the exponent bits are wrong and the result is replaced by 0 or +∞
-    // (NaN propagates), so no clamp.
-    let t = x.map(|x| x.mul_add(std::f64::consts::LOG2_E, ROUND_MAGIC));
-    let mut r = [0.0; N];
-    for i in 0..N {
-        let n = t[i] - ROUND_MAGIC;
-        r[i] = (-n).mul_add(LN2_LO, (-n).mul_add(LN2_HI, x[i]));
+/// The constants of [`exp_fused`] as values, and its evaluation over N independent arguments,
+/// each step written for all N before the next (a loop body that needs N exponentials holds
+/// N independent dependency chains and loads its operands once). Each lane gives
+/// [`exp_fused`]'s bits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ExpKernel {
+    /// log₂ e.
+    log2_e: f64,
+    /// [`ROUND_MAGIC`].
+    round: f64,
+    ln2_hi: f64,
+    ln2_lo: f64,
+    /// The coefficients of q(r), [`EXP_Q`].
+    q: [f64; 10],
+}
+
+impl ExpKernel {
+    /// The constants as compile-time constants (what [`exp_fused`] uses).
+    pub const FUSED: Self = Self {
+        log2_e: std::f64::consts::LOG2_E,
+        round: ROUND_MAGIC,
+        ln2_hi: LN2_HI,
+        ln2_lo: LN2_LO,
+        q: EXP_Q,
+    };
+
+    /// The same constants, hidden from the optimiser (`black_box`): a SIMD loop that takes
+    /// them from a kernel made outside it holds them as loop-invariant vectors (in registers,
+    /// or spilled and read as memory operands of the multiply-adds) instead of broadcasting
+    /// each from the constant pool in every iteration, a dozen instructions per exponential.
+    /// The bits are those of [`ExpKernel::FUSED`].
+    #[inline(always)]
+    pub fn opaque() -> Self {
+        std::hint::black_box(Self::FUSED)
     }
-    // eʳ ≈ 1 + r·(1 + r·q(r)) by Horner's scheme: every step multiplies a running value, so
-    // no constant register has to be copied (a fused multiply-add overwrites an operand).
-    let mut q = [EXP_Q[9]; N];
-    for c in EXP_Q[..9].iter().rev() {
+
+    /// [`exp_fused`] of every lane: 0 below −708 (−∞ included), +∞ above 709, NaN for NaN.
+    #[inline(always)]
+    pub fn lanes<const N: usize>(&self, x: [f64; N]) -> [f64; N] {
+        let y = self.lanes_in_range(x);
+        std::array::from_fn(|i| {
+            if x[i] < -708.0 {
+                0.0
+            } else if x[i] > 709.0 {
+                f64::INFINITY
+            } else {
+                y[i]
+            }
+        })
+    }
+
+    /// [`ExpKernel::lanes`] for arguments the caller knows to lie in [−708, 709], where the
+    /// two are the same bits: the range tests and their selects are left out. Outside that
+    /// range the exponent bits are wrong (NaN stays NaN).
+    #[inline(always)]
+    pub fn lanes_in_range<const N: usize>(&self, x: [f64; N]) -> [f64; N] {
+        let t = x.map(|x| x.mul_add(self.log2_e, self.round));
+        let mut r = [0.0; N];
         for i in 0..N {
-            q[i] = q[i].mul_add(r[i], *c);
+            let n = t[i] - self.round;
+            r[i] = (-n).mul_add(self.ln2_lo, (-n).mul_add(self.ln2_hi, x[i]));
         }
-    }
-    let mut out = [0.0; N];
-    for i in 0..N {
-        let p = q[i].mul_add(r[i], 1.0).mul_add(r[i], 1.0);
-        let scale = f64::from_bits(
-            t[i].to_bits()
-                .wrapping_sub(ROUND_MAGIC.to_bits())
-                .wrapping_add(1023)
-                << 52,
-        );
-        out[i] = if x[i] < -708.0 {
-            0.0
-        } else if x[i] > 709.0 {
-            f64::INFINITY
-        } else {
+        // eʳ ≈ 1 + r·(1 + r·q(r)) by Horner's scheme: every step multiplies a running value,
+        // so no constant register has to be copied (a fused multiply-add overwrites an operand).
+        let mut q = [self.q[9]; N];
+        for c in self.q[..9].iter().rev() {
+            for i in 0..N {
+                q[i] = q[i].mul_add(r[i], *c);
+            }
+        }
+        std::array::from_fn(|i| {
+            let p = q[i].mul_add(r[i], 1.0).mul_add(r[i], 1.0);
+            let scale = f64::from_bits(
+                t[i].to_bits()
+                    .wrapping_sub(ROUND_MAGIC.to_bits())
+                    .wrapping_add(1023)
+                    << 52,
+            );
             p * scale
-        };
+        })
     }
-    out
 }
 
 /// 1/(2k + 1) for k = 11 … 1: the series of atanh in [`ln_branchless`] and [`ln_fused`].
@@ -453,7 +495,7 @@ mod tests {
     #[test]
     fn every_lane_of_the_lockstep_exp_is_the_one_lane_exp() {
         let x = [-3.25, 0.0, f64::NEG_INFINITY, 709.5, -707.9, f64::NAN, 0.3466];
-        let lanes = exp_fused_lanes(x);
+        let lanes = ExpKernel::opaque().lanes(x);
         for (&x, e) in x.iter().zip(lanes) {
             let one = exp_fused(x);
             assert!(
@@ -462,6 +504,21 @@ mod tests {
             );
         }
         assert!((lanes[0] - (-3.25f64).exp()).abs() < 1e-16);
+        // Inside [−708, 709] the evaluation without range tests gives the same bits.
+        let kernel = ExpKernel::opaque();
+        let mut x: f64 = -708.0;
+        while x <= 709.0 {
+            let v = [x, -x.min(708.0), 0.5 * x];
+            assert_eq!(
+                kernel.lanes_in_range(v).map(f64::to_bits),
+                kernel.lanes(v).map(f64::to_bits),
+                "{x}"
+            );
+            x += 0.173;
+        }
+        for x in [-708.0, 709.0, 0.0, -0.0] {
+            assert_eq!(kernel.lanes_in_range([x])[0].to_bits(), exp_fused(x).to_bits());
+        }
     }
 
     fn exp_and_ln_match_the_library_to_two_ulp(exp: fn(f64) -> f64, ln: fn(f64) -> f64) {
