@@ -381,14 +381,7 @@ pub fn expected_action(
         for wi in w.iter_mut() {
             *wi = exp_branchless(*wi - m);
         }
-        for (&wi, a) in w.iter().zip(acts) {
-            if wi.is_nan() {
-                continue;
-            }
-            total += wi;
-            steer += wi * a.steer;
-            accel += wi * a.accel;
-        }
+        (total, steer, accel) = weighted_sums(&w, acts, (total, steer, accel));
     }
     if total > 0.0 && total.is_finite() {
         Control::new(steer / total, accel / total)
@@ -399,6 +392,24 @@ pub fn expected_action(
             .fold((0.0, 0.0), |(x, y), a| (x + a.steer, y + a.accel));
         Control::new(s_sum / n, a_sum / n)
     }
+}
+
+/// Adds Σ w_a, Σ w_a·steer_a and Σ w_a·accel_a over the actions `acts` of one block (weights
+/// `w`, NaN weights skipped) to `sums`, in the actions' order. Not inlined: as a function of
+/// its own its three running sums stay in registers (inlined into the expected action's
+/// SIMD code they were kept on the stack, a store and a reload per action on the chain).
+#[inline(never)]
+fn weighted_sums(w: &[f64; LANES], acts: &[Control], sums: (f64, f64, f64)) -> (f64, f64, f64) {
+    let (mut total, mut steer, mut accel) = sums;
+    for (&wi, a) in w.iter().zip(acts) {
+        if wi.is_nan() {
+            continue;
+        }
+        total += wi;
+        steer += wi * a.steer;
+        accel += wi * a.accel;
+    }
+    (total, steer, accel)
 }
 
 /// The grid action minimising zᵀ r̄ (a best responder; ties go to the first, NaN costs
