@@ -234,7 +234,7 @@ impl HierarchicalFilter {
             decay: (0..window).map(|age| filter.rho.powi(age as i32)).collect(),
             order: vec![0; window],
             table: vec![[0.0; N_FEATURES]; n_actions],
-            likelihood: Scratch::new(),
+            likelihood: Scratch::new(window),
             pending: vec![LogitRow::default(); n_actions],
             ll_z: vec![0.0; n_phi * n_z],
             soft: vec![0.0; n_z],
@@ -817,7 +817,7 @@ mod tests {
             .map(|r| SplitRow::new(r, f.strategy.z_fixed))
             .collect();
         let logit_rows: Vec<LogitRow> = rows.iter().map(|r| LogitRow::new(r, 10.0)).collect();
-        let mut buf = Scratch::new();
+        let mut buf = Scratch::new(1);
         let zs = [[0.2, 1.0], [1.0, 0.5], [-3.0, 7.0]];
         for a in [0, 14, 7] {
             let window = Window {

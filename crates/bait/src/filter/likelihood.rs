@@ -82,7 +82,8 @@ impl Window<'_> {
     }
 }
 
-/// Scratch of [`window_log_likelihoods`] for one block of particles, allocated once.
+/// Scratch of [`window_log_likelihoods`], allocated once: one block of particles, and the
+/// logit spreads of every window step.
 #[derive(Debug, Clone)]
 pub struct Scratch {
     z0: Vec<f64>,
@@ -90,28 +91,26 @@ pub struct Scratch {
     /// The observed action's logit of each particle.
     shift: Vec<f64>,
     sum: Vec<f64>,
-}
-
-impl Default for Scratch {
-    fn default() -> Self {
-        Self::new()
-    }
+    /// The [`LogitSpread`] of each window step, newest first.
+    spreads: Vec<LogitSpread>,
 }
 
 impl Scratch {
-    /// Scratch for one block of particles.
-    pub fn new() -> Self {
+    /// Scratch for one block of particles and a window of up to `window` steps.
+    pub fn new(window: usize) -> Self {
         Self {
             z0: vec![0.0; BLOCK],
             z1: vec![0.0; BLOCK],
             shift: vec![0.0; BLOCK],
             sum: vec![0.0; BLOCK],
+            spreads: Vec::with_capacity(window),
         }
     }
 }
 
 /// ℓ_z of every particle `z` into `out` (same length) over `window`. NaN (only possible when
-/// logits overflow) is stored as −∞. Allocates nothing.
+/// logits overflow) is stored as −∞. Allocates nothing for a window of at most the steps
+/// `scratch` was made for.
 pub fn window_log_likelihoods(z: &[[f64; 2]], window: &Window<'_>, scratch: &mut Scratch, out: &mut [f64]) {
     debug_assert_eq!(z.len(), out.len());
     pulp::Arch::new().dispatch(WindowPass {
@@ -141,6 +140,13 @@ impl pulp::WithSimd for WindowPass<'_, '_> {
             scratch,
             out,
         } = self;
+        // The spreads depend on the window step alone: once for every block.
+        scratch.spreads.clear();
+        scratch.spreads.extend(
+            window
+                .steps()
+                .map(|(rows, observed, _)| LogitSpread::of(rows, &rows[observed])),
+        );
         for (zs, os) in z.chunks(BLOCK).zip(out.chunks_mut(BLOCK)) {
             block(zs, window, scratch, os);
         }
@@ -163,14 +169,14 @@ fn block(z: &[[f64; 2]], window: &Window<'_>, scratch: &mut Scratch, out: &mut [
     let sum = &mut scratch.sum[..n];
     let kernel = ExpKernel::opaque();
     out.fill(0.0);
-    for (rows, observed, decay) in window.steps() {
+    for ((rows, observed, decay), spread) in window.steps().zip(&scratch.spreads) {
         // log π_H(a_obs) = −ln Σ_a exp(l_a − l_obs): the observed logit is the shift.
         let obs = &rows[observed];
         for ((m, &x0), &x1) in shift.iter_mut().zip(&*z0).zip(&*z1) {
             *m = obs.logit(x0, x1);
         }
         sum.fill(0.0);
-        if shifted_logits_in_range(rows, obs, z0, z1) {
+        if spread.in_range(z0, z1) {
             add_exponentials::<false>(rows, sum, shift, z0, z1, &kernel);
         } else {
             add_exponentials::<true>(rows, sum, shift, z0, z1, &kernel);
@@ -199,7 +205,7 @@ fn block(z: &[[f64; 2]], window: &Window<'_>, scratch: &mut Scratch, out: &mut [
 /// Adds Σ_a exp(l_a − shift) of every lane to `sum`, GROUP actions per pass over the block
 /// (each lane's operands are loaded and its sum stored once per group; the sum still runs in
 /// the actions' order). `CHECKED` = false leaves out the exponential's range tests, for
-/// blocks whose every shifted logit lies in [−708, 709] ([`shifted_logits_in_range`]): the
+/// blocks whose every shifted logit lies in [−708, 709] ([`LogitSpread::in_range`]): the
 /// same bits.
 #[inline(always)]
 fn add_exponentials<const CHECKED: bool>(
@@ -234,30 +240,46 @@ fn exp_lanes<const CHECKED: bool, const N: usize>(kernel: &ExpKernel, x: [f64; N
     }
 }
 
-/// Whether every lane's shifted logits l_a − l_obs, as computed, lie in [−708, 709]. A bound
-/// on their exact values, |z_p|·max_a |p_a − p_obs| + |z_s|·max_a |s_a − s_obs| +
-/// max_a |o_a − o_obs|, must stay below 700, and one on the logits themselves below 10¹², so
-/// that the rounding of the two fused multiply-adds and the subtraction (at most a few ulp
-/// of the logits, < 10⁻³) cannot carry a value past the range. NaN or infinite inputs fail the
-/// test.
-#[inline(always)]
-fn shifted_logits_in_range(rows: &[LogitRow], obs: &LogitRow, z0: &[f64], z1: &[f64]) -> bool {
-    let (mut dp, mut ds, mut doff) = (0.0f64, 0.0f64, 0.0f64);
-    let (mut mp, mut ms, mut moff) = (0.0f64, 0.0f64, 0.0f64);
-    for r in rows {
-        dp = dp.max((r.progress - obs.progress).abs());
-        ds = ds.max((r.safety - obs.safety).abs());
-        doff = doff.max((r.offset - obs.offset).abs());
-        mp = mp.max(r.progress.abs());
-        ms = ms.max(r.safety.abs());
-        moff = moff.max(r.offset.abs());
+/// What a window step's logit table says about the range of its shifted logits l_a − l_obs,
+/// for the test [`LogitSpread::in_range`]: the largest differences of the rows' progress,
+/// safety and offset terms from the observed row's, and the largest magnitudes of the terms.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct LogitSpread {
+    /// max_a |p_a − p_obs|, max_a |s_a − s_obs|, max_a |o_a − o_obs|.
+    spread: [f64; 3],
+    /// max_a |p_a|, max_a |s_a|, max_a |o_a|.
+    size: [f64; 3],
+}
+
+impl LogitSpread {
+    /// The spread of the logit table `rows` with observed row `obs`.
+    fn of(rows: &[LogitRow], obs: &LogitRow) -> Self {
+        let terms = |r: &LogitRow| [r.progress, r.safety, r.offset];
+        let (o, mut spread, mut size) = (terms(obs), [0.0f64; 3], [0.0f64; 3]);
+        for r in rows {
+            for (k, x) in terms(r).into_iter().enumerate() {
+                spread[k] = spread[k].max((x - o[k]).abs());
+                size[k] = size[k].max(x.abs());
+            }
+        }
+        Self { spread, size }
     }
-    z0.iter().zip(z1).all(|(&x0, &x1)| {
-        let (a0, a1) = (x0.abs(), x1.abs());
-        let spread = a0 * dp + a1 * ds + doff;
-        let size = a0 * mp + a1 * ms + moff;
-        spread <= 700.0 && size <= 1e12
-    })
+
+    /// Whether every lane's shifted logits, as computed, lie in [−708, 709]. A bound on their
+    /// exact values, |z_p|·max_a |p_a − p_obs| + |z_s|·max_a |s_a − s_obs| + max_a |o_a − o_obs|,
+    /// must stay below 700, and one on the logits themselves below 10¹², so that the rounding
+    /// of the two fused multiply-adds and the subtraction (at most a few ulp of the logits,
+    /// < 10⁻³) cannot carry a value past the range. NaN or infinite inputs fail the test.
+    #[inline(always)]
+    fn in_range(&self, z0: &[f64], z1: &[f64]) -> bool {
+        let ([dp, ds, doff], [mp, ms, moff]) = (self.spread, self.size);
+        z0.iter().zip(z1).all(|(&x0, &x1)| {
+            let (a0, a1) = (x0.abs(), x1.abs());
+            let spread = a0 * dp + a1 * ds + doff;
+            let size = a0 * mp + a1 * ms + moff;
+            spread <= 700.0 && size <= 1e12
+        })
+    }
 }
 
 /// log π_H(a_obs) = l_obs − m − ln Σ_a exp(l_a − m) with m the maximum logit, for one
@@ -329,7 +351,7 @@ mod tests {
             }
             let decay: Vec<f64> = (0..n_steps).map(|age| rho.powi(age as i32)).collect();
             let window = Window { rows: &rows, n_actions, slots: &slots, observed: &observed, decay: &decay };
-            let mut scratch = Scratch::new();
+            let mut scratch = Scratch::new(1);
             let mut out = vec![0.0; n_particles];
             window_log_likelihoods(&z, &window, &mut scratch, &mut out);
             for (zj, got) in z.iter().zip(&out) {
@@ -365,7 +387,7 @@ mod tests {
             .map(|_| [rng.random_range(-0.5..2.5), rng.random_range(-0.5..2.5)])
             .collect();
         let run = |arch: pulp::Arch| {
-            let mut scratch = Scratch::new();
+            let mut scratch = Scratch::new(1);
             let mut out = vec![0.0; z.len()];
             arch.dispatch(WindowPass {
                 z: &z,
@@ -413,7 +435,12 @@ mod tests {
         let rows = two_actions(-1000.0);
         let window = one_step_observing_the_second(&rows, &[0.5]);
         let mut out = [0.0; 2];
-        window_log_likelihoods(&[[-1.0, 0.0], [1.0, 0.0]], &window, &mut Scratch::new(), &mut out);
+        window_log_likelihoods(
+            &[[-1.0, 0.0], [1.0, 0.0]],
+            &window,
+            &mut Scratch::new(1),
+            &mut out,
+        );
         assert_eq!(out[0], -500.0);
         assert!(
             (out[1] - 0.5 * -(1.0 + (-1000.0f64).exp()).ln()).abs() < 1e-15,
@@ -427,7 +454,7 @@ mod tests {
         // l = −10³⁰⁸·z_p overflows to +∞ for z_p = −10: +∞ − max is NaN.
         let rows = two_actions(-1e308);
         let window = one_step_observing_the_second(&rows, &[1.0]);
-        let mut scratch = Scratch::new();
+        let mut scratch = Scratch::new(1);
         let mut out = [0.0; 3];
         window_log_likelihoods(
             &[[-10.0, 0.0], [1.0, 1.0], [0.0, 0.0]],
@@ -443,9 +470,9 @@ mod tests {
     fn the_range_test_passes_only_blocks_whose_shifted_logits_stay_in_range() {
         let rows = two_actions(-1.0);
         let obs = rows[1];
-        assert!(shifted_logits_in_range(&rows, &obs, &[1.0, -650.0], &[0.0, 3.0]));
+        assert!(LogitSpread::of(&rows, &obs).in_range(&[1.0, -650.0], &[0.0, 3.0]));
         // |z_p|·|Δp| = 701 in one lane fails the whole block, whatever the other lanes.
-        assert!(!shifted_logits_in_range(&rows, &obs, &[1.0, -701.0], &[0.0, 0.0]));
+        assert!(!LogitSpread::of(&rows, &obs).in_range(&[1.0, -701.0], &[0.0, 0.0]));
         // A small spread on huge logits fails too (rounding could carry it out of range).
         let huge = [
             LogitRow {
@@ -459,9 +486,9 @@ mod tests {
                 offset: 0.0,
             },
         ];
-        assert!(!shifted_logits_in_range(&huge, &huge[1], &[1.0], &[0.0]));
-        assert!(!shifted_logits_in_range(&rows, &obs, &[f64::NAN], &[0.0]));
-        assert!(!shifted_logits_in_range(&rows, &obs, &[f64::INFINITY], &[0.0]));
+        assert!(!LogitSpread::of(&huge, &huge[1]).in_range(&[1.0], &[0.0]));
+        assert!(!LogitSpread::of(&rows, &obs).in_range(&[f64::NAN], &[0.0]));
+        assert!(!LogitSpread::of(&rows, &obs).in_range(&[f64::INFINITY], &[0.0]));
     }
 
     #[test]
@@ -474,11 +501,11 @@ mod tests {
         let mut wide = vec![0.0; z.len()];
         let mut mixed = z.clone();
         mixed[0] = [-1.0, 0.0];
-        window_log_likelihoods(&z, &window, &mut Scratch::new(), &mut wide);
+        window_log_likelihoods(&z, &window, &mut Scratch::new(1), &mut wide);
         let mut out = vec![0.0; z.len()];
-        window_log_likelihoods(&mixed, &window, &mut Scratch::new(), &mut out);
-        assert!(shifted_logits_in_range(&rows, &rows[1], &[z[1][0]], &[0.0]));
-        assert!(!shifted_logits_in_range(&rows, &rows[1], &[mixed[0][0]], &[0.0]));
+        window_log_likelihoods(&mixed, &window, &mut Scratch::new(1), &mut out);
+        assert!(LogitSpread::of(&rows, &rows[1]).in_range(&[z[1][0]], &[0.0]));
+        assert!(!LogitSpread::of(&rows, &rows[1]).in_range(&[mixed[0][0]], &[0.0]));
         for j in 1..z.len() {
             assert_eq!(out[j].to_bits(), wide[j].to_bits(), "particle {j}");
         }
