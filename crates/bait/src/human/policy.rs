@@ -129,8 +129,8 @@ const EXP_Q: [f64; 10] = [
 
 /// eˣ for the shifted arguments x = l − l_ref of a log-sum-exp (the filter's likelihood and
 /// softmax evaluate one per particle, action and window step): [`exp_branchless`]'s reduction
-/// and polynomial coefficients with every multiply-add fused (`f64::mul_add`) and eʳ by
-/// Horner's scheme, 16 floating-point operations instead of 34.
+/// and polynomial coefficients with every multiply-add fused (`f64::mul_add`), q(r) in two
+/// halves by Horner's scheme, 19 floating-point operations instead of 34.
 ///
 /// Within 2 ulp of the correctly rounded eˣ for −708 ≤ x ≤ 709; 0 below −708 (−∞ included),
 /// +∞ above 709, NaN for NaN. A fused multiply-add is rounded once on every machine, so every
@@ -203,14 +203,22 @@ impl ExpKernel {
             let n = t[i] - self.round;
             r[i] = (-n).mul_add(self.ln2_lo, (-n).mul_add(self.ln2_hi, x[i]));
         }
-        // eʳ ≈ 1 + r·(1 + r·q(r)) by Horner's scheme: every step multiplies a running value,
-        // so no constant register has to be copied (a fused multiply-add overwrites an operand).
-        let mut q = [self.q[9]; N];
-        for c in self.q[..9].iter().rev() {
+        // eʳ ≈ 1 + r·(1 + r·q(r)), q(r) = lo(r) + r⁵·hi(r) with lo and hi of degree 4 each by
+        // Horner's scheme (every step multiplies a running value, so no constant register has
+        // to be copied): two chains of four multiply-adds instead of one of nine, so the
+        // pipeline overlaps more of a block's exponentials.
+        let mut lo = [self.q[4]; N];
+        let mut hi = [self.q[9]; N];
+        for k in (0..4).rev() {
             for i in 0..N {
-                q[i] = q[i].mul_add(r[i], *c);
+                lo[i] = lo[i].mul_add(r[i], self.q[k]);
+                hi[i] = hi[i].mul_add(r[i], self.q[k + 5]);
             }
         }
+        let q: [f64; N] = std::array::from_fn(|i| {
+            let r2 = r[i] * r[i];
+            hi[i].mul_add((r2 * r2) * r[i], lo[i])
+        });
         std::array::from_fn(|i| {
             let p = q[i].mul_add(r[i], 1.0).mul_add(r[i], 1.0);
             let scale = f64::from_bits(
