@@ -237,16 +237,24 @@ impl TrialObserver for TimingObserver {
 }
 
 /// The simulated human of `trial` under `kind`: the subject (its initial belief) depends on
-/// the trial only, its noise stream on the trial and the controller.
+/// the trial only, its noise stream on the trial alone as well (`experiment.shared_human_noise`,
+/// the default) or on the trial and the controller.
 pub fn simulated_subject(cfg: &Config, kind: ControllerKind, trial: usize) -> SimulatedAgent {
     simulated_subject_on(cfg, kind.stream_id(), trial)
 }
 
 /// The simulated human of `trial` facing a robot whose random streams have the id
 /// `stream_id` (a built-in controller's [`ControllerKind::stream_id`], or any other id for a
-/// robot of one's own): the subject depends on the trial only, its noise on both.
+/// robot of one's own): the subject depends on the trial only; so does its noise with
+/// `experiment.shared_human_noise` (common random numbers: every robot meets the same noise),
+/// which otherwise depends on both.
 pub fn simulated_subject_on(cfg: &Config, stream_id: u64, trial: usize) -> SimulatedAgent {
     let seed = cfg.experiment.seed;
+    let noise_id = if cfg.experiment.shared_human_noise {
+        0
+    } else {
+        stream_id
+    };
     let human = SimulatedHuman::new(
         &cfg.human,
         &cfg.simulated_human,
@@ -254,7 +262,7 @@ pub fn simulated_subject_on(cfg: &Config, stream_id: u64, trial: usize) -> Simul
     );
     SimulatedAgent::new(
         human,
-        stream(seed, trial as u64, stream_id, Purpose::Human),
+        stream(seed, trial as u64, noise_id, Purpose::Human),
         cfg.human.n_actions(),
     )
 }

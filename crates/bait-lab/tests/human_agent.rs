@@ -7,7 +7,7 @@ use bait::human::{HumanAgent, HumanView};
 use bait::sim::Control;
 use bait::Config;
 use bait_lab::metrics::table1;
-use bait_lab::runner::{build_controller, run_trial, run_trial_with, Robot};
+use bait_lab::runner::{build_controller, run_trial, run_trial_with, simulated_subject_on, Robot};
 
 /// Accelerates gently and holds its lane, as a recorded driver might.
 struct ReplayedDriver {
@@ -64,4 +64,33 @@ fn the_simulated_subject_reports_its_ground_truth() {
         .iter()
         .all(|r| r.phi_gt.is_some_and(|p| p > 0.0 && p < 1.0)));
     assert!(t.episodes.iter().all(|e| e.phi_gt_end.is_some()));
+}
+
+/// The human's actions in trial 0 against `keep-lane` (which uses no randomness), with the
+/// robot's random streams under `stream_id`.
+fn human_actions_against_keep_lane(cfg: &Config, stream_id: u64) -> Vec<usize> {
+    let kind = ControllerKind::KeepLane;
+    let mut controller = build_controller(cfg, kind, 0);
+    let robot = Robot {
+        controller: &mut *controller,
+        name: kind.name(),
+        stream_id,
+    };
+    let t = run_trial_with(cfg, robot, 0, &mut simulated_subject_on(cfg, stream_id, 0)).unwrap();
+    t.steps.iter().map(|r| r.human_action).collect()
+}
+
+/// With `experiment.shared_human_noise` (the default) a subject meets every robot with the
+/// same noise, so against the same robot behaviour it drives the same way whatever the
+/// robot's stream id; with per-controller noise it does not.
+#[test]
+fn the_subjects_noise_is_shared_by_every_controller_unless_configured_otherwise() {
+    let mut cfg = small();
+    cfg.experiment.episodes = 3;
+    assert!(cfg.experiment.shared_human_noise);
+    let a = human_actions_against_keep_lane(&cfg, 1);
+    assert_eq!(a, human_actions_against_keep_lane(&cfg, 2));
+    cfg.experiment.shared_human_noise = false;
+    let b = human_actions_against_keep_lane(&cfg, 1);
+    assert_ne!(b, human_actions_against_keep_lane(&cfg, 2));
 }

@@ -81,7 +81,7 @@ fn the_same_seed_and_actions_give_the_trajectory_of_bait_run() {
 }
 
 #[test]
-fn another_seed_or_stream_gives_another_trajectory() {
+fn another_seed_gives_another_trajectory_and_every_stream_meets_the_same_subject() {
     let cfg = cfg();
     let kind = ControllerKind::ScriptedMerge;
     let run = run_trial(&cfg, kind, 0).unwrap();
@@ -100,7 +100,14 @@ fn another_seed_or_stream_gives_another_trajectory() {
     assert_eq!(human_actions(&mut env), expected, "reseeding reproduces");
     env.reset(Some(10), false);
     assert_ne!(human_actions(&mut env), expected);
+    // The subject's noise is shared by every robot (`experiment.shared_human_noise`), so the
+    // agent's own streams meet the same human; with per-robot noise they do not.
     let mut env = MergeEnv::new(&cfg, AGENT_STREAM_ID);
+    env.reset(Some(9), false);
+    assert_eq!(human_actions(&mut env), expected, "the same subject");
+    let mut own = cfg.clone();
+    own.experiment.shared_human_noise = false;
+    let mut env = MergeEnv::new(&own, AGENT_STREAM_ID);
     env.reset(Some(9), false);
     assert_ne!(human_actions(&mut env), expected);
 }

@@ -25,6 +25,12 @@ pub struct ExperimentConfig {
     pub steps: usize,
     /// Master seed; every random stream is derived from it.
     pub seed: u64,
+    /// Whether the simulated human's noise (perception, strategy, action sampling) is one
+    /// random stream per trial that every controller meets (common random numbers: each
+    /// subject drives against every robot with the same noise, the paired design the
+    /// repeated-measures statistics assume), or one stream per trial and controller
+    /// *\[ours: true; docs/model.md §7.1.2\]*. The subject's initial state is shared either way.
+    pub shared_human_noise: bool,
 }
 
 impl Default for ExperimentConfig {
@@ -34,6 +40,7 @@ impl Default for ExperimentConfig {
             episodes: 20,
             steps: 75,
             seed: 0,
+            shared_human_noise: true,
         }
     }
 }

@@ -16,8 +16,9 @@ closed loop (``bait::session::Session``: its filter and episode bookkeeping run 
 - **Termination:** ``terminated`` on a collision, ``truncated`` at the step limit
   (``experiment.steps``).
 
-With ``streams="scripted-merge"`` (any built-in controller), the human and the filter use
-that controller's random streams, so the same seed and the same actions reproduce
+With ``streams="scripted-merge"`` (any built-in controller), the filter uses that
+controller's random streams (the human's noise is the subject's, shared by every robot unless
+``experiment.shared_human_noise`` is off), so the same seed and the same actions reproduce
 ``bait run --controller scripted-merge`` step for step.
 """
 
