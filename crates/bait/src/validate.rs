@@ -21,6 +21,21 @@ impl fmt::Display for ConfigError {
 
 impl std::error::Error for ConfigError {}
 
+/// A number as an error message shows it: in scientific notation where the decimal form would
+/// be long (a magnitude of 10¹⁶ or more, or below 10⁻⁴), as it is written otherwise.
+struct Shown(f64);
+
+impl fmt::Display for Shown {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let a = self.0.abs();
+        if a.is_finite() && a != 0.0 && !(1e-4..1e16).contains(&a) {
+            write!(f, "{:e}", self.0)
+        } else {
+            write!(f, "{}", self.0)
+        }
+    }
+}
+
 /// Collects range checks for one struct under a dotted prefix.
 pub(crate) struct Checker<'a> {
     prefix: &'a str,
@@ -43,7 +58,7 @@ impl<'a> Checker<'a> {
         if v.is_finite() {
             Ok(())
         } else {
-            Err(self.err(name, format!("must be a finite number, got {v}")))
+            Err(self.err(name, format!("must be a finite number, got {}", Shown(v))))
         }
     }
 
@@ -53,7 +68,7 @@ impl<'a> Checker<'a> {
         if v > 0.0 {
             Ok(())
         } else {
-            Err(self.err(name, format!("must be > 0, got {v}")))
+            Err(self.err(name, format!("must be > 0, got {}", Shown(v))))
         }
     }
 
@@ -63,7 +78,7 @@ impl<'a> Checker<'a> {
         if v >= 0.0 {
             Ok(())
         } else {
-            Err(self.err(name, format!("must be >= 0, got {v}")))
+            Err(self.err(name, format!("must be >= 0, got {}", Shown(v))))
         }
     }
 
@@ -73,7 +88,10 @@ impl<'a> Checker<'a> {
         if (lo..=hi).contains(&v) {
             Ok(())
         } else {
-            Err(self.err(name, format!("must lie in [{lo}, {hi}], got {v}")))
+            Err(self.err(
+                name,
+                format!("must lie in [{}, {}], got {}", Shown(lo), Shown(hi), Shown(v)),
+            ))
         }
     }
 
@@ -83,7 +101,10 @@ impl<'a> Checker<'a> {
         if v > lo && v <= hi {
             Ok(())
         } else {
-            Err(self.err(name, format!("must lie in ({lo}, {hi}], got {v}")))
+            Err(self.err(
+                name,
+                format!("must lie in ({}, {}], got {}", Shown(lo), Shown(hi), Shown(v)),
+            ))
         }
     }
 
@@ -103,7 +124,11 @@ impl<'a> Checker<'a> {
         } else {
             Err(self.err(
                 hi_name,
-                format!("must be greater than `{lo_name}` ({lo}), got {hi}"),
+                format!(
+                    "must be greater than `{lo_name}` ({}), got {}",
+                    Shown(lo),
+                    Shown(hi)
+                ),
             ))
         }
     }
@@ -115,7 +140,10 @@ impl<'a> Checker<'a> {
         }
         for (i, x) in v.iter().enumerate() {
             if !x.is_finite() {
-                return Err(self.err(&format!("{name}[{i}]"), format!("must be finite, got {x}")));
+                return Err(self.err(
+                    &format!("{name}[{i}]"),
+                    format!("must be finite, got {}", Shown(*x)),
+                ));
             }
         }
         Ok(())
@@ -128,5 +156,33 @@ impl<'a> Checker<'a> {
         } else {
             Err(self.err(name, message))
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_huge_or_tiny_value_is_shown_in_scientific_notation_and_others_as_written() {
+        let c = Checker::new("filter");
+        let huge = c.in_open_closed("rho", 1e308, 0.0, 1.0).unwrap_err();
+        assert_eq!(
+            huge.to_string(),
+            "invalid value for `filter.rho`: must lie in (0, 1], got 1e308"
+        );
+        let tiny = c.positive("sigma", -2.5e-300).unwrap_err();
+        assert_eq!(tiny.message, "must be > 0, got -2.5e-300");
+        let plain = c.in_range("alpha", 1.25, 0.0, 1.0).unwrap_err();
+        assert_eq!(plain.message, "must lie in [0, 1], got 1.25");
+        let zero = c.positive("dt", 0.0).unwrap_err();
+        assert_eq!(zero.message, "must be > 0, got 0");
+        let not_finite = c.finite_list("grid", &[0.5, f64::NAN]).unwrap_err();
+        assert_eq!(
+            (not_finite.field.as_str(), not_finite.message.as_str()),
+            ("filter.grid[1]", "must be finite, got NaN")
+        );
+        let ordered = c.ordered("lo", 3e20, "hi", 1e20).unwrap_err();
+        assert_eq!(ordered.message, "must be greater than `lo` (3e20), got 1e20");
     }
 }
