@@ -5,7 +5,7 @@
 //! validated; every error names the dotted path of the offending field, like the model's
 //! [`bait::Config`]. `bait ros config` prints the defaults.
 
-use bait::config::ConfigError;
+use bait::config::{ConfigError, ShownNumber};
 use serde::{Deserialize, Serialize};
 
 fn bad(field: &str, message: impl Into<String>) -> ConfigError {
@@ -19,7 +19,10 @@ fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(bad(field, format!("must be a finite number > 0, got {v}")))
+        Err(bad(
+            field,
+            format!("must be a finite number > 0, got {}", ShownNumber(v)),
+        ))
     }
 }
 
@@ -27,7 +30,10 @@ fn finite(field: &str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() {
         Ok(())
     } else {
-        Err(bad(field, format!("must be a finite number, got {v}")))
+        Err(bad(
+            field,
+            format!("must be a finite number, got {}", ShownNumber(v)),
+        ))
     }
 }
 
@@ -443,7 +449,7 @@ impl RosConfig {
         if self.period > 60.0 {
             return Err(bad(
                 "period",
-                format!("must be at most 60 s, got {}", self.period),
+                format!("must be at most 60 s, got {}", ShownNumber(self.period)),
             ));
         }
         if self.frame_id.is_empty() {

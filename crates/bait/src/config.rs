@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 pub use crate::human::{HumanModelConfig, SimulatedHumanConfig};
 pub use crate::sim::{CarConfig, WorldConfig};
 pub(crate) use crate::validate::Checker;
-pub use crate::validate::ConfigError;
+pub use crate::validate::{ConfigError, ShownNumber};
 
 /// Trials, episodes, steps and the master seed.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

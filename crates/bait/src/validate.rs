@@ -1,6 +1,7 @@
 //! Validation of configuration values: the error that names the offending field by its
-//! dotted TOML path, and the range checks every component's config uses. A leaf module: it
-//! imports nothing of the crate.
+//! dotted TOML path, the range checks every component's config uses, and the form in which an
+//! error shows a number ([`ShownNumber`], also used by the other crates' configs). A leaf
+//! module: it imports nothing of the crate.
 
 use std::fmt;
 
@@ -21,11 +22,11 @@ impl fmt::Display for ConfigError {
 
 impl std::error::Error for ConfigError {}
 
-/// A number as an error message shows it: in scientific notation where the decimal form would
-/// be long (a magnitude of 10¹⁶ or more, or below 10⁻⁴), as it is written otherwise.
-struct Shown(f64);
+/// A number as a configuration error shows it: in scientific notation where the decimal form
+/// would be long (a magnitude of 10¹⁶ or more, or below 10⁻⁴), as it is written otherwise.
+pub struct ShownNumber(pub f64);
 
-impl fmt::Display for Shown {
+impl fmt::Display for ShownNumber {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let a = self.0.abs();
         if a.is_finite() && a != 0.0 && !(1e-4..1e16).contains(&a) {
@@ -58,7 +59,7 @@ impl<'a> Checker<'a> {
         if v.is_finite() {
             Ok(())
         } else {
-            Err(self.err(name, format!("must be a finite number, got {}", Shown(v))))
+            Err(self.err(name, format!("must be a finite number, got {}", ShownNumber(v))))
         }
     }
 
@@ -68,7 +69,7 @@ impl<'a> Checker<'a> {
         if v > 0.0 {
             Ok(())
         } else {
-            Err(self.err(name, format!("must be > 0, got {}", Shown(v))))
+            Err(self.err(name, format!("must be > 0, got {}", ShownNumber(v))))
         }
     }
 
@@ -78,7 +79,7 @@ impl<'a> Checker<'a> {
         if v >= 0.0 {
             Ok(())
         } else {
-            Err(self.err(name, format!("must be >= 0, got {}", Shown(v))))
+            Err(self.err(name, format!("must be >= 0, got {}", ShownNumber(v))))
         }
     }
 
@@ -90,7 +91,12 @@ impl<'a> Checker<'a> {
         } else {
             Err(self.err(
                 name,
-                format!("must lie in [{}, {}], got {}", Shown(lo), Shown(hi), Shown(v)),
+                format!(
+                    "must lie in [{}, {}], got {}",
+                    ShownNumber(lo),
+                    ShownNumber(hi),
+                    ShownNumber(v)
+                ),
             ))
         }
     }
@@ -103,7 +109,12 @@ impl<'a> Checker<'a> {
         } else {
             Err(self.err(
                 name,
-                format!("must lie in ({}, {}], got {}", Shown(lo), Shown(hi), Shown(v)),
+                format!(
+                    "must lie in ({}, {}], got {}",
+                    ShownNumber(lo),
+                    ShownNumber(hi),
+                    ShownNumber(v)
+                ),
             ))
         }
     }
@@ -126,8 +137,8 @@ impl<'a> Checker<'a> {
                 hi_name,
                 format!(
                     "must be greater than `{lo_name}` ({}), got {}",
-                    Shown(lo),
-                    Shown(hi)
+                    ShownNumber(lo),
+                    ShownNumber(hi)
                 ),
             ))
         }
@@ -142,7 +153,7 @@ impl<'a> Checker<'a> {
             if !x.is_finite() {
                 return Err(self.err(
                     &format!("{name}[{i}]"),
-                    format!("must be finite, got {}", Shown(*x)),
+                    format!("must be finite, got {}", ShownNumber(*x)),
                 ));
             }
         }

@@ -3,7 +3,7 @@
 //! subset of the fields; unknown keys and invalid values are rejected with the field's dotted
 //! name. The defaults and how they were chosen are in `docs/model.md` §9.
 
-use bait::config::ConfigError;
+use bait::config::{ConfigError, ShownNumber};
 use serde::{Deserialize, Serialize};
 
 /// Weights and solver settings of eq. pseudo_label.
@@ -80,7 +80,10 @@ impl LabelConfig {
         };
         for (name, v) in [("lambda_z", self.lambda_z), ("lambda_phi", self.lambda_phi)] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(err(name, format!("must be a finite number > 0, got {v}")));
+                return Err(err(
+                    name,
+                    format!("must be a finite number > 0, got {}", ShownNumber(v)),
+                ));
             }
         }
         for (name, v) in [
@@ -90,7 +93,10 @@ impl LabelConfig {
             ("tol_cost", self.tol_cost),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(err(name, format!("must be a finite number >= 0, got {v}")));
+                return Err(err(
+                    name,
+                    format!("must be a finite number >= 0, got {}", ShownNumber(v)),
+                ));
             }
         }
         if self.memory == 0 {
