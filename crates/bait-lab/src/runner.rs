@@ -236,6 +236,10 @@ impl TrialObserver for TimingObserver {
     }
 }
 
+/// The stream id of a subject's shared noise (`experiment.shared_human_noise`): no built-in
+/// controller's ([`ControllerKind::stream_id`] starts at 1).
+const SHARED_NOISE_STREAM_ID: u64 = 0;
+
 /// The simulated human of `trial` under `kind`: the subject (its initial belief) depends on
 /// the trial only, its noise stream on the trial alone as well (`experiment.shared_human_noise`,
 /// the default) or on the trial and the controller.
@@ -251,7 +255,7 @@ pub fn simulated_subject(cfg: &Config, kind: ControllerKind, trial: usize) -> Si
 pub fn simulated_subject_on(cfg: &Config, stream_id: u64, trial: usize) -> SimulatedAgent {
     let seed = cfg.experiment.seed;
     let noise_id = if cfg.experiment.shared_human_noise {
-        0
+        SHARED_NOISE_STREAM_ID
     } else {
         stream_id
     };
