@@ -725,10 +725,11 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             } else {
                 println!(
                     "per-step wall time of `{}` (median and p99); the planner's rollouts run on {} threads \
-                     when K >= {}:",
+                     when K >= {}, the filter's likelihoods when N_phi*N_z >= {} (0: never):",
                     kind.name(),
                     rayon::current_num_threads(),
-                    cfg.planner.parallel_min_samples
+                    cfg.planner.parallel_min_samples,
+                    cfg.filter.parallel_min_particles
                 );
                 print!("{}", bait_lab::bench::render_bench(&rows));
             }

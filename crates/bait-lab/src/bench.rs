@@ -4,8 +4,9 @@
 //! Each row plays real episodes of `bait-adapt` against the simulated human on the calling
 //! thread (the runner's own per-step timers), so the numbers are those of the experiment,
 //! not of a synthetic loop. From `planner.parallel_min_samples` samples on, the planner's
-//! rollouts run on the rayon pool (`threads` in each row); below it, everything runs on the
-//! calling thread.
+//! rollouts run on the rayon pool (`threads` in each row), and from
+//! `filter.parallel_min_particles` particles on the filter's window likelihoods do
+//! (`filter_threads`); below them, everything runs on the calling thread.
 
 use crate::runner::{run_trial, RunError};
 use crate::summary::Percentiles;
@@ -26,8 +27,11 @@ pub struct BenchRow {
     /// Steps timed.
     pub steps: usize,
     /// Threads the row's planner used (1 below `planner.parallel_min_samples`, the rayon
-    /// pool's size from there on); the filter always runs on one thread.
+    /// pool's size from there on).
     pub threads: usize,
+    /// Threads the row's filter used for its window likelihoods (1 below
+    /// `filter.parallel_min_particles`, the rayon pool's size from there on).
+    pub filter_threads: usize,
     /// Filter update (ms).
     pub filter_ms: Percentiles,
     /// Planner decision (ms).
@@ -74,15 +78,21 @@ pub fn run_bench(
             cfg.experiment.episodes = episodes;
             let trial = run_trial(&cfg, controller, 0)?;
             let t = &trial.timing;
-            let parallel =
-                cfg.planner.parallel_min_samples > 0 && samples >= cfg.planner.parallel_min_samples;
+            let pool = |min: usize, size: usize| {
+                if min > 0 && size >= min {
+                    rayon::current_num_threads()
+                } else {
+                    1
+                }
+            };
             let step_ms = Percentiles::of(t.iter().map(|x| x.filter_ms + x.plan_ms).collect());
             Ok(BenchRow {
                 samples,
                 n_phi,
                 n_z,
                 steps: t.len(),
-                threads: if parallel { rayon::current_num_threads() } else { 1 },
+                threads: pool(cfg.planner.parallel_min_samples, samples),
+                filter_threads: pool(cfg.filter.parallel_min_particles, n_phi * n_z),
                 filter_ms: Percentiles::of(t.iter().map(|x| x.filter_ms).collect()),
                 plan_ms: Percentiles::of(t.iter().map(|x| x.plan_ms).collect()),
                 ratio_to_paper: crate::paper::STEP_TIME_S * 1e3 / step_ms.median.max(1e-9),
@@ -102,23 +112,36 @@ pub fn render_bench(rows: &[BenchRow]) -> String {
     }
     let _ = writeln!(
         s,
-        "{:>7} {:>5} {:>5} {:>6} {:>7} | {:>9} {:>9} | {:>9} {:>9} | {:>9} {:>9} | {:>8}",
-        "K", "N_phi", "N_z", "steps", "threads", "filter", "p99", "plan", "p99", "step", "p99", "vs 110ms"
+        "{:>7} {:>5} {:>5} {:>6} | {:>9} {:>9} {:>7} | {:>9} {:>9} {:>7} | {:>9} {:>9} | {:>8}",
+        "K",
+        "N_phi",
+        "N_z",
+        "steps",
+        "filter",
+        "p99",
+        "threads",
+        "plan",
+        "p99",
+        "threads",
+        "step",
+        "p99",
+        "vs 110ms"
     );
     for r in rows {
         let ratio = r.ratio_to_paper;
         let _ = writeln!(
             s,
-            "{:>7} {:>5} {:>5} {:>6} {:>7} | {:>7.3}ms {:>7.3}ms | {:>7.3}ms {:>7.3}ms | {:>7.3}ms {:>7.3}ms | {:>7.0}x",
+            "{:>7} {:>5} {:>5} {:>6} | {:>7.3}ms {:>7.3}ms {:>7} | {:>7.3}ms {:>7.3}ms {:>7} | {:>7.3}ms {:>7.3}ms | {:>7.0}x",
             r.samples,
             r.n_phi,
             r.n_z,
             r.steps,
-            r.threads,
             r.filter_ms.median,
             r.filter_ms.p99,
+            r.filter_threads,
             r.plan_ms.median,
             r.plan_ms.p99,
+            r.threads,
             r.step_ms.median,
             r.step_ms.p99,
             ratio
@@ -136,18 +159,28 @@ mod tests {
         let mut cfg = Config::default();
         cfg.experiment.steps = 4;
         cfg.planner.parallel_min_samples = 16;
-        let rows = run_bench(&cfg, ControllerKind::BaitAdapt, &[(8, 2, 3), (16, 2, 3)], 1).unwrap();
+        cfg.filter.parallel_min_particles = 10;
+        let rows = run_bench(&cfg, ControllerKind::BaitAdapt, &[(8, 2, 3), (16, 2, 5)], 1).unwrap();
         assert_eq!(
             (rows[0].samples, rows[0].n_phi, rows[0].n_z, rows[0].steps),
             (8, 2, 3, 4)
         );
-        assert_eq!(rows[0].threads, 1);
-        assert_eq!(rows[1].threads, rayon::current_num_threads());
+        assert_eq!((rows[0].threads, rows[0].filter_threads), (1, 1));
+        let pool = rayon::current_num_threads();
+        assert_eq!((rows[1].threads, rows[1].filter_threads), (pool, pool));
         for r in &rows {
             assert!((r.ratio_to_paper - 110.0 / r.step_ms.median).abs() <= 1e-9 * r.ratio_to_paper);
         }
         let json = serde_json::to_value(&rows).unwrap();
-        for key in ["samples", "n_phi", "n_z", "threads", "ratio_to_paper", "simd"] {
+        for key in [
+            "samples",
+            "n_phi",
+            "n_z",
+            "threads",
+            "filter_threads",
+            "ratio_to_paper",
+            "simd",
+        ] {
             assert!(json[0].get(key).is_some(), "{key}");
         }
         for key in ["step_ms", "filter_ms", "plan_ms"] {

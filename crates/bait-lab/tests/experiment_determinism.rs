@@ -53,22 +53,26 @@ fn records_are_byte_identical_for_one_and_two_threads() {
 }
 
 #[test]
-fn planners_give_the_same_bytes_on_their_parallel_and_sequential_paths() {
+fn planners_and_filters_give_the_same_bytes_on_their_parallel_and_sequential_paths() {
     // A small planner that takes its parallel rollout and scoring path (K ≥
-    // parallel_min_samples), on one and on two threads, against the sequential path.
+    // parallel_min_samples) and a filter whose 300 particles make two parallel likelihood
+    // tasks (N_φ·N_z ≥ parallel_min_particles), on one and on two threads, against the
+    // sequential paths.
     let mut cfg = small_config();
     cfg.experiment.trials = 2;
     cfg.experiment.episodes = 2;
     cfg.experiment.steps = 12;
     cfg.planner.samples = 24;
     cfg.filter.n_phi = 6;
-    cfg.filter.n_z = 10;
+    cfg.filter.n_z = 50;
     let kinds = [ControllerKind::BaitAdapt, ControllerKind::Stackelberg];
     let tmp = temp_dir("parallel-plan");
     let mut parallel = cfg.clone();
     parallel.planner.parallel_min_samples = 1;
+    parallel.filter.parallel_min_particles = 1;
     let mut sequential = cfg;
     sequential.planner.parallel_min_samples = 0;
+    sequential.filter.parallel_min_particles = 0;
     let (p1, p2, s1) = (
         tmp.path().join("p1"),
         tmp.path().join("p2"),

@@ -1,5 +1,7 @@
 //! Benchmark of one `HierarchicalFilter::update` at the paper's sizes (N_φ = 20, N_z = 50,
-//! W = 5, A = 15) and at 100 × 100 particles, on a mid-merge state with a full window.
+//! W = 5, A = 15) and at 100 × 100 particles (the likelihoods on the rayon pool, as
+//! configured by default, and on the calling thread alone), on a mid-merge state with a full
+//! window.
 //!
 //! `cargo bench -p bait --bench filter` reports criterion's estimates and then, from a plain
 //! timing loop of 20 000 updates at the paper's sizes, the median, p99 and max of a single
@@ -19,7 +21,11 @@ use std::time::Instant;
 /// A filter of N_φ × N_z particles with a full window and a transition in the middle of a
 /// merge (robot 8 m ahead, half-way across, closing the lateral gap), inside the interaction
 /// zone.
-fn setup(n_phi: usize, n_z: usize) -> (HierarchicalFilter, Transition, ChaCha8Rng) {
+fn setup(
+    n_phi: usize,
+    n_z: usize,
+    parallel_min_particles: usize,
+) -> (HierarchicalFilter, Transition, ChaCha8Rng) {
     let world = World::new(&WorldConfig::default());
     let human = HumanModelConfig::default();
     let features = FeatureModel::new(&world, &human);
@@ -27,6 +33,7 @@ fn setup(n_phi: usize, n_z: usize) -> (HierarchicalFilter, Transition, ChaCha8Rn
     let cfg = FilterConfig {
         n_phi,
         n_z,
+        parallel_min_particles,
         ..FilterConfig::default()
     };
     assert_eq!((cfg.window, features.n_actions()), (5, 15));
@@ -65,11 +72,13 @@ fn setup(n_phi: usize, n_z: usize) -> (HierarchicalFilter, Transition, ChaCha8Rn
 }
 
 fn bench_update(c: &mut Criterion) {
-    for (name, n_phi, n_z) in [
-        ("filter_update_paper_sizes", 20, 50),
-        ("filter_update_100x100", 100, 100),
+    let parallel = FilterConfig::default().parallel_min_particles;
+    for (name, n_phi, n_z, parallel_min) in [
+        ("filter_update_paper_sizes", 20, 50, parallel),
+        ("filter_update_100x100", 100, 100, parallel),
+        ("filter_update_100x100_one_thread", 100, 100, 0),
     ] {
-        let (mut filter, tr, mut rng) = setup(n_phi, n_z);
+        let (mut filter, tr, mut rng) = setup(n_phi, n_z, parallel_min);
         c.bench_function(name, |b| {
             b.iter(|| {
                 filter
@@ -82,7 +91,7 @@ fn bench_update(c: &mut Criterion) {
 
 /// Median / p99 / max of single updates from a plain timing loop.
 fn percentiles() {
-    let (mut filter, tr, mut rng) = setup(20, 50);
+    let (mut filter, tr, mut rng) = setup(20, 50, 0);
     for _ in 0..500 {
         filter.update(&tr, true, &mut rng).expect("valid");
     }

@@ -189,6 +189,7 @@ mod tests {
             n_z,
             steps: 3,
             threads: 2,
+            filter_threads: 1,
             filter_ms: p(filter),
             plan_ms: p(step - filter),
             step_ms: p(step),

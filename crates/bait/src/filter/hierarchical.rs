@@ -505,7 +505,8 @@ impl HierarchicalFilter {
             observed: &self.hist_obs,
             decay: &self.decay,
         };
-        window_log_likelihoods(&self.z, &window, &mut self.likelihood, &mut self.ll_z);
+        let parallel = self.cfg.parallel_min_particles > 0 && self.z.len() >= self.cfg.parallel_min_particles;
+        window_log_likelihoods(&self.z, &window, &mut self.likelihood, &mut self.ll_z, parallel);
     }
 
     /// Step 5b and 6a for ensemble `i`: eq. z_weight_update,
@@ -828,7 +829,7 @@ mod tests {
                 decay: &[1.0],
             };
             let mut out = [0.0; 3];
-            window_log_likelihoods(&zs, &window, &mut buf, &mut out);
+            window_log_likelihoods(&zs, &window, &mut buf, &mut out, false);
             for (z, x) in zs.iter().zip(out) {
                 assert!((x - log_prob_of(&rows, a, *z, 10.0)).abs() < 1e-12);
             }

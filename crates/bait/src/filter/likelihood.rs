@@ -18,6 +18,7 @@
 //! `exp`/`ln` by rounding only (docs/model.md, Performance).
 
 use crate::human::policy::{exp_fused, ln_fused, ExpKernel, SplitRow};
+use rayon::prelude::*;
 
 /// Particles per block (the lanes of the block's loops).
 pub const BLOCK: usize = 64;
@@ -82,50 +83,91 @@ impl Window<'_> {
     }
 }
 
-/// Scratch of [`window_log_likelihoods`], allocated once: one block of particles, and the
-/// logit spreads of every window step.
+/// Scratch of [`window_log_likelihoods`], allocated once: the logit spreads of every window
+/// step.
 #[derive(Debug, Clone)]
 pub struct Scratch {
-    z0: Vec<f64>,
-    z1: Vec<f64>,
-    /// The observed action's logit of each particle.
-    shift: Vec<f64>,
-    sum: Vec<f64>,
     /// The [`LogitSpread`] of each window step, newest first.
     spreads: Vec<LogitSpread>,
 }
 
 impl Scratch {
-    /// Scratch for one block of particles and a window of up to `window` steps.
+    /// Scratch for a window of up to `window` steps.
     pub fn new(window: usize) -> Self {
         Self {
-            z0: vec![0.0; BLOCK],
-            z1: vec![0.0; BLOCK],
-            shift: vec![0.0; BLOCK],
-            sum: vec![0.0; BLOCK],
             spreads: Vec::with_capacity(window),
         }
     }
 }
 
-/// ℓ_z of every particle `z` into `out` (same length) over `window`. NaN (only possible when
-/// logits overflow) is stored as −∞. Allocates nothing for a window of at most the steps
-/// `scratch` was made for.
-pub fn window_log_likelihoods(z: &[[f64; 2]], window: &Window<'_>, scratch: &mut Scratch, out: &mut [f64]) {
-    debug_assert_eq!(z.len(), out.len());
-    pulp::Arch::new().dispatch(WindowPass {
-        z,
-        window,
-        scratch,
-        out,
-    });
+/// One block of particles as a structure of arrays, on the stack of the pass that owns it.
+struct BlockLanes {
+    z0: [f64; BLOCK],
+    z1: [f64; BLOCK],
+    /// The observed action's logit of each particle.
+    shift: [f64; BLOCK],
+    sum: [f64; BLOCK],
 }
 
-/// The arguments of [`window_log_likelihoods`], run under pulp's widest instruction set.
+impl BlockLanes {
+    fn new() -> Self {
+        Self {
+            z0: [0.0; BLOCK],
+            z1: [0.0; BLOCK],
+            shift: [0.0; BLOCK],
+            sum: [0.0; BLOCK],
+        }
+    }
+}
+
+/// Particles of one rayon task when the pass runs in parallel: whole blocks, so every block
+/// is the one the sequential pass forms.
+const TASK: usize = 4 * BLOCK;
+
+/// ℓ_z of every particle `z` into `out` (same length) over `window`. NaN (only possible when
+/// logits overflow) is stored as −∞. With `parallel` the blocks are shared out over the rayon
+/// pool (in tasks of whole blocks): every lane is computed alone, so the bits are the same as
+/// the sequential pass's whatever the number of threads. Allocates nothing for a window of at
+/// most the steps `scratch` was made for.
+pub fn window_log_likelihoods(
+    z: &[[f64; 2]],
+    window: &Window<'_>,
+    scratch: &mut Scratch,
+    out: &mut [f64],
+    parallel: bool,
+) {
+    debug_assert_eq!(z.len(), out.len());
+    // The spreads depend on the window step alone: once for every block.
+    scratch.spreads.clear();
+    scratch.spreads.extend(
+        window
+            .steps()
+            .map(|(rows, observed, _)| LogitSpread::of(rows, &rows[observed])),
+    );
+    let spreads = &scratch.spreads[..];
+    let pass = |z, out| {
+        pulp::Arch::new().dispatch(WindowPass {
+            z,
+            window,
+            spreads,
+            out,
+        })
+    };
+    if parallel {
+        z.par_chunks(TASK)
+            .zip(out.par_chunks_mut(TASK))
+            .for_each(|(z, out)| pass(z, out));
+    } else {
+        pass(z, out);
+    }
+}
+
+/// The arguments of [`window_log_likelihoods`] for a run of particles, run under pulp's
+/// widest instruction set.
 struct WindowPass<'a, 'w> {
     z: &'a [[f64; 2]],
     window: &'a Window<'w>,
-    scratch: &'a mut Scratch,
+    spreads: &'a [LogitSpread],
     out: &'a mut [f64],
 }
 
@@ -137,18 +179,12 @@ impl pulp::WithSimd for WindowPass<'_, '_> {
         let Self {
             z,
             window,
-            scratch,
+            spreads,
             out,
         } = self;
-        // The spreads depend on the window step alone: once for every block.
-        scratch.spreads.clear();
-        scratch.spreads.extend(
-            window
-                .steps()
-                .map(|(rows, observed, _)| LogitSpread::of(rows, &rows[observed])),
-        );
+        let mut lanes = BlockLanes::new();
         for (zs, os) in z.chunks(BLOCK).zip(out.chunks_mut(BLOCK)) {
-            block(zs, window, scratch, os);
+            block(zs, window, spreads, &mut lanes, os);
         }
     }
 }
@@ -157,19 +193,25 @@ impl pulp::WithSimd for WindowPass<'_, '_> {
 /// particles of the block (one SIMD lane per particle); the sums over actions and over the
 /// window stay in order inside each lane.
 #[inline(always)]
-fn block(z: &[[f64; 2]], window: &Window<'_>, scratch: &mut Scratch, out: &mut [f64]) {
+fn block(
+    z: &[[f64; 2]],
+    window: &Window<'_>,
+    spreads: &[LogitSpread],
+    lanes: &mut BlockLanes,
+    out: &mut [f64],
+) {
     let n = z.len();
-    let z0 = &mut scratch.z0[..n];
-    let z1 = &mut scratch.z1[..n];
+    let z0 = &mut lanes.z0[..n];
+    let z1 = &mut lanes.z1[..n];
     for ((p, q), zj) in z0.iter_mut().zip(z1.iter_mut()).zip(z) {
         *p = zj[0];
         *q = zj[1];
     }
-    let shift = &mut scratch.shift[..n];
-    let sum = &mut scratch.sum[..n];
+    let shift = &mut lanes.shift[..n];
+    let sum = &mut lanes.sum[..n];
     let kernel = ExpKernel::opaque();
     out.fill(0.0);
-    for ((rows, observed, decay), spread) in window.steps().zip(&scratch.spreads) {
+    for ((rows, observed, decay), spread) in window.steps().zip(spreads) {
         // log π_H(a_obs) = −ln Σ_a exp(l_a − l_obs): the observed logit is the shift.
         let obs = &rows[observed];
         for ((m, &x0), &x1) in shift.iter_mut().zip(&*z0).zip(&*z1) {
@@ -353,7 +395,7 @@ mod tests {
             let window = Window { rows: &rows, n_actions, slots: &slots, observed: &observed, decay: &decay };
             let mut scratch = Scratch::new(1);
             let mut out = vec![0.0; n_particles];
-            window_log_likelihoods(&z, &window, &mut scratch, &mut out);
+            window_log_likelihoods(&z, &window, &mut scratch, &mut out, false);
             for (zj, got) in z.iter().zip(&out) {
                 let want = reference(*zj, &table, &obs, fixed, eta, rho);
                 prop_assert!((got - want).abs() <= 1e-12 * want.abs().max(1.0), "{got} vs {want}");
@@ -386,13 +428,16 @@ mod tests {
         let z: Vec<[f64; 2]> = (0..203)
             .map(|_| [rng.random_range(-0.5..2.5), rng.random_range(-0.5..2.5)])
             .collect();
+        let spreads: Vec<LogitSpread> = window
+            .steps()
+            .map(|(rows, observed, _)| LogitSpread::of(rows, &rows[observed]))
+            .collect();
         let run = |arch: pulp::Arch| {
-            let mut scratch = Scratch::new(1);
             let mut out = vec![0.0; z.len()];
             arch.dispatch(WindowPass {
                 z: &z,
                 window: &window,
-                scratch: &mut scratch,
+                spreads: &spreads,
                 out: &mut out,
             });
             out.iter().map(|x| x.to_bits()).collect::<Vec<u64>>()
@@ -402,6 +447,48 @@ mod tests {
         #[cfg(target_arch = "x86_64")]
         if let Some(v3) = pulp::x86::V3::try_new() {
             assert_eq!(run(pulp::Arch::V3(v3)), scalar);
+        }
+    }
+
+    #[test]
+    fn the_parallel_pass_gives_the_bits_of_the_sequential_one() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let n_actions = 15;
+        let rows: Vec<LogitRow> = (0..2 * n_actions)
+            .map(|_| {
+                let split = SplitRow {
+                    progress: rng.random_range(-1.0..0.0),
+                    safety: rng.random_range(0.0..6.0),
+                    fixed: rng.random_range(0.0..2.0),
+                };
+                LogitRow::new(&split, 10.0)
+            })
+            .collect();
+        let window = Window {
+            rows: &rows,
+            n_actions,
+            slots: &[1, 0],
+            observed: &[9, 2],
+            decay: &[1.0, 0.7],
+        };
+        // Three whole tasks and a partial one, whose last block is partial too.
+        let z: Vec<[f64; 2]> = (0..3 * TASK + BLOCK + 5)
+            .map(|_| [rng.random_range(-0.5..2.5), rng.random_range(-0.5..2.5)])
+            .collect();
+        let run = |parallel: bool| {
+            let mut out = vec![0.0; z.len()];
+            window_log_likelihoods(&z, &window, &mut Scratch::new(2), &mut out, parallel);
+            out.iter().map(|x| x.to_bits()).collect::<Vec<u64>>()
+        };
+        let sequential = run(false);
+        assert!(sequential.iter().all(|&b| f64::from_bits(b).is_finite()));
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            assert_eq!(pool.install(|| run(true)), sequential, "{threads} threads");
         }
     }
 
@@ -440,6 +527,7 @@ mod tests {
             &window,
             &mut Scratch::new(1),
             &mut out,
+            false,
         );
         assert_eq!(out[0], -500.0);
         assert!(
@@ -461,6 +549,7 @@ mod tests {
             &window,
             &mut scratch,
             &mut out,
+            false,
         );
         assert_eq!(out[0], f64::NEG_INFINITY);
         assert!(out[1].is_finite() && (out[2] + 2f64.ln()).abs() < 1e-15);
@@ -501,9 +590,9 @@ mod tests {
         let mut wide = vec![0.0; z.len()];
         let mut mixed = z.clone();
         mixed[0] = [-1.0, 0.0];
-        window_log_likelihoods(&z, &window, &mut Scratch::new(1), &mut wide);
+        window_log_likelihoods(&z, &window, &mut Scratch::new(1), &mut wide, false);
         let mut out = vec![0.0; z.len()];
-        window_log_likelihoods(&mixed, &window, &mut Scratch::new(1), &mut out);
+        window_log_likelihoods(&mixed, &window, &mut Scratch::new(1), &mut out, false);
         assert!(LogitSpread::of(&rows, &rows[1]).in_range(&[z[1][0]], &[0.0]));
         assert!(!LogitSpread::of(&rows, &rows[1]).in_range(&[mixed[0][0]], &[0.0]));
         for j in 1..z.len() {

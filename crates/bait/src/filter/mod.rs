@@ -65,6 +65,10 @@ pub struct FilterConfig {
     /// The robot's yield belief b_y at the start of a trial (eq. belief_proxy) *\[SPEC §4:
     /// 0.5\]*.
     pub initial_yield_belief: f64,
+    /// Evaluate the window likelihoods (eq. z_logll_history) on the rayon pool when
+    /// N_φ·N_z is at least this (0: always on the calling thread). Results are identical
+    /// either way.
+    pub parallel_min_particles: usize,
 }
 
 impl Default for FilterConfig {
@@ -85,6 +89,7 @@ impl Default for FilterConfig {
             z_injection: 0.1,
             z_prior_std: 0.2,
             initial_yield_belief: 0.5,
+            parallel_min_particles: 4096,
         }
     }
 }
