@@ -89,7 +89,7 @@ impl Default for FilterConfig {
             z_injection: 0.1,
             z_prior_std: 0.2,
             initial_yield_belief: 0.5,
-            parallel_min_particles: 4096,
+            parallel_min_particles: 3000,
         }
     }
 }
