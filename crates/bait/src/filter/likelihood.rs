@@ -403,12 +403,10 @@ mod tests {
         }
     }
 
-    #[test]
-    fn every_instruction_set_gives_the_same_bits() {
-        use rand::{Rng, SeedableRng};
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        let n_actions = 15;
-        let rows: Vec<LogitRow> = (0..3 * n_actions)
+    /// `n` logit rows of η = 10 with random progress (in [−1, 0)), safety ([0, 6)) and fixed
+    /// ([0, 2)) parts.
+    fn random_logit_rows(rng: &mut impl rand::Rng, n: usize) -> Vec<LogitRow> {
+        (0..n)
             .map(|_| {
                 let split = SplitRow {
                     progress: rng.random_range(-1.0..0.0),
@@ -417,7 +415,15 @@ mod tests {
                 };
                 LogitRow::new(&split, 10.0)
             })
-            .collect();
+            .collect()
+    }
+
+    #[test]
+    fn every_instruction_set_gives_the_same_bits() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let n_actions = 15;
+        let rows = random_logit_rows(&mut rng, 3 * n_actions);
         let window = Window {
             rows: &rows,
             n_actions,
@@ -455,16 +461,7 @@ mod tests {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         let n_actions = 15;
-        let rows: Vec<LogitRow> = (0..2 * n_actions)
-            .map(|_| {
-                let split = SplitRow {
-                    progress: rng.random_range(-1.0..0.0),
-                    safety: rng.random_range(0.0..6.0),
-                    fixed: rng.random_range(0.0..2.0),
-                };
-                LogitRow::new(&split, 10.0)
-            })
-            .collect();
+        let rows = random_logit_rows(&mut rng, 2 * n_actions);
         let window = Window {
             rows: &rows,
             n_actions,
