@@ -280,7 +280,7 @@ impl Mppi {
     pub fn evaluate(&mut self, start: &SurrogateState, surrogate: &Surrogate, objective: &Objective) {
         let parallel = self.parallel_min_samples > 0 && self.rollouts.samples() >= self.parallel_min_samples;
         if parallel {
-            self.rollouts.run_parallel(start, surrogate);
+            self.rollouts.run_parallel(start, surrogate, &mut self.table);
             objective.score_parallel(&self.rollouts, &mut self.scores);
         } else {
             self.rollouts.run(start, surrogate, &mut self.table);

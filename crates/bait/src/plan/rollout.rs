@@ -121,16 +121,16 @@ impl Rollouts {
 
     /// [`Rollouts::run`] with the blocks of rollouts shared out over the rayon pool. The result
     /// is the same as the sequential run (each rollout is a deterministic function of its
-    /// sequence); each worker allocates one scratch table per batch, so use it for large
-    /// K only.
-    pub fn run_parallel(&mut self, start: &SurrogateState, surrogate: &Surrogate) {
+    /// sequence). The shared first step uses `table` on the calling thread; each worker
+    /// allocates one scratch table per batch, so use it for large K only.
+    pub fn run_parallel(&mut self, start: &SurrogateState, surrogate: &Surrogate, table: &mut FeatureTable) {
         use rayon::prelude::*;
         self.start = *start;
         let (h, start) = (self.h, self.start);
         let chunk = h * BLOCK;
         let n_actions = surrogate.features().n_actions();
-        let first = (!surrogate.responds_to_commitment())
-            .then(|| surrogate.human_action(&start, start.held, &mut FeatureTable::new(n_actions)));
+        let first =
+            (!surrogate.responds_to_commitment()).then(|| surrogate.human_action(&start, start.held, table));
         (
             self.actions.par_chunks_mut(chunk),
             self.human_actions.par_chunks_mut(chunk),
@@ -314,7 +314,7 @@ mod tests {
         let mut par = seq.clone();
         let mut table = FeatureTable::new(surrogate.features().n_actions());
         seq.run(&start, &surrogate, &mut table);
-        par.run_parallel(&start, &surrogate);
+        par.run_parallel(&start, &surrogate, &mut table);
         assert_eq!(seq, par);
     }
 }
