@@ -1,12 +1,13 @@
 //! The hot paths allocate nothing: once warm, a control step of every planning controller at
-//! the paper's sizes (the filter's update and the controller's decision) makes no heap
-//! allocation. `allocation_counter`'s global allocator counts the allocations of the calling
+//! the paper's sizes (the filter's update and the controller's decision), and a whole step of
+//! the shared closed loop ([`Session::step`]), make no heap allocation. `allocation_counter`'s global allocator counts the allocations of the calling
 //! thread only, so the other tests running in parallel in this binary do not disturb it.
 
 use bait::control::{ControllerKind, Observation};
 use bait::filter::HierarchicalFilter;
 use bait::human::{FeatureModel, SimulatedHuman, N_FEATURES};
 use bait::rng::{stream, Purpose};
+use bait::session::{HumanInput, Session};
 use bait::sim::{Control, Transition, World};
 use bait::Config;
 /// Plays one episode of `kind` against the simulated human at the default (paper) sizes and
@@ -91,4 +92,51 @@ fn the_counter_sees_an_allocation() {
 fn cfg_sizes() -> (usize, usize, usize) {
     let cfg = Config::default();
     (cfg.planner.samples, cfg.filter.n_phi, cfg.filter.n_z)
+}
+
+/// Allocations of the warm steps of one episode of `kind` driven through [`Session::step`],
+/// the closed loop that the batch runner, the live study and the vehicle bridge share: the
+/// filter, the controller, the trajectory prediction and the step report (the simulated
+/// human and the world are not counted).
+fn session_allocations_after_warm_up(kind: ControllerKind, warm: usize, steps: usize) -> u64 {
+    let cfg = Config::default();
+    let world = World::new(&cfg.world);
+    let features = FeatureModel::new(&world, &cfg.human);
+    let mut human_rng = stream(0, 0, 1, Purpose::Human);
+    let mut human = SimulatedHuman::with_belief(&cfg.human, &cfg.simulated_human, 0.5);
+    let controller = kind.build(&cfg, stream(0, 0, kind.stream_id(), Purpose::Controller));
+    let mut session = Session::new(&cfg, controller, stream(0, 0, kind.stream_id(), Purpose::Filter));
+    let mut table = vec![[0.0; N_FEATURES]; features.n_actions()];
+    let mut s = world.reset();
+    let mut control = session.begin_episode(s).expect("valid start").control;
+    let (mut s_prev, mut prev) = (s, Control::default());
+    let mut counted = 0;
+    for step in 0..warm + steps {
+        human.update(&s_prev, &s, world.dt, world.interacting(&s), &mut human_rng);
+        let a_h = human.act(&features, &s, prev, &mut table, &mut human_rng);
+        let next = world.step(&s, control, features.actions()[a_h]).state;
+        let mut decided = None;
+        let info = allocation_counter::measure(|| {
+            let report = session.step(next, HumanInput::Grid(a_h)).expect("valid step");
+            decided = report.next.map(|d| d.control);
+        });
+        if step >= warm {
+            counted += info.count_total;
+        }
+        (s_prev, s, prev) = (s, next, control);
+        control = decided.expect("the episode is longer than the test");
+    }
+    counted
+}
+
+#[test]
+fn a_warm_session_step_allocates_nothing() {
+    for kind in [ControllerKind::BaitAdapt, ControllerKind::Stackelberg] {
+        assert_eq!(
+            session_allocations_after_warm_up(kind, 8, 40),
+            0,
+            "{}",
+            kind.name()
+        );
+    }
 }
