@@ -78,21 +78,15 @@ pub fn run_bench(
             cfg.experiment.episodes = episodes;
             let trial = run_trial(&cfg, controller, 0)?;
             let t = &trial.timing;
-            let pool = |min: usize, size: usize| {
-                if min > 0 && size >= min {
-                    rayon::current_num_threads()
-                } else {
-                    1
-                }
-            };
+            let threads = |parallel: bool| if parallel { rayon::current_num_threads() } else { 1 };
             let step_ms = Percentiles::of(t.iter().map(|x| x.filter_ms + x.plan_ms).collect());
             Ok(BenchRow {
                 samples,
                 n_phi,
                 n_z,
                 steps: t.len(),
-                threads: pool(cfg.planner.parallel_min_samples, samples),
-                filter_threads: pool(cfg.filter.parallel_min_particles, n_phi * n_z),
+                threads: threads(cfg.planner.parallel_rollouts()),
+                filter_threads: threads(cfg.filter.parallel_likelihoods()),
                 filter_ms: Percentiles::of(t.iter().map(|x| x.filter_ms).collect()),
                 plan_ms: Percentiles::of(t.iter().map(|x| x.plan_ms).collect()),
                 ratio_to_paper: crate::paper::STEP_TIME_S * 1e3 / step_ms.median.max(1e-9),

@@ -19,6 +19,13 @@ mod validate;
 
 pub use config::{Config, ConfigError};
 
+/// Whether work of `size` items runs on the rayon pool under the `threshold` of a
+/// `parallel_min_*` setting (`planner.parallel_min_samples`, `filter.parallel_min_particles`):
+/// from the threshold on, and never for a threshold of 0.
+pub fn runs_in_parallel(threshold: usize, size: usize) -> bool {
+    threshold > 0 && size >= threshold
+}
+
 /// The instruction set the hot loops (filter likelihood and z layer, rollouts, scoring) run
 /// under on this machine: the widest that `pulp` dispatches to, e.g. `"x86-64-v3 (AVX2, FMA)"`.
 /// Results are the same bits on every one; their speed is not.
@@ -42,6 +49,14 @@ pub fn simd_level() -> &'static str {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn work_runs_in_parallel_from_its_threshold_on_and_never_at_zero() {
+        assert!(!super::runs_in_parallel(0, 1_000_000));
+        assert!(!super::runs_in_parallel(3000, 2999));
+        assert!(super::runs_in_parallel(3000, 3000));
+        assert!(super::runs_in_parallel(1, 1));
+    }
+
     #[test]
     fn the_dispatched_instruction_set_has_a_readable_name() {
         let name = super::simd_level();

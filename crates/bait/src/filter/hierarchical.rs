@@ -505,7 +505,7 @@ impl HierarchicalFilter {
             observed: &self.hist_obs,
             decay: &self.decay,
         };
-        let parallel = self.cfg.parallel_min_particles > 0 && self.z.len() >= self.cfg.parallel_min_particles;
+        let parallel = self.cfg.parallel_likelihoods();
         window_log_likelihoods(&self.z, &window, &mut self.likelihood, &mut self.ll_z, parallel);
     }
 

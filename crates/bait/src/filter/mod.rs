@@ -95,6 +95,12 @@ impl Default for FilterConfig {
 }
 
 impl FilterConfig {
+    /// Whether the window likelihoods of N_φ·N_z particles run on the rayon pool
+    /// (`parallel_min_particles`).
+    pub fn parallel_likelihoods(&self) -> bool {
+        crate::runs_in_parallel(self.parallel_min_particles, self.n_phi * self.n_z)
+    }
+
     /// Checks every field.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let c = Checker::new("filter");

@@ -233,6 +233,11 @@ impl Default for PlannerConfig {
 }
 
 impl PlannerConfig {
+    /// Whether the K rollouts and their scores run on the rayon pool (`parallel_min_samples`).
+    pub fn parallel_rollouts(&self) -> bool {
+        crate::runs_in_parallel(self.parallel_min_samples, self.samples)
+    }
+
     /// Checks every field; the error names the first offending one.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let c = Checker::new("planner");

@@ -140,7 +140,8 @@ pub struct Mppi {
     temperature: f64,
     keep_nominal: bool,
     safe_nominal: bool,
-    parallel_min_samples: usize,
+    /// Roll out and score on the rayon pool ([`PlannerConfig::parallel_rollouts`]).
+    parallel: bool,
     bounds: VehicleParams,
     nominal: Vec<Control>,
     warm: bool,
@@ -188,7 +189,7 @@ impl Mppi {
             temperature: cfg.temperature,
             keep_nominal: cfg.keep_nominal_sample,
             safe_nominal: cfg.safe_nominal,
-            parallel_min_samples: cfg.parallel_min_samples,
+            parallel: cfg.parallel_rollouts(),
             bounds: surrogate.world().robot,
             nominal: vec![Control::default(); h],
             warm: false,
@@ -278,8 +279,7 @@ impl Mppi {
 
     /// Step 3: roll every sequence out from `start` and score it.
     pub fn evaluate(&mut self, start: &SurrogateState, surrogate: &Surrogate, objective: &Objective) {
-        let parallel = self.parallel_min_samples > 0 && self.rollouts.samples() >= self.parallel_min_samples;
-        if parallel {
+        if self.parallel {
             self.rollouts.run_parallel(start, surrogate, &mut self.table);
             objective.score_parallel(&self.rollouts, &mut self.scores);
         } else {
