@@ -98,6 +98,18 @@ impl Scratch {
             spreads: Vec::with_capacity(window),
         }
     }
+
+    /// The spreads of every step of `window`, newest first: they depend on the window step
+    /// alone, so they are computed once for every block.
+    fn spreads_of(&mut self, window: &Window<'_>) -> &[LogitSpread] {
+        self.spreads.clear();
+        self.spreads.extend(
+            window
+                .steps()
+                .map(|(rows, observed, _)| LogitSpread::of(rows, &rows[observed])),
+        );
+        &self.spreads
+    }
 }
 
 /// One block of particles as a structure of arrays, on the stack of the pass that owns it.
@@ -137,14 +149,7 @@ pub fn window_log_likelihoods(
     parallel: bool,
 ) {
     debug_assert_eq!(z.len(), out.len());
-    // The spreads depend on the window step alone: once for every block.
-    scratch.spreads.clear();
-    scratch.spreads.extend(
-        window
-            .steps()
-            .map(|(rows, observed, _)| LogitSpread::of(rows, &rows[observed])),
-    );
-    let spreads = &scratch.spreads[..];
+    let spreads = scratch.spreads_of(window);
     let pass = |z, out| {
         pulp::Arch::new().dispatch(WindowPass {
             z,
@@ -418,9 +423,16 @@ mod tests {
             .collect()
     }
 
+    /// `n` adapted weights z with both components in [−0.5, 2.5).
+    fn random_z(rng: &mut impl rand::Rng, n: usize) -> Vec<[f64; 2]> {
+        (0..n)
+            .map(|_| [rng.random_range(-0.5..2.5), rng.random_range(-0.5..2.5)])
+            .collect()
+    }
+
     #[test]
     fn every_instruction_set_gives_the_same_bits() {
-        use rand::{Rng, SeedableRng};
+        use rand::SeedableRng;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         let n_actions = 15;
         let rows = random_logit_rows(&mut rng, 3 * n_actions);
@@ -431,19 +443,15 @@ mod tests {
             observed: &[3, 14, 7],
             decay: &[1.0, 0.7, 0.49],
         };
-        let z: Vec<[f64; 2]> = (0..203)
-            .map(|_| [rng.random_range(-0.5..2.5), rng.random_range(-0.5..2.5)])
-            .collect();
-        let spreads: Vec<LogitSpread> = window
-            .steps()
-            .map(|(rows, observed, _)| LogitSpread::of(rows, &rows[observed]))
-            .collect();
+        let z = random_z(&mut rng, 203);
+        let mut scratch = Scratch::new(3);
+        let spreads = scratch.spreads_of(&window);
         let run = |arch: pulp::Arch| {
             let mut out = vec![0.0; z.len()];
             arch.dispatch(WindowPass {
                 z: &z,
                 window: &window,
-                spreads: &spreads,
+                spreads,
                 out: &mut out,
             });
             out.iter().map(|x| x.to_bits()).collect::<Vec<u64>>()
@@ -458,7 +466,7 @@ mod tests {
 
     #[test]
     fn the_parallel_pass_gives_the_bits_of_the_sequential_one() {
-        use rand::{Rng, SeedableRng};
+        use rand::SeedableRng;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         let n_actions = 15;
         let rows = random_logit_rows(&mut rng, 2 * n_actions);
@@ -470,9 +478,7 @@ mod tests {
             decay: &[1.0, 0.7],
         };
         // Three whole tasks and a partial one, whose last block is partial too.
-        let z: Vec<[f64; 2]> = (0..3 * TASK + BLOCK + 5)
-            .map(|_| [rng.random_range(-0.5..2.5), rng.random_range(-0.5..2.5)])
-            .collect();
+        let z = random_z(&mut rng, 3 * TASK + BLOCK + 5);
         let run = |parallel: bool| {
             let mut out = vec![0.0; z.len()];
             window_log_likelihoods(&z, &window, &mut Scratch::new(2), &mut out, parallel);
