@@ -5,37 +5,8 @@
 //! validated; every error names the dotted path of the offending field, like the model's
 //! [`bait::Config`]. `bait ros config` prints the defaults.
 
-use bait::config::{ConfigError, ShownNumber};
+use bait::config::{Checker, ConfigError};
 use serde::{Deserialize, Serialize};
-
-fn bad(field: &str, message: impl Into<String>) -> ConfigError {
-    ConfigError {
-        field: field.to_string(),
-        message: message.into(),
-    }
-}
-
-fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(bad(
-            field,
-            format!("must be a finite number > 0, got {}", ShownNumber(v)),
-        ))
-    }
-}
-
-fn finite(field: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() {
-        Ok(())
-    } else {
-        Err(bad(
-            field,
-            format!("must be a finite number, got {}", ShownNumber(v)),
-        ))
-    }
-}
 
 /// DDS reliability of a topic.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -91,6 +62,7 @@ impl TopicConfig {
     }
 
     fn validate(&self, field: &str) -> Result<(), ConfigError> {
+        let c = Checker::new(field);
         let name_ok = self.name.starts_with('/')
             && self.name.len() > 1
             && !self.name.ends_with('/')
@@ -101,23 +73,16 @@ impl TopicConfig {
                     .is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
                     && part.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
             });
-        if !name_ok {
-            return Err(bad(
-                &format!("{field}.name"),
-                format!(
-                    "`{}` is not an absolute ROS 2 topic name (/a/b_c: letters, digits, \
+        c.require(
+            "name",
+            name_ok,
+            &format!(
+                "`{}` is not an absolute ROS 2 topic name (/a/b_c: letters, digits, \
                      underscores; each part starting with a letter or underscore)",
-                    self.name
-                ),
-            ));
-        }
-        if !(1..=1000).contains(&self.depth) {
-            return Err(bad(
-                &format!("{field}.depth"),
-                format!("must be in 1..=1000, got {}", self.depth),
-            ));
-        }
-        Ok(())
+                self.name
+            ),
+        )?;
+        c.count_in("depth", self.depth, 1, 1000)
     }
 }
 
@@ -185,10 +150,9 @@ impl Topics {
         }
         for (i, (field, t)) in all.iter().enumerate() {
             if let Some((other, _)) = all[..i].iter().find(|(_, u)| u.name == t.name) {
-                return Err(bad(
-                    &format!("{field}.name"),
-                    format!("`{}` is already the name of `{other}`", t.name),
-                ));
+                return Err(
+                    Checker::new(field).err("name", format!("`{}` is already the name of `{other}`", t.name))
+                );
             }
         }
         Ok(())
@@ -415,12 +379,8 @@ impl RosConfig {
 
     /// Checks every field; the error names the first offending one.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if self.domain_id > 232 {
-            return Err(bad(
-                "domain_id",
-                format!("must be in 0..=232, got {}", self.domain_id),
-            ));
-        }
+        let c = Checker::new("");
+        c.count_in("domain_id", self.domain_id, 0, 232)?;
         let node_ok = self
             .node_name
             .chars()
@@ -430,55 +390,45 @@ impl RosConfig {
                 .node_name
                 .chars()
                 .all(|c| c.is_ascii_alphanumeric() || c == '_');
-        if !node_ok {
-            return Err(bad(
-                "node_name",
-                format!(
-                    "`{}` is not a ROS 2 node name (a letter, then letters, digits, underscores)",
-                    self.node_name
-                ),
-            ));
-        }
-        if bait::control::ControllerKind::from_name(&self.controller).is_none() {
-            return Err(bad(
-                "controller",
-                format!("unknown controller `{}`", self.controller),
-            ));
-        }
-        positive("period", self.period)?;
-        if self.period > 60.0 {
-            return Err(bad(
-                "period",
-                format!("must be at most 60 s, got {}", ShownNumber(self.period)),
-            ));
-        }
-        if self.frame_id.is_empty() {
-            return Err(bad("frame_id", "must not be empty"));
-        }
+        c.require(
+            "node_name",
+            node_ok,
+            &format!(
+                "`{}` is not a ROS 2 node name (a letter, then letters, digits, underscores)",
+                self.node_name
+            ),
+        )?;
+        c.require(
+            "controller",
+            bait::control::ControllerKind::from_name(&self.controller).is_some(),
+            &format!("unknown controller `{}`", self.controller),
+        )?;
+        c.in_open_closed("period", self.period, 0.0, 60.0)?;
+        c.require("frame_id", !self.frame_id.is_empty(), "must not be empty")?;
         self.topics.validate()?;
         self.services.episode_start.validate("services.episode_start")?;
         self.services.estop_reset.validate("services.estop_reset")?;
-        if self.services.episode_start.name == self.services.estop_reset.name {
-            return Err(bad(
-                "services.estop_reset.name",
-                "must differ from services.episode_start.name",
-            ));
-        }
-        finite("road.origin_x", self.road.origin_x)?;
-        finite("road.origin_y", self.road.origin_y)?;
-        finite("road.heading", self.road.heading)?;
-        positive("road.scale", self.road.scale)?;
-        let w = &self.watchdog;
-        positive("watchdog.stale_periods", w.stale_periods)?;
-        positive("watchdog.max_jump", w.max_jump)?;
-        positive("watchdog.max_speed", w.max_speed)?;
-        positive("watchdog.stop_decel", w.stop_decel)?;
-        positive("watchdog.plan_budget", w.plan_budget)?;
-        let o = &self.output;
-        positive("output.steering_ratio", o.steering_ratio)?;
-        positive("output.steering_rate", o.steering_rate)?;
-        positive("output.accel_full", o.accel_full)?;
-        positive("output.brake_full", o.brake_full)?;
+        Checker::new("services.estop_reset").require(
+            "name",
+            self.services.episode_start.name != self.services.estop_reset.name,
+            "must differ from services.episode_start.name",
+        )?;
+        let road = Checker::new("road");
+        road.finite("origin_x", self.road.origin_x)?;
+        road.finite("origin_y", self.road.origin_y)?;
+        road.finite("heading", self.road.heading)?;
+        road.positive("scale", self.road.scale)?;
+        let (w, watchdog) = (&self.watchdog, Checker::new("watchdog"));
+        watchdog.positive("stale_periods", w.stale_periods)?;
+        watchdog.positive("max_jump", w.max_jump)?;
+        watchdog.positive("max_speed", w.max_speed)?;
+        watchdog.positive("stop_decel", w.stop_decel)?;
+        watchdog.positive("plan_budget", w.plan_budget)?;
+        let (o, output) = (&self.output, Checker::new("output"));
+        output.positive("steering_ratio", o.steering_ratio)?;
+        output.positive("steering_rate", o.steering_rate)?;
+        output.positive("accel_full", o.accel_full)?;
+        output.positive("brake_full", o.brake_full)?;
         Ok(())
     }
 
@@ -514,6 +464,24 @@ mod tests {
         assert!(field("[output]\nadapter = \"can\"").contains("output.adapter"));
         assert!(field("[watchdog]\nstale = 1.0").contains("watchdog"));
         assert!(field("final_stop_periods = -1").contains("final_stop_periods"));
+        assert_eq!(field("domain_id = 233"), "domain_id");
+    }
+
+    #[test]
+    fn errors_read_like_the_model_configs() {
+        let shown = |text: &str| RosConfig::from_toml_str(text).unwrap_err().to_string();
+        assert_eq!(
+            shown("period = 120.0"),
+            "invalid value for `period`: must lie in (0, 60], got 120"
+        );
+        assert_eq!(
+            shown("[watchdog]\nmax_speed = -2.5e-300"),
+            "invalid value for `watchdog.max_speed`: must be > 0, got -2.5e-300"
+        );
+        assert_eq!(
+            shown("[topics.command]\nname = \"/bait/cmd\"\nreliability = \"reliable\"\ndurability = \"volatile\"\ndepth = 0"),
+            "invalid value for `topics.command.depth`: must be in 1..=1000, got 0"
+        );
     }
 
     #[test]

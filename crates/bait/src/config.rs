@@ -10,8 +10,7 @@ use serde::{Deserialize, Serialize};
 
 pub use crate::human::{HumanModelConfig, SimulatedHumanConfig};
 pub use crate::sim::{CarConfig, WorldConfig};
-pub(crate) use crate::validate::Checker;
-pub use crate::validate::{ConfigError, ShownNumber};
+pub use crate::validate::{Checker, ConfigError, ShownNumber};
 
 /// Trials, episodes, steps and the master seed.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

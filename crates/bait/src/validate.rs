@@ -1,6 +1,6 @@
 //! Validation of configuration values: the error that names the offending field by its
 //! dotted TOML path, the range checks every component's config uses, and the form in which an
-//! error shows a number ([`ShownNumber`], also used by the other crates' configs). A leaf
+//! error shows a number ([`ShownNumber`]); the other crates' configs use them too. A leaf
 //! module: it imports nothing of the crate.
 
 use std::fmt;
@@ -37,25 +37,34 @@ impl fmt::Display for ShownNumber {
     }
 }
 
-/// Collects range checks for one struct under a dotted prefix.
-pub(crate) struct Checker<'a> {
+/// The range checks of one struct's fields, whose errors name a field by its dotted path under
+/// the struct's prefix (the model's configs and those of the other crates share it, so every
+/// configuration error reads alike).
+pub struct Checker<'a> {
     prefix: &'a str,
 }
 
 impl<'a> Checker<'a> {
-    pub(crate) fn new(prefix: &'a str) -> Self {
+    /// Checks of the fields of the table at the dotted path `prefix` (`""`: the document's top
+    /// level).
+    pub fn new(prefix: &'a str) -> Self {
         Self { prefix }
     }
 
-    fn err(&self, name: &str, message: impl Into<String>) -> ConfigError {
+    /// The error for field `name` (its dotted path under the prefix).
+    pub fn err(&self, name: &str, message: impl Into<String>) -> ConfigError {
         ConfigError {
-            field: format!("{}.{}", self.prefix, name),
+            field: if self.prefix.is_empty() {
+                name.to_string()
+            } else {
+                format!("{}.{}", self.prefix, name)
+            },
             message: message.into(),
         }
     }
 
     /// A finite number.
-    pub(crate) fn finite(&self, name: &str, v: f64) -> Result<(), ConfigError> {
+    pub fn finite(&self, name: &str, v: f64) -> Result<(), ConfigError> {
         if v.is_finite() {
             Ok(())
         } else {
@@ -64,7 +73,7 @@ impl<'a> Checker<'a> {
     }
 
     /// A finite number strictly greater than zero.
-    pub(crate) fn positive(&self, name: &str, v: f64) -> Result<(), ConfigError> {
+    pub fn positive(&self, name: &str, v: f64) -> Result<(), ConfigError> {
         self.finite(name, v)?;
         if v > 0.0 {
             Ok(())
@@ -74,7 +83,7 @@ impl<'a> Checker<'a> {
     }
 
     /// A finite number greater than or equal to zero.
-    pub(crate) fn non_negative(&self, name: &str, v: f64) -> Result<(), ConfigError> {
+    pub fn non_negative(&self, name: &str, v: f64) -> Result<(), ConfigError> {
         self.finite(name, v)?;
         if v >= 0.0 {
             Ok(())
@@ -84,7 +93,7 @@ impl<'a> Checker<'a> {
     }
 
     /// A finite number in the closed interval `[lo, hi]`.
-    pub(crate) fn in_range(&self, name: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
+    pub fn in_range(&self, name: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
         self.finite(name, v)?;
         if (lo..=hi).contains(&v) {
             Ok(())
@@ -102,7 +111,7 @@ impl<'a> Checker<'a> {
     }
 
     /// A finite number in the half-open interval `(lo, hi]`.
-    pub(crate) fn in_open_closed(&self, name: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
+    pub fn in_open_closed(&self, name: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
         self.finite(name, v)?;
         if v > lo && v <= hi {
             Ok(())
@@ -120,7 +129,12 @@ impl<'a> Checker<'a> {
     }
 
     /// A count of at least `min`.
-    pub(crate) fn at_least(&self, name: &str, v: usize, min: usize) -> Result<(), ConfigError> {
+    pub fn at_least<T: PartialOrd + fmt::Display>(
+        &self,
+        name: &str,
+        v: T,
+        min: T,
+    ) -> Result<(), ConfigError> {
         if v >= min {
             Ok(())
         } else {
@@ -128,8 +142,23 @@ impl<'a> Checker<'a> {
         }
     }
 
+    /// A count in `lo..=hi`.
+    pub fn count_in<T: PartialOrd + fmt::Display>(
+        &self,
+        name: &str,
+        v: T,
+        lo: T,
+        hi: T,
+    ) -> Result<(), ConfigError> {
+        if v >= lo && v <= hi {
+            Ok(())
+        } else {
+            Err(self.err(name, format!("must be in {lo}..={hi}, got {v}")))
+        }
+    }
+
     /// `lo < hi` for a pair of fields.
-    pub(crate) fn ordered(&self, lo_name: &str, lo: f64, hi_name: &str, hi: f64) -> Result<(), ConfigError> {
+    pub fn ordered(&self, lo_name: &str, lo: f64, hi_name: &str, hi: f64) -> Result<(), ConfigError> {
         if lo < hi {
             Ok(())
         } else {
@@ -145,7 +174,7 @@ impl<'a> Checker<'a> {
     }
 
     /// A non-empty list of finite numbers.
-    pub(crate) fn finite_list(&self, name: &str, v: &[f64]) -> Result<(), ConfigError> {
+    pub fn finite_list(&self, name: &str, v: &[f64]) -> Result<(), ConfigError> {
         if v.is_empty() {
             return Err(self.err(name, "must not be empty"));
         }
@@ -161,7 +190,7 @@ impl<'a> Checker<'a> {
     }
 
     /// An arbitrary condition.
-    pub(crate) fn require(&self, name: &str, ok: bool, message: &str) -> Result<(), ConfigError> {
+    pub fn require(&self, name: &str, ok: bool, message: &str) -> Result<(), ConfigError> {
         if ok {
             Ok(())
         } else {

@@ -3,7 +3,7 @@
 //! subset of the fields; unknown keys and invalid values are rejected with the field's dotted
 //! name. The defaults and how they were chosen are in `docs/model.md` §9.
 
-use bait::config::{ConfigError, ShownNumber};
+use bait::config::{Checker, ConfigError};
 use serde::{Deserialize, Serialize};
 
 /// Weights and solver settings of eq. pseudo_label.
@@ -74,38 +74,15 @@ impl LabelConfig {
 
     /// Checks every field; the error names the first offending one.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let err = |name: &str, message: String| ConfigError {
-            field: format!("label.{name}"),
-            message,
-        };
-        for (name, v) in [("lambda_z", self.lambda_z), ("lambda_phi", self.lambda_phi)] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(err(
-                    name,
-                    format!("must be a finite number > 0, got {}", ShownNumber(v)),
-                ));
-            }
-        }
-        for (name, v) in [
-            ("smooth_phi", self.smooth_phi),
-            ("smooth_z", self.smooth_z),
-            ("tol_grad", self.tol_grad),
-            ("tol_cost", self.tol_cost),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(err(
-                    name,
-                    format!("must be a finite number >= 0, got {}", ShownNumber(v)),
-                ));
-            }
-        }
-        if self.memory == 0 {
-            return Err(err("memory", "must be at least 1, got 0".into()));
-        }
-        if self.max_iters == 0 {
-            return Err(err("max_iters", "must be at least 1, got 0".into()));
-        }
-        Ok(())
+        let c = Checker::new("label");
+        c.positive("lambda_z", self.lambda_z)?;
+        c.positive("lambda_phi", self.lambda_phi)?;
+        c.non_negative("smooth_phi", self.smooth_phi)?;
+        c.non_negative("smooth_z", self.smooth_z)?;
+        c.non_negative("tol_grad", self.tol_grad)?;
+        c.non_negative("tol_cost", self.tol_cost)?;
+        c.at_least("memory", self.memory, 1)?;
+        c.at_least("max_iters", self.max_iters, 1)
     }
 }
 
