@@ -182,7 +182,7 @@ proptest! {
         ro.run(&start, &sur, &mut table);
         let mut par = Rollouts::new(k, h);
         par.actions.clone_from(&sequences.concat());
-        par.run_parallel(&start, &sur, &mut table);
+        par.run_parallel(&start, &sur, &mut bait::plan::WorkerTables::new(sur.features().n_actions()));
         prop_assert_eq!(&ro, &par);
         for (i, seq) in sequences.iter().enumerate() {
             for (t, want) in reference_rollout(&cfg, &sur, &start, seq).into_iter().enumerate() {

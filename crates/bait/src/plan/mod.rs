@@ -24,7 +24,7 @@ pub use cost::{
     BeliefShape, BeliefSource, BeliefTerm, CostTerm, CvarGate, Objective, Risk, Scores, StepView, TaskTerm,
 };
 pub use mppi::{Mppi, PlanDiagnostics};
-pub use rollout::Rollouts;
+pub use rollout::{Rollouts, WorkerTables};
 pub use surrogate::{HumanPredictor, RobotAction, Surrogate, SurrogateState};
 
 use crate::filter::Posterior;

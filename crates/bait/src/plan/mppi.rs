@@ -27,7 +27,7 @@
 //! reads no clocks: plan time is measured by the caller.
 
 use super::cost::{Objective, Risk, Scores};
-use super::rollout::Rollouts;
+use super::rollout::{Rollouts, WorkerTables};
 use super::surrogate::{Surrogate, SurrogateState};
 use super::PlannerConfig;
 use crate::human::features::FeatureTable;
@@ -149,6 +149,8 @@ pub struct Mppi {
     scores: Scores,
     weights: Vec<f64>,
     table: FeatureTable,
+    /// The rayon threads' tables, for the parallel rollouts.
+    worker_tables: WorkerTables,
     diag: PlanDiagnostics,
 }
 
@@ -197,6 +199,7 @@ impl Mppi {
             scores: objective.scores(k, h),
             weights: vec![0.0; k],
             table: FeatureTable::new(surrogate.features().n_actions()),
+            worker_tables: WorkerTables::new(surrogate.features().n_actions()),
             diag: PlanDiagnostics::new(objective, h),
         }
     }
@@ -280,7 +283,8 @@ impl Mppi {
     /// Step 3: roll every sequence out from `start` and score it.
     pub fn evaluate(&mut self, start: &SurrogateState, surrogate: &Surrogate, objective: &Objective) {
         if self.parallel {
-            self.rollouts.run_parallel(start, surrogate, &mut self.table);
+            self.rollouts
+                .run_parallel(start, surrogate, &mut self.worker_tables);
             objective.score_parallel(&self.rollouts, &mut self.scores);
         } else {
             self.rollouts.run(start, surrogate, &mut self.table);

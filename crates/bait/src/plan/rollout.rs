@@ -9,6 +9,7 @@
 use super::surrogate::{Surrogate, SurrogateState};
 use crate::human::features::FeatureTable;
 use crate::sim::{Control, JointState};
+use std::sync::{Mutex, MutexGuard, PoisonError};
 
 /// K rollouts of H steps.
 #[derive(Debug, Clone, PartialEq)]
@@ -121,16 +122,17 @@ impl Rollouts {
 
     /// [`Rollouts::run`] with the blocks of rollouts shared out over the rayon pool. The result
     /// is the same as the sequential run (each rollout is a deterministic function of its
-    /// sequence). The shared first step uses `table` on the calling thread; each worker
-    /// allocates one scratch table per batch, so use it for large K only.
-    pub fn run_parallel(&mut self, start: &SurrogateState, surrogate: &Surrogate, table: &mut FeatureTable) {
+    /// sequence). Each thread rolls out with its own scratch table of `tables`, so once the
+    /// tables fit the pool nothing is allocated.
+    pub fn run_parallel(&mut self, start: &SurrogateState, surrogate: &Surrogate, tables: &mut WorkerTables) {
         use rayon::prelude::*;
         self.start = *start;
         let (h, start) = (self.h, self.start);
         let chunk = h * BLOCK;
-        let n_actions = surrogate.features().n_actions();
-        let first =
-            (!surrogate.responds_to_commitment()).then(|| surrogate.human_action(&start, start.held, table));
+        tables.fit_pool();
+        let first = (!surrogate.responds_to_commitment())
+            .then(|| surrogate.human_action(&start, start.held, &mut tables.of_this_thread()));
+        let tables = &*tables;
         (
             self.actions.par_chunks_mut(chunk),
             self.human_actions.par_chunks_mut(chunk),
@@ -142,7 +144,7 @@ impl Rollouts {
         )
             .into_par_iter()
             .for_each_init(
-                || FeatureTable::new(n_actions),
+                || tables.of_this_thread(),
                 |table, (actions, human, states, phi, b_y, z, interacting)| {
                     let out = RolloutSlices {
                         actions,
@@ -191,6 +193,55 @@ impl Rollouts {
             z: &mut self.z[r.clone()],
             interacting: &mut self.interacting[r],
         }
+    }
+}
+
+/// One scratch feature table per thread of the rayon pool, and one for a caller outside it:
+/// the tables of [`Rollouts::run_parallel`]. A thread takes its own table for the run of
+/// rollouts that rayon gives it and returns it at the end of the run; a thread runs one run at a
+/// time and a run calls nothing of rayon, so a table's lock is never contended.
+#[derive(Debug)]
+pub struct WorkerTables {
+    n_actions: usize,
+    /// Table i belongs to the pool's thread i, the last one to callers outside the pool.
+    tables: Vec<Mutex<FeatureTable>>,
+}
+
+impl WorkerTables {
+    /// No tables yet (they are made for the pool of the first run); each will be made for
+    /// `n_actions` grid actions.
+    pub fn new(n_actions: usize) -> Self {
+        Self {
+            n_actions,
+            tables: Vec::new(),
+        }
+    }
+
+    /// One table per thread of the current rayon pool and one for outside callers (made the
+    /// first time, and again only for a larger pool).
+    fn fit_pool(&mut self) {
+        let wanted = rayon::current_num_threads() + 1;
+        if self.tables.len() < wanted {
+            let n_actions = self.n_actions;
+            self.tables
+                .resize_with(wanted, || Mutex::new(FeatureTable::new(n_actions)));
+        }
+    }
+
+    /// The calling thread's table (after [`WorkerTables::fit_pool`] in the same pool).
+    fn of_this_thread(&self) -> MutexGuard<'_, FeatureTable> {
+        let outside = self.tables.len() - 1;
+        let i = rayon::current_thread_index()
+            .filter(|&i| i < outside)
+            .unwrap_or(outside);
+        self.tables[i].lock().unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
+impl Clone for WorkerTables {
+    /// Fresh tables (scratch holds nothing worth copying).
+    fn clone(&self) -> Self {
+        Self::new(self.n_actions)
     }
 }
 
@@ -312,9 +363,9 @@ mod tests {
             *a = Control::new(rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5));
         }
         let mut par = seq.clone();
-        let mut table = FeatureTable::new(surrogate.features().n_actions());
-        seq.run(&start, &surrogate, &mut table);
-        par.run_parallel(&start, &surrogate, &mut table);
+        let n_actions = surrogate.features().n_actions();
+        seq.run(&start, &surrogate, &mut FeatureTable::new(n_actions));
+        par.run_parallel(&start, &surrogate, &mut WorkerTables::new(n_actions));
         assert_eq!(seq, par);
     }
 }
