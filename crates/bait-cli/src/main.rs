@@ -7,7 +7,7 @@ use anyhow::Context;
 use bait::control::ControllerKind;
 use bait::Config;
 use bait_lab::experiment::{run_experiment, Progress, RunPlan};
-use bait_lab::summary::render;
+use bait_lab::summary::{render, time_controllers};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
@@ -353,7 +353,7 @@ fn run(
     };
     let bar = progress_bar((plan.controllers.len() * cfg.experiment.trials) as u64);
     let started = std::time::Instant::now();
-    let (_, summary) = run_experiment(cfg, &plan, &|p| {
+    let (runs, summary) = run_experiment(cfg, &plan, &|p| {
         if matches!(p, Progress::Resumed) {
             bar.set_message("resumed");
         }
@@ -361,7 +361,7 @@ fn run(
     })
     .with_context(|| format!("running into {}", out.display()))?;
     bar.finish_and_clear();
-    print!("{}", render(&summary));
+    print!("{}", render(&summary, &time_controllers(&runs)));
     println!(
         "wrote {} in {:.1} s",
         out.display(),
@@ -378,14 +378,14 @@ fn reproduce(cfg: &Config, out: &Path, threads: Option<usize>) -> anyhow::Result
     let result = bait_lab::reproduce::reproduce(cfg, out.to_path_buf(), threads, &|_| bar.inc(1))
         .with_context(|| format!("reproducing into {}", out.display()))?;
     bar.finish_and_clear();
-    print!("{}", render(&result.summary));
+    print!("{}", render(&result.summary, &time_controllers(&result.runs)));
     let a = &result.stats.rm_anova;
     println!(
         "rm-ANOVA on total lane progress: F({:.0}, {:.0}) = {:.2}, p = {:.3e}, partial eta^2 = {:.3}",
         a.df1, a.df2, a.f, a.p, a.partial_eta_sq
     );
     println!(
-        "wrote {} (report.md, summary.json, stats.json, figures/) in {:.1} s",
+        "wrote {} (report.md, summary.json, stats.json, timing.md, figures/) in {:.1} s",
         out.display(),
         started.elapsed().as_secs_f64()
     );
@@ -528,14 +528,20 @@ fn sweep(args: SweepArgs) -> anyhow::Result<()> {
     match args.action {
         Some(SweepAction::Merge { dir }) => {
             let merged = sweep::merge(&dir, None).map_err(sweep_err)?;
-            for (point, summary) in merged.grid.points.iter().zip(&merged.summaries) {
+            for ((point, summary), timing) in merged
+                .grid
+                .points
+                .iter()
+                .zip(&merged.summaries)
+                .zip(&merged.timings)
+            {
                 let overrides: Vec<String> = point
                     .overrides
                     .iter()
                     .map(|(k, v)| format!("{k} = {v}"))
                     .collect();
                 println!("point {:04}: {}", point.index, overrides.join(", "));
-                print!("{}", render(summary));
+                print!("{}", render(summary, timing));
                 println!();
             }
             println!("wrote {}", merged.table.display());

@@ -118,6 +118,7 @@ fn a_small_run_writes_its_records() {
         "steps.csv",
         "timing.csv",
         "summary.json",
+        "timing.json",
     ] {
         assert!(out.join(f).exists(), "{f}");
     }
@@ -396,4 +397,64 @@ fn study_analyze_writes_the_report_and_rejects_a_folder_without_records() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("no steps.csv"));
+}
+
+#[test]
+fn reproduce_writes_every_output_and_only_the_timings_differ_between_thread_counts() {
+    let tmp = temp("reproduce");
+    let cfg = tmp.path().join("small.toml");
+    std::fs::write(
+        &cfg,
+        "[experiment]\nsteps = 12\n[planner]\nsamples = 16\n[filter]\nn_phi = 4\nn_z = 10\n",
+    )
+    .unwrap();
+    let run = |threads: &str| {
+        let out = tmp.path().join(format!("threads-{threads}"));
+        let o = bait()
+            .args([
+                "reproduce",
+                "--trials",
+                "3",
+                "--episodes",
+                "2",
+                "--seed",
+                "5",
+                "--threads",
+                threads,
+            ])
+            .arg("--config")
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        out
+    };
+    let (one, two) = (run("1"), run("2"));
+    for f in [
+        "config.toml",
+        "summary.json",
+        "stats.json",
+        "report.md",
+        "bait-adapt/steps.csv",
+        "stackelberg/episodes.csv",
+        "figures/lane_progress.svg",
+    ] {
+        let read = |dir: &std::path::Path| std::fs::read(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+        assert!(read(&one) == read(&two), "{f} differs between 1 and 2 threads");
+    }
+    let report = std::fs::read_to_string(one.join("report.md")).unwrap();
+    assert!(
+        report.contains("## Findings of paper §V") && report.contains("`timing.md`"),
+        "{report}"
+    );
+    let timing = std::fs::read_to_string(one.join("timing.md")).unwrap();
+    for name in ["stackelberg", "bait-adapt", "transparent-assertive"] {
+        assert!(
+            timing.lines().any(|l| l.starts_with(&format!("| {name} |"))),
+            "{timing}"
+        );
+    }
+    assert!(one.join("timing.json").is_file() && one.join("figures/timing.png").is_file());
 }

@@ -5,7 +5,7 @@
 
 use crate::records::{write_atomic, write_csv, EpisodeRecord, StepRecord, StepTiming, WriteError};
 use crate::runner::{run_trial, RunError, TrialResult};
-use crate::summary::{summarise, Summary};
+use crate::summary::{summarise, time_controllers, Summary};
 use bait::control::ControllerKind;
 use bait::Config;
 use rayon::prelude::*;
@@ -136,8 +136,9 @@ pub fn claim_output(cfg: &Config, out: &Path) -> Result<(), ExperimentError> {
 }
 
 /// Runs (or resumes) every trial of every controller and writes the records:
-/// per controller `episodes.csv`, `steps.csv`, `timing.csv`; `config.toml` and
-/// `summary.json` in `out`.
+/// per controller `episodes.csv`, `steps.csv`, `timing.csv`; `config.toml`, `summary.json`
+/// and `timing.json` in `out` (the timings, wall-clock, are the only files that differ from
+/// run to run).
 pub fn run_experiment(
     cfg: &Config,
     plan: &RunPlan,
@@ -196,5 +197,7 @@ pub fn run_experiment(
     let summary = summarise(&runs);
     let json = serde_json::to_vec_pretty(&summary).expect("summaries always serialise");
     write_atomic(&plan.out.join("summary.json"), &json)?;
+    let json = serde_json::to_vec_pretty(&time_controllers(&runs)).expect("timings always serialise");
+    write_atomic(&plan.out.join("timing.json"), &json)?;
     Ok((runs, summary))
 }

@@ -1,11 +1,13 @@
-//! `report.md`: the paper's tables side by side with ours, the ANOVA and post-hoc tests,
-//! timing and the figures — generated from the outputs, no hand-written numbers.
+//! `report.md`: the paper's tables side by side with ours, the ANOVA and post-hoc tests and
+//! the figures; and `timing.md`, the wall time of the control steps — generated from the
+//! outputs, no hand-written numbers.
 
 use crate::metrics::TABLE1_METRICS;
 use crate::paper;
 use crate::reproduce::Stats;
-use crate::summary::{ControllerSummary, Summary};
+use crate::summary::{Summary, Timing};
 use bait::Config;
+use std::collections::BTreeMap;
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
 
@@ -26,9 +28,9 @@ fn p_relation(p: f64) -> String {
     }
 }
 
-/// The summary's controllers in `order` (names missing from `order` follow, sorted).
-fn ordered<'a>(summary: &'a Summary, order: &[&str]) -> Vec<(&'a String, &'a ControllerSummary)> {
-    let mut rows: Vec<_> = summary.controllers.iter().collect();
+/// The entries of a per-controller map in `order` (names missing from `order` follow, sorted).
+fn ordered<'a, T>(controllers: &'a BTreeMap<String, T>, order: &[&str]) -> Vec<(&'a String, &'a T)> {
+    let mut rows: Vec<_> = controllers.iter().collect();
     rows.sort_by_key(|(name, _)| order.iter().position(|o| o == name).unwrap_or(order.len()));
     rows
 }
@@ -264,7 +266,7 @@ pub fn render_report(
         "| controller | ours: mean ± SE | paper | merge success | collisions | progress eps 1–5 | eps 16–20 | merge eps 1–5 → 16–20 | φ^GT at episode end, 1–5 → 16–20 |"
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
-    for (name, c) in ordered(summary, order) {
+    for (name, c) in ordered(&summary.controllers, order) {
         let paper = paper::LANE_PROGRESS
             .iter()
             .find(|(n, _, _)| n == name)
@@ -341,7 +343,7 @@ pub fn render_report(
         "| controller | source | φ BCE | φ MSE | z MSE | z cos | 1-ADE | H-ADE | H-FDE |"
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
-    for (name, c) in ordered(summary, order) {
+    for (name, c) in ordered(&summary.controllers, order) {
         let cells: Vec<String> = TABLE1_METRICS
             .iter()
             .map(|m| {
@@ -359,26 +361,9 @@ pub fn render_report(
 
     let _ = writeln!(
         s,
-        "\n## Timing per control step (filter + planner, this machine)\n"
+        "\nThe wall time of the control steps on this machine is in `timing.md` beside this \
+         file: it is the one output that differs from run to run.\n"
     );
-    let _ = writeln!(
-        s,
-        "| controller | median (ms) | p99 (ms) | filter median | plan median | paper 110 ms ÷ median |"
-    );
-    let _ = writeln!(s, "|---|---|---|---|---|---|");
-    for (name, c) in ordered(summary, order) {
-        let t = &c.step_time_ms;
-        let ratio = if t.median > 0.0 {
-            paper::STEP_TIME_S * 1e3 / t.median
-        } else {
-            f64::INFINITY
-        };
-        let _ = writeln!(
-            s,
-            "| {name} | {:.3} | {:.3} | {:.3} | {:.3} | {ratio:.0}× |",
-            t.median, t.p99, c.filter_time_ms.median, c.plan_time_ms.median
-        );
-    }
 
     let _ = writeln!(s, "\n## Figures\n");
     for f in figures
@@ -395,12 +380,45 @@ pub fn render_report(
     s
 }
 
+/// Renders `timing.md`: the wall time of a control step of each controller (filter plus
+/// planner, median and p99, on this machine) against the paper's 110 ms, controllers in `order`.
+pub fn render_timing(cfg: &Config, timing: &Timing, order: &[&str]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# Timing per control step (filter + planner, this machine)\n");
+    let _ = writeln!(
+        s,
+        "K = {}, H = {}, N_φ = {}, N_z = {}. Wall-clock times: they differ from run to run, \
+         unlike every other output of `bait reproduce`.\n",
+        cfg.planner.samples, cfg.planner.horizon, cfg.filter.n_phi, cfg.filter.n_z
+    );
+    let _ = writeln!(
+        s,
+        "| controller | median (ms) | p99 (ms) | filter median | plan median | paper 110 ms ÷ median |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    for (name, c) in ordered(&timing.controllers, order) {
+        let t = &c.step_time_ms;
+        let ratio = if t.median > 0.0 {
+            paper::STEP_TIME_S * 1e3 / t.median
+        } else {
+            f64::INFINITY
+        };
+        let _ = writeln!(
+            s,
+            "| {name} | {:.3} | {:.3} | {:.3} | {:.3} | {ratio:.0}× |",
+            t.median, t.p99, c.filter_time_ms.median, c.plan_time_ms.median
+        );
+    }
+    let _ = writeln!(s, "\n![timing](figures/timing.png)");
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::reproduce::ANOVA_CONTROLLERS;
     use crate::stats::{bonferroni, pairwise_paired_t, rm_anova, LongTable};
-    use crate::summary::{MeanSe, Percentiles};
+    use crate::summary::{ControllerSummary, MeanSe};
 
     /// A controller summary with the given totals' mean, per-episode merge success and
     /// end-of-episode φ^GT.
@@ -419,10 +437,6 @@ mod tests {
                 )
             })
             .collect();
-        let zero = Percentiles {
-            median: 0.0,
-            p99: 0.0,
-        };
         ControllerSummary {
             trials: 8,
             episodes: 20,
@@ -434,9 +448,6 @@ mod tests {
             phi_gt_end_per_episode: Some(series(phi)),
             beta_per_episode: None,
             table1,
-            step_time_ms: zero,
-            filter_time_ms: zero,
-            plan_time_ms: zero,
         }
     }
 

@@ -4,15 +4,15 @@
 //!
 //! Outputs in the folder: `config.toml`, `<controller>/{episodes,steps,timing}.csv` (and the
 //! per-trial shards that make a killed run resumable), `summary.json`, `stats.json`,
-//! `report.md`, `figures/*.{svg,png}`. Everything but the wall-clock timings (`timing.csv`,
-//! the `*_time_ms` fields of `summary.json`, the timing section of `report.md`) is
-//! byte-identical for a given configuration, whatever the thread count and however often
-//! the run was interrupted and resumed.
+//! `report.md`, `timing.json`, `timing.md`, `figures/*.{svg,png}`. Everything but the
+//! wall-clock timings (the files named `timing.*`) is byte-identical for a given
+//! configuration, whatever the thread count and however often the run was interrupted and
+//! resumed.
 
 use crate::experiment::{run_experiment, ControllerRun, ExperimentError, Progress, RunPlan};
 use crate::records::write_atomic;
 use crate::stats::{bonferroni, pairwise_paired_t, rm_anova, LongTable, PairwiseT, RmAnova, StatsError};
-use crate::summary::Summary;
+use crate::summary::{time_controllers, Summary};
 use bait::control::ControllerKind;
 use bait::Config;
 use serde::Serialize;
@@ -156,6 +156,8 @@ pub fn reproduce(
     let order: Vec<&str> = plan.controllers.iter().map(|k| k.name()).collect();
     let report = crate::report::render_report(cfg, &summary, &stats, &figures, &out, &order);
     write_atomic(&out.join("report.md"), report.as_bytes())?;
+    let timing = crate::report::render_timing(cfg, &time_controllers(&runs), &order);
+    write_atomic(&out.join("timing.md"), timing.as_bytes())?;
     Ok(Reproduction {
         runs,
         summary,

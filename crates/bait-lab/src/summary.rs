@@ -1,6 +1,7 @@
-//! The per-controller summary written to `summary.json` and printed by `bait run`:
-//! task outcomes (lane progress per trial and per episode, merge success, collisions), the
-//! Table I metrics and the step timing.
+//! The per-controller summary written to `summary.json` and printed by `bait run`: task
+//! outcomes (lane progress per trial and per episode, merge success, collisions) and the Table I
+//! metrics, all of them a function of the configuration alone; and, apart from it, the wall
+//! time of the control steps written to `timing.json`, the one thing that differs from run to run.
 
 use crate::experiment::ControllerRun;
 use crate::metrics::{table1, MeanStd};
@@ -77,12 +78,6 @@ pub struct ControllerSummary {
     pub beta_per_episode: Option<Vec<f64>>,
     /// Table I: metric → mean (std) over all steps.
     pub table1: BTreeMap<String, MeanStd>,
-    /// Wall time of one control step, filter plus planner (ms; not deterministic).
-    pub step_time_ms: Percentiles,
-    /// Wall time of the filter update (ms).
-    pub filter_time_ms: Percentiles,
-    /// Wall time of the controller's decision (ms).
-    pub plan_time_ms: Percentiles,
 }
 
 /// The whole summary: controller name → summary.
@@ -90,6 +85,41 @@ pub struct ControllerSummary {
 pub struct Summary {
     /// Per controller, in run order of names (sorted).
     pub controllers: BTreeMap<String, ControllerSummary>,
+}
+
+/// Wall time of one controller's control steps on this machine (ms; differs from run to run).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ControllerTiming {
+    /// One control step: filter plus planner.
+    pub step_time_ms: Percentiles,
+    /// The filter update.
+    pub filter_time_ms: Percentiles,
+    /// The controller's decision.
+    pub plan_time_ms: Percentiles,
+}
+
+/// The step timing of every controller (`timing.json`): controller name → timing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Timing {
+    /// Per controller, in run order of names (sorted).
+    pub controllers: BTreeMap<String, ControllerTiming>,
+}
+
+/// The step timing of every controller's recorded steps.
+pub fn time_controllers(runs: &[ControllerRun]) -> Timing {
+    Timing {
+        controllers: runs
+            .iter()
+            .map(|run| {
+                let timing = ControllerTiming {
+                    step_time_ms: Percentiles::of(run.timing().map(|t| t.filter_ms + t.plan_ms).collect()),
+                    filter_time_ms: Percentiles::of(run.timing().map(|t| t.filter_ms).collect()),
+                    plan_time_ms: Percentiles::of(run.timing().map(|t| t.plan_ms).collect()),
+                };
+                (run.kind.name().to_string(), timing)
+            })
+            .collect(),
+    }
 }
 
 /// Mean of `f` for each episode index over the trials that have a value (0 where none has).
@@ -135,9 +165,6 @@ pub fn summarise_controller(run: &ControllerRun) -> ControllerSummary {
         phi_gt_end_per_episode: has_truth.then(|| per_episode(run, episodes, |e| e.phi_gt_end)),
         beta_per_episode: has_beta.then(|| per_episode(run, episodes, |e| e.beta)),
         table1: table1(run.steps()),
-        step_time_ms: Percentiles::of(run.timing().map(|t| t.filter_ms + t.plan_ms).collect()),
-        filter_time_ms: Percentiles::of(run.timing().map(|t| t.filter_ms).collect()),
-        plan_time_ms: Percentiles::of(run.timing().map(|t| t.plan_ms).collect()),
     }
 }
 
@@ -151,8 +178,8 @@ pub fn summarise(runs: &[ControllerRun]) -> Summary {
     }
 }
 
-/// A plain-text table of the summary for the terminal.
-pub fn render(summary: &Summary) -> String {
+/// A plain-text table of the summary and the step timing for the terminal.
+pub fn render(summary: &Summary, timing: &Timing) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -160,17 +187,19 @@ pub fn render(summary: &Summary) -> String {
         "controller", "progress ± SE", "merge", "coll", "step ms median", "p99", "filter"
     );
     for (name, c) in &summary.controllers {
+        let t = timing.controllers.get(name);
+        let ms = |p: Option<&Percentiles>| p.map_or("—".to_string(), |p| format!("{:.3}", p.median));
         let _ = writeln!(
             s,
-            "{:<28} {:>9.1} ± {:<4.1} {:>8.3} {:>6} {:>16.3} {:>9.3} {:>9.3}",
+            "{:<28} {:>9.1} ± {:<4.1} {:>8.3} {:>6} {:>16} {:>9} {:>9}",
             name,
             c.lane_progress_total.mean,
             c.lane_progress_total.se,
             c.merge_success_rate,
             c.collisions,
-            c.step_time_ms.median,
-            c.step_time_ms.p99,
-            c.filter_time_ms.median
+            ms(t.map(|t| &t.step_time_ms)),
+            t.map_or("—".to_string(), |t| format!("{:.3}", t.step_time_ms.p99)),
+            ms(t.map(|t| &t.filter_time_ms)),
         );
     }
     let _ = writeln!(s, "\nTable I, step-wise mean (std):");

@@ -34,8 +34,8 @@
 //! (`<controller>/{episodes,steps,timing}.csv`, `summary.json`, and `stats.json` when the
 //! point ran all six controllers with at least two trials), plus `sweep.csv`: the tidy
 //! table, one row per (point, controller, trial) with the point's override values. All but
-//! the wall-clock timings (`timing.csv`, the `*_time_ms` fields of `summary.json`) are
-//! byte-identical however the units were sharded, interrupted and resumed.
+//! the wall-clock timings (`timing.csv`, `timing.json`) are byte-identical however the units
+//! were sharded, interrupted and resumed.
 
 use crate::experiment::{
     claim_output, run_experiment, run_or_resume_trial, trial_done, ExperimentError, Progress, RunPlan,
@@ -443,6 +443,8 @@ pub struct Merged {
     pub grid: Grid,
     /// Per point, its summary (in point order).
     pub summaries: Vec<crate::summary::Summary>,
+    /// Per point, its step timing (in point order).
+    pub timings: Vec<crate::summary::Timing>,
     /// The tidy table.
     pub table: PathBuf,
 }
@@ -488,6 +490,7 @@ pub fn merge(out: &Path, threads: Option<usize>) -> Result<Merged, SweepError> {
     table.write_record(&header).map_err(csv_err)?;
     let paper = paper_controllers();
     let mut summaries = Vec::with_capacity(grid.points.len());
+    let mut timings = Vec::with_capacity(grid.points.len());
     for point in &grid.points {
         let plan = grid.plan(out, point.index, threads);
         let (runs, summary) = run_experiment(&point.config, &plan, &|_| {})?;
@@ -521,6 +524,7 @@ pub fn merge(out: &Path, threads: Option<usize>) -> Result<Merged, SweepError> {
             }
         }
         summaries.push(summary);
+        timings.push(crate::summary::time_controllers(&runs));
     }
     let bytes = table
         .into_inner()
@@ -530,6 +534,7 @@ pub fn merge(out: &Path, threads: Option<usize>) -> Result<Merged, SweepError> {
     Ok(Merged {
         grid,
         summaries,
+        timings,
         table: path,
     })
 }

@@ -1,5 +1,5 @@
-//! End-to-end behaviour of the experiment runner: same seed ⇒ byte-identical records for any
-//! thread count (also through the planner's parallel rollouts and scoring), and a run killed
+//! End-to-end behaviour of the experiment runner: same seed ⇒ byte-identical records and
+//! summary for any thread count (the wall-clock timings apart) (also through the planner's parallel rollouts and scoring), and a run killed
 //! half-way resumes to exactly the uninterrupted result.
 
 use bait::control::ControllerKind;
@@ -45,9 +45,13 @@ fn records_are_byte_identical_for_one_and_two_threads() {
     let (a, b) = (tmp.path().join("threads-1"), tmp.path().join("threads-2"));
     run(&cfg, &kinds, &a, 1);
     run(&cfg, &kinds, &b, 2);
-    for f in ["episodes.csv", "steps.csv", "config.toml"] {
+    // Every output but the wall-clock timings (the files named `timing.*`).
+    for f in ["episodes.csv", "steps.csv", "config.toml", "summary.json"] {
         assert_eq!(read(&a.join(f)), read(&b.join(f)), "{f} differs");
     }
+    let timing: serde_json::Value = serde_json::from_slice(&read(&a.join("timing.json"))).unwrap();
+    let step = &timing["controllers"]["scripted-merge"]["step_time_ms"];
+    assert!(step["median"].as_f64().is_some_and(|ms| ms >= 0.0), "{timing}");
     let episodes = String::from_utf8(read(&a.join("episodes.csv"))).unwrap();
     assert_eq!(episodes.lines().count(), 1 + 4 * 3, "header + trials × episodes");
 }

@@ -41,7 +41,9 @@ fn deterministic_files(grid: &Grid, out: &Path) -> Vec<(String, Vec<u8>)> {
     let mut files = vec![(TABLE_FILE.to_string(), read(&out.join(TABLE_FILE)))];
     for p in &grid.points {
         let dir = point_dir(out, p.index);
-        files.push((format!("{}/config.toml", p.index), read(&dir.join("config.toml"))));
+        for f in ["config.toml", "summary.json"] {
+            files.push((format!("{}/{f}", p.index), read(&dir.join(f))));
+        }
         for k in &grid.controllers {
             for f in ["episodes.csv", "steps.csv"] {
                 files.push((
