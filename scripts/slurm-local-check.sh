@@ -129,7 +129,7 @@ tail -n 1 "$work/slurm-out/slurm/logs/merge.out"
 same=0
 differ=0
 cd "$work/single"
-for f in sweep.csv grid.toml $(find points -name '*.csv' ! -name timing.csv -o -name config.toml -o -name stats.json | sort); do
+for f in sweep.csv grid.toml $(find points -name '*.csv' ! -name timing.csv -o -name config.toml -o -name stats.json -o -name summary.json | sort); do
     if cmp -s "$f" "$work/slurm-out/$f"; then same=$((same + 1)); else differ=$((differ + 1)); echo "DIFFERS: $f"; fi
 done
 echo "identical files: $same, different: $differ (work folder: $work)"
