@@ -4,11 +4,9 @@
 //! allocator of this test binary (`stats_alloc`) counts the allocations of every thread, so
 //! the binary holds this one test: nothing else runs while a step is measured.
 
+mod common;
+
 use bait::control::ControllerKind;
-use bait::human::{FeatureModel, SimulatedHuman, N_FEATURES};
-use bait::rng::{stream, Purpose};
-use bait::session::{HumanInput, Session};
-use bait::sim::{Control, World};
 use bait::Config;
 use stats_alloc::{Region, StatsAlloc, INSTRUMENTED_SYSTEM};
 use std::alloc::System;
@@ -18,46 +16,11 @@ use std::alloc::System;
 static ALLOCATOR: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
 
 /// The allocations and reallocations, on every thread, while `f` runs.
-fn allocations_of(f: impl FnOnce()) -> usize {
+fn allocations_of(f: impl FnOnce()) -> u64 {
     let region = Region::new(ALLOCATOR);
     f();
     let change = region.change();
-    change.allocations + change.reallocations
-}
-
-/// Allocations of the warm steps of one episode of `kind` through [`Session::step`] with
-/// `cfg`, the session running on a worker of `pool` (as the batch runner's trials do).
-fn warm_allocations(cfg: &Config, kind: ControllerKind, pool: &rayon::ThreadPool) -> usize {
-    pool.install(|| {
-        let world = World::new(&cfg.world);
-        let features = FeatureModel::new(&world, &cfg.human);
-        let mut human_rng = stream(0, 0, 1, Purpose::Human);
-        let mut human = SimulatedHuman::with_belief(&cfg.human, &cfg.simulated_human, 0.5);
-        let controller = kind.build(cfg, stream(0, 0, kind.stream_id(), Purpose::Controller));
-        let mut session = Session::new(cfg, controller, stream(0, 0, kind.stream_id(), Purpose::Filter));
-        let mut table = vec![[0.0; N_FEATURES]; features.n_actions()];
-        let mut s = world.reset();
-        let mut control = session.begin_episode(s).expect("valid start").control;
-        let (mut s_prev, mut prev) = (s, Control::default());
-        let (warm, steps) = (6, 14);
-        let mut counted = 0;
-        for step in 0..warm + steps {
-            human.update(&s_prev, &s, world.dt, world.interacting(&s), &mut human_rng);
-            let a_h = human.act(&features, &s, prev, &mut table, &mut human_rng);
-            let next = world.step(&s, control, features.actions()[a_h]).state;
-            let mut decided = None;
-            let n = allocations_of(|| {
-                let report = session.step(next, HumanInput::Grid(a_h)).expect("valid step");
-                decided = report.next.map(|d| d.control);
-            });
-            if step >= warm {
-                counted += n;
-            }
-            (s_prev, s, prev) = (s, next, control);
-            control = decided.expect("the episode is longer than the test");
-        }
-        counted
-    })
+    (change.allocations + change.reallocations) as u64
 }
 
 #[test]
@@ -80,6 +43,9 @@ fn a_warm_parallel_session_step_allocates_nothing_on_any_thread() {
     cfg.filter.n_z = 100;
     assert!(cfg.planner.parallel_rollouts() && cfg.filter.parallel_likelihoods());
     for kind in [ControllerKind::BaitAdapt, ControllerKind::Stackelberg] {
-        assert_eq!(warm_allocations(&cfg, kind, &pool), 0, "{}", kind.name());
+        // The session runs on a worker of the pool, as the batch runner's trials do.
+        let counted =
+            pool.install(|| common::warm_step_allocations(&cfg, kind, 6, 14, |step| allocations_of(step)));
+        assert_eq!(counted, 0, "{}", kind.name());
     }
 }
