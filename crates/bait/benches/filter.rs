@@ -5,7 +5,7 @@
 //!
 //! `cargo bench -p bait --bench filter` reports criterion's estimates and then, from a plain
 //! timing loop of 20 000 updates at the paper's sizes, the median, p99 and max of a single
-//! update.
+//! update (that loop runs unless a name filter leaves out `filter_update_percentiles`).
 
 use bait::config::{HumanModelConfig, WorldConfig};
 use bait::filter::{FilterConfig, HierarchicalFilter};
@@ -89,6 +89,9 @@ fn bench_update(c: &mut Criterion) {
     }
 }
 
+/// The name a criterion filter selects the plain timing loop by.
+const PERCENTILES: &str = "filter_update_percentiles";
+
 /// Median / p99 / max of single updates from a plain timing loop.
 fn percentiles() {
     let (mut filter, tr, mut rng) = setup(20, 50, 0);
@@ -118,8 +121,12 @@ fn main() {
     let mut c = Criterion::default().configure_from_args();
     bench_update(&mut c);
     c.final_summary();
-    // Only when benchmarking for real (`cargo bench` passes `--bench`), not in `--test` mode.
-    if std::env::args().any(|a| a == "--bench") {
+    // Only when benchmarking for real (`cargo bench` passes `--bench`), not in `--test` mode,
+    // and unless a name filter leaves it out (`cargo bench --bench filter -- 100x100`).
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let filters: Vec<&String> = args.iter().filter(|a| !a.starts_with('-')).collect();
+    let wanted = filters.is_empty() || filters.iter().any(|f| PERCENTILES.contains(f.as_str()));
+    if args.iter().any(|a| a == "--bench") && wanted {
         percentiles();
     }
 }
