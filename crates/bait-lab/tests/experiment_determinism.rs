@@ -59,15 +59,16 @@ fn records_are_byte_identical_for_one_and_two_threads() {
 #[test]
 fn planners_and_filters_give_the_same_bytes_on_their_parallel_and_sequential_paths() {
     // A small planner that takes its parallel rollout and scoring path (K ≥
-    // parallel_min_samples) and a filter whose 300 particles make two parallel likelihood
-    // tasks (N_φ·N_z ≥ parallel_min_particles), on one and on two threads, against the
-    // sequential paths.
+    // parallel_min_samples) and a filter whose 650 particles are predicted in three runs of
+    // whole ensembles (six of 50 particles, six, one), each run's likelihoods on the pool
+    // while the next is drawn (N_φ·N_z ≥ parallel_min_particles), on one and on two threads,
+    // against the sequential paths.
     let mut cfg = small_config();
     cfg.experiment.trials = 2;
     cfg.experiment.episodes = 2;
     cfg.experiment.steps = 12;
     cfg.planner.samples = 24;
-    cfg.filter.n_phi = 6;
+    cfg.filter.n_phi = 13;
     cfg.filter.n_z = 50;
     let kinds = [ControllerKind::BaitAdapt, ControllerKind::Stackelberg];
     let tmp = temp_dir("parallel-plan");

@@ -24,7 +24,7 @@
 //!
 //! All buffers are allocated in [`HierarchicalFilter::new`]; `update` allocates nothing.
 
-use super::likelihood::{window_log_likelihoods, LogitRow, Scratch, Window};
+use super::likelihood::{produce_and_evaluate, window_log_likelihoods, LogitRow, Scratch, Window};
 use super::resample::systematic;
 use super::weights::{
     ess, fill_uniform, log_normal_pdf, normalise, normalise_log_weights, softmax_into, weights_from_log,
@@ -103,7 +103,6 @@ pub struct HierarchicalFilter {
     n_phi: usize,
     n_z: usize,
     n_actions: usize,
-    window: usize,
     n_inject: usize,
 
     /// φ^(i).
@@ -117,18 +116,8 @@ pub struct HierarchicalFilter {
     /// Geometric yield belief b_y (eq. belief_proxy).
     b_y: f64,
 
-    /// Ring buffer of the last W logit tables (W × A rows).
-    hist_rows: Vec<LogitRow>,
-    /// Observed action of each window slot.
-    hist_obs: Vec<usize>,
-    /// Filled slots (≤ W).
-    hist_len: usize,
-    /// Next slot to write.
-    hist_head: usize,
-    /// ρ^age for age 0 … W−1.
-    decay: Vec<f64>,
-    /// Window slots from newest (age 0) to oldest, refreshed each update.
-    order: Vec<usize>,
+    /// The action window of eq. z_logll_history.
+    history: History,
 
     // Scratch, allocated once.
     table: Vec<Features>,
@@ -144,6 +133,80 @@ pub struct HierarchicalFilter {
 
     diag: UpdateDiagnostics,
 }
+
+/// The action window of eq. z_logll_history: a ring buffer of the last W logit tables and
+/// observed actions, with the decay weights ρ^age.
+#[derive(Debug, Clone)]
+struct History {
+    /// Capacity W.
+    capacity: usize,
+    /// Grid size A.
+    n_actions: usize,
+    /// The logit tables, slot by slot (W × A rows).
+    rows: Vec<LogitRow>,
+    /// Observed action of each slot.
+    observed: Vec<usize>,
+    /// Filled slots (≤ W).
+    len: usize,
+    /// Next slot to write.
+    head: usize,
+    /// ρ^age for age 0 … W−1.
+    decay: Vec<f64>,
+    /// Slots from newest (age 0) to oldest, refreshed at each push.
+    order: Vec<usize>,
+}
+
+impl History {
+    /// An empty window of `capacity` steps of `n_actions` rows, decaying by `rho` per step.
+    fn new(capacity: usize, n_actions: usize, rho: f64) -> Self {
+        Self {
+            capacity,
+            n_actions,
+            rows: vec![LogitRow::default(); capacity * n_actions],
+            observed: vec![0; capacity],
+            len: 0,
+            head: 0,
+            decay: (0..capacity).map(|age| rho.powi(age as i32)).collect(),
+            order: vec![0; capacity],
+        }
+    }
+
+    /// Empties the window (a new episode: states are not continuous across episodes).
+    fn clear(&mut self) {
+        self.len = 0;
+        self.head = 0;
+    }
+
+    /// Step 4: a logit table (`rows`, A of them) and the observed action enter the window.
+    fn push(&mut self, rows: &[LogitRow], observed: usize) {
+        let (a, slot) = (self.n_actions, self.head);
+        self.rows[slot * a..(slot + 1) * a].copy_from_slice(rows);
+        self.observed[slot] = observed;
+        self.head = (slot + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+        for age in 0..self.len {
+            self.order[age] = (self.head + self.capacity - 1 - age) % self.capacity;
+        }
+    }
+
+    /// The filled steps, newest first, as the likelihood reads them.
+    fn window(&self) -> Window<'_> {
+        Window {
+            rows: &self.rows,
+            n_actions: self.n_actions,
+            slots: &self.order[..self.len],
+            observed: &self.observed,
+            decay: &self.decay,
+        }
+    }
+}
+
+/// Fewest particles in a run of the parallel prediction and likelihood: four whole blocks of
+/// the likelihood's structure of arrays.
+const PARALLEL_RUN: usize = 256;
+
+/// Most runs of the parallel prediction and likelihood (each is one level of `rayon::join`).
+const MAX_RUNS: usize = 64;
 
 #[inline]
 fn normal2<R: Rng + ?Sized>(rng: &mut R) -> [f64; 2] {
@@ -220,19 +283,13 @@ impl HierarchicalFilter {
             n_phi,
             n_z,
             n_actions,
-            window,
             n_inject,
             phi: vec![0.5; n_phi],
             w_phi: vec![1.0 / n_phi as f64; n_phi],
             z: vec![[0.0; 2]; n_phi * n_z],
             w_z: vec![1.0 / n_z as f64; n_phi * n_z],
             b_y: filter.initial_yield_belief,
-            hist_rows: vec![LogitRow::default(); window * n_actions],
-            hist_obs: vec![0; window],
-            hist_len: 0,
-            hist_head: 0,
-            decay: (0..window).map(|age| filter.rho.powi(age as i32)).collect(),
-            order: vec![0; window],
+            history: History::new(window, n_actions, filter.rho),
             table: vec![[0.0; N_FEATURES]; n_actions],
             likelihood: Scratch::new(window),
             pending: vec![LogitRow::default(); n_actions],
@@ -253,8 +310,7 @@ impl HierarchicalFilter {
     /// (states are not continuous across episodes). Particles, weights and b_y are kept:
     /// the human's latent state persists across the episodes of a trial.
     pub fn begin_episode(&mut self) {
-        self.hist_len = 0;
-        self.hist_head = 0;
+        self.history.clear();
     }
 
     /// The configuration in force (sizes raised to at least 1).
@@ -295,7 +351,7 @@ impl HierarchicalFilter {
 
     /// Number of steps currently in the action window (≤ W).
     pub fn window_len(&self) -> usize {
-        self.hist_len
+        self.history.len
     }
 
     /// What the last update did.
@@ -371,7 +427,7 @@ impl HierarchicalFilter {
     // One frame of its own, so profiles attribute its time to the filter
     // (scripts/profile_table.py); one call per step.
     #[inline(never)]
-    pub fn update<R: Rng + ?Sized>(
+    pub fn update<R: Rng + Send + ?Sized>(
         &mut self,
         tr: &Transition,
         interacting: bool,
@@ -380,8 +436,6 @@ impl HierarchicalFilter {
         self.validate_and_tabulate(tr)?;
         let mut diag = UpdateDiagnostics::default();
 
-        self.predict(rng);
-
         if interacting {
             let y = self.yield_target(tr);
             // eq. belief_proxy: b_y ← (1 − α_φ)·b_y + α_φ·y^t.
@@ -389,8 +443,10 @@ impl HierarchicalFilter {
             diag.yield_target = Some(y);
         }
 
-        self.push_window(tr.human_action);
-        self.window_log_likelihoods();
+        // The window takes the new step before the particles move (neither reads the other),
+        // so that each run of predicted particles can go on to its likelihoods at once.
+        self.history.push(&self.pending, tr.human_action);
+        self.predict_and_weigh(rng);
 
         let (reinit_z, ess_z_sum) = pulp::Arch::new().dispatch(ZLayerPass { filter: self, rng });
         diag.reinit_z = reinit_z;
@@ -450,21 +506,46 @@ impl HierarchicalFilter {
         Ok(())
     }
 
-    /// Step 2, prediction: φ^{t+1} ~ (1 − ε)·Beta(κφ, κ(1 − φ)) + ε·Beta(c, c), then
-    /// eq. z_ou: z^{t+1} = z + α_ou·(z_tgt(φ^{t+1}) − z) + σ_z·ξ for every child.
-    fn predict<R: Rng + ?Sized>(&mut self, rng: &mut R) {
-        for i in 0..self.n_phi {
-            self.phi[i] = self.kernel.sample(self.phi[i], rng);
-            let tgt = self.strategy.target(self.phi[i]);
-            for z in &mut self.z[i * self.n_z..(i + 1) * self.n_z] {
-                *z = ou_step(
-                    *z,
-                    tgt,
-                    self.strategy.alpha_ou,
-                    self.strategy.sigma_z,
-                    normal2(rng),
-                );
+    /// Steps 2 and 5a. Prediction: φ^{t+1} ~ (1 − ε)·Beta(κφ, κ(1 − φ)) + ε·Beta(c, c), then
+    /// eq. z_ou: z^{t+1} = z + α_ou·(z_tgt(φ^{t+1}) − z) + σ_z·ξ for every child, ensemble by
+    /// ensemble from the filter's one random stream. Then eq. z_logll_history for every
+    /// particle: ℓ_z^(i,j) = Σ_{τ=t−W+1}^{t} ρ^{t−τ} log π_H(a^τ | s^τ, z^(i,j)), evaluated
+    /// with the particle's *current* z on every step of the window; NaN (only possible when
+    /// logits overflow) is stored as −∞. From `filter.parallel_min_particles` on, the
+    /// likelihoods of each run of whole ensembles go to the rayon pool as soon as the run is
+    /// predicted, while this thread draws the next run ([`produce_and_evaluate`]: the same
+    /// bits, and the same random numbers in the same order, as predicting every ensemble first).
+    fn predict_and_weigh<R: Rng + Send + ?Sized>(&mut self, rng: &mut R) {
+        let window = self.history.window();
+        let (kernel, strategy, n_z, phi) = (&self.kernel, &self.strategy, self.n_z, &mut self.phi);
+        // Runs of at least PARALLEL_RUN particles, and at most MAX_RUNS of them.
+        let per_run = PARALLEL_RUN
+            .div_ceil(n_z)
+            .max(self.n_phi.div_ceil(MAX_RUNS))
+            .max(1);
+        let mut predict = |k: usize, run: &mut [[f64; 2]]| {
+            for (e, children) in run.chunks_mut(n_z).enumerate() {
+                let i = k * per_run + e;
+                phi[i] = kernel.sample(phi[i], rng);
+                let tgt = strategy.target(phi[i]);
+                for z in children {
+                    *z = ou_step(*z, tgt, strategy.alpha_ou, strategy.sigma_z, normal2(rng));
+                }
             }
+        };
+        if self.cfg.parallel_likelihoods() {
+            produce_and_evaluate(
+                &mut self.z,
+                per_run * n_z,
+                &window,
+                &mut self.likelihood,
+                &mut self.ll_z,
+                &mut predict,
+            );
+        } else {
+            // One run of every ensemble (k = 0 numbers them from the first).
+            predict(0, &mut self.z);
+            window_log_likelihoods(&self.z, &window, &mut self.likelihood, &mut self.ll_z);
         }
     }
 
@@ -478,35 +559,6 @@ impl HierarchicalFilter {
         } else {
             0.5
         }
-    }
-
-    /// Step 4: the pending logit table and the observed action enter the window.
-    fn push_window(&mut self, observed: usize) {
-        let a = self.n_actions;
-        let slot = self.hist_head;
-        self.hist_rows[slot * a..(slot + 1) * a].copy_from_slice(&self.pending);
-        self.hist_obs[slot] = observed;
-        self.hist_head = (slot + 1) % self.window;
-        self.hist_len = (self.hist_len + 1).min(self.window);
-        for age in 0..self.hist_len {
-            self.order[age] = (self.hist_head + self.window - 1 - age) % self.window;
-        }
-    }
-
-    /// Step 5a, eq. z_logll_history for every particle:
-    /// ℓ_z^(i,j) = Σ_{τ=t−W+1}^{t} ρ^{t−τ} log π_H(a^τ | s^τ, z^(i,j)), evaluated with the
-    /// particle's *current* z on every step of the window. NaN (only possible when logits
-    /// overflow) is stored as −∞.
-    fn window_log_likelihoods(&mut self) {
-        let window = Window {
-            rows: &self.hist_rows,
-            n_actions: self.n_actions,
-            slots: &self.order[..self.hist_len],
-            observed: &self.hist_obs,
-            decay: &self.decay,
-        };
-        let parallel = self.cfg.parallel_likelihoods();
-        window_log_likelihoods(&self.z, &window, &mut self.likelihood, &mut self.ll_z, parallel);
     }
 
     /// Step 5b and 6a for ensemble `i`: eq. z_weight_update,
@@ -777,8 +829,8 @@ mod tests {
             assert_eq!(f.window_len(), (k + 1).min(5));
         }
         // Newest slot holds the last observed action.
-        assert_eq!(f.hist_obs[f.order[0]], 7);
-        assert_eq!(f.hist_obs[f.order[4]], 3);
+        assert_eq!(f.history.observed[f.history.order[0]], 7);
+        assert_eq!(f.history.observed[f.history.order[4]], 3);
         let post = f.posterior();
         f.begin_episode();
         assert_eq!(f.window_len(), 0);
@@ -794,7 +846,8 @@ mod tests {
             trs.push(tr);
             f.update(&tr, false, &mut rng).unwrap();
         }
-        f.window_log_likelihoods();
+        // ℓ_z again with the particles' current z (resampling may have moved them since).
+        window_log_likelihoods(&f.z, &f.history.window(), &mut f.likelihood, &mut f.ll_z);
         let z = f.z[13];
         let mut direct = 0.0;
         for (age, tr) in trs.iter().rev().take(5).enumerate() {
@@ -829,7 +882,7 @@ mod tests {
                 decay: &[1.0],
             };
             let mut out = [0.0; 3];
-            window_log_likelihoods(&zs, &window, &mut buf, &mut out, false);
+            window_log_likelihoods(&zs, &window, &mut buf, &mut out);
             for (z, x) in zs.iter().zip(out) {
                 assert!((x - log_prob_of(&rows, a, *z, 10.0)).abs() < 1e-12);
             }

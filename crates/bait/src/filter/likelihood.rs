@@ -18,7 +18,6 @@
 //! `exp`/`ln` by rounding only (docs/model.md, Performance).
 
 use crate::human::policy::{exp_fused, ln_fused, ExpKernel, SplitRow};
-use rayon::prelude::*;
 
 /// Particles per block (the lanes of the block's loops).
 pub const BLOCK: usize = 64;
@@ -132,39 +131,74 @@ impl BlockLanes {
     }
 }
 
-/// Particles of one rayon task when the pass runs in parallel: whole blocks, so every block
-/// is the one the sequential pass forms.
-const TASK: usize = 4 * BLOCK;
-
 /// ℓ_z of every particle `z` into `out` (same length) over `window`. NaN (only possible when
-/// logits overflow) is stored as −∞. With `parallel` the blocks are shared out over the rayon
-/// pool (in tasks of whole blocks): every lane is computed alone, so the bits are the same as
-/// the sequential pass's whatever the number of threads. Allocates nothing for a window of at
-/// most the steps `scratch` was made for.
-pub fn window_log_likelihoods(
-    z: &[[f64; 2]],
+/// logits overflow) is stored as −∞. Allocates nothing for a window of at most the steps
+/// `scratch` was made for.
+pub fn window_log_likelihoods(z: &[[f64; 2]], window: &Window<'_>, scratch: &mut Scratch, out: &mut [f64]) {
+    debug_assert_eq!(z.len(), out.len());
+    let spreads = scratch.spreads_of(window);
+    pulp::Arch::new().dispatch(WindowPass {
+        z,
+        window,
+        spreads,
+        out,
+    });
+}
+
+/// [`window_log_likelihoods`] on the rayon pool of particles that `produce` makes run by run:
+/// `produce(k, run)` fills run k of `z` (`run_len` particles each, the last possibly fewer) on
+/// the calling thread, the runs in order, and each filled run's likelihoods are handed to the
+/// pool at once, so that they are evaluated while the next runs are made. The bits are those of
+/// producing every run first and calling [`window_log_likelihoods`] (lanes never mix, so the
+/// chunking does not matter). Nothing is allocated (`rayon::join`, one level per run: keep the
+/// runs few).
+pub fn produce_and_evaluate<P>(
+    z: &mut [[f64; 2]],
+    run_len: usize,
     window: &Window<'_>,
     scratch: &mut Scratch,
     out: &mut [f64],
-    parallel: bool,
-) {
+    produce: &mut P,
+) where
+    P: FnMut(usize, &mut [[f64; 2]]) + Send,
+{
     debug_assert_eq!(z.len(), out.len());
     let spreads = scratch.spreads_of(window);
-    let pass = |z, out| {
-        pulp::Arch::new().dispatch(WindowPass {
-            z,
-            window,
-            spreads,
-            out,
-        })
-    };
-    if parallel {
-        z.par_chunks(TASK)
-            .zip(out.par_chunks_mut(TASK))
-            .for_each(|(z, out)| pass(z, out));
-    } else {
-        pass(z, out);
+    produce_runs(0, z, out, run_len.max(1), window, spreads, produce);
+}
+
+/// Run `k` and those after it of [`produce_and_evaluate`]: the run is made here, then its
+/// likelihoods are offered to the pool while this thread goes on to the next run.
+fn produce_runs<P>(
+    k: usize,
+    z: &mut [[f64; 2]],
+    out: &mut [f64],
+    run_len: usize,
+    window: &Window<'_>,
+    spreads: &[LogitSpread],
+    produce: &mut P,
+) where
+    P: FnMut(usize, &mut [[f64; 2]]) + Send,
+{
+    if z.is_empty() || out.is_empty() {
+        return;
     }
+    let n = run_len.min(z.len()).min(out.len());
+    let (run, rest) = z.split_at_mut(n);
+    let (run_out, rest_out) = out.split_at_mut(n);
+    produce(k, run);
+    let run = &*run;
+    rayon::join(
+        || produce_runs(k + 1, rest, rest_out, run_len, window, spreads, produce),
+        || {
+            pulp::Arch::new().dispatch(WindowPass {
+                z: run,
+                window,
+                spreads,
+                out: run_out,
+            })
+        },
+    );
 }
 
 /// The arguments of [`window_log_likelihoods`] for a run of particles, run under pulp's
@@ -400,7 +434,7 @@ mod tests {
             let window = Window { rows: &rows, n_actions, slots: &slots, observed: &observed, decay: &decay };
             let mut scratch = Scratch::new(1);
             let mut out = vec![0.0; n_particles];
-            window_log_likelihoods(&z, &window, &mut scratch, &mut out, false);
+            window_log_likelihoods(&z, &window, &mut scratch, &mut out);
             for (zj, got) in z.iter().zip(&out) {
                 let want = reference(*zj, &table, &obs, fixed, eta, rho);
                 prop_assert!((got - want).abs() <= 1e-12 * want.abs().max(1.0), "{got} vs {want}");
@@ -477,21 +511,29 @@ mod tests {
             observed: &[9, 2],
             decay: &[1.0, 0.7],
         };
-        // Three whole tasks and a partial one, whose last block is partial too.
-        let z = random_z(&mut rng, 3 * TASK + BLOCK + 5);
-        let run = |parallel: bool| {
-            let mut out = vec![0.0; z.len()];
-            window_log_likelihoods(&z, &window, &mut Scratch::new(2), &mut out, parallel);
-            out.iter().map(|x| x.to_bits()).collect::<Vec<u64>>()
-        };
-        let sequential = run(false);
-        assert!(sequential.iter().all(|&b| f64::from_bits(b).is_finite()));
+        // Runs of 100 particles, across the blocks' boundaries; the last run is partial.
+        let want = random_z(&mut rng, 3 * 256 + BLOCK + 5);
+        let mut sequential = vec![0.0; want.len()];
+        window_log_likelihoods(&want, &window, &mut Scratch::new(2), &mut sequential);
+        assert!(sequential.iter().all(|x| x.is_finite()));
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<u64>>();
         for threads in [1, 2, 3] {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
                 .unwrap();
-            assert_eq!(pool.install(|| run(true)), sequential, "{threads} threads");
+            let (mut z, mut out) = (vec![[0.0; 2]; want.len()], vec![0.0; want.len()]);
+            let mut made = Vec::new();
+            let mut produce = |k: usize, run: &mut [[f64; 2]]| {
+                made.push((k, run.len()));
+                run.copy_from_slice(&want[100 * k..100 * k + run.len()]);
+            };
+            pool.install(|| {
+                produce_and_evaluate(&mut z, 100, &window, &mut Scratch::new(2), &mut out, &mut produce)
+            });
+            assert_eq!(bits(&out), bits(&sequential), "{threads} threads");
+            let runs: Vec<(usize, usize)> = (0..9).map(|k| (k, if k < 8 { 100 } else { 37 })).collect();
+            assert_eq!(made, runs, "the runs are made in order, each once");
         }
     }
 
@@ -530,7 +572,6 @@ mod tests {
             &window,
             &mut Scratch::new(1),
             &mut out,
-            false,
         );
         assert_eq!(out[0], -500.0);
         assert!(
@@ -552,7 +593,6 @@ mod tests {
             &window,
             &mut scratch,
             &mut out,
-            false,
         );
         assert_eq!(out[0], f64::NEG_INFINITY);
         assert!(out[1].is_finite() && (out[2] + 2f64.ln()).abs() < 1e-15);
@@ -593,9 +633,9 @@ mod tests {
         let mut wide = vec![0.0; z.len()];
         let mut mixed = z.clone();
         mixed[0] = [-1.0, 0.0];
-        window_log_likelihoods(&z, &window, &mut Scratch::new(1), &mut wide, false);
+        window_log_likelihoods(&z, &window, &mut Scratch::new(1), &mut wide);
         let mut out = vec![0.0; z.len()];
-        window_log_likelihoods(&mixed, &window, &mut Scratch::new(1), &mut out, false);
+        window_log_likelihoods(&mixed, &window, &mut Scratch::new(1), &mut out);
         assert!(LogitSpread::of(&rows, &rows[1]).in_range(&[z[1][0]], &[0.0]));
         assert!(!LogitSpread::of(&rows, &rows[1]).in_range(&[mixed[0][0]], &[0.0]));
         for j in 1..z.len() {

@@ -65,9 +65,9 @@ pub struct FilterConfig {
     /// The robot's yield belief b_y at the start of a trial (eq. belief_proxy) *\[SPEC §4:
     /// 0.5\]*.
     pub initial_yield_belief: f64,
-    /// Evaluate the window likelihoods (eq. z_logll_history) on the rayon pool when
-    /// N_φ·N_z is at least this (0: always on the calling thread). Results are identical
-    /// either way.
+    /// Evaluate the window likelihoods (eq. z_logll_history) on the rayon pool, each run of
+    /// ensembles as soon as the calling thread has predicted it, when N_φ·N_z is at least
+    /// this (0: always on the calling thread). Results are identical either way.
     pub parallel_min_particles: usize,
 }
 
