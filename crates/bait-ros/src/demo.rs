@@ -31,6 +31,9 @@ pub enum DemoError {
     /// The nodes never found each other, or an episode never ended.
     #[error("timed out: {0}")]
     Timeout(String),
+    /// The system refused a thread for one of the nodes.
+    #[error("cannot start the thread of {0}: {1}")]
+    Thread(String, String),
 }
 
 /// What `bait ros demo` prints.
@@ -49,11 +52,11 @@ fn spawn<T: Send + 'static>(
     name: &str,
     ready: mpsc::Sender<Result<(), String>>,
     body: impl FnOnce(mpsc::Sender<Result<(), String>>) -> T + Send + 'static,
-) -> std::thread::JoinHandle<T> {
+) -> Result<std::thread::JoinHandle<T>, DemoError> {
     std::thread::Builder::new()
         .name(name.to_string())
         .spawn(move || body(ready))
-        .unwrap_or_else(|e| panic!("cannot spawn a thread: {e}"))
+        .map_err(|e| DemoError::Thread(name.to_string(), e.to_string()))
 }
 
 fn wait_diag(
@@ -102,8 +105,10 @@ pub fn run(
                 }
             }
             0
-        })
+        })?
     };
+    // A node thread the system refuses stops the ones already running.
+    let stop_all = || shutdown.store(true, Ordering::Relaxed);
     let human = {
         let (cfg, model, stop) = (cfg.clone(), model.clone(), shutdown.clone());
         spawn(
@@ -122,6 +127,14 @@ pub fn run(
             },
         )
     };
+    let human = match human {
+        Ok(human) => human,
+        Err(e) => {
+            stop_all();
+            let _ = vehicle.join();
+            return Err(e);
+        }
+    };
     let bait = {
         let (cfg, model, stop) = (cfg.clone(), model.clone(), shutdown.clone());
         let out = out.map(Path::to_path_buf);
@@ -138,6 +151,15 @@ pub fn run(
                 }
             }
         })
+    };
+    let bait = match bait {
+        Ok(bait) => bait,
+        Err(e) => {
+            stop_all();
+            let _ = human.join();
+            let _ = vehicle.join();
+            return Err(e);
+        }
     };
     let result = drive(cfg, model, episodes, &ready_rx, &shutdown);
     shutdown.store(true, Ordering::Relaxed);
