@@ -7,7 +7,7 @@ use anyhow::Context;
 use bait::control::ControllerKind;
 use bait::Config;
 use bait_lab::experiment::{run_experiment, Progress, RunPlan};
-use bait_lab::summary::{render, time_controllers};
+use bait_lab::summary::render;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
@@ -353,7 +353,7 @@ fn run(
     };
     let bar = progress_bar((plan.controllers.len() * cfg.experiment.trials) as u64);
     let started = std::time::Instant::now();
-    let (runs, summary) = run_experiment(cfg, &plan, &|p| {
+    let done = run_experiment(cfg, &plan, &|p| {
         if matches!(p, Progress::Resumed) {
             bar.set_message("resumed");
         }
@@ -361,7 +361,7 @@ fn run(
     })
     .with_context(|| format!("running into {}", out.display()))?;
     bar.finish_and_clear();
-    print!("{}", render(&summary, &time_controllers(&runs)));
+    print!("{}", render(&done.summary, &done.timing));
     println!(
         "wrote {} in {:.1} s",
         out.display(),
@@ -378,7 +378,7 @@ fn reproduce(cfg: &Config, out: &Path, threads: Option<usize>) -> anyhow::Result
     let result = bait_lab::reproduce::reproduce(cfg, out.to_path_buf(), threads, &|_| bar.inc(1))
         .with_context(|| format!("reproducing into {}", out.display()))?;
     bar.finish_and_clear();
-    print!("{}", render(&result.summary, &time_controllers(&result.runs)));
+    print!("{}", render(&result.summary, &result.timing));
     let a = &result.stats.rm_anova;
     println!(
         "rm-ANOVA on total lane progress: F({:.0}, {:.0}) = {:.2}, p = {:.3e}, partial eta^2 = {:.3}",

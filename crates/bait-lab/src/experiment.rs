@@ -5,7 +5,7 @@
 
 use crate::records::{write_atomic, write_csv, EpisodeRecord, StepRecord, StepTiming, WriteError};
 use crate::runner::{run_trial, RunError, TrialResult};
-use crate::summary::{summarise, time_controllers, Summary};
+use crate::summary::{summarise, time_controllers, Summary, Timing};
 use bait::control::ControllerKind;
 use bait::Config;
 use rayon::prelude::*;
@@ -135,6 +135,17 @@ pub fn claim_output(cfg: &Config, out: &Path) -> Result<(), ExperimentError> {
     }
 }
 
+/// What [`run_experiment`] ran and summarised.
+#[derive(Debug, Clone)]
+pub struct Experiment {
+    /// Every controller's trials.
+    pub runs: Vec<ControllerRun>,
+    /// Their summary (`summary.json`).
+    pub summary: Summary,
+    /// Their step timing (`timing.json`).
+    pub timing: Timing,
+}
+
 /// Runs (or resumes) every trial of every controller and writes the records:
 /// per controller `episodes.csv`, `steps.csv`, `timing.csv`; `config.toml`, `summary.json`
 /// and `timing.json` in `out` (the timings, wall-clock, are the only files that differ from
@@ -143,7 +154,7 @@ pub fn run_experiment(
     cfg: &Config,
     plan: &RunPlan,
     progress: &(dyn Fn(Progress) + Sync),
-) -> Result<(Vec<ControllerRun>, Summary), ExperimentError> {
+) -> Result<Experiment, ExperimentError> {
     let threads = plan.threads.unwrap_or_else(rayon::current_num_threads);
     crate::budget::check(cfg, plan.controllers.len(), threads)?;
     claim_output(cfg, &plan.out)?;
@@ -197,7 +208,12 @@ pub fn run_experiment(
     let summary = summarise(&runs);
     let json = serde_json::to_vec_pretty(&summary).expect("summaries always serialise");
     write_atomic(&plan.out.join("summary.json"), &json)?;
-    let json = serde_json::to_vec_pretty(&time_controllers(&runs)).expect("timings always serialise");
+    let timing = time_controllers(&runs);
+    let json = serde_json::to_vec_pretty(&timing).expect("timings always serialise");
     write_atomic(&plan.out.join("timing.json"), &json)?;
-    Ok((runs, summary))
+    Ok(Experiment {
+        runs,
+        summary,
+        timing,
+    })
 }

@@ -9,10 +9,10 @@
 //! configuration, whatever the thread count and however often the run was interrupted and
 //! resumed.
 
-use crate::experiment::{run_experiment, ControllerRun, ExperimentError, Progress, RunPlan};
+use crate::experiment::{run_experiment, ControllerRun, Experiment, ExperimentError, Progress, RunPlan};
 use crate::records::write_atomic;
 use crate::stats::{bonferroni, pairwise_paired_t, rm_anova, LongTable, PairwiseT, RmAnova, StatsError};
-use crate::summary::{time_controllers, Summary};
+use crate::summary::{Summary, Timing};
 use bait::control::ControllerKind;
 use bait::Config;
 use serde::Serialize;
@@ -130,6 +130,8 @@ pub struct Reproduction {
     pub runs: Vec<ControllerRun>,
     /// The summary.
     pub summary: Summary,
+    /// The step timing.
+    pub timing: Timing,
     /// The statistics.
     pub stats: Stats,
     /// The figure files.
@@ -148,7 +150,11 @@ pub fn reproduce(
         out: out.clone(),
         threads,
     };
-    let (runs, summary) = run_experiment(cfg, &plan, progress)?;
+    let Experiment {
+        runs,
+        summary,
+        timing,
+    } = run_experiment(cfg, &plan, progress)?;
     let stats = compute_stats(&runs)?;
     let json = serde_json::to_vec_pretty(&stats).expect("statistics always serialise");
     write_atomic(&out.join("stats.json"), &json)?;
@@ -156,11 +162,12 @@ pub fn reproduce(
     let order: Vec<&str> = plan.controllers.iter().map(|k| k.name()).collect();
     let report = crate::report::render_report(cfg, &summary, &stats, &figures, &out, &order);
     write_atomic(&out.join("report.md"), report.as_bytes())?;
-    let timing = crate::report::render_timing(cfg, &time_controllers(&runs), &order);
-    write_atomic(&out.join("timing.md"), timing.as_bytes())?;
+    let timing_md = crate::report::render_timing(cfg, &timing, &order);
+    write_atomic(&out.join("timing.md"), timing_md.as_bytes())?;
     Ok(Reproduction {
         runs,
         summary,
+        timing,
         stats,
         figures,
     })

@@ -188,7 +188,7 @@ pub fn render(summary: &Summary, timing: &Timing) -> String {
     );
     for (name, c) in &summary.controllers {
         let t = timing.controllers.get(name);
-        let ms = |p: Option<&Percentiles>| p.map_or("—".to_string(), |p| format!("{:.3}", p.median));
+        let ms = |of: fn(&ControllerTiming) -> f64| t.map_or("—".to_string(), |t| format!("{:.3}", of(t)));
         let _ = writeln!(
             s,
             "{:<28} {:>9.1} ± {:<4.1} {:>8.3} {:>6} {:>16} {:>9} {:>9}",
@@ -197,9 +197,9 @@ pub fn render(summary: &Summary, timing: &Timing) -> String {
             c.lane_progress_total.se,
             c.merge_success_rate,
             c.collisions,
-            ms(t.map(|t| &t.step_time_ms)),
-            t.map_or("—".to_string(), |t| format!("{:.3}", t.step_time_ms.p99)),
-            ms(t.map(|t| &t.filter_time_ms)),
+            ms(|t| t.step_time_ms.median),
+            ms(|t| t.step_time_ms.p99),
+            ms(|t| t.filter_time_ms.median),
         );
     }
     let _ = writeln!(s, "\nTable I, step-wise mean (std):");

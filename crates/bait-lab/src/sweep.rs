@@ -38,7 +38,8 @@
 //! were sharded, interrupted and resumed.
 
 use crate::experiment::{
-    claim_output, run_experiment, run_or_resume_trial, trial_done, ExperimentError, Progress, RunPlan,
+    claim_output, run_experiment, run_or_resume_trial, trial_done, Experiment, ExperimentError, Progress,
+    RunPlan,
 };
 use crate::metrics::{table1, TABLE1_METRICS};
 use crate::records::{write_atomic, WriteError};
@@ -493,7 +494,11 @@ pub fn merge(out: &Path, threads: Option<usize>) -> Result<Merged, SweepError> {
     let mut timings = Vec::with_capacity(grid.points.len());
     for point in &grid.points {
         let plan = grid.plan(out, point.index, threads);
-        let (runs, summary) = run_experiment(&point.config, &plan, &|_| {})?;
+        let Experiment {
+            runs,
+            summary,
+            timing,
+        } = run_experiment(&point.config, &plan, &|_| {})?;
         if paper.iter().all(|k| grid.controllers.contains(k)) && point.config.experiment.trials >= 2 {
             let stats = compute_stats(&runs)?;
             let json = serde_json::to_vec_pretty(&stats).expect("statistics always serialise");
@@ -524,7 +529,7 @@ pub fn merge(out: &Path, threads: Option<usize>) -> Result<Merged, SweepError> {
             }
         }
         summaries.push(summary);
-        timings.push(crate::summary::time_controllers(&runs));
+        timings.push(timing);
     }
     let bytes = table
         .into_inner()

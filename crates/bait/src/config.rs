@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 pub use crate::human::{HumanModelConfig, SimulatedHumanConfig};
 pub use crate::sim::{CarConfig, WorldConfig};
-pub use crate::validate::{Checker, ConfigError, ShownNumber};
+pub use crate::validate::{Checker, ConfigError};
 
 /// Trials, episodes, steps and the master seed.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

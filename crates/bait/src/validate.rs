@@ -1,7 +1,7 @@
 //! Validation of configuration values: the error that names the offending field by its
-//! dotted TOML path, the range checks every component's config uses, and the form in which an
-//! error shows a number ([`ShownNumber`]); the other crates' configs use them too. A leaf
-//! module: it imports nothing of the crate.
+//! dotted TOML path, and the range checks every component's config uses (the other crates'
+//! configs use them too, so every error shows its numbers alike). A leaf module: it imports
+//! nothing of the crate.
 
 use std::fmt;
 
@@ -24,7 +24,7 @@ impl std::error::Error for ConfigError {}
 
 /// A number as a configuration error shows it: in scientific notation where the decimal form
 /// would be long (a magnitude of 10¹⁶ or more, or below 10⁻⁴), as it is written otherwise.
-pub struct ShownNumber(pub f64);
+struct ShownNumber(f64);
 
 impl fmt::Display for ShownNumber {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {

@@ -24,7 +24,7 @@
 //!
 //! All buffers are allocated in [`HierarchicalFilter::new`]; `update` allocates nothing.
 
-use super::likelihood::{produce_and_evaluate, window_log_likelihoods, LogitRow, Scratch, Window};
+use super::likelihood::{produce_and_evaluate, window_log_likelihoods, LogitRow, Scratch, Window, BLOCK};
 use super::resample::systematic;
 use super::weights::{
     ess, fill_uniform, log_normal_pdf, normalise, normalise_log_weights, softmax_into, weights_from_log,
@@ -203,7 +203,7 @@ impl History {
 
 /// Fewest particles in a run of the parallel prediction and likelihood: four whole blocks of
 /// the likelihood's structure of arrays.
-const PARALLEL_RUN: usize = 256;
+const PARALLEL_RUN: usize = 4 * BLOCK;
 
 /// Most runs of the parallel prediction and likelihood (each is one level of `rayon::join`).
 const MAX_RUNS: usize = 64;
@@ -519,10 +519,7 @@ impl HierarchicalFilter {
         let window = self.history.window();
         let (kernel, strategy, n_z, phi) = (&self.kernel, &self.strategy, self.n_z, &mut self.phi);
         // Runs of at least PARALLEL_RUN particles, and at most MAX_RUNS of them.
-        let per_run = PARALLEL_RUN
-            .div_ceil(n_z)
-            .max(self.n_phi.div_ceil(MAX_RUNS))
-            .max(1);
+        let per_run = PARALLEL_RUN.div_ceil(n_z).max(self.n_phi.div_ceil(MAX_RUNS));
         let mut predict = |k: usize, run: &mut [[f64; 2]]| {
             for (e, children) in run.chunks_mut(n_z).enumerate() {
                 let i = k * per_run + e;
