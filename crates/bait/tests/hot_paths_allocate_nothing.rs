@@ -1,9 +1,8 @@
 //! The hot paths allocate nothing: once warm, a whole step of the shared closed loop
 //! ([`Session::step`]: the filter's update, the controller's decision, the trajectory
 //! prediction and the step report) makes no heap allocation, for every planning controller
-//! at the paper's sizes. `allocation_counter`'s global allocator counts the allocations of
-//! the calling thread only, so the other tests running in parallel in this binary do not
-//! disturb it.
+//! at the paper's sizes (the counter of `tests/common`, which sees every thread; this binary
+//! holds this one test).
 
 mod common;
 
@@ -11,15 +10,13 @@ use bait::control::ControllerKind;
 use bait::Config;
 
 #[test]
-fn the_counter_sees_an_allocation() {
-    let info = allocation_counter::measure(|| {
+fn a_warm_session_step_allocates_nothing() {
+    // The counter sees an allocation.
+    let seen = common::allocations_of(|| {
         std::hint::black_box(vec![1u8; 3]);
     });
-    assert_eq!(info.count_total, 1);
-}
+    assert_eq!(seen, 1);
 
-#[test]
-fn a_warm_session_step_allocates_nothing() {
     let cfg = Config::default();
     assert_eq!(
         (cfg.planner.samples, cfg.filter.n_phi, cfg.filter.n_z),
@@ -34,9 +31,11 @@ fn a_warm_session_step_allocates_nothing() {
         ControllerKind::Stackelberg,
         ControllerKind::BeliefEntropyStackelberg,
     ] {
-        let counted = common::warm_step_allocations(&cfg, kind, 8, 40, |step| {
-            allocation_counter::measure(step).count_total
-        });
-        assert_eq!(counted, 0, "{}", kind.name());
+        assert_eq!(
+            common::warm_step_allocations(&cfg, kind, 8, 40),
+            0,
+            "{}",
+            kind.name()
+        );
     }
 }

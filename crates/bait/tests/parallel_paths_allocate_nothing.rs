@@ -1,33 +1,17 @@
 //! The parallel hot paths allocate nothing either: once warm, a whole step of the shared
 //! closed loop ([`Session::step`]) with the planner's rollouts and scores and the filter's
-//! likelihoods on a two-thread rayon pool makes no heap allocation on any thread. The
-//! allocator of this test binary (`stats_alloc`) counts the allocations of every thread, so
-//! the binary holds this one test: nothing else runs while a step is measured.
+//! likelihoods on a two-thread rayon pool makes no heap allocation on any thread (the counter of
+//! `tests/common`; this binary holds this one test).
 
 mod common;
 
 use bait::control::ControllerKind;
 use bait::Config;
-use stats_alloc::{Region, StatsAlloc, INSTRUMENTED_SYSTEM};
-use std::alloc::System;
-
-/// The system allocator, with counters of the allocations of every thread.
-#[global_allocator]
-static ALLOCATOR: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
-
-/// The allocations and reallocations, on every thread, while `f` runs.
-fn allocations_of(f: impl FnOnce()) -> u64 {
-    let region = Region::new(ALLOCATOR);
-    f();
-    let change = region.change();
-    (change.allocations + change.reallocations) as u64
-}
-
 #[test]
 fn a_warm_parallel_session_step_allocates_nothing_on_any_thread() {
     // The counter sees an allocation on another thread.
     let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
-    let seen = allocations_of(|| {
+    let seen = common::allocations_of(|| {
         pool.install(|| {
             rayon::join(
                 || std::hint::black_box(vec![1u8; 3]),
@@ -44,8 +28,7 @@ fn a_warm_parallel_session_step_allocates_nothing_on_any_thread() {
     assert!(cfg.planner.parallel_rollouts() && cfg.filter.parallel_likelihoods());
     for kind in [ControllerKind::BaitAdapt, ControllerKind::Stackelberg] {
         // The session runs on a worker of the pool, as the batch runner's trials do.
-        let counted =
-            pool.install(|| common::warm_step_allocations(&cfg, kind, 6, 14, |step| allocations_of(step)));
+        let counted = pool.install(|| common::warm_step_allocations(&cfg, kind, 6, 14));
         assert_eq!(counted, 0, "{}", kind.name());
     }
 }

@@ -1,6 +1,7 @@
-//! The loop the allocation tests measure: one episode of a controller driven through
-//! [`Session::step`] against the simulated human, each step measured by the test's own
-//! allocation counter.
+//! What the allocation tests share: the binary's allocator, which counts the allocations of
+//! every thread (`stats_alloc`; so each such test binary holds one test, and nothing else runs
+//! while a step is measured), and the loop they measure, one episode of a controller driven
+//! through [`Session::step`] against the simulated human.
 
 use bait::control::ControllerKind;
 use bait::human::{FeatureModel, SimulatedHuman, N_FEATURES};
@@ -8,20 +9,28 @@ use bait::rng::{stream, Purpose};
 use bait::session::{HumanInput, Session};
 use bait::sim::{Control, World};
 use bait::Config;
+use stats_alloc::{Region, StatsAlloc, INSTRUMENTED_SYSTEM};
+use std::alloc::System;
 
-/// The allocations `measure` counts in the steps after the first `warm` of one episode of
+/// The system allocator, with counters of the allocations of every thread.
+#[global_allocator]
+static ALLOCATOR: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
+
+/// The allocations and reallocations, on every thread, while `f` runs.
+pub fn allocations_of(f: impl FnOnce()) -> u64 {
+    let region = Region::new(ALLOCATOR);
+    f();
+    let change = region.change();
+    (change.allocations + change.reallocations) as u64
+}
+
+/// The allocations, on every thread, in the steps after the first `warm` of one episode of
 /// `kind` under `cfg` through [`Session::step`], the closed loop that the batch runner, the
 /// live study and the vehicle bridge share: the filter, the controller, the trajectory
 /// prediction and the step report (the simulated human and the world are not measured). The
 /// human's action comes in every way a driver reports it, in turn: the runner's grid index,
 /// the study's continuous control and the vehicle bridge's unobserved action.
-pub fn warm_step_allocations(
-    cfg: &Config,
-    kind: ControllerKind,
-    warm: usize,
-    steps: usize,
-    measure: impl Fn(&mut dyn FnMut()) -> u64,
-) -> u64 {
+pub fn warm_step_allocations(cfg: &Config, kind: ControllerKind, warm: usize, steps: usize) -> u64 {
     let world = World::new(&cfg.world);
     let features = FeatureModel::new(&world, &cfg.human);
     let mut human_rng = stream(0, 0, 1, Purpose::Human);
@@ -43,7 +52,7 @@ pub fn warm_step_allocations(
             _ => HumanInput::Unknown,
         };
         let mut decided = None;
-        let n = measure(&mut || {
+        let n = allocations_of(|| {
             let report = session.step(next, input).expect("valid step");
             decided = report.next.map(|d| d.control);
         });
