@@ -1,5 +1,6 @@
 //! End-to-end behaviour of the experiment runner: same seed ⇒ byte-identical records and
-//! summary for any thread count (the wall-clock timings apart) (also through the planner's parallel rollouts and scoring), and a run killed
+//! summary for any thread count, the wall-clock timings apart (also through the planner's
+//! parallel rollouts and scoring and the filter's parallel likelihoods), and a run killed
 //! half-way resumes to exactly the uninterrupted result.
 
 use bait::control::ControllerKind;
