@@ -8,14 +8,17 @@ Usage:
     perf script -i prof.data -F comm,ip,sym,srcline --inline | scripts/profile_table.py
 
 Each sample is read leaf first (inlined frames included). Its *phase* is the outermost frame
-that names one (filter update, planner, trajectory predictor, simulated human; a planner frame
-is also one in the rollouts' or the surrogate's source, because perf's unwinding can stop in
-the rollouts' `pulp` dispatch frame before it reaches the planner's); its *kind* is the
-innermost frame that names one:
+that names one (filter update, planner, trajectory predictor, simulated human; a filter frame
+is also one in `filter/hierarchical.rs` or `filter/likelihood.rs` source, because perf, which
+lists the inlined frames of an address first, often names the generic update (its own frame)
+`update<…>` without its type, and the pipelined likelihood runs in `rayon::join` jobs; a planner frame is also one in the rollouts'
+or the surrogate's source, because perf's unwinding can stop in the rollouts' `pulp`
+dispatch frame before it reaches the planner's); its *kind* is the innermost frame that
+names one:
 
 - features: `human/features.rs`, the feature-side collision test;
-- boltzmann: `human/policy.rs` and the filter's window likelihood (`log_prob_*`,
-  `window_log_likelihoods`), their `exp`/`ln`;
+- boltzmann: `human/policy.rs` and the filter's window likelihood (`filter/likelihood.rs`,
+  `log_prob_*`, `window_log_likelihoods`), their `exp`/`ln`;
 - physics: `sim/vehicle.rs`, `World::propagate`;
 - costs: `plan::cost` (task terms, belief costs, CVaR gate) and what they call; a cost sample
   counts for the planner even when its stack does not reach the planner's frames (the scores
@@ -29,7 +32,7 @@ import collections
 import sys
 
 PHASES = [
-    ("filter", ("HierarchicalFilter::update",)),
+    ("filter", ("HierarchicalFilter::update", "hierarchical.rs", "likelihood.rs")),
     ("plan", ("Controller>::act", "Mppi::", "Planner::", "control::bait::", "control::stackelberg::",
               "plan::cost::", "rollout.rs", "surrogate.rs", "mppi.rs")),
     ("predictor", ("TrajectoryPredictor::predict",)),
@@ -37,7 +40,8 @@ PHASES = [
 ]
 
 KINDS = [
-    ("boltzmann", ("policy.rs", "log_prob_buffered", "window_log_likelihoods", "log_likelihood", "boltzmann")),
+    ("boltzmann", ("policy.rs", "likelihood.rs", "log_prob_buffered", "window_log_likelihoods", "log_likelihood",
+                   "boltzmann")),
     ("features", ("features.rs", "collision.rs", "feature_")),
     ("physics", ("vehicle.rs", "World::propagate", "world.rs")),
     ("costs", ("plan::cost::",)),
