@@ -96,12 +96,20 @@ def classify(fr):
 def main():
     text = sys.stdin.read()
     counts = collections.Counter()
+    # The leaf source files of the samples no phase claimed, to show on stderr what a pattern
+    # that no longer matches lets fall into bookkeeping.
+    unclaimed = collections.Counter()
     total = 0
     for block in text.split("\n\n"):
         lines = [l for l in block.splitlines() if l.strip()]
         if not lines or not lines[0].startswith("bait"):
             continue
-        counts[classify(frames(lines))] += 1
+        fr = frames(lines)
+        phase, kind = classify(fr)
+        counts[(phase, kind)] += 1
+        if phase == "bookkeeping":
+            files = [src.split(":")[0] for _, src in fr if src and not src.startswith("[")]
+            unclaimed[files[0] if files else "?"] += 1
         total += 1
     kinds = ["features", "boltzmann", "physics", "costs", "weights+resampling", "bookkeeping"]
     phases = ["filter", "plan", "predictor", "human-sim", "bookkeeping"]
@@ -115,6 +123,10 @@ def main():
         print(f"| {p} | " + " | ".join(f"{100 * c / total:.1f}%" for c in row) + f" | {100 * sum(row) / total:.1f}% |")
     col = [sum(counts[(p, k)] for p in phases) for k in kinds]
     print("| all | " + " | ".join(f"{100 * c / total:.1f}%" for c in col) + " | 100% |")
+    if unclaimed:
+        print("bookkeeping samples by leaf source file (check that none belongs to a phase):", file=sys.stderr)
+        for src, c in unclaimed.most_common(5):
+            print(f"  {100 * c / total:5.1f}%  {src}", file=sys.stderr)
 
 
 if __name__ == "__main__":
