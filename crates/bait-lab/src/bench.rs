@@ -9,7 +9,7 @@
 //! (`filter_threads`); below them, everything runs on the calling thread.
 
 use crate::runner::{run_trial, RunError};
-use crate::summary::Percentiles;
+use crate::summary::{ControllerTiming, Percentiles};
 use bait::control::ControllerKind;
 use bait::Config;
 use serde::Serialize;
@@ -77,20 +77,19 @@ pub fn run_bench(
             cfg.filter.n_z = n_z;
             cfg.experiment.episodes = episodes;
             let trial = run_trial(&cfg, controller, 0)?;
-            let t = &trial.timing;
+            let timing = ControllerTiming::of(trial.timing.iter());
             let threads = |parallel: bool| if parallel { rayon::current_num_threads() } else { 1 };
-            let step_ms = Percentiles::of(t.iter().map(|x| x.filter_ms + x.plan_ms).collect());
             Ok(BenchRow {
                 samples,
                 n_phi,
                 n_z,
-                steps: t.len(),
+                steps: trial.timing.len(),
                 threads: threads(cfg.planner.parallel_rollouts()),
                 filter_threads: threads(cfg.filter.parallel_likelihoods()),
-                filter_ms: Percentiles::of(t.iter().map(|x| x.filter_ms).collect()),
-                plan_ms: Percentiles::of(t.iter().map(|x| x.plan_ms).collect()),
-                ratio_to_paper: crate::paper::STEP_TIME_S * 1e3 / step_ms.median.max(1e-9),
-                step_ms,
+                filter_ms: timing.filter_time_ms,
+                plan_ms: timing.plan_time_ms,
+                ratio_to_paper: crate::paper::STEP_TIME_S * 1e3 / timing.step_time_ms.median.max(1e-9),
+                step_ms: timing.step_time_ms,
                 simd: bait::simd_level(),
             })
         })

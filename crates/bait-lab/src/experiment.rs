@@ -72,7 +72,7 @@ impl ControllerRun {
     }
 
     /// Every step timing.
-    pub fn timing(&self) -> impl Iterator<Item = &StepTiming> {
+    pub fn timing(&self) -> impl Iterator<Item = &StepTiming> + Clone {
         self.trials.iter().flat_map(|t| &t.timing)
     }
 }

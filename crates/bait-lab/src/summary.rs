@@ -5,6 +5,7 @@
 
 use crate::experiment::ControllerRun;
 use crate::metrics::{table1, MeanStd};
+use crate::records::StepTiming;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt::Write;
@@ -98,6 +99,17 @@ pub struct ControllerTiming {
     pub plan_time_ms: Percentiles,
 }
 
+impl ControllerTiming {
+    /// The percentiles of the steps timed in `steps`.
+    pub fn of<'a>(steps: impl Iterator<Item = &'a StepTiming> + Clone) -> Self {
+        Self {
+            step_time_ms: Percentiles::of(steps.clone().map(|t| t.filter_ms + t.plan_ms).collect()),
+            filter_time_ms: Percentiles::of(steps.clone().map(|t| t.filter_ms).collect()),
+            plan_time_ms: Percentiles::of(steps.map(|t| t.plan_ms).collect()),
+        }
+    }
+}
+
 /// The step timing of every controller (`timing.json`): controller name → timing.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Timing {
@@ -110,14 +122,7 @@ pub fn time_controllers(runs: &[ControllerRun]) -> Timing {
     Timing {
         controllers: runs
             .iter()
-            .map(|run| {
-                let timing = ControllerTiming {
-                    step_time_ms: Percentiles::of(run.timing().map(|t| t.filter_ms + t.plan_ms).collect()),
-                    filter_time_ms: Percentiles::of(run.timing().map(|t| t.filter_ms).collect()),
-                    plan_time_ms: Percentiles::of(run.timing().map(|t| t.plan_ms).collect()),
-                };
-                (run.kind.name().to_string(), timing)
-            })
+            .map(|run| (run.kind.name().to_string(), ControllerTiming::of(run.timing())))
             .collect(),
     }
 }
