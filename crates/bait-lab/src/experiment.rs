@@ -3,7 +3,9 @@
 //! records and summary written atomically in trial order (byte-identical for any thread count
 //! and for a resumed run).
 
-use crate::records::{write_atomic, write_csv, EpisodeRecord, StepRecord, StepTiming, WriteError};
+use crate::records::{
+    write_atomic, write_csv, write_json, EpisodeRecord, StepRecord, StepTiming, WriteError,
+};
 use crate::runner::{run_trial, RunError, TrialResult};
 use crate::summary::{summarise, time_controllers, Summary, Timing};
 use bait::control::ControllerKind;
@@ -206,11 +208,9 @@ pub fn run_experiment(
         )?;
     }
     let summary = summarise(&runs);
-    let json = serde_json::to_vec_pretty(&summary).expect("summaries always serialise");
-    write_atomic(&plan.out.join("summary.json"), &json)?;
+    write_json(&plan.out.join("summary.json"), &summary)?;
     let timing = time_controllers(&runs);
-    let json = serde_json::to_vec_pretty(&timing).expect("timings always serialise");
-    write_atomic(&plan.out.join("timing.json"), &json)?;
+    write_json(&plan.out.join("timing.json"), &timing)?;
     Ok(Experiment {
         runs,
         summary,

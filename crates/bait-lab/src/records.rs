@@ -227,6 +227,12 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> WriteError + '_ {
     }
 }
 
+/// Writes `value` to `path` as pretty-printed JSON, atomically ([`write_atomic`]).
+pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), WriteError> {
+    let bytes = serde_json::to_vec_pretty(value).map_err(|e| io_err(path)(e.into()))?;
+    write_atomic(path, &bytes)
+}
+
 /// Writes `bytes` to `path` atomically (temp file in the same folder, fsync, rename).
 ///
 /// Refuses to replace anything but a regular file: renaming over a device such as

@@ -10,7 +10,7 @@
 //! resumed.
 
 use crate::experiment::{run_experiment, ControllerRun, Experiment, ExperimentError, Progress, RunPlan};
-use crate::records::write_atomic;
+use crate::records::{write_atomic, write_json};
 use crate::stats::{bonferroni, pairwise_paired_t, rm_anova, LongTable, PairwiseT, RmAnova, StatsError};
 use crate::summary::{Summary, Timing};
 use bait::control::ControllerKind;
@@ -156,8 +156,7 @@ pub fn reproduce(
         timing,
     } = run_experiment(cfg, &plan, progress)?;
     let stats = compute_stats(&runs)?;
-    let json = serde_json::to_vec_pretty(&stats).expect("statistics always serialise");
-    write_atomic(&out.join("stats.json"), &json)?;
+    write_json(&out.join("stats.json"), &stats)?;
     let figures = crate::plot::write_figures(&runs, &summary, &out.join("figures"))?;
     let order: Vec<&str> = plan.controllers.iter().map(|k| k.name()).collect();
     let report = crate::report::render_report(cfg, &summary, &stats, &figures, &out, &order);

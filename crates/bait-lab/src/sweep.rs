@@ -42,7 +42,7 @@ use crate::experiment::{
     RunPlan,
 };
 use crate::metrics::{table1, TABLE1_METRICS};
-use crate::records::{write_atomic, WriteError};
+use crate::records::{write_atomic, write_json, WriteError};
 use crate::reproduce::{compute_stats, paper_controllers};
 use crate::stats::StatsError;
 use bait::control::ControllerKind;
@@ -501,8 +501,7 @@ pub fn merge(out: &Path, threads: Option<usize>) -> Result<Merged, SweepError> {
         } = run_experiment(&point.config, &plan, &|_| {})?;
         if paper.iter().all(|k| grid.controllers.contains(k)) && point.config.experiment.trials >= 2 {
             let stats = compute_stats(&runs)?;
-            let json = serde_json::to_vec_pretty(&stats).expect("statistics always serialise");
-            write_atomic(&plan.out.join("stats.json"), &json)?;
+            write_json(&plan.out.join("stats.json"), &stats)?;
         }
         for run in &runs {
             for t in &run.trials {
