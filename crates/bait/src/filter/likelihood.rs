@@ -137,6 +137,12 @@ impl BlockLanes {
 pub fn window_log_likelihoods(z: &[[f64; 2]], window: &Window<'_>, scratch: &mut Scratch, out: &mut [f64]) {
     debug_assert_eq!(z.len(), out.len());
     let spreads = scratch.spreads_of(window);
+    evaluate(z, window, spreads, out);
+}
+
+/// The likelihoods of `z` into `out` with the window's spreads already computed, under
+/// pulp's widest instruction set.
+fn evaluate(z: &[[f64; 2]], window: &Window<'_>, spreads: &[LogitSpread], out: &mut [f64]) {
     pulp::Arch::new().dispatch(WindowPass {
         z,
         window,
@@ -190,14 +196,7 @@ fn produce_runs<P>(
     let run = &*run;
     rayon::join(
         || produce_runs(k + 1, rest, rest_out, run_len, window, spreads, produce),
-        || {
-            pulp::Arch::new().dispatch(WindowPass {
-                z: run,
-                window,
-                spreads,
-                out: run_out,
-            })
-        },
+        || evaluate(run, window, spreads, run_out),
     );
 }
 
