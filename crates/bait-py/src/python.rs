@@ -2,7 +2,7 @@
 //! `bait` (`python/bait/__init__.py`).
 //!
 //! Arrays in and out are NumPy float64: a joint state is `[x_R, y_R, θ_R, v_R, x_H, y_H, θ_H,
-//! v_H]`, a control `[steer, accel]`, a posterior `[φ̂, ẑ_0 … ẑ_4, b_y]`. Every error a
+//! v_H]`, a control `[steer, accel]`, a posterior `[φ̂, ẑ_0 … ẑ_4, b_y, Var φ]`. Every error a
 //! caller can cause is a Python exception (ValueError for a bad value, naming the field for
 //! a configuration), never a panic.
 
@@ -157,8 +157,8 @@ fn control_to<'py>(py: Python<'py>, c: Control) -> Bound<'py, PyArray1<f64>> {
     PyArray1::from_slice(py, &[c.steer, c.accel])
 }
 
-fn posterior_values(p: &Posterior) -> [f64; 7] {
-    [p.phi, p.z[0], p.z[1], p.z[2], p.z[3], p.z[4], p.b_y]
+fn posterior_values(p: &Posterior) -> [f64; 8] {
+    [p.phi, p.z[0], p.z[1], p.z[2], p.z[3], p.z[4], p.b_y, p.phi_var]
 }
 
 fn posterior_to<'py>(py: Python<'py>, p: &Posterior) -> Bound<'py, PyArray1<f64>> {
@@ -166,11 +166,12 @@ fn posterior_to<'py>(py: Python<'py>, p: &Posterior) -> Bound<'py, PyArray1<f64>
 }
 
 fn posterior_from(v: &Bound<'_, PyAny>) -> PyResult<Posterior> {
-    let p = floats::<7>(v, "a posterior [phi, z0..z4, b_y]")?;
+    let p = floats::<8>(v, "a posterior [phi, z0..z4, b_y, phi_var]")?;
     Ok(Posterior {
         phi: p[0],
         z: [p[1], p[2], p[3], p[4], p[5]],
         b_y: p[6],
+        phi_var: p[7],
     })
 }
 
@@ -500,7 +501,7 @@ impl PyFilter {
     }
 
     /// Hears one transition (s^t, a_R^{t−1} the human saw, a_R^t, a_H^t as a grid index,
-    /// s^{t+1}) and returns the posterior [φ̂, ẑ_0 … ẑ_4, b_y].
+    /// s^{t+1}) and returns the posterior [φ̂, ẑ_0 … ẑ_4, b_y, Var φ].
     #[pyo3(signature = (from_state, robot_held, robot_action, human_action, to_state))]
     fn update<'py>(
         &mut self,
@@ -531,7 +532,7 @@ impl PyFilter {
         Ok(posterior_to(py, &self.filter.posterior()))
     }
 
-    /// The posterior [φ̂, ẑ_0 … ẑ_4, b_y].
+    /// The posterior [φ̂, ẑ_0 … ẑ_4, b_y, Var φ].
     fn posterior<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         posterior_to(py, &self.filter.posterior())
     }
@@ -590,7 +591,7 @@ impl PyPlanner {
         })
     }
 
-    /// Plans from `state` and `posterior` ([φ̂, ẑ_0 … ẑ_4, b_y]) after the robot's previous
+    /// Plans from `state` and `posterior` ([φ̂, ẑ_0 … ẑ_4, b_y, Var φ]) after the robot's previous
     /// control `robot_prev`; returns {control, plan (H × 2), costs (per term, summed over
     /// the horizon; None without a planner), gated_fraction, beta}. `step` 0 starts an
     /// episode (the warm start is forgotten).
@@ -910,6 +911,7 @@ impl PyMergeEnv {
                 phi: 0.5,
                 z: [0.0; 5],
                 b_y: 0.5,
+                phi_var: 0.0,
             });
             obs.extend_from_slice(&posterior_values(&p));
         }
@@ -945,11 +947,11 @@ impl PyMergeEnv {
         })
     }
 
-    /// Observation length: 8, or 15 with the posterior.
+    /// Observation length: 8, or 16 with the posterior.
     #[getter]
     fn obs_size(&self) -> usize {
         if self.with_posterior {
-            15
+            16
         } else {
             8
         }

@@ -16,7 +16,7 @@ def test_check_env_passes(small, posterior):
     check_env(RepeatedMergeEnv(small, posterior=posterior), skip_render_check=True)
     env = gymnasium.make("bait/RepeatedMerge-v0", config=small, posterior=posterior)
     check_env(env.unwrapped, skip_render_check=True)
-    assert env.observation_space.shape == ((15,) if posterior else (8,))
+    assert env.observation_space.shape == ((16,) if posterior else (8,))
 
 
 def test_the_same_seed_and_actions_give_the_trajectory_of_bait_run(small):

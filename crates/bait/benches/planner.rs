@@ -24,11 +24,13 @@ fn plan_call(c: &mut Criterion) {
             phi: 0.5,
             z: full_z(z_target(0.5, h.z_cons, h.z_aggr), h.z_fixed),
             b_y: 0.5,
+            phi_var: 0.0,
         };
         let mut planner = Planner::new(
             &cfg.planner,
             &cfg.world,
             &cfg.human,
+            &cfg.filter,
             HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta },
             BeliefTerm::arbitrated(&cfg.planner, 1.0),
         );

@@ -24,6 +24,7 @@ fn main() {
         phi,
         z: [z[0], z[1], f[0], f[1], f[2]],
         b_y: 0.5,
+        phi_var: 0.0,
     };
     for mode in [BaitMode::Trust, BaitMode::Influence] {
         let mut robot = Bait::new(mode, &cfg, stream(0, 0, 1, Purpose::Controller));

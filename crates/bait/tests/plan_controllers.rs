@@ -20,12 +20,17 @@ const PLANNING: [ControllerKind; 6] = [
     ControllerKind::BeliefEntropyStackelberg,
 ];
 
+/// A posterior at φ̂ = `phi` with ẑ = z_tgt(φ̂), b_y = φ̂ and the spread the filter's φ layer
+/// typically has in the interaction zone (Var φ ≈ 0.015: the default filter's posterior over
+/// the 10-trial runs of docs/model.md §7.1.3). A point mass (Var φ = 0) would freeze the
+/// planners' predicted φ̂, which the filter never is.
 fn posterior(cfg: &Config, phi: f64) -> Posterior {
     let h = &cfg.human;
     Posterior {
         phi,
         z: full_z(z_target(phi, h.z_cons, h.z_aggr), h.z_fixed),
         b_y: phi,
+        phi_var: 0.015,
     }
 }
 

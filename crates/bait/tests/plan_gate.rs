@@ -20,6 +20,7 @@ fn collision_course() -> (Config, Surrogate, Objective, SurrogateState) {
     let surrogate = Surrogate::new(
         &cfg.world,
         &cfg.human,
+        &cfg.filter,
         &cfg.planner,
         HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta },
     );
@@ -44,6 +45,7 @@ fn collision_course() -> (Config, Surrogate, Objective, SurrogateState) {
             phi: 0.5,
             z,
             b_y: 0.5,
+            phi_var: 0.0,
         },
     );
     (cfg, surrogate, objective, start)
@@ -178,6 +180,7 @@ fn a_gated_weighted_mean_is_replaced_by_the_best_ungated_sample() {
     let surrogate = Surrogate::new(
         &cfg.world,
         &cfg.human,
+        &cfg.filter,
         &cfg.planner,
         HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta },
     );
@@ -226,6 +229,7 @@ fn tailgated(pursuit: f64, human: (f64, f64)) -> (Config, Surrogate, Objective, 
     let surrogate = Surrogate::new(
         &cfg.world,
         &cfg.human,
+        &cfg.filter,
         &cfg.planner,
         HumanPredictor::BestResponse { z },
     );
@@ -240,6 +244,7 @@ fn tailgated(pursuit: f64, human: (f64, f64)) -> (Config, Surrogate, Objective, 
             phi: 0.5,
             z,
             b_y: 0.5,
+            phi_var: 0.0,
         },
     );
     (cfg, surrogate, objective, start)

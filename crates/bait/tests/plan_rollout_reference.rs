@@ -11,7 +11,7 @@
 
 use bait::config::Config;
 use bait::filter::Posterior;
-use bait::plan::{HumanPredictor, Rollouts, Surrogate, SurrogateState};
+use bait::plan::{HumanPredictor, Latent, Rollouts, Surrogate, SurrogateState};
 use bait::sim::{Control, JointState, VehicleParams, VehicleState};
 use proptest::prelude::*;
 
@@ -123,7 +123,7 @@ fn reference_rollout(
         // I_int with the library's hypot.
         let d = (after.robot.x - after.human.x).hypot(after.robot.y - after.human.y);
         let interacting = d < sur.world().d_interact && after.robot.x > after.human.x;
-        let (phi, b_y, z) = sur.latent_step(&s, &after, interacting);
+        let Latent { phi, phi_var, b_y, z } = sur.latent_step(&s, &after, interacting);
         out.push(ReferenceStep {
             state: after,
             human,
@@ -137,6 +137,7 @@ fn reference_rollout(
             phi,
             z,
             b_y,
+            phi_var,
         };
     }
     out
@@ -166,11 +167,12 @@ proptest! {
         phi in 0.01f64..0.99,
         z in (0.0f64..2.0, 0.0f64..2.0),
         b_y in 0.0f64..1.0,
+        phi_var in 0.0f64..0.1,
         seq in prop::collection::vec((-0.7f64..0.7, -0.7f64..0.7), 24),
     ) {
         let cfg = Config::default();
-        let sur = Surrogate::new(&cfg.world, &cfg.human, &cfg.planner, HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta });
-        let posterior = Posterior { phi, z: [z.0, z.1, 1.0, 1.0, 0.1], b_y };
+        let sur = Surrogate::new(&cfg.world, &cfg.human, &cfg.filter, &cfg.planner, HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta });
+        let posterior = Posterior { phi, z: [z.0, z.1, 1.0, 1.0, 0.1], b_y, phi_var };
         let start = sur.start(&JointState { robot, human }, Control::new(held.0, held.1), &posterior);
         let (k, h) = (4, 6);
         let mut ro = Rollouts::new(k, h);

@@ -1,7 +1,7 @@
 //! The deterministic surrogate (paper §IV-B) propagates the posterior exactly by the
 //! equations: expected Boltzmann human action on the held robot action, the joint physics
-//! step, eq. belief_proxy for b_y and φ̂, noise-free eq. z_ou for ẑ — and the cost terms read
-//! what it produced.
+//! step, eq. belief_proxy for b_y, the filter's φ kernel and geometric channel on φ̂ and Var φ,
+//! noise-free eq. z_ou for ẑ — and the cost terms read what it produced.
 
 use bait::filter::Posterior;
 use bait::human::features::FeatureTable;
@@ -32,6 +32,7 @@ fn surrogate_rollout_matches_the_equations_step_by_step() {
     let surrogate = Surrogate::new(
         &cfg.world,
         &cfg.human,
+        &cfg.filter,
         &cfg.planner,
         HumanPredictor::ExpectedBoltzmann { eta: h.eta },
     );
@@ -43,8 +44,10 @@ fn surrogate_rollout_matches_the_equations_step_by_step() {
         phi: 0.35,
         z: [0.5, 0.8, h.z_fixed[0], h.z_fixed[1], h.z_fixed[2]],
         b_y: 0.6,
+        phi_var: 0.02,
     };
     let start = surrogate.start(&s0, held0, &posterior);
+    let f = &cfg.filter;
 
     let seq = sequence();
     let mut ro = Rollouts::new(1, seq.len());
@@ -55,20 +58,32 @@ fn surrogate_rollout_matches_the_equations_step_by_step() {
 
     // By hand.
     let (mut s, mut held, mut phi, mut b_y, mut z) = (s0, held0, posterior.phi, posterior.b_y, posterior.z);
+    let mut var = posterior.phi_var;
     for (t, &a) in seq.iter().enumerate() {
         // (i) expected Boltzmann action under ẑ^t, the human seeing a_R^{t−1}.
         let tab = FeatureTable::from_rows(&features.table(&s, held));
         let a_h = expected_action(&tab, features.actions(), &z, h.eta);
         // (ii) joint physics step.
         let next = world.propagate(&s, a, a_h);
-        // (iii) y^t, eq. belief_proxy for b_y and φ̂ (inside the zone), noise-free eq. z_ou.
+        // (iii) the moments of the mixture-Beta kernel (every step); y^t, eq. belief_proxy for
+        // b_y and the geometric channel's Gaussian update of φ̂ and Var φ (inside the zone);
+        // noise-free eq. z_ou.
+        let eps = f.reset_prob;
+        let second = var + phi * phi;
+        let spread = (phi - second) / (f.kappa + 1.0);
+        let reset_second = (f.reset_shape + 1.0) / (2.0 * (2.0 * f.reset_shape + 1.0));
+        phi = (1.0 - eps) * phi + eps * 0.5;
+        var = (1.0 - eps) * (spread + second) + eps * reset_second - phi * phi;
         if world.interacting(&next) {
             let g = next.lateral_gap();
             let gdot = (g - s.lateral_gap()) / cfg.world.dt;
             let y = sigmoid(h.yield_k_gap * (g - h.yield_gap0) + h.yield_k_rate * gdot);
             b_y = (1.0 - h.alpha_phi) * b_y + h.alpha_phi * y;
-            phi = clamp_phi((1.0 - h.alpha_phi) * phi + h.alpha_phi * y);
+            let gain = var / (var + f.t_phi * f.geo_sigma * f.geo_sigma);
+            phi += gain * (b_y - phi);
+            var *= 1.0 - gain;
         }
+        phi = clamp_phi(phi);
         let zz = ou_step(
             [z[0], z[1]],
             z_target(phi, h.z_cons, h.z_aggr),
@@ -122,6 +137,7 @@ fn best_responder_plays_the_argmin_of_its_fixed_weights() {
     let surrogate = Surrogate::new(
         &cfg.world,
         &cfg.human,
+        &cfg.filter,
         &cfg.planner,
         HumanPredictor::BestResponse { z },
     );
@@ -134,6 +150,7 @@ fn best_responder_plays_the_argmin_of_its_fixed_weights() {
             phi: 0.5,
             z,
             b_y: 0.5,
+            phi_var: 0.0,
         },
     );
     let seq = sequence();
@@ -159,6 +176,7 @@ fn extreme_posteriors_give_finite_costs_and_bounded_controls() {
             let surrogate = Surrogate::new(
                 &cfg.world,
                 &cfg.human,
+                &cfg.filter,
                 &cfg.planner,
                 HumanPredictor::ExpectedBoltzmann { eta: h.eta },
             );
@@ -172,7 +190,12 @@ fn extreme_posteriors_give_finite_costs_and_bounded_controls() {
             let start = surrogate.start(
                 &surrogate.world().reset(),
                 Control::default(),
-                &Posterior { phi, z, b_y: phi },
+                &Posterior {
+                    phi,
+                    z,
+                    b_y: phi,
+                    phi_var: 0.0,
+                },
             );
             let mut rng = bait::rng::stream(1, 2, 3, bait::rng::Purpose::Controller);
             for _ in 0..3 {

@@ -4,7 +4,8 @@ The Rust implementation behind a thin layer; NumPy float64 arrays in and out:
 
 - a joint state is ``[x_R, y_R, theta_R, v_R, x_H, y_H, theta_H, v_H]``;
 - a control is ``[steer, accel]``;
-- a posterior is ``[phi, z_0, z_1, z_2, z_3, z_4, b_y]``.
+- a posterior is ``[phi, z_0, z_1, z_2, z_3, z_4, b_y, phi_var]`` (``phi_var``: the
+  variance of the filter's phi layer, which the planner's surrogate propagates).
 
 Contents:
 
@@ -39,7 +40,7 @@ from ._bait import (
 from ._bait import run as _run
 
 #: The names of a posterior array's entries.
-POSTERIOR_FIELDS = ("phi", "z0", "z1", "z2", "z3", "z4", "b_y")
+POSTERIOR_FIELDS = ("phi", "z0", "z1", "z2", "z3", "z4", "b_y", "phi_var")
 #: The names of a joint state array's entries.
 STATE_FIELDS = ("robot_x", "robot_y", "robot_theta", "robot_v", "human_x", "human_y", "human_theta", "human_v")
 

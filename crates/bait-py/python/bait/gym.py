@@ -8,7 +8,7 @@ closed loop (``bait::session::Session``: its filter and episode bookkeeping run 
   True})`` meets the next simulated subject; ``reset(seed=s)`` starts again from the first
   subject of seed ``s``.
 - **Observation:** both cars' states ``[x_R, y_R, theta_R, v_R, x_H, y_H, theta_H, v_H]``,
-  followed by the filter's posterior ``[phi, z_0..z_4, b_y]`` when ``posterior=True``.
+  followed by the filter's posterior ``[phi, z_0..z_4, b_y, phi_var]`` when ``posterior=True``.
 - **Action:** ``[steer, accel]`` within the robot's bounds (clipped to them).
 - **Reward:** minus the task cost of the step (the planner's task terms scored on the real
   step); ``info["costs"]`` has the named terms, and ``info`` also the lane progress, merge

@@ -118,7 +118,14 @@ impl Bait {
         let predictor = HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta };
         Self {
             mode,
-            planner: Planner::new(&cfg.planner, &cfg.world, &cfg.human, predictor, belief),
+            planner: Planner::new(
+                &cfg.planner,
+                &cfg.world,
+                &cfg.human,
+                &cfg.filter,
+                predictor,
+                belief,
+            ),
             rng,
             arbiter,
         }

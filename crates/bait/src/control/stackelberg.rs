@@ -101,6 +101,7 @@ impl Stackelberg {
             &cfg.planner,
             &cfg.world,
             &cfg.human,
+            &cfg.filter,
             HumanPredictor::BestResponse { z },
             belief,
         );
@@ -156,6 +157,7 @@ impl Controller for Stackelberg {
             phi: b_y,
             z: self.z,
             b_y,
+            phi_var: 0.0,
         };
         self.planner.plan(obs.state, obs.robot_prev, &own, &mut self.rng)
     }
@@ -196,6 +198,7 @@ mod tests {
         let sur = Surrogate::new(
             &cfg.world,
             &cfg.human,
+            &cfg.filter,
             &cfg.planner,
             HumanPredictor::BestResponse { z },
         );
@@ -211,6 +214,7 @@ mod tests {
                 phi: 0.5,
                 z,
                 b_y: 0.5,
+                phi_var: 0.0,
             },
         );
         let mut table = FeatureTable::new(sur.features().n_actions());

@@ -360,7 +360,8 @@ impl HierarchicalFilter {
     }
 
     /// The posterior summary: φ̂ = Σ_i w_φ^(i) φ^(i), ẑ = Σ_i w_φ^(i) Σ_j w_z^(i,j) z^(i,j)
-    /// completed to the full 5-vector with the fixed weights, and b_y.
+    /// completed to the full 5-vector with the fixed weights, b_y, and the φ layer's variance
+    /// Σ_i w_φ^(i) (φ^(i) − φ̂)².
     pub fn posterior(&self) -> Posterior {
         let mut phi = 0.0;
         let mut z = [0.0; 2];
@@ -380,10 +381,15 @@ impl HierarchicalFilter {
             z[0] += wi * s0.iter().sum::<f64>();
             z[1] += wi * s1.iter().sum::<f64>();
         }
+        let phi_var = (0..self.n_phi)
+            .map(|i| self.w_phi[i] * (self.phi[i] - phi) * (self.phi[i] - phi))
+            .sum::<f64>()
+            .clamp(0.0, 0.25);
         Posterior {
             phi,
             z: full_z(z, self.strategy.z_fixed),
             b_y: self.b_y,
+            phi_var,
         }
     }
 

@@ -2,6 +2,8 @@
 //!
 //! - [`HierarchicalFilter`]: the belief B^t (eq. pf_state) with its predict / update /
 //!   resample steps; [`HierarchicalFilter::posterior`] gives the [`Posterior`] summary;
+//! - [`PhiMomentModel`]: the φ layer's mean and variance under the filter's own kernel and
+//!   geometric channel, without particles (what the planner's surrogate propagates);
 //! - [`TrajectoryPredictor`]: the deterministic surrogate prediction of the human trajectory
 //!   used for the ADE / FDE metrics;
 //! - [`resample`]: systematic, stratified and multinomial resampling as pure functions;
@@ -9,11 +11,13 @@
 
 mod hierarchical;
 mod likelihood;
+mod moments;
 mod predict;
 pub mod resample;
 pub mod weights;
 
 pub use hierarchical::{FilterError, HierarchicalFilter, UpdateDiagnostics};
+pub use moments::{PhiMomentModel, PhiMoments};
 pub use predict::TrajectoryPredictor;
 
 use crate::validate::{Checker, ConfigError};
@@ -28,6 +32,9 @@ pub struct Posterior {
     pub z: [f64; 5],
     /// The robot's geometric yield belief b_y (eq. belief_proxy).
     pub b_y: f64,
+    /// Var\[φ\], the spread of the φ layer (the second of the moments the planner's surrogate
+    /// propagates, [`PhiMoments`]).
+    pub phi_var: f64,
 }
 
 /// Parameters of the hierarchical filter.

@@ -96,6 +96,7 @@ mod tests {
             phi: 0.8,
             z: [0.3, 0.9, 1.0, 1.0, 0.1],
             b_y: 0.5,
+            phi_var: 0.0,
         };
         let start = fm.world().reset();
         let held = Control::new(0.0, 0.1);
@@ -127,6 +128,7 @@ mod tests {
             phi: 0.5,
             z: [0.6, 0.75, 1.0, 1.0, 0.1],
             b_y: 0.5,
+            phi_var: 0.0,
         };
         let start = fm.world().reset();
         let held = Control::new(0.1, 0.0);
@@ -138,6 +140,7 @@ mod tests {
             phi: f64::NAN,
             z: [f64::NAN; 5],
             b_y: 0.5,
+            phi_var: 0.0,
         };
         predictor.predict(&fm, &human, &bad, &start, held, &[]);
         assert!(TrajectoryPredictor::new(fm.n_actions(), 0)

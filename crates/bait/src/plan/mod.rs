@@ -25,9 +25,9 @@ pub use cost::{
 };
 pub use mppi::{Mppi, PlanDiagnostics};
 pub use rollout::{Rollouts, WorkerTables};
-pub use surrogate::{HumanPredictor, RobotAction, Surrogate, SurrogateState};
+pub use surrogate::{HumanPredictor, Latent, RobotAction, Surrogate, SurrogateBelief, SurrogateState};
 
-use crate::filter::Posterior;
+use crate::filter::{FilterConfig, Posterior};
 use crate::human::HumanModelConfig;
 use crate::sim::WorldConfig;
 use crate::sim::{Control, JointState};
@@ -191,6 +191,10 @@ pub struct PlannerConfig {
     /// The surrogate moves b_y and φ̂ (eq. belief_proxy) only on steps whose state satisfies
     /// I_int, as the simulated human and the filter's geometric channel do *\[ours\]*.
     pub gate_latent_by_interaction: bool,
+    /// How the surrogate moves φ̂ over the horizon: `moments` (the filter's φ kernel and
+    /// geometric channel on the posterior's mean and variance) or `moving-average` (eq.
+    /// belief_proxy toward y, as b_y) *\[ours; docs/model.md §7.1.3\]*.
+    pub surrogate_belief: SurrogateBelief,
     /// Roll the K sequences out in parallel on the rayon pool when K is at least this
     /// (0: always sequentially). Results are identical either way.
     pub parallel_min_samples: usize,
@@ -221,6 +225,7 @@ impl Default for PlannerConfig {
             keep_nominal_sample: true,
             safe_nominal: true,
             gate_latent_by_interaction: true,
+            surrogate_belief: SurrogateBelief::Moments,
             parallel_min_samples: 1000,
             influence: BeliefWeights { w_e: 0.8, w_d: 0.2 },
             trust: BeliefWeights { w_e: 0.9, w_d: 0.1 },
@@ -281,10 +286,11 @@ impl Planner {
         planner: &PlannerConfig,
         world: &WorldConfig,
         human: &HumanModelConfig,
+        filter: &FilterConfig,
         predictor: HumanPredictor,
         belief: Vec<BeliefTerm>,
     ) -> Self {
-        let surrogate = Surrogate::new(world, human, planner, predictor);
+        let surrogate = Surrogate::new(world, human, filter, planner, predictor);
         let objective = Objective::new(planner, surrogate.world(), belief);
         let mppi = Mppi::new(planner, &surrogate, &objective);
         Self {
@@ -316,10 +322,11 @@ impl Planner {
     ///     &cfg.planner,
     ///     &cfg.world,
     ///     &cfg.human,
+    ///     &cfg.filter,
     ///     HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta },
     ///     BeliefTerm::arbitrated(&cfg.planner, 1.0), // β = 1: pure influence
     /// );
-    /// let posterior = Posterior { phi: 0.8, z: [0.84, 0.6, 1.0, 1.0, 0.1], b_y: 0.8 };
+    /// let posterior = Posterior { phi: 0.8, z: [0.84, 0.6, 1.0, 1.0, 0.1], b_y: 0.8, phi_var: 0.01 };
     /// let state = World::new(&cfg.world).reset();
     /// let mut rng = stream(0, 0, 1, Purpose::Controller);
     /// let a = planner.plan(&state, Control::default(), &posterior, &mut rng);

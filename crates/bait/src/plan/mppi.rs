@@ -411,6 +411,7 @@ mod tests {
         let sur = Surrogate::new(
             &cfg.world,
             &cfg.human,
+            &cfg.filter,
             &cfg.planner,
             super::super::HumanPredictor::ExpectedBoltzmann { eta: 10.0 },
         );

@@ -47,6 +47,7 @@ impl Rollouts {
                 phi: 0.5,
                 z: [0.0; 5],
                 b_y: 0.5,
+                phi_var: 0.0,
             },
             actions: vec![Control::default(); n],
             human_actions: vec![Control::default(); n],
@@ -347,6 +348,7 @@ mod tests {
         let surrogate = Surrogate::new(
             &cfg.world,
             &cfg.human,
+            &cfg.filter,
             &cfg.planner,
             HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta },
         );
@@ -354,6 +356,7 @@ mod tests {
             phi: 0.4,
             z: [0.6, 0.75, 1.0, 1.0, 0.1],
             b_y: 0.6,
+            phi_var: 0.0,
         };
         let start = surrogate.start(&surrogate.world().reset(), Control::default(), &posterior);
         let (k, h) = (64, 5);

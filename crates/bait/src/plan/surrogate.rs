@@ -1,7 +1,8 @@
 //! The deterministic surrogate of paper §IV-B: a noise-free forward model of the posterior
 //! moments that every MPPI rollout follows.
 //!
-//! A rollout starts from the filter's posterior (φ̂, ẑ, b_y) and the current physical state.
+//! A rollout starts from the filter's posterior (φ̂, Var[φ], ẑ, b_y) and the current physical
+//! state.
 //! At each horizon step k it
 //!
 //! 1. predicts the human action — for BAIT the *expected* action of the Boltzmann policy
@@ -14,15 +15,23 @@
 //!    first; Sadigh et al. 2016);
 //! 2. advances both cars with the joint physics step ([`World::propagate`], eq. momdp f_p);
 //! 3. reads the yield target y^k = σ(k_g(g − g₀) + k_c·ġ) from the predicted lateral gap g and
-//!    its rate, moves b_y by eq. belief_proxy and φ̂ by the same moving average, and moves ẑ by
-//!    the noise-free step of eq. z_ou toward z_tgt(φ̂^{k+1}).
+//!    its rate, moves b_y by eq. belief_proxy, moves φ̂ as the filter would (below), and moves ẑ
+//!    by the noise-free step of eq. z_ou toward z_tgt(φ̂^{k+1}).
+//!
+//! How φ̂ moves is [`SurrogateBelief`] (`planner.surrogate_belief`):
+//! - `moments` (default): the φ layer's mean and variance go through the filter's own
+//!   prediction kernel and the geometric channel of eq. phi_weight_update fused with the new
+//!   b_y ([`PhiMomentModel`]): φ̂ follows b_y by the gain Var/(Var + T_φσ²) *\[ours; docs/model.md
+//!   §7.1.3\]*;
+//! - `moving-average`: φ̂ takes the moving average of eq. belief_proxy toward y^k, like b_y.
 //!
 //! With [`PlannerConfig::gate_latent_by_interaction`](super::PlannerConfig) (default on) step 3
-//! moves b_y and φ̂ only when I_int holds on s^{k+1}, the way the simulated human updates φ^GT
-//! and the filter fuses the geometric channel *\[ours\]*. ẑ always relaxes toward z_tgt(φ̂).
+//! moves b_y and fuses it into φ̂ only when I_int holds on s^{k+1}, the way the simulated human
+//! updates φ^GT and the filter fuses the geometric channel *\[ours\]*; the prediction kernel
+//! acts on every step, as in the filter. ẑ always relaxes toward z_tgt(φ̂).
 
 use super::PlannerConfig;
-use crate::filter::Posterior;
+use crate::filter::{FilterConfig, PhiMomentModel, PhiMoments, Posterior};
 use crate::human::features::{FeatureModel, FeatureTable, N_FEATURES};
 use crate::human::latent::StrategyModel;
 use crate::human::latent::{clamp_phi, ou_step, YieldProxy};
@@ -31,6 +40,7 @@ use crate::human::HumanModelConfig;
 use crate::sim::vehicle::PreparedControl;
 use crate::sim::WorldConfig;
 use crate::sim::{Control, JointState, VehicleState, World};
+use serde::{Deserialize, Serialize};
 
 /// How a rollout predicts the human's action.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -63,6 +73,32 @@ pub struct SurrogateState {
     pub z: [f64; N_FEATURES],
     /// Geometric yield belief b_y^k.
     pub b_y: f64,
+    /// Var\[φ\]^k (moved only under [`SurrogateBelief::Moments`]).
+    pub phi_var: f64,
+}
+
+/// How the surrogate moves φ̂ over the horizon (`planner.surrogate_belief`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SurrogateBelief {
+    /// The φ layer's mean and variance through the filter's prediction kernel and its
+    /// geometric channel fused with the predicted b_y ([`PhiMomentModel`]).
+    Moments,
+    /// The moving average of eq. belief_proxy toward y^k, the same step as b_y's.
+    MovingAverage,
+}
+
+/// The latent part of a surrogate state after one step (iii).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Latent {
+    /// φ̂^{k+1}.
+    pub phi: f64,
+    /// Var\[φ\]^{k+1}.
+    pub phi_var: f64,
+    /// b_y^{k+1}.
+    pub b_y: f64,
+    /// ẑ^{k+1}.
+    pub z: [f64; N_FEATURES],
 }
 
 /// What one surrogate step produced.
@@ -84,6 +120,8 @@ pub struct Surrogate {
     proxy: YieldProxy,
     strategy: StrategyModel,
     gate_latent: bool,
+    belief: SurrogateBelief,
+    moments: PhiMomentModel,
 }
 
 impl Surrogate {
@@ -91,6 +129,7 @@ impl Surrogate {
     pub fn new(
         world: &WorldConfig,
         human: &HumanModelConfig,
+        filter: &FilterConfig,
         planner: &PlannerConfig,
         predictor: HumanPredictor,
     ) -> Self {
@@ -102,6 +141,8 @@ impl Surrogate {
             proxy: YieldProxy::from_config(h),
             strategy: StrategyModel::from_config(h),
             gate_latent: planner.gate_latent_by_interaction,
+            belief: planner.surrogate_belief,
+            moments: PhiMomentModel::new(filter),
         }
     }
 
@@ -127,7 +168,8 @@ impl Surrogate {
 
     /// The rollout start from the current state, the robot's previous action and the
     /// posterior. Non-finite or out-of-range moments are repaired so a rollout never sees a
-    /// NaN: φ̂ is clamped into (0, 1), b_y into [0, 1], a non-finite ẑ becomes z_tgt(φ̂).
+    /// NaN: φ̂ is clamped into (0, 1), b_y into [0, 1], Var[φ] into [0, 1/4] (0 when not
+    /// finite), a non-finite ẑ becomes z_tgt(φ̂).
     pub fn start(&self, state: &JointState, robot_prev: Control, posterior: &Posterior) -> SurrogateState {
         let phi = clamp_phi(posterior.phi);
         let b_y = if posterior.b_y.is_finite() {
@@ -140,12 +182,18 @@ impl Surrogate {
         } else {
             full_z(self.strategy.target(phi), self.strategy.z_fixed)
         };
+        let phi_var = if posterior.phi_var.is_finite() {
+            posterior.phi_var.clamp(0.0, 0.25)
+        } else {
+            0.0
+        };
         SurrogateState {
             state: *state,
             held: robot_prev,
             phi,
             z,
             b_y,
+            phi_var,
         }
     }
 
@@ -261,16 +309,43 @@ impl Surrogate {
         human
     }
 
-    /// The latent update of step (iii) from the geometry `before → after`: y^k, then b_y and
-    /// φ̂ by eq. belief_proxy (if not gated off), then ẑ by noise-free eq. z_ou.
+    /// The latent update of step (iii) from the geometry `before → after`: y^k, then b_y by
+    /// eq. belief_proxy and φ̂ as [`SurrogateBelief`] says (the geometric parts only if not
+    /// gated off), then ẑ by noise-free eq. z_ou.
     #[inline]
-    pub fn latent_step(
-        &self,
-        s: &SurrogateState,
-        after: &JointState,
-        interacting: bool,
-    ) -> (f64, f64, [f64; N_FEATURES]) {
+    pub fn latent_step(&self, s: &SurrogateState, after: &JointState, interacting: bool) -> Latent {
         self.latent_steps(&[*s], &[*after], &[interacting])[0]
+    }
+
+    /// φ̂ and Var[φ] after one step, with `b_y` the yield belief after it (`fuse`: the
+    /// geometric channel is open).
+    #[inline(always)]
+    fn belief_step(&self, s: &SurrogateState, y: f64, b_y: f64, fuse: bool) -> PhiMoments {
+        match self.belief {
+            SurrogateBelief::Moments => {
+                let predicted = self.moments.predict(PhiMoments {
+                    mean: s.phi,
+                    var: s.phi_var,
+                });
+                let m = if fuse {
+                    self.moments.fuse(predicted, b_y)
+                } else {
+                    predicted
+                };
+                PhiMoments {
+                    mean: clamp_phi(m.mean),
+                    var: m.var,
+                }
+            }
+            SurrogateBelief::MovingAverage => PhiMoments {
+                mean: if fuse {
+                    clamp_phi(self.proxy.smooth(s.phi, y))
+                } else {
+                    s.phi
+                },
+                var: s.phi_var,
+            },
+        }
     }
 
     /// [`Surrogate::latent_step`] of L rollouts side by side, bit for bit the result rollout by
@@ -281,21 +356,23 @@ impl Surrogate {
         s: &[SurrogateState; L],
         after: &[JointState; L],
         interacting: &[bool; L],
-    ) -> [(f64, f64, [f64; N_FEATURES]); L] {
+    ) -> [Latent; L] {
         let dt = self.world().dt;
         let mut y = [0.0; L];
         for ((y, s), after) in y.iter_mut().zip(s).zip(after) {
             *y = self.proxy.observe(&s.state, after, dt);
         }
         std::array::from_fn(|i| {
-            let (mut phi, mut b_y) = (s[i].phi, s[i].b_y);
-            if interacting[i] || !self.gate_latent {
-                b_y = self.proxy.smooth(b_y, y[i]);
-                phi = clamp_phi(self.proxy.smooth(phi, y[i]));
-            }
+            let fuse = interacting[i] || !self.gate_latent;
+            let b_y = if fuse {
+                self.proxy.smooth(s[i].b_y, y[i])
+            } else {
+                s[i].b_y
+            };
+            let phi = self.belief_step(&s[i], y[i], b_y, fuse);
             let adapted = ou_step(
                 [s[i].z[0], s[i].z[1]],
-                self.strategy.target(phi),
+                self.strategy.target(phi.mean),
                 self.strategy.alpha_ou,
                 0.0,
                 [0.0, 0.0],
@@ -303,7 +380,12 @@ impl Surrogate {
             let mut z = s[i].z;
             z[0] = adapted[0];
             z[1] = adapted[1];
-            (phi, b_y, z)
+            Latent {
+                phi: phi.mean,
+                phi_var: phi.var,
+                b_y,
+                z,
+            }
         })
     }
 
@@ -356,7 +438,7 @@ impl Surrogate {
         let interacting = after.map(|after| world.interacting(&after));
         let latent = self.latent_steps(s, &after, &interacting);
         std::array::from_fn(|i| {
-            let (phi, b_y, z) = latent[i];
+            let Latent { phi, phi_var, b_y, z } = latent[i];
             SurrogateStep {
                 next: SurrogateState {
                     state: after[i],
@@ -364,6 +446,7 @@ impl Surrogate {
                     phi,
                     z,
                     b_y,
+                    phi_var,
                 },
                 human: human[i],
                 interacting: interacting[i],
@@ -386,47 +469,84 @@ pub struct RobotAction {
 mod tests {
     use super::*;
     use crate::human::latent::sigmoid;
+    use crate::Config;
 
-    fn surrogate() -> (crate::Config, Surrogate) {
-        use crate::Config;
+    fn surrogate() -> (Config, Surrogate) {
         let cfg = Config::default();
         let s = Surrogate::new(
             &cfg.world,
             &cfg.human,
+            &cfg.filter,
             &cfg.planner,
             HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta },
         );
         (cfg, s)
     }
 
-    #[test]
-    fn latent_step_follows_belief_proxy_and_noise_free_ou() {
-        let (cfg, sur) = surrogate();
+    /// A state merging at ġ = −1 m/s from a gap of 8 m, its end state, and its yield target.
+    fn merging_step(cfg: &Config, sur: &Surrogate) -> (SurrogateState, JointState, f64) {
         let h = &cfg.human;
         let mut before = sur.world().reset();
         before.robot.y = 8.0;
         let mut after = before;
-        after.robot.y = 7.0; // gap 8 → 7: ġ = −1 m/s
+        after.robot.y = 7.0;
         let s = SurrogateState {
             state: before,
             held: Control::default(),
             phi: 0.3,
             z: [0.4, 0.9, 1.0, 1.0, 0.1],
             b_y: 0.6,
+            phi_var: 0.02,
         };
-        let (phi, b_y, z) = sur.latent_step(&s, &after, true);
         let y = sigmoid(h.yield_k_gap * (7.0 - h.yield_gap0) + h.yield_k_rate * (7.0 - 8.0) / 1.0);
-        assert!((b_y - (0.75 * 0.6 + 0.25 * y)).abs() < 1e-15);
-        assert!((phi - (0.75 * 0.3 + 0.25 * y)).abs() < 1e-15);
-        let tgt = crate::human::latent::z_target(phi, h.z_cons, h.z_aggr);
-        assert!((z[0] - (0.4 + 0.5 * (tgt[0] - 0.4))).abs() < 1e-15);
-        assert!((z[1] - (0.9 + 0.5 * (tgt[1] - 0.9))).abs() < 1e-15);
-        assert_eq!(&z[2..], &[1.0, 1.0, 0.1]);
-        // Outside the interaction zone b_y and φ̂ hold; ẑ still relaxes.
-        let (phi2, b2, z2) = sur.latent_step(&s, &after, false);
-        assert_eq!((phi2, b2), (0.3, 0.6));
-        let tgt = crate::human::latent::z_target(0.3, h.z_cons, h.z_aggr);
-        assert!((z2[0] - (0.4 + 0.5 * (tgt[0] - 0.4))).abs() < 1e-15);
+        (s, after, y)
+    }
+
+    #[test]
+    fn latent_step_moves_the_moments_as_the_filter_would_and_z_by_noise_free_ou() {
+        let (cfg, sur) = surrogate();
+        assert_eq!(cfg.planner.surrogate_belief, SurrogateBelief::Moments);
+        let h = &cfg.human;
+        let (s, after, y) = merging_step(&cfg, &sur);
+        let model = PhiMomentModel::new(&cfg.filter);
+        let next = sur.latent_step(&s, &after, true);
+        assert!((next.b_y - (0.75 * 0.6 + 0.25 * y)).abs() < 1e-15);
+        let predicted = model.predict(PhiMoments { mean: 0.3, var: 0.02 });
+        let fused = model.fuse(predicted, next.b_y);
+        assert_eq!((next.phi, next.phi_var), (fused.mean, fused.var));
+        // φ̂ moves part of the way toward b_y.
+        assert!(next.phi > 0.3 && next.phi < next.b_y);
+        let tgt = crate::human::latent::z_target(next.phi, h.z_cons, h.z_aggr);
+        assert!((next.z[0] - (0.4 + 0.5 * (tgt[0] - 0.4))).abs() < 1e-15);
+        assert!((next.z[1] - (0.9 + 0.5 * (tgt[1] - 0.9))).abs() < 1e-15);
+        assert_eq!(&next.z[2..], &[1.0, 1.0, 0.1]);
+        // Outside the interaction zone b_y holds and φ̂ only takes the kernel's step; ẑ still
+        // relaxes.
+        let held = sur.latent_step(&s, &after, false);
+        assert_eq!(held.b_y, 0.6);
+        assert_eq!((held.phi, held.phi_var), (predicted.mean, predicted.var));
+        let tgt = crate::human::latent::z_target(held.phi, h.z_cons, h.z_aggr);
+        assert!((held.z[0] - (0.4 + 0.5 * (tgt[0] - 0.4))).abs() < 1e-15);
+    }
+
+    #[test]
+    fn latent_step_as_a_moving_average_moves_phi_like_b_y() {
+        let mut cfg = Config::default();
+        cfg.planner.surrogate_belief = SurrogateBelief::MovingAverage;
+        let sur = Surrogate::new(
+            &cfg.world,
+            &cfg.human,
+            &cfg.filter,
+            &cfg.planner,
+            HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta },
+        );
+        let (s, after, y) = merging_step(&cfg, &sur);
+        let next = sur.latent_step(&s, &after, true);
+        assert!((next.b_y - (0.75 * 0.6 + 0.25 * y)).abs() < 1e-15);
+        assert!((next.phi - (0.75 * 0.3 + 0.25 * y)).abs() < 1e-15);
+        assert_eq!(next.phi_var, 0.02);
+        let held = sur.latent_step(&s, &after, false);
+        assert_eq!((held.phi, held.b_y), (0.3, 0.6));
     }
 
     #[test]
@@ -437,10 +557,15 @@ mod tests {
             phi: f64::NAN,
             z: [f64::NAN; 5],
             b_y: 7.0,
+            phi_var: 0.0,
         };
         let st = sur.start(&s0, Control::default(), &p);
         assert!(st.phi > 0.0 && st.phi < 1.0);
         assert_eq!(st.b_y, 1.0);
+        for (bad, repaired) in [(f64::NAN, 0.0), (-1.0, 0.0), (3.0, 0.25)] {
+            let st = sur.start(&s0, Control::default(), &Posterior { phi_var: bad, ..p });
+            assert_eq!(st.phi_var, repaired);
+        }
         assert!(st.z.iter().all(|v| v.is_finite()));
     }
 }

@@ -457,6 +457,7 @@ mod tests {
         let sur = Surrogate::new(
             &cfg.world,
             &cfg.human,
+            &cfg.filter,
             &cfg.planner,
             HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta },
         );
@@ -477,6 +478,7 @@ mod tests {
             phi: 0.4,
             z: [0.6, 0.75, 1.0, 1.0, 0.1],
             b_y: 0.6,
+            phi_var: 0.0,
         };
         let start = sur.start(&state, Control::default(), &posterior);
         // Not a multiple of the 8 rollouts scored side by side: the last block is partial.
