@@ -471,15 +471,20 @@ mod tests {
     use crate::human::latent::sigmoid;
     use crate::Config;
 
-    fn surrogate() -> (Config, Surrogate) {
-        let cfg = Config::default();
-        let s = Surrogate::new(
+    /// The BAIT surrogate of a configuration.
+    fn surrogate_of(cfg: &Config) -> Surrogate {
+        Surrogate::new(
             &cfg.world,
             &cfg.human,
             &cfg.filter,
             &cfg.planner,
             HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta },
-        );
+        )
+    }
+
+    fn surrogate() -> (Config, Surrogate) {
+        let cfg = Config::default();
+        let s = surrogate_of(&cfg);
         (cfg, s)
     }
 
@@ -533,13 +538,7 @@ mod tests {
     fn latent_step_as_a_moving_average_moves_phi_like_b_y() {
         let mut cfg = Config::default();
         cfg.planner.surrogate_belief = SurrogateBelief::MovingAverage;
-        let sur = Surrogate::new(
-            &cfg.world,
-            &cfg.human,
-            &cfg.filter,
-            &cfg.planner,
-            HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta },
-        );
+        let sur = surrogate_of(&cfg);
         let (s, after, y) = merging_step(&cfg, &sur);
         let next = sur.latent_step(&s, &after, true);
         assert!((next.b_y - (0.75 * 0.6 + 0.25 * y)).abs() < 1e-15);
