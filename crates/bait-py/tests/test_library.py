@@ -69,16 +69,19 @@ def test_the_filter_hears_a_transition_and_refuses_a_bad_one(small):
     world = bait.World(small)
     f = bait.Filter(small, seed=1)
     prior = f.posterior()
-    assert prior.shape == (7,)
+    assert prior.shape == (8,)
     s0 = world.reset()
     robot, human = np.array([0.0, 0.3]), world.human_actions()[3]
     s1 = world.propagate(s0, robot, human)
     post = f.update(s0, np.zeros(2), robot, 3, s1)
-    assert post.shape == (7,) and 0 < post[0] < 1
+    assert post.shape == (8,) and 0 < post[0] < 1
     assert not np.array_equal(post, prior)
     w = f.phi_weights()
     assert w.shape == f.phi_particles().shape == (small.filter.n_phi,)
     assert abs(w.sum() - 1) < 1e-9
+    # The last entry is the phi layer's variance around phi-hat.
+    spread = np.sum(w * (f.phi_particles() - post[0]) ** 2)
+    assert post[7] > 0 and abs(post[7] - spread) < 1e-12
     with pytest.raises(ValueError, match="outside the grid"):
         f.update(s0, np.zeros(2), robot, 999, s1)
     bad = s1.copy()
