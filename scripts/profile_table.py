@@ -24,7 +24,8 @@ names one:
   counts for the planner even when its stack does not reach the planner's frames (the scores
   run in a rayon job);
 - weights+resampling: `filter/weights.rs`, `filter/resample.rs`, the filter's predict step
-  (Beta kernel, OU noise), Liu-West, MPPI weights and sampling noise;
+  (Beta kernel, OU noise) and its moments in the planner's surrogate (`filter/moments.rs`),
+  Liu-West, MPPI weights and sampling noise;
 - bookkeeping: everything else (runner, records, formatting, allocation, I/O).
 """
 
@@ -45,7 +46,7 @@ KINDS = [
     ("features", ("features.rs", "collision.rs", "feature_")),
     ("physics", ("vehicle.rs", "World::propagate", "world.rs")),
     ("costs", ("plan::cost::",)),
-    ("weights+resampling", ("weights.rs", "resample.rs", "latent.rs", "liu_west", "resample_z", "reweight_z",
+    ("weights+resampling", ("weights.rs", "resample.rs", "latent.rs", "moments.rs", "liu_west", "resample_z", "reweight_z",
                             "HierarchicalFilter::predict", "mppi_weights", "Mppi::sample", "Mppi::update",
                             "rand", "Beta", "StandardNormal")),
 ]
