@@ -65,25 +65,45 @@ fn surrogate_rollout_matches_the_equations_step_by_step() {
         let a_h = expected_action(&tab, features.actions(), &z, h.eta);
         // (ii) joint physics step.
         let next = world.propagate(&s, a, a_h);
-        // (iii) the moments of the mixture-Beta kernel (every step); y^t, eq. belief_proxy for
-        // b_y and the geometric channel's Gaussian update of φ̂ and Var φ (inside the zone);
-        // noise-free eq. z_ou.
+        // (iii) the two components of the mixture-Beta kernel (every step): drift (weight
+        // 1 − ε, mean φ̂, variance Var φ + E[φ(1 − φ)]/(κ + 1)) and reset (ε, 1/2,
+        // 1/(4(2c + 1))); inside the zone y^t, eq. belief_proxy for b_y, and the geometric
+        // channel's Gaussian update of each component, reweighted by N(b_y; m_i, V_i + R);
+        // the mixture collapsed to its mean and variance; noise-free eq. z_ou.
         let eps = f.reset_prob;
-        let second = var + phi * phi;
-        let spread = (phi - second) / (f.kappa + 1.0);
-        let reset_second = (f.reset_shape + 1.0) / (2.0 * (2.0 * f.reset_shape + 1.0));
-        phi = (1.0 - eps) * phi + eps * 0.5;
-        var = (1.0 - eps) * (spread + second) + eps * reset_second - phi * phi;
+        let mut parts = [
+            (1.0 - eps, phi, var + (phi - var - phi * phi) / (f.kappa + 1.0)),
+            (eps, 0.5, 1.0 / (4.0 * (2.0 * f.reset_shape + 1.0))),
+        ];
         if world.interacting(&next) {
             let g = next.lateral_gap();
             let gdot = (g - s.lateral_gap()) / cfg.world.dt;
             let y = sigmoid(h.yield_k_gap * (g - h.yield_gap0) + h.yield_k_rate * gdot);
             b_y = (1.0 - h.alpha_phi) * b_y + h.alpha_phi * y;
-            let gain = var / (var + f.t_phi * f.geo_sigma * f.geo_sigma);
-            phi += gain * (b_y - phi);
-            var *= 1.0 - gain;
+            let r = f.t_phi * f.geo_sigma * f.geo_sigma;
+            for (w, m, v) in &mut parts {
+                let like = (-(b_y - *m).powi(2) / (2.0 * (*v + r))).exp() / (*v + r).sqrt();
+                *w *= like;
+                *m += *v / (*v + r) * (b_y - *m);
+                *v *= r / (*v + r);
+            }
         }
-        phi = clamp_phi(phi);
+        let total = parts[0].0 + parts[1].0;
+        let mean = (parts[0].0 * parts[0].1 + parts[1].0 * parts[1].1) / total;
+        let second = (parts[0].0 * (parts[0].2 + parts[0].1 * parts[0].1)
+            + parts[1].0 * (parts[1].2 + parts[1].1 * parts[1].1))
+            / total;
+        var = second - mean * mean;
+        phi = clamp_phi(mean);
+        let i = ro.idx(0, t);
+        // The sums above run in another order than the surrogate's, so φ̂ agrees to rounding;
+        // ẑ is then checked exactly from the rollout's φ̂.
+        assert!(
+            (ro.phi[i] - phi).abs() < 1e-12,
+            "step {t}: {} vs {phi}",
+            ro.phi[i]
+        );
+        phi = ro.phi[i];
         let zz = ou_step(
             [z[0], z[1]],
             z_target(phi, h.z_cons, h.z_aggr),
@@ -93,16 +113,13 @@ fn surrogate_rollout_matches_the_equations_step_by_step() {
         );
         z = full_z(zz, h.z_fixed);
 
-        let i = ro.idx(0, t);
         assert_eq!(ro.human_actions[i], a_h, "step {t}");
         assert_eq!(ro.states[i], next, "step {t}");
         assert_eq!(ro.interacting[i], world.interacting(&next));
-        assert_eq!(ro.phi[i], phi, "step {t}");
         assert_eq!(ro.b_y[i], b_y, "step {t}");
         assert_eq!(ro.z[i], zz, "step {t}");
         s = next;
         held = a;
-        phi = ro.phi[i];
     }
     assert!(
         ro.interacting.iter().all(|&i| i),

@@ -21,8 +21,8 @@
 //! How φ̂ moves is [`SurrogateBelief`] (`planner.surrogate_belief`):
 //! - `moments` (default): the φ layer's mean and variance go through the filter's own
 //!   prediction kernel and the geometric channel of eq. phi_weight_update fused with the new
-//!   b_y ([`PhiMomentModel`]): φ̂ follows b_y by the gain Var/(Var + T_φσ²) *\[ours; docs/model.md
-//!   §7.1.3\]*;
+//!   b_y ([`PhiMomentModel`]: a Gaussian-sum update of the kernel's two components), so φ̂
+//!   follows b_y at the filter's own gain *\[ours; docs/model.md §7.1.3\]*;
 //! - `moving-average`: φ̂ takes the moving average of eq. belief_proxy toward y^k, like b_y.
 //!
 //! With [`PlannerConfig::gate_latent_by_interaction`](super::PlannerConfig) (default on) step 3
@@ -323,14 +323,14 @@ impl Surrogate {
     fn belief_step(&self, s: &SurrogateState, y: f64, b_y: f64, fuse: bool) -> PhiMoments {
         match self.belief {
             SurrogateBelief::Moments => {
-                let predicted = self.moments.predict(PhiMoments {
+                let start = PhiMoments {
                     mean: s.phi,
                     var: s.phi_var,
-                });
+                };
                 let m = if fuse {
-                    self.moments.fuse(predicted, b_y)
+                    self.moments.predict_and_fuse(start, b_y)
                 } else {
-                    predicted
+                    self.moments.predict(start)
                 };
                 PhiMoments {
                     mean: clamp_phi(m.mean),
@@ -516,8 +516,8 @@ mod tests {
         let model = PhiMomentModel::new(&cfg.filter);
         let next = sur.latent_step(&s, &after, true);
         assert!((next.b_y - (0.75 * 0.6 + 0.25 * y)).abs() < 1e-15);
-        let predicted = model.predict(PhiMoments { mean: 0.3, var: 0.02 });
-        let fused = model.fuse(predicted, next.b_y);
+        let start = PhiMoments { mean: 0.3, var: 0.02 };
+        let (predicted, fused) = (model.predict(start), model.predict_and_fuse(start, next.b_y));
         assert_eq!((next.phi, next.phi_var), (fused.mean, fused.var));
         // φ̂ moves part of the way toward b_y.
         assert!(next.phi > 0.3 && next.phi < next.b_y);
