@@ -271,11 +271,7 @@ impl HierarchicalFilter {
                 ..filter.clone()
             },
             features,
-            kernel: BetaKernel {
-                kappa: filter.kappa,
-                reset_prob: filter.reset_prob,
-                reset_shape: filter.reset_shape,
-            },
+            kernel: filter.phi_kernel(),
             phi_prior: Beta::new(filter.reset_shape, filter.reset_shape).ok(),
             proxy: YieldProxy::from_config(human),
             strategy: StrategyModel::from_config(human),

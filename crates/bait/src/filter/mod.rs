@@ -20,6 +20,7 @@ pub use hierarchical::{FilterError, HierarchicalFilter, UpdateDiagnostics};
 pub use moments::{PhiMomentModel, PhiMoments};
 pub use predict::TrajectoryPredictor;
 
+use crate::human::latent::BetaKernel;
 use crate::validate::{Checker, ConfigError};
 use serde::{Deserialize, Serialize};
 
@@ -106,6 +107,15 @@ impl FilterConfig {
     /// (`parallel_min_particles`).
     pub fn parallel_likelihoods(&self) -> bool {
         crate::runs_in_parallel(self.parallel_min_particles, self.n_phi * self.n_z)
+    }
+
+    /// The φ layer's mixture-Beta prediction kernel (κ, ε, c).
+    pub fn phi_kernel(&self) -> BetaKernel {
+        BetaKernel {
+            kappa: self.kappa,
+            reset_prob: self.reset_prob,
+            reset_shape: self.reset_shape,
+        }
     }
 
     /// Checks every field.

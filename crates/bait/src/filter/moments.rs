@@ -47,11 +47,7 @@ impl PhiMomentModel {
     /// The model of a filter configuration (κ, ε, c, T_φ and the geometric σ).
     pub fn new(filter: &FilterConfig) -> Self {
         Self {
-            kernel: BetaKernel {
-                kappa: filter.kappa,
-                reset_prob: filter.reset_prob,
-                reset_shape: filter.reset_shape,
-            },
+            kernel: filter.phi_kernel(),
             geometric_var: filter.t_phi * filter.geo_sigma * filter.geo_sigma,
         }
     }
@@ -136,16 +132,18 @@ mod tests {
         PhiMomentModel::new(&FilterConfig::default())
     }
 
+    /// The filter's weight factor of the geometric channel, exp(log N(b_y; φ, σ²) / T_φ)
+    /// (eq. phi_weight_update), with the filter's own log-density.
+    fn geometric_weight(cfg: &FilterConfig, b_y: f64, phi: f64) -> f64 {
+        (crate::filter::weights::log_normal_pdf(b_y, phi, cfg.geo_sigma) / cfg.t_phi).exp()
+    }
+
     /// The predicted moments are those of the filter's own kernel: a Monte Carlo of
     /// `BetaKernel::sample` on a spread population agrees to its sampling error.
     #[test]
     fn predicted_moments_match_the_filters_kernel() {
         let cfg = FilterConfig::default();
-        let kernel = BetaKernel {
-            kappa: cfg.kappa,
-            reset_prob: cfg.reset_prob,
-            reset_shape: cfg.reset_shape,
-        };
+        let kernel = cfg.phi_kernel();
         let mut rng = StdRng::seed_from_u64(7);
         let n = 400_000;
         // A population with mean 0.8 and a visible spread: φ = 0.7, 0.8, 0.9 in equal shares.
@@ -180,7 +178,7 @@ mod tests {
                 .iter()
                 .map(|(pi, c)| pi * (-(phi - c.mean).powi(2) / (2.0 * c.var)).exp() / c.var.sqrt())
                 .sum();
-            let lik = (-(b_y - phi).powi(2) / (2.0 * cfg.geo_sigma * cfg.geo_sigma) / cfg.t_phi).exp();
+            let lik = geometric_weight(&cfg, b_y, phi);
             w += prior * lik;
             wm += prior * lik * phi;
             wv += prior * lik * phi * phi;
@@ -197,11 +195,7 @@ mod tests {
     /// gains: the mean move over the mean distance b_y − φ̂.
     fn gains(mean: f64, sd: f64, offset: f64) -> (f64, f64) {
         let cfg = FilterConfig::default();
-        let kernel = BetaKernel {
-            kappa: cfg.kappa,
-            reset_prob: cfg.reset_prob,
-            reset_shape: cfg.reset_shape,
-        };
+        let kernel = cfg.phi_kernel();
         let m = model();
         let mut rng = StdRng::seed_from_u64(11);
         let (mut particles, mut modelled, mut distance) = (0.0, 0.0, 0.0);
@@ -213,10 +207,7 @@ mod tests {
             let v0 = start.iter().map(|p| (p - m0).powi(2)).sum::<f64>() / start.len() as f64;
             let b_y = m0 + offset;
             let next: Vec<f64> = start.iter().map(|&p| kernel.sample(p, &mut rng)).collect();
-            let w: Vec<f64> = next
-                .iter()
-                .map(|p| (-(b_y - p).powi(2) / (2.0 * cfg.geo_sigma * cfg.geo_sigma) / cfg.t_phi).exp())
-                .collect();
+            let w: Vec<f64> = next.iter().map(|&p| geometric_weight(&cfg, b_y, p)).collect();
             let total: f64 = w.iter().sum();
             particles += next.iter().zip(&w).map(|(p, w)| p * w).sum::<f64>() / total - m0;
             modelled += m.predict_and_fuse(PhiMoments { mean: m0, var: v0 }, b_y).mean - m0;
