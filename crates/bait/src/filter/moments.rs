@@ -39,6 +39,10 @@ pub struct PhiMoments {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PhiMomentModel {
     kernel: BetaKernel,
+    /// The reset component Beta(c, c): mean 1/2, variance 1/(4(2c + 1)).
+    reset: PhiMoments,
+    /// ln(1 − ε) and ln ε, the components' log weights.
+    log_weights: [f64; 2],
     /// Variance R = T_φ·σ² of the tempered geometric likelihood.
     geometric_var: f64,
 }
@@ -46,8 +50,14 @@ pub struct PhiMomentModel {
 impl PhiMomentModel {
     /// The model of a filter configuration (κ, ε, c, T_φ and the geometric σ).
     pub fn new(filter: &FilterConfig) -> Self {
+        let kernel = filter.phi_kernel();
         Self {
-            kernel: filter.phi_kernel(),
+            kernel,
+            reset: PhiMoments {
+                mean: 0.5,
+                var: 1.0 / (4.0 * (2.0 * kernel.reset_shape + 1.0)),
+            },
+            log_weights: [(1.0 - kernel.reset_prob).ln(), kernel.reset_prob.ln()],
             geometric_var: filter.t_phi * filter.geo_sigma * filter.geo_sigma,
         }
     }
@@ -55,13 +65,9 @@ impl PhiMomentModel {
     /// The kernel's two components after one prediction step, with their weights 1 − ε and
     /// ε: the drift component Beta(κφ, κ(1 − φ)) and the reset component Beta(c, c).
     fn components(&self, m: PhiMoments) -> [(f64, PhiMoments); 2] {
-        let BetaKernel {
-            kappa,
-            reset_prob: eps,
-            reset_shape: c,
-        } = self.kernel;
+        let eps = self.kernel.reset_prob;
         // E[φ(1 − φ)] = m − V − m² ≥ 0 for any law on [0, 1].
-        let spread = (m.mean - m.var - m.mean * m.mean).max(0.0) / (kappa + 1.0);
+        let spread = (m.mean - m.var - m.mean * m.mean).max(0.0) / (self.kernel.kappa + 1.0);
         [
             (
                 1.0 - eps,
@@ -70,13 +76,7 @@ impl PhiMomentModel {
                     var: m.var + spread,
                 },
             ),
-            (
-                eps,
-                PhiMoments {
-                    mean: 0.5,
-                    var: 1.0 / (4.0 * (2.0 * c + 1.0)),
-                },
-            ),
+            (eps, self.reset),
         ]
     }
 
@@ -89,7 +89,9 @@ impl PhiMomentModel {
     /// belief `b_y` (the Gaussian-sum update of the module docs).
     pub fn predict_and_fuse(&self, m: PhiMoments, b_y: f64) -> PhiMoments {
         let r = self.geometric_var;
-        let fused = self.components(m).map(|(w, c)| {
+        let parts = self.components(m);
+        let fused = std::array::from_fn::<_, 2, _>(|i| {
+            let c = parts[i].1;
             let s = c.var + r;
             let gain = c.var / s;
             let posterior = PhiMoments {
@@ -98,7 +100,7 @@ impl PhiMomentModel {
             };
             // log of w · N(b_y; m_i, V_i + R), up to the common constant.
             let d = b_y - c.mean;
-            (w.ln() - 0.5 * (d * d / s + s.ln()), posterior)
+            (self.log_weights[i] - 0.5 * (d * d / s + s.ln()), posterior)
         });
         let top = fused[0].0.max(fused[1].0);
         collapse(fused.map(|(lw, c)| ((lw - top).exp(), c)))
