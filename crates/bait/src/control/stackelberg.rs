@@ -7,9 +7,10 @@
 //!   action a_R^k of that step ([`HumanPredictor::BestResponse`]; the follower of the
 //!   Stackelberg game, as in Sadigh et al. 2016, per step to the current planned action).
 //!   Task cost and CVaR gate only; the filter is ignored.
-//! - `belief-entropy-stackelberg`: the same plus the belief-entropy reward w_e·(1 − H(φ̂))²
-//!   (as a cost, gated by I_int like C_belief), where φ̂ is the geometric moving average b_y
-//!   *alone*: the controller keeps its own b_y by eq. belief_proxy from the observed geometry
+//! - `belief-entropy-stackelberg`: the same plus the belief-entropy reward, eq. cost_infl's
+//!   shape w_e(1 − H(φ̂))² + w_d·φ̂² with `planner.belief_entropy`'s weights (as a cost, gated
+//!   by I_int like C_belief; the paper's "similar to our influence cost"; docs/model.md
+//!   §7.1.4), where φ̂ is the geometric moving average b_y *alone*: the controller keeps its own b_y by eq. belief_proxy from the observed geometry
 //!   (initialised once per trial, carried across episodes, updated only while I_int holds when
 //!   `gate_latent_by_interaction` is on — the same convention as the surrogate) and the
 //!   rollouts propagate it by eq. belief_proxy. It does not read the filter's posterior
@@ -88,9 +89,7 @@ impl Stackelberg {
         let z = full_z(z_target(sc.phi, h.z_cons, h.z_aggr), h.z_fixed);
         let belief = if entropy_reward {
             vec![BeliefTerm {
-                shape: BeliefShape::Entropy {
-                    w_e: cfg.planner.belief_entropy_w_e,
-                },
+                shape: BeliefShape::EntropyReward(cfg.planner.belief_entropy),
                 source: BeliefSource::YieldBelief,
                 weight: 1.0,
             }]

@@ -205,9 +205,11 @@ pub struct PlannerConfig {
     /// Weights of the transparent-assertive ablation w_e·H(φ̂)² + w_d·φ̂² *[ours: the trust
     /// weights, since the ablation only flips the directional regulariser]*.
     pub transparent_assertive: BeliefWeights,
-    /// Weight w_e of the belief-entropy reward w_e·(1 − H(φ̂))² of the Belief-Entropy
-    /// Stackelberg baseline *\[ours: the influence entropy weight, "similar to eq. cost_infl"\]*.
-    pub belief_entropy_w_e: f64,
+    /// Weights of the Belief-Entropy Stackelberg baseline's belief-entropy reward, eq.
+    /// cost_infl's shape read on b_y: w_e(1 − H(b_y))² + w_d·b_y² *\[ours: the influence
+    /// weights, the paper's "similar to our influence cost"; w_d = 0 leaves the entropy reward
+    /// alone; docs/model.md §7.1.4\]*.
+    pub belief_entropy: BeliefWeights,
     /// The CVaR gate.
     pub cvar: CvarConfig,
     /// The task cost.
@@ -230,7 +232,7 @@ impl Default for PlannerConfig {
             influence: BeliefWeights { w_e: 0.8, w_d: 0.2 },
             trust: BeliefWeights { w_e: 0.9, w_d: 0.1 },
             transparent_assertive: BeliefWeights { w_e: 0.9, w_d: 0.1 },
-            belief_entropy_w_e: 0.8,
+            belief_entropy: BeliefWeights { w_e: 0.8, w_d: 0.2 },
             cvar: CvarConfig::default(),
             task: TaskCostConfig::default(),
         }
@@ -255,7 +257,7 @@ impl PlannerConfig {
         self.trust.validate("planner.trust")?;
         self.transparent_assertive
             .validate("planner.transparent_assertive")?;
-        c.non_negative("belief_entropy_w_e", self.belief_entropy_w_e)?;
+        self.belief_entropy.validate("planner.belief_entropy")?;
         self.cvar.validate()?;
         self.task.validate()
     }

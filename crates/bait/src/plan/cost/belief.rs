@@ -1,6 +1,7 @@
-//! The belief costs of eq. BAIT-adapt (paper §IV-B): eq. cost_infl, eq. cost_tran, the
-//! transparent-assertive ablation and the belief-entropy reward of the Stackelberg baseline,
-//! as [`BeliefTerm`]s gated by I_int.
+//! The belief costs of eq. BAIT-adapt (paper §IV-B): eq. cost_infl, eq. cost_tran and the
+//! transparent-assertive ablation, and the Belief-Entropy Stackelberg baseline's reward (eq.
+//! cost_infl's shape read on b_y, [`BeliefSource::YieldBelief`]), as [`BeliefTerm`]s gated
+//! by I_int.
 
 use super::{CostTerm, StepView};
 use crate::human::latent::entropy_bits;
@@ -24,13 +25,6 @@ pub fn cost_transparent_assertive(phi: f64, w: BeliefWeights) -> f64 {
     BeliefShape::TransparentAssertive(w).value(phi)
 }
 
-/// The belief-entropy reward of the Belief-Entropy Stackelberg baseline, as a cost:
-/// w_e·(1 − H(φ))².
-#[inline]
-pub fn cost_entropy(phi: f64, w_e: f64) -> f64 {
-    BeliefShape::Entropy { w_e }.value(phi)
-}
-
 /// The shape of a belief term.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum BeliefShape {
@@ -40,11 +34,9 @@ pub enum BeliefShape {
     Trust(BeliefWeights),
     /// The transparent-assertive ablation w_e·H² + w_d·φ².
     TransparentAssertive(BeliefWeights),
-    /// The belief-entropy reward w_e·(1 − H)².
-    Entropy {
-        /// Entropy weight w_e.
-        w_e: f64,
-    },
+    /// The Belief-Entropy Stackelberg baseline's reward: eq. cost_infl's shape, but not one of
+    /// eq. BAIT-adapt's arbitrated terms (β leaves it alone).
+    EntropyReward(BeliefWeights),
 }
 
 impl BeliefShape {
@@ -59,10 +51,11 @@ impl BeliefShape {
     #[inline]
     pub fn value_given_entropy(&self, phi: f64, h: f64) -> f64 {
         match *self {
-            BeliefShape::Influence(w) => w.w_e * (1.0 - h).powi(2) + w.w_d * phi * phi,
+            BeliefShape::Influence(w) | BeliefShape::EntropyReward(w) => {
+                w.w_e * (1.0 - h).powi(2) + w.w_d * phi * phi
+            }
             BeliefShape::Trust(w) => w.w_e * h * h + w.w_d * (1.0 - phi).powi(2),
             BeliefShape::TransparentAssertive(w) => w.w_e * h * h + w.w_d * phi * phi,
-            BeliefShape::Entropy { w_e } => w_e * (1.0 - h).powi(2),
         }
     }
 }
@@ -112,7 +105,7 @@ impl CostTerm for BeliefTerm {
             BeliefShape::Influence(_) => "belief.influence",
             BeliefShape::Trust(_) => "belief.trust",
             BeliefShape::TransparentAssertive(_) => "belief.transparent_assertive",
-            BeliefShape::Entropy { .. } => "belief.entropy",
+            BeliefShape::EntropyReward(_) => "belief.entropy",
         }
     }
 
@@ -159,7 +152,6 @@ mod tests {
         assert!((cost_infl(0.5, w(0.8, 0.2)) - 0.2 * 0.25).abs() < 1e-15);
         assert!((cost_trust(0.5, w(0.9, 0.1)) - (0.9 + 0.1 * 0.25)).abs() < 1e-15);
         assert!((cost_transparent_assertive(0.5, w(0.9, 0.1)) - (0.9 + 0.025)).abs() < 1e-15);
-        assert!(cost_entropy(0.5, 0.8).abs() < 1e-15);
         // φ = 0.11: H ≈ 0.499 915 bits.
         let h = entropy_bits(0.11);
         assert!((h - 0.499_915).abs() < 1e-6);
@@ -170,7 +162,6 @@ mod tests {
         assert!(cost_trust(1.0, w(0.9, 0.1)).abs() < 1e-12);
         assert!((cost_trust(0.0, w(0.9, 0.1)) - 0.1).abs() < 1e-12);
         assert!((cost_transparent_assertive(1.0, w(0.9, 0.1)) - 0.1).abs() < 1e-12);
-        assert!((cost_entropy(0.0, 0.8) - 0.8).abs() < 1e-12);
     }
 
     #[test]
@@ -193,13 +184,14 @@ mod tests {
         assert!((total - expect).abs() < 1e-15, "eq. BAIT-adapt");
         view.interacting = false;
         assert_eq!(terms.iter().map(|t| t.cost(&view)).sum::<f64>(), 0.0);
-        // The yield-belief source reads b_y.
+        // The yield-belief source (the Belief-Entropy Stackelberg baseline) reads b_y.
         view.interacting = true;
         let e = BeliefTerm {
-            shape: BeliefShape::Entropy { w_e: 0.8 },
+            shape: BeliefShape::EntropyReward(cfg.belief_entropy),
             source: BeliefSource::YieldBelief,
             weight: 1.0,
         };
-        assert!((e.cost(&view) - cost_entropy(0.9, 0.8)).abs() < 1e-15);
+        assert!((e.cost(&view) - cost_infl(0.9, cfg.belief_entropy)).abs() < 1e-15);
+        assert!((e.cost(&view) - cost_infl(0.3, cfg.belief_entropy)).abs() > 0.1);
     }
 }

@@ -26,9 +26,7 @@ mod gate;
 mod scores;
 mod task;
 
-pub use belief::{
-    cost_entropy, cost_infl, cost_transparent_assertive, cost_trust, BeliefShape, BeliefSource, BeliefTerm,
-};
+pub use belief::{cost_infl, cost_transparent_assertive, cost_trust, BeliefShape, BeliefSource, BeliefTerm};
 pub use gate::{CvarGate, Risk};
 pub use scores::Scores;
 pub use task::{box_clearance, Footprints, TaskTerm};
@@ -448,6 +446,27 @@ mod tests {
         }
     }
 
+    /// eq. BAIT-adapt's β weighs the influence and trust terms only: the Belief-Entropy
+    /// Stackelberg reward has eq. cost_infl's shape but is not arbitrated.
+    #[test]
+    fn beta_leaves_the_entropy_reward_alone() {
+        let cfg = Config::default();
+        let mut belief = BeliefTerm::arbitrated(&cfg.planner, 0.0);
+        belief.push(BeliefTerm {
+            shape: BeliefShape::EntropyReward(cfg.planner.belief_entropy),
+            source: BeliefSource::YieldBelief,
+            weight: 1.0,
+        });
+        let mut objective = Objective::new(&cfg.planner, &World::new(&cfg.world), belief);
+        objective.set_beta(0.75);
+        let weights: Vec<f64> = objective.belief.iter().map(|t| t.weight).collect();
+        assert_eq!(weights, [0.75, 0.25, 1.0]);
+        assert_eq!(
+            objective.term_names()[objective.n_terms() - 3..],
+            ["belief.influence", "belief.trust", "belief.entropy"]
+        );
+    }
+
     /// The scored breakdown (footprints built once per step, entropies cached per step, no
     /// dynamic dispatch for the built-in terms; in parallel or not) is bit for bit what each
     /// term's own [`CostTerm::cost`] gives on the step's view.
@@ -463,7 +482,7 @@ mod tests {
         );
         let mut belief = BeliefTerm::arbitrated(&cfg.planner, 0.3);
         belief.push(BeliefTerm {
-            shape: BeliefShape::Entropy { w_e: 0.8 },
+            shape: BeliefShape::EntropyReward(cfg.planner.belief_entropy),
             source: BeliefSource::YieldBelief,
             weight: 1.0,
         });
