@@ -10,8 +10,9 @@
 //! - `belief-entropy-stackelberg`: the same plus the belief-entropy reward, eq. cost_infl's
 //!   shape w_e(1 − H(φ̂))² + w_d·φ̂² with `planner.belief_entropy`'s weights (as a cost, gated
 //!   by I_int like C_belief; the paper's "similar to our influence cost"; docs/model.md
-//!   §7.1.4), where φ̂ is the geometric moving average b_y *alone*: the controller keeps its own b_y by eq. belief_proxy from the observed geometry
-//!   (initialised once per trial, carried across episodes, updated only while I_int holds when
+//!   §7.1.4), where φ̂ is the geometric moving average b_y *alone*: the controller keeps its
+//!   own b_y by eq. belief_proxy from the observed geometry (initialised once per trial,
+//!   carried across episodes, updated only while I_int holds when
 //!   `gate_latent_by_interaction` is on — the same convention as the surrogate) and the
 //!   rollouts propagate it by eq. belief_proxy. It does not read the filter's posterior
 //!   *\[ours: keeps the baseline independent of the particle filter\]*.
