@@ -183,7 +183,27 @@ mod tests {
     use super::*;
     use crate::human::features::FeatureTable;
     use crate::human::policy::best_response;
-    use crate::plan::Surrogate;
+    use crate::plan::{BeliefWeights, Surrogate};
+
+    /// Only `belief-entropy-stackelberg` carries the belief-entropy reward: eq. cost_infl's
+    /// shape with `planner.belief_entropy`'s weights, read on its own b_y and left alone by β.
+    #[test]
+    fn the_entropy_reward_takes_the_configured_weights_on_b_y() {
+        let mut cfg = Config::default();
+        cfg.planner.belief_entropy = BeliefWeights { w_e: 0.7, w_d: 0.3 };
+        let rng = || crate::rng::stream(0, 0, 0, crate::rng::Purpose::Controller);
+        let plain = Stackelberg::new(&cfg, false, rng());
+        assert!(plain.planner().objective.belief.is_empty());
+        let with_reward = Stackelberg::new(&cfg, true, rng());
+        assert_eq!(
+            with_reward.planner().objective.belief,
+            [BeliefTerm {
+                shape: BeliefShape::EntropyReward(BeliefWeights { w_e: 0.7, w_d: 0.3 }),
+                source: BeliefSource::YieldBelief,
+                weight: 1.0,
+            }]
+        );
+    }
 
     /// The follower of the Stackelberg surrogate best-responds to the action the leader
     /// commits to at the same step, not to the leader's previous action.
