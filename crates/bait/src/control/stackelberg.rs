@@ -186,7 +186,8 @@ mod tests {
     use crate::plan::{BeliefWeights, Surrogate};
 
     /// Only `belief-entropy-stackelberg` carries the belief-entropy reward: eq. cost_infl's
-    /// shape with `planner.belief_entropy`'s weights, read on its own b_y and left alone by β.
+    /// shape with `planner.belief_entropy`'s weights, read on its own b_y (that β leaves it
+    /// alone is `plan::cost`'s `beta_leaves_the_entropy_reward_alone`).
     #[test]
     fn the_entropy_reward_takes_the_configured_weights_on_b_y() {
         let mut cfg = Config::default();
