@@ -36,6 +36,11 @@ pub type FeatureLanes = [[f64; LANES]; N_FEATURES];
 #[derive(Debug, Clone)]
 pub struct FeatureTable {
     blocks: Vec<FeatureLanes>,
+    /// The human cars after the step under each block's actions (what the robot-dependent
+    /// safety lanes are evaluated against), kept so that a table of another robot car for
+    /// the same human state needs only its safety lanes
+    /// ([`FeatureModel::lane_table_safety_after`]).
+    cars: Vec<CarLanes>,
     n_actions: usize,
 }
 
@@ -50,6 +55,7 @@ impl FeatureTable {
     pub fn new(n_actions: usize) -> Self {
         Self {
             blocks: vec![[[0.0; LANES]; N_FEATURES]; n_actions.div_ceil(LANES)],
+            cars: vec![CarLanes::default(); n_actions.div_ceil(LANES)],
             n_actions,
         }
     }
@@ -237,10 +243,51 @@ impl FeatureModel {
     fn lanes_into(
         &self,
         s: &JointState,
-        (robot_next, robot_box): (&VehicleState, &OrientedBox),
+        robot: (&VehicleState, &OrientedBox),
         humans: &CarLanes,
         (steering, n): (&[f64; LANES], usize),
         out: &mut FeatureLanes,
+    ) {
+        self.safety_lanes_into(robot, humans, n, &mut out[SAFETY]);
+        self.robot_free_lanes_into(s, humans, steering, out);
+    }
+
+    /// The features that do not depend on the robot car (progress, lane, heading, steering)
+    /// of the human cars `humans` reached from `s` by the actions whose steering features are
+    /// `steering`, into `out` (its safety lanes untouched).
+    #[inline(always)]
+    fn robot_free_lanes_into(
+        &self,
+        s: &JointState,
+        humans: &CarLanes,
+        steering: &[f64; LANES],
+        out: &mut FeatureLanes,
+    ) {
+        let w = &self.world;
+        let inv = &self.inv;
+        let [progress, _, lane, heading, steer] = out;
+        for (p, x) in progress.iter_mut().zip(&humans.x) {
+            *p = -(x - s.human.x) * inv.progress_scale;
+        }
+        for (l, y) in lane.iter_mut().zip(&humans.y) {
+            *l = ((y - w.road.human_lane_y) * inv.half_lane).powi(2);
+        }
+        for (h, theta) in heading.iter_mut().zip(&humans.theta) {
+            *h = (theta * inv.heading_scale).powi(2);
+        }
+        *steer = *steering;
+    }
+
+    /// The safety feature of the first n ≤ [`LANES`] human cars of `humans` against the robot
+    /// car on the next state (`robot_next` with footprint `robot_box`), into `safety` (lanes
+    /// n.. hold values to be ignored).
+    #[inline(always)]
+    fn safety_lanes_into(
+        &self,
+        (robot_next, robot_box): (&VehicleState, &OrientedBox),
+        humans: &CarLanes,
+        n: usize,
+        safety: &mut [f64; LANES],
     ) {
         let n = n.min(LANES);
         let w = &self.world;
@@ -272,10 +319,6 @@ impl FeatureModel {
         for x in e.iter_mut() {
             *x = exp_branchless(*x);
         }
-        let [progress, safety, lane, heading, steer] = out;
-        for (p, x) in progress.iter_mut().zip(&humans.x) {
-            *p = -(x - s.human.x) * inv.progress_scale;
-        }
         for i in 0..LANES {
             safety[i] = self.barrier(overlapping[i], gap[i], e[i]);
         }
@@ -286,13 +329,6 @@ impl FeatureModel {
                 safety[i] = 1.0 + self.safety_collision;
             }
         }
-        for (l, y) in lane.iter_mut().zip(&humans.y) {
-            *l = ((y - w.road.human_lane_y) * inv.half_lane).powi(2);
-        }
-        for (h, theta) in heading.iter_mut().zip(&humans.theta) {
-            *h = (theta * inv.heading_scale).powi(2);
-        }
-        *steer = *steering;
     }
 
     /// The safety feature of a step without a collision, from the barrier (lateral overlap,
@@ -333,8 +369,9 @@ impl FeatureModel {
         debug_assert_eq!(out.len(), self.actions.len());
         let (robot_next, robot_box) = self.robot_after(s, a_r);
         let mut lanes = [[0.0; LANES]; N_FEATURES];
+        let mut humans = CarLanes::default();
         for (b, rows) in out.chunks_mut(LANES).enumerate() {
-            self.block_into(s, &robot_next, &robot_box, b, &mut lanes);
+            self.block_into(s, (&robot_next, &robot_box), b, &mut lanes, &mut humans);
             for (i, row) in rows.iter_mut().enumerate() {
                 *row = std::array::from_fn(|k| lanes[k][i]);
             }
@@ -358,8 +395,24 @@ impl FeatureModel {
         debug_assert_eq!(out.n_actions, self.actions.len());
         let w = &self.world;
         let robot_box = OrientedBox::of_car(robot_next, w.robot.length, w.robot.width);
-        for (b, lanes) in out.blocks.iter_mut().enumerate() {
-            self.block_into(s, robot_next, &robot_box, b, lanes);
+        for (b, (lanes, humans)) in out.blocks.iter_mut().zip(&mut out.cars).enumerate() {
+            self.block_into(s, (robot_next, &robot_box), b, lanes, humans);
+        }
+    }
+
+    /// [`FeatureModel::lane_table_after`] for another robot car when `out` already holds the
+    /// table of the same state: the human cars and every feature but safety do not depend on
+    /// the robot, so only the safety lanes are evaluated again, against `robot_next` (the
+    /// same bits as the whole table). Rollouts whose human cars start a step from one shared
+    /// state (the first step of the Stackelberg follower, the second of the Boltzmann human)
+    /// evaluate the rest once.
+    #[inline(always)]
+    pub fn lane_table_safety_after(&self, robot_next: &VehicleState, out: &mut FeatureTable) {
+        debug_assert_eq!(out.n_actions, self.actions.len());
+        let w = &self.world;
+        let robot_box = OrientedBox::of_car(robot_next, w.robot.length, w.robot.width);
+        for ((lanes, humans), g) in out.blocks.iter_mut().zip(&out.cars).zip(&self.grid) {
+            self.safety_lanes_into((robot_next, &robot_box), humans, g.n, &mut lanes[SAFETY]);
         }
     }
 
@@ -375,19 +428,19 @@ impl FeatureModel {
     }
 
     /// Block `b` of the feature table (grid actions b·[`LANES`] …) of state `s` into `lanes`,
-    /// the robot car after the step being `robot_next` with footprint `robot_box`.
+    /// the robot car after the step being `robot_next` with footprint `robot_box`; the block's
+    /// human cars after the step into `humans`.
     #[inline(always)]
     fn block_into(
         &self,
         s: &JointState,
-        robot_next: &VehicleState,
-        robot_box: &OrientedBox,
+        robot: (&VehicleState, &OrientedBox),
         b: usize,
         lanes: &mut FeatureLanes,
+        humans: &mut CarLanes,
     ) {
         let w = &self.world;
         let g = &self.grid[b];
-        let mut humans = CarLanes::default();
         w.human.advance_lanes_padded(
             s.human,
             &g.accel,
@@ -396,9 +449,9 @@ impl FeatureModel {
             g.n,
             w.dt,
             w.substeps,
-            &mut humans,
+            humans,
         );
-        self.lanes_into(s, (robot_next, robot_box), &humans, (&g.steering, g.n), lanes);
+        self.lanes_into(s, robot, humans, (&g.steering, g.n), lanes);
     }
 
     /// A freshly allocated feature table (convenience for tests and tools).
@@ -466,6 +519,32 @@ mod tests {
                 assert_eq!(*row, m.features(&s, held, m.actions()[a]), "{x} {y} {a}");
             }
             assert_eq!(FeatureTable::from_rows(&m.table(&s, held)), lanes);
+        }
+    }
+
+    #[test]
+    fn a_table_of_another_robot_car_needs_only_its_safety_lanes() {
+        let m = model();
+        let w = m.world();
+        let mut s = w.reset();
+        s.robot.x = 9.0;
+        s.robot.y = 2.0;
+        let robot_of = |x: f64, y: f64| VehicleState { x, y, ..s.robot };
+        let mut reused = FeatureTable::new(m.n_actions());
+        m.lane_table_after(&s, &robot_of(30.0, 3.5), &mut reused);
+        // Far, cutting in just ahead (barrier), overlapping (collision height).
+        for (x, y) in [(40.0, 3.5), (14.0, 0.5), (2.0, 0.2)] {
+            let robot = robot_of(x, y);
+            let mut whole = FeatureTable::new(m.n_actions());
+            m.lane_table_after(&s, &robot, &mut whole);
+            let before = reused.row(0)[SAFETY];
+            m.lane_table_safety_after(&robot, &mut reused);
+            assert_eq!(reused, whole, "robot at ({x}, {y})");
+            assert_ne!(
+                before,
+                whole.row(0)[SAFETY],
+                "the cases differ in safety ({x}, {y})"
+            );
         }
     }
 

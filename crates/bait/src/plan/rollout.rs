@@ -313,9 +313,12 @@ fn roll<const L: usize>(
     let mut held = [surrogate.world().robot.prepare(start.held); L];
     for t in 0..h {
         let a_r = surrogate.robot_actions(&std::array::from_fn(|i| out.actions[i.min(n - 1) * h + t]));
+        // Every rollout's human car starts step 0 from the start, and step 1 too when the
+        // first human action is shared.
+        let shared_human = t == 0 || (t == 1 && first.is_some());
         let human: [Control; L] = match first {
             Some(human) if t == 0 => [human; L],
-            _ => surrogate.human_actions(&s, &held, &a_r, n, table),
+            _ => surrogate.human_actions(&s, &held, &a_r, n, table, shared_human),
         };
         let steps = surrogate.step_with_humans(&s, &a_r, &human);
         for (i, step) in steps.iter().enumerate().take(n) {

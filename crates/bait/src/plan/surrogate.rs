@@ -253,20 +253,28 @@ impl Surrogate {
             s,
             &w.robot.advance_prepared(s.state.robot, seen, w.dt, w.substeps),
             table,
+            false,
         )
     }
 
     /// [`Surrogate::human_action_prepared`] with the robot car already advanced under the
-    /// action the human responds to (`robot_next`).
+    /// action the human responds to (`robot_next`). `table_has_human`: `table` already holds
+    /// the feature table of a state with the same human car and state before the step (only
+    /// the robot car differs), so only its safety lanes are evaluated again.
     #[inline(always)]
     fn human_action_after(
         &self,
         s: &SurrogateState,
         robot_next: &VehicleState,
         table: &mut FeatureTable,
+        table_has_human: bool,
     ) -> Control {
         let actions = self.features.actions();
-        self.features.lane_table_after(&s.state, robot_next, table);
+        if table_has_human {
+            self.features.lane_table_safety_after(robot_next, table);
+        } else {
+            self.features.lane_table_after(&s.state, robot_next, table);
+        }
         match self.predictor {
             HumanPredictor::ExpectedBoltzmann { eta } => expected_action(table, actions, &s.z, eta),
             HumanPredictor::BestResponse { z } => actions[best_response(table, &z)],
@@ -280,6 +288,9 @@ impl Surrogate {
     /// prepared actions as `held`, so each robot action is prepared once. Only the first `n`
     /// rollouts are evaluated, the rest repeat rollout n − 1. The robot cars the humans respond
     /// to advance in a loop over the lanes, the feature tables one rollout at a time.
+    /// `shared_human`: every rollout's human car is the same (the first step of a rollout, or
+    /// the second when the first human action is shared), so the human cars' step and every
+    /// feature but safety are evaluated for the first rollout only (the same bits).
     #[inline(always)]
     pub fn human_actions<const L: usize>(
         &self,
@@ -288,6 +299,7 @@ impl Surrogate {
         a_r: &[RobotAction; L],
         n: usize,
         table: &mut FeatureTable,
+        shared_human: bool,
     ) -> [Control; L] {
         let w = self.world();
         let seen = if self.responds_to_commitment() {
@@ -299,9 +311,10 @@ impl Surrogate {
             .robot
             .advance_prepared_lanes(&s.map(|s| s.state.robot), &seen, w.dt, w.substeps);
         let n = n.clamp(1, L);
+        debug_assert!(!shared_human || s[..n].iter().all(|x| x.state.human == s[0].state.human));
         let mut human = [Control::default(); L];
         for i in 0..n {
-            human[i] = self.human_action_after(&s[i], &robots[i], table);
+            human[i] = self.human_action_after(&s[i], &robots[i], table, shared_human && i > 0);
         }
         for i in n..L {
             human[i] = human[n - 1];
@@ -394,7 +407,7 @@ impl Surrogate {
     pub fn step(&self, s: &SurrogateState, a_r: Control, table: &mut FeatureTable) -> SurrogateStep {
         let held = self.world().robot.prepare(s.held);
         let a_r = self.robot_action(a_r);
-        let human = self.human_actions(&[*s], &[held], &[a_r], 1, table)[0];
+        let human = self.human_actions(&[*s], &[held], &[a_r], 1, table, false)[0];
         self.step_with_human_prepared(s, &a_r, human)
     }
 
