@@ -87,6 +87,7 @@ pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
                 model.experiment.steps = s;
             }
             model.validate().map_err(|e| input_err(e.to_string()))?;
+            bait_lab::budget::check_sessions(&model, 1).map_err(|e| input_err(e.to_string()))?;
             if (cfg.period - model.world.dt).abs() > 1e-9 {
                 eprintln!(
                     "warning: the control period ({} s) differs from the model's world.dt ({} s): \
@@ -144,6 +145,7 @@ pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
             let mut model = load_config(&common)?;
             model.experiment.steps = steps;
             model.validate().map_err(|e| input_err(e.to_string()))?;
+            bait_lab::budget::check_sessions(&model, 1).map_err(|e| input_err(e.to_string()))?;
             if episodes == 0 || steps == 0 {
                 return Err(input_err("`--steps` and `--episodes` must be at least 1"));
             }

@@ -297,6 +297,20 @@ fn ros_rejects_bad_node_settings_naming_the_field() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("watchdog.stale_periods"));
+    // A model too large for memory is refused before a node starts.
+    let model = tmp.path().join("model.toml");
+    std::fs::write(&model, "[planner]\nsamples = 1000000000000\n").unwrap();
+    let o = bait()
+        .args(["ros", "demo", "--config"])
+        .arg(&model)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("planner.samples") && stderr.contains("available"),
+        "{stderr}"
+    );
     let o = bait().args(["ros", "config"]).output().unwrap();
     assert!(o.status.success());
     let text = String::from_utf8_lossy(&o.stdout);

@@ -12,6 +12,9 @@ use std::fmt;
 
 /// Bytes per filter particle (φ, z, weights, log-likelihoods, resampling scratch).
 const FILTER_BYTES_PER_PARTICLE: u64 = 96;
+/// Bytes per window step and grid action of the filter's history (the feature row, its
+/// logit row and the spreads).
+const FILTER_BYTES_PER_WINDOW_ACTION: u64 = 128;
 /// Bytes per planner rollout step and cost term (states, actions, latents, per-term scores).
 const PLANNER_BYTES_PER_SAMPLE_STEP: u64 = 160;
 /// Bytes per planner rollout step and objective term.
@@ -84,14 +87,8 @@ pub struct MemoryError {
 pub fn estimate(cfg: &Config, controllers: usize, threads: usize) -> MemoryEstimate {
     let e = &cfg.experiment;
     let concurrent = (threads.max(1) as u64).min((controllers as u64).saturating_mul(e.trials as u64).max(1));
-    let particles = (cfg.filter.n_phi as u64).saturating_mul(cfg.filter.n_z as u64);
-    let filter = particles
-        .saturating_mul(FILTER_BYTES_PER_PARTICLE)
-        .saturating_mul(concurrent);
-    let sample_steps = (cfg.planner.samples as u64).saturating_mul(cfg.planner.horizon as u64);
-    let planner = sample_steps
-        .saturating_mul(PLANNER_BYTES_PER_SAMPLE_STEP + 16 * PLANNER_BYTES_PER_TERM)
-        .saturating_mul(concurrent);
+    let filter = filter_bytes(cfg).saturating_mul(concurrent);
+    let planner = planner_bytes(cfg).saturating_mul(concurrent);
     let steps = (controllers as u64)
         .saturating_mul(e.trials as u64)
         .saturating_mul(e.episodes as u64)
@@ -100,6 +97,33 @@ pub fn estimate(cfg: &Config, controllers: usize, threads: usize) -> MemoryEstim
         filter,
         planner,
         records: steps.saturating_mul(RECORD_BYTES_PER_STEP),
+    }
+}
+
+/// The memory of one session's filter: its particles and its history window.
+fn filter_bytes(cfg: &Config) -> u64 {
+    let particles = (cfg.filter.n_phi as u64).saturating_mul(cfg.filter.n_z as u64);
+    let window = (cfg.filter.window as u64).saturating_mul(cfg.human.n_actions() as u64);
+    particles
+        .saturating_mul(FILTER_BYTES_PER_PARTICLE)
+        .saturating_add(window.saturating_mul(FILTER_BYTES_PER_WINDOW_ACTION))
+}
+
+/// The memory of one session's planner: its rollouts and their scores.
+fn planner_bytes(cfg: &Config) -> u64 {
+    (cfg.planner.samples as u64)
+        .saturating_mul(cfg.planner.horizon as u64)
+        .saturating_mul(PLANNER_BYTES_PER_SAMPLE_STEP + 16 * PLANNER_BYTES_PER_TERM)
+}
+
+/// The memory of `sessions` closed loops running at once that keep no records in memory (the
+/// live study's participants, a vehicle node): their filters and planners.
+pub fn estimate_sessions(cfg: &Config, sessions: usize) -> MemoryEstimate {
+    let sessions = sessions.max(1) as u64;
+    MemoryEstimate {
+        filter: filter_bytes(cfg).saturating_mul(sessions),
+        planner: planner_bytes(cfg).saturating_mul(sessions),
+        records: 0,
     }
 }
 
@@ -118,7 +142,16 @@ fn culprit(cfg: &Config, estimate: &MemoryEstimate) -> &'static str {
     let d = Config::default();
     let ratio = |v: usize, default: usize| v as f64 / default.max(1) as f64;
     if estimate.filter >= estimate.planner && estimate.filter >= estimate.records {
-        if ratio(cfg.filter.n_phi, d.filter.n_phi) >= ratio(cfg.filter.n_z, d.filter.n_z) {
+        let particles = ratio(cfg.filter.n_phi, d.filter.n_phi) * ratio(cfg.filter.n_z, d.filter.n_z);
+        let window = ratio(cfg.filter.window, d.filter.window);
+        let grid = ratio(cfg.human.n_actions(), d.human.n_actions());
+        if window * grid > particles {
+            if window >= grid {
+                "filter.window"
+            } else {
+                "human.steer_grid"
+            }
+        } else if ratio(cfg.filter.n_phi, d.filter.n_phi) >= ratio(cfg.filter.n_z, d.filter.n_z) {
             "filter.n_phi"
         } else {
             "filter.n_z"
@@ -150,7 +183,15 @@ pub fn check_against(
     threads: usize,
     available: u64,
 ) -> Result<MemoryEstimate, MemoryError> {
-    let estimate = estimate(cfg, controllers, threads);
+    refuse_above(cfg, estimate(cfg, controllers, threads), available)
+}
+
+/// Refuses `estimate` (of a run of `cfg`) above `available` bytes.
+fn refuse_above(
+    cfg: &Config,
+    estimate: MemoryEstimate,
+    available: u64,
+) -> Result<MemoryEstimate, MemoryError> {
     if estimate.total() > available {
         return Err(MemoryError {
             field: culprit(cfg, &estimate),
@@ -167,6 +208,25 @@ pub fn check(cfg: &Config, controllers: usize, threads: usize) -> Result<MemoryE
     match available_memory() {
         Some(available) => check_against(cfg, controllers, threads, available),
         None => Ok(estimate(cfg, controllers, threads)),
+    }
+}
+
+/// Refuses `sessions` live closed loops ([`estimate_sessions`]) that would not fit in
+/// `available` bytes.
+pub fn check_sessions_against(
+    cfg: &Config,
+    sessions: usize,
+    available: u64,
+) -> Result<MemoryEstimate, MemoryError> {
+    refuse_above(cfg, estimate_sessions(cfg, sessions), available)
+}
+
+/// Refuses `sessions` live closed loops that would not fit in the memory available now (no
+/// check where the available memory cannot be read).
+pub fn check_sessions(cfg: &Config, sessions: usize) -> Result<MemoryEstimate, MemoryError> {
+    match available_memory() {
+        Some(available) => check_sessions_against(cfg, sessions, available),
+        None => Ok(estimate_sessions(cfg, sessions)),
     }
 }
 
@@ -210,6 +270,34 @@ mod tests {
             check_against(&cfg, 1, 2, 24 * GIB).unwrap_err().field,
             "planner.samples"
         );
+
+        // The history window: W feature tables of A rows per filter.
+        let mut cfg = Config::default();
+        cfg.filter.window = bait::filter::MAX_WINDOW;
+        cfg.human.accel_grid = (0..100).map(|i| i as f64 / 100.0).collect();
+        cfg.human.steer_grid = (0..100).map(|i| i as f64 / 1000.0).collect();
+        cfg.validate().unwrap();
+        assert_eq!(
+            check_against(&cfg, 1, 2, 8 * GIB).unwrap_err().field,
+            "filter.window"
+        );
+        cfg.filter.window = 50;
+        assert!(check_against(&cfg, 1, 2, 8 * GIB).is_ok());
+    }
+
+    #[test]
+    fn live_sessions_count_their_filters_and_planners_but_no_records() {
+        let mut cfg = Config::default();
+        cfg.experiment.steps = 100_000_000_000;
+        let live = check_sessions_against(&cfg, 1, 24 * GIB).unwrap();
+        assert_eq!(live.records, 0);
+        assert_eq!(
+            check_sessions_against(&cfg, 4, 24 * GIB).unwrap().filter,
+            4 * live.filter
+        );
+        cfg.planner.samples = 1_000_000_000_000;
+        let err = check_sessions_against(&cfg, 1, 24 * GIB).unwrap_err();
+        assert_eq!(err.field, "planner.samples");
     }
 
     #[test]

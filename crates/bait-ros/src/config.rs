@@ -351,6 +351,11 @@ impl Default for RosConfig {
     }
 }
 
+/// The shortest control period a node accepts (s).
+pub const MIN_PERIOD: f64 = 1e-3;
+/// The longest time an odometry may stay fresh, `watchdog.stale_periods` × `period` (s).
+pub const MAX_STALE_AFTER: f64 = 3600.0;
+
 /// Why a node configuration could not be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum RosConfigError {
@@ -403,7 +408,8 @@ impl RosConfig {
             bait::control::ControllerKind::from_name(&self.controller).is_some(),
             &format!("unknown controller `{}`", self.controller),
         )?;
-        c.in_open_closed("period", self.period, 0.0, 60.0)?;
+        // From 1 ms (a shorter period rounds to a zero-length tick) to a minute.
+        c.in_range("period", self.period, MIN_PERIOD, 60.0)?;
         c.require("frame_id", !self.frame_id.is_empty(), "must not be empty")?;
         self.topics.validate()?;
         self.services.episode_start.validate("services.episode_start")?;
@@ -417,12 +423,22 @@ impl RosConfig {
         road.finite("origin_x", self.road.origin_x)?;
         road.finite("origin_y", self.road.origin_y)?;
         road.finite("heading", self.road.heading)?;
-        road.positive("scale", self.road.scale)?;
+        // Bounded so that a map speed (model speed / scale) stays finite as a message's f32.
+        road.in_range("scale", self.road.scale, 1e-3, 1e3)?;
         let (w, watchdog) = (&self.watchdog, Checker::new("watchdog"));
         watchdog.positive("stale_periods", w.stale_periods)?;
+        watchdog.require(
+            "stale_periods",
+            self.stale_after() <= MAX_STALE_AFTER,
+            &format!(
+                "stale_periods × period = {} s; an odometry may stay fresh at most {MAX_STALE_AFTER} s",
+                self.stale_after()
+            ),
+        )?;
         watchdog.positive("max_jump", w.max_jump)?;
         watchdog.positive("max_speed", w.max_speed)?;
-        watchdog.positive("stop_decel", w.stop_decel)?;
+        // m/s²: a car brakes at about 10.
+        watchdog.in_open_closed("stop_decel", w.stop_decel, 0.0, 100.0)?;
         watchdog.positive("plan_budget", w.plan_budget)?;
         let (o, output) = (&self.output, Checker::new("output"));
         output.positive("steering_ratio", o.steering_ratio)?;
@@ -468,11 +484,35 @@ mod tests {
     }
 
     #[test]
+    fn values_that_would_overflow_a_duration_or_a_message_are_refused() {
+        let field = |text: &str| match RosConfig::from_toml_str(text).unwrap_err() {
+            RosConfigError::Invalid(e) => e.field,
+            RosConfigError::Parse(m) => m,
+        };
+        // Each of these once passed validation and then panicked or published infinities.
+        assert_eq!(field("period = 1e-10"), "period");
+        assert_eq!(
+            field("[watchdog]\nstale_periods = 1e20"),
+            "watchdog.stale_periods"
+        );
+        assert_eq!(
+            field("period = 60.0\n[watchdog]\nstale_periods = 61.0"),
+            "watchdog.stale_periods"
+        );
+        assert_eq!(field("[watchdog]\nstop_decel = 1e39"), "watchdog.stop_decel");
+        assert_eq!(field("[road]\nscale = 1e-300"), "road.scale");
+        let edge = "period = 0.001\n[road]\nscale = 0.001\n[watchdog]\nstop_decel = 100.0";
+        RosConfig::from_toml_str(edge).unwrap();
+        let slow = "period = 60.0\n[watchdog]\nstale_periods = 60.0";
+        RosConfig::from_toml_str(slow).unwrap();
+    }
+
+    #[test]
     fn errors_read_like_the_model_configs() {
         let shown = |text: &str| RosConfig::from_toml_str(text).unwrap_err().to_string();
         assert_eq!(
             shown("period = 120.0"),
-            "invalid value for `period`: must lie in (0, 60], got 120"
+            "invalid value for `period`: must lie in [0.001, 60], got 120"
         );
         assert_eq!(
             shown("[watchdog]\nmax_speed = -2.5e-300"),

@@ -229,8 +229,15 @@ impl OdomInput {
             self.reference = None;
             return Err(Rejection::WrongFrame);
         }
+        // Order and jumps are judged between consecutive messages of an unbroken stream. After
+        // a gap (the last accepted message is stale) the stream starts over: the car may have
+        // moved on legitimately, and the publisher's clock may have been reset, so one stamp
+        // far in the future (a bad clock) cannot lock the input out for good.
+        let gap = self
+            .last
+            .is_none_or(|(_, _, at)| now.saturating_duration_since(at) > self.stale_after);
         let stamp = msg.header.stamp.as_secs_f64();
-        if let Some((_, last_stamp, _)) = self.last {
+        if let Some((_, last_stamp, _)) = self.last.filter(|_| !gap) {
             if stamp < last_stamp {
                 return Err(Rejection::OutOfOrder);
             }
@@ -239,11 +246,6 @@ impl OdomInput {
         if !state.x.is_finite() || !state.y.is_finite() || !state.v.is_finite() {
             return Err(Rejection::NonFinite);
         }
-        // A jump is measured between consecutive messages of an unbroken stream; after a gap
-        // (the last accepted message is stale) the car may have moved on legitimately.
-        let gap = self
-            .last
-            .is_none_or(|(_, _, at)| now.saturating_duration_since(at) > self.stale_after);
         let reference = self.reference.replace(state).filter(|_| !gap);
         if state.v.abs() > self.max_speed {
             return Err(Rejection::Speed);
@@ -375,6 +377,34 @@ mod tests {
             input.health(t0 + Duration::from_millis(210)),
             Health::Stale(_)
         ));
+    }
+
+    #[test]
+    fn a_stamp_from_the_future_locks_the_input_out_only_until_it_is_stale() {
+        let cfg = RosConfig {
+            period: 0.1,
+            ..RosConfig::default()
+        };
+        let mut input = OdomInput::new(&cfg);
+        let t0 = Instant::now();
+        assert_eq!(input.receive(&odom(0.0, 0.0, 0.0, 1.0, 1.0, "map"), t0), None);
+        // One message with a bad clock, then the real ones again.
+        let future = f64::from(i32::MAX);
+        assert_eq!(input.receive(&odom(0.1, 0.0, 0.0, 1.0, future, "map"), t0), None);
+        let soon = t0 + Duration::from_millis(100);
+        assert_eq!(
+            input.receive(&odom(0.2, 0.0, 0.0, 1.0, 1.2, "map"), soon),
+            Some(Rejection::OutOfOrder)
+        );
+        // The stream is broken (the node stops the car meanwhile); after the gap it starts over.
+        let later = t0 + Duration::from_millis(250);
+        assert!(matches!(input.health(later), Health::Stale(_)));
+        assert_eq!(input.receive(&odom(0.3, 0.0, 0.0, 1.0, 1.3, "map"), later), None);
+        assert!(input.health(later).fresh().is_some());
+        assert_eq!(
+            input.receive(&odom(0.35, 0.0, 0.0, 1.0, 1.25, "map"), later),
+            Some(Rejection::OutOfOrder)
+        );
     }
 
     #[test]

@@ -167,6 +167,9 @@ impl Study {
         }
         cfg.experiment.episodes = opts.episodes;
         cfg.validate().map_err(|e| StudyError::Input(e.to_string()))?;
+        // Each participant's closed loop holds a filter and a planner; refuse sizes that
+        // would abort the server (and every live session) on the first one.
+        bait_lab::budget::check_sessions(&cfg, 1).map_err(|e| StudyError::Input(e.to_string()))?;
         Ok(Self {
             counterbalance: Counterbalance::new(conditions.len(), opts.max_permutations),
             cfg,
@@ -197,5 +200,23 @@ impl Study {
             ),
             ("config", self.cfg.to_toml_string()),
         ]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_study_too_large_for_memory_is_refused_before_it_serves() {
+        let mut cfg = Config::default();
+        cfg.planner.samples = 1_000_000_000_000;
+        cfg.validate().unwrap();
+        // Once accepted, then the whole server aborted on the first participant's allocation.
+        match Study::new(cfg, &StudyOptions::default()) {
+            Err(StudyError::Input(m)) => assert!(m.contains("planner.samples"), "{m}"),
+            other => panic!("{:?}", other.err()),
+        }
+        Study::new(Config::default(), &StudyOptions::default()).unwrap();
     }
 }

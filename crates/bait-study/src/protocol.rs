@@ -59,6 +59,10 @@ pub struct TruthMsg {
     pub overlay: String,
 }
 
+/// The largest |z| a bot's ground truth may report: far beyond any strategy weight, and small
+/// enough that the analysis' squares and products of z stay finite.
+pub const MAX_TRUTH_Z: f64 = 1e6;
+
 impl TruthMsg {
     /// The message of a ground truth.
     pub fn of(t: &GroundTruth) -> Self {
@@ -74,7 +78,8 @@ impl TruthMsg {
         }
     }
 
-    /// The ground truth it carries, when it is finite and names a known overlay.
+    /// The ground truth it carries, when it is a belief φ ∈ [0, 1] with finite weights z of
+    /// magnitude at most [`MAX_TRUTH_Z`] and names a known overlay.
     pub fn to_truth(&self) -> Option<GroundTruth> {
         let overlay = match self.overlay.as_str() {
             "none" => Overlay::None,
@@ -82,7 +87,8 @@ impl TruthMsg {
             "spike" => Overlay::Spike,
             _ => return None,
         };
-        (self.phi.is_finite() && self.z.iter().all(|z| z.is_finite())).then_some(GroundTruth {
+        let z_ok = self.z.iter().all(|z| z.abs() <= MAX_TRUTH_Z);
+        ((0.0..=1.0).contains(&self.phi) && z_ok).then_some(GroundTruth {
             phi: self.phi,
             z: self.z,
             overlay,
@@ -353,6 +359,32 @@ pub fn clamp_input(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_bot_truth_must_be_a_belief_with_bounded_weights() {
+        let msg = |phi: f64, z: [f64; 2]| TruthMsg {
+            phi,
+            z,
+            overlay: "spike".into(),
+        };
+        let t = msg(0.7, [0.4, -2.0]).to_truth().unwrap();
+        assert_eq!((t.phi, t.z, t.overlay), (0.7, [0.4, -2.0], Overlay::Spike));
+        assert!(msg(0.0, [MAX_TRUTH_Z, -MAX_TRUTH_Z]).to_truth().is_some());
+        assert!(msg(1.0, [0.0; 2]).to_truth().is_some());
+        // Once stored, and the analysis' φ BCE came out infinite.
+        for phi in [1e308, -3.0, 1.5, f64::NAN, f64::INFINITY] {
+            assert!(msg(phi, [0.5, 0.5]).to_truth().is_none(), "{phi}");
+        }
+        for z in [[1e308, 0.5], [0.5, f64::NAN], [0.5, -2e6]] {
+            assert!(msg(0.5, z).to_truth().is_none(), "{z:?}");
+        }
+        assert!(TruthMsg {
+            overlay: "other".into(),
+            ..msg(0.5, [0.5; 2])
+        }
+        .to_truth()
+        .is_none());
+    }
 
     #[test]
     fn messages_parse_and_bad_ones_are_refused() {

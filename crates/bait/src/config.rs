@@ -223,4 +223,30 @@ mod tests {
         let err = Config::from_toml_str("[experiment]\ntrials = -3\n").unwrap_err();
         assert!(err.to_string().contains("trials"), "{err}");
     }
+
+    #[test]
+    fn sizes_that_would_hang_or_overflow_name_their_field() {
+        // Each of these once panicked on an allocation or ran without end.
+        for (toml, field) in [
+            ("[filter]\nwindow = 1000000000000000000\n", "filter.window"),
+            ("[world]\nsim_substeps = 1000000000000\n", "world.sim_substeps"),
+        ] {
+            let err = Config::from_toml_str(toml).unwrap_err();
+            assert!(err.to_string().contains(field), "{toml}: {err}");
+        }
+        let grid: Vec<String> = (0..101).map(|i| format!("{}", i as f64 / 100.0)).collect();
+        let toml = format!(
+            "[human]\naccel_grid = [{0}]\nsteer_grid = [{0}]\n",
+            grid.join(", ")
+        );
+        let err = Config::from_toml_str(&toml).unwrap_err();
+        assert!(err.to_string().contains("human.steer_grid"), "{err}");
+        // The bounds themselves are accepted.
+        let toml = format!(
+            "[filter]\nwindow = {}\n[world]\nsim_substeps = {}\n",
+            crate::filter::MAX_WINDOW,
+            crate::sim::MAX_SUBSTEPS
+        );
+        Config::from_toml_str(&toml).unwrap();
+    }
 }

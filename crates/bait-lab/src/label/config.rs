@@ -81,7 +81,8 @@ impl LabelConfig {
         c.non_negative("smooth_z", self.smooth_z)?;
         c.non_negative("tol_grad", self.tol_grad)?;
         c.non_negative("tol_cost", self.tol_cost)?;
-        c.at_least("memory", self.memory, 1)?;
+        // L-BFGS keeps `memory` pairs of vectors as long as the sequence (typically 3–20).
+        c.count_in("memory", self.memory, 1, 1000)?;
         c.at_least("max_iters", self.max_iters, 1)
     }
 }
@@ -110,5 +111,9 @@ mod tests {
         assert!(e.contains("label.lambda_zz"), "{e}");
         let e = LabelConfig::from_toml_str("[label]\nmemory = 0\n").unwrap_err();
         assert!(e.contains("label.memory"), "{e}");
+        // Once a capacity overflow in the solver.
+        let e = LabelConfig::from_toml_str("[label]\nmemory = 1000000000000000000\n").unwrap_err();
+        assert!(e.contains("label.memory"), "{e}");
+        LabelConfig::from_toml_str("[label]\nmemory = 1000\n").unwrap();
     }
 }

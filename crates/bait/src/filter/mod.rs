@@ -24,6 +24,9 @@ use crate::human::latent::BetaKernel;
 use crate::validate::{Checker, ConfigError};
 use serde::{Deserialize, Serialize};
 
+/// The longest history window W that `filter.window` accepts.
+pub const MAX_WINDOW: usize = 10_000;
+
 /// Posterior summary handed to the planner and the metrics.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Posterior {
@@ -123,7 +126,8 @@ impl FilterConfig {
         let c = Checker::new("filter");
         c.at_least("n_phi", self.n_phi, 1)?;
         c.at_least("n_z", self.n_z, 1)?;
-        c.at_least("window", self.window, 1)?;
+        // A sanity bound (the paper: W = 5); the window keeps W feature tables of A rows.
+        c.count_in("window", self.window, 1, MAX_WINDOW)?;
         c.in_open_closed("rho", self.rho, 0.0, 1.0)?;
         c.in_open_closed("alpha_z", self.alpha_z, 0.0, 1.0)?;
         c.positive("t_phi", self.t_phi)?;

@@ -4,6 +4,10 @@
 use crate::validate::{Checker, ConfigError};
 use serde::{Deserialize, Serialize};
 
+/// The most grid actions A (`accel_grid` × `steer_grid`) a human model accepts: a sanity bound
+/// (the paper: 15), since every step evaluates A feature rows for each particle and window step.
+pub const MAX_ACTIONS: usize = 10_000;
+
 /// The human model the robot believes (SPEC §2), shared by the filter, the planner's
 /// surrogate and — for its structural parts — the simulated human.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -89,6 +93,15 @@ impl HumanModelConfig {
         c.non_negative("eta", self.eta)?;
         c.finite_list("accel_grid", &self.accel_grid)?;
         c.finite_list("steer_grid", &self.steer_grid)?;
+        c.require(
+            "steer_grid",
+            self.n_actions() <= MAX_ACTIONS,
+            &format!(
+                "the action grid (accel_grid × steer_grid) has {} × {} actions; at most {MAX_ACTIONS}",
+                self.accel_grid.len(),
+                self.steer_grid.len()
+            ),
+        )?;
         for (i, v) in self.z_aggr.iter().enumerate() {
             c.finite(&format!("z_aggr[{i}]"), *v)?;
         }
@@ -117,7 +130,7 @@ impl HumanModelConfig {
 
     /// Number of actions A of the grid.
     pub fn n_actions(&self) -> usize {
-        self.accel_grid.len() * self.steer_grid.len()
+        self.accel_grid.len().saturating_mul(self.steer_grid.len())
     }
 }
 

@@ -122,12 +122,17 @@ impl Default for WorldConfig {
     }
 }
 
+/// The most physics substeps per step that `world.sim_substeps` accepts.
+pub const MAX_SUBSTEPS: usize = 1000;
+
 impl WorldConfig {
     /// Checks every field; the error names the first offending one.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let c = Checker::new("world");
         c.positive("dt", self.dt)?;
-        c.at_least("sim_substeps", self.sim_substeps, 1)?;
+        // A sanity bound (the paper's physics: 1 substep); each substep is a bicycle step of
+        // every car the filter, the planner and the features advance.
+        c.count_in("sim_substeps", self.sim_substeps, 1, MAX_SUBSTEPS)?;
         c.positive("lane_width", self.lane_width)?;
         c.finite("human_lane_y", self.human_lane_y)?;
         c.finite("robot_lane_y", self.robot_lane_y)?;

@@ -7,6 +7,6 @@ pub mod vehicle;
 pub mod world;
 
 pub use collision::OrientedRect;
-pub use config::{CarConfig, WorldConfig};
+pub use config::{CarConfig, WorldConfig, MAX_SUBSTEPS};
 pub use vehicle::{Control, VehicleParams, VehicleState};
 pub use world::{EpisodeOutcome, JointState, Road, StepEvent, Transition, World};
