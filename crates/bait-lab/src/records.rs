@@ -233,7 +233,8 @@ pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), WriteError
     write_atomic(path, &bytes)
 }
 
-/// Writes `bytes` to `path` atomically (temp file in the same folder, fsync, rename).
+/// Writes `bytes` to `path` atomically (temp file in the same folder, fsync, rename, fsync of
+/// the folder).
 ///
 /// Refuses to replace anything but a regular file: renaming over a device such as
 /// `/dev/null` would silently destroy it.
@@ -259,12 +260,25 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     let mut tmp = path.as_os_str().to_owned();
     tmp.push(format!(".{}-{n}.tmp", std::process::id()));
     let tmp = std::path::PathBuf::from(tmp);
-    {
+    let written = (|| {
         let mut f = std::fs::File::create(&tmp).map_err(io_err(&tmp))?;
         f.write_all(bytes).map_err(io_err(&tmp))?;
         f.sync_all().map_err(io_err(&tmp))?;
+        std::fs::rename(&tmp, path).map_err(io_err(path))
+    })();
+    if written.is_err() {
+        // A failed write leaves neither a half-written file nor its temporary behind.
+        let _ = std::fs::remove_file(&tmp);
     }
-    std::fs::rename(&tmp, path).map_err(io_err(path))
+    written?;
+    // The rename is durable once the folder's entry is on disk too (where the platform can
+    // sync a folder; elsewhere the rename is still atomic).
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        if let Ok(d) = std::fs::File::open(dir) {
+            let _ = d.sync_all();
+        }
+    }
+    Ok(())
 }
 
 /// Serialises rows to CSV text with a header line.

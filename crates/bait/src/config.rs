@@ -248,5 +248,15 @@ mod tests {
             crate::sim::MAX_SUBSTEPS
         );
         Config::from_toml_str(&toml).unwrap();
+        // Scales the features divide by: once a filter error that named no field.
+        for (toml, field) in [
+            ("[world]\ndt = 1e300\n", "world.dt"),
+            ("[world]\nlane_width = 1e-300\n", "world.lane_width"),
+            ("[human]\nsafety_length = 1e-300\n", "human.safety_length"),
+            ("[human]\nheading_scale = 1e-300\n", "human.heading_scale"),
+        ] {
+            let err = Config::from_toml_str(toml).unwrap_err();
+            assert!(err.to_string().contains(field), "{toml}: {err}");
+        }
     }
 }

@@ -92,6 +92,19 @@ impl<'a> Checker<'a> {
         }
     }
 
+    /// A finite number greater than or equal to `min`.
+    pub fn not_below(&self, name: &str, v: f64, min: f64) -> Result<(), ConfigError> {
+        self.finite(name, v)?;
+        if v >= min {
+            Ok(())
+        } else {
+            Err(self.err(
+                name,
+                format!("must be >= {}, got {}", ShownNumber(min), ShownNumber(v)),
+            ))
+        }
+    }
+
     /// A finite number in the closed interval `[lo, hi]`.
     pub fn in_range(&self, name: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
         self.finite(name, v)?;
@@ -215,6 +228,10 @@ mod tests {
         assert_eq!(tiny.message, "must be > 0, got -2.5e-300");
         let plain = c.in_range("alpha", 1.25, 0.0, 1.0).unwrap_err();
         assert_eq!(plain.message, "must lie in [0, 1], got 1.25");
+        let below = c.not_below("scale", 1e-300, 1e-3).unwrap_err();
+        assert_eq!(below.message, "must be >= 0.001, got 1e-300");
+        assert!(c.not_below("scale", 1e-3, 1e-3).is_ok());
+        assert!(c.not_below("scale", f64::INFINITY, 1e-3).is_err());
         let zero = c.positive("dt", 0.0).unwrap_err();
         assert_eq!(zero.message, "must be > 0, got 0");
         let not_finite = c.finite_list("grid", &[0.5, f64::NAN]).unwrap_err();

@@ -4,6 +4,10 @@
 use crate::validate::{Checker, ConfigError};
 use serde::{Deserialize, Serialize};
 
+/// The smallest length or angle scale a feature divides by (m or rad): below it a feature
+/// table times η can overflow.
+pub const MIN_FEATURE_SCALE: f64 = 1e-3;
+
 /// The most grid actions A (`accel_grid` × `steer_grid`) a human model accepts: a sanity bound
 /// (the paper: 15), since every step evaluates A feature rows for each particle and window step.
 pub const MAX_ACTIONS: usize = 10_000;
@@ -111,13 +115,13 @@ impl HumanModelConfig {
         for (i, v) in self.z_fixed.iter().enumerate() {
             c.non_negative(&format!("z_fixed[{i}]"), *v)?;
         }
-        c.positive("safety_length", self.safety_length)?;
+        c.not_below("safety_length", self.safety_length, MIN_FEATURE_SCALE)?;
         c.non_negative("safety_lateral_margin", self.safety_lateral_margin)?;
         c.non_negative("safety_far_weight", self.safety_far_weight)?;
-        c.positive("safety_far_length", self.safety_far_length)?;
+        c.not_below("safety_far_length", self.safety_far_length, MIN_FEATURE_SCALE)?;
         c.non_negative("safety_collision", self.safety_collision)?;
-        c.positive("safety_min_gap", self.safety_min_gap)?;
-        c.positive("heading_scale", self.heading_scale)?;
+        c.not_below("safety_min_gap", self.safety_min_gap, MIN_FEATURE_SCALE)?;
+        c.not_below("heading_scale", self.heading_scale, MIN_FEATURE_SCALE)?;
         c.finite("yield_gap0", self.yield_gap0)?;
         c.finite("yield_k_gap", self.yield_k_gap)?;
         c.finite("yield_k_rate", self.yield_k_rate)?;

@@ -129,11 +129,13 @@ impl WorldConfig {
     /// Checks every field; the error names the first offending one.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let c = Checker::new("world");
-        c.positive("dt", self.dt)?;
+        // Sanity bounds: a step of at most a minute, a lane of 0.1 to 100 m (the features
+        // divide by them; beyond, a feature table times η overflows).
+        c.in_open_closed("dt", self.dt, 0.0, 60.0)?;
         // A sanity bound (the paper's physics: 1 substep); each substep is a bicycle step of
         // every car the filter, the planner and the features advance.
         c.count_in("sim_substeps", self.sim_substeps, 1, MAX_SUBSTEPS)?;
-        c.positive("lane_width", self.lane_width)?;
+        c.in_range("lane_width", self.lane_width, 0.1, 100.0)?;
         c.finite("human_lane_y", self.human_lane_y)?;
         c.finite("robot_lane_y", self.robot_lane_y)?;
         c.finite("road_y_min", self.road_y_min)?;
