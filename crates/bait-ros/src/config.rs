@@ -458,6 +458,14 @@ impl RosConfig {
 mod tests {
     use super::*;
 
+    /// The field a refused configuration names (or the parse error's message).
+    fn field(text: &str) -> String {
+        match RosConfig::from_toml_str(text).unwrap_err() {
+            RosConfigError::Invalid(e) => e.field,
+            RosConfigError::Parse(m) => m,
+        }
+    }
+
     #[test]
     fn defaults_round_trip_and_validate() {
         let cfg = RosConfig::default();
@@ -467,10 +475,6 @@ mod tests {
 
     #[test]
     fn errors_name_the_field() {
-        let field = |text: &str| match RosConfig::from_toml_str(text).unwrap_err() {
-            RosConfigError::Invalid(e) => e.field,
-            RosConfigError::Parse(m) => m,
-        };
         assert_eq!(field("period = -1.0"), "period");
         assert_eq!(field("[watchdog]\nstale_periods = nan"), "watchdog.stale_periods");
         assert_eq!(field("[road]\nscale = 0.0"), "road.scale");
@@ -485,10 +489,6 @@ mod tests {
 
     #[test]
     fn values_that_would_overflow_a_duration_or_a_message_are_refused() {
-        let field = |text: &str| match RosConfig::from_toml_str(text).unwrap_err() {
-            RosConfigError::Invalid(e) => e.field,
-            RosConfigError::Parse(m) => m,
-        };
         // Each of these once passed validation and then panicked or published infinities.
         assert_eq!(field("period = 1e-10"), "period");
         assert_eq!(
