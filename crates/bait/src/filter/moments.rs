@@ -45,20 +45,26 @@ pub struct PhiMomentModel {
     log_weights: [f64; 2],
     /// Variance R = T_φ·σ² of the tempered geometric likelihood.
     geometric_var: f64,
+    /// ln(V_reset + R): the reset component's predictive variance does not depend on the
+    /// posterior, so its logarithm is taken once.
+    reset_log_var: f64,
 }
 
 impl PhiMomentModel {
     /// The model of a filter configuration (κ, ε, c, T_φ and the geometric σ).
     pub fn new(filter: &FilterConfig) -> Self {
         let kernel = filter.phi_kernel();
+        let reset = PhiMoments {
+            mean: 0.5,
+            var: 1.0 / (4.0 * (2.0 * kernel.reset_shape + 1.0)),
+        };
+        let geometric_var = filter.t_phi * filter.geo_sigma * filter.geo_sigma;
         Self {
             kernel,
-            reset: PhiMoments {
-                mean: 0.5,
-                var: 1.0 / (4.0 * (2.0 * kernel.reset_shape + 1.0)),
-            },
+            reset,
             log_weights: [(1.0 - kernel.reset_prob).ln(), kernel.reset_prob.ln()],
-            geometric_var: filter.t_phi * filter.geo_sigma * filter.geo_sigma,
+            geometric_var,
+            reset_log_var: (reset.var + geometric_var).ln(),
         }
     }
 
@@ -98,12 +104,15 @@ impl PhiMomentModel {
                 mean: c.mean + gain * (b_y - c.mean),
                 var: (1.0 - gain) * c.var,
             };
-            // log of w · N(b_y; m_i, V_i + R), up to the common constant.
+            // log of w · N(b_y; m_i, V_i + R), up to the common constant (component 1 is
+            // the reset component, whose ln(V + R) is kept).
             let d = b_y - c.mean;
-            (self.log_weights[i] - 0.5 * (d * d / s + s.ln()), posterior)
+            let log_var = if i == 1 { self.reset_log_var } else { s.ln() };
+            (self.log_weights[i] - 0.5 * (d * d / s + log_var), posterior)
         });
         let top = fused[0].0.max(fused[1].0);
-        collapse(fused.map(|(lw, c)| ((lw - top).exp(), c)))
+        // The larger log weight's exp(0) = 1 exactly, so only the other is exponentiated.
+        collapse(fused.map(|(lw, c)| (if lw == top { 1.0 } else { (lw - top).exp() }, c)))
     }
 }
 
