@@ -15,7 +15,9 @@
 //! Every file is written atomically.
 
 use crate::db::StudyDb;
+use crate::protocol::{likert_value, LIKERT_ITEMS};
 use crate::StudyError;
+use bait::control::ControllerKind;
 use bait_lab::records::{write_atomic, write_csv, EpisodeRecord, StepRecord};
 use serde::Serialize;
 use std::path::Path;
@@ -83,6 +85,16 @@ pub struct ExportSummary {
 pub fn likert_rows(db: &StudyDb) -> Result<Vec<LikertRow>, StudyError> {
     let mut rows = Vec::new();
     for r in db.responses()? {
+        // The database's CHECK constraints keep ratings in 1..=7; a file edited or made
+        // elsewhere may not (a reversed 9 would wrap around).
+        for (v, (item, _)) in r.values.iter().zip(LIKERT_ITEMS) {
+            likert_value(item, f64::from(*v)).map_err(|e| {
+                StudyError::Input(format!(
+                    "study database: participant `{}`, block {}: {e}",
+                    r.participant, r.block
+                ))
+            })?;
+        }
         let [comfort, discomfort, trust, anticipation] = r.values;
         for (item, value) in [
             ("comfort", comfort),
@@ -123,6 +135,13 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
     let conditions = db.meta("conditions")?.unwrap_or_default();
     let mut summary = ExportSummary::default();
     for condition in conditions.split(',').filter(|c| !c.is_empty()) {
+        // Each condition names a folder of the export: only a controller's name may.
+        if ControllerKind::from_name(condition).is_none() {
+            return Err(StudyError::Input(format!(
+                "study database {}: its conditions name an unknown controller `{condition}`",
+                db_path.display()
+            )));
+        }
         let (episodes, steps) = condition_records(&db, condition)?;
         let dir = out.join(condition);
         write_csv(&dir.join("episodes.csv"), &episodes)?;

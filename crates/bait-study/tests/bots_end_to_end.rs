@@ -98,4 +98,34 @@ async fn bot_records_are_bait_runs_records_and_reach_the_export() {
         .map(|l| l.rsplit(',').next().unwrap())
         .collect();
     assert_eq!(orders, ["bait-trust;bait-adapt", "bait-adapt;bait-trust"]);
+
+    // A database edited by hand: a condition naming a path outside the export folder, and a
+    // rating off the scale (whose reversal once wrapped around to 255), are refused.
+    let tampered = |name: &str, sql: &str| {
+        let copy = dir.join(name);
+        std::fs::copy(&db, &copy).unwrap();
+        let conn = rusqlite::Connection::open(&copy).unwrap();
+        conn.execute_batch(sql).unwrap();
+        drop(conn);
+        export(&copy, &dir.join(format!("{name}-export")).join("inner"))
+    };
+    let err = tampered(
+        "escape.sqlite",
+        "UPDATE meta SET value = '../../escaped,bait-trust' WHERE key = 'conditions';",
+    )
+    .unwrap_err();
+    assert!(
+        err.is_input() && err.to_string().contains("../../escaped"),
+        "{err}"
+    );
+    assert!(!dir.join("escaped").exists());
+    let err = tampered(
+        "off-scale.sqlite",
+        "PRAGMA ignore_check_constraints = ON; UPDATE responses SET discomfort = 9;",
+    )
+    .unwrap_err();
+    assert!(
+        err.is_input() && err.to_string().contains("`discomfort`"),
+        "{err}"
+    );
 }

@@ -74,7 +74,7 @@ pub(crate) fn for_each_pair<T>(
     Ok(out)
 }
 
-/// `x[i] − y[i]`, after checking equal lengths and finite values.
+/// `x[i] − y[i]`, after checking equal lengths and [usable](usable) values.
 pub(crate) fn paired_differences(x: &[f64], y: &[f64]) -> Result<Vec<f64>, StatsError> {
     if x.len() != y.len() {
         return Err(StatsError::LengthMismatch {
@@ -83,7 +83,7 @@ pub(crate) fn paired_differences(x: &[f64], y: &[f64]) -> Result<Vec<f64>, Stats
         });
     }
     for (name, sample) in [("x", x), ("y", y)] {
-        if let Some((i, &value)) = sample.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        if let Some((i, &value)) = sample.iter().enumerate().find(|(_, v)| !usable(**v)) {
             return Err(StatsError::NonFinite {
                 at: format!("{name}[{i}]"),
                 value,
@@ -98,29 +98,59 @@ pub(crate) fn mean(values: &[f64]) -> f64 {
     values.iter().sum::<f64>() / values.len() as f64
 }
 
+/// The largest magnitude a value may have: its square, summed over a million observations,
+/// stays finite (beyond it the sums of squares overflow and a statistic turns NaN).
+pub const MAX_ABS_VALUE: f64 = 1e150;
+
+/// A value the tests accept: finite and within ±[`MAX_ABS_VALUE`].
+pub(crate) fn usable(v: f64) -> bool {
+    v.is_finite() && v.abs() <= MAX_ABS_VALUE
+}
+
+/// A NaN statistic (which `statrs` would panic on) as an error.
+fn defined(test: &'static str, stat: f64) -> Result<f64, StatsError> {
+    if stat.is_nan() {
+        Err(StatsError::Distribution(format!("{test}: the statistic is NaN")))
+    } else {
+        Ok(stat)
+    }
+}
+
 fn dist_err(e: impl std::fmt::Display) -> StatsError {
     StatsError::Distribution(e.to_string())
 }
 
 /// Upper tail `P(F > f)` of the F distribution with `(d1, d2)` degrees of freedom.
 pub(crate) fn f_sf(f: f64, d1: f64, d2: f64) -> Result<f64, StatsError> {
-    Ok(FisherSnedecor::new(d1, d2).map_err(dist_err)?.sf(f))
+    Ok(FisherSnedecor::new(d1, d2)
+        .map_err(dist_err)?
+        .sf(defined("F", f)?))
 }
 
 /// Two-sided `P(|T| > |t|)` of Student's t with `df` degrees of freedom.
 pub(crate) fn t_two_sided(t: f64, df: f64) -> Result<f64, StatsError> {
     // 2·sf(|t|) is the regularised incomplete beta I_{df/(df+t²)}(df/2, ½): no cancellation
-    Ok((2.0 * StudentsT::new(0.0, 1.0, df).map_err(dist_err)?.sf(t.abs())).min(1.0))
+    Ok((2.0
+        * StudentsT::new(0.0, 1.0, df)
+            .map_err(dist_err)?
+            .sf(defined("t", t)?.abs()))
+    .min(1.0))
 }
 
 /// Upper tail `P(X > x)` of χ² with `df` degrees of freedom.
 pub(crate) fn chi2_sf(x: f64, df: f64) -> Result<f64, StatsError> {
-    Ok(ChiSquared::new(df).map_err(dist_err)?.sf(x))
+    Ok(ChiSquared::new(df)
+        .map_err(dist_err)?
+        .sf(defined("chi-squared", x)?))
 }
 
 /// Two-sided `P(|Z| > |z|)` of the standard normal.
 pub(crate) fn normal_two_sided(z: f64) -> Result<f64, StatsError> {
-    Ok((2.0 * Normal::new(0.0, 1.0).map_err(dist_err)?.sf(z.abs())).min(1.0))
+    Ok((2.0
+        * Normal::new(0.0, 1.0)
+            .map_err(dist_err)?
+            .sf(defined("z", z)?.abs()))
+    .min(1.0))
 }
 
 #[cfg(test)]
@@ -168,5 +198,14 @@ mod tests {
         let p_f = f_sf(2.5f64.powi(2), 1.0, 7.0).unwrap();
         assert!((p_f - t_two_sided(2.5, 7.0).unwrap()).abs() < 1e-14);
         assert!(matches!(f_sf(1.0, 0.0, 1.0), Err(StatsError::Distribution(_))));
+        // A NaN statistic is an error, not a panic inside statrs.
+        for p in [
+            f_sf(f64::NAN, 4.0, 8.0),
+            t_two_sided(f64::NAN, 3.0),
+            chi2_sf(f64::NAN, 2.0),
+            normal_two_sided(f64::NAN),
+        ] {
+            assert!(matches!(p, Err(StatsError::Distribution(_))), "{p:?}");
+        }
     }
 }

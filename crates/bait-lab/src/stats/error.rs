@@ -33,8 +33,9 @@ pub enum StatsError {
         raw: String,
     },
 
-    /// A value is NaN or infinite.
-    #[error("{at}: value {value} is not finite")]
+    /// A value is NaN, infinite or beyond ±[`MAX_ABS_VALUE`](super::MAX_ABS_VALUE) (whose
+    /// squares would overflow the sums of squares).
+    #[error("{at}: value {value} is not a finite number within ±1e150 (larger values overflow the sums of squares; rescale them)")]
     NonFinite {
         /// Where the value sits: a subject/condition pair or a slice index.
         at: String,

@@ -6,6 +6,7 @@
 //! convenience, so every test re-checks the invariants with [`LongTable::validate`] before
 //! indexing — a hand-built, inconsistent table yields an error, never a panic.
 
+use super::common::usable;
 use super::StatsError;
 use serde::Serialize;
 use std::collections::HashMap;
@@ -91,7 +92,7 @@ impl LongTable {
                 condition: condition.to_owned(),
                 raw: raw.to_owned(),
             })?;
-            if !value.is_finite() {
+            if !usable(value) {
                 return Err(StatsError::NonFinite {
                     at: cell_name(subject, condition),
                     value,
@@ -167,7 +168,7 @@ impl LongTable {
                 )));
             }
             for (condition, &value) in self.conditions.iter().zip(row) {
-                if !value.is_finite() {
+                if !usable(value) {
                     return Err(StatsError::NonFinite {
                         at: cell_name(subject, condition),
                         value,
@@ -285,6 +286,15 @@ mod tests {
         assert!(e.to_string().contains("s1"), "{e}");
         let e = parse("subject,condition,value\ns1,A,inf\n").unwrap_err();
         assert!(matches!(e, StatsError::NonFinite { .. }));
+        // Finite, but its square overflows: once a NaN F and a panic inside statrs.
+        let e = parse("subject,condition,value\ns1,A,1e155\n").unwrap_err();
+        assert!(matches!(e, StatsError::NonFinite { .. }));
+        let big = super::super::MAX_ABS_VALUE;
+        let ok = parse(&format!(
+            "subject,condition,value\ns1,A,{big:e}\ns1,B,{:e}\n",
+            -big
+        ));
+        assert!(ok.is_ok());
         let e = parse("subject,condition,value\ns1,A,\n").unwrap_err();
         assert!(matches!(e, StatsError::InvalidNumber { .. }));
         let e = parse("subject,condition,value\ns1,A,1,7\n").unwrap_err();
