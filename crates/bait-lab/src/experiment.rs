@@ -25,6 +25,9 @@ pub enum ExperimentError {
     /// The output folder holds a run with another configuration.
     #[error("{0} holds a run made with a different configuration; choose another --out or delete it")]
     ConfigMismatch(String),
+    /// The output folder holds trial shards but no configuration to check them against.
+    #[error("{0} holds trial shards but no config.toml, so they cannot be checked against this configuration; choose another --out or delete it")]
+    Unclaimed(String),
     /// The run would not fit in memory.
     #[error(transparent)]
     Memory(#[from] crate::budget::MemoryError),
@@ -95,15 +98,44 @@ fn shard_path(plan: &RunPlan, kind: ControllerKind, trial: usize) -> PathBuf {
         .join(format!("trial-{trial:04}.json"))
 }
 
-fn load_shard(path: &Path, kind: ControllerKind, trial: usize) -> Option<TrialResult> {
+/// The shard at `path` if it holds trial `trial` of `kind` as `cfg` makes it: every
+/// episode, each of at most the configured steps with a lane progress those steps can make,
+/// as many step rows as its episodes count, and finite numbers in its episode records. Anything else (unreadable, another trial, or
+/// edited) is run again.
+fn load_shard(path: &Path, cfg: &Config, kind: ControllerKind, trial: usize) -> Option<TrialResult> {
     let bytes = std::fs::read(path).ok()?;
     let t: TrialResult = serde_json::from_slice(&bytes).ok()?;
-    (t.controller == kind.name() && t.trial == trial).then_some(t)
+    let steps: usize = t.episodes.iter().map(|e| e.steps).sum();
+    // No step moves the human farther than its top speed allows or costs more than a
+    // penalty, so neither can an episode (with a margin for rounding).
+    let w = &cfg.world;
+    let per_step = (w.human.v_max * w.dt)
+        .max(w.collision_penalty)
+        .max(w.offroad_penalty);
+    let possible = |e: &crate::records::EpisodeRecord| {
+        e.lane_progress.abs() <= e.steps as f64 * per_step * (1.0 + 1e-9) + 1e-9
+    };
+    let consistent = t.controller == kind.name()
+        && t.trial == trial
+        && t.episodes.len() == cfg.experiment.episodes
+        && t.episodes.iter().enumerate().all(|(i, e)| {
+            e.episode == i
+                && e.steps <= cfg.experiment.steps
+                && possible(e)
+                && [e.lane_progress, e.min_distance, e.phi_hat_end]
+                    .into_iter()
+                    .chain(e.phi_gt_end)
+                    .chain(e.beta)
+                    .all(f64::is_finite)
+        })
+        && t.steps.len() == steps
+        && t.timing.len() == steps;
+    consistent.then_some(t)
 }
 
-/// Whether the shard of (`kind`, `trial`) in the plan's folder holds a finished trial.
-pub fn trial_done(plan: &RunPlan, kind: ControllerKind, trial: usize) -> bool {
-    load_shard(&shard_path(plan, kind, trial), kind, trial).is_some()
+/// Whether the shard of (`kind`, `trial`) in the plan's folder holds trial `trial` of `cfg`.
+pub fn trial_done(cfg: &Config, plan: &RunPlan, kind: ControllerKind, trial: usize) -> bool {
+    load_shard(&shard_path(plan, kind, trial), cfg, kind, trial).is_some()
 }
 
 /// One trial of the plan: loaded from its shard when an earlier run finished it, otherwise
@@ -116,7 +148,7 @@ pub fn run_or_resume_trial(
     trial: usize,
 ) -> Result<(TrialResult, Progress), ExperimentError> {
     let path = shard_path(plan, kind, trial);
-    if let Some(done) = load_shard(&path, kind, trial) {
+    if let Some(done) = load_shard(&path, cfg, kind, trial) {
         return Ok((done, Progress::Resumed));
     }
     let result = run_trial(cfg, kind, trial)?;
@@ -126,15 +158,33 @@ pub fn run_or_resume_trial(
 }
 
 /// Checks (or writes) the resolved configuration of the output folder: a folder holds the
-/// runs of one configuration only.
+/// runs of one configuration only. A folder with trial shards but no `config.toml` is
+/// refused: its shards cannot be checked against `cfg`.
 pub fn claim_output(cfg: &Config, out: &Path) -> Result<(), ExperimentError> {
     let path = out.join("config.toml");
     let text = cfg.to_toml_string();
-    match std::fs::read_to_string(&path) {
-        Ok(existing) if existing == text => Ok(()),
+    match std::fs::read(&path) {
+        Ok(existing) if existing == text.as_bytes() => Ok(()),
         Ok(_) => Err(ExperimentError::ConfigMismatch(out.display().to_string())),
-        Err(_) => Ok(write_atomic(&path, text.as_bytes())?),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            if holds_shards(out) {
+                return Err(ExperimentError::Unclaimed(out.display().to_string()));
+            }
+            Ok(write_atomic(&path, text.as_bytes())?)
+        }
+        Err(source) => Err(ExperimentError::Write(WriteError::Io {
+            path: path.display().to_string(),
+            source,
+        })),
     }
+}
+
+/// Whether a `shards` folder in `out` (a single-controller run's) or in one of its
+/// controllers' folders holds a file.
+fn holds_shards(out: &Path) -> bool {
+    std::iter::once(out.to_path_buf())
+        .chain(ControllerKind::ALL.iter().map(|k| out.join(k.name())))
+        .any(|dir| std::fs::read_dir(dir.join("shards")).is_ok_and(|mut entries| entries.next().is_some()))
 }
 
 /// What [`run_experiment`] ran and summarised.

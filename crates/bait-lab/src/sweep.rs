@@ -457,7 +457,10 @@ pub fn merge(out: &Path, threads: Option<usize>) -> Result<Merged, SweepError> {
     let units = grid.units();
     let missing: Vec<&Unit> = units
         .iter()
-        .filter(|u| !trial_done(&grid.plan(out, u.point, None), u.controller, u.trial))
+        .filter(|u| {
+            let cfg = &grid.points[u.point].config;
+            !trial_done(cfg, &grid.plan(out, u.point, None), u.controller, u.trial)
+        })
         .collect();
     if let Some(first) = missing.first() {
         return Err(SweepError::Incomplete {

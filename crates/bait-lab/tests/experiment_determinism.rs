@@ -158,3 +158,59 @@ fn a_folder_with_another_configuration_is_refused() {
     let err = run_experiment(&cfg, &plan, &|_| {}).unwrap_err();
     assert!(err.to_string().contains("different configuration"), "{err}");
 }
+
+#[test]
+fn shards_without_their_configuration_are_refused() {
+    let mut cfg = small_config();
+    cfg.experiment.trials = 1;
+    cfg.experiment.episodes = 1;
+    let tmp = temp_dir("unclaimed");
+    let out = tmp.path().join("out");
+    run(&cfg, &[ControllerKind::KeepLane], &out, 1);
+    // Once the shards of the old seed were reused as the new seed's results.
+    std::fs::remove_file(out.join("config.toml")).unwrap();
+    cfg.experiment.seed += 1;
+    let plan = RunPlan {
+        controllers: vec![ControllerKind::KeepLane],
+        out: out.clone(),
+        threads: Some(1),
+    };
+    let err = run_experiment(&cfg, &plan, &|_| {}).unwrap_err();
+    assert!(err.to_string().contains("no config.toml"), "{err}");
+    // An unreadable configuration is another configuration.
+    std::fs::write(out.join("config.toml"), b"\xff\xfe").unwrap();
+    let err = run_experiment(&cfg, &plan, &|_| {}).unwrap_err();
+    assert!(err.to_string().contains("different configuration"), "{err}");
+}
+
+#[test]
+fn an_edited_shard_is_run_again() {
+    let cfg = small_config();
+    let kinds = [ControllerKind::ScriptedMerge];
+    let tmp = temp_dir("edited");
+    let (full, edited) = (tmp.path().join("full"), tmp.path().join("edited"));
+    run(&cfg, &kinds, &full, 1);
+    run(&cfg, &kinds, &edited, 1);
+    // One controller: its records and shards sit in the folder itself.
+    let shard = |t: usize| edited.join("shards").join(format!("trial-{t:04}.json"));
+    let edit = |t: usize, f: &dyn Fn(&mut serde_json::Value)| {
+        let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(shard(t)).unwrap()).unwrap();
+        f(&mut v);
+        std::fs::write(shard(t), serde_json::to_vec(&v).unwrap()).unwrap();
+    };
+    // A lane progress no trial can make, an episode dropped, and step rows dropped: each once
+    // passed as a finished trial.
+    edit(0, &|v| {
+        v["episodes"][0]["lane_progress"] = serde_json::json!(1e308)
+    });
+    edit(1, &|v| {
+        v["episodes"].as_array_mut().unwrap().pop();
+    });
+    edit(2, &|v| {
+        v["steps"].as_array_mut().unwrap().truncate(3);
+    });
+    run(&cfg, &kinds, &edited, 1);
+    for f in ["episodes.csv", "steps.csv"] {
+        assert_eq!(read(&full.join(f)), read(&edited.join(f)), "{f} differs");
+    }
+}
