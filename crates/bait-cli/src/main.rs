@@ -40,8 +40,8 @@ struct Common {
     /// Configuration file (TOML); missing keys take the paper's defaults.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Worker threads (default: one per core).
-    #[arg(long)]
+    /// Worker threads, 1 to 1024 (default: one per core).
+    #[arg(long, value_parser = threads_arg)]
     threads: Option<usize>,
 }
 
@@ -131,8 +131,8 @@ struct LabelArgs {
     /// Labelling settings (TOML with a `[label]` table); missing keys take the defaults.
     #[arg(long)]
     label_config: Option<PathBuf>,
-    /// Worker threads (default: one per core).
-    #[arg(long)]
+    /// Worker threads, 1 to 1024 (default: one per core).
+    #[arg(long, value_parser = threads_arg)]
     threads: Option<usize>,
 }
 
@@ -153,8 +153,8 @@ struct SweepArgs {
     /// Run only shard K of N (0 <= K < N): every N-th work unit from unit K.
     #[arg(long, default_value = "0/1")]
     shard: String,
-    /// Worker threads (default: one per core).
-    #[arg(long)]
+    /// Worker threads, 1 to 1024 (default: one per core).
+    #[arg(long, value_parser = threads_arg)]
     threads: Option<usize>,
 }
 
@@ -294,9 +294,6 @@ fn load_config(common: &Common) -> anyhow::Result<Config> {
         cfg.experiment.seed = s;
     }
     cfg.validate().map_err(|e| input_err(e.to_string()))?;
-    if common.threads == Some(0) {
-        return Err(input_err("invalid value for `--threads`: must be at least 1"));
-    }
     Ok(cfg)
 }
 
@@ -312,6 +309,18 @@ fn load_config_file(config: Option<PathBuf>) -> anyhow::Result<Config> {
 }
 
 /// Refuses, as bad input, a run of `controllers` controllers that would not fit in memory.
+/// The most worker threads a command accepts: a sanity bound (spawning a pool of millions
+/// of threads never finished).
+const MAX_THREADS: usize = 1024;
+
+/// `--threads`: a count from 1 to [`MAX_THREADS`].
+fn threads_arg(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(n) if (1..=MAX_THREADS).contains(&n) => Ok(n),
+        _ => Err(format!("must be a whole number from 1 to {MAX_THREADS}")),
+    }
+}
+
 fn check_memory(cfg: &Config, controllers: usize, threads: Option<usize>) -> anyhow::Result<()> {
     let threads = threads.unwrap_or_else(rayon::current_num_threads);
     bait_lab::budget::check(cfg, controllers, threads).map_err(|e| input_err(e.to_string()))?;
@@ -437,9 +446,6 @@ fn label_setup(args: &LabelArgs) -> anyhow::Result<(bait_lab::label::LabelConfig
                 .map_err(|e| input_err(format!("{}: {e}", path.display())))?
         }
     };
-    if args.threads == Some(0) {
-        return Err(input_err("invalid value for `--threads`: must be at least 1"));
-    }
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(n) = args.threads {
         pool = pool.num_threads(n);
@@ -566,9 +572,6 @@ fn sweep(args: SweepArgs) -> anyhow::Result<()> {
             let (Some(grid_path), Some(out)) = (args.grid, args.out) else {
                 return Err(input_err("usage: bait sweep GRID.toml --out DIR [--shard K/N]"));
             };
-            if args.threads == Some(0) {
-                return Err(input_err("invalid value for `--threads`: must be at least 1"));
-            }
             let shard: sweep::Shard = args.shard.parse().map_err(sweep_err)?;
             let grid = sweep::Grid::load(&grid_path).map_err(sweep_err)?;
             let total = grid.units().len();

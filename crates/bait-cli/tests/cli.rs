@@ -237,6 +237,28 @@ fn absurd_sizes_are_refused_before_anything_is_allocated() {
         );
         assert!(!out.join("steps.csv").exists());
     }
+    // A pool of that many threads once never finished starting; 0 threads is no pool.
+    let tmp = temp("threads");
+    for threads in ["0", "1025", "18446744073709551615", "two"] {
+        for cmd in [
+            &["run", "--controller", "keep-lane"][..],
+            &["reproduce"],
+            &["sweep", "grid.toml"],
+        ] {
+            let o = bait()
+                .args(cmd)
+                .args(["--threads", threads, "--out"])
+                .arg(tmp.path().join("out"))
+                .output()
+                .unwrap();
+            let stderr = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{cmd:?} --threads {threads}: {stderr}");
+            assert!(
+                stderr.contains("--threads") && stderr.contains("1024"),
+                "{stderr}"
+            );
+        }
+    }
 }
 
 #[test]
