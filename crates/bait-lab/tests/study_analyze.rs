@@ -386,3 +386,23 @@ fn participants_named_by_id_are_joined_to_their_records_by_number() {
         by_number.lane_progress.participants
     );
 }
+
+#[test]
+fn a_configuration_expecting_absurdly_many_episodes_allocates_nothing_for_them() {
+    // The expected episode count comes from the folder's config.toml; once it sized an
+    // allocation (u64::MAX: capacity overflow; 10^8: 2.4 GB).
+    let tmp = temp("episodes");
+    let dir = tmp.path().join("study");
+    copy_fixture(&dir);
+    let cfg = std::fs::read_to_string(dir.join("config.toml")).unwrap();
+    let cfg = cfg.replacen("episodes = 2\n", "episodes = 18446744073709551615\n", 1);
+    std::fs::write(dir.join("config.toml"), cfg).unwrap();
+    let a = analyze(&dir, &tmp.path().join("out"));
+    // Nobody drove that many episodes: every participant is excluded from lane progress.
+    assert!(a.lane_progress.participants.is_empty());
+    assert!(
+        a.exclusions.iter().any(|e| e.analysis == "lane progress"),
+        "{:?}",
+        a.exclusions
+    );
+}

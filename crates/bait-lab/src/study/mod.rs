@@ -189,7 +189,13 @@ fn lane_progress(study: &Study, exclusions: &mut Vec<Exclusion>) -> LaneProgress
     let mut totals: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
     let mut per_episode: BTreeMap<String, Vec<MeanStd>> = BTreeMap::new();
     for c in &conditions {
-        let mut by_episode: Vec<Vec<f64>> = vec![Vec::new(); n];
+        // One slot per episode a kept participant has (at most the expected count, which
+        // comes from the folder's configuration and may be any number).
+        let longest = keep
+            .iter()
+            .map(|p| study.episodes[&(c.clone(), p.clone())].len())
+            .max();
+        let mut by_episode: Vec<Vec<f64>> = vec![Vec::new(); n.min(longest.unwrap_or(0))];
         for p in &keep {
             let eps = &study.episodes[&(c.clone(), p.clone())];
             let total: f64 = eps.iter().take(n).map(|e| e.lane_progress).sum();
