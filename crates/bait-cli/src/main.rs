@@ -230,8 +230,8 @@ enum StudyCommand {
         /// The server's URL, e.g. http://127.0.0.1:8080.
         #[arg(long)]
         url: String,
-        /// Number of bots driving at once.
-        #[arg(long, default_value_t = 1)]
+        /// Number of bots driving at once, 1 to 1024.
+        #[arg(long, default_value_t = 1, value_parser = bots_arg)]
         participants: usize,
         /// Seed of the simulated humans (default: the server's experiment seed, as `bait run`).
         #[arg(long)]
@@ -315,9 +315,23 @@ const MAX_THREADS: usize = 1024;
 
 /// `--threads`: a count from 1 to [`MAX_THREADS`].
 fn threads_arg(s: &str) -> Result<usize, String> {
+    count_arg(s, MAX_THREADS)
+}
+
+/// The most bots `bait study bot` runs at once: a sanity bound (each holds a websocket and a
+/// simulated human; a count near `usize::MAX` overflowed their allocation).
+const MAX_BOTS: usize = 1024;
+
+/// `study bot --participants`: a count from 1 to [`MAX_BOTS`].
+fn bots_arg(s: &str) -> Result<usize, String> {
+    count_arg(s, MAX_BOTS)
+}
+
+/// A whole number from 1 to `max`.
+fn count_arg(s: &str, max: usize) -> Result<usize, String> {
     match s.parse::<usize>() {
-        Ok(n) if (1..=MAX_THREADS).contains(&n) => Ok(n),
-        _ => Err(format!("must be a whole number from 1 to {MAX_THREADS}")),
+        Ok(n) if (1..=max).contains(&n) => Ok(n),
+        _ => Err(format!("must be a whole number from 1 to {max}")),
     }
 }
 
@@ -647,11 +661,6 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
             participants,
             seed,
         } => {
-            if participants == 0 {
-                return Err(input_err(
-                    "invalid value for `--participants`: must be at least 1",
-                ));
-            }
             let started = std::time::Instant::now();
             let bots = runtime()?
                 .block_on(bait_study::bot::run_bots(&url, participants, seed))

@@ -258,6 +258,19 @@ fn absurd_sizes_are_refused_before_anything_is_allocated() {
                 "{stderr}"
             );
         }
+        let o = bait()
+            .args([
+                "study",
+                "bot",
+                "--url",
+                "http://127.0.0.1:1",
+                "--participants",
+                threads,
+            ])
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "--participants {threads}");
+        assert!(String::from_utf8_lossy(&o.stderr).contains("--participants"));
     }
 }
 
