@@ -6,6 +6,12 @@
 use bait::config::{Checker, ConfigError};
 use serde::{Deserialize, Serialize};
 
+/// The largest weight of eq. pseudo_label's terms a configuration accepts.
+pub const MAX_WEIGHT: f64 = 1e12;
+
+/// The most L-BFGS iterations per sequence a configuration accepts (the default: 3000).
+pub const MAX_ITERS: u64 = 1_000_000;
+
 /// Weights and solver settings of eq. pseudo_label.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -75,15 +81,18 @@ impl LabelConfig {
     /// Checks every field; the error names the first offending one.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let c = Checker::new("label");
-        c.positive("lambda_z", self.lambda_z)?;
-        c.positive("lambda_phi", self.lambda_phi)?;
-        c.non_negative("smooth_phi", self.smooth_phi)?;
-        c.non_negative("smooth_z", self.smooth_z)?;
+        // Sanity bounds on the weights (the defaults are 0.1 to 100): near f64::MAX the
+        // objective overflows and the line search never ends.
+        c.in_open_closed("lambda_z", self.lambda_z, 0.0, MAX_WEIGHT)?;
+        c.in_open_closed("lambda_phi", self.lambda_phi, 0.0, MAX_WEIGHT)?;
+        c.in_range("smooth_phi", self.smooth_phi, 0.0, MAX_WEIGHT)?;
+        c.in_range("smooth_z", self.smooth_z, 0.0, MAX_WEIGHT)?;
         c.non_negative("tol_grad", self.tol_grad)?;
         c.non_negative("tol_cost", self.tol_cost)?;
         // L-BFGS keeps `memory` pairs of vectors as long as the sequence (typically 3–20).
         c.count_in("memory", self.memory, 1, 1000)?;
-        c.at_least("max_iters", self.max_iters, 1)
+        // With zero tolerances a limit of 10^18 iterations runs for ever.
+        c.count_in("max_iters", self.max_iters, 1, MAX_ITERS)
     }
 }
 
@@ -103,6 +112,15 @@ mod tests {
     fn bad_values_and_unknown_keys_name_their_field() {
         let e = LabelConfig::from_toml_str("[label]\nlambda_z = 0\n").unwrap_err();
         assert!(e.contains("label.lambda_z"), "{e}");
+        for (text, field) in [
+            ("lambda_z = 1e308", "label.lambda_z"),
+            ("smooth_phi = 1e308", "label.smooth_phi"),
+            ("max_iters = 1000000000000000000", "label.max_iters"),
+        ] {
+            // Each once passed and then hung the labeller.
+            let e = LabelConfig::from_toml_str(&format!("[label]\n{text}\n")).unwrap_err();
+            assert!(e.contains(field), "{text}: {e}");
+        }
         let e = LabelConfig::from_toml_str("[label]\nsmooth_z = -1\n").unwrap_err();
         assert!(e.contains("label.smooth_z"), "{e}");
         let e = LabelConfig::from_toml_str("[label]\nlambda_phi = nan\n").unwrap_err();
