@@ -57,6 +57,14 @@ pub const GRID_FILE: &str = "grid.toml";
 /// The tidy table of a merged sweep.
 pub const TABLE_FILE: &str = "sweep.csv";
 
+/// The most grid points a sweep accepts (a sanity bound: every point's configuration is
+/// built when the grid is read).
+pub const MAX_POINTS: usize = 100_000;
+
+/// The most work units (points × controllers × trials) a sweep accepts: every unit is listed
+/// when the sweep is sharded.
+pub const MAX_UNITS: usize = 10_000_000;
+
 /// Why a sweep could not run or merge.
 #[derive(Debug, thiserror::Error)]
 pub enum SweepError {
@@ -276,7 +284,15 @@ impl Grid {
             }
             axes.push(Axis { path: key, values });
         }
-        let n_points = axes.iter().map(|a| a.values.len()).product::<usize>();
+        let n_points = axes
+            .iter()
+            .try_fold(1usize, |n, a| n.checked_mul(a.values.len()))
+            .filter(|&n| n <= MAX_POINTS)
+            .ok_or_else(|| {
+                bad(format!(
+                    "the grid has more than {MAX_POINTS} points (the product of its axes' lengths); split it"
+                ))
+            })?;
         let mut points = Vec::with_capacity(n_points);
         for index in 0..n_points {
             let mut rest = index;
@@ -303,6 +319,19 @@ impl Grid {
                 overrides,
                 config,
             });
+        }
+        // Every unit (point × controller × trial) is listed when the sweep is sharded.
+        let units = points.iter().try_fold(0usize, |n, p| {
+            p.config
+                .experiment
+                .trials
+                .checked_mul(controllers.len())
+                .and_then(|u| n.checked_add(u))
+        });
+        if units.is_none_or(|u| u > MAX_UNITS) {
+            return Err(bad(format!(
+                "the grid has more than {MAX_UNITS} units (points × controllers × trials); split it"
+            )));
         }
         Ok(Grid {
             base,
@@ -402,7 +431,12 @@ pub fn run_shard(
         .iter()
         .map(|p| grid.plan(out, p.index, threads))
         .collect();
+    let workers = threads.unwrap_or_else(rayon::current_num_threads);
     for (point, plan) in grid.points.iter().zip(&plans) {
+        // Each point is a run of its own: one too large for memory is refused before any
+        // runs (`bait run` checks the same).
+        crate::budget::check(&point.config, grid.controllers.len(), workers)
+            .map_err(|e| SweepError::Grid(format!("grid point {}: {e}", point.index)))?;
         claim_output(&point.config, &plan.out)?;
     }
     let units: Vec<Unit> = grid
@@ -685,6 +719,12 @@ controllers = ["keep-lane", "scripted-merge"]
         assert!(err("[grid]\n\"human.alpha_phi\" = [0.2, 1.5]\n").contains("human.alpha_phi"));
         assert!(err("[grid]\n\"planner.samples\" = []\n").contains("non-empty"));
         assert!(err("[grid]\n\"planner.cvar\" = [1]\n").contains("section"));
+        // Sizes that once overflowed an allocation or never finished listing their units.
+        let axis = |name: &str| format!("\"{name}\" = [{}]\n", vec!["0.5"; 1000].join(", "));
+        let huge = format!("[grid]\n{}{}", axis("human.alpha_phi"), axis("human.eta"));
+        assert!(err(&huge).contains("100000 points"), "{}", err(&huge));
+        let many = "[experiment]\ntrials = 10000000000000\n[grid]\n\"human.eta\" = [8.0]\n";
+        assert!(err(many).contains("units"), "{}", err(many));
         assert!(err("[grid]\ncontrollers = [\"nope\"]\n").contains("nope"));
         assert!(err("[planner]\nsamples = 0\n[grid]\n").contains("planner.samples"));
         assert!(err("[experiment]\ntrials = 2\n").contains("[grid]"));
