@@ -406,3 +406,25 @@ fn a_configuration_expecting_absurdly_many_episodes_allocates_nothing_for_them()
         a.exclusions
     );
 }
+
+#[test]
+fn a_rating_of_a_condition_that_is_no_controller_is_refused() {
+    // Once drawn into the figures: a 2 MB name took minutes to lay out.
+    let tmp = temp("condition");
+    let dir = tmp.path().join("study");
+    copy_fixture(&dir);
+    let likert = std::fs::read_to_string(dir.join("likert.csv")).unwrap();
+    let long = "x".repeat(100_000);
+    let first = likert.lines().nth(1).unwrap();
+    let (p, rest) = first.split_once(',').unwrap();
+    let (_, rest) = rest.split_once(',').unwrap();
+    std::fs::write(dir.join("likert.csv"), format!("{likert}{p},{long},{rest}\n")).unwrap();
+    let err = analyze_folder(&dir, &tmp.path().join("out"), &LabelConfig::default()).unwrap_err();
+    let msg = err.to_string();
+    assert!(
+        msg.contains("likert.csv") && msg.contains("not a controller"),
+        "{}",
+        &msg[..msg.len().min(300)]
+    );
+    assert!(msg.len() < 1000, "the message quotes the name in full");
+}

@@ -17,6 +17,7 @@
 use super::{LIKERT_ITEMS, LIKERT_POINTS, REVERSED_ITEM, REVERSE_CODED};
 use crate::label::{read_records, ConditionRecords, LabelError};
 use crate::records::{read_csv, EpisodeRecord, ReadError};
+use bait::control::ControllerKind;
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
@@ -143,9 +144,19 @@ fn read_ratings(path: &Path) -> Result<Vec<Rating>, StudyError> {
         let row = row.map_err(|e| format_err(path, e.to_string()))?;
         let line = row.position().map_or(0, |p| p.line());
         let cell = |i: usize| row.get(idx[i]).unwrap_or("").trim().to_string();
+        // A condition is a controller (what the records name); any other text would only be
+        // drawn into the figures (a 2 MB name took minutes to lay out).
+        let condition = cell(1);
+        if ControllerKind::from_name(&condition).is_none() {
+            let shown: String = condition.chars().take(40).collect();
+            return Err(format_err(
+                path,
+                format!("line {line}: condition `{shown}` is not a controller's name"),
+            ));
+        }
         out.push(Rating {
             participant: cell(0),
-            condition: cell(1),
+            condition,
             item: cell(2),
             raw: cell(3),
             line,
