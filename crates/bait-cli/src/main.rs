@@ -6,7 +6,7 @@
 use anyhow::Context;
 use bait::control::ControllerKind;
 use bait::Config;
-use bait_lab::experiment::{run_experiment, Progress, RunPlan};
+use bait_lab::experiment::{run_experiment, ExperimentError, Progress, RunPlan};
 use bait_lab::summary::render;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -275,6 +275,14 @@ fn input_err(msg: impl Into<String>) -> anyhow::Error {
     InputError(msg.into()).into()
 }
 
+/// An output folder that belongs to another run is the user's choice of `--out` (exit 2).
+fn folder_err(e: ExperimentError) -> anyhow::Error {
+    match e {
+        ExperimentError::ConfigMismatch(_) | ExperimentError::Unclaimed(_) => input_err(e.to_string()),
+        other => other.into(),
+    }
+}
+
 fn load_config(common: &Common) -> anyhow::Result<Config> {
     let mut cfg = match &common.config {
         None => Config::default(),
@@ -382,6 +390,7 @@ fn run(
         }
         bar.inc(1);
     })
+    .map_err(folder_err)
     .with_context(|| format!("running into {}", out.display()))?;
     bar.finish_and_clear();
     print!("{}", render(&done.summary, &done.timing));
@@ -395,10 +404,20 @@ fn run(
 
 fn reproduce(cfg: &Config, out: &Path, threads: Option<usize>) -> anyhow::Result<()> {
     let controllers = bait_lab::reproduce::paper_controllers();
+    // The paired tests need two subjects: say so before running every trial.
+    if cfg.experiment.trials < 2 {
+        return Err(input_err(
+            "`experiment.trials` must be at least 2 for `reproduce` (its statistics pair the trials)",
+        ));
+    }
     check_memory(cfg, controllers.len(), threads)?;
     let bar = progress_bar((controllers.len() * cfg.experiment.trials) as u64);
     let started = std::time::Instant::now();
     let result = bait_lab::reproduce::reproduce(cfg, out.to_path_buf(), threads, &|_| bar.inc(1))
+        .map_err(|e| match e {
+            bait_lab::reproduce::ReproduceError::Experiment(e) => folder_err(e),
+            other => other.into(),
+        })
         .with_context(|| format!("reproducing into {}", out.display()))?;
     bar.finish_and_clear();
     print!("{}", render(&result.summary, &result.timing));

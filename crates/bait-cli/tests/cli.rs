@@ -507,3 +507,26 @@ fn reproduce_writes_every_output_and_only_the_timings_differ_between_thread_coun
     }
     assert!(one.join("timing.json").is_file() && one.join("figures/timing.png").is_file());
 }
+
+#[test]
+fn an_output_folder_of_another_run_and_a_one_trial_reproduction_exit_2() {
+    let tmp = temp("claimed");
+    let small = "[experiment]\nsteps = 5\n";
+    let (code, stderr, out) = run_with_config(tmp.path(), small);
+    assert_eq!(code, 0, "{stderr}");
+    // The same folder with another configuration: the user's choice of --out.
+    let (code, stderr, _) = run_with_config(tmp.path(), "[experiment]\nsteps = 6\n");
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("different configuration"), "{stderr}");
+    assert!(out.join("steps.csv").exists());
+    // reproduce refuses one trial before it runs any (it once ran them all, then failed).
+    let o = bait()
+        .args(["reproduce", "--trials", "1", "--out"])
+        .arg(tmp.path().join("one"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("at least 2"), "{stderr}");
+    assert!(!tmp.path().join("one").join("config.toml").exists());
+}
