@@ -428,3 +428,24 @@ fn a_rating_of_a_condition_that_is_no_controller_is_refused() {
     );
     assert!(msg.len() < 1000, "the message quotes the name in full");
 }
+
+#[test]
+fn a_lane_progress_that_is_no_number_is_refused() {
+    // Once reported as `NaN ± NaN` and drawn as NaN ticks.
+    for bad in ["NaN", "inf"] {
+        let tmp = temp("nan");
+        let dir = tmp.path().join("study");
+        copy_fixture(&dir);
+        let path = dir.join("bait-trust").join("episodes.csv");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let mut lines: Vec<String> = text.lines().map(String::from).collect();
+        let header: Vec<&str> = lines[0].split(',').collect();
+        let col = header.iter().position(|h| *h == "lane_progress").unwrap();
+        let mut cells: Vec<String> = lines[1].split(',').map(String::from).collect();
+        cells[col] = bad.into();
+        lines[1] = cells.join(",");
+        std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+        let err = analyze_folder(&dir, &tmp.path().join("out"), &LabelConfig::default()).unwrap_err();
+        assert!(err.to_string().contains("lane_progress"), "{bad}: {err}");
+    }
+}

@@ -231,6 +231,15 @@ impl Study {
                 notes.push(format!("{} is missing", path.display()));
                 Vec::new()
             };
+            if let Some(e) = rows.iter().find(|e| !e.lane_progress.is_finite()) {
+                return Err(format_err(
+                    &path,
+                    format!(
+                        "participant {}, episode {}: lane_progress {} is not a finite number",
+                        e.trial, e.episode, e.lane_progress
+                    ),
+                ));
+            }
             for e in rows {
                 conditions.insert(e.controller.clone());
                 participants.insert(e.trial.to_string());
