@@ -494,8 +494,6 @@ fn label(dir: &Path, out: Option<PathBuf>, args: &LabelArgs) -> anyhow::Result<(
         .install(|| label::label_folder(dir, &cfg))
         .map_err(|e| input_err(e.to_string()))?;
     let seconds = started.elapsed().as_secs_f64();
-    let out = out.unwrap_or_else(|| dir.join("labels.csv"));
-    let conv = label::write_labels(&out, &labelling)?;
     for r in &records {
         println!("{}: human model from {}", r.dir.display(), r.config_source);
     }
@@ -505,11 +503,19 @@ fn label(dir: &Path, out: Option<PathBuf>, args: &LabelArgs) -> anyhow::Result<(
             rep.condition, rep.trial, rep.status
         );
     }
+    let steps: usize = labelling.reports().map(|r| r.steps).sum();
+    if steps == 0 {
+        return Err(input_err(format!(
+            "{}: no step could be labelled (the reasons are listed above)",
+            dir.display()
+        )));
+    }
+    let out = out.unwrap_or_else(|| dir.join("labels.csv"));
+    let conv = label::write_labels(&out, &labelling)?;
     print!(
         "{}",
         label::render_checks(&label::check_labels(&records, &labelling))
     );
-    let steps: usize = labelling.reports().map(|r| r.steps).sum();
     println!(
         "labelled {} sequences ({steps} steps) in {seconds:.1} s on {} threads; wrote {} and {}",
         labelling.sequences.len(),

@@ -405,6 +405,20 @@ fn label_writes_labels_and_convergence_and_rejects_a_bad_label_config() {
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
+    // Records with a header and no step: nothing to label is an error, not "labelled 0".
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let header = std::fs::read_to_string(study_fixture().join("bait-trust").join("steps.csv")).unwrap();
+    std::fs::write(
+        empty.join("steps.csv"),
+        format!("{}\n", header.lines().next().unwrap()),
+    )
+    .unwrap();
+    let o = bait().args(["label", empty.to_str().unwrap()]).output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("no step could be labelled"), "{stderr}");
+    assert!(!empty.join("labels.csv").exists());
 }
 
 #[test]
