@@ -141,46 +141,43 @@ fn an_interrupted_run_resumes_to_the_same_bytes() {
     }
 }
 
-#[test]
-fn a_folder_with_another_configuration_is_refused() {
+/// Runs one small trial into a fresh folder, lets `tamper` change the folder, then runs
+/// again with another seed: the error that second run returns.
+fn rerun_with_another_seed(tag: &str, tamper: impl Fn(&Path)) -> String {
     let mut cfg = small_config();
     cfg.experiment.trials = 1;
     cfg.experiment.episodes = 1;
-    let tmp = temp_dir("mismatch");
+    let tmp = temp_dir(tag);
     let out = tmp.path().join("out");
     run(&cfg, &[ControllerKind::KeepLane], &out, 1);
+    tamper(&out);
     cfg.experiment.seed += 1;
     let plan = RunPlan {
         controllers: vec![ControllerKind::KeepLane],
         out: out.clone(),
         threads: Some(1),
     };
-    let err = run_experiment(&cfg, &plan, &|_| {}).unwrap_err();
-    assert!(err.to_string().contains("different configuration"), "{err}");
+    run_experiment(&cfg, &plan, &|_| {}).unwrap_err().to_string()
+}
+
+#[test]
+fn a_folder_with_another_configuration_is_refused() {
+    let err = rerun_with_another_seed("mismatch", |_| {});
+    assert!(err.contains("different configuration"), "{err}");
+    // An unreadable configuration is another configuration.
+    let err = rerun_with_another_seed("unreadable", |out| {
+        std::fs::write(out.join("config.toml"), b"\xff\xfe").unwrap()
+    });
+    assert!(err.contains("different configuration"), "{err}");
 }
 
 #[test]
 fn shards_without_their_configuration_are_refused() {
-    let mut cfg = small_config();
-    cfg.experiment.trials = 1;
-    cfg.experiment.episodes = 1;
-    let tmp = temp_dir("unclaimed");
-    let out = tmp.path().join("out");
-    run(&cfg, &[ControllerKind::KeepLane], &out, 1);
     // Once the shards of the old seed were reused as the new seed's results.
-    std::fs::remove_file(out.join("config.toml")).unwrap();
-    cfg.experiment.seed += 1;
-    let plan = RunPlan {
-        controllers: vec![ControllerKind::KeepLane],
-        out: out.clone(),
-        threads: Some(1),
-    };
-    let err = run_experiment(&cfg, &plan, &|_| {}).unwrap_err();
-    assert!(err.to_string().contains("no config.toml"), "{err}");
-    // An unreadable configuration is another configuration.
-    std::fs::write(out.join("config.toml"), b"\xff\xfe").unwrap();
-    let err = run_experiment(&cfg, &plan, &|_| {}).unwrap_err();
-    assert!(err.to_string().contains("different configuration"), "{err}");
+    let err = rerun_with_another_seed("unclaimed", |out| {
+        std::fs::remove_file(out.join("config.toml")).unwrap()
+    });
+    assert!(err.contains("no config.toml"), "{err}");
 }
 
 #[test]
