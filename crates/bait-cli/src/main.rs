@@ -316,7 +316,6 @@ fn load_config_file(config: Option<PathBuf>) -> anyhow::Result<Config> {
     })
 }
 
-/// Refuses, as bad input, a run of `controllers` controllers that would not fit in memory.
 /// The most worker threads a command accepts: a sanity bound (spawning a pool of millions
 /// of threads never finished).
 const MAX_THREADS: usize = 1024;
@@ -343,6 +342,7 @@ fn count_arg(s: &str, max: usize) -> Result<usize, String> {
     }
 }
 
+/// Refuses, as bad input, a run of `controllers` controllers that would not fit in memory.
 fn check_memory(cfg: &Config, controllers: usize, threads: Option<usize>) -> anyhow::Result<()> {
     let threads = threads.unwrap_or_else(rayon::current_num_threads);
     bait_lab::budget::check(cfg, controllers, threads).map_err(|e| input_err(e.to_string()))?;

@@ -100,8 +100,8 @@ fn shard_path(plan: &RunPlan, kind: ControllerKind, trial: usize) -> PathBuf {
 
 /// The shard at `path` if it holds trial `trial` of `kind` as `cfg` makes it: every
 /// episode, each of at most the configured steps with a lane progress those steps can make,
-/// as many step rows as its episodes count, and finite numbers in its episode records. Anything else (unreadable, another trial, or
-/// edited) is run again.
+/// as many step rows as its episodes count, and finite numbers in its episode records.
+/// Anything else (unreadable, another trial, or edited) is run again.
 fn load_shard(path: &Path, cfg: &Config, kind: ControllerKind, trial: usize) -> Option<TrialResult> {
     let bytes = std::fs::read(path).ok()?;
     let t: TrialResult = serde_json::from_slice(&bytes).ok()?;

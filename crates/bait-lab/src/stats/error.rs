@@ -35,7 +35,7 @@ pub enum StatsError {
 
     /// A value is NaN, infinite or beyond ±[`MAX_ABS_VALUE`](super::MAX_ABS_VALUE) (whose
     /// squares would overflow the sums of squares).
-    #[error("{at}: value {value} is not a finite number within ±1e150 (larger values overflow the sums of squares; rescale them)")]
+    #[error("{at}: value {value} is not a finite number within ±{max:e} (larger values overflow the sums of squares; rescale them)", max = super::MAX_ABS_VALUE)]
     NonFinite {
         /// Where the value sits: a subject/condition pair or a slice index.
         at: String,

@@ -289,6 +289,7 @@ mod tests {
         // Finite, but its square overflows: once a NaN F and a panic inside statrs.
         let e = parse("subject,condition,value\ns1,A,1e155\n").unwrap_err();
         assert!(matches!(e, StatsError::NonFinite { .. }));
+        assert!(e.to_string().contains("within ±1e150"), "{e}");
         let big = super::super::MAX_ABS_VALUE;
         let ok = parse(&format!(
             "subject,condition,value\ns1,A,{big:e}\ns1,B,{:e}\n",

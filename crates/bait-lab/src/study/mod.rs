@@ -189,15 +189,15 @@ fn lane_progress(study: &Study, exclusions: &mut Vec<Exclusion>) -> LaneProgress
     let mut totals: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
     let mut per_episode: BTreeMap<String, Vec<MeanStd>> = BTreeMap::new();
     for c in &conditions {
+        let kept: Vec<(&String, &Vec<_>)> = keep
+            .iter()
+            .map(|p| (p, &study.episodes[&(c.clone(), p.clone())]))
+            .collect();
         // One slot per episode a kept participant has (at most the expected count, which
         // comes from the folder's configuration and may be any number).
-        let longest = keep
-            .iter()
-            .map(|p| study.episodes[&(c.clone(), p.clone())].len())
-            .max();
-        let mut by_episode: Vec<Vec<f64>> = vec![Vec::new(); n.min(longest.unwrap_or(0))];
-        for p in &keep {
-            let eps = &study.episodes[&(c.clone(), p.clone())];
+        let longest = kept.iter().map(|(_, eps)| eps.len()).max().unwrap_or(0);
+        let mut by_episode: Vec<Vec<f64>> = vec![Vec::new(); n.min(longest)];
+        for (p, eps) in kept {
             let total: f64 = eps.iter().take(n).map(|e| e.lane_progress).sum();
             totals.entry(p.clone()).or_default().insert(c.clone(), total);
             for (e, slot) in eps.iter().zip(by_episode.iter_mut()) {
