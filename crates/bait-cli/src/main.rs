@@ -82,8 +82,8 @@ enum Command {
         /// Controller to time.
         #[arg(long, default_value = "bait-adapt")]
         controller: String,
-        /// Episodes (of the configured steps) played per row.
-        #[arg(long, default_value_t = 2)]
+        /// Episodes (of the configured steps) played per row, 1 to 10 000.
+        #[arg(long, default_value_t = 2, value_parser = episodes_arg)]
         episodes: usize,
         /// Configuration file (TOML).
         #[arg(long)]
@@ -334,6 +334,15 @@ fn bots_arg(s: &str) -> Result<usize, String> {
     count_arg(s, MAX_BOTS)
 }
 
+/// The most episodes `bench --episodes`, `ros demo --episodes` and `ros run --max-episodes`
+/// accept: a sanity bound (a count near `usize::MAX` ran until killed).
+const MAX_EPISODES_ARG: usize = 10_000;
+
+/// An episode count from 1 to [`MAX_EPISODES_ARG`].
+pub(crate) fn episodes_arg(s: &str) -> Result<usize, String> {
+    count_arg(s, MAX_EPISODES_ARG)
+}
+
 /// A whole number from 1 to `max`.
 fn count_arg(s: &str, max: usize) -> Result<usize, String> {
     match s.parse::<usize>() {
@@ -421,13 +430,25 @@ fn reproduce(cfg: &Config, out: &Path, threads: Option<usize>) -> anyhow::Result
         .with_context(|| format!("reproducing into {}", out.display()))?;
     bar.finish_and_clear();
     print!("{}", render(&result.summary, &result.timing));
-    let a = &result.stats.rm_anova;
+    let written = match &result.stats {
+        Ok(stats) => {
+            let a = &stats.rm_anova;
+            println!(
+                "rm-ANOVA on total lane progress: F({:.0}, {:.0}) = {:.2}, p = {:.3e}, partial eta^2 = {:.3}",
+                a.df1, a.df2, a.f, a.p, a.partial_eta_sq
+            );
+            "report.md, summary.json, stats.json, timing.md, figures/"
+        }
+        Err(e) => {
+            eprintln!(
+                "warning: the statistics are undefined for these data ({e}); report.md marks the \
+                 findings that need them, and stats.json is not written"
+            );
+            "report.md, summary.json, timing.md, figures/"
+        }
+    };
     println!(
-        "rm-ANOVA on total lane progress: F({:.0}, {:.0}) = {:.2}, p = {:.3e}, partial eta^2 = {:.3}",
-        a.df1, a.df2, a.f, a.p, a.partial_eta_sq
-    );
-    println!(
-        "wrote {} (report.md, summary.json, stats.json, timing.md, figures/) in {:.1} s",
+        "wrote {} ({written}) in {:.1} s",
         out.display(),
         started.elapsed().as_secs_f64()
     );
@@ -613,7 +634,7 @@ fn sweep(args: SweepArgs) -> anyhow::Result<()> {
             };
             let shard: sweep::Shard = args.shard.parse().map_err(sweep_err)?;
             let grid = sweep::Grid::load(&grid_path).map_err(sweep_err)?;
-            let total = grid.units().len();
+            let total = grid.unit_count();
             let bar = progress_bar(total.div_ceil(shard.count) as u64);
             let started = std::time::Instant::now();
             let report =
@@ -759,9 +780,6 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         } => {
             let kind = parse_controller(&controller)?;
             let cfg = load_config_file(config)?;
-            if episodes == 0 {
-                return Err(input_err("invalid value for `--episodes`: must be at least 1"));
-            }
             let rows = bait_lab::bench::run_bench(&cfg, kind, &bait_lab::bench::DEFAULT_GRID, episodes)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&rows)?);
@@ -795,17 +813,61 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
+/// `e` and its causes, joined by ": ", leaving out a cause whose text the error above it
+/// already ends with (an error that shows its source in its own message would otherwise
+/// repeat it: "a vs b: undefined: undefined").
+fn error_chain(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    let mut above = String::new();
+    for cause in e.chain() {
+        let here = cause.to_string();
+        if !above.ends_with(&here) {
+            if !text.is_empty() {
+                text.push_str(": ");
+            }
+            text.push_str(&here);
+        }
+        above = here;
+    }
+    text
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match dispatch(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_chain(&e));
             if e.downcast_ref::<InputError>().is_some() {
                 ExitCode::from(2)
             } else {
                 ExitCode::FAILURE
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_error_chain_names_each_cause_once() {
+        let pair = bait_lab::stats::StatsError::Pair {
+            a: "x".into(),
+            b: "y".into(),
+            source: Box::new(bait_lab::stats::StatsError::ZeroVariance {
+                test: "paired t-test",
+                reason: "all paired differences are equal",
+            }),
+        };
+        let e = anyhow::Error::new(pair).context("reproducing into out");
+        assert_eq!(
+            error_chain(&e),
+            "reproducing into out: x vs y: paired t-test: undefined because all paired differences are equal"
+        );
+        let io = std::io::Error::other("disk full");
+        let e = anyhow::Error::new(io).context("writing steps.csv");
+        assert_eq!(error_chain(&e), "writing steps.csv: disk full");
     }
 }

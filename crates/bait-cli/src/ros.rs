@@ -1,6 +1,6 @@
 //! `bait ros`: the BAIT node on a vehicle over ROS 2, and a self-contained demo of it.
 
-use crate::{input_err, load_config, Common};
+use crate::{episodes_arg, input_err, load_config, Common};
 use anyhow::Context;
 use bait_ros::RosConfig;
 use std::ffi::OsString;
@@ -16,8 +16,8 @@ pub(crate) enum RosAction {
         /// Node configuration (TOML; `bait ros config` prints the defaults).
         #[arg(long)]
         ros_config: Option<PathBuf>,
-        /// Stop after this many episodes (default: run until killed).
-        #[arg(long)]
+        /// Stop after this many episodes, 1 to 10 000 (default: run until killed).
+        #[arg(long, value_parser = episodes_arg)]
         max_episodes: Option<usize>,
         /// Steps per episode.
         #[arg(long)]
@@ -34,8 +34,8 @@ pub(crate) enum RosAction {
         /// Steps per episode.
         #[arg(long, default_value_t = 75)]
         steps: usize,
-        /// Episodes.
-        #[arg(long, default_value_t = 2)]
+        /// Episodes, 1 to 10 000.
+        #[arg(long, default_value_t = 2, value_parser = episodes_arg)]
         episodes: usize,
         /// Control period (s); the simulated cars run the scene at world.dt per period.
         #[arg(long)]
@@ -146,8 +146,8 @@ pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
             model.experiment.steps = steps;
             model.validate().map_err(|e| input_err(e.to_string()))?;
             bait_lab::budget::check_sessions(&model, 1).map_err(|e| input_err(e.to_string()))?;
-            if episodes == 0 || steps == 0 {
-                return Err(input_err("`--steps` and `--episodes` must be at least 1"));
+            if steps == 0 {
+                return Err(input_err("`--steps` must be at least 1"));
             }
             if !bait_ros::netns::reexecuted() {
                 let args: Vec<OsString> = std::env::args_os().skip(1).collect();

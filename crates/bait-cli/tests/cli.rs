@@ -272,6 +272,20 @@ fn absurd_sizes_are_refused_before_anything_is_allocated() {
         assert_eq!(o.status.code(), Some(2), "--participants {threads}");
         assert!(String::from_utf8_lossy(&o.stderr).contains("--participants"));
     }
+    // Episode counts of the commands that play them one after another: a count near
+    // usize::MAX ran until killed, and `ros run --max-episodes 0` stopped at once with exit 0.
+    for episodes in ["0", "10001", "18446744073709551615"] {
+        for (cmd, flag) in [
+            (&["bench"][..], "--episodes"),
+            (&["ros", "demo"], "--episodes"),
+            (&["ros", "run"], "--max-episodes"),
+        ] {
+            let o = bait().args(cmd).args([flag, episodes]).output().unwrap();
+            let stderr = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{cmd:?} {flag} {episodes}: {stderr}");
+            assert!(stderr.contains(flag) && stderr.contains("10000"), "{stderr}");
+        }
+    }
 }
 
 #[test]
@@ -543,4 +557,43 @@ fn an_output_folder_of_another_run_and_a_one_trial_reproduction_exit_2() {
     assert_eq!(o.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("at least 2"), "{stderr}");
     assert!(!tmp.path().join("one").join("config.toml").exists());
+}
+
+#[test]
+fn a_reproduction_whose_statistics_are_undefined_writes_its_report_and_says_so() {
+    // Ten-step episodes: some pair of controllers gives the same total in every trial, so its
+    // paired t-test is undefined. The run once failed at the end with the reason three times.
+    let tmp = temp("undefined");
+    let cfg = tmp.path().join("tiny.toml");
+    std::fs::write(&cfg, "[experiment]\nsteps = 10\n").unwrap();
+    let out = tmp.path().join("out");
+    let o = bait()
+        .args([
+            "reproduce",
+            "--trials",
+            "2",
+            "--episodes",
+            "2",
+            "--threads",
+            "1",
+            "--config",
+        ])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{stderr}");
+    assert_eq!(stderr.matches("undefined because").count(), 1, "{stderr}");
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("| stackelberg ≈ bait-trust | p > 0.05 | undefined | — (undefined) |"),
+        "{report}"
+    );
+    assert!(report.contains("Undefined for these data"), "{report}");
+    for f in ["summary.json", "timing.md", "figures"] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    assert!(!out.join("stats.json").exists());
 }

@@ -140,13 +140,20 @@ fn bad_grids_and_shards_exit_2() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
-    let out = bait()
-        .args(["sweep", "slurm"])
-        .arg(&grid)
-        .arg("--out")
-        .arg(dir.join("o"))
-        .args(["--array-size", "0"])
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2));
+    // The grid has 4 points × 2 controllers × 2 trials = 16 units: an array of more tasks
+    // would hold empty shards, and u64::MAX was written into the script.
+    for size in ["0", "17", "18446744073709551615"] {
+        let out = bait()
+            .args(["sweep", "slurm"])
+            .arg(&grid)
+            .arg("--out")
+            .arg(dir.join("o"))
+            .args(["--array-size", size])
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{size}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("from 1 to 16"), "{size}: {err}");
+        assert!(!dir.join("o").join("slurm").exists(), "{size}");
+    }
 }

@@ -5,6 +5,7 @@
 use crate::metrics::TABLE1_METRICS;
 use crate::paper;
 use crate::reproduce::Stats;
+use crate::stats::StatsError;
 use crate::summary::{Summary, Timing};
 use bait::Config;
 use std::collections::BTreeMap;
@@ -44,7 +45,8 @@ pub struct Finding {
     pub paper: String,
     /// What we measured.
     pub ours: String,
-    /// Whether our measurement reproduces the claim (`None` when a controller is missing).
+    /// Whether our measurement reproduces the claim (`None` when a controller is missing or
+    /// the statistic the claim needs is undefined for these data).
     pub reproduced: Option<bool>,
 }
 
@@ -85,12 +87,19 @@ const ALPHA_STRICT: f64 = 0.001;
 /// Checks every §V finding of the paper (and the mechanism behind it) against a reproduction:
 /// the post-hoc relations, collisions, magnitudes, the exploitation mechanism from the
 /// per-episode summary, and Table I's estimation accuracy for the BAIT variants.
-pub fn findings(summary: &Summary, stats: &Stats) -> Vec<Finding> {
+///
+/// `stats` is the error when the statistics are undefined for these data (a tiny
+/// configuration whose trials all give the same total, say); the claims that need them are
+/// then marked undefined rather than decided.
+pub fn findings(summary: &Summary, stats: Result<&Stats, &StatsError>) -> Vec<Finding> {
     let mut out = Vec::new();
     let c = |n: &str| summary.controllers.get(n);
+    // What a claim that needs the tests says when they are undefined, or its pair was not run.
+    let missing = if stats.is_err() { "undefined" } else { "—" };
+    let pair = |a: &str, b: &str| stats.ok().and_then(|s| pair(s, a, b));
     // Post-hoc relations on the trial totals.
     let same = |a: &str, b: &str| {
-        let ours = pair(stats, a, b).map(|(d, t)| {
+        let ours = pair(a, b).map(|(d, t)| {
             (
                 format!("Δ = {d:.1}, {}", p_relation(t.p_bonferroni)),
                 t.p_bonferroni > ALPHA,
@@ -99,12 +108,12 @@ pub fn findings(summary: &Summary, stats: &Stats) -> Vec<Finding> {
         Finding {
             claim: format!("{a} ≈ {b}"),
             paper: "p > 0.05".into(),
-            ours: ours.as_ref().map_or("—".into(), |o| o.0.clone()),
+            ours: ours.as_ref().map_or(missing.into(), |o| o.0.clone()),
             reproduced: ours.map(|o| o.1),
         }
     };
     let above = |a: &str, b: &str| {
-        let ours = pair(stats, a, b).map(|(d, t)| {
+        let ours = pair(a, b).map(|(d, t)| {
             (
                 format!("Δ = {d:.1}, {}", p_relation(t.p_bonferroni)),
                 d > 0.0 && t.p_bonferroni < ALPHA_STRICT,
@@ -113,7 +122,7 @@ pub fn findings(summary: &Summary, stats: &Stats) -> Vec<Finding> {
         Finding {
             claim: format!("{a} > {b}"),
             paper: "p < 0.001".into(),
-            ours: ours.as_ref().map_or("—".into(), |o| o.0.clone()),
+            ours: ours.as_ref().map_or(missing.into(), |o| o.0.clone()),
             reproduced: ours.map(|o| o.1),
         }
     };
@@ -151,8 +160,8 @@ pub fn findings(summary: &Summary, stats: &Stats) -> Vec<Finding> {
     out.push(Finding {
         claim: "RM-ANOVA F ≥ 100".into(),
         paper: format!("{:.2}", paper::ANOVA_F),
-        ours: format!("{:.2}", stats.rm_anova.f),
-        reproduced: Some(stats.rm_anova.f >= 100.0),
+        ours: stats.map_or("undefined".into(), |s| format!("{:.2}", s.rm_anova.f)),
+        reproduced: stats.ok().map(|s| s.rm_anova.f >= 100.0),
     });
     // Mechanism: the static policies are read as yielding and exploited.
     for n in ["stackelberg", "bait-trust"] {
@@ -215,11 +224,47 @@ pub fn findings(summary: &Summary, stats: &Stats) -> Vec<Finding> {
     out
 }
 
+/// The ANOVA and the Bonferroni-corrected post-hoc tests of `stats` into `s`.
+fn render_tests(s: &mut String, stats: &Stats) {
+    let a = &stats.rm_anova;
+    let _ = writeln!(s, "## Repeated-measures ANOVA ({})\n", stats.dependent_variable);
+    let _ = writeln!(
+        s,
+        "Conditions: {}. F({:.0}, {:.0}) = {:.2}, p {}, partial η² = {:.3}; Greenhouse–Geisser ε = {:.3}, \
+         corrected p {}. Paper: F = {:.2}, p < 0.001.\n",
+        stats.conditions.join(", "),
+        a.df1,
+        a.df2,
+        a.f,
+        p_text(a.p),
+        a.partial_eta_sq,
+        a.epsilon_gg,
+        p_text(a.p_gg),
+        paper::ANOVA_F
+    );
+    let _ = writeln!(s, "Bonferroni-corrected paired t-tests:\n");
+    let _ = writeln!(s, "| a | b | mean a − b | t | p (Bonferroni) |");
+    let _ = writeln!(s, "|---|---|---|---|---|");
+    for t in stats.posthoc.iter().chain(&stats.ablation) {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:.1} | {:.2} | {} |",
+            t.a,
+            t.b,
+            t.mean_diff,
+            t.t,
+            p_text(t.p_bonferroni)
+        );
+    }
+}
+
 /// Renders the report, controllers in `order`; figure paths are made relative to `out`.
+/// `stats` is the error when the statistics are undefined for these data: the report then
+/// says so in place of the tests.
 pub fn render_report(
     cfg: &Config,
     summary: &Summary,
-    stats: &Stats,
+    stats: Result<&Stats, &StatsError>,
     figures: &[PathBuf],
     out: &Path,
     order: &[&str],
@@ -254,6 +299,7 @@ pub fn render_report(
         let verdict = match f.reproduced {
             Some(true) => "yes",
             Some(false) => "**no**",
+            None if f.ours == "undefined" => "— (undefined)",
             None => "— (not run)",
         };
         let _ = writeln!(s, "| {} | {} | {} | {verdict} |", f.claim, f.paper, f.ours);
@@ -303,35 +349,15 @@ pub fn render_report(
         paper::H1_ORDER
     );
 
-    let a = &stats.rm_anova;
-    let _ = writeln!(s, "## Repeated-measures ANOVA ({})\n", stats.dependent_variable);
-    let _ = writeln!(
-        s,
-        "Conditions: {}. F({:.0}, {:.0}) = {:.2}, p {}, partial η² = {:.3}; Greenhouse–Geisser ε = {:.3}, \
-         corrected p {}. Paper: F = {:.2}, p < 0.001.\n",
-        stats.conditions.join(", "),
-        a.df1,
-        a.df2,
-        a.f,
-        p_text(a.p),
-        a.partial_eta_sq,
-        a.epsilon_gg,
-        p_text(a.p_gg),
-        paper::ANOVA_F
-    );
-    let _ = writeln!(s, "Bonferroni-corrected paired t-tests:\n");
-    let _ = writeln!(s, "| a | b | mean a − b | t | p (Bonferroni) |");
-    let _ = writeln!(s, "|---|---|---|---|---|");
-    for t in stats.posthoc.iter().chain(&stats.ablation) {
-        let _ = writeln!(
-            s,
-            "| {} | {} | {:.1} | {:.2} | {} |",
-            t.a,
-            t.b,
-            t.mean_diff,
-            t.t,
-            p_text(t.p_bonferroni)
-        );
+    match stats {
+        Ok(stats) => render_tests(&mut s, stats),
+        Err(e) => {
+            let _ = writeln!(
+                s,
+                "## Repeated-measures ANOVA and post-hoc tests\n\nUndefined for these data ({e}), so \
+                 `stats.json` is not written and the findings that need them are marked undefined.\n"
+            );
+        }
     }
 
     let _ = writeln!(
@@ -527,7 +553,7 @@ mod tests {
                 })
                 .collect(),
         };
-        let found = findings(&summary(&paperlike), &stats(&paperlike));
+        let found = findings(&summary(&paperlike), Ok(&stats(&paperlike)));
         let failed: Vec<_> = found.iter().filter(|f| f.reproduced != Some(true)).collect();
         assert!(failed.is_empty(), "{failed:#?}");
         assert!(found.iter().any(|f| f.claim == "stackelberg ≈ bait-trust"));
@@ -535,13 +561,36 @@ mod tests {
         // adapt level with trust: the two "trust > adapt"-style claims fail, nothing else.
         let mut flat = paperlike;
         flat[2].1 = 2000.0;
-        let found = findings(&summary(&flat), &stats(&flat));
+        let found = findings(&summary(&flat), Ok(&stats(&flat)));
         let failed: Vec<&str> = found
             .iter()
             .filter(|f| f.reproduced != Some(true))
             .map(|f| f.claim.as_str())
             .collect();
         assert_eq!(failed, ["stackelberg > bait-adapt", "bait-trust > bait-adapt"]);
+
+        // Undefined statistics: the claims on the tests are undecided and say so; the
+        // others are still decided.
+        let undefined = StatsError::ZeroVariance {
+            test: "paired t-test",
+            reason: "all paired differences are equal",
+        };
+        let found = findings(&summary(&paperlike), Err(&undefined));
+        let undecided: Vec<&str> = found
+            .iter()
+            .filter(|f| f.reproduced.is_none())
+            .map(|f| f.claim.as_str())
+            .collect();
+        assert_eq!(undecided.len(), 13, "{undecided:?}");
+        assert!(undecided.contains(&"stackelberg ≈ bait-trust") && undecided.contains(&"RM-ANOVA F ≥ 100"));
+        assert!(found
+            .iter()
+            .filter(|f| f.reproduced.is_none())
+            .all(|f| f.ours == "undefined"));
+        assert!(found
+            .iter()
+            .filter(|f| f.reproduced.is_some())
+            .all(|f| f.reproduced == Some(true)));
     }
 
     #[test]

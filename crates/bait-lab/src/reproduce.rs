@@ -132,8 +132,9 @@ pub struct Reproduction {
     pub summary: Summary,
     /// The step timing.
     pub timing: Timing,
-    /// The statistics.
-    pub stats: Stats,
+    /// The statistics, or why they are undefined for these data (then `stats.json` is not
+    /// written and `report.md` says so).
+    pub stats: Result<Stats, StatsError>,
     /// The figure files.
     pub figures: Vec<PathBuf>,
 }
@@ -155,11 +156,19 @@ pub fn reproduce(
         summary,
         timing,
     } = run_experiment(cfg, &plan, progress)?;
-    let stats = compute_stats(&runs)?;
-    write_json(&out.join("stats.json"), &stats)?;
+    // Undefined statistics (a tiny configuration whose paired differences are all equal, say)
+    // leave every other output to be written; only a run that could not be compared at all
+    // is an error.
+    let stats = match compute_stats(&runs) {
+        Err(e) if e.is_undefined() => Err(e),
+        other => Ok(other?),
+    };
+    if let Ok(stats) = &stats {
+        write_json(&out.join("stats.json"), stats)?;
+    }
     let figures = crate::plot::write_figures(&runs, &summary, &out.join("figures"))?;
     let order: Vec<&str> = plan.controllers.iter().map(|k| k.name()).collect();
-    let report = crate::report::render_report(cfg, &summary, &stats, &figures, &out, &order);
+    let report = crate::report::render_report(cfg, &summary, stats.as_ref(), &figures, &out, &order);
     write_atomic(&out.join("report.md"), report.as_bytes())?;
     let timing_md = crate::report::render_timing(cfg, &timing, &order);
     write_atomic(&out.join("timing.md"), timing_md.as_bytes())?;

@@ -212,6 +212,8 @@ pub struct Grid {
     pub controllers: Vec<ControllerKind>,
     /// Every grid point, in index order.
     pub points: Vec<Point>,
+    /// The number of work units (points × controllers × trials), at most [`MAX_UNITS`].
+    unit_count: usize,
     source: String,
 }
 
@@ -328,16 +330,20 @@ impl Grid {
                 .checked_mul(controllers.len())
                 .and_then(|u| n.checked_add(u))
         });
-        if units.is_none_or(|u| u > MAX_UNITS) {
-            return Err(bad(format!(
-                "the grid has more than {MAX_UNITS} units (points × controllers × trials); split it"
-            )));
-        }
+        let unit_count = match units {
+            Some(u) if u <= MAX_UNITS => u,
+            _ => {
+                return Err(bad(format!(
+                    "the grid has more than {MAX_UNITS} units (points × controllers × trials); split it"
+                )))
+            }
+        };
         Ok(Grid {
             base,
             axes,
             controllers,
             points,
+            unit_count,
             source: text.to_string(),
         })
     }
@@ -352,6 +358,11 @@ impl Grid {
             SweepError::Grid(msg) => SweepError::Grid(format!("{}: {msg}", path.display())),
             other => other,
         })
+    }
+
+    /// The number of work units, [`Grid::units`]'s length without listing them.
+    pub fn unit_count(&self) -> usize {
+        self.unit_count
     }
 
     /// Every work unit, in order: point, then controller, then trial.
@@ -656,10 +667,13 @@ pub fn write_slurm(
     bait: &Path,
 ) -> Result<PathBuf, SweepError> {
     let grid = Grid::load(grid_path)?;
-    if array_size == 0 {
-        return Err(SweepError::Grid(
-            "invalid value for `--array-size`: must be at least 1".into(),
-        ));
+    // A task beyond the grid's units would run an empty shard (and a count near usize::MAX
+    // was written into the script as an array Slurm refuses).
+    let units = grid.unit_count();
+    if !(1..=units).contains(&array_size) {
+        return Err(SweepError::Grid(format!(
+            "invalid value for `--array-size`: must be from 1 to {units} (the grid's units: points × controllers × trials)"
+        )));
     }
     claim_grid(&grid, out)?;
     let scripts = slurm_scripts(&out.join(GRID_FILE), out, array_size, bait);
@@ -695,6 +709,7 @@ controllers = ["keep-lane", "scripted-merge"]
         assert_eq!((p.config.human.alpha_phi, p.config.planner.samples), (0.3, 50));
         assert_eq!(g.base.experiment.trials, 3);
         assert_eq!(g.units().len(), 6 * 2 * 3);
+        assert_eq!(g.unit_count(), g.units().len());
         assert_eq!(
             g.units()[7],
             Unit {

@@ -127,3 +127,15 @@ pub enum StatsError {
         source: Box<StatsError>,
     },
 }
+
+impl StatsError {
+    /// Whether the data are valid but the statistic is undefined for them (zero variance,
+    /// here or in a pair's test), as opposed to invalid input.
+    pub fn is_undefined(&self) -> bool {
+        match self {
+            Self::ZeroVariance { .. } => true,
+            Self::Pair { source, .. } => source.is_undefined(),
+            _ => false,
+        }
+    }
+}
