@@ -10,10 +10,18 @@
 //! is `open` while it runs, then `finished` (with [`EpisodeRecord`]'s columns) or `aborted`
 //! (the client vanished; the episode is played again on resume and the aborted attempt's
 //! steps stay in the database, outside the export).
+//!
+//! A database is the user's input like any file (it may be edited by hand or made by
+//! something else). Every open checks that each table of the schema has each of its
+//! columns ([`DbError::Schema`]), so that `bait study serve` refuses such a file at start;
+//! every row is read cell by cell, and a cell that does not hold what the study writes (the
+//! wrong type, NULL where a value is required, an integer out of range, a number that is
+//! not finite) is a [`DbError::Cell`] naming the table, the row's key and the column.
 
 use bait::sim::{JointState, VehicleState};
 use bait_lab::records::{EpisodeRecord, StepRecord};
-use rusqlite::{params, Connection, OpenFlags, OptionalExtension};
+use rusqlite::types::{FromSql, ValueRef};
+use rusqlite::{params, Connection, OpenFlags, OptionalExtension, Params};
 use std::path::Path;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
@@ -37,9 +45,48 @@ pub enum DbError {
         /// What differs.
         message: String,
     },
+    /// A table or a column of the study's schema is missing (a file made by something
+    /// else, or edited by hand).
+    #[error("study database {path} lacks the study's schema: {message}")]
+    Schema {
+        /// The file.
+        path: String,
+        /// Every missing table and column, by name.
+        message: String,
+    },
+    /// A cell holds a value the study cannot have written (a file edited by hand): the
+    /// wrong type, NULL where a value is required, an integer out of range, a number that
+    /// is not finite.
+    #[error("study database: table `{table}`, row ({row}), column `{column}`: {message}")]
+    Cell {
+        /// The table.
+        table: &'static str,
+        /// The row's key, `column value` pairs (e.g. `episode_id 3, step 7`).
+        row: String,
+        /// The column.
+        column: String,
+        /// What it holds and what it should, in words.
+        message: String,
+    },
     /// A statement failed.
     #[error("study database: {0}")]
-    Sql(#[from] rusqlite::Error),
+    Sql(rusqlite::Error),
+}
+
+// Not `#[from]`: that would also make the SQLite error the source, and a report of the
+// error chain would then say the same thing twice.
+impl From<rusqlite::Error> for DbError {
+    fn from(e: rusqlite::Error) -> Self {
+        DbError::Sql(e)
+    }
+}
+
+impl DbError {
+    /// The failure was caused by the database file the user gave (exit code 2): it cannot
+    /// be opened, belongs to another study, lacks the schema or holds a bad cell.
+    pub fn is_input(&self) -> bool {
+        !matches!(self, DbError::Sql(_))
+    }
 }
 
 const SCHEMA: &str = "
@@ -135,6 +182,180 @@ const STEP_RECORD_COLUMNS: &str =
 /// The columns of an [`EpisodeRecord`], in its field order.
 const EPISODE_RECORD_COLUMNS: &str = "controller, trial, episode, lane_progress, merged, collision, \
      min_distance, phi_gt_end, phi_hat_end, beta, offroad_steps, steps";
+
+/// A table as the readers name it in errors: its name and the columns of its key.
+struct Table {
+    name: &'static str,
+    key: &'static [&'static str],
+}
+
+const META: Table = Table {
+    name: "meta",
+    key: &["key"],
+};
+const PARTICIPANTS: Table = Table {
+    name: "participants",
+    key: &["participant"],
+};
+const EPISODES: Table = Table {
+    name: "episodes",
+    key: &["id"],
+};
+const STEPS: Table = Table {
+    name: "steps",
+    key: &["episode_id", "step"],
+};
+const RESPONSES: Table = Table {
+    name: "responses",
+    key: &["participant", "block"],
+};
+
+/// A type a cell is read as: what the cell must hold, in words, and whether a value that
+/// converts is one the study can have written.
+trait CellValue: FromSql {
+    /// What the cell must hold (`a finite real number`).
+    const EXPECTED: &'static str;
+    /// Whether the value is one the study writes.
+    fn is_valid(&self) -> bool {
+        true
+    }
+}
+
+impl CellValue for f64 {
+    const EXPECTED: &'static str = "a finite real number";
+    /// SQLite keeps an infinity in a REAL column (and turns NaN into NULL); the study never
+    /// writes either.
+    fn is_valid(&self) -> bool {
+        self.is_finite()
+    }
+}
+
+impl CellValue for String {
+    const EXPECTED: &'static str = "text";
+}
+
+impl CellValue for i64 {
+    const EXPECTED: &'static str = "an integer";
+}
+
+impl CellValue for usize {
+    const EXPECTED: &'static str = "a non-negative integer";
+}
+
+impl CellValue for u32 {
+    const EXPECTED: &'static str = "an integer from 0 to 4294967295";
+}
+
+impl CellValue for u8 {
+    const EXPECTED: &'static str = "an integer from 0 to 255";
+}
+
+impl CellValue for bool {
+    const EXPECTED: &'static str = "an integer (0 or 1)";
+}
+
+/// A nullable column: NULL reads as `None`, any other value as `T` (so what is expected
+/// when it is neither is `T`'s).
+impl<T: CellValue> CellValue for Option<T> {
+    const EXPECTED: &'static str = T::EXPECTED;
+    fn is_valid(&self) -> bool {
+        self.as_ref().is_none_or(T::is_valid)
+    }
+}
+
+/// A cell's value as an error shows it: text quoted (and cut short), numbers as they are.
+fn show(v: ValueRef<'_>) -> String {
+    const MAX_CHARS: usize = 40;
+    match v {
+        ValueRef::Null => "NULL".into(),
+        ValueRef::Integer(i) => i.to_string(),
+        ValueRef::Real(f) => format!("{f:?}"),
+        ValueRef::Text(t) => {
+            let t = String::from_utf8_lossy(t);
+            let mut cut: String = t.chars().take(MAX_CHARS).collect();
+            if cut.len() < t.len() {
+                cut.push('…');
+            }
+            format!("{cut:?}")
+        }
+        ValueRef::Blob(b) => format!("a {}-byte blob", b.len()),
+    }
+}
+
+/// A row of a query over one table, read cell by cell: a cell that does not hold what its
+/// field needs is a [`DbError::Cell`] naming the table, the row (by its key, which the
+/// query selects) and the column.
+struct CheckedRow<'a, 's> {
+    row: &'a rusqlite::Row<'s>,
+    table: &'static Table,
+}
+
+impl CheckedRow<'_, '_> {
+    /// The cell of column `idx`, checked.
+    fn get<T: CellValue>(&self, idx: usize) -> Result<T, DbError> {
+        let value = self.row.get_ref(idx)?;
+        match T::column_result(value) {
+            Ok(v) if v.is_valid() => Ok(v),
+            _ => {
+                let held = match value {
+                    ValueRef::Null => "is empty (NULL)".to_string(),
+                    ValueRef::Text(_) => format!("holds the text {}", show(value)),
+                    _ => format!("holds {}", show(value)),
+                };
+                Err(DbError::Cell {
+                    table: self.table.name,
+                    row: self.key(),
+                    column: self.statement().column_name(idx)?.to_string(),
+                    message: format!("{held} where {} is expected", T::EXPECTED),
+                })
+            }
+        }
+    }
+
+    /// The query the row comes from (its column names).
+    fn statement(&self) -> &rusqlite::Statement<'_> {
+        self.row.as_ref()
+    }
+
+    /// The row's key as `column value` pairs, from the key columns the query selects.
+    fn key(&self) -> String {
+        let statement = self.statement();
+        let pairs: Vec<String> = self
+            .table
+            .key
+            .iter()
+            .filter_map(|&column| {
+                let idx = statement.column_index(column).ok()?;
+                Some(format!("{column} {}", show(self.row.get_ref(idx).ok()?)))
+            })
+            .collect();
+        pairs.join(", ")
+    }
+}
+
+/// The names of a table's columns, in order (none when there is no such table).
+fn table_columns(conn: &Connection, table: &str) -> rusqlite::Result<Vec<String>> {
+    let mut st = conn.prepare("SELECT name FROM pragma_table_info(?1)")?;
+    let names = st.query_map([table], |r| r.get(0))?;
+    names.collect()
+}
+
+/// Every table of [`SCHEMA`] with its columns, read from an empty database made with it.
+fn schema_tables() -> rusqlite::Result<Vec<(String, Vec<String>)>> {
+    let conn = Connection::open_in_memory()?;
+    conn.execute_batch(SCHEMA)?;
+    let tables = conn
+        .prepare("SELECT name FROM sqlite_master WHERE type = 'table' ORDER BY rowid")?
+        .query_map([], |r| r.get::<_, String>(0))?
+        .collect::<rusqlite::Result<Vec<_>>>()?;
+    tables
+        .into_iter()
+        .map(|t| {
+            let columns = table_columns(&conn, &t)?;
+            Ok((t, columns))
+        })
+        .collect()
+}
 
 /// Milliseconds since the Unix epoch.
 pub fn now_ms() -> i64 {
@@ -263,6 +484,7 @@ impl StudyDb {
         conn.execute_batch(&format!("BEGIN IMMEDIATE; {SCHEMA} COMMIT;"))
             .map_err(err)?;
         let db = Self { conn };
+        db.check_schema(path)?;
         db.check_study(path, study)?;
         Ok(db)
     }
@@ -283,20 +505,66 @@ impl StudyDb {
         conn.busy_timeout(Duration::from_millis(500))
             .map_err(|e| open_error(path, &e))?;
         let db = Self { conn };
-        // Fails clearly when the file is not a study database or a server holds it.
-        db.conn
-            .query_row("SELECT count(*) FROM participants", [], |r| r.get::<_, i64>(0))
-            .map_err(|e| open_error(path, &e))?;
+        // Also fails clearly when the file is not a database or a server holds it.
+        db.check_schema(path)?;
         Ok(db)
+    }
+
+    /// Refuses a database that lacks a table or a column of [`SCHEMA`], naming each, so that
+    /// such a file fails when it is opened and not when the first participant connects
+    /// (`CREATE TABLE IF NOT EXISTS` leaves an existing table as it is).
+    fn check_schema(&self, path: &Path) -> Result<(), DbError> {
+        let mut missing = Vec::new();
+        for (table, expected) in schema_tables()? {
+            let found = table_columns(&self.conn, &table).map_err(|e| open_error(path, &e))?;
+            if found.is_empty() {
+                missing.push(format!("there is no table `{table}`"));
+                continue;
+            }
+            let absent: Vec<String> = expected
+                .iter()
+                .filter(|c| !found.iter().any(|f| f.eq_ignore_ascii_case(c)))
+                .map(|c| format!("`{c}`"))
+                .collect();
+            if !absent.is_empty() {
+                let plural = if absent.len() > 1 { "s" } else { "" };
+                missing.push(format!(
+                    "table `{table}` has no column{plural} {}",
+                    absent.join(", ")
+                ));
+            }
+        }
+        if missing.is_empty() {
+            Ok(())
+        } else {
+            Err(DbError::Schema {
+                path: path.display().to_string(),
+                message: missing.join("; "),
+            })
+        }
+    }
+
+    /// The rows of a query over `table` (which selects the table's key columns), each read
+    /// through a [`CheckedRow`].
+    fn rows<T>(
+        &self,
+        table: &'static Table,
+        sql: &str,
+        params: impl Params,
+        mut read: impl FnMut(&CheckedRow<'_, '_>) -> Result<T, DbError>,
+    ) -> Result<Vec<T>, DbError> {
+        let mut st = self.conn.prepare(sql)?;
+        let mut rows = st.query(params)?;
+        let mut out = Vec::new();
+        while let Some(row) = rows.next()? {
+            out.push(read(&CheckedRow { row, table })?);
+        }
+        Ok(out)
     }
 
     fn check_study(&self, path: &Path, study: &[(&str, String)]) -> Result<(), DbError> {
         for (key, value) in study {
-            let stored: Option<String> = self
-                .conn
-                .query_row("SELECT value FROM meta WHERE key = ?1", [key], |r| r.get(0))
-                .optional()?;
-            match stored {
+            match self.meta(key)? {
                 None => {
                     self.conn.execute(
                         "INSERT INTO meta (key, value) VALUES (?1, ?2)",
@@ -322,33 +590,31 @@ impl StudyDb {
 
     /// A value of the `meta` table.
     pub fn meta(&self, key: &str) -> Result<Option<String>, DbError> {
-        Ok(self
-            .conn
-            .query_row("SELECT value FROM meta WHERE key = ?1", [key], |r| r.get(0))
-            .optional()?)
+        let values = self.rows(&META, "SELECT key, value FROM meta WHERE key = ?1", [key], |r| {
+            r.get(1)
+        })?;
+        Ok(values.into_iter().next())
     }
 
     /// The participant with this id.
     pub fn participant(&self, id: &str) -> Result<Option<Participant>, DbError> {
-        Ok(self
-            .conn
-            .query_row(
-                "SELECT participant, number, gender, age, av_experience, conditions, bot \
-                 FROM participants WHERE participant = ?1",
-                [id],
-                participant_row,
-            )
-            .optional()?)
+        let found = self.rows(
+            &PARTICIPANTS,
+            &format!("SELECT {PARTICIPANT_COLUMNS} FROM participants WHERE participant = ?1"),
+            [id],
+            participant_row,
+        )?;
+        Ok(found.into_iter().next())
     }
 
     /// Every participant, by number.
     pub fn participants(&self) -> Result<Vec<Participant>, DbError> {
-        let mut st = self.conn.prepare(
-            "SELECT participant, number, gender, age, av_experience, conditions, bot \
-             FROM participants ORDER BY number",
-        )?;
-        let rows = st.query_map([], participant_row)?;
-        Ok(rows.collect::<Result<_, _>>()?)
+        self.rows(
+            &PARTICIPANTS,
+            &format!("SELECT {PARTICIPANT_COLUMNS} FROM participants ORDER BY number"),
+            [],
+            participant_row,
+        )
     }
 
     /// Registers a participant under the next number; `order` maps the number to the
@@ -570,13 +836,12 @@ impl StudyDb {
 
     /// Ids of a participant's finished episodes of `block`, by episode index.
     pub fn finished_episodes(&self, participant: &str, block: usize) -> Result<Vec<(usize, i64)>, DbError> {
-        let mut st = self.conn.prepare(
+        self.rows(
+            &EPISODES,
             "SELECT episode, id FROM episodes WHERE participant = ?1 AND block = ?2 AND status = 'finished' ORDER BY episode",
-        )?;
-        let rows = st.query_map(params![participant, block], |r| {
-            Ok((r.get::<_, usize>(0)?, r.get(1)?))
-        })?;
-        Ok(rows.collect::<Result<_, _>>()?)
+            params![participant, block],
+            |r| Ok((r.get(0)?, r.get(1)?)),
+        )
     }
 
     /// The logged steps of an episode for a replay: (s^{t+1}, grid action, robot control).
@@ -584,29 +849,31 @@ impl StudyDb {
         &self,
         episode_id: i64,
     ) -> Result<Vec<(JointState, usize, bait::sim::Control)>, DbError> {
-        let mut st = self.conn.prepare(
-            "SELECT to_robot_x, to_robot_y, to_robot_theta, to_robot_v, to_human_x, to_human_y, to_human_theta, \
-             to_human_v, human_action, robot_steer, robot_accel FROM steps WHERE episode_id = ?1 ORDER BY step",
-        )?;
-        let rows = st.query_map([episode_id], |r| {
-            let v = |i: usize, j: usize| -> rusqlite::Result<VehicleState> {
-                Ok(VehicleState {
-                    x: r.get(i)?,
-                    y: r.get(i + 1)?,
-                    theta: r.get(j)?,
-                    v: r.get(j + 1)?,
-                })
-            };
-            Ok((
-                JointState {
-                    robot: v(0, 2)?,
-                    human: v(4, 6)?,
-                },
-                r.get(8)?,
-                bait::sim::Control::new(r.get(9)?, r.get(10)?),
-            ))
-        })?;
-        Ok(rows.collect::<Result<_, _>>()?)
+        self.rows(
+            &STEPS,
+            "SELECT to_robot_x, to_robot_y, to_robot_theta, to_robot_v, \
+             to_human_x, to_human_y, to_human_theta, to_human_v, human_action, robot_steer, robot_accel, \
+             episode_id, step FROM steps WHERE episode_id = ?1 ORDER BY step",
+            [episode_id],
+            |r| {
+                let v = |i: usize, j: usize| -> Result<VehicleState, DbError> {
+                    Ok(VehicleState {
+                        x: r.get(i)?,
+                        y: r.get(i + 1)?,
+                        theta: r.get(j)?,
+                        v: r.get(j + 1)?,
+                    })
+                };
+                Ok((
+                    JointState {
+                        robot: v(0, 2)?,
+                        human: v(4, 6)?,
+                    },
+                    r.get(8)?,
+                    bait::sim::Control::new(r.get(9)?, r.get(10)?),
+                ))
+            },
+        )
     }
 
     /// Stores a block's Likert answers.
@@ -635,105 +902,114 @@ impl StudyDb {
 
     /// Every response, by participant number and block.
     pub fn responses(&self) -> Result<Vec<Response>, DbError> {
-        let mut st = self.conn.prepare(
-            "SELECT r.participant, r.block, r.label, r.controller, r.comfort, r.discomfort, r.trust, r.anticipation, \
-             r.comment FROM responses r JOIN participants p USING (participant) ORDER BY p.number, r.block",
-        )?;
-        let rows = st.query_map([], |r| {
-            Ok(Response {
-                participant: r.get(0)?,
-                block: r.get(1)?,
-                label: r.get(2)?,
-                controller: r.get(3)?,
-                values: [r.get(4)?, r.get(5)?, r.get(6)?, r.get(7)?],
-                comment: r.get(8)?,
-            })
-        })?;
-        Ok(rows.collect::<Result<_, _>>()?)
+        self.rows(
+            &RESPONSES,
+            "SELECT r.participant, r.block, r.label, r.controller, \
+             r.comfort, r.discomfort, r.trust, r.anticipation, r.comment \
+             FROM responses r JOIN participants p USING (participant) ORDER BY p.number, r.block",
+            [],
+            |r| {
+                Ok(Response {
+                    participant: r.get(0)?,
+                    block: r.get(1)?,
+                    label: r.get(2)?,
+                    controller: r.get(3)?,
+                    values: [r.get(4)?, r.get(5)?, r.get(6)?, r.get(7)?],
+                    comment: r.get(8)?,
+                })
+            },
+        )
     }
 
     /// The finished episodes of `controller` in blocks ≥ 1 (not the practice), by trial and
     /// episode, with their ids.
     pub fn episode_records(&self, controller: &str) -> Result<Vec<(i64, EpisodeRecord)>, DbError> {
-        let mut st = self.conn.prepare(&format!(
-            "SELECT id, {EPISODE_RECORD_COLUMNS} FROM episodes \
-             WHERE controller = ?1 AND block >= 1 AND status = 'finished' ORDER BY trial, episode"
-        ))?;
-        let rows = st.query_map([controller], |r| {
-            Ok((
-                r.get(0)?,
-                EpisodeRecord {
-                    controller: r.get(1)?,
-                    trial: r.get(2)?,
-                    episode: r.get(3)?,
-                    lane_progress: r.get(4)?,
-                    merged: r.get(5)?,
-                    collision: r.get(6)?,
-                    min_distance: r.get(7)?,
-                    phi_gt_end: r.get(8)?,
-                    phi_hat_end: r.get(9)?,
-                    beta: r.get(10)?,
-                    offroad_steps: r.get(11)?,
-                    steps: r.get(12)?,
-                },
-            ))
-        })?;
-        Ok(rows.collect::<Result<_, _>>()?)
+        self.rows(
+            &EPISODES,
+            &format!(
+                "SELECT id, {EPISODE_RECORD_COLUMNS} FROM episodes \
+                 WHERE controller = ?1 AND block >= 1 AND status = 'finished' ORDER BY trial, episode"
+            ),
+            [controller],
+            |r| {
+                Ok((
+                    r.get(0)?,
+                    EpisodeRecord {
+                        controller: r.get(1)?,
+                        trial: r.get(2)?,
+                        episode: r.get(3)?,
+                        lane_progress: r.get(4)?,
+                        merged: r.get(5)?,
+                        collision: r.get(6)?,
+                        min_distance: r.get(7)?,
+                        phi_gt_end: r.get(8)?,
+                        phi_hat_end: r.get(9)?,
+                        beta: r.get(10)?,
+                        offroad_steps: r.get(11)?,
+                        steps: r.get(12)?,
+                    },
+                ))
+            },
+        )
     }
 
     /// The step records of an episode, by step.
     pub fn step_records(&self, episode_id: i64) -> Result<Vec<StepRecord>, DbError> {
-        let mut st = self.conn.prepare(&format!(
-            "SELECT {STEP_RECORD_COLUMNS} FROM steps WHERE episode_id = ?1 ORDER BY step"
-        ))?;
-        let rows = st.query_map([episode_id], |r| {
-            Ok(StepRecord {
-                controller: r.get(0)?,
-                trial: r.get(1)?,
-                episode: r.get(2)?,
-                step: r.get(3)?,
-                robot_x: r.get(4)?,
-                robot_y: r.get(5)?,
-                robot_theta: r.get(6)?,
-                robot_v: r.get(7)?,
-                human_x: r.get(8)?,
-                human_y: r.get(9)?,
-                human_theta: r.get(10)?,
-                human_v: r.get(11)?,
-                robot_steer: r.get(12)?,
-                robot_accel: r.get(13)?,
-                human_action: r.get(14)?,
-                human_steer: r.get(15)?,
-                human_accel: r.get(16)?,
-                phi_gt: r.get(17)?,
-                z_gt_progress: r.get(18)?,
-                z_gt_safety: r.get(19)?,
-                overlay: r.get(20)?,
-                b_y: r.get(21)?,
-                i_int: r.get(22)?,
-                phi_hat: r.get(23)?,
-                z_hat_progress: r.get(24)?,
-                z_hat_safety: r.get(25)?,
-                ade_1: r.get(26)?,
-                ade_h: r.get(27)?,
-                fde_h: r.get(28)?,
-                beta: r.get(29)?,
-                costs: r.get(30)?,
-                gated_fraction: r.get(31)?,
-            })
-        })?;
-        Ok(rows.collect::<Result<_, _>>()?)
+        self.rows(
+            &STEPS,
+            &format!(
+                "SELECT {STEP_RECORD_COLUMNS}, episode_id FROM steps WHERE episode_id = ?1 ORDER BY step"
+            ),
+            [episode_id],
+            |r| {
+                Ok(StepRecord {
+                    controller: r.get(0)?,
+                    trial: r.get(1)?,
+                    episode: r.get(2)?,
+                    step: r.get(3)?,
+                    robot_x: r.get(4)?,
+                    robot_y: r.get(5)?,
+                    robot_theta: r.get(6)?,
+                    robot_v: r.get(7)?,
+                    human_x: r.get(8)?,
+                    human_y: r.get(9)?,
+                    human_theta: r.get(10)?,
+                    human_v: r.get(11)?,
+                    robot_steer: r.get(12)?,
+                    robot_accel: r.get(13)?,
+                    human_action: r.get(14)?,
+                    human_steer: r.get(15)?,
+                    human_accel: r.get(16)?,
+                    phi_gt: r.get(17)?,
+                    z_gt_progress: r.get(18)?,
+                    z_gt_safety: r.get(19)?,
+                    overlay: r.get(20)?,
+                    b_y: r.get(21)?,
+                    i_int: r.get(22)?,
+                    phi_hat: r.get(23)?,
+                    z_hat_progress: r.get(24)?,
+                    z_hat_safety: r.get(25)?,
+                    ade_1: r.get(26)?,
+                    ade_h: r.get(27)?,
+                    fde_h: r.get(28)?,
+                    beta: r.get(29)?,
+                    costs: r.get(30)?,
+                    gated_fraction: r.get(31)?,
+                })
+            },
+        )
     }
 
     /// Step latencies (ms) of every stored step of `controller` (conditions only, every
     /// attempt), in order of commit.
     pub fn latencies(&self, controller: &str) -> Result<Vec<f64>, DbError> {
-        let mut st = self.conn.prepare(
-            "SELECT s.latency_ms FROM steps s JOIN episodes e ON s.episode_id = e.id \
+        self.rows(
+            &STEPS,
+            "SELECT s.latency_ms, s.episode_id, s.step FROM steps s JOIN episodes e ON s.episode_id = e.id \
              WHERE s.controller = ?1 AND e.block >= 1 ORDER BY s.rowid",
-        )?;
-        let rows = st.query_map([controller], |r| r.get(0))?;
-        Ok(rows.collect::<Result<_, _>>()?)
+            [controller],
+            |r| r.get(0),
+        )
     }
 
     /// A single number from a query (for checks and reports).
@@ -742,7 +1018,10 @@ impl StudyDb {
     }
 }
 
-fn participant_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<Participant> {
+/// The columns [`participant_row`] reads.
+const PARTICIPANT_COLUMNS: &str = "participant, number, gender, age, av_experience, conditions, bot";
+
+fn participant_row(r: &CheckedRow<'_, '_>) -> Result<Participant, DbError> {
     let conditions: String = r.get(5)?;
     Ok(Participant {
         participant: r.get(0)?,

@@ -12,7 +12,9 @@
 //!   conditions in the participant's order, `;`-joined);
 //! - `DIR/config.toml`: the study's configuration.
 //!
-//! Every file is written atomically.
+//! Every file is written atomically, and only once the whole database has been read and
+//! checked: a bad cell ([`DbError::Cell`](crate::db::DbError::Cell)) or a missing column
+//! is an input error and nothing is written.
 
 use crate::db::StudyDb;
 use crate::protocol::{likert_value, LIKERT_ITEMS};
@@ -90,7 +92,7 @@ pub fn likert_rows(db: &StudyDb) -> Result<Vec<LikertRow>, StudyError> {
         for (v, (item, _)) in r.values.iter().zip(LIKERT_ITEMS) {
             likert_value(item, f64::from(*v)).map_err(|e| {
                 StudyError::Input(format!(
-                    "study database: participant `{}`, block {}: {e}",
+                    "study database: table `responses`, row (participant {:?}, block {}): {e}",
                     r.participant, r.block
                 ))
             })?;
@@ -132,8 +134,10 @@ pub fn condition_records(
 /// Exports the database at `db_path` into `out`.
 pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
     let db = StudyDb::open_read_only(db_path)?;
+    // Everything is read, and so checked, before anything is written: a bad cell anywhere
+    // leaves no partial export behind.
     let conditions = db.meta("conditions")?.unwrap_or_default();
-    let mut summary = ExportSummary::default();
+    let mut records = Vec::new();
     for condition in conditions.split(',').filter(|c| !c.is_empty()) {
         // Each condition names a folder of the export: only a controller's name may.
         if ControllerKind::from_name(condition).is_none() {
@@ -143,10 +147,18 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
             )));
         }
         let (episodes, steps) = condition_records(&db, condition)?;
+        records.push((condition, episodes, steps, db.latencies(condition)?));
+    }
+    let likert = likert_rows(&db)?;
+    let responses = db.responses()?;
+    let participants = db.participants()?;
+    let config = db.meta("config")?;
+
+    let mut summary = ExportSummary::default();
+    for (condition, episodes, steps, mut latency) in records {
         let dir = out.join(condition);
         write_csv(&dir.join("episodes.csv"), &episodes)?;
         write_csv(&dir.join("steps.csv"), &steps)?;
-        let mut latency = db.latencies(condition)?;
         latency.sort_by(f64::total_cmp);
         let quantile = |q: f64| latency[((latency.len() - 1) as f64 * q).round() as usize];
         summary.conditions.push(ConditionSummary {
@@ -156,10 +168,8 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
             latency_ms: (!latency.is_empty()).then(|| (quantile(0.5), quantile(0.99))),
         });
     }
-    let likert = likert_rows(&db)?;
     write_csv(&out.join("likert.csv"), &likert)?;
     summary.likert_rows = likert.len();
-    let responses = db.responses()?;
     let comments: Vec<CommentRow<'_>> = responses
         .iter()
         .map(|r| CommentRow {
@@ -170,7 +180,6 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
         })
         .collect();
     write_csv(&out.join("comments.csv"), &comments)?;
-    let participants = db.participants()?;
     let rows: Vec<ParticipantRow<'_>> = participants
         .iter()
         .map(|p| ParticipantRow {
@@ -185,7 +194,7 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
         .collect();
     write_csv(&out.join("participants.csv"), &rows)?;
     summary.participants = rows.len();
-    if let Some(cfg) = db.meta("config")? {
+    if let Some(cfg) = config {
         write_atomic(&out.join("config.toml"), cfg.as_bytes())?;
     }
     Ok(summary)

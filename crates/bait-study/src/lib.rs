@@ -45,12 +45,14 @@ pub enum StudyError {
 }
 
 impl StudyError {
-    /// The failure was caused by the user's input (a flag, a file, the database file).
+    /// The failure was caused by the user's input (a flag, a file, the database file): the
+    /// command line exits with code 2.
     pub fn is_input(&self) -> bool {
-        matches!(
-            self,
-            StudyError::Input(_) | StudyError::Db(db::DbError::Open { .. } | db::DbError::Mismatch { .. })
-        )
+        match self {
+            StudyError::Input(_) => true,
+            StudyError::Db(e) => e.is_input(),
+            StudyError::Write(_) | StudyError::Io(_) => false,
+        }
     }
 }
 

@@ -1,0 +1,235 @@
+//! A study database edited by hand, or made by something else, is refused with an input
+//! error (exit code 2 on the command line) that names the table, the row and the column:
+//! a cell of the wrong type, NULL where a value is required, a number that is not finite
+//! (SQLite keeps an infinity in a REAL column), a missing table or column. `bait study
+//! serve` checks the schema at start, not when the first participant connects.
+
+mod common;
+
+use bait::control::ControllerKind;
+use bait::sim::{Control, JointState, VehicleState};
+use bait_lab::runner::run_trial;
+use bait_study::db::{Response, StepExtras, StudyDb};
+use bait_study::export::export;
+use bait_study::{Study, StudyError};
+use std::error::Error;
+use std::path::{Path, PathBuf};
+
+const CONDITION: &str = "scripted-merge";
+
+fn study() -> Study {
+    common::small_study(CONDITION, 1, 3, 20)
+}
+
+/// A finished study of one participant, one episode of three steps, written through
+/// [`StudyDb`] as the server writes it: episode id 1, steps 0 to 2.
+fn make_db(path: &Path) {
+    let study = study();
+    let mut db = StudyDb::open(path, &study.description()).unwrap();
+    db.register("P01", "f", 30, "none", false, |_| vec![CONDITION.into()])
+        .unwrap();
+    let session = db.begin_session("P01", "test", 1, 0).unwrap();
+    let kind = ControllerKind::from_name(CONDITION).unwrap();
+    let trial = run_trial(&study.cfg, kind, 0).unwrap();
+    for e in &trial.episodes {
+        let id = db
+            .begin_episode(session, "P01", 1, "A", CONDITION, 0, e.episode)
+            .unwrap();
+        for s in trial.steps.iter().filter(|s| s.episode == e.episode) {
+            let car = |x, y, theta, v| VehicleState { x, y, theta, v };
+            let extras = StepExtras {
+                to: JointState {
+                    robot: car(s.robot_x, s.robot_y, s.robot_theta, s.robot_v),
+                    human: car(s.human_x, s.human_y, s.human_theta, s.human_v),
+                },
+                input: Control::new(s.human_steer, s.human_accel),
+                input_samples: 1,
+                invalid_inputs: 0,
+                late_inputs: 0,
+                latency_ms: 1.5,
+                plan_ms: 1.0,
+                filter_ms: 1.0,
+            };
+            db.insert_step(id, s, &extras).unwrap();
+        }
+        db.finish_episode(id, e, &[]).unwrap();
+    }
+    db.insert_response(&Response {
+        participant: "P01".into(),
+        block: 1,
+        label: "A".into(),
+        controller: CONDITION.into(),
+        values: [5, 3, 6, 4],
+        comment: String::new(),
+    })
+    .unwrap();
+}
+
+/// A copy of the database at `db`, edited by `sql`.
+fn tampered(db: &Path, name: &str, sql: &str) -> PathBuf {
+    let copy = db.with_file_name(name);
+    std::fs::copy(db, &copy).unwrap();
+    rusqlite::Connection::open(&copy)
+        .unwrap()
+        .execute_batch(sql)
+        .unwrap();
+    copy
+}
+
+/// The export of a database edited by `sql`: it must fail with an input error, whose
+/// message is returned.
+fn export_error(db: &Path, name: &str, sql: &str) -> String {
+    let copy = tampered(db, &format!("{name}.sqlite"), sql);
+    let out = copy.with_file_name(format!("{name}-export"));
+    let err = export(&copy, &out).unwrap_err();
+    assert!(err.is_input(), "{name}: an input error (exit code 2): {err}");
+    // What the command line prints is the error and its sources: nothing said twice.
+    assert!(err.source().is_none(), "{name}: {err}: {:?}", err.source());
+    err.to_string()
+}
+
+#[test]
+fn a_bad_cell_is_an_input_error_naming_the_table_the_row_and_the_column() {
+    let tmp = common::temp_dir("bad-cell");
+    let db = tmp.path().join("study.sqlite");
+    make_db(&db);
+    let summary = export(&db, &tmp.path().join("export")).unwrap();
+    assert_eq!(
+        (summary.conditions[0].episodes, summary.conditions[0].steps),
+        (1, 3)
+    );
+
+    for (name, sql, expected) in [
+        (
+            "text-in-real",
+            "UPDATE steps SET robot_x = 'fast' WHERE step = 1",
+            "study database: table `steps`, row (episode_id 1, step 1), column `robot_x`: \
+             holds the text \"fast\" where a finite real number is expected",
+        ),
+        (
+            "negative-index",
+            "UPDATE episodes SET trial = -1",
+            "study database: table `episodes`, row (id 1), column `trial`: \
+             holds -1 where a non-negative integer is expected",
+        ),
+        (
+            "null-progress",
+            "UPDATE episodes SET lane_progress = NULL",
+            "study database: table `episodes`, row (id 1), column `lane_progress`: \
+             is empty (NULL) where a finite real number is expected",
+        ),
+        (
+            "blob-in-text",
+            "UPDATE steps SET overlay = x'0102' WHERE step = 2",
+            "study database: table `steps`, row (episode_id 1, step 2), column `overlay`: \
+             holds a 2-byte blob where text is expected",
+        ),
+        (
+            "text-age",
+            "UPDATE participants SET age = 'thirty'",
+            "study database: table `participants`, row (participant \"P01\"), column `age`: \
+             holds the text \"thirty\" where an integer from 0 to 4294967295 is expected",
+        ),
+        (
+            "text-rating",
+            "PRAGMA ignore_check_constraints = ON; UPDATE responses SET trust = 'high'",
+            "study database: table `responses`, row (participant \"P01\", block 1), column `trust`: \
+             holds the text \"high\" where an integer from 0 to 255 is expected",
+        ),
+        (
+            "blob-meta",
+            "UPDATE meta SET value = x'00ff' WHERE key = 'conditions'",
+            "study database: table `meta`, row (key \"conditions\"), column `value`: \
+             holds a 2-byte blob where text is expected",
+        ),
+    ] {
+        assert_eq!(export_error(&db, name, sql), expected, "{name}");
+    }
+}
+
+#[test]
+fn an_infinite_real_is_refused_not_exported() {
+    let tmp = common::temp_dir("non-finite");
+    let db = tmp.path().join("study.sqlite");
+    make_db(&db);
+    // 9e999 is stored as +∞. (SQLite cannot keep a NaN: it stores NULL instead, which a
+    // required column refuses as above.)
+    for (name, sql, expected) in [
+        (
+            "latency",
+            "UPDATE steps SET latency_ms = 9e999 WHERE step = 0",
+            "study database: table `steps`, row (episode_id 1, step 0), column `latency_ms`: \
+             holds inf where a finite real number is expected",
+        ),
+        (
+            "robot-x",
+            "UPDATE steps SET robot_x = -9e999 WHERE step = 2",
+            "study database: table `steps`, row (episode_id 1, step 2), column `robot_x`: \
+             holds -inf where a finite real number is expected",
+        ),
+        (
+            "lane-progress",
+            "UPDATE episodes SET lane_progress = 9e999",
+            "study database: table `episodes`, row (id 1), column `lane_progress`: \
+             holds inf where a finite real number is expected",
+        ),
+        (
+            "nullable-ade",
+            "UPDATE steps SET ade_1 = -9e999 WHERE step = 1",
+            "study database: table `steps`, row (episode_id 1, step 1), column `ade_1`: \
+             holds -inf where a finite real number is expected",
+        ),
+    ] {
+        assert_eq!(export_error(&db, name, sql), expected, "{name}");
+        let out = tmp.path().join(format!("{name}-export"));
+        assert!(!out.exists(), "{name}: nothing is written");
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_database_missing_a_column_is_refused_at_start_and_at_export() {
+    let tmp = common::temp_dir("schema");
+    let db = tmp.path().join("study.sqlite");
+    make_db(&db);
+    let start = |path: PathBuf| async move {
+        bait_study::server::Server::start(&path, "127.0.0.1", 0, study()).await
+    };
+    let refused = |e: StudyError, expected: &str| {
+        assert!(e.is_input(), "{e}");
+        let message = e.to_string();
+        assert!(
+            message.contains("lacks the study's schema") && message.ends_with(expected),
+            "{message}"
+        );
+    };
+
+    let one = tampered(&db, "one.sqlite", "ALTER TABLE steps DROP COLUMN latency_ms;");
+    let e = start(one.clone()).await.err().expect("refused at start");
+    refused(e, "table `steps` has no column `latency_ms`");
+    let e = export(&one, &tmp.path().join("one-export")).unwrap_err();
+    refused(e, "table `steps` has no column `latency_ms`");
+
+    let many = tampered(
+        &db,
+        "many.sqlite",
+        "ALTER TABLE episodes DROP COLUMN beta; ALTER TABLE episodes DROP COLUMN min_distance; \
+         ALTER TABLE sessions DROP COLUMN user_agent;",
+    );
+    let e = start(many).await.err().expect("refused at start");
+    refused(
+        e,
+        "table `sessions` has no column `user_agent`; table `episodes` has no columns `min_distance`, `beta`",
+    );
+
+    // The server makes a missing table; the export cannot.
+    let no_table = tampered(&db, "no-table.sqlite", "DROP TABLE responses;");
+    let e = export(&no_table, &tmp.path().join("no-table-export")).unwrap_err();
+    refused(e, "there is no table `responses`");
+
+    // The untouched database serves, and while it does the export is refused as locked.
+    let server = start(db.clone()).await.unwrap();
+    let e = export(&db, &tmp.path().join("locked-export")).unwrap_err();
+    assert!(e.is_input() && e.to_string().contains("locked"), "{e}");
+    server.stop().await;
+    export(&db, &tmp.path().join("export")).unwrap();
+}
