@@ -11,17 +11,19 @@
 //! threads.
 //!
 //! [`label_folder`] reads a records folder (`bait run`, `bait reproduce` or `bait study
-//! export` output), [`write_labels`] writes `labels.csv` and the per-sequence objective and
-//! convergence beside it.
+//! export` output; what it refuses is in [`input`]), [`write_labels`] writes `labels.csv`
+//! and the per-sequence objective and convergence beside it.
 
 pub mod config;
+pub mod input;
 pub mod objective;
 
 pub use config::LabelConfig;
+pub use input::{condition_dirs, read_records, ConditionRecords, StepKey};
 pub use objective::{CachedObjective, Objective, SequenceData, Terms, VARS_PER_STEP};
 
 use crate::metrics::{table1, MeanStd, TABLE1_METRICS};
-use crate::records::{read_csv, write_csv, ReadError, StepRecord, WriteError};
+use crate::records::{write_csv, ReadError, StepRecord, WriteError};
 use argmin::core::{Executor, State, TerminationReason, TerminationStatus};
 use argmin::solver::linesearch::MoreThuenteLineSearch;
 use argmin::solver::quasinewton::LBFGS;
@@ -50,6 +52,17 @@ pub enum LabelError {
         /// The file.
         path: String,
         /// What is wrong.
+        message: String,
+    },
+    /// A row of `steps.csv` the labelling cannot use: a number that is not finite in a
+    /// column the labels or Table I read, or a second row of the same step.
+    #[error("{path}: line {line}: {message}")]
+    Row {
+        /// The file.
+        path: String,
+        /// The line of the row.
+        line: u64,
+        /// What is wrong, naming the column or the step.
         message: String,
     },
     /// Writing the output failed.
@@ -157,7 +170,7 @@ impl Labelling {
     }
 
     /// Labels keyed by (condition, trial, episode, step).
-    pub fn index(&self) -> BTreeMap<(String, usize, usize, usize), &LabelRecord> {
+    pub fn index(&self) -> BTreeMap<StepKey, &LabelRecord> {
         self.labels()
             .map(|l| ((l.condition.clone(), l.trial, l.episode, l.step), l))
             .collect()
@@ -188,8 +201,8 @@ fn reject(condition: &str, trial: usize, status: String) -> SequenceLabels {
 
 /// Builds the objective's data from the steps of one sequence (sorted by episode, step).
 ///
-/// Errors (a message) for a gap in the steps, an action outside the grid, a non-finite
-/// state, control or b_y, or a state whose features are not finite.
+/// Errors (a message) for a gap or a repeated step, an action outside the grid, a non-finite
+/// state, control or b_y (naming the column), or a state whose features are not finite.
 pub fn sequence_data(steps: &[&StepRecord], model: &HumanModel) -> Result<SequenceData, String> {
     let n_actions = model.features.n_actions();
     let mut data = SequenceData {
@@ -209,6 +222,9 @@ pub fn sequence_data(steps: &[&StepRecord], model: &HumanModel) -> Result<Sequen
             return Err(format!("{at}: the episode does not start at step 0"));
         }
         if let Some(p) = prev.filter(|_| !start) {
+            if r.step == p.step {
+                return Err(format!("{at}: recorded twice (a duplicate row)"));
+            }
             if r.step != p.step + 1 {
                 return Err(format!("{at}: follows step {} (a step is missing)", p.step));
             }
@@ -219,21 +235,8 @@ pub fn sequence_data(steps: &[&StepRecord], model: &HumanModel) -> Result<Sequen
                 r.human_action
             ));
         }
-        let values = [
-            r.robot_x,
-            r.robot_y,
-            r.robot_theta,
-            r.robot_v,
-            r.human_x,
-            r.human_y,
-            r.human_theta,
-            r.human_v,
-            r.robot_steer,
-            r.robot_accel,
-            r.b_y,
-        ];
-        if values.iter().any(|v| !v.is_finite()) {
-            return Err(format!("{at}: a non-finite state, robot control or b_y"));
+        if let Some((column, v)) = input::non_finite_input(r) {
+            return Err(format!("{at}: {column} {v} is not a finite number"));
         }
         let state = JointState {
             robot: VehicleState {
@@ -418,74 +421,6 @@ pub fn label_steps(steps: &[StepRecord], model: &HumanModel, cfg: &LabelConfig) 
         .map(|((condition, trial), rows)| label_sequence(condition, *trial, rows, model, cfg))
         .collect();
     Labelling { sequences }
-}
-
-/// The records of one condition folder and the configuration it was recorded with.
-#[derive(Debug, Clone)]
-pub struct ConditionRecords {
-    /// The folder holding `steps.csv`.
-    pub dir: PathBuf,
-    /// Its step rows.
-    pub steps: Vec<StepRecord>,
-    /// The configuration (`config.toml` of the folder or of the records root; defaults if
-    /// neither exists).
-    pub config: Config,
-    /// Where `config` came from (a path, or "defaults").
-    pub config_source: String,
-}
-
-/// The folders of a records root that hold `steps.csv`: the root itself (a `bait run`
-/// folder), or else its sub-folders (a `bait reproduce` or `bait study export` folder), sorted.
-pub fn condition_dirs(root: &Path) -> Result<Vec<PathBuf>, LabelError> {
-    if root.join("steps.csv").is_file() {
-        return Ok(vec![root.to_path_buf()]);
-    }
-    let entries = std::fs::read_dir(root).map_err(|source| ReadError::Io {
-        path: root.display().to_string(),
-        source,
-    })?;
-    let mut dirs: Vec<PathBuf> = entries
-        .filter_map(Result::ok)
-        .map(|e| e.path())
-        .filter(|p| p.join("steps.csv").is_file())
-        .collect();
-    dirs.sort();
-    if dirs.is_empty() {
-        return Err(LabelError::NoRecords(root.display().to_string()));
-    }
-    Ok(dirs)
-}
-
-fn load_config(path: &Path) -> Result<Config, LabelError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ReadError::Io {
-        path: path.display().to_string(),
-        source,
-    })?;
-    Config::from_toml_str(&text).map_err(|e| LabelError::Config {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    })
-}
-
-/// Reads every condition folder of a records root with its configuration.
-pub fn read_records(root: &Path) -> Result<Vec<ConditionRecords>, LabelError> {
-    let mut out = Vec::new();
-    for dir in condition_dirs(root)? {
-        let steps = read_csv::<StepRecord>(&dir.join("steps.csv"))?;
-        let (config, config_source) = [dir.join("config.toml"), root.join("config.toml")]
-            .into_iter()
-            .find(|p| p.is_file())
-            .map(|p| load_config(&p).map(|c| (c, p.display().to_string())))
-            .transpose()?
-            .unwrap_or_else(|| (Config::default(), "defaults".to_string()));
-        out.push(ConditionRecords {
-            dir,
-            steps,
-            config,
-            config_source,
-        });
-    }
-    Ok(out)
 }
 
 /// Labels every sequence of every condition folder, each with its own configuration's
@@ -846,11 +781,9 @@ mod tests {
         assert!(z_mse < z_mse_tight, "{z_mse} vs {z_mse_tight}");
     }
 
-    #[test]
-    fn an_all_one_action_sequence_gives_finite_labels() {
-        let m = model();
-        let cfg = LabelConfig::default();
-        // real feature tables of a recorded-looking episode, always full throttle straight
+    /// A recorded-looking episode of `n` steps with real feature tables, always full throttle
+    /// straight.
+    fn full_throttle_steps(m: &HumanModel, n: usize) -> Vec<StepRecord> {
         let full = m
             .features
             .actions()
@@ -859,11 +792,19 @@ mod tests {
             .unwrap();
         let mut steps = Vec::new();
         let mut s = m.features.world().reset();
-        for k in 0..30 {
+        for k in 0..n {
             let a = m.features.actions()[full];
             steps.push(step_record(k, &s, full, a));
             s = m.features.world().propagate(&s, Control::default(), a);
         }
+        steps
+    }
+
+    #[test]
+    fn an_all_one_action_sequence_gives_finite_labels() {
+        let m = model();
+        let cfg = LabelConfig::default();
+        let mut steps = full_throttle_steps(&m, 30);
         let refs: Vec<&StepRecord> = steps.iter().collect();
         let out = label_sequence("x", 0, &refs, &m, &cfg);
         assert_eq!(out.labels.len(), 30, "{}", out.report.status);
@@ -879,6 +820,29 @@ mod tests {
         let refs: Vec<&StepRecord> = steps.iter().collect();
         let bad = label_sequence("x", 0, &refs, &m, &cfg);
         assert!(bad.labels.is_empty() && bad.report.status.contains("outside the grid"));
+    }
+
+    #[test]
+    fn a_repeated_step_or_a_non_finite_input_is_rejected_for_what_it_is() {
+        let m = model();
+        let cfg = LabelConfig::default();
+        let mut steps = full_throttle_steps(&m, 5);
+        // Once rejected as "follows step 2 (a step is missing)".
+        steps.insert(3, steps[2].clone());
+        let refs: Vec<&StepRecord> = steps.iter().collect();
+        let twice = label_sequence("x", 0, &refs, &m, &cfg).report.status;
+        assert!(
+            twice.contains("episode 0 step 2: recorded twice") && !twice.contains("missing"),
+            "{twice}"
+        );
+        steps.remove(3);
+        steps[1].human_v = f64::INFINITY;
+        let refs: Vec<&StepRecord> = steps.iter().collect();
+        let inf = label_sequence("x", 0, &refs, &m, &cfg).report.status;
+        assert!(
+            inf.contains("episode 0 step 1: human_v inf is not a finite number"),
+            "{inf}"
+        );
     }
 
     fn step_record(step: usize, s: &JointState, action: usize, a: Control) -> StepRecord {

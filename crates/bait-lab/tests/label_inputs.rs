@@ -1,0 +1,230 @@
+//! What `bait label` refuses to read, on damaged copies of one condition of the fixture study
+//! (`tests/fixtures/study/bait-trust`, recorded by `bait run`) laid out as a `bait run`
+//! folder: a number that is not finite, a duplicated row and a `config.toml` that cannot be
+//! read are errors naming the file (and the line and column, or the step); empty cells that
+//! mean "unknown" and a missing `config.toml` are not.
+
+use bait_lab::label::{label_folder, read_records, LabelConfig, LabelError};
+use std::path::{Path, PathBuf};
+
+fn fixture() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/study")
+}
+
+/// A `bait run` folder in a fresh temporary folder: the fixture's bait-trust records and
+/// its configuration. The guard removes it when dropped.
+fn run_folder() -> (tempfile::TempDir, PathBuf) {
+    let tmp = tempfile::Builder::new()
+        .prefix("bait-label-inputs-")
+        .tempdir()
+        .unwrap();
+    let run = tmp.path().join("run");
+    std::fs::create_dir(&run).unwrap();
+    for f in ["steps.csv", "episodes.csv"] {
+        std::fs::copy(fixture().join("bait-trust").join(f), run.join(f)).unwrap();
+    }
+    std::fs::copy(fixture().join("config.toml"), run.join("config.toml")).unwrap();
+    (tmp, run)
+}
+
+/// The lines of a CSV file.
+fn lines(path: &Path) -> Vec<String> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect()
+}
+
+fn write_lines(path: &Path, lines: &[String]) {
+    std::fs::write(path, lines.join("\n") + "\n").unwrap();
+}
+
+/// Sets the cell of `column` on (1-based) line `line` of a CSV file without quoted cells.
+fn set_cell(path: &Path, line: usize, column: &str, value: &str) {
+    let mut rows = lines(path);
+    let col = rows[0].split(',').position(|h| h == column).unwrap();
+    let mut cells: Vec<&str> = rows[line - 1].split(',').collect();
+    cells[col] = value;
+    rows[line - 1] = cells.join(",");
+    write_lines(path, &rows);
+}
+
+/// The error of reading a records folder that must be refused.
+fn refused(dir: &Path) -> String {
+    match read_records(dir) {
+        Ok(r) => panic!(
+            "{} was read ({} rows, human model from {})",
+            dir.display(),
+            r[0].steps.len(),
+            r[0].config_source
+        ),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn a_number_that_is_not_finite_is_refused_naming_the_file_line_and_column() {
+    // Once read as they were: Table I silently dropped the step (or printed `inf`), and a
+    // non-finite state only rejected its sequence.
+    for (column, value) in [
+        ("ade_1", "inf"),
+        ("ade_h", "-inf"),
+        ("phi_gt", "NaN"),
+        ("z_gt_safety", "1e999"),
+        ("phi_hat", "inf"),
+        ("z_hat_progress", "nan"),
+        ("human_v", "inf"),
+        ("b_y", "NaN"),
+    ] {
+        let (_tmp, run) = run_folder();
+        let steps = run.join("steps.csv");
+        set_cell(&steps, 4, column, value);
+        let msg = refused(&run);
+        let want = format!("{}: line 4: column `{column}`: ", steps.display());
+        assert!(
+            msg.starts_with(&want) && msg.ends_with("is not a finite number"),
+            "{column} = {value}: {msg}"
+        );
+        assert!(
+            matches!(
+                label_folder(&run, &LabelConfig::default()),
+                Err(LabelError::Row { line: 4, .. })
+            ),
+            "{column} = {value}"
+        );
+    }
+}
+
+#[test]
+fn the_line_is_the_line_of_the_file_with_crlf_line_ends_blank_lines_and_quoted_line_breaks() {
+    // The csv crate's own line numbers are one short after a CRLF or a blank line.
+    let (_tmp, run) = run_folder();
+    let steps = run.join("steps.csv");
+    set_cell(&steps, 6, "ade_1", "inf");
+    let damaged = lines(&steps);
+    std::fs::write(&steps, damaged.join("\r\n") + "\r\n").unwrap();
+    assert!(
+        refused(&run).contains(": line 6: column `ade_1`"),
+        "{}",
+        refused(&run)
+    );
+    // a blank line before the row, and a cell holding a line break (quoted)
+    let mut rows = damaged.clone();
+    rows.insert(2, String::new());
+    let costs = rows[0].split(',').position(|h| h == "costs").unwrap();
+    let mut cells: Vec<&str> = rows[3].split(',').collect();
+    cells[costs] = "\"a\nb\"";
+    rows[3] = cells.join(",");
+    write_lines(&steps, &rows);
+    // the row of line 6 is now on line 8 of the file
+    assert_eq!(lines(&steps)[7], damaged[5]);
+    assert!(
+        refused(&run).contains(": line 8: column `ade_1`"),
+        "{}",
+        refused(&run)
+    );
+}
+
+#[test]
+fn empty_cells_that_mean_unknown_are_still_read_and_labelled() {
+    let (_tmp, run) = run_folder();
+    let steps = run.join("steps.csv");
+    // no ground truth, no β, no planner, no prediction error on this row
+    for column in [
+        "phi_gt",
+        "z_gt_progress",
+        "z_gt_safety",
+        "overlay",
+        "ade_1",
+        "ade_h",
+        "fde_h",
+        "beta",
+        "costs",
+        "gated_fraction",
+    ] {
+        set_cell(&steps, 3, column, "");
+    }
+    let (records, labelling) = label_folder(&run, &LabelConfig::default()).unwrap();
+    assert_eq!(records[0].steps[1].phi_gt, None);
+    assert_eq!(records[0].steps[1].beta, None);
+    assert_eq!(labelling.labels().count(), lines(&steps).len() - 1);
+    assert!(labelling.reports().all(|r| r.steps > 0), "{labelling:?}");
+}
+
+#[test]
+fn a_duplicated_row_is_refused_as_a_duplicate_naming_the_step_and_both_lines() {
+    // Once rejected as "follows step 2 (a step is missing)".
+    let (_tmp, run) = run_folder();
+    let steps = run.join("steps.csv");
+    let original = lines(&steps);
+    assert!(original[3].starts_with("bait-trust,0,0,2,"), "{}", original[3]);
+    let mut rows = original.clone();
+    rows.insert(4, original[3].clone());
+    write_lines(&steps, &rows);
+    let msg = refused(&run);
+    assert_eq!(
+        msg,
+        format!(
+            "{}: line 5: a duplicate row: controller bait-trust, trial 0, episode 0, step 2 is \
+             already on line 4",
+            steps.display()
+        )
+    );
+    // not only next to the first: the same step again at the end of the file
+    let mut rows = original.clone();
+    rows.push(original[3].clone());
+    write_lines(&steps, &rows);
+    let msg = refused(&run);
+    assert!(
+        msg.contains(&format!("line {}: a duplicate row", rows.len())) && msg.ends_with("line 4"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn a_config_toml_that_cannot_be_read_is_an_error_naming_it() {
+    // Once skipped: the labels silently used the default human model.
+    let (tmp, run) = run_folder();
+    let config = run.join("config.toml");
+    std::fs::remove_file(&config).unwrap();
+    std::fs::create_dir(&config).unwrap();
+    let msg = refused(&run);
+    assert!(
+        msg.starts_with(&format!("cannot read {}: ", config.display())),
+        "{msg}"
+    );
+    // also when the records root has a readable one to fall back on
+    let root = tmp.path();
+    std::fs::copy(fixture().join("config.toml"), root.join("config.toml")).unwrap();
+    let msg = refused(root);
+    assert!(
+        msg.starts_with(&format!("cannot read {}: ", config.display())),
+        "{msg}"
+    );
+    // a dangling link is no missing file either
+    #[cfg(unix)]
+    {
+        std::fs::remove_dir(&config).unwrap();
+        std::os::unix::fs::symlink(run.join("gone.toml"), &config).unwrap();
+        let msg = refused(&run);
+        assert!(
+            msg.starts_with(&format!("cannot read {}: ", config.display())),
+            "{msg}"
+        );
+    }
+}
+
+#[test]
+fn a_missing_config_toml_still_falls_back_to_the_root_then_the_defaults() {
+    let (tmp, run) = run_folder();
+    std::fs::remove_file(run.join("config.toml")).unwrap();
+    assert_eq!(read_records(&run).unwrap()[0].config_source, "defaults");
+    // a folder of condition folders: the root's configuration
+    let root = tmp.path();
+    let root_config = root.join("config.toml");
+    std::fs::copy(fixture().join("config.toml"), &root_config).unwrap();
+    let records = read_records(root).unwrap();
+    assert_eq!(records[0].dir, run);
+    assert_eq!(records[0].config_source, root_config.display().to_string());
+}
