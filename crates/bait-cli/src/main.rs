@@ -13,7 +13,46 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+/// `print!` to standard output that returns, instead of panicking on, a failed write: a
+/// reader that closed the pipe (`bait label DIR | head -1`) ends the command quietly with
+/// [`StdoutClosed`], any other failure is an error.
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        match write!(std::io::stdout().lock(), $($arg)*) {
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {
+                return Err(crate::StdoutClosed.into())
+            }
+            written => written.context("writing to standard output")?,
+        }
+    }};
+}
+
+/// [`out!`] with a newline, as `println!`.
+macro_rules! outln {
+    () => {
+        out!("\n")
+    };
+    ($($arg:tt)*) => {{
+        out!($($arg)*);
+        out!("\n");
+    }};
+}
+
 mod ros;
+
+/// Standard output was closed by its reader: the command stops, and exits 0 without a
+/// message, as Unix tools do.
+#[derive(Debug)]
+struct StdoutClosed;
+
+impl std::fmt::Display for StdoutClosed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("standard output was closed")
+    }
+}
+
+impl std::error::Error for StdoutClosed {}
 
 #[derive(Parser)]
 #[command(
@@ -402,8 +441,8 @@ fn run(
     .map_err(folder_err)
     .with_context(|| format!("running into {}", out.display()))?;
     bar.finish_and_clear();
-    print!("{}", render(&done.summary, &done.timing));
-    println!(
+    out!("{}", render(&done.summary, &done.timing));
+    outln!(
         "wrote {} in {:.1} s",
         out.display(),
         started.elapsed().as_secs_f64()
@@ -429,25 +468,26 @@ fn reproduce(cfg: &Config, out: &Path, threads: Option<usize>) -> anyhow::Result
         })
         .with_context(|| format!("reproducing into {}", out.display()))?;
     bar.finish_and_clear();
-    print!("{}", render(&result.summary, &result.timing));
-    let written = match &result.stats {
-        Ok(stats) => {
-            let a = &stats.rm_anova;
-            println!(
+    out!("{}", render(&result.summary, &result.timing));
+    let written =
+        match &result.stats {
+            Ok(stats) => {
+                let a = &stats.rm_anova;
+                outln!(
                 "rm-ANOVA on total lane progress: F({:.0}, {:.0}) = {:.2}, p = {:.3e}, partial eta^2 = {:.3}",
                 a.df1, a.df2, a.f, a.p, a.partial_eta_sq
             );
-            "report.md, summary.json, stats.json, timing.md, figures/"
-        }
-        Err(e) => {
-            eprintln!(
-                "warning: the statistics are undefined for these data ({e}); report.md marks the \
+                "report.md, summary.json, stats.json, timing.md, figures/"
+            }
+            Err(e) => {
+                eprintln!(
+                    "warning: the statistics are undefined for these data ({e}); report.md marks the \
                  findings that need them, and stats.json is not written"
-            );
-            "report.md, summary.json, timing.md, figures/"
-        }
-    };
-    println!(
+                );
+                "report.md, summary.json, timing.md, figures/"
+            }
+        };
+    outln!(
         "wrote {} ({written}) in {:.1} s",
         out.display(),
         started.elapsed().as_secs_f64()
@@ -482,9 +522,9 @@ fn stats(test: StatsTest, file: &Path, json: bool) -> anyhow::Result<()> {
         }
     };
     if json {
-        println!("{}", serde_json::to_string_pretty(&value)?);
+        outln!("{}", serde_json::to_string_pretty(&value)?);
     } else {
-        println!("{text}");
+        outln!("{text}");
     }
     Ok(())
 }
@@ -516,12 +556,14 @@ fn label(dir: &Path, out: Option<PathBuf>, args: &LabelArgs) -> anyhow::Result<(
         .map_err(|e| input_err(e.to_string()))?;
     let seconds = started.elapsed().as_secs_f64();
     for r in &records {
-        println!("{}: human model from {}", r.dir.display(), r.config_source);
+        outln!("{}: human model from {}", r.dir.display(), r.config_source);
     }
     for rep in labelling.reports().filter(|r| r.steps == 0) {
-        println!(
+        outln!(
             "not labelled: {} trial {}: {}",
-            rep.condition, rep.trial, rep.status
+            rep.condition,
+            rep.trial,
+            rep.status
         );
     }
     let steps: usize = labelling.reports().map(|r| r.steps).sum();
@@ -533,11 +575,11 @@ fn label(dir: &Path, out: Option<PathBuf>, args: &LabelArgs) -> anyhow::Result<(
     }
     let out = out.unwrap_or_else(|| dir.join("labels.csv"));
     let conv = label::write_labels(&out, &labelling)?;
-    print!(
+    out!(
         "{}",
         label::render_checks(&label::check_labels(&records, &labelling))
     );
-    println!(
+    outln!(
         "labelled {} sequences ({steps} steps) in {seconds:.1} s on {} threads; wrote {} and {}",
         labelling.sequences.len(),
         pool.current_num_threads(),
@@ -558,16 +600,16 @@ fn study_analyze(dir: &Path, out: &Path, args: &LabelArgs) -> anyhow::Result<()>
             other => input_err(other.to_string()),
         })?;
     let a = &result.analysis;
-    println!(
+    outln!(
         "{} participants, conditions {}; {} exclusions (listed in the report)",
         a.participants.len(),
         a.conditions.join(", "),
         a.exclusions.len()
     );
     for n in &a.notes {
-        println!("note: {n}");
+        outln!("note: {n}");
     }
-    println!(
+    outln!(
         "wrote {} ({} files) in {:.1} s",
         out.join("report.md").display(),
         result.files.len(),
@@ -606,11 +648,14 @@ fn sweep(args: SweepArgs) -> anyhow::Result<()> {
                     .iter()
                     .map(|(k, v)| format!("{k} = {v}"))
                     .collect();
-                println!("point {:04}: {}", point.index, overrides.join(", "));
-                print!("{}", render(summary, timing));
-                println!();
+                outln!("point {:04}: {}", point.index, overrides.join(", "));
+                out!("{}", render(summary, timing));
+                outln!();
             }
-            println!("wrote {}", merged.table.display());
+            for (point, e) in &merged.undefined_stats {
+                eprintln!("warning: point {point:04}: the statistics are undefined for its data ({e}); no stats.json");
+            }
+            outln!("wrote {}", merged.table.display());
             Ok(())
         }
         Some(SweepAction::Slurm {
@@ -621,7 +666,7 @@ fn sweep(args: SweepArgs) -> anyhow::Result<()> {
             let bait = std::env::current_exe().context("locating the bait executable")?;
             let submit = sweep::write_slurm(&absolute(&grid)?, &absolute(&out)?, array_size, &bait)
                 .map_err(sweep_err)?;
-            println!(
+            outln!(
                 "wrote {}; submit with: bash {}",
                 submit.display(),
                 submit.display()
@@ -640,7 +685,7 @@ fn sweep(args: SweepArgs) -> anyhow::Result<()> {
             let report =
                 sweep::run_shard(&grid, &out, shard, args.threads, &|_| bar.inc(1)).map_err(sweep_err)?;
             bar.finish_and_clear();
-            println!(
+            outln!(
                 "shard {}/{}: {} of {} work units ({} run, {} already done) into {} in {:.1} s",
                 shard.index,
                 shard.count,
@@ -694,8 +739,8 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
                 let server = bait_study::server::Server::start(&db, &host, port, study)
                     .await
                     .map_err(study_err)?;
-                println!("study page: {}", server.url());
-                println!(
+                outln!("study page: {}", server.url());
+                outln!(
                     "database: {} (Ctrl-C stops; a participant id resumes where it left)",
                     db.display()
                 );
@@ -715,7 +760,7 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
             let episodes: usize = bots.iter().map(|b| b.episodes).sum();
             let errors: usize = bots.iter().map(|b| b.errors.len()).sum();
             let done = bots.iter().filter(|b| b.done).count();
-            println!(
+            outln!(
                 "{done}/{participants} bots finished: {episodes} episodes, {steps} steps driven, {errors} error messages, {:.1} s",
                 started.elapsed().as_secs_f64()
             );
@@ -730,12 +775,14 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
                 let latency = c.latency_ms.map_or(String::new(), |(median, p99)| {
                     format!("; step latency median {median:.2} ms, p99 {p99:.2} ms")
                 });
-                println!(
+                outln!(
                     "{}: {} episodes, {} steps{latency}",
-                    c.condition, c.episodes, c.steps
+                    c.condition,
+                    c.episodes,
+                    c.steps
                 );
             }
-            println!(
+            outln!(
                 "{} participants, {} Likert rows; wrote {}",
                 summary.participants,
                 summary.likert_rows,
@@ -750,12 +797,12 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Study { command } => study(command),
         Command::Config => {
-            print!("{}", Config::default().to_toml_string());
+            out!("{}", Config::default().to_toml_string());
             Ok(())
         }
         Command::Controllers => {
             for k in ControllerKind::ALL {
-                println!("{}", k.name());
+                outln!("{}", k.name());
             }
             Ok(())
         }
@@ -782,9 +829,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             let cfg = load_config_file(config)?;
             let rows = bait_lab::bench::run_bench(&cfg, kind, &bait_lab::bench::DEFAULT_GRID, episodes)?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&rows)?);
+                outln!("{}", serde_json::to_string_pretty(&rows)?);
             } else {
-                println!(
+                outln!(
                     "per-step wall time of `{}` (median and p99); the planner's rollouts run on {} threads \
                      when K >= {}, the filter's likelihoods when N_phi*N_z >= {} (0: never):",
                     kind.name(),
@@ -792,7 +839,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                     cfg.planner.parallel_min_samples,
                     cfg.filter.parallel_min_particles
                 );
-                print!("{}", bait_lab::bench::render_bench(&rows));
+                out!("{}", bait_lab::bench::render_bench(&rows));
             }
             if let Some(dir) = figure {
                 for path in bait_lab::plot::write_bench_figure(&rows, &dir)? {
@@ -836,6 +883,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match dispatch(cli) {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.downcast_ref::<StdoutClosed>().is_some() => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {}", error_chain(&e));
             if e.downcast_ref::<InputError>().is_some() {

@@ -71,7 +71,7 @@ fn load_ros_config(path: Option<&Path>) -> anyhow::Result<RosConfig> {
 pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
     match action {
         RosAction::Config => {
-            print!("{}", RosConfig::default().to_toml_string());
+            out!("{}", RosConfig::default().to_toml_string());
             Ok(())
         }
         RosAction::Run {
@@ -116,7 +116,7 @@ pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
                 cfg.topics.human_odom.name
             );
             let summary = node.run(&AtomicBool::new(false));
-            println!("{}", serde_json::to_string_pretty(&summary)?);
+            outln!("{}", serde_json::to_string_pretty(&summary)?);
             Ok(())
         }
         RosAction::Demo {
@@ -165,10 +165,10 @@ pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
             bait_ros::netns::prepare()?;
             let summary = bait_ros::demo::run(&cfg, &model, episodes, out.as_deref())?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&summary)?);
+                outln!("{}", serde_json::to_string_pretty(&summary)?);
             } else {
                 let r = &summary.run;
-                println!(
+                outln!(
                     "bait ros demo ({} in a network namespace with only {:?}): {} episodes, {} steps, \
                      {} commands published ({} stops), merged {}, collisions {}, watchdog stops {}, \
                      overruns {}; step latency median {:.2} ms, p99 {:.2} ms at a {} s period",

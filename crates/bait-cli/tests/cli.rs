@@ -597,3 +597,24 @@ fn a_reproduction_whose_statistics_are_undefined_writes_its_report_and_says_so()
     }
     assert!(!out.join("stats.json").exists());
 }
+
+#[test]
+fn a_reader_that_closes_the_pipe_ends_the_command_quietly() {
+    // `bait label DIR | head -1` once panicked ("failed printing to stdout: Broken pipe").
+    let tmp = temp("pipe");
+    let mut child = bait()
+        .arg("label")
+        .arg(study_fixture())
+        .arg("--out")
+        .arg(tmp.path().join("labels"))
+        .args(["--threads", "1"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}

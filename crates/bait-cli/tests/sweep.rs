@@ -157,3 +157,35 @@ fn bad_grids_and_shards_exit_2() {
         assert!(!dir.join("o").join("slurm").exists(), "{size}");
     }
 }
+
+#[test]
+fn a_point_whose_statistics_are_undefined_is_merged_without_them() {
+    // One point of ten-step episodes: at `human.eta` = 10 some pair of controllers gives the
+    // same total in every trial (undefined t-test), which once failed the whole merge.
+    let tmp = temp_dir("undefined");
+    let dir = tmp.path();
+    let grid = dir.join("grid.toml");
+    std::fs::write(
+        &grid,
+        "[experiment]\ntrials = 2\nepisodes = 2\nsteps = 10\n[grid]\n\"simulated_human.eta\" = [10.0]\n",
+    )
+    .unwrap();
+    let out = dir.join("o");
+    ok(bait()
+        .arg("sweep")
+        .arg(&grid)
+        .arg("--out")
+        .arg(&out)
+        .args(["--threads", "1"]));
+    let o = bait().args(["sweep", "merge"]).arg(&out).output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{stderr}");
+    assert!(
+        stderr.contains("point 0000: the statistics are undefined"),
+        "{stderr}"
+    );
+    assert!(out.join("sweep.csv").exists());
+    let point = out.join("points").join("0000");
+    assert!(point.join("summary.json").exists());
+    assert!(!point.join("stats.json").exists());
+}
