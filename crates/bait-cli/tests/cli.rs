@@ -618,3 +618,53 @@ fn a_reader_that_closes_the_pipe_ends_the_command_quietly() {
     assert_eq!(o.status.code(), Some(0), "{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+/// Every file under `dir`, recursively.
+fn files_under(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let path = entry.path();
+        if path.is_dir() {
+            out.extend(files_under(&path));
+        } else {
+            out.push(path);
+        }
+    }
+    out
+}
+
+#[test]
+fn a_write_that_fails_leaves_no_temporary_file_behind() {
+    // A file-size limit of 16 KiB (with SIGXFSZ ignored, so the write fails with EFBIG
+    // instead of killing the process) lets the small files through and fails the records.
+    let tmp = temp("fsize");
+    let out = tmp.path().join("out");
+    let o = Command::new("sh")
+        .args(["-c", r#"trap "" XFSZ; ulimit -f 16; exec "$0" "$@""#])
+        .arg(env!("CARGO_BIN_EXE_bait"))
+        .args([
+            "run",
+            "--controller",
+            "keep-lane",
+            "--trials",
+            "1",
+            "--episodes",
+            "3",
+            "--threads",
+            "1",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("File too large"), "{stderr}");
+    let files = files_under(&out);
+    assert!(files.iter().any(|f| f.ends_with("config.toml")), "{files:?}");
+    let left: Vec<_> = files
+        .iter()
+        .filter(|f| f.to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(left.is_empty(), "temporary files left behind: {left:?}");
+}
