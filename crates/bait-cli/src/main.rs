@@ -469,26 +469,25 @@ fn reproduce(cfg: &Config, out: &Path, threads: Option<usize>) -> anyhow::Result
         .with_context(|| format!("reproducing into {}", out.display()))?;
     bar.finish_and_clear();
     out!("{}", render(&result.summary, &result.timing));
-    let written =
-        match &result.stats {
-            Ok(stats) => {
-                let a = &stats.rm_anova;
-                outln!(
-                "rm-ANOVA on total lane progress: F({:.0}, {:.0}) = {:.2}, p = {:.3e}, partial eta^2 = {:.3}",
-                a.df1, a.df2, a.f, a.p, a.partial_eta_sq
-            );
-                "report.md, summary.json, stats.json, timing.md, figures/"
-            }
-            Err(e) => {
-                eprintln!(
-                    "warning: the statistics are undefined for these data ({e}); report.md marks the \
-                 findings that need them, and stats.json is not written"
-                );
-                "report.md, summary.json, timing.md, figures/"
-            }
-        };
+    let stats = &result.stats;
+    if let Some(a) = &stats.rm_anova {
+        outln!(
+            "rm-ANOVA on total lane progress: F({:.0}, {:.0}) = {:.2}, p = {:.3e}, partial eta^2 = {:.3}",
+            a.df1,
+            a.df2,
+            a.f,
+            a.p,
+            a.partial_eta_sq
+        );
+    }
+    for u in &stats.undefined {
+        eprintln!(
+            "warning: {}: {}; report.md marks the findings that need it",
+            u.test, u.reason
+        );
+    }
     outln!(
-        "wrote {} ({written}) in {:.1} s",
+        "wrote {} (report.md, summary.json, stats.json, timing.md, figures/) in {:.1} s",
         out.display(),
         started.elapsed().as_secs_f64()
     );
@@ -651,9 +650,6 @@ fn sweep(args: SweepArgs) -> anyhow::Result<()> {
                 outln!("point {:04}: {}", point.index, overrides.join(", "));
                 out!("{}", render(summary, timing));
                 outln!();
-            }
-            for (point, e) in &merged.undefined_stats {
-                eprintln!("warning: point {point:04}: the statistics are undefined for its data ({e}); no stats.json");
             }
             outln!("wrote {}", merged.table.display());
             Ok(())

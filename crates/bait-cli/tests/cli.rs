@@ -561,8 +561,9 @@ fn an_output_folder_of_another_run_and_a_one_trial_reproduction_exit_2() {
 
 #[test]
 fn a_reproduction_whose_statistics_are_undefined_writes_its_report_and_says_so() {
-    // Ten-step episodes: some pair of controllers gives the same total in every trial, so its
-    // paired t-test is undefined. The run once failed at the end with the reason three times.
+    // Ten-step episodes: bait-infl and belief-entropy-stackelberg give the same total in every
+    // trial, so their paired t-test is undefined. The run once failed at the end, with the
+    // reason three times; now that test alone is marked, and every other one is computed.
     let tmp = temp("undefined");
     let cfg = tmp.path().join("tiny.toml");
     std::fs::write(&cfg, "[experiment]\nsteps = 10\n").unwrap();
@@ -588,14 +589,20 @@ fn a_reproduction_whose_statistics_are_undefined_writes_its_report_and_says_so()
     assert_eq!(stderr.matches("undefined because").count(), 1, "{stderr}");
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(
-        report.contains("| stackelberg ≈ bait-trust | p > 0.05 | undefined | — (undefined) |"),
+        report.contains("| bait-infl ≈ belief-entropy-stackelberg | p > 0.05 | undefined | — (undefined) |"),
         "{report}"
     );
-    assert!(report.contains("Undefined for these data"), "{report}");
-    for f in ["summary.json", "timing.md", "figures"] {
-        assert!(out.join(f).exists(), "{f}");
-    }
-    assert!(!out.join("stats.json").exists());
+    assert_eq!(report.matches("— (undefined)").count(), 1, "{report}");
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("stats.json")).unwrap()).unwrap();
+    let undefined = stats["undefined"].as_array().unwrap();
+    assert_eq!(undefined.len(), 1, "{stats}");
+    assert_eq!(undefined[0]["test"], "belief-entropy-stackelberg vs bait-infl");
+    assert_eq!(stats["posthoc"].as_array().unwrap().len(), 9, "{stats}");
+    assert!(
+        stats["rm_anova"]["f"].as_f64().is_some_and(f64::is_finite),
+        "{stats}"
+    );
 }
 
 #[test]

@@ -159,9 +159,9 @@ fn bad_grids_and_shards_exit_2() {
 }
 
 #[test]
-fn a_point_whose_statistics_are_undefined_is_merged_without_them() {
-    // One point of ten-step episodes: at `human.eta` = 10 some pair of controllers gives the
-    // same total in every trial (undefined t-test), which once failed the whole merge.
+fn a_point_whose_undefined_test_is_merged_with_it_marked() {
+    // One point of ten-step episodes: some pair of controllers gives the same total in every
+    // trial (an undefined t-test), which once failed the whole merge.
     let tmp = temp_dir("undefined");
     let dir = tmp.path();
     let grid = dir.join("grid.toml");
@@ -177,15 +177,9 @@ fn a_point_whose_statistics_are_undefined_is_merged_without_them() {
         .arg("--out")
         .arg(&out)
         .args(["--threads", "1"]));
-    let o = bait().args(["sweep", "merge"]).arg(&out).output().unwrap();
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(0), "{stderr}");
-    assert!(
-        stderr.contains("point 0000: the statistics are undefined"),
-        "{stderr}"
-    );
+    ok(bait().args(["sweep", "merge"]).arg(&out));
     assert!(out.join("sweep.csv").exists());
-    let point = out.join("points").join("0000");
-    assert!(point.join("summary.json").exists());
-    assert!(!point.join("stats.json").exists());
+    let stats: serde_json::Value =
+        serde_json::from_slice(&read(&out.join("points/0000/stats.json"))).unwrap();
+    assert!(!stats["undefined"].as_array().unwrap().is_empty(), "{stats}");
 }

@@ -5,7 +5,6 @@
 use crate::metrics::TABLE1_METRICS;
 use crate::paper;
 use crate::reproduce::Stats;
-use crate::stats::StatsError;
 use crate::summary::{Summary, Timing};
 use bait::Config;
 use std::collections::BTreeMap;
@@ -78,6 +77,9 @@ fn five(series: &[f64], late: bool) -> f64 {
     part.iter().sum::<f64>() / n as f64
 }
 
+/// What a finding whose test is undefined for the data says in the "ours" column.
+const UNDEFINED: &str = "undefined";
+
 /// Significance level of the post-hoc claims ("≈" means p above it, "above" p below the
 /// strict one) *\[paper: Bonferroni-corrected, α = 0.05; "all pairwise p < 0.001"\]*.
 const ALPHA: f64 = 0.05;
@@ -87,16 +89,20 @@ const ALPHA_STRICT: f64 = 0.001;
 /// Checks every §V finding of the paper (and the mechanism behind it) against a reproduction:
 /// the post-hoc relations, collisions, magnitudes, the exploitation mechanism from the
 /// per-episode summary, and Table I's estimation accuracy for the BAIT variants.
-///
-/// `stats` is the error when the statistics are undefined for these data (a tiny
-/// configuration whose trials all give the same total, say); the claims that need them are
-/// then marked undefined rather than decided.
-pub fn findings(summary: &Summary, stats: Result<&Stats, &StatsError>) -> Vec<Finding> {
+/// A claim whose test is undefined for these data ([`Stats::undefined`]) is marked
+/// undefined rather than decided.
+pub fn findings(summary: &Summary, stats: &Stats) -> Vec<Finding> {
     let mut out = Vec::new();
     let c = |n: &str| summary.controllers.get(n);
-    // What a claim that needs the tests says when they are undefined, or its pair was not run.
-    let missing = if stats.is_err() { "undefined" } else { "—" };
-    let pair = |a: &str, b: &str| stats.ok().and_then(|s| pair(s, a, b));
+    // What a claim on a pair says when there is no test of it: undefined, or not run.
+    let missing = |a: &str, b: &str| {
+        if stats.pair_undefined(a, b) {
+            UNDEFINED
+        } else {
+            "—"
+        }
+    };
+    let pair = |a: &str, b: &str| pair(stats, a, b);
     // Post-hoc relations on the trial totals.
     let same = |a: &str, b: &str| {
         let ours = pair(a, b).map(|(d, t)| {
@@ -108,7 +114,7 @@ pub fn findings(summary: &Summary, stats: Result<&Stats, &StatsError>) -> Vec<Fi
         Finding {
             claim: format!("{a} ≈ {b}"),
             paper: "p > 0.05".into(),
-            ours: ours.as_ref().map_or(missing.into(), |o| o.0.clone()),
+            ours: ours.as_ref().map_or(missing(a, b).into(), |o| o.0.clone()),
             reproduced: ours.map(|o| o.1),
         }
     };
@@ -122,7 +128,7 @@ pub fn findings(summary: &Summary, stats: Result<&Stats, &StatsError>) -> Vec<Fi
         Finding {
             claim: format!("{a} > {b}"),
             paper: "p < 0.001".into(),
-            ours: ours.as_ref().map_or(missing.into(), |o| o.0.clone()),
+            ours: ours.as_ref().map_or(missing(a, b).into(), |o| o.0.clone()),
             reproduced: ours.map(|o| o.1),
         }
     };
@@ -160,8 +166,11 @@ pub fn findings(summary: &Summary, stats: Result<&Stats, &StatsError>) -> Vec<Fi
     out.push(Finding {
         claim: "RM-ANOVA F ≥ 100".into(),
         paper: format!("{:.2}", paper::ANOVA_F),
-        ours: stats.map_or("undefined".into(), |s| format!("{:.2}", s.rm_anova.f)),
-        reproduced: stats.ok().map(|s| s.rm_anova.f >= 100.0),
+        ours: stats
+            .rm_anova
+            .as_ref()
+            .map_or(UNDEFINED.into(), |a| format!("{:.2}", a.f)),
+        reproduced: stats.rm_anova.as_ref().map(|a| a.f >= 100.0),
     });
     // Mechanism: the static policies are read as yielding and exploited.
     for n in ["stackelberg", "bait-trust"] {
@@ -226,9 +235,9 @@ pub fn findings(summary: &Summary, stats: Result<&Stats, &StatsError>) -> Vec<Fi
 
 /// The ANOVA and the Bonferroni-corrected post-hoc tests of `stats` into `s`.
 fn render_tests(s: &mut String, stats: &Stats) {
-    let a = &stats.rm_anova;
     let _ = writeln!(s, "## Repeated-measures ANOVA ({})\n", stats.dependent_variable);
-    let _ = writeln!(
+    if let Some(a) = &stats.rm_anova {
+        let _ = writeln!(
         s,
         "Conditions: {}. F({:.0}, {:.0}) = {:.2}, p {}, partial η² = {:.3}; Greenhouse–Geisser ε = {:.3}, \
          corrected p {}. Paper: F = {:.2}, p < 0.001.\n",
@@ -242,6 +251,17 @@ fn render_tests(s: &mut String, stats: &Stats) {
         p_text(a.p_gg),
         paper::ANOVA_F
     );
+    }
+    if !stats.undefined.is_empty() {
+        let _ = writeln!(
+            s,
+            "Undefined for these data (left out below; the findings that need them are marked undefined):\n"
+        );
+        for u in &stats.undefined {
+            let _ = writeln!(s, "- {}: {}", u.test, u.reason);
+        }
+        let _ = writeln!(s);
+    }
     let _ = writeln!(s, "Bonferroni-corrected paired t-tests:\n");
     let _ = writeln!(s, "| a | b | mean a − b | t | p (Bonferroni) |");
     let _ = writeln!(s, "|---|---|---|---|---|");
@@ -259,12 +279,10 @@ fn render_tests(s: &mut String, stats: &Stats) {
 }
 
 /// Renders the report, controllers in `order`; figure paths are made relative to `out`.
-/// `stats` is the error when the statistics are undefined for these data: the report then
-/// says so in place of the tests.
 pub fn render_report(
     cfg: &Config,
     summary: &Summary,
-    stats: Result<&Stats, &StatsError>,
+    stats: &Stats,
     figures: &[PathBuf],
     out: &Path,
     order: &[&str],
@@ -299,7 +317,7 @@ pub fn render_report(
         let verdict = match f.reproduced {
             Some(true) => "yes",
             Some(false) => "**no**",
-            None if f.ours == "undefined" => "— (undefined)",
+            None if f.ours == UNDEFINED => "— (undefined)",
             None => "— (not run)",
         };
         let _ = writeln!(s, "| {} | {} | {} | {verdict} |", f.claim, f.paper, f.ours);
@@ -349,16 +367,7 @@ pub fn render_report(
         paper::H1_ORDER
     );
 
-    match stats {
-        Ok(stats) => render_tests(&mut s, stats),
-        Err(e) => {
-            let _ = writeln!(
-                s,
-                "## Repeated-measures ANOVA and post-hoc tests\n\nUndefined for these data ({e}), so \
-                 `stats.json` is not written and the findings that need them are marked undefined.\n"
-            );
-        }
-    }
+    render_tests(&mut s, stats);
 
     let _ = writeln!(
         s,
@@ -442,6 +451,7 @@ pub fn render_timing(cfg: &Config, timing: &Timing, order: &[&str]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::reproduce::UndefinedTest;
     use crate::reproduce::ANOVA_CONTROLLERS;
     use crate::stats::{bonferroni, pairwise_paired_t, rm_anova, LongTable};
     use crate::summary::{ControllerSummary, MeanSe};
@@ -520,9 +530,10 @@ mod tests {
         Stats {
             dependent_variable: "total".into(),
             conditions: table.conditions.clone(),
-            rm_anova: rm_anova(&table).unwrap(),
+            rm_anova: Some(rm_anova(&table).unwrap()),
             posthoc: pairwise_paired_t(&table).unwrap(),
             ablation,
+            undefined: Vec::new(),
         }
     }
 
@@ -553,7 +564,7 @@ mod tests {
                 })
                 .collect(),
         };
-        let found = findings(&summary(&paperlike), Ok(&stats(&paperlike)));
+        let found = findings(&summary(&paperlike), &stats(&paperlike));
         let failed: Vec<_> = found.iter().filter(|f| f.reproduced != Some(true)).collect();
         assert!(failed.is_empty(), "{failed:#?}");
         assert!(found.iter().any(|f| f.claim == "stackelberg ≈ bait-trust"));
@@ -561,7 +572,7 @@ mod tests {
         // adapt level with trust: the two "trust > adapt"-style claims fail, nothing else.
         let mut flat = paperlike;
         flat[2].1 = 2000.0;
-        let found = findings(&summary(&flat), Ok(&stats(&flat)));
+        let found = findings(&summary(&flat), &stats(&flat));
         let failed: Vec<&str> = found
             .iter()
             .filter(|f| f.reproduced != Some(true))
@@ -569,24 +580,32 @@ mod tests {
             .collect();
         assert_eq!(failed, ["stackelberg > bait-adapt", "bait-trust > bait-adapt"]);
 
-        // Undefined statistics: the claims on the tests are undecided and say so; the
-        // others are still decided.
-        let undefined = StatsError::ZeroVariance {
-            test: "paired t-test",
-            reason: "all paired differences are equal",
-        };
-        let found = findings(&summary(&paperlike), Err(&undefined));
-        let undecided: Vec<&str> = found
+        // An undefined ANOVA and an undefined pair: those claims are undecided and say so;
+        // every other claim is still decided.
+        let mut some_undefined = stats(&paperlike);
+        some_undefined.rm_anova = None;
+        some_undefined
+            .posthoc
+            .retain(|t| !(t.a == "stackelberg" && t.b == "bait-trust"));
+        for test in ["rm_anova", "stackelberg vs bait-trust"] {
+            some_undefined.undefined.push(UndefinedTest {
+                test: test.into(),
+                reason: "undefined because all paired differences are equal".into(),
+            });
+        }
+        let found = findings(&summary(&paperlike), &some_undefined);
+        let undecided: Vec<(&str, &str)> = found
             .iter()
             .filter(|f| f.reproduced.is_none())
-            .map(|f| f.claim.as_str())
+            .map(|f| (f.claim.as_str(), f.ours.as_str()))
             .collect();
-        assert_eq!(undecided.len(), 13, "{undecided:?}");
-        assert!(undecided.contains(&"stackelberg ≈ bait-trust") && undecided.contains(&"RM-ANOVA F ≥ 100"));
-        assert!(found
-            .iter()
-            .filter(|f| f.reproduced.is_none())
-            .all(|f| f.ours == "undefined"));
+        assert_eq!(
+            undecided,
+            [
+                ("stackelberg ≈ bait-trust", UNDEFINED),
+                ("RM-ANOVA F ≥ 100", UNDEFINED)
+            ]
+        );
         assert!(found
             .iter()
             .filter(|f| f.reproduced.is_some())

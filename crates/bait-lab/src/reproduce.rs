@@ -11,7 +11,7 @@
 
 use crate::experiment::{run_experiment, ControllerRun, Experiment, ExperimentError, Progress, RunPlan};
 use crate::records::{write_atomic, write_json};
-use crate::stats::{bonferroni, pairwise_paired_t, rm_anova, LongTable, PairwiseT, RmAnova, StatsError};
+use crate::stats::{bonferroni, pairwise_paired_t_each, rm_anova, LongTable, PairwiseT, RmAnova, StatsError};
 use crate::summary::{Summary, Timing};
 use bait::control::ControllerKind;
 use bait::Config;
@@ -46,12 +46,35 @@ pub struct Stats {
     pub dependent_variable: String,
     /// Conditions of the ANOVA, in order.
     pub conditions: Vec<String>,
-    /// Repeated-measures one-way ANOVA on the trial totals (subjects = trials).
-    pub rm_anova: RmAnova,
-    /// Bonferroni-corrected paired t-tests between every pair of ANOVA conditions.
+    /// Repeated-measures one-way ANOVA on the trial totals (subjects = trials); `None` when it
+    /// is undefined for these data (listed in `undefined`).
+    pub rm_anova: Option<RmAnova>,
+    /// Bonferroni-corrected paired t-tests between every pair of ANOVA conditions (the
+    /// family is every pair; a pair whose test is undefined is left out and listed in
+    /// `undefined`).
     pub posthoc: Vec<PairwiseT>,
     /// Paired t-tests of the ablation against bait-trust and bait-infl (Bonferroni over 2).
     pub ablation: Vec<PairwiseT>,
+    /// The tests that are undefined for these data (zero variance: a tiny configuration in
+    /// which two controllers give the same total in every trial, say), with the reason.
+    pub undefined: Vec<UndefinedTest>,
+}
+
+/// A test of [`Stats`] that is undefined for the data.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct UndefinedTest {
+    /// `rm_anova`, or the pair as `a vs b`.
+    pub test: String,
+    /// Why, in words.
+    pub reason: String,
+}
+
+impl Stats {
+    /// Whether the test of the pair `a`, `b` (either order) is undefined for these data.
+    pub fn pair_undefined(&self, a: &str, b: &str) -> bool {
+        let (ab, ba) = (format!("{a} vs {b}"), format!("{b} vs {a}"));
+        self.undefined.iter().any(|u| u.test == ab || u.test == ba)
+    }
 }
 
 /// Why a reproduction failed.
@@ -96,30 +119,61 @@ pub fn totals_table(runs: &[ControllerRun], kinds: &[ControllerKind]) -> Result<
     LongTable::from_matrix(subjects, conditions, values)
 }
 
-/// The ANOVA, post-hoc and ablation tests on total lane progress.
+/// The ANOVA, post-hoc and ablation tests on total lane progress. A test that is undefined
+/// for these data is listed in [`Stats::undefined`] and the others are still computed; only
+/// invalid data (a controller without a run, a value that is not finite) is an error.
 pub fn compute_stats(runs: &[ControllerRun]) -> Result<Stats, StatsError> {
     let table = totals_table(runs, &ANOVA_CONTROLLERS)?;
-    let rm = rm_anova(&table)?;
-    let posthoc = pairwise_paired_t(&table)?;
+    let mut undefined = Vec::new();
+    let mut defined = |e: StatsError, test: String| {
+        if e.is_undefined() {
+            undefined.push(UndefinedTest {
+                test,
+                reason: e.to_string(),
+            });
+            Ok(())
+        } else {
+            Err(e)
+        }
+    };
+    let rm = match rm_anova(&table) {
+        Ok(rm) => Some(rm),
+        Err(e) => {
+            defined(e, "rm_anova".into())?;
+            None
+        }
+    };
+    let mut pairs = |table: &LongTable, m: usize| -> Result<Vec<PairwiseT>, StatsError> {
+        let mut out = Vec::new();
+        for t in pairwise_paired_t_each(table)? {
+            match t {
+                Ok(mut t) => {
+                    t.p_bonferroni = bonferroni(t.p, m);
+                    out.push(t);
+                }
+                Err(StatsError::Pair { a, b, source }) => defined(*source, format!("{a} vs {b}"))?,
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(out)
+    };
+    let k = table.n_conditions();
+    let posthoc = pairs(&table, k * (k - 1) / 2)?;
     let ablation_pairs = [
         (ControllerKind::BaitTrust, ABLATION),
         (ControllerKind::BaitInfl, ABLATION),
     ];
-    let ablation = ablation_pairs
-        .iter()
-        .map(|&(a, b)| {
-            let pair = totals_table(runs, &[a, b])?;
-            let mut t = pairwise_paired_t(&pair)?.remove(0);
-            t.p_bonferroni = bonferroni(t.p, ablation_pairs.len());
-            Ok(t)
-        })
-        .collect::<Result<Vec<_>, StatsError>>()?;
+    let mut ablation = Vec::new();
+    for &(a, b) in &ablation_pairs {
+        ablation.extend(pairs(&totals_table(runs, &[a, b])?, ablation_pairs.len())?);
+    }
     Ok(Stats {
         dependent_variable: "total human lane progress per trial".into(),
         conditions: table.conditions.clone(),
         rm_anova: rm,
         posthoc,
         ablation,
+        undefined,
     })
 }
 
@@ -132,9 +186,8 @@ pub struct Reproduction {
     pub summary: Summary,
     /// The step timing.
     pub timing: Timing,
-    /// The statistics, or why they are undefined for these data (then `stats.json` is not
-    /// written and `report.md` says so).
-    pub stats: Result<Stats, StatsError>,
+    /// The statistics.
+    pub stats: Stats,
     /// The figure files.
     pub figures: Vec<PathBuf>,
 }
@@ -156,19 +209,11 @@ pub fn reproduce(
         summary,
         timing,
     } = run_experiment(cfg, &plan, progress)?;
-    // Undefined statistics (a tiny configuration whose paired differences are all equal, say)
-    // leave every other output to be written; only a run that could not be compared at all
-    // is an error.
-    let stats = match compute_stats(&runs) {
-        Err(e) if e.is_undefined() => Err(e),
-        other => Ok(other?),
-    };
-    if let Ok(stats) = &stats {
-        write_json(&out.join("stats.json"), stats)?;
-    }
+    let stats = compute_stats(&runs)?;
+    write_json(&out.join("stats.json"), &stats)?;
     let figures = crate::plot::write_figures(&runs, &summary, &out.join("figures"))?;
     let order: Vec<&str> = plan.controllers.iter().map(|k| k.name()).collect();
-    let report = crate::report::render_report(cfg, &summary, stats.as_ref(), &figures, &out, &order);
+    let report = crate::report::render_report(cfg, &summary, &stats, &figures, &out, &order);
     write_atomic(&out.join("report.md"), report.as_bytes())?;
     let timing_md = crate::report::render_timing(cfg, &timing, &order);
     write_atomic(&out.join("timing.md"), timing_md.as_bytes())?;

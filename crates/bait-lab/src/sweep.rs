@@ -32,8 +32,7 @@
 //!
 //! and after [`merge`], per point the files of `bait reproduce` without its figures
 //! (`<controller>/{episodes,steps,timing}.csv`, `summary.json`, and `stats.json` when the
-//! point ran all six controllers with at least two trials and its statistics are defined),
-//! plus `sweep.csv`: the tidy
+//! point ran all six controllers with at least two trials), plus `sweep.csv`: the tidy
 //! table, one row per (point, controller, trial) with the point's override values. All but
 //! the wall-clock timings (`timing.csv`, `timing.json`) are byte-identical however the units
 //! were sharded, interrupted and resumed.
@@ -494,9 +493,6 @@ pub struct Merged {
     pub timings: Vec<crate::summary::Timing>,
     /// The tidy table.
     pub table: PathBuf,
-    /// The points whose statistics are undefined for their data (no `stats.json` is
-    /// written for them), with the reason.
-    pub undefined_stats: Vec<(usize, String)>,
 }
 
 /// Collects the finished units of the sweep in `out` into per-point records and summaries
@@ -544,7 +540,6 @@ pub fn merge(out: &Path, threads: Option<usize>) -> Result<Merged, SweepError> {
     let paper = paper_controllers();
     let mut summaries = Vec::with_capacity(grid.points.len());
     let mut timings = Vec::with_capacity(grid.points.len());
-    let mut undefined_stats = Vec::new();
     for point in &grid.points {
         let plan = grid.plan(out, point.index, threads);
         let Experiment {
@@ -553,11 +548,8 @@ pub fn merge(out: &Path, threads: Option<usize>) -> Result<Merged, SweepError> {
             timing,
         } = run_experiment(&point.config, &plan, &|_| {})?;
         if paper.iter().all(|k| grid.controllers.contains(k)) && point.config.experiment.trials >= 2 {
-            match compute_stats(&runs) {
-                Ok(stats) => write_json(&plan.out.join("stats.json"), &stats)?,
-                Err(e) if e.is_undefined() => undefined_stats.push((point.index, e.to_string())),
-                Err(e) => return Err(e.into()),
-            }
+            let stats = compute_stats(&runs)?;
+            write_json(&plan.out.join("stats.json"), &stats)?;
         }
         for run in &runs {
             for t in &run.trials {
@@ -596,7 +588,6 @@ pub fn merge(out: &Path, threads: Option<usize>) -> Result<Merged, SweepError> {
         summaries,
         timings,
         table: path,
-        undefined_stats,
     })
 }
 

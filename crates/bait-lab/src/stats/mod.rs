@@ -36,7 +36,7 @@ pub use error::StatsError;
 pub use friedman::{friedman, Friedman};
 pub use spearman::{spearman, Spearman};
 pub use table::LongTable;
-pub use ttest::{paired_t, pairwise_paired_t, render_pairwise_t, PairedT, PairwiseT};
+pub use ttest::{paired_t, pairwise_paired_t, pairwise_paired_t_each, render_pairwise_t, PairedT, PairwiseT};
 pub use wilcoxon::{
     pairwise_wilcoxon, render_pairwise_wilcoxon, wilcoxon, PairwiseWilcoxon, Wilcoxon, WilcoxonMethod,
     EXACT_MAX_N, PERMUTATION_MAX_N,

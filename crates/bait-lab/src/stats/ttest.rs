@@ -83,19 +83,37 @@ pub fn paired_t(x: &[f64], y: &[f64]) -> Result<PairedT, StatsError> {
 /// [`StatsError::TooFewConditions`] below 2, and [`StatsError::Pair`] wrapping the
 /// [`paired_t`] error of the first degenerate pair.
 pub fn pairwise_paired_t(table: &LongTable) -> Result<Vec<PairwiseT>, StatsError> {
+    pairwise_paired_t_each(table)?.into_iter().collect()
+}
+
+/// [`pairwise_paired_t`] that goes on past a pair whose test is undefined for its data (all
+/// differences equal, [`StatsError::is_undefined`]): that pair is returned as its error. The
+/// Bonferroni family is still every pair, so the defined pairs' adjusted p-values are those
+/// of [`pairwise_paired_t`] on the same table. Any other error (invalid input) fails the whole.
+pub fn pairwise_paired_t_each(table: &LongTable) -> Result<Vec<Result<PairwiseT, StatsError>>, StatsError> {
     table.require(2, 2)?;
-    let results = for_each_pair(table, paired_t)?;
+    let results = for_each_pair(table, |x, y| match paired_t(x, y) {
+        Err(e) if e.is_undefined() => Ok(Err(e)),
+        other => other.map(Ok),
+    })?;
     let m = results.len();
     Ok(results
         .into_iter()
-        .map(|(a, b, r)| PairwiseT {
-            a,
-            b,
-            mean_diff: r.mean_diff,
-            t: r.t,
-            df: r.df,
-            p: r.p,
-            p_bonferroni: bonferroni(r.p, m),
+        .map(|(a, b, r)| {
+            r.map(|r| PairwiseT {
+                a: a.clone(),
+                b: b.clone(),
+                mean_diff: r.mean_diff,
+                t: r.t,
+                df: r.df,
+                p: r.p,
+                p_bonferroni: bonferroni(r.p, m),
+            })
+            .map_err(|e| StatsError::Pair {
+                a,
+                b,
+                source: Box::new(e),
+            })
         })
         .collect())
 }
