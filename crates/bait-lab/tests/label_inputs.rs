@@ -1,10 +1,14 @@
 //! What `bait label` refuses to read, on damaged copies of one condition of the fixture study
 //! (`tests/fixtures/study/bait-trust`, recorded by `bait run`) laid out as a `bait run`
-//! folder: a number that is not finite, a duplicated row and a `config.toml` that cannot be
-//! read are errors naming the file (and the line and column, or the step); empty cells that
-//! mean "unknown" and a missing `config.toml` are not.
+//! folder: a number that is not finite or beyond its bound, a duplicated row, a
+//! `config.toml` that cannot be read and two condition folders holding the same controller
+//! are errors naming the file (and the line and column, or the step, or both folders);
+//! empty cells that mean "unknown", numbers at their bounds and a missing `config.toml` are
+//! not.
 
-use bait_lab::label::{label_folder, read_records, LabelConfig, LabelError};
+use bait_lab::label::input::MAX_ABS_SQUARED;
+use bait_lab::label::{check_labels, label_folder, read_records, render_checks, LabelConfig, LabelError};
+use bait_lab::stats::MAX_ABS_VALUE;
 use std::path::{Path, PathBuf};
 
 fn fixture() -> PathBuf {
@@ -227,4 +231,128 @@ fn a_missing_config_toml_still_falls_back_to_the_root_then_the_defaults() {
     let records = read_records(root).unwrap();
     assert_eq!(records[0].dir, run);
     assert_eq!(records[0].config_source, root_config.display().to_string());
+}
+
+#[test]
+fn a_number_beyond_its_bound_is_refused_naming_the_file_line_column_value_and_bound() {
+    // Once read as they were: 1e308 overflowed Table I's means to inf, and a φ̂ of 1e150 (its
+    // square 1e300) the standard deviation of φ MSE.
+    for (column, value, bound) in [
+        ("ade_1", "1e308", "1e150"),
+        ("fde_h", "-2.5e151", "1e150"),
+        ("robot_x", "1e200", "1e150"),
+        ("b_y", "1.5e151", "1e150"),
+        ("phi_hat", "1e150", "1e75"),
+        ("z_gt_safety", "-3e75", "1e75"),
+        ("z_hat_progress", "2e75", "1e75"),
+    ] {
+        let (_tmp, run) = run_folder();
+        let steps = run.join("steps.csv");
+        set_cell(&steps, 4, column, value);
+        assert_eq!(
+            refused(&run),
+            format!(
+                "{}: line 4: column `{column}`: {value} is beyond ±{bound} (larger values \
+                 overflow the sums of the statistics)",
+                steps.display()
+            )
+        );
+        assert!(
+            matches!(
+                label_folder(&run, &LabelConfig::default()),
+                Err(LabelError::Row { line: 4, .. })
+            ),
+            "{column} = {value}"
+        );
+    }
+}
+
+#[test]
+fn numbers_at_their_bounds_are_read_and_labelled_and_table_i_stays_finite() {
+    let (_tmp, run) = run_folder();
+    let steps = run.join("steps.csv");
+    let rows = lines(&steps).len();
+    // every other row at the bounds, so the standard deviations see them too
+    for line in (2..=rows).step_by(2) {
+        set_cell(&steps, line, "ade_1", &format!("{MAX_ABS_VALUE:e}"));
+        set_cell(&steps, line, "fde_h", &format!("{:e}", -MAX_ABS_VALUE));
+        set_cell(&steps, line, "phi_hat", &format!("{:e}", -MAX_ABS_SQUARED));
+        set_cell(&steps, line, "z_gt_progress", &format!("{MAX_ABS_SQUARED:e}"));
+    }
+    // States at the bound: one is labelled (trial 0); the other (trial 1) drives ẑ to 1e153,
+    // whose square Table I could not hold, and is rejected (once labelled so: z MSE inf).
+    set_cell(&steps, 4, "human_x", &format!("{MAX_ABS_VALUE:e}"));
+    set_cell(&steps, 11, "human_v", &format!("{MAX_ABS_VALUE:e}"));
+    let (records, labelling) = label_folder(&run, &LabelConfig::default()).unwrap();
+    assert_eq!(records[0].steps.len(), rows - 1);
+    for l in labelling.labels() {
+        let label = [l.phi_label, l.z_progress_label, l.z_safety_label];
+        assert!(label.iter().all(|v| v.abs() <= MAX_ABS_SQUARED), "{l:?}");
+    }
+    for r in labelling.reports() {
+        if r.trial == 1 {
+            assert!(r.steps == 0 && r.status.contains("beyond ±1e75"), "{}", r.status);
+        } else {
+            assert!(r.steps > 0, "{r:?}");
+        }
+    }
+    let checks = check_labels(&records, &labelling);
+    for c in &checks {
+        let tables = [
+            Some(&c.table1_labels),
+            c.table1_truth.as_ref(),
+            c.labels_vs_truth.as_ref(),
+        ];
+        for (metric, m) in tables.into_iter().flatten().flatten() {
+            assert!(m.mean.is_finite() && m.std.is_finite(), "{metric}: {m:?}");
+        }
+    }
+    let text = render_checks(&checks);
+    let words = text.split(|c: char| !c.is_alphanumeric());
+    assert!(!words.into_iter().any(|w| w == "inf" || w == "NaN"), "{text}");
+}
+
+#[test]
+fn two_condition_folders_holding_the_same_controller_are_refused_naming_both() {
+    // Once read together: labels are matched by (controller, trial, episode, step) across
+    // the folders, so the two folders' labels and Table I rows mixed silently.
+    let (tmp, run) = run_folder();
+    let root = tmp.path();
+    let again = root.join("run-again");
+    std::fs::create_dir(&again).unwrap();
+    let original = lines(&run.join("steps.csv"));
+    // only trial 5 in the second folder: no step is in both, the controller is
+    let trial_5: Vec<String> = original
+        .iter()
+        .enumerate()
+        .filter(|(i, l)| *i == 0 || l.starts_with("bait-trust,5,"))
+        .map(|(_, l)| l.clone())
+        .collect();
+    assert!(trial_5.len() > 1);
+    write_lines(&again.join("steps.csv"), &trial_5);
+    let want = format!(
+        "{} and {} both hold rows of controller `bait-trust` in their steps.csv: rows are \
+         matched by controller, trial, episode and step, so a controller's rows must be in \
+         one condition folder",
+        run.display(),
+        again.display()
+    );
+    assert_eq!(refused(root), want);
+    assert!(matches!(
+        label_folder(root, &LabelConfig::default()),
+        Err(LabelError::SplitController { .. })
+    ));
+    // another controller in the second folder is another condition
+    let renamed: Vec<String> = trial_5
+        .iter()
+        .map(|l| l.replacen("bait-trust,", "bait-infl,", 1))
+        .collect();
+    write_lines(&again.join("steps.csv"), &renamed);
+    let records = read_records(root).unwrap();
+    assert_eq!(records.len(), 2);
+    // and a folder whose rows hold both controllers is refused again
+    let mut both = renamed.clone();
+    both.push(original[1].clone());
+    write_lines(&again.join("steps.csv"), &both);
+    assert_eq!(refused(root), want);
 }

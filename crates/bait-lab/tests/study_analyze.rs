@@ -429,23 +429,138 @@ fn a_rating_of_a_condition_that_is_no_controller_is_refused() {
     assert!(msg.len() < 1000, "the message quotes the name in full");
 }
 
+/// Sets the cell of `column` on (1-based) line `line` of a CSV file without quoted cells,
+/// and writes it back with CRLF line ends (which the csv crate's own line count gets wrong).
+fn set_cell_crlf(path: &Path, line: usize, column: &str, value: &str) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    let col = lines[0].split(',').position(|h| h == column).unwrap();
+    let mut cells: Vec<String> = lines[line - 1].split(',').map(String::from).collect();
+    cells[col] = value.into();
+    lines[line - 1] = cells.join(",");
+    std::fs::write(path, lines.join("\r\n") + "\r\n").unwrap();
+}
+
 #[test]
-fn a_lane_progress_that_is_no_number_is_refused() {
-    // Once reported as `NaN ± NaN` and drawn as NaN ticks.
-    for bad in ["NaN", "inf"] {
+fn a_lane_progress_that_is_no_number_or_too_large_is_refused_naming_the_file_line_and_column() {
+    // Once reported as `NaN ± NaN` and drawn as NaN ticks; then refused naming neither the
+    // line nor the column, and 1e308 still overflowed the totals and their spread to inf.
+    for (bad, why) in [
+        ("NaN", "NaN is not a finite number"),
+        ("-inf", "-inf is not a finite number"),
+        ("1e999", "inf is not a finite number"),
+        (
+            "1e308",
+            "1e308 is beyond ±1e150 (larger values overflow the sums of the statistics)",
+        ),
+    ] {
         let tmp = temp("nan");
         let dir = tmp.path().join("study");
         copy_fixture(&dir);
-        let path = dir.join("bait-trust").join("episodes.csv");
-        let text = std::fs::read_to_string(&path).unwrap();
-        let mut lines: Vec<String> = text.lines().map(String::from).collect();
-        let header: Vec<&str> = lines[0].split(',').collect();
-        let col = header.iter().position(|h| *h == "lane_progress").unwrap();
-        let mut cells: Vec<String> = lines[1].split(',').map(String::from).collect();
-        cells[col] = bad.into();
-        lines[1] = cells.join(",");
-        std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+        let path = dir.join("bait-infl").join("episodes.csv");
+        set_cell_crlf(&path, 5, "lane_progress", bad);
         let err = analyze_folder(&dir, &tmp.path().join("out"), &LabelConfig::default()).unwrap_err();
-        assert!(err.to_string().contains("lane_progress"), "{bad}: {err}");
+        assert_eq!(
+            err.to_string(),
+            format!("{}: line 5: column `lane_progress`: {why}", path.display()),
+            "{bad}"
+        );
     }
+}
+
+#[test]
+fn lane_progress_whose_totals_would_overflow_is_refused() {
+    // Every episode within the bound, 14 000 of them: once reported as `0.00 ± inf`.
+    let tmp = temp("totals");
+    let dir = tmp.path().join("study");
+    let folder = dir.join("bait-trust");
+    std::fs::create_dir_all(&folder).unwrap();
+    let episodes = 14_000;
+    let cfg = std::fs::read_to_string(fixture().join("config.toml")).unwrap();
+    let cfg = cfg.replacen("episodes = 2\n", &format!("episodes = {episodes}\n"), 1);
+    std::fs::write(dir.join("config.toml"), cfg).unwrap();
+    std::fs::copy(fixture().join("bait-trust/steps.csv"), folder.join("steps.csv")).unwrap();
+    let text = std::fs::read_to_string(fixture().join("bait-trust/episodes.csv")).unwrap();
+    let mut rows = format!("{}\n", text.lines().next().unwrap());
+    for (participant, lane) in [(0, "1e150"), (1, "-1e150")] {
+        for e in 0..episodes {
+            rows.push_str(&format!(
+                "bait-trust,{participant},{e},{lane},false,false,15.0,0.7,0.7,0.0,0,4\n"
+            ));
+        }
+    }
+    let path = folder.join("episodes.csv");
+    std::fs::write(&path, rows).unwrap();
+    let err = analyze_folder(&dir, &tmp.path().join("out"), &LabelConfig::default()).unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        format!(
+            "{}: participant 0, `bait-trust`: `lane_progress` sums to 1.400e154 in magnitude over \
+             14000 episodes, beyond ±1e150 (larger totals overflow the sums of the statistics)",
+            path.display()
+        )
+    );
+}
+
+#[test]
+fn a_damaged_episodes_column_the_analysis_does_not_read_refuses_nothing() {
+    // min_distance, phi_gt_end, phi_hat_end and beta feed no computation and no output.
+    let tmp = temp("unread");
+    let dir = tmp.path().join("study");
+    copy_fixture(&dir);
+    let path = dir.join("bait-trust").join("episodes.csv");
+    for (line, column) in [
+        (2, "min_distance"),
+        (3, "phi_gt_end"),
+        (4, "phi_hat_end"),
+        (5, "beta"),
+    ] {
+        set_cell_crlf(&path, line, column, "NaN");
+    }
+    let out = tmp.path().join("out");
+    let reference = tmp.path().join("reference");
+    assert_eq!(analyze(&dir, &out), analyze(&fixture(), &reference));
+    for f in ["stats.json", "details.json"] {
+        let read = |dir: &Path| std::fs::read_to_string(dir.join(f)).unwrap();
+        assert_eq!(read(&out), read(&reference), "{f}");
+    }
+}
+
+#[test]
+fn two_condition_folders_holding_the_same_controller_are_refused_naming_both() {
+    // Once analysed together: labels and episodes are matched by controller, trial, episode
+    // and step, so the copy's rows mixed with the original's.
+    let tmp = temp("split");
+    let dir = tmp.path().join("study");
+    copy_fixture(&dir);
+    let copy = dir.join("bait-trust-again");
+    std::fs::create_dir(&copy).unwrap();
+    for f in ["episodes.csv", "steps.csv"] {
+        std::fs::copy(dir.join("bait-trust").join(f), copy.join(f)).unwrap();
+    }
+    let out = tmp.path().join("out");
+    let err = analyze_folder(&dir, &out, &LabelConfig::default()).unwrap_err();
+    assert!(
+        err.to_string().starts_with(&format!(
+            "{} and {} both hold rows of controller `bait-trust` in their steps.csv: ",
+            dir.join("bait-trust").display(),
+            copy.display()
+        )),
+        "{err}"
+    );
+    // the same controller in two folders' episodes.csv alone
+    std::fs::remove_dir_all(&copy).unwrap();
+    let infl = dir.join("bait-infl").join("episodes.csv");
+    let text = std::fs::read_to_string(&infl).unwrap();
+    std::fs::write(&infl, text.replace("\nbait-infl,", "\nbait-trust,")).unwrap();
+    let err = analyze_folder(&dir, &out, &LabelConfig::default()).unwrap_err();
+    assert!(
+        err.to_string().starts_with(&format!(
+            "{} and {} both hold rows of controller `bait-trust` in their episodes.csv: ",
+            dir.join("bait-infl").display(),
+            dir.join("bait-trust").display()
+        )),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing is written for a study that is refused");
 }

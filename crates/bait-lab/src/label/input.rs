@@ -1,21 +1,37 @@
-//! What the labelling reads, and what it refuses: the condition folders of a records root,
-//! their `steps.csv`, and the `config.toml` each was recorded with.
+//! What the labelling and the study analysis read, and what they refuse: the condition
+//! folders of a records root, their `steps.csv` (and, for the study, `episodes.csv`), and the
+//! `config.toml` each was recorded with.
 //!
-//! A `steps.csv` is refused as a whole ([`LabelError::Row`], naming the file and the line)
-//! for a number that is not finite (NaN, ±inf, or a literal such as `1e999` that overflows)
-//! in a column the labels or Table I read, and for a second row of the same (controller,
-//! trial, episode, step). Empty cells stay what they mean (no ground truth, no β, …). A
+//! A records file is refused as a whole ([`LabelError::Row`], naming the file, the line and
+//! the column) for a number in a column that is read that is not finite (NaN, ±inf, or a
+//! literal such as `1e999` that overflows) or whose magnitude is beyond its bound:
+//! [`MAX_ABS_VALUE`] (1e150, whose squares stay finite), and [`MAX_ABS_SQUARED`] (1e75) for
+//! the φ and z columns, whose differences Table I squares (φ MSE, z MSE) before its standard
+//! deviation squares them again. [`read_rows`] reads a file so and [`check_cells`] is the
+//! test; the study analysis reads `episodes.csv` with them. A `steps.csv` is also refused for
+//! a second row of the same (controller, trial, episode, step), and a records root for two
+//! condition folders holding rows of the same controller ([`LabelError::SplitController`]:
+//! labels and episodes are matched by controller, trial, episode and step, so the folders'
+//! rows would mix). Empty cells stay what they mean (no ground truth, no β, …). A
 //! `config.toml` that exists but cannot be read or parsed is an error; only a missing one
 //! falls back to the next candidate, and then to the defaults.
 
 use super::LabelError;
 use crate::records::{ReadError, StepRecord};
+use crate::stats::MAX_ABS_VALUE;
 use bait::config::Config;
+use serde::de::DeserializeOwned;
 use std::collections::hash_map::{Entry, HashMap};
+use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 /// The key of a step row: (controller, trial, episode, step).
 pub type StepKey = (String, usize, usize, usize);
+
+/// The largest magnitude of a φ or z column of `steps.csv` (√[`MAX_ABS_VALUE`]): Table I
+/// squares their differences (φ MSE, z MSE, at most 4 · 1e150) and its standard deviation
+/// squares those again, which stays finite over millions of steps.
+pub const MAX_ABS_SQUARED: f64 = 1e75;
 
 /// The records of one condition folder and the configuration it was recorded with.
 #[derive(Debug, Clone)]
@@ -31,9 +47,13 @@ pub struct ConditionRecords {
     pub config_source: String,
 }
 
+/// A numeric cell of a row as it is checked: its column, its number (`None` when the cell
+/// is empty) and the largest magnitude the number may have.
+pub type Cell = (&'static str, Option<f64>, f64);
+
 /// The numeric cells of a step row that eq. pseudo_label reads (the state, the robot's
-/// control and b_y; see [`super::sequence_data`]), by column name.
-fn label_inputs(r: &StepRecord) -> [(&'static str, f64); 11] {
+/// control and b_y; see [`super::sequence_data`]).
+fn label_inputs(r: &StepRecord) -> [Cell; 11] {
     [
         ("robot_x", r.robot_x),
         ("robot_y", r.robot_y),
@@ -47,41 +67,57 @@ fn label_inputs(r: &StepRecord) -> [(&'static str, f64); 11] {
         ("robot_accel", r.robot_accel),
         ("b_y", r.b_y),
     ]
+    .map(|(column, v)| (column, Some(v), MAX_ABS_VALUE))
 }
 
 /// The numeric cells of a step row that Table I and the check of the labels read (see
-/// [`crate::metrics::step_metrics`]), by column name; an empty cell is `None`.
-fn scored_cells(r: &StepRecord) -> [(&'static str, Option<f64>); 9] {
+/// [`crate::metrics::step_metrics`]); an empty cell is `None`.
+fn scored_cells(r: &StepRecord) -> [Cell; 9] {
     [
-        ("phi_gt", r.phi_gt),
-        ("z_gt_progress", r.z_gt_progress),
-        ("z_gt_safety", r.z_gt_safety),
-        ("phi_hat", Some(r.phi_hat)),
-        ("z_hat_progress", Some(r.z_hat_progress)),
-        ("z_hat_safety", Some(r.z_hat_safety)),
-        ("ade_1", r.ade_1),
-        ("ade_h", r.ade_h),
-        ("fde_h", r.fde_h),
+        ("phi_gt", r.phi_gt, MAX_ABS_SQUARED),
+        ("z_gt_progress", r.z_gt_progress, MAX_ABS_SQUARED),
+        ("z_gt_safety", r.z_gt_safety, MAX_ABS_SQUARED),
+        ("phi_hat", Some(r.phi_hat), MAX_ABS_SQUARED),
+        ("z_hat_progress", Some(r.z_hat_progress), MAX_ABS_SQUARED),
+        ("z_hat_safety", Some(r.z_hat_safety), MAX_ABS_SQUARED),
+        ("ade_1", r.ade_1, MAX_ABS_VALUE),
+        ("ade_h", r.ade_h, MAX_ABS_VALUE),
+        ("fde_h", r.fde_h, MAX_ABS_VALUE),
     ]
 }
 
-/// The first of `cells` that holds a number that is not finite: its column and value.
-fn first_non_finite(
-    cells: impl IntoIterator<Item = (&'static str, Option<f64>)>,
-) -> Option<(&'static str, f64)> {
+/// Why a number cannot be used, if it cannot: it is not finite, or beyond ±`max`.
+fn unusable(v: f64, max: f64) -> Option<String> {
+    if !v.is_finite() {
+        Some(format!("{v} is not a finite number"))
+    } else if v.abs() > max {
+        Some(format!(
+            "{v:e} is beyond ±{max:e} (larger values overflow the sums of the statistics)"
+        ))
+    } else {
+        None
+    }
+}
+
+/// The first of `cells` whose number cannot be used: its column and why.
+fn first_unusable(cells: impl IntoIterator<Item = Cell>) -> Option<(&'static str, String)> {
     cells
         .into_iter()
-        .find_map(|(column, v)| v.filter(|v| !v.is_finite()).map(|v| (column, v)))
+        .find_map(|(column, v, max)| unusable(v?, max).map(|why| (column, why)))
 }
 
-/// The first input of eq. pseudo_label in a step row that is not finite: its column and value.
-pub(super) fn non_finite_input(r: &StepRecord) -> Option<(&'static str, f64)> {
-    first_non_finite(label_inputs(r).map(|(column, v)| (column, Some(v))))
+/// Refuses the first of `cells` whose number cannot be used, naming its column and why
+/// (the message of a [`LabelError::Row`]; see [`read_rows`]).
+pub fn check_cells(cells: impl IntoIterator<Item = Cell>) -> Result<(), String> {
+    match first_unusable(cells) {
+        Some((column, why)) => Err(format!("column `{column}`: {why}")),
+        None => Ok(()),
+    }
 }
 
-/// The first cell of a step row that feeds the labels or Table I and is not finite.
-fn non_finite_cell(r: &StepRecord) -> Option<(&'static str, f64)> {
-    non_finite_input(r).or_else(|| first_non_finite(scored_cells(r)))
+/// The first input of eq. pseudo_label in a step row that cannot be used: its column and why.
+pub(super) fn unusable_input(r: &StepRecord) -> Option<(&'static str, String)> {
+    first_unusable(label_inputs(r))
 }
 
 /// The line each record of a CSV text starts on. The csv crate's own count
@@ -120,10 +156,14 @@ impl<'a> RecordLines<'a> {
     }
 }
 
-/// Reads a `steps.csv` (as [`crate::records::read_csv`] does, keeping each row's line) and
-/// refuses a non-finite number in a column that feeds the labels or Table I, or a second
-/// row of the same step.
-fn read_steps(path: &Path) -> Result<Vec<StepRecord>, LabelError> {
+/// Reads the rows of a CSV file with a header line (as [`crate::records::read_csv`] does)
+/// and refuses the file ([`LabelError::Row`], naming it and the line) at the first row for
+/// which `check`, given the row and its line, gives a message. Lines are those of the file
+/// (see `RecordLines`).
+pub fn read_rows<T: DeserializeOwned>(
+    path: &Path,
+    mut check: impl FnMut(&T, u64) -> Result<(), String>,
+) -> Result<Vec<T>, LabelError> {
     let shown = || path.display().to_string();
     let csv_err = |source| ReadError::Csv {
         path: shown(),
@@ -136,37 +176,90 @@ fn read_steps(path: &Path) -> Result<Vec<StepRecord>, LabelError> {
     let mut lines = RecordLines::new(&text);
     let mut reader = csv::Reader::from_reader(text.as_slice());
     let headers = reader.headers().map_err(csv_err)?.clone();
-    let mut first_line: HashMap<StepKey, u64> = HashMap::new();
-    let mut steps = Vec::new();
+    let mut rows = Vec::new();
     for record in reader.records() {
         let record = record.map_err(csv_err)?;
         let line = record.position().map_or(0, |p| lines.of(p));
-        let row: StepRecord = record.deserialize(Some(&headers)).map_err(csv_err)?;
-        let refuse = |message: String| LabelError::Row {
+        let row: T = record.deserialize(Some(&headers)).map_err(csv_err)?;
+        check(&row, line).map_err(|message| LabelError::Row {
             path: shown(),
             line,
             message,
-        };
-        if let Some((column, v)) = non_finite_cell(&row) {
-            return Err(refuse(format!("column `{column}`: {v} is not a finite number")));
-        }
+        })?;
+        rows.push(row);
+    }
+    Ok(rows)
+}
+
+/// Reads a `steps.csv`, refusing a number that cannot be used in a column that feeds the
+/// labels or Table I, or a second row of the same step.
+fn read_steps(path: &Path) -> Result<Vec<StepRecord>, LabelError> {
+    let mut first_line: HashMap<StepKey, u64> = HashMap::new();
+    read_rows(path, |row: &StepRecord, line| {
+        check_cells(label_inputs(row).into_iter().chain(scored_cells(row)))?;
         let key = (row.controller.clone(), row.trial, row.episode, row.step);
         match first_line.entry(key) {
             Entry::Occupied(first) => {
                 let (controller, trial, episode, step) = first.key();
-                return Err(refuse(format!(
+                Err(format!(
                     "a duplicate row: controller {controller}, trial {trial}, episode {episode}, \
                      step {step} is already on line {}",
                     first.get()
-                )));
+                ))
             }
             Entry::Vacant(slot) => {
                 slot.insert(line);
+                Ok(())
             }
         }
-        steps.push(row);
+    })
+}
+
+/// The condition folder each controller's rows are in, as the folders of a records root are
+/// read: a second folder with rows of the same controller is refused
+/// ([`LabelError::SplitController`]).
+#[derive(Debug)]
+pub struct ControllerFolders {
+    /// The file of each folder whose rows these are (`steps.csv`, `episodes.csv`).
+    file: &'static str,
+    /// Controller → the folder its rows were first met in.
+    folders: HashMap<String, PathBuf>,
+}
+
+impl ControllerFolders {
+    /// No folder read yet, of the rows of `file`.
+    pub fn new(file: &'static str) -> Self {
+        Self {
+            file,
+            folders: HashMap::new(),
+        }
     }
-    Ok(steps)
+
+    /// Records that `dir` holds rows of `controllers`; refuses one already met in another
+    /// folder, naming both.
+    pub fn claim<'a>(
+        &mut self,
+        dir: &Path,
+        controllers: impl IntoIterator<Item = &'a str>,
+    ) -> Result<(), LabelError> {
+        for controller in controllers.into_iter().collect::<BTreeSet<_>>() {
+            match self.folders.get(controller) {
+                Some(first) if first != dir => {
+                    return Err(LabelError::SplitController {
+                        controller: controller.to_string(),
+                        file: self.file,
+                        first: first.display().to_string(),
+                        second: dir.display().to_string(),
+                    })
+                }
+                Some(_) => {}
+                None => {
+                    self.folders.insert(controller.to_string(), dir.to_path_buf());
+                }
+            }
+        }
+        Ok(())
+    }
 }
 
 /// The folders of a records root that hold `steps.csv`: the root itself (a `bait run`
@@ -216,11 +309,14 @@ fn condition_config(dir: &Path, root: &Path) -> Result<(Config, String), LabelEr
     Ok((Config::default(), "defaults".to_string()))
 }
 
-/// Reads every condition folder of a records root with its configuration.
+/// Reads every condition folder of a records root with its configuration; two folders
+/// holding rows of the same controller are refused.
 pub fn read_records(root: &Path) -> Result<Vec<ConditionRecords>, LabelError> {
     let mut out = Vec::new();
+    let mut folders = ControllerFolders::new("steps.csv");
     for dir in condition_dirs(root)? {
         let steps = read_steps(&dir.join("steps.csv"))?;
+        folders.claim(&dir, steps.iter().map(|s| s.controller.as_str()))?;
         let (config, config_source) = condition_config(&dir, root)?;
         out.push(ConditionRecords {
             dir,
@@ -254,5 +350,28 @@ mod tests {
         unique.sort_unstable();
         unique.dedup();
         assert_eq!(unique.len(), columns.len(), "{columns:?}");
+    }
+
+    #[test]
+    fn within_the_bounds_table_i_is_finite_and_beyond_the_squared_one_its_spread_is_not() {
+        assert!((MAX_ABS_SQUARED * MAX_ABS_SQUARED / MAX_ABS_VALUE - 1.0).abs() < 1e-12);
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/study/bait-trust/steps.csv");
+        let steps = read_steps(&path).unwrap();
+        // every other row at the bounds
+        let table = |phi_hat: f64| {
+            let mut steps = steps.clone();
+            for r in steps.iter_mut().step_by(2) {
+                r.phi_hat = phi_hat;
+                r.z_hat_safety = -phi_hat;
+                r.ade_1 = Some(MAX_ABS_VALUE);
+            }
+            crate::metrics::table1(&steps)
+        };
+        for (metric, m) in table(MAX_ABS_SQUARED) {
+            assert!(m.mean.is_finite() && m.std.is_finite(), "{metric}: {m:?}");
+        }
+        // φ MSE squares φ̂ − φ^GT and its std squares that again
+        let beyond = table(MAX_ABS_VALUE);
+        assert!(beyond["phi_mse"].std.is_infinite() && beyond["z_mse"].std.is_infinite());
     }
 }

@@ -54,8 +54,9 @@ pub enum LabelError {
         /// What is wrong.
         message: String,
     },
-    /// A row of `steps.csv` the labelling cannot use: a number that is not finite in a
-    /// column the labels or Table I read, or a second row of the same step.
+    /// A row of a records file that cannot be used ([`input`]): a number that is not finite
+    /// or beyond its bound in a column that is read, or (`steps.csv`) a second row of the
+    /// same step.
     #[error("{path}: line {line}: {message}")]
     Row {
         /// The file.
@@ -64,6 +65,22 @@ pub enum LabelError {
         line: u64,
         /// What is wrong, naming the column or the step.
         message: String,
+    },
+    /// Two condition folders of a records root hold rows of the same controller.
+    #[error(
+        "{first} and {second} both hold rows of controller `{controller}` in their {file}: \
+         rows are matched by controller, trial, episode and step, so a controller's rows must \
+         be in one condition folder"
+    )]
+    SplitController {
+        /// The controller.
+        controller: String,
+        /// The file holding the rows (`steps.csv`, `episodes.csv`).
+        file: &'static str,
+        /// The folder read first.
+        first: String,
+        /// The other folder.
+        second: String,
     },
     /// Writing the output failed.
     #[error(transparent)]
@@ -201,8 +218,9 @@ fn reject(condition: &str, trial: usize, status: String) -> SequenceLabels {
 
 /// Builds the objective's data from the steps of one sequence (sorted by episode, step).
 ///
-/// Errors (a message) for a gap or a repeated step, an action outside the grid, a non-finite
-/// state, control or b_y (naming the column), or a state whose features are not finite.
+/// Errors (a message) for a gap or a repeated step, an action outside the grid, a state,
+/// control or b_y that is not finite or beyond ±[`crate::stats::MAX_ABS_VALUE`] (naming the
+/// column), or a state whose features are not finite.
 pub fn sequence_data(steps: &[&StepRecord], model: &HumanModel) -> Result<SequenceData, String> {
     let n_actions = model.features.n_actions();
     let mut data = SequenceData {
@@ -235,8 +253,8 @@ pub fn sequence_data(steps: &[&StepRecord], model: &HumanModel) -> Result<Sequen
                 r.human_action
             ));
         }
-        if let Some((column, v)) = input::non_finite_input(r) {
-            return Err(format!("{at}: {column} {v} is not a finite number"));
+        if let Some((column, why)) = input::unusable_input(r) {
+            return Err(format!("{at}: {column} {why}"));
         }
         let state = JointState {
             robot: VehicleState {
@@ -282,7 +300,9 @@ pub fn initial_point(data: &SequenceData, strategy: &StrategyModel) -> Vec<f64> 
     x
 }
 
-/// Solves eq. pseudo_label for one sequence's data.
+/// Solves eq. pseudo_label for one sequence's data. Errors (a message) when the solver
+/// fails or ends on parameters that are not finite or on a ẑ beyond
+/// ±[`input::MAX_ABS_SQUARED`], the bound of the z columns Table I reads.
 pub fn solve(data: &SequenceData, model: &HumanModel, cfg: &LabelConfig) -> Result<SolveResult, String> {
     let objective = Objective {
         data,
@@ -307,6 +327,17 @@ pub fn solve(data: &SequenceData, model: &HumanModel, cfg: &LabelConfig) -> Resu
         .ok_or_else(|| "L-BFGS returned no parameters".to_string())?;
     if x.iter().any(|v| !v.is_finite()) {
         return Err("L-BFGS produced non-finite parameters".into());
+    }
+    // Table I squares the labels' differences from the filter's ẑ, as it does those of z^GT.
+    let max = input::MAX_ABS_SQUARED;
+    let huge = x
+        .chunks_exact(VARS_PER_STEP)
+        .flat_map(|c| [c[1], c[2]])
+        .find(|z| z.abs() > max);
+    if let Some(z) = huge {
+        return Err(format!(
+            "L-BFGS produced ẑ = {z:e}, beyond ±{max:e} (a recorded state too large to label)"
+        ));
     }
     let mut grad = vec![0.0; x.len()];
     let terms = objective.evaluate(&x, Some(&mut grad));

@@ -5,7 +5,12 @@
 //! The folder (`bait study export`, or `bait reproduce` output plus the two files below):
 //!
 //! * `<condition>/episodes.csv`, `<condition>/steps.csv` — `bait run`'s records, trial =
-//!   participant;
+//!   participant; each controller's rows in one condition folder. Both are read as the
+//!   labelling reads records ([`crate::label::input`]): a number that is not finite or beyond
+//!   its bound in a column that is read refuses the file, naming the line and the column (of
+//!   `episodes.csv` the analysis reads only `lane_progress`, see [`episode_cells`]), and so
+//!   does a participant whose lane progress in a condition sums in magnitude beyond the
+//!   bound;
 //! * `likert.csv` — long format `participant,condition,order,item,value`, items `comfort`,
 //!   `discomfort` (raw), `trust`, `anticipation`, and optionally `discomfort_reversed`
 //!   (8 − raw, checked against the raw rating); other columns are ignored;
@@ -15,8 +20,10 @@
 //!   `number` every file is keyed by it). Other columns (demographics) are ignored. Optional.
 
 use super::{LIKERT_ITEMS, LIKERT_POINTS, REVERSED_ITEM, REVERSE_CODED};
+use crate::label::input::{check_cells, read_rows, Cell, ControllerFolders};
 use crate::label::{read_records, ConditionRecords, LabelError};
-use crate::records::{read_csv, EpisodeRecord, ReadError};
+use crate::records::{EpisodeRecord, ReadError};
+use crate::stats::MAX_ABS_VALUE;
 use bait::control::ControllerKind;
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
@@ -92,6 +99,38 @@ pub struct Study {
     pub orders: BTreeMap<String, Vec<String>>,
     /// Problems with the folder that exclude no one (a missing file, a missing condition).
     pub notes: Vec<String>,
+}
+
+/// The numeric cells of an `episodes.csv` row that the analysis reads: only `lane_progress`
+/// (the lane-progress tests, table and figure). `min_distance`, `phi_gt_end`,
+/// `phi_hat_end` and `beta` feed no computation and no output of the study, so they are not
+/// checked (a damaged one refuses nothing that is analysed).
+pub fn episode_cells(e: &EpisodeRecord) -> [Cell; 1] {
+    [("lane_progress", Some(e.lane_progress), MAX_ABS_VALUE)]
+}
+
+/// Refuses a participant whose lane progress in one condition, summed in magnitude over
+/// its episodes, is beyond [`MAX_ABS_VALUE`]: every total the analysis forms from those
+/// episodes is within it, so the totals' sums of squares stay finite (each episode within
+/// the bound, 14 000 of them once made the spread of the totals inf).
+fn check_lane_totals(path: &Path, rows: &[EpisodeRecord]) -> Result<(), StudyError> {
+    let mut sums: BTreeMap<(&str, usize), (f64, usize)> = BTreeMap::new();
+    for e in rows {
+        let (sum, n) = sums.entry((&e.controller, e.trial)).or_default();
+        *sum += e.lane_progress.abs();
+        *n += 1;
+    }
+    match sums.into_iter().find(|(_, (sum, _))| *sum > MAX_ABS_VALUE) {
+        Some(((condition, participant), (sum, n))) => Err(format_err(
+            path,
+            format!(
+                "participant {participant}, `{condition}`: `lane_progress` sums to {sum:.3e} in \
+                 magnitude over {n} episodes, beyond ±{MAX_ABS_VALUE:e} (larger totals \
+                 overflow the sums of the statistics)"
+            ),
+        )),
+        None => Ok(()),
+    }
 }
 
 /// Sort key that puts `2` before `10` and numbers before other ids.
@@ -223,23 +262,17 @@ impl Study {
         let mut conditions = BTreeSet::new();
         let mut participants = BTreeSet::new();
         let mut expected_from_config = None;
+        let mut episode_folders = ControllerFolders::new("episodes.csv");
         for r in &records {
             let path = r.dir.join("episodes.csv");
             let rows: Vec<EpisodeRecord> = if path.is_file() {
-                read_csv(&path)?
+                read_rows(&path, |e, _| check_cells(episode_cells(e)))?
             } else {
                 notes.push(format!("{} is missing", path.display()));
                 Vec::new()
             };
-            if let Some(e) = rows.iter().find(|e| !e.lane_progress.is_finite()) {
-                return Err(format_err(
-                    &path,
-                    format!(
-                        "participant {}, episode {}: lane_progress {} is not a finite number",
-                        e.trial, e.episode, e.lane_progress
-                    ),
-                ));
-            }
+            episode_folders.claim(&r.dir, rows.iter().map(|e| e.controller.as_str()))?;
+            check_lane_totals(&path, &rows)?;
             for e in rows {
                 conditions.insert(e.controller.clone());
                 participants.insert(e.trial.to_string());
