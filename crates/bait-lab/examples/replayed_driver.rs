@@ -1,6 +1,6 @@
 //! A [`HumanAgent`] from a log: replays the human actions of a recorded `steps.csv` (here
-//! bait's `examples/data/`, a `bait-adapt` run), episode by episode, against the controller of
-//! the recording with the recording's seeds. The robot then sees exactly what it saw, so it
+//! bait's `examples/data/`, a `bait-adapt` run), trial by trial and episode by episode, against
+//! the controller of the recording with the recording's seeds. The robot then sees exactly what it saw, so it
 //! plans exactly the recorded controls; the replayed records leave the ground truth empty.
 //!
 //! `cargo run -p bait-lab --example replayed_driver [-- STEPS.csv CONFIG.toml]`
@@ -48,46 +48,55 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let log: Vec<StepRecord> = csv::Reader::from_path(&steps)?
         .deserialize()
         .collect::<Result<_, _>>()?;
-    let first = log.first().ok_or("no rows")?;
-    let kind = ControllerKind::from_name(&first.controller).ok_or("unknown controller")?;
-    let trial = first.trial;
-    let mut episodes: Vec<Vec<usize>> = Vec::new();
-    for r in log.iter().filter(|r| r.trial == trial) {
-        if episodes.len() <= r.episode {
-            episodes.resize(r.episode + 1, Vec::new());
-        }
-        episodes[r.episode].push(r.human_action);
+    if log.is_empty() {
+        return Err("no rows".into());
     }
-
-    let mut driver = ReplayedDriver {
-        episodes,
-        episode: 0,
-        step: 0,
-    };
-    let mut controller = build_controller(&cfg, kind, trial);
-    let robot = Robot {
-        controller: &mut *controller,
-        name: kind.name(),
-        stream_id: kind.stream_id(),
-    };
-    let replay = run_trial_with(&cfg, robot, trial, &mut driver)?;
-    let same = replay
-        .steps
-        .iter()
-        .zip(&log)
-        .filter(|(a, b)| {
-            (a.robot_steer, a.robot_accel, a.phi_hat) == (b.robot_steer, b.robot_accel, b.phi_hat)
-        })
-        .count();
-    let progress: f64 = replay.episodes.iter().map(|e| e.lane_progress).sum();
+    // Each (controller, trial) of the log is replayed against a controller of its own.
+    let (mut replayed, mut same) = (0, 0);
+    for recorded in log.chunk_by(|a, b| a.controller == b.controller && a.trial == b.trial) {
+        let (first, trial) = (&recorded[0], recorded[0].trial);
+        let kind = ControllerKind::from_name(&first.controller).ok_or("unknown controller")?;
+        let mut episodes: Vec<Vec<usize>> = Vec::new();
+        for r in recorded {
+            if episodes.len() <= r.episode {
+                episodes.resize(r.episode + 1, Vec::new());
+            }
+            episodes[r.episode].push(r.human_action);
+        }
+        let mut driver = ReplayedDriver {
+            episodes,
+            episode: 0,
+            step: 0,
+        };
+        let mut controller = build_controller(&cfg, kind, trial);
+        let robot = Robot {
+            controller: &mut *controller,
+            name: kind.name(),
+            stream_id: kind.stream_id(),
+        };
+        let replay = run_trial_with(&cfg, robot, trial, &mut driver)?;
+        same += replay
+            .steps
+            .iter()
+            .zip(recorded)
+            .filter(|(a, b)| {
+                (a.robot_steer, a.robot_accel, a.phi_hat) == (b.robot_steer, b.robot_accel, b.phi_hat)
+            })
+            .count();
+        replayed += replay.steps.len();
+        let progress: f64 = replay.episodes.iter().map(|e| e.lane_progress).sum();
+        println!(
+            "trial {trial}: replayed {} steps against `{}`; lane progress {progress:.2}; ground truth recorded: {}",
+            replay.steps.len(),
+            kind.name(),
+            replay.steps.iter().any(|r| r.phi_gt.is_some())
+        );
+    }
     println!(
-        "replayed {} steps against `{}`: {same} with the recorded robot control and φ̂; lane progress {progress:.2}; \
-         ground truth recorded: {}",
-        replay.steps.len(),
-        kind.name(),
-        replay.steps.iter().any(|r| r.phi_gt.is_some())
+        "{same} of {} recorded steps replayed with the recorded robot control and φ̂",
+        log.len()
     );
-    if same != log.len() {
+    if same != log.len() || replayed != log.len() {
         return Err("the replay departed from the recording".into());
     }
     Ok(())

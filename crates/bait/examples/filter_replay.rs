@@ -1,6 +1,9 @@
-//! Feeds a recorded `steps.csv` (here `examples/data/`, written by `bait run --controller
-//! bait-adapt` with `examples/data/config.toml`) through a fresh hierarchical filter seeded as
-//! the run's was, and checks that it reproduces the recorded posterior φ̂, ẑ, b_y exactly.
+//! Feeds a recorded `steps.csv` of `bait run` or `bait reproduce` (here `examples/data/`,
+//! written by `bait run --controller bait-adapt` with `examples/data/config.toml`) through
+//! fresh hierarchical filters seeded as the run's were (one per controller and trial), and
+//! checks that they reproduce the recorded posterior φ̂, ẑ, b_y exactly. (A vehicle's
+//! records, `bait ros`, are states measured by odometry, not the model's physics, so they do
+//! not replay exactly.)
 //!
 //! `cargo run --example filter_replay [-- STEPS.csv CONFIG.toml]`
 //!
@@ -67,52 +70,57 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let rows: Vec<Row> = csv::Reader::from_path(&steps)?
         .deserialize()
         .collect::<Result<_, _>>()?;
-    let first = rows.first().ok_or("no rows")?;
-    let kind = ControllerKind::from_name(&first.controller).ok_or("unknown controller")?;
-
+    if rows.is_empty() {
+        return Err("no rows".into());
+    }
     let world = World::new(&cfg.world);
     let features = FeatureModel::new(&world, &cfg.human);
-    let mut rng = stream(
-        cfg.experiment.seed,
-        first.trial as u64,
-        kind.stream_id(),
-        Purpose::Filter,
-    );
-    let mut filter = HierarchicalFilter::new(&cfg.filter, &cfg.human, features.clone(), &mut rng);
-    let (mut worst, mut held) = (0.0_f64, Control::default());
-    for (i, row) in rows.iter().enumerate() {
-        if i == 0 || rows[i - 1].episode != row.episode {
-            filter.begin_episode();
-            held = Control::default();
+    let mut worst = 0.0_f64;
+    // Each (controller, trial) was filtered by a filter of its own, seeded by the trial's stream.
+    for sequence in rows.chunk_by(|a, b| a.controller == b.controller && a.trial == b.trial) {
+        let first = &sequence[0];
+        let kind = ControllerKind::from_name(&first.controller).ok_or("unknown controller")?;
+        let mut rng = stream(
+            cfg.experiment.seed,
+            first.trial as u64,
+            kind.stream_id(),
+            Purpose::Filter,
+        );
+        let mut filter = HierarchicalFilter::new(&cfg.filter, &cfg.human, features.clone(), &mut rng);
+        let mut held = Control::default();
+        for (i, row) in sequence.iter().enumerate() {
+            if i == 0 || sequence[i - 1].episode != row.episode {
+                filter.begin_episode();
+                held = Control::default();
+            }
+            let robot_action = Control::new(row.robot_steer, row.robot_accel);
+            let to = match sequence.get(i + 1) {
+                Some(next) if next.episode == row.episode => next.state(),
+                _ => world.propagate(&row.state(), robot_action, features.actions()[row.human_action]),
+            };
+            let tr = Transition {
+                from: row.state(),
+                robot_held: held,
+                robot_action,
+                human_action: row.human_action,
+                to,
+            };
+            filter.update(&tr, world.interacting(&to), &mut rng)?;
+            let p = filter.posterior();
+            for (got, logged) in [
+                (p.phi, row.phi_hat),
+                (p.z[0], row.z_hat_progress),
+                (p.z[1], row.z_hat_safety),
+                (p.b_y, row.b_y),
+            ] {
+                worst = worst.max((got - logged).abs());
+            }
+            held = robot_action;
         }
-        let robot_action = Control::new(row.robot_steer, row.robot_accel);
-        let to = match rows.get(i + 1) {
-            Some(next) if next.episode == row.episode => next.state(),
-            _ => world.propagate(&row.state(), robot_action, features.actions()[row.human_action]),
-        };
-        let tr = Transition {
-            from: row.state(),
-            robot_held: held,
-            robot_action,
-            human_action: row.human_action,
-            to,
-        };
-        filter.update(&tr, world.interacting(&to), &mut rng)?;
-        let p = filter.posterior();
-        for (got, logged) in [
-            (p.phi, row.phi_hat),
-            (p.z[0], row.z_hat_progress),
-            (p.z[1], row.z_hat_safety),
-            (p.b_y, row.b_y),
-        ] {
-            worst = worst.max((got - logged).abs());
-        }
-        held = robot_action;
     }
     println!(
-        "replayed {} steps of `{}`: largest difference from the recorded posterior {worst:e}",
-        rows.len(),
-        kind.name()
+        "replayed {} steps: largest difference from the recorded posterior {worst:e}",
+        rows.len()
     );
     if worst != 0.0 {
         return Err("the replay does not reproduce the recorded posterior".into());
