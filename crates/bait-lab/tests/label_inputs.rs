@@ -101,6 +101,22 @@ fn a_number_that_is_not_finite_is_refused_naming_the_file_line_and_column() {
 }
 
 #[test]
+fn a_cell_that_does_not_parse_is_refused_naming_the_file_line_and_column() {
+    // The csv crate names the field by its index only ("field 11: cannot parse float from
+    // empty string").
+    for (column, value, why) in [
+        ("human_x", "", "cannot parse float from empty string"),
+        ("human_action", "x", "invalid digit found in string"),
+    ] {
+        let (_tmp, run) = run_folder();
+        let steps = run.join("steps.csv");
+        set_cell(&steps, 5, column, value);
+        let want = format!("{}: line 5: column `{column}`: {why}", steps.display());
+        assert_eq!(refused(&run), want);
+    }
+}
+
+#[test]
 fn the_line_is_the_line_of_the_file_with_crlf_line_ends_blank_lines_and_quoted_line_breaks() {
     // The csv crate's own line numbers are one short after a CRLF or a blank line.
     let (_tmp, run) = run_folder();

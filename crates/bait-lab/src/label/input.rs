@@ -180,7 +180,18 @@ pub fn read_rows<T: DeserializeOwned>(
     for record in reader.records() {
         let record = record.map_err(csv_err)?;
         let line = record.position().map_or(0, |p| lines.of(p));
-        let row: T = record.deserialize(Some(&headers)).map_err(csv_err)?;
+        let row: T = record.deserialize(Some(&headers)).map_err(|e| match e.kind() {
+            // A cell that does not parse: name its column (the csv crate names its index).
+            csv::ErrorKind::Deserialize { err, .. } => LabelError::Row {
+                path: shown(),
+                line,
+                message: match err.field().and_then(|f| headers.get(f as usize)) {
+                    Some(column) => format!("column `{column}`: {}", err.kind()),
+                    None => err.to_string(),
+                },
+            },
+            _ => csv_err(e).into(),
+        })?;
         check(&row, line).map_err(|message| LabelError::Row {
             path: shown(),
             line,
