@@ -25,8 +25,12 @@ pub(crate) enum RosAction {
         /// Records folder (steps.csv, episodes.csv, safety.csv, ros_summary.json).
         #[arg(long, default_value = "results/ros")]
         out: PathBuf,
-        #[command(flatten)]
-        common: Common,
+        /// Master seed (the filter's and the planner's random streams).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Model configuration (TOML); missing keys take the paper's defaults.
+        #[arg(long)]
+        config: Option<PathBuf>,
     },
     /// The node, a simulated vehicle and a simulated human car over DDS, inside a network
     /// namespace of their own.
@@ -79,10 +83,19 @@ pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
             max_episodes,
             steps,
             out,
-            common,
+            seed,
+            config,
         } => {
             let cfg = load_ros_config(ros_config.as_deref())?;
-            let mut model = load_config(&common)?;
+            // A vehicle node plays episodes until stopped: the experiment's trials and
+            // episodes do not apply, so only the seed and the model are taken.
+            let mut model = load_config(&Common {
+                trials: None,
+                episodes: None,
+                seed,
+                config,
+                threads: None,
+            })?;
             if let Some(s) = steps {
                 model.experiment.steps = s;
             }
