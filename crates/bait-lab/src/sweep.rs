@@ -269,12 +269,30 @@ impl Grid {
             }
             let values = match value {
                 toml::Value::Array(a) if !a.is_empty() => a,
+                // `planner.samples = [..]` unquoted is TOML for a table `planner`.
+                toml::Value::Table(t) => {
+                    let inner = t.keys().next().map_or("…", String::as_str);
+                    return Err(bad(format!(
+                        "`grid.{key}` is a table: quote a parameter's dotted name, as in \
+                         `\"{key}.{inner}\" = [...]`"
+                    )));
+                }
                 _ => {
                     return Err(bad(format!(
                         "`grid.\"{key}\"` must be a non-empty list of values"
                     )))
                 }
             };
+            // A value listed twice would run the same points twice.
+            let mut seen = std::collections::HashSet::new();
+            if let Some((i, v)) = values
+                .iter()
+                .map(value_text)
+                .enumerate()
+                .find(|(_, v)| !seen.insert(v.clone()))
+            {
+                return Err(bad(format!("`grid.\"{key}\"` lists {v} twice (entry {})", i + 1)));
+            }
             match base.get_path(&key) {
                 None => return Err(bad(format!("`grid.\"{key}\"`: unknown parameter `{key}`"))),
                 Some(toml::Value::Table(_)) => {
@@ -735,12 +753,17 @@ controllers = ["keep-lane", "scripted-merge"]
         assert!(err("[grid]\n\"planner.samples\" = []\n").contains("non-empty"));
         assert!(err("[grid]\n\"planner.cvar\" = [1]\n").contains("section"));
         // Sizes that once overflowed an allocation or never finished listing their units.
-        let axis = |name: &str| format!("\"{name}\" = [{}]\n", vec!["0.5"; 1000].join(", "));
+        let axis = |name: &str| {
+            let values: Vec<String> = (1..=1000).map(|i| (f64::from(i) / 1000.0).to_string()).collect();
+            format!("\"{name}\" = [{}]\n", values.join(", "))
+        };
         let huge = format!("[grid]\n{}{}", axis("human.alpha_phi"), axis("human.eta"));
         assert!(err(&huge).contains("100000 points"), "{}", err(&huge));
         let many = "[experiment]\ntrials = 10000000000000\n[grid]\n\"human.eta\" = [8.0]\n";
         assert!(err(many).contains("units"), "{}", err(many));
         assert!(err("[grid]\ncontrollers = [\"nope\"]\n").contains("nope"));
+        assert!(err("[grid]\n\"planner.samples\" = [50, 80, 50]\n").contains("lists 50 twice (entry 3)"));
+        assert!(err("[grid]\nplanner.samples = [50]\n").contains("\"planner.samples\" = [...]"));
         assert!(err("[planner]\nsamples = 0\n[grid]\n").contains("planner.samples"));
         assert!(err("[experiment]\ntrials = 2\n").contains("[grid]"));
     }
