@@ -12,11 +12,13 @@
 //! steps stay in the database, outside the export).
 //!
 //! A database is the user's input like any file (it may be edited by hand or made by
-//! something else). Every open checks that each table of the schema has each of its
-//! columns ([`DbError::Schema`]), so that `bait study serve` refuses such a file at start;
-//! every row is read cell by cell, and a cell that does not hold what the study writes (the
-//! wrong type, NULL where a value is required, an integer out of range, a number that is
-//! not finite) is a [`DbError::Cell`] naming the table, the row's key and the column.
+//! something else). Only a new or empty file is given the schema; every other open, by
+//! `bait study serve` as by `bait study export`, checks that each table of the schema exists
+//! and has each of its columns ([`DbError::Schema`]), so that such a file is refused at
+//! start (a table dropped from it is not replaced by an empty one). Every row is read cell
+//! by cell, and a cell that does not hold what the study writes (the wrong type, NULL where
+//! a value is required, an integer out of range, a number that is not finite) is a
+//! [`DbError::Cell`] naming the table, the row's key and the column.
 
 use bait::sim::{JointState, VehicleState};
 use bait_lab::records::{EpisodeRecord, StepRecord};
@@ -448,7 +450,9 @@ fn open_error(path: &Path, e: &rusqlite::Error) -> DbError {
 impl StudyDb {
     /// Opens (or creates) the database for writing, in WAL mode, holding it exclusively;
     /// `study` is the description of the study (conditions, episodes, configuration) that a
-    /// database made earlier must match.
+    /// database made earlier must match. A new or empty file is given the schema; any other
+    /// file must have all of it ([`DbError::Schema`]), so that a table dropped from a study's
+    /// file is not replaced by an empty one.
     pub fn open(path: &Path, study: &[(&str, String)]) -> Result<Self, DbError> {
         let err = |e: rusqlite::Error| open_error(path, &e);
         if let Ok(meta) = std::fs::metadata(path) {
@@ -481,10 +485,22 @@ impl StudyDb {
         conn.pragma_update(None, "synchronous", "NORMAL").map_err(err)?;
         conn.pragma_update(None, "foreign_keys", "ON").map_err(err)?;
         // The first write takes the exclusive lock: a locked or read-only file fails here.
-        conn.execute_batch(&format!("BEGIN IMMEDIATE; {SCHEMA} COMMIT;"))
-            .map_err(err)?;
+        conn.execute_batch("BEGIN IMMEDIATE").map_err(err)?;
         let db = Self { conn };
-        db.check_schema(path)?;
+        // Only a new or empty file is given the schema. `CREATE TABLE IF NOT EXISTS` would
+        // put an empty table in the place of one dropped from a study's file, and the
+        // study's data would be lost without a word; such a file is refused instead (the
+        // open transaction is rolled back when `db` is dropped).
+        let objects: i64 = db
+            .conn
+            .query_row("SELECT count(*) FROM sqlite_master", [], |r| r.get(0))
+            .map_err(err)?;
+        if objects > 0 {
+            db.check_schema(path)?;
+        }
+        // On a file that has the schema's tables, this adds only what it lacks beyond them
+        // (the index).
+        db.conn.execute_batch(&format!("{SCHEMA} COMMIT;")).map_err(err)?;
         db.check_study(path, study)?;
         Ok(db)
     }
@@ -511,8 +527,8 @@ impl StudyDb {
     }
 
     /// Refuses a database that lacks a table or a column of [`SCHEMA`], naming each, so that
-    /// such a file fails when it is opened and not when the first participant connects
-    /// (`CREATE TABLE IF NOT EXISTS` leaves an existing table as it is).
+    /// such a file fails when it is opened and not when the first participant connects or
+    /// at export.
     fn check_schema(&self, path: &Path) -> Result<(), DbError> {
         let mut missing = Vec::new();
         for (table, expected) in schema_tables()? {

@@ -2,7 +2,8 @@
 //! error (exit code 2 on the command line) that names the table, the row and the column:
 //! a cell of the wrong type, NULL where a value is required, a number that is not finite
 //! (SQLite keeps an infinity in a REAL column), a missing table or column. `bait study
-//! serve` checks the schema at start, not when the first participant connects.
+//! serve` checks the schema at start, not when the first participant connects, and does
+//! not put an empty table in the place of one dropped from a study's file.
 
 mod common;
 
@@ -11,6 +12,7 @@ use bait::sim::{Control, JointState, VehicleState};
 use bait_lab::runner::run_trial;
 use bait_study::db::{Response, StepExtras, StudyDb};
 use bait_study::export::export;
+use bait_study::server::Server;
 use bait_study::{Study, StudyError};
 use std::error::Error;
 use std::path::{Path, PathBuf};
@@ -186,28 +188,32 @@ fn an_infinite_real_is_refused_not_exported() {
     }
 }
 
+/// Starts a server of [`study`] on the database at `path`.
+async fn start(path: &Path) -> Result<Server, StudyError> {
+    Server::start(path, "127.0.0.1", 0, study()).await
+}
+
+/// `e` is the input error of a file that lacks the schema, ending with `expected`.
+fn assert_lacks_schema(e: StudyError, expected: &str) {
+    assert!(e.is_input(), "{e}");
+    let message = e.to_string();
+    assert!(
+        message.contains("lacks the study's schema") && message.ends_with(expected),
+        "{message}"
+    );
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_database_missing_a_column_is_refused_at_start_and_at_export() {
     let tmp = common::temp_dir("schema");
     let db = tmp.path().join("study.sqlite");
     make_db(&db);
-    let start = |path: PathBuf| async move {
-        bait_study::server::Server::start(&path, "127.0.0.1", 0, study()).await
-    };
-    let refused = |e: StudyError, expected: &str| {
-        assert!(e.is_input(), "{e}");
-        let message = e.to_string();
-        assert!(
-            message.contains("lacks the study's schema") && message.ends_with(expected),
-            "{message}"
-        );
-    };
 
     let one = tampered(&db, "one.sqlite", "ALTER TABLE steps DROP COLUMN latency_ms;");
-    let e = start(one.clone()).await.err().expect("refused at start");
-    refused(e, "table `steps` has no column `latency_ms`");
+    let e = start(&one).await.err().expect("refused at start");
+    assert_lacks_schema(e, "table `steps` has no column `latency_ms`");
     let e = export(&one, &tmp.path().join("one-export")).unwrap_err();
-    refused(e, "table `steps` has no column `latency_ms`");
+    assert_lacks_schema(e, "table `steps` has no column `latency_ms`");
 
     let many = tampered(
         &db,
@@ -215,21 +221,63 @@ async fn a_database_missing_a_column_is_refused_at_start_and_at_export() {
         "ALTER TABLE episodes DROP COLUMN beta; ALTER TABLE episodes DROP COLUMN min_distance; \
          ALTER TABLE sessions DROP COLUMN user_agent;",
     );
-    let e = start(many).await.err().expect("refused at start");
-    refused(
+    let e = start(&many).await.err().expect("refused at start");
+    assert_lacks_schema(
         e,
         "table `sessions` has no column `user_agent`; table `episodes` has no columns `min_distance`, `beta`",
     );
 
-    // The server makes a missing table; the export cannot.
-    let no_table = tampered(&db, "no-table.sqlite", "DROP TABLE responses;");
-    let e = export(&no_table, &tmp.path().join("no-table-export")).unwrap_err();
-    refused(e, "there is no table `responses`");
-
     // The untouched database serves, and while it does the export is refused as locked.
-    let server = start(db.clone()).await.unwrap();
+    let server = start(&db).await.unwrap();
     let e = export(&db, &tmp.path().join("locked-export")).unwrap_err();
     assert!(e.is_input() && e.to_string().contains("locked"), "{e}");
     server.stop().await;
     export(&db, &tmp.path().join("export")).unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_database_missing_a_table_is_refused_at_start_not_given_an_empty_one() {
+    let tmp = common::temp_dir("no-table");
+    let db = tmp.path().join("study.sqlite");
+    make_db(&db);
+    let all_but_meta = "DROP TABLE responses; DROP TABLE steps; DROP TABLE episodes; \
+                        DROP TABLE sessions; DROP TABLE participants;";
+    for (name, sql, expected) in [
+        // Every rating would be lost: the export would find an empty table in its place.
+        (
+            "no-responses",
+            "DROP TABLE responses;".to_string(),
+            "there is no table `responses`",
+        ),
+        // A `meta` table alone still holds a study.
+        (
+            "only-meta",
+            all_but_meta.to_string(),
+            "there is no table `participants`; there is no table `sessions`; \
+             there is no table `episodes`; there is no table `steps`; there is no table `responses`",
+        ),
+        // Another program's file is not written into.
+        (
+            "foreign",
+            format!("{all_but_meta} DROP TABLE meta; CREATE TABLE notes (text TEXT);"),
+            "there is no table `meta`; there is no table `participants`; there is no table `sessions`; \
+             there is no table `episodes`; there is no table `steps`; there is no table `responses`",
+        ),
+    ] {
+        let copy = tampered(&db, &format!("{name}.sqlite"), &sql);
+        let e = start(&copy).await.err().expect("refused at start");
+        assert_lacks_schema(e, expected);
+        // The refused start left the file as it was, and the export refuses it too.
+        let e = export(&copy, &tmp.path().join(format!("{name}-export"))).unwrap_err();
+        assert_lacks_schema(e, expected);
+    }
+
+    // A new file, and an empty one, are given the schema.
+    let empty = tmp.path().join("empty.sqlite");
+    std::fs::write(&empty, b"").unwrap();
+    for path in [tmp.path().join("new.sqlite"), empty] {
+        start(&path).await.unwrap().stop().await;
+        let summary = export(&path, &path.with_extension("export")).unwrap();
+        assert_eq!(summary.participants, 0, "{}", path.display());
+    }
 }
