@@ -317,7 +317,9 @@ fn input_err(msg: impl Into<String>) -> anyhow::Error {
 /// An output folder that belongs to another run is the user's choice of `--out` (exit 2).
 fn folder_err(e: ExperimentError) -> anyhow::Error {
     match e {
-        ExperimentError::ConfigMismatch(_) | ExperimentError::Unclaimed(_) => input_err(e.to_string()),
+        ExperimentError::ConfigMismatch(_)
+        | ExperimentError::OtherControllers { .. }
+        | ExperimentError::Unclaimed(_) => input_err(e.to_string()),
         other => other.into(),
     }
 }
@@ -784,6 +786,9 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
                 summary.likert_rows,
                 out.display()
             );
+            if let Some(note) = summary.note() {
+                outln!("note: {note}");
+            }
             Ok(())
         }
     }

@@ -675,3 +675,142 @@ fn a_write_that_fails_leaves_no_temporary_file_behind() {
         .collect();
     assert!(left.is_empty(), "temporary files left behind: {left:?}");
 }
+
+/// `bait <args…> --config <cfg> --out <out>`: (exit code, stderr).
+fn bait_into(args: &[&str], cfg: &Path, out: &Path) -> (i32, String) {
+    let o = bait()
+        .args(args)
+        .arg("--config")
+        .arg(cfg)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn a_folder_of_another_controller_is_refused_and_the_same_command_resumes() {
+    // Shard names carry no controller: a run of keep-lane into a folder of bait-adapt's
+    // shards once overwrote them and exited 0.
+    let tmp = temp("controllers");
+    let cfg = tmp.path().join("small.toml");
+    std::fs::write(
+        &cfg,
+        "[experiment]\nsteps = 6\n[planner]\nsamples = 16\n[filter]\nn_phi = 4\nn_z = 10\n",
+    )
+    .unwrap();
+    let run = |controller: &str, trials: &str, out: &Path| {
+        let args = [
+            "run",
+            "--controller",
+            controller,
+            "--trials",
+            trials,
+            "--episodes",
+            "2",
+        ];
+        bait_into(&args, &cfg, out)
+    };
+    let det2 = tmp.path().join("det2");
+    let (code, stderr) = run("bait-adapt", "2", &det2);
+    assert_eq!(code, 0, "{stderr}");
+    let shards = || -> Vec<Vec<u8>> {
+        (0..2)
+            .map(|t| std::fs::read(det2.join("shards").join(format!("trial-{t:04}.json"))).unwrap())
+            .collect()
+    };
+    let before = shards();
+    let (code, stderr) = run("keep-lane", "2", &det2);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(
+        stderr.contains("holds a run of bait-adapt (this run: keep-lane); choose another --out or delete it"),
+        "{stderr}"
+    );
+    // Another trial count is another configuration, whatever the controller.
+    for controller in ["keep-lane", "bait-adapt"] {
+        let (code, stderr) = run(controller, "3", &det2);
+        assert_eq!(code, 2, "{stderr}");
+        assert!(stderr.contains("different configuration"), "{stderr}");
+    }
+    assert_eq!(shards(), before, "a refused run leaves the shards alone");
+    // The same command resumes: its shards are reused (a trial run again would have other
+    // timings), and the one deleted is run again.
+    std::fs::remove_file(det2.join("shards").join("trial-0001.json")).unwrap();
+    let (code, stderr) = run("bait-adapt", "2", &det2);
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(shards()[0], before[0]);
+
+    // A reproduction (one sub-folder per controller) resumes and refuses a single controller.
+    let paper = tmp.path().join("paper");
+    let reproduce = ["reproduce", "--trials", "2", "--episodes", "2", "--threads", "1"];
+    let (code, stderr) = bait_into(&reproduce, &cfg, &paper);
+    assert_eq!(code, 0, "{stderr}");
+    let shard = paper.join("bait-adapt").join("shards").join("trial-0001.json");
+    std::fs::remove_file(&shard).unwrap();
+    std::fs::remove_file(paper.join("report.md")).unwrap();
+    let (code, stderr) = bait_into(&reproduce, &cfg, &paper);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(shard.is_file() && paper.join("report.md").is_file());
+    let (code, stderr) = run("bait-adapt", "2", &paper);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(
+        stderr.contains(
+            "holds a run of bait-adapt, bait-infl, bait-trust, belief-entropy-stackelberg, \
+             stackelberg, transparent-assertive (this run: bait-adapt)"
+        ),
+        "{stderr}"
+    );
+    assert!(!paper.join("shards").exists() && !paper.join("episodes.csv").exists());
+    // and a reproduction refuses a single controller's folder.
+    let (code, stderr) = bait_into(&reproduce, &cfg, &det2);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(
+        stderr.contains("holds a run of bait-adapt (this run: "),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn label_says_a_folder_holds_no_recorded_steps_and_lists_the_reasons_it_rejected_sequences() {
+    // An empty steps.csv (a `bait ros run` that saw no traffic) once got "no step could be
+    // labelled (the reasons are listed above)" with nothing listed above.
+    let tmp = temp("label-empty");
+    let car = tmp.path().join("car");
+    std::fs::create_dir_all(&car).unwrap();
+    std::fs::write(car.join("steps.csv"), b"").unwrap();
+    let o = bait().args(["label"]).arg(&car).output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    let want = format!(
+        "{}: no step could be labelled: no step is recorded in {}",
+        car.display(),
+        car.join("steps.csv").display()
+    );
+    assert!(stderr.contains(&want), "{stderr}");
+    assert!(!stderr.contains("listed above"), "{stderr}");
+    // A sequence with a gap (its second step dropped) is rejected, and its reason listed.
+    let fixture = std::fs::read_to_string(study_fixture().join("bait-trust").join("steps.csv")).unwrap();
+    let rows: Vec<&str> = fixture
+        .lines()
+        .enumerate()
+        .filter(|(i, l)| *i == 0 || (l.starts_with("bait-trust,0,") && !l.starts_with("bait-trust,0,0,1,")))
+        .map(|(_, l)| l)
+        .collect();
+    std::fs::write(car.join("steps.csv"), rows.join("\n") + "\n").unwrap();
+    let o = bait().args(["label"]).arg(&car).output().unwrap();
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr),
+    );
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stdout.contains("not labelled: bait-trust trial 0: "), "{stdout}");
+    assert!(
+        stderr.contains("no step could be labelled (the reasons are listed above)"),
+        "{stderr}"
+    );
+    assert!(!car.join("labels.csv").exists());
+}

@@ -2,6 +2,21 @@
 //! trial saved at once as a shard so a killed run resumes where it stopped, and the final
 //! records and summary written atomically in trial order (byte-identical for any thread count
 //! and for a resumed run).
+//!
+//! An output folder holds the run of one configuration and one set of controllers
+//! ([`claim_output`]). Its `config.toml` must be the run's resolved configuration (which
+//! holds the trial and episode counts: `--trials 3` into a folder of `--trials 2` is another
+//! configuration), and every trial shard in it must be one the run would write: a shard of
+//! one of its controllers, in that controller's folder ([`controller_dir`]). The shards are
+//! the claim because a shard's name carries only its trial, so they are what a run of other
+//! controllers would overwrite, and the controller each records says whose run the folder
+//! holds: a run of `keep-lane` into a folder of `bait-adapt`'s shards, or of one controller
+//! into a `bait reproduce` folder (one sub-folder per controller), is refused naming the
+//! controllers the folder holds, while the same command resumes. Folders written before this
+//! check are judged by their shards too. A file in `shards/` that is not a readable shard
+//! claims nothing (it would be run again). A run of several controllers may add controllers
+//! to a folder of several: it keeps every shard there (an interrupted run of the same
+//! controllers holds only some of theirs, so the two cannot be told apart).
 
 use crate::records::{
     write_atomic, write_csv, write_json, EpisodeRecord, StepRecord, StepTiming, WriteError,
@@ -11,6 +26,7 @@ use crate::summary::{summarise, time_controllers, Summary, Timing};
 use bait::control::ControllerKind;
 use bait::Config;
 use rayon::prelude::*;
+use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 /// Why an experiment failed.
@@ -25,6 +41,17 @@ pub enum ExperimentError {
     /// The output folder holds a run with another configuration.
     #[error("{0} holds a run made with a different configuration; choose another --out or delete it")]
     ConfigMismatch(String),
+    /// The output folder holds trial shards this run would not write: of another controller,
+    /// or of one of its controllers laid out for another number of controllers.
+    #[error("{out} holds a run of {held} (this run: {planned}); choose another --out or delete it")]
+    OtherControllers {
+        /// The output folder.
+        out: String,
+        /// The controllers its shards record, comma-separated.
+        held: String,
+        /// This run's controllers, comma-separated.
+        planned: String,
+    },
     /// The output folder holds trial shards but no configuration to check them against.
     #[error("{0} holds trial shards but no config.toml, so they cannot be checked against this configuration; choose another --out or delete it")]
     Unclaimed(String),
@@ -140,7 +167,7 @@ pub fn trial_done(cfg: &Config, plan: &RunPlan, kind: ControllerKind, trial: usi
 
 /// One trial of the plan: loaded from its shard when an earlier run finished it, otherwise
 /// run now and saved at once (atomically) as its shard. The folder must have been claimed
-/// for `cfg` ([`claim_output`]).
+/// for `cfg` and the plan ([`claim_output`]).
 pub fn run_or_resume_trial(
     cfg: &Config,
     plan: &RunPlan,
@@ -157,14 +184,16 @@ pub fn run_or_resume_trial(
     Ok((result, Progress::Finished))
 }
 
-/// Checks (or writes) the resolved configuration of the output folder: a folder holds the
-/// runs of one configuration only. A folder with trial shards but no `config.toml` is
-/// refused: its shards cannot be checked against `cfg`.
-pub fn claim_output(cfg: &Config, out: &Path) -> Result<(), ExperimentError> {
+/// Claims the plan's output folder for `cfg` and the plan's controllers (see the module
+/// docs): writes the resolved configuration into a folder without one, and refuses a folder
+/// whose `config.toml` is another configuration, one with trial shards but no `config.toml`
+/// (they cannot be checked against `cfg`), and one holding shards the plan would not write.
+pub fn claim_output(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError> {
+    let out = &plan.out;
     let path = out.join("config.toml");
     let text = cfg.to_toml_string();
     match std::fs::read(&path) {
-        Ok(existing) if existing == text.as_bytes() => Ok(()),
+        Ok(existing) if existing == text.as_bytes() => claim_shards(plan),
         Ok(_) => Err(ExperimentError::ConfigMismatch(out.display().to_string())),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             if holds_shards(out) {
@@ -179,12 +208,63 @@ pub fn claim_output(cfg: &Config, out: &Path) -> Result<(), ExperimentError> {
     }
 }
 
-/// Whether a `shards` folder in `out` (a single-controller run's) or in one of its
-/// controllers' folders holds a file.
+/// The folders whose `shards` a run into `out` may write: `out` itself (a single
+/// controller's) and one per controller (a run of several).
+fn controller_dirs(out: &Path) -> impl Iterator<Item = PathBuf> + '_ {
+    std::iter::once(out.to_path_buf()).chain(ControllerKind::ALL.iter().map(|k| out.join(k.name())))
+}
+
+/// Whether a `shards` folder of one of the [`controller_dirs`] of `out` holds a file.
 fn holds_shards(out: &Path) -> bool {
-    std::iter::once(out.to_path_buf())
-        .chain(ControllerKind::ALL.iter().map(|k| out.join(k.name())))
+    controller_dirs(out)
         .any(|dir| std::fs::read_dir(dir.join("shards")).is_ok_and(|mut entries| entries.next().is_some()))
+}
+
+/// The controller a trial shard records (the rest of the shard is skipped).
+#[derive(serde::Deserialize)]
+struct ShardController {
+    controller: String,
+}
+
+/// The controllers recorded in the shards (`*.json`) of `dir/shards`; a file that is not a
+/// readable shard is left out.
+fn shard_controllers(dir: &Path) -> BTreeSet<String> {
+    let Ok(entries) = std::fs::read_dir(dir.join("shards")) else {
+        return BTreeSet::new();
+    };
+    entries
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .filter_map(|p| std::fs::read(p).ok())
+        .filter_map(|bytes| serde_json::from_slice::<ShardController>(&bytes).ok())
+        .map(|s| s.controller)
+        .collect()
+}
+
+/// Refuses the plan's folder if a shard in it records a controller the plan does not run,
+/// or sits where the plan keeps no shards of that controller ([`controller_dir`]).
+fn claim_shards(plan: &RunPlan) -> Result<(), ExperimentError> {
+    let mut held = BTreeSet::new();
+    let mut foreign = false;
+    for dir in controller_dirs(&plan.out) {
+        for name in shard_controllers(&dir) {
+            foreign |= !plan
+                .controllers
+                .iter()
+                .any(|&k| k.name() == name && controller_dir(plan, k) == dir);
+            held.insert(name);
+        }
+    }
+    if !foreign {
+        return Ok(());
+    }
+    let planned: Vec<&str> = plan.controllers.iter().map(|k| k.name()).collect();
+    Err(ExperimentError::OtherControllers {
+        out: plan.out.display().to_string(),
+        held: held.into_iter().collect::<Vec<_>>().join(", "),
+        planned: planned.join(", "),
+    })
 }
 
 /// What [`run_experiment`] ran and summarised.
@@ -209,7 +289,7 @@ pub fn run_experiment(
 ) -> Result<Experiment, ExperimentError> {
     let threads = plan.threads.unwrap_or_else(rayon::current_num_threads);
     crate::budget::check(cfg, plan.controllers.len(), threads)?;
-    claim_output(cfg, &plan.out)?;
+    claim_output(cfg, plan)?;
     let jobs: Vec<(ControllerKind, usize)> = plan
         .controllers
         .iter()

@@ -119,6 +119,8 @@ impl SweepError {
                 | SweepError::GridMismatch(_)
                 | SweepError::Incomplete { .. }
                 | SweepError::Experiment(ExperimentError::ConfigMismatch(_))
+                | SweepError::Experiment(ExperimentError::OtherControllers { .. })
+                | SweepError::Experiment(ExperimentError::Unclaimed(_))
         )
     }
 }
@@ -466,7 +468,7 @@ pub fn run_shard(
         // runs (`bait run` checks the same).
         crate::budget::check(&point.config, grid.controllers.len(), workers)
             .map_err(|e| SweepError::Grid(format!("grid point {}: {e}", point.index)))?;
-        claim_output(&point.config, &plan.out)?;
+        claim_output(&point.config, plan)?;
     }
     let units: Vec<Unit> = grid
         .units()

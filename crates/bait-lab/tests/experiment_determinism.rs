@@ -211,3 +211,62 @@ fn an_edited_shard_is_run_again() {
         assert_eq!(read(&full.join(f)), read(&edited.join(f)), "{f} differs");
     }
 }
+
+#[test]
+fn a_folder_of_other_controllers_is_refused_and_the_same_run_resumes() {
+    // Shard names carry only the trial: a run of keep-lane once overwrote bait-adapt's
+    // shards in the same folder and exited as if nothing happened.
+    use bait_lab::experiment::Progress;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let mut cfg = small_config();
+    cfg.experiment.trials = 2;
+    cfg.experiment.episodes = 1;
+    cfg.experiment.steps = 6;
+    let tmp = temp_dir("controllers");
+    let attempt = |kinds: &[ControllerKind], out: &Path| {
+        let plan = RunPlan {
+            controllers: kinds.to_vec(),
+            out: out.to_path_buf(),
+            threads: Some(1),
+        };
+        let resumed = AtomicUsize::new(0);
+        run_experiment(&cfg, &plan, &|p| {
+            if matches!(p, Progress::Resumed) {
+                resumed.fetch_add(1, Ordering::Relaxed);
+            }
+        })
+        .map(|_| resumed.into_inner())
+        .map_err(|e| e.to_string())
+    };
+    let (keep, merge) = (ControllerKind::KeepLane, ControllerKind::ScriptedMerge);
+
+    // One controller: its shards sit in the folder itself.
+    let single = tmp.path().join("single");
+    run(&cfg, &[keep], &single, 1);
+    let before = read(&single.join("shards").join("trial-0000.json"));
+    for other in [&[merge][..], &[keep, merge]] {
+        let err = attempt(other, &single).unwrap_err();
+        assert!(
+            err.contains("holds a run of keep-lane (this run: ") && err.contains("choose another --out"),
+            "{err}"
+        );
+    }
+    assert_eq!(read(&single.join("shards").join("trial-0000.json")), before);
+    assert!(!single.join(merge.name()).exists());
+    std::fs::remove_file(single.join("shards").join("trial-0001.json")).unwrap();
+    assert_eq!(attempt(&[keep], &single), Ok(1), "the same run resumes");
+
+    // Several controllers (as `bait reproduce`): one sub-folder each.
+    let several = tmp.path().join("several");
+    run(&cfg, &[keep, merge], &several, 1);
+    for other in [&[keep][..], &[merge], &[merge, ControllerKind::BaitTrust]] {
+        let err = attempt(other, &several).unwrap_err();
+        assert!(
+            err.contains("holds a run of keep-lane, scripted-merge (this run: "),
+            "{err}"
+        );
+    }
+    assert!(!several.join("shards").exists());
+    std::fs::remove_file(several.join(keep.name()).join("shards").join("trial-0001.json")).unwrap();
+    assert_eq!(attempt(&[keep, merge], &several), Ok(3), "the same run resumes");
+}

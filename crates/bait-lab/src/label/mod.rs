@@ -11,8 +11,10 @@
 //! threads.
 //!
 //! [`label_folder`] reads a records folder (`bait run`, `bait reproduce` or `bait study
-//! export` output; what it refuses is in [`input`]), [`write_labels`] writes `labels.csv`
-//! and the per-sequence objective and convergence beside it.
+//! export` output; what it refuses is in [`input`], and it refuses a folder whose `steps.csv`
+//! hold no step at all, as a `bait ros run` that saw no traffic writes: there is no sequence
+//! to label), [`write_labels`] writes `labels.csv` and the per-sequence objective and
+//! convergence beside it.
 
 pub mod config;
 pub mod input;
@@ -43,6 +45,15 @@ pub enum LabelError {
     /// No `steps.csv` in the folder or its sub-folders.
     #[error("no steps.csv in {0} or its sub-folders")]
     NoRecords(String),
+    /// The folder's `steps.csv` hold no recorded step (empty, or a header alone): there is no
+    /// sequence to label.
+    #[error("{root}: no step could be labelled: no step is recorded in {}", files.join(", "))]
+    NoSteps {
+        /// The records folder.
+        root: String,
+        /// Its `steps.csv` files.
+        files: Vec<String>,
+    },
     /// A records file could not be read.
     #[error(transparent)]
     Read(#[from] ReadError),
@@ -467,12 +478,22 @@ pub fn label_records(records: &[ConditionRecords], cfg: &LabelConfig) -> Labelli
     Labelling { sequences }
 }
 
-/// Reads and labels a records folder.
+/// Reads and labels a records folder; one whose `steps.csv` hold no step is refused
+/// ([`LabelError::NoSteps`]).
 pub fn label_folder(
     root: &Path,
     cfg: &LabelConfig,
 ) -> Result<(Vec<ConditionRecords>, Labelling), LabelError> {
     let records = read_records(root)?;
+    if records.iter().all(|r| r.steps.is_empty()) {
+        return Err(LabelError::NoSteps {
+            root: root.display().to_string(),
+            files: records
+                .iter()
+                .map(|r| r.dir.join("steps.csv").display().to_string())
+                .collect(),
+        });
+    }
     let labelling = label_records(&records, cfg);
     Ok((records, labelling))
 }
