@@ -85,7 +85,8 @@ pub fn step_metrics(r: &StepRecord) -> [Option<f64>; 7] {
     ]
 }
 
-/// Table I over a set of step rows: metric name → mean (std).
+/// Table I over a set of step rows: metric name → mean (std), every metric, one that no row
+/// defines with n = 0 (and zeros, which are no value: see [`table1_defined`]).
 pub fn table1<'a>(rows: impl IntoIterator<Item = &'a StepRecord>) -> BTreeMap<String, MeanStd> {
     let mut values: Vec<Vec<f64>> = vec![Vec::new(); TABLE1_METRICS.len()];
     for r in rows {
@@ -100,6 +101,15 @@ pub fn table1<'a>(rows: impl IntoIterator<Item = &'a StepRecord>) -> BTreeMap<St
         .zip(values)
         .map(|(name, v)| (name.to_string(), MeanStd::of(&v)))
         .collect()
+}
+
+/// Table I over a set of step rows with only the metrics some row defines: one that no row
+/// defines (n = 0: H-ADE and H-FDE when every episode is shorter than the planner horizon,
+/// the φ and z errors without a ground truth) has no value and is left out, never read as 0.
+pub fn table1_defined<'a>(rows: impl IntoIterator<Item = &'a StepRecord>) -> BTreeMap<String, MeanStd> {
+    let mut t = table1(rows);
+    t.retain(|_, m| m.n > 0);
+    t
 }
 
 #[cfg(test)]

@@ -9,6 +9,7 @@ use crate::summary::{Summary, Timing};
 use bait::Config;
 use std::collections::BTreeMap;
 use std::fmt::Write;
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 fn p_text(p: f64) -> String {
@@ -44,8 +45,9 @@ pub struct Finding {
     pub paper: String,
     /// What we measured.
     pub ours: String,
-    /// Whether our measurement reproduces the claim (`None` when a controller is missing or
-    /// the statistic the claim needs is undefined for these data).
+    /// Whether our measurement reproduces the claim (`None` when a controller is missing,
+    /// the statistic the claim needs is undefined for these data, or the data cannot decide
+    /// it: a Table I metric no step defines, early and late episodes that overlap).
     pub reproduced: Option<bool>,
 }
 
@@ -63,22 +65,65 @@ fn pair<'a>(stats: &'a Stats, a: &str, b: &str) -> Option<(f64, &'a crate::stats
     })
 }
 
-/// Mean of the first (`late` = false) or last five entries of a per-episode series.
+/// Episodes in each of the two windows that the per-episode columns and the mechanism
+/// findings compare: the first and the last five *\[paper: of 20 episodes\]*.
+const WINDOW: usize = 5;
+
+/// The first (`late` = false) or last [`WINDOW`] of `episodes` episodes, 0-based (all of
+/// them when there are fewer).
+fn window(episodes: usize, late: bool) -> Range<usize> {
+    let n = episodes.min(WINDOW);
+    if late {
+        episodes - n..episodes
+    } else {
+        0..n
+    }
+}
+
+/// A window as the report names it, 1-based: `1–5`, `16–20` (`1` for a single episode,
+/// `none` for no episodes).
+fn window_text(episodes: usize, late: bool) -> String {
+    let w = window(episodes, late);
+    match w.len() {
+        0 => "none".into(),
+        1 => w.end.to_string(),
+        _ => format!("{}–{}", w.start + 1, w.end),
+    }
+}
+
+/// A window named in a sentence: `episodes 16–20`, `episode 1`.
+fn window_named(episodes: usize, late: bool) -> String {
+    let noun = if window(episodes, late).len() == 1 {
+        "episode"
+    } else {
+        "episodes"
+    };
+    format!("{noun} {}", window_text(episodes, late))
+}
+
+/// Mean of a per-episode series over its first (`late` = false) or last [`WINDOW`] entries.
 fn five(series: &[f64], late: bool) -> f64 {
-    let n = series.len().min(5);
-    if n == 0 {
+    let part = &series[window(series.len(), late)];
+    if part.is_empty() {
         return f64::NAN;
     }
-    let part = if late {
-        &series[series.len() - n..]
-    } else {
-        &series[..n]
-    };
-    part.iter().sum::<f64>() / n as f64
+    part.iter().sum::<f64>() / part.len() as f64
+}
+
+/// Episodes per trial of the run (the most of any controller; a run gives each as many).
+fn run_episodes(summary: &Summary) -> usize {
+    summary
+        .controllers
+        .values()
+        .map(|c| c.episodes)
+        .max()
+        .unwrap_or(0)
 }
 
 /// What a finding whose test is undefined for the data says in the "ours" column.
 const UNDEFINED: &str = "undefined";
+/// How the "ours" column of a finding the data cannot decide begins (the reason follows).
+const UNDECIDED: &str = "undecided";
 
 /// Significance level of the post-hoc claims ("≈" means p above it, "above" p below the
 /// strict one) *\[paper: Bonferroni-corrected, α = 0.05; "all pairwise p < 0.001"\]*.
@@ -90,7 +135,9 @@ const ALPHA_STRICT: f64 = 0.001;
 /// the post-hoc relations, collisions, magnitudes, the exploitation mechanism from the
 /// per-episode summary, and Table I's estimation accuracy for the BAIT variants.
 /// A claim whose test is undefined for these data ([`Stats::undefined`]) is marked
-/// undefined rather than decided.
+/// undefined rather than decided; one the data cannot decide (a Table I metric no step
+/// defines; a mechanism finding when the early and late windows overlap, fewer than
+/// 2 × 5 episodes) is marked undecided, with the reason.
 pub fn findings(summary: &Summary, stats: &Stats) -> Vec<Finding> {
     let mut out = Vec::new();
     let c = |n: &str| summary.controllers.get(n);
@@ -172,44 +219,61 @@ pub fn findings(summary: &Summary, stats: &Stats) -> Vec<Finding> {
             .map_or(UNDEFINED.into(), |a| format!("{:.2}", a.f)),
         reproduced: stats.rm_anova.as_ref().map(|a| a.f >= 100.0),
     });
-    // Mechanism: the static policies are read as yielding and exploited.
+    // Mechanism: the static policies are read as yielding and exploited, the influencing
+    // ones keep the merge. Each is about the late episodes against the early ones, so the
+    // data cannot decide it when the two windows overlap.
+    let episodes = run_episodes(summary);
+    let (early, late) = (window_text(episodes, false), window_text(episodes, true));
+    let (early_named, late_named) = (window_named(episodes, false), window_named(episodes, true));
+    let overlap = (episodes < 2 * WINDOW).then(|| {
+        format!(
+            "{UNDECIDED}: episodes {early} and {late} overlap ({} episodes needed)",
+            2 * WINDOW
+        )
+    });
+    // A mechanism finding on what was measured (as shown, whether it holds; None when the
+    // controller did not run).
+    let mechanism = |claim: String, paper: &str, measured: Option<(String, bool)>| Finding {
+        claim,
+        paper: paper.into(),
+        reproduced: measured.as_ref().filter(|_| overlap.is_none()).map(|m| m.1),
+        ours: match (measured, &overlap) {
+            (None, _) => "—".into(),
+            (Some(_), Some(why)) => why.clone(),
+            (Some((shown, _)), None) => shown,
+        },
+    };
     for n in ["stackelberg", "bait-trust"] {
         let phi = c(n)
             .and_then(|c| c.phi_gt_end_per_episode.as_ref())
             .map(|v| five(v, true));
-        out.push(Finding {
-            claim: format!(
-                "{n}: the human believes the robot yields (mean φ^GT at the end of episodes 16–20 > 0.6)"
-            ),
-            paper: "\"the human becomes assertive upon perceiving that the robot will yield\"".into(),
-            ours: phi.map_or("—".into(), |p| format!("{p:.2}")),
-            reproduced: phi.map(|p| p > 0.6),
-        });
+        out.push(mechanism(
+            format!("{n}: the human believes the robot yields (mean φ^GT at the end of {late_named} > 0.6)"),
+            "\"the human becomes assertive upon perceiving that the robot will yield\"",
+            phi.map(|p| (format!("{p:.2}"), p > 0.6)),
+        ));
         let merge = c(n).map(|c| {
             (
                 five(&c.merge_success_per_episode, false),
                 five(&c.merge_success_per_episode, true),
             )
         });
-        out.push(Finding {
-            claim: format!("{n}: merge success falls by ≥ 0.15 from episodes 1–5 to 16–20"),
-            paper: "secures the merge early, then the human exploits it".into(),
-            ours: merge.map_or("—".into(), |(e, l)| format!("{e:.2} → {l:.2}")),
-            reproduced: merge.map(|(e, l)| e - l >= 0.15),
-        });
+        out.push(mechanism(
+            format!("{n}: merge success falls by ≥ 0.15 from {early_named} to {late}"),
+            "secures the merge early, then the human exploits it",
+            merge.map(|(e, l)| (format!("{e:.2} → {l:.2}"), e - l >= 0.15)),
+        ));
     }
     for n in ["bait-infl", "belief-entropy-stackelberg"] {
-        let late = c(n).map(|c| five(&c.merge_success_per_episode, true));
-        out.push(Finding {
-            claim: format!("{n}: influence holds (merge success in episodes 16–20 ≥ 0.6)"),
-            paper: "maintains influence".into(),
-            ours: late.map_or("—".into(), |l| format!("{l:.2}")),
-            reproduced: late.map(|l| l >= 0.6),
-        });
+        let merge = c(n).map(|c| five(&c.merge_success_per_episode, true));
+        out.push(mechanism(
+            format!("{n}: influence holds (merge success in {late_named} ≥ 0.6)"),
+            "maintains influence",
+            merge.map(|l| (format!("{l:.2}"), l >= 0.6)),
+        ));
     }
     // Estimation (Table I).
     for n in ["bait-trust", "bait-infl", "bait-adapt"] {
-        let m = |k: &str| c(n).and_then(|c| c.table1.get(k)).map(|v| v.mean);
         let row = paper::table1_row(n);
         for (k, label, col, ok) in [
             (
@@ -221,12 +285,17 @@ pub fn findings(summary: &Summary, stats: &Stats) -> Vec<Finding> {
             ("z_cos", "z cos ≥ 0.93", 3, |v| v >= 0.93),
             ("ade_h", "H-ADE ≤ 0.7", 5, |v| v <= 0.7),
         ] {
-            let v = m(k);
+            // None: the controller did not run; Some(None): no step of it defines the metric.
+            let v = c(n).map(|c| c.table1.get(k).map(|v| v.mean));
             out.push(Finding {
                 claim: format!("{n}: {label}"),
                 paper: row.map_or("—".into(), |r| format!("{:.2}", r[col].0)),
-                ours: v.map_or("—".into(), |v| format!("{v:.3}")),
-                reproduced: v.map(ok),
+                ours: match v {
+                    None => "—".into(),
+                    Some(None) => format!("{UNDECIDED}: no step has a value (n = 0)"),
+                    Some(Some(v)) => format!("{v:.3}"),
+                },
+                reproduced: v.flatten().map(ok),
             });
         }
     }
@@ -318,6 +387,7 @@ pub fn render_report(
             Some(true) => "yes",
             Some(false) => "**no**",
             None if f.ours == UNDEFINED => "— (undefined)",
+            None if f.ours.starts_with(UNDECIDED) => "— (undecided)",
             None => "— (not run)",
         };
         let _ = writeln!(s, "| {} | {} | {} | {verdict} |", f.claim, f.paper, f.ours);
@@ -325,9 +395,11 @@ pub fn render_report(
     let _ = writeln!(s);
 
     let _ = writeln!(s, "## Task performance: total human lane progress per trial\n");
+    let episodes = run_episodes(summary);
+    let (early, late) = (window_text(episodes, false), window_text(episodes, true));
     let _ = writeln!(
         s,
-        "| controller | ours: mean ± SE | paper | merge success | collisions | progress eps 1–5 | eps 16–20 | merge eps 1–5 → 16–20 | φ^GT at episode end, 1–5 → 16–20 |"
+        "| controller | ours: mean ± SE | paper | merge success | collisions | progress eps {early} | eps {late} | merge eps {early} → {late} | φ^GT at episode end, {early} → {late} |"
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
     for (name, c) in ordered(&summary.controllers, order) {
@@ -456,10 +528,15 @@ mod tests {
     use crate::stats::{bonferroni, pairwise_paired_t, rm_anova, LongTable};
     use crate::summary::{ControllerSummary, MeanSe};
 
-    /// A controller summary with the given totals' mean, per-episode merge success and
-    /// end-of-episode φ^GT.
-    fn controller(mean: f64, merge: [f64; 2], phi: [f64; 2]) -> ControllerSummary {
-        let series = |v: [f64; 2]| (0..20).map(|e| if e < 10 { v[0] } else { v[1] }).collect();
+    /// A controller summary of `episodes` episodes with the given totals' mean, and per-episode
+    /// merge success and end-of-episode φ^GT at the first value in the first half of the
+    /// episodes, at the second in the second half.
+    fn controller(episodes: usize, mean: f64, merge: [f64; 2], phi: [f64; 2]) -> ControllerSummary {
+        let series = |v: [f64; 2]| {
+            (0..episodes)
+                .map(|e| if e < episodes / 2 { v[0] } else { v[1] })
+                .collect()
+        };
         let table1 = [("phi_mse", 0.03), ("z_cos", 0.95), ("ade_h", 0.6)]
             .into_iter()
             .map(|(k, v)| {
@@ -475,9 +552,9 @@ mod tests {
             .collect();
         ControllerSummary {
             trials: 8,
-            episodes: 20,
+            episodes,
             lane_progress_total: MeanSe { mean, se: 1.0 },
-            lane_progress_per_episode: vec![mean / 20.0; 20],
+            lane_progress_per_episode: vec![mean / episodes as f64; episodes],
             merge_success_rate: 0.5,
             merge_success_per_episode: series(merge),
             collisions: 0,
@@ -539,19 +616,23 @@ mod tests {
 
     const ABLATION_NAME: &str = crate::reproduce::ABLATION.name();
 
-    #[test]
-    fn findings_report_the_paper_pattern_as_reproduced_and_a_broken_one_as_not() {
-        let paperlike = [
-            ("stackelberg", 2000.0),
-            ("bait-trust", 2000.5),
-            ("bait-adapt", 1800.0),
-            ("bait-infl", 1600.0),
-            ("belief-entropy-stackelberg", 1600.5),
-            (ABLATION_NAME, 2000.2),
-        ];
+    /// Trial means in the paper's pattern (H1).
+    const PAPERLIKE: [(&str, f64); 6] = [
+        ("stackelberg", 2000.0),
+        ("bait-trust", 2000.5),
+        ("bait-adapt", 1800.0),
+        ("bait-infl", 1600.0),
+        ("belief-entropy-stackelberg", 1600.5),
+        (ABLATION_NAME, 2000.2),
+    ];
+
+    /// The summary of runs of `episodes` episodes with trial means `means` and the paper's
+    /// mechanism: the static policies exploited (merge success falls, φ^GT rises), the
+    /// influencing ones holding the merge.
+    fn summary_of(means: &[(&str, f64)], episodes: usize) -> Summary {
         let exploited = ([0.8, 0.4], [0.5, 0.9]);
         let holds = ([0.7, 0.8], [0.5, 0.5]);
-        let summary = |means: &[(&str, f64)]| Summary {
+        Summary {
             controllers: means
                 .iter()
                 .map(|&(n, m)| {
@@ -560,10 +641,21 @@ mod tests {
                     } else {
                         exploited
                     };
-                    (n.to_string(), controller(m, merge, phi))
+                    (n.to_string(), controller(episodes, m, merge, phi))
                 })
                 .collect(),
-        };
+        }
+    }
+
+    /// The report of `summary` with `stats`, no figures.
+    fn report_of(summary: &Summary, stats: &Stats) -> String {
+        render_report(&Config::default(), summary, stats, &[], Path::new("out"), &[])
+    }
+
+    #[test]
+    fn findings_report_the_paper_pattern_as_reproduced_and_a_broken_one_as_not() {
+        let paperlike = PAPERLIKE;
+        let summary = |means: &[(&str, f64)]| summary_of(means, 20);
         let found = findings(&summary(&paperlike), &stats(&paperlike));
         let failed: Vec<_> = found.iter().filter(|f| f.reproduced != Some(true)).collect();
         assert!(failed.is_empty(), "{failed:#?}");
@@ -613,10 +705,123 @@ mod tests {
     }
 
     #[test]
+    fn a_table1_metric_no_step_defines_leaves_its_finding_undecided() {
+        // Episodes shorter than the planner horizon: no step scores H-ADE. It once read
+        // 0.000, and "bait-trust: H-ADE ≤ 0.7" was reproduced.
+        let stats = stats(&PAPERLIKE);
+        let mut summary = summary_of(&PAPERLIKE, 20);
+        let trust = summary.controllers.get_mut("bait-trust").unwrap();
+        trust.table1.remove("ade_h");
+        let found = findings(&summary, &stats);
+        let undecided: Vec<(&str, &str)> = found
+            .iter()
+            .filter(|f| f.reproduced != Some(true))
+            .map(|f| (f.claim.as_str(), f.ours.as_str()))
+            .collect();
+        let why = "undecided: no step has a value (n = 0)";
+        assert_eq!(undecided, [("bait-trust: H-ADE ≤ 0.7", why)]);
+        assert!(found.iter().all(|f| f.reproduced.is_some() || f.ours == why));
+        let report = report_of(&summary, &stats);
+        assert!(
+            report.contains(&format!(
+                "| bait-trust: H-ADE ≤ 0.7 | 0.53 | {why} | — (undecided) |"
+            )),
+            "{report}"
+        );
+        let row = report
+            .lines()
+            .find(|l| l.starts_with("| bait-trust | ours |"))
+            .unwrap();
+        let h_ade = row.split('|').map(str::trim).nth(8);
+        assert_eq!(h_ade, Some("—"), "{row}");
+    }
+
+    #[test]
+    fn the_early_and_late_windows_are_the_runs_and_overlapping_ones_decide_nothing() {
+        // A 2-episode run once compared "episodes 1–5" with "16–20", both its two episodes,
+        // and found the human believing the robot yields.
+        let stats = stats(&PAPERLIKE);
+        let windowed = |episodes: usize| -> Vec<Finding> {
+            findings(&summary_of(&PAPERLIKE, episodes), &stats)
+                .into_iter()
+                .filter(|f| f.claim.contains("episodes"))
+                .collect()
+        };
+        let header = |episodes: usize| -> String {
+            let report = report_of(&summary_of(&PAPERLIKE, episodes), &stats);
+            report
+                .lines()
+                .find(|l| l.starts_with("| controller | ours: mean ± SE |"))
+                .unwrap()
+                .to_string()
+        };
+        // 20 episodes: the windows and the text as ever, every finding decided.
+        let found = windowed(20);
+        let claims: Vec<&str> = found.iter().map(|f| f.claim.as_str()).collect();
+        assert_eq!(
+            claims,
+            [
+                "stackelberg: the human believes the robot yields (mean φ^GT at the end of episodes 16–20 > 0.6)",
+                "stackelberg: merge success falls by ≥ 0.15 from episodes 1–5 to 16–20",
+                "bait-trust: the human believes the robot yields (mean φ^GT at the end of episodes 16–20 > 0.6)",
+                "bait-trust: merge success falls by ≥ 0.15 from episodes 1–5 to 16–20",
+                "bait-infl: influence holds (merge success in episodes 16–20 ≥ 0.6)",
+                "belief-entropy-stackelberg: influence holds (merge success in episodes 16–20 ≥ 0.6)",
+            ]
+        );
+        assert!(found.iter().all(|f| f.reproduced == Some(true)), "{found:#?}");
+        assert_eq!(
+            header(20),
+            "| controller | ours: mean ± SE | paper | merge success | collisions | progress eps 1–5 | eps 16–20 | merge eps 1–5 → 16–20 | φ^GT at episode end, 1–5 → 16–20 |"
+        );
+        // 10 and 12 episodes: the windows are apart, named as they are, and decide.
+        for (episodes, late) in [(10, "6–10"), (12, "8–12")] {
+            let found = windowed(episodes);
+            assert_eq!(found.len(), 6);
+            assert!(found.iter().all(|f| f.reproduced == Some(true)), "{found:#?}");
+            assert!(found[1].claim.ends_with(&format!("from episodes 1–5 to {late}")));
+            assert!(header(episodes).contains(&format!("merge eps 1–5 → {late}")));
+        }
+        // 2 and 9 episodes: the windows overlap; every finding on them is undecided and says
+        // why, whatever the values (with 2 episodes φ^GT's mean is 0.7, above 0.6).
+        for (episodes, early, late) in [(2, "1–2", "1–2"), (9, "1–5", "5–9")] {
+            let found = windowed(episodes);
+            assert_eq!(found.len(), 6);
+            let why = format!("undecided: episodes {early} and {late} overlap (10 episodes needed)");
+            for f in &found {
+                assert_eq!((f.reproduced, f.ours.as_str()), (None, why.as_str()), "{f:#?}");
+            }
+            assert_eq!(
+                found[1].claim,
+                format!("stackelberg: merge success falls by ≥ 0.15 from episodes {early} to {late}")
+            );
+            assert!(header(episodes).contains(&format!(
+                "| progress eps {early} | eps {late} | merge eps {early} → {late} | φ^GT at episode end, {early} → {late} |"
+            )));
+            let report = report_of(&summary_of(&PAPERLIKE, episodes), &stats);
+            assert!(
+                report.contains(&format!(
+                    "| bait-infl: influence holds (merge success in episodes {late} ≥ 0.6) | maintains influence | {why} | — (undecided) |"
+                )),
+                "{report}"
+            );
+            assert_eq!(report.matches("— (undecided)").count(), 6, "{report}");
+        }
+    }
+
+    #[test]
     fn early_and_late_means_take_five_episodes() {
         let v: Vec<f64> = (0..20).map(f64::from).collect();
         assert_eq!(five(&v, false), 2.0);
         assert_eq!(five(&v, true), 17.0);
+        assert_eq!(five(&v[..3], true), 1.0);
         assert!(five(&[], true).is_nan());
+        let texts = |n: usize| (window_text(n, false), window_text(n, true));
+        assert_eq!(texts(20), ("1–5".into(), "16–20".into()));
+        assert_eq!(texts(7), ("1–5".into(), "3–7".into()));
+        assert_eq!(texts(2), ("1–2".into(), "1–2".into()));
+        assert_eq!(texts(1), ("1".into(), "1".into()));
+        assert_eq!(window_named(20, true), "episodes 16–20");
+        assert_eq!(window_named(1, true), "episode 1");
     }
 }

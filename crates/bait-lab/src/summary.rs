@@ -4,7 +4,7 @@
 //! time of the control steps written to `timing.json`, the one thing that differs from run to run.
 
 use crate::experiment::ControllerRun;
-use crate::metrics::{table1, MeanStd};
+use crate::metrics::{table1_defined, MeanStd};
 use crate::records::StepTiming;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -77,7 +77,9 @@ pub struct ControllerSummary {
     pub phi_gt_end_per_episode: Option<Vec<f64>>,
     /// Mean β of each episode index (controllers with an arbiter).
     pub beta_per_episode: Option<Vec<f64>>,
-    /// Table I: metric → mean (std) over all steps.
+    /// Table I: metric → mean (std) over all steps. A metric no step defines (H-ADE and H-FDE
+    /// when the episodes are shorter than the planner horizon) is left out: absent from
+    /// `summary.json`, "—" in the tables.
     pub table1: BTreeMap<String, MeanStd>,
 }
 
@@ -169,7 +171,7 @@ pub fn summarise_controller(run: &ControllerRun) -> ControllerSummary {
         collisions: run.episodes().filter(|e| e.collision).count(),
         phi_gt_end_per_episode: has_truth.then(|| per_episode(run, episodes, |e| e.phi_gt_end)),
         beta_per_episode: has_beta.then(|| per_episode(run, episodes, |e| e.beta)),
-        table1: table1(run.steps()),
+        table1: table1_defined(run.steps()),
     }
 }
 
@@ -237,5 +239,42 @@ mod tests {
         assert_eq!(p.median, 50.0);
         assert_eq!(p.p99, 99.0);
         assert_eq!(Percentiles::of(vec![3.0]).p99, 3.0);
+    }
+
+    #[test]
+    fn a_metric_no_step_defines_is_left_out_and_shown_as_a_dash() {
+        // Two-step episodes, shorter than the planner horizon: no step has an H-step
+        // prediction to score. H-ADE and H-FDE once read `0.000 (0.000)`, with
+        // `{"mean": 0.0, "std": 0.0, "n": 0}` in summary.json.
+        let mut cfg = bait::Config::default();
+        cfg.experiment.episodes = 1;
+        cfg.experiment.steps = 2;
+        assert!(cfg.experiment.steps < cfg.planner.horizon);
+        let kind = bait::control::ControllerKind::ScriptedMerge;
+        let run = ControllerRun {
+            kind,
+            trials: vec![crate::runner::run_trial(&cfg, kind, 0).unwrap()],
+        };
+        let summary = summarise(&[run]);
+        let t1 = &summary.controllers[kind.name()].table1;
+        assert!(t1["ade_1"].n > 0, "{t1:?}");
+        assert!(!t1.contains_key("ade_h") && !t1.contains_key("fde_h"), "{t1:?}");
+        let json = serde_json::to_value(&summary).unwrap();
+        let keys: Vec<&String> = json["controllers"][kind.name()]["table1"]
+            .as_object()
+            .unwrap()
+            .keys()
+            .collect();
+        assert_eq!(keys, ["ade_1", "phi_bce", "phi_mse", "z_cos", "z_mse"]);
+        let text = render(
+            &summary,
+            &Timing {
+                controllers: BTreeMap::new(),
+            },
+        );
+        let row = text.lines().last().unwrap();
+        let cells: Vec<&str> = row.split_whitespace().collect();
+        assert_eq!(cells[0], kind.name());
+        assert_eq!(cells[cells.len() - 2..], ["—", "—"], "{text}");
     }
 }

@@ -203,6 +203,14 @@ fn the_fixture_study_matches_scipy() {
         );
         assert_eq!(keys(&t["phi_mse"]), ["mean", "std"]);
         assert!(t["phi_mse"]["mean"].as_f64().unwrap().is_finite());
+        // Four-step episodes, shorter than the horizon: no step has an H-step error.
+        for m in ["ade_h", "fde_h"] {
+            assert!(
+                t[m]["mean"].is_null() && t[m]["std"].is_null(),
+                "{c} {m}: {}",
+                t[m]
+            );
+        }
     }
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("nothing was excluded"), "{report}");
@@ -344,6 +352,27 @@ fn labels_do_not_depend_on_the_number_of_threads() {
     assert_eq!(one, label(3));
 }
 
+/// Renames the participant (the first column) of every row of the CSV file `dir/file` to
+/// `id` of its name, and keeps the old name as a last column `kept` when given.
+fn rename_participants(dir: &Path, file: &str, id: impl Fn(&str) -> String, kept: Option<&str>) {
+    let text = std::fs::read_to_string(dir.join(file)).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap();
+    let mut out = match kept {
+        Some(column) => format!("{header},{column}\n"),
+        None => format!("{header}\n"),
+    };
+    for l in lines {
+        let (p, rest) = l.split_once(',').unwrap();
+        out.push_str(&format!("{},{rest}", id(p)));
+        if kept.is_some() {
+            out.push_str(&format!(",{p}"));
+        }
+        out.push('\n');
+    }
+    std::fs::write(dir.join(file), out).unwrap();
+}
+
 #[test]
 fn participants_named_by_id_are_joined_to_their_records_by_number() {
     // As `bait study export` writes it: ids in likert.csv and participants.csv, the number
@@ -352,28 +381,8 @@ fn participants_named_by_id_are_joined_to_their_records_by_number() {
     let dir = tmp.path().join("records");
     copy_fixture(&dir);
     let id = |n: &str| format!("P-{n}");
-    let likert = std::fs::read_to_string(dir.join("likert.csv")).unwrap();
-    let renamed: String = likert
-        .lines()
-        .enumerate()
-        .map(|(i, l)| {
-            if i == 0 {
-                format!("{l}\n")
-            } else {
-                let (p, rest) = l.split_once(',').unwrap();
-                format!("{},{rest}\n", id(p))
-            }
-        })
-        .collect();
-    std::fs::write(dir.join("likert.csv"), renamed).unwrap();
-    let people = std::fs::read_to_string(dir.join("participants.csv")).unwrap();
-    let mut lines = people.lines();
-    let mut out = format!("{},number\n", lines.next().unwrap());
-    for l in lines {
-        let (p, rest) = l.split_once(',').unwrap();
-        out.push_str(&format!("{},{rest},{p}\n", id(p)));
-    }
-    std::fs::write(dir.join("participants.csv"), out).unwrap();
+    rename_participants(&dir, "likert.csv", id, None);
+    rename_participants(&dir, "participants.csv", id, Some("number"));
 
     let by_number = analyze(&fixture(), &tmp.path().join("out-ref"));
     let by_id = analyze(&dir, &tmp.path().join("out-ids"));
@@ -388,6 +397,95 @@ fn participants_named_by_id_are_joined_to_their_records_by_number() {
 }
 
 #[test]
+fn ids_that_are_no_recorded_trial_and_nothing_maps_are_refused_naming_the_missing_file() {
+    // A bot study exported, its participants.csv left out: likert.csv names bot-0 …, the
+    // records trial 0 …. It was analysed as twice the participants, each excluded under one
+    // name ("no episodes recorded") and again under the other ("no `comfort` rating").
+    let tmp = temp("unmatched");
+    let dir = tmp.path().join("study");
+    copy_fixture(&dir);
+    let bot = |n: &str| format!("bot-{n}");
+    rename_participants(&dir, "likert.csv", bot, None);
+    std::fs::remove_file(dir.join("participants.csv")).unwrap();
+    let out = tmp.path().join("out");
+    let refused = |what: &str| {
+        let err = analyze_folder(&dir, &out, &LabelConfig::default()).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            format!(
+                "{}: {what} participants bot-0, bot-1, bot-2, … (6 in all) and the records name \
+                 trials 0, 1, 2, … (6 in all): no participant is in both, and {}. The `number` \
+                 column of participants.csv maps each participant id to the records' trial, as \
+                 `bait study export` writes it; without it every participant would be counted \
+                 twice, once by id and once by number",
+                dir.display(),
+                if what.contains(" and ") {
+                    "participants.csv has no `number` column to map them"
+                } else {
+                    "participants.csv, which maps them, is missing"
+                }
+            )
+        );
+        assert!(!out.exists(), "nothing is written for a study that is refused");
+    };
+    refused("likert.csv names");
+    // participants.csv naming them by id too, without the `number` column
+    std::fs::copy(fixture().join("participants.csv"), dir.join("participants.csv")).unwrap();
+    rename_participants(&dir, "participants.csv", bot, None);
+    refused("likert.csv and participants.csv name");
+
+    // Named by number, as the records are, the ratings need no participants.csv (the
+    // documented way): the six participants, nobody excluded.
+    let plain = tmp.path().join("plain");
+    copy_fixture(&plain);
+    std::fs::remove_file(plain.join("participants.csv")).unwrap();
+    let a = analyze(&plain, &tmp.path().join("plain-out"));
+    assert_eq!(a.participants, ["0", "1", "2", "3", "4", "5"]);
+    assert!(a.exclusions.is_empty(), "{:?}", a.exclusions);
+    assert_eq!(a.likert["trust"].participants.len(), 6);
+    assert!(
+        a.notes
+            .iter()
+            .any(|n| n.starts_with("participants.csv is missing")),
+        "{:?}",
+        a.notes
+    );
+}
+
+#[test]
+fn a_study_that_holds_no_participants_is_refused_saying_so() {
+    // A study no one has taken part in, exported with header lines alone or (as exports once
+    // were) empty files: the empty likert.csv was refused as having no `participant` column.
+    for headers in [true, false] {
+        let tmp = temp("nobody");
+        let dir = tmp.path().join("study");
+        for file in [
+            "bait-trust/steps.csv",
+            "bait-trust/episodes.csv",
+            "likert.csv",
+            "participants.csv",
+        ] {
+            let text = std::fs::read_to_string(fixture().join(file)).unwrap();
+            let header = format!("{}\n", text.lines().next().unwrap());
+            let path = dir.join(file);
+            std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+            std::fs::write(&path, if headers { header.as_str() } else { "" }).unwrap();
+        }
+        let out = tmp.path().join("out");
+        let err = analyze_folder(&dir, &out, &LabelConfig::default()).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            format!(
+                "{}: the study holds no participants (no episode, step or rating is recorded)",
+                dir.display()
+            ),
+            "header lines: {headers}"
+        );
+        assert!(!out.exists());
+    }
+}
+
+#[test]
 fn a_configuration_expecting_absurdly_many_episodes_allocates_nothing_for_them() {
     // The expected episode count comes from the folder's config.toml; once it sized an
     // allocation (u64::MAX: capacity overflow; 10^8: 2.4 GB).
@@ -398,13 +496,21 @@ fn a_configuration_expecting_absurdly_many_episodes_allocates_nothing_for_them()
     let cfg = cfg.replacen("episodes = 2\n", "episodes = 18446744073709551615\n", 1);
     std::fs::write(dir.join("config.toml"), cfg).unwrap();
     let a = analyze(&dir, &tmp.path().join("out"));
-    // Nobody drove that many episodes: every participant is excluded from lane progress.
+    // Nobody drove that many episodes: every participant is excluded from lane progress,
+    // and the totals over no one are no value (they once read `0.00 ± 0.00`).
     assert!(a.lane_progress.participants.is_empty());
     assert!(
         a.exclusions.iter().any(|e| e.analysis == "lane progress"),
         "{:?}",
         a.exclusions
     );
+    let report = std::fs::read_to_string(tmp.path().join("out").join("report.md")).unwrap();
+    for c in ["bait-trust", "bait-infl", "bait-adapt"] {
+        assert!(
+            report.contains(&format!("| {c} | — (no participant complete) |")),
+            "{report}"
+        );
+    }
 }
 
 #[test]

@@ -17,7 +17,16 @@
 //! * `participants.csv` — `participant,order` with the conditions in the order driven,
 //!   separated by `;`, and optionally `number`: the participant's number, which is the
 //!   records' `trial` (a `bait study export` names participants by id in `likert.csv`; with
-//!   `number` every file is keyed by it). Other columns (demographics) are ignored. Optional.
+//!   `number` every file is keyed by it). Other columns (demographics) are ignored. Optional:
+//!   without it (or its `number`), `likert.csv` must name participants by their trial number.
+//!   A folder where none of the participants `likert.csv` and `participants.csv` name is a
+//!   recorded trial is refused ([`StudyError::Unmatched`]): every participant would be
+//!   counted twice, once by id and once by number, and excluded from every analysis under
+//!   each.
+//!
+//! A CSV file without even a header line holds no rows; a folder that holds no participant
+//! at all (no episode, step, rating or `participants.csv` row) is refused
+//! ([`StudyError::NoParticipants`]).
 
 use super::{LIKERT_ITEMS, LIKERT_POINTS, REVERSED_ITEM, REVERSE_CODED};
 use crate::label::input::{check_cells, read_rows, Cell, ControllerFolders};
@@ -46,6 +55,18 @@ pub enum StudyError {
         /// What is wrong.
         message: String,
     },
+    /// `likert.csv` (or `participants.csv`) names participants by ids none of which is a
+    /// recorded trial, and no `number` column of `participants.csv` maps them.
+    #[error("{dir}: {message}")]
+    Unmatched {
+        /// The study folder.
+        dir: String,
+        /// The ids and trials, and what is missing to match them.
+        message: String,
+    },
+    /// The folder holds no participant: no episode, step, rating or `participants.csv` row.
+    #[error("{0}: the study holds no participants (no episode, step or rating is recorded)")]
+    NoParticipants(String),
     /// Writing an output failed.
     #[error(transparent)]
     Write(#[from] crate::records::WriteError),
@@ -161,8 +182,12 @@ fn columns(path: &Path, headers: &csv::StringRecord, names: &[&str]) -> Result<V
         .collect()
 }
 
-/// A flexible CSV reader on `path` and its header row.
-fn open_csv(path: &Path) -> Result<(csv::Reader<std::fs::File>, csv::StringRecord), StudyError> {
+/// A CSV reader and the header row it has read.
+type Csv = (csv::Reader<std::fs::File>, csv::StringRecord);
+
+/// A flexible CSV reader on `path` and its header row; None for a file without even a
+/// header line, which holds no rows.
+fn open_csv(path: &Path) -> Result<Option<Csv>, StudyError> {
     let file = std::fs::File::open(path).map_err(|source| ReadError::Io {
         path: path.display().to_string(),
         source,
@@ -172,11 +197,13 @@ fn open_csv(path: &Path) -> Result<(csv::Reader<std::fs::File>, csv::StringRecor
         .headers()
         .map_err(|e| format_err(path, e.to_string()))?
         .clone();
-    Ok((reader, headers))
+    Ok((!headers.is_empty()).then_some((reader, headers)))
 }
 
 fn read_ratings(path: &Path) -> Result<Vec<Rating>, StudyError> {
-    let (mut reader, headers) = open_csv(path)?;
+    let Some((mut reader, headers)) = open_csv(path)? else {
+        return Ok(Vec::new());
+    };
     let idx = columns(path, &headers, &["participant", "condition", "item", "value"])?;
     let mut out = Vec::new();
     for row in reader.records() {
@@ -205,12 +232,14 @@ fn read_ratings(path: &Path) -> Result<Vec<Rating>, StudyError> {
 }
 
 /// The order of conditions per participant, and — when `participants.csv` has a `number`
-/// column, as `bait study export` writes — each participant id's number, which is the
-/// `trial` of the records.
-type Orders = (BTreeMap<String, Vec<String>>, BTreeMap<String, String>);
+/// column, as `bait study export` writes (None without one) — each participant id's number,
+/// which is the `trial` of the records.
+type Orders = (BTreeMap<String, Vec<String>>, Option<BTreeMap<String, String>>);
 
 fn read_orders(path: &Path) -> Result<Orders, StudyError> {
-    let (mut reader, headers) = open_csv(path)?;
+    let Some((mut reader, headers)) = open_csv(path)? else {
+        return Ok((BTreeMap::new(), None));
+    };
     let idx = columns(path, &headers, &["participant", "order"])?;
     let number = headers.iter().position(|h| h.trim() == "number");
     let mut out = BTreeMap::new();
@@ -236,7 +265,67 @@ fn read_orders(path: &Path) -> Result<Orders, StudyError> {
             .collect();
         out.insert(id, order);
     }
-    Ok((out, numbers))
+    Ok((out, number.map(|_| numbers)))
+}
+
+/// Up to three of `ids` in participant order, and how many there are: `bot-0, bot-1,
+/// bot-2, … (10 in all)`.
+fn some_ids<'a>(ids: impl IntoIterator<Item = &'a String>) -> String {
+    let mut ids: Vec<&String> = ids.into_iter().collect();
+    ids.sort_by_key(|p| participant_key(p));
+    let shown: Vec<&str> = ids.iter().take(3).map(|p| p.as_str()).collect();
+    if ids.len() > shown.len() {
+        format!("{}, … ({} in all)", shown.join(", "), ids.len())
+    } else {
+        shown.join(", ")
+    }
+}
+
+/// Refuses a study whose `likert.csv` and `participants.csv` (`named`, by file) name
+/// participants none of whom is a recorded trial (`recorded`), when both name someone: the
+/// files are keyed by id and the records by number, and only the `number` column of
+/// `participants.csv` (`has_numbers`; `orders_file`: whether the file is there) maps one to
+/// the other. Matched as they are, every participant would be counted twice.
+fn check_matched(
+    dir: &Path,
+    named: &[(&str, BTreeSet<&String>)],
+    recorded: &BTreeSet<String>,
+    orders_file: bool,
+    has_numbers: bool,
+) -> Result<(), StudyError> {
+    let all: BTreeSet<&String> = named
+        .iter()
+        .flat_map(|(_, ids)| ids.iter().copied())
+        .filter(|p| !p.is_empty())
+        .collect();
+    if all.is_empty() || recorded.is_empty() || all.iter().any(|p| recorded.contains(*p)) {
+        return Ok(());
+    }
+    let files: Vec<&str> = named
+        .iter()
+        .filter(|(_, ids)| !ids.is_empty())
+        .map(|(file, _)| *file)
+        .collect();
+    let missing = if !orders_file {
+        "participants.csv, which maps them, is missing"
+    } else if !has_numbers {
+        "participants.csv has no `number` column to map them"
+    } else {
+        "the `number` column of participants.csv maps none of them to a recorded trial"
+    };
+    Err(StudyError::Unmatched {
+        dir: dir.display().to_string(),
+        message: format!(
+            "{} {} participants {} and the records name trials {}: no participant is in \
+             both, and {missing}. The `number` column of participants.csv maps each \
+             participant id to the records' trial, as `bait study export` writes it; without \
+             it every participant would be counted twice, once by id and once by number",
+            files.join(" and "),
+            if files.len() == 1 { "names" } else { "name" },
+            some_ids(all),
+            some_ids(recorded)
+        ),
+    })
 }
 
 /// Conditions in the order of the controller list when they are controller names (the
@@ -299,20 +388,36 @@ impl Study {
             notes.push("likert.csv is missing: no Likert analysis".into());
             Vec::new()
         };
+        if likert.is_file() && ratings.is_empty() {
+            notes.push("likert.csv holds no ratings: no Likert analysis".into());
+        }
         let orders_path = dir.join("participants.csv");
-        let (orders, numbers) = if orders_path.is_file() {
+        let orders_file = orders_path.is_file();
+        let (orders, numbers) = if orders_file {
             read_orders(&orders_path)?
         } else {
             notes.push("participants.csv is missing: the order of conditions is unknown".into());
-            (BTreeMap::new(), BTreeMap::new())
+            (BTreeMap::new(), None)
         };
         // A study export names participants by id in likert.csv and by number (the records'
         // trial) in the records: key everything by the number.
-        for r in &mut ratings {
-            if let Some(n) = numbers.get(&r.participant) {
-                r.participant = n.clone();
+        if let Some(numbers) = &numbers {
+            for r in &mut ratings {
+                if let Some(n) = numbers.get(&r.participant) {
+                    r.participant = n.clone();
+                }
             }
         }
+        check_matched(
+            dir,
+            &[
+                ("likert.csv", ratings.iter().map(|r| &r.participant).collect()),
+                ("participants.csv", orders.keys().collect()),
+            ],
+            &participants,
+            orders_file,
+            numbers.is_some(),
+        )?;
         for r in &ratings {
             participants.insert(r.participant.clone());
             conditions.insert(r.condition.clone());
@@ -330,6 +435,9 @@ impl Study {
         let expected_episodes =
             expected_from_config.unwrap_or_else(|| episodes.values().map(Vec::len).max().unwrap_or(0));
         let mut participants: Vec<String> = participants.into_iter().filter(|p| !p.is_empty()).collect();
+        if participants.is_empty() {
+            return Err(StudyError::NoParticipants(dir.display().to_string()));
+        }
         participants.sort_by_key(|p| participant_key(p));
         Ok(Self {
             conditions: condition_order(conditions),

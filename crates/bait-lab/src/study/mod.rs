@@ -24,7 +24,7 @@ pub use data::{Exclusion, Study, StudyError};
 use crate::label::{
     label_records, with_labels_as_estimate, with_labels_as_truth, write_labels, LabelConfig, Labelling,
 };
-use crate::metrics::{table1, MeanStd};
+use crate::metrics::{table1_defined, MeanStd, TABLE1_METRICS};
 use crate::records::{write_atomic, StepRecord};
 use crate::stats::{
     friedman, pairwise_paired_t, pairwise_wilcoxon, rm_anova, spearman, Friedman, LongTable, PairwiseT,
@@ -112,7 +112,8 @@ pub struct LikertItem {
     pub wilcoxon: Computed<Vec<PairwiseWilcoxon>>,
 }
 
-/// In-person Table I of one condition.
+/// In-person Table I of one condition: metric → mean (std), a metric no scored step defines
+/// left out.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EstimationTable {
     /// Participants whose steps are scored.
@@ -337,9 +338,9 @@ fn estimation_tables(
             c.clone(),
             EstimationTable {
                 participants,
-                against_labels: table1(&with_labels_as_truth(&steps, labels)),
-                against_truth: truth.then(|| table1(&steps)),
-                labels_vs_truth: truth.then(|| table1(&with_labels_as_estimate(&steps, labels))),
+                against_labels: table1_defined(&with_labels_as_truth(&steps, labels)),
+                against_truth: truth.then(|| table1_defined(&steps)),
+                labels_vs_truth: truth.then(|| table1_defined(&with_labels_as_estimate(&steps, labels))),
             },
         );
     }
@@ -398,8 +399,9 @@ fn wilcoxon_json(w: &Computed<Vec<PairwiseWilcoxon>>) -> serde_json::Value {
 /// `stats.json`: exactly `lane_progress.friedman.{chi2,p}`,
 /// `lane_progress.wilcoxon[].{a,b,statistic,p,p_bonferroni}`, `likert.<item>.median.<condition>`,
 /// `likert.<item>.friedman.{chi2,df,p}`, `likert.<item>.wilcoxon[]…` and
-/// `table1.<condition>.<metric>.{mean,std}`. A statistic that could not be computed is null
-/// (an empty list for the Wilcoxon tests); `details.json` says why.
+/// `table1.<condition>.<metric>.{mean,std}` (every metric of [`TABLE1_METRICS`]). A statistic
+/// that could not be computed is null (an empty list for the Wilcoxon tests, and a metric no
+/// scored step defines has a null mean and std); `details.json` says why.
 pub fn stats_json(a: &StudyAnalysis) -> serde_json::Value {
     let f = a.lane_progress.friedman.value();
     let mut likert = serde_json::Map::new();
@@ -420,16 +422,12 @@ pub fn stats_json(a: &StudyAnalysis) -> serde_json::Value {
         .table1
         .iter()
         .map(|(c, t)| {
-            let metrics: serde_json::Map<_, _> = t
-                .against_labels
+            let metrics: serde_json::Map<_, _> = TABLE1_METRICS
                 .iter()
-                .map(|(m, v)| {
-                    let (mean, std) = if v.n == 0 {
-                        (None, None)
-                    } else {
-                        (Some(v.mean), Some(v.std))
-                    };
-                    (m.clone(), serde_json::json!({ "mean": mean, "std": std }))
+                .map(|m| {
+                    let v = t.against_labels.get(*m);
+                    let json = serde_json::json!({ "mean": v.map(|v| v.mean), "std": v.map(|v| v.std) });
+                    (m.to_string(), json)
                 })
                 .collect();
             (c.clone(), serde_json::Value::Object(metrics))

@@ -218,7 +218,11 @@ pub fn render(a: &StudyAnalysis, figures: &[PathBuf], out: &Path) -> String {
     );
     for c in &lp.conditions {
         let t = lp.totals[c];
-        let _ = writeln!(s, "| {c} | {:.2} ± {:.2} |", t.mean, t.se());
+        if t.n == 0 {
+            let _ = writeln!(s, "| {c} | — (no participant complete) |");
+        } else {
+            let _ = writeln!(s, "| {c} | {:.2} ± {:.2} |", t.mean, t.se());
+        }
     }
     s.push('\n');
     match &lp.friedman {
@@ -266,7 +270,7 @@ pub fn render(a: &StudyAnalysis, figures: &[PathBuf], out: &Path) -> String {
     // Likert
     s.push_str("## Likert items\n\n");
     if a.likert.is_empty() {
-        s.push_str("No ratings (likert.csv missing).\n\n");
+        s.push_str("No ratings (likert.csv missing or empty).\n\n");
     }
     for item in LIKERT_ITEMS {
         let Some(l) = a.likert.get(item) else { continue };
@@ -351,7 +355,7 @@ pub fn render(a: &StudyAnalysis, figures: &[PathBuf], out: &Path) -> String {
         for (against, m) in rows {
             let _ = write!(s, "| {c} | {against} |");
             for k in TABLE1_METRICS {
-                match m.get(k).filter(|v| v.n > 0) {
+                match m.get(k) {
                     Some(v) => {
                         let _ = write!(s, " {:.3} ({:.3}) |", v.mean, v.std);
                     }
