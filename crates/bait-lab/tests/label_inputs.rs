@@ -67,6 +67,16 @@ fn refused(dir: &Path) -> String {
     }
 }
 
+/// Labelling the folder fails on `line` of its steps.csv (`what`: the case, for the message).
+fn assert_labelling_refuses_line(run: &Path, line: u64, what: &str) {
+    let result = label_folder(run, &LabelConfig::default());
+    assert!(
+        matches!(&result, Err(LabelError::Row { line: l, .. }) if *l == line),
+        "{what}: {:?}",
+        result.err()
+    );
+}
+
 #[test]
 fn a_number_that_is_not_finite_is_refused_naming_the_file_line_and_column() {
     // Once read as they were: Table I silently dropped the step (or printed `inf`), and a
@@ -90,13 +100,7 @@ fn a_number_that_is_not_finite_is_refused_naming_the_file_line_and_column() {
             msg.starts_with(&want) && msg.ends_with("is not a finite number"),
             "{column} = {value}: {msg}"
         );
-        assert!(
-            matches!(
-                label_folder(&run, &LabelConfig::default()),
-                Err(LabelError::Row { line: 4, .. })
-            ),
-            "{column} = {value}"
-        );
+        assert_labelling_refuses_line(&run, 4, &format!("{column} = {value}"));
     }
 }
 
@@ -273,13 +277,7 @@ fn a_number_beyond_its_bound_is_refused_naming_the_file_line_column_value_and_bo
                 steps.display()
             )
         );
-        assert!(
-            matches!(
-                label_folder(&run, &LabelConfig::default()),
-                Err(LabelError::Row { line: 4, .. })
-            ),
-            "{column} = {value}"
-        );
+        assert_labelling_refuses_line(&run, 4, &format!("{column} = {value}"));
     }
 }
 
