@@ -392,6 +392,13 @@ fn label_writes_labels_and_convergence_and_rejects_a_bad_label_config() {
         String::from_utf8_lossy(&o.stderr)
     );
     assert!(stdout.contains("Table I of the filter"), "{stdout}");
+    // The fixture's 4-step episodes are shorter than the horizon: H-ADE and H-FDE have no
+    // value (they once read 0.000 (0.000)).
+    assert!(
+        stdout.contains("| bait-trust | truth |") && stdout.contains("| – | – |"),
+        "{stdout}"
+    );
+    assert!(!stdout.contains("0.000 (0.000)"), "{stdout}");
     let labels = std::fs::read_to_string(&out).unwrap();
     assert!(labels.starts_with("condition,trial,episode,step,phi_label,z_progress_label,z_safety_label\n"));
     // 3 conditions × 6 participants × 2 episodes × 4 steps

@@ -24,7 +24,7 @@ pub use config::LabelConfig;
 pub use input::{condition_dirs, read_records, ConditionRecords, StepKey};
 pub use objective::{CachedObjective, Objective, SequenceData, Terms, VARS_PER_STEP};
 
-use crate::metrics::{table1, MeanStd, TABLE1_METRICS};
+use crate::metrics::{table1, table1_defined, MeanStd, TABLE1_METRICS};
 use crate::records::{write_csv, ReadError, StepRecord, WriteError};
 use argmin::core::{Executor, State, TerminationReason, TerminationStatus};
 use argmin::solver::linesearch::MoreThuenteLineSearch;
@@ -561,9 +561,10 @@ pub struct ConditionCheck {
     pub converged: usize,
     /// Labels against the truth: φ MSE, z MSE, z cos (as Table I; None without truth).
     pub labels_vs_truth: Option<BTreeMap<String, MeanStd>>,
-    /// Table I of the filter against the truth (None without truth).
+    /// Table I of the filter against the truth (None without truth); a metric no step
+    /// defines (H-ADE in episodes shorter than the horizon) is left out, shown as –.
     pub table1_truth: Option<BTreeMap<String, MeanStd>>,
-    /// Table I of the filter against the labels.
+    /// Table I of the filter against the labels, likewise.
     pub table1_labels: BTreeMap<String, MeanStd>,
 }
 
@@ -592,8 +593,8 @@ pub fn check_labels(records: &[ConditionRecords], labelling: &Labelling) -> Vec<
                 sequences: reports.len(),
                 converged: reports.iter().filter(|rep| rep.converged).count(),
                 labels_vs_truth: has_truth.then(|| table1(&as_estimate)),
-                table1_truth: has_truth.then(|| table1(&steps)),
-                table1_labels: table1(&with_labels_as_truth(&steps, labelling)),
+                table1_truth: has_truth.then(|| table1_defined(&steps)),
+                table1_labels: table1_defined(&with_labels_as_truth(&steps, labelling)),
             });
         }
     }
