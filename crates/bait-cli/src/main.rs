@@ -68,19 +68,19 @@ struct Cli {
 #[derive(clap::Args)]
 struct Common {
     /// Number of trials (simulated subjects).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     trials: Option<usize>,
     /// Episodes per trial.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     episodes: Option<usize>,
     /// Master seed.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     seed: Option<u64>,
     /// Configuration file (TOML); missing keys take the paper's defaults.
     #[arg(long)]
     config: Option<PathBuf>,
     /// Worker threads, 1 to 1024 (default: one per core).
-    #[arg(long, value_parser = threads_arg)]
+    #[arg(long, value_parser = threads_arg, allow_negative_numbers = true)]
     threads: Option<usize>,
 }
 

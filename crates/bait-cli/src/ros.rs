@@ -42,7 +42,7 @@ pub(crate) enum RosAction {
         #[arg(long, default_value_t = 2, value_parser = episodes_arg)]
         episodes: usize,
         /// Control period (s); the simulated cars run the scene at world.dt per period.
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         period: Option<f64>,
         /// Node configuration (TOML).
         #[arg(long)]

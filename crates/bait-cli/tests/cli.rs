@@ -821,3 +821,22 @@ fn label_says_a_folder_holds_no_recorded_steps_and_lists_the_reasons_it_rejected
     );
     assert!(!car.join("labels.csv").exists());
 }
+
+#[test]
+fn a_negative_number_is_a_bad_value_of_its_flag() {
+    // clap read `-1` as an unknown flag: "unexpected argument '-1' found".
+    for (cmd, flag, named) in [
+        (&["run", "--controller", "keep-lane"][..], "--trials", "--trials"),
+        (&["reproduce"], "--episodes", "--episodes"),
+        (&["run", "--controller", "keep-lane"], "--seed", "--seed"),
+        (&["ros", "demo"], "--period", "period"),
+    ] {
+        let o = bait().args(cmd).args([flag, "-1"]).output().unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{cmd:?} {flag} -1: {stderr}");
+        assert!(
+            stderr.contains(named) && !stderr.contains("unexpected argument"),
+            "{stderr}"
+        );
+    }
+}
