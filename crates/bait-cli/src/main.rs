@@ -33,10 +33,9 @@ macro_rules! outln {
     () => {
         out!("\n")
     };
-    ($($arg:tt)*) => {{
-        out!($($arg)*);
-        out!("\n");
-    }};
+    ($($arg:tt)*) => {
+        out!("{}\n", format_args!($($arg)*))
+    };
 }
 
 mod ros;

@@ -26,7 +26,7 @@ pub(crate) enum RosAction {
         #[arg(long, default_value = "results/ros")]
         out: PathBuf,
         /// Master seed (the filter's and the planner's random streams).
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         seed: Option<u64>,
         /// Model configuration (TOML); missing keys take the paper's defaults.
         #[arg(long)]

@@ -307,19 +307,19 @@ fn render_tests(s: &mut String, stats: &Stats) {
     let _ = writeln!(s, "## Repeated-measures ANOVA ({})\n", stats.dependent_variable);
     if let Some(a) = &stats.rm_anova {
         let _ = writeln!(
-        s,
-        "Conditions: {}. F({:.0}, {:.0}) = {:.2}, p {}, partial η² = {:.3}; Greenhouse–Geisser ε = {:.3}, \
-         corrected p {}. Paper: F = {:.2}, p < 0.001.\n",
-        stats.conditions.join(", "),
-        a.df1,
-        a.df2,
-        a.f,
-        p_text(a.p),
-        a.partial_eta_sq,
-        a.epsilon_gg,
-        p_text(a.p_gg),
-        paper::ANOVA_F
-    );
+            s,
+            "Conditions: {}. F({:.0}, {:.0}) = {:.2}, p {}, partial η² = {:.3}; Greenhouse–Geisser ε = {:.3}, \
+             corrected p {}. Paper: F = {:.2}, p < 0.001.\n",
+            stats.conditions.join(", "),
+            a.df1,
+            a.df2,
+            a.f,
+            p_text(a.p),
+            a.partial_eta_sq,
+            a.epsilon_gg,
+            p_text(a.p_gg),
+            paper::ANOVA_F
+        );
     }
     if !stats.undefined.is_empty() {
         let _ = writeln!(

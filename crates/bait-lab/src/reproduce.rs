@@ -125,7 +125,8 @@ pub fn totals_table(runs: &[ControllerRun], kinds: &[ControllerKind]) -> Result<
 pub fn compute_stats(runs: &[ControllerRun]) -> Result<Stats, StatsError> {
     let table = totals_table(runs, &ANOVA_CONTROLLERS)?;
     let mut undefined = Vec::new();
-    let mut defined = |e: StatsError, test: String| {
+    // An undefined test is listed and left out; any other error is invalid data.
+    let mut list_undefined = |e: StatsError, test: String| {
         if e.is_undefined() {
             undefined.push(UndefinedTest {
                 test,
@@ -139,33 +140,33 @@ pub fn compute_stats(runs: &[ControllerRun]) -> Result<Stats, StatsError> {
     let rm = match rm_anova(&table) {
         Ok(rm) => Some(rm),
         Err(e) => {
-            defined(e, "rm_anova".into())?;
+            list_undefined(e, "rm_anova".into())?;
             None
         }
     };
-    let mut pairs = |table: &LongTable, m: usize| -> Result<Vec<PairwiseT>, StatsError> {
+    // The defined pairs of a table, Bonferroni-corrected over the table's pairs.
+    let mut pairs = |table: &LongTable| -> Result<Vec<PairwiseT>, StatsError> {
         let mut out = Vec::new();
         for t in pairwise_paired_t_each(table)? {
             match t {
-                Ok(mut t) => {
-                    t.p_bonferroni = bonferroni(t.p, m);
-                    out.push(t);
-                }
-                Err(StatsError::Pair { a, b, source }) => defined(*source, format!("{a} vs {b}"))?,
+                Ok(t) => out.push(t),
+                Err(StatsError::Pair { a, b, source }) => list_undefined(*source, format!("{a} vs {b}"))?,
                 Err(e) => return Err(e),
             }
         }
         Ok(out)
     };
-    let k = table.n_conditions();
-    let posthoc = pairs(&table, k * (k - 1) / 2)?;
+    let posthoc = pairs(&table)?;
     let ablation_pairs = [
         (ControllerKind::BaitTrust, ABLATION),
         (ControllerKind::BaitInfl, ABLATION),
     ];
     let mut ablation = Vec::new();
     for &(a, b) in &ablation_pairs {
-        ablation.extend(pairs(&totals_table(runs, &[a, b])?, ablation_pairs.len())?);
+        for mut t in pairs(&totals_table(runs, &[a, b])?)? {
+            t.p_bonferroni = bonferroni(t.p, ablation_pairs.len());
+            ablation.push(t);
+        }
     }
     Ok(Stats {
         dependent_variable: "total human lane progress per trial".into(),

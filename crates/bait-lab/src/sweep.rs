@@ -214,8 +214,6 @@ pub struct Grid {
     pub controllers: Vec<ControllerKind>,
     /// Every grid point, in index order.
     pub points: Vec<Point>,
-    /// The number of work units (points × controllers × trials), at most [`MAX_UNITS`].
-    unit_count: usize,
     source: String,
 }
 
@@ -350,20 +348,16 @@ impl Grid {
                 .checked_mul(controllers.len())
                 .and_then(|u| n.checked_add(u))
         });
-        let unit_count = match units {
-            Some(u) if u <= MAX_UNITS => u,
-            _ => {
-                return Err(bad(format!(
-                    "the grid has more than {MAX_UNITS} units (points × controllers × trials); split it"
-                )))
-            }
-        };
+        if units.is_none_or(|u| u > MAX_UNITS) {
+            return Err(bad(format!(
+                "the grid has more than {MAX_UNITS} units (points × controllers × trials); split it"
+            )));
+        }
         Ok(Grid {
             base,
             axes,
             controllers,
             points,
-            unit_count,
             source: text.to_string(),
         })
     }
@@ -380,9 +374,14 @@ impl Grid {
         })
     }
 
-    /// The number of work units, [`Grid::units`]'s length without listing them.
+    /// The number of work units, [`Grid::units`]'s length without listing them (at most
+    /// [`MAX_UNITS`] for a grid that was loaded).
     pub fn unit_count(&self) -> usize {
-        self.unit_count
+        let controllers = self.controllers.len();
+        self.points
+            .iter()
+            .map(|p| p.config.experiment.trials.saturating_mul(controllers))
+            .fold(0, usize::saturating_add)
     }
 
     /// Every work unit, in order: point, then controller, then trial.
