@@ -226,6 +226,35 @@ struct ShardController {
     controller: String,
 }
 
+/// How a shard written by [`run_or_resume_trial`] begins: its first field is the controller.
+const SHARD_HEAD: &[u8] = b"{\"controller\":";
+
+/// The controller recorded in the shard at `path`, read from the file's first bytes when the
+/// shard begins as this crate writes it, so that a claim does not read every trial in full;
+/// any other layout (a shard reformatted by hand, say) is parsed whole. `None` if the file is
+/// not a readable shard.
+fn shard_controller(path: &Path) -> Option<String> {
+    use std::io::Read;
+    let mut head = Vec::with_capacity(256);
+    std::fs::File::open(path)
+        .ok()?
+        .take(256)
+        .read_to_end(&mut head)
+        .ok()?;
+    if let Some(rest) = head.strip_prefix(SHARD_HEAD) {
+        let mut values = serde_json::Deserializer::from_slice(rest).into_iter::<String>();
+        if let Some(Ok(name)) = values.next() {
+            if rest.get(values.byte_offset()) == Some(&b',') {
+                return Some(name);
+            }
+        }
+    }
+    let bytes = std::fs::read(path).ok()?;
+    serde_json::from_slice::<ShardController>(&bytes)
+        .ok()
+        .map(|s| s.controller)
+}
+
 /// The controllers recorded in the shards (`*.json`) of `dir/shards`; a file that is not a
 /// readable shard is left out.
 fn shard_controllers(dir: &Path) -> BTreeSet<String> {
@@ -236,9 +265,7 @@ fn shard_controllers(dir: &Path) -> BTreeSet<String> {
         .filter_map(Result::ok)
         .map(|e| e.path())
         .filter(|p| p.extension().is_some_and(|x| x == "json"))
-        .filter_map(|p| std::fs::read(p).ok())
-        .filter_map(|bytes| serde_json::from_slice::<ShardController>(&bytes).ok())
-        .map(|s| s.controller)
+        .filter_map(|p| shard_controller(&p))
         .collect()
 }
 
@@ -346,4 +373,55 @@ pub fn run_experiment(
         summary,
         timing,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::shard_controller;
+
+    fn file_with(dir: &tempfile::TempDir, name: &str, text: &str) -> std::path::PathBuf {
+        let path = dir.path().join(name);
+        std::fs::write(&path, text).unwrap();
+        path
+    }
+
+    #[test]
+    fn a_shard_as_written_is_named_from_its_first_bytes() {
+        let dir = tempfile::tempdir().unwrap();
+        // Whatever follows the controller field is not read: the rest here is not JSON.
+        let head_only = file_with(
+            &dir,
+            "a.json",
+            r#"{"controller":"bait-adapt","trial":0,"episodes":[tail"#,
+        );
+        assert_eq!(shard_controller(&head_only).as_deref(), Some("bait-adapt"));
+    }
+
+    #[test]
+    fn a_reformatted_shard_is_parsed_whole() {
+        let dir = tempfile::tempdir().unwrap();
+        let pretty = file_with(
+            &dir,
+            "b.json",
+            "{\n  \"trial\": 3,\n  \"controller\": \"stackelberg\"\n}\n",
+        );
+        assert_eq!(shard_controller(&pretty).as_deref(), Some("stackelberg"));
+        let escaped = file_with(&dir, "c.json", r#"{"controller":"keep\u002dlane","trial":1}"#);
+        assert_eq!(shard_controller(&escaped).as_deref(), Some("keep-lane"));
+    }
+
+    #[test]
+    fn a_file_that_is_no_shard_names_no_controller() {
+        let dir = tempfile::tempdir().unwrap();
+        for (name, text) in [
+            ("d.json", ""),
+            ("e.json", "not json"),
+            ("f.json", r#"{"controller":3}"#),
+            ("g.json", r#"{"controller":"unterminated"#),
+            ("h.json", r#"{"trial":0}"#),
+        ] {
+            assert_eq!(shard_controller(&file_with(&dir, name, text)), None, "{name}");
+        }
+        assert_eq!(shard_controller(&dir.path().join("missing.json")), None);
+    }
 }
