@@ -45,10 +45,51 @@ pub struct Finding {
     pub paper: String,
     /// What we measured.
     pub ours: String,
-    /// Whether our measurement reproduces the claim (`None` when a controller is missing,
-    /// the statistic the claim needs is undefined for these data, or the data cannot decide
-    /// it: a Table I metric no step defines, early and late episodes that overlap).
-    pub reproduced: Option<bool>,
+    /// Whether our measurement reproduces the claim, or why it is not decided.
+    pub verdict: Verdict,
+}
+
+/// Whether a [`Finding`] is reproduced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// The measurement reproduces the claim.
+    Reproduced,
+    /// The measurement contradicts the claim.
+    NotReproduced,
+    /// The statistic the claim needs is undefined for these data ([`Stats::undefined`]).
+    Undefined,
+    /// The data cannot decide the claim: a Table I metric no step defines, early and late
+    /// episodes that overlap.
+    Undecided,
+    /// A controller the claim is about did not run.
+    NotRun,
+}
+
+impl Verdict {
+    /// The verdict of a claim that was decided: `holds` or not.
+    fn of(holds: bool) -> Self {
+        if holds {
+            Self::Reproduced
+        } else {
+            Self::NotReproduced
+        }
+    }
+
+    /// Whether the claim was decided (reproduced or not).
+    pub fn is_decided(self) -> bool {
+        matches!(self, Self::Reproduced | Self::NotReproduced)
+    }
+
+    /// The report's "reproduced" column.
+    fn text(self) -> &'static str {
+        match self {
+            Self::Reproduced => "yes",
+            Self::NotReproduced => "**no**",
+            Self::Undefined => "— (undefined)",
+            Self::Undecided => "— (undecided)",
+            Self::NotRun => "— (not run)",
+        }
+    }
 }
 
 /// The post-hoc or ablation test between `a` and `b` (either order), with the sign of the
@@ -141,12 +182,13 @@ const ALPHA_STRICT: f64 = 0.001;
 pub fn findings(summary: &Summary, stats: &Stats) -> Vec<Finding> {
     let mut out = Vec::new();
     let c = |n: &str| summary.controllers.get(n);
-    // What a claim on a pair says when there is no test of it: undefined, or not run.
+    // What a claim on a pair says, and its verdict, when there is no test of it: undefined,
+    // or not run.
     let missing = |a: &str, b: &str| {
         if stats.pair_undefined(a, b) {
-            UNDEFINED
+            (UNDEFINED, Verdict::Undefined)
         } else {
-            "—"
+            ("—", Verdict::NotRun)
         }
     };
     let pair = |a: &str, b: &str| pair(stats, a, b);
@@ -161,8 +203,8 @@ pub fn findings(summary: &Summary, stats: &Stats) -> Vec<Finding> {
         Finding {
             claim: format!("{a} ≈ {b}"),
             paper: "p > 0.05".into(),
-            ours: ours.as_ref().map_or(missing(a, b).into(), |o| o.0.clone()),
-            reproduced: ours.map(|o| o.1),
+            ours: ours.as_ref().map_or(missing(a, b).0.into(), |o| o.0.clone()),
+            verdict: ours.map_or(missing(a, b).1, |o| Verdict::of(o.1)),
         }
     };
     let above = |a: &str, b: &str| {
@@ -175,8 +217,8 @@ pub fn findings(summary: &Summary, stats: &Stats) -> Vec<Finding> {
         Finding {
             claim: format!("{a} > {b}"),
             paper: "p < 0.001".into(),
-            ours: ours.as_ref().map_or(missing(a, b).into(), |o| o.0.clone()),
-            reproduced: ours.map(|o| o.1),
+            ours: ours.as_ref().map_or(missing(a, b).0.into(), |o| o.0.clone()),
+            verdict: ours.map_or(missing(a, b).1, |o| Verdict::of(o.1)),
         }
     };
     out.push(same("stackelberg", "bait-trust"));
@@ -198,7 +240,7 @@ pub fn findings(summary: &Summary, stats: &Stats) -> Vec<Finding> {
         claim: "no collision".into(),
         paper: "—".into(),
         ours: format!("{collisions} in all controllers' episodes"),
-        reproduced: Some(collisions == 0),
+        verdict: Verdict::of(collisions == 0),
     });
     // Magnitudes.
     let gap = c("bait-trust")
@@ -208,7 +250,7 @@ pub fn findings(summary: &Summary, stats: &Stats) -> Vec<Finding> {
         claim: "bait-trust − bait-infl ≥ 300".into(),
         paper: format!("{:.0}", paper::LANE_PROGRESS[0].1 - paper::LANE_PROGRESS[1].1),
         ours: gap.map_or("—".into(), |g| format!("{g:.0}")),
-        reproduced: gap.map(|g| g >= 300.0),
+        verdict: gap.map_or(Verdict::NotRun, |g| Verdict::of(g >= 300.0)),
     });
     out.push(Finding {
         claim: "RM-ANOVA F ≥ 100".into(),
@@ -217,7 +259,10 @@ pub fn findings(summary: &Summary, stats: &Stats) -> Vec<Finding> {
             .rm_anova
             .as_ref()
             .map_or(UNDEFINED.into(), |a| format!("{:.2}", a.f)),
-        reproduced: stats.rm_anova.as_ref().map(|a| a.f >= 100.0),
+        verdict: stats
+            .rm_anova
+            .as_ref()
+            .map_or(Verdict::Undefined, |a| Verdict::of(a.f >= 100.0)),
     });
     // Mechanism: the static policies are read as yielding and exploited, the influencing
     // ones keep the merge. Each is about the late episodes against the early ones, so the
@@ -236,7 +281,11 @@ pub fn findings(summary: &Summary, stats: &Stats) -> Vec<Finding> {
     let mechanism = |claim: String, paper: &str, measured: Option<(String, bool)>| Finding {
         claim,
         paper: paper.into(),
-        reproduced: measured.as_ref().filter(|_| overlap.is_none()).map(|m| m.1),
+        verdict: match (&measured, &overlap) {
+            (None, _) => Verdict::NotRun,
+            (Some(_), Some(_)) => Verdict::Undecided,
+            (Some((_, holds)), None) => Verdict::of(*holds),
+        },
         ours: match (measured, &overlap) {
             (None, _) => "—".into(),
             (Some(_), Some(why)) => why.clone(),
@@ -295,7 +344,11 @@ pub fn findings(summary: &Summary, stats: &Stats) -> Vec<Finding> {
                     Some(None) => format!("{UNDECIDED}: no step has a value (n = 0)"),
                     Some(Some(v)) => format!("{v:.3}"),
                 },
-                reproduced: v.flatten().map(ok),
+                verdict: match v {
+                    None => Verdict::NotRun,
+                    Some(None) => Verdict::Undecided,
+                    Some(Some(v)) => Verdict::of(ok(v)),
+                },
             });
         }
     }
@@ -374,7 +427,7 @@ pub fn render_report(
     );
 
     let found = findings(summary, stats);
-    let n_ok = found.iter().filter(|f| f.reproduced == Some(true)).count();
+    let n_ok = found.iter().filter(|f| f.verdict == Verdict::Reproduced).count();
     let _ = writeln!(
         s,
         "## Findings of paper §V: {n_ok} of {} reproduced\n",
@@ -383,14 +436,14 @@ pub fn render_report(
     let _ = writeln!(s, "| finding | paper | ours | reproduced |");
     let _ = writeln!(s, "|---|---|---|---|");
     for f in &found {
-        let verdict = match f.reproduced {
-            Some(true) => "yes",
-            Some(false) => "**no**",
-            None if f.ours == UNDEFINED => "— (undefined)",
-            None if f.ours.starts_with(UNDECIDED) => "— (undecided)",
-            None => "— (not run)",
-        };
-        let _ = writeln!(s, "| {} | {} | {} | {verdict} |", f.claim, f.paper, f.ours);
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} |",
+            f.claim,
+            f.paper,
+            f.ours,
+            f.verdict.text()
+        );
     }
     let _ = writeln!(s);
 
@@ -657,7 +710,10 @@ mod tests {
         let paperlike = PAPERLIKE;
         let summary = |means: &[(&str, f64)]| summary_of(means, 20);
         let found = findings(&summary(&paperlike), &stats(&paperlike));
-        let failed: Vec<_> = found.iter().filter(|f| f.reproduced != Some(true)).collect();
+        let failed: Vec<_> = found
+            .iter()
+            .filter(|f| f.verdict != Verdict::Reproduced)
+            .collect();
         assert!(failed.is_empty(), "{failed:#?}");
         assert!(found.iter().any(|f| f.claim == "stackelberg ≈ bait-trust"));
 
@@ -667,7 +723,7 @@ mod tests {
         let found = findings(&summary(&flat), &stats(&flat));
         let failed: Vec<&str> = found
             .iter()
-            .filter(|f| f.reproduced != Some(true))
+            .filter(|f| f.verdict != Verdict::Reproduced)
             .map(|f| f.claim.as_str())
             .collect();
         assert_eq!(failed, ["stackelberg > bait-adapt", "bait-trust > bait-adapt"]);
@@ -688,7 +744,7 @@ mod tests {
         let found = findings(&summary(&paperlike), &some_undefined);
         let undecided: Vec<(&str, &str)> = found
             .iter()
-            .filter(|f| f.reproduced.is_none())
+            .filter(|f| f.verdict == Verdict::Undefined)
             .map(|f| (f.claim.as_str(), f.ours.as_str()))
             .collect();
         assert_eq!(
@@ -700,8 +756,49 @@ mod tests {
         );
         assert!(found
             .iter()
-            .filter(|f| f.reproduced.is_some())
-            .all(|f| f.reproduced == Some(true)));
+            .filter(|f| f.verdict.is_decided())
+            .all(|f| f.verdict == Verdict::Reproduced));
+    }
+
+    #[test]
+    fn a_claim_on_a_controller_that_did_not_run_is_marked_not_run() {
+        // A run without bait-adapt: each claim on it is neither reproduced nor failed.
+        let ran: Vec<(&str, f64)> = PAPERLIKE
+            .iter()
+            .copied()
+            .filter(|(n, _)| *n != "bait-adapt")
+            .collect();
+        let summary = summary_of(&ran, 20);
+        let mut stats = stats(&ran);
+        stats
+            .posthoc
+            .retain(|t| t.a != "bait-adapt" && t.b != "bait-adapt");
+        let found = findings(&summary, &stats);
+        let not_run: Vec<&str> = found
+            .iter()
+            .filter(|f| f.verdict == Verdict::NotRun)
+            .map(|f| f.claim.as_str())
+            .collect();
+        assert_eq!(
+            not_run,
+            [
+                "stackelberg > bait-adapt",
+                "bait-trust > bait-adapt",
+                "bait-adapt > bait-infl",
+                "bait-adapt > belief-entropy-stackelberg",
+                "bait-adapt: φ MSE ≤ 0.06",
+                "bait-adapt: z cos ≥ 0.93",
+                "bait-adapt: H-ADE ≤ 0.7",
+            ]
+        );
+        assert!(found
+            .iter()
+            .all(|f| f.verdict == Verdict::Reproduced || f.verdict == Verdict::NotRun));
+        let report = report_of(&summary, &stats);
+        assert!(
+            report.contains("| stackelberg > bait-adapt | p < 0.001 | — | — (not run) |"),
+            "{report}"
+        );
     }
 
     #[test]
@@ -715,12 +812,14 @@ mod tests {
         let found = findings(&summary, &stats);
         let undecided: Vec<(&str, &str)> = found
             .iter()
-            .filter(|f| f.reproduced != Some(true))
+            .filter(|f| f.verdict != Verdict::Reproduced)
             .map(|f| (f.claim.as_str(), f.ours.as_str()))
             .collect();
         let why = "undecided: no step has a value (n = 0)";
         assert_eq!(undecided, [("bait-trust: H-ADE ≤ 0.7", why)]);
-        assert!(found.iter().all(|f| f.reproduced.is_some() || f.ours == why));
+        assert!(found
+            .iter()
+            .all(|f| f.verdict.is_decided() || (f.verdict, f.ours.as_str()) == (Verdict::Undecided, why)));
         let report = report_of(&summary, &stats);
         assert!(
             report.contains(&format!(
@@ -769,7 +868,10 @@ mod tests {
                 "belief-entropy-stackelberg: influence holds (merge success in episodes 16–20 ≥ 0.6)",
             ]
         );
-        assert!(found.iter().all(|f| f.reproduced == Some(true)), "{found:#?}");
+        assert!(
+            found.iter().all(|f| f.verdict == Verdict::Reproduced),
+            "{found:#?}"
+        );
         assert_eq!(
             header(20),
             "| controller | ours: mean ± SE | paper | merge success | collisions | progress eps 1–5 | eps 16–20 | merge eps 1–5 → 16–20 | φ^GT at episode end, 1–5 → 16–20 |"
@@ -778,7 +880,10 @@ mod tests {
         for (episodes, late) in [(10, "6–10"), (12, "8–12")] {
             let found = windowed(episodes);
             assert_eq!(found.len(), 6);
-            assert!(found.iter().all(|f| f.reproduced == Some(true)), "{found:#?}");
+            assert!(
+                found.iter().all(|f| f.verdict == Verdict::Reproduced),
+                "{found:#?}"
+            );
             assert!(found[1].claim.ends_with(&format!("from episodes 1–5 to {late}")));
             assert!(header(episodes).contains(&format!("merge eps 1–5 → {late}")));
         }
@@ -789,7 +894,11 @@ mod tests {
             assert_eq!(found.len(), 6);
             let why = format!("undecided: episodes {early} and {late} overlap (10 episodes needed)");
             for f in &found {
-                assert_eq!((f.reproduced, f.ours.as_str()), (None, why.as_str()), "{f:#?}");
+                assert_eq!(
+                    (f.verdict, f.ours.as_str()),
+                    (Verdict::Undecided, why.as_str()),
+                    "{f:#?}"
+                );
             }
             assert_eq!(
                 found[1].claim,
