@@ -2,11 +2,14 @@
 //!
 //! Files are written to a temporary `NAME.<pid>-<n>.tmp` and renamed into place, so a killed run never leaves a
 //! half-written result behind. Floating-point fields use Rust's shortest round-trip
-//! formatting, so the same run gives byte-identical files.
+//! formatting, so the same run gives byte-identical files. Every CSV file has its header
+//! line, also when it has no rows ([`to_csv`]): an empty table is a header alone, never an
+//! empty file.
 
 use bait::human::simulated::Overlay;
 use bait::human::GroundTruth;
 use bait::session::{EpisodeSummary, StepReport};
+use serde::de::{self, Deserializer, Visitor};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::Path;
@@ -281,14 +284,62 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     Ok(())
 }
 
-/// Serialises rows to CSV text with a header line.
-pub fn to_csv<T: Serialize>(rows: &[T], path_for_errors: &Path) -> Result<Vec<u8>, WriteError> {
+/// The field names of a struct that derives `Deserialize`, in declaration order: the header
+/// line the csv crate writes for its derived `Serialize` with a first row (and only then).
+/// serde's derived `Deserialize` asks for a struct by its field names
+/// (`deserialize_struct`); they are read off that call and nothing is deserialised. Empty for
+/// a type that does not deserialise as a struct.
+fn field_names<'de, T: Deserialize<'de>>() -> &'static [&'static str] {
+    struct Fields<'f>(&'f mut &'static [&'static str]);
+    impl<'de> Deserializer<'de> for Fields<'_> {
+        type Error = de::value::Error;
+        fn deserialize_any<V: Visitor<'de>>(self, _: V) -> Result<V::Value, Self::Error> {
+            Err(de::Error::custom("not a struct"))
+        }
+        fn deserialize_struct<V: Visitor<'de>>(
+            self,
+            _: &'static str,
+            fields: &'static [&'static str],
+            _: V,
+        ) -> Result<V::Value, Self::Error> {
+            *self.0 = fields;
+            Err(de::Error::custom("only the field names are read"))
+        }
+        serde::forward_to_deserialize_any! {
+            bool i8 i16 i32 i64 i128 u8 u16 u32 u64 u128 f32 f64 char str string bytes byte_buf
+            option unit unit_struct newtype_struct seq tuple tuple_struct map enum identifier
+            ignored_any
+        }
+    }
+    let mut fields: &'static [&'static str] = &[];
+    // The call fails once it has the names: there is nothing to deserialise.
+    let _ = T::deserialize(Fields(&mut fields));
+    fields
+}
+
+/// Serialises rows to CSV text with a header line, also when there are no rows.
+///
+/// The csv crate writes the header with the first row; with no rows the header is written
+/// from the field names of `T` (its derived `Deserialize` lists them), the same line. Rows
+/// are written by the csv crate alone. A row type without field names (not a struct) gets no
+/// header line, as it gets none with rows.
+pub fn to_csv<'de, T: Serialize + Deserialize<'de>>(
+    rows: &[T],
+    path_for_errors: &Path,
+) -> Result<Vec<u8>, WriteError> {
+    let csv_err = |source| WriteError::Csv {
+        path: path_for_errors.display().to_string(),
+        source,
+    };
     let mut w = csv::Writer::from_writer(Vec::new());
+    if rows.is_empty() {
+        let fields = field_names::<T>();
+        if !fields.is_empty() {
+            w.write_record(fields).map_err(csv_err)?;
+        }
+    }
     for r in rows {
-        w.serialize(r).map_err(|source| WriteError::Csv {
-            path: path_for_errors.display().to_string(),
-            source,
-        })?;
+        w.serialize(r).map_err(csv_err)?;
     }
     w.into_inner().map_err(|e| WriteError::Io {
         path: path_for_errors.display().to_string(),
@@ -296,8 +347,9 @@ pub fn to_csv<T: Serialize>(rows: &[T], path_for_errors: &Path) -> Result<Vec<u8
     })
 }
 
-/// Writes rows as a CSV file atomically.
-pub fn write_csv<T: Serialize>(path: &Path, rows: &[T]) -> Result<(), WriteError> {
+/// Writes rows as a CSV file atomically, with its header line also when there are no rows
+/// ([`to_csv`]).
+pub fn write_csv<'de, T: Serialize + Deserialize<'de>>(path: &Path, rows: &[T]) -> Result<(), WriteError> {
     let bytes = to_csv(rows, path)?;
     write_atomic(path, &bytes)
 }
@@ -371,5 +423,92 @@ mod tests {
             .map(|e| e.unwrap().file_name())
             .collect();
         assert_eq!(names, ["x.csv"], "only the file itself is left");
+    }
+
+    /// Asserts that `T`'s table without rows is the header line alone, the very line the csv
+    /// crate writes before `row`, and that the table of `row` is the csv crate's own output.
+    fn assert_headed_without_rows<T: Serialize + for<'de> Deserialize<'de>>(row: T) {
+        let path = Path::new("x.csv");
+        let one = to_csv(std::slice::from_ref(&row), path).unwrap();
+        let mut plain = csv::Writer::from_writer(Vec::new());
+        plain.serialize(&row).unwrap();
+        assert_eq!(one, plain.into_inner().unwrap(), "rows are the csv crate's bytes");
+        let first_line = one.split_inclusive(|&b| b == b'\n').next().unwrap();
+        let none = to_csv::<T>(&[], path).unwrap();
+        assert_eq!(
+            String::from_utf8_lossy(&none),
+            String::from_utf8_lossy(first_line),
+            "the header of no rows"
+        );
+    }
+
+    #[test]
+    fn a_table_without_rows_is_its_header_line() {
+        assert_headed_without_rows(StepRecord {
+            controller: "bait-adapt".into(),
+            trial: 1,
+            episode: 2,
+            step: 3,
+            robot_x: 0.5,
+            robot_y: -1.25,
+            robot_theta: 0.1,
+            robot_v: 2.0,
+            human_x: 3.0,
+            human_y: 1.5,
+            human_theta: -0.1,
+            human_v: 1.0,
+            robot_steer: 0.0,
+            robot_accel: 0.5,
+            human_action: 7,
+            human_steer: 0.05,
+            human_accel: -0.5,
+            phi_gt: Some(0.7),
+            z_gt_progress: None,
+            z_gt_safety: Some(0.3),
+            overlay: "none".into(),
+            b_y: 0.9,
+            i_int: 1,
+            phi_hat: 0.6,
+            z_hat_progress: 0.4,
+            z_hat_safety: 0.8,
+            ade_1: Some(0.2),
+            ade_h: None,
+            fde_h: None,
+            beta: Some(0.5),
+            costs: "progress=1;safety=2".into(),
+            gated_fraction: Some(0.25),
+        });
+        assert_headed_without_rows(EpisodeRecord {
+            controller: "keep-lane".into(),
+            trial: 0,
+            episode: 4,
+            lane_progress: 12.5,
+            merged: true,
+            collision: false,
+            min_distance: 3.25,
+            phi_gt_end: None,
+            phi_hat_end: 0.5,
+            beta: None,
+            offroad_steps: 0,
+            steps: 75,
+        });
+        assert_headed_without_rows(StepTiming {
+            filter_ms: 0.5,
+            plan_ms: 12.0,
+        });
+        // Read back, a header alone is a table of no rows.
+        let tmp = tempfile::Builder::new()
+            .prefix("bait-records-")
+            .tempdir()
+            .unwrap();
+        let path = tmp.path().join("episodes.csv");
+        write_csv::<EpisodeRecord>(&path, &[]).unwrap();
+        assert!(std::fs::read_to_string(&path)
+            .unwrap()
+            .starts_with("controller,trial,episode,lane_progress,"));
+        assert_eq!(read_csv::<EpisodeRecord>(&path).unwrap(), []);
+        // A row type without field names has no header to write, with or without rows.
+        assert_eq!(to_csv::<(u8, u8)>(&[], &path).unwrap(), b"");
+        assert_eq!(to_csv(&[(1u8, 2u8)], &path).unwrap(), b"1,2\n");
     }
 }

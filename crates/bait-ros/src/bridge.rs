@@ -21,7 +21,8 @@
 //!
 //! Every safety event goes to `safety.csv` (time, episode, step, event, detail). With an output
 //! folder the files are rewritten (atomically) after every step, so a killed node loses at
-//! most the step in flight.
+//! most the step in flight; each CSV file has its header line from the start, also while it
+//! has no rows (a node that has seen no traffic yet).
 
 use crate::config::RosConfig;
 use crate::input::{Health, OdomInput, Rejection};
@@ -33,7 +34,7 @@ use bait::sim::{Control, JointState, World};
 use bait::Config;
 use bait_lab::records::{write_atomic, write_csv, EpisodeRecord, StepRecord, WriteError};
 use bait_lab::runner::{build_controller, EpisodeContext, PredictionObserver, StepContext, TrialObserver};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -83,8 +84,8 @@ impl Command {
     }
 }
 
-/// One line of `safety.csv`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// One line of `safety.csv` (its field names also give the header of a log without events).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SafetyEvent {
     /// Seconds since the node started.
     pub t: f64,
@@ -776,30 +777,41 @@ mod tests {
         assert_eq!(b.steps[1].robot_accel, plan[1].accel);
     }
 
-    #[test]
-    fn an_episode_ends_on_its_step_count_and_writes_the_records() {
-        let (mut b, cfg, model) = bridge(1.0);
-        let tmp = tempfile::Builder::new()
-            .prefix("bait-ros-bridge-")
-            .tempdir()
-            .unwrap();
-        // A folder that does not exist yet: the bridge makes it.
-        let dir = tmp.path().join("records");
-        b.out = Some(dir.clone());
+    /// Plays one episode to its end with the robot's own commands and a still human car:
+    /// (the command after it, ticks).
+    fn play_episode(b: &mut Bridge, cfg: &RosConfig, model: &Config) -> (Command, usize) {
         let world = World::new(&model.world);
         let mut s = world.reset();
         let mut t = Instant::now();
-        feed(&mut b, &cfg, &s, t);
+        feed(b, cfg, &s, t);
         b.request_start().unwrap();
         let mut command = b.tick(t);
         let mut ticks = 1;
         while let Command::Drive { control, .. } = command {
             s = world.propagate(&s, control, Control::default());
             t += Duration::from_secs(1);
-            feed(&mut b, &cfg, &s, t);
+            feed(b, cfg, &s, t);
             command = b.tick(t);
             ticks += 1;
         }
+        (command, ticks)
+    }
+
+    fn records_dir() -> tempfile::TempDir {
+        tempfile::Builder::new()
+            .prefix("bait-ros-bridge-")
+            .tempdir()
+            .unwrap()
+    }
+
+    #[test]
+    fn an_episode_ends_on_its_step_count_and_writes_the_records() {
+        let (mut b, cfg, model) = bridge(1.0);
+        let tmp = records_dir();
+        // A folder that does not exist yet: the bridge makes it.
+        let dir = tmp.path().join("records");
+        b.out = Some(dir.clone());
+        let (command, ticks) = play_episode(&mut b, &cfg, &model);
         assert_eq!(command, Command::Stop(StopReason::Idle));
         assert_eq!((ticks, b.stats.steps, b.stats.episodes), (5, 4, 1));
         let steps = std::fs::read_to_string(dir.join("steps.csv")).unwrap();
@@ -807,5 +819,33 @@ mod tests {
         assert!(steps.starts_with("controller,trial,episode,step,robot_x"));
         let episodes = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
         assert_eq!(episodes.lines().count(), 2);
+    }
+
+    #[test]
+    fn records_without_rows_are_their_header_lines() {
+        // Written as `bait ros run` starts: no odometry yet, so no step, episode or event.
+        let (mut b, cfg, model) = bridge(1.0);
+        let tmp = records_dir();
+        let empty = tmp.path().join("empty");
+        b.out = Some(empty.clone());
+        b.write_records().unwrap();
+        // The header lines are those written with rows.
+        let (mut played, _, _) = bridge(1.0);
+        let full = tmp.path().join("played");
+        played.out = Some(full.clone());
+        play_episode(&mut played, &cfg, &model);
+        assert!(!played.events.is_empty());
+        for file in ["steps.csv", "episodes.csv", "safety.csv"] {
+            let header = std::fs::read_to_string(empty.join(file)).unwrap();
+            let rows = std::fs::read_to_string(full.join(file)).unwrap();
+            assert!(rows.lines().count() > 1, "{file}: {rows}");
+            assert_eq!(header, format!("{}\n", rows.lines().next().unwrap()), "{file}");
+        }
+        assert_eq!(
+            std::fs::read_to_string(empty.join("safety.csv")).unwrap(),
+            "t,episode,step,event,detail\n"
+        );
+        let events: Vec<SafetyEvent> = bait_lab::records::read_csv(&full.join("safety.csv")).unwrap();
+        assert_eq!(events, played.events, "the safety log reads back");
     }
 }

@@ -506,7 +506,8 @@ pub fn convergence_path(labels: &Path) -> PathBuf {
     labels.with_file_name(format!("{stem}_convergence.csv"))
 }
 
-/// Writes `labels` (one row per step) and its convergence file, each atomically.
+/// Writes `labels` (one row per step) and its convergence file, each atomically and with its
+/// header line also when it has no rows.
 pub fn write_labels(path: &Path, labelling: &Labelling) -> Result<PathBuf, WriteError> {
     write_csv(path, &labelling.labels().cloned().collect::<Vec<_>>())?;
     let conv = convergence_path(path);
@@ -895,6 +896,48 @@ mod tests {
         assert!(
             inf.contains("episode 0 step 1: human_v inf is not a finite number"),
             "{inf}"
+        );
+    }
+
+    #[test]
+    fn labels_and_convergence_without_rows_are_their_header_lines() {
+        let tmp = tempfile::Builder::new().prefix("bait-labels-").tempdir().unwrap();
+        let written = |name: &str, labelling: &Labelling| {
+            let path = tmp.path().join(name);
+            let conv = write_labels(&path, labelling).unwrap();
+            (
+                std::fs::read_to_string(path).unwrap(),
+                std::fs::read_to_string(conv).unwrap(),
+            )
+        };
+        let mut labelled = reject("bait-trust", 3, "converged".into());
+        labelled.labels.push(LabelRecord {
+            condition: "bait-trust".into(),
+            trial: 3,
+            episode: 0,
+            step: 0,
+            phi_label: 0.75,
+            z_progress_label: 0.5,
+            z_safety_label: 0.25,
+        });
+        let (labels, conv) = written(
+            "one.csv",
+            &Labelling {
+                sequences: vec![labelled],
+            },
+        );
+        let (no_labels, no_conv) = written("none.csv", &Labelling { sequences: vec![] });
+        // The very header lines the csv crate writes before a first row.
+        let first = |t: &str| format!("{}\n", t.lines().next().unwrap());
+        assert_eq!(no_labels, first(&labels));
+        assert_eq!(no_conv, first(&conv));
+        assert!(
+            no_labels.starts_with("condition,trial,episode,step,phi_label,"),
+            "{no_labels}"
+        );
+        assert!(
+            no_conv.starts_with("condition,trial,steps,objective,"),
+            "{no_conv}"
         );
     }
 
