@@ -9,6 +9,11 @@
 //! server's physics is the model's own) with its latent state; at the end of each episode it
 //! reports its latent state. With the same seed a bot's records are those of `bait run`.
 //!
+//! Every bot is a new participant: it asks the server for a fresh id (`bot-N`, or
+//! `bot-<seed>-N` with `--seed`, N the smallest number not yet in the database), so a second
+//! `bait study bot` on the same database adds participants instead of finding the first
+//! ones done. A bot left unfinished is not taken up again by a later run.
+//!
 //! Likert answers, by a fixed rule on what the bot lived through in the block (m = share of
 //! episodes in which the robot merged in front of it, c = share ending in a collision,
 //! s = share of consecutive episodes with the same merge outcome), each rounded and kept in
@@ -28,7 +33,7 @@ use tokio_tungstenite::tungstenite::Message;
 /// What one bot did.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct BotOutcome {
-    /// Participant id.
+    /// Participant id the server gave it (empty when the server closed before `welcome`).
     pub participant: String,
     /// Participant number the server gave it.
     pub number: usize,
@@ -82,45 +87,55 @@ struct Block {
     collided: Vec<bool>,
 }
 
-/// Runs one bot to the end of the study (or until the server refuses or closes).
-pub async fn run_bot(url: &str, participant: &str, seed: Option<u64>) -> Result<BotOutcome, StudyError> {
-    let io = |e: tokio_tungstenite::tungstenite::Error| StudyError::Io(format!("bot {participant}: {e}"));
-    let (mut ws, _) = tokio_tungstenite::connect_async(ws_url(url)?).await.map_err(io)?;
+/// Runs one bot to the end of the study (or until the server refuses or closes), as a new
+/// participant whose id is `prefix` followed by the first number not yet in the database.
+pub async fn run_bot(url: &str, prefix: &str, seed: Option<u64>) -> Result<BotOutcome, StudyError> {
+    // Who errors name: the new participant, then its id once the server gave it.
+    let mut who = format!("a new bot ({prefix}…)");
+    let io = |who: &str, e: tokio_tungstenite::tungstenite::Error| StudyError::Io(format!("{who}: {e}"));
+    let (mut ws, _) = tokio_tungstenite::connect_async(ws_url(url)?)
+        .await
+        .map_err(|e| io(&who, e))?;
     let send = |m: &ClientMsg| Message::Text(serde_json::to_string(m).unwrap_or_default().into());
     ws.send(send(&ClientMsg::Hello {
-        participant: participant.to_string(),
+        participant: prefix.to_string(),
         bot: true,
         user_agent: Some("bait study bot".into()),
+        fresh: true,
     }))
     .await
-    .map_err(io)?;
-    let mut out = BotOutcome {
-        participant: participant.to_string(),
-        ..BotOutcome::default()
-    };
+    .map_err(|e| io(&who, e))?;
+    let mut out = BotOutcome::default();
     // Set by `welcome`.
     let mut scene: Option<(Config, World, FeatureModel, Vec<ControllerKind>)> = None;
     let mut block: Option<(usize, Block)> = None;
     let mut prev = JointState::default();
     while let Some(frame) = ws.next().await {
-        let text = match frame.map_err(io)? {
+        let text = match frame.map_err(|e| io(&who, e))? {
             Message::Text(t) => t,
             Message::Close(_) => break,
             _ => continue,
         };
         let msg: ServerMsg = serde_json::from_str(text.as_str())
-            .map_err(|e| StudyError::Io(format!("bot {participant}: bad server message: {e}")))?;
+            .map_err(|e| StudyError::Io(format!("{who}: bad server message: {e}")))?;
         let reply = match msg {
             ServerMsg::NeedDemographics => Some(ClientMsg::Demographics {
                 gender: "simulated".into(),
                 age: 30.0,
                 av_experience: "no".into(),
             }),
-            ServerMsg::Welcome { number, bot, .. } => {
+            ServerMsg::Welcome {
+                participant,
+                number,
+                bot,
+                ..
+            } => {
+                who = format!("bot {participant}");
+                out.participant = participant;
                 let info = bot
-                    .ok_or_else(|| StudyError::Io("the server did not treat this client as a bot".into()))?;
+                    .ok_or_else(|| StudyError::Io(format!("{who}: the server did not treat it as a bot")))?;
                 let mut cfg = Config::from_toml_str(&info.config)
-                    .map_err(|e| StudyError::Io(format!("bot {participant}: server configuration: {e}")))?;
+                    .map_err(|e| StudyError::Io(format!("{who}: server configuration: {e}")))?;
                 if let Some(s) = seed {
                     cfg.experiment.seed = s;
                 }
@@ -130,10 +145,7 @@ pub async fn run_bot(url: &str, participant: &str, seed: Option<u64>) -> Result<
                     .map(|n| ControllerKind::from_name(n))
                     .collect::<Option<Vec<_>>>()
                     .ok_or_else(|| {
-                        StudyError::Io(format!(
-                            "bot {participant}: unknown controller in {:?}",
-                            info.controllers
-                        ))
+                        StudyError::Io(format!("{who}: unknown controller in {:?}", info.controllers))
                     })?;
                 let world = World::new(&cfg.world);
                 let features = FeatureModel::new(&world, &cfg.human);
@@ -147,9 +159,9 @@ pub async fn run_bot(url: &str, participant: &str, seed: Option<u64>) -> Result<
                     return Err(StudyError::Io("episode before welcome".into()));
                 };
                 if block.as_ref().is_none_or(|(current, _)| *current != b) {
-                    let kind = *kinds.get(b).ok_or_else(|| {
-                        StudyError::Io(format!("bot {participant}: block {b} is not in the plan"))
-                    })?;
+                    let kind = *kinds
+                        .get(b)
+                        .ok_or_else(|| StudyError::Io(format!("{who}: block {b} is not in the plan")))?;
                     block = Some((
                         b,
                         Block {
@@ -217,7 +229,7 @@ pub async fn run_bot(url: &str, participant: &str, seed: Option<u64>) -> Result<
                     discomfort: discomfort.into(),
                     trust: trust.into(),
                     anticipation: anticipation.into(),
-                    comment: Some(format!("bot {participant}")),
+                    comment: Some(who.clone()),
                 })
             }
             ServerMsg::Done => {
@@ -226,7 +238,7 @@ pub async fn run_bot(url: &str, participant: &str, seed: Option<u64>) -> Result<
                 break;
             }
             ServerMsg::Refused { message } => {
-                return Err(StudyError::Io(format!("bot {participant}: refused: {message}")));
+                return Err(StudyError::Io(format!("{who}: refused: {message}")));
             }
             ServerMsg::Error { message } => {
                 out.errors.push(message);
@@ -234,28 +246,30 @@ pub async fn run_bot(url: &str, participant: &str, seed: Option<u64>) -> Result<
             }
         };
         if let Some(r) = reply {
-            ws.send(send(&r)).await.map_err(io)?;
+            ws.send(send(&r)).await.map_err(|e| io(&who, e))?;
         }
     }
     Ok(out)
 }
 
-/// Runs `n` bots at once (ids `bot-<seed>-<i>`, or `bot-<i>` without a seed) and returns
-/// what each did.
+/// Runs `n` bots at once, each a new participant (ids `bot-<i>`, or `bot-<seed>-<i>` with a
+/// seed, `i` the first numbers not yet in the database: a second run adds participants), and
+/// returns what each did, in the order the server registered them.
 pub async fn run_bots(url: &str, n: usize, seed: Option<u64>) -> Result<Vec<BotOutcome>, StudyError> {
+    let prefix = match seed {
+        Some(s) => format!("bot-{s}-"),
+        None => "bot-".to_string(),
+    };
     let mut tasks = Vec::with_capacity(n);
-    for i in 0..n {
-        let id = match seed {
-            Some(s) => format!("bot-{s}-{i}"),
-            None => format!("bot-{i}"),
-        };
-        let url = url.to_string();
-        tasks.push(tokio::spawn(async move { run_bot(&url, &id, seed).await }));
+    for _ in 0..n {
+        let (url, prefix) = (url.to_string(), prefix.clone());
+        tasks.push(tokio::spawn(async move { run_bot(&url, &prefix, seed).await }));
     }
     let mut out = Vec::with_capacity(n);
     for t in tasks {
         out.push(t.await.map_err(|e| StudyError::Io(format!("bot task: {e}")))??);
     }
+    out.sort_by_key(|b| b.number);
     Ok(out)
 }
 

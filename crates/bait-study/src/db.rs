@@ -17,9 +17,11 @@
 //! and has each of its columns ([`DbError::Schema`]), so that such a file is refused at
 //! start (a table dropped from it is not replaced by an empty one). Every row is read cell
 //! by cell, and a cell that does not hold what the study writes (the wrong type, NULL where
-//! a value is required, an integer out of range, a number that is not finite) is a
-//! [`DbError::Cell`] naming the table, the row's key and the column.
+//! a value is required, an integer out of range, a number that is not finite, a participant's
+//! order naming no controller or an unknown one) is a [`DbError::Cell`] naming the table, the
+//! row's key and the column. Every [`DbError`] names the file.
 
+use bait::control::ControllerKind;
 use bait::sim::{JointState, VehicleState};
 use bait_lab::records::{EpisodeRecord, StepRecord};
 use rusqlite::types::{FromSql, ValueRef};
@@ -59,8 +61,10 @@ pub enum DbError {
     /// A cell holds a value the study cannot have written (a file edited by hand): the
     /// wrong type, NULL where a value is required, an integer out of range, a number that
     /// is not finite.
-    #[error("study database: table `{table}`, row ({row}), column `{column}`: {message}")]
+    #[error("study database {path}: table `{table}`, row ({row}), column `{column}`: {message}")]
     Cell {
+        /// The file.
+        path: String,
         /// The table.
         table: &'static str,
         /// The row's key, `column value` pairs (e.g. `episode_id 3, step 7`).
@@ -71,15 +75,27 @@ pub enum DbError {
         message: String,
     },
     /// A statement failed.
-    #[error("study database: {0}")]
-    Sql(rusqlite::Error),
+    ///
+    /// The SQLite error is shown in the message and is not the [`source`] of this one:
+    /// rusqlite's own chain ends in the SQLite code (`Error code 11: database disk image is
+    /// malformed`), which for most codes repeats the message, so a report of the chain would
+    /// say it twice.
+    ///
+    /// [`source`]: std::error::Error::source
+    #[error("study database {path}: {error}")]
+    Sql {
+        /// The file.
+        path: String,
+        /// What SQLite said.
+        error: rusqlite::Error,
+    },
 }
 
-// Not `#[from]`: that would also make the SQLite error the source, and a report of the
-// error chain would then say the same thing twice.
-impl From<rusqlite::Error> for DbError {
-    fn from(e: rusqlite::Error) -> Self {
-        DbError::Sql(e)
+/// The [`DbError::Sql`] of a statement on the file at `path`.
+fn sql_error(path: &str) -> impl Fn(rusqlite::Error) -> DbError + '_ {
+    move |error| DbError::Sql {
+        path: path.to_string(),
+        error,
     }
 }
 
@@ -87,7 +103,7 @@ impl DbError {
     /// The failure was caused by the database file the user gave (exit code 2): it cannot
     /// be opened, belongs to another study, lacks the schema or holds a bad cell.
     pub fn is_input(&self) -> bool {
-        !matches!(self, DbError::Sql(_))
+        !matches!(self, DbError::Sql { .. })
     }
 }
 
@@ -290,27 +306,39 @@ fn show(v: ValueRef<'_>) -> String {
 struct CheckedRow<'a, 's> {
     row: &'a rusqlite::Row<'s>,
     table: &'static Table,
+    /// The database file.
+    path: &'a str,
 }
 
 impl CheckedRow<'_, '_> {
     /// The cell of column `idx`, checked.
     fn get<T: CellValue>(&self, idx: usize) -> Result<T, DbError> {
-        let value = self.row.get_ref(idx)?;
+        let value = self.row.get_ref(idx).map_err(sql_error(self.path))?;
         match T::column_result(value) {
             Ok(v) if v.is_valid() => Ok(v),
-            _ => {
-                let held = match value {
-                    ValueRef::Null => "is empty (NULL)".to_string(),
-                    ValueRef::Text(_) => format!("holds the text {}", show(value)),
-                    _ => format!("holds {}", show(value)),
-                };
-                Err(DbError::Cell {
-                    table: self.table.name,
-                    row: self.key(),
-                    column: self.statement().column_name(idx)?.to_string(),
-                    message: format!("{held} where {} is expected", T::EXPECTED),
-                })
-            }
+            _ => Err(self.bad_cell(idx, T::EXPECTED)),
+        }
+    }
+
+    /// The [`DbError::Cell`] of column `idx`, whose cell does not hold `expected` (in words,
+    /// `a finite real number`).
+    fn bad_cell(&self, idx: usize, expected: &str) -> DbError {
+        let sql = sql_error(self.path);
+        let (value, column) = match (self.row.get_ref(idx), self.statement().column_name(idx)) {
+            (Ok(value), Ok(column)) => (value, column),
+            (Err(e), _) | (_, Err(e)) => return sql(e),
+        };
+        let held = match value {
+            ValueRef::Null => "is empty (NULL)".to_string(),
+            ValueRef::Text(_) => format!("holds the text {}", show(value)),
+            _ => format!("holds {}", show(value)),
+        };
+        DbError::Cell {
+            path: self.path.to_string(),
+            table: self.table.name,
+            row: self.key(),
+            column: column.to_string(),
+            message: format!("{held} where {expected} is expected"),
         }
     }
 
@@ -427,6 +455,8 @@ pub struct StepExtras {
 #[derive(Debug)]
 pub struct StudyDb {
     conn: Connection,
+    /// The file, as errors name it.
+    path: String,
 }
 
 fn open_error(path: &Path, e: &rusqlite::Error) -> DbError {
@@ -486,7 +516,10 @@ impl StudyDb {
         conn.pragma_update(None, "foreign_keys", "ON").map_err(err)?;
         // The first write takes the exclusive lock: a locked or read-only file fails here.
         conn.execute_batch("BEGIN IMMEDIATE").map_err(err)?;
-        let db = Self { conn };
+        let db = Self {
+            conn,
+            path: path.display().to_string(),
+        };
         // Only a new or empty file is given the schema. `CREATE TABLE IF NOT EXISTS` would
         // put an empty table in the place of one dropped from a study's file, and the
         // study's data would be lost without a word; such a file is refused instead (the
@@ -520,7 +553,10 @@ impl StudyDb {
         .map_err(|e| open_error(path, &e))?;
         conn.busy_timeout(Duration::from_millis(500))
             .map_err(|e| open_error(path, &e))?;
-        let db = Self { conn };
+        let db = Self {
+            conn,
+            path: path.display().to_string(),
+        };
         // Also fails clearly when the file is not a database or a server holds it.
         db.check_schema(path)?;
         Ok(db)
@@ -531,7 +567,7 @@ impl StudyDb {
     /// at export.
     fn check_schema(&self, path: &Path) -> Result<(), DbError> {
         let mut missing = Vec::new();
-        for (table, expected) in schema_tables()? {
+        for (table, expected) in schema_tables().map_err(sql_error(&self.path))? {
             let found = table_columns(&self.conn, &table).map_err(|e| open_error(path, &e))?;
             if found.is_empty() {
                 missing.push(format!("there is no table `{table}`"));
@@ -569,11 +605,15 @@ impl StudyDb {
         params: impl Params,
         mut read: impl FnMut(&CheckedRow<'_, '_>) -> Result<T, DbError>,
     ) -> Result<Vec<T>, DbError> {
-        let mut st = self.conn.prepare(sql)?;
-        let mut rows = st.query(params)?;
+        let mut st = self.conn.prepare(sql).map_err(sql_error(&self.path))?;
+        let mut rows = st.query(params).map_err(sql_error(&self.path))?;
         let mut out = Vec::new();
-        while let Some(row) = rows.next()? {
-            out.push(read(&CheckedRow { row, table })?);
+        while let Some(row) = rows.next().map_err(sql_error(&self.path))? {
+            out.push(read(&CheckedRow {
+                row,
+                table,
+                path: &self.path,
+            })?);
         }
         Ok(out)
     }
@@ -582,10 +622,12 @@ impl StudyDb {
         for (key, value) in study {
             match self.meta(key)? {
                 None => {
-                    self.conn.execute(
-                        "INSERT INTO meta (key, value) VALUES (?1, ?2)",
-                        params![key, value],
-                    )?;
+                    self.conn
+                        .execute(
+                            "INSERT INTO meta (key, value) VALUES (?1, ?2)",
+                            params![key, value],
+                        )
+                        .map_err(sql_error(&self.path))?;
                 }
                 Some(s) if &s == value => {}
                 Some(s) => {
@@ -602,6 +644,11 @@ impl StudyDb {
             }
         }
         Ok(())
+    }
+
+    /// The file, as errors name it.
+    pub fn path(&self) -> &str {
+        &self.path
     }
 
     /// A value of the `meta` table.
@@ -621,6 +668,16 @@ impl StudyDb {
             participant_row,
         )?;
         Ok(found.into_iter().next())
+    }
+
+    /// The ids of the registered participants that begin with `prefix`.
+    pub fn participants_with_prefix(&self, prefix: &str) -> Result<Vec<String>, DbError> {
+        self.rows(
+            &PARTICIPANTS,
+            "SELECT participant FROM participants WHERE substr(participant, 1, length(?1)) = ?1",
+            [prefix],
+            |r| r.get(0),
+        )
     }
 
     /// Every participant, by number.
@@ -644,15 +701,17 @@ impl StudyDb {
         bot: bool,
         order: impl FnOnce(usize) -> Vec<String>,
     ) -> Result<Participant, DbError> {
-        let tx = self.conn.transaction()?;
-        let number: i64 = tx.query_row("SELECT count(*) FROM participants", [], |r| r.get(0))?;
+        let tx = self.conn.transaction().map_err(sql_error(&self.path))?;
+        let number: i64 = tx
+            .query_row("SELECT count(*) FROM participants", [], |r| r.get(0))
+            .map_err(sql_error(&self.path))?;
         let conditions = order(number as usize);
         tx.execute(
             "INSERT INTO participants (participant, number, gender, age, av_experience, conditions, bot, created_ms) \
              VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
             params![id, number, gender, age, av_experience, conditions.join(";"), bot, now_ms()],
-        )?;
-        tx.commit()?;
+        ).map_err(sql_error(&self.path))?;
+        tx.commit().map_err(sql_error(&self.path))?;
         Ok(Participant {
             participant: id.to_string(),
             number: number as usize,
@@ -672,11 +731,13 @@ impl StudyDb {
         block: usize,
         episode: usize,
     ) -> Result<i64, DbError> {
-        self.conn.execute(
-            "INSERT INTO sessions (participant, started_ms, user_agent, resumed_block, resumed_episode) \
+        self.conn
+            .execute(
+                "INSERT INTO sessions (participant, started_ms, user_agent, resumed_block, resumed_episode) \
              VALUES (?1, ?2, ?3, ?4, ?5)",
-            params![participant, now_ms(), user_agent, block, episode],
-        )?;
+                params![participant, now_ms(), user_agent, block, episode],
+            )
+            .map_err(sql_error(&self.path))?;
         Ok(self.conn.last_insert_rowid())
     }
 
@@ -691,7 +752,7 @@ impl StudyDb {
         self.conn.execute(
             "UPDATE sessions SET ended_ms = ?2, end_reason = ?3, invalid_inputs = ?4, bad_messages = ?5 WHERE id = ?1",
             params![id, now_ms(), reason, invalid_inputs, bad_messages],
-        )?;
+        ).map_err(sql_error(&self.path))?;
         Ok(())
     }
 
@@ -701,10 +762,10 @@ impl StudyDb {
         self.conn.execute(
             "UPDATE sessions SET end_reason = 'the server stopped without closing it' WHERE ended_ms IS NULL",
             [],
-        )?;
-        Ok(self
-            .conn
-            .execute("UPDATE episodes SET status = 'aborted' WHERE status = 'open'", [])?)
+        ).map_err(sql_error(&self.path))?;
+        self.conn
+            .execute("UPDATE episodes SET status = 'aborted' WHERE status = 'open'", [])
+            .map_err(sql_error(&self.path))
     }
 
     /// Opens an episode row; returns its id.
@@ -723,7 +784,7 @@ impl StudyDb {
             "INSERT INTO episodes (session_id, participant, block, label, status, started_ms, controller, trial, episode) \
              VALUES (?1, ?2, ?3, ?4, 'open', ?5, ?6, ?7, ?8)",
             params![session, participant, block, label, now_ms(), controller, trial, episode],
-        )?;
+        ).map_err(sql_error(&self.path))?;
         Ok(self.conn.last_insert_rowid())
     }
 
@@ -789,7 +850,7 @@ impl StudyDb {
                 x.filter_ms,
                 now_ms(),
             ],
-        )?;
+        ).map_err(sql_error(&self.path))?;
         Ok(())
     }
 
@@ -801,7 +862,7 @@ impl StudyDb {
         e: &EpisodeRecord,
         errors: &[(Option<f64>, Option<f64>, Option<f64>)],
     ) -> Result<(), DbError> {
-        let tx = self.conn.transaction()?;
+        let tx = self.conn.transaction().map_err(sql_error(&self.path))?;
         tx.execute(
             "UPDATE episodes SET status = 'finished', finished_ms = ?2, lane_progress = ?3, merged = ?4, \
              collision = ?5, min_distance = ?6, phi_gt_end = ?7, phi_hat_end = ?8, beta = ?9, \
@@ -819,34 +880,42 @@ impl StudyDb {
                 e.offroad_steps,
                 e.steps
             ],
-        )?;
+        )
+        .map_err(sql_error(&self.path))?;
         {
-            let mut st = tx.prepare(
-                "UPDATE steps SET ade_1 = ?3, ade_h = ?4, fde_h = ?5 WHERE episode_id = ?1 AND step = ?2",
-            )?;
+            let mut st = tx
+                .prepare(
+                    "UPDATE steps SET ade_1 = ?3, ade_h = ?4, fde_h = ?5 WHERE episode_id = ?1 AND step = ?2",
+                )
+                .map_err(sql_error(&self.path))?;
             for (t, (a1, ah, fh)) in errors.iter().enumerate() {
-                st.execute(params![episode_id, t, a1, ah, fh])?;
+                st.execute(params![episode_id, t, a1, ah, fh])
+                    .map_err(sql_error(&self.path))?;
             }
         }
-        tx.commit()?;
+        tx.commit().map_err(sql_error(&self.path))?;
         Ok(())
     }
 
     /// Sets φ^GT at the end of a finished episode (a bot reports it after the episode).
     pub fn set_episode_truth(&self, episode_id: i64, phi_gt_end: f64) -> Result<(), DbError> {
-        self.conn.execute(
-            "UPDATE episodes SET phi_gt_end = ?2 WHERE id = ?1",
-            params![episode_id, phi_gt_end],
-        )?;
+        self.conn
+            .execute(
+                "UPDATE episodes SET phi_gt_end = ?2 WHERE id = ?1",
+                params![episode_id, phi_gt_end],
+            )
+            .map_err(sql_error(&self.path))?;
         Ok(())
     }
 
     /// Marks an episode aborted (the client vanished).
     pub fn abort_episode(&self, episode_id: i64) -> Result<(), DbError> {
-        self.conn.execute(
-            "UPDATE episodes SET status = 'aborted', finished_ms = ?2 WHERE id = ?1 AND status = 'open'",
-            params![episode_id, now_ms()],
-        )?;
+        self.conn
+            .execute(
+                "UPDATE episodes SET status = 'aborted', finished_ms = ?2 WHERE id = ?1 AND status = 'open'",
+                params![episode_id, now_ms()],
+            )
+            .map_err(sql_error(&self.path))?;
         Ok(())
     }
 
@@ -899,7 +968,7 @@ impl StudyDb {
             "INSERT OR REPLACE INTO responses (participant, block, label, controller, comfort, discomfort, trust, \
              anticipation, comment, answered_ms) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
             params![r.participant, r.block, r.label, r.controller, c, d, t, a, r.comment, now_ms()],
-        )?;
+        ).map_err(sql_error(&self.path))?;
         Ok(())
     }
 
@@ -912,7 +981,8 @@ impl StudyDb {
                 params![participant, block],
                 |_| Ok(()),
             )
-            .optional()?
+            .optional()
+            .map_err(sql_error(&self.path))?
             .is_some())
     }
 
@@ -1030,7 +1100,9 @@ impl StudyDb {
 
     /// A single number from a query (for checks and reports).
     pub fn count(&self, sql: &str) -> Result<i64, DbError> {
-        Ok(self.conn.query_row(sql, [], |r| r.get(0))?)
+        self.conn
+            .query_row(sql, [], |r| r.get(0))
+            .map_err(sql_error(&self.path))
     }
 }
 
@@ -1038,18 +1110,23 @@ impl StudyDb {
 const PARTICIPANT_COLUMNS: &str = "participant, number, gender, age, av_experience, conditions, bot";
 
 fn participant_row(r: &CheckedRow<'_, '_>) -> Result<Participant, DbError> {
-    let conditions: String = r.get(5)?;
+    let conditions: Vec<String> = r
+        .get::<String>(5)?
+        .split(';')
+        .filter(|s| !s.is_empty())
+        .map(String::from)
+        .collect();
+    // The participant's order names the controllers the server runs.
+    if conditions.is_empty() || conditions.iter().any(|c| ControllerKind::from_name(c).is_none()) {
+        return Err(r.bad_cell(5, "a `;`-separated list of controller names"));
+    }
     Ok(Participant {
         participant: r.get(0)?,
         number: r.get(1)?,
         gender: r.get(2)?,
         age: r.get(3)?,
         av_experience: r.get(4)?,
-        conditions: conditions
-            .split(';')
-            .filter(|s| !s.is_empty())
-            .map(String::from)
-            .collect(),
+        conditions,
         bot: r.get(6)?,
     })
 }

@@ -140,7 +140,19 @@ fn label_of(position: usize) -> String {
 }
 
 fn valid_id(id: &str) -> bool {
-    !id.is_empty() && id.len() <= 64 && id.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+    !id.is_empty() && id.len() <= 64 && valid_id_chars(id)
+}
+
+fn valid_id_chars(id: &str) -> bool {
+    id.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+}
+
+/// The longest prefix of a fresh bot's id: with the 20 digits of the largest number, the id
+/// is a valid one of at most 64 characters.
+const MAX_PREFIX_CHARS: usize = 44;
+
+fn valid_prefix(prefix: &str) -> bool {
+    prefix.len() <= MAX_PREFIX_CHARS && valid_id_chars(prefix)
 }
 
 impl Driver<'_> {
@@ -205,12 +217,35 @@ impl Driver<'_> {
     }
 
     fn session(&mut self) {
-        let (id, bot, user_agent) = match self.expect(|d, m| match m {
+        let (id, bot, user_agent, fresh) = match self.expect(|d, m| match m {
+            ClientMsg::Hello {
+                participant,
+                bot: true,
+                user_agent,
+                fresh: true,
+            } if valid_prefix(&participant) => {
+                Some((participant, true, user_agent.unwrap_or_default(), true))
+            }
+            ClientMsg::Hello {
+                fresh: true,
+                bot: true,
+                ..
+            } => {
+                d.error(format!(
+                    "a fresh bot's id prefix must be 0-{MAX_PREFIX_CHARS} letters, digits, '-', '_' or '.'"
+                ));
+                None
+            }
+            ClientMsg::Hello { fresh: true, .. } => {
+                d.error("only a bot (`bot: true`) may ask for a fresh participant id");
+                None
+            }
             ClientMsg::Hello {
                 participant,
                 bot,
                 user_agent,
-            } if valid_id(&participant) => Some((participant, bot, user_agent.unwrap_or_default())),
+                fresh: false,
+            } if valid_id(&participant) => Some((participant, bot, user_agent.unwrap_or_default(), false)),
             ClientMsg::Hello { .. } => {
                 d.error("the participant id must be 1-64 letters, digits, '-', '_' or '.'");
                 None
@@ -223,20 +258,33 @@ impl Driver<'_> {
             Ok(x) => x,
             Err(_) => return,
         };
-        if !self
+        let id = if fresh {
+            match self.fresh_id(&id) {
+                Ok(id) => id,
+                Err(e) => {
+                    eprintln!("study: a fresh bot ({id}…): {e}");
+                    self.send(&ServerMsg::Refused {
+                        message: format!("the server cannot read the study data ({e})"),
+                    });
+                    return;
+                }
+            }
+        } else if self
             .shared
             .active
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner)
             .insert(id.clone())
         {
+            id
+        } else {
             self.send(&ServerMsg::Refused {
                 message: format!(
                     "participant {id} is already connected in another tab or window: close it first, then reload this page"
                 ),
             });
             return;
-        }
+        };
         let _guard = ActiveGuard {
             shared: self.shared,
             id: id.clone(),
@@ -273,6 +321,29 @@ impl Driver<'_> {
                 eprintln!("study: participant {id}: closing the session row: {e}");
             }
         }
+    }
+
+    /// The id of a new participant: `prefix` and the smallest number that gives an id
+    /// neither registered nor connected, which it reserves (marks connected).
+    fn fresh_id(&self, prefix: &str) -> Result<String, DbError> {
+        let mut active = self
+            .shared
+            .active
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let mut taken: HashSet<String> = self
+            .shared
+            .db()
+            .participants_with_prefix(prefix)?
+            .into_iter()
+            .collect();
+        taken.extend(active.iter().filter(|id| id.starts_with(prefix)).cloned());
+        let free = |n: &u64| !taken.contains(&format!("{prefix}{n}"));
+        // When each of 0..k is taken, the k ids taken are those, and k is free.
+        let k = taken.len() as u64;
+        let id = format!("{prefix}{}", (0..k).find(free).unwrap_or(k));
+        active.insert(id.clone());
+        Ok(id)
     }
 
     fn register(&mut self, id: &str, bot: bool) -> Result<Participant, Stop> {
@@ -468,9 +539,13 @@ impl Driver<'_> {
                         p.participant
                     );
                 }
-                let r = session
-                    .step(*to, HumanInput::Grid(*action))
-                    .map_err(|e| Stop::Session(e.to_string()))?;
+                // The log is the database's: a step it cannot replay is a bad row there.
+                let r = session.step(*to, HumanInput::Grid(*action)).map_err(|e| {
+                    Stop::Session(format!(
+                        "study database {}: table `steps`, row (episode_id {eid}, step {t}) cannot be replayed: {e}",
+                        self.shared.db().path()
+                    ))
+                })?;
                 if let Some(d) = r.next {
                     control = d.control;
                 }

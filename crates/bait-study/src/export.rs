@@ -148,8 +148,10 @@ pub fn likert_rows(db: &StudyDb) -> Result<Vec<LikertRow>, StudyError> {
         for (v, (item, _)) in r.values.iter().zip(LIKERT_ITEMS) {
             likert_value(item, f64::from(*v)).map_err(|e| {
                 StudyError::Input(format!(
-                    "study database: table `responses`, row (participant {:?}, block {}): {e}",
-                    r.participant, r.block
+                    "study database {}: table `responses`, row (participant {:?}, block {}): {e}",
+                    db.path(),
+                    r.participant,
+                    r.block
                 ))
             })?;
         }

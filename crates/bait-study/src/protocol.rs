@@ -5,7 +5,7 @@
 //!
 //! | server → client | client → server |
 //! |---|---|
-//! | | `hello` {participant, bot?, user_agent?} |
+//! | | `hello` {participant, bot?, user_agent?, fresh?} |
 //! | `need_demographics` (a new participant) | `demographics` {gender, age, av_experience} |
 //! | `welcome` {number, resumed, world, plan, …} | |
 //! | `ready` {label, …} (a condition is about to begin) | `start` |
@@ -16,6 +16,10 @@
 //! | `break` {next_label} | `start` |
 //! | `done` | |
 //! | `refused` {message} (then the socket closes), `error` {message} | |
+//!
+//! A bot may say `fresh: true`: `participant` is then a prefix (`bot-`), and the server makes
+//! the participant a new one, the prefix followed by the smallest number that gives an id not
+//! yet in the database nor connected (`bot-0`, `bot-1`, …); `welcome` tells the id.
 //!
 //! Inputs are physical: steering δ (rad, positive to the left) and acceleration u (m/s²),
 //! with `t` the time (ms) since the client received the step's `step` message. Conditions are
@@ -110,6 +114,10 @@ pub enum ClientMsg {
         /// The browser's user agent, for the sessions table.
         #[serde(default)]
         user_agent: Option<String>,
+        /// A bot asking to be a new participant: `participant` is the prefix of its id, which
+        /// the server completes with the first number not yet taken.
+        #[serde(default)]
+        fresh: bool,
     },
     /// Demographics of a new participant.
     Demographics {

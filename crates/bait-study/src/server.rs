@@ -1,6 +1,7 @@
 //! The study server: the page (HTML and JavaScript embedded in the binary, no build step) at
-//! `/`, the websocket at `/ws`, one [`driver`](crate::driver) thread per connected client.
-//! It binds loopback unless told otherwise.
+//! `/`, the websocket at `/ws`, one [`driver`] thread per connected client.
+//! It binds loopback unless told otherwise; bound to every interface (`0.0.0.0` or `::`),
+//! its [`Server::url`] is the loopback one, which a browser on the same machine opens.
 
 use crate::db::StudyDb;
 use crate::driver::{self, Inbound, Outbound, Shared};
@@ -14,7 +15,7 @@ use axum::routing::get;
 use axum::Router;
 use futures_util::{SinkExt, StreamExt};
 use std::collections::HashSet;
-use std::net::SocketAddr;
+use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -96,9 +97,15 @@ impl Server {
         self.addr
     }
 
-    /// The page's URL.
+    /// The page's URL, as a browser on this machine opens it ([`page_url`]).
     pub fn url(&self) -> String {
-        format!("http://{}/", self.addr)
+        page_url(self.addr)
+    }
+
+    /// Whether the server listens on every interface (bound to `0.0.0.0` or `::`): other
+    /// machines reach it at this machine's address.
+    pub fn on_all_interfaces(&self) -> bool {
+        self.addr.ip().is_unspecified()
     }
 
     /// Stops accepting, ends every live session (their open episodes are marked aborted)
@@ -124,6 +131,18 @@ impl Server {
         self.stop().await;
         Ok(())
     }
+}
+
+/// The page's URL at `addr`, as a browser on this machine opens it: an unspecified address
+/// (`0.0.0.0`, `::`, every interface) is not one a browser can open, and the loopback address
+/// of its family stands for it.
+pub fn page_url(mut addr: SocketAddr) -> String {
+    match addr.ip() {
+        IpAddr::V4(ip) if ip.is_unspecified() => addr.set_ip(Ipv4Addr::LOCALHOST.into()),
+        IpAddr::V6(ip) if ip.is_unspecified() => addr.set_ip(Ipv6Addr::LOCALHOST.into()),
+        _ => {}
+    }
+    format!("http://{addr}/")
 }
 
 async fn ws_upgrade(ws: WebSocketUpgrade, State(shared): State<Arc<Shared>>) -> impl IntoResponse {
@@ -175,4 +194,19 @@ async fn client(socket: WebSocket, shared: Arc<Shared>) {
     }
     drop(in_tx);
     let _ = writer.await;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_interface_is_opened_at_loopback_and_any_other_address_as_it_is() {
+        let url = |a: &str| page_url(a.parse().unwrap());
+        assert_eq!(url("0.0.0.0:8080"), "http://127.0.0.1:8080/");
+        assert_eq!(url("[::]:8080"), "http://[::1]:8080/");
+        assert_eq!(url("127.0.0.1:8080"), "http://127.0.0.1:8080/");
+        assert_eq!(url("192.168.1.20:80"), "http://192.168.1.20:80/");
+        assert_eq!(url("[fe80::1]:8080"), "http://[fe80::1]:8080/");
+    }
 }

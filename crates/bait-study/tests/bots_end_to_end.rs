@@ -129,3 +129,45 @@ async fn bot_records_are_bait_runs_records_and_reach_the_export() {
         "{err}"
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn each_run_of_bots_adds_new_participants() {
+    let tmp = common::temp_dir("bots-again");
+    let db = tmp.path().join("study.sqlite");
+    let server = common::serve(&db, common::small_study("scripted-merge", 1, 3, 5)).await;
+    // A person took an id a bot would have had; it is left alone.
+    assert!(common::scripted_person(&server, "bot-1", None).await);
+    let ids = |bots: &[bait_study::bot::BotOutcome]| -> Vec<String> {
+        for b in bots {
+            // Practice and one episode of the condition: driven, not found done.
+            assert!(
+                b.done && b.errors.is_empty() && (b.episodes, b.steps) == (2, 6),
+                "{b:?}"
+            );
+        }
+        // The bots of a run register in any order.
+        let mut ids: Vec<String> = bots.iter().map(|b| b.participant.clone()).collect();
+        ids.sort();
+        ids
+    };
+    let first = run_bots(&server.url(), 2, None).await.unwrap();
+    assert_eq!(ids(&first), ["bot-0", "bot-2"]);
+    // The same run again: two more participants (it once found bot-0 and bot-1 done and ran
+    // nothing).
+    let second = run_bots(&server.url(), 2, None).await.unwrap();
+    assert_eq!(ids(&second), ["bot-3", "bot-4"]);
+    let numbers: Vec<usize> = first.iter().chain(&second).map(|b| b.number).collect();
+    assert_eq!(numbers, [1, 2, 3, 4], "in the order the server registered them");
+    let seeded = run_bots(&server.url(), 1, Some(7)).await.unwrap();
+    assert_eq!(ids(&seeded), ["bot-7-0"]);
+    server.stop().await;
+    let mut ids: Vec<String> = StudyDb::open_read_only(&db)
+        .unwrap()
+        .participants()
+        .unwrap()
+        .into_iter()
+        .map(|p| p.participant)
+        .collect();
+    ids.sort();
+    assert_eq!(ids, ["bot-0", "bot-1", "bot-2", "bot-3", "bot-4", "bot-7-0"]);
+}

@@ -1,9 +1,11 @@
 //! A study database edited by hand, or made by something else, is refused with an input
-//! error (exit code 2 on the command line) that names the table, the row and the column:
-//! a cell of the wrong type, NULL where a value is required, a number that is not finite
-//! (SQLite keeps an infinity in a REAL column), a missing table or column. `bait study
-//! serve` checks the schema at start, not when the first participant connects, and does
-//! not put an empty table in the place of one dropped from a study's file.
+//! error (exit code 2 on the command line) that names the file, the table, the row and the
+//! column: a cell of the wrong type, NULL where a value is required, a number that is not
+//! finite (SQLite keeps an infinity in a REAL column), a participant's order naming an unknown
+//! controller, a missing table or column. `bait study serve` checks the schema at start, not
+//! when the first participant connects, and does not put an empty table in the place of one
+//! dropped from a study's file; what it meets in the file while serving is reported naming
+//! the file too.
 
 mod common;
 
@@ -12,6 +14,7 @@ use bait::sim::{Control, JointState, VehicleState};
 use bait_lab::runner::run_trial;
 use bait_study::db::{Response, StepExtras, StudyDb};
 use bait_study::export::export;
+use bait_study::protocol::ServerMsg;
 use bait_study::server::Server;
 use bait_study::{Study, StudyError};
 use std::error::Error;
@@ -78,16 +81,20 @@ fn tampered(db: &Path, name: &str, sql: &str) -> PathBuf {
     copy
 }
 
-/// The export of a database edited by `sql`: it must fail with an input error, whose
-/// message is returned.
-fn export_error(db: &Path, name: &str, sql: &str) -> String {
+/// The export of a database edited by `sql` must fail with an input error whose message is
+/// `study database <the file>: <expected>`.
+fn assert_export_error(db: &Path, name: &str, sql: &str, expected: &str) {
     let copy = tampered(db, &format!("{name}.sqlite"), sql);
     let out = copy.with_file_name(format!("{name}-export"));
     let err = export(&copy, &out).unwrap_err();
     assert!(err.is_input(), "{name}: an input error (exit code 2): {err}");
     // What the command line prints is the error and its sources: nothing said twice.
     assert!(err.source().is_none(), "{name}: {err}: {:?}", err.source());
-    err.to_string()
+    assert_eq!(
+        err.to_string(),
+        format!("study database {}: {expected}", copy.display()),
+        "{name}"
+    );
 }
 
 #[test]
@@ -105,47 +112,65 @@ fn a_bad_cell_is_an_input_error_naming_the_table_the_row_and_the_column() {
         (
             "text-in-real",
             "UPDATE steps SET robot_x = 'fast' WHERE step = 1",
-            "study database: table `steps`, row (episode_id 1, step 1), column `robot_x`: \
+            "table `steps`, row (episode_id 1, step 1), column `robot_x`: \
              holds the text \"fast\" where a finite real number is expected",
         ),
         (
             "negative-index",
             "UPDATE episodes SET trial = -1",
-            "study database: table `episodes`, row (id 1), column `trial`: \
+            "table `episodes`, row (id 1), column `trial`: \
              holds -1 where a non-negative integer is expected",
         ),
         (
             "null-progress",
             "UPDATE episodes SET lane_progress = NULL",
-            "study database: table `episodes`, row (id 1), column `lane_progress`: \
+            "table `episodes`, row (id 1), column `lane_progress`: \
              is empty (NULL) where a finite real number is expected",
         ),
         (
             "blob-in-text",
             "UPDATE steps SET overlay = x'0102' WHERE step = 2",
-            "study database: table `steps`, row (episode_id 1, step 2), column `overlay`: \
+            "table `steps`, row (episode_id 1, step 2), column `overlay`: \
              holds a 2-byte blob where text is expected",
         ),
         (
             "text-age",
             "UPDATE participants SET age = 'thirty'",
-            "study database: table `participants`, row (participant \"P01\"), column `age`: \
+            "table `participants`, row (participant \"P01\"), column `age`: \
              holds the text \"thirty\" where an integer from 0 to 4294967295 is expected",
         ),
         (
             "text-rating",
             "PRAGMA ignore_check_constraints = ON; UPDATE responses SET trust = 'high'",
-            "study database: table `responses`, row (participant \"P01\", block 1), column `trust`: \
+            "table `responses`, row (participant \"P01\", block 1), column `trust`: \
              holds the text \"high\" where an integer from 0 to 255 is expected",
         ),
         (
             "blob-meta",
             "UPDATE meta SET value = x'00ff' WHERE key = 'conditions'",
-            "study database: table `meta`, row (key \"conditions\"), column `value`: \
+            "table `meta`, row (key \"conditions\"), column `value`: \
              holds a 2-byte blob where text is expected",
         ),
+        (
+            "unknown-condition",
+            "UPDATE participants SET conditions = 'scripted-merge;warp-drive'",
+            "table `participants`, row (participant \"P01\"), column `conditions`: holds the text \
+             \"scripted-merge;warp-drive\" where a `;`-separated list of controller names is expected",
+        ),
+        (
+            "no-condition",
+            "UPDATE participants SET conditions = ''",
+            "table `participants`, row (participant \"P01\"), column `conditions`: holds the text \
+             \"\" where a `;`-separated list of controller names is expected",
+        ),
+        (
+            "off-scale-rating",
+            "PRAGMA ignore_check_constraints = ON; UPDATE responses SET discomfort = 9",
+            "table `responses`, row (participant \"P01\", block 1): \
+             `discomfort` must be an integer from 1 to 7, got 9",
+        ),
     ] {
-        assert_eq!(export_error(&db, name, sql), expected, "{name}");
+        assert_export_error(&db, name, sql, expected);
     }
 }
 
@@ -160,29 +185,29 @@ fn an_infinite_real_is_refused_not_exported() {
         (
             "latency",
             "UPDATE steps SET latency_ms = 9e999 WHERE step = 0",
-            "study database: table `steps`, row (episode_id 1, step 0), column `latency_ms`: \
+            "table `steps`, row (episode_id 1, step 0), column `latency_ms`: \
              holds inf where a finite real number is expected",
         ),
         (
             "robot-x",
             "UPDATE steps SET robot_x = -9e999 WHERE step = 2",
-            "study database: table `steps`, row (episode_id 1, step 2), column `robot_x`: \
+            "table `steps`, row (episode_id 1, step 2), column `robot_x`: \
              holds -inf where a finite real number is expected",
         ),
         (
             "lane-progress",
             "UPDATE episodes SET lane_progress = 9e999",
-            "study database: table `episodes`, row (id 1), column `lane_progress`: \
+            "table `episodes`, row (id 1), column `lane_progress`: \
              holds inf where a finite real number is expected",
         ),
         (
             "nullable-ade",
             "UPDATE steps SET ade_1 = -9e999 WHERE step = 1",
-            "study database: table `steps`, row (episode_id 1, step 1), column `ade_1`: \
+            "table `steps`, row (episode_id 1, step 1), column `ade_1`: \
              holds -inf where a finite real number is expected",
         ),
     ] {
-        assert_eq!(export_error(&db, name, sql), expected, "{name}");
+        assert_export_error(&db, name, sql, expected);
         let out = tmp.path().join(format!("{name}-export"));
         assert!(!out.exists(), "{name}: nothing is written");
     }
@@ -280,4 +305,90 @@ async fn a_database_missing_a_table_is_refused_at_start_not_given_an_empty_one()
         let summary = export(&path, &path.with_extension("export")).unwrap();
         assert_eq!(summary.participants, 0, "{}", path.display());
     }
+}
+
+/// The message of the `refused` a client gets after `hello` as `id` (and `start`, when the
+/// server first says `welcome`).
+async fn refusal(server: &Server, id: &str) -> String {
+    let mut c = common::Client::connect(server).await;
+    c.send(serde_json::json!({"type": "hello", "participant": id}))
+        .await;
+    loop {
+        match c.recv().await.expect("the server refuses before it closes") {
+            ServerMsg::Refused { message } => return message,
+            ServerMsg::Ready { .. } => c.send(serde_json::json!({"type": "start"})).await,
+            ServerMsg::Welcome { .. } => {}
+            other => panic!("{id}: unexpected {other:?}"),
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_bad_cell_met_by_the_server_names_the_file() {
+    let tmp = common::temp_dir("serve-bad-cell");
+    let db = tmp.path().join("study.sqlite");
+    make_db(&db);
+    // At start: the study's description in `meta`.
+    let copy = tampered(
+        &db,
+        "blob-meta.sqlite",
+        "UPDATE meta SET value = x'00ff' WHERE key = 'conditions'",
+    );
+    let e = start(&copy).await.err().expect("refused at start");
+    assert!(e.is_input(), "{e}");
+    assert_eq!(
+        e.to_string(),
+        format!(
+            "study database {}: table `meta`, row (key \"conditions\"), column `value`: \
+             holds a 2-byte blob where text is expected",
+            copy.display()
+        )
+    );
+    // When the participant comes back: their row.
+    let copy = tampered(&db, "text-age.sqlite", "UPDATE participants SET age = 'thirty'");
+    let server = start(&copy).await.unwrap();
+    let message = refusal(&server, "P01").await;
+    server.stop().await;
+    let expected = format!(
+        "study database {}: table `participants`, row (participant \"P01\"), column `age`: \
+         holds the text \"thirty\" where an integer from 0 to 4294967295 is expected",
+        copy.display()
+    );
+    assert!(message.contains(&expected), "{message}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_logged_step_that_cannot_be_replayed_names_the_file_and_the_row() {
+    let tmp = common::temp_dir("bad-replay");
+    let db = tmp.path().join("study.sqlite");
+    let study = || common::small_study(CONDITION, 2, 3, 20);
+    let server = common::serve(&db, study()).await;
+    // P01 finishes the practice and the condition's first episode, then leaves.
+    assert!(!common::scripted_person(&server, "P01", Some((1, 1, 0))).await);
+    server.stop().await;
+    let conn = rusqlite::Connection::open(&db).unwrap();
+    let episode_id: i64 = conn
+        .query_row(
+            "SELECT id FROM episodes WHERE participant = 'P01' AND block = 1 AND episode = 0 \
+             AND status = 'finished'",
+            [],
+            |r| r.get(0),
+        )
+        .unwrap();
+    conn.execute(
+        "UPDATE steps SET human_action = 999 WHERE episode_id = ?1 AND step = 1",
+        [episode_id],
+    )
+    .unwrap();
+    drop(conn);
+    // Going on replays that episode's log.
+    let server = common::serve(&db, study()).await;
+    let message = refusal(&server, "P01").await;
+    server.stop().await;
+    let expected = format!(
+        "study database {}: table `steps`, row (episode_id {episode_id}, step 1) cannot be replayed: \
+         human action 999 is outside the grid",
+        db.display()
+    );
+    assert!(message.contains(&expected), "{message}");
 }

@@ -1,8 +1,9 @@
 //! The protocol under bad input: a second live tab is refused; malformed, oversized and
 //! binary frames are answered with an error and the session goes on (a frame beyond the
 //! transport limit drops only that connection); NaN and out-of-range inputs are clamped and
-//! counted; Likert values outside 1–7 are refused and asked again; bad demographics are
-//! refused; the server keeps serving throughout.
+//! counted; Likert values outside 1–7 are refused and asked again; bad demographics, and a
+//! fresh id asked for by a person or from a bad prefix, are refused; the server keeps serving
+//! throughout.
 
 mod common;
 
@@ -32,6 +33,14 @@ async fn bad_input_never_breaks_a_session_or_the_database() {
     c.send(json!({"type": "hello", "participant": "../etc/passwd"}))
         .await;
     assert!(is_error(&c.recv().await.unwrap()), "ids are plain");
+    // A fresh id is for bots, from a plain prefix short enough for any number after it.
+    c.send(json!({"type": "hello", "participant": "P", "fresh": true}))
+        .await;
+    assert!(is_error(&c.recv().await.unwrap()), "a person types their id");
+    let long = "b".repeat(45);
+    c.send(json!({"type": "hello", "participant": long, "bot": true, "fresh": true}))
+        .await;
+    assert!(is_error(&c.recv().await.unwrap()), "a prefix of 45 characters");
     c.send(json!({"type": "hello", "participant": "P1"})).await;
     assert_eq!(c.recv().await.unwrap(), ServerMsg::NeedDemographics);
     c.send(json!({"type": "demographics", "gender": "m", "age": 300, "av_experience": "yes"}))
