@@ -19,7 +19,7 @@
 //! controllers holds only some of theirs, so the two cannot be told apart).
 
 use crate::records::{
-    write_atomic, write_csv, write_json, EpisodeRecord, StepRecord, StepTiming, WriteError,
+    write_atomic, write_csv, write_json, EpisodeRecord, StepRecord, StepTiming, TimingRow, WriteError,
 };
 use crate::runner::{run_trial, RunError, TrialResult};
 use crate::summary::{summarise, time_controllers, Summary, Timing};
@@ -359,10 +359,13 @@ pub fn run_experiment(
             &run.episodes().cloned().collect::<Vec<_>>(),
         )?;
         write_csv(&dir.join("steps.csv"), &run.steps().cloned().collect::<Vec<_>>())?;
-        write_csv(
-            &dir.join("timing.csv"),
-            &run.timing().copied().collect::<Vec<_>>(),
-        )?;
+        let timing: Vec<TimingRow> = run
+            .trials
+            .iter()
+            .flat_map(|t| t.steps.iter().zip(&t.timing))
+            .map(|(step, timing)| TimingRow::of(step, timing))
+            .collect();
+        write_csv(&dir.join("timing.csv"), &timing)?;
     }
     let summary = summarise(&runs);
     write_json(&plan.out.join("summary.json"), &summary)?;

@@ -202,6 +202,38 @@ pub struct StepTiming {
     pub plan_ms: f64,
 }
 
+/// A row of `timing.csv`: one step's wall-clock timing under the key of its row in
+/// `steps.csv`, so that the two files join on (controller, trial, episode, step).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TimingRow {
+    /// Controller name.
+    pub controller: String,
+    /// Trial index.
+    pub trial: usize,
+    /// Episode index (0-based).
+    pub episode: usize,
+    /// Step index within the episode (0-based).
+    pub step: usize,
+    /// Filter update (ms).
+    pub filter_ms: f64,
+    /// Controller decision, i.e. planning (ms).
+    pub plan_ms: f64,
+}
+
+impl TimingRow {
+    /// The timing of the step recorded as `step`.
+    pub fn of(step: &StepRecord, timing: &StepTiming) -> Self {
+        Self {
+            controller: step.controller.clone(),
+            trial: step.trial,
+            episode: step.episode,
+            step: step.step,
+            filter_ms: timing.filter_ms,
+            plan_ms: timing.plan_ms,
+        }
+    }
+}
+
 /// Why writing results failed.
 #[derive(Debug, thiserror::Error)]
 pub enum WriteError {
@@ -493,6 +525,14 @@ mod tests {
             steps: 75,
         });
         assert_headed_without_rows(StepTiming {
+            filter_ms: 0.5,
+            plan_ms: 12.0,
+        });
+        assert_headed_without_rows(TimingRow {
+            controller: "bait-adapt".into(),
+            trial: 1,
+            episode: 2,
+            step: 3,
             filter_ms: 0.5,
             plan_ms: 12.0,
         });

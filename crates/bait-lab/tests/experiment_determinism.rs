@@ -55,6 +55,19 @@ fn records_are_byte_identical_for_one_and_two_threads() {
     assert!(step["median"].as_f64().is_some_and(|ms| ms >= 0.0), "{timing}");
     let episodes = String::from_utf8(read(&a.join("episodes.csv"))).unwrap();
     assert_eq!(episodes.lines().count(), 1 + 4 * 3, "header + trials × episodes");
+    // timing.csv joins steps.csv: the same key columns, row by row.
+    let keys = |file: &str, header: &str| -> Vec<String> {
+        let text = String::from_utf8(read(&a.join(file))).unwrap();
+        let mut lines = text.lines();
+        assert!(lines.next().unwrap().starts_with(header), "{file}");
+        lines
+            .map(|l| l.split(',').take(4).collect::<Vec<_>>().join(","))
+            .collect()
+    };
+    let steps = keys("steps.csv", "controller,trial,episode,step,");
+    let timed = keys("timing.csv", "controller,trial,episode,step,filter_ms,plan_ms");
+    assert_eq!(timed.len(), 4 * 3 * 20);
+    assert_eq!(timed, steps);
 }
 
 #[test]
