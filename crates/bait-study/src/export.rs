@@ -22,7 +22,6 @@ use crate::protocol::{likert_value, LIKERT_ITEMS};
 use crate::StudyError;
 use bait::control::ControllerKind;
 use bait_lab::records::{write_atomic, write_csv, EpisodeRecord, StepRecord};
-use serde::de::{self, Deserializer, Visitor};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -92,51 +91,6 @@ impl ExportSummary {
         (self.participants == 0)
             .then_some("the study holds no participants yet: every file has its header and no rows")
     }
-}
-
-/// The field names of a struct that derives `Deserialize`, in order: the header line `csv`
-/// writes for it, which it writes only with a first row. serde's derived `Deserialize` asks
-/// for a struct by its field names (`deserialize_struct`); they are read off that call, and
-/// nothing is deserialised.
-fn field_names<'de, T: Deserialize<'de>>() -> &'static [&'static str] {
-    struct Fields<'f>(&'f mut &'static [&'static str]);
-    impl<'de> Deserializer<'de> for Fields<'_> {
-        type Error = de::value::Error;
-        fn deserialize_any<V: Visitor<'de>>(self, _: V) -> Result<V::Value, Self::Error> {
-            Err(de::Error::custom("not a struct"))
-        }
-        fn deserialize_struct<V: Visitor<'de>>(
-            self,
-            _: &'static str,
-            fields: &'static [&'static str],
-            _: V,
-        ) -> Result<V::Value, Self::Error> {
-            *self.0 = fields;
-            Err(de::Error::custom("only the field names are read"))
-        }
-        serde::forward_to_deserialize_any! {
-            bool i8 i16 i32 i64 i128 u8 u16 u32 u64 u128 f32 f64 char str string bytes byte_buf
-            option unit unit_struct newtype_struct seq tuple tuple_struct map enum identifier
-            ignored_any
-        }
-    }
-    let mut fields: &'static [&'static str] = &[];
-    // The call fails once it has the names: there is nothing to deserialise.
-    let _ = T::deserialize(Fields(&mut fields));
-    fields
-}
-
-/// Writes `rows` as a CSV file atomically ([`write_csv`]), with its header line also when
-/// there are no rows.
-fn write_table<'de, T: Serialize + Deserialize<'de>>(path: &Path, rows: &[T]) -> Result<(), StudyError> {
-    if rows.is_empty() {
-        // Field names need no quoting: the header is what `csv` writes with a first row.
-        let header = format!("{}\n", field_names::<T>().join(","));
-        write_atomic(path, header.as_bytes())?;
-    } else {
-        write_csv(path, rows)?;
-    }
-    Ok(())
 }
 
 /// The Likert rows of the database, in participant and block order.
@@ -215,8 +169,8 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
     let mut summary = ExportSummary::default();
     for (condition, episodes, steps, mut latency) in records {
         let dir = out.join(condition);
-        write_table(&dir.join("episodes.csv"), &episodes)?;
-        write_table(&dir.join("steps.csv"), &steps)?;
+        write_csv(&dir.join("episodes.csv"), &episodes)?;
+        write_csv(&dir.join("steps.csv"), &steps)?;
         latency.sort_by(f64::total_cmp);
         let quantile = |q: f64| latency[((latency.len() - 1) as f64 * q).round() as usize];
         summary.conditions.push(ConditionSummary {
@@ -226,7 +180,7 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
             latency_ms: (!latency.is_empty()).then(|| (quantile(0.5), quantile(0.99))),
         });
     }
-    write_table(&out.join("likert.csv"), &likert)?;
+    write_csv(&out.join("likert.csv"), &likert)?;
     summary.likert_rows = likert.len();
     let comments: Vec<CommentRow<'_>> = responses
         .iter()
@@ -237,7 +191,7 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
             comment: &r.comment,
         })
         .collect();
-    write_table(&out.join("comments.csv"), &comments)?;
+    write_csv(&out.join("comments.csv"), &comments)?;
     let rows: Vec<ParticipantRow<'_>> = participants
         .iter()
         .map(|p| ParticipantRow {
@@ -250,7 +204,7 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
             order: p.conditions.join(";"),
         })
         .collect();
-    write_table(&out.join("participants.csv"), &rows)?;
+    write_csv(&out.join("participants.csv"), &rows)?;
     summary.participants = rows.len();
     if let Some(cfg) = config {
         write_atomic(&out.join("config.toml"), cfg.as_bytes())?;
