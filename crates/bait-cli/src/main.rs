@@ -115,7 +115,8 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Time the filter, the planner and a whole control step at the paper's sizes and beyond.
+    /// Time the filter, the planner and a whole control step: at the configuration's sizes (the
+    /// paper's by default), then at the scaling sizes.
     Bench {
         /// Controller to time.
         #[arg(long, default_value = "bait-adapt")]
@@ -391,10 +392,25 @@ fn count_arg(s: &str, max: usize) -> Result<usize, String> {
     }
 }
 
-/// Refuses, as bad input, a run of `controllers` controllers that would not fit in memory.
-fn check_memory(cfg: &Config, controllers: usize, threads: Option<usize>) -> anyhow::Result<()> {
-    let threads = threads.unwrap_or_else(rayon::current_num_threads);
-    bait_lab::budget::check(cfg, controllers, threads).map_err(|e| input_err(e.to_string()))?;
+/// Refuses, as bad input, a run of `controllers` controllers that would not fit in memory,
+/// naming where the sizes come from: `--trials` or `--episodes` for the field it set, else
+/// the `--config` file.
+/// Refuses a run whose sizes would not fit in memory, naming where the size too large came
+/// from: the flag of `common` that set it, or its configuration file.
+fn check_memory(cfg: &Config, common: &Common, controllers: usize) -> anyhow::Result<()> {
+    let threads = common.threads.unwrap_or_else(rayon::current_num_threads);
+    bait_lab::budget::check(cfg, controllers, threads).map_err(|e| {
+        let flag = match e.field {
+            "experiment.trials" => common.trials.map(|n| format!("--trials {n}")),
+            "experiment.episodes" => common.episodes.map(|n| format!("--episodes {n}")),
+            _ => None,
+        };
+        input_err(match (flag, &common.config) {
+            (Some(flag), _) => format!("{flag}: {e}"),
+            (None, Some(path)) => e.in_file(path).to_string(),
+            (None, None) => e.to_string(),
+        })
+    })?;
     Ok(())
 }
 
@@ -419,17 +435,12 @@ fn progress_bar(total: u64) -> ProgressBar {
     bar
 }
 
-fn run(
-    cfg: &Config,
-    controllers: Vec<ControllerKind>,
-    out: &Path,
-    threads: Option<usize>,
-) -> anyhow::Result<()> {
-    check_memory(cfg, controllers.len(), threads)?;
+fn run(cfg: &Config, common: &Common, controllers: Vec<ControllerKind>, out: &Path) -> anyhow::Result<()> {
+    check_memory(cfg, common, controllers.len())?;
     let plan = RunPlan {
         controllers,
         out: out.to_path_buf(),
-        threads,
+        threads: common.threads,
     };
     let bar = progress_bar((plan.controllers.len() * cfg.experiment.trials) as u64);
     let started = std::time::Instant::now();
@@ -451,7 +462,7 @@ fn run(
     Ok(())
 }
 
-fn reproduce(cfg: &Config, out: &Path, threads: Option<usize>) -> anyhow::Result<()> {
+fn reproduce(cfg: &Config, common: &Common, out: &Path) -> anyhow::Result<()> {
     let controllers = bait_lab::reproduce::paper_controllers();
     // The paired tests need two subjects: say so before running every trial.
     if cfg.experiment.trials < 2 {
@@ -459,10 +470,10 @@ fn reproduce(cfg: &Config, out: &Path, threads: Option<usize>) -> anyhow::Result
             "`experiment.trials` must be at least 2 for `reproduce` (its statistics pair the trials)",
         ));
     }
-    check_memory(cfg, controllers.len(), threads)?;
+    check_memory(cfg, common, controllers.len())?;
     let bar = progress_bar((controllers.len() * cfg.experiment.trials) as u64);
     let started = std::time::Instant::now();
-    let result = bait_lab::reproduce::reproduce(cfg, out.to_path_buf(), threads, &|_| bar.inc(1))
+    let result = bait_lab::reproduce::reproduce(cfg, out.to_path_buf(), common.threads, &|_| bar.inc(1))
         .map_err(|e| match e {
             bait_lab::reproduce::ReproduceError::Experiment(e) => folder_err(e),
             other => other.into(),
@@ -736,7 +747,17 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
                 let server = bait_study::server::Server::start(&db, &host, port, study)
                     .await
                     .map_err(study_err)?;
-                outln!("study page: {}", server.url());
+                if server.on_all_interfaces() {
+                    let addr = server.addr();
+                    outln!("study page: {} on this machine", server.url());
+                    outln!(
+                        "listening on all interfaces ({addr}): from another machine, open \
+                         http://<this machine's address>:{}/",
+                        addr.port()
+                    );
+                } else {
+                    outln!("study page: {}", server.url());
+                }
                 outln!(
                     "database: {} (Ctrl-C stops; a participant id resumes where it left)",
                     db.display()
@@ -757,9 +778,22 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
             let episodes: usize = bots.iter().map(|b| b.episodes).sum();
             let errors: usize = bots.iter().map(|b| b.errors.len()).sum();
             let done = bots.iter().filter(|b| b.done).count();
+            let ids: Vec<&str> = bots
+                .iter()
+                .map(|b| b.participant.as_str())
+                .filter(|id| !id.is_empty())
+                .collect();
             outln!(
                 "{done}/{participants} bots finished: {episodes} episodes, {steps} steps driven, {errors} error messages, {:.1} s",
                 started.elapsed().as_secs_f64()
+            );
+            outln!(
+                "participants: {}",
+                if ids.is_empty() {
+                    "none".to_string()
+                } else {
+                    ids.join(", ")
+                }
             );
             if done < participants {
                 anyhow::bail!("{} bot(s) did not finish the study", participants - done);
@@ -808,7 +842,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Reproduce { out, common } => {
             let cfg = load_config(&common)?;
-            reproduce(&cfg, &out, common.threads)
+            reproduce(&cfg, &common, &out)
         }
         Command::Stats { test, file, json } => stats(test, &file, json),
         Command::Ros { action } => ros::ros(action),
@@ -826,18 +860,45 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             figure,
         } => {
             let kind = parse_controller(&controller)?;
-            let cfg = load_config_file(config)?;
-            let rows = bait_lab::bench::run_bench(&cfg, kind, &bait_lab::bench::DEFAULT_GRID, episodes)?;
+            let cfg = load_config_file(config.clone())?;
+            // The configuration's own sizes first, then the scaling rows.
+            let grid = bait_lab::bench::bench_grid(&cfg);
+            // A refusal names the file, or `--episodes` (which the bench plays, not the file's).
+            let rows = bait_lab::bench::run_bench(&cfg, kind, &grid, episodes).map_err(|e| match e {
+                bait_lab::bench::BenchError::Memory { ref source, .. }
+                    if source.field == "experiment.episodes" =>
+                {
+                    input_err(format!("--episodes {episodes}: {e}"))
+                }
+                e @ bait_lab::bench::BenchError::Memory { .. } => input_err(
+                    match &config {
+                        Some(path) => e.in_file(path),
+                        None => e,
+                    }
+                    .to_string(),
+                ),
+                run => run.into(),
+            })?;
             if json {
                 outln!("{}", serde_json::to_string_pretty(&rows)?);
             } else {
                 outln!(
                     "per-step wall time of `{}` (median and p99); the planner's rollouts run on {} threads \
-                     when K >= {}, the filter's likelihoods when N_phi*N_z >= {} (0: never):",
+                     when K >= {}, the filter's likelihoods when N_phi*N_z >= {} (0: never)",
                     kind.name(),
                     rayon::current_num_threads(),
                     cfg.planner.parallel_min_samples,
                     cfg.filter.parallel_min_particles
+                );
+                let source = match &config {
+                    Some(path) => path.display().to_string(),
+                    None => "the default configuration".to_string(),
+                };
+                outln!(
+                    "first row: the sizes of {source} (planner.samples, filter.n_phi, filter.n_z); then K and \
+                     N_phi*N_z scaled from the paper's K = {}, N_phi*N_z = {}:",
+                    bait_lab::bench::PAPER_SAMPLES,
+                    bait_lab::bench::PAPER_PARTICLES
                 );
                 out!("{}", bait_lab::bench::render_bench(&rows));
             }
@@ -855,7 +916,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         } => {
             let kind = parse_controller(&controller)?;
             let cfg = load_config(&common)?;
-            run(&cfg, vec![kind], &out, common.threads)
+            run(&cfg, &common, vec![kind], &out)
         }
     }
 }

@@ -840,3 +840,520 @@ fn a_negative_number_is_a_bad_value_of_its_flag() {
         );
     }
 }
+
+/// The `unshare` arguments that give this user a network namespace of its own, if any can be
+/// made here.
+fn netns_args() -> Option<&'static [&'static str]> {
+    [&["--net"][..], &["--map-root-user", "--net"]]
+        .into_iter()
+        .find(|args| {
+            Command::new("unshare")
+                .args(*args)
+                .arg("true")
+                .status()
+                .is_ok_and(|s| s.success())
+        })
+}
+
+/// A child process killed (and reaped) when dropped, also when an assertion fails first.
+struct KillOnDrop(std::process::Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[test]
+fn ros_run_writes_records_with_their_header_lines_before_any_traffic() {
+    // A node that saw no traffic once left 0-byte CSV files ("No columns to parse").
+    let Some(netns) = netns_args() else {
+        eprintln!("\n*** SKIPPED: no network namespace can be created here (`unshare --net`) ***\n");
+        return;
+    };
+    let tmp = temp("ros-empty");
+    let run = tmp.path().join("run");
+    let o = bait()
+        .args([
+            "run",
+            "--controller",
+            "keep-lane",
+            "--trials",
+            "1",
+            "--episodes",
+            "1",
+            "--out",
+        ])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // DDS only inside a network namespace of its own: the node's traffic never leaves it.
+    let car = tmp.path().join("car");
+    let log = tmp.path().join("ros.stderr");
+    let mut node = KillOnDrop(
+        Command::new("unshare")
+            .args(netns)
+            .arg("--")
+            .arg(env!("CARGO_BIN_EXE_bait"))
+            .args(["ros", "run", "--out"])
+            .arg(&car)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::fs::File::create(&log).unwrap())
+            .spawn()
+            .unwrap(),
+    );
+    // The node writes its records once as it starts, `ros_summary.json` last.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    while !car.join("ros_summary.json").exists() {
+        if let Some(status) = node.0.try_wait().unwrap() {
+            panic!(
+                "bait ros run exited ({status}): {}",
+                std::fs::read_to_string(&log).unwrap()
+            );
+        }
+        assert!(std::time::Instant::now() < deadline, "no records after 120 s");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    drop(node);
+    let header = |path: PathBuf| {
+        let text = std::fs::read_to_string(path).unwrap();
+        format!("{}\n", text.lines().next().unwrap_or_default())
+    };
+    for file in ["steps.csv", "episodes.csv"] {
+        let written = std::fs::read_to_string(car.join(file)).unwrap();
+        assert_eq!(
+            written,
+            header(run.join(file)),
+            "{file}: `bait run`'s header line alone"
+        );
+    }
+    assert_eq!(
+        std::fs::read_to_string(car.join("safety.csv")).unwrap(),
+        "t,episode,step,event,detail\n"
+    );
+}
+
+#[test]
+fn bench_measures_the_configuration_s_sizes_first() {
+    // `bench --config` once timed the fixed paper sizes whatever the file said.
+    let tmp = temp("bench-config");
+    let cfg = tmp.path().join("small.toml");
+    std::fs::write(
+        &cfg,
+        "[experiment]\nsteps = 3\n[planner]\nsamples = 7\n[filter]\nn_phi = 3\nn_z = 4\n",
+    )
+    .unwrap();
+    let o = bait()
+        .args(["bench", "--episodes", "1", "--json", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rows = rows.as_array().unwrap();
+    let sizes: Vec<(u64, u64, u64)> = rows
+        .iter()
+        .map(|r| {
+            let n = |k: &str| r[k].as_u64().unwrap();
+            (n("samples"), n("n_phi"), n("n_z"))
+        })
+        .collect();
+    // The headline row, then the scaling rows (none of them equal to it).
+    assert_eq!(sizes[0], (7, 3, 4));
+    assert_eq!(sizes.len(), 1 + bait_lab::bench::DEFAULT_GRID.len());
+    for (got, want) in sizes[1..].iter().zip(bait_lab::bench::DEFAULT_GRID) {
+        assert_eq!(*got, (want.0 as u64, want.1 as u64, want.2 as u64));
+    }
+    for key in ["step_ms", "filter_ms", "plan_ms"] {
+        assert!(
+            rows[0][key]["median"].is_f64() && rows[0][key]["p99"].is_f64(),
+            "{key}"
+        );
+    }
+    assert!(rows[0]["ratio_to_paper"].is_f64() && rows[0]["threads"].as_u64() == Some(1));
+    assert_eq!(rows[0]["steps"].as_u64(), Some(3));
+}
+
+#[test]
+fn memory_refusals_name_the_config_file_and_its_sizes() {
+    let tmp = temp("memory-file");
+    let big = tmp.path().join("big.toml");
+    std::fs::write(&big, "[filter]\nn_phi = 100000\nn_z = 100000\n").unwrap();
+    let out = tmp.path().join("out");
+    for cmd in [
+        &["run", "--controller", "keep-lane", "--out"][..],
+        &["reproduce", "--out"],
+    ] {
+        let o = bait()
+            .args(cmd)
+            .arg(&out)
+            .arg("--config")
+            .arg(&big)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{cmd:?}: {stderr}");
+        assert!(
+            stderr.contains(&format!(
+                "error: {}: invalid value for `filter.n_phi`: ",
+                big.display()
+            )),
+            "{cmd:?}: {stderr}"
+        );
+        assert!(
+            stderr.contains("`filter.n_phi` = 100000 × `filter.n_z` = 100000 particles"),
+            "{stderr}"
+        );
+        assert!(
+            stderr.contains(&format!("reduce `filter.n_phi` in {}", big.display())),
+            "{stderr}"
+        );
+        assert!(!out.exists());
+    }
+    // The bench runs the file's sizes too, so it checks them first.
+    let o = bait().args(["bench", "--config"]).arg(&big).output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains(&format!(
+            "bench row K = 100, N_phi = 100000, N_z = 100000: {}: invalid value for `filter.n_phi`",
+            big.display()
+        )),
+        "{stderr}"
+    );
+    // A size set by a flag names the flag, not the file: the bench plays `--episodes`.
+    let long = tmp.path().join("long.toml");
+    std::fs::write(&long, "[experiment]\nsteps = 30000\n").unwrap();
+    let o = bait()
+        .args(["bench", "--episodes", "10000", "--config"])
+        .arg(&long)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("error: --episodes 10000: bench row K = 100, N_phi = 20, N_z = 50: invalid value for `experiment.episodes`")
+            && !stderr.contains("long.toml"),
+        "{stderr}"
+    );
+    let small = tmp.path().join("small.toml");
+    std::fs::write(&small, "[experiment]\nsteps = 10\n").unwrap();
+    let o = bait()
+        .args([
+            "run",
+            "--controller",
+            "keep-lane",
+            "--trials",
+            "100000000000",
+            "--config",
+        ])
+        .arg(&small)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("error: --trials 100000000000: invalid value for `experiment.trials`")
+            && stderr.contains("`experiment.trials` = 100000000000 × `experiment.episodes` = ")
+            && !stderr.contains("small.toml"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn stats_errors_name_the_line_say_a_file_has_no_rows_and_point_friedman_to_wilcoxon() {
+    let tmp = temp("stats-errors");
+    let stats = |test: &str, name: &str, csv: &str| -> (PathBuf, String) {
+        let file = tmp.path().join(name);
+        std::fs::write(&file, csv).unwrap();
+        let o = bait().args(["stats", test]).arg(&file).output().unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert_eq!(o.status.code(), Some(2), "{name}: {stderr}");
+        (file, stderr)
+    };
+    let (file, stderr) = stats(
+        "anova",
+        "nan.csv",
+        "subject,condition,value\ns1,a,1\ns1,b,2\ns2,a,3\ns2,b,nan\n",
+    );
+    assert!(
+        stderr.contains(&format!(
+            "error: {}: line 5, column 3 (subject `s2`, condition `b`): value NaN is not a finite number",
+            file.display()
+        )),
+        "{stderr}"
+    );
+    let (file, stderr) = stats(
+        "wilcoxon",
+        "inf.csv",
+        "value,subject,condition\n1,s1,a\ninf,s1,b\n",
+    );
+    assert!(
+        stderr.contains(&format!("error: {}: line 3, column 1 ", file.display())),
+        "{stderr}"
+    );
+    for (name, csv) in [("header.csv", "subject,condition,value\n"), ("empty.csv", "")] {
+        let (file, stderr) = stats("anova", name, csv);
+        assert!(
+            stderr.contains(&format!("error: {}: no data rows", file.display())),
+            "{stderr}"
+        );
+        assert!(!stderr.contains("subjects"), "{stderr}");
+    }
+    let (_, stderr) = stats(
+        "friedman",
+        "two.csv",
+        "subject,condition,value\ns1,a,1\ns1,b,2\ns2,a,3\ns2,b,1\ns3,a,2\ns3,b,5\n",
+    );
+    assert!(
+        stderr.contains("Friedman's test needs at least 3 conditions")
+            && stderr.contains("got 2")
+            && stderr.contains("`wilcoxon`"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn study_export_names_the_database_and_prints_a_sqlite_error_once() {
+    use bait_study::db::{StepExtras, StudyDb};
+    let tmp = temp("study-export-errors");
+    // A finished study of one participant, one episode of three steps, as the server writes
+    // it; `robot_x` replaces the state's x at step 1.
+    let make = |name: &str, robot_x: Option<f64>| -> PathBuf {
+        let path = tmp.path().join(name);
+        let mut cfg = bait::Config::default();
+        cfg.experiment.steps = 3;
+        let study = bait_study::Study::new(
+            cfg,
+            &bait_study::StudyOptions {
+                episodes: 1,
+                conditions: "scripted-merge".into(),
+                ..bait_study::StudyOptions::default()
+            },
+        )
+        .unwrap();
+        let mut db = StudyDb::open(&path, &study.description()).unwrap();
+        db.register("P01", "f", 30, "no", false, |_| vec!["scripted-merge".into()])
+            .unwrap();
+        let session = db.begin_session("P01", "test", 1, 0).unwrap();
+        let kind = bait::control::ControllerKind::from_name("scripted-merge").unwrap();
+        let trial = bait_lab::runner::run_trial(&study.cfg, kind, 0).unwrap();
+        let e = &trial.episodes[0];
+        let id = db
+            .begin_episode(session, "P01", 1, "Vehicle A", "scripted-merge", 0, e.episode)
+            .unwrap();
+        for s in trial.steps.iter().filter(|s| s.episode == e.episode) {
+            let mut s = s.clone();
+            if s.step == 1 {
+                s.robot_x = robot_x.unwrap_or(s.robot_x);
+            }
+            let car = |x, y, theta, v| bait::sim::VehicleState { x, y, theta, v };
+            let extras = StepExtras {
+                to: bait::sim::JointState {
+                    robot: car(s.robot_x, s.robot_y, s.robot_theta, s.robot_v),
+                    human: car(s.human_x, s.human_y, s.human_theta, s.human_v),
+                },
+                input: bait::sim::Control::new(s.human_steer, s.human_accel),
+                input_samples: 1,
+                invalid_inputs: 0,
+                late_inputs: 0,
+                latency_ms: 1.0,
+                plan_ms: 1.0,
+                filter_ms: 1.0,
+            };
+            db.insert_step(id, &s, &extras).unwrap();
+        }
+        db.finish_episode(id, e, &[]).unwrap();
+        path
+    };
+    let export = |db: &Path| {
+        let o = bait()
+            .args(["study", "export", "--db"])
+            .arg(db)
+            .arg("--out")
+            .arg(db.with_extension("export"))
+            .output()
+            .unwrap();
+        (o.status.code(), String::from_utf8_lossy(&o.stderr).into_owned())
+    };
+    let good = make("good.sqlite", None);
+    assert_eq!(export(&good), (Some(0), String::new()));
+
+    // A bad cell: the file, the table, the row and the column (the file was not named).
+    let bad = make("bad-cell.sqlite", Some(f64::INFINITY));
+    assert_eq!(
+        export(&bad),
+        (
+            Some(2),
+            format!(
+                "error: study database {}: table `steps`, row (episode_id 1, step 1), column `robot_x`: \
+                 holds inf where a finite real number is expected\n",
+                bad.display()
+            )
+        )
+    );
+
+    // A damaged file: the root page of `steps` overwritten. SQLite's message is said once
+    // (its error's own cause, "Error code 11: database disk image is malformed", repeats it),
+    // naming the file.
+    let damaged = make("damaged.sqlite", None);
+    let (root, page_size) = {
+        let db = StudyDb::open_read_only(&damaged).unwrap();
+        (
+            db.count("SELECT rootpage FROM sqlite_master WHERE name = 'steps'")
+                .unwrap(),
+            db.count("PRAGMA page_size").unwrap(),
+        )
+    };
+    let mut bytes = std::fs::read(&damaged).unwrap();
+    let at = usize::try_from((root - 1) * page_size).unwrap();
+    bytes[at..at + 8].fill(0xff);
+    std::fs::write(&damaged, bytes).unwrap();
+    let (code, stderr) = export(&damaged);
+    assert_eq!(code, Some(2), "a damaged file is a bad input: {stderr}");
+    assert_eq!(
+        stderr,
+        format!(
+            "error: study database {}: database disk image is malformed\n",
+            damaged.display()
+        )
+    );
+}
+
+/// A `bait study serve --port 0` child on `db` with `args`, and what it printed up to the
+/// database line; killed when dropped (also when a test fails).
+struct StudyServer {
+    child: std::process::Child,
+    lines: Vec<String>,
+}
+
+impl StudyServer {
+    fn start(db: &Path, args: &[&str]) -> Self {
+        use std::io::BufRead;
+        let mut server = Self {
+            child: bait()
+                .args(["study", "serve", "--port", "0", "--db"])
+                .arg(db)
+                .args(args)
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::null())
+                .spawn()
+                .unwrap(),
+            lines: Vec::new(),
+        };
+        let stdout = std::io::BufReader::new(server.child.stdout.take().unwrap());
+        for line in stdout.lines() {
+            let line = line.unwrap();
+            let last = line.starts_with("database: ");
+            server.lines.push(line);
+            if last {
+                return server;
+            }
+        }
+        panic!(
+            "`bait study serve {args:?}` stopped having printed {:?}",
+            server.lines
+        );
+    }
+
+    /// The URL of the `study page:` line.
+    fn url(&self) -> String {
+        let line = self.lines.iter().find(|l| l.starts_with("study page: ")).unwrap();
+        line.split_whitespace().nth(2).unwrap().to_string()
+    }
+}
+
+impl Drop for StudyServer {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+#[test]
+fn study_serve_on_every_interface_prints_a_url_a_browser_opens() {
+    use std::io::{Read, Write};
+    let tmp = temp("study-serve-host");
+    // It printed http://0.0.0.0:PORT/, which a browser cannot open.
+    let any = StudyServer::start(&tmp.path().join("any.sqlite"), &["--host", "0.0.0.0"]);
+    let printed = any.lines.join("\n");
+    assert!(!printed.contains("http://0.0.0.0"), "{printed}");
+    let url = any.url();
+    let port = url
+        .strip_prefix("http://127.0.0.1:")
+        .and_then(|rest| rest.strip_suffix('/'))
+        .unwrap_or_else(|| panic!("{printed}"));
+    assert_eq!(any.lines[0], format!("study page: {url} on this machine"));
+    assert_eq!(
+        any.lines[1],
+        format!(
+            "listening on all interfaces (0.0.0.0:{port}): from another machine, open \
+             http://<this machine's address>:{port}/"
+        )
+    );
+    // The URL opens the page.
+    let mut http = std::net::TcpStream::connect(format!("127.0.0.1:{port}")).unwrap();
+    http.write_all(b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n")
+        .unwrap();
+    let mut response = String::new();
+    http.read_to_string(&mut response).unwrap();
+    assert!(response.starts_with("HTTP/1.1 200"), "{response}");
+    assert!(response.ends_with(bait_study::server::INDEX_HTML), "{response}");
+    drop(any);
+
+    // Loopback is the default, its URL printed as it is.
+    let local = StudyServer::start(&tmp.path().join("local.sqlite"), &[]);
+    let url = local.url();
+    assert!(url.starts_with("http://127.0.0.1:"), "{url}");
+    assert_eq!(local.lines[0], format!("study page: {url}"));
+    assert!(!local.lines.join("\n").contains("all interfaces"));
+}
+
+#[test]
+fn study_bot_runs_new_participants_each_time_and_names_them() {
+    let tmp = temp("study-bot-again");
+    let cfg = tmp.path().join("small.toml");
+    std::fs::write(&cfg, "[experiment]\nsteps = 3\n").unwrap();
+    let server = StudyServer::start(
+        &tmp.path().join("study.sqlite"),
+        &[
+            "--episodes",
+            "1",
+            "--conditions",
+            "scripted-merge",
+            "--step-ms",
+            "5",
+            "--countdown-ms",
+            "0",
+            "--config",
+            cfg.to_str().unwrap(),
+        ],
+    );
+    let url = server.url();
+    // A second run once found bot-0 and bot-1 done and drove nothing, without a word.
+    for ids in [["bot-0", "bot-1"], ["bot-2", "bot-3"]] {
+        let o = bait()
+            .args(["study", "bot", "--url", &url, "--participants", "2"])
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            o.status.success(),
+            "{stdout}{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        // Each bot drives the practice and the condition's episode.
+        assert!(stdout.starts_with("2/2 bots finished: 4 episodes, "), "{stdout}");
+        // In the order the server registered them, which is either.
+        let [a, b] = ids;
+        assert!(
+            stdout.contains(&format!("\nparticipants: {a}, {b}\n"))
+                || stdout.contains(&format!("\nparticipants: {b}, {a}\n")),
+            "{stdout}"
+        );
+    }
+}

@@ -1,5 +1,11 @@
 //! `bait bench`: wall-clock time per control step of the filter, the planner and the whole
-//! step, at the paper's sizes and scaled up in K (samples) and N_φ·N_z (particles).
+//! step, at the configuration's sizes and scaled up in K (samples) and N_φ·N_z (particles).
+//!
+//! [`bench_grid`] gives the rows of a configuration: first its own planner K and filter
+//! N_φ, N_z (the headline row), then the scaling rows of [`DEFAULT_GRID`] (from the paper's
+//! sizes), leaving out the one equal to the headline row; for the default configuration the
+//! headline row is the paper's sizes. Every row is checked against the memory available
+//! before any runs ([`BenchError::Memory`]).
 //!
 //! Each row plays real episodes of `bait-adapt` against the simulated human on the calling
 //! thread (the runner's own per-step timers), so the numbers are those of the experiment,
@@ -8,6 +14,7 @@
 //! `filter.parallel_min_particles` particles on the filter's window likelihoods do
 //! (`filter_threads`); below them, everything runs on the calling thread.
 
+use crate::budget::MemoryError;
 use crate::runner::{run_trial, RunError};
 use crate::summary::{ControllerTiming, Percentiles};
 use bait::control::ControllerKind;
@@ -62,27 +69,113 @@ pub const PAPER_SAMPLES: usize = 100;
 /// N_φ·N_z of the paper (the K sweep's particle count).
 pub const PAPER_PARTICLES: usize = 20 * 50;
 
-/// Times `episodes` episodes of `controller` for each (K, N_φ, N_z) of `grid`.
+/// The rows `bait bench` measures for `cfg`, as (K, N_φ, N_z): the configuration's own sizes
+/// first, then the rows of [`DEFAULT_GRID`] other than that one.
+pub fn bench_grid(cfg: &Config) -> Vec<(usize, usize, usize)> {
+    let headline = (cfg.planner.samples, cfg.filter.n_phi, cfg.filter.n_z);
+    std::iter::once(headline)
+        .chain(DEFAULT_GRID.into_iter().filter(|&row| row != headline))
+        .collect()
+}
+
+/// Why a bench could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// A row would not fit in the memory available (no row has run).
+    #[error("bench row K = {samples}, N_phi = {n_phi}, N_z = {n_z}: {source}")]
+    Memory {
+        /// The row's planner samples K.
+        samples: usize,
+        /// The row's N_φ.
+        n_phi: usize,
+        /// The row's N_z.
+        n_z: usize,
+        /// The refusal.
+        #[source]
+        source: MemoryError,
+    },
+    /// A row's episodes failed.
+    #[error(transparent)]
+    Run(#[from] RunError),
+}
+
+impl BenchError {
+    /// The same error for a configuration read from `path`: a memory refusal names the file
+    /// ([`MemoryError::in_file`]).
+    pub fn in_file(self, path: &std::path::Path) -> Self {
+        match self {
+            BenchError::Memory {
+                samples,
+                n_phi,
+                n_z,
+                source,
+            } => BenchError::Memory {
+                samples,
+                n_phi,
+                n_z,
+                source: source.in_file(path),
+            },
+            run => run,
+        }
+    }
+}
+
+/// Times `episodes` episodes of `controller` for each (K, N_φ, N_z) of `grid`, after checking
+/// that every row fits in the memory available.
 pub fn run_bench(
     base: &Config,
     controller: ControllerKind,
     grid: &[(usize, usize, usize)],
     episodes: usize,
-) -> Result<Vec<BenchRow>, RunError> {
-    grid.iter()
+) -> Result<Vec<BenchRow>, BenchError> {
+    run_bench_within(
+        base,
+        controller,
+        grid,
+        episodes,
+        crate::budget::available_memory(),
+    )
+}
+
+/// [`run_bench`] with `available` bytes of memory (None: unchecked).
+fn run_bench_within(
+    base: &Config,
+    controller: ControllerKind,
+    grid: &[(usize, usize, usize)],
+    episodes: usize,
+    available: Option<u64>,
+) -> Result<Vec<BenchRow>, BenchError> {
+    let configs: Vec<Config> = grid
+        .iter()
         .map(|&(samples, n_phi, n_z)| {
             let mut cfg = base.clone();
             cfg.planner.samples = samples;
             cfg.filter.n_phi = n_phi;
             cfg.filter.n_z = n_z;
             cfg.experiment.episodes = episodes;
-            let trial = run_trial(&cfg, controller, 0)?;
+            // One trial of one controller on the calling thread.
+            cfg.experiment.trials = 1;
+            if let Some(available) = available {
+                crate::budget::check_against(&cfg, 1, 1, available).map_err(|source| BenchError::Memory {
+                    samples,
+                    n_phi,
+                    n_z,
+                    source,
+                })?;
+            }
+            Ok(cfg)
+        })
+        .collect::<Result<_, BenchError>>()?;
+    configs
+        .iter()
+        .map(|cfg| {
+            let trial = run_trial(cfg, controller, 0)?;
             let timing = ControllerTiming::of(trial.timing.iter());
             let threads = |parallel: bool| if parallel { rayon::current_num_threads() } else { 1 };
             Ok(BenchRow {
-                samples,
-                n_phi,
-                n_z,
+                samples: cfg.planner.samples,
+                n_phi: cfg.filter.n_phi,
+                n_z: cfg.filter.n_z,
                 steps: trial.timing.len(),
                 threads: threads(cfg.planner.parallel_rollouts()),
                 filter_threads: threads(cfg.filter.parallel_likelihoods()),
@@ -186,5 +279,55 @@ mod tests {
             "{table}"
         );
         assert!(table.contains("threads") && table.lines().count() == 4, "{table}");
+    }
+
+    #[test]
+    fn the_configuration_s_sizes_come_first_and_only_once() {
+        let paper = Config::default();
+        assert_eq!(bench_grid(&paper), DEFAULT_GRID);
+        assert_eq!(DEFAULT_GRID[0], (PAPER_SAMPLES, 20, 50));
+        let mut cfg = Config::default();
+        cfg.planner.samples = 7;
+        cfg.filter.n_phi = 3;
+        cfg.filter.n_z = 4;
+        let grid = bench_grid(&cfg);
+        assert_eq!(grid[0], (7, 3, 4));
+        assert_eq!(grid[1..], DEFAULT_GRID);
+        // Sizes equal to a scaling row: that row is the headline row, not measured twice.
+        cfg.planner.samples = 1_000;
+        cfg.filter.n_phi = 20;
+        cfg.filter.n_z = 50;
+        let grid = bench_grid(&cfg);
+        assert_eq!(grid.len(), DEFAULT_GRID.len());
+        assert_eq!(grid[0], (1_000, 20, 50));
+        assert_eq!(grid.iter().filter(|&&row| row == (1_000, 20, 50)).count(), 1);
+        let mut rest = grid[1..].to_vec();
+        rest.insert(2, (1_000, 20, 50));
+        assert_eq!(rest, DEFAULT_GRID);
+    }
+
+    #[test]
+    fn a_row_too_large_for_memory_is_refused_before_any_runs() {
+        let mut cfg = Config::default();
+        cfg.filter.n_phi = 100_000;
+        cfg.filter.n_z = 100_000;
+        let grid = bench_grid(&cfg);
+        let err = run_bench_within(&cfg, ControllerKind::BaitAdapt, &grid, 1, Some(1 << 30)).unwrap_err();
+        assert!(
+            matches!(
+                &err,
+                BenchError::Memory { samples: 100, n_phi: 100_000, n_z: 100_000, source }
+                    if source.field == "filter.n_phi"
+            ),
+            "{err}"
+        );
+        let text = err.in_file(std::path::Path::new("big.toml")).to_string();
+        assert!(
+            text.starts_with(
+                "bench row K = 100, N_phi = 100000, N_z = 100000: big.toml: invalid value for `filter.n_phi`"
+            ),
+            "{text}"
+        );
+        assert!(text.ends_with("reduce `filter.n_phi` in big.toml"), "{text}");
     }
 }

@@ -6,9 +6,14 @@
 //! at once (one per worker thread), the planner's rollouts and scores of those trials, and the
 //! records that an experiment keeps until it writes them (every step of every trial of every
 //! controller, with their serialised shard and CSV bytes). Constant overheads are ignored.
+//!
+//! A refusal ([`MemoryError`]) names the field to reduce and the sizes behind the part of the
+//! estimate it drives; a caller that read the configuration from a file names that file too
+//! ([`MemoryError::in_file`]).
 
 use bait::Config;
 use std::fmt;
+use std::path::{Path, PathBuf};
 
 /// Bytes per filter particle (φ, z, weights, log-likelihoods, resampling scratch).
 const FILTER_BYTES_PER_PARTICLE: u64 = 96;
@@ -68,19 +73,102 @@ impl fmt::Display for MemoryEstimate {
 }
 
 /// A run that would not fit in memory.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error(
-    "invalid value for `{field}`: the run would need about {estimate}, but {} is available; \
-     reduce `{field}`",
-    human(*available)
-)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct MemoryError {
     /// The dotted path of the field that drives the largest part of the estimate.
     pub field: &'static str,
+    /// The sizes behind that part, as the configuration sets them (``"`planner.samples` =
+    /// 1000000000 × `planner.horizon` = 20 rollout steps per planner"``).
+    pub sizes: String,
     /// The estimate.
     pub estimate: MemoryEstimate,
     /// The memory available (bytes).
     pub available: u64,
+    /// The configuration file the sizes were read from, when the caller knows it
+    /// ([`MemoryError::in_file`]).
+    pub config_file: Option<PathBuf>,
+}
+
+impl MemoryError {
+    /// The same error for a configuration read from `path`: the message names the file.
+    pub fn in_file(mut self, path: &Path) -> Self {
+        self.config_file = Some(path.to_path_buf());
+        self
+    }
+}
+
+impl fmt::Display for MemoryError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if let Some(file) = &self.config_file {
+            write!(f, "{}: ", file.display())?;
+        }
+        write!(
+            f,
+            "invalid value for `{}`: the run would need about {}, but {} is available: {}; reduce `{}`",
+            self.field,
+            self.estimate,
+            human(self.available),
+            self.sizes,
+            self.field
+        )?;
+        if let Some(file) = &self.config_file {
+            write!(f, " in {}", file.display())?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for MemoryError {}
+
+/// The part of an estimate a field drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Part {
+    /// [`MemoryEstimate::filter`].
+    Filter,
+    /// [`MemoryEstimate::planner`].
+    Planner,
+    /// [`MemoryEstimate::records`].
+    Records,
+}
+
+impl Part {
+    /// The largest part of `estimate`.
+    fn largest(estimate: &MemoryEstimate) -> Self {
+        if estimate.filter >= estimate.planner && estimate.filter >= estimate.records {
+            Part::Filter
+        } else if estimate.planner >= estimate.records {
+            Part::Planner
+        } else {
+            Part::Records
+        }
+    }
+
+    /// The sizes of `cfg` behind this part, for `controllers` controllers, as a message
+    /// shows them.
+    fn sizes(self, cfg: &Config, controllers: usize) -> String {
+        match self {
+            Part::Filter => format!(
+                "`filter.n_phi` = {} × `filter.n_z` = {} particles and `filter.window` = {} steps × \
+                 {} grid actions (`human.accel_grid` × `human.steer_grid`) per filter",
+                cfg.filter.n_phi,
+                cfg.filter.n_z,
+                cfg.filter.window,
+                cfg.human.n_actions()
+            ),
+            Part::Planner => format!(
+                "`planner.samples` = {} × `planner.horizon` = {} rollout steps per planner",
+                cfg.planner.samples, cfg.planner.horizon
+            ),
+            Part::Records => format!(
+                "{controllers} controller{} × `experiment.trials` = {} × `experiment.episodes` = {} × \
+                 `experiment.steps` = {} step records",
+                if controllers == 1 { "" } else { "s" },
+                cfg.experiment.trials,
+                cfg.experiment.episodes,
+                cfg.experiment.steps
+            ),
+        }
+    }
 }
 
 /// The memory a run of `controllers` controllers on `threads` worker threads needs.
@@ -136,43 +224,48 @@ pub fn available_memory() -> Option<u64> {
     Some(kib.saturating_mul(1024))
 }
 
-/// The field whose size drives the largest part of `estimate`: the one furthest above its
-/// default within that part.
-fn culprit(cfg: &Config, estimate: &MemoryEstimate) -> &'static str {
+/// The field whose size drives `part` of a run of `cfg`: the one furthest above its default
+/// within that part.
+fn culprit(cfg: &Config, part: Part) -> &'static str {
     let d = Config::default();
     let ratio = |v: usize, default: usize| v as f64 / default.max(1) as f64;
-    if estimate.filter >= estimate.planner && estimate.filter >= estimate.records {
-        let particles = ratio(cfg.filter.n_phi, d.filter.n_phi) * ratio(cfg.filter.n_z, d.filter.n_z);
-        let window = ratio(cfg.filter.window, d.filter.window);
-        let grid = ratio(cfg.human.n_actions(), d.human.n_actions());
-        if window * grid > particles {
-            if window >= grid {
-                "filter.window"
+    match part {
+        Part::Filter => {
+            let particles = ratio(cfg.filter.n_phi, d.filter.n_phi) * ratio(cfg.filter.n_z, d.filter.n_z);
+            let window = ratio(cfg.filter.window, d.filter.window);
+            let grid = ratio(cfg.human.n_actions(), d.human.n_actions());
+            if window * grid > particles {
+                if window >= grid {
+                    "filter.window"
+                } else {
+                    "human.steer_grid"
+                }
+            } else if ratio(cfg.filter.n_phi, d.filter.n_phi) >= ratio(cfg.filter.n_z, d.filter.n_z) {
+                "filter.n_phi"
             } else {
-                "human.steer_grid"
+                "filter.n_z"
             }
-        } else if ratio(cfg.filter.n_phi, d.filter.n_phi) >= ratio(cfg.filter.n_z, d.filter.n_z) {
-            "filter.n_phi"
-        } else {
-            "filter.n_z"
         }
-    } else if estimate.planner >= estimate.records {
-        if ratio(cfg.planner.samples, d.planner.samples) >= ratio(cfg.planner.horizon, d.planner.horizon) {
-            "planner.samples"
-        } else {
-            "planner.horizon"
+        Part::Planner => {
+            if ratio(cfg.planner.samples, d.planner.samples) >= ratio(cfg.planner.horizon, d.planner.horizon)
+            {
+                "planner.samples"
+            } else {
+                "planner.horizon"
+            }
         }
-    } else {
-        let e = &cfg.experiment;
-        let candidates = [
-            ("experiment.trials", ratio(e.trials, d.experiment.trials)),
-            ("experiment.episodes", ratio(e.episodes, d.experiment.episodes)),
-            ("experiment.steps", ratio(e.steps, d.experiment.steps)),
-        ];
-        candidates
-            .iter()
-            .fold(candidates[0], |best, &c| if c.1 > best.1 { c } else { best })
-            .0
+        Part::Records => {
+            let e = &cfg.experiment;
+            let candidates = [
+                ("experiment.trials", ratio(e.trials, d.experiment.trials)),
+                ("experiment.episodes", ratio(e.episodes, d.experiment.episodes)),
+                ("experiment.steps", ratio(e.steps, d.experiment.steps)),
+            ];
+            candidates
+                .iter()
+                .fold(candidates[0], |best, &c| if c.1 > best.1 { c } else { best })
+                .0
+        }
     }
 }
 
@@ -183,20 +276,25 @@ pub fn check_against(
     threads: usize,
     available: u64,
 ) -> Result<MemoryEstimate, MemoryError> {
-    refuse_above(cfg, estimate(cfg, controllers, threads), available)
+    refuse_above(cfg, controllers, estimate(cfg, controllers, threads), available)
 }
 
-/// Refuses `estimate` (of a run of `cfg`) above `available` bytes.
+/// Refuses `estimate` (of a run of `cfg` with `controllers` controllers) above `available`
+/// bytes.
 fn refuse_above(
     cfg: &Config,
+    controllers: usize,
     estimate: MemoryEstimate,
     available: u64,
 ) -> Result<MemoryEstimate, MemoryError> {
     if estimate.total() > available {
+        let part = Part::largest(&estimate);
         return Err(MemoryError {
-            field: culprit(cfg, &estimate),
+            field: culprit(cfg, part),
+            sizes: part.sizes(cfg, controllers),
             estimate,
             available,
+            config_file: None,
         });
     }
     Ok(estimate)
@@ -218,7 +316,8 @@ pub fn check_sessions_against(
     sessions: usize,
     available: u64,
 ) -> Result<MemoryEstimate, MemoryError> {
-    refuse_above(cfg, estimate_sessions(cfg, sessions), available)
+    // No records: the records part, the only one that counts controllers, is never the largest.
+    refuse_above(cfg, 0, estimate_sessions(cfg, sessions), available)
 }
 
 /// Refuses `sessions` live closed loops that would not fit in the memory available now (no
@@ -283,6 +382,47 @@ mod tests {
         );
         cfg.filter.window = 50;
         assert!(check_against(&cfg, 1, 2, 8 * GIB).is_ok());
+    }
+
+    #[test]
+    fn the_message_names_the_sizes_and_the_file_they_come_from() {
+        let mut cfg = Config::default();
+        cfg.filter.n_phi = 100_000;
+        cfg.filter.n_z = 100_000;
+        let err = check_against(&cfg, 1, 2, 24 * GIB).unwrap_err();
+        let text = err.to_string();
+        assert!(text.starts_with("invalid value for `filter.n_phi`: "), "{text}");
+        assert!(
+            text.contains("`filter.n_phi` = 100000 × `filter.n_z` = 100000 particles"),
+            "{text}"
+        );
+        let text = err.in_file(Path::new("configs/big.toml")).to_string();
+        assert!(
+            text.starts_with("configs/big.toml: invalid value for `filter.n_phi`: "),
+            "{text}"
+        );
+        assert!(
+            text.ends_with("; reduce `filter.n_phi` in configs/big.toml"),
+            "{text}"
+        );
+
+        let mut cfg = Config::default();
+        cfg.planner.samples = 1_000_000_000;
+        let text = check_against(&cfg, 1, 2, 24 * GIB).unwrap_err().to_string();
+        assert!(
+            text.contains("`planner.samples` = 1000000000 × `planner.horizon` = "),
+            "{text}"
+        );
+
+        let mut cfg = Config::default();
+        cfg.experiment.trials = 7;
+        cfg.experiment.steps = 100_000_000_000;
+        let text = check_against(&cfg, 3, 2, 24 * GIB).unwrap_err().to_string();
+        assert!(
+            text.contains("3 controllers × `experiment.trials` = 7 × `experiment.episodes` = ")
+                && text.contains("`experiment.steps` = 100000000000 step records"),
+            "{text}"
+        );
     }
 
     #[test]

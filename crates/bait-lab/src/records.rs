@@ -321,7 +321,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
 /// serde's derived `Deserialize` asks for a struct by its field names
 /// (`deserialize_struct`); they are read off that call and nothing is deserialised. Empty for
 /// a type that does not deserialise as a struct.
-fn field_names<'de, T: Deserialize<'de>>() -> &'static [&'static str] {
+pub fn field_names<'de, T: Deserialize<'de>>() -> &'static [&'static str] {
     struct Fields<'f>(&'f mut &'static [&'static str]);
     impl<'de> Deserializer<'de> for Fields<'_> {
         type Error = de::value::Error;

@@ -13,7 +13,8 @@
 //! Run with `--nocapture` to see the worst deviations found.
 
 use bait_lab::stats::{
-    friedman, paired_t, pairwise_paired_t, pairwise_wilcoxon, rm_anova, wilcoxon, LongTable, WilcoxonMethod,
+    friedman, paired_t, pairwise_paired_t, pairwise_wilcoxon, rm_anova, wilcoxon, LongTable, StatsError,
+    WilcoxonMethod,
 };
 use serde::Deserialize;
 use std::path::PathBuf;
@@ -280,7 +281,14 @@ fn friedman_matches_scipy() {
                 c.value(&format!("{} df", fx.name), r.df, want.df);
                 c.p(&format!("{} p", fx.name), r.p, want.p, P_ABS);
             }
-            None => assert!(friedman(&table).is_err(), "{}: scipy refuses k < 3", fx.name),
+            None => assert!(
+                matches!(
+                    friedman(&table),
+                    Err(StatsError::FriedmanTooFewConditions { found }) if found == table.conditions.len()
+                ),
+                "{}: scipy refuses k < 3",
+                fx.name
+            ),
         }
     }
 }

@@ -2,34 +2,19 @@
 //! (field name, values) pairs in the struct's field order, the shape of a pandas DataFrame
 //! constructor's dict.
 
-use serde::Serialize;
+use bait_lab::records::field_names;
+use serde::{Deserialize, Serialize};
 
 /// One column's values, as JSON values (numbers, strings, booleans, null for `None`).
 pub type Column = Vec<serde_json::Value>;
 
-/// The field names of a record type in declaration order (the CSV header serde writes).
-fn field_order<T: Serialize>(record: &T) -> Vec<String> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    if w.serialize(record).is_err() {
-        return Vec::new();
-    }
-    let bytes = w.into_inner().unwrap_or_default();
-    let mut reader = csv::Reader::from_reader(bytes.as_slice());
-    reader
-        .headers()
-        .map(|h| h.iter().map(str::to_string).collect())
-        .unwrap_or_default()
-}
-
-/// The records as columns in field order (empty for no records).
-pub fn to_columns<T: Serialize>(records: &[T]) -> Vec<(String, Column)> {
-    let Some(first) = records.first() else {
-        return Vec::new();
-    };
-    let names = field_order(first);
-    let mut columns: Vec<(String, Column)> = names
-        .into_iter()
-        .map(|n| (n, Vec::with_capacity(records.len())))
+/// The records as columns in field order (the CSV header's), each of its records' values;
+/// a column for every field also when there are no records, so that a DataFrame made of no
+/// records still has its columns.
+pub fn to_columns<'de, T: Serialize + Deserialize<'de>>(records: &[T]) -> Vec<(String, Column)> {
+    let mut columns: Vec<(String, Column)> = field_names::<T>()
+        .iter()
+        .map(|&n| (n.to_string(), Vec::with_capacity(records.len())))
         .collect();
     for r in records {
         let serde_json::Value::Object(mut map) = serde_json::to_value(r).unwrap_or_default() else {
@@ -46,7 +31,7 @@ pub fn to_columns<T: Serialize>(records: &[T]) -> Vec<(String, Column)> {
 mod tests {
     use super::*;
 
-    #[derive(Serialize)]
+    #[derive(Serialize, Deserialize)]
     struct Row {
         b: u32,
         a: Option<f64>,
@@ -72,6 +57,10 @@ mod tests {
         assert_eq!(names, ["b", "a", "name"]);
         assert_eq!(cols[1].1, [serde_json::json!(0.5), serde_json::Value::Null]);
         assert_eq!(cols[2].1, [serde_json::json!("x"), serde_json::json!("y")]);
-        assert!(to_columns::<Row>(&[]).is_empty());
+        // No records: every column, each empty.
+        let empty = to_columns::<Row>(&[]);
+        let names: Vec<&str> = empty.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, ["b", "a", "name"]);
+        assert!(empty.iter().all(|(_, c)| c.is_empty()));
     }
 }

@@ -224,7 +224,10 @@ fn json_to_py(py: Python<'_>, v: &serde_json::Value) -> PyResult<Py<PyAny>> {
     })
 }
 
-fn columns_dict<'py, T: serde::Serialize>(py: Python<'py>, records: &[T]) -> PyResult<Bound<'py, PyDict>> {
+fn columns_dict<'py, 'de, T: serde::Serialize + serde::Deserialize<'de>>(
+    py: Python<'py>,
+    records: &[T],
+) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     for (name, values) in to_columns(records) {
         let items = values

@@ -100,3 +100,30 @@ def test_a_config_pickles_and_copies():
     cfg.planner.samples = 42
     for other in (pickle.loads(pickle.dumps(cfg)), copy.deepcopy(cfg), copy.copy(cfg)):
         assert other == cfg and other.planner.samples == 42
+
+
+@pytest.mark.parametrize(
+    "path, value, shown",
+    [
+        ("world.dt", "x", '"x"'),
+        ("filter.n_phi", -3, "-3"),
+        ("filter.n_phi", 1.5, "1.5"),
+        ("experiment.seed", True, "true"),
+        ("planner.cvar.tau", [1, 2], "[1, 2]"),
+    ],
+)
+def test_a_value_of_the_wrong_type_names_the_field_and_the_value_not_a_toml_line(path, value, shown):
+    # The value is checked as a TOML document is; the message once quoted a line of the
+    # document built internally ("TOML parse error at line 137, column 6 | dt = "x"").
+    cfg = bait.Config.default()
+    *sections, leaf = path.split(".")
+    owner = cfg
+    for part in sections:
+        owner = getattr(owner, part)
+    with pytest.raises(ValueError) as raised:
+        setattr(owner, leaf, value)
+    message = str(raised.value)
+    assert message.startswith(f"invalid value for `{path}` = {shown}: "), message
+    assert "line" not in message and "TOML" not in message and "|" not in message, message
+    assert "\n" not in message, message
+    assert cfg == bait.Config.default(), "nothing changed"

@@ -101,9 +101,16 @@ fn sql_error(path: &str) -> impl Fn(rusqlite::Error) -> DbError + '_ {
 
 impl DbError {
     /// The failure was caused by the database file the user gave (exit code 2): it cannot
-    /// be opened, belongs to another study, lacks the schema or holds a bad cell.
+    /// be opened, belongs to another study, lacks the schema, holds a bad cell, or SQLite
+    /// finds it damaged or not a database at all.
     pub fn is_input(&self) -> bool {
-        !matches!(self, DbError::Sql { .. })
+        match self {
+            DbError::Sql { error, .. } => matches!(
+                error.sqlite_error_code(),
+                Some(rusqlite::ErrorCode::DatabaseCorrupt | rusqlite::ErrorCode::NotADatabase)
+            ),
+            _ => true,
+        }
     }
 }
 

@@ -129,9 +129,9 @@ impl Config {
         Some(value.clone())
     }
 
-    /// A copy with the parameter at the dotted `path` set to `value`, parsed and validated
-    /// exactly as a TOML file is ([`Config::from_toml_str`]): an unknown path, a value of the
-    /// wrong type or out of range is an error naming the field. An integer given for a
+    /// A copy with the parameter at the dotted `path` set to `value`, validated as a TOML
+    /// file is ([`Config::from_toml_str`]): an unknown path, a value of the wrong type or out
+    /// of range is an error naming the field. An integer given for a
     /// floating-point parameter is taken as that number. Only parameters (leaves) can be
     /// set, not whole sections.
     pub fn with_path(&self, path: &str, value: toml::Value) -> Result<Self, LoadError> {
@@ -152,11 +152,21 @@ impl Config {
                 "`{path}` is a section, not a parameter: set its fields one by one"
             )));
         }
+        let shown = value.to_string();
         *slot = match (&*slot, value) {
             (toml::Value::Float(_), toml::Value::Integer(i)) => toml::Value::Float(i as f64),
             (_, v) => v,
         };
-        Self::from_toml_str(&toml::to_string(&table).map_err(|e| LoadError::Parse(e.to_string()))?)
+        // Deserialised from the table itself, not from a TOML document made of it: a value of
+        // the wrong type is reported with the field and the value, not with a line of a
+        // document the caller never wrote.
+        let config: Config = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| {
+                LoadError::Parse(format!("invalid value for `{path}` = {shown}: {}", e.message()))
+            })?;
+        config.validate()?;
+        Ok(config)
     }
 
     /// Checks every field; the error names the first offending one.
@@ -200,7 +210,11 @@ mod tests {
         let err = c
             .with_path("planner.samples", toml::Value::String("many".into()))
             .unwrap_err();
-        assert!(err.to_string().contains("planner.samples"), "{err}");
+        // The field and the value, not a line of a TOML document made from the table.
+        assert_eq!(
+            err.to_string(),
+            "invalid value for `planner.samples` = \"many\": invalid type: string \"many\", expected usize"
+        );
         let err = c
             .with_path("planner.sample", toml::Value::Integer(5))
             .unwrap_err();

@@ -20,11 +20,27 @@ pub enum StatsError {
     #[error("CSV header has the `{0}` column more than once")]
     DuplicateColumn(&'static str),
 
+    /// The CSV has no data rows: it is empty, or has a header and nothing under it.
+    #[error("{}", if *header {
+        "no data rows: the CSV has a header but no observations under it"
+    } else {
+        "no data rows: the CSV is empty (it needs a header naming subject, condition and value, \
+         then one row per observation)"
+    })]
+    NoDataRows {
+        /// Whether the CSV has a header.
+        header: bool,
+    },
+
     /// A `value` cell could not be parsed as a number.
-    #[error("line {line}: value {raw:?} (subject `{subject}`, condition `{condition}`) is not a number")]
+    #[error(
+        "line {line}, column {column}: value {raw:?} (subject `{subject}`, condition `{condition}`) is not a number"
+    )]
     InvalidNumber {
         /// 1-based line number in the CSV file.
         line: u64,
+        /// 1-based column number of the `value` cell.
+        column: usize,
         /// Subject of the offending row.
         subject: String,
         /// Condition of the offending row.
@@ -35,9 +51,10 @@ pub enum StatsError {
 
     /// A value is NaN, infinite or beyond ±[`MAX_ABS_VALUE`](super::MAX_ABS_VALUE) (whose
     /// squares would overflow the sums of squares).
-    #[error("{at}: value {value} is not a finite number within ±{max:e} (larger values overflow the sums of squares; rescale them)", max = super::MAX_ABS_VALUE)]
+    #[error("{at}: {}", unusable(*value))]
     NonFinite {
-        /// Where the value sits: a subject/condition pair or a slice index.
+        /// Where the value sits: the line and column of a CSV cell with its subject and
+        /// condition, a subject/condition pair, or a slice index.
         at: String,
         /// The offending value.
         value: f64,
@@ -79,6 +96,17 @@ pub enum StatsError {
     TooFewSubjects {
         /// Minimum required.
         needed: usize,
+        /// Number present.
+        found: usize,
+    },
+
+    /// Friedman's test on fewer than 3 conditions: like `scipy.stats.friedmanchisquare`, it
+    /// needs 3; two conditions are compared by the Wilcoxon signed-rank test.
+    #[error(
+        "Friedman's test needs at least 3 conditions (as scipy.stats.friedmanchisquare), got {found}; \
+         for two conditions use the Wilcoxon signed-rank test (`wilcoxon`)"
+    )]
+    FriedmanTooFewConditions {
         /// Number present.
         found: usize,
     },
@@ -126,6 +154,18 @@ pub enum StatsError {
         #[source]
         source: Box<StatsError>,
     },
+}
+
+/// Why `value` is refused, as [`StatsError::NonFinite`] says it.
+fn unusable(value: f64) -> String {
+    if value.is_finite() {
+        format!(
+            "value {value:e} is beyond ±{:e} (larger values overflow the sums of squares; rescale them)",
+            super::MAX_ABS_VALUE
+        )
+    } else {
+        format!("value {value} is not a finite number")
+    }
 }
 
 impl StatsError {

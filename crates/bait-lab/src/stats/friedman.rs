@@ -34,11 +34,16 @@ pub struct Friedman {
 ///
 /// # Errors
 /// The [`LongTable::validate`] errors, [`StatsError::TooFewSubjects`] below 2,
-/// [`StatsError::TooFewConditions`] below 3 (as SciPy; use [`wilcoxon`](super::wilcoxon())
-/// for two conditions), and [`StatsError::ZeroVariance`] when every subject has the same
-/// value under all conditions (the tie correction is zero).
+/// [`StatsError::FriedmanTooFewConditions`] below 3 (as SciPy; use
+/// [`wilcoxon`](super::wilcoxon()) for two conditions), and [`StatsError::ZeroVariance`] when
+/// every subject has the same value under all conditions (the tie correction is zero).
 pub fn friedman(table: &LongTable) -> Result<Friedman, StatsError> {
-    table.require(2, 3)?;
+    table.require(2, 1)?;
+    if table.n_conditions() < 3 {
+        return Err(StatsError::FriedmanTooFewConditions {
+            found: table.n_conditions(),
+        });
+    }
     let (n, k) = (table.n_subjects(), table.n_conditions());
     let mut rank_sums = vec![0.0; k];
     let mut ties: u64 = 0;
@@ -120,9 +125,12 @@ mod tests {
             Err(StatsError::ZeroVariance { .. })
         ));
         let two = table(&[&[1.0, 2.0], &[2.0, 1.0]]);
-        assert!(matches!(
-            friedman(&two),
-            Err(StatsError::TooFewConditions { needed: 3, .. })
-        ));
+        let e = friedman(&two).unwrap_err();
+        assert!(matches!(e, StatsError::FriedmanTooFewConditions { found: 2 }));
+        let text = e.to_string();
+        assert!(
+            text.contains("at least 3 conditions") && text.contains("got 2") && text.contains("`wilcoxon`"),
+            "{text}"
+        );
     }
 }

@@ -63,10 +63,15 @@ impl LongTable {
     /// [`StatsError::DuplicateColumn`] for a bad header, [`StatsError::InvalidNumber`] or
     /// [`StatsError::NonFinite`] for a bad value, [`StatsError::DuplicateObservation`] /
     /// [`StatsError::MissingObservation`] for an incomplete design (naming the subject and
-    /// condition), and [`StatsError::TooFewSubjects`] for a file without data rows.
+    /// condition), and [`StatsError::NoDataRows`] for a file without data rows. A bad value
+    /// names its line and column.
     pub fn from_csv_reader<R: Read>(reader: R) -> Result<Self, StatsError> {
         let mut rdr = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(reader);
         let header = rdr.headers()?.clone();
+        // The reader skips empty lines: an empty header is an empty file.
+        if header.is_empty() {
+            return Err(StatsError::NoDataRows { header: false });
+        }
         let mut idx = [0usize; 3];
         for (slot, name) in idx.iter_mut().zip(COLUMNS) {
             let mut hits = header.iter().enumerate().filter(|(_, h)| *h == name);
@@ -86,15 +91,17 @@ impl LongTable {
             let field = |i: usize| record.get(i).unwrap_or("");
             let (subject, condition, raw) = (field(idx[0]), field(idx[1]), field(idx[2]));
             let line = record.position().map_or(0, |p| p.line());
+            let column = idx[2] + 1;
             let value: f64 = raw.parse().map_err(|_| StatsError::InvalidNumber {
                 line,
+                column,
                 subject: subject.to_owned(),
                 condition: condition.to_owned(),
                 raw: raw.to_owned(),
             })?;
             if !usable(value) {
                 return Err(StatsError::NonFinite {
-                    at: cell_name(subject, condition),
+                    at: format!("line {line}, column {column} ({})", cell_name(subject, condition)),
                     value,
                 });
             }
@@ -108,6 +115,9 @@ impl LongTable {
             }
         }
 
+        if cells.is_empty() {
+            return Err(StatsError::NoDataRows { header: true });
+        }
         let mut values = Vec::with_capacity(subjects.len());
         for (s, subject) in subjects.iter().enumerate() {
             let row = conditions
@@ -267,11 +277,15 @@ mod tests {
             parse("subject,condition,value,value\ns,a,1,2\n"),
             Err(StatsError::DuplicateColumn("value"))
         ));
-        assert!(matches!(
-            parse("subject,condition,value\n"),
-            Err(StatsError::TooFewSubjects { needed: 1, found: 0 })
-        ));
-        assert!(matches!(parse(""), Err(StatsError::MissingColumn("subject"))));
+        let e = parse("subject,condition,value\n").unwrap_err();
+        assert!(matches!(e, StatsError::NoDataRows { header: true }), "{e:?}");
+        assert!(e.to_string().contains("no data rows"), "{e}");
+        assert!(!e.to_string().contains("subjects"), "{e}");
+        for empty in ["", "\n\n"] {
+            let e = parse(empty).unwrap_err();
+            assert!(matches!(e, StatsError::NoDataRows { header: false }), "{e:?}");
+            assert!(e.to_string().contains("no data rows"), "{e}");
+        }
     }
 
     #[test]
@@ -281,15 +295,25 @@ mod tests {
             matches!(&e, StatsError::InvalidNumber { line: 3, subject, condition, .. }
             if subject == "s1" && condition == "B")
         );
-        let e = parse("subject,condition,value\ns1,A,NaN\n").unwrap_err();
+        assert!(e.to_string().starts_with("line 3, column 3: "), "{e}");
+        // The line and column of the cell, in any column order.
+        let e = parse("subject,condition,value\ns1,A,1\ns1,B,NaN\n").unwrap_err();
         assert!(matches!(e, StatsError::NonFinite { .. }));
-        assert!(e.to_string().contains("s1"), "{e}");
-        let e = parse("subject,condition,value\ns1,A,inf\n").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "line 3, column 3 (subject `s1`, condition `B`): value NaN is not a finite number"
+        );
+        let e = parse("value,subject,condition\n-inf,s1,A\n").unwrap_err();
         assert!(matches!(e, StatsError::NonFinite { .. }));
+        assert!(
+            e.to_string()
+                .starts_with("line 2, column 1 (subject `s1`, condition `A`): value -inf "),
+            "{e}"
+        );
         // Finite, but its square overflows: once a NaN F and a panic inside statrs.
         let e = parse("subject,condition,value\ns1,A,1e155\n").unwrap_err();
         assert!(matches!(e, StatsError::NonFinite { .. }));
-        assert!(e.to_string().contains("within ±1e150"), "{e}");
+        assert!(e.to_string().contains("value 1e155 is beyond ±1e150"), "{e}");
         let big = super::super::MAX_ABS_VALUE;
         let ok = parse(&format!(
             "subject,condition,value\ns1,A,{big:e}\ns1,B,{:e}\n",

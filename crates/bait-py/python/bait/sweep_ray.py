@@ -5,6 +5,7 @@ runs each shard as a Ray task (``bait.sweep_shard``, the code of ``bait sweep --
 K/N``), then merges them (``bait sweep merge``). A rerun resumes: units that any earlier run
 finished are loaded, not recomputed. ``--address`` joins a running cluster (``auto`` or
 ``ray://host:port``); without it a local cluster is started with ``--num-cpus`` CPUs.
+Without Ray (``pip install ray``) the command says so in one line and exits with status 2.
 """
 
 import argparse
@@ -53,6 +54,14 @@ def main(argv=None):
         p.error("--shards must be at least 1")
     if args.threads < 1:
         p.error("--threads must be at least 1")
+    try:
+        import ray  # noqa: F401  (run_sweep imports it again; here a missing Ray is one line)
+    except ImportError as e:
+        print(
+            f"error: python -m bait.sweep_ray needs Ray, which cannot be imported ({e}): pip install ray",
+            file=sys.stderr,
+        )
+        return 2
     try:
         reports, table = run_sweep(args.grid, args.out, args.shards, args.address, args.num_cpus, args.threads)
     except ValueError as e:
