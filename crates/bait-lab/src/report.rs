@@ -112,7 +112,7 @@ const WINDOW: usize = 5;
 
 /// The first (`late` = false) or last [`WINDOW`] of `episodes` episodes, 0-based (all of
 /// them when there are fewer).
-fn window(episodes: usize, late: bool) -> Range<usize> {
+pub(crate) fn window(episodes: usize, late: bool) -> Range<usize> {
     let n = episodes.min(WINDOW);
     if late {
         episodes - n..episodes
@@ -133,7 +133,7 @@ fn window_text(episodes: usize, late: bool) -> String {
 }
 
 /// A window named in a sentence: `episodes 16–20`, `episode 1`.
-fn window_named(episodes: usize, late: bool) -> String {
+pub(crate) fn window_named(episodes: usize, late: bool) -> String {
     let noun = if window(episodes, late).len() == 1 {
         "episode"
     } else {
@@ -152,7 +152,7 @@ fn five(series: &[f64], late: bool) -> f64 {
 }
 
 /// Episodes per trial of the run (the most of any controller; a run gives each as many).
-fn run_episodes(summary: &Summary) -> usize {
+pub(crate) fn run_episodes(summary: &Summary) -> usize {
     summary
         .controllers
         .values()

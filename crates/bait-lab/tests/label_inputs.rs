@@ -1,8 +1,9 @@
 //! What `bait label` refuses to read, on damaged copies of one condition of the fixture study
 //! (`tests/fixtures/study/bait-trust`, recorded by `bait run`) laid out as a `bait run`
-//! folder: a number that is not finite or beyond its bound, a duplicated row, a
-//! `config.toml` that cannot be read and two condition folders holding the same controller
-//! are errors naming the file (and the line and column, or the step, or both folders);
+//! folder: a number that is not finite or beyond its bound, a duplicated row, a row that is
+//! no CSV row of the file (a cell too many, invalid UTF-8), a `config.toml` that cannot be
+//! read and two condition folders holding the same controller are errors naming the file
+//! (and the line and column, or the step, or both folders);
 //! empty cells that mean "unknown", numbers at their bounds and a missing `config.toml` are
 //! not.
 
@@ -148,6 +149,38 @@ fn the_line_is_the_line_of_the_file_with_crlf_line_ends_blank_lines_and_quoted_l
         "{}",
         refused(&run)
     );
+}
+
+#[test]
+fn a_row_that_is_no_csv_row_of_the_file_is_refused_naming_its_line_in_a_crlf_file() {
+    // The csv crate's own errors named its line count, one short after CRLF line ends.
+    let (_tmp, run) = run_folder();
+    let steps = run.join("steps.csv");
+    let original = lines(&steps);
+    let width = original[0].split(',').count();
+    let crlf = |rows: &[String]| rows.join("\r\n") + "\r\n";
+    // a cell too many on line 6
+    let mut rows = original.clone();
+    rows[5].push_str(",1");
+    std::fs::write(&steps, crlf(&rows)).unwrap();
+    assert_eq!(
+        refused(&run),
+        format!(
+            "{}: line 6: the row has {} cells, the header {width}",
+            steps.display(),
+            width + 1
+        )
+    );
+    // a cell that is not UTF-8 on line 5, named by its column
+    assert!(original[4].starts_with("bait-trust,"), "{}", original[4]);
+    let mut text = crlf(&original).into_bytes();
+    text[crlf(&original[..4]).len() + "bait-trust".len() - 1] = 0xff;
+    std::fs::write(&steps, &text).unwrap();
+    assert_eq!(
+        refused(&run),
+        format!("{}: line 5: column `controller`: invalid UTF-8", steps.display())
+    );
+    assert_labelling_refuses_line(&run, 5, "invalid UTF-8");
 }
 
 #[test]

@@ -5,7 +5,9 @@
 
 use bait::control::ControllerKind;
 use bait_lab::experiment::ControllerRun;
-use bait_lab::plot::{write_figures, write_figures_with, FigureOptions, PlotError, FIGURE_NAMES};
+use bait_lab::plot::{
+    draw_figures, write_figures, write_figures_with, FigureOptions, PlotError, FIGURE_NAMES,
+};
 use bait_lab::records::{EpisodeRecord, StepRecord, StepTiming};
 use bait_lab::runner::TrialResult;
 use bait_lab::summary::summarise;
@@ -270,8 +272,55 @@ fn a_controller_without_data_still_gets_its_panels() {
     assert_eq!(paths.len(), 8);
     let traj = std::fs::read_to_string(dir.join("trajectories.svg")).unwrap();
     assert!(traj.contains("no episodes"));
+    // no trial to total over: no bar (once a bar at 0 labelled 0.0), but a mark saying so
+    let progress = std::fs::read_to_string(dir.join("lane_progress.svg")).unwrap();
+    assert_eq!(progress.matches(">no data</text>").count(), 1, "{progress}");
+    assert_eq!(
+        progress.matches(r#"fill-opacity="0.85""#).count(),
+        1,
+        "{progress}"
+    );
     let timing = std::fs::read_to_string(dir.join("timing.svg")).unwrap();
     assert!(timing.contains("no data"));
+}
+
+#[test]
+fn the_trajectory_panels_are_the_runs_early_and_late_windows() {
+    // The windows report.md names: the first and the last five of the run's episodes (all of
+    // them when there are fewer), for every controller, also one without a recorded episode
+    // (its panels were once titled `episodes 1–0`) — and `episode 1` for a one-episode run,
+    // once `episodes 1–1`.
+    for (episodes, early, late) in [
+        (20, "episodes 1–5", "episodes 16–20"),
+        (12, "episodes 1–5", "episodes 8–12"),
+        (3, "episodes 1–3", "episodes 1–3"),
+        (1, "episode 1", "episode 1"),
+    ] {
+        let mut runs = runs(&[ControllerKind::KeepLane], 1, episodes, 4);
+        runs.push(ControllerRun {
+            kind: ControllerKind::Stackelberg,
+            trials: Vec::new(),
+        });
+        let summary = summarise(&runs);
+        let figures = draw_figures(&runs, &summary, &FigureOptions::default()).unwrap();
+        let svg = &figures.iter().find(|f| f.name == "trajectories").unwrap().svg;
+        let titles: Vec<&str> = svg
+            .split("</text>")
+            .filter_map(|t| t.rsplit_once('>').map(|(_, text)| text))
+            .filter(|t| t.contains(" · "))
+            .collect();
+        assert_eq!(
+            titles,
+            [
+                format!("keep-lane · {early}"),
+                format!("keep-lane · {late}"),
+                format!("stackelberg · {early}"),
+                format!("stackelberg · {late}"),
+            ],
+            "{episodes} episodes"
+        );
+        assert_eq!(svg.matches("no episodes").count(), 2, "{episodes} episodes");
+    }
 }
 
 #[test]

@@ -670,3 +670,118 @@ fn two_condition_folders_holding_the_same_controller_are_refused_naming_both() {
     );
     assert!(!out.exists(), "nothing is written for a study that is refused");
 }
+
+#[test]
+fn likert_lines_are_the_lines_of_the_file_with_crlf_line_ends_blank_lines_and_quoted_line_breaks() {
+    // The csv crate's own line numbers, once reported, are one short after each CRLF line end
+    // and blank line.
+    let tmp = temp("likert-lines");
+    let dir = tmp.path().join("study");
+    copy_fixture(&dir);
+    let path = dir.join("likert.csv");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut rows: Vec<String> = text.lines().map(String::from).collect();
+    // participant 3 rates trust of bait-trust 9 on the 7-point scale
+    let bad = rows
+        .iter()
+        .position(|l| l.starts_with("3,bait-trust,") && l.contains(",trust,"))
+        .unwrap();
+    rows[bad] = rows[bad].rsplit_once(',').unwrap().0.to_string() + ",9";
+    rows.push("0,bait-trust,1,patience,5".into());
+    // a blank line after the header, and an `order` cell (not read) holding a line break
+    let (p, rest) = rows[1].split_once(',').unwrap();
+    let (c, rest) = rest.split_once(',').unwrap();
+    let (_, rest) = rest.split_once(',').unwrap();
+    rows[1] = format!("{p},{c},\"1\r\nfirst\",{rest}");
+    rows.insert(1, String::new());
+    std::fs::write(&path, rows.join("\r\n") + "\r\n").unwrap();
+    // every row after the first is two lines further down the file
+    let (bad_line, last_line) = (bad + 3, rows.len() + 1);
+
+    let a = analyze(&dir, &tmp.path().join("out"));
+    let trust: Vec<&str> = a
+        .exclusions
+        .iter()
+        .filter(|e| e.analysis == "likert: trust")
+        .map(|e| e.reason.as_str())
+        .collect();
+    assert_eq!(
+        trust,
+        [format!(
+            "`trust` for `bait-trust` (likert.csv line {bad_line}): 9 is outside the scale 1–7"
+        )]
+    );
+    assert!(
+        a.notes
+            .contains(&format!("likert.csv line {last_line}: unknown item `patience`")),
+        "{:?}",
+        a.notes
+    );
+
+    // a refused row names its line too
+    rows[last_line - 2] = "0,nobody,1,comfort,5".into();
+    std::fs::write(&path, rows.join("\r\n") + "\r\n").unwrap();
+    let err = analyze_folder(&dir, &tmp.path().join("out2"), &LabelConfig::default()).unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        format!(
+            "{}: line {last_line}: condition `nobody` is not a controller's name",
+            path.display()
+        )
+    );
+}
+
+#[test]
+fn a_duplicated_episode_row_is_refused_naming_the_file_and_both_lines() {
+    // Once analysed as a participant who had not finished the condition ("finished 2 of 2
+    // episodes"), though every episode was there.
+    let tmp = temp("duplicate-episode");
+    let dir = tmp.path().join("study");
+    copy_fixture(&dir);
+    let path = dir.join("bait-infl").join("episodes.csv");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let rows: Vec<&str> = text.lines().collect();
+    assert!(rows[2].starts_with("bait-infl,0,1,"), "{}", rows[2]);
+    std::fs::write(&path, format!("{text}{}\n", rows[2])).unwrap();
+    let out = tmp.path().join("out");
+    let err = analyze_folder(&dir, &out, &LabelConfig::default()).unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        format!(
+            "{}: line {}: a duplicate row: controller bait-infl, trial 0, episode 1 is already \
+             on line 3",
+            path.display(),
+            rows.len() + 1
+        )
+    );
+    assert!(!out.exists(), "nothing is written for a study that is refused");
+}
+
+#[test]
+fn a_condition_with_no_participant_to_total_is_drawn_without_a_bar() {
+    // Nobody completed the three episodes the configuration expects: the totals are over no
+    // one, and were drawn as bars at 0 labelled 0.0, which reads as a measured zero.
+    let tmp = temp("no-bars");
+    let dir = tmp.path().join("study");
+    copy_fixture(&dir);
+    let cfg = std::fs::read_to_string(dir.join("config.toml")).unwrap();
+    std::fs::write(
+        dir.join("config.toml"),
+        cfg.replacen("episodes = 2\n", "episodes = 3\n", 1),
+    )
+    .unwrap();
+    let out = tmp.path().join("out");
+    let a = analyze(&dir, &out);
+    assert!(a.lane_progress.participants.is_empty());
+    let figure = |out: &Path| std::fs::read_to_string(out.join("figures/lane_progress.svg")).unwrap();
+    let bars = |svg: &str| svg.matches(r#"fill-opacity="0.85""#).count();
+    let svg = figure(&out);
+    assert_eq!(svg.matches(">no data</text>").count(), 3, "{svg}");
+    assert_eq!(bars(&svg), 0, "{svg}");
+    // with participants, every condition has its bar
+    let complete = tmp.path().join("complete");
+    analyze(&fixture(), &complete);
+    let svg = figure(&complete);
+    assert!(!svg.contains("no data"), "{svg}");
+    assert_eq!(bars(&svg), 3, "{svg}");
+}

@@ -7,14 +7,18 @@
 //! literal such as `1e999` that overflows) or whose magnitude is beyond its bound:
 //! [`MAX_ABS_VALUE`] (1e150, whose squares stay finite), and [`MAX_ABS_SQUARED`] (1e75) for
 //! the φ and z columns, whose differences Table I squares (φ MSE, z MSE) before its standard
-//! deviation squares them again. [`read_rows`] reads a file so and [`check_cells`] is the
-//! test; the study analysis reads `episodes.csv` with them. A `steps.csv` is also refused for
-//! a second row of the same (controller, trial, episode, step), and a records root for two
-//! condition folders holding rows of the same controller ([`LabelError::SplitController`]:
-//! labels and episodes are matched by controller, trial, episode and step, so the folders'
-//! rows would mix). Empty cells stay what they mean (no ground truth, no β, …). A
-//! `config.toml` that exists but cannot be read or parsed is an error; only a missing one
-//! falls back to the next candidate, and then to the defaults.
+//! deviation squares them again; and for a row that does not parse (a cell, naming its
+//! column; invalid UTF-8; a number of cells other than the header's). [`read_rows`] reads a
+//! file so and [`check_cells`] is the test; the study analysis reads `episodes.csv` with
+//! them, and its `likert.csv` and `participants.csv` with [`CsvRows`], which gives each row
+//! the line of the file it starts on (the csv crate's own count is wrong after CRLF line
+//! ends and blank lines). A `steps.csv` is also refused for a second row of the same
+//! (controller, trial, episode, step), naming both lines ([`FirstLines`]), and a records
+//! root for two condition folders holding rows of the same controller
+//! ([`LabelError::SplitController`]: labels and episodes are matched by controller, trial,
+//! episode and step, so the folders' rows would mix). Empty cells stay what they mean (no
+//! ground truth, no β, …). A `config.toml` that exists but cannot be read or parsed is an
+//! error; only a missing one falls back to the next candidate, and then to the defaults.
 
 use super::LabelError;
 use crate::records::{ReadError, StepRecord};
@@ -124,105 +128,201 @@ pub(super) fn unusable_input(r: &StepRecord) -> Option<(&'static str, String)> {
 /// ([`csv::Position::line`]) is one short after a CRLF line end and for the first record
 /// after a blank line (BurntSushi/rust-csv#395, #208), so lines are counted here from the
 /// records' byte offsets, which are exact.
-struct RecordLines<'a> {
-    text: &'a [u8],
+struct RecordLines {
     /// Where the previous record starts.
     offset: usize,
     /// Its line.
     line: u64,
 }
 
-impl<'a> RecordLines<'a> {
-    fn new(text: &'a [u8]) -> Self {
-        Self {
-            text,
-            offset: 0,
-            line: 1,
-        }
+impl RecordLines {
+    fn new() -> Self {
+        Self { offset: 0, line: 1 }
     }
 
-    /// The line of the record at `pos` (called for the records in file order).
-    fn of(&mut self, pos: &csv::Position) -> u64 {
+    /// The line of the record of `text` at `pos` (called for the records in file order).
+    fn of(&mut self, text: &[u8], pos: &csv::Position) -> u64 {
         // A record's offset may point at the end of the line before it (the LF of a CRLF)
         // or at skipped blank lines: no record starts with a line end.
-        let mut start = usize::try_from(pos.byte()).map_or(self.text.len(), |b| b.min(self.text.len()));
-        while matches!(self.text.get(start), Some(b'\r' | b'\n')) {
+        let mut start = usize::try_from(pos.byte()).map_or(text.len(), |b| b.min(text.len()));
+        while matches!(text.get(start), Some(b'\r' | b'\n')) {
             start += 1;
         }
-        let passed = &self.text[self.offset.min(start)..start];
+        let passed = &text[self.offset.min(start)..start];
         self.line += passed.iter().filter(|&&b| b == b'\n').count() as u64;
         self.offset = start;
         self.line
     }
 }
 
+/// What is wrong with a row the csv crate refuses, naming the column of a cell where it
+/// names one (the csv crate names its index); None for an error of no row (reading).
+fn row_fault(kind: &csv::ErrorKind, headers: &csv::StringRecord) -> Option<String> {
+    let column = |i: usize| headers.get(i).map(|name| format!("column `{name}`"));
+    match kind {
+        csv::ErrorKind::Utf8 { err, .. } => Some(format!(
+            "{}: invalid UTF-8",
+            column(err.field()).unwrap_or_else(|| format!("cell {}", err.field().saturating_add(1)))
+        )),
+        csv::ErrorKind::UnequalLengths {
+            expected_len, len, ..
+        } => Some(format!("the row has {len} cells, the header {expected_len}")),
+        csv::ErrorKind::Deserialize { err, .. } => Some(
+            match err.field().and_then(|i| usize::try_from(i).ok()).and_then(column) {
+                Some(column) => format!("{column}: {}", err.kind()),
+                None => err.to_string(),
+            },
+        ),
+        _ => None,
+    }
+}
+
+/// The records of a CSV file with a header line, each with the line of the file it starts
+/// on (see `RecordLines`). A row the csv crate refuses (invalid UTF-8; with `flexible` off,
+/// a number of cells other than the header's) is refused as a [`LabelError::Row`] naming the
+/// file, the line and, for a cell, its column.
+pub struct CsvRows {
+    path: String,
+    reader: csv::Reader<std::io::Cursor<Vec<u8>>>,
+    headers: csv::StringRecord,
+    lines: RecordLines,
+}
+
+impl CsvRows {
+    /// Reads `path` whole and its header line (`flexible`: rows may have any number of
+    /// cells). A file without even a header line has an empty header and no rows.
+    pub fn open(path: &Path, flexible: bool) -> Result<Self, LabelError> {
+        let text = std::fs::read(path).map_err(|source| ReadError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        let mut rows = Self {
+            path: path.display().to_string(),
+            reader: csv::ReaderBuilder::new()
+                .flexible(flexible)
+                .from_reader(std::io::Cursor::new(text)),
+            headers: csv::StringRecord::new(),
+            lines: RecordLines::new(),
+        };
+        rows.headers = match rows.reader.headers() {
+            Ok(headers) => headers.clone(),
+            Err(e) => return Err(rows.refuse(e)),
+        };
+        Ok(rows)
+    }
+
+    /// The header line.
+    pub fn headers(&self) -> &csv::StringRecord {
+        &self.headers
+    }
+
+    /// The next row and its line; None at the end of the file.
+    pub fn next_row(&mut self) -> Result<Option<(csv::StringRecord, u64)>, LabelError> {
+        let mut record = csv::StringRecord::new();
+        match self.reader.read_record(&mut record) {
+            Ok(false) => Ok(None),
+            Ok(true) => {
+                let line = record.position().map_or(0, |p| self.line_of(p));
+                Ok(Some((record, line)))
+            }
+            Err(e) => Err(self.refuse(e)),
+        }
+    }
+
+    /// The line of the record at `pos` (the records in file order).
+    fn line_of(&mut self, pos: &csv::Position) -> u64 {
+        self.lines.of(self.reader.get_ref().get_ref(), pos)
+    }
+
+    /// The file refused for `e`, an error of the row just read.
+    fn refuse(&mut self, e: csv::Error) -> LabelError {
+        let line = e.position().cloned().map(|pos| self.line_of(&pos));
+        self.refuse_at(line, e)
+    }
+
+    /// The file refused for `e` at the row on `line` ([`row_fault`]), or as a whole for an
+    /// error of no row.
+    pub fn refuse_at(&self, line: Option<u64>, e: csv::Error) -> LabelError {
+        match (line, row_fault(e.kind(), &self.headers)) {
+            (Some(line), Some(message)) => self.refuse_line(line, message),
+            _ => ReadError::Csv {
+                path: self.path.clone(),
+                source: e,
+            }
+            .into(),
+        }
+    }
+
+    /// The file refused at `line`, saying why.
+    pub fn refuse_line(&self, line: u64, message: String) -> LabelError {
+        LabelError::Row {
+            path: self.path.clone(),
+            line,
+            message,
+        }
+    }
+}
+
 /// Reads the rows of a CSV file with a header line (as [`crate::records::read_csv`] does)
-/// and refuses the file ([`LabelError::Row`], naming it and the line) at the first row for
-/// which `check`, given the row and its line, gives a message. Lines are those of the file
-/// (see `RecordLines`).
+/// and refuses the file ([`LabelError::Row`], naming it and the line) at the first row that
+/// does not parse (naming the column) or for which `check`, given the row and its line,
+/// gives a message. Lines are those of the file ([`CsvRows`]).
 pub fn read_rows<T: DeserializeOwned>(
     path: &Path,
     mut check: impl FnMut(&T, u64) -> Result<(), String>,
 ) -> Result<Vec<T>, LabelError> {
-    let shown = || path.display().to_string();
-    let csv_err = |source| ReadError::Csv {
-        path: shown(),
-        source,
-    };
-    let text = std::fs::read(path).map_err(|source| ReadError::Io {
-        path: shown(),
-        source,
-    })?;
-    let mut lines = RecordLines::new(&text);
-    let mut reader = csv::Reader::from_reader(text.as_slice());
-    let headers = reader.headers().map_err(csv_err)?.clone();
+    let mut csv = CsvRows::open(path, false)?;
     let mut rows = Vec::new();
-    for record in reader.records() {
-        let record = record.map_err(csv_err)?;
-        let line = record.position().map_or(0, |p| lines.of(p));
-        let row: T = record.deserialize(Some(&headers)).map_err(|e| match e.kind() {
-            // A cell that does not parse: name its column (the csv crate names its index).
-            csv::ErrorKind::Deserialize { err, .. } => LabelError::Row {
-                path: shown(),
-                line,
-                message: match err.field().and_then(|f| headers.get(f as usize)) {
-                    Some(column) => format!("column `{column}`: {}", err.kind()),
-                    None => err.to_string(),
-                },
-            },
-            _ => csv_err(e).into(),
-        })?;
-        check(&row, line).map_err(|message| LabelError::Row {
-            path: shown(),
-            line,
-            message,
-        })?;
+    while let Some((record, line)) = csv.next_row()? {
+        let row: T = record
+            .deserialize(Some(csv.headers()))
+            .map_err(|e| csv.refuse_at(Some(line), e))?;
+        check(&row, line).map_err(|message| csv.refuse_line(line, message))?;
         rows.push(row);
     }
     Ok(rows)
 }
 
-/// Reads a `steps.csv`, refusing a number that cannot be used in a column that feeds the
-/// labels or Table I, or a second row of the same step.
-fn read_steps(path: &Path) -> Result<Vec<StepRecord>, LabelError> {
-    let mut first_line: HashMap<StepKey, u64> = HashMap::new();
-    read_rows(path, |row: &StepRecord, line| {
-        check_cells(label_inputs(row).into_iter().chain(scored_cells(row)))?;
-        let key = (row.controller.clone(), row.trial, row.episode, row.step);
-        match first_line.entry(key) {
-            Entry::Occupied(first) => {
-                let (controller, trial, episode, step) = first.key();
-                Err(format!(
-                    "a duplicate row: controller {controller}, trial {trial}, episode {episode}, \
-                     step {step} is already on line {}",
-                    first.get()
-                ))
-            }
+/// The line of the first row of each key of a file: a second row of a key already met is
+/// refused as a duplicate, naming the line of the first.
+#[derive(Debug)]
+pub struct FirstLines<K>(HashMap<K, u64>);
+
+impl<K> Default for FirstLines<K> {
+    /// No row met yet.
+    fn default() -> Self {
+        Self(HashMap::new())
+    }
+}
+
+impl<K: Eq + std::hash::Hash> FirstLines<K> {
+    /// Records that the row of `key` is on `line`; refuses a second row of it, `name`
+    /// saying what the key is (`controller bait-trust, trial 0, episode 1`).
+    pub fn claim(&mut self, key: K, line: u64, name: impl FnOnce(&K) -> String) -> Result<(), String> {
+        match self.0.entry(key) {
+            Entry::Occupied(first) => Err(format!(
+                "a duplicate row: {} is already on line {}",
+                name(first.key()),
+                first.get()
+            )),
             Entry::Vacant(slot) => {
                 slot.insert(line);
                 Ok(())
             }
         }
+    }
+}
+
+/// Reads a `steps.csv`, refusing a number that cannot be used in a column that feeds the
+/// labels or Table I, or a second row of the same step.
+fn read_steps(path: &Path) -> Result<Vec<StepRecord>, LabelError> {
+    let mut first_lines: FirstLines<StepKey> = FirstLines::default();
+    read_rows(path, |row: &StepRecord, line| {
+        check_cells(label_inputs(row).into_iter().chain(scored_cells(row)))?;
+        let key = (row.controller.clone(), row.trial, row.episode, row.step);
+        first_lines.claim(key, line, |(controller, trial, episode, step)| {
+            format!("controller {controller}, trial {trial}, episode {episode}, step {step}")
+        })
     })
 }
 

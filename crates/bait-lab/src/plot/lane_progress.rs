@@ -1,5 +1,6 @@
 //! Figure `lane_progress`: total human lane progress per trial (bars, mean ± SE) and mean
-//! progress per episode (one line per controller, ±SE band).
+//! progress per episode (one line per controller, ±SE band). A controller or condition with
+//! no trial or participant to total over has no bar but a "no data" mark, never a bar at 0.
 
 use super::axes::{
     figure_title, rotated_name, rotated_names_height, Axis, Decor, Frame, Legend, Swatch, LABEL_SIZE,
@@ -45,12 +46,48 @@ pub(crate) fn episode_ticks(n: usize) -> Vec<(f64, String)> {
 pub(crate) struct ProgressSeries {
     /// Controller or condition name (also picks the colour).
     pub name: String,
-    /// Total lane progress per trial or participant: mean and SE.
-    pub total: MeanSe,
+    /// Total lane progress per trial or participant: mean and SE; None when there is no
+    /// trial or participant to total over.
+    pub total: Option<MeanSe>,
     /// Mean progress of each episode index.
     pub per_episode: Vec<f64>,
     /// Its standard error (0 where fewer than two values).
     pub per_episode_se: Vec<f64>,
+}
+
+/// What stands in for the bar of a series with no total.
+const NO_DATA: &str = "no data";
+
+/// One total's bar at `cx` (of `n` in the frame) from the zero line at `zero`, with its SE
+/// whiskers and its mean written above (below, when negative).
+fn draw_bar(svg: &mut Svg, f: &Frame, cx: f64, zero: f64, t: MeanSe, c: Colour, n: usize) {
+    let bw = f.w / n.max(1) as f64 * 0.62;
+    let y = f.py(t.mean);
+    svg.rect(
+        cx - bw / 2.0,
+        y,
+        bw,
+        zero - y,
+        Some((c, 0.85)),
+        Some(Stroke::solid(c, 1.0)),
+    );
+    let (ya, yb) = (f.py(t.mean + t.se), f.py(t.mean - t.se));
+    let err = Stroke::solid(Colour::TEXT, 1.4);
+    svg.line(cx, ya, cx, yb, err);
+    svg.line(cx - 7.0, ya, cx + 7.0, ya, err);
+    svg.line(cx - 7.0, yb, cx + 7.0, yb, err);
+    let label = format!("{:.1}", t.mean);
+    let ly = if t.mean >= 0.0 {
+        ya.min(zero) - 6.0
+    } else {
+        yb.max(zero) + 14.0
+    };
+    svg.text(
+        cx,
+        ly,
+        &label,
+        TextStyle::new(11.0).anchor(Anchor::Middle).colour(Colour::AXIS),
+    );
 }
 
 /// Draws the figure of an experiment's controllers.
@@ -67,7 +104,7 @@ pub(crate) fn draw(runs: &[ControllerRun], summary: &Summary) -> String {
             ProgressSeries {
                 per_episode_se: per_episode_se(r, s.lane_progress_per_episode.len()),
                 name,
-                total: s.lane_progress_total,
+                total: (s.trials > 0).then_some(s.lane_progress_total),
                 per_episode: s.lane_progress_per_episode,
             }
         })
@@ -82,10 +119,12 @@ pub(crate) fn draw_series(rows: &[ProgressSeries], unit: &str) -> String {
     let n_eps = rows.iter().map(|s| s.per_episode.len()).max().unwrap_or(0);
 
     // Left: bars.
-    let (lo, hi) = rows.iter().fold((0.0f64, 0.0f64), |(lo, hi), s| {
-        let t = s.total;
-        (lo.min(t.mean - t.se), hi.max(t.mean + t.se))
-    });
+    let (lo, hi) = rows
+        .iter()
+        .filter_map(|s| s.total)
+        .fold((0.0f64, 0.0f64), |(lo, hi), t| {
+            (lo.min(t.mean - t.se), hi.max(t.mean + t.se))
+        });
     let top = 80.0;
     let plot_h = 360.0;
     let pad = |v: f64| {
@@ -150,36 +189,16 @@ pub(crate) fn draw_series(rows: &[ProgressSeries], unit: &str) -> String {
     let zero = left.py(0.0);
     for (i, s) in rows.iter().enumerate() {
         let name = &s.name;
-        let c = controller_colour(name);
         let cx = left.px(i as f64 + 0.5);
-        let bw = left.w / n.max(1) as f64 * 0.62;
-        let t = s.total;
-        let y = left.py(t.mean);
-        svg.rect(
-            cx - bw / 2.0,
-            y,
-            bw,
-            zero - y,
-            Some((c, 0.85)),
-            Some(Stroke::solid(c, 1.0)),
-        );
-        let (ya, yb) = (left.py(t.mean + t.se), left.py(t.mean - t.se));
-        let err = Stroke::solid(Colour::TEXT, 1.4);
-        svg.line(cx, ya, cx, yb, err);
-        svg.line(cx - 7.0, ya, cx + 7.0, ya, err);
-        svg.line(cx - 7.0, yb, cx + 7.0, yb, err);
-        let label = format!("{:.1}", t.mean);
-        let ly = if t.mean >= 0.0 {
-            ya.min(zero) - 6.0
-        } else {
-            yb.max(zero) + 14.0
-        };
-        svg.text(
-            cx,
-            ly,
-            &label,
-            TextStyle::new(11.0).anchor(Anchor::Middle).colour(Colour::AXIS),
-        );
+        match s.total {
+            Some(t) => draw_bar(&mut svg, &left, cx, zero, t, controller_colour(name), n),
+            None => svg.text(
+                cx,
+                zero - 6.0,
+                NO_DATA,
+                TextStyle::new(11.0).anchor(Anchor::Middle).colour(Colour::MUTED),
+            ),
+        }
         rotated_name(&mut svg, cx, left.bottom() + 14.0, name);
     }
     svg.line(

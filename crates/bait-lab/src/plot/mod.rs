@@ -3,12 +3,14 @@
 //! [`write_figures`] draws four figures from the records of an experiment:
 //!
 //! * `lane_progress` — the total human lane progress per trial (mean ± standard error) as one
-//!   bar per controller, and the mean progress of each episode (1…20) as one line per
-//!   controller with a ±SE band;
+//!   bar per controller ("no data" in place of the bar of a controller without trials), and
+//!   the mean progress of each episode (1…n) as one line per controller with a ±SE band;
 //! * `trajectories` — per controller, the robot's (solid vermillion) and the human's (dashed
-//!   blue) x–y paths of the early episodes (1–5) next to the late ones (16–20): the mean path
-//!   per step over all trials and episodes of the group, over a few thin individual paths,
-//!   on the road (edges and lane divider);
+//!   blue) x–y paths of the early episodes next to the late ones, the windows `report.md`
+//!   compares (the first and the last five of the run's episodes, 1–5 and 16–20 of the
+//!   paper's 20; all of them when there are fewer): the mean path per step over all trials
+//!   and episodes of the window, over a few thin individual paths, on the road (edges and
+//!   lane divider);
 //! * `beliefs` — φ^GT and φ̂ over every step of one trial (trial 0), per controller, with the
 //!   episode boundaries marked;
 //! * `timing` — the distribution of the wall time of one control step (filter + planner) per
@@ -103,8 +105,6 @@ pub struct FigureOptions {
     pub reference_step_ms: f64,
     /// Trial whose belief traces are shown.
     pub belief_trial: usize,
-    /// Episodes in each of the early and late groups of the trajectory figure.
-    pub trajectory_group: usize,
     /// Thin individual paths drawn per group and car in the trajectory figure.
     pub individual_paths: usize,
     /// PNG pixels per SVG pixel.
@@ -117,7 +117,6 @@ impl Default for FigureOptions {
             road: Road::default(),
             reference_step_ms: 110.0,
             belief_trial: 0,
-            trajectory_group: 5,
             individual_paths: 12,
             png_scale: 2.0,
         }
@@ -149,7 +148,7 @@ pub fn draw_figures(
         },
         Figure {
             name: FIGURE_NAMES[1],
-            svg: trajectories::draw(runs, opts),
+            svg: trajectories::draw(runs, summary, opts),
         },
         Figure {
             name: FIGURE_NAMES[2],

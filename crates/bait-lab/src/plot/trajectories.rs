@@ -1,5 +1,7 @@
 //! Figure `trajectories`: per controller, the robot's and the human's x–y paths in the early
-//! episodes next to the late ones, on the road.
+//! episodes next to the late ones, on the road. The two windows are the run's, as
+//! `report.md` names and compares them ([`crate::report::window`]): the first and the last
+//! five of the run's episodes per trial (all of them when there are fewer).
 
 use super::axes::{figure_title, Axis, Decor, Frame, Legend, Swatch, LABEL_SIZE};
 use super::palette::{controller_colour, Colour};
@@ -7,6 +9,8 @@ use super::svg::{Anchor, Stroke, Svg, TextStyle};
 use super::{FigureOptions, Road};
 use crate::experiment::ControllerRun;
 use crate::records::StepRecord;
+use crate::report::{run_episodes, window, window_named};
+use crate::summary::Summary;
 use std::collections::BTreeMap;
 
 /// Figure title (also the SVG's `<title>`).
@@ -72,12 +76,6 @@ fn mean_path(paths: &[&Path]) -> Path {
     out
 }
 
-/// The early and late episode ranges (0-based, half-open) of a trial of `n` episodes.
-fn groups(n: usize, size: usize) -> [(usize, usize); 2] {
-    let g = size.clamp(1, n.max(1));
-    [(0, g.min(n)), (n.saturating_sub(g), n)]
-}
-
 /// The road surface (drawn under the grid).
 fn draw_road_surface(svg: &mut Svg, f: &Frame, road: &Road) {
     let (ya, yb) = (f.py(road.y_max), f.py(road.y_min));
@@ -102,9 +100,11 @@ fn draw_road_lines(svg: &mut Svg, f: &Frame, road: &Road) {
     svg.line(f.x0, yd, f.right(), yd, DIVIDER);
 }
 
-/// Draws the figure.
-pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
+/// Draws the figure of `runs`, whose episodes per trial `summary` gives.
+pub(crate) fn draw(runs: &[ControllerRun], summary: &Summary, opts: &FigureOptions) -> String {
     let road = opts.road;
+    let episodes = run_episodes(summary);
+    let windows = [false, true].map(|late| (window(episodes, late), window_named(episodes, late)));
     let all: Vec<BTreeMap<(usize, usize), Path>> = runs.iter().map(episode_paths).collect();
 
     // Shared axes over every controller, so panels compare directly.
@@ -177,8 +177,7 @@ pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
 
     for (row, (run, paths)) in runs.iter().zip(&all).enumerate() {
         let name = run.kind.name();
-        let n_eps = paths.keys().map(|(_, e)| e + 1).max().unwrap_or(0);
-        for (col, (a, b)) in groups(n_eps, opts.trajectory_group).into_iter().enumerate() {
+        for (col, (range, named)) in windows.iter().enumerate() {
             let f = Frame {
                 x0: x0 + col as f64 * (plot_w + gap),
                 y0: first_top + row as f64 * pitch,
@@ -187,7 +186,7 @@ pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
                 x: x_axis,
                 y: y_axis,
             };
-            let title = format!("{name} · episodes {}–{}", a + 1, b);
+            let title = format!("{name} · {named}");
             let last = row + 1 == runs.len();
             let decor = Decor {
                 x_label: last.then_some("x (m)"),
@@ -200,7 +199,7 @@ pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
             f.grid(&mut svg, &decor);
             let group: Vec<&Path> = paths
                 .iter()
-                .filter(|((_, e), _)| (a..b).contains(e))
+                .filter(|((_, e), _)| range.contains(e))
                 .map(|(_, p)| p)
                 .collect();
             f.clip(&mut svg);
@@ -237,13 +236,6 @@ pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn early_and_late_groups() {
-        assert_eq!(groups(20, 5), [(0, 5), (15, 20)]);
-        assert_eq!(groups(3, 5), [(0, 3), (0, 3)]);
-        assert_eq!(groups(0, 5), [(0, 0), (0, 0)]);
-    }
 
     #[test]
     fn mean_path_stops_when_most_episodes_ended() {

@@ -9,8 +9,8 @@
 //!   labelling reads records ([`crate::label::input`]): a number that is not finite or beyond
 //!   its bound in a column that is read refuses the file, naming the line and the column (of
 //!   `episodes.csv` the analysis reads only `lane_progress`, see [`episode_cells`]), and so
-//!   does a participant whose lane progress in a condition sums in magnitude beyond the
-//!   bound;
+//!   do a second row of the same (controller, trial, episode), naming both lines, and a
+//!   participant whose lane progress in a condition sums in magnitude beyond the bound;
 //! * `likert.csv` — long format `participant,condition,order,item,value`, items `comfort`,
 //!   `discomfort` (raw), `trust`, `anticipation`, and optionally `discomfort_reversed`
 //!   (8 − raw, checked against the raw rating); other columns are ignored;
@@ -24,12 +24,13 @@
 //!   counted twice, once by id and once by number, and excluded from every analysis under
 //!   each.
 //!
-//! A CSV file without even a header line holds no rows; a folder that holds no participant
-//! at all (no episode, step, rating or `participants.csv` row) is refused
-//! ([`StudyError::NoParticipants`]).
+//! Lines named in errors and exclusions are the lines of the file (CRLF line ends, blank
+//! lines and quoted line breaks counted; [`CsvRows`]). A CSV file without even a header line
+//! holds no rows; a folder that holds no participant at all (no episode, step, rating or
+//! `participants.csv` row) is refused ([`StudyError::NoParticipants`]).
 
 use super::{LIKERT_ITEMS, LIKERT_POINTS, REVERSED_ITEM, REVERSE_CODED};
-use crate::label::input::{check_cells, read_rows, Cell, ControllerFolders};
+use crate::label::input::{check_cells, read_rows, Cell, ControllerFolders, CsvRows, FirstLines};
 use crate::label::{read_records, ConditionRecords, LabelError};
 use crate::records::{EpisodeRecord, ReadError};
 use crate::stats::MAX_ABS_VALUE;
@@ -130,6 +131,20 @@ pub fn episode_cells(e: &EpisodeRecord) -> [Cell; 1] {
     [("lane_progress", Some(e.lane_progress), MAX_ABS_VALUE)]
 }
 
+/// Reads an `episodes.csv`, refusing a number that cannot be used in a column the analysis
+/// reads ([`episode_cells`]) or a second row of the same (controller, trial, episode), which
+/// would count the episode twice.
+fn read_episodes(path: &Path) -> Result<Vec<EpisodeRecord>, LabelError> {
+    let mut first_lines = FirstLines::default();
+    read_rows(path, |e: &EpisodeRecord, line| {
+        check_cells(episode_cells(e))?;
+        let key = (e.controller.clone(), e.trial, e.episode);
+        first_lines.claim(key, line, |(controller, trial, episode)| {
+            format!("controller {controller}, trial {trial}, episode {episode}")
+        })
+    })
+}
+
 /// Refuses a participant whose lane progress in one condition, summed in magnitude over
 /// its episodes, is beyond [`MAX_ABS_VALUE`]: every total the analysis forms from those
 /// episodes is within it, so the totals' sums of squares stay finite (each episode within
@@ -182,33 +197,36 @@ fn columns(path: &Path, headers: &csv::StringRecord, names: &[&str]) -> Result<V
         .collect()
 }
 
-/// A CSV reader and the header row it has read.
-type Csv = (csv::Reader<std::fs::File>, csv::StringRecord);
+/// `likert.csv` or `participants.csv` read as [`CsvRows`] (rows of any number of cells);
+/// None for a file without even a header line, which holds no rows.
+fn open_csv(path: &Path) -> Result<Option<CsvRows>, StudyError> {
+    let rows = CsvRows::open(path, true).map_err(malformed)?;
+    Ok((!rows.headers().is_empty()).then_some(rows))
+}
 
-/// A flexible CSV reader on `path` and its header row; None for a file without even a
-/// header line, which holds no rows.
-fn open_csv(path: &Path) -> Result<Option<Csv>, StudyError> {
-    let file = std::fs::File::open(path).map_err(|source| ReadError::Io {
-        path: path.display().to_string(),
-        source,
-    })?;
-    let mut reader = csv::ReaderBuilder::new().flexible(true).from_reader(file);
-    let headers = reader
-        .headers()
-        .map_err(|e| format_err(path, e.to_string()))?
-        .clone();
-    Ok((!headers.is_empty()).then_some((reader, headers)))
+/// A row of `likert.csv` or `participants.csv` that cannot be read, as the file's
+/// [`StudyError::Format`] (`line N: …`).
+fn malformed(e: LabelError) -> StudyError {
+    match e {
+        LabelError::Row { path, line, message } => StudyError::Format {
+            path,
+            message: format!("line {line}: {message}"),
+        },
+        e => e.into(),
+    }
 }
 
 fn read_ratings(path: &Path) -> Result<Vec<Rating>, StudyError> {
-    let Some((mut reader, headers)) = open_csv(path)? else {
+    let Some(mut reader) = open_csv(path)? else {
         return Ok(Vec::new());
     };
-    let idx = columns(path, &headers, &["participant", "condition", "item", "value"])?;
+    let idx = columns(
+        path,
+        reader.headers(),
+        &["participant", "condition", "item", "value"],
+    )?;
     let mut out = Vec::new();
-    for row in reader.records() {
-        let row = row.map_err(|e| format_err(path, e.to_string()))?;
-        let line = row.position().map_or(0, |p| p.line());
+    while let Some((row, line)) = reader.next_row().map_err(malformed)? {
         let cell = |i: usize| row.get(idx[i]).unwrap_or("").trim().to_string();
         // A condition is a controller (what the records name); any other text would only be
         // drawn into the figures (a 2 MB name took minutes to lay out).
@@ -237,15 +255,14 @@ fn read_ratings(path: &Path) -> Result<Vec<Rating>, StudyError> {
 type Orders = (BTreeMap<String, Vec<String>>, Option<BTreeMap<String, String>>);
 
 fn read_orders(path: &Path) -> Result<Orders, StudyError> {
-    let Some((mut reader, headers)) = open_csv(path)? else {
+    let Some(mut reader) = open_csv(path)? else {
         return Ok((BTreeMap::new(), None));
     };
-    let idx = columns(path, &headers, &["participant", "order"])?;
-    let number = headers.iter().position(|h| h.trim() == "number");
+    let idx = columns(path, reader.headers(), &["participant", "order"])?;
+    let number = reader.headers().iter().position(|h| h.trim() == "number");
     let mut out = BTreeMap::new();
     let mut numbers = BTreeMap::new();
-    for row in reader.records() {
-        let row = row.map_err(|e| format_err(path, e.to_string()))?;
+    while let Some((row, _)) = reader.next_row().map_err(malformed)? {
         let mut id = row.get(idx[0]).unwrap_or("").trim().to_string();
         if let Some(n) = number
             .and_then(|i| row.get(i))
@@ -355,7 +372,7 @@ impl Study {
         for r in &records {
             let path = r.dir.join("episodes.csv");
             let rows: Vec<EpisodeRecord> = if path.is_file() {
-                read_rows(&path, |e, _| check_cells(episode_cells(e)))?
+                read_episodes(&path)?
             } else {
                 notes.push(format!("{} is missing", path.display()));
                 Vec::new()

@@ -64,9 +64,10 @@ pub fn write_figures(
         .iter()
         .map(|c| {
             let per = &a.lane_progress.per_episode[c];
+            let total = a.lane_progress.totals[c];
             ProgressSeries {
                 name: c.clone(),
-                total: MeanSe::from(a.lane_progress.totals[c]),
+                total: (total.n > 0).then(|| MeanSe::from(total)),
                 per_episode: per.iter().map(|m| m.mean).collect(),
                 per_episode_se: per.iter().map(|m| if m.n > 1 { m.se() } else { 0.0 }).collect(),
             }
