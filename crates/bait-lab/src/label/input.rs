@@ -240,7 +240,7 @@ impl CsvRows {
         self.refuse_at(line, e)
     }
 
-    /// The file refused for `e` at the row on `line` ([`row_fault`]), or as a whole for an
+    /// The file refused for `e` at the row on `line` (`row_fault`), or as a whole for an
     /// error of no row.
     pub fn refuse_at(&self, line: Option<u64>, e: csv::Error) -> LabelError {
         match (line, row_fault(e.kind(), &self.headers)) {

@@ -29,9 +29,9 @@ use crate::human::latent::BetaKernel;
 /// Mean and variance of φ under the filter's posterior.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PhiMoments {
-    /// φ̂ = E[φ].
+    /// φ̂ = E\[φ\].
     pub mean: f64,
-    /// Var[φ], in [0, 1/4].
+    /// Var\[φ\], in [0, 1/4].
     pub var: f64,
 }
 

@@ -1,7 +1,7 @@
 //! The deterministic surrogate of paper §IV-B: a noise-free forward model of the posterior
 //! moments that every MPPI rollout follows.
 //!
-//! A rollout starts from the filter's posterior (φ̂, Var[φ], ẑ, b_y) and the current physical
+//! A rollout starts from the filter's posterior (φ̂, Var\[φ\], ẑ, b_y) and the current physical
 //! state.
 //! At each horizon step k it
 //!
@@ -168,7 +168,7 @@ impl Surrogate {
 
     /// The rollout start from the current state, the robot's previous action and the
     /// posterior. Non-finite or out-of-range moments are repaired so a rollout never sees a
-    /// NaN: φ̂ is clamped into (0, 1), b_y into [0, 1], Var[φ] into [0, 1/4] (0 when not
+    /// NaN: φ̂ is clamped into (0, 1), b_y into [0, 1], Var\[φ\] into [0, 1/4] (0 when not
     /// finite), a non-finite ẑ becomes z_tgt(φ̂).
     pub fn start(&self, state: &JointState, robot_prev: Control, posterior: &Posterior) -> SurrogateState {
         let phi = clamp_phi(posterior.phi);
