@@ -17,6 +17,25 @@ fn temp(name: &str) -> TempDir {
         .unwrap()
 }
 
+/// The standard output of `o`, which must have succeeded (else the test fails, showing both
+/// streams).
+fn success_stdout(o: &std::process::Output) -> String {
+    let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        o.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    stdout
+}
+
+/// A configuration file `name` in `dir` holding `toml`.
+fn write_config(dir: &TempDir, name: &str, toml: &str) -> PathBuf {
+    let path = dir.path().join(name);
+    std::fs::write(&path, toml).unwrap();
+    path
+}
+
 /// Runs `bait run` with the configuration `toml`, written into `dir`, and `dir/out` as the
 /// output folder: (exit code, stderr, output folder).
 fn run_with_config(dir: &Path, toml: &str) -> (i32, String, PathBuf) {
@@ -337,8 +356,7 @@ fn ros_rejects_bad_node_settings_naming_the_field() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("`period`"));
     let tmp = temp("ros-bad");
-    let cfg = tmp.path().join("ros.toml");
-    std::fs::write(&cfg, "[watchdog]\nstale_periods = 0.0\n").unwrap();
+    let cfg = write_config(&tmp, "ros.toml", "[watchdog]\nstale_periods = 0.0\n");
     let o = bait()
         .args(["ros", "demo", "--ros-config"])
         .arg(&cfg)
@@ -347,8 +365,7 @@ fn ros_rejects_bad_node_settings_naming_the_field() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("watchdog.stale_periods"));
     // A model too large for memory is refused before a node starts.
-    let model = tmp.path().join("model.toml");
-    std::fs::write(&model, "[planner]\nsamples = 1000000000000\n").unwrap();
+    let model = write_config(&tmp, "model.toml", "[planner]\nsamples = 1000000000000\n");
     let o = bait()
         .args(["ros", "demo", "--config"])
         .arg(&model)
@@ -385,12 +402,7 @@ fn label_writes_labels_and_convergence_and_rejects_a_bad_label_config() {
         .args(["--threads", "1"])
         .output()
         .unwrap();
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        o.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let stdout = success_stdout(&o);
     assert!(stdout.contains("Table I of the filter"), "{stdout}");
     // The fixture's 4-step episodes are shorter than the horizon: H-ADE and H-FDE have no
     // value (they once read 0.000 (0.000)).
@@ -486,12 +498,11 @@ fn study_analyze_writes_the_report_and_rejects_a_folder_without_records() {
 #[test]
 fn reproduce_writes_every_output_and_only_the_timings_differ_between_thread_counts() {
     let tmp = temp("reproduce");
-    let cfg = tmp.path().join("small.toml");
-    std::fs::write(
-        &cfg,
+    let cfg = write_config(
+        &tmp,
+        "small.toml",
         "[experiment]\nsteps = 12\n[planner]\nsamples = 16\n[filter]\nn_phi = 4\nn_z = 10\n",
-    )
-    .unwrap();
+    );
     let run = |threads: &str| {
         let out = tmp.path().join(format!("threads-{threads}"));
         let o = bait()
@@ -572,8 +583,7 @@ fn a_reproduction_whose_statistics_are_undefined_writes_its_report_and_says_so()
     // trial, so their paired t-test is undefined. The run once failed at the end, with the
     // reason three times; now that test alone is marked, and every other one is computed.
     let tmp = temp("undefined");
-    let cfg = tmp.path().join("tiny.toml");
-    std::fs::write(&cfg, "[experiment]\nsteps = 10\n").unwrap();
+    let cfg = write_config(&tmp, "tiny.toml", "[experiment]\nsteps = 10\n");
     let out = tmp.path().join("out");
     let o = bait()
         .args([
@@ -704,12 +714,11 @@ fn a_folder_of_another_controller_is_refused_and_the_same_command_resumes() {
     // Shard names carry no controller: a run of keep-lane into a folder of bait-adapt's
     // shards once overwrote them and exited 0.
     let tmp = temp("controllers");
-    let cfg = tmp.path().join("small.toml");
-    std::fs::write(
-        &cfg,
+    let cfg = write_config(
+        &tmp,
+        "small.toml",
         "[experiment]\nsteps = 6\n[planner]\nsamples = 16\n[filter]\nn_phi = 4\nn_z = 10\n",
-    )
-    .unwrap();
+    );
     let run = |controller: &str, trials: &str, out: &Path| {
         let args = [
             "run",
@@ -939,12 +948,11 @@ fn ros_run_writes_records_with_their_header_lines_before_any_traffic() {
 fn bench_measures_the_configuration_s_sizes_first() {
     // `bench --config` once timed the fixed paper sizes whatever the file said.
     let tmp = temp("bench-config");
-    let cfg = tmp.path().join("small.toml");
-    std::fs::write(
-        &cfg,
+    let cfg = write_config(
+        &tmp,
+        "small.toml",
         "[experiment]\nsteps = 3\n[planner]\nsamples = 7\n[filter]\nn_phi = 3\nn_z = 4\n",
-    )
-    .unwrap();
+    );
     let o = bait()
         .args(["bench", "--episodes", "1", "--json", "--config"])
         .arg(&cfg)
@@ -979,8 +987,7 @@ fn bench_measures_the_configuration_s_sizes_first() {
 #[test]
 fn memory_refusals_name_the_config_file_and_its_sizes() {
     let tmp = temp("memory-file");
-    let big = tmp.path().join("big.toml");
-    std::fs::write(&big, "[filter]\nn_phi = 100000\nn_z = 100000\n").unwrap();
+    let big = write_config(&tmp, "big.toml", "[filter]\nn_phi = 100000\nn_z = 100000\n");
     let out = tmp.path().join("out");
     for cmd in [
         &["run", "--controller", "keep-lane", "--out"][..],
@@ -1024,8 +1031,7 @@ fn memory_refusals_name_the_config_file_and_its_sizes() {
         "{stderr}"
     );
     // A size set by a flag names the flag, not the file: the bench plays `--episodes`.
-    let long = tmp.path().join("long.toml");
-    std::fs::write(&long, "[experiment]\nsteps = 30000\n").unwrap();
+    let long = write_config(&tmp, "long.toml", "[experiment]\nsteps = 30000\n");
     let o = bait()
         .args(["bench", "--episodes", "10000", "--config"])
         .arg(&long)
@@ -1038,8 +1044,7 @@ fn memory_refusals_name_the_config_file_and_its_sizes() {
             && !stderr.contains("long.toml"),
         "{stderr}"
     );
-    let small = tmp.path().join("small.toml");
-    std::fs::write(&small, "[experiment]\nsteps = 10\n").unwrap();
+    let small = write_config(&tmp, "small.toml", "[experiment]\nsteps = 10\n");
     let o = bait()
         .args([
             "run",
@@ -1227,7 +1232,7 @@ fn study_export_names_the_database_and_prints_a_sqlite_error_once() {
 /// A `bait study serve --port 0` child on `db` with `args`, and what it printed up to the
 /// database line; killed when dropped (also when a test fails).
 struct StudyServer {
-    child: std::process::Child,
+    child: KillOnDrop,
     lines: Vec<String>,
 }
 
@@ -1235,17 +1240,19 @@ impl StudyServer {
     fn start(db: &Path, args: &[&str]) -> Self {
         use std::io::BufRead;
         let mut server = Self {
-            child: bait()
-                .args(["study", "serve", "--port", "0", "--db"])
-                .arg(db)
-                .args(args)
-                .stdout(std::process::Stdio::piped())
-                .stderr(std::process::Stdio::null())
-                .spawn()
-                .unwrap(),
+            child: KillOnDrop(
+                bait()
+                    .args(["study", "serve", "--port", "0", "--db"])
+                    .arg(db)
+                    .args(args)
+                    .stdout(std::process::Stdio::piped())
+                    .stderr(std::process::Stdio::null())
+                    .spawn()
+                    .unwrap(),
+            ),
             lines: Vec::new(),
         };
-        let stdout = std::io::BufReader::new(server.child.stdout.take().unwrap());
+        let stdout = std::io::BufReader::new(server.child.0.stdout.take().unwrap());
         for line in stdout.lines() {
             let line = line.unwrap();
             let last = line.starts_with("database: ");
@@ -1264,13 +1271,6 @@ impl StudyServer {
     fn url(&self) -> String {
         let line = self.lines.iter().find(|l| l.starts_with("study page: ")).unwrap();
         line.split_whitespace().nth(2).unwrap().to_string()
-    }
-}
-
-impl Drop for StudyServer {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
     }
 }
 
@@ -1316,8 +1316,7 @@ fn study_serve_on_every_interface_prints_a_url_a_browser_opens() {
 #[test]
 fn study_bot_runs_new_participants_each_time_and_names_them() {
     let tmp = temp("study-bot-again");
-    let cfg = tmp.path().join("small.toml");
-    std::fs::write(&cfg, "[experiment]\nsteps = 3\n").unwrap();
+    let cfg = write_config(&tmp, "small.toml", "[experiment]\nsteps = 3\n");
     let server = StudyServer::start(
         &tmp.path().join("study.sqlite"),
         &[
@@ -1340,12 +1339,7 @@ fn study_bot_runs_new_participants_each_time_and_names_them() {
             .args(["study", "bot", "--url", &url, "--participants", "2"])
             .output()
             .unwrap();
-        let stdout = String::from_utf8_lossy(&o.stdout);
-        assert!(
-            o.status.success(),
-            "{stdout}{}",
-            String::from_utf8_lossy(&o.stderr)
-        );
+        let stdout = success_stdout(&o);
         // Each bot drives the practice and the condition's episode.
         assert!(stdout.starts_with("2/2 bots finished: 4 episodes, "), "{stdout}");
         // In the order the server registered them, which is either.
