@@ -405,13 +405,23 @@ fn check_memory(cfg: &Config, common: &Common, controllers: usize) -> anyhow::Re
             "experiment.episodes" => common.episodes.map(|n| format!("--episodes {n}")),
             _ => None,
         };
-        input_err(match (flag, &common.config) {
-            (Some(flag), _) => format!("{flag}: {e}"),
-            (None, Some(path)) => e.in_file(path).to_string(),
-            (None, None) => e.to_string(),
-        })
+        match flag {
+            Some(flag) => input_err(format!("{flag}: {e}")),
+            None => memory_err(e, common.config.as_deref()),
+        }
     })?;
     Ok(())
+}
+
+/// A memory refusal as a bad input, naming the configuration file its sizes came from.
+pub(crate) fn memory_err(e: bait_lab::budget::MemoryError, config: Option<&Path>) -> anyhow::Error {
+    input_err(
+        match config {
+            Some(path) => e.in_file(path),
+            None => e,
+        }
+        .to_string(),
+    )
 }
 
 fn parse_controller(name: &str) -> anyhow::Result<ControllerKind> {
@@ -733,7 +743,7 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
             max_permutations,
             config,
         } => {
-            let cfg = load_config_file(config)?;
+            let cfg = load_config_file(config.clone())?;
             let opts = bait_study::StudyOptions {
                 episodes,
                 conditions,
@@ -742,7 +752,10 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
                 input_grace_ms,
                 max_permutations,
             };
-            let study = bait_study::Study::new(cfg, &opts).map_err(study_err)?;
+            let study = bait_study::Study::new(cfg, &opts).map_err(|e| match e {
+                bait_study::StudyError::Memory(e) => memory_err(e, config.as_deref()),
+                e => study_err(e),
+            })?;
             runtime()?.block_on(async {
                 let server = bait_study::server::Server::start(&db, &host, port, study)
                     .await

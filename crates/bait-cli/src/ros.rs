@@ -1,6 +1,6 @@
 //! `bait ros`: the BAIT node on a vehicle over ROS 2, and a self-contained demo of it.
 
-use crate::{episodes_arg, input_err, load_config, Common};
+use crate::{episodes_arg, input_err, load_config, memory_err, Common};
 use anyhow::Context;
 use bait_ros::RosConfig;
 use std::ffi::OsString;
@@ -89,18 +89,20 @@ pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
             let cfg = load_ros_config(ros_config.as_deref())?;
             // A vehicle node plays episodes until stopped: the experiment's trials and
             // episodes do not apply, so only the seed and the model are taken.
-            let mut model = load_config(&Common {
+            let common = Common {
                 trials: None,
                 episodes: None,
                 seed,
                 config,
                 threads: None,
-            })?;
+            };
+            let mut model = load_config(&common)?;
             if let Some(s) = steps {
                 model.experiment.steps = s;
             }
             model.validate().map_err(|e| input_err(e.to_string()))?;
-            bait_lab::budget::check_sessions(&model, 1).map_err(|e| input_err(e.to_string()))?;
+            bait_lab::budget::check_sessions(&model, 1)
+                .map_err(|e| memory_err(e, common.config.as_deref()))?;
             if (cfg.period - model.world.dt).abs() > 1e-9 {
                 eprintln!(
                     "warning: the control period ({} s) differs from the model's world.dt ({} s): \
@@ -158,7 +160,8 @@ pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
             let mut model = load_config(&common)?;
             model.experiment.steps = steps;
             model.validate().map_err(|e| input_err(e.to_string()))?;
-            bait_lab::budget::check_sessions(&model, 1).map_err(|e| input_err(e.to_string()))?;
+            bait_lab::budget::check_sessions(&model, 1)
+                .map_err(|e| memory_err(e, common.config.as_deref()))?;
             if steps == 0 {
                 return Err(input_err("`--steps` must be at least 1"));
             }

@@ -992,6 +992,10 @@ fn memory_refusals_name_the_config_file_and_its_sizes() {
     for cmd in [
         &["run", "--controller", "keep-lane", "--out"][..],
         &["reproduce", "--out"],
+        // A session of the study server or of the vehicle node holds one filter and planner.
+        &["study", "serve", "--port", "0", "--db"],
+        &["ros", "run", "--out"],
+        &["ros", "demo", "--out"],
     ] {
         let o = bait()
             .args(cmd)

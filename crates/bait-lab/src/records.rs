@@ -397,7 +397,9 @@ pub enum ReadError {
         /// The cause.
         source: std::io::Error,
     },
-    /// A row did not parse (the message names the line and the field).
+    /// The file could not be read as CSV: from [`read_csv`], a row that did not parse (the
+    /// csv crate's message, with its record and field); from the label readers, a failure
+    /// that belongs to no row (they name a row's own line themselves).
     #[error("{path}: {source}")]
     Csv {
         /// The file.

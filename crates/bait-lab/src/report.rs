@@ -106,8 +106,9 @@ fn pair<'a>(stats: &'a Stats, a: &str, b: &str) -> Option<(f64, &'a crate::stats
     })
 }
 
-/// Episodes in each of the two windows that the per-episode columns and the mechanism
-/// findings compare: the first and the last five *\[paper: of 20 episodes\]*.
+/// Episodes in each of the two windows that the per-episode columns, the mechanism findings
+/// and the trajectory figure's panels compare: the first and the last five *\[paper: of 20
+/// episodes\]*.
 const WINDOW: usize = 5;
 
 /// The first (`late` = false) or last [`WINDOW`] of `episodes` episodes, 0-based (all of

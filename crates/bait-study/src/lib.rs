@@ -33,6 +33,9 @@ pub enum StudyError {
     /// A bad option or file given by the user (exit code 2).
     #[error("{0}")]
     Input(String),
+    /// The configuration's sizes would not fit in memory (exit code 2).
+    #[error(transparent)]
+    Memory(#[from] bait_lab::budget::MemoryError),
     /// The database.
     #[error(transparent)]
     Db(#[from] db::DbError),
@@ -49,7 +52,7 @@ impl StudyError {
     /// command line exits with code 2.
     pub fn is_input(&self) -> bool {
         match self {
-            StudyError::Input(_) => true,
+            StudyError::Input(_) | StudyError::Memory(_) => true,
             StudyError::Db(e) => e.is_input(),
             StudyError::Write(_) | StudyError::Io(_) => false,
         }
@@ -171,7 +174,7 @@ impl Study {
         cfg.validate().map_err(|e| StudyError::Input(e.to_string()))?;
         // Each participant's closed loop holds a filter and a planner; refuse sizes that
         // would abort the server (and every live session) on the first one.
-        bait_lab::budget::check_sessions(&cfg, 1).map_err(|e| StudyError::Input(e.to_string()))?;
+        bait_lab::budget::check_sessions(&cfg, 1)?;
         Ok(Self {
             counterbalance: Counterbalance::new(conditions.len(), opts.max_permutations),
             cfg,

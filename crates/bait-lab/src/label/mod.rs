@@ -65,9 +65,10 @@ pub enum LabelError {
         /// What is wrong.
         message: String,
     },
-    /// A row of a records file that cannot be used ([`input`]): a number that is not finite
-    /// or beyond its bound in a column that is read, or (`steps.csv`) a second row of the
-    /// same step.
+    /// A row of a records file that cannot be used ([`input`]): one that is no CSV row of the
+    /// file (another number of cells than the header, or not UTF-8), a cell that does not
+    /// parse, a number that is not finite or beyond its bound in a column that is read, or a
+    /// second row of the same step (`steps.csv`).
     #[error("{path}: line {line}: {message}")]
     Row {
         /// The file.
