@@ -261,7 +261,10 @@ impl PyConfig {
     }
 
     fn set_value(&mut self, path: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
-        let v = py_to_toml(value)?;
+        // A value no configuration can hold (an integer beyond 64 bits, an object that is no
+        // number, text, list or table) is a bad value of the field like any other.
+        let v = py_to_toml(value)
+            .map_err(|e| PyValueError::new_err(format!("invalid value for `{path}`: {e}")))?;
         self.inner = self.inner.with_path(path, v).map_err(value_err)?;
         Ok(())
     }

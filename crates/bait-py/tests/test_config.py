@@ -127,3 +127,13 @@ def test_a_value_of_the_wrong_type_names_the_field_and_the_value_not_a_toml_line
     assert "line" not in message and "TOML" not in message and "|" not in message, message
     assert "\n" not in message, message
     assert cfg == bait.Config.default(), "nothing changed"
+
+
+@pytest.mark.parametrize("value", [2**70, -(2**70), object()])
+def test_a_value_no_configuration_can_hold_is_a_bad_value_of_its_field(value):
+    # An integer beyond 64 bits raised OverflowError, naming no field.
+    cfg = bait.Config.default()
+    with pytest.raises(ValueError) as raised:
+        cfg.planner.samples = value
+    assert str(raised.value).startswith("invalid value for `planner.samples`: "), raised.value
+    assert cfg == bait.Config.default(), "nothing changed"
