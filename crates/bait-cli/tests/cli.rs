@@ -9,6 +9,21 @@ fn bait() -> Command {
     Command::new(env!("CARGO_BIN_EXE_bait"))
 }
 
+/// `bait run` of keep-lane for one trial of one episode, the smallest run there is.
+fn keep_lane_once() -> Command {
+    let mut c = bait();
+    c.args([
+        "run",
+        "--controller",
+        "keep-lane",
+        "--trials",
+        "1",
+        "--episodes",
+        "1",
+    ]);
+    c
+}
+
 /// A fresh temporary folder, removed when the returned guard is dropped.
 fn temp(name: &str) -> TempDir {
     tempfile::Builder::new()
@@ -42,17 +57,8 @@ fn run_with_config(dir: &Path, toml: &str) -> (i32, String, PathBuf) {
     let cfg = dir.join("bad.toml");
     std::fs::write(&cfg, toml).unwrap();
     let out = dir.join("out");
-    let o = bait()
-        .args([
-            "run",
-            "--controller",
-            "keep-lane",
-            "--trials",
-            "1",
-            "--episodes",
-            "1",
-            "--config",
-        ])
+    let o = keep_lane_once()
+        .args(["--config"])
         .arg(&cfg)
         .arg("--out")
         .arg(&out)
@@ -883,20 +889,7 @@ fn ros_run_writes_records_with_their_header_lines_before_any_traffic() {
     };
     let tmp = temp("ros-empty");
     let run = tmp.path().join("run");
-    let o = bait()
-        .args([
-            "run",
-            "--controller",
-            "keep-lane",
-            "--trials",
-            "1",
-            "--episodes",
-            "1",
-            "--out",
-        ])
-        .arg(&run)
-        .output()
-        .unwrap();
+    let o = keep_lane_once().args(["--out"]).arg(&run).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // DDS only inside a network namespace of its own: the node's traffic never leaves it.
     let car = tmp.path().join("car");
