@@ -393,10 +393,8 @@ fn count_arg(s: &str, max: usize) -> Result<usize, String> {
 }
 
 /// Refuses, as bad input, a run of `controllers` controllers that would not fit in memory,
-/// naming where the sizes come from: `--trials` or `--episodes` for the field it set, else
-/// the `--config` file.
-/// Refuses a run whose sizes would not fit in memory, naming where the size too large came
-/// from: the flag of `common` that set it, or its configuration file.
+/// naming where the size too large came from: `--trials` or `--episodes` of `common` for the
+/// field it set, else its `--config` file.
 fn check_memory(cfg: &Config, common: &Common, controllers: usize) -> anyhow::Result<()> {
     let threads = common.threads.unwrap_or_else(rayon::current_num_threads);
     bait_lab::budget::check(cfg, controllers, threads).map_err(|e| {

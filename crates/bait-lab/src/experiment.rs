@@ -229,11 +229,12 @@ struct ShardController {
 /// How a shard written by [`run_or_resume_trial`] begins: its first field is the controller.
 const SHARD_HEAD: &[u8] = b"{\"controller\":";
 
-/// The controller recorded in the shard at `path`, read from the file's first bytes when the
-/// shard begins as this crate writes it, so that a claim does not read every trial in full;
-/// any other layout (a shard reformatted by hand, say) is parsed whole. `None` if the file is
-/// not a readable shard.
-fn shard_controller(path: &Path) -> Option<String> {
+/// The controller recorded in the shard at `path` (`None` if the file is not a readable
+/// shard). A claim needs to read a shard in full only if it would refuse the folder for it,
+/// so a shard that begins as this crate writes it and names a controller that `expected`
+/// accepts is taken at its first bytes; any other (another controller, a damaged shard, a
+/// layout reformatted by hand) is parsed whole.
+fn shard_controller(path: &Path, expected: impl Fn(&str) -> bool) -> Option<String> {
     use std::io::Read;
     let mut head = Vec::with_capacity(256);
     std::fs::File::open(path)
@@ -244,7 +245,7 @@ fn shard_controller(path: &Path) -> Option<String> {
     if let Some(rest) = head.strip_prefix(SHARD_HEAD) {
         let mut values = serde_json::Deserializer::from_slice(rest).into_iter::<String>();
         if let Some(Ok(name)) = values.next() {
-            if rest.get(values.byte_offset()) == Some(&b',') {
+            if rest.get(values.byte_offset()) == Some(&b',') && expected(&name) {
                 return Some(name);
             }
         }
@@ -255,9 +256,9 @@ fn shard_controller(path: &Path) -> Option<String> {
         .map(|s| s.controller)
 }
 
-/// The controllers recorded in the shards (`*.json`) of `dir/shards`; a file that is not a
-/// readable shard is left out.
-fn shard_controllers(dir: &Path) -> BTreeSet<String> {
+/// The controllers recorded in the shards (`*.json`) of `dir/shards` ([`shard_controller`],
+/// with `expected`); a file that is not a readable shard is left out.
+fn shard_controllers(dir: &Path, expected: impl Fn(&str) -> bool) -> BTreeSet<String> {
     let Ok(entries) = std::fs::read_dir(dir.join("shards")) else {
         return BTreeSet::new();
     };
@@ -265,7 +266,7 @@ fn shard_controllers(dir: &Path) -> BTreeSet<String> {
         .filter_map(Result::ok)
         .map(|e| e.path())
         .filter(|p| p.extension().is_some_and(|x| x == "json"))
-        .filter_map(|p| shard_controller(&p))
+        .filter_map(|p| shard_controller(&p, &expected))
         .collect()
 }
 
@@ -275,11 +276,13 @@ fn claim_shards(plan: &RunPlan) -> Result<(), ExperimentError> {
     let mut held = BTreeSet::new();
     let mut foreign = false;
     for dir in controller_dirs(&plan.out) {
-        for name in shard_controllers(&dir) {
-            foreign |= !plan
-                .controllers
+        let planned = |name: &str| {
+            plan.controllers
                 .iter()
-                .any(|&k| k.name() == name && controller_dir(plan, k) == dir);
+                .any(|&k| k.name() == name && controller_dir(plan, k) == dir)
+        };
+        for name in shard_controllers(&dir, planned) {
+            foreign |= !planned(&name);
             held.insert(name);
         }
     }
@@ -388,8 +391,13 @@ mod tests {
         path
     }
 
+    /// A claim that expects bait-adapt's shards.
+    fn adapt(name: &str) -> bool {
+        name == "bait-adapt"
+    }
+
     #[test]
-    fn a_shard_as_written_is_named_from_its_first_bytes() {
+    fn an_expected_shard_as_written_is_named_from_its_first_bytes() {
         let dir = tempfile::tempdir().unwrap();
         // Whatever follows the controller field is not read: the rest here is not JSON.
         let head_only = file_with(
@@ -397,34 +405,44 @@ mod tests {
             "a.json",
             r#"{"controller":"bait-adapt","trial":0,"episodes":[tail"#,
         );
-        assert_eq!(shard_controller(&head_only).as_deref(), Some("bait-adapt"));
+        assert_eq!(shard_controller(&head_only, adapt).as_deref(), Some("bait-adapt"));
     }
 
     #[test]
-    fn a_reformatted_shard_is_parsed_whole() {
+    fn a_shard_that_would_refuse_the_folder_is_parsed_whole() {
         let dir = tempfile::tempdir().unwrap();
+        // Another controller's shard refuses the folder only if it is a readable shard: a
+        // damaged one is left out, as any file that is no shard.
+        let damaged = file_with(&dir, "b.json", r#"{"controller":"keep-lane","trial":5,"#);
+        assert_eq!(shard_controller(&damaged, adapt), None);
+        let whole = file_with(&dir, "c.json", r#"{"controller":"keep-lane","trial":5}"#);
+        assert_eq!(shard_controller(&whole, adapt).as_deref(), Some("keep-lane"));
         let pretty = file_with(
             &dir,
-            "b.json",
+            "d.json",
             "{\n  \"trial\": 3,\n  \"controller\": \"stackelberg\"\n}\n",
         );
-        assert_eq!(shard_controller(&pretty).as_deref(), Some("stackelberg"));
-        let escaped = file_with(&dir, "c.json", r#"{"controller":"keep\u002dlane","trial":1}"#);
-        assert_eq!(shard_controller(&escaped).as_deref(), Some("keep-lane"));
+        assert_eq!(shard_controller(&pretty, adapt).as_deref(), Some("stackelberg"));
+        let escaped = file_with(&dir, "e.json", r#"{"controller":"keep\u002dlane","trial":1}"#);
+        assert_eq!(shard_controller(&escaped, adapt).as_deref(), Some("keep-lane"));
     }
 
     #[test]
     fn a_file_that_is_no_shard_names_no_controller() {
         let dir = tempfile::tempdir().unwrap();
         for (name, text) in [
-            ("d.json", ""),
-            ("e.json", "not json"),
-            ("f.json", r#"{"controller":3}"#),
-            ("g.json", r#"{"controller":"unterminated"#),
-            ("h.json", r#"{"trial":0}"#),
+            ("f.json", ""),
+            ("g.json", "not json"),
+            ("h.json", r#"{"controller":3}"#),
+            ("i.json", r#"{"controller":"unterminated"#),
+            ("j.json", r#"{"trial":0}"#),
         ] {
-            assert_eq!(shard_controller(&file_with(&dir, name, text)), None, "{name}");
+            assert_eq!(
+                shard_controller(&file_with(&dir, name, text), adapt),
+                None,
+                "{name}"
+            );
         }
-        assert_eq!(shard_controller(&dir.path().join("missing.json")), None);
+        assert_eq!(shard_controller(&dir.path().join("missing.json"), adapt), None);
     }
 }

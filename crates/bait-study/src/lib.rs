@@ -219,7 +219,10 @@ mod tests {
         cfg.validate().unwrap();
         // Once accepted, then the whole server aborted on the first participant's allocation.
         match Study::new(cfg, &StudyOptions::default()) {
-            Err(StudyError::Input(m)) => assert!(m.contains("planner.samples"), "{m}"),
+            Err(e @ StudyError::Memory(_)) => {
+                assert!(e.is_input());
+                assert!(e.to_string().contains("planner.samples"), "{e}");
+            }
             other => panic!("{:?}", other.err()),
         }
         Study::new(Config::default(), &StudyOptions::default()).unwrap();
