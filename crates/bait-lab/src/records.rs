@@ -409,6 +409,51 @@ pub enum ReadError {
     },
 }
 
+/// The line each record of a CSV text starts on. The csv crate's own count
+/// ([`csv::Position::line`]) is one short after a CRLF line end and for the first record
+/// after a blank line (BurntSushi/rust-csv#395, #208), and counts no CR-only line end, so
+/// lines are counted here from the records' byte offsets, which are exact.
+pub struct RecordLines {
+    /// Where the previous record starts.
+    offset: usize,
+    /// Its line.
+    line: u64,
+}
+
+impl RecordLines {
+    /// Counting from the first line of the text.
+    pub fn new() -> Self {
+        Self { offset: 0, line: 1 }
+    }
+
+    /// The line of the record of `text` at `pos` (called for the records in file order).
+    pub fn of(&mut self, text: &[u8], pos: &csv::Position) -> u64 {
+        // A record's offset may point at the end of the line before it (the LF of a CRLF)
+        // or at skipped blank lines: no record starts with a line end.
+        let mut start = usize::try_from(pos.byte()).map_or(text.len(), |b| b.min(text.len()));
+        while matches!(text.get(start), Some(b'\r' | b'\n')) {
+            start += 1;
+        }
+        let passed = &text[self.offset.min(start)..start];
+        // A line ends at LF, at CRLF, or at a CR alone (old Mac files; the csv crate ends a
+        // record there too).
+        let ends = passed
+            .iter()
+            .enumerate()
+            .filter(|&(k, &b)| b == b'\n' || (b == b'\r' && passed.get(k + 1) != Some(&b'\n')))
+            .count();
+        self.line += ends as u64;
+        self.offset = start;
+        self.line
+    }
+}
+
+impl Default for RecordLines {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 /// Reads every row of a CSV file with a header line (the inverse of [`write_csv`]).
 pub fn read_csv<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>, ReadError> {
     let file = std::fs::File::open(path).map_err(|source| ReadError::Io {

@@ -21,7 +21,7 @@
 //! error; only a missing one falls back to the next candidate, and then to the defaults.
 
 use super::LabelError;
-use crate::records::{ReadError, StepRecord};
+use crate::records::{ReadError, RecordLines, StepRecord};
 use crate::stats::MAX_ABS_VALUE;
 use bait::config::Config;
 use serde::de::DeserializeOwned;
@@ -124,37 +124,6 @@ pub(super) fn unusable_input(r: &StepRecord) -> Option<(&'static str, String)> {
     first_unusable(label_inputs(r))
 }
 
-/// The line each record of a CSV text starts on. The csv crate's own count
-/// ([`csv::Position::line`]) is one short after a CRLF line end and for the first record
-/// after a blank line (BurntSushi/rust-csv#395, #208), so lines are counted here from the
-/// records' byte offsets, which are exact.
-struct RecordLines {
-    /// Where the previous record starts.
-    offset: usize,
-    /// Its line.
-    line: u64,
-}
-
-impl RecordLines {
-    fn new() -> Self {
-        Self { offset: 0, line: 1 }
-    }
-
-    /// The line of the record of `text` at `pos` (called for the records in file order).
-    fn of(&mut self, text: &[u8], pos: &csv::Position) -> u64 {
-        // A record's offset may point at the end of the line before it (the LF of a CRLF)
-        // or at skipped blank lines: no record starts with a line end.
-        let mut start = usize::try_from(pos.byte()).map_or(text.len(), |b| b.min(text.len()));
-        while matches!(text.get(start), Some(b'\r' | b'\n')) {
-            start += 1;
-        }
-        let passed = &text[self.offset.min(start)..start];
-        self.line += passed.iter().filter(|&&b| b == b'\n').count() as u64;
-        self.offset = start;
-        self.line
-    }
-}
-
 /// What is wrong with a row the csv crate refuses, naming the column of a cell where it
 /// names one (the csv crate names its index); None for an error of no row (reading).
 fn row_fault(kind: &csv::ErrorKind, headers: &csv::StringRecord) -> Option<String> {
@@ -178,7 +147,7 @@ fn row_fault(kind: &csv::ErrorKind, headers: &csv::StringRecord) -> Option<Strin
 }
 
 /// The records of a CSV file with a header line, each with the line of the file it starts
-/// on (see `RecordLines`). A row the csv crate refuses (invalid UTF-8; with `flexible` off,
+/// on ([`RecordLines`]). A row the csv crate refuses (invalid UTF-8; with `flexible` off,
 /// a number of cells other than the header's) is refused as a [`LabelError::Row`] naming the
 /// file, the line and, for a cell, its column.
 pub struct CsvRows {

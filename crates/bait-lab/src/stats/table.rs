@@ -8,6 +8,7 @@
 
 use super::common::usable;
 use super::StatsError;
+use crate::records::RecordLines;
 use serde::Serialize;
 use std::collections::HashMap;
 use std::io::Read;
@@ -65,8 +66,17 @@ impl LongTable {
     /// [`StatsError::MissingObservation`] for an incomplete design (naming the subject and
     /// condition), and [`StatsError::NoDataRows`] for a file without data rows. A bad value
     /// names its line and column.
-    pub fn from_csv_reader<R: Read>(reader: R) -> Result<Self, StatsError> {
-        let mut rdr = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(reader);
+    pub fn from_csv_reader<R: Read>(mut reader: R) -> Result<Self, StatsError> {
+        // Read whole, so that a row's line is counted from its offset (the csv crate's own
+        // count is wrong after CRLF line ends: `RecordLines`).
+        let mut text = Vec::new();
+        reader
+            .read_to_end(&mut text)
+            .map_err(|e| StatsError::Csv(csv::Error::from(e)))?;
+        let mut lines = RecordLines::new();
+        let mut rdr = csv::ReaderBuilder::new()
+            .trim(csv::Trim::All)
+            .from_reader(text.as_slice());
         let header = rdr.headers()?.clone();
         // The reader skips empty lines: an empty header is an empty file.
         if header.is_empty() {
@@ -90,7 +100,7 @@ impl LongTable {
             let record = record?;
             let field = |i: usize| record.get(i).unwrap_or("");
             let (subject, condition, raw) = (field(idx[0]), field(idx[1]), field(idx[2]));
-            let line = record.position().map_or(0, |p| p.line());
+            let line = record.position().map_or(0, |p| lines.of(&text, p));
             let column = idx[2] + 1;
             let value: f64 = raw.parse().map_err(|_| StatsError::InvalidNumber {
                 line,
@@ -303,6 +313,15 @@ mod tests {
             e.to_string(),
             "line 3, column 3 (subject `s1`, condition `B`): value NaN is not a finite number"
         );
+        // Whatever the line ends and blank lines: CRLF, CR alone (old Mac files), LF.
+        for text in [
+            "subject,condition,value\r\ns1,A,1\r\n\r\ns1,B,2\r\ns2,A,NaN\r\n",
+            "subject,condition,value\rs1,A,1\r\rs1,B,2\rs2,A,NaN\r",
+            "subject,condition,value\ns1,A,1\n\ns1,B,2\ns2,A,NaN\n",
+        ] {
+            let e = parse(text).unwrap_err();
+            assert!(e.to_string().starts_with("line 5, column 3 "), "{text:?}: {e}");
+        }
         let e = parse("value,subject,condition\n-inf,s1,A\n").unwrap_err();
         assert!(matches!(e, StatsError::NonFinite { .. }));
         assert!(
