@@ -875,7 +875,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             // The configuration's own sizes first, then the scaling rows.
             let grid = bait_lab::bench::bench_grid(&cfg);
             // A refusal names the file, or `--episodes` (which the bench plays, not the file's).
-            let rows = bait_lab::bench::run_bench(&cfg, kind, &grid, episodes).map_err(|e| match e {
+            let bench = bait_lab::bench::run_bench(&cfg, kind, &grid, episodes).map_err(|e| match e {
                 bait_lab::bench::BenchError::Memory { ref source, .. }
                     if source.field == "experiment.episodes" =>
                 {
@@ -890,6 +890,11 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 ),
                 run => run.into(),
             })?;
+            // A scaling row too large for this machine is left out, with the reason.
+            for row in &bench.skipped {
+                eprintln!("warning: {row}");
+            }
+            let rows = bench.rows;
             if json {
                 outln!("{}", serde_json::to_string_pretty(&rows)?);
             } else {

@@ -120,14 +120,48 @@ impl BenchError {
     }
 }
 
+/// A row of the grid left out because it would not fit in the memory available.
+#[derive(Debug)]
+pub struct SkippedRow {
+    /// The row's planner samples K.
+    pub samples: usize,
+    /// The row's N_φ.
+    pub n_phi: usize,
+    /// The row's N_z.
+    pub n_z: usize,
+    /// Why it would not fit.
+    pub reason: MemoryError,
+}
+
+impl std::fmt::Display for SkippedRow {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "bench row K = {}, N_phi = {}, N_z = {} left out: {}",
+            self.samples, self.n_phi, self.n_z, self.reason
+        )
+    }
+}
+
+/// What a bench measured, and the rows it left out.
+#[derive(Debug)]
+pub struct Bench {
+    /// The rows measured, in the grid's order.
+    pub rows: Vec<BenchRow>,
+    /// The scaling rows that would not fit in memory.
+    pub skipped: Vec<SkippedRow>,
+}
+
 /// Times `episodes` episodes of `controller` for each (K, N_φ, N_z) of `grid`, after checking
-/// that every row fits in the memory available.
+/// that each row fits in the memory available: the first row (the configuration's own sizes,
+/// [`bench_grid`]) is refused if it does not, nothing having run; a later (scaling) row that
+/// does not is left out and reported in [`Bench::skipped`].
 pub fn run_bench(
     base: &Config,
     controller: ControllerKind,
     grid: &[(usize, usize, usize)],
     episodes: usize,
-) -> Result<Vec<BenchRow>, BenchError> {
+) -> Result<Bench, BenchError> {
     run_bench_within(
         base,
         controller,
@@ -144,29 +178,36 @@ fn run_bench_within(
     grid: &[(usize, usize, usize)],
     episodes: usize,
     available: Option<u64>,
-) -> Result<Vec<BenchRow>, BenchError> {
-    let configs: Vec<Config> = grid
-        .iter()
-        .map(|&(samples, n_phi, n_z)| {
-            let mut cfg = base.clone();
-            cfg.planner.samples = samples;
-            cfg.filter.n_phi = n_phi;
-            cfg.filter.n_z = n_z;
-            cfg.experiment.episodes = episodes;
-            // One trial of one controller on the calling thread.
-            cfg.experiment.trials = 1;
-            if let Some(available) = available {
-                crate::budget::check_against(&cfg, 1, 1, available).map_err(|source| BenchError::Memory {
+) -> Result<Bench, BenchError> {
+    let mut configs = Vec::with_capacity(grid.len());
+    let mut skipped = Vec::new();
+    for (i, &(samples, n_phi, n_z)) in grid.iter().enumerate() {
+        let mut cfg = base.clone();
+        cfg.planner.samples = samples;
+        cfg.filter.n_phi = n_phi;
+        cfg.filter.n_z = n_z;
+        cfg.experiment.episodes = episodes;
+        // One trial of one controller on the calling thread.
+        cfg.experiment.trials = 1;
+        match available.map(|bytes| crate::budget::check_against(&cfg, 1, 1, bytes)) {
+            Some(Err(source)) if i == 0 => {
+                return Err(BenchError::Memory {
                     samples,
                     n_phi,
                     n_z,
                     source,
-                })?;
+                })
             }
-            Ok(cfg)
-        })
-        .collect::<Result<_, BenchError>>()?;
-    configs
+            Some(Err(reason)) => skipped.push(SkippedRow {
+                samples,
+                n_phi,
+                n_z,
+                reason,
+            }),
+            _ => configs.push(cfg),
+        }
+    }
+    let rows = configs
         .iter()
         .map(|cfg| {
             let trial = run_trial(cfg, controller, 0)?;
@@ -186,7 +227,8 @@ fn run_bench_within(
                 simd: bait::simd_level(),
             })
         })
-        .collect()
+        .collect::<Result<_, BenchError>>()?;
+    Ok(Bench { rows, skipped })
 }
 
 /// The rows as a text table, with the speed-up over the paper's 0.11 s per step, under a
@@ -246,7 +288,9 @@ mod tests {
         cfg.experiment.steps = 4;
         cfg.planner.parallel_min_samples = 16;
         cfg.filter.parallel_min_particles = 10;
-        let rows = run_bench(&cfg, ControllerKind::BaitAdapt, &[(8, 2, 3), (16, 2, 5)], 1).unwrap();
+        let rows = run_bench(&cfg, ControllerKind::BaitAdapt, &[(8, 2, 3), (16, 2, 5)], 1)
+            .unwrap()
+            .rows;
         assert_eq!(
             (rows[0].samples, rows[0].n_phi, rows[0].n_z, rows[0].steps),
             (8, 2, 3, 4)
@@ -329,5 +373,27 @@ mod tests {
             "{text}"
         );
         assert!(text.ends_with("reduce `filter.n_phi` in big.toml"), "{text}");
+    }
+
+    #[test]
+    fn a_scaling_row_too_large_for_memory_is_left_out_and_the_rest_run() {
+        // A long horizon: the configuration's own K fits, K = 10 000 does not. The whole bench
+        // was once refused for that row, blaming the file.
+        let mut cfg = Config::default();
+        cfg.planner.samples = 2;
+        cfg.planner.horizon = 2_000;
+        cfg.filter.n_phi = 2;
+        cfg.filter.n_z = 3;
+        cfg.experiment.steps = 2;
+        let grid = [(2, 2, 3), (10_000, 2, 3), (3, 2, 3)];
+        let bench = run_bench_within(&cfg, ControllerKind::BaitAdapt, &grid, 1, Some(64 << 20)).unwrap();
+        let measured: Vec<usize> = bench.rows.iter().map(|r| r.samples).collect();
+        assert_eq!(measured, [2, 3]);
+        assert_eq!(bench.skipped.len(), 1);
+        let text = bench.skipped[0].to_string();
+        assert!(
+            text.starts_with("bench row K = 10000, N_phi = 2, N_z = 3 left out: invalid value for `planner."),
+            "{text}"
+        );
     }
 }
