@@ -325,12 +325,14 @@ impl Grid {
             let mut overrides = Vec::with_capacity(axes.len());
             for (axis, &pick) in axes.iter().zip(&picks) {
                 let value = axis.values[pick].clone();
-                config = config.with_path(&axis.path, value.clone()).map_err(|e| {
-                    bad(format!(
+                config = config.with_path(&axis.path, value.clone()).map_err(|e| match e {
+                    // It names the parameter (and a value of the wrong type) itself.
+                    bait::config::LoadError::Parse(m) => bad(format!("grid point {index}: {m}")),
+                    e => bad(format!(
                         "grid point {index} (`{}` = {}): {e}",
                         axis.path,
                         value_text(&value)
-                    ))
+                    )),
                 })?;
                 overrides.push((axis.path.clone(), value));
             }
@@ -753,6 +755,17 @@ controllers = ["keep-lane", "scripted-merge"]
         assert!(err("[grid]\n\"human.alpha_phi\" = [0.2, 1.5]\n").contains("human.alpha_phi"));
         assert!(err("[grid]\n\"planner.samples\" = []\n").contains("non-empty"));
         assert!(err("[grid]\n\"planner.cvar\" = [1]\n").contains("section"));
+        // The parameter and the value once each: a wrong type says them itself, a value out
+        // of range gets them from the grid point.
+        assert_eq!(
+            err("[grid]\n\"world.dt\" = [\"x\"]\n"),
+            "grid point 0: invalid value for `world.dt` = \"x\": invalid type: string \"x\", expected f64"
+        );
+        assert!(
+            err("[grid]\n\"world.dt\" = [-1.0]\n").starts_with("grid point 0 (`world.dt` = -1.0): "),
+            "{}",
+            err("[grid]\n\"world.dt\" = [-1.0]\n")
+        );
         // Sizes that once overflowed an allocation or never finished listing their units.
         let axis = |name: &str| {
             let values: Vec<String> = (1..=1000).map(|i| (f64::from(i) / 1000.0).to_string()).collect();
