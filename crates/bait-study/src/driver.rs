@@ -151,8 +151,10 @@ fn valid_id_chars(id: &str) -> bool {
 /// is a valid one of at most 64 characters.
 const MAX_PREFIX_CHARS: usize = 44;
 
+/// A fresh bot's prefix: not empty (the ids would be bare numbers, which a person may type),
+/// plain, and short enough.
 fn valid_prefix(prefix: &str) -> bool {
-    prefix.len() <= MAX_PREFIX_CHARS && valid_id_chars(prefix)
+    !prefix.is_empty() && prefix.len() <= MAX_PREFIX_CHARS && valid_id_chars(prefix)
 }
 
 impl Driver<'_> {

@@ -115,7 +115,8 @@ pub enum ClientMsg {
         #[serde(default)]
         user_agent: Option<String>,
         /// A bot asking to be a new participant: `participant` is the prefix of its id, which
-        /// the server completes with the first number not yet taken.
+        /// the server completes with the first number not yet taken (1 to 44 of the id's
+        /// characters).
         #[serde(default)]
         fresh: bool,
     },
