@@ -320,7 +320,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
 /// line the csv crate writes for its derived `Serialize` with a first row (and only then).
 /// serde's derived `Deserialize` asks for a struct by its field names
 /// (`deserialize_struct`); they are read off that call and nothing is deserialised. Empty for
-/// a type that does not deserialise as a struct.
+/// a type that does not deserialise as a struct. The two agree for plain derived structs, as
+/// every record type here is; `#[serde(alias)]` would add names, and `flatten` or
+/// `skip_serializing_if` would make the written header differ (the record types' tests
+/// compare them).
 pub fn field_names<'de, T: Deserialize<'de>>() -> &'static [&'static str] {
     struct Fields<'f>(&'f mut &'static [&'static str]);
     impl<'de> Deserializer<'de> for Fields<'_> {
