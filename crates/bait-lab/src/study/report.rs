@@ -115,6 +115,15 @@ pub fn write_figures(
     Ok(files)
 }
 
+/// `text` as one cell of a Markdown table or one list item: a `|` escaped, and a line break
+/// (which a quoted CSV cell can hold, in a participant id say) made a space, so that the
+/// table keeps its rows.
+fn md_cell(text: &str) -> String {
+    text.replace('|', "\\|")
+        .replace("\r\n", " ")
+        .replace(['\r', '\n'], " ")
+}
+
 fn p_fmt(p: f64) -> String {
     if p < 0.001 {
         format!("{p:.2e}")
@@ -200,12 +209,18 @@ pub fn render(a: &StudyAnalysis, figures: &[PathBuf], out: &Path) -> String {
         s.push_str("Every participant is complete; nothing was excluded.\n\n");
     }
     for n in &a.notes {
-        let _ = writeln!(s, "- note: {n}");
+        let _ = writeln!(s, "- note: {}", md_cell(n));
     }
     if !a.exclusions.is_empty() {
         s.push_str("\n| participant | excluded from | reason |\n|---|---|---|\n");
         for e in &a.exclusions {
-            let _ = writeln!(s, "| {} | {} | {} |", e.participant, e.analysis, e.reason);
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} |",
+                md_cell(&e.participant),
+                md_cell(&e.analysis),
+                md_cell(&e.reason)
+            );
         }
     }
     s.push('\n');
@@ -406,4 +421,18 @@ pub fn render(a: &StudyAnalysis, figures: &[PathBuf], out: &Path) -> String {
         let _ = writeln!(s, "- `{}`", rel.display());
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::md_cell;
+
+    #[test]
+    fn a_cell_keeps_its_table_row() {
+        // A participant id quoted over two lines in likert.csv once split the exclusions table.
+        assert_eq!(md_cell("P\r\n01"), "P 01");
+        assert_eq!(md_cell("a\nb\rc"), "a b c");
+        assert_eq!(md_cell("x | y"), "x \\| y");
+        assert_eq!(md_cell("bot-3"), "bot-3");
+    }
 }
