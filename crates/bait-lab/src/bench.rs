@@ -207,6 +207,13 @@ fn run_bench_within(
             _ => configs.push(cfg),
         }
     }
+    // One untimed episode first: the first row was measured cold (its filter 1.5× slower
+    // than when it ran after another row).
+    if let Some(first) = configs.first() {
+        let mut warm_up = first.clone();
+        warm_up.experiment.episodes = 1;
+        run_trial(&warm_up, controller, 0)?;
+    }
     let rows = configs
         .iter()
         .map(|cfg| {
