@@ -81,7 +81,8 @@ pub fn bench_grid(cfg: &Config) -> Vec<(usize, usize, usize)> {
 /// Why a bench could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum BenchError {
-    /// A row would not fit in the memory available (no row has run).
+    /// The first row (the configuration's own sizes) would not fit in the memory available
+    /// (no row has run).
     #[error("bench row K = {samples}, N_phi = {n_phi}, N_z = {n_z}: {source}")]
     Memory {
         /// The row's planner samples K.

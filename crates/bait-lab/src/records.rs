@@ -415,18 +415,27 @@ pub enum ReadError {
 /// The line each record of a CSV text starts on. The csv crate's own count
 /// ([`csv::Position::line`]) is one short after a CRLF line end and for the first record
 /// after a blank line (BurntSushi/rust-csv#395, #208), and counts no CR-only line end, so
-/// lines are counted here from the records' byte offsets, which are exact.
+/// lines are counted here from the records' byte offsets, which are exact. A line ends at
+/// each LF (after a CR or not); in a file without any LF (old Mac files), at each CR. So a
+/// CR inside a quoted cell of an LF or CRLF file is no line end, as an editor shows it.
 pub struct RecordLines {
     /// Where the previous record starts.
     offset: usize,
     /// Its line.
     line: u64,
+    /// The byte that ends a line in this text.
+    line_end: u8,
 }
 
 impl RecordLines {
-    /// Counting from the first line of the text.
-    pub fn new() -> Self {
-        Self { offset: 0, line: 1 }
+    /// Counting from the first line of `text`, the text the records will be read from.
+    pub fn new(text: &[u8]) -> Self {
+        let line_end = if text.contains(&b'\n') { b'\n' } else { b'\r' };
+        Self {
+            offset: 0,
+            line: 1,
+            line_end,
+        }
     }
 
     /// The line of the record of `text` at `pos` (called for the records in file order).
@@ -438,22 +447,31 @@ impl RecordLines {
             start += 1;
         }
         let passed = &text[self.offset.min(start)..start];
-        // A line ends at LF, at CRLF, or at a CR alone (old Mac files; the csv crate ends a
-        // record there too).
-        let ends = passed
-            .iter()
-            .enumerate()
-            .filter(|&(k, &b)| b == b'\n' || (b == b'\r' && passed.get(k + 1) != Some(&b'\n')))
-            .count();
-        self.line += ends as u64;
+        self.line += passed.iter().filter(|&&b| b == self.line_end).count() as u64;
         self.offset = start;
         self.line
     }
 }
 
-impl Default for RecordLines {
-    fn default() -> Self {
-        Self::new()
+/// What is wrong with a row the csv crate refuses, naming the column of a cell where it
+/// names one (the csv crate names its index); None for an error of no row (reading).
+pub fn csv_row_fault(kind: &csv::ErrorKind, headers: &csv::StringRecord) -> Option<String> {
+    let column = |i: usize| headers.get(i).map(|name| format!("column `{name}`"));
+    match kind {
+        csv::ErrorKind::Utf8 { err, .. } => Some(format!(
+            "{}: invalid UTF-8",
+            column(err.field()).unwrap_or_else(|| format!("cell {}", err.field().saturating_add(1)))
+        )),
+        csv::ErrorKind::UnequalLengths {
+            expected_len, len, ..
+        } => Some(format!("the row has {len} cells, the header {expected_len}")),
+        csv::ErrorKind::Deserialize { err, .. } => Some(
+            match err.field().and_then(|i| usize::try_from(i).ok()).and_then(column) {
+                Some(column) => format!("{column}: {}", err.kind()),
+                None => err.to_string(),
+            },
+        ),
+        _ => None,
     }
 }
 

@@ -325,15 +325,11 @@ impl Grid {
             let mut overrides = Vec::with_capacity(axes.len());
             for (axis, &pick) in axes.iter().zip(&picks) {
                 let value = axis.values[pick].clone();
-                config = config.with_path(&axis.path, value.clone()).map_err(|e| match e {
-                    // It names the parameter (and a value of the wrong type) itself.
-                    bait::config::LoadError::Parse(m) => bad(format!("grid point {index}: {m}")),
-                    e => bad(format!(
-                        "grid point {index} (`{}` = {}): {e}",
-                        axis.path,
-                        value_text(&value)
-                    )),
-                })?;
+                // The error names the parameter, and the value (of the wrong type, or out of
+                // its range) itself.
+                config = config
+                    .with_path(&axis.path, value.clone())
+                    .map_err(|e| bad(format!("grid point {index}: {e}")))?;
                 overrides.push((axis.path.clone(), value));
             }
             points.push(Point {
@@ -755,16 +751,14 @@ controllers = ["keep-lane", "scripted-merge"]
         assert!(err("[grid]\n\"human.alpha_phi\" = [0.2, 1.5]\n").contains("human.alpha_phi"));
         assert!(err("[grid]\n\"planner.samples\" = []\n").contains("non-empty"));
         assert!(err("[grid]\n\"planner.cvar\" = [1]\n").contains("section"));
-        // The parameter and the value once each: a wrong type says them itself, a value out
-        // of range gets them from the grid point.
+        // The parameter and the value once each, whether of the wrong type or out of range.
         assert_eq!(
             err("[grid]\n\"world.dt\" = [\"x\"]\n"),
             "grid point 0: invalid value for `world.dt` = \"x\": invalid type: string \"x\", expected f64"
         );
-        assert!(
-            err("[grid]\n\"world.dt\" = [-1.0]\n").starts_with("grid point 0 (`world.dt` = -1.0): "),
-            "{}",
-            err("[grid]\n\"world.dt\" = [-1.0]\n")
+        assert_eq!(
+            err("[grid]\n\"world.dt\" = [-1.0]\n"),
+            "grid point 0: invalid value for `world.dt`: must lie in (0, 60], got -1"
         );
         // Sizes that once overflowed an allocation or never finished listing their units.
         let axis = |name: &str| {

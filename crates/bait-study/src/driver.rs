@@ -151,10 +151,13 @@ fn valid_id_chars(id: &str) -> bool {
 /// is a valid one of at most 64 characters.
 const MAX_PREFIX_CHARS: usize = 44;
 
-/// A fresh bot's prefix: not empty (the ids would be bare numbers, which a person may type),
-/// plain, and short enough.
+/// A fresh bot's prefix: plain, short enough, and ending in a character that is no digit, so
+/// that its ids (the prefix and a number) are never bare numbers, which a person may type,
+/// and never run into the prefix's own digits.
 fn valid_prefix(prefix: &str) -> bool {
-    !prefix.is_empty() && prefix.len() <= MAX_PREFIX_CHARS && valid_id_chars(prefix)
+    prefix.len() <= MAX_PREFIX_CHARS
+        && valid_id_chars(prefix)
+        && prefix.chars().last().is_some_and(|c| !c.is_ascii_digit())
 }
 
 impl Driver<'_> {
@@ -234,7 +237,8 @@ impl Driver<'_> {
                 ..
             } => {
                 d.error(format!(
-                    "a fresh bot's id prefix must be 0-{MAX_PREFIX_CHARS} letters, digits, '-', '_' or '.'"
+                    "a fresh bot's id prefix must be 1-{MAX_PREFIX_CHARS} letters, digits, '-', '_' or '.', \
+                     ending in no digit"
                 ));
                 None
             }

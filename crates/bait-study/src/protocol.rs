@@ -116,7 +116,7 @@ pub enum ClientMsg {
         user_agent: Option<String>,
         /// A bot asking to be a new participant: `participant` is the prefix of its id, which
         /// the server completes with the first number not yet taken (1 to 44 of the id's
-        /// characters).
+        /// characters, the last no digit).
         #[serde(default)]
         fresh: bool,
     },

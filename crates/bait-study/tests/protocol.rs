@@ -41,12 +41,19 @@ async fn bad_input_never_breaks_a_session_or_the_database() {
     c.send(json!({"type": "hello", "participant": long, "bot": true, "fresh": true}))
         .await;
     assert!(is_error(&c.recv().await.unwrap()), "a prefix of 45 characters");
-    c.send(json!({"type": "hello", "participant": "", "bot": true, "fresh": true}))
-        .await;
-    assert!(
-        is_error(&c.recv().await.unwrap()),
-        "no prefix: ids a person may type"
-    );
+    for (prefix, why) in [
+        ("", "no prefix: ids a person may type"),
+        ("bot-7", "a digit last: bot-70, bot-71 …"),
+    ] {
+        c.send(json!({"type": "hello", "participant": prefix, "bot": true, "fresh": true}))
+            .await;
+        let reply = c.recv().await.unwrap();
+        assert!(
+            matches!(&reply, ServerMsg::Error { message }
+                if message.contains("1-44") && message.contains("no digit")),
+            "{why}: {reply:?}"
+        );
+    }
     c.send(json!({"type": "hello", "participant": "P1"})).await;
     assert_eq!(c.recv().await.unwrap(), ServerMsg::NeedDemographics);
     c.send(json!({"type": "demographics", "gender": "m", "age": 300, "av_experience": "yes"}))

@@ -21,7 +21,7 @@
 //! error; only a missing one falls back to the next candidate, and then to the defaults.
 
 use super::LabelError;
-use crate::records::{ReadError, RecordLines, StepRecord};
+use crate::records::{csv_row_fault, ReadError, RecordLines, StepRecord};
 use crate::stats::MAX_ABS_VALUE;
 use bait::config::Config;
 use serde::de::DeserializeOwned;
@@ -124,28 +124,6 @@ pub(super) fn unusable_input(r: &StepRecord) -> Option<(&'static str, String)> {
     first_unusable(label_inputs(r))
 }
 
-/// What is wrong with a row the csv crate refuses, naming the column of a cell where it
-/// names one (the csv crate names its index); None for an error of no row (reading).
-fn row_fault(kind: &csv::ErrorKind, headers: &csv::StringRecord) -> Option<String> {
-    let column = |i: usize| headers.get(i).map(|name| format!("column `{name}`"));
-    match kind {
-        csv::ErrorKind::Utf8 { err, .. } => Some(format!(
-            "{}: invalid UTF-8",
-            column(err.field()).unwrap_or_else(|| format!("cell {}", err.field().saturating_add(1)))
-        )),
-        csv::ErrorKind::UnequalLengths {
-            expected_len, len, ..
-        } => Some(format!("the row has {len} cells, the header {expected_len}")),
-        csv::ErrorKind::Deserialize { err, .. } => Some(
-            match err.field().and_then(|i| usize::try_from(i).ok()).and_then(column) {
-                Some(column) => format!("{column}: {}", err.kind()),
-                None => err.to_string(),
-            },
-        ),
-        _ => None,
-    }
-}
-
 /// The records of a CSV file with a header line, each with the line of the file it starts
 /// on ([`RecordLines`]). A row the csv crate refuses (invalid UTF-8; with `flexible` off,
 /// a number of cells other than the header's) is refused as a [`LabelError::Row`] naming the
@@ -165,13 +143,14 @@ impl CsvRows {
             path: path.display().to_string(),
             source,
         })?;
+        let lines = RecordLines::new(&text);
         let mut rows = Self {
             path: path.display().to_string(),
             reader: csv::ReaderBuilder::new()
                 .flexible(flexible)
                 .from_reader(std::io::Cursor::new(text)),
             headers: csv::StringRecord::new(),
-            lines: RecordLines::new(),
+            lines,
         };
         rows.headers = match rows.reader.headers() {
             Ok(headers) => headers.clone(),
@@ -209,10 +188,10 @@ impl CsvRows {
         self.refuse_at(line, e)
     }
 
-    /// The file refused for `e` at the row on `line` (`row_fault`), or as a whole for an
+    /// The file refused for `e` at the row on `line` ([`csv_row_fault`]), or as a whole for an
     /// error of no row.
     pub fn refuse_at(&self, line: Option<u64>, e: csv::Error) -> LabelError {
-        match (line, row_fault(e.kind(), &self.headers)) {
+        match (line, csv_row_fault(e.kind(), &self.headers)) {
             (Some(line), Some(message)) => self.refuse_line(line, message),
             _ => ReadError::Csv {
                 path: self.path.clone(),

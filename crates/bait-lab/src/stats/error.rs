@@ -8,9 +8,18 @@
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum StatsError {
-    /// The CSV reader failed (I/O error, malformed quoting, ragged row, invalid UTF-8, …).
+    /// The CSV reader failed where no row is to blame (an I/O error, …).
     #[error("CSV error: {0}")]
     Csv(#[from] csv::Error),
+
+    /// A row the CSV reader refuses: another number of cells than the header, invalid UTF-8.
+    #[error("line {line}: {message}")]
+    BadRow {
+        /// 1-based line number in the CSV file.
+        line: u64,
+        /// What is wrong with it (naming the column of a cell).
+        message: String,
+    },
 
     /// A required column (`subject`, `condition` or `value`) is missing from the CSV header.
     #[error("CSV header has no `{0}` column (required: subject, condition, value)")]

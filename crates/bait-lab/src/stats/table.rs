@@ -8,7 +8,7 @@
 
 use super::common::usable;
 use super::StatsError;
-use crate::records::RecordLines;
+use crate::records::{csv_row_fault, RecordLines};
 use serde::Serialize;
 use std::collections::HashMap;
 use std::io::Read;
@@ -73,7 +73,7 @@ impl LongTable {
         reader
             .read_to_end(&mut text)
             .map_err(|e| StatsError::Csv(csv::Error::from(e)))?;
-        let mut lines = RecordLines::new();
+        let mut lines = RecordLines::new(&text);
         let mut rdr = csv::ReaderBuilder::new()
             .trim(csv::Trim::All)
             .from_reader(text.as_slice());
@@ -97,7 +97,15 @@ impl LongTable {
         let mut condition_ix = HashMap::new();
         let mut cells: HashMap<(usize, usize), f64> = HashMap::new();
         for record in rdr.records() {
-            let record = record?;
+            // A row the csv crate refuses, at its line of the file (the crate's own count is
+            // the one `RecordLines` corrects).
+            let record = record.map_err(|e| match (e.position(), csv_row_fault(e.kind(), &header)) {
+                (Some(pos), Some(message)) => StatsError::BadRow {
+                    line: lines.of(&text, pos),
+                    message,
+                },
+                _ => StatsError::Csv(e),
+            })?;
             let field = |i: usize| record.get(i).unwrap_or("");
             let (subject, condition, raw) = (field(idx[0]), field(idx[1]), field(idx[2]));
             let line = record.position().map_or(0, |p| lines.of(&text, p));
@@ -313,6 +321,25 @@ mod tests {
             e.to_string(),
             "line 3, column 3 (subject `s1`, condition `B`): value NaN is not a finite number"
         );
+        // A row the csv crate refuses, at its line, whatever the line ends.
+        for text in [
+            "subject,condition,value\r\ns1,A,1\r\n\r\ns1,B,2,9\r\n",
+            "subject,condition,value\rs1,A,1\r\rs1,B,2,9\r",
+        ] {
+            let e = parse(text).unwrap_err();
+            assert!(matches!(e, StatsError::BadRow { line: 4, .. }), "{text:?}: {e:?}");
+            assert_eq!(e.to_string(), "line 4: the row has 4 cells, the header 3");
+        }
+        let e = LongTable::from_csv_reader(&b"subject,condition,value\r\ns1,A,1\r\ns\xff,B,2\r\n"[..])
+            .unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("line 3: column `subject`: invalid UTF-8"),
+            "{e}"
+        );
+        // A CR inside a quoted cell of a CRLF file is no line end.
+        let e = parse("subject,condition,value\r\n\"s\r1\",A,1\r\ns1,B,x\r\n").unwrap_err();
+        assert!(e.to_string().starts_with("line 3, column 3: "), "{e}");
         // Whatever the line ends and blank lines: CRLF, CR alone (old Mac files), LF.
         for text in [
             "subject,condition,value\r\ns1,A,1\r\n\r\ns1,B,2\r\ns2,A,NaN\r\n",
@@ -342,7 +369,7 @@ mod tests {
         let e = parse("subject,condition,value\ns1,A,\n").unwrap_err();
         assert!(matches!(e, StatsError::InvalidNumber { .. }));
         let e = parse("subject,condition,value\ns1,A,1,7\n").unwrap_err();
-        assert!(matches!(e, StatsError::Csv(_)));
+        assert!(matches!(e, StatsError::BadRow { line: 2, .. }), "{e:?}");
     }
 
     #[test]

@@ -115,13 +115,16 @@ pub fn write_figures(
     Ok(files)
 }
 
-/// `text` as one cell of a Markdown table or one list item: a `|` escaped, and a line break
-/// (which a quoted CSV cell can hold, in a participant id say) made a space, so that the
-/// table keeps its rows.
+/// `text` on one line of Markdown: a line break (which a quoted CSV cell can hold, in a
+/// participant id say) made a space, so that a list item or a table row stays one.
+fn md_line(text: &str) -> String {
+    text.replace("\r\n", " ").replace(['\r', '\n'], " ")
+}
+
+/// `text` as one cell of a Markdown table: on one line ([`md_line`]), and a `|`, which would
+/// start another cell whatever escapes it, shown as `¦`.
 fn md_cell(text: &str) -> String {
-    text.replace('|', "\\|")
-        .replace("\r\n", " ")
-        .replace(['\r', '\n'], " ")
+    md_line(text).replace('|', "¦")
 }
 
 fn p_fmt(p: f64) -> String {
@@ -188,7 +191,7 @@ pub fn render(a: &StudyAnalysis, figures: &[PathBuf], out: &Path) -> String {
         a.participants.len(),
         a.conditions
             .iter()
-            .map(|c| format!("`{c}`"))
+            .map(|c| format!("`{}`", md_line(c)))
             .collect::<Vec<_>>()
             .join(", "),
         a.expected_episodes
@@ -200,7 +203,7 @@ pub fn render(a: &StudyAnalysis, figures: &[PathBuf], out: &Path) -> String {
             by_order.entry(o.join(" → ")).or_default().push(p);
         }
         for (o, ps) in by_order {
-            let _ = writeln!(s, "| {o} | {} |", ps.len());
+            let _ = writeln!(s, "| {} | {} |", md_cell(&o), ps.len());
         }
         s.push('\n');
     }
@@ -209,7 +212,7 @@ pub fn render(a: &StudyAnalysis, figures: &[PathBuf], out: &Path) -> String {
         s.push_str("Every participant is complete; nothing was excluded.\n\n");
     }
     for n in &a.notes {
-        let _ = writeln!(s, "- note: {}", md_cell(n));
+        let _ = writeln!(s, "- note: {}", md_line(n));
     }
     if !a.exclusions.is_empty() {
         s.push_str("\n| participant | excluded from | reason |\n|---|---|---|\n");
@@ -425,14 +428,17 @@ pub fn render(a: &StudyAnalysis, figures: &[PathBuf], out: &Path) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::md_cell;
+    use super::{md_cell, md_line};
 
     #[test]
     fn a_cell_keeps_its_table_row() {
         // A participant id quoted over two lines in likert.csv once split the exclusions table.
         assert_eq!(md_cell("P\r\n01"), "P 01");
         assert_eq!(md_cell("a\nb\rc"), "a b c");
-        assert_eq!(md_cell("x | y"), "x \\| y");
+        assert_eq!(md_cell("x | y"), "x ¦ y");
+        assert_eq!(md_cell("a\\|b"), "a\\¦b");
         assert_eq!(md_cell("bot-3"), "bot-3");
+        // A list item only needs one line: its `|` is text.
+        assert_eq!(md_line("condition `x|y\nz`"), "condition `x|y z`");
     }
 }
