@@ -5,7 +5,8 @@
 //! N_φ, N_z (the headline row), then the scaling rows of [`DEFAULT_GRID`] (from the paper's
 //! sizes), leaving out the one equal to the headline row; for the default configuration the
 //! headline row is the paper's sizes. Every row is checked against the memory available
-//! before any runs ([`BenchError::Memory`]).
+//! before any runs: the headline row is refused if it does not fit ([`BenchError::Memory`]),
+//! a scaling row that does not is left out ([`Bench::skipped`]).
 //!
 //! Each row plays real episodes of `bait-adapt` against the simulated human on the calling
 //! thread (the runner's own per-step timers), so the numbers are those of the experiment,
