@@ -11,6 +11,7 @@ pub mod config;
 pub mod control;
 pub mod filter;
 pub mod human;
+mod lanes;
 pub mod plan;
 pub mod rng;
 pub mod session;

@@ -299,7 +299,7 @@ fn add_exponentials<const CHECKED: bool>(
     let mut groups = rows.chunks_exact(GROUP);
     for g in &mut groups {
         for (((acc, &m), &x0), &x1) in sum.iter_mut().zip(shift).zip(z0).zip(z1) {
-            let e = exp_lanes::<CHECKED, GROUP>(kernel, std::array::from_fn(|i| g[i].logit(x0, x1) - m));
+            let e = exp_lanes::<CHECKED, GROUP>(kernel, crate::lanes::from_fn(|i| g[i].logit(x0, x1) - m));
             *acc = e.iter().fold(*acc, |s, &e| s + e);
         }
     }

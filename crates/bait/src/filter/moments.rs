@@ -96,7 +96,7 @@ impl PhiMomentModel {
     pub fn predict_and_fuse(&self, m: PhiMoments, b_y: f64) -> PhiMoments {
         let r = self.geometric_var;
         let parts = self.components(m);
-        let fused = std::array::from_fn::<_, 2, _>(|i| {
+        let fused = crate::lanes::from_fn::<_, 2>(|i| {
             let c = parts[i].1;
             let s = c.var + r;
             let gain = c.var / s;
@@ -112,7 +112,9 @@ impl PhiMomentModel {
         });
         let top = fused[0].0.max(fused[1].0);
         // The larger log weight's exp(0) = 1 exactly, so only the other is exponentiated.
-        collapse(fused.map(|(lw, c)| (if lw == top { 1.0 } else { (lw - top).exp() }, c)))
+        collapse(crate::lanes::map(&fused, |(lw, c)| {
+            (if lw == top { 1.0 } else { (lw - top).exp() }, c)
+        }))
     }
 }
 

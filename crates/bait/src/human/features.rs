@@ -91,7 +91,7 @@ impl FeatureTable {
     #[inline]
     pub fn row(&self, a: usize) -> Features {
         let lanes = &self.blocks[a / LANES];
-        std::array::from_fn(|k| lanes[k][a % LANES])
+        crate::lanes::from_fn(|k| lanes[k][a % LANES])
     }
 }
 
@@ -230,7 +230,7 @@ impl FeatureModel {
         steering[0] = (a_h.steer / w.human.steer_max).powi(2);
         let mut lanes = [[0.0; LANES]; N_FEATURES];
         self.lanes_into(s, (&next.robot, &robot_box), &human, (&steering, 1), &mut lanes);
-        std::array::from_fn(|k| lanes[k][0])
+        crate::lanes::from_fn(|k| lanes[k][0])
     }
 
     /// The features of the first n ≤ [`LANES`] human cars of `humans` (lane i < n reached from
@@ -373,7 +373,7 @@ impl FeatureModel {
         for (b, rows) in out.chunks_mut(LANES).enumerate() {
             self.block_into(s, (&robot_next, &robot_box), b, &mut lanes, &mut humans);
             for (i, row) in rows.iter_mut().enumerate() {
-                *row = std::array::from_fn(|k| lanes[k][i]);
+                *row = crate::lanes::from_fn(|k| lanes[k][i]);
             }
         }
     }

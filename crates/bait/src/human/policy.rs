@@ -181,7 +181,7 @@ impl ExpKernel {
     #[inline(always)]
     pub fn lanes<const N: usize>(&self, x: [f64; N]) -> [f64; N] {
         let y = self.lanes_in_range(x);
-        std::array::from_fn(|i| {
+        crate::lanes::from_fn(|i| {
             if x[i] < -708.0 {
                 0.0
             } else if x[i] > 709.0 {
@@ -197,7 +197,7 @@ impl ExpKernel {
     /// range the exponent bits are wrong (NaN stays NaN).
     #[inline(always)]
     pub fn lanes_in_range<const N: usize>(&self, x: [f64; N]) -> [f64; N] {
-        let t = x.map(|x| x.mul_add(self.log2_e, self.round));
+        let t = crate::lanes::map(&x, |x| x.mul_add(self.log2_e, self.round));
         let mut r = [0.0; N];
         for i in 0..N {
             let n = t[i] - self.round;
@@ -215,11 +215,11 @@ impl ExpKernel {
                 hi[i] = hi[i].mul_add(r[i], self.q[k + 5]);
             }
         }
-        let q: [f64; N] = std::array::from_fn(|i| {
+        let q: [f64; N] = crate::lanes::from_fn(|i| {
             let r2 = r[i] * r[i];
             hi[i].mul_add((r2 * r2) * r[i], lo[i])
         });
-        std::array::from_fn(|i| {
+        crate::lanes::from_fn(|i| {
             let p = q[i].mul_add(r[i], 1.0).mul_add(r[i], 1.0);
             let scale = f64::from_bits(
                 t[i].to_bits()

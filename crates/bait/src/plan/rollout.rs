@@ -312,7 +312,7 @@ fn roll<const L: usize>(
     // sees at the next one.
     let mut held = [surrogate.world().robot.prepare(start.held); L];
     for t in 0..h {
-        let a_r = surrogate.robot_actions(&std::array::from_fn(|i| out.actions[i.min(n - 1) * h + t]));
+        let a_r = surrogate.robot_actions(&crate::lanes::from_fn(|i| out.actions[i.min(n - 1) * h + t]));
         // Every rollout's human car starts step 0 from the start, and step 1 too when the
         // first human action is shared.
         let shared_human = t == 0 || (t == 1 && first.is_some());
@@ -332,8 +332,8 @@ fn roll<const L: usize>(
             out.z[j] = [step.next.z[0], step.next.z[1]];
             out.interacting[j] = step.interacting;
         }
-        s = steps.map(|step| step.next);
-        held = a_r.map(|a| a.prepared);
+        s = crate::lanes::map(&steps, |step| step.next);
+        held = crate::lanes::map(&a_r, |a| a.prepared);
     }
 }
 

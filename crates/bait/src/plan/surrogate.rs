@@ -218,7 +218,7 @@ impl Surrogate {
     pub fn robot_actions<const L: usize>(&self, a_r: &[Control; L]) -> [RobotAction; L] {
         let robot = &self.world().robot;
         let prepared = robot.prepare_lanes(a_r);
-        std::array::from_fn(|i| RobotAction {
+        crate::lanes::from_fn(|i| RobotAction {
             control: robot.clip(a_r[i]),
             prepared: prepared[i],
         })
@@ -303,13 +303,16 @@ impl Surrogate {
     ) -> [Control; L] {
         let w = self.world();
         let seen = if self.responds_to_commitment() {
-            a_r.map(|a| a.prepared)
+            crate::lanes::map(&a_r, |a| a.prepared)
         } else {
             *held
         };
-        let robots = w
-            .robot
-            .advance_prepared_lanes(&s.map(|s| s.state.robot), &seen, w.dt, w.substeps);
+        let robots = w.robot.advance_prepared_lanes(
+            &crate::lanes::map(&s, |s| s.state.robot),
+            &seen,
+            w.dt,
+            w.substeps,
+        );
         let n = n.clamp(1, L);
         debug_assert!(!shared_human || s[..n].iter().all(|x| x.state.human == s[0].state.human));
         let mut human = [Control::default(); L];
@@ -375,7 +378,7 @@ impl Surrogate {
         for ((y, s), after) in y.iter_mut().zip(s).zip(after) {
             *y = self.proxy.observe(&s.state, after, dt);
         }
-        std::array::from_fn(|i| {
+        crate::lanes::from_fn(|i| {
             let fuse = interacting[i] || !self.gate_latent;
             let b_y = if fuse {
                 self.proxy.smooth(s[i].b_y, y[i])
@@ -444,13 +447,13 @@ impl Surrogate {
     ) -> [SurrogateStep; L] {
         let world = self.world();
         let after = world.propagate_prepared_lanes(
-            &s.map(|s| s.state),
-            &a_r.map(|a| a.prepared),
+            &crate::lanes::map(&s, |s| s.state),
+            &crate::lanes::map(&a_r, |a| a.prepared),
             &world.human.prepare_lanes(human),
         );
-        let interacting = after.map(|after| world.interacting(&after));
+        let interacting = crate::lanes::map(&after, |after| world.interacting(&after));
         let latent = self.latent_steps(s, &after, &interacting);
-        std::array::from_fn(|i| {
+        crate::lanes::from_fn(|i| {
             let Latent { phi, phi_var, b_y, z } = latent[i];
             SurrogateStep {
                 next: SurrogateState {

@@ -90,8 +90,8 @@ impl OrientedBox {
             }
             (sin[i], cos[i]) = r[i].theta.sin_cos();
         }
-        let radius = r.map(|r| r.radius());
-        std::array::from_fn(|i| {
+        let radius = crate::lanes::map(&r, |r| r.radius());
+        crate::lanes::from_fn(|i| {
             let (s, c) = (sin[i], cos[i]);
             Self {
                 cx: r[i].cx,

@@ -79,7 +79,7 @@ impl VehicleParams {
     /// repaired with the library's, as [`tan`](super::trig::tan) and [`sin_cos`](super::trig::sin_cos) do.
     #[inline(always)]
     pub fn prepare_lanes<const L: usize>(&self, controls: &[Control; L]) -> [PreparedControl; L] {
-        let c = controls.map(|c| self.clip(c));
+        let c = crate::lanes::map(&controls, |c| self.clip(c));
         let mut tan = [0.0; L];
         for i in 0..L {
             tan[i] = tan_branchless(c[i].steer);
@@ -104,7 +104,7 @@ impl VehicleParams {
             }
             sin_beta[i] = beta[i].sin_cos().0;
         }
-        std::array::from_fn(|i| PreparedControl {
+        crate::lanes::from_fn(|i| PreparedControl {
             accel: c[i].accel - self.friction,
             beta: beta[i],
             sin_beta: sin_beta[i],
@@ -151,14 +151,14 @@ impl VehicleParams {
         for (i, s) in starts.iter().enumerate() {
             cars.set(i, *s);
         }
-        let accel = controls.map(|p| p.accel);
-        let beta = controls.map(|p| p.beta);
-        let sin_beta = controls.map(|p| p.sin_beta);
+        let accel = crate::lanes::map(&controls, |p| p.accel);
+        let beta = crate::lanes::map(&controls, |p| p.beta);
+        let sin_beta = crate::lanes::map(&controls, |p| p.sin_beta);
         let h = dt / substeps as f64;
         for _ in 0..substeps {
             self.step_lanes(&mut cars, &accel, &beta, &sin_beta, h, L);
         }
-        std::array::from_fn(|i| cars.get(i))
+        crate::lanes::from_fn(|i| cars.get(i))
     }
 
     /// One step of length `h` of every lane of `cars` under its prepared control (β = atan(½·tan

@@ -193,13 +193,19 @@ impl World {
         robot: &[PreparedControl; L],
         human: &[PreparedControl; L],
     ) -> [JointState; L] {
-        let robots = self
-            .robot
-            .advance_prepared_lanes(&s.map(|s| s.robot), robot, self.dt, self.substeps);
-        let humans = self
-            .human
-            .advance_prepared_lanes(&s.map(|s| s.human), human, self.dt, self.substeps);
-        std::array::from_fn(|i| JointState {
+        let robots = self.robot.advance_prepared_lanes(
+            &crate::lanes::map(&s, |s| s.robot),
+            robot,
+            self.dt,
+            self.substeps,
+        );
+        let humans = self.human.advance_prepared_lanes(
+            &crate::lanes::map(&s, |s| s.human),
+            human,
+            self.dt,
+            self.substeps,
+        );
+        crate::lanes::from_fn(|i| JointState {
             robot: robots[i],
             human: humans[i],
         })

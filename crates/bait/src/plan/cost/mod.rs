@@ -329,15 +329,15 @@ impl Objective {
         for (t, (pursuer_state, pursuer_box)) in pursuer.iter().enumerate().take(h) {
             // Lanes n.. repeat rollout n − 1 and are not stored.
             let views: [StepView<'_>; L] =
-                std::array::from_fn(|i| StepView::of_rollout(ro, k0 + i.min(n - 1), t, pursuer_state));
+                crate::lanes::from_fn(|i| StepView::of_rollout(ro, k0 + i.min(n - 1), t, pursuer_state));
             // The footprints' axes once for every task term that tests them.
-            let robots = OrientedBox::new_lanes(
-                &views.map(|v| OrientedRect::of_car(&v.after.robot, robot_dims.0, robot_dims.1)),
-            );
-            let humans = OrientedBox::new_lanes(
-                &views.map(|v| OrientedRect::of_car(&v.after.human, human_dims.0, human_dims.1)),
-            );
-            let footprints: [Footprints; L] = std::array::from_fn(|i| {
+            let robots = OrientedBox::new_lanes(&crate::lanes::map(&views, |v| {
+                OrientedRect::of_car(&v.after.robot, robot_dims.0, robot_dims.1)
+            }));
+            let humans = OrientedBox::new_lanes(&crate::lanes::map(&views, |v| {
+                OrientedRect::of_car(&v.after.human, human_dims.0, human_dims.1)
+            }));
+            let footprints: [Footprints; L] = crate::lanes::from_fn(|i| {
                 Footprints::from_boxes(robot_dims, human_dims, [robots[i], humans[i]], Some(*pursuer_box))
             });
             let (mut task, mut soft) = ([0.0; L], [0.0; L]);
@@ -355,7 +355,11 @@ impl Objective {
                 add(j, term.in_gate(), &term.cost_lanes(&views, Some(&footprints)));
             }
             for (j, term) in self.custom.iter().enumerate() {
-                add(self.task.len() + j, term.in_gate(), &views.map(|v| term.cost(&v)));
+                add(
+                    self.task.len() + j,
+                    term.in_gate(),
+                    &crate::lanes::map(&views, |v| term.cost(&v)),
+                );
             }
             for (i, view) in views.iter().enumerate().take(n) {
                 // H(φ̂) and H(b_y) once per step for every belief term reading them.
