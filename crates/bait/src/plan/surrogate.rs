@@ -303,16 +303,13 @@ impl Surrogate {
     ) -> [Control; L] {
         let w = self.world();
         let seen = if self.responds_to_commitment() {
-            crate::lanes::map(&a_r, |a| a.prepared)
+            crate::lanes::map(a_r, |a| a.prepared)
         } else {
             *held
         };
-        let robots = w.robot.advance_prepared_lanes(
-            &crate::lanes::map(&s, |s| s.state.robot),
-            &seen,
-            w.dt,
-            w.substeps,
-        );
+        let robots =
+            w.robot
+                .advance_prepared_lanes(&crate::lanes::map(s, |s| s.state.robot), &seen, w.dt, w.substeps);
         let n = n.clamp(1, L);
         debug_assert!(!shared_human || s[..n].iter().all(|x| x.state.human == s[0].state.human));
         let mut human = [Control::default(); L];
@@ -447,8 +444,8 @@ impl Surrogate {
     ) -> [SurrogateStep; L] {
         let world = self.world();
         let after = world.propagate_prepared_lanes(
-            &crate::lanes::map(&s, |s| s.state),
-            &crate::lanes::map(&a_r, |a| a.prepared),
+            &crate::lanes::map(s, |s| s.state),
+            &crate::lanes::map(a_r, |a| a.prepared),
             &world.human.prepare_lanes(human),
         );
         let interacting = crate::lanes::map(&after, |after| world.interacting(&after));

@@ -90,7 +90,7 @@ impl OrientedBox {
             }
             (sin[i], cos[i]) = r[i].theta.sin_cos();
         }
-        let radius = crate::lanes::map(&r, |r| r.radius());
+        let radius = crate::lanes::map(r, |r| r.radius());
         crate::lanes::from_fn(|i| {
             let (s, c) = (sin[i], cos[i]);
             Self {

@@ -79,7 +79,7 @@ impl VehicleParams {
     /// repaired with the library's, as [`tan`](super::trig::tan) and [`sin_cos`](super::trig::sin_cos) do.
     #[inline(always)]
     pub fn prepare_lanes<const L: usize>(&self, controls: &[Control; L]) -> [PreparedControl; L] {
-        let c = crate::lanes::map(&controls, |c| self.clip(c));
+        let c = crate::lanes::map(controls, |c| self.clip(c));
         let mut tan = [0.0; L];
         for i in 0..L {
             tan[i] = tan_branchless(c[i].steer);
@@ -151,9 +151,9 @@ impl VehicleParams {
         for (i, s) in starts.iter().enumerate() {
             cars.set(i, *s);
         }
-        let accel = crate::lanes::map(&controls, |p| p.accel);
-        let beta = crate::lanes::map(&controls, |p| p.beta);
-        let sin_beta = crate::lanes::map(&controls, |p| p.sin_beta);
+        let accel = crate::lanes::map(controls, |p| p.accel);
+        let beta = crate::lanes::map(controls, |p| p.beta);
+        let sin_beta = crate::lanes::map(controls, |p| p.sin_beta);
         let h = dt / substeps as f64;
         for _ in 0..substeps {
             self.step_lanes(&mut cars, &accel, &beta, &sin_beta, h, L);

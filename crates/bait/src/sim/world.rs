@@ -194,13 +194,13 @@ impl World {
         human: &[PreparedControl; L],
     ) -> [JointState; L] {
         let robots = self.robot.advance_prepared_lanes(
-            &crate::lanes::map(&s, |s| s.robot),
+            &crate::lanes::map(s, |s| s.robot),
             robot,
             self.dt,
             self.substeps,
         );
         let humans = self.human.advance_prepared_lanes(
-            &crate::lanes::map(&s, |s| s.human),
+            &crate::lanes::map(s, |s| s.human),
             human,
             self.dt,
             self.substeps,
