@@ -414,8 +414,9 @@ pub struct Participant {
     pub age: u32,
     /// Prior AV experience.
     pub av_experience: String,
-    /// The conditions in the participant's order.
-    pub conditions: Vec<String>,
+    /// The conditions in the participant's order (controllers by construction: a row whose
+    /// order names an unknown one is refused when it is read).
+    pub conditions: Vec<ControllerKind>,
     /// A simulated participant.
     pub bot: bool,
 }
@@ -698,7 +699,10 @@ impl StudyDb {
     }
 
     /// Registers a participant under the next number; `order` maps the number to the
-    /// conditions in the participant's order.
+    /// conditions in the participant's order, by controller name. The participant is read
+    /// back from the row as written, so an order that a later read would refuse (naming no
+    /// controller or an unknown one) is refused here, a [`DbError::Cell`] of the row, and
+    /// nothing is stored.
     pub fn register(
         &mut self,
         id: &str,
@@ -718,16 +722,22 @@ impl StudyDb {
              VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
             params![id, number, gender, age, av_experience, conditions.join(";"), bot, now_ms()],
         ).map_err(sql_error(&self.path))?;
+        // The row as a later read sees it (the transaction is rolled back when it is refused).
+        let registered = tx
+            .query_row(
+                &format!("SELECT {PARTICIPANT_COLUMNS} FROM participants WHERE participant = ?1"),
+                [id],
+                |row| {
+                    Ok(participant_row(&CheckedRow {
+                        row,
+                        table: &PARTICIPANTS,
+                        path: &self.path,
+                    }))
+                },
+            )
+            .map_err(sql_error(&self.path))??;
         tx.commit().map_err(sql_error(&self.path))?;
-        Ok(Participant {
-            participant: id.to_string(),
-            number: number as usize,
-            gender: gender.to_string(),
-            age,
-            av_experience: av_experience.to_string(),
-            conditions,
-            bot,
-        })
+        Ok(registered)
     }
 
     /// Opens a session row; returns its id.
@@ -1117,16 +1127,16 @@ impl StudyDb {
 const PARTICIPANT_COLUMNS: &str = "participant, number, gender, age, av_experience, conditions, bot";
 
 fn participant_row(r: &CheckedRow<'_, '_>) -> Result<Participant, DbError> {
-    let conditions: Vec<String> = r
+    // The participant's order names the controllers the server runs.
+    let conditions: Option<Vec<ControllerKind>> = r
         .get::<String>(5)?
         .split(';')
         .filter(|s| !s.is_empty())
-        .map(String::from)
+        .map(ControllerKind::from_name)
         .collect();
-    // The participant's order names the controllers the server runs.
-    if conditions.is_empty() || conditions.iter().any(|c| ControllerKind::from_name(c).is_none()) {
+    let Some(conditions) = conditions.filter(|c| !c.is_empty()) else {
         return Err(r.bad_cell(5, "a `;`-separated list of controller names"));
-    }
+    };
     Ok(Participant {
         participant: r.get(0)?,
         number: r.get(1)?,
@@ -1136,4 +1146,44 @@ fn participant_row(r: &CheckedRow<'_, '_>) -> Result<Participant, DbError> {
         conditions,
         bot: r.get(6)?,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_order_naming_no_controller_or_an_unknown_one_is_not_registered() {
+        let tmp = tempfile::tempdir().unwrap();
+        let path = tmp.path().join("study.sqlite");
+        let mut db = StudyDb::open(&path, &[]).unwrap();
+        for (order, text) in [
+            (vec!["scripted-merge", "warp-drive"], "scripted-merge;warp-drive"),
+            (vec![], ""),
+        ] {
+            let order = || order.iter().map(|c| c.to_string()).collect();
+            let e = db.register("P01", "f", 30, "no", false, |_| order()).unwrap_err();
+            assert_eq!(
+                e.to_string(),
+                format!(
+                    "study database {}: table `participants`, row (participant \"P01\"), column `conditions`: \
+                     holds the text {text:?} where a `;`-separated list of controller names is expected",
+                    path.display()
+                )
+            );
+            assert_eq!(
+                db.participant("P01").unwrap(),
+                None,
+                "{text:?}: nothing is stored"
+            );
+        }
+        let p = db
+            .register("P01", "f", 30, "no", false, |_| vec!["scripted-merge".into()])
+            .unwrap();
+        assert_eq!(
+            (p.number, &p.conditions[..]),
+            (0, &[ControllerKind::ScriptedMerge][..])
+        );
+        assert_eq!(db.participants().unwrap(), [p]);
+    }
 }

@@ -11,6 +11,11 @@
 //! `bait_lab::runner::run_trial_observed`, trial = participant number) and replays the
 //! block's finished episodes from the log through it, which restores the filter and the
 //! controller exactly; an episode the client left unfinished is played again from its start.
+//!
+//! When the server cannot go on (its database or the loop fails), the page is told to call
+//! the experimenter, and the reason goes to the server's log (and to the session's row, once
+//! there is one), never to the page: it names the database file, and the page of a server
+//! listening on every interface is anyone's.
 
 use crate::db::{DbError, Participant, Response, StepExtras, StudyDb};
 use crate::physics::{advance, overall_mean, part_means, Sample};
@@ -169,6 +174,17 @@ impl Driver<'_> {
         let _ = self.out.send(Outbound::Close);
     }
 
+    /// Tells the page that the session ends: `what` went wrong, and the experimenter is to be
+    /// called. The reason is for the server's log (the caller's), not for the page: it names
+    /// the database file (every [`DbError`] does), which a client of a server listening on
+    /// every interface must not learn; `what` is a fixed phrase, so nothing read at run time
+    /// can get into the message.
+    fn refuse(&self, what: &'static str) {
+        self.send(&ServerMsg::Refused {
+            message: format!("{what}; please call the experimenter (the server's log has the reason)"),
+        });
+    }
+
     fn error(&self, message: impl Into<String>) {
         self.send(&ServerMsg::Error {
             message: message.into(),
@@ -269,9 +285,7 @@ impl Driver<'_> {
                 Ok(id) => id,
                 Err(e) => {
                     eprintln!("study: a fresh bot ({id}…): {e}");
-                    self.send(&ServerMsg::Refused {
-                        message: format!("the server cannot read the study data ({e})"),
-                    });
+                    self.refuse("the server cannot read the study data");
                     return;
                 }
             }
@@ -303,18 +317,13 @@ impl Driver<'_> {
             Err(Stop::Stopping) => "server stopped".into(),
             Err(Stop::Db(e)) => {
                 eprintln!("study: participant {id}: {e}");
-                self.send(&ServerMsg::Refused {
-                    message: format!(
-                        "the server cannot store the study data ({e}); please call the experimenter"
-                    ),
-                });
+                self.refuse("the server cannot store the study data");
                 format!("database error: {e}")
             }
             Err(Stop::Session(e)) => {
+                // A logged step the loop cannot replay names the database file too.
                 eprintln!("study: participant {id}: {e}");
-                self.send(&ServerMsg::Refused {
-                    message: format!("the server stopped this session ({e}); please call the experimenter"),
-                });
+                self.refuse("the server stopped this session");
                 format!("loop error: {e}")
             }
         };
@@ -413,18 +422,11 @@ impl Driver<'_> {
             label: "Practice".into(),
             episodes: 1,
         }];
-        for (i, name) in p.conditions.iter().enumerate() {
-            let Some(kind) = ControllerKind::from_name(name) else {
-                return Err(Stop::Session(format!(
-                    "unknown controller `{name}` in the participant's order"
-                )));
-            };
-            blocks.push(Block {
-                kind,
-                label: label_of(i),
-                episodes: study.episodes,
-            });
-        }
+        blocks.extend(p.conditions.iter().enumerate().map(|(i, &kind)| Block {
+            kind,
+            label: label_of(i),
+            episodes: study.episodes,
+        }));
         // Where to go on: the first block with an unfinished episode or a missing response.
         let mut at = (blocks.len(), 0);
         for (b, block) in blocks.iter().enumerate() {
@@ -804,5 +806,68 @@ impl Driver<'_> {
         })?;
         self.shared.db().insert_response(&response)?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::StudyOptions;
+    use bait::Config;
+
+    /// What the drivers of a one-condition study on a new database in `dir` share.
+    fn shared(dir: &std::path::Path) -> Shared {
+        let mut cfg = Config::default();
+        cfg.experiment.steps = 3;
+        let opts = StudyOptions {
+            episodes: 1,
+            conditions: "scripted-merge".into(),
+            ..StudyOptions::default()
+        };
+        let study = Study::new(cfg, &opts).unwrap();
+        let db = StudyDb::open(&dir.join("study.sqlite"), &study.description()).unwrap();
+        Shared {
+            study,
+            db: Mutex::new(db),
+            active: Mutex::new(HashSet::new()),
+            stopping: AtomicBool::new(false),
+        }
+    }
+
+    #[test]
+    fn a_fresh_id_handed_out_to_a_connection_not_registered_yet_is_not_handed_out_again() {
+        let tmp = tempfile::tempdir().unwrap();
+        let shared = shared(tmp.path());
+        let (_client, inbox) = std::sync::mpsc::channel();
+        let (out, _page) = tokio::sync::mpsc::unbounded_channel();
+        let d = Driver {
+            shared: &shared,
+            inbox,
+            out,
+            bad_messages: 0,
+            invalid_inputs: 0,
+        };
+        let registered = |id: &str| shared.db().participant(id).unwrap().is_some();
+        shared
+            .db()
+            .register("bot-0", "f", 30, "no", true, |_| vec!["scripted-merge".into()])
+            .unwrap();
+        // bot-1 is handed out at `hello`; its driver then waits for the demographics, so the
+        // database does not hold it yet, and only the live set says that it is taken.
+        assert_eq!(d.fresh_id("bot-").unwrap(), "bot-1");
+        assert!(!registered("bot-1"));
+        assert_eq!(d.fresh_id("bot-").unwrap(), "bot-2");
+        // A person connected under an id of the prefix, not registered either, holds it too.
+        shared.active.lock().unwrap().insert("bot-3".into());
+        assert_eq!(d.fresh_id("bot-").unwrap(), "bot-4");
+        // Another prefix's ids are no one's of this one.
+        assert_eq!(d.fresh_id("bot-7-").unwrap(), "bot-7-0");
+        // bot-1's client leaves before it registers: its id is free again.
+        drop(ActiveGuard {
+            shared: &shared,
+            id: "bot-1".into(),
+        });
+        assert_eq!(d.fresh_id("bot-").unwrap(), "bot-1");
+        assert_eq!(d.fresh_id("bot-").unwrap(), "bot-5");
     }
 }

@@ -154,8 +154,9 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
         // Each condition names a folder of the export: only a controller's name may.
         if ControllerKind::from_name(condition).is_none() {
             return Err(StudyError::Input(format!(
-                "study database {}: its conditions name an unknown controller `{condition}`",
-                db_path.display()
+                "study database {}: table `meta`, row (key \"conditions\"), column `value`: \
+                 names an unknown controller `{condition}`",
+                db.path()
             )));
         }
         let (episodes, steps) = condition_records(&db, condition)?;
@@ -201,7 +202,12 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
             age: p.age,
             av_experience: &p.av_experience,
             bot: p.bot,
-            order: p.conditions.join(";"),
+            order: p
+                .conditions
+                .iter()
+                .map(|k| k.name())
+                .collect::<Vec<_>>()
+                .join(";"),
         })
         .collect();
     write_csv(&out.join("participants.csv"), &rows)?;

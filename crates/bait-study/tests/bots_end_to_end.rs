@@ -70,7 +70,7 @@ async fn bot_records_are_bait_runs_records_and_reach_the_export() {
     assert_eq!(rows.len(), 20);
     let db_read = StudyDb::open_read_only(&db).unwrap();
     for p in db_read.participants().unwrap() {
-        for (pos, condition) in p.conditions.iter().enumerate() {
+        for (pos, condition) in p.conditions.iter().map(|k| k.name()).enumerate() {
             let (episodes, _) = bait_study::export::condition_records(&db_read, condition).unwrap();
             let mine: Vec<_> = episodes.iter().filter(|e| e.trial == p.number).collect();
             let merged: Vec<bool> = mine.iter().map(|e| e.merged).collect();

@@ -8,6 +8,7 @@
 
 mod common;
 
+use bait::control::ControllerKind;
 use bait_study::db::StudyDb;
 use chromiumoxide::browser::{Browser, BrowserConfig};
 use chromiumoxide::cdp::browser_protocol::input::{DispatchKeyEventParams, DispatchKeyEventType};
@@ -449,10 +450,13 @@ async fn the_page_runs_the_protocol_in_chromium_with_a_keyboard_and_a_gamepad() 
         ("female", 29, "yes")
     );
     let g1 = db.participant("G1").unwrap().unwrap();
-    assert_eq!(k1.conditions, ["bait-trust", "bait-adapt"]);
+    assert_eq!(
+        k1.conditions,
+        [ControllerKind::BaitTrust, ControllerKind::BaitAdapt]
+    );
     assert_eq!(
         g1.conditions,
-        ["bait-adapt", "bait-trust"],
+        [ControllerKind::BaitAdapt, ControllerKind::BaitTrust],
         "the second participant gets the other order"
     );
     let responses = db.responses().unwrap();

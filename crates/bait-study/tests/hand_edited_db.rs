@@ -5,7 +5,8 @@
 //! controller, a missing table or column. `bait study serve` checks the schema at start, not
 //! when the first participant connects, and does not put an empty table in the place of one
 //! dropped from a study's file; what it meets in the file while serving is reported naming
-//! the file too.
+//! the file too, in the server's log and the session's row, while the participant's page is
+//! told to call the experimenter and learns no path.
 
 mod common;
 
@@ -164,6 +165,12 @@ fn a_bad_cell_is_an_input_error_naming_the_table_the_row_and_the_column() {
              \"\" where a `;`-separated list of controller names is expected",
         ),
         (
+            "unknown-study-condition",
+            "UPDATE meta SET value = 'scripted-merge,warp-drive' WHERE key = 'conditions'",
+            "table `meta`, row (key \"conditions\"), column `value`: \
+             names an unknown controller `warp-drive`",
+        ),
+        (
             "off-scale-rating",
             "PRAGMA ignore_check_constraints = ON; UPDATE responses SET discomfort = 9",
             "table `responses`, row (participant \"P01\", block 1): \
@@ -307,6 +314,26 @@ async fn a_database_missing_a_table_is_refused_at_start_not_given_an_empty_one()
     }
 }
 
+/// What the page of a participant is told when the server cannot go on with the database.
+const STORE_REFUSAL: &str =
+    "the server cannot store the study data; please call the experimenter (the server's log has the reason)";
+
+/// What the page of a participant is told when the server cannot go on with the loop.
+const SESSION_REFUSAL: &str =
+    "the server stopped this session; please call the experimenter (the server's log has the reason)";
+
+/// The `end_reason` of the last session row of the database at `db` (the server stopped).
+fn last_end_reason(db: &Path) -> String {
+    rusqlite::Connection::open(db)
+        .unwrap()
+        .query_row(
+            "SELECT end_reason FROM sessions ORDER BY id DESC LIMIT 1",
+            [],
+            |r| r.get(0),
+        )
+        .unwrap()
+}
+
 /// The message of the `refused` a client gets after `hello` as `id` (and `start`, when the
 /// server first says `welcome`).
 async fn refusal(server: &Server, id: &str) -> String {
@@ -324,7 +351,7 @@ async fn refusal(server: &Server, id: &str) -> String {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_bad_cell_met_by_the_server_names_the_file() {
+async fn a_bad_cell_met_by_the_server_names_the_file_but_not_to_the_page() {
     let tmp = common::temp_dir("serve-bad-cell");
     let db = tmp.path().join("study.sqlite");
     make_db(&db);
@@ -344,21 +371,18 @@ async fn a_bad_cell_met_by_the_server_names_the_file() {
             copy.display()
         )
     );
-    // When the participant comes back: their row.
+    // When the participant comes back: their row, which the server's log names; the page
+    // (anyone's, on a server listening on every interface) learns no path.
     let copy = tampered(&db, "text-age.sqlite", "UPDATE participants SET age = 'thirty'");
     let server = start(&copy).await.unwrap();
     let message = refusal(&server, "P01").await;
     server.stop().await;
-    let expected = format!(
-        "study database {}: table `participants`, row (participant \"P01\"), column `age`: \
-         holds the text \"thirty\" where an integer from 0 to 4294967295 is expected",
-        copy.display()
-    );
-    assert!(message.contains(&expected), "{message}");
+    assert_eq!(message, STORE_REFUSAL);
+    assert!(!message.contains(tmp.path().to_str().unwrap()), "{message}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_logged_step_that_cannot_be_replayed_names_the_file_and_the_row() {
+async fn a_logged_step_that_cannot_be_replayed_names_the_file_and_the_row_but_not_to_the_page() {
     let tmp = common::temp_dir("bad-replay");
     let db = tmp.path().join("study.sqlite");
     let study = || common::small_study(CONDITION, 2, 3, 20);
@@ -366,8 +390,8 @@ async fn a_logged_step_that_cannot_be_replayed_names_the_file_and_the_row() {
     // P01 finishes the practice and the condition's first episode, then leaves.
     assert!(!common::scripted_person(&server, "P01", Some((1, 1, 0))).await);
     server.stop().await;
-    let conn = rusqlite::Connection::open(&db).unwrap();
-    let episode_id: i64 = conn
+    let episode_id: i64 = rusqlite::Connection::open(&db)
+        .unwrap()
         .query_row(
             "SELECT id FROM episodes WHERE participant = 'P01' AND block = 1 AND episode = 0 \
              AND status = 'finished'",
@@ -375,20 +399,40 @@ async fn a_logged_step_that_cannot_be_replayed_names_the_file_and_the_row() {
             |r| r.get(0),
         )
         .unwrap();
-    conn.execute(
-        "UPDATE steps SET human_action = 999 WHERE episode_id = ?1 AND step = 1",
-        [episode_id],
-    )
-    .unwrap();
-    drop(conn);
-    // Going on replays that episode's log.
-    let server = common::serve(&db, study()).await;
-    let message = refusal(&server, "P01").await;
-    server.stop().await;
-    let expected = format!(
-        "study database {}: table `steps`, row (episode_id {episode_id}, step 1) cannot be replayed: \
-         human action 999 is outside the grid",
-        db.display()
-    );
-    assert!(message.contains(&expected), "{message}");
+    // Going on replays that episode's log: a step the loop refuses, and a cell of a step
+    // the database refuses. The session's row (and the server's log) names the file and the
+    // row; the page, anyone's on a server listening on every interface, learns no path.
+    for (name, sql, page, stop, what) in [
+        (
+            "bad-action",
+            "UPDATE steps SET human_action = 999",
+            SESSION_REFUSAL,
+            "loop error",
+            " cannot be replayed: human action 999 is outside the grid",
+        ),
+        (
+            "text-state",
+            "UPDATE steps SET to_robot_x = 'fast'",
+            STORE_REFUSAL,
+            "database error",
+            ", column `to_robot_x`: holds the text \"fast\" where a finite real number is expected",
+        ),
+    ] {
+        let sql = format!("{sql} WHERE episode_id = {episode_id} AND step = 1");
+        let copy = tampered(&db, &format!("{name}.sqlite"), &sql);
+        let server = common::serve(&copy, study()).await;
+        let message = refusal(&server, "P01").await;
+        server.stop().await;
+        assert_eq!(message, page, "{name}");
+        assert!(
+            !message.contains(tmp.path().to_str().unwrap()),
+            "{name}: {message}"
+        );
+        let reason = last_end_reason(&copy);
+        let expected = format!(
+            "{stop}: study database {}: table `steps`, row (episode_id {episode_id}, step 1){what}",
+            copy.display()
+        );
+        assert!(reason.starts_with(&expected), "{name}: {reason}");
+    }
 }
