@@ -874,25 +874,20 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             let cfg = load_config_file(config.clone())?;
             // The configuration's own sizes first, then the scaling rows.
             let grid = bait_lab::bench::bench_grid(&cfg);
-            // A refusal names the file, or `--episodes` (which the bench plays, not the file's).
+            // A refusal names `--episodes` (which the bench plays, not the file's), or the file.
             let bench = bait_lab::bench::run_bench(&cfg, kind, &grid, episodes).map_err(|e| match e {
-                bait_lab::bench::BenchError::Memory { ref source, .. }
-                    if source.field == "experiment.episodes" =>
-                {
-                    input_err(format!("--episodes {episodes}: {e}"))
+                bait_lab::bench::BenchError::Memory(row) if row.source.field == "experiment.episodes" => {
+                    input_err(format!("--episodes {episodes}: {row}"))
                 }
-                e @ bait_lab::bench::BenchError::Memory { .. } => input_err(
-                    match &config {
-                        Some(path) => e.in_file(path),
-                        None => e,
-                    }
-                    .to_string(),
-                ),
+                bait_lab::bench::BenchError::Memory(row) => {
+                    let name = row.name();
+                    memory_err(row.source, config.as_deref()).context(name)
+                }
                 run => run.into(),
             })?;
             // A scaling row too large for this machine is left out, with the reason.
             for row in &bench.skipped {
-                eprintln!("warning: {row}");
+                eprintln!("warning: {}", row.left_out());
             }
             let rows = bench.rows;
             if json {

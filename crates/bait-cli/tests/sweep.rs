@@ -159,6 +159,37 @@ fn bad_grids_and_shards_exit_2() {
 }
 
 #[test]
+fn a_point_too_large_for_memory_is_refused_naming_the_grid_file() {
+    // Point 1 holds 10^10 particles per filter. The refusal once named the point alone.
+    let tmp = temp_dir("memory");
+    let dir = tmp.path();
+    let grid = dir.join("big.toml");
+    std::fs::write(
+        &grid,
+        "[filter]\nn_z = 100000\n[grid]\n\"filter.n_phi\" = [6, 100000]\ncontrollers = [\"keep-lane\"]\n",
+    )
+    .unwrap();
+    let out = bait()
+        .arg("sweep")
+        .arg(&grid)
+        .arg("--out")
+        .arg(dir.join("o"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.starts_with(&format!(
+            "error: {}: grid point 1: invalid value for `filter.n_phi`: the run would need about ",
+            grid.display()
+        )),
+        "{stderr}"
+    );
+    // Refused before anything is written.
+    assert!(!dir.join("o").exists());
+}
+
+#[test]
 fn a_point_whose_undefined_test_is_merged_with_it_marked() {
     // One point of ten-step episodes: some pair of controllers gives the same total in every
     // trial (an undefined t-test), which once failed the whole merge.

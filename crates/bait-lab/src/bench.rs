@@ -3,10 +3,12 @@
 //!
 //! [`bench_grid`] gives the rows of a configuration: first its own planner K and filter
 //! N_φ, N_z (the headline row), then the scaling rows of [`DEFAULT_GRID`] (from the paper's
-//! sizes), leaving out the one equal to the headline row; for the default configuration the
-//! headline row is the paper's sizes. Every row is checked against the memory available
-//! before any runs: the headline row is refused if it does not fit ([`BenchError::Memory`]),
-//! a scaling row that does not is left out ([`Bench::skipped`]).
+//! sizes), leaving out the one at the headline row's K and N_φ·N_z (the scaling figure plots
+//! a row at its K and its N_φ·N_z, so the two would be two points at one x); for the default
+//! configuration the headline row is the paper's sizes. Every row is checked against the
+//! memory available before any runs ([`RowTooLarge`]): the headline row is refused if it
+//! does not fit ([`BenchError::Memory`]), a scaling row that does not is left out
+//! ([`Bench::skipped`]).
 //!
 //! Each row plays real episodes of `bait-adapt` against the simulated human on the calling
 //! thread (the runner's own per-step timers), so the numbers are those of the experiment,
@@ -71,12 +73,60 @@ pub const PAPER_SAMPLES: usize = 100;
 pub const PAPER_PARTICLES: usize = 20 * 50;
 
 /// The rows `bait bench` measures for `cfg`, as (K, N_φ, N_z): the configuration's own sizes
-/// first, then the rows of [`DEFAULT_GRID`] other than that one.
+/// first, then the rows of [`DEFAULT_GRID`] at another K or another N_φ·N_z (a scaling row at
+/// the same K and N_φ·N_z, 20 × 50 for a configuration's 40 × 25, would be a second point at
+/// the headline row's x in the scaling figure).
 pub fn bench_grid(cfg: &Config) -> Vec<(usize, usize, usize)> {
     let headline = (cfg.planner.samples, cfg.filter.n_phi, cfg.filter.n_z);
     std::iter::once(headline)
-        .chain(DEFAULT_GRID.into_iter().filter(|&row| row != headline))
+        .chain(
+            DEFAULT_GRID
+                .into_iter()
+                .filter(|row| scale(row) != scale(&headline)),
+        )
         .collect()
+}
+
+/// Where the scaling figure plots a row: its K and its N_φ·N_z (None for a product beyond
+/// `usize`, which no scaling row has).
+fn scale(&(samples, n_phi, n_z): &(usize, usize, usize)) -> (usize, Option<usize>) {
+    (samples, n_phi.checked_mul(n_z))
+}
+
+/// A row of the grid that would not fit in the memory available: the bench's error for the
+/// first row ([`BenchError::Memory`]), a row left out for a scaling row ([`Bench::skipped`]).
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {source}", self.name())]
+pub struct RowTooLarge {
+    /// The row's planner samples K.
+    pub samples: usize,
+    /// The row's N_φ.
+    pub n_phi: usize,
+    /// The row's N_z.
+    pub n_z: usize,
+    /// The refusal: the estimate against the memory available.
+    #[source]
+    pub source: MemoryError,
+}
+
+impl RowTooLarge {
+    /// The row as messages name it (`bench row K = 100, N_phi = 20, N_z = 50`).
+    pub fn name(&self) -> String {
+        format!(
+            "bench row K = {}, N_phi = {}, N_z = {}",
+            self.samples, self.n_phi, self.n_z
+        )
+    }
+
+    /// What `bait bench` warns of a scaling row it leaves out: which row, that the others are
+    /// still measured, and why (the estimate against the memory available).
+    pub fn left_out(&self) -> String {
+        format!(
+            "left out {}, which would not fit in memory (the rest of the table is still measured): {}",
+            self.name(),
+            self.source
+        )
+    }
 }
 
 /// Why a bench could not run.
@@ -84,65 +134,11 @@ pub fn bench_grid(cfg: &Config) -> Vec<(usize, usize, usize)> {
 pub enum BenchError {
     /// The first row (the configuration's own sizes) would not fit in the memory available
     /// (no row has run).
-    #[error("bench row K = {samples}, N_phi = {n_phi}, N_z = {n_z}: {source}")]
-    Memory {
-        /// The row's planner samples K.
-        samples: usize,
-        /// The row's N_φ.
-        n_phi: usize,
-        /// The row's N_z.
-        n_z: usize,
-        /// The refusal.
-        #[source]
-        source: MemoryError,
-    },
+    #[error(transparent)]
+    Memory(RowTooLarge),
     /// A row's episodes failed.
     #[error(transparent)]
     Run(#[from] RunError),
-}
-
-impl BenchError {
-    /// The same error for a configuration read from `path`: a memory refusal names the file
-    /// ([`MemoryError::in_file`]).
-    pub fn in_file(self, path: &std::path::Path) -> Self {
-        match self {
-            BenchError::Memory {
-                samples,
-                n_phi,
-                n_z,
-                source,
-            } => BenchError::Memory {
-                samples,
-                n_phi,
-                n_z,
-                source: source.in_file(path),
-            },
-            run => run,
-        }
-    }
-}
-
-/// A row of the grid left out because it would not fit in the memory available.
-#[derive(Debug)]
-pub struct SkippedRow {
-    /// The row's planner samples K.
-    pub samples: usize,
-    /// The row's N_φ.
-    pub n_phi: usize,
-    /// The row's N_z.
-    pub n_z: usize,
-    /// Why it would not fit.
-    pub reason: MemoryError,
-}
-
-impl std::fmt::Display for SkippedRow {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "bench row K = {}, N_phi = {}, N_z = {} left out: {}",
-            self.samples, self.n_phi, self.n_z, self.reason
-        )
-    }
 }
 
 /// What a bench measured, and the rows it left out.
@@ -151,7 +147,7 @@ pub struct Bench {
     /// The rows measured, in the grid's order.
     pub rows: Vec<BenchRow>,
     /// The scaling rows that would not fit in memory.
-    pub skipped: Vec<SkippedRow>,
+    pub skipped: Vec<RowTooLarge>,
 }
 
 /// Times `episodes` episodes of `controller` for each (K, N_φ, N_z) of `grid`, after checking
@@ -192,20 +188,18 @@ fn run_bench_within(
         // One trial of one controller on the calling thread.
         cfg.experiment.trials = 1;
         match available.map(|bytes| crate::budget::check_against(&cfg, 1, 1, bytes)) {
-            Some(Err(source)) if i == 0 => {
-                return Err(BenchError::Memory {
+            Some(Err(source)) => {
+                let row = RowTooLarge {
                     samples,
                     n_phi,
                     n_z,
                     source,
-                })
+                };
+                if i == 0 {
+                    return Err(BenchError::Memory(row));
+                }
+                skipped.push(row);
             }
-            Some(Err(reason)) => skipped.push(SkippedRow {
-                samples,
-                n_phi,
-                n_z,
-                reason,
-            }),
             _ => configs.push(cfg),
         }
     }
@@ -360,6 +354,45 @@ mod tests {
     }
 
     #[test]
+    fn a_scaling_row_at_the_headline_row_s_k_and_particle_count_is_left_out() {
+        // K = 100 at 40 × 25: the scaling row K = 100 at 20 × 50 was measured too, and the
+        // figure (step time against K, filter time against N_phi·N_z) had two points at one x.
+        let mut cfg = Config::default();
+        cfg.filter.n_phi = 40;
+        cfg.filter.n_z = 25;
+        let grid = bench_grid(&cfg);
+        assert_eq!(grid[0], (100, 40, 25));
+        assert_eq!(grid[1..], DEFAULT_GRID[1..]);
+        // A row of either sweep: K = 1 000 at 25 × 40, K = 100 at 50 × 40 (= 20 × 100).
+        for (samples, n_phi, n_z, replaced) in [(1_000, 25, 40, 2), (100, 50, 40, 5)] {
+            cfg.planner.samples = samples;
+            cfg.filter.n_phi = n_phi;
+            cfg.filter.n_z = n_z;
+            let grid = bench_grid(&cfg);
+            assert_eq!(grid[0], (samples, n_phi, n_z));
+            let mut rest = grid[1..].to_vec();
+            rest.insert(replaced, DEFAULT_GRID[replaced]);
+            assert_eq!(rest, DEFAULT_GRID, "{samples}, {n_phi} × {n_z}");
+        }
+        // Whatever the sizes (a product beyond usize too), no two rows at one (K, N_phi·N_z).
+        for (samples, n_phi, n_z) in [
+            (7, 3, 4),
+            (100, 1_000, 1),
+            (10_000, 1, 1_000),
+            (100, usize::MAX, 3),
+        ] {
+            cfg.planner.samples = samples;
+            cfg.filter.n_phi = n_phi;
+            cfg.filter.n_z = n_z;
+            let grid = bench_grid(&cfg);
+            let mut at: Vec<_> = grid.iter().map(scale).collect();
+            at.sort_unstable();
+            at.dedup();
+            assert_eq!(at.len(), grid.len(), "{grid:?}");
+        }
+    }
+
+    #[test]
     fn a_row_too_large_for_memory_is_refused_before_any_runs() {
         let mut cfg = Config::default();
         cfg.filter.n_phi = 100_000;
@@ -369,19 +402,21 @@ mod tests {
         assert!(
             matches!(
                 &err,
-                BenchError::Memory { samples: 100, n_phi: 100_000, n_z: 100_000, source }
+                BenchError::Memory(RowTooLarge { samples: 100, n_phi: 100_000, n_z: 100_000, source })
                     if source.field == "filter.n_phi"
             ),
             "{err}"
         );
-        let text = err.in_file(std::path::Path::new("big.toml")).to_string();
+        // The row's sizes, then the estimate against the memory available.
+        let text = err.to_string();
         assert!(
             text.starts_with(
-                "bench row K = 100, N_phi = 100000, N_z = 100000: big.toml: invalid value for `filter.n_phi`"
+                "bench row K = 100, N_phi = 100000, N_z = 100000: invalid value for `filter.n_phi`: \
+                 the run would need about "
             ),
             "{text}"
         );
-        assert!(text.ends_with("reduce `filter.n_phi` in big.toml"), "{text}");
+        assert!(text.contains(", but 1.0 GiB is available: "), "{text}");
     }
 
     #[test]
@@ -399,9 +434,25 @@ mod tests {
         let measured: Vec<usize> = bench.rows.iter().map(|r| r.samples).collect();
         assert_eq!(measured, [2, 3]);
         assert_eq!(bench.skipped.len(), 1);
-        let text = bench.skipped[0].to_string();
+        let row = &bench.skipped[0];
+        // The same row as the first row's refusal names it.
         assert!(
-            text.starts_with("bench row K = 10000, N_phi = 2, N_z = 3 left out: invalid value for `planner."),
+            row.to_string()
+                .starts_with("bench row K = 10000, N_phi = 2, N_z = 3: invalid value for `planner."),
+            "{row}"
+        );
+        // The warning says which row, that the others are still measured, and why. It once
+        // read "bench row … left out: invalid value for …", and did not say the rest ran.
+        let text = row.left_out();
+        assert!(
+            text.starts_with(
+                "left out bench row K = 10000, N_phi = 2, N_z = 3, which would not fit in memory \
+                 (the rest of the table is still measured): invalid value for `planner."
+            ),
+            "{text}"
+        );
+        assert!(
+            text.contains("the run would need about ") && text.contains(", but 64.0 MiB is available: "),
             "{text}"
         );
     }

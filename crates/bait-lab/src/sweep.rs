@@ -215,6 +215,17 @@ pub struct Grid {
     /// Every grid point, in index order.
     pub points: Vec<Point>,
     source: String,
+    /// The file the grid was read from ([`Grid::load`]), which its errors name.
+    file: Option<PathBuf>,
+}
+
+/// A grid error `msg`, after the grid file it is about when there is one
+/// (`grids/big.toml: grid point 3: …`).
+fn grid_error(file: Option<&Path>, msg: impl std::fmt::Display) -> SweepError {
+    SweepError::Grid(match file {
+        Some(path) => format!("{}: {msg}", path.display()),
+        None => msg.to_string(),
+    })
 }
 
 fn value_text(v: &toml::Value) -> String {
@@ -357,6 +368,7 @@ impl Grid {
             controllers,
             points,
             source: text.to_string(),
+            file: None,
         })
     }
 
@@ -366,10 +378,33 @@ impl Grid {
             path: path.display().to_string(),
             source,
         })?;
-        Self::from_toml_str(&text).map_err(|e| match e {
-            SweepError::Grid(msg) => SweepError::Grid(format!("{}: {msg}", path.display())),
+        let grid = Self::from_toml_str(&text).map_err(|e| match e {
+            SweepError::Grid(msg) => grid_error(Some(path), msg),
             other => other,
+        })?;
+        Ok(Grid {
+            file: Some(path.to_path_buf()),
+            ..grid
         })
+    }
+
+    /// Refuses the grid, naming its file and the first point too large, if a point (a run of
+    /// its own, of the grid's controllers on `workers` threads, as `bait run` checks it) would
+    /// not fit in `available` bytes (None: unchecked).
+    fn check_memory(&self, workers: usize, available: Option<u64>) -> Result<(), SweepError> {
+        let Some(available) = available else {
+            return Ok(());
+        };
+        let controllers = self.controllers.len();
+        for point in &self.points {
+            crate::budget::check_against(&point.config, controllers, workers, available).map_err(|e| {
+                grid_error(
+                    self.file.as_deref(),
+                    format_args!("grid point {}: {e}", point.index),
+                )
+            })?;
+        }
+        Ok(())
     }
 
     /// The number of work units, [`Grid::units`]'s length without listing them (at most
@@ -445,7 +480,9 @@ fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool, SweepError> {
 }
 
 /// Runs (or resumes) the units of `shard` into `out` on `threads` worker threads (None: one
-/// per core), telling `progress` about each.
+/// per core), telling `progress` about each. A grid with a point too large for the memory
+/// available is refused first, nothing written ([`SweepError::Grid`], naming the grid file
+/// and the point).
 pub fn run_shard(
     grid: &Grid,
     out: &Path,
@@ -453,18 +490,16 @@ pub fn run_shard(
     threads: Option<usize>,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<ShardReport, SweepError> {
+    // A point too large for memory is refused before anything is written.
+    let workers = threads.unwrap_or_else(rayon::current_num_threads);
+    grid.check_memory(workers, crate::budget::available_memory())?;
     claim_grid(grid, out)?;
     let plans: Vec<RunPlan> = grid
         .points
         .iter()
         .map(|p| grid.plan(out, p.index, threads))
         .collect();
-    let workers = threads.unwrap_or_else(rayon::current_num_threads);
     for (point, plan) in grid.points.iter().zip(&plans) {
-        // Each point is a run of its own: one too large for memory is refused before any
-        // runs (`bait run` checks the same).
-        crate::budget::check(&point.config, grid.controllers.len(), workers)
-            .map_err(|e| SweepError::Grid(format!("grid point {}: {e}", point.index)))?;
         claim_output(&point.config, plan)?;
     }
     let units: Vec<Unit> = grid
@@ -774,6 +809,37 @@ controllers = ["keep-lane", "scripted-merge"]
         assert!(err("[grid]\nplanner.samples = [50]\n").contains("\"planner.samples\" = [...]"));
         assert!(err("[planner]\nsamples = 0\n[grid]\n").contains("planner.samples"));
         assert!(err("[experiment]\ntrials = 2\n").contains("[grid]"));
+    }
+
+    #[test]
+    fn a_point_too_large_for_memory_is_refused_naming_the_grid_file_and_the_point() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("big.toml");
+        let source = "[filter]\nn_z = 100000\n[grid]\n\"filter.n_phi\" = [2, 100000]\n";
+        std::fs::write(&path, source).unwrap();
+        let grid = Grid::load(&path).unwrap();
+        let err = grid.check_memory(2, Some(1 << 30)).unwrap_err();
+        assert!(err.is_input());
+        // It once named the point but not the file. The file first, once, as the other grid
+        // errors name it; then the point and the estimate against the memory available.
+        let text = err.to_string();
+        assert!(
+            text.starts_with(&format!(
+                "{}: grid point 1: invalid value for `filter.n_phi`: the run would need about ",
+                path.display()
+            )),
+            "{text}"
+        );
+        assert!(text.contains(", but 1.0 GiB is available: "), "{text}");
+        assert_eq!(text.matches(&path.display().to_string()).count(), 1, "{text}");
+        // A grid not read from a file names the point alone; an unknown budget checks nothing.
+        let parsed = Grid::from_toml_str(source).unwrap();
+        let text = parsed.check_memory(2, Some(1 << 30)).unwrap_err().to_string();
+        assert!(
+            text.starts_with("grid point 1: invalid value for `filter.n_phi`: "),
+            "{text}"
+        );
+        assert!(grid.check_memory(2, None).is_ok());
     }
 
     #[test]
