@@ -109,7 +109,7 @@ impl FilterConfig {
     /// Whether the window likelihoods of N_φ·N_z particles run on the rayon pool
     /// (`parallel_min_particles`).
     pub fn parallel_likelihoods(&self) -> bool {
-        crate::runs_in_parallel(self.parallel_min_particles, self.n_phi * self.n_z)
+        crate::runs_in_parallel(self.parallel_min_particles, self.n_phi.saturating_mul(self.n_z))
     }
 
     /// The φ layer's mixture-Beta prediction kernel (κ, ε, c).
@@ -140,5 +140,20 @@ impl FilterConfig {
         c.in_range("z_injection", self.z_injection, 0.0, 1.0)?;
         c.non_negative("z_prior_std", self.z_prior_std)?;
         c.in_range("initial_yield_belief", self.initial_yield_belief, 0.0, 1.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::FilterConfig;
+
+    #[test]
+    fn a_particle_count_beyond_usize_runs_in_parallel_instead_of_overflowing() {
+        let cfg = FilterConfig {
+            n_phi: usize::MAX,
+            n_z: 2,
+            ..FilterConfig::default()
+        };
+        assert!(cfg.parallel_likelihoods());
     }
 }
