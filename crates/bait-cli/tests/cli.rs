@@ -371,7 +371,7 @@ fn ros_rejects_bad_node_settings_naming_the_field() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("watchdog.stale_periods"));
     // A model too large for memory is refused before a node starts.
-    let model = write_config(&tmp, "model.toml", "[planner]\nsamples = 1000000000000\n");
+    let model = write_config(&tmp, "model.toml", "[planner]\nsamples = 100000000000\n");
     let o = bait()
         .args(["ros", "demo", "--config"])
         .arg(&model)

@@ -197,6 +197,14 @@ fn config_of(config: Option<PyRef<'_, PyConfig>>) -> Config {
     config.map(|c| c.inner.clone()).unwrap_or_default()
 }
 
+/// The configuration of one closed loop (a filter, a planner), refused with ValueError, naming
+/// the field, when they would not fit in the memory available now, as `bait run` refuses it.
+fn loop_config(config: Option<PyRef<'_, PyConfig>>) -> PyResult<Config> {
+    let cfg = config_of(config);
+    bait_lab::budget::check_sessions(&cfg, 1).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    Ok(cfg)
+}
+
 fn costs_dict<'py>(py: Python<'py>, terms: &[(&'static str, f64)]) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     for (name, value) in terms {
@@ -492,13 +500,13 @@ impl PyFilter {
     /// filter in `bait run`).
     #[new]
     #[pyo3(signature = (config = None, seed = 0, trial = 0, stream_id = 0))]
-    fn new(config: Option<PyRef<'_, PyConfig>>, seed: u64, trial: u64, stream_id: u64) -> Self {
-        let cfg = config_of(config);
+    fn new(config: Option<PyRef<'_, PyConfig>>, seed: u64, trial: u64, stream_id: u64) -> PyResult<Self> {
+        let cfg = loop_config(config)?;
         let world = World::new(&cfg.world);
         let features = FeatureModel::new(&world, &cfg.human);
         let mut rng = stream(seed, trial, stream_id, Purpose::Filter);
         let filter = HierarchicalFilter::new(&cfg.filter, &cfg.human, features, &mut rng);
-        Self { filter, rng, world }
+        Ok(Self { filter, rng, world })
     }
 
     /// Call at the start of every episode (the physical state resets).
@@ -590,7 +598,7 @@ impl PyPlanner {
     #[pyo3(signature = (controller = "bait-adapt", config = None, trial = 0))]
     fn new(controller: &str, config: Option<PyRef<'_, PyConfig>>, trial: usize) -> PyResult<Self> {
         let kind = kind_of(controller)?;
-        let cfg = config_of(config);
+        let cfg = loop_config(config)?;
         Ok(Self {
             controller: build_controller(&cfg, kind, trial),
             world: World::new(&cfg.world),
@@ -689,7 +697,7 @@ impl PySession {
     #[pyo3(signature = (controller = "bait-adapt", config = None, trial = 0))]
     fn new(controller: &str, config: Option<PyRef<'_, PyConfig>>, trial: usize) -> PyResult<Self> {
         let kind = kind_of(controller)?;
-        let cfg = config_of(config);
+        let cfg = loop_config(config)?;
         let filter_rng = stream(
             cfg.experiment.seed,
             trial as u64,
@@ -942,7 +950,7 @@ impl PyMergeEnv {
     #[new]
     #[pyo3(signature = (config = None, streams = None, posterior = false))]
     fn new(config: Option<PyRef<'_, PyConfig>>, streams: Option<&str>, posterior: bool) -> PyResult<Self> {
-        let cfg = config_of(config);
+        let cfg = loop_config(config)?;
         let stream_id = streams
             .map(kind_of)
             .transpose()?

@@ -137,3 +137,17 @@ def test_a_value_no_configuration_can_hold_is_a_bad_value_of_its_field(value):
         cfg.planner.samples = value
     assert str(raised.value).startswith("invalid value for `planner.samples`: "), raised.value
     assert cfg == bait.Config.default(), "nothing changed"
+
+
+def test_a_loop_too_large_for_memory_is_refused_naming_the_field():
+    """A filter, a controller, a session or an env whose particles would not fit in memory
+    raises ValueError instead of aborting the interpreter on a failed allocation."""
+    if not open("/proc/meminfo").read().strip():
+        pytest.skip("no /proc/meminfo: the memory check cannot run")
+    cfg = bait.Config.default()
+    cfg.filter.n_phi = 60000
+    cfg.filter.n_z = 60000
+    with pytest.raises(ValueError, match=r"filter\.n_(phi|z)"):
+        bait.Filter(cfg)
+    with pytest.raises(ValueError, match=r"filter\.n_(phi|z)"):
+        bait.Session("bait-adapt", cfg)

@@ -215,7 +215,7 @@ mod tests {
     #[test]
     fn a_study_too_large_for_memory_is_refused_before_it_serves() {
         let mut cfg = Config::default();
-        cfg.planner.samples = 1_000_000_000_000;
+        cfg.planner.samples = 100_000_000_000;
         cfg.validate().unwrap();
         // Once accepted, then the whole server aborted on the first participant's allocation.
         match Study::new(cfg, &StudyOptions::default()) {

@@ -262,6 +262,24 @@ mod tests {
             crate::sim::MAX_SUBSTEPS
         );
         Config::from_toml_str(&toml).unwrap();
+        // Products of counts that size arrays: refused above their bound, without overflowing.
+        for (toml, field) in [
+            ("[filter]\nn_phi = 1099511627776\nn_z = 2\n", "filter.n_z"),
+            ("[filter]\nn_phi = 18446744073709551615\nn_z = 2\n", "filter.n_z"),
+            (
+                "[planner]\nsamples = 18446744073709551615\nhorizon = 5\n",
+                "planner.horizon",
+            ),
+        ] {
+            let err = Config::from_toml_str(toml).unwrap_err();
+            assert!(err.to_string().contains(field), "{toml}: {err}");
+        }
+        let toml = format!(
+            "[filter]\nn_phi = {}\nn_z = 1\n[planner]\nsamples = {}\nhorizon = 1\n",
+            crate::filter::MAX_PARTICLES,
+            crate::plan::MAX_ROLLOUT_STEPS
+        );
+        Config::from_toml_str(&toml).unwrap();
         // Scales the features divide by: once a filter error that named no field.
         for (toml, field) in [
             ("[world]\ndt = 1e300\n", "world.dt"),

@@ -202,6 +202,23 @@ impl<'a> Checker<'a> {
         Ok(())
     }
 
+    /// `a · b` (`what`, a product of two counts such as N_φ·N_z) at most `max`, checked without
+    /// overflowing: the product sizes arrays, so an unbounded one would overflow their length.
+    pub fn product_at_most(
+        &self,
+        name: &str,
+        what: &str,
+        a: usize,
+        b: usize,
+        max: usize,
+    ) -> Result<(), ConfigError> {
+        self.require(
+            name,
+            a.checked_mul(b).is_some_and(|n| n <= max),
+            &format!("{what} must be at most {max}"),
+        )
+    }
+
     /// An arbitrary condition.
     pub fn require(&self, name: &str, ok: bool, message: &str) -> Result<(), ConfigError> {
         if ok {

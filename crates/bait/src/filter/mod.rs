@@ -27,6 +27,11 @@ use serde::{Deserialize, Serialize};
 /// The longest history window W that `filter.window` accepts.
 pub const MAX_WINDOW: usize = 10_000;
 
+/// The most particles N_φ·N_z that `filter.n_phi` and `filter.n_z` accept (2⁴⁰, a sanity
+/// bound far above any machine's memory: the particle arrays' lengths must not overflow; the
+/// memory check refuses far fewer).
+pub const MAX_PARTICLES: usize = 1 << 40;
+
 /// Posterior summary handed to the planner and the metrics.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Posterior {
@@ -126,6 +131,7 @@ impl FilterConfig {
         let c = Checker::new("filter");
         c.at_least("n_phi", self.n_phi, 1)?;
         c.at_least("n_z", self.n_z, 1)?;
+        c.product_at_most("n_z", "n_phi × n_z", self.n_phi, self.n_z, MAX_PARTICLES)?;
         // A sanity bound (the paper: W = 5); the window keeps W feature tables of A rows.
         c.count_in("window", self.window, 1, MAX_WINDOW)?;
         c.in_open_closed("rho", self.rho, 0.0, 1.0)?;

@@ -36,6 +36,11 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
+/// The most rollout steps K·H that `planner.samples` and `planner.horizon` accept (2⁴⁰, a
+/// sanity bound far above any machine's memory: the rollout arrays' lengths must not overflow;
+/// the memory check refuses far fewer).
+pub const MAX_ROLLOUT_STEPS: usize = 1 << 40;
+
 /// The two weights (w_e, w_d) of a belief cost: entropy weight and directional weight.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -250,6 +255,13 @@ impl PlannerConfig {
         let c = Checker::new("planner");
         c.at_least("samples", self.samples, 1)?;
         c.at_least("horizon", self.horizon, 1)?;
+        c.product_at_most(
+            "horizon",
+            "samples × horizon",
+            self.samples,
+            self.horizon,
+            MAX_ROLLOUT_STEPS,
+        )?;
         c.non_negative("noise_steer", self.noise_steer)?;
         c.non_negative("noise_accel", self.noise_accel)?;
         c.positive("temperature", self.temperature)?;
