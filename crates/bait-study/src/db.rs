@@ -289,6 +289,11 @@ impl<T: CellValue> CellValue for Option<T> {
 }
 
 /// A cell's value as an error shows it: text quoted (and cut short), numbers as they are.
+/// `text` as a message shows a cell's text: quoted, escaped and cut as [`show`] does.
+pub(crate) fn show_text(text: &str) -> String {
+    show(ValueRef::Text(text.as_bytes()))
+}
+
 fn show(v: ValueRef<'_>) -> String {
     const MAX_CHARS: usize = 40;
     match v {
@@ -611,19 +616,9 @@ impl StudyDb {
         table: &'static Table,
         sql: &str,
         params: impl Params,
-        mut read: impl FnMut(&CheckedRow<'_, '_>) -> Result<T, DbError>,
+        read: impl FnMut(&CheckedRow<'_, '_>) -> Result<T, DbError>,
     ) -> Result<Vec<T>, DbError> {
-        let mut st = self.conn.prepare(sql).map_err(sql_error(&self.path))?;
-        let mut rows = st.query(params).map_err(sql_error(&self.path))?;
-        let mut out = Vec::new();
-        while let Some(row) = rows.next().map_err(sql_error(&self.path))? {
-            out.push(read(&CheckedRow {
-                row,
-                table,
-                path: &self.path,
-            })?);
-        }
-        Ok(out)
+        rows_of(&self.conn, &self.path, table, sql, params, read)
     }
 
     fn check_study(&self, path: &Path, study: &[(&str, String)]) -> Result<(), DbError> {
@@ -723,19 +718,17 @@ impl StudyDb {
             params![id, number, gender, age, av_experience, conditions.join(";"), bot, now_ms()],
         ).map_err(sql_error(&self.path))?;
         // The row as a later read sees it (the transaction is rolled back when it is refused).
-        let registered = tx
-            .query_row(
-                &format!("SELECT {PARTICIPANT_COLUMNS} FROM participants WHERE participant = ?1"),
-                [id],
-                |row| {
-                    Ok(participant_row(&CheckedRow {
-                        row,
-                        table: &PARTICIPANTS,
-                        path: &self.path,
-                    }))
-                },
-            )
-            .map_err(sql_error(&self.path))??;
+        let registered = rows_of(
+            &tx,
+            &self.path,
+            &PARTICIPANTS,
+            &format!("SELECT {PARTICIPANT_COLUMNS} FROM participants WHERE participant = ?1"),
+            [id],
+            participant_row,
+        )?;
+        let Some(registered) = registered.into_iter().next() else {
+            return Err(sql_error(&self.path)(rusqlite::Error::QueryReturnedNoRows));
+        };
         tx.commit().map_err(sql_error(&self.path))?;
         Ok(registered)
     }
@@ -1121,6 +1114,25 @@ impl StudyDb {
             .query_row(sql, [], |r| r.get(0))
             .map_err(sql_error(&self.path))
     }
+}
+
+/// The rows of a query on `conn` (the database at `path`, or a transaction on it) over
+/// `table` (which selects the table's key columns), each read through a [`CheckedRow`].
+fn rows_of<T>(
+    conn: &Connection,
+    path: &str,
+    table: &'static Table,
+    sql: &str,
+    params: impl Params,
+    mut read: impl FnMut(&CheckedRow<'_, '_>) -> Result<T, DbError>,
+) -> Result<Vec<T>, DbError> {
+    let mut st = conn.prepare(sql).map_err(sql_error(path))?;
+    let mut rows = st.query(params).map_err(sql_error(path))?;
+    let mut out = Vec::new();
+    while let Some(row) = rows.next().map_err(sql_error(path))? {
+        out.push(read(&CheckedRow { row, table, path })?);
+    }
+    Ok(out)
 }
 
 /// The columns [`participant_row`] reads.

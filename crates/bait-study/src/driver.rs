@@ -317,7 +317,7 @@ impl Driver<'_> {
             Err(Stop::Stopping) => "server stopped".into(),
             Err(Stop::Db(e)) => {
                 eprintln!("study: participant {id}: {e}");
-                self.refuse("the server cannot store the study data");
+                self.refuse("the server cannot use the study data");
                 format!("database error: {e}")
             }
             Err(Stop::Session(e)) => {

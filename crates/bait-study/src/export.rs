@@ -155,8 +155,11 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
         if ControllerKind::from_name(condition).is_none() {
             return Err(StudyError::Input(format!(
                 "study database {}: table `meta`, row (key \"conditions\"), column `value`: \
-                 names an unknown controller `{condition}`",
-                db.path()
+                 holds the text {} where a `,`-separated list of controller names is expected \
+                 ({} is none)",
+                db.path(),
+                crate::db::show_text(&conditions),
+                crate::db::show_text(condition)
             )));
         }
         let (episodes, steps) = condition_records(&db, condition)?;

@@ -168,7 +168,8 @@ fn a_bad_cell_is_an_input_error_naming_the_table_the_row_and_the_column() {
             "unknown-study-condition",
             "UPDATE meta SET value = 'scripted-merge,warp-drive' WHERE key = 'conditions'",
             "table `meta`, row (key \"conditions\"), column `value`: \
-             names an unknown controller `warp-drive`",
+             holds the text \"scripted-merge,warp-drive\" where a `,`-separated list of \
+             controller names is expected (\"warp-drive\" is none)",
         ),
         (
             "off-scale-rating",
@@ -316,7 +317,7 @@ async fn a_database_missing_a_table_is_refused_at_start_not_given_an_empty_one()
 
 /// What the page of a participant is told when the server cannot go on with the database.
 const STORE_REFUSAL: &str =
-    "the server cannot store the study data; please call the experimenter (the server's log has the reason)";
+    "the server cannot use the study data; please call the experimenter (the server's log has the reason)";
 
 /// What the page of a participant is told when the server cannot go on with the loop.
 const SESSION_REFUSAL: &str =
@@ -351,7 +352,7 @@ async fn refusal(server: &Server, id: &str) -> String {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_bad_cell_met_by_the_server_names_the_file_but_not_to_the_page() {
+async fn a_bad_cell_is_refused_naming_the_file_at_start_and_with_a_fixed_text_on_the_page() {
     let tmp = common::temp_dir("serve-bad-cell");
     let db = tmp.path().join("study.sqlite");
     make_db(&db);
@@ -371,14 +372,14 @@ async fn a_bad_cell_met_by_the_server_names_the_file_but_not_to_the_page() {
             copy.display()
         )
     );
-    // When the participant comes back: their row, which the server's log names; the page
-    // (anyone's, on a server listening on every interface) learns no path.
+    // When the participant comes back: their row. The page (anyone's, on a server listening
+    // on every interface) gets the fixed refusal, which names no path; the reason goes to
+    // the server's log only (no session row exists yet).
     let copy = tampered(&db, "text-age.sqlite", "UPDATE participants SET age = 'thirty'");
     let server = start(&copy).await.unwrap();
     let message = refusal(&server, "P01").await;
     server.stop().await;
     assert_eq!(message, STORE_REFUSAL);
-    assert!(!message.contains(tmp.path().to_str().unwrap()), "{message}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -424,10 +425,6 @@ async fn a_logged_step_that_cannot_be_replayed_names_the_file_and_the_row_but_no
         let message = refusal(&server, "P01").await;
         server.stop().await;
         assert_eq!(message, page, "{name}");
-        assert!(
-            !message.contains(tmp.path().to_str().unwrap()),
-            "{name}: {message}"
-        );
         let reason = last_end_reason(&copy);
         let expected = format!(
             "{stop}: study database {}: table `steps`, row (episode_id {episode_id}, step 1){what}",
