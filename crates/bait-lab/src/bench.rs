@@ -122,9 +122,9 @@ impl RowTooLarge {
     /// still measured, and why (the estimate against the memory available).
     pub fn left_out(&self) -> String {
         format!(
-            "left out {}, which would not fit in memory (the rest of the table is still measured): {}",
+            "left out {}, which would need {} (the rest of the table is still measured)",
             self.name(),
-            self.source
+            self.source.shortfall()
         )
     }
 }
@@ -441,18 +441,18 @@ mod tests {
                 .starts_with("bench row K = 10000, N_phi = 2, N_z = 3: invalid value for `planner."),
             "{row}"
         );
-        // The warning says which row, that the others are still measured, and why. It once
-        // read "bench row … left out: invalid value for …", and did not say the rest ran.
+        // The warning says which row, why (the estimate against the memory available, not
+        // the advice to change a field the user did not choose) and that the others are still
+        // measured. It once read "bench row … left out: invalid value for …".
         let text = row.left_out();
         assert!(
-            text.starts_with(
-                "left out bench row K = 10000, N_phi = 2, N_z = 3, which would not fit in memory \
-                 (the rest of the table is still measured): invalid value for `planner."
-            ),
+            text.starts_with("left out bench row K = 10000, N_phi = 2, N_z = 3, which would need about "),
             "{text}"
         );
         assert!(
-            text.contains("the run would need about ") && text.contains(", but 64.0 MiB is available: "),
+            text.ends_with(", but 64.0 MiB is available (the rest of the table is still measured)")
+                && !text.contains("invalid value")
+                && !text.contains("reduce"),
             "{text}"
         );
     }

@@ -90,6 +90,17 @@ pub struct MemoryError {
 }
 
 impl MemoryError {
+    /// "about X, but Y is available": the estimate against the memory available, without the
+    /// advice to change a field
+    /// (for sizes the user did not choose, such as a bench's scaling rows).
+    pub fn shortfall(&self) -> String {
+        format!(
+            "about {}, but {} is available",
+            self.estimate,
+            human(self.available)
+        )
+    }
+
     /// The same error for a configuration read from `path`: the message names the file.
     pub fn in_file(mut self, path: &Path) -> Self {
         self.config_file = Some(path.to_path_buf());
@@ -104,10 +115,9 @@ impl fmt::Display for MemoryError {
         }
         write!(
             f,
-            "invalid value for `{}`: the run would need about {}, but {} is available: {}; reduce `{}`",
+            "invalid value for `{}`: the run would need {}: {}; reduce `{}`",
             self.field,
-            self.estimate,
-            human(self.available),
+            self.shortfall(),
             self.sizes,
             self.field
         )?;
