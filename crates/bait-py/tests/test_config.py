@@ -142,7 +142,9 @@ def test_a_value_no_configuration_can_hold_is_a_bad_value_of_its_field(value):
 def test_a_loop_too_large_for_memory_is_refused_naming_the_field():
     """A filter, a controller, a session or an env whose particles would not fit in memory
     raises ValueError instead of aborting the interpreter on a failed allocation."""
-    if not open("/proc/meminfo").read().strip():
+    import os
+
+    if not os.path.exists("/proc/meminfo"):
         pytest.skip("no /proc/meminfo: the memory check cannot run")
     cfg = bait.Config.default()
     cfg.filter.n_phi = 60000
