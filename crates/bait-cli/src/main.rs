@@ -492,7 +492,8 @@ fn reproduce(cfg: &Config, common: &Common, out: &Path) -> anyhow::Result<()> {
     let stats = &result.stats;
     if let Some(a) = &stats.rm_anova {
         outln!(
-            "rm-ANOVA on total lane progress: F({:.0}, {:.0}) = {:.2}, p = {:.3e}, partial eta^2 = {:.3}",
+            "rm-ANOVA on total lane progress over {} (the paper's conditions): F({:.0}, {:.0}) = {:.2}, p = {:.3e}, partial eta^2 = {:.3}",
+            stats.conditions.join(", "),
             a.df1,
             a.df2,
             a.f,
@@ -770,10 +771,10 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
                     outln!("study page: {}", server.url());
                 }
                 outln!(
-                    "database: {} (Ctrl-C stops; a participant id resumes where it left)",
+                    "database: {} (Ctrl-C or SIGTERM stops; a participant id resumes where it left)",
                     db.display()
                 );
-                server.run_until_ctrl_c().await.map_err(study_err)
+                server.run_until_interrupted().await.map_err(study_err)
             })
         }
         StudyCommand::Bot {

@@ -1272,6 +1272,42 @@ impl StudyServer {
 }
 
 #[test]
+fn a_bot_that_cannot_reach_the_server_names_the_address() {
+    // It said only "a new bot (bot-…): IO error: Connection refused".
+    let o = bait()
+        .args(["study", "bot", "--url", "http://127.0.0.1:1"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("cannot reach the study server at ws://127.0.0.1:1/ws"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn study_serve_stops_on_sigterm_as_on_ctrl_c_with_the_database_closed() {
+    let tmp = temp("study-serve-sigterm");
+    let db = tmp.path().join("study.sqlite");
+    let mut server = StudyServer::start(&db, &[]);
+    // The open database has its write-ahead log beside it while the server runs.
+    let wal = tmp.path().join("study.sqlite-wal");
+    assert!(wal.exists(), "no {} while serving", wal.display());
+    // `kill` (SIGTERM, also what systemd and docker send) once ended the process without
+    // closing the database: the log stayed beside the file, and a copy of the file alone
+    // lacked what the log held.
+    let killed = std::process::Command::new("kill")
+        .args(["-TERM", &server.child.0.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let status = server.child.0.wait().unwrap();
+    assert!(status.success(), "{status}");
+    assert!(!wal.exists(), "{} left behind", wal.display());
+}
+
+#[test]
 fn study_serve_on_every_interface_prints_a_url_a_browser_opens() {
     use std::io::{Read, Write};
     let tmp = temp("study-serve-host");

@@ -93,9 +93,10 @@ pub async fn run_bot(url: &str, prefix: &str, seed: Option<u64>) -> Result<BotOu
     // Who errors name: the new participant, then its id once the server gave it.
     let mut who = format!("a new bot ({prefix}…)");
     let io = |who: &str, e: tokio_tungstenite::tungstenite::Error| StudyError::Io(format!("{who}: {e}"));
-    let (mut ws, _) = tokio_tungstenite::connect_async(ws_url(url)?)
+    let ws_url = ws_url(url)?;
+    let (mut ws, _) = tokio_tungstenite::connect_async(&ws_url)
         .await
-        .map_err(|e| io(&who, e))?;
+        .map_err(|e| StudyError::Io(format!("{who}: cannot reach the study server at {ws_url}: {e}")))?;
     let send = |m: &ClientMsg| Message::Text(serde_json::to_string(m).unwrap_or_default().into());
     ws.send(send(&ClientMsg::Hello {
         participant: prefix.to_string(),

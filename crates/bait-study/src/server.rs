@@ -122,11 +122,22 @@ impl Server {
         }
     }
 
-    /// Serves until the task ends (for the command line, which stops on Ctrl-C).
-    pub async fn run_until_ctrl_c(self) -> Result<(), StudyError> {
-        tokio::signal::ctrl_c()
-            .await
-            .map_err(|e| StudyError::Io(format!("waiting for Ctrl-C: {e}")))?;
+    /// Serves until Ctrl-C (SIGINT) or, on Unix, SIGTERM (what `kill`, systemd and docker
+    /// send), then stops as [`StudyServer::stop`] does, so the database is closed and its
+    /// write-ahead log folded into the file either way.
+    pub async fn run_until_interrupted(self) -> Result<(), StudyError> {
+        let io = |e: std::io::Error| StudyError::Io(format!("waiting for Ctrl-C or SIGTERM: {e}"));
+        #[cfg(unix)]
+        {
+            use tokio::signal::unix::{signal, SignalKind};
+            let mut terminate = signal(SignalKind::terminate()).map_err(io)?;
+            tokio::select! {
+                interrupted = tokio::signal::ctrl_c() => interrupted.map_err(io)?,
+                _ = terminate.recv() => {}
+            }
+        }
+        #[cfg(not(unix))]
+        tokio::signal::ctrl_c().await.map_err(io)?;
         eprintln!("study: stopping");
         self.stop().await;
         Ok(())
