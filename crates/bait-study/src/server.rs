@@ -123,7 +123,7 @@ impl Server {
     }
 
     /// Serves until Ctrl-C (SIGINT) or, on Unix, SIGTERM (what `kill`, systemd and docker
-    /// send), then stops as [`StudyServer::stop`] does, so the database is closed and its
+    /// send), then stops as [`Self::stop`] does, so the database is closed and its
     /// write-ahead log folded into the file either way.
     pub async fn run_until_interrupted(self) -> Result<(), StudyError> {
         let io = |e: std::io::Error| StudyError::Io(format!("waiting for Ctrl-C or SIGTERM: {e}"));
