@@ -5,7 +5,8 @@ use anyhow::Context;
 use bait_ros::RosConfig;
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 /// What `bait ros` does.
 #[derive(clap::Subcommand)]
@@ -59,6 +60,45 @@ pub(crate) enum RosAction {
     },
     /// Print the default node configuration (TOML).
     Config,
+}
+
+/// A flag that Ctrl-C (SIGINT) or, on Unix, SIGTERM (what `kill`, systemd and a launch
+/// system send) sets, so that the node holds the car at a stop, closes its episode and writes
+/// its records before it exits instead of dying mid-command. The handlers are installed before
+/// this returns.
+fn stop_on_signal() -> anyhow::Result<Arc<AtomicBool>> {
+    let flag = Arc::new(AtomicBool::new(false));
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("starting the signal handler")?;
+    let set = flag.clone();
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        let (mut interrupt, mut terminate) = runtime
+            .block_on(async {
+                Ok::<_, std::io::Error>((signal(SignalKind::interrupt())?, signal(SignalKind::terminate())?))
+            })
+            .context("installing the SIGINT and SIGTERM handlers")?;
+        std::thread::spawn(move || {
+            runtime.block_on(async move {
+                tokio::select! {
+                    _ = interrupt.recv() => {}
+                    _ = terminate.recv() => {}
+                }
+            });
+            eprintln!("bait ros: stopping (the car is held at a stop, the records written)");
+            set.store(true, Ordering::Relaxed);
+        });
+    }
+    #[cfg(not(unix))]
+    std::thread::spawn(move || {
+        let _ = runtime.block_on(tokio::signal::ctrl_c());
+        eprintln!("bait ros: stopping (the car is held at a stop, the records written)");
+        set.store(true, Ordering::Relaxed);
+    });
+    Ok(flag)
 }
 
 fn load_ros_config(path: Option<&Path>) -> anyhow::Result<RosConfig> {
@@ -130,7 +170,8 @@ pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
                 cfg.topics.ego_odom.name,
                 cfg.topics.human_odom.name
             );
-            let summary = node.run(&AtomicBool::new(false));
+            let stop = stop_on_signal()?;
+            let summary = node.run(&stop);
             outln!("{}", serde_json::to_string_pretty(&summary)?);
             Ok(())
         }

@@ -881,8 +881,10 @@ impl Drop for KillOnDrop {
 }
 
 #[test]
-fn ros_run_writes_records_with_their_header_lines_before_any_traffic() {
-    // A node that saw no traffic once left 0-byte CSV files ("No columns to parse").
+fn ros_run_writes_records_with_their_header_lines_before_any_traffic_and_stops_on_sigterm() {
+    // A node that saw no traffic once left 0-byte CSV files ("No columns to parse"). And
+    // `kill` (SIGTERM, what systemd and a launch system send) once ended it mid-command: no
+    // final stop, no final records.
     let Some(netns) = netns_args() else {
         eprintln!("\n*** SKIPPED: no network namespace can be created here (`unshare --net`) ***\n");
         return;
@@ -918,6 +920,16 @@ fn ros_run_writes_records_with_their_header_lines_before_any_traffic() {
         assert!(std::time::Instant::now() < deadline, "no records after 120 s");
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
+    // `unshare` runs the node in its own process, so the signal reaches the node.
+    let killed = Command::new("kill")
+        .args(["-TERM", &node.0.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let status = node.0.wait().unwrap();
+    let stderr = std::fs::read_to_string(&log).unwrap();
+    assert!(status.success(), "{status}: {stderr}");
+    assert!(stderr.contains("bait ros: stopping"), "{stderr}");
     drop(node);
     let header = |path: PathBuf| {
         let text = std::fs::read_to_string(path).unwrap();
@@ -931,10 +943,12 @@ fn ros_run_writes_records_with_their_header_lines_before_any_traffic() {
             "{file}: `bait run`'s header line alone"
         );
     }
-    assert_eq!(
-        std::fs::read_to_string(car.join("safety.csv")).unwrap(),
-        "t,episode,step,event,detail\n"
-    );
+    // The safety log holds the shutdown alone, written as the node stopped.
+    let safety = std::fs::read_to_string(car.join("safety.csv")).unwrap();
+    let lines: Vec<&str> = safety.lines().collect();
+    assert_eq!(lines[0], "t,episode,step,event,detail");
+    assert_eq!(lines.len(), 2, "{safety}");
+    assert!(lines[1].contains(",shutdown,"), "{safety}");
 }
 
 #[test]

@@ -49,6 +49,9 @@ pub enum StopReason {
     Watchdog,
     /// The emergency stop is latched.
     EStop,
+    /// The node is shutting down (Ctrl-C or SIGTERM): it holds the car at a stop until it
+    /// exits.
+    Shutdown,
 }
 
 impl StopReason {
@@ -59,6 +62,7 @@ impl StopReason {
             StopReason::Startup => "startup",
             StopReason::Watchdog => "watchdog",
             StopReason::EStop => "estop",
+            StopReason::Shutdown => "shutdown",
         }
     }
 }
@@ -135,6 +139,8 @@ pub struct Bridge {
     human: OdomInput,
     estop_input: bool,
     estop_latched: bool,
+    /// [`Bridge::shut_down`] was called: every tick is a stop.
+    shutting_down: bool,
     start_requested: bool,
     /// An episode is open and the last tick did not step it (a stop): re-anchor first.
     paused: bool,
@@ -202,6 +208,7 @@ impl Bridge {
             human,
             estop_input: false,
             estop_latched: false,
+            shutting_down: false,
             start_requested: false,
             paused: false,
             stopped: None,
@@ -276,6 +283,19 @@ impl Bridge {
         self.estop_latched
     }
 
+    /// The node is shutting down: the open episode (if any) is closed with the steps it has,
+    /// so the records keep it, and every later tick is a stop ([`StopReason::Shutdown`]).
+    pub fn shut_down(&mut self) {
+        if self.shutting_down {
+            return;
+        }
+        self.shutting_down = true;
+        self.log("shutdown", String::new());
+        if self.session.state().is_some() {
+            self.close_episode();
+        }
+    }
+
     /// Asks for the next episode to start at the next tick with fresh inputs; refused (with
     /// the reason) while an episode is open or when all are done.
     pub fn request_start(&mut self) -> Result<(), &'static str> {
@@ -317,6 +337,9 @@ impl Bridge {
     }
 
     fn decide(&mut self, now: Instant) -> Command {
+        if self.shutting_down {
+            return Command::Stop(StopReason::Shutdown);
+        }
         if self.estop_latched {
             return Command::Stop(StopReason::EStop);
         }
@@ -646,7 +669,9 @@ impl Bridge {
         kv("commands_published", self.stats.commands.to_string());
         let level = match command {
             Command::Drive { .. } => DiagnosticStatus::OK,
-            Command::Stop(StopReason::Idle | StopReason::Startup) => DiagnosticStatus::WARN,
+            Command::Stop(StopReason::Idle | StopReason::Startup | StopReason::Shutdown) => {
+                DiagnosticStatus::WARN
+            }
             Command::Stop(_) => DiagnosticStatus::ERROR,
         };
         DiagnosticStatus {
@@ -802,6 +827,48 @@ mod tests {
             .prefix("bait-ros-bridge-")
             .tempdir()
             .unwrap()
+    }
+
+    #[test]
+    fn a_shutdown_mid_episode_keeps_the_episode_and_stops_the_car_from_then_on() {
+        let (mut b, cfg, model) = bridge(1.0);
+        let tmp = records_dir();
+        b.out = Some(tmp.path().to_path_buf());
+        let world = World::new(&model.world);
+        let mut s = world.reset();
+        let mut t = Instant::now();
+        feed(&mut b, &cfg, &s, t);
+        b.request_start().unwrap();
+        // The start and two steps of the four-step episode.
+        for _ in 0..3 {
+            let Command::Drive { control, .. } = b.tick(t) else {
+                panic!("the episode drives");
+            };
+            s = world.propagate(&s, control, Control::default());
+            t += Duration::from_secs(1);
+            feed(&mut b, &cfg, &s, t);
+        }
+        b.shut_down();
+        // The open episode is closed with the steps it has, and written.
+        assert_eq!((b.stats.episodes, b.episodes.len()), (1, 1));
+        assert_eq!((b.episodes[0].steps, b.stats.steps), (2, 2));
+        assert!(std::fs::read_to_string(tmp.path().join("episodes.csv"))
+            .unwrap()
+            .lines()
+            .nth(1)
+            .is_some());
+        let last: Vec<&str> = b.events.iter().rev().take(2).map(|e| e.event.as_str()).collect();
+        assert_eq!(last, ["episode_end", "shutdown"]);
+        // Fresh odometry, an e-stop reset, a start request: the car stays stopped.
+        feed(&mut b, &cfg, &s, t);
+        assert!(b.request_start().is_ok());
+        for _ in 0..3 {
+            assert_eq!(b.tick(t), Command::Stop(StopReason::Shutdown));
+        }
+        assert_eq!(b.stats.episodes, 1);
+        // Shutting down twice logs it once.
+        b.shut_down();
+        assert_eq!(b.events.iter().filter(|e| e.event == "shutdown").count(), 1);
     }
 
     #[test]

@@ -310,10 +310,10 @@ pub struct RosConfig {
     pub frame_id: String,
     /// End an episode as soon as the robot has merged (as well as on its step count).
     pub end_on_merge: bool,
-    /// Control periods for which a node whose episodes are all done keeps publishing a stop
-    /// (and its diagnostics) before it exits: the car is left commanded to stop, and the final
-    /// diagnostics (`episodes_done`) are sent more than once, so a subscriber that misses one
-    /// sample still sees the end. 0 exits at once.
+    /// Control periods for which a node whose episodes are all done, or that was told to stop
+    /// (Ctrl-C, SIGTERM), keeps publishing a stop (and its diagnostics) before it exits: the
+    /// car is left commanded to stop, and the final diagnostics (`episodes_done`) are sent more
+    /// than once, so a subscriber that misses one sample still sees the end. 0 exits at once.
     pub final_stop_periods: u32,
     /// Only the loopback interface carries DDS (discovery and data); turn off to reach other
     /// machines of the vehicle's network.

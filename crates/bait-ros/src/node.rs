@@ -324,8 +324,10 @@ impl BaitNode {
     }
 
     /// Runs at the control period until `shutdown` is set or the bridge has finished its
-    /// episodes (then publishes a stop for `final_stop_periods` more periods); returns the
-    /// summary (the records are written at the end of every episode and once more here).
+    /// episodes, then publishes a stop for `final_stop_periods` more periods (on `shutdown`
+    /// the bridge [shuts down](Bridge::shut_down) first: its open episode is closed and every
+    /// command is a stop); returns the summary (the records are written at the end of every
+    /// episode and once more here).
     pub fn run(&mut self, shutdown: &AtomicBool) -> RunSummary {
         let period = Duration::from_secs_f64(self.cfg.period);
         let mut next = Instant::now() + period;
@@ -344,17 +346,22 @@ impl BaitNode {
                 std::thread::sleep((next - now).min(Duration::from_millis(2)));
             }
         }
-        // All episodes done: hold the car at a stop for `final_stop_periods` more ticks, so
-        // the last command and the final diagnostics do not rest on one sample that a busy
-        // machine may drop as the node's writers go away.
-        if self.bridge.finished() {
-            for _ in 0..self.cfg.final_stop_periods {
-                if shutdown.load(Ordering::Relaxed) {
-                    break;
-                }
-                std::thread::sleep(period);
-                self.tick();
+        // All episodes done, or told to stop before: hold the car at a stop for
+        // `final_stop_periods` more ticks, so the last command and the final diagnostics do
+        // not rest on one sample that a busy machine may drop as the node's writers go away.
+        // Told to stop mid-run, the bridge shuts down first (every tick a stop, whatever the
+        // inputs); done, the hold ends early if the node is told to stop during it (the demo
+        // stops its nodes together).
+        let finished = self.bridge.finished();
+        if !finished {
+            self.bridge.shut_down();
+        }
+        for _ in 0..self.cfg.final_stop_periods {
+            if finished && shutdown.load(Ordering::Relaxed) {
+                break;
             }
+            std::thread::sleep(period);
+            self.tick();
         }
         let _ = self.bridge.write_records();
         self.bridge.summary()
