@@ -4,6 +4,7 @@ use crate::{episodes_arg, input_err, load_config, memory_err, Common};
 use anyhow::Context;
 use bait_ros::RosConfig;
 use std::ffi::OsString;
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -88,14 +89,20 @@ fn stop_on_signal() -> anyhow::Result<Arc<AtomicBool>> {
                     _ = terminate.recv() => {}
                 }
             });
-            eprintln!("bait ros: stopping (the car is held at a stop, the records written)");
+            let _ = writeln!(
+                std::io::stderr().lock(),
+                "bait ros: stopping (the car is held at a stop, the records written)"
+            );
             set.store(true, Ordering::Relaxed);
         });
     }
     #[cfg(not(unix))]
     std::thread::spawn(move || {
         let _ = runtime.block_on(tokio::signal::ctrl_c());
-        eprintln!("bait ros: stopping (the car is held at a stop, the records written)");
+        let _ = writeln!(
+            std::io::stderr().lock(),
+            "bait ros: stopping (the car is held at a stop, the records written)"
+        );
         set.store(true, Ordering::Relaxed);
     });
     Ok(flag)

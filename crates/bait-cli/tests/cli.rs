@@ -1249,6 +1249,11 @@ struct StudyServer {
 
 impl StudyServer {
     fn start(db: &Path, args: &[&str]) -> Self {
+        Self::start_with_stderr(db, args, std::process::Stdio::null())
+    }
+
+    /// [`StudyServer::start`] with the server's standard error going to `stderr`.
+    fn start_with_stderr(db: &Path, args: &[&str], stderr: std::process::Stdio) -> Self {
         use std::io::BufRead;
         let mut server = Self {
             child: KillOnDrop(
@@ -1257,7 +1262,7 @@ impl StudyServer {
                     .arg(db)
                     .args(args)
                     .stdout(std::process::Stdio::piped())
-                    .stderr(std::process::Stdio::null())
+                    .stderr(stderr)
                     .spawn()
                     .unwrap(),
             ),
@@ -1304,7 +1309,10 @@ fn a_bot_that_cannot_reach_the_server_names_the_address() {
 fn study_serve_stops_on_sigterm_as_on_ctrl_c_with_the_database_closed() {
     let tmp = temp("study-serve-sigterm");
     let db = tmp.path().join("study.sqlite");
-    let mut server = StudyServer::start(&db, &[]);
+    // Its log goes to a pipe whose reader is gone (`serve 2>&1 | head`, a stopped `tee`): the
+    // line it writes as it stops once panicked (exit code 101).
+    let mut server = StudyServer::start_with_stderr(&db, &[], std::process::Stdio::piped());
+    drop(server.child.0.stderr.take());
     // The open database has its write-ahead log beside it while the server runs.
     let wal = tmp.path().join("study.sqlite-wal");
     assert!(wal.exists(), "no {} while serving", wal.display());

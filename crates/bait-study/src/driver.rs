@@ -214,7 +214,7 @@ impl Driver<'_> {
                 Ok(Inbound::Msg(at, m)) => return Ok(Some((at, m))),
                 Ok(Inbound::Bad(why)) => {
                     self.bad_messages += 1;
-                    eprintln!("study: refused a client message: {why}");
+                    crate::log_line!("study: refused a client message: {why}");
                     self.error(why);
                 }
                 Err(RecvTimeoutError::Timeout) => {}
@@ -284,7 +284,7 @@ impl Driver<'_> {
             match self.fresh_id(&id) {
                 Ok(id) => id,
                 Err(e) => {
-                    eprintln!("study: a fresh bot ({id}…): {e}");
+                    crate::log_line!("study: a fresh bot ({id}…): {e}");
                     self.refuse("the server cannot read the study data");
                     return;
                 }
@@ -316,13 +316,13 @@ impl Driver<'_> {
             Err(Stop::Gone) => "client vanished".into(),
             Err(Stop::Stopping) => "server stopped".into(),
             Err(Stop::Db(e)) => {
-                eprintln!("study: participant {id}: {e}");
+                crate::log_line!("study: participant {id}: {e}");
                 self.refuse("the server cannot use the study data");
                 format!("database error: {e}")
             }
             Err(Stop::Session(e)) => {
                 // A logged step the loop cannot replay names the database file too.
-                eprintln!("study: participant {id}: {e}");
+                crate::log_line!("study: participant {id}: {e}");
                 self.refuse("the server stopped this session");
                 format!("loop error: {e}")
             }
@@ -333,7 +333,7 @@ impl Driver<'_> {
                 .db()
                 .end_session(sid, &reason, self.invalid_inputs, self.bad_messages)
             {
-                eprintln!("study: participant {id}: closing the session row: {e}");
+                crate::log_line!("study: participant {id}: closing the session row: {e}");
             }
         }
     }
@@ -541,7 +541,7 @@ impl Driver<'_> {
                 .control;
             for (t, (to, action, logged)) in log.iter().enumerate() {
                 if control != *logged {
-                    eprintln!(
+                    crate::log_line!(
                         "study: participant {}: the replay of block {b} episode {episode} step {t} plans another robot \
                          control than the log ({control:?} vs {logged:?})",
                         p.participant
@@ -664,7 +664,7 @@ impl Driver<'_> {
             let t_close = Instant::now();
             if invalid > 0 {
                 self.invalid_inputs += invalid;
-                eprintln!(
+                crate::log_line!(
                     "study: participant {} block {b} episode {episode} step {step}: {invalid} input(s) out of range \
                      or not finite, clamped",
                     p.participant

@@ -14,6 +14,17 @@
 //!   protocol, for end-to-end tests and load;
 //! - [`export`]: the database as `bait run`'s CSV files plus the Likert answers.
 
+/// A line of the server's log on standard error that never panics: `eprintln!` panics when
+/// standard error is a pipe whose reader has gone (`bait study serve 2>&1 | tee log`, and
+/// `tee` is stopped), which would take a participant's session, or the shutdown, down with it.
+macro_rules! log_line {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr().lock(), $($arg)*);
+    }};
+}
+pub(crate) use log_line;
+
 pub mod bot;
 pub mod counterbalance;
 pub mod db;

@@ -46,7 +46,7 @@ impl Server {
         let database = StudyDb::open(db, &study.description())?;
         let aborted = database.abort_open_episodes()?;
         if aborted > 0 {
-            eprintln!("study: {aborted} episode(s) left open by an earlier run marked aborted; they will be played again");
+            crate::log_line!("study: {aborted} episode(s) left open by an earlier run marked aborted; they will be played again");
         }
         let shared = Arc::new(Shared {
             study,
@@ -81,7 +81,7 @@ impl Server {
                 })
                 .await;
             if let Err(e) = served {
-                eprintln!("study: server: {e}");
+                crate::log_line!("study: server: {e}");
             }
         });
         Ok(Self {
@@ -138,7 +138,7 @@ impl Server {
         }
         #[cfg(not(unix))]
         tokio::signal::ctrl_c().await.map_err(io)?;
-        eprintln!("study: stopping");
+        crate::log_line!("study: stopping");
         self.stop().await;
         Ok(())
     }
@@ -171,7 +171,7 @@ async fn client(socket: WebSocket, shared: Arc<Shared>) {
         .name("study-participant".into())
         .spawn(move || driver::run(shared, in_rx, out_tx));
     if let Err(e) = spawned {
-        eprintln!("study: cannot start a participant thread: {e}");
+        crate::log_line!("study: cannot start a participant thread: {e}");
         return;
     }
     let writer = tokio::spawn(async move {
