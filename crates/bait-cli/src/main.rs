@@ -122,7 +122,7 @@ enum Command {
         #[arg(long, default_value = "bait-adapt")]
         controller: String,
         /// Episodes (of the configured steps) played per row, 1 to 10 000.
-        #[arg(long, default_value_t = 2, value_parser = episodes_arg)]
+        #[arg(long, default_value_t = 2, value_parser = episodes_arg, allow_negative_numbers = true)]
         episodes: usize,
         /// Configuration file (TOML).
         #[arg(long)]
@@ -171,7 +171,7 @@ struct LabelArgs {
     #[arg(long)]
     label_config: Option<PathBuf>,
     /// Worker threads, 1 to 1024 (default: one per core).
-    #[arg(long, value_parser = threads_arg)]
+    #[arg(long, value_parser = threads_arg, allow_negative_numbers = true)]
     threads: Option<usize>,
 }
 
@@ -193,7 +193,7 @@ struct SweepArgs {
     #[arg(long, default_value = "0/1")]
     shard: String,
     /// Worker threads, 1 to 1024 (default: one per core).
-    #[arg(long, value_parser = threads_arg)]
+    #[arg(long, value_parser = threads_arg, allow_negative_numbers = true)]
     threads: Option<usize>,
 }
 
@@ -212,7 +212,7 @@ enum SweepAction {
         #[arg(long)]
         out: PathBuf,
         /// Number of array tasks (shards).
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         array_size: usize,
     },
 }
@@ -240,25 +240,25 @@ enum StudyCommand {
         #[arg(long, default_value = "127.0.0.1")]
         host: String,
         /// Port (0: any free port).
-        #[arg(long, default_value_t = 8080)]
+        #[arg(long, default_value_t = 8080, allow_negative_numbers = true)]
         port: u16,
         /// Wall-clock length of one decision step Δt (ms).
-        #[arg(long, default_value_t = 1000)]
+        #[arg(long, default_value_t = 1000, allow_negative_numbers = true)]
         step_ms: u64,
         /// Episodes per condition.
-        #[arg(long, default_value_t = 20)]
+        #[arg(long, default_value_t = 20, allow_negative_numbers = true)]
         episodes: usize,
         /// The conditions (controllers), comma-separated.
         #[arg(long, default_value = "bait-trust,bait-infl,bait-adapt")]
         conditions: String,
         /// Countdown before each episode (ms).
-        #[arg(long, default_value_t = 3000)]
+        #[arg(long, default_value_t = 3000, allow_negative_numbers = true)]
         countdown_ms: u64,
         /// A step waits at most this much longer than --step-ms for the client's first input (ms).
-        #[arg(long, default_value_t = 500)]
+        #[arg(long, default_value_t = 500, allow_negative_numbers = true)]
         input_grace_ms: u64,
         /// Use every permutation of the conditions up to this many, a balanced Latin square beyond.
-        #[arg(long, default_value_t = 24)]
+        #[arg(long, default_value_t = 24, allow_negative_numbers = true)]
         max_permutations: usize,
         /// Configuration file (TOML); missing keys take the paper's defaults.
         #[arg(long)]
@@ -270,10 +270,10 @@ enum StudyCommand {
         #[arg(long)]
         url: String,
         /// Number of bots driving at once, 1 to 1024.
-        #[arg(long, default_value_t = 1, value_parser = bots_arg)]
+        #[arg(long, default_value_t = 1, value_parser = bots_arg, allow_negative_numbers = true)]
         participants: usize,
         /// Seed of the simulated humans (default: the server's experiment seed, as `bait run`).
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         seed: Option<u64>,
     },
     /// Export the database: <condition>/{episodes,steps}.csv as `bait run` writes them, likert.csv, participants.csv.

@@ -19,10 +19,10 @@ pub(crate) enum RosAction {
         #[arg(long)]
         ros_config: Option<PathBuf>,
         /// Stop after this many episodes, 1 to 10 000 (default: run until killed).
-        #[arg(long, value_parser = episodes_arg)]
+        #[arg(long, value_parser = episodes_arg, allow_negative_numbers = true)]
         max_episodes: Option<usize>,
         /// Steps per episode.
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         steps: Option<usize>,
         /// Records folder (steps.csv, episodes.csv, safety.csv, ros_summary.json).
         #[arg(long, default_value = "results/ros")]
@@ -38,10 +38,10 @@ pub(crate) enum RosAction {
     /// namespace of their own.
     Demo {
         /// Steps per episode.
-        #[arg(long, default_value_t = 75)]
+        #[arg(long, default_value_t = 75, allow_negative_numbers = true)]
         steps: usize,
         /// Episodes, 1 to 10 000.
-        #[arg(long, default_value_t = 2, value_parser = episodes_arg)]
+        #[arg(long, default_value_t = 2, value_parser = episodes_arg, allow_negative_numbers = true)]
         episodes: usize,
         /// Control period (s); the simulated cars run the scene at world.dt per period.
         #[arg(long, allow_negative_numbers = true)]

@@ -311,6 +311,22 @@ fn absurd_sizes_are_refused_before_anything_is_allocated() {
             assert!(stderr.contains(flag) && stderr.contains("10000"), "{stderr}");
         }
     }
+    // A negative number is the flag's bad value: it once read as an unknown argument
+    // ("unexpected argument '-5' found"), which named no flag.
+    for (cmd, flag) in [
+        (&["study", "serve", "--db", "x.sqlite"][..], "--step-ms"),
+        (&["study", "serve", "--db", "x.sqlite"], "--port"),
+        (&["study", "serve", "--db", "x.sqlite"], "--countdown-ms"),
+        (&["study", "bot"], "--seed"),
+        (&["ros", "demo"], "--steps"),
+        (&["ros", "run"], "--steps"),
+        (&["reproduce"], "--threads"),
+    ] {
+        let o = bait().args(cmd).args([flag, "-5"]).output().unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{cmd:?} {flag} -5: {stderr}");
+        assert!(stderr.contains(&format!("invalid value '-5' for '{flag}")), "{stderr}");
+    }
 }
 
 #[test]
