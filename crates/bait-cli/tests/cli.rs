@@ -325,7 +325,10 @@ fn absurd_sizes_are_refused_before_anything_is_allocated() {
         let o = bait().args(cmd).args([flag, "-5"]).output().unwrap();
         let stderr = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{cmd:?} {flag} -5: {stderr}");
-        assert!(stderr.contains(&format!("invalid value '-5' for '{flag}")), "{stderr}");
+        assert!(
+            stderr.contains(&format!("invalid value '-5' for '{flag}")),
+            "{stderr}"
+        );
     }
 }
 
