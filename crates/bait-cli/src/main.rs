@@ -756,6 +756,9 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
                 e => study_err(e),
             })?;
             runtime()?.block_on(async {
+                // The handlers first: a signal once the page is announced stops the server
+                // cleanly (a SIGTERM right after the announcement once killed it outright).
+                let stop = bait_study::server::StopSignal::install().map_err(study_err)?;
                 let server = bait_study::server::Server::start(&db, &host, port, study)
                     .await
                     .map_err(study_err)?;
@@ -774,7 +777,7 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
                     "database: {} (Ctrl-C or SIGTERM stops; a participant id resumes where it left)",
                     db.display()
                 );
-                server.run_until_interrupted().await.map_err(study_err)
+                server.run_until(stop).await.map_err(study_err)
             })
         }
         StudyCommand::Bot {

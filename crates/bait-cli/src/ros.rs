@@ -157,6 +157,9 @@ pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
                     cfg.period, model.world.dt
                 );
             }
+            // The handlers first: a signal once the records exist stops the node cleanly (one
+            // right after they were written once killed it outright).
+            let stop = stop_on_signal()?;
             let mut node = bait_ros::node::BaitNode::new(&cfg, &model, Some(&out))?;
             node.bridge()
                 .write_records()
@@ -177,7 +180,6 @@ pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
                 cfg.topics.ego_odom.name,
                 cfg.topics.human_odom.name
             );
-            let stop = stop_on_signal()?;
             let summary = node.run(&stop);
             outln!("{}", serde_json::to_string_pretty(&summary)?);
             Ok(())
