@@ -39,6 +39,7 @@ macro_rules! outln {
 }
 
 mod ros;
+mod stop_signal;
 
 /// Standard output was closed by its reader: the command stops, and exits 0 without a
 /// message, as Unix tools do.
@@ -758,7 +759,8 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
             runtime()?.block_on(async {
                 // The handlers first: a signal once the page is announced stops the server
                 // cleanly (a SIGTERM right after the announcement once killed it outright).
-                let stop = bait_study::server::StopSignal::install().map_err(study_err)?;
+                let stop = stop_signal::StopSignal::install()
+                    .context("installing the SIGINT and SIGTERM handlers")?;
                 let server = bait_study::server::Server::start(&db, &host, port, study)
                     .await
                     .map_err(study_err)?;
@@ -777,7 +779,7 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
                     "database: {} (Ctrl-C or SIGTERM stops; a participant id resumes where it left)",
                     db.display()
                 );
-                server.run_until(stop).await.map_err(study_err)
+                server.run_until(stop.wait()).await.map_err(study_err)
             })
         }
         StudyCommand::Bot {

@@ -1,5 +1,6 @@
 //! `bait ros`: the BAIT node on a vehicle over ROS 2, and a self-contained demo of it.
 
+use crate::stop_signal::StopSignal;
 use crate::{episodes_arg, input_err, load_config, memory_err, Common};
 use anyhow::Context;
 use bait_ros::RosConfig;
@@ -73,32 +74,12 @@ fn stop_on_signal() -> anyhow::Result<Arc<AtomicBool>> {
         .enable_all()
         .build()
         .context("starting the signal handler")?;
+    let stop = runtime
+        .block_on(async { StopSignal::install() })
+        .context("installing the SIGINT and SIGTERM handlers")?;
     let set = flag.clone();
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{signal, SignalKind};
-        let (mut interrupt, mut terminate) = runtime
-            .block_on(async {
-                Ok::<_, std::io::Error>((signal(SignalKind::interrupt())?, signal(SignalKind::terminate())?))
-            })
-            .context("installing the SIGINT and SIGTERM handlers")?;
-        std::thread::spawn(move || {
-            runtime.block_on(async move {
-                tokio::select! {
-                    _ = interrupt.recv() => {}
-                    _ = terminate.recv() => {}
-                }
-            });
-            let _ = writeln!(
-                std::io::stderr().lock(),
-                "bait ros: stopping (the car is held at a stop, the records written)"
-            );
-            set.store(true, Ordering::Relaxed);
-        });
-    }
-    #[cfg(not(unix))]
     std::thread::spawn(move || {
-        let _ = runtime.block_on(tokio::signal::ctrl_c());
+        runtime.block_on(stop.wait());
         let _ = writeln!(
             std::io::stderr().lock(),
             "bait ros: stopping (the car is held at a stop, the records written)"

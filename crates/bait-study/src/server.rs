@@ -122,55 +122,14 @@ impl Server {
         }
     }
 
-    /// Serves until `stop` fires (Ctrl-C, or SIGTERM on Unix), then stops as [`Self::stop`]
-    /// does, so the database is closed and its write-ahead log folded into the file either
-    /// way.
-    pub async fn run_until(self, stop: StopSignal) -> Result<(), StudyError> {
-        stop.wait().await;
+    /// Serves until `stop` completes (the command line's Ctrl-C or SIGTERM), then stops as
+    /// [`Self::stop`] does, so the database is closed and its write-ahead log folded into the
+    /// file either way.
+    pub async fn run_until(self, stop: impl std::future::Future<Output = ()>) -> Result<(), StudyError> {
+        stop.await;
         crate::log_line!("study: stopping");
         self.stop().await;
         Ok(())
-    }
-}
-
-/// What stops a served study: Ctrl-C (SIGINT) or, on Unix, SIGTERM (what `kill`, systemd
-/// and docker send). The handlers are installed when it is made, so a signal that arrives
-/// after that, even before the server waits for it, stops the server cleanly; make it before
-/// announcing the server.
-pub struct StopSignal {
-    #[cfg(unix)]
-    interrupt: tokio::signal::unix::Signal,
-    #[cfg(unix)]
-    terminate: tokio::signal::unix::Signal,
-}
-
-impl StopSignal {
-    /// Installs the handlers (inside a tokio runtime).
-    pub fn install() -> Result<Self, StudyError> {
-        #[cfg(unix)]
-        {
-            use tokio::signal::unix::{signal, SignalKind};
-            let io = |e: std::io::Error| {
-                StudyError::Io(format!("installing the SIGINT and SIGTERM handlers: {e}"))
-            };
-            Ok(Self {
-                interrupt: signal(SignalKind::interrupt()).map_err(io)?,
-                terminate: signal(SignalKind::terminate()).map_err(io)?,
-            })
-        }
-        #[cfg(not(unix))]
-        Ok(Self {})
-    }
-
-    /// Waits for the first of the signals.
-    async fn wait(mut self) {
-        #[cfg(unix)]
-        tokio::select! {
-            _ = self.interrupt.recv() => {}
-            _ = self.terminate.recv() => {}
-        }
-        #[cfg(not(unix))]
-        let _ = tokio::signal::ctrl_c().await;
     }
 }
 
