@@ -257,9 +257,9 @@ fn block(
         }
         sum.fill(0.0);
         if spread.in_range(z0, z1) {
-            add_exponentials::<false>(rows, sum, shift, z0, z1, &kernel);
+            add_exponentials_in_range(rows, observed, sum, shift, z0, z1, &kernel);
         } else {
-            add_exponentials::<true>(rows, sum, shift, z0, z1, &kernel);
+            add_exponentials_checked(rows, sum, shift, z0, z1, &kernel);
         }
         // log π_H(a_obs) of each lane; an overflowed sum (or NaN) again, shifted by the maximum.
         for s in sum.iter_mut() {
@@ -284,11 +284,10 @@ fn block(
 
 /// Adds Σ_a exp(l_a − shift) of every lane to `sum`, GROUP actions per pass over the block
 /// (each lane's operands are loaded and its sum stored once per group; the sum still runs in
-/// the actions' order). `CHECKED` = false leaves out the exponential's range tests, for
-/// blocks whose every shifted logit lies in [−708, 709] ([`LogitSpread::in_range`]): the
-/// same bits.
+/// the actions' order), with the exponential's range tests: for a block that may hold a
+/// shifted logit outside [−708, 709], or a non-finite one.
 #[inline(always)]
-fn add_exponentials<const CHECKED: bool>(
+fn add_exponentials_checked(
     rows: &[LogitRow],
     sum: &mut [f64],
     shift: &[f64],
@@ -298,25 +297,93 @@ fn add_exponentials<const CHECKED: bool>(
 ) {
     let mut groups = rows.chunks_exact(GROUP);
     for g in &mut groups {
-        for (((acc, &m), &x0), &x1) in sum.iter_mut().zip(shift).zip(z0).zip(z1) {
-            let e = exp_lanes::<CHECKED, GROUP>(kernel, crate::lanes::from_fn(|i| g[i].logit(x0, x1) - m));
-            *acc = e.iter().fold(*acc, |s, &e| s + e);
-        }
+        add_group(g, sum, shift, z0, z1, |x: [f64; GROUP]| kernel.lanes(x));
     }
     for r in groups.remainder() {
-        for (((acc, &m), &x0), &x1) in sum.iter_mut().zip(shift).zip(z0).zip(z1) {
-            *acc += exp_lanes::<CHECKED, 1>(kernel, [r.logit(x0, x1) - m])[0];
+        add_group(std::slice::from_ref(r), sum, shift, z0, z1, |x: [f64; 1]| {
+            kernel.lanes(x)
+        });
+    }
+}
+
+/// [`add_exponentials_checked`] for a block whose every shifted logit lies in [−708, 709]
+/// ([`LogitSpread::in_range`]): the range tests are left out, and the observed action's term
+/// exp(l_obs − l_obs) is added as 1 in its place in the sum instead of evaluated (the shift is
+/// the very value the observed row's logit gives and every logit is finite, so the argument is
+/// exactly 0, whose exponential is exactly 1): one exponential of the A saved, the same bits.
+#[inline(always)]
+fn add_exponentials_in_range(
+    rows: &[LogitRow],
+    observed: usize,
+    sum: &mut [f64],
+    shift: &[f64],
+    z0: &[f64],
+    z1: &[f64],
+    kernel: &ExpKernel,
+) {
+    let mut groups = rows.chunks_exact(GROUP);
+    for (k, g) in (&mut groups).enumerate() {
+        match observed.checked_sub(k * GROUP) {
+            Some(0) => add_group_with_one::<0>(g, sum, shift, z0, z1, kernel),
+            Some(1) => add_group_with_one::<1>(g, sum, shift, z0, z1, kernel),
+            Some(2) => add_group_with_one::<2>(g, sum, shift, z0, z1, kernel),
+            Some(3) => add_group_with_one::<3>(g, sum, shift, z0, z1, kernel),
+            Some(4) => add_group_with_one::<4>(g, sum, shift, z0, z1, kernel),
+            _ => add_group(g, sum, shift, z0, z1, |x: [f64; GROUP]| kernel.lanes_in_range(x)),
+        }
+    }
+    let first = rows.len() - groups.remainder().len();
+    for (a, r) in groups.remainder().iter().enumerate() {
+        if first + a == observed {
+            for acc in sum.iter_mut() {
+                *acc += 1.0;
+            }
+        } else {
+            add_group(std::slice::from_ref(r), sum, shift, z0, z1, |x: [f64; 1]| {
+                kernel.lanes_in_range(x)
+            });
         }
     }
 }
 
-/// [`ExpKernel::lanes`], or for `CHECKED` = false [`ExpKernel::lanes_in_range`].
+/// Adds Σ exp(l_a − shift) over the N rows `g` to every lane's sum, in the rows' order, with
+/// `exp` the exponential of N lanes.
 #[inline(always)]
-fn exp_lanes<const CHECKED: bool, const N: usize>(kernel: &ExpKernel, x: [f64; N]) -> [f64; N] {
-    if CHECKED {
-        kernel.lanes(x)
-    } else {
-        kernel.lanes_in_range(x)
+fn add_group<const N: usize>(
+    g: &[LogitRow],
+    sum: &mut [f64],
+    shift: &[f64],
+    z0: &[f64],
+    z1: &[f64],
+    exp: impl Fn([f64; N]) -> [f64; N],
+) {
+    for (((acc, &m), &x0), &x1) in sum.iter_mut().zip(shift).zip(z0).zip(z1) {
+        let e = exp(crate::lanes::from_fn(|i| g[i].logit(x0, x1) - m));
+        *acc = e.iter().fold(*acc, |s, &e| s + e);
+    }
+}
+
+/// [`add_group`] of a whole group in range whose row `K` is the observed action: its term is
+/// 1, the other GROUP − 1 are evaluated.
+#[inline(always)]
+fn add_group_with_one<const K: usize>(
+    g: &[LogitRow],
+    sum: &mut [f64],
+    shift: &[f64],
+    z0: &[f64],
+    z1: &[f64],
+    kernel: &ExpKernel,
+) {
+    for (((acc, &m), &x0), &x1) in sum.iter_mut().zip(shift).zip(z0).zip(z1) {
+        let others: [f64; GROUP - 1] = kernel.lanes_in_range(crate::lanes::from_fn(|i| {
+            g[i + usize::from(i >= K)].logit(x0, x1) - m
+        }));
+        let e: [f64; GROUP] = crate::lanes::from_fn(|i| match i.cmp(&K) {
+            std::cmp::Ordering::Less => others[i],
+            std::cmp::Ordering::Equal => 1.0,
+            std::cmp::Ordering::Greater => others[i - 1],
+        });
+        *acc = e.iter().fold(*acc, |s, &e| s + e);
     }
 }
 
@@ -620,6 +687,35 @@ mod tests {
         assert!(!LogitSpread::of(&huge, &huge[1]).in_range(&[1.0], &[0.0]));
         assert!(!LogitSpread::of(&rows, &obs).in_range(&[f64::NAN], &[0.0]));
         assert!(!LogitSpread::of(&rows, &obs).in_range(&[f64::INFINITY], &[0.0]));
+    }
+
+    #[test]
+    fn the_observed_term_added_as_one_gives_the_bits_of_its_exponential() {
+        // Every observed slot of whole groups and of a remainder: the in-range pass, which adds
+        // the observed action's term as 1, against the checked pass, which evaluates it.
+        use rand::SeedableRng;
+        let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+        for n_actions in [1, 3, GROUP, 7, 15] {
+            let rows = random_logit_rows(&mut rng, n_actions);
+            let z = random_z(&mut rng, 37);
+            let (z0, z1): (Vec<f64>, Vec<f64>) = z.iter().map(|z| (z[0], z[1])).unzip();
+            for observed in 0..n_actions {
+                assert!(LogitSpread::of(&rows, &rows[observed]).in_range(&z0, &z1));
+                let shift: Vec<f64> = z.iter().map(|z| rows[observed].logit(z[0], z[1])).collect();
+                let kernel = ExpKernel::FUSED;
+                let mut evaluated = vec![0.25; z.len()];
+                add_exponentials_checked(&rows, &mut evaluated, &shift, &z0, &z1, &kernel);
+                let mut added = vec![0.25; z.len()];
+                add_exponentials_in_range(&rows, observed, &mut added, &shift, &z0, &z1, &kernel);
+                for (j, (a, e)) in added.iter().zip(&evaluated).enumerate() {
+                    assert_eq!(
+                        a.to_bits(),
+                        e.to_bits(),
+                        "A = {n_actions}, observed {observed}, lane {j}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]
