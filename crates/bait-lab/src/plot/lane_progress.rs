@@ -1,6 +1,7 @@
 //! Figure `lane_progress`: total human lane progress per trial (bars, mean ± SE) and mean
 //! progress per episode (one line per controller, ±SE band). A controller or condition with
-//! no trial or participant to total over has no bar but a "no data" mark, never a bar at 0.
+//! no trial or participant to total over has no bar but a "no data" mark, never a bar at 0,
+//! and no line, which its legend entry says ("no data").
 
 use super::axes::{
     figure_title, rotated_name, rotated_names_height, Axis, Decor, Frame, Legend, Swatch, LABEL_SIZE,
@@ -166,7 +167,15 @@ pub(crate) fn draw_series(rows: &[ProgressSeries], unit: &str) -> String {
     let legend = Legend {
         entries: rows
             .iter()
-            .map(|s| (Swatch::Fill(controller_colour(&s.name)), s.name.clone()))
+            .map(|s| {
+                // A series without values draws no line: the legend says so.
+                let label = if s.per_episode.is_empty() {
+                    format!("{} ({NO_DATA})", s.name)
+                } else {
+                    s.name.clone()
+                };
+                (Swatch::Fill(controller_colour(&s.name)), label)
+            })
             .collect(),
     };
     let (lw, _) = legend.column_size();
@@ -256,4 +265,30 @@ pub(crate) fn draw_series(rows: &[ProgressSeries], unit: &str) -> String {
     right.axes(&mut svg, &right_decor);
     legend.draw_column(&mut svg, right.right() + 24.0, top);
     svg.finish(TITLE)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_series_without_values_is_marked_in_the_legend_and_draws_no_line() {
+        let with = ProgressSeries {
+            name: "bait-trust".into(),
+            total: Some(MeanSe { mean: 200.0, se: 5.0 }),
+            per_episode: vec![100.0, 100.0],
+            per_episode_se: vec![2.0, 3.0],
+        };
+        let without = ProgressSeries {
+            name: "bait-infl".into(),
+            total: None,
+            per_episode: Vec::new(),
+            per_episode_se: Vec::new(),
+        };
+        let svg = draw_series(&[with, without], "participant");
+        assert!(svg.contains("bait-infl (no data)"), "{svg}");
+        assert!(!svg.contains("bait-trust (no data)"));
+        // Two per-episode points of the one series with values, none of the other.
+        assert_eq!(svg.matches("<polyline").count(), 1, "{svg}");
+    }
 }

@@ -169,7 +169,7 @@ pub(crate) fn draw(runs: &[ControllerRun], summary: &Summary, opts: &FigureOptio
         width / 2.0,
         84.0,
         &format!(
-            "Mean position per step over all trials and episodes of the group (while at least half of them last); \
+            "Mean position per step over every trial's episodes in the panel's window (while at least half of them last); \
              ● marks the start, small dots every {MARK_EVERY} steps."
         ),
         TextStyle::new(12.0).anchor(Anchor::Middle).colour(Colour::MUTED),
