@@ -37,10 +37,13 @@ fn main() {
     cfg.experiment.steps = 6;
     let world = World::new(&cfg.world);
     let mut robot = Bait::new(BaitMode::Adapt, &cfg, stream(0, 0, 5, Purpose::Controller));
-    robot.planner_mut().register_term(Arc::new(LateralComfort {
-        weight: 2.0,
-        half_length: 0.5 * world.robot.length,
-    }));
+    robot
+        .planner_mut()
+        .register_term(Arc::new(LateralComfort {
+            weight: 2.0,
+            half_length: 0.5 * world.robot.length,
+        }))
+        .expect("a new name without separators");
     let mut session = Session::new(&cfg, robot, stream(0, 0, 5, Purpose::Filter));
 
     let mut state = world.reset();

@@ -78,7 +78,7 @@ use crate::human::FeatureModel;
 pub use crate::plan::CostSummary;
 use crate::rng::StreamRng;
 use crate::sim::Transition;
-use crate::sim::{Control, EpisodeOutcome, JointState, World};
+use crate::sim::{Control, EpisodeOutcome, JointState, VehicleParams, World};
 use std::fmt;
 use std::time::Instant;
 
@@ -205,8 +205,8 @@ pub enum SessionError {
     /// A human control with a NaN or infinite component.
     #[error("the human's control is not finite")]
     NonFiniteControl,
-    /// A robot control given to [`Session::override_control`] with a NaN or infinite
-    /// component.
+    /// A robot control given to [`Session::override_control`] or [`Session::resync`] with a
+    /// NaN or infinite component.
     #[error("the robot's control is not finite")]
     NonFiniteRobotControl,
     /// A grid index outside the human model's grid.
@@ -393,7 +393,7 @@ impl<C: Controller> Session<C> {
         if open.over {
             return Err(SessionError::EpisodeOver(self.episode));
         }
-        if !(control.steer.is_finite() && control.accel.is_finite()) {
+        if !control.is_finite() {
             return Err(SessionError::NonFiniteRobotControl);
         }
         let clipped = self.world.robot.clip(control);
@@ -416,7 +416,7 @@ impl<C: Controller> Session<C> {
         let (human_action, human_source) = match human {
             HumanInput::Grid(index) if index < n_actions => (index, ActionSource::Grid),
             HumanInput::Grid(index) => return Err(SessionError::ActionOutOfRange { index, n_actions }),
-            HumanInput::Continuous(c) if c.steer.is_finite() && c.accel.is_finite() => {
+            HumanInput::Continuous(c) if c.is_finite() => {
                 (self.features.nearest_action(c), ActionSource::Mapped)
             }
             HumanInput::Continuous(_) => return Err(SessionError::NonFiniteControl),
@@ -483,7 +483,7 @@ impl<C: Controller> Session<C> {
 
     /// Re-anchors the open episode at an observed state after the driver lost the loop for a
     /// while (a vehicle's safety stop: stale or invalid inputs, an emergency stop): s^t
-    /// becomes `observed`, the control the robot held becomes `applied` (what the car did
+    /// becomes `observed`, the control the robot held becomes `applied` (clipped to the robot's bounds: what the car did
     /// meanwhile, e.g. the stop command), and a_R^t is re-planned from there. The filter hears
     /// nothing of the gap and the step index does not advance, so every step the filter
     /// learns from is one decision step Δt long. On `Err` nothing has changed.
@@ -495,11 +495,11 @@ impl<C: Controller> Session<C> {
         if !observed.is_finite() {
             return Err(SessionError::NonFiniteState { which: "observed" });
         }
-        if !(applied.steer.is_finite() && applied.accel.is_finite()) {
-            return Err(SessionError::NonFiniteControl);
+        if !applied.is_finite() {
+            return Err(SessionError::NonFiniteRobotControl);
         }
         open.state = observed;
-        open.robot_held = applied;
+        open.robot_held = self.world.robot.clip(applied);
         Ok(self.decide())
     }
 
@@ -540,10 +540,12 @@ impl<C: Controller> Session<C> {
             interacting,
         });
         let plan_ms = t_plan.elapsed().as_secs_f64() * 1e3;
+        let robot = &self.world.robot;
+        let control = applicable(robot, control);
 
         self.robot_future.clear();
-        self.robot_future
-            .extend(self.controller.plan().iter().copied().take(self.horizon));
+        let bounded = self.controller.plan().iter().map(|&c| applicable(robot, c));
+        self.robot_future.extend(bounded.take(self.horizon));
         if self.robot_future.is_empty() {
             self.robot_future.push(control);
         }
@@ -570,5 +572,16 @@ impl<C: Controller> Session<C> {
             (None, costs) => *costs = None,
         }
         slot.decision
+    }
+}
+
+/// A controller's control as the session applies and records it: clipped to the bounds of
+/// `robot` (what the car can do), and the stop (no steering, the hardest braking) in place of
+/// one that is not finite, which no car can apply.
+fn applicable(robot: &VehicleParams, control: Control) -> Control {
+    if control.is_finite() {
+        robot.clip(control)
+    } else {
+        Control::new(0.0, -robot.accel_max)
     }
 }

@@ -213,7 +213,7 @@ fn resync_reanchors_without_a_filter_update_and_override_changes_the_action_hear
     let brake = Control::new(0.0, -0.5);
     assert_eq!(
         s.resync(moved, Control::new(f64::NAN, 0.0)).unwrap_err(),
-        SessionError::NonFiniteControl
+        SessionError::NonFiniteRobotControl
     );
     let d = s.resync(moved, brake).unwrap();
     assert_eq!(s.posterior(), before, "the filter hears nothing of the gap");

@@ -21,7 +21,8 @@ pub mod rollout;
 pub mod surrogate;
 
 pub use cost::{
-    BeliefShape, BeliefSource, BeliefTerm, CostTerm, CvarGate, Objective, Risk, Scores, StepView, TaskTerm,
+    BeliefShape, BeliefSource, BeliefTerm, CostTerm, CvarGate, Objective, RegisterError, Risk, Scores,
+    StepView, TaskTerm,
 };
 pub use mppi::{Mppi, PlanDiagnostics};
 pub use rollout::{Rollouts, WorkerTables};
@@ -254,6 +255,12 @@ impl PlannerConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         let c = Checker::new("planner");
         c.at_least("samples", self.samples, 1)?;
+        c.require(
+            "samples",
+            !self.keep_nominal_sample || self.samples >= 2,
+            "must be at least 2 with keep_nominal_sample = true (the one sample would be the \
+             nominal itself, so the plan would never move)",
+        )?;
         c.at_least("horizon", self.horizon, 1)?;
         c.product_at_most(
             "horizon",
@@ -289,10 +296,13 @@ pub struct Planner {
 impl Planner {
     /// Registers a user's cost term on the objective (see [`CostTerm`]): it is scored on every
     /// rollout step, inside the CVaR gate or not as the term says, and appears by name in the
-    /// plan's breakdown.
-    pub fn register_term(&mut self, term: std::sync::Arc<dyn CostTerm>) {
-        self.objective.register(term);
+    /// plan's breakdown. A value that is not finite (NaN, ±∞) counts as +∞: the rollout is
+    /// unusable (gated, if the term is in the gate). The name must be new and fit the
+    /// breakdown's format ([`Objective::register`]).
+    pub fn register_term(&mut self, term: std::sync::Arc<dyn CostTerm>) -> Result<(), RegisterError> {
+        self.objective.register(term)?;
         self.mppi.fit_objective(&self.objective);
+        Ok(())
     }
 
     /// A planner for the configured scene with the given human predictor and belief terms.
@@ -346,6 +356,11 @@ impl Planner {
     /// let a = planner.plan(&state, Control::default(), &posterior, &mut rng);
     /// assert!(a.steer.abs() <= cfg.world.robot.steer_max && a.accel.abs() <= cfg.world.robot.accel_max);
     /// ```
+    ///
+    /// A state, previous action or posterior that is not finite is not planned from: the call
+    /// returns the stop (no steering, the robot's hardest braking), keeps the warm start, draws
+    /// nothing from `rng`, and its diagnostics say so ([`Mppi::mark_not_planned`]: every rollout
+    /// gated, the fallback flagged, task risk +∞).
     pub fn plan<R: Rng + ?Sized>(
         &mut self,
         state: &JointState,
@@ -353,6 +368,14 @@ impl Planner {
         posterior: &Posterior,
         rng: &mut R,
     ) -> Control {
+        let posterior_finite = [posterior.phi, posterior.b_y, posterior.phi_var]
+            .iter()
+            .chain(&posterior.z)
+            .all(|x| x.is_finite());
+        if !state.is_finite() || !robot_prev.is_finite() || !posterior_finite {
+            self.mppi.mark_not_planned();
+            return Control::new(0.0, -self.surrogate.world().robot.accel_max);
+        }
         let start = self.surrogate.start(state, robot_prev, posterior);
         self.mppi.optimize(&start, &self.surrogate, &self.objective, rng)
     }
@@ -370,7 +393,8 @@ pub struct CostSummary {
     pub gated: bool,
     /// Fraction of the K sampled rollouts excluded by the CVaR gate.
     pub gated_fraction: f64,
-    /// Every rollout was gated and the least-violating one was taken.
+    /// Every rollout was gated, or none had a finite objective, and the least-violating one
+    /// was taken (or the call did not plan: [`Planner::plan`]).
     pub fallback: bool,
 }
 

@@ -43,7 +43,8 @@ pub struct PlanDiagnostics {
     scores: Scores,
     /// Fraction of the K sampled rollouts excluded by the CVaR gate.
     pub gated_fraction: f64,
-    /// Every rollout was gated and the least-violating one was taken.
+    /// Every rollout was gated, or none had a finite objective, and the least-violating one
+    /// was taken (or the call did not plan: [`Mppi::mark_not_planned`]).
     pub fallback: bool,
     /// Index of the rollout taken by the fallback (when it fired).
     pub fallback_index: Option<usize>,
@@ -155,7 +156,9 @@ pub struct Mppi {
 }
 
 /// MPPI weights w_k = exp(−(J_k − min J)/λ) / Σ, into `out`; non-finite J_k get weight 0.
-/// Returns min J (+∞ if no J is finite, in which case all weights are 0).
+/// Returns min J (+∞ if no J is finite, in which case all weights are 0). A temperature λ
+/// that is not positive (0, negative or NaN: a configuration changed after validation) is
+/// read as its limit λ → 0⁺: the minimisers share the weight equally.
 pub fn mppi_weights(total: &[f64], temperature: f64, out: &mut [f64]) -> f64 {
     let min = total
         .iter()
@@ -168,10 +171,12 @@ pub fn mppi_weights(total: &[f64], temperature: f64, out: &mut [f64]) -> f64 {
     }
     let mut sum = 0.0;
     for (w, &j) in out.iter_mut().zip(total) {
-        *w = if j.is_finite() {
+        *w = if !j.is_finite() {
+            0.0
+        } else if temperature > 0.0 {
             (-(j - min) / temperature).exp()
         } else {
-            0.0
+            f64::from(u8::from(j == min))
         };
         sum += *w;
     }
@@ -183,8 +188,10 @@ pub fn mppi_weights(total: &[f64], temperature: f64, out: &mut [f64]) -> f64 {
 impl Mppi {
     /// An optimiser for `objective` over the scene of `surrogate`, with the nominal at rest
     /// (zero steering and acceleration).
+    /// At least one sample and one horizon step (the configuration's validation refuses 0;
+    /// a configuration changed after it gets 1).
     pub fn new(cfg: &PlannerConfig, surrogate: &Surrogate, objective: &Objective) -> Self {
-        let (k, h) = (cfg.samples, cfg.horizon);
+        let (k, h) = (cfg.samples.max(1), cfg.horizon.max(1));
         Self {
             noise_steer: cfg.noise_steer,
             noise_accel: cfg.noise_accel,
@@ -210,6 +217,32 @@ impl Mppi {
         let (k, h) = (self.rollouts.samples(), self.rollouts.horizon());
         self.scores = objective.scores(k, h);
         self.diag = PlanDiagnostics::new(objective, h);
+    }
+
+    /// [`Mppi::fit_objective`] if `objective`'s terms are no longer those the buffers were
+    /// made for (a term registered, or the objective's term lists changed by hand, since).
+    /// Allocates only then.
+    fn fit_if_changed(&mut self, objective: &Objective) {
+        let names = self.diag.names.iter().copied();
+        if !objective.fits(&self.scores) || !objective.term_names_iter().eq(names) {
+            self.fit_objective(objective);
+        }
+    }
+
+    /// Marks the diagnostics of a call that did not plan ([`Planner::plan`] on a non-finite
+    /// input): every rollout counted as gated, the fallback flagged, no cost (0 per term) and an
+    /// infinite task risk.
+    ///
+    /// [`Planner::plan`]: super::Planner::plan
+    pub fn mark_not_planned(&mut self) {
+        let d = &mut self.diag;
+        d.scores.clear_as_gated();
+        d.gated_fraction = 1.0;
+        d.fallback = true;
+        d.fallback_index = None;
+        d.replaced_by = None;
+        d.min_cost = f64::INFINITY;
+        d.ess = 0.0;
     }
 
     /// Forgets the warm start: the nominal returns to rest and the next call does not shift.
@@ -293,7 +326,8 @@ impl Mppi {
     }
 
     /// Step 4: MPPI weights and the new nominal (weighted mean, or, if every rollout is
-    /// gated, the least-violating one: smallest mean task cost μ, ties broken by μ + η_r σ).
+    /// gated or none has a finite objective, the least-violating one: smallest mean task cost
+    /// μ, ties broken by μ + η_r σ).
     /// Returns the first action.
     pub fn update(&mut self) -> Control {
         let k_n = self.rollouts.samples();
@@ -301,7 +335,9 @@ impl Mppi {
         let gated = self.scores.risk.iter().filter(|r| r.gated).count();
         self.diag.gated_fraction = gated as f64 / k_n as f64;
         self.diag.min_cost = mppi_weights(&self.scores.total, self.temperature, &mut self.weights);
-        if gated == k_n {
+        // Every rollout gated, or none with a finite objective (a registered term's NaN or ±∞
+        // makes its rollout's J_k +∞): the least-violating rollout.
+        if gated == k_n || !self.diag.min_cost.is_finite() {
             let best = self
                 .scores
                 .risk
@@ -377,6 +413,7 @@ impl Mppi {
         objective: &Objective,
         rng: &mut R,
     ) -> Control {
+        self.fit_if_changed(objective);
         if self.warm {
             self.shift();
         }

@@ -270,6 +270,11 @@ impl Surrogate {
         table_has_human: bool,
     ) -> Control {
         let actions = self.features.actions();
+        if actions.is_empty() {
+            // No grid to choose from (a configuration emptied after validation): the human
+            // is predicted to coast.
+            return Control::default();
+        }
         if table_has_human {
             self.features.lane_table_safety_after(robot_next, table);
         } else {
@@ -311,7 +316,17 @@ impl Surrogate {
             w.robot
                 .advance_prepared_lanes(&crate::lanes::map(s, |s| s.state.robot), &seen, w.dt, w.substeps);
         let n = n.clamp(1, L);
-        debug_assert!(!shared_human || s[..n].iter().all(|x| x.state.human == s[0].state.human));
+        // Shared: the rollouts' human cars are one state (equal, or NaN alike, which no
+        // equality can show: a NaN state is rolled out as garbage, never compared).
+        debug_assert!(
+            !shared_human
+                || s[..n].iter().all(|x| {
+                    let (a, b) = (&x.state.human, &s[0].state.human);
+                    #[allow(clippy::eq_op)]
+                    let nan = a != a;
+                    a == b || nan
+                })
+        );
         let mut human = [Control::default(); L];
         for i in 0..n {
             human[i] = self.human_action_after(&s[i], &robots[i], table, shared_human && i > 0);

@@ -34,6 +34,11 @@ impl Control {
     pub const fn new(steer: f64, accel: f64) -> Self {
         Self { steer, accel }
     }
+
+    /// Both components are finite.
+    pub fn is_finite(&self) -> bool {
+        self.steer.is_finite() && self.accel.is_finite()
+    }
 }
 
 /// Physical parameters of one car.

@@ -42,9 +42,16 @@ impl CvarGate {
         let mean = task.iter().sum::<f64>() / n;
         let var = task.iter().map(|c| (c - mean).powi(2)).sum::<f64>() / n;
         let std = var.sqrt();
-        let mut value = mean + self.eta_r * std;
+        let value = mean + self.eta_r * std;
         if !value.is_finite() {
-            value = f64::INFINITY;
+            // A non-finite step cost (+∞ from a registered term, NaN from a broken state) gates
+            // the rollout; its reading is +∞ throughout, never NaN.
+            return Risk {
+                mean: f64::INFINITY,
+                std: f64::INFINITY,
+                value: f64::INFINITY,
+                gated: true,
+            };
         }
         Risk {
             mean,
@@ -87,5 +94,11 @@ mod tests {
         let r = g.risk(&[2.5; 5]);
         assert!(!r.gated, "exactly τ is not above τ");
         assert!(g.risk(&[f64::NAN; 5]).gated);
+        let r = g.risk(&[0.0, f64::INFINITY, 1.0, 0.0, 0.0]);
+        assert_eq!(
+            (r.mean, r.std, r.value, r.gated),
+            (f64::INFINITY, f64::INFINITY, f64::INFINITY, true)
+        );
+        assert!(!g.risk(&[f64::NAN; 5]).std.is_nan());
     }
 }

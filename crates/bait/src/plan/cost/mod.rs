@@ -116,6 +116,17 @@ pub trait CostTerm: Send + Sync + std::fmt::Debug {
     }
 }
 
+/// Why [`Objective::register`] refused a cost term.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RegisterError {
+    /// Another term of the objective has the name.
+    #[error("cost term name {0:?} is already used by a term of the objective")]
+    Duplicate(&'static str),
+    /// The name is empty or holds a character of the breakdown's format.
+    #[error("cost term name {0:?} is empty or holds ';', '=', ',', a quote or whitespace (the `costs` column's format)")]
+    BadName(&'static str),
+}
+
 /// The planner's objective: task sub-terms wrapped by the CVaR gate, the terms a user
 /// registered (inside the gate or soft, as each says), plus belief terms.
 ///
@@ -136,8 +147,10 @@ pub trait CostTerm: Send + Sync + std::fmt::Debug {
 /// let cfg = Config::default();
 /// let world = World::new(&cfg.world);
 /// let mut objective = Objective::new(&cfg.planner, &world, BeliefTerm::arbitrated(&cfg.planner, 0.0));
-/// objective.register(std::sync::Arc::new(Speeding));
+/// objective.register(std::sync::Arc::new(Speeding)).unwrap();
 /// assert!(objective.term_names().contains(&"user.speeding"));
+/// // A name is registered once.
+/// assert!(objective.register(std::sync::Arc::new(Speeding)).is_err());
 /// ```
 #[derive(Debug, Clone)]
 pub struct Objective {
@@ -188,11 +201,20 @@ impl Objective {
         }
     }
 
-    /// Adds a user's term after the built-in task terms. Buffers sized for the objective
-    /// (see [`Objective::scores`]) must be made again; [`crate::plan::Planner::register_term`]
-    /// does so.
-    pub fn register(&mut self, term: Arc<dyn CostTerm>) {
+    /// Adds a user's term after the built-in task terms. Its name must be new to the
+    /// objective and fit the breakdown's `name=value;…` format (not empty; no `;`, `=`, `,`,
+    /// quote or whitespace). Buffers sized for the objective (see [`Objective::scores`]) no
+    /// longer fit: the planner's MPPI makes its own again before its next plan.
+    pub fn register(&mut self, term: Arc<dyn CostTerm>) -> Result<(), RegisterError> {
+        let name = term.name();
+        if name.is_empty() || name.chars().any(|c| c.is_whitespace() || ";=,\"'".contains(c)) {
+            return Err(RegisterError::BadName(name));
+        }
+        if self.term_names_iter().any(|n| n == name) {
+            return Err(RegisterError::Duplicate(name));
+        }
         self.custom.push(term);
+        Ok(())
     }
 
     /// Every term before the belief terms (task, then registered), in breakdown order.
@@ -210,10 +232,20 @@ impl Objective {
 
     /// The term names in breakdown order.
     pub fn term_names(&self) -> Vec<&'static str> {
+        self.term_names_iter().collect()
+    }
+
+    /// [`Objective::term_names`] without collecting them.
+    pub(crate) fn term_names_iter(&self) -> impl Iterator<Item = &'static str> + '_ {
         self.leading_terms()
             .map(CostTerm::name)
             .chain(self.belief.iter().map(CostTerm::name))
-            .collect()
+    }
+
+    /// Whether `scores` has one slot per term of this objective (task and registered terms,
+    /// then belief terms).
+    pub(crate) fn fits(&self, scores: &Scores) -> bool {
+        scores.n_task == self.task.len() + self.custom.len() && scores.n_belief == self.belief.len()
     }
 
     /// Sets the arbitration β of eq. BAIT-adapt: influence terms get weight β, trust terms
@@ -355,10 +387,12 @@ impl Objective {
                 add(j, term.in_gate(), &term.cost_lanes(&views, Some(&footprints)));
             }
             for (j, term) in self.custom.iter().enumerate() {
+                // A registered term's NaN or ±∞ makes the rollout unusable: it counts as +∞
+                // (gated when the term is in the gate, J_k = +∞ either way), never NaN.
                 add(
                     self.task.len() + j,
                     term.in_gate(),
-                    &crate::lanes::map(&views, |v| term.cost(&v)),
+                    &crate::lanes::map(&views, |v| finite_or_infinite(term.cost(&v))),
                 );
             }
             for (i, view) in views.iter().enumerate().take(n) {
@@ -386,6 +420,16 @@ impl Objective {
             out.risk[i] = risk;
             out.total[i] = if total.is_finite() { total } else { f64::INFINITY };
         }
+    }
+}
+
+/// `v` if finite, else +∞ (a registered term's NaN or −∞ included).
+#[inline(always)]
+fn finite_or_infinite(v: f64) -> f64 {
+    if v.is_finite() {
+        v
+    } else {
+        f64::INFINITY
     }
 }
 
@@ -491,7 +535,7 @@ mod tests {
             weight: 1.0,
         });
         let mut objective = Objective::new(&cfg.planner, sur.world(), belief);
-        objective.register(Arc::new(Steering));
+        objective.register(Arc::new(Steering)).unwrap();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         let mut state = sur.world().reset();
         // Close enough that some rollouts collide, overlap the pursuer or leave the road.

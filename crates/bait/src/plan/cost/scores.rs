@@ -61,6 +61,26 @@ impl Scores {
         }
     }
 
+    /// Every value 0 and every rollout gated with an infinite risk: the scores of a call that
+    /// did not plan.
+    pub(crate) fn clear_as_gated(&mut self) {
+        for v in [
+            &mut self.terms,
+            &mut self.task,
+            &mut self.task_soft,
+            &mut self.belief,
+        ] {
+            v.fill(0.0);
+        }
+        self.risk.fill(Risk {
+            mean: 0.0,
+            std: 0.0,
+            value: f64::INFINITY,
+            gated: true,
+        });
+        self.total.fill(f64::INFINITY);
+    }
+
     /// Number of terms.
     pub fn n_terms(&self) -> usize {
         self.n_task + self.n_belief

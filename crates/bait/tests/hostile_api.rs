@@ -1,0 +1,327 @@
+//! The library's public API on values a user can pass by hand: a configuration changed after
+//! validation, a non-finite state, a cost term that returns NaN or ±∞, a term list changed
+//! through the objective's public fields, a controller whose control is out of bounds or not
+//! finite. None of them panics, and no NaN reaches the weights, the controls or the records.
+
+use bait::control::{Bait, BaitMode, Controller, ControllerKind, Observation};
+use bait::filter::Posterior;
+use bait::plan::{CostSummary, CostTerm, PlanDiagnostics, Planner, RegisterError, StepView};
+use bait::rng::{stream, Purpose};
+use bait::session::{HumanInput, Session, SessionError};
+use bait::sim::{Control, World};
+use bait::Config;
+use std::sync::Arc;
+
+fn cfg() -> Config {
+    let mut cfg = Config::default();
+    cfg.experiment.steps = 4;
+    cfg
+}
+
+/// The `costs` column a step of these diagnostics writes.
+fn costs_column(diag: &PlanDiagnostics) -> String {
+    let mut c = CostSummary::default();
+    c.fill_from(diag);
+    c.to_string()
+}
+
+/// Drives one short episode of `controller` with a human that holds its lane; every control
+/// the session applies is returned.
+fn episode(cfg: &Config, controller: impl Controller + 'static) -> Result<Vec<Control>, SessionError> {
+    let world = World::new(&cfg.world);
+    let mut s = Session::new(cfg, controller, stream(0, 0, 5, Purpose::Filter));
+    let mut state = world.reset();
+    let mut controls = vec![s.begin_episode(state)?.control];
+    while !s.episode_over() {
+        let human = Control::new(0.0, 0.06);
+        let robot = *controls.last().unwrap();
+        state = world.propagate(&state, robot, human);
+        let report = s.step(state, HumanInput::Continuous(human))?;
+        if let Some(costs) = report.costs {
+            assert!(!costs.to_string().contains("NaN"), "{costs}");
+        }
+        if let Some(next) = report.next {
+            controls.push(next.control);
+        }
+    }
+    Ok(controls)
+}
+
+fn within_bounds(cfg: &Config, c: &Control) -> bool {
+    let r = &cfg.world.robot;
+    c.steer.abs() <= r.steer_max && c.accel.abs() <= r.accel_max
+}
+
+#[test]
+fn sizes_zeroed_after_validation_still_plan_for_every_planner() {
+    for (field, zero) in [
+        (
+            "samples",
+            (|c: &mut Config| c.planner.samples = 0) as fn(&mut Config),
+        ),
+        ("horizon", |c: &mut Config| c.planner.horizon = 0),
+    ] {
+        for kind in [ControllerKind::BaitAdapt, ControllerKind::Stackelberg] {
+            let mut cfg = cfg();
+            zero(&mut cfg);
+            let c = kind.build(&cfg, stream(0, 0, kind.stream_id(), Purpose::Controller));
+            let controls = episode(&cfg, c).unwrap();
+            assert!(
+                controls.iter().all(|c| within_bounds(&cfg, c)),
+                "{field}, {kind:?}: {controls:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_temperature_that_is_not_positive_weighs_the_best_samples() {
+    for t in [0.0, -1.0, f64::NAN] {
+        let mut w = [0.0; 4];
+        let min = bait::plan::mppi::mppi_weights(&[2.0, 1.0, f64::INFINITY, 1.0], t, &mut w);
+        assert_eq!(min, 1.0);
+        assert_eq!(w, [0.0, 0.5, 0.0, 0.5], "temperature {t}");
+    }
+    let mut cfg = cfg();
+    cfg.planner.temperature = 0.0;
+    let c = ControllerKind::BaitTrust.build(&cfg, stream(0, 0, 1, Purpose::Controller));
+    assert!(episode(&cfg, c).is_ok());
+}
+
+#[test]
+fn an_empty_action_grid_does_not_break_the_stackelberg_follower() {
+    let mut cfg = cfg();
+    cfg.human.accel_grid.clear();
+    let kind = ControllerKind::Stackelberg;
+    let mut c = kind.build(&cfg, stream(0, 0, kind.stream_id(), Purpose::Controller));
+    let state = World::new(&cfg.world).reset();
+    let posterior = Posterior {
+        phi: 0.5,
+        z: [0.6, 0.75, 1.0, 1.0, 0.1],
+        b_y: 0.5,
+        phi_var: 0.01,
+    };
+    let a = c.act(&Observation {
+        episode: 0,
+        step: 0,
+        state: &state,
+        robot_prev: Control::default(),
+        posterior: &posterior,
+        interacting: true,
+    });
+    assert!(within_bounds(&cfg, &a), "{a:?}");
+}
+
+#[test]
+fn a_state_that_is_not_finite_gets_the_stop_and_says_so() {
+    let cfg = cfg();
+    let mut planner = Bait::new(BaitMode::Adapt, &cfg, stream(0, 0, 5, Purpose::Controller));
+    let posterior = Posterior {
+        phi: 0.5,
+        z: [0.6, 0.75, 1.0, 1.0, 0.1],
+        b_y: 0.5,
+        phi_var: 0.01,
+    };
+    let good = World::new(&cfg.world).reset();
+    let stop = Control::new(0.0, -cfg.world.robot.accel_max);
+    let mut rng = stream(0, 0, 5, Purpose::Controller);
+    let p: &mut Planner = planner.planner_mut();
+    for broken in [f64::NAN, f64::INFINITY] {
+        let mut state = good;
+        state.human.v = broken;
+        assert_eq!(p.plan(&state, Control::default(), &posterior, &mut rng), stop);
+        let d = p.mppi.diagnostics();
+        assert!(d.fallback && d.gated_fraction == 1.0, "{d:?}");
+        let column = costs_column(d);
+        assert!(
+            !column.contains("NaN") && column.contains("task_risk=inf"),
+            "{column}"
+        );
+        assert_eq!(
+            p.plan(&good, Control::new(f64::NAN, 0.0), &posterior, &mut rng),
+            stop
+        );
+        let mut bad = posterior;
+        bad.z[1] = broken;
+        assert_eq!(p.plan(&good, Control::default(), &bad, &mut rng), stop);
+    }
+    // A finite input plans again.
+    let a = p.plan(&good, Control::default(), &posterior, &mut rng);
+    assert!(!p.mppi.diagnostics().fallback && within_bounds(&cfg, &a));
+}
+
+/// A cost term of constant value.
+#[derive(Debug)]
+struct Constant {
+    name: &'static str,
+    value: f64,
+    in_gate: bool,
+}
+
+impl CostTerm for Constant {
+    fn name(&self) -> &'static str {
+        self.name
+    }
+    fn cost(&self, _: &StepView<'_>) -> f64 {
+        self.value
+    }
+    fn in_gate(&self) -> bool {
+        self.in_gate
+    }
+}
+
+#[test]
+fn a_term_that_is_not_finite_makes_its_rollouts_unusable_never_nan() {
+    for value in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        for in_gate in [false, true] {
+            let cfg = cfg();
+            let mut robot = Bait::new(BaitMode::Trust, &cfg, stream(0, 0, 1, Purpose::Controller));
+            let term = Constant {
+                name: "user.broken",
+                value,
+                in_gate,
+            };
+            robot.planner_mut().register_term(Arc::new(term)).unwrap();
+            let state = World::new(&cfg.world).reset();
+            let posterior = Posterior {
+                phi: 0.5,
+                z: [0.6, 0.75, 1.0, 1.0, 0.1],
+                b_y: 0.5,
+                phi_var: 0.01,
+            };
+            let a = robot.act(&Observation {
+                episode: 0,
+                step: 0,
+                state: &state,
+                robot_prev: Control::default(),
+                posterior: &posterior,
+                interacting: true,
+            });
+            assert!(within_bounds(&cfg, &a), "{a:?}");
+            let d = robot.planner().mppi.diagnostics();
+            // No rollout has a finite objective: the least-violating one, flagged.
+            assert!(d.fallback, "{value}, gate {in_gate}: {d:?}");
+            let w = robot.planner().mppi.weights();
+            assert!(w.iter().all(|w| w.is_finite()) && (w.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+            let column = costs_column(d);
+            assert!(
+                !column.contains("NaN") && column.contains("user.broken=inf"),
+                "{column}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_term_list_changed_by_hand_is_refitted_before_the_next_plan() {
+    let cfg = cfg();
+    let mut robot = Bait::new(BaitMode::Adapt, &cfg, stream(0, 0, 5, Purpose::Controller));
+    // Through the objective's own register (not the planner's), and then its public list.
+    let term = Constant {
+        name: "user.flat",
+        value: 0.5,
+        in_gate: false,
+    };
+    robot.planner_mut().objective.register(Arc::new(term)).unwrap();
+    let controls = episode(&cfg, robot).unwrap();
+    assert!(controls.iter().all(|c| within_bounds(&cfg, c)));
+
+    let mut robot = Bait::new(BaitMode::Adapt, &cfg, stream(0, 0, 5, Purpose::Controller));
+    robot.planner_mut().objective.belief.clear();
+    robot.planner_mut().objective.task.pop();
+    let state = World::new(&cfg.world).reset();
+    let posterior = Posterior {
+        phi: 0.5,
+        z: [0.6, 0.75, 1.0, 1.0, 0.1],
+        b_y: 0.5,
+        phi_var: 0.01,
+    };
+    robot.act(&Observation {
+        episode: 0,
+        step: 0,
+        state: &state,
+        robot_prev: Control::default(),
+        posterior: &posterior,
+        interacting: true,
+    });
+    let names = robot.planner().mppi.diagnostics().term_names().to_vec();
+    assert_eq!(names, robot.planner().objective.term_names());
+}
+
+#[test]
+fn term_names_are_new_and_fit_the_costs_column() {
+    let cfg = cfg();
+    let mut robot = Bait::new(BaitMode::Adapt, &cfg, stream(0, 0, 5, Purpose::Controller));
+    let named = |name| {
+        Arc::new(Constant {
+            name,
+            value: 0.0,
+            in_gate: false,
+        })
+    };
+    let p = robot.planner_mut();
+    assert_eq!(
+        p.register_term(named("task.lane")),
+        Err(RegisterError::Duplicate("task.lane"))
+    );
+    assert_eq!(p.register_term(named("user.a")), Ok(()));
+    assert_eq!(
+        p.register_term(named("user.a")),
+        Err(RegisterError::Duplicate("user.a"))
+    );
+    for bad in ["", "a;b", "a=b", "a,b", "a b", "a\nb", "a\"b"] {
+        assert_eq!(
+            p.register_term(named(bad)),
+            Err(RegisterError::BadName(bad)),
+            "{bad:?}"
+        );
+    }
+    assert_eq!(p.objective.custom.len(), 1);
+}
+
+/// A controller that asks for what no car can do.
+struct Wild(Control);
+
+impl Controller for Wild {
+    fn act(&mut self, _: &Observation<'_>) -> Control {
+        self.0
+    }
+}
+
+#[test]
+fn the_session_applies_and_records_only_controls_the_car_can_apply() {
+    let cfg = cfg();
+    let r = &cfg.world.robot;
+    let controls = episode(&cfg, Wild(Control::new(3.0, -1e12))).unwrap();
+    assert!(
+        controls
+            .iter()
+            .all(|c| *c == Control::new(r.steer_max, -r.accel_max)),
+        "{controls:?}"
+    );
+    let stop = Control::new(0.0, -r.accel_max);
+    for wild in [Control::new(f64::INFINITY, 0.0), Control::new(0.0, f64::NAN)] {
+        let controls = episode(&cfg, Wild(wild)).unwrap();
+        assert!(controls.iter().all(|c| *c == stop), "{controls:?}");
+    }
+}
+
+#[test]
+fn resync_holds_the_applied_control_within_the_robots_bounds() {
+    let cfg = cfg();
+    let world = World::new(&cfg.world);
+    let c = ControllerKind::KeepLane.build(&cfg, stream(0, 0, 0, Purpose::Controller));
+    let mut s = Session::new(&cfg, c, stream(0, 0, 0, Purpose::Filter));
+    s.begin_episode(world.reset()).unwrap();
+    s.resync(world.reset(), Control::new(9.0, 9.0)).unwrap();
+    assert_eq!(s.robot_held(), world.robot.clip(Control::new(9.0, 9.0)));
+}
+
+#[test]
+fn one_sample_that_is_the_nominal_is_refused_by_the_configuration() {
+    let mut cfg = Config::default();
+    cfg.planner.samples = 1;
+    assert_eq!(cfg.validate().unwrap_err().field, "planner.samples");
+    cfg.planner.keep_nominal_sample = false;
+    cfg.validate().unwrap();
+}
