@@ -196,8 +196,12 @@ pub enum SessionError {
     /// `step` after the episode's last step.
     #[error("episode {0} is over (step limit or collision): call end_episode")]
     EpisodeOver(usize),
-    /// A state with a NaN or infinite component.
-    #[error("the {which} state is not finite")]
+    /// A state with a NaN or infinite component, or one out of range
+    /// ([`JointState::is_in_range`]).
+    #[error(
+        "the {which} state is not finite or out of range (a position beyond 1e9 m, a heading \
+         beyond 1e6 rad or a speed beyond 1e6 m/s)"
+    )]
     NonFiniteState {
         /// Which state.
         which: &'static str,
@@ -364,7 +368,7 @@ impl<C: Controller> Session<C> {
         if self.open.is_some() {
             return Err(SessionError::EpisodeOpen(self.episode));
         }
-        if !initial.is_finite() {
+        if !initial.is_in_range() {
             return Err(SessionError::NonFiniteState { which: "initial" });
         }
         self.filter.begin_episode();
@@ -409,7 +413,7 @@ impl<C: Controller> Session<C> {
         if open.over {
             return Err(SessionError::EpisodeOver(self.episode));
         }
-        if !observed.is_finite() {
+        if !observed.is_in_range() {
             return Err(SessionError::NonFiniteState { which: "observed" });
         }
         let n_actions = self.features.n_actions();
@@ -492,7 +496,7 @@ impl<C: Controller> Session<C> {
         if open.over {
             return Err(SessionError::EpisodeOver(self.episode));
         }
-        if !observed.is_finite() {
+        if !observed.is_in_range() {
             return Err(SessionError::NonFiniteState { which: "observed" });
         }
         if !applied.is_finite() {

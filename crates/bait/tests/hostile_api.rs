@@ -325,3 +325,33 @@ fn one_sample_that_is_the_nominal_is_refused_by_the_configuration() {
     cfg.planner.keep_nominal_sample = false;
     cfg.validate().unwrap();
 }
+
+#[test]
+fn huge_finite_states_and_controls_are_refused_or_clipped_never_summed_to_nan() {
+    let cfg = cfg();
+    let world = World::new(&cfg.world);
+    let c = ControllerKind::KeepLane.build(&cfg, stream(0, 0, 0, Purpose::Controller));
+    let mut s = Session::new(&cfg, c, stream(0, 0, 0, Purpose::Filter));
+    s.begin_episode(world.reset()).unwrap();
+    let mut far = world.reset();
+    far.human.x = 1.7e308;
+    assert!(matches!(
+        s.step(far, HumanInput::Grid(7)),
+        Err(SessionError::NonFiniteState { which: "observed" })
+    ));
+    far.human.x = 0.0;
+    far.robot.v = -2e6;
+    assert!(s.step(far, HumanInput::Grid(7)).is_err());
+    let mut start = world.reset();
+    start.human.theta = 1e7;
+    let c = ControllerKind::KeepLane.build(&cfg, stream(0, 0, 0, Purpose::Controller));
+    let mut fresh = Session::new(&cfg, c, stream(0, 0, 0, Purpose::Filter));
+    assert!(fresh.begin_episode(start).is_err());
+    // A continuous human control far beyond the car's bounds maps to the grid action its
+    // clipped value is nearest to, whatever its sign (not to action 0 by overflow).
+    let features = bait::human::FeatureModel::new(&world, &cfg.human);
+    let hard_left_full = features.nearest_action(Control::new(1e308, 1e308));
+    let hard_right_brake = features.nearest_action(Control::new(-1e308, -1e308));
+    assert_eq!(features.actions()[hard_left_full], Control::new(0.1, 0.5));
+    assert_eq!(features.actions()[hard_right_brake], Control::new(-0.1, -0.5));
+}

@@ -204,9 +204,11 @@ impl FeatureModel {
     }
 
     /// The grid action nearest to a continuous control (for a live or replayed driver),
-    /// distances normalised by the control bounds.
+    /// distances normalised by the control bounds. The control is first clipped to the human
+    /// car's bounds (what the car applies), so that a huge one cannot overflow the distances.
     pub fn nearest_action(&self, c: Control) -> usize {
         let p = &self.world.human;
+        let c = p.clip(c);
         let d = |a: &Control| {
             ((a.steer - c.steer) / p.steer_max).powi(2) + ((a.accel - c.accel) / p.accel_max).powi(2)
         };

@@ -37,6 +37,25 @@ impl JointState {
             .iter()
             .all(|s| s.x.is_finite() && s.y.is_finite() && s.theta.is_finite() && s.v.is_finite())
     }
+
+    /// Whether all coordinates are finite and within [`JointState::MAX_POSITION`],
+    /// [`JointState::MAX_HEADING`] and [`JointState::MAX_SPEED`] in magnitude: the states the
+    /// outcomes can difference and sum without overflowing.
+    pub fn is_in_range(&self) -> bool {
+        [self.robot, self.human].iter().all(|s| {
+            s.x.abs() <= Self::MAX_POSITION
+                && s.y.abs() <= Self::MAX_POSITION
+                && s.theta.abs() <= Self::MAX_HEADING
+                && s.v.abs() <= Self::MAX_SPEED
+        })
+    }
+
+    /// The largest position coordinate a session accepts (m).
+    pub const MAX_POSITION: f64 = 1e9;
+    /// The largest heading a session accepts (rad).
+    pub const MAX_HEADING: f64 = 1e6;
+    /// The largest speed a session accepts (m/s).
+    pub const MAX_SPEED: f64 = 1e6;
 }
 
 /// The straight two-lane road and the scene geometry that the features and outcomes use.
