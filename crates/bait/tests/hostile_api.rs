@@ -355,3 +355,47 @@ fn huge_finite_states_and_controls_are_refused_or_clipped_never_summed_to_nan() 
     assert_eq!(features.actions()[hard_left_full], Control::new(0.1, 0.5));
     assert_eq!(features.actions()[hard_right_brake], Control::new(-0.1, -0.5));
 }
+
+/// A cost term that counts its calls.
+#[derive(Debug, Default)]
+struct Counting(std::sync::atomic::AtomicUsize);
+
+impl CostTerm for Counting {
+    fn name(&self) -> &'static str {
+        "user.counting"
+    }
+    fn cost(&self, _: &StepView<'_>) -> f64 {
+        self.0.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        0.0
+    }
+}
+
+#[test]
+fn a_registered_term_is_called_once_per_rollout_step_and_no_more() {
+    let mut cfg = cfg();
+    // Not a multiple of the 8 rollouts scored side by side.
+    cfg.planner.samples = 13;
+    let mut robot = Bait::new(BaitMode::Adapt, &cfg, stream(0, 0, 5, Purpose::Controller));
+    let term = Arc::new(Counting::default());
+    robot.planner_mut().register_term(term.clone()).unwrap();
+    let state = World::new(&cfg.world).reset();
+    let posterior = Posterior {
+        phi: 0.5,
+        z: [0.6, 0.75, 1.0, 1.0, 0.1],
+        b_y: 0.5,
+        phi_var: 0.01,
+    };
+    robot.act(&Observation {
+        episode: 0,
+        step: 0,
+        state: &state,
+        robot_prev: Control::default(),
+        posterior: &posterior,
+        interacting: true,
+    });
+    let h = cfg.planner.horizon;
+    let calls = term.0.load(std::sync::atomic::Ordering::Relaxed);
+    // The K samples, then the chosen plan's one rollout (twice if it was repaired).
+    let repaired = usize::from(robot.planner().mppi.diagnostics().replaced_by.is_some());
+    assert_eq!(calls, (13 + 1 + repaired) * h);
+}

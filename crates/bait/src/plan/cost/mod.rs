@@ -387,13 +387,15 @@ impl Objective {
                 add(j, term.in_gate(), &term.cost_lanes(&views, Some(&footprints)));
             }
             for (j, term) in self.custom.iter().enumerate() {
-                // A registered term's NaN or ±∞ makes the rollout unusable: it counts as +∞
-                // (gated when the term is in the gate, J_k = +∞ either way), never NaN.
-                add(
-                    self.task.len() + j,
-                    term.in_gate(),
-                    &crate::lanes::map(&views, |v| finite_or_infinite(term.cost(&v))),
-                );
+                // Called for the n rollouts only (a user's term may count its calls or be
+                // costly; the padding lanes are not stored). Its NaN or ±∞ makes the rollout
+                // unusable: it counts as +∞ (gated when the term is in the gate, J_k = +∞
+                // either way), never NaN.
+                let mut values = [0.0; L];
+                for (v, view) in values.iter_mut().zip(&views).take(n) {
+                    *v = finite_or_infinite(term.cost(view));
+                }
+                add(self.task.len() + j, term.in_gate(), &values);
             }
             for (i, view) in views.iter().enumerate().take(n) {
                 // H(φ̂) and H(b_y) once per step for every belief term reading them.
