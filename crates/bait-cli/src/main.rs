@@ -191,7 +191,8 @@ struct SweepArgs {
     #[arg(long, required = true)]
     out: Option<PathBuf>,
     /// Run only shard K of N (0 <= K < N): every N-th work unit from unit K.
-    #[arg(long, default_value = "0/1")]
+    // A value that begins with `-` (`-1/3`) is the shard's, refused as one, not an unknown flag.
+    #[arg(long, default_value = "0/1", allow_hyphen_values = true)]
     shard: String,
     /// Worker threads, 1 to 1024 (default: one per core).
     #[arg(long, value_parser = threads_arg, allow_negative_numbers = true)]

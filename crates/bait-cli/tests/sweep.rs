@@ -123,7 +123,8 @@ fn bad_grids_and_shards_exit_2() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("simulated_human.eta"));
     std::fs::write(&grid, GRID).unwrap();
-    for shard in ["3/3", "a/b", "1/0"] {
+    // `-1/3` was once taken for an unknown argument `-1`.
+    for shard in ["3/3", "a/b", "1/0", "-1/3"] {
         let out = bait()
             .arg("sweep")
             .arg(&grid)
@@ -133,6 +134,13 @@ fn bad_grids_and_shards_exit_2() {
             .output()
             .unwrap();
         assert_eq!(out.status.code(), Some(2), "{shard}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.starts_with(&format!(
+                "error: invalid value for `--shard`: `{shard}` is not K/N"
+            )),
+            "{shard}: {err}"
+        );
     }
     let out = bait()
         .args(["sweep", "merge"])
@@ -156,6 +164,66 @@ fn bad_grids_and_shards_exit_2() {
         assert!(err.contains("from 1 to 16"), "{size}: {err}");
         assert!(!dir.join("o").join("slurm").exists(), "{size}");
     }
+}
+
+#[test]
+fn an_out_that_is_a_file_is_refused_naming_out() {
+    // It once failed with `error: grid.toml: File exists (os error 17)` and exit 1.
+    let tmp = temp_dir("out-file");
+    let dir = tmp.path();
+    let grid = dir.join("grid.toml");
+    std::fs::write(&grid, GRID).unwrap();
+    for out in [grid.clone(), grid.join("sub")] {
+        for args in [vec!["sweep"], vec!["sweep", "slurm"]] {
+            let mut cmd = bait();
+            cmd.args(&args).arg(&grid).arg("--out").arg(&out);
+            if args.len() == 2 {
+                cmd.args(["--array-size", "2"]);
+            }
+            let res = cmd.output().unwrap();
+            let err = String::from_utf8_lossy(&res.stderr);
+            assert_eq!(res.status.code(), Some(2), "{args:?} {}: {err}", out.display());
+            assert!(
+                err.starts_with("error: invalid value for `--out`: ")
+                    && err.contains(&format!("{} is not a folder", grid.display())),
+                "{args:?} {}: {err}",
+                out.display()
+            );
+        }
+    }
+    assert_eq!(std::fs::read_to_string(&grid).unwrap(), GRID);
+}
+
+#[test]
+fn a_bad_base_configuration_names_the_line_of_the_grid_file() {
+    // The line of the user's file, as `bait run --config` names it (once: line 2 of a
+    // document rewritten without `[grid]`).
+    let tmp = temp_dir("base-line");
+    let dir = tmp.path();
+    let grid = dir.join("grid.toml");
+    std::fs::write(
+        &grid,
+        "# c\n[experiment]\n# c\n# c\nsteps = -4\n[grid]\n\"planner.samples\" = [50]\n",
+    )
+    .unwrap();
+    let out = bait()
+        .arg("sweep")
+        .arg(&grid)
+        .arg("--out")
+        .arg(dir.join("o"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.starts_with(&format!(
+            "error: {}: base configuration: at `experiment.steps`: TOML parse error at line 5, column 9",
+            grid.display()
+        )),
+        "{err}"
+    );
+    assert!(err.contains("5 | steps = -4"), "{err}");
+    assert!(!dir.join("o").exists());
 }
 
 #[test]

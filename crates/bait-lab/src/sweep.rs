@@ -72,8 +72,11 @@ pub enum SweepError {
     #[error("{0}")]
     Grid(String),
     /// A `--shard` that is not K/N with 0 ≤ K < N.
-    #[error("invalid shard `{0}`: expected K/N with 0 <= K < N (e.g. 0/4)")]
+    #[error("invalid value for `--shard`: `{0}` is not K/N with 0 <= K < N (e.g. 0/4)")]
     Shard(String),
+    /// The `--out` of a sweep is, or lies in, something that is not a folder (a file).
+    #[error("invalid value for `--out`: {0}")]
+    NotAFolder(String),
     /// A file could not be read.
     #[error("cannot read {path}: {source}")]
     Read {
@@ -115,6 +118,7 @@ impl SweepError {
             self,
             SweepError::Grid(_)
                 | SweepError::Shard(_)
+                | SweepError::NotAFolder(_)
                 | SweepError::Read { .. }
                 | SweepError::GridMismatch(_)
                 | SweepError::Incomplete { .. }
@@ -235,22 +239,73 @@ fn value_text(v: &toml::Value) -> String {
     }
 }
 
+/// Splits a grid file into its base configuration (the file without `[grid]`, validated) and
+/// its `[grid]` table. The base is deserialized from the parsed file itself, not from a
+/// document rewritten without `[grid]`, so an error in it names the line and column of the
+/// user's file and quotes its text, as `bait run --config` does.
+fn split_grid_file(text: &str) -> Result<(Config, toml::Table), SweepError> {
+    use serde::Deserialize;
+    let bad = |msg: String| SweepError::Grid(msg);
+    let mut root = toml::de::DeTable::parse(text).map_err(|e| bad(e.to_string()))?;
+    let grid = match root.get_mut().remove("grid") {
+        Some(value) if value.get_ref().is_table() => {
+            toml::Table::deserialize(toml::de::ValueDeserializer::from(value)).map_err(|mut e| {
+                e.set_input(Some(text));
+                bad(e.to_string())
+            })?
+        }
+        Some(_) => return Err(bad("`grid` must be a table".into())),
+        None => {
+            return Err(bad(
+                "no [grid] table: a grid file is a config file plus a [grid] table".into(),
+            ))
+        }
+    };
+    let base = Config::from_toml_document(toml::de::Deserializer::from(root), text)
+        .map_err(|e| bad(format!("base configuration: {e}")))?;
+    Ok((base, grid))
+}
+
+/// Refuses an axis that lists one value twice, which would run the same points twice. The
+/// values are compared as the resolved configurations hold them, not as written: `1`, `1.0`
+/// and `1e0` of a floating-point parameter are one value. Entry `i` of an axis is compared at
+/// the point that takes entry `i` there and the first entry of every other axis (every point
+/// is valid by now).
+fn check_duplicates(axes: &[Axis], points: &[Point]) -> Result<(), String> {
+    // The distance, in points, between consecutive entries of an axis: the product of the
+    // lengths of the axes after it (the last varies fastest).
+    let mut strides = vec![1; axes.len()];
+    for i in (1..axes.len()).rev() {
+        strides[i - 1] = strides[i] * axes[i].values.len();
+    }
+    for (axis, &stride) in axes.iter().zip(&strides) {
+        let mut seen = std::collections::HashMap::new();
+        for entry in 0..axis.values.len() {
+            let Some(held) = points
+                .get(entry * stride)
+                .and_then(|p| p.config.get_path(&axis.path))
+            else {
+                continue;
+            };
+            if let Some(first) = seen.insert(held.to_string(), entry) {
+                return Err(format!(
+                    "`grid.\"{}\"` lists {} twice (entries {} and {})",
+                    axis.path,
+                    value_text(&held),
+                    first + 1,
+                    entry + 1
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 impl Grid {
     /// Parses and validates a grid file: the base configuration, every axis, every point.
     pub fn from_toml_str(text: &str) -> Result<Self, SweepError> {
         let bad = |msg: String| SweepError::Grid(msg);
-        let mut table: toml::Table = text.parse().map_err(|e| bad(format!("{e}")))?;
-        let grid = match table.remove("grid") {
-            Some(toml::Value::Table(t)) => t,
-            Some(_) => return Err(bad("`grid` must be a table".into())),
-            None => {
-                return Err(bad(
-                    "no [grid] table: a grid file is a config file plus a [grid] table".into(),
-                ))
-            }
-        };
-        let base_text = toml::to_string(&table).map_err(|e| bad(e.to_string()))?;
-        let base = Config::from_toml_str(&base_text).map_err(|e| bad(format!("base configuration: {e}")))?;
+        let (base, grid) = split_grid_file(text)?;
         let mut controllers = paper_controllers();
         let mut axes = Vec::new();
         for (key, value) in grid {
@@ -294,16 +349,6 @@ impl Grid {
                     )))
                 }
             };
-            // A value listed twice would run the same points twice.
-            let mut seen = std::collections::HashSet::new();
-            if let Some((i, v)) = values
-                .iter()
-                .map(value_text)
-                .enumerate()
-                .find(|(_, v)| !seen.insert(v.clone()))
-            {
-                return Err(bad(format!("`grid.\"{key}\"` lists {v} twice (entry {})", i + 1)));
-            }
             match base.get_path(&key) {
                 None => return Err(bad(format!("`grid.\"{key}\"`: unknown parameter `{key}`"))),
                 Some(toml::Value::Table(_)) => {
@@ -349,6 +394,7 @@ impl Grid {
                 config,
             });
         }
+        check_duplicates(&axes, &points).map_err(bad)?;
         // Every unit (point × controller × trial) is listed when the sweep is sharded.
         let units = points.iter().try_fold(0usize, |n, p| {
             p.config
@@ -459,8 +505,31 @@ pub struct ShardReport {
     pub resumed: usize,
 }
 
-/// Writes the grid file into `out` or checks that the copy there is the same grid.
+/// Refuses an output folder `out` that is a file, or lies under one (the nearest of `out`
+/// and its parents that exists must be a folder); a missing `out` is created later.
+fn check_out_folder(out: &Path) -> Result<(), SweepError> {
+    let existing = out
+        .ancestors()
+        .filter(|p| !p.as_os_str().is_empty())
+        .find(|p| std::fs::metadata(p).is_ok());
+    match existing {
+        Some(p) if !p.is_dir() && p == out => Err(SweepError::NotAFolder(format!(
+            "{} is not a folder",
+            out.display()
+        ))),
+        Some(p) if !p.is_dir() => Err(SweepError::NotAFolder(format!(
+            "{}: {} is not a folder",
+            out.display(),
+            p.display()
+        ))),
+        _ => Ok(()),
+    }
+}
+
+/// Writes the grid file into `out` or checks that the copy there is the same grid; `out` must
+/// be a folder ([`check_out_folder`]).
 fn claim_grid(grid: &Grid, out: &Path) -> Result<(), SweepError> {
+    check_out_folder(out)?;
     let path = out.join(GRID_FILE);
     match std::fs::read_to_string(&path) {
         Ok(existing) if existing == grid.source => Ok(()),
@@ -805,10 +874,83 @@ controllers = ["keep-lane", "scripted-merge"]
         let many = "[experiment]\ntrials = 10000000000000\n[grid]\n\"human.eta\" = [8.0]\n";
         assert!(err(many).contains("units"), "{}", err(many));
         assert!(err("[grid]\ncontrollers = [\"nope\"]\n").contains("nope"));
-        assert!(err("[grid]\n\"planner.samples\" = [50, 80, 50]\n").contains("lists 50 twice (entry 3)"));
+        assert!(
+            err("[grid]\n\"planner.samples\" = [50, 80, 50]\n").contains("lists 50 twice (entries 1 and 3)")
+        );
         assert!(err("[grid]\nplanner.samples = [50]\n").contains("\"planner.samples\" = [...]"));
         assert!(err("[planner]\nsamples = 0\n[grid]\n").contains("planner.samples"));
         assert!(err("[experiment]\ntrials = 2\n").contains("[grid]"));
+    }
+
+    #[test]
+    fn values_listed_twice_are_refused_by_value_not_by_text() {
+        // `[1, 1.0]` of a float once ran two identical points, while `[1, 1.0, 1e0]` was refused
+        // for its two texts `1.0` at entry 3.
+        let err = |axis: &str| {
+            Grid::from_toml_str(&format!("[grid]\n{axis}\n"))
+                .unwrap_err()
+                .to_string()
+        };
+        assert_eq!(
+            err("\"human.alpha_phi\" = [1, 1.0]"),
+            "`grid.\"human.alpha_phi\"` lists 1.0 twice (entries 1 and 2)"
+        );
+        assert_eq!(
+            err("\"world.dt\" = [1, 1.0, 1e0]"),
+            "`grid.\"world.dt\"` lists 1.0 twice (entries 1 and 2)"
+        );
+        // On any axis of several, whatever the others take.
+        assert_eq!(
+            err(
+                "\"human.eta\" = [4.0, 8.0]\n\"planner.samples\" = [10, 20]\n\"world.dt\" = [0.5, 0.1, 5e-1]"
+            ),
+            "`grid.\"world.dt\"` lists 0.5 twice (entries 1 and 3)"
+        );
+        assert_eq!(
+            err("\"human.eta\" = [8, 4.0, 8.0]\n\"world.dt\" = [0.5, 0.1]"),
+            "`grid.\"human.eta\"` lists 8.0 twice (entries 1 and 3)"
+        );
+        // Two such axes: the first in sorted order is named.
+        assert_eq!(
+            err("\"world.dt\" = [1, 1.0]\n\"human.eta\" = [8, 8.0]"),
+            "`grid.\"human.eta\"` lists 8.0 twice (entries 1 and 2)"
+        );
+        assert!(Grid::from_toml_str("[grid]\n\"human.eta\" = [8, 4.0]\n\"world.dt\" = [1, 0.5]\n").is_ok());
+    }
+
+    #[test]
+    fn a_bad_base_configuration_names_the_line_of_the_grid_file() {
+        // The base was once re-serialised without `[grid]` and parsed again: its errors named
+        // lines 4 and 2 of a document the user never wrote.
+        let err = |text: &str| Grid::from_toml_str(text).unwrap_err().to_string();
+        let text = "# a grid\n# comments\n\n[planner]\nsamples = 50\n\n\
+                    [experiment]\n# trials\ntrials = 2\ntrialz = 3\n[grid]\n\"planner.samples\" = [50]\n";
+        let e = err(text);
+        assert!(
+            e.starts_with(
+                "base configuration: at `experiment.trialz`: TOML parse error at line 10, column 1"
+            ),
+            "{e}"
+        );
+        assert!(e.contains("10 | trialz = 3"), "{e}");
+        let e = err("# c\n[experiment]\n# c\n# c\nsteps = -4\n[grid]\n\"planner.samples\" = [50]\n");
+        assert!(
+            e.contains("line 5, column 9") && e.contains("5 | steps = -4"),
+            "{e}"
+        );
+        // `[grid]` above the base: the line is still the file's.
+        let e = err("[grid]\n\"planner.samples\" = [50]\n[world]\ndt = \"x\"\n");
+        assert!(
+            e.contains("at `world.dt`") && e.contains("line 4, column 6"),
+            "{e}"
+        );
+        // Exactly what `bait run --config` says about the same base.
+        let base = "[experiment]\ntrialz = 3\n";
+        let run = Config::from_toml_str(base).unwrap_err().to_string();
+        assert_eq!(
+            err(&format!("{base}[grid]\n\"planner.samples\" = [50]\n")),
+            format!("base configuration: {run}")
+        );
     }
 
     #[test]

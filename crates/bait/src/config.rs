@@ -101,8 +101,19 @@ impl Config {
     /// ```
     pub fn from_toml_str(text: &str) -> Result<Self, LoadError> {
         let de = toml::de::Deserializer::parse(text).map_err(|e| LoadError::Parse(e.to_string()))?;
-        let config: Config = serde_path_to_error::deserialize(de)
-            .map_err(|e| LoadError::Parse(format!("at `{}`: {}", e.path(), e.inner())))?;
+        Self::from_toml_document(de, text)
+    }
+
+    /// [`Config::from_toml_str`] of a document already parsed from the file `text` (a part
+    /// of it, say, as a grid file's base configuration is): an error names the path of the bad
+    /// field and quotes its line of `text`.
+    pub fn from_toml_document(de: toml::de::Deserializer<'_>, text: &str) -> Result<Self, LoadError> {
+        let config: Config = serde_path_to_error::deserialize(de).map_err(|e| {
+            let path = e.path().to_string();
+            let mut inner = e.into_inner();
+            inner.set_input(Some(text));
+            LoadError::Parse(format!("at `{path}`: {inner}"))
+        })?;
         config.validate()?;
         Ok(config)
     }
