@@ -399,3 +399,16 @@ fn a_registered_term_is_called_once_per_rollout_step_and_no_more() {
     let repaired = usize::from(robot.planner().mppi.diagnostics().replaced_by.is_some());
     assert_eq!(calls, (13 + 1 + repaired) * h);
 }
+
+#[test]
+fn zero_physics_substeps_set_after_validation_still_move_the_cars() {
+    let mut cfg = cfg();
+    cfg.world.sim_substeps = 0;
+    let world = World::new(&cfg.world);
+    let start = world.reset();
+    let next = world.propagate(&start, Control::default(), Control::default());
+    assert!(
+        next.human.x > start.human.x && next.robot.x > start.robot.x,
+        "{next:?}"
+    );
+}

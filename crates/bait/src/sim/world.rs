@@ -166,7 +166,8 @@ impl World {
                 robot_lane_y: cfg.robot_lane_y,
             },
             dt: cfg.dt,
-            substeps: cfg.sim_substeps,
+            // At least one (validation refuses 0; a configuration changed after it gets 1).
+            substeps: cfg.sim_substeps.max(1),
             d_interact: cfg.d_interact,
             start: JointState {
                 robot: start_of(&cfg.robot),
