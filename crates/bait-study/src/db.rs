@@ -708,8 +708,12 @@ impl StudyDb {
         order: impl FnOnce(usize) -> Vec<String>,
     ) -> Result<Participant, DbError> {
         let tx = self.conn.transaction().map_err(sql_error(&self.path))?;
+        // One past the largest number given, not the count: a participant deleted by hand (a
+        // mistyped id) would otherwise make the next number one already taken.
         let number: i64 = tx
-            .query_row("SELECT count(*) FROM participants", [], |r| r.get(0))
+            .query_row("SELECT coalesce(max(number) + 1, 0) FROM participants", [], |r| {
+                r.get(0)
+            })
             .map_err(sql_error(&self.path))?;
         let conditions = order(number as usize);
         tx.execute(
@@ -1197,5 +1201,20 @@ mod tests {
             (0, &[ControllerKind::ScriptedMerge][..])
         );
         assert_eq!(db.participants().unwrap(), [p]);
+    }
+
+    #[test]
+    fn a_participant_deleted_by_hand_leaves_its_number_unused_not_taken_twice() {
+        let tmp = tempfile::tempdir().unwrap();
+        let mut db = StudyDb::open(&tmp.path().join("study.sqlite"), &[]).unwrap();
+        let order = |_| vec!["scripted-merge".to_string()];
+        for id in ["typo", "P01", "P02"] {
+            db.register(id, "f", 30, "no", false, order).unwrap();
+        }
+        db.conn
+            .execute("DELETE FROM participants WHERE participant = 'typo'", [])
+            .unwrap();
+        let p = db.register("P03", "f", 30, "no", false, order).unwrap();
+        assert_eq!(p.number, 3);
     }
 }

@@ -21,6 +21,7 @@ use crate::db::{DbError, Participant, Response, StepExtras, StudyDb};
 use crate::physics::{advance, overall_mean, part_means, Sample};
 use crate::protocol::{
     clamp_input, likert_value, BotInfo, ClientMsg, PlanEntry, ServerMsg, WorldView, LIKERT_ITEMS,
+    MAX_COMMENT_CHARS,
 };
 use crate::Study;
 use bait::control::ControllerKind;
@@ -135,6 +136,31 @@ pub fn run(shared: Arc<Shared>, inbox: Receiver<Inbound>, out: tokio::sync::mpsc
     d.send_close();
 }
 
+/// The refused client messages of one connection that the log shows (the rest are counted).
+const LOGGED_REFUSALS: usize = 10;
+
+/// The most characters of a client's text that a log line or an error quotes.
+const MAX_QUOTED_CHARS: usize = 200;
+
+/// `text` with every control character and every bidirectional or zero-width format
+/// character escaped (`\n`, `\u{1b}`, `\u{202e}`, …) and cut after `max` characters (marked
+/// `…`): what a log line may quote of a client's text.
+fn quoted_cut(text: &str, max: usize) -> String {
+    let mut out = String::new();
+    for c in text.chars().take(max) {
+        let format = matches!(c, '\u{200b}'..='\u{200f}' | '\u{202a}'..='\u{202e}' | '\u{2066}'..='\u{2069}');
+        if c.is_control() || format {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    if text.chars().nth(max).is_some() {
+        out.push('…');
+    }
+    out
+}
+
 fn label_of(position: usize) -> String {
     let letter = (b'A' + (position % 26) as u8) as char;
     if position < 26 {
@@ -214,7 +240,18 @@ impl Driver<'_> {
                 Ok(Inbound::Msg(at, m)) => return Ok(Some((at, m))),
                 Ok(Inbound::Bad(why)) => {
                     self.bad_messages += 1;
-                    crate::log_line!("study: refused a client message: {why}");
+                    // The reason quotes the client's text: escaped and cut, so that it cannot
+                    // forge log lines or reach the terminal; and logged for the first few
+                    // refusals of a connection only, so that a flood cannot fill the log.
+                    let why = quoted_cut(&why, MAX_QUOTED_CHARS);
+                    if self.bad_messages <= LOGGED_REFUSALS {
+                        crate::log_line!("study: refused a client message: {why}");
+                    }
+                    if self.bad_messages == LOGGED_REFUSALS {
+                        crate::log_line!(
+                            "study: {LOGGED_REFUSALS} messages refused on one connection; its further refusals are counted in its session row, not logged"
+                        );
+                    }
                     self.error(why);
                 }
                 Err(RecvTimeoutError::Timeout) => {}
@@ -789,7 +826,12 @@ impl Driver<'_> {
                         }
                     }
                 }
-                let comment: String = comment.unwrap_or_default().trim().chars().take(4000).collect();
+                let comment: String = comment
+                    .unwrap_or_default()
+                    .trim()
+                    .chars()
+                    .take(MAX_COMMENT_CHARS)
+                    .collect();
                 Some(Response {
                     participant: p.participant.clone(),
                     block: b,
@@ -811,6 +853,22 @@ impl Driver<'_> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn quoted_client_text_cannot_forge_a_log_line_or_reach_the_terminal() {
+        let forged = "x\nstudy: participant P07: database error\u{1b}[2J\u{202e}\0";
+        let q = super::quoted_cut(forged, 200);
+        assert!(!q.chars().any(|c| c.is_control() || c == '\u{202e}'), "{q:?}");
+        assert!(
+            q.contains("\\n") && q.contains("\\u{1b}") && q.contains("\\u{202e}"),
+            "{q}"
+        );
+        let long = "é".repeat(500);
+        let cut = super::quoted_cut(&long, 200);
+        assert_eq!(cut.chars().count(), 201);
+        assert!(cut.ends_with('…'));
+        assert_eq!(super::quoted_cut("plain", 200), "plain");
+    }
+
     use super::*;
     use crate::StudyOptions;
     use bait::Config;

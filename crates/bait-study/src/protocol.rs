@@ -32,8 +32,15 @@ use bait::human::GroundTruth;
 use bait::sim::{Control, JointState};
 use serde::{Deserialize, Serialize};
 
-/// Largest accepted message (bytes); larger frames are refused without being parsed.
-pub const MAX_MESSAGE_BYTES: usize = 16 * 1024;
+/// The most characters of a Likert comment that are stored (the page's text box takes no
+/// more: `maxlength` in `index.html`).
+pub const MAX_COMMENT_CHARS: usize = 4000;
+
+/// Largest accepted message (bytes); larger frames are refused without being parsed. The
+/// largest valid message, a Likert answer with a comment of [`MAX_COMMENT_CHARS`] characters,
+/// fits: each character takes at most 6 bytes in JSON (a `\u` escape), so 24 000 bytes and the
+/// message's fields.
+pub const MAX_MESSAGE_BYTES: usize = 32 * 1024;
 
 /// The four Likert items of paper §VI, in order: (id, wording).
 pub const LIKERT_ITEMS: [(&str, &str); 4] = [

@@ -145,10 +145,46 @@ pub fn page_url(mut addr: SocketAddr) -> String {
     format!("http://{addr}/")
 }
 
-async fn ws_upgrade(ws: WebSocketUpgrade, State(shared): State<Arc<Shared>>) -> impl IntoResponse {
+async fn ws_upgrade(
+    ws: WebSocketUpgrade,
+    headers: axum::http::HeaderMap,
+    State(shared): State<Arc<Shared>>,
+) -> axum::response::Response {
+    let text = |name| headers.get(name).and_then(|v| v.to_str().ok());
+    if let Err(why) = same_site(text(header::HOST), text(header::ORIGIN)) {
+        crate::log_line!("study: refused a websocket: {why}");
+        return (
+            axum::http::StatusCode::FORBIDDEN,
+            "refused: open the study's page at its own address",
+        )
+            .into_response();
+    }
     ws.max_message_size(TRANSPORT_LIMIT)
         .max_frame_size(TRANSPORT_LIMIT)
         .on_upgrade(move |socket| client(socket, shared))
+}
+
+/// Whether a websocket handshake comes from the study's own page: its `Host` names the server
+/// by an IP address or `localhost` (what [`Server::url`] and a participant's machine open), not
+/// by a name that a foreign site may have pointed at this machine (DNS rebinding), and its
+/// `Origin`, which every browser sends, is that same address (a page of another site open in
+/// the experimenter's browser cannot drive a participant's session). A client without an
+/// `Origin` (not a browser: `bait study bot`) is let in. The reason is for the log.
+fn same_site(host: Option<&str>, origin: Option<&str>) -> Result<(), String> {
+    let host = host.ok_or("no Host header")?;
+    let name = match host.rsplit_once(':') {
+        Some((name, port)) if port.bytes().all(|b| b.is_ascii_digit()) && !name.is_empty() => name,
+        _ => host,
+    };
+    let literal = name.trim_start_matches('[').trim_end_matches(']');
+    if !(name.eq_ignore_ascii_case("localhost") || literal.parse::<IpAddr>().is_ok()) {
+        return Err(format!("Host {host:?} is neither an IP address nor localhost"));
+    }
+    match origin {
+        None => Ok(()),
+        Some(o) if o.eq_ignore_ascii_case(&format!("http://{host}")) => Ok(()),
+        Some(o) => Err(format!("Origin {o:?} is not the page's http://{host}")),
+    }
 }
 
 /// One websocket: frames in to the driver thread, the driver's messages out.
@@ -208,5 +244,32 @@ mod tests {
         assert_eq!(url("127.0.0.1:8080"), "http://127.0.0.1:8080/");
         assert_eq!(url("192.168.1.20:80"), "http://192.168.1.20:80/");
         assert_eq!(url("[fe80::1]:8080"), "http://[fe80::1]:8080/");
+    }
+
+    #[test]
+    fn only_the_pages_own_address_may_open_a_websocket() {
+        for (host, origin) in [
+            ("127.0.0.1:8080", Some("http://127.0.0.1:8080")),
+            ("localhost:8080", Some("http://localhost:8080")),
+            ("[::1]:8080", Some("http://[::1]:8080")),
+            ("192.168.1.20:80", Some("http://192.168.1.20:80")),
+            ("192.168.1.20", Some("http://192.168.1.20")),
+            ("127.0.0.1:8080", None),
+        ] {
+            assert_eq!(same_site(Some(host), origin), Ok(()), "{host} {origin:?}");
+        }
+        for (host, origin) in [
+            ("127.0.0.1:8080", Some("http://evil.example")),
+            ("127.0.0.1:8080", Some("http://127.0.0.1:9999")),
+            ("127.0.0.1:8080", Some("null")),
+            (
+                "rebind.evil.example:8080",
+                Some("http://rebind.evil.example:8080"),
+            ),
+            ("rebind.evil.example:8080", None),
+        ] {
+            assert!(same_site(Some(host), origin).is_err(), "{host} {origin:?}");
+        }
+        assert!(same_site(None, None).is_err());
     }
 }

@@ -80,7 +80,8 @@ async fn bad_input_never_breaks_a_session_or_the_database() {
 
     // Oversized (beyond the message limit) and binary frames: an error, the session goes on.
     c.until(|m| matches!(m, ServerMsg::Ready { .. })).await;
-    let big = json!({"type": "start", "pad": "x".repeat(20_000)}).to_string();
+    let big = json!({"type": "start", "pad": "x".repeat(bait_study::protocol::MAX_MESSAGE_BYTES + 4000)})
+        .to_string();
     c.send_text(&big).await;
     assert!(is_error(&c.recv().await.unwrap()));
     assert!(c.try_send(Message::Binary(vec![1u8, 2, 3].into())).await);
@@ -209,4 +210,44 @@ async fn a_locked_read_only_foreign_or_mismatched_database_is_a_clear_error_at_s
         .err()
         .unwrap();
     assert!(e.to_string().contains("not a SQLite database"), "{e}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_websocket_from_another_site_or_a_rebound_name_is_refused() {
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+    let tmp = common::temp_dir("origin");
+    let server = common::serve(
+        &tmp.path().join("study.sqlite"),
+        common::small_study("bait-trust", 1, 3, 40),
+    )
+    .await;
+    let addr = server.addr();
+    let handshake = |host: String, origin: Option<String>| async move {
+        let mut req = format!("ws://{addr}/ws").into_client_request().unwrap();
+        req.headers_mut().insert("host", host.parse().unwrap());
+        if let Some(o) = origin {
+            req.headers_mut().insert("origin", o.parse().unwrap());
+        }
+        tokio_tungstenite::connect_async(req).await.map(|_| ())
+    };
+    let own = addr.to_string();
+    assert!(
+        handshake(own.clone(), Some(format!("http://{own}")))
+            .await
+            .is_ok(),
+        "the page's own origin"
+    );
+    assert!(
+        handshake(own.clone(), None).await.is_ok(),
+        "a client that is no browser"
+    );
+    let foreign = handshake(own.clone(), Some("http://evil.example".into())).await;
+    assert!(foreign.is_err(), "another site's page");
+    let port = addr.port();
+    let rebound = handshake(
+        format!("rebind.evil.example:{port}"),
+        Some(format!("http://rebind.evil.example:{port}")),
+    )
+    .await;
+    assert!(rebound.is_err(), "a name pointed at this machine");
 }
