@@ -6,6 +6,7 @@
 use anyhow::Context;
 use bait::control::ControllerKind;
 use bait::Config;
+use bait_lab::experiment::MAX_THREADS;
 use bait_lab::experiment::{run_experiment, ExperimentError, Progress, RunPlan};
 use bait_lab::summary::render;
 use clap::{Parser, Subcommand};
@@ -358,10 +359,6 @@ fn load_config_file(config: Option<PathBuf>) -> anyhow::Result<Config> {
         threads: None,
     })
 }
-
-/// The most worker threads a command accepts: a sanity bound (spawning a pool of millions
-/// of threads never finished).
-const MAX_THREADS: usize = 1024;
 
 /// `--threads`: a count from 1 to [`MAX_THREADS`].
 fn threads_arg(s: &str) -> Result<usize, String> {

@@ -63,6 +63,10 @@ pub enum ExperimentError {
     Pool(String),
 }
 
+/// The most worker threads a run accepts (`--threads` of the CLI, `threads` of the Python
+/// package): a sanity bound (spawning a pool of millions of threads never finished).
+pub const MAX_THREADS: usize = 1024;
+
 /// Where and how to run.
 #[derive(Debug, Clone)]
 pub struct RunPlan {

@@ -36,20 +36,35 @@ def python_step_seconds(n, posterior, config):
     return (time.perf_counter() - started) / n
 
 
-def main():
+def count(text):
+    """An argparse type: a whole number of at least 1 (a run of 0 steps times nothing)."""
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number of at least 1, got {text!r}")
+    return n
+
+
+def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--steps", type=int, default=3000)
-    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--steps", type=count, default=3000)
+    p.add_argument("--repeats", type=count, default=5)
     p.add_argument("--posterior", action="store_true", help="observations with the posterior")
     p.add_argument("--particles", type=int, nargs=2, metavar=("N_PHI", "N_Z"), help="filter size")
-    args = p.parse_args()
+    args = p.parse_args(argv)
     config = bait.Config.default()
-    if args.particles:
-        config.filter.n_phi, config.filter.n_z = args.particles
     rust, python = [], []
-    for _ in range(args.repeats):
-        rust.append(bait.bench_rust_steps(args.steps, config))
-        python.append(python_step_seconds(args.steps, args.posterior, config))
+    try:
+        if args.particles:
+            config.filter.n_phi, config.filter.n_z = args.particles
+        for _ in range(args.repeats):
+            rust.append(bait.bench_rust_steps(args.steps, config))
+            python.append(python_step_seconds(args.steps, args.posterior, config))
+    except ValueError as e:
+        # A filter size the configuration refuses, or one too large for memory.
+        p.error(str(e))
     print(
         f"filter {config.filter.n_phi} x {config.filter.n_z} particles, posterior in obs: {args.posterior}, "
         f"{args.steps} steps per run, {args.repeats} runs"

@@ -16,6 +16,7 @@ use bait::session::{HumanInput, Session, StepReport};
 use bait::sim::Transition;
 use bait::sim::{Control, JointState, VehicleState, World};
 use bait::Config;
+use bait_lab::experiment::MAX_THREADS;
 use bait_lab::runner::{build_controller, run_trial};
 use bait_lab::sweep;
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1};
@@ -24,6 +25,8 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use rayon::prelude::*;
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
 
 fn value_err(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
@@ -113,6 +116,36 @@ fn floats<const N: usize>(v: &Bound<'_, PyAny>, what: &str) -> PyResult<[f64; N]
         .map_err(|v: Vec<f64>| value_err(format!("{what} must have {N} numbers, got {}", v.len())))
 }
 
+/// A grid action index (`what` names it in the error): a Python or NumPy integer from 0 on,
+/// never a bool (`True` is no action index, though Python counts it as the integer 1).
+fn grid_index(v: &Bound<'_, PyAny>, what: &str) -> PyResult<usize> {
+    if v.is_instance_of::<PyBool>() {
+        return Err(value_err(format!(
+            "{what} must be a non-negative integer grid index, not a bool"
+        )));
+    }
+    v.extract::<usize>()
+        .map_err(|_| value_err(format!("{what} must be a non-negative integer grid index")))
+}
+
+/// The argument `threads`: None (one per core), or a whole number from 1 to [`MAX_THREADS`]
+/// as the CLI's `--threads` takes it, else ValueError naming the argument.
+fn threads_of(threads: Option<&Bound<'_, PyAny>>) -> PyResult<Option<usize>> {
+    let Some(t) = threads.filter(|t| !t.is_none()) else {
+        return Ok(None);
+    };
+    match (!t.is_instance_of::<PyBool>())
+        .then(|| t.extract::<usize>().ok())
+        .flatten()
+    {
+        Some(n) if (1..=MAX_THREADS).contains(&n) => Ok(Some(n)),
+        _ => Err(value_err(format!(
+            "threads must be a whole number from 1 to {MAX_THREADS}, got {}",
+            t.repr()?
+        ))),
+    }
+}
+
 fn state_from(v: &Bound<'_, PyAny>) -> PyResult<JointState> {
     let s = floats::<8>(v, "a joint state")?;
     Ok(JointState {
@@ -165,8 +198,21 @@ fn posterior_to<'py>(py: Python<'py>, p: &Posterior) -> Bound<'py, PyArray1<f64>
     PyArray1::from_slice(py, &posterior_values(p))
 }
 
-fn posterior_from(v: &Bound<'_, PyAny>) -> PyResult<Posterior> {
-    let p = floats::<8>(v, "a posterior [phi, z0..z4, b_y, phi_var]")?;
+/// A posterior `[phi, z0..z4, b_y, phi_var]` as a filter can give it: every entry finite,
+/// φ̂ and b_y probabilities in [0, 1], Var φ from 0 to 1/4 (the most a variable in [0, 1]
+/// can have); else ValueError naming the argument `what` and the entry.
+fn posterior_from(v: &Bound<'_, PyAny>, what: &str) -> PyResult<Posterior> {
+    let p = floats::<8>(v, &format!("{what} [phi, z0..z4, b_y, phi_var]"))?;
+    if !p.iter().all(|x| x.is_finite()) {
+        return Err(value_err(format!("{what} must be finite, got {p:?}")));
+    }
+    for (name, value, max) in [("phi", p[0], 1.0), ("b_y", p[6], 1.0), ("phi_var", p[7], 0.25)] {
+        if !(0.0..=max).contains(&value) {
+            return Err(value_err(format!(
+                "{what}: {name} must be from 0 to {max}, got {value}"
+            )));
+        }
+    }
     Ok(Posterior {
         phi: p[0],
         z: [p[1], p[2], p[3], p[4], p[5]],
@@ -364,6 +410,13 @@ impl PyConfig {
         Self::attribute(slf, name)
     }
 
+    /// `cfg.name = value` is `cfg["name"] = value`: a section (`cfg.planner = 3`) or an
+    /// unknown name is refused with the same ValueError, not an AttributeError about the
+    /// class.
+    fn __setattr__(&mut self, name: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.set_value(name, value)
+    }
+
     fn __dir__(&self) -> Vec<String> {
         let mut names: Vec<String> = self.inner.to_toml_table().keys().cloned().collect();
         names.extend(
@@ -523,9 +576,10 @@ impl PyFilter {
         from_state: &Bound<'py, PyAny>,
         robot_held: &Bound<'py, PyAny>,
         robot_action: &Bound<'py, PyAny>,
-        human_action: usize,
+        human_action: &Bound<'py, PyAny>,
         to_state: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let human_action = grid_index(human_action, "human_action")?;
         let n_actions = self.filter.features().n_actions();
         if human_action >= n_actions {
             return Err(value_err(format!(
@@ -620,10 +674,19 @@ impl PyPlanner {
         episode: usize,
     ) -> PyResult<Bound<'py, PyDict>> {
         let state = state_from(state)?;
-        let posterior = posterior_from(posterior)?;
+        if !state.is_finite() {
+            return Err(value_err(format!(
+                "state must be finite, got {:?}",
+                state_values(&state)
+            )));
+        }
+        let posterior = posterior_from(posterior, "posterior")?;
         let robot_prev = robot_prev.map(control_from).transpose()?.unwrap_or_default();
-        if !state.is_finite() || !posterior_values(&posterior).iter().all(|x| x.is_finite()) {
-            return Err(value_err("the state and the posterior must be finite"));
+        if !(robot_prev.steer.is_finite() && robot_prev.accel.is_finite()) {
+            return Err(value_err(format!(
+                "robot_prev must be finite, got [{}, {}]",
+                robot_prev.steer, robot_prev.accel
+            )));
         }
         let control = self.controller.act(&Observation {
             episode,
@@ -735,11 +798,10 @@ impl PySession {
         let observed = state_from(observed)?;
         let input = match human {
             None => HumanInput::Unknown,
-            // A Python or NumPy integer is a grid index.
-            Some(h) if h.is_instance_of::<PyInt>() || h.extract::<i64>().is_ok() => HumanInput::Grid(
-                h.extract::<usize>()
-                    .map_err(|_| value_err("a human grid action must be a non-negative integer"))?,
-            ),
+            // A Python or NumPy integer is a grid index (a bool, a Python int too, is refused).
+            Some(h) if h.is_instance_of::<PyInt>() || h.extract::<i64>().is_ok() => {
+                HumanInput::Grid(grid_index(h, "a human grid action")?)
+            }
             Some(h) => HumanInput::Continuous(control_from(h)?),
         };
         let report = self.session.step(observed, input).map_err(value_err)?;
@@ -811,7 +873,9 @@ impl PySession {
 
 /// Runs `trials` trials of `controller` against the simulated human (as `bait run`) and
 /// returns (episodes, steps): the records as dicts of columns, ready for
-/// `pandas.DataFrame`.
+/// `pandas.DataFrame`. A run that would not fit in memory is refused with ValueError naming
+/// the field, as `bait run` refuses it; Ctrl-C raises KeyboardInterrupt once the trials in
+/// flight end (no trial starts after it).
 #[pyfunction]
 #[pyo3(signature = (controller, trials = None, episodes = None, seed = None, config = None, steps = None))]
 fn run<'py>(
@@ -840,17 +904,69 @@ fn run<'py>(
     if let Some(seed) = seed {
         cfg.experiment.seed = seed;
     }
-    let results = py
-        .detach(|| {
-            (0..cfg.experiment.trials)
-                .into_par_iter()
-                .map(|t| run_trial(&cfg, kind, t))
-                .collect::<Result<Vec<_>, _>>()
-        })
-        .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    // The memory check of `bait run`: one controller, one trial at a time per worker thread.
+    bait_lab::budget::check(&cfg, 1, rayon::current_num_threads()).map_err(value_err)?;
+    let results = interruptible(py, |stop| {
+        (0..cfg.experiment.trials)
+            .into_par_iter()
+            .map(|t| (!stop.load(Ordering::Relaxed)).then(|| run_trial(&cfg, kind, t)))
+            .collect::<Vec<_>>()
+    })?
+    .into_iter()
+    .flatten()
+    .collect::<Result<Vec<_>, _>>()
+    .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
     let episodes: Vec<_> = results.iter().flat_map(|t| t.episodes.iter().cloned()).collect();
     let steps: Vec<_> = results.iter().flat_map(|t| t.steps.iter().cloned()).collect();
     Ok((columns_dict(py, &episodes)?, columns_dict(py, &steps)?))
+}
+
+/// How often [`interruptible`] runs Python's signal handlers.
+const SIGNAL_POLL: Duration = Duration::from_millis(50);
+
+/// Sets `done` and wakes `waiter` when dropped: when the work of [`interruptible`] returns or
+/// panics.
+struct Finished<'a> {
+    done: &'a AtomicBool,
+    waiter: std::thread::Thread,
+}
+
+impl Drop for Finished<'_> {
+    fn drop(&mut self) {
+        self.done.store(true, Ordering::Release);
+        self.waiter.unpark();
+    }
+}
+
+/// Runs `work` on a helper thread with the GIL released, while this thread runs Python's
+/// signal handlers every [`SIGNAL_POLL`], so that Ctrl-C reaches a long call: an exception a
+/// handler raises (KeyboardInterrupt) sets the flag `work` is given, waits for `work` to
+/// return (it should check the flag between units of work, such as trials) and is raised.
+/// A panic of `work` is passed on.
+fn interruptible<T: Send>(py: Python<'_>, work: impl FnOnce(&AtomicBool) -> T + Send) -> PyResult<T> {
+    let (stop, done) = (AtomicBool::new(false), AtomicBool::new(false));
+    let waiter = std::thread::current();
+    std::thread::scope(|scope| {
+        let (stop, done) = (&stop, &done);
+        let handle = scope.spawn(move || {
+            let _finished = Finished { done, waiter };
+            work(stop)
+        });
+        let mut interrupted = Ok(());
+        while !done.load(Ordering::Acquire) {
+            py.detach(|| std::thread::park_timeout(SIGNAL_POLL));
+            if interrupted.is_ok() {
+                interrupted = py.check_signals();
+                if interrupted.is_err() {
+                    stop.store(true, Ordering::Relaxed);
+                }
+            }
+        }
+        let out = py
+            .detach(|| handle.join())
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        interrupted.map(|()| out)
+    })
 }
 
 fn sweep_err(e: sweep::SweepError) -> PyErr {
@@ -880,12 +996,10 @@ fn sweep_shard<'py>(
     out: &str,
     index: usize,
     count: usize,
-    threads: Option<usize>,
+    threads: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let shard: sweep::Shard = format!("{index}/{count}").parse().map_err(sweep_err)?;
-    if threads == Some(0) {
-        return Err(value_err("threads must be at least 1"));
-    }
+    let threads = threads_of(threads)?;
     let grid = sweep::Grid::load(Path::new(grid)).map_err(sweep_err)?;
     let report = py
         .detach(|| sweep::run_shard(&grid, Path::new(out), shard, threads, &|_| {}))
@@ -901,7 +1015,8 @@ fn sweep_shard<'py>(
 /// tidy table.
 #[pyfunction]
 #[pyo3(signature = (out, threads = None))]
-fn sweep_merge(py: Python<'_>, out: &str, threads: Option<usize>) -> PyResult<String> {
+fn sweep_merge(py: Python<'_>, out: &str, threads: Option<&Bound<'_, PyAny>>) -> PyResult<String> {
+    let threads = threads_of(threads)?;
     let merged = py
         .detach(|| sweep::merge(Path::new(out), threads))
         .map_err(sweep_err)?;
@@ -1039,12 +1154,18 @@ impl PyMergeEnv {
 }
 
 /// Mean wall time (s) of `n` bare Rust environment steps with a fixed action (no Python in
-/// the loop), the baseline of the Python overhead benchmark.
+/// the loop), the baseline of the Python overhead benchmark. A filter too large for memory
+/// is refused with ValueError, as `RepeatedMergeEnv` refuses it.
 #[pyfunction]
 #[pyo3(signature = (n, config = None, seed = 0))]
-fn bench_rust_steps(py: Python<'_>, n: usize, config: Option<PyRef<'_, PyConfig>>, seed: u64) -> f64 {
-    let cfg = config_of(config);
-    py.detach(|| {
+fn bench_rust_steps(
+    py: Python<'_>,
+    n: usize,
+    config: Option<PyRef<'_, PyConfig>>,
+    seed: u64,
+) -> PyResult<f64> {
+    let cfg = loop_config(config)?;
+    Ok(py.detach(|| {
         let mut env = MergeEnv::new(&cfg, AGENT_STREAM_ID);
         env.reset(Some(seed), false);
         let action = Control::new(0.05, 0.5);
@@ -1058,7 +1179,7 @@ fn bench_rust_steps(py: Python<'_>, n: usize, config: Option<PyRef<'_, PyConfig>
             }
         }
         started.elapsed().as_secs_f64() / n.max(1) as f64
-    })
+    }))
 }
 
 /// The controller names.

@@ -86,6 +86,12 @@ def test_unknown_names_and_bad_files_are_refused():
         cfg["nope.nothing"]
     with pytest.raises(ValueError, match="section"):
         cfg["planner.cvar"] = 1
+    # Assigning a section as an attribute gives the message of `cfg["planner"] = 3` (it was
+    # an AttributeError saying the class has no attribute `planner`).
+    with pytest.raises(ValueError, match="`planner` is a section"):
+        cfg.planner = 3
+    with pytest.raises(ValueError, match="unknown parameter `nope`"):
+        cfg.nope = 3
     with pytest.raises(ValueError, match=r"filter\.n_phii"):
         bait.Config.from_toml("[filter]\nn_phii = 3\n")
     with pytest.raises(ValueError, match=r"human\.alpha_phi"):
@@ -153,3 +159,9 @@ def test_a_loop_too_large_for_memory_is_refused_naming_the_field():
         bait.Filter(cfg)
     with pytest.raises(ValueError, match=r"filter\.n_(phi|z)"):
         bait.Session("bait-adapt", cfg)
+    # A batch run and the benchmark's Rust loop aborted the interpreter ("memory allocation
+    # of 160000000000 bytes failed").
+    with pytest.raises(ValueError, match=r"filter\.n_(phi|z)"):
+        bait.run("keep-lane", trials=1, episodes=1, steps=1, config=cfg)
+    with pytest.raises(ValueError, match=r"filter\.n_(phi|z)"):
+        bait.bench_rust_steps(1, cfg)

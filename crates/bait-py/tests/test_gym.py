@@ -88,3 +88,16 @@ def test_a_collision_terminates(small):
             break
     assert terminated and not truncated
     assert info["costs"]["task.collision"] > 0
+
+
+@pytest.mark.parametrize("value", ["no", 0, 1, None])
+def test_new_subject_must_be_a_bool(small, value):
+    """`options={"new_subject": "no"}` met a new subject (bool("no") is True)."""
+    env = RepeatedMergeEnv(small)
+    env.reset(seed=1)
+    with pytest.raises(ValueError, match=r"options\['new_subject'\] must be a bool"):
+        env.reset(options={"new_subject": value})
+    _, info = env.reset(options={"new_subject": np.True_})
+    assert info["subject"] == 1
+    _, info = env.reset(options={"new_subject": False})
+    assert info["subject"] == 1

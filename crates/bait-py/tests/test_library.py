@@ -1,6 +1,12 @@
 """The library from Python: the filter, the planner, the step API and batch runs, checked
 against the records of the batch runner (`bait run`)."""
 
+import os
+import signal
+import subprocess
+import sys
+import time
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -57,6 +63,9 @@ def test_a_session_replays_the_batch_runner(small):
     session.begin_episode(world.reset())
     with pytest.raises(ValueError, match="non-negative"):
         session.step(world.reset(), -1)
+    # True is a Python int, but no action index (it was taken as grid action 1).
+    with pytest.raises(ValueError, match="not a bool"):
+        session.step(world.reset(), True)
     with pytest.raises(ValueError, match="outside the grid"):
         session.step(world.reset(), 10_000)
     report = session.step(world.propagate(world.reset(), np.zeros(2), actions[2]), None)
@@ -90,6 +99,8 @@ def test_the_filter_hears_a_transition_and_refuses_a_bad_one(small):
         f.update(s0, np.zeros(2), robot, 3, bad)
     with pytest.raises(ValueError, match="8 numbers"):
         f.update(s0[:5], np.zeros(2), robot, 3, s1)
+    with pytest.raises(ValueError, match="human_action .*not a bool"):
+        f.update(s0, np.zeros(2), robot, True, s1)
     assert np.array_equal(f.posterior(), post), "a refused update changes nothing"
 
 
@@ -112,3 +123,75 @@ def test_the_planner_plans_from_a_posterior(small):
     with pytest.raises(ValueError, match="finite"):
         planner.plan(state, nan)
     assert bait.Planner("keep-lane", small).plan(state, prior)["costs"] is None
+
+
+@pytest.mark.parametrize(
+    "robot_prev, posterior, match",
+    [
+        ([np.nan, np.nan], {}, "robot_prev must be finite"),
+        ([np.inf, -np.inf], {}, "robot_prev must be finite"),
+        (None, {0: 5.0}, "posterior: phi must be from 0 to 1"),
+        (None, {0: -0.1}, "posterior: phi must be from 0 to 1"),
+        (None, {6: 1.5}, "posterior: b_y must be from 0 to 1"),
+        (None, {7: -1.0}, "posterior: phi_var must be from 0 to 0.25"),
+        (None, {7: 0.3}, "posterior: phi_var must be from 0 to 0.25"),
+        (None, {3: np.inf}, "posterior must be finite"),
+    ],
+)
+def test_the_planner_refuses_a_previous_control_or_posterior_no_filter_gives(small, robot_prev, posterior, match):
+    """A non-finite robot_prev and a posterior out of its range were planned from without
+    complaint (a non-finite state or posterior was already refused)."""
+    state = bait.World(small).reset()
+    post = bait.Filter(small).posterior()
+    for i, v in posterior.items():
+        post[i] = v
+    with pytest.raises(ValueError, match=match):
+        bait.Planner("bait-trust", small).plan(state, post, robot_prev=robot_prev)
+
+
+def test_a_run_too_large_for_memory_is_refused_as_bait_run_refuses_it():
+    # No records check: 10**11 steps allocated until the machine ran out of memory.
+    if not os.path.exists("/proc/meminfo"):
+        pytest.skip("no /proc/meminfo: the memory check cannot run")
+    with pytest.raises(ValueError, match=r"invalid value for `experiment\.steps`: .*TiB"):
+        bait.run("keep-lane", trials=1, episodes=1, steps=10**11)
+
+
+def test_ctrl_c_interrupts_a_run():
+    """SIGINT during `bait.run` raises KeyboardInterrupt within a trial's time (the run could
+    not be interrupted: this one takes minutes)."""
+    code = (
+        "import bait\n"
+        "cfg = bait.Config.default()\n"
+        "cfg.filter.n_phi = 4\n"
+        "cfg.filter.n_z = 4\n"
+        "print('started', flush=True)\n"
+        "bait.run('bait-adapt', trials=4000, episodes=5, steps=75, config=cfg)\n"
+        "print('finished', flush=True)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline() == "started\n"
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    try:
+        out, err = proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        pytest.fail("bait.run went on 30 s after SIGINT")
+    assert proc.returncode != 0 and "KeyboardInterrupt" in err, err
+    assert "finished" not in out
+
+
+@pytest.mark.parametrize("threads", [0, 1025, 10**6, 2**70, -1, True, 1.5, "2"])
+def test_threads_are_bounded_as_the_cli_bounds_them(tmp_path, threads):
+    """`threads` from 1 to 1024 as `bait sweep --threads` (10**6 spawned thousands of
+    threads; only 0 was refused)."""
+    missing = str(tmp_path / "missing.toml")
+    with pytest.raises(ValueError, match="threads must be a whole number from 1 to 1024"):
+        bait.sweep_shard(missing, str(tmp_path / "out"), 0, 1, threads)
+    with pytest.raises(ValueError, match="threads must be a whole number from 1 to 1024"):
+        bait.sweep_merge(str(tmp_path / "out"), threads)
+    # The bound itself is accepted: the next error is the missing grid's.
+    with pytest.raises(ValueError, match="missing.toml"):
+        bait.sweep_shard(missing, str(tmp_path / "out"), 0, 1, 1024)

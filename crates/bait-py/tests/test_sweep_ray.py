@@ -80,3 +80,63 @@ def test_a_bad_grid_exits_2(tmp_path):
     )
     assert done.returncode == 2, done.stderr
     assert "human.alpha_phi" in done.stderr
+
+
+def test_threads_above_the_clusters_cpus_are_refused(tmp_path, cluster):
+    """A shard needing more CPUs than the cluster has waited for ever (Ray's autoscaler
+    errors) instead of being refused."""
+    grid = tmp_path / "grid.toml"
+    grid.write_text(GRID)
+    with pytest.raises(ValueError, match=r"threads = 3 per shard .* 2 CPUs"):
+        sweep_ray.run_sweep(str(grid), str(tmp_path / "o"), threads=3)
+    assert not (tmp_path / "o").exists()
+
+
+def sweep_ray_command(tmp_path, *args, env=None):
+    grid = tmp_path / "grid.toml"
+    grid.write_text(GRID)
+    return subprocess.run(
+        [sys.executable, "-m", "bait.sweep_ray", str(grid), "--out", str(tmp_path / "o"), *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
+
+
+@pytest.mark.parametrize("args", [["--num-cpus", "0"], ["--num-cpus", "-1"], ["--threads", "0"], ["--shards", "x"]])
+def test_a_count_below_one_is_an_argument_error(tmp_path, args):
+    done = sweep_ray_command(tmp_path, *args)
+    assert done.returncode == 2, done.stderr
+    assert f"argument {args[0]}: must be a whole number of at least 1" in done.stderr, done.stderr
+
+
+def test_the_command_refuses_more_threads_than_cpus_in_one_line(tmp_path):
+    done = sweep_ray_command(tmp_path, "--num-cpus", "1", "--threads", "2")
+    assert done.returncode == 2, done.stderr
+    assert "Traceback" not in done.stderr, done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: threads = 2 per shard") and "1 CPUs" in last, done.stderr
+
+
+def test_no_cluster_at_the_address_is_one_line(tmp_path, monkeypatch, capsys):
+    """`--address auto` with no cluster running printed Ray's ConnectionError traceback. (Ray's
+    "auto" joins any cluster running on the machine, so the test raises the ConnectionError
+    Ray raises then, message and all.)"""
+
+    def no_cluster(**kwargs):
+        raise ConnectionError(
+            "Could not find any running Ray instance. Please specify the one to connect to by setting\n"
+            "`--address` flag or `RAY_ADDRESS` environment variable."
+        )
+
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)
+    monkeypatch.setattr(ray, "init", no_cluster)
+    grid = tmp_path / "grid.toml"
+    grid.write_text(GRID)
+    assert sweep_ray.main([str(grid), "--out", str(tmp_path / "o"), "--address", "auto"]) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    assert lines[0].startswith("error: cannot reach the Ray cluster at auto: Could not find any running Ray"), lines
+    assert captured.out == ""

@@ -51,7 +51,9 @@ def run(controller, trials=None, episodes=None, seed=None, config=None, steps=No
 
     Returns ``(episodes, steps)``: the episode and step records, each a dict of columns
     (``pandas.DataFrame(episodes)`` gives the table of ``episodes.csv``). Arguments left as
-    None take the configuration's values.
+    None take the configuration's values. A run that would not fit in memory raises
+    ``ValueError`` naming the field, as ``bait run`` refuses it; Ctrl-C raises
+    ``KeyboardInterrupt`` once the trials in flight end.
     """
     return _run(controller, trials=trials, episodes=episodes, seed=seed, config=config, steps=steps)
 

@@ -50,10 +50,14 @@ class RepeatedMergeEnv(gymnasium.Env):
 
     def reset(self, *, seed=None, options=None):
         """Start an episode: with the same human, a new one (``options={"new_subject":
-        True}``) or, given ``seed``, the first subject of that seed."""
+        True}``, a bool: anything else is ValueError) or, given ``seed``, the first subject
+        of that seed."""
         super().reset(seed=seed)
-        new_subject = bool((options or {}).get("new_subject", False))
-        obs, info = self._core.reset(seed, new_subject)
+        new_subject = (options or {}).get("new_subject", False)
+        if not isinstance(new_subject, (bool, np.bool_)):
+            # bool("no") is True: only a real bool says which human to meet.
+            raise ValueError(f"options['new_subject'] must be a bool, got {new_subject!r}")
+        obs, info = self._core.reset(seed, bool(new_subject))
         return obs, info
 
     def step(self, action):

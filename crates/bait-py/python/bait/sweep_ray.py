@@ -5,7 +5,9 @@ runs each shard as a Ray task (``bait.sweep_shard``, the code of ``bait sweep --
 K/N``), then merges them (``bait sweep merge``). A rerun resumes: units that any earlier run
 finished are loaded, not recomputed. ``--address`` joins a running cluster (``auto`` or
 ``ray://host:port``); without it a local cluster is started with ``--num-cpus`` CPUs.
-Without Ray (``pip install ray``) the command says so in one line and exits with status 2.
+Without Ray (``pip install ray``), with no cluster at ``--address``, or with ``--threads``
+above the cluster's CPUs (no shard could ever be scheduled), the command says so in one line
+and exits with status 2.
 """
 
 import argparse
@@ -17,7 +19,11 @@ import bait
 
 def run_sweep(grid, out, shards=None, address=None, num_cpus=None, threads=1):
     """Run the sweep of ``grid`` into ``out`` on Ray and merge it; returns the per-shard
-    reports and the path of the tidy table."""
+    reports and the path of the tidy table.
+
+    Raises ValueError for a bad grid, or when a shard's ``threads`` are more than the
+    cluster's CPUs (Ray would wait for ever for a node that can take it), and Ray's
+    ConnectionError when no cluster runs at ``address``."""
     import ray
 
     grid = os.path.abspath(grid)
@@ -28,6 +34,12 @@ def run_sweep(grid, out, shards=None, address=None, num_cpus=None, threads=1):
             ray.init(address=address)
         else:
             ray.init(num_cpus=num_cpus, include_dashboard=False)
+    cpus = ray.cluster_resources().get("CPU", 0)
+    if threads > cpus:
+        raise ValueError(
+            f"threads = {threads} per shard (--threads) is more than the {cpus:g} CPUs of the Ray "
+            "cluster: no shard could be scheduled"
+        )
     if shards is None:
         shards = max(1, int(ray.cluster_resources().get("CPU", 1)))
     shards = max(1, min(shards, units))
@@ -41,19 +53,26 @@ def run_sweep(grid, out, shards=None, address=None, num_cpus=None, threads=1):
     return [reports[k] for k in range(shards)], table
 
 
+def _count(text):
+    """An argparse type: a whole number of at least 1."""
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number of at least 1, got {text!r}")
+    return n
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m bait.sweep_ray", description=__doc__.split("\n\n")[0])
     p.add_argument("grid", help="grid file: a config file plus a [grid] table")
     p.add_argument("--out", required=True, help="output folder (an interrupted sweep in it is resumed)")
-    p.add_argument("--shards", type=int, help="number of shards (default: the cluster's CPUs)")
+    p.add_argument("--shards", type=_count, help="number of shards (default: the cluster's CPUs)")
     p.add_argument("--address", help="address of a running Ray cluster (default: start a local one)")
-    p.add_argument("--num-cpus", type=int, help="CPUs of the local cluster (default: all)")
-    p.add_argument("--threads", type=int, default=1, help="worker threads (and Ray CPUs) per shard")
+    p.add_argument("--num-cpus", type=_count, help="CPUs of the local cluster (default: all)")
+    p.add_argument("--threads", type=_count, default=1, help="worker threads (and Ray CPUs) per shard")
     args = p.parse_args(argv)
-    if args.shards is not None and args.shards < 1:
-        p.error("--shards must be at least 1")
-    if args.threads < 1:
-        p.error("--threads must be at least 1")
     try:
         import ray  # noqa: F401  (run_sweep imports it again; here a missing Ray is one line)
     except ImportError as e:
@@ -66,6 +85,10 @@ def main(argv=None):
         reports, table = run_sweep(args.grid, args.out, args.shards, args.address, args.num_cpus, args.threads)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
+        return 2
+    except ConnectionError as e:
+        # Ray found no cluster at --address (its message may span lines).
+        print(f"error: cannot reach the Ray cluster at {args.address}: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
     for k, r in enumerate(reports):
         print(f"shard {k}/{len(reports)}: {r['units']} work units ({r['finished']} run, {r['resumed']} already done)")
