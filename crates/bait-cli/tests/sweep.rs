@@ -194,18 +194,10 @@ fn an_out_that_is_a_file_is_refused_naming_out() {
     assert_eq!(std::fs::read_to_string(&grid).unwrap(), GRID);
 }
 
-#[test]
-fn a_bad_base_configuration_names_the_line_of_the_grid_file() {
-    // The line of the user's file, as `bait run --config` names it (once: line 2 of a
-    // document rewritten without `[grid]`).
-    let tmp = temp_dir("base-line");
-    let dir = tmp.path();
-    let grid = dir.join("grid.toml");
-    std::fs::write(
-        &grid,
-        "# c\n[experiment]\n# c\n# c\nsteps = -4\n[grid]\n\"planner.samples\" = [50]\n",
-    )
-    .unwrap();
+/// Writes the grid file `name` of `text` into `dir` and runs `bait sweep` on it into `dir/o`.
+fn sweep_of(dir: &std::path::Path, name: &str, text: &str) -> (std::path::PathBuf, std::process::Output) {
+    let grid = dir.join(name);
+    std::fs::write(&grid, text).unwrap();
     let out = bait()
         .arg("sweep")
         .arg(&grid)
@@ -213,6 +205,20 @@ fn a_bad_base_configuration_names_the_line_of_the_grid_file() {
         .arg(dir.join("o"))
         .output()
         .unwrap();
+    (grid, out)
+}
+
+#[test]
+fn a_bad_base_configuration_names_the_line_of_the_grid_file() {
+    // The line of the user's file, as `bait run --config` names it (once: line 2 of a
+    // document rewritten without `[grid]`).
+    let tmp = temp_dir("base-line");
+    let dir = tmp.path();
+    let (grid, out) = sweep_of(
+        dir,
+        "grid.toml",
+        "# c\n[experiment]\n# c\n# c\nsteps = -4\n[grid]\n\"planner.samples\" = [50]\n",
+    );
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(
@@ -231,19 +237,11 @@ fn a_point_too_large_for_memory_is_refused_naming_the_grid_file() {
     // Point 1 holds 10^10 particles per filter. The refusal once named the point alone.
     let tmp = temp_dir("memory");
     let dir = tmp.path();
-    let grid = dir.join("big.toml");
-    std::fs::write(
-        &grid,
+    let (grid, out) = sweep_of(
+        dir,
+        "big.toml",
         "[filter]\nn_z = 100000\n[grid]\n\"filter.n_phi\" = [6, 100000]\ncontrollers = [\"keep-lane\"]\n",
-    )
-    .unwrap();
-    let out = bait()
-        .arg("sweep")
-        .arg(&grid)
-        .arg("--out")
-        .arg(dir.join("o"))
-        .output()
-        .unwrap();
+    );
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{stderr}");
     assert!(

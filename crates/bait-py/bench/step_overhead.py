@@ -21,6 +21,7 @@ import time
 import numpy as np
 
 import bait
+from bait.cli_args import count
 from bait.gym import RepeatedMergeEnv
 
 
@@ -34,17 +35,6 @@ def python_step_seconds(n, posterior, config):
         if terminated or truncated:
             env.reset()
     return (time.perf_counter() - started) / n
-
-
-def count(text):
-    """An argparse type: a whole number of at least 1 (a run of 0 steps times nothing)."""
-    try:
-        n = int(text)
-    except ValueError:
-        n = 0
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be a whole number of at least 1, got {text!r}")
-    return n
 
 
 def main(argv=None):

@@ -18,6 +18,28 @@ fn cfg() -> Config {
     cfg
 }
 
+/// A mid-range posterior, as a filter gives it.
+fn posterior() -> Posterior {
+    Posterior {
+        phi: 0.5,
+        z: [0.6, 0.75, 1.0, 1.0, 0.1],
+        b_y: 0.5,
+        phi_var: 0.01,
+    }
+}
+
+/// The observation of an episode's first step at `state`.
+fn first_step<'a>(state: &'a bait::sim::JointState, posterior: &'a Posterior) -> Observation<'a> {
+    Observation {
+        episode: 0,
+        step: 0,
+        state,
+        robot_prev: Control::default(),
+        posterior,
+        interacting: true,
+    }
+}
+
 /// The `costs` column a step of these diagnostics writes.
 fn costs_column(diag: &PlanDiagnostics) -> String {
     let mut c = CostSummary::default();
@@ -95,20 +117,8 @@ fn an_empty_action_grid_does_not_break_the_stackelberg_follower() {
     let kind = ControllerKind::Stackelberg;
     let mut c = kind.build(&cfg, stream(0, 0, kind.stream_id(), Purpose::Controller));
     let state = World::new(&cfg.world).reset();
-    let posterior = Posterior {
-        phi: 0.5,
-        z: [0.6, 0.75, 1.0, 1.0, 0.1],
-        b_y: 0.5,
-        phi_var: 0.01,
-    };
-    let a = c.act(&Observation {
-        episode: 0,
-        step: 0,
-        state: &state,
-        robot_prev: Control::default(),
-        posterior: &posterior,
-        interacting: true,
-    });
+    let posterior = posterior();
+    let a = c.act(&first_step(&state, &posterior));
     assert!(within_bounds(&cfg, &a), "{a:?}");
 }
 
@@ -116,12 +126,7 @@ fn an_empty_action_grid_does_not_break_the_stackelberg_follower() {
 fn a_state_that_is_not_finite_gets_the_stop_and_says_so() {
     let cfg = cfg();
     let mut planner = Bait::new(BaitMode::Adapt, &cfg, stream(0, 0, 5, Purpose::Controller));
-    let posterior = Posterior {
-        phi: 0.5,
-        z: [0.6, 0.75, 1.0, 1.0, 0.1],
-        b_y: 0.5,
-        phi_var: 0.01,
-    };
+    let posterior = posterior();
     let good = World::new(&cfg.world).reset();
     let stop = Control::new(0.0, -cfg.world.robot.accel_max);
     let mut rng = stream(0, 0, 5, Purpose::Controller);
@@ -183,20 +188,8 @@ fn a_term_that_is_not_finite_makes_its_rollouts_unusable_never_nan() {
             };
             robot.planner_mut().register_term(Arc::new(term)).unwrap();
             let state = World::new(&cfg.world).reset();
-            let posterior = Posterior {
-                phi: 0.5,
-                z: [0.6, 0.75, 1.0, 1.0, 0.1],
-                b_y: 0.5,
-                phi_var: 0.01,
-            };
-            let a = robot.act(&Observation {
-                episode: 0,
-                step: 0,
-                state: &state,
-                robot_prev: Control::default(),
-                posterior: &posterior,
-                interacting: true,
-            });
+            let posterior = posterior();
+            let a = robot.act(&first_step(&state, &posterior));
             assert!(within_bounds(&cfg, &a), "{a:?}");
             let d = robot.planner().mppi.diagnostics();
             // No rollout has a finite objective: the least-violating one, flagged.
@@ -230,20 +223,8 @@ fn a_term_list_changed_by_hand_is_refitted_before_the_next_plan() {
     robot.planner_mut().objective.belief.clear();
     robot.planner_mut().objective.task.pop();
     let state = World::new(&cfg.world).reset();
-    let posterior = Posterior {
-        phi: 0.5,
-        z: [0.6, 0.75, 1.0, 1.0, 0.1],
-        b_y: 0.5,
-        phi_var: 0.01,
-    };
-    robot.act(&Observation {
-        episode: 0,
-        step: 0,
-        state: &state,
-        robot_prev: Control::default(),
-        posterior: &posterior,
-        interacting: true,
-    });
+    let posterior = posterior();
+    robot.act(&first_step(&state, &posterior));
     let names = robot.planner().mppi.diagnostics().term_names().to_vec();
     assert_eq!(names, robot.planner().objective.term_names());
 }
@@ -379,20 +360,8 @@ fn a_registered_term_is_called_once_per_rollout_step_and_no_more() {
     let term = Arc::new(Counting::default());
     robot.planner_mut().register_term(term.clone()).unwrap();
     let state = World::new(&cfg.world).reset();
-    let posterior = Posterior {
-        phi: 0.5,
-        z: [0.6, 0.75, 1.0, 1.0, 0.1],
-        b_y: 0.5,
-        phi_var: 0.01,
-    };
-    robot.act(&Observation {
-        episode: 0,
-        step: 0,
-        state: &state,
-        robot_prev: Control::default(),
-        posterior: &posterior,
-        interacting: true,
-    });
+    let posterior = posterior();
+    robot.act(&first_step(&state, &posterior));
     let h = cfg.planner.horizon;
     let calls = term.0.load(std::sync::atomic::Ordering::Relaxed);
     // The K samples, then the chosen plan's one rollout (twice if it was repaired).

@@ -15,6 +15,7 @@ import os
 import sys
 
 import bait
+from bait.cli_args import count
 
 
 def run_sweep(grid, out, shards=None, address=None, num_cpus=None, threads=1):
@@ -53,25 +54,14 @@ def run_sweep(grid, out, shards=None, address=None, num_cpus=None, threads=1):
     return [reports[k] for k in range(shards)], table
 
 
-def _count(text):
-    """An argparse type: a whole number of at least 1."""
-    try:
-        n = int(text)
-    except ValueError:
-        n = 0
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be a whole number of at least 1, got {text!r}")
-    return n
-
-
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m bait.sweep_ray", description=__doc__.split("\n\n")[0])
     p.add_argument("grid", help="grid file: a config file plus a [grid] table")
     p.add_argument("--out", required=True, help="output folder (an interrupted sweep in it is resumed)")
-    p.add_argument("--shards", type=_count, help="number of shards (default: the cluster's CPUs)")
+    p.add_argument("--shards", type=count, help="number of shards (default: the cluster's CPUs)")
     p.add_argument("--address", help="address of a running Ray cluster (default: start a local one)")
-    p.add_argument("--num-cpus", type=_count, help="CPUs of the local cluster (default: all)")
-    p.add_argument("--threads", type=_count, default=1, help="worker threads (and Ray CPUs) per shard")
+    p.add_argument("--num-cpus", type=count, help="CPUs of the local cluster (default: all)")
+    p.add_argument("--threads", type=count, default=1, help="worker threads (and Ray CPUs) per shard")
     args = p.parse_args(argv)
     try:
         import ray  # noqa: F401  (run_sweep imports it again; here a missing Ray is one line)
