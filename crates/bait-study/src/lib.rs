@@ -86,6 +86,11 @@ pub struct Study {
     pub countdown_ms: u64,
     /// How long the server waits for the client's `episode_done` (ms).
     pub episode_done_timeout_ms: u64,
+    /// A connection from which nothing arrives for this long (no message, no answer to the
+    /// server's pings, sent every quarter of it) is closed (ms): a frozen or half-open
+    /// client's session ends as a lost connection (the open episode is aborted, to be played
+    /// again on resuming) instead of playing on without input.
+    pub idle_timeout_ms: u64,
     /// How much longer than `step_ms` a step waits for the client's first input (ms).
     pub input_grace_ms: u64,
     /// The condition orders.
@@ -194,6 +199,7 @@ impl Study {
             step_ms: opts.step_ms,
             countdown_ms: opts.countdown_ms,
             episode_done_timeout_ms: 5000,
+            idle_timeout_ms: 20_000,
             input_grace_ms: opts.input_grace_ms,
         })
     }

@@ -187,8 +187,11 @@ fn same_site(host: Option<&str>, origin: Option<&str>) -> Result<(), String> {
     }
 }
 
-/// One websocket: frames in to the driver thread, the driver's messages out.
+/// One websocket: frames in to the driver thread, the driver's messages out. The server pings
+/// every quarter of [`Study::idle_timeout_ms`]; a connection from which no frame (a message
+/// or a pong) arrives for that long is closed, which the driver hears as a lost connection.
 async fn client(socket: WebSocket, shared: Arc<Shared>) {
+    let idle = Duration::from_millis(shared.study.idle_timeout_ms.max(1));
     let (mut sink, mut stream) = socket.split();
     let (in_tx, in_rx) = std::sync::mpsc::channel::<Inbound>();
     let (out_tx, mut out_rx) = tokio::sync::mpsc::unbounded_channel::<Outbound>();
@@ -200,21 +203,39 @@ async fn client(socket: WebSocket, shared: Arc<Shared>) {
         return;
     }
     let writer = tokio::spawn(async move {
-        while let Some(m) = out_rx.recv().await {
-            match m {
-                Outbound::Text(t) => {
-                    if sink.send(Message::Text(t.into())).await.is_err() {
+        let mut ping = tokio::time::interval(idle / 4);
+        ping.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        loop {
+            tokio::select! {
+                m = out_rx.recv() => match m {
+                    Some(Outbound::Text(t)) => {
+                        if sink.send(Message::Text(t.into())).await.is_err() {
+                            break;
+                        }
+                    }
+                    Some(Outbound::Close) => {
+                        let _ = sink.send(Message::Close(None)).await;
                         break;
                     }
-                }
-                Outbound::Close => {
-                    let _ = sink.send(Message::Close(None)).await;
-                    break;
+                    None => break,
+                },
+                _ = ping.tick() => {
+                    if sink.send(Message::Ping(Vec::new().into())).await.is_err() {
+                        break;
+                    }
                 }
             }
         }
     });
-    while let Some(frame) = stream.next().await {
+    loop {
+        let frame = match tokio::time::timeout(idle, stream.next()).await {
+            Ok(Some(frame)) => frame,
+            Ok(None) => break,
+            Err(_) => {
+                crate::log_line!("study: closed a connection silent for {} ms", idle.as_millis());
+                break;
+            }
+        };
         let inbound = match frame {
             Ok(Message::Text(t)) => match parse_client(t.as_str()) {
                 Ok(m) => Inbound::Msg(Instant::now(), m),
@@ -222,6 +243,7 @@ async fn client(socket: WebSocket, shared: Arc<Shared>) {
             },
             Ok(Message::Binary(_)) => Inbound::Bad("binary frames are not part of the protocol".into()),
             Ok(Message::Close(_)) | Err(_) => break,
+            // A pong (or a ping) is a sign of life and nothing more.
             Ok(_) => continue,
         };
         if in_tx.send(inbound).is_err() {
@@ -229,7 +251,11 @@ async fn client(socket: WebSocket, shared: Arc<Shared>) {
         }
     }
     drop(in_tx);
-    let _ = writer.await;
+    // A frozen client may never drain its socket: the close is not waited for long.
+    let abort = writer.abort_handle();
+    if tokio::time::timeout(idle, writer).await.is_err() {
+        abort.abort();
+    }
 }
 
 #[cfg(test)]

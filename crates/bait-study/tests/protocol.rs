@@ -251,3 +251,23 @@ async fn a_websocket_from_another_site_or_a_rebound_name_is_refused() {
     .await;
     assert!(rebound.is_err(), "a name pointed at this machine");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_silent_connection_is_closed_and_its_participant_can_come_back() {
+    let tmp = common::temp_dir("idle");
+    let mut study = common::small_study("bait-trust", 1, 3, 40);
+    study.idle_timeout_ms = 400;
+    let server = common::serve(&tmp.path().join("study.sqlite"), study).await;
+    let mut frozen = Client::connect(&server).await;
+    assert!(matches!(
+        hello(&mut frozen, "P1").await,
+        ServerMsg::Welcome { .. }
+    ));
+    // The client stops reading, as a frozen tab or a half-open connection does: it answers
+    // none of the server's pings. Its session ends, so the participant is not locked out.
+    tokio::time::sleep(std::time::Duration::from_millis(1500)).await;
+    let mut back = Client::connect(&server).await;
+    let m = hello(&mut back, "P1").await;
+    assert!(matches!(m, ServerMsg::Welcome { resumed: true, .. }), "{m:?}");
+    drop(frozen);
+}
