@@ -682,7 +682,7 @@ impl PyPlanner {
         }
         let posterior = posterior_from(posterior, "posterior")?;
         let robot_prev = robot_prev.map(control_from).transpose()?.unwrap_or_default();
-        if !(robot_prev.steer.is_finite() && robot_prev.accel.is_finite()) {
+        if !robot_prev.is_finite() {
             return Err(value_err(format!(
                 "robot_prev must be finite, got [{}, {}]",
                 robot_prev.steer, robot_prev.accel

@@ -175,12 +175,6 @@ impl std::fmt::Debug for Bridge {
     }
 }
 
-/// The full brake of the model, zero steering: what the car does during a stop, as the
-/// filter is told when the loop is re-anchored.
-fn model_stop(world: &World) -> Control {
-    Control::new(0.0, -world.robot.accel_max)
-}
-
 impl Bridge {
     /// A bridge for the node configuration `cfg` (validated) and the model `model`
     /// (validated), writing its records into `out` when given. The controller and the filter
@@ -386,7 +380,7 @@ impl Bridge {
         }
         if self.paused {
             self.paused = false;
-            return match self.session.resync(state, model_stop(&self.world)) {
+            return match self.session.resync(state, self.world.robot.stop()) {
                 Ok(d) => {
                     self.remember_plan(d.control);
                     self.drive(d.control, &state)
@@ -456,7 +450,7 @@ impl Bridge {
                 .get(1)
                 .or(self.last_plan.first())
                 .copied()
-                .unwrap_or_else(|| model_stop(&self.world));
+                .unwrap_or_else(|| self.world.robot.stop());
             self.stats.overruns += 1;
             self.log(
                 "overrun",

@@ -586,6 +586,6 @@ fn applicable(robot: &VehicleParams, control: Control) -> Control {
     if control.is_finite() {
         robot.clip(control)
     } else {
-        Control::new(0.0, -robot.accel_max)
+        robot.stop()
     }
 }

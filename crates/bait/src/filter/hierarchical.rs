@@ -489,7 +489,7 @@ impl HierarchicalFilter {
         if !tr.to.is_finite() {
             return Err(FilterError::NonFiniteState { which: "to" });
         }
-        if !(tr.robot_held.steer.is_finite() && tr.robot_held.accel.is_finite()) {
+        if !tr.robot_held.is_finite() {
             return Err(FilterError::NonFiniteControl);
         }
         if tr.human_action >= self.n_actions {

@@ -374,7 +374,7 @@ impl Planner {
             .all(|x| x.is_finite());
         if !state.is_finite() || !robot_prev.is_finite() || !posterior_finite {
             self.mppi.mark_not_planned();
-            return Control::new(0.0, -self.surrogate.world().robot.accel_max);
+            return self.surrogate.world().robot.stop();
         }
         let start = self.surrogate.start(state, robot_prev, posterior);
         self.mppi.optimize(&start, &self.surrogate, &self.objective, rng)

@@ -316,16 +316,13 @@ impl Surrogate {
             w.robot
                 .advance_prepared_lanes(&crate::lanes::map(s, |s| s.state.robot), &seen, w.dt, w.substeps);
         let n = n.clamp(1, L);
-        // Shared: the rollouts' human cars are one state (equal, or NaN alike, which no
-        // equality can show: a NaN state is rolled out as garbage, never compared).
+        // Shared: the rollouts' human cars are one state (equal, or not finite, which no
+        // equality can show: such a state is rolled out as garbage, never compared).
         debug_assert!(
             !shared_human
-                || s[..n].iter().all(|x| {
-                    let (a, b) = (&x.state.human, &s[0].state.human);
-                    #[allow(clippy::eq_op)]
-                    let nan = a != a;
-                    a == b || nan
-                })
+                || s[..n]
+                    .iter()
+                    .all(|x| x.state.human == s[0].state.human || !x.state.human.is_finite())
         );
         let mut human = [Control::default(); L];
         for i in 0..n {

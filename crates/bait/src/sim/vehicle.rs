@@ -20,6 +20,13 @@ pub struct VehicleState {
     pub v: f64,
 }
 
+impl VehicleState {
+    /// Whether every coordinate is finite.
+    pub fn is_finite(&self) -> bool {
+        self.x.is_finite() && self.y.is_finite() && self.theta.is_finite() && self.v.is_finite()
+    }
+}
+
 /// One car's control: steering angle and acceleration.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Control {
@@ -61,6 +68,11 @@ pub struct VehicleParams {
 }
 
 impl VehicleParams {
+    /// The stop: no steering, this car's hardest braking.
+    pub fn stop(&self) -> Control {
+        Control::new(0.0, -self.accel_max)
+    }
+
     /// Clips a control to this car's bounds.
     #[inline]
     pub fn clip(&self, c: Control) -> Control {

@@ -33,9 +33,7 @@ impl JointState {
 
     /// Whether all coordinates are finite.
     pub fn is_finite(&self) -> bool {
-        [self.robot, self.human]
-            .iter()
-            .all(|s| s.x.is_finite() && s.y.is_finite() && s.theta.is_finite() && s.v.is_finite())
+        self.robot.is_finite() && self.human.is_finite()
     }
 
     /// Whether all coordinates are finite and within [`JointState::MAX_POSITION`],
