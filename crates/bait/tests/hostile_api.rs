@@ -40,6 +40,12 @@ fn first_step<'a>(state: &'a bait::sim::JointState, posterior: &'a Posterior) ->
     }
 }
 
+/// A session of the keep-lane robot, which plans nothing.
+fn keep_lane_session(cfg: &Config) -> Session {
+    let c = ControllerKind::KeepLane.build(cfg, stream(0, 0, 0, Purpose::Controller));
+    Session::new(cfg, c, stream(0, 0, 0, Purpose::Filter))
+}
+
 /// The `costs` column a step of these diagnostics writes.
 fn costs_column(diag: &PlanDiagnostics) -> String {
     let mut c = CostSummary::default();
@@ -291,8 +297,7 @@ fn the_session_applies_and_records_only_controls_the_car_can_apply() {
 fn resync_holds_the_applied_control_within_the_robots_bounds() {
     let cfg = cfg();
     let world = World::new(&cfg.world);
-    let c = ControllerKind::KeepLane.build(&cfg, stream(0, 0, 0, Purpose::Controller));
-    let mut s = Session::new(&cfg, c, stream(0, 0, 0, Purpose::Filter));
+    let mut s = keep_lane_session(&cfg);
     s.begin_episode(world.reset()).unwrap();
     s.resync(world.reset(), Control::new(9.0, 9.0)).unwrap();
     assert_eq!(s.robot_held(), world.robot.clip(Control::new(9.0, 9.0)));
@@ -311,8 +316,7 @@ fn one_sample_that_is_the_nominal_is_refused_by_the_configuration() {
 fn huge_finite_states_and_controls_are_refused_or_clipped_never_summed_to_nan() {
     let cfg = cfg();
     let world = World::new(&cfg.world);
-    let c = ControllerKind::KeepLane.build(&cfg, stream(0, 0, 0, Purpose::Controller));
-    let mut s = Session::new(&cfg, c, stream(0, 0, 0, Purpose::Filter));
+    let mut s = keep_lane_session(&cfg);
     s.begin_episode(world.reset()).unwrap();
     let mut far = world.reset();
     far.human.x = 1.7e308;
@@ -325,8 +329,7 @@ fn huge_finite_states_and_controls_are_refused_or_clipped_never_summed_to_nan() 
     assert!(s.step(far, HumanInput::Grid(7)).is_err());
     let mut start = world.reset();
     start.human.theta = 1e7;
-    let c = ControllerKind::KeepLane.build(&cfg, stream(0, 0, 0, Purpose::Controller));
-    let mut fresh = Session::new(&cfg, c, stream(0, 0, 0, Purpose::Filter));
+    let mut fresh = keep_lane_session(&cfg);
     assert!(fresh.begin_episode(start).is_err());
     // A continuous human control far beyond the car's bounds maps to the grid action its
     // clipped value is nearest to, whatever its sign (not to action 0 by overflow).

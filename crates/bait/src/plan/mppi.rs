@@ -187,8 +187,7 @@ pub fn mppi_weights(total: &[f64], temperature: f64, out: &mut [f64]) -> f64 {
 
 impl Mppi {
     /// An optimiser for `objective` over the scene of `surrogate`, with the nominal at rest
-    /// (zero steering and acceleration).
-    /// At least one sample and one horizon step (the configuration's validation refuses 0;
+    /// (zero steering and acceleration). It has at least one sample and one horizon step (the configuration's validation refuses 0;
     /// a configuration changed after it gets 1).
     pub fn new(cfg: &PlannerConfig, surrogate: &Surrogate, objective: &Objective) -> Self {
         let (k, h) = (cfg.samples.max(1), cfg.horizon.max(1));
