@@ -263,6 +263,14 @@ enum StudyCommand {
         /// Use every permutation of the conditions up to this many, a balanced Latin square beyond.
         #[arg(long, default_value_t = 24, allow_negative_numbers = true)]
         max_permutations: usize,
+        /// An episode in which this many step windows in a row get no input from the page is
+        /// interrupted and driven again (0: never).
+        #[arg(long, default_value_t = 3, allow_negative_numbers = true)]
+        max_missed_steps: usize,
+        /// Websocket connections served at once (each a participant's closed loop); more are
+        /// refused.
+        #[arg(long, default_value_t = 32, allow_negative_numbers = true)]
+        max_connections: usize,
         /// Configuration file (TOML); missing keys take the paper's defaults.
         #[arg(long)]
         config: Option<PathBuf>,
@@ -739,6 +747,8 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
             countdown_ms,
             input_grace_ms,
             max_permutations,
+            max_missed_steps,
+            max_connections,
             config,
         } => {
             let cfg = load_config_file(config.clone())?;
@@ -749,6 +759,8 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
                 countdown_ms,
                 input_grace_ms,
                 max_permutations,
+                max_missed_steps,
+                max_connections,
             };
             let study = bait_study::Study::new(cfg, &opts).map_err(|e| match e {
                 bait_study::StudyError::Memory(e) => memory_err(e, config.as_deref()),

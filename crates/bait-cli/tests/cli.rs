@@ -311,12 +311,29 @@ fn absurd_sizes_are_refused_before_anything_is_allocated() {
             assert!(stderr.contains(flag) && stderr.contains("10000"), "{stderr}");
         }
     }
+    // The study server's limits, out of range: refused before anything is opened.
+    for (flag, value, allowed) in [
+        ("--max-connections", "0", "from 1 to 4096"),
+        ("--max-connections", "4097", "from 1 to 4096"),
+        ("--max-missed-steps", "1000001", "at most 1000000"),
+    ] {
+        let o = bait()
+            .args(["study", "serve", "--db", "never-made.sqlite", flag, value])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{flag} {value}: {stderr}");
+        assert!(stderr.contains(flag) && stderr.contains(allowed), "{stderr}");
+        assert!(!Path::new("never-made.sqlite").exists());
+    }
     // A negative number is the flag's bad value: it once read as an unknown argument
     // ("unexpected argument '-5' found"), which named no flag.
     for (cmd, flag) in [
         (&["study", "serve", "--db", "x.sqlite"][..], "--step-ms"),
         (&["study", "serve", "--db", "x.sqlite"], "--port"),
         (&["study", "serve", "--db", "x.sqlite"], "--countdown-ms"),
+        (&["study", "serve", "--db", "x.sqlite"], "--max-missed-steps"),
+        (&["study", "serve", "--db", "x.sqlite"], "--max-connections"),
         (&["study", "bot"], "--seed"),
         (&["ros", "demo"], "--steps"),
         (&["ros", "run"], "--steps"),

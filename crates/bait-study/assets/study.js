@@ -360,8 +360,17 @@ const handlers = {
     app.driving = false; app.lastStepArrival = 0;
     app.countdownEnd = performance.now() + m.countdown_ms;
     show("drive");
+    // An episode that begins behind another tab or window would not be driven.
+    if (document.visibilityState === "hidden") send({ type: "hidden" });
   },
   step: onStep,
+  interrupted(m) {
+    app.driving = false;
+    $("ready-title").textContent = `${m.label}: episode ${m.episode + 1} stopped`;
+    $("ready-text").textContent = `${m.message}. Press Start when you are ready to drive it again.`;
+    deviceStatus();
+    show("ready");
+  },
   episode_end(m) {
     app.driving = false; app.state = m.state; app.human = Object.assign({}, m.state.human);
     send({ type: "episode_done" });
@@ -409,6 +418,12 @@ function connect() {
     }
   };
 }
+
+// A page hidden while it shows the road (another tab or window in front of it) is not being
+// driven: the server interrupts the episode and has it driven again.
+document.addEventListener("visibilitychange", () => {
+  if (document.visibilityState === "hidden" && $("drive").classList.contains("on")) send({ type: "hidden" });
+});
 
 $("connect").onclick = connect;
 $("participant").addEventListener("keydown", (e) => { if (e.key === "Enter") connect(); });

@@ -245,6 +245,13 @@ pub async fn run_bot(url: &str, prefix: &str, seed: Option<u64>) -> Result<BotOu
                 out.errors.push(message);
                 None
             }
+            // A bot inputs every step, so only a server too loaded to hear it interrupts an
+            // episode; the episode is driven again, by a simulated human that has lived
+            // through part of it (unlike `bait run`'s), which the error records.
+            ServerMsg::Interrupted { message, .. } => {
+                out.errors.push(format!("interrupted: {message}"));
+                Some(ClientMsg::Start)
+            }
         };
         if let Some(r) = reply {
             ws.send(send(&r)).await.map_err(|e| io(&who, e))?;

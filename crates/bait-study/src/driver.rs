@@ -31,7 +31,7 @@ use bait::sim::{Control, World};
 use bait_lab::records::{EpisodeRecord, StepRecord};
 use bait_lab::runner::{build_controller, EpisodeContext, PredictionObserver, StepContext, TrialObserver};
 use std::collections::HashSet;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -64,9 +64,27 @@ pub struct Shared {
     pub active: Mutex<HashSet<String>>,
     /// The server is stopping.
     pub stopping: AtomicBool,
+    /// Websocket connections open (at most [`Study::max_connections`]); an `Arc` of its own,
+    /// since a connection's task may outlive the server's stop, and must not hold the
+    /// database open.
+    pub connections: Arc<AtomicUsize>,
+    /// Websocket handshakes refused because every connection was taken.
+    pub refused_connections: AtomicUsize,
 }
 
 impl Shared {
+    /// What the drivers of `study` on `db` share: no one connected yet.
+    pub fn new(study: Study, db: StudyDb) -> Self {
+        Self {
+            study,
+            db: Mutex::new(db),
+            active: Mutex::new(HashSet::new()),
+            stopping: AtomicBool::new(false),
+            connections: Arc::new(AtomicUsize::new(0)),
+            refused_connections: AtomicUsize::new(0),
+        }
+    }
+
     fn db(&self) -> MutexGuard<'_, StudyDb> {
         self.db.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
     }
@@ -83,6 +101,9 @@ enum Stop {
     Db(DbError),
     /// The loop refused an observation (a bug or a bad configuration).
     Session(String),
+    /// The episode in progress was not driven (why, for the participant): it is dropped and
+    /// driven again.
+    Interrupted(String),
 }
 
 impl From<DbError> for Stop {
@@ -117,6 +138,8 @@ struct Block {
 
 struct Driver<'a> {
     shared: &'a Shared,
+    /// Who the log lines name: the participant once known.
+    who: String,
     inbox: Receiver<Inbound>,
     out: tokio::sync::mpsc::UnboundedSender<Outbound>,
     bad_messages: usize,
@@ -127,6 +150,7 @@ struct Driver<'a> {
 pub fn run(shared: Arc<Shared>, inbox: Receiver<Inbound>, out: tokio::sync::mpsc::UnboundedSender<Outbound>) {
     let mut d = Driver {
         shared: &shared,
+        who: "a client (before hello)".into(),
         inbox,
         out,
         bad_messages: 0,
@@ -142,14 +166,25 @@ const LOGGED_REFUSALS: usize = 10;
 /// The most characters of a client's text that a log line or an error quotes.
 const MAX_QUOTED_CHARS: usize = 200;
 
+/// Why an episode is interrupted when its page is hidden.
+const PAGE_HIDDEN: &str = "the page was hidden (another tab or window came in front of it)";
+
+/// The most characters of a participant's gender that are stored.
+const MAX_GENDER_CHARS: usize = 64;
+
+/// A control character, or a bidirectional or zero-width format character: what changes how
+/// the text around it reads without showing itself.
+fn is_hidden_char(c: char) -> bool {
+    c.is_control() || matches!(c, '\u{200b}'..='\u{200f}' | '\u{202a}'..='\u{202e}' | '\u{2066}'..='\u{2069}')
+}
+
 /// `text` with every control character and every bidirectional or zero-width format
 /// character escaped (`\n`, `\u{1b}`, `\u{202e}`, …) and cut after `max` characters (marked
 /// `…`): what a log line may quote of a client's text.
 fn quoted_cut(text: &str, max: usize) -> String {
     let mut out = String::new();
     for c in text.chars().take(max) {
-        let format = matches!(c, '\u{200b}'..='\u{200f}' | '\u{202a}'..='\u{202e}' | '\u{2066}'..='\u{2069}');
-        if c.is_control() || format {
+        if is_hidden_char(c) {
             out.extend(c.escape_default());
         } else {
             out.push(c);
@@ -245,11 +280,13 @@ impl Driver<'_> {
                     // refusals of a connection only, so that a flood cannot fill the log.
                     let why = quoted_cut(&why, MAX_QUOTED_CHARS);
                     if self.bad_messages <= LOGGED_REFUSALS {
-                        crate::log_line!("study: refused a client message: {why}");
+                        crate::log_line!("study: {}: refused a client message: {why}", self.who);
                     }
                     if self.bad_messages == LOGGED_REFUSALS {
                         crate::log_line!(
-                            "study: {LOGGED_REFUSALS} messages refused on one connection; its further refusals are counted in its session row, not logged"
+                            "study: {}: {LOGGED_REFUSALS} messages refused on this connection; its further refusals are \
+                             counted in its session row, not logged",
+                            self.who
                         );
                     }
                     self.error(why);
@@ -260,12 +297,16 @@ impl Driver<'_> {
         }
     }
 
-    /// Waits for a message `want` accepts, answering others with an error (inputs are
-    /// dropped silently: a page sends them whenever it can).
+    /// Waits for a message `want` accepts, answering others with an error (inputs, and a
+    /// page hidden between episodes, are dropped silently: a page sends them whenever it
+    /// can).
     fn expect<T>(&mut self, mut want: impl FnMut(&mut Self, ClientMsg) -> Option<T>) -> Result<T, Stop> {
         loop {
             let Some((_, m)) = self.next(None)? else { continue };
-            if matches!(m, ClientMsg::Input { .. } | ClientMsg::EpisodeDone { .. }) {
+            if matches!(
+                m,
+                ClientMsg::Input { .. } | ClientMsg::EpisodeDone { .. } | ClientMsg::Hidden
+            ) {
                 continue;
             }
             if let Some(t) = want(self, m) {
@@ -346,17 +387,27 @@ impl Driver<'_> {
             shared: self.shared,
             id: id.clone(),
         };
+        self.who = format!("participant {id}");
         let mut session_id = None;
         let result = self.participant(&id, bot, &user_agent, &mut session_id);
         let reason = match &result {
             Ok(()) => "done".to_string(),
             Err(Stop::Gone) => "client vanished".into(),
-            Err(Stop::Stopping) => "server stopped".into(),
+            Err(Stop::Stopping) => {
+                self.send(&ServerMsg::Refused {
+                    message: "the study server was stopped; when it runs again, reload this page and enter \
+                              the same participant id to go on where you left"
+                        .into(),
+                });
+                "server stopped".into()
+            }
             Err(Stop::Db(e)) => {
                 crate::log_line!("study: participant {id}: {e}");
                 self.refuse("the server cannot use the study data");
                 format!("database error: {e}")
             }
+            // An interrupted episode is driven again within `block`; none gets this far.
+            Err(Stop::Interrupted(why)) => format!("interrupted: {why}"),
             Err(Stop::Session(e)) => {
                 // A logged step the loop cannot replay names the database file too.
                 crate::log_line!("study: participant {id}: {e}");
@@ -408,8 +459,11 @@ impl Driver<'_> {
             } => {
                 let gender = gender.trim().to_string();
                 let av = av_experience.trim().to_ascii_lowercase();
-                if gender.is_empty() || gender.len() > 64 {
-                    d.error("gender: 1-64 characters");
+                if gender.is_empty() || gender.chars().count() > MAX_GENDER_CHARS {
+                    d.error(format!("gender: 1-{MAX_GENDER_CHARS} characters"));
+                    None
+                } else if gender.chars().any(is_hidden_char) {
+                    d.error("gender: no control, bidirectional or zero-width characters");
                     None
                 } else if !(age.fract() == 0.0 && (0.0..=120.0).contains(&age)) {
                     d.error(format!(
@@ -549,7 +603,9 @@ impl Driver<'_> {
         })
     }
 
-    /// The block's session, rebuilt and replayed through its finished episodes.
+    /// The block's episodes from `first` on. An interrupted episode is stored as aborted; the
+    /// page is told, and after its `start` the session is rebuilt (the aborted attempt's steps
+    /// had reached the filter and the controller) and the episode is driven again.
     fn block(
         &mut self,
         p: &Participant,
@@ -558,6 +614,55 @@ impl Driver<'_> {
         block: &Block,
         first: usize,
     ) -> Result<(), Stop> {
+        let (mut session, world) = self.replayed_session(p, b, block, first)?;
+        let mut episode = first;
+        while episode < block.episodes {
+            let eid = self.shared.db().begin_episode(
+                sid,
+                &p.participant,
+                b,
+                &block.label,
+                block.kind.name(),
+                p.number,
+                episode,
+            )?;
+            let result = self.episode(p, b, block, episode, eid, &world, &mut session);
+            if result.is_err() {
+                self.shared.db().abort_episode(eid)?;
+            }
+            match result {
+                Ok(()) => episode += 1,
+                Err(Stop::Interrupted(why)) => {
+                    crate::log_line!(
+                        "study: {} block {b} episode {episode}: interrupted ({why}); it is driven again",
+                        self.who
+                    );
+                    self.send(&ServerMsg::Interrupted {
+                        block: b,
+                        label: block.label.clone(),
+                        episode,
+                        message: format!(
+                            "{why}, so this episode was stopped; it will be driven again from its start"
+                        ),
+                    });
+                    self.wait_start()?;
+                    session = self.replayed_session(p, b, block, episode)?.0;
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(())
+    }
+
+    /// The block's session, rebuilt and replayed through its first `first` finished episodes,
+    /// and the world it runs in.
+    fn replayed_session(
+        &mut self,
+        p: &Participant,
+        b: usize,
+        block: &Block,
+        first: usize,
+    ) -> Result<(Session, World), Stop> {
         let cfg = &self.shared.study.cfg;
         let kind = block.kind;
         let controller = build_controller(cfg, kind, p.number);
@@ -597,23 +702,7 @@ impl Driver<'_> {
             }
             session.end_episode().map_err(|e| Stop::Session(e.to_string()))?;
         }
-        for episode in first..block.episodes {
-            let eid = self.shared.db().begin_episode(
-                sid,
-                &p.participant,
-                b,
-                &block.label,
-                kind.name(),
-                p.number,
-                episode,
-            )?;
-            let result = self.episode(p, b, block, episode, eid, &world, &mut session);
-            if result.is_err() {
-                self.shared.db().abort_episode(eid)?;
-            }
-            result?;
-        }
-        Ok(())
+        Ok((session, world))
     }
 
     /// One live episode: countdown, then `steps` windows of `step_ms`.
@@ -641,7 +730,14 @@ impl Driver<'_> {
             state: start,
         });
         let countdown_end = Instant::now() + Duration::from_millis(study.countdown_ms);
-        while self.next(Some(countdown_end))?.is_some() {}
+        while let Some((_, m)) = self.next(Some(countdown_end))? {
+            match m {
+                ClientMsg::Hidden => return Err(Stop::Interrupted(PAGE_HIDDEN.into())),
+                // A page sends inputs whenever it can; the countdown's are not the episode's.
+                ClientMsg::Input { .. } | ClientMsg::EpisodeDone { .. } => {}
+                _ => self.error("unexpected message during the countdown"),
+            }
+        }
         let mut decision = session
             .begin_episode(start)
             .map_err(|e| Stop::Session(e.to_string()))?;
@@ -653,6 +749,7 @@ impl Driver<'_> {
         let mut state = start;
         let mut step = 0;
         let mut t_sent = Instant::now();
+        let mut missed = 0;
         self.send(&ServerMsg::Step {
             step,
             state,
@@ -689,14 +786,23 @@ impl Driver<'_> {
                             .unwrap_or(arrived)
                             .clamp(0.0, window_ms);
                         samples.push((offset, c));
-                        if let Some(tr) = tr {
+                        // Only a simulated participant knows its latent state.
+                        if let Some(tr) = tr.filter(|_| p.bot) {
                             truth = tr.to_truth();
                         }
                     }
                     ClientMsg::Input { .. } => late += 1,
                     ClientMsg::EpisodeDone { .. } => {}
+                    ClientMsg::Hidden => return Err(Stop::Interrupted(PAGE_HIDDEN.into())),
                     _ => self.error("unexpected message while driving"),
                 }
+            }
+            missed = if samples.is_empty() { missed + 1 } else { 0 };
+            let max_missed = study.max_missed_steps;
+            if max_missed > 0 && missed >= max_missed {
+                return Err(Stop::Interrupted(format!(
+                    "no input arrived from the page for {missed} steps in a row"
+                )));
             }
             let t_close = Instant::now();
             if invalid > 0 {
@@ -786,7 +892,7 @@ impl Driver<'_> {
         let wait = Instant::now() + Duration::from_millis(self.shared.study.episode_done_timeout_ms);
         while let Some((_, m)) = self.next(Some(wait))? {
             if let ClientMsg::EpisodeDone { truth } = m {
-                if let Some(t) = truth.and_then(|t| t.to_truth()) {
+                if let Some(t) = truth.filter(|_| p.bot).and_then(|t| t.to_truth()) {
                     self.shared.db().set_episode_truth(eid, t.phi)?;
                 }
                 break;
@@ -884,12 +990,7 @@ mod tests {
         };
         let study = Study::new(cfg, &opts).unwrap();
         let db = StudyDb::open(&dir.join("study.sqlite"), &study.description()).unwrap();
-        Shared {
-            study,
-            db: Mutex::new(db),
-            active: Mutex::new(HashSet::new()),
-            stopping: AtomicBool::new(false),
-        }
+        Shared::new(study, db)
     }
 
     #[test]
@@ -900,6 +1001,7 @@ mod tests {
         let (out, _page) = tokio::sync::mpsc::unbounded_channel();
         let d = Driver {
             shared: &shared,
+            who: "a test".into(),
             inbox,
             out,
             bad_messages: 0,

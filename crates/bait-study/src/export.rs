@@ -12,6 +12,10 @@
 //!   conditions in the participant's order, `;`-joined);
 //! - `DIR/config.toml`: the study's configuration.
 //!
+//! The participants' own words (a comment, a gender) are written as typed, except that a
+//! cell a spreadsheet would run as a formula (one that begins with `=`, `+`, `-`, `@`, a tab
+//! or a carriage return) gets a leading apostrophe, which spreadsheets show as text.
+//!
 //! Every file is written atomically, and only once the whole database has been read and
 //! checked: a bad cell ([`DbError::Cell`](crate::db::DbError::Cell)) or a missing column
 //! is an input error and nothing is written. Every CSV file has its header line, also
@@ -23,6 +27,7 @@ use crate::StudyError;
 use bait::control::ControllerKind;
 use bait_lab::records::{write_atomic, write_csv, EpisodeRecord, StepRecord};
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 use std::path::Path;
 
 /// A row of `likert.csv`.
@@ -45,14 +50,14 @@ struct CommentRow<'a> {
     participant: &'a str,
     condition: &'a str,
     order: usize,
-    comment: &'a str,
+    comment: Cow<'a, str>,
 }
 
 #[derive(Serialize, Deserialize)]
 struct ParticipantRow<'a> {
     participant: &'a str,
     number: usize,
-    gender: &'a str,
+    gender: Cow<'a, str>,
     age: u32,
     av_experience: &'a str,
     bot: bool,
@@ -90,6 +95,16 @@ impl ExportSummary {
     pub fn note(&self) -> Option<&'static str> {
         (self.participants == 0)
             .then_some("the study holds no participants yet: every file has its header and no rows")
+    }
+}
+
+/// A participant's text as a CSV cell: as typed, or with a leading apostrophe when a
+/// spreadsheet would otherwise run it as a formula (OWASP's advice on CSV injection).
+fn spreadsheet_text(text: &str) -> Cow<'_, str> {
+    if text.starts_with(['=', '+', '-', '@', '\t', '\r']) {
+        Cow::Owned(format!("'{text}"))
+    } else {
+        Cow::Borrowed(text)
     }
 }
 
@@ -192,7 +207,7 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
             participant: &r.participant,
             condition: &r.controller,
             order: r.block,
-            comment: &r.comment,
+            comment: spreadsheet_text(&r.comment),
         })
         .collect();
     write_csv(&out.join("comments.csv"), &comments)?;
@@ -201,7 +216,7 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
         .map(|p| ParticipantRow {
             participant: &p.participant,
             number: p.number,
-            gender: &p.gender,
+            gender: spreadsheet_text(&p.gender),
             age: p.age,
             av_experience: &p.av_experience,
             bot: p.bot,
@@ -219,4 +234,58 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
         write_atomic(&out.join("config.toml"), cfg.as_bytes())?;
     }
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::db::Response;
+
+    #[test]
+    fn a_participants_text_that_a_spreadsheet_would_run_is_exported_as_text() {
+        let tmp = tempfile::tempdir().unwrap();
+        let path = tmp.path().join("study.sqlite");
+        let mut db = StudyDb::open(&path, &[("conditions", "bait-trust".into())]).unwrap();
+        let formula = "=HYPERLINK(\"http://x\",\"click\")";
+        db.register("P1", formula, 30, "no", false, |_| vec!["bait-trust".into()])
+            .unwrap();
+        db.register("P2", "female", 30, "no", false, |_| vec!["bait-trust".into()])
+            .unwrap();
+        for (participant, comment) in [("P1", "@SUM(A1)"), ("P2", "fine, =) so to say")] {
+            db.insert_response(&Response {
+                participant: participant.into(),
+                block: 1,
+                label: "Vehicle A".into(),
+                controller: "bait-trust".into(),
+                values: [4; 4],
+                comment: comment.into(),
+            })
+            .unwrap();
+        }
+        drop(db);
+        let out = tmp.path().join("export");
+        export(&path, &out).unwrap();
+        let column = |file: &str, name: &str| -> Vec<String> {
+            let mut r = csv::Reader::from_path(out.join(file)).unwrap();
+            let at = r.headers().unwrap().iter().position(|h| h == name).unwrap();
+            r.records().map(|row| row.unwrap()[at].to_string()).collect()
+        };
+        assert_eq!(
+            column("participants.csv", "gender"),
+            [format!("'{formula}"), "female".into()]
+        );
+        assert_eq!(
+            column("comments.csv", "comment"),
+            ["'@SUM(A1)", "fine, =) so to say"]
+        );
+        for (text, cell) in [
+            ("-1+2", "'-1+2"),
+            ("+1", "'+1"),
+            ("\tx", "'\tx"),
+            ("a=b", "a=b"),
+            ("", ""),
+        ] {
+            assert_eq!(spreadsheet_text(text), cell);
+        }
+    }
 }

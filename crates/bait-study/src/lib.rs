@@ -70,6 +70,12 @@ impl StudyError {
     }
 }
 
+/// The largest `--max-missed-steps` (0 turns the rule off).
+pub const MAX_MISSED_STEPS: usize = 1_000_000;
+
+/// The largest `--max-connections`: each connection holds a thread of its own.
+pub const MAX_CONNECTIONS: usize = 4096;
+
 /// The study a server runs.
 #[derive(Debug, Clone)]
 pub struct Study {
@@ -93,6 +99,14 @@ pub struct Study {
     pub idle_timeout_ms: u64,
     /// How much longer than `step_ms` a step waits for the client's first input (ms).
     pub input_grace_ms: u64,
+    /// An episode in which this many step windows in a row close without any input is
+    /// interrupted and driven again (0: never): a page that stopped running while its socket
+    /// stays open (the browser still answers pings) would otherwise have its episodes
+    /// stored as driven.
+    pub max_missed_steps: usize,
+    /// Websocket connections served at once; a further one is refused with 503 (each holds
+    /// a thread with a filter and a planner).
+    pub max_connections: usize,
     /// The condition orders.
     pub counterbalance: Counterbalance,
 }
@@ -114,12 +128,17 @@ pub struct StudyOptions {
     /// Use every permutation of the conditions when there are at most this many, a
     /// balanced Latin square otherwise.
     pub max_permutations: usize,
+    /// Step windows in a row without input that interrupt an episode (0: never).
+    pub max_missed_steps: usize,
+    /// Websocket connections served at once.
+    pub max_connections: usize,
 }
 
 impl Default for StudyOptions {
     /// The paper's study: 20 episodes against each of bait-trust, bait-infl, bait-adapt,
     /// Δt = 1 s of wall time, a 3 s countdown, 500 ms of grace for a lagging client's input,
-    /// every permutation of up to 24.
+    /// every permutation of up to 24, an episode interrupted after 3 step windows in a row
+    /// without input, at most 32 connections at once.
     fn default() -> Self {
         Self {
             episodes: 20,
@@ -128,6 +147,8 @@ impl Default for StudyOptions {
             countdown_ms: 3000,
             input_grace_ms: 500,
             max_permutations: 24,
+            max_missed_steps: 3,
+            max_connections: 32,
         }
     }
 }
@@ -186,6 +207,16 @@ impl Study {
                 "invalid value for `--max-permutations`: must be at least 1".into(),
             ));
         }
+        if opts.max_missed_steps > MAX_MISSED_STEPS {
+            return Err(StudyError::Input(format!(
+                "invalid value for `--max-missed-steps`: at most {MAX_MISSED_STEPS} (0: never)"
+            )));
+        }
+        if !(1..=MAX_CONNECTIONS).contains(&opts.max_connections) {
+            return Err(StudyError::Input(format!(
+                "invalid value for `--max-connections`: must be from 1 to {MAX_CONNECTIONS}"
+            )));
+        }
         cfg.experiment.episodes = opts.episodes;
         cfg.validate().map_err(|e| StudyError::Input(e.to_string()))?;
         // Each participant's closed loop holds a filter and a planner; refuse sizes that
@@ -201,6 +232,8 @@ impl Study {
             episode_done_timeout_ms: 5000,
             idle_timeout_ms: 20_000,
             input_grace_ms: opts.input_grace_ms,
+            max_missed_steps: opts.max_missed_steps,
+            max_connections: opts.max_connections,
         })
     }
 

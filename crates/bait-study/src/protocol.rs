@@ -11,11 +11,20 @@
 //! | `ready` {label, …} (a condition is about to begin) | `start` |
 //! | `episode` {countdown_ms, state, …} | |
 //! | `step` {step, state, robot_control, …} every Δt | `input` {step, t, steer, accel} any number of times |
+//! | | `hidden` (the page was hidden while it showed the road) |
+//! | `interrupted` {block, episode, message} (the episode is dropped) | `start` |
 //! | `episode_end` {lane_progress, merged, collision} | `episode_done` {truth?} |
 //! | `likert` {items} | `likert` {comfort, discomfort, trust, anticipation, comment?} |
 //! | `break` {next_label} | `start` |
 //! | `done` | |
 //! | `refused` {message} (then the socket closes), `error` {message} | |
+//!
+//! An episode is interrupted when the page says `hidden` during its countdown or its steps
+//! (the participant switched tabs or windows: the episode was not driven), or when no input
+//! arrives for `max_missed_steps` step windows in a row (a page that stopped running while
+//! its socket stays open). Its steps are dropped (the episode is stored as aborted), and after
+//! `start` it is driven again from its start, the controller restored to where the episode
+//! began.
 //!
 //! A bot may say `fresh: true`: `participant` is then a prefix (`bot-`), and the server makes
 //! the participant a new one, the prefix followed by the smallest number that gives an id not
@@ -153,6 +162,9 @@ pub enum ClientMsg {
         #[serde(default)]
         truth: Option<TruthMsg>,
     },
+    /// The page was hidden (another tab or window came in front of it) while it showed the
+    /// road: the episode in progress is interrupted. Ignored at any other time.
+    Hidden,
     /// The client saw the end of the episode.
     EpisodeDone {
         /// A bot's latent state at the end of the episode.
@@ -286,6 +298,18 @@ pub enum ServerMsg {
         human_control: Control,
         /// Server time from the close of the last step to this message (ms).
         latency_ms: f64,
+    },
+    /// The episode in progress was interrupted and dropped: wait for `start`, then it is
+    /// driven again from its start.
+    Interrupted {
+        /// Block index.
+        block: usize,
+        /// Its label.
+        label: String,
+        /// Episode index within the block.
+        episode: usize,
+        /// Why, for the participant.
+        message: String,
     },
     /// The episode is over.
     EpisodeEnd {

@@ -14,11 +14,10 @@ use axum::response::{Html, IntoResponse};
 use axum::routing::get;
 use axum::Router;
 use futures_util::{SinkExt, StreamExt};
-use std::collections::HashSet;
 use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr};
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// The page.
@@ -48,12 +47,7 @@ impl Server {
         if aborted > 0 {
             crate::log_line!("study: {aborted} episode(s) left open by an earlier run marked aborted; they will be played again");
         }
-        let shared = Arc::new(Shared {
-            study,
-            db: Mutex::new(database),
-            active: Mutex::new(HashSet::new()),
-            stopping: AtomicBool::new(false),
-        });
+        let shared = Arc::new(Shared::new(study, database));
         let listener = tokio::net::TcpListener::bind((host, port))
             .await
             .map_err(|e| StudyError::Input(format!("cannot listen on {host}:{port}: {e}")))?;
@@ -159,9 +153,52 @@ async fn ws_upgrade(
         )
             .into_response();
     }
+    let Some(slot) = ConnectionSlot::take(&shared) else {
+        let refused = shared.refused_connections.fetch_add(1, Ordering::Relaxed) + 1;
+        // The first refusal and then every power of two: a flood cannot fill the log.
+        if refused.is_power_of_two() {
+            crate::log_line!(
+                "study: refused a websocket: {} connections are open, the most --max-connections allows \
+                 ({refused} refused so far)",
+                shared.study.max_connections
+            );
+        }
+        return (
+            axum::http::StatusCode::SERVICE_UNAVAILABLE,
+            "refused: the study server has as many connections open as it serves; try again later",
+        )
+            .into_response();
+    };
     ws.max_message_size(TRANSPORT_LIMIT)
         .max_frame_size(TRANSPORT_LIMIT)
-        .on_upgrade(move |socket| client(socket, shared))
+        .on_upgrade(move |socket| async move {
+            client(socket, shared).await;
+            drop(slot);
+        })
+}
+
+/// One of the [`Study::max_connections`] connections, held from the handshake until the
+/// connection's task ends (also when the upgrade fails: the task is dropped then).
+struct ConnectionSlot(Arc<AtomicUsize>);
+
+impl ConnectionSlot {
+    /// A free slot, or None when every one is taken.
+    fn take(shared: &Arc<Shared>) -> Option<Self> {
+        let max = shared.study.max_connections;
+        shared
+            .connections
+            .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| {
+                (n < max).then_some(n + 1)
+            })
+            .ok()
+            .map(|_| Self(shared.connections.clone()))
+    }
+}
+
+impl Drop for ConnectionSlot {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::AcqRel);
+    }
 }
 
 /// Whether a websocket handshake comes from the study's own page: its `Host` names the server

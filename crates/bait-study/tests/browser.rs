@@ -4,7 +4,8 @@
 //! the page loads (calibrated on the page's calibration screen first); the demographics and
 //! Likert forms are filled in the page; what reached
 //! the database is checked, and a screenshot of the driving view is saved to
-//! `target/study-screenshot.png`.
+//! `target/study-screenshot.png`. The keyboard participant hides the page once in the middle
+//! of a condition's episode: the episode is stopped, and driven again after Start.
 
 mod common;
 
@@ -159,10 +160,23 @@ async fn key_down(page: &Page, key: &str, code: i64) {
     .unwrap();
 }
 
+/// Makes the page read as hidden (`hidden`) or visible again, as a switch of tabs does.
+async fn set_hidden(page: &Page, hidden: bool) {
+    let state = if hidden { "hidden" } else { "visible" };
+    page.evaluate(format!(
+        "Object.defineProperty(document, 'visibilityState', {{ configurable: true, get: () => '{state}' }}); \
+         document.dispatchEvent(new Event('visibilitychange'))"
+    ))
+    .await
+    .unwrap();
+}
+
 /// Drives the whole protocol in the page as participant `id`; Likert answers per block are
 /// `answers[block - 1]`; saves a screenshot of the driving view when asked. With the
 /// keyboard, the throttle and left steering are held down from the first screen with the
-/// Start button on; the gamepad is calibrated there.
+/// Start button on; the gamepad is calibrated there. With `hide_once`, the page is hidden
+/// at step 2 of the first condition's first episode, and must come back on the Start screen
+/// saying that the episode was stopped.
 async fn participant(
     page: &Page,
     url: &str,
@@ -170,8 +184,10 @@ async fn participant(
     answers: &[[u8; 4]],
     screenshot: Option<&Path>,
     input: Input,
+    hide_once: bool,
 ) {
     let mut set_up = false;
+    let (mut hidden, mut stopped_shown) = (false, false);
     page.goto(url).await.unwrap();
     page.find_element("#participant")
         .await
@@ -222,6 +238,14 @@ async fn participant(
         assert!(Instant::now() < until, "the protocol did not finish");
         match screen(page).await.as_str() {
             "ready" => {
+                if hidden && !stopped_shown {
+                    let title = eval_string(page, "document.getElementById('ready-title').textContent").await;
+                    let text = eval_string(page, "document.getElementById('ready-text').textContent").await;
+                    assert_eq!(title, "Vehicle A: episode 1 stopped");
+                    assert!(text.contains("the page was hidden"), "{text}");
+                    stopped_shown = true;
+                    set_hidden(page, false).await;
+                }
                 if input == Input::Gamepad && !set_up {
                     calibrate(page).await;
                 }
@@ -262,6 +286,13 @@ async fn participant(
                     !text.contains("bait"),
                     "controller names never reach the page: {text}"
                 );
+                if hide_once
+                    && !hidden
+                    && eval_bool(page, "app.driving && app.step >= 2 && app.label === 'Vehicle A'").await
+                {
+                    set_hidden(page, true).await;
+                    hidden = true;
+                }
                 if !shot_taken
                     && eval_bool(page, "app.driving && app.step >= 3 && app.label !== 'Practice'").await
                 {
@@ -336,6 +367,7 @@ async fn participant(
         }
     }
     assert!(shot_taken);
+    assert_eq!(stopped_shown, hide_once, "the hidden page's episode was stopped");
 }
 
 /// (input_steer, input_accel) of every step a participant drove in the conditions.
@@ -413,6 +445,7 @@ async fn the_page_runs_the_protocol_in_chromium_with_a_keyboard_and_a_gamepad() 
         &[[6, 2, 5, 3], [2, 6, 3, 5]],
         Some(&shot),
         Input::Keyboard,
+        true,
     )
     .await;
     page.close().await.unwrap();
@@ -429,6 +462,7 @@ async fn the_page_runs_the_protocol_in_chromium_with_a_keyboard_and_a_gamepad() 
         &[[7, 1, 7, 7], [1, 7, 1, 1]],
         None,
         Input::Gamepad,
+        false,
     )
     .await;
     assert!(
@@ -481,6 +515,16 @@ async fn the_page_runs_the_protocol_in_chromium_with_a_keyboard_and_a_gamepad() 
             ("G1", 2, "bait-trust", [1, 7, 1, 1], "block 2"),
         ]
     );
+    // K1's hidden episode was dropped (its steps kept apart as an aborted attempt) and driven
+    // again; G1 drove straight through.
+    let aborted = |id: &str| {
+        db.count(&format!(
+            "SELECT count(*) FROM episodes WHERE participant = '{id}' AND block = 1 AND episode = 0 \
+             AND status = 'aborted'"
+        ))
+        .unwrap()
+    };
+    assert_eq!((aborted("K1"), aborted("G1")), (1, 0));
     // The keyboard held up and left: full throttle, full left steering in every step.
     for (steer, accel) in inputs(&db, "K1") {
         assert_eq!((steer, accel), (0.5, 0.5));

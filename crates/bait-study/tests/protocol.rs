@@ -271,3 +271,220 @@ async fn a_silent_connection_is_closed_and_its_participant_can_come_back() {
     assert!(matches!(m, ServerMsg::Welcome { resumed: true, .. }), "{m:?}");
     drop(frozen);
 }
+
+/// Drives the practice episode of a person who has said hello: one input per step.
+async fn drive_practice(c: &mut Client) {
+    c.until(|m| matches!(m, ServerMsg::Ready { .. })).await;
+    c.send(json!({"type": "start"})).await;
+    loop {
+        match c.recv().await.unwrap() {
+            ServerMsg::Step { step, .. } => {
+                c.send(json!({"type": "input", "step": step, "t": 0.0, "steer": 0.0, "accel": 0.2}))
+                    .await
+            }
+            ServerMsg::EpisodeEnd { .. } => c.send(json!({"type": "episode_done"})).await,
+            ServerMsg::Break { .. } => return,
+            ServerMsg::Episode { .. } => {}
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+}
+
+/// (aborted, finished) episodes of `id` in block 1, and the steps of its finished ones.
+fn block_one(db: &std::path::Path, id: &str) -> (i64, i64, i64) {
+    let db = StudyDb::open_read_only(db).unwrap();
+    let count = |status: &str| {
+        db.count(&format!(
+            "SELECT count(*) FROM episodes WHERE participant = '{id}' AND block = 1 AND status = '{status}'"
+        ))
+        .unwrap()
+    };
+    let steps = db
+        .count(&format!(
+            "SELECT count(*) FROM steps s JOIN episodes e ON s.episode_id = e.id \
+             WHERE e.participant = '{id}' AND e.block = 1 AND e.status = 'finished'"
+        ))
+        .unwrap();
+    (count("aborted"), count("finished"), steps)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_episode_without_input_or_behind_a_hidden_page_is_stopped_and_driven_again() {
+    let tmp = common::temp_dir("missed");
+    let db = tmp.path().join("study.sqlite");
+    let mut study = common::small_study("bait-trust", 1, 6, 30);
+    study.max_missed_steps = 2;
+    study.input_grace_ms = 0;
+    // Long enough for the page's `hidden` to arrive within it.
+    study.countdown_ms = 300;
+    let server = common::serve(&db, study).await;
+
+    // A page that stopped running: its socket stays open (the client library answers the
+    // server's pings) but no input comes. Once this episode was stored as driven.
+    let mut c = Client::connect(&server).await;
+    hello(&mut c, "P1").await;
+    drive_practice(&mut c).await;
+    c.send(json!({"type": "start"})).await;
+    let stopped = c.until(|m| matches!(m, ServerMsg::Interrupted { .. })).await;
+    let ServerMsg::Interrupted {
+        block,
+        episode,
+        message,
+        ..
+    } = stopped
+    else {
+        unreachable!()
+    };
+    assert_eq!((block, episode), (1, 0));
+    assert!(
+        message.contains("no input arrived from the page for 2 steps"),
+        "{message}"
+    );
+    // The page is hidden during the countdown of the episode driven again, then during its
+    // steps: each time it is stopped.
+    c.send(json!({"type": "start"})).await;
+    c.until(|m| matches!(m, ServerMsg::Episode { .. })).await;
+    c.send(json!({"type": "hidden"})).await;
+    let m = c.recv().await.unwrap();
+    assert!(
+        matches!(&m, ServerMsg::Interrupted { message, .. } if message.contains("hidden")),
+        "{m:?}"
+    );
+    c.send(json!({"type": "start"})).await;
+    let mut steps = 0;
+    loop {
+        match c.recv().await.unwrap() {
+            ServerMsg::Step { step, .. } if step < 3 => {
+                c.send(json!({"type": "input", "step": step, "t": 0.0, "steer": 0.0, "accel": 0.2}))
+                    .await
+            }
+            ServerMsg::Step { .. } => {
+                c.send(json!({"type": "hidden"})).await;
+                break;
+            }
+            ServerMsg::Episode { .. } => {}
+            other => panic!("unexpected {other:?}"),
+        }
+        steps += 1;
+    }
+    assert_eq!(steps, 4, "the episode message and steps 0-2");
+    c.until(|m| matches!(m, ServerMsg::Interrupted { .. })).await;
+    // Driven through at last: six steps, as a new attempt from the start.
+    c.send(json!({"type": "start"})).await;
+    let mut driven = Vec::new();
+    loop {
+        match c.recv().await.unwrap() {
+            ServerMsg::Step { step, .. } => {
+                driven.push(step);
+                c.send(json!({"type": "input", "step": step, "t": 0.0, "steer": 0.0, "accel": 0.2}))
+                    .await
+            }
+            ServerMsg::EpisodeEnd { .. } => {
+                c.send(json!({"type": "episode_done"})).await;
+                break;
+            }
+            ServerMsg::Episode { episode, .. } => assert_eq!(episode, 0),
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+    assert_eq!(driven, (0..6).collect::<Vec<_>>());
+    c.until(|m| matches!(m, ServerMsg::Likert { .. })).await;
+    server.stop().await;
+    assert_eq!(
+        block_one(&db, "P1"),
+        (3, 1, 6),
+        "three attempts aborted, one finished"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn connections_beyond_the_limit_are_refused_until_one_closes() {
+    let tmp = common::temp_dir("cap");
+    let mut study = common::small_study("bait-trust", 1, 3, 40);
+    study.max_connections = 2;
+    let server = common::serve(&tmp.path().join("study.sqlite"), study).await;
+    let url = format!("ws://{}/ws", server.addr());
+    let first = Client::connect(&server).await;
+    let mut second = Client::connect(&server).await;
+    // Once each connection took a thread of its own, without end.
+    let third = tokio_tungstenite::connect_async(&url).await;
+    match third {
+        Err(tokio_tungstenite::tungstenite::Error::Http(r)) => assert_eq!(r.status(), 503),
+        other => panic!("{:?}", other.map(|_| ())),
+    }
+    assert!(
+        matches!(
+            hello(&mut second, "P2").await,
+            ServerMsg::NeedDemographics | ServerMsg::Welcome { .. }
+        ),
+        "the connections within the limit are served"
+    );
+    first.vanish().await;
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    while tokio_tungstenite::connect_async(&url).await.is_err() {
+        assert!(
+            std::time::Instant::now() < until,
+            "the closed connection's slot is freed"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn demographics_are_plain_text_counted_in_characters_and_a_person_reports_no_truth() {
+    let tmp = common::temp_dir("demo");
+    let db = tmp.path().join("study.sqlite");
+    let server = common::serve(&db, common::small_study("bait-trust", 1, 3, 40)).await;
+    let mut c = Client::connect(&server).await;
+    c.send(json!({"type": "hello", "participant": "P1"})).await;
+    assert_eq!(c.recv().await.unwrap(), ServerMsg::NeedDemographics);
+    for bad in ["f\u{1b}[2J", "f\nm", "f\u{202e}m", "\u{200b}"] {
+        c.send(json!({"type": "demographics", "gender": bad, "age": 30, "av_experience": "no"}))
+            .await;
+        let m = c.recv().await.unwrap();
+        assert!(
+            matches!(&m, ServerMsg::Error { message } if message.contains("gender")),
+            "{bad:?}: {m:?}"
+        );
+    }
+    c.send(json!({"type": "demographics", "gender": "é".repeat(65), "age": 30, "av_experience": "no"}))
+        .await;
+    assert!(is_error(&c.recv().await.unwrap()), "65 characters");
+    // 64 characters of two bytes each: within the limit, which counts characters.
+    let gender = "é".repeat(64);
+    c.send(json!({"type": "demographics", "gender": gender, "age": 30, "av_experience": "no"}))
+        .await;
+    assert!(matches!(c.recv().await.unwrap(), ServerMsg::Welcome { .. }));
+    // A person's client that reports a latent state: only a bot's is stored.
+    let truth = json!({"phi": 0.9, "z": [0.5, 0.5], "overlay": "spike"});
+    c.until(|m| matches!(m, ServerMsg::Ready { .. })).await;
+    c.send(json!({"type": "start"})).await;
+    loop {
+        match c.recv().await.unwrap() {
+            ServerMsg::Step { step, .. } => {
+                c.send(json!({"type": "input", "step": step, "t": 0.0, "steer": 0.0, "accel": 0.2, "truth": truth}))
+                    .await
+            }
+            ServerMsg::EpisodeEnd { .. } => {
+                c.send(json!({"type": "episode_done", "truth": truth})).await
+            }
+            ServerMsg::Break { .. } => break,
+            ServerMsg::Episode { .. } => {}
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+    server.stop().await;
+    let db = StudyDb::open_read_only(&db).unwrap();
+    assert_eq!(db.participant("P1").unwrap().unwrap().gender, gender);
+    assert_eq!(
+        db.count("SELECT count(*) FROM steps WHERE phi_gt IS NOT NULL")
+            .unwrap(),
+        0
+    );
+    assert_eq!(
+        db.count("SELECT count(*) FROM episodes WHERE phi_gt_end IS NOT NULL")
+            .unwrap(),
+        0
+    );
+}

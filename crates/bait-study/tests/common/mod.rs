@@ -28,7 +28,7 @@ pub fn small_study(conditions: &str, episodes: usize, steps: usize, step_ms: u64
             step_ms,
             countdown_ms: 0,
             input_grace_ms: 500,
-            max_permutations: 24,
+            ..StudyOptions::default()
         },
     )
     .unwrap()
