@@ -488,3 +488,24 @@ async fn demographics_are_plain_text_counted_in_characters_and_a_person_reports_
         0
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stopping_server_tells_the_page_how_to_go_on() {
+    let tmp = common::temp_dir("stopping");
+    let server = common::serve(
+        &tmp.path().join("study.sqlite"),
+        common::small_study("bait-trust", 1, 3, 40),
+    )
+    .await;
+    let mut c = Client::connect(&server).await;
+    assert!(matches!(hello(&mut c, "P1").await, ServerMsg::Welcome { .. }));
+    c.until(|m| matches!(m, ServerMsg::Ready { .. })).await;
+    server.stop().await;
+    // Once the socket only closed, and the page said the connection was lost.
+    let m = c.recv().await;
+    assert!(
+        matches!(&m, Some(ServerMsg::Refused { message })
+            if message.contains("server was stopped") && message.contains("same participant id")),
+        "{m:?}"
+    );
+}
