@@ -490,7 +490,9 @@ impl<C: Controller> Session<C> {
     /// becomes `observed`, the control the robot held becomes `applied` (clipped to the robot's bounds: what the car did
     /// meanwhile, e.g. the stop command), and a_R^t is re-planned from there. The filter hears
     /// nothing of the gap and the step index does not advance, so every step the filter
-    /// learns from is one decision step Δt long. On `Err` nothing has changed.
+    /// learns from is one decision step Δt long; the controller hears of it
+    /// ([`Controller::resync`]) so that it learns nothing from the gap either. On `Err`
+    /// nothing has changed.
     pub fn resync(&mut self, observed: JointState, applied: Control) -> Result<Decision, SessionError> {
         let open = self.open.as_mut().ok_or(SessionError::NoEpisode)?;
         if open.over {
@@ -504,6 +506,7 @@ impl<C: Controller> Session<C> {
         }
         open.state = observed;
         open.robot_held = self.world.robot.clip(applied);
+        self.controller.resync();
         Ok(self.decide())
     }
 

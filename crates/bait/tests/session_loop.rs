@@ -263,3 +263,29 @@ fn an_overridden_control_is_the_one_the_filter_hears() {
     let heard = driven.step(then, HumanInput::Grid(4)).unwrap().posterior;
     assert_ne!(replay.step(then, HumanInput::Grid(4)).unwrap().posterior, heard);
 }
+
+#[test]
+fn a_resync_teaches_belief_entropy_stackelbergs_own_belief_nothing_of_the_gap() {
+    use bait::control::Stackelberg;
+    let cfg = small();
+    let world = World::new(&cfg.world);
+    let controller = Stackelberg::new(&cfg, true, stream(0, 0, 0, Purpose::Controller));
+    let mut s = Session::new(&cfg, controller, stream(0, 0, 0, Purpose::Filter));
+    let start = world.reset();
+    let control = s.begin_episode(start).unwrap().control;
+    let first = world.propagate(&start, control, Control::default());
+    s.step(first, HumanInput::Grid(0)).unwrap();
+    let before = s.controller().yield_belief().unwrap();
+    // The robot is observed 4 m closer to the human's lane after the gap: read as one Δt,
+    // that is a fast, assertive closing (y near 0), which once moved b_y.
+    let mut moved = first;
+    moved.robot.y -= 4.0;
+    moved.robot.x += 1.0;
+    moved.human.x += 1.0;
+    let d = s.resync(moved, Control::default()).unwrap();
+    assert_eq!(s.controller().yield_belief().unwrap(), before);
+    // The next step is one Δt from the re-anchored state: b_y learns from it again.
+    let next = world.propagate(&moved, d.control, Control::default());
+    s.step(next, HumanInput::Grid(0)).unwrap();
+    assert_ne!(s.controller().yield_belief().unwrap(), before);
+}

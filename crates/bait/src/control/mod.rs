@@ -62,6 +62,14 @@ pub trait Controller: Send {
     /// they see `Observation::step == 0`, so calling it is optional.
     fn begin_episode(&mut self) {}
 
+    /// Called when the loop re-anchors the open episode at an observed state after losing
+    /// it for a while ([`crate::session::Session::resync`]), before `act` is asked again for
+    /// the same step: the next observation is not one Δt after the last one, so a controller
+    /// that learns from successive states (belief-entropy-stackelberg's b_y, eq.
+    /// belief_proxy) forgets the last one, as the filter hears nothing of the gap. The warm
+    /// starts are kept.
+    fn resync(&mut self) {}
+
     /// Per-step diagnostics of the last plan (named cost breakdown, gate statistics); None
     /// for controllers without a planner.
     fn diagnostics(&self) -> Option<&PlanDiagnostics> {
@@ -87,6 +95,9 @@ macro_rules! forward_controller {
             }
             fn begin_episode(&mut self) {
                 (**self).begin_episode()
+            }
+            fn resync(&mut self) {
+                (**self).resync()
             }
             fn diagnostics(&self) -> Option<&PlanDiagnostics> {
                 (**self).diagnostics()

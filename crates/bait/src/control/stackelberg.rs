@@ -54,8 +54,9 @@ impl YieldBelief {
         self.b_y
     }
 
-    /// Forgets the previous state (the physical state resets; b_y itself carries over).
-    pub fn begin_episode(&mut self) {
+    /// Forgets the previous state (the physical state resets, or the loop lost it for a
+    /// while; b_y itself carries over): the next state observed starts a new rate.
+    pub fn forget_previous(&mut self) {
         self.prev = None;
     }
 
@@ -142,7 +143,7 @@ impl Controller for Stackelberg {
         if obs.step == 0 {
             self.planner.reset();
             if let Some(yb) = &mut self.yield_belief {
-                yb.begin_episode();
+                yb.forget_previous();
             }
         }
         let b_y = match &mut self.yield_belief {
@@ -169,7 +170,13 @@ impl Controller for Stackelberg {
     fn begin_episode(&mut self) {
         self.planner.reset();
         if let Some(yb) = &mut self.yield_belief {
-            yb.begin_episode();
+            yb.forget_previous();
+        }
+    }
+
+    fn resync(&mut self) {
+        if let Some(yb) = &mut self.yield_belief {
+            yb.forget_previous();
         }
     }
 
