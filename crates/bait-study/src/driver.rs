@@ -101,9 +101,13 @@ enum Stop {
     Db(DbError),
     /// The loop refused an observation (a bug or a bad configuration).
     Session(String),
-    /// The episode in progress was not driven (why, for the participant): it is dropped and
-    /// driven again.
-    Interrupted(String),
+    /// The episode in progress was not driven: it is dropped and driven again.
+    Interrupted {
+        /// Why, for the participant.
+        why: String,
+        /// The session had begun the episode (its countdown was over), so it must be rebuilt.
+        begun: bool,
+    },
 }
 
 impl From<DbError> for Stop {
@@ -166,8 +170,13 @@ const LOGGED_REFUSALS: usize = 10;
 /// The most characters of a client's text that a log line or an error quotes.
 const MAX_QUOTED_CHARS: usize = 200;
 
-/// Why an episode is interrupted when its page is hidden.
-const PAGE_HIDDEN: &str = "the page was hidden (another tab or window came in front of it)";
+/// The interruption of an episode whose page was hidden, in its countdown or (`begun`) after.
+fn hidden(begun: bool) -> Stop {
+    Stop::Interrupted {
+        why: "the page was hidden (another tab or window came in front of it)".into(),
+        begun,
+    }
+}
 
 /// The most characters of a participant's gender that are stored.
 const MAX_GENDER_CHARS: usize = 64;
@@ -407,7 +416,7 @@ impl Driver<'_> {
                 format!("database error: {e}")
             }
             // An interrupted episode is driven again within `block`; none gets this far.
-            Err(Stop::Interrupted(why)) => format!("interrupted: {why}"),
+            Err(Stop::Interrupted { why, .. }) => format!("interrupted: {why}"),
             Err(Stop::Session(e)) => {
                 // A logged step the loop cannot replay names the database file too.
                 crate::log_line!("study: participant {id}: {e}");
@@ -632,7 +641,7 @@ impl Driver<'_> {
             }
             match result {
                 Ok(()) => episode += 1,
-                Err(Stop::Interrupted(why)) => {
+                Err(Stop::Interrupted { why, begun }) => {
                     crate::log_line!(
                         "study: {} block {b} episode {episode}: interrupted ({why}); it is driven again",
                         self.who
@@ -646,7 +655,10 @@ impl Driver<'_> {
                         ),
                     });
                     self.wait_start()?;
-                    session = self.replayed_session(p, b, block, episode)?.0;
+                    // Stopped in its countdown, the episode never reached the session.
+                    if begun {
+                        session = self.replayed_session(p, b, block, episode)?.0;
+                    }
                 }
                 Err(e) => return Err(e),
             }
@@ -732,7 +744,7 @@ impl Driver<'_> {
         let countdown_end = Instant::now() + Duration::from_millis(study.countdown_ms);
         while let Some((_, m)) = self.next(Some(countdown_end))? {
             match m {
-                ClientMsg::Hidden => return Err(Stop::Interrupted(PAGE_HIDDEN.into())),
+                ClientMsg::Hidden => return Err(hidden(false)),
                 // A page sends inputs whenever it can; the countdown's are not the episode's.
                 ClientMsg::Input { .. } | ClientMsg::EpisodeDone { .. } => {}
                 _ => self.error("unexpected message during the countdown"),
@@ -793,16 +805,17 @@ impl Driver<'_> {
                     }
                     ClientMsg::Input { .. } => late += 1,
                     ClientMsg::EpisodeDone { .. } => {}
-                    ClientMsg::Hidden => return Err(Stop::Interrupted(PAGE_HIDDEN.into())),
+                    ClientMsg::Hidden => return Err(hidden(true)),
                     _ => self.error("unexpected message while driving"),
                 }
             }
             missed = if samples.is_empty() { missed + 1 } else { 0 };
             let max_missed = study.max_missed_steps;
             if max_missed > 0 && missed >= max_missed {
-                return Err(Stop::Interrupted(format!(
-                    "no input arrived from the page for {missed} steps in a row"
-                )));
+                return Err(Stop::Interrupted {
+                    why: format!("no input arrived from the page for {missed} steps in a row"),
+                    begun: true,
+                });
             }
             let t_close = Instant::now();
             if invalid > 0 {

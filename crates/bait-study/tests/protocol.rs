@@ -7,6 +7,7 @@
 
 mod common;
 
+use bait_lab::records::{EpisodeRecord, StepRecord};
 use bait_study::db::StudyDb;
 use bait_study::protocol::ServerMsg;
 use common::{hello, Client};
@@ -272,16 +273,19 @@ async fn a_silent_connection_is_closed_and_its_participant_can_come_back() {
     drop(frozen);
 }
 
+/// Answers a step with the constant input of these tests.
+async fn input(c: &mut Client, step: usize) {
+    c.send(json!({"type": "input", "step": step, "t": 0.0, "steer": 0.0, "accel": 0.2}))
+        .await
+}
+
 /// Drives the practice episode of a person who has said hello: one input per step.
 async fn drive_practice(c: &mut Client) {
     c.until(|m| matches!(m, ServerMsg::Ready { .. })).await;
     c.send(json!({"type": "start"})).await;
     loop {
         match c.recv().await.unwrap() {
-            ServerMsg::Step { step, .. } => {
-                c.send(json!({"type": "input", "step": step, "t": 0.0, "steer": 0.0, "accel": 0.2}))
-                    .await
-            }
+            ServerMsg::Step { step, .. } => input(c, step).await,
             ServerMsg::EpisodeEnd { .. } => c.send(json!({"type": "episode_done"})).await,
             ServerMsg::Break { .. } => return,
             ServerMsg::Episode { .. } => {}
@@ -290,41 +294,61 @@ async fn drive_practice(c: &mut Client) {
     }
 }
 
-/// (aborted, finished) episodes of `id` in block 1, and the steps of its finished ones.
-fn block_one(db: &std::path::Path, id: &str) -> (i64, i64, i64) {
+/// Drives one episode to its end, an input each step; the steps it was sent.
+async fn drive_episode(c: &mut Client) -> Vec<usize> {
+    let mut driven = Vec::new();
+    loop {
+        match c.recv().await.unwrap() {
+            ServerMsg::Step { step, .. } => {
+                driven.push(step);
+                input(c, step).await;
+            }
+            ServerMsg::EpisodeEnd { .. } => {
+                c.send(json!({"type": "episode_done"})).await;
+                return driven;
+            }
+            ServerMsg::Episode { .. } => {}
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+}
+
+/// The study of the interruption test: two episodes of six steps against bait-trust.
+fn interruption_study() -> bait_study::Study {
+    let mut study = common::small_study("bait-trust", 2, 6, 30);
+    study.max_missed_steps = 2;
+    study.input_grace_ms = 0;
+    // Long enough for the page's `hidden` to arrive within it.
+    study.countdown_ms = 300;
+    study
+}
+
+/// The exported records of the condition, and the (aborted, finished) episodes of block 1.
+fn condition_of(db: &std::path::Path) -> (Vec<EpisodeRecord>, Vec<StepRecord>, (i64, i64)) {
     let db = StudyDb::open_read_only(db).unwrap();
+    let (episodes, steps) = bait_study::export::condition_records(&db, "bait-trust").unwrap();
     let count = |status: &str| {
         db.count(&format!(
-            "SELECT count(*) FROM episodes WHERE participant = '{id}' AND block = 1 AND status = '{status}'"
+            "SELECT count(*) FROM episodes WHERE block = 1 AND status = '{status}'"
         ))
         .unwrap()
     };
-    let steps = db
-        .count(&format!(
-            "SELECT count(*) FROM steps s JOIN episodes e ON s.episode_id = e.id \
-             WHERE e.participant = '{id}' AND e.block = 1 AND e.status = 'finished'"
-        ))
-        .unwrap();
-    (count("aborted"), count("finished"), steps)
+    (episodes, steps, (count("aborted"), count("finished")))
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_episode_without_input_or_behind_a_hidden_page_is_stopped_and_driven_again() {
     let tmp = common::temp_dir("missed");
     let db = tmp.path().join("study.sqlite");
-    let mut study = common::small_study("bait-trust", 1, 6, 30);
-    study.max_missed_steps = 2;
-    study.input_grace_ms = 0;
-    // Long enough for the page's `hidden` to arrive within it.
-    study.countdown_ms = 300;
-    let server = common::serve(&db, study).await;
-
-    // A page that stopped running: its socket stays open (the client library answers the
-    // server's pings) but no input comes. Once this episode was stored as driven.
+    let server = common::serve(&db, interruption_study()).await;
     let mut c = Client::connect(&server).await;
     hello(&mut c, "P1").await;
     drive_practice(&mut c).await;
     c.send(json!({"type": "start"})).await;
+    assert_eq!(drive_episode(&mut c).await.len(), 6);
+
+    // A page that stopped running: its socket stays open (the client library answers the
+    // server's pings) but no input comes. Once this episode was stored as driven.
     let stopped = c.until(|m| matches!(m, ServerMsg::Interrupted { .. })).await;
     let ServerMsg::Interrupted {
         block,
@@ -335,7 +359,7 @@ async fn an_episode_without_input_or_behind_a_hidden_page_is_stopped_and_driven_
     else {
         unreachable!()
     };
-    assert_eq!((block, episode), (1, 0));
+    assert_eq!((block, episode), (1, 1));
     assert!(
         message.contains("no input arrived from the page for 2 steps"),
         "{message}"
@@ -354,10 +378,7 @@ async fn an_episode_without_input_or_behind_a_hidden_page_is_stopped_and_driven_
     let mut steps = 0;
     loop {
         match c.recv().await.unwrap() {
-            ServerMsg::Step { step, .. } if step < 3 => {
-                c.send(json!({"type": "input", "step": step, "t": 0.0, "steer": 0.0, "accel": 0.2}))
-                    .await
-            }
+            ServerMsg::Step { step, .. } if step < 3 => input(&mut c, step).await,
             ServerMsg::Step { .. } => {
                 c.send(json!({"type": "hidden"})).await;
                 break;
@@ -371,30 +392,29 @@ async fn an_episode_without_input_or_behind_a_hidden_page_is_stopped_and_driven_
     c.until(|m| matches!(m, ServerMsg::Interrupted { .. })).await;
     // Driven through at last: six steps, as a new attempt from the start.
     c.send(json!({"type": "start"})).await;
-    let mut driven = Vec::new();
-    loop {
-        match c.recv().await.unwrap() {
-            ServerMsg::Step { step, .. } => {
-                driven.push(step);
-                c.send(json!({"type": "input", "step": step, "t": 0.0, "steer": 0.0, "accel": 0.2}))
-                    .await
-            }
-            ServerMsg::EpisodeEnd { .. } => {
-                c.send(json!({"type": "episode_done"})).await;
-                break;
-            }
-            ServerMsg::Episode { episode, .. } => assert_eq!(episode, 0),
-            other => panic!("unexpected {other:?}"),
-        }
-    }
-    assert_eq!(driven, (0..6).collect::<Vec<_>>());
+    assert_eq!(drive_episode(&mut c).await, (0..6).collect::<Vec<_>>());
     c.until(|m| matches!(m, ServerMsg::Likert { .. })).await;
     server.stop().await;
-    assert_eq!(
-        block_one(&db, "P1"),
-        (3, 1, 6),
-        "three attempts aborted, one finished"
-    );
+
+    // The same person driving straight through, on a new database: the records are the
+    // same, so the controller and the filter were restored to where episode 1 began.
+    let straight_db = tmp.path().join("straight.sqlite");
+    let server = common::serve(&straight_db, interruption_study()).await;
+    let mut c = Client::connect(&server).await;
+    hello(&mut c, "P1").await;
+    drive_practice(&mut c).await;
+    c.send(json!({"type": "start"})).await;
+    drive_episode(&mut c).await;
+    drive_episode(&mut c).await;
+    c.until(|m| matches!(m, ServerMsg::Likert { .. })).await;
+    server.stop().await;
+    let (episodes, steps, counts) = condition_of(&db);
+    assert_eq!(counts, (3, 2), "three attempts aborted, two episodes finished");
+    let (straight_episodes, straight_steps, straight_counts) = condition_of(&straight_db);
+    assert_eq!(straight_counts, (0, 2));
+    assert_eq!(steps.len(), 12);
+    assert_eq!(steps, straight_steps);
+    assert_eq!(episodes, straight_episodes);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
