@@ -833,8 +833,12 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
                 let latency = c.latency_ms.map_or(String::new(), |(median, p99)| {
                     format!("; step latency median {median:.2} ms, p99 {p99:.2} ms")
                 });
+                let aborted = match c.aborted {
+                    0 => String::new(),
+                    n => format!("; {n} aborted attempt(s) driven again, not exported"),
+                };
                 outln!(
-                    "{}: {} episodes, {} steps{latency}",
+                    "{}: {} episodes, {} steps{latency}{aborted}",
                     c.condition,
                     c.episodes,
                     c.steps

@@ -1112,6 +1112,18 @@ impl StudyDb {
         )
     }
 
+    /// The aborted attempts at the episodes of `controller` (conditions only): a lost
+    /// connection, a stopped server or an episode not driven, each driven again later.
+    pub fn aborted_attempts(&self, controller: &str) -> Result<usize, DbError> {
+        self.conn
+            .query_row(
+                "SELECT count(*) FROM episodes WHERE controller = ?1 AND block >= 1 AND status = 'aborted'",
+                [controller],
+                |r| r.get(0),
+            )
+            .map_err(sql_error(&self.path))
+    }
+
     /// A single number from a query (for checks and reports).
     pub fn count(&self, sql: &str) -> Result<i64, DbError> {
         self.conn

@@ -76,6 +76,8 @@ pub struct ConditionSummary {
     /// Median and 99th percentile of the stored step latency (input window closed → next
     /// control sent, ms) over every step of the condition, None without steps.
     pub latency_ms: Option<(f64, f64)>,
+    /// Attempts at its episodes that were aborted and driven again (not exported).
+    pub aborted: usize,
 }
 
 /// What an export wrote.
@@ -178,7 +180,8 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
             )));
         }
         let (episodes, steps) = condition_records(&db, condition)?;
-        records.push((condition, episodes, steps, db.latencies(condition)?));
+        let aborted = db.aborted_attempts(condition)?;
+        records.push((condition, episodes, steps, db.latencies(condition)?, aborted));
     }
     let likert = likert_rows(&db)?;
     let responses = db.responses()?;
@@ -186,7 +189,7 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
     let config = db.meta("config")?;
 
     let mut summary = ExportSummary::default();
-    for (condition, episodes, steps, mut latency) in records {
+    for (condition, episodes, steps, mut latency, aborted) in records {
         let dir = out.join(condition);
         write_csv(&dir.join("episodes.csv"), &episodes)?;
         write_csv(&dir.join("steps.csv"), &steps)?;
@@ -197,6 +200,7 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
             episodes: episodes.len(),
             steps: steps.len(),
             latency_ms: (!latency.is_empty()).then(|| (quantile(0.5), quantile(0.99))),
+            aborted,
         });
     }
     write_csv(&out.join("likert.csv"), &likert)?;

@@ -415,6 +415,8 @@ async fn an_episode_without_input_or_behind_a_hidden_page_is_stopped_and_driven_
     assert_eq!(steps.len(), 12);
     assert_eq!(steps, straight_steps);
     assert_eq!(episodes, straight_episodes);
+    let exported = bait_study::export::export(&db, &tmp.path().join("export")).unwrap();
+    assert_eq!(exported.conditions[0].aborted, 3, "the export tells of them");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
