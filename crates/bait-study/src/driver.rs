@@ -745,8 +745,9 @@ impl Driver<'_> {
         while let Some((_, m)) = self.next(Some(countdown_end))? {
             match m {
                 ClientMsg::Hidden => return Err(hidden(false)),
-                // A page sends inputs whenever it can; the countdown's are not the episode's.
-                ClientMsg::Input { .. } | ClientMsg::EpisodeDone { .. } => {}
+                // A page sends inputs whenever it can (the countdown's are not the episode's),
+                // and a double click on Start sends a second `start`.
+                ClientMsg::Input { .. } | ClientMsg::EpisodeDone { .. } | ClientMsg::Start => {}
                 _ => self.error("unexpected message during the countdown"),
             }
         }

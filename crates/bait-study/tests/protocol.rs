@@ -390,7 +390,9 @@ async fn an_episode_without_input_or_behind_a_hidden_page_is_stopped_and_driven_
     }
     assert_eq!(steps, 4, "the episode message and steps 0-2");
     c.until(|m| matches!(m, ServerMsg::Interrupted { .. })).await;
-    // Driven through at last: six steps, as a new attempt from the start.
+    // Driven through at last: six steps, as a new attempt from the start. The Start button
+    // clicked twice sends a second `start`, which the countdown ignores (no error).
+    c.send(json!({"type": "start"})).await;
     c.send(json!({"type": "start"})).await;
     assert_eq!(drive_episode(&mut c).await, (0..6).collect::<Vec<_>>());
     c.until(|m| matches!(m, ServerMsg::Likert { .. })).await;
