@@ -194,6 +194,63 @@ fn an_out_that_is_a_file_is_refused_naming_out() {
     assert_eq!(std::fs::read_to_string(&grid).unwrap(), GRID);
 }
 
+#[test]
+fn an_out_that_is_a_broken_link_is_refused_up_front() {
+    // It once failed late, with `error: out: File exists (os error 17)` and exit 1.
+    let tmp = temp_dir("out-link");
+    let dir = tmp.path();
+    let grid = dir.join("grid.toml");
+    std::fs::write(&grid, GRID).unwrap();
+    let link = dir.join("out");
+    std::os::unix::fs::symlink(dir.join("nowhere").join("o"), &link).unwrap();
+    for out in [link.clone(), link.join("sub")] {
+        for args in [vec!["sweep"], vec!["sweep", "slurm"]] {
+            let mut cmd = bait();
+            cmd.args(&args).arg(&grid).arg("--out").arg(&out);
+            if args.len() == 2 {
+                cmd.args(["--array-size", "2"]);
+            }
+            let res = cmd.output().unwrap();
+            let err = String::from_utf8_lossy(&res.stderr);
+            assert_eq!(res.status.code(), Some(2), "{args:?} {}: {err}", out.display());
+            assert!(
+                err.starts_with("error: invalid value for `--out`: ")
+                    && err.contains(&format!("{} is a broken symbolic link", link.display())),
+                "{args:?} {}: {err}",
+                out.display()
+            );
+        }
+    }
+    assert!(!dir.join("nowhere").exists());
+}
+
+#[test]
+fn a_merge_of_no_folder_names_its_argument() {
+    // A file once said only `cannot read grid.toml/grid.toml: Not a directory (os error 20)`.
+    let tmp = temp_dir("merge-file");
+    let dir = tmp.path();
+    let grid = dir.join("grid.toml");
+    std::fs::write(&grid, GRID).unwrap();
+    let link = dir.join("link");
+    std::os::unix::fs::symlink(dir.join("nowhere"), &link).unwrap();
+    for (path, what) in [
+        (&grid, "is not a folder"),
+        (&dir.join("missing"), "does not exist"),
+        (&link, "is a broken symbolic link"),
+    ] {
+        let res = bait().args(["sweep", "merge"]).arg(path).output().unwrap();
+        let err = String::from_utf8_lossy(&res.stderr);
+        assert_eq!(res.status.code(), Some(2), "{}: {err}", path.display());
+        assert_eq!(
+            err.trim_end(),
+            format!(
+                "error: invalid value for `DIR`: {} {what}; expected the output folder of a sweep (the --out of `bait sweep`)",
+                path.display()
+            )
+        );
+    }
+}
+
 /// Writes the grid file `name` of `text` into `dir` and runs `bait sweep` on it into `dir/o`.
 fn sweep_of(dir: &std::path::Path, name: &str, text: &str) -> (std::path::PathBuf, std::process::Output) {
     let grid = dir.join(name);

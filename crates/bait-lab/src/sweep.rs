@@ -50,6 +50,7 @@ use bait::Config;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The copy of the grid file in a sweep's output folder.
 pub const GRID_FILE: &str = "grid.toml";
@@ -74,9 +75,16 @@ pub enum SweepError {
     /// A `--shard` that is not K/N with 0 ≤ K < N.
     #[error("invalid value for `--shard`: `{0}` is not K/N with 0 <= K < N (e.g. 0/4)")]
     Shard(String),
-    /// The `--out` of a sweep is, or lies in, something that is not a folder (a file).
-    #[error("invalid value for `--out`: {0}")]
-    NotAFolder(String),
+    /// The argument `arg` (`--out` of a sweep, `DIR` of `bait sweep merge`) is, or lies in,
+    /// something that is not a folder (a file, a broken symbolic link), or, for a merge, is
+    /// missing.
+    #[error("invalid value for `{arg}`: {reason}")]
+    NotAFolder {
+        /// The argument, as the command line names it.
+        arg: &'static str,
+        /// Which path is not a folder, and what it is instead.
+        reason: String,
+    },
     /// A file could not be read.
     #[error("cannot read {path}: {source}")]
     Read {
@@ -109,6 +117,10 @@ pub enum SweepError {
     /// The statistics of a point could not be computed.
     #[error("statistics: {0}")]
     Stats(#[from] StatsError),
+    /// The caller's stop flag was set ([`run_shard_until`], [`merge_until`]) before the work
+    /// was done; every unit finished is saved, and a rerun resumes.
+    #[error("interrupted")]
+    Interrupted,
 }
 
 impl SweepError {
@@ -118,7 +130,7 @@ impl SweepError {
             self,
             SweepError::Grid(_)
                 | SweepError::Shard(_)
-                | SweepError::NotAFolder(_)
+                | SweepError::NotAFolder { .. }
                 | SweepError::Read { .. }
                 | SweepError::GridMismatch(_)
                 | SweepError::Incomplete { .. }
@@ -505,25 +517,30 @@ pub struct ShardReport {
     pub resumed: usize,
 }
 
-/// Refuses an output folder `out` that is a file, or lies under one (the nearest of `out`
-/// and its parents that exists must be a folder); a missing `out` is created later.
+/// What `path`, which is no folder, is instead: a file, a broken symbolic link (one whose
+/// target does not exist), or nothing.
+fn what_is(path: &Path) -> &'static str {
+    match (std::fs::symlink_metadata(path), std::fs::metadata(path)) {
+        (Err(_), _) => "does not exist",
+        (Ok(_), Err(_)) => "is a broken symbolic link",
+        (Ok(_), Ok(_)) => "is not a folder",
+    }
+}
+
+/// Refuses an output folder `out` that is a file or a broken symbolic link, or lies under one
+/// (the nearest of `out` and its parents that exists, as a link or not, must be a folder); a
+/// missing `out` is created later.
 fn check_out_folder(out: &Path) -> Result<(), SweepError> {
     let existing = out
         .ancestors()
         .filter(|p| !p.as_os_str().is_empty())
-        .find(|p| std::fs::metadata(p).is_ok());
-    match existing {
-        Some(p) if !p.is_dir() && p == out => Err(SweepError::NotAFolder(format!(
-            "{} is not a folder",
-            out.display()
-        ))),
-        Some(p) if !p.is_dir() => Err(SweepError::NotAFolder(format!(
-            "{}: {} is not a folder",
-            out.display(),
-            p.display()
-        ))),
-        _ => Ok(()),
-    }
+        .find(|p| std::fs::symlink_metadata(p).is_ok());
+    let reason = match existing {
+        Some(p) if !p.is_dir() && p == out => format!("{} {}", out.display(), what_is(p)),
+        Some(p) if !p.is_dir() => format!("{}: {} {}", out.display(), p.display(), what_is(p)),
+        _ => return Ok(()),
+    };
+    Err(SweepError::NotAFolder { arg: "--out", reason })
 }
 
 /// Writes the grid file into `out` or checks that the copy there is the same grid; `out` must
@@ -559,6 +576,19 @@ pub fn run_shard(
     threads: Option<usize>,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<ShardReport, SweepError> {
+    run_shard_until(grid, out, shard, threads, progress, &AtomicBool::new(false))
+}
+
+/// [`run_shard`], starting no unit once `stop` is set (the units in flight finish and are
+/// saved): [`SweepError::Interrupted`] if a unit was left out so.
+pub fn run_shard_until(
+    grid: &Grid,
+    out: &Path,
+    shard: Shard,
+    threads: Option<usize>,
+    progress: &(dyn Fn(Progress) + Sync),
+    stop: &AtomicBool,
+) -> Result<ShardReport, SweepError> {
     // A point too large for memory is refused before anything is written.
     let workers = threads.unwrap_or_else(rayon::current_num_threads);
     grid.check_memory(workers, crate::budget::available_memory())?;
@@ -578,10 +608,13 @@ pub fn run_shard(
         .filter(|(i, _)| shard.contains(*i))
         .map(|(_, u)| u)
         .collect();
-    let outcomes: Vec<Result<Progress, ExperimentError>> = pool(threads)?.install(|| {
+    let outcomes: Vec<Result<Progress, SweepError>> = pool(threads)?.install(|| {
         units
             .par_iter()
             .map(|u| {
+                if stop.load(Ordering::Relaxed) {
+                    return Err(SweepError::Interrupted);
+                }
                 let cfg = &grid.points[u.point].config;
                 let (_, how) = run_or_resume_trial(cfg, &plans[u.point], u.controller, u.trial)?;
                 progress(how);
@@ -617,8 +650,26 @@ pub struct Merged {
 }
 
 /// Collects the finished units of the sweep in `out` into per-point records and summaries
-/// and the tidy table `sweep.csv`. Fails, naming the first, if any unit is unfinished.
+/// and the tidy table `sweep.csv`. Fails, naming the first, if any unit is unfinished, and
+/// first if `out` is no folder ([`SweepError::NotAFolder`]).
 pub fn merge(out: &Path, threads: Option<usize>) -> Result<Merged, SweepError> {
+    merge_until(out, threads, &AtomicBool::new(false))
+}
+
+/// [`merge`], starting no grid point once `stop` is set: [`SweepError::Interrupted`] then,
+/// the table unwritten.
+pub fn merge_until(out: &Path, threads: Option<usize>, stop: &AtomicBool) -> Result<Merged, SweepError> {
+    if !out.is_dir() {
+        // Said as `bait sweep merge DIR` names it (a file said only "Not a directory").
+        return Err(SweepError::NotAFolder {
+            arg: "DIR",
+            reason: format!(
+                "{} {}; expected the output folder of a sweep (the --out of `bait sweep`)",
+                out.display(),
+                what_is(out)
+            ),
+        });
+    }
     let grid = Grid::load(&out.join(GRID_FILE))?;
     let units = grid.units();
     let missing: Vec<&Unit> = units
@@ -662,6 +713,9 @@ pub fn merge(out: &Path, threads: Option<usize>) -> Result<Merged, SweepError> {
     let mut summaries = Vec::with_capacity(grid.points.len());
     let mut timings = Vec::with_capacity(grid.points.len());
     for point in &grid.points {
+        if stop.load(Ordering::Relaxed) {
+            return Err(SweepError::Interrupted);
+        }
         let plan = grid.plan(out, point.index, threads);
         let Experiment {
             runs,

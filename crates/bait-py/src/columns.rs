@@ -5,7 +5,8 @@
 use bait_lab::records::field_names;
 use serde::{Deserialize, Serialize};
 
-/// One column's values, as JSON values (numbers, strings, booleans, null for `None`).
+/// One column's values, as JSON values (numbers, strings, booleans, null for `None`, which
+/// the Python layer gives as NaN).
 pub type Column = Vec<serde_json::Value>;
 
 /// The records as columns in field order (the CSV header's), each of its records' values;

@@ -24,6 +24,7 @@ use pyo3::exceptions::{PyAttributeError, PyKeyError, PyRuntimeError, PyValueErro
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use rayon::prelude::*;
+use std::ops::RangeInclusive;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -128,22 +129,50 @@ fn grid_index(v: &Bound<'_, PyAny>, what: &str) -> PyResult<usize> {
         .map_err(|_| value_err(format!("{what} must be a non-negative integer grid index")))
 }
 
+/// The argument `what` when given (not None): a whole number in `allowed` (a Python or NumPy
+/// integer, never a bool: `True` is no count, though Python counts it as the integer 1), else
+/// ValueError naming the argument and the numbers allowed (pyo3 raised OverflowError, naming
+/// neither, for a negative number).
+fn whole_number(
+    v: Option<&Bound<'_, PyAny>>,
+    what: &str,
+    allowed: RangeInclusive<u64>,
+) -> PyResult<Option<u64>> {
+    let Some(v) = v.filter(|v| !v.is_none()) else {
+        return Ok(None);
+    };
+    match (!v.is_instance_of::<PyBool>())
+        .then(|| v.extract::<u64>().ok())
+        .flatten()
+    {
+        Some(n) if allowed.contains(&n) => Ok(Some(n)),
+        _ => Err(value_err(format!(
+            "{what} must be a whole number from {} to {}, got {}",
+            allowed.start(),
+            allowed.end(),
+            v.repr()?
+        ))),
+    }
+}
+
+/// An index or count argument (`trial`, `step`, `n`, …): a whole number from 0 a usize holds
+/// ([`whole_number`]), `default` when None.
+fn usize_arg(v: Option<&Bound<'_, PyAny>>, what: &str, default: usize) -> PyResult<usize> {
+    // Within usize by the range: the cast loses nothing.
+    Ok(whole_number(v, what, 0..=usize::MAX as u64)?.map_or(default, |n| n as usize))
+}
+
+/// A seed or stream argument: a whole number from 0 a u64 holds ([`whole_number`]), None
+/// when None.
+fn u64_arg(v: Option<&Bound<'_, PyAny>>, what: &str) -> PyResult<Option<u64>> {
+    whole_number(v, what, 0..=u64::MAX)
+}
+
 /// The argument `threads`: None (one per core), or a whole number from 1 to [`MAX_THREADS`]
 /// as the CLI's `--threads` takes it, else ValueError naming the argument.
 fn threads_of(threads: Option<&Bound<'_, PyAny>>) -> PyResult<Option<usize>> {
-    let Some(t) = threads.filter(|t| !t.is_none()) else {
-        return Ok(None);
-    };
-    match (!t.is_instance_of::<PyBool>())
-        .then(|| t.extract::<usize>().ok())
-        .flatten()
-    {
-        Some(n) if (1..=MAX_THREADS).contains(&n) => Ok(Some(n)),
-        _ => Err(value_err(format!(
-            "threads must be a whole number from 1 to {MAX_THREADS}, got {}",
-            t.repr()?
-        ))),
-    }
+    // Within usize by the range: the cast loses nothing.
+    Ok(whole_number(threads, "threads", 1..=MAX_THREADS as u64)?.map(|n| n as usize))
 }
 
 fn state_from(v: &Bound<'_, PyAny>) -> PyResult<JointState> {
@@ -259,9 +288,12 @@ fn costs_dict<'py>(py: Python<'py>, terms: &[(&'static str, f64)]) -> PyResult<B
     Ok(d)
 }
 
+/// A record's value in Python; an empty one (null: a `None` field) is NaN, the float
+/// `pandas.read_csv` reads the record's empty CSV cell as, so that a DataFrame of the
+/// records and one of their CSV file agree.
 fn json_to_py(py: Python<'_>, v: &serde_json::Value) -> PyResult<Py<PyAny>> {
     Ok(match v {
-        serde_json::Value::Null => py.None(),
+        serde_json::Value::Null => f64::NAN.into_pyobject(py)?.into_any().unbind(),
         serde_json::Value::Bool(b) => PyBool::new(py, *b).to_owned().into_any().unbind(),
         serde_json::Value::Number(n) => match (n.as_i64(), n.as_u64()) {
             (Some(i), _) => i.into_pyobject(py)?.into_any().unbind(),
@@ -550,10 +582,18 @@ pub struct PyFilter {
 impl PyFilter {
     /// A filter drawn from its prior; its random stream is `bait::rng::stream(seed, trial,
     /// stream, Filter)` (a built-in controller's stream id reproduces that controller's
-    /// filter in `bait run`).
+    /// filter in `bait run`); `seed`, `trial` and `stream_id` are 0 when None.
     #[new]
-    #[pyo3(signature = (config = None, seed = 0, trial = 0, stream_id = 0))]
-    fn new(config: Option<PyRef<'_, PyConfig>>, seed: u64, trial: u64, stream_id: u64) -> PyResult<Self> {
+    #[pyo3(signature = (config = None, seed = None, trial = None, stream_id = None))]
+    fn new(
+        config: Option<PyRef<'_, PyConfig>>,
+        seed: Option<&Bound<'_, PyAny>>,
+        trial: Option<&Bound<'_, PyAny>>,
+        stream_id: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let seed = u64_arg(seed, "seed")?.unwrap_or(0);
+        let trial = u64_arg(trial, "trial")?.unwrap_or(0);
+        let stream_id = u64_arg(stream_id, "stream_id")?.unwrap_or(0);
         let cfg = loop_config(config)?;
         let world = World::new(&cfg.world);
         let features = FeatureModel::new(&world, &cfg.human);
@@ -647,11 +687,16 @@ pub struct PyPlanner {
 
 #[pymethods]
 impl PyPlanner {
-    /// The controller `controller` of trial `trial` on its `bait run` random stream.
+    /// The controller `controller` of trial `trial` (None: 0) on its `bait run` random stream.
     #[new]
-    #[pyo3(signature = (controller = "bait-adapt", config = None, trial = 0))]
-    fn new(controller: &str, config: Option<PyRef<'_, PyConfig>>, trial: usize) -> PyResult<Self> {
+    #[pyo3(signature = (controller = "bait-adapt", config = None, trial = None))]
+    fn new(
+        controller: &str,
+        config: Option<PyRef<'_, PyConfig>>,
+        trial: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
         let kind = kind_of(controller)?;
+        let trial = usize_arg(trial, "trial", 0)?;
         let cfg = loop_config(config)?;
         Ok(Self {
             controller: build_controller(&cfg, kind, trial),
@@ -662,17 +707,19 @@ impl PyPlanner {
     /// Plans from `state` and `posterior` ([φ̂, ẑ_0 … ẑ_4, b_y, Var φ]) after the robot's previous
     /// control `robot_prev`; returns {control, plan (H × 2), costs (per term, summed over
     /// the horizon; None without a planner), gated_fraction, beta}. `step` 0 starts an
-    /// episode (the warm start is forgotten).
-    #[pyo3(signature = (state, posterior, robot_prev = None, step = 1, episode = 0))]
+    /// episode (the warm start is forgotten); None is step 1 of episode 0.
+    #[pyo3(signature = (state, posterior, robot_prev = None, step = None, episode = None))]
     fn plan<'py>(
         &mut self,
         py: Python<'py>,
         state: &Bound<'py, PyAny>,
         posterior: &Bound<'py, PyAny>,
         robot_prev: Option<&Bound<'py, PyAny>>,
-        step: usize,
-        episode: usize,
+        step: Option<&Bound<'py, PyAny>>,
+        episode: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
+        let step = usize_arg(step, "step", 1)?;
+        let episode = usize_arg(episode, "episode", 0)?;
         let state = state_from(state)?;
         if !state.is_finite() {
             return Err(value_err(format!(
@@ -754,12 +801,17 @@ pub struct PySession {
 
 #[pymethods]
 impl PySession {
-    /// A session of `controller` for trial `trial`, on the random streams `bait run` gives
-    /// that trial (the configuration's seed).
+    /// A session of `controller` for trial `trial` (None: 0), on the random streams `bait
+    /// run` gives that trial (the configuration's seed).
     #[new]
-    #[pyo3(signature = (controller = "bait-adapt", config = None, trial = 0))]
-    fn new(controller: &str, config: Option<PyRef<'_, PyConfig>>, trial: usize) -> PyResult<Self> {
+    #[pyo3(signature = (controller = "bait-adapt", config = None, trial = None))]
+    fn new(
+        controller: &str,
+        config: Option<PyRef<'_, PyConfig>>,
+        trial: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
         let kind = kind_of(controller)?;
+        let trial = usize_arg(trial, "trial", 0)?;
         let cfg = loop_config(config)?;
         let filter_rng = stream(
             cfg.experiment.seed,
@@ -873,7 +925,7 @@ impl PySession {
 
 /// Runs `trials` trials of `controller` against the simulated human (as `bait run`) and
 /// returns (episodes, steps): the records as dicts of columns, ready for
-/// `pandas.DataFrame`. A run that would not fit in memory is refused with ValueError naming
+/// `pandas.DataFrame` (a field without a value is NaN, as `pandas.read_csv` reads it). A run that would not fit in memory is refused with ValueError naming
 /// the field, as `bait run` refuses it; Ctrl-C raises KeyboardInterrupt once the trials in
 /// flight end (no trial starts after it).
 #[pyfunction]
@@ -881,27 +933,27 @@ impl PySession {
 fn run<'py>(
     py: Python<'py>,
     controller: &str,
-    trials: Option<usize>,
-    episodes: Option<usize>,
-    seed: Option<u64>,
+    trials: Option<&Bound<'py, PyAny>>,
+    episodes: Option<&Bound<'py, PyAny>>,
+    seed: Option<&Bound<'py, PyAny>>,
     config: Option<PyRef<'py, PyConfig>>,
-    steps: Option<usize>,
+    steps: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
     let kind = kind_of(controller)?;
     let mut cfg = config_of(config);
-    let mut set = |path: &str, v: Option<u64>| -> PyResult<()> {
-        if let Some(v) = v {
-            let value = i64::try_from(v).map_err(value_err)?;
+    for (path, what, value) in [
+        ("experiment.trials", "trials", trials),
+        ("experiment.episodes", "episodes", episodes),
+        ("experiment.steps", "steps", steps),
+    ] {
+        // At most what a TOML integer holds: the configuration checks the rest.
+        if let Some(n) = whole_number(value, what, 1..=i64::MAX as u64)? {
             cfg = cfg
-                .with_path(path, toml::Value::Integer(value))
+                .with_path(path, toml::Value::Integer(n as i64))
                 .map_err(value_err)?;
         }
-        Ok(())
-    };
-    set("experiment.trials", trials.map(|t| t as u64))?;
-    set("experiment.episodes", episodes.map(|e| e as u64))?;
-    set("experiment.steps", steps.map(|s| s as u64))?;
-    if let Some(seed) = seed {
+    }
+    if let Some(seed) = u64_arg(seed, "seed")? {
         cfg.experiment.seed = seed;
     }
     // The memory check of `bait run`: one controller, one trial at a time per worker thread.
@@ -986,24 +1038,28 @@ fn sweep_units(grid: &str) -> PyResult<usize> {
         .len())
 }
 
-/// Runs (or resumes) shard `index`/`count` of the sweep of `grid` into `out` (as `bait sweep
-/// GRID --out OUT --shard index/count`); returns {units, finished, resumed}.
+/// Runs (or resumes) shard `index`/`count` (None: 0/1) of the sweep of `grid` into `out` (as
+/// `bait sweep GRID --out OUT --shard index/count`); returns {units, finished, resumed}.
+/// Ctrl-C raises KeyboardInterrupt once the units in flight end (they are saved: a rerun
+/// resumes).
 #[pyfunction]
-#[pyo3(signature = (grid, out, index = 0, count = 1, threads = None))]
+#[pyo3(signature = (grid, out, index = None, count = None, threads = None))]
 fn sweep_shard<'py>(
     py: Python<'py>,
     grid: &str,
     out: &str,
-    index: usize,
-    count: usize,
+    index: Option<&Bound<'py, PyAny>>,
+    count: Option<&Bound<'py, PyAny>>,
     threads: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let (index, count) = (usize_arg(index, "index", 0)?, usize_arg(count, "count", 1)?);
     let shard: sweep::Shard = format!("{index}/{count}").parse().map_err(sweep_err)?;
     let threads = threads_of(threads)?;
     let grid = sweep::Grid::load(Path::new(grid)).map_err(sweep_err)?;
-    let report = py
-        .detach(|| sweep::run_shard(&grid, Path::new(out), shard, threads, &|_| {}))
-        .map_err(sweep_err)?;
+    let report = interruptible(py, |stop| {
+        sweep::run_shard_until(&grid, Path::new(out), shard, threads, &|_| {}, stop)
+    })?
+    .map_err(sweep_err)?;
     let d = PyDict::new(py);
     d.set_item("units", report.units)?;
     d.set_item("finished", report.finished)?;
@@ -1012,14 +1068,13 @@ fn sweep_shard<'py>(
 }
 
 /// Merges the finished shards in `out` (as `bait sweep merge OUT`); returns the path of the
-/// tidy table.
+/// tidy table. Ctrl-C raises KeyboardInterrupt once the grid point in hand is merged.
 #[pyfunction]
 #[pyo3(signature = (out, threads = None))]
 fn sweep_merge(py: Python<'_>, out: &str, threads: Option<&Bound<'_, PyAny>>) -> PyResult<String> {
     let threads = threads_of(threads)?;
-    let merged = py
-        .detach(|| sweep::merge(Path::new(out), threads))
-        .map_err(sweep_err)?;
+    let merged =
+        interruptible(py, |stop| sweep::merge_until(Path::new(out), threads, stop))?.map_err(sweep_err)?;
     Ok(merged.table.display().to_string())
 }
 
@@ -1118,10 +1173,10 @@ impl PyMergeEnv {
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
-        seed: Option<u64>,
+        seed: Option<&Bound<'py, PyAny>>,
         new_subject: bool,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyDict>)> {
-        self.env.reset(seed, new_subject);
+        self.env.reset(u64_arg(seed, "seed")?, new_subject);
         Ok((self.observation(py), self.base_info(py)?))
     }
 
@@ -1154,16 +1209,18 @@ impl PyMergeEnv {
 }
 
 /// Mean wall time (s) of `n` bare Rust environment steps with a fixed action (no Python in
-/// the loop), the baseline of the Python overhead benchmark. A filter too large for memory
-/// is refused with ValueError, as `RepeatedMergeEnv` refuses it.
+/// the loop), the baseline of the Python overhead benchmark (`seed` None: 0). A filter too
+/// large for memory is refused with ValueError, as `RepeatedMergeEnv` refuses it.
 #[pyfunction]
-#[pyo3(signature = (n, config = None, seed = 0))]
+#[pyo3(signature = (n, config = None, seed = None))]
 fn bench_rust_steps(
     py: Python<'_>,
-    n: usize,
+    n: &Bound<'_, PyAny>,
     config: Option<PyRef<'_, PyConfig>>,
-    seed: u64,
+    seed: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<f64> {
+    let n = usize_arg(Some(n), "n", 0)?;
+    let seed = u64_arg(seed, "seed")?.unwrap_or(0);
     let cfg = loop_config(config)?;
     Ok(py.detach(|| {
         let mut env = MergeEnv::new(&cfg, AGENT_STREAM_ID);

@@ -28,7 +28,7 @@ def test_run_returns_pandas_ready_columns_and_is_deterministic(small):
     assert not st["human_action"].equals(other["human_action"])
     with pytest.raises(ValueError, match="unknown controller"):
         bait.run("nope", config=small)
-    with pytest.raises(ValueError, match="experiment.trials"):
+    with pytest.raises(ValueError, match="trials must be a whole number from 1 to"):
         bait.run("keep-lane", trials=0, config=small)
 
 
@@ -195,3 +195,85 @@ def test_threads_are_bounded_as_the_cli_bounds_them(tmp_path, threads):
     # The bound itself is accepted: the next error is the missing grid's.
     with pytest.raises(ValueError, match="missing.toml"):
         bait.sweep_shard(missing, str(tmp_path / "out"), 0, 1, 1024)
+
+
+def whole_number_arguments(small):
+    """Every whole-number argument of the package, as (name, call with a value for it)."""
+    world, prior = bait.World(small), bait.Filter(small).posterior()
+    planner = bait.Planner("keep-lane", small)
+    return [
+        ("trials", lambda v: bait.run("keep-lane", trials=v, config=small)),
+        ("episodes", lambda v: bait.run("keep-lane", episodes=v, config=small)),
+        ("steps", lambda v: bait.run("keep-lane", steps=v, config=small)),
+        ("seed", lambda v: bait.run("keep-lane", seed=v, config=small)),
+        ("seed", lambda v: bait.Filter(small, seed=v)),
+        ("trial", lambda v: bait.Filter(small, trial=v)),
+        ("stream_id", lambda v: bait.Filter(small, stream_id=v)),
+        ("trial", lambda v: bait.Planner("keep-lane", small, trial=v)),
+        ("step", lambda v: planner.plan(world.reset(), prior, step=v)),
+        ("episode", lambda v: planner.plan(world.reset(), prior, episode=v)),
+        ("trial", lambda v: bait.Session("keep-lane", small, trial=v)),
+        ("index", lambda v: bait.sweep_shard("missing.toml", "out", index=v)),
+        ("count", lambda v: bait.sweep_shard("missing.toml", "out", count=v)),
+        ("n", lambda v: bait.bench_rust_steps(v, small)),
+        ("seed", lambda v: bait.bench_rust_steps(1, small, v)),
+        ("seed", lambda v: bait.MergeEnvCore(small).reset(v)),
+    ]
+
+
+@pytest.mark.parametrize("value", [-1, -(2**70), 2**70, True, 1.5, "2"])
+def test_a_negative_or_other_bad_count_names_its_argument(small, value):
+    """A negative count (and the other whole-number arguments) raised pyo3's OverflowError,
+    naming neither the argument nor what it takes."""
+    for name, call in whole_number_arguments(small):
+        with pytest.raises(ValueError, match=rf"^{name} must be a whole number from \d+ to \d+, got "):
+            call(value)
+
+
+def test_steps_without_a_planner_are_nan_as_read_csv_reads_them(small, tmp_path):
+    """`pandas.DataFrame(steps)` of a controller without a planner held None where
+    `pandas.read_csv` of its steps.csv (here a one-point sweep's, seeded as `bait run`) gives
+    NaN."""
+    grid = tmp_path / "grid.toml"
+    grid.write_text(small.to_toml() + '[grid]\n"experiment.seed" = [3]\ncontrollers = ["keep-lane"]\n')
+    bait.sweep_shard(str(grid), str(tmp_path / "out"))
+    bait.sweep_merge(str(tmp_path / "out"))
+    from_csv = pd.read_csv(tmp_path / "out" / "points" / "0000" / "steps.csv")
+    from_run = pd.DataFrame(bait.run("keep-lane", config=small)[1])
+    assert from_run["beta"].isna().all() and from_run["beta"].dtype == np.float64
+    # `costs` is text, empty without a planner ("" here; read_csv reads any empty cell as NaN).
+    assert (from_run["costs"] == "").all()
+    pd.testing.assert_frame_equal(from_run.drop(columns="costs"), from_csv.drop(columns="costs"))
+
+
+def test_ctrl_c_interrupts_a_sweep_shard(tmp_path):
+    """SIGINT during `bait.sweep_shard` raises KeyboardInterrupt within a unit's time (the
+    shard could not be interrupted: this one takes minutes)."""
+    grid = tmp_path / "grid.toml"
+    grid.write_text(
+        "[experiment]\ntrials = 4000\nepisodes = 5\nsteps = 75\n[filter]\nn_phi = 4\nn_z = 4\n"
+        '[grid]\n"simulated_human.eta" = [10.0]\ncontrollers = ["bait-adapt"]\n'
+    )
+    code = (
+        "import sys, bait\n"
+        "print('started', flush=True)\n"
+        "bait.sweep_shard(sys.argv[1], sys.argv[2])\n"
+        "print('finished', flush=True)\n"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, str(grid), str(tmp_path / "out")],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stdout.readline() == "started\n"
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    try:
+        out, err = proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        pytest.fail("bait.sweep_shard went on 30 s after SIGINT")
+    assert proc.returncode != 0 and "KeyboardInterrupt" in err, err
+    assert "finished" not in out

@@ -5,6 +5,7 @@ import filecmp
 import os
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -140,3 +141,16 @@ def test_no_cluster_at_the_address_is_one_line(tmp_path, monkeypatch, capsys):
     assert len(lines) == 1, captured.err
     assert lines[0].startswith("error: cannot reach the Ray cluster at auto: Could not find any running Ray"), lines
     assert captured.out == ""
+
+
+def test_an_address_where_nothing_listens_fails_in_seconds_in_one_line(tmp_path):
+    """`--address 127.0.0.1:1` retried for many minutes (Ray's 20 attempts of up to 30 s)."""
+    started = time.monotonic()
+    done = sweep_ray_command(tmp_path, "--address", "127.0.0.1:1")
+    elapsed = time.monotonic() - started
+    assert done.returncode == 2, done.stderr
+    assert "Traceback" not in done.stderr, done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: cannot reach the Ray cluster at 127.0.0.1:1: "), done.stderr
+    assert elapsed < 20, f"{elapsed:.1f} s"
+    assert not (tmp_path / "o").exists()

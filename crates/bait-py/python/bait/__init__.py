@@ -50,10 +50,11 @@ def run(controller, trials=None, episodes=None, seed=None, config=None, steps=No
     ``bait run`` does (same seeds, same records).
 
     Returns ``(episodes, steps)``: the episode and step records, each a dict of columns
-    (``pandas.DataFrame(episodes)`` gives the table of ``episodes.csv``). Arguments left as
-    None take the configuration's values. A run that would not fit in memory raises
-    ``ValueError`` naming the field, as ``bait run`` refuses it; Ctrl-C raises
-    ``KeyboardInterrupt`` once the trials in flight end.
+    (``pandas.DataFrame(episodes)`` gives the table of ``episodes.csv``, a field without a
+    value NaN as ``pandas.read_csv`` reads its empty cell). Arguments left as None take the
+    configuration's values. A run that would not fit in memory raises ``ValueError`` naming
+    the field, as ``bait run`` refuses it; Ctrl-C raises ``KeyboardInterrupt`` once the
+    trials in flight end.
     """
     return _run(controller, trials=trials, episodes=episodes, seed=seed, config=config, steps=steps)
 

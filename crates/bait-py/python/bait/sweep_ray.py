@@ -5,9 +5,9 @@ runs each shard as a Ray task (``bait.sweep_shard``, the code of ``bait sweep --
 K/N``), then merges them (``bait sweep merge``). A rerun resumes: units that any earlier run
 finished are loaded, not recomputed. ``--address`` joins a running cluster (``auto`` or
 ``ray://host:port``); without it a local cluster is started with ``--num-cpus`` CPUs.
-Without Ray (``pip install ray``), with no cluster at ``--address``, or with ``--threads``
-above the cluster's CPUs (no shard could ever be scheduled), the command says so in one line
-and exits with status 2.
+Without Ray (``pip install ray``), with no cluster at ``--address`` (found out in about 5 s:
+:data:`CONNECT_SETTINGS`), or with ``--threads`` above the cluster's CPUs (no shard could ever
+be scheduled), the command says so in one line and exits with status 2.
 """
 
 import argparse
@@ -17,6 +17,26 @@ import sys
 import bait
 from bait.cli_args import count
 
+#: Ray's settings (environment variables) for joining a running cluster at an address, so that
+#: an address where none runs fails in about 5 s, not after Ray's 20 attempts of up to 30 s
+#: each (it seemed to retry without end): one attempt (``RAY_gcs_server_port_wait_time_s``,
+#: default 20) waiting 2 s for the cluster's GCS (``RAY_py_gcs_connect_timeout_s``, default 30)
+#: over a channel given 1 s to connect (``RAY_gcs_rpc_server_connect_timeout_s``, default 5).
+#: A running cluster answers in milliseconds; a value already in the environment wins. Ray
+#: reads the last two when it is imported: see :func:`bound_connect`.
+CONNECT_SETTINGS = {
+    "RAY_gcs_server_port_wait_time_s": "1",
+    "RAY_py_gcs_connect_timeout_s": "2",
+    "RAY_gcs_rpc_server_connect_timeout_s": "1",
+}
+
+
+def bound_connect():
+    """Put :data:`CONNECT_SETTINGS` in the environment where it has none of its own; call it
+    before Ray is first imported in the process, or only the attempts are bounded."""
+    for name, value in CONNECT_SETTINGS.items():
+        os.environ.setdefault(name, value)
+
 
 def run_sweep(grid, out, shards=None, address=None, num_cpus=None, threads=1):
     """Run the sweep of ``grid`` into ``out`` on Ray and merge it; returns the per-shard
@@ -24,7 +44,10 @@ def run_sweep(grid, out, shards=None, address=None, num_cpus=None, threads=1):
 
     Raises ValueError for a bad grid, or when a shard's ``threads`` are more than the
     cluster's CPUs (Ray would wait for ever for a node that can take it), and Ray's
-    ConnectionError when no cluster runs at ``address``."""
+    ConnectionError when no cluster runs at ``address`` (within about 5 s if Ray is first
+    imported here: :func:`bound_connect`)."""
+    if address:
+        bound_connect()
     import ray
 
     grid = os.path.abspath(grid)
@@ -63,6 +86,8 @@ def main(argv=None):
     p.add_argument("--num-cpus", type=count, help="CPUs of the local cluster (default: all)")
     p.add_argument("--threads", type=count, default=1, help="worker threads (and Ray CPUs) per shard")
     args = p.parse_args(argv)
+    if args.address:
+        bound_connect()  # before Ray is imported
     try:
         import ray  # noqa: F401  (run_sweep imports it again; here a missing Ray is one line)
     except ImportError as e:
