@@ -64,12 +64,13 @@ pub(crate) enum RosAction {
     Config,
 }
 
-/// A flag that Ctrl-C (SIGINT) or, on Unix, SIGTERM (what `kill`, systemd and a launch
-/// system send) sets, so that the node holds the car at a stop, closes its episode and writes
-/// its records before it exits instead of dying mid-command. The handlers are installed before
-/// this returns.
-fn stop_on_signal() -> anyhow::Result<Arc<AtomicBool>> {
-    let flag = Arc::new(AtomicBool::new(false));
+/// Two flags that Ctrl-C (SIGINT) or, on Unix, SIGTERM (what `kill`, systemd and a launch
+/// system send) set: the first signal sets the first, so that the node holds the car at a
+/// stop, closes its episode and writes its records before it exits instead of dying
+/// mid-command; a second signal sets the second, which ends that stop hold at once (the
+/// records are already written). The handlers are installed before this returns.
+fn stop_on_signal() -> anyhow::Result<(Arc<AtomicBool>, Arc<AtomicBool>)> {
+    let (stop_flag, abort_flag) = (Arc::new(AtomicBool::new(false)), Arc::new(AtomicBool::new(false)));
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -77,16 +78,25 @@ fn stop_on_signal() -> anyhow::Result<Arc<AtomicBool>> {
     let stop = runtime
         .block_on(async { StopSignal::install() })
         .context("installing the SIGINT and SIGTERM handlers")?;
-    let set = flag.clone();
+    let (set_stop, set_abort) = (stop_flag.clone(), abort_flag.clone());
     std::thread::spawn(move || {
         runtime.block_on(stop.wait());
+        // The handlers for the second signal, before the node hears of the first (tokio keeps
+        // its process-wide handlers installed, so a signal in between is not fatal).
+        let again = runtime.block_on(async { StopSignal::install() });
         let _ = writeln!(
             std::io::stderr().lock(),
-            "bait ros: stopping (the car is held at a stop, the records written)"
+            "bait ros: stopping (the car is held at a stop, the records written; a second \
+             Ctrl-C or SIGTERM ends the hold)"
         );
-        set.store(true, Ordering::Relaxed);
+        set_stop.store(true, Ordering::Relaxed);
+        if let Ok(again) = again {
+            runtime.block_on(again.wait());
+            let _ = writeln!(std::io::stderr().lock(), "bait ros: second signal, exiting now");
+            set_abort.store(true, Ordering::Relaxed);
+        }
     });
-    Ok(flag)
+    Ok((stop_flag, abort_flag))
 }
 
 fn load_ros_config(path: Option<&Path>) -> anyhow::Result<RosConfig> {
@@ -140,7 +150,7 @@ pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
             }
             // The handlers first: a signal once the records exist stops the node cleanly (one
             // right after they were written once killed it outright).
-            let stop = stop_on_signal()?;
+            let (stop, abort) = stop_on_signal()?;
             let mut node = bait_ros::node::BaitNode::new(&cfg, &model, Some(&out))?;
             node.bridge()
                 .write_records()
@@ -161,7 +171,7 @@ pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
                 cfg.topics.ego_odom.name,
                 cfg.topics.human_odom.name
             );
-            let summary = node.run(&stop);
+            let summary = node.run_until(&stop, &abort);
             outln!("{}", serde_json::to_string_pretty(&summary)?);
             Ok(())
         }

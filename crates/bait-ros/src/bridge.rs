@@ -3,26 +3,34 @@
 //!
 //! Each tick ([`Bridge::tick`]):
 //!
-//! 1. both inputs are judged by their watchdogs ([`OdomInput`]); a latched emergency stop,
-//!    a missing, stale or invalid input means a **stop** (full brake, zero steering). A stop
-//!    for stale or invalid data is a *watchdog stop*: counted and logged when it begins, and
-//!    logged again when fresh data resumes driving;
-//! 2. otherwise, between episodes, a pending start request opens the next episode at the
-//!    observed state ([`Session::begin_episode`]); in an episode, the observed state ends the
-//!    step in flight ([`Session::step`] with [`HumanInput::Unknown`]: the human's grid action
-//!    is inferred from its motion) and the report's next control is sent. After a stop inside
-//!    an episode the loop is re-anchored at the observed state ([`Session::resync`]) instead;
+//! 1. both inputs are judged by their watchdogs ([`OdomInput`]); a latched emergency stop
+//!    (or, when a heartbeat is required, a silent e-stop topic), a missing, stale or invalid
+//!    input (a rejection since the last tick counts, even if a valid message followed) means
+//!    a **stop** (full brake, zero steering). A stop for stale or invalid data is a
+//!    *watchdog stop*: counted and logged when it begins, and logged again when fresh data
+//!    resumes driving;
+//! 2. otherwise, between episodes, a pending start request (at most `start_timeout_periods`
+//!    old; an e-stop clears it) opens the next episode at the observed state
+//!    ([`Session::begin_episode`]); in an episode, the observed state ends the step in flight
+//!    ([`Session::step`] with [`HumanInput::Unknown`]: the human's grid action is inferred
+//!    from its motion) and the report's next control is sent. A step needs a message of each
+//!    car newer than the last step's, and motion since then within `watchdog.max_speed`;
+//!    otherwise it is a watchdog stop. After a stop inside an episode, or a tick more than
+//!    `watchdog.max_tick_gap` periods after the last step, the loop is re-anchored at the
+//!    observed state ([`Session::resync`]) instead;
 //! 3. the episode ends on its step count (or a collision) inside the session, or when the
 //!    robot has merged (`end_on_merge`); its records go to `steps.csv`/`episodes.csv`, the
 //!    same rows as `bait run` writes, without ground truth;
 //! 4. if the step (filter + plan) overran `plan_budget · period`, the last safe plan's next
 //!    action is sent instead ([`Session::override_control`], so the filter hears what the car
-//!    did) and the overrun is logged.
+//!    did) and the overrun is logged; after `watchdog.max_overruns` in a row, or once that
+//!    plan is used up, the car is stopped ([`StopReason::Overrun`]) and the session
+//!    re-anchored; a re-plan after a stop that overruns keeps it stopped.
 //!
-//! Every safety event goes to `safety.csv` (time, episode, step, event, detail). With an output
-//! folder the files are rewritten (atomically) after every step, so a killed node loses at
-//! most the step in flight; each CSV file has its header line from the start, also while it
-//! has no rows (a node that has seen no traffic yet).
+//! Every safety event goes to `safety.csv` (time, episode, step, event, detail) as it happens.
+//! With an output folder the files are rewritten (atomically) after every step, so a killed
+//! node loses at most the step in flight; each CSV file has its header line from the start,
+//! also while it has no rows (a node that has seen no traffic yet).
 
 use crate::config::RosConfig;
 use crate::input::{Health, OdomInput, Rejection};
@@ -52,6 +60,9 @@ pub enum StopReason {
     /// The node is shutting down (Ctrl-C or SIGTERM): it holds the car at a stop until it
     /// exits.
     Shutdown,
+    /// Planning overran `watchdog.max_overruns` times in a row, or the last safe plan is used
+    /// up, or the re-plan after a stop overran.
+    Overrun,
 }
 
 impl StopReason {
@@ -63,6 +74,7 @@ impl StopReason {
             StopReason::Watchdog => "watchdog",
             StopReason::EStop => "estop",
             StopReason::Shutdown => "shutdown",
+            StopReason::Overrun => "overrun",
         }
     }
 }
@@ -97,8 +109,8 @@ pub struct SafetyEvent {
     pub episode: usize,
     /// Step index in the episode (empty between episodes).
     pub step: Option<usize>,
-    /// `watchdog_stop`, `resume`, `estop_latched`, `estop_reset`, `overrun`, `session_error`,
-    /// `episode_start`, `episode_end`.
+    /// `watchdog_stop`, `resume`, `estop_latched`, `estop_reset`, `overrun`, `overrun_stop`,
+    /// `tick_gap`, `session_error`, `episode_start`, `episode_start_expired`, `episode_end`, ….
     pub event: String,
     /// Details (which input and why, the plan time, …).
     pub detail: String,
@@ -139,11 +151,25 @@ pub struct Bridge {
     human: OdomInput,
     estop_input: bool,
     estop_latched: bool,
+    /// When the last e-stop message arrived (for `watchdog.estop_heartbeat_periods`).
+    estop_heard: Option<Instant>,
+    /// The e-stop heartbeat is missing (logged when it begins).
+    estop_silent: bool,
     /// [`Bridge::shut_down`] was called: every tick is a stop.
     shutting_down: bool,
-    start_requested: bool,
+    /// When the pending start request was made.
+    start_requested: Option<Instant>,
     /// An episode is open and the last tick did not step it (a stop): re-anchor first.
     paused: bool,
+    /// Accepted messages of (ego, human) when the session last took a state (episode start,
+    /// step or resync): a step needs a newer message of each car.
+    used: [u64; 2],
+    /// The stamps of the messages behind the session's state (ego, human).
+    used_stamps: [f64; 2],
+    /// The tick at which the session last took a state.
+    used_at: Option<Instant>,
+    /// Planning overruns in a row.
+    overrun_streak: u32,
     /// The stop in force at the last tick (None while driving).
     stopped: Option<StopReason>,
     /// The plan behind the last command sent: the fallback when planning overruns.
@@ -202,9 +228,15 @@ impl Bridge {
             human,
             estop_input: false,
             estop_latched: false,
+            estop_heard: None,
+            estop_silent: false,
             shutting_down: false,
-            start_requested: false,
+            start_requested: None,
             paused: false,
+            used: [0; 2],
+            used_stamps: [f64::NAN; 2],
+            used_at: None,
+            overrun_streak: 0,
             stopped: None,
             last_plan: Vec::new(),
             last_step_ms: 0.0,
@@ -237,6 +269,13 @@ impl Bridge {
         &self.session
     }
 
+    /// Sets the node's clock, against which the odometry stamps are judged: the wall-clock
+    /// time `wall` (s since the epoch) at `at` ([`OdomInput::set_clock`]).
+    pub fn set_clock(&mut self, at: Instant, wall: f64) {
+        self.ego.set_clock(at, wall);
+        self.human.set_clock(at, wall);
+    }
+
     /// An ego odometry arrived at `now`.
     pub fn ego_odom(&mut self, msg: &Odometry, now: Instant) -> Option<Rejection> {
         self.ego.receive(msg, now)
@@ -247,13 +286,30 @@ impl Bridge {
         self.human.receive(msg, now)
     }
 
-    /// The emergency-stop input: true latches the stop.
-    pub fn estop(&mut self, asserted: bool) {
+    /// The emergency-stop input arrived at `now`: true latches the stop (and clears a pending
+    /// start request); either value is a heartbeat.
+    pub fn estop(&mut self, asserted: bool, now: Instant) {
         self.estop_input = asserted;
-        if asserted && !self.estop_latched {
+        self.estop_heard = Some(now);
+        if asserted {
+            self.latch_estop(String::new());
+        }
+    }
+
+    /// An e-stop sample could not be read (undecodable): the stop latches, as if pressed, since
+    /// the node cannot tell what it said.
+    pub fn estop_unreadable(&mut self) {
+        self.latch_estop("an e-stop message could not be decoded".into());
+    }
+
+    fn latch_estop(&mut self, detail: String) {
+        if self.start_requested.take().is_some() {
+            self.log("episode_start_cleared", "the e-stop latched".into());
+        }
+        if !self.estop_latched {
             self.estop_latched = true;
             self.stats.estops += 1;
-            self.log("estop_latched", String::new());
+            self.log("estop_latched", detail);
         }
     }
 
@@ -291,7 +347,8 @@ impl Bridge {
     }
 
     /// Asks for the next episode to start at the next tick with fresh inputs; refused (with
-    /// the reason) while an episode is open or when all are done.
+    /// the reason) while an episode is open or when all are done. The request expires after
+    /// `start_timeout_periods` periods, and an emergency stop clears it.
     pub fn request_start(&mut self) -> Result<(), &'static str> {
         if self.max_episodes.is_some_and(|n| self.stats.episodes >= n) {
             self.log("episode_start_refused", "all episodes are done".into());
@@ -300,10 +357,16 @@ impl Bridge {
         if self.session.state().is_some() {
             return Err("an episode is open");
         }
-        self.start_requested = true;
+        if self.estop_latched {
+            self.log("episode_start_refused", "the e-stop is latched".into());
+            return Err("the e-stop is latched");
+        }
+        self.start_requested = Some(Instant::now());
         Ok(())
     }
 
+    /// Appends a safety event and writes `safety.csv` at once (a safety event must not wait
+    /// for the next step to reach the disk).
     fn log(&mut self, event: &str, detail: String) {
         self.events.push(SafetyEvent {
             t: self.started.elapsed().as_secs_f64(),
@@ -312,11 +375,37 @@ impl Bridge {
             event: event.to_string(),
             detail,
         });
+        self.write_events();
+    }
+
+    fn write_events(&mut self) {
+        let Some(out) = &self.out else {
+            return;
+        };
+        let written = std::fs::create_dir_all(out)
+            .map_err(|source| WriteError::Io {
+                path: out.display().to_string(),
+                source,
+            })
+            .and_then(|()| write_csv(&out.join("safety.csv"), &self.events));
+        if let Err(e) = written {
+            // Not through `log`: a failing disk would log for ever.
+            self.events.push(SafetyEvent {
+                t: self.started.elapsed().as_secs_f64(),
+                episode: self.session.episode(),
+                step: self.session.step_index(),
+                event: "write_error".into(),
+                detail: e.to_string(),
+            });
+        }
     }
 
     /// The control period's work at `now`: the command to send.
     pub fn tick(&mut self, now: Instant) -> Command {
         let command = self.decide(now);
+        // Every rejection since the last tick has now been seen (and answered with a stop).
+        self.ego.mark_seen();
+        self.human.mark_seen();
         self.stats.commands += 1;
         if let Command::Stop(reason) = command {
             self.stats.stop_commands += 1;
@@ -325,50 +414,81 @@ impl Bridge {
             }
             self.stopped = Some(reason);
         } else {
+            if self.stopped == Some(StopReason::Watchdog) {
+                self.log("resume", "both odometries fresh".into());
+            }
             self.stopped = None;
         }
         command
+    }
+
+    /// A watchdog stop: counted and logged when it begins.
+    fn watchdog_stop(&mut self, detail: String) -> Command {
+        if self.stopped != Some(StopReason::Watchdog) {
+            self.stats.watchdog_stops += 1;
+            self.log("watchdog_stop", detail);
+        }
+        Command::Stop(StopReason::Watchdog)
     }
 
     fn decide(&mut self, now: Instant) -> Command {
         if self.shutting_down {
             return Command::Stop(StopReason::Shutdown);
         }
+        let timeout = self.cfg.start_timeout();
+        if self
+            .start_requested
+            .is_some_and(|at| now.saturating_duration_since(at).as_secs_f64() > timeout)
+        {
+            self.start_requested = None;
+            self.log(
+                "episode_start_expired",
+                format!("no episode could start within {timeout} s of the request"),
+            );
+        }
         if self.estop_latched {
             return Command::Stop(StopReason::EStop);
+        }
+        let heartbeat = self.cfg.watchdog.estop_heartbeat_periods * self.cfg.period;
+        if heartbeat > 0.0 {
+            let silent = self
+                .estop_heard
+                .is_none_or(|at| now.saturating_duration_since(at).as_secs_f64() > heartbeat);
+            if silent && !self.estop_silent {
+                self.log(
+                    "estop_heartbeat_missing",
+                    format!("no e-stop message for {heartbeat} s"),
+                );
+            }
+            self.estop_silent = silent;
+            if silent {
+                return Command::Stop(StopReason::EStop);
+            }
         }
         let (ego, human) = (self.ego.health(now), self.human.health(now));
         let (Some(robot), Some(human_state)) = (ego.fresh(), human.fresh()) else {
             let missing = matches!(ego, Health::Missing) || matches!(human, Health::Missing);
-            let reason = if missing && self.stopped != Some(StopReason::Watchdog) {
-                StopReason::Startup
-            } else {
-                StopReason::Watchdog
-            };
-            if reason == StopReason::Watchdog && self.stopped != Some(StopReason::Watchdog) {
-                self.stats.watchdog_stops += 1;
-                self.log("watchdog_stop", format!("ego {ego}; human {human}"));
+            if missing && self.stopped != Some(StopReason::Watchdog) {
+                return Command::Stop(StopReason::Startup);
             }
-            return Command::Stop(reason);
+            return self.watchdog_stop(format!("ego {ego}; human {human}"));
         };
-        if self.stopped == Some(StopReason::Watchdog) {
-            self.log("resume", "both odometries fresh".into());
-        }
         let state = JointState {
             robot,
             human: human_state,
         };
         if self.session.state().is_none() {
-            if !self.start_requested {
+            if self.start_requested.take().is_none() {
                 return Command::Stop(StopReason::Idle);
             }
-            self.start_requested = false;
             return match self.session.begin_episode(state) {
                 Ok(d) => {
                     self.log("episode_start", String::new());
                     self.ego.set_jump_check(true);
                     self.human.set_jump_check(true);
                     self.paused = false;
+                    self.overrun_streak = 0;
+                    self.took_state(now);
                     self.remember_plan(d.control);
                     self.drive(d.control, &state)
                 }
@@ -377,26 +497,117 @@ impl Bridge {
                     Command::Stop(StopReason::Idle)
                 }
             };
+        }
+        // Each step needs a new message of each car: a state the session has already taken
+        // would be heard as a car that did not move for a period.
+        let stale = [
+            ("ego", self.ego.accepted <= self.used[0]),
+            ("human", self.human.accepted <= self.used[1]),
+        ];
+        if let Some((car, _)) = stale.iter().find(|(_, old)| *old) {
+            return self.watchdog_stop(format!("{car}: no new odometry since the last step"));
+        }
+        // A tick long after the last one (a stall, skipped ticks) is not one Δt: re-anchor.
+        let gap = self
+            .used_at
+            .map_or(0.0, |at| now.saturating_duration_since(at).as_secs_f64());
+        if !self.paused && gap > self.cfg.watchdog.max_tick_gap * self.cfg.period {
+            self.log(
+                "tick_gap",
+                format!(
+                    "{gap:.3} s since the last step > {} periods: re-anchored",
+                    self.cfg.watchdog.max_tick_gap
+                ),
+            );
+            self.paused = true;
+        }
+        if !self.paused {
+            if let Some(detail) = self.implausible_motion(&state) {
+                return self.watchdog_stop(detail);
+            }
         }
         if self.paused {
-            self.paused = false;
-            return match self.session.resync(state, self.world.robot.stop()) {
-                Ok(d) => {
-                    self.remember_plan(d.control);
-                    self.drive(d.control, &state)
-                }
-                Err(e) => {
-                    self.log("session_error", e.to_string());
-                    self.close_episode();
-                    Command::Stop(StopReason::Idle)
-                }
-            };
+            return self.resync(state, now);
         }
-        self.step(state)
+        self.step(state, now)
     }
 
-    /// Ends the step in flight at the observed `state`.
-    fn step(&mut self, state: JointState) -> Command {
+    /// The session takes the current messages' state at the tick `now`.
+    fn took_state(&mut self, now: Instant) {
+        self.used = [self.ego.accepted, self.human.accepted];
+        self.used_stamps = [
+            self.ego.last_stamp().unwrap_or(f64::NAN),
+            self.human.last_stamp().unwrap_or(f64::NAN),
+        ];
+        self.used_at = Some(now);
+    }
+
+    /// Whether a car moved farther since the session's state than `watchdog.max_speed`
+    /// allows over the time between the stamps (plus `watchdog.max_jump`): a jump that
+    /// arrived as many small ones, each within `max_jump`.
+    fn implausible_motion(&self, state: &JointState) -> Option<String> {
+        let before = self.session.state()?;
+        let w = &self.cfg.watchdog;
+        let cars = [
+            ("ego", state.robot, before.robot, self.ego.last_stamp()),
+            ("human", state.human, before.human, self.human.last_stamp()),
+        ];
+        for (i, (car, now, then, stamp)) in cars.into_iter().enumerate() {
+            let dt = stamp.unwrap_or(f64::NAN) - self.used_stamps[i];
+            let moved = (now.x - then.x).hypot(now.y - then.y);
+            let limit = w.max_speed * dt.max(0.0) + w.max_jump;
+            // NaN (no stamp) compares false: no verdict without both stamps.
+            if moved > limit {
+                return Some(format!(
+                    "{car}: moved {moved:.2} m in {dt:.3} s since the last step (at most {limit:.2} m at watchdog.max_speed)"
+                ));
+            }
+        }
+        None
+    }
+
+    /// Re-anchors the open episode at `state` after a stop or a gap; the re-plan is timed like
+    /// a step, and one that overruns is answered with a stop (there is no plan for now).
+    fn resync(&mut self, state: JointState, now: Instant) -> Command {
+        // What the car did meanwhile: the stop it was sent, in model units (the session clips
+        // it to the robot's bounds).
+        let stop = Control::new(0.0, -self.cfg.watchdog.stop_decel * self.cfg.road.scale);
+        let t = Instant::now();
+        match self.session.resync(state, stop) {
+            Ok(d) => {
+                let elapsed_ms = t.elapsed().as_secs_f64() * 1e3;
+                self.paused = false;
+                self.took_state(now);
+                self.last_step_ms = elapsed_ms;
+                let budget_ms = self.budget_ms();
+                self.last_overrun = elapsed_ms > budget_ms;
+                if self.last_overrun {
+                    self.overrun_streak = self.overrun_streak.saturating_add(1);
+                    self.stats.overruns += 1;
+                    self.log(
+                        "overrun",
+                        format!("re-plan after a stop took {elapsed_ms:.1} ms > {budget_ms:.1} ms; the car stays stopped"),
+                    );
+                    return Command::Stop(StopReason::Overrun);
+                }
+                self.overrun_streak = 0;
+                self.remember_plan(d.control);
+                self.drive(d.control, &state)
+            }
+            Err(e) => {
+                self.log("session_error", e.to_string());
+                self.close_episode();
+                Command::Stop(StopReason::Idle)
+            }
+        }
+    }
+
+    fn budget_ms(&self) -> f64 {
+        self.cfg.watchdog.plan_budget * self.cfg.period * 1e3
+    }
+
+    /// Ends the step in flight at the observed `state` (the tick `now`).
+    fn step(&mut self, state: JointState, now: Instant) -> Command {
         let t = Instant::now();
         let outcome = match self.session.step(state, HumanInput::Unknown) {
             Ok(report) => {
@@ -426,6 +637,7 @@ impl Bridge {
                 return Command::Stop(StopReason::Idle);
             }
         };
+        self.took_state(now);
         self.stats.steps += 1;
         self.stats.step_ms.push(elapsed_ms);
         // A killed node loses at most the step in flight.
@@ -440,18 +652,27 @@ impl Bridge {
                 return Command::Stop(StopReason::Idle);
             }
         };
-        let budget_ms = self.cfg.watchdog.plan_budget * self.cfg.period * 1e3;
+        let budget_ms = self.budget_ms();
         self.last_overrun = elapsed_ms > budget_ms;
         let control = if self.last_overrun {
-            // The last safe plan was made one step ago: its second action is the one it meant
-            // for now; a one-action plan holds its action.
-            let fallback = self
-                .last_plan
-                .get(1)
-                .or(self.last_plan.first())
-                .copied()
-                .unwrap_or_else(|| self.world.robot.stop());
+            self.overrun_streak = self.overrun_streak.saturating_add(1);
             self.stats.overruns += 1;
+            // The last safe plan was made one step ago: its second action is the one it meant
+            // for now. Once it is used up, or after `max_overruns` overruns in a row (the plan
+            // grows older with each), the car is stopped; the session re-anchors after it.
+            let fallback = self.last_plan.get(1).copied();
+            let max = self.cfg.watchdog.max_overruns;
+            let Some(fallback) = fallback.filter(|_| self.overrun_streak <= max) else {
+                self.log(
+                    "overrun_stop",
+                    format!(
+                        "step took {elapsed_ms:.1} ms > {budget_ms:.1} ms, {} overruns in a row (at most {max}), {} fallback actions left; stopped",
+                        self.overrun_streak,
+                        self.last_plan.len().saturating_sub(1)
+                    ),
+                );
+                return Command::Stop(StopReason::Overrun);
+            };
             self.log(
                 "overrun",
                 format!(
@@ -463,11 +684,10 @@ impl Bridge {
                 return Command::Stop(StopReason::Idle);
             }
             // The fallback plan moves on by one action.
-            if !self.last_plan.is_empty() {
-                self.last_plan.remove(0);
-            }
+            self.last_plan.remove(0);
             fallback
         } else {
+            self.overrun_streak = 0;
             self.remember_plan(next.control);
             next.control
         };
@@ -651,6 +871,11 @@ impl Bridge {
         kv("step_ms", format!("{:.3}", self.last_step_ms));
         kv("overrun", u8::from(self.last_overrun).to_string());
         kv("overruns", self.stats.overruns.to_string());
+        kv("overrun_streak", self.overrun_streak.to_string());
+        kv(
+            "start_pending",
+            u8::from(self.start_requested.is_some()).to_string(),
+        );
         let stop = match command {
             Command::Stop(r) => r.name(),
             Command::Drive { .. } => "",
@@ -728,16 +953,22 @@ pub struct RunSummary {
 mod tests {
     use super::*;
     use crate::input::RoadFrame;
+    use crate::msg::Time;
     use crate::sim::odometry;
     use std::time::Duration;
 
+    /// Odometry of `s` stamped and arriving at `at` (a simulated time, maybe ahead of now).
     fn feed(b: &mut Bridge, cfg: &RosConfig, s: &JointState, at: Instant) {
         let frame = RoadFrame::new(cfg.road);
-        assert_eq!(
-            b.ego_odom(&odometry(&frame, cfg, &s.robot, "base_link"), at),
-            None
+        let stamp = Time::from_secs_f64(
+            Time::now().as_secs_f64() + at.saturating_duration_since(Instant::now()).as_secs_f64(),
         );
-        assert_eq!(b.human_odom(&odometry(&frame, cfg, &s.human, "h"), at), None);
+        let mut ego = odometry(&frame, cfg, &s.robot, "base_link");
+        let mut human = odometry(&frame, cfg, &s.human, "h");
+        ego.header.stamp = stamp;
+        human.header.stamp = stamp;
+        assert_eq!(b.ego_odom(&ego, at), None);
+        assert_eq!(b.human_odom(&human, at), None);
     }
 
     fn bridge(budget: f64) -> (Bridge, RosConfig, Config) {
@@ -854,6 +1085,7 @@ mod tests {
         let last: Vec<&str> = b.events.iter().rev().take(2).map(|e| e.event.as_str()).collect();
         assert_eq!(last, ["episode_end", "shutdown"]);
         // Fresh odometry, an e-stop reset, a start request: the car stays stopped.
+        let t = t + Duration::from_millis(100);
         feed(&mut b, &cfg, &s, t);
         assert!(b.request_start().is_ok());
         for _ in 0..3 {
@@ -908,5 +1140,247 @@ mod tests {
         );
         let events: Vec<SafetyEvent> = bait_lab::records::read_csv(&full.join("safety.csv")).unwrap();
         assert_eq!(events, played.events, "the safety log reads back");
+    }
+
+    /// Starts a 40-step episode at `t` and returns the bridge, the world state and the time.
+    fn started(budget: f64) -> (Bridge, RosConfig, Config, JointState, Instant) {
+        let mut cfg = RosConfig::default();
+        cfg.watchdog.plan_budget = budget;
+        let mut model = Config::default();
+        model.experiment.steps = 40;
+        let mut b = Bridge::new(&cfg, &model, None);
+        let s = World::new(&model.world).reset();
+        let t = Instant::now();
+        feed(&mut b, &cfg, &s, t);
+        b.request_start().unwrap();
+        assert!(!b.tick(t).is_stop(), "the episode starts");
+        (b, cfg, model, s, t)
+    }
+
+    #[test]
+    fn a_sender_that_repeats_one_message_forever_does_not_keep_the_car_driving() {
+        // A frozen localisation (or a bag looping one sample) republishes the same message:
+        // same stamp, same pose. A repeated stamp is dropped (freshness was by arrival time and
+        // an equal stamp was "in order"), and a step needs a new message, so the session does
+        // not keep stepping on a car that "never moves".
+        let (mut b, cfg, _model, s, mut t) = started(1.0);
+        let frame = RoadFrame::new(cfg.road);
+        let ego = odometry(&frame, &cfg, &s.robot, "base_link");
+        let human = odometry(&frame, &cfg, &s.human, "h");
+        let mut drives = 0;
+        for _ in 0..20 {
+            t += Duration::from_millis(500);
+            b.ego_odom(&ego, t);
+            b.human_odom(&human, t);
+            t += Duration::from_millis(500);
+            b.ego_odom(&ego, t);
+            b.human_odom(&human, t);
+            drives += usize::from(!b.tick(t).is_stop());
+        }
+        assert!(
+            drives <= 2,
+            "{drives} of 20 ticks drove on one message repeated for 20 s"
+        );
+    }
+
+    #[test]
+    fn a_tick_with_no_new_odometry_since_the_last_step_does_not_step_the_session() {
+        // The odometry stops right after the episode starts. The data is not stale yet (the
+        // default stale_periods is 2), but the next two ticks must not step the session on the
+        // state it began with: the filter would hear "nobody moved for 2 s" and the planner
+        // plan from a 2 s old pose.
+        let (mut b, _cfg, _model, _s, t) = started(1.0);
+        let c1 = b.tick(t + Duration::from_secs(1));
+        let c2 = b.tick(t + Duration::from_secs(2));
+        assert!(
+            c1.is_stop() && c2.is_stop(),
+            "ticks without a new message drove: {c1:?} / {c2:?}; session steps {}",
+            b.stats.steps
+        );
+    }
+
+    #[test]
+    fn a_jump_followed_by_one_consistent_message_stops_the_car() {
+        // Localisation jumps 50 m (e.g. an RTK fix lost, a relocalisation): the jumped message
+        // is rejected, the next one (consistent with the jump) is accepted, both between two
+        // ticks. The rejection is held until a tick has seen it: a stop, then a resync, rather
+        // than a 50 m step heard as one period of motion.
+        let (mut b, cfg, model, s, t) = started(1.0);
+        let frame = RoadFrame::new(cfg.road);
+        let t1 = t + Duration::from_millis(900);
+        let mut jumped = s.robot;
+        jumped.x += 50.0;
+        assert_eq!(
+            b.ego_odom(&odometry(&frame, &cfg, &jumped, "base_link"), t1),
+            Some(Rejection::Jump)
+        );
+        jumped.x += 0.1;
+        let t2 = t + Duration::from_millis(950);
+        assert_eq!(
+            b.ego_odom(&odometry(&frame, &cfg, &jumped, "base_link"), t2),
+            None
+        );
+        b.human_odom(&odometry(&frame, &cfg, &s.human, "h"), t2);
+        let steps = b.stats.steps;
+        let c = b.tick(t + Duration::from_secs(1));
+        let _ = model;
+        assert!(
+            c.is_stop(),
+            "drove after a 50 m jump ({c:?}); the session stepped {} -> {} and now has robot x {:?}",
+            steps,
+            b.stats.steps,
+            b.session().state().map(|s| s.robot.x)
+        );
+    }
+
+    #[test]
+    fn a_gap_between_ticks_re_anchors_the_loop_instead_of_stepping_across_it() {
+        // `BaitNode::run` skips ticks after an overrun ("keep the phase"): the next tick comes
+        // 2+ periods after the last step, which must not be stepped as one Δt (the filter
+        // would hear a multi-second gap as one step). Here: ticks at t, t+1 s, then t+4 s
+        // (fresh data each time); the last one re-anchors the session.
+        let (mut b, cfg, model, mut s, t) = started(1.0);
+        let world = World::new(&model.world);
+        s = world.propagate(&s, world.robot.stop(), Control::default());
+        feed(&mut b, &cfg, &s, t + Duration::from_secs(1));
+        assert!(!b.tick(t + Duration::from_secs(1)).is_stop());
+        let before = b.stats.steps;
+        for _ in 0..3 {
+            s = world.propagate(&s, world.robot.stop(), Control::default());
+        }
+        feed(&mut b, &cfg, &s, t + Duration::from_secs(4));
+        b.tick(t + Duration::from_secs(4));
+        assert_eq!(
+            b.stats.steps, before,
+            "a 3 s gap between ticks was stepped as one Δt (no resync)"
+        );
+    }
+
+    #[test]
+    fn planning_that_always_overruns_ends_in_a_stop() {
+        // Every step overruns (a slow or starved CPU): the fallback walks the last good plan for
+        // at most `max_overruns` steps, then the car is stopped, and it stays stopped while the
+        // re-plans overrun too. (It once sent the model's "stop" control as a *Drive* command
+        // whose target speed was clamped to robot.v_min > 0, for ever.)
+        let (mut b, cfg, model, mut s, mut t) = started(1e-12);
+        let world = World::new(&model.world);
+        let mut last = None;
+        for _ in 0..20 {
+            let control = match last {
+                Some(Command::Drive { control, .. }) => control,
+                _ => world.robot.stop(),
+            };
+            s = world.propagate(&s, control, Control::default());
+            t += Duration::from_secs(1);
+            feed(&mut b, &cfg, &s, t);
+            last = Some(b.tick(t));
+        }
+        assert!(b.stats.overruns >= 15);
+        assert!(
+            last.is_some_and(|c| c.is_stop()),
+            "after {} overruns in a row the command is still {last:?}",
+            b.stats.overruns
+        );
+    }
+
+    #[test]
+    fn a_start_request_does_not_wait_an_hour_for_odometry() {
+        // The operator asks for an episode while the odometry is down (the Trigger service
+        // answers success: "the episode starts at the next tick with fresh odometry"). The
+        // request expires after `start_timeout_periods`: an hour later, when the localisation
+        // comes back, the car does not drive off without anyone asking again.
+        let (mut b, cfg, model) = bridge(1.0);
+        let t = Instant::now();
+        b.request_start().unwrap();
+        assert_eq!(b.tick(t), Command::Stop(StopReason::Startup));
+        let later = t + Duration::from_secs(3600);
+        feed(&mut b, &cfg, &World::new(&model.world).reset(), later);
+        let c = b.tick(later);
+        assert!(c.is_stop(), "an hour-old start request started the car: {c:?}");
+        assert!(b.events.iter().any(|e| e.event == "episode_start_expired"));
+    }
+
+    #[test]
+    fn a_car_that_moves_away_in_small_jumps_stops_the_car() {
+        // Each message moves 4 m (within max_jump = 5 m), ten of them within one period: 40 m
+        // in a second, more than max_speed (10 m/s) allows between two steps.
+        let (mut b, cfg, _model, s, t) = started(1.0);
+        let frame = RoadFrame::new(cfg.road);
+        let mut robot = s.robot;
+        let wall = Time::now().as_secs_f64();
+        for i in 1..=10 {
+            robot.x += 4.0;
+            let at = t + Duration::from_millis(90 * i);
+            let mut m = odometry(&frame, &cfg, &robot, "base_link");
+            m.header.stamp = Time::from_secs_f64(wall + 0.09 * i as f64);
+            assert_eq!(b.ego_odom(&m, at), None);
+        }
+        let mut h = odometry(&frame, &cfg, &s.human, "h");
+        h.header.stamp = Time::from_secs_f64(wall + 0.95);
+        b.human_odom(&h, t + Duration::from_millis(950));
+        let steps = b.stats.steps;
+        assert_eq!(
+            b.tick(t + Duration::from_secs(1)),
+            Command::Stop(StopReason::Watchdog)
+        );
+        assert_eq!(b.stats.steps, steps);
+        let why = &b.events.last().unwrap().detail;
+        assert!(why.contains("ego: moved 40.00 m"), "{why}");
+    }
+
+    #[test]
+    fn an_estop_clears_a_pending_start_and_an_unreadable_one_latches() {
+        let (mut b, cfg, model) = bridge(1.0);
+        let t = Instant::now();
+        b.request_start().unwrap();
+        b.estop(true, t);
+        b.estop(false, t);
+        assert!(b.estop_reset());
+        feed(&mut b, &cfg, &World::new(&model.world).reset(), t);
+        assert_eq!(
+            b.tick(t),
+            Command::Stop(StopReason::Idle),
+            "the request was cleared"
+        );
+        b.estop_unreadable();
+        assert!(b.estop_latched());
+        assert_eq!(b.request_start(), Err("the e-stop is latched"));
+    }
+
+    #[test]
+    fn a_silent_estop_heartbeat_stops_the_car_until_it_returns() {
+        let mut cfg = RosConfig::default();
+        cfg.watchdog.estop_heartbeat_periods = 2.0;
+        let mut model = Config::default();
+        model.experiment.steps = 40;
+        let mut b = Bridge::new(&cfg, &model, None);
+        let world = World::new(&model.world);
+        let s = world.reset();
+        let t = Instant::now();
+        feed(&mut b, &cfg, &s, t);
+        b.request_start().unwrap();
+        // No e-stop message yet: no episode starts.
+        assert_eq!(b.tick(t), Command::Stop(StopReason::EStop));
+        b.estop(false, t);
+        assert!(!b.tick(t).is_stop());
+        // 3 s of silence (2 allowed): a stop.
+        let later = t + Duration::from_secs(3);
+        feed(&mut b, &cfg, &s, later);
+        assert_eq!(b.tick(later), Command::Stop(StopReason::EStop));
+        assert!(b.events.iter().any(|e| e.event == "estop_heartbeat_missing"));
+        b.estop(false, later);
+        let next = later + Duration::from_secs(1);
+        feed(&mut b, &cfg, &s, next);
+        assert!(!b.tick(next).is_stop(), "driving resumes with the heartbeat");
+    }
+
+    #[test]
+    fn safety_events_reach_the_disk_when_they_happen() {
+        let (mut b, _cfg, _model) = bridge(1.0);
+        let tmp = records_dir();
+        b.out = Some(tmp.path().to_path_buf());
+        b.estop(true, Instant::now());
+        let safety = std::fs::read_to_string(tmp.path().join("safety.csv")).unwrap();
+        assert!(safety.contains(",estop_latched,"), "{safety}");
     }
 }

@@ -90,9 +90,10 @@ impl TopicConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Topics {
-    /// Ego (robot car) odometry in, `nav_msgs/msg/Odometry`.
+    /// Ego (robot car) odometry in, `nav_msgs/msg/Odometry` (best effort by default, so that
+    /// a publisher with ROS 2's sensor-data profile matches).
     pub ego_odom: TopicConfig,
-    /// Human-car odometry in, `nav_msgs/msg/Odometry`.
+    /// Human-car odometry in, `nav_msgs/msg/Odometry` (best effort by default).
     pub human_odom: TopicConfig,
     /// Emergency stop in, `std_msgs/msg/Bool` (true latches the stop).
     pub estop: TopicConfig,
@@ -115,10 +116,13 @@ pub struct Topics {
 
 impl Default for Topics {
     fn default() -> Self {
-        use Reliability::Reliable;
+        use Reliability::{BestEffort, Reliable};
         Self {
-            ego_odom: TopicConfig::new("/bait/ego/odom", Reliable),
-            human_odom: TopicConfig::new("/bait/human/odom", Reliable),
+            // Best effort: a best-effort reader matches both a reliable writer and one with
+            // ROS 2's sensor-data profile (best effort), which a reliable reader cannot; a lost
+            // odometry sample is superseded by the next one anyway.
+            ego_odom: TopicConfig::new("/bait/ego/odom", BestEffort),
+            human_odom: TopicConfig::new("/bait/human/odom", BestEffort),
             estop: TopicConfig::new("/bait/estop", Reliable),
             estop_reset: TopicConfig::new("/bait/estop_reset", Reliable),
             episode_start: TopicConfig::new("/bait/episode_start", Reliable),
@@ -227,29 +231,62 @@ impl Default for RoadFrameConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct WatchdogConfig {
-    /// An odometry older than this many control periods (by arrival time) is stale.
+    /// An odometry is stale once its last accepted message (each accepted message carries a
+    /// newer stamp than the one before) arrived more than this many control periods ago, or
+    /// its stamp is older than that (plus `max_clock_skew`) by the node's clock; 1 to 60.
     pub stale_periods: f64,
+    /// Largest plausible offset between a publisher's clock and the node's (s, 0 to 60): a
+    /// message stamped further ahead of the node's clock is invalid (`future`), one stamped
+    /// more than `stale_periods` periods plus this behind is invalid (`late`).
+    pub max_clock_skew: f64,
+    /// Whether stamps are compared with the node's wall clock at all (`max_clock_skew`);
+    /// false for publishers that stamp with another clock (a simulator's `/clock`, a bag
+    /// replayed with its own time), which then go stale only by arrival time and repeated
+    /// stamps.
+    pub check_stamp_clock: bool,
     /// Largest plausible distance between consecutive odometry messages of one car (road
     /// frame, m); a larger jump is invalid.
     pub max_jump: f64,
-    /// Largest plausible speed (road frame, m/s); a faster odometry is invalid.
+    /// Largest plausible speed (road frame, m/s); a faster odometry is invalid, and so is a
+    /// car that moved farther between two session steps than this speed allows over the time
+    /// between their stamps (plus `max_jump`).
     pub max_speed: f64,
     /// Deceleration the stop command asks for (m/s², > 0): the Ackermann `acceleration` of a
     /// stop is −stop_decel.
     pub stop_decel: f64,
     /// Planning overruns when the step (filter + plan) takes longer than this fraction of the
-    /// control period; the last safe plan's next action is used instead.
+    /// control period, in [0.01, 1]; the last safe plan's next action is used instead.
     pub plan_budget: f64,
+    /// Overruns in a row after which the node stops the car (1 to 100): the last safe plan
+    /// grows older with every overrun. A stop also comes once that plan is used up.
+    pub max_overruns: u32,
+    /// A tick more than this many periods after the session's last step (a stall, skipped
+    /// ticks) re-anchors the session ([`bait::session::Session::resync`]) instead of stepping
+    /// it across the gap; in (1, 10].
+    pub max_tick_gap: f64,
+    /// Accepted deviation of an orientation quaternion's norm from 1, in (0, 0.9]; the yaw is
+    /// read without assuming a unit quaternion, so this screens out garbage only.
+    pub quaternion_tolerance: f64,
+    /// With a value > 0, the e-stop topic must deliver a message at least every this many
+    /// periods (a heartbeat, true or false), or the node stops the car until one arrives;
+    /// 0 (the default) does not require one. At most 60.
+    pub estop_heartbeat_periods: f64,
 }
 
 impl Default for WatchdogConfig {
     fn default() -> Self {
         Self {
             stale_periods: 2.0,
+            max_clock_skew: 0.5,
+            check_stamp_clock: true,
             max_jump: 5.0,
             max_speed: 10.0,
             stop_decel: 3.0,
             plan_budget: 1.0,
+            max_overruns: 3,
+            max_tick_gap: 1.5,
+            quaternion_tolerance: 0.5,
+            estop_heartbeat_periods: 0.0,
         }
     }
 }
@@ -265,11 +302,13 @@ pub enum Adapter {
 }
 
 /// The output adapter.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OutputConfig {
     /// `ackermann` or `pacmod3`.
     pub adapter: Adapter,
+    /// `header.frame_id` of every message the node publishes (the car's body frame).
+    pub frame_id: String,
     /// Steering-wheel angle per road-wheel angle (PACMod steers the wheel).
     pub steering_ratio: f64,
     /// Steering-wheel rate limit sent to PACMod (rad/s).
@@ -284,6 +323,7 @@ impl Default for OutputConfig {
     fn default() -> Self {
         Self {
             adapter: Adapter::Ackermann,
+            frame_id: "base_link".to_string(),
             steering_ratio: 16.0,
             steering_rate: 3.3,
             accel_full: 2.0,
@@ -310,10 +350,24 @@ pub struct RosConfig {
     pub frame_id: String,
     /// End an episode as soon as the robot has merged (as well as on its step count).
     pub end_on_merge: bool,
+    /// A start request (topic or service) that has not started an episode within this many
+    /// control periods (the odometry is down or stale meanwhile) expires; 1 to 3600, at most
+    /// an hour. An emergency stop clears a pending request too.
+    pub start_timeout_periods: f64,
+    /// Longest sleep of the node's loop between two reads of its subscriptions (s, 0.1 ms to
+    /// 0.1 s): how late a message can be read after it arrived.
+    pub poll_interval: f64,
+    /// Most messages read from one subscription in one read (1 to 1 000 000); the rest wait
+    /// for the next read, so a flood cannot hold the loop.
+    pub drain_limit: usize,
+    /// Read errors (undecodable samples) of one subscription after which one read gives up
+    /// (1 to 1 000 000).
+    pub drain_error_limit: u64,
     /// Control periods for which a node whose episodes are all done, or that was told to stop
     /// (Ctrl-C, SIGTERM), keeps publishing a stop (and its diagnostics) before it exits: the
     /// car is left commanded to stop, and the final diagnostics (`episodes_done`) are sent more
-    /// than once, so a subscriber that misses one sample still sees the end. 0 exits at once.
+    /// than once, so a subscriber that misses one sample still sees the end. 0 exits at once;
+    /// at most 60 s in all (`final_stop_periods` × `period`). A second signal ends the hold.
     pub final_stop_periods: u32,
     /// Only the loopback interface carries DDS (discovery and data); turn off to reach other
     /// machines of the vehicle's network.
@@ -340,6 +394,10 @@ impl Default for RosConfig {
             period: 1.0,
             frame_id: "map".to_string(),
             end_on_merge: true,
+            start_timeout_periods: 10.0,
+            poll_interval: 0.002,
+            drain_limit: 10_000,
+            drain_error_limit: 1000,
             final_stop_periods: 5,
             loopback_only: true,
             topics: Topics::default(),
@@ -355,6 +413,10 @@ impl Default for RosConfig {
 pub const MIN_PERIOD: f64 = 1e-3;
 /// The longest time an odometry may stay fresh, `watchdog.stale_periods` × `period` (s).
 pub const MAX_STALE_AFTER: f64 = 3600.0;
+/// The longest stop hold before a node exits, `final_stop_periods` × `period` (s).
+pub const MAX_FINAL_STOP: f64 = 60.0;
+/// The longest a start request may wait, `start_timeout_periods` × `period` (s).
+pub const MAX_START_TIMEOUT: f64 = 3600.0;
 
 /// Why a node configuration could not be loaded.
 #[derive(Debug, thiserror::Error)]
@@ -426,7 +488,10 @@ impl RosConfig {
         // Bounded so that a map speed (model speed / scale) stays finite as a message's f32.
         road.in_range("scale", self.road.scale, 1e-3, 1e3)?;
         let (w, watchdog) = (&self.watchdog, Checker::new("watchdog"));
-        watchdog.positive("stale_periods", w.stale_periods)?;
+        // At least a period (below, an odometry sampled at the control period, the slowest
+        // the loop can use, would be stale between samples); at most 60 (older data is not
+        // the "current" state of a car the loop steers once a period).
+        watchdog.in_range("stale_periods", w.stale_periods, 1.0, 60.0)?;
         watchdog.require(
             "stale_periods",
             self.stale_after() <= MAX_STALE_AFTER,
@@ -435,22 +500,66 @@ impl RosConfig {
                 self.stale_after()
             ),
         )?;
+        watchdog.in_range("max_clock_skew", w.max_clock_skew, 0.0, 60.0)?;
         watchdog.positive("max_jump", w.max_jump)?;
         watchdog.positive("max_speed", w.max_speed)?;
         // m/s²: a car brakes at about 10.
         watchdog.in_open_closed("stop_decel", w.stop_decel, 0.0, 100.0)?;
-        watchdog.positive("plan_budget", w.plan_budget)?;
+        // A step longer than the period is late for the next tick; a budget below 1 % of it
+        // would call every step an overrun.
+        watchdog.in_range("plan_budget", w.plan_budget, 0.01, 1.0)?;
+        watchdog.count_in("max_overruns", w.max_overruns, 1, 100)?;
+        // Above one period (a tick is never early), at most 10.
+        watchdog.in_open_closed("max_tick_gap", w.max_tick_gap, 1.0, 10.0)?;
+        watchdog.in_open_closed("quaternion_tolerance", w.quaternion_tolerance, 0.0, 0.9)?;
+        watchdog.in_range("estop_heartbeat_periods", w.estop_heartbeat_periods, 0.0, 60.0)?;
+        watchdog.require(
+            "estop_heartbeat_periods",
+            w.estop_heartbeat_periods == 0.0 || w.estop_heartbeat_periods >= 1.0,
+            &format!(
+                "must be 0 (no heartbeat) or at least 1 period, got {}",
+                w.estop_heartbeat_periods
+            ),
+        )?;
         let (o, output) = (&self.output, Checker::new("output"));
+        output.require("frame_id", !o.frame_id.is_empty(), "must not be empty")?;
         output.positive("steering_ratio", o.steering_ratio)?;
         output.positive("steering_rate", o.steering_rate)?;
         output.positive("accel_full", o.accel_full)?;
         output.positive("brake_full", o.brake_full)?;
+        // Durations in periods, checked last: a long period is refused by the field it makes
+        // too long, once the fields checked above are known to be valid.
+        c.in_range("start_timeout_periods", self.start_timeout_periods, 1.0, 3600.0)?;
+        c.require(
+            "start_timeout_periods",
+            self.start_timeout() <= MAX_START_TIMEOUT,
+            &format!(
+                "start_timeout_periods × period = {} s; a start request may wait at most {MAX_START_TIMEOUT} s",
+                self.start_timeout()
+            ),
+        )?;
+        let final_stop = f64::from(self.final_stop_periods) * self.period;
+        c.require(
+            "final_stop_periods",
+            final_stop <= MAX_FINAL_STOP,
+            &format!(
+                "final_stop_periods × period = {final_stop} s; the stop hold before exit may last at most {MAX_FINAL_STOP} s"
+            ),
+        )?;
+        c.in_range("poll_interval", self.poll_interval, 1e-4, 0.1)?;
+        c.count_in("drain_limit", self.drain_limit, 1, 1_000_000)?;
+        c.count_in("drain_error_limit", self.drain_error_limit, 1, 1_000_000)?;
         Ok(())
     }
 
     /// How long an odometry stays fresh (s).
     pub fn stale_after(&self) -> f64 {
         self.watchdog.stale_periods * self.period
+    }
+
+    /// How long a start request waits for fresh odometry (s).
+    pub fn start_timeout(&self) -> f64 {
+        self.start_timeout_periods * self.period
     }
 }
 
@@ -503,7 +612,7 @@ mod tests {
         assert_eq!(field("[road]\nscale = 1e-300"), "road.scale");
         let edge = "period = 0.001\n[road]\nscale = 0.001\n[watchdog]\nstop_decel = 100.0";
         RosConfig::from_toml_str(edge).unwrap();
-        let slow = "period = 60.0\n[watchdog]\nstale_periods = 60.0";
+        let slow = "period = 60.0\nfinal_stop_periods = 1\n[watchdog]\nstale_periods = 60.0";
         RosConfig::from_toml_str(slow).unwrap();
     }
 
@@ -530,5 +639,70 @@ mod tests {
         assert_eq!(t.split(), ("/bait/ego", "odom"));
         let t = TopicConfig::new("/diagnostics", Reliability::Reliable);
         assert_eq!(t.split(), ("/", "diagnostics"));
+    }
+
+    #[test]
+    fn values_that_break_the_loop_are_refused() {
+        let accepted: Vec<&str> = [
+            // Ctrl-C/SIGTERM then held the node for 136 years (the hold ignored the signal
+            // unless the episodes were all done, and a second Ctrl-C did nothing).
+            "final_stop_periods = 4294967295",
+            // An odometry was stale 1 ns after it arrived: the car never drove, and nothing
+            // said why beyond "stale (0 ms old)".
+            "[watchdog]\nstale_periods = 1e-9",
+            // Odometry an hour old still drove the car.
+            "[watchdog]\nstale_periods = 3600.0",
+            // Every step "overran": the car drove open loop on an old plan for ever (see
+            // bridge::tests::planning_that_always_overruns_ends_in_a_stop).
+            "[watchdog]\nplan_budget = 1e-300",
+        ]
+        .into_iter()
+        .filter(|text| RosConfig::from_toml_str(text).is_ok())
+        .collect();
+        assert!(accepted.is_empty(), "accepted: {accepted:?}");
+    }
+
+    #[test]
+    fn the_new_limits_name_their_fields() {
+        assert_eq!(field("final_stop_periods = 61"), "final_stop_periods");
+        assert_eq!(
+            field("period = 0.1\nfinal_stop_periods = 601"),
+            "final_stop_periods"
+        );
+        RosConfig::from_toml_str("period = 0.1\nfinal_stop_periods = 600").unwrap();
+        assert_eq!(field("[watchdog]\nplan_budget = 1.5"), "watchdog.plan_budget");
+        assert_eq!(field("[watchdog]\nmax_overruns = 0"), "watchdog.max_overruns");
+        assert_eq!(field("[watchdog]\nmax_tick_gap = 1.0"), "watchdog.max_tick_gap");
+        assert_eq!(
+            field("[watchdog]\nmax_clock_skew = -1.0"),
+            "watchdog.max_clock_skew"
+        );
+        assert_eq!(
+            field("[watchdog]\nquaternion_tolerance = 1.0"),
+            "watchdog.quaternion_tolerance"
+        );
+        assert_eq!(
+            field("[watchdog]\nestop_heartbeat_periods = 0.5"),
+            "watchdog.estop_heartbeat_periods"
+        );
+        assert_eq!(field("start_timeout_periods = 0.5"), "start_timeout_periods");
+        assert_eq!(
+            field("period = 60.0\nfinal_stop_periods = 1\nstart_timeout_periods = 61.0"),
+            "start_timeout_periods"
+        );
+        assert_eq!(field("poll_interval = 1.0"), "poll_interval");
+        assert_eq!(field("drain_limit = 0"), "drain_limit");
+        assert_eq!(field("drain_error_limit = 0"), "drain_error_limit");
+        assert_eq!(field("[output]\nframe_id = \"\""), "output.frame_id");
+    }
+
+    #[test]
+    fn odometry_is_read_best_effort_and_the_safety_topics_reliably_by_default() {
+        let t = Topics::default();
+        assert_eq!(t.ego_odom.reliability, Reliability::BestEffort);
+        assert_eq!(t.human_odom.reliability, Reliability::BestEffort);
+        for topic in [&t.estop, &t.estop_reset, &t.episode_start, &t.command] {
+            assert_eq!(topic.reliability, Reliability::Reliable, "{}", topic.name);
+        }
     }
 }

@@ -151,10 +151,12 @@ impl Quaternion {
         }
     }
 
-    /// The yaw (rotation about +z) of the quaternion, ZYX convention.
+    /// The yaw (rotation about +z) of the quaternion, ZYX convention. Both arguments of the
+    /// atan2 scale with |q|², so a quaternion that is not normalised gives the yaw of its
+    /// normalised rotation (for a unit one, w² + x² − y² − z² = 1 − 2(y² + z²)).
     pub fn yaw(&self) -> f64 {
         let Self { x, y, z, w } = *self;
-        (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
+        (2.0 * (w * z + x * y)).atan2(w * w + x * x - y * y - z * z)
     }
 }
 

@@ -103,10 +103,15 @@ pub fn prepare() -> io::Result<()> {
     Ok(())
 }
 
+/// Set (to `1`) to let the DDS tests pass without running when no network namespace can be
+/// created here (a container without `unshare --net`); without it they fail.
+pub const SKIP_ENV: &str = "BAIT_ROS_SKIP_DDS_TESTS";
+
 /// For tests: when not yet isolated, re-runs the test `name` of the current test binary in a
 /// new network namespace and asserts it passed, returning false (the caller returns); inside
 /// the namespace, prepares `lo` and returns true (the caller runs the test body). When no
-/// namespace can be created, prints a loud SKIP and returns false.
+/// namespace can be created the test fails (DDS tests never run on the host's interfaces),
+/// unless [`SKIP_ENV`] is `1`: then it prints a loud SKIP and returns false.
 pub fn isolate_test(name: &str) -> bool {
     if reexecuted() {
         if let Err(e) = prepare() {
@@ -115,11 +120,13 @@ pub fn isolate_test(name: &str) -> bool {
         return true;
     }
     if !available() {
-        eprintln!(
-            "\n*** SKIPPED `{name}`: cannot create a network namespace here (`unshare --net` \
-             needs root or unprivileged user namespaces); DDS tests never run on the host's \
-             interfaces ***\n"
+        let why = "cannot create a network namespace here (`unshare --net` needs root or \
+                   unprivileged user namespaces); DDS tests never run on the host's interfaces";
+        assert!(
+            std::env::var_os(SKIP_ENV).is_some_and(|v| v == "1"),
+            "`{name}`: {why}; set {SKIP_ENV}=1 to skip the DDS tests"
         );
+        eprintln!("\n*** SKIPPED `{name}` ({SKIP_ENV}=1): {why} ***\n");
         return false;
     }
     // One namespace at a time: the tests time a control loop, so they do not share the CPU.

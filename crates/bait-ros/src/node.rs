@@ -5,8 +5,11 @@
 //! subscribes to both odometries, the e-stop, its reset and the episode start (also offered
 //! as `std_srvs/srv/Trigger` services), and publishes
 //! every period an `AckermannDriveStamped` command, a `DiagnosticArray` and, with the
-//! `pacmod3` adapter, PACMod 3 steering, accelerator and brake commands. With
-//! `loopback_only` (the default) the DDS participant uses only the loopback interface.
+//! `pacmod3` adapter, PACMod 3 steering, accelerator and brake commands (every one with
+//! `output.frame_id`). With `loopback_only` (the default) the DDS participant uses only the
+//! loopback interface. Odometry is judged at its DDS reception time against the node's wall
+//! clock ([`Bridge::set_clock`] at every read), so a message that waited in the reader's
+//! queue is as old as it is.
 
 use crate::bridge::{Bridge, Command, RunSummary};
 use crate::config::{Adapter, Durability, Reliability, RosConfig, ServiceMapping, TopicConfig};
@@ -97,25 +100,56 @@ pub fn advertise<M: RosMessage>(node: &mut Node, t: &TopicConfig) -> Result<Publ
 }
 
 /// Every message waiting on `sub`, oldest first (read errors, e.g. an undecodable sample,
-/// are counted and skipped).
+/// are counted and skipped), with the default limits of [`RosConfig::drain_limit`] and
+/// [`RosConfig::drain_error_limit`].
 pub fn drain<M: RosMessage>(sub: &Subscription<M>, errors: &mut u64) -> Vec<M> {
+    let d = RosConfig::default();
+    drain_timed(sub, errors, d.drain_limit, d.drain_error_limit)
+        .into_iter()
+        .map(|(m, _)| m)
+        .collect()
+}
+
+/// The messages waiting on `sub`, oldest first, each with the wall-clock time (s since the
+/// epoch) at which DDS received it, when known; at most `limit` messages, and at most
+/// `error_limit` read errors (counted in `errors` and skipped) in one call.
+pub fn drain_timed<M: RosMessage>(
+    sub: &Subscription<M>,
+    errors: &mut u64,
+    limit: usize,
+    error_limit: u64,
+) -> Vec<(M, Option<f64>)> {
     let mut out = Vec::new();
-    loop {
+    let mut failed = 0;
+    while out.len() < limit {
         match sub.take() {
-            Ok(Some((m, _))) => out.push(m),
+            Ok(Some((m, info))) => {
+                let received = info.received_timestamp().map(|t| t.to_nanos() as f64 * 1e-9);
+                out.push((m, received));
+            }
             Ok(None) => break,
             Err(_) => {
                 *errors += 1;
-                if errors.is_multiple_of(1000) {
+                failed += 1;
+                if failed >= error_limit {
                     break;
                 }
             }
         }
-        if out.len() > 10_000 {
-            break;
-        }
     }
     out
+}
+
+/// The node-clock instant at which a message received at the wall-clock time `received`
+/// arrived, given the wall-clock time `wall` at `now`: `now` when unknown (or received after
+/// `now`, a step of the wall clock), and at most `max_back` before `now` (an older message is
+/// stale either way).
+fn arrival(now: Instant, wall: f64, received: Option<f64>, max_back: Duration) -> Instant {
+    let Some(ago) = received.map(|r| wall - r).filter(|a| a.is_finite() && *a >= 0.0) else {
+        return now;
+    };
+    let ago = Duration::try_from_secs_f64(ago).map_or(max_back, |d| d.min(max_back));
+    now.checked_sub(ago).unwrap_or(now)
 }
 
 /// The ros2-client mapping of a configured service mapping.
@@ -233,24 +267,36 @@ impl BaitNode {
         &mut self.bridge
     }
 
-    /// Reads everything that arrived.
+    /// Reads everything that arrived. An odometry is judged at the time DDS received it (its
+    /// reception timestamp), not at the time it is read; an e-stop sample that cannot be
+    /// decoded latches the e-stop.
     pub fn receive(&mut self) {
         let now = Instant::now();
-        for m in drain(&self.ego, &mut self.read_errors) {
-            self.bridge.ego_odom(&m, now);
+        let wall = Time::now().as_secs_f64();
+        self.bridge.set_clock(now, wall);
+        let (limit, error_limit) = (self.cfg.drain_limit, self.cfg.drain_error_limit);
+        // A reception timestamp further back than twice the stale limit counts as that old:
+        // stale at once either way, and an absurd timestamp cannot overflow the instant.
+        let max_back = Duration::from_secs_f64(2.0 * self.cfg.stale_after());
+        for (m, received) in drain_timed(&self.ego, &mut self.read_errors, limit, error_limit) {
+            self.bridge.ego_odom(&m, arrival(now, wall, received, max_back));
         }
-        for m in drain(&self.human, &mut self.read_errors) {
-            self.bridge.human_odom(&m, now);
+        for (m, received) in drain_timed(&self.human, &mut self.read_errors, limit, error_limit) {
+            self.bridge.human_odom(&m, arrival(now, wall, received, max_back));
         }
-        for m in drain(&self.estop, &mut self.read_errors) {
-            self.bridge.estop(m.data);
+        let errors_before = self.read_errors;
+        for (m, _) in drain_timed(&self.estop, &mut self.read_errors, limit, error_limit) {
+            self.bridge.estop(m.data, now);
         }
-        for m in drain(&self.estop_reset, &mut self.read_errors) {
+        if self.read_errors > errors_before {
+            self.bridge.estop_unreadable();
+        }
+        for (m, _) in drain_timed(&self.estop_reset, &mut self.read_errors, limit, error_limit) {
             if m.data {
                 self.bridge.estop_reset();
             }
         }
-        for m in drain(&self.start, &mut self.read_errors) {
+        for (m, _) in drain_timed(&self.start, &mut self.read_errors, limit, error_limit) {
             if m.data {
                 let _ = self.bridge.request_start();
             }
@@ -259,7 +305,10 @@ impl BaitNode {
             let response = match self.bridge.request_start() {
                 Ok(()) => TriggerResponse {
                     success: true,
-                    message: "the episode starts at the next tick with fresh odometry".into(),
+                    message: format!(
+                        "the episode starts at the next tick with fresh odometry, within {} s",
+                        self.cfg.start_timeout()
+                    ),
                 },
                 Err(why) => TriggerResponse {
                     success: false,
@@ -299,7 +348,7 @@ impl BaitNode {
     fn publish(&mut self, command: &Command, now: Instant) {
         let header = Header {
             stamp: Time::now(),
-            frame_id: "base_link".to_string(),
+            frame_id: self.cfg.output.frame_id.clone(),
         };
         let msg = ackermann(command, self.cfg.watchdog.stop_decel, &self.frame, header.clone());
         if self.command.publish(msg).is_err() {
@@ -325,11 +374,18 @@ impl BaitNode {
 
     /// Runs at the control period until `shutdown` is set or the bridge has finished its
     /// episodes, then publishes a stop for `final_stop_periods` more periods (on `shutdown`
-    /// the bridge [shuts down](Bridge::shut_down) first: its open episode is closed and every
-    /// command is a stop); returns the summary (the records are written at the end of every
-    /// episode and once more here).
+    /// the bridge [shuts down](Bridge::shut_down) first: its open episode is closed, the
+    /// records are written at once, and every command is a stop); returns the summary (the
+    /// records are written at the end of every episode and once more here).
     pub fn run(&mut self, shutdown: &AtomicBool) -> RunSummary {
+        self.run_until(shutdown, &AtomicBool::new(false))
+    }
+
+    /// [`BaitNode::run`], with the stop hold after `shutdown` ended early once `abort` is set
+    /// (a second Ctrl-C or SIGTERM).
+    pub fn run_until(&mut self, shutdown: &AtomicBool, abort: &AtomicBool) -> RunSummary {
         let period = Duration::from_secs_f64(self.cfg.period);
+        let poll = Duration::from_secs_f64(self.cfg.poll_interval);
         let mut next = Instant::now() + period;
         while !shutdown.load(Ordering::Relaxed) && !self.bridge.finished() {
             self.receive();
@@ -338,29 +394,42 @@ impl BaitNode {
                 self.tick();
                 next += period;
                 if next < now {
-                    // A tick overran a whole period: keep the phase, skip the missed ticks.
+                    // A tick overran a whole period: keep the phase, skip the missed ticks (the
+                    // bridge re-anchors the session after the gap, `watchdog.max_tick_gap`).
                     let behind = now.duration_since(next).as_secs_f64() / period.as_secs_f64();
                     next += period.mul_f64(behind.ceil());
                 }
             } else {
-                std::thread::sleep((next - now).min(Duration::from_millis(2)));
+                std::thread::sleep((next - now).min(poll));
             }
         }
         // All episodes done, or told to stop before: hold the car at a stop for
         // `final_stop_periods` more ticks, so the last command and the final diagnostics do
         // not rest on one sample that a busy machine may drop as the node's writers go away.
         // Told to stop mid-run, the bridge shuts down first (every tick a stop, whatever the
-        // inputs); done, the hold ends early if the node is told to stop during it (the demo
-        // stops its nodes together).
+        // inputs) and the records are written before the hold; a second signal (`abort`)
+        // ends the hold. Done, the hold ends early if the node is told to stop during it (the
+        // demo stops its nodes together).
         let finished = self.bridge.finished();
         if !finished {
             self.bridge.shut_down();
+            let _ = self.bridge.write_records();
         }
-        for _ in 0..self.cfg.final_stop_periods {
-            if finished && shutdown.load(Ordering::Relaxed) {
-                break;
+        let end_hold = |shutdown: &AtomicBool| {
+            abort.load(Ordering::Relaxed) || (finished && shutdown.load(Ordering::Relaxed))
+        };
+        'hold: for _ in 0..self.cfg.final_stop_periods {
+            let due = Instant::now() + period;
+            loop {
+                if end_hold(shutdown) {
+                    break 'hold;
+                }
+                let now = Instant::now();
+                if now >= due {
+                    break;
+                }
+                std::thread::sleep((due - now).min(poll));
             }
-            std::thread::sleep(period);
             self.tick();
         }
         let _ = self.bridge.write_records();
@@ -377,16 +446,13 @@ pub fn ackermann(
 ) -> AckermannDriveStamped {
     let drive = match *command {
         Command::Drive { control, speed } => {
-            // Road-frame speed back to map metres per second.
-            let (_, _, _, map_speed) = frame.to_map(&bait::sim::VehicleState {
-                v: speed,
-                ..Default::default()
-            });
+            // Road-frame speed and acceleration back to map units (the steering angle is
+            // the same in both frames).
             AckermannDrive {
                 steering_angle: control.steer as f32,
                 steering_angle_velocity: 0.0,
-                speed: map_speed as f32,
-                acceleration: control.accel as f32,
+                speed: map_rate(frame, speed) as f32,
+                acceleration: map_rate(frame, control.accel) as f32,
                 jerk: 0.0,
             }
         }
@@ -401,8 +467,19 @@ pub fn ackermann(
     AckermannDriveStamped { header, drive }
 }
 
+/// A road-frame speed (m/s) or acceleration (m/s²) in map units: both scale like a length.
+fn map_rate(frame: &RoadFrame, v: f64) -> f64 {
+    frame
+        .to_map(&bait::sim::VehicleState {
+            v,
+            ..Default::default()
+        })
+        .3
+}
+
 /// The PACMod 3 commands of a tick: steering-wheel angle, accelerator and brake pedal
-/// fractions; a stop is zero steering, no throttle and full brake.
+/// fractions (of the map-frame acceleration, as the car's pedals know real units); a stop is
+/// zero steering, no throttle and full brake.
 pub fn pacmod3(
     command: &Command,
     cfg: &RosConfig,
@@ -410,11 +487,14 @@ pub fn pacmod3(
 ) -> (SteeringCmd, SystemCmdFloat, SystemCmdFloat) {
     let o = &cfg.output;
     let (wheel, throttle, brake) = match *command {
-        Command::Drive { control, .. } => (
-            control.steer * o.steering_ratio,
-            (control.accel / o.accel_full).clamp(0.0, 1.0),
-            (-control.accel / o.brake_full).clamp(0.0, 1.0),
-        ),
+        Command::Drive { control, .. } => {
+            let accel = map_rate(&RoadFrame::new(cfg.road), control.accel);
+            (
+                control.steer * o.steering_ratio,
+                (accel / o.accel_full).clamp(0.0, 1.0),
+                (-accel / o.brake_full).clamp(0.0, 1.0),
+            )
+        }
         Command::Stop(_) => (0.0, 0.0, 1.0),
     };
     let system = |command: f64| SystemCmdFloat {
@@ -442,4 +522,47 @@ pub fn pacmod3(
 /// a deceleration of at least `stop_decel`).
 pub fn is_stop(d: &AckermannDrive, stop_decel: f64) -> bool {
     d.steering_angle == 0.0 && d.speed == 0.0 && f64::from(d.acceleration) <= -stop_decel + 1e-6
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::RoadFrameConfig;
+
+    #[test]
+    fn a_message_arrives_when_dds_received_it() {
+        let now = Instant::now();
+        let back = Duration::from_secs(4);
+        assert_eq!(arrival(now, 100.0, None, back), now);
+        assert_eq!(arrival(now, 100.0, Some(101.0), back), now);
+        assert_eq!(arrival(now, 100.0, Some(f64::NAN), back), now);
+        assert_eq!(
+            arrival(now, 100.0, Some(99.5), back),
+            now - Duration::from_millis(500)
+        );
+        assert_eq!(arrival(now, 100.0, Some(-1e300), back), now - back);
+    }
+
+    #[test]
+    fn a_scaled_scene_converts_acceleration_like_speed() {
+        // road.scale = 0.5 (the model's scene driven twice as large): the Ackermann speed is
+        // converted to map m/s (model 1.0 → map 2.0), and so is the acceleration (model 0.5 →
+        // map 1.0 m/s²); sent as is, the car was asked to reach twice the speed at half the
+        // model's rate (and PACMod's pedal fraction, accel / accel_full, mixed units too).
+        let frame = RoadFrame::new(RoadFrameConfig {
+            scale: 0.5,
+            ..RoadFrameConfig::default()
+        });
+        let command = Command::Drive {
+            control: bait::sim::Control::new(0.0, 0.5),
+            speed: 1.0,
+        };
+        let m = ackermann(&command, 3.0, &frame, Header::default());
+        assert_eq!(m.drive.speed, 2.0);
+        assert_eq!(
+            m.drive.acceleration, 1.0,
+            "model 0.5 m/s² sent as {} map m/s² while the speed was scaled ×2",
+            m.drive.acceleration
+        );
+    }
 }

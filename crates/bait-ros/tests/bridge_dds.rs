@@ -290,8 +290,10 @@ fn watchdog_stops_on_stale_odometry_and_resumes_with_fresh_data() {
         .map(|(t, _)| *t)
         .expect("a stop command after the odometry stopped");
     let stale_after = rig.cfg.stale_after();
-    // Never a stop while the data is younger than 2 periods; the node's first stop is the
-    // first tick after that (ticks come every period; a slow machine may delay one).
+    // The first tick with no odometry newer than the last step's stops the car: a state the
+    // session has already taken is not stepped on again, so the stop comes at most two ticks
+    // after the last message (the first may still step on it), before the data is even stale
+    // (ticks come every period; a slow machine may delay one).
     let first_stop_tick = rig
         .ticks
         .iter()
@@ -299,18 +301,20 @@ fn watchdog_stops_on_stale_odometry_and_resumes_with_fresh_data() {
         .map(|(t, _)| *t)
         .unwrap();
     assert!(
-        rig.ticks
-            .iter()
-            .filter(|(t, _)| *t > last_odom && *t < last_odom + stale_after)
-            .all(|(_, stop)| !stop),
-        "stopped before the data was stale"
-    );
-    assert!(first_stop_tick - last_odom > stale_after);
-    assert!(
-        first_stop_tick - last_odom <= stale_after + 2.0 * PERIOD,
+        first_stop_tick - last_odom <= 3.0 * PERIOD,
         "first stop {:.3} s after the last odometry",
         first_stop_tick - last_odom
     );
+    let why = rig
+        .node
+        .bridge()
+        .events
+        .iter()
+        .rev()
+        .find(|e| e.event == "watchdog_stop")
+        .map(|e| e.detail.clone())
+        .unwrap_or_default();
+    assert!(why.contains("no new odometry"), "stopped for: {why}");
     // Over DDS: the stop arrives, and every command from it until fresh data is a stop.
     assert!(first_stop >= first_stop_tick);
     assert!(rig.since(first_stop - 1e-9).all(|(_, c)| rig.is_stop(c)));

@@ -216,11 +216,14 @@ def layouts():
     print(json.dumps({name: s.serialize().hex() for name, s in samples().items()}))
 
 
-def drive(seconds):
+def drive(seconds, odom_qos="reliable"):
     dp = DomainParticipant(0)
     qos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.History.KeepLast(10))
-    ego_w = DataWriter(dp, Topic(dp, "rt/bait/ego/odom", Odometry), qos=qos)
-    human_w = DataWriter(dp, Topic(dp, "rt/bait/human/odom", Odometry), qos=qos)
+    # rclcpp's SensorDataQoS / rclpy's qos_profile_sensor_data: best effort, keep last 5.
+    sensor = Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(5))
+    oq = sensor if odom_qos == "sensor_data" else qos
+    ego_w = DataWriter(dp, Topic(dp, "rt/bait/ego/odom", Odometry), qos=oq)
+    human_w = DataWriter(dp, Topic(dp, "rt/bait/human/odom", Odometry), qos=oq)
     start_w = DataWriter(dp, Topic(dp, "rt/bait/episode_start", Bool), qos=qos)
     cmd_r = DataReader(dp, Topic(dp, "rt/bait/cmd", AckermannDriveStamped), qos=qos)
     commands = []
@@ -262,6 +265,6 @@ if __name__ == "__main__":
     if sys.argv[1] == "layouts":
         layouts()
     elif sys.argv[1] == "drive":
-        drive(float(sys.argv[2]))
+        drive(float(sys.argv[2]), sys.argv[3] if len(sys.argv) > 3 else "reliable")
     else:
         sys.exit("usage: cyclone_peer.py layouts | drive SECONDS")

@@ -258,3 +258,55 @@ fn a_cyclone_dds_peer_drives_the_bridge_and_reads_its_commands() {
     let first = &node.bridge().steps[0];
     assert!((first.robot_y - 10.0).abs() < 1e-9 && first.robot_x >= 13.0);
 }
+
+/// Review finding: the default subscriptions are RELIABLE, which a BEST_EFFORT writer cannot
+/// match (DDS request/offered rule). Odometry published with ROS 2's standard sensor-data
+/// profile (`rclcpp::SensorDataQoS`, `qos_profile_sensor_data`, what many GNSS/INS and
+/// localisation drivers use) never reaches the node: it sits in "startup" stops for ever.
+#[test]
+fn a_sensor_data_qos_odometry_publisher_is_heard_with_the_default_config() {
+    if !isolate_test("a_sensor_data_qos_odometry_publisher_is_heard_with_the_default_config") {
+        return;
+    }
+    let cfg = RosConfig {
+        period: 0.1,
+        ..RosConfig::default()
+    };
+    let mut model = bait::Config::default();
+    model.experiment.steps = 1000;
+    let mut node = BaitNode::new(&cfg, &model, None).unwrap();
+    let peer = run_peer(&["drive", "6", "sensor_data"]);
+    let period = Duration::from_secs_f64(cfg.period);
+    let t0 = Instant::now();
+    let mut next = t0 + period;
+    while t0.elapsed() < Duration::from_secs(7) {
+        if Instant::now() >= next {
+            node.tick();
+            next += period;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let result = peer_output(peer);
+    let commands = result["commands"].as_array().unwrap();
+    let summary = node.bridge().summary();
+    let health = node.bridge().diagnostics(
+        &bait_ros::bridge::Command::Stop(bait_ros::bridge::StopReason::Idle),
+        Instant::now(),
+    );
+    eprintln!(
+        "sensor-data QoS: Cyclone sent {} odometry pairs and read {} commands; the bridge took {} steps; ego_odom = {:?}",
+        result["odometry_sent"],
+        commands.len(),
+        summary.steps,
+        health.value("ego_odom")
+    );
+    assert!(
+        !commands.is_empty(),
+        "the Cyclone reader did not hear the node at all"
+    );
+    assert!(
+        summary.steps >= 10,
+        "the bridge stepped {} times: it never heard the odometry",
+        summary.steps
+    );
+}
