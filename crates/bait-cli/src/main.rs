@@ -835,7 +835,7 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
                 });
                 let aborted = match c.aborted {
                     0 => String::new(),
-                    n => format!("; {n} aborted attempt(s) driven again, not exported"),
+                    n => format!("; {n} aborted attempt(s), not exported"),
                 };
                 outln!(
                     "{}: {} episodes, {} steps{latency}{aborted}",

@@ -320,7 +320,7 @@ impl Bridge {
             return true;
         }
         if self.estop_input {
-            self.log("estop_reset_refused", "the e-stop input is still asserted".into());
+            self.log_refusal("estop_reset_refused", "the e-stop input is still asserted");
             return false;
         }
         self.estop_latched = false;
@@ -351,14 +351,14 @@ impl Bridge {
     /// `start_timeout_periods` periods, and an emergency stop clears it.
     pub fn request_start(&mut self) -> Result<(), &'static str> {
         if self.max_episodes.is_some_and(|n| self.stats.episodes >= n) {
-            self.log("episode_start_refused", "all episodes are done".into());
+            self.log_refusal("episode_start_refused", "all episodes are done");
             return Err("all episodes are done");
         }
         if self.session.state().is_some() {
             return Err("an episode is open");
         }
         if self.estop_latched {
-            self.log("episode_start_refused", "the e-stop is latched".into());
+            self.log_refusal("episode_start_refused", "the e-stop is latched");
             return Err("the e-stop is latched");
         }
         self.start_requested = Some(Instant::now());
@@ -376,6 +376,21 @@ impl Bridge {
             detail,
         });
         self.write_events();
+    }
+
+    /// Logs a refused request, unless the events since the last one that was no refusal
+    /// already hold the same refusal: requests republished at a rate (`ros2 topic pub -r 10`)
+    /// during a latched e-stop would otherwise grow the log, and rewrite it, at that rate.
+    fn log_refusal(&mut self, event: &str, detail: &str) {
+        let repeated = self
+            .events
+            .iter()
+            .rev()
+            .take_while(|e| e.event.ends_with("_refused"))
+            .any(|e| e.event == event && e.detail == detail);
+        if !repeated {
+            self.log(event, detail.into());
+        }
     }
 
     fn write_events(&mut self) {
@@ -521,10 +536,12 @@ impl Bridge {
             );
             self.paused = true;
         }
-        if !self.paused {
-            if let Some(detail) = self.implausible_motion(&state) {
-                return self.watchdog_stop(detail);
-            }
+        // Also while paused: the resync after a motion stop must not take the implausible
+        // pose (a drift of a few metres per message would otherwise drive every other tick).
+        // The allowance grows with the time between the stamps, so a car that really moved
+        // during a stop is let through once its motion fits.
+        if let Some(detail) = self.implausible_motion(&state) {
+            return self.watchdog_stop(detail);
         }
         if self.paused {
             return self.resync(state, now);
@@ -579,18 +596,13 @@ impl Bridge {
                 self.paused = false;
                 self.took_state(now);
                 self.last_step_ms = elapsed_ms;
-                let budget_ms = self.budget_ms();
-                self.last_overrun = elapsed_ms > budget_ms;
-                if self.last_overrun {
-                    self.overrun_streak = self.overrun_streak.saturating_add(1);
-                    self.stats.overruns += 1;
+                if let Some(budget_ms) = self.overran(elapsed_ms) {
                     self.log(
                         "overrun",
                         format!("re-plan after a stop took {elapsed_ms:.1} ms > {budget_ms:.1} ms; the car stays stopped"),
                     );
                     return Command::Stop(StopReason::Overrun);
                 }
-                self.overrun_streak = 0;
                 self.remember_plan(d.control);
                 self.drive(d.control, &state)
             }
@@ -602,8 +614,20 @@ impl Bridge {
         }
     }
 
-    fn budget_ms(&self) -> f64 {
-        self.cfg.watchdog.plan_budget * self.cfg.period * 1e3
+    /// Counts a step or re-plan that took `elapsed_ms`: Some(the budget) when it overran
+    /// `plan_budget · period` (the streak of overruns grows), None when it did not (the streak
+    /// ends).
+    fn overran(&mut self, elapsed_ms: f64) -> Option<f64> {
+        let budget_ms = self.cfg.watchdog.plan_budget * self.cfg.period * 1e3;
+        self.last_overrun = elapsed_ms > budget_ms;
+        if self.last_overrun {
+            self.overrun_streak = self.overrun_streak.saturating_add(1);
+            self.stats.overruns += 1;
+            Some(budget_ms)
+        } else {
+            self.overrun_streak = 0;
+            None
+        }
     }
 
     /// Ends the step in flight at the observed `state` (the tick `now`).
@@ -652,11 +676,7 @@ impl Bridge {
                 return Command::Stop(StopReason::Idle);
             }
         };
-        let budget_ms = self.budget_ms();
-        self.last_overrun = elapsed_ms > budget_ms;
-        let control = if self.last_overrun {
-            self.overrun_streak = self.overrun_streak.saturating_add(1);
-            self.stats.overruns += 1;
+        let control = if let Some(budget_ms) = self.overran(elapsed_ms) {
             // The last safe plan was made one step ago: its second action is the one it meant
             // for now. Once it is used up, or after `max_overruns` overruns in a row (the plan
             // grows older with each), the car is stopped; the session re-anchors after it.
@@ -687,7 +707,6 @@ impl Bridge {
             self.last_plan.remove(0);
             fallback
         } else {
-            self.overrun_streak = 0;
             self.remember_plan(next.control);
             next.control
         };
@@ -1231,6 +1250,48 @@ mod tests {
             b.stats.steps,
             b.session().state().map(|s| s.robot.x)
         );
+        // The held rejection stopped it (not the motion check between steps, which would
+        // catch a 50 m jump within 1 s too).
+        let stop = b
+            .events
+            .iter()
+            .rev()
+            .find(|e| e.event == "watchdog_stop")
+            .unwrap();
+        assert!(stop.detail.contains("jump"), "{}", stop.detail);
+    }
+
+    #[test]
+    fn a_localisation_that_drifts_in_small_jumps_keeps_the_car_stopped() {
+        // 4 m per message at 10 Hz: each message within max_jump (5 m), the car's pose 40 m
+        // further every period. The motion check between steps stopped it, and the resync of
+        // the next tick took the drifted pose and drove: every other tick drove.
+        let (mut b, cfg, _model, mut s, t) = started(1.0);
+        let mut drives = 0;
+        for tick in 1..=6u64 {
+            for j in 1..=10u64 {
+                s.robot.x += 4.0;
+                let at = t + Duration::from_millis(1000 * (tick - 1) + 100 * j);
+                feed(&mut b, &cfg, &s, at);
+            }
+            drives += usize::from(!b.tick(t + Duration::from_secs(tick)).is_stop());
+        }
+        assert_eq!(drives, 0, "drove on a pose drifting 40 m per period");
+    }
+
+    #[test]
+    fn a_request_repeated_at_a_rate_is_logged_once_while_refused() {
+        let (mut b, _cfg, _model) = bridge(1.0);
+        b.estop(true, Instant::now());
+        for _ in 0..100 {
+            assert_eq!(b.request_start(), Err("the e-stop is latched"));
+            assert!(!b.estop_reset());
+        }
+        let count = |event: &str| b.events.iter().filter(|e| e.event == event).count();
+        assert_eq!(
+            (count("episode_start_refused"), count("estop_reset_refused")),
+            (1, 1)
+        );
     }
 
     #[test]
@@ -1249,11 +1310,14 @@ mod tests {
             s = world.propagate(&s, world.robot.stop(), Control::default());
         }
         feed(&mut b, &cfg, &s, t + Duration::from_secs(4));
-        b.tick(t + Duration::from_secs(4));
+        let c = b.tick(t + Duration::from_secs(4));
         assert_eq!(
             b.stats.steps, before,
             "a 3 s gap between ticks was stepped as one Δt (no resync)"
         );
+        // Re-anchored and driving on (the data is fresh), not merely stopped.
+        assert!(!c.is_stop(), "{c:?}");
+        assert_eq!(b.events.last().map(|e| e.event.as_str()), Some("tick_gap"));
     }
 
     #[test]

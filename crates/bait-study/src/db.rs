@@ -1113,7 +1113,8 @@ impl StudyDb {
     }
 
     /// The aborted attempts at the episodes of `controller` (conditions only): a lost
-    /// connection, a stopped server or an episode not driven, each driven again later.
+    /// connection, a stopped server or an episode not driven (driven again later, unless the
+    /// participant never came back).
     pub fn aborted_attempts(&self, controller: &str) -> Result<usize, DbError> {
         self.conn
             .query_row(

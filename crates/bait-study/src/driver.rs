@@ -184,7 +184,17 @@ const MAX_GENDER_CHARS: usize = 64;
 /// A control character, or a bidirectional or zero-width format character: what changes how
 /// the text around it reads without showing itself.
 fn is_hidden_char(c: char) -> bool {
-    c.is_control() || matches!(c, '\u{200b}'..='\u{200f}' | '\u{202a}'..='\u{202e}' | '\u{2066}'..='\u{2069}')
+    c.is_control()
+        || matches!(
+            c,
+            '\u{061c}'
+                | '\u{180e}'
+                | '\u{200b}'..='\u{200f}'
+                | '\u{202a}'..='\u{202e}'
+                | '\u{2060}'..='\u{2064}'
+                | '\u{2066}'..='\u{2069}'
+                | '\u{feff}'
+        )
 }
 
 /// `text` with every control character and every bidirectional or zero-width format
@@ -810,7 +820,12 @@ impl Driver<'_> {
                     _ => self.error("unexpected message while driving"),
                 }
             }
-            missed = if samples.is_empty() { missed + 1 } else { 0 };
+            // Inputs tagged with another step (a lagging page) show that the page runs.
+            missed = if samples.is_empty() && late == 0 {
+                missed + 1
+            } else {
+                0
+            };
             let max_missed = study.max_missed_steps;
             if max_missed > 0 && missed >= max_missed {
                 return Err(Stop::Interrupted {

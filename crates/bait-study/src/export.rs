@@ -76,7 +76,8 @@ pub struct ConditionSummary {
     /// Median and 99th percentile of the stored step latency (input window closed → next
     /// control sent, ms) over every step of the condition, None without steps.
     pub latency_ms: Option<(f64, f64)>,
-    /// Attempts at its episodes that were aborted and driven again (not exported).
+    /// Attempts at its episodes that were aborted (not exported): most were driven again, but
+    /// a participant who left has theirs here too.
     pub aborted: usize,
 }
 

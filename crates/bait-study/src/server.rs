@@ -171,14 +171,12 @@ async fn ws_upgrade(
     };
     ws.max_message_size(TRANSPORT_LIMIT)
         .max_frame_size(TRANSPORT_LIMIT)
-        .on_upgrade(move |socket| async move {
-            client(socket, shared).await;
-            drop(slot);
-        })
+        .on_upgrade(move |socket| client(socket, shared, Arc::new(slot)))
 }
 
-/// One of the [`Study::max_connections`] connections, held from the handshake until the
-/// connection's task ends (also when the upgrade fails: the task is dropped then).
+/// One of the [`Study::max_connections`] connections, held from the handshake until both the
+/// connection's task and its driver thread have ended (a thread replaying a long block does
+/// not notice a lost connection until it reads again), and freed when the upgrade fails.
 struct ConnectionSlot(Arc<AtomicUsize>);
 
 impl ConnectionSlot {
@@ -227,14 +225,18 @@ fn same_site(host: Option<&str>, origin: Option<&str>) -> Result<(), String> {
 /// One websocket: frames in to the driver thread, the driver's messages out. The server pings
 /// every quarter of [`Study::idle_timeout_ms`]; a connection from which no frame (a message
 /// or a pong) arrives for that long is closed, which the driver hears as a lost connection.
-async fn client(socket: WebSocket, shared: Arc<Shared>) {
+async fn client(socket: WebSocket, shared: Arc<Shared>, slot: Arc<ConnectionSlot>) {
     let idle = Duration::from_millis(shared.study.idle_timeout_ms.max(1));
     let (mut sink, mut stream) = socket.split();
     let (in_tx, in_rx) = std::sync::mpsc::channel::<Inbound>();
     let (out_tx, mut out_rx) = tokio::sync::mpsc::unbounded_channel::<Outbound>();
+    let thread_slot = slot.clone();
     let spawned = std::thread::Builder::new()
         .name("study-participant".into())
-        .spawn(move || driver::run(shared, in_rx, out_tx));
+        .spawn(move || {
+            driver::run(shared, in_rx, out_tx);
+            drop(thread_slot);
+        });
     if let Err(e) = spawned {
         crate::log_line!("study: cannot start a participant thread: {e}");
         return;

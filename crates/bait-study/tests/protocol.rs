@@ -463,7 +463,15 @@ async fn demographics_are_plain_text_counted_in_characters_and_a_person_reports_
     let mut c = Client::connect(&server).await;
     c.send(json!({"type": "hello", "participant": "P1"})).await;
     assert_eq!(c.recv().await.unwrap(), ServerMsg::NeedDemographics);
-    for bad in ["f\u{1b}[2J", "f\nm", "f\u{202e}m", "\u{200b}"] {
+    for bad in [
+        "f\u{1b}[2J",
+        "f\nm",
+        "f\u{202e}m",
+        "\u{200b}",
+        "f\u{061c}m",
+        "\u{feff}f",
+        "f\u{2060}m",
+    ] {
         c.send(json!({"type": "demographics", "gender": bad, "age": 30, "av_experience": "no"}))
             .await;
         let m = c.recv().await.unwrap();
@@ -532,4 +540,26 @@ async fn a_stopping_server_tells_the_page_how_to_go_on() {
             if message.contains("server was stopped") && message.contains("same participant id")),
         "{m:?}"
     );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_lagging_page_whose_inputs_arrive_for_the_last_step_is_not_stopped() {
+    // Each input arrives after its step's window closed, tagged with the step before: no
+    // window gets an input of its own, but the page runs. Once stopped after two windows.
+    let tmp = common::temp_dir("lagging");
+    let server = common::serve(&tmp.path().join("study.sqlite"), interruption_study()).await;
+    let mut c = Client::connect(&server).await;
+    hello(&mut c, "P1").await;
+    c.until(|m| matches!(m, ServerMsg::Ready { .. })).await;
+    c.send(json!({"type": "start"})).await;
+    loop {
+        match c.recv().await.unwrap() {
+            // Tagged with the step before (the first step's with one never sent).
+            ServerMsg::Step { step, .. } => input(&mut c, step.checked_sub(1).unwrap_or(usize::MAX)).await,
+            ServerMsg::EpisodeEnd { .. } => break,
+            ServerMsg::Episode { .. } => {}
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+    server.stop().await;
 }
