@@ -166,6 +166,26 @@ fn bad_grids_and_shards_exit_2() {
     }
 }
 
+/// `bait sweep GRID --out OUT` and `bait sweep slurm GRID --out OUT` both exit 2 with an
+/// error about `--out` that says `says`.
+fn assert_out_refused(grid: &Path, out: &Path, says: &str) {
+    for args in [vec!["sweep"], vec!["sweep", "slurm"]] {
+        let mut cmd = bait();
+        cmd.args(&args).arg(grid).arg("--out").arg(out);
+        if args.len() == 2 {
+            cmd.args(["--array-size", "2"]);
+        }
+        let res = cmd.output().unwrap();
+        let err = String::from_utf8_lossy(&res.stderr);
+        assert_eq!(res.status.code(), Some(2), "{args:?} {}: {err}", out.display());
+        assert!(
+            err.starts_with("error: invalid value for `--out`: ") && err.contains(says),
+            "{args:?} {}: {err}",
+            out.display()
+        );
+    }
+}
+
 #[test]
 fn an_out_that_is_a_file_is_refused_naming_out() {
     // It once failed with `error: grid.toml: File exists (os error 17)` and exit 1.
@@ -174,22 +194,7 @@ fn an_out_that_is_a_file_is_refused_naming_out() {
     let grid = dir.join("grid.toml");
     std::fs::write(&grid, GRID).unwrap();
     for out in [grid.clone(), grid.join("sub")] {
-        for args in [vec!["sweep"], vec!["sweep", "slurm"]] {
-            let mut cmd = bait();
-            cmd.args(&args).arg(&grid).arg("--out").arg(&out);
-            if args.len() == 2 {
-                cmd.args(["--array-size", "2"]);
-            }
-            let res = cmd.output().unwrap();
-            let err = String::from_utf8_lossy(&res.stderr);
-            assert_eq!(res.status.code(), Some(2), "{args:?} {}: {err}", out.display());
-            assert!(
-                err.starts_with("error: invalid value for `--out`: ")
-                    && err.contains(&format!("{} is not a folder", grid.display())),
-                "{args:?} {}: {err}",
-                out.display()
-            );
-        }
+        assert_out_refused(&grid, &out, &format!("{} is not a folder", grid.display()));
     }
     assert_eq!(std::fs::read_to_string(&grid).unwrap(), GRID);
 }
@@ -204,22 +209,11 @@ fn an_out_that_is_a_broken_link_is_refused_up_front() {
     let link = dir.join("out");
     std::os::unix::fs::symlink(dir.join("nowhere").join("o"), &link).unwrap();
     for out in [link.clone(), link.join("sub")] {
-        for args in [vec!["sweep"], vec!["sweep", "slurm"]] {
-            let mut cmd = bait();
-            cmd.args(&args).arg(&grid).arg("--out").arg(&out);
-            if args.len() == 2 {
-                cmd.args(["--array-size", "2"]);
-            }
-            let res = cmd.output().unwrap();
-            let err = String::from_utf8_lossy(&res.stderr);
-            assert_eq!(res.status.code(), Some(2), "{args:?} {}: {err}", out.display());
-            assert!(
-                err.starts_with("error: invalid value for `--out`: ")
-                    && err.contains(&format!("{} is a broken symbolic link", link.display())),
-                "{args:?} {}: {err}",
-                out.display()
-            );
-        }
+        assert_out_refused(
+            &grid,
+            &out,
+            &format!("{} is a broken symbolic link", link.display()),
+        );
     }
     assert!(!dir.join("nowhere").exists());
 }

@@ -192,11 +192,9 @@ fn message_layouts_match_cyclone_dds_byte_for_byte() {
     );
 }
 
-#[test]
-fn a_cyclone_dds_peer_drives_the_bridge_and_reads_its_commands() {
-    if !isolate_test("a_cyclone_dds_peer_drives_the_bridge_and_reads_its_commands") {
-        return;
-    }
+/// A node at a 0.1 s period (the default configuration otherwise) ticking for 7 s against the
+/// Cyclone peer run with `args`: the configuration, the node and what the peer reports.
+fn drive_against_peer(args: &[&str]) -> (RosConfig, BaitNode, serde_json::Value) {
     let cfg = RosConfig {
         period: 0.1,
         ..RosConfig::default()
@@ -204,7 +202,7 @@ fn a_cyclone_dds_peer_drives_the_bridge_and_reads_its_commands() {
     let mut model = bait::Config::default();
     model.experiment.steps = 1000;
     let mut node = BaitNode::new(&cfg, &model, None).unwrap();
-    let peer = run_peer(&["drive", "6"]);
+    let peer = run_peer(args);
     let period = Duration::from_secs_f64(cfg.period);
     let t0 = Instant::now();
     let mut next = t0 + period;
@@ -215,7 +213,15 @@ fn a_cyclone_dds_peer_drives_the_bridge_and_reads_its_commands() {
         }
         std::thread::sleep(Duration::from_millis(2));
     }
-    let result = peer_output(peer);
+    (cfg, node, peer_output(peer))
+}
+
+#[test]
+fn a_cyclone_dds_peer_drives_the_bridge_and_reads_its_commands() {
+    if !isolate_test("a_cyclone_dds_peer_drives_the_bridge_and_reads_its_commands") {
+        return;
+    }
+    let (cfg, node, result) = drive_against_peer(&["drive", "6"]);
     let commands = result["commands"].as_array().unwrap();
     let drives: Vec<&serde_json::Value> = commands
         .iter()
@@ -268,25 +274,7 @@ fn a_sensor_data_qos_odometry_publisher_is_heard_with_the_default_config() {
     if !isolate_test("a_sensor_data_qos_odometry_publisher_is_heard_with_the_default_config") {
         return;
     }
-    let cfg = RosConfig {
-        period: 0.1,
-        ..RosConfig::default()
-    };
-    let mut model = bait::Config::default();
-    model.experiment.steps = 1000;
-    let mut node = BaitNode::new(&cfg, &model, None).unwrap();
-    let peer = run_peer(&["drive", "6", "sensor_data"]);
-    let period = Duration::from_secs_f64(cfg.period);
-    let t0 = Instant::now();
-    let mut next = t0 + period;
-    while t0.elapsed() < Duration::from_secs(7) {
-        if Instant::now() >= next {
-            node.tick();
-            next += period;
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    }
-    let result = peer_output(peer);
+    let (_cfg, node, result) = drive_against_peer(&["drive", "6", "sensor_data"]);
     let commands = result["commands"].as_array().unwrap();
     let summary = node.bridge().summary();
     let health = node.bridge().diagnostics(
