@@ -28,6 +28,7 @@ use bait::sim::{JointState, World};
 use bait::Config;
 use bait_lab::runner::simulated_subject;
 use futures_util::{SinkExt, StreamExt};
+use std::time::Duration;
 use tokio_tungstenite::tungstenite::Message;
 
 /// What one bot did.
@@ -94,9 +95,23 @@ pub async fn run_bot(url: &str, prefix: &str, seed: Option<u64>) -> Result<BotOu
     let mut who = format!("a new bot ({prefix}…)");
     let io = |who: &str, e: tokio_tungstenite::tungstenite::Error| StudyError::Io(format!("{who}: {e}"));
     let ws_url = ws_url(url)?;
-    let (mut ws, _) = tokio_tungstenite::connect_async(&ws_url)
-        .await
-        .map_err(|e| StudyError::Io(format!("{who}: cannot reach the study server at {ws_url}: {e}")))?;
+    // A server that serves its most connections answers 503: wait for one to close (more
+    // bots than `--max-connections` drive in turns).
+    let mut wait = Duration::from_millis(50);
+    let (mut ws, _) = loop {
+        match tokio_tungstenite::connect_async(&ws_url).await {
+            Ok(connected) => break connected,
+            Err(tokio_tungstenite::tungstenite::Error::Http(r)) if r.status() == 503 => {
+                tokio::time::sleep(wait).await;
+                wait = (wait * 2).min(Duration::from_secs(1));
+            }
+            Err(e) => {
+                return Err(StudyError::Io(format!(
+                    "{who}: cannot reach the study server at {ws_url}: {e}"
+                )))
+            }
+        }
+    };
     let send = |m: &ClientMsg| Message::Text(serde_json::to_string(m).unwrap_or_default().into());
     ws.send(send(&ClientMsg::Hello {
         participant: prefix.to_string(),
@@ -262,7 +277,9 @@ pub async fn run_bot(url: &str, prefix: &str, seed: Option<u64>) -> Result<BotOu
 
 /// Runs `n` bots at once, each a new participant (ids `bot-<i>`, or `bot-<seed>-<i>` with a
 /// seed, `i` the first numbers not yet in the database: a second run adds participants), and
-/// returns what each did, in the order the server registered them.
+/// returns what each did, in the order the server registered them. Bots beyond the server's
+/// `--max-connections` wait for a free connection. When a bot fails, the others are still
+/// waited for, and the error says how many failed and why the first did.
 pub async fn run_bots(url: &str, n: usize, seed: Option<u64>) -> Result<Vec<BotOutcome>, StudyError> {
     let prefix = match seed {
         Some(s) => format!("bot-{s}-"),
@@ -274,8 +291,24 @@ pub async fn run_bots(url: &str, n: usize, seed: Option<u64>) -> Result<Vec<BotO
         tasks.push(tokio::spawn(async move { run_bot(&url, &prefix, seed).await }));
     }
     let mut out = Vec::with_capacity(n);
+    let mut failures = Vec::new();
     for t in tasks {
-        out.push(t.await.map_err(|e| StudyError::Io(format!("bot task: {e}")))??);
+        match t.await {
+            Ok(Ok(bot)) => out.push(bot),
+            Ok(Err(e)) => failures.push(e),
+            Err(e) => failures.push(StudyError::Io(format!("bot task: {e}"))),
+        }
+    }
+    if let Some(first) = failures.first() {
+        let e = match failures.len() {
+            1 => first.to_string(),
+            k => format!("{k} of {n} bots failed; the first: {first}"),
+        };
+        return Err(if first.is_input() {
+            StudyError::Input(e)
+        } else {
+            StudyError::Io(e)
+        });
     }
     out.sort_by_key(|b| b.number);
     Ok(out)

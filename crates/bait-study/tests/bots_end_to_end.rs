@@ -171,3 +171,17 @@ async fn each_run_of_bots_adds_new_participants() {
     ids.sort();
     assert_eq!(ids, ["bot-0", "bot-1", "bot-2", "bot-3", "bot-4", "bot-7-0"]);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn more_bots_than_the_server_serves_at_once_drive_in_turns() {
+    // With one connection served at once, three bots once failed with "cannot reach the
+    // study server" (503) as soon as the first held the slot.
+    let tmp = common::temp_dir("bots-turns");
+    let mut study = common::small_study("scripted-merge", 1, 3, 5);
+    study.max_connections = 1;
+    let server = common::serve(&tmp.path().join("study.sqlite"), study).await;
+    let bots = run_bots(&server.url(), 3, None).await.unwrap();
+    assert_eq!(bots.len(), 3);
+    assert!(bots.iter().all(|b| b.done && b.errors.is_empty()), "{bots:?}");
+    server.stop().await;
+}
