@@ -50,6 +50,14 @@ pub enum RunError {
         /// The action index.
         action: usize,
     },
+    /// The session refused the configuration.
+    #[error("trial {trial}: {source}")]
+    Start {
+        /// Trial index.
+        trial: usize,
+        /// What the session said.
+        source: SessionError,
+    },
     /// The session (its filter) rejected an observation.
     #[error("trial {trial}, episode {episode}, step {step}: {source}")]
     Session {
@@ -347,7 +355,8 @@ pub fn run_trial_observed(
     let world = World::new(&cfg.world);
     let filter_rng = stream(seed, trial as u64, robot.stream_id, Purpose::Filter);
     let name = robot.name;
-    let mut session = Session::new(cfg, robot.controller, filter_rng);
+    let mut session = Session::new(cfg, robot.controller, filter_rng)
+        .map_err(|source| RunError::Start { trial, source })?;
     for episode in 0..cfg.experiment.episodes {
         let start = world.reset();
         human.begin_episode();

@@ -173,7 +173,9 @@ impl MergeEnv {
             let filter_rng = stream(cfg.experiment.seed, trial as u64, stream_id, Purpose::Filter);
             (
                 simulated_subject_on(cfg, stream_id, trial),
-                Session::new(cfg, AgentRobot, filter_rng),
+                // The environment validated its configuration when it was made, and reset
+                // changes only the seed, which has no range.
+                Session::new(cfg, AgentRobot, filter_rng).expect("a validated configuration"),
             )
         });
         let start = self.world.reset();

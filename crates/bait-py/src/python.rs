@@ -820,7 +820,8 @@ impl PySession {
             Purpose::Filter,
         );
         Ok(Self {
-            session: Session::new(&cfg, build_controller(&cfg, kind, trial), filter_rng),
+            session: Session::new(&cfg, build_controller(&cfg, kind, trial), filter_rng)
+                .map_err(value_err)?,
         })
     }
 

@@ -37,7 +37,7 @@ use crate::input::{Health, OdomInput, Rejection};
 use crate::msg::{DiagnosticStatus, KeyValue, Odometry};
 use bait::control::ControllerKind;
 use bait::rng::{stream, Purpose};
-use bait::session::{HumanInput, Session};
+use bait::session::{HumanInput, Session, SessionError};
 use bait::sim::{Control, JointState, World};
 use bait::Config;
 use bait_lab::records::{write_atomic, write_csv, EpisodeRecord, StepRecord, WriteError};
@@ -202,10 +202,11 @@ impl std::fmt::Debug for Bridge {
 }
 
 impl Bridge {
-    /// A bridge for the node configuration `cfg` (validated) and the model `model`
-    /// (validated), writing its records into `out` when given. The controller and the filter
-    /// use the random streams of `bait run`'s trial `cfg.trial`.
-    pub fn new(cfg: &RosConfig, model: &Config, out: Option<&Path>) -> Self {
+    /// A bridge for the node configuration `cfg` (validated) and the model `model` (an
+    /// error naming the field when it does not validate), writing its records into `out` when
+    /// given. The controller and the filter use the random streams of `bait run`'s trial
+    /// `cfg.trial`.
+    pub fn new(cfg: &RosConfig, model: &Config, out: Option<&Path>) -> Result<Self, SessionError> {
         let kind = ControllerKind::from_name(&cfg.controller).unwrap_or(ControllerKind::BaitAdapt);
         let controller = build_controller(model, kind, cfg.trial);
         let filter_rng = stream(
@@ -214,12 +215,12 @@ impl Bridge {
             kind.stream_id(),
             Purpose::Filter,
         );
-        let session = Session::new(model, controller, filter_rng);
+        let session = Session::new(model, controller, filter_rng)?;
         let mut ego = OdomInput::new(cfg);
         let mut human = OdomInput::new(cfg);
         ego.set_jump_check(false);
         human.set_jump_check(false);
-        Self {
+        Ok(Self {
             cfg: cfg.clone(),
             controller: kind.name().to_string(),
             world: World::new(&model.world),
@@ -250,7 +251,7 @@ impl Bridge {
             events: Vec::new(),
             stats: BridgeStats::default(),
             started: Instant::now(),
-        }
+        })
     }
 
     /// Refuses start requests after `n` episodes.
@@ -995,7 +996,7 @@ mod tests {
         cfg.watchdog.plan_budget = budget;
         let mut model = Config::default();
         model.experiment.steps = 4;
-        (Bridge::new(&cfg, &model, None), cfg, model)
+        (Bridge::new(&cfg, &model, None).unwrap(), cfg, model)
     }
 
     #[test]
@@ -1167,7 +1168,7 @@ mod tests {
         cfg.watchdog.plan_budget = budget;
         let mut model = Config::default();
         model.experiment.steps = 40;
-        let mut b = Bridge::new(&cfg, &model, None);
+        let mut b = Bridge::new(&cfg, &model, None).unwrap();
         let s = World::new(&model.world).reset();
         let t = Instant::now();
         feed(&mut b, &cfg, &s, t);
@@ -1417,7 +1418,7 @@ mod tests {
         cfg.watchdog.estop_heartbeat_periods = 2.0;
         let mut model = Config::default();
         model.experiment.steps = 40;
-        let mut b = Bridge::new(&cfg, &model, None);
+        let mut b = Bridge::new(&cfg, &model, None).unwrap();
         let world = World::new(&model.world);
         let s = world.reset();
         let t = Instant::now();

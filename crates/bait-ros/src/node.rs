@@ -33,6 +33,9 @@ pub enum NodeError {
     /// DDS refused to create an entity.
     #[error("DDS: {0}")]
     Dds(String),
+    /// The model's configuration does not validate.
+    #[error("{0}")]
+    Model(#[from] bait::session::SessionError),
     /// A name was refused by ros2-client.
     #[error("name `{name}`: {message}")]
     Name {
@@ -238,7 +241,7 @@ impl BaitNode {
             }),
         };
         Ok(Self {
-            bridge: Bridge::new(cfg, model, out),
+            bridge: Bridge::new(cfg, model, out)?,
             frame: RoadFrame::new(cfg.road),
             ego: subscribe(&mut node, &t.ego_odom)?,
             human: subscribe(&mut node, &t.human_odom)?,

@@ -694,7 +694,8 @@ impl Driver<'_> {
             kind.stream_id(),
             Purpose::Filter,
         );
-        let mut session = Session::new(cfg, controller, filter_rng);
+        let mut session =
+            Session::new(cfg, controller, filter_rng).map_err(|e| Stop::Session(e.to_string()))?;
         let world = World::new(&cfg.world);
         let finished = self.shared.db().finished_episodes(&p.participant, b)?;
         for &(episode, eid) in finished.iter().take(first) {

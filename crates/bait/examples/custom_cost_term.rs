@@ -44,7 +44,8 @@ fn main() {
             half_length: 0.5 * world.robot.length,
         }))
         .expect("a new name without separators");
-    let mut session = Session::new(&cfg, robot, stream(0, 0, 5, Purpose::Filter));
+    let mut session =
+        Session::new(&cfg, robot, stream(0, 0, 5, Purpose::Filter)).expect("a valid configuration");
 
     let mut state = world.reset();
     let mut control = session.begin_episode(state).expect("a fresh session").control;

@@ -51,7 +51,8 @@
 //! cfg.experiment.steps = 3;
 //! let kind = ControllerKind::KeepLane;
 //! let controller = kind.build(&cfg, stream(0, 0, kind.stream_id(), Purpose::Controller));
-//! let mut session = Session::new(&cfg, controller, stream(0, 0, kind.stream_id(), Purpose::Filter));
+//! let filter_rng = stream(0, 0, kind.stream_id(), Purpose::Filter);
+//! let mut session = Session::new(&cfg, controller, filter_rng).expect("a valid configuration");
 //!
 //! let world = World::new(&cfg.world);
 //! let mut state = world.reset();
@@ -71,7 +72,7 @@
 //! assert_eq!(episode.outcome.steps, 3);
 //! ```
 
-use crate::config::Config;
+use crate::config::{Config, ConfigError};
 use crate::control::{Controller, Observation};
 use crate::filter::{FilterError, HierarchicalFilter, Posterior, TrajectoryPredictor};
 use crate::human::FeatureModel;
@@ -224,6 +225,10 @@ pub enum SessionError {
     /// The filter rejected the transition.
     #[error("filter: {0}")]
     Filter(#[from] FilterError),
+    /// [`Session::new`] was given a configuration that does not validate (a field changed
+    /// after loading, or built in code).
+    #[error(transparent)]
+    Config(#[from] ConfigError),
 }
 
 /// An open episode's running state.
@@ -269,10 +274,13 @@ impl<C: Controller> fmt::Debug for Session<C> {
 }
 
 impl<C: Controller> Session<C> {
-    /// A session for one trial of `cfg` (a validated configuration): the filter is drawn
-    /// from its prior with `filter_rng`, which then drives its updates; `controller` is the
-    /// robot. Episodes last `cfg.experiment.steps` steps unless a collision ends them.
-    pub fn new(cfg: &Config, controller: C, mut filter_rng: StreamRng) -> Self {
+    /// A session for one trial of `cfg`: the filter is drawn from its prior with
+    /// `filter_rng`, which then drives its updates; `controller` is the robot. Episodes last
+    /// `cfg.experiment.steps` steps unless a collision ends them. `cfg` is validated first
+    /// ([`Config::validate`]): a value out of range is an error naming its field, whether
+    /// it came from a file or was set in code.
+    pub fn new(cfg: &Config, controller: C, mut filter_rng: StreamRng) -> Result<Self, SessionError> {
+        cfg.validate()?;
         let world = World::new(&cfg.world);
         let features = FeatureModel::new(&world, &cfg.human);
         let filter = HierarchicalFilter::new(&cfg.filter, &cfg.human, features.clone(), &mut filter_rng);
@@ -287,7 +295,7 @@ impl<C: Controller> Session<C> {
             beta: None,
             predicted: Vec::with_capacity(horizon),
         };
-        Self {
+        Ok(Self {
             predictor: TrajectoryPredictor::new(features.n_actions(), horizon),
             robot_future: Vec::with_capacity(horizon),
             world,
@@ -303,7 +311,7 @@ impl<C: Controller> Session<C> {
             open: None,
             slots: [slot.clone(), slot],
             current: 0,
-        }
+        })
     }
 
     /// The scene.

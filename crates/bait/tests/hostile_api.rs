@@ -40,10 +40,31 @@ fn first_step<'a>(state: &'a bait::sim::JointState, posterior: &'a Posterior) ->
     }
 }
 
+/// Drives `controller` itself for `steps` steps (no session: it would refuse a
+/// configuration changed after validation), the human holding its lane; the controls chosen.
+fn controls_of(cfg: &Config, mut controller: impl Controller, steps: usize) -> Vec<Control> {
+    let world = World::new(&cfg.world);
+    let posterior = posterior();
+    let mut state = world.reset();
+    let mut robot_prev = Control::default();
+    let mut controls = Vec::new();
+    for step in 0..steps {
+        let control = controller.act(&Observation {
+            step,
+            robot_prev,
+            ..first_step(&state, &posterior)
+        });
+        state = world.propagate(&state, control, Control::new(0.0, 0.06));
+        robot_prev = control;
+        controls.push(control);
+    }
+    controls
+}
+
 /// A session of the keep-lane robot, which plans nothing.
 fn keep_lane_session(cfg: &Config) -> Session {
     let c = ControllerKind::KeepLane.build(cfg, stream(0, 0, 0, Purpose::Controller));
-    Session::new(cfg, c, stream(0, 0, 0, Purpose::Filter))
+    Session::new(cfg, c, stream(0, 0, 0, Purpose::Filter)).unwrap()
 }
 
 /// The `costs` column a step of these diagnostics writes.
@@ -57,7 +78,7 @@ fn costs_column(diag: &PlanDiagnostics) -> String {
 /// the session applies is returned.
 fn episode(cfg: &Config, controller: impl Controller + 'static) -> Result<Vec<Control>, SessionError> {
     let world = World::new(&cfg.world);
-    let mut s = Session::new(cfg, controller, stream(0, 0, 5, Purpose::Filter));
+    let mut s = Session::new(cfg, controller, stream(0, 0, 5, Purpose::Filter)).unwrap();
     let mut state = world.reset();
     let mut controls = vec![s.begin_episode(state)?.control];
     while !s.episode_over() {
@@ -93,7 +114,7 @@ fn sizes_zeroed_after_validation_still_plan_for_every_planner() {
             let mut cfg = cfg();
             zero(&mut cfg);
             let c = kind.build(&cfg, stream(0, 0, kind.stream_id(), Purpose::Controller));
-            let controls = episode(&cfg, c).unwrap();
+            let controls = controls_of(&cfg, c, 6);
             assert!(
                 controls.iter().all(|c| within_bounds(&cfg, c)),
                 "{field}, {kind:?}: {controls:?}"
@@ -113,7 +134,7 @@ fn a_temperature_that_is_not_positive_weighs_the_best_samples() {
     let mut cfg = cfg();
     cfg.planner.temperature = 0.0;
     let c = ControllerKind::BaitTrust.build(&cfg, stream(0, 0, 1, Purpose::Controller));
-    assert!(episode(&cfg, c).is_ok());
+    assert!(controls_of(&cfg, c, 6).iter().all(|c| within_bounds(&cfg, c)));
 }
 
 #[test]
@@ -383,4 +404,25 @@ fn zero_physics_substeps_set_after_validation_still_move_the_cars() {
         next.human.x > start.human.x && next.robot.x > start.robot.x,
         "{next:?}"
     );
+}
+
+#[test]
+fn a_session_refuses_a_configuration_changed_in_code_naming_the_field() {
+    // A Δt set to 0 after loading once ran silently (backwards, or a filter error that named
+    // no field).
+    for (field, set) in [
+        ("world.dt", (|c: &mut Config| c.world.dt = 0.0) as fn(&mut Config)),
+        ("world.dt", |c| c.world.dt = f64::NAN),
+        ("filter.n_z", |c| c.filter.n_z = 0),
+        ("planner.horizon", |c| c.planner.horizon = 0),
+    ] {
+        let mut cfg = cfg();
+        set(&mut cfg);
+        let kind = ControllerKind::KeepLane;
+        let controller = kind.build(&cfg, stream(0, 0, kind.stream_id(), Purpose::Controller));
+        match Session::new(&cfg, controller, stream(0, 0, 0, Purpose::Filter)) {
+            Err(e @ SessionError::Config(_)) => assert!(e.to_string().contains(field), "{e}"),
+            other => panic!("{field}: {:?}", other.map(|_| ())),
+        }
+    }
 }

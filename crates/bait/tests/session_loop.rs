@@ -18,7 +18,7 @@ fn small() -> Config {
 
 fn session(cfg: &Config, kind: ControllerKind, trial: u64) -> Session {
     let c = kind.build(cfg, stream(7, trial, kind.stream_id(), Purpose::Controller));
-    Session::new(cfg, c, stream(7, trial, kind.stream_id(), Purpose::Filter))
+    Session::new(cfg, c, stream(7, trial, kind.stream_id(), Purpose::Filter)).unwrap()
 }
 
 /// One logged step: the state reached and the human's grid action, plus what the session
@@ -111,7 +111,7 @@ fn a_replayed_log_gives_the_same_posterior_and_controls() {
         }
         // A session with another filter stream does not reproduce it: the check can fail.
         let c = kind.build(&cfg, stream(7, 3, kind.stream_id(), Purpose::Controller));
-        let mut other = Session::new(&cfg, c, stream(8, 3, kind.stream_id(), Purpose::Filter));
+        let mut other = Session::new(&cfg, c, stream(8, 3, kind.stream_id(), Purpose::Filter)).unwrap();
         other.begin_episode(world.reset()).unwrap();
         let first = &log[0][0];
         let r = other
@@ -270,7 +270,7 @@ fn a_resync_teaches_belief_entropy_stackelbergs_own_belief_nothing_of_the_gap() 
     let cfg = small();
     let world = World::new(&cfg.world);
     let controller = Stackelberg::new(&cfg, true, stream(0, 0, 0, Purpose::Controller));
-    let mut s = Session::new(&cfg, controller, stream(0, 0, 0, Purpose::Filter));
+    let mut s = Session::new(&cfg, controller, stream(0, 0, 0, Purpose::Filter)).unwrap();
     let start = world.reset();
     let control = s.begin_episode(start).unwrap().control;
     let first = world.propagate(&start, control, Control::default());

@@ -36,7 +36,7 @@ pub fn warm_step_allocations(cfg: &Config, kind: ControllerKind, warm: usize, st
     let mut human_rng = stream(0, 0, 1, Purpose::Human);
     let mut human = SimulatedHuman::with_belief(&cfg.human, &cfg.simulated_human, 0.5);
     let controller = kind.build(cfg, stream(0, 0, kind.stream_id(), Purpose::Controller));
-    let mut session = Session::new(cfg, controller, stream(0, 0, kind.stream_id(), Purpose::Filter));
+    let mut session = Session::new(cfg, controller, stream(0, 0, kind.stream_id(), Purpose::Filter)).unwrap();
     let mut table = vec![[0.0; N_FEATURES]; features.n_actions()];
     let mut s = world.reset();
     let mut control = session.begin_episode(s).expect("valid start").control;
