@@ -561,8 +561,8 @@ impl Bridge {
     }
 
     /// Whether a car moved farther since the session's state than `watchdog.max_speed`
-    /// allows over the time between the stamps (plus `watchdog.max_jump`): a jump that
-    /// arrived as many small ones, each within `max_jump`.
+    /// allows over the time between the stamps, in model time (× Δt / period), plus
+    /// `watchdog.max_jump`: a jump that arrived as many small ones, each within `max_jump`.
     fn implausible_motion(&self, state: &JointState) -> Option<String> {
         let before = self.session.state()?;
         let w = &self.cfg.watchdog;
@@ -570,14 +570,18 @@ impl Bridge {
             ("ego", state.robot, before.robot, self.ego.last_stamp()),
             ("human", state.human, before.human, self.human.last_stamp()),
         ];
+        // The stamps' interval in the model's time: one control period is one decision step
+        // Δt (a scene may run faster than real time, as the demo's and the tests' do).
+        let model_seconds_per_second = self.world.dt / self.cfg.period;
         for (i, (car, now, then, stamp)) in cars.into_iter().enumerate() {
-            let dt = stamp.unwrap_or(f64::NAN) - self.used_stamps[i];
+            let dt = (stamp.unwrap_or(f64::NAN) - self.used_stamps[i]) * model_seconds_per_second;
             let moved = (now.x - then.x).hypot(now.y - then.y);
             let limit = w.max_speed * dt.max(0.0) + w.max_jump;
             // NaN (no stamp) compares false: no verdict without both stamps.
             if moved > limit {
                 return Some(format!(
-                    "{car}: moved {moved:.2} m in {dt:.3} s since the last step (at most {limit:.2} m at watchdog.max_speed)"
+                    "{car}: moved {moved:.2} m in {dt:.3} s of model time since the last step (at most {limit:.2} m \
+                     at watchdog.max_speed)"
                 ));
             }
         }

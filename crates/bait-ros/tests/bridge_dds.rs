@@ -395,7 +395,11 @@ fn emergency_stop_latches_until_an_explicit_reset() {
     rig.run(0.05);
     let reset = rig.now();
     rig.run(0.4);
-    assert!(rig.since(reset).any(|(_, c)| !rig.is_stop(c)));
+    assert!(
+        rig.since(reset).any(|(_, c)| !rig.is_stop(c)),
+        "no driving command after the reset; the safety log: {:?}",
+        rig.node.bridge().events
+    );
     let b = rig.node.bridge();
     assert!(!b.estop_latched());
     let events: Vec<&str> = b.events.iter().map(|e| e.event.as_str()).collect();
