@@ -1285,6 +1285,45 @@ mod tests {
     }
 
     #[test]
+    fn a_scene_faster_than_real_time_resumes_after_a_stop() {
+        // A 0.1 s period for the model's 1 s step: the cars cover 10x their model speed per
+        // wall-clock second. After a 2 s stop (stale data) the motion since the last step was
+        // measured in wall seconds against watchdog.max_speed, and read as a jump for ever.
+        let mut cfg = RosConfig {
+            period: 0.1,
+            ..RosConfig::default()
+        };
+        cfg.watchdog.plan_budget = 1.0;
+        let mut model = Config::default();
+        model.experiment.steps = 100;
+        let mut b = Bridge::new(&cfg, &model, None).unwrap();
+        let world = World::new(&model.world);
+        let mut s = world.reset();
+        let t = Instant::now();
+        let at = |ticks: u64| t + Duration::from_millis(100 * ticks);
+        feed(&mut b, &cfg, &s, t);
+        b.request_start().unwrap();
+        assert!(!b.tick(t).is_stop());
+        // The cars drive on at their model speed, one model step per period; the odometry
+        // stops arriving for 2 s (20 periods) in the middle.
+        let mut last = None;
+        for k in 1..=40u64 {
+            s.robot.x += s.robot.v;
+            s.human.x += s.human.v;
+            if !(10..30).contains(&k) {
+                feed(&mut b, &cfg, &s, at(k));
+            }
+            last = Some(b.tick(at(k)));
+        }
+        assert!(!last.unwrap().is_stop(), "{:?}", b.events);
+        assert!(
+            b.events.iter().all(|e| !e.detail.contains("moved")),
+            "{:?}",
+            b.events
+        );
+    }
+
+    #[test]
     fn a_request_repeated_at_a_rate_is_logged_once_while_refused() {
         let (mut b, _cfg, _model) = bridge(1.0);
         b.estop(true, Instant::now());
