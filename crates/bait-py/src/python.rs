@@ -685,6 +685,21 @@ pub struct PyPlanner {
     world: World,
 }
 
+/// The controller, the configuration and the trial of a loop made from Python (a planner or
+/// a session): the controller's name, the configuration (the defaults when None) and the
+/// trial (0 when None), each checked.
+fn loop_of(
+    controller: &str,
+    config: Option<PyRef<'_, PyConfig>>,
+    trial: Option<&Bound<'_, PyAny>>,
+) -> PyResult<(ControllerKind, Config, usize)> {
+    Ok((
+        kind_of(controller)?,
+        loop_config(config)?,
+        usize_arg(trial, "trial", 0)?,
+    ))
+}
+
 #[pymethods]
 impl PyPlanner {
     /// The controller `controller` of trial `trial` (None: 0) on its `bait run` random stream.
@@ -695,9 +710,7 @@ impl PyPlanner {
         config: Option<PyRef<'_, PyConfig>>,
         trial: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let kind = kind_of(controller)?;
-        let trial = usize_arg(trial, "trial", 0)?;
-        let cfg = loop_config(config)?;
+        let (kind, cfg, trial) = loop_of(controller, config, trial)?;
         Ok(Self {
             controller: build_controller(&cfg, kind, trial),
             world: World::new(&cfg.world),
@@ -810,9 +823,7 @@ impl PySession {
         config: Option<PyRef<'_, PyConfig>>,
         trial: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let kind = kind_of(controller)?;
-        let trial = usize_arg(trial, "trial", 0)?;
-        let cfg = loop_config(config)?;
+        let (kind, cfg, trial) = loop_of(controller, config, trial)?;
         let filter_rng = stream(
             cfg.experiment.seed,
             trial as u64,

@@ -157,6 +157,22 @@ def test_a_run_too_large_for_memory_is_refused_as_bait_run_refuses_it():
         bait.run("keep-lane", trials=1, episodes=1, steps=10**11)
 
 
+def assert_stopped_by_sigint(proc, what):
+    """`proc` printed `started` and runs `what`: one SIGINT a second later ends it with
+    KeyboardInterrupt within 30 s, before it printed `finished`."""
+    assert proc.stdout.readline() == "started\n"
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    try:
+        out, err = proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        pytest.fail(f"{what} went on 30 s after SIGINT")
+    assert proc.returncode != 0 and "KeyboardInterrupt" in err, err
+    assert "finished" not in out
+
+
 def test_ctrl_c_interrupts_a_run():
     """SIGINT during `bait.run` raises KeyboardInterrupt within a trial's time (the run could
     not be interrupted: this one takes minutes)."""
@@ -170,17 +186,7 @@ def test_ctrl_c_interrupts_a_run():
         "print('finished', flush=True)\n"
     )
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    assert proc.stdout.readline() == "started\n"
-    time.sleep(1.0)
-    proc.send_signal(signal.SIGINT)
-    try:
-        out, err = proc.communicate(timeout=30)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.communicate()
-        pytest.fail("bait.run went on 30 s after SIGINT")
-    assert proc.returncode != 0 and "KeyboardInterrupt" in err, err
-    assert "finished" not in out
+    assert_stopped_by_sigint(proc, "bait.run")
 
 
 @pytest.mark.parametrize("threads", [0, 1025, 10**6, 2**70, -1, True, 1.5, "2"])
@@ -266,14 +272,4 @@ def test_ctrl_c_interrupts_a_sweep_shard(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
     )
-    assert proc.stdout.readline() == "started\n"
-    time.sleep(1.0)
-    proc.send_signal(signal.SIGINT)
-    try:
-        out, err = proc.communicate(timeout=30)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.communicate()
-        pytest.fail("bait.sweep_shard went on 30 s after SIGINT")
-    assert proc.returncode != 0 and "KeyboardInterrupt" in err, err
-    assert "finished" not in out
+    assert_stopped_by_sigint(proc, "bait.sweep_shard")
