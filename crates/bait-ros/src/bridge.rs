@@ -398,13 +398,8 @@ impl Bridge {
         let Some(out) = &self.out else {
             return;
         };
-        let written = std::fs::create_dir_all(out)
-            .map_err(|source| WriteError::Io {
-                path: out.display().to_string(),
-                source,
-            })
-            .and_then(|()| write_csv(&out.join("safety.csv"), &self.events));
-        if let Err(e) = written {
+        // `write_csv` makes the folder when it is missing.
+        if let Err(e) = write_csv(&out.join("safety.csv"), &self.events) {
             // Not through `log`: a failing disk would log for ever.
             self.events.push(SafetyEvent {
                 t: self.started.elapsed().as_secs_f64(),
@@ -785,10 +780,7 @@ impl Bridge {
         let Some(out) = &self.out else {
             return Ok(());
         };
-        std::fs::create_dir_all(out).map_err(|source| WriteError::Io {
-            path: out.display().to_string(),
-            source,
-        })?;
+        // `write_atomic` makes the folder when it is missing.
         write_atomic(&out.join("config.toml"), self.configs[0].as_bytes())?;
         write_atomic(&out.join("ros.toml"), self.configs[1].as_bytes())?;
         write_csv(&out.join("steps.csv"), &self.steps)?;

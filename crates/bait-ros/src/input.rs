@@ -357,20 +357,18 @@ impl OdomInput {
             Some(a) => {
                 let age = now.saturating_duration_since(a.at).as_secs_f64();
                 let limit = self.stale_after.as_secs_f64();
-                // How long ago the message was stamped, by the node's clock, when it is
-                // compared with the stamps.
-                let stamp_age = self
-                    .max_clock_skew
-                    .map(|skew| (self.wall_time(now) - a.stamp, skew));
                 if age > limit {
-                    Health::Stale(age)
-                } else if let Some((stamp_age, _)) =
-                    stamp_age.filter(|&(stamp_age, skew)| stamp_age > limit + skew)
-                {
-                    Health::Stale(stamp_age)
-                } else {
-                    Health::Fresh(a.state)
+                    return Health::Stale(age);
                 }
+                // How long ago the message was stamped, by the node's clock, when stamps are
+                // compared with it.
+                if let Some(skew) = self.max_clock_skew {
+                    let stamp_age = self.wall_time(now) - a.stamp;
+                    if stamp_age > limit + skew {
+                        return Health::Stale(stamp_age);
+                    }
+                }
+                Health::Fresh(a.state)
             }
         }
     }
