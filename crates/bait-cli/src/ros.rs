@@ -3,6 +3,8 @@
 use crate::stop_signal::StopSignal;
 use crate::{episodes_arg, input_err, load_config, memory_err, Common};
 use anyhow::Context;
+use bait_ros::bridge::{BridgeError, Records};
+use bait_ros::node::NodeError;
 use bait_ros::RosConfig;
 use std::ffi::OsString;
 use std::io::Write as _;
@@ -148,13 +150,18 @@ pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
                     cfg.period, model.world.dt
                 );
             }
+            // Before any DDS traffic: a folder of an earlier drive is refused as it stands.
+            Records::check_unused(&out).map_err(|e| input_err(e.to_string()))?;
             // The handlers first: a signal once the records exist stops the node cleanly (one
             // right after they were written once killed it outright).
             let (stop, abort) = stop_on_signal()?;
-            let mut node = bait_ros::node::BaitNode::new(&cfg, &model, Some(&out))?;
-            node.bridge()
-                .write_records()
-                .with_context(|| format!("writing into {}", out.display()))?;
+            // The bridge writes the records' files (their header lines) as it is made.
+            let mut node = bait_ros::node::BaitNode::new(&cfg, &model, Some(&out)).map_err(|e| match e {
+                NodeError::Bridge(e @ BridgeError::RecordsExist { .. }) => input_err(e.to_string()),
+                e => {
+                    anyhow::Error::new(e).context(format!("starting the node (records in {})", out.display()))
+                }
+            })?;
             if let Some(n) = max_episodes {
                 node.bridge_mut().set_max_episodes(n);
             }
@@ -205,6 +212,9 @@ pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
                 .map_err(|e| memory_err(e, common.config.as_deref()))?;
             if steps == 0 {
                 return Err(input_err("`--steps` must be at least 1"));
+            }
+            if let Some(dir) = &out {
+                Records::check_unused(dir).map_err(|e| input_err(e.to_string()))?;
             }
             if !bait_ros::netns::reexecuted() {
                 let args: Vec<OsString> = std::env::args_os().skip(1).collect();

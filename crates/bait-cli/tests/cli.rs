@@ -393,6 +393,29 @@ fn ros_demo_runs_the_nodes_over_dds_in_a_namespace_of_its_own() {
 }
 
 #[test]
+fn ros_refuses_a_records_folder_of_an_earlier_drive_and_leaves_it_as_it_was() {
+    // A second `bait ros run` into the same folder once overwrote the first drive's records
+    // with empty files as it started.
+    let tmp = temp("ros-used");
+    let car = tmp.path().join("car");
+    std::fs::create_dir(&car).unwrap();
+    let rows = "controller,trial,episode,step\nbait-adapt,0,0,0\n";
+    std::fs::write(car.join("steps.csv"), rows).unwrap();
+    for cmd in [&["ros", "run", "--out"][..], &["ros", "demo", "--out"][..]] {
+        let o = bait().args(cmd).arg(&car).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{cmd:?}");
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(stderr.contains("already holds records (steps.csv)"), "{stderr}");
+        assert_eq!(std::fs::read_to_string(car.join("steps.csv")).unwrap(), rows);
+        let names: Vec<_> = std::fs::read_dir(&car)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, ["steps.csv"], "nothing else written");
+    }
+}
+
+#[test]
 fn ros_rejects_bad_node_settings_naming_the_field() {
     let o = bait().args(["ros", "demo", "--period=-1"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));

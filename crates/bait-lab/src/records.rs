@@ -389,6 +389,66 @@ pub fn write_csv<'de, T: Serialize + Deserialize<'de>>(path: &Path, rows: &[T]) 
     write_atomic(path, &bytes)
 }
 
+/// A CSV file that grows by whole rows while a run goes on (a vehicle node's steps and safety
+/// events), so that keeping it on disk costs each row once instead of rewriting the file.
+///
+/// [`CsvLog::create`] writes the header line (atomically, [`write_atomic`]) and refuses a file
+/// that exists; each [`CsvLog::append`] then adds its rows to the end of the file in one
+/// `write` and syncs them to disk before it returns. A killed process leaves every appended
+/// row whole (a signal does not cut a write to a regular file short); only a power loss
+/// during an append can leave that append's last line partial.
+#[derive(Debug)]
+pub struct CsvLog<T> {
+    path: std::path::PathBuf,
+    file: std::fs::File,
+    rows: std::marker::PhantomData<fn(&T)>,
+}
+
+impl<T: Serialize + de::DeserializeOwned> CsvLog<T> {
+    /// Creates `path` holding the header line of `T`'s rows ([`to_csv`] of no rows), making
+    /// its folder when it is missing; refuses a path that exists, so no earlier file is
+    /// overwritten or added to.
+    pub fn create(path: &Path) -> Result<Self, WriteError> {
+        if std::fs::symlink_metadata(path).is_ok() {
+            return Err(io_err(path)(std::io::Error::new(
+                std::io::ErrorKind::AlreadyExists,
+                "exists; refusing to overwrite or add to it",
+            )));
+        }
+        write_atomic(path, &to_csv::<T>(&[], path)?)?;
+        let file = std::fs::OpenOptions::new()
+            .append(true)
+            .open(path)
+            .map_err(io_err(path))?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            file,
+            rows: std::marker::PhantomData,
+        })
+    }
+
+    /// Appends `rows` (no header line) and syncs the file's data to disk.
+    pub fn append(&mut self, rows: &[T]) -> Result<(), WriteError> {
+        let mut w = csv::WriterBuilder::new()
+            .has_headers(false)
+            .from_writer(Vec::new());
+        for r in rows {
+            w.serialize(r).map_err(|source| WriteError::Csv {
+                path: self.path.display().to_string(),
+                source,
+            })?;
+        }
+        let bytes = w.into_inner().map_err(|e| io_err(&self.path)(e.into_error()))?;
+        self.file.write_all(&bytes).map_err(io_err(&self.path))?;
+        self.file.sync_data().map_err(io_err(&self.path))
+    }
+
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
 /// Why reading a records file failed.
 #[derive(Debug, thiserror::Error)]
 pub enum ReadError {
@@ -505,6 +565,44 @@ mod tests {
         let err = write_atomic(&dir, b"x").unwrap_err();
         assert!(err.to_string().contains("not a regular file"), "{err}");
         assert!(dir.is_dir());
+    }
+
+    #[test]
+    fn a_csv_log_grows_by_rows_to_what_write_csv_writes_and_refuses_an_existing_file() {
+        let tmp = tempfile::Builder::new()
+            .prefix("bait-records-")
+            .tempdir()
+            .unwrap();
+        let rows: Vec<EpisodeRecord> = (0..3)
+            .map(|episode| EpisodeRecord {
+                controller: "bait-adapt".into(),
+                trial: 1,
+                episode,
+                lane_progress: 0.1 * episode as f64,
+                merged: episode == 1,
+                collision: false,
+                min_distance: 3.25,
+                phi_gt_end: None,
+                phi_hat_end: 0.5,
+                beta: Some(1.0),
+                offroad_steps: 0,
+                steps: 75,
+            })
+            .collect();
+        // A folder that does not exist yet: the log makes it.
+        let path = tmp.path().join("run").join("episodes.csv");
+        let mut log = CsvLog::<EpisodeRecord>::create(&path).unwrap();
+        let header = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(header.as_bytes(), to_csv::<EpisodeRecord>(&[], &path).unwrap());
+        log.append(&rows[..1]).unwrap();
+        log.append(&rows[1..]).unwrap();
+        let whole = tmp.path().join("whole.csv");
+        write_csv(&whole, &rows).unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), std::fs::read(&whole).unwrap());
+        // An existing file is neither overwritten nor added to.
+        let err = CsvLog::<EpisodeRecord>::create(&path).unwrap_err();
+        assert!(err.to_string().contains("refusing"), "{err}");
+        assert_eq!(std::fs::read(&path).unwrap(), std::fs::read(&whole).unwrap());
     }
 
     #[test]

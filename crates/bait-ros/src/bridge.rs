@@ -27,10 +27,15 @@
 //!    plan is used up, the car is stopped ([`StopReason::Overrun`]) and the session
 //!    re-anchored; a re-plan after a stop that overruns keeps it stopped.
 //!
-//! Every safety event goes to `safety.csv` (time, episode, step, event, detail) as it happens.
-//! With an output folder the files are rewritten (atomically) after every step, so a killed
-//! node loses at most the step in flight; each CSV file has its header line from the start,
-//! also while it has no rows (a node that has seen no traffic yet).
+//! With an output folder ([`Records`]) every record is written once, as it happens, and
+//! synced to disk: each safety event is appended to `safety.csv` (time, episode, step, event,
+//! detail), each step's row to `steps_open.csv`; when an episode closes, its rows (now with
+//! their prediction errors) are appended to `steps.csv`, its row to `episodes.csv`, and
+//! `steps_open.csv` is removed. So a killed node loses at most the step in flight (a file
+//! `steps_open.csv` left behind holds the rows of the episode it was in), and a long drive
+//! pays each row once. Each CSV file has its header line from the start, also while it has
+//! no rows (a node that has seen no traffic yet). A folder that already holds any of these
+//! files is refused, so a second drive never overwrites or mixes with the first.
 
 use crate::config::RosConfig;
 use crate::input::{Health, OdomInput, Rejection};
@@ -40,7 +45,7 @@ use bait::rng::{stream, Purpose};
 use bait::session::{HumanInput, Session, SessionError};
 use bait::sim::{Control, JointState, World};
 use bait::Config;
-use bait_lab::records::{write_atomic, write_csv, EpisodeRecord, StepRecord, WriteError};
+use bait_lab::records::{write_atomic, write_json, CsvLog, EpisodeRecord, StepRecord, WriteError};
 use bait_lab::runner::{build_controller, EpisodeContext, PredictionObserver, StepContext, TrialObserver};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -116,6 +121,108 @@ pub struct SafetyEvent {
     pub detail: String,
 }
 
+/// Why a bridge could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum BridgeError {
+    /// The model's configuration does not validate.
+    #[error("{0}")]
+    Model(#[from] SessionError),
+    /// The records folder already holds a run's records.
+    #[error(
+        "{dir} already holds records ({file}); give the node a folder of its own, so that no \
+         earlier run's records are overwritten or mixed with this one's"
+    )]
+    RecordsExist {
+        /// The folder.
+        dir: String,
+        /// The first record file found in it.
+        file: &'static str,
+    },
+    /// A record file could not be written.
+    #[error("{0}")]
+    Write(#[from] WriteError),
+}
+
+/// The record files of a bridge's output folder (see the module documentation).
+#[derive(Debug)]
+pub struct Records {
+    dir: PathBuf,
+    steps: CsvLog<StepRecord>,
+    /// The rows of the episode in flight (`steps_open.csv`), while one is.
+    open: Option<CsvLog<StepRecord>>,
+    episodes: CsvLog<EpisodeRecord>,
+    safety: CsvLog<SafetyEvent>,
+}
+
+impl Records {
+    /// The files a records folder holds; a folder holding any of them is refused.
+    pub const FILES: [&'static str; 7] = [
+        "config.toml",
+        "ros.toml",
+        "steps.csv",
+        "steps_open.csv",
+        "episodes.csv",
+        "safety.csv",
+        "ros_summary.json",
+    ];
+
+    /// Refuses a folder that holds any of [`Records::FILES`] ([`BridgeError::RecordsExist`]).
+    pub fn check_unused(dir: &Path) -> Result<(), BridgeError> {
+        match Self::FILES
+            .into_iter()
+            .find(|f| std::fs::symlink_metadata(dir.join(f)).is_ok())
+        {
+            Some(file) => Err(BridgeError::RecordsExist {
+                dir: dir.display().to_string(),
+                file,
+            }),
+            None => Ok(()),
+        }
+    }
+
+    /// Makes the folder `dir` (when missing) and its files: the model's and the node's
+    /// configurations (`configs`), and the CSV files with their header lines; refuses a
+    /// folder that holds any of [`Records::FILES`]. `ros_summary.json` is written by the
+    /// bridge, last.
+    fn create(dir: &Path, configs: [&str; 2]) -> Result<Self, BridgeError> {
+        Self::check_unused(dir)?;
+        // `write_atomic` makes the folder when it is missing.
+        write_atomic(&dir.join("config.toml"), configs[0].as_bytes())?;
+        write_atomic(&dir.join("ros.toml"), configs[1].as_bytes())?;
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            steps: CsvLog::create(&dir.join("steps.csv"))?,
+            open: None,
+            episodes: CsvLog::create(&dir.join("episodes.csv"))?,
+            safety: CsvLog::create(&dir.join("safety.csv"))?,
+        })
+    }
+
+    /// Appends a step's row to the open episode's file (made at its first step).
+    fn step(&mut self, row: &StepRecord) -> Result<(), WriteError> {
+        let open = match &mut self.open {
+            Some(open) => open,
+            None => self
+                .open
+                .insert(CsvLog::create(&self.dir.join("steps_open.csv"))?),
+        };
+        open.append(std::slice::from_ref(row))
+    }
+
+    /// Appends a closed episode's step rows and its row, then removes the open episode's file.
+    fn close_episode(&mut self, steps: &[StepRecord], episode: &EpisodeRecord) -> Result<(), WriteError> {
+        self.steps.append(steps)?;
+        self.episodes.append(std::slice::from_ref(episode))?;
+        if let Some(open) = self.open.take() {
+            std::fs::remove_file(open.path()).map_err(|source| WriteError::Io {
+                path: open.path().display().to_string(),
+                source,
+            })?;
+        }
+        Ok(())
+    }
+}
+
 /// Counters and timings of a run.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct BridgeStats {
@@ -149,6 +256,9 @@ pub struct Bridge {
     session: Session,
     ego: OdomInput,
     human: OdomInput,
+    /// The inputs' health as the last tick judged it (ego, human), for its diagnostics: the
+    /// tick marks held rejections seen, after which the inputs may read fresh again.
+    judged: [Health; 2],
     estop_input: bool,
     estop_latched: bool,
     /// When the last e-stop message arrived (for `watchdog.estop_heartbeat_periods`).
@@ -177,9 +287,8 @@ pub struct Bridge {
     last_step_ms: f64,
     last_overrun: bool,
     max_episodes: Option<usize>,
-    out: Option<PathBuf>,
-    /// The resolved model and node configurations, written next to the records.
-    configs: [String; 2],
+    /// The output folder's files, when the bridge has one.
+    records: Option<Records>,
     predictions: PredictionObserver,
     /// Step rows (with prediction errors once their episode closed).
     pub steps: Vec<StepRecord>,
@@ -204,9 +313,10 @@ impl std::fmt::Debug for Bridge {
 impl Bridge {
     /// A bridge for the node configuration `cfg` (validated) and the model `model` (an
     /// error naming the field when it does not validate), writing its records into `out` when
-    /// given. The controller and the filter use the random streams of `bait run`'s trial
-    /// `cfg.trial`.
-    pub fn new(cfg: &RosConfig, model: &Config, out: Option<&Path>) -> Result<Self, SessionError> {
+    /// given: a folder that holds no records yet ([`BridgeError::RecordsExist`]), made when
+    /// missing; its files exist, with their header lines, once this returns. The controller
+    /// and the filter use the random streams of `bait run`'s trial `cfg.trial`.
+    pub fn new(cfg: &RosConfig, model: &Config, out: Option<&Path>) -> Result<Self, BridgeError> {
         let kind = ControllerKind::from_name(&cfg.controller).unwrap_or(ControllerKind::BaitAdapt);
         let controller = build_controller(model, kind, cfg.trial);
         let filter_rng = stream(
@@ -216,17 +326,25 @@ impl Bridge {
             Purpose::Filter,
         );
         let session = Session::new(model, controller, filter_rng)?;
+        let records = match out {
+            Some(dir) => Some(Records::create(
+                dir,
+                [&model.to_toml_string(), &cfg.to_toml_string()],
+            )?),
+            None => None,
+        };
         let mut ego = OdomInput::new(cfg);
         let mut human = OdomInput::new(cfg);
         ego.set_jump_check(false);
         human.set_jump_check(false);
-        Ok(Self {
+        let bridge = Self {
             cfg: cfg.clone(),
             controller: kind.name().to_string(),
             world: World::new(&model.world),
             session,
             ego,
             human,
+            judged: [Health::Missing; 2],
             estop_input: false,
             estop_latched: false,
             estop_heard: None,
@@ -243,15 +361,16 @@ impl Bridge {
             last_step_ms: 0.0,
             last_overrun: false,
             max_episodes: None,
-            out: out.map(Path::to_path_buf),
-            configs: [model.to_toml_string(), cfg.to_toml_string()],
+            records,
             predictions: PredictionObserver::new(model.planner.horizon),
             steps: Vec::new(),
             episodes: Vec::new(),
             events: Vec::new(),
             stats: BridgeStats::default(),
             started: Instant::now(),
-        })
+        };
+        bridge.write_summary()?;
+        Ok(bridge)
     }
 
     /// Refuses start requests after `n` episodes.
@@ -366,17 +485,40 @@ impl Bridge {
         Ok(())
     }
 
-    /// Appends a safety event and writes `safety.csv` at once (a safety event must not wait
-    /// for the next step to reach the disk).
+    /// Records a safety event and appends it to `safety.csv` at once (a safety event must not
+    /// wait for the next step to reach the disk).
     fn log(&mut self, event: &str, detail: String) {
-        self.events.push(SafetyEvent {
+        self.record(SafetyEvent {
             t: self.started.elapsed().as_secs_f64(),
             episode: self.session.episode(),
             step: self.session.step_index(),
             event: event.to_string(),
             detail,
         });
-        self.write_events();
+    }
+
+    /// Keeps a safety event and appends it to `safety.csv`.
+    fn record(&mut self, entry: SafetyEvent) {
+        let written = self
+            .records
+            .as_mut()
+            .map_or(Ok(()), |r| r.safety.append(std::slice::from_ref(&entry)));
+        self.events.push(entry);
+        self.note_write_error(written);
+    }
+
+    /// Keeps a failed write in the in-memory log only: logged to the disk that failed, a
+    /// failing disk would log for ever.
+    fn note_write_error(&mut self, written: Result<(), WriteError>) {
+        if let Err(e) = written {
+            self.events.push(SafetyEvent {
+                t: self.started.elapsed().as_secs_f64(),
+                episode: self.session.episode(),
+                step: self.session.step_index(),
+                event: "write_error".into(),
+                detail: e.to_string(),
+            });
+        }
     }
 
     /// Logs a refused request, unless the events since the last one that was no refusal
@@ -394,26 +536,10 @@ impl Bridge {
         }
     }
 
-    fn write_events(&mut self) {
-        let Some(out) = &self.out else {
-            return;
-        };
-        // `write_csv` makes the folder when it is missing.
-        if let Err(e) = write_csv(&out.join("safety.csv"), &self.events) {
-            // Not through `log`: a failing disk would log for ever.
-            self.events.push(SafetyEvent {
-                t: self.started.elapsed().as_secs_f64(),
-                episode: self.session.episode(),
-                step: self.session.step_index(),
-                event: "write_error".into(),
-                detail: e.to_string(),
-            });
-        }
-    }
-
     /// The control period's work at `now`: the command to send.
     pub fn tick(&mut self, now: Instant) -> Command {
         let command = self.decide(now);
+        self.judged = [self.ego.health(now), self.human.health(now)];
         // Every rejection since the last tick has now been seen (and answered with a stop).
         self.ego.mark_seen();
         self.human.mark_seen();
@@ -636,12 +762,10 @@ impl Bridge {
         let outcome = match self.session.step(state, HumanInput::Unknown) {
             Ok(report) => {
                 let elapsed_ms = t.elapsed().as_secs_f64() * 1e3;
-                self.steps.push(StepRecord::from_report(
-                    &self.controller,
-                    self.cfg.trial,
-                    &report,
-                    None,
-                ));
+                let row = StepRecord::from_report(&self.controller, self.cfg.trial, &report, None);
+                // A killed node loses at most the step in flight.
+                let written = self.records.as_mut().map_or(Ok(()), |r| r.step(&row));
+                self.steps.push(row);
                 self.predictions.on_step(&StepContext {
                     controller: &self.controller,
                     trial: self.cfg.trial,
@@ -649,12 +773,15 @@ impl Bridge {
                     truth: None,
                 });
                 let merged = self.cfg.end_on_merge && !report.collision && self.world.merged(&report.to);
-                Ok((report.next, merged, elapsed_ms))
+                Ok((report.next, merged, elapsed_ms, written))
             }
             Err(e) => Err(e),
         };
         let (next, merged, elapsed_ms) = match outcome {
-            Ok(o) => o,
+            Ok((next, merged, elapsed_ms, written)) => {
+                self.note_write_error(written);
+                (next, merged, elapsed_ms)
+            }
             Err(e) => {
                 self.log("session_error", e.to_string());
                 self.close_episode();
@@ -664,10 +791,6 @@ impl Bridge {
         self.took_state(now);
         self.stats.steps += 1;
         self.stats.step_ms.push(elapsed_ms);
-        // A killed node loses at most the step in flight.
-        if let Err(e) = self.write_records() {
-            self.log("write_error", e.to_string());
-        }
         self.last_step_ms = elapsed_ms;
         let next = match next {
             Some(d) if !merged => d,
@@ -746,19 +869,20 @@ impl Bridge {
             row.fde_h = e.fde_h;
         }
         self.predictions.errors.clear();
-        self.episodes.push(EpisodeRecord::from_summary(
-            &self.controller,
-            self.cfg.trial,
-            &summary,
-            None,
-        ));
+        let row = EpisodeRecord::from_summary(&self.controller, self.cfg.trial, &summary, None);
         self.stats.episodes += 1;
         self.stats.merged += usize::from(summary.outcome.merged);
         self.stats.collisions += usize::from(summary.outcome.collision);
         self.ego.set_jump_check(false);
         self.human.set_jump_check(false);
         self.paused = false;
-        self.events.push(SafetyEvent {
+        let written = match &mut self.records {
+            Some(r) => r.close_episode(&self.steps[first..], &row),
+            None => Ok(()),
+        };
+        self.episodes.push(row);
+        self.note_write_error(written);
+        self.record(SafetyEvent {
             t: self.started.elapsed().as_secs_f64(),
             episode: summary.episode,
             step: Some(summary.outcome.steps),
@@ -768,26 +892,18 @@ impl Bridge {
                 summary.outcome.steps, summary.outcome.merged, summary.outcome.collision
             ),
         });
-        if let Err(e) = self.write_records() {
-            self.log("write_error", e.to_string());
-        }
+        let written = self.write_summary();
+        self.note_write_error(written);
     }
 
-    /// Writes `config.toml` (the model), `ros.toml` (the node), `steps.csv`, `episodes.csv`,
-    /// `safety.csv` and `ros_summary.json` into the output folder (atomically; nothing without
-    /// a folder).
-    pub fn write_records(&self) -> Result<(), WriteError> {
-        let Some(out) = &self.out else {
-            return Ok(());
-        };
-        // `write_atomic` makes the folder when it is missing.
-        write_atomic(&out.join("config.toml"), self.configs[0].as_bytes())?;
-        write_atomic(&out.join("ros.toml"), self.configs[1].as_bytes())?;
-        write_csv(&out.join("steps.csv"), &self.steps)?;
-        write_csv(&out.join("episodes.csv"), &self.episodes)?;
-        write_csv(&out.join("safety.csv"), &self.events)?;
-        let stats = serde_json::to_vec_pretty(&self.summary()).unwrap_or_default();
-        write_atomic(&out.join("ros_summary.json"), &stats)
+    /// Writes `ros_summary.json` (what [`Bridge::summary`] gives) into the output folder,
+    /// atomically; nothing without a folder. The bridge writes it as it is made and at each
+    /// episode's end; the node writes it again as it stops.
+    pub fn write_summary(&self) -> Result<(), WriteError> {
+        match &self.records {
+            Some(r) => write_json(&r.dir.join("ros_summary.json"), &self.summary()),
+            None => Ok(()),
+        }
     }
 
     /// The run's summary (what `bait ros` prints).
@@ -829,8 +945,9 @@ impl Bridge {
         }
     }
 
-    /// The diagnostics of the last tick: φ̂, ẑ, b_y, β, cost terms, gate, plan time, safety.
-    pub fn diagnostics(&self, command: &Command, now: Instant) -> DiagnosticStatus {
+    /// The diagnostics of the last tick: φ̂, ẑ, b_y, β, cost terms, gate, plan time, safety
+    /// (the inputs' health as that tick judged it).
+    pub fn diagnostics(&self, command: &Command) -> DiagnosticStatus {
         let p = self.session.posterior();
         let mut values = Vec::with_capacity(24);
         let mut kv = |k: &str, v: String| {
@@ -897,8 +1014,8 @@ impl Bridge {
             Command::Drive { .. } => "",
         };
         kv("stop", stop.into());
-        kv("ego_odom", self.ego.health(now).to_string());
-        kv("human_odom", self.human.health(now).to_string());
+        kv("ego_odom", self.judged[0].to_string());
+        kv("human_odom", self.judged[1].to_string());
         kv("estop_latched", u8::from(self.estop_latched).to_string());
         kv("watchdog_stops", self.stats.watchdog_stops.to_string());
         kv("commands_published", self.stats.commands.to_string());
@@ -988,11 +1105,16 @@ mod tests {
     }
 
     fn bridge(budget: f64) -> (Bridge, RosConfig, Config) {
+        bridge_into(budget, None)
+    }
+
+    /// [`bridge`] writing its records into `out`.
+    fn bridge_into(budget: f64, out: Option<&Path>) -> (Bridge, RosConfig, Config) {
         let mut cfg = RosConfig::default();
         cfg.watchdog.plan_budget = budget;
         let mut model = Config::default();
         model.experiment.steps = 4;
-        (Bridge::new(&cfg, &model, None).unwrap(), cfg, model)
+        (Bridge::new(&cfg, &model, out).unwrap(), cfg, model)
     }
 
     #[test]
@@ -1072,9 +1194,8 @@ mod tests {
 
     #[test]
     fn a_shutdown_mid_episode_keeps_the_episode_and_stops_the_car_from_then_on() {
-        let (mut b, cfg, model) = bridge(1.0);
         let tmp = records_dir();
-        b.out = Some(tmp.path().to_path_buf());
+        let (mut b, cfg, model) = bridge_into(1.0, Some(tmp.path()));
         let world = World::new(&model.world);
         let mut s = world.reset();
         let mut t = Instant::now();
@@ -1115,11 +1236,10 @@ mod tests {
 
     #[test]
     fn an_episode_ends_on_its_step_count_and_writes_the_records() {
-        let (mut b, cfg, model) = bridge(1.0);
         let tmp = records_dir();
         // A folder that does not exist yet: the bridge makes it.
         let dir = tmp.path().join("records");
-        b.out = Some(dir.clone());
+        let (mut b, cfg, model) = bridge_into(1.0, Some(&dir));
         let (command, ticks) = play_episode(&mut b, &cfg, &model);
         assert_eq!(command, Command::Stop(StopReason::Idle));
         assert_eq!((ticks, b.stats.steps, b.stats.episodes), (5, 4, 1));
@@ -1128,20 +1248,104 @@ mod tests {
         assert!(steps.starts_with("controller,trial,episode,step,robot_x"));
         let episodes = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
         assert_eq!(episodes.lines().count(), 2);
+        // The files hold what the bridge holds, each row once, prediction errors included.
+        let read: Vec<StepRecord> = bait_lab::records::read_csv(&dir.join("steps.csv")).unwrap();
+        assert_eq!(read, b.steps);
+        assert!(read[0].ade_1.is_some(), "{:?}", read[0]);
+        let read: Vec<EpisodeRecord> = bait_lab::records::read_csv(&dir.join("episodes.csv")).unwrap();
+        assert_eq!(read, b.episodes);
+        let read: Vec<SafetyEvent> = bait_lab::records::read_csv(&dir.join("safety.csv")).unwrap();
+        assert_eq!(read, b.events);
+        assert!(
+            !dir.join("steps_open.csv").exists(),
+            "the closed episode's rows moved"
+        );
+    }
+
+    #[test]
+    fn the_episode_in_flight_is_on_disk_step_by_step() {
+        let tmp = records_dir();
+        let (mut b, cfg, model) = bridge_into(1.0, Some(tmp.path()));
+        let world = World::new(&model.world);
+        let mut s = world.reset();
+        let mut t = Instant::now();
+        feed(&mut b, &cfg, &s, t);
+        b.request_start().unwrap();
+        for steps in 0..3 {
+            let Command::Drive { control, .. } = b.tick(t) else {
+                panic!("the episode drives");
+            };
+            // A node killed now has every step so far on disk: the episode's in
+            // `steps_open.csv` (made at its first step), none yet in `steps.csv`.
+            let open_file = tmp.path().join("steps_open.csv");
+            assert_eq!(open_file.exists(), steps > 0);
+            if steps > 0 {
+                let open: Vec<StepRecord> = bait_lab::records::read_csv(&open_file).unwrap();
+                assert_eq!(open.len(), steps);
+                assert_eq!(open, b.steps);
+            }
+            let closed: Vec<StepRecord> = bait_lab::records::read_csv(&tmp.path().join("steps.csv")).unwrap();
+            assert!(closed.is_empty());
+            s = world.propagate(&s, control, Control::default());
+            t += Duration::from_secs(1);
+            feed(&mut b, &cfg, &s, t);
+        }
+    }
+
+    #[test]
+    fn a_folder_holding_records_is_refused_and_left_as_it_was() {
+        let tmp = records_dir();
+        let (mut b, cfg, model) = bridge_into(1.0, Some(tmp.path()));
+        play_episode(&mut b, &cfg, &model);
+        let before: Vec<(String, Vec<u8>)> = Records::FILES
+            .iter()
+            .filter_map(|f| std::fs::read(tmp.path().join(f)).ok().map(|b| (f.to_string(), b)))
+            .collect();
+        assert_eq!(
+            before.len(),
+            Records::FILES.len() - 1,
+            "every file but steps_open.csv"
+        );
+        let Err(e) = Bridge::new(&cfg, &model, Some(tmp.path())) else {
+            panic!("a second run into the same folder is refused");
+        };
+        assert!(
+            matches!(
+                e,
+                BridgeError::RecordsExist {
+                    file: "config.toml",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        for (f, bytes) in &before {
+            assert_eq!(
+                &std::fs::read(tmp.path().join(f)).unwrap(),
+                bytes,
+                "{f} untouched"
+            );
+        }
+        // Any one of the files is enough: a folder left by a killed node holds
+        // `steps_open.csv`, perhaps alone.
+        let other = records_dir();
+        std::fs::write(other.path().join("steps_open.csv"), "").unwrap();
+        let Err(e) = Bridge::new(&cfg, &model, Some(other.path())) else {
+            panic!("refused");
+        };
+        assert!(e.to_string().contains("steps_open.csv"), "{e}");
     }
 
     #[test]
     fn records_without_rows_are_their_header_lines() {
         // Written as `bait ros run` starts: no odometry yet, so no step, episode or event.
-        let (mut b, cfg, model) = bridge(1.0);
         let tmp = records_dir();
         let empty = tmp.path().join("empty");
-        b.out = Some(empty.clone());
-        b.write_records().unwrap();
+        let (_b, cfg, model) = bridge_into(1.0, Some(&empty));
+        assert!(empty.join("ros_summary.json").exists());
         // The header lines are those written with rows.
-        let (mut played, _, _) = bridge(1.0);
         let full = tmp.path().join("played");
-        played.out = Some(full.clone());
+        let (mut played, _, _) = bridge_into(1.0, Some(&full));
         play_episode(&mut played, &cfg, &model);
         assert!(!played.events.is_empty());
         for file in ["steps.csv", "episodes.csv", "safety.csv"] {
@@ -1256,6 +1460,11 @@ mod tests {
             .find(|e| e.event == "watchdog_stop")
             .unwrap();
         assert!(stop.detail.contains("jump"), "{}", stop.detail);
+        // The tick's diagnostics say why: the input was invalid at that tick, although its
+        // latest message is valid and the tick has marked the rejection seen.
+        let diagnostics = b.diagnostics(&c);
+        assert_eq!(diagnostics.value("ego_odom"), Some("invalid (jump)"));
+        assert_eq!(diagnostics.value("human_odom"), Some("fresh"));
     }
 
     #[test]
@@ -1476,9 +1685,8 @@ mod tests {
 
     #[test]
     fn safety_events_reach_the_disk_when_they_happen() {
-        let (mut b, _cfg, _model) = bridge(1.0);
         let tmp = records_dir();
-        b.out = Some(tmp.path().to_path_buf());
+        let (mut b, _cfg, _model) = bridge_into(1.0, Some(tmp.path()));
         b.estop(true, Instant::now());
         let safety = std::fs::read_to_string(tmp.path().join("safety.csv")).unwrap();
         assert!(safety.contains(",estop_latched,"), "{safety}");

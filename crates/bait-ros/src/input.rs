@@ -3,7 +3,8 @@
 //! [`RoadFrame`] turns a map-frame `nav_msgs/Odometry` (RTK GNSS in UTM, or any local map)
 //! into the model's (x, y, θ, v) in the road frame of the merge lane. [`OdomInput`] keeps the
 //! last valid odometry of one car and judges every new message: a non-finite pose or twist, a
-//! wrong `header.frame_id`, a position beyond the session's range, a speed or a jump beyond
+//! wrong `header.frame_id`, a `child_frame_id` that is no body frame (empty, or the map
+//! frame: the twist would not be the car's forward speed), a position beyond the session's range, a speed or a jump beyond
 //! physical bounds, or a stamp too far from the node's clock (`late` or `future`, by
 //! `watchdog.max_clock_skew`) makes the input invalid until a valid message arrives, and
 //! until the next tick has seen it ([`OdomInput::mark_seen`]) even if a valid one follows at
@@ -77,6 +78,9 @@ pub enum Rejection {
     NonFinite,
     /// `header.frame_id` is not the configured map frame.
     WrongFrame,
+    /// `child_frame_id` is empty or the map frame itself: the twist is not given in the car's
+    /// body frame, so `twist.linear.x` is not its forward speed.
+    ChildFrame,
     /// The stamp is not newer than the last accepted one: an older message, or the same one
     /// again (dropped; the input stays as it was, and goes stale if nothing newer comes).
     OutOfOrder,
@@ -96,9 +100,10 @@ pub enum Rejection {
 
 impl Rejection {
     /// Every kind, for counters.
-    pub const ALL: [Rejection; 8] = [
+    pub const ALL: [Rejection; 9] = [
         Rejection::NonFinite,
         Rejection::WrongFrame,
+        Rejection::ChildFrame,
         Rejection::OutOfOrder,
         Rejection::Speed,
         Rejection::Jump,
@@ -112,6 +117,7 @@ impl Rejection {
         match self {
             Rejection::NonFinite => "non_finite",
             Rejection::WrongFrame => "wrong_frame",
+            Rejection::ChildFrame => "child_frame",
             Rejection::OutOfOrder => "out_of_order",
             Rejection::Speed => "speed",
             Rejection::Jump => "jump",
@@ -298,6 +304,12 @@ impl OdomInput {
             self.reference = None;
             return Err(Rejection::WrongFrame);
         }
+        // nav_msgs/Odometry gives the twist in `child_frame_id`; the model reads linear.x as
+        // the car's forward speed, which only a body frame gives.
+        if msg.child_frame_id.is_empty() || msg.child_frame_id == msg.header.frame_id {
+            self.reference = None;
+            return Err(Rejection::ChildFrame);
+        }
         // Order and jumps are judged between consecutive messages of an unbroken stream. After
         // a gap (the last accepted message is stale) the stream starts over: the car may have
         // moved on legitimately, and the publisher's clock may have been reset.
@@ -428,6 +440,32 @@ mod tests {
     }
 
     #[test]
+    fn a_twist_in_no_body_frame_is_rejected() {
+        // A twist in the map frame (or in no named frame) is not the car's forward speed.
+        let cfg = RosConfig::default();
+        let mut input = OdomInput::new(&cfg);
+        let t0 = Instant::now();
+        input.set_clock(t0, 11.0);
+        for (k, child) in ["map", ""].into_iter().enumerate() {
+            let stamp = 10.0 + 0.2 * k as f64;
+            let mut world_twist = odom(0.0, 0.0, 0.0, 1.0, stamp, "map");
+            world_twist.child_frame_id = child.into();
+            assert_eq!(
+                input.receive(&world_twist, t0),
+                Some(Rejection::ChildFrame),
+                "`{child}`"
+            );
+            assert_eq!(input.health(t0), Health::Invalid(Rejection::ChildFrame));
+            assert_eq!(
+                input.receive(&odom(0.0, 0.0, 0.0, 1.0, stamp + 0.1, "map"), t0),
+                None
+            );
+            input.mark_seen();
+            assert!(input.health(t0).fresh().is_some());
+        }
+    }
+
+    #[test]
     fn bad_messages_are_rejected_and_invalidate_until_valid_data() {
         let cfg = RosConfig::default();
         let mut input = OdomInput::new(&cfg);
@@ -485,7 +523,7 @@ mod tests {
             input.receive(&odom(2e9, 0.0, 0.0, 1.0, 10.7, "map"), t0),
             Some(Rejection::OutOfRange)
         );
-        assert_eq!(input.rejections, [1, 1, 2, 1, 1, 1, 0, 0]);
+        assert_eq!(input.rejections, [1, 1, 0, 2, 1, 1, 1, 0, 0]);
         assert_eq!(input.accepted, 4);
     }
 

@@ -33,9 +33,10 @@ pub enum NodeError {
     /// DDS refused to create an entity.
     #[error("DDS: {0}")]
     Dds(String),
-    /// The model's configuration does not validate.
+    /// The bridge could not be made: the model's configuration does not validate, or the
+    /// records folder is refused or cannot be written.
     #[error("{0}")]
-    Model(#[from] bait::session::SessionError),
+    Bridge(#[from] crate::bridge::BridgeError),
     /// A name was refused by ros2-client.
     #[error("name `{name}`: {message}")]
     Name {
@@ -344,11 +345,11 @@ impl BaitNode {
         self.receive();
         let now = Instant::now();
         let command = self.bridge.tick(now);
-        self.publish(&command, now);
+        self.publish(&command);
         command
     }
 
-    fn publish(&mut self, command: &Command, now: Instant) {
+    fn publish(&mut self, command: &Command) {
         let header = Header {
             stamp: Time::now(),
             frame_id: self.cfg.output.frame_id.clone(),
@@ -368,7 +369,7 @@ impl BaitNode {
         }
         let diag = DiagnosticArray {
             header,
-            status: vec![self.bridge.diagnostics(command, now)],
+            status: vec![self.bridge.diagnostics(command)],
         };
         if self.diagnostics.publish(diag).is_err() {
             self.publish_errors += 1;
@@ -416,7 +417,7 @@ impl BaitNode {
         let finished = self.bridge.finished();
         if !finished {
             self.bridge.shut_down();
-            let _ = self.bridge.write_records();
+            let _ = self.bridge.write_summary();
         }
         let end_hold = |shutdown: &AtomicBool| {
             abort.load(Ordering::Relaxed) || (finished && shutdown.load(Ordering::Relaxed))
@@ -435,7 +436,7 @@ impl BaitNode {
             }
             self.tick();
         }
-        let _ = self.bridge.write_records();
+        let _ = self.bridge.write_summary();
         self.bridge.summary()
     }
 }

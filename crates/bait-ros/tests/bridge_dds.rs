@@ -107,7 +107,22 @@ impl Rig {
     }
 
     /// Runs the node and the rig for `secs`; `bad` may replace the ego odometry message.
-    fn run_with(&mut self, secs: f64, mut bad: impl FnMut(&mut Odometry)) {
+    fn run_with(&mut self, secs: f64, bad: impl FnMut(&mut Odometry)) {
+        self.run_publishing(secs, bad, |_| None);
+    }
+
+    /// Runs the node and the rig for `secs`; after each ego odometry, `extra` may publish
+    /// another message of its making.
+    fn run_with_extra(&mut self, secs: f64, extra: impl FnMut(&Odometry) -> Option<Odometry>) {
+        self.run_publishing(secs, |_| {}, extra);
+    }
+
+    fn run_publishing(
+        &mut self,
+        secs: f64,
+        mut bad: impl FnMut(&mut Odometry),
+        mut extra: impl FnMut(&Odometry) -> Option<Odometry>,
+    ) {
         let end = Instant::now() + Duration::from_secs_f64(secs);
         while Instant::now() < end {
             let now = Instant::now();
@@ -119,7 +134,11 @@ impl Rig {
                 self.last_odom = now;
                 let mut ego = odometry(&self.frame, &self.cfg, &self.scene.robot, "base_link");
                 bad(&mut ego);
+                let also = extra(&ego);
                 let _ = self.ego.publish(ego);
+                if let Some(m) = also {
+                    let _ = self.ego.publish(m);
+                }
                 let _ = self.human.publish(odometry(
                     &self.frame,
                     &self.cfg,
@@ -439,20 +458,25 @@ fn bad_messages_stop_the_car_or_are_dropped() {
     rig.run(0.4);
     assert!(drive_ok(&rig, t));
 
-    // Out-of-order stamps (every other message stamped a second in the past): dropped and
-    // counted; the in-order ones keep the car driving.
-    let mut flip = false;
+    // Out-of-order stamps (after every message, a copy stamped 0.3 s in the past): dropped
+    // and counted; the in-order ones keep the car driving. The copies come beside the
+    // in-order messages, not in place of every other one: on a saturated host the rig
+    // publishes less often, and a tick that saw only replaced messages would rightly stop
+    // for "no new odometry since the last step". The offset stays below the stale limit plus
+    // the clock skew (0.2 + 0.5 s): a copy read after a stall in the node's loop starts the
+    // stream over, is judged against the clock alone and, stamped a second back, would be
+    // refused as `late` and stop the car.
     let t = rig.now();
-    rig.run_with(0.5, |m| {
-        flip = !flip;
-        if flip {
-            m.header.stamp = Time::from_secs_f64(m.header.stamp.as_secs_f64() - 1.0);
-        }
+    rig.run_with_extra(0.5, |m| {
+        let mut old = m.clone();
+        old.header.stamp = Time::from_secs_f64(m.header.stamp.as_secs_f64() - 0.3);
+        Some(old)
     });
     assert!(rig.since(t).count() >= 3);
     assert!(
         rig.since(t).all(|(_, c)| !rig.is_stop(c)),
-        "out-of-order stamps alone must not stop the car"
+        "out-of-order stamps alone must not stop the car: {:?}",
+        rig.node.bridge().events.iter().rev().take(4).collect::<Vec<_>>()
     );
 
     // A jump beyond physical bounds: stop.

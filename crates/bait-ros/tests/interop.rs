@@ -277,10 +277,9 @@ fn a_sensor_data_qos_odometry_publisher_is_heard_with_the_default_config() {
     let (_cfg, node, result) = drive_against_peer(&["drive", "6", "sensor_data"]);
     let commands = result["commands"].as_array().unwrap();
     let summary = node.bridge().summary();
-    let health = node.bridge().diagnostics(
-        &bait_ros::bridge::Command::Stop(bait_ros::bridge::StopReason::Idle),
-        Instant::now(),
-    );
+    let health = node.bridge().diagnostics(&bait_ros::bridge::Command::Stop(
+        bait_ros::bridge::StopReason::Idle,
+    ));
     eprintln!(
         "sensor-data QoS: Cyclone sent {} odometry pairs and read {} commands; the bridge took {} steps; ego_odom = {:?}",
         result["odometry_sent"],
