@@ -25,7 +25,8 @@
 //!    action is sent instead ([`Session::override_control`], so the filter hears what the car
 //!    did) and the overrun is logged; after `watchdog.max_overruns` in a row, or once that
 //!    plan is used up, the car is stopped ([`StopReason::Overrun`]) and the session
-//!    re-anchored; a re-plan after a stop that overruns keeps it stopped.
+//!    re-anchored; a re-plan after a stop, or an episode's first plan, that overruns keeps it
+//!    stopped.
 //!
 //! With an output folder ([`Records`]) every record is written once, as it happens, and
 //! synced to disk: each safety event is appended to `safety.csv` (time, episode, step, event,
@@ -618,14 +619,26 @@ impl Bridge {
             if self.start_requested.take().is_none() {
                 return Command::Stop(StopReason::Idle);
             }
+            let t = Instant::now();
             return match self.session.begin_episode(state) {
                 Ok(d) => {
+                    let elapsed_ms = t.elapsed().as_secs_f64() * 1e3;
                     self.log("episode_start", String::new());
                     self.ego.set_jump_check(true);
                     self.human.set_jump_check(true);
                     self.paused = false;
                     self.overrun_streak = 0;
                     self.took_state(now);
+                    self.last_step_ms = elapsed_ms;
+                    // A first plan that came too late has no earlier plan to fall back on:
+                    // the car stays stopped, and the next tick re-plans (a resync).
+                    if let Some(budget_ms) = self.overran(elapsed_ms) {
+                        self.log(
+                            "overrun",
+                            format!("the episode's first plan took {elapsed_ms:.1} ms > {budget_ms:.1} ms; the car stays stopped"),
+                        );
+                        return Command::Stop(StopReason::Overrun);
+                    }
                     self.remember_plan(d.control);
                     self.drive(d.control, &state)
                 }
@@ -1134,8 +1147,7 @@ mod tests {
 
     #[test]
     fn an_overrun_sends_the_last_safe_plans_next_action_and_is_recorded() {
-        // Budget: a nanosecond of the period, so every step overruns.
-        let (mut b, cfg, model) = bridge(1e-9);
+        let (mut b, cfg, model) = bridge(1.0);
         let world = World::new(&model.world);
         let mut s = world.reset();
         let mut t = Instant::now();
@@ -1144,6 +1156,8 @@ mod tests {
         let Command::Drive { control: first, .. } = b.tick(t) else {
             panic!("the episode should start")
         };
+        // From now on the budget is a nanosecond of the period, so every step overruns.
+        b.cfg.watchdog.plan_budget = 1e-9;
         let plan = b.session().controller().plan().to_vec();
         assert!(plan.len() >= 2);
         assert_eq!(first, plan[0]);
@@ -1363,9 +1377,10 @@ mod tests {
     }
 
     /// Starts a 40-step episode at `t` and returns the bridge, the world state and the time.
+    /// A bridge whose episode has started (within the whole period) and whose steps from
+    /// now on have `budget` of the period.
     fn started(budget: f64) -> (Bridge, RosConfig, Config, JointState, Instant) {
         let mut cfg = RosConfig::default();
-        cfg.watchdog.plan_budget = budget;
         let mut model = Config::default();
         model.experiment.steps = 40;
         let mut b = Bridge::new(&cfg, &model, None).unwrap();
@@ -1374,7 +1389,32 @@ mod tests {
         feed(&mut b, &cfg, &s, t);
         b.request_start().unwrap();
         assert!(!b.tick(t).is_stop(), "the episode starts");
+        cfg.watchdog.plan_budget = budget;
+        b.cfg.watchdog.plan_budget = budget;
         (b, cfg, model, s, t)
+    }
+
+    #[test]
+    fn an_episode_whose_first_plan_overruns_starts_stopped_and_re_plans() {
+        // The first plan has no earlier one to fall back on: a late one is not sent.
+        let (mut b, cfg, model) = bridge(1e-9);
+        let world = World::new(&model.world);
+        let s = world.reset();
+        let t = Instant::now();
+        feed(&mut b, &cfg, &s, t);
+        b.request_start().unwrap();
+        assert_eq!(b.tick(t), Command::Stop(StopReason::Overrun));
+        assert_eq!((b.stats.overruns, b.stats.steps), (1, 0));
+        let event = b.events.last().unwrap();
+        assert_eq!(event.event, "overrun");
+        assert!(event.detail.contains("first plan"), "{}", event.detail);
+        assert!(b.session().state().is_some(), "the episode is open");
+        // In budget again, the next tick re-plans from the observed state and drives.
+        b.cfg.watchdog.plan_budget = 1.0;
+        let t = t + Duration::from_millis(100);
+        feed(&mut b, &cfg, &s, t);
+        assert!(!b.tick(t).is_stop());
+        assert_eq!(b.stats.overruns, 1);
     }
 
     #[test]
