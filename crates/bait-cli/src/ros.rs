@@ -46,8 +46,9 @@ pub(crate) enum RosAction {
         /// Episodes, 1 to 10 000.
         #[arg(long, default_value_t = 2, value_parser = episodes_arg, allow_negative_numbers = true)]
         episodes: usize,
-        /// Control period (s); the simulated cars run the scene at world.dt per period.
-        #[arg(long, allow_negative_numbers = true)]
+        /// Control period (s, 0.001 to 60); the simulated cars run the scene at world.dt per
+        /// period.
+        #[arg(long, value_parser = period_arg, allow_negative_numbers = true)]
         period: Option<f64>,
         /// Node configuration (TOML).
         #[arg(long)]
@@ -64,6 +65,17 @@ pub(crate) enum RosAction {
     },
     /// Print the default node configuration (TOML).
     Config,
+}
+
+/// A control period in seconds, within the node's bounds.
+fn period_arg(s: &str) -> Result<f64, String> {
+    use bait_ros::config::{MAX_PERIOD, MIN_PERIOD};
+    match s.parse::<f64>() {
+        Ok(p) if (MIN_PERIOD..=MAX_PERIOD).contains(&p) => Ok(p),
+        _ => Err(format!(
+            "must be a number of seconds from {MIN_PERIOD} to {MAX_PERIOD}"
+        )),
+    }
 }
 
 /// Two flags that Ctrl-C (SIGINT) or, on Unix, SIGTERM (what `kill`, systemd and a launch

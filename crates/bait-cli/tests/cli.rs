@@ -417,9 +417,18 @@ fn ros_refuses_a_records_folder_of_an_earlier_drive_and_leaves_it_as_it_was() {
 
 #[test]
 fn ros_rejects_bad_node_settings_naming_the_field() {
-    let o = bait().args(["ros", "demo", "--period=-1"]).output().unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("`period`"));
+    for bad in ["-1", "NaN", "1e9"] {
+        let o = bait()
+            .args(["ros", "demo", &format!("--period={bad}")])
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2));
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            stderr.contains("--period") && stderr.contains("0.001 to 60"),
+            "{stderr}"
+        );
+    }
     let tmp = temp("ros-bad");
     let cfg = write_config(&tmp, "ros.toml", "[watchdog]\nstale_periods = 0.0\n");
     let o = bait()

@@ -411,6 +411,8 @@ impl Default for RosConfig {
 
 /// The shortest control period a node accepts (s).
 pub const MIN_PERIOD: f64 = 1e-3;
+/// The longest control period a node accepts (s).
+pub const MAX_PERIOD: f64 = 60.0;
 /// The longest time an odometry may stay fresh, `watchdog.stale_periods` × `period` (s).
 pub const MAX_STALE_AFTER: f64 = 3600.0;
 /// The longest stop hold before a node exits, `final_stop_periods` × `period` (s).
@@ -471,7 +473,7 @@ impl RosConfig {
             &format!("unknown controller `{}`", self.controller),
         )?;
         // From 1 ms (a shorter period rounds to a zero-length tick) to a minute.
-        c.in_range("period", self.period, MIN_PERIOD, 60.0)?;
+        c.in_range("period", self.period, MIN_PERIOD, MAX_PERIOD)?;
         c.require("frame_id", !self.frame_id.is_empty(), "must not be empty")?;
         self.topics.validate()?;
         self.services.episode_start.validate("services.episode_start")?;
