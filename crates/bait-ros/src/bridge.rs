@@ -1206,24 +1206,39 @@ mod tests {
             .unwrap()
     }
 
+    /// Starts an episode from the world's reset and drives `ticks` ticks of it (the start
+    /// and `ticks − 1` steps), calling `after` with each tick's index once it has driven;
+    /// returns the state and the time the last odometry was fed at.
+    fn drive_ticks(
+        b: &mut Bridge,
+        cfg: &RosConfig,
+        model: &Config,
+        ticks: usize,
+        mut after: impl FnMut(&Bridge, usize),
+    ) -> (JointState, Instant) {
+        let world = World::new(&model.world);
+        let mut s = world.reset();
+        let mut t = Instant::now();
+        feed(b, cfg, &s, t);
+        b.request_start().unwrap();
+        for k in 0..ticks {
+            let Command::Drive { control, .. } = b.tick(t) else {
+                panic!("the episode drives");
+            };
+            after(b, k);
+            s = world.propagate(&s, control, Control::default());
+            t += Duration::from_secs(1);
+            feed(b, cfg, &s, t);
+        }
+        (s, t)
+    }
+
     #[test]
     fn a_shutdown_mid_episode_keeps_the_episode_and_stops_the_car_from_then_on() {
         let tmp = records_dir();
         let (mut b, cfg, model) = bridge_into(1.0, Some(tmp.path()));
-        let world = World::new(&model.world);
-        let mut s = world.reset();
-        let mut t = Instant::now();
-        feed(&mut b, &cfg, &s, t);
-        b.request_start().unwrap();
         // The start and two steps of the four-step episode.
-        for _ in 0..3 {
-            let Command::Drive { control, .. } = b.tick(t) else {
-                panic!("the episode drives");
-            };
-            s = world.propagate(&s, control, Control::default());
-            t += Duration::from_secs(1);
-            feed(&mut b, &cfg, &s, t);
-        }
+        let (s, t) = drive_ticks(&mut b, &cfg, &model, 3, |_, _| {});
         b.shut_down();
         // The open episode is closed with the steps it has, and written.
         assert_eq!((b.stats.episodes, b.episodes.len()), (1, 1));
@@ -1280,15 +1295,7 @@ mod tests {
     fn the_episode_in_flight_is_on_disk_step_by_step() {
         let tmp = records_dir();
         let (mut b, cfg, model) = bridge_into(1.0, Some(tmp.path()));
-        let world = World::new(&model.world);
-        let mut s = world.reset();
-        let mut t = Instant::now();
-        feed(&mut b, &cfg, &s, t);
-        b.request_start().unwrap();
-        for steps in 0..3 {
-            let Command::Drive { control, .. } = b.tick(t) else {
-                panic!("the episode drives");
-            };
+        drive_ticks(&mut b, &cfg, &model, 3, |b, steps| {
             // A node killed now has every step so far on disk: the episode's in
             // `steps_open.csv` (made at its first step), none yet in `steps.csv`.
             let open_file = tmp.path().join("steps_open.csv");
@@ -1300,10 +1307,7 @@ mod tests {
             }
             let closed: Vec<StepRecord> = bait_lab::records::read_csv(&tmp.path().join("steps.csv")).unwrap();
             assert!(closed.is_empty());
-            s = world.propagate(&s, control, Control::default());
-            t += Duration::from_secs(1);
-            feed(&mut b, &cfg, &s, t);
-        }
+        });
     }
 
     #[test]
