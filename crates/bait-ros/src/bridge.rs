@@ -43,7 +43,7 @@ use crate::input::{Health, OdomInput, Rejection};
 use crate::msg::{DiagnosticStatus, KeyValue, Odometry};
 use bait::control::ControllerKind;
 use bait::rng::{stream, Purpose};
-use bait::session::{HumanInput, Session, SessionError};
+use bait::session::{Decision, HumanInput, Session, SessionError};
 use bait::sim::{Control, JointState, World};
 use bait::Config;
 use bait_lab::records::{write_atomic, write_json, CsvLog, EpisodeRecord, StepRecord, WriteError};
@@ -626,21 +626,8 @@ impl Bridge {
                     self.log("episode_start", String::new());
                     self.ego.set_jump_check(true);
                     self.human.set_jump_check(true);
-                    self.paused = false;
                     self.overrun_streak = 0;
-                    self.took_state(now);
-                    self.last_step_ms = elapsed_ms;
-                    // A first plan that came too late has no earlier plan to fall back on:
-                    // the car stays stopped, and the next tick re-plans (a resync).
-                    if let Some(budget_ms) = self.overran(elapsed_ms) {
-                        self.log(
-                            "overrun",
-                            format!("the episode's first plan took {elapsed_ms:.1} ms > {budget_ms:.1} ms; the car stays stopped"),
-                        );
-                        return Command::Stop(StopReason::Overrun);
-                    }
-                    self.remember_plan(d.control);
-                    self.drive(d.control, &state)
+                    self.drive_fresh_plan("the episode's first plan", d, elapsed_ms, &state, now)
                 }
                 Err(e) => {
                     self.log("session_error", e.to_string());
@@ -722,6 +709,32 @@ impl Bridge {
         None
     }
 
+    /// The session took `state` at the tick `now` and made a plan with no earlier plan to
+    /// fall back on (`what`: an episode's first, or a re-plan after a stop): drive it, unless
+    /// it took longer than the budget, in which case the car stays stopped and the next tick
+    /// re-plans (a resync).
+    fn drive_fresh_plan(
+        &mut self,
+        what: &str,
+        d: Decision,
+        elapsed_ms: f64,
+        state: &JointState,
+        now: Instant,
+    ) -> Command {
+        self.paused = false;
+        self.took_state(now);
+        self.last_step_ms = elapsed_ms;
+        if let Some(budget_ms) = self.overran(elapsed_ms) {
+            self.log(
+                "overrun",
+                format!("{what} took {elapsed_ms:.1} ms > {budget_ms:.1} ms; the car stays stopped"),
+            );
+            return Command::Stop(StopReason::Overrun);
+        }
+        self.remember_plan(d.control);
+        self.drive(d.control, state)
+    }
+
     /// Re-anchors the open episode at `state` after a stop or a gap; the re-plan is timed like
     /// a step, and one that overruns is answered with a stop (there is no plan for now).
     fn resync(&mut self, state: JointState, now: Instant) -> Command {
@@ -732,18 +745,7 @@ impl Bridge {
         match self.session.resync(state, stop) {
             Ok(d) => {
                 let elapsed_ms = t.elapsed().as_secs_f64() * 1e3;
-                self.paused = false;
-                self.took_state(now);
-                self.last_step_ms = elapsed_ms;
-                if let Some(budget_ms) = self.overran(elapsed_ms) {
-                    self.log(
-                        "overrun",
-                        format!("re-plan after a stop took {elapsed_ms:.1} ms > {budget_ms:.1} ms; the car stays stopped"),
-                    );
-                    return Command::Stop(StopReason::Overrun);
-                }
-                self.remember_plan(d.control);
-                self.drive(d.control, &state)
+                self.drive_fresh_plan("the re-plan after a stop", d, elapsed_ms, &state, now)
             }
             Err(e) => {
                 self.log("session_error", e.to_string());
