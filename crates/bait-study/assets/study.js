@@ -394,6 +394,8 @@ const handlers = {
   break(m) { app.driving = false; $("break-next").textContent = m.next_label; show("break"); },
   done() { app.driving = false; show("done"); },
   refused(m) { app.driving = false; $("refused-message").textContent = m.message; show("refused"); },
+  // The server serves as many connections as it can: nothing was opened.
+  busy(m) { handlers.refused(m); },
   error(m) { errorBar(m.message); },
 };
 

@@ -90,28 +90,30 @@ struct Block {
 
 /// Runs one bot to the end of the study (or until the server refuses or closes), as a new
 /// participant whose id is `prefix` followed by the first number not yet in the database.
+/// A server that serves its most connections says it is busy ([`ServerMsg::Busy`]): the bot
+/// waits for one to close and tries again (more bots than `--max-connections` drive in turns).
 pub async fn run_bot(url: &str, prefix: &str, seed: Option<u64>) -> Result<BotOutcome, StudyError> {
-    // Who errors name: the new participant, then its id once the server gave it.
-    let mut who = format!("a new bot ({prefix}…)");
-    let io = |who: &str, e: tokio_tungstenite::tungstenite::Error| StudyError::Io(format!("{who}: {e}"));
     let ws_url = ws_url(url)?;
-    // A server that serves its most connections answers 503: wait for one to close (more
-    // bots than `--max-connections` drive in turns).
     let mut wait = Duration::from_millis(50);
-    let (mut ws, _) = loop {
-        match tokio_tungstenite::connect_async(&ws_url).await {
-            Ok(connected) => break connected,
-            Err(tokio_tungstenite::tungstenite::Error::Http(r)) if r.status() == 503 => {
+    loop {
+        match drive(&ws_url, prefix, seed).await? {
+            Some(out) => return Ok(out),
+            None => {
                 tokio::time::sleep(wait).await;
                 wait = (wait * 2).min(Duration::from_secs(1));
             }
-            Err(e) => {
-                return Err(StudyError::Io(format!(
-                    "{who}: cannot reach the study server at {ws_url}: {e}"
-                )))
-            }
         }
-    };
+    }
+}
+
+/// One connection of [`run_bot`]: what the bot did, or None when the server was busy.
+async fn drive(ws_url: &str, prefix: &str, seed: Option<u64>) -> Result<Option<BotOutcome>, StudyError> {
+    // Who errors name: the new participant, then its id once the server gave it.
+    let mut who = format!("a new bot ({prefix}…)");
+    let io = |who: &str, e: tokio_tungstenite::tungstenite::Error| StudyError::Io(format!("{who}: {e}"));
+    let (mut ws, _) = tokio_tungstenite::connect_async(ws_url)
+        .await
+        .map_err(|e| StudyError::Io(format!("{who}: cannot reach the study server at {ws_url}: {e}")))?;
     let send = |m: &ClientMsg| Message::Text(serde_json::to_string(m).unwrap_or_default().into());
     ws.send(send(&ClientMsg::Hello {
         participant: prefix.to_string(),
@@ -253,6 +255,7 @@ pub async fn run_bot(url: &str, prefix: &str, seed: Option<u64>) -> Result<BotOu
                 let _ = ws.close(None).await;
                 break;
             }
+            ServerMsg::Busy { .. } => return Ok(None),
             ServerMsg::Refused { message } => {
                 return Err(StudyError::Io(format!("{who}: refused: {message}")));
             }
@@ -272,7 +275,7 @@ pub async fn run_bot(url: &str, prefix: &str, seed: Option<u64>) -> Result<BotOu
             ws.send(send(&r)).await.map_err(|e| io(&who, e))?;
         }
     }
-    Ok(out)
+    Ok(Some(out))
 }
 
 /// Runs `n` bots at once, each a new participant (ids `bot-<i>`, or `bot-<seed>-<i>` with a

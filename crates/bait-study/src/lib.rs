@@ -104,8 +104,8 @@ pub struct Study {
     /// stays open (the browser still answers pings) would otherwise have its episodes
     /// stored as driven.
     pub max_missed_steps: usize,
-    /// Websocket connections served at once; a further one is refused with 503 (each holds
-    /// a thread with a filter and a planner).
+    /// Websocket connections served at once; a further one is told the server is busy and
+    /// closed (each served one holds a thread with a filter and a planner).
     pub max_connections: usize,
     /// The condition orders.
     pub counterbalance: Counterbalance,

@@ -340,6 +340,12 @@ pub enum ServerMsg {
     },
     /// The study is complete.
     Done,
+    /// The server already serves as many connections as `--max-connections` allows: nothing
+    /// was opened, and the socket closes (a page or bot may try again later).
+    Busy {
+        /// Why, for the participant.
+        message: String,
+    },
     /// The session is refused (the socket closes).
     Refused {
         /// Why.

@@ -5,9 +5,9 @@
 
 use crate::db::StudyDb;
 use crate::driver::{self, Inbound, Outbound, Shared};
-use crate::protocol::{parse_client, MAX_MESSAGE_BYTES};
+use crate::protocol::{parse_client, ServerMsg, MAX_MESSAGE_BYTES};
 use crate::{Study, StudyError};
-use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::ws::{CloseFrame, Message, WebSocket, WebSocketUpgrade};
 use axum::extract::State;
 use axum::http::header;
 use axum::response::{Html, IntoResponse};
@@ -158,20 +158,45 @@ async fn ws_upgrade(
         // The first refusal and then every power of two: a flood cannot fill the log.
         if refused.is_power_of_two() {
             crate::log_line!(
-                "study: refused a websocket: {} connections are open, the most --max-connections allows \
-                 ({refused} refused so far)",
+                "study: told a websocket the server is busy: {} connections are open, the most \
+                 --max-connections allows ({refused} turned away so far)",
                 shared.study.max_connections
             );
         }
-        return (
-            axum::http::StatusCode::SERVICE_UNAVAILABLE,
-            "refused: the study server has as many connections open as it serves; try again later",
-        )
-            .into_response();
+        // A browser cannot read a refused handshake's status (its page would only see a lost
+        // connection), so the socket is opened to say why and closed; it takes no slot and no
+        // thread.
+        return ws
+            .max_message_size(TRANSPORT_LIMIT)
+            .max_frame_size(TRANSPORT_LIMIT)
+            .on_upgrade(busy);
     };
     ws.max_message_size(TRANSPORT_LIMIT)
         .max_frame_size(TRANSPORT_LIMIT)
         .on_upgrade(move |socket| client(socket, shared, Arc::new(slot)))
+}
+
+/// What a connection beyond [`Study::max_connections`] is told before its socket closes.
+pub const BUSY_MESSAGE: &str = "The study server is serving as many participants as it can right now. \
+     Please wait a few minutes, then reload the page and enter the same participant id.";
+
+/// Tells a connection beyond the limit that the server is busy ([`ServerMsg::Busy`]) and closes
+/// it with close code 1013 (try again later); a client that does not read is not waited for
+/// longer than a second.
+async fn busy(mut socket: WebSocket) {
+    let told = async {
+        let busy = ServerMsg::Busy {
+            message: BUSY_MESSAGE.into(),
+        };
+        socket.send(Message::Text(busy.to_json().into())).await?;
+        socket
+            .send(Message::Close(Some(CloseFrame {
+                code: 1013,
+                reason: "busy".into(),
+            })))
+            .await
+    };
+    let _ = tokio::time::timeout(Duration::from_secs(1), told).await;
 }
 
 /// One of the [`Study::max_connections`] connections, held from the handshake until both the

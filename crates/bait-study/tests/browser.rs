@@ -5,7 +5,8 @@
 //! Likert forms are filled in the page; what reached
 //! the database is checked, and a screenshot of the driving view is saved to
 //! `target/study-screenshot.png`. The keyboard participant hides the page once in the middle
-//! of a condition's episode: the episode is stopped, and driven again after Start.
+//! of a condition's episode: the episode is stopped, and driven again after Start. A page
+//! opened while a server serves its most connections shows the server's reason.
 
 mod common;
 
@@ -471,6 +472,33 @@ async fn the_page_runs_the_protocol_in_chromium_with_a_keyboard_and_a_gamepad() 
             .contains("Stub wheel")
     );
     page.close().await.unwrap();
+
+    // A server serving its one connection: the page says why it cannot go on, instead of
+    // telling of a lost connection.
+    let mut busy_study = common::small_study("bait-trust", 1, STEPS, 50);
+    busy_study.max_connections = 1;
+    let busy_server = common::serve(&dir.join("busy.sqlite"), busy_study).await;
+    let held = common::Client::connect(&busy_server).await;
+    let page = browser.new_page("about:blank").await.unwrap();
+    page.goto(busy_server.url()).await.unwrap();
+    page.find_element("#participant")
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap()
+        .type_str("B1")
+        .await
+        .unwrap();
+    click(&page, "#connect").await;
+    wait_screen(&page, "refused").await;
+    assert_eq!(
+        eval_string(&page, "document.getElementById('refused-message').textContent").await,
+        bait_study::server::BUSY_MESSAGE
+    );
+    page.close().await.unwrap();
+    held.vanish().await;
+    busy_server.stop().await;
 
     browser.close().await.unwrap();
     let _ = browser.wait().await;

@@ -422,20 +422,23 @@ async fn an_episode_without_input_or_behind_a_hidden_page_is_stopped_and_driven_
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn connections_beyond_the_limit_are_refused_until_one_closes() {
+async fn connections_beyond_the_limit_are_told_the_server_is_busy_until_one_closes() {
     let tmp = common::temp_dir("cap");
     let mut study = common::small_study("bait-trust", 1, 3, 40);
     study.max_connections = 2;
     let server = common::serve(&tmp.path().join("study.sqlite"), study).await;
-    let url = format!("ws://{}/ws", server.addr());
     let first = Client::connect(&server).await;
     let mut second = Client::connect(&server).await;
-    // Once each connection took a thread of its own, without end.
-    let third = tokio_tungstenite::connect_async(&url).await;
-    match third {
-        Err(tokio_tungstenite::tungstenite::Error::Http(r)) => assert_eq!(r.status(), 503),
-        other => panic!("{:?}", other.map(|_| ())),
-    }
+    // Once each connection took a thread of its own, without end. The third is told why it
+    // is not served (a page cannot read a refused handshake's status), and closed.
+    let mut third = Client::connect(&server).await;
+    assert_eq!(
+        third.recv().await,
+        Some(ServerMsg::Busy {
+            message: bait_study::server::BUSY_MESSAGE.into()
+        })
+    );
+    assert_eq!(third.recv().await, None, "the busy connection is closed");
     assert!(
         matches!(
             hello(&mut second, "P2").await,
@@ -445,7 +448,21 @@ async fn connections_beyond_the_limit_are_refused_until_one_closes() {
     );
     first.vanish().await;
     let until = std::time::Instant::now() + std::time::Duration::from_secs(10);
-    while tokio_tungstenite::connect_async(&url).await.is_err() {
+    loop {
+        let mut next = Client::connect(&server).await;
+        next.send(json!({"type": "hello", "participant": "P3"})).await;
+        match next.recv().await {
+            Some(ServerMsg::Busy { .. }) => {}
+            Some(m) => {
+                assert_eq!(
+                    m,
+                    ServerMsg::NeedDemographics,
+                    "the freed slot serves a new participant"
+                );
+                break;
+            }
+            None => panic!("a connection closed without a word"),
+        }
         assert!(
             std::time::Instant::now() < until,
             "the closed connection's slot is freed"
