@@ -225,11 +225,15 @@ fn label_of(position: usize) -> String {
 }
 
 fn valid_id(id: &str) -> bool {
-    !id.is_empty() && id.len() <= 64 && valid_id_chars(id)
+    id.len() <= 64 && valid_id_chars(id)
 }
 
+/// Letters, digits, `-`, `_` and `.`, beginning with a letter or a digit: an id is written
+/// into the export's cells as it is, and a cell that begins with `-` (`-A1`) is one a
+/// spreadsheet runs as a formula.
 fn valid_id_chars(id: &str) -> bool {
-    id.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+    id.chars().next().is_some_and(|c| c.is_ascii_alphanumeric())
+        && id.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
 }
 
 /// The longest prefix of a fresh bot's id: with the 20 digits of the largest number, the id
@@ -351,7 +355,7 @@ impl Driver<'_> {
             } => {
                 d.error(format!(
                     "a fresh bot's id prefix must be 1-{MAX_PREFIX_CHARS} letters, digits, '-', '_' or '.', \
-                     ending in no digit"
+                     beginning with a letter or a digit and ending in no digit"
                 ));
                 None
             }
@@ -366,7 +370,7 @@ impl Driver<'_> {
                 fresh: false,
             } if valid_id(&participant) => Some((participant, bot, user_agent.unwrap_or_default(), false)),
             ClientMsg::Hello { .. } => {
-                d.error("the participant id must be 1-64 letters, digits, '-', '_' or '.'");
+                d.error("the participant id must be 1-64 letters, digits, '-', '_' or '.', beginning with a letter or a digit");
                 None
             }
             _ => {
@@ -989,6 +993,31 @@ impl Driver<'_> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn an_id_is_plain_short_and_begins_with_a_letter_or_a_digit() {
+        for id in ["P07", "7", "a.b_c-1", &"x".repeat(64)] {
+            assert!(valid_id(id), "{id}");
+        }
+        for id in [
+            "",
+            "-A1",
+            ".x",
+            "_x",
+            "=1",
+            "+1",
+            "@x",
+            "a b",
+            "é",
+            &"x".repeat(65),
+        ] {
+            assert!(!valid_id(id), "{id}");
+        }
+        assert!(valid_prefix("bot-"));
+        for prefix in ["-bot-", "bot-7", "", "bot 1-"] {
+            assert!(!valid_prefix(prefix), "{prefix}");
+        }
+    }
+
     #[test]
     fn quoted_client_text_cannot_forge_a_log_line_or_reach_the_terminal() {
         let forged = "x\nstudy: participant P07: database error\u{1b}[2J\u{202e}\0";
