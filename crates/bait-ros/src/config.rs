@@ -42,7 +42,56 @@ pub struct TopicConfig {
     pub depth: usize,
 }
 
+/// A topic's table as a file gives it: any subset of [`TopicConfig`]'s keys, the rest from
+/// that topic's default (each topic has its own, so the type has none).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TopicPatch {
+    name: Option<String>,
+    reliability: Option<Reliability>,
+    durability: Option<Durability>,
+    depth: Option<usize>,
+}
+
+/// For each `fn = Parent.field`, a `deserialize_with` function that reads the topic table
+/// `field` of `Parent` over `Parent::default().field`.
+macro_rules! topic_over_default {
+    ($($name:ident = $parent:ident . $field:ident),* $(,)?) => {
+        $(
+            fn $name<'de, D: serde::Deserializer<'de>>(d: D) -> Result<TopicConfig, D::Error> {
+                let patch = TopicPatch::deserialize(d)?;
+                Ok($parent::default().$field.patched(patch))
+            }
+        )*
+    };
+}
+
+topic_over_default!(
+    ego_odom_topic = Topics.ego_odom,
+    human_odom_topic = Topics.human_odom,
+    estop_topic = Topics.estop,
+    estop_reset_topic = Topics.estop_reset,
+    episode_start_topic = Topics.episode_start,
+    command_topic = Topics.command,
+    diagnostics_topic = Topics.diagnostics,
+    pacmod_steering_topic = Topics.pacmod_steering,
+    pacmod_accel_topic = Topics.pacmod_accel,
+    pacmod_brake_topic = Topics.pacmod_brake,
+    episode_start_service = Services.episode_start,
+    estop_reset_service = Services.estop_reset,
+);
+
 impl TopicConfig {
+    /// `self` with the keys `patch` gives.
+    fn patched(self, patch: TopicPatch) -> Self {
+        Self {
+            name: patch.name.unwrap_or(self.name),
+            reliability: patch.reliability.unwrap_or(self.reliability),
+            durability: patch.durability.unwrap_or(self.durability),
+            depth: patch.depth.unwrap_or(self.depth),
+        }
+    }
+
     fn new(name: &str, reliability: Reliability) -> Self {
         Self {
             name: name.to_string(),
@@ -92,25 +141,35 @@ impl TopicConfig {
 pub struct Topics {
     /// Ego (robot car) odometry in, `nav_msgs/msg/Odometry` (best effort by default, so that
     /// a publisher with ROS 2's sensor-data profile matches).
+    #[serde(deserialize_with = "ego_odom_topic")]
     pub ego_odom: TopicConfig,
     /// Human-car odometry in, `nav_msgs/msg/Odometry` (best effort by default).
+    #[serde(deserialize_with = "human_odom_topic")]
     pub human_odom: TopicConfig,
     /// Emergency stop in, `std_msgs/msg/Bool` (true latches the stop).
+    #[serde(deserialize_with = "estop_topic")]
     pub estop: TopicConfig,
     /// Emergency-stop reset in, `std_msgs/msg/Bool` (true releases a latched stop once the
     /// e-stop input itself reads false).
+    #[serde(deserialize_with = "estop_reset_topic")]
     pub estop_reset: TopicConfig,
     /// Episode start in, `std_msgs/msg/Bool` (true starts the next episode).
+    #[serde(deserialize_with = "episode_start_topic")]
     pub episode_start: TopicConfig,
     /// Robot command out, `ackermann_msgs/msg/AckermannDriveStamped`.
+    #[serde(deserialize_with = "command_topic")]
     pub command: TopicConfig,
     /// Diagnostics out, `diagnostic_msgs/msg/DiagnosticArray`.
+    #[serde(deserialize_with = "diagnostics_topic")]
     pub diagnostics: TopicConfig,
     /// PACMod 3 steering out, `pacmod3_msgs/msg/SteeringCmd`.
+    #[serde(deserialize_with = "pacmod_steering_topic")]
     pub pacmod_steering: TopicConfig,
     /// PACMod 3 accelerator out, `pacmod3_msgs/msg/SystemCmdFloat`.
+    #[serde(deserialize_with = "pacmod_accel_topic")]
     pub pacmod_accel: TopicConfig,
     /// PACMod 3 brake out, `pacmod3_msgs/msg/SystemCmdFloat`.
+    #[serde(deserialize_with = "pacmod_brake_topic")]
     pub pacmod_brake: TopicConfig,
 }
 
@@ -181,8 +240,10 @@ pub enum ServiceMapping {
 #[serde(deny_unknown_fields, default)]
 pub struct Services {
     /// Starts the next episode (refused while one is open or all are done).
+    #[serde(deserialize_with = "episode_start_service")]
     pub episode_start: TopicConfig,
     /// Releases a latched emergency stop (refused while the e-stop input reads true).
+    #[serde(deserialize_with = "estop_reset_service")]
     pub estop_reset: TopicConfig,
     /// Service mapping of the ROS 2 graph.
     pub mapping: ServiceMapping,
@@ -582,6 +643,29 @@ mod tests {
         let cfg = RosConfig::default();
         cfg.validate().unwrap();
         assert_eq!(RosConfig::from_toml_str(&cfg.to_toml_string()).unwrap(), cfg);
+    }
+
+    #[test]
+    fn a_topic_table_may_be_given_in_part() {
+        // Renaming one topic to the vehicle's once meant copying its QoS keys too.
+        let cfg = RosConfig::from_toml_str(
+            "[topics.ego_odom]\nname = \"/vehicle/odom\"\n[topics.command]\ndepth = 3\n\
+             [services.estop_reset]\nname = \"/vehicle/reset\"\n",
+        )
+        .unwrap();
+        let d = RosConfig::default();
+        let mut expected = d.clone();
+        expected.topics.ego_odom.name = "/vehicle/odom".into();
+        expected.topics.command.depth = 3;
+        expected.services.estop_reset.name = "/vehicle/reset".into();
+        assert_eq!(cfg, expected);
+        // The rest is that topic's own default: the odometry stays best effort, the command
+        // reliable.
+        assert_ne!(d.topics.ego_odom.reliability, d.topics.command.reliability);
+        assert_eq!(cfg.topics.ego_odom.reliability, d.topics.ego_odom.reliability);
+        assert_eq!(cfg.topics.command.name, d.topics.command.name);
+        assert!(field("[topics.estop]\ndepthh = 3").contains("topics.estop"));
+        assert_eq!(field("[topics.estop]\ndepth = 0"), "topics.estop.depth");
     }
 
     #[test]

@@ -234,6 +234,40 @@ mod tests {
     }
 
     #[test]
+    fn a_table_shared_by_several_fields_may_be_given_in_part() {
+        // The cars and the belief weights are one type each with per-field defaults: a file
+        // once had to give every key of `[world.robot]` to change one.
+        let c = Config::from_toml_str(
+            "[world.robot]\nv_max = 1.75\n[world.human]\nx0 = -2.0\n\
+             [planner.influence]\nw_e = 0.7\n[planner.trust]\nw_d = 0.3\n\
+             [planner.transparent_assertive]\nw_e = 0.6\n[planner.belief_entropy]\nw_d = 0.0\n",
+        )
+        .unwrap();
+        let d = Config::default();
+        let mut expected = d.clone();
+        expected.world.robot.v_max = 1.75;
+        expected.world.human.x0 = -2.0;
+        expected.planner.influence.w_e = 0.7;
+        expected.planner.trust.w_d = 0.3;
+        expected.planner.transparent_assertive.w_e = 0.6;
+        expected.planner.belief_entropy.w_d = 0.0;
+        assert_eq!(c, expected);
+        // Every other key is that field's own default, not another field's.
+        assert_ne!(d.world.robot.x0, d.world.human.x0);
+        assert_eq!(c.world.robot.x0, d.world.robot.x0);
+        assert_ne!(d.planner.influence.w_d, d.planner.trust.w_d);
+        assert_eq!(c.planner.influence.w_d, d.planner.influence.w_d);
+        // A bad key or value in a partial table is still named by its path.
+        let err = Config::from_toml_str("[world.robot]\nv_maxx = 1.0\n").unwrap_err();
+        assert!(err.to_string().contains("world.robot"), "{err}");
+        assert!(err.to_string().contains("v_maxx"), "{err}");
+        let err = Config::from_toml_str("[planner.trust]\nw_e = \"high\"\n").unwrap_err();
+        assert!(err.to_string().contains("planner.trust.w_e"), "{err}");
+        let err = Config::from_toml_str("[world.human]\nv0 = 9.0\n").unwrap_err();
+        assert!(err.to_string().contains("world.human.v0"), "{err}");
+    }
+
+    #[test]
     fn unknown_key_is_rejected_by_name() {
         let err = Config::from_toml_str("[filter]\nn_phii = 3\n").unwrap_err();
         assert!(err.to_string().contains("`filter.n_phii`"), "{err}");

@@ -52,7 +52,24 @@ pub struct BeliefWeights {
     pub w_d: f64,
 }
 
+/// A belief cost's weights as a file gives them: either key or both, the other from that
+/// cost's default (each belief cost has its own, so the type has none).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WeightsPatch {
+    w_e: Option<f64>,
+    w_d: Option<f64>,
+}
+
 impl BeliefWeights {
+    /// `self` with the keys `patch` gives.
+    fn patched(self, patch: WeightsPatch) -> Self {
+        Self {
+            w_e: patch.w_e.unwrap_or(self.w_e),
+            w_d: patch.w_d.unwrap_or(self.w_d),
+        }
+    }
+
     fn validate(&self, prefix: &str) -> Result<(), ConfigError> {
         let c = Checker::new(prefix);
         c.non_negative("w_e", self.w_e)?;
@@ -205,21 +222,49 @@ pub struct PlannerConfig {
     /// (0: always sequentially). Results are identical either way.
     pub parallel_min_samples: usize,
     /// Influence cost weights of eq. cost_infl *\[paper: w_e 0.8, w_d 0.2\]*.
+    #[serde(deserialize_with = "influence_weights")]
     pub influence: BeliefWeights,
     /// Trust cost weights of eq. cost_tran *\[paper: w_e 0.9, w_d 0.1\]*.
+    #[serde(deserialize_with = "trust_weights")]
     pub trust: BeliefWeights,
     /// Weights of the transparent-assertive ablation w_e·H(φ̂)² + w_d·φ̂² *[ours: the trust
     /// weights, since the ablation only flips the directional regulariser]*.
+    #[serde(deserialize_with = "transparent_assertive_weights")]
     pub transparent_assertive: BeliefWeights,
     /// Weights of the Belief-Entropy Stackelberg baseline's belief-entropy reward, eq.
     /// cost_infl's shape read on b_y: w_e(1 − H(b_y))² + w_d·b_y² *\[ours: the influence
     /// weights, the paper's "similar to our influence cost"; w_d = 0 leaves the entropy reward
     /// alone; docs/model.md §7.1.4\]*.
+    #[serde(deserialize_with = "belief_entropy_weights")]
     pub belief_entropy: BeliefWeights,
     /// The CVaR gate.
     pub cvar: CvarConfig,
     /// The task cost.
     pub task: TaskCostConfig,
+}
+
+fn influence_weights<'de, D: serde::Deserializer<'de>>(d: D) -> Result<BeliefWeights, D::Error> {
+    Ok(PlannerConfig::default()
+        .influence
+        .patched(WeightsPatch::deserialize(d)?))
+}
+
+fn trust_weights<'de, D: serde::Deserializer<'de>>(d: D) -> Result<BeliefWeights, D::Error> {
+    Ok(PlannerConfig::default()
+        .trust
+        .patched(WeightsPatch::deserialize(d)?))
+}
+
+fn transparent_assertive_weights<'de, D: serde::Deserializer<'de>>(d: D) -> Result<BeliefWeights, D::Error> {
+    Ok(PlannerConfig::default()
+        .transparent_assertive
+        .patched(WeightsPatch::deserialize(d)?))
+}
+
+fn belief_entropy_weights<'de, D: serde::Deserializer<'de>>(d: D) -> Result<BeliefWeights, D::Error> {
+    Ok(PlannerConfig::default()
+        .belief_entropy
+        .patched(WeightsPatch::deserialize(d)?))
 }
 
 impl Default for PlannerConfig {

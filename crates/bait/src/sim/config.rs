@@ -25,7 +25,36 @@ pub struct CarConfig {
     pub accel_max: f64,
 }
 
+/// A car's table as a file gives it: any subset of [`CarConfig`]'s keys, the rest from that
+/// car's default (the robot's and the human's differ, so the type has no default of its own).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CarPatch {
+    x0: Option<f64>,
+    y0: Option<f64>,
+    theta0: Option<f64>,
+    v0: Option<f64>,
+    v_min: Option<f64>,
+    v_max: Option<f64>,
+    steer_max: Option<f64>,
+    accel_max: Option<f64>,
+}
+
 impl CarConfig {
+    /// `self` with the keys `patch` gives.
+    fn patched(self, patch: CarPatch) -> Self {
+        Self {
+            x0: patch.x0.unwrap_or(self.x0),
+            y0: patch.y0.unwrap_or(self.y0),
+            theta0: patch.theta0.unwrap_or(self.theta0),
+            v0: patch.v0.unwrap_or(self.v0),
+            v_min: patch.v_min.unwrap_or(self.v_min),
+            v_max: patch.v_max.unwrap_or(self.v_max),
+            steer_max: patch.steer_max.unwrap_or(self.steer_max),
+            accel_max: patch.accel_max.unwrap_or(self.accel_max),
+        }
+    }
+
     fn validate(&self, prefix: &str) -> Result<(), ConfigError> {
         let c = Checker::new(prefix);
         c.finite("x0", self.x0)?;
@@ -74,10 +103,20 @@ pub struct WorldConfig {
     pub merge_lateral_tol: f64,
     /// Merge success: |θ_R| at most this (rad).
     pub merge_heading_tol: f64,
-    /// The robot car.
+    /// The robot car (a file may give any subset of its keys).
+    #[serde(deserialize_with = "robot_car")]
     pub robot: CarConfig,
-    /// The human car.
+    /// The human car (a file may give any subset of its keys).
+    #[serde(deserialize_with = "human_car")]
     pub human: CarConfig,
+}
+
+fn robot_car<'de, D: serde::Deserializer<'de>>(d: D) -> Result<CarConfig, D::Error> {
+    Ok(WorldConfig::default().robot.patched(CarPatch::deserialize(d)?))
+}
+
+fn human_car<'de, D: serde::Deserializer<'de>>(d: D) -> Result<CarConfig, D::Error> {
+    Ok(WorldConfig::default().human.patched(CarPatch::deserialize(d)?))
 }
 
 impl Default for WorldConfig {
