@@ -248,8 +248,8 @@ enum StudyCommand {
         /// Wall-clock length of one decision step Δt (ms).
         #[arg(long, default_value_t = 1000, allow_negative_numbers = true)]
         step_ms: u64,
-        /// Episodes per condition.
-        #[arg(long, default_value_t = 20, allow_negative_numbers = true)]
+        /// Episodes per condition (1 to 10000).
+        #[arg(long, default_value_t = 20, value_parser = episodes_arg, allow_negative_numbers = true)]
         episodes: usize,
         /// The conditions (controllers), comma-separated.
         #[arg(long, default_value = "bait-trust,bait-infl,bait-adapt")]
@@ -382,8 +382,9 @@ fn bots_arg(s: &str) -> Result<usize, String> {
     count_arg(s, MAX_BOTS)
 }
 
-/// The most episodes `bench --episodes`, `ros demo --episodes` and `ros run --max-episodes`
-/// accept: a sanity bound (a count near `usize::MAX` ran until killed).
+/// The most episodes `bench --episodes`, `ros demo --episodes`, `ros run --max-episodes` and
+/// `study serve --episodes` accept: a sanity bound (a count near `usize::MAX` ran until
+/// killed, and a study server once took one and had its bots drive without end).
 const MAX_EPISODES_ARG: usize = 10_000;
 
 /// An episode count from 1 to [`MAX_EPISODES_ARG`].

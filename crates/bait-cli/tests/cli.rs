@@ -304,6 +304,7 @@ fn absurd_sizes_are_refused_before_anything_is_allocated() {
             (&["bench"][..], "--episodes"),
             (&["ros", "demo"], "--episodes"),
             (&["ros", "run"], "--max-episodes"),
+            (&["study", "serve", "--db", "never-made.sqlite"], "--episodes"),
         ] {
             let o = bait().args(cmd).args([flag, episodes]).output().unwrap();
             let stderr = String::from_utf8_lossy(&o.stderr);
