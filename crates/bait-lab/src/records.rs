@@ -401,6 +401,8 @@ pub fn write_csv<'de, T: Serialize + Deserialize<'de>>(path: &Path, rows: &[T]) 
 pub struct CsvLog<T> {
     path: std::path::PathBuf,
     file: std::fs::File,
+    /// The file's length after the last append that succeeded (the header line at first).
+    len: u64,
     rows: std::marker::PhantomData<fn(&T)>,
 }
 
@@ -415,7 +417,8 @@ impl<T: Serialize + de::DeserializeOwned> CsvLog<T> {
                 "exists; refusing to overwrite or add to it",
             )));
         }
-        write_atomic(path, &to_csv::<T>(&[], path)?)?;
+        let header = to_csv::<T>(&[], path)?;
+        write_atomic(path, &header)?;
         let file = std::fs::OpenOptions::new()
             .append(true)
             .open(path)
@@ -423,11 +426,14 @@ impl<T: Serialize + de::DeserializeOwned> CsvLog<T> {
         Ok(Self {
             path: path.to_path_buf(),
             file,
+            len: header.len() as u64,
             rows: std::marker::PhantomData,
         })
     }
 
-    /// Appends `rows` (no header line) and syncs the file's data to disk.
+    /// Appends `rows` (no header line) and syncs the file's data to disk. An append that
+    /// fails (a full disk) is cut off the file again where the disk lets it be, so that
+    /// appending the same rows later leaves no partial line before them.
     pub fn append(&mut self, rows: &[T]) -> Result<(), WriteError> {
         let mut w = csv::WriterBuilder::new()
             .has_headers(false)
@@ -439,8 +445,17 @@ impl<T: Serialize + de::DeserializeOwned> CsvLog<T> {
             })?;
         }
         let bytes = w.into_inner().map_err(|e| io_err(&self.path)(e.into_error()))?;
-        self.file.write_all(&bytes).map_err(io_err(&self.path))?;
-        self.file.sync_data().map_err(io_err(&self.path))
+        match self.file.write_all(&bytes).and_then(|()| self.file.sync_data()) {
+            Ok(()) => {
+                self.len += bytes.len() as u64;
+                Ok(())
+            }
+            Err(e) => {
+                // Best effort: the error that counts is the write's.
+                let _ = self.file.set_len(self.len);
+                Err(io_err(&self.path)(e))
+            }
+        }
     }
 
     /// The file.

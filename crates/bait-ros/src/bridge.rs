@@ -34,7 +34,9 @@
 //! their prediction errors) are appended to `steps.csv`, its row to `episodes.csv`, and
 //! `steps_open.csv` is removed. So a killed node loses at most the step in flight (a file
 //! `steps_open.csv` left behind holds the rows of the episode it was in), and a long drive
-//! pays each row once. Each CSV file has its header line from the start, also while it has
+//! pays each row once. A write that fails (a full disk) is logged, and the rows it did not
+//! write go out with the next write of the same file that succeeds: `steps_open.csv` then
+//! stays and holds every step row not yet in `steps.csv`. Each CSV file has its header line from the start, also while it has
 //! no rows (a node that has seen no traffic yet). A folder that already holds any of these
 //! files is refused, so a second drive never overwrites or mixes with the first.
 
@@ -144,15 +146,48 @@ pub enum BridgeError {
     Write(#[from] WriteError),
 }
 
+/// A CSV file that follows one of the bridge's growing lists of rows: each write appends the
+/// rows it has not written yet, so the rows of a write that failed (a full disk) go out with
+/// the next one that succeeds.
+#[derive(Debug)]
+struct Follower<T> {
+    log: CsvLog<T>,
+    /// The rows of the list already in the file.
+    written: usize,
+}
+
+impl<T: Serialize + serde::de::DeserializeOwned> Follower<T> {
+    /// A new file at `path` (with its header line) that holds the list from row `written` on.
+    fn create(path: &Path, written: usize) -> Result<Self, WriteError> {
+        Ok(Self {
+            log: CsvLog::create(path)?,
+            written,
+        })
+    }
+
+    /// Appends the rows of `rows` not written yet.
+    fn catch_up(&mut self, rows: &[T]) -> Result<(), WriteError> {
+        match rows.get(self.written..) {
+            Some(new) if !new.is_empty() => {
+                self.log.append(new)?;
+                self.written = rows.len();
+                Ok(())
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
 /// The record files of a bridge's output folder (see the module documentation).
 #[derive(Debug)]
 pub struct Records {
     dir: PathBuf,
-    steps: CsvLog<StepRecord>,
-    /// The rows of the episode in flight (`steps_open.csv`), while one is.
-    open: Option<CsvLog<StepRecord>>,
-    episodes: CsvLog<EpisodeRecord>,
-    safety: CsvLog<SafetyEvent>,
+    steps: Follower<StepRecord>,
+    /// The step rows not in `steps.csv` yet (`steps_open.csv`): the open episode's, and any
+    /// of a closed episode whose rows could not be appended to `steps.csv`.
+    open: Option<Follower<StepRecord>>,
+    episodes: Follower<EpisodeRecord>,
+    safety: Follower<SafetyEvent>,
 }
 
 impl Records {
@@ -192,31 +227,41 @@ impl Records {
         write_atomic(&dir.join("ros.toml"), configs[1].as_bytes())?;
         Ok(Self {
             dir: dir.to_path_buf(),
-            steps: CsvLog::create(&dir.join("steps.csv"))?,
+            steps: Follower::create(&dir.join("steps.csv"), 0)?,
             open: None,
-            episodes: CsvLog::create(&dir.join("episodes.csv"))?,
-            safety: CsvLog::create(&dir.join("safety.csv"))?,
+            episodes: Follower::create(&dir.join("episodes.csv"), 0)?,
+            safety: Follower::create(&dir.join("safety.csv"), 0)?,
         })
     }
 
-    /// Appends a step's row to the open episode's file (made at its first step).
-    fn step(&mut self, row: &StepRecord) -> Result<(), WriteError> {
+    /// Appends the bridge's new step rows (`steps`, all of them) to the open episode's file,
+    /// made at the first step after `steps.csv` took every earlier row.
+    fn step(&mut self, steps: &[StepRecord]) -> Result<(), WriteError> {
         let open = match &mut self.open {
             Some(open) => open,
-            None => self
-                .open
-                .insert(CsvLog::create(&self.dir.join("steps_open.csv"))?),
+            None => self.open.insert(Follower::create(
+                &self.dir.join("steps_open.csv"),
+                self.steps.written,
+            )?),
         };
-        open.append(std::slice::from_ref(row))
+        open.catch_up(steps)
     }
 
-    /// Appends a closed episode's step rows and its row, then removes the open episode's file.
-    fn close_episode(&mut self, steps: &[StepRecord], episode: &EpisodeRecord) -> Result<(), WriteError> {
-        self.steps.append(steps)?;
-        self.episodes.append(std::slice::from_ref(episode))?;
+    /// Appends the bridge's new safety events (`events`, all of them) to `safety.csv`.
+    fn events(&mut self, events: &[SafetyEvent]) -> Result<(), WriteError> {
+        self.safety.catch_up(events)
+    }
+
+    /// Appends the step rows and episode rows not written yet (an episode just closed, and
+    /// any whose close failed to write), then removes the open episode's file; on a failure
+    /// the file stays, holds the next episode's rows too, and the next close tries again.
+    fn close_episode(&mut self, steps: &[StepRecord], episodes: &[EpisodeRecord]) -> Result<(), WriteError> {
+        self.steps.catch_up(steps)?;
+        self.episodes.catch_up(episodes)?;
         if let Some(open) = self.open.take() {
-            std::fs::remove_file(open.path()).map_err(|source| WriteError::Io {
-                path: open.path().display().to_string(),
+            let path = open.log.path();
+            std::fs::remove_file(path).map_err(|source| WriteError::Io {
+                path: path.display().to_string(),
                 source,
             })?;
         }
@@ -500,16 +545,13 @@ impl Bridge {
 
     /// Keeps a safety event and appends it to `safety.csv`.
     fn record(&mut self, entry: SafetyEvent) {
-        let written = self
-            .records
-            .as_mut()
-            .map_or(Ok(()), |r| r.safety.append(std::slice::from_ref(&entry)));
         self.events.push(entry);
+        let written = self.records.as_mut().map_or(Ok(()), |r| r.events(&self.events));
         self.note_write_error(written);
     }
 
-    /// Keeps a failed write in the in-memory log only: logged to the disk that failed, a
-    /// failing disk would log for ever.
+    /// Keeps a failed write in the in-memory log, without writing it: logged to the disk that
+    /// failed, a failing disk would log for ever. The next event's write takes it along.
     fn note_write_error(&mut self, written: Result<(), WriteError>) {
         if let Err(e) = written {
             self.events.push(SafetyEvent {
@@ -779,8 +821,8 @@ impl Bridge {
                 let elapsed_ms = t.elapsed().as_secs_f64() * 1e3;
                 let row = StepRecord::from_report(&self.controller, self.cfg.trial, &report, None);
                 // A killed node loses at most the step in flight.
-                let written = self.records.as_mut().map_or(Ok(()), |r| r.step(&row));
                 self.steps.push(row);
+                let written = self.records.as_mut().map_or(Ok(()), |r| r.step(&self.steps));
                 self.predictions.on_step(&StepContext {
                     controller: &self.controller,
                     trial: self.cfg.trial,
@@ -891,11 +933,11 @@ impl Bridge {
         self.ego.set_jump_check(false);
         self.human.set_jump_check(false);
         self.paused = false;
+        self.episodes.push(row);
         let written = match &mut self.records {
-            Some(r) => r.close_episode(&self.steps[first..], &row),
+            Some(r) => r.close_episode(&self.steps, &self.episodes),
             None => Ok(()),
         };
-        self.episodes.push(row);
         self.note_write_error(written);
         self.record(SafetyEvent {
             t: self.started.elapsed().as_secs_f64(),
@@ -1291,6 +1333,109 @@ mod tests {
             !dir.join("steps_open.csv").exists(),
             "the closed episode's rows moved"
         );
+    }
+
+    /// A tmpfs of 1 MiB mounted at a folder of its own for a test, unmounted when dropped.
+    struct SmallDisk {
+        dir: PathBuf,
+    }
+
+    impl SmallDisk {
+        /// None where this process may not mount (not root, or no mount capability).
+        fn mount(at: &Path) -> Option<Self> {
+            let dir = at.join("disk");
+            std::fs::create_dir(&dir).unwrap();
+            let mounted = std::process::Command::new("mount")
+                .args(["-t", "tmpfs", "-o", "size=1m", "tmpfs"])
+                .arg(&dir)
+                .status()
+                .is_ok_and(|s| s.success());
+            mounted.then_some(Self { dir })
+        }
+
+        /// Fills the disk: a new page of any file fails with ENOSPC from now on.
+        fn fill(&self) {
+            use std::io::Write;
+            let mut filler = std::fs::File::create(self.dir.join("filler")).unwrap();
+            while filler.write_all(&[0; 4096]).is_ok() {}
+        }
+
+        fn free(&self) {
+            std::fs::remove_file(self.dir.join("filler")).unwrap();
+        }
+    }
+
+    impl Drop for SmallDisk {
+        fn drop(&mut self) {
+            let _ = std::process::Command::new("umount")
+                .arg("-l")
+                .arg(&self.dir)
+                .status();
+        }
+    }
+
+    #[test]
+    fn rows_a_full_disk_refused_are_written_once_it_has_room_again() {
+        let tmp = records_dir();
+        let Some(disk) = SmallDisk::mount(tmp.path()) else {
+            eprintln!("skipped: cannot mount a tmpfs here (needs root)");
+            return;
+        };
+        let dir = disk.dir.join("records");
+        // The second episode's start is requested at the wall-clock time and ticked at the
+        // test's, which runs ahead by the first episode's steps.
+        let cfg = RosConfig {
+            start_timeout_periods: 100.0,
+            ..RosConfig::default()
+        };
+        let mut model = Config::default();
+        // Enough rows that closing an episode needs new pages of `steps.csv`.
+        model.experiment.steps = 20;
+        let mut b = Bridge::new(&cfg, &model, Some(&dir)).unwrap();
+        let world = World::new(&model.world);
+        let mut t = Instant::now();
+        for episode in 0..2 {
+            let mut s = world.reset();
+            feed(&mut b, &cfg, &s, t);
+            b.request_start().unwrap();
+            let mut command = b.tick(t);
+            let mut steps = 0;
+            while let Command::Drive { control, .. } = command {
+                steps += 1;
+                if episode == 0 && steps == model.experiment.steps {
+                    // The disk fills before the episode's last step, so its close fails.
+                    disk.fill();
+                }
+                s = world.propagate(&s, control, Control::default());
+                t += Duration::from_secs(1);
+                feed(&mut b, &cfg, &s, t);
+                command = b.tick(t);
+            }
+            if episode == 0 {
+                assert_eq!(b.stats.episodes, 1);
+                assert!(
+                    b.events.iter().any(|e| e.event == "write_error"),
+                    "{:?}",
+                    b.events
+                );
+                let closed: Vec<StepRecord> = bait_lab::records::read_csv(&dir.join("steps.csv")).unwrap();
+                assert!(closed.is_empty(), "the close could not append");
+                assert!(dir.join("steps_open.csv").exists(), "the rows stay on disk");
+                disk.free();
+            }
+            t += Duration::from_secs(1);
+        }
+        assert_eq!(b.stats.episodes, 2);
+        // Both episodes' rows, each once and whole, prediction errors included; the events,
+        // the failed writes' among them.
+        let read: Vec<StepRecord> = bait_lab::records::read_csv(&dir.join("steps.csv")).unwrap();
+        assert_eq!(read.len(), 40);
+        assert_eq!(read, b.steps);
+        let read: Vec<EpisodeRecord> = bait_lab::records::read_csv(&dir.join("episodes.csv")).unwrap();
+        assert_eq!(read, b.episodes);
+        let read: Vec<SafetyEvent> = bait_lab::records::read_csv(&dir.join("safety.csv")).unwrap();
+        assert_eq!(read, b.events);
+        assert!(!dir.join("steps_open.csv").exists());
     }
 
     #[test]
