@@ -93,7 +93,7 @@ enum Command {
         #[arg(long)]
         controller: String,
         /// Output folder.
-        #[arg(long, default_value = "results/run")]
+        #[arg(long, default_value = "results/run", value_parser = folder_arg)]
         out: PathBuf,
         #[command(flatten)]
         common: Common,
@@ -101,7 +101,7 @@ enum Command {
     /// Reproduce the paper's simulation experiment: every controller, statistics, figures, report.
     Reproduce {
         /// Output folder (an interrupted run in it is resumed).
-        #[arg(long, default_value = "results/paper")]
+        #[arg(long, default_value = "results/paper", value_parser = folder_arg)]
         out: PathBuf,
         #[command(flatten)]
         common: Common,
@@ -189,7 +189,7 @@ struct SweepArgs {
     #[arg(required = true)]
     grid: Option<PathBuf>,
     /// Output folder (an interrupted sweep in it is resumed).
-    #[arg(long, required = true)]
+    #[arg(long, required = true, value_parser = folder_arg)]
     out: Option<PathBuf>,
     /// Run only shard K of N (0 <= K < N): every N-th work unit from unit K.
     // A value that begins with `-` (`-1/3`) is the shard's, refused as one, not an unknown flag.
@@ -212,7 +212,7 @@ enum SweepAction {
         /// Grid file.
         grid: PathBuf,
         /// Output folder of the sweep (the scripts go to DIR/slurm/).
-        #[arg(long)]
+        #[arg(long, value_parser = folder_arg)]
         out: PathBuf,
         /// Number of array tasks (shards).
         #[arg(long, allow_negative_numbers = true)]
@@ -229,7 +229,7 @@ enum StudyCommand {
         /// Exported study folder (`<condition>/steps.csv`, `likert.csv`, `participants.csv`).
         dir: PathBuf,
         /// Output folder.
-        #[arg(long)]
+        #[arg(long, value_parser = folder_arg)]
         out: PathBuf,
         #[command(flatten)]
         label: LabelArgs,
@@ -293,7 +293,7 @@ enum StudyCommand {
         #[arg(long)]
         db: PathBuf,
         /// Output folder.
-        #[arg(long)]
+        #[arg(long, value_parser = folder_arg)]
         out: PathBuf,
     },
 }
@@ -386,6 +386,25 @@ fn bots_arg(s: &str) -> Result<usize, String> {
 /// `study serve --episodes` accept: a sanity bound (a count near `usize::MAX` ran until
 /// killed, and a study server once took one and had its bots drive without end).
 const MAX_EPISODES_ARG: usize = 10_000;
+
+/// An output folder: refused (naming the flag, exit code 2) when it, or the nearest part of
+/// its path that exists, is not a folder; it once failed late, with exit code 1 and a bare
+/// "File exists" or "Not a directory".
+pub(crate) fn folder_arg(s: &str) -> Result<PathBuf, String> {
+    if s.is_empty() {
+        return Err("must name a folder".into());
+    }
+    let path = PathBuf::from(s);
+    match path
+        .ancestors()
+        .find(|a| !a.as_os_str().is_empty() && std::fs::metadata(a).is_ok())
+    {
+        Some(existing) if !existing.is_dir() => {
+            Err(format!("{} is a file, not a folder", existing.display()))
+        }
+        _ => Ok(path),
+    }
+}
 
 /// An episode count from 1 to [`MAX_EPISODES_ARG`].
 pub(crate) fn episodes_arg(s: &str) -> Result<usize, String> {

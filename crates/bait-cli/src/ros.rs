@@ -28,7 +28,7 @@ pub(crate) enum RosAction {
         #[arg(long, allow_negative_numbers = true)]
         steps: Option<usize>,
         /// Records folder (steps.csv, episodes.csv, safety.csv, ros_summary.json).
-        #[arg(long, default_value = "results/ros")]
+        #[arg(long, default_value = "results/ros", value_parser = crate::folder_arg)]
         out: PathBuf,
         /// Master seed (the filter's and the planner's random streams).
         #[arg(long, allow_negative_numbers = true)]
@@ -57,7 +57,7 @@ pub(crate) enum RosAction {
         #[arg(long)]
         config: Option<PathBuf>,
         /// Records folder.
-        #[arg(long)]
+        #[arg(long, value_parser = crate::folder_arg)]
         out: Option<PathBuf>,
         /// Print JSON.
         #[arg(long)]

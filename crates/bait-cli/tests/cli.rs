@@ -1475,3 +1475,45 @@ fn study_bot_runs_new_participants_each_time_and_names_them() {
         );
     }
 }
+
+#[test]
+fn an_output_folder_that_is_a_file_is_refused_as_the_flags_bad_value() {
+    // Each once failed late with exit code 1 and a bare "File exists" or "Not a directory".
+    let tmp = temp("out-file");
+    let file = tmp.path().join("my.toml");
+    std::fs::write(&file, "").unwrap();
+    let under = file.join("sub");
+    let commands: [&[&str]; 8] = [
+        &["run", "--controller", "keep-lane"],
+        &["reproduce"],
+        &["sweep", "grid.toml"],
+        &["sweep", "slurm", "grid.toml", "--array-size", "2"],
+        &["study", "analyze", "export"],
+        &["study", "export", "--db", "study.sqlite"],
+        &["ros", "run"],
+        &["ros", "demo"],
+    ];
+    for args in commands {
+        for out in [&file, &under] {
+            let o = bait()
+                .current_dir(tmp.path())
+                .args(args)
+                .arg("--out")
+                .arg(out)
+                .output()
+                .unwrap();
+            let stderr = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(
+                o.status.code(),
+                Some(2),
+                "{args:?} --out {}: {stderr}",
+                out.display()
+            );
+            assert!(
+                stderr.contains("--out") && stderr.contains("my.toml is a file, not a folder"),
+                "{args:?}: {stderr}"
+            );
+        }
+    }
+    assert_eq!(std::fs::read(&file).unwrap(), b"", "the file is left as it was");
+}
