@@ -66,12 +66,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
     let steps = args.next().unwrap_or_else(|| format!("{data}/steps.csv"));
     let config = args.next().unwrap_or_else(|| format!("{data}/config.toml"));
-    let cfg = Config::from_toml_str(&std::fs::read_to_string(&config)?)?;
-    let rows: Vec<Row> = csv::Reader::from_path(&steps)?
-        .deserialize()
-        .collect::<Result<_, _>>()?;
+    let text = std::fs::read_to_string(&config).map_err(|e| format!("{config}: {e}"))?;
+    let cfg = Config::from_toml_str(&text).map_err(|e| format!("{config}: {e}"))?;
+    let rows: Vec<Row> = csv::Reader::from_path(&steps)
+        .and_then(|r| r.into_deserialize().collect::<Result<_, _>>())
+        .map_err(|e| format!("{steps}: {e}"))?;
     if rows.is_empty() {
-        return Err("no rows".into());
+        return Err(format!("{steps}: no rows").into());
     }
     let world = World::new(&cfg.world);
     let features = FeatureModel::new(&world, &cfg.human);
