@@ -400,6 +400,9 @@ const handlers = {
 };
 
 function connect() {
+  // A second click or Enter before the server answered would open a second socket, which the
+  // server refuses as a second tab, and the page would show that refusal over the live session.
+  if (app.ws && app.ws.readyState <= WebSocket.OPEN) return;
   const id = $("participant").value.trim();
   if (!id) { errorBar("Enter the participant id."); return; }
   app.participant = id;
@@ -407,12 +410,14 @@ function connect() {
   app.ws = ws;
   ws.onopen = () => send({ type: "hello", participant: id, user_agent: navigator.userAgent });
   ws.onmessage = (ev) => {
+    if (ws !== app.ws) return;
     let m;
     try { m = JSON.parse(ev.data); } catch (_) { return; }
     const h = handlers[m.type];
     if (h) h(m);
   };
   ws.onclose = () => {
+    if (ws !== app.ws) return;
     if (!$("done").classList.contains("on") && !$("refused").classList.contains("on")) {
       app.driving = false;
       $("refused-message").textContent = "The connection to the server was lost. Reload the page and enter the same participant id to go on where you left.";
@@ -430,7 +435,9 @@ document.addEventListener("visibilitychange", () => {
 $("connect").onclick = connect;
 $("participant").addEventListener("keydown", (e) => { if (e.key === "Enter") connect(); });
 $("demo-submit").onclick = () => {
-  const age = Number($("age").value);
+  // An empty field is no age (Number("") is 0).
+  const ageText = $("age").value.trim();
+  const age = ageText === "" ? NaN : Number(ageText);
   const gender = $("gender").value.trim();
   const av = $("av").value;
   if (!gender || !Number.isInteger(age) || age < 0 || age > 120 || !av) {

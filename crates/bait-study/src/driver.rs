@@ -30,11 +30,13 @@ use bait::session::{HumanInput, Session};
 use bait::sim::{Control, World};
 use bait_lab::records::{EpisodeRecord, StepRecord};
 use bait_lab::runner::{build_controller, EpisodeContext, PredictionObserver, StepContext, TrialObserver};
+use std::cell::Cell;
 use std::collections::HashSet;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
+use tokio::sync::mpsc::error::TrySendError;
 
 /// What the websocket task hands a driver.
 #[derive(Debug)]
@@ -145,18 +147,26 @@ struct Driver<'a> {
     /// Who the log lines name: the participant once known.
     who: String,
     inbox: Receiver<Inbound>,
-    out: tokio::sync::mpsc::UnboundedSender<Outbound>,
+    out: tokio::sync::mpsc::Sender<Outbound>,
+    /// A message could not be queued: the client does not read (its queue is full).
+    unread: Cell<bool>,
     bad_messages: usize,
     invalid_inputs: usize,
 }
 
+/// The messages to a client that may wait for it to read them; a client that leaves more
+/// unread is dropped (a client that sends bad frames and never reads their errors once grew
+/// the server's memory without bound).
+pub const OUTBOUND_CAPACITY: usize = 4096;
+
 /// Runs one client's session to its end; never panics on client input.
-pub fn run(shared: Arc<Shared>, inbox: Receiver<Inbound>, out: tokio::sync::mpsc::UnboundedSender<Outbound>) {
+pub fn run(shared: Arc<Shared>, inbox: Receiver<Inbound>, out: tokio::sync::mpsc::Sender<Outbound>) {
     let mut d = Driver {
         shared: &shared,
         who: "a client (before hello)".into(),
         inbox,
         out,
+        unread: Cell::new(false),
         bad_messages: 0,
         invalid_inputs: 0,
     };
@@ -250,12 +260,17 @@ fn valid_prefix(prefix: &str) -> bool {
 }
 
 impl Driver<'_> {
+    /// Queues a message; when the client's queue is full, the session ends at the next read
+    /// ([`Driver::next`]) as if the client had left (a client that is gone is heard there
+    /// too, as its inbox closes).
     fn send(&self, msg: &ServerMsg) {
-        let _ = self.out.send(Outbound::Text(msg.to_json()));
+        if let Err(TrySendError::Full(_)) = self.out.try_send(Outbound::Text(msg.to_json())) {
+            self.unread.set(true);
+        }
     }
 
     fn send_close(&self) {
-        let _ = self.out.send(Outbound::Close);
+        let _ = self.out.try_send(Outbound::Close);
     }
 
     /// Tells the page that the session ends: `what` went wrong, and the experimenter is to be
@@ -281,6 +296,13 @@ impl Driver<'_> {
         loop {
             if self.shared.stopping.load(Ordering::Relaxed) {
                 return Err(Stop::Stopping);
+            }
+            if self.unread.get() {
+                crate::log_line!(
+                    "study: {}: {OUTBOUND_CAPACITY} messages to the client are unread: its connection is dropped",
+                    self.who
+                );
+                return Err(Stop::Gone);
             }
             // Wake up at least every 100 ms to notice a stopping server.
             let slice = Duration::from_millis(100);
@@ -1056,13 +1078,14 @@ mod tests {
     fn a_fresh_id_handed_out_to_a_connection_not_registered_yet_is_not_handed_out_again() {
         let tmp = tempfile::tempdir().unwrap();
         let shared = shared(tmp.path());
-        let (_client, inbox) = std::sync::mpsc::channel();
-        let (out, _page) = tokio::sync::mpsc::unbounded_channel();
+        let (_client, inbox) = std::sync::mpsc::sync_channel(1);
+        let (out, _page) = tokio::sync::mpsc::channel(1);
         let d = Driver {
             shared: &shared,
             who: "a test".into(),
             inbox,
             out,
+            unread: Cell::new(false),
             bad_messages: 0,
             invalid_inputs: 0,
         };

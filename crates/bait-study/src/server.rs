@@ -17,6 +17,7 @@ use futures_util::{SinkExt, StreamExt};
 use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr};
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::mpsc::TrySendError;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -29,6 +30,11 @@ pub const STUDY_JS: &str = include_str!("../assets/study.js");
 /// on reconnecting); frames between [`MAX_MESSAGE_BYTES`] and this are answered with an
 /// error and the session goes on.
 const TRANSPORT_LIMIT: usize = 4 * MAX_MESSAGE_BYTES;
+
+/// The messages from a client that may wait for its driver to read them; a client that sends
+/// more is dropped (the driver reads a page's few messages per step at once, except while it
+/// rebuilds a resumed block, when the page has nothing to send).
+const INBOUND_CAPACITY: usize = 4096;
 
 /// A running study server.
 pub struct Server {
@@ -253,8 +259,8 @@ fn same_site(host: Option<&str>, origin: Option<&str>) -> Result<(), String> {
 async fn client(socket: WebSocket, shared: Arc<Shared>, slot: Arc<ConnectionSlot>) {
     let idle = Duration::from_millis(shared.study.idle_timeout_ms.max(1));
     let (mut sink, mut stream) = socket.split();
-    let (in_tx, in_rx) = std::sync::mpsc::channel::<Inbound>();
-    let (out_tx, mut out_rx) = tokio::sync::mpsc::unbounded_channel::<Outbound>();
+    let (in_tx, in_rx) = std::sync::mpsc::sync_channel::<Inbound>(INBOUND_CAPACITY);
+    let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<Outbound>(driver::OUTBOUND_CAPACITY);
     let thread_slot = slot.clone();
     let spawned = std::thread::Builder::new()
         .name("study-participant".into())
@@ -310,8 +316,15 @@ async fn client(socket: WebSocket, shared: Arc<Shared>, slot: Arc<ConnectionSlot
             // A pong (or a ping) is a sign of life and nothing more.
             Ok(_) => continue,
         };
-        if in_tx.send(inbound).is_err() {
-            break;
+        match in_tx.try_send(inbound) {
+            Ok(()) => {}
+            Err(TrySendError::Full(_)) => {
+                crate::log_line!(
+                    "study: dropped a connection that sent {INBOUND_CAPACITY} messages faster than its session read them"
+                );
+                break;
+            }
+            Err(TrySendError::Disconnected(_)) => break,
         }
     }
     drop(in_tx);

@@ -6,7 +6,9 @@
 //! the database is checked, and a screenshot of the driving view is saved to
 //! `target/study-screenshot.png`. The keyboard participant hides the page once in the middle
 //! of a condition's episode: the episode is stopped, and driven again after Start. A page
-//! opened while a server serves its most connections shows the server's reason.
+//! opened while a server serves its most connections shows the server's reason. Each
+//! participant clicks Continue twice at once (one session, no refusal as a second tab) and
+//! first submits the demographics without an age (refused on the page).
 
 mod common;
 
@@ -199,12 +201,15 @@ async fn participant(
         .type_str(id)
         .await
         .unwrap();
-    page.find_element("#connect")
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    // A second click once the first socket has opened and said hello, before the server's
+    // answer: one session, not a refusal as a second tab shown over the live one.
+    page.evaluate(
+        "(async () => { const b = document.getElementById('connect'); b.click(); \
+         while (app.ws.readyState !== WebSocket.OPEN) await new Promise(r => setTimeout(r, 1)); \
+         b.click(); })()",
+    )
+    .await
+    .unwrap();
     wait_screen(page, "demographics").await;
     page.find_element("#gender")
         .await
@@ -215,6 +220,19 @@ async fn participant(
         .type_str("female")
         .await
         .unwrap();
+    page.evaluate("document.getElementById('av').value = 'yes'")
+        .await
+        .unwrap();
+    // An empty age is refused on the page (it once went to the server as 0).
+    click(page, "#demo-submit").await;
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    assert_eq!(screen(page).await, "demographics");
+    assert!(
+        eval_string(page, "document.getElementById('error-bar').textContent")
+            .await
+            .contains("age"),
+        "the page says what is missing"
+    );
     page.find_element("#age")
         .await
         .unwrap()

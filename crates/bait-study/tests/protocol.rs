@@ -2,8 +2,8 @@
 //! binary frames are answered with an error and the session goes on (a frame beyond the
 //! transport limit drops only that connection); NaN and out-of-range inputs are clamped and
 //! counted; Likert values outside 1–7 are refused and asked again; bad demographics, and a
-//! fresh id asked for by a person or from a bad prefix, are refused; the server keeps serving
-//! throughout.
+//! fresh id asked for by a person or from a bad prefix, are refused; a client that floods
+//! frames and never reads is dropped; the server keeps serving throughout.
 
 mod common;
 
@@ -11,7 +11,9 @@ use bait_lab::records::{EpisodeRecord, StepRecord};
 use bait_study::db::StudyDb;
 use bait_study::protocol::ServerMsg;
 use common::{hello, Client};
+use futures_util::{SinkExt, StreamExt};
 use serde_json::json;
+use std::time::Duration;
 use tokio_tungstenite::tungstenite::Message;
 
 fn is_error(m: &ServerMsg) -> bool {
@@ -578,5 +580,72 @@ async fn a_lagging_page_whose_inputs_arrive_for_the_last_step_is_not_stopped() {
             other => panic!("unexpected {other:?}"),
         }
     }
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_that_floods_bad_frames_and_never_reads_is_dropped() {
+    // Each bad frame is answered with an error; a client that never read them once grew the
+    // server's memory without bound (429 MB in 5 s) and kept its session alive.
+    let tmp = common::temp_dir("flood");
+    let server = common::serve(
+        &tmp.path().join("study.sqlite"),
+        common::small_study("bait-trust", 1, 3, 40),
+    )
+    .await;
+    let mut c = Client::connect(&server).await;
+    assert!(matches!(hello(&mut c, "P1").await, ServerMsg::Welcome { .. }));
+    let (mut flood, _) = tokio_tungstenite::connect_async(format!("ws://{}/ws", server.addr()))
+        .await
+        .unwrap();
+    c.vanish().await;
+    // P1's session moves to the flooding connection once the vanished one has let it go.
+    loop {
+        flood
+            .send(Message::Text(
+                json!({"type": "hello", "participant": "P1"}).to_string().into(),
+            ))
+            .await
+            .unwrap();
+        match flood.next().await {
+            Some(Ok(Message::Text(t))) if t.contains("\"welcome\"") => break,
+            Some(Ok(_)) => {
+                drop(flood);
+                tokio::time::sleep(Duration::from_millis(50)).await;
+                flood = tokio_tungstenite::connect_async(format!("ws://{}/ws", server.addr()))
+                    .await
+                    .unwrap()
+                    .0;
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+    let sender = tokio::spawn(async move {
+        for _ in 0..2_000_000 {
+            if flood.send(Message::Text("x".into())).await.is_err() {
+                break;
+            }
+        }
+        flood
+    });
+    // The flooding session is dropped: P1 can connect again.
+    let until = std::time::Instant::now() + Duration::from_secs(60);
+    loop {
+        assert!(
+            std::time::Instant::now() < until,
+            "the flooding connection still holds P1's session"
+        );
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        let mut again = Client::connect(&server).await;
+        again.send(json!({"type": "hello", "participant": "P1"})).await;
+        match again.recv().await {
+            Some(ServerMsg::Welcome { .. }) => break,
+            Some(ServerMsg::Refused { message }) => {
+                assert!(message.contains("already connected"), "{message}")
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+    sender.abort();
     server.stop().await;
 }
