@@ -296,7 +296,7 @@ pub fn run_trial(cfg: &Config, kind: ControllerKind, trial: usize) -> Result<Tri
 }
 
 /// A built-in controller for `trial`, on its own random stream.
-pub fn build_controller(cfg: &Config, kind: ControllerKind, trial: usize) -> Box<dyn Controller> {
+pub fn build_controller(cfg: &Config, kind: ControllerKind, trial: usize) -> Box<dyn Controller + Sync> {
     kind.build(
         cfg,
         stream(

@@ -168,6 +168,12 @@ fn u64_arg(v: Option<&Bound<'_, PyAny>>, what: &str) -> PyResult<Option<u64>> {
     whole_number(v, what, 0..=u64::MAX)
 }
 
+/// A seed that becomes the configuration's `experiment.seed`: 0 to [`bait::config::MAX_SEED`]
+/// (a larger one could not be written into a configuration, whose getters then failed).
+fn config_seed_arg(v: Option<&Bound<'_, PyAny>>) -> PyResult<Option<u64>> {
+    whole_number(v, "seed", 0..=bait::config::MAX_SEED)
+}
+
 /// The argument `threads`: None (one per core), or a whole number from 1 to [`MAX_THREADS`]
 /// as the CLI's `--threads` takes it, else ValueError naming the argument.
 fn threads_of(threads: Option<&Bound<'_, PyAny>>) -> PyResult<Option<usize>> {
@@ -679,9 +685,9 @@ fn plan_dict<'py>(py: Python<'py>, control: Control, c: &dyn Controller) -> PyRe
 
 /// A controller (by default `bait-adapt`, the belief-aware MPPI planner) asked for the
 /// robot's control from a state and a posterior.
-#[pyclass(name = "Planner", module = "bait", unsendable)]
+#[pyclass(name = "Planner", module = "bait")]
 pub struct PyPlanner {
-    controller: Box<dyn Controller>,
+    controller: Box<dyn Controller + Sync>,
     world: World,
 }
 
@@ -807,9 +813,9 @@ fn report_dict<'py>(py: Python<'py>, r: &StepReport<'_>) -> PyResult<Bound<'py, 
 
 /// The step API (`bait::session::Session`): one controller facing one human for the
 /// episodes of a trial, fed one observed step at a time.
-#[pyclass(name = "Session", module = "bait", unsendable)]
+#[pyclass(name = "Session", module = "bait")]
 pub struct PySession {
-    session: Session<Box<dyn Controller>>,
+    session: Session<Box<dyn Controller + Sync>>,
 }
 
 #[pymethods]
@@ -965,7 +971,7 @@ fn run<'py>(
                 .map_err(value_err)?;
         }
     }
-    if let Some(seed) = u64_arg(seed, "seed")? {
+    if let Some(seed) = config_seed_arg(seed)? {
         cfg.experiment.seed = seed;
     }
     // The memory check of `bait run`: one controller, one trial at a time per worker thread.
@@ -1093,7 +1099,7 @@ fn sweep_merge(py: Python<'_>, out: &str, threads: Option<&Bound<'_, PyAny>>) ->
 // ---------------------------------------------------------------- the environment core
 
 /// The Rust side of `bait.gym.RepeatedMergeEnv` (see `bait_py::env`).
-#[pyclass(name = "MergeEnvCore", module = "bait", unsendable)]
+#[pyclass(name = "MergeEnvCore", module = "bait")]
 pub struct PyMergeEnv {
     env: MergeEnv,
     with_posterior: bool,
@@ -1188,7 +1194,7 @@ impl PyMergeEnv {
         seed: Option<&Bound<'py, PyAny>>,
         new_subject: bool,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyDict>)> {
-        self.env.reset(u64_arg(seed, "seed")?, new_subject);
+        self.env.reset(config_seed_arg(seed)?, new_subject);
         Ok((self.observation(py), self.base_info(py)?))
     }
 
@@ -1232,7 +1238,7 @@ fn bench_rust_steps(
     seed: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<f64> {
     let n = usize_arg(Some(n), "n", 0)?;
-    let seed = u64_arg(seed, "seed")?.unwrap_or(0);
+    let seed = config_seed_arg(seed)?.unwrap_or(0);
     let cfg = loop_config(config)?;
     Ok(py.detach(|| {
         let mut env = MergeEnv::new(&cfg, AGENT_STREAM_ID);

@@ -63,6 +63,9 @@ def test_setting_a_parameter_changes_the_config():
         ("world.dt", float("nan")),
         ("filter.n_phi", -3),
         ("planner.cvar.tau", [1, 2]),
+        # A start no session takes: reset once panicked on it.
+        ("world.robot.x0", 2e9),
+        ("world.human.y0", -2e9),
     ],
 )
 def test_a_bad_value_raises_value_error_naming_the_field(path, value):
@@ -165,3 +168,19 @@ def test_a_loop_too_large_for_memory_is_refused_naming_the_field():
         bait.run("keep-lane", trials=1, episodes=1, steps=1, config=cfg)
     with pytest.raises(ValueError, match=r"filter\.n_(phi|z)"):
         bait.bench_rust_steps(1, cfg)
+
+
+def test_a_seed_is_what_a_toml_integer_holds_everywhere():
+    """A seed of 2**63 or more was taken by the file, the env's reset and bait.run, and then
+    every getter of the configuration panicked (it could not be written as TOML)."""
+    from bait.gym import RepeatedMergeEnv
+
+    with pytest.raises(ValueError, match=r"experiment\.seed"):
+        bait.Config.from_toml("[experiment]\nseed = 18446744073709551615")
+    env = RepeatedMergeEnv()
+    with pytest.raises(ValueError, match="seed"):
+        env.reset(seed=2**63)
+    env.reset(seed=2**63 - 1)
+    assert env.config.experiment.seed == 2**63 - 1
+    with pytest.raises(ValueError, match="seed"):
+        bait.run("keep-lane", seed=2**63)

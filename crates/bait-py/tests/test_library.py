@@ -273,3 +273,31 @@ def test_ctrl_c_interrupts_a_sweep_shard(tmp_path):
         text=True,
     )
     assert_stopped_by_sigint(proc, "bait.sweep_shard")
+
+
+def test_the_env_the_session_and_the_planner_work_from_another_thread(small):
+    """Each once panicked ("unsendable, but sent to another thread") when used on a thread
+    other than the one that made it, and leaked when dropped there."""
+    import concurrent.futures
+    import gc
+
+    from bait.gym import RepeatedMergeEnv
+
+    world = bait.World(small)
+    state = world.reset()
+    prior = bait.Filter(small).posterior()
+    env = RepeatedMergeEnv(small)
+    env.reset(seed=0)
+    session = bait.Session("bait-trust", small, trial=0)
+    planner = bait.Planner("bait-trust", small)
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        stepped = pool.submit(env.step, np.zeros(2)).result()
+        control = pool.submit(session.begin_episode, state).result()
+        plan = pool.submit(planner.plan, state, prior, step=0).result()
+        made = pool.submit(lambda: bait.Planner("bait-trust", small)).result()
+    assert env.observation_space.contains(stepped[0])
+    assert control.shape == (2,)
+    # Made on the pool's thread, used and dropped on this one; the same plan.
+    assert np.array_equal(made.plan(state, prior, step=0)["plan"], plan["plan"])
+    del env, session, planner, made
+    gc.collect()

@@ -49,9 +49,15 @@ impl ExperimentConfig {
         let c = Checker::new("experiment");
         c.at_least("trials", self.trials, 1)?;
         c.at_least("episodes", self.episodes, 1)?;
-        c.at_least("steps", self.steps, 1)
+        c.at_least("steps", self.steps, 1)?;
+        // A TOML integer is an i64: a larger seed could not be written into a run's
+        // `config.toml` (nor read back).
+        c.count_in("seed", self.seed, 0, MAX_SEED)
     }
 }
+
+/// The largest `experiment.seed`: the largest TOML integer, 2⁶³ − 1.
+pub const MAX_SEED: u64 = i64::MAX as u64;
 
 /// Every parameter of an experiment; what a `--config` TOML file holds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]

@@ -243,7 +243,7 @@ struct OpenEpisode {
 
 /// The closed loop of one trial: filter, controller and episode bookkeeping, fed one
 /// observed transition at a time. See the [module docs](self).
-pub struct Session<C: Controller = Box<dyn Controller>> {
+pub struct Session<C: Controller = Box<dyn Controller + Sync>> {
     world: World,
     features: FeatureModel,
     human: crate::human::HumanModelConfig,

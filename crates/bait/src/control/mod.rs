@@ -172,7 +172,11 @@ impl ControllerKind {
 
     /// Builds the controller for one trial; `rng` is its own random stream
     /// (see [`crate::rng::stream`] with [`crate::rng::Purpose::Controller`]).
-    pub fn build(self, cfg: &crate::config::Config, rng: crate::rng::StreamRng) -> Box<dyn Controller> {
+    pub fn build(
+        self,
+        cfg: &crate::config::Config,
+        rng: crate::rng::StreamRng,
+    ) -> Box<dyn Controller + Sync> {
         match self {
             ControllerKind::KeepLane => Box::new(KeepLane::new(&cfg.controllers.keep_lane, &cfg.world)),
             ControllerKind::ScriptedMerge => {

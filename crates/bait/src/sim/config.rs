@@ -1,5 +1,6 @@
 //! Settings of the world: the two-lane merge scene and both cars (SPEC §1).
 
+use crate::sim::JointState;
 use crate::validate::{Checker, ConfigError};
 use serde::{Deserialize, Serialize};
 
@@ -57,11 +58,13 @@ impl CarConfig {
 
     fn validate(&self, prefix: &str) -> Result<(), ConfigError> {
         let c = Checker::new(prefix);
-        c.finite("x0", self.x0)?;
-        c.finite("y0", self.y0)?;
+        // The start must be a state a session takes (`JointState::is_in_range`).
+        let (far, fast) = (JointState::MAX_POSITION, JointState::MAX_SPEED);
+        c.in_range("x0", self.x0, -far, far)?;
+        c.in_range("y0", self.y0, -far, far)?;
         c.in_range("theta0", self.theta0, -std::f64::consts::PI, std::f64::consts::PI)?;
         c.non_negative("v_min", self.v_min)?;
-        c.finite("v_max", self.v_max)?;
+        c.in_range("v_max", self.v_max, 0.0, fast)?;
         c.ordered("v_min", self.v_min, "v_max", self.v_max)?;
         c.in_range("v0", self.v0, self.v_min, self.v_max)?;
         c.in_open_closed("steer_max", self.steer_max, 0.0, 1.5)?;
