@@ -187,6 +187,20 @@ async fn a_locked_read_only_foreign_or_mismatched_database_is_a_clear_error_at_s
             .err()
             .unwrap();
     assert!(other.to_string().contains("different study"), "{other}");
+    // Another step length: episodes of two timings would be mixed in one database.
+    let slower =
+        bait_study::server::Server::start(&db, "127.0.0.1", 0, common::small_study("bait-trust", 1, 3, 80))
+            .await
+            .err()
+            .unwrap();
+    assert!(slower.is_input());
+    assert!(
+        slower.to_string().contains("different study")
+            && slower
+                .to_string()
+                .contains("`step_ms` is `40` there and `80` now"),
+        "{slower}"
+    );
 
     let mut perms = std::fs::metadata(&db).unwrap().permissions();
     perms.set_readonly(true);
