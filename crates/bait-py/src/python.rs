@@ -25,7 +25,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use rayon::prelude::*;
 use std::ops::RangeInclusive;
-use std::path::Path;
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
@@ -1039,21 +1039,22 @@ fn interruptible<T: Send>(py: Python<'_>, work: impl FnOnce(&AtomicBool) -> T + 
     })
 }
 
+/// A sweep's error as Python's: an output folder that is none names the argument `out` (the
+/// command line's `--out` or `DIR`).
 fn sweep_err(e: sweep::SweepError) -> PyErr {
-    if e.is_input() {
-        value_err(e)
-    } else {
-        PyRuntimeError::new_err(e.to_string())
+    match e {
+        sweep::SweepError::NotAFolder { reason, .. } => {
+            value_err(format!("invalid value for `out`: {reason}"))
+        }
+        e if e.is_input() => value_err(e),
+        e => PyRuntimeError::new_err(e.to_string()),
     }
 }
 
 /// The number of work units of a grid file.
 #[pyfunction]
-fn sweep_units(grid: &str) -> PyResult<usize> {
-    Ok(sweep::Grid::load(Path::new(grid))
-        .map_err(sweep_err)?
-        .units()
-        .len())
+fn sweep_units(grid: PathBuf) -> PyResult<usize> {
+    Ok(sweep::Grid::load(&grid).map_err(sweep_err)?.units().len())
 }
 
 /// Runs (or resumes) shard `index`/`count` (None: 0/1) of the sweep of `grid` into `out` (as
@@ -1064,18 +1065,23 @@ fn sweep_units(grid: &str) -> PyResult<usize> {
 #[pyo3(signature = (grid, out, index = None, count = None, threads = None))]
 fn sweep_shard<'py>(
     py: Python<'py>,
-    grid: &str,
-    out: &str,
+    grid: PathBuf,
+    out: PathBuf,
     index: Option<&Bound<'py, PyAny>>,
     count: Option<&Bound<'py, PyAny>>,
     threads: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (index, count) = (usize_arg(index, "index", 0)?, usize_arg(count, "count", 1)?);
+    if count == 0 || index >= count {
+        return Err(value_err(format!(
+            "index must be below count, and count at least 1: got index {index}, count {count}"
+        )));
+    }
     let shard: sweep::Shard = format!("{index}/{count}").parse().map_err(sweep_err)?;
     let threads = threads_of(threads)?;
-    let grid = sweep::Grid::load(Path::new(grid)).map_err(sweep_err)?;
+    let grid = sweep::Grid::load(&grid).map_err(sweep_err)?;
     let report = interruptible(py, |stop| {
-        sweep::run_shard_until(&grid, Path::new(out), shard, threads, &|_| {}, stop)
+        sweep::run_shard_until(&grid, &out, shard, threads, &|_| {}, stop)
     })?
     .map_err(sweep_err)?;
     let d = PyDict::new(py);
@@ -1089,10 +1095,9 @@ fn sweep_shard<'py>(
 /// tidy table. Ctrl-C raises KeyboardInterrupt once the grid point in hand is merged.
 #[pyfunction]
 #[pyo3(signature = (out, threads = None))]
-fn sweep_merge(py: Python<'_>, out: &str, threads: Option<&Bound<'_, PyAny>>) -> PyResult<String> {
+fn sweep_merge(py: Python<'_>, out: PathBuf, threads: Option<&Bound<'_, PyAny>>) -> PyResult<String> {
     let threads = threads_of(threads)?;
-    let merged =
-        interruptible(py, |stop| sweep::merge_until(Path::new(out), threads, stop))?.map_err(sweep_err)?;
+    let merged = interruptible(py, |stop| sweep::merge_until(&out, threads, stop))?.map_err(sweep_err)?;
     Ok(merged.table.display().to_string())
 }
 
@@ -1228,7 +1233,8 @@ impl PyMergeEnv {
 
 /// Mean wall time (s) of `n` bare Rust environment steps with a fixed action (no Python in
 /// the loop), the baseline of the Python overhead benchmark (`seed` None: 0). A filter too
-/// large for memory is refused with ValueError, as `RepeatedMergeEnv` refuses it.
+/// large for memory is refused with ValueError, as `RepeatedMergeEnv` refuses it. Ctrl-C
+/// raises KeyboardInterrupt within 1024 steps.
 #[pyfunction]
 #[pyo3(signature = (n, config = None, seed = None))]
 fn bench_rust_steps(
@@ -1240,12 +1246,16 @@ fn bench_rust_steps(
     let n = usize_arg(Some(n), "n", 0)?;
     let seed = config_seed_arg(seed)?.unwrap_or(0);
     let cfg = loop_config(config)?;
-    Ok(py.detach(|| {
+    interruptible(py, |stop| {
         let mut env = MergeEnv::new(&cfg, AGENT_STREAM_ID);
         env.reset(Some(seed), false);
         let action = Control::new(0.05, 0.5);
         let started = std::time::Instant::now();
-        for _ in 0..n {
+        for i in 0..n {
+            // Ctrl-C: checked every 1024 steps (well under a millisecond's work each).
+            if i % 1024 == 0 && stop.load(Ordering::Relaxed) {
+                break;
+            }
             match env.step(action) {
                 Ok(out) if !(out.truncated || out.collision) => {}
                 _ => {
@@ -1254,7 +1264,7 @@ fn bench_rust_steps(
             }
         }
         started.elapsed().as_secs_f64() / n.max(1) as f64
-    }))
+    })
 }
 
 /// The controller names.

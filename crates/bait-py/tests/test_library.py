@@ -189,6 +189,19 @@ def test_ctrl_c_interrupts_a_run():
     assert_stopped_by_sigint(proc, "bait.run")
 
 
+def test_ctrl_c_interrupts_the_rust_step_benchmark():
+    """SIGINT during `bait.bench_rust_steps` raises KeyboardInterrupt (it was heard only once
+    all the steps were done: half a minute for three million)."""
+    code = (
+        "import bait\n"
+        "print('started', flush=True)\n"
+        "bait.bench_rust_steps(100_000_000)\n"
+        "print('finished', flush=True)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert_stopped_by_sigint(proc, "bait.bench_rust_steps")
+
+
 @pytest.mark.parametrize("threads", [0, 1025, 10**6, 2**70, -1, True, 1.5, "2"])
 def test_threads_are_bounded_as_the_cli_bounds_them(tmp_path, threads):
     """`threads` from 1 to 1024 as `bait sweep --threads` (10**6 spawned thousands of
@@ -301,3 +314,20 @@ def test_the_env_the_session_and_the_planner_work_from_another_thread(small):
     assert np.array_equal(made.plan(state, prior, step=0)["plan"], plan["plan"])
     del env, session, planner, made
     gc.collect()
+
+
+def test_the_sweep_functions_take_paths_and_name_their_own_arguments(small, tmp_path):
+    """They took only `str` (a pathlib.Path was a TypeError) and named the command line's
+    `--shard`, `--out` and `DIR`."""
+    grid = tmp_path / "grid.toml"
+    grid.write_text(small.to_toml() + '[grid]\n"experiment.seed" = [3]\ncontrollers = ["keep-lane"]\n')
+    assert bait.sweep_units(grid) == small.experiment.trials
+    with pytest.raises(ValueError, match="index must be below count.*index 2, count 2"):
+        bait.sweep_shard(grid, tmp_path / "out", index=2, count=2)
+    with pytest.raises(ValueError, match="invalid value for `out`"):
+        bait.sweep_shard(grid, grid)
+    with pytest.raises(ValueError, match="invalid value for `out`"):
+        bait.sweep_merge(tmp_path / "missing")
+    report = bait.sweep_shard(grid, tmp_path / "out")
+    assert report["finished"] == report["units"]
+    assert bait.sweep_merge(tmp_path / "out").endswith("sweep.csv")

@@ -112,6 +112,21 @@ def test_a_count_below_one_is_an_argument_error(tmp_path, args):
     assert f"argument {args[0]}: must be a whole number of at least 1" in done.stderr, done.stderr
 
 
+@pytest.mark.parametrize(
+    "kwargs",
+    [{"shards": 0}, {"shards": -3}, {"threads": 0}, {"threads": None}, {"threads": -1}, {"num_cpus": 0}, {"shards": 2.5}, {"threads": True}],
+)
+def test_run_sweep_refuses_a_count_below_one_naming_it_before_ray_starts(tmp_path, kwargs):
+    """Once shards=0 ran one shard, threads=0 failed inside a Ray task, threads=None with a
+    TypeError."""
+    grid = tmp_path / "grid.toml"
+    grid.write_text(GRID)
+    (name,) = kwargs
+    with pytest.raises(ValueError, match=f"{name} must be a whole number of at least 1"):
+        sweep_ray.run_sweep(str(grid), str(tmp_path / "o"), **kwargs)
+    assert not (tmp_path / "o").exists()
+
+
 def test_the_command_refuses_more_threads_than_cpus_in_one_line(tmp_path):
     done = sweep_ray_command(tmp_path, "--num-cpus", "1", "--threads", "2")
     assert done.returncode == 2, done.stderr

@@ -11,6 +11,7 @@ be scheduled), the command says so in one line and exits with status 2.
 """
 
 import argparse
+import numbers
 import os
 import sys
 
@@ -38,6 +39,15 @@ def bound_connect():
         os.environ.setdefault(name, value)
 
 
+def _check_count(name, value, optional):
+    """ValueError naming ``name`` unless ``value`` is a whole number of at least 1 (or None,
+    when ``optional``); a bool is no number."""
+    if value is None and optional:
+        return
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
+        raise ValueError(f"{name} must be a whole number of at least 1, got {value!r}")
+
+
 def run_sweep(grid, out, shards=None, address=None, num_cpus=None, threads=1):
     """Run the sweep of ``grid`` into ``out`` on Ray and merge it; returns the per-shard
     reports and the path of the tidy table.
@@ -45,7 +55,11 @@ def run_sweep(grid, out, shards=None, address=None, num_cpus=None, threads=1):
     Raises ValueError for a bad grid, or when a shard's ``threads`` are more than the
     cluster's CPUs (Ray would wait for ever for a node that can take it), and Ray's
     ConnectionError when no cluster runs at ``address`` (within about 5 s if Ray is first
-    imported here: :func:`bound_connect`)."""
+    imported here: :func:`bound_connect`). ``shards`` and ``num_cpus`` (None: the cluster's)
+    and ``threads`` must be whole numbers of at least 1, else ValueError naming them, before
+    any cluster is started."""
+    for name, value, optional in [("shards", shards, True), ("num_cpus", num_cpus, True), ("threads", threads, False)]:
+        _check_count(name, value, optional)
     if address:
         bound_connect()
     import ray
