@@ -101,3 +101,19 @@ def test_new_subject_must_be_a_bool(small, value):
     assert info["subject"] == 1
     _, info = env.reset(options={"new_subject": False})
     assert info["subject"] == 1
+
+
+@pytest.mark.parametrize("options, match", [({"new_subjet": True}, "unknown option"), ([1], "must be a dict")])
+def test_an_unknown_or_malformed_option_is_refused(small, options, match):
+    """A misspelt option met the same human without a word; a list raised AttributeError."""
+    env = RepeatedMergeEnv(small)
+    with pytest.raises(ValueError, match=match):
+        env.reset(seed=0, options=options)
+
+
+def test_gymnasium_make_passes_render_mode():
+    """`gymnasium.make(..., render_mode=...)` was a TypeError; None is taken, any mode refused."""
+    env = gymnasium.make("bait/RepeatedMerge-v0", render_mode=None)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="render_mode"):
+        gymnasium.make("bait/RepeatedMerge-v0", render_mode="rgb_array")

@@ -34,10 +34,14 @@ class RepeatedMergeEnv(gymnasium.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, config=None, posterior=False, streams=None):
+    def __init__(self, config=None, posterior=False, streams=None, render_mode=None):
         """``config``: a :class:`bait.Config` (default: the paper's); ``posterior``: add the
         filter's posterior to the observation; ``streams``: a built-in controller whose random
-        streams to share (None: the agent's own)."""
+        streams to share (None: the agent's own); ``render_mode``: None (the environment does
+        not render; ``gymnasium.make`` passes it)."""
+        if render_mode is not None:
+            raise ValueError(f"render_mode must be None (the environment does not render), got {render_mode!r}")
+        self.render_mode = None
         if config is None:
             config = Config.default()
         self._core = MergeEnvCore(config, streams, posterior)
@@ -53,7 +57,15 @@ class RepeatedMergeEnv(gymnasium.Env):
         True}``, a bool: anything else is ValueError) or, given ``seed``, the first subject
         of that seed."""
         super().reset(seed=seed)
-        new_subject = (options or {}).get("new_subject", False)
+        if options is None:
+            options = {}
+        if not isinstance(options, dict):
+            raise ValueError(f"options must be a dict (or None), got {options!r}")
+        unknown = sorted(set(options) - {"new_subject"})
+        if unknown:
+            # A misspelt option would otherwise meet the same human without a word.
+            raise ValueError(f"unknown option(s) {unknown}: the one option is 'new_subject'")
+        new_subject = options.get("new_subject", False)
         if not isinstance(new_subject, (bool, np.bool_)):
             # bool("no") is True: only a real bool says which human to meet.
             raise ValueError(f"options['new_subject'] must be a bool, got {new_subject!r}")
@@ -66,7 +78,8 @@ class RepeatedMergeEnv(gymnasium.Env):
 
     @property
     def config(self):
-        """The configuration in force."""
+        """A copy of the configuration in force: changing it changes nothing here (make a new
+        environment with the changed configuration)."""
         return self._core.config
 
 
