@@ -287,7 +287,8 @@ enum StudyCommand {
         #[arg(long, allow_negative_numbers = true)]
         seed: Option<u64>,
     },
-    /// Export the database: <condition>/{episodes,steps}.csv as `bait run` writes them, likert.csv, participants.csv.
+    /// Export the database: <condition>/{episodes,steps}.csv as `bait run` writes them, <condition>/live.csv,
+    /// likert.csv, comments.csv, participants.csv, sessions.csv, config.toml.
     Export {
         /// The study database.
         #[arg(long)]
@@ -865,8 +866,9 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
                 );
             }
             outln!(
-                "{} participants, {} Likert rows; wrote {}",
+                "{} participants, {} sessions, {} Likert rows; wrote {}",
                 summary.participants,
+                summary.sessions,
                 summary.likert_rows,
                 out.display()
             );

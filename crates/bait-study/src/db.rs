@@ -204,6 +204,11 @@ const STEP_RECORD_COLUMNS: &str =
      human_accel, phi_gt, z_gt_progress, z_gt_safety, overlay, b_y, i_int, phi_hat, z_hat_progress, \
      z_hat_safety, ade_1, ade_h, fde_h, beta, costs, gated_fraction";
 
+/// The columns of a [`StepExtras`], in its field order: s^{t+1}, then the live extras.
+const STEP_EXTRAS_COLUMNS: &str = "to_robot_x, to_robot_y, to_robot_theta, to_robot_v, \
+     to_human_x, to_human_y, to_human_theta, to_human_v, input_steer, input_accel, \
+     input_samples, invalid_inputs, late_inputs, latency_ms, plan_ms, filter_ms";
+
 /// The columns of an [`EpisodeRecord`], in its field order.
 const EPISODE_RECORD_COLUMNS: &str = "controller, trial, episode, lane_progress, merged, collision, \
      min_distance, phi_gt_end, phi_hat_end, beta, offroad_steps, steps";
@@ -221,6 +226,10 @@ const META: Table = Table {
 const PARTICIPANTS: Table = Table {
     name: "participants",
     key: &["participant"],
+};
+const SESSIONS: Table = Table {
+    name: "sessions",
+    key: &["id"],
 };
 const EPISODES: Table = Table {
     name: "episodes",
@@ -462,6 +471,56 @@ pub struct StepExtras {
     pub plan_ms: f64,
     /// Filter update (ms).
     pub filter_ms: f64,
+}
+
+/// A step row as it is stored: its [`StepRecord`], its [`StepExtras`] and when it was
+/// committed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoredStep {
+    /// The columns of `bait run`'s `steps.csv`.
+    pub record: StepRecord,
+    /// s^{t+1} and the live extras.
+    pub extras: StepExtras,
+    /// When the step was committed (ms since the Unix epoch).
+    pub wall_ms: i64,
+}
+
+/// A finished episode of a condition as it is stored: its row's id, its participant and
+/// its [`EpisodeRecord`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoredEpisode {
+    /// The row's id (the `episode_id` of its steps).
+    pub id: i64,
+    /// Participant id.
+    pub participant: String,
+    /// The columns of `bait run`'s `episodes.csv`.
+    pub record: EpisodeRecord,
+}
+
+/// A row of the `sessions` table: one connection of a participant, from `hello` to its end.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Session {
+    /// Id (in order of opening).
+    pub id: i64,
+    /// Participant id.
+    pub participant: String,
+    /// When it opened (ms since the Unix epoch).
+    pub started_ms: i64,
+    /// When it closed; None while it is open, or when a server stopped without closing it.
+    pub ended_ms: Option<i64>,
+    /// Why it ended; None while it is open.
+    pub end_reason: Option<String>,
+    /// What the client said it is (the browser's user agent; empty when it said nothing,
+    /// None in a row that holds NULL).
+    pub user_agent: Option<String>,
+    /// The block the session began at.
+    pub resumed_block: usize,
+    /// The episode the session began at.
+    pub resumed_episode: usize,
+    /// Inputs that were out of range or not finite (clamped).
+    pub invalid_inputs: usize,
+    /// Client messages refused.
+    pub bad_messages: usize,
 }
 
 /// The study database.
@@ -955,19 +1014,8 @@ impl StudyDb {
              episode_id, step FROM steps WHERE episode_id = ?1 ORDER BY step",
             [episode_id],
             |r| {
-                let v = |i: usize, j: usize| -> Result<VehicleState, DbError> {
-                    Ok(VehicleState {
-                        x: r.get(i)?,
-                        y: r.get(i + 1)?,
-                        theta: r.get(j)?,
-                        v: r.get(j + 1)?,
-                    })
-                };
                 Ok((
-                    JointState {
-                        robot: v(0, 2)?,
-                        human: v(4, 6)?,
-                    },
+                    joint_state(r, 0)?,
                     r.get(8)?,
                     bait::sim::Control::new(r.get(9)?, r.get(10)?),
                 ))
@@ -1022,79 +1070,120 @@ impl StudyDb {
     }
 
     /// The finished episodes of `controller` in blocks ≥ 1 (not the practice), by trial and
-    /// episode, with their ids.
-    pub fn episode_records(&self, controller: &str) -> Result<Vec<(i64, EpisodeRecord)>, DbError> {
+    /// episode.
+    pub fn episode_records(&self, controller: &str) -> Result<Vec<StoredEpisode>, DbError> {
         self.rows(
             &EPISODES,
             &format!(
-                "SELECT id, {EPISODE_RECORD_COLUMNS} FROM episodes \
+                "SELECT id, participant, {EPISODE_RECORD_COLUMNS} FROM episodes \
                  WHERE controller = ?1 AND block >= 1 AND status = 'finished' ORDER BY trial, episode"
             ),
             [controller],
             |r| {
-                Ok((
-                    r.get(0)?,
-                    EpisodeRecord {
-                        controller: r.get(1)?,
-                        trial: r.get(2)?,
-                        episode: r.get(3)?,
-                        lane_progress: r.get(4)?,
-                        merged: r.get(5)?,
-                        collision: r.get(6)?,
-                        min_distance: r.get(7)?,
-                        phi_gt_end: r.get(8)?,
-                        phi_hat_end: r.get(9)?,
-                        beta: r.get(10)?,
-                        offroad_steps: r.get(11)?,
-                        steps: r.get(12)?,
+                Ok(StoredEpisode {
+                    id: r.get(0)?,
+                    participant: r.get(1)?,
+                    record: EpisodeRecord {
+                        controller: r.get(2)?,
+                        trial: r.get(3)?,
+                        episode: r.get(4)?,
+                        lane_progress: r.get(5)?,
+                        merged: r.get(6)?,
+                        collision: r.get(7)?,
+                        min_distance: r.get(8)?,
+                        phi_gt_end: r.get(9)?,
+                        phi_hat_end: r.get(10)?,
+                        beta: r.get(11)?,
+                        offroad_steps: r.get(12)?,
+                        steps: r.get(13)?,
                     },
-                ))
+                })
             },
         )
     }
 
-    /// The step records of an episode, by step.
-    pub fn step_records(&self, episode_id: i64) -> Result<Vec<StepRecord>, DbError> {
+    /// The steps of an episode, every column, by step.
+    pub fn episode_steps(&self, episode_id: i64) -> Result<Vec<StoredStep>, DbError> {
         self.rows(
             &STEPS,
             &format!(
-                "SELECT {STEP_RECORD_COLUMNS}, episode_id FROM steps WHERE episode_id = ?1 ORDER BY step"
+                "SELECT {STEP_RECORD_COLUMNS}, {STEP_EXTRAS_COLUMNS}, wall_ms, episode_id \
+                 FROM steps WHERE episode_id = ?1 ORDER BY step"
             ),
             [episode_id],
             |r| {
-                Ok(StepRecord {
-                    controller: r.get(0)?,
-                    trial: r.get(1)?,
-                    episode: r.get(2)?,
-                    step: r.get(3)?,
-                    robot_x: r.get(4)?,
-                    robot_y: r.get(5)?,
-                    robot_theta: r.get(6)?,
-                    robot_v: r.get(7)?,
-                    human_x: r.get(8)?,
-                    human_y: r.get(9)?,
-                    human_theta: r.get(10)?,
-                    human_v: r.get(11)?,
-                    robot_steer: r.get(12)?,
-                    robot_accel: r.get(13)?,
-                    human_action: r.get(14)?,
-                    human_steer: r.get(15)?,
-                    human_accel: r.get(16)?,
-                    phi_gt: r.get(17)?,
-                    z_gt_progress: r.get(18)?,
-                    z_gt_safety: r.get(19)?,
-                    overlay: r.get(20)?,
-                    b_y: r.get(21)?,
-                    i_int: r.get(22)?,
-                    phi_hat: r.get(23)?,
-                    z_hat_progress: r.get(24)?,
-                    z_hat_safety: r.get(25)?,
-                    ade_1: r.get(26)?,
-                    ade_h: r.get(27)?,
-                    fde_h: r.get(28)?,
-                    beta: r.get(29)?,
-                    costs: r.get(30)?,
-                    gated_fraction: r.get(31)?,
+                // The extras follow the record's columns.
+                let at = STEP_RECORD_COLUMNS.split(',').count();
+                Ok(StoredStep {
+                    record: StepRecord {
+                        controller: r.get(0)?,
+                        trial: r.get(1)?,
+                        episode: r.get(2)?,
+                        step: r.get(3)?,
+                        robot_x: r.get(4)?,
+                        robot_y: r.get(5)?,
+                        robot_theta: r.get(6)?,
+                        robot_v: r.get(7)?,
+                        human_x: r.get(8)?,
+                        human_y: r.get(9)?,
+                        human_theta: r.get(10)?,
+                        human_v: r.get(11)?,
+                        robot_steer: r.get(12)?,
+                        robot_accel: r.get(13)?,
+                        human_action: r.get(14)?,
+                        human_steer: r.get(15)?,
+                        human_accel: r.get(16)?,
+                        phi_gt: r.get(17)?,
+                        z_gt_progress: r.get(18)?,
+                        z_gt_safety: r.get(19)?,
+                        overlay: r.get(20)?,
+                        b_y: r.get(21)?,
+                        i_int: r.get(22)?,
+                        phi_hat: r.get(23)?,
+                        z_hat_progress: r.get(24)?,
+                        z_hat_safety: r.get(25)?,
+                        ade_1: r.get(26)?,
+                        ade_h: r.get(27)?,
+                        fde_h: r.get(28)?,
+                        beta: r.get(29)?,
+                        costs: r.get(30)?,
+                        gated_fraction: r.get(31)?,
+                    },
+                    extras: StepExtras {
+                        to: joint_state(r, at)?,
+                        input: bait::sim::Control::new(r.get(at + 8)?, r.get(at + 9)?),
+                        input_samples: r.get(at + 10)?,
+                        invalid_inputs: r.get(at + 11)?,
+                        late_inputs: r.get(at + 12)?,
+                        latency_ms: r.get(at + 13)?,
+                        plan_ms: r.get(at + 14)?,
+                        filter_ms: r.get(at + 15)?,
+                    },
+                    wall_ms: r.get(at + 16)?,
+                })
+            },
+        )
+    }
+
+    /// Every session, by id.
+    pub fn sessions(&self) -> Result<Vec<Session>, DbError> {
+        self.rows(
+            &SESSIONS,
+            "SELECT id, participant, started_ms, ended_ms, end_reason, user_agent, resumed_block, \
+             resumed_episode, invalid_inputs, bad_messages FROM sessions ORDER BY id",
+            [],
+            |r| {
+                Ok(Session {
+                    id: r.get(0)?,
+                    participant: r.get(1)?,
+                    started_ms: r.get(2)?,
+                    ended_ms: r.get(3)?,
+                    end_reason: r.get(4)?,
+                    user_agent: r.get(5)?,
+                    resumed_block: r.get(6)?,
+                    resumed_episode: r.get(7)?,
+                    invalid_inputs: r.get(8)?,
+                    bad_messages: r.get(9)?,
                 })
             },
         )
@@ -1150,6 +1239,22 @@ fn rows_of<T>(
         out.push(read(&CheckedRow { row, table, path })?);
     }
     Ok(out)
+}
+
+/// The joint state of the 8 cells from `at` on: the robot's x, y, θ, v, then the human's.
+fn joint_state(r: &CheckedRow<'_, '_>, at: usize) -> Result<JointState, DbError> {
+    let car = |i: usize| -> Result<VehicleState, DbError> {
+        Ok(VehicleState {
+            x: r.get(i)?,
+            y: r.get(i + 1)?,
+            theta: r.get(i + 2)?,
+            v: r.get(i + 3)?,
+        })
+    };
+    Ok(JointState {
+        robot: car(at)?,
+        human: car(at + 4)?,
+    })
 }
 
 /// The columns [`participant_row`] reads.

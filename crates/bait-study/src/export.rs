@@ -4,24 +4,42 @@
 //!   ([`EpisodeRecord`], [`StepRecord`]), trial = participant number, the finished episodes
 //!   of the conditions only (not the practice, not aborted attempts); the ground-truth
 //!   columns are empty for people and filled for bots;
+//! - `DIR/<condition>/live.csv`: what the database holds of those steps beyond `bait run`'s
+//!   format, one row per row of `steps.csv`, in the same order ([`LiveRow`]):
+//!   `participant,trial,episode,step` (participant id, participant number, episode, step), the
+//!   driver's own time-mean wheel and pedal input over the step (`input_steer`,
+//!   `input_accel`: `steps.csv`'s `human_steer`, `human_accel` are the grid action it was
+//!   snapped to), `input_samples` (input messages of the step), `invalid_inputs` (clamped),
+//!   `late_inputs` (for a step already closed), `latency_ms` (input window closed → next
+//!   control sent), `plan_ms`, `filter_ms`, `wall_ms` (when the step was committed, ms since
+//!   the Unix epoch) and the state after the step (`to_robot_x` … `to_human_v`);
 //! - `DIR/likert.csv`: `participant,condition,order,item,value`, long format, one row per
 //!   item, with `discomfort` raw and `discomfort_reversed` (8 − raw) marked as the
 //!   reverse-coded item;
 //! - `DIR/comments.csv`: `participant,condition,order,comment`;
 //! - `DIR/participants.csv`: `participant,number,gender,age,av_experience,bot,order` (the
 //!   conditions in the participant's order, `;`-joined);
+//! - `DIR/sessions.csv`: every row of the database's `sessions` table (one per connection of
+//!   a participant), by id, with its columns `id`, `participant`, `started_ms`, `ended_ms`,
+//!   `end_reason`, `user_agent`, `resumed_block`, `resumed_episode`, `invalid_inputs` and
+//!   `bad_messages` (times in ms since the Unix epoch; `ended_ms` and `end_reason` are empty
+//!   for a session a killed server left open, and `ended_ms` alone once the next start of the
+//!   server has marked it ended by the stop; `user_agent` is empty where the client sent none;
+//!   the block and episode the session began at; the inputs clamped and the client messages
+//!   refused over it);
 //! - `DIR/config.toml`: the study's configuration.
 //!
-//! The participants' own words (a comment, a gender) are written as typed, except that a
-//! cell a spreadsheet would run as a formula (one that begins with `=`, `+`, `-`, `@`, a tab
-//! or a carriage return) gets a leading apostrophe, which spreadsheets show as text.
+//! The participants' own words (a comment, a gender) and the user agent a client sent are
+//! written as typed, except that a cell a spreadsheet would run as a formula (one that begins
+//! with `=`, `+`, `-`, `@`, a tab or a carriage return) gets a leading apostrophe, which
+//! spreadsheets show as text.
 //!
 //! Every file is written atomically, and only once the whole database has been read and
 //! checked: a bad cell ([`DbError::Cell`](crate::db::DbError::Cell)) or a missing column
 //! is an input error and nothing is written. Every CSV file has its header line, also
 //! when it has no rows (a study no one has taken part in yet).
 
-use crate::db::StudyDb;
+use crate::db::{StoredStep, StudyDb};
 use crate::protocol::{likert_value, LIKERT_ITEMS};
 use crate::StudyError;
 use bait::control::ControllerKind;
@@ -51,6 +69,98 @@ struct CommentRow<'a> {
     condition: &'a str,
     order: usize,
     comment: Cow<'a, str>,
+}
+
+/// A row of `<condition>/live.csv`: what the database holds of a step beyond its row of
+/// `steps.csv`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LiveRow {
+    /// Participant id.
+    pub participant: String,
+    /// Participant number (the `trial` of `steps.csv`).
+    pub trial: usize,
+    /// Episode index.
+    pub episode: usize,
+    /// Step index t.
+    pub step: usize,
+    /// The driver's time-mean steering over the step (rad).
+    pub input_steer: f64,
+    /// The driver's time-mean acceleration over the step (m/s²).
+    pub input_accel: f64,
+    /// Input messages received for the step.
+    pub input_samples: usize,
+    /// Inputs that were out of range or not finite (clamped).
+    pub invalid_inputs: usize,
+    /// Inputs that arrived for a step already closed.
+    pub late_inputs: usize,
+    /// Close of the step's input window → the next control handed to the socket (ms).
+    pub latency_ms: f64,
+    /// Controller `act` (ms).
+    pub plan_ms: f64,
+    /// Filter update (ms).
+    pub filter_ms: f64,
+    /// When the step was committed (ms since the Unix epoch).
+    pub wall_ms: i64,
+    /// s^{t+1}: the robot's x.
+    pub to_robot_x: f64,
+    /// s^{t+1}: the robot's y.
+    pub to_robot_y: f64,
+    /// s^{t+1}: the robot's heading.
+    pub to_robot_theta: f64,
+    /// s^{t+1}: the robot's speed.
+    pub to_robot_v: f64,
+    /// s^{t+1}: the human's x.
+    pub to_human_x: f64,
+    /// s^{t+1}: the human's y.
+    pub to_human_y: f64,
+    /// s^{t+1}: the human's heading.
+    pub to_human_theta: f64,
+    /// s^{t+1}: the human's speed.
+    pub to_human_v: f64,
+}
+
+impl LiveRow {
+    /// The row of a stored step of `participant`.
+    fn new(participant: &str, s: &StoredStep) -> Self {
+        let (r, x) = (&s.record, &s.extras);
+        Self {
+            participant: participant.to_string(),
+            trial: r.trial,
+            episode: r.episode,
+            step: r.step,
+            input_steer: x.input.steer,
+            input_accel: x.input.accel,
+            input_samples: x.input_samples,
+            invalid_inputs: x.invalid_inputs,
+            late_inputs: x.late_inputs,
+            latency_ms: x.latency_ms,
+            plan_ms: x.plan_ms,
+            filter_ms: x.filter_ms,
+            wall_ms: s.wall_ms,
+            to_robot_x: x.to.robot.x,
+            to_robot_y: x.to.robot.y,
+            to_robot_theta: x.to.robot.theta,
+            to_robot_v: x.to.robot.v,
+            to_human_x: x.to.human.x,
+            to_human_y: x.to.human.y,
+            to_human_theta: x.to.human.theta,
+            to_human_v: x.to.human.v,
+        }
+    }
+}
+
+#[derive(Serialize, Deserialize)]
+struct SessionRow<'a> {
+    id: i64,
+    participant: &'a str,
+    started_ms: i64,
+    ended_ms: Option<i64>,
+    end_reason: Option<Cow<'a, str>>,
+    user_agent: Cow<'a, str>,
+    resumed_block: usize,
+    resumed_episode: usize,
+    invalid_inputs: usize,
+    bad_messages: usize,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -90,6 +200,8 @@ pub struct ExportSummary {
     pub participants: usize,
     /// Likert rows.
     pub likert_rows: usize,
+    /// Rows of `sessions.csv`.
+    pub sessions: usize,
 }
 
 impl ExportSummary {
@@ -147,18 +259,29 @@ pub fn likert_rows(db: &StudyDb) -> Result<Vec<LikertRow>, StudyError> {
     Ok(rows)
 }
 
-/// The records of one condition: (episodes, steps).
-pub fn condition_records(
-    db: &StudyDb,
-    condition: &str,
-) -> Result<(Vec<EpisodeRecord>, Vec<StepRecord>), StudyError> {
-    let mut episodes = Vec::new();
-    let mut steps = Vec::new();
-    for (id, e) in db.episode_records(condition)? {
-        steps.extend(db.step_records(id)?);
-        episodes.push(e);
+/// The rows of one condition's files: its finished episodes (not the practice, not aborted
+/// attempts) by trial and episode, their steps, and the live rows of those steps.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ConditionRecords {
+    /// `episodes.csv`.
+    pub episodes: Vec<EpisodeRecord>,
+    /// `steps.csv`.
+    pub steps: Vec<StepRecord>,
+    /// `live.csv`: row i is of the step of `steps[i]`.
+    pub live: Vec<LiveRow>,
+}
+
+/// The records of one condition.
+pub fn condition_records(db: &StudyDb, condition: &str) -> Result<ConditionRecords, StudyError> {
+    let mut records = ConditionRecords::default();
+    for e in db.episode_records(condition)? {
+        for s in db.episode_steps(e.id)? {
+            records.live.push(LiveRow::new(&e.participant, &s));
+            records.steps.push(s.record);
+        }
+        records.episodes.push(e.record);
     }
-    Ok((episodes, steps))
+    Ok(records)
 }
 
 /// Exports the database at `db_path` into `out`.
@@ -180,20 +303,27 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
                 crate::db::show_text(condition)
             )));
         }
-        let (episodes, steps) = condition_records(&db, condition)?;
+        let rows = condition_records(&db, condition)?;
         let aborted = db.aborted_attempts(condition)?;
-        records.push((condition, episodes, steps, db.latencies(condition)?, aborted));
+        records.push((condition, rows, db.latencies(condition)?, aborted));
     }
     let likert = likert_rows(&db)?;
     let responses = db.responses()?;
     let participants = db.participants()?;
+    let sessions = db.sessions()?;
     let config = db.meta("config")?;
 
     let mut summary = ExportSummary::default();
-    for (condition, episodes, steps, mut latency, aborted) in records {
+    for (condition, rows, mut latency, aborted) in records {
+        let ConditionRecords {
+            episodes,
+            steps,
+            live,
+        } = rows;
         let dir = out.join(condition);
         write_csv(&dir.join("episodes.csv"), &episodes)?;
         write_csv(&dir.join("steps.csv"), &steps)?;
+        write_csv(&dir.join("live.csv"), &live)?;
         latency.sort_by(f64::total_cmp);
         let quantile = |q: f64| latency[((latency.len() - 1) as f64 * q).round() as usize];
         summary.conditions.push(ConditionSummary {
@@ -235,6 +365,23 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
         .collect();
     write_csv(&out.join("participants.csv"), &rows)?;
     summary.participants = rows.len();
+    let sessions: Vec<SessionRow<'_>> = sessions
+        .iter()
+        .map(|s| SessionRow {
+            id: s.id,
+            participant: &s.participant,
+            started_ms: s.started_ms,
+            ended_ms: s.ended_ms,
+            end_reason: s.end_reason.as_deref().map(Cow::Borrowed),
+            user_agent: spreadsheet_text(s.user_agent.as_deref().unwrap_or_default()),
+            resumed_block: s.resumed_block,
+            resumed_episode: s.resumed_episode,
+            invalid_inputs: s.invalid_inputs,
+            bad_messages: s.bad_messages,
+        })
+        .collect();
+    write_csv(&out.join("sessions.csv"), &sessions)?;
+    summary.sessions = sessions.len();
     if let Some(cfg) = config {
         write_atomic(&out.join("config.toml"), cfg.as_bytes())?;
     }
@@ -292,5 +439,44 @@ mod tests {
         ] {
             assert_eq!(spreadsheet_text(text), cell);
         }
+    }
+
+    #[test]
+    fn sessions_csv_holds_every_session_with_its_end_and_a_user_agent_as_text() {
+        let tmp = tempfile::tempdir().unwrap();
+        let path = tmp.path().join("study.sqlite");
+        let mut db = StudyDb::open(&path, &[("conditions", "bait-trust".into())]).unwrap();
+        for id in ["P1", "P2"] {
+            db.register(id, "f", 30, "no", false, |_| vec!["bait-trust".into()])
+                .unwrap();
+        }
+        let agent = "=cmd|' /C calc'!A0";
+        // Closed; then one a stopped server left open, marked by the next start; then one
+        // left open.
+        let done = db.begin_session("P1", agent, 0, 0).unwrap();
+        db.end_session(done, "done", 2, 1).unwrap();
+        db.begin_session("P2", "Mozilla/5.0 (X11)", 1, 3).unwrap();
+        db.abort_open_episodes().unwrap();
+        db.begin_session("P1", "", 2, 0).unwrap();
+        let time = |sql: &str| db.count(sql).unwrap();
+        let started: Vec<i64> = (1..=3)
+            .map(|id| time(&format!("SELECT started_ms FROM sessions WHERE id = {id}")))
+            .collect();
+        let ended = time("SELECT ended_ms FROM sessions WHERE id = 1");
+        drop(db);
+        let out = tmp.path().join("export");
+        let summary = export(&path, &out).unwrap();
+        assert_eq!(summary.sessions, 3);
+        assert_eq!(
+            std::fs::read_to_string(out.join("sessions.csv")).unwrap(),
+            format!(
+                "id,participant,started_ms,ended_ms,end_reason,user_agent,resumed_block,\
+                 resumed_episode,invalid_inputs,bad_messages\n\
+                 1,P1,{},{ended},done,'=cmd|' /C calc'!A0,0,0,2,1\n\
+                 2,P2,{},,the server stopped without closing it,Mozilla/5.0 (X11),1,3,0,0\n\
+                 3,P1,{},,,,2,0,0,0\n",
+                started[0], started[1], started[2]
+            )
+        );
     }
 }

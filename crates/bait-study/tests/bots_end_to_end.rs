@@ -61,7 +61,66 @@ async fn bot_records_are_bait_runs_records_and_reach_the_export() {
             to_csv(&expected_episodes, Path::new("x")).unwrap(),
             "{name}: episodes.csv is bait run's"
         );
+        // live.csv: the rest of each of those steps, as stored; s^{t+1} is the next step's
+        // state, and every step of a bot had its input.
+        let live = common::checked_live_rows(&db, &out, name);
+        // Participant ids by number.
+        let numbers: Vec<String> = StudyDb::open_read_only(&db)
+            .unwrap()
+            .participants()
+            .unwrap()
+            .into_iter()
+            .map(|p| p.participant)
+            .collect();
+        assert_eq!(live.len(), 24, "{name}");
+        for (i, l) in live.iter().enumerate() {
+            assert_eq!(l.participant, numbers[l.trial], "{name}: {i}");
+            assert!(l.input_samples >= 1 && l.latency_ms >= 0.0, "{name}: {l:?}");
+            let next = &expected_steps[i + 1..];
+            if let Some(n) = next
+                .first()
+                .filter(|n| n.episode == l.episode && n.step == l.step + 1)
+            {
+                let to = [
+                    l.to_robot_x,
+                    l.to_robot_y,
+                    l.to_robot_theta,
+                    l.to_robot_v,
+                    l.to_human_x,
+                    l.to_human_y,
+                    l.to_human_theta,
+                    l.to_human_v,
+                ];
+                let state = [
+                    n.robot_x,
+                    n.robot_y,
+                    n.robot_theta,
+                    n.robot_v,
+                    n.human_x,
+                    n.human_y,
+                    n.human_theta,
+                    n.human_v,
+                ];
+                assert_eq!(to, state, "{name}: row {i} leads to the next step's state");
+            }
+        }
     }
+    // sessions.csv: one finished session per bot, with its user agent.
+    let sessions = common::checked_sessions(&db, &out);
+    let mut ends: Vec<(&str, Option<&str>, &str)> = sessions
+        .iter()
+        .map(|s| (s.1.as_str(), s.4.as_deref(), s.5.as_str()))
+        .collect();
+    // The bots of a run connect in any order.
+    ends.sort();
+    assert_eq!(
+        ends,
+        [
+            ("bot-0", Some("done"), "bait study bot"),
+            ("bot-1", Some("done"), "bait study bot")
+        ]
+    );
+    assert_eq!(summary.sessions, 2);
     // Likert: 2 participants × 2 conditions × 5 rows, the bot's rule, discomfort reversed.
     let likert = std::fs::read_to_string(out.join("likert.csv")).unwrap();
     let mut lines = likert.lines();
@@ -71,8 +130,8 @@ async fn bot_records_are_bait_runs_records_and_reach_the_export() {
     let db_read = StudyDb::open_read_only(&db).unwrap();
     for p in db_read.participants().unwrap() {
         for (pos, condition) in p.conditions.iter().map(|k| k.name()).enumerate() {
-            let (episodes, _) = bait_study::export::condition_records(&db_read, condition).unwrap();
-            let mine: Vec<_> = episodes.iter().filter(|e| e.trial == p.number).collect();
+            let records = bait_study::export::condition_records(&db_read, condition).unwrap();
+            let mine: Vec<_> = records.episodes.iter().filter(|e| e.trial == p.number).collect();
             let merged: Vec<bool> = mine.iter().map(|e| e.merged).collect();
             let collided: Vec<bool> = mine.iter().map(|e| e.collision).collect();
             let [c, d, t, a] = likert_rule(&merged, &collided);

@@ -389,32 +389,21 @@ async fn participant(
     assert_eq!(stopped_shown, hide_once, "the hidden page's episode was stopped");
 }
 
-/// (input_steer, input_accel) of every step a participant drove in the conditions.
-fn inputs(db: &StudyDb, id: &str) -> Vec<(f64, f64)> {
-    let n = db
-        .count(&format!(
-            "SELECT count(*) FROM steps s JOIN episodes e ON s.episode_id = e.id \
-             WHERE e.participant = '{id}' AND e.block >= 1 AND e.status = 'finished'"
-        ))
-        .unwrap();
+/// (input_steer, input_accel) of every step a participant drove in the conditions, from
+/// the export's `live.csv` (checked against the database), to 1e-9.
+fn inputs(db: &Path, out: &Path, id: &str) -> Vec<(f64, f64)> {
+    let fixed = |v: f64| (v * 1e9).trunc() / 1e9;
+    let out: Vec<(f64, f64)> = ["bait-trust", "bait-adapt"]
+        .into_iter()
+        .flat_map(|condition| common::checked_live_rows(db, out, condition))
+        .filter(|l| l.participant == id)
+        .map(|l| (fixed(l.input_steer), fixed(l.input_accel)))
+        .collect();
     assert_eq!(
-        n as usize,
+        out.len(),
         2 * 2 * STEPS,
-        "{id}: every step of 2 conditions × 2 episodes stored once"
+        "{id}: every step of 2 conditions × 2 episodes exported once"
     );
-    let mut out = Vec::new();
-    for k in 0..n {
-        let q = |col: &str| {
-            format!(
-                "SELECT CAST({col} * 1000000000 AS INTEGER) FROM steps s JOIN episodes e ON s.episode_id = e.id \
-                 WHERE e.participant = '{id}' AND e.block >= 1 AND e.status = 'finished' ORDER BY s.rowid LIMIT 1 OFFSET {k}"
-            )
-        };
-        out.push((
-            db.count(&q("input_steer")).unwrap() as f64 / 1e9,
-            db.count(&q("input_accel")).unwrap() as f64 / 1e9,
-        ));
-    }
     out
 }
 
@@ -523,6 +512,8 @@ async fn the_page_runs_the_protocol_in_chromium_with_a_keyboard_and_a_gamepad() 
     events.abort();
     server.stop().await;
 
+    let out = dir.join("export");
+    bait_study::export::export(&db_path, &out).unwrap();
     let db = StudyDb::open_read_only(&db_path).unwrap();
     let k1 = db.participant("K1").unwrap().unwrap();
     assert_eq!(
@@ -572,13 +563,28 @@ async fn the_page_runs_the_protocol_in_chromium_with_a_keyboard_and_a_gamepad() 
     };
     assert_eq!((aborted("K1"), aborted("G1")), (1, 0));
     // The keyboard held up and left: full throttle, full left steering in every step.
-    for (steer, accel) in inputs(&db, "K1") {
+    for (steer, accel) in inputs(&db_path, &out, "K1") {
         assert_eq!((steer, accel), (0.5, 0.5));
     }
     // The calibrated wheel at 0.6 to the right and the throttle pressed: δ = −0.6·0.5 rad,
     // u = 0.5.
-    for (steer, accel) in inputs(&db, "G1") {
+    for (steer, accel) in inputs(&db_path, &out, "G1") {
         assert_eq!((steer, accel), (-0.3, 0.5));
+    }
+    // Every session reached sessions.csv with the browser's user agent and how it ended.
+    let sessions = common::checked_sessions(&db_path, &out);
+    assert!(!sessions.is_empty());
+    for s in &sessions {
+        assert!(s.5.contains("Chrome"), "{s:?}");
+        assert!(s.3.is_some() && s.4.is_some(), "{s:?}");
+    }
+    for id in ["K1", "G1"] {
+        assert!(
+            sessions
+                .iter()
+                .any(|s| s.1 == id && s.4.as_deref() == Some("done")),
+            "{id}: {sessions:?}"
+        );
     }
     assert!(
         std::fs::metadata(&shot).unwrap().len() > 10_000,

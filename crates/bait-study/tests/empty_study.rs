@@ -29,7 +29,10 @@ async fn an_empty_study_exports_headers_and_says_it_has_no_participants() {
 
     let out = dir.join("export");
     let summary = export(&db, &out).unwrap();
-    assert_eq!((summary.participants, summary.likert_rows), (0, 0));
+    assert_eq!(
+        (summary.participants, summary.likert_rows, summary.sessions),
+        (0, 0, 0)
+    );
     assert_eq!(
         summary.note(),
         Some("the study holds no participants yet: every file has its header and no rows")
@@ -52,10 +55,12 @@ async fn an_empty_study_exports_headers_and_says_it_has_no_participants() {
             "participants.csv".into(),
             "participant,number,gender,age,av_experience,bot,order".into(),
         ),
+        ("sessions.csv".into(), common::SESSIONS_HEADER.into()),
     ];
     for condition in CONDITIONS {
         expected.push((format!("{condition}/steps.csv"), steps.clone()));
         expected.push((format!("{condition}/episodes.csv"), episodes.clone()));
+        expected.push((format!("{condition}/live.csv"), common::LIVE_HEADER.into()));
     }
     for (file, header) in expected {
         let written = std::fs::read_to_string(out.join(&file)).unwrap();

@@ -12,6 +12,7 @@ mod common;
 
 use bait::control::ControllerKind;
 use bait::sim::{Control, JointState, VehicleState};
+use bait_lab::records::StepRecord;
 use bait_lab::runner::run_trial;
 use bait_study::db::{Response, StepExtras, StudyDb};
 use bait_study::export::export;
@@ -28,7 +29,8 @@ fn study() -> Study {
 }
 
 /// A finished study of one participant, one episode of three steps, written through
-/// [`StudyDb`] as the server writes it: episode id 1, steps 0 to 2.
+/// [`StudyDb`] as the server writes it: episode id 1, steps 0 to 2, each with the live
+/// extras of [`extras`]; session id 1, left open.
 fn make_db(path: &Path) {
     let study = study();
     let mut db = StudyDb::open(path, &study.description()).unwrap();
@@ -42,21 +44,7 @@ fn make_db(path: &Path) {
             .begin_episode(session, "P01", 1, "A", CONDITION, 0, e.episode)
             .unwrap();
         for s in trial.steps.iter().filter(|s| s.episode == e.episode) {
-            let car = |x, y, theta, v| VehicleState { x, y, theta, v };
-            let extras = StepExtras {
-                to: JointState {
-                    robot: car(s.robot_x, s.robot_y, s.robot_theta, s.robot_v),
-                    human: car(s.human_x, s.human_y, s.human_theta, s.human_v),
-                },
-                input: Control::new(s.human_steer, s.human_accel),
-                input_samples: 1,
-                invalid_inputs: 0,
-                late_inputs: 0,
-                latency_ms: 1.5,
-                plan_ms: 1.0,
-                filter_ms: 1.0,
-            };
-            db.insert_step(id, s, &extras).unwrap();
+            db.insert_step(id, s, &extras(s)).unwrap();
         }
         db.finish_episode(id, e, &[]).unwrap();
     }
@@ -69,6 +57,34 @@ fn make_db(path: &Path) {
         comment: String::new(),
     })
     .unwrap();
+}
+
+/// The live extras [`make_db`] stores with step `s`: each a value of its own.
+fn extras(s: &StepRecord) -> StepExtras {
+    let car = |x, y, theta, v| VehicleState { x, y, theta, v };
+    StepExtras {
+        to: JointState {
+            robot: car(
+                s.robot_x + 1.0,
+                s.robot_y + 2.0,
+                s.robot_theta + 3.0,
+                s.robot_v + 4.0,
+            ),
+            human: car(
+                s.human_x + 5.0,
+                s.human_y + 6.0,
+                s.human_theta + 7.0,
+                s.human_v + 8.0,
+            ),
+        },
+        input: Control::new(s.human_steer + 0.01, s.human_accel - 0.02),
+        input_samples: 3 + s.step,
+        invalid_inputs: 1,
+        late_inputs: 2,
+        latency_ms: 1.5,
+        plan_ms: 0.75,
+        filter_ms: 0.25,
+    }
 }
 
 /// A copy of the database at `db`, edited by `sql`.
@@ -103,10 +119,49 @@ fn a_bad_cell_is_an_input_error_naming_the_table_the_row_and_the_column() {
     let tmp = common::temp_dir("bad-cell");
     let db = tmp.path().join("study.sqlite");
     make_db(&db);
-    let summary = export(&db, &tmp.path().join("export")).unwrap();
+    let out = tmp.path().join("export");
+    let summary = export(&db, &out).unwrap();
     assert_eq!(
         (summary.conditions[0].episodes, summary.conditions[0].steps),
         (1, 3)
+    );
+    // The live columns, each from its own column (every one holds a value of its own).
+    let live = common::checked_live_rows(&db, &out, CONDITION);
+    let trial = run_trial(&study().cfg, ControllerKind::from_name(CONDITION).unwrap(), 0).unwrap();
+    assert_eq!(live.len(), trial.steps.len());
+    for (l, s) in live.iter().zip(&trial.steps) {
+        let x = extras(s);
+        assert_eq!(
+            (l.participant.as_str(), l.trial, l.episode, l.step),
+            ("P01", 0, s.episode, s.step)
+        );
+        assert_eq!((l.input_steer, l.input_accel), (x.input.steer, x.input.accel));
+        assert_eq!(
+            (l.input_samples, l.invalid_inputs, l.late_inputs),
+            (3 + s.step, 1, 2)
+        );
+        assert_eq!((l.latency_ms, l.plan_ms, l.filter_ms), (1.5, 0.75, 0.25));
+        assert_eq!(
+            [l.to_robot_x, l.to_robot_y, l.to_robot_theta, l.to_robot_v],
+            [x.to.robot.x, x.to.robot.y, x.to.robot.theta, x.to.robot.v]
+        );
+        assert_eq!(
+            [l.to_human_x, l.to_human_y, l.to_human_theta, l.to_human_v],
+            [x.to.human.x, x.to.human.y, x.to.human.theta, x.to.human.v]
+        );
+        assert!(l.wall_ms > 1_600_000_000_000, "ms since the epoch: {}", l.wall_ms);
+    }
+    // The session, still open: no end.
+    let sessions = common::checked_sessions(&db, &out);
+    assert_eq!(sessions.len(), 1);
+    assert_eq!(
+        (
+            &sessions[0].1[..],
+            sessions[0].3,
+            &sessions[0].4,
+            &sessions[0].5[..]
+        ),
+        ("P01", None, &None, "test")
     );
 
     for (name, sql, expected) in [
@@ -172,6 +227,48 @@ fn a_bad_cell_is_an_input_error_naming_the_table_the_row_and_the_column() {
              controller names is expected (\"warp-drive\" is none)",
         ),
         (
+            "text-input",
+            "UPDATE steps SET input_steer = 'left' WHERE step = 1",
+            "table `steps`, row (episode_id 1, step 1), column `input_steer`: \
+             holds the text \"left\" where a finite real number is expected",
+        ),
+        (
+            "negative-late-inputs",
+            "UPDATE steps SET late_inputs = -2 WHERE step = 0",
+            "table `steps`, row (episode_id 1, step 0), column `late_inputs`: \
+             holds -2 where a non-negative integer is expected",
+        ),
+        (
+            "text-wall-time",
+            "UPDATE steps SET wall_ms = 'noon' WHERE step = 2",
+            "table `steps`, row (episode_id 1, step 2), column `wall_ms`: \
+             holds the text \"noon\" where an integer is expected",
+        ),
+        (
+            "blob-state",
+            "UPDATE steps SET to_human_v = x'00' WHERE step = 0",
+            "table `steps`, row (episode_id 1, step 0), column `to_human_v`: \
+             holds a 1-byte blob where a finite real number is expected",
+        ),
+        (
+            "negative-bad-messages",
+            "UPDATE sessions SET bad_messages = -1",
+            "table `sessions`, row (id 1), column `bad_messages`: \
+             holds -1 where a non-negative integer is expected",
+        ),
+        (
+            "real-end-time",
+            "UPDATE sessions SET ended_ms = 1.5",
+            "table `sessions`, row (id 1), column `ended_ms`: \
+             holds 1.5 where an integer is expected",
+        ),
+        (
+            "blob-user-agent",
+            "UPDATE sessions SET user_agent = x'ff'",
+            "table `sessions`, row (id 1), column `user_agent`: \
+             holds a 1-byte blob where text is expected",
+        ),
+        (
             "off-scale-rating",
             "PRAGMA ignore_check_constraints = ON; UPDATE responses SET discomfort = 9",
             "table `responses`, row (participant \"P01\", block 1): \
@@ -194,6 +291,12 @@ fn an_infinite_real_is_refused_not_exported() {
             "latency",
             "UPDATE steps SET latency_ms = 9e999 WHERE step = 0",
             "table `steps`, row (episode_id 1, step 0), column `latency_ms`: \
+             holds inf where a finite real number is expected",
+        ),
+        (
+            "input-accel",
+            "UPDATE steps SET input_accel = 9e999 WHERE step = 1",
+            "table `steps`, row (episode_id 1, step 1), column `input_accel`: \
              holds inf where a finite real number is expected",
         ),
         (

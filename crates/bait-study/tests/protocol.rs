@@ -342,7 +342,8 @@ fn interruption_study() -> bait_study::Study {
 /// The exported records of the condition, and the (aborted, finished) episodes of block 1.
 fn condition_of(db: &std::path::Path) -> (Vec<EpisodeRecord>, Vec<StepRecord>, (i64, i64)) {
     let db = StudyDb::open_read_only(db).unwrap();
-    let (episodes, steps) = bait_study::export::condition_records(&db, "bait-trust").unwrap();
+    let records = bait_study::export::condition_records(&db, "bait-trust").unwrap();
+    let (episodes, steps) = (records.episodes, records.steps);
     let count = |status: &str| {
         db.count(&format!(
             "SELECT count(*) FROM episodes WHERE block = 1 AND status = '{status}'"
@@ -433,8 +434,13 @@ async fn an_episode_without_input_or_behind_a_hidden_page_is_stopped_and_driven_
     assert_eq!(steps.len(), 12);
     assert_eq!(steps, straight_steps);
     assert_eq!(episodes, straight_episodes);
-    let exported = bait_study::export::export(&db, &tmp.path().join("export")).unwrap();
+    let out = tmp.path().join("export");
+    let exported = bait_study::export::export(&db, &out).unwrap();
     assert_eq!(exported.conditions[0].aborted, 3, "the export tells of them");
+    // live.csv holds the finished episodes' steps only, as steps.csv does: not the steps of
+    // the aborted attempts.
+    let live = common::checked_live_rows(&db, &out, "bait-trust");
+    assert_eq!(live.len(), 12);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -77,6 +77,33 @@ async fn an_interrupted_participant_resumes_with_the_state_restored() {
             }
         }
     }
+    for condition in CONDITIONS.split(',') {
+        // The resumed session's live rows are the stored steps of its finished episodes (its
+        // aborted attempts' steps stay out), at the steps of steps.csv.
+        for (db, out) in [(&db_a, &out_a), (&db_b, &out_b)] {
+            let live = common::checked_live_rows(db, out, condition);
+            assert_eq!(live.len(), 2 * 5, "{condition}");
+        }
+    }
+    // Every session, each with how it ended: the uninterrupted participant's one, and the
+    // interrupted one's four.
+    let reasons = |db, out| -> Vec<Option<String>> {
+        common::checked_sessions(db, out)
+            .into_iter()
+            .map(|s| s.4)
+            .collect()
+    };
+    assert_eq!(reasons(&db_a, &out_a), [Some("done".to_string())]);
+    let reason = |r: &str| Some(r.to_string());
+    assert_eq!(
+        reasons(&db_b, &out_b),
+        [
+            reason("client vanished"),
+            reason("client vanished"),
+            reason("server stopped"),
+            reason("done")
+        ]
+    );
     for file in ["likert.csv", "participants.csv"] {
         assert_eq!(
             std::fs::read(out_a.join(file)).unwrap(),

@@ -193,3 +193,136 @@ pub async fn serve_again_after(
     drop(c);
     serve(db, study).await
 }
+
+use bait_lab::records::StepRecord;
+use bait_study::export::LiveRow;
+
+/// The header line of `<condition>/live.csv`.
+pub const LIVE_HEADER: &str = "participant,trial,episode,step,input_steer,input_accel,input_samples,\
+                               invalid_inputs,late_inputs,latency_ms,plan_ms,filter_ms,wall_ms,\
+                               to_robot_x,to_robot_y,to_robot_theta,to_robot_v,\
+                               to_human_x,to_human_y,to_human_theta,to_human_v";
+
+/// The header line of `sessions.csv`.
+pub const SESSIONS_HEADER: &str = "id,participant,started_ms,ended_ms,end_reason,user_agent,\
+                                   resumed_block,resumed_episode,invalid_inputs,bad_messages";
+
+/// The rows of the CSV file at `path`, whose header line must be `header`.
+fn csv_rows<T: serde::de::DeserializeOwned>(path: &std::path::Path, header: &str) -> Vec<T> {
+    let text = std::fs::read_to_string(path).unwrap();
+    assert_eq!(text.lines().next(), Some(header), "{}", path.display());
+    csv::Reader::from_reader(text.as_bytes())
+        .deserialize()
+        .map(|r| r.unwrap())
+        .collect()
+}
+
+/// `<condition>/live.csv` of the export at `out` of the database at `db`, checked against
+/// the database read directly: one row per step of the condition's finished episodes
+/// (blocks ≥ 1), by participant number, episode and step, each cell as stored, and row i
+/// is of the step of row i of `<condition>/steps.csv`. Returns the rows.
+pub fn checked_live_rows(db: &std::path::Path, out: &std::path::Path, condition: &str) -> Vec<LiveRow> {
+    let live: Vec<LiveRow> = csv_rows(&out.join(condition).join("live.csv"), LIVE_HEADER);
+    let conn = rusqlite::Connection::open(db).unwrap();
+    let mut st = conn
+        .prepare(
+            "SELECT e.participant, s.trial, s.episode, s.step, s.input_steer, s.input_accel, \
+             s.input_samples, s.invalid_inputs, s.late_inputs, s.latency_ms, s.plan_ms, s.filter_ms, \
+             s.wall_ms, s.to_robot_x, s.to_robot_y, s.to_robot_theta, s.to_robot_v, \
+             s.to_human_x, s.to_human_y, s.to_human_theta, s.to_human_v \
+             FROM steps s JOIN episodes e ON s.episode_id = e.id \
+             WHERE e.controller = ?1 AND e.block >= 1 AND e.status = 'finished' \
+             ORDER BY e.trial, e.episode, s.step",
+        )
+        .unwrap();
+    let stored: Vec<LiveRow> = st
+        .query_map([condition], |r| {
+            Ok(LiveRow {
+                participant: r.get(0)?,
+                trial: r.get(1)?,
+                episode: r.get(2)?,
+                step: r.get(3)?,
+                input_steer: r.get(4)?,
+                input_accel: r.get(5)?,
+                input_samples: r.get(6)?,
+                invalid_inputs: r.get(7)?,
+                late_inputs: r.get(8)?,
+                latency_ms: r.get(9)?,
+                plan_ms: r.get(10)?,
+                filter_ms: r.get(11)?,
+                wall_ms: r.get(12)?,
+                to_robot_x: r.get(13)?,
+                to_robot_y: r.get(14)?,
+                to_robot_theta: r.get(15)?,
+                to_robot_v: r.get(16)?,
+                to_human_x: r.get(17)?,
+                to_human_y: r.get(18)?,
+                to_human_theta: r.get(19)?,
+                to_human_v: r.get(20)?,
+            })
+        })
+        .unwrap()
+        .map(|r| r.unwrap())
+        .collect();
+    assert_eq!(
+        live, stored,
+        "{condition}/live.csv: the stored steps, row for row"
+    );
+    let steps = csv::Reader::from_path(out.join(condition).join("steps.csv"))
+        .unwrap()
+        .deserialize::<StepRecord>()
+        .map(|r| r.unwrap())
+        .map(|s| (s.trial, s.episode, s.step))
+        .collect::<Vec<_>>();
+    let keys: Vec<_> = live.iter().map(|l| (l.trial, l.episode, l.step)).collect();
+    assert_eq!(keys, steps, "{condition}: live.csv's rows are steps.csv's");
+    live
+}
+
+/// A row of `sessions.csv`, as the test reads it.
+pub type SessionCells = (
+    i64,
+    String,
+    i64,
+    Option<i64>,
+    Option<String>,
+    String,
+    usize,
+    usize,
+    usize,
+    usize,
+);
+
+/// `sessions.csv` of the export at `out` of the database at `db`, checked against the
+/// database read directly: every row of `sessions`, by id, NULL as an empty cell (the user
+/// agents here are plain text). Returns the rows.
+pub fn checked_sessions(db: &std::path::Path, out: &std::path::Path) -> Vec<SessionCells> {
+    let exported: Vec<SessionCells> = csv_rows(&out.join("sessions.csv"), SESSIONS_HEADER);
+    let conn = rusqlite::Connection::open(db).unwrap();
+    let mut st = conn
+        .prepare(
+            "SELECT id, participant, started_ms, ended_ms, end_reason, coalesce(user_agent, ''), \
+             resumed_block, resumed_episode, invalid_inputs, bad_messages FROM sessions ORDER BY id",
+        )
+        .unwrap();
+    let stored: Vec<SessionCells> = st
+        .query_map([], |r| {
+            Ok((
+                r.get(0)?,
+                r.get(1)?,
+                r.get(2)?,
+                r.get(3)?,
+                r.get(4)?,
+                r.get(5)?,
+                r.get(6)?,
+                r.get(7)?,
+                r.get(8)?,
+                r.get(9)?,
+            ))
+        })
+        .unwrap()
+        .map(|r| r.unwrap())
+        .collect();
+    assert_eq!(exported, stored, "sessions.csv: every session row");
+    exported
+}
