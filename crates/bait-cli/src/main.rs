@@ -389,22 +389,15 @@ fn bots_arg(s: &str) -> Result<usize, String> {
 const MAX_EPISODES_ARG: usize = 10_000;
 
 /// An output folder: refused (naming the flag, exit code 2) when it, or the nearest part of
-/// its path that exists, is not a folder; it once failed late, with exit code 1 and a bare
-/// "File exists" or "Not a directory".
+/// its path that exists, is not a folder ([`bait_lab::records::check_output_folder`]); it once
+/// failed late, with exit code 1 and a bare "File exists" or "Not a directory".
 pub(crate) fn folder_arg(s: &str) -> Result<PathBuf, String> {
     if s.is_empty() {
         return Err("must name a folder".into());
     }
     let path = PathBuf::from(s);
-    match path
-        .ancestors()
-        .find(|a| !a.as_os_str().is_empty() && std::fs::metadata(a).is_ok())
-    {
-        Some(existing) if !existing.is_dir() => {
-            Err(format!("{} is a file, not a folder", existing.display()))
-        }
-        _ => Ok(path),
-    }
+    bait_lab::records::check_output_folder(&path)?;
+    Ok(path)
 }
 
 /// An episode count from 1 to [`MAX_EPISODES_ARG`].

@@ -1510,7 +1510,7 @@ fn an_output_folder_that_is_a_file_is_refused_as_the_flags_bad_value() {
                 out.display()
             );
             assert!(
-                stderr.contains("--out") && stderr.contains("my.toml is a file, not a folder"),
+                stderr.contains("--out") && stderr.contains(&format!("{} is not a folder", file.display())),
                 "{args:?}: {stderr}"
             );
         }

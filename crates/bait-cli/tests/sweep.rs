@@ -178,8 +178,11 @@ fn assert_out_refused(grid: &Path, out: &Path, says: &str) {
         let res = cmd.output().unwrap();
         let err = String::from_utf8_lossy(&res.stderr);
         assert_eq!(res.status.code(), Some(2), "{args:?} {}: {err}", out.display());
+        // Refused as the flag's value, before the grid is read.
         assert!(
-            err.starts_with("error: invalid value for `--out`: ") && err.contains(says),
+            err.starts_with("error: invalid value ")
+                && err.contains("for '--out <OUT>': ")
+                && err.contains(says),
             "{args:?} {}: {err}",
             out.display()
         );

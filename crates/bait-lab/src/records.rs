@@ -464,6 +464,31 @@ impl<T: Serialize + de::DeserializeOwned> CsvLog<T> {
     }
 }
 
+/// What `path`, which is no folder, is instead: a file, a broken symbolic link (one whose
+/// target does not exist), or nothing.
+pub fn what_is(path: &Path) -> &'static str {
+    match (std::fs::symlink_metadata(path), std::fs::metadata(path)) {
+        (Err(_), _) => "does not exist",
+        (Ok(_), Err(_)) => "is a broken symbolic link",
+        (Ok(_), Ok(_)) => "is not a folder",
+    }
+}
+
+/// Refuses (saying why) an output folder `out` that is a file or a broken symbolic link, or
+/// lies under one: the nearest of `out` and its parents that exists, as a link or not, must
+/// be a folder. A missing `out` is made when it is written.
+pub fn check_output_folder(out: &Path) -> Result<(), String> {
+    let existing = out
+        .ancestors()
+        .filter(|p| !p.as_os_str().is_empty())
+        .find(|p| std::fs::symlink_metadata(p).is_ok());
+    match existing {
+        Some(p) if !p.is_dir() && p == out => Err(format!("{} {}", out.display(), what_is(p))),
+        Some(p) if !p.is_dir() => Err(format!("{}: {} {}", out.display(), p.display(), what_is(p))),
+        _ => Ok(()),
+    }
+}
+
 /// Why reading a records file failed.
 #[derive(Debug, thiserror::Error)]
 pub enum ReadError {

@@ -42,7 +42,7 @@ use crate::experiment::{
     RunPlan,
 };
 use crate::metrics::{table1, TABLE1_METRICS};
-use crate::records::{write_atomic, write_json, WriteError};
+use crate::records::{self, write_atomic, write_json, WriteError};
 use crate::reproduce::{compute_stats, paper_controllers};
 use crate::stats::StatsError;
 use bait::control::ControllerKind;
@@ -517,30 +517,9 @@ pub struct ShardReport {
     pub resumed: usize,
 }
 
-/// What `path`, which is no folder, is instead: a file, a broken symbolic link (one whose
-/// target does not exist), or nothing.
-fn what_is(path: &Path) -> &'static str {
-    match (std::fs::symlink_metadata(path), std::fs::metadata(path)) {
-        (Err(_), _) => "does not exist",
-        (Ok(_), Err(_)) => "is a broken symbolic link",
-        (Ok(_), Ok(_)) => "is not a folder",
-    }
-}
-
-/// Refuses an output folder `out` that is a file or a broken symbolic link, or lies under one
-/// (the nearest of `out` and its parents that exists, as a link or not, must be a folder); a
-/// missing `out` is created later.
+/// Refuses an output folder `out` that is not one ([`records::check_output_folder`]).
 fn check_out_folder(out: &Path) -> Result<(), SweepError> {
-    let existing = out
-        .ancestors()
-        .filter(|p| !p.as_os_str().is_empty())
-        .find(|p| std::fs::symlink_metadata(p).is_ok());
-    let reason = match existing {
-        Some(p) if !p.is_dir() && p == out => format!("{} {}", out.display(), what_is(p)),
-        Some(p) if !p.is_dir() => format!("{}: {} {}", out.display(), p.display(), what_is(p)),
-        _ => return Ok(()),
-    };
-    Err(SweepError::NotAFolder { arg: "--out", reason })
+    records::check_output_folder(out).map_err(|reason| SweepError::NotAFolder { arg: "--out", reason })
 }
 
 /// Writes the grid file into `out` or checks that the copy there is the same grid; `out` must
@@ -666,7 +645,7 @@ pub fn merge_until(out: &Path, threads: Option<usize>, stop: &AtomicBool) -> Res
             reason: format!(
                 "{} {}; expected the output folder of a sweep (the --out of `bait sweep`)",
                 out.display(),
-                what_is(out)
+                records::what_is(out)
             ),
         });
     }
