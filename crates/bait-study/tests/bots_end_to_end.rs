@@ -65,13 +65,7 @@ async fn bot_records_are_bait_runs_records_and_reach_the_export() {
         // state, and every step of a bot had its input.
         let live = common::checked_live_rows(&db, &out, name);
         // Participant ids by number.
-        let numbers: Vec<String> = StudyDb::open_read_only(&db)
-            .unwrap()
-            .participants()
-            .unwrap()
-            .into_iter()
-            .map(|p| p.participant)
-            .collect();
+        let numbers = common::participant_ids(&db);
         assert_eq!(live.len(), 24, "{name}");
         for (i, l) in live.iter().enumerate() {
             assert_eq!(l.participant, numbers[l.trial], "{name}: {i}");
@@ -220,13 +214,7 @@ async fn each_run_of_bots_adds_new_participants() {
     let seeded = run_bots(&server.url(), 1, Some(7)).await.unwrap();
     assert_eq!(ids(&seeded), ["bot-7-0"]);
     server.stop().await;
-    let mut ids: Vec<String> = StudyDb::open_read_only(&db)
-        .unwrap()
-        .participants()
-        .unwrap()
-        .into_iter()
-        .map(|p| p.participant)
-        .collect();
+    let mut ids = common::participant_ids(&db);
     ids.sort();
     assert_eq!(ids, ["bot-0", "bot-1", "bot-2", "bot-3", "bot-4", "bot-7-0"]);
 }

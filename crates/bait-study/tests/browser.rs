@@ -58,6 +58,19 @@ async fn click(page: &Page, selector: &str) {
     page.find_element(selector).await.unwrap().click().await.unwrap();
 }
 
+/// Clicks the field `selector` and types `text` into it.
+async fn type_into(page: &Page, selector: &str, text: &str) {
+    page.find_element(selector)
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap()
+        .type_str(text)
+        .await
+        .unwrap();
+}
+
 /// Clicks the calibration's Next button and waits for the stage it leads to.
 async fn cal_next(page: &Page, stage: u32) {
     click(page, "#cal-next").await;
@@ -192,15 +205,7 @@ async fn participant(
     let mut set_up = false;
     let (mut hidden, mut stopped_shown) = (false, false);
     page.goto(url).await.unwrap();
-    page.find_element("#participant")
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap()
-        .type_str(id)
-        .await
-        .unwrap();
+    type_into(page, "#participant", id).await;
     // A second click once the first socket has opened and said hello, before the server's
     // answer: one session, not a refusal as a second tab shown over the live one.
     page.evaluate(
@@ -211,15 +216,7 @@ async fn participant(
     .await
     .unwrap();
     wait_screen(page, "demographics").await;
-    page.find_element("#gender")
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap()
-        .type_str("female")
-        .await
-        .unwrap();
+    type_into(page, "#gender", "female").await;
     page.evaluate("document.getElementById('av').value = 'yes'")
         .await
         .unwrap();
@@ -233,15 +230,7 @@ async fn participant(
             .contains("age"),
         "the page says what is missing"
     );
-    page.find_element("#age")
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap()
-        .type_str("29")
-        .await
-        .unwrap();
+    type_into(page, "#age", "29").await;
     page.evaluate("document.getElementById('av').value = 'yes'")
         .await
         .unwrap();
@@ -488,15 +477,7 @@ async fn the_page_runs_the_protocol_in_chromium_with_a_keyboard_and_a_gamepad() 
     let held = common::Client::connect(&busy_server).await;
     let page = browser.new_page("about:blank").await.unwrap();
     page.goto(busy_server.url()).await.unwrap();
-    page.find_element("#participant")
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap()
-        .type_str("B1")
-        .await
-        .unwrap();
+    type_into(&page, "#participant", "B1").await;
     click(&page, "#connect").await;
     wait_screen(&page, "refused").await;
     assert_eq!(

@@ -560,9 +560,10 @@ async fn demographics_are_plain_text_counted_in_characters_and_a_person_reports_
     );
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_stopping_server_tells_the_page_how_to_go_on() {
-    let tmp = common::temp_dir("stopping");
+/// A small study served on a fresh database (in the returned folder), with participant P1
+/// registered and connected.
+async fn serve_with_p1(name: &str) -> (tempfile::TempDir, bait_study::server::Server, Client) {
+    let tmp = common::temp_dir(name);
     let server = common::serve(
         &tmp.path().join("study.sqlite"),
         common::small_study("bait-trust", 1, 3, 40),
@@ -570,6 +571,12 @@ async fn a_stopping_server_tells_the_page_how_to_go_on() {
     .await;
     let mut c = Client::connect(&server).await;
     assert!(matches!(hello(&mut c, "P1").await, ServerMsg::Welcome { .. }));
+    (tmp, server, c)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stopping_server_tells_the_page_how_to_go_on() {
+    let (_tmp, server, mut c) = serve_with_p1("stopping").await;
     c.until(|m| matches!(m, ServerMsg::Ready { .. })).await;
     server.stop().await;
     // Once the socket only closed, and the page said the connection was lost.
@@ -607,14 +614,7 @@ async fn a_lagging_page_whose_inputs_arrive_for_the_last_step_is_not_stopped() {
 async fn a_client_that_floods_bad_frames_and_never_reads_is_dropped() {
     // Each bad frame is answered with an error; a client that never read them once grew the
     // server's memory without bound (429 MB in 5 s) and kept its session alive.
-    let tmp = common::temp_dir("flood");
-    let server = common::serve(
-        &tmp.path().join("study.sqlite"),
-        common::small_study("bait-trust", 1, 3, 40),
-    )
-    .await;
-    let mut c = Client::connect(&server).await;
-    assert!(matches!(hello(&mut c, "P1").await, ServerMsg::Welcome { .. }));
+    let (_tmp, server, c) = serve_with_p1("flood").await;
     let (mut flood, _) = tokio_tungstenite::connect_async(format!("ws://{}/ws", server.addr()))
         .await
         .unwrap();

@@ -326,3 +326,14 @@ pub fn checked_sessions(db: &std::path::Path, out: &std::path::Path) -> Vec<Sess
     assert_eq!(exported, stored, "sessions.csv: every session row");
     exported
 }
+
+/// The participant ids of the database at `db`, by participant number.
+pub fn participant_ids(db: &std::path::Path) -> Vec<String> {
+    bait_study::db::StudyDb::open_read_only(db)
+        .unwrap()
+        .participants()
+        .unwrap()
+        .into_iter()
+        .map(|p| p.participant)
+        .collect()
+}
