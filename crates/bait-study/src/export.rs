@@ -29,7 +29,8 @@
 //!   refused over it);
 //! - `DIR/config.toml`: the study's configuration.
 //!
-//! The participants' own words (a comment, a gender) and the user agent a client sent are
+//! The participants' own words (a comment, a gender), the user agent a client sent and the
+//! participant ids (plain as the server takes them, but a database may have been edited) are
 //! written as typed, except that a cell a spreadsheet would run as a formula (one that begins
 //! with `=`, `+`, `-`, `@`, a tab or a carriage return) gets a leading apostrophe, which
 //! spreadsheets show as text.
@@ -65,7 +66,7 @@ pub struct LikertRow {
 
 #[derive(Serialize, Deserialize)]
 struct CommentRow<'a> {
-    participant: &'a str,
+    participant: Cow<'a, str>,
     condition: &'a str,
     order: usize,
     comment: Cow<'a, str>,
@@ -124,7 +125,7 @@ impl LiveRow {
     fn new(participant: &str, s: &StoredStep) -> Self {
         let (r, x) = (&s.record, &s.extras);
         Self {
-            participant: participant.to_string(),
+            participant: spreadsheet_text(participant).into_owned(),
             trial: r.trial,
             episode: r.episode,
             step: r.step,
@@ -152,7 +153,7 @@ impl LiveRow {
 #[derive(Serialize, Deserialize)]
 struct SessionRow<'a> {
     id: i64,
-    participant: &'a str,
+    participant: Cow<'a, str>,
     started_ms: i64,
     ended_ms: Option<i64>,
     end_reason: Option<Cow<'a, str>>,
@@ -165,7 +166,7 @@ struct SessionRow<'a> {
 
 #[derive(Serialize, Deserialize)]
 struct ParticipantRow<'a> {
-    participant: &'a str,
+    participant: Cow<'a, str>,
     number: usize,
     gender: Cow<'a, str>,
     age: u32,
@@ -248,7 +249,7 @@ pub fn likert_rows(db: &StudyDb) -> Result<Vec<LikertRow>, StudyError> {
             ("anticipation", anticipation),
         ] {
             rows.push(LikertRow {
-                participant: r.participant.clone(),
+                participant: spreadsheet_text(&r.participant).into_owned(),
                 condition: r.controller.clone(),
                 order: r.block,
                 item: item.into(),
@@ -339,7 +340,7 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
     let comments: Vec<CommentRow<'_>> = responses
         .iter()
         .map(|r| CommentRow {
-            participant: &r.participant,
+            participant: spreadsheet_text(&r.participant),
             condition: &r.controller,
             order: r.block,
             comment: spreadsheet_text(&r.comment),
@@ -349,7 +350,7 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
     let rows: Vec<ParticipantRow<'_>> = participants
         .iter()
         .map(|p| ParticipantRow {
-            participant: &p.participant,
+            participant: spreadsheet_text(&p.participant),
             number: p.number,
             gender: spreadsheet_text(&p.gender),
             age: p.age,
@@ -369,7 +370,7 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
         .iter()
         .map(|s| SessionRow {
             id: s.id,
-            participant: &s.participant,
+            participant: spreadsheet_text(&s.participant),
             started_ms: s.started_ms,
             ended_ms: s.ended_ms,
             end_reason: s.end_reason.as_deref().map(Cow::Borrowed),
@@ -401,9 +402,11 @@ mod tests {
         let formula = "=HYPERLINK(\"http://x\",\"click\")";
         db.register("P1", formula, 30, "no", false, |_| vec!["bait-trust".into()])
             .unwrap();
-        db.register("P2", "female", 30, "no", false, |_| vec!["bait-trust".into()])
+        // An id the server never takes, as an edited database may hold it.
+        let id = "-A1+A2";
+        db.register(id, "female", 30, "no", false, |_| vec!["bait-trust".into()])
             .unwrap();
-        for (participant, comment) in [("P1", "@SUM(A1)"), ("P2", "fine, =) so to say")] {
+        for (participant, comment) in [("P1", "@SUM(A1)"), (id, "fine, =) so to say")] {
             db.insert_response(&Response {
                 participant: participant.into(),
                 block: 1,
@@ -430,6 +433,13 @@ mod tests {
             column("comments.csv", "comment"),
             ["'@SUM(A1)", "fine, =) so to say"]
         );
+        for file in ["participants.csv", "comments.csv", "likert.csv"] {
+            let ids = column(file, "participant");
+            assert!(
+                ids.contains(&format!("'{id}")) && ids.contains(&"P1".to_string()),
+                "{file}: {ids:?}"
+            );
+        }
         for (text, cell) in [
             ("-1+2", "'-1+2"),
             ("+1", "'+1"),
