@@ -53,20 +53,7 @@ struct TopicPatch {
     depth: Option<usize>,
 }
 
-/// For each `fn = Parent.field`, a `deserialize_with` function that reads the topic table
-/// `field` of `Parent` over `Parent::default().field`.
-macro_rules! topic_over_default {
-    ($($name:ident = $parent:ident . $field:ident),* $(,)?) => {
-        $(
-            fn $name<'de, D: serde::Deserializer<'de>>(d: D) -> Result<TopicConfig, D::Error> {
-                let patch = TopicPatch::deserialize(d)?;
-                Ok($parent::default().$field.patched(patch))
-            }
-        )*
-    };
-}
-
-topic_over_default!(
+bait::over_field_default!(TopicPatch => TopicConfig {
     ego_odom_topic = Topics.ego_odom,
     human_odom_topic = Topics.human_odom,
     estop_topic = Topics.estop,
@@ -79,7 +66,7 @@ topic_over_default!(
     pacmod_brake_topic = Topics.pacmod_brake,
     episode_start_service = Services.episode_start,
     estop_reset_service = Services.estop_reset,
-);
+});
 
 impl TopicConfig {
     /// `self` with the keys `patch` gives.

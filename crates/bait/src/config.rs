@@ -59,6 +59,23 @@ impl ExperimentConfig {
 /// The largest `experiment.seed`: the largest TOML integer, 2⁶³ − 1.
 pub const MAX_SEED: u64 = i64::MAX as u64;
 
+/// For each `name = Parent.field`, a serde `deserialize_with` function that reads the table
+/// of `field` as `Patch` (a struct of the type's keys as options, so a file may give any subset
+/// of them) over `Parent::default().field`: for a type that several fields share, each with a
+/// default of its own (the two cars, the belief weights, the ROS topics), so that the type has
+/// no default to fill the table from. The field's type has `fn patched(self, Patch) -> Self`.
+#[macro_export]
+macro_rules! over_field_default {
+    ($patch:ty => $ty:ty { $($name:ident = $parent:ident . $field:ident),* $(,)? }) => {
+        $(
+            fn $name<'de, D: serde::Deserializer<'de>>(d: D) -> Result<$ty, D::Error> {
+                let patch = <$patch as serde::Deserialize>::deserialize(d)?;
+                Ok($parent::default().$field.patched(patch))
+            }
+        )*
+    };
+}
+
 /// Every parameter of an experiment; what a `--config` TOML file holds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]

@@ -243,29 +243,12 @@ pub struct PlannerConfig {
     pub task: TaskCostConfig,
 }
 
-fn influence_weights<'de, D: serde::Deserializer<'de>>(d: D) -> Result<BeliefWeights, D::Error> {
-    Ok(PlannerConfig::default()
-        .influence
-        .patched(WeightsPatch::deserialize(d)?))
-}
-
-fn trust_weights<'de, D: serde::Deserializer<'de>>(d: D) -> Result<BeliefWeights, D::Error> {
-    Ok(PlannerConfig::default()
-        .trust
-        .patched(WeightsPatch::deserialize(d)?))
-}
-
-fn transparent_assertive_weights<'de, D: serde::Deserializer<'de>>(d: D) -> Result<BeliefWeights, D::Error> {
-    Ok(PlannerConfig::default()
-        .transparent_assertive
-        .patched(WeightsPatch::deserialize(d)?))
-}
-
-fn belief_entropy_weights<'de, D: serde::Deserializer<'de>>(d: D) -> Result<BeliefWeights, D::Error> {
-    Ok(PlannerConfig::default()
-        .belief_entropy
-        .patched(WeightsPatch::deserialize(d)?))
-}
+crate::over_field_default!(WeightsPatch => BeliefWeights {
+    influence_weights = PlannerConfig.influence,
+    trust_weights = PlannerConfig.trust,
+    transparent_assertive_weights = PlannerConfig.transparent_assertive,
+    belief_entropy_weights = PlannerConfig.belief_entropy,
+});
 
 impl Default for PlannerConfig {
     fn default() -> Self {

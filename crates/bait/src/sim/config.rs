@@ -114,13 +114,10 @@ pub struct WorldConfig {
     pub human: CarConfig,
 }
 
-fn robot_car<'de, D: serde::Deserializer<'de>>(d: D) -> Result<CarConfig, D::Error> {
-    Ok(WorldConfig::default().robot.patched(CarPatch::deserialize(d)?))
-}
-
-fn human_car<'de, D: serde::Deserializer<'de>>(d: D) -> Result<CarConfig, D::Error> {
-    Ok(WorldConfig::default().human.patched(CarPatch::deserialize(d)?))
-}
+crate::over_field_default!(CarPatch => CarConfig {
+    robot_car = WorldConfig.robot,
+    human_car = WorldConfig.human,
+});
 
 impl Default for WorldConfig {
     fn default() -> Self {
