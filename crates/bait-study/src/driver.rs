@@ -31,7 +31,7 @@ use bait::sim::{Control, World};
 use bait_lab::records::{EpisodeRecord, StepRecord};
 use bait_lab::runner::{build_controller, EpisodeContext, PredictionObserver, StepContext, TrialObserver};
 use std::cell::Cell;
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -62,8 +62,9 @@ pub struct Shared {
     pub study: Study,
     /// The database.
     pub db: Mutex<StudyDb>,
-    /// Participants with a live session.
-    pub active: Mutex<HashSet<String>>,
+    /// Participants with a live session, each with the flag a newer connection under the
+    /// same id raises to take the session over ([`Driver::claim`]).
+    pub active: Mutex<HashMap<String, Arc<AtomicBool>>>,
     /// The server is stopping.
     pub stopping: AtomicBool,
     /// Websocket connections open (at most [`Study::max_connections`]); an `Arc` of its own,
@@ -80,7 +81,7 @@ impl Shared {
         Self {
             study,
             db: Mutex::new(db),
-            active: Mutex::new(HashSet::new()),
+            active: Mutex::new(HashMap::new()),
             stopping: AtomicBool::new(false),
             connections: Arc::new(AtomicUsize::new(0)),
             refused_connections: AtomicUsize::new(0),
@@ -99,6 +100,8 @@ enum Stop {
     Gone,
     /// The server is stopping.
     Stopping,
+    /// A newer connection under the same participant id takes the session over.
+    Replaced,
     /// The database failed.
     Db(DbError),
     /// The loop refused an observation (a bug or a bad configuration).
@@ -134,6 +137,11 @@ impl Drop for ActiveGuard<'_> {
     }
 }
 
+/// How long a connection waits for the session it takes over to let the participant go (a
+/// driver notices within 100 ms unless it is rebuilding a session, which takes a second or
+/// two for a participant far into a block).
+const TAKEOVER_WAIT: Duration = Duration::from_secs(10);
+
 /// A block of the plan: the practice (block 0) or a condition.
 #[derive(Debug, Clone)]
 struct Block {
@@ -150,6 +158,8 @@ struct Driver<'a> {
     out: tokio::sync::mpsc::Sender<Outbound>,
     /// A message could not be queued: the client does not read (its queue is full).
     unread: Cell<bool>,
+    /// Raised by a newer connection under this driver's participant id ([`Driver::claim`]).
+    replaced: Arc<AtomicBool>,
     bad_messages: usize,
     invalid_inputs: usize,
 }
@@ -161,15 +171,7 @@ pub const OUTBOUND_CAPACITY: usize = 4096;
 
 /// Runs one client's session to its end; never panics on client input.
 pub fn run(shared: Arc<Shared>, inbox: Receiver<Inbound>, out: tokio::sync::mpsc::Sender<Outbound>) {
-    let mut d = Driver {
-        shared: &shared,
-        who: "a client (before hello)".into(),
-        inbox,
-        out,
-        unread: Cell::new(false),
-        bad_messages: 0,
-        invalid_inputs: 0,
-    };
+    let mut d = Driver::new(&shared, inbox, out);
     d.session();
     d.send_close();
 }
@@ -259,7 +261,21 @@ fn valid_prefix(prefix: &str) -> bool {
         && prefix.chars().last().is_some_and(|c| !c.is_ascii_digit())
 }
 
-impl Driver<'_> {
+impl<'a> Driver<'a> {
+    /// The driver of a connection that has not said `hello` yet.
+    fn new(shared: &'a Shared, inbox: Receiver<Inbound>, out: tokio::sync::mpsc::Sender<Outbound>) -> Self {
+        Self {
+            shared,
+            who: "a client (before hello)".into(),
+            inbox,
+            out,
+            unread: Cell::new(false),
+            replaced: Arc::new(AtomicBool::new(false)),
+            bad_messages: 0,
+            invalid_inputs: 0,
+        }
+    }
+
     /// Queues a message; when the client's queue is full, the session ends at the next read
     /// ([`Driver::next`]) as if the client had left (a client that is gone is heard there
     /// too, as its inbox closes).
@@ -296,6 +312,9 @@ impl Driver<'_> {
         loop {
             if self.shared.stopping.load(Ordering::Relaxed) {
                 return Err(Stop::Stopping);
+            }
+            if self.replaced.load(Ordering::Relaxed) {
+                return Err(Stop::Replaced);
             }
             if self.unread.get() {
                 crate::log_line!(
@@ -412,21 +431,20 @@ impl Driver<'_> {
                     return;
                 }
             }
-        } else if self
-            .shared
-            .active
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner)
-            .insert(id.clone())
-        {
-            id
         } else {
-            self.send(&ServerMsg::Refused {
-                message: format!(
-                    "participant {id} is already connected in another tab or window: close it first, then reload this page"
-                ),
-            });
-            return;
+            match self.claim(&id) {
+                Ok(true) => id,
+                Ok(false) => {
+                    self.send(&ServerMsg::Refused {
+                        message: format!(
+                            "participant {id} is still connected in another tab or window, which does not let go: \
+                             close it, then reload this page"
+                        ),
+                    });
+                    return;
+                }
+                Err(_) => return,
+            }
         };
         let _guard = ActiveGuard {
             shared: self.shared,
@@ -438,6 +456,14 @@ impl Driver<'_> {
         let reason = match &result {
             Ok(()) => "done".to_string(),
             Err(Stop::Gone) => "client vanished".into(),
+            Err(Stop::Replaced) => {
+                self.send(&ServerMsg::Refused {
+                    message: "this session goes on in another tab or window, opened later with the same participant \
+                              id; this one is closed"
+                        .into(),
+                });
+                "replaced by a newer connection".into()
+            }
             Err(Stop::Stopping) => {
                 self.send(&ServerMsg::Refused {
                     message: "the study server was stopped; when it runs again, reload this page and enter \
@@ -485,13 +511,45 @@ impl Driver<'_> {
             .participants_with_prefix(prefix)?
             .into_iter()
             .collect();
-        taken.extend(active.iter().filter(|id| id.starts_with(prefix)).cloned());
+        taken.extend(active.keys().filter(|id| id.starts_with(prefix)).cloned());
         let free = |n: &u64| !taken.contains(&format!("{prefix}{n}"));
         // When each of 0..k is taken, the k ids taken are those, and k is free.
         let k = taken.len() as u64;
         let id = format!("{prefix}{}", (0..k).find(free).unwrap_or(k));
-        active.insert(id.clone());
+        active.insert(id.clone(), Arc::clone(&self.replaced));
         Ok(id)
+    }
+
+    /// Marks participant `id` connected to this driver. A session already live under the id
+    /// (a tab the participant left open, or a connection that dropped without closing, which
+    /// the server would otherwise hear of only when its pings go unanswered) is told to stop,
+    /// and this connection takes over once it has let go: Ok(false) when it has not within
+    /// [`TAKEOVER_WAIT`].
+    fn claim(&mut self, id: &str) -> Result<bool, Stop> {
+        let until = Instant::now() + TAKEOVER_WAIT;
+        loop {
+            {
+                let mut active = self
+                    .shared
+                    .active
+                    .lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner);
+                match active.get(id) {
+                    None => {
+                        active.insert(id.to_string(), Arc::clone(&self.replaced));
+                        return Ok(true);
+                    }
+                    Some(live) => live.store(true, Ordering::Relaxed),
+                }
+            }
+            if Instant::now() >= until {
+                return Ok(false);
+            }
+            if self.shared.stopping.load(Ordering::Relaxed) {
+                return Err(Stop::Stopping);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
     }
 
     fn register(&mut self, id: &str, bot: bool) -> Result<Participant, Stop> {
@@ -1080,15 +1138,7 @@ mod tests {
         let shared = shared(tmp.path());
         let (_client, inbox) = std::sync::mpsc::sync_channel(1);
         let (out, _page) = tokio::sync::mpsc::channel(1);
-        let d = Driver {
-            shared: &shared,
-            who: "a test".into(),
-            inbox,
-            out,
-            unread: Cell::new(false),
-            bad_messages: 0,
-            invalid_inputs: 0,
-        };
+        let d = Driver::new(&shared, inbox, out);
         let registered = |id: &str| shared.db().participant(id).unwrap().is_some();
         shared
             .db()
@@ -1100,7 +1150,11 @@ mod tests {
         assert!(!registered("bot-1"));
         assert_eq!(d.fresh_id("bot-").unwrap(), "bot-2");
         // A person connected under an id of the prefix, not registered either, holds it too.
-        shared.active.lock().unwrap().insert("bot-3".into());
+        shared
+            .active
+            .lock()
+            .unwrap()
+            .insert("bot-3".into(), Arc::new(AtomicBool::new(false)));
         assert_eq!(d.fresh_id("bot-").unwrap(), "bot-4");
         // Another prefix's ids are no one's of this one.
         assert_eq!(d.fresh_id("bot-7-").unwrap(), "bot-7-0");

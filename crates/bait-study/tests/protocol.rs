@@ -1,4 +1,4 @@
-//! The protocol under bad input: a second live tab is refused; malformed, oversized and
+//! The protocol under bad input: a second live tab takes the session over from the first; malformed, oversized and
 //! binary frames are answered with an error and the session goes on (a frame beyond the
 //! transport limit drops only that connection); NaN and out-of-range inputs are clamped and
 //! counted; Likert values outside 1–7 are refused and asked again; bad demographics, and a
@@ -72,14 +72,21 @@ async fn bad_input_never_breaks_a_session_or_the_database() {
         ServerMsg::Welcome { resumed: false, .. }
     ));
 
-    // A second tab for the same participant is refused and closed.
+    // A second tab for the same participant takes the session over (a connection that
+    // dropped without closing would otherwise hold it until its pings went unanswered); the
+    // first is told so and closed.
     let mut second = Client::connect(&server).await;
     second.send(json!({"type": "hello", "participant": "P1"})).await;
-    let ServerMsg::Refused { message } = second.recv().await.unwrap() else {
-        panic!()
+    assert!(matches!(
+        second.recv().await.unwrap(),
+        ServerMsg::Welcome { resumed: true, .. }
+    ));
+    let ServerMsg::Refused { message } = c.until(|m| matches!(m, ServerMsg::Refused { .. })).await else {
+        unreachable!()
     };
-    assert!(message.contains("already connected"), "{message}");
-    assert!(second.recv().await.is_none(), "the refused socket is closed");
+    assert!(message.contains("another tab"), "{message}");
+    assert!(c.recv().await.is_none(), "the replaced socket is closed");
+    let mut c = second;
 
     // Oversized (beyond the message limit) and binary frames: an error, the session goes on.
     c.until(|m| matches!(m, ServerMsg::Ready { .. })).await;
@@ -162,6 +169,13 @@ async fn bad_input_never_breaks_a_session_or_the_database() {
     assert_eq!(
         db.count("SELECT count(*) FROM sessions WHERE participant = 'P1' AND end_reason = 'done'")
             .unwrap(),
+        1
+    );
+    assert_eq!(
+        db.count(
+            "SELECT count(*) FROM sessions WHERE participant = 'P1' AND end_reason = 'replaced by a newer connection'"
+        )
+        .unwrap(),
         1
     );
 }
@@ -575,6 +589,60 @@ async fn serve_with_p1(name: &str) -> (tempfile::TempDir, bait_study::server::Se
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_new_connection_takes_over_a_session_in_the_middle_of_an_episode() {
+    // A participant whose network drops reloads the page at once: the old connection, still
+    // open on the server's side, gives the session to the new one, and the episode it was
+    // driving is stored as aborted and driven again from its start.
+    let (tmp, server, mut old) = serve_with_p1("takeover").await;
+    old.until(|m| matches!(m, ServerMsg::Ready { .. })).await;
+    old.send(json!({"type": "start"})).await;
+    old.until(|m| matches!(m, ServerMsg::Step { step: 2, .. })).await;
+    // The old page neither closes nor reads from here on.
+    let mut new = Client::connect(&server).await;
+    assert!(matches!(
+        hello(&mut new, "P1").await,
+        ServerMsg::Welcome { resumed: true, .. }
+    ));
+    assert!(matches!(
+        new.until(|m| matches!(m, ServerMsg::Ready { .. })).await,
+        ServerMsg::Ready { block: 0, .. }
+    ));
+    new.send(json!({"type": "start"})).await;
+    assert!(
+        matches!(
+            new.until(|m| matches!(m, ServerMsg::Episode { .. })).await,
+            ServerMsg::Episode {
+                block: 0,
+                episode: 0,
+                ..
+            }
+        ),
+        "the interrupted episode is driven again"
+    );
+    assert!(matches!(
+        new.until(|m| matches!(m, ServerMsg::Step { .. })).await,
+        ServerMsg::Step { step: 0, .. }
+    ));
+    let ServerMsg::Refused { message } = old.until(|m| matches!(m, ServerMsg::Refused { .. })).await else {
+        unreachable!()
+    };
+    assert!(message.contains("another tab"), "{message}");
+    server.stop().await;
+    let db = StudyDb::open_read_only(&tmp.path().join("study.sqlite")).unwrap();
+    // The attempt the takeover cut, and the one the server's stop cut.
+    assert_eq!(
+        db.count("SELECT count(*) FROM episodes WHERE status = 'aborted' AND episode = 0")
+            .unwrap(),
+        2
+    );
+    assert_eq!(
+        db.count("SELECT count(*) FROM sessions WHERE end_reason = 'replaced by a newer connection'")
+            .unwrap(),
+        1
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_stopping_server_tells_the_page_how_to_go_on() {
     let (_tmp, server, mut c) = serve_with_p1("stopping").await;
     c.until(|m| matches!(m, ServerMsg::Ready { .. })).await;
@@ -640,32 +708,27 @@ async fn a_client_that_floods_bad_frames_and_never_reads_is_dropped() {
             other => panic!("{other:?}"),
         }
     }
+    // The server drops the flooding connection itself: the flood's writes fail long before
+    // it has sent them all (without the bound, every frame was taken and answered, unread).
+    const FRAMES: usize = 2_000_000;
     let sender = tokio::spawn(async move {
-        for _ in 0..2_000_000 {
+        for sent in 0..FRAMES {
             if flood.send(Message::Text("x".into())).await.is_err() {
-                break;
+                return sent;
             }
         }
-        flood
+        FRAMES
     });
-    // The flooding session is dropped: P1 can connect again.
-    let until = std::time::Instant::now() + Duration::from_secs(60);
-    loop {
-        assert!(
-            std::time::Instant::now() < until,
-            "the flooding connection still holds P1's session"
-        );
-        tokio::time::sleep(Duration::from_millis(200)).await;
-        let mut again = Client::connect(&server).await;
-        again.send(json!({"type": "hello", "participant": "P1"})).await;
-        match again.recv().await {
-            Some(ServerMsg::Welcome { .. }) => break,
-            Some(ServerMsg::Refused { message }) => {
-                assert!(message.contains("already connected"), "{message}")
-            }
-            other => panic!("{other:?}"),
-        }
-    }
-    sender.abort();
+    let sent = tokio::time::timeout(Duration::from_secs(120), sender)
+        .await
+        .expect("the flooding connection is still open after 120 s")
+        .unwrap();
+    assert!(
+        sent < FRAMES,
+        "the server took all {FRAMES} frames of a client that never reads"
+    );
+    // And P1 goes on from a new connection.
+    let mut again = Client::connect(&server).await;
+    assert!(matches!(hello(&mut again, "P1").await, ServerMsg::Welcome { .. }));
     server.stop().await;
 }
