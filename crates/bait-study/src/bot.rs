@@ -302,19 +302,40 @@ pub async fn run_bots(url: &str, n: usize, seed: Option<u64>) -> Result<Vec<BotO
             Err(e) => failures.push(StudyError::Io(format!("bot task: {e}"))),
         }
     }
-    if let Some(first) = failures.first() {
-        let e = match failures.len() {
-            1 => first.to_string(),
-            k => format!("{k} of {n} bots failed; the first: {first}"),
-        };
-        return Err(if first.is_input() {
-            StudyError::Input(e)
-        } else {
-            StudyError::Io(e)
-        });
-    }
     out.sort_by_key(|b| b.number);
-    Ok(out)
+    match failures.first() {
+        Some(first) => {
+            let e = failure_message(n, &failures, &out);
+            Err(if first.is_input() {
+                StudyError::Input(e)
+            } else {
+                StudyError::Io(e)
+            })
+        }
+        None => Ok(out),
+    }
+}
+
+/// The error of a run of `n` bots of which `failures` failed: the first failure, and who the
+/// others (`finished`, in participant order) drove as, since their episodes are in the
+/// database either way.
+fn failure_message(n: usize, failures: &[StudyError], finished: &[BotOutcome]) -> String {
+    let mut e = match failures {
+        [one] => one.to_string(),
+        [first, ..] => format!("{} of {n} bots failed; the first: {first}", failures.len()),
+        [] => String::new(),
+    };
+    if !finished.is_empty() {
+        let who: Vec<String> = finished
+            .iter()
+            .map(|b| {
+                let done = if b.done { "" } else { ", not done" };
+                format!("{} ({} episodes{done})", b.participant, b.episodes)
+            })
+            .collect();
+        e.push_str(&format!("; the other bots drove as {}", who.join(", ")));
+    }
+    e
 }
 
 #[cfg(test)]
@@ -329,6 +350,25 @@ mod tests {
         assert_eq!(c + d, 8);
         assert!([c, t, a].iter().all(|v| (1..=7).contains(v)));
         assert_eq!(a, 1, "alternating outcomes are hard to anticipate");
+    }
+
+    #[test]
+    fn a_failed_run_names_the_bots_that_drove() {
+        let bot = |participant: &str, number, done| BotOutcome {
+            participant: participant.into(),
+            number,
+            steps: 10,
+            episodes: 2,
+            errors: Vec::new(),
+            done,
+        };
+        let failures = [StudyError::Io("lost".into()), StudyError::Io("gone".into())];
+        let e = failure_message(4, &failures, &[bot("bot-0", 0, true), bot("bot-3", 3, false)]);
+        assert_eq!(
+            e,
+            "2 of 4 bots failed; the first: lost; the other bots drove as bot-0 (2 episodes), bot-3 (2 episodes, not done)"
+        );
+        assert_eq!(failure_message(1, &failures[..1], &[]), "lost");
     }
 
     #[test]
