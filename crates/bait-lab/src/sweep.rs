@@ -522,16 +522,25 @@ fn check_out_folder(out: &Path) -> Result<(), SweepError> {
     records::check_output_folder(out).map_err(|reason| SweepError::NotAFolder { arg: "--out", reason })
 }
 
-/// Writes the grid file into `out` or checks that the copy there is the same grid; `out` must
-/// be a folder ([`check_out_folder`]).
-fn claim_grid(grid: &Grid, out: &Path) -> Result<(), SweepError> {
+/// Checks, writing nothing, that `out` can hold the sweep of `grid`: it is a folder or can be
+/// made one ([`SweepError::NotAFolder`]), and the grid file of an earlier run in it is the
+/// same grid ([`SweepError::GridMismatch`]). Ok(true) when it holds that copy already.
+pub fn check_out(grid: &Grid, out: &Path) -> Result<bool, SweepError> {
     check_out_folder(out)?;
-    let path = out.join(GRID_FILE);
-    match std::fs::read_to_string(&path) {
-        Ok(existing) if existing == grid.source => Ok(()),
+    match std::fs::read_to_string(out.join(GRID_FILE)) {
+        Ok(existing) if existing == grid.source => Ok(true),
         Ok(_) => Err(SweepError::GridMismatch(out.display().to_string())),
-        Err(_) => Ok(write_atomic(&path, grid.source.as_bytes())?),
+        Err(_) => Ok(false),
     }
+}
+
+/// Writes the grid file into `out` or checks that the copy there is the same grid
+/// ([`check_out`]).
+fn claim_grid(grid: &Grid, out: &Path) -> Result<(), SweepError> {
+    if !check_out(grid, out)? {
+        write_atomic(&out.join(GRID_FILE), grid.source.as_bytes())?;
+    }
+    Ok(())
 }
 
 fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool, SweepError> {

@@ -221,6 +221,17 @@ fn control_from(v: &Bound<'_, PyAny>) -> PyResult<Control> {
     Ok(Control::new(steer, accel))
 }
 
+/// The environment's action: two finite numbers, else ValueError naming the action.
+fn action_from(v: &Bound<'_, PyAny>) -> PyResult<Control> {
+    let [steer, accel] = floats::<2>(v, "the action [steer, accel]")?;
+    if !(steer.is_finite() && accel.is_finite()) {
+        return Err(value_err(format!(
+            "the action [steer, accel] must be finite, got [{steer}, {accel}]"
+        )));
+    }
+    Ok(Control::new(steer, accel))
+}
+
 fn control_to<'py>(py: Python<'py>, c: Control) -> Bound<'py, PyArray1<f64>> {
     PyArray1::from_slice(py, &[c.steer, c.accel])
 }
@@ -1051,10 +1062,17 @@ fn sweep_err(e: sweep::SweepError) -> PyErr {
     }
 }
 
-/// The number of work units of a grid file.
+/// The number of work units of a grid file; with `out`, also checks (writing nothing) that
+/// `out` can hold its sweep: a folder, or none yet, whose grid file, if any, is the same grid
+/// (ValueError naming `out` otherwise).
 #[pyfunction]
-fn sweep_units(grid: PathBuf) -> PyResult<usize> {
-    Ok(sweep::Grid::load(&grid).map_err(sweep_err)?.units().len())
+#[pyo3(signature = (grid, out = None))]
+fn sweep_units(grid: PathBuf, out: Option<PathBuf>) -> PyResult<usize> {
+    let grid = sweep::Grid::load(&grid).map_err(sweep_err)?;
+    if let Some(out) = out {
+        sweep::check_out(&grid, &out).map_err(sweep_err)?;
+    }
+    Ok(grid.units().len())
 }
 
 /// Runs (or resumes) shard `index`/`count` (None: 0/1) of the sweep of `grid` into `out` (as
@@ -1210,7 +1228,7 @@ impl PyMergeEnv {
         py: Python<'py>,
         action: &Bound<'py, PyAny>,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, f64, bool, bool, Bound<'py, PyDict>)> {
-        let out = self.env.step(control_from(action)?).map_err(value_err)?;
+        let out = self.env.step(action_from(action)?).map_err(value_err)?;
         let info = self.base_info(py)?;
         info.set_item("step", out.step)?;
         info.set_item("costs", costs_dict(py, &out.costs)?)?;

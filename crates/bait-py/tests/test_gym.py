@@ -111,6 +111,27 @@ def test_an_unknown_or_malformed_option_is_refused(small, options, match):
         env.reset(seed=0, options=options)
 
 
+@pytest.mark.parametrize(
+    "action, match",
+    [
+        ([None, None], r"must be finite, got \[NaN, NaN\]"),
+        ([float("inf"), 0.0], "must be finite"),
+        ("ab", "must be two numbers, got 'ab'"),
+        ({"steer": 1}, "must be two numbers"),
+        ([1.0], "must have 2 numbers"),
+        ([[1.0, 2.0]], "must be a sequence of 2 numbers"),
+    ],
+)
+def test_a_bad_action_is_a_value_error_naming_the_action(small, action, match):
+    env = RepeatedMergeEnv(small)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"the action \[steer, accel\]") as raised:
+        env.step(action)
+    assert raised.match(match)
+    # The environment goes on.
+    env.step([0.0, 0.0])
+
+
 def test_gymnasium_make_passes_render_mode():
     """`gymnasium.make(..., render_mode=...)` was a TypeError; None is taken, any mode refused."""
     env = gymnasium.make("bait/RepeatedMerge-v0", render_mode=None)

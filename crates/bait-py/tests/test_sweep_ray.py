@@ -169,3 +169,23 @@ def test_an_address_where_nothing_listens_fails_in_seconds_in_one_line(tmp_path)
     assert last.startswith("error: cannot reach the Ray cluster at 127.0.0.1:1: "), done.stderr
     assert elapsed < 20, f"{elapsed:.1f} s"
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("kind", ["file", "other grid"])
+def test_an_out_that_cannot_hold_the_sweep_is_refused_before_ray_starts(tmp_path, kind):
+    """`--out FILE` (or a folder of another grid's sweep) started a local Ray cluster, and
+    only its first shard task failed."""
+    out = tmp_path / "o"
+    if kind == "file":
+        out.write_text("not a folder")
+    else:
+        out.mkdir()
+        (out / "grid.toml").write_text(GRID.replace("seed = 4", "seed = 5"))
+    done = sweep_ray_command(tmp_path, "--num-cpus", "1")
+    assert done.returncode == 2, done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    expected = "invalid value for `out`" if kind == "file" else "holds a sweep of a different grid"
+    assert last.startswith("error: ") and expected in last, done.stderr
+    assert "Ray" not in done.stderr, f"a cluster was started: {done.stderr}"
+    if kind == "other grid":
+        assert os.listdir(out) == ["grid.toml"]

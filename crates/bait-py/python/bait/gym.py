@@ -73,8 +73,13 @@ class RepeatedMergeEnv(gymnasium.Env):
         return obs, info
 
     def step(self, action):
-        """One decision step: ``(obs, reward, terminated, truncated, info)``."""
-        return self._core.step(np.asarray(action, dtype=np.float64))
+        """One decision step: ``(obs, reward, terminated, truncated, info)``; ValueError naming
+        the action when it is not two finite numbers ``[steer, accel]``."""
+        try:
+            action = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"the action [steer, accel] must be two numbers, got {action!r}") from e
+        return self._core.step(action)
 
     @property
     def config(self):

@@ -66,7 +66,7 @@ def run_sweep(grid, out, shards=None, address=None, num_cpus=None, threads=1):
 
     grid = os.path.abspath(grid)
     out = os.path.abspath(out)
-    units = bait.sweep_units(grid)  # checks the grid before a cluster is started
+    units = bait.sweep_units(grid, out)  # checks the grid and `out` before a cluster is started
     if not ray.is_initialized():
         if address:
             ray.init(address=address)
