@@ -153,7 +153,7 @@ pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
                 model.experiment.steps = s;
             }
             model.validate().map_err(|e| input_err(e.to_string()))?;
-            bait_lab::budget::check_sessions(&model, 1)
+            bait_lab::budget::check_sessions(&model, 1, bait_lab::budget::Robot::Planned)
                 .map_err(|e| memory_err(e, common.config.as_deref()))?;
             if (cfg.period - model.world.dt).abs() > 1e-9 {
                 eprintln!(
@@ -220,7 +220,7 @@ pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
             let mut model = load_config(&common)?;
             model.experiment.steps = steps;
             model.validate().map_err(|e| input_err(e.to_string()))?;
-            bait_lab::budget::check_sessions(&model, 1)
+            bait_lab::budget::check_sessions(&model, 1, bait_lab::budget::Robot::Planned)
                 .map_err(|e| memory_err(e, common.config.as_deref()))?;
             if steps == 0 {
                 return Err(input_err("`--steps` must be at least 1"));

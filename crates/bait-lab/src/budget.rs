@@ -214,13 +214,26 @@ fn planner_bytes(cfg: &Config) -> u64 {
         .saturating_mul(PLANNER_BYTES_PER_SAMPLE_STEP + 16 * PLANNER_BYTES_PER_TERM)
 }
 
-/// The memory of `sessions` closed loops running at once that keep no records in memory (the
-/// live study's participants, a vehicle node): their filters and planners.
-pub fn estimate_sessions(cfg: &Config, sessions: usize) -> MemoryEstimate {
+/// Who chooses the robot's actions in a live closed loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Robot {
+    /// A built-in controller, which plans (the live study's participants, a vehicle node).
+    Planned,
+    /// An agent outside the loop (the Gymnasium environment; a bare filter): no planner.
+    Driven,
+}
+
+/// The memory of `sessions` closed loops running at once that keep no records in memory:
+/// their filters, and their planners when `robot` plans.
+pub fn estimate_sessions(cfg: &Config, sessions: usize, robot: Robot) -> MemoryEstimate {
     let sessions = sessions.max(1) as u64;
+    let planner = match robot {
+        Robot::Planned => planner_bytes(cfg).saturating_mul(sessions),
+        Robot::Driven => 0,
+    };
     MemoryEstimate {
         filter: filter_bytes(cfg).saturating_mul(sessions),
-        planner: planner_bytes(cfg).saturating_mul(sessions),
+        planner,
         records: 0,
     }
 }
@@ -324,18 +337,19 @@ pub fn check(cfg: &Config, controllers: usize, threads: usize) -> Result<MemoryE
 pub fn check_sessions_against(
     cfg: &Config,
     sessions: usize,
+    robot: Robot,
     available: u64,
 ) -> Result<MemoryEstimate, MemoryError> {
     // No records: the records part, the only one that counts controllers, is never the largest.
-    refuse_above(cfg, 0, estimate_sessions(cfg, sessions), available)
+    refuse_above(cfg, 0, estimate_sessions(cfg, sessions, robot), available)
 }
 
 /// Refuses `sessions` live closed loops that would not fit in the memory available now (no
 /// check where the available memory cannot be read).
-pub fn check_sessions(cfg: &Config, sessions: usize) -> Result<MemoryEstimate, MemoryError> {
+pub fn check_sessions(cfg: &Config, sessions: usize, robot: Robot) -> Result<MemoryEstimate, MemoryError> {
     match available_memory() {
-        Some(available) => check_sessions_against(cfg, sessions, available),
-        None => Ok(estimate_sessions(cfg, sessions)),
+        Some(available) => check_sessions_against(cfg, sessions, robot, available),
+        None => Ok(estimate_sessions(cfg, sessions, robot)),
     }
 }
 
@@ -439,15 +453,20 @@ mod tests {
     fn live_sessions_count_their_filters_and_planners_but_no_records() {
         let mut cfg = Config::default();
         cfg.experiment.steps = 100_000_000_000;
-        let live = check_sessions_against(&cfg, 1, 24 * GIB).unwrap();
+        let live = check_sessions_against(&cfg, 1, Robot::Planned, 24 * GIB).unwrap();
         assert_eq!(live.records, 0);
         assert_eq!(
-            check_sessions_against(&cfg, 4, 24 * GIB).unwrap().filter,
+            check_sessions_against(&cfg, 4, Robot::Planned, 24 * GIB)
+                .unwrap()
+                .filter,
             4 * live.filter
         );
         cfg.planner.samples = 1_000_000_000_000;
-        let err = check_sessions_against(&cfg, 1, 24 * GIB).unwrap_err();
+        let err = check_sessions_against(&cfg, 1, Robot::Planned, 24 * GIB).unwrap_err();
         assert_eq!(err.field, "planner.samples");
+        // A loop an agent drives has no planner to hold.
+        let driven = check_sessions_against(&cfg, 1, Robot::Driven, 24 * GIB).unwrap();
+        assert_eq!((driven.planner, driven.filter), (0, live.filter));
     }
 
     #[test]

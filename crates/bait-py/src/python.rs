@@ -16,6 +16,7 @@ use bait::session::{HumanInput, Session, StepReport};
 use bait::sim::Transition;
 use bait::sim::{Control, JointState, VehicleState, World};
 use bait::Config;
+use bait_lab::budget::Robot;
 use bait_lab::experiment::MAX_THREADS;
 use bait_lab::runner::{build_controller, run_trial};
 use bait_lab::sweep;
@@ -289,11 +290,12 @@ fn config_of(config: Option<PyRef<'_, PyConfig>>) -> Config {
     config.map(|c| c.inner.clone()).unwrap_or_default()
 }
 
-/// The configuration of one closed loop (a filter, a planner), refused with ValueError, naming
-/// the field, when they would not fit in the memory available now, as `bait run` refuses it.
-fn loop_config(config: Option<PyRef<'_, PyConfig>>) -> PyResult<Config> {
+/// The configuration of one closed loop (a filter, and a planner when `robot` plans), refused
+/// with ValueError, naming the field, when they would not fit in the memory available now, as
+/// `bait run` refuses it.
+fn loop_config(config: Option<PyRef<'_, PyConfig>>, robot: Robot) -> PyResult<Config> {
     let cfg = config_of(config);
-    bait_lab::budget::check_sessions(&cfg, 1).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    bait_lab::budget::check_sessions(&cfg, 1, robot).map_err(|e| PyValueError::new_err(e.to_string()))?;
     Ok(cfg)
 }
 
@@ -611,7 +613,7 @@ impl PyFilter {
         let seed = u64_arg(seed, "seed")?.unwrap_or(0);
         let trial = u64_arg(trial, "trial")?.unwrap_or(0);
         let stream_id = u64_arg(stream_id, "stream_id")?.unwrap_or(0);
-        let cfg = loop_config(config)?;
+        let cfg = loop_config(config, Robot::Driven)?;
         let world = World::new(&cfg.world);
         let features = FeatureModel::new(&world, &cfg.human);
         let mut rng = stream(seed, trial, stream_id, Purpose::Filter);
@@ -712,7 +714,7 @@ fn loop_of(
 ) -> PyResult<(ControllerKind, Config, usize)> {
     Ok((
         kind_of(controller)?,
-        loop_config(config)?,
+        loop_config(config, Robot::Planned)?,
         usize_arg(trial, "trial", 0)?,
     ))
 }
@@ -1161,7 +1163,7 @@ impl PyMergeEnv {
     #[new]
     #[pyo3(signature = (config = None, streams = None, posterior = false))]
     fn new(config: Option<PyRef<'_, PyConfig>>, streams: Option<&str>, posterior: bool) -> PyResult<Self> {
-        let cfg = loop_config(config)?;
+        let cfg = loop_config(config, Robot::Driven)?;
         let stream_id = streams
             .map(kind_of)
             .transpose()?
@@ -1263,7 +1265,7 @@ fn bench_rust_steps(
 ) -> PyResult<f64> {
     let n = usize_arg(Some(n), "n", 0)?;
     let seed = config_seed_arg(seed)?.unwrap_or(0);
-    let cfg = loop_config(config)?;
+    let cfg = loop_config(config, Robot::Driven)?;
     interruptible(py, |stop| {
         let mut env = MergeEnv::new(&cfg, AGENT_STREAM_ID);
         env.reset(Some(seed), false);

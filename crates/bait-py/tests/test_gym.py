@@ -138,3 +138,14 @@ def test_gymnasium_make_passes_render_mode():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="render_mode"):
         gymnasium.make("bait/RepeatedMerge-v0", render_mode="rgb_array")
+
+
+def test_a_planner_too_large_for_memory_refuses_a_planner_but_not_the_environment(small):
+    """The environment's robot is the agent: it holds no planner, yet a planner's sample count
+    too large for memory refused it."""
+    small.planner.samples = 10**10
+    with pytest.raises(ValueError, match="planner.samples"):
+        bait.Planner("bait-adapt", small)
+    env = RepeatedMergeEnv(small)
+    env.reset(seed=0)
+    env.step([0.0, 0.0])

@@ -221,7 +221,7 @@ impl Study {
         cfg.validate().map_err(|e| StudyError::Input(e.to_string()))?;
         // Each participant's closed loop holds a filter and a planner; refuse sizes that
         // would abort the server (and every live session) on the first one.
-        bait_lab::budget::check_sessions(&cfg, 1)?;
+        bait_lab::budget::check_sessions(&cfg, 1, bait_lab::budget::Robot::Planned)?;
         Ok(Self {
             counterbalance: Counterbalance::new(conditions.len(), opts.max_permutations),
             cfg,
