@@ -39,6 +39,13 @@
 //! stays and holds every step row not yet in `steps.csv`. Each CSV file has its header line from the start, also while it has
 //! no rows (a node that has seen no traffic yet). A folder that already holds any of these
 //! files is refused, so a second drive never overwrites or mixes with the first.
+//!
+//! The bridge's memory is bounded however long it drives: it holds the open episode's step
+//! rows, the last closed episode's rows and the last [`Bridge::EVENTS_KEPT`] safety events
+//! ([`Bridge::steps`], [`Bridge::episodes`], [`Bridge::events`], each a [`Rows`]), and drops
+//! earlier rows, with an output folder only once their file holds them: rows a failed write
+//! left out stay until a write takes them. The step latencies are counted in a fixed
+//! histogram ([`LatencyHistogram`]).
 
 use crate::config::RosConfig;
 use crate::input::{Health, OdomInput, Rejection};
@@ -146,13 +153,100 @@ pub enum BridgeError {
     Write(#[from] WriteError),
 }
 
+/// The rows of one of the bridge's growing lists (step rows, episode rows, safety events)
+/// that it still holds: the list's rows from row [`Rows::first`] on, in order. The rows
+/// before it have been dropped from memory: with a records folder only once their file holds
+/// them (appended and synced), so no row is lost; [`Bridge::steps`], [`Bridge::episodes`] and
+/// [`Bridge::events`] say which rows each list keeps. It reads as a slice of the rows held.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rows<T> {
+    /// The index in the run's list of `rows[0]` (the rows dropped before it).
+    first: usize,
+    rows: Vec<T>,
+}
+
+impl<T> Default for Rows<T> {
+    fn default() -> Self {
+        Self {
+            first: 0,
+            rows: Vec::new(),
+        }
+    }
+}
+
+impl<T> Rows<T> {
+    /// The index in the run's list of the first row held: how many rows were dropped.
+    pub fn first(&self) -> usize {
+        self.first
+    }
+
+    /// The rows of the run so far, held or dropped.
+    pub fn total(&self) -> usize {
+        self.first + self.rows.len()
+    }
+
+    /// The rows held.
+    pub fn as_slice(&self) -> &[T] {
+        &self.rows
+    }
+
+    fn push(&mut self, row: T) {
+        self.rows.push(row);
+    }
+
+    /// The rows held from the run's row `index` on (none when `index` is past the last).
+    fn since(&self, index: usize) -> &[T] {
+        debug_assert!(
+            index >= self.first,
+            "row {index} was dropped (first held {})",
+            self.first
+        );
+        self.rows
+            .get(index.saturating_sub(self.first)..)
+            .unwrap_or_default()
+    }
+
+    /// [`Rows::since`], to amend them.
+    fn since_mut(&mut self, index: usize) -> &mut [T] {
+        let from = index.saturating_sub(self.first).min(self.rows.len());
+        &mut self.rows[from..]
+    }
+
+    /// Drops the rows before the run's row `index` (those held before it).
+    fn drop_before(&mut self, index: usize) {
+        let n = index.saturating_sub(self.first).min(self.rows.len());
+        if n > 0 {
+            self.rows.drain(..n);
+            self.first += n;
+        }
+    }
+}
+
+impl<T> std::ops::Deref for Rows<T> {
+    type Target = [T];
+
+    fn deref(&self) -> &[T] {
+        &self.rows
+    }
+}
+
+impl<'a, T> IntoIterator for &'a Rows<T> {
+    type Item = &'a T;
+    type IntoIter = std::slice::Iter<'a, T>;
+
+    fn into_iter(self) -> Self::IntoIter {
+        self.rows.iter()
+    }
+}
+
 /// A CSV file that follows one of the bridge's growing lists of rows: each write appends the
 /// rows it has not written yet, so the rows of a write that failed (a full disk) go out with
 /// the next one that succeeds.
 #[derive(Debug)]
 struct Follower<T> {
     log: CsvLog<T>,
-    /// The rows of the list already in the file.
+    /// The index in the run's list (not in the rows held, [`Rows::first`]) of the first row
+    /// not in the file yet: the bridge may drop the rows before it.
     written: usize,
 }
 
@@ -165,16 +259,15 @@ impl<T: Serialize + serde::de::DeserializeOwned> Follower<T> {
         })
     }
 
-    /// Appends the rows of `rows` not written yet.
-    fn catch_up(&mut self, rows: &[T]) -> Result<(), WriteError> {
-        match rows.get(self.written..) {
-            Some(new) if !new.is_empty() => {
-                self.log.append(new)?;
-                self.written = rows.len();
-                Ok(())
-            }
-            _ => Ok(()),
+    /// Appends the rows of `rows` not written yet (all held: the bridge drops none before
+    /// [`Follower::written`]).
+    fn catch_up(&mut self, rows: &Rows<T>) -> Result<(), WriteError> {
+        let new = rows.since(self.written);
+        if !new.is_empty() {
+            self.log.append(new)?;
+            self.written = rows.total();
         }
+        Ok(())
     }
 }
 
@@ -234,9 +327,9 @@ impl Records {
         })
     }
 
-    /// Appends the bridge's new step rows (`steps`, all of them) to the open episode's file,
+    /// Appends the bridge's new step rows (`steps`, all it holds) to the open episode's file,
     /// made at the first step after `steps.csv` took every earlier row.
-    fn step(&mut self, steps: &[StepRecord]) -> Result<(), WriteError> {
+    fn step(&mut self, steps: &Rows<StepRecord>) -> Result<(), WriteError> {
         let open = match &mut self.open {
             Some(open) => open,
             None => self.open.insert(Follower::create(
@@ -247,15 +340,19 @@ impl Records {
         open.catch_up(steps)
     }
 
-    /// Appends the bridge's new safety events (`events`, all of them) to `safety.csv`.
-    fn events(&mut self, events: &[SafetyEvent]) -> Result<(), WriteError> {
+    /// Appends the bridge's new safety events (`events`, all it holds) to `safety.csv`.
+    fn events(&mut self, events: &Rows<SafetyEvent>) -> Result<(), WriteError> {
         self.safety.catch_up(events)
     }
 
     /// Appends the step rows and episode rows not written yet (an episode just closed, and
     /// any whose close failed to write), then removes the open episode's file; on a failure
     /// the file stays, holds the next episode's rows too, and the next close tries again.
-    fn close_episode(&mut self, steps: &[StepRecord], episodes: &[EpisodeRecord]) -> Result<(), WriteError> {
+    fn close_episode(
+        &mut self,
+        steps: &Rows<StepRecord>,
+        episodes: &Rows<EpisodeRecord>,
+    ) -> Result<(), WriteError> {
         self.steps.catch_up(steps)?;
         self.episodes.catch_up(episodes)?;
         if let Some(open) = self.open.take() {
@@ -290,8 +387,136 @@ pub struct BridgeStats {
     pub merged: usize,
     /// Episodes that ended in a collision.
     pub collisions: usize,
-    /// Wall time of each session step (filter + plan, ms).
-    pub step_ms: Vec<f64>,
+    /// Wall time of the session steps (filter + plan, ms): a histogram of fixed size, not
+    /// every latency, so a run of any length keeps its quantiles in bounded memory.
+    pub step_ms: LatencyHistogram,
+}
+
+/// Latencies (ms) counted in a fixed logarithmic histogram: memory bounded however long the
+/// run (at most [`LatencyHistogram::BUCKETS`] counters), and [`LatencyHistogram::latency`]
+/// costs the same at any count (a run once kept every latency and sorted them all at each
+/// episode's end).
+///
+/// Bucket 0 counts the latencies below [`LatencyHistogram::LOW_MS`]; bucket `i ≥ 1` those
+/// in `[LOW_MS · GROWTH^(i−1), LOW_MS · GROWTH^i)`, the last also every longer one (about
+/// 20 minutes on). A quantile is the geometric middle of the bucket holding its nearest-rank
+/// value, clamped to the smallest and largest latency counted: within ½ % (√GROWTH − 1) of
+/// the exact nearest-rank value from 1 µs to 20 minutes, and within 1 µs below that. The
+/// count, the minimum and the maximum (the 0- and 1-quantiles) are exact.
+#[derive(Clone, PartialEq)]
+pub struct LatencyHistogram {
+    /// Counts per bucket, grown to the highest bucket used.
+    counts: Vec<u64>,
+    count: u64,
+    min: f64,
+    max: f64,
+}
+
+impl LatencyHistogram {
+    /// The lower bound of bucket 1 (ms): 1 µs.
+    pub const LOW_MS: f64 = 1e-3;
+    /// The ratio of a bucket's upper bound to its lower bound.
+    pub const GROWTH: f64 = 1.01;
+    /// The number of buckets.
+    pub const BUCKETS: usize = 2100;
+
+    /// Counts a latency of `ms`.
+    pub fn record(&mut self, ms: f64) {
+        let bucket = if ms >= Self::LOW_MS {
+            let i = 1.0 + ((ms / Self::LOW_MS).ln() / Self::GROWTH.ln()).floor();
+            (i as usize).min(Self::BUCKETS - 1)
+        } else {
+            0
+        };
+        if self.counts.len() <= bucket {
+            self.counts.resize(bucket + 1, 0);
+        }
+        self.counts[bucket] += 1;
+        self.count += 1;
+        self.min = self.min.min(ms);
+        self.max = self.max.max(ms);
+    }
+
+    /// The latencies counted.
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    /// The nearest-rank `p`-quantile (0 ≤ p ≤ 1), within the histogram's resolution (see the
+    /// type's documentation); 0 without latencies.
+    pub fn quantile(&self, p: f64) -> f64 {
+        if self.count == 0 {
+            return 0.0;
+        }
+        let rank = ((self.count - 1) as f64 * p.clamp(0.0, 1.0)).round() as u64;
+        if rank == 0 {
+            return self.min;
+        }
+        if rank == self.count - 1 {
+            return self.max;
+        }
+        let mut below = 0;
+        let bucket = self
+            .counts
+            .iter()
+            .position(|&n| {
+                below += n;
+                below > rank
+            })
+            .unwrap_or(self.counts.len() - 1);
+        let middle = if bucket == 0 {
+            Self::LOW_MS / 2.0
+        } else {
+            Self::LOW_MS * Self::GROWTH.powf(bucket as f64 - 0.5)
+        };
+        middle.clamp(self.min, self.max)
+    }
+
+    /// The median, 99th percentile and (exact) maximum; zeros without latencies.
+    pub fn latency(&self) -> Latency {
+        Latency {
+            median: self.quantile(0.5),
+            p99: self.quantile(0.99),
+            max: if self.count == 0 { 0.0 } else { self.max },
+        }
+    }
+}
+
+impl Default for LatencyHistogram {
+    fn default() -> Self {
+        Self {
+            counts: Vec::new(),
+            count: 0,
+            min: f64::INFINITY,
+            max: f64::NEG_INFINITY,
+        }
+    }
+}
+
+impl std::fmt::Debug for LatencyHistogram {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LatencyHistogram")
+            .field("count", &self.count)
+            .field("latency", &self.latency())
+            .finish_non_exhaustive()
+    }
+}
+
+/// Serialized as its count and [`Latency`], not its buckets.
+impl Serialize for LatencyHistogram {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        #[derive(Serialize)]
+        struct Counted {
+            count: u64,
+            #[serde(flatten)]
+            latency: Latency,
+        }
+        Counted {
+            count: self.count,
+            latency: self.latency(),
+        }
+        .serialize(serializer)
+    }
 }
 
 /// The bridge: session, watchdogs, e-stop latch, records.
@@ -336,12 +561,14 @@ pub struct Bridge {
     /// The output folder's files, when the bridge has one.
     records: Option<Records>,
     predictions: PredictionObserver,
-    /// Step rows (with prediction errors once their episode closed).
-    pub steps: Vec<StepRecord>,
-    /// Episode rows.
-    pub episodes: Vec<EpisodeRecord>,
-    /// Safety log.
-    pub events: Vec<SafetyEvent>,
+    /// Step rows held (see [`Bridge::steps`]).
+    steps: Rows<StepRecord>,
+    /// Episode rows held (see [`Bridge::episodes`]).
+    episodes: Rows<EpisodeRecord>,
+    /// Safety events held (see [`Bridge::events`]).
+    events: Rows<SafetyEvent>,
+    /// The written safety events [`Bridge::events`] keeps at most.
+    events_kept: usize,
     /// Counters.
     pub stats: BridgeStats,
     started: Instant,
@@ -409,14 +636,45 @@ impl Bridge {
             max_episodes: None,
             records,
             predictions: PredictionObserver::new(model.planner.horizon),
-            steps: Vec::new(),
-            episodes: Vec::new(),
-            events: Vec::new(),
+            steps: Rows::default(),
+            episodes: Rows::default(),
+            events: Rows::default(),
+            events_kept: Self::EVENTS_KEPT,
             stats: BridgeStats::default(),
             started: Instant::now(),
         };
         bridge.write_summary()?;
         Ok(bridge)
+    }
+
+    /// The most safety events [`Bridge::events`] holds once they are written (or, without a
+    /// records folder, at all).
+    pub const EVENTS_KEPT: usize = 1000;
+
+    /// The step rows held in memory, in order (the run's rows from [`Rows::first`] on): the
+    /// open episode's, the last closed episode's (with their prediction errors), and, with a
+    /// records folder, any earlier ones `steps.csv` does not hold yet (its append failed; they
+    /// go out with the next episode's close that succeeds). The rows before them are dropped,
+    /// with a records folder once `steps.csv` holds them, so a long drive holds at most two
+    /// episodes' rows (the open episode's stay until its close adds their prediction errors).
+    /// Without a folder the rows of older episodes are dropped all the same: the records
+    /// folder keeps a whole run, the memory a bounded view of its end.
+    pub fn steps(&self) -> &Rows<StepRecord> {
+        &self.steps
+    }
+
+    /// The episode rows held in memory: the last closed episode's and, with a records folder,
+    /// any earlier ones `episodes.csv` does not hold yet; the earlier ones are dropped (once
+    /// written), as with [`Bridge::steps`].
+    pub fn episodes(&self) -> &Rows<EpisodeRecord> {
+        &self.episodes
+    }
+
+    /// The safety events held in memory: the last [`Bridge::EVENTS_KEPT`] and, with a records
+    /// folder, any earlier ones `safety.csv` does not hold yet (its append failed, as the
+    /// `write_error` events that say so); the earlier ones are dropped (once written).
+    pub fn events(&self) -> &Rows<SafetyEvent> {
+        &self.events
     }
 
     /// Refuses start requests after `n` episodes.
@@ -548,6 +806,31 @@ impl Bridge {
         self.events.push(entry);
         let written = self.records.as_mut().map_or(Ok(()), |r| r.events(&self.events));
         self.note_write_error(written);
+        self.forget_events();
+    }
+
+    /// Drops the safety events before the last [`Bridge::EVENTS_KEPT`] (`events_kept`), with
+    /// a records folder only those in `safety.csv`.
+    fn forget_events(&mut self) {
+        let keep = self.events.total().saturating_sub(self.events_kept);
+        let keep = self.records.as_ref().map_or(keep, |r| keep.min(r.safety.written));
+        self.events.drop_before(keep);
+    }
+
+    /// Drops the step and episode rows before the last closed episode's (`first_step`: the
+    /// run's index of its first step row), with a records folder only those in `steps.csv`
+    /// and `episodes.csv`.
+    fn forget_closed(&mut self, first_step: usize) {
+        let last_episode = self.episodes.total().saturating_sub(1);
+        let (steps, episodes) = match &self.records {
+            Some(r) => (
+                first_step.min(r.steps.written),
+                last_episode.min(r.episodes.written),
+            ),
+            None => (first_step, last_episode),
+        };
+        self.steps.drop_before(steps);
+        self.episodes.drop_before(episodes);
     }
 
     /// Keeps a failed write in the in-memory log, without writing it: logged to the disk that
@@ -847,7 +1130,7 @@ impl Bridge {
         };
         self.took_state(now);
         self.stats.steps += 1;
-        self.stats.step_ms.push(elapsed_ms);
+        self.stats.step_ms.record(elapsed_ms);
         self.last_step_ms = elapsed_ms;
         let next = match next {
             Some(d) if !merged => d,
@@ -919,8 +1202,14 @@ impl Bridge {
             summary: &summary,
             truth: None,
         });
-        let first = self.steps.len() - summary.outcome.steps.min(self.steps.len());
-        for (row, e) in self.steps[first..].iter_mut().zip(&self.predictions.errors) {
+        // The episode's rows, all held while it was open (the run's rows from `first` on).
+        let first = self.steps.total() - summary.outcome.steps.min(self.steps.len());
+        for (row, e) in self
+            .steps
+            .since_mut(first)
+            .iter_mut()
+            .zip(&self.predictions.errors)
+        {
             row.ade_1 = e.ade_1;
             row.ade_h = e.ade_h;
             row.fde_h = e.fde_h;
@@ -939,6 +1228,7 @@ impl Bridge {
             None => Ok(()),
         };
         self.note_write_error(written);
+        self.forget_closed(first);
         self.record(SafetyEvent {
             t: self.started.elapsed().as_secs_f64(),
             episode: summary.episode,
@@ -965,15 +1255,6 @@ impl Bridge {
 
     /// The run's summary (what `bait ros` prints).
     pub fn summary(&self) -> RunSummary {
-        let mut ms = self.stats.step_ms.clone();
-        ms.sort_by(f64::total_cmp);
-        let q = |p: f64| {
-            if ms.is_empty() {
-                0.0
-            } else {
-                ms[((ms.len() - 1) as f64 * p).round() as usize]
-            }
-        };
         let rejected = |input: &OdomInput| {
             Rejection::ALL
                 .iter()
@@ -992,11 +1273,7 @@ impl Bridge {
             estops: self.stats.estops,
             overruns: self.stats.overruns,
             period_s: self.cfg.period,
-            step_latency_ms: Latency {
-                median: q(0.5),
-                p99: q(0.99),
-                max: ms.last().copied().unwrap_or(0.0),
-            },
+            step_latency_ms: self.stats.step_ms.latency(),
             rejected_ego: rejected(&self.ego),
             rejected_human: rejected(&self.human),
         }
@@ -1097,14 +1374,15 @@ impl Bridge {
     }
 }
 
-/// Step latency statistics (ms).
+/// Step latency statistics (ms) of a whole run, from a [`LatencyHistogram`]: the median and
+/// the 99th percentile within ½ % of their exact values, the maximum exact.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct Latency {
-    /// Median.
+    /// Median (nearest rank, within ½ %).
     pub median: f64,
-    /// 99th percentile (nearest rank).
+    /// 99th percentile (nearest rank, within ½ %).
     pub p99: f64,
-    /// Maximum.
+    /// Maximum (exact).
     pub max: f64,
 }
 
@@ -1131,7 +1409,9 @@ pub struct RunSummary {
     pub overruns: usize,
     /// Control period (s).
     pub period_s: f64,
-    /// Wall time of a session step (filter + plan).
+    /// Wall time of a session step (filter + plan) over the whole run: median and p99 within
+    /// ½ % of the exact nearest-rank values (a fixed histogram, [`LatencyHistogram`], keeps
+    /// them in bounded memory), maximum exact.
     pub step_latency_ms: Latency,
     /// Rejected ego odometry messages per kind.
     pub rejected_ego: std::collections::BTreeMap<String, u64>,
@@ -1213,34 +1493,185 @@ mod tests {
         };
         assert_eq!(control, world.robot.clip(plan[1]));
         assert_eq!(b.stats.overruns, 1);
-        assert!(b.events.iter().any(|e| e.event == "overrun"));
+        assert!(b.events().iter().any(|e| e.event == "overrun"));
         // The filter hears the action the car was sent: the next step's record carries it.
         s = world.propagate(&s, control, Control::default());
         t += Duration::from_secs(1);
         feed(&mut b, &cfg, &s, t);
         b.tick(t);
-        assert_eq!(b.steps[1].robot_steer, plan[1].steer);
-        assert_eq!(b.steps[1].robot_accel, plan[1].accel);
+        assert_eq!(b.steps()[1].robot_steer, plan[1].steer);
+        assert_eq!(b.steps()[1].robot_accel, plan[1].accel);
     }
 
     /// Plays one episode to its end with the robot's own commands and a still human car:
     /// (the command after it, ticks).
     fn play_episode(b: &mut Bridge, cfg: &RosConfig, model: &Config) -> (Command, usize) {
+        let (command, ticks, _) = play_episode_at(b, cfg, model, Instant::now(), |_| {});
+        (command, ticks)
+    }
+
+    /// [`play_episode`] from the time `t` on, calling `after` after each tick: (the command
+    /// after it, ticks, the time of the last tick). The next episode may start a period
+    /// after that time, its odometry stamped after the last one.
+    fn play_episode_at(
+        b: &mut Bridge,
+        cfg: &RosConfig,
+        model: &Config,
+        mut t: Instant,
+        mut after: impl FnMut(&Bridge),
+    ) -> (Command, usize, Instant) {
         let world = World::new(&model.world);
         let mut s = world.reset();
-        let mut t = Instant::now();
         feed(b, cfg, &s, t);
         b.request_start().unwrap();
         let mut command = b.tick(t);
+        after(b);
         let mut ticks = 1;
         while let Command::Drive { control, .. } = command {
             s = world.propagate(&s, control, Control::default());
             t += Duration::from_secs(1);
             feed(b, cfg, &s, t);
             command = b.tick(t);
+            after(b);
             ticks += 1;
         }
-        (command, ticks)
+        (command, ticks, t)
+    }
+
+    /// Plays `episodes` four-step episodes on a bridge writing into `out` (when given) and
+    /// holding at most `events_kept` written safety events, checking after every tick that
+    /// the bridge holds no more than the open and the last closed episode's step rows, the
+    /// last closed episode's row and `events_kept` events.
+    fn play_long_drive(episodes: usize, events_kept: usize, out: Option<&Path>) -> Bridge {
+        let cfg = RosConfig {
+            // The ticks run ahead of the wall clock, at which the start requests are made.
+            start_timeout_periods: 3600.0,
+            ..RosConfig::default()
+        };
+        let mut model = Config::default();
+        model.experiment.steps = 4;
+        let mut b = Bridge::new(&cfg, &model, out).unwrap();
+        b.events_kept = events_kept;
+        let mut t = Instant::now();
+        let mut most = 0;
+        for _ in 0..episodes {
+            let before = b.stats.steps;
+            let (command, _, last) = play_episode_at(&mut b, &cfg, &model, t, |b| {
+                most = most.max(b.steps().len());
+                assert!(
+                    b.steps().len() <= 2 * model.experiment.steps,
+                    "{}",
+                    b.steps().len()
+                );
+                assert!(b.episodes().len() <= 1 && b.events().len() <= events_kept);
+            });
+            assert_eq!(command, Command::Stop(StopReason::Idle));
+            assert_eq!(b.stats.steps - before, model.experiment.steps);
+            // Between episodes: the last closed episode's rows, with their prediction errors.
+            assert_eq!(b.steps().len(), model.experiment.steps);
+            assert_eq!(b.steps().first() + b.steps().len(), b.stats.steps);
+            assert!(b.steps().iter().all(|r| r.ade_1.is_some()));
+            assert_eq!(b.episodes().first() + b.episodes().len(), b.stats.episodes);
+            t = last + Duration::from_secs(1);
+        }
+        assert_eq!(b.stats.episodes, episodes);
+        assert_eq!(
+            most,
+            2 * model.experiment.steps - 1,
+            "the open episode and the last closed"
+        );
+        assert_eq!(b.stats.step_ms.count(), b.stats.steps as u64);
+        b
+    }
+
+    #[test]
+    fn a_long_drive_holds_a_bounded_view_and_its_files_hold_every_row() {
+        // Hours at 10 Hz once kept every row, event and latency in memory: here 30 episodes
+        // (120 steps) leave the bridge holding the last episode's rows and 8 events, and the
+        // files every row, each once.
+        let tmp = records_dir();
+        let b = play_long_drive(30, 8, Some(tmp.path()));
+        assert_eq!((b.stats.steps, b.stats.episodes), (120, 30));
+        let steps: Vec<StepRecord> = bait_lab::records::read_csv(&tmp.path().join("steps.csv")).unwrap();
+        assert_eq!(steps.len(), b.stats.steps);
+        assert_eq!(steps[b.steps().first()..], b.steps()[..]);
+        // Every episode's steps, in order.
+        for (k, episode) in steps.chunks(4).enumerate() {
+            let index: Vec<(usize, usize)> = episode.iter().map(|r| (r.episode, r.step)).collect();
+            assert_eq!(index, (0..4).map(|i| (k, i)).collect::<Vec<_>>());
+        }
+        let episodes: Vec<EpisodeRecord> =
+            bait_lab::records::read_csv(&tmp.path().join("episodes.csv")).unwrap();
+        assert_eq!(episodes.len(), 30);
+        assert_eq!(episodes[b.episodes().first()..], b.episodes()[..]);
+        let events: Vec<SafetyEvent> = bait_lab::records::read_csv(&tmp.path().join("safety.csv")).unwrap();
+        assert_eq!(events.len(), b.events().total());
+        assert!(
+            events.len() >= 60,
+            "an episode_start and an episode_end per episode"
+        );
+        assert_eq!(b.events().len(), 8);
+        assert_eq!(events[b.events().first()..], b.events()[..]);
+        assert!(!tmp.path().join("steps_open.csv").exists());
+    }
+
+    #[test]
+    fn a_long_drive_without_records_holds_the_same_bounded_view() {
+        // Without a folder there is nowhere else to keep the rows, and the memory holds the
+        // same bounded view of the run's end: the last closed episode, the last events.
+        let b = play_long_drive(30, 8, None);
+        assert_eq!((b.steps().first(), b.steps().len()), (116, 4));
+        assert_eq!(b.steps()[0].episode, 29);
+        assert_eq!((b.episodes().first(), b.episodes().len()), (29, 1));
+        assert_eq!(b.events().len(), 8);
+        assert_eq!(b.events().last().map(|e| e.event.as_str()), Some("episode_end"));
+    }
+
+    #[test]
+    fn latency_quantiles_are_within_half_a_percent_in_bounded_memory() {
+        let mut h = LatencyHistogram::default();
+        assert_eq!(h.latency(), Latency::default());
+        h.record(12.5);
+        assert_eq!(
+            h.latency(),
+            Latency {
+                median: 12.5,
+                p99: 12.5,
+                max: 12.5
+            }
+        );
+        // Latencies spread over five decades (10 µs to 1 s), in a scrambled order.
+        let mut h = LatencyHistogram::default();
+        let mut exact = Vec::new();
+        let mut x: u64 = 0x2545_f491_4f6c_dd1d;
+        for _ in 0..100_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let ms = 1e-2 * 10f64.powf(5.0 * (x >> 11) as f64 / (1u64 << 53) as f64);
+            h.record(ms);
+            exact.push(ms);
+        }
+        h.record(0.0);
+        exact.push(0.0);
+        exact.sort_by(f64::total_cmp);
+        let rank = |p: f64| exact[((exact.len() - 1) as f64 * p).round() as usize];
+        for p in [0.0, 0.01, 0.25, 0.5, 0.9, 0.99, 0.999, 1.0] {
+            let (q, e) = (h.quantile(p), rank(p));
+            assert!((q - e).abs() <= 0.005 * e, "p {p}: {q} vs exact {e}");
+        }
+        let l = h.latency();
+        assert_eq!(l.max, *exact.last().unwrap());
+        assert_eq!((l.median, l.p99), (h.quantile(0.5), h.quantile(0.99)));
+        assert_eq!(h.count(), exact.len() as u64);
+        assert!(h.counts.len() <= LatencyHistogram::BUCKETS);
+        // A latency beyond the last bucket's bound is counted in it, the maximum exact.
+        h.record(1e9);
+        assert_eq!(h.counts.len(), LatencyHistogram::BUCKETS);
+        assert_eq!(h.latency().max, 1e9);
+        let json = serde_json::to_value(&h).unwrap();
+        assert_eq!(json["count"], 100_002);
+        assert_eq!(json["max"], 1e9);
     }
 
     fn records_dir() -> tempfile::TempDir {
@@ -1285,14 +1716,20 @@ mod tests {
         let (s, t) = drive_ticks(&mut b, &cfg, &model, 3, |_, _| {});
         b.shut_down();
         // The open episode is closed with the steps it has, and written.
-        assert_eq!((b.stats.episodes, b.episodes.len()), (1, 1));
-        assert_eq!((b.episodes[0].steps, b.stats.steps), (2, 2));
+        assert_eq!((b.stats.episodes, b.episodes().len()), (1, 1));
+        assert_eq!((b.episodes()[0].steps, b.stats.steps), (2, 2));
         assert!(std::fs::read_to_string(tmp.path().join("episodes.csv"))
             .unwrap()
             .lines()
             .nth(1)
             .is_some());
-        let last: Vec<&str> = b.events.iter().rev().take(2).map(|e| e.event.as_str()).collect();
+        let last: Vec<&str> = b
+            .events()
+            .iter()
+            .rev()
+            .take(2)
+            .map(|e| e.event.as_str())
+            .collect();
         assert_eq!(last, ["episode_end", "shutdown"]);
         // Fresh odometry, an e-stop reset, a start request: the car stays stopped.
         let t = t + Duration::from_millis(100);
@@ -1304,7 +1741,7 @@ mod tests {
         assert_eq!(b.stats.episodes, 1);
         // Shutting down twice logs it once.
         b.shut_down();
-        assert_eq!(b.events.iter().filter(|e| e.event == "shutdown").count(), 1);
+        assert_eq!(b.events().iter().filter(|e| e.event == "shutdown").count(), 1);
     }
 
     #[test]
@@ -1323,12 +1760,12 @@ mod tests {
         assert_eq!(episodes.lines().count(), 2);
         // The files hold what the bridge holds, each row once, prediction errors included.
         let read: Vec<StepRecord> = bait_lab::records::read_csv(&dir.join("steps.csv")).unwrap();
-        assert_eq!(read, b.steps);
+        assert_eq!(read, b.steps().as_slice());
         assert!(read[0].ade_1.is_some(), "{:?}", read[0]);
         let read: Vec<EpisodeRecord> = bait_lab::records::read_csv(&dir.join("episodes.csv")).unwrap();
-        assert_eq!(read, b.episodes);
+        assert_eq!(read, b.episodes().as_slice());
         let read: Vec<SafetyEvent> = bait_lab::records::read_csv(&dir.join("safety.csv")).unwrap();
-        assert_eq!(read, b.events);
+        assert_eq!(read, b.events().as_slice());
         assert!(
             !dir.join("steps_open.csv").exists(),
             "the closed episode's rows moved"
@@ -1382,8 +1819,8 @@ mod tests {
             return;
         };
         let dir = disk.dir.join("records");
-        // The second episode's start is requested at the wall-clock time and ticked at the
-        // test's, which runs ahead by the first episode's steps.
+        // The later episodes' starts are requested at the wall-clock time and ticked at the
+        // test's, which runs ahead by the earlier episodes' steps.
         let cfg = RosConfig {
             start_timeout_periods: 100.0,
             ..RosConfig::default()
@@ -1392,9 +1829,14 @@ mod tests {
         // Enough rows that closing an episode needs new pages of `steps.csv`.
         model.experiment.steps = 20;
         let mut b = Bridge::new(&cfg, &model, Some(&dir)).unwrap();
+        // Few events held, so that the written ones are dropped while the disk is full.
+        b.events_kept = 4;
         let world = World::new(&model.world);
         let mut t = Instant::now();
-        for episode in 0..2 {
+        let mut refused = (Vec::new(), Vec::new());
+        // The disk is full from the first episode's last step to the second's close: both
+        // closes fail, the third writes all three episodes.
+        for episode in 0..3 {
             let mut s = world.reset();
             feed(&mut b, &cfg, &s, t);
             b.request_start().unwrap();
@@ -1402,6 +1844,9 @@ mod tests {
             let mut steps = 0;
             while let Command::Drive { control, .. } = command {
                 steps += 1;
+                // The rows the failed closes left out are held until a write takes them.
+                assert_eq!(b.steps().first(), 0);
+                assert_eq!(b.steps().len(), episode * model.experiment.steps + steps - 1);
                 if episode == 0 && steps == model.experiment.steps {
                     // The disk fills before the episode's last step, so its close fails.
                     disk.fill();
@@ -1411,30 +1856,46 @@ mod tests {
                 feed(&mut b, &cfg, &s, t);
                 command = b.tick(t);
             }
-            if episode == 0 {
-                assert_eq!(b.stats.episodes, 1);
+            if episode < 2 {
+                assert_eq!(b.stats.episodes, episode + 1);
                 assert!(
-                    b.events.iter().any(|e| e.event == "write_error"),
+                    b.events().iter().any(|e| e.event == "write_error"),
                     "{:?}",
-                    b.events
+                    b.events()
                 );
                 let closed: Vec<StepRecord> = bait_lab::records::read_csv(&dir.join("steps.csv")).unwrap();
                 assert!(closed.is_empty(), "the close could not append");
                 assert!(dir.join("steps_open.csv").exists(), "the rows stay on disk");
+                // And in memory, prediction errors included: not the last closed episode's
+                // alone, but every row not written.
+                assert_eq!((b.steps().first(), b.steps().len()), (0, 20 * (episode + 1)));
+                assert_eq!((b.episodes().first(), b.episodes().len()), (0, episode + 1));
+                assert!(b.steps().iter().all(|r| r.ade_1.is_some()));
+            }
+            if episode == 1 {
+                refused = (b.steps().to_vec(), b.episodes().to_vec());
                 disk.free();
             }
             t += Duration::from_secs(1);
         }
-        assert_eq!(b.stats.episodes, 2);
-        // Both episodes' rows, each once and whole, prediction errors included; the events,
-        // the failed writes' among them.
+        assert_eq!(b.stats.episodes, 3);
+        // All three episodes' rows, each once and whole, prediction errors included; the
+        // events, the failed writes' among them. The bridge holds the last episode's rows
+        // only, now that the files hold the first two's.
         let read: Vec<StepRecord> = bait_lab::records::read_csv(&dir.join("steps.csv")).unwrap();
-        assert_eq!(read.len(), 40);
-        assert_eq!(read, b.steps);
+        assert_eq!(read.len(), 60);
+        assert_eq!((b.steps().first(), b.steps().len()), (40, 20));
+        assert_eq!(read, [refused.0.as_slice(), b.steps()].concat());
         let read: Vec<EpisodeRecord> = bait_lab::records::read_csv(&dir.join("episodes.csv")).unwrap();
-        assert_eq!(read, b.episodes);
+        assert_eq!(b.episodes().first(), 2);
+        assert_eq!(read, [refused.1.as_slice(), b.episodes()].concat());
         let read: Vec<SafetyEvent> = bait_lab::records::read_csv(&dir.join("safety.csv")).unwrap();
-        assert_eq!(read, b.events);
+        assert_eq!(read.len(), b.events().total());
+        assert!(read.iter().filter(|e| e.event == "write_error").count() >= 2);
+        assert_eq!(
+            (b.events().len(), &read[b.events().first()..]),
+            (4, b.events().as_slice())
+        );
         assert!(!dir.join("steps_open.csv").exists());
     }
 
@@ -1450,7 +1911,7 @@ mod tests {
             if steps > 0 {
                 let open: Vec<StepRecord> = bait_lab::records::read_csv(&open_file).unwrap();
                 assert_eq!(open.len(), steps);
-                assert_eq!(open, b.steps);
+                assert_eq!(open, b.steps().as_slice());
             }
             let closed: Vec<StepRecord> = bait_lab::records::read_csv(&tmp.path().join("steps.csv")).unwrap();
             assert!(closed.is_empty());
@@ -1512,7 +1973,7 @@ mod tests {
         let full = tmp.path().join("played");
         let (mut played, _, _) = bridge_into(1.0, Some(&full));
         play_episode(&mut played, &cfg, &model);
-        assert!(!played.events.is_empty());
+        assert!(!played.events().is_empty());
         for file in ["steps.csv", "episodes.csv", "safety.csv"] {
             let header = std::fs::read_to_string(empty.join(file)).unwrap();
             let rows = std::fs::read_to_string(full.join(file)).unwrap();
@@ -1524,7 +1985,7 @@ mod tests {
             "t,episode,step,event,detail\n"
         );
         let events: Vec<SafetyEvent> = bait_lab::records::read_csv(&full.join("safety.csv")).unwrap();
-        assert_eq!(events, played.events, "the safety log reads back");
+        assert_eq!(events, played.events().as_slice(), "the safety log reads back");
     }
 
     /// Starts a 40-step episode at `t` and returns the bridge, the world state and the time.
@@ -1556,7 +2017,7 @@ mod tests {
         b.request_start().unwrap();
         assert_eq!(b.tick(t), Command::Stop(StopReason::Overrun));
         assert_eq!((b.stats.overruns, b.stats.steps), (1, 0));
-        let event = b.events.last().unwrap();
+        let event = b.events().last().unwrap();
         assert_eq!(event.event, "overrun");
         assert!(event.detail.contains("first plan"), "{}", event.detail);
         assert!(b.session().state().is_some(), "the episode is open");
@@ -1707,11 +2168,11 @@ mod tests {
             }
             last = Some(b.tick(at(k)));
         }
-        assert!(!last.unwrap().is_stop(), "{:?}", b.events);
+        assert!(!last.unwrap().is_stop(), "{:?}", b.events());
         assert!(
-            b.events.iter().all(|e| !e.detail.contains("moved")),
+            b.events().iter().all(|e| !e.detail.contains("moved")),
             "{:?}",
-            b.events
+            b.events()
         );
     }
 
@@ -1723,7 +2184,7 @@ mod tests {
             assert_eq!(b.request_start(), Err("the e-stop is latched"));
             assert!(!b.estop_reset());
         }
-        let count = |event: &str| b.events.iter().filter(|e| e.event == event).count();
+        let count = |event: &str| b.events().iter().filter(|e| e.event == event).count();
         assert_eq!(
             (count("episode_start_refused"), count("estop_reset_refused")),
             (1, 1)
@@ -1753,7 +2214,7 @@ mod tests {
         );
         // Re-anchored and driving on (the data is fresh), not merely stopped.
         assert!(!c.is_stop(), "{c:?}");
-        assert_eq!(b.events.last().map(|e| e.event.as_str()), Some("tick_gap"));
+        assert_eq!(b.events().last().map(|e| e.event.as_str()), Some("tick_gap"));
     }
 
     #[test]
@@ -1797,7 +2258,7 @@ mod tests {
         feed(&mut b, &cfg, &World::new(&model.world).reset(), later);
         let c = b.tick(later);
         assert!(c.is_stop(), "an hour-old start request started the car: {c:?}");
-        assert!(b.events.iter().any(|e| e.event == "episode_start_expired"));
+        assert!(b.events().iter().any(|e| e.event == "episode_start_expired"));
     }
 
     #[test]
@@ -1824,7 +2285,7 @@ mod tests {
             Command::Stop(StopReason::Watchdog)
         );
         assert_eq!(b.stats.steps, steps);
-        let why = &b.events.last().unwrap().detail;
+        let why = &b.events().last().unwrap().detail;
         assert!(why.contains("ego: moved 40.00 m"), "{why}");
     }
 
@@ -1867,7 +2328,7 @@ mod tests {
         let later = t + Duration::from_secs(3);
         feed(&mut b, &cfg, &s, later);
         assert_eq!(b.tick(later), Command::Stop(StopReason::EStop));
-        assert!(b.events.iter().any(|e| e.event == "estop_heartbeat_missing"));
+        assert!(b.events().iter().any(|e| e.event == "estop_heartbeat_missing"));
         b.estop(false, later);
         let next = later + Duration::from_secs(1);
         feed(&mut b, &cfg, &s, next);

@@ -264,7 +264,7 @@ fn bridge_takes_odometry_and_commands_at_the_period_over_dds() {
     // The session heard the steps, in the road frame (start poses back from the UTM frame).
     let b = rig.node.bridge();
     assert!(b.stats.steps >= 15);
-    let first = &b.steps[0];
+    let first = &b.steps()[0];
     assert!((first.robot_y - 10.0).abs() < 1e-6 && (first.human_y).abs() < 1e-6);
     assert!(first.robot_x >= 13.0 - 1e-6 && first.robot_theta.abs() < 1e-9);
     // Diagnostics carry the posterior, β, cost terms, gate and timing.
@@ -327,7 +327,7 @@ fn watchdog_stops_on_stale_odometry_and_resumes_with_fresh_data() {
     let why = rig
         .node
         .bridge()
-        .events
+        .events()
         .iter()
         .rev()
         .find(|e| e.event == "watchdog_stop")
@@ -357,7 +357,7 @@ fn watchdog_stops_on_stale_odometry_and_resumes_with_fresh_data() {
     let b = rig.node.bridge();
     assert_eq!(b.stats.watchdog_stops, 1);
     assert!(b.stats.steps > steps_paused);
-    let events: Vec<&str> = b.events.iter().map(|e| e.event.as_str()).collect();
+    let events: Vec<&str> = b.events().iter().map(|e| e.event.as_str()).collect();
     let stop_at = events.iter().position(|&e| e == "watchdog_stop").expect("logged");
     assert!(events[stop_at..].contains(&"resume"));
     eprintln!(
@@ -368,7 +368,7 @@ fn watchdog_stops_on_stale_odometry_and_resumes_with_fresh_data() {
         first_stop_tick - last_odom,
         resume - returned,
         b.stats.steps,
-        b.events
+        b.events()
             .iter()
             .filter(|e| e.event == "watchdog_stop" || e.event == "resume")
             .map(|e| format!("{} at {:.3} ({})", e.event, e.t, e.detail))
@@ -417,11 +417,11 @@ fn emergency_stop_latches_until_an_explicit_reset() {
     assert!(
         rig.since(reset).any(|(_, c)| !rig.is_stop(c)),
         "no driving command after the reset; the safety log: {:?}",
-        rig.node.bridge().events
+        rig.node.bridge().events()
     );
     let b = rig.node.bridge();
     assert!(!b.estop_latched());
-    let events: Vec<&str> = b.events.iter().map(|e| e.event.as_str()).collect();
+    let events: Vec<&str> = b.events().iter().map(|e| e.event.as_str()).collect();
     assert!(events.contains(&"estop_latched"));
     assert!(events.contains(&"estop_reset_refused"));
     assert!(events.contains(&"estop_reset"));
@@ -476,7 +476,13 @@ fn bad_messages_stop_the_car_or_are_dropped() {
     assert!(
         rig.since(t).all(|(_, c)| !rig.is_stop(c)),
         "out-of-order stamps alone must not stop the car: {:?}",
-        rig.node.bridge().events.iter().rev().take(4).collect::<Vec<_>>()
+        rig.node
+            .bridge()
+            .events()
+            .iter()
+            .rev()
+            .take(4)
+            .collect::<Vec<_>>()
     );
 
     // A jump beyond physical bounds: stop.
@@ -498,7 +504,7 @@ fn bad_messages_stop_the_car_or_are_dropped() {
     assert_eq!(s.rejected_human.values().sum::<u64>(), 0);
     assert!(s.watchdog_stops >= 3);
     // Nothing non-finite reached the records.
-    for r in &rig.node.bridge().steps {
+    for r in rig.node.bridge().steps() {
         assert!(r.robot_x.is_finite() && r.phi_hat.is_finite() && r.b_y.is_finite());
     }
 }

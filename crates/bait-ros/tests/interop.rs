@@ -261,7 +261,7 @@ fn a_cyclone_dds_peer_drives_the_bridge_and_reads_its_commands() {
     let first_drive = drives[0]["t"].as_f64().unwrap();
     assert!(first_drive >= result["started_at"].as_f64().unwrap());
     // The bridge's records hold the state Cyclone sent: the robot starts at x = 13.
-    let first = &node.bridge().steps[0];
+    let first = &node.bridge().steps()[0];
     assert!((first.robot_y - 10.0).abs() < 1e-9 && first.robot_x >= 13.0);
 }
 
