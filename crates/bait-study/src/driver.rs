@@ -674,14 +674,19 @@ impl<'a> Driver<'a> {
         let sid = session_id.unwrap_or_default();
         for b in at.0..blocks.len() {
             let first_episode = if b == at.0 { at.1 } else { 0 };
-            if b == at.0 {
+            // A block whose every episode is driven (the participant left at its questions)
+            // goes on at its questions: no Start screen for nothing to drive, and no replay.
+            let to_drive = first_episode < blocks[b].episodes;
+            if b == at.0 && to_drive {
                 self.send(&ServerMsg::Ready {
                     block: b,
                     label: blocks[b].label.clone(),
                 });
                 self.wait_start()?;
             }
-            self.block(&p, sid, b, &blocks[b], first_episode)?;
+            if to_drive {
+                self.block(&p, sid, b, &blocks[b], first_episode)?;
+            }
             if b >= 1 && !self.shared.db().has_response(&p.participant, b)? {
                 self.likert(&p, b, &blocks[b])?;
             }

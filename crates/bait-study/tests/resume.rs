@@ -121,3 +121,62 @@ async fn an_interrupted_participant_resumes_with_the_state_restored() {
     assert!(db.count("SELECT count(*) FROM steps").unwrap() > 1 + 2 * 2 * 5);
     assert_eq!(db.count("SELECT count(*) FROM sessions").unwrap(), 4);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_participant_who_left_at_the_questions_goes_on_at_them() {
+    // Once the page showed a Start screen for a block with nothing left to drive, and the
+    // server replayed the whole block before it asked the questions.
+    use bait_study::protocol::ServerMsg;
+    let tmp = common::temp_dir("resume-likert");
+    let db = tmp.path().join("study.sqlite");
+    let server = common::serve(&db, common::small_study(CONDITIONS, 2, 5, 30)).await;
+    let mut c = common::Client::connect(&server).await;
+    common::hello(&mut c, "P01").await;
+    loop {
+        match c.recv().await.expect("open") {
+            ServerMsg::Ready { .. } | ServerMsg::Break { .. } => {
+                c.send(serde_json::json!({"type": "start"})).await
+            }
+            ServerMsg::Step { step, .. } => {
+                c.send(
+                    serde_json::json!({"type": "input", "step": step, "t": 0.0, "steer": 0.0, "accel": 0.3}),
+                )
+                .await
+            }
+            ServerMsg::EpisodeEnd { .. } => c.send(serde_json::json!({"type": "episode_done"})).await,
+            ServerMsg::Likert { block: 1, .. } => break,
+            ServerMsg::Episode { .. } => {}
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+    c.vanish().await;
+    let mut c = common::Client::connect(&server).await;
+    assert!(matches!(
+        common::hello(&mut c, "P01").await,
+        ServerMsg::Welcome {
+            resumed: true,
+            block: 1,
+            episode: 2,
+            ..
+        }
+    ));
+    assert!(
+        matches!(c.recv().await.unwrap(), ServerMsg::Likert { block: 1, .. }),
+        "the questions of block 1 come first"
+    );
+    c.send(
+        serde_json::json!({"type": "likert", "comfort": 5, "discomfort": 3, "trust": 6, "anticipation": 2}),
+    )
+    .await;
+    assert!(matches!(c.recv().await.unwrap(), ServerMsg::Break { .. }));
+    c.vanish().await;
+    server.stop().await;
+    let db = StudyDb::open_read_only(&db).unwrap();
+    assert_eq!(db.count("SELECT count(*) FROM responses").unwrap(), 1);
+    assert_eq!(
+        db.count("SELECT count(*) FROM episodes WHERE block = 1 AND status = 'finished'")
+            .unwrap(),
+        2,
+        "nothing of block 1 was driven again"
+    );
+}
