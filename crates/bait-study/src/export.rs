@@ -285,8 +285,125 @@ pub fn condition_records(db: &StudyDb, condition: &str) -> Result<ConditionRecor
     Ok(records)
 }
 
-/// Exports the database at `db_path` into `out`.
+/// The files an export writes at its top level (beside one folder per condition).
+const EXPORT_FILES: [&str; 6] = [
+    "likert.csv",
+    "comments.csv",
+    "participants.csv",
+    "sessions.csv",
+    "config.toml",
+    // `bait label`'s default output, derived from an export.
+    "labels.csv",
+];
+
+/// The files an export writes in a condition's folder.
+const CONDITION_FILES: [&str; 3] = ["episodes.csv", "steps.csv", "live.csv"];
+
+/// Refuses an `out` that holds anything but an earlier export (and `bait label`'s labels,
+/// derived from it), which [`export`] replaces as a whole: a folder of the user's own is never
+/// removed, and no file of an earlier study survives into the new export.
+fn check_replaceable(out: &Path) -> Result<(), StudyError> {
+    let io =
+        |e: std::io::Error| StudyError::Io(format!("cannot read the export folder {}: {e}", out.display()));
+    let entries = match std::fs::read_dir(out) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(io(e)),
+    };
+    let foreign = |what: &Path| {
+        StudyError::Input(format!(
+            "invalid value for `--out`: {} holds {}, which no export wrote; an export replaces its folder \
+             as a whole, so choose an empty or new folder",
+            out.display(),
+            what.display()
+        ))
+    };
+    for entry in entries {
+        let entry = entry.map_err(io)?;
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        let kind = entry.file_type().map_err(io)?;
+        let ours = if kind.is_dir() {
+            ControllerKind::from_name(&name).is_some()
+        } else {
+            kind.is_file()
+                && (EXPORT_FILES.contains(&name.as_ref())
+                    || (name.starts_with("labels") && name.ends_with(".csv")))
+        };
+        if !ours {
+            return Err(foreign(&entry.path()));
+        }
+        if kind.is_dir() {
+            for inner in std::fs::read_dir(entry.path()).map_err(io)? {
+                let inner = inner.map_err(io)?;
+                let inner_name = inner.file_name();
+                if !(inner.file_type().map_err(io)?.is_file()
+                    && CONDITION_FILES.contains(&inner_name.to_string_lossy().as_ref()))
+                {
+                    return Err(foreign(&inner.path()));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// A sibling of `out` named for `what` (`.NAME.export-partial`, `.NAME.export-old`).
+fn sibling(out: &Path, what: &str) -> std::path::PathBuf {
+    let name = out
+        .file_name()
+        .map_or_else(|| "export".into(), |n| n.to_string_lossy().into_owned());
+    out.with_file_name(format!(".{name}.export-{what}"))
+}
+
+/// Moves the finished export `staged` to `out`, replacing an earlier export there as a whole.
+fn swap_in(staged: &Path, out: &Path) -> Result<(), StudyError> {
+    let io = |what: &Path, e: std::io::Error| {
+        StudyError::Io(format!("cannot move {} into place: {e}", what.display()))
+    };
+    if std::fs::symlink_metadata(out).is_err() {
+        return std::fs::rename(staged, out).map_err(|e| io(staged, e));
+    }
+    let old = sibling(out, "old");
+    let _ = std::fs::remove_dir_all(&old);
+    std::fs::rename(out, &old).map_err(|e| io(out, e))?;
+    std::fs::rename(staged, out).map_err(|e| io(staged, e))?;
+    std::fs::remove_dir_all(&old).map_err(|e| io(&old, e))
+}
+
+/// Exports the database at `db_path` into the folder `out`: made in a sibling folder and moved
+/// into place once complete, replacing an earlier export there as a whole (a folder that holds
+/// anything else is refused, before the database is read).
 pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
+    if !matches!(
+        out.components().next_back(),
+        Some(std::path::Component::Normal(_))
+    ) {
+        return Err(StudyError::Input(format!(
+            "invalid value for `--out`: {} names no folder of its own (an export is made beside it, then \
+             moved into place): give its name, e.g. `export`",
+            out.display()
+        )));
+    }
+    check_replaceable(out)?;
+    let staged = sibling(out, "partial");
+    // What a killed export left behind.
+    let _ = std::fs::remove_dir_all(&staged);
+    let summary = export_into(db_path, &staged);
+    match summary {
+        Ok(summary) => {
+            swap_in(&staged, out)?;
+            Ok(summary)
+        }
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&staged);
+            Err(e)
+        }
+    }
+}
+
+/// Exports the database at `db_path` into the folder `out`, file by file.
+fn export_into(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
     let db = StudyDb::open_read_only(db_path)?;
     // Everything is read, and so checked, before anything is written: a bad cell anywhere
     // leaves no partial export behind.
@@ -449,6 +566,70 @@ mod tests {
         ] {
             assert_eq!(spreadsheet_text(text), cell);
         }
+    }
+
+    /// A database of one participant P1 who saw `conditions` (`,`-separated).
+    fn one_participant_db(path: &Path, conditions: &str) {
+        let mut db = StudyDb::open(path, &[("conditions", conditions.into())]).unwrap();
+        let order: Vec<String> = conditions.split(',').map(String::from).collect();
+        db.register("P1", "f", 30, "no", false, |_| order.clone())
+            .unwrap();
+    }
+
+    #[test]
+    fn an_export_replaces_an_earlier_one_whole_and_never_a_folder_of_the_users() {
+        // Once an export into the folder of another study's export left that study's condition
+        // folders in place, and the analysis paired its participants with the new study's.
+        let tmp = tempfile::tempdir().unwrap();
+        let (first, second) = (tmp.path().join("a.sqlite"), tmp.path().join("b.sqlite"));
+        one_participant_db(&first, "bait-trust,bait-adapt");
+        one_participant_db(&second, "bait-trust,bait-infl");
+        let out = tmp.path().join("export");
+        export(&first, &out).unwrap();
+        std::fs::write(out.join("labels.csv"), "derived\n").unwrap();
+        assert!(out.join("bait-adapt").join("steps.csv").is_file());
+        export(&second, &out).unwrap();
+        let mut names: Vec<String> = std::fs::read_dir(&out)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(
+            names,
+            [
+                "bait-infl",
+                "bait-trust",
+                "comments.csv",
+                "likert.csv",
+                "participants.csv",
+                "sessions.csv"
+            ],
+            "nothing of the first study is left"
+        );
+        let staging = || {
+            std::fs::read_dir(tmp.path())
+                .unwrap()
+                .filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().starts_with('.'))
+                .count()
+        };
+        assert_eq!(staging(), 0, "no staging folder is left beside it");
+
+        // A folder holding anything else is refused, untouched, before the database is read.
+        std::fs::write(out.join("notes.txt"), "mine").unwrap();
+        let err = export(&first, &out).unwrap_err().to_string();
+        assert!(err.contains("notes.txt") && err.contains("`--out`"), "{err}");
+        assert!(out.join("bait-infl").is_dir() && out.join("notes.txt").is_file());
+        std::fs::remove_file(out.join("notes.txt")).unwrap();
+        std::fs::write(out.join("bait-trust").join("mine.csv"), "x").unwrap();
+        assert!(export(&first, &out).unwrap_err().to_string().contains("mine.csv"));
+        std::fs::remove_file(out.join("bait-trust").join("mine.csv")).unwrap();
+
+        // A failed export leaves the earlier one as it was.
+        let err = export(&tmp.path().join("missing.sqlite"), &out);
+        assert!(err.is_err());
+        assert!(out.join("bait-infl").join("steps.csv").is_file());
+        assert_eq!(staging(), 0);
+        assert!(export(&first, Path::new("..")).is_err());
     }
 
     #[test]
