@@ -225,12 +225,16 @@ impl MergeEnv {
                     n_actions,
                 })?;
         let next = self.world.propagate(&self.state, action, human_control);
+        let prev_action = session.robot_held();
         let report = session.step(next, bait::session::HumanInput::Grid(a_h))?;
         let over = report.next.is_none();
+        // The reward scores the step as a plan's first step from the current state.
         let view = StepView {
+            step: 0,
             before: &report.from,
             after: &report.to,
             action,
+            prev_action,
             phi: report.posterior.phi,
             b_y: report.posterior.b_y,
             interacting: self.world.interacting(&report.to),

@@ -1,6 +1,7 @@
-//! A user-defined cost term: a comfort cost on the robot's lateral acceleration, written
-//! outside `bait`, registered on BAIT-adapt's objective, and visible by name in the per-step
-//! cost breakdown (the `costs` column of `steps.csv`) of a closed-loop episode.
+//! User-defined cost terms: comfort costs on the robot's lateral acceleration and on its jerk
+//! (the change of its acceleration command from the action before), written outside `bait`,
+//! registered on BAIT-adapt's objective, and visible by name in the per-step cost breakdown
+//! (the `costs` column of `steps.csv`) of a closed-loop episode.
 //!
 //! `cargo run --example custom_cost_term`
 
@@ -32,6 +33,26 @@ impl CostTerm for LateralComfort {
     }
 }
 
+/// Squared jerk of the robot's acceleration command, ((a^t − a^{t−1})/Δt)², weighted: the
+/// action before the step's is the rollout's previous one, or at its first step the action
+/// the robot last applied.
+#[derive(Debug)]
+struct Jerk {
+    weight: f64,
+    dt: f64,
+}
+
+impl CostTerm for Jerk {
+    fn name(&self) -> &'static str {
+        "comfort.jerk"
+    }
+
+    fn cost(&self, step: &StepView<'_>) -> f64 {
+        let jerk = (step.action.accel - step.prev_action.accel) / self.dt;
+        self.weight * jerk * jerk
+    }
+}
+
 fn main() {
     let mut cfg = Config::default();
     cfg.experiment.steps = 6;
@@ -42,6 +63,13 @@ fn main() {
         .register_term(Arc::new(LateralComfort {
             weight: 2.0,
             half_length: 0.5 * world.robot.length,
+        }))
+        .expect("a new name without separators");
+    robot
+        .planner_mut()
+        .register_term(Arc::new(Jerk {
+            weight: 0.5,
+            dt: cfg.world.dt,
         }))
         .expect("a new name without separators");
     let mut session =
@@ -57,15 +85,19 @@ fn main() {
             .step(state, HumanInput::Continuous(human))
             .expect("finite states");
         let costs = report.costs.expect("BAIT plans");
-        let comfort = costs
-            .terms
-            .iter()
-            .find(|(name, _)| *name == "comfort.lateral")
-            .map(|&(_, v)| v)
-            .expect("the registered term is in the breakdown");
+        let term = |wanted: &str| {
+            costs
+                .terms
+                .iter()
+                .find(|(name, _)| *name == wanted)
+                .map(|&(_, v)| v)
+                .expect("a registered term is in the breakdown")
+        };
         println!(
-            "step {}: comfort.lateral = {comfort:.6}\n  costs: {costs}",
-            report.step
+            "step {}: comfort.lateral = {:.6}, comfort.jerk = {:.6}\n  costs: {costs}",
+            report.step,
+            term("comfort.lateral"),
+            term("comfort.jerk")
         );
         match report.next {
             Some(next) => control = next.control,

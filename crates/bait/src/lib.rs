@@ -19,6 +19,18 @@ pub mod sim;
 mod validate;
 
 pub use config::{Config, ConfigError};
+/// The `rand` whose traits this crate's random streams implement ([`rng::StreamRng`], what
+/// [`rng::stream`] gives and the controllers and humans are handed): a crate on another major
+/// version of `rand` draws through this one, so that the types match.
+///
+/// ```
+/// use bait::rand::Rng;
+///
+/// let mut rng = bait::rng::stream(0, 0, 0, bait::rng::Purpose::Filter);
+/// let u: f64 = rng.random();
+/// assert!((0.0..1.0).contains(&u));
+/// ```
+pub use rand;
 
 /// Whether work of `size` items runs on the rayon pool under the `threshold` of a
 /// `parallel_min_*` setting (`planner.parallel_min_samples`, `filter.parallel_min_particles`):

@@ -170,9 +170,11 @@ mod tests {
         let terms = BeliefTerm::arbitrated(&cfg, 0.25);
         let s = JointState::default();
         let mut view = StepView {
+            step: 0,
             before: &s,
             after: &s,
             action: Control::default(),
+            prev_action: Control::default(),
             phi: 0.3,
             b_y: 0.9,
             interacting: true,

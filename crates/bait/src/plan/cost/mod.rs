@@ -38,16 +38,22 @@ use crate::sim::collision::{OrientedBox, OrientedRect};
 use crate::sim::{Control, JointState, VehicleParams, VehicleState, World};
 use std::sync::Arc;
 
-/// What a cost term sees of one rollout step t: s^t, s^{t+1}, a_R^t and the surrogate's
-/// latent estimates after the step.
+/// What a cost term sees of one rollout step t: s^t, s^{t+1}, a_R^t, the action before it
+/// and the surrogate's latent estimates after the step.
 #[derive(Debug, Clone, Copy)]
 pub struct StepView<'a> {
+    /// The step's index t within the rollout (0: the step from the plan's start state).
+    pub step: usize,
     /// s^t.
     pub before: &'a JointState,
     /// s^{t+1}.
     pub after: &'a JointState,
     /// a_R^t (clipped).
     pub action: Control,
+    /// a_R^{t−1}: the action before this one (for t = 0 the robot's action held at the plan's
+    /// start, the last one it applied), so a term can charge the change of action (a jerk or
+    /// rate cost).
+    pub prev_action: Control,
     /// φ̂^{t+1}.
     pub phi: f64,
     /// b_y^{t+1}.
@@ -68,9 +74,11 @@ impl<'a> StepView<'a> {
     pub fn of_rollout(ro: &'a Rollouts, k: usize, t: usize, pursuer: &'a VehicleState) -> Self {
         let i = ro.idx(k, t);
         StepView {
+            step: t,
             before: ro.before(k, t),
             after: &ro.states[i],
             action: ro.actions[i],
+            prev_action: if t == 0 { ro.start.held } else { ro.actions[i - 1] },
             phi: ro.phi[i],
             b_y: ro.b_y[i],
             interacting: ro.interacting[i],
@@ -81,7 +89,8 @@ impl<'a> StepView<'a> {
 }
 
 /// One separately weighted term of the objective, scored per rollout step: the extension
-/// point for a user's own cost (a jerk or comfort term, say), registered on the objective with
+/// point for a user's own cost (a jerk or comfort term, say: [`StepView::prev_action`] gives
+/// the action before the step's), registered on the objective with
 /// [`Objective::register`] (or [`crate::plan::Planner::register_term`]) from any crate. Its
 /// value appears by name in the per-step breakdown (the `costs` column of `steps.csv`).
 ///
@@ -483,6 +492,30 @@ mod tests {
     use crate::plan::{HumanPredictor, Surrogate};
     use crate::Config;
     use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn a_rollout_steps_view_gives_its_index_and_the_action_before_it() {
+        // A jerk or rate term needs a_R^{t−1}: the held action at t = 0, the rollout's own after.
+        let mut ro = Rollouts::new(2, 3);
+        ro.start.held = Control::new(0.1, 0.2);
+        for (i, a) in ro.actions.iter_mut().enumerate() {
+            *a = Control::new(i as f64, -(i as f64));
+        }
+        let pursuer = VehicleState::default();
+        for k in 0..2 {
+            for t in 0..3 {
+                let v = StepView::of_rollout(&ro, k, t, &pursuer);
+                assert_eq!(v.step, t);
+                assert_eq!(v.action, ro.actions[ro.idx(k, t)]);
+                let before = if t == 0 {
+                    ro.start.held
+                } else {
+                    ro.actions[ro.idx(k, t - 1)]
+                };
+                assert_eq!(v.prev_action, before, "rollout {k}, step {t}");
+            }
+        }
+    }
 
     /// Squared steering, registered as a user's soft term.
     #[derive(Debug)]

@@ -408,9 +408,11 @@ mod tests {
         pursuer: Option<&'a crate::sim::VehicleState>,
     ) -> StepView<'a> {
         StepView {
+            step: 0,
             before: s,
             after: s,
             action,
+            prev_action: action,
             phi: 0.5,
             b_y: 0.5,
             interacting: true,
