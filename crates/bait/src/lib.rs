@@ -6,6 +6,9 @@
 //! controllers ([`control`]), and the one closed loop that every driver (the batch runner, the
 //! live study, the vehicle bridge) steps ([`session`]). It performs no file or terminal I/O; all randomness comes from
 //! generators the caller seeds ([`rng`]).
+//!
+//! "SPEC §N" in these docs is section N of the repository's `docs/spec.md` (the paper's gaps,
+//! filled); `docs/model.md` records where the implementation departs from it, and why.
 
 pub mod config;
 pub mod control;
