@@ -6,7 +6,7 @@
 //! `cargo run -p bait-lab --example replayed_driver [-- STEPS.csv CONFIG.toml]`
 
 use bait::control::ControllerKind;
-use bait::human::{HumanAgent, HumanView};
+use bait::human::{EpisodeEnd, HumanAgent, HumanView};
 use bait::Config;
 use bait_lab::records::StepRecord;
 use bait_lab::runner::{build_controller, run_trial_with, Robot};
@@ -23,7 +23,7 @@ impl HumanAgent for ReplayedDriver {
         self.step = 0;
     }
 
-    fn end_episode(&mut self) {
+    fn end_episode(&mut self, _end: &EpisodeEnd) {
         self.episode += 1;
     }
 

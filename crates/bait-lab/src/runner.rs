@@ -11,7 +11,7 @@
 
 use crate::records::{EpisodeRecord, StepRecord, StepTiming};
 use bait::control::{Controller, ControllerKind};
-use bait::human::{GroundTruth, HumanAgent, HumanView, SimulatedAgent, SimulatedHuman};
+use bait::human::{EpisodeEnd, GroundTruth, HumanAgent, HumanView, SimulatedAgent, SimulatedHuman};
 use bait::rng::{stream, Purpose};
 use bait::session::{EpisodeSummary, HumanInput, Session, SessionError, StepReport};
 use bait::sim::World;
@@ -401,14 +401,14 @@ pub fn run_trial_observed(
             for o in observers.iter_mut() {
                 o.on_step(&ctx);
             }
-            let Some(next) = report.next else { break };
-            decision = next;
             prev = state;
             state = next_state;
+            let Some(next) = report.next else { break };
+            decision = next;
             step += 1;
         }
-        human.end_episode();
         let summary = session.end_episode().map_err(session_err(step))?;
+        human.end_episode(&EpisodeEnd::new(state, &summary.outcome));
         let ctx = EpisodeContext {
             controller: name,
             trial,

@@ -3,8 +3,9 @@
 //! records leave the ground truth empty, and Table I keeps only the metrics it can compute.
 
 use bait::control::ControllerKind;
-use bait::human::{HumanAgent, HumanView};
+use bait::human::{EpisodeEnd, HumanAgent, HumanView};
 use bait::sim::Control;
+use bait::sim::JointState;
 use bait::Config;
 use bait_lab::metrics::table1;
 use bait_lab::runner::{build_controller, run_trial, run_trial_with, simulated_subject_on, Robot};
@@ -12,11 +13,19 @@ use bait_lab::runner::{build_controller, run_trial, run_trial_with, simulated_su
 /// Accelerates gently and holds its lane, as a recorded driver might.
 struct ReplayedDriver {
     steps: usize,
+    /// The last state each episode showed it to act in, and how the runner said it ended.
+    ends: Vec<(JointState, EpisodeEnd)>,
+    last_seen: JointState,
 }
 
 impl HumanAgent for ReplayedDriver {
+    fn end_episode(&mut self, end: &EpisodeEnd) {
+        self.ends.push((self.last_seen, *end));
+    }
+
     fn act(&mut self, view: &HumanView<'_>) -> usize {
         self.steps += 1;
+        self.last_seen = *view.state;
         let accel = if self.steps.is_multiple_of(3) { 0.0 } else { 0.25 };
         view.features
             .nearest_action(Control::new(-0.2 * view.state.human.theta, accel))
@@ -34,7 +43,11 @@ fn small() -> Config {
 #[test]
 fn a_driver_without_ground_truth_runs_end_to_end() {
     let cfg = small();
-    let mut driver = ReplayedDriver { steps: 0 };
+    let mut driver = ReplayedDriver {
+        steps: 0,
+        ends: Vec::new(),
+        last_seen: JointState::default(),
+    };
     let kind = ControllerKind::BaitAdapt;
     let mut controller = build_controller(&cfg, kind, 0);
     let robot = Robot {
@@ -45,6 +58,18 @@ fn a_driver_without_ground_truth_runs_end_to_end() {
     let t = run_trial_with(&cfg, robot, 0, &mut driver).unwrap();
     assert_eq!(t.episodes.len(), 2);
     assert_eq!(driver.steps, t.steps.len());
+    // Each episode's end tells the driver its outcome and the state after its last action.
+    assert_eq!(driver.ends.len(), 2);
+    for ((seen, end), e) in driver.ends.iter().zip(&t.episodes) {
+        assert_eq!(
+            (end.merged, end.collision, end.lane_progress),
+            (e.merged, e.collision, e.lane_progress)
+        );
+        assert!(
+            end.state.human.x > seen.human.x,
+            "the final state, one step past the last seen"
+        );
+    }
     assert!(t
         .steps
         .iter()

@@ -22,7 +22,7 @@
 
 use bait::control::{Controller, Observation};
 use bait::filter::Posterior;
-use bait::human::{HumanAgent, HumanView, SimulatedAgent};
+use bait::human::{EpisodeEnd, HumanAgent, HumanView, SimulatedAgent};
 use bait::plan::cost::{CostTerm, StepView, TaskTerm};
 use bait::rng::{stream, Purpose};
 use bait::session::{Session, SessionError};
@@ -192,8 +192,9 @@ impl MergeEnv {
 
     fn close_episode(&mut self) {
         if let (true, Some((human, session))) = (self.open, self.subject.as_mut()) {
-            human.end_episode();
-            let _ = session.end_episode();
+            if let Ok(summary) = session.end_episode() {
+                human.end_episode(&EpisodeEnd::new(self.state, &summary.outcome));
+            }
         }
         self.open = false;
     }

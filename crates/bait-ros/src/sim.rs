@@ -16,8 +16,8 @@ use crate::input::RoadFrame;
 use crate::msg::{AckermannDriveStamped, Bool, Header, Odometry, Quaternion, Time};
 use crate::node::{advertise, context, drain, is_stop, new_node, subscribe, NodeError};
 use bait::control::ControllerKind;
-use bait::human::{FeatureModel, HumanAgent, HumanView};
-use bait::sim::{Control, JointState, VehicleParams, VehicleState, World};
+use bait::human::{EpisodeEnd, FeatureModel, HumanAgent, HumanView};
+use bait::sim::{Control, EpisodeOutcome, JointState, VehicleParams, VehicleState, World};
 use bait::Config;
 use ros2_client::{Node, Publisher, Subscription};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -213,12 +213,16 @@ impl HumanCarSim {
         let mut control = Control::default();
         let mut robot_held = Control::default();
         let (mut held, mut armed, mut in_episode) = (true, false, false);
+        // What the simulated driver is told at the episode's end.
+        let mut outcome = EpisodeOutcome::start(&start);
         let mut errors = 0;
         let mut last = Instant::now();
         while !shutdown.load(Ordering::Relaxed) {
             if drain(&self.reset, &mut errors).iter().any(|b| b.data) {
                 if in_episode {
-                    self.human.end_episode();
+                    let last = JointState { robot, human: state };
+                    outcome.finish(&self.world, &last);
+                    self.human.end_episode(&EpisodeEnd::new(last, &outcome));
                 }
                 state = start.human;
                 control = Control::default();
@@ -244,12 +248,14 @@ impl HumanCarSim {
                     in_episode = true;
                     self.human.begin_episode();
                     prev = JointState { robot, human: state };
+                    outcome = EpisodeOutcome::start(&prev);
                 }
                 if held {
                     continue;
                 }
                 // A new decision step: the human chooses a_H^t seeing a_R^{t-1}.
                 let now_state = JointState { robot, human: state };
+                outcome.record(&self.world.event(&prev, &now_state));
                 let a = self.human.act(&HumanView {
                     features: &self.features,
                     prev: &prev,

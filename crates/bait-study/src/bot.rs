@@ -23,7 +23,7 @@
 use crate::protocol::{ClientMsg, ServerMsg, TruthMsg};
 use crate::StudyError;
 use bait::control::ControllerKind;
-use bait::human::{FeatureModel, HumanAgent, HumanView, SimulatedAgent};
+use bait::human::{EpisodeEnd, FeatureModel, HumanAgent, HumanView, SimulatedAgent};
 use bait::sim::{JointState, World};
 use bait::Config;
 use bait_lab::runner::simulated_subject;
@@ -223,12 +223,21 @@ async fn drive(ws_url: &str, prefix: &str, seed: Option<u64>) -> Result<Option<B
                 })
             }
             ServerMsg::EpisodeEnd {
-                merged, collision, ..
+                merged,
+                collision,
+                state,
+                lane_progress,
+                ..
             } => {
                 let Some((_, blk)) = block.as_mut() else {
                     return Err(StudyError::Io("episode end before an episode".into()));
                 };
-                blk.human.end_episode();
+                blk.human.end_episode(&EpisodeEnd {
+                    state,
+                    merged,
+                    collision,
+                    lane_progress,
+                });
                 blk.merged.push(merged);
                 blk.collided.push(collision);
                 out.episodes += 1;

@@ -3,7 +3,7 @@
 //! motion; bad calls and bad observations are refused without changing anything.
 
 use bait::control::ControllerKind;
-use bait::human::{HumanAgent, HumanView, SimulatedAgent, SimulatedHuman};
+use bait::human::{EpisodeEnd, HumanAgent, HumanView, SimulatedAgent, SimulatedHuman};
 use bait::rng::{stream, Purpose};
 use bait::session::{ActionSource, HumanInput, Session, SessionError};
 use bait::sim::{Control, JointState, World};
@@ -70,13 +70,13 @@ fn live_run(cfg: &Config, kind: ControllerKind) -> Vec<Vec<Logged>> {
                 b_y: r.posterior.b_y,
                 robot: r.robot_action,
             });
-            let Some(d) = r.next else { break };
-            control = d.control;
             prev = state;
             state = next;
+            let Some(d) = r.next else { break };
+            control = d.control;
         }
-        human.end_episode();
-        s.end_episode().unwrap();
+        let summary = s.end_episode().unwrap();
+        human.end_episode(&EpisodeEnd::new(state, &summary.outcome));
         log.push(episode);
     }
     log

@@ -7,7 +7,7 @@
 use super::features::{FeatureModel, Features, N_FEATURES};
 use super::simulated::{Overlay, SimulatedHuman};
 use crate::rng::StreamRng;
-use crate::sim::{Control, JointState};
+use crate::sim::{Control, EpisodeOutcome, JointState};
 
 /// The latent state of a human whose model is known (the simulated one).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -35,13 +35,42 @@ pub struct HumanView<'a> {
     pub interacting: bool,
 }
 
+/// How an episode ended, as a [`HumanAgent`] is told at its end: what the human saw last,
+/// which its last action never shows it (after a collision, the colliding state).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeEnd {
+    /// The episode's final state s^T.
+    pub state: JointState,
+    /// The robot ended merged ahead of the human, without collision.
+    pub merged: bool,
+    /// The episode ended in a collision.
+    pub collision: bool,
+    /// The human's lane progress summed over the episode.
+    pub lane_progress: f64,
+}
+
+impl EpisodeEnd {
+    /// The end at `state` of an episode with `outcome`.
+    pub fn new(state: JointState, outcome: &EpisodeOutcome) -> Self {
+        Self {
+            state,
+            merged: outcome.merged,
+            collision: outcome.collision,
+            lane_progress: outcome.lane_progress,
+        }
+    }
+}
+
 /// A human driver the episode runner can drive.
 pub trait HumanAgent: Send {
     /// Start of an episode (the physical state has been reset).
     fn begin_episode(&mut self) {}
 
-    /// End of an episode.
-    fn end_episode(&mut self) {}
+    /// End of an episode, and how it ended (a human whose trust drops after a collision, say,
+    /// reads it here).
+    fn end_episode(&mut self, end: &EpisodeEnd) {
+        let _ = end;
+    }
 
     /// Perceives the step `prev → state` and chooses the grid action a_H^t.
     fn act(&mut self, view: &HumanView<'_>) -> usize;
@@ -81,7 +110,8 @@ impl HumanAgent for SimulatedAgent {
         self.human.begin_episode();
     }
 
-    fn end_episode(&mut self) {
+    /// The simulated human's slow belief moves on what it perceived during the episode.
+    fn end_episode(&mut self, _end: &EpisodeEnd) {
         self.human.end_episode();
     }
 

@@ -9,7 +9,7 @@ pub mod latent;
 pub mod policy;
 pub mod simulated;
 
-pub use agent::{GroundTruth, HumanAgent, HumanView, SimulatedAgent};
+pub use agent::{EpisodeEnd, GroundTruth, HumanAgent, HumanView, SimulatedAgent};
 pub use config::{HumanModelConfig, SimulatedHumanConfig};
 pub use features::{FeatureModel, Features, N_FEATURES};
 pub use latent::{entropy_bits, BetaKernel, YieldProxy};
