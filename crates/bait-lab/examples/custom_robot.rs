@@ -47,7 +47,7 @@ impl TrialObserver for Counts {
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut cfg = Config::default();
     cfg.experiment.episodes = 3;
-    // A stream id of its own: the built-in controllers' ids are 0–5.
+X
     let stream_id = 1000;
     let mut robot = LaneKeeper {
         lane_y: cfg.world.robot.y0,
