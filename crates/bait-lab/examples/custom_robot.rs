@@ -47,7 +47,8 @@ impl TrialObserver for Counts {
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut cfg = Config::default();
     cfg.experiment.episodes = 3;
-X
+    // A stream id of its own, none of the built-in controllers' (`ControllerKind::stream_id`:
+    // 1 to the number of kinds).
     let stream_id = 1000;
     let mut robot = LaneKeeper {
         lane_y: cfg.world.robot.y0,
