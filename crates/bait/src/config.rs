@@ -211,7 +211,10 @@ impl Config {
         self.simulated_human.validate()?;
         self.filter.validate()?;
         self.planner.validate()?;
-        self.controllers.validate()
+        self.controllers.validate()?;
+        // Checks across sections.
+        self.world.validate_reach(self.experiment.steps)?;
+        self.planner.task.validate_against(&self.world)
     }
 }
 
@@ -288,6 +291,79 @@ mod tests {
         assert!(err.to_string().contains("planner.trust.w_e"), "{err}");
         let err = Config::from_toml_str("[world.human]\nv0 = 9.0\n").unwrap_err();
         assert!(err.to_string().contains("world.human.v0"), "{err}");
+    }
+
+    #[test]
+    fn extreme_values_that_broke_a_run_name_their_field() {
+        // Each of these was accepted and then stopped a run with an error that named no field
+        // (a feature table or a state out of range), aborted it on an allocation, or wrote
+        // ±inf into its records and statistics.
+        for (toml, field) in [
+            ("[world]\nhuman_lane_y = 1e300\n", "world.human_lane_y"),
+            ("[world]\nrobot_lane_y = -1e300\n", "world.robot_lane_y"),
+            ("[world]\nroad_y_max = 1e300\n", "world.road_y_max"),
+            ("[world]\ncar_length = 1e-9\n", "world.car_length"),
+            ("[world]\ncar_width = 1e9\n", "world.car_width"),
+            ("[world]\ncollision_penalty = 1e306\n", "world.collision_penalty"),
+            ("[world]\noffroad_penalty = 1e300\n", "world.offroad_penalty"),
+            ("[world.human]\nsteer_max = 1e-200\n", "world.human.steer_max"),
+            ("[world.robot]\nsteer_max = 1e-300\n", "world.robot.steer_max"),
+            ("[world.robot]\nx0 = 1e9\n", "world.robot.x0"),
+            ("[world.human]\nx0 = -1e9\n", "world.human.x0"),
+            ("[world.human]\ny0 = 999999999.0\n", "world.human.y0"),
+            (
+                "[world]\ndt = 60.0\n[world.human]\nv_max = 1e6\nv0 = 1e6\n",
+                "world.human.x0",
+            ),
+            (
+                "[human]\nsteer_grid = [-0.1, 1e300, 0.1]\n",
+                "human.steer_grid[1]",
+            ),
+            ("[human]\nz_aggr = [1e100, 0.5]\n", "human.z_aggr[0]"),
+            ("[human]\nz_cons = [0.2, -1e100]\n", "human.z_cons[1]"),
+            ("[human]\nsigma_z = 1e100\n", "human.sigma_z"),
+            ("[filter]\nz_prior_std = 1e100\n", "filter.z_prior_std"),
+            ("[planner.task]\nspeed = 1e300\n", "planner.task.speed"),
+            ("[planner.task]\nproximity = 1e300\n", "planner.task.proximity"),
+            ("[planner.task]\ncollision = 1e300\n", "planner.task.collision"),
+            (
+                "[planner.task]\nheading_scale = 1e-200\n",
+                "planner.task.heading_scale",
+            ),
+            (
+                "[planner.task]\nproximity_length = 1e-300\n",
+                "planner.task.proximity_length",
+            ),
+            (
+                "[planner.task]\nproximity_length = 0.01\n",
+                "planner.task.proximity_length",
+            ),
+            (
+                "[controllers.bait_adapt]\nwindow = 1099511627776\n",
+                "controllers.bait_adapt.window",
+            ),
+        ] {
+            let err = Config::from_toml_str(toml).unwrap_err();
+            assert!(err.to_string().contains(&format!("`{field}`")), "{toml}: {err}");
+        }
+        // The bounds themselves are accepted.
+        let toml = format!(
+            "[world]\ncar_length = {}\ncar_width = {}\ncollision_penalty = {}\n\
+             human_lane_y = 0.0\nroad_y_min = -1e9\n\
+             [world.human]\nsteer_max = {}\nx0 = {}\n\
+             [human]\nsteer_grid = [-1.5, 0.0, 1.5]\nz_aggr = [1e6, -1e6]\nsigma_z = 1e6\n\
+             [filter]\nz_prior_std = 1e6\n\
+             [planner.task]\nspeed = 1e15\nproximity_length = 0.04\n\
+             [controllers.bait_adapt]\nwindow = {}\n",
+            crate::sim::CAR_SIZE_RANGE.0,
+            crate::sim::CAR_SIZE_RANGE.0,
+            crate::sim::MAX_PENALTY,
+            crate::sim::MIN_STEER_MAX,
+            // 75 steps of 1 s at 1.75 m/s from here reach the bound exactly.
+            1e9 - 75.0 * 1.75,
+            crate::control::MAX_ADAPT_WINDOW,
+        );
+        Config::from_toml_str(&toml).unwrap();
     }
 
     #[test]

@@ -24,7 +24,7 @@ impl std::error::Error for ConfigError {}
 
 /// A number as a configuration error shows it: in scientific notation where the decimal form
 /// would be long (a magnitude of 10¹⁶ or more, or below 10⁻⁴), as it is written otherwise.
-struct ShownNumber(f64);
+pub(crate) struct ShownNumber(pub(crate) f64);
 
 impl fmt::Display for ShownNumber {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {

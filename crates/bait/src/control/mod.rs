@@ -254,6 +254,10 @@ impl Default for ScriptedMergeConfig {
     }
 }
 
+/// The longest `controllers.bait_adapt.window` (episodes): a sanity bound (the paper: 5);
+/// the arbiter keeps a buffer of that many episodes.
+pub const MAX_ADAPT_WINDOW: usize = 10_000;
+
 /// Settings of the `bait-adapt` arbiter (paper §V-B, Baselines).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -282,7 +286,7 @@ impl Default for BaitAdaptConfig {
 impl BaitAdaptConfig {
     fn validate(&self, prefix: &str) -> Result<(), ConfigError> {
         let c = Checker::new(prefix);
-        c.at_least("window", self.window, 1)?;
+        c.count_in("window", self.window, 1, MAX_ADAPT_WINDOW)?;
         c.in_range("min_success_rate", self.min_success_rate, 0.0, 1.0)?;
         c.in_range("phi_threshold", self.phi_threshold, 0.0, 1.0)?;
         c.in_range("initial_beta", self.initial_beta, 0.0, 1.0)

@@ -144,7 +144,7 @@ impl FilterConfig {
         c.in_range("ess_fraction", self.ess_fraction, 0.0, 1.0)?;
         c.in_range("liu_west_a", self.liu_west_a, 0.0, 1.0)?;
         c.in_range("z_injection", self.z_injection, 0.0, 1.0)?;
-        c.non_negative("z_prior_std", self.z_prior_std)?;
+        c.in_range("z_prior_std", self.z_prior_std, 0.0, crate::human::MAX_Z_WEIGHT)?;
         c.in_range("initial_yield_belief", self.initial_yield_belief, 0.0, 1.0)
     }
 }

@@ -1,6 +1,7 @@
 //! Settings of the human model the robot believes (SPEC §2) and of the simulated human
 //! (SPEC §3).
 
+use crate::sim::MAX_STEER;
 use crate::validate::{Checker, ConfigError};
 use serde::{Deserialize, Serialize};
 
@@ -11,6 +12,12 @@ pub const MIN_FEATURE_SCALE: f64 = 1e-3;
 /// The most grid actions A (`accel_grid` × `steer_grid`) a human model accepts: a sanity bound
 /// (the paper: 15), since every step evaluates A feature rows for each particle and window step.
 pub const MAX_ACTIONS: usize = 10_000;
+
+/// The largest magnitude of a strategy weight (`z_aggr`, `z_cons`) and of the noise on the
+/// strategy (`human.sigma_z`, `filter.z_prior_std`): a sanity bound far above the paper's
+/// O(1) weights. Table I squares the z error twice (z MSE and its spread), so weights
+/// beyond about 1e75 overflow its statistics.
+pub const MAX_Z_WEIGHT: f64 = 1e6;
 
 /// The human model the robot believes (SPEC §2), shared by the filter, the planner's
 /// surrogate and — for its structural parts — the simulated human.
@@ -97,6 +104,10 @@ impl HumanModelConfig {
         c.non_negative("eta", self.eta)?;
         c.finite_list("accel_grid", &self.accel_grid)?;
         c.finite_list("steer_grid", &self.steer_grid)?;
+        // The steering feature is (δ/δ_max)² of the grid's own δ (unclipped).
+        for (i, v) in self.steer_grid.iter().enumerate() {
+            c.in_range(&format!("steer_grid[{i}]"), *v, -MAX_STEER, MAX_STEER)?;
+        }
         c.require(
             "steer_grid",
             self.n_actions() <= MAX_ACTIONS,
@@ -107,10 +118,10 @@ impl HumanModelConfig {
             ),
         )?;
         for (i, v) in self.z_aggr.iter().enumerate() {
-            c.finite(&format!("z_aggr[{i}]"), *v)?;
+            c.in_range(&format!("z_aggr[{i}]"), *v, -MAX_Z_WEIGHT, MAX_Z_WEIGHT)?;
         }
         for (i, v) in self.z_cons.iter().enumerate() {
-            c.finite(&format!("z_cons[{i}]"), *v)?;
+            c.in_range(&format!("z_cons[{i}]"), *v, -MAX_Z_WEIGHT, MAX_Z_WEIGHT)?;
         }
         for (i, v) in self.z_fixed.iter().enumerate() {
             c.non_negative(&format!("z_fixed[{i}]"), *v)?;
@@ -129,7 +140,7 @@ impl HumanModelConfig {
         c.finite("yield_lead0", self.yield_lead0)?;
         c.in_open_closed("alpha_phi", self.alpha_phi, 0.0, 1.0)?;
         c.in_open_closed("alpha_ou", self.alpha_ou, 0.0, 1.0)?;
-        c.non_negative("sigma_z", self.sigma_z)
+        c.in_range("sigma_z", self.sigma_z, 0.0, MAX_Z_WEIGHT)
     }
 
     /// Number of actions A of the grid.

@@ -30,9 +30,10 @@ pub use surrogate::{HumanPredictor, Latent, RobotAction, Surrogate, SurrogateBel
 
 use crate::filter::{FilterConfig, Posterior};
 use crate::human::HumanModelConfig;
+use crate::human::MIN_FEATURE_SCALE;
 use crate::sim::WorldConfig;
 use crate::sim::{Control, JointState};
-use crate::validate::{Checker, ConfigError};
+use crate::validate::{Checker, ConfigError, ShownNumber};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -41,6 +42,18 @@ use std::fmt;
 /// sanity bound far above any machine's memory: the rollout arrays' lengths must not overflow;
 /// the memory check refuses far fewer).
 pub const MAX_ROLLOUT_STEPS: usize = 1 << 40;
+
+/// The largest weight of a task sub-term (`planner.task.*`): a sanity bound far above the
+/// defaults (at most 100). The CVaR gate squares the per-step task cost (its spread σ), so a
+/// weight beyond about 1e150 reads as an infinite risk in every rollout.
+pub const MAX_TASK_WEIGHT: f64 = 1e15;
+
+/// The largest ratio of the cars' footprint size (`world.car_length + world.car_width`) to
+/// `planner.task.proximity_length`: the proximity barrier is exp(−clearance / length) and two
+/// overlapping footprints' clearance is as low as −(length + width), so the barrier stays at
+/// most e³⁰⁰ ≈ 2·10¹³⁰, whose square the CVaR gate still reads (the defaults: 12; the default
+/// `proximity_length` of 1 m takes the largest cars).
+pub const MAX_PROXIMITY_EXPONENT: f64 = 300.0;
 
 /// The two weights (w_e, w_d) of a belief cost: entropy weight and directional weight.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -176,18 +189,38 @@ impl Default for TaskCostConfig {
 impl TaskCostConfig {
     fn validate(&self) -> Result<(), ConfigError> {
         let c = Checker::new("planner.task");
-        c.non_negative("collision", self.collision)?;
-        c.non_negative("pursuit", self.pursuit)?;
-        c.non_negative("proximity", self.proximity)?;
-        c.positive("proximity_length", self.proximity_length)?;
-        c.non_negative("lane", self.lane)?;
-        c.non_negative("lane_terminal", self.lane_terminal)?;
-        c.non_negative("heading", self.heading)?;
-        c.positive("heading_scale", self.heading_scale)?;
-        c.non_negative("steer_effort", self.steer_effort)?;
-        c.non_negative("accel_effort", self.accel_effort)?;
-        c.non_negative("speed", self.speed)?;
-        c.non_negative("offroad", self.offroad)
+        let weight = |name: &str, v: f64| c.in_range(name, v, 0.0, MAX_TASK_WEIGHT);
+        weight("collision", self.collision)?;
+        weight("pursuit", self.pursuit)?;
+        weight("proximity", self.proximity)?;
+        c.not_below("proximity_length", self.proximity_length, MIN_FEATURE_SCALE)?;
+        weight("lane", self.lane)?;
+        weight("lane_terminal", self.lane_terminal)?;
+        weight("heading", self.heading)?;
+        // The heading term is (θ_R / heading_scale)², as the human model's heading feature.
+        c.not_below("heading_scale", self.heading_scale, MIN_FEATURE_SCALE)?;
+        weight("steer_effort", self.steer_effort)?;
+        weight("accel_effort", self.accel_effort)?;
+        weight("speed", self.speed)?;
+        weight("offroad", self.offroad)
+    }
+
+    /// Checks `proximity_length` against the cars' footprint (after both validates): the
+    /// barrier of two overlapping footprints must stay finite ([`MAX_PROXIMITY_EXPONENT`]).
+    pub fn validate_against(&self, world: &WorldConfig) -> Result<(), ConfigError> {
+        let size = world.car_length + world.car_width;
+        let min = size / MAX_PROXIMITY_EXPONENT;
+        Checker::new("planner.task").require(
+            "proximity_length",
+            self.proximity_length >= min,
+            &format!(
+                "must be at least (world.car_length + world.car_width) / {MAX_PROXIMITY_EXPONENT} \
+                 = {} m (the barrier exp(−clearance / proximity_length) of overlapping cars \
+                 would overflow), got {}",
+                ShownNumber(min),
+                ShownNumber(self.proximity_length)
+            ),
+        )
     }
 }
 
@@ -505,6 +538,32 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(c.validate().unwrap_err().field, "planner.cvar.tau");
+        let c = PlannerConfig {
+            task: TaskCostConfig {
+                lane: 1e300,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        assert_eq!(c.validate().unwrap_err().field, "planner.task.lane");
+        let c = PlannerConfig {
+            task: TaskCostConfig {
+                heading_scale: 1e-200,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        assert_eq!(c.validate().unwrap_err().field, "planner.task.heading_scale");
+        let short = TaskCostConfig {
+            proximity_length: 0.01,
+            ..Default::default()
+        };
+        short.validate().unwrap();
+        let err = short.validate_against(&WorldConfig::default()).unwrap_err();
+        assert_eq!(err.field, "planner.task.proximity_length");
+        TaskCostConfig::default()
+            .validate_against(&WorldConfig::default())
+            .unwrap();
         let c = PlannerConfig {
             trust: BeliefWeights { w_e: 0.9, w_d: -0.1 },
             ..Default::default()

@@ -1,7 +1,7 @@
 //! Settings of the world: the two-lane merge scene and both cars (SPEC §1).
 
 use crate::sim::JointState;
-use crate::validate::{Checker, ConfigError};
+use crate::validate::{Checker, ConfigError, ShownNumber};
 use serde::{Deserialize, Serialize};
 
 /// One car: start pose, speed limits and control bounds.
@@ -67,8 +67,31 @@ impl CarConfig {
         c.in_range("v_max", self.v_max, 0.0, fast)?;
         c.ordered("v_min", self.v_min, "v_max", self.v_max)?;
         c.in_range("v0", self.v0, self.v_min, self.v_max)?;
-        c.in_open_closed("steer_max", self.steer_max, 0.0, 1.5)?;
+        c.in_range("steer_max", self.steer_max, MIN_STEER_MAX, MAX_STEER)?;
         c.positive("accel_max", self.accel_max)
+    }
+
+    /// The start position plus the farthest the car can drive in an episode of `steps` steps
+    /// of `dt` at `v_max` must stay within the positions a session takes
+    /// ([`JointState::MAX_POSITION`]): beyond, a run stops mid-episode on a state out of range.
+    fn validate_reach(&self, prefix: &str, dt: f64, steps: usize) -> Result<(), ConfigError> {
+        let c = Checker::new(prefix);
+        let far = JointState::MAX_POSITION;
+        let travel = self.v_max * dt * steps as f64;
+        for (name, start) in [("x0", self.x0), ("y0", self.y0)] {
+            c.require(
+                name,
+                start.abs() + travel <= far,
+                &format!(
+                    "{} m plus the up to {} m the car drives in an episode \
+                     (v_max · world.dt · experiment.steps) leaves the ±{} m a session takes",
+                    ShownNumber(start),
+                    ShownNumber(travel),
+                    ShownNumber(far)
+                ),
+            )?;
+        }
+        Ok(())
     }
 }
 
@@ -164,6 +187,24 @@ impl Default for WorldConfig {
 /// The most physics substeps per step that `world.sim_substeps` accepts.
 pub const MAX_SUBSTEPS: usize = 1000;
 
+/// The largest steering angle (rad) a car's `steer_max` and the human model's `steer_grid`
+/// accept.
+pub const MAX_STEER: f64 = 1.5;
+
+/// The smallest steering bound `steer_max` (rad): the steering feature (δ/δ_max)² and the
+/// planner's steering effort divide by it (below, a feature table overflows).
+pub const MIN_STEER_MAX: f64 = 1e-3;
+
+/// The car footprint's length and width (m) that `world.car_length` and `world.car_width`
+/// accept: a sanity bound (the paper: 8 × 4 m). The bicycle model turns by v/(L/2), so a
+/// shorter car spins its heading out of range; a wider one collides with everything.
+pub const CAR_SIZE_RANGE: (f64, f64) = (0.1, 100.0);
+
+/// The largest `world.offroad_penalty` and `world.collision_penalty` (m of lane progress):
+/// at most the farthest a session tracks a car ([`JointState::MAX_POSITION`]), so that the
+/// sums of lane progress over episodes and trials and their statistics stay finite.
+pub const MAX_PENALTY: f64 = JointState::MAX_POSITION;
+
 impl WorldConfig {
     /// Checks every field; the error names the first offending one.
     pub fn validate(&self) -> Result<(), ConfigError> {
@@ -175,20 +216,31 @@ impl WorldConfig {
         // every car the filter, the planner and the features advance.
         c.count_in("sim_substeps", self.sim_substeps, 1, MAX_SUBSTEPS)?;
         c.in_range("lane_width", self.lane_width, 0.1, 100.0)?;
-        c.finite("human_lane_y", self.human_lane_y)?;
-        c.finite("robot_lane_y", self.robot_lane_y)?;
-        c.finite("road_y_min", self.road_y_min)?;
-        c.finite("road_y_max", self.road_y_max)?;
+        // Lateral positions a session takes (`JointState::is_in_range`); the lane feature
+        // squares the distance to the human's lane.
+        let far = JointState::MAX_POSITION;
+        c.in_range("human_lane_y", self.human_lane_y, -far, far)?;
+        c.in_range("robot_lane_y", self.robot_lane_y, -far, far)?;
+        c.in_range("road_y_min", self.road_y_min, -far, far)?;
+        c.in_range("road_y_max", self.road_y_max, -far, far)?;
         c.ordered("road_y_min", self.road_y_min, "road_y_max", self.road_y_max)?;
-        c.positive("car_length", self.car_length)?;
-        c.positive("car_width", self.car_width)?;
+        let (small, large) = CAR_SIZE_RANGE;
+        c.in_range("car_length", self.car_length, small, large)?;
+        c.in_range("car_width", self.car_width, small, large)?;
         c.non_negative("friction", self.friction)?;
         c.positive("d_interact", self.d_interact)?;
-        c.non_negative("offroad_penalty", self.offroad_penalty)?;
-        c.non_negative("collision_penalty", self.collision_penalty)?;
+        c.in_range("offroad_penalty", self.offroad_penalty, 0.0, MAX_PENALTY)?;
+        c.in_range("collision_penalty", self.collision_penalty, 0.0, MAX_PENALTY)?;
         c.positive("merge_lateral_tol", self.merge_lateral_tol)?;
         c.positive("merge_heading_tol", self.merge_heading_tol)?;
         self.robot.validate("world.robot")?;
         self.human.validate("world.human")
+    }
+
+    /// Checks that neither car can leave the positions a session takes within an episode of
+    /// `steps` steps (after [`WorldConfig::validate`]); the error names the start coordinate.
+    pub fn validate_reach(&self, steps: usize) -> Result<(), ConfigError> {
+        self.robot.validate_reach("world.robot", self.dt, steps)?;
+        self.human.validate_reach("world.human", self.dt, steps)
     }
 }

@@ -7,6 +7,8 @@ pub mod vehicle;
 pub mod world;
 
 pub use collision::OrientedRect;
-pub use config::{CarConfig, WorldConfig, MAX_SUBSTEPS};
+pub use config::{
+    CarConfig, WorldConfig, CAR_SIZE_RANGE, MAX_PENALTY, MAX_STEER, MAX_SUBSTEPS, MIN_STEER_MAX,
+};
 pub use vehicle::{Control, VehicleParams, VehicleState};
 pub use world::{EpisodeOutcome, JointState, Road, StepEvent, Transition, World};
