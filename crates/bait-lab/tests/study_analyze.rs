@@ -7,7 +7,7 @@
 
 use bait_lab::label::LabelConfig;
 use bait_lab::stats::{friedman, LongTable, PairwiseWilcoxon};
-use bait_lab::study::{analyze_folder, Computed, StudyAnalysis};
+use bait_lab::study::{analyze_folder, Computed, Pairwise, StudyAnalysis};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -115,10 +115,14 @@ fn close(a: f64, b: f64, what: &str) {
     );
 }
 
-fn check_wilcoxon(ours: &Computed<Vec<PairwiseWilcoxon>>, theirs: &[WilcoxonRef], what: &str) {
+fn check_wilcoxon(ours: &Pairwise<PairwiseWilcoxon>, theirs: &[WilcoxonRef], what: &str) {
     let ours = ours.value().unwrap_or_else(|| panic!("{what}: {ours:?}"));
     assert_eq!(ours.len(), theirs.len(), "{what}");
-    for (o, t) in ours.iter().zip(theirs) {
+    for (pair, t) in ours.iter().zip(theirs) {
+        let o = pair
+            .test
+            .value()
+            .unwrap_or_else(|| panic!("{what} {}-{}: {:?}", pair.a, pair.b, pair.test));
         assert_eq!((&o.a, &o.b), (&t.a, &t.b), "{what}");
         close(o.statistic, t.statistic, &format!("{what} {}-{} W", o.a, o.b));
         close(o.p, t.p, &format!("{what} {}-{} p", o.a, o.b));
@@ -156,7 +160,8 @@ fn the_fixture_study_matches_scipy() {
     }
     for (item, want) in &r.likert {
         let l = &a.likert[item];
-        assert_eq!(l.median, want.median, "{item} medians");
+        let medians: BTreeMap<String, f64> = l.median.iter().map(|(c, m)| (c.clone(), m.unwrap())).collect();
+        assert_eq!(medians, want.median, "{item} medians");
         let f = l.friedman.value().unwrap();
         close(f.chi2, want.friedman.chi2, &format!("{item} χ²"));
         close(f.p, want.friedman.p, &format!("{item} p"));
@@ -174,9 +179,17 @@ fn the_fixture_study_matches_scipy() {
         k.sort();
         k
     };
-    assert_eq!(keys(&stats), ["lane_progress", "likert", "table1"]);
+    assert_eq!(
+        keys(&stats),
+        ["lane_progress", "likert", "participants", "table1"]
+    );
+    assert_eq!(
+        keys(&stats["participants"]),
+        ["analysed", "bots_analysed", "bots_left_out"]
+    );
+    assert_eq!(stats["participants"]["analysed"], 6);
     assert_eq!(keys(&stats["lane_progress"]), ["friedman", "wilcoxon"]);
-    assert_eq!(keys(&stats["lane_progress"]["friedman"]), ["chi2", "p"]);
+    assert_eq!(keys(&stats["lane_progress"]["friedman"]), ["chi2", "df", "p"]);
     for w in stats["lane_progress"]["wilcoxon"].as_array().unwrap() {
         assert_eq!(keys(w), ["a", "b", "p", "p_bonferroni", "statistic"]);
     }
@@ -186,7 +199,28 @@ fn the_fixture_study_matches_scipy() {
     );
     for item in ["comfort", "discomfort", "trust", "anticipation"] {
         let l = &stats["likert"][item];
-        assert_eq!(keys(l), ["friedman", "median", "wilcoxon"]);
+        if item == "discomfort" {
+            assert_eq!(
+                keys(l),
+                [
+                    "friedman",
+                    "median",
+                    "median_reverse_coded",
+                    "reverse_coded",
+                    "wilcoxon"
+                ]
+            );
+            // `median` is raw, as the paper reports; the reverse-coded ones say so
+            for (c, m) in l["median"].as_object().unwrap() {
+                let m = m.as_f64().unwrap();
+                assert_eq!(m, a.likert[item].median_raw[c].unwrap(), "{c}");
+                assert_eq!(l["median_reverse_coded"][c].as_f64().unwrap(), 8.0 - m, "{c}");
+            }
+            assert_eq!(l["reverse_coded"], true);
+        } else {
+            assert_eq!(keys(l), ["friedman", "median", "reverse_coded", "wilcoxon"]);
+            assert_eq!(l["reverse_coded"], false);
+        }
         assert_eq!(keys(&l["friedman"]), ["chi2", "df", "p"]);
         assert_eq!(keys(&l["median"]), ["bait-adapt", "bait-infl", "bait-trust"]);
     }
@@ -235,7 +269,7 @@ fn damaged_data_is_analysed_with_what_is_complete_and_every_exclusion_is_listed(
             !l.starts_with("bait-adapt,4,1,")
         });
     }
-    // participant 3 rated trust of bait-trust 9 on the 7-point scale
+    // participant 3 left trust of bait-trust unrated (an empty cell; a 9 is refused)
     let likert = dir.join("likert.csv");
     let text = std::fs::read_to_string(&likert).unwrap();
     let damaged: Vec<String> = text
@@ -243,7 +277,7 @@ fn damaged_data_is_analysed_with_what_is_complete_and_every_exclusion_is_listed(
         .map(|l| {
             if l.starts_with("3,bait-trust,") && l.contains(",trust,") {
                 let mut cells: Vec<&str> = l.split(',').collect();
-                cells[4] = "9";
+                cells[4] = "";
                 cells.join(",")
             } else {
                 l.to_string()
@@ -276,7 +310,7 @@ fn damaged_data_is_analysed_with_what_is_complete_and_every_exclusion_is_listed(
     let trust = excluded("likert: trust");
     assert_eq!(trust.len(), 1, "{trust:?}");
     assert_eq!(trust[0].0, "3");
-    assert!(trust[0].1.contains("outside the scale"), "{trust:?}");
+    assert!(trust[0].1.contains("the rating is empty"), "{trust:?}");
     assert!(excluded("likert: comfort").is_empty());
     assert_eq!(excluded("table I: bait-infl").len(), 1);
     assert_eq!(excluded("table I: bait-adapt").len(), 1);
@@ -681,12 +715,12 @@ fn likert_lines_are_the_lines_of_the_file_with_crlf_line_ends_blank_lines_and_qu
     let path = dir.join("likert.csv");
     let text = std::fs::read_to_string(&path).unwrap();
     let mut rows: Vec<String> = text.lines().map(String::from).collect();
-    // participant 3 rates trust of bait-trust 9 on the 7-point scale
+    // participant 3 leaves trust of bait-trust unrated (an empty cell)
     let bad = rows
         .iter()
         .position(|l| l.starts_with("3,bait-trust,") && l.contains(",trust,"))
         .unwrap();
-    rows[bad] = rows[bad].rsplit_once(',').unwrap().0.to_string() + ",9";
+    rows[bad] = rows[bad].rsplit_once(',').unwrap().0.to_string() + ",";
     rows.push("0,bait-trust,1,patience,5".into());
     // a blank line after the header, and an `order` cell (not read) holding a line break
     let (p, rest) = rows[1].split_once(',').unwrap();
@@ -708,7 +742,7 @@ fn likert_lines_are_the_lines_of_the_file_with_crlf_line_ends_blank_lines_and_qu
     assert_eq!(
         trust,
         [format!(
-            "`trust` for `bait-trust` (likert.csv line {bad_line}): 9 is outside the scale 1–7"
+            "`trust` for `bait-trust` (likert.csv line {bad_line}): the rating is empty (not given)"
         )]
     );
     assert!(
@@ -716,6 +750,20 @@ fn likert_lines_are_the_lines_of_the_file_with_crlf_line_ends_blank_lines_and_qu
             .contains(&format!("likert.csv line {last_line}: unknown item `patience`")),
         "{:?}",
         a.notes
+    );
+
+    // a rating off the scale is refused naming its line and column
+    let mut off = rows.clone();
+    off[bad + 1].push('9');
+    std::fs::write(&path, off.join("\r\n") + "\r\n").unwrap();
+    let err = analyze_folder(&dir, &tmp.path().join("out3"), &LabelConfig::default()).unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        format!(
+            "{}: line {bad_line}, column 5 (`value`): `9` is not on the scale (a rating is an \
+             integer 1–7)",
+            path.display()
+        )
     );
 
     // a refused row names its line too
@@ -784,4 +832,432 @@ fn a_condition_with_no_participant_to_total_is_drawn_without_a_bar() {
     let svg = figure(&complete);
     assert!(!svg.contains("no data"), "{svg}");
     assert_eq!(bars(&svg), 3, "{svg}");
+}
+
+/// Rewrites `dir/file` (a CSV with a header) row by row: `edit(header, cells)`.
+fn edit_rows(path: &Path, edit: impl Fn(&[String], &mut Vec<String>)) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    let mut out = format!("{}\n", header.join(","));
+    for l in lines {
+        let mut cells: Vec<String> = l.split(',').map(String::from).collect();
+        edit(&header, &mut cells);
+        out.push_str(&cells.join(","));
+        out.push('\n');
+    }
+    std::fs::write(path, out).unwrap();
+}
+
+fn col(header: &[String], name: &str) -> usize {
+    header.iter().position(|h| h == name).unwrap()
+}
+
+#[test]
+fn an_undefined_pair_leaves_the_other_pairs_tested_and_the_family_at_three() {
+    // bait-adapt made equal to bait-infl for every participant, in lane progress (every
+    // episode) and in comfort: that pair is undefined; it once voided all three tests.
+    let tmp = temp("tied-pair");
+    let dir = tmp.path().join("study");
+    copy_fixture(&dir);
+    let infl = std::fs::read_to_string(dir.join("bait-infl/episodes.csv")).unwrap();
+    let lp: BTreeMap<(String, String), String> = infl
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            ((c[1].to_string(), c[2].to_string()), c[3].to_string())
+        })
+        .collect();
+    edit_rows(&dir.join("bait-adapt/episodes.csv"), |_, c| {
+        c[3] = lp[&(c[1].clone(), c[2].clone())].clone();
+    });
+    let ratings = std::fs::read_to_string(dir.join("likert.csv")).unwrap();
+    let comfort_infl: BTreeMap<String, String> = ratings
+        .lines()
+        .filter(|l| l.contains(",bait-infl,") && l.contains(",comfort,"))
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            (c[0].to_string(), c[4].to_string())
+        })
+        .collect();
+    edit_rows(&dir.join("likert.csv"), |h, c| {
+        if c[col(h, "condition")] == "bait-adapt" && c[col(h, "item")] == "comfort" {
+            c[4] = comfort_infl[&c[0]].clone();
+        }
+    });
+    let out = tmp.path().join("out");
+    let a = analyze(&dir, &out);
+    // SciPy 1.17: wilcoxon(trust, infl) and ttest_rel(trust, infl) on the totals; the same
+    // for (trust, adapt); comfort: wilcoxon(trust, infl).
+    let check = |pairs: &Pairwise<PairwiseWilcoxon>, w: f64, p: f64, what: &str| {
+        let pairs = pairs.value().unwrap_or_else(|| panic!("{what}: {pairs:?}"));
+        assert_eq!(pairs.len(), 3, "{what}");
+        for pair in &pairs[..2] {
+            let t = pair.test.value().unwrap_or_else(|| panic!("{what}: {pair:?}"));
+            close(t.statistic, w, what);
+            close(t.p, p, what);
+            close(t.p_bonferroni, (3.0 * p).min(1.0), what);
+        }
+        assert_eq!(
+            (pairs[2].a.as_str(), pairs[2].b.as_str()),
+            ("bait-infl", "bait-adapt")
+        );
+        match &pairs[2].test {
+            Computed::NotComputed(why) => assert!(why.contains("all paired differences are zero"), "{why}"),
+            v => panic!("{what}: {v:?}"),
+        }
+    };
+    check(&a.lane_progress.wilcoxon, 8.0, 0.6875, "lane progress");
+    check(&a.likert["comfort"].wilcoxon, 0.0, 0.03125, "comfort");
+    let t = a.lane_progress.paired_t.value().unwrap();
+    assert_eq!(t.len(), 3);
+    for pair in &t[..2] {
+        let t = pair.test.value().unwrap();
+        close(t.t, -0.5252767353749014, "t");
+        close(t.p, 0.6218423969697006, "t p");
+        close(t.p_bonferroni, 1.0, "t p_bonf");
+    }
+    assert!(matches!(t[2].test, Computed::NotComputed(_)));
+
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("| bait-infl | bait-adapt | — | — | not computed: paired t-test: undefined"),
+        "{report}"
+    );
+    assert!(
+        report.contains("| bait-infl | bait-adapt | — | — (not computed: wilcoxon: undefined"),
+        "{report}"
+    );
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("stats.json")).unwrap()).unwrap();
+    let w = stats["likert"]["comfort"]["wilcoxon"].as_array().unwrap();
+    assert_eq!(w.len(), 3);
+    assert!(w[2]["p"].is_null() && w[2]["statistic"].is_null());
+    close(
+        w[0]["p_bonferroni"].as_f64().unwrap(),
+        0.09375,
+        "stats.json p_bonf",
+    );
+}
+
+/// Adds a `bot` column to participants.csv: `bot(participant)`.
+fn mark_bots(dir: &Path, bot: impl Fn(&str) -> bool) {
+    let path = dir.join("participants.csv");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut lines = text.lines();
+    let mut out = format!("{},bot\n", lines.next().unwrap());
+    for l in lines {
+        let p = l.split(',').next().unwrap();
+        out.push_str(&format!("{l},{}\n", bot(p)));
+    }
+    std::fs::write(path, out).unwrap();
+}
+
+#[test]
+fn bots_beside_people_are_left_out_and_a_study_of_bots_alone_says_so() {
+    let tmp = temp("bots");
+    let dir = tmp.path().join("study");
+    copy_fixture(&dir);
+    mark_bots(&dir, |p| p.parse::<u32>().unwrap() < 3);
+    let out = tmp.path().join("out");
+    let a = analyze(&dir, &out);
+    assert_eq!(a.participants, ["3", "4", "5"]);
+    assert_eq!((a.bots_left_out, a.bots_analysed), (3, 0));
+    assert_eq!(a.lane_progress.participants, ["3", "4", "5"]);
+    assert_eq!(a.likert["trust"].participants, ["3", "4", "5"]);
+    for t in a.table1.values() {
+        assert_eq!(t.participants, ["3", "4", "5"]);
+        assert_eq!(t.truth_participants, ["3", "4", "5"]);
+    }
+    assert!(a.exclusions.is_empty(), "{:?}", a.exclusions);
+    // the Friedman test on the people alone (reference.json's totals of 3, 4, 5)
+    let r = reference();
+    let people = LongTable::from_matrix(
+        a.participants.clone(),
+        r.conditions.clone(),
+        r.lane_progress.totals[3..].to_vec(),
+    )
+    .unwrap();
+    close(
+        a.lane_progress.friedman.value().unwrap().chi2,
+        friedman(&people).unwrap().chi2,
+        "χ² of the people",
+    );
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("**3 simulated participants (`bot` = true in participants.csv) left out**"),
+        "{report}"
+    );
+    assert!(
+        report.contains("| bait-trust | ground truth (n = 3) |"),
+        "{report}"
+    );
+    assert!(
+        report.contains("| bait-trust | pseudo-labels (n = 3) |"),
+        "{report}"
+    );
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("stats.json")).unwrap()).unwrap();
+    assert_eq!(stats["participants"]["analysed"], 3);
+    assert_eq!(stats["participants"]["bots_left_out"], 3);
+    assert!(!out.join("figures/phi_labels/participant_0.png").exists());
+
+    // bots alone: analysed, and said to be bots
+    let only = tmp.path().join("only");
+    copy_fixture(&only);
+    mark_bots(&only, |_| true);
+    let a = analyze(&only, &tmp.path().join("out-only"));
+    assert_eq!((a.bots_left_out, a.bots_analysed), (0, 6));
+    assert_eq!(a.participants.len(), 6);
+    let report = std::fs::read_to_string(tmp.path().join("out-only/report.md")).unwrap();
+    assert!(report.contains("**Every participant is simulated**"), "{report}");
+    assert!(
+        report.contains("| bait-trust | ground truth (n = 6) |"),
+        "{report}"
+    );
+
+    // a `bot` cell that is neither is refused naming line and column
+    let bad = tmp.path().join("bad");
+    copy_fixture(&bad);
+    mark_bots(&bad, |_| true);
+    let path = bad.join("participants.csv");
+    let text = std::fs::read_to_string(&path)
+        .unwrap()
+        .replacen(",true\n", ",maybe\n", 1);
+    std::fs::write(&path, text).unwrap();
+    let err = analyze_folder(&bad, &tmp.path().join("out-bad"), &LabelConfig::default()).unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        format!(
+            "{}: line 2, column 4 (`bot`): `maybe` is not `true` or `false`",
+            path.display()
+        )
+    );
+}
+
+#[test]
+fn an_item_no_participant_completes_shows_no_nan_and_the_right_minimum() {
+    let tmp = temp("nan");
+    let dir = tmp.path().join("study");
+    copy_fixture(&dir);
+    filter_lines(&dir.join("likert.csv"), |l| {
+        !(l.contains(",bait-infl,") && l.contains(",comfort,"))
+    });
+    let out = tmp.path().join("out");
+    let a = analyze(&dir, &out);
+    assert!(a.likert["comfort"].participants.is_empty());
+    assert_eq!(a.likert["comfort"].median["bait-trust"], None);
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(!report.contains("NaN"), "{report}");
+    assert!(
+        report.contains("| bait-trust | — (no participant complete) | 5 |"),
+        "{report}"
+    );
+    assert!(
+        report.contains("Friedman test not computed: need at least 2 subjects, got 0."),
+        "{report}"
+    );
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("stats.json")).unwrap()).unwrap();
+    assert!(stats["likert"]["comfort"]["median"]["bait-trust"].is_null());
+}
+
+#[test]
+fn analyze_over_an_earlier_analysis_replaces_it_whole_and_refuses_a_folder_of_other_files() {
+    let tmp = temp("swap");
+    let out = tmp.path().join("out");
+    analyze(&fixture(), &out);
+    // a figure of a participant since removed from the data, and a write left half-done
+    let stale = out.join("figures/phi_labels/participant_99.png");
+    std::fs::write(&stale, b"old").unwrap();
+    std::fs::write(out.join("report.md"), b"old").unwrap();
+    let again = analyze_folder(&fixture(), &out, &LabelConfig::default()).unwrap();
+    assert!(!stale.exists(), "a stale figure survived");
+    assert!(std::fs::read_to_string(out.join("report.md"))
+        .unwrap()
+        .starts_with("# User study"));
+    for f in &again.files {
+        assert!(f.starts_with(&out) && f.is_file(), "{}", f.display());
+    }
+    // nothing left beside it
+    let beside: Vec<_> = std::fs::read_dir(tmp.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(beside, [std::ffi::OsString::from("out")]);
+
+    // a folder holding a file analyze does not write is refused, and kept as it was
+    let mine = tmp.path().join("mine");
+    std::fs::create_dir_all(&mine).unwrap();
+    std::fs::write(mine.join("thesis.tex"), b"mine").unwrap();
+    let err = analyze_folder(&fixture(), &mine, &LabelConfig::default()).unwrap_err();
+    assert!(
+        err.to_string().starts_with(&format!(
+            "{}: holds `thesis.tex`, which `bait study analyze` does not write",
+            mine.display()
+        )),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(mine.join("thesis.tex")).unwrap(), b"mine");
+    assert_eq!(std::fs::read_dir(&mine).unwrap().count(), 1);
+}
+
+#[test]
+fn a_study_without_config_toml_is_refused_naming_the_file() {
+    let tmp = temp("no-config");
+    let dir = tmp.path().join("study");
+    copy_fixture(&dir);
+    std::fs::remove_file(dir.join("config.toml")).unwrap();
+    let out = tmp.path().join("out");
+    let err = analyze_folder(&dir, &out, &LabelConfig::default()).unwrap_err();
+    assert!(
+        err.to_string().starts_with(&format!(
+            "{} is missing: the pseudo-labels' human model",
+            dir.join("config.toml").display()
+        )),
+        "{err}"
+    );
+    assert!(!out.exists());
+}
+
+#[test]
+fn a_condition_folder_without_steps_csv_keeps_its_lane_progress() {
+    let tmp = temp("no-steps");
+    let dir = tmp.path().join("study");
+    copy_fixture(&dir);
+    std::fs::remove_file(dir.join("bait-trust/steps.csv")).unwrap();
+    let a = analyze(&dir, &tmp.path().join("out"));
+    assert_eq!(
+        a.lane_progress.conditions,
+        ["bait-trust", "bait-infl", "bait-adapt"]
+    );
+    assert_eq!(a.lane_progress.participants.len(), 6);
+    let r = reference();
+    close(
+        a.lane_progress.friedman.value().unwrap().chi2,
+        r.lane_progress.friedman.chi2,
+        "lane progress χ²",
+    );
+    assert!(
+        a.notes.iter().any(|n| n.starts_with(&format!(
+            "{} is missing: lane progress of this folder from its episodes.csv",
+            dir.join("bait-trust/steps.csv").display()
+        ))),
+        "{:?}",
+        a.notes
+    );
+    assert!(
+        !a.notes.iter().any(|n| n.contains("no recorded episodes")),
+        "{:?}",
+        a.notes
+    );
+    assert!(!a.table1.contains_key("bait-trust"));
+    assert!(a.exclusions.is_empty(), "{:?}", a.exclusions);
+}
+
+#[test]
+fn a_rating_or_order_that_is_a_typo_is_refused_naming_file_line_and_column() {
+    let tmp = temp("typos");
+    for (i, (file, from, to, want)) in [
+        (
+            "likert.csv",
+            "0,bait-trust,1,comfort,6",
+            "0,bait-trust,1,comfort,seven",
+            "line 2, column 5 (`value`): `seven` is not a number (a rating is an integer 1–7)",
+        ),
+        (
+            "likert.csv",
+            "0,bait-trust,1,comfort,6",
+            "0,bait-trust,1,comfort,NaN",
+            "line 2, column 5 (`value`): `NaN` is not on the scale (a rating is an integer 1–7)",
+        ),
+        (
+            "likert.csv",
+            "0,bait-trust,1,comfort,6",
+            "0,bait-trust,1,comfort,4.5",
+            "line 2, column 5 (`value`): `4.5` is not on the scale (a rating is an integer 1–7)",
+        ),
+        (
+            "participants.csv",
+            "0,bait-trust;",
+            "0,bait-trsut;",
+            "line 2, column 2 (`order`): condition `bait-trsut` is not a controller's name",
+        ),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let dir = tmp.path().join(format!("study-{i}"));
+        copy_fixture(&dir);
+        let path = dir.join(file);
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.contains(from));
+        std::fs::write(&path, text.replacen(from, to, 1)).unwrap();
+        let err = analyze_folder(&dir, &tmp.path().join("out"), &LabelConfig::default()).unwrap_err();
+        assert_eq!(err.to_string(), format!("{}: {want}", path.display()));
+    }
+}
+
+#[test]
+fn a_condition_folder_or_episodes_the_study_does_not_list_are_refused() {
+    let tmp = temp("other-study");
+    // participants.csv lists only trust and infl: bait-adapt/ is another study's
+    let dir = tmp.path().join("study");
+    copy_fixture(&dir);
+    edit_rows(&dir.join("participants.csv"), |_, c| {
+        c[1] = c[1]
+            .split(';')
+            .filter(|c| *c != "bait-adapt")
+            .collect::<Vec<_>>()
+            .join(";");
+    });
+    let err = analyze_folder(&dir, &tmp.path().join("out"), &LabelConfig::default()).unwrap_err();
+    assert!(
+        err.to_string().starts_with(&format!(
+            "{}: condition `bait-adapt` is in no participant's order",
+            dir.join("bait-adapt").display()
+        )),
+        "{err}"
+    );
+    // config.toml expects 1 episode, the records hold 2: refused, not cut to the first
+    let dir = tmp.path().join("study2");
+    copy_fixture(&dir);
+    let cfg = std::fs::read_to_string(dir.join("config.toml")).unwrap();
+    std::fs::write(
+        dir.join("config.toml"),
+        cfg.replacen("episodes = 2\n", "episodes = 1\n", 1),
+    )
+    .unwrap();
+    let err = analyze_folder(&dir, &tmp.path().join("out"), &LabelConfig::default()).unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("participant 0 has 2 episodes of `bait-adapt`, more than the 1"),
+        "{err}"
+    );
+}
+
+#[test]
+fn participants_are_named_by_their_id_in_exclusions_and_figures() {
+    let tmp = temp("named");
+    let dir = tmp.path().join("study");
+    copy_fixture(&dir);
+    let id = |n: &str| format!("P/{n}");
+    rename_participants(&dir, "likert.csv", id, None);
+    rename_participants(&dir, "participants.csv", id, Some("number"));
+    filter_lines(&dir.join("likert.csv"), |l| {
+        !l.starts_with("P/1,bait-trust,1,trust,")
+    });
+    let out = tmp.path().join("out");
+    let a = analyze(&dir, &out);
+    let e: Vec<(&str, &str)> = a
+        .exclusions
+        .iter()
+        .map(|e| (e.participant.as_str(), e.number.as_str()))
+        .collect();
+    assert_eq!(e, [("P/1", "1")]);
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("| P/1 (1) | likert: trust |"), "{report}");
+    assert!(out.join("figures/phi_labels/participant_P_0.png").is_file());
+    assert!(!out.join("figures/phi_labels/participant_0.png").exists());
 }

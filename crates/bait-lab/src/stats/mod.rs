@@ -8,7 +8,7 @@
 //!   (as `scipy.stats.ttest_rel`, `pingouin.pairwise_tests(padjust="bonf")`);
 //! * [`friedman()`]: Friedman's rank test with tie correction (as
 //!   `scipy.stats.friedmanchisquare`);
-//! * [`wilcoxon()`] / [`pairwise_wilcoxon`]: Wilcoxon signed-rank tests with SciPy's
+//! * [`wilcoxon()`] / [`pairwise_wilcoxon`] / [`pairwise_wilcoxon_each`]: Wilcoxon signed-rank tests with SciPy's
 //!   exact / permutation / normal switch (as `scipy.stats.wilcoxon`, SciPy ≥ 1.15);
 //! * [`spearman()`]: Spearman's rank correlation (as `scipy.stats.spearmanr`).
 //!
@@ -38,8 +38,8 @@ pub use spearman::{spearman, Spearman};
 pub use table::LongTable;
 pub use ttest::{paired_t, pairwise_paired_t, pairwise_paired_t_each, render_pairwise_t, PairedT, PairwiseT};
 pub use wilcoxon::{
-    pairwise_wilcoxon, render_pairwise_wilcoxon, wilcoxon, PairwiseWilcoxon, Wilcoxon, WilcoxonMethod,
-    EXACT_MAX_N, PERMUTATION_MAX_N,
+    pairwise_wilcoxon, pairwise_wilcoxon_each, render_pairwise_wilcoxon, wilcoxon, PairwiseWilcoxon,
+    Wilcoxon, WilcoxonMethod, EXACT_MAX_N, PERMUTATION_MAX_N,
 };
 
 #[cfg(test)]

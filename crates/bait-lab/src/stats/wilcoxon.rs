@@ -196,20 +196,41 @@ fn sign_flip_p(ranks: &[f64], w_plus: f64) -> f64 {
 /// [`StatsError::Pair`] wrapping the [`wilcoxon`] error of the first pair whose
 /// differences are all zero.
 pub fn pairwise_wilcoxon(table: &LongTable) -> Result<Vec<PairwiseWilcoxon>, StatsError> {
+    pairwise_wilcoxon_each(table)?.into_iter().collect()
+}
+
+/// [`pairwise_wilcoxon`] that goes on past a pair whose test is undefined for its data (all
+/// differences zero, [`StatsError::is_undefined`]): that pair is returned as its error
+/// ([`StatsError::Pair`]). The Bonferroni family is still every pair, so the defined pairs'
+/// adjusted p-values are those of [`pairwise_wilcoxon`] on a table where every pair is
+/// defined. Any other error (invalid input) fails the whole.
+pub fn pairwise_wilcoxon_each(
+    table: &LongTable,
+) -> Result<Vec<Result<PairwiseWilcoxon, StatsError>>, StatsError> {
     table.require(1, 2)?;
-    let results = for_each_pair(table, wilcoxon)?;
+    let results = for_each_pair(table, |x, y| match wilcoxon(x, y) {
+        Err(e) if e.is_undefined() => Ok(Err(e)),
+        other => other.map(Ok),
+    })?;
     let m = results.len();
     Ok(results
         .into_iter()
-        .map(|(a, b, r)| PairwiseWilcoxon {
-            a,
-            b,
-            n_nonzero: r.n_nonzero,
-            statistic: r.statistic,
-            w_plus: r.w_plus,
-            p: r.p,
-            p_bonferroni: bonferroni(r.p, m),
-            method: r.method,
+        .map(|(a, b, r)| match r {
+            Ok(r) => Ok(PairwiseWilcoxon {
+                a,
+                b,
+                n_nonzero: r.n_nonzero,
+                statistic: r.statistic,
+                w_plus: r.w_plus,
+                p: r.p,
+                p_bonferroni: bonferroni(r.p, m),
+                method: r.method,
+            }),
+            Err(e) => Err(StatsError::Pair {
+                a,
+                b,
+                source: Box::new(e),
+            }),
         })
         .collect())
 }
@@ -384,5 +405,33 @@ mod tests {
         assert_eq!(render_pairwise_wilcoxon(&r).lines().count(), 5);
         let same = table(&[&[1.0, 1.0], &[2.0, 2.0]]);
         assert!(matches!(pairwise_wilcoxon(&same), Err(StatsError::Pair { .. })));
+    }
+
+    #[test]
+    fn an_all_tied_pair_leaves_the_other_pairs_computed_bonferroni_over_three() {
+        // c1 and c2 equal for every subject: that pair is undefined, the other two are not
+        // (scipy.stats.wilcoxon(c0, c1) = W 0, p 0.0625 exact; (c0, c2) the same).
+        let t = table(&[
+            &[1.0, 2.0, 2.0],
+            &[2.0, 4.0, 4.0],
+            &[3.0, 6.0, 6.0],
+            &[4.0, 8.0, 8.0],
+            &[5.0, 10.0, 10.0],
+        ]);
+        let r = pairwise_wilcoxon_each(&t).unwrap();
+        assert_eq!(r.len(), 3);
+        for p in &r[..2] {
+            let p = p.as_ref().unwrap();
+            assert_eq!(p.statistic, 0.0);
+            assert!((p.p - 0.0625).abs() < 1e-15, "{p:?}");
+            assert!((p.p_bonferroni - 3.0 * 0.0625).abs() < 1e-15, "{p:?}");
+        }
+        let e = r[2].as_ref().unwrap_err();
+        assert!(
+            matches!(e, StatsError::Pair { a, b, .. } if a == "c1" && b == "c2") && e.is_undefined(),
+            "{e}"
+        );
+        // the whole-family version still fails on it
+        assert!(pairwise_wilcoxon(&t).is_err());
     }
 }

@@ -68,6 +68,30 @@ pub enum StudyError {
     /// The folder holds no participant: no episode, step, rating or `participants.csv` row.
     #[error("{0}: the study holds no participants (no episode, step or rating is recorded)")]
     NoParticipants(String),
+    /// Neither the study folder nor a condition folder holds `config.toml`.
+    #[error(
+        "{0} is missing: the pseudo-labels' human model and the episodes each participant \
+         should have come from it (`bait study export` writes it; copy it back beside \
+         likert.csv). `bait label` falls back to the built-in defaults and says so; the \
+         study's confirmatory tests are not run on a guessed configuration"
+    )]
+    MissingConfig(String),
+    /// A condition folder the study does not list, or more episodes than the study expects.
+    #[error("{path}: {message}")]
+    Inconsistent {
+        /// The folder or file.
+        path: String,
+        /// What does not fit.
+        message: String,
+    },
+    /// The output folder cannot be used.
+    #[error("{path}: {message}")]
+    Output {
+        /// The folder.
+        path: String,
+        /// Why.
+        message: String,
+    },
     /// Writing an output failed.
     #[error(transparent)]
     Write(#[from] crate::records::WriteError),
@@ -79,8 +103,11 @@ pub enum StudyError {
 /// A participant left out of one analysis, and why.
 #[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize)]
 pub struct Exclusion {
-    /// Participant id.
+    /// Participant id: the one typed on the study page (`participants.csv`'s `participant`),
+    /// or the number where no id maps to it.
     pub participant: String,
+    /// The participant's number (the records' trial), the key of every other table.
+    pub number: String,
     /// The analysis (`lane progress`, `likert: trust`, `table I: bait-trust`, …).
     pub analysis: String,
     /// Why.
@@ -119,6 +146,13 @@ pub struct Study {
     pub ratings: Vec<Rating>,
     /// Order of conditions per participant (from `participants.csv`).
     pub orders: BTreeMap<String, Vec<String>>,
+    /// The id typed for each participant number (`participants.csv` with a `number` column).
+    pub ids: BTreeMap<String, String>,
+    /// Simulated participants analysed (`bot` = true in `participants.csv`; the study holds
+    /// no people).
+    pub bots_analysed: usize,
+    /// Simulated participants left out: the study also holds people.
+    pub bots_left_out: usize,
     /// Problems with the folder that exclude no one (a missing file, a missing condition).
     pub notes: Vec<String>,
 }
@@ -227,6 +261,18 @@ fn read_ratings(path: &Path) -> Result<Vec<Rating>, StudyError> {
     )?;
     let mut out = Vec::new();
     while let Some((row, line)) = reader.next_row().map_err(malformed)? {
+        // A cell that is not a rating is a typo, not missing data: refused like a damaged
+        // number in the records (an empty cell is a rating not given: an exclusion).
+        let item = row.get(idx[2]).unwrap_or("").trim();
+        let value = row.get(idx[3]).unwrap_or("").trim();
+        if (LIKERT_ITEMS.contains(&item) || item == REVERSED_ITEM) && !value.is_empty() {
+            if let Err(e) = parse_rating(value) {
+                return Err(format_err(
+                    path,
+                    format!("line {line}, column {} (`value`): {e}", idx[3] + 1),
+                ));
+            }
+        }
         let cell = |i: usize| row.get(idx[i]).unwrap_or("").trim().to_string();
         // A condition is a controller (what the records name); any other text would only be
         // drawn into the figures (a 2 MB name took minutes to lay out).
@@ -249,20 +295,38 @@ fn read_ratings(path: &Path) -> Result<Vec<Rating>, StudyError> {
     Ok(out)
 }
 
-/// The order of conditions per participant, and — when `participants.csv` has a `number`
-/// column, as `bait study export` writes (None without one) — each participant id's number,
-/// which is the `trial` of the records.
-type Orders = (BTreeMap<String, Vec<String>>, Option<BTreeMap<String, String>>);
+/// What `participants.csv` says: the order of conditions per participant; when it has a
+/// `number` column, as `bait study export` writes, each participant id's number (the
+/// `trial` of the records; None without one); and, from its `bot` column, whether each
+/// participant is simulated. Everything is keyed by number where the file gives one.
+#[derive(Debug, Default)]
+struct Orders {
+    orders: BTreeMap<String, Vec<String>>,
+    numbers: Option<BTreeMap<String, String>>,
+    bots: BTreeMap<String, bool>,
+}
+
+/// A `bot` cell: `true`/`false` (as `bait study export` writes), also `1`/`0`, `yes`/`no`;
+/// None when empty.
+fn parse_bot(cell: &str) -> Result<Option<bool>, String> {
+    match cell.to_ascii_lowercase().as_str() {
+        "" => Ok(None),
+        "true" | "1" | "yes" => Ok(Some(true)),
+        "false" | "0" | "no" => Ok(Some(false)),
+        _ => Err(format!("`{cell}` is not `true` or `false`")),
+    }
+}
 
 fn read_orders(path: &Path) -> Result<Orders, StudyError> {
     let Some(mut reader) = open_csv(path)? else {
-        return Ok((BTreeMap::new(), None));
+        return Ok(Orders::default());
     };
     let idx = columns(path, reader.headers(), &["participant", "order"])?;
     let number = reader.headers().iter().position(|h| h.trim() == "number");
-    let mut out = BTreeMap::new();
+    let bot = reader.headers().iter().position(|h| h.trim() == "bot");
+    let mut out = Orders::default();
     let mut numbers = BTreeMap::new();
-    while let Some((row, _)) = reader.next_row().map_err(malformed)? {
+    while let Some((row, line)) = reader.next_row().map_err(malformed)? {
         let mut id = row.get(idx[0]).unwrap_or("").trim().to_string();
         if let Some(n) = number
             .and_then(|i| row.get(i))
@@ -272,17 +336,45 @@ fn read_orders(path: &Path) -> Result<Orders, StudyError> {
             numbers.insert(id, n.to_string());
             id = n.to_string();
         }
-        let order = row
+        let mut order = Vec::new();
+        for c in row
             .get(idx[1])
             .unwrap_or("")
             .split(';')
             .map(str::trim)
             .filter(|c| !c.is_empty())
-            .map(str::to_string)
-            .collect();
-        out.insert(id, order);
+        {
+            // As a rating's condition: a typo would be analysed as a condition of its own.
+            if ControllerKind::from_name(c).is_none() {
+                let shown: String = c.chars().take(40).collect();
+                return Err(format_err(
+                    path,
+                    format!(
+                        "line {line}, column {} (`order`): condition `{shown}` is not a controller's name",
+                        idx[1] + 1
+                    ),
+                ));
+            }
+            order.push(c.to_string());
+        }
+        if let Some(i) = bot {
+            match parse_bot(row.get(i).unwrap_or("").trim()) {
+                Ok(Some(b)) => {
+                    out.bots.insert(id.clone(), b);
+                }
+                Ok(None) => {}
+                Err(e) => {
+                    return Err(format_err(
+                        path,
+                        format!("line {line}, column {} (`bot`): {e}", i + 1),
+                    ))
+                }
+            }
+        }
+        out.orders.insert(id, order);
     }
-    Ok((out, number.map(|_| numbers)))
+    out.numbers = number.map(|_| numbers);
+    Ok(out)
 }
 
 /// Up to three of `ids` in participant order, and how many there are: `bot-0, bot-1,
@@ -362,23 +454,58 @@ fn condition_order(names: BTreeSet<String>) -> Vec<String> {
 impl Study {
     /// Reads a study folder. Missing `likert.csv` or `participants.csv` are notes, not errors.
     pub fn read(dir: &Path) -> Result<Self, StudyError> {
-        let records = read_records(dir)?;
+        let mut records = read_records(dir)?;
         let mut notes = Vec::new();
         let mut episodes: BTreeMap<(String, String), Vec<EpisodeRecord>> = BTreeMap::new();
         let mut conditions = BTreeSet::new();
         let mut participants = BTreeSet::new();
         let mut expected_from_config = None;
+        let mut missing_config = None;
         let mut episode_folders = ControllerFolders::new("episodes.csv");
+        // The controllers of each condition folder, to check them against participants.csv.
+        let mut folder_conditions: Vec<(std::path::PathBuf, BTreeSet<String>)> = Vec::new();
+        // Condition folders holding episodes.csv but no steps.csv (lane progress needs only
+        // episodes.csv): read too, with a note naming the missing file.
+        let mut episode_dirs: Vec<std::path::PathBuf> = records.iter().map(|r| r.dir.clone()).collect();
+        if !dir.join("steps.csv").is_file() {
+            if let Ok(entries) = std::fs::read_dir(dir) {
+                let mut extra: Vec<std::path::PathBuf> = entries
+                    .filter_map(Result::ok)
+                    .map(|e| e.path())
+                    .filter(|p| p.join("episodes.csv").is_file() && !p.join("steps.csv").is_file())
+                    .collect();
+                extra.sort();
+                for p in &extra {
+                    notes.push(format!(
+                        "{} is missing: lane progress of this folder from its episodes.csv; no \
+                         pseudo-labels, Table I or trace figure for it",
+                        p.join("steps.csv").display()
+                    ));
+                }
+                episode_dirs.extend(extra);
+            }
+        }
         for r in &records {
-            let path = r.dir.join("episodes.csv");
+            if r.config_source != "defaults" {
+                expected_from_config = Some(r.config.experiment.episodes);
+            } else {
+                missing_config.get_or_insert_with(|| dir.join("config.toml").display().to_string());
+            }
+        }
+        for folder in &episode_dirs {
+            let path = folder.join("episodes.csv");
             let rows: Vec<EpisodeRecord> = if path.is_file() {
                 read_episodes(&path)?
             } else {
                 notes.push(format!("{} is missing", path.display()));
                 Vec::new()
             };
-            episode_folders.claim(&r.dir, rows.iter().map(|e| e.controller.as_str()))?;
+            episode_folders.claim(folder, rows.iter().map(|e| e.controller.as_str()))?;
             check_lane_totals(&path, &rows)?;
+            folder_conditions.push((
+                folder.clone(),
+                rows.iter().map(|e| e.controller.clone()).collect(),
+            ));
             for e in rows {
                 conditions.insert(e.controller.clone());
                 participants.insert(e.trial.to_string());
@@ -387,12 +514,15 @@ impl Study {
                     .or_default()
                     .push(e);
             }
+        }
+        for r in &records {
+            let steps: BTreeSet<String> = r.steps.iter().map(|s| s.controller.clone()).collect();
+            if let Some((_, c)) = folder_conditions.iter_mut().find(|(d, _)| *d == r.dir) {
+                c.extend(steps.iter().cloned());
+            }
             for s in &r.steps {
                 conditions.insert(s.controller.clone());
                 participants.insert(s.trial.to_string());
-            }
-            if r.config_source != "defaults" {
-                expected_from_config = Some(r.config.experiment.episodes);
             }
         }
         for v in episodes.values_mut() {
@@ -410,19 +540,27 @@ impl Study {
         }
         let orders_path = dir.join("participants.csv");
         let orders_file = orders_path.is_file();
-        let (orders, numbers) = if orders_file {
+        let Orders {
+            mut orders,
+            numbers,
+            bots,
+        } = if orders_file {
             read_orders(&orders_path)?
         } else {
             notes.push("participants.csv is missing: the order of conditions is unknown".into());
-            (BTreeMap::new(), None)
+            Orders::default()
         };
         // A study export names participants by id in likert.csv and by number (the records'
         // trial) in the records: key everything by the number.
+        let mut ids = BTreeMap::new();
         if let Some(numbers) = &numbers {
             for r in &mut ratings {
                 if let Some(n) = numbers.get(&r.participant) {
                     r.participant = n.clone();
                 }
+            }
+            for (id, n) in numbers {
+                ids.insert(n.clone(), id.clone());
             }
         }
         check_matched(
@@ -435,6 +573,28 @@ impl Study {
             orders_file,
             numbers.is_some(),
         )?;
+        // A condition folder no participant drove (by participants.csv) is another study's.
+        let listed: BTreeSet<&String> = orders.values().flatten().collect();
+        if !listed.is_empty() {
+            for (folder, cs) in &folder_conditions {
+                if let Some(c) = cs.iter().find(|c| !listed.contains(c)) {
+                    return Err(StudyError::Inconsistent {
+                        path: folder.display().to_string(),
+                        message: format!(
+                            "condition `{c}` is in no participant's order in {} (which lists {}): \
+                             is this folder left over from another study? Remove it, or export \
+                             the study into an empty folder",
+                            orders_path.display(),
+                            condition_order(listed.iter().map(|c| c.to_string()).collect())
+                                .iter()
+                                .map(|c| format!("`{c}`"))
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ),
+                    });
+                }
+            }
+        }
         for r in &ratings {
             participants.insert(r.participant.clone());
             conditions.insert(r.condition.clone());
@@ -442,6 +602,40 @@ impl Study {
         for (p, order) in &orders {
             participants.insert(p.clone());
             conditions.extend(order.iter().cloned());
+        }
+        participants.retain(|p| !p.is_empty());
+        if participants.is_empty() {
+            return Err(StudyError::NoParticipants(dir.display().to_string()));
+        }
+        if let Some(path) = missing_config {
+            return Err(StudyError::MissingConfig(path));
+        }
+        // Simulated participants (`bot`) beside people: the people are the study.
+        let is_bot = |p: &String| bots.get(p).copied().unwrap_or(false);
+        let n_bots = participants.iter().filter(|p| is_bot(p)).count();
+        let (mut bots_analysed, mut bots_left_out) = (0, 0);
+        if n_bots > 0 && n_bots < participants.len() {
+            bots_left_out = n_bots;
+            let left: BTreeSet<String> = participants.iter().filter(|p| is_bot(p)).cloned().collect();
+            participants.retain(|p| !left.contains(p));
+            episodes.retain(|(_, p), _| !left.contains(p));
+            ratings.retain(|r| !left.contains(&r.participant));
+            orders.retain(|p, _| !left.contains(p));
+            for r in &mut records {
+                r.steps.retain(|s| !left.contains(&s.trial.to_string()));
+            }
+            notes.push(format!(
+                "{n_bots} simulated participant{} (`bot` = true in participants.csv) left out: \
+                 the study also holds {} people, who alone are analysed",
+                if n_bots == 1 { "" } else { "s" },
+                participants.len()
+            ));
+        } else if n_bots > 0 {
+            bots_analysed = n_bots;
+            notes.push(format!(
+                "every participant is simulated (`bot` = true in participants.csv): the \
+                 analysis is of {n_bots} bots, not of people"
+            ));
         }
         let recorded: BTreeSet<&String> = episodes.keys().map(|(c, _)| c).collect();
         for c in &conditions {
@@ -451,10 +645,27 @@ impl Study {
         }
         let expected_episodes =
             expected_from_config.unwrap_or_else(|| episodes.values().map(Vec::len).max().unwrap_or(0));
-        let mut participants: Vec<String> = participants.into_iter().filter(|p| !p.is_empty()).collect();
-        if participants.is_empty() {
-            return Err(StudyError::NoParticipants(dir.display().to_string()));
+        // More episodes than the configuration expects: not cut to the expected count.
+        if expected_from_config.is_some() {
+            if let Some(((c, p), eps)) = episodes.iter().find(|(_, eps)| eps.len() > expected_episodes) {
+                let folder = folder_conditions
+                    .iter()
+                    .find(|(_, cs)| cs.contains(c))
+                    .map_or_else(|| dir.to_path_buf(), |(d, _)| d.clone());
+                return Err(StudyError::Inconsistent {
+                    path: folder.join("episodes.csv").display().to_string(),
+                    message: format!(
+                        "participant {} has {} episodes of `{c}`, more than the {expected_episodes} \
+                         of `experiment.episodes` in config.toml: is this folder left over from \
+                         another study?",
+                        ids.get(p)
+                            .map_or_else(|| p.clone(), |id| format!("{id} (number {p})")),
+                        eps.len()
+                    ),
+                });
+            }
         }
+        let mut participants: Vec<String> = participants.into_iter().collect();
         participants.sort_by_key(|p| participant_key(p));
         Ok(Self {
             conditions: condition_order(conditions),
@@ -464,8 +675,16 @@ impl Study {
             episodes,
             ratings,
             orders,
+            ids,
+            bots_analysed,
+            bots_left_out,
             notes,
         })
+    }
+
+    /// The id of participant number `p` (the one typed), or `p` where nothing maps it.
+    pub fn id(&self, p: &str) -> String {
+        self.ids.get(p).cloned().unwrap_or_else(|| p.to_string())
     }
 
     /// The conditions with any recorded episode, in table order.
@@ -517,7 +736,8 @@ impl Study {
                 keep.push(p.clone());
             } else {
                 out.push(Exclusion {
-                    participant: p.clone(),
+                    participant: self.id(p),
+                    number: p.clone(),
                     analysis: analysis.to_string(),
                     reason: reasons.join("; "),
                 });
@@ -589,7 +809,8 @@ impl Study {
                 keep.insert(p.clone(), values);
             } else if !self.ratings.is_empty() {
                 out.push(Exclusion {
-                    participant: p.clone(),
+                    participant: self.id(p),
+                    number: p.clone(),
                     analysis: analysis.clone(),
                     reason: reasons.join("; "),
                 });
@@ -616,11 +837,17 @@ pub fn reverse(v: f64) -> f64 {
     f64::from(LIKERT_POINTS) + 1.0 - v
 }
 
-/// A rating must be an integer 1…7.
+/// A rating must be an integer 1…7 (an empty cell is a rating not given).
 fn parse_rating(raw: &str) -> Result<f64, String> {
-    let v: f64 = raw.parse().map_err(|_| format!("`{raw}` is not a number"))?;
-    if v.fract() != 0.0 || !(1.0..=f64::from(LIKERT_POINTS)).contains(&v) {
-        return Err(format!("{raw} is outside the scale 1–{LIKERT_POINTS}"));
+    if raw.is_empty() {
+        return Err("the rating is empty (not given)".into());
+    }
+    let scale = format!("a rating is an integer 1–{LIKERT_POINTS}");
+    let v: f64 = raw
+        .parse()
+        .map_err(|_| format!("`{raw}` is not a number ({scale})"))?;
+    if !v.is_finite() || v.fract() != 0.0 || !(1.0..=f64::from(LIKERT_POINTS)).contains(&v) {
+        return Err(format!("`{raw}` is not on the scale ({scale})"));
     }
     Ok(v)
 }

@@ -27,8 +27,8 @@ use crate::label::{
 use crate::metrics::{table1_defined, MeanStd, TABLE1_METRICS};
 use crate::records::{write_atomic, StepRecord};
 use crate::stats::{
-    friedman, pairwise_paired_t, pairwise_wilcoxon, rm_anova, spearman, Friedman, LongTable, PairwiseT,
-    PairwiseWilcoxon, RmAnova, Spearman, StatsError,
+    friedman, pairwise_paired_t_each, pairwise_wilcoxon_each, rm_anova, spearman, Friedman, LongTable,
+    PairwiseT, PairwiseWilcoxon, RmAnova, Spearman, StatsError,
 };
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
@@ -72,6 +72,23 @@ impl<T> From<Result<T, StatsError>> for Computed<T> {
     }
 }
 
+/// One pair of conditions of a post-hoc family: its test, or why that pair's test is
+/// undefined (every paired difference zero or equal). Each pair is computed on its own; the
+/// Bonferroni family is every pair of the conditions, computed or not.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Pair<T> {
+    /// First condition (earlier in table order).
+    pub a: String,
+    /// Second condition.
+    pub b: String,
+    /// The test of `a` against `b`.
+    pub test: Computed<T>,
+}
+
+/// A post-hoc family: one [`Pair`] per pair of conditions, or why the family as a whole could
+/// not be computed (too few participants or conditions).
+pub type Pairwise<T> = Computed<Vec<Pair<T>>>;
+
 /// Lane progress across conditions.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LaneProgress {
@@ -86,11 +103,11 @@ pub struct LaneProgress {
     /// Friedman test on the totals.
     pub friedman: Computed<Friedman>,
     /// Pairwise Wilcoxon signed-rank tests on the totals (Bonferroni).
-    pub wilcoxon: Computed<Vec<PairwiseWilcoxon>>,
+    pub wilcoxon: Pairwise<PairwiseWilcoxon>,
     /// Repeated-measures ANOVA on the totals.
     pub rm_anova: Computed<RmAnova>,
     /// Pairwise paired t-tests on the totals (Bonferroni).
-    pub paired_t: Computed<Vec<PairwiseT>>,
+    pub paired_t: Pairwise<PairwiseT>,
 }
 
 /// One Likert item across conditions.
@@ -100,16 +117,17 @@ pub struct LikertItem {
     pub conditions: Vec<String>,
     /// Participants analysed.
     pub participants: Vec<String>,
-    /// Median per condition, as analysed (discomfort reverse-coded).
-    pub median: BTreeMap<String, f64>,
-    /// Median per condition of the ratings as given (discomfort raw).
-    pub median_raw: BTreeMap<String, f64>,
+    /// Median per condition, as analysed (discomfort reverse-coded); None when no
+    /// participant has a valid rating in every condition.
+    pub median: BTreeMap<String, Option<f64>>,
+    /// Median per condition of the ratings as given (discomfort raw); None as `median`.
+    pub median_raw: BTreeMap<String, Option<f64>>,
     /// Counts of each scale point 1…7 per condition, as analysed.
     pub counts: BTreeMap<String, Vec<usize>>,
     /// Friedman test.
     pub friedman: Computed<Friedman>,
     /// Pairwise Wilcoxon signed-rank tests (Bonferroni).
-    pub wilcoxon: Computed<Vec<PairwiseWilcoxon>>,
+    pub wilcoxon: Pairwise<PairwiseWilcoxon>,
 }
 
 /// In-person Table I of one condition: metric → mean (std), a metric no scored step defines
@@ -120,6 +138,9 @@ pub struct EstimationTable {
     pub participants: Vec<String>,
     /// The filter against the pseudo-labels.
     pub against_labels: BTreeMap<String, MeanStd>,
+    /// The participants whose steps record the ground truth (simulated participants), over
+    /// whom `against_truth` and `labels_vs_truth` are computed.
+    pub truth_participants: Vec<String>,
     /// The filter against the ground truth (simulated participants only).
     pub against_truth: Option<BTreeMap<String, MeanStd>>,
     /// The pseudo-labels against the ground truth (simulated participants only).
@@ -131,8 +152,14 @@ pub struct EstimationTable {
 pub struct StudyAnalysis {
     /// Conditions, in table order.
     pub conditions: Vec<String>,
-    /// Every participant seen.
+    /// Every participant analysed (by number, the records' trial).
     pub participants: Vec<String>,
+    /// The id typed for each participant number, where `participants.csv` maps them.
+    pub ids: BTreeMap<String, String>,
+    /// Simulated participants (`bot` = true in `participants.csv`) analysed.
+    pub bots_analysed: usize,
+    /// Simulated participants left out because the study also holds people.
+    pub bots_left_out: usize,
     /// Order of conditions per participant.
     pub orders: BTreeMap<String, Vec<String>>,
     /// Episodes expected per participant and condition.
@@ -158,6 +185,12 @@ fn long_table(
     values: &BTreeMap<String, BTreeMap<String, f64>>,
 ) -> Result<LongTable, StatsError> {
     let mut subjects: Vec<String> = values.keys().cloned().collect();
+    if subjects.len() < MIN_PARTICIPANTS {
+        return Err(StatsError::TooFewSubjects {
+            needed: MIN_PARTICIPANTS,
+            found: subjects.len(),
+        });
+    }
     subjects.sort_by_key(|p| data::participant_key(p));
     let matrix = subjects
         .iter()
@@ -171,14 +204,14 @@ fn long_table(
     LongTable::from_matrix(subjects, conditions.to_vec(), matrix)
 }
 
-/// The median of a sample (mean of the middle two for an even count; NaN when empty).
-pub fn median(values: &[f64]) -> f64 {
+/// The median of a sample (mean of the middle two for an even count; None when empty).
+pub fn median(values: &[f64]) -> Option<f64> {
     let mut v: Vec<f64> = values.to_vec();
     v.sort_by(f64::total_cmp);
     match v.len() {
-        0 => f64::NAN,
-        n if n % 2 == 1 => v[n / 2],
-        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+        0 => None,
+        n if n % 2 == 1 => Some(v[n / 2]),
+        n => Some(0.5 * (v[n / 2 - 1] + v[n / 2])),
     }
 }
 
@@ -221,11 +254,15 @@ fn lane_progress(study: &Study, exclusions: &mut Vec<Exclusion>) -> LaneProgress
         totals: summary,
         per_episode,
         friedman: on(&table, friedman),
-        wilcoxon: on(&table, pairwise_wilcoxon),
+        wilcoxon: pairs(&table, pairwise_wilcoxon_each),
         rm_anova: on(&table, rm_anova),
-        paired_t: on(&table, pairwise_paired_t),
+        paired_t: pairs(&table, pairwise_paired_t_each),
     }
 }
+
+/// Participants every test of the study needs: with one, no test is one (a Wilcoxon p is
+/// 1, a spread is 0), and the table of none cannot even be built.
+const MIN_PARTICIPANTS: usize = 2;
 
 /// A test on a table that may itself have failed to build (too few participants …).
 fn on<T>(
@@ -236,6 +273,46 @@ fn on<T>(
         Ok(t) => test(t).into(),
         Err(e) => Computed::NotComputed(e.to_string()),
     }
+}
+
+/// A pairwise test that goes on past an undefined pair (`pairwise_*_each`).
+type PairwiseTest<T> = fn(&LongTable) -> Result<Vec<Result<T, StatsError>>, StatsError>;
+
+/// A post-hoc family on a table, each pair on its own (an undefined pair is that pair's
+/// [`Computed::NotComputed`], the others are still tested and corrected over every pair).
+fn pairs<T>(table: &Result<LongTable, StatsError>, test: PairwiseTest<T>) -> Pairwise<T> {
+    let each = match table {
+        Ok(t) => test(t),
+        Err(e) => return Computed::NotComputed(e.to_string()),
+    };
+    match each {
+        Err(e) => Computed::NotComputed(e.to_string()),
+        Ok(rows) => {
+            let names = table.as_ref().map(pair_names).unwrap_or_default();
+            Computed::Value(
+                rows.into_iter()
+                    .zip(names)
+                    .map(|(r, (a, b))| Pair {
+                        test: match r {
+                            Ok(v) => Computed::Value(v),
+                            Err(StatsError::Pair { source, .. }) => Computed::NotComputed(source.to_string()),
+                            Err(e) => Computed::NotComputed(e.to_string()),
+                        },
+                        a,
+                        b,
+                    })
+                    .collect(),
+            )
+        }
+    }
+}
+
+/// The pairs of a table's conditions in the order the pairwise tests return them.
+fn pair_names(t: &LongTable) -> Vec<(String, String)> {
+    let c = &t.conditions;
+    (0..c.len())
+        .flat_map(|i| (i + 1..c.len()).map(move |j| (c[i].clone(), c[j].clone())))
+        .collect()
 }
 
 fn likert_item(study: &Study, item: &str, exclusions: &mut Vec<Exclusion>) -> LikertItem {
@@ -253,7 +330,7 @@ fn likert_item(study: &Study, item: &str, exclusions: &mut Vec<Exclusion>) -> Li
         median_raw.insert(
             c.clone(),
             if item == REVERSE_CODED {
-                data::reverse(m)
+                m.map(data::reverse)
             } else {
                 m
             },
@@ -265,14 +342,16 @@ fn likert_item(study: &Study, item: &str, exclusions: &mut Vec<Exclusion>) -> Li
         counts.insert(c.clone(), n);
     }
     let table = long_table(&conditions, &values);
+    let mut participants: Vec<String> = values.keys().cloned().collect();
+    participants.sort_by_key(|p| data::participant_key(p));
     LikertItem {
         conditions,
-        participants: values.keys().cloned().collect(),
+        participants,
         median: median_as_analysed,
         median_raw,
         counts,
         friedman: on(&table, friedman),
-        wilcoxon: on(&table, pairwise_wilcoxon),
+        wilcoxon: pairs(&table, pairwise_wilcoxon_each),
     }
 }
 
@@ -302,7 +381,13 @@ fn estimation_tables(
         .map(|r| ((r.condition.clone(), r.trial.to_string()), r))
         .collect();
     let mut out = BTreeMap::new();
-    for c in &study.recorded_conditions() {
+    // A condition folder without steps.csv has nothing to score (a note says so).
+    let stepped: BTreeSet<&String> = study
+        .records
+        .iter()
+        .flat_map(|r| r.steps.iter().map(|s| &s.controller))
+        .collect();
+    for c in study.recorded_conditions().iter().filter(|c| stepped.contains(c)) {
         let analysis = format!("table I: {c}");
         let mut keep = BTreeSet::new();
         for p in &study.participants {
@@ -318,7 +403,8 @@ fn estimation_tables(
                     keep.insert(p.clone());
                 }
                 Some(reason) => exclusions.push(Exclusion {
-                    participant: p.clone(),
+                    participant: study.id(p),
+                    number: p.clone(),
                     analysis: analysis.clone(),
                     reason,
                 }),
@@ -331,7 +417,15 @@ fn estimation_tables(
             .filter(|s| &s.controller == c && keep.contains(&s.trial.to_string()))
             .cloned()
             .collect();
-        let truth = steps.iter().any(|s| s.phi_gt.is_some());
+        let truth_steps: Vec<StepRecord> = steps.iter().filter(|s| s.phi_gt.is_some()).cloned().collect();
+        let truth = !truth_steps.is_empty();
+        let mut truth_participants: Vec<String> = truth_steps
+            .iter()
+            .map(|s| s.trial.to_string())
+            .collect::<BTreeSet<_>>()
+            .into_iter()
+            .collect();
+        truth_participants.sort_by_key(|p| data::participant_key(p));
         let mut participants: Vec<String> = keep.into_iter().collect();
         participants.sort_by_key(|p| data::participant_key(p));
         out.insert(
@@ -339,8 +433,10 @@ fn estimation_tables(
             EstimationTable {
                 participants,
                 against_labels: table1_defined(&with_labels_as_truth(&steps, labels)),
-                against_truth: truth.then(|| table1_defined(&steps)),
-                labels_vs_truth: truth.then(|| table1_defined(&with_labels_as_estimate(&steps, labels))),
+                truth_participants,
+                against_truth: truth.then(|| table1_defined(&truth_steps)),
+                labels_vs_truth: truth
+                    .then(|| table1_defined(&with_labels_as_estimate(&truth_steps, labels))),
             },
         );
     }
@@ -366,6 +462,9 @@ pub fn analyse(study: &Study, labels: &Labelling) -> StudyAnalysis {
     StudyAnalysis {
         conditions: study.conditions.clone(),
         participants: study.participants.clone(),
+        ids: study.ids.clone(),
+        bots_analysed: study.bots_analysed,
+        bots_left_out: study.bots_left_out,
         orders: study.orders.clone(),
         expected_episodes: study.expected_episodes,
         notes,
@@ -382,13 +481,15 @@ pub fn analyse(study: &Study, labels: &Labelling) -> StudyAnalysis {
     }
 }
 
-fn wilcoxon_json(w: &Computed<Vec<PairwiseWilcoxon>>) -> serde_json::Value {
+fn wilcoxon_json(w: &Pairwise<PairwiseWilcoxon>) -> serde_json::Value {
     match w {
         Computed::Value(rows) => rows
             .iter()
             .map(|r| {
+                let t = r.test.value();
                 serde_json::json!({
-                    "a": r.a, "b": r.b, "statistic": r.statistic, "p": r.p, "p_bonferroni": r.p_bonferroni
+                    "a": r.a, "b": r.b, "statistic": t.map(|t| t.statistic), "p": t.map(|t| t.p),
+                    "p_bonferroni": t.map(|t| t.p_bonferroni)
                 })
             })
             .collect(),
@@ -396,27 +497,42 @@ fn wilcoxon_json(w: &Computed<Vec<PairwiseWilcoxon>>) -> serde_json::Value {
     }
 }
 
-/// `stats.json`: exactly `lane_progress.friedman.{chi2,p}`,
-/// `lane_progress.wilcoxon[].{a,b,statistic,p,p_bonferroni}`, `likert.<item>.median.<condition>`,
+fn medians_json(m: &BTreeMap<String, Option<f64>>) -> serde_json::Value {
+    m.iter()
+        .map(|(c, m)| (c.clone(), m.map_or(serde_json::Value::Null, finite_or_null)))
+        .collect::<serde_json::Map<_, _>>()
+        .into()
+}
+
+/// `stats.json`: exactly `participants.{analysed,bots_analysed,bots_left_out}`,
+/// `lane_progress.friedman.{chi2,df,p}`,
+/// `lane_progress.wilcoxon[].{a,b,statistic,p,p_bonferroni}` (one entry per pair of
+/// conditions), `likert.<item>.median.<condition>` (the ratings as given, raw, as the paper
+/// reports them), `likert.<item>.reverse_coded` (true for discomfort, whose tests run on
+/// 8 − rating, and which alone has `likert.discomfort.median_reverse_coded.<condition>`),
 /// `likert.<item>.friedman.{chi2,df,p}`, `likert.<item>.wilcoxon[]…` and
 /// `table1.<condition>.<metric>.{mean,std}` (every metric of [`TABLE1_METRICS`]). A statistic
-/// that could not be computed is null (an empty list for the Wilcoxon tests, and a metric no
-/// scored step defines has a null mean and std); `details.json` says why.
+/// that could not be computed is null (a Wilcoxon pair whose test is undefined has a null
+/// statistic and p; a family that could not be computed at all is an empty list; a median
+/// over no participant is null; a metric no scored step defines has a null mean and std);
+/// `details.json` says why.
 pub fn stats_json(a: &StudyAnalysis) -> serde_json::Value {
     let f = a.lane_progress.friedman.value();
     let mut likert = serde_json::Map::new();
     for (item, l) in &a.likert {
         let fr = l.friedman.value();
-        likert.insert(
-            item.clone(),
-            serde_json::json!({
-                "median": l.median.iter().map(|(c, m)| (c.clone(), finite_or_null(*m))).collect::<serde_json::Map<_, _>>(),
-                "friedman": {
-                    "chi2": fr.map(|f| f.chi2), "df": fr.map(|f| f.df), "p": fr.map(|f| f.p)
-                },
-                "wilcoxon": wilcoxon_json(&l.wilcoxon),
-            }),
-        );
+        let mut entry = serde_json::json!({
+            "median": medians_json(&l.median_raw),
+            "reverse_coded": item == REVERSE_CODED,
+            "friedman": {
+                "chi2": fr.map(|f| f.chi2), "df": fr.map(|f| f.df), "p": fr.map(|f| f.p)
+            },
+            "wilcoxon": wilcoxon_json(&l.wilcoxon),
+        });
+        if item == REVERSE_CODED {
+            entry["median_reverse_coded"] = medians_json(&l.median);
+        }
+        likert.insert(item.clone(), entry);
     }
     let table1: serde_json::Map<_, _> = a
         .table1
@@ -434,8 +550,13 @@ pub fn stats_json(a: &StudyAnalysis) -> serde_json::Value {
         })
         .collect();
     serde_json::json!({
+        "participants": {
+            "analysed": a.participants.len(),
+            "bots_analysed": a.bots_analysed,
+            "bots_left_out": a.bots_left_out,
+        },
         "lane_progress": {
-            "friedman": { "chi2": f.map(|f| f.chi2), "p": f.map(|f| f.p) },
+            "friedman": { "chi2": f.map(|f| f.chi2), "df": f.map(|f| f.df), "p": f.map(|f| f.p) },
             "wilcoxon": wilcoxon_json(&a.lane_progress.wilcoxon),
         },
         "likert": likert,
@@ -460,15 +581,159 @@ pub struct AnalysisOutput {
     pub files: Vec<PathBuf>,
 }
 
+/// Whether `rel` (a path inside an output folder, `/`-separated) is a file or folder that
+/// [`analyze_folder`] writes.
+fn analysis_owns(rel: &str, is_dir: bool) -> bool {
+    let figure = |name: &str| {
+        name.strip_suffix(".png")
+            .or_else(|| name.strip_suffix(".svg"))
+            .map(str::to_string)
+    };
+    match rel.split('/').collect::<Vec<_>>().as_slice() {
+        [f] if !is_dir => [
+            "report.md",
+            "stats.json",
+            "details.json",
+            "labels.csv",
+            "labels_convergence.csv",
+        ]
+        .contains(f),
+        ["figures"] | ["figures", "phi_labels"] => is_dir,
+        ["figures", f] if !is_dir => figure(f).is_some_and(|n| n == "likert" || n == "lane_progress"),
+        ["figures", "phi_labels", f] if !is_dir => figure(f).is_some_and(|n| n.starts_with("participant_")),
+        _ => false,
+    }
+}
+
+/// Refuses an output folder that holds anything [`analyze_folder`] did not write (it is
+/// replaced as a whole), naming the first such entry.
+fn check_output(out: &Path) -> Result<(), StudyError> {
+    let refuse = |message: String| StudyError::Output {
+        path: out.display().to_string(),
+        message,
+    };
+    let meta = match std::fs::symlink_metadata(out) {
+        Ok(m) => m,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(refuse(e.to_string())),
+    };
+    if !meta.is_dir() {
+        return Err(refuse("exists and is not a folder".into()));
+    }
+    let mut stack = vec![out.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        let entries = std::fs::read_dir(&d).map_err(|e| refuse(e.to_string()))?;
+        for e in entries {
+            let path = e.map_err(|e| refuse(e.to_string()))?.path();
+            let is_dir = std::fs::symlink_metadata(&path).is_ok_and(|m| m.is_dir());
+            let rel = path.strip_prefix(out).unwrap_or(&path);
+            let rel_text: Vec<String> = rel.iter().map(|c| c.to_string_lossy().into_owned()).collect();
+            if !analysis_owns(&rel_text.join("/"), is_dir) {
+                return Err(refuse(format!(
+                    "holds `{}`, which `bait study analyze` does not write; the output folder is \
+                     replaced as a whole, so give an empty or new folder, or one an earlier \
+                     analysis wrote",
+                    rel.display()
+                )));
+            }
+            if is_dir {
+                stack.push(path);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// A fresh folder beside `out` (`.<name>.<tag>-<pid>-<n>`), created empty.
+fn sibling(out: &Path, tag: &str) -> Result<PathBuf, StudyError> {
+    static N: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let parent = match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = out
+        .file_name()
+        .map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
+    std::fs::create_dir_all(&parent).map_err(|e| io_err(&parent, e))?;
+    loop {
+        let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let p = parent.join(format!(".{name}.{tag}-{}-{n}", std::process::id()));
+        match std::fs::create_dir(&p) {
+            Ok(()) => return Ok(p),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(io_err(&p, e)),
+        }
+    }
+}
+
+fn io_err(path: &Path, source: std::io::Error) -> StudyError {
+    StudyError::Write(crate::records::WriteError::Io {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+/// Puts the finished folder `tmp` in place of `out`: the old one (if any) renamed away, the
+/// new one renamed in, the old one removed. A reader sees the old analysis or the new one,
+/// never a mixture, and no file of the old one survives.
+fn swap_in(tmp: &Path, out: &Path) -> Result<(), StudyError> {
+    if std::fs::symlink_metadata(out).is_err() {
+        return std::fs::rename(tmp, out).map_err(|e| io_err(out, e));
+    }
+    let old = sibling(out, "old")?;
+    std::fs::remove_dir(&old).map_err(|e| io_err(&old, e))?;
+    std::fs::rename(out, &old).map_err(|e| io_err(out, e))?;
+    if let Err(e) = std::fs::rename(tmp, out) {
+        let _ = std::fs::rename(&old, out);
+        return Err(io_err(out, e));
+    }
+    std::fs::remove_dir_all(&old).map_err(|e| io_err(&old, e))
+}
+
 /// Reads, labels and analyses a study folder and writes `report.md`, `stats.json`,
 /// `details.json`, `labels.csv` (with `labels_convergence.csv`) and `figures/` into `out`.
+///
+/// `out` is written whole: into a fresh folder beside it, which then replaces it (so no file
+/// of an earlier analysis survives, say the figure of a participant since removed from the
+/// data). An `out` holding anything this function does not write is refused
+/// ([`StudyError::Output`]), so that no other folder is ever replaced.
 pub fn analyze_folder(dir: &Path, out: &Path, cfg: &LabelConfig) -> Result<AnalysisOutput, StudyError> {
     let study = Study::read(dir)?;
+    check_output(out)?;
     let labels = label_records(&study.records, cfg);
     let analysis = analyse(&study, &labels);
+    let tmp = sibling(out, "analyze")?;
+    let written = write_outputs(&study, &analysis, &labels, &tmp).and_then(|files| {
+        swap_in(&tmp, out)?;
+        Ok(files)
+    });
+    let files = match written {
+        Ok(files) => files,
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&tmp);
+            return Err(e);
+        }
+    };
+    let files = files
+        .into_iter()
+        .map(|f| {
+            f.strip_prefix(&tmp)
+                .map_or_else(|_| f.clone(), |rel| out.join(rel))
+        })
+        .collect();
+    Ok(AnalysisOutput { analysis, files })
+}
+
+/// Writes every output of an analysis into `out`, each file atomically.
+fn write_outputs(
+    study: &Study,
+    analysis: &StudyAnalysis,
+    labels: &Labelling,
+    out: &Path,
+) -> Result<Vec<PathBuf>, StudyError> {
     let mut files = Vec::new();
     let labels_path = out.join("labels.csv");
-    files.push(write_labels(&labels_path, &labels)?);
+    files.push(write_labels(&labels_path, labels)?);
     files.push(labels_path);
     let json = |v: &serde_json::Value| {
         let mut s = serde_json::to_string_pretty(v).unwrap_or_default();
@@ -476,16 +741,16 @@ pub fn analyze_folder(dir: &Path, out: &Path, cfg: &LabelConfig) -> Result<Analy
         s
     };
     let stats_path = out.join("stats.json");
-    write_atomic(&stats_path, json(&stats_json(&analysis)).as_bytes())?;
+    write_atomic(&stats_path, json(&stats_json(analysis)).as_bytes())?;
     files.push(stats_path);
-    let details = serde_json::to_value(&analysis).unwrap_or_default();
+    let details = serde_json::to_value(analysis).unwrap_or_default();
     let details_path = out.join("details.json");
     write_atomic(&details_path, json(&details).as_bytes())?;
     files.push(details_path);
-    let figures = report::write_figures(&study, &analysis, &labels, &out.join("figures"))?;
+    let figures = report::write_figures(study, analysis, labels, &out.join("figures"))?;
     let report_path = out.join("report.md");
-    write_atomic(&report_path, report::render(&analysis, &figures, out).as_bytes())?;
+    write_atomic(&report_path, report::render(analysis, &figures, out).as_bytes())?;
     files.push(report_path);
     files.extend(figures);
-    Ok(AnalysisOutput { analysis, files })
+    Ok(files)
 }

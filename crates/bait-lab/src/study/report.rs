@@ -3,9 +3,13 @@
 //! Figures (SVG and PNG, in `figures/`): `likert` (diverging stacked bars per item and
 //! condition), `lane_progress` (total per participant and per episode, per condition) and
 //! `phi_labels/participant_<id>` (per participant and condition, the filter's φ̂ over every
-//! step against the pseudo-label).
+//! step against the pseudo-label; `<id>` is the id typed on the study page, its characters
+//! other than letters, digits, `-`, `_` and `.` made `_`, and `_<number>` appended where two
+//! ids would share a name).
 
-use super::{Computed, Study, StudyAnalysis, StudyError, LIKERT_ITEMS, LIKERT_POINTS, REVERSE_CODED};
+use super::{
+    Computed, Pairwise, Study, StudyAnalysis, StudyError, LIKERT_ITEMS, LIKERT_POINTS, REVERSE_CODED,
+};
 use crate::label::{with_labels_as_truth, Labelling};
 use crate::metrics::TABLE1_METRICS;
 use crate::paper;
@@ -13,7 +17,7 @@ use crate::plot::{
     draw_likert, draw_progress_series, draw_traces, write_figure, LikertPanel, ProgressSeries,
 };
 use crate::records::StepRecord;
-use crate::stats::PairwiseWilcoxon;
+use crate::stats::{PairwiseT, PairwiseWilcoxon};
 use crate::summary::MeanSe;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -83,6 +87,7 @@ pub fn write_figures(
         .collect();
     let labelled = with_labels_as_truth(&all, labels);
     let traces = dir.join("phi_labels");
+    let names = figure_names(a);
     for p in &a.participants {
         let panels: Vec<(&str, Vec<&StepRecord>)> = a
             .conditions
@@ -101,18 +106,66 @@ pub fn write_figures(
         }
         let svg = draw_traces(
             &panels,
-            &format!("φ\u{302} against the pseudo-label, participant {p}"),
+            &format!(
+                "φ\u{302} against the pseudo-label, participant {}",
+                participant(a, p)
+            ),
             "pseudo-label φ\u{303}",
             "no steps recorded",
         );
         files.extend(write_figure(
             &traces,
-            &format!("participant_{p}"),
+            &format!("participant_{}", names[p]),
             &svg,
             PNG_SCALE,
         )?);
     }
     Ok(files)
+}
+
+/// The file name (without `participant_`) of each participant's trace figure: the id typed,
+/// made safe for a file name, and `_<number>` where two ids would share a name.
+pub fn figure_names(a: &StudyAnalysis) -> std::collections::BTreeMap<String, String> {
+    let safe = |p: &String| -> String {
+        let id = a.ids.get(p).unwrap_or(p);
+        let s: String = id
+            .chars()
+            .take(64)
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || "-_.".contains(c) {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect();
+        if s.is_empty() || s.starts_with('.') {
+            format!("_{s}")
+        } else {
+            s
+        }
+    };
+    let mut count: std::collections::BTreeMap<String, usize> = Default::default();
+    for p in &a.participants {
+        *count.entry(safe(p)).or_default() += 1;
+    }
+    a.participants
+        .iter()
+        .map(|p| {
+            let s = safe(p);
+            let name = if count[&s] > 1 { format!("{s}_{p}") } else { s };
+            (p.clone(), name)
+        })
+        .collect()
+}
+
+/// A participant as the report names them: the id typed, with the number (the records'
+/// trial) in parentheses where they differ.
+fn participant(a: &StudyAnalysis, p: &str) -> String {
+    match a.ids.get(p) {
+        Some(id) if id != p => format!("{id} ({p})"),
+        _ => p.to_string(),
+    }
 }
 
 /// `text` on one line of Markdown: a line break (which a quoted CSV cell can hold, in a
@@ -128,7 +181,9 @@ fn md_cell(text: &str) -> String {
 }
 
 fn p_fmt(p: f64) -> String {
-    if p < 0.001 {
+    if p == 0.0 {
+        "< 1e-300".into()
+    } else if p < 0.001 {
         format!("{p:.2e}")
     } else {
         format!("{p:.4}")
@@ -149,29 +204,88 @@ fn paper_pair(analysis: &str, a: &str, b: &str) -> &'static str {
         .map_or("", |r| r.3)
 }
 
-fn wilcoxon_rows(s: &mut String, analysis: &str, w: &Computed<Vec<PairwiseWilcoxon>>) {
+fn wilcoxon_rows(s: &mut String, analysis: &str, w: &Pairwise<PairwiseWilcoxon>) {
     match w {
         Computed::Value(rows) => {
             s.push_str("| a | b | W | p | p (Bonferroni) | paper |\n|---|---|---|---|---|---|\n");
-            for r in rows {
-                let _ = writeln!(
-                    s,
-                    "| {} | {} | {} | {} | {}{} | {} |",
-                    r.a,
-                    r.b,
-                    r.statistic,
-                    p_fmt(r.p),
-                    p_fmt(r.p_bonferroni),
-                    if r.p_bonferroni < 0.05 { " *" } else { "" },
-                    paper_pair(analysis, &r.a, &r.b)
-                );
+            for pair in rows {
+                match &pair.test {
+                    Computed::Value(r) => {
+                        let _ = writeln!(
+                            s,
+                            "| {} | {} | {} | {} | {}{} | {} |",
+                            r.a,
+                            r.b,
+                            r.statistic,
+                            p_fmt(r.p),
+                            p_fmt(r.p_bonferroni),
+                            if r.p_bonferroni < 0.05 { " *" } else { "" },
+                            paper_pair(analysis, &r.a, &r.b)
+                        );
+                    }
+                    Computed::NotComputed(why) => {
+                        let _ = writeln!(
+                            s,
+                            "| {} | {} | — | — (not computed: {}) | — | {} |",
+                            pair.a,
+                            pair.b,
+                            md_cell(why),
+                            paper_pair(analysis, &pair.a, &pair.b)
+                        );
+                    }
+                }
             }
-            s.push_str("\n\\* significant at α = 0.05 after Bonferroni (α = 0.05/m on the raw p).\n\n");
+            let _ = writeln!(
+                s,
+                "\n\\* significant at α = 0.05 after Bonferroni (α = 0.05/{} on the raw p; a pair not computed stays in the family).\n",
+                rows.len()
+            );
         }
         Computed::NotComputed(_) => {
             let _ = writeln!(s, "Wilcoxon tests {}.\n", not_computed(w));
         }
     }
+}
+
+fn paired_t_rows(s: &mut String, t: &Pairwise<PairwiseT>) {
+    match t {
+        Computed::Value(rows) => {
+            s.push_str("| a | b | mean difference | t | p (Bonferroni) |\n|---|---|---|---|---|\n");
+            for pair in rows {
+                match &pair.test {
+                    Computed::Value(r) => {
+                        let _ = writeln!(
+                            s,
+                            "| {} | {} | {:.2} | {:.3} | {} |",
+                            r.a,
+                            r.b,
+                            r.mean_diff,
+                            r.t,
+                            p_fmt(r.p_bonferroni)
+                        );
+                    }
+                    Computed::NotComputed(why) => {
+                        let _ = writeln!(
+                            s,
+                            "| {} | {} | — | — | not computed: {} |",
+                            pair.a,
+                            pair.b,
+                            md_cell(why)
+                        );
+                    }
+                }
+            }
+            s.push('\n');
+        }
+        Computed::NotComputed(_) => {
+            let _ = writeln!(s, "Paired t-tests {}.\n", not_computed(t));
+        }
+    }
+}
+
+/// A median, or why there is none.
+fn median_cell(m: Option<f64>) -> String {
+    m.map_or_else(|| "— (no participant complete)".into(), |m| m.to_string())
 }
 
 fn paper_median(item: &str, condition: &str) -> String {
@@ -196,6 +310,19 @@ pub fn render(a: &StudyAnalysis, figures: &[PathBuf], out: &Path) -> String {
             .join(", "),
         a.expected_episodes
     );
+    if a.bots_left_out > 0 {
+        let _ = writeln!(
+            s,
+            "**{} simulated participants (`bot` = true in participants.csv) left out**: the study also holds people, who alone are analysed.\n",
+            a.bots_left_out
+        );
+    } else if a.bots_analysed > 0 {
+        let _ = writeln!(
+            s,
+            "**Every participant is simulated** (`bot` = true in participants.csv): these are {} bots, not people.\n",
+            a.bots_analysed
+        );
+    }
     if !a.orders.is_empty() {
         s.push_str("Orders of conditions driven:\n\n| order | participants |\n|---|---|\n");
         let mut by_order: std::collections::BTreeMap<String, Vec<&str>> = Default::default();
@@ -220,7 +347,7 @@ pub fn render(a: &StudyAnalysis, figures: &[PathBuf], out: &Path) -> String {
             let _ = writeln!(
                 s,
                 "| {} | {} | {} |",
-                md_cell(&e.participant),
+                md_cell(&participant(a, &e.number)),
                 md_cell(&e.analysis),
                 md_cell(&e.reason)
             );
@@ -239,6 +366,8 @@ pub fn render(a: &StudyAnalysis, figures: &[PathBuf], out: &Path) -> String {
         let t = lp.totals[c];
         if t.n == 0 {
             let _ = writeln!(s, "| {c} | — (no participant complete) |");
+        } else if t.n == 1 {
+            let _ = writeln!(s, "| {c} | {:.2} (one participant: no spread) |", t.mean);
         } else {
             let _ = writeln!(s, "| {c} | {:.2} ± {:.2} |", t.mean, t.se());
         }
@@ -270,21 +399,7 @@ pub fn render(a: &StudyAnalysis, figures: &[PathBuf], out: &Path) -> String {
             let _ = writeln!(s, "Repeated-measures ANOVA {}.\n", not_computed(c));
         }
     }
-    if let Computed::Value(rows) = &lp.paired_t {
-        s.push_str("| a | b | mean difference | t | p (Bonferroni) |\n|---|---|---|---|---|\n");
-        for r in rows {
-            let _ = writeln!(
-                s,
-                "| {} | {} | {:.2} | {:.3} | {} |",
-                r.a,
-                r.b,
-                r.mean_diff,
-                r.t,
-                p_fmt(r.p_bonferroni)
-            );
-        }
-        s.push('\n');
-    }
+    paired_t_rows(&mut s, &lp.paired_t);
 
     // Likert
     s.push_str("## Likert items\n\n");
@@ -307,15 +422,20 @@ pub fn render(a: &StudyAnalysis, figures: &[PathBuf], out: &Path) -> String {
                 let _ = writeln!(
                     s,
                     "| {c} | {} | {} | {} |",
-                    l.median[c],
-                    l.median_raw[c],
+                    median_cell(l.median[c]),
+                    median_cell(l.median_raw[c]),
                     paper_median(item, c)
                 );
             }
         } else {
             s.push_str("| condition | median | paper |\n|---|---|---|\n");
             for c in &l.conditions {
-                let _ = writeln!(s, "| {c} | {} | {} |", l.median[c], paper_median(item, c));
+                let _ = writeln!(
+                    s,
+                    "| {c} | {} | {} |",
+                    median_cell(l.median[c]),
+                    paper_median(item, c)
+                );
             }
         }
         s.push('\n');
@@ -367,9 +487,15 @@ pub fn render(a: &StudyAnalysis, figures: &[PathBuf], out: &Path) -> String {
         .iter()
         .filter_map(|c| a.table1.get(c).map(|t| (c, t)))
     {
-        let mut rows = vec![("pseudo-labels", &t.against_labels)];
+        let mut rows = vec![(
+            format!("pseudo-labels (n = {})", t.participants.len()),
+            &t.against_labels,
+        )];
         if let Some(truth) = &t.against_truth {
-            rows.push(("ground truth", truth));
+            rows.push((
+                format!("ground truth (n = {})", t.truth_participants.len()),
+                truth,
+            ));
         }
         for (against, m) in rows {
             let _ = write!(s, "| {c} | {against} |");
