@@ -243,8 +243,9 @@ fn stats_runs_on_a_long_format_csv_and_rejects_a_broken_one() {
 fn absurd_sizes_are_refused_before_anything_is_allocated() {
     for (name, toml, field) in [
         (
+            // Within the ±1e9 m a session's cars may drive (1.75 m a step), beyond memory.
             "steps",
-            "[experiment]\nsteps = 100000000000\n",
+            "[experiment]\nsteps = 500000000\n",
             "experiment.steps",
         ),
         (

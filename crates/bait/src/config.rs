@@ -311,10 +311,12 @@ mod tests {
             ("[world.robot]\nx0 = 1e9\n", "world.robot.x0"),
             ("[world.human]\nx0 = -1e9\n", "world.human.x0"),
             ("[world.human]\ny0 = 999999999.0\n", "world.human.y0"),
+            // An episode that drives farther than any start allows names its length.
             (
                 "[world]\ndt = 60.0\n[world.human]\nv_max = 1e6\nv0 = 1e6\n",
-                "world.human.x0",
+                "experiment.steps",
             ),
+            ("[experiment]\nsteps = 100000000000\n", "experiment.steps"),
             (
                 "[human]\nsteer_grid = [-0.1, 1e300, 0.1]\n",
                 "human.steer_grid[1]",

@@ -78,6 +78,18 @@ impl CarConfig {
         let c = Checker::new(prefix);
         let far = JointState::MAX_POSITION;
         let travel = self.v_max * dt * steps as f64;
+        // An episode too long for any start is the episode's fault, not the start's.
+        Checker::new("experiment").require(
+            "steps",
+            travel <= far,
+            &format!(
+                "{steps} steps of up to {} m each ({prefix}.v_max · world.dt) drive {} m, beyond the ±{} m \
+                 a session takes",
+                ShownNumber(self.v_max * dt),
+                ShownNumber(travel),
+                ShownNumber(far)
+            ),
+        )?;
         for (name, start) in [("x0", self.x0), ("y0", self.y0)] {
             c.require(
                 name,
