@@ -369,6 +369,50 @@ mod tests {
     }
 
     #[test]
+    fn a_scene_whose_fields_contradict_each_other_names_one_of_them() {
+        // Each of these ran, and its records meant nothing.
+        for (toml, field, why) in [
+            (
+                "[world.robot]\ny0 = 40.0\n",
+                "world.robot.y0",
+                "start on the road",
+            ),
+            (
+                "[world]\nhuman_lane_y = -20.0\nrobot_lane_y = 30.0\n",
+                "world.human_lane_y",
+                "lie on the road",
+            ),
+            (
+                "[world]\nlane_width = 40.0\n",
+                "world.human_lane_y",
+                "lie on the road",
+            ),
+            (
+                "[world]\nlane_width = 6.0\nrobot_lane_y = 6.0\nroad_y_min = -3.0\nroad_y_max = 9.0\n",
+                "world.robot.y0",
+                "start on the road",
+            ),
+            (
+                "[world.robot]\nx0 = 2.0\ny0 = 0.0\n",
+                "world.robot.x0",
+                "overlap at the start",
+            ),
+        ] {
+            let err = Config::from_toml_str(toml).unwrap_err().to_string();
+            assert!(
+                err.contains(&format!("`{field}`")) && err.contains(why),
+                "{toml}: {err}"
+            );
+        }
+        // The narrower scene, with the robot's start moved along, is a scene.
+        Config::from_toml_str(
+            "[world]\nlane_width = 6.0\nrobot_lane_y = 6.0\nroad_y_min = -3.0\nroad_y_max = 9.0\n\
+             [world.robot]\ny0 = 6.0\n",
+        )
+        .unwrap();
+    }
+
+    #[test]
     fn unknown_key_is_rejected_by_name() {
         let err = Config::from_toml_str("[filter]\nn_phii = 3\n").unwrap_err();
         assert!(err.to_string().contains("`filter.n_phii`"), "{err}");

@@ -1,6 +1,6 @@
 //! Settings of the world: the two-lane merge scene and both cars (SPEC §1).
 
-use crate::sim::JointState;
+use crate::sim::{JointState, World};
 use crate::validate::{Checker, ConfigError, ShownNumber};
 use serde::{Deserialize, Serialize};
 
@@ -246,7 +246,58 @@ impl WorldConfig {
         c.positive("merge_lateral_tol", self.merge_lateral_tol)?;
         c.positive("merge_heading_tol", self.merge_heading_tol)?;
         self.robot.validate("world.robot")?;
-        self.human.validate("world.human")
+        self.human.validate("world.human")?;
+        self.validate_scene()
+    }
+
+    /// Checks the fields against each other (after each on its own): each lane lies on the
+    /// road, each car starts on it, and the cars do not overlap at the start. A scene that
+    /// fails one of these ran before, and its records meant nothing: a robot "merged" into a
+    /// lane off the road, a robot started off it, or every episode was a collision at step 0.
+    fn validate_scene(&self) -> Result<(), ConfigError> {
+        let c = Checker::new("world");
+        let road = format!(
+            "the road [road_y_min, road_y_max] = [{}, {}] m",
+            ShownNumber(self.road_y_min),
+            ShownNumber(self.road_y_max)
+        );
+        let half = 0.5 * self.lane_width;
+        for (name, centre) in [
+            ("human_lane_y", self.human_lane_y),
+            ("robot_lane_y", self.robot_lane_y),
+        ] {
+            c.require(
+                name,
+                centre - half >= self.road_y_min && centre + half <= self.road_y_max,
+                &format!(
+                    "the lane centred at {} m, {} m wide (lane_width), must lie on {road}",
+                    ShownNumber(centre),
+                    ShownNumber(self.lane_width)
+                ),
+            )?;
+        }
+        for (car, cfg) in [("world.robot", &self.robot), ("world.human", &self.human)] {
+            Checker::new(car).require(
+                "y0",
+                (self.road_y_min..=self.road_y_max).contains(&cfg.y0),
+                &format!("the car must start on {road}, got y0 = {} m", ShownNumber(cfg.y0)),
+            )?;
+        }
+        let world = World::new(self);
+        Checker::new("world.robot").require(
+            "x0",
+            !world.collides(&world.reset()),
+            &format!(
+                "the cars overlap at the start (robot at ({}, {}) m, human at ({}, {}) m, each {} × {} m): \
+                 every episode would begin in a collision",
+                ShownNumber(self.robot.x0),
+                ShownNumber(self.robot.y0),
+                ShownNumber(self.human.x0),
+                ShownNumber(self.human.y0),
+                ShownNumber(self.car_length),
+                ShownNumber(self.car_width)
+            ),
+        )
     }
 
     /// Checks that neither car can leave the positions a session takes within an episode of
