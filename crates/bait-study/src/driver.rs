@@ -63,7 +63,7 @@ pub struct Shared {
     /// The database.
     pub db: Mutex<StudyDb>,
     /// Participants with a live session, each with the flag a newer connection under the
-    /// same id raises to take the session over ([`Driver::claim`]).
+    /// same id raises to take the session over.
     pub active: Mutex<HashMap<String, Arc<AtomicBool>>>,
     /// The server is stopping.
     pub stopping: AtomicBool,
