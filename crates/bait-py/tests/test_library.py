@@ -153,8 +153,9 @@ def test_a_run_too_large_for_memory_is_refused_as_bait_run_refuses_it():
     # No records check: 10**11 steps allocated until the machine ran out of memory.
     if not os.path.exists("/proc/meminfo"):
         pytest.skip("no /proc/meminfo: the memory check cannot run")
-    with pytest.raises(ValueError, match=r"invalid value for `experiment\.steps`: .*TiB"):
-        bait.run("keep-lane", trials=1, episodes=1, steps=10**11)
+    # 5·10⁸ steps: within the ±1e9 m the cars may drive in an episode, beyond memory.
+    with pytest.raises(ValueError, match=r"invalid value for `experiment\.steps`: the run would need .*[GT]iB"):
+        bait.run("keep-lane", trials=30, episodes=1, steps=5 * 10**8)
 
 
 def assert_stopped_by_sigint(proc, what):
