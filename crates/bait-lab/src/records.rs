@@ -489,6 +489,96 @@ pub fn check_output_folder(out: &Path) -> Result<(), String> {
     }
 }
 
+/// The first entry under the folder `out` that `owns` does not claim, as a path relative to
+/// `out`: what a folder written whole ([`staging_folder`], [`swap_in`]) must not replace.
+/// `owns(rel, is_dir)` is asked of every entry with its `/`-separated path relative to `out`,
+/// and a claimed folder is searched in turn. Ok(None) when every entry is claimed or `out`
+/// does not exist; Err (why) when `out` is no folder or cannot be read.
+pub fn foreign_entry(
+    out: &Path,
+    owns: impl Fn(&str, bool) -> bool,
+) -> Result<Option<std::path::PathBuf>, String> {
+    match std::fs::symlink_metadata(out) {
+        Ok(m) if m.is_dir() => {}
+        Ok(_) => return Err("exists and is not a folder".into()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(e.to_string()),
+    }
+    let mut stack = vec![out.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir).map_err(|e| e.to_string())? {
+            let path = entry.map_err(|e| e.to_string())?.path();
+            let is_dir = std::fs::symlink_metadata(&path).is_ok_and(|m| m.is_dir());
+            let rel = path.strip_prefix(out).unwrap_or(&path).to_path_buf();
+            let rel_text: Vec<String> = rel.iter().map(|c| c.to_string_lossy().into_owned()).collect();
+            if !owns(&rel_text.join("/"), is_dir) {
+                return Ok(Some(rel));
+            }
+            if is_dir {
+                stack.push(path);
+            }
+        }
+    }
+    Ok(None)
+}
+
+/// A fresh, empty folder beside `out` (`.<name>.<tag>-<pid>-<n>`) to write a folder whole in,
+/// before [`swap_in`] puts it in place of `out`. `out` must name a folder of its own (its
+/// last component a name, not `.`, `..` or a root).
+pub fn staging_folder(out: &Path, tag: &str) -> Result<std::path::PathBuf, WriteError> {
+    static N: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let io = |path: &Path, source| WriteError::Io {
+        path: path.display().to_string(),
+        source,
+    };
+    let Some(std::path::Component::Normal(name)) = out.components().next_back() else {
+        return Err(io(
+            out,
+            std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                "names no folder of its own (the folder is made beside it, then moved into place): give its name",
+            ),
+        ));
+    };
+    let name = name.to_string_lossy();
+    let parent = match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    std::fs::create_dir_all(&parent).map_err(|e| io(&parent, e))?;
+    loop {
+        let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let p = parent.join(format!(".{name}.{tag}-{}-{n}", std::process::id()));
+        match std::fs::create_dir(&p) {
+            Ok(()) => return Ok(p),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(io(&p, e)),
+        }
+    }
+}
+
+/// Puts the finished folder `staged` ([`staging_folder`]) in place of `out`: the old one (if
+/// any) renamed away, the new one renamed in (the old one back if that fails), the old one
+/// removed. A reader sees the old folder or the new one, never a mixture, and no file of the
+/// old one survives.
+pub fn swap_in(staged: &Path, out: &Path) -> Result<(), WriteError> {
+    let io = |path: &Path, source| WriteError::Io {
+        path: path.display().to_string(),
+        source,
+    };
+    if std::fs::symlink_metadata(out).is_err() {
+        return std::fs::rename(staged, out).map_err(|e| io(out, e));
+    }
+    let old = staging_folder(out, "old")?;
+    std::fs::remove_dir(&old).map_err(|e| io(&old, e))?;
+    std::fs::rename(out, &old).map_err(|e| io(out, e))?;
+    if let Err(e) = std::fs::rename(staged, out) {
+        let _ = std::fs::rename(&old, out);
+        return Err(io(out, e));
+    }
+    std::fs::remove_dir_all(&old).map_err(|e| io(&old, e))
+}
+
 /// Why reading a records file failed.
 #[derive(Debug, thiserror::Error)]
 pub enum ReadError {

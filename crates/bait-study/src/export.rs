@@ -299,76 +299,32 @@ const EXPORT_FILES: [&str; 6] = [
 /// The files an export writes in a condition's folder.
 const CONDITION_FILES: [&str; 3] = ["episodes.csv", "steps.csv", "live.csv"];
 
+/// Whether `rel` (a path inside an export folder, `/`-separated) is one an export writes: a
+/// condition's folder and its files, the top-level files, and `bait label`'s labels.
+fn export_owns(rel: &str, is_dir: bool) -> bool {
+    let condition = |name: &str| ControllerKind::from_name(name).is_some();
+    match rel.split('/').collect::<Vec<_>>().as_slice() {
+        [folder] if is_dir => condition(folder),
+        [file] => EXPORT_FILES.contains(file) || (file.starts_with("labels") && file.ends_with(".csv")),
+        [folder, file] if !is_dir => condition(folder) && CONDITION_FILES.contains(file),
+        _ => false,
+    }
+}
+
 /// Refuses an `out` that holds anything but an earlier export (and `bait label`'s labels,
 /// derived from it), which [`export`] replaces as a whole: a folder of the user's own is never
 /// removed, and no file of an earlier study survives into the new export.
 fn check_replaceable(out: &Path) -> Result<(), StudyError> {
-    let io =
-        |e: std::io::Error| StudyError::Io(format!("cannot read the export folder {}: {e}", out.display()));
-    let entries = match std::fs::read_dir(out) {
-        Ok(entries) => entries,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
-        Err(e) => return Err(io(e)),
-    };
-    let foreign = |what: &Path| {
-        StudyError::Input(format!(
-            "invalid value for `--out`: {} holds {}, which no export wrote; an export replaces its folder \
-             as a whole, so choose an empty or new folder",
-            out.display(),
-            what.display()
-        ))
-    };
-    for entry in entries {
-        let entry = entry.map_err(io)?;
-        let name = entry.file_name();
-        let name = name.to_string_lossy();
-        let kind = entry.file_type().map_err(io)?;
-        let ours = if kind.is_dir() {
-            ControllerKind::from_name(&name).is_some()
-        } else {
-            kind.is_file()
-                && (EXPORT_FILES.contains(&name.as_ref())
-                    || (name.starts_with("labels") && name.ends_with(".csv")))
-        };
-        if !ours {
-            return Err(foreign(&entry.path()));
-        }
-        if kind.is_dir() {
-            for inner in std::fs::read_dir(entry.path()).map_err(io)? {
-                let inner = inner.map_err(io)?;
-                let inner_name = inner.file_name();
-                if !(inner.file_type().map_err(io)?.is_file()
-                    && CONDITION_FILES.contains(&inner_name.to_string_lossy().as_ref()))
-                {
-                    return Err(foreign(&inner.path()));
-                }
-            }
-        }
+    let refuse =
+        |why: String| StudyError::Input(format!("invalid value for `--out`: {}: {why}", out.display()));
+    match bait_lab::records::foreign_entry(out, export_owns).map_err(refuse)? {
+        None => Ok(()),
+        Some(rel) => Err(refuse(format!(
+            "holds {}, which no export wrote; an export replaces its folder as a whole, so choose an \
+             empty or new folder",
+            out.join(rel).display()
+        ))),
     }
-    Ok(())
-}
-
-/// A sibling of `out` named for `what` (`.NAME.export-partial`, `.NAME.export-old`).
-fn sibling(out: &Path, what: &str) -> std::path::PathBuf {
-    let name = out
-        .file_name()
-        .map_or_else(|| "export".into(), |n| n.to_string_lossy().into_owned());
-    out.with_file_name(format!(".{name}.export-{what}"))
-}
-
-/// Moves the finished export `staged` to `out`, replacing an earlier export there as a whole.
-fn swap_in(staged: &Path, out: &Path) -> Result<(), StudyError> {
-    let io = |what: &Path, e: std::io::Error| {
-        StudyError::Io(format!("cannot move {} into place: {e}", what.display()))
-    };
-    if std::fs::symlink_metadata(out).is_err() {
-        return std::fs::rename(staged, out).map_err(|e| io(staged, e));
-    }
-    let old = sibling(out, "old");
-    let _ = std::fs::remove_dir_all(&old);
-    std::fs::rename(out, &old).map_err(|e| io(out, e))?;
-    std::fs::rename(staged, out).map_err(|e| io(staged, e))?;
-    std::fs::remove_dir_all(&old).map_err(|e| io(&old, e))
 }
 
 /// Exports the database at `db_path` into the folder `out`: made in a sibling folder and moved
@@ -386,20 +342,13 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
         )));
     }
     check_replaceable(out)?;
-    let staged = sibling(out, "partial");
-    // What a killed export left behind.
-    let _ = std::fs::remove_dir_all(&staged);
-    let summary = export_into(db_path, &staged);
-    match summary {
-        Ok(summary) => {
-            swap_in(&staged, out)?;
-            Ok(summary)
-        }
-        Err(e) => {
-            let _ = std::fs::remove_dir_all(&staged);
-            Err(e)
-        }
+    let staged = bait_lab::records::staging_folder(out, "export")?;
+    let exported = export_into(db_path, &staged)
+        .and_then(|summary| Ok(bait_lab::records::swap_in(&staged, out).map(|()| summary)?));
+    if exported.is_err() {
+        let _ = std::fs::remove_dir_all(&staged);
     }
+    exported
 }
 
 /// Exports the database at `db_path` into the folder `out`, file by file.

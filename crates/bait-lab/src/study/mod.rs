@@ -612,82 +612,15 @@ fn check_output(out: &Path) -> Result<(), StudyError> {
         path: out.display().to_string(),
         message,
     };
-    let meta = match std::fs::symlink_metadata(out) {
-        Ok(m) => m,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
-        Err(e) => return Err(refuse(e.to_string())),
-    };
-    if !meta.is_dir() {
-        return Err(refuse("exists and is not a folder".into()));
+    match crate::records::foreign_entry(out, analysis_owns).map_err(refuse)? {
+        None => Ok(()),
+        Some(rel) => Err(refuse(format!(
+            "holds `{}`, which `bait study analyze` does not write; the output folder is \
+             replaced as a whole, so give an empty or new folder, or one an earlier \
+             analysis wrote",
+            rel.display()
+        ))),
     }
-    let mut stack = vec![out.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        let entries = std::fs::read_dir(&d).map_err(|e| refuse(e.to_string()))?;
-        for e in entries {
-            let path = e.map_err(|e| refuse(e.to_string()))?.path();
-            let is_dir = std::fs::symlink_metadata(&path).is_ok_and(|m| m.is_dir());
-            let rel = path.strip_prefix(out).unwrap_or(&path);
-            let rel_text: Vec<String> = rel.iter().map(|c| c.to_string_lossy().into_owned()).collect();
-            if !analysis_owns(&rel_text.join("/"), is_dir) {
-                return Err(refuse(format!(
-                    "holds `{}`, which `bait study analyze` does not write; the output folder is \
-                     replaced as a whole, so give an empty or new folder, or one an earlier \
-                     analysis wrote",
-                    rel.display()
-                )));
-            }
-            if is_dir {
-                stack.push(path);
-            }
-        }
-    }
-    Ok(())
-}
-
-/// A fresh folder beside `out` (`.<name>.<tag>-<pid>-<n>`), created empty.
-fn sibling(out: &Path, tag: &str) -> Result<PathBuf, StudyError> {
-    static N: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-    let parent = match out.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = out
-        .file_name()
-        .map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
-    std::fs::create_dir_all(&parent).map_err(|e| io_err(&parent, e))?;
-    loop {
-        let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let p = parent.join(format!(".{name}.{tag}-{}-{n}", std::process::id()));
-        match std::fs::create_dir(&p) {
-            Ok(()) => return Ok(p),
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
-            Err(e) => return Err(io_err(&p, e)),
-        }
-    }
-}
-
-fn io_err(path: &Path, source: std::io::Error) -> StudyError {
-    StudyError::Write(crate::records::WriteError::Io {
-        path: path.display().to_string(),
-        source,
-    })
-}
-
-/// Puts the finished folder `tmp` in place of `out`: the old one (if any) renamed away, the
-/// new one renamed in, the old one removed. A reader sees the old analysis or the new one,
-/// never a mixture, and no file of the old one survives.
-fn swap_in(tmp: &Path, out: &Path) -> Result<(), StudyError> {
-    if std::fs::symlink_metadata(out).is_err() {
-        return std::fs::rename(tmp, out).map_err(|e| io_err(out, e));
-    }
-    let old = sibling(out, "old")?;
-    std::fs::remove_dir(&old).map_err(|e| io_err(&old, e))?;
-    std::fs::rename(out, &old).map_err(|e| io_err(out, e))?;
-    if let Err(e) = std::fs::rename(tmp, out) {
-        let _ = std::fs::rename(&old, out);
-        return Err(io_err(out, e));
-    }
-    std::fs::remove_dir_all(&old).map_err(|e| io_err(&old, e))
 }
 
 /// Reads, labels and analyses a study folder and writes `report.md`, `stats.json`,
@@ -702,9 +635,9 @@ pub fn analyze_folder(dir: &Path, out: &Path, cfg: &LabelConfig) -> Result<Analy
     check_output(out)?;
     let labels = label_records(&study.records, cfg);
     let analysis = analyse(&study, &labels);
-    let tmp = sibling(out, "analyze")?;
+    let tmp = crate::records::staging_folder(out, "analyze")?;
     let written = write_outputs(&study, &analysis, &labels, &tmp).and_then(|files| {
-        swap_in(&tmp, out)?;
+        crate::records::swap_in(&tmp, out)?;
         Ok(files)
     });
     let files = match written {
