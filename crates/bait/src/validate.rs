@@ -202,6 +202,15 @@ impl<'a> Checker<'a> {
         Ok(())
     }
 
+    /// Every element of the list `name` in [lo, hi] ([`Checker::in_range`]); the error names
+    /// the element (`name[i]`).
+    pub fn in_range_each(&self, name: &str, v: &[f64], lo: f64, hi: f64) -> Result<(), ConfigError> {
+        for (i, x) in v.iter().enumerate() {
+            self.in_range(&format!("{name}[{i}]"), *x, lo, hi)?;
+        }
+        Ok(())
+    }
+
     /// `a · b` (`what`, a product of two counts such as N_φ·N_z) at most `max`, checked without
     /// overflowing: the product sizes arrays, so an unbounded one would overflow their length.
     pub fn product_at_most(

@@ -105,9 +105,7 @@ impl HumanModelConfig {
         c.finite_list("accel_grid", &self.accel_grid)?;
         c.finite_list("steer_grid", &self.steer_grid)?;
         // The steering feature is (δ/δ_max)² of the grid's own δ (unclipped).
-        for (i, v) in self.steer_grid.iter().enumerate() {
-            c.in_range(&format!("steer_grid[{i}]"), *v, -MAX_STEER, MAX_STEER)?;
-        }
+        c.in_range_each("steer_grid", &self.steer_grid, -MAX_STEER, MAX_STEER)?;
         c.require(
             "steer_grid",
             self.n_actions() <= MAX_ACTIONS,
@@ -117,12 +115,8 @@ impl HumanModelConfig {
                 self.steer_grid.len()
             ),
         )?;
-        for (i, v) in self.z_aggr.iter().enumerate() {
-            c.in_range(&format!("z_aggr[{i}]"), *v, -MAX_Z_WEIGHT, MAX_Z_WEIGHT)?;
-        }
-        for (i, v) in self.z_cons.iter().enumerate() {
-            c.in_range(&format!("z_cons[{i}]"), *v, -MAX_Z_WEIGHT, MAX_Z_WEIGHT)?;
-        }
+        c.in_range_each("z_aggr", &self.z_aggr, -MAX_Z_WEIGHT, MAX_Z_WEIGHT)?;
+        c.in_range_each("z_cons", &self.z_cons, -MAX_Z_WEIGHT, MAX_Z_WEIGHT)?;
         for (i, v) in self.z_fixed.iter().enumerate() {
             c.non_negative(&format!("z_fixed[{i}]"), *v)?;
         }
