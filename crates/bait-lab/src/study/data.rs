@@ -250,6 +250,19 @@ fn malformed(e: LabelError) -> StudyError {
     }
 }
 
+/// Refuses a condition cell of `path` (at `at`: line, and column where known) that names no
+/// controller, quoting at most 40 of its characters.
+fn check_condition(path: &Path, at: &str, condition: &str) -> Result<(), StudyError> {
+    if ControllerKind::from_name(condition).is_some() {
+        return Ok(());
+    }
+    let shown: String = condition.chars().take(40).collect();
+    Err(format_err(
+        path,
+        format!("{at}: condition `{shown}` is not a controller's name"),
+    ))
+}
+
 fn read_ratings(path: &Path) -> Result<Vec<Rating>, StudyError> {
     let Some(mut reader) = open_csv(path)? else {
         return Ok(Vec::new());
@@ -277,13 +290,7 @@ fn read_ratings(path: &Path) -> Result<Vec<Rating>, StudyError> {
         // A condition is a controller (what the records name); any other text would only be
         // drawn into the figures (a 2 MB name took minutes to lay out).
         let condition = cell(1);
-        if ControllerKind::from_name(&condition).is_none() {
-            let shown: String = condition.chars().take(40).collect();
-            return Err(format_err(
-                path,
-                format!("line {line}: condition `{shown}` is not a controller's name"),
-            ));
-        }
+        check_condition(path, &format!("line {line}"), &condition)?;
         out.push(Rating {
             participant: cell(0),
             condition,
@@ -345,16 +352,7 @@ fn read_orders(path: &Path) -> Result<Orders, StudyError> {
             .filter(|c| !c.is_empty())
         {
             // As a rating's condition: a typo would be analysed as a condition of its own.
-            if ControllerKind::from_name(c).is_none() {
-                let shown: String = c.chars().take(40).collect();
-                return Err(format_err(
-                    path,
-                    format!(
-                        "line {line}, column {} (`order`): condition `{shown}` is not a controller's name",
-                        idx[1] + 1
-                    ),
-                ));
-            }
+            check_condition(path, &format!("line {line}, column {} (`order`)", idx[1] + 1), c)?;
             order.push(c.to_string());
         }
         if let Some(i) = bot {
