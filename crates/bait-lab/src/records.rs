@@ -458,6 +458,17 @@ impl<T: Serialize + de::DeserializeOwned> CsvLog<T> {
         }
     }
 
+    /// Cuts the file back to its header line, as if no row had been appended, and syncs it.
+    pub fn clear(&mut self) -> Result<(), WriteError> {
+        let header = to_csv::<T>(&[], &self.path)?.len() as u64;
+        self.file
+            .set_len(header)
+            .and_then(|()| self.file.sync_data())
+            .map_err(io_err(&self.path))?;
+        self.len = header;
+        Ok(())
+    }
+
     /// The file.
     pub fn path(&self) -> &Path {
         &self.path

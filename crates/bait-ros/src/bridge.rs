@@ -36,7 +36,8 @@
 //! `steps_open.csv` left behind holds the rows of the episode it was in), and a long drive
 //! pays each row once. A write that fails (a full disk) is logged, and the rows it did not
 //! write go out with the next write of the same file that succeeds: `steps_open.csv` then
-//! stays and holds every step row not yet in `steps.csv`. Each CSV file has its header line from the start, also while it has
+//! stays and holds every step row not yet in `steps.csv`; one that cannot be removed is emptied
+//! to its header line and takes the next episode's rows. Each CSV file has its header line from the start, also while it has
 //! no rows (a node that has seen no traffic yet). A folder that already holds any of these
 //! files is refused, so a second drive never overwrites or mixes with the first.
 //!
@@ -348,6 +349,12 @@ impl Records {
     /// Appends the step rows and episode rows not written yet (an episode just closed, and
     /// any whose close failed to write), then removes the open episode's file; on a failure
     /// the file stays, holds the next episode's rows too, and the next close tries again.
+    ///
+    /// A file that cannot be removed (its rows are all in `steps.csv` by then) is emptied to
+    /// its header line instead and kept for the next episode's rows, so that the steps still
+    /// reach the disk one by one; where it cannot be emptied either, it keeps the closed
+    /// episode's rows before the next one's (each row has its episode and step). The next
+    /// close tries the removal again.
     fn close_episode(
         &mut self,
         steps: &Rows<StepRecord>,
@@ -355,12 +362,18 @@ impl Records {
     ) -> Result<(), WriteError> {
         self.steps.catch_up(steps)?;
         self.episodes.catch_up(episodes)?;
-        if let Some(open) = self.open.take() {
-            let path = open.log.path();
-            std::fs::remove_file(path).map_err(|source| WriteError::Io {
-                path: path.display().to_string(),
-                source,
-            })?;
+        if let Some(mut open) = self.open.take() {
+            if let Err(source) = std::fs::remove_file(open.log.path()) {
+                let error = WriteError::Io {
+                    path: open.log.path().display().to_string(),
+                    source,
+                };
+                // Best effort: the error that counts is the removal's.
+                let _ = open.log.clear();
+                open.written = self.steps.written;
+                self.open = Some(open);
+                return Err(error);
+            }
         }
         Ok(())
     }
@@ -1897,6 +1910,100 @@ mod tests {
             (4, b.events().as_slice())
         );
         assert!(!dir.join("steps_open.csv").exists());
+    }
+
+    /// A file bind-mounted on itself for a test, so that it cannot be removed (EBUSY) while it
+    /// can still be written; unmounted when dropped.
+    struct PinnedFile {
+        path: PathBuf,
+    }
+
+    impl PinnedFile {
+        /// None where this process may not mount (not root, or no mount capability).
+        fn pin(path: &Path) -> Option<Self> {
+            let mounted = std::process::Command::new("mount")
+                .arg("--bind")
+                .args([path, path])
+                .status()
+                .is_ok_and(|s| s.success());
+            mounted.then(|| Self {
+                path: path.to_path_buf(),
+            })
+        }
+    }
+
+    impl Drop for PinnedFile {
+        fn drop(&mut self) {
+            let _ = std::process::Command::new("umount").arg(&self.path).status();
+        }
+    }
+
+    #[test]
+    fn a_steps_open_file_that_cannot_be_removed_takes_the_next_episodes_rows() {
+        let tmp = records_dir();
+        // The later episodes' starts are requested at the wall-clock time and ticked at the
+        // test's, which runs ahead by the earlier episodes' steps.
+        let cfg = RosConfig {
+            start_timeout_periods: 100.0,
+            ..RosConfig::default()
+        };
+        let mut model = Config::default();
+        model.experiment.steps = 4;
+        let mut b = Bridge::new(&cfg, &model, Some(tmp.path())).unwrap();
+        let open_file = tmp.path().join("steps_open.csv");
+        let world = World::new(&model.world);
+        let mut t = Instant::now();
+        let mut pinned = None;
+        // The file cannot be removed from the first episode's second step to the second
+        // episode's close: both closes fail to remove it, the third's removes it.
+        for episode in 0..3 {
+            let mut s = world.reset();
+            feed(&mut b, &cfg, &s, t);
+            b.request_start().unwrap();
+            let mut command = b.tick(t);
+            let mut ticks = 0;
+            while let Command::Drive { control, .. } = command {
+                ticks += 1;
+                if episode == 0 && ticks == 2 {
+                    pinned = PinnedFile::pin(&open_file);
+                    if pinned.is_none() {
+                        eprintln!("skipped: cannot bind-mount a file here (needs root)");
+                        return;
+                    }
+                }
+                if episode == 1 {
+                    // The step rows still reach the disk one by one, this episode's alone.
+                    let open: Vec<StepRecord> = bait_lab::records::read_csv(&open_file).unwrap();
+                    assert_eq!(open.len(), ticks - 1);
+                    assert_eq!(open, b.steps().as_slice()[b.steps().len() - (ticks - 1)..]);
+                }
+                s = world.propagate(&s, control, Control::default());
+                t += Duration::from_secs(1);
+                feed(&mut b, &cfg, &s, t);
+                command = b.tick(t);
+            }
+            assert_eq!(b.stats.episodes, episode + 1);
+            if episode < 2 {
+                assert!(
+                    b.events()
+                        .iter()
+                        .any(|e| e.event == "write_error" && e.detail.contains("steps_open.csv")),
+                    "{:?}",
+                    b.events()
+                );
+                let open: Vec<StepRecord> = bait_lab::records::read_csv(&open_file).unwrap();
+                assert!(open.is_empty(), "emptied: its rows are in steps.csv");
+            }
+            if episode == 1 {
+                drop(pinned.take());
+            }
+            t += Duration::from_secs(1);
+        }
+        assert!(!open_file.exists());
+        let read: Vec<StepRecord> = bait_lab::records::read_csv(&tmp.path().join("steps.csv")).unwrap();
+        assert_eq!(read.len(), 3 * model.experiment.steps, "each row once");
+        let read: Vec<EpisodeRecord> = bait_lab::records::read_csv(&tmp.path().join("episodes.csv")).unwrap();
+        assert_eq!(read.len(), 3);
     }
 
     #[test]
