@@ -4,7 +4,8 @@
 //! Each tick ([`Bridge::tick`]):
 //!
 //! 1. both inputs are judged by their watchdogs ([`OdomInput`]); a latched emergency stop
-//!    (or, when a heartbeat is required, a silent e-stop topic), a missing, stale or invalid
+//!    (or, when a heartbeat is required, an e-stop topic that has not spoken yet; one that
+//!    falls silent latches the stop), a missing, stale or invalid
 //!    input (a rejection since the last tick counts, even if a valid message followed) means
 //!    a **stop** (full brake, zero steering). A stop for stale or invalid data is a
 //!    *watchdog stop*: counted and logged when it begins, and logged again when fresh data
@@ -728,6 +729,7 @@ impl Bridge {
     pub fn estop(&mut self, asserted: bool, now: Instant) {
         self.estop_input = asserted;
         self.estop_heard = Some(now);
+        self.estop_silent = false;
         if asserted {
             self.latch_estop(String::new());
         }
@@ -751,13 +753,18 @@ impl Bridge {
     }
 
     /// An explicit reset of the emergency stop; refused (and logged) while the e-stop input
-    /// still reads true. Returns whether the latch is released.
+    /// still reads true, or while a required heartbeat is missing (no e-stop message since the
+    /// last tick found it silent). Returns whether the latch is released.
     pub fn estop_reset(&mut self) -> bool {
         if !self.estop_latched {
             return true;
         }
         if self.estop_input {
             self.log_refusal("estop_reset_refused", "the e-stop input is still asserted");
+            return false;
+        }
+        if self.estop_silent {
+            self.log_refusal("estop_reset_refused", "the e-stop heartbeat is missing");
             return false;
         }
         self.estop_latched = false;
@@ -922,9 +929,6 @@ impl Bridge {
                 format!("no episode could start within {timeout} s of the request"),
             );
         }
-        if self.estop_latched {
-            return Command::Stop(StopReason::EStop);
-        }
         let heartbeat = self.cfg.watchdog.estop_heartbeat_periods * self.cfg.period;
         if heartbeat > 0.0 {
             let silent = self
@@ -935,11 +939,19 @@ impl Bridge {
                     "estop_heartbeat_missing",
                     format!("no e-stop message for {heartbeat} s"),
                 );
+                // A heartbeat that was there and stopped latches the stop: the publisher may
+                // have died with the button pressed, so its return alone must not drive the
+                // car again. Before the first message the car only waits.
+                if self.estop_heard.is_some() {
+                    self.latch_estop(format!(
+                        "the e-stop heartbeat stopped for more than {heartbeat} s"
+                    ));
+                }
             }
             self.estop_silent = silent;
-            if silent {
-                return Command::Stop(StopReason::EStop);
-            }
+        }
+        if self.estop_latched || self.estop_silent {
+            return Command::Stop(StopReason::EStop);
         }
         let (ego, human) = (self.ego.health(now), self.human.health(now));
         let (Some(robot), Some(human_state)) = (ego.fresh(), human.fresh()) else {
@@ -2416,7 +2428,7 @@ mod tests {
     }
 
     #[test]
-    fn a_silent_estop_heartbeat_stops_the_car_until_it_returns() {
+    fn a_silent_estop_heartbeat_latches_the_stop_until_it_returns_and_a_reset() {
         let mut cfg = RosConfig::default();
         cfg.watchdog.estop_heartbeat_periods = 2.0;
         let mut model = Config::default();
@@ -2429,6 +2441,7 @@ mod tests {
         b.request_start().unwrap();
         // No e-stop message yet: no episode starts.
         assert_eq!(b.tick(t), Command::Stop(StopReason::EStop));
+        assert!(!b.estop_latched(), "before the first message the car only waits");
         b.estop(false, t);
         assert!(!b.tick(t).is_stop());
         // 3 s of silence (2 allowed): a stop.
@@ -2436,10 +2449,24 @@ mod tests {
         feed(&mut b, &cfg, &s, later);
         assert_eq!(b.tick(later), Command::Stop(StopReason::EStop));
         assert!(b.events().iter().any(|e| e.event == "estop_heartbeat_missing"));
+        assert!(b.estop_latched());
+        assert_eq!(b.stats.estops, 1);
+        // A reset while the heartbeat is still missing is refused.
+        assert!(!b.estop_reset());
+        assert_eq!(
+            b.events().last().map(|e| e.detail.as_str()),
+            Some("the e-stop heartbeat is missing")
+        );
+        // The heartbeat returns: the car stays stopped until a reset.
         b.estop(false, later);
         let next = later + Duration::from_secs(1);
         feed(&mut b, &cfg, &s, next);
-        assert!(!b.tick(next).is_stop(), "driving resumes with the heartbeat");
+        assert_eq!(b.tick(next), Command::Stop(StopReason::EStop));
+        assert!(b.estop_reset());
+        b.estop(false, next);
+        let next = next + Duration::from_secs(1);
+        feed(&mut b, &cfg, &s, next);
+        assert!(!b.tick(next).is_stop(), "driving resumes after the reset");
     }
 
     #[test]

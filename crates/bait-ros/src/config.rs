@@ -316,7 +316,8 @@ pub struct WatchdogConfig {
     /// read without assuming a unit quaternion, so this screens out garbage only.
     pub quaternion_tolerance: f64,
     /// With a value > 0, the e-stop topic must deliver a message at least every this many
-    /// periods (a heartbeat, true or false), or the node stops the car until one arrives;
+    /// periods (a heartbeat, true or false): until the first one the node keeps the car
+    /// stopped, and a heartbeat that stops latches the e-stop (reset once it is back);
     /// 0 (the default) does not require one. At most 60.
     pub estop_heartbeat_periods: f64,
 }
