@@ -568,10 +568,16 @@ pub fn staging_folder(out: &Path, tag: &str) -> Result<std::path::PathBuf, Write
     }
 }
 
-/// Puts the finished folder `staged` ([`staging_folder`]) in place of `out`: the old one (if
-/// any) renamed away, the new one renamed in (the old one back if that fails), the old one
-/// removed. A reader sees the old folder or the new one, never a mixture, and no file of the
-/// old one survives.
+/// Puts the finished folder `staged` ([`staging_folder`]) in place of `out`, and removes the
+/// old one (if any). A reader sees the old folder or the new one, never a mixture, and no file
+/// of the old one survives.
+///
+/// On Linux the two folders trade places in one atomic exchange (`renameat2` with
+/// `RENAME_EXCHANGE`), so that `out` exists at every instant, also when the process is killed
+/// during the swap (the old folder is then left at `staged`'s hidden name). Where the file
+/// system or the system cannot exchange, the old folder is renamed away and the new one
+/// renamed in (the old one back if that fails): a kill between those two renames leaves `out`
+/// missing and both folders under hidden names beside it.
 pub fn swap_in(staged: &Path, out: &Path) -> Result<(), WriteError> {
     let io = |path: &Path, source| WriteError::Io {
         path: path.display().to_string(),
@@ -579,6 +585,9 @@ pub fn swap_in(staged: &Path, out: &Path) -> Result<(), WriteError> {
     };
     if std::fs::symlink_metadata(out).is_err() {
         return std::fs::rename(staged, out).map_err(|e| io(out, e));
+    }
+    if exchange(staged, out).map_err(|e| io(out, e))? {
+        return std::fs::remove_dir_all(staged).map_err(|e| io(staged, e));
     }
     let old = staging_folder(out, "old")?;
     std::fs::remove_dir(&old).map_err(|e| io(&old, e))?;
@@ -588,6 +597,25 @@ pub fn swap_in(staged: &Path, out: &Path) -> Result<(), WriteError> {
         return Err(io(out, e));
     }
     std::fs::remove_dir_all(&old).map_err(|e| io(&old, e))
+}
+
+/// Swaps the entries `a` and `b` atomically: Ok(true) when done, Ok(false) where the file
+/// system or the system cannot (nothing changed).
+#[cfg(any(target_os = "linux", target_os = "android"))]
+fn exchange(a: &Path, b: &Path) -> std::io::Result<bool> {
+    use rustix::fs::{renameat_with, RenameFlags, CWD};
+    use rustix::io::Errno;
+    match renameat_with(CWD, a, CWD, b, RenameFlags::EXCHANGE) {
+        Ok(()) => Ok(true),
+        Err(Errno::INVAL | Errno::NOSYS | Errno::OPNOTSUPP) => Ok(false),
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// Swaps the entries `a` and `b` atomically: never possible here (Ok(false)).
+#[cfg(not(any(target_os = "linux", target_os = "android")))]
+fn exchange(_a: &Path, _b: &Path) -> std::io::Result<bool> {
+    Ok(false)
 }
 
 /// Why reading a records file failed.
@@ -694,6 +722,44 @@ pub fn read_csv<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>, R
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    #[cfg(any(target_os = "linux", target_os = "android"))]
+    fn a_folder_swapped_in_is_never_missing_to_a_reader() {
+        use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering::Relaxed};
+        let tmp = tempfile::Builder::new()
+            .prefix("bait-records-")
+            .tempdir()
+            .unwrap();
+        let out = tmp.path().join("out");
+        std::fs::create_dir(&out).unwrap();
+        std::fs::write(out.join("n"), "0").unwrap();
+        let (done, missing) = (AtomicBool::new(false), AtomicUsize::new(0));
+        std::thread::scope(|s| {
+            // A reader that looks for the folder as fast as it can while it is replaced.
+            s.spawn(|| {
+                while !done.load(Relaxed) {
+                    if std::fs::symlink_metadata(&out).is_err() {
+                        missing.fetch_add(1, Relaxed);
+                    }
+                }
+            });
+            for i in 1..=400 {
+                let staged = staging_folder(&out, "test").unwrap();
+                std::fs::write(staged.join("n"), i.to_string()).unwrap();
+                swap_in(&staged, &out).unwrap();
+                assert_eq!(std::fs::read_to_string(out.join("n")).unwrap(), i.to_string());
+            }
+            done.store(true, Relaxed);
+        });
+        assert_eq!(missing.load(Relaxed), 0, "the folder's name was missing");
+        // Nothing but the folder is left: no old folder, no staging folder.
+        let left: Vec<_> = std::fs::read_dir(tmp.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(left, ["out"]);
+    }
 
     #[test]
     fn atomic_write_refuses_to_replace_a_non_regular_file() {
