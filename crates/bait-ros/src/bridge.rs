@@ -1836,6 +1836,59 @@ mod tests {
         }
     }
 
+    /// A bridge writing into `out` whose episodes take `steps` steps, for a test that drives
+    /// several ([`drive_episodes`]).
+    fn bridge_for_episodes(steps: usize, out: &Path) -> (Bridge, RosConfig, Config) {
+        // The later episodes' starts are requested at the wall-clock time and ticked at the
+        // test's, which runs ahead by the earlier episodes' steps.
+        let cfg = RosConfig {
+            start_timeout_periods: 100.0,
+            ..RosConfig::default()
+        };
+        let mut model = Config::default();
+        model.experiment.steps = steps;
+        (Bridge::new(&cfg, &model, Some(out)).unwrap(), cfg, model)
+    }
+
+    /// A moment of [`drive_episodes`]: a tick that drove (how many of the episode's have, its
+    /// start the first), or the episode's close.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    enum Moment {
+        Drove(usize),
+        Closed,
+    }
+
+    /// Drives `episodes` whole episodes one after another, each from the world's reset, the
+    /// odometry fed a second apart, calling `at` with the episode's index at each [`Moment`].
+    fn drive_episodes(
+        b: &mut Bridge,
+        cfg: &RosConfig,
+        model: &Config,
+        episodes: usize,
+        mut at: impl FnMut(&Bridge, usize, Moment),
+    ) {
+        let world = World::new(&model.world);
+        let mut t = Instant::now();
+        for episode in 0..episodes {
+            let mut s = world.reset();
+            feed(b, cfg, &s, t);
+            b.request_start().unwrap();
+            let mut command = b.tick(t);
+            let mut ticks = 0;
+            while let Command::Drive { control, .. } = command {
+                ticks += 1;
+                at(b, episode, Moment::Drove(ticks));
+                s = world.propagate(&s, control, Control::default());
+                t += Duration::from_secs(1);
+                feed(b, cfg, &s, t);
+                command = b.tick(t);
+            }
+            assert_eq!(b.stats.episodes, episode + 1);
+            at(b, episode, Moment::Closed);
+            t += Duration::from_secs(1);
+        }
+    }
+
     #[test]
     fn rows_a_full_disk_refused_are_written_once_it_has_room_again() {
         let tmp = records_dir();
@@ -1844,66 +1897,46 @@ mod tests {
             return;
         };
         let dir = disk.dir.join("records");
-        // The later episodes' starts are requested at the wall-clock time and ticked at the
-        // test's, which runs ahead by the earlier episodes' steps.
-        let cfg = RosConfig {
-            start_timeout_periods: 100.0,
-            ..RosConfig::default()
-        };
-        let mut model = Config::default();
         // Enough rows that closing an episode needs new pages of `steps.csv`.
-        model.experiment.steps = 20;
-        let mut b = Bridge::new(&cfg, &model, Some(&dir)).unwrap();
+        let (mut b, cfg, model) = bridge_for_episodes(20, &dir);
         // Few events held, so that the written ones are dropped while the disk is full.
         b.events_kept = 4;
-        let world = World::new(&model.world);
-        let mut t = Instant::now();
         let mut refused = (Vec::new(), Vec::new());
         // The disk is full from the first episode's last step to the second's close: both
         // closes fail, the third writes all three episodes.
-        for episode in 0..3 {
-            let mut s = world.reset();
-            feed(&mut b, &cfg, &s, t);
-            b.request_start().unwrap();
-            let mut command = b.tick(t);
-            let mut steps = 0;
-            while let Command::Drive { control, .. } = command {
-                steps += 1;
+        drive_episodes(&mut b, &cfg, &model, 3, |b, episode, moment| match moment {
+            Moment::Drove(ticks) => {
                 // The rows the failed closes left out are held until a write takes them.
                 assert_eq!(b.steps().first(), 0);
-                assert_eq!(b.steps().len(), episode * model.experiment.steps + steps - 1);
-                if episode == 0 && steps == model.experiment.steps {
+                assert_eq!(b.steps().len(), episode * model.experiment.steps + ticks - 1);
+                if episode == 0 && ticks == model.experiment.steps {
                     // The disk fills before the episode's last step, so its close fails.
                     disk.fill();
                 }
-                s = world.propagate(&s, control, Control::default());
-                t += Duration::from_secs(1);
-                feed(&mut b, &cfg, &s, t);
-                command = b.tick(t);
             }
-            if episode < 2 {
-                assert_eq!(b.stats.episodes, episode + 1);
-                assert!(
-                    b.events().iter().any(|e| e.event == "write_error"),
-                    "{:?}",
-                    b.events()
-                );
-                let closed: Vec<StepRecord> = bait_lab::records::read_csv(&dir.join("steps.csv")).unwrap();
-                assert!(closed.is_empty(), "the close could not append");
-                assert!(dir.join("steps_open.csv").exists(), "the rows stay on disk");
-                // And in memory, prediction errors included: not the last closed episode's
-                // alone, but every row not written.
-                assert_eq!((b.steps().first(), b.steps().len()), (0, 20 * (episode + 1)));
-                assert_eq!((b.episodes().first(), b.episodes().len()), (0, episode + 1));
-                assert!(b.steps().iter().all(|r| r.ade_1.is_some()));
+            Moment::Closed => {
+                if episode < 2 {
+                    assert!(
+                        b.events().iter().any(|e| e.event == "write_error"),
+                        "{:?}",
+                        b.events()
+                    );
+                    let closed: Vec<StepRecord> =
+                        bait_lab::records::read_csv(&dir.join("steps.csv")).unwrap();
+                    assert!(closed.is_empty(), "the close could not append");
+                    assert!(dir.join("steps_open.csv").exists(), "the rows stay on disk");
+                    // And in memory, prediction errors included: not the last closed
+                    // episode's alone, but every row not written.
+                    assert_eq!((b.steps().first(), b.steps().len()), (0, 20 * (episode + 1)));
+                    assert_eq!((b.episodes().first(), b.episodes().len()), (0, episode + 1));
+                    assert!(b.steps().iter().all(|r| r.ade_1.is_some()));
+                }
+                if episode == 1 {
+                    refused = (b.steps().to_vec(), b.episodes().to_vec());
+                    disk.free();
+                }
             }
-            if episode == 1 {
-                refused = (b.steps().to_vec(), b.episodes().to_vec());
-                disk.free();
-            }
-            t += Duration::from_secs(1);
-        }
-        assert_eq!(b.stats.episodes, 3);
+        });
         // All three episodes' rows, each once and whole, prediction errors included; the
         // events, the failed writes' among them. The bridge holds the last episode's rows
         // only, now that the files hold the first two's.
@@ -1953,68 +1986,48 @@ mod tests {
     #[test]
     fn a_steps_open_file_that_cannot_be_removed_takes_the_next_episodes_rows() {
         let tmp = records_dir();
-        // The later episodes' starts are requested at the wall-clock time and ticked at the
-        // test's, which runs ahead by the earlier episodes' steps.
-        let cfg = RosConfig {
-            start_timeout_periods: 100.0,
-            ..RosConfig::default()
-        };
-        let mut model = Config::default();
-        model.experiment.steps = 4;
-        let mut b = Bridge::new(&cfg, &model, Some(tmp.path())).unwrap();
-        let open_file = tmp.path().join("steps_open.csv");
-        let world = World::new(&model.world);
-        let mut t = Instant::now();
+        let probe = tmp.path().join("probe");
+        std::fs::write(&probe, "").unwrap();
+        if PinnedFile::pin(&probe).is_none() {
+            eprintln!("skipped: cannot bind-mount a file here (needs root)");
+            return;
+        }
+        let dir = tmp.path().join("records");
+        let (mut b, cfg, model) = bridge_for_episodes(4, &dir);
+        let open_file = dir.join("steps_open.csv");
         let mut pinned = None;
         // The file cannot be removed from the first episode's second step to the second
         // episode's close: both closes fail to remove it, the third's removes it.
-        for episode in 0..3 {
-            let mut s = world.reset();
-            feed(&mut b, &cfg, &s, t);
-            b.request_start().unwrap();
-            let mut command = b.tick(t);
-            let mut ticks = 0;
-            while let Command::Drive { control, .. } = command {
-                ticks += 1;
-                if episode == 0 && ticks == 2 {
-                    pinned = PinnedFile::pin(&open_file);
-                    if pinned.is_none() {
-                        eprintln!("skipped: cannot bind-mount a file here (needs root)");
-                        return;
-                    }
-                }
-                if episode == 1 {
+        drive_episodes(&mut b, &cfg, &model, 3, |b, episode, moment| {
+            match (episode, moment) {
+                (0, Moment::Drove(2)) => pinned = Some(PinnedFile::pin(&open_file).expect("pinned")),
+                (1, Moment::Drove(ticks)) => {
                     // The step rows still reach the disk one by one, this episode's alone.
                     let open: Vec<StepRecord> = bait_lab::records::read_csv(&open_file).unwrap();
                     assert_eq!(open.len(), ticks - 1);
                     assert_eq!(open, b.steps().as_slice()[b.steps().len() - (ticks - 1)..]);
                 }
-                s = world.propagate(&s, control, Control::default());
-                t += Duration::from_secs(1);
-                feed(&mut b, &cfg, &s, t);
-                command = b.tick(t);
+                (0 | 1, Moment::Closed) => {
+                    assert!(
+                        b.events()
+                            .iter()
+                            .any(|e| e.event == "write_error" && e.detail.contains("steps_open.csv")),
+                        "{:?}",
+                        b.events()
+                    );
+                    let open: Vec<StepRecord> = bait_lab::records::read_csv(&open_file).unwrap();
+                    assert!(open.is_empty(), "emptied: its rows are in steps.csv");
+                    if episode == 1 {
+                        pinned = None;
+                    }
+                }
+                _ => {}
             }
-            assert_eq!(b.stats.episodes, episode + 1);
-            if episode < 2 {
-                assert!(
-                    b.events()
-                        .iter()
-                        .any(|e| e.event == "write_error" && e.detail.contains("steps_open.csv")),
-                    "{:?}",
-                    b.events()
-                );
-                let open: Vec<StepRecord> = bait_lab::records::read_csv(&open_file).unwrap();
-                assert!(open.is_empty(), "emptied: its rows are in steps.csv");
-            }
-            if episode == 1 {
-                drop(pinned.take());
-            }
-            t += Duration::from_secs(1);
-        }
+        });
         assert!(!open_file.exists());
-        let read: Vec<StepRecord> = bait_lab::records::read_csv(&tmp.path().join("steps.csv")).unwrap();
+        let read: Vec<StepRecord> = bait_lab::records::read_csv(&dir.join("steps.csv")).unwrap();
         assert_eq!(read.len(), 3 * model.experiment.steps, "each row once");
-        let read: Vec<EpisodeRecord> = bait_lab::records::read_csv(&tmp.path().join("episodes.csv")).unwrap();
+        let read: Vec<EpisodeRecord> = bait_lab::records::read_csv(&dir.join("episodes.csv")).unwrap();
         assert_eq!(read.len(), 3);
     }
 
