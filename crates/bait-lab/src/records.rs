@@ -723,14 +723,19 @@ pub fn read_csv<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>, R
 mod tests {
     use super::*;
 
+    /// A scratch folder of a test, removed when dropped.
+    fn scratch() -> tempfile::TempDir {
+        tempfile::Builder::new()
+            .prefix("bait-records-")
+            .tempdir()
+            .unwrap()
+    }
+
     #[test]
     #[cfg(any(target_os = "linux", target_os = "android"))]
     fn a_folder_swapped_in_is_never_missing_to_a_reader() {
         use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering::Relaxed};
-        let tmp = tempfile::Builder::new()
-            .prefix("bait-records-")
-            .tempdir()
-            .unwrap();
+        let tmp = scratch();
         let out = tmp.path().join("out");
         std::fs::create_dir(&out).unwrap();
         std::fs::write(out.join("n"), "0").unwrap();
@@ -763,10 +768,7 @@ mod tests {
 
     #[test]
     fn atomic_write_refuses_to_replace_a_non_regular_file() {
-        let tmp = tempfile::Builder::new()
-            .prefix("bait-records-")
-            .tempdir()
-            .unwrap();
+        let tmp = scratch();
         let dir = tmp.path().join("a-folder");
         std::fs::create_dir(&dir).unwrap();
         let err = write_atomic(&dir, b"x").unwrap_err();
@@ -776,10 +778,7 @@ mod tests {
 
     #[test]
     fn a_csv_log_grows_by_rows_to_what_write_csv_writes_and_refuses_an_existing_file() {
-        let tmp = tempfile::Builder::new()
-            .prefix("bait-records-")
-            .tempdir()
-            .unwrap();
+        let tmp = scratch();
         let rows: Vec<EpisodeRecord> = (0..3)
             .map(|episode| EpisodeRecord {
                 controller: "bait-adapt".into(),
@@ -814,10 +813,7 @@ mod tests {
 
     #[test]
     fn atomic_write_leaves_no_temp_file() {
-        let tmp = tempfile::Builder::new()
-            .prefix("bait-records-")
-            .tempdir()
-            .unwrap();
+        let tmp = scratch();
         // A folder that does not exist yet: the write makes it.
         let dir = tmp.path().join("records");
         let path = dir.join("x.csv");
@@ -910,10 +906,7 @@ mod tests {
             plan_ms: 12.0,
         });
         // Read back, a header alone is a table of no rows.
-        let tmp = tempfile::Builder::new()
-            .prefix("bait-records-")
-            .tempdir()
-            .unwrap();
+        let tmp = scratch();
         let path = tmp.path().join("episodes.csv");
         write_csv::<EpisodeRecord>(&path, &[]).unwrap();
         assert!(std::fs::read_to_string(&path)
