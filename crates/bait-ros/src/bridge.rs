@@ -569,6 +569,9 @@ pub struct Bridge {
     stopped: Option<StopReason>,
     /// The plan behind the last command sent: the fallback when planning overruns.
     last_plan: Vec<Control>,
+    /// What the car was last told to do, in model units: the control of the last drive
+    /// command, or the stop (what a re-anchor tells the session the car did meanwhile).
+    last_sent: Control,
     last_step_ms: f64,
     last_overrun: bool,
     max_episodes: Option<usize>,
@@ -645,6 +648,7 @@ impl Bridge {
             overrun_streak: 0,
             stopped: None,
             last_plan: Vec::new(),
+            last_sent: Control::default(),
             last_step_ms: 0.0,
             last_overrun: false,
             max_episodes: None,
@@ -890,6 +894,11 @@ impl Bridge {
         self.ego.mark_seen();
         self.human.mark_seen();
         self.stats.commands += 1;
+        self.last_sent = match command {
+            Command::Drive { control, .. } => control,
+            // The stop command in model units (the session clips it to the robot's bounds).
+            Command::Stop(_) => Control::new(0.0, -self.cfg.watchdog.stop_decel * self.cfg.road.scale),
+        };
         if let Command::Stop(reason) = command {
             self.stats.stop_commands += 1;
             if self.session.state().is_some() {
@@ -1088,11 +1097,10 @@ impl Bridge {
     /// Re-anchors the open episode at `state` after a stop or a gap; the re-plan is timed like
     /// a step, and one that overruns is answered with a stop (there is no plan for now).
     fn resync(&mut self, state: JointState, now: Instant) -> Command {
-        // What the car did meanwhile: the stop it was sent, in model units (the session clips
-        // it to the robot's bounds).
-        let stop = Control::new(0.0, -self.cfg.watchdog.stop_decel * self.cfg.road.scale);
+        // What the car did meanwhile: what it was last told, the stop after a stop, the last
+        // drive command after a gap between ticks.
         let t = Instant::now();
-        match self.session.resync(state, stop) {
+        match self.session.resync(state, self.last_sent) {
             Ok(d) => {
                 let elapsed_ms = t.elapsed().as_secs_f64() * 1e3;
                 self.drive_fresh_plan("the re-plan after a stop", d, elapsed_ms, &state, now)
@@ -2333,7 +2341,10 @@ mod tests {
         let world = World::new(&model.world);
         s = world.propagate(&s, world.robot.stop(), Control::default());
         feed(&mut b, &cfg, &s, t + Duration::from_secs(1));
-        assert!(!b.tick(t + Duration::from_secs(1)).is_stop());
+        let driven = match b.tick(t + Duration::from_secs(1)) {
+            Command::Drive { control, .. } => control,
+            c => panic!("the step drives: {c:?}"),
+        };
         let before = b.stats.steps;
         for _ in 0..3 {
             s = world.propagate(&s, world.robot.stop(), Control::default());
@@ -2344,6 +2355,9 @@ mod tests {
             b.stats.steps, before,
             "a 3 s gap between ticks was stepped as one Δt (no resync)"
         );
+        // No stop was sent: the car held the last command through the gap, and the session
+        // is told so.
+        assert_eq!(b.session.robot_held(), driven);
         // Re-anchored and driving on (the data is fresh), not merely stopped.
         assert!(!c.is_stop(), "{c:?}");
         assert_eq!(b.events().last().map(|e| e.event.as_str()), Some("tick_gap"));
