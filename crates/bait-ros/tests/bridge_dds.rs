@@ -1,6 +1,7 @@
 //! The BAIT node over real DDS (RustDDS participants on the loopback of a network namespace
 //! each test creates): odometry in, commands out at the period; the watchdog; the e-stop
-//! latch and reset; bad messages; the PACMod 3 adapter.
+//! latch and reset; bad messages; the PACMod 3 adapter; the stop hold at the end, and a second
+//! signal ending it.
 //!
 //! A test rig plays the vehicle: its own ROS 2 node publishes both odometries (the scene's
 //! start poses moving along the road) and the e-stop/start topics, and subscribes to the
@@ -627,4 +628,47 @@ fn a_node_whose_episodes_are_done_holds_the_car_at_a_stop_before_it_exits() {
     }
     assert!(stops >= n, "{stops} of {n} final stops arrived");
     assert!(done_diags > 0);
+}
+
+#[test]
+fn a_second_signal_ends_the_stop_hold_of_a_node_told_to_stop() {
+    if !isolate_test("a_second_signal_ends_the_stop_hold_of_a_node_told_to_stop") {
+        return;
+    }
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let mut rig = Rig::new(Adapter::Ackermann);
+    rig.discover();
+    let before = rig.node.bridge().summary();
+    let n = rig.cfg.final_stop_periods as usize;
+    assert_eq!(n, 5);
+    let stop_decel = rig.cfg.watchdog.stop_decel;
+    // Told to stop (a first signal) with episodes still to play: the node shuts the bridge down
+    // and holds the car at a stop. A second signal, sent once the hold's first stop has
+    // arrived over DDS, ends the hold.
+    let (shutdown, abort) = (AtomicBool::new(true), AtomicBool::new(false));
+    let Rig { node, commands, .. } = &mut rig;
+    let (after, heard) = std::thread::scope(|s| {
+        let listener = s.spawn(|| {
+            let mut errors = 0;
+            let mut heard = Vec::new();
+            let deadline = Instant::now() + Duration::from_secs(5);
+            while heard.is_empty() && Instant::now() < deadline {
+                heard.extend(drain(commands, &mut errors));
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            abort.store(true, Ordering::Relaxed);
+            heard
+        });
+        let after = node.run_until(&shutdown, &abort);
+        (after, listener.join().unwrap())
+    });
+    assert!(!heard.is_empty(), "the hold's first stop arrived over DDS");
+    assert!(heard.iter().all(|c| is_stop(&c.drive, stop_decel)));
+    let held = after.commands_published - before.commands_published;
+    assert!(
+        (1..n).contains(&held),
+        "{held} stops of the {n}-period hold were sent"
+    );
+    assert_eq!(after.stop_commands - before.stop_commands, held);
+    assert!(rig.node.bridge().events().iter().any(|e| e.event == "shutdown"));
 }
