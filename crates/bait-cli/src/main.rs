@@ -340,7 +340,7 @@ fn load_config(common: &Common) -> anyhow::Result<Config> {
     let mut cfg = match &common.config {
         None => Config::default(),
         Some(path) => {
-            let text = std::fs::read_to_string(path)
+            let text = bait::config::read_config_file(path)
                 .map_err(|e| input_err(format!("cannot read {}: {e}", path.display())))?;
             Config::from_toml_str(&text).map_err(|e| input_err(format!("{}: {e}", path.display())))?
         }
@@ -575,7 +575,7 @@ fn label_setup(args: &LabelArgs) -> anyhow::Result<(bait_lab::label::LabelConfig
     let cfg = match &args.label_config {
         None => bait_lab::label::LabelConfig::default(),
         Some(path) => {
-            let text = std::fs::read_to_string(path)
+            let text = bait::config::read_config_file(path)
                 .map_err(|e| input_err(format!("cannot read {}: {e}", path.display())))?;
             bait_lab::label::LabelConfig::from_toml_str(&text)
                 .map_err(|e| input_err(format!("{}: {e}", path.display())))?

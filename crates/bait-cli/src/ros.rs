@@ -117,7 +117,7 @@ fn load_ros_config(path: Option<&Path>) -> anyhow::Result<RosConfig> {
     match path {
         None => Ok(RosConfig::default()),
         Some(path) => {
-            let text = std::fs::read_to_string(path)
+            let text = bait::config::read_config_file(path)
                 .map_err(|e| input_err(format!("cannot read {}: {e}", path.display())))?;
             RosConfig::from_toml_str(&text).map_err(|e| input_err(format!("{}: {e}", path.display())))
         }

@@ -99,6 +99,22 @@ fn bad_configurations_name_the_field_and_exit_2() {
 }
 
 #[test]
+fn a_config_path_that_is_no_config_file_is_refused_without_reading_it_whole() {
+    // /dev/zero never ends: read whole, it would take all the memory.
+    let tmp = temp("devzero");
+    let out = tmp.path().join("out");
+    let o = keep_lane_once()
+        .args(["--config", "/dev/zero", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("/dev/zero: larger than 16 MiB"), "{stderr}");
+    assert!(!out.exists());
+}
+
+#[test]
 fn unknown_controller_exits_2() {
     let o = bait().args(["run", "--controller", "nope"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));

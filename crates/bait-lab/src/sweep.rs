@@ -432,7 +432,7 @@ impl Grid {
 
     /// Reads and parses a grid file.
     pub fn load(path: &Path) -> Result<Self, SweepError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SweepError::Read {
+        let text = bait::config::read_config_file(path).map_err(|source| SweepError::Read {
             path: path.display().to_string(),
             source,
         })?;

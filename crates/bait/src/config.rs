@@ -107,6 +107,32 @@ pub enum LoadError {
     Invalid(#[from] ConfigError),
 }
 
+/// The largest configuration file read ([`read_config_file`]): 16 MiB, far above any
+/// configuration or grid (the full default configuration is a few kB).
+pub const MAX_CONFIG_BYTES: u64 = 16 << 20;
+
+/// Reads a configuration file (a model configuration, a vehicle node's, a sweep grid, a
+/// labelling configuration) as text, refusing one larger than [`MAX_CONFIG_BYTES`] after
+/// reading no more than that: a path such as `/dev/zero` or a mistaken data file would
+/// otherwise be read into memory whole.
+pub fn read_config_file(path: &std::path::Path) -> std::io::Result<String> {
+    use std::io::Read;
+    let mut text = String::new();
+    std::fs::File::open(path)?
+        .take(MAX_CONFIG_BYTES + 1)
+        .read_to_string(&mut text)?;
+    if text.len() as u64 > MAX_CONFIG_BYTES {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!(
+                "larger than {} MiB: not a configuration file",
+                MAX_CONFIG_BYTES >> 20
+            ),
+        ));
+    }
+    Ok(text)
+}
+
 impl Config {
     /// Parses a TOML document (missing keys take their defaults) and validates it.
     ///
@@ -221,6 +247,19 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_config_file_larger_than_the_limit_is_refused_after_reading_no_more() {
+        // /dev/zero never ends: it is refused once the limit is passed, not read into memory.
+        let e = read_config_file(std::path::Path::new("/dev/zero")).unwrap_err();
+        assert_eq!(e.kind(), std::io::ErrorKind::InvalidData);
+        assert!(e.to_string().contains("larger than 16 MiB"), "{e}");
+        let paper = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/paper.toml");
+        assert_eq!(
+            read_config_file(&paper).unwrap(),
+            std::fs::read_to_string(&paper).unwrap()
+        );
+    }
 
     #[test]
     fn defaults_are_valid_and_round_trip() {

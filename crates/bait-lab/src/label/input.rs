@@ -344,7 +344,7 @@ pub fn condition_dirs(root: &Path) -> Result<Vec<PathBuf>, LabelError> {
 }
 
 fn load_config(path: &Path) -> Result<Config, LabelError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ReadError::Io {
+    let text = bait::config::read_config_file(path).map_err(|source| ReadError::Io {
         path: path.display().to_string(),
         source,
     })?;
