@@ -538,9 +538,10 @@ fn reproduce(cfg: &Config, common: &Common, out: &Path) -> anyhow::Result<()> {
 
 fn stats(test: StatsTest, file: &Path, json: bool) -> anyhow::Result<()> {
     use bait_lab::stats;
-    let reader =
-        std::fs::File::open(file).map_err(|e| input_err(format!("cannot read {}: {e}", file.display())))?;
-    let table = stats::LongTable::from_csv_reader(reader)
+    // A table of observations (subject, condition, value) is small: 256 MiB holds some 10⁷.
+    let bytes = bait::config::read_bounded(file, 256 << 20, "a table of observations")
+        .map_err(|e| input_err(format!("cannot read {}: {e}", file.display())))?;
+    let table = stats::LongTable::from_csv_reader(bytes.as_slice())
         .map_err(|e| input_err(format!("{}: {e}", file.display())))?;
     let bad = |e: stats::StatsError| input_err(format!("{}: {e}", file.display()));
     let (text, value) = match test {

@@ -112,6 +112,14 @@ fn a_config_path_that_is_no_config_file_is_refused_without_reading_it_whole() {
     assert_eq!(o.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("/dev/zero: larger than 16 MiB"), "{stderr}");
     assert!(!out.exists());
+    // So is a table of observations for the statistical tests.
+    let o = bait().args(["stats", "anova", "/dev/zero"]).output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("/dev/zero: larger than 256 MiB: not a table"),
+        "{stderr}"
+    );
 }
 
 #[test]

@@ -113,24 +113,39 @@ pub const MAX_CONFIG_BYTES: u64 = 16 << 20;
 
 /// Reads a configuration file (a model configuration, a vehicle node's, a sweep grid, a
 /// labelling configuration) as text, refusing one larger than [`MAX_CONFIG_BYTES`] after
-/// reading no more than that: a path such as `/dev/zero` or a mistaken data file would
-/// otherwise be read into memory whole.
+/// reading no more than that ([`read_bounded`]).
 pub fn read_config_file(path: &std::path::Path) -> std::io::Result<String> {
+    let bytes = read_bounded(path, MAX_CONFIG_BYTES, "a configuration file")?;
+    String::from_utf8(bytes).map_err(|_| {
+        std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            "stream did not contain valid UTF-8",
+        )
+    })
+}
+
+/// Reads the file `path` whole, refusing one larger than `limit` bytes after reading no more
+/// than that: a path such as `/dev/zero`, or a mistaken data file, would otherwise be read into
+/// memory until the process is killed. The error says the file is not `what` (e.g. "a
+/// configuration file").
+pub fn read_bounded(path: &std::path::Path, limit: u64, what: &str) -> std::io::Result<Vec<u8>> {
     use std::io::Read;
-    let mut text = String::new();
+    let mut bytes = Vec::new();
     std::fs::File::open(path)?
-        .take(MAX_CONFIG_BYTES + 1)
-        .read_to_string(&mut text)?;
-    if text.len() as u64 > MAX_CONFIG_BYTES {
+        .take(limit + 1)
+        .read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > limit {
+        let size = if limit >= 1 << 20 {
+            format!("{} MiB", limit >> 20)
+        } else {
+            format!("{limit} bytes")
+        };
         return Err(std::io::Error::new(
             std::io::ErrorKind::InvalidData,
-            format!(
-                "larger than {} MiB: not a configuration file",
-                MAX_CONFIG_BYTES >> 20
-            ),
+            format!("larger than {size}: not {what}"),
         ));
     }
-    Ok(text)
+    Ok(bytes)
 }
 
 impl Config {
