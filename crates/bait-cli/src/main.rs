@@ -538,8 +538,8 @@ fn reproduce(cfg: &Config, common: &Common, out: &Path) -> anyhow::Result<()> {
 
 fn stats(test: StatsTest, file: &Path, json: bool) -> anyhow::Result<()> {
     use bait_lab::stats;
-    // A table of observations (subject, condition, value) is small: 256 MiB holds some 10⁷.
-    let bytes = bait::config::read_bounded(file, 256 << 20, "a table of observations")
+    // A table of observations (subject, condition, value) is small: 64 MiB holds some 3·10⁶.
+    let bytes = bait::config::read_bounded(file, 64 << 20, "a table of observations")
         .map_err(|e| input_err(format!("cannot read {}: {e}", file.display())))?;
     let table = stats::LongTable::from_csv_reader(bytes.as_slice())
         .map_err(|e| input_err(format!("{}: {e}", file.display())))?;

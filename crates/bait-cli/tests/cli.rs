@@ -117,7 +117,7 @@ fn a_config_path_that_is_no_config_file_is_refused_without_reading_it_whole() {
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{stderr}");
     assert!(
-        stderr.contains("/dev/zero: larger than 256 MiB: not a table"),
+        stderr.contains("/dev/zero: larger than 64 MiB: not a table"),
         "{stderr}"
     );
 }

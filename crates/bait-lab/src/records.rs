@@ -461,12 +461,10 @@ impl<T: Serialize + de::DeserializeOwned> CsvLog<T> {
     /// Cuts the file back to its header line, as if no row had been appended, and syncs it.
     pub fn clear(&mut self) -> Result<(), WriteError> {
         let header = to_csv::<T>(&[], &self.path)?.len() as u64;
-        self.file
-            .set_len(header)
-            .and_then(|()| self.file.sync_data())
-            .map_err(io_err(&self.path))?;
+        self.file.set_len(header).map_err(io_err(&self.path))?;
+        // The file is this long now, whether or not the sync below succeeds.
         self.len = header;
-        Ok(())
+        self.file.sync_data().map_err(io_err(&self.path))
     }
 
     /// The file.
@@ -607,7 +605,8 @@ fn exchange(a: &Path, b: &Path) -> std::io::Result<bool> {
     use rustix::io::Errno;
     match renameat_with(CWD, a, CWD, b, RenameFlags::EXCHANGE) {
         Ok(()) => Ok(true),
-        Err(Errno::INVAL | Errno::NOSYS | Errno::OPNOTSUPP) => Ok(false),
+        // EPERM: a sandbox that filters the system call.
+        Err(Errno::INVAL | Errno::NOSYS | Errno::OPNOTSUPP | Errno::PERM) => Ok(false),
         Err(e) => Err(e.into()),
     }
 }
@@ -736,6 +735,15 @@ mod tests {
     fn a_folder_swapped_in_is_never_missing_to_a_reader() {
         use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering::Relaxed};
         let tmp = scratch();
+        let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+        std::fs::create_dir(&a).unwrap();
+        std::fs::create_dir(&b).unwrap();
+        if !exchange(&a, &b).unwrap() {
+            eprintln!("skipped: this file system cannot exchange two names (swap_in renames twice)");
+            return;
+        }
+        std::fs::remove_dir(&a).unwrap();
+        std::fs::remove_dir(&b).unwrap();
         let out = tmp.path().join("out");
         std::fs::create_dir(&out).unwrap();
         std::fs::write(out.join("n"), "0").unwrap();

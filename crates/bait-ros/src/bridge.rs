@@ -37,8 +37,9 @@
 //! `steps_open.csv` left behind holds the rows of the episode it was in), and a long drive
 //! pays each row once. A write that fails (a full disk) is logged, and the rows it did not
 //! write go out with the next write of the same file that succeeds: `steps_open.csv` then
-//! stays and holds every step row not yet in `steps.csv`; one that cannot be removed is emptied
-//! to its header line and takes the next episode's rows. Each CSV file has its header line from the start, also while it has
+//! stays and holds every step row not yet in `steps.csv`; one that cannot be removed at a close
+//! is emptied to its header line (its rows are in `steps.csv` by then) and takes the next
+//! episode's rows. Each CSV file has its header line from the start, also while it has
 //! no rows (a node that has seen no traffic yet). A folder that already holds any of these
 //! files is refused, so a second drive never overwrites or mixes with the first.
 //!
@@ -354,8 +355,8 @@ impl Records {
     /// A file that cannot be removed (its rows are all in `steps.csv` by then) is emptied to
     /// its header line instead and kept for the next episode's rows, so that the steps still
     /// reach the disk one by one; where it cannot be emptied either, it keeps the closed
-    /// episode's rows before the next one's (each row has its episode and step). The next
-    /// close tries the removal again.
+    /// episode's rows, which are also in `steps.csv`, before the next one's (each row has its
+    /// episode and step). The next close tries the removal again.
     fn close_episode(
         &mut self,
         steps: &Rows<StepRecord>,
@@ -364,7 +365,16 @@ impl Records {
         self.steps.catch_up(steps)?;
         self.episodes.catch_up(episodes)?;
         if let Some(mut open) = self.open.take() {
-            if let Err(source) = std::fs::remove_file(open.log.path()) {
+            // A file someone removed already is gone as this close wants it: the next step
+            // makes a new one.
+            let removed = std::fs::remove_file(open.log.path()).or_else(|e| {
+                if e.kind() == std::io::ErrorKind::NotFound {
+                    Ok(())
+                } else {
+                    Err(e)
+                }
+            });
+            if let Err(source) = removed {
                 let error = WriteError::Io {
                     path: open.log.path().display().to_string(),
                     source,
@@ -756,24 +766,28 @@ impl Bridge {
         }
     }
 
-    /// An explicit reset of the emergency stop; refused (and logged) while the e-stop input
-    /// still reads true, or while a required heartbeat is missing (no e-stop message since the
-    /// last tick found it silent). Returns whether the latch is released.
-    pub fn estop_reset(&mut self) -> bool {
+    /// An explicit reset of the emergency stop; refused (and logged), saying why, while the
+    /// e-stop input still reads true, or while a required heartbeat is missing (no e-stop
+    /// message since the last tick found it silent). Ok when the latch is released (or was
+    /// not latched).
+    pub fn estop_reset(&mut self) -> Result<(), &'static str> {
         if !self.estop_latched {
-            return true;
+            return Ok(());
         }
-        if self.estop_input {
-            self.log_refusal("estop_reset_refused", "the e-stop input is still asserted");
-            return false;
-        }
-        if self.estop_silent {
-            self.log_refusal("estop_reset_refused", "the e-stop heartbeat is missing");
-            return false;
+        let refused = if self.estop_input {
+            Some("the e-stop input is still asserted")
+        } else if self.estop_silent {
+            Some("the e-stop heartbeat is missing")
+        } else {
+            None
+        };
+        if let Some(why) = refused {
+            self.log_refusal("estop_reset_refused", why);
+            return Err(why);
         }
         self.estop_latched = false;
         self.log("estop_reset", String::new());
-        true
+        Ok(())
     }
 
     /// Whether the emergency stop is latched.
@@ -1103,7 +1117,7 @@ impl Bridge {
         match self.session.resync(state, self.last_sent) {
             Ok(d) => {
                 let elapsed_ms = t.elapsed().as_secs_f64() * 1e3;
-                self.drive_fresh_plan("the re-plan after a stop", d, elapsed_ms, &state, now)
+                self.drive_fresh_plan("the re-plan after a stop or a gap", d, elapsed_ms, &state, now)
             }
             Err(e) => {
                 self.log("session_error", e.to_string());
@@ -2016,13 +2030,13 @@ mod tests {
                     assert_eq!(open, b.steps().as_slice()[b.steps().len() - (ticks - 1)..]);
                 }
                 (0 | 1, Moment::Closed) => {
-                    assert!(
-                        b.events()
-                            .iter()
-                            .any(|e| e.event == "write_error" && e.detail.contains("steps_open.csv")),
-                        "{:?}",
-                        b.events()
-                    );
+                    // One failed removal per close so far.
+                    let failed = b
+                        .events()
+                        .iter()
+                        .filter(|e| e.event == "write_error" && e.detail.contains("steps_open.csv"))
+                        .count();
+                    assert_eq!(failed, episode + 1, "{:?}", b.events());
                     let open: Vec<StepRecord> = bait_lab::records::read_csv(&open_file).unwrap();
                     assert!(open.is_empty(), "emptied: its rows are in steps.csv");
                     if episode == 1 {
@@ -2322,7 +2336,7 @@ mod tests {
         b.estop(true, Instant::now());
         for _ in 0..100 {
             assert_eq!(b.request_start(), Err("the e-stop is latched"));
-            assert!(!b.estop_reset());
+            assert!(b.estop_reset().is_err());
         }
         let count = |event: &str| b.events().iter().filter(|e| e.event == event).count();
         assert_eq!(
@@ -2442,7 +2456,7 @@ mod tests {
         b.request_start().unwrap();
         b.estop(true, t);
         b.estop(false, t);
-        assert!(b.estop_reset());
+        assert!(b.estop_reset().is_ok());
         feed(&mut b, &cfg, &World::new(&model.world).reset(), t);
         assert_eq!(
             b.tick(t),
@@ -2478,8 +2492,8 @@ mod tests {
         assert!(b.events().iter().any(|e| e.event == "estop_heartbeat_missing"));
         assert!(b.estop_latched());
         assert_eq!(b.stats.estops, 1);
-        // A reset while the heartbeat is still missing is refused.
-        assert!(!b.estop_reset());
+        // A reset while the heartbeat is still missing is refused, saying so.
+        assert_eq!(b.estop_reset(), Err("the e-stop heartbeat is missing"));
         assert_eq!(
             b.events().last().map(|e| e.detail.as_str()),
             Some("the e-stop heartbeat is missing")
@@ -2489,7 +2503,7 @@ mod tests {
         let next = later + Duration::from_secs(1);
         feed(&mut b, &cfg, &s, next);
         assert_eq!(b.tick(next), Command::Stop(StopReason::EStop));
-        assert!(b.estop_reset());
+        assert!(b.estop_reset().is_ok());
         b.estop(false, next);
         let next = next + Duration::from_secs(1);
         feed(&mut b, &cfg, &s, next);

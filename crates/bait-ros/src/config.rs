@@ -318,7 +318,7 @@ pub struct WatchdogConfig {
     /// With a value > 0, the e-stop topic must deliver a message at least every this many
     /// periods (a heartbeat, true or false): until the first one the node keeps the car
     /// stopped, and a heartbeat that stops latches the e-stop (reset once it is back);
-    /// 0 (the default) does not require one. At most 60.
+    /// 0 (the default) does not require one. Otherwise 2 to 60.
     pub estop_heartbeat_periods: f64,
 }
 
@@ -566,9 +566,10 @@ impl RosConfig {
         watchdog.in_range("estop_heartbeat_periods", w.estop_heartbeat_periods, 0.0, 60.0)?;
         watchdog.require(
             "estop_heartbeat_periods",
-            w.estop_heartbeat_periods == 0.0 || w.estop_heartbeat_periods >= 1.0,
+            w.estop_heartbeat_periods == 0.0 || w.estop_heartbeat_periods >= 2.0,
             &format!(
-                "must be 0 (no heartbeat) or at least 1 period, got {}",
+                "must be 0 (no heartbeat) or at least 2 periods (a silence that long latches the e-stop, \
+                 which one late message must not), got {}",
                 w.estop_heartbeat_periods
             ),
         )?;
@@ -757,6 +758,10 @@ mod tests {
         );
         assert_eq!(
             field("[watchdog]\nestop_heartbeat_periods = 0.5"),
+            "watchdog.estop_heartbeat_periods"
+        );
+        assert_eq!(
+            field("[watchdog]\nestop_heartbeat_periods = 1.5"),
             "watchdog.estop_heartbeat_periods"
         );
         assert_eq!(field("start_timeout_periods = 0.5"), "start_timeout_periods");

@@ -297,7 +297,8 @@ impl BaitNode {
         }
         for (m, _) in drain_timed(&self.estop_reset, &mut self.read_errors, limit, error_limit) {
             if m.data {
-                self.bridge.estop_reset();
+                // A refusal is logged (once per run of refusals) by the bridge.
+                let _ = self.bridge.estop_reset();
             }
         }
         for (m, _) in drain_timed(&self.start, &mut self.read_errors, limit, error_limit) {
@@ -324,15 +325,14 @@ impl BaitNode {
             }
         }
         while let Ok(Some((id, _))) = self.reset_service.receive_request() {
-            let success = self.bridge.estop_reset();
-            let message = if success {
-                "released"
-            } else {
-                "refused: the e-stop input is still asserted"
+            let reset = self.bridge.estop_reset();
+            let message = match reset {
+                Ok(()) => "released".to_string(),
+                Err(why) => format!("refused: {why}"),
             };
             let response = TriggerResponse {
-                success,
-                message: message.into(),
+                success: reset.is_ok(),
+                message,
             };
             if self.reset_service.send_response(id, response).is_err() {
                 self.publish_errors += 1;

@@ -58,11 +58,17 @@ struct Rig {
 
 impl Rig {
     fn new(adapter: Adapter) -> Self {
+        Self::configured(adapter, |_| {})
+    }
+
+    /// [`Rig::new`] with the node's configuration changed by `tweak` first.
+    fn configured(adapter: Adapter, tweak: impl FnOnce(&mut RosConfig)) -> Self {
         let mut cfg = RosConfig {
             period: PERIOD,
             ..RosConfig::default()
         };
         cfg.output.adapter = adapter;
+        tweak(&mut cfg);
         // A map frame away from the road frame: UTM-like origin, lane heading north-east.
         cfg.road.origin_x = 500_000.0;
         cfg.road.origin_y = 4_400_000.0;
@@ -579,7 +585,9 @@ fn services_start_an_episode_and_reset_the_emergency_stop() {
     rig.estop.publish(Bool { data: true }).unwrap();
     rig.run(0.3);
     assert!(rig.node.bridge().estop_latched());
-    assert!(!rig.call(&reset).success);
+    let refused = rig.call(&reset);
+    assert!(!refused.success);
+    assert_eq!(refused.message, "refused: the e-stop input is still asserted");
     rig.estop.publish(Bool { data: false }).unwrap();
     rig.run(0.3);
     assert!(rig.node.bridge().estop_latched());
@@ -636,11 +644,12 @@ fn a_second_signal_ends_the_stop_hold_of_a_node_told_to_stop() {
         return;
     }
     use std::sync::atomic::{AtomicBool, Ordering};
-    let mut rig = Rig::new(Adapter::Ackermann);
+    // A hold of 2 s, so that a busy machine has time to deliver its first stop before the end.
+    let mut rig = Rig::configured(Adapter::Ackermann, |c| c.final_stop_periods = 20);
     rig.discover();
     let before = rig.node.bridge().summary();
     let n = rig.cfg.final_stop_periods as usize;
-    assert_eq!(n, 5);
+    assert_eq!(n, 20);
     let stop_decel = rig.cfg.watchdog.stop_decel;
     // Told to stop (a first signal) with episodes still to play: the node shuts the bridge down
     // and holds the car at a stop. A second signal, sent once the hold's first stop has
