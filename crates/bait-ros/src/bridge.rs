@@ -2054,6 +2054,33 @@ mod tests {
     }
 
     #[test]
+    fn a_steps_open_file_removed_by_someone_else_is_made_again_at_the_next_step() {
+        let tmp = records_dir();
+        let dir = tmp.path().join("records");
+        let (mut b, cfg, model) = bridge_for_episodes(4, &dir);
+        let open_file = dir.join("steps_open.csv");
+        drive_episodes(&mut b, &cfg, &model, 2, |b, episode, moment| {
+            match (episode, moment) {
+                (0, Moment::Drove(2)) => std::fs::remove_file(&open_file).unwrap(),
+                (0, Moment::Closed) => {
+                    assert!(
+                        !b.events().iter().any(|e| e.event == "write_error"),
+                        "{:?}",
+                        b.events()
+                    );
+                }
+                (1, Moment::Drove(ticks)) if ticks > 1 => {
+                    let open: Vec<StepRecord> = bait_lab::records::read_csv(&open_file).unwrap();
+                    assert_eq!(open.len(), ticks - 1, "the episode in flight is on disk again");
+                }
+                _ => {}
+            }
+        });
+        let read: Vec<StepRecord> = bait_lab::records::read_csv(&dir.join("steps.csv")).unwrap();
+        assert_eq!(read.len(), 2 * model.experiment.steps);
+    }
+
+    #[test]
     fn the_episode_in_flight_is_on_disk_step_by_step() {
         let tmp = records_dir();
         let (mut b, cfg, model) = bridge_into(1.0, Some(tmp.path()));
