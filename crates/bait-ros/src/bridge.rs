@@ -1398,6 +1398,8 @@ impl Bridge {
         kv("ego_odom", self.judged[0].to_string());
         kv("human_odom", self.judged[1].to_string());
         kv("estop_latched", u8::from(self.estop_latched).to_string());
+        // 1 while a required e-stop heartbeat is missing (a reset is refused until it is back).
+        kv("estop_heartbeat_missing", u8::from(self.estop_silent).to_string());
         kv("watchdog_stops", self.stats.watchdog_stops.to_string());
         kv("commands_published", self.stats.commands.to_string());
         let level = match command {
@@ -2519,6 +2521,11 @@ mod tests {
         assert!(b.events().iter().any(|e| e.event == "estop_heartbeat_missing"));
         assert!(b.estop_latched());
         assert_eq!(b.stats.estops, 1);
+        let stopped = Command::Stop(StopReason::EStop);
+        assert_eq!(
+            b.diagnostics(&stopped).value("estop_heartbeat_missing"),
+            Some("1")
+        );
         // A reset while the heartbeat is still missing is refused, saying so.
         assert_eq!(b.estop_reset(), Err("the e-stop heartbeat is missing"));
         assert_eq!(
@@ -2530,6 +2537,10 @@ mod tests {
         let next = later + Duration::from_secs(1);
         feed(&mut b, &cfg, &s, next);
         assert_eq!(b.tick(next), Command::Stop(StopReason::EStop));
+        assert_eq!(
+            b.diagnostics(&stopped).value("estop_heartbeat_missing"),
+            Some("0")
+        );
         assert!(b.estop_reset().is_ok());
         b.estop(false, next);
         let next = next + Duration::from_secs(1);
