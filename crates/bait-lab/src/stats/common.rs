@@ -74,6 +74,33 @@ pub(crate) fn for_each_pair<T>(
     Ok(out)
 }
 
+/// Per pair of conditions `(a, b)`: the test's result, or its error ([`for_each_pair_defined`]).
+pub(crate) type PairResults<T> = Vec<(String, String, Result<T, StatsError>)>;
+
+/// [`for_each_pair`] that goes on past a pair whose test is undefined for its data
+/// ([`StatsError::is_undefined`]): that pair's result is its error, as [`StatsError::Pair`].
+/// Any other error (invalid input) fails the whole.
+pub(crate) fn for_each_pair_defined<T>(
+    table: &LongTable,
+    test: impl Fn(&[f64], &[f64]) -> Result<T, StatsError>,
+) -> Result<PairResults<T>, StatsError> {
+    let results = for_each_pair(table, |x, y| match test(x, y) {
+        Err(e) if e.is_undefined() => Ok(Err(e)),
+        other => other.map(Ok),
+    })?;
+    Ok(results
+        .into_iter()
+        .map(|(a, b, r)| {
+            let r = r.map_err(|e| StatsError::Pair {
+                a: a.clone(),
+                b: b.clone(),
+                source: Box::new(e),
+            });
+            (a, b, r)
+        })
+        .collect())
+}
+
 /// `x[i] − y[i]`, after checking equal lengths and [usable](usable) values.
 pub(crate) fn paired_differences(x: &[f64], y: &[f64]) -> Result<Vec<f64>, StatsError> {
     if x.len() != y.len() {

@@ -4,7 +4,7 @@
 //! `t = mean(d) / (sd(d) / √n)` (`sd` with `n − 1`), `df = n − 1`. The pairwise version
 //! matches `pingouin.pairwise_tests(..., padjust="bonf")`.
 
-use super::common::{bonferroni, for_each_pair, mean, paired_differences, t_two_sided};
+use super::common::{bonferroni, for_each_pair_defined, mean, paired_differences, t_two_sided};
 use super::render::{fmt_df, fmt_p, text_table};
 use super::{LongTable, StatsError};
 use serde::Serialize;
@@ -92,27 +92,19 @@ pub fn pairwise_paired_t(table: &LongTable) -> Result<Vec<PairwiseT>, StatsError
 /// of [`pairwise_paired_t`] on the same table. Any other error (invalid input) fails the whole.
 pub fn pairwise_paired_t_each(table: &LongTable) -> Result<Vec<Result<PairwiseT, StatsError>>, StatsError> {
     table.require(2, 2)?;
-    let results = for_each_pair(table, |x, y| match paired_t(x, y) {
-        Err(e) if e.is_undefined() => Ok(Err(e)),
-        other => other.map(Ok),
-    })?;
+    let results = for_each_pair_defined(table, paired_t)?;
     let m = results.len();
     Ok(results
         .into_iter()
         .map(|(a, b, r)| {
             r.map(|r| PairwiseT {
-                a: a.clone(),
-                b: b.clone(),
+                a,
+                b,
                 mean_diff: r.mean_diff,
                 t: r.t,
                 df: r.df,
                 p: r.p,
                 p_bonferroni: bonferroni(r.p, m),
-            })
-            .map_err(|e| StatsError::Pair {
-                a,
-                b,
-                source: Box::new(e),
             })
         })
         .collect())

@@ -21,7 +21,7 @@
 //! Older SciPy (< 1.15) used the exact distribution only for `n ≤ 25` and ignored ties in
 //! that choice; pingouin's `pairwise_tests(parametric=False)` passes `correction=True`.
 
-use super::common::{average_ranks, bonferroni, for_each_pair, normal_two_sided, paired_differences};
+use super::common::{average_ranks, bonferroni, for_each_pair_defined, normal_two_sided, paired_differences};
 use super::render::{fmt_p, text_table};
 use super::{LongTable, StatsError};
 use serde::Serialize;
@@ -208,15 +208,12 @@ pub fn pairwise_wilcoxon_each(
     table: &LongTable,
 ) -> Result<Vec<Result<PairwiseWilcoxon, StatsError>>, StatsError> {
     table.require(1, 2)?;
-    let results = for_each_pair(table, |x, y| match wilcoxon(x, y) {
-        Err(e) if e.is_undefined() => Ok(Err(e)),
-        other => other.map(Ok),
-    })?;
+    let results = for_each_pair_defined(table, wilcoxon)?;
     let m = results.len();
     Ok(results
         .into_iter()
-        .map(|(a, b, r)| match r {
-            Ok(r) => Ok(PairwiseWilcoxon {
+        .map(|(a, b, r)| {
+            r.map(|r| PairwiseWilcoxon {
                 a,
                 b,
                 n_nonzero: r.n_nonzero,
@@ -225,12 +222,7 @@ pub fn pairwise_wilcoxon_each(
                 p: r.p,
                 p_bonferroni: bonferroni(r.p, m),
                 method: r.method,
-            }),
-            Err(e) => Err(StatsError::Pair {
-                a,
-                b,
-                source: Box::new(e),
-            }),
+            })
         })
         .collect())
 }
