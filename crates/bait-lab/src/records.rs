@@ -597,6 +597,25 @@ pub fn swap_in(staged: &Path, out: &Path) -> Result<(), WriteError> {
     std::fs::remove_dir_all(&old).map_err(|e| io(&old, e))
 }
 
+/// Writes the folder `out` whole: `write` fills a fresh folder beside it ([`staging_folder`],
+/// named with `tag`), which then replaces `out` ([`swap_in`]). On any failure the staged
+/// folder is removed and `out` is left as it was.
+pub fn write_whole<T, E: From<WriteError>>(
+    out: &Path,
+    tag: &str,
+    write: impl FnOnce(&Path) -> Result<T, E>,
+) -> Result<T, E> {
+    let staged = staging_folder(out, tag)?;
+    let written = write(&staged).and_then(|t| {
+        swap_in(&staged, out)?;
+        Ok(t)
+    });
+    if written.is_err() {
+        let _ = std::fs::remove_dir_all(&staged);
+    }
+    written
+}
+
 /// Swaps the entries `a` and `b` atomically: Ok(true) when done, Ok(false) where the file
 /// system or the system cannot (nothing changed).
 #[cfg(any(target_os = "linux", target_os = "android"))]

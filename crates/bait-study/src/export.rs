@@ -342,13 +342,7 @@ pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
         )));
     }
     check_replaceable(out)?;
-    let staged = bait_lab::records::staging_folder(out, "export")?;
-    let exported = export_into(db_path, &staged)
-        .and_then(|summary| Ok(bait_lab::records::swap_in(&staged, out).map(|()| summary)?));
-    if exported.is_err() {
-        let _ = std::fs::remove_dir_all(&staged);
-    }
-    exported
+    bait_lab::records::write_whole(out, "export", |staged| export_into(db_path, staged))
 }
 
 /// Exports the database at `db_path` into the folder `out`, file by file.

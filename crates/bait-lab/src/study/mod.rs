@@ -635,25 +635,17 @@ pub fn analyze_folder(dir: &Path, out: &Path, cfg: &LabelConfig) -> Result<Analy
     check_output(out)?;
     let labels = label_records(&study.records, cfg);
     let analysis = analyse(&study, &labels);
-    let tmp = crate::records::staging_folder(out, "analyze")?;
-    let written = write_outputs(&study, &analysis, &labels, &tmp).and_then(|files| {
-        crate::records::swap_in(&tmp, out)?;
-        Ok(files)
-    });
-    let files = match written {
-        Ok(files) => files,
-        Err(e) => {
-            let _ = std::fs::remove_dir_all(&tmp);
-            return Err(e);
-        }
-    };
-    let files = files
-        .into_iter()
-        .map(|f| {
-            f.strip_prefix(&tmp)
-                .map_or_else(|_| f.clone(), |rel| out.join(rel))
-        })
-        .collect();
+    let files = crate::records::write_whole(out, "analyze", |tmp| -> Result<Vec<PathBuf>, StudyError> {
+        let files = write_outputs(&study, &analysis, &labels, tmp)?;
+        // Named where they are once the folder is in place.
+        Ok(files
+            .into_iter()
+            .map(|f| {
+                f.strip_prefix(tmp)
+                    .map_or_else(|_| f.clone(), |rel| out.join(rel))
+            })
+            .collect())
+    })?;
     Ok(AnalysisOutput { analysis, files })
 }
 
