@@ -560,6 +560,9 @@ pub struct Bridge {
     estop_heard: Option<Instant>,
     /// The e-stop heartbeat is missing (logged when it begins).
     estop_silent: bool,
+    /// The last sample of the reset topic (None before the first): a reset there is a press,
+    /// a change to true ([`Bridge::estop_reset_input`]).
+    reset_input: Option<bool>,
     /// [`Bridge::shut_down`] was called: every tick is a stop.
     shutting_down: bool,
     /// When the pending start request was made.
@@ -649,6 +652,7 @@ impl Bridge {
             estop_latched: false,
             estop_heard: None,
             estop_silent: false,
+            reset_input: None,
             shutting_down: false,
             start_requested: None,
             paused: false,
@@ -788,6 +792,19 @@ impl Bridge {
         self.estop_latched = false;
         self.log("estop_reset", String::new());
         Ok(())
+    }
+
+    /// A sample of the reset topic (`std_msgs/Bool`) arrived. A press, the first true sample or
+    /// a true after a false, is a reset ([`Bridge::estop_reset`]: Some with its outcome);
+    /// every other sample is None. A publisher that keeps sending true (a timer, a stuck
+    /// button, `ros2 topic pub -r 10`) therefore resets once, when it begins, and never
+    /// releases a later latch by itself: the stop latched after it began stays until the
+    /// topic reads false and then true again, or the reset service is called. A refused press
+    /// is spent, so the reset that counts is one made once the cause has cleared.
+    pub fn estop_reset_input(&mut self, pressed: bool) -> Option<Result<(), &'static str>> {
+        let press = pressed && self.reset_input != Some(true);
+        self.reset_input = Some(pressed);
+        press.then(|| self.estop_reset())
     }
 
     /// Whether the emergency stop is latched.
@@ -2546,6 +2563,40 @@ mod tests {
         let next = next + Duration::from_secs(1);
         feed(&mut b, &cfg, &s, next);
         assert!(!b.tick(next).is_stop(), "driving resumes after the reset");
+    }
+
+    #[test]
+    fn a_reset_topic_that_keeps_reading_true_releases_no_later_latch() {
+        let (mut b, _cfg, _model) = bridge_into(1.0, None);
+        let t = Instant::now();
+        // A timer that publishes true from the start: its first sample is a press.
+        assert_eq!(b.estop_reset_input(true), Some(Ok(())));
+        b.estop(true, t);
+        assert!(b.estop_latched());
+        // While the e-stop is held nothing of the stream counts, and after its release the
+        // stream still resets nothing: the latch waits for a new press.
+        assert_eq!(b.estop_reset_input(true), None);
+        b.estop(false, t);
+        for _ in 0..5 {
+            assert_eq!(b.estop_reset_input(true), None);
+        }
+        assert!(b.estop_latched(), "a held reset released the latch");
+        // The topic reads false, then true: a press.
+        assert_eq!(b.estop_reset_input(false), None);
+        assert_eq!(b.estop_reset_input(true), Some(Ok(())));
+        assert!(!b.estop_latched());
+        // A press while the e-stop is still asserted is refused and spent.
+        b.estop(true, t);
+        assert_eq!(b.estop_reset_input(false), None);
+        assert_eq!(
+            b.estop_reset_input(true),
+            Some(Err("the e-stop input is still asserted"))
+        );
+        b.estop(false, t);
+        assert_eq!(b.estop_reset_input(true), None);
+        assert!(b.estop_latched());
+        // The service-style reset (a deliberate call) still works at any time.
+        assert_eq!(b.estop_reset(), Ok(()));
     }
 
     #[test]

@@ -296,10 +296,9 @@ impl BaitNode {
             self.bridge.estop_unreadable();
         }
         for (m, _) in drain_timed(&self.estop_reset, &mut self.read_errors, limit, error_limit) {
-            if m.data {
-                // A refusal is logged (once per run of refusals) by the bridge.
-                let _ = self.bridge.estop_reset();
-            }
+            // Only a press (a change to true) resets; a refusal is logged (once per run of
+            // refusals) by the bridge.
+            let _ = self.bridge.estop_reset_input(m.data);
         }
         for (m, _) in drain_timed(&self.start, &mut self.read_errors, limit, error_limit) {
             if m.data {

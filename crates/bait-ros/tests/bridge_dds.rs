@@ -414,8 +414,17 @@ fn emergency_stop_latches_until_an_explicit_reset() {
     rig.run(0.3);
     assert!(rig.since(refused).all(|(_, c)| rig.is_stop(c)));
     assert!(rig.node.bridge().estop_latched());
-    // Released and reset: driving resumes.
+    // Released, and the refused press still held: it resets nothing (a reset is a press).
     rig.estop.publish(Bool { data: false }).unwrap();
+    rig.run(0.05);
+    rig.estop_reset.publish(Bool { data: true }).unwrap();
+    rig.run(0.05);
+    let held = rig.now();
+    rig.run(0.3);
+    assert!(rig.since(held).all(|(_, c)| rig.is_stop(c)));
+    assert!(rig.node.bridge().estop_latched());
+    // The reset button released and pressed again: driving resumes.
+    rig.estop_reset.publish(Bool { data: false }).unwrap();
     rig.run(0.05);
     rig.estop_reset.publish(Bool { data: true }).unwrap();
     rig.run(0.05);
