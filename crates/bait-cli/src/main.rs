@@ -467,7 +467,7 @@ fn progress_bar(total: u64) -> ProgressBar {
 fn run(cfg: &Config, common: &Common, controllers: Vec<ControllerKind>, out: &Path) -> anyhow::Result<()> {
     check_memory(cfg, common, controllers.len())?;
     let plan = RunPlan {
-        controllers,
+        controllers: controllers.into_iter().map(Into::into).collect(),
         out: out.to_path_buf(),
         threads: common.threads,
     };

@@ -2,13 +2,17 @@
 //! at a steady speed ([`Controller`]), driven by the batch runner against the simulated
 //! subject, and an observer ([`TrialObserver`]) that counts the interacting steps and the
 //! merges as the trial runs. A robot that never leaves its lane never merges; the example
-//! checks that it did not.
+//! checks that it did not. Then the same robot runs in a whole experiment beside the built-in
+//! `scripted-merge` ([`OwnRobot`], [`run_experiment`]): trials in parallel, shards that resume,
+//! the records and `summary.json` of both.
 //!
 //! `cargo run -p bait-lab --example custom_robot`
 
-use bait::control::{Controller, Observation};
+use bait::control::{Controller, ControllerKind, Observation};
+use bait::rng::StreamRng;
 use bait::sim::Control;
 use bait::Config;
+use bait_lab::experiment::{run_experiment, Contender, OwnRobot, RunPlan};
 use bait_lab::runner::{
     run_trial_observed, simulated_subject_on, EpisodeContext, Robot, StepContext, TrialObserver,
 };
@@ -22,6 +26,26 @@ impl Controller for LaneKeeper {
     fn act(&mut self, obs: &Observation<'_>) -> Control {
         let robot = &obs.state.robot;
         Control::new(-0.05 * (robot.y - self.lane_y) - robot.theta, 0.0)
+    }
+}
+
+/// The lane keeper as a robot of the batch experiment: its name, its random streams' id and
+/// how to build it for a trial.
+struct LaneKeeperRobot;
+
+impl OwnRobot for LaneKeeperRobot {
+    fn name(&self) -> &str {
+        "lane-keeper"
+    }
+
+    fn stream_id(&self) -> u64 {
+        1000
+    }
+
+    fn build(&self, cfg: &Config, _rng: StreamRng) -> Box<dyn Controller + Sync> {
+        Box::new(LaneKeeper {
+            lane_y: cfg.world.robot.y0,
+        })
     }
 }
 
@@ -72,5 +96,30 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     assert_eq!(counts.episodes, 3);
     assert_eq!(counts.merges, 0, "a robot that keeps its lane never merges");
+
+    // The same robot in a whole experiment, beside a built-in controller.
+    cfg.experiment.trials = 2;
+    cfg.experiment.episodes = 2;
+    let out = std::env::temp_dir().join(format!("bait-custom-robot-{}", std::process::id()));
+    let plan = RunPlan {
+        controllers: vec![
+            ControllerKind::ScriptedMerge.into(),
+            Contender::Own(std::sync::Arc::new(LaneKeeperRobot)),
+        ],
+        out: out.clone(),
+        threads: None,
+    };
+    let done = run_experiment(&cfg, &plan, &|_| {});
+    let _ = std::fs::remove_dir_all(&out);
+    let done = done?;
+    for (name, c) in &done.summary.controllers {
+        println!(
+            "{name}: lane progress {:.1} ± {:.1} over {} trials, merge success {:.2}",
+            c.lane_progress_total.mean, c.lane_progress_total.se, c.trials, c.merge_success_rate
+        );
+    }
+    let keeper = &done.summary.controllers["lane-keeper"];
+    assert_eq!(keeper.trials, 2);
+    assert_eq!(keeper.merge_success_rate, 0.0, "a robot that keeps its lane never merges");
     Ok(())
 }

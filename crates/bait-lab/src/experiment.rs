@@ -17,17 +17,24 @@
 //! claims nothing (it would be run again). A run of several controllers may add controllers
 //! to a folder of several: it keeps every shard there (an interrupted run of the same
 //! controllers holds only some of theirs, so the two cannot be told apart).
+//!
+//! A run's robots are built-in controllers or robots of one's own ([`OwnRobot`]): both go
+//! through the same jobs, shards, records and summary ([`Contender`]).
 
 use crate::records::{
     write_atomic, write_csv, write_json, EpisodeRecord, StepRecord, StepTiming, TimingRow, WriteError,
 };
-use crate::runner::{run_trial, RunError, TrialResult};
+use crate::runner::{
+    build_controller, controller_stream, run_trial_against_subject, Robot, RunError, TrialResult,
+};
 use crate::summary::{summarise, time_controllers, Summary, Timing};
-use bait::control::ControllerKind;
+use bait::control::{Controller, ControllerKind};
+use bait::rng::StreamRng;
 use bait::Config;
 use rayon::prelude::*;
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// Why an experiment failed.
 #[derive(Debug, thiserror::Error)]
@@ -61,6 +68,152 @@ pub enum ExperimentError {
     /// The thread pool could not be built.
     #[error("thread pool: {0}")]
     Pool(String),
+    /// A robot of one's own cannot run beside the plan's other robots.
+    #[error("robot `{name}`: {why}")]
+    OwnRobot {
+        /// Its name.
+        name: String,
+        /// Why not.
+        why: String,
+    },
+}
+
+/// A robot of one's own, run by [`run_experiment`] like a built-in controller: every trial
+/// against the simulated subject of that trial (the same subjects as every other robot's),
+/// in parallel, each finished trial saved as a shard (a killed run resumes), its records,
+/// its summary and its timing beside the others'.
+pub trait OwnRobot: Send + Sync {
+    /// Its name: the `controller` column of its records, its key in `summary.json` and its
+    /// folder when several robots run together. At most 64 ASCII letters, digits, `-`, `_`
+    /// or `.`, not beginning with `.`, and no built-in controller's name.
+    fn name(&self) -> &str;
+
+    /// The id of its random streams (its controller's, its filter's and, without
+    /// `experiment.shared_human_noise`, its subject's noise): neither 0 (the subject's shared
+    /// noise) nor a built-in controller's ([`ControllerKind::stream_id`]: 1 to the number of
+    /// kinds), and no other robot's of the run.
+    fn stream_id(&self) -> u64;
+
+    /// The robot of one trial; `rng` is its own random stream
+    /// ([`crate::runner::controller_stream`] of [`OwnRobot::stream_id`]). Called once per trial, on any
+    /// thread, so that a run is the same whatever the number of threads.
+    fn build(&self, cfg: &Config, rng: StreamRng) -> Box<dyn Controller + Sync>;
+}
+
+/// One robot of a run: a built-in controller or a robot of one's own.
+#[derive(Clone)]
+pub enum Contender {
+    /// A built-in controller.
+    BuiltIn(ControllerKind),
+    /// A robot of one's own.
+    Own(Arc<dyn OwnRobot>),
+}
+
+impl std::fmt::Debug for Contender {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Contender::BuiltIn(kind) => f.debug_tuple("BuiltIn").field(kind).finish(),
+            Contender::Own(robot) => f.debug_tuple("Own").field(&robot.name()).finish(),
+        }
+    }
+}
+
+impl From<ControllerKind> for Contender {
+    fn from(kind: ControllerKind) -> Self {
+        Contender::BuiltIn(kind)
+    }
+}
+
+impl Contender {
+    /// The name its records carry.
+    pub fn name(&self) -> &str {
+        match self {
+            Contender::BuiltIn(kind) => kind.name(),
+            Contender::Own(robot) => robot.name(),
+        }
+    }
+
+    /// The id of its random streams.
+    pub fn stream_id(&self) -> u64 {
+        match self {
+            Contender::BuiltIn(kind) => kind.stream_id(),
+            Contender::Own(robot) => robot.stream_id(),
+        }
+    }
+
+    /// The built-in controller it is, if it is one.
+    pub fn kind(&self) -> Option<ControllerKind> {
+        match self {
+            Contender::BuiltIn(kind) => Some(*kind),
+            Contender::Own(_) => None,
+        }
+    }
+
+    /// Its controller for `trial`, on its own random stream.
+    fn build(&self, cfg: &Config, trial: usize) -> Box<dyn Controller + Sync> {
+        match self {
+            Contender::BuiltIn(kind) => build_controller(cfg, *kind, trial),
+            Contender::Own(robot) => robot.build(cfg, controller_stream(cfg, robot.stream_id(), trial)),
+        }
+    }
+
+    /// Runs its trial `trial` against that trial's simulated subject.
+    fn run_trial(&self, cfg: &Config, trial: usize) -> Result<TrialResult, RunError> {
+        let mut controller = self.build(cfg, trial);
+        run_trial_against_subject(
+            cfg,
+            Robot {
+                controller: &mut *controller,
+                name: self.name(),
+                stream_id: self.stream_id(),
+            },
+            trial,
+        )
+    }
+}
+
+/// The longest name of a robot of one's own.
+const MAX_OWN_NAME: usize = 64;
+
+/// Refuses a robot of one's own whose name or stream id the records, the folders or the
+/// random streams could not tell apart from another robot's of the plan ([`OwnRobot`]).
+fn check_contenders(plan: &RunPlan) -> Result<(), ExperimentError> {
+    for (i, c) in plan.controllers.iter().enumerate() {
+        let Contender::Own(robot) = c else { continue };
+        let name = robot.name();
+        let refuse = |why: String| {
+            Err(ExperimentError::OwnRobot {
+                name: name.to_string(),
+                why,
+            })
+        };
+        let allowed = |ch: char| ch.is_ascii_alphanumeric() || matches!(ch, '-' | '_' | '.');
+        if name.is_empty() || name.len() > MAX_OWN_NAME || name.starts_with('.') || !name.chars().all(allowed)
+        {
+            return refuse(format!(
+                "a name must be 1 to {MAX_OWN_NAME} ASCII letters, digits, `-`, `_` or `.`, not beginning with `.`"
+            ));
+        }
+        if ControllerKind::from_name(name).is_some() {
+            return refuse("the name is a built-in controller's".into());
+        }
+        let id = robot.stream_id();
+        if id == 0 || id <= ControllerKind::ALL.len() as u64 {
+            return refuse(format!(
+                "stream id {id} is taken (0 is the subjects' shared noise, 1 to {} the built-in controllers')",
+                ControllerKind::ALL.len()
+            ));
+        }
+        for other in &plan.controllers[..i] {
+            if other.name() == name {
+                return refuse("two robots of the run have this name".into());
+            }
+            if other.stream_id() == id {
+                return refuse(format!("stream id {id} is also `{}`'s", other.name()));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The most worker threads a run accepts (`--threads` of the CLI, `threads` of the Python
@@ -70,8 +223,9 @@ pub const MAX_THREADS: usize = 1024;
 /// Where and how to run.
 #[derive(Debug, Clone)]
 pub struct RunPlan {
-    /// Controllers to run, each for every trial of the configuration.
-    pub controllers: Vec<ControllerKind>,
+    /// Robots to run, each for every trial of the configuration: built-in controllers
+    /// (`ControllerKind::into()`) or robots of one's own ([`Contender::Own`]).
+    pub controllers: Vec<Contender>,
     /// Output folder.
     pub out: PathBuf,
     /// Worker threads (None: one per core).
@@ -91,12 +245,22 @@ pub enum Progress {
 #[derive(Debug, Clone)]
 pub struct ControllerRun {
     /// The controller.
-    pub kind: ControllerKind,
+    pub robot: Contender,
     /// Its trials.
     pub trials: Vec<TrialResult>,
 }
 
 impl ControllerRun {
+    /// The controller's name.
+    pub fn name(&self) -> &str {
+        self.robot.name()
+    }
+
+    /// The built-in controller it is, if it is one.
+    pub fn kind(&self) -> Option<ControllerKind> {
+        self.robot.kind()
+    }
+
     /// Every episode record, trial by trial.
     pub fn episodes(&self) -> impl Iterator<Item = &EpisodeRecord> {
         self.trials.iter().flat_map(|t| &t.episodes)
@@ -115,25 +279,25 @@ impl ControllerRun {
 
 /// The folder a controller's records go to: `out` itself for a single-controller run,
 /// `out/<name>` when several controllers run together.
-pub fn controller_dir(plan: &RunPlan, kind: ControllerKind) -> PathBuf {
+pub fn controller_dir(plan: &RunPlan, robot: &Contender) -> PathBuf {
     if plan.controllers.len() == 1 {
         plan.out.clone()
     } else {
-        plan.out.join(kind.name())
+        plan.out.join(robot.name())
     }
 }
 
-fn shard_path(plan: &RunPlan, kind: ControllerKind, trial: usize) -> PathBuf {
-    controller_dir(plan, kind)
+fn shard_path(plan: &RunPlan, robot: &Contender, trial: usize) -> PathBuf {
+    controller_dir(plan, robot)
         .join("shards")
         .join(format!("trial-{trial:04}.json"))
 }
 
-/// The shard at `path` if it holds trial `trial` of `kind` as `cfg` makes it: every
+/// The shard at `path` if it holds trial `trial` of `name` as `cfg` makes it: every
 /// episode, each of at most the configured steps with a lane progress those steps can make,
 /// as many step rows as its episodes count, and finite numbers in its episode records.
 /// Anything else (unreadable, another trial, or edited) is run again.
-fn load_shard(path: &Path, cfg: &Config, kind: ControllerKind, trial: usize) -> Option<TrialResult> {
+fn load_shard(path: &Path, cfg: &Config, name: &str, trial: usize) -> Option<TrialResult> {
     let bytes = std::fs::read(path).ok()?;
     let t: TrialResult = serde_json::from_slice(&bytes).ok()?;
     let steps: usize = t.episodes.iter().map(|e| e.steps).sum();
@@ -146,7 +310,7 @@ fn load_shard(path: &Path, cfg: &Config, kind: ControllerKind, trial: usize) -> 
     let possible = |e: &crate::records::EpisodeRecord| {
         e.lane_progress.abs() <= e.steps as f64 * per_step * (1.0 + 1e-9) + 1e-9
     };
-    let consistent = t.controller == kind.name()
+    let consistent = t.controller == name
         && t.trial == trial
         && t.episodes.len() == cfg.experiment.episodes
         && t.episodes.iter().enumerate().all(|(i, e)| {
@@ -164,9 +328,9 @@ fn load_shard(path: &Path, cfg: &Config, kind: ControllerKind, trial: usize) -> 
     consistent.then_some(t)
 }
 
-/// Whether the shard of (`kind`, `trial`) in the plan's folder holds trial `trial` of `cfg`.
-pub fn trial_done(cfg: &Config, plan: &RunPlan, kind: ControllerKind, trial: usize) -> bool {
-    load_shard(&shard_path(plan, kind, trial), cfg, kind, trial).is_some()
+/// Whether the shard of (`robot`, `trial`) in the plan's folder holds trial `trial` of `cfg`.
+pub fn trial_done(cfg: &Config, plan: &RunPlan, robot: &Contender, trial: usize) -> bool {
+    load_shard(&shard_path(plan, robot, trial), cfg, robot.name(), trial).is_some()
 }
 
 /// One trial of the plan: loaded from its shard when an earlier run finished it, otherwise
@@ -175,14 +339,14 @@ pub fn trial_done(cfg: &Config, plan: &RunPlan, kind: ControllerKind, trial: usi
 pub fn run_or_resume_trial(
     cfg: &Config,
     plan: &RunPlan,
-    kind: ControllerKind,
+    robot: &Contender,
     trial: usize,
 ) -> Result<(TrialResult, Progress), ExperimentError> {
-    let path = shard_path(plan, kind, trial);
-    if let Some(done) = load_shard(&path, cfg, kind, trial) {
+    let path = shard_path(plan, robot, trial);
+    if let Some(done) = load_shard(&path, cfg, robot.name(), trial) {
         return Ok((done, Progress::Resumed));
     }
-    let result = run_trial(cfg, kind, trial)?;
+    let result = robot.run_trial(cfg, trial)?;
     let bytes = serde_json::to_vec(&result).expect("trial results always serialise");
     write_atomic(&path, &bytes)?;
     Ok((result, Progress::Finished))
@@ -193,6 +357,7 @@ pub fn run_or_resume_trial(
 /// whose `config.toml` is another configuration, one with trial shards but no `config.toml`
 /// (they cannot be checked against `cfg`), and one holding shards the plan would not write.
 pub fn claim_output(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError> {
+    check_contenders(plan)?;
     let out = &plan.out;
     let path = out.join("config.toml");
     let text = cfg.to_toml_string();
@@ -212,15 +377,23 @@ pub fn claim_output(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError>
     }
 }
 
-/// The folders whose `shards` a run into `out` may write: `out` itself (a single
-/// controller's) and one per controller (a run of several).
-fn controller_dirs(out: &Path) -> impl Iterator<Item = PathBuf> + '_ {
-    std::iter::once(out.to_path_buf()).chain(ControllerKind::ALL.iter().map(|k| out.join(k.name())))
+/// The folders whose `shards` a run into `out` may have written: `out` itself (a single
+/// controller's) and each folder in it (one per controller of a run of several: a built-in
+/// controller's or a robot of one's own, whatever the run now planned).
+fn controller_dirs(out: &Path) -> Vec<PathBuf> {
+    let subfolders = std::fs::read_dir(out)
+        .into_iter()
+        .flatten()
+        .filter_map(Result::ok)
+        .filter(|e| e.file_type().is_ok_and(|t| t.is_dir()))
+        .map(|e| e.path());
+    std::iter::once(out.to_path_buf()).chain(subfolders).collect()
 }
 
 /// Whether a `shards` folder of one of the [`controller_dirs`] of `out` holds a file.
 fn holds_shards(out: &Path) -> bool {
     controller_dirs(out)
+        .iter()
         .any(|dir| std::fs::read_dir(dir.join("shards")).is_ok_and(|mut entries| entries.next().is_some()))
 }
 
@@ -283,7 +456,7 @@ fn claim_shards(plan: &RunPlan) -> Result<(), ExperimentError> {
         let planned = |name: &str| {
             plan.controllers
                 .iter()
-                .any(|&k| k.name() == name && controller_dir(plan, k) == dir)
+                .any(|c| c.name() == name && controller_dir(plan, c) == dir)
         };
         for name in shard_controllers(&dir, planned) {
             foreign |= !planned(&name);
@@ -293,7 +466,7 @@ fn claim_shards(plan: &RunPlan) -> Result<(), ExperimentError> {
     if !foreign {
         return Ok(());
     }
-    let planned: Vec<&str> = plan.controllers.iter().map(|k| k.name()).collect();
+    let planned: Vec<&str> = plan.controllers.iter().map(Contender::name).collect();
     Err(ExperimentError::OtherControllers {
         out: plan.out.display().to_string(),
         held: held.into_iter().collect::<Vec<_>>().join(", "),
@@ -324,10 +497,10 @@ pub fn run_experiment(
     let threads = plan.threads.unwrap_or_else(rayon::current_num_threads);
     crate::budget::check(cfg, plan.controllers.len(), threads)?;
     claim_output(cfg, plan)?;
-    let jobs: Vec<(ControllerKind, usize)> = plan
+    let jobs: Vec<(&Contender, usize)> = plan
         .controllers
         .iter()
-        .flat_map(|&k| (0..cfg.experiment.trials).map(move |t| (k, t)))
+        .flat_map(|c| (0..cfg.experiment.trials).map(move |t| (c, t)))
         .collect();
     let mut builder = rayon::ThreadPoolBuilder::new();
     if let Some(n) = plan.threads {
@@ -338,8 +511,8 @@ pub fn run_experiment(
         .map_err(|e| ExperimentError::Pool(e.to_string()))?;
     let results: Vec<Result<TrialResult, ExperimentError>> = pool.install(|| {
         jobs.par_iter()
-            .map(|&(kind, trial)| {
-                let (result, how) = run_or_resume_trial(cfg, plan, kind, trial)?;
+            .map(|&(robot, trial)| {
+                let (result, how) = run_or_resume_trial(cfg, plan, robot, trial)?;
                 progress(how);
                 Ok(result)
             })
@@ -348,19 +521,19 @@ pub fn run_experiment(
     let mut runs: Vec<ControllerRun> = plan
         .controllers
         .iter()
-        .map(|&kind| ControllerRun {
-            kind,
+        .map(|robot| ControllerRun {
+            robot: robot.clone(),
             trials: Vec::new(),
         })
         .collect();
     for r in results {
         let t = r?;
-        if let Some(run) = runs.iter_mut().find(|run| run.kind.name() == t.controller) {
+        if let Some(run) = runs.iter_mut().find(|run| run.name() == t.controller) {
             run.trials.push(t);
         }
     }
     for run in &runs {
-        let dir = controller_dir(plan, run.kind);
+        let dir = controller_dir(plan, &run.robot);
         write_csv(
             &dir.join("episodes.csv"),
             &run.episodes().cloned().collect::<Vec<_>>(),

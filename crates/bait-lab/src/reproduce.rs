@@ -101,13 +101,13 @@ pub fn totals_table(runs: &[ControllerRun], kinds: &[ControllerKind]) -> Result<
         .iter()
         .map(|&k| {
             runs.iter()
-                .find(|r| r.kind == k)
+                .find(|r| r.kind() == Some(k))
                 .ok_or_else(|| StatsError::Shape(format!("no run of `{}` to compare", k.name())))
         })
         .collect::<Result<_, _>>()?;
     let n_trials = chosen.iter().map(|r| r.trials.len()).min().unwrap_or(0);
     let subjects = (0..n_trials).map(|t| format!("trial-{t}")).collect();
-    let conditions = chosen.iter().map(|r| r.kind.name().to_string()).collect();
+    let conditions = chosen.iter().map(|r| r.name().to_string()).collect();
     let values = (0..n_trials)
         .map(|t| {
             chosen
@@ -201,7 +201,7 @@ pub fn reproduce(
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<Reproduction, ReproduceError> {
     let plan = RunPlan {
-        controllers: paper_controllers(),
+        controllers: paper_controllers().into_iter().map(Into::into).collect(),
         out: out.clone(),
         threads,
     };
@@ -213,7 +213,7 @@ pub fn reproduce(
     let stats = compute_stats(&runs)?;
     write_json(&out.join("stats.json"), &stats)?;
     let figures = crate::plot::write_figures(&runs, &summary, &out.join("figures"))?;
-    let order: Vec<&str> = plan.controllers.iter().map(|k| k.name()).collect();
+    let order: Vec<&str> = plan.controllers.iter().map(|c| c.name()).collect();
     let report = crate::report::render_report(cfg, &summary, &stats, &figures, &out, &order);
     write_atomic(&out.join("report.md"), report.as_bytes())?;
     let timing_md = crate::report::render_timing(cfg, &timing, &order);
@@ -234,7 +234,7 @@ mod tests {
     #[test]
     fn a_controller_without_a_run_is_an_error_not_a_missing_column() {
         let runs = vec![ControllerRun {
-            kind: ControllerKind::BaitTrust,
+            robot: ControllerKind::BaitTrust.into(),
             trials: Vec::new(),
         }];
         let err = totals_table(&runs, &[ControllerKind::BaitTrust, ControllerKind::BaitInfl]).unwrap_err();

@@ -283,7 +283,7 @@ pub fn simulated_subject_on(cfg: &Config, stream_id: u64, trial: usize) -> Simul
 /// Deterministic in (config, kind, trial).
 pub fn run_trial(cfg: &Config, kind: ControllerKind, trial: usize) -> Result<TrialResult, RunError> {
     let mut controller = build_controller(cfg, kind, trial);
-    run_trial_with(
+    run_trial_against_subject(
         cfg,
         Robot {
             controller: &mut *controller,
@@ -291,21 +291,28 @@ pub fn run_trial(cfg: &Config, kind: ControllerKind, trial: usize) -> Result<Tri
             stream_id: kind.stream_id(),
         },
         trial,
-        &mut simulated_subject(cfg, kind, trial),
     )
+}
+
+/// Runs one trial of any robot against the simulated subject of `trial`
+/// ([`simulated_subject_on`] its stream id) and returns its records.
+pub fn run_trial_against_subject(
+    cfg: &Config,
+    robot: Robot<'_>,
+    trial: usize,
+) -> Result<TrialResult, RunError> {
+    let mut human = simulated_subject_on(cfg, robot.stream_id, trial);
+    run_trial_with(cfg, robot, trial, &mut human)
 }
 
 /// A built-in controller for `trial`, on its own random stream.
 pub fn build_controller(cfg: &Config, kind: ControllerKind, trial: usize) -> Box<dyn Controller + Sync> {
-    kind.build(
-        cfg,
-        stream(
-            cfg.experiment.seed,
-            trial as u64,
-            kind.stream_id(),
-            Purpose::Controller,
-        ),
-    )
+    kind.build(cfg, controller_stream(cfg, kind.stream_id(), trial))
+}
+
+/// The random stream of the controller of `trial` whose streams have the id `stream_id`.
+pub fn controller_stream(cfg: &Config, stream_id: u64, trial: usize) -> bait::rng::StreamRng {
+    stream(cfg.experiment.seed, trial as u64, stream_id, Purpose::Controller)
 }
 
 /// Runs one trial of any robot against any human (a simulated, replayed or live driver) and

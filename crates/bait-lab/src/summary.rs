@@ -124,7 +124,7 @@ pub fn time_controllers(runs: &[ControllerRun]) -> Timing {
     Timing {
         controllers: runs
             .iter()
-            .map(|run| (run.kind.name().to_string(), ControllerTiming::of(run.timing())))
+            .map(|run| (run.name().to_string(), ControllerTiming::of(run.timing())))
             .collect(),
     }
 }
@@ -180,7 +180,7 @@ pub fn summarise(runs: &[ControllerRun]) -> Summary {
     Summary {
         controllers: runs
             .iter()
-            .map(|r| (r.kind.name().to_string(), summarise_controller(r)))
+            .map(|r| (r.name().to_string(), summarise_controller(r)))
             .collect(),
     }
 }
@@ -252,7 +252,7 @@ mod tests {
         assert!(cfg.experiment.steps < cfg.planner.horizon);
         let kind = bait::control::ControllerKind::ScriptedMerge;
         let run = ControllerRun {
-            kind,
+            robot: kind.into(),
             trials: vec![crate::runner::run_trial(&cfg, kind, 0).unwrap()],
         };
         let summary = summarise(&[run]);

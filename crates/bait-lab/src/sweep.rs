@@ -494,7 +494,7 @@ impl Grid {
     /// The run plan of one grid point: its folder under `out`, the grid's controllers.
     pub fn plan(&self, out: &Path, point: usize, threads: Option<usize>) -> RunPlan {
         RunPlan {
-            controllers: self.controllers.clone(),
+            controllers: self.controllers.iter().map(|&k| k.into()).collect(),
             out: point_dir(out, point),
             threads,
         }
@@ -604,7 +604,7 @@ pub fn run_shard_until(
                     return Err(SweepError::Interrupted);
                 }
                 let cfg = &grid.points[u.point].config;
-                let (_, how) = run_or_resume_trial(cfg, &plans[u.point], u.controller, u.trial)?;
+                let (_, how) = run_or_resume_trial(cfg, &plans[u.point], &u.controller.into(), u.trial)?;
                 progress(how);
                 Ok(how)
             })
@@ -664,7 +664,7 @@ pub fn merge_until(out: &Path, threads: Option<usize>, stop: &AtomicBool) -> Res
         .iter()
         .filter(|u| {
             let cfg = &grid.points[u.point].config;
-            !trial_done(cfg, &grid.plan(out, u.point, None), u.controller, u.trial)
+            !trial_done(cfg, &grid.plan(out, u.point, None), &u.controller.into(), u.trial)
         })
         .collect();
     if let Some(first) = missing.first() {
@@ -718,7 +718,7 @@ pub fn merge_until(out: &Path, threads: Option<usize>, stop: &AtomicBool) -> Res
             for t in &run.trials {
                 let mut row = vec![point.index.to_string()];
                 row.extend(point.overrides.iter().map(|(_, v)| value_text(v)));
-                row.push(run.kind.name().to_string());
+                row.push(run.name().to_string());
                 row.push(t.trial.to_string());
                 row.push(t.episodes.len().to_string());
                 row.push(

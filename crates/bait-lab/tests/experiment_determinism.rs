@@ -27,7 +27,7 @@ fn temp_dir(name: &str) -> tempfile::TempDir {
 
 fn run(cfg: &Config, controllers: &[ControllerKind], out: &Path, threads: usize) {
     let plan = RunPlan {
-        controllers: controllers.to_vec(),
+        controllers: controllers.iter().map(|&k| k.into()).collect(),
         out: out.to_path_buf(),
         threads: Some(threads),
     };
@@ -166,7 +166,7 @@ fn rerun_with_another_seed(tag: &str, tamper: impl Fn(&Path)) -> String {
     tamper(&out);
     cfg.experiment.seed += 1;
     let plan = RunPlan {
-        controllers: vec![ControllerKind::KeepLane],
+        controllers: vec![ControllerKind::KeepLane.into()],
         out: out.clone(),
         threads: Some(1),
     };
@@ -238,7 +238,7 @@ fn a_folder_of_other_controllers_is_refused_and_the_same_run_resumes() {
     let tmp = temp_dir("controllers");
     let attempt = |kinds: &[ControllerKind], out: &Path| {
         let plan = RunPlan {
-            controllers: kinds.to_vec(),
+            controllers: kinds.iter().map(|&k| k.into()).collect(),
             out: out.to_path_buf(),
             threads: Some(1),
         };

@@ -125,7 +125,7 @@ fn runs(kinds: &[ControllerKind], trials: usize, episodes: usize, steps: usize) 
         .iter()
         .enumerate()
         .map(|(k, &kind)| ControllerRun {
-            kind,
+            robot: kind.into(),
             trials: (0..trials).map(|t| trial(kind, k, t, episodes, steps)).collect(),
         })
         .collect()
@@ -257,7 +257,7 @@ fn full_size_synthetic_records_of_every_controller_give_every_figure() {
 fn a_controller_without_data_still_gets_its_panels() {
     let mut runs = runs(&[ControllerKind::ScriptedMerge], 1, 20, 5);
     runs.push(ControllerRun {
-        kind: ControllerKind::Stackelberg,
+        robot: ControllerKind::Stackelberg.into(),
         trials: Vec::new(),
     });
     let summary = summarise(&runs);
@@ -298,7 +298,7 @@ fn the_trajectory_panels_are_the_runs_early_and_late_windows() {
     ] {
         let mut runs = runs(&[ControllerKind::KeepLane], 1, episodes, 4);
         runs.push(ControllerRun {
-            kind: ControllerKind::Stackelberg,
+            robot: ControllerKind::Stackelberg.into(),
             trials: Vec::new(),
         });
         let summary = summarise(&runs);

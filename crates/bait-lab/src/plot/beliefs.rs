@@ -43,7 +43,7 @@ fn trial_steps(run: &ControllerRun, trial: usize) -> Vec<&StepRecord> {
 pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
     let panels: Vec<(&str, Vec<&StepRecord>)> = runs
         .iter()
-        .map(|r| (r.kind.name(), trial_steps(r, opts.belief_trial)))
+        .map(|r| (r.name(), trial_steps(r, opts.belief_trial)))
         .collect();
     let title = format!("{TITLE}, trial {}", opts.belief_trial);
     let empty = format!("no steps recorded for trial {}", opts.belief_trial);

@@ -96,7 +96,7 @@ pub(crate) fn draw(runs: &[ControllerRun], summary: &Summary) -> String {
     let rows: Vec<ProgressSeries> = runs
         .iter()
         .map(|r| {
-            let name = r.kind.name().to_string();
+            let name = r.name().to_string();
             let s = summary
                 .controllers
                 .get(&name)

@@ -107,7 +107,7 @@ pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
         ],
     };
     let (lw, _) = legend.column_size();
-    let bottom = 14.0 + rotated_names_height(runs.iter().map(|r| r.kind.name())) + 20.0;
+    let bottom = 14.0 + rotated_names_height(runs.iter().map(|r| r.name())) + 20.0;
     let width = f.right() + 24.0 + lw + 20.0;
     let height = top + plot_h + bottom;
     let mut svg = Svg::new(width, height);
@@ -158,7 +158,7 @@ pub(crate) fn draw(runs: &[ControllerRun], opts: &FigureOptions) -> String {
     );
     let slot = f.w / n.max(1) as f64;
     for (i, (run, s)) in runs.iter().zip(&stats).enumerate() {
-        let name = run.kind.name();
+        let name = run.name();
         let c = controller_colour(name);
         let cx = f.px(i as f64 + 0.5);
         rotated_name(&mut svg, cx, f.bottom() + 14.0, name);

@@ -176,7 +176,7 @@ pub(crate) fn draw(runs: &[ControllerRun], summary: &Summary, opts: &FigureOptio
     );
 
     for (row, (run, paths)) in runs.iter().zip(&all).enumerate() {
-        let name = run.kind.name();
+        let name = run.name();
         for (col, (range, named)) in windows.iter().enumerate() {
             let f = Frame {
                 x0: x0 + col as f64 * (plot_w + gap),

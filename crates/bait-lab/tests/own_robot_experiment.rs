@@ -1,0 +1,197 @@
+//! A robot of one's own in the batch experiment: it runs beside the built-in controllers
+//! through the same jobs, shards, records and summary, against the same simulated subjects;
+//! its records are the same for any thread count and for a resumed run; and a name or stream
+//! id that the records, folders or random streams could not tell apart is refused.
+
+use bait::control::{Controller, ControllerKind};
+use bait::rng::StreamRng;
+use bait::Config;
+use bait_lab::experiment::{run_experiment, Contender, ExperimentError, OwnRobot, Progress, RunPlan};
+use bait_lab::runner::{controller_stream, run_trial_against_subject, Robot};
+use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+
+/// The scripted merger of the built-in controllers under another name and stream id: a
+/// robot that is not one of the built-in ones as far as the experiment can tell.
+struct Renamed {
+    name: &'static str,
+    stream_id: u64,
+}
+
+impl OwnRobot for Renamed {
+    fn name(&self) -> &str {
+        self.name
+    }
+
+    fn stream_id(&self) -> u64 {
+        self.stream_id
+    }
+
+    fn build(&self, cfg: &Config, rng: StreamRng) -> Box<dyn Controller + Sync> {
+        ControllerKind::ScriptedMerge.build(cfg, rng)
+    }
+}
+
+fn own(name: &'static str, stream_id: u64) -> Contender {
+    Contender::Own(Arc::new(Renamed { name, stream_id }))
+}
+
+fn small_config() -> Config {
+    let mut cfg = Config::default();
+    cfg.experiment.trials = 3;
+    cfg.experiment.episodes = 2;
+    cfg.experiment.steps = 15;
+    cfg.experiment.seed = 5;
+    // Each robot meets its own noise: the subject's noise stream then follows the robot's
+    // stream id, which the records below check.
+    cfg.experiment.shared_human_noise = false;
+    cfg
+}
+
+fn plan(controllers: Vec<Contender>, out: &Path, threads: usize) -> RunPlan {
+    RunPlan {
+        controllers,
+        out: out.to_path_buf(),
+        threads: Some(threads),
+    }
+}
+
+fn read(path: &Path) -> Vec<u8> {
+    std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+#[test]
+fn an_own_robot_runs_beside_a_built_in_one_with_its_records_and_summary() {
+    let cfg = small_config();
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let robots = vec![ControllerKind::KeepLane.into(), own("my-merger", 500)];
+    let done = run_experiment(&cfg, &plan(robots.clone(), &out, 2), &|_| {}).unwrap();
+    assert_eq!(done.runs.len(), 2);
+    assert_eq!(done.runs[1].name(), "my-merger");
+    assert_eq!(done.runs[1].kind(), None);
+    assert_eq!(done.runs[1].trials.len(), 3);
+    let summary = &done.summary.controllers["my-merger"];
+    assert_eq!((summary.trials, summary.episodes), (3, 2));
+    assert!(done.timing.controllers.contains_key("my-merger"));
+    // Its folder holds its records, each row naming it.
+    let episodes = String::from_utf8(read(&out.join("my-merger/episodes.csv"))).unwrap();
+    assert_eq!(episodes.lines().count(), 1 + 3 * 2, "header + trials × episodes");
+    assert!(
+        episodes.lines().skip(1).all(|l| l.starts_with("my-merger,")),
+        "{episodes}"
+    );
+    assert!(out.join("my-merger/steps.csv").is_file() && out.join("keep-lane/steps.csv").is_file());
+    // Each trial is the loop's own trial of that robot: the trial the runner gives for the
+    // same controller on the same streams against the same subject.
+    for (t, trial) in done.runs[1].trials.iter().enumerate() {
+        let mut controller = ControllerKind::ScriptedMerge.build(&cfg, controller_stream(&cfg, 500, t));
+        let direct = run_trial_against_subject(
+            &cfg,
+            Robot {
+                controller: &mut *controller,
+                name: "my-merger",
+                stream_id: 500,
+            },
+            t,
+        )
+        .unwrap();
+        assert_eq!(
+            serde_json::to_string(&trial.episodes).unwrap(),
+            serde_json::to_string(&direct.episodes).unwrap()
+        );
+    }
+    // The stream id is the robot's own: under another one its subjects' noise differs.
+    let other = tmp.path().join("other-id");
+    run_experiment(&cfg, &plan(vec![own("my-merger", 501)], &other, 2), &|_| {}).unwrap();
+    assert_ne!(
+        read(&other.join("steps.csv")),
+        read(&out.join("my-merger/steps.csv"))
+    );
+}
+
+#[test]
+fn an_own_robot_is_the_same_for_any_thread_count_and_resumes() {
+    let cfg = small_config();
+    let tmp = tempfile::tempdir().unwrap();
+    let robots = || vec![own("my-merger", 700), ControllerKind::ScriptedMerge.into()];
+    let (a, b) = (tmp.path().join("one"), tmp.path().join("two"));
+    run_experiment(&cfg, &plan(robots(), &a, 1), &|_| {}).unwrap();
+    run_experiment(&cfg, &plan(robots(), &b, 2), &|_| {}).unwrap();
+    let files = [
+        "my-merger/episodes.csv",
+        "my-merger/steps.csv",
+        "summary.json",
+        "config.toml",
+    ];
+    for f in files {
+        assert_eq!(read(&a.join(f)), read(&b.join(f)), "{f} differs");
+    }
+    // A killed run: one of its shards gone. The run again resumes the others and runs that
+    // one, to the same records.
+    std::fs::remove_file(a.join("my-merger/shards/trial-0001.json")).unwrap();
+    let (resumed, finished) = (AtomicUsize::new(0), AtomicUsize::new(0));
+    run_experiment(&cfg, &plan(robots(), &a, 2), &|p| {
+        match p {
+            Progress::Resumed => resumed.fetch_add(1, Ordering::Relaxed),
+            Progress::Finished => finished.fetch_add(1, Ordering::Relaxed),
+        };
+    })
+    .unwrap();
+    assert_eq!((resumed.into_inner(), finished.into_inner()), (5, 1));
+    for f in files {
+        assert_eq!(read(&a.join(f)), read(&b.join(f)), "{f} differs after the resume");
+    }
+    // Its shards claim the folder: a run of other controllers into it is refused, naming it.
+    let several = vec![
+        ControllerKind::KeepLane.into(),
+        ControllerKind::ScriptedMerge.into(),
+    ];
+    let err = run_experiment(&cfg, &plan(several, &a, 1), &|_| {}).unwrap_err();
+    assert!(
+        matches!(&err, ExperimentError::OtherControllers { held, .. } if held.contains("my-merger")),
+        "{err}"
+    );
+    let single = tmp.path().join("single");
+    run_experiment(&cfg, &plan(vec![own("my-merger", 700)], &single, 1), &|_| {}).unwrap();
+    let err = run_experiment(
+        &cfg,
+        &plan(vec![ControllerKind::KeepLane.into()], &single, 1),
+        &|_| {},
+    )
+    .unwrap_err();
+    assert!(
+        matches!(&err, ExperimentError::OtherControllers { held, .. } if held == "my-merger"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_name_or_stream_id_another_robot_has_is_refused_before_anything_runs() {
+    let cfg = small_config();
+    let tmp = tempfile::tempdir().unwrap();
+    let cases: Vec<(Vec<Contender>, &str)> = vec![
+        (vec![own("keep-lane", 500)], "built-in controller's"),
+        (vec![own("mine", 3)], "stream id 3 is taken"),
+        (vec![own("mine", 0)], "stream id 0 is taken"),
+        (vec![own("../mine", 500)], "a name must be"),
+        (vec![own(".mine", 500)], "a name must be"),
+        (vec![own("", 500)], "a name must be"),
+        (vec![own("my robot", 500)], "a name must be"),
+        (
+            vec![own("mine", 500), own("mine", 501)],
+            "two robots of the run have this name",
+        ),
+        (vec![own("mine", 500), own("yours", 500)], "also `mine`'s"),
+    ];
+    for (i, (robots, why)) in cases.into_iter().enumerate() {
+        let out = tmp.path().join(format!("case-{i}"));
+        let err = run_experiment(&cfg, &plan(robots, &out, 1), &|_| {}).unwrap_err();
+        assert!(
+            matches!(err, ExperimentError::OwnRobot { .. }) && err.to_string().contains(why),
+            "case {i}: {err}"
+        );
+        assert!(!out.exists(), "case {i}: the refused run wrote {}", out.display());
+    }
+}
