@@ -7,7 +7,7 @@ use anyhow::Context;
 use bait::control::ControllerKind;
 use bait::Config;
 use bait_lab::experiment::MAX_THREADS;
-use bait_lab::experiment::{run_experiment, ExperimentError, Progress, RunPlan};
+use bait_lab::experiment::{run_experiment, ExperimentError, Progress, RunPlan, Subjects};
 use bait_lab::summary::render;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -470,6 +470,7 @@ fn run(cfg: &Config, common: &Common, controllers: Vec<ControllerKind>, out: &Pa
         controllers: controllers.into_iter().map(Into::into).collect(),
         out: out.to_path_buf(),
         threads: common.threads,
+        subjects: Subjects::Simulated,
     };
     let bar = progress_bar((plan.controllers.len() * cfg.experiment.trials) as u64);
     let started = std::time::Instant::now();

@@ -12,7 +12,7 @@ use bait::control::{Controller, ControllerKind, Observation};
 use bait::rng::StreamRng;
 use bait::sim::Control;
 use bait::Config;
-use bait_lab::experiment::{run_experiment, Contender, OwnRobot, RunPlan};
+use bait_lab::experiment::{run_experiment, Contender, OwnRobot, RunPlan, Subjects};
 use bait_lab::runner::{
     run_trial_observed, simulated_subject_on, EpisodeContext, Robot, StepContext, TrialObserver,
 };
@@ -108,6 +108,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ],
         out: out.clone(),
         threads: None,
+        subjects: Subjects::Simulated,
     };
     let done = run_experiment(&cfg, &plan, &|_| {});
     let _ = std::fs::remove_dir_all(&out);
@@ -120,6 +121,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let keeper = &done.summary.controllers["lane-keeper"];
     assert_eq!(keeper.trials, 2);
-    assert_eq!(keeper.merge_success_rate, 0.0, "a robot that keeps its lane never merges");
+    assert_eq!(
+        keeper.merge_success_rate, 0.0,
+        "a robot that keeps its lane never merges"
+    );
     Ok(())
 }

@@ -25,10 +25,12 @@ use crate::records::{
     write_atomic, write_csv, write_json, EpisodeRecord, StepRecord, StepTiming, TimingRow, WriteError,
 };
 use crate::runner::{
-    build_controller, controller_stream, run_trial_against_subject, Robot, RunError, TrialResult,
+    build_controller, controller_stream, run_trial_against_subject, run_trial_with, Robot, RunError,
+    TrialResult,
 };
 use crate::summary::{summarise, time_controllers, Summary, Timing};
 use bait::control::{Controller, ControllerKind};
+use bait::human::HumanAgent;
 use bait::rng::StreamRng;
 use bait::Config;
 use rayon::prelude::*;
@@ -76,6 +78,14 @@ pub enum ExperimentError {
         /// Why not.
         why: String,
     },
+    /// Subjects of one's own whose name the run's `config.toml` cannot hold.
+    #[error("subjects `{name}`: {why}")]
+    OwnSubjects {
+        /// Their name.
+        name: String,
+        /// Why not.
+        why: String,
+    },
 }
 
 /// A robot of one's own, run by [`run_experiment`] like a built-in controller: every trial
@@ -98,6 +108,40 @@ pub trait OwnRobot: Send + Sync {
     /// ([`crate::runner::controller_stream`] of [`OwnRobot::stream_id`]). Called once per trial, on any
     /// thread, so that a run is the same whatever the number of threads.
     fn build(&self, cfg: &Config, rng: StreamRng) -> Box<dyn Controller + Sync>;
+}
+
+/// Humans of one's own for [`run_experiment`], in place of the paper's simulated subjects:
+/// every robot of the run meets the human this makes for each trial.
+pub trait OwnSubjects: Send + Sync {
+    /// Its name, written into the run's `config.toml` (as a comment), so that a run with other
+    /// subjects into the same folder is refused instead of resuming shards made with these.
+    /// At most 64 ASCII letters, digits, `-`, `_` or `.`, not beginning with `.`.
+    fn name(&self) -> &str;
+
+    /// The human of `trial` facing the robot whose random streams have the id `stream_id`.
+    /// A paired design (every robot meets the same human) makes it from the trial alone; its
+    /// random streams can be [`bait::rng::stream`] of the configuration's seed, the trial and
+    /// either 0 (shared) or `stream_id`. Called once per (robot, trial), on any thread.
+    fn subject(&self, cfg: &Config, trial: usize, stream_id: u64) -> Box<dyn HumanAgent>;
+}
+
+/// The humans of a run.
+#[derive(Clone, Default)]
+pub enum Subjects {
+    /// The paper's simulated subjects ([`crate::runner::simulated_subject_on`]).
+    #[default]
+    Simulated,
+    /// Humans of one's own.
+    Own(Arc<dyn OwnSubjects>),
+}
+
+impl std::fmt::Debug for Subjects {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Subjects::Simulated => f.write_str("Simulated"),
+            Subjects::Own(s) => f.debug_tuple("Own").field(&s.name()).finish(),
+        }
+    }
 }
 
 /// One robot of a run: a built-in controller or a robot of one's own.
@@ -157,27 +201,50 @@ impl Contender {
         }
     }
 
-    /// Runs its trial `trial` against that trial's simulated subject.
-    fn run_trial(&self, cfg: &Config, trial: usize) -> Result<TrialResult, RunError> {
+    /// Runs its trial `trial` against that trial's subject.
+    fn run_trial(&self, cfg: &Config, subjects: &Subjects, trial: usize) -> Result<TrialResult, RunError> {
         let mut controller = self.build(cfg, trial);
-        run_trial_against_subject(
-            cfg,
-            Robot {
-                controller: &mut *controller,
-                name: self.name(),
-                stream_id: self.stream_id(),
-            },
-            trial,
-        )
+        let robot = Robot {
+            controller: &mut *controller,
+            name: self.name(),
+            stream_id: self.stream_id(),
+        };
+        match subjects {
+            Subjects::Simulated => run_trial_against_subject(cfg, robot, trial),
+            Subjects::Own(own) => {
+                let mut human = own.subject(cfg, trial, self.stream_id());
+                run_trial_with(cfg, robot, trial, &mut *human)
+            }
+        }
     }
 }
 
 /// The longest name of a robot of one's own.
 const MAX_OWN_NAME: usize = 64;
 
+/// Why `name` cannot name a robot or subjects of one's own (a folder, a records column, a
+/// line of `config.toml`), if it cannot.
+fn bad_own_name(name: &str) -> Option<String> {
+    let allowed = |ch: char| ch.is_ascii_alphanumeric() || matches!(ch, '-' | '_' | '.');
+    let bad =
+        name.is_empty() || name.len() > MAX_OWN_NAME || name.starts_with('.') || !name.chars().all(allowed);
+    bad.then(|| {
+        format!("a name must be 1 to {MAX_OWN_NAME} ASCII letters, digits, `-`, `_` or `.`, not beginning with `.`")
+    })
+}
+
 /// Refuses a robot of one's own whose name or stream id the records, the folders or the
-/// random streams could not tell apart from another robot's of the plan ([`OwnRobot`]).
+/// random streams could not tell apart from another robot's of the plan ([`OwnRobot`]), and
+/// subjects of one's own whose name `config.toml` cannot hold ([`OwnSubjects`]).
 fn check_contenders(plan: &RunPlan) -> Result<(), ExperimentError> {
+    if let Subjects::Own(subjects) = &plan.subjects {
+        if let Some(why) = bad_own_name(subjects.name()) {
+            return Err(ExperimentError::OwnSubjects {
+                name: subjects.name().to_string(),
+                why,
+            });
+        }
+    }
     for (i, c) in plan.controllers.iter().enumerate() {
         let Contender::Own(robot) = c else { continue };
         let name = robot.name();
@@ -187,12 +254,8 @@ fn check_contenders(plan: &RunPlan) -> Result<(), ExperimentError> {
                 why,
             })
         };
-        let allowed = |ch: char| ch.is_ascii_alphanumeric() || matches!(ch, '-' | '_' | '.');
-        if name.is_empty() || name.len() > MAX_OWN_NAME || name.starts_with('.') || !name.chars().all(allowed)
-        {
-            return refuse(format!(
-                "a name must be 1 to {MAX_OWN_NAME} ASCII letters, digits, `-`, `_` or `.`, not beginning with `.`"
-            ));
+        if let Some(why) = bad_own_name(name) {
+            return refuse(why);
         }
         if ControllerKind::from_name(name).is_some() {
             return refuse("the name is a built-in controller's".into());
@@ -230,6 +293,8 @@ pub struct RunPlan {
     pub out: PathBuf,
     /// Worker threads (None: one per core).
     pub threads: Option<usize>,
+    /// The humans every robot meets ([`Subjects::Simulated`]: the paper's simulated subjects).
+    pub subjects: Subjects,
 }
 
 /// Progress events for a progress bar.
@@ -346,7 +411,7 @@ pub fn run_or_resume_trial(
     if let Some(done) = load_shard(&path, cfg, robot.name(), trial) {
         return Ok((done, Progress::Resumed));
     }
-    let result = robot.run_trial(cfg, trial)?;
+    let result = robot.run_trial(cfg, &plan.subjects, trial)?;
     let bytes = serde_json::to_vec(&result).expect("trial results always serialise");
     write_atomic(&path, &bytes)?;
     Ok((result, Progress::Finished))
@@ -360,7 +425,7 @@ pub fn claim_output(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError>
     check_contenders(plan)?;
     let out = &plan.out;
     let path = out.join("config.toml");
-    let text = cfg.to_toml_string();
+    let text = claimed_config(cfg, &plan.subjects);
     match std::fs::read(&path) {
         Ok(existing) if existing == text.as_bytes() => claim_shards(plan),
         Ok(_) => Err(ExperimentError::ConfigMismatch(out.display().to_string())),
@@ -374,6 +439,20 @@ pub fn claim_output(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError>
             path: path.display().to_string(),
             source,
         })),
+    }
+}
+
+/// What a run writes as its folder's `config.toml`: the resolved configuration, after a
+/// comment naming the subjects when they are one's own (so that the folder's claim tells
+/// them apart, and the file still loads as a configuration).
+fn claimed_config(cfg: &Config, subjects: &Subjects) -> String {
+    match subjects {
+        Subjects::Simulated => cfg.to_toml_string(),
+        Subjects::Own(own) => format!(
+            "# subjects: {} (humans of one's own, `bait_lab::experiment::OwnSubjects`)\n{}",
+            own.name(),
+            cfg.to_toml_string()
+        ),
     }
 }
 

@@ -9,7 +9,9 @@
 //! configuration, whatever the thread count and however often the run was interrupted and
 //! resumed.
 
-use crate::experiment::{run_experiment, ControllerRun, Experiment, ExperimentError, Progress, RunPlan};
+use crate::experiment::{
+    run_experiment, ControllerRun, Experiment, ExperimentError, Progress, RunPlan, Subjects,
+};
 use crate::records::{write_atomic, write_json};
 use crate::stats::{bonferroni, pairwise_paired_t_each, rm_anova, LongTable, PairwiseT, RmAnova, StatsError};
 use crate::summary::{Summary, Timing};
@@ -204,6 +206,7 @@ pub fn reproduce(
         controllers: paper_controllers().into_iter().map(Into::into).collect(),
         out: out.clone(),
         threads,
+        subjects: Subjects::Simulated,
     };
     let Experiment {
         runs,

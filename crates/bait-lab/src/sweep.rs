@@ -39,7 +39,7 @@
 
 use crate::experiment::{
     claim_output, run_experiment, run_or_resume_trial, trial_done, Experiment, ExperimentError, Progress,
-    RunPlan,
+    RunPlan, Subjects,
 };
 use crate::metrics::{table1, TABLE1_METRICS};
 use crate::records::{self, write_atomic, write_json, WriteError};
@@ -497,6 +497,7 @@ impl Grid {
             controllers: self.controllers.iter().map(|&k| k.into()).collect(),
             out: point_dir(out, point),
             threads,
+            subjects: Subjects::Simulated,
         }
     }
 }

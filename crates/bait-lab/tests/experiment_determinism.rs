@@ -5,7 +5,7 @@
 
 use bait::control::ControllerKind;
 use bait::Config;
-use bait_lab::experiment::{run_experiment, RunPlan};
+use bait_lab::experiment::{run_experiment, RunPlan, Subjects};
 use std::path::Path;
 
 fn small_config() -> Config {
@@ -30,6 +30,7 @@ fn run(cfg: &Config, controllers: &[ControllerKind], out: &Path, threads: usize)
         controllers: controllers.iter().map(|&k| k.into()).collect(),
         out: out.to_path_buf(),
         threads: Some(threads),
+        subjects: Subjects::Simulated,
     };
     run_experiment(cfg, &plan, &|_| {}).expect("experiment runs");
 }
@@ -169,6 +170,7 @@ fn rerun_with_another_seed(tag: &str, tamper: impl Fn(&Path)) -> String {
         controllers: vec![ControllerKind::KeepLane.into()],
         out: out.clone(),
         threads: Some(1),
+        subjects: Subjects::Simulated,
     };
     run_experiment(&cfg, &plan, &|_| {}).unwrap_err().to_string()
 }
@@ -241,6 +243,7 @@ fn a_folder_of_other_controllers_is_refused_and_the_same_run_resumes() {
             controllers: kinds.iter().map(|&k| k.into()).collect(),
             out: out.to_path_buf(),
             threads: Some(1),
+            subjects: Subjects::Simulated,
         };
         let resumed = AtomicUsize::new(0);
         run_experiment(&cfg, &plan, &|p| {

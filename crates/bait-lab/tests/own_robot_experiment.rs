@@ -1,12 +1,16 @@
 //! A robot of one's own in the batch experiment: it runs beside the built-in controllers
 //! through the same jobs, shards, records and summary, against the same simulated subjects;
 //! its records are the same for any thread count and for a resumed run; and a name or stream
-//! id that the records, folders or random streams could not tell apart is refused.
+//! id that the records, folders or random streams could not tell apart is refused. Humans of
+//! one's own take the simulated subjects' place for every robot, and claim the folder.
 
 use bait::control::{Controller, ControllerKind};
+use bait::human::{HumanAgent, HumanView};
 use bait::rng::StreamRng;
 use bait::Config;
-use bait_lab::experiment::{run_experiment, Contender, ExperimentError, OwnRobot, Progress, RunPlan};
+use bait_lab::experiment::{
+    run_experiment, Contender, ExperimentError, OwnRobot, OwnSubjects, Progress, RunPlan, Subjects,
+};
 use bait_lab::runner::{controller_stream, run_trial_against_subject, Robot};
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -54,6 +58,7 @@ fn plan(controllers: Vec<Contender>, out: &Path, threads: usize) -> RunPlan {
         controllers,
         out: out.to_path_buf(),
         threads: Some(threads),
+        subjects: Subjects::Simulated,
     }
 }
 
@@ -194,4 +199,92 @@ fn a_name_or_stream_id_another_robot_has_is_refused_before_anything_runs() {
         );
         assert!(!out.exists(), "case {i}: the refused run wrote {}", out.display());
     }
+}
+
+/// A human who always drives the same grid action, whatever happens: humans of one's own
+/// that are no simulated subject.
+struct SteadyDrivers {
+    name: &'static str,
+}
+
+struct SteadyDriver {
+    action: usize,
+}
+
+impl HumanAgent for SteadyDriver {
+    fn act(&mut self, _view: &HumanView<'_>) -> usize {
+        self.action
+    }
+}
+
+impl OwnSubjects for SteadyDrivers {
+    fn name(&self) -> &str {
+        self.name
+    }
+
+    fn subject(&self, cfg: &Config, _trial: usize, _stream_id: u64) -> Box<dyn HumanAgent> {
+        Box::new(SteadyDriver {
+            action: cfg.human.n_actions() / 2,
+        })
+    }
+}
+
+#[test]
+fn humans_of_ones_own_meet_every_robot_and_claim_the_folder() {
+    let cfg = small_config();
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("steady");
+    let steady = || {
+        Subjects::Own(Arc::new(SteadyDrivers {
+            name: "steady-drivers",
+        }))
+    };
+    let robots = || vec![ControllerKind::ScriptedMerge.into(), own("my-merger", 500)];
+    let with = |subjects: Subjects, out: &Path| RunPlan {
+        subjects,
+        ..plan(robots(), out, 2)
+    };
+    let done = run_experiment(&cfg, &with(steady(), &out), &|_| {}).unwrap();
+    // No latent state is known of these humans, and both robots met the same one: the same
+    // controller (my-merger is scripted-merge renamed) drives the same episodes (all but the
+    // filter's φ̂, whose random stream is the robot's own).
+    for run in &done.runs {
+        assert_eq!(done.summary.controllers[run.name()].phi_gt_end_per_episode, None);
+    }
+    let outcome = |run: &bait_lab::experiment::ControllerRun| -> Vec<(u64, bool, usize)> {
+        run.episodes()
+            .map(|e| (e.lane_progress.to_bits(), e.merged, e.steps))
+            .collect()
+    };
+    assert_eq!(outcome(&done.runs[0]), outcome(&done.runs[1]));
+    let simulated = tmp.path().join("simulated");
+    run_experiment(&cfg, &with(Subjects::Simulated, &simulated), &|_| {}).unwrap();
+    assert_ne!(
+        read(&out.join("scripted-merge/steps.csv")),
+        read(&simulated.join("scripted-merge/steps.csv"))
+    );
+    // The folder's config.toml names the subjects and still loads as the configuration.
+    let text = String::from_utf8(read(&out.join("config.toml"))).unwrap();
+    assert!(text.starts_with("# subjects: steady-drivers "), "{text}");
+    assert_eq!(Config::from_toml_str(&text).unwrap(), cfg);
+    // The same run resumes; one with the simulated subjects, or other humans, is refused.
+    let resumed = AtomicUsize::new(0);
+    run_experiment(&cfg, &with(steady(), &out), &|p| {
+        if matches!(p, Progress::Resumed) {
+            resumed.fetch_add(1, Ordering::Relaxed);
+        }
+    })
+    .unwrap();
+    assert_eq!(resumed.into_inner(), 6);
+    let err = run_experiment(&cfg, &with(Subjects::Simulated, &out), &|_| {}).unwrap_err();
+    assert!(matches!(err, ExperimentError::ConfigMismatch(_)), "{err}");
+    let others = Subjects::Own(Arc::new(SteadyDrivers {
+        name: "other-drivers",
+    }));
+    let err = run_experiment(&cfg, &with(others, &out), &|_| {}).unwrap_err();
+    assert!(matches!(err, ExperimentError::ConfigMismatch(_)), "{err}");
+    // A name config.toml cannot hold on its comment line is refused.
+    let bad = Subjects::Own(Arc::new(SteadyDrivers { name: "two\nlines" }));
+    let err = run_experiment(&cfg, &with(bad, &tmp.path().join("bad")), &|_| {}).unwrap_err();
+    assert!(matches!(err, ExperimentError::OwnSubjects { .. }), "{err}");
 }
