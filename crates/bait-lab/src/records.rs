@@ -531,6 +531,16 @@ pub fn foreign_entry(
     Ok(None)
 }
 
+/// The name of the folder `out` names, if it names one of its own: its last component a
+/// name, not `.`, `..` or a root (a folder written whole is made beside it under a name of
+/// its own, [`staging_folder`], then moved into place).
+pub fn folder_name(out: &Path) -> Option<&std::ffi::OsStr> {
+    match out.components().next_back() {
+        Some(std::path::Component::Normal(name)) => Some(name),
+        _ => None,
+    }
+}
+
 /// A fresh, empty folder beside `out` (`.<name>.<tag>-<pid>-<n>`) to write a folder whole in,
 /// before [`swap_in`] puts it in place of `out`. `out` must name a folder of its own (its
 /// last component a name, not `.`, `..` or a root).
@@ -540,7 +550,7 @@ pub fn staging_folder(out: &Path, tag: &str) -> Result<std::path::PathBuf, Write
         path: path.display().to_string(),
         source,
     };
-    let Some(std::path::Component::Normal(name)) = out.components().next_back() else {
+    let Some(name) = folder_name(out) else {
         return Err(io(
             out,
             std::io::Error::new(

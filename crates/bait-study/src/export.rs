@@ -331,10 +331,7 @@ fn check_replaceable(out: &Path) -> Result<(), StudyError> {
 /// into place once complete, replacing an earlier export there as a whole (a folder that holds
 /// anything else is refused, before the database is read).
 pub fn export(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> {
-    if !matches!(
-        out.components().next_back(),
-        Some(std::path::Component::Normal(_))
-    ) {
+    if bait_lab::records::folder_name(out).is_none() {
         return Err(StudyError::Input(format!(
             "invalid value for `--out`: {} names no folder of its own (an export is made beside it, then \
              moved into place): give its name, e.g. `export`",
