@@ -891,6 +891,44 @@ fn a_folder_of_another_controller_is_refused_and_the_same_command_resumes() {
 }
 
 #[test]
+fn records_with_a_line_that_never_ends_are_refused_naming_the_file_and_the_line() {
+    // A steps.csv whose header line is followed by 1 GiB of zeros without a line break
+    // (sparse: it takes no disk), as a file of garbage or a truncated copy may be: read whole
+    // it took as much memory, and a larger one all of it; it is refused once a line passes
+    // 1 MiB. (`bait label` finds records only as regular files, so this stands in for
+    // /dev/zero.)
+    let tmp = temp("label-endless");
+    let car = tmp.path().join("car");
+    std::fs::create_dir_all(&car).unwrap();
+    let fixture = std::fs::read_to_string(study_fixture().join("bait-trust").join("steps.csv")).unwrap();
+    let steps = car.join("steps.csv");
+    std::fs::write(&steps, format!("{}\n", fixture.lines().next().unwrap())).unwrap();
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(&steps)
+        .unwrap()
+        .set_len(1 << 30)
+        .unwrap();
+    for args in [&["label"][..], &["study", "analyze", "--out", "unused"]] {
+        let o = bait()
+            .args(args)
+            .arg(&car)
+            .current_dir(tmp.path())
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {stderr}");
+        let want = format!(
+            "{}: line 2: longer than 1 MiB: not a CSV file of rows",
+            steps.display()
+        );
+        assert!(stderr.contains(&want), "{args:?}: {stderr}");
+    }
+    assert!(!car.join("labels.csv").exists());
+    assert!(!tmp.path().join("unused").exists());
+}
+
+#[test]
 fn label_says_a_folder_holds_no_recorded_steps_and_lists_the_reasons_it_rejected_sequences() {
     // An empty steps.csv (a `bait ros run` that saw no traffic) once got "no step could be
     // labelled (the reasons are listed above)" with nothing listed above.

@@ -732,19 +732,112 @@ pub fn csv_row_fault(kind: &csv::ErrorKind, headers: &csv::StringRecord) -> Opti
     }
 }
 
-/// Reads every row of a CSV file with a header line (the inverse of [`write_csv`]).
+/// The longest line a CSV file read back may have ([`read_csv`], [`LineLimited`]): 1 MiB.
+/// A records file is streamed (a full experiment's `steps.csv` can be hundreds of MB, so no
+/// whole-file limit fits), but the csv crate holds a record whole until its line ends: a path
+/// such as `/dev/zero`, or a large file of garbage with no line break, would otherwise be
+/// read into memory until the process is killed. No line bait writes comes near this (a
+/// `steps.csv` row is well under 1 kB), nor would one typed by hand.
+pub const MAX_CSV_LINE_BYTES: u64 = 1 << 20;
+
+/// A line of a CSV file longer than [`MAX_CSV_LINE_BYTES`]: the error inside the
+/// [`std::io::Error`] a [`LineLimited`] reader returns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("line {line}: {}", Self::reason())]
+pub struct LineTooLong {
+    /// The line (1-based; counted as [`RecordLines`] counts them).
+    pub line: u64,
+}
+
+impl LineTooLong {
+    /// What is wrong with the line.
+    pub fn reason() -> String {
+        format!(
+            "longer than {} MiB: not a CSV file of rows",
+            MAX_CSV_LINE_BYTES >> 20
+        )
+    }
+
+    /// The line too long that `e` reports, if `e` is one from a [`LineLimited`] reader
+    /// (also as the csv crate wraps it).
+    pub fn of(e: &std::io::Error) -> Option<Self> {
+        e.get_ref()?.downcast_ref::<Self>().copied()
+    }
+}
+
+/// A reader that refuses, with an [`std::io::Error`] holding a [`LineTooLong`], a line
+/// longer than [`MAX_CSV_LINE_BYTES`] once it has passed no more than that: lines end at an
+/// LF or a CR. Everything else is passed through as read.
+#[derive(Debug)]
+pub struct LineLimited<R> {
+    inner: R,
+    /// Bytes since the last line end.
+    run: u64,
+    /// LFs and CRs passed.
+    lf: u64,
+    cr: u64,
+}
+
+impl<R> LineLimited<R> {
+    /// Reads `inner`.
+    pub fn new(inner: R) -> Self {
+        Self {
+            inner,
+            run: 0,
+            lf: 0,
+            cr: 0,
+        }
+    }
+
+    /// The line being read: counted at its LFs, or at its CRs while no LF has been met (a
+    /// file of CR line ends, as [`RecordLines`] counts it).
+    fn line(&self) -> u64 {
+        1 + if self.lf > 0 { self.lf } else { self.cr }
+    }
+}
+
+impl<R: std::io::Read> std::io::Read for LineLimited<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        for &b in &buf[..n] {
+            match b {
+                b'\n' => (self.lf, self.run) = (self.lf + 1, 0),
+                b'\r' => (self.cr, self.run) = (self.cr + 1, 0),
+                _ => {
+                    self.run += 1;
+                    if self.run > MAX_CSV_LINE_BYTES {
+                        return Err(std::io::Error::new(
+                            std::io::ErrorKind::InvalidData,
+                            LineTooLong { line: self.line() },
+                        ));
+                    }
+                }
+            }
+        }
+        Ok(n)
+    }
+}
+
+/// Reads every row of a CSV file with a header line (the inverse of [`write_csv`]), streamed:
+/// a line longer than [`MAX_CSV_LINE_BYTES`] is refused ([`LineTooLong`]), naming the file
+/// and the line, after reading no more than that.
 pub fn read_csv<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>, ReadError> {
     let file = std::fs::File::open(path).map_err(|source| ReadError::Io {
         path: path.display().to_string(),
         source,
     })?;
-    csv::Reader::from_reader(std::io::BufReader::new(file))
+    let refused = |source| ReadError::Csv {
+        path: path.display().to_string(),
+        source,
+    };
+    let mut reader = csv::Reader::from_reader(LineLimited::new(file));
+    // The header line is read first: the csv crate's `deserialize` drops an error reading it
+    // (a header line too long would be a table without rows).
+    reader.headers().map_err(refused)?;
+    reader
         .deserialize()
         .collect::<Result<Vec<T>, _>>()
-        .map_err(|source| ReadError::Csv {
-            path: path.display().to_string(),
-            source,
-        })
+        .map_err(refused)
 }
 
 #[cfg(test)]
@@ -953,5 +1046,57 @@ mod tests {
         // A row type without field names has no header to write, with or without rows.
         assert_eq!(to_csv::<(u8, u8)>(&[], &path).unwrap(), b"");
         assert_eq!(to_csv(&[(1u8, 2u8)], &path).unwrap(), b"1,2\n");
+    }
+
+    #[test]
+    #[cfg(unix)]
+    fn a_csv_line_longer_than_the_limit_is_refused_naming_the_file_and_the_line() {
+        // /dev/zero never ends and holds no line break: the csv crate holds a record until
+        // its line ends, so the first would grow until the process was killed.
+        let e = read_csv::<EpisodeRecord>(Path::new("/dev/zero")).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "/dev/zero: line 1: longer than 1 MiB: not a CSV file of rows"
+        );
+        // A header, then a row of exactly the longest line (a controller name filling it),
+        // read back; a byte more is refused at its line, after a CRLF line end too.
+        let tmp = scratch();
+        let path = tmp.path().join("episodes.csv");
+        let row = |controller: String| EpisodeRecord {
+            controller,
+            trial: 0,
+            episode: 0,
+            lane_progress: 1.5,
+            merged: true,
+            collision: false,
+            min_distance: 2.0,
+            phi_gt_end: None,
+            phi_hat_end: 0.5,
+            beta: None,
+            offroad_steps: 0,
+            steps: 75,
+        };
+        let rest = to_csv(&[row(String::new())], &path).unwrap();
+        let rest = rest.split(|&b| b == b'\n').nth(1).unwrap().len();
+        let longest = row("c".repeat(MAX_CSV_LINE_BYTES as usize - rest));
+        write_csv(&path, std::slice::from_ref(&longest)).unwrap();
+        assert_eq!(
+            read_csv::<EpisodeRecord>(&path).unwrap(),
+            std::slice::from_ref(&longest)
+        );
+        let mut over = longest;
+        over.controller.push('c');
+        let text = String::from_utf8(to_csv(&[over], &path).unwrap()).unwrap();
+        for text in [text.clone(), text.replace('\n', "\r\n")] {
+            std::fs::write(&path, text).unwrap();
+            let e = read_csv::<EpisodeRecord>(&path).unwrap_err().to_string();
+            assert_eq!(
+                e,
+                format!(
+                    "{}: line 2: longer than 1 MiB: not a CSV file of rows",
+                    path.display()
+                )
+            );
+        }
     }
 }

@@ -7,12 +7,15 @@
 //! literal such as `1e999` that overflows) or whose magnitude is beyond its bound:
 //! [`MAX_ABS_VALUE`] (1e150, whose squares stay finite), and [`MAX_ABS_SQUARED`] (1e75) for
 //! the φ and z columns, whose differences Table I squares (φ MSE, z MSE) before its standard
-//! deviation squares them again; and for a row that does not parse (a cell, naming its
-//! column; invalid UTF-8; a number of cells other than the header's). [`read_rows`] reads a
-//! file so and [`check_cells`] is the test; the study analysis reads `episodes.csv` with
-//! them, and its `likert.csv` and `participants.csv` with [`CsvRows`], which gives each row
-//! the line of the file it starts on (the csv crate's own count is wrong after CRLF line
-//! ends and blank lines). A `steps.csv` is also refused for a second row of the same
+//! deviation squares them again; for a row that does not parse (a cell, naming its column;
+//! invalid UTF-8; a number of cells other than the header's); and for a line longer than
+//! [`MAX_CSV_LINE_BYTES`](crate::records::MAX_CSV_LINE_BYTES) (1 MiB), refused after reading
+//! no more than that, so that `/dev/zero` or a large file without a line break is not read
+//! into memory until the process is killed. [`read_rows`] reads a file so and
+//! [`check_cells`] is the test; the study analysis reads `episodes.csv` with them, and its
+//! `likert.csv` and `participants.csv` with [`CsvRows`], which gives each row the line of the
+//! file it starts on (the csv crate's own count is wrong after CRLF line ends and blank
+//! lines). A `steps.csv` is also refused for a second row of the same
 //! (controller, trial, episode, step), naming both lines ([`FirstLines`]), and a records
 //! root for two condition folders holding rows of the same controller
 //! ([`LabelError::SplitController`]: labels and episodes are matched by controller, trial,
@@ -21,7 +24,7 @@
 //! error; only a missing one falls back to the next candidate, and then to the defaults.
 
 use super::LabelError;
-use crate::records::{csv_row_fault, ReadError, RecordLines, StepRecord};
+use crate::records::{csv_row_fault, LineLimited, LineTooLong, ReadError, RecordLines, StepRecord};
 use crate::stats::MAX_ABS_VALUE;
 use bait::config::Config;
 use serde::de::DeserializeOwned;
@@ -137,12 +140,27 @@ pub struct CsvRows {
 
 impl CsvRows {
     /// Reads `path` whole and its header line (`flexible`: rows may have any number of
-    /// cells). A file without even a header line has an empty header and no rows.
+    /// cells). A file without even a header line has an empty header and no rows. A line
+    /// longer than [`MAX_CSV_LINE_BYTES`](crate::records::MAX_CSV_LINE_BYTES) is refused
+    /// ([`LabelError::Row`], naming the file and the line) after reading no more than that: a
+    /// `steps.csv` may be hundreds of MB, so the file is bounded by its lines, not its size.
     pub fn open(path: &Path, flexible: bool) -> Result<Self, LabelError> {
-        let text = std::fs::read(path).map_err(|source| ReadError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
+        use std::io::Read;
+        let mut text = Vec::new();
+        std::fs::File::open(path)
+            .and_then(|file| LineLimited::new(file).read_to_end(&mut text))
+            .map_err(|source| match LineTooLong::of(&source) {
+                Some(long) => LabelError::Row {
+                    path: path.display().to_string(),
+                    line: long.line,
+                    message: LineTooLong::reason(),
+                },
+                None => ReadError::Io {
+                    path: path.display().to_string(),
+                    source,
+                }
+                .into(),
+            })?;
         let lines = RecordLines::new(&text);
         let mut rows = Self {
             path: path.display().to_string(),
@@ -432,5 +450,43 @@ mod tests {
         // φ MSE squares φ̂ − φ^GT and its std squares that again
         let beyond = table(MAX_ABS_VALUE);
         assert!(beyond["phi_mse"].std.is_infinite() && beyond["z_mse"].std.is_infinite());
+    }
+
+    #[test]
+    #[cfg(unix)]
+    fn a_line_longer_than_the_limit_refuses_the_file_at_its_line_after_reading_no_more() {
+        use crate::records::MAX_CSV_LINE_BYTES;
+        // Read whole, /dev/zero (no line break, no end) would take all the memory.
+        let e = CsvRows::open(Path::new("/dev/zero"), true)
+            .err()
+            .unwrap()
+            .to_string();
+        assert_eq!(e, "/dev/zero: line 1: longer than 1 MiB: not a CSV file of rows");
+        // The records of a study: a `steps.csv` after its header line, and hand-made
+        // tables, flexible or not, whose second line is a byte too long.
+        let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/study/bait-trust/steps.csv");
+        let header = std::fs::read_to_string(fixture).unwrap();
+        let header = header.lines().next().unwrap();
+        let tmp = tempfile::tempdir().unwrap();
+        let path = tmp.path().join("steps.csv");
+        let long = "x".repeat(MAX_CSV_LINE_BYTES as usize);
+        std::fs::write(&path, format!("{header}\n{long}x\nno,more\n")).unwrap();
+        let e = read_steps(&path).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            format!(
+                "{}: line 2: longer than 1 MiB: not a CSV file of rows",
+                path.display()
+            )
+        );
+        assert!(matches!(
+            CsvRows::open(&path, true),
+            Err(LabelError::Row { line: 2, .. })
+        ));
+        // A line of the longest length is a line (here a row of one cell).
+        std::fs::write(&path, format!("a\n{long}\r\n")).unwrap();
+        let mut rows = CsvRows::open(&path, false).unwrap();
+        let (row, line) = rows.next_row().unwrap().unwrap();
+        assert_eq!((row.len(), row[0].len(), line), (1, long.len(), 2));
     }
 }
