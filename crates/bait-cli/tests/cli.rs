@@ -123,6 +123,27 @@ fn a_config_path_that_is_no_config_file_is_refused_without_reading_it_whole() {
 }
 
 #[test]
+#[cfg(unix)]
+fn an_output_folder_whose_config_never_ends_is_another_run() {
+    // The folder's config.toml is compared reading no further than the run's own: read
+    // whole, /dev/zero would take all the memory.
+    let tmp = temp("out-devzero");
+    let out = tmp.path().join("out");
+    std::fs::create_dir(&out).unwrap();
+    std::os::unix::fs::symlink("/dev/zero", out.join("config.toml")).unwrap();
+    let o = keep_lane_once().arg("--out").arg(&out).output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains(&format!(
+            "{} holds a run made with a different configuration",
+            out.display()
+        )),
+        "{stderr}"
+    );
+}
+
+#[test]
 fn unknown_controller_exits_2() {
     let o = bait().args(["run", "--controller", "nope"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));

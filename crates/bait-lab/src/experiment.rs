@@ -22,7 +22,8 @@
 //! through the same jobs, shards, records and summary ([`Contender`]).
 
 use crate::records::{
-    write_atomic, write_csv, write_json, EpisodeRecord, StepRecord, StepTiming, TimingRow, WriteError,
+    holds_exactly, write_atomic, write_csv, write_json, EpisodeRecord, StepRecord, StepTiming, TimingRow,
+    WriteError,
 };
 use crate::runner::{
     build_controller, controller_stream, run_trial_against_subject, run_trial_with, Robot, RunError,
@@ -358,12 +359,31 @@ fn shard_path(plan: &RunPlan, robot: &Contender, trial: usize) -> PathBuf {
         .join(format!("trial-{trial:04}.json"))
 }
 
+/// The most bytes a trial shard may take per step row (with its timing row) or episode
+/// record: ten times what one takes (a shard as written takes about 1.2 kB a step, and
+/// about 1.5 kB pretty-printed).
+const SHARD_BYTES_PER_ROW: u64 = 16 << 10;
+
+/// The largest trial shard of `cfg` that is read ([`load_shard`], [`shard_controller`]):
+/// [`SHARD_BYTES_PER_ROW`] for each step and episode a trial of `cfg` has, and 1 MiB more. A
+/// larger file is no shard of `cfg`, and is not read past that: a file in `shards/` that is
+/// a link to `/dev/zero`, or a large file put there by mistake, would otherwise be read into
+/// memory until the process is killed.
+fn max_shard_bytes(cfg: &Config) -> u64 {
+    let episodes = cfg.experiment.episodes as u64;
+    let rows = episodes
+        .saturating_mul(cfg.experiment.steps as u64)
+        .saturating_add(episodes);
+    rows.saturating_mul(SHARD_BYTES_PER_ROW).saturating_add(1 << 20)
+}
+
 /// The shard at `path` if it holds trial `trial` of `name` as `cfg` makes it: every
 /// episode, each of at most the configured steps with a lane progress those steps can make,
 /// as many step rows as its episodes count, and finite numbers in its episode records.
-/// Anything else (unreadable, another trial, or edited) is run again.
+/// Anything else (unreadable, larger than [`max_shard_bytes`], another trial, or edited) is
+/// run again.
 fn load_shard(path: &Path, cfg: &Config, name: &str, trial: usize) -> Option<TrialResult> {
-    let bytes = std::fs::read(path).ok()?;
+    let bytes = bait::config::read_bounded(path, max_shard_bytes(cfg), "a trial shard").ok()?;
     let t: TrialResult = serde_json::from_slice(&bytes).ok()?;
     let steps: usize = t.episodes.iter().map(|e| e.steps).sum();
     // No step moves the human farther than its top speed allows or costs more than a
@@ -419,16 +439,17 @@ pub fn run_or_resume_trial(
 
 /// Claims the plan's output folder for `cfg` and the plan's controllers (see the module
 /// docs): writes the resolved configuration into a folder without one, and refuses a folder
-/// whose `config.toml` is another configuration, one with trial shards but no `config.toml`
-/// (they cannot be checked against `cfg`), and one holding shards the plan would not write.
+/// whose `config.toml` is another configuration (read no further than the length of `cfg`'s:
+/// [`holds_exactly`]), one with trial shards but no `config.toml` (they cannot be checked
+/// against `cfg`), and one holding shards the plan would not write.
 pub fn claim_output(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError> {
     check_contenders(plan)?;
     let out = &plan.out;
     let path = out.join("config.toml");
     let text = claimed_config(cfg, &plan.subjects);
-    match std::fs::read(&path) {
-        Ok(existing) if existing == text.as_bytes() => claim_shards(plan),
-        Ok(_) => Err(ExperimentError::ConfigMismatch(out.display().to_string())),
+    match holds_exactly(&path, text.as_bytes()) {
+        Ok(true) => claim_shards(plan, max_shard_bytes(cfg)),
+        Ok(false) => Err(ExperimentError::ConfigMismatch(out.display().to_string())),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             if holds_shards(out) {
                 return Err(ExperimentError::Unclaimed(out.display().to_string()));
@@ -486,11 +507,12 @@ struct ShardController {
 const SHARD_HEAD: &[u8] = b"{\"controller\":";
 
 /// The controller recorded in the shard at `path` (`None` if the file is not a readable
-/// shard). A claim needs to read a shard in full only if it would refuse the folder for it,
-/// so a shard that begins as this crate writes it and names a controller that `expected`
-/// accepts is taken at its first bytes; any other (another controller, a damaged shard, a
-/// layout reformatted by hand) is parsed whole.
-fn shard_controller(path: &Path, expected: impl Fn(&str) -> bool) -> Option<String> {
+/// shard, or is larger than `limit` bytes: [`max_shard_bytes`]). A claim needs to read a
+/// shard in full only if it would refuse the folder for it, so a shard that begins as this
+/// crate writes it and names a controller that `expected` accepts is taken at its first
+/// bytes; any other (another controller, a damaged shard, a layout reformatted by hand) is
+/// parsed whole.
+fn shard_controller(path: &Path, limit: u64, expected: impl Fn(&str) -> bool) -> Option<String> {
     use std::io::Read;
     let mut head = Vec::with_capacity(256);
     std::fs::File::open(path)
@@ -506,15 +528,15 @@ fn shard_controller(path: &Path, expected: impl Fn(&str) -> bool) -> Option<Stri
             }
         }
     }
-    let bytes = std::fs::read(path).ok()?;
+    let bytes = bait::config::read_bounded(path, limit, "a trial shard").ok()?;
     serde_json::from_slice::<ShardController>(&bytes)
         .ok()
         .map(|s| s.controller)
 }
 
 /// The controllers recorded in the shards (`*.json`) of `dir/shards` ([`shard_controller`],
-/// with `expected`); a file that is not a readable shard is left out.
-fn shard_controllers(dir: &Path, expected: impl Fn(&str) -> bool) -> BTreeSet<String> {
+/// with `limit` and `expected`); a file that is not a readable shard is left out.
+fn shard_controllers(dir: &Path, limit: u64, expected: impl Fn(&str) -> bool) -> BTreeSet<String> {
     let Ok(entries) = std::fs::read_dir(dir.join("shards")) else {
         return BTreeSet::new();
     };
@@ -522,13 +544,14 @@ fn shard_controllers(dir: &Path, expected: impl Fn(&str) -> bool) -> BTreeSet<St
         .filter_map(Result::ok)
         .map(|e| e.path())
         .filter(|p| p.extension().is_some_and(|x| x == "json"))
-        .filter_map(|p| shard_controller(&p, &expected))
+        .filter_map(|p| shard_controller(&p, limit, &expected))
         .collect()
 }
 
 /// Refuses the plan's folder if a shard in it records a controller the plan does not run,
-/// or sits where the plan keeps no shards of that controller ([`controller_dir`]).
-fn claim_shards(plan: &RunPlan) -> Result<(), ExperimentError> {
+/// or sits where the plan keeps no shards of that controller ([`controller_dir`]); a file
+/// larger than `limit` bytes is no shard ([`shard_controller`]).
+fn claim_shards(plan: &RunPlan, limit: u64) -> Result<(), ExperimentError> {
     let mut held = BTreeSet::new();
     let mut foreign = false;
     for dir in controller_dirs(&plan.out) {
@@ -537,7 +560,7 @@ fn claim_shards(plan: &RunPlan) -> Result<(), ExperimentError> {
                 .iter()
                 .any(|c| c.name() == name && controller_dir(plan, c) == dir)
         };
-        for name in shard_controllers(&dir, planned) {
+        for name in shard_controllers(&dir, limit, planned) {
             foreign |= !planned(&name);
             held.insert(name);
         }
@@ -641,6 +664,9 @@ pub fn run_experiment(
 mod tests {
     use super::shard_controller;
 
+    /// A shard size limit far above the test shards.
+    const LIMIT: u64 = 1 << 20;
+
     fn file_with(dir: &tempfile::TempDir, name: &str, text: &str) -> std::path::PathBuf {
         let path = dir.path().join(name);
         std::fs::write(&path, text).unwrap();
@@ -661,7 +687,10 @@ mod tests {
             "a.json",
             r#"{"controller":"bait-adapt","trial":0,"episodes":[tail"#,
         );
-        assert_eq!(shard_controller(&head_only, adapt).as_deref(), Some("bait-adapt"));
+        assert_eq!(
+            shard_controller(&head_only, LIMIT, adapt).as_deref(),
+            Some("bait-adapt")
+        );
     }
 
     #[test]
@@ -670,17 +699,26 @@ mod tests {
         // Another controller's shard refuses the folder only if it is a readable shard: a
         // damaged one is left out, as any file that is no shard.
         let damaged = file_with(&dir, "b.json", r#"{"controller":"keep-lane","trial":5,"#);
-        assert_eq!(shard_controller(&damaged, adapt), None);
+        assert_eq!(shard_controller(&damaged, LIMIT, adapt), None);
         let whole = file_with(&dir, "c.json", r#"{"controller":"keep-lane","trial":5}"#);
-        assert_eq!(shard_controller(&whole, adapt).as_deref(), Some("keep-lane"));
+        assert_eq!(
+            shard_controller(&whole, LIMIT, adapt).as_deref(),
+            Some("keep-lane")
+        );
         let pretty = file_with(
             &dir,
             "d.json",
             "{\n  \"trial\": 3,\n  \"controller\": \"stackelberg\"\n}\n",
         );
-        assert_eq!(shard_controller(&pretty, adapt).as_deref(), Some("stackelberg"));
+        assert_eq!(
+            shard_controller(&pretty, LIMIT, adapt).as_deref(),
+            Some("stackelberg")
+        );
         let escaped = file_with(&dir, "e.json", r#"{"controller":"keep\u002dlane","trial":1}"#);
-        assert_eq!(shard_controller(&escaped, adapt).as_deref(), Some("keep-lane"));
+        assert_eq!(
+            shard_controller(&escaped, LIMIT, adapt).as_deref(),
+            Some("keep-lane")
+        );
     }
 
     #[test]
@@ -694,11 +732,57 @@ mod tests {
             ("j.json", r#"{"trial":0}"#),
         ] {
             assert_eq!(
-                shard_controller(&file_with(&dir, name, text), adapt),
+                shard_controller(&file_with(&dir, name, text), LIMIT, adapt),
                 None,
                 "{name}"
             );
         }
-        assert_eq!(shard_controller(&dir.path().join("missing.json"), adapt), None);
+        assert_eq!(
+            shard_controller(&dir.path().join("missing.json"), LIMIT, adapt),
+            None
+        );
+    }
+
+    #[test]
+    fn a_shard_is_read_no_further_than_a_shard_of_its_configuration_can_be() {
+        use super::{load_shard, max_shard_bytes};
+        let mut cfg = bait::Config::default();
+        cfg.experiment.episodes = 1;
+        cfg.experiment.steps = 6;
+        let kind = bait::control::ControllerKind::KeepLane;
+        let result = crate::runner::run_trial(&cfg, kind, 0).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("trial-0000.json");
+        // Trailing whitespace leaves the JSON the same shard, up to the limit.
+        let mut bytes = serde_json::to_vec(&result).unwrap();
+        let limit = max_shard_bytes(&cfg) as usize;
+        assert!(bytes.len() * 10 < limit, "{} of {limit}", bytes.len());
+        bytes.resize(limit, b' ');
+        std::fs::write(&path, &bytes).unwrap();
+        assert!(load_shard(&path, &cfg, kind.name(), 0).is_some());
+        bytes.push(b' ');
+        std::fs::write(&path, &bytes).unwrap();
+        assert!(load_shard(&path, &cfg, kind.name(), 0).is_none());
+        // Read whole, /dev/zero would take all the memory.
+        #[cfg(unix)]
+        assert!(load_shard(std::path::Path::new("/dev/zero"), &cfg, kind.name(), 0).is_none());
+    }
+
+    #[test]
+    fn a_file_larger_than_a_shard_can_be_names_no_controller() {
+        let dir = tempfile::tempdir().unwrap();
+        let text = r#"{"controller":"keep-lane","trial":5}"#;
+        let shard = file_with(&dir, "k.json", text);
+        assert_eq!(
+            shard_controller(&shard, text.len() as u64, adapt).as_deref(),
+            Some("keep-lane")
+        );
+        assert_eq!(shard_controller(&shard, text.len() as u64 - 1, adapt), None);
+        // Read whole, /dev/zero would take all the memory.
+        #[cfg(unix)]
+        assert_eq!(
+            shard_controller(std::path::Path::new("/dev/zero"), LIMIT, adapt),
+            None
+        );
     }
 }

@@ -316,6 +316,21 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     Ok(())
 }
 
+/// Whether the file at `path` holds exactly `expected`, read no further than one byte past
+/// its length ([`bait::config::read_bounded`]): an output folder's copy of the run's
+/// configuration or grid is compared so, never read whole (it might be `/dev/zero`, or a
+/// large file put there by mistake, which would be read into memory until the process is
+/// killed). An error is one of opening or reading the file.
+pub fn holds_exactly(path: &Path, expected: &[u8]) -> std::io::Result<bool> {
+    match bait::config::read_bounded(path, expected.len() as u64, "the file expected") {
+        Ok(bytes) => Ok(bytes == expected),
+        // `read_bounded` refuses a longer file as invalid data; any other such error is no
+        // reason to take the file for `expected` either.
+        Err(e) if e.kind() == std::io::ErrorKind::InvalidData => Ok(false),
+        Err(e) => Err(e),
+    }
+}
+
 /// The field names of a struct that derives `Deserialize`, in declaration order: the header
 /// line the csv crate writes for its derived `Serialize` with a first row (and only then).
 /// serde's derived `Deserialize` asks for a struct by its field names
@@ -1046,6 +1061,25 @@ mod tests {
         // A row type without field names has no header to write, with or without rows.
         assert_eq!(to_csv::<(u8, u8)>(&[], &path).unwrap(), b"");
         assert_eq!(to_csv(&[(1u8, 2u8)], &path).unwrap(), b"1,2\n");
+    }
+
+    #[test]
+    fn a_file_is_compared_reading_no_more_than_a_byte_past_what_it_should_hold() {
+        let tmp = scratch();
+        let path = tmp.path().join("config.toml");
+        for (text, holds) in [
+            (&b"seed = 1\n"[..], true),
+            (b"seed = 1\n\n", false),
+            (b"seed = 1", false),
+        ] {
+            std::fs::write(&path, text).unwrap();
+            assert_eq!(holds_exactly(&path, b"seed = 1\n").unwrap(), holds, "{text:?}");
+        }
+        let missing = holds_exactly(&tmp.path().join("missing"), b"").unwrap_err();
+        assert_eq!(missing.kind(), std::io::ErrorKind::NotFound);
+        // Read whole, /dev/zero would take all the memory.
+        #[cfg(unix)]
+        assert!(!holds_exactly(Path::new("/dev/zero"), b"seed = 1\n").unwrap());
     }
 
     #[test]

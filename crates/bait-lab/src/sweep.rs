@@ -525,12 +525,13 @@ fn check_out_folder(out: &Path) -> Result<(), SweepError> {
 
 /// Checks, writing nothing, that `out` can hold the sweep of `grid`: it is a folder or can be
 /// made one ([`SweepError::NotAFolder`]), and the grid file of an earlier run in it is the
-/// same grid ([`SweepError::GridMismatch`]). Ok(true) when it holds that copy already.
+/// same grid ([`SweepError::GridMismatch`]; read no further than the length of `grid`'s:
+/// [`records::holds_exactly`]). Ok(true) when it holds that copy already.
 pub fn check_out(grid: &Grid, out: &Path) -> Result<bool, SweepError> {
     check_out_folder(out)?;
-    match std::fs::read_to_string(out.join(GRID_FILE)) {
-        Ok(existing) if existing == grid.source => Ok(true),
-        Ok(_) => Err(SweepError::GridMismatch(out.display().to_string())),
+    match records::holds_exactly(&out.join(GRID_FILE), grid.source.as_bytes()) {
+        Ok(true) => Ok(true),
+        Ok(false) => Err(SweepError::GridMismatch(out.display().to_string())),
         Err(_) => Ok(false),
     }
 }

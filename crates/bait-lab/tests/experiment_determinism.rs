@@ -184,6 +184,42 @@ fn a_folder_with_another_configuration_is_refused() {
         std::fs::write(out.join("config.toml"), b"\xff\xfe").unwrap()
     });
     assert!(err.contains("different configuration"), "{err}");
+    // So is one that never ends: it is read no further than this configuration's length
+    // (read whole, /dev/zero would take all the memory).
+    #[cfg(unix)]
+    {
+        let err = rerun_with_another_seed("devzero", |out| {
+            std::fs::remove_file(out.join("config.toml")).unwrap();
+            std::os::unix::fs::symlink("/dev/zero", out.join("config.toml")).unwrap();
+        });
+        assert!(err.contains("different configuration"), "{err}");
+    }
+}
+
+#[test]
+#[cfg(unix)]
+fn a_shard_that_never_ends_is_read_no_further_than_a_shard_can_be() {
+    // A shard linked to /dev/zero is no shard (read whole, it would take all the memory,
+    // both to claim the folder and to resume the trial): its trial is run again, and the
+    // link is not replaced by the result, which is an error naming it.
+    let cfg = small_config();
+    let tmp = temp_dir("endless-shard");
+    let out = tmp.path().join("out");
+    run(&cfg, &[ControllerKind::KeepLane], &out, 1);
+    let shard = out.join("shards").join("trial-0002.json");
+    std::fs::remove_file(&shard).unwrap();
+    std::os::unix::fs::symlink("/dev/zero", &shard).unwrap();
+    let plan = RunPlan {
+        controllers: vec![ControllerKind::KeepLane.into()],
+        out: out.clone(),
+        threads: Some(1),
+        subjects: Subjects::Simulated,
+    };
+    let err = run_experiment(&cfg, &plan, &|_| {}).unwrap_err().to_string();
+    assert!(
+        err.contains(&shard.display().to_string()) && err.contains("not a regular file"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -154,3 +154,15 @@ fn four_shards_merge_to_the_bytes_of_one_machine_and_resume() {
     assert!(matches!(err, SweepError::GridMismatch(_)), "{err}");
     assert!(err.is_input());
 }
+
+#[test]
+#[cfg(unix)]
+fn a_grid_copy_that_never_ends_is_another_grid() {
+    // The copy is read no further than the grid's length: read whole, /dev/zero would take
+    // all the memory.
+    let grid = Grid::from_toml_str(GRID).unwrap();
+    let tmp = temp_dir("endless-grid");
+    std::os::unix::fs::symlink("/dev/zero", tmp.path().join(bait_lab::sweep::GRID_FILE)).unwrap();
+    let err = bait_lab::sweep::check_out(&grid, tmp.path()).unwrap_err();
+    assert!(matches!(err, SweepError::GridMismatch(_)), "{err}");
+}
