@@ -7,7 +7,7 @@ use anyhow::Context;
 use bait::control::ControllerKind;
 use bait::Config;
 use bait_lab::experiment::MAX_THREADS;
-use bait_lab::experiment::{run_experiment, ExperimentError, Progress, RunPlan, Subjects};
+use bait_lab::experiment::{run_experiment, ExperimentError, Progress, RunPlan};
 use bait_lab::summary::render;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -467,10 +467,8 @@ fn progress_bar(total: u64) -> ProgressBar {
 fn run(cfg: &Config, common: &Common, controllers: Vec<ControllerKind>, out: &Path) -> anyhow::Result<()> {
     check_memory(cfg, common, controllers.len())?;
     let plan = RunPlan {
-        controllers: controllers.into_iter().map(Into::into).collect(),
-        out: out.to_path_buf(),
         threads: common.threads,
-        subjects: Subjects::Simulated,
+        ..RunPlan::new(controllers, out)
     };
     let bar = progress_bar((plan.controllers.len() * cfg.experiment.trials) as u64);
     let started = std::time::Instant::now();

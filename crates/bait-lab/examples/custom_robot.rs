@@ -12,7 +12,7 @@ use bait::control::{Controller, ControllerKind, Observation};
 use bait::rng::StreamRng;
 use bait::sim::Control;
 use bait::Config;
-use bait_lab::experiment::{run_experiment, Contender, OwnRobot, RunPlan, Subjects};
+use bait_lab::experiment::{run_experiment, Contender, OwnRobot, RunPlan};
 use bait_lab::runner::{
     run_trial_observed, simulated_subject_on, EpisodeContext, Robot, StepContext, TrialObserver,
 };
@@ -101,15 +101,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     cfg.experiment.trials = 2;
     cfg.experiment.episodes = 2;
     let out = std::env::temp_dir().join(format!("bait-custom-robot-{}", std::process::id()));
-    let plan = RunPlan {
-        controllers: vec![
+    let plan = RunPlan::new(
+        [
             ControllerKind::ScriptedMerge.into(),
             Contender::Own(std::sync::Arc::new(LaneKeeperRobot)),
         ],
-        out: out.clone(),
-        threads: None,
-        subjects: Subjects::Simulated,
-    };
+        &out,
+    );
     let done = run_experiment(&cfg, &plan, &|_| {});
     let _ = std::fs::remove_dir_all(&out);
     let done = done?;

@@ -298,6 +298,22 @@ pub struct RunPlan {
     pub subjects: Subjects,
 }
 
+impl RunPlan {
+    /// The plan of `controllers` (built-in [`ControllerKind`]s or [`Contender`]s) into `out`,
+    /// on one thread per core, against the paper's simulated subjects.
+    pub fn new<C: Into<Contender>>(
+        controllers: impl IntoIterator<Item = C>,
+        out: impl Into<PathBuf>,
+    ) -> Self {
+        Self {
+            controllers: controllers.into_iter().map(Into::into).collect(),
+            out: out.into(),
+            threads: None,
+            subjects: Subjects::Simulated,
+        }
+    }
+}
+
 /// Progress events for a progress bar.
 #[derive(Debug, Clone, Copy)]
 pub enum Progress {

@@ -9,9 +9,7 @@
 //! configuration, whatever the thread count and however often the run was interrupted and
 //! resumed.
 
-use crate::experiment::{
-    run_experiment, ControllerRun, Experiment, ExperimentError, Progress, RunPlan, Subjects,
-};
+use crate::experiment::{run_experiment, ControllerRun, Experiment, ExperimentError, Progress, RunPlan};
 use crate::records::{write_atomic, write_json};
 use crate::stats::{bonferroni, pairwise_paired_t_each, rm_anova, LongTable, PairwiseT, RmAnova, StatsError};
 use crate::summary::{Summary, Timing};
@@ -203,10 +201,8 @@ pub fn reproduce(
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<Reproduction, ReproduceError> {
     let plan = RunPlan {
-        controllers: paper_controllers().into_iter().map(Into::into).collect(),
-        out: out.clone(),
         threads,
-        subjects: Subjects::Simulated,
+        ..RunPlan::new(paper_controllers(), &out)
     };
     let Experiment {
         runs,

@@ -39,7 +39,7 @@
 
 use crate::experiment::{
     claim_output, run_experiment, run_or_resume_trial, trial_done, Experiment, ExperimentError, Progress,
-    RunPlan, Subjects,
+    RunPlan,
 };
 use crate::metrics::{table1, TABLE1_METRICS};
 use crate::records::{self, write_atomic, write_json, WriteError};
@@ -494,10 +494,8 @@ impl Grid {
     /// The run plan of one grid point: its folder under `out`, the grid's controllers.
     pub fn plan(&self, out: &Path, point: usize, threads: Option<usize>) -> RunPlan {
         RunPlan {
-            controllers: self.controllers.iter().map(|&k| k.into()).collect(),
-            out: point_dir(out, point),
             threads,
-            subjects: Subjects::Simulated,
+            ..RunPlan::new(self.controllers.iter().copied(), point_dir(out, point))
         }
     }
 }

@@ -55,10 +55,8 @@ fn small_config() -> Config {
 
 fn plan(controllers: Vec<Contender>, out: &Path, threads: usize) -> RunPlan {
     RunPlan {
-        controllers,
-        out: out.to_path_buf(),
         threads: Some(threads),
-        subjects: Subjects::Simulated,
+        ..RunPlan::new(controllers, out)
     }
 }
 
