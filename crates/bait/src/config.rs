@@ -398,6 +398,21 @@ mod tests {
                 "[controllers.bait_adapt]\nwindow = 1099511627776\n",
                 "controllers.bait_adapt.window",
             ),
+            // A subnormal step, or a weight near the largest float, made every feature table
+            // (or every rollout's belief cost) infinite.
+            ("[world]\ndt = 5e-324\n", "world.dt"),
+            ("[human]\nsafety_far_weight = 5e307\n", "human.safety_far_weight"),
+            ("[human]\nsafety_collision = 1e308\n", "human.safety_collision"),
+            ("[planner.trust]\nw_e = 5e307\n", "planner.trust.w_e"),
+            ("[planner.influence]\nw_d = 9e307\n", "planner.influence.w_d"),
+            (
+                "[planner.transparent_assertive]\nw_e = 5e307\n",
+                "planner.transparent_assertive.w_e",
+            ),
+            (
+                "[planner.belief_entropy]\nw_d = 9e307\n",
+                "planner.belief_entropy.w_d",
+            ),
         ] {
             let err = Config::from_toml_str(toml).unwrap_err();
             assert!(err.to_string().contains(&format!("`{field}`")), "{toml}: {err}");
@@ -408,18 +423,24 @@ mod tests {
              human_lane_y = 0.0\nroad_y_min = -1e9\n\
              [world.human]\nsteer_max = {}\nx0 = {}\n\
              [human]\nsteer_grid = [-1.5, 0.0, 1.5]\nz_aggr = [1e6, -1e6]\nsigma_z = 1e6\n\
+             safety_far_weight = {}\nsafety_collision = 0.0\n\
              [filter]\nz_prior_std = 1e6\n\
              [planner.task]\nspeed = 1e15\nproximity_length = 0.04\n\
-             [controllers.bait_adapt]\nwindow = {}\n",
+             [controllers.bait_adapt]\nwindow = {}\n\
+             [planner.trust]\nw_e = {}\nw_d = 0.0\n",
             crate::sim::CAR_SIZE_RANGE.0,
             crate::sim::CAR_SIZE_RANGE.0,
             crate::sim::MAX_PENALTY,
             crate::sim::MIN_STEER_MAX,
             // 75 steps of 1 s at 1.75 m/s from here reach the bound exactly.
             1e9 - 75.0 * 1.75,
+            crate::human::MAX_FEATURE_WEIGHT,
             crate::control::MAX_ADAPT_WINDOW,
+            crate::plan::MAX_BELIEF_WEIGHT,
         );
         Config::from_toml_str(&toml).unwrap();
+        let shortest = format!("[world]\ndt = {}\n", crate::sim::MIN_DT);
+        Config::from_toml_str(&shortest).unwrap();
     }
 
     #[test]
@@ -470,6 +491,18 @@ mod tests {
     fn unknown_key_is_rejected_by_name() {
         let err = Config::from_toml_str("[filter]\nn_phii = 3\n").unwrap_err();
         assert!(err.to_string().contains("`filter.n_phii`"), "{err}");
+    }
+
+    #[test]
+    fn a_value_out_of_the_range_other_fields_set_names_them_too() {
+        // The start speed lies outside [v_min, v_max] because v_max was set: the error must
+        // lead to v_max as well as to v0.
+        let err = Config::from_toml_str("[world.human]\nv_max = 1e-300\n").unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            msg.contains("`world.human.v0`") && msg.contains("`v_max`") && msg.contains("`v_min`"),
+            "{msg}"
+        );
     }
 
     #[test]

@@ -123,6 +123,32 @@ impl<'a> Checker<'a> {
         }
     }
 
+    /// A finite number in `[lo, hi]`, whose bounds are the fields `lo_name` and `hi_name` of
+    /// the same table: the error names them beside their values, since either of the three
+    /// fields may be the one to change.
+    pub fn in_fields_range(
+        &self,
+        name: &str,
+        v: f64,
+        (lo_name, lo): (&str, f64),
+        (hi_name, hi): (&str, f64),
+    ) -> Result<(), ConfigError> {
+        self.finite(name, v)?;
+        if (lo..=hi).contains(&v) {
+            Ok(())
+        } else {
+            Err(self.err(
+                name,
+                format!(
+                    "must lie in [`{lo_name}`, `{hi_name}`] = [{}, {}], got {}",
+                    ShownNumber(lo),
+                    ShownNumber(hi),
+                    ShownNumber(v)
+                ),
+            ))
+        }
+    }
+
     /// A finite number in the half-open interval `(lo, hi]`.
     pub fn in_open_closed(&self, name: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
         self.finite(name, v)?;

@@ -19,6 +19,11 @@ pub const MAX_ACTIONS: usize = 10_000;
 /// beyond about 1e75 overflow its statistics.
 pub const MAX_Z_WEIGHT: f64 = 1e6;
 
+/// The largest weight inside a feature (`safety_far_weight`, `safety_collision`): a sanity
+/// bound far above the paper's (0.05, 5). Near 1e307 the safety feature times η overflowed,
+/// so every feature table was infinite and every run stopped at its first step.
+pub const MAX_FEATURE_WEIGHT: f64 = 1e6;
+
 /// The human model the robot believes (SPEC §2), shared by the filter, the planner's
 /// surrogate and — for its structural parts — the simulated human.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -122,9 +127,14 @@ impl HumanModelConfig {
         }
         c.not_below("safety_length", self.safety_length, MIN_FEATURE_SCALE)?;
         c.non_negative("safety_lateral_margin", self.safety_lateral_margin)?;
-        c.non_negative("safety_far_weight", self.safety_far_weight)?;
+        c.in_range(
+            "safety_far_weight",
+            self.safety_far_weight,
+            0.0,
+            MAX_FEATURE_WEIGHT,
+        )?;
         c.not_below("safety_far_length", self.safety_far_length, MIN_FEATURE_SCALE)?;
-        c.non_negative("safety_collision", self.safety_collision)?;
+        c.in_range("safety_collision", self.safety_collision, 0.0, MAX_FEATURE_WEIGHT)?;
         c.not_below("safety_min_gap", self.safety_min_gap, MIN_FEATURE_SCALE)?;
         c.not_below("heading_scale", self.heading_scale, MIN_FEATURE_SCALE)?;
         c.finite("yield_gap0", self.yield_gap0)?;

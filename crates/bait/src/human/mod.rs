@@ -10,7 +10,9 @@ pub mod policy;
 pub mod simulated;
 
 pub use agent::{EpisodeEnd, GroundTruth, HumanAgent, HumanView, SimulatedAgent};
-pub use config::{HumanModelConfig, SimulatedHumanConfig, MAX_ACTIONS, MAX_Z_WEIGHT, MIN_FEATURE_SCALE};
+pub use config::{
+    HumanModelConfig, SimulatedHumanConfig, MAX_ACTIONS, MAX_FEATURE_WEIGHT, MAX_Z_WEIGHT, MIN_FEATURE_SCALE,
+};
 pub use features::{FeatureModel, Features, N_FEATURES};
 pub use latent::{entropy_bits, BetaKernel, YieldProxy};
 pub use simulated::SimulatedHuman;

@@ -74,6 +74,12 @@ struct WeightsPatch {
     w_d: Option<f64>,
 }
 
+/// The largest belief-cost weight (`w_e`, `w_d` of every belief term): a sanity bound far
+/// above the paper's (at most 0.9). Each term's entropy and direction factors are at most 1
+/// per step, so a rollout's belief cost stays finite; near 1e308 a term overflowed to +∞ in
+/// every rollout, and `steps.csv` logged the infinite cost.
+pub const MAX_BELIEF_WEIGHT: f64 = 1e6;
+
 impl BeliefWeights {
     /// `self` with the keys `patch` gives.
     fn patched(self, patch: WeightsPatch) -> Self {
@@ -85,8 +91,8 @@ impl BeliefWeights {
 
     fn validate(&self, prefix: &str) -> Result<(), ConfigError> {
         let c = Checker::new(prefix);
-        c.non_negative("w_e", self.w_e)?;
-        c.non_negative("w_d", self.w_d)
+        c.in_range("w_e", self.w_e, 0.0, MAX_BELIEF_WEIGHT)?;
+        c.in_range("w_d", self.w_d, 0.0, MAX_BELIEF_WEIGHT)
     }
 }
 

@@ -66,7 +66,7 @@ impl CarConfig {
         c.non_negative("v_min", self.v_min)?;
         c.in_range("v_max", self.v_max, 0.0, fast)?;
         c.ordered("v_min", self.v_min, "v_max", self.v_max)?;
-        c.in_range("v0", self.v0, self.v_min, self.v_max)?;
+        c.in_fields_range("v0", self.v0, ("v_min", self.v_min), ("v_max", self.v_max))?;
         c.in_range("steer_max", self.steer_max, MIN_STEER_MAX, MAX_STEER)?;
         c.positive("accel_max", self.accel_max)
     }
@@ -212,6 +212,10 @@ pub const MIN_STEER_MAX: f64 = 1e-3;
 /// shorter car spins its heading out of range; a wider one collides with everything.
 pub const CAR_SIZE_RANGE: (f64, f64) = (0.1, 100.0);
 
+/// The shortest decision step `world.dt` (s): a sanity bound far below any control period
+/// (the paper: 1 s); the progress feature divides by v_max·Δt.
+pub const MIN_DT: f64 = 1e-3;
+
 /// The largest `world.offroad_penalty` and `world.collision_penalty` (m of lane progress):
 /// at most the farthest a session tracks a car ([`JointState::MAX_POSITION`]), so that the
 /// sums of lane progress over episodes and trials and their statistics stay finite.
@@ -221,9 +225,10 @@ impl WorldConfig {
     /// Checks every field; the error names the first offending one.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let c = Checker::new("world");
-        // Sanity bounds: a step of at most a minute, a lane of 0.1 to 100 m (the features
-        // divide by them; beyond, a feature table times η overflows).
-        c.in_open_closed("dt", self.dt, 0.0, 60.0)?;
+        // Sanity bounds: a step of a millisecond to a minute, a lane of 0.1 to 100 m (the
+        // features divide by them; beyond, a feature table times η overflows: a subnormal
+        // step made every feature table infinite).
+        c.in_range("dt", self.dt, MIN_DT, 60.0)?;
         // A sanity bound (the paper's physics: 1 substep); each substep is a bicycle step of
         // every car the filter, the planner and the features advance.
         c.count_in("sim_substeps", self.sim_substeps, 1, MAX_SUBSTEPS)?;
