@@ -96,13 +96,18 @@ pub enum ExperimentError {
 pub trait OwnRobot: Send + Sync {
     /// Its name: the `controller` column of its records, its key in `summary.json` and its
     /// folder when several robots run together. At most 64 ASCII letters, digits, `-`, `_`
-    /// or `.`, not beginning with `.`, and no built-in controller's name.
+    /// or `.`, not beginning with `.`, no built-in controller's name and no file the run
+    /// writes (`config.toml`, `summary.json`, …), whatever the case of its letters.
+    ///
+    /// The name is all a folder knows of the robot: a run resumes the shards of a robot of
+    /// the same name. Give the robot a new name when its code or parameters change
+    /// (`my-robot-v2`), or run it into a new folder.
     fn name(&self) -> &str;
 
     /// The id of its random streams (its controller's, its filter's and, without
     /// `experiment.shared_human_noise`, its subject's noise): neither 0 (the subject's shared
-    /// noise) nor a built-in controller's ([`ControllerKind::stream_id`]: 1 to the number of
-    /// kinds), and no other robot's of the run.
+    /// noise) nor a built-in controller's ([`ControllerKind::stream_id`]: small integers;
+    /// ids from 1000 on are free), and no other robot's of the run.
     fn stream_id(&self) -> u64;
 
     /// The robot of one trial; `rng` is its own random stream
@@ -116,7 +121,8 @@ pub trait OwnRobot: Send + Sync {
 pub trait OwnSubjects: Send + Sync {
     /// Its name, written into the run's `config.toml` (as a comment), so that a run with other
     /// subjects into the same folder is refused instead of resuming shards made with these.
-    /// At most 64 ASCII letters, digits, `-`, `_` or `.`, not beginning with `.`.
+    /// At most 64 ASCII letters, digits, `-`, `_` or `.`, not beginning with `.`. Give the
+    /// subjects a new name when their code or parameters change.
     fn name(&self) -> &str;
 
     /// The human of `trial` facing the robot whose random streams have the id `stream_id`.
@@ -223,15 +229,37 @@ impl Contender {
 /// The longest name of a robot of one's own.
 const MAX_OWN_NAME: usize = 64;
 
+/// The files and folders a run writes in its output folder beside the controllers' folders
+/// (`bait reproduce`'s included), which no robot's folder may take.
+const RUN_FILES: &[&str] = &[
+    "config.toml",
+    "summary.json",
+    "timing.json",
+    "stats.json",
+    "report.md",
+    "timing.md",
+    "figures",
+    "episodes.csv",
+    "steps.csv",
+    "timing.csv",
+    "shards",
+];
+
 /// Why `name` cannot name a robot or subjects of one's own (a folder, a records column, a
 /// line of `config.toml`), if it cannot.
 fn bad_own_name(name: &str) -> Option<String> {
     let allowed = |ch: char| ch.is_ascii_alphanumeric() || matches!(ch, '-' | '_' | '.');
     let bad =
         name.is_empty() || name.len() > MAX_OWN_NAME || name.starts_with('.') || !name.chars().all(allowed);
-    bad.then(|| {
-        format!("a name must be 1 to {MAX_OWN_NAME} ASCII letters, digits, `-`, `_` or `.`, not beginning with `.`")
-    })
+    if bad {
+        return Some(format!(
+            "a name must be 1 to {MAX_OWN_NAME} ASCII letters, digits, `-`, `_` or `.`, not beginning with `.`"
+        ));
+    }
+    RUN_FILES
+        .iter()
+        .any(|f| f.eq_ignore_ascii_case(name))
+        .then(|| format!("`{name}` is a file or folder the run writes beside the robots' folders"))
 }
 
 /// Refuses a robot of one's own whose name or stream id the records, the folders or the
@@ -258,18 +286,28 @@ fn check_contenders(plan: &RunPlan) -> Result<(), ExperimentError> {
         if let Some(why) = bad_own_name(name) {
             return refuse(why);
         }
-        if ControllerKind::from_name(name).is_some() {
+        // Case-insensitively: the folders of two names that differ only in case are one on
+        // some file systems.
+        if ControllerKind::ALL
+            .iter()
+            .any(|k| k.name().eq_ignore_ascii_case(name))
+        {
             return refuse("the name is a built-in controller's".into());
         }
         let id = robot.stream_id();
-        if id == 0 || id <= ControllerKind::ALL.len() as u64 {
+        if id == 0 || ControllerKind::ALL.iter().any(|k| k.stream_id() == id) {
+            let built_in: Vec<String> = ControllerKind::ALL
+                .iter()
+                .map(|k| k.stream_id().to_string())
+                .collect();
             return refuse(format!(
-                "stream id {id} is taken (0 is the subjects' shared noise, 1 to {} the built-in controllers')",
-                ControllerKind::ALL.len()
+                "stream id {id} is taken (0 is the subjects' shared noise, the built-in controllers' are {}): \
+                 take one from 1000 on",
+                built_in.join(", ")
             ));
         }
         for other in &plan.controllers[..i] {
-            if other.name() == name {
+            if other.name().eq_ignore_ascii_case(name) {
                 return refuse("two robots of the run have this name".into());
             }
             if other.stream_id() == id {
@@ -495,14 +533,16 @@ fn claimed_config(cfg: &Config, subjects: &Subjects) -> String {
 
 /// The folders whose `shards` a run into `out` may have written: `out` itself (a single
 /// controller's) and each folder in it (one per controller of a run of several: a built-in
-/// controller's or a robot of one's own, whatever the run now planned).
+/// controller's or a robot of one's own, whatever the run now planned), links to folders
+/// included. A folder with a `config.toml` of its own is a run of its own kept inside `out`
+/// (`bait run --out results/small` beside `--out results`), which claims itself, not `out`.
 fn controller_dirs(out: &Path) -> Vec<PathBuf> {
     let subfolders = std::fs::read_dir(out)
         .into_iter()
         .flatten()
         .filter_map(Result::ok)
-        .filter(|e| e.file_type().is_ok_and(|t| t.is_dir()))
-        .map(|e| e.path());
+        .map(|e| e.path())
+        .filter(|p| p.is_dir() && !p.join("config.toml").exists());
     std::iter::once(out.to_path_buf()).chain(subfolders).collect()
 }
 

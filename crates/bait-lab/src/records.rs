@@ -749,10 +749,12 @@ pub fn csv_row_fault(kind: &csv::ErrorKind, headers: &csv::StringRecord) -> Opti
 
 /// The longest line a CSV file read back may have ([`read_csv`], [`LineLimited`]): 1 MiB.
 /// A records file is streamed (a full experiment's `steps.csv` can be hundreds of MB, so no
-/// whole-file limit fits), but the csv crate holds a record whole until its line ends: a path
-/// such as `/dev/zero`, or a large file of garbage with no line break, would otherwise be
-/// read into memory until the process is killed. No line bait writes comes near this (a
-/// `steps.csv` row is well under 1 kB), nor would one typed by hand.
+/// whole-file limit fits), but the csv crate holds a record whole until it ends: a path such
+/// as `/dev/zero`, or a large file of garbage with no line break, would otherwise be read
+/// into memory until the process is killed. The bound is on physical lines: a quoted cell
+/// over many short lines can still make one record larger, as far as the file goes. No line
+/// bait writes comes near this (a `steps.csv` row is well under 1 kB), nor would one typed by
+/// hand.
 pub const MAX_CSV_LINE_BYTES: u64 = 1 << 20;
 
 /// A line of a CSV file longer than [`MAX_CSV_LINE_BYTES`]: the error inside the

@@ -904,7 +904,7 @@ controllers = ["keep-lane", "scripted-merge"]
         );
         assert_eq!(
             err("[grid]\n\"world.dt\" = [-1.0]\n"),
-            "grid point 0: invalid value for `world.dt`: must lie in (0, 60], got -1"
+            "grid point 0: invalid value for `world.dt`: must lie in [0.001, 60], got -1"
         );
         // Sizes that once overflowed an allocation or never finished listing their units.
         let axis = |name: &str| {

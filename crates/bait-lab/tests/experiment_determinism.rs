@@ -5,7 +5,7 @@
 
 use bait::control::ControllerKind;
 use bait::Config;
-use bait_lab::experiment::{run_experiment, RunPlan, Subjects};
+use bait_lab::experiment::{run_experiment, RunPlan};
 use std::path::Path;
 
 fn small_config() -> Config {
@@ -27,10 +27,8 @@ fn temp_dir(name: &str) -> tempfile::TempDir {
 
 fn run(cfg: &Config, controllers: &[ControllerKind], out: &Path, threads: usize) {
     let plan = RunPlan {
-        controllers: controllers.iter().map(|&k| k.into()).collect(),
-        out: out.to_path_buf(),
         threads: Some(threads),
-        subjects: Subjects::Simulated,
+        ..RunPlan::new(controllers.iter().copied(), out)
     };
     run_experiment(cfg, &plan, &|_| {}).expect("experiment runs");
 }
@@ -167,10 +165,8 @@ fn rerun_with_another_seed(tag: &str, tamper: impl Fn(&Path)) -> String {
     tamper(&out);
     cfg.experiment.seed += 1;
     let plan = RunPlan {
-        controllers: vec![ControllerKind::KeepLane.into()],
-        out: out.clone(),
         threads: Some(1),
-        subjects: Subjects::Simulated,
+        ..RunPlan::new([ControllerKind::KeepLane], &out)
     };
     run_experiment(&cfg, &plan, &|_| {}).unwrap_err().to_string()
 }
@@ -210,10 +206,8 @@ fn a_shard_that_never_ends_is_read_no_further_than_a_shard_can_be() {
     std::fs::remove_file(&shard).unwrap();
     std::os::unix::fs::symlink("/dev/zero", &shard).unwrap();
     let plan = RunPlan {
-        controllers: vec![ControllerKind::KeepLane.into()],
-        out: out.clone(),
         threads: Some(1),
-        subjects: Subjects::Simulated,
+        ..RunPlan::new([ControllerKind::KeepLane], &out)
     };
     let err = run_experiment(&cfg, &plan, &|_| {}).unwrap_err().to_string();
     assert!(
@@ -276,10 +270,8 @@ fn a_folder_of_other_controllers_is_refused_and_the_same_run_resumes() {
     let tmp = temp_dir("controllers");
     let attempt = |kinds: &[ControllerKind], out: &Path| {
         let plan = RunPlan {
-            controllers: kinds.iter().map(|&k| k.into()).collect(),
-            out: out.to_path_buf(),
             threads: Some(1),
-            subjects: Subjects::Simulated,
+            ..RunPlan::new(kinds.iter().copied(), out.to_path_buf())
         };
         let resumed = AtomicUsize::new(0);
         run_experiment(&cfg, &plan, &|p| {

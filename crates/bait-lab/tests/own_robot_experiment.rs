@@ -105,6 +105,19 @@ fn an_own_robot_runs_beside_a_built_in_one_with_its_records_and_summary() {
             serde_json::to_string(&direct.episodes).unwrap()
         );
     }
+    // With the subjects' noise shared (the default), a robot meets the subject every other
+    // robot meets: the renamed scripted merger drives the built-in one's episodes.
+    let mut shared = cfg.clone();
+    shared.experiment.shared_human_noise = true;
+    let paired = tmp.path().join("paired");
+    let both = vec![ControllerKind::ScriptedMerge.into(), own("my-merger", 500)];
+    let done = run_experiment(&shared, &plan(both, &paired, 2), &|_| {}).unwrap();
+    let outcome = |run: &bait_lab::experiment::ControllerRun| -> Vec<(u64, bool, usize)> {
+        run.episodes()
+            .map(|e| (e.lane_progress.to_bits(), e.merged, e.steps))
+            .collect()
+    };
+    assert_eq!(outcome(&done.runs[0]), outcome(&done.runs[1]));
     // The stream id is the robot's own: under another one its subjects' noise differs.
     let other = tmp.path().join("other-id");
     run_experiment(&cfg, &plan(vec![own("my-merger", 501)], &other, 2), &|_| {}).unwrap();
@@ -178,6 +191,11 @@ fn a_name_or_stream_id_another_robot_has_is_refused_before_anything_runs() {
         (vec![own("keep-lane", 500)], "built-in controller's"),
         (vec![own("mine", 3)], "stream id 3 is taken"),
         (vec![own("mine", 0)], "stream id 0 is taken"),
+        (vec![own("mine", ControllerKind::ALL.len() as u64)], "is taken"),
+        (vec![own("Keep-Lane", 500)], "built-in controller's"),
+        (vec![own("summary.json", 500)], "a file or folder the run writes"),
+        (vec![own("Config.TOML", 500)], "a file or folder the run writes"),
+        (vec![own("shards", 500)], "a file or folder the run writes"),
         (vec![own("../mine", 500)], "a name must be"),
         (vec![own(".mine", 500)], "a name must be"),
         (vec![own("", 500)], "a name must be"),
@@ -186,8 +204,15 @@ fn a_name_or_stream_id_another_robot_has_is_refused_before_anything_runs() {
             vec![own("mine", 500), own("mine", 501)],
             "two robots of the run have this name",
         ),
+        (
+            vec![own("mine", 500), own("MINE", 501)],
+            "two robots of the run have this name",
+        ),
         (vec![own("mine", 500), own("yours", 500)], "also `mine`'s"),
     ];
+    let first_free = ControllerKind::ALL.len() as u64 + 1;
+    let out = tmp.path().join("first-free-id");
+    run_experiment(&cfg, &plan(vec![own("mine", first_free)], &out, 1), &|_| {}).unwrap();
     for (i, (robots, why)) in cases.into_iter().enumerate() {
         let out = tmp.path().join(format!("case-{i}"));
         let err = run_experiment(&cfg, &plan(robots, &out, 1), &|_| {}).unwrap_err();
@@ -285,4 +310,32 @@ fn humans_of_ones_own_meet_every_robot_and_claim_the_folder() {
     let bad = Subjects::Own(Arc::new(SteadyDrivers { name: "two\nlines" }));
     let err = run_experiment(&cfg, &with(bad, &tmp.path().join("bad")), &|_| {}).unwrap_err();
     assert!(matches!(err, ExperimentError::OwnSubjects { .. }), "{err}");
+}
+
+#[test]
+fn a_run_kept_inside_another_claims_itself_and_a_linked_controller_folder_is_checked() {
+    let cfg = small_config();
+    let tmp = tempfile::tempdir().unwrap();
+    let outer = tmp.path().join("results");
+    let keep = || vec![Contender::from(ControllerKind::KeepLane)];
+    // A run in `results/small`, then one in `results` itself, then each resumed.
+    run_experiment(&cfg, &plan(keep(), &outer.join("small"), 1), &|_| {}).unwrap();
+    run_experiment(&cfg, &plan(keep(), &outer, 1), &|_| {}).unwrap();
+    run_experiment(&cfg, &plan(keep(), &outer, 1), &|_| {}).unwrap();
+    run_experiment(&cfg, &plan(keep(), &outer.join("small"), 1), &|_| {}).unwrap();
+    // A folder without config.toml whose controller folder is a link to another run's
+    // shards cannot be checked against this configuration: refused, not resumed.
+    let several = tmp.path().join("several");
+    let two = || {
+        vec![
+            ControllerKind::KeepLane.into(),
+            ControllerKind::ScriptedMerge.into(),
+        ]
+    };
+    run_experiment(&cfg, &plan(two(), &several, 1), &|_| {}).unwrap();
+    let linked = tmp.path().join("linked");
+    std::fs::create_dir(&linked).unwrap();
+    std::os::unix::fs::symlink(several.join("keep-lane"), linked.join("keep-lane")).unwrap();
+    let err = run_experiment(&cfg, &plan(two(), &linked, 1), &|_| {}).unwrap_err();
+    assert!(matches!(err, ExperimentError::Unclaimed(_)), "{err}");
 }

@@ -560,9 +560,9 @@ pub struct Bridge {
     estop_heard: Option<Instant>,
     /// The e-stop heartbeat is missing (logged when it begins).
     estop_silent: bool,
-    /// The last sample of the reset topic (None before the first): a reset there is a press,
-    /// a change to true ([`Bridge::estop_reset_input`]).
-    reset_input: Option<bool>,
+    /// The reset topic reads true: its last sample, held from the start until a false
+    /// arrives; a reset there is a press, a change to true ([`Bridge::estop_reset_input`]).
+    reset_held: bool,
     /// [`Bridge::shut_down`] was called: every tick is a stop.
     shutting_down: bool,
     /// When the pending start request was made.
@@ -652,7 +652,7 @@ impl Bridge {
             estop_latched: false,
             estop_heard: None,
             estop_silent: false,
-            reset_input: None,
+            reset_held: true,
             shutting_down: false,
             start_requested: None,
             paused: false,
@@ -794,16 +794,26 @@ impl Bridge {
         Ok(())
     }
 
-    /// A sample of the reset topic (`std_msgs/Bool`) arrived. A press, the first true sample or
-    /// a true after a false, is a reset ([`Bridge::estop_reset`]: Some with its outcome);
-    /// every other sample is None. A publisher that keeps sending true (a timer, a stuck
-    /// button, `ros2 topic pub -r 10`) therefore resets once, when it begins, and never
-    /// releases a later latch by itself: the stop latched after it began stays until the
-    /// topic reads false and then true again, or the reset service is called. A refused press
-    /// is spent, so the reset that counts is one made once the cause has cleared.
+    /// A sample of the reset topic (`std_msgs/Bool`) arrived. A press, a true after a false, is
+    /// a reset ([`Bridge::estop_reset`]: Some with its outcome); every other sample is None.
+    /// The topic counts as held until its first false, so a publisher that keeps sending true
+    /// (a timer, a stuck button, `ros2 topic pub -r 10`, one that joins late) never releases a
+    /// latch by itself: the stop stays until the topic reads false and then true, or the
+    /// reset service (`/bait/reset_estop`, the way to reset with one message) is called. A
+    /// held true while the stop is latched is logged (`estop_reset_refused`, once per run of
+    /// them). A refused press is spent, so the reset that counts is one made once the cause
+    /// has cleared.
     pub fn estop_reset_input(&mut self, pressed: bool) -> Option<Result<(), &'static str>> {
-        let press = pressed && self.reset_input != Some(true);
-        self.reset_input = Some(pressed);
+        let press = pressed && !self.reset_held;
+        let held = pressed && self.reset_held;
+        self.reset_held = pressed;
+        if held && self.estop_latched {
+            self.log_refusal(
+                "estop_reset_refused",
+                "the reset topic was already true: a reset there is a change to true (publish false, then \
+                 true), or call the reset service",
+            );
+        }
         press.then(|| self.estop_reset())
     }
 
@@ -2566,21 +2576,26 @@ mod tests {
     }
 
     #[test]
-    fn a_reset_topic_that_keeps_reading_true_releases_no_later_latch() {
+    fn a_reset_topic_that_keeps_reading_true_releases_no_latch() {
         let (mut b, _cfg, _model) = bridge_into(1.0, None);
         let t = Instant::now();
-        // A timer that publishes true from the start: its first sample is a press.
-        assert_eq!(b.estop_reset_input(true), Some(Ok(())));
         b.estop(true, t);
         assert!(b.estop_latched());
-        // While the e-stop is held nothing of the stream counts, and after its release the
-        // stream still resets nothing: the latch waits for a new press.
+        // A timer that publishes true (joining before or after the press): while the e-stop
+        // is held nothing of the stream counts, and after its release the stream still resets
+        // nothing, saying why once: the latch waits for a press.
         assert_eq!(b.estop_reset_input(true), None);
         b.estop(false, t);
         for _ in 0..5 {
             assert_eq!(b.estop_reset_input(true), None);
         }
         assert!(b.estop_latched(), "a held reset released the latch");
+        let held = b
+            .events()
+            .iter()
+            .filter(|e| e.event == "estop_reset_refused" && e.detail.contains("already true"))
+            .count();
+        assert_eq!(held, 1, "{:?}", b.events());
         // The topic reads false, then true: a press.
         assert_eq!(b.estop_reset_input(false), None);
         assert_eq!(b.estop_reset_input(true), Some(Ok(())));

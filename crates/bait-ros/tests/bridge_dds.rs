@@ -405,8 +405,10 @@ fn emergency_stop_latches_until_an_explicit_reset() {
     rig.run(0.4);
     assert!(rig.since(released).count() >= 3);
     assert!(rig.since(released).all(|(_, c)| rig.is_stop(c)));
-    // A reset while the e-stop is asserted again is refused.
+    // A press of the reset (the topic reads false, then true) while the e-stop is asserted
+    // again is refused.
     rig.estop.publish(Bool { data: true }).unwrap();
+    rig.estop_reset.publish(Bool { data: false }).unwrap();
     rig.run(0.05);
     rig.estop_reset.publish(Bool { data: true }).unwrap();
     rig.run(0.05);
@@ -439,8 +441,14 @@ fn emergency_stop_latches_until_an_explicit_reset() {
     assert!(!b.estop_latched());
     let events: Vec<&str> = b.events().iter().map(|e| e.event.as_str()).collect();
     assert!(events.contains(&"estop_latched"));
-    assert!(events.contains(&"estop_reset_refused"));
     assert!(events.contains(&"estop_reset"));
+    let refusal = |why: &str| {
+        b.events()
+            .iter()
+            .any(|e| e.event == "estop_reset_refused" && e.detail.contains(why))
+    };
+    assert!(refusal("still asserted"), "{:?}", b.events());
+    assert!(refusal("already true"), "{:?}", b.events());
 }
 
 #[test]

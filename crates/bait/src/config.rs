@@ -132,7 +132,7 @@ pub fn read_bounded(path: &std::path::Path, limit: u64, what: &str) -> std::io::
     use std::io::Read;
     let mut bytes = Vec::new();
     std::fs::File::open(path)?
-        .take(limit + 1)
+        .take(limit.saturating_add(1))
         .read_to_end(&mut bytes)?;
     if bytes.len() as u64 > limit {
         let size = if limit >= 1 << 20 {
