@@ -9,7 +9,8 @@ use bait::human::{HumanAgent, HumanView};
 use bait::rng::StreamRng;
 use bait::Config;
 use bait_lab::experiment::{
-    run_experiment, Contender, ExperimentError, OwnRobot, OwnSubjects, Progress, RunPlan, Subjects,
+    run_experiment, Contender, ControllerRun, ExperimentError, OwnRobot, OwnSubjects, Progress, RunPlan,
+    Subjects,
 };
 use bait_lab::runner::{controller_stream, run_trial_against_subject, Robot};
 use std::path::Path;
@@ -58,6 +59,14 @@ fn plan(controllers: Vec<Contender>, out: &Path, threads: usize) -> RunPlan {
         threads: Some(threads),
         ..RunPlan::new(controllers, out)
     }
+}
+
+/// What a run's episodes came to (lane progress, merge, length): all but the filter's φ̂,
+/// whose random stream is the robot's own.
+fn outcome(run: &ControllerRun) -> Vec<(u64, bool, usize)> {
+    run.episodes()
+        .map(|e| (e.lane_progress.to_bits(), e.merged, e.steps))
+        .collect()
 }
 
 fn read(path: &Path) -> Vec<u8> {
@@ -112,11 +121,6 @@ fn an_own_robot_runs_beside_a_built_in_one_with_its_records_and_summary() {
     let paired = tmp.path().join("paired");
     let both = vec![ControllerKind::ScriptedMerge.into(), own("my-merger", 500)];
     let done = run_experiment(&shared, &plan(both, &paired, 2), &|_| {}).unwrap();
-    let outcome = |run: &bait_lab::experiment::ControllerRun| -> Vec<(u64, bool, usize)> {
-        run.episodes()
-            .map(|e| (e.lane_progress.to_bits(), e.merged, e.steps))
-            .collect()
-    };
     assert_eq!(outcome(&done.runs[0]), outcome(&done.runs[1]));
     // The stream id is the robot's own: under another one its subjects' noise differs.
     let other = tmp.path().join("other-id");
@@ -274,11 +278,6 @@ fn humans_of_ones_own_meet_every_robot_and_claim_the_folder() {
     for run in &done.runs {
         assert_eq!(done.summary.controllers[run.name()].phi_gt_end_per_episode, None);
     }
-    let outcome = |run: &bait_lab::experiment::ControllerRun| -> Vec<(u64, bool, usize)> {
-        run.episodes()
-            .map(|e| (e.lane_progress.to_bits(), e.merged, e.steps))
-            .collect()
-    };
     assert_eq!(outcome(&done.runs[0]), outcome(&done.runs[1]));
     let simulated = tmp.path().join("simulated");
     run_experiment(&cfg, &with(Subjects::Simulated, &simulated), &|_| {}).unwrap();

@@ -107,20 +107,9 @@ impl<'a> Checker<'a> {
 
     /// A finite number in the closed interval `[lo, hi]`.
     pub fn in_range(&self, name: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
-        self.finite(name, v)?;
-        if (lo..=hi).contains(&v) {
-            Ok(())
-        } else {
-            Err(self.err(
-                name,
-                format!(
-                    "must lie in [{}, {}], got {}",
-                    ShownNumber(lo),
-                    ShownNumber(hi),
-                    ShownNumber(v)
-                ),
-            ))
-        }
+        self.in_closed(name, v, lo, hi, || {
+            format!("[{}, {}]", ShownNumber(lo), ShownNumber(hi))
+        })
     }
 
     /// A finite number in `[lo, hi]`, whose bounds are the fields `lo_name` and `hi_name` of
@@ -133,19 +122,29 @@ impl<'a> Checker<'a> {
         (lo_name, lo): (&str, f64),
         (hi_name, hi): (&str, f64),
     ) -> Result<(), ConfigError> {
+        self.in_closed(name, v, lo, hi, || {
+            format!(
+                "[`{lo_name}`, `{hi_name}`] = [{}, {}]",
+                ShownNumber(lo),
+                ShownNumber(hi)
+            )
+        })
+    }
+
+    /// A finite number in `[lo, hi]`; the error says it must lie in `bounds()`.
+    fn in_closed(
+        &self,
+        name: &str,
+        v: f64,
+        lo: f64,
+        hi: f64,
+        bounds: impl FnOnce() -> String,
+    ) -> Result<(), ConfigError> {
         self.finite(name, v)?;
         if (lo..=hi).contains(&v) {
             Ok(())
         } else {
-            Err(self.err(
-                name,
-                format!(
-                    "must lie in [`{lo_name}`, `{hi_name}`] = [{}, {}], got {}",
-                    ShownNumber(lo),
-                    ShownNumber(hi),
-                    ShownNumber(v)
-                ),
-            ))
+            Err(self.err(name, format!("must lie in {}, got {}", bounds(), ShownNumber(v))))
         }
     }
 
