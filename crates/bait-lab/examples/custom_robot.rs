@@ -22,6 +22,15 @@ struct LaneKeeper {
     lane_y: f64,
 }
 
+impl LaneKeeper {
+    /// The lane keeper of the robot's lane in `cfg`'s scene.
+    fn of(cfg: &Config) -> Self {
+        Self {
+            lane_y: cfg.world.robot.y0,
+        }
+    }
+}
+
 impl Controller for LaneKeeper {
     fn act(&mut self, obs: &Observation<'_>) -> Control {
         let robot = &obs.state.robot;
@@ -38,14 +47,13 @@ impl OwnRobot for LaneKeeperRobot {
         "lane-keeper"
     }
 
+    /// A stream id of its own, none of the built-in controllers' (ids from 1000 on are free).
     fn stream_id(&self) -> u64 {
         1000
     }
 
     fn build(&self, cfg: &Config, _rng: StreamRng) -> Box<dyn Controller + Sync> {
-        Box::new(LaneKeeper {
-            lane_y: cfg.world.robot.y0,
-        })
+        Box::new(LaneKeeper::of(cfg))
     }
 }
 
@@ -71,16 +79,13 @@ impl TrialObserver for Counts {
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut cfg = Config::default();
     cfg.experiment.episodes = 3;
-    // A stream id of its own, none of the built-in controllers' (`ControllerKind::stream_id`:
-    // 1 to the number of kinds).
-    let stream_id = 1000;
-    let mut robot = LaneKeeper {
-        lane_y: cfg.world.robot.y0,
-    };
+    // One trial, driven by hand with an observer: the robot, its name and stream id.
+    let stream_id = LaneKeeperRobot.stream_id();
+    let mut robot = LaneKeeper::of(&cfg);
     let mut counts = Counts::default();
     let robot_ref = Robot {
         controller: &mut robot,
-        name: "lane-keeper",
+        name: LaneKeeperRobot.name(),
         stream_id,
     };
     run_trial_observed(

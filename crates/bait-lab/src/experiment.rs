@@ -26,8 +26,7 @@ use crate::records::{
     WriteError,
 };
 use crate::runner::{
-    build_controller, controller_stream, run_trial_against_subject, run_trial_with, Robot, RunError,
-    TrialResult,
+    controller_stream, run_trial_against_subject, run_trial_with, Robot, RunError, TrialResult,
 };
 use crate::summary::{summarise, time_controllers, Summary, Timing};
 use bait::control::{Controller, ControllerKind};
@@ -202,9 +201,10 @@ impl Contender {
 
     /// Its controller for `trial`, on its own random stream.
     fn build(&self, cfg: &Config, trial: usize) -> Box<dyn Controller + Sync> {
+        let rng = controller_stream(cfg, self.stream_id(), trial);
         match self {
-            Contender::BuiltIn(kind) => build_controller(cfg, *kind, trial),
-            Contender::Own(robot) => robot.build(cfg, controller_stream(cfg, robot.stream_id(), trial)),
+            Contender::BuiltIn(kind) => kind.build(cfg, rng),
+            Contender::Own(robot) => robot.build(cfg, rng),
         }
     }
 
