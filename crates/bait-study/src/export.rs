@@ -27,7 +27,10 @@
 //!   server has marked it ended by the stop; `user_agent` is empty where the client sent none;
 //!   the block and episode the session began at; the inputs clamped and the client messages
 //!   refused over it);
-//! - `DIR/config.toml`: the study's configuration.
+//! - `DIR/config.toml`: the study's configuration, with `experiment.trials` set to one past
+//!   the largest participant number (the range of `steps.csv`'s `trial`; at least 1) in place
+//!   of the simulation's count, and a comment line that says so; a stored configuration that
+//!   no longer loads (a database made by an older build, or edited) is written as stored.
 //!
 //! The participants' own words (a comment, a gender), the user agent a client sent and the
 //! participant ids (plain as the server takes them, but a database may have been edited) are
@@ -441,15 +444,48 @@ fn export_into(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> 
     write_csv(&out.join("sessions.csv"), &sessions)?;
     summary.sessions = sessions.len();
     if let Some(cfg) = config {
-        write_atomic(&out.join("config.toml"), cfg.as_bytes())?;
+        let trials = participants.iter().map(|p| p.number + 1).max().unwrap_or(1);
+        write_atomic(&out.join("config.toml"), exported_config(&cfg, trials).as_bytes())?;
     }
     Ok(summary)
+}
+
+/// The study's stored configuration as the export writes it: `experiment.trials` is the
+/// study's `trials` (the participants, by number) instead of the simulation's count, which a
+/// study never ran. A configuration that no longer loads is returned as stored.
+fn exported_config(stored: &str, trials: usize) -> String {
+    match bait::config::Config::from_toml_str(stored) {
+        Ok(mut cfg) => {
+            cfg.experiment.trials = trials;
+            format!(
+                "# `bait study export`: experiment.trials = {trials} is one past the largest \
+                 participant number (steps.csv's `trial`), not a simulation's count\n{}",
+                cfg.to_toml_string()
+            )
+        }
+        Err(_) => stored.to_string(),
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::db::Response;
+
+    #[test]
+    fn the_exported_configuration_counts_the_participants_and_keeps_one_that_no_longer_loads() {
+        let mut cfg = bait::config::Config::default();
+        cfg.experiment.episodes = 3;
+        let text = exported_config(&cfg.to_toml_string(), 7);
+        let read = bait::config::Config::from_toml_str(&text).unwrap();
+        assert_eq!((read.experiment.trials, read.experiment.episodes), (7, 3));
+        assert!(
+            text.starts_with("# `bait study export`: experiment.trials = 7"),
+            "{text}"
+        );
+        let stale = "[world]\ndt = 0.0\n";
+        assert_eq!(exported_config(stale, 7), stale);
+    }
 
     #[test]
     fn a_participants_text_that_a_spreadsheet_would_run_is_exported_as_text() {

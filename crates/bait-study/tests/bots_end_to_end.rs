@@ -31,6 +31,15 @@ async fn bot_records_are_bait_runs_records_and_reach_the_export() {
     let out = dir.join("export");
     let summary = export(&db, &out).unwrap();
     assert_eq!(summary.participants, 2);
+    // The exported configuration loads, and its trials are the participants' numbers 0 and 1
+    // (the simulation's default of 30 was written before).
+    let exported =
+        bait::config::Config::from_toml_str(&std::fs::read_to_string(out.join("config.toml")).unwrap())
+            .unwrap();
+    assert_eq!(exported.experiment.trials, 2);
+    let mut expected_cfg = cfg.clone();
+    expected_cfg.experiment.trials = 2;
+    assert_eq!(exported.to_toml_string(), expected_cfg.to_toml_string());
     let counts: Vec<(&str, usize, usize)> = summary
         .conditions
         .iter()
