@@ -48,7 +48,13 @@ window.addEventListener("keydown", (e) => {
   keys.add(e.key.length === 1 ? e.key.toLowerCase() : e.key);
 });
 window.addEventListener("keyup", (e) => keys.delete(e.key.length === 1 ? e.key.toLowerCase() : e.key));
-window.addEventListener("blur", () => keys.clear());
+// A window that loses the focus (another window clicked or brought in front of it) lets go of
+// the keys held; while it shows the road the page is no longer driven, so the server
+// interrupts the episode and has it driven again, as for a hidden page.
+window.addEventListener("blur", () => {
+  keys.clear();
+  if ($("drive").classList.contains("on")) send({ type: "unfocused" });
+});
 
 // Keys move a normalised steering and pedal (-1..1) toward their target at a limited rate,
 // and let them return to 0, so the keyboard gives a continuous signal.

@@ -182,12 +182,20 @@ const LOGGED_REFUSALS: usize = 10;
 /// The most characters of a client's text that a log line or an error quotes.
 const MAX_QUOTED_CHARS: usize = 200;
 
-/// The interruption of an episode whose page was hidden, in its countdown or (`begun`) after.
-fn hidden(begun: bool) -> Stop {
-    Stop::Interrupted {
-        why: "the page was hidden (another tab or window came in front of it)".into(),
+/// The interruption of an episode whose page stopped being driven (the client said
+/// `hidden` or `unfocused`), in its countdown or (`begun`) after; None for any other message.
+fn left_page(m: &ClientMsg, begun: bool) -> Option<Stop> {
+    let why = match m {
+        ClientMsg::Hidden => "the page was hidden (another tab or window came in front of it)",
+        ClientMsg::Unfocused => {
+            "the window lost the focus (another window was clicked or came in front of it)"
+        }
+        _ => return None,
+    };
+    Some(Stop::Interrupted {
+        why: why.into(),
         begun,
-    }
+    })
 }
 
 /// The most characters of a participant's gender that are stored.
@@ -362,14 +370,17 @@ impl<'a> Driver<'a> {
     }
 
     /// Waits for a message `want` accepts, answering others with an error (inputs, and a
-    /// page hidden between episodes, are dropped silently: a page sends them whenever it
+    /// page hidden or unfocused between episodes, are dropped silently: a page sends them whenever it
     /// can).
     fn expect<T>(&mut self, mut want: impl FnMut(&mut Self, ClientMsg) -> Option<T>) -> Result<T, Stop> {
         loop {
             let Some((_, m)) = self.next(None)? else { continue };
             if matches!(
                 m,
-                ClientMsg::Input { .. } | ClientMsg::EpisodeDone { .. } | ClientMsg::Hidden
+                ClientMsg::Input { .. }
+                    | ClientMsg::EpisodeDone { .. }
+                    | ClientMsg::Hidden
+                    | ClientMsg::Unfocused
             ) {
                 continue;
             }
@@ -843,8 +854,10 @@ impl<'a> Driver<'a> {
         });
         let countdown_end = Instant::now() + Duration::from_millis(study.countdown_ms);
         while let Some((_, m)) = self.next(Some(countdown_end))? {
+            if let Some(stop) = left_page(&m, false) {
+                return Err(stop);
+            }
             match m {
-                ClientMsg::Hidden => return Err(hidden(false)),
                 // A page sends inputs whenever it can (the countdown's are not the episode's),
                 // and a double click on Start sends a second `start`.
                 ClientMsg::Input { .. } | ClientMsg::EpisodeDone { .. } | ClientMsg::Start => {}
@@ -881,6 +894,9 @@ impl<'a> Driver<'a> {
             let (mut invalid, mut late) = (0, 0);
             let mut truth = None;
             while let Some((at, m)) = self.next(Some(if samples.is_empty() { grace } else { deadline }))? {
+                if let Some(stop) = left_page(&m, true) {
+                    return Err(stop);
+                }
                 match m {
                     ClientMsg::Input {
                         step: s,
@@ -906,7 +922,6 @@ impl<'a> Driver<'a> {
                     }
                     ClientMsg::Input { .. } => late += 1,
                     ClientMsg::EpisodeDone { .. } => {}
-                    ClientMsg::Hidden => return Err(hidden(true)),
                     _ => self.error("unexpected message while driving"),
                 }
             }

@@ -12,6 +12,7 @@
 //! | `episode` {countdown_ms, state, …} | |
 //! | `step` {step, state, robot_control, …} every Δt | `input` {step, t, steer, accel} any number of times |
 //! | | `hidden` (the page was hidden while it showed the road) |
+//! | | `unfocused` (the window lost the focus while it showed the road) |
 //! | `interrupted` {block, episode, message} (the episode is dropped) | `start` |
 //! | `episode_end` {lane_progress, merged, collision} | `episode_done` {truth?} |
 //! | `likert` {items} | `likert` {comfort, discomfort, trust, anticipation, comment?} |
@@ -19,8 +20,9 @@
 //! | `done` | |
 //! | `refused` {message} (then the socket closes), `error` {message} | |
 //!
-//! An episode is interrupted when the page says `hidden` during its countdown or its steps
-//! (the participant switched tabs or windows: the episode was not driven), or when no input
+//! An episode is interrupted when the page says `hidden` or `unfocused` during its countdown
+//! or its steps (the participant switched tabs, or clicked or brought up another window: the
+//! page no longer had the keyboard, and the episode was not driven), or when no input
 //! arrives for `max_missed_steps` step windows in a row (a page that stopped running while
 //! its socket stays open). Its steps are dropped (the episode is stored as aborted), and after
 //! `start` it is driven again from its start, the controller restored to where the episode
@@ -165,6 +167,10 @@ pub enum ClientMsg {
     /// The page was hidden (another tab or window came in front of it) while it showed the
     /// road: the episode in progress is interrupted. Ignored at any other time.
     Hidden,
+    /// The page's window lost the focus (another window was clicked or came in front of it;
+    /// the keys held down were let go) while it showed the road: the episode in progress is
+    /// interrupted. Ignored at any other time.
+    Unfocused,
     /// The client saw the end of the episode.
     EpisodeDone {
         /// A bot's latent state at the end of the episode.

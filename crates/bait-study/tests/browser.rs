@@ -176,6 +176,15 @@ async fn key_down(page: &Page, key: &str, code: i64) {
     .unwrap();
 }
 
+/// How a participant leaves the page once, at step 2 of the first condition's first episode.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Leave {
+    /// The page reads as hidden, as a switch of tabs makes it.
+    Hide,
+    /// The window loses the focus, as a click on another window makes it.
+    Unfocus,
+}
+
 /// Makes the page read as hidden (`hidden`) or visible again, as a switch of tabs does.
 async fn set_hidden(page: &Page, hidden: bool) {
     let state = if hidden { "hidden" } else { "visible" };
@@ -190,9 +199,9 @@ async fn set_hidden(page: &Page, hidden: bool) {
 /// Drives the whole protocol in the page as participant `id`; Likert answers per block are
 /// `answers[block - 1]`; saves a screenshot of the driving view when asked. With the
 /// keyboard, the throttle and left steering are held down from the first screen with the
-/// Start button on; the gamepad is calibrated there. With `hide_once`, the page is hidden
-/// at step 2 of the first condition's first episode, and must come back on the Start screen
-/// saying that the episode was stopped.
+/// Start button on; the gamepad is calibrated there. With `leave`, the participant leaves the
+/// page at step 2 of the first condition's first episode ([`Leave`]), and it must come back on
+/// the Start screen saying that the episode was stopped, and why.
 async fn participant(
     page: &Page,
     url: &str,
@@ -200,10 +209,10 @@ async fn participant(
     answers: &[[u8; 4]],
     screenshot: Option<&Path>,
     input: Input,
-    hide_once: bool,
+    leave: Option<Leave>,
 ) {
     let mut set_up = false;
-    let (mut hidden, mut stopped_shown) = (false, false);
+    let (mut left, mut stopped_shown) = (false, false);
     page.goto(url).await.unwrap();
     type_into(page, "#participant", id).await;
     // A second click once the first socket has opened and said hello, before the server's
@@ -246,13 +255,19 @@ async fn participant(
         assert!(Instant::now() < until, "the protocol did not finish");
         match screen(page).await.as_str() {
             "ready" => {
-                if hidden && !stopped_shown {
+                if left && !stopped_shown {
                     let title = eval_string(page, "document.getElementById('ready-title').textContent").await;
                     let text = eval_string(page, "document.getElementById('ready-text').textContent").await;
                     assert_eq!(title, "Vehicle A: episode 1 stopped");
-                    assert!(text.contains("the page was hidden"), "{text}");
+                    let why = match leave {
+                        Some(Leave::Hide) => "the page was hidden",
+                        _ => "the window lost the focus",
+                    };
+                    assert!(text.contains(why), "{text}");
                     stopped_shown = true;
-                    set_hidden(page, false).await;
+                    if leave == Some(Leave::Hide) {
+                        set_hidden(page, false).await;
+                    }
                 }
                 if input == Input::Gamepad && !set_up {
                     calibrate(page).await;
@@ -294,12 +309,18 @@ async fn participant(
                     !text.contains("bait"),
                     "controller names never reach the page: {text}"
                 );
-                if hide_once
-                    && !hidden
-                    && eval_bool(page, "app.driving && app.step >= 2 && app.label === 'Vehicle A'").await
-                {
-                    set_hidden(page, true).await;
-                    hidden = true;
+                if let Some(how) = leave.filter(|_| !left) {
+                    if eval_bool(page, "app.driving && app.step >= 2 && app.label === 'Vehicle A'").await {
+                        match how {
+                            Leave::Hide => set_hidden(page, true).await,
+                            Leave::Unfocus => {
+                                page.evaluate("window.dispatchEvent(new Event('blur'))")
+                                    .await
+                                    .unwrap();
+                            }
+                        }
+                        left = true;
+                    }
                 }
                 if !shot_taken
                     && eval_bool(page, "app.driving && app.step >= 3 && app.label !== 'Practice'").await
@@ -375,7 +396,11 @@ async fn participant(
         }
     }
     assert!(shot_taken);
-    assert_eq!(stopped_shown, hide_once, "the hidden page's episode was stopped");
+    assert_eq!(
+        stopped_shown,
+        leave.is_some(),
+        "the left page's episode was stopped"
+    );
 }
 
 /// (input_steer, input_accel) of every step a participant drove in the conditions, from
@@ -442,7 +467,7 @@ async fn the_page_runs_the_protocol_in_chromium_with_a_keyboard_and_a_gamepad() 
         &[[6, 2, 5, 3], [2, 6, 3, 5]],
         Some(&shot),
         Input::Keyboard,
-        true,
+        Some(Leave::Hide),
     )
     .await;
     page.close().await.unwrap();
@@ -459,7 +484,7 @@ async fn the_page_runs_the_protocol_in_chromium_with_a_keyboard_and_a_gamepad() 
         &[[7, 1, 7, 7], [1, 7, 1, 1]],
         None,
         Input::Gamepad,
-        false,
+        Some(Leave::Unfocus),
     )
     .await;
     assert!(
@@ -533,8 +558,8 @@ async fn the_page_runs_the_protocol_in_chromium_with_a_keyboard_and_a_gamepad() 
             ("G1", 2, "bait-trust", [1, 7, 1, 1], "block 2"),
         ]
     );
-    // K1's hidden episode was dropped (its steps kept apart as an aborted attempt) and driven
-    // again; G1 drove straight through.
+    // K1's hidden episode and G1's unfocused one were dropped (their steps kept apart as
+    // aborted attempts) and driven again.
     let aborted = |id: &str| {
         db.count(&format!(
             "SELECT count(*) FROM episodes WHERE participant = '{id}' AND block = 1 AND episode = 0 \
@@ -542,7 +567,7 @@ async fn the_page_runs_the_protocol_in_chromium_with_a_keyboard_and_a_gamepad() 
         ))
         .unwrap()
     };
-    assert_eq!((aborted("K1"), aborted("G1")), (1, 0));
+    assert_eq!((aborted("K1"), aborted("G1")), (1, 1));
     // The keyboard held up and left: full throttle, full left steering in every step.
     for (steer, accel) in inputs(&db_path, &out, "K1") {
         assert_eq!((steer, accel), (0.5, 0.5));

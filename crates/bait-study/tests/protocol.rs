@@ -368,7 +368,7 @@ fn condition_of(db: &std::path::Path) -> (Vec<EpisodeRecord>, Vec<StepRecord>, (
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn an_episode_without_input_or_behind_a_hidden_page_is_stopped_and_driven_again() {
+async fn an_episode_without_input_or_behind_a_hidden_or_unfocused_page_is_stopped_and_driven_again() {
     let tmp = common::temp_dir("missed");
     let db = tmp.path().join("study.sqlite");
     let server = common::serve(&db, interruption_study()).await;
@@ -395,8 +395,8 @@ async fn an_episode_without_input_or_behind_a_hidden_page_is_stopped_and_driven_
         message.contains("no input arrived from the page for 2 steps"),
         "{message}"
     );
-    // The page is hidden during the countdown of the episode driven again, then during its
-    // steps: each time it is stopped.
+    // The page is hidden during the countdown of the episode driven again, then its window
+    // loses the focus during its steps: each time it is stopped.
     c.send(json!({"type": "start"})).await;
     c.until(|m| matches!(m, ServerMsg::Episode { .. })).await;
     c.send(json!({"type": "hidden"})).await;
@@ -411,7 +411,7 @@ async fn an_episode_without_input_or_behind_a_hidden_page_is_stopped_and_driven_
         match c.recv().await.unwrap() {
             ServerMsg::Step { step, .. } if step < 3 => input(&mut c, step).await,
             ServerMsg::Step { .. } => {
-                c.send(json!({"type": "hidden"})).await;
+                c.send(json!({"type": "unfocused"})).await;
                 break;
             }
             ServerMsg::Episode { .. } => {}
@@ -420,7 +420,11 @@ async fn an_episode_without_input_or_behind_a_hidden_page_is_stopped_and_driven_
         steps += 1;
     }
     assert_eq!(steps, 4, "the episode message and steps 0-2");
-    c.until(|m| matches!(m, ServerMsg::Interrupted { .. })).await;
+    let m = c.until(|m| matches!(m, ServerMsg::Interrupted { .. })).await;
+    assert!(
+        matches!(&m, ServerMsg::Interrupted { message, .. } if message.contains("lost the focus")),
+        "{m:?}"
+    );
     // Driven through at last: six steps, as a new attempt from the start. The Start button
     // clicked twice sends a second `start`, which the countdown ignores (no error).
     c.send(json!({"type": "start"})).await;
