@@ -248,6 +248,13 @@ fn valid_id(id: &str) -> bool {
     id.len() <= 64 && valid_id_chars(id)
 }
 
+/// An id of the rule before ids had to begin with a letter or a digit (1–64 letters, digits,
+/// `-`, `_` or `.`): a participant registered under one may still come back
+/// ([`Driver::returning_under_old_id`]); the export writes it as text ([`crate::export`]).
+fn old_rule_id(id: &str) -> bool {
+    !id.is_empty() && id.len() <= 64 && id.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+}
+
 /// Letters, digits, `-`, `_` and `.`, beginning with a letter or a digit: an id is written
 /// into the export's cells as it is, and a cell that begins with `-` (`-A1`) is one a
 /// spreadsheet runs as a formula.
@@ -420,7 +427,9 @@ impl<'a> Driver<'a> {
                 bot,
                 user_agent,
                 fresh: false,
-            } if valid_id(&participant) => Some((participant, bot, user_agent.unwrap_or_default(), false)),
+            } if valid_id(&participant) || d.returning_under_old_id(&participant) => {
+                Some((participant, bot, user_agent.unwrap_or_default(), false))
+            }
             ClientMsg::Hello { .. } => {
                 d.error("the participant id must be 1-64 letters, digits, '-', '_' or '.', beginning with a letter or a digit");
                 None
@@ -506,6 +515,14 @@ impl<'a> Driver<'a> {
                 crate::log_line!("study: participant {id}: closing the session row: {e}");
             }
         }
+    }
+
+    /// Whether `id`, which today's rule refuses ([`valid_id`]), is one of the rule before
+    /// ([`old_rule_id`]) under which a participant is registered: such a participant may
+    /// resume; no new participant is registered under it. A database that cannot be read
+    /// refuses the id.
+    fn returning_under_old_id(&self, id: &str) -> bool {
+        old_rule_id(id) && matches!(self.shared.db().participant(id), Ok(Some(_)))
     }
 
     /// The id of a new participant: `prefix` and the smallest number that gives an id

@@ -180,3 +180,39 @@ async fn a_participant_who_left_at_the_questions_goes_on_at_them() {
         "nothing of block 1 was driven again"
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_participant_registered_under_an_id_of_the_old_rule_may_come_back_but_no_new_one() {
+    use bait_study::protocol::ServerMsg;
+    let tmp = common::temp_dir("old-id");
+    let db = tmp.path().join("study.sqlite");
+    let study = common::small_study(CONDITIONS, 1, 3, 20);
+    // Registered before ids had to begin with a letter or a digit.
+    StudyDb::open(&db, &study.description())
+        .unwrap()
+        .register("-P07", "f", 30, "none", false, |_| {
+            vec!["bait-adapt".into(), "bait-infl".into()]
+        })
+        .unwrap();
+    let server = common::serve(&db, study).await;
+    let mut c = common::Client::connect(&server).await;
+    match common::hello(&mut c, "-P07").await {
+        ServerMsg::Welcome {
+            participant, number, ..
+        } => assert_eq!((participant.as_str(), number), ("-P07", 0)),
+        other => panic!("the registered participant is let in: {other:?}"),
+    }
+    c.vanish().await;
+    let mut c = common::Client::connect(&server).await;
+    match common::hello(&mut c, "-P08").await {
+        ServerMsg::Error { message } => assert!(
+            message.contains("beginning with a letter or a digit"),
+            "{message}"
+        ),
+        other => panic!("a new id of the old rule is refused: {other:?}"),
+    }
+    c.vanish().await;
+    server.stop().await;
+    let db = StudyDb::open_read_only(&db).unwrap();
+    assert!(db.participant("-P08").unwrap().is_none());
+}
