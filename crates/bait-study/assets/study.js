@@ -366,8 +366,11 @@ const handlers = {
     app.driving = false; app.lastStepArrival = 0;
     app.countdownEnd = performance.now() + m.countdown_ms;
     show("drive");
-    // An episode that begins behind another tab or window would not be driven.
+    // An episode that begins behind another tab or window, or in a window that lost the
+    // focus after Start (a click elsewhere while the session was rebuilt), would not be
+    // driven.
     if (document.visibilityState === "hidden") send({ type: "hidden" });
+    else if (!document.hasFocus()) send({ type: "unfocused" });
   },
   step: onStep,
   interrupted(m) {

@@ -244,6 +244,10 @@ fn label_of(position: usize) -> String {
     }
 }
 
+/// What a participant id must be ([`valid_id`]), as the page is told.
+const ID_RULE: &str =
+    "the participant id must be 1-64 letters, digits, '-', '_' or '.', beginning with a letter or a digit";
+
 fn valid_id(id: &str) -> bool {
     id.len() <= 64 && valid_id_chars(id)
 }
@@ -431,7 +435,7 @@ impl<'a> Driver<'a> {
                 Some((participant, bot, user_agent.unwrap_or_default(), false))
             }
             ClientMsg::Hello { .. } => {
-                d.error("the participant id must be 1-64 letters, digits, '-', '_' or '.', beginning with a letter or a digit");
+                d.error(ID_RULE);
                 None
             }
             _ => {
@@ -636,7 +640,19 @@ impl<'a> Driver<'a> {
         let resumed = existing.is_some();
         let p = match existing {
             Some(p) => p,
-            None => self.register(id, bot)?,
+            None if valid_id(id) => self.register(id, bot)?,
+            // An id of the old rule let in as a participant's ([`Driver::returning_under_old_id`])
+            // whose row has gone since (deleted by hand while the claim waited): no new
+            // participant is registered under it.
+            None => {
+                crate::log_line!(
+                    "study: participant {id}: the row of this id of the old rule has gone; refused"
+                );
+                self.send(&ServerMsg::Refused {
+                    message: ID_RULE.into(),
+                });
+                return Ok(());
+            }
         };
         let study = &self.shared.study;
         let mut blocks = vec![Block {

@@ -201,7 +201,8 @@ async fn set_hidden(page: &Page, hidden: bool) {
 /// keyboard, the throttle and left steering are held down from the first screen with the
 /// Start button on; the gamepad is calibrated there. With `leave`, the participant leaves the
 /// page at step 2 of the first condition's first episode ([`Leave`]), and it must come back on
-/// the Start screen saying that the episode was stopped, and why.
+/// the Start screen saying that the episode was stopped, and why; with `Leave::Unfocus`, the
+/// window then reads as unfocused when the episode is begun again, which stops it once more.
 async fn participant(
     page: &Page,
     url: &str,
@@ -212,7 +213,8 @@ async fn participant(
     leave: Option<Leave>,
 ) {
     let mut set_up = false;
-    let (mut left, mut stopped_shown) = (false, false);
+    // Interruptions made and shown on the Start screen so far.
+    let (mut left, mut stops_made, mut stops_shown) = (false, 0, 0);
     page.goto(url).await.unwrap();
     type_into(page, "#participant", id).await;
     // A second click once the first socket has opened and said hello, before the server's
@@ -255,7 +257,7 @@ async fn participant(
         assert!(Instant::now() < until, "the protocol did not finish");
         match screen(page).await.as_str() {
             "ready" => {
-                if left && !stopped_shown {
+                if stops_shown < stops_made {
                     let title = eval_string(page, "document.getElementById('ready-title').textContent").await;
                     let text = eval_string(page, "document.getElementById('ready-text').textContent").await;
                     assert_eq!(title, "Vehicle A: episode 1 stopped");
@@ -264,9 +266,18 @@ async fn participant(
                         _ => "the window lost the focus",
                     };
                     assert!(text.contains(why), "{text}");
-                    stopped_shown = true;
-                    if leave == Some(Leave::Hide) {
-                        set_hidden(page, false).await;
+                    stops_shown += 1;
+                    match (leave, stops_shown) {
+                        (Some(Leave::Hide), _) => set_hidden(page, false).await,
+                        // The window loses the focus after Start, before the episode begins
+                        // (a click elsewhere while the session is rebuilt): stopped again.
+                        (_, 1) => {
+                            page.evaluate("document.hasFocus = () => false").await.unwrap();
+                            stops_made += 1;
+                        }
+                        _ => {
+                            page.evaluate("delete document.hasFocus").await.unwrap();
+                        }
                     }
                 }
                 if input == Input::Gamepad && !set_up {
@@ -320,6 +331,7 @@ async fn participant(
                             }
                         }
                         left = true;
+                        stops_made = 1;
                     }
                 }
                 if !shot_taken
@@ -396,11 +408,12 @@ async fn participant(
         }
     }
     assert!(shot_taken);
-    assert_eq!(
-        stopped_shown,
-        leave.is_some(),
-        "the left page's episode was stopped"
-    );
+    let expected = match leave {
+        None => 0,
+        Some(Leave::Hide) => 1,
+        Some(Leave::Unfocus) => 2,
+    };
+    assert_eq!(stops_shown, expected, "the left page's episodes were stopped");
 }
 
 /// (input_steer, input_accel) of every step a participant drove in the conditions, from
@@ -558,16 +571,16 @@ async fn the_page_runs_the_protocol_in_chromium_with_a_keyboard_and_a_gamepad() 
             ("G1", 2, "bait-trust", [1, 7, 1, 1], "block 2"),
         ]
     );
-    // K1's hidden episode and G1's unfocused one were dropped (their steps kept apart as
-    // aborted attempts) and driven again.
+    // K1's hidden episode and G1's two unfocused attempts (the window lost the focus while
+    // driving, then before the episode began) were dropped (their steps kept apart as aborted
+    // attempts) and driven again, and no other episode of either was interrupted.
     let aborted = |id: &str| {
         db.count(&format!(
-            "SELECT count(*) FROM episodes WHERE participant = '{id}' AND block = 1 AND episode = 0 \
-             AND status = 'aborted'"
+            "SELECT count(*) FROM episodes WHERE participant = '{id}' AND status = 'aborted'"
         ))
         .unwrap()
     };
-    assert_eq!((aborted("K1"), aborted("G1")), (1, 1));
+    assert_eq!((aborted("K1"), aborted("G1")), (1, 2));
     // The keyboard held up and left: full throttle, full left steering in every step.
     for (steer, accel) in inputs(&db_path, &out, "K1") {
         assert_eq!((steer, accel), (0.5, 0.5));

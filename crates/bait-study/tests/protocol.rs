@@ -411,7 +411,9 @@ async fn an_episode_without_input_or_behind_a_hidden_or_unfocused_page_is_stoppe
         match c.recv().await.unwrap() {
             ServerMsg::Step { step, .. } if step < 3 => input(&mut c, step).await,
             ServerMsg::Step { .. } => {
+                // A switch of tabs makes a page say both: the second is dropped, not an error.
                 c.send(json!({"type": "unfocused"})).await;
+                c.send(json!({"type": "hidden"})).await;
                 break;
             }
             ServerMsg::Episode { .. } => {}
@@ -420,13 +422,23 @@ async fn an_episode_without_input_or_behind_a_hidden_or_unfocused_page_is_stoppe
         steps += 1;
     }
     assert_eq!(steps, 4, "the episode message and steps 0-2");
-    let m = c.until(|m| matches!(m, ServerMsg::Interrupted { .. })).await;
+    let m = c
+        .until(|m| {
+            assert!(
+                matches!(m, ServerMsg::Step { .. } | ServerMsg::Interrupted { .. }),
+                "{m:?}"
+            );
+            matches!(m, ServerMsg::Interrupted { .. })
+        })
+        .await;
     assert!(
         matches!(&m, ServerMsg::Interrupted { message, .. } if message.contains("lost the focus")),
         "{m:?}"
     );
     // Driven through at last: six steps, as a new attempt from the start. The Start button
-    // clicked twice sends a second `start`, which the countdown ignores (no error).
+    // clicked twice sends a second `start`, which the countdown ignores, as the wait for
+    // Start ignored the second of the two leaving messages (no error: `drive_episode`
+    // refuses any).
     c.send(json!({"type": "start"})).await;
     c.send(json!({"type": "start"})).await;
     assert_eq!(drive_episode(&mut c).await, (0..6).collect::<Vec<_>>());
