@@ -301,6 +301,11 @@ pub fn sequence_data(steps: &[&StepRecord], model: &HumanModel) -> Result<Sequen
     Ok(data)
 }
 
+/// The most objective evaluations a solve takes per iteration of `label.max_iters`
+/// ([`CachedObjective`]): the Moré–Thuente line search needs a few per iteration (argmin
+/// bounds it by nothing), so a solve that reaches this many has stalled, not converged.
+pub const EVALUATIONS_PER_ITER: u64 = 50;
+
 /// The starting point: φ̂ = b_y (in logit space, kept off 0 and 1), ẑ = z_tgt(b_y).
 pub fn initial_point(data: &SequenceData, strategy: &StrategyModel) -> Vec<f64> {
     let mut x = Vec::with_capacity(VARS_PER_STEP * data.len());
@@ -328,7 +333,8 @@ pub fn solve(data: &SequenceData, model: &HumanModel, cfg: &LabelConfig) -> Resu
         .with_tolerance_grad(cfg.tol_grad * n.sqrt())
         .and_then(|s| s.with_tolerance_cost(cfg.tol_cost * data.len().max(1) as f64))
         .map_err(|e| e.to_string())?;
-    let result = Executor::new(CachedObjective::new(objective), solver)
+    let budget = cfg.max_iters.saturating_mul(EVALUATIONS_PER_ITER);
+    let result = Executor::new(CachedObjective::new(objective, budget), solver)
         .configure(|state| state.param(x0).max_iters(cfg.max_iters))
         .run()
         .map_err(|e| format!("L-BFGS failed: {e}"))?;
@@ -812,6 +818,33 @@ mod tests {
         // the direction of z is well determined; its scale trades off against η
         assert!(z_cos > 0.99, "z cos {z_cos}");
         assert!(z_mse < 0.04, "z MSE {z_mse}");
+    }
+
+    #[test]
+    fn zero_tolerances_end_at_the_evaluation_budget_with_the_best_point() {
+        // With both tolerances 0 L-BFGS never converges; once no step lowers the cost,
+        // argmin's unbounded line search asked for points without end (a hang).
+        let (data, phis, zs) = synthetic(2, 20, 0.8, 0.0, 7);
+        let m = model();
+        let cfg = LabelConfig {
+            tol_grad: 0.0,
+            tol_cost: 0.0,
+            ..LabelConfig::default()
+        };
+        let r = solve(&data, &m, &cfg).unwrap();
+        assert!(!r.converged);
+        assert!(r.status.contains("evaluated"), "{}", r.status);
+        assert!(r.x.iter().all(|v| v.is_finite()));
+        // The best point is kept: as good as the default solve's.
+        let default = solve(&data, &m, &LabelConfig::default()).unwrap();
+        assert!(
+            r.terms.total() <= default.terms.total() + 1e-9,
+            "{} vs {}",
+            r.terms.total(),
+            default.terms.total()
+        );
+        let [phi_mse, ..] = errors(&r, &m, &phis, &zs);
+        assert!(phi_mse < 0.01, "φ MSE {phi_mse}");
     }
 
     #[test]

@@ -183,35 +183,58 @@ impl Objective<'_> {
 
 /// [`Objective`] as an `argmin` problem. The line search asks for the cost and then the
 /// gradient at the same point, so one pass computes both and the gradient is kept for the
-/// next call.
+/// next call. It evaluates at most `budget` points: argmin's line search runs without a bound
+/// of its own, and once L-BFGS stands where no step lowers the cost (tolerances of 0, or a
+/// flat objective at the last bits) it can ask for points without end; past the budget each
+/// call is an error, which ends the line search and, with it, the solve (`SolverExit`, the
+/// best point kept).
 #[derive(Debug)]
 pub struct CachedObjective<'a> {
     /// The objective.
     pub objective: Objective<'a>,
     /// The last point evaluated, its cost and its gradient.
     last: std::cell::RefCell<(Vec<f64>, f64, Vec<f64>)>,
+    /// Points evaluated so far.
+    evaluations: std::cell::Cell<u64>,
+    /// The most points it evaluates.
+    budget: u64,
 }
 
 impl<'a> CachedObjective<'a> {
-    /// Wraps an objective.
-    pub fn new(objective: Objective<'a>) -> Self {
+    /// Wraps an objective that evaluates at most `budget` points.
+    pub fn new(objective: Objective<'a>, budget: u64) -> Self {
         Self {
             objective,
             last: std::cell::RefCell::new((Vec::new(), 0.0, Vec::new())),
+            evaluations: std::cell::Cell::new(0),
+            budget,
         }
     }
 
-    /// The cache holding the cost and gradient at `x` (evaluated unless `x` was the last point).
-    fn at(&self, x: &[f64]) -> std::cell::RefMut<'_, (Vec<f64>, f64, Vec<f64>)> {
+    /// The points evaluated so far.
+    pub fn evaluations(&self) -> u64 {
+        self.evaluations.get()
+    }
+
+    /// The cache holding the cost and gradient at `x` (evaluated unless `x` was the last
+    /// point); an error once `budget` points have been evaluated.
+    fn at(&self, x: &[f64]) -> Result<std::cell::RefMut<'_, (Vec<f64>, f64, Vec<f64>)>, argmin::core::Error> {
         let mut last = self.last.borrow_mut();
         if last.0.as_slice() != x {
+            if self.evaluations.get() >= self.budget {
+                return Err(argmin::core::Error::msg(format!(
+                    "the objective was evaluated {} times, the most a solve may take",
+                    self.budget
+                )));
+            }
+            self.evaluations.set(self.evaluations.get() + 1);
             let (ref mut point, ref mut cost, ref mut grad) = *last;
             point.clear();
             point.extend_from_slice(x);
             grad.resize(x.len(), 0.0);
             *cost = self.objective.evaluate(x, Some(grad)).total();
         }
-        last
+        Ok(last)
     }
 }
 
@@ -220,7 +243,7 @@ impl argmin::core::CostFunction for CachedObjective<'_> {
     type Output = f64;
 
     fn cost(&self, x: &Self::Param) -> Result<f64, argmin::core::Error> {
-        Ok(self.at(x).1)
+        Ok(self.at(x)?.1)
     }
 }
 
@@ -229,6 +252,6 @@ impl argmin::core::Gradient for CachedObjective<'_> {
     type Gradient = Vec<f64>;
 
     fn gradient(&self, x: &Self::Param) -> Result<Vec<f64>, argmin::core::Error> {
-        Ok(self.at(x).2.clone())
+        Ok(self.at(x)?.2.clone())
     }
 }
