@@ -76,6 +76,16 @@ macro_rules! over_field_default {
     };
 }
 
+/// serde `deserialize_with` of a configuration's fixed-length list of numbers: the list must
+/// hold exactly N of them. (The TOML deserializer reads `[f64; N]` from the first N entries of
+/// a longer list and drops the rest, so `z_aggr = [1.0, 0.5, 99.0]` was taken as [1.0, 0.5].)
+pub fn exact_array<'de, D: serde::Deserializer<'de>, const N: usize>(d: D) -> Result<[f64; N], D::Error> {
+    let values = Vec::<f64>::deserialize(d)?;
+    <[f64; N]>::try_from(values.as_slice()).map_err(|_| {
+        serde::de::Error::invalid_length(values.len(), &format!("a list of {N} numbers").as_str())
+    })
+}
+
 /// Every parameter of an experiment; what a `--config` TOML file holds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]
@@ -503,6 +513,24 @@ mod tests {
             msg.contains("`world.human.v0`") && msg.contains("`v_max`") && msg.contains("`v_min`"),
             "{msg}"
         );
+    }
+
+    #[test]
+    fn a_fixed_length_list_of_another_length_is_refused_naming_its_key() {
+        for (toml, key) in [
+            ("[human]\nz_aggr = [1.0, 0.5, 99.0]\n", "z_aggr"),
+            ("[human]\nz_cons = [0.1]\n", "z_cons"),
+            ("[human]\nz_fixed = [1.0, 1.0, 0.1, 5.0]\n", "z_fixed"),
+            ("[simulated_human]\nphi0_beta = [2.0, 2.0, 2.0]\n", "phi0_beta"),
+        ] {
+            let err = Config::from_toml_str(toml).unwrap_err().to_string();
+            assert!(
+                err.contains(key) && err.contains("invalid length"),
+                "{toml}: {err}"
+            );
+        }
+        let cfg = Config::from_toml_str("[human]\nz_aggr = [2.0, 0.25]\n").unwrap();
+        assert_eq!(cfg.human.z_aggr, [2.0, 0.25]);
     }
 
     #[test]

@@ -36,10 +36,13 @@ pub struct HumanModelConfig {
     /// Steering values of the action grid (rad).
     pub steer_grid: Vec<f64>,
     /// Aggressive prototype (z_progress, z_safety).
+    #[serde(deserialize_with = "crate::config::exact_array")]
     pub z_aggr: [f64; 2],
     /// Conservative prototype (z_progress, z_safety).
+    #[serde(deserialize_with = "crate::config::exact_array")]
     pub z_cons: [f64; 2],
     /// Fixed weights of the lane, heading and steering features.
+    #[serde(deserialize_with = "crate::config::exact_array")]
     pub z_fixed: [f64; 3],
     /// Length scale ℓ of the safety barrier exp(−gap/ℓ) (m).
     pub safety_length: f64,
@@ -162,6 +165,7 @@ pub struct SimulatedHumanConfig {
     /// Std of the perception noise added to the yield target.
     pub perception_noise: f64,
     /// Beta(a, b) of the initial φ^GT of a trial.
+    #[serde(deserialize_with = "crate::config::exact_array")]
     pub phi0_beta: [f64; 2],
     /// Cautious bias starts above this belief entropy (bits) *\[paper: 0.75\]*.
     pub cautious_entropy: f64,
