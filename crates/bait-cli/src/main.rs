@@ -591,6 +591,14 @@ fn label_setup(args: &LabelArgs) -> anyhow::Result<(bait_lab::label::LabelConfig
 fn label(dir: &Path, out: Option<PathBuf>, args: &LabelArgs) -> anyhow::Result<()> {
     use bait_lab::label;
     let (cfg, pool) = label_setup(args)?;
+    let out = out.unwrap_or_else(|| dir.join("labels.csv"));
+    if let Some(record) = label::output_over_records(dir, &out) {
+        return Err(input_err(format!(
+            "--out {}: the labels would be written over {}, a file of the records; choose another file",
+            out.display(),
+            record.display()
+        )));
+    }
     let started = std::time::Instant::now();
     let (records, labelling) = pool
         .install(|| label::label_folder(dir, &cfg))
@@ -614,7 +622,6 @@ fn label(dir: &Path, out: Option<PathBuf>, args: &LabelArgs) -> anyhow::Result<(
             dir.display()
         )));
     }
-    let out = out.unwrap_or_else(|| dir.join("labels.csv"));
     let conv = label::write_labels(&out, &labelling)?;
     out!(
         "{}",

@@ -573,6 +573,18 @@ fn label_writes_labels_and_convergence_and_rejects_a_bad_label_config() {
     assert_eq!(o.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("no step could be labelled"), "{stderr}");
     assert!(!empty.join("labels.csv").exists());
+    // A labels file over the records it reads is refused before anything is written: it once
+    // replaced steps.csv with the labels.
+    let steps = empty.join("steps.csv");
+    let before = std::fs::read(&steps).unwrap();
+    let o = bait()
+        .args(["label", empty.to_str().unwrap(), "--out", steps.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("a file of the records"), "{stderr}");
+    assert_eq!(std::fs::read(&steps).unwrap(), before);
 }
 
 #[test]

@@ -505,6 +505,37 @@ pub fn label_folder(
     Ok((records, labelling))
 }
 
+/// The files of a records folder that labelling reads ([`label_folder`]) or that a run keeps
+/// beside them: a labels file written over one would destroy the records.
+pub const RECORD_FILES: &[&str] = &[
+    "steps.csv",
+    "episodes.csv",
+    "config.toml",
+    "live.csv",
+    "summary.json",
+];
+
+/// The first of a labels file `out` and its convergence file ([`convergence_path`]) that is an
+/// existing file of the records folder `root` or of a folder inside it — one of the
+/// [`RECORD_FILES`] or a trial shard (a file in a `shards` folder) — if any: `bait label rec
+/// --out rec/steps.csv` replaced the records it had just read.
+pub fn output_over_records(root: &Path, out: &Path) -> Option<PathBuf> {
+    let root = std::fs::canonicalize(root).ok()?;
+    [out.to_path_buf(), convergence_path(out)]
+        .into_iter()
+        .find(|path| {
+            let Ok(real) = std::fs::canonicalize(path) else {
+                return false;
+            };
+            let named = |p: Option<&std::ffi::OsStr>, names: &[&str]| {
+                p.and_then(|n| n.to_str()).is_some_and(|n| names.contains(&n))
+            };
+            let record = named(real.file_name(), RECORD_FILES)
+                || named(real.parent().and_then(Path::file_name), &["shards"]);
+            record && real.starts_with(&root)
+        })
+}
+
 /// The convergence file written beside a labels file: `labels.csv` → `labels_convergence.csv`.
 pub fn convergence_path(labels: &Path) -> PathBuf {
     let stem = labels
@@ -818,6 +849,31 @@ mod tests {
         // the direction of z is well determined; its scale trades off against η
         assert!(z_cos > 0.99, "z cos {z_cos}");
         assert!(z_mse < 0.04, "z MSE {z_mse}");
+    }
+
+    #[test]
+    fn a_labels_file_over_a_file_of_the_records_is_found() {
+        let tmp = tempfile::tempdir().unwrap();
+        let root = tmp.path().join("rec");
+        std::fs::create_dir_all(root.join("bait-trust/shards")).unwrap();
+        for f in [
+            "config.toml",
+            "bait-trust/steps.csv",
+            "bait-trust/shards/trial-0000.json",
+            "notes.csv",
+        ] {
+            std::fs::write(root.join(f), "x").unwrap();
+        }
+        let over = |out: &str| output_over_records(&root, &root.join(out));
+        assert!(over("config.toml").is_some());
+        assert!(over("bait-trust/../bait-trust/steps.csv").is_some());
+        assert!(over("bait-trust/shards/trial-0000.json").is_some());
+        // Any other name is free: a new file, a file that is no record, `config` (whose
+        // convergence file is `config_convergence.csv`).
+        assert!(over("labels.csv").is_none() && over("notes.csv").is_none() && over("config").is_none());
+        // A records file outside the folder is not this folder's.
+        std::fs::write(tmp.path().join("steps.csv"), "x").unwrap();
+        assert!(output_over_records(&root, &tmp.path().join("steps.csv")).is_none());
     }
 
     #[test]
