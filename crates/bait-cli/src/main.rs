@@ -627,8 +627,9 @@ fn label(dir: &Path, out: Option<PathBuf>, args: &LabelArgs) -> anyhow::Result<(
         "{}",
         label::render_checks(&label::check_labels(&records, &labelling))
     );
+    let labelled = labelling.reports().filter(|r| r.steps > 0).count();
     outln!(
-        "labelled {} sequences ({steps} steps) in {seconds:.1} s on {} threads; wrote {} and {}",
+        "labelled {labelled} of {} sequences ({steps} steps) in {seconds:.1} s on {} threads; wrote {} and {}",
         labelling.sequences.len(),
         pool.current_num_threads(),
         out.display(),

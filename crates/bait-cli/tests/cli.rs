@@ -525,6 +525,10 @@ fn label_writes_labels_and_convergence_and_rejects_a_bad_label_config() {
         .unwrap();
     let stdout = success_stdout(&o);
     assert!(stdout.contains("Table I of the filter"), "{stdout}");
+    assert!(
+        stdout.contains("labelled 18 of 18 sequences (144 steps)"),
+        "{stdout}"
+    );
     // The fixture's 4-step episodes are shorter than the horizon: H-ADE and H-FDE have no
     // value (they once read 0.000 (0.000)).
     assert!(

@@ -24,7 +24,7 @@ pub use config::LabelConfig;
 pub use input::{condition_dirs, read_records, ConditionRecords, StepKey};
 pub use objective::{CachedObjective, Objective, SequenceData, Terms, VARS_PER_STEP};
 
-use crate::metrics::{table1, table1_defined, MeanStd, TABLE1_METRICS};
+use crate::metrics::{table1_defined, MeanStd, TABLE1_METRICS};
 use crate::records::{write_csv, ReadError, StepRecord, WriteError};
 use argmin::core::{Executor, State, TerminationReason, TerminationStatus};
 use argmin::solver::linesearch::MoreThuenteLineSearch;
@@ -631,7 +631,7 @@ pub fn check_labels(records: &[ConditionRecords], labelling: &Labelling) -> Vec<
                 condition: condition.to_string(),
                 sequences: reports.len(),
                 converged: reports.iter().filter(|rep| rep.converged).count(),
-                labels_vs_truth: has_truth.then(|| table1(&as_estimate)),
+                labels_vs_truth: has_truth.then(|| table1_defined(&as_estimate)),
                 table1_truth: has_truth.then(|| table1_defined(&steps)),
                 table1_labels: table1_defined(&with_labels_as_truth(&steps, labelling)),
             });
@@ -849,6 +849,37 @@ mod tests {
         // the direction of z is well determined; its scale trades off against η
         assert!(z_cos > 0.99, "z cos {z_cos}");
         assert!(z_mse < 0.04, "z MSE {z_mse}");
+    }
+
+    #[test]
+    fn a_condition_without_a_labelled_step_has_no_label_errors_not_zeros() {
+        let m = model();
+        let cfg = LabelConfig::default();
+        let mut steps = full_throttle_steps(&m, 5);
+        for s in &mut steps {
+            s.controller = "keep-lane".into();
+            s.phi_gt = Some(0.5);
+            s.z_gt_progress = Some(1.0);
+            s.z_gt_safety = Some(1.0);
+        }
+        // An action the grid cannot hold: the only sequence is rejected.
+        steps[2].human_action = 99;
+        let records = vec![ConditionRecords {
+            dir: PathBuf::from("x"),
+            steps,
+            config: Config::default(),
+            config_source: "defaults".into(),
+        }];
+        let labelling = label_records(&records, &cfg);
+        assert!(labelling.reports().all(|r| r.steps == 0));
+        let checks = check_labels(&records, &labelling);
+        let vs_truth = checks[0].labels_vs_truth.as_ref().unwrap();
+        assert!(
+            vs_truth.get("phi_mse").is_none() && vs_truth.get("z_cos").is_none(),
+            "{vs_truth:?}"
+        );
+        let text = render_checks(&checks);
+        assert!(text.contains("| keep-lane | 0/1 | – | – | – |"), "{text}");
     }
 
     #[test]
