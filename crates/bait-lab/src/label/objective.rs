@@ -181,6 +181,9 @@ impl Objective<'_> {
     }
 }
 
+/// A point, the cost there and the gradient there.
+type Evaluated = (Vec<f64>, f64, Vec<f64>);
+
 /// [`Objective`] as an `argmin` problem. The line search asks for the cost and then the
 /// gradient at the same point, so one pass computes both and the gradient is kept for the
 /// next call. It evaluates at most `budget` points: argmin's line search runs without a bound
@@ -193,7 +196,7 @@ pub struct CachedObjective<'a> {
     /// The objective.
     pub objective: Objective<'a>,
     /// The last point evaluated, its cost and its gradient.
-    last: std::cell::RefCell<(Vec<f64>, f64, Vec<f64>)>,
+    last: std::cell::RefCell<Evaluated>,
     /// Points evaluated so far.
     evaluations: std::cell::Cell<u64>,
     /// The most points it evaluates.
@@ -218,7 +221,7 @@ impl<'a> CachedObjective<'a> {
 
     /// The cache holding the cost and gradient at `x` (evaluated unless `x` was the last
     /// point); an error once `budget` points have been evaluated.
-    fn at(&self, x: &[f64]) -> Result<std::cell::RefMut<'_, (Vec<f64>, f64, Vec<f64>)>, argmin::core::Error> {
+    fn at(&self, x: &[f64]) -> Result<std::cell::RefMut<'_, Evaluated>, argmin::core::Error> {
         let mut last = self.last.borrow_mut();
         if last.0.as_slice() != x {
             if self.evaluations.get() >= self.budget {
