@@ -1261,3 +1261,63 @@ fn participants_are_named_by_their_id_in_exclusions_and_figures() {
     assert!(out.join("figures/phi_labels/participant_P_0.png").is_file());
     assert!(!out.join("figures/phi_labels/participant_0.png").exists());
 }
+
+#[test]
+fn a_participant_number_that_is_no_whole_number_or_is_taken_twice_is_refused_naming_the_line() {
+    // The number maps an id to the records' trial; once `x`, `1.0`, an empty cell or a
+    // number two participants shared was taken as a key of its own, and the analysis went on
+    // with one person's ratings on another's records or on none.
+    let id = |n: &str| format!("P-{n}");
+    for (line, bad, why) in [
+        (2, "x", "`x` is not a participant number (a whole number from 0)"),
+        (
+            2,
+            "1.0",
+            "`1.0` is not a participant number (a whole number from 0)",
+        ),
+        (3, "", "`` is not a participant number (a whole number from 0)"),
+        (
+            2,
+            "-1",
+            "`-1` is not a participant number (a whole number from 0)",
+        ),
+    ] {
+        let tmp = temp("number");
+        let dir = tmp.path().join("study");
+        copy_fixture(&dir);
+        rename_participants(&dir, "likert.csv", id, None);
+        rename_participants(&dir, "participants.csv", id, Some("number"));
+        let path = dir.join("participants.csv");
+        set_cell_crlf(&path, line, "number", bad);
+        let err = analyze_folder(&dir, &tmp.path().join("out"), &LabelConfig::default()).unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            msg.contains(&format!("line {line}, column")) && msg.contains(why),
+            "{bad}: {msg}"
+        );
+    }
+    let tmp = temp("number-twice");
+    let dir = tmp.path().join("study");
+    copy_fixture(&dir);
+    rename_participants(&dir, "likert.csv", id, None);
+    rename_participants(&dir, "participants.csv", id, Some("number"));
+    let path = dir.join("participants.csv");
+    let first = std::fs::read_to_string(&path).unwrap();
+    let taken = first
+        .lines()
+        .nth(1)
+        .unwrap()
+        .rsplit(',')
+        .next()
+        .unwrap()
+        .to_string();
+    set_cell_crlf(&path, 3, "number", &taken);
+    let err = analyze_folder(&dir, &tmp.path().join("out"), &LabelConfig::default()).unwrap_err();
+    assert!(
+        err.to_string().contains(&format!("line 3, column"))
+            && err.to_string().contains(&format!(
+                "participant number {taken} is also the number on line 2"
+            )),
+        "{err}"
+    );
+}

@@ -333,13 +333,28 @@ fn read_orders(path: &Path) -> Result<Orders, StudyError> {
     let bot = reader.headers().iter().position(|h| h.trim() == "bot");
     let mut out = Orders::default();
     let mut numbers = BTreeMap::new();
+    // The line of each participant number met, which no other participant may take.
+    let mut number_lines: BTreeMap<usize, u64> = BTreeMap::new();
     while let Some((row, line)) = reader.next_row().map_err(malformed)? {
         let mut id = row.get(idx[0]).unwrap_or("").trim().to_string();
-        if let Some(n) = number
-            .and_then(|i| row.get(i))
-            .map(str::trim)
-            .filter(|n| !n.is_empty())
-        {
+        if let Some(i) = number {
+            // The number maps the id to the records' trial: one that is not a whole number,
+            // or that two participants share, would put one person's ratings on another's
+            // records (or on none).
+            let cell = row.get(i).unwrap_or("").trim();
+            let at = format!("line {line}, column {} (`number`)", i + 1);
+            let n: usize = cell.parse().map_err(|_| {
+                format_err(
+                    path,
+                    format!("{at}: `{cell}` is not a participant number (a whole number from 0)"),
+                )
+            })?;
+            if let Some(first) = number_lines.insert(n, line) {
+                return Err(format_err(
+                    path,
+                    format!("{at}: participant number {n} is also the number on line {first}"),
+                ));
+            }
             numbers.insert(id, n.to_string());
             id = n.to_string();
         }
