@@ -1314,7 +1314,7 @@ fn a_participant_number_that_is_no_whole_number_or_is_taken_twice_is_refused_nam
     set_cell_crlf(&path, 3, "number", &taken);
     let err = analyze_folder(&dir, &tmp.path().join("out"), &LabelConfig::default()).unwrap_err();
     assert!(
-        err.to_string().contains(&format!("line 3, column"))
+        err.to_string().contains("line 3, column")
             && err.to_string().contains(&format!(
                 "participant number {taken} is also the number on line 2"
             )),
