@@ -45,18 +45,19 @@ pub struct Server {
 }
 
 impl Server {
-    /// Opens the database (a clear error when it is locked, read-only or made for another
-    /// study), binds `host:port` (port 0: any free port) and starts serving.
+    /// Binds `host:port` (port 0: any free port), opens the database (a clear error when it
+    /// is locked, read-only or made for another study) and starts serving. The address is
+    /// bound first, so that a start refused for its address creates no database.
     pub async fn start(db: &Path, host: &str, port: u16, study: Study) -> Result<Self, StudyError> {
+        let listener = tokio::net::TcpListener::bind((host, port))
+            .await
+            .map_err(|e| StudyError::Input(format!("cannot listen on {host}:{port}: {e}")))?;
         let database = StudyDb::open(db, &study.description())?;
         let aborted = database.abort_open_episodes()?;
         if aborted > 0 {
             crate::log_line!("study: {aborted} episode(s) left open by an earlier run marked aborted; they will be played again");
         }
         let shared = Arc::new(Shared::new(study, database));
-        let listener = tokio::net::TcpListener::bind((host, port))
-            .await
-            .map_err(|e| StudyError::Input(format!("cannot listen on {host}:{port}: {e}")))?;
         let addr = listener
             .local_addr()
             .map_err(|e| StudyError::Io(format!("listening socket: {e}")))?;

@@ -186,6 +186,19 @@ async fn a_locked_read_only_foreign_or_mismatched_database_is_a_clear_error_at_s
     let dir = tmp.path();
     let db = dir.join("study.sqlite");
     let study = || common::small_study("bait-trust", 1, 3, 40);
+    // An address that cannot be bound is refused before the database is made: a new study
+    // file was left behind, holding the study's description.
+    for host in ["999.1.1.1", ""] {
+        let err = bait_study::server::Server::start(&db, host, 0, study())
+            .await
+            .err()
+            .unwrap();
+        assert!(
+            err.is_input() && err.to_string().contains("cannot listen"),
+            "{err}"
+        );
+        assert!(!db.exists(), "{host}");
+    }
     let first = common::serve(&db, study()).await;
     let err = bait_study::server::Server::start(&db, "127.0.0.1", 0, study())
         .await
