@@ -915,6 +915,12 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         } => {
             let kind = parse_controller(&controller)?;
             let cfg = load_config_file(config.clone())?;
+            // The figure is drawn once every row has run: a folder that cannot be made is
+            // refused before, not after minutes of benchmarks.
+            if let Some(dir) = &figure {
+                std::fs::create_dir_all(dir)
+                    .map_err(|e| input_err(format!("--figure {}: {e}", dir.display())))?;
+            }
             // The configuration's own sizes first, then the scaling rows.
             let grid = bait_lab::bench::bench_grid(&cfg);
             // A refusal names `--episodes` (which the bench plays, not the file's), or the file.

@@ -1199,6 +1199,18 @@ fn memory_refusals_name_the_config_file_and_its_sizes() {
         );
         assert!(!out.exists());
     }
+    // A figure folder that cannot be made is refused before the rows run (it once failed
+    // after all of them, exit 1, without naming the flag).
+    let file = tmp.path().join("a-file");
+    std::fs::write(&file, "x").unwrap();
+    let o = bait().args(["bench", "--figure"]).arg(&file).output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains(&format!("--figure {}", file.display())),
+        "{stderr}"
+    );
+    assert!(o.stdout.is_empty(), "no row ran");
     // The bench runs the file's sizes too, so it checks them first.
     let o = bait().args(["bench", "--config"]).arg(&big).output().unwrap();
     let stderr = String::from_utf8_lossy(&o.stderr);
