@@ -589,6 +589,19 @@ fn label_writes_labels_and_convergence_and_rejects_a_bad_label_config() {
     assert_eq!(o.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("a file of the records"), "{stderr}");
     assert_eq!(std::fs::read(&steps).unwrap(), before);
+    // A convergence file that cannot be replaced stops the labels before either is written
+    // (labels.csv was written, then the command failed on the other).
+    let blocked = dir.join("blocked");
+    std::fs::create_dir_all(blocked.join("labels_convergence.csv")).unwrap();
+    let o = bait()
+        .args(["label", study_fixture().to_str().unwrap(), "--out"])
+        .arg(blocked.join("labels.csv"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("not a regular file"), "{stderr}");
+    assert!(!blocked.join("labels.csv").exists());
 }
 
 #[test]

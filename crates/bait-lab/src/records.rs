@@ -268,23 +268,28 @@ pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), WriteError
     write_atomic(path, &bytes)
 }
 
+/// Refuses a `path` that exists and is not a regular file, as [`write_atomic`] does: a writer
+/// of several files checks them all first, so that none is written when one would be refused.
+pub fn check_replaceable(path: &Path) -> Result<(), WriteError> {
+    match std::fs::symlink_metadata(path) {
+        Ok(meta) if !meta.file_type().is_file() => Err(WriteError::Io {
+            path: path.display().to_string(),
+            source: std::io::Error::new(
+                std::io::ErrorKind::AlreadyExists,
+                "exists and is not a regular file; refusing to replace it",
+            ),
+        }),
+        _ => Ok(()),
+    }
+}
+
 /// Writes `bytes` to `path` atomically (temp file in the same folder, fsync, rename, fsync of
 /// the folder).
 ///
 /// Refuses to replace anything but a regular file: renaming over a device such as
 /// `/dev/null` would silently destroy it.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
-    if let Ok(meta) = std::fs::symlink_metadata(path) {
-        if !meta.file_type().is_file() {
-            return Err(WriteError::Io {
-                path: path.display().to_string(),
-                source: std::io::Error::new(
-                    std::io::ErrorKind::AlreadyExists,
-                    "exists and is not a regular file; refusing to replace it",
-                ),
-            });
-        }
-    }
+    check_replaceable(path)?;
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     }

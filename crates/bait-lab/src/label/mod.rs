@@ -25,7 +25,7 @@ pub use input::{condition_dirs, read_records, ConditionRecords, StepKey};
 pub use objective::{CachedObjective, Objective, SequenceData, Terms, VARS_PER_STEP};
 
 use crate::metrics::{table1_defined, MeanStd, TABLE1_METRICS};
-use crate::records::{write_csv, ReadError, StepRecord, WriteError};
+use crate::records::{check_replaceable, write_csv, ReadError, StepRecord, WriteError};
 use argmin::core::{Executor, State, TerminationReason, TerminationStatus};
 use argmin::solver::linesearch::MoreThuenteLineSearch;
 use argmin::solver::quasinewton::LBFGS;
@@ -545,10 +545,13 @@ pub fn convergence_path(labels: &Path) -> PathBuf {
 }
 
 /// Writes `labels` (one row per step) and its convergence file, each atomically and with its
-/// header line also when it has no rows.
+/// header line also when it has no rows; neither is written when either path could not be
+/// replaced ([`check_replaceable`]).
 pub fn write_labels(path: &Path, labelling: &Labelling) -> Result<PathBuf, WriteError> {
-    write_csv(path, &labelling.labels().cloned().collect::<Vec<_>>())?;
     let conv = convergence_path(path);
+    check_replaceable(path)?;
+    check_replaceable(&conv)?;
+    write_csv(path, &labelling.labels().cloned().collect::<Vec<_>>())?;
     write_csv(&conv, &labelling.reports().cloned().collect::<Vec<_>>())?;
     Ok(conv)
 }
