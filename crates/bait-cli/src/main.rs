@@ -331,6 +331,7 @@ fn folder_err(e: ExperimentError) -> anyhow::Error {
     match e {
         ExperimentError::ConfigMismatch(_)
         | ExperimentError::OtherControllers { .. }
+        | ExperimentError::SweepFolder(_)
         | ExperimentError::Unclaimed(_) => input_err(e.to_string()),
         other => other.into(),
     }

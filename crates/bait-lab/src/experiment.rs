@@ -61,6 +61,10 @@ pub enum ExperimentError {
         /// This run's controllers, comma-separated.
         planned: String,
     },
+    /// The output folder holds a parameter sweep (its `grid.toml`), whose points a run would
+    /// be mixed into.
+    #[error("{0} holds a parameter sweep (grid.toml), not a run; choose another --out or delete it")]
+    SweepFolder(String),
     /// The output folder holds trial shards but no configuration to check them against.
     #[error("{0} holds trial shards but no config.toml, so they cannot be checked against this configuration; choose another --out or delete it")]
     Unclaimed(String),
@@ -499,6 +503,9 @@ pub fn run_or_resume_trial(
 pub fn claim_output(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError> {
     check_contenders(plan)?;
     let out = &plan.out;
+    if out.join(crate::sweep::GRID_FILE).exists() {
+        return Err(ExperimentError::SweepFolder(out.display().to_string()));
+    }
     let path = out.join("config.toml");
     let text = claimed_config(cfg, &plan.subjects);
     match holds_exactly(&path, text.as_bytes()) {

@@ -93,6 +93,9 @@ pub enum SweepError {
         /// What went wrong.
         source: std::io::Error,
     },
+    /// The output folder holds a run (its `config.toml`), not a sweep.
+    #[error("{0} holds a run (config.toml), not a sweep; choose another --out or delete it")]
+    RunFolder(String),
     /// The output folder holds a sweep of another grid.
     #[error("{0} holds a sweep of a different grid; choose another --out or delete it")]
     GridMismatch(String),
@@ -133,10 +136,12 @@ impl SweepError {
                 | SweepError::NotAFolder { .. }
                 | SweepError::Read { .. }
                 | SweepError::GridMismatch(_)
+                | SweepError::RunFolder(_)
                 | SweepError::Incomplete { .. }
                 | SweepError::Experiment(ExperimentError::ConfigMismatch(_))
                 | SweepError::Experiment(ExperimentError::OtherControllers { .. })
                 | SweepError::Experiment(ExperimentError::Unclaimed(_))
+                | SweepError::Experiment(ExperimentError::SweepFolder(_))
         )
     }
 }
@@ -522,11 +527,16 @@ fn check_out_folder(out: &Path) -> Result<(), SweepError> {
 }
 
 /// Checks, writing nothing, that `out` can hold the sweep of `grid`: it is a folder or can be
-/// made one ([`SweepError::NotAFolder`]), and the grid file of an earlier run in it is the
+/// made one ([`SweepError::NotAFolder`]), it holds no run ([`SweepError::RunFolder`]), and the
+/// grid file of an earlier run in it is the
 /// same grid ([`SweepError::GridMismatch`]; read no further than the length of `grid`'s:
 /// [`records::holds_exactly`]). Ok(true) when it holds that copy already.
 pub fn check_out(grid: &Grid, out: &Path) -> Result<bool, SweepError> {
     check_out_folder(out)?;
+    // A run's folder (`bait run`, `reproduce`): the sweep's points would be mixed into it.
+    if out.join("config.toml").exists() {
+        return Err(SweepError::RunFolder(out.display().to_string()));
+    }
     match records::holds_exactly(&out.join(GRID_FILE), grid.source.as_bytes()) {
         Ok(true) => Ok(true),
         Ok(false) => Err(SweepError::GridMismatch(out.display().to_string())),

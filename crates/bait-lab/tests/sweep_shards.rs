@@ -166,3 +166,27 @@ fn a_grid_copy_that_never_ends_is_another_grid() {
     let err = bait_lab::sweep::check_out(&grid, tmp.path()).unwrap_err();
     assert!(matches!(err, SweepError::GridMismatch(_)), "{err}");
 }
+
+#[test]
+fn a_sweep_and_a_run_do_not_share_a_folder() {
+    // Both once went ahead, leaving grid.toml and points/ beside a run's config.toml,
+    // shards/ and steps.csv.
+    let grid = Grid::from_toml_str(GRID).unwrap();
+    let tmp = temp_dir("shared-out");
+    let run = tmp.path().join("run");
+    std::fs::create_dir_all(&run).unwrap();
+    std::fs::write(run.join("config.toml"), bait::Config::default().to_toml_string()).unwrap();
+    let err = bait_lab::sweep::check_out(&grid, &run).unwrap_err();
+    assert!(matches!(err, SweepError::RunFolder(_)) && err.is_input(), "{err}");
+    assert!(!run.join(bait_lab::sweep::GRID_FILE).exists());
+
+    let sweep = tmp.path().join("sweep");
+    run_shard(&grid, &sweep, Shard { index: 0, count: 1 }, Some(1), &|_| {}).unwrap();
+    let plan = bait_lab::experiment::RunPlan::new([ControllerKind::KeepLane], sweep.clone());
+    let err = bait_lab::experiment::run_experiment(&grid.base, &plan, &|_| {}).unwrap_err();
+    assert!(
+        matches!(err, bait_lab::experiment::ExperimentError::SweepFolder(_)),
+        "{err}"
+    );
+    assert!(!sweep.join("config.toml").exists() && !sweep.join("shards").exists());
+}
