@@ -459,6 +459,10 @@ impl Default for RosConfig {
 }
 
 /// The shortest control period a node accepts (s).
+/// The largest magnitude of the road frame's origin in the map frame (m): `road.origin_x`,
+/// `road.origin_y`.
+pub const MAX_ORIGIN: f64 = 1e9;
+
 pub const MIN_PERIOD: f64 = 1e-3;
 /// The longest control period a node accepts (s).
 pub const MAX_PERIOD: f64 = 60.0;
@@ -533,8 +537,10 @@ impl RosConfig {
             "must differ from services.episode_start.name",
         )?;
         let road = Checker::new("road");
-        road.finite("origin_x", self.road.origin_x)?;
-        road.finite("origin_y", self.road.origin_y)?;
+        // A map is at most planet-sized (UTM northings are below 1e7 m): beyond, a pose's
+        // offset from the origin times the scale overflowed, and every odometry was refused.
+        road.in_range("origin_x", self.road.origin_x, -MAX_ORIGIN, MAX_ORIGIN)?;
+        road.in_range("origin_y", self.road.origin_y, -MAX_ORIGIN, MAX_ORIGIN)?;
         road.finite("heading", self.road.heading)?;
         // Bounded so that a map speed (model speed / scale) stays finite as a message's f32.
         road.in_range("scale", self.road.scale, 1e-3, 1e3)?;
@@ -685,6 +691,10 @@ mod tests {
         );
         assert_eq!(field("[watchdog]\nstop_decel = 1e39"), "watchdog.stop_decel");
         assert_eq!(field("[road]\nscale = 1e-300"), "road.scale");
+        // A far origin made every pose's road-frame offset infinite (every odometry refused).
+        assert_eq!(field("[road]\norigin_x = 1e308"), "road.origin_x");
+        assert_eq!(field("[road]\norigin_y = -1e10"), "road.origin_y");
+        RosConfig::from_toml_str("[road]\norigin_x = 5e6\norigin_y = -1e9").unwrap();
         let edge = "period = 0.001\n[road]\nscale = 0.001\n[watchdog]\nstop_decel = 100.0";
         RosConfig::from_toml_str(edge).unwrap();
         let slow = "period = 60.0\nfinal_stop_periods = 1\n[watchdog]\nstale_periods = 60.0";
