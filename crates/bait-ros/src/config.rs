@@ -458,11 +458,11 @@ impl Default for RosConfig {
     }
 }
 
-/// The shortest control period a node accepts (s).
 /// The largest magnitude of the road frame's origin in the map frame (m): `road.origin_x`,
 /// `road.origin_y`.
 pub const MAX_ORIGIN: f64 = 1e9;
 
+/// The shortest control period a node accepts (s).
 pub const MIN_PERIOD: f64 = 1e-3;
 /// The longest control period a node accepts (s).
 pub const MAX_PERIOD: f64 = 60.0;
