@@ -407,16 +407,22 @@ fn rename_participants(dir: &Path, file: &str, id: impl Fn(&str) -> String, kept
     std::fs::write(dir.join(file), out).unwrap();
 }
 
+/// The fixture copied to `dir` with its participants named `id(number)` in likert.csv and
+/// participants.csv, the number kept in the latter's `number` column, as `bait study export`
+/// writes them.
+fn copy_fixture_named_by_id(dir: &Path, id: impl Fn(&str) -> String + Copy) {
+    copy_fixture(dir);
+    rename_participants(dir, "likert.csv", id, None);
+    rename_participants(dir, "participants.csv", id, Some("number"));
+}
+
 #[test]
 fn participants_named_by_id_are_joined_to_their_records_by_number() {
     // As `bait study export` writes it: ids in likert.csv and participants.csv, the number
     // (the records' trial) in participants.csv.
     let tmp = temp("ids");
     let dir = tmp.path().join("records");
-    copy_fixture(&dir);
-    let id = |n: &str| format!("P-{n}");
-    rename_participants(&dir, "likert.csv", id, None);
-    rename_participants(&dir, "participants.csv", id, Some("number"));
+    copy_fixture_named_by_id(&dir, |n| format!("P-{n}"));
 
     let by_number = analyze(&fixture(), &tmp.path().join("out-ref"));
     let by_id = analyze(&dir, &tmp.path().join("out-ids"));
@@ -1241,10 +1247,7 @@ fn a_condition_folder_or_episodes_the_study_does_not_list_are_refused() {
 fn participants_are_named_by_their_id_in_exclusions_and_figures() {
     let tmp = temp("named");
     let dir = tmp.path().join("study");
-    copy_fixture(&dir);
-    let id = |n: &str| format!("P/{n}");
-    rename_participants(&dir, "likert.csv", id, None);
-    rename_participants(&dir, "participants.csv", id, Some("number"));
+    copy_fixture_named_by_id(&dir, |n| format!("P/{n}"));
     filter_lines(&dir.join("likert.csv"), |l| {
         !l.starts_with("P/1,bait-trust,1,trust,")
     });
@@ -1267,57 +1270,43 @@ fn a_participant_number_that_is_no_whole_number_or_is_taken_twice_is_refused_nam
     // The number maps an id to the records' trial; once `x`, `1.0`, an empty cell or a
     // number two participants shared was taken as a key of its own, and the analysis went on
     // with one person's ratings on another's records or on none.
-    let id = |n: &str| format!("P-{n}");
-    for (line, bad, why) in [
-        (2, "x", "`x` is not a participant number (a whole number from 0)"),
-        (
-            2,
-            "1.0",
-            "`1.0` is not a participant number (a whole number from 0)",
-        ),
-        (3, "", "`` is not a participant number (a whole number from 0)"),
-        (
-            2,
-            "-1",
-            "`-1` is not a participant number (a whole number from 0)",
-        ),
-    ] {
+    // The error of the fixture named by id with the number on `line` set to `bad` (None: the
+    // number of the first participant), and that first number.
+    let refused = |line: usize, bad: Option<&str>| {
         let tmp = temp("number");
         let dir = tmp.path().join("study");
-        copy_fixture(&dir);
-        rename_participants(&dir, "likert.csv", id, None);
-        rename_participants(&dir, "participants.csv", id, Some("number"));
+        copy_fixture_named_by_id(&dir, |n| format!("P-{n}"));
         let path = dir.join("participants.csv");
-        set_cell_crlf(&path, line, "number", bad);
+        let text = std::fs::read_to_string(&path).unwrap();
+        let first = text
+            .lines()
+            .nth(1)
+            .unwrap()
+            .rsplit(',')
+            .next()
+            .unwrap()
+            .to_string();
+        set_cell_crlf(&path, line, "number", bad.unwrap_or(&first));
         let err = analyze_folder(&dir, &tmp.path().join("out"), &LabelConfig::default()).unwrap_err();
-        let msg = err.to_string();
+        (err.to_string(), first)
+    };
+    for (line, bad) in [(2, "x"), (2, "1.0"), (3, ""), (2, "-1")] {
+        let (msg, _) = refused(line, Some(bad));
+        let why = format!("line {line}, column");
         assert!(
-            msg.contains(&format!("line {line}, column")) && msg.contains(why),
+            msg.contains(&why)
+                && msg.contains(&format!(
+                    "`{bad}` is not a participant number (a whole number from 0)"
+                )),
             "{bad}: {msg}"
         );
     }
-    let tmp = temp("number-twice");
-    let dir = tmp.path().join("study");
-    copy_fixture(&dir);
-    rename_participants(&dir, "likert.csv", id, None);
-    rename_participants(&dir, "participants.csv", id, Some("number"));
-    let path = dir.join("participants.csv");
-    let first = std::fs::read_to_string(&path).unwrap();
-    let taken = first
-        .lines()
-        .nth(1)
-        .unwrap()
-        .rsplit(',')
-        .next()
-        .unwrap()
-        .to_string();
-    set_cell_crlf(&path, 3, "number", &taken);
-    let err = analyze_folder(&dir, &tmp.path().join("out"), &LabelConfig::default()).unwrap_err();
+    let (msg, taken) = refused(3, None);
     assert!(
-        err.to_string().contains("line 3, column")
-            && err.to_string().contains(&format!(
+        msg.contains("line 3, column")
+            && msg.contains(&format!(
                 "participant number {taken} is also the number on line 2"
             )),
-        "{err}"
+        "{msg}"
     );
 }
