@@ -412,7 +412,9 @@ async fn an_episode_without_input_or_behind_a_hidden_or_unfocused_page_is_stoppe
     // loses the focus during its steps: each time it is stopped.
     c.send(json!({"type": "start"})).await;
     c.until(|m| matches!(m, ServerMsg::Episode { .. })).await;
+    // In either order: the second of the two is dropped while the server waits for Start.
     c.send(json!({"type": "hidden"})).await;
+    c.send(json!({"type": "unfocused"})).await;
     let m = c.recv().await.unwrap();
     assert!(
         matches!(&m, ServerMsg::Interrupted { message, .. } if message.contains("hidden")),
