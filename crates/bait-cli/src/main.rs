@@ -878,7 +878,7 @@ fn study(command: StudyCommand) -> anyhow::Result<()> {
                 summary.likert_rows,
                 out.display()
             );
-            if let Some(note) = summary.note() {
+            for note in summary.notes() {
                 outln!("note: {note}");
             }
             Ok(())

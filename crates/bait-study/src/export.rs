@@ -206,14 +206,20 @@ pub struct ExportSummary {
     pub likert_rows: usize,
     /// Rows of `sessions.csv`.
     pub sessions: usize,
+    /// Why `config.toml` is not the study's configuration with the participants' trials:
+    /// the database holds none (nothing written), or one that no longer loads (written as
+    /// stored). None when it is.
+    pub config_problem: Option<String>,
 }
 
 impl ExportSummary {
-    /// What the user should be told beyond the counts: that the study holds no
-    /// participants yet, when it does not.
-    pub fn note(&self) -> Option<&'static str> {
-        (self.participants == 0)
-            .then_some("the study holds no participants yet: every file has its header and no rows")
+    /// What the user should be told beyond the counts: that the study holds no participants
+    /// yet, and what is wrong with its configuration ([`ExportSummary::config_problem`]).
+    pub fn notes(&self) -> Vec<String> {
+        let empty = (self.participants == 0).then(|| {
+            "the study holds no participants yet: every file has its header and no rows".to_string()
+        });
+        empty.into_iter().chain(self.config_problem.clone()).collect()
     }
 }
 
@@ -443,27 +449,46 @@ fn export_into(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> 
         .collect();
     write_csv(&out.join("sessions.csv"), &sessions)?;
     summary.sessions = sessions.len();
-    if let Some(cfg) = config {
-        let trials = participants.iter().map(|p| p.number + 1).max().unwrap_or(1);
-        write_atomic(&out.join("config.toml"), exported_config(&cfg, trials).as_bytes())?;
+    match config {
+        Some(stored) => {
+            let trials = participants.iter().map(|p| p.number + 1).max().unwrap_or(1);
+            let (text, problem) = exported_config(&stored, trials);
+            write_atomic(&out.join("config.toml"), text.as_bytes())?;
+            summary.config_problem = problem;
+        }
+        None => {
+            summary.config_problem = Some(
+                "the database holds no configuration (its `meta` row `config` is missing): no \
+                 config.toml was written, so `bait label` and `bait study analyze` take the defaults"
+                    .into(),
+            )
+        }
     }
     Ok(summary)
 }
 
 /// The study's stored configuration as the export writes it: `experiment.trials` is the
 /// study's `trials` (the participants, by number) instead of the simulation's count, which a
-/// study never ran. A configuration that no longer loads is returned as stored.
-fn exported_config(stored: &str, trials: usize) -> String {
+/// study never ran. A configuration that no longer loads is returned as stored, with why (the
+/// records are exported all the same; what reads the file will refuse it, naming it).
+fn exported_config(stored: &str, trials: usize) -> (String, Option<String>) {
     match bait::config::Config::from_toml_str(stored) {
         Ok(mut cfg) => {
             cfg.experiment.trials = trials;
-            format!(
+            let text = format!(
                 "# `bait study export`: experiment.trials = {trials} is one past the largest \
                  participant number (steps.csv's `trial`), not a simulation's count\n{}",
                 cfg.to_toml_string()
-            )
+            );
+            (text, None)
         }
-        Err(_) => stored.to_string(),
+        Err(e) => (
+            stored.to_string(),
+            Some(format!(
+                "the database's configuration no longer loads ({e}): config.toml holds it as \
+                 stored, and `bait label` and `bait study analyze` will refuse it until it is mended"
+            )),
+        ),
     }
 }
 
@@ -476,7 +501,8 @@ mod tests {
     fn the_exported_configuration_counts_the_participants_and_keeps_one_that_no_longer_loads() {
         let mut cfg = bait::config::Config::default();
         cfg.experiment.episodes = 3;
-        let text = exported_config(&cfg.to_toml_string(), 7);
+        let (text, problem) = exported_config(&cfg.to_toml_string(), 7);
+        assert_eq!(problem, None);
         let read = bait::config::Config::from_toml_str(&text).unwrap();
         assert_eq!((read.experiment.trials, read.experiment.episodes), (7, 3));
         assert!(
@@ -484,7 +510,9 @@ mod tests {
             "{text}"
         );
         let stale = "[world]\ndt = 0.0\n";
-        assert_eq!(exported_config(stale, 7), stale);
+        let (text, problem) = exported_config(stale, 7);
+        assert_eq!(text, stale);
+        assert!(problem.unwrap().contains("world.dt"));
     }
 
     #[test]

@@ -34,8 +34,8 @@ async fn an_empty_study_exports_headers_and_says_it_has_no_participants() {
         (0, 0, 0)
     );
     assert_eq!(
-        summary.note(),
-        Some("the study holds no participants yet: every file has its header and no rows")
+        summary.notes(),
+        ["the study holds no participants yet: every file has its header and no rows"]
     );
 
     // `bait run`'s header for the records, the documented one for the others.
@@ -74,5 +74,6 @@ async fn an_empty_study_exports_headers_and_says_it_has_no_participants() {
     assert!(common::scripted_person(&server, "P01", None).await);
     server.stop().await;
     let summary = export(&db, &dir.join("one-export")).unwrap();
-    assert_eq!((summary.participants, summary.note()), (1, None));
+    assert_eq!(summary.participants, 1);
+    assert!(summary.notes().is_empty(), "{:?}", summary.notes());
 }

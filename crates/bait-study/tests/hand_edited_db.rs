@@ -536,3 +536,45 @@ async fn a_logged_step_that_cannot_be_replayed_names_the_file_and_the_row_but_no
         assert!(reason.starts_with(&expected), "{name}: {reason}");
     }
 }
+
+#[test]
+fn a_stored_configuration_that_does_not_load_or_is_missing_is_exported_with_a_note() {
+    let tmp = common::temp_dir("config-note");
+    let db = tmp.path().join("study.sqlite");
+    make_db(&db);
+    // Once exported silently: the analysis then refused the export's file, or took the
+    // defaults, with nothing said at the export.
+    let stale = tampered(
+        &db,
+        "stale.sqlite",
+        "UPDATE meta SET value = '[[[ not toml' WHERE key = 'config'",
+    );
+    let out = tmp.path().join("stale-export");
+    let summary = export(&stale, &out).unwrap();
+    assert_eq!(
+        std::fs::read_to_string(out.join("config.toml")).unwrap(),
+        "[[[ not toml"
+    );
+    assert!(
+        summary.notes().iter().any(|n| n.contains("no longer loads")),
+        "{:?}",
+        summary.notes()
+    );
+    let missing = tampered(&db, "missing.sqlite", "DELETE FROM meta WHERE key = 'config'");
+    let out = tmp.path().join("missing-export");
+    let summary = export(&missing, &out).unwrap();
+    assert!(!out.join("config.toml").exists());
+    assert!(
+        summary
+            .notes()
+            .iter()
+            .any(|n| n.contains("holds no configuration")),
+        "{:?}",
+        summary.notes()
+    );
+    // The database as the server made it: nothing to note.
+    assert!(export(&db, &tmp.path().join("export"))
+        .unwrap()
+        .notes()
+        .is_empty());
+}
