@@ -231,6 +231,10 @@ enum StudyCommand {
         /// Output folder.
         #[arg(long, value_parser = folder_arg)]
         out: PathBuf,
+        /// Analyse simulated participants (`bot` = true in participants.csv) beside people
+        /// instead of leaving them out.
+        #[arg(long)]
+        with_bots: bool,
         #[command(flatten)]
         label: LabelArgs,
     },
@@ -643,12 +647,17 @@ fn label(dir: &Path, out: Option<PathBuf>, args: &LabelArgs) -> anyhow::Result<(
     Ok(())
 }
 
-fn study_analyze(dir: &Path, out: &Path, args: &LabelArgs) -> anyhow::Result<()> {
-    use bait_lab::study::{analyze_folder, StudyError};
+fn study_analyze(
+    dir: &Path,
+    out: &Path,
+    bots: bait_lab::study::Bots,
+    args: &LabelArgs,
+) -> anyhow::Result<()> {
+    use bait_lab::study::{analyze_folder_with, StudyError};
     let (cfg, pool) = label_setup(args)?;
     let started = std::time::Instant::now();
     let result = pool
-        .install(|| analyze_folder(dir, out, &cfg))
+        .install(|| analyze_folder_with(dir, out, &cfg, bots))
         .map_err(|e| match e {
             StudyError::Write(_) | StudyError::Plot(_) => anyhow::Error::new(e),
             other => input_err(other.to_string()),
@@ -763,7 +772,19 @@ fn study_err(e: bait_study::StudyError) -> anyhow::Error {
 fn study(command: StudyCommand) -> anyhow::Result<()> {
     let runtime = || tokio::runtime::Runtime::new().context("starting the async runtime");
     match command {
-        StudyCommand::Analyze { dir, out, label } => study_analyze(&dir, &out, &label),
+        StudyCommand::Analyze {
+            dir,
+            out,
+            with_bots,
+            label,
+        } => {
+            let bots = if with_bots {
+                bait_lab::study::Bots::Kept
+            } else {
+                bait_lab::study::Bots::LeftOutBesidePeople
+            };
+            study_analyze(&dir, &out, bots, &label)
+        }
         StudyCommand::Serve {
             db,
             host,

@@ -643,6 +643,45 @@ fn study_analyze_writes_the_report_and_rejects_a_folder_without_records() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("no steps.csv"));
+
+    // `--with-bots` keeps simulated participants beside the people (they are left out
+    // without it).
+    let mixed = dir.join("mixed");
+    let copied = std::process::Command::new("cp")
+        .arg("-r")
+        .arg(study_fixture())
+        .arg(&mixed)
+        .status()
+        .unwrap();
+    assert!(copied.success());
+    let participants = std::fs::read_to_string(mixed.join("participants.csv")).unwrap();
+    let marked: Vec<String> = participants
+        .lines()
+        .enumerate()
+        .map(|(i, l)| match i {
+            0 => format!("{l},bot"),
+            _ => format!("{l},{}", i <= 3),
+        })
+        .collect();
+    std::fs::write(mixed.join("participants.csv"), marked.join("\n") + "\n").unwrap();
+    let kept = dir.join("kept");
+    let o = bait()
+        .args([
+            "study",
+            "analyze",
+            mixed.to_str().unwrap(),
+            "--with-bots",
+            "--out",
+        ])
+        .arg(&kept)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report = std::fs::read_to_string(kept.join("report.md")).unwrap();
+    assert!(
+        report.contains("**3 of the 6 participants are simulated**"),
+        "{report}"
+    );
 }
 
 #[test]

@@ -1009,6 +1009,25 @@ fn bots_beside_people_are_left_out_and_a_study_of_bots_alone_says_so() {
     assert_eq!(stats["participants"]["bots_left_out"], 3);
     assert!(!out.join("figures/phi_labels/participant_0.png").exists());
 
+    // kept beside the people when asked: all six analysed, three said to be bots
+    let kept = bait_lab::study::analyze_folder_with(
+        &dir,
+        &tmp.path().join("out-kept"),
+        &LabelConfig::default(),
+        bait_lab::study::Bots::Kept,
+    )
+    .unwrap()
+    .analysis;
+    assert_eq!(kept.participants.len(), 6);
+    assert_eq!((kept.bots_left_out, kept.bots_analysed), (0, 3));
+    assert_eq!(kept.lane_progress.participants.len(), 6);
+    let report = std::fs::read_to_string(tmp.path().join("out-kept/report.md")).unwrap();
+    assert!(
+        report.contains("**3 of the 6 participants are simulated**"),
+        "{report}"
+    );
+    assert!(!report.contains("Every participant is simulated"), "{report}");
+
     // bots alone: analysed, and said to be bots
     let only = tmp.path().join("only");
     copy_fixture(&only);

@@ -464,9 +464,27 @@ fn condition_order(names: BTreeSet<String>) -> Vec<String> {
     v
 }
 
+/// What an analysis does with simulated participants (`bot` = true in participants.csv).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Bots {
+    /// Beside people, bots are left out (the people are the study); a study of bots alone is
+    /// analysed, saying so.
+    #[default]
+    LeftOutBesidePeople,
+    /// Every participant is analysed, bots beside people (a pilot that mixes them, say);
+    /// the report says how many are bots.
+    Kept,
+}
+
 impl Study {
-    /// Reads a study folder. Missing `likert.csv` or `participants.csv` are notes, not errors.
+    /// Reads a study folder, leaving out bots beside people ([`Study::read_with`]).
     pub fn read(dir: &Path) -> Result<Self, StudyError> {
+        Self::read_with(dir, Bots::default())
+    }
+
+    /// Reads a study folder, doing with simulated participants what `bots` says. Missing
+    /// `likert.csv` or `participants.csv` are notes, not errors.
+    pub fn read_with(dir: &Path, bots_rule: Bots) -> Result<Self, StudyError> {
         let mut records = read_records(dir)?;
         let mut notes = Vec::new();
         let mut episodes: BTreeMap<(String, String), Vec<EpisodeRecord>> = BTreeMap::new();
@@ -627,7 +645,15 @@ impl Study {
         let is_bot = |p: &String| bots.get(p).copied().unwrap_or(false);
         let n_bots = participants.iter().filter(|p| is_bot(p)).count();
         let (mut bots_analysed, mut bots_left_out) = (0, 0);
-        if n_bots > 0 && n_bots < participants.len() {
+        if n_bots > 0 && n_bots < participants.len() && bots_rule == Bots::Kept {
+            bots_analysed = n_bots;
+            notes.push(format!(
+                "{n_bots} simulated participant{} (`bot` = true in participants.csv) analysed \
+                 beside {} people, as asked (`--with-bots`)",
+                if n_bots == 1 { "" } else { "s" },
+                participants.len() - n_bots
+            ));
+        } else if n_bots > 0 && n_bots < participants.len() {
             bots_left_out = n_bots;
             let left: BTreeSet<String> = participants.iter().filter(|p| is_bot(p)).cloned().collect();
             participants.retain(|p| !left.contains(p));

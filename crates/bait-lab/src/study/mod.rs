@@ -19,7 +19,7 @@
 pub mod data;
 pub mod report;
 
-pub use data::{Exclusion, Study, StudyError};
+pub use data::{Bots, Exclusion, Study, StudyError};
 
 use crate::label::{
     label_records, with_labels_as_estimate, with_labels_as_truth, write_labels, LabelConfig, Labelling,
@@ -631,7 +631,17 @@ fn check_output(out: &Path) -> Result<(), StudyError> {
 /// data). An `out` holding anything this function does not write is refused
 /// ([`StudyError::Output`]), so that no other folder is ever replaced.
 pub fn analyze_folder(dir: &Path, out: &Path, cfg: &LabelConfig) -> Result<AnalysisOutput, StudyError> {
-    let study = Study::read(dir)?;
+    analyze_folder_with(dir, out, cfg, Bots::default())
+}
+
+/// [`analyze_folder`], doing with simulated participants what `bots` says ([`Bots`]).
+pub fn analyze_folder_with(
+    dir: &Path,
+    out: &Path,
+    cfg: &LabelConfig,
+    bots: Bots,
+) -> Result<AnalysisOutput, StudyError> {
+    let study = Study::read_with(dir, bots)?;
     check_output(out)?;
     let labels = label_records(&study.records, cfg);
     let analysis = analyse(&study, &labels);

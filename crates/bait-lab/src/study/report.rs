@@ -316,11 +316,18 @@ pub fn render(a: &StudyAnalysis, figures: &[PathBuf], out: &Path) -> String {
             "**{} simulated participants (`bot` = true in participants.csv) left out**: the study also holds people, who alone are analysed.\n",
             a.bots_left_out
         );
-    } else if a.bots_analysed > 0 {
+    } else if a.bots_analysed == a.participants.len() && a.bots_analysed > 0 {
         let _ = writeln!(
             s,
             "**Every participant is simulated** (`bot` = true in participants.csv): these are {} bots, not people.\n",
             a.bots_analysed
+        );
+    } else if a.bots_analysed > 0 {
+        let _ = writeln!(
+            s,
+            "**{} of the {} participants are simulated** (`bot` = true in participants.csv), analysed beside the people as asked (`--with-bots`).\n",
+            a.bots_analysed,
+            a.participants.len()
         );
     }
     if !a.orders.is_empty() {
