@@ -336,6 +336,7 @@ fn folder_err(e: ExperimentError) -> anyhow::Error {
         ExperimentError::ConfigMismatch(_)
         | ExperimentError::OtherControllers { .. }
         | ExperimentError::SweepFolder(_)
+        | ExperimentError::Blocked(_)
         | ExperimentError::Unclaimed(_) => input_err(e.to_string()),
         other => other.into(),
     }

@@ -22,8 +22,8 @@
 //! through the same jobs, shards, records and summary ([`Contender`]).
 
 use crate::records::{
-    holds_exactly, write_atomic, write_csv, write_json, EpisodeRecord, StepRecord, StepTiming, TimingRow,
-    WriteError,
+    check_replaceable, holds_exactly, write_atomic, write_csv, write_json, EpisodeRecord, StepRecord,
+    StepTiming, TimingRow, WriteError,
 };
 use crate::runner::{
     controller_stream, run_trial_against_subject, run_trial_with, Robot, RunError, TrialResult,
@@ -65,6 +65,11 @@ pub enum ExperimentError {
     /// be mixed into.
     #[error("{0} holds a parameter sweep (grid.toml), not a run; choose another --out or delete it")]
     SweepFolder(String),
+    /// A file the run writes (`steps.csv`, `summary.json`, …) or its `shards` folder is
+    /// taken by something else (a folder where a file goes, a file where the folder goes):
+    /// refused before any trial runs, not after all of them.
+    #[error("{0}")]
+    Blocked(String),
     /// The output folder holds trial shards but no configuration to check them against.
     #[error("{0} holds trial shards but no config.toml, so they cannot be checked against this configuration; choose another --out or delete it")]
     Unclaimed(String),
@@ -506,6 +511,7 @@ pub fn claim_output(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError>
     if out.join(crate::sweep::GRID_FILE).exists() {
         return Err(ExperimentError::SweepFolder(out.display().to_string()));
     }
+    check_outputs_free(plan)?;
     let path = out.join("config.toml");
     let text = claimed_config(cfg, &plan.subjects);
     match holds_exactly(&path, text.as_bytes()) {
@@ -522,6 +528,31 @@ pub fn claim_output(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError>
             source,
         })),
     }
+}
+
+/// Refuses a plan whose output files (`summary.json`, `timing.json`, each controller's
+/// `episodes.csv`, `steps.csv`, `timing.csv`) exist as something other than a file, or whose
+/// `shards` folders exist as something other than a folder ([`ExperimentError::Blocked`]).
+/// (`config.toml` is the claim's own: compared, or written where there is none.)
+fn check_outputs_free(plan: &RunPlan) -> Result<(), ExperimentError> {
+    let blocked = |e: WriteError| ExperimentError::Blocked(e.to_string());
+    for file in ["summary.json", "timing.json"] {
+        check_replaceable(&plan.out.join(file)).map_err(blocked)?;
+    }
+    for robot in &plan.controllers {
+        let dir = controller_dir(plan, robot);
+        for file in ["episodes.csv", "steps.csv", "timing.csv"] {
+            check_replaceable(&dir.join(file)).map_err(blocked)?;
+        }
+        let shards = dir.join("shards");
+        if shards.exists() && !shards.is_dir() {
+            return Err(ExperimentError::Blocked(format!(
+                "{}: exists and is not a folder; the trial shards go there",
+                shards.display()
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// What a run writes as its folder's `config.toml`: the resolved configuration, after a
@@ -739,6 +770,46 @@ mod tests {
     /// A claim that expects bait-adapt's shards.
     fn adapt(name: &str) -> bool {
         name == "bait-adapt"
+    }
+
+    #[test]
+    fn an_output_taken_by_something_else_is_refused_before_any_trial_runs() {
+        use super::{claim_output, ExperimentError, RunPlan};
+        use bait::control::ControllerKind;
+        let cfg = bait::Config::default();
+        // Each once failed only when the records were written, after every trial had run.
+        for (single, taken, make_dir) in [
+            (true, "steps.csv", true),
+            (true, "summary.json", true),
+            (true, "shards", false),
+            (false, "keep-lane/timing.csv", true),
+            (false, "keep-lane/shards", false),
+        ] {
+            let tmp = tempfile::tempdir().unwrap();
+            let path = tmp.path().join(taken);
+            std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+            if make_dir {
+                std::fs::create_dir(&path).unwrap();
+            } else {
+                std::fs::write(&path, "x").unwrap();
+            }
+            let controllers = if single {
+                vec![ControllerKind::KeepLane]
+            } else {
+                vec![ControllerKind::KeepLane, ControllerKind::ScriptedMerge]
+            };
+            let plan = RunPlan::new(controllers, tmp.path());
+            let err = claim_output(&cfg, &plan).unwrap_err();
+            assert!(matches!(err, ExperimentError::Blocked(_)), "{taken}: {err}");
+            assert!(
+                err.to_string().contains(taken.rsplit('/').next().unwrap()),
+                "{err}"
+            );
+            assert!(
+                !tmp.path().join("config.toml").exists(),
+                "{taken}: nothing written"
+            );
+        }
     }
 
     #[test]

@@ -142,6 +142,7 @@ impl SweepError {
                 | SweepError::Experiment(ExperimentError::OtherControllers { .. })
                 | SweepError::Experiment(ExperimentError::Unclaimed(_))
                 | SweepError::Experiment(ExperimentError::SweepFolder(_))
+                | SweepError::Experiment(ExperimentError::Blocked(_))
         )
     }
 }
