@@ -605,10 +605,8 @@ fn label(dir: &Path, out: Option<PathBuf>, args: &LabelArgs) -> anyhow::Result<(
             record.display()
         )));
     }
-    // Checked before the labelling, which can take minutes, and before either file is written.
-    for path in [out.clone(), label::convergence_path(&out)] {
-        bait_lab::records::check_replaceable(&path).map_err(|e| input_err(format!("--out: {e}")))?;
-    }
+    // Checked before the labelling, which can take minutes.
+    label::check_labels_output(&out).map_err(|e| input_err(format!("--out: {e}")))?;
     let started = std::time::Instant::now();
     let (records, labelling) = pool
         .install(|| label::label_folder(dir, &cfg))

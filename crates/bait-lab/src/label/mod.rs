@@ -544,13 +544,20 @@ pub fn convergence_path(labels: &Path) -> PathBuf {
     labels.with_file_name(format!("{stem}_convergence.csv"))
 }
 
+/// Refuses a labels file `out`, or its convergence file ([`convergence_path`]), that exists
+/// and is not a regular file ([`check_replaceable`]): [`write_labels`] checks so before it
+/// writes either, and a caller that labels for minutes first can check before it starts.
+pub fn check_labels_output(out: &Path) -> Result<(), WriteError> {
+    check_replaceable(out)?;
+    check_replaceable(&convergence_path(out))
+}
+
 /// Writes `labels` (one row per step) and its convergence file, each atomically and with its
 /// header line also when it has no rows; neither is written when either path could not be
-/// replaced ([`check_replaceable`]).
+/// replaced ([`check_labels_output`]).
 pub fn write_labels(path: &Path, labelling: &Labelling) -> Result<PathBuf, WriteError> {
+    check_labels_output(path)?;
     let conv = convergence_path(path);
-    check_replaceable(path)?;
-    check_replaceable(&conv)?;
     write_csv(path, &labelling.labels().cloned().collect::<Vec<_>>())?;
     write_csv(&conv, &labelling.reports().cloned().collect::<Vec<_>>())?;
     Ok(conv)

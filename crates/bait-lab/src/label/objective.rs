@@ -214,11 +214,6 @@ impl<'a> CachedObjective<'a> {
         }
     }
 
-    /// The points evaluated so far.
-    pub fn evaluations(&self) -> u64 {
-        self.evaluations.get()
-    }
-
     /// The cache holding the cost and gradient at `x` (evaluated unless `x` was the last
     /// point); an error once `budget` points have been evaluated.
     fn at(&self, x: &[f64]) -> Result<std::cell::RefMut<'_, Evaluated>, argmin::core::Error> {

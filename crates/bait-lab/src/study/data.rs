@@ -645,7 +645,8 @@ impl Study {
         let is_bot = |p: &String| bots.get(p).copied().unwrap_or(false);
         let n_bots = participants.iter().filter(|p| is_bot(p)).count();
         let (mut bots_analysed, mut bots_left_out) = (0, 0);
-        if n_bots > 0 && n_bots < participants.len() && bots_rule == Bots::Kept {
+        let beside_people = n_bots > 0 && n_bots < participants.len();
+        if beside_people && bots_rule == Bots::Kept {
             bots_analysed = n_bots;
             notes.push(format!(
                 "{n_bots} simulated participant{} (`bot` = true in participants.csv) analysed \
@@ -653,7 +654,7 @@ impl Study {
                 if n_bots == 1 { "" } else { "s" },
                 participants.len() - n_bots
             ));
-        } else if n_bots > 0 && n_bots < participants.len() {
+        } else if beside_people {
             bots_left_out = n_bots;
             let left: BTreeSet<String> = participants.iter().filter(|p| is_bot(p)).cloned().collect();
             participants.retain(|p| !left.contains(p));
