@@ -256,15 +256,19 @@ fn valid_id(id: &str) -> bool {
 /// `-`, `_` or `.`): a participant registered under one may still come back
 /// ([`Driver::returning_under_old_id`]); the export writes it as text ([`crate::export`]).
 fn old_rule_id(id: &str) -> bool {
-    !id.is_empty() && id.len() <= 64 && id.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+    !id.is_empty() && id.len() <= 64 && id_chars(id)
+}
+
+/// Letters, digits, `-`, `_` and `.` only.
+fn id_chars(id: &str) -> bool {
+    id.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
 }
 
 /// Letters, digits, `-`, `_` and `.`, beginning with a letter or a digit: an id is written
 /// into the export's cells as it is, and a cell that begins with `-` (`-A1`) is one a
 /// spreadsheet runs as a formula.
 fn valid_id_chars(id: &str) -> bool {
-    id.chars().next().is_some_and(|c| c.is_ascii_alphanumeric())
-        && id.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+    id.chars().next().is_some_and(|c| c.is_ascii_alphanumeric()) && id_chars(id)
 }
 
 /// The longest prefix of a fresh bot's id: with the 20 digits of the largest number, the id
