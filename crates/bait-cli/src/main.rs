@@ -332,13 +332,10 @@ fn input_err(msg: impl Into<String>) -> anyhow::Error {
 
 /// An output folder that belongs to another run is the user's choice of `--out` (exit 2).
 fn folder_err(e: ExperimentError) -> anyhow::Error {
-    match e {
-        ExperimentError::ConfigMismatch(_)
-        | ExperimentError::OtherControllers { .. }
-        | ExperimentError::SweepFolder(_)
-        | ExperimentError::Blocked(_)
-        | ExperimentError::Unclaimed(_) => input_err(e.to_string()),
-        other => other.into(),
+    if e.is_folder_refusal() {
+        input_err(e.to_string())
+    } else {
+        e.into()
     }
 }
 

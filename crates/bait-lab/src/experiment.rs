@@ -97,6 +97,22 @@ pub enum ExperimentError {
     },
 }
 
+impl ExperimentError {
+    /// The output folder is not this run's to take (another configuration's or controllers'
+    /// run, a sweep, unclaimed shards, a file or folder where the run writes): the user's
+    /// choice of `--out`, not a failure.
+    pub fn is_folder_refusal(&self) -> bool {
+        matches!(
+            self,
+            ExperimentError::ConfigMismatch(_)
+                | ExperimentError::OtherControllers { .. }
+                | ExperimentError::Unclaimed(_)
+                | ExperimentError::SweepFolder(_)
+                | ExperimentError::Blocked(_)
+        )
+    }
+}
+
 /// A robot of one's own, run by [`run_experiment`] like a built-in controller: every trial
 /// against the simulated subject of that trial (the same subjects as every other robot's),
 /// in parallel, each finished trial saved as a shard (a killed run resumes), its records,

@@ -129,21 +129,19 @@ pub enum SweepError {
 impl SweepError {
     /// The error is the user's input (a bad grid file, shard, or folder), not a failure.
     pub fn is_input(&self) -> bool {
-        matches!(
-            self,
-            SweepError::Grid(_)
-                | SweepError::Shard(_)
-                | SweepError::NotAFolder { .. }
-                | SweepError::Read { .. }
-                | SweepError::GridMismatch(_)
-                | SweepError::RunFolder(_)
-                | SweepError::Incomplete { .. }
-                | SweepError::Experiment(ExperimentError::ConfigMismatch(_))
-                | SweepError::Experiment(ExperimentError::OtherControllers { .. })
-                | SweepError::Experiment(ExperimentError::Unclaimed(_))
-                | SweepError::Experiment(ExperimentError::SweepFolder(_))
-                | SweepError::Experiment(ExperimentError::Blocked(_))
-        )
+        match self {
+            SweepError::Experiment(e) => e.is_folder_refusal(),
+            other => matches!(
+                other,
+                SweepError::Grid(_)
+                    | SweepError::Shard(_)
+                    | SweepError::NotAFolder { .. }
+                    | SweepError::Read { .. }
+                    | SweepError::GridMismatch(_)
+                    | SweepError::RunFolder(_)
+                    | SweepError::Incomplete { .. }
+            ),
+        }
     }
 }
 
