@@ -1,13 +1,12 @@
 //! The `bait` binary as a user meets it: bad configurations exit with code 2 and an error
 //! naming the field, without writing anything; a small run writes its records.
 
+mod common;
+
+use common::{bait, input_error_stderr};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use tempfile::TempDir;
-
-fn bait() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_bait"))
-}
 
 /// `bait run` of keep-lane for one trial of one episode, the smallest run there is.
 fn keep_lane_once() -> Command {
@@ -108,14 +107,12 @@ fn a_config_path_that_is_no_config_file_is_refused_without_reading_it_whole() {
         .arg(&out)
         .output()
         .unwrap();
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    let stderr = input_error_stderr(&o, "");
     assert!(stderr.contains("/dev/zero: larger than 16 MiB"), "{stderr}");
     assert!(!out.exists());
     // So is a table of observations for the statistical tests.
     let o = bait().args(["stats", "anova", "/dev/zero"]).output().unwrap();
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    let stderr = input_error_stderr(&o, "");
     assert!(
         stderr.contains("/dev/zero: larger than 64 MiB: not a table"),
         "{stderr}"
@@ -132,8 +129,7 @@ fn an_output_folder_whose_config_never_ends_is_another_run() {
     std::fs::create_dir(&out).unwrap();
     std::os::unix::fs::symlink("/dev/zero", out.join("config.toml")).unwrap();
     let o = keep_lane_once().arg("--out").arg(&out).output().unwrap();
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    let stderr = input_error_stderr(&o, "");
     assert!(
         stderr.contains(&format!(
             "{} holds a run made with a different configuration",
@@ -146,8 +142,7 @@ fn an_output_folder_whose_config_never_ends_is_another_run() {
 #[test]
 fn unknown_controller_exits_2() {
     let o = bait().args(["run", "--controller", "nope"]).output().unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("keep-lane"));
+    assert!(input_error_stderr(&o, "").contains("keep-lane"));
 }
 
 #[test]
@@ -276,12 +271,8 @@ fn stats_runs_on_a_long_format_csv_and_rejects_a_broken_one() {
     let bad = tmp.path().join("bad.csv");
     std::fs::write(&bad, "subject,condition,value\ns1,a,1\ns1,b,2\ns2,a,3\n").unwrap();
     let o = bait().args(["stats", "anova"]).arg(&bad).output().unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(
-        String::from_utf8_lossy(&o.stderr).contains("s2"),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let stderr = input_error_stderr(&o, "");
+    assert!(stderr.contains("s2"), "{stderr}");
 }
 
 #[test]
@@ -322,8 +313,7 @@ fn absurd_sizes_are_refused_before_anything_is_allocated() {
                 .arg(tmp.path().join("out"))
                 .output()
                 .unwrap();
-            let stderr = String::from_utf8_lossy(&o.stderr);
-            assert_eq!(o.status.code(), Some(2), "{cmd:?} --threads {threads}: {stderr}");
+            let stderr = input_error_stderr(&o, &format!("{cmd:?} --threads {threads}"));
             assert!(
                 stderr.contains("--threads") && stderr.contains("1024"),
                 "{stderr}"
@@ -340,8 +330,8 @@ fn absurd_sizes_are_refused_before_anything_is_allocated() {
             ])
             .output()
             .unwrap();
-        assert_eq!(o.status.code(), Some(2), "--participants {threads}");
-        assert!(String::from_utf8_lossy(&o.stderr).contains("--participants"));
+        let stderr = input_error_stderr(&o, &format!("--participants {threads}"));
+        assert!(stderr.contains("--participants"), "{stderr}");
     }
     // Episode counts of the commands that play them one after another: a count near
     // usize::MAX ran until killed, and `ros run --max-episodes 0` stopped at once with exit 0.
@@ -353,8 +343,7 @@ fn absurd_sizes_are_refused_before_anything_is_allocated() {
             (&["study", "serve", "--db", "never-made.sqlite"], "--episodes"),
         ] {
             let o = bait().args(cmd).args([flag, episodes]).output().unwrap();
-            let stderr = String::from_utf8_lossy(&o.stderr);
-            assert_eq!(o.status.code(), Some(2), "{cmd:?} {flag} {episodes}: {stderr}");
+            let stderr = input_error_stderr(&o, &format!("{cmd:?} {flag} {episodes}"));
             assert!(stderr.contains(flag) && stderr.contains("10000"), "{stderr}");
         }
     }
@@ -368,8 +357,7 @@ fn absurd_sizes_are_refused_before_anything_is_allocated() {
             .args(["study", "serve", "--db", "never-made.sqlite", flag, value])
             .output()
             .unwrap();
-        let stderr = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{flag} {value}: {stderr}");
+        let stderr = input_error_stderr(&o, &format!("{flag} {value}"));
         assert!(stderr.contains(flag) && stderr.contains(allowed), "{stderr}");
         assert!(!Path::new("never-made.sqlite").exists());
     }
@@ -387,8 +375,7 @@ fn absurd_sizes_are_refused_before_anything_is_allocated() {
         (&["reproduce"], "--threads"),
     ] {
         let o = bait().args(cmd).args([flag, "-5"]).output().unwrap();
-        let stderr = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{cmd:?} {flag} -5: {stderr}");
+        let stderr = input_error_stderr(&o, &format!("{cmd:?} {flag} -5"));
         assert!(
             stderr.contains(&format!("invalid value '-5' for '{flag}")),
             "{stderr}"
@@ -450,8 +437,7 @@ fn ros_refuses_a_records_folder_of_an_earlier_drive_and_leaves_it_as_it_was() {
     std::fs::write(car.join("steps.csv"), rows).unwrap();
     for cmd in [&["ros", "run", "--out"][..], &["ros", "demo", "--out"][..]] {
         let o = bait().args(cmd).arg(&car).output().unwrap();
-        assert_eq!(o.status.code(), Some(2), "{cmd:?}");
-        let stderr = String::from_utf8_lossy(&o.stderr);
+        let stderr = input_error_stderr(&o, &format!("{cmd:?}"));
         assert!(stderr.contains("already holds records (steps.csv)"), "{stderr}");
         assert_eq!(std::fs::read_to_string(car.join("steps.csv")).unwrap(), rows);
         let names: Vec<_> = std::fs::read_dir(&car)
@@ -469,8 +455,7 @@ fn ros_rejects_bad_node_settings_naming_the_field() {
             .args(["ros", "demo", &format!("--period={bad}")])
             .output()
             .unwrap();
-        assert_eq!(o.status.code(), Some(2));
-        let stderr = String::from_utf8_lossy(&o.stderr);
+        let stderr = input_error_stderr(&o, "");
         assert!(
             stderr.contains("--period") && stderr.contains("0.001 to 60"),
             "{stderr}"
@@ -483,8 +468,7 @@ fn ros_rejects_bad_node_settings_naming_the_field() {
         .arg(&cfg)
         .output()
         .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("watchdog.stale_periods"));
+    assert!(input_error_stderr(&o, "").contains("watchdog.stale_periods"));
     // A model too large for memory is refused before a node starts.
     let model = write_config(&tmp, "model.toml", "[planner]\nsamples = 100000000000\n");
     let o = bait()
@@ -492,8 +476,7 @@ fn ros_rejects_bad_node_settings_naming_the_field() {
         .arg(&model)
         .output()
         .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    let stderr = String::from_utf8_lossy(&o.stderr);
+    let stderr = input_error_stderr(&o, "");
     assert!(
         stderr.contains("planner.samples") && stderr.contains("available"),
         "{stderr}"
@@ -556,13 +539,12 @@ fn label_writes_labels_and_convergence_and_rejects_a_bad_label_config() {
         .args(["--label-config", bad.to_str().unwrap()])
         .output()
         .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("label.lambda_z"));
+    assert!(input_error_stderr(&o, "").contains("label.lambda_z"));
     let o = bait()
         .args(["label", dir.join("nothing").to_str().unwrap()])
         .output()
         .unwrap();
-    assert_eq!(o.status.code(), Some(2));
+    input_error_stderr(&o, "");
     // Records with a header and no step: nothing to label is an error, not "labelled 0".
     let empty = dir.join("empty");
     std::fs::create_dir_all(&empty).unwrap();
@@ -573,8 +555,7 @@ fn label_writes_labels_and_convergence_and_rejects_a_bad_label_config() {
     )
     .unwrap();
     let o = bait().args(["label", empty.to_str().unwrap()]).output().unwrap();
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    let stderr = input_error_stderr(&o, "");
     assert!(stderr.contains("no step could be labelled"), "{stderr}");
     assert!(!empty.join("labels.csv").exists());
     // A labels file over the records it reads is refused before anything is written: it once
@@ -585,8 +566,7 @@ fn label_writes_labels_and_convergence_and_rejects_a_bad_label_config() {
         .args(["label", empty.to_str().unwrap(), "--out", steps.to_str().unwrap()])
         .output()
         .unwrap();
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    let stderr = input_error_stderr(&o, "");
     assert!(stderr.contains("a file of the records"), "{stderr}");
     assert_eq!(std::fs::read(&steps).unwrap(), before);
     // A convergence file that cannot be replaced stops the labels before either is written
@@ -598,8 +578,7 @@ fn label_writes_labels_and_convergence_and_rejects_a_bad_label_config() {
         .arg(blocked.join("labels.csv"))
         .output()
         .unwrap();
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    let stderr = input_error_stderr(&o, "");
     assert!(stderr.contains("not a regular file"), "{stderr}");
     assert!(!blocked.join("labels.csv").exists());
 }
@@ -641,8 +620,7 @@ fn study_analyze_writes_the_report_and_rejects_a_folder_without_records() {
         ])
         .output()
         .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("no steps.csv"));
+    assert!(input_error_stderr(&o, "").contains("no steps.csv"));
 
     // `--with-bots` keeps simulated participants beside the people (they are left out
     // without it).
@@ -760,8 +738,7 @@ fn an_output_folder_of_another_run_and_a_one_trial_reproduction_exit_2() {
         .arg(tmp.path().join("one"))
         .output()
         .unwrap();
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    let stderr = input_error_stderr(&o, "");
     assert!(stderr.contains("at least 2"), "{stderr}");
     assert!(!tmp.path().join("one").join("config.toml").exists());
 }
@@ -1005,8 +982,7 @@ fn records_with_a_line_that_never_ends_are_refused_naming_the_file_and_the_line(
             .current_dir(tmp.path())
             .output()
             .unwrap();
-        let stderr = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{args:?}: {stderr}");
+        let stderr = input_error_stderr(&o, &format!("{args:?}"));
         let want = format!(
             "{}: line 2: longer than 1 MiB: not a CSV file of rows",
             steps.display()
@@ -1026,8 +1002,7 @@ fn label_says_a_folder_holds_no_recorded_steps_and_lists_the_reasons_it_rejected
     std::fs::create_dir_all(&car).unwrap();
     std::fs::write(car.join("steps.csv"), b"").unwrap();
     let o = bait().args(["label"]).arg(&car).output().unwrap();
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    let stderr = input_error_stderr(&o, "");
     let want = format!(
         "{}: no step could be labelled: no step is recorded in {}",
         car.display(),
@@ -1068,8 +1043,7 @@ fn a_negative_number_is_a_bad_value_of_its_flag() {
         (&["ros", "demo"], "--period", "period"),
     ] {
         let o = bait().args(cmd).args([flag, "-1"]).output().unwrap();
-        let stderr = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{cmd:?} {flag} -1: {stderr}");
+        let stderr = input_error_stderr(&o, &format!("{cmd:?} {flag} -1"));
         assert!(
             stderr.contains(named) && !stderr.contains("unexpected argument"),
             "{stderr}"
@@ -1232,8 +1206,7 @@ fn memory_refusals_name_the_config_file_and_its_sizes() {
             .arg(&big)
             .output()
             .unwrap();
-        let stderr = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{cmd:?}: {stderr}");
+        let stderr = input_error_stderr(&o, &format!("{cmd:?}"));
         assert!(
             stderr.contains(&format!(
                 "error: {}: invalid value for `filter.n_phi`: ",
@@ -1256,8 +1229,7 @@ fn memory_refusals_name_the_config_file_and_its_sizes() {
     let file = tmp.path().join("a-file");
     std::fs::write(&file, "x").unwrap();
     let o = bait().args(["bench", "--figure"]).arg(&file).output().unwrap();
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    let stderr = input_error_stderr(&o, "");
     assert!(
         stderr.contains(&format!("--figure {}", file.display())),
         "{stderr}"
@@ -1265,8 +1237,7 @@ fn memory_refusals_name_the_config_file_and_its_sizes() {
     assert!(o.stdout.is_empty(), "no row ran");
     // The bench runs the file's sizes too, so it checks them first.
     let o = bait().args(["bench", "--config"]).arg(&big).output().unwrap();
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    let stderr = input_error_stderr(&o, "");
     assert!(
         stderr.contains(&format!(
             "bench row K = 100, N_phi = 100000, N_z = 100000: {}: invalid value for `filter.n_phi`",
@@ -1281,8 +1252,7 @@ fn memory_refusals_name_the_config_file_and_its_sizes() {
         .arg(&long)
         .output()
         .unwrap();
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    let stderr = input_error_stderr(&o, "");
     assert!(
         stderr.contains("error: --episodes 10000: bench row K = 100, N_phi = 20, N_z = 50: invalid value for `experiment.episodes`")
             && !stderr.contains("long.toml"),
@@ -1303,8 +1273,7 @@ fn memory_refusals_name_the_config_file_and_its_sizes() {
         .arg(&out)
         .output()
         .unwrap();
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    let stderr = input_error_stderr(&o, "");
     assert!(
         stderr.contains("error: --trials 100000000000: invalid value for `experiment.trials`")
             && stderr.contains("`experiment.trials` = 100000000000 × `experiment.episodes` = ")
@@ -1320,8 +1289,7 @@ fn stats_errors_name_the_line_say_a_file_has_no_rows_and_point_friedman_to_wilco
         let file = tmp.path().join(name);
         std::fs::write(&file, csv).unwrap();
         let o = bait().args(["stats", test]).arg(&file).output().unwrap();
-        let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
-        assert_eq!(o.status.code(), Some(2), "{name}: {stderr}");
+        let stderr = input_error_stderr(&o, name);
         (file, stderr)
     };
     let (file, stderr) = stats(
@@ -1666,13 +1634,7 @@ fn an_output_folder_that_is_a_file_is_refused_as_the_flags_bad_value() {
                 .arg(out)
                 .output()
                 .unwrap();
-            let stderr = String::from_utf8_lossy(&o.stderr);
-            assert_eq!(
-                o.status.code(),
-                Some(2),
-                "{args:?} --out {}: {stderr}",
-                out.display()
-            );
+            let stderr = input_error_stderr(&o, &format!("{args:?} --out {}", out.display()));
             assert!(
                 stderr.contains("--out") && stderr.contains(&format!("{} is not a folder", file.display())),
                 "{args:?}: {stderr}"

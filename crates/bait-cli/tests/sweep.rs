@@ -2,13 +2,12 @@
 //! (one `SLURM_ARRAY_TASK_ID` per task) and followed by its merge job, gives the bytes of
 //! the whole grid run by one `bait sweep`; bad grids and shards exit 2.
 
+mod common;
+
+use common::{bait, input_error_stderr};
 use std::path::Path;
 use std::process::Command;
 use tempfile::TempDir;
-
-fn bait() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_bait"))
-}
 
 /// A fresh temporary folder, removed when the returned guard is dropped.
 fn temp_dir(name: &str) -> TempDir {
@@ -120,8 +119,7 @@ fn bad_grids_and_shards_exit_2() {
         .arg(dir.join("o"))
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("simulated_human.eta"));
+    assert!(input_error_stderr(&out, "").contains("simulated_human.eta"));
     std::fs::write(&grid, GRID).unwrap();
     // `-1/3` was once taken for an unknown argument `-1`.
     for shard in ["3/3", "a/b", "1/0", "-1/3"] {
@@ -133,8 +131,7 @@ fn bad_grids_and_shards_exit_2() {
             .args(["--shard", shard])
             .output()
             .unwrap();
-        assert_eq!(out.status.code(), Some(2), "{shard}");
-        let err = String::from_utf8_lossy(&out.stderr);
+        let err = input_error_stderr(&out, shard);
         assert!(
             err.starts_with(&format!(
                 "error: invalid value for `--shard`: `{shard}` is not K/N"
@@ -147,7 +144,7 @@ fn bad_grids_and_shards_exit_2() {
         .arg(dir.join("missing"))
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(2));
+    input_error_stderr(&out, "sweep merge of a missing folder");
     // The grid has 4 points × 2 controllers × 2 trials = 16 units: an array of more tasks
     // would hold empty shards, and u64::MAX was written into the script.
     for size in ["0", "17", "18446744073709551615"] {
@@ -159,8 +156,7 @@ fn bad_grids_and_shards_exit_2() {
             .args(["--array-size", size])
             .output()
             .unwrap();
-        assert_eq!(out.status.code(), Some(2), "{size}");
-        let err = String::from_utf8_lossy(&out.stderr);
+        let err = input_error_stderr(&out, size);
         assert!(err.contains("from 1 to 16"), "{size}: {err}");
         assert!(!dir.join("o").join("slurm").exists(), "{size}");
     }
@@ -176,8 +172,7 @@ fn assert_out_refused(grid: &Path, out: &Path, says: &str) {
             cmd.args(["--array-size", "2"]);
         }
         let res = cmd.output().unwrap();
-        let err = String::from_utf8_lossy(&res.stderr);
-        assert_eq!(res.status.code(), Some(2), "{args:?} {}: {err}", out.display());
+        let err = input_error_stderr(&res, &format!("{args:?} {}", out.display()));
         // Refused as the flag's value, before the grid is read.
         assert!(
             err.starts_with("error: invalid value ")
@@ -236,8 +231,7 @@ fn a_merge_of_no_folder_names_its_argument() {
         (&link, "is a broken symbolic link"),
     ] {
         let res = bait().args(["sweep", "merge"]).arg(path).output().unwrap();
-        let err = String::from_utf8_lossy(&res.stderr);
-        assert_eq!(res.status.code(), Some(2), "{}: {err}", path.display());
+        let err = input_error_stderr(&res, &format!("{}", path.display()));
         assert_eq!(
             err.trim_end(),
             format!(
@@ -273,8 +267,7 @@ fn a_bad_base_configuration_names_the_line_of_the_grid_file() {
         "grid.toml",
         "# c\n[experiment]\n# c\n# c\nsteps = -4\n[grid]\n\"planner.samples\" = [50]\n",
     );
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{err}");
+    let err = input_error_stderr(&out, "");
     assert!(
         err.starts_with(&format!(
             "error: {}: base configuration: at `experiment.steps`: TOML parse error at line 5, column 9",
@@ -296,8 +289,7 @@ fn a_point_too_large_for_memory_is_refused_naming_the_grid_file() {
         "big.toml",
         "[filter]\nn_z = 100000\n[grid]\n\"filter.n_phi\" = [6, 100000]\ncontrollers = [\"keep-lane\"]\n",
     );
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    let stderr = input_error_stderr(&out, "");
     assert!(
         stderr.starts_with(&format!(
             "error: {}: grid point 1: invalid value for `filter.n_phi`: the run would need about ",

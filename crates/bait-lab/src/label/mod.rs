@@ -505,14 +505,25 @@ pub fn label_folder(
     Ok((records, labelling))
 }
 
-/// The files of a records folder that labelling reads ([`label_folder`]) or that a run keeps
-/// beside them: a labels file written over one would destroy the records.
+/// The files of a records folder that labelling reads ([`label_folder`]) or that a run
+/// (`bait run`, `bait reproduce`) or a study export (`bait study export`) writes beside them:
+/// a labels file written over one would destroy the records, their analysis or the
+/// questionnaires.
 pub const RECORD_FILES: &[&str] = &[
     "steps.csv",
     "episodes.csv",
     "config.toml",
     "live.csv",
     "summary.json",
+    "timing.json",
+    "timing.csv",
+    "timing.md",
+    "stats.json",
+    "report.md",
+    "likert.csv",
+    "comments.csv",
+    "participants.csv",
+    "sessions.csv",
 ];
 
 /// The first of a labels file `out` and its convergence file ([`convergence_path`]) that is an
@@ -902,11 +913,17 @@ mod tests {
             "bait-trust/steps.csv",
             "bait-trust/shards/trial-0000.json",
             "notes.csv",
+            "likert.csv",
+            "participants.csv",
+            "report.md",
         ] {
             std::fs::write(root.join(f), "x").unwrap();
         }
         let over = |out: &str| output_over_records(&root, &root.join(out));
         assert!(over("config.toml").is_some());
+        // A study export's questionnaires and a run's report are not replaced either.
+        assert!(over("likert.csv").is_some() && over("participants.csv").is_some());
+        assert!(over("report.md").is_some());
         assert!(over("bait-trust/../bait-trust/steps.csv").is_some());
         assert!(over("bait-trust/shards/trial-0000.json").is_some());
         // Any other name is free: a new file, a file that is no record, `config` (whose
