@@ -79,7 +79,23 @@ pub fn ws_url(url: &str) -> Result<String, StudyError> {
             "invalid value for `--url`: `{url}` has no host"
         )));
     }
-    Ok(format!("ws://{host}/ws"))
+    let ws = format!("ws://{host}/ws");
+    // A port beyond 65535, or a host that no URL can hold, is the user's typing: refused
+    // here, not reported as a server that cannot be reached.
+    let uri: tokio_tungstenite::tungstenite::http::Uri = ws
+        .parse()
+        .map_err(|e| StudyError::Input(format!("invalid value for `--url`: `{url}`: {e}")))?;
+    // The text after the authority's last `:` outside an IPv6 literal's brackets
+    // (`Uri::port` is None for a port that is no u16, as for none).
+    let authority = uri.authority().map_or("", |a| a.as_str());
+    let after_host = authority.rsplit_once(']').map_or(authority, |(_, rest)| rest);
+    let port = after_host.rsplit_once(':').map(|(_, port)| port);
+    if port.is_some_and(|p| p.parse::<u16>().map_or(true, |p| p == 0)) {
+        return Err(StudyError::Input(format!(
+            "invalid value for `--url`: `{url}`: the port must be 1 to 65535"
+        )));
+    }
+    Ok(ws)
 }
 
 struct Block {
@@ -389,5 +405,15 @@ mod tests {
         );
         assert!(ws_url("ftp://x").is_err());
         assert!(ws_url("http:///").is_err());
+        // A port out of range or a host with a space is a bad input, not an unreachable server.
+        for bad in [
+            "http://127.0.0.1:99999",
+            "http://127.0.0.1:0",
+            "http://a b:80",
+            "http://h:x",
+        ] {
+            assert!(matches!(ws_url(bad), Err(StudyError::Input(_))), "{bad}");
+        }
+        assert_eq!(ws_url("http://[::1]:65535").unwrap(), "ws://[::1]:65535/ws");
     }
 }

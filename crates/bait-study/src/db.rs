@@ -615,7 +615,11 @@ impl StudyDb {
         if !path.is_file() {
             return Err(DbError::Open {
                 path: path.display().to_string(),
-                message: "no such file".into(),
+                message: if path.is_dir() {
+                    "a folder, not a database file".into()
+                } else {
+                    "no such file".into()
+                },
             });
         }
         let conn = Connection::open_with_flags(
@@ -1285,6 +1289,17 @@ fn participant_row(r: &CheckedRow<'_, '_>) -> Result<Participant, DbError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn exporting_from_a_folder_or_a_missing_file_says_which() {
+        let tmp = tempfile::tempdir().unwrap();
+        let message = |path: &Path| match StudyDb::open_read_only(path) {
+            Err(DbError::Open { message, .. }) => message,
+            other => panic!("{}: {:?}", path.display(), other.map(|_| ())),
+        };
+        assert_eq!(message(tmp.path()), "a folder, not a database file");
+        assert_eq!(message(&tmp.path().join("missing.sqlite")), "no such file");
+    }
 
     #[test]
     fn an_order_naming_no_controller_or_an_unknown_one_is_not_registered() {
