@@ -255,8 +255,10 @@ impl Contender {
 const MAX_OWN_NAME: usize = 64;
 
 /// The files and folders a run writes in its output folder beside the controllers' folders
-/// (`bait reproduce`'s included), which no robot's folder may take.
-const RUN_FILES: &[&str] = &[
+/// (`bait reproduce`'s included), which no robot's folder may take (and a labels file may
+/// not replace: [`crate::label::output_over_records`]); `episodes.csv`, `steps.csv` and
+/// `timing.csv` are also each controller's.
+pub const RUN_FILES: &[&str] = &[
     "config.toml",
     "summary.json",
     "timing.json",

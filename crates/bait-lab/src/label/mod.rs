@@ -505,21 +505,12 @@ pub fn label_folder(
     Ok((records, labelling))
 }
 
-/// The files of a records folder that labelling reads ([`label_folder`]) or that a run
-/// (`bait run`, `bait reproduce`) or a study export (`bait study export`) writes beside them:
-/// a labels file written over one would destroy the records, their analysis or the
-/// questionnaires.
+/// The files of a records folder beyond those a run writes
+/// ([`RUN_FILES`](crate::experiment::RUN_FILES)) that labelling reads ([`label_folder`]) or
+/// that a study export (`bait study export`) writes beside them: a labels file written over
+/// one would destroy the drives' log or the questionnaires.
 pub const RECORD_FILES: &[&str] = &[
-    "steps.csv",
-    "episodes.csv",
-    "config.toml",
     "live.csv",
-    "summary.json",
-    "timing.json",
-    "timing.csv",
-    "timing.md",
-    "stats.json",
-    "report.md",
     "likert.csv",
     "comments.csv",
     "participants.csv",
@@ -527,8 +518,9 @@ pub const RECORD_FILES: &[&str] = &[
 ];
 
 /// The first of a labels file `out` and its convergence file ([`convergence_path`]) that is an
-/// existing file of the records folder `root` or of a folder inside it — one of the
-/// [`RECORD_FILES`] or a trial shard (a file in a `shards` folder) — if any: `bait label rec
+/// existing file of the records folder `root` or of a folder inside it — one a run writes
+/// ([`RUN_FILES`](crate::experiment::RUN_FILES)), one of the [`RECORD_FILES`] or a trial
+/// shard (a file in a `shards` folder) — if any: `bait label rec
 /// --out rec/steps.csv` replaced the records it had just read.
 pub fn output_over_records(root: &Path, out: &Path) -> Option<PathBuf> {
     let root = std::fs::canonicalize(root).ok()?;
@@ -541,7 +533,8 @@ pub fn output_over_records(root: &Path, out: &Path) -> Option<PathBuf> {
             let named = |p: Option<&std::ffi::OsStr>, names: &[&str]| {
                 p.and_then(|n| n.to_str()).is_some_and(|n| names.contains(&n))
             };
-            let record = named(real.file_name(), RECORD_FILES)
+            let record = named(real.file_name(), crate::experiment::RUN_FILES)
+                || named(real.file_name(), RECORD_FILES)
                 || named(real.parent().and_then(Path::file_name), &["shards"]);
             record && real.starts_with(&root)
         })
