@@ -2622,4 +2622,228 @@ mod tests {
         let safety = std::fs::read_to_string(tmp.path().join("safety.csv")).unwrap();
         assert!(safety.contains(",estop_latched,"), "{safety}");
     }
+
+    /// What is wrong with a fuzzed odometry message, if anything.
+    #[derive(Debug, Clone)]
+    enum Defect {
+        None,
+        NonFinite(usize),
+        Quaternion(f64),
+        Frame,
+        Child,
+        Jump(f64),
+        Speed(f64),
+        /// Stamped this many seconds off its arrival (either way).
+        Stamp(f64),
+        /// The message before again (a frozen publisher).
+        Repeat,
+    }
+
+    /// One input or tick of a fuzzed drive.
+    #[derive(Debug, Clone)]
+    enum Event {
+        Odom {
+            human: bool,
+            defect: Defect,
+        },
+        /// A message of each car, the ego's first.
+        Odoms {
+            ego: Defect,
+            human: Defect,
+        },
+        /// A tick this many periods after the last event.
+        Tick(f64),
+        EStop(bool),
+        Reset,
+        Start,
+    }
+
+    fn defect() -> impl proptest::strategy::Strategy<Value = Defect> {
+        use proptest::prelude::*;
+        prop_oneof![
+            40 => Just(Defect::None),
+            1 => (0usize..5).prop_map(Defect::NonFinite),
+            1 => prop_oneof![Just(0.0), Just(0.5), Just(2.0), Just(1e300)].prop_map(Defect::Quaternion),
+            1 => Just(Defect::Frame),
+            1 => Just(Defect::Child),
+            1 => prop_oneof![0.0..20.0, Just(1e12)].prop_map(Defect::Jump),
+            1 => prop_oneof![-200.0..200.0, Just(f64::MAX)].prop_map(Defect::Speed),
+            1 => prop_oneof![-10.0..10.0, Just(-1e9), Just(1e9)].prop_map(Defect::Stamp),
+            1 => Just(Defect::Repeat),
+        ]
+    }
+
+    fn event() -> impl proptest::strategy::Strategy<Value = Event> {
+        use proptest::prelude::*;
+        prop_oneof![
+            10 => (defect(), defect()).prop_map(|(ego, human)| Event::Odoms { ego, human }),
+            3 => (any::<bool>(), defect()).prop_map(|(human, defect)| Event::Odom { human, defect }),
+            8 => prop_oneof![4 => 0.8..1.2, 1 => 0.0..0.8, 1 => 1.2..4.0].prop_map(Event::Tick),
+            1 => proptest::bool::weighted(0.2).prop_map(Event::EStop),
+            1 => Just(Event::Reset),
+            2 => Just(Event::Start),
+        ]
+    }
+
+    /// An odometry message of `s` stamped `stamp` (s since the epoch), with `defect`.
+    fn fuzzed_odometry(
+        cfg: &RosConfig,
+        s: &bait::sim::VehicleState,
+        child: &str,
+        stamp: f64,
+        defect: &Defect,
+    ) -> Odometry {
+        let frame = RoadFrame::new(cfg.road);
+        let mut moved = *s;
+        match defect {
+            Defect::Jump(d) => moved.x += d,
+            Defect::Speed(v) => moved.v = *v,
+            _ => {}
+        }
+        let mut m = odometry(&frame, cfg, &moved, child);
+        m.header.stamp = Time::from_secs_f64(match defect {
+            Defect::Stamp(off) => stamp + off,
+            _ => stamp,
+        });
+        match defect {
+            Defect::NonFinite(i) => {
+                let v = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY][i % 3];
+                match i {
+                    0 => m.pose.pose.position.x = v,
+                    1 => m.pose.pose.position.y = v,
+                    2 => m.pose.pose.orientation.w = v,
+                    3 => m.twist.twist.linear.x = v,
+                    _ => m.pose.pose.position.z = v,
+                }
+            }
+            Defect::Quaternion(scale) => {
+                let q = &mut m.pose.pose.orientation;
+                (q.x, q.y, q.z, q.w) = (q.x * scale, q.y * scale, q.z * scale, q.w * scale);
+            }
+            Defect::Frame => m.header.frame_id = "odom_elsewhere".into(),
+            Defect::Child => m.child_frame_id.clear(),
+            _ => {}
+        }
+        m
+    }
+
+    /// What the test saw of one input: when it last accepted a message, and whether a
+    /// rejection (other than a repeat) holds it invalid (until a valid message) or was not yet
+    /// seen by a tick.
+    #[derive(Default)]
+    struct Heard {
+        accepted_at: Option<Instant>,
+        invalid: bool,
+        unseen: bool,
+    }
+
+    impl Heard {
+        fn verdict(&mut self, r: Option<Rejection>, at: Instant) {
+            match r {
+                None => (self.accepted_at, self.invalid) = (Some(at), false),
+                Some(Rejection::OutOfOrder) => {}
+                Some(_) => (self.invalid, self.unseen) = (true, true),
+            }
+        }
+
+        fn fresh(&self, now: Instant, stale_after: f64) -> bool {
+            !self.invalid
+                && !self.unseen
+                && self
+                    .accepted_at
+                    .is_some_and(|a| now.saturating_duration_since(a).as_secs_f64() <= stale_after)
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(96))]
+
+        /// Any sequence of odometry (valid, non-finite, badly framed, jumping, too fast,
+        /// mis-stamped, repeated), e-stop, reset and start inputs, ticked at any pace: the
+        /// bridge never panics; it drives only while both inputs are fresh and valid and the
+        /// e-stop is released; every drive command is finite and within the robot's bounds;
+        /// every recorded step is finite.
+        #[test]
+        fn the_bridge_drives_only_on_fresh_valid_inputs_whatever_arrives(
+            events in proptest::collection::vec(event(), 1..80)
+        ) {
+            let cfg = RosConfig {
+                controller: "scripted-merge".into(),
+                ..RosConfig::default()
+            };
+            let mut model = Config::default();
+            model.experiment.steps = 6;
+            let mut b = Bridge::new(&cfg, &model, None).unwrap();
+            let world = World::new(&model.world);
+            let mut s = world.reset();
+            let t0 = Instant::now();
+            let wall0 = 1.7e9;
+            b.set_clock(t0, wall0);
+            let mut now = t0;
+            let (mut ego, mut human) = (Heard::default(), Heard::default());
+            let mut last: [Option<Odometry>; 2] = [None, None];
+            let mut latched = false;
+            let expanded = events.iter().flat_map(|e| match e {
+                Event::Odoms { ego, human } => vec![
+                    Event::Odom { human: false, defect: ego.clone() },
+                    Event::Odom { human: true, defect: human.clone() },
+                ],
+                other => vec![other.clone()],
+            });
+            for e in expanded {
+                match &e {
+                    Event::Odoms { .. } => unreachable!("expanded above"),
+                    Event::Odom { human: is_human, defect } => {
+                        let car = usize::from(*is_human);
+                        let stamp = wall0 + now.saturating_duration_since(t0).as_secs_f64();
+                        let state = if *is_human { &s.human } else { &s.robot };
+                        let msg = match (defect, &last[car]) {
+                            (Defect::Repeat, Some(before)) => before.clone(),
+                            _ => fuzzed_odometry(&cfg, state, ["base_link", "h"][car], stamp, defect),
+                        };
+                        if *is_human {
+                            human.verdict(b.human_odom(&msg, now), now);
+                        } else {
+                            ego.verdict(b.ego_odom(&msg, now), now);
+                        }
+                        last[car] = Some(msg);
+                    }
+                    Event::Tick(periods) => {
+                        now += Duration::from_secs_f64(periods * cfg.period);
+                        let command = b.tick(now);
+                        if let Command::Drive { control, speed } = command {
+                            let stale = cfg.stale_after();
+                            proptest::prop_assert!(ego.fresh(now, stale), "drove on a stale or invalid ego odometry: {events:?}");
+                            proptest::prop_assert!(human.fresh(now, stale), "drove on a stale or invalid human odometry: {events:?}");
+                            proptest::prop_assert!(!latched, "drove with the e-stop latched: {events:?}");
+                            proptest::prop_assert!(speed.is_finite(), "{speed}");
+                            proptest::prop_assert_eq!(control, world.robot.clip(control));
+                            proptest::prop_assert!(control.steer.is_finite() && control.accel.is_finite());
+                            s = world.propagate(&s, control, Control::default());
+                        }
+                        ego.unseen = false;
+                        human.unseen = false;
+                    }
+                    Event::EStop(asserted) => {
+                        b.estop(*asserted, now);
+                        latched |= asserted;
+                    }
+                    Event::Reset => {
+                        if b.estop_reset().is_ok() {
+                            latched = false;
+                        }
+                    }
+                    Event::Start => {
+                        let _ = b.request_start();
+                    }
+                }
+            }
+            for r in b.steps().iter() {
+                let values = [r.robot_x, r.robot_y, r.robot_theta, r.robot_v, r.human_x, r.human_y,
+                              r.human_theta, r.human_v, r.robot_steer, r.robot_accel, r.human_steer,
+                              r.human_accel, r.b_y, r.phi_hat, r.z_hat_progress, r.z_hat_safety];
+                proptest::prop_assert!(values.iter().all(|v| v.is_finite()), "{r:?}");
+            }
+        }
+    }
 }
