@@ -1643,3 +1643,67 @@ fn an_output_folder_that_is_a_file_is_refused_as_the_flags_bad_value() {
     }
     assert_eq!(std::fs::read(&file).unwrap(), b"", "the file is left as it was");
 }
+
+#[test]
+fn a_reproduction_killed_at_any_moment_resumes_to_the_same_bytes() {
+    // SIGKILL, not a simulated interruption: the process dies wherever it is (a trial, a
+    // shard's atomic write, the statistics, a figure, the report), six times over, and the
+    // same command then finishes the run with the files of an uninterrupted one.
+    let tmp = temp("killed");
+    let config = write_config(
+        &tmp,
+        "small.toml",
+        "[experiment]\ntrials = 4\nepisodes = 2\nsteps = 12\n[planner]\nsamples = 16\n[filter]\nn_phi = 5\nn_z = 8\n",
+    );
+    let reproduce = |out: &Path| {
+        let mut c = bait();
+        c.args(["reproduce", "--threads", "2", "--config"])
+            .arg(&config)
+            .arg("--out")
+            .arg(out)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped());
+        c
+    };
+    let full = tmp.path().join("full");
+    let started = std::time::Instant::now();
+    success_stdout(&reproduce(&full).output().unwrap());
+    let whole = started.elapsed();
+
+    let killed = tmp.path().join("killed");
+    for fraction in [0.1, 0.25, 0.4, 0.55, 0.7, 0.85] {
+        let mut child = reproduce(&killed).spawn().unwrap();
+        std::thread::sleep(whole.mul_f64(fraction));
+        // A run that got to its end first is fine: the next one has nothing left to do.
+        let _ = child.kill();
+        child.wait().unwrap();
+    }
+    let o = reproduce(&killed).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    // The same files, no half-written one left behind, and the same bytes in every file that
+    // holds no wall-clock time.
+    let relative = |root: &Path| {
+        let mut files: Vec<PathBuf> = files_under(root)
+            .into_iter()
+            .map(|p| p.strip_prefix(root).unwrap().to_path_buf())
+            .collect();
+        files.sort();
+        files
+    };
+    assert_eq!(relative(&killed), relative(&full));
+    let timed = |p: &Path| {
+        p.components().any(|c| c.as_os_str() == "shards")
+            || p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with("timing"))
+    };
+    let compared: Vec<_> = relative(&full).into_iter().filter(|p| !timed(p)).collect();
+    assert!(compared.len() > 20, "{compared:?}");
+    for p in compared {
+        assert!(
+            std::fs::read(full.join(&p)).unwrap() == std::fs::read(killed.join(&p)).unwrap(),
+            "{} differs after the kills",
+            p.display()
+        );
+    }
+}
