@@ -1691,7 +1691,19 @@ fn a_reproduction_killed_at_any_moment_resumes_to_the_same_bytes() {
         files.sort();
         files
     };
-    assert_eq!(relative(&killed), relative(&full));
+    let (after_kills, uninterrupted) = (relative(&killed), relative(&full));
+    let left_behind: Vec<_> = after_kills
+        .iter()
+        .filter(|p| !uninterrupted.contains(p))
+        .collect();
+    let missing: Vec<_> = uninterrupted
+        .iter()
+        .filter(|p| !after_kills.contains(p))
+        .collect();
+    assert!(
+        left_behind.is_empty() && missing.is_empty(),
+        "left behind: {left_behind:?}; missing: {missing:?}"
+    );
     let timed = |p: &Path| {
         p.components().any(|c| c.as_os_str() == "shards")
             || p.file_name()

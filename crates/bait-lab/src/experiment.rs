@@ -22,8 +22,8 @@
 //! through the same jobs, shards, records and summary ([`Contender`]).
 
 use crate::records::{
-    check_replaceable, holds_exactly, write_atomic, write_csv, write_json, EpisodeRecord, StepRecord,
-    StepTiming, TimingRow, WriteError,
+    check_replaceable, holds_exactly, remove_dead_writers_temporaries, write_atomic, write_csv, write_json,
+    EpisodeRecord, StepRecord, StepTiming, TimingRow, WriteError,
 };
 use crate::runner::{
     controller_stream, run_trial_against_subject, run_trial_with, Robot, RunError, TrialResult,
@@ -522,8 +522,17 @@ pub fn run_or_resume_trial(
 /// docs): writes the resolved configuration into a folder without one, and refuses a folder
 /// whose `config.toml` is another configuration (read no further than the length of `cfg`'s:
 /// [`holds_exactly`]), one with trial shards but no `config.toml` (they cannot be checked
-/// against `cfg`), and one holding shards the plan would not write.
+/// against `cfg`), and one holding shards the plan would not write. A claimed folder loses
+/// the temporary files a killed run left in it, in its controllers' folders and their shards
+/// ([`remove_dead_writers_temporaries`]).
 pub fn claim_output(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError> {
+    claim_folder(cfg, plan)?;
+    remove_dead_writers_temporaries(&plan.out, 2);
+    Ok(())
+}
+
+/// [`claim_output`] but for the temporaries.
+fn claim_folder(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError> {
     check_contenders(plan)?;
     let out = &plan.out;
     if out.join(crate::sweep::GRID_FILE).exists() {

@@ -1,7 +1,8 @@
 //! Per-step and per-episode records, their CSV form, and atomic file writing.
 //!
-//! Files are written to a temporary `NAME.<pid>-<n>.tmp` and renamed into place, so a killed run never leaves a
-//! half-written result behind. Floating-point fields use Rust's shortest round-trip
+//! Files are written to a temporary `NAME.<host>-<pid>-<n>.tmp` and renamed into place, so a
+//! killed run never leaves a half-written result behind; the temporary a killed writer leaves
+//! is removed by the next run into the folder ([`remove_dead_writers_temporaries`]). Floating-point fields use Rust's shortest round-trip
 //! formatting, so the same run gives byte-identical files. Every CSV file has its header
 //! line, also when it has no rows ([`to_csv`]): an empty table is a header alone, never an
 //! empty file.
@@ -166,6 +167,41 @@ impl StepRecord {
             gated_fraction: r.costs.map(|c| c.gated_fraction),
         }
     }
+
+    /// Every number of the row but the indices and the cost terms' text: the states, the
+    /// actions, the belief and the posterior, and the optional columns that are not empty.
+    /// A record no NaN or ±∞ has reached has only finite ones.
+    pub fn numbers(&self) -> impl Iterator<Item = f64> {
+        let always = [
+            self.robot_x,
+            self.robot_y,
+            self.robot_theta,
+            self.robot_v,
+            self.human_x,
+            self.human_y,
+            self.human_theta,
+            self.human_v,
+            self.robot_steer,
+            self.robot_accel,
+            self.human_steer,
+            self.human_accel,
+            self.b_y,
+            self.phi_hat,
+            self.z_hat_progress,
+            self.z_hat_safety,
+        ];
+        let optional = [
+            self.phi_gt,
+            self.z_gt_progress,
+            self.z_gt_safety,
+            self.ade_1,
+            self.ade_h,
+            self.fde_h,
+            self.beta,
+            self.gated_fraction,
+        ];
+        always.into_iter().chain(optional.into_iter().flatten())
+    }
 }
 
 impl EpisodeRecord {
@@ -298,7 +334,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     static WRITES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let n = WRITES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let mut tmp = path.as_os_str().to_owned();
-    tmp.push(format!(".{}-{n}.tmp", std::process::id()));
+    tmp.push(format!(".{:016x}-{}-{n}.tmp", host_tag(), std::process::id()));
     let tmp = std::path::PathBuf::from(tmp);
     let written = (|| {
         let mut f = std::fs::File::create(&tmp).map_err(io_err(&tmp))?;
@@ -319,6 +355,72 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
         }
     }
     Ok(())
+}
+
+/// This machine's tag in the name of a temporary file ([`write_atomic`]): a hash of its host
+/// name (Linux's `/proc/sys/kernel/hostname`; 0 where there is none), so that a folder shared
+/// by several machines (a sweep's shards on a cluster's file system) tells whose process
+/// wrote a temporary.
+fn host_tag() -> u64 {
+    static TAG: std::sync::OnceLock<u64> = std::sync::OnceLock::new();
+    *TAG.get_or_init(|| {
+        let Ok(name) = std::fs::read_to_string("/proc/sys/kernel/hostname") else {
+            return 0;
+        };
+        // FNV-1a: the same tag in every process and build on the machine.
+        name.trim().bytes().fold(0xcbf2_9ce4_8422_2325_u64, |h, b| {
+            (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3)
+        })
+    })
+}
+
+/// The writer of a temporary file of [`write_atomic`] named `name`: (host tag, process id),
+/// or None for any other name.
+fn temporary_writer(name: &str) -> Option<(u64, u32)> {
+    let tag = name.strip_suffix(".tmp")?.rsplit_once('.')?.1;
+    let mut parts = tag.split('-');
+    let (host, pid, n) = (parts.next()?, parts.next()?, parts.next()?);
+    let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+    if parts.next().is_some() || host.len() != 16 || !digits(pid) || !digits(n) {
+        return None;
+    }
+    Some((u64::from_str_radix(host, 16).ok()?, pid.parse().ok()?))
+}
+
+/// Removes the temporary files [`write_atomic`] left in `dir` and the folders below it (to
+/// `depth` levels) when a process was killed between writing and renaming one: those written
+/// on this machine by a process that is no longer running (by `/proc`; where there is no
+/// `/proc`, none is removed). A temporary of another machine, or of a process still running
+/// (another shard of a sweep writing into the same folder), is left alone. Returns how many
+/// were removed.
+pub fn remove_dead_writers_temporaries(dir: &Path, depth: usize) -> usize {
+    if host_tag() == 0 || !Path::new("/proc/self").exists() {
+        return 0;
+    }
+    let mut removed = 0;
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        let Ok(kind) = entry.file_type() else { continue };
+        if kind.is_dir() {
+            if depth > 0 {
+                removed += remove_dead_writers_temporaries(&path, depth - 1);
+            }
+            continue;
+        }
+        let writer = entry.file_name().to_str().and_then(temporary_writer);
+        let dead = writer.is_some_and(|(host, pid)| {
+            host == host_tag()
+                && pid != std::process::id()
+                && !Path::new("/proc").join(pid.to_string()).exists()
+        });
+        if kind.is_file() && dead && std::fs::remove_file(&path).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
 }
 
 /// Whether the file at `path` holds exactly `expected`, read no further than one byte past
@@ -865,6 +967,52 @@ pub fn read_csv<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>, R
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_killed_writers_temporaries_are_removed_and_no_other_file() {
+        let tmp = tempfile::tempdir().unwrap();
+        let root = tmp.path();
+        std::fs::create_dir_all(root.join("bait-trust/shards/deeper")).unwrap();
+        // A process that has exited: its pid is no longer running.
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let dead = child.id();
+        child.wait().unwrap();
+        let here = host_tag();
+        let name = |file: &str, host: u64, pid: u32| format!("{file}.{host:016x}-{pid}-3.tmp");
+        let files = [
+            (name("steps.csv", here, dead), true),
+            (
+                format!("bait-trust/shards/{}", name("trial-0001.json", here, dead)),
+                true,
+            ),
+            // Init is running; this process is writing; another machine's is not ours to judge.
+            (name("summary.json", here, 1), false),
+            (name("timing.json", here, std::process::id()), false),
+            (name("stats.json", here ^ 1, dead), false),
+            // Below the depth searched, and names no writer of ours gives.
+            (
+                format!("bait-trust/shards/deeper/{}", name("x.json", here, dead)),
+                false,
+            ),
+            ("bait-trust/shards/trial-0003.json.tmp".to_string(), false),
+            ("notes.1-2.tmp".to_string(), false),
+            ("steps.csv".to_string(), false),
+        ];
+        for (f, _) in &files {
+            std::fs::write(root.join(f), "x").unwrap();
+        }
+        let removable = files.iter().filter(|(_, gone)| *gone).count();
+        if host_tag() == 0 {
+            // No host name to tell machines apart: nothing is removed.
+            assert_eq!(remove_dead_writers_temporaries(root, 2), 0);
+            return;
+        }
+        assert_eq!(remove_dead_writers_temporaries(root, 2), removable);
+        for (f, gone) in &files {
+            assert_eq!(!root.join(f).exists(), *gone, "{f}");
+        }
+        assert_eq!(temporary_writer(&name("out.csv", here, 42)), Some((here, 42)));
+    }
 
     /// A scratch folder of a test, removed when dropped.
     fn scratch() -> tempfile::TempDir {

@@ -162,14 +162,8 @@ proptest! {
             }
         };
         for s in &result.steps {
-            let values = [
-                s.robot_x, s.robot_y, s.robot_theta, s.robot_v, s.human_x, s.human_y, s.human_theta,
-                s.human_v, s.robot_steer, s.robot_accel, s.human_steer, s.human_accel, s.b_y,
-                s.phi_hat, s.z_hat_progress, s.z_hat_safety,
-            ];
-            let optional = [s.phi_gt, s.z_gt_progress, s.z_gt_safety, s.ade_1, s.ade_h, s.fde_h, s.beta, s.gated_fraction];
             prop_assert!(
-                values.iter().chain(optional.iter().flatten()).all(|v| v.is_finite()),
+                s.numbers().all(f64::is_finite),
                 "`{path}` = {value}, {}: a value that is not finite: {s:?}", kind.name()
             );
         }

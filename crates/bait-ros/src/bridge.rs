@@ -2839,10 +2839,7 @@ mod tests {
                 }
             }
             for r in b.steps().iter() {
-                let values = [r.robot_x, r.robot_y, r.robot_theta, r.robot_v, r.human_x, r.human_y,
-                              r.human_theta, r.human_v, r.robot_steer, r.robot_accel, r.human_steer,
-                              r.human_accel, r.b_y, r.phi_hat, r.z_hat_progress, r.z_hat_safety];
-                proptest::prop_assert!(values.iter().all(|v| v.is_finite()), "{r:?}");
+                proptest::prop_assert!(r.numbers().all(f64::is_finite), "{r:?}");
             }
         }
     }

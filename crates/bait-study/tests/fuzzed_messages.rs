@@ -221,39 +221,7 @@ async fn random_frames_never_break_the_server_or_store_a_bad_step() {
                 "trial {} episode {}: steps in order",
                 e.trial, e.episode
             );
-            let values = [
-                s.robot_x,
-                s.robot_y,
-                s.robot_theta,
-                s.robot_v,
-                s.human_x,
-                s.human_y,
-                s.human_theta,
-                s.human_v,
-                s.robot_steer,
-                s.robot_accel,
-                s.human_steer,
-                s.human_accel,
-                s.b_y,
-                s.phi_hat,
-                s.z_hat_progress,
-                s.z_hat_safety,
-            ];
-            let optional = [
-                s.phi_gt,
-                s.z_gt_progress,
-                s.z_gt_safety,
-                s.ade_1,
-                s.ade_h,
-                s.fde_h,
-            ];
-            assert!(
-                values
-                    .iter()
-                    .chain(optional.iter().flatten())
-                    .all(|v| v.is_finite()),
-                "{s:?}"
-            );
+            assert!(s.numbers().all(f64::is_finite), "{s:?}");
         }
     }
 }
