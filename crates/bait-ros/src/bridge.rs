@@ -2658,26 +2658,38 @@ mod tests {
         Start,
     }
 
-    fn defect() -> impl proptest::strategy::Strategy<Value = Defect> {
+    /// A message's defect: none, or (with probability `rate`) one of every kind.
+    fn defect(rate: f64) -> impl proptest::strategy::Strategy<Value = Defect> {
+        use proptest::prelude::*;
+        proptest::bool::weighted(rate).prop_flat_map(|faulty| {
+            if faulty {
+                faulty_defect().boxed()
+            } else {
+                Just(Defect::None).boxed()
+            }
+        })
+    }
+
+    fn faulty_defect() -> impl proptest::strategy::Strategy<Value = Defect> {
         use proptest::prelude::*;
         prop_oneof![
-            40 => Just(Defect::None),
-            1 => (0usize..5).prop_map(Defect::NonFinite),
-            1 => prop_oneof![Just(0.0), Just(0.5), Just(2.0), Just(1e300)].prop_map(Defect::Quaternion),
-            1 => Just(Defect::Frame),
-            1 => Just(Defect::Child),
-            1 => prop_oneof![0.0..20.0, Just(1e12)].prop_map(Defect::Jump),
-            1 => prop_oneof![-200.0..200.0, Just(f64::MAX)].prop_map(Defect::Speed),
-            1 => prop_oneof![-10.0..10.0, Just(-1e9), Just(1e9)].prop_map(Defect::Stamp),
-            1 => Just(Defect::Repeat),
+            (0usize..5).prop_map(Defect::NonFinite),
+            prop_oneof![Just(0.0), Just(0.5), Just(2.0), Just(1e300)].prop_map(Defect::Quaternion),
+            Just(Defect::Frame),
+            Just(Defect::Child),
+            prop_oneof![0.0..20.0, Just(1e12)].prop_map(Defect::Jump),
+            prop_oneof![-200.0..200.0, Just(f64::MAX)].prop_map(Defect::Speed),
+            prop_oneof![-10.0..10.0, Just(-1e9), Just(1e9)].prop_map(Defect::Stamp),
+            Just(Defect::Repeat),
         ]
     }
 
-    fn event() -> impl proptest::strategy::Strategy<Value = Event> {
+    /// An input or a tick; a message is faulty with probability `rate`.
+    fn event(rate: f64) -> impl proptest::strategy::Strategy<Value = Event> {
         use proptest::prelude::*;
         prop_oneof![
-            10 => (defect(), defect()).prop_map(|(ego, human)| Event::Odoms { ego, human }),
-            3 => (any::<bool>(), defect()).prop_map(|(human, defect)| Event::Odom { human, defect }),
+            10 => (defect(rate), defect(rate)).prop_map(|(ego, human)| Event::Odoms { ego, human }),
+            3 => (any::<bool>(), defect(rate)).prop_map(|(human, defect)| Event::Odom { human, defect }),
             8 => prop_oneof![4 => 0.8..1.2, 1 => 0.0..0.8, 1 => 1.2..4.0].prop_map(Event::Tick),
             1 => proptest::bool::weighted(0.2).prop_map(Event::EStop),
             1 => Just(Event::Reset),
@@ -2765,7 +2777,12 @@ mod tests {
         /// every recorded step is finite.
         #[test]
         fn the_bridge_drives_only_on_fresh_valid_inputs_whatever_arrives(
-            events in proptest::collection::vec(event(), 1..80)
+            // A drive whose streams are clean, mostly clean, or often broken: the drive path
+            // and the watchdog's each get exercised.
+            events in proptest::strategy::Strategy::prop_flat_map(
+                proptest::sample::select(vec![0.0, 0.03, 0.3]),
+                |rate| proptest::collection::vec(event(rate), 1..80),
+            )
         ) {
             let cfg = RosConfig {
                 controller: "scripted-merge".into(),
