@@ -2,8 +2,9 @@
 //!
 //! Files are written to a temporary `NAME.<host>-<pid>-<n>.tmp` and renamed into place, so a
 //! killed run never leaves a half-written result behind; the temporary a killed writer leaves
-//! is removed by the next run into the folder ([`remove_dead_writers_temporaries`]). Floating-point fields use Rust's shortest round-trip
-//! formatting, so the same run gives byte-identical files. Every CSV file has its header
+//! is removed by the next run into the folder ([`remove_dead_writers_temporaries`]).
+//! Floating-point fields use Rust's shortest round-trip formatting, so the same run gives
+//! byte-identical files. Every CSV file has its header
 //! line, also when it has no rows ([`to_csv`]): an empty table is a header alone, never an
 //! empty file.
 

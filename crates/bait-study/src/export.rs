@@ -48,6 +48,7 @@ use crate::protocol::{likert_value, LIKERT_ITEMS};
 use crate::StudyError;
 use bait::control::ControllerKind;
 use bait_lab::records::{write_atomic, write_csv, EpisodeRecord, StepRecord};
+use bait_lab::study::{EXPORT_TABLES, LIVE_FILE};
 use serde::{Deserialize, Serialize};
 use std::borrow::Cow;
 use std::path::Path;
@@ -294,27 +295,21 @@ pub fn condition_records(db: &StudyDb, condition: &str) -> Result<ConditionRecor
     Ok(records)
 }
 
-/// The files an export writes at its top level (beside one folder per condition).
-const EXPORT_FILES: [&str; 6] = [
-    "likert.csv",
-    "comments.csv",
-    "participants.csv",
-    "sessions.csv",
-    "config.toml",
-    // `bait label`'s default output, derived from an export.
-    "labels.csv",
-];
-
 /// The files an export writes in a condition's folder.
-const CONDITION_FILES: [&str; 3] = ["episodes.csv", "steps.csv", "live.csv"];
+const CONDITION_FILES: [&str; 3] = ["episodes.csv", "steps.csv", LIVE_FILE];
 
 /// Whether `rel` (a path inside an export folder, `/`-separated) is one an export writes: a
-/// condition's folder and its files, the top-level files, and `bait label`'s labels.
+/// condition's folder and its files, the top-level tables ([`EXPORT_TABLES`]) and
+/// `config.toml`, and `bait label`'s labels (`labels.csv`, its default output, and the like).
 fn export_owns(rel: &str, is_dir: bool) -> bool {
     let condition = |name: &str| ControllerKind::from_name(name).is_some();
     match rel.split('/').collect::<Vec<_>>().as_slice() {
         [folder] if is_dir => condition(folder),
-        [file] => EXPORT_FILES.contains(file) || (file.starts_with("labels") && file.ends_with(".csv")),
+        [file] => {
+            EXPORT_TABLES.contains(file)
+                || *file == "config.toml"
+                || (file.starts_with("labels") && file.ends_with(".csv"))
+        }
         [folder, file] if !is_dir => condition(folder) && CONDITION_FILES.contains(file),
         _ => false,
     }
@@ -390,7 +385,7 @@ fn export_into(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> 
         let dir = out.join(condition);
         write_csv(&dir.join("episodes.csv"), &episodes)?;
         write_csv(&dir.join("steps.csv"), &steps)?;
-        write_csv(&dir.join("live.csv"), &live)?;
+        write_csv(&dir.join(LIVE_FILE), &live)?;
         latency.sort_by(f64::total_cmp);
         let quantile = |q: f64| latency[((latency.len() - 1) as f64 * q).round() as usize];
         summary.conditions.push(ConditionSummary {

@@ -505,22 +505,11 @@ pub fn label_folder(
     Ok((records, labelling))
 }
 
-/// The files of a records folder beyond those a run writes
-/// ([`RUN_FILES`](crate::experiment::RUN_FILES)) that labelling reads ([`label_folder`]) or
-/// that a study export (`bait study export`) writes beside them: a labels file written over
-/// one would destroy the drives' log or the questionnaires.
-pub const RECORD_FILES: &[&str] = &[
-    "live.csv",
-    "likert.csv",
-    "comments.csv",
-    "participants.csv",
-    "sessions.csv",
-];
-
 /// The first of a labels file `out` and its convergence file ([`convergence_path`]) that is an
 /// existing file of the records folder `root` or of a folder inside it — one a run writes
-/// ([`RUN_FILES`](crate::experiment::RUN_FILES)), one of the [`RECORD_FILES`] or a trial
-/// shard (a file in a `shards` folder) — if any: `bait label rec
+/// ([`RUN_FILES`](crate::experiment::RUN_FILES)), one a study export writes
+/// ([`EXPORT_TABLES`](crate::study::EXPORT_TABLES), [`LIVE_FILE`](crate::study::LIVE_FILE))
+/// or a trial shard (a file in a `shards` folder) — if any: `bait label rec
 /// --out rec/steps.csv` replaced the records it had just read.
 pub fn output_over_records(root: &Path, out: &Path) -> Option<PathBuf> {
     let root = std::fs::canonicalize(root).ok()?;
@@ -534,7 +523,8 @@ pub fn output_over_records(root: &Path, out: &Path) -> Option<PathBuf> {
                 p.and_then(|n| n.to_str()).is_some_and(|n| names.contains(&n))
             };
             let record = named(real.file_name(), crate::experiment::RUN_FILES)
-                || named(real.file_name(), RECORD_FILES)
+                || named(real.file_name(), &crate::study::EXPORT_TABLES)
+                || named(real.file_name(), &[crate::study::LIVE_FILE])
                 || named(real.parent().and_then(Path::file_name), &["shards"]);
             record && real.starts_with(&root)
         })

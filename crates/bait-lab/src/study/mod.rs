@@ -42,6 +42,11 @@ pub const REVERSE_CODED: &str = "discomfort";
 pub const REVERSED_ITEM: &str = "discomfort_reversed";
 /// Points of the Likert scale *\[paper: 7\]*.
 pub const LIKERT_POINTS: u8 = 7;
+/// The tables a study export (`bait study export`) writes at its top level, beside one folder
+/// per condition: the questionnaires, the participants and their sessions.
+pub const EXPORT_TABLES: [&str; 4] = ["likert.csv", "comments.csv", "participants.csv", "sessions.csv"];
+/// The drives' log a study export writes in each condition's folder beside its records.
+pub const LIVE_FILE: &str = "live.csv";
 
 /// A statistic, or why it could not be computed.
 #[derive(Debug, Clone, PartialEq, Serialize)]
