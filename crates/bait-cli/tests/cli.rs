@@ -1678,8 +1678,7 @@ fn a_reproduction_killed_at_any_moment_resumes_to_the_same_bytes() {
         let _ = child.kill();
         child.wait().unwrap();
     }
-    let o = reproduce(&killed).output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    success_stdout(&reproduce(&killed).output().unwrap());
 
     // The same files, no half-written one left behind, and the same bytes in every file that
     // holds no wall-clock time.
