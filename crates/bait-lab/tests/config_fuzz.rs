@@ -2,7 +2,8 @@
 //! value at or beyond its range (NaN, ±∞, zero, negative, tiny, huge, a wrong type, an empty
 //! or odd-length list), as a TOML file or a sweep's grid sets it. Either the configuration is
 //! refused with an error naming the parameter, or a trial of any controller runs to its end
-//! and records only finite values. Nothing panics.
+//! and records only finite values. Nothing panics. A number that is not finite is never a
+//! valid value: NaN and ±∞ in any parameter, or in any entry of a list, are refused naming it.
 
 use bait::control::ControllerKind;
 use bait::Config;
@@ -171,4 +172,49 @@ proptest! {
             prop_assert!(e.lane_progress.is_finite(), "`{path}` = {value}, {}: {e:?}", kind.name());
         }
     }
+}
+
+/// Each float parameter of `cfg`, and each entry of each list of floats, set to `bad` in
+/// turn: the parameter's path (`planner.noise_steer`, `human.accel_grid[1]`) and the value.
+fn each_float_set_to(cfg: &Config, bad: f64) -> Vec<(String, String, Value)> {
+    let mut all = Vec::new();
+    leaves(&cfg.to_toml_table(), "", &mut all);
+    let mut cases = Vec::new();
+    for (path, like) in all {
+        match like {
+            Value::Float(_) => cases.push((path.clone(), path, Value::Float(bad))),
+            Value::Array(items) => {
+                for i in 0..items.len() {
+                    if items[i].is_float() {
+                        let mut list = items.clone();
+                        list[i] = Value::Float(bad);
+                        cases.push((format!("{path}[{i}]"), path.clone(), Value::Array(list)));
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    cases
+}
+
+#[test]
+fn a_number_that_is_not_finite_is_refused_in_every_parameter_naming_it() {
+    let mut checked = 0;
+    for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        for (what, path, value) in each_float_set_to(&small(), bad) {
+            let message = match small().with_path(&path, value) {
+                Ok(_) => panic!("`{what}` = {bad} was accepted"),
+                Err(e) => e.to_string(),
+            };
+            let name = path.rsplit('.').next().unwrap_or(&path);
+            assert!(
+                message.contains(&path) || message.contains(name),
+                "`{what}` = {bad}: the error does not name it: {message}"
+            );
+            checked += 1;
+        }
+    }
+    // Every float parameter and list entry (121 of them today), not a handful.
+    assert!(checked > 3 * 100, "only {checked} cases");
 }
