@@ -7,7 +7,7 @@ use anyhow::Context;
 use bait::control::ControllerKind;
 use bait::Config;
 use bait_lab::experiment::MAX_THREADS;
-use bait_lab::experiment::{run_experiment, ExperimentError, Progress, RunPlan};
+use bait_lab::experiment::{files, run_experiment, ExperimentError, Progress, RunPlan};
 use bait_lab::summary::render;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -670,7 +670,7 @@ fn study_analyze(
     }
     outln!(
         "wrote {} ({} files) in {:.1} s",
-        out.join("report.md").display(),
+        out.join(files::REPORT).display(),
         result.files.len(),
         started.elapsed().as_secs_f64()
     );

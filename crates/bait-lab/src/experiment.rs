@@ -254,22 +254,51 @@ impl Contender {
 /// The longest name of a robot of one's own.
 const MAX_OWN_NAME: usize = 64;
 
+/// The names of the files and folders a run writes, each named once here.
+pub mod files {
+    /// The resolved configuration: the folder's claim.
+    pub const CONFIG: &str = "config.toml";
+    /// Each controller's totals, merge success and Table I.
+    pub const SUMMARY: &str = "summary.json";
+    /// Each controller's step times.
+    pub const TIMING: &str = "timing.json";
+    /// `bait reproduce`'s statistics.
+    pub const STATS: &str = "stats.json";
+    /// `bait reproduce`'s report.
+    pub const REPORT: &str = "report.md";
+    /// `bait reproduce`'s timing table.
+    pub const TIMING_TABLE: &str = "timing.md";
+    /// `bait reproduce`'s figures (a folder).
+    pub const FIGURES: &str = "figures";
+    /// A controller's episode records.
+    pub const EPISODES: &str = "episodes.csv";
+    /// A controller's step records.
+    pub const STEPS: &str = "steps.csv";
+    /// A controller's step times.
+    pub const STEP_TIMES: &str = "timing.csv";
+    /// A controller's trial shards (a folder).
+    pub const SHARDS: &str = "shards";
+}
+
+/// The files each controller's folder holds beside its [`files::SHARDS`].
+pub const CONTROLLER_FILES: [&str; 3] = [files::EPISODES, files::STEPS, files::STEP_TIMES];
+
 /// The files and folders a run writes in its output folder beside the controllers' folders
 /// (`bait reproduce`'s included), which no robot's folder may take (and a labels file may
-/// not replace: [`crate::label::output_over_records`]); `episodes.csv`, `steps.csv` and
-/// `timing.csv` are also each controller's.
+/// not replace: [`crate::label::output_over_records`]); the [`CONTROLLER_FILES`] are also
+/// each controller's.
 pub const RUN_FILES: &[&str] = &[
-    "config.toml",
-    "summary.json",
-    "timing.json",
-    "stats.json",
-    "report.md",
-    "timing.md",
-    "figures",
-    "episodes.csv",
-    "steps.csv",
-    "timing.csv",
-    "shards",
+    files::CONFIG,
+    files::SUMMARY,
+    files::TIMING,
+    files::STATS,
+    files::REPORT,
+    files::TIMING_TABLE,
+    files::FIGURES,
+    files::EPISODES,
+    files::STEPS,
+    files::STEP_TIMES,
+    files::SHARDS,
 ];
 
 /// Why `name` cannot name a robot or subjects of one's own (a folder, a records column, a
@@ -436,7 +465,7 @@ pub fn controller_dir(plan: &RunPlan, robot: &Contender) -> PathBuf {
 
 fn shard_path(plan: &RunPlan, robot: &Contender, trial: usize) -> PathBuf {
     controller_dir(plan, robot)
-        .join("shards")
+        .join(files::SHARDS)
         .join(format!("trial-{trial:04}.json"))
 }
 
@@ -539,7 +568,7 @@ fn claim_folder(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError> {
         return Err(ExperimentError::SweepFolder(out.display().to_string()));
     }
     check_outputs_free(plan)?;
-    let path = out.join("config.toml");
+    let path = out.join(files::CONFIG);
     let text = claimed_config(cfg, &plan.subjects);
     match holds_exactly(&path, text.as_bytes()) {
         Ok(true) => claim_shards(plan, max_shard_bytes(cfg)),
@@ -563,15 +592,15 @@ fn claim_folder(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError> {
 /// (`config.toml` is the claim's own: compared, or written where there is none.)
 fn check_outputs_free(plan: &RunPlan) -> Result<(), ExperimentError> {
     let blocked = |e: WriteError| ExperimentError::Blocked(e.to_string());
-    for file in ["summary.json", "timing.json"] {
+    for file in [files::SUMMARY, files::TIMING] {
         check_replaceable(&plan.out.join(file)).map_err(blocked)?;
     }
     for robot in &plan.controllers {
         let dir = controller_dir(plan, robot);
-        for file in ["episodes.csv", "steps.csv", "timing.csv"] {
+        for file in CONTROLLER_FILES {
             check_replaceable(&dir.join(file)).map_err(blocked)?;
         }
-        let shards = dir.join("shards");
+        let shards = dir.join(files::SHARDS);
         if shards.exists() && !shards.is_dir() {
             return Err(ExperimentError::Blocked(format!(
                 "{}: exists and is not a folder; the trial shards go there",
@@ -607,15 +636,15 @@ fn controller_dirs(out: &Path) -> Vec<PathBuf> {
         .flatten()
         .filter_map(Result::ok)
         .map(|e| e.path())
-        .filter(|p| p.is_dir() && !p.join("config.toml").exists());
+        .filter(|p| p.is_dir() && !p.join(files::CONFIG).exists());
     std::iter::once(out.to_path_buf()).chain(subfolders).collect()
 }
 
 /// Whether a `shards` folder of one of the [`controller_dirs`] of `out` holds a file.
 fn holds_shards(out: &Path) -> bool {
-    controller_dirs(out)
-        .iter()
-        .any(|dir| std::fs::read_dir(dir.join("shards")).is_ok_and(|mut entries| entries.next().is_some()))
+    controller_dirs(out).iter().any(|dir| {
+        std::fs::read_dir(dir.join(files::SHARDS)).is_ok_and(|mut entries| entries.next().is_some())
+    })
 }
 
 /// The controller a trial shard records (the rest of the shard is skipped).
@@ -658,7 +687,7 @@ fn shard_controller(path: &Path, limit: u64, expected: impl Fn(&str) -> bool) ->
 /// The controllers recorded in the shards (`*.json`) of `dir/shards` ([`shard_controller`],
 /// with `limit` and `expected`); a file that is not a readable shard is left out.
 fn shard_controllers(dir: &Path, limit: u64, expected: impl Fn(&str) -> bool) -> BTreeSet<String> {
-    let Ok(entries) = std::fs::read_dir(dir.join("shards")) else {
+    let Ok(entries) = std::fs::read_dir(dir.join(files::SHARDS)) else {
         return BTreeSet::new();
     };
     entries
@@ -758,22 +787,22 @@ pub fn run_experiment(
     for run in &runs {
         let dir = controller_dir(plan, &run.robot);
         write_csv(
-            &dir.join("episodes.csv"),
+            &dir.join(files::EPISODES),
             &run.episodes().cloned().collect::<Vec<_>>(),
         )?;
-        write_csv(&dir.join("steps.csv"), &run.steps().cloned().collect::<Vec<_>>())?;
+        write_csv(&dir.join(files::STEPS), &run.steps().cloned().collect::<Vec<_>>())?;
         let timing: Vec<TimingRow> = run
             .trials
             .iter()
             .flat_map(|t| t.steps.iter().zip(&t.timing))
             .map(|(step, timing)| TimingRow::of(step, timing))
             .collect();
-        write_csv(&dir.join("timing.csv"), &timing)?;
+        write_csv(&dir.join(files::STEP_TIMES), &timing)?;
     }
     let summary = summarise(&runs);
-    write_json(&plan.out.join("summary.json"), &summary)?;
+    write_json(&plan.out.join(files::SUMMARY), &summary)?;
     let timing = time_controllers(&runs);
-    write_json(&plan.out.join("timing.json"), &timing)?;
+    write_json(&plan.out.join(files::TIMING), &timing)?;
     Ok(Experiment {
         runs,
         summary,

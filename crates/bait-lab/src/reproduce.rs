@@ -9,7 +9,9 @@
 //! configuration, whatever the thread count and however often the run was interrupted and
 //! resumed.
 
-use crate::experiment::{run_experiment, ControllerRun, Experiment, ExperimentError, Progress, RunPlan};
+use crate::experiment::{
+    files, run_experiment, ControllerRun, Experiment, ExperimentError, Progress, RunPlan,
+};
 use crate::records::{write_atomic, write_json};
 use crate::stats::{bonferroni, pairwise_paired_t_each, rm_anova, LongTable, PairwiseT, RmAnova, StatsError};
 use crate::summary::{Summary, Timing};
@@ -210,13 +212,13 @@ pub fn reproduce(
         timing,
     } = run_experiment(cfg, &plan, progress)?;
     let stats = compute_stats(&runs)?;
-    write_json(&out.join("stats.json"), &stats)?;
-    let figures = crate::plot::write_figures(&runs, &summary, &out.join("figures"))?;
+    write_json(&out.join(files::STATS), &stats)?;
+    let figures = crate::plot::write_figures(&runs, &summary, &out.join(files::FIGURES))?;
     let order: Vec<&str> = plan.controllers.iter().map(|c| c.name()).collect();
     let report = crate::report::render_report(cfg, &summary, &stats, &figures, &out, &order);
-    write_atomic(&out.join("report.md"), report.as_bytes())?;
+    write_atomic(&out.join(files::REPORT), report.as_bytes())?;
     let timing_md = crate::report::render_timing(cfg, &timing, &order);
-    write_atomic(&out.join("timing.md"), timing_md.as_bytes())?;
+    write_atomic(&out.join(files::TIMING_TABLE), timing_md.as_bytes())?;
     Ok(Reproduction {
         runs,
         summary,

@@ -38,8 +38,8 @@
 //! were sharded, interrupted and resumed.
 
 use crate::experiment::{
-    claim_output, run_experiment, run_or_resume_trial, trial_done, Experiment, ExperimentError, Progress,
-    RunPlan,
+    claim_output, files, run_experiment, run_or_resume_trial, trial_done, Experiment, ExperimentError,
+    Progress, RunPlan,
 };
 use crate::metrics::{table1, TABLE1_METRICS};
 use crate::records::{self, write_atomic, write_json, WriteError};
@@ -533,7 +533,7 @@ fn check_out_folder(out: &Path) -> Result<(), SweepError> {
 pub fn check_out(grid: &Grid, out: &Path) -> Result<bool, SweepError> {
     check_out_folder(out)?;
     // A run's folder (`bait run`, `reproduce`): the sweep's points would be mixed into it.
-    if out.join("config.toml").exists() {
+    if out.join(files::CONFIG).exists() {
         return Err(SweepError::RunFolder(out.display().to_string()));
     }
     match records::holds_exactly(&out.join(GRID_FILE), grid.source.as_bytes()) {
@@ -721,7 +721,7 @@ pub fn merge_until(out: &Path, threads: Option<usize>, stop: &AtomicBool) -> Res
         } = run_experiment(&point.config, &plan, &|_| {})?;
         if paper.iter().all(|k| grid.controllers.contains(k)) && point.config.experiment.trials >= 2 {
             let stats = compute_stats(&runs)?;
-            write_json(&plan.out.join("stats.json"), &stats)?;
+            write_json(&plan.out.join(files::STATS), &stats)?;
         }
         for run in &runs {
             for t in &run.trials {

@@ -24,6 +24,7 @@
 //! error; only a missing one falls back to the next candidate, and then to the defaults.
 
 use super::LabelError;
+use crate::experiment::files;
 use crate::records::{csv_row_fault, LineLimited, LineTooLong, ReadError, RecordLines, StepRecord};
 use crate::stats::MAX_ABS_VALUE;
 use bait::config::Config;
@@ -342,7 +343,7 @@ impl ControllerFolders {
 /// The folders of a records root that hold `steps.csv`: the root itself (a `bait run`
 /// folder), or else its sub-folders (a `bait reproduce` or `bait study export` folder), sorted.
 pub fn condition_dirs(root: &Path) -> Result<Vec<PathBuf>, LabelError> {
-    if root.join("steps.csv").is_file() {
+    if root.join(files::STEPS).is_file() {
         return Ok(vec![root.to_path_buf()]);
     }
     let entries = std::fs::read_dir(root).map_err(|source| ReadError::Io {
@@ -352,7 +353,7 @@ pub fn condition_dirs(root: &Path) -> Result<Vec<PathBuf>, LabelError> {
     let mut dirs: Vec<PathBuf> = entries
         .filter_map(Result::ok)
         .map(|e| e.path())
-        .filter(|p| p.join("steps.csv").is_file())
+        .filter(|p| p.join(files::STEPS).is_file())
         .collect();
     dirs.sort();
     if dirs.is_empty() {
@@ -377,7 +378,7 @@ fn load_config(path: &Path) -> Result<Config, LabelError> {
 /// One that exists but cannot be read (a folder, a dangling link, no permission) or parsed
 /// is an error, never a reason to fall back.
 fn condition_config(dir: &Path, root: &Path) -> Result<(Config, String), LabelError> {
-    for path in [dir.join("config.toml"), root.join("config.toml")] {
+    for path in [dir.join(files::CONFIG), root.join(files::CONFIG)] {
         match std::fs::symlink_metadata(&path) {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
             _ => return Ok((load_config(&path)?, path.display().to_string())),
@@ -390,9 +391,9 @@ fn condition_config(dir: &Path, root: &Path) -> Result<(Config, String), LabelEr
 /// holding rows of the same controller are refused.
 pub fn read_records(root: &Path) -> Result<Vec<ConditionRecords>, LabelError> {
     let mut out = Vec::new();
-    let mut folders = ControllerFolders::new("steps.csv");
+    let mut folders = ControllerFolders::new(files::STEPS);
     for dir in condition_dirs(root)? {
-        let steps = read_steps(&dir.join("steps.csv"))?;
+        let steps = read_steps(&dir.join(files::STEPS))?;
         folders.claim(&dir, steps.iter().map(|s| s.controller.as_str()))?;
         let (config, config_source) = condition_config(&dir, root)?;
         out.push(ConditionRecords {

@@ -24,6 +24,7 @@ pub use config::LabelConfig;
 pub use input::{condition_dirs, read_records, ConditionRecords, StepKey};
 pub use objective::{CachedObjective, Objective, SequenceData, Terms, VARS_PER_STEP};
 
+use crate::experiment::files;
 use crate::metrics::{table1_defined, MeanStd, TABLE1_METRICS};
 use crate::records::{check_replaceable, write_csv, ReadError, StepRecord, WriteError};
 use argmin::core::{Executor, State, TerminationReason, TerminationStatus};
@@ -497,7 +498,7 @@ pub fn label_folder(
             root: root.display().to_string(),
             files: records
                 .iter()
-                .map(|r| r.dir.join("steps.csv").display().to_string())
+                .map(|r| r.dir.join(files::STEPS).display().to_string())
                 .collect(),
         });
     }

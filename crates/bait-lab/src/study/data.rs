@@ -30,6 +30,7 @@
 //! `participants.csv` row) is refused ([`StudyError::NoParticipants`]).
 
 use super::{LIKERT_ITEMS, LIKERT_POINTS, REVERSED_ITEM, REVERSE_CODED};
+use crate::experiment::files;
 use crate::label::input::{check_cells, read_rows, Cell, ControllerFolders, CsvRows, FirstLines};
 use crate::label::{read_records, ConditionRecords, LabelError};
 use crate::records::{EpisodeRecord, ReadError};
@@ -492,25 +493,25 @@ impl Study {
         let mut participants = BTreeSet::new();
         let mut expected_from_config = None;
         let mut missing_config = None;
-        let mut episode_folders = ControllerFolders::new("episodes.csv");
+        let mut episode_folders = ControllerFolders::new(files::EPISODES);
         // The controllers of each condition folder, to check them against participants.csv.
         let mut folder_conditions: Vec<(std::path::PathBuf, BTreeSet<String>)> = Vec::new();
         // Condition folders holding episodes.csv but no steps.csv (lane progress needs only
         // episodes.csv): read too, with a note naming the missing file.
         let mut episode_dirs: Vec<std::path::PathBuf> = records.iter().map(|r| r.dir.clone()).collect();
-        if !dir.join("steps.csv").is_file() {
+        if !dir.join(files::STEPS).is_file() {
             if let Ok(entries) = std::fs::read_dir(dir) {
                 let mut extra: Vec<std::path::PathBuf> = entries
                     .filter_map(Result::ok)
                     .map(|e| e.path())
-                    .filter(|p| p.join("episodes.csv").is_file() && !p.join("steps.csv").is_file())
+                    .filter(|p| p.join(files::EPISODES).is_file() && !p.join(files::STEPS).is_file())
                     .collect();
                 extra.sort();
                 for p in &extra {
                     notes.push(format!(
                         "{} is missing: lane progress of this folder from its episodes.csv; no \
                          pseudo-labels, Table I or trace figure for it",
-                        p.join("steps.csv").display()
+                        p.join(files::STEPS).display()
                     ));
                 }
                 episode_dirs.extend(extra);
@@ -520,11 +521,11 @@ impl Study {
             if r.config_source != "defaults" {
                 expected_from_config = Some(r.config.experiment.episodes);
             } else {
-                missing_config.get_or_insert_with(|| dir.join("config.toml").display().to_string());
+                missing_config.get_or_insert_with(|| dir.join(files::CONFIG).display().to_string());
             }
         }
         for folder in &episode_dirs {
-            let path = folder.join("episodes.csv");
+            let path = folder.join(files::EPISODES);
             let rows: Vec<EpisodeRecord> = if path.is_file() {
                 read_episodes(&path)?
             } else {
@@ -693,7 +694,7 @@ impl Study {
                     .find(|(_, cs)| cs.contains(c))
                     .map_or_else(|| dir.to_path_buf(), |(d, _)| d.clone());
                 return Err(StudyError::Inconsistent {
-                    path: folder.join("episodes.csv").display().to_string(),
+                    path: folder.join(files::EPISODES).display().to_string(),
                     message: format!(
                         "participant {} has {} episodes of `{c}`, more than the {expected_episodes} \
                          of `experiment.episodes` in config.toml: is this folder left over from \
