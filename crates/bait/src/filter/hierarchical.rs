@@ -708,15 +708,36 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     fn small() -> (HierarchicalFilter, ChaCha8Rng) {
-        let cfg = FilterConfig {
+        small_with(|_| {})
+    }
+
+    /// A filter of 6 × 10 particles, its configuration then changed by `change`.
+    fn small_with(change: impl FnOnce(&mut FilterConfig)) -> (HierarchicalFilter, ChaCha8Rng) {
+        let mut cfg = FilterConfig {
             n_phi: 6,
             n_z: 10,
             ..Default::default()
         };
+        change(&mut cfg);
         let human = HumanModelConfig::default();
         let features = FeatureModel::new(&World::new(&WorldConfig::default()), &human);
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         (HierarchicalFilter::new(&cfg, &human, features, &mut rng), rng)
+    }
+
+    /// Ensemble `i`'s z weights set to distinct, non-uniform values (normalised).
+    fn distinct_z_weights(f: &mut HierarchicalFilter, i: usize) {
+        let n_z = f.n_z;
+        let raw: Vec<f64> = (0..n_z).map(|j| 1.0 + (i * n_z + j) as f64).collect();
+        let total: f64 = raw.iter().sum();
+        for (w, r) in f.w_z[i * n_z..(i + 1) * n_z].iter_mut().zip(&raw) {
+            *w = r / total;
+        }
+    }
+
+    fn log_sum_exp(xs: &[f64]) -> f64 {
+        let m = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        m + xs.iter().map(|x| (x - m).exp()).sum::<f64>().ln()
     }
 
     fn transition(f: &HierarchicalFilter, action: usize) -> Transition {
@@ -747,9 +768,11 @@ mod tests {
 
     #[test]
     fn z_ensemble_whose_likelihoods_all_vanish_is_reinitialised_from_its_prior() {
-        let (mut f, mut rng) = small();
+        let (mut f, mut rng) = small_with(|c| c.n_z = 400);
         f.update(&transition(&f, 7), true, &mut rng).unwrap();
         let n_z = f.n_z;
+        // An ensemble whose φ is far from 0.5, so that a redraw around another φ shows.
+        f.phi[2] = 0.05;
         f.ll_z[2 * n_z..3 * n_z].fill(f64::NEG_INFINITY);
         f.ll_z[3 * n_z..4 * n_z].fill(f64::NAN);
         let before: Vec<[f64; 2]> = f.z_particles(0).to_vec();
@@ -757,16 +780,20 @@ mod tests {
         let (l3, r3) = f.reweight_z(3, &mut rng);
         assert!(r2 && r3);
         assert_eq!((l2, l3), (f64::NEG_INFINITY, f64::NEG_INFINITY));
-        assert!(f.z_weights(2).iter().all(|&w| (w - 0.1).abs() < 1e-15));
-        // Redrawn around z_tgt(φ^(2)), not left where they were.
+        let uniform = 1.0 / n_z as f64;
+        assert!(f.z_weights(2).iter().all(|&w| (w - uniform).abs() < 1e-15));
+        // Redrawn around z_tgt(φ^(2)), not left where they were nor around another φ: the
+        // mean of 400 draws lies within 4 standard errors of it, and z_tgt(0.5) farther.
         let tgt = f.strategy.target(f.phi[2]);
-        let mean = f
-            .z_particles(2)
-            .iter()
-            .fold([0.0; 2], |m, z| [m[0] + z[0] / 10.0, m[1] + z[1] / 10.0]);
+        let other = f.strategy.target(0.5);
+        let tol = 4.0 * f.cfg.z_prior_std / (n_z as f64).sqrt();
+        assert!((tgt[0] - other[0]).abs().max((tgt[1] - other[1]).abs()) > 2.0 * tol);
+        let mean = f.z_particles(2).iter().fold([0.0; 2], |m, z| {
+            [m[0] + z[0] / n_z as f64, m[1] + z[1] / n_z as f64]
+        });
         assert!(
-            (mean[0] - tgt[0]).abs() < 0.3 && (mean[1] - tgt[1]).abs() < 0.3,
-            "{mean:?} vs {tgt:?}"
+            (mean[0] - tgt[0]).abs() < tol && (mean[1] - tgt[1]).abs() < tol,
+            "{mean:?} vs {tgt:?} (± {tol})"
         );
         assert_eq!(f.z_particles(0), &before[..], "other ensembles untouched");
         assert_healthy(&f);
@@ -818,6 +845,141 @@ mod tests {
             acc / n as f64
         );
         assert!(is_normalised(&f.w_phi, 1e-12));
+    }
+
+    #[test]
+    fn liu_west_keeps_the_logit_variance_and_children_take_their_ancestors_ensembles() {
+        let (mut f, mut rng) = small();
+        for (i, p) in f.phi.iter_mut().enumerate() {
+            *p = 0.1 + 0.15 * i as f64;
+        }
+        let w = [0.05, 0.1, 0.4, 0.2, 0.15, 0.1];
+        f.w_phi.copy_from_slice(&w);
+        let mean: f64 = f.phi.iter().zip(&w).map(|(p, w)| w * logit(*p)).sum();
+        let var: f64 = f
+            .phi
+            .iter()
+            .zip(&w)
+            .map(|(p, w)| w * (logit(*p) - mean).powi(2))
+            .sum();
+        for i in 0..f.n_phi {
+            distinct_z_weights(&mut f, i);
+        }
+        let (phi0, w0, z0, wz0) = (f.phi.clone(), f.w_phi.clone(), f.z.clone(), f.w_z.clone());
+        // E[(x_c − x̄)²] = a²·V + (1 − a²)·V = V: the shrinkage and the jitter keep the spread
+        // of the cloud (a jitter of √V instead of √((1 − a²)V) would double it).
+        let n = 4000;
+        let mut spread = 0.0;
+        for _ in 0..n {
+            f.phi.copy_from_slice(&phi0);
+            f.w_phi.copy_from_slice(&w0);
+            f.z.copy_from_slice(&z0);
+            f.w_z.copy_from_slice(&wz0);
+            f.liu_west(&mut rng);
+            spread += f.phi.iter().map(|&p| (logit(p) - mean).powi(2)).sum::<f64>() / 6.0;
+            let n_z = f.n_z;
+            for c in 0..f.n_phi {
+                let k = f.ancestors[c];
+                assert_eq!(
+                    f.z_particles(c),
+                    &z0[k * n_z..(k + 1) * n_z],
+                    "child {c} of {k}: its z"
+                );
+                assert_eq!(
+                    f.z_weights(c),
+                    &wz0[k * n_z..(k + 1) * n_z],
+                    "child {c} of {k}: its z weights"
+                );
+            }
+        }
+        let spread = spread / n as f64;
+        assert!((spread / var - 1.0).abs() < 0.05, "{spread} vs V = {var}");
+    }
+
+    #[test]
+    fn the_phi_weights_are_the_tempered_product_of_the_two_likelihoods() {
+        // No resampling, so the weights after one update are eq. phi_weight_update's:
+        // w ∝ w_prev · exp((ℓ_φ + I_int · log N(b_y; φ, σ²)) / T_φ).
+        let (mut f, mut rng) = small_with(|c| c.ess_fraction = 0.0);
+        assert_ne!(
+            f.cfg.t_phi, 1.0,
+            "the test needs a temperature to tell tempered from not"
+        );
+        f.update(&transition(&f, 7), true, &mut rng).unwrap();
+        let w_prev = [0.3, 0.1, 0.25, 0.05, 0.2, 0.1];
+        f.w_phi.copy_from_slice(&w_prev);
+        for interacting in [true, false] {
+            f.w_phi.copy_from_slice(&w_prev);
+            f.update(&transition(&f, 3), interacting, &mut rng).unwrap();
+            let (t, sigma, n_z) = (f.cfg.t_phi, f.cfg.geo_sigma, f.n_z);
+            let log_w: Vec<f64> = (0..f.n_phi)
+                .map(|i| {
+                    let ll_phi = log_sum_exp(&f.ll_z[i * n_z..(i + 1) * n_z]);
+                    let d = f.b_y - f.phi[i];
+                    let geo = -0.5 * (2.0 * std::f64::consts::PI * sigma * sigma).ln()
+                        - d * d / (2.0 * sigma * sigma);
+                    w_prev[i].ln() + (ll_phi + if interacting { geo } else { 0.0 }) / t
+                })
+                .collect();
+            let lse = log_sum_exp(&log_w);
+            for (i, lw) in log_w.iter().enumerate() {
+                let expected = (lw - lse).exp();
+                assert!(
+                    (f.w_phi[i] / expected - 1.0).abs() < 1e-9,
+                    "interacting {interacting}, particle {i}: {} vs {expected}",
+                    f.w_phi[i]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_z_weights_mix_the_previous_ones_with_the_softmax_of_the_window() {
+        // eq. z_weight_update: w ← (1 − α_z)·w + α_z·softmax(ℓ_z), normalised.
+        let (mut f, mut rng) = small();
+        let az = f.cfg.alpha_z;
+        assert!(az > 0.0 && az < 1.0, "the test needs both terms");
+        let n_z = f.n_z;
+        distinct_z_weights(&mut f, 1);
+        let prev = f.z_weights(1).to_vec();
+        let ll: Vec<f64> = (0..n_z)
+            .map(|j| -3.0 + 0.7 * j as f64 - 0.1 * (j * j) as f64)
+            .collect();
+        f.ll_z[n_z..2 * n_z].copy_from_slice(&ll);
+        let (ll_phi, fresh) = f.reweight_z(1, &mut rng);
+        assert!(!fresh);
+        let lse = log_sum_exp(&ll);
+        assert!((ll_phi - lse).abs() < 1e-12, "ℓ_φ {ll_phi} vs {lse}");
+        let mixed: Vec<f64> = prev
+            .iter()
+            .zip(&ll)
+            .map(|(w, l)| (1.0 - az) * w + az * (l - lse).exp())
+            .collect();
+        let total: f64 = mixed.iter().sum();
+        for (j, (got, m)) in f.z_weights(1).iter().zip(&mixed).enumerate() {
+            assert!(
+                (got / (m / total) - 1.0).abs() < 1e-12,
+                "particle {j}: {got} vs {}",
+                m / total
+            );
+        }
+    }
+
+    #[test]
+    fn resampling_replaces_the_configured_share_of_an_ensemble_by_prior_draws() {
+        for (injection, fresh) in [(0.0, 0), (0.1, 1), (0.3, 3), (1.0, 10)] {
+            let (mut f, mut rng) = small_with(|c| c.z_injection = injection);
+            let n_z = f.n_z;
+            // One particle carries all the weight, so every resampled particle is its copy
+            // unless it was injected.
+            f.w_z[4 * n_z..5 * n_z].fill(0.0);
+            f.w_z[4 * n_z + 6] = 1.0;
+            let heavy = f.z[4 * n_z + 6];
+            f.resample_z(4, &mut rng);
+            let new = f.z_particles(4).iter().filter(|z| **z != heavy).count();
+            assert_eq!(new, fresh, "z_injection {injection}");
+            assert!(f.z_weights(4).iter().all(|&w| (w - 0.1).abs() < 1e-15));
+        }
     }
 
     #[test]
