@@ -169,8 +169,13 @@ proptest! {
         b_y in 0.0f64..1.0,
         phi_var in 0.0f64..0.1,
         seq in prop::collection::vec((-0.7f64..0.7, -0.7f64..0.7), 24),
+        // The paper's step, and steps of other lengths and substeps, so that every Δt in the
+        // physics and the features is exercised.
+        (dt, substeps) in prop_oneof![Just((1.0, 1)), Just((0.5, 2)), Just((2.0, 3))],
     ) {
-        let cfg = Config::default();
+        let mut cfg = Config::default();
+        cfg.world.dt = dt;
+        cfg.world.sim_substeps = substeps;
         let sur = Surrogate::new(&cfg.world, &cfg.human, &cfg.filter, &cfg.planner, HumanPredictor::ExpectedBoltzmann { eta: cfg.human.eta });
         let posterior = Posterior { phi, z: [z.0, z.1, 1.0, 1.0, 0.1], b_y, phi_var };
         let start = sur.start(&JointState { robot, human }, Control::new(held.0, held.1), &posterior);

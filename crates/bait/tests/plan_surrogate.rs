@@ -25,7 +25,16 @@ fn sequence() -> Vec<Control> {
 
 #[test]
 fn surrogate_rollout_matches_the_equations_step_by_step() {
-    let cfg = Config::default();
+    // The paper's step, and a shorter one of two substeps (every Δt of the equations shows).
+    let mut short = Config::default();
+    short.world.dt = 0.5;
+    short.world.sim_substeps = 2;
+    for cfg in [Config::default(), short] {
+        rollout_matches_the_equations(&cfg);
+    }
+}
+
+fn rollout_matches_the_equations(cfg: &Config) {
     let h = &cfg.human;
     let world = World::new(&cfg.world);
     let features = FeatureModel::new(&world, h);

@@ -1052,7 +1052,19 @@ mod tests {
 
     #[test]
     fn b_y_moves_only_while_interacting() {
-        let (mut f, mut rng) = small();
+        // Steps of Δt = 0.5 s, so that a gap rate without its Δt shows.
+        let human = HumanModelConfig::default();
+        let world = World::new(&WorldConfig {
+            dt: 0.5,
+            ..Default::default()
+        });
+        let cfg = FilterConfig {
+            n_phi: 6,
+            n_z: 10,
+            ..Default::default()
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let mut f = HierarchicalFilter::new(&cfg, &human, FeatureModel::new(&world, &human), &mut rng);
         let tr = transition(&f, 7);
         f.update(&tr, false, &mut rng).unwrap();
         assert_eq!(f.b_y(), 0.5);
@@ -1060,7 +1072,9 @@ mod tests {
         f.update(&tr, true, &mut rng).unwrap();
         let g = tr.to.lateral_gap();
         let h = HumanModelConfig::default();
-        let y = sigmoid(h.yield_k_gap * (g - h.yield_gap0) + h.yield_k_rate * (g - tr.from.lateral_gap()));
+        let gdot = (g - tr.from.lateral_gap()) / 0.5;
+        assert!(gdot != 0.0, "the transition must move the gap");
+        let y = sigmoid(h.yield_k_gap * (g - h.yield_gap0) + h.yield_k_rate * gdot);
         assert!((f.b_y() - (0.75 * 0.5 + 0.25 * y)).abs() < 1e-12);
         assert_eq!(f.diagnostics().yield_target, Some(y));
     }

@@ -134,8 +134,11 @@ mod tests {
         let held = Control::new(0.1, 0.0);
         let mut predictor = TrajectoryPredictor::new(fm.n_actions(), 2);
         let out = predictor.predict(&fm, &human, &post, &start, held, &[]);
+        // Every step of the horizon, not only the first, holds the robot's action.
         let r1 = fm.world().robot.advance(start.robot, held, 1.0, 1);
-        assert_eq!(out[0].robot, r1);
+        let r2 = fm.world().robot.advance(r1, held, 1.0, 1);
+        assert_eq!(out.len(), 2);
+        assert_eq!((out[0].robot, out[1].robot), (r1, r2));
         let bad = Posterior {
             phi: f64::NAN,
             z: [f64::NAN; 5],

@@ -441,9 +441,7 @@ mod tests {
         assert!((w[2] - e / (1.0 + e)).abs() < 1e-15);
     }
 
-    #[test]
-    fn shift_repeats_the_last_step() {
-        let cfg = crate::config::Config::default();
+    fn mppi(cfg: &crate::config::Config) -> Mppi {
         let sur = Surrogate::new(
             &cfg.world,
             &cfg.human,
@@ -452,7 +450,36 @@ mod tests {
             super::super::HumanPredictor::ExpectedBoltzmann { eta: 10.0 },
         );
         let obj = Objective::new(&cfg.planner, sur.world(), vec![]);
-        let mut m = Mppi::new(&cfg.planner, &sur, &obj);
+        Mppi::new(&cfg.planner, &sur, &obj)
+    }
+
+    #[test]
+    fn sample_zero_is_the_nominal_itself_only_when_kept() {
+        use rand::SeedableRng;
+        for keep in [true, false] {
+            let mut cfg = crate::config::Config::default();
+            cfg.planner.keep_nominal_sample = keep;
+            let mut m = mppi(&cfg);
+            for (t, c) in m.nominal.iter_mut().enumerate() {
+                *c = Control::new(0.05 * t as f64, -0.1 * t as f64);
+            }
+            m.sample(&mut rand_chacha::ChaCha8Rng::seed_from_u64(3));
+            let nominal = m.nominal().to_vec();
+            assert_eq!(
+                m.rollouts().sequence(0) == &nominal[..],
+                keep,
+                "keep_nominal_sample = {keep}"
+            );
+            // Every other sample is perturbed.
+            for k in 1..m.rollouts().samples() {
+                assert_ne!(m.rollouts().sequence(k), &nominal[..], "sample {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn shift_repeats_the_last_step() {
+        let mut m = mppi(&crate::config::Config::default());
         for (t, c) in m.nominal.iter_mut().enumerate() {
             *c = Control::new(0.0, t as f64);
         }

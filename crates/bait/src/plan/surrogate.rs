@@ -513,7 +513,8 @@ mod tests {
         (cfg, s)
     }
 
-    /// A state merging at ġ = −1 m/s from a gap of 8 m, its end state, and its yield target.
+    /// A state merging by 1 m in one step from a gap of 8 m (ġ = −1 m / Δt), its end state, and
+    /// its yield target.
     fn merging_step(cfg: &Config, sur: &Surrogate) -> (SurrogateState, JointState, f64) {
         let h = &cfg.human;
         let mut before = sur.world().reset();
@@ -528,13 +529,16 @@ mod tests {
             b_y: 0.6,
             phi_var: 0.02,
         };
-        let y = sigmoid(h.yield_k_gap * (7.0 - h.yield_gap0) + h.yield_k_rate * (7.0 - 8.0) / 1.0);
+        let y = sigmoid(h.yield_k_gap * (7.0 - h.yield_gap0) + h.yield_k_rate * (7.0 - 8.0) / cfg.world.dt);
         (s, after, y)
     }
 
     #[test]
     fn latent_step_moves_the_moments_as_the_filter_would_and_z_by_noise_free_ou() {
-        let (cfg, sur) = surrogate();
+        // A step of Δt = 0.5 s, so that a gap rate without its Δt shows.
+        let mut cfg = Config::default();
+        cfg.world.dt = 0.5;
+        let sur = surrogate_of(&cfg);
         assert_eq!(cfg.planner.surrogate_belief, SurrogateBelief::Moments);
         let h = &cfg.human;
         let (s, after, y) = merging_step(&cfg, &sur);
@@ -563,6 +567,7 @@ mod tests {
     fn latent_step_as_a_moving_average_moves_phi_like_b_y() {
         let mut cfg = Config::default();
         cfg.planner.surrogate_belief = SurrogateBelief::MovingAverage;
+        cfg.world.dt = 0.5;
         let sur = surrogate_of(&cfg);
         let (s, after, y) = merging_step(&cfg, &sur);
         let next = sur.latent_step(&s, &after, true);
