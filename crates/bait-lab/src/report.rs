@@ -761,6 +761,108 @@ mod tests {
             .all(|f| f.verdict == Verdict::Reproduced));
     }
 
+    /// The claims of `findings` that are not reproduced.
+    fn failing(summary: &Summary, stats: &Stats) -> Vec<String> {
+        findings(summary, stats)
+            .into_iter()
+            .filter(|f| f.verdict != Verdict::Reproduced)
+            .map(|f| f.claim)
+            .collect()
+    }
+
+    #[test]
+    fn each_claim_fails_alone_just_beyond_its_threshold() {
+        let paper = || summary_of(&PAPERLIKE, 20);
+        let tests = stats(&PAPERLIKE);
+        let set = |s: &mut Summary, n: &str, f: &dyn Fn(&mut ControllerSummary)| {
+            f(s.controllers.get_mut(n).unwrap());
+        };
+        let late = |v: &mut Vec<f64>, x: f64| v[10..].fill(x);
+        let table1 = |c: &mut ControllerSummary, k: &str, v: f64| c.table1.get_mut(k).unwrap().mean = v;
+        type Change = Box<dyn Fn(&mut Summary, &mut Stats)>;
+        let cases: Vec<(Change, Vec<&str>)> = vec![
+            // A relation reversed, significantly: "above" needs the sign, not only p.
+            (
+                Box::new(|s, t| {
+                    let mut means = PAPERLIKE;
+                    means[2].1 = 1500.0;
+                    *t = stats(&means);
+                    *s = summary_of(&means, 20);
+                }),
+                vec!["bait-adapt > bait-infl", "bait-adapt > belief-entropy-stackelberg"],
+            ),
+            // Two controllers apart that should be level.
+            (
+                Box::new(|s, t| {
+                    let mut means = PAPERLIKE;
+                    means[0].1 = 2100.0;
+                    *t = stats(&means);
+                    *s = summary_of(&means, 20);
+                }),
+                vec!["stackelberg ≈ bait-trust"],
+            ),
+            (
+                Box::new(move |s, _| set(s, "bait-infl", &|c| c.collisions = 1)),
+                vec!["no collision"],
+            ),
+            // trust − infl = 299 in the summary's totals (the tests unchanged).
+            (
+                Box::new(move |s, _| set(s, "bait-infl", &|c| c.lane_progress_total.mean = 2000.5 - 299.0)),
+                vec!["bait-trust − bait-infl ≥ 300"],
+            ),
+            (
+                Box::new(|_, t| t.rm_anova.as_mut().unwrap().f = 99.99),
+                vec!["RM-ANOVA F ≥ 100"],
+            ),
+            (
+                Box::new(move |s, _| {
+                    set(s, "stackelberg", &|c| late(c.phi_gt_end_per_episode.as_mut().unwrap(), 0.6))
+                }),
+                vec!["stackelberg: the human believes the robot yields (mean φ^GT at the end of episodes 16–20 > 0.6)"],
+            ),
+            (
+                Box::new(move |s, _| set(s, "bait-trust", &|c| late(&mut c.merge_success_per_episode, 0.66))),
+                vec!["bait-trust: merge success falls by ≥ 0.15 from episodes 1–5 to 16–20"],
+            ),
+            (
+                Box::new(move |s, _| {
+                    set(s, "belief-entropy-stackelberg", &|c| late(&mut c.merge_success_per_episode, 0.59))
+                }),
+                vec!["belief-entropy-stackelberg: influence holds (merge success in episodes 16–20 ≥ 0.6)"],
+            ),
+            (
+                Box::new(move |s, _| set(s, "bait-trust", &|c| table1(c, "phi_mse", 0.061))),
+                vec!["bait-trust: φ MSE ≤ 0.06"],
+            ),
+            (
+                Box::new(move |s, _| set(s, "bait-infl", &|c| table1(c, "z_cos", 0.929))),
+                vec!["bait-infl: z cos ≥ 0.93"],
+            ),
+            (
+                Box::new(move |s, _| set(s, "bait-adapt", &|c| table1(c, "ade_h", 0.701))),
+                vec!["bait-adapt: H-ADE ≤ 0.7"],
+            ),
+        ];
+        assert!(failing(&paper(), &tests).is_empty());
+        for (change, expected) in cases {
+            let (mut s, mut t) = (paper(), tests.clone());
+            change(&mut s, &mut t);
+            assert_eq!(failing(&s, &t), expected);
+        }
+        // At the thresholds themselves the claims hold (≥ and ≤ are inclusive).
+        let mut s = paper();
+        set(&mut s, "bait-infl", &|c| {
+            c.lane_progress_total.mean = 2000.5 - 300.0
+        });
+        set(&mut s, "bait-trust", &|c| table1(c, "phi_mse", 0.06));
+        set(&mut s, "bait-infl", &|c| {
+            late(&mut c.merge_success_per_episode, 0.6)
+        });
+        let mut t = tests.clone();
+        t.rm_anova.as_mut().unwrap().f = 100.0;
+        assert!(failing(&s, &t).is_empty(), "{:?}", failing(&s, &t));
+    }
+
     #[test]
     fn a_claim_on_a_controller_that_did_not_run_is_marked_not_run() {
         // A run without bait-adapt: each claim on it is neither reproduced nor failed.
