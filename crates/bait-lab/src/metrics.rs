@@ -125,6 +125,28 @@ mod tests {
     }
 
     #[test]
+    fn the_step_metrics_are_the_formulas_of_table_i() {
+        let mut r = StepRecord::example();
+        (r.phi_gt, r.phi_hat) = (Some(0.8), 0.6);
+        (r.z_gt_progress, r.z_gt_safety) = (Some(0.3), Some(0.9));
+        (r.z_hat_progress, r.z_hat_safety) = (0.5, 0.4);
+        (r.ade_1, r.ade_h, r.fde_h) = (Some(0.11), Some(0.42), Some(0.97));
+        let [bce, mse, z_mse, z_cos, ade_1, ade_h, fde_h] = step_metrics(&r).map(Option::unwrap);
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
+        assert!(close(bce, -(0.8 * 0.6f64.ln() + 0.2 * 0.4f64.ln())), "{bce}");
+        assert!(close(mse, 0.04), "{mse}");
+        // Mean over the two adapted weights: ((0.3 − 0.5)² + (0.9 − 0.4)²)/2.
+        assert!(close(z_mse, (0.04 + 0.25) / 2.0), "{z_mse}");
+        let cos = (0.3 * 0.5 + 0.9 * 0.4) / ((0.3f64.powi(2) + 0.81).sqrt() * (0.25f64 + 0.16).sqrt());
+        assert!(close(z_cos, cos), "{z_cos}");
+        assert_eq!((ade_1, ade_h, fde_h), (0.11, 0.42, 0.97));
+        // No ground truth: no φ or z error; no prediction: no displacement error.
+        (r.phi_gt, r.z_gt_progress, r.ade_h) = (None, None, None);
+        let m = step_metrics(&r);
+        assert_eq!((m[0], m[1], m[2], m[3], m[5]), (None, None, None, None, None));
+    }
+
+    #[test]
     fn mean_std_matches_hand_values() {
         let m = MeanStd::of(&[1.0, 2.0, 3.0, 4.0]);
         assert_eq!(m.mean, 2.5);

@@ -966,6 +966,47 @@ pub fn read_csv<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>, R
 }
 
 #[cfg(test)]
+impl StepRecord {
+    /// A step row with every column set (a fixture for the tests).
+    pub(crate) fn example() -> Self {
+        StepRecord {
+            controller: "bait-adapt".into(),
+            trial: 1,
+            episode: 2,
+            step: 3,
+            robot_x: 0.5,
+            robot_y: -1.25,
+            robot_theta: 0.1,
+            robot_v: 2.0,
+            human_x: 3.0,
+            human_y: 1.5,
+            human_theta: -0.1,
+            human_v: 1.0,
+            robot_steer: 0.0,
+            robot_accel: 0.5,
+            human_action: 7,
+            human_steer: 0.05,
+            human_accel: -0.5,
+            phi_gt: Some(0.7),
+            z_gt_progress: None,
+            z_gt_safety: Some(0.3),
+            overlay: "none".into(),
+            b_y: 0.9,
+            i_int: 1,
+            phi_hat: 0.6,
+            z_hat_progress: 0.4,
+            z_hat_safety: 0.8,
+            ade_1: Some(0.2),
+            ade_h: None,
+            fde_h: None,
+            beta: Some(0.5),
+            costs: "progress=1;safety=2".into(),
+            gated_fraction: Some(0.25),
+        }
+    }
+}
+
+#[cfg(test)]
 mod tests {
     use super::*;
 
@@ -1146,40 +1187,7 @@ mod tests {
 
     #[test]
     fn a_table_without_rows_is_its_header_line() {
-        assert_headed_without_rows(StepRecord {
-            controller: "bait-adapt".into(),
-            trial: 1,
-            episode: 2,
-            step: 3,
-            robot_x: 0.5,
-            robot_y: -1.25,
-            robot_theta: 0.1,
-            robot_v: 2.0,
-            human_x: 3.0,
-            human_y: 1.5,
-            human_theta: -0.1,
-            human_v: 1.0,
-            robot_steer: 0.0,
-            robot_accel: 0.5,
-            human_action: 7,
-            human_steer: 0.05,
-            human_accel: -0.5,
-            phi_gt: Some(0.7),
-            z_gt_progress: None,
-            z_gt_safety: Some(0.3),
-            overlay: "none".into(),
-            b_y: 0.9,
-            i_int: 1,
-            phi_hat: 0.6,
-            z_hat_progress: 0.4,
-            z_hat_safety: 0.8,
-            ade_1: Some(0.2),
-            ade_h: None,
-            fde_h: None,
-            beta: Some(0.5),
-            costs: "progress=1;safety=2".into(),
-            gated_fraction: Some(0.25),
-        });
+        assert_headed_without_rows(StepRecord::example());
         assert_headed_without_rows(EpisodeRecord {
             controller: "keep-lane".into(),
             trial: 0,
