@@ -242,6 +242,69 @@ mod tests {
     }
 
     #[test]
+    fn a_controller_summary_is_its_episodes_counted_by_hand() {
+        use crate::records::EpisodeRecord;
+        let kind = bait::control::ControllerKind::KeepLane;
+        let episode = |trial, episode, lane_progress, merged, collision, phi_gt_end, beta| EpisodeRecord {
+            controller: kind.name().into(),
+            trial,
+            episode,
+            lane_progress,
+            merged,
+            collision,
+            min_distance: 3.0,
+            phi_gt_end,
+            phi_hat_end: 0.5,
+            beta,
+            offroad_steps: 0,
+            steps: 75,
+        };
+        let trial = |trial, episodes| crate::runner::TrialResult {
+            controller: kind.name().into(),
+            trial,
+            episodes,
+            steps: Vec::new(),
+            timing: Vec::new(),
+        };
+        // Trial 0 has two episodes, trial 1 three: the third episode's means are trial 1's.
+        let run = ControllerRun {
+            robot: kind.into(),
+            trials: vec![
+                trial(
+                    0,
+                    vec![
+                        episode(0, 0, 10.0, true, false, Some(0.5), Some(1.0)),
+                        episode(0, 1, 20.0, false, false, Some(0.7), Some(0.0)),
+                    ],
+                ),
+                trial(
+                    1,
+                    vec![
+                        episode(1, 0, 30.0, true, true, Some(0.9), Some(1.0)),
+                        episode(1, 1, 40.0, true, false, Some(0.3), Some(1.0)),
+                        episode(1, 2, 5.0, false, false, None, None),
+                    ],
+                ),
+            ],
+        };
+        let c = summarise_controller(&run);
+        assert_eq!((c.trials, c.episodes, c.collisions), (2, 3, 1));
+        // Totals 30 and 75: mean 52.5, std 45/√2, SE std/√2 = 22.5.
+        assert_eq!(c.lane_progress_total.mean, 52.5);
+        assert!(
+            (c.lane_progress_total.se - 22.5).abs() < 1e-12,
+            "{:?}",
+            c.lane_progress_total
+        );
+        assert_eq!(c.merge_success_rate, 3.0 / 5.0);
+        assert_eq!(c.lane_progress_per_episode, [20.0, 30.0, 5.0]);
+        assert_eq!(c.merge_success_per_episode, [1.0, 0.5, 0.0]);
+        // Episode 2 has no φ^GT and no β: 0, not a mean over the episodes that lack them.
+        assert_eq!(c.phi_gt_end_per_episode.unwrap(), [0.7, 0.5, 0.0]);
+        assert_eq!(c.beta_per_episode.unwrap(), [1.0, 0.5, 0.0]);
+    }
+
+    #[test]
     fn a_metric_no_step_defines_is_left_out_and_shown_as_a_dash() {
         // Two-step episodes, shorter than the planner horizon: no step has an H-step
         // prediction to score. H-ADE and H-FDE once read `0.000 (0.000)`, with
