@@ -5,10 +5,12 @@
 //!
 //! * statistics, degrees of freedom, sums of squares, ε: 1e-8 relative (1e-12 absolute
 //!   floor for values at zero);
-//! * p-values: 1e-8 absolute. The exact/permutation Wilcoxon p-values are compared for
-//!   equality to 1e-15 (both sides are exact dyadic rationals). Normal-approximation
-//!   p-values are limited to ~1e-10 relative by `statrs` 0.18's `erfc`; F/t/χ² tails use
-//!   `statrs`' incomplete beta/gamma and agree far more closely.
+//! * p-values of the F, t and χ² tails (`statrs`' incomplete beta and gamma): 1e-10
+//!   relative, so that a p-value of 1e-24 is checked as closely as one of 0.3 (an absolute
+//!   bound would let any p below it pass, 0 included). The exact/permutation Wilcoxon
+//!   p-values are compared for equality to 1e-15 (both sides are exact dyadic rationals).
+//!   Normal-approximation p-values are limited to ~1e-10 relative by `statrs` 0.18's
+//!   `erfc`, and are compared to 1e-8 absolute.
 //!
 //! Run with `--nocapture` to see the worst deviations found.
 
@@ -22,6 +24,7 @@ use std::path::PathBuf;
 const REL: f64 = 1e-8;
 const ABS_FLOOR: f64 = 1e-12;
 const P_ABS: f64 = 1e-8;
+const P_REL: f64 = 1e-10;
 const P_EXACT: f64 = 1e-15;
 
 fn fixture_dir() -> PathBuf {
@@ -165,6 +168,15 @@ impl Checker {
         }
     }
 
+    /// A p-value of an F, t or χ² tail, to [`P_REL`] of itself.
+    fn p_rel(&mut self, what: &str, got: f64, want: f64) {
+        assert!(
+            want > 0.0,
+            "{what}: a reference p-value of {want:e} cannot be checked relatively"
+        );
+        self.p(what, got, want, P_REL * want);
+    }
+
     fn wilcoxon(&mut self, what: &str, got: &bait_lab::stats::Wilcoxon, want: &WilcoxonRef) {
         let method = match want.method.as_str() {
             "exact" => WilcoxonMethod::Exact,
@@ -234,8 +246,8 @@ fn rm_anova_matches_pingouin_and_statsmodels() {
         c.value(&format!("{n} F (statsmodels)"), r.f, want.statsmodels_f);
         c.value(&format!("{n} df1"), r.df1, want.df1);
         c.value(&format!("{n} df2"), r.df2, want.df2);
-        c.p(&format!("{n} p"), r.p, want.p, P_ABS);
-        c.p(&format!("{n} p (statsmodels)"), r.p, want.statsmodels_p, P_ABS);
+        c.p_rel(&format!("{n} p"), r.p, want.p);
+        c.p_rel(&format!("{n} p (statsmodels)"), r.p, want.statsmodels_p);
         c.value(
             &format!("{n} partial eta²"),
             r.partial_eta_sq,
@@ -244,7 +256,7 @@ fn rm_anova_matches_pingouin_and_statsmodels() {
         c.value(&format!("{n} epsilon"), r.epsilon_gg, want.epsilon_gg);
         c.value(&format!("{n} df1_gg"), r.df1_gg, want.df1_gg);
         c.value(&format!("{n} df2_gg"), r.df2_gg, want.df2_gg);
-        c.p(&format!("{n} p_gg"), r.p_gg, want.p_gg, P_ABS);
+        c.p_rel(&format!("{n} p_gg"), r.p_gg, want.p_gg);
     }
 }
 
@@ -259,13 +271,8 @@ fn pairwise_t_matches_scipy_ttest_rel() {
             assert_eq!((&r.a, &r.b), (&want.a, &want.b), "{what}: pair order");
             c.value(&format!("{what} t"), r.t, want.t);
             c.value(&format!("{what} df"), r.df, want.df);
-            c.p(&format!("{what} p"), r.p, want.p, P_ABS);
-            c.p(
-                &format!("{what} p_bonf"),
-                r.p_bonferroni,
-                want.p_bonferroni,
-                P_ABS,
-            );
+            c.p_rel(&format!("{what} p"), r.p, want.p);
+            c.p_rel(&format!("{what} p_bonf"), r.p_bonferroni, want.p_bonferroni);
         }
     }
 }
@@ -279,7 +286,7 @@ fn friedman_matches_scipy() {
                 let r = friedman(&table).expect("friedman");
                 c.value(&format!("{} chi2", fx.name), r.chi2, want.chi2);
                 c.value(&format!("{} df", fx.name), r.df, want.df);
-                c.p(&format!("{} p", fx.name), r.p, want.p, P_ABS);
+                c.p_rel(&format!("{} p", fx.name), r.p, want.p);
             }
             None => assert!(
                 matches!(
@@ -348,6 +355,6 @@ fn wilcoxon_pairs_match_scipy() {
         let t = paired_t(&fx.x, &fx.y).expect("paired_t");
         c.value(&format!("{} t", fx.name), t.t, fx.ttest_rel.t);
         c.value(&format!("{} t df", fx.name), t.df, fx.ttest_rel.df);
-        c.p(&format!("{} t p", fx.name), t.p, fx.ttest_rel.p, P_ABS);
+        c.p_rel(&format!("{} t p", fx.name), t.p, fx.ttest_rel.p);
     }
 }
