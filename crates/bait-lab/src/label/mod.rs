@@ -847,8 +847,18 @@ mod tests {
         // latents that follow the model's hierarchy: z on its prototype z_tgt(φ)
         let (data, phis, zs) = synthetic(4, 75, 0.8, 0.0, 7);
         let m = model();
-        let r = solve(&data, &m, &LabelConfig::default()).unwrap();
+        let cfg = LabelConfig::default();
+        let r = solve(&data, &m, &cfg).unwrap();
         assert!(r.converged, "{}", r.status);
+        // The solver moved: its point is better than the one it starts from (which alone is
+        // near the latents here, since b_y anchors φ and z starts on its prototype).
+        let obj = objective(&data, &cfg);
+        let start = obj.evaluate(&initial_point(&data, &obj.strategy), None).total();
+        assert!(
+            r.terms.total() < start - 1e-3 * start.abs(),
+            "the objective {} at the solution against {start} at the start",
+            r.terms.total()
+        );
         let [phi_mse, z_mse, z_cos, _] = errors(&r, &m, &phis, &zs);
         assert!(phi_mse < 0.002, "φ MSE {phi_mse}");
         // the direction of z is well determined; its scale trades off against η
