@@ -547,6 +547,74 @@ mod tests {
     }
 
     #[test]
+    fn a_drive_and_a_stop_are_encoded_field_by_field() {
+        let frame = RoadFrame::new(RoadFrameConfig::default());
+        let drive = Command::Drive {
+            control: bait::sim::Control::new(0.2, -0.4),
+            speed: 1.0,
+        };
+        let stop = Command::Stop(crate::bridge::StopReason::Watchdog);
+        // Ackermann: the steering angle as the model's (its sign kept), speed and
+        // acceleration in map units (the default frame is the model's).
+        let a = ackermann(&drive, 3.0, &frame, Header::default()).drive;
+        assert_eq!(
+            (
+                a.steering_angle,
+                a.steering_angle_velocity,
+                a.speed,
+                a.acceleration,
+                a.jerk
+            ),
+            (0.2, 0.0, 1.0, -0.4, 0.0)
+        );
+        let a = ackermann(&stop, 3.0, &frame, Header::default()).drive;
+        assert_eq!((a.steering_angle, a.speed, a.acceleration), (0.0, 0.0, -3.0));
+        assert!(is_stop(&a, 3.0));
+        // PACMod: the wheel at the steering ratio, one pedal at its share of full travel, the
+        // other released; a stop centres the wheel, releases the throttle and brakes fully.
+        // Every command engages the system and lets the driver override it.
+        let cfg = RosConfig::default();
+        let o = &cfg.output;
+        for (command, expected) in [
+            (&drive, (0.2 * o.steering_ratio, 0.0, 0.4 / o.brake_full)),
+            (&stop, (0.0, 0.0, 1.0)),
+        ] {
+            let (steer, throttle, brake) = pacmod3(command, &cfg, Header::default());
+            assert_eq!(
+                (steer.command, throttle.command, brake.command),
+                expected,
+                "{command:?}"
+            );
+            assert_eq!(steer.rotation_rate, o.steering_rate);
+            assert!(steer.enable && !steer.ignore_overrides && !steer.clear_override);
+            for pedal in [&throttle, &brake] {
+                assert!(pedal.enable && !pedal.ignore_overrides && !pedal.clear_override);
+            }
+        }
+        let accelerate = Command::Drive {
+            control: bait::sim::Control::new(0.0, 0.5),
+            speed: 1.0,
+        };
+        let (_, throttle, brake) = pacmod3(&accelerate, &cfg, Header::default());
+        assert_eq!((throttle.command, brake.command), (0.5 / o.accel_full, 0.0));
+        // Beyond a pedal's full travel the pedal is at 1, no further.
+        let mut short = RosConfig::default();
+        (short.output.accel_full, short.output.brake_full) = (0.25, 0.25);
+        let brake_hard = Command::Drive {
+            control: bait::sim::Control::new(0.0, -0.5),
+            speed: 0.5,
+        };
+        let pedals = |c: &Command| {
+            let (_, throttle, brake) = pacmod3(c, &short, Header::default());
+            (throttle.command, brake.command)
+        };
+        assert_eq!(
+            (pedals(&accelerate), pedals(&brake_hard)),
+            ((1.0, 0.0), (0.0, 1.0))
+        );
+    }
+
+    #[test]
     fn a_scaled_scene_converts_acceleration_like_speed() {
         // road.scale = 0.5 (the model's scene driven twice as large): the Ackermann speed is
         // converted to map m/s (model 1.0 → map 2.0), and so is the acceleration (model 0.5 →
