@@ -1531,6 +1531,34 @@ mod tests {
     }
 
     #[test]
+    fn a_drive_command_is_within_the_robots_bounds_whatever_it_is_given() {
+        // The controllers never ask for more than the bounds, so the property test cannot
+        // tell whether the bridge clips; this asks for far more, at a speed beyond the range.
+        let (b, _, model) = bridge(1.0);
+        let world = World::new(&model.world);
+        let p = world.robot;
+        let mut s = world.reset();
+        for (ask, v, speed) in [
+            (Control::new(10.0, 10.0), 8.0, p.v_max),
+            (Control::new(-10.0, -10.0), -5.0, p.v_min),
+        ] {
+            s.robot.v = v;
+            let Command::Drive { control, speed: got } = b.drive(ask, &s) else {
+                panic!("a drive")
+            };
+            assert_eq!(control, p.clip(ask));
+            assert_eq!(control.steer.abs(), p.steer_max);
+            assert_eq!(got, speed);
+        }
+        // Within the range, the speed the model expects after Δt.
+        s.robot.v = 1.0;
+        let Command::Drive { speed, .. } = b.drive(Control::new(0.0, 0.25), &s) else {
+            panic!("a drive")
+        };
+        assert_eq!(speed, 1.0 + (0.25 - p.friction) * world.dt);
+    }
+
+    #[test]
     fn startup_stops_until_both_odometries_and_a_start_request() {
         let (mut b, cfg, model) = bridge(1.0);
         let s = World::new(&model.world).reset();
@@ -2833,7 +2861,8 @@ mod tests {
                             proptest::prop_assert!(ego.fresh(now, stale), "drove on a stale or invalid ego odometry: {events:?}");
                             proptest::prop_assert!(human.fresh(now, stale), "drove on a stale or invalid human odometry: {events:?}");
                             proptest::prop_assert!(!latched, "drove with the e-stop latched: {events:?}");
-                            proptest::prop_assert!(speed.is_finite(), "{speed}");
+                            let p = &world.robot;
+                            proptest::prop_assert!(speed >= p.v_min && speed <= p.v_max, "{speed}");
                             proptest::prop_assert_eq!(control, world.robot.clip(control));
                             proptest::prop_assert!(control.steer.is_finite() && control.accel.is_finite());
                             s = world.propagate(&s, control, Control::default());
