@@ -2287,10 +2287,15 @@ mod tests {
             b.human_odom(&human, t);
             drives += usize::from(!b.tick(t).is_stop());
         }
+        // The first copy steps the session once; every later one is refused, as a repeat
+        // (or, once its stamp is far behind the clock, as late).
         assert!(
-            drives <= 2,
+            drives <= 1,
             "{drives} of 20 ticks drove on one message repeated for 20 s"
         );
+        let count = |r: Rejection| b.ego.rejections[Rejection::ALL.iter().position(|&k| k == r).unwrap()];
+        assert!(count(Rejection::OutOfOrder) >= 1, "{:?}", b.ego.rejections);
+        assert_eq!(b.ego.rejections.iter().sum::<u64>(), 39, "{:?}", b.ego.rejections);
     }
 
     #[test]

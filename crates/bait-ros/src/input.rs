@@ -640,6 +640,29 @@ mod tests {
     }
 
     #[test]
+    fn a_message_accepted_goes_stale_by_its_stamp_before_its_arrival() {
+        // Accepted just inside the stamp limit (stale limit + clock skew before it arrived),
+        // it is fresh on arrival and stale once its stamp is past the limit, while its arrival
+        // age is still well under the stale limit.
+        let cfg = RosConfig::default();
+        let mut input = OdomInput::new(&cfg);
+        let (t0, wall) = (Instant::now(), 1.0e9);
+        input.set_clock(t0, wall);
+        let (limit, skew) = (cfg.stale_after(), cfg.watchdog.max_clock_skew);
+        let eps = (limit / 4.0).min(0.05);
+        let stamp = wall - (limit + skew - eps);
+        assert_eq!(input.receive(&odom(0.0, 0.0, 0.0, 1.0, stamp, "map"), t0), None);
+        assert!(input.health(t0).fresh().is_some(), "{:?}", input.health(t0));
+        let later = t0 + Duration::from_secs_f64(2.0 * eps);
+        assert!(2.0 * eps < limit, "the arrival age stays under the limit");
+        assert!(
+            matches!(input.health(later), Health::Stale(age) if age > limit + skew),
+            "{:?}",
+            input.health(later)
+        );
+    }
+
+    #[test]
     fn stamps_far_from_the_node_clock_are_not_fresh() {
         // The stamp is checked against the node's clock, not only used to order messages: a
         // sample stamped an hour ago (a replayed bag, a queue that backed up, a publisher with
