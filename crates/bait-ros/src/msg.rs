@@ -426,13 +426,34 @@ mod tests {
 
     #[test]
     fn type_names_follow_the_package_layout() {
-        assert_eq!(
-            Odometry::type_name().dds_msg_type(),
-            "nav_msgs::msg::dds_::Odometry_"
-        );
-        assert_eq!(
-            SteeringCmd::type_name().dds_msg_type(),
-            "pacmod3_msgs::msg::dds_::SteeringCmd_"
-        );
+        // Every type the node sends or takes, by the name a ROS 2 peer registers it under (a
+        // misspelt one never matches: the car would get no command of that type). The DDS
+        // tests use these types on both sides, so only this table catches a wrong name.
+        fn dds<M: RosMessage>() -> String {
+            M::type_name().dds_msg_type()
+        }
+        let names = [
+            (dds::<Time>(), "builtin_interfaces::msg::dds_::Time_"),
+            (dds::<Header>(), "std_msgs::msg::dds_::Header_"),
+            (dds::<Bool>(), "std_msgs::msg::dds_::Bool_"),
+            (dds::<Point>(), "geometry_msgs::msg::dds_::Point_"),
+            (dds::<Quaternion>(), "geometry_msgs::msg::dds_::Quaternion_"),
+            (dds::<Pose>(), "geometry_msgs::msg::dds_::Pose_"),
+            (dds::<PoseWithCovariance>(), "geometry_msgs::msg::dds_::PoseWithCovariance_"),
+            (dds::<Vector3>(), "geometry_msgs::msg::dds_::Vector3_"),
+            (dds::<Twist>(), "geometry_msgs::msg::dds_::Twist_"),
+            (dds::<TwistWithCovariance>(), "geometry_msgs::msg::dds_::TwistWithCovariance_"),
+            (dds::<Odometry>(), "nav_msgs::msg::dds_::Odometry_"),
+            (dds::<AckermannDrive>(), "ackermann_msgs::msg::dds_::AckermannDrive_"),
+            (dds::<AckermannDriveStamped>(), "ackermann_msgs::msg::dds_::AckermannDriveStamped_"),
+            (dds::<KeyValue>(), "diagnostic_msgs::msg::dds_::KeyValue_"),
+            (dds::<DiagnosticStatus>(), "diagnostic_msgs::msg::dds_::DiagnosticStatus_"),
+            (dds::<DiagnosticArray>(), "diagnostic_msgs::msg::dds_::DiagnosticArray_"),
+            (dds::<SystemCmdFloat>(), "pacmod3_msgs::msg::dds_::SystemCmdFloat_"),
+            (dds::<SteeringCmd>(), "pacmod3_msgs::msg::dds_::SteeringCmd_"),
+        ];
+        for (got, want) in names {
+            assert_eq!(got, want);
+        }
     }
 }
