@@ -194,9 +194,11 @@ def samples():
         "odometry": odom,
         "ackermann_drive_stamped": AckermannDriveStamped(
             header=header("base_link"),
-            drive=AckermannDrive(steering_angle=-0.25, steering_angle_velocity=0.0, speed=1.75,
-                                 acceleration=0.5, jerk=0.0),
+            drive=AckermannDrive(steering_angle=-0.25, steering_angle_velocity=0.125, speed=1.75,
+                                 acceleration=0.5, jerk=-2.0),
         ),
+        # Every field distinct, so that two fields swapped in a layout show.
+        "quaternion": Quaternion(x=0.125, y=-0.25, z=0.5, w=0.75),
         "diagnostic_array": DiagnosticArray(
             header=header(""),
             status=[
@@ -205,10 +207,15 @@ def samples():
                 DiagnosticStatus(level=2, name="x", message="", hardware_id="", values=[]),
             ],
         ),
+        # One flag set in each sample: two samples tell every order of the three flags apart.
         "system_cmd_float": SystemCmdFloat(header=header("pacmod"), enable=True, ignore_overrides=False,
-                                           clear_override=True, command=0.75),
-        "steering_cmd": SteeringCmd(header=header("pacmod"), enable=True, ignore_overrides=True,
+                                           clear_override=False, command=0.75),
+        "system_cmd_float_2": SystemCmdFloat(header=header("pacmod"), enable=False, ignore_overrides=True,
+                                             clear_override=False, command=-0.5),
+        "steering_cmd": SteeringCmd(header=header("pacmod"), enable=True, ignore_overrides=False,
                                     clear_override=False, command=-4.0, rotation_rate=3.25),
+        "steering_cmd_2": SteeringCmd(header=header("pacmod"), enable=False, ignore_overrides=True,
+                                      clear_override=False, command=2.5, rotation_rate=-1.5),
     }
 
 

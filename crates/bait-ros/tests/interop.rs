@@ -134,11 +134,21 @@ fn message_layouts_match_cyclone_dds_byte_for_byte() {
             header: header("base_link"),
             drive: AckermannDrive {
                 steering_angle: -0.25,
-                steering_angle_velocity: 0.0,
+                steering_angle_velocity: 0.125,
                 speed: 1.75,
                 acceleration: 0.5,
-                jerk: 0.0,
+                jerk: -2.0,
             },
+        },
+        &theirs,
+    );
+    check(
+        "quaternion",
+        &Quaternion {
+            x: 0.125,
+            y: -0.25,
+            z: 0.5,
+            w: 0.75,
         },
         &theirs,
     );
@@ -167,29 +177,26 @@ fn message_layouts_match_cyclone_dds_byte_for_byte() {
         },
         &theirs,
     );
-    check(
-        "system_cmd_float",
-        &SystemCmdFloat {
-            header: header("pacmod"),
-            enable: true,
-            ignore_overrides: false,
-            clear_override: true,
-            command: 0.75,
-        },
-        &theirs,
-    );
-    check(
-        "steering_cmd",
-        &SteeringCmd {
-            header: header("pacmod"),
-            enable: true,
-            ignore_overrides: true,
-            clear_override: false,
-            command: -4.0,
-            rotation_rate: 3.25,
-        },
-        &theirs,
-    );
+    // One flag set in each sample, so that every order of the three flags shows.
+    let system = |enable, ignore_overrides, command| SystemCmdFloat {
+        header: header("pacmod"),
+        enable,
+        ignore_overrides,
+        clear_override: false,
+        command,
+    };
+    check("system_cmd_float", &system(true, false, 0.75), &theirs);
+    check("system_cmd_float_2", &system(false, true, -0.5), &theirs);
+    let steering = |enable, ignore_overrides, command, rotation_rate| SteeringCmd {
+        header: header("pacmod"),
+        enable,
+        ignore_overrides,
+        clear_override: false,
+        command,
+        rotation_rate,
+    };
+    check("steering_cmd", &steering(true, false, -4.0, 3.25), &theirs);
+    check("steering_cmd_2", &steering(false, true, 2.5, -1.5), &theirs);
 }
 
 /// A node at a 0.1 s period (the default configuration otherwise) ticking for 7 s against the
