@@ -439,17 +439,38 @@ mod tests {
             (dds::<Point>(), "geometry_msgs::msg::dds_::Point_"),
             (dds::<Quaternion>(), "geometry_msgs::msg::dds_::Quaternion_"),
             (dds::<Pose>(), "geometry_msgs::msg::dds_::Pose_"),
-            (dds::<PoseWithCovariance>(), "geometry_msgs::msg::dds_::PoseWithCovariance_"),
+            (
+                dds::<PoseWithCovariance>(),
+                "geometry_msgs::msg::dds_::PoseWithCovariance_",
+            ),
             (dds::<Vector3>(), "geometry_msgs::msg::dds_::Vector3_"),
             (dds::<Twist>(), "geometry_msgs::msg::dds_::Twist_"),
-            (dds::<TwistWithCovariance>(), "geometry_msgs::msg::dds_::TwistWithCovariance_"),
+            (
+                dds::<TwistWithCovariance>(),
+                "geometry_msgs::msg::dds_::TwistWithCovariance_",
+            ),
             (dds::<Odometry>(), "nav_msgs::msg::dds_::Odometry_"),
-            (dds::<AckermannDrive>(), "ackermann_msgs::msg::dds_::AckermannDrive_"),
-            (dds::<AckermannDriveStamped>(), "ackermann_msgs::msg::dds_::AckermannDriveStamped_"),
+            (
+                dds::<AckermannDrive>(),
+                "ackermann_msgs::msg::dds_::AckermannDrive_",
+            ),
+            (
+                dds::<AckermannDriveStamped>(),
+                "ackermann_msgs::msg::dds_::AckermannDriveStamped_",
+            ),
             (dds::<KeyValue>(), "diagnostic_msgs::msg::dds_::KeyValue_"),
-            (dds::<DiagnosticStatus>(), "diagnostic_msgs::msg::dds_::DiagnosticStatus_"),
-            (dds::<DiagnosticArray>(), "diagnostic_msgs::msg::dds_::DiagnosticArray_"),
-            (dds::<SystemCmdFloat>(), "pacmod3_msgs::msg::dds_::SystemCmdFloat_"),
+            (
+                dds::<DiagnosticStatus>(),
+                "diagnostic_msgs::msg::dds_::DiagnosticStatus_",
+            ),
+            (
+                dds::<DiagnosticArray>(),
+                "diagnostic_msgs::msg::dds_::DiagnosticArray_",
+            ),
+            (
+                dds::<SystemCmdFloat>(),
+                "pacmod3_msgs::msg::dds_::SystemCmdFloat_",
+            ),
             (dds::<SteeringCmd>(), "pacmod3_msgs::msg::dds_::SteeringCmd_"),
         ];
         for (got, want) in names {

@@ -698,3 +698,48 @@ fn a_second_signal_ends_the_stop_hold_of_a_node_told_to_stop() {
     assert_eq!(after.stop_commands - before.stop_commands, held);
     assert!(rig.node.bridge().events().iter().any(|e| e.event == "shutdown"));
 }
+
+/// A sample on the e-stop topic that does not decode as a `std_msgs/Bool` (no byte where the
+/// bool goes): a broken or foreign publisher.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct NotABool {}
+
+impl ros2_client::Message for NotABool {}
+
+impl bait_ros::msg::RosMessage for NotABool {
+    const TYPE: &'static str = "std_msgs/msg/Bool";
+}
+
+#[test]
+fn an_undecodable_emergency_stop_sample_latches_the_stop() {
+    if !isolate_test("an_undecodable_emergency_stop_sample_latches_the_stop") {
+        return;
+    }
+    let mut rig = Rig::new(Adapter::Ackermann);
+    rig.discover();
+    rig.start_episode();
+    assert!(!rig.node.bridge().estop_latched());
+    let broken: Publisher<NotABool> = advertise(&mut rig.test_node, &rig.cfg.topics.estop.clone()).unwrap();
+    // Published until the node has read one (the new writer must be discovered first).
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !rig.node.bridge().estop_latched() {
+        assert!(
+            Instant::now() < deadline,
+            "an undecodable e-stop sample did not latch the stop"
+        );
+        broken.publish(NotABool {}).unwrap();
+        rig.run(0.05);
+    }
+    let latched = rig.now();
+    rig.run(0.4);
+    assert!(rig.since(latched + PERIOD).count() >= 2);
+    assert!(rig.since(latched + PERIOD).all(|(_, c)| rig.is_stop(c)));
+    let events: Vec<&str> = rig
+        .node
+        .bridge()
+        .events()
+        .iter()
+        .map(|e| e.event.as_str())
+        .collect();
+    assert!(events.contains(&"estop_latched"), "{events:?}");
+}
