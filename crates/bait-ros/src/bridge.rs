@@ -1972,7 +1972,10 @@ mod tests {
     fn rows_a_full_disk_refused_are_written_once_it_has_room_again() {
         let tmp = records_dir();
         let Some(disk) = SmallDisk::mount(tmp.path()) else {
-            eprintln!("skipped: cannot mount a tmpfs here (needs root)");
+            crate::netns::cannot_run_here(
+                "rows_a_full_disk_refused_are_written_once_it_has_room_again",
+                "cannot mount a tmpfs here (needs root)",
+            );
             return;
         };
         let dir = disk.dir.join("records");
@@ -2068,7 +2071,10 @@ mod tests {
         let probe = tmp.path().join("probe");
         std::fs::write(&probe, "").unwrap();
         if PinnedFile::pin(&probe).is_none() {
-            eprintln!("skipped: cannot bind-mount a file here (needs root)");
+            crate::netns::cannot_run_here(
+                "a_steps_open_file_that_cannot_be_removed_takes_the_next_episodes_rows",
+                "cannot bind-mount a file here (needs root)",
+            );
             return;
         }
         let dir = tmp.path().join("records");

@@ -103,9 +103,20 @@ pub fn prepare() -> io::Result<()> {
     Ok(())
 }
 
-/// Set (to `1`) to let the DDS tests pass without running when no network namespace can be
-/// created here (a container without `unshare --net`); without it they fail.
+/// Set (to `1`) to let the tests that need root pass without running when they cannot run
+/// here: the DDS tests without a network namespace (a container without `unshare --net`),
+/// the records tests without a mount of their own; without it they fail.
 pub const SKIP_ENV: &str = "BAIT_ROS_SKIP_DDS_TESTS";
+
+/// For tests: the test `name` cannot run here (`why`). It fails, unless [`SKIP_ENV`] is `1`:
+/// then it prints a loud SKIP (the caller returns).
+pub fn cannot_run_here(name: &str, why: &str) {
+    assert!(
+        std::env::var_os(SKIP_ENV).is_some_and(|v| v == "1"),
+        "`{name}`: {why}; set {SKIP_ENV}=1 to skip the tests that need root"
+    );
+    eprintln!("\n*** SKIPPED `{name}` ({SKIP_ENV}=1): {why} ***\n");
+}
 
 /// For tests: when not yet isolated, re-runs the test `name` of the current test binary in a
 /// new network namespace and asserts it passed, returning false (the caller returns); inside
@@ -120,13 +131,11 @@ pub fn isolate_test(name: &str) -> bool {
         return true;
     }
     if !available() {
-        let why = "cannot create a network namespace here (`unshare --net` needs root or \
-                   unprivileged user namespaces); DDS tests never run on the host's interfaces";
-        assert!(
-            std::env::var_os(SKIP_ENV).is_some_and(|v| v == "1"),
-            "`{name}`: {why}; set {SKIP_ENV}=1 to skip the DDS tests"
+        cannot_run_here(
+            name,
+            "cannot create a network namespace here (`unshare --net` needs root or \
+             unprivileged user namespaces); DDS tests never run on the host's interfaces",
         );
-        eprintln!("\n*** SKIPPED `{name}` ({SKIP_ENV}=1): {why} ***\n");
         return false;
     }
     // One namespace at a time: the tests time a control loop, so they do not share the CPU.
