@@ -19,9 +19,13 @@ def test_check_env_passes(small, posterior):
     assert env.observation_space.shape == ((16,) if posterior else (8,))
 
 
-def test_the_same_seed_and_actions_give_the_trajectory_of_bait_run(small):
-    _, steps = bait.run("scripted-merge", config=small)
-    st = pd.DataFrame(steps)
+@pytest.mark.parametrize("steps", [20, 40])
+def test_the_same_seed_and_actions_give_the_trajectory_of_bait_run(small, steps):
+    # 40 steps: the scripted robot merges, so the merge flag is checked where it turns.
+    small.experiment.steps = steps
+    episodes, steps = bait.run("scripted-merge", config=small)
+    st, ep = pd.DataFrame(steps), pd.DataFrame(episodes)
+    world = bait.World(small)
     env = RepeatedMergeEnv(small, posterior=True, streams="scripted-merge")
     obs, info = env.reset(seed=small.experiment.seed)
     for trial, by_trial in st.groupby("trial"):
@@ -32,12 +36,23 @@ def test_the_same_seed_and_actions_give_the_trajectory_of_bait_run(small):
             if episode > 0:
                 obs, info = env.reset()
             assert (info["subject"], info["episode"]) == (trial, episode)
+            progress = 0.0
             for row in rows.itertuples():
                 assert list(obs[:8]) == [getattr(row, f) for f in bait.STATE_FIELDS]
                 obs, reward, terminated, truncated, info = env.step([row.robot_steer, row.robot_accel])
                 assert info["human_action"] == row.human_action
-                assert (obs[8], obs[14]) == (row.phi_hat, row.b_y)
+                assert (obs[8], obs[9], obs[10], obs[14]) == (
+                    row.phi_hat, row.z_hat_progress, row.z_hat_safety, row.b_y)
+                assert info["merged"] == world.merged(obs[:8])
+                # The terminal lane cost is charged on the episode's last step only.
+                assert (info["costs"]["task.lane_terminal"] > 0) == truncated
+                progress += info["lane_progress"]
             assert truncated and not terminated
+            record = ep[(ep.trial == trial) & (ep.episode == episode)].iloc[0]
+            assert progress == pytest.approx(record.lane_progress, abs=1e-9)
+            assert info["merged"] == record.merged
+    if steps == 40:
+        assert ep.merged.any(), "no episode merged: the merge flag was not tested"
 
 
 def test_reset_keeps_the_human_and_new_subject_draws_another(small):

@@ -74,6 +74,33 @@ def test_a_session_replays_the_batch_runner(small):
     assert report["human_source"] == "mapped" and report["human_action"] == 1
 
 
+def test_run_takes_its_trials_episodes_and_steps(small):
+    episodes, steps = map(pd.DataFrame, bait.run("keep-lane", trials=3, episodes=1, steps=5, config=small))
+    assert len(episodes) == 3 and len(steps) == 15
+    assert sorted(episodes.trial) == [0, 1, 2] and set(episodes.episode) == {0}
+
+
+def test_the_filter_replays_the_estimates_of_bait_run(small):
+    # The filter of trial 0 under a controller, fed the run's transitions, gives the run's
+    # estimates exactly (the same random stream; the held action is the previous one).
+    small.experiment.trials = 1
+    name = "scripted-merge"
+    steps = pd.DataFrame(bait.run(name, config=small)[1])
+    world = bait.World(small)
+    actions = world.human_actions()
+    f = bait.Filter(small, seed=small.experiment.seed, trial=0, stream_id=bait.controllers().index(name) + 1)
+    for _, rows in steps.groupby("episode"):
+        f.begin_episode()
+        held = np.zeros(2)
+        for row in rows.itertuples():
+            s = np.array([getattr(row, k) for k in bait.STATE_FIELDS])
+            a = np.array([row.robot_steer, row.robot_accel])
+            post = f.update(s, held, a, row.human_action, world.propagate(s, a, actions[row.human_action]))
+            assert (post[0], post[1], post[2], post[6]) == (
+                row.phi_hat, row.z_hat_progress, row.z_hat_safety, row.b_y), row.step
+            held = a
+
+
 def test_the_filter_hears_a_transition_and_refuses_a_bad_one(small):
     world = bait.World(small)
     f = bait.Filter(small, seed=1)
