@@ -193,6 +193,61 @@ fn a_small_run_writes_its_records() {
     for m in ["phi_bce", "phi_mse", "z_mse", "z_cos", "ade_1", "ade_h", "fde_h"] {
         assert!(t1[m]["mean"].as_f64().is_some_and(f64::is_finite), "{m}");
     }
+    // The flags took effect: the resolved configuration says so, and the records hold
+    // 2 trials × 2 episodes.
+    let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    for line in ["seed = 3", "trials = 2", "episodes = 2"] {
+        assert!(
+            config.lines().any(|l| l == line),
+            "{line} not in config.toml:\n{config}"
+        );
+    }
+    let episodes = std::fs::read_to_string(out.join("episodes.csv")).unwrap();
+    assert_eq!(episodes.lines().count(), 1 + 4, "{episodes}");
+    // The terminal shows the summary row and where the run went.
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.lines().any(|l| l.starts_with("scripted-merge ")),
+        "{stdout}"
+    );
+    assert!(stdout.contains(&format!("wrote {}", out.display())), "{stdout}");
+    // Another seed is another experiment.
+    let other = tmp.path().join("seed4");
+    let o = bait()
+        .args([
+            "run",
+            "--controller",
+            "scripted-merge",
+            "--trials",
+            "2",
+            "--episodes",
+            "2",
+            "--seed",
+            "4",
+            "--out",
+        ])
+        .arg(&other)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ne!(
+        std::fs::read(out.join("steps.csv")).unwrap(),
+        std::fs::read(other.join("steps.csv")).unwrap()
+    );
+}
+
+#[test]
+fn controllers_lists_every_controller_by_name() {
+    let o = bait().arg("controllers").output().unwrap();
+    assert!(o.status.success());
+    let names: Vec<&str> = bait::control::ControllerKind::ALL
+        .iter()
+        .map(|k| k.name())
+        .collect();
+    assert_eq!(
+        String::from_utf8_lossy(&o.stdout).lines().collect::<Vec<_>>(),
+        names
+    );
 }
 
 #[test]
@@ -229,6 +284,24 @@ fn stats_runs_on_a_long_format_csv_and_rejects_a_broken_one() {
     let anova = run("anova");
     for key in ["f", "p", "partial_eta_sq", "epsilon_gg", "p_gg"] {
         close(&anova["rm_anova"][key], &expected["rm_anova"][key], key);
+    }
+    // Without --json: the same tests as text, the ANOVA's F and every pair's t.
+    let o = bait().args(["stats", "anova", fixture]).output().unwrap();
+    assert!(o.status.success());
+    let text = String::from_utf8_lossy(&o.stdout);
+    let f = expected["rm_anova"]["f"].as_f64().unwrap();
+    assert!(text.contains(&format!("F(2, 14) = {f:.4}")), "{text}");
+    for pair in expected["pairwise_t"].as_array().unwrap() {
+        let (a, b, t) = (
+            pair["a"].as_str().unwrap(),
+            pair["b"].as_str().unwrap(),
+            pair["t"].as_f64().unwrap(),
+        );
+        assert!(
+            text.lines()
+                .any(|l| l.starts_with(&format!("{a}  {b} ")) && l.contains(&format!("{t:.4}"))),
+            "no line of {a} against {b} with t = {t:.4}:\n{text}"
+        );
     }
     for (got, want) in anova["posthoc"]
         .as_array()
