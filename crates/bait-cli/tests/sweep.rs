@@ -83,7 +83,15 @@ fn the_slurm_array_and_merge_jobs_give_the_bytes_of_one_machine() {
             String::from_utf8_lossy(&out.stderr)
         );
         let said = String::from_utf8(out.stdout).unwrap();
-        assert!(said.contains(&format!("shard {task}/3:")), "{said}");
+        // Task K runs units K, K + 3, …: of the 16, six for task 0 and five for the others,
+        // none of them run by another task.
+        let units = if task == "0" { 6 } else { 5 };
+        assert!(
+            said.contains(&format!(
+                "shard {task}/3: {units} of 16 work units ({units} run, 0 already done)"
+            )),
+            "{said}"
+        );
     }
     ok(Command::new("bash").arg(slurm.join("merge.sbatch")));
     assert_eq!(read(&array.join("sweep.csv")), read(&whole.join("sweep.csv")));
