@@ -143,8 +143,8 @@ fn reference_rollout(
     out
 }
 
-fn close(a: f64, b: f64) -> bool {
-    (a - b).abs() <= 1e-12 * a.abs().max(b.abs()).max(1.0)
+fn close(a: f64, b: f64, rel: f64) -> bool {
+    (a - b).abs() <= rel * a.abs().max(b.abs()).max(1.0)
 }
 
 fn car() -> impl Strategy<Value = VehicleState> {
@@ -170,8 +170,11 @@ proptest! {
         phi_var in 0.0f64..0.1,
         seq in prop::collection::vec((-0.7f64..0.7, -0.7f64..0.7), 24),
         // The paper's step, and steps of other lengths and substeps, so that every Δt in the
-        // physics and the features is exercised.
-        (dt, substeps) in prop_oneof![Just((1.0, 1)), Just((0.5, 2)), Just((2.0, 3))],
+        // physics and the features is exercised. The paper's step is pinned to 1e-12; the
+        // others to 1e-9, since their up to 18 substeps compound the branch-free sine's and
+        // cosine's last-bit differences (up to 4e-12 seen), while a Δt left out is off by far
+        // more than either.
+        (dt, substeps, rel) in prop_oneof![Just((1.0, 1, 1e-12)), Just((0.5, 2, 1e-9)), Just((2.0, 3, 1e-9))],
     ) {
         let mut cfg = Config::default();
         cfg.world.dt = dt;
@@ -211,7 +214,7 @@ proptest! {
                     (ro.phi[j], want.phi),
                     (ro.b_y[j], want.b_y),
                 ] {
-                    prop_assert!(close(g, w), "rollout {i} step {t}: {g} vs {w}");
+                    prop_assert!(close(g, w, rel), "rollout {i} step {t}: {g} vs {w}");
                 }
             }
         }
