@@ -313,4 +313,89 @@ mod tests {
             h.slow_phi()
         );
     }
+
+    fn quiet(phi: f64) -> SimulatedHuman {
+        let model = HumanModelConfig {
+            sigma_z: 0.0,
+            ..Default::default()
+        };
+        let cfg = SimulatedHumanConfig {
+            perception_noise: 0.0,
+            slow_belief_weight: 0.0,
+            ..Default::default()
+        };
+        SimulatedHuman::with_belief(&model, &cfg, phi)
+    }
+
+    #[test]
+    fn the_attractor_is_z_cons_at_one_bit_and_z_tgt_between_the_thresholds() {
+        let m = HumanModelConfig::default();
+        let s = far_apart();
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        // φ = 0.5, H = 1 bit: the cautious weight is 1, one OU step halves the way to z_cons.
+        let mut h = quiet(0.5);
+        let z0 = h.z();
+        h.update(&s, &s, 1.0, false, &mut rng);
+        assert_eq!(h.overlay(), Overlay::Cautious);
+        let want = [
+            z0[0] + 0.5 * (m.z_cons[0] - z0[0]),
+            z0[1] + 0.5 * (m.z_cons[1] - z0[1]),
+        ];
+        assert!(
+            (h.z()[0] - want[0]).abs() < 1e-12 && (h.z()[1] - want[1]).abs() < 1e-12,
+            "{:?}",
+            h.z()
+        );
+        // φ = 0.2, H ≈ 0.722: below the cautious threshold, above the spike's: neither overlay.
+        let mut h = quiet(0.2);
+        for _ in 0..10 {
+            h.update(&s, &s, 1.0, false, &mut rng);
+            assert_eq!(h.overlay(), Overlay::None);
+        }
+        let t = z_target(0.2, m.z_cons, m.z_aggr);
+        assert!((h.z()[0] - t[0]).abs() < 1e-12 && (h.z()[1] - t[1]).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_spike_ends_on_the_first_uncertain_step() {
+        let m = HumanModelConfig::default();
+        let s = far_apart();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut h = quiet(0.05);
+        for _ in 0..6 {
+            h.update(&s, &s, 1.0, false, &mut rng);
+        }
+        assert_eq!(h.overlay(), Overlay::Spike);
+        // Inside the zone the still robot reads as yielding: φ = 0.75·0.05 + 0.25·y ≈ 0.27, H ≈ 0.85.
+        h.update(&s, &s, 1.0, true, &mut rng);
+        assert!(entropy_bits(h.phi()) > 0.75);
+        assert_eq!(h.overlay(), Overlay::Cautious);
+        assert_ne!(h.z(), m.z_aggr);
+    }
+
+    #[test]
+    fn perception_and_strategy_noise_have_their_configured_spread() {
+        let cfg = SimulatedHumanConfig {
+            slow_belief_weight: 0.0,
+            ..Default::default()
+        };
+        let m = HumanModelConfig::default();
+        let mut s = JointState::default();
+        s.robot.x = 13.0; // gap 0, not closing: y = σ(1) ≈ 0.73, far from the clip.
+        let n = 4000;
+        let (mut phi, mut z) = (Vec::new(), Vec::new());
+        for seed in 0..n {
+            let mut h = SimulatedHuman::with_belief(&m, &cfg, 0.2);
+            h.update(&s, &s, 1.0, true, &mut ChaCha8Rng::seed_from_u64(seed));
+            phi.push(h.phi());
+            z.push(h.z()[0]);
+        }
+        let sd = |v: &[f64]| {
+            let mu = v.iter().sum::<f64>() / v.len() as f64;
+            (v.iter().map(|x| (x - mu).powi(2)).sum::<f64>() / v.len() as f64).sqrt()
+        };
+        let want_phi = m.alpha_phi * cfg.perception_noise;
+        assert!((sd(&phi) / want_phi - 1.0).abs() < 0.1, "sd φ {}", sd(&phi));
+        assert!((sd(&z) / m.sigma_z - 1.0).abs() < 0.1, "sd z {}", sd(&z));
+    }
 }
