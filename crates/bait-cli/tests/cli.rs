@@ -160,23 +160,28 @@ fn config_prints_a_loadable_default() {
 fn a_small_run_writes_its_records() {
     let tmp = temp("run");
     let out = tmp.path().join("out");
-    let o = bait()
-        .args([
-            "run",
-            "--controller",
-            "scripted-merge",
-            "--trials",
-            "2",
-            "--episodes",
-            "2",
-            "--seed",
-            "3",
-            "--out",
-        ])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // 2 trials × 2 episodes of scripted-merge with `seed` into `out`.
+    let run = |seed: &str, out: &Path| {
+        let o = bait()
+            .args([
+                "run",
+                "--controller",
+                "scripted-merge",
+                "--trials",
+                "2",
+                "--episodes",
+                "2",
+                "--seed",
+                seed,
+                "--out",
+            ])
+            .arg(out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        o
+    };
+    let o = run("3", &out);
     for f in [
         "config.toml",
         "episodes.csv",
@@ -213,23 +218,7 @@ fn a_small_run_writes_its_records() {
     assert!(stdout.contains(&format!("wrote {}", out.display())), "{stdout}");
     // Another seed is another experiment.
     let other = tmp.path().join("seed4");
-    let o = bait()
-        .args([
-            "run",
-            "--controller",
-            "scripted-merge",
-            "--trials",
-            "2",
-            "--episodes",
-            "2",
-            "--seed",
-            "4",
-            "--out",
-        ])
-        .arg(&other)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    run("4", &other);
     assert_ne!(
         std::fs::read(out.join("steps.csv")).unwrap(),
         std::fs::read(other.join("steps.csv")).unwrap()
