@@ -713,6 +713,14 @@ mod tests {
 
     /// A filter of 6 × 10 particles, its configuration then changed by `change`.
     fn small_with(change: impl FnOnce(&mut FilterConfig)) -> (HierarchicalFilter, ChaCha8Rng) {
+        small_in(&WorldConfig::default(), change)
+    }
+
+    /// [`small_with`] in the world `world`.
+    fn small_in(
+        world: &WorldConfig,
+        change: impl FnOnce(&mut FilterConfig),
+    ) -> (HierarchicalFilter, ChaCha8Rng) {
         let mut cfg = FilterConfig {
             n_phi: 6,
             n_z: 10,
@@ -720,7 +728,7 @@ mod tests {
         };
         change(&mut cfg);
         let human = HumanModelConfig::default();
-        let features = FeatureModel::new(&World::new(&WorldConfig::default()), &human);
+        let features = FeatureModel::new(&World::new(world), &human);
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         (HierarchicalFilter::new(&cfg, &human, features, &mut rng), rng)
     }
@@ -1053,18 +1061,11 @@ mod tests {
     #[test]
     fn b_y_moves_only_while_interacting() {
         // Steps of Δt = 0.5 s, so that a gap rate without its Δt shows.
-        let human = HumanModelConfig::default();
-        let world = World::new(&WorldConfig {
+        let world = WorldConfig {
             dt: 0.5,
             ..Default::default()
-        });
-        let cfg = FilterConfig {
-            n_phi: 6,
-            n_z: 10,
-            ..Default::default()
         };
-        let mut rng = ChaCha8Rng::seed_from_u64(11);
-        let mut f = HierarchicalFilter::new(&cfg, &human, FeatureModel::new(&world, &human), &mut rng);
+        let (mut f, mut rng) = small_in(&world, |_| {});
         let tr = transition(&f, 7);
         f.update(&tr, false, &mut rng).unwrap();
         assert_eq!(f.b_y(), 0.5);
