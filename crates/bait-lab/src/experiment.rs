@@ -6,7 +6,8 @@
 //! An output folder holds the run of one configuration and one set of controllers
 //! ([`claim_output`]). Its `config.toml` must be the run's resolved configuration (which
 //! holds the trial and episode counts: `--trials 3` into a folder of `--trials 2` is another
-//! configuration), and every trial shard in it must be one the run would write: a shard of
+//! configuration) written by this build of the model ([`MODEL_BUILD`]: a run resumed after
+//! the code changed would mix the old build's trials into the new one's records), and every trial shard in it must be one the run would write: a shard of
 //! one of its controllers, in that controller's folder ([`controller_dir`]). The shards are
 //! the claim because a shard's name carries only its trial, so they are what a run of other
 //! controllers would overwrite, and the controller each records says whose run the folder
@@ -50,6 +51,18 @@ pub enum ExperimentError {
     /// The output folder holds a run with another configuration.
     #[error("{0} holds a run made with a different configuration; choose another --out or delete it")]
     ConfigMismatch(String),
+    /// The output folder holds a run of this configuration made by another build of the model
+    /// ([`MODEL_BUILD`]), or by a build from before builds were named: its trial shards
+    /// would be mixed with this build's.
+    #[error("{out} holds a run of this configuration made by another build of bait (model build {held}; this build {this}), whose trials would be mixed with this build's; choose another --out or delete it")]
+    BuildMismatch {
+        /// The output folder.
+        out: String,
+        /// The model build its `config.toml` names, or `unnamed`.
+        held: String,
+        /// This build's.
+        this: &'static str,
+    },
     /// The output folder holds trial shards this run would not write: of another controller,
     /// or of one of its controllers laid out for another number of controllers.
     #[error("{out} holds a run of {held} (this run: {planned}); choose another --out or delete it")]
@@ -105,6 +118,7 @@ impl ExperimentError {
         matches!(
             self,
             ExperimentError::ConfigMismatch(_)
+                | ExperimentError::BuildMismatch { .. }
                 | ExperimentError::OtherControllers { .. }
                 | ExperimentError::Unclaimed(_)
                 | ExperimentError::SweepFolder(_)
@@ -572,7 +586,7 @@ fn claim_folder(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError> {
     let text = claimed_config(cfg, &plan.subjects);
     match holds_exactly(&path, text.as_bytes()) {
         Ok(true) => claim_shards(plan, max_shard_bytes(cfg)),
-        Ok(false) => Err(ExperimentError::ConfigMismatch(out.display().to_string())),
+        Ok(false) => Err(mismatch(&path, cfg, &plan.subjects, out)),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             if holds_shards(out) {
                 return Err(ExperimentError::Unclaimed(out.display().to_string()));
@@ -611,17 +625,75 @@ fn check_outputs_free(plan: &RunPlan) -> Result<(), ExperimentError> {
     Ok(())
 }
 
-/// What a run writes as its folder's `config.toml`: the resolved configuration, after a
-/// comment naming the subjects when they are one's own (so that the folder's claim tells
-/// them apart, and the file still loads as a configuration).
+/// This build's model fingerprint: a hash of the sources that decide what a trial records
+/// (the `bait` crate's and this crate's, and the workspace's `Cargo.lock`; see `build.rs`).
+/// A run names it in its folder's `config.toml`, so a killed run resumes only with the trial
+/// shards of the same build.
+pub const MODEL_BUILD: &str = env!("BAIT_MODEL_BUILD");
+
+/// How the line of a run's `config.toml` that names its [`MODEL_BUILD`] begins.
+const BUILD_LINE: &str = "# model build: ";
+
+/// What a run writes as its folder's `config.toml`: a comment naming the subjects when they
+/// are one's own, a comment naming the model build ([`MODEL_BUILD`]), then the resolved
+/// configuration. The comments make the folder's claim tell other subjects and other builds
+/// apart, and the file still loads as a configuration.
 fn claimed_config(cfg: &Config, subjects: &Subjects) -> String {
-    match subjects {
-        Subjects::Simulated => cfg.to_toml_string(),
+    let (subjects, config) = claimed_parts(cfg, subjects);
+    format!(
+        "{subjects}{BUILD_LINE}{MODEL_BUILD} (bait {}; a run resumes only the trials of its own build)\n{config}",
+        env!("CARGO_PKG_VERSION")
+    )
+}
+
+/// The parts of [`claimed_config`] that do not depend on the build: the subjects' comment
+/// line (empty for the simulated subjects) and the resolved configuration.
+fn claimed_parts(cfg: &Config, subjects: &Subjects) -> (String, String) {
+    let subjects = match subjects {
+        Subjects::Simulated => String::new(),
         Subjects::Own(own) => format!(
-            "# subjects: {} (humans of one's own, `bait_lab::experiment::OwnSubjects`)\n{}",
-            own.name(),
-            cfg.to_toml_string()
+            "# subjects: {} (humans of one's own, `bait_lab::experiment::OwnSubjects`)\n",
+            own.name()
         ),
+    };
+    (subjects, cfg.to_toml_string())
+}
+
+/// Why a folder's `config.toml` at `path` is not this run's claim: the same subjects and
+/// configuration by another build ([`ExperimentError::BuildMismatch`], naming the build it
+/// holds, or `unnamed` for a folder written before builds were named), or anything else
+/// ([`ExperimentError::ConfigMismatch`]). The file is read no further than this run's claim
+/// and a little more (another build's claim has the same length), as in [`holds_exactly`].
+fn mismatch(path: &Path, cfg: &Config, subjects: &Subjects, out: &Path) -> ExperimentError {
+    let limit = claimed_config(cfg, subjects).len() + 1024;
+    let (subjects, config) = claimed_parts(cfg, subjects);
+    let held = bait::config::read_bounded(path, limit as u64, "a run's config.toml")
+        .ok()
+        .and_then(|bytes| String::from_utf8(bytes).ok());
+    let Some(held) = held else {
+        return ExperimentError::ConfigMismatch(out.display().to_string());
+    };
+    let mut builds = held
+        .split_inclusive('\n')
+        .filter_map(|line| line.strip_prefix(BUILD_LINE));
+    let held_build = builds
+        .next()
+        .map(|rest| rest.split_whitespace().next().unwrap_or("").to_string());
+    if builds.next().is_some() {
+        return ExperimentError::ConfigMismatch(out.display().to_string());
+    }
+    let rest: String = held
+        .split_inclusive('\n')
+        .filter(|line| !line.starts_with(BUILD_LINE))
+        .collect();
+    if rest == format!("{subjects}{config}") {
+        ExperimentError::BuildMismatch {
+            out: out.display().to_string(),
+            held: held_build.unwrap_or_else(|| "unnamed".to_string()),
+            this: MODEL_BUILD,
+        }
+    } else {
+        ExperimentError::ConfigMismatch(out.display().to_string())
     }
 }
 

@@ -5,7 +5,7 @@
 
 use bait::control::ControllerKind;
 use bait::Config;
-use bait_lab::experiment::{run_experiment, RunPlan};
+use bait_lab::experiment::{run_experiment, ExperimentError, RunPlan, MODEL_BUILD};
 use std::path::Path;
 
 fn small_config() -> Config {
@@ -190,6 +190,75 @@ fn a_folder_with_another_configuration_is_refused() {
         });
         assert!(err.contains("different configuration"), "{err}");
     }
+}
+
+/// Runs one small trial into a fresh folder, lets `tamper` rewrite its `config.toml`, then
+/// runs the same configuration again: the error that second run returns, if any.
+fn rerun_with_config_text(tag: &str, tamper: impl Fn(&str) -> String) -> Option<ExperimentError> {
+    let mut cfg = small_config();
+    cfg.experiment.trials = 1;
+    cfg.experiment.episodes = 1;
+    let tmp = temp_dir(tag);
+    let out = tmp.path().join("out");
+    run(&cfg, &[ControllerKind::KeepLane], &out, 1);
+    let path = out.join("config.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(&path, tamper(&text)).unwrap();
+    let plan = RunPlan {
+        threads: Some(1),
+        ..RunPlan::new([ControllerKind::KeepLane], &out)
+    };
+    run_experiment(&cfg, &plan, &|_| {}).err()
+}
+
+#[test]
+fn a_run_of_another_model_build_is_refused_naming_both_builds() {
+    // Once a run resumed after the model's code changed took the old build's trial shards
+    // for the new build's. The folder's claim names the build; the file still loads.
+    let build_line = |text: &str| {
+        text.lines()
+            .find(|l| l.starts_with("# model build: "))
+            .map(str::to_string)
+    };
+    let this = format!("# model build: {MODEL_BUILD} ");
+    let held = rerun_with_config_text("same-build", |text| {
+        assert!(build_line(text).unwrap().starts_with(&this), "{text}");
+        assert_eq!(Config::from_toml_str(text).unwrap().experiment.trials, 1);
+        text.to_string()
+    });
+    assert!(held.is_none(), "{held:?}");
+    let other = rerun_with_config_text("other-build", |text| {
+        text.replace(&this, "# model build: 0123456789abcdef ")
+    });
+    match other {
+        Some(ExperimentError::BuildMismatch { held, this, .. }) => {
+            assert_eq!((held.as_str(), this), ("0123456789abcdef", MODEL_BUILD));
+        }
+        e => panic!("{e:?}"),
+    }
+    // A folder written before builds were named holds an unnamed build.
+    let unnamed = rerun_with_config_text("unnamed-build", |text| {
+        text.lines()
+            .filter(|l| !l.starts_with("# model build: "))
+            .map(|l| format!("{l}\n"))
+            .collect()
+    });
+    match unnamed {
+        Some(e @ ExperimentError::BuildMismatch { .. }) => {
+            assert!(e.to_string().contains("model build unnamed"), "{e}");
+            assert!(e.is_folder_refusal());
+        }
+        e => panic!("{e:?}"),
+    }
+    // Another build of another configuration is another configuration.
+    let both = rerun_with_config_text("other-build-and-config", |text| {
+        text.replace(&this, "# model build: 0123456789abcdef ")
+            .replace("trials = 1", "trials = 2")
+    });
+    assert!(
+        matches!(both, Some(ExperimentError::ConfigMismatch(_))),
+        "{both:?}"
+    );
 }
 
 #[test]
