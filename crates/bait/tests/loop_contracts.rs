@@ -1,6 +1,7 @@
 //! Contracts of the loop that no other test reached: bait-adapt hands the β its arbiter chose
-//! to the planner's belief weights, the CVaR gate weighs the spread by η_r, and a collision
-//! ends the episode at once.
+//! to the planner's belief weights, an episode's records carry the β in force during it (not
+//! the one its end chose), the CVaR gate weighs the spread by η_r, and a collision ends the
+//! episode at once.
 
 use bait::control::{Bait, BaitMode, Controller};
 use bait::filter::Posterior;
@@ -69,4 +70,34 @@ fn a_collision_ends_the_episode() {
     assert!(s.episode_over());
     let e = s.end_episode().unwrap();
     assert!(e.outcome.collision && e.outcome.steps == 1);
+}
+
+#[test]
+fn an_episode_records_the_beta_in_force_during_it() {
+    // bait-adapt starts in trust; an episode too short to merge fails the success rate, so
+    // its end switches to influence. The episode's summary and its steps carry the β that
+    // planned them (0), the next episode's steps the new one (1).
+    let mut cfg = Config::default();
+    cfg.experiment.steps = 2;
+    let kind = bait::control::ControllerKind::BaitAdapt;
+    let c = kind.build(&cfg, stream(0, 0, kind.stream_id(), Purpose::Controller));
+    let mut s = Session::new(&cfg, c, stream(0, 0, kind.stream_id(), Purpose::Filter)).unwrap();
+    let world = World::new(&cfg.world);
+    let mut play = |s: &mut Session| {
+        let mut state = world.reset();
+        s.begin_episode(state).unwrap();
+        let mut betas = Vec::new();
+        while !s.episode_over() {
+            state.human.x += 1.0;
+            betas.push(s.step(state, HumanInput::Grid(7)).unwrap().beta);
+        }
+        (betas, s.end_episode().unwrap())
+    };
+    let (betas, first) = play(&mut s);
+    assert!(!first.outcome.merged);
+    assert_eq!(betas, [Some(0.0), Some(0.0)]);
+    assert_eq!(first.beta, Some(0.0));
+    let (betas, second) = play(&mut s);
+    assert_eq!(betas, [Some(1.0), Some(1.0)]);
+    assert_eq!(second.beta, Some(1.0));
 }

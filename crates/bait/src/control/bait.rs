@@ -210,4 +210,13 @@ mod tests {
         assert_eq!(a.record(true, 0.5), 0.0, "3/5");
         assert_eq!(a.success_rate(), Some(0.6));
     }
+
+    #[test]
+    fn arbiter_switches_on_a_belief_just_above_the_threshold_only() {
+        // φ̂ > 0.7 (strictly), with the success rate clear (every episode merged).
+        let mut a = AdaptArbiter::new(&BaitAdaptConfig::default());
+        assert_eq!(a.record(true, 0.70), 0.0, "0.70 is not above 0.7");
+        assert_eq!(a.record(true, 0.71), 1.0, "0.71 is");
+        assert_eq!(a.record(true, 0.69), 0.0, "cleared");
+    }
 }
