@@ -98,3 +98,77 @@ impl Controller for ScriptedMerge {
         )
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::filter::Posterior;
+    use crate::sim::{JointState, World};
+
+    /// The steering `c` chooses at `step` with the robot at lateral position `y` (heading 0,
+    /// cruise speed) and its rear bumper `gap` metres ahead of the human's front bumper.
+    fn steer(c: &mut dyn Controller, world: &WorldConfig, step: usize, y: f64, gap: f64) -> f64 {
+        let mut state: JointState = World::new(world).reset();
+        state.robot.y = y;
+        state.robot.theta = 0.0;
+        state.robot.v = 1.5;
+        state.robot.x = state.human.x + world.car_length + gap;
+        let posterior = Posterior {
+            phi: 0.5,
+            z: [0.6, 0.75, 1.0, 1.0, 0.1],
+            b_y: 0.5,
+            phi_var: 0.05,
+        };
+        let obs = Observation {
+            episode: 0,
+            step,
+            state: &state,
+            robot_prev: Control::new(0.0, 0.0),
+            posterior: &posterior,
+            interacting: false,
+        };
+        c.act(&obs).steer
+    }
+
+    #[test]
+    fn keep_lane_steers_proportionally_back_to_its_lane() {
+        let world = WorldConfig::default();
+        let mut c = KeepLane::new(&KeepLaneConfig::default(), &world);
+        let own = world.robot_lane_y;
+        assert_eq!(steer(&mut c, &world, 30, own, 0.0), 0.0);
+        // 0.05 rad/m × 2 m, inside the steering bound.
+        assert!((steer(&mut c, &world, 30, own - 2.0, 0.0) - 0.1).abs() < 1e-12);
+        // Far off its lane the steering is clipped.
+        assert_eq!(steer(&mut c, &world, 30, own - 20.0, 0.0), world.robot.steer_max);
+    }
+
+    #[test]
+    fn scripted_merge_waits_for_its_step_and_its_gap_then_stays_in_the_lane() {
+        let world = WorldConfig::default();
+        let cfg = ScriptedMergeConfig::default();
+        let mut c = ScriptedMerge::new(&cfg, &world);
+        let own = world.robot_lane_y;
+        let gap = cfg.min_gap;
+        // Toward the human's lane (y = 0, below the robot's): a negative steer.
+        assert_eq!(
+            steer(&mut c, &world, cfg.start_step - 1, own, 10.0),
+            0.0,
+            "before its step"
+        );
+        assert!(
+            steer(&mut c, &world, cfg.start_step, own, gap) < 0.0,
+            "at its step, the gap accepted"
+        );
+        assert_eq!(
+            steer(&mut c, &world, cfg.start_step, own, gap - 0.01),
+            0.0,
+            "a gap too short"
+        );
+        // Not yet in the human's lane, a gap that closed sends it back to its own.
+        let outside = world.human_lane_y + 0.5 * world.lane_width + 0.1;
+        assert!(steer(&mut c, &world, 40, outside, 0.0) > 0.0, "back out");
+        // Once its centre is in the human's lane it stays, whatever the gap.
+        let inside = world.human_lane_y + 0.5 * world.lane_width - 0.1;
+        assert!(steer(&mut c, &world, 40, inside, 0.0) < 0.0, "stays in");
+    }
+}
