@@ -83,7 +83,7 @@ fn an_episode_records_the_beta_in_force_during_it() {
     let c = kind.build(&cfg, stream(0, 0, kind.stream_id(), Purpose::Controller));
     let mut s = Session::new(&cfg, c, stream(0, 0, kind.stream_id(), Purpose::Filter)).unwrap();
     let world = World::new(&cfg.world);
-    let mut play = |s: &mut Session| {
+    let play = |s: &mut Session| {
         let mut state = world.reset();
         s.begin_episode(state).unwrap();
         let mut betas = Vec::new();
