@@ -447,6 +447,52 @@ mod tests {
     }
 
     #[test]
+    fn every_smooth_task_term_and_the_offroad_charge_by_hand() {
+        // The defaults of §6 (lane 0.5, terminal lane 7, heading 0.1 at a 0.5 rad scale,
+        // efforts 0.05 each, speed 0.2 over the robot's 0.75–1.5 m/s, off-road 20 outside
+        // the road's y ∈ [−5, 15] m), at a robot 4 m from the human lane's centre, heading
+        // 0.25 rad, at 1.125 m/s, steering 0.25 rad and braking 0.25 m/s².
+        let world = World::new(&WorldConfig::default());
+        let terms = TaskTerm::all(&PlannerConfig::default().task, &world);
+        let mut s = world.reset();
+        s.robot.x = 40.0;
+        s.robot.y = 4.0;
+        s.robot.theta = 0.25;
+        s.robot.v = 1.125;
+        let action = Control::new(0.25, -0.25);
+        // Every term reads the state after the step and the step's own action.
+        let before = world.reset();
+        let cost = |name: &str, s: &JointState, terminal: bool| {
+            let term = terms.iter().find(|t| t.name() == name).unwrap();
+            term.cost(&StepView {
+                terminal,
+                before: &before,
+                prev_action: Control::default(),
+                ..view(s, action, None)
+            })
+        };
+        let by_hand = [
+            ("task.lane", 0.5 * 0.4 * 0.4),
+            ("task.heading", 0.1 * 0.5 * 0.5),
+            ("task.steer_effort", 0.05 * 0.5 * 0.5),
+            ("task.accel_effort", 0.05 * 0.5 * 0.5),
+            ("task.speed", 0.2 * 0.5 * 0.5),
+            ("task.offroad", 0.0),
+        ];
+        for (name, want) in by_hand {
+            let got = cost(name, &s, false);
+            assert!((got - want).abs() < 1e-15, "{name}: {got} against {want}");
+        }
+        assert_eq!(cost("task.lane_terminal", &s, false), 0.0);
+        assert!((cost("task.lane_terminal", &s, true) - 7.0 * 0.4 * 0.4).abs() < 1e-14);
+        // The road's edges are on it; a centimetre beyond either is not.
+        for (y, want) in [(15.0, 0.0), (15.01, 20.0), (-5.0, 0.0), (-5.01, 20.0)] {
+            s.robot.y = y;
+            assert_eq!(cost("task.offroad", &s, false), want, "y = {y}");
+        }
+    }
+
+    #[test]
     fn the_pursuit_term_charges_an_overlap_with_the_pursuer_only() {
         let world = World::new(&WorldConfig::default());
         let cfg = PlannerConfig::default();
