@@ -314,6 +314,59 @@ mod tests {
         );
     }
 
+    #[test]
+    fn the_slow_belief_blends_by_its_weight_and_moves_by_its_rate_toward_the_episodes_mean() {
+        // Weight 0.25 and rate 0.3 (neither symmetric), α_φ = 0.25: two interacting steps
+        // with different readings and one outside the zone, then a second episode whose
+        // tally starts afresh, then one with no interacting step.
+        let cfg = SimulatedHumanConfig {
+            perception_noise: 0.0,
+            slow_belief_rate: 0.3,
+            slow_belief_weight: 0.25,
+            ..Default::default()
+        };
+        let mut h = SimulatedHuman::with_belief(&HumanModelConfig::default(), &cfg, 0.5);
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let m = HumanModelConfig::default();
+        let at_gap = |g: f64| {
+            let mut s = far_apart();
+            s.robot.y = g;
+            s
+        };
+        let reading = |g: f64| crate::human::latent::sigmoid(m.yield_k_gap * (g - m.yield_gap0));
+        let (y1, y2) = (reading(10.0), reading(0.0));
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
+        h.begin_episode();
+        h.update(&at_gap(10.0), &at_gap(10.0), 1.0, true, &mut rng);
+        h.update(&at_gap(0.0), &at_gap(0.0), 1.0, true, &mut rng);
+        let fast = 0.75 * (0.75 * 0.5 + 0.25 * y1) + 0.25 * y2;
+        assert!(close(h.phi(), 0.75 * fast + 0.25 * 0.5), "{}", h.phi());
+        h.update(&at_gap(0.0), &at_gap(0.0), 1.0, false, &mut rng);
+        assert!(
+            close(h.phi(), 0.75 * fast + 0.25 * 0.5),
+            "outside the zone nothing is heard"
+        );
+        h.end_episode();
+        let slow = 0.7 * 0.5 + 0.3 * 0.5 * (y1 + y2);
+        assert!(close(h.slow_phi(), slow), "{} against {slow}", h.slow_phi());
+        assert!(
+            close(h.phi(), 0.75 * fast + 0.25 * slow),
+            "the blend follows the slow belief"
+        );
+        h.begin_episode();
+        h.update(&at_gap(0.0), &at_gap(0.0), 1.0, true, &mut rng);
+        h.end_episode();
+        let slow2 = 0.7 * slow + 0.3 * y2;
+        assert!(close(h.slow_phi(), slow2), "{} against {slow2}", h.slow_phi());
+        h.begin_episode();
+        h.update(&at_gap(0.0), &at_gap(0.0), 1.0, false, &mut rng);
+        h.end_episode();
+        assert!(
+            close(h.slow_phi(), slow2),
+            "an episode outside the zone leaves it"
+        );
+    }
+
     fn quiet(phi: f64) -> SimulatedHuman {
         let model = HumanModelConfig {
             sigma_z: 0.0,
