@@ -279,17 +279,54 @@ fn stats_runs_on_a_long_format_csv_and_rejects_a_broken_one() {
     assert!(o.status.success());
     let text = String::from_utf8_lossy(&o.stdout);
     let f = expected["rm_anova"]["f"].as_f64().unwrap();
-    assert!(text.contains(&format!("F(2, 14) = {f:.4}")), "{text}");
+    let num = |v: &serde_json::Value| v.as_f64().unwrap();
+    let (p, p_gg) = (
+        num(&expected["rm_anova"]["p"]),
+        num(&expected["rm_anova"]["p_gg"]),
+    );
+    assert!(text.contains(&format!("F(2, 14) = {f:.4}, p = {p:.4}")), "{text}");
+    assert!(text.contains(&format!("F(1.56, 10.93), p = {p_gg:.4}")), "{text}");
+    // A pair's row: its t, and its p and Bonferroni p in the last two columns.
+    let row = |text: &str, a: &str, b: &str| -> Vec<String> {
+        let line = text.lines().find(|l| l.starts_with(&format!("{a}  {b} ")));
+        let line = line.unwrap_or_else(|| panic!("no line of {a} against {b}:\n{text}"));
+        line.split_whitespace().map(str::to_string).collect()
+    };
     for pair in expected["pairwise_t"].as_array().unwrap() {
-        let (a, b, t) = (
-            pair["a"].as_str().unwrap(),
-            pair["b"].as_str().unwrap(),
-            pair["t"].as_f64().unwrap(),
-        );
-        assert!(
-            text.lines()
-                .any(|l| l.starts_with(&format!("{a}  {b} ")) && l.contains(&format!("{t:.4}"))),
-            "no line of {a} against {b} with t = {t:.4}:\n{text}"
+        let (a, b) = (pair["a"].as_str().unwrap(), pair["b"].as_str().unwrap());
+        let cells = row(&text, a, b);
+        let want = [
+            format!("{:.4}", num(&pair["t"])),
+            format!("{}", num(&pair["df"])),
+            format!("{:.4}", num(&pair["p"])),
+            format!("{:.4}", num(&pair["p_bonferroni"])),
+        ];
+        assert_eq!(cells[3..], want, "{a} against {b}:\n{text}");
+    }
+    // The rank tests as text: Friedman's χ² and p, and each Wilcoxon pair's W, p, Bonferroni p.
+    let o = bait().args(["stats", "friedman", fixture]).output().unwrap();
+    assert!(o.status.success());
+    let text = String::from_utf8_lossy(&o.stdout);
+    let (chi2, p) = (
+        num(&expected["friedman"]["chi2"]),
+        num(&expected["friedman"]["p"]),
+    );
+    assert!(
+        text.contains(&format!("chi^2(2) = {chi2:.4}, p = {p:.4}")),
+        "{text}"
+    );
+    for pair in expected["pairwise_wilcoxon"].as_array().unwrap() {
+        let (a, b) = (pair["a"].as_str().unwrap(), pair["b"].as_str().unwrap());
+        let cells = row(&text, a, b);
+        let want = [
+            format!("{}", num(&pair["statistic"])),
+            format!("{:.4}", num(&pair["p"])),
+            format!("{:.4}", num(&pair["p_bonferroni"])),
+        ];
+        assert_eq!(
+            [&cells[3], &cells[5], &cells[6]],
+            [&want[0], &want[1], &want[2]],
+            "{a} against {b}:\n{text}"
         );
     }
     for (got, want) in anova["posthoc"]
