@@ -240,10 +240,13 @@ impl Study {
     /// What a database made for this study records about it (checked on every start): what
     /// decides the rows it holds, the timing of a step and the rules that interrupt an
     /// episode among them (episodes driven at another `--step-ms` would otherwise be mixed
-    /// into it, with nothing in the database or the export to tell them apart). A database
-    /// made before a key was recorded takes the key's value at its next start.
+    /// into it, with nothing in the database or the export to tell them apart), and the model
+    /// build ([`bait_lab::experiment::MODEL_BUILD`]: a block resumed by another build would
+    /// replay its finished episodes through another model). A database made before a key was
+    /// recorded takes the key's value at its next start.
     pub fn description(&self) -> Vec<(&'static str, String)> {
         vec![
+            ("model_build", bait_lab::experiment::MODEL_BUILD.to_string()),
             ("step_ms", self.step_ms.to_string()),
             ("input_grace_ms", self.input_grace_ms.to_string()),
             ("max_missed_steps", self.max_missed_steps.to_string()),

@@ -229,6 +229,31 @@ async fn a_locked_read_only_foreign_or_mismatched_database_is_a_clear_error_at_s
         "{slower}"
     );
 
+    // Another build of the model: its finished episodes would be replayed through another
+    // model on resuming. The study's own build starts again.
+    let this = bait_lab::experiment::MODEL_BUILD;
+    let set_build = |build: &str| {
+        let conn = rusqlite::Connection::open(&db).unwrap();
+        let n = conn
+            .execute("UPDATE meta SET value = ?1 WHERE key = 'model_build'", [build])
+            .unwrap();
+        assert_eq!(n, 1, "the database records its model build");
+    };
+    set_build("0123456789abcdef");
+    let rebuilt = bait_study::server::Server::start(&db, "127.0.0.1", 0, study())
+        .await
+        .err()
+        .unwrap();
+    assert!(rebuilt.is_input());
+    assert!(
+        rebuilt.to_string().contains(&format!(
+            "`model_build` is `0123456789abcdef` there and `{this}` now"
+        )),
+        "{rebuilt}"
+    );
+    set_build(this);
+    common::serve(&db, study()).await.stop().await;
+
     let mut perms = std::fs::metadata(&db).unwrap().permissions();
     perms.set_readonly(true);
     std::fs::set_permissions(&db, perms.clone()).unwrap();
