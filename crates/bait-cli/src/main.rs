@@ -58,7 +58,7 @@ impl std::error::Error for StdoutClosed {}
 #[derive(Parser)]
 #[command(
     name = "bait",
-    version,
+    version = bait_lab::experiment::VERSION_WITH_BUILD,
     about = "Belief-Aware Influence and Trust: repeated lane-merge experiments"
 )]
 struct Cli {

@@ -207,6 +207,20 @@ fn a_small_run_writes_its_records() {
             "{line} not in config.toml:\n{config}"
         );
     }
+    // The folder names the model build that `bait --version` prints.
+    let version = success_stdout(&bait().arg("--version").output().unwrap());
+    let build = version
+        .trim()
+        .strip_prefix(concat!("bait ", env!("CARGO_PKG_VERSION"), " (model build "))
+        .and_then(|rest| rest.strip_suffix(')'))
+        .unwrap_or_else(|| panic!("{version}"));
+    assert_eq!(build.len(), 16, "{version}");
+    assert!(
+        config
+            .lines()
+            .any(|l| l.starts_with(&format!("# model build: {build} "))),
+        "{config}"
+    );
     let episodes = std::fs::read_to_string(out.join("episodes.csv")).unwrap();
     assert_eq!(episodes.lines().count(), 1 + 4, "{episodes}");
     // The terminal shows the summary row and where the run went.

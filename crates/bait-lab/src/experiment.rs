@@ -631,6 +631,14 @@ fn check_outputs_free(plan: &RunPlan) -> Result<(), ExperimentError> {
 /// shards of the same build.
 pub const MODEL_BUILD: &str = env!("BAIT_MODEL_BUILD");
 
+/// The version with the model build, as `bait --version` prints it: `0.1.0 (model build …)`.
+pub const VERSION_WITH_BUILD: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (model build ",
+    env!("BAIT_MODEL_BUILD"),
+    ")"
+);
+
 /// How the line of a run's `config.toml` that names its [`MODEL_BUILD`] begins.
 const BUILD_LINE: &str = "# model build: ";
 
