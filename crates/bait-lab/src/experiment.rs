@@ -24,7 +24,7 @@
 
 use crate::records::{
     check_replaceable, holds_exactly, remove_dead_writers_temporaries, write_atomic, write_csv, write_json,
-    EpisodeRecord, StepRecord, StepTiming, TimingRow, WriteError,
+    write_new_atomic, EpisodeRecord, StepRecord, StepTiming, TimingRow, WriteError,
 };
 use crate::runner::{
     controller_stream, run_trial_against_subject, run_trial_with, Robot, RunError, TrialResult,
@@ -51,13 +51,16 @@ pub enum ExperimentError {
     /// The output folder holds a run with another configuration.
     #[error("{0} holds a run made with a different configuration; choose another --out or delete it")]
     ConfigMismatch(String),
-    /// The output folder holds a run of this configuration made by another build of the model
-    /// ([`MODEL_BUILD`]), or by a build from before builds were named: its trial shards
-    /// would be mixed with this build's.
-    #[error("{out} holds a run of this configuration made by another build of bait (model build {held}; this build {this}), whose trials would be mixed with this build's; choose another --out or delete it")]
+    /// The output folder holds a run made by another build of the model ([`MODEL_BUILD`]),
+    /// or by a build from before builds were named: its trial shards would be mixed with
+    /// this build's.
+    #[error("{out} holds a run of {configuration} made by another build of bait (model build {held}; this build {this}, as `bait --version` names it), whose trials would be mixed with this build's; choose another --out or delete it")]
     BuildMismatch {
         /// The output folder.
         out: String,
+        /// "this configuration" or "another configuration": whether the folder's
+        /// configuration is this run's, besides the build.
+        configuration: &'static str,
         /// The model build its `config.toml` names, or `unnamed`.
         held: String,
         /// This build's.
@@ -584,19 +587,28 @@ fn claim_folder(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError> {
     check_outputs_free(plan)?;
     let path = out.join(files::CONFIG);
     let text = claimed_config(cfg, &plan.subjects);
-    match holds_exactly(&path, text.as_bytes()) {
+    let held = |path: &Path| match holds_exactly(path, text.as_bytes()) {
         Ok(true) => claim_shards(plan, max_shard_bytes(cfg)),
-        Ok(false) => Err(mismatch(&path, cfg, &plan.subjects, out)),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            if holds_shards(out) {
-                return Err(ExperimentError::Unclaimed(out.display().to_string()));
-            }
-            Ok(write_atomic(&path, text.as_bytes())?)
-        }
+        Ok(false) => Err(mismatch(path, cfg, &plan.subjects, out)),
         Err(source) => Err(ExperimentError::Write(WriteError::Io {
             path: path.display().to_string(),
             source,
         })),
+    };
+    match std::fs::symlink_metadata(&path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            if holds_shards(out) {
+                return Err(ExperimentError::Unclaimed(out.display().to_string()));
+            }
+            // Two runs that claim the folder at once (a sweep's shards, started together):
+            // one writes the claim, the other finds it and is judged by it.
+            if write_new_atomic(&path, text.as_bytes())? {
+                Ok(())
+            } else {
+                held(&path)
+            }
+        }
+        _ => held(&path),
     }
 }
 
@@ -625,10 +637,12 @@ fn check_outputs_free(plan: &RunPlan) -> Result<(), ExperimentError> {
     Ok(())
 }
 
-/// This build's model fingerprint: a hash of the sources that decide what a trial records
-/// (the `bait` crate's and this crate's, and the workspace's `Cargo.lock`; see `build.rs`).
-/// A run names it in its folder's `config.toml`, so a killed run resumes only with the trial
-/// shards of the same build.
+/// This build's model fingerprint: a hash of the code that decides what a trial records (the
+/// `bait` crate's and this crate's Rust sources without their comments and trailing
+/// unit-test modules, and the locked versions of the packages the two are built from; see
+/// `build/fingerprint.rs`). A run names it in its folder's `config.toml`, so a killed run
+/// resumes only with the trial shards of the same build. Robots and subjects of one's own
+/// are outside it: their names stand for their code ([`OwnRobot::name`]).
 pub const MODEL_BUILD: &str = env!("BAIT_MODEL_BUILD");
 
 /// The version with the model build, as `bait --version` prints it: `0.1.0 (model build …)`.
@@ -667,41 +681,47 @@ fn claimed_parts(cfg: &Config, subjects: &Subjects) -> (String, String) {
     (subjects, cfg.to_toml_string())
 }
 
-/// Why a folder's `config.toml` at `path` is not this run's claim: the same subjects and
-/// configuration by another build ([`ExperimentError::BuildMismatch`], naming the build it
-/// holds, or `unnamed` for a folder written before builds were named), or anything else
-/// ([`ExperimentError::ConfigMismatch`]). The file is read no further than this run's claim
-/// and a little more (another build's claim has the same length), as in [`holds_exactly`].
+/// Why a folder's `config.toml` at `path` is not this run's claim: another build
+/// ([`ExperimentError::BuildMismatch`], naming the build it holds, or `unnamed` for a folder
+/// written before builds were named, and whether the configuration is this run's too), or
+/// this build with another configuration, or a file that is no claim (unreadable, not
+/// UTF-8, longer than this claim by 64 KiB, two build lines: [`ExperimentError::ConfigMismatch`]).
+/// The file is read no further than that, as in [`holds_exactly`].
 fn mismatch(path: &Path, cfg: &Config, subjects: &Subjects, out: &Path) -> ExperimentError {
-    let limit = claimed_config(cfg, subjects).len() + 1024;
+    // Another build's configuration may hold more keys than this one's: read a little more.
+    let limit = claimed_config(cfg, subjects).len() + 64 * 1024;
     let (subjects, config) = claimed_parts(cfg, subjects);
+    let other_config = || ExperimentError::ConfigMismatch(out.display().to_string());
     let held = bait::config::read_bounded(path, limit as u64, "a run's config.toml")
         .ok()
         .and_then(|bytes| String::from_utf8(bytes).ok());
     let Some(held) = held else {
-        return ExperimentError::ConfigMismatch(out.display().to_string());
+        return other_config();
     };
-    let mut builds = held
+    let builds: Vec<&str> = held
         .split_inclusive('\n')
-        .filter_map(|line| line.strip_prefix(BUILD_LINE));
-    let held_build = builds
-        .next()
-        .map(|rest| rest.split_whitespace().next().unwrap_or("").to_string());
-    if builds.next().is_some() {
-        return ExperimentError::ConfigMismatch(out.display().to_string());
-    }
+        .filter_map(|line| line.strip_prefix(BUILD_LINE))
+        .map(|rest| rest.split_whitespace().next().unwrap_or(""))
+        .collect();
+    let held_build = match builds[..] {
+        [] => "unnamed",
+        [build] if build == MODEL_BUILD => return other_config(),
+        [build] => build,
+        _ => return other_config(),
+    };
     let rest: String = held
         .split_inclusive('\n')
         .filter(|line| !line.starts_with(BUILD_LINE))
         .collect();
-    if rest == format!("{subjects}{config}") {
-        ExperimentError::BuildMismatch {
-            out: out.display().to_string(),
-            held: held_build.unwrap_or_else(|| "unnamed".to_string()),
-            this: MODEL_BUILD,
-        }
-    } else {
-        ExperimentError::ConfigMismatch(out.display().to_string())
+    ExperimentError::BuildMismatch {
+        out: out.display().to_string(),
+        configuration: if rest == format!("{subjects}{config}") {
+            "this configuration"
+        } else {
+            "another configuration"
+        },
+        held: held_build.to_string(),
+        this: MODEL_BUILD,
     }
 }
 
@@ -906,6 +926,48 @@ mod tests {
     /// A claim that expects bait-adapt's shards.
     fn adapt(name: &str) -> bool {
         name == "bait-adapt"
+    }
+
+    #[test]
+    fn of_runs_that_claim_one_fresh_folder_at_once_exactly_one_writes_its_claim() {
+        use super::{claim_output, ExperimentError, RunPlan};
+        use bait::control::ControllerKind;
+        // Once each found no config.toml and wrote its own: the last rename won, and the
+        // other runs went on writing their trials under a claim that was not theirs.
+        for round in 0..20 {
+            let tmp = tempfile::tempdir().unwrap();
+            let out = tmp.path().join("out");
+            let barrier = std::sync::Barrier::new(4);
+            let results: Vec<(u64, Result<(), ExperimentError>)> = std::thread::scope(|s| {
+                let runs: Vec<_> = (0..4u64)
+                    .map(|seed| {
+                        let (out, barrier) = (&out, &barrier);
+                        s.spawn(move || {
+                            let mut cfg = bait::Config::default();
+                            cfg.experiment.seed = seed;
+                            let plan = RunPlan::new([ControllerKind::KeepLane], out);
+                            barrier.wait();
+                            (seed, claim_output(&cfg, &plan))
+                        })
+                    })
+                    .collect();
+                runs.into_iter().map(|r| r.join().unwrap()).collect()
+            });
+            let won: Vec<u64> = results
+                .iter()
+                .filter(|(_, r)| r.is_ok())
+                .map(|(s, _)| *s)
+                .collect();
+            assert_eq!(won.len(), 1, "round {round}: {results:?}");
+            for (_, r) in &results {
+                assert!(
+                    matches!(r, Ok(()) | Err(ExperimentError::ConfigMismatch(_))),
+                    "{r:?}"
+                );
+            }
+            let held = std::fs::read_to_string(out.join("config.toml")).unwrap();
+            assert!(held.lines().any(|l| l == format!("seed = {}", won[0])), "{held}");
+        }
     }
 
     #[test]

@@ -327,6 +327,20 @@ pub fn check_replaceable(path: &Path) -> Result<(), WriteError> {
 /// `/dev/null` would silently destroy it.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     check_replaceable(path)?;
+    publish(path, bytes, true).map(|_| ())
+}
+
+/// Writes `bytes` to `path` atomically as [`write_atomic`] does, but only where nothing is
+/// at `path` yet: the whole file appears at once under its name (a hard link to the
+/// finished temporary file), or not at all. Ok(false) when something was there (nothing
+/// is written): of two processes that claim one folder at once, exactly one writes.
+pub fn write_new_atomic(path: &Path, bytes: &[u8]) -> Result<bool, WriteError> {
+    publish(path, bytes, false)
+}
+
+/// [`write_atomic`]'s body: the temporary file, then a rename over `path` (`replace`) or a
+/// link that fails where `path` exists (Ok(false)).
+fn publish(path: &Path, bytes: &[u8], replace: bool) -> Result<bool, WriteError> {
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     }
@@ -341,13 +355,22 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
         let mut f = std::fs::File::create(&tmp).map_err(io_err(&tmp))?;
         f.write_all(bytes).map_err(io_err(&tmp))?;
         f.sync_all().map_err(io_err(&tmp))?;
-        std::fs::rename(&tmp, path).map_err(io_err(path))
+        if replace {
+            return std::fs::rename(&tmp, path).map(|()| true).map_err(io_err(path));
+        }
+        let linked = match std::fs::hard_link(&tmp, path) {
+            Ok(()) => Ok(true),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(false),
+            Err(e) => Err(io_err(path)(e)),
+        };
+        let _ = std::fs::remove_file(&tmp);
+        linked
     })();
     if written.is_err() {
         // A failed write leaves neither a half-written file nor its temporary behind.
         let _ = std::fs::remove_file(&tmp);
     }
-    written?;
+    let written = written?;
     // The rename is durable once the folder's entry is on disk too (where the platform can
     // sync a folder; elsewhere the rename is still atomic).
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -355,7 +378,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
             let _ = d.sync_all();
         }
     }
-    Ok(())
+    Ok(written)
 }
 
 /// This machine's tag in the name of a temporary file ([`write_atomic`]): a hash of its host

@@ -231,8 +231,16 @@ fn a_run_of_another_model_build_is_refused_naming_both_builds() {
         text.replace(&this, "# model build: 0123456789abcdef ")
     });
     match other {
-        Some(ExperimentError::BuildMismatch { held, this, .. }) => {
-            assert_eq!((held.as_str(), this), ("0123456789abcdef", MODEL_BUILD));
+        Some(ExperimentError::BuildMismatch {
+            held,
+            this,
+            configuration,
+            ..
+        }) => {
+            assert_eq!(
+                (held.as_str(), this, configuration),
+                ("0123456789abcdef", MODEL_BUILD, "this configuration")
+            );
         }
         e => panic!("{e:?}"),
     }
@@ -250,14 +258,41 @@ fn a_run_of_another_model_build_is_refused_naming_both_builds() {
         }
         e => panic!("{e:?}"),
     }
-    // Another build of another configuration is another configuration.
+    // Another build of another configuration says both.
     let both = rerun_with_config_text("other-build-and-config", |text| {
         text.replace(&this, "# model build: 0123456789abcdef ")
             .replace("trials = 1", "trials = 2")
     });
+    match both {
+        Some(
+            e @ ExperimentError::BuildMismatch {
+                configuration: "another configuration",
+                ..
+            },
+        ) => {
+            assert!(
+                e.to_string()
+                    .contains("holds a run of another configuration made by another build"),
+                "{e}"
+            );
+        }
+        e => panic!("{e:?}"),
+    }
+    // This build with another configuration is another configuration; so is a file with two
+    // build lines, which no run writes.
+    let config = rerun_with_config_text("this-build-other-config", |text| {
+        text.replace("trials = 1", "trials = 2")
+    });
     assert!(
-        matches!(both, Some(ExperimentError::ConfigMismatch(_))),
-        "{both:?}"
+        matches!(config, Some(ExperimentError::ConfigMismatch(_))),
+        "{config:?}"
+    );
+    let twice = rerun_with_config_text("two-build-lines", |text| {
+        text.replace(&this, &format!("# model build: 0123456789abcdef \n{this}"))
+    });
+    assert!(
+        matches!(twice, Some(ExperimentError::ConfigMismatch(_))),
+        "{twice:?}"
     );
 }
 

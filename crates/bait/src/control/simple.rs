@@ -140,6 +140,7 @@ mod tests {
         assert!((steer(&mut c, &world, 30, own - 2.0, 0.0) - 0.1).abs() < 1e-12);
         // Far off its lane the steering is clipped.
         assert_eq!(steer(&mut c, &world, 30, own - 20.0, 0.0), world.robot.steer_max);
+        assert_eq!(steer(&mut c, &world, 30, own + 20.0, 0.0), -world.robot.steer_max);
     }
 
     #[test]
