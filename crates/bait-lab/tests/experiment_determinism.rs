@@ -153,9 +153,14 @@ fn an_interrupted_run_resumes_to_the_same_bytes() {
     }
 }
 
-/// Runs one small trial into a fresh folder, lets `tamper` change the folder, then runs
-/// again with another seed: the error that second run returns.
-fn rerun_with_another_seed(tag: &str, tamper: impl Fn(&Path)) -> String {
+/// Runs one small trial of keep-lane into a fresh folder, lets `tamper` change the folder,
+/// then runs again with the configuration `again` makes of the first: the second run's
+/// result.
+fn rerun(
+    tag: &str,
+    tamper: impl Fn(&Path),
+    again: impl Fn(&mut bait::Config),
+) -> Result<bait_lab::experiment::Experiment, ExperimentError> {
     let mut cfg = small_config();
     cfg.experiment.trials = 1;
     cfg.experiment.episodes = 1;
@@ -163,12 +168,19 @@ fn rerun_with_another_seed(tag: &str, tamper: impl Fn(&Path)) -> String {
     let out = tmp.path().join("out");
     run(&cfg, &[ControllerKind::KeepLane], &out, 1);
     tamper(&out);
-    cfg.experiment.seed += 1;
+    again(&mut cfg);
     let plan = RunPlan {
         threads: Some(1),
         ..RunPlan::new([ControllerKind::KeepLane], &out)
     };
-    run_experiment(&cfg, &plan, &|_| {}).unwrap_err().to_string()
+    run_experiment(&cfg, &plan, &|_| {})
+}
+
+/// [`rerun`] with another seed: the error that second run returns.
+fn rerun_with_another_seed(tag: &str, tamper: impl Fn(&Path)) -> String {
+    rerun(tag, tamper, |cfg| cfg.experiment.seed += 1)
+        .unwrap_err()
+        .to_string()
 }
 
 #[test]
@@ -192,23 +204,15 @@ fn a_folder_with_another_configuration_is_refused() {
     }
 }
 
-/// Runs one small trial into a fresh folder, lets `tamper` rewrite its `config.toml`, then
-/// runs the same configuration again: the error that second run returns, if any.
+/// [`rerun`] of the same configuration after `tamper` rewrote the folder's `config.toml`:
+/// the error that second run returns, if any.
 fn rerun_with_config_text(tag: &str, tamper: impl Fn(&str) -> String) -> Option<ExperimentError> {
-    let mut cfg = small_config();
-    cfg.experiment.trials = 1;
-    cfg.experiment.episodes = 1;
-    let tmp = temp_dir(tag);
-    let out = tmp.path().join("out");
-    run(&cfg, &[ControllerKind::KeepLane], &out, 1);
-    let path = out.join("config.toml");
-    let text = std::fs::read_to_string(&path).unwrap();
-    std::fs::write(&path, tamper(&text)).unwrap();
-    let plan = RunPlan {
-        threads: Some(1),
-        ..RunPlan::new([ControllerKind::KeepLane], &out)
+    let rewrite = |out: &Path| {
+        let path = out.join("config.toml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        std::fs::write(&path, tamper(&text)).unwrap();
     };
-    run_experiment(&cfg, &plan, &|_| {}).err()
+    rerun(tag, rewrite, |_| {}).err()
 }
 
 #[test]
