@@ -6,8 +6,9 @@
 //! source (`*.rs` under `src/`, hidden files such as editors' swap and lock files left out)
 //! with its full-line comments, its blank lines and a unit-test module at its end
 //! (`#[cfg(test)] mod … { … }` closing at the end of the file) left out, and `\r\n` read as
-//! `\n`: a change of comments, docs or unit tests does not change the build, a change of code
-//! does. "Locked versions" are the `Cargo.lock` entries (name, version, checksum) of the two
+//! `\n`; a module declared `#[cfg(test)] mod name;` (its file and its folder) is left out
+//! whole. A change of comments, docs or unit tests does not change the build, a change of
+//! code does. "Locked versions" are the `Cargo.lock` entries (name, version, checksum) of the two
 //! crates' dependency closure, so an update of a package only the ROS bridge, the study
 //! server or the command line uses does not change it either.
 //!
@@ -198,6 +199,44 @@ pub fn locked_closure(lock: &str, roots: &[&str]) -> Vec<String> {
     out
 }
 
+/// The files of the modules that `sources` declare as unit tests (`#[cfg(test)]` on the
+/// line before `mod name;`): `name.rs` or `name/mod.rs` beside the declaring module's own
+/// files, and everything under `name/`.
+pub fn test_module_files(sources: &[PathBuf]) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for file in sources {
+        let Ok(text) = std::fs::read_to_string(file) else {
+            continue;
+        };
+        let Some(parent) = file.parent() else {
+            continue;
+        };
+        let stem = file
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        // A module's children sit beside `lib.rs`, `main.rs` and `mod.rs`, and in a folder
+        // named after any other file.
+        let dir = if ["lib", "main", "mod"].contains(&stem.as_str()) {
+            parent.to_path_buf()
+        } else {
+            parent.join(&stem)
+        };
+        let lines: Vec<&str> = text.lines().map(str::trim).collect();
+        for pair in lines.windows(2) {
+            let Some(name) = pair[1].strip_prefix("mod ").and_then(|r| r.strip_suffix(';')) else {
+                continue;
+            };
+            if pair[0] != "#[cfg(test)]" || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
+                continue;
+            }
+            out.push(dir.join(format!("{name}.rs")));
+            out.push(dir.join(name));
+        }
+    }
+    out
+}
+
 /// The fingerprint of the crates `(name, folder)` (each one's `src/`), and of their locked
 /// dependency closure when `lock` (the text of `Cargo.lock`) is given.
 pub fn fingerprint(crates: &[(&str, PathBuf)], lock: Option<&str>) -> std::io::Result<u64> {
@@ -205,9 +244,12 @@ pub fn fingerprint(crates: &[(&str, PathBuf)], lock: Option<&str>) -> std::io::R
     for (name, dir) in crates {
         h.item(name.as_bytes());
         let src = dir.join("src");
-        for file in rust_sources(&src) {
-            let relative = file.strip_prefix(&src).unwrap_or(&file);
-            let text = std::fs::read_to_string(&file)?;
+        let sources = rust_sources(&src);
+        let tests = test_module_files(&sources);
+        let is_test = |f: &Path| tests.iter().any(|t| f == t || f.starts_with(t));
+        for file in sources.iter().filter(|f| !is_test(f)) {
+            let relative = file.strip_prefix(&src).unwrap_or(file);
+            let text = std::fs::read_to_string(file)?;
             h.item(relative.to_string_lossy().replace('\\', "/").as_bytes());
             h.item(code_of(&text).as_bytes());
         }

@@ -176,6 +176,30 @@ checksum = \"t\"
     assert_eq!(of(lock), base);
     std::fs::write(krate.join("src/lib.rs"), SOURCE.replace("2.0 * PI", "2.5 * PI")).unwrap();
     assert_ne!(of(lock), base);
+    // A unit-test module in a file (and folder) of its own is no code either.
+    let declared = SOURCE.replace(
+        "#[cfg(test)]\nmod tests {",
+        "#[cfg(test)]\nmod checks;\n\n#[cfg(test)]\nmod tests {",
+    );
+    std::fs::write(krate.join("src/lib.rs"), &declared).unwrap();
+    let with_decl = of(lock);
+    std::fs::write(krate.join("src/checks.rs"), "#[test]\nfn a() {}\n").unwrap();
+    std::fs::create_dir_all(krate.join("src/checks")).unwrap();
+    std::fs::write(krate.join("src/checks/more.rs"), "#[test]\nfn b() {}\n").unwrap();
+    assert_eq!(of(lock), with_decl);
+    std::fs::write(krate.join("src/checks.rs"), "#[test]\nfn a() { assert!(true) }\n").unwrap();
+    assert_eq!(of(lock), with_decl);
+    // Declared without the attribute, it is code.
+    std::fs::write(
+        krate.join("src/lib.rs"),
+        declared.replace("#[cfg(test)]\nmod checks;", "mod checks;"),
+    )
+    .unwrap();
+    let as_code = of(lock);
+    std::fs::write(krate.join("src/checks.rs"), "#[test]\nfn a() {}\n").unwrap();
+    assert_ne!(of(lock), as_code);
+    std::fs::remove_file(krate.join("src/checks.rs")).unwrap();
+    std::fs::remove_dir_all(krate.join("src/checks")).unwrap();
     // A new file of code is one too; a renamed file is another path.
     std::fs::write(krate.join("src/lib.rs"), SOURCE).unwrap();
     std::fs::write(krate.join("src/extra.rs"), "pub fn g() {}\n").unwrap();
