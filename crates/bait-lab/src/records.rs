@@ -361,7 +361,10 @@ fn publish(path: &Path, bytes: &[u8], replace: bool) -> Result<bool, WriteError>
         let linked = match std::fs::hard_link(&tmp, path) {
             Ok(()) => Ok(true),
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(false),
-            Err(e) => Err(io_err(path)(e)),
+            // A file system without hard links (FAT, some network shares): the file is
+            // created only where none is (so one writer still wins), then written. A
+            // concurrent reader may see it half-written there, and takes it for another claim.
+            Err(_) => create_new(path, bytes),
         };
         let _ = std::fs::remove_file(&tmp);
         linked
@@ -379,6 +382,23 @@ fn publish(path: &Path, bytes: &[u8], replace: bool) -> Result<bool, WriteError>
         }
     }
     Ok(written)
+}
+
+/// Writes `bytes` into a file created at `path` only where nothing is (Ok(false) where
+/// something is), and syncs it: [`write_new_atomic`] where the file system has no hard links.
+fn create_new(path: &Path, bytes: &[u8]) -> Result<bool, WriteError> {
+    let mut f = match std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(path)
+    {
+        Ok(f) => f,
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => return Ok(false),
+        Err(e) => return Err(io_err(path)(e)),
+    };
+    f.write_all(bytes).map_err(io_err(path))?;
+    f.sync_all().map_err(io_err(path))?;
+    Ok(true)
 }
 
 /// This machine's tag in the name of a temporary file ([`write_atomic`]): a hash of its host
@@ -1032,6 +1052,26 @@ impl StepRecord {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_new_file_is_written_once_and_never_over_another() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("claim.toml");
+        assert!(write_new_atomic(&path, b"first").unwrap());
+        assert!(!write_new_atomic(&path, b"second").unwrap());
+        assert_eq!(std::fs::read(&path).unwrap(), b"first");
+        // No temporary is left beside it, either way.
+        let names: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, ["claim.toml"]);
+        // Without hard links, the file is created only where none is, the same way.
+        let other = dir.path().join("other.toml");
+        assert!(create_new(&other, b"one").unwrap());
+        assert!(!create_new(&other, b"two").unwrap());
+        assert_eq!(std::fs::read(&other).unwrap(), b"one");
+    }
 
     #[test]
     fn a_killed_writers_temporaries_are_removed_and_no_other_file() {
