@@ -11,16 +11,12 @@ use std::path::PathBuf;
 fn main() {
     let manifest =
         PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR"));
-    let (crates, lock) = fingerprint::covered(&manifest);
+    let covered = fingerprint::covered(&manifest);
     println!("cargo:rerun-if-changed=build/fingerprint.rs");
-    for (_, dir) in &crates {
-        println!("cargo:rerun-if-changed={}", dir.join("src").display());
+    for input in fingerprint::inputs(&covered) {
+        println!("cargo:rerun-if-changed={}", input.display());
     }
-    let lock_text = lock.as_ref().map(|path| {
-        println!("cargo:rerun-if-changed={}", path.display());
-        std::fs::read_to_string(path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()))
-    });
-    let hash = fingerprint::fingerprint(&crates, lock_text.as_deref())
-        .unwrap_or_else(|e| panic!("reading the model's sources: {e}"));
+    let hash =
+        fingerprint::fingerprint(&covered).unwrap_or_else(|e| panic!("reading the model's sources: {e}"));
     println!("cargo:rustc-env=BAIT_MODEL_BUILD={hash:016x}");
 }

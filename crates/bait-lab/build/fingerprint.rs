@@ -1,24 +1,51 @@
 //! The model build's fingerprint, shared by `build.rs` (which compiles it in as
 //! `BAIT_MODEL_BUILD`) and the test that checks it (`tests/model_build.rs`).
 //!
-//! It hashes what decides the records of a trial: the code of the `bait` crate and of this
-//! crate, and the locked versions of the packages they are built from. "Code" is each Rust
-//! source (`*.rs` under `src/`, hidden files such as editors' swap and lock files left out)
-//! with its full-line comments, its blank lines and a unit-test module at its end
-//! (`#[cfg(test)] mod … { … }` closing at the end of the file) left out, and `\r\n` read as
-//! `\n`; a module declared `#[cfg(test)] mod name;` (its file and its folder) is left out
-//! whole. A change of comments, docs or unit tests does not change the build, a change of
-//! code does. "Locked versions" are the `Cargo.lock` entries (name, version, checksum) of the two
-//! crates' dependency closure, so an update of a package only the ROS bridge, the study
-//! server or the command line uses does not change it either.
+//! It hashes what decides the records of a trial, and nothing else where that can be told
+//! safely:
+//!
+//! - **The code of the `bait` crate and of this crate's record-making modules** (all of
+//!   `src/` but the modules that only read records: [`RECORD_READERS`]). Code is each Rust
+//!   source (`*.rs`; hidden files such as editors' swap and lock files left out) read by its
+//!   tokens: comments (line, block and doc comments) are left out, and so are blank lines,
+//!   trailing white space, `\r` before `\n`, a unit-test module that closes its file
+//!   (`#[cfg(test)] mod name { … }`, its braces counted outside string and character
+//!   literals) and the files of a module declared `#[cfg(test)] mod name;` at the top of
+//!   its parent. String literals are kept as they are.
+//! - **How the two crates are built from other packages:** the lines of their manifests'
+//!   `[dependencies]` and `[build-dependencies]` (also per target), the workspace's
+//!   `[workspace.dependencies]` entries they name and its `[patch]` tables, and the
+//!   `Cargo.lock` entries (name, version, source, checksum) of the packages they are built
+//!   from: their dependencies' closure, without their dev-dependencies.
+//!
+//! So a change of comments, docs or unit tests, of figures or statistics, an editor's swap
+//! file, or an update of a package that only the tests, the ROS bridge, the study server or
+//! the command line use leaves the build as it is; a change of code or of a dependency of
+//! the model changes it. (A build that ignores `Cargo.lock`, `cargo install` without
+//! `--locked`, may differ from the one the lock names.)
 //!
 //! The hash is FNV-1a (64 bits) over each file's path relative to its crate and its code, in
-//! the order of their paths, then the locked entries: a change detector, not a signature.
-//! Reading a file line by line, it cannot tell a comment line from a line of a multi-line
-//! string literal that begins with `//`; no source of the two crates has one.
+//! the order of their paths, then the manifests' lines and the locked entries: a change
+//! detector, not a signature.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
+
+/// This crate's modules that only read records (summaries, statistics, figures, reports,
+/// labels, the study's analysis, the benchmark), relative to `src/`: a change there changes
+/// no trial's records, so it is no other build.
+pub const RECORD_READERS: &[&str] = &[
+    "bench.rs",
+    "label",
+    "metrics.rs",
+    "paper.rs",
+    "plot",
+    "report.rs",
+    "reproduce.rs",
+    "stats",
+    "study",
+    "summary.rs",
+];
 
 /// FNV-1a over the items written into it, each length-prefixed.
 struct Fnv(u64);
@@ -46,62 +73,215 @@ impl Fnv {
     }
 }
 
-/// The code of a Rust source, as the fingerprint reads it (module doc).
-pub fn code_of(source: &str) -> String {
-    let lines: Vec<&str> = source
-        .lines()
-        .map(|l| l.strip_suffix('\r').unwrap_or(l))
-        .collect();
-    let end = trailing_test_module(&lines).unwrap_or(lines.len());
-    let mut code = String::new();
-    for line in &lines[..end] {
-        let t = line.trim();
-        if t.is_empty() || t.starts_with("//") {
+/// A Rust source read by its tokens' kinds: `code` is its text with every comment left out
+/// (a block comment becomes one space) and `\r\n` read as `\n`; `literal[i]` says whether
+/// `code[i]` belongs to a string or character literal, quotes included.
+struct Lexed {
+    code: Vec<char>,
+    literal: Vec<bool>,
+}
+
+impl Lexed {
+    /// The code with every literal's characters blanked: what braces and attributes are
+    /// looked for in.
+    fn masked(&self) -> Vec<char> {
+        self.code
+            .iter()
+            .zip(&self.literal)
+            .map(|(&c, &l)| if l { ' ' } else { c })
+            .collect()
+    }
+}
+
+fn lex(source: &str) -> Lexed {
+    let src: Vec<char> = source.replace("\r\n", "\n").chars().collect();
+    let n = src.len();
+    let at = |i: usize| src.get(i).copied();
+    let ident = |c: char| c.is_alphanumeric() || c == '_';
+    let mut out = Lexed {
+        code: Vec::with_capacity(n),
+        literal: Vec::with_capacity(n),
+    };
+    let mut i = 0;
+    while i < n {
+        let c = src[i];
+        let next = at(i + 1);
+        if c == '/' && next == Some('/') {
+            while i < n && src[i] != '\n' {
+                i += 1;
+            }
             continue;
         }
-        code.push_str(line.trim_end());
-        code.push('\n');
+        if c == '/' && next == Some('*') {
+            let mut depth = 0usize;
+            while i < n {
+                if src[i] == '/' && at(i + 1) == Some('*') {
+                    depth += 1;
+                    i += 2;
+                } else if src[i] == '*' && at(i + 1) == Some('/') {
+                    depth -= 1;
+                    i += 2;
+                    if depth == 0 {
+                        break;
+                    }
+                } else {
+                    i += 1;
+                }
+            }
+            out.code.push(' ');
+            out.literal.push(false);
+            continue;
+        }
+        let mut end = None;
+        // A raw string: r"…", r#"…"#, br"…" (its r starts a token, or follows such a b).
+        let starts_token = |k: usize| k == 0 || !ident(src[k - 1]);
+        if c == 'r' && (starts_token(i) || (src[i - 1] == 'b' && starts_token(i - 1))) {
+            let mut j = i + 1;
+            while at(j) == Some('#') {
+                j += 1;
+            }
+            if at(j) == Some('"') {
+                let hashes = j - i - 1;
+                let mut k = j + 1;
+                end = Some(loop {
+                    if k >= n {
+                        break n;
+                    }
+                    if src[k] == '"' && (1..=hashes).all(|h| at(k + h) == Some('#')) {
+                        break k + 1 + hashes;
+                    }
+                    k += 1;
+                });
+            }
+        } else if c == '"' {
+            let mut k = i + 1;
+            while k < n && src[k] != '"' {
+                k += if src[k] == '\\' { 2 } else { 1 };
+            }
+            end = Some((k + 1).min(n));
+        } else if c == '\'' {
+            // A character literal ('x', '\n', '\'', '\u{…}'); otherwise a lifetime or a label.
+            if next == Some('\\') {
+                let mut k = i + 3;
+                while k < n && src[k] != '\'' && src[k] != '\n' {
+                    k += 1;
+                }
+                end = Some((k + 1).min(n));
+            } else if at(i + 2) == Some('\'') {
+                end = Some(i + 3);
+            }
+        }
+        match end {
+            Some(end) => {
+                out.code.extend_from_slice(&src[i..end]);
+                out.literal.extend(std::iter::repeat_n(true, end - i));
+                i = end;
+            }
+            None => {
+                out.code.push(c);
+                out.literal.push(false);
+                i += 1;
+            }
+        }
     }
+    out
+}
+
+/// The code of a Rust source, as the fingerprint reads it (module doc): lines split where a
+/// newline is no literal's, each without its trailing white space, blank ones left out.
+pub fn code_of(source: &str) -> String {
+    let lexed = lex(source);
+    let end = trailing_test_module(&lexed).unwrap_or(lexed.code.len());
+    let mut code = String::new();
+    let mut line: Vec<(char, bool)> = Vec::new();
+    let mut flush = |line: &mut Vec<(char, bool)>| {
+        while line.last().is_some_and(|&(c, l)| !l && c.is_whitespace()) {
+            line.pop();
+        }
+        if !line.is_empty() {
+            code.extend(line.iter().map(|&(c, _)| c));
+            code.push('\n');
+        }
+        line.clear();
+    };
+    for (&c, &l) in lexed.code[..end].iter().zip(&lexed.literal[..end]) {
+        if c == '\n' && !l {
+            flush(&mut line);
+        } else {
+            line.push((c, l));
+        }
+    }
+    flush(&mut line);
     code
 }
 
-/// The index of the `#[cfg(test)]` line of a unit-test module that closes at the end of the
-/// file: `#[cfg(test)]`, then `mod NAME {`, then lines whose braces close it at the last
-/// `}` of the file. None for any other layout (the whole file is then code).
-fn trailing_test_module(lines: &[&str]) -> Option<usize> {
-    let start = lines.iter().rposition(|l| l.trim() == "#[cfg(test)]")?;
-    let header = lines.get(start + 1)?.trim();
-    let name = header.strip_prefix("mod ")?.strip_suffix('{')?.trim();
-    if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
+/// Where `word` occurs in `masked` as a token of its own, from `from` on.
+fn find_token(masked: &[char], word: &str, from: usize) -> Option<usize> {
+    let w: Vec<char> = word.chars().collect();
+    let ident = |c: char| c.is_alphanumeric() || c == '_';
+    (from..masked.len().saturating_sub(w.len() - 1)).find(|&i| {
+        masked[i..i + w.len()] == w[..]
+            && (i == 0 || !ident(masked[i - 1]) || !ident(w[0]))
+            && masked
+                .get(i + w.len())
+                .is_none_or(|&c| !ident(c) || !ident(w[w.len() - 1]))
+    })
+}
+
+/// After `#[cfg(test)]` at `at`: `mod NAME` then `{` or `;` (white space between), as
+/// (NAME, the index of the `{` or `;`).
+fn test_module_at(masked: &[char], at: usize) -> Option<(String, usize)> {
+    const ATTR: &str = "#[cfg(test)]";
+    let skip_ws = |mut i: usize| {
+        while masked.get(i).is_some_and(|c| c.is_whitespace()) {
+            i += 1;
+        }
+        i
+    };
+    let mut i = skip_ws(at + ATTR.chars().count());
+    if masked.get(i..i + 3)? != ['m', 'o', 'd'] || !masked.get(i + 3)?.is_whitespace() {
         return None;
     }
-    let mut depth = 1i64;
-    let mut closed_at = None;
-    for (i, line) in lines.iter().enumerate().skip(start + 2) {
-        let t = line.trim();
-        if t.starts_with("//") {
-            continue;
+    i = skip_ws(i + 3);
+    let start = i;
+    while masked.get(i).is_some_and(|&c| c.is_alphanumeric() || c == '_') {
+        i += 1;
+    }
+    let name: String = masked[start..i].iter().collect();
+    i = skip_ws(i);
+    match masked.get(i) {
+        Some('{' | ';') if !name.is_empty() => Some((name, i)),
+        _ => None,
+    }
+}
+
+/// The index in the code of the `#[cfg(test)]` of a unit-test module that closes the file:
+/// its braces, counted outside literals, close at the file's last non-blank character.
+fn trailing_test_module(lexed: &Lexed) -> Option<usize> {
+    let masked = lexed.masked();
+    let mut last = None;
+    let mut from = 0;
+    while let Some(at) = find_token(&masked, "#[cfg(test)]", from) {
+        last = Some(at);
+        from = at + 1;
+    }
+    let at = last?;
+    let (_, open) = test_module_at(&masked, at)?;
+    if masked[open] != '{' {
+        return None;
+    }
+    let mut depth = 0i64;
+    for (i, &c) in masked.iter().enumerate().skip(open) {
+        match c {
+            '{' => depth += 1,
+            '}' => depth -= 1,
+            _ => {}
         }
-        for c in t.chars() {
-            if closed_at.is_some() {
-                return None;
-            }
-            match c {
-                '{' => depth += 1,
-                '}' => {
-                    depth -= 1;
-                    if depth == 0 {
-                        closed_at = Some(i);
-                    }
-                }
-                _ => {}
-            }
-        }
-        if closed_at.is_some() && closed_at != Some(i) && !t.is_empty() {
-            return None;
+        if depth == 0 {
+            return masked[i + 1..].iter().all(|c| c.is_whitespace()).then_some(at);
         }
     }
-    closed_at.map(|_| start)
+    None
 }
 
 /// Every Rust source under `dir`, recursively: files named `*.rs` that are not hidden
@@ -136,79 +316,15 @@ fn collect(dir: &Path, out: &mut Vec<PathBuf>) {
     }
 }
 
-/// The `Cargo.lock` entries (`name version checksum`, sorted) of the packages `roots` are
-/// built from, themselves included: the closure of their `dependencies` (a dependency named
-/// `name` or `name version`, with or without its source).
-pub fn locked_closure(lock: &str, roots: &[&str]) -> Vec<String> {
-    let mut packages: Vec<(String, String, String, Vec<String>)> = Vec::new();
-    let mut in_deps = false;
-    for line in lock.lines() {
-        let line = line.trim();
-        if line == "[[package]]" {
-            packages.push(Default::default());
-            in_deps = false;
-            continue;
-        }
-        let Some(p) = packages.last_mut() else {
-            continue;
-        };
-        let quoted = |v: &str| v.trim().trim_matches('"').to_string();
-        if in_deps {
-            if line == "]" {
-                in_deps = false;
-            } else {
-                p.3.push(quoted(line.trim_end_matches(',')));
-            }
-        } else if let Some(v) = line.strip_prefix("name = ") {
-            p.0 = quoted(v);
-        } else if let Some(v) = line.strip_prefix("version = ") {
-            p.1 = quoted(v);
-        } else if let Some(v) = line.strip_prefix("checksum = ") {
-            p.2 = quoted(v);
-        } else if line == "dependencies = [" {
-            in_deps = true;
-        }
-    }
-    let mut by_name: BTreeMap<&str, Vec<usize>> = BTreeMap::new();
-    for (i, p) in packages.iter().enumerate() {
-        by_name.entry(p.0.as_str()).or_default().push(i);
-    }
-    // A dependency names its package alone, or with its version when several are locked.
-    let resolve = |dep: &str| -> Vec<usize> {
-        let mut parts = dep.split_whitespace();
-        let name = parts.next().unwrap_or("");
-        let version = parts.next();
-        let all = by_name.get(name).cloned().unwrap_or_default();
-        match version {
-            Some(v) => all.into_iter().filter(|&i| packages[i].1 == v).collect(),
-            None => all,
-        }
-    };
-    let mut seen = BTreeSet::new();
-    let mut todo: Vec<usize> = roots.iter().flat_map(|r| resolve(r)).collect();
-    while let Some(i) = todo.pop() {
-        if seen.insert(i) {
-            todo.extend(packages[i].3.iter().flat_map(|d| resolve(d)));
-        }
-    }
-    let mut out: Vec<String> = seen
-        .into_iter()
-        .map(|i| format!("{} {} {}", packages[i].0, packages[i].1, packages[i].2))
-        .collect();
-    out.sort();
-    out
-}
-
-/// The files of the modules that `sources` declare as unit tests (`#[cfg(test)]` on the
-/// line before `mod name;`): `name.rs` or `name/mod.rs` beside the declaring module's own
-/// files, and everything under `name/`.
+/// The files of the modules `sources` declare as unit tests at their top level: a
+/// `#[cfg(test)]` with no other attribute, at brace depth 0, on `mod name;`, in a file that
+/// declares no other `mod name`: `name.rs` and the folder `name/` beside the declaring
+/// module's children. Any other layout (a nested module, a `#[path]`, a second declaration
+/// under another condition) is left as code.
 pub fn test_module_files(sources: &[PathBuf]) -> Vec<PathBuf> {
     let mut out = Vec::new();
     for file in sources {
-        let Ok(text) = std::fs::read_to_string(file) else {
-            continue;
-        };
-        let Some(parent) = file.parent() else {
+        let (Ok(text), Some(parent)) = (std::fs::read_to_string(file), file.parent()) else {
             continue;
         };
         let stem = file
@@ -222,60 +338,323 @@ pub fn test_module_files(sources: &[PathBuf]) -> Vec<PathBuf> {
         } else {
             parent.join(&stem)
         };
-        let lines: Vec<&str> = text.lines().map(str::trim).collect();
-        for pair in lines.windows(2) {
-            let Some(name) = pair[1].strip_prefix("mod ").and_then(|r| r.strip_suffix(';')) else {
+        let masked = lex(&text).masked();
+        let mut from = 0;
+        while let Some(at) = find_token(&masked, "#[cfg(test)]", from) {
+            from = at + 1;
+            let Some((name, end)) = test_module_at(&masked, at) else {
                 continue;
             };
-            if pair[0] != "#[cfg(test)]" || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
-                continue;
+            let depth: i64 = masked[..at]
+                .iter()
+                .map(|&c| match c {
+                    '{' => 1,
+                    '}' => -1,
+                    _ => 0,
+                })
+                .sum();
+            let before = masked[..at].iter().rev().find(|c| !c.is_whitespace());
+            let mut declarations = 0;
+            let mut k = 0;
+            while let Some(m) = find_token(&masked, "mod", k) {
+                k = m + 1;
+                let mut j = m + 3;
+                while masked.get(j).is_some_and(|c| c.is_whitespace()) {
+                    j += 1;
+                }
+                if masked[j..].starts_with(&name.chars().collect::<Vec<_>>())
+                    && masked
+                        .get(j + name.chars().count())
+                        .is_none_or(|&c| !(c.is_alphanumeric() || c == '_'))
+                {
+                    declarations += 1;
+                }
             }
-            out.push(dir.join(format!("{name}.rs")));
-            out.push(dir.join(name));
+            if masked[end] == ';' && depth == 0 && before != Some(&']') && declarations == 1 {
+                out.push(dir.join(format!("{name}.rs")));
+                out.push(dir.join(name));
+            }
         }
     }
     out
 }
 
-/// The fingerprint of the crates `(name, folder)` (each one's `src/`), and of their locked
-/// dependency closure when `lock` (the text of `Cargo.lock`) is given.
-pub fn fingerprint(crates: &[(&str, PathBuf)], lock: Option<&str>) -> std::io::Result<u64> {
+/// Whether a manifest's section header names build dependencies: `[dependencies]`,
+/// `[build-dependencies]`, their `[target.….…]` forms, or one dependency's table
+/// (`[dependencies.name]`); the name of that one dependency, if so.
+fn dependency_section(header: &str) -> Option<Option<String>> {
+    let h = header.trim().trim_start_matches('[').trim_end_matches(']').trim();
+    let h = match h.strip_prefix("target.") {
+        // `target.'cfg(…)'.dependencies`: what follows the quoted or dotted platform.
+        Some(rest) => match rest.rfind("dependencies") {
+            Some(i) => &rest[rest[..i].rfind('.').map_or(0, |d| d + 1)..],
+            None => return None,
+        },
+        None => h,
+    };
+    for kind in ["dependencies", "build-dependencies"] {
+        if h == kind {
+            return Some(None);
+        }
+        if let Some(name) = h.strip_prefix(kind).and_then(|r| r.strip_prefix('.')) {
+            return Some(Some(name.trim_matches('"').to_string()));
+        }
+    }
+    None
+}
+
+/// A manifest's key at the start of `line` (`name = …`, `name.workspace = true`, `"name" = …`).
+fn key_of(line: &str) -> Option<String> {
+    let key = line.split('=').next()?.trim();
+    let key = key.split('.').next()?.trim().trim_matches('"');
+    (!key.is_empty()).then(|| key.to_string())
+}
+
+/// The packages a manifest builds with (not its dev-dependencies; a renamed one under both
+/// names), and its dependency sections' lines (each after its header), comments and blank
+/// lines left out.
+pub fn manifest_dependencies(manifest: &str) -> (BTreeSet<String>, Vec<String>) {
+    let mut names = BTreeSet::new();
+    let mut lines = Vec::new();
+    let mut section: Option<Option<String>> = None;
+    let mut header = String::new();
+    for raw in manifest.lines() {
+        let line = raw.split(" #").next().unwrap_or("").trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        if line.starts_with('[') {
+            section = dependency_section(line);
+            header = line.to_string();
+            if let Some(Some(name)) = &section {
+                names.insert(name.clone());
+            }
+            continue;
+        }
+        let Some(table) = &section else {
+            continue;
+        };
+        if table.is_none() {
+            if let Some(key) = key_of(line) {
+                names.insert(key);
+            }
+        }
+        if let Some(i) = line.find("package") {
+            if let Some(renamed) = line[i..].split('"').nth(1) {
+                names.insert(renamed.to_string());
+            }
+        }
+        lines.push(format!("{header} {line}"));
+    }
+    (names, lines)
+}
+
+/// The lines of the workspace manifest that decide how `names` are built: their
+/// `[workspace.dependencies]` entries and every `[patch…]` table.
+pub fn workspace_lines(manifest: &str, names: &BTreeSet<String>) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut header = String::new();
+    for raw in manifest.lines() {
+        let line = raw.split(" #").next().unwrap_or("").trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        if line.starts_with('[') {
+            header = line.to_string();
+            continue;
+        }
+        let patch = header.starts_with("[patch");
+        let named = header == "[workspace.dependencies]" && key_of(line).is_some_and(|k| names.contains(&k));
+        if patch || named {
+            out.push(format!("{header} {line}"));
+        }
+    }
+    out
+}
+
+/// One `[[package]]` of a `Cargo.lock`.
+#[derive(Default)]
+struct Locked {
+    name: String,
+    version: String,
+    source: String,
+    checksum: String,
+    dependencies: Vec<String>,
+}
+
+/// The `Cargo.lock` entries (`name version source checksum`, sorted) of the packages the
+/// roots (name, the packages each builds with) are built from, themselves included: the
+/// roots' dependencies among those packages, then every dependency's, to the closure (a
+/// dependency named `name`, `name version` or `name version (source)`).
+pub fn locked_closure(lock: &str, roots: &[(&str, &BTreeSet<String>)]) -> Vec<String> {
+    let mut packages: Vec<Locked> = Vec::new();
+    let mut current = false;
+    let mut in_deps = false;
+    for line in lock.lines() {
+        let line = line.trim();
+        if line.starts_with('[') {
+            // Any table ends a package: `[[patch.unused]]` and `[metadata]` are none.
+            current = line == "[[package]]";
+            if current {
+                packages.push(Locked::default());
+            }
+            in_deps = false;
+            continue;
+        }
+        let Some(p) = packages.last_mut().filter(|_| current) else {
+            continue;
+        };
+        let quoted = |v: &str| {
+            v.trim()
+                .trim_end_matches(',')
+                .trim()
+                .trim_matches('"')
+                .to_string()
+        };
+        if in_deps {
+            if line == "]" {
+                in_deps = false;
+            } else {
+                p.dependencies.push(quoted(line));
+            }
+        } else if let Some(v) = line.strip_prefix("name = ") {
+            p.name = quoted(v);
+        } else if let Some(v) = line.strip_prefix("version = ") {
+            p.version = quoted(v);
+        } else if let Some(v) = line.strip_prefix("source = ") {
+            p.source = quoted(v);
+        } else if let Some(v) = line.strip_prefix("checksum = ") {
+            p.checksum = quoted(v);
+        } else if line == "dependencies = [" {
+            in_deps = true;
+        }
+    }
+    let mut by_name: BTreeMap<&str, Vec<usize>> = BTreeMap::new();
+    for (i, p) in packages.iter().enumerate() {
+        by_name.entry(p.name.as_str()).or_default().push(i);
+    }
+    let resolve = |dep: &str| -> Vec<usize> {
+        let mut parts = dep.split_whitespace();
+        let name = parts.next().unwrap_or("");
+        let version = parts.next();
+        let source = parts
+            .next()
+            .map(|s| s.trim_start_matches('(').trim_end_matches(')'));
+        let all = by_name.get(name).cloned().unwrap_or_default();
+        all.into_iter()
+            .filter(|&i| version.is_none_or(|v| packages[i].version == v))
+            .filter(|&i| source.is_none_or(|s| packages[i].source == s))
+            .collect()
+    };
+    let mut seen = BTreeSet::new();
+    let mut todo: Vec<usize> = Vec::new();
+    for (root, builds_with) in roots {
+        for i in resolve(root) {
+            seen.insert(i);
+            let deps = packages[i].dependencies.iter();
+            let kept = deps.filter(|d| {
+                d.split_whitespace()
+                    .next()
+                    .is_some_and(|n| builds_with.contains(n))
+            });
+            todo.extend(kept.flat_map(|d| resolve(d)));
+        }
+    }
+    while let Some(i) = todo.pop() {
+        if seen.insert(i) {
+            todo.extend(packages[i].dependencies.iter().flat_map(|d| resolve(d)));
+        }
+    }
+    let mut out: Vec<String> = seen
+        .into_iter()
+        .map(|i| {
+            let p = &packages[i];
+            format!("{} {} {} {}", p.name, p.version, p.source, p.checksum)
+        })
+        .collect();
+    out.sort();
+    out
+}
+
+/// What the fingerprint covers: crates (name, folder, paths under `src/` left out) and,
+/// in a workspace, the workspace's manifest and `Cargo.lock`.
+pub struct Covered {
+    pub crates: Vec<(&'static str, PathBuf, &'static [&'static str])>,
+    pub workspace: Option<PathBuf>,
+}
+
+/// What the fingerprint covers, seen from this crate's folder `manifest`: `bait` and this
+/// crate but its [`RECORD_READERS`] in the workspace, with the workspace's manifest and
+/// lock; outside the workspace (a packaged crate) this crate alone.
+pub fn covered(manifest: &Path) -> Covered {
+    let workspace = manifest.parent().and_then(Path::parent);
+    match workspace {
+        Some(ws) if ws.join("crates/bait/Cargo.toml").is_file() => Covered {
+            crates: vec![
+                ("bait", ws.join("crates/bait"), &[]),
+                ("bait-lab", manifest.to_path_buf(), RECORD_READERS),
+            ],
+            workspace: Some(ws.to_path_buf()),
+        },
+        _ => Covered {
+            crates: vec![("bait-lab", manifest.to_path_buf(), RECORD_READERS)],
+            workspace: None,
+        },
+    }
+}
+
+/// The files the fingerprint reads, for `cargo:rerun-if-changed`.
+pub fn inputs(covered: &Covered) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for (_, dir, _) in &covered.crates {
+        out.push(dir.join("src"));
+        out.push(dir.join("Cargo.toml"));
+    }
+    if let Some(ws) = &covered.workspace {
+        out.push(ws.join("Cargo.toml"));
+        out.push(ws.join("Cargo.lock"));
+    }
+    out
+}
+
+/// The fingerprint of what `covered` names.
+pub fn fingerprint(covered: &Covered) -> std::io::Result<u64> {
     let mut h = Fnv::new();
-    for (name, dir) in crates {
+    let mut all_names = BTreeSet::new();
+    let mut builds_with = Vec::new();
+    for (name, dir, skip) in &covered.crates {
         h.item(name.as_bytes());
         let src = dir.join("src");
         let sources = rust_sources(&src);
         let tests = test_module_files(&sources);
-        let is_test = |f: &Path| tests.iter().any(|t| f == t || f.starts_with(t));
-        for file in sources.iter().filter(|f| !is_test(f)) {
+        let left_out = |f: &Path| {
+            tests.iter().any(|t| f == t || f.starts_with(t))
+                || skip.iter().any(|s| f.starts_with(src.join(s)))
+        };
+        for file in sources.iter().filter(|f| !left_out(f)) {
             let relative = file.strip_prefix(&src).unwrap_or(file);
             let text = std::fs::read_to_string(file)?;
             h.item(relative.to_string_lossy().replace('\\', "/").as_bytes());
             h.item(code_of(&text).as_bytes());
         }
+        let manifest = std::fs::read_to_string(dir.join("Cargo.toml"))?;
+        let (names, lines) = manifest_dependencies(&manifest);
+        for line in &lines {
+            h.item(line.as_bytes());
+        }
+        all_names.extend(names.iter().cloned());
+        builds_with.push((*name, names));
     }
-    if let Some(lock) = lock {
-        let names: Vec<&str> = crates.iter().map(|(n, _)| *n).collect();
-        for entry in locked_closure(lock, &names) {
+    if let Some(ws) = &covered.workspace {
+        let manifest = std::fs::read_to_string(ws.join("Cargo.toml"))?;
+        for line in workspace_lines(&manifest, &all_names) {
+            h.item(line.as_bytes());
+        }
+        let lock = std::fs::read_to_string(ws.join("Cargo.lock"))?;
+        let roots: Vec<(&str, &BTreeSet<String>)> = builds_with.iter().map(|(n, s)| (*n, s)).collect();
+        for entry in locked_closure(&lock, &roots) {
             h.item(entry.as_bytes());
         }
     }
     Ok(h.finish())
-}
-
-/// The crates the fingerprint covers, seen from this crate's folder `manifest`: `bait` and
-/// `bait-lab` in the workspace, with the workspace's `Cargo.lock`; outside the workspace (a
-/// packaged crate) this crate alone, without a lock.
-pub fn covered(manifest: &Path) -> (Vec<(&'static str, PathBuf)>, Option<PathBuf>) {
-    let workspace = manifest.parent().and_then(Path::parent);
-    match workspace {
-        Some(ws) if ws.join("crates/bait/Cargo.toml").is_file() => (
-            vec![
-                ("bait", ws.join("crates/bait")),
-                ("bait-lab", manifest.to_path_buf()),
-            ],
-            Some(ws.join("Cargo.lock")).filter(|l| l.is_file()),
-        ),
-        _ => (vec![("bait-lab", manifest.to_path_buf())], None),
-    }
 }

@@ -638,9 +638,9 @@ fn check_outputs_free(plan: &RunPlan) -> Result<(), ExperimentError> {
 }
 
 /// This build's model fingerprint: a hash of the code that decides what a trial records (the
-/// `bait` crate's and this crate's Rust sources without their comments and trailing
-/// unit-test modules, and the locked versions of the packages the two are built from; see
-/// `build/fingerprint.rs`). A run names it in its folder's `config.toml`, so a killed run
+/// `bait` crate's and this crate's record-making Rust sources without their comments and
+/// unit tests, and how the two are built from other packages: their manifests' dependencies
+/// and the locked versions of their dependency closure; see `build/fingerprint.rs`). A run names it in its folder's `config.toml`, so a killed run
 /// resumes only with the trial shards of the same build. Robots and subjects of one's own
 /// are outside it: their names stand for their code ([`OwnRobot::name`]).
 pub const MODEL_BUILD: &str = env!("BAIT_MODEL_BUILD");
@@ -934,14 +934,15 @@ mod tests {
         use bait::control::ControllerKind;
         // Once each found no config.toml and wrote its own: the last rename won, and the
         // other runs went on writing their trials under a claim that was not theirs.
-        for round in 0..20 {
-            let tmp = tempfile::tempdir().unwrap();
-            let out = tmp.path().join("out");
+        // Four different configurations: one claim wins, the others are refused by it.
+        // Four alike (a sweep's shards): every one is judged by the claim and goes on.
+        let claim = |seeds: [u64; 4], out: &std::path::Path| -> Vec<(u64, Result<(), ExperimentError>)> {
             let barrier = std::sync::Barrier::new(4);
-            let results: Vec<(u64, Result<(), ExperimentError>)> = std::thread::scope(|s| {
-                let runs: Vec<_> = (0..4u64)
+            std::thread::scope(|s| {
+                let runs: Vec<_> = seeds
+                    .into_iter()
                     .map(|seed| {
-                        let (out, barrier) = (&out, &barrier);
+                        let barrier = &barrier;
                         s.spawn(move || {
                             let mut cfg = bait::Config::default();
                             cfg.experiment.seed = seed;
@@ -952,7 +953,14 @@ mod tests {
                     })
                     .collect();
                 runs.into_iter().map(|r| r.join().unwrap()).collect()
-            });
+            })
+        };
+        for round in 0..20 {
+            let tmp = tempfile::tempdir().unwrap();
+            let alike = claim([7; 4], &tmp.path().join("alike"));
+            assert!(alike.iter().all(|(_, r)| r.is_ok()), "round {round}: {alike:?}");
+            let out = tmp.path().join("out");
+            let results = claim([0, 1, 2, 3], &out);
             let won: Vec<u64> = results
                 .iter()
                 .filter(|(_, r)| r.is_ok())

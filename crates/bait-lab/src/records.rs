@@ -396,8 +396,12 @@ fn create_new(path: &Path, bytes: &[u8]) -> Result<bool, WriteError> {
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => return Ok(false),
         Err(e) => return Err(io_err(path)(e)),
     };
-    f.write_all(bytes).map_err(io_err(path))?;
-    f.sync_all().map_err(io_err(path))?;
+    let written = f.write_all(bytes).and_then(|()| f.sync_all());
+    if let Err(e) = written {
+        // Not left half-written for the next run to take for another claim.
+        let _ = std::fs::remove_file(path);
+        return Err(io_err(path)(e));
+    }
     Ok(true)
 }
 
