@@ -410,35 +410,40 @@ fn key_of(line: &str) -> Option<String> {
     (!key.is_empty()).then(|| key.to_string())
 }
 
-/// The packages a manifest builds with (not its dev-dependencies; a renamed one under both
-/// names), and its dependency sections' lines (each after its header), comments and blank
-/// lines left out.
-pub fn manifest_dependencies(manifest: &str) -> (BTreeSet<String>, Vec<String>) {
-    let mut names = BTreeSet::new();
-    let mut lines = Vec::new();
-    let mut section: Option<Option<String>> = None;
-    let mut header = String::new();
+/// A manifest's key lines, each with the header of its section (`""` before the first),
+/// comments and blank lines left out.
+fn manifest_lines(manifest: &str) -> Vec<(&str, &str)> {
+    let mut out = Vec::new();
+    let mut header = "";
     for raw in manifest.lines() {
         let line = raw.split(" #").next().unwrap_or("").trim();
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
         if line.starts_with('[') {
-            section = dependency_section(line);
-            header = line.to_string();
-            if let Some(Some(name)) = &section {
-                names.insert(name.clone());
-            }
-            continue;
+            header = line;
+        } else {
+            out.push((header, line));
         }
-        let Some(table) = &section else {
+    }
+    out
+}
+
+/// The packages a manifest builds with (not its dev-dependencies; a renamed one under both
+/// names), and its dependency sections' lines (each after its header), comments and blank
+/// lines left out.
+pub fn manifest_dependencies(manifest: &str) -> (BTreeSet<String>, Vec<String>) {
+    let mut names = BTreeSet::new();
+    let mut lines = Vec::new();
+    for (header, line) in manifest_lines(manifest) {
+        let Some(table) = dependency_section(header) else {
             continue;
         };
-        if table.is_none() {
-            if let Some(key) = key_of(line) {
-                names.insert(key);
-            }
-        }
+        // One dependency's table names it; a dependencies table's keys do.
+        match table {
+            Some(name) => names.insert(name),
+            None => key_of(line).is_some_and(|key| names.insert(key)),
+        };
         if let Some(i) = line.find("package") {
             if let Some(renamed) = line[i..].split('"').nth(1) {
                 names.insert(renamed.to_string());
@@ -452,24 +457,14 @@ pub fn manifest_dependencies(manifest: &str) -> (BTreeSet<String>, Vec<String>) 
 /// The lines of the workspace manifest that decide how `names` are built: their
 /// `[workspace.dependencies]` entries and every `[patch…]` table.
 pub fn workspace_lines(manifest: &str, names: &BTreeSet<String>) -> Vec<String> {
-    let mut out = Vec::new();
-    let mut header = String::new();
-    for raw in manifest.lines() {
-        let line = raw.split(" #").next().unwrap_or("").trim();
-        if line.is_empty() || line.starts_with('#') {
-            continue;
-        }
-        if line.starts_with('[') {
-            header = line.to_string();
-            continue;
-        }
-        let patch = header.starts_with("[patch");
-        let named = header == "[workspace.dependencies]" && key_of(line).is_some_and(|k| names.contains(&k));
-        if patch || named {
-            out.push(format!("{header} {line}"));
-        }
-    }
-    out
+    manifest_lines(manifest)
+        .into_iter()
+        .filter(|(header, line)| {
+            header.starts_with("[patch")
+                || (*header == "[workspace.dependencies]" && key_of(line).is_some_and(|k| names.contains(&k)))
+        })
+        .map(|(header, line)| format!("{header} {line}"))
+        .collect()
 }
 
 /// One `[[package]]` of a `Cargo.lock`.
