@@ -93,11 +93,15 @@ impl Lexed {
     }
 }
 
+/// Whether `c` can be part of an identifier.
+fn is_ident(c: char) -> bool {
+    c.is_alphanumeric() || c == '_'
+}
+
 fn lex(source: &str) -> Lexed {
     let src: Vec<char> = source.replace("\r\n", "\n").chars().collect();
     let n = src.len();
     let at = |i: usize| src.get(i).copied();
-    let ident = |c: char| c.is_alphanumeric() || c == '_';
     let mut out = Lexed {
         code: Vec::with_capacity(n),
         literal: Vec::with_capacity(n),
@@ -134,7 +138,7 @@ fn lex(source: &str) -> Lexed {
         }
         let mut end = None;
         // A raw string: r"…", r#"…"#, br"…" (its r starts a token, or follows such a b).
-        let starts_token = |k: usize| k == 0 || !ident(src[k - 1]);
+        let starts_token = |k: usize| k == 0 || !is_ident(src[k - 1]);
         if c == 'r' && (starts_token(i) || (src[i - 1] == 'b' && starts_token(i - 1))) {
             let mut j = i + 1;
             while at(j) == Some('#') {
@@ -218,33 +222,31 @@ pub fn code_of(source: &str) -> String {
 /// Where `word` occurs in `masked` as a token of its own, from `from` on.
 fn find_token(masked: &[char], word: &str, from: usize) -> Option<usize> {
     let w: Vec<char> = word.chars().collect();
-    let ident = |c: char| c.is_alphanumeric() || c == '_';
     (from..masked.len().saturating_sub(w.len() - 1)).find(|&i| {
         masked[i..i + w.len()] == w[..]
-            && (i == 0 || !ident(masked[i - 1]) || !ident(w[0]))
+            && (i == 0 || !is_ident(masked[i - 1]) || !is_ident(w[0]))
             && masked
                 .get(i + w.len())
-                .is_none_or(|&c| !ident(c) || !ident(w[w.len() - 1]))
+                .is_none_or(|&c| !is_ident(c) || !is_ident(w[w.len() - 1]))
     })
 }
 
-/// After `#[cfg(test)]` at `at`: `mod NAME` then `{` or `;` (white space between), as
-/// (NAME, the index of the `{` or `;`).
-fn test_module_at(masked: &[char], at: usize) -> Option<(String, usize)> {
-    const ATTR: &str = "#[cfg(test)]";
+/// A module declared at `i` (white space first): `mod NAME` then `{` or `;`, as (NAME, the
+/// index of the `{` or `;`).
+fn module_at(masked: &[char], i: usize) -> Option<(String, usize)> {
     let skip_ws = |mut i: usize| {
         while masked.get(i).is_some_and(|c| c.is_whitespace()) {
             i += 1;
         }
         i
     };
-    let mut i = skip_ws(at + ATTR.chars().count());
+    let mut i = skip_ws(i);
     if masked.get(i..i + 3)? != ['m', 'o', 'd'] || !masked.get(i + 3)?.is_whitespace() {
         return None;
     }
     i = skip_ws(i + 3);
     let start = i;
-    while masked.get(i).is_some_and(|&c| c.is_alphanumeric() || c == '_') {
+    while masked.get(i).is_some_and(|&c| is_ident(c)) {
         i += 1;
     }
     let name: String = masked[start..i].iter().collect();
@@ -255,13 +257,21 @@ fn test_module_at(masked: &[char], at: usize) -> Option<(String, usize)> {
     }
 }
 
+/// The attribute a unit-test module is declared under.
+const TEST_ATTR: &str = "#[cfg(test)]";
+
+/// The module declared right after the `#[cfg(test)]` at `at` ([`module_at`]).
+fn test_module_at(masked: &[char], at: usize) -> Option<(String, usize)> {
+    module_at(masked, at + TEST_ATTR.chars().count())
+}
+
 /// The index in the code of the `#[cfg(test)]` of a unit-test module that closes the file:
 /// its braces, counted outside literals, close at the file's last non-blank character.
 fn trailing_test_module(lexed: &Lexed) -> Option<usize> {
     let masked = lexed.masked();
     let mut last = None;
     let mut from = 0;
-    while let Some(at) = find_token(&masked, "#[cfg(test)]", from) {
+    while let Some(at) = find_token(&masked, TEST_ATTR, from) {
         last = Some(at);
         from = at + 1;
     }
@@ -321,10 +331,10 @@ fn collect(dir: &Path, out: &mut Vec<PathBuf>) {
 /// declares no other `mod name`: `name.rs` and the folder `name/` beside the declaring
 /// module's children. Any other layout (a nested module, a `#[path]`, a second declaration
 /// under another condition) is left as code.
-pub fn test_module_files(sources: &[PathBuf]) -> Vec<PathBuf> {
+pub fn test_module_files(sources: &[(PathBuf, String)]) -> Vec<PathBuf> {
     let mut out = Vec::new();
-    for file in sources {
-        let (Ok(text), Some(parent)) = (std::fs::read_to_string(file), file.parent()) else {
+    for (file, text) in sources {
+        let Some(parent) = file.parent() else {
             continue;
         };
         let stem = file
@@ -338,9 +348,9 @@ pub fn test_module_files(sources: &[PathBuf]) -> Vec<PathBuf> {
         } else {
             parent.join(&stem)
         };
-        let masked = lex(&text).masked();
+        let masked = lex(text).masked();
         let mut from = 0;
-        while let Some(at) = find_token(&masked, "#[cfg(test)]", from) {
+        while let Some(at) = find_token(&masked, TEST_ATTR, from) {
             from = at + 1;
             let Some((name, end)) = test_module_at(&masked, at) else {
                 continue;
@@ -358,15 +368,7 @@ pub fn test_module_files(sources: &[PathBuf]) -> Vec<PathBuf> {
             let mut k = 0;
             while let Some(m) = find_token(&masked, "mod", k) {
                 k = m + 1;
-                let mut j = m + 3;
-                while masked.get(j).is_some_and(|c| c.is_whitespace()) {
-                    j += 1;
-                }
-                if masked[j..].starts_with(&name.chars().collect::<Vec<_>>())
-                    && masked
-                        .get(j + name.chars().count())
-                        .is_none_or(|&c| !(c.is_alphanumeric() || c == '_'))
-                {
+                if module_at(&masked, m).is_some_and(|(other, _)| other == name) {
                     declarations += 1;
                 }
             }
@@ -620,17 +622,19 @@ pub fn fingerprint(covered: &Covered) -> std::io::Result<u64> {
     for (name, dir, skip) in &covered.crates {
         h.item(name.as_bytes());
         let src = dir.join("src");
-        let sources = rust_sources(&src);
+        let sources = rust_sources(&src)
+            .into_iter()
+            .map(|file| std::fs::read_to_string(&file).map(|text| (file, text)))
+            .collect::<std::io::Result<Vec<_>>>()?;
         let tests = test_module_files(&sources);
         let left_out = |f: &Path| {
             tests.iter().any(|t| f == t || f.starts_with(t))
                 || skip.iter().any(|s| f.starts_with(src.join(s)))
         };
-        for file in sources.iter().filter(|f| !left_out(f)) {
+        for (file, text) in sources.iter().filter(|(f, _)| !left_out(f)) {
             let relative = file.strip_prefix(&src).unwrap_or(file);
-            let text = std::fs::read_to_string(file)?;
             h.item(relative.to_string_lossy().replace('\\', "/").as_bytes());
-            h.item(code_of(&text).as_bytes());
+            h.item(code_of(text).as_bytes());
         }
         let manifest = std::fs::read_to_string(dir.join("Cargo.toml"))?;
         let (names, lines) = manifest_dependencies(&manifest);

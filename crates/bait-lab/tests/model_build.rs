@@ -133,7 +133,14 @@ fn only_a_top_level_test_module_declared_alone_is_left_out_by_its_files() {
     let src = dir.path();
     let decl = |body: &str| write_all(src, &[("lib.rs", body)]);
     let left_out = |files: Vec<PathBuf>| -> Vec<String> {
-        test_module_files(&files)
+        let sources: Vec<(PathBuf, String)> = files
+            .into_iter()
+            .map(|f| {
+                let text = std::fs::read_to_string(&f).unwrap();
+                (f, text)
+            })
+            .collect();
+        test_module_files(&sources)
             .iter()
             .map(|p| p.strip_prefix(src).unwrap().to_string_lossy().into_owned())
             .collect()
