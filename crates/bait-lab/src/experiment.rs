@@ -589,7 +589,7 @@ fn claim_folder(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError> {
     let text = claimed_config(cfg, &plan.subjects);
     let held = |path: &Path| match holds_exactly(path, text.as_bytes()) {
         Ok(true) => claim_shards(plan, max_shard_bytes(cfg)),
-        Ok(false) => Err(mismatch(path, cfg, &plan.subjects, out)),
+        Ok(false) => Err(mismatch(path, &text, out)),
         Err(source) => Err(ExperimentError::Write(WriteError::Io {
             path: path.display().to_string(),
             source,
@@ -661,16 +661,6 @@ const BUILD_LINE: &str = "# model build: ";
 /// configuration. The comments make the folder's claim tell other subjects and other builds
 /// apart, and the file still loads as a configuration.
 fn claimed_config(cfg: &Config, subjects: &Subjects) -> String {
-    let (subjects, config) = claimed_parts(cfg, subjects);
-    format!(
-        "{subjects}{BUILD_LINE}{MODEL_BUILD} (bait {}; a run resumes only the trials of its own build)\n{config}",
-        env!("CARGO_PKG_VERSION")
-    )
-}
-
-/// The parts of [`claimed_config`] that do not depend on the build: the subjects' comment
-/// line (empty for the simulated subjects) and the resolved configuration.
-fn claimed_parts(cfg: &Config, subjects: &Subjects) -> (String, String) {
     let subjects = match subjects {
         Subjects::Simulated => String::new(),
         Subjects::Own(own) => format!(
@@ -678,44 +668,52 @@ fn claimed_parts(cfg: &Config, subjects: &Subjects) -> (String, String) {
             own.name()
         ),
     };
-    (subjects, cfg.to_toml_string())
+    format!(
+        "{subjects}{BUILD_LINE}{MODEL_BUILD} (bait {}; a run resumes only the trials of its own build)\n{}",
+        env!("CARGO_PKG_VERSION"),
+        cfg.to_toml_string()
+    )
 }
 
-/// Why a folder's `config.toml` at `path` is not this run's claim: another build
+/// A claim's build lines (what follows [`BUILD_LINE`] on each) and the rest of its text.
+fn split_build_lines(claim: &str) -> (Vec<&str>, String) {
+    let (builds, rest): (Vec<&str>, Vec<&str>) = claim
+        .split_inclusive('\n')
+        .partition(|line| line.starts_with(BUILD_LINE));
+    let builds = builds
+        .iter()
+        .map(|line| line[BUILD_LINE.len()..].split_whitespace().next().unwrap_or(""))
+        .collect();
+    (builds, rest.concat())
+}
+
+/// Why a folder's `config.toml` at `path` is not this run's `claim`: another build
 /// ([`ExperimentError::BuildMismatch`], naming the build it holds, or `unnamed` for a folder
-/// written before builds were named, and whether the configuration is this run's too), or
-/// this build with another configuration, or a file that is no claim (unreadable, not
-/// UTF-8, longer than this claim by 64 KiB, two build lines: [`ExperimentError::ConfigMismatch`]).
-/// The file is read no further than that, as in [`holds_exactly`].
-fn mismatch(path: &Path, cfg: &Config, subjects: &Subjects, out: &Path) -> ExperimentError {
-    // Another build's configuration may hold more keys than this one's: read a little more.
-    let limit = claimed_config(cfg, subjects).len() + 64 * 1024;
-    let (subjects, config) = claimed_parts(cfg, subjects);
+/// written before builds were named, and whether the rest of the file is this run's claim
+/// too), or this build with another configuration, or a file that is no claim (unreadable,
+/// not UTF-8, longer than this claim by 64 KiB, two build lines:
+/// [`ExperimentError::ConfigMismatch`]). The file is read no further than that, as in
+/// [`holds_exactly`].
+fn mismatch(path: &Path, claim: &str, out: &Path) -> ExperimentError {
     let other_config = || ExperimentError::ConfigMismatch(out.display().to_string());
+    // Another build's configuration may hold more keys than this one's: read a little more.
+    let limit = claim.len() + 64 * 1024;
     let held = bait::config::read_bounded(path, limit as u64, "a run's config.toml")
         .ok()
         .and_then(|bytes| String::from_utf8(bytes).ok());
     let Some(held) = held else {
         return other_config();
     };
-    let builds: Vec<&str> = held
-        .split_inclusive('\n')
-        .filter_map(|line| line.strip_prefix(BUILD_LINE))
-        .map(|rest| rest.split_whitespace().next().unwrap_or(""))
-        .collect();
+    let (builds, rest) = split_build_lines(&held);
     let held_build = match builds[..] {
         [] => "unnamed",
         [build] if build == MODEL_BUILD => return other_config(),
         [build] => build,
         _ => return other_config(),
     };
-    let rest: String = held
-        .split_inclusive('\n')
-        .filter(|line| !line.starts_with(BUILD_LINE))
-        .collect();
     ExperimentError::BuildMismatch {
         out: out.display().to_string(),
-        configuration: if rest == format!("{subjects}{config}") {
+        configuration: if rest == split_build_lines(claim).1 {
             "this configuration"
         } else {
             "another configuration"
