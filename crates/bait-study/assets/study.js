@@ -13,6 +13,7 @@ const app = {
   steps: 0,
   plan: [],
   label: "",
+  likertIds: [],       // the ids of the questionnaire on screen, as the server sent them
   episode: 0,
   episodes: 0,
   driving: false,
@@ -389,6 +390,7 @@ const handlers = {
     $("likert-title").textContent = `About ${m.label}`;
     const box = $("likert-items");
     box.innerHTML = "";
+    app.likertIds = m.items.map(([id]) => id);
     for (const [id, text] of m.items) {
       const div = document.createElement("div");
       div.className = "item";
@@ -460,7 +462,7 @@ $("break-continue").onclick = () => send({ type: "start" });
 $("likert-submit").onclick = () => {
   const value = (id) => { const r = document.querySelector(`input[name="${id}"]:checked`); return r ? Number(r.value) : null; };
   const answers = {};
-  for (const id of ["comfort", "discomfort", "trust", "anticipation"]) {
+  for (const id of app.likertIds) {
     answers[id] = value(id);
     if (answers[id] === null) { errorBar("Please answer every statement."); return; }
   }

@@ -48,7 +48,9 @@ use crate::protocol::{likert_value, LIKERT_ITEMS};
 use crate::StudyError;
 use bait::control::ControllerKind;
 use bait_lab::records::{write_atomic, write_csv, EpisodeRecord, StepRecord};
-use bait_lab::study::{EXPORT_TABLES, LIVE_FILE};
+use bait_lab::study::{
+    COMMENTS_TABLE, EXPORT_TABLES, LIKERT_TABLE, LIVE_FILE, PARTICIPANTS_TABLE, SESSIONS_TABLE,
+};
 use serde::{Deserialize, Serialize};
 use std::borrow::Cow;
 use std::path::Path;
@@ -396,7 +398,7 @@ fn export_into(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> 
             aborted,
         });
     }
-    write_csv(&out.join("likert.csv"), &likert)?;
+    write_csv(&out.join(LIKERT_TABLE), &likert)?;
     summary.likert_rows = likert.len();
     let comments: Vec<CommentRow<'_>> = responses
         .iter()
@@ -407,7 +409,7 @@ fn export_into(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> 
             comment: spreadsheet_text(&r.comment),
         })
         .collect();
-    write_csv(&out.join("comments.csv"), &comments)?;
+    write_csv(&out.join(COMMENTS_TABLE), &comments)?;
     let rows: Vec<ParticipantRow<'_>> = participants
         .iter()
         .map(|p| ParticipantRow {
@@ -425,7 +427,7 @@ fn export_into(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> 
                 .join(";"),
         })
         .collect();
-    write_csv(&out.join("participants.csv"), &rows)?;
+    write_csv(&out.join(PARTICIPANTS_TABLE), &rows)?;
     summary.participants = rows.len();
     let sessions: Vec<SessionRow<'_>> = sessions
         .iter()
@@ -442,7 +444,7 @@ fn export_into(db_path: &Path, out: &Path) -> Result<ExportSummary, StudyError> 
             bad_messages: s.bad_messages,
         })
         .collect();
-    write_csv(&out.join("sessions.csv"), &sessions)?;
+    write_csv(&out.join(SESSIONS_TABLE), &sessions)?;
     summary.sessions = sessions.len();
     match config {
         Some(stored) => {

@@ -53,22 +53,25 @@ pub const MAX_COMMENT_CHARS: usize = 4000;
 /// message's fields.
 pub const MAX_MESSAGE_BYTES: usize = 32 * 1024;
 
-/// The four Likert items of paper §VI, in order: (id, wording).
+/// The four Likert items of paper §VI, in order: (id, wording). The ids are the analysis'
+/// ([`bait_lab::study::LIKERT_ITEMS`]), which reads them back from the export.
 pub const LIKERT_ITEMS: [(&str, &str); 4] = [
     (
-        "comfort",
+        ITEM_IDS[0],
         "I felt comfortable driving alongside this autonomous vehicle (AV)",
     ),
     (
-        "discomfort",
+        ITEM_IDS[1],
         "Interacting with this AV made me feel tense or uneasy",
     ),
     (
-        "trust",
+        ITEM_IDS[2],
         "I trusted this AV to behave safely during our interactions",
     ),
-    ("anticipation", "I could anticipate what AV was going to do next"),
+    (ITEM_IDS[3], "I could anticipate what AV was going to do next"),
 ];
+
+const ITEM_IDS: [&str; 4] = bait_lab::study::LIKERT_ITEMS;
 
 /// A simulated participant's latent state, as a bot reports it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -29,7 +29,7 @@
 //! holds no rows; a folder that holds no participant at all (no episode, step, rating or
 //! `participants.csv` row) is refused ([`StudyError::NoParticipants`]).
 
-use super::{LIKERT_ITEMS, LIKERT_POINTS, REVERSED_ITEM, REVERSE_CODED};
+use super::{LIKERT_ITEMS, LIKERT_POINTS, LIKERT_TABLE, PARTICIPANTS_TABLE, REVERSED_ITEM, REVERSE_CODED};
 use crate::experiment::files;
 use crate::label::input::{check_cells, read_rows, Cell, ControllerFolders, CsvRows, FirstLines};
 use crate::label::{read_records, ConditionRecords, LabelError};
@@ -560,17 +560,17 @@ impl Study {
         for v in episodes.values_mut() {
             v.sort_by_key(|e| e.episode);
         }
-        let likert = dir.join("likert.csv");
+        let likert = dir.join(LIKERT_TABLE);
         let mut ratings = if likert.is_file() {
             read_ratings(&likert)?
         } else {
-            notes.push("likert.csv is missing: no Likert analysis".into());
+            notes.push(format!("{LIKERT_TABLE} is missing: no Likert analysis"));
             Vec::new()
         };
         if likert.is_file() && ratings.is_empty() {
-            notes.push("likert.csv holds no ratings: no Likert analysis".into());
+            notes.push(format!("{LIKERT_TABLE} holds no ratings: no Likert analysis"));
         }
-        let orders_path = dir.join("participants.csv");
+        let orders_path = dir.join(PARTICIPANTS_TABLE);
         let orders_file = orders_path.is_file();
         let Orders {
             mut orders,
@@ -579,7 +579,9 @@ impl Study {
         } = if orders_file {
             read_orders(&orders_path)?
         } else {
-            notes.push("participants.csv is missing: the order of conditions is unknown".into());
+            notes.push(format!(
+                "{PARTICIPANTS_TABLE} is missing: the order of conditions is unknown"
+            ));
             Orders::default()
         };
         // A study export names participants by id in likert.csv and by number (the records'
@@ -598,8 +600,8 @@ impl Study {
         check_matched(
             dir,
             &[
-                ("likert.csv", ratings.iter().map(|r| &r.participant).collect()),
-                ("participants.csv", orders.keys().collect()),
+                (LIKERT_TABLE, ratings.iter().map(|r| &r.participant).collect()),
+                (PARTICIPANTS_TABLE, orders.keys().collect()),
             ],
             &participants,
             orders_file,

@@ -42,9 +42,17 @@ pub const REVERSE_CODED: &str = "discomfort";
 pub const REVERSED_ITEM: &str = "discomfort_reversed";
 /// Points of the Likert scale *\[paper: 7\]*.
 pub const LIKERT_POINTS: u8 = 7;
+/// The export's Likert answers, long format (`participant,condition,order,item,value`).
+pub const LIKERT_TABLE: &str = "likert.csv";
+/// The export's free-text comments, one row per questionnaire.
+pub const COMMENTS_TABLE: &str = "comments.csv";
+/// The export's participants: demographics and the condition order.
+pub const PARTICIPANTS_TABLE: &str = "participants.csv";
+/// The export's sessions: one row per connection that drove.
+pub const SESSIONS_TABLE: &str = "sessions.csv";
 /// The tables a study export (`bait study export`) writes at its top level, beside one folder
 /// per condition: the questionnaires, the participants and their sessions.
-pub const EXPORT_TABLES: [&str; 4] = ["likert.csv", "comments.csv", "participants.csv", "sessions.csv"];
+pub const EXPORT_TABLES: [&str; 4] = [LIKERT_TABLE, COMMENTS_TABLE, PARTICIPANTS_TABLE, SESSIONS_TABLE];
 /// The drives' log a study export writes in each condition's folder beside its records.
 pub const LIVE_FILE: &str = "live.csv";
 
