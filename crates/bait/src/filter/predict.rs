@@ -92,9 +92,13 @@ mod tests {
     #[test]
     fn rollout_follows_the_documented_recursion() {
         let (fm, human) = setup();
+        // The posterior's fixed weights are not the human model's: the prediction reads them
+        // from the posterior.
+        let fixed = [0.7, 1.3, 0.25];
+        assert_ne!(fixed, human.z_fixed);
         let post = Posterior {
             phi: 0.8,
-            z: [0.3, 0.9, 1.0, 1.0, 0.1],
+            z: [0.3, 0.9, fixed[0], fixed[1], fixed[2]],
             b_y: 0.5,
             phi_var: 0.0,
         };
@@ -114,7 +118,7 @@ mod tests {
         for k in 0..4 {
             z = [z[0] + 0.5 * (tgt[0] - z[0]), z[1] + 0.5 * (tgt[1] - z[1])];
             let table = FeatureTable::from_rows(&fm.table(&s, seen[k]));
-            let a_h = expected_action(&table, fm.actions(), &full_z(z, human.z_fixed), human.eta);
+            let a_h = expected_action(&table, fm.actions(), &full_z(z, fixed), human.eta);
             s = fm.world().propagate(&s, robot[k], a_h);
             assert!((out[k].human.x - s.human.x).abs() < 1e-12 && (out[k].human.y - s.human.y).abs() < 1e-12);
             assert_eq!(out[k].robot, s.robot);
