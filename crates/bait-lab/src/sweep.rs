@@ -536,18 +536,26 @@ pub fn check_out(grid: &Grid, out: &Path) -> Result<bool, SweepError> {
     if out.join(files::CONFIG).exists() {
         return Err(SweepError::RunFolder(out.display().to_string()));
     }
-    match records::holds_exactly(&out.join(GRID_FILE), grid.source.as_bytes()) {
+    let path = out.join(GRID_FILE);
+    match records::holds_exactly(&path, grid.source.as_bytes()) {
         Ok(true) => Ok(true),
         Ok(false) => Err(SweepError::GridMismatch(out.display().to_string())),
-        Err(_) => Ok(false),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(false),
+        // A grid file that is there but cannot be read is no reason to write over it.
+        Err(source) => Err(SweepError::Read {
+            path: path.display().to_string(),
+            source,
+        }),
     }
 }
 
 /// Writes the grid file into `out` or checks that the copy there is the same grid
-/// ([`check_out`]).
+/// ([`check_out`]). Shards that claim a fresh folder at once (started together) race: the
+/// file is published only where none is ([`records::write_new_atomic`]), so exactly one
+/// writes it and the others are judged by it.
 fn claim_grid(grid: &Grid, out: &Path) -> Result<(), SweepError> {
-    if !check_out(grid, out)? {
-        write_atomic(&out.join(GRID_FILE), grid.source.as_bytes())?;
+    if !check_out(grid, out)? && !records::write_new_atomic(&out.join(GRID_FILE), grid.source.as_bytes())? {
+        check_out(grid, out)?;
     }
     Ok(())
 }
@@ -1033,6 +1041,60 @@ controllers = ["keep-lane", "scripted-merge"]
             "{text}"
         );
         assert!(grid.check_memory(2, None).is_ok());
+    }
+
+    #[test]
+    fn of_shards_that_claim_one_fresh_folder_at_once_exactly_one_writes_its_grid() {
+        // Once each found no grid.toml and renamed its own over it: the last rename won, and
+        // the other shards went on under a grid that was not theirs.
+        let grid = |trials: u32| {
+            Grid::from_toml_str(&GRID.replace("trials = 3", &format!("trials = {trials}"))).unwrap()
+        };
+        let claim = |grids: &[Grid], out: &Path| -> Vec<Result<(), SweepError>> {
+            let barrier = std::sync::Barrier::new(grids.len());
+            std::thread::scope(|s| {
+                let runs: Vec<_> = grids
+                    .iter()
+                    .map(|g| {
+                        let barrier = &barrier;
+                        s.spawn(move || {
+                            barrier.wait();
+                            claim_grid(g, out)
+                        })
+                    })
+                    .collect();
+                runs.into_iter().map(|r| r.join().unwrap()).collect()
+            })
+        };
+        let different: Vec<Grid> = (1..=4).map(grid).collect();
+        let alike: Vec<Grid> = (0..4).map(|_| grid(3)).collect();
+        for round in 0..20 {
+            let tmp = tempfile::tempdir().unwrap();
+            let results = claim(&alike, &tmp.path().join("alike"));
+            assert!(results.iter().all(Result::is_ok), "round {round}: {results:?}");
+            let out = tmp.path().join("out");
+            let results = claim(&different, &out);
+            let won: Vec<usize> = (0..4).filter(|&i| results[i].is_ok()).collect();
+            assert_eq!(won.len(), 1, "round {round}: {results:?}");
+            for r in &results {
+                assert!(matches!(r, Ok(()) | Err(SweepError::GridMismatch(_))), "{r:?}");
+            }
+            let held = std::fs::read_to_string(out.join(GRID_FILE)).unwrap();
+            assert_eq!(held, different[won[0]].source, "round {round}");
+        }
+    }
+
+    #[test]
+    fn a_grid_file_that_cannot_be_read_is_not_written_over() {
+        let tmp = tempfile::tempdir().unwrap();
+        std::fs::create_dir(tmp.path().join(GRID_FILE)).unwrap();
+        let g = Grid::from_toml_str(GRID).unwrap();
+        let err = claim_grid(&g, tmp.path()).unwrap_err();
+        assert!(
+            matches!(err, SweepError::Read { .. }) && err.is_input(),
+            "{err:?}"
+        );
+        assert!(tmp.path().join(GRID_FILE).is_dir());
     }
 
     #[test]
