@@ -1445,6 +1445,18 @@ fn stats_errors_name_the_line_say_a_file_has_no_rows_and_point_friedman_to_wilco
             && stderr.contains("`wilcoxon`"),
         "{stderr}"
     );
+    // One subject under 100 000 conditions (1.5 MB): before, every test reserved room for
+    // the k(k - 1)/2 pairs and the process aborted on the allocation.
+    let many: String = std::iter::once("subject,condition,value\n".to_string())
+        .chain((0..100_000).map(|c| format!("s,c{c},{c}\n")))
+        .collect();
+    for test in ["wilcoxon", "friedman", "anova"] {
+        let (_, stderr) = stats(test, "many.csv", &many);
+        assert!(
+            stderr.contains("100000 conditions: at most 1000 are analysed"),
+            "{test}: {stderr}"
+        );
+    }
 }
 
 #[test]

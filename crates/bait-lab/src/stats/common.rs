@@ -15,8 +15,10 @@ pub(crate) struct Ranks {
 
 impl Ranks {
     /// Σ (t³ − t) over tie groups: the tie term of the Friedman and Wilcoxon corrections.
-    pub fn tie_term(&self) -> u64 {
-        self.ties.iter().map(|&t| (t as u64).pow(3) - t as u64).sum()
+    /// Exact in `u128`: t³ of a group of a few million tied values (a large Wilcoxon sample)
+    /// is beyond `u64`.
+    pub fn tie_term(&self) -> u128 {
+        self.ties.iter().map(|&t| (t as u128).pow(3) - t as u128).sum()
     }
 }
 
@@ -59,7 +61,7 @@ pub(crate) fn for_each_pair<T>(
 ) -> Result<Vec<(String, String, T)>, StatsError> {
     let k = table.n_conditions();
     let columns: Vec<Vec<f64>> = (0..k).map(|c| table.column(c)).collect();
-    let mut out = Vec::with_capacity(k * k.saturating_sub(1) / 2);
+    let mut out = Vec::new();
     for i in 0..k {
         for j in i + 1..k {
             let (a, b) = (&table.conditions[i], &table.conditions[j]);
@@ -129,6 +131,10 @@ pub(crate) fn mean(values: &[f64]) -> f64 {
 /// stays finite (beyond it the sums of squares overflow and a statistic turns NaN).
 pub const MAX_ABS_VALUE: f64 = 1e150;
 
+/// The most conditions a table may hold: their k(k − 1)/2 pairwise tests stay within half a
+/// million (a study compares a handful).
+pub const MAX_CONDITIONS: usize = 1000;
+
 /// A value the tests accept: finite and within ±[`MAX_ABS_VALUE`].
 pub(crate) fn usable(v: f64) -> bool {
     v.is_finite() && v.abs() <= MAX_ABS_VALUE
@@ -190,6 +196,13 @@ mod tests {
         assert_eq!(r.ranks, [6.0, 1.5, 4.0, 4.0, 4.0, 7.0, 1.5]);
         assert_eq!(r.ties, [2, 3]);
         assert_eq!(r.tie_term(), 6 + 24);
+        // A tie group of three million (a large Wilcoxon sample of equal magnitudes): t³
+        // overflows u64.
+        let big = Ranks {
+            ranks: Vec::new(),
+            ties: vec![3_000_000, 2],
+        };
+        assert_eq!(big.tie_term(), 27_000_000_000_000_000_000 - 3_000_000 + 6);
         let r = average_ranks(&[0.5, -1.0]);
         assert_eq!(r.ranks, [2.0, 1.0]);
         assert!(r.ties.is_empty());

@@ -120,6 +120,16 @@ pub enum StatsError {
         found: usize,
     },
 
+    /// More conditions than a table may hold ([`super::MAX_CONDITIONS`]): their pairwise
+    /// comparisons alone would be k(k − 1)/2 tests.
+    #[error("{found} conditions: at most {max} are analysed (their pairwise tests would number k(k-1)/2)")]
+    TooManyConditions {
+        /// The limit.
+        max: usize,
+        /// Number present.
+        found: usize,
+    },
+
     /// Fewer conditions than the statistic needs.
     #[error("need at least {needed} conditions, got {found}")]
     TooFewConditions {

@@ -46,7 +46,7 @@ pub fn friedman(table: &LongTable) -> Result<Friedman, StatsError> {
     }
     let (n, k) = (table.n_subjects(), table.n_conditions());
     let mut rank_sums = vec![0.0; k];
-    let mut ties: u64 = 0;
+    let mut ties: u128 = 0;
     for row in &table.values {
         let r = average_ranks(row);
         for (sum, rank) in rank_sums.iter_mut().zip(&r.ranks) {
@@ -55,7 +55,9 @@ pub fn friedman(table: &LongTable) -> Result<Friedman, StatsError> {
         ties += r.tie_term();
     }
     let (nf, kf) = (n as f64, k as f64);
-    let all_tied = (n * k * (k * k - 1)) as u64;
+    // n·k·(k² − 1) in u128, like the tie term it is compared with.
+    let (nu, ku) = (n as u128, k as u128);
+    let all_tied = nu * ku * (ku * ku - 1);
     if ties == all_tied {
         return Err(StatsError::ZeroVariance {
             test: "friedman",

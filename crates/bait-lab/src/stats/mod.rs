@@ -31,7 +31,7 @@ mod ttest;
 mod wilcoxon;
 
 pub use anova::{rm_anova, RmAnova};
-pub use common::{bonferroni, MAX_ABS_VALUE};
+pub use common::{bonferroni, MAX_ABS_VALUE, MAX_CONDITIONS};
 pub use error::StatsError;
 pub use friedman::{friedman, Friedman};
 pub use spearman::{spearman, Spearman};

@@ -178,6 +178,12 @@ impl LongTable {
         if self.conditions.is_empty() {
             return Err(StatsError::TooFewConditions { needed: 1, found: 0 });
         }
+        if self.conditions.len() > super::MAX_CONDITIONS {
+            return Err(StatsError::TooManyConditions {
+                max: super::MAX_CONDITIONS,
+                found: self.conditions.len(),
+            });
+        }
         unique_names("subject", &self.subjects)?;
         unique_names("condition", &self.conditions)?;
         if self.values.len() != self.subjects.len() {
@@ -265,6 +271,29 @@ mod tests {
 
     fn parse(text: &str) -> Result<LongTable, StatsError> {
         LongTable::from_csv_reader(text.as_bytes())
+    }
+
+    #[test]
+    fn at_most_max_conditions_are_held() {
+        let table = |k: usize| {
+            LongTable::from_matrix(
+                vec!["s".into()],
+                (0..k).map(|c| format!("c{c}")).collect(),
+                vec![vec![1.0; k]],
+            )
+        };
+        assert!(table(super::super::MAX_CONDITIONS).is_ok());
+        let e = table(super::super::MAX_CONDITIONS + 1).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                StatsError::TooManyConditions {
+                    max: 1000,
+                    found: 1001
+                }
+            ),
+            "{e:?}"
+        );
     }
 
     #[test]
