@@ -59,14 +59,16 @@ fn spawn<T: Send + 'static>(
         .map_err(|e| DemoError::Thread(name.to_string(), e.to_string()))
 }
 
+/// Waits for a diagnostic that satisfies `done` until `deadline` (None: no deadline).
 fn wait_diag(
     diag: &ros2_client::Subscription<DiagnosticArray>,
     errors: &mut u64,
-    deadline: Instant,
+    deadline: impl Into<Option<Instant>>,
     what: &str,
     mut done: impl FnMut(&crate::msg::DiagnosticStatus) -> bool,
 ) -> Result<(), DemoError> {
-    while Instant::now() < deadline {
+    let deadline = deadline.into();
+    while deadline.is_none_or(|d| Instant::now() < d) {
         for d in drain(diag, errors) {
             if d.status.iter().any(&mut done) {
                 return Ok(());
@@ -216,7 +218,10 @@ fn drive(
     std::thread::sleep(Duration::from_millis(500));
 
     let period = Duration::from_secs_f64(cfg.period);
-    let episode_time = period.mul_f64(model.experiment.steps as f64 * 2.0 + 10.0) + Duration::from_secs(30);
+    // Twice the episode's periods and a margin; a time beyond any deadline waits forever.
+    let episode_time = Duration::try_from_secs_f64(cfg.period * (model.experiment.steps as f64 * 2.0 + 10.0))
+        .ok()
+        .and_then(|t| t.checked_add(Duration::from_secs(30)));
     for k in 0..episodes {
         if shutdown.load(Ordering::Relaxed) {
             break;
@@ -249,7 +254,7 @@ fn drive(
         wait_diag(
             &diag,
             &mut errors,
-            Instant::now() + episode_time,
+            episode_time.and_then(|t| Instant::now().checked_add(t)),
             &format!("episode {k} did not end"),
             |d| d.value("episodes_done") == Some(done.as_str()),
         )?;

@@ -47,17 +47,22 @@ impl Default for ExperimentConfig {
 impl ExperimentConfig {
     fn validate(&self) -> Result<(), ConfigError> {
         let c = Checker::new("experiment");
-        c.at_least("trials", self.trials, 1)?;
-        c.at_least("episodes", self.episodes, 1)?;
-        c.at_least("steps", self.steps, 1)?;
-        // A TOML integer is an i64: a larger seed could not be written into a run's
+        // A TOML integer is an i64: a larger count or seed could not be written into a run's
         // `config.toml` (nor read back).
+        c.count_in("trials", self.trials, 1, MAX_SEED as usize)?;
+        c.count_in("episodes", self.episodes, 1, MAX_SEED as usize)?;
+        c.count_in("steps", self.steps, 1, MAX_STEPS)?;
         c.count_in("seed", self.seed, 0, MAX_SEED)
     }
 }
 
 /// The largest `experiment.seed`: the largest TOML integer, 2⁶³ − 1.
 pub const MAX_SEED: u64 = i64::MAX as u64;
+
+/// The most decision steps an episode may have: 11½ days at the paper's Δt = 1 s, and more
+/// than a day at a vehicle's 0.1 s. The bound keeps an episode's time (steps × Δt, a driver's
+/// deadline) a finite duration whatever the speeds, which the reach check alone does not.
+pub const MAX_STEPS: usize = 1_000_000;
 
 /// For each `name = Parent.field`, a serde `deserialize_with` function that reads the table
 /// of `field` as `Patch` (a struct of the type's keys as options, so a file may give any subset
@@ -408,6 +413,9 @@ mod tests {
                 "[controllers.bait_adapt]\nwindow = 1099511627776\n",
                 "controllers.bait_adapt.window",
             ),
+            // An episode's time is steps × Δt: with near-zero speeds the reach check let any
+            // step count through, and a driver's deadline overflowed.
+            ("[experiment]\nsteps = 1000001\n", "experiment.steps"),
             // A subnormal step, or a weight near the largest float, made every feature table
             // (or every rollout's belief cost) infinite.
             ("[world]\ndt = 5e-324\n", "world.dt"),
@@ -451,6 +459,11 @@ mod tests {
         Config::from_toml_str(&toml).unwrap();
         let shortest = format!("[world]\ndt = {}\n", crate::sim::MIN_DT);
         Config::from_toml_str(&shortest).unwrap();
+        let longest = format!("[experiment]\nsteps = {MAX_STEPS}\n");
+        assert_eq!(
+            Config::from_toml_str(&longest).unwrap().experiment.steps,
+            MAX_STEPS
+        );
     }
 
     #[test]
