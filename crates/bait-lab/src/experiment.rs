@@ -506,13 +506,17 @@ fn max_shard_bytes(cfg: &Config) -> u64 {
 
 /// The shard at `path` if it holds trial `trial` of `name` as `cfg` makes it: every
 /// episode, each of at most the configured steps with a lane progress those steps can make,
-/// as many step rows as its episodes count, and finite numbers in its episode records.
-/// Anything else (unreadable, larger than [`max_shard_bytes`], another trial, or edited) is
-/// run again.
+/// as many step rows as its episodes count, finite numbers in its episode records, and step
+/// rows of this trial whose states a session could have been in and whose numbers the
+/// records' readers take ([`crate::label::input::check_step_row`]). Anything else
+/// (unreadable, larger than [`max_shard_bytes`], another trial, or edited) is run again.
 fn load_shard(path: &Path, cfg: &Config, name: &str, trial: usize) -> Option<TrialResult> {
     let bytes = bait::config::read_bounded(path, max_shard_bytes(cfg), "a trial shard").ok()?;
     let t: TrialResult = serde_json::from_slice(&bytes).ok()?;
-    let steps: usize = t.episodes.iter().map(|e| e.steps).sum();
+    let steps = t
+        .episodes
+        .iter()
+        .try_fold(0usize, |sum, e| sum.checked_add(e.steps))?;
     // No step moves the human farther than its top speed allows or costs more than a
     // penalty, so neither can an episode (with a margin for rounding).
     let w = &cfg.world;
@@ -536,8 +540,35 @@ fn load_shard(path: &Path, cfg: &Config, name: &str, trial: usize) -> Option<Tri
                     .all(f64::is_finite)
         })
         && t.steps.len() == steps
-        && t.timing.len() == steps;
+        && t.timing.len() == steps
+        && t.steps.iter().all(|s| {
+            s.controller == name
+                && s.trial == trial
+                && s.episode < cfg.experiment.episodes
+                && s.step < cfg.experiment.steps
+                && recorded_state(s).is_in_range()
+                && crate::label::input::check_step_row(s).is_ok()
+        });
     consistent.then_some(t)
+}
+
+/// The joint state a step row records.
+fn recorded_state(s: &StepRecord) -> bait::sim::JointState {
+    use bait::sim::VehicleState;
+    bait::sim::JointState {
+        robot: VehicleState {
+            x: s.robot_x,
+            y: s.robot_y,
+            theta: s.robot_theta,
+            v: s.robot_v,
+        },
+        human: VehicleState {
+            x: s.human_x,
+            y: s.human_y,
+            theta: s.human_theta,
+            v: s.human_v,
+        },
+    }
 }
 
 /// Whether the shard of (`robot`, `trial`) in the plan's folder holds trial `trial` of `cfg`.

@@ -363,6 +363,17 @@ fn an_edited_shard_is_run_again() {
     for f in ["episodes.csv", "steps.csv"] {
         assert_eq!(read(&full.join(f)), read(&edited.join(f)), "{f} differs");
     }
+    // A step row's position near the largest float (its figure's axis overflowed and the run
+    // panicked), one beyond any session's reach, a b_y beyond what the statistics sum, and a row of another trial: each once
+    // passed into the records.
+    edit(3, &|v| v["steps"][4]["robot_x"] = serde_json::json!(8.7e307));
+    edit(0, &|v| v["steps"][7]["human_y"] = serde_json::json!(2e9));
+    edit(1, &|v| v["steps"][2]["b_y"] = serde_json::json!(1e200));
+    edit(2, &|v| v["steps"][9]["trial"] = serde_json::json!(3));
+    run(&cfg, &kinds, &edited, 1);
+    for f in ["episodes.csv", "steps.csv"] {
+        assert_eq!(read(&full.join(f)), read(&edited.join(f)), "{f} differs");
+    }
 }
 
 #[test]

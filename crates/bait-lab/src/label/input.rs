@@ -280,12 +280,18 @@ impl<K: Eq + std::hash::Hash> FirstLines<K> {
     }
 }
 
+/// Refuses a step row with a number that cannot be used in a column that feeds the labels or
+/// Table I, naming the column and why (the records' readers and a resumed run's shards).
+pub fn check_step_row(row: &StepRecord) -> Result<(), String> {
+    check_cells(label_inputs(row).into_iter().chain(scored_cells(row)))
+}
+
 /// Reads a `steps.csv`, refusing a number that cannot be used in a column that feeds the
 /// labels or Table I, or a second row of the same step.
 fn read_steps(path: &Path) -> Result<Vec<StepRecord>, LabelError> {
     let mut first_lines: FirstLines<StepKey> = FirstLines::default();
     read_rows(path, |row: &StepRecord, line| {
-        check_cells(label_inputs(row).into_iter().chain(scored_cells(row)))?;
+        check_step_row(row)?;
         let key = (row.controller.clone(), row.trial, row.episode, row.step);
         first_lines.claim(key, line, |(controller, trial, episode, step)| {
             format!("controller {controller}, trial {trial}, episode {episode}, step {step}")

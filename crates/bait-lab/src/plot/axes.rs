@@ -52,6 +52,10 @@ pub(crate) fn rotated_name(svg: &mut Svg, cx: f64, y: f64, name: &str) {
 }
 
 /// How data values map onto an axis.
+/// The most major ticks a linear axis draws; `nice_step` gives about the target asked for, so
+/// only an axis whose range overflowed comes near it.
+const MAX_TICKS: i64 = 1000;
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum ScaleKind {
     /// Linear.
@@ -168,7 +172,8 @@ impl Axis {
     }
 
     /// Major ticks with their labels (about `target` of them on a linear axis; every
-    /// decade on a log axis).
+    /// decade on a log axis). A linear axis whose range is not finite (values near the
+    /// largest float span more than it) has none, rather than one per unit step.
     pub fn ticks(&self, target: usize) -> Vec<(f64, String)> {
         match self.kind {
             ScaleKind::Linear => {
@@ -176,6 +181,10 @@ impl Axis {
                 let d = decimals(step);
                 let first = (self.min / step - 1e-9).ceil() as i64;
                 let last = (self.max / step + 1e-9).floor() as i64;
+                let count = last.checked_sub(first).unwrap_or(i64::MAX);
+                if !(self.max - self.min).is_finite() || count > MAX_TICKS {
+                    return Vec::new();
+                }
                 (first..=last)
                     .map(|k| {
                         let v = k as f64 * step;
@@ -512,6 +521,16 @@ impl Legend {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_axis_whose_range_overflows_has_no_ticks() {
+        // Positions near ±f64::MAX (an edited shard): the range is infinite, the tick step
+        // fell back to 1, and the ticks were every integer of i64 (a capacity overflow).
+        let axis = Axis::nice(-8.7e307, 8.7e307, 5);
+        assert!(axis.ticks(5).is_empty());
+        assert!(Axis::fixed(-f64::MAX, f64::MAX).ticks(5).is_empty());
+        assert!(!Axis::nice(-1e300, 1e300, 5).ticks(5).is_empty());
+    }
 
     #[test]
     fn nice_axes_cover_the_data() {
