@@ -34,8 +34,9 @@
 //! (`<controller>/{episodes,steps,timing}.csv`, `summary.json`, and `stats.json` when the
 //! point ran all six controllers with at least two trials), plus `sweep.csv`: the tidy
 //! table, one row per (point, controller, trial) with the point's override values. All but
-//! the wall-clock timings (`timing.csv`, `timing.json`) are byte-identical however the units
-//! were sharded, interrupted and resumed.
+//! the wall-clock timings (`timing.csv`, `timing.json`, and the trial shards, which keep each
+//! trial's step times for them) are byte-identical however the units were sharded,
+//! interrupted and resumed.
 
 use crate::experiment::{
     claim_output, files, run_experiment, run_or_resume_trial, trial_done, Experiment, ExperimentError,

@@ -350,6 +350,9 @@ pub enum Adapter {
     Pacmod3,
 }
 
+/// The largest `output.steering_ratio` (steering-wheel angle per road-wheel angle).
+pub const MAX_STEERING_RATIO: f64 = 1000.0;
+
 /// The output adapter.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -581,7 +584,9 @@ impl RosConfig {
         )?;
         let (o, output) = (&self.output, Checker::new("output"));
         output.require("frame_id", !o.frame_id.is_empty(), "must not be empty")?;
-        output.positive("steering_ratio", o.steering_ratio)?;
+        // Road cars steer at 10–25 wheel turns per road-wheel turn; a ratio near the largest
+        // float made a steering-wheel command of +∞.
+        output.in_open_closed("steering_ratio", o.steering_ratio, 0.0, MAX_STEERING_RATIO)?;
         output.positive("steering_rate", o.steering_rate)?;
         output.positive("accel_full", o.accel_full)?;
         output.positive("brake_full", o.brake_full)?;
@@ -783,6 +788,17 @@ mod tests {
         assert_eq!(field("drain_limit = 0"), "drain_limit");
         assert_eq!(field("drain_error_limit = 0"), "drain_error_limit");
         assert_eq!(field("[output]\nframe_id = \"\""), "output.frame_id");
+        assert_eq!(
+            field("[output]\nsteering_ratio = 1.7e308"),
+            "output.steering_ratio"
+        );
+        assert_eq!(
+            field("[output]\nsteering_ratio = 1000.5"),
+            "output.steering_ratio"
+        );
+        let mut at_bound = RosConfig::default();
+        at_bound.output.steering_ratio = MAX_STEERING_RATIO;
+        at_bound.validate().unwrap();
     }
 
     #[test]
