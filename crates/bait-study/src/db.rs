@@ -974,17 +974,6 @@ impl StudyDb {
         Ok(())
     }
 
-    /// Sets φ^GT at the end of a finished episode (a bot reports it after the episode).
-    pub fn set_episode_truth(&self, episode_id: i64, phi_gt_end: f64) -> Result<(), DbError> {
-        self.conn
-            .execute(
-                "UPDATE episodes SET phi_gt_end = ?2 WHERE id = ?1",
-                params![episode_id, phi_gt_end],
-            )
-            .map_err(sql_error(&self.path))?;
-        Ok(())
-    }
-
     /// Marks an episode aborted (the client vanished).
     pub fn abort_episode(&self, episode_id: i64) -> Result<(), DbError> {
         self.conn

@@ -921,7 +921,7 @@ impl<'a> Driver<'a> {
             human_control: Control::default(),
             latency_ms: 0.0,
         });
-        loop {
+        let (mut record, errors) = loop {
             // The window of step t: inputs tagged t until step_ms after its message, and not
             // before the client's first input for it (a lagging client is waited for, up to
             // input_grace_ms more; then its last input is held).
@@ -1055,19 +1055,31 @@ impl<'a> Driver<'a> {
                 .iter()
                 .map(|e| (e.ade_1, e.ade_h, e.fde_h))
                 .collect();
-            let rec = EpisodeRecord::from_summary(name, p.number, &summary, None);
-            self.shared.db().finish_episode(eid, &rec, &errors)?;
-            break;
+            break (
+                EpisodeRecord::from_summary(name, p.number, &summary, None),
+                errors,
+            );
+        };
+        // A person's episode is committed at once; the page just confirms it.
+        if !p.bot {
+            self.shared.db().finish_episode(eid, &record, &errors)?;
         }
-        // A bot reports its latent state at the end of the episode; the page just confirms.
+        // A bot reports its latent state at the end of the episode, and its episode is
+        // committed with it in one transaction (without it once the wait is over). A bot that
+        // goes, or a server that stops, before the answer leaves the episode to be driven
+        // again (aborted, like an episode in flight). Committed first and completed by a
+        // second write, a stop between the two kept the finished episode without its φ^GT.
         let wait = Instant::now() + Duration::from_millis(self.shared.study.episode_done_timeout_ms);
-        while let Some((_, m)) = self.next(Some(wait))? {
-            if let ClientMsg::EpisodeDone { truth } = m {
-                if let Some(t) = truth.filter(|_| p.bot).and_then(|t| t.to_truth()) {
-                    self.shared.db().set_episode_truth(eid, t.phi)?;
-                }
-                break;
+        let truth = loop {
+            match self.next(Some(wait))? {
+                Some((_, ClientMsg::EpisodeDone { truth })) => break truth,
+                Some(_) => {}
+                None => break None,
             }
+        };
+        if p.bot {
+            record.phi_gt_end = truth.and_then(|t| t.to_truth()).map(|t| t.phi);
+            self.shared.db().finish_episode(eid, &record, &errors)?;
         }
         Ok(())
     }

@@ -788,3 +788,59 @@ async fn a_client_that_floods_bad_frames_and_never_reads_is_dropped() {
     assert!(matches!(hello(&mut again, "P1").await, ServerMsg::Welcome { .. }));
     server.stop().await;
 }
+
+/// A bot that drives the first episode and answers its end with its latent state only when
+/// `report` (otherwise it goes without an answer).
+async fn bot_to_first_episode_end(server: &bait_study::server::Server, report: bool) {
+    let mut c = Client::connect(server).await;
+    c.send(json!({"type": "hello", "participant": "bot-a", "bot": true}))
+        .await;
+    if c.recv().await.unwrap() == ServerMsg::NeedDemographics {
+        c.send(json!({"type": "demographics", "gender": "bot", "age": 1, "av_experience": "no"}))
+            .await;
+    }
+    let truth = json!({"phi": 0.75, "z": [0.5, 0.5], "overlay": "none"});
+    loop {
+        match c.recv().await.unwrap() {
+            ServerMsg::Ready { .. } => c.send(json!({"type": "start"})).await,
+            ServerMsg::Step { step, .. } => {
+                c.send(json!({"type": "input", "step": step, "t": 0.0, "steer": 0.0, "accel": 0.2, "truth": truth}))
+                    .await
+            }
+            ServerMsg::EpisodeEnd { .. } => {
+                if report {
+                    c.send(json!({"type": "episode_done", "truth": truth})).await;
+                    // The next message comes once the episode is committed.
+                    c.recv().await.unwrap();
+                }
+                return;
+            }
+            _ => {}
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_bots_episode_is_committed_with_its_latent_state_or_driven_again() {
+    // A bot's episode was committed as finished at its end, and its φ^GT written later when
+    // the bot reported it: a server stopped in between kept the finished episode without it.
+    let tmp = common::temp_dir("bot-truth");
+    let db = tmp.path().join("study.sqlite");
+    let db = db.as_path();
+    let finished_with = |report: bool| async move {
+        let server = common::serve(db, common::small_study("bait-trust", 2, 3, 20)).await;
+        bot_to_first_episode_end(&server, report).await;
+        server.stop().await;
+        let db = StudyDb::open_read_only(db).unwrap();
+        let count = |sql: &str| db.count(sql).unwrap();
+        (
+            count("SELECT count(*) FROM episodes WHERE status = 'finished'"),
+            count("SELECT count(*) FROM episodes WHERE status = 'finished' AND phi_gt_end = 0.75"),
+        )
+    };
+    // The bot goes before it answers (and the server stops): nothing is finished, and the
+    // episode is driven again when the bot comes back.
+    assert_eq!(finished_with(false).await, (0, 0));
+    // Answered: the episode is finished with the bot's φ^GT.
+    assert_eq!(finished_with(true).await, (1, 1));
+}
