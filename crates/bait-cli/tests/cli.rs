@@ -390,24 +390,28 @@ fn stats_runs_on_a_long_format_csv_and_rejects_a_broken_one() {
 
 #[test]
 fn absurd_sizes_are_refused_before_anything_is_allocated() {
-    let tmp = temp("particles");
-    let (code, stderr, out) = run_with_config(tmp.path(), "[filter]\nn_phi = 100000\nn_z = 100000\n");
-    assert_eq!(code, 2, "{stderr}");
-    assert!(
-        stderr.contains("filter.n_phi") && stderr.contains("available"),
-        "{stderr}"
-    );
-    assert!(!out.join("steps.csv").exists());
-    // An episode of more than `bait::config::MAX_STEPS` steps is refused by the configuration
-    // itself (it was once refused only by the memory its records would take).
-    let tmp = temp("steps");
-    let (code, stderr, out) = run_with_config(tmp.path(), "[experiment]\nsteps = 500000000\n");
-    assert_eq!(code, 2, "{stderr}");
-    assert!(
-        stderr.contains("experiment.steps") && stderr.contains("must be in 1..=1000000"),
-        "{stderr}"
-    );
-    assert!(!out.join("steps.csv").exists());
+    for (name, toml, field, why) in [
+        (
+            "particles",
+            "[filter]\nn_phi = 100000\nn_z = 100000\n",
+            "filter.n_phi",
+            "available",
+        ),
+        // An episode of more than `bait::config::MAX_STEPS` steps is refused by the
+        // configuration itself (it was once refused only by the memory its records would take).
+        (
+            "steps",
+            "[experiment]\nsteps = 500000000\n",
+            "experiment.steps",
+            "must be in 1..=1000000",
+        ),
+    ] {
+        let tmp = temp(name);
+        let (code, stderr, out) = run_with_config(tmp.path(), toml);
+        assert_eq!(code, 2, "{name}: {stderr}");
+        assert!(stderr.contains(field) && stderr.contains(why), "{name}: {stderr}");
+        assert!(!out.join("steps.csv").exists());
+    }
     // A pool of that many threads once never finished starting; 0 threads is no pool.
     let tmp = temp("threads");
     for threads in ["0", "1025", "18446744073709551615", "two"] {

@@ -966,22 +966,16 @@ mod tests {
         // Four different configurations: one claim wins, the others are refused by it.
         // Four alike (a sweep's shards): every one is judged by the claim and goes on.
         let claim = |seeds: [u64; 4], out: &std::path::Path| -> Vec<(u64, Result<(), ExperimentError>)> {
-            let barrier = std::sync::Barrier::new(4);
-            std::thread::scope(|s| {
-                let runs: Vec<_> = seeds
-                    .into_iter()
-                    .map(|seed| {
-                        let barrier = &barrier;
-                        s.spawn(move || {
-                            let mut cfg = bait::Config::default();
-                            cfg.experiment.seed = seed;
-                            let plan = RunPlan::new([ControllerKind::KeepLane], out);
-                            barrier.wait();
-                            (seed, claim_output(&cfg, &plan))
-                        })
-                    })
-                    .collect();
-                runs.into_iter().map(|r| r.join().unwrap()).collect()
+            let runs: Vec<(bait::Config, RunPlan)> = seeds
+                .into_iter()
+                .map(|seed| {
+                    let mut cfg = bait::Config::default();
+                    cfg.experiment.seed = seed;
+                    (cfg, RunPlan::new([ControllerKind::KeepLane], out))
+                })
+                .collect();
+            crate::at_once::run_at_once(&runs, |(cfg, plan)| {
+                (cfg.experiment.seed, claim_output(cfg, plan))
             })
         };
         for round in 0..20 {

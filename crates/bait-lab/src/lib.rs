@@ -3,6 +3,8 @@
 //! The runner (trials × episodes × controllers, in parallel), the per-step and per-episode
 //! records, the estimation metrics of Table I, the statistics, figures and report.
 
+#[cfg(test)]
+mod at_once;
 pub mod bench;
 pub mod budget;
 pub mod experiment;

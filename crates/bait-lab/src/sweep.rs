@@ -1052,20 +1052,7 @@ controllers = ["keep-lane", "scripted-merge"]
             Grid::from_toml_str(&GRID.replace("trials = 3", &format!("trials = {trials}"))).unwrap()
         };
         let claim = |grids: &[Grid], out: &Path| -> Vec<Result<(), SweepError>> {
-            let barrier = std::sync::Barrier::new(grids.len());
-            std::thread::scope(|s| {
-                let runs: Vec<_> = grids
-                    .iter()
-                    .map(|g| {
-                        let barrier = &barrier;
-                        s.spawn(move || {
-                            barrier.wait();
-                            claim_grid(g, out)
-                        })
-                    })
-                    .collect();
-                runs.into_iter().map(|r| r.join().unwrap()).collect()
-            })
+            crate::at_once::run_at_once(grids, |g| claim_grid(g, out))
         };
         let different: Vec<Grid> = (1..=4).map(grid).collect();
         let alike: Vec<Grid> = (0..4).map(|_| grid(3)).collect();
