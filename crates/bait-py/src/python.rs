@@ -30,6 +30,12 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
+/// The RuntimeError of a configuration read or written while it is being written (a value's
+/// `tolist()` that touches the configuration it is assigned to).
+fn in_use(e: impl std::fmt::Display) -> PyErr {
+    PyRuntimeError::new_err(format!("the configuration is being written: {e}"))
+}
+
 fn value_err(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
@@ -60,7 +66,18 @@ fn toml_to_py(py: Python<'_>, v: &toml::Value) -> PyResult<Py<PyAny>> {
     })
 }
 
-fn py_to_toml(v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
+/// The deepest nesting of lists and tables a configuration value may have (the configuration's
+/// own are two deep): a list that holds itself, or an object whose `tolist()` returns itself,
+/// recursed until the stack overflowed.
+const MAX_VALUE_DEPTH: usize = 32;
+
+/// A Python value as a configuration value, `depth` levels of lists and tables down.
+fn py_to_toml(v: &Bound<'_, PyAny>, depth: usize) -> PyResult<toml::Value> {
+    if depth > MAX_VALUE_DEPTH {
+        return Err(value_err(format!(
+            "lists and tables nested more than {MAX_VALUE_DEPTH} deep (does the value hold itself?)"
+        )));
+    }
     if v.is_instance_of::<PyBool>() {
         return Ok(toml::Value::Boolean(v.extract()?));
     }
@@ -76,7 +93,7 @@ fn py_to_toml(v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
     if let Ok(d) = v.cast::<PyDict>() {
         let mut t = toml::Table::new();
         for (k, x) in d.iter() {
-            t.insert(k.extract()?, py_to_toml(&x)?);
+            t.insert(k.extract()?, py_to_toml(&x, depth + 1)?);
         }
         return Ok(toml::Value::Table(t));
     }
@@ -88,11 +105,11 @@ fn py_to_toml(v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
         };
         if !items.is_instance_of::<PyList>() && !items.is_instance_of::<PyTuple>() {
             // A NumPy scalar: its `tolist()` is a Python number.
-            return py_to_toml(&items);
+            return py_to_toml(&items, depth + 1);
         }
         let mut a = Vec::new();
         for x in items.try_iter()? {
-            a.push(py_to_toml(&x?)?);
+            a.push(py_to_toml(&x?, depth + 1)?);
         }
         return Ok(toml::Value::Array(a));
     }
@@ -200,6 +217,21 @@ fn state_from(v: &Bound<'_, PyAny>) -> PyResult<JointState> {
     })
 }
 
+/// A joint state a session could be in ([`JointState::is_in_range`]), or a ValueError naming
+/// `what` (beyond the range the physics and the costs overflow: NaN costs from finite states).
+fn state_in_range(v: &Bound<'_, PyAny>, what: &str) -> PyResult<JointState> {
+    let s = state_from(v)?;
+    if s.is_in_range() {
+        Ok(s)
+    } else {
+        Err(value_err(format!(
+            "{what} must be finite and in range (positions within 1e9 m, headings within 1e6 rad, \
+             speeds within 1e6 m/s), got {:?}",
+            state_values(&s)
+        )))
+    }
+}
+
 fn state_values(s: &JointState) -> [f64; 8] {
     [
         s.robot.x,
@@ -277,12 +309,14 @@ fn controls_to<'py>(py: Python<'py>, plan: &[Control]) -> PyResult<Bound<'py, Py
 }
 
 fn kind_of(name: &str) -> PyResult<ControllerKind> {
+    named_kind(name, "controller")
+}
+
+/// The built-in controller `name`, or a ValueError naming the argument `what` it was given as.
+fn named_kind(name: &str, what: &str) -> PyResult<ControllerKind> {
     ControllerKind::from_name(name).ok_or_else(|| {
         let names: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).collect();
-        value_err(format!(
-            "unknown controller `{name}`; one of: {}",
-            names.join(", ")
-        ))
+        value_err(format!("unknown {what} `{name}`; one of: {}", names.join(", ")))
     })
 }
 
@@ -365,18 +399,30 @@ impl PyConfig {
         toml_to_py(py, &v)
     }
 
-    fn set_value(&mut self, path: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
+    /// Sets `path` of the configuration `slf` to `value`. The value is converted before the
+    /// configuration is borrowed: the conversion may run Python code (a `tolist()`) that reads
+    /// or writes the same configuration.
+    fn set_value(slf: &Bound<'_, Self>, path: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
         // A value no configuration can hold (an integer beyond 64 bits, an object that is no
         // number, text, list or table) is a bad value of the field like any other.
-        let v = py_to_toml(value)
+        let v = py_to_toml(value, 0)
             .map_err(|e| PyValueError::new_err(format!("invalid value for `{path}`: {e}")))?;
-        self.inner = self.inner.with_path(path, v).map_err(value_err)?;
+        let mut this = slf.try_borrow_mut().map_err(in_use)?;
+        this.inner = this.inner.with_path(path, v).map_err(value_err)?;
         Ok(())
+    }
+
+    /// The configuration `slf`, read ([`in_use`] while it is being written).
+    fn read<'py>(slf: &Bound<'py, Self>) -> PyResult<PyRef<'py, Self>> {
+        slf.try_borrow().map_err(in_use)
     }
 
     fn attribute(slf: &Bound<'_, Self>, path: String) -> PyResult<Py<PyAny>> {
         let py = slf.py();
-        let is_section = slf.borrow().inner.get_path(&path).is_some_and(|v| v.is_table());
+        let is_section = Self::read(slf)?
+            .inner
+            .get_path(&path)
+            .is_some_and(|v| v.is_table());
         if is_section {
             let section = PySection {
                 config: slf.clone().unbind(),
@@ -384,7 +430,7 @@ impl PyConfig {
             };
             Ok(Py::new(py, section)?.into_any())
         } else {
-            slf.borrow().get_value(py, &path)
+            Self::read(slf)?.get_value(py, &path)
         }
     }
 }
@@ -423,8 +469,8 @@ impl PyConfig {
     }
 
     /// Sets the parameter at a dotted path (ValueError naming the field if invalid).
-    fn set(&mut self, path: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
-        self.set_value(path, value)
+    fn set(slf: &Bound<'_, Self>, path: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
+        Self::set_value(slf, path, value)
     }
 
     /// An independent copy.
@@ -445,7 +491,7 @@ impl PyConfig {
     /// Pickles as its TOML text (for `copy`, `gymnasium.make`, Ray and multiprocessing).
     fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
         let from_toml = slf.get_type().getattr("from_toml")?;
-        Ok((from_toml, (slf.borrow().inner.to_toml_string(),)))
+        Ok((from_toml, (Self::read(slf)?.inner.to_toml_string(),)))
     }
 
     fn __getitem__(&self, py: Python<'_>, path: &str) -> PyResult<Py<PyAny>> {
@@ -453,8 +499,8 @@ impl PyConfig {
             .map_err(|_| PyKeyError::new_err(path.to_string()))
     }
 
-    fn __setitem__(&mut self, path: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
-        self.set_value(path, value)
+    fn __setitem__(slf: &Bound<'_, Self>, path: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
+        Self::set_value(slf, path, value)
     }
 
     fn __getattr__(slf: &Bound<'_, Self>, name: String) -> PyResult<Py<PyAny>> {
@@ -464,8 +510,8 @@ impl PyConfig {
     /// `cfg.name = value` is `cfg["name"] = value`: a section (`cfg.planner = 3`) or an
     /// unknown name is refused with the same ValueError, not an AttributeError about the
     /// class.
-    fn __setattr__(&mut self, name: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
-        self.set_value(name, value)
+    fn __setattr__(slf: &Bound<'_, Self>, name: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
+        Self::set_value(slf, name, value)
     }
 
     fn __dir__(&self) -> Vec<String> {
@@ -502,26 +548,25 @@ impl PySection {
     }
 
     fn __setattr__(&self, py: Python<'_>, name: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
-        self.config
-            .bind(py)
-            .borrow_mut()
-            .set_value(&format!("{}.{name}", self.prefix), value)
+        PyConfig::set_value(self.config.bind(py), &format!("{}.{name}", self.prefix), value)
     }
 
-    fn __dir__(&self, py: Python<'_>) -> Vec<String> {
-        match self.config.bind(py).borrow().inner.get_path(&self.prefix) {
-            Some(toml::Value::Table(t)) => t.keys().cloned().collect(),
-            _ => Vec::new(),
-        }
+    fn __dir__(&self, py: Python<'_>) -> PyResult<Vec<String>> {
+        Ok(
+            match PyConfig::read(self.config.bind(py))?.inner.get_path(&self.prefix) {
+                Some(toml::Value::Table(t)) => t.keys().cloned().collect(),
+                _ => Vec::new(),
+            },
+        )
     }
 
-    fn __repr__(&self, py: Python<'_>) -> String {
-        let value = self.config.bind(py).borrow().inner.get_path(&self.prefix);
-        format!(
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        let value = PyConfig::read(self.config.bind(py))?.inner.get_path(&self.prefix);
+        Ok(format!(
             "[{}]\n{}",
             self.prefix,
             value.map(|v| v.to_string()).unwrap_or_default()
-        )
+        ))
     }
 }
 
@@ -560,9 +605,11 @@ impl PyWorld {
         robot: &Bound<'py, PyAny>,
         human: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let s = self
-            .world
-            .propagate(&state_from(state)?, control_from(robot)?, control_from(human)?);
+        let s = self.world.propagate(
+            &state_in_range(state, "state")?,
+            control_from(robot)?,
+            control_from(human)?,
+        );
         Ok(state_to(py, &s))
     }
 
@@ -752,13 +799,7 @@ impl PyPlanner {
     ) -> PyResult<Bound<'py, PyDict>> {
         let step = usize_arg(step, "step", 1)?;
         let episode = usize_arg(episode, "episode", 0)?;
-        let state = state_from(state)?;
-        if !state.is_finite() {
-            return Err(value_err(format!(
-                "state must be finite, got {:?}",
-                state_values(&state)
-            )));
-        }
+        let state = state_in_range(state, "state")?;
         let posterior = posterior_from(posterior, "posterior")?;
         let robot_prev = robot_prev.map(control_from).transpose()?.unwrap_or_default();
         if !robot_prev.is_finite() {
@@ -1165,7 +1206,7 @@ impl PyMergeEnv {
     fn new(config: Option<PyRef<'_, PyConfig>>, streams: Option<&str>, posterior: bool) -> PyResult<Self> {
         let cfg = loop_config(config, Robot::Driven)?;
         let stream_id = streams
-            .map(kind_of)
+            .map(|name| named_kind(name, "controller for `streams`"))
             .transpose()?
             .map_or(AGENT_STREAM_ID, |k| k.stream_id());
         Ok(Self {
@@ -1310,5 +1351,7 @@ fn bait_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sweep_merge, m)?)?;
     m.add_function(wrap_pyfunction!(bench_rust_steps, m)?)?;
     m.add_function(wrap_pyfunction!(controllers, m)?)?;
+    // The largest seed (of `experiment.seed`, `run`, an environment's `reset`).
+    m.add("MAX_SEED", bait::config::MAX_SEED)?;
     Ok(())
 }

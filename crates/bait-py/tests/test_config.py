@@ -148,6 +148,48 @@ def test_a_value_no_configuration_can_hold_is_a_bad_value_of_its_field(value):
     assert cfg == bait.Config.default(), "nothing changed"
 
 
+def test_a_value_that_holds_itself_is_refused_not_recursed_into():
+    # A list that holds itself, or a `tolist()` that returns its object, recursed until the
+    # interpreter crashed (SIGSEGV).
+    cycle = []
+    cycle.append(cycle)
+
+    class Itself:
+        def tolist(self):
+            return self
+
+    deep = [1.0]
+    for _ in range(3000):
+        deep = [deep]
+    cfg = bait.Config.default()
+    for value in [cycle, Itself(), deep, {"a": {"b": cycle}}]:
+        with pytest.raises(ValueError, match=r"invalid value for `planner\.samples`: .*nested more than 32 deep"):
+            cfg.planner.samples = value
+    assert cfg == bait.Config.default(), "nothing changed"
+
+
+def test_a_value_whose_conversion_reads_or_writes_the_config_is_converted_first():
+    # The configuration was borrowed while `tolist()` ran: reading it there panicked
+    # ("Already mutably borrowed").
+    cfg = bait.Config.default()
+
+    class ReadsIt:
+        def tolist(self):
+            return cfg.planner.samples + 1
+
+    class WritesIt:
+        def tolist(self):
+            cfg.planner.horizon = 7
+            return 50
+
+    cfg["planner.samples"] = ReadsIt()
+    assert cfg.planner.samples == 101
+    cfg.planner.samples = WritesIt()
+    assert (cfg.planner.samples, cfg.planner.horizon) == (50, 7)
+    cfg.set("planner.samples", ReadsIt())
+    assert cfg.planner.samples == 51
+
+
 def test_a_loop_too_large_for_memory_is_refused_naming_the_field():
     """A filter, a controller, a session or an env whose particles would not fit in memory
     raises ValueError instead of aborting the interpreter on a failed allocation."""

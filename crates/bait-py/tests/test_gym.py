@@ -147,6 +147,21 @@ def test_a_bad_action_is_a_value_error_naming_the_action(small, action, match):
     env.step([0.0, 0.0])
 
 
+@pytest.mark.parametrize("seed", [2**63, -1, True, 1.5])
+def test_a_bad_seed_is_refused_before_anything_is_reseeded(small, seed):
+    env = RepeatedMergeEnv(small)
+    env.reset(seed=3)
+    before = env.np_random.bit_generator.state
+    with pytest.raises(ValueError, match="seed must be a whole number from 0 to 9223372036854775807"):
+        env.reset(seed=seed)
+    assert env.np_random.bit_generator.state == before
+
+
+def test_an_unknown_streams_controller_names_the_argument(small):
+    with pytest.raises(ValueError, match="unknown controller for `streams` `nope`"):
+        RepeatedMergeEnv(small, streams="nope")
+
+
 def test_gymnasium_make_passes_render_mode():
     """`gymnasium.make(..., render_mode=...)` was a TypeError; None is taken, any mode refused."""
     env = gymnasium.make("bait/RepeatedMerge-v0", render_mode=None)

@@ -150,6 +150,12 @@ def test_the_planner_plans_from_a_posterior(small):
     with pytest.raises(ValueError, match="finite"):
         planner.plan(state, nan)
     assert bait.Planner("keep-lane", small).plan(state, prior)["costs"] is None
+    # A finite state beyond any session's range gave NaN and infinite costs.
+    for far in [[1e308] * 8, [*state[:2], 1e300, *state[3:]]]:
+        with pytest.raises(ValueError, match="state must be finite and in range"):
+            planner.plan(np.array(far), prior)
+        with pytest.raises(ValueError, match="state must be finite and in range"):
+            world.propagate(np.array(far), [0.0, 0.0], [0.0, 0.0])
 
 
 @pytest.mark.parametrize(
@@ -180,9 +186,12 @@ def test_a_run_too_large_for_memory_is_refused_as_bait_run_refuses_it():
     # No records check: 10**11 steps allocated until the machine ran out of memory.
     if not os.path.exists("/proc/meminfo"):
         pytest.skip("no /proc/meminfo: the memory check cannot run")
-    # 5·10⁸ steps: within the ±1e9 m the cars may drive in an episode, beyond memory.
+    # 30 trials of 20 episodes of the most steps an episode may have: beyond memory.
     with pytest.raises(ValueError, match=r"invalid value for `experiment\.steps`: the run would need .*[GT]iB"):
-        bait.run("keep-lane", trials=30, episodes=1, steps=5 * 10**8)
+        bait.run("keep-lane", trials=30, episodes=20, steps=10**6)
+    # Beyond that, the configuration refuses the count itself.
+    with pytest.raises(ValueError, match=r"experiment\.steps.*must be in 1\.\.=1000000"):
+        bait.run("keep-lane", trials=1, episodes=1, steps=5 * 10**8)
 
 
 def assert_stopped_by_sigint(proc, what):

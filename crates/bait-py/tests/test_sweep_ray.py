@@ -93,6 +93,16 @@ def test_threads_above_the_clusters_cpus_are_refused(tmp_path, cluster):
     assert not (tmp_path / "o").exists()
 
 
+def test_numpy_counts_are_taken_as_ints(tmp_path, cluster):
+    """A NumPy integer passed the count checks, then Ray's ``num_cpus`` refused it with a
+    TypeError once the cluster had started."""
+    np = pytest.importorskip("numpy")
+    grid = tmp_path / "grid.toml"
+    grid.write_text(GRID)
+    reports, _ = sweep_ray.run_sweep(str(grid), str(tmp_path / "o"), shards=np.int64(2), threads=np.int64(1))
+    assert [r["units"] for r in reports] == [8, 8]
+
+
 def sweep_ray_command(tmp_path, *args, env=None):
     grid = tmp_path / "grid.toml"
     grid.write_text(GRID)

@@ -24,6 +24,7 @@ Contents:
 """
 
 from ._bait import (
+    MAX_SEED,
     Config,
     ConfigSection,
     Filter,
@@ -60,6 +61,7 @@ def run(controller, trials=None, episodes=None, seed=None, config=None, steps=No
 
 
 __all__ = [
+    "MAX_SEED",
     "Config",
     "ConfigSection",
     "Filter",

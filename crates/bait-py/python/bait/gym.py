@@ -22,11 +22,13 @@ controller's random streams (the human's noise is the subject's, shared by every
 ``bait run --controller scripted-merge`` step for step.
 """
 
+import numbers
+
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from . import Config, MergeEnvCore
+from . import MAX_SEED, Config, MergeEnvCore
 
 
 class RepeatedMergeEnv(gymnasium.Env):
@@ -56,6 +58,9 @@ class RepeatedMergeEnv(gymnasium.Env):
         """Start an episode: with the same human, a new one (``options={"new_subject":
         True}``, a bool: anything else is ValueError) or, given ``seed``, the first subject
         of that seed."""
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or not 0 <= seed <= MAX_SEED):
+            # Refused before Gymnasium reseeds `np_random`: a refused reset changes nothing.
+            raise ValueError(f"seed must be a whole number from 0 to {MAX_SEED}, got {seed!r}")
         super().reset(seed=seed)
         if options is None:
             options = {}

@@ -12,6 +12,7 @@ be scheduled), the command says so in one line and exits with status 2.
 
 import argparse
 import numbers
+import operator
 import os
 import sys
 
@@ -40,12 +41,14 @@ def bound_connect():
 
 
 def _check_count(name, value, optional):
-    """ValueError naming ``name`` unless ``value`` is a whole number of at least 1 (or None,
-    when ``optional``); a bool is no number."""
+    """``value`` as a Python int, or ValueError naming ``name`` unless it is a whole number of
+    at least 1 (or None, when ``optional``); a bool is no number. A NumPy integer becomes an
+    int, which Ray's ``num_cpus`` requires."""
     if value is None and optional:
-        return
+        return None
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
         raise ValueError(f"{name} must be a whole number of at least 1, got {value!r}")
+    return operator.index(value)
 
 
 def run_sweep(grid, out, shards=None, address=None, num_cpus=None, threads=1):
@@ -58,8 +61,9 @@ def run_sweep(grid, out, shards=None, address=None, num_cpus=None, threads=1):
     imported here: :func:`bound_connect`). ``shards`` and ``num_cpus`` (None: the cluster's)
     and ``threads`` must be whole numbers of at least 1, else ValueError naming them, before
     any cluster is started."""
-    for name, value, optional in [("shards", shards, True), ("num_cpus", num_cpus, True), ("threads", threads, False)]:
-        _check_count(name, value, optional)
+    shards = _check_count("shards", shards, True)
+    num_cpus = _check_count("num_cpus", num_cpus, True)
+    threads = _check_count("threads", threads, False)
     if address:
         bound_connect()
     import ray
