@@ -416,6 +416,26 @@ mod tests {
             // An episode's time is steps × Δt: with near-zero speeds the reach check let any
             // step count through, and a driver's deadline overflowed.
             ("[experiment]\nsteps = 1000001\n", "experiment.steps"),
+            // Accepted once, and each gave NaN or infinite records or stopped the run: logits
+            // that overflowed (η, a fixed weight), a yield target of +∞ − ∞, a risk of +∞, a
+            // progress feature over v_max·Δt ≈ 0, a heading that left its range mid-episode.
+            ("[human]\neta = 1e303\n", "human.eta"),
+            ("[simulated_human]\neta = 2e6\n", "simulated_human.eta"),
+            ("[human]\nz_fixed = [1.0, 1.0, 1e308]\n", "human.z_fixed[2]"),
+            ("[human]\nyield_k_gap = 1e308\n", "human.yield_k_gap"),
+            ("[human]\nyield_k_rate = -1.7e308\n", "human.yield_k_rate"),
+            ("[human]\nyield_k_lead = 1e308\n", "human.yield_k_lead"),
+            ("[human]\nyield_gap0 = -1.7e308\n", "human.yield_gap0"),
+            ("[human]\nyield_lead0 = 1.7e308\n", "human.yield_lead0"),
+            ("[planner.cvar]\neta_r = 1e300\n", "planner.cvar.eta_r"),
+            (
+                "[world.human]\nv_min = 0.0\nv_max = 5e-324\nv0 = 0.0\n",
+                "world.human.v_max",
+            ),
+            (
+                "[world]\ndt = 60.0\n[world.human]\nv0 = 1e5\nv_max = 1e5\n",
+                "experiment.steps",
+            ),
             // A subnormal step, or a weight near the largest float, made every feature table
             // (or every rollout's belief cost) infinite.
             ("[world]\ndt = 5e-324\n", "world.dt"),
@@ -464,6 +484,18 @@ mod tests {
             Config::from_toml_str(&longest).unwrap().experiment.steps,
             MAX_STEPS
         );
+        let extremes = format!(
+            "[human]\neta = {eta}\nz_fixed = [{z}, {z}, {z}]\nyield_k_gap = {g}\nyield_k_rate = -{g}\n\
+             yield_k_lead = {g}\nyield_gap0 = -1e9\nyield_lead0 = 1e9\n\
+             [simulated_human]\neta = {eta}\n[planner.cvar]\neta_r = {r}\n\
+             [world.human]\nv_min = 0.0\nv0 = 0.0\nv_max = {v}\n",
+            eta = crate::human::MAX_ETA,
+            z = crate::human::MAX_Z_WEIGHT,
+            g = crate::human::MAX_YIELD_GAIN,
+            r = crate::plan::MAX_ETA_R,
+            v = crate::sim::MIN_SPEED_MAX,
+        );
+        Config::from_toml_str(&extremes).unwrap();
     }
 
     #[test]
@@ -520,7 +552,7 @@ mod tests {
     fn a_value_out_of_the_range_other_fields_set_names_them_too() {
         // The start speed lies outside [v_min, v_max] because v_max was set: the error must
         // lead to v_max as well as to v0.
-        let err = Config::from_toml_str("[world.human]\nv_max = 1e-300\n").unwrap_err();
+        let err = Config::from_toml_str("[world.human]\nv_max = 0.01\n").unwrap_err();
         let msg = err.to_string();
         assert!(
             msg.contains("`world.human.v0`") && msg.contains("`v_max`") && msg.contains("`v_min`"),

@@ -24,6 +24,18 @@ pub const MAX_Z_WEIGHT: f64 = 1e6;
 /// so every feature table was infinite and every run stopped at its first step.
 pub const MAX_FEATURE_WEIGHT: f64 = 1e6;
 
+/// The largest rationality η (`human.eta`, `simulated_human.eta`): a sanity bound far above
+/// the paper's 10. With it, η times a weight times a feature stays finite for every weight
+/// the bounds above allow; near 1e303 the logits overflowed and every run stopped at its first
+/// step.
+pub const MAX_ETA: f64 = 1e6;
+
+/// The largest magnitude of a yield-target gain (`yield_k_gap`, `yield_k_rate`,
+/// `yield_k_lead`, per m or s/m) — the paper's are O(1) — and of its midpoints (`yield_gap0`,
+/// `yield_lead0`), which are positions ([`crate::sim::JointState::MAX_POSITION`]). Within them
+/// the target's logit is finite; two opposite infinities in it made the target NaN.
+pub const MAX_YIELD_GAIN: f64 = 1e6;
+
 /// The human model the robot believes (SPEC §2), shared by the filter, the planner's
 /// surrogate and — for its structural parts — the simulated human.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -109,7 +121,7 @@ impl HumanModelConfig {
     /// Checks every field; the error names the first offending one.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let c = Checker::new("human");
-        c.non_negative("eta", self.eta)?;
+        c.in_range("eta", self.eta, 0.0, MAX_ETA)?;
         c.finite_list("accel_grid", &self.accel_grid)?;
         c.finite_list("steer_grid", &self.steer_grid)?;
         // The steering feature is (δ/δ_max)² of the grid's own δ (unclipped).
@@ -126,7 +138,7 @@ impl HumanModelConfig {
         c.in_range_each("z_aggr", &self.z_aggr, -MAX_Z_WEIGHT, MAX_Z_WEIGHT)?;
         c.in_range_each("z_cons", &self.z_cons, -MAX_Z_WEIGHT, MAX_Z_WEIGHT)?;
         for (i, v) in self.z_fixed.iter().enumerate() {
-            c.non_negative(&format!("z_fixed[{i}]"), *v)?;
+            c.in_range(&format!("z_fixed[{i}]"), *v, 0.0, MAX_Z_WEIGHT)?;
         }
         c.not_below("safety_length", self.safety_length, MIN_FEATURE_SCALE)?;
         c.non_negative("safety_lateral_margin", self.safety_lateral_margin)?;
@@ -140,11 +152,12 @@ impl HumanModelConfig {
         c.in_range("safety_collision", self.safety_collision, 0.0, MAX_FEATURE_WEIGHT)?;
         c.not_below("safety_min_gap", self.safety_min_gap, MIN_FEATURE_SCALE)?;
         c.not_below("heading_scale", self.heading_scale, MIN_FEATURE_SCALE)?;
-        c.finite("yield_gap0", self.yield_gap0)?;
-        c.finite("yield_k_gap", self.yield_k_gap)?;
-        c.finite("yield_k_rate", self.yield_k_rate)?;
-        c.finite("yield_k_lead", self.yield_k_lead)?;
-        c.finite("yield_lead0", self.yield_lead0)?;
+        let far = crate::sim::JointState::MAX_POSITION;
+        c.in_range("yield_gap0", self.yield_gap0, -far, far)?;
+        c.in_range("yield_k_gap", self.yield_k_gap, -MAX_YIELD_GAIN, MAX_YIELD_GAIN)?;
+        c.in_range("yield_k_rate", self.yield_k_rate, -MAX_YIELD_GAIN, MAX_YIELD_GAIN)?;
+        c.in_range("yield_k_lead", self.yield_k_lead, -MAX_YIELD_GAIN, MAX_YIELD_GAIN)?;
+        c.in_range("yield_lead0", self.yield_lead0, -far, far)?;
         c.in_open_closed("alpha_phi", self.alpha_phi, 0.0, 1.0)?;
         c.in_open_closed("alpha_ou", self.alpha_ou, 0.0, 1.0)?;
         c.in_range("sigma_z", self.sigma_z, 0.0, MAX_Z_WEIGHT)
@@ -205,7 +218,7 @@ impl SimulatedHumanConfig {
     /// Checks every field; the error names the first offending one.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let c = Checker::new("simulated_human");
-        c.non_negative("eta", self.eta)?;
+        c.in_range("eta", self.eta, 0.0, MAX_ETA)?;
         c.non_negative("perception_noise", self.perception_noise)?;
         c.positive("phi0_beta[0]", self.phi0_beta[0])?;
         c.positive("phi0_beta[1]", self.phi0_beta[1])?;

@@ -11,7 +11,8 @@ pub mod simulated;
 
 pub use agent::{EpisodeEnd, GroundTruth, HumanAgent, HumanView, SimulatedAgent};
 pub use config::{
-    HumanModelConfig, SimulatedHumanConfig, MAX_ACTIONS, MAX_FEATURE_WEIGHT, MAX_Z_WEIGHT, MIN_FEATURE_SCALE,
+    HumanModelConfig, SimulatedHumanConfig, MAX_ACTIONS, MAX_ETA, MAX_FEATURE_WEIGHT, MAX_YIELD_GAIN,
+    MAX_Z_WEIGHT, MIN_FEATURE_SCALE,
 };
 pub use features::{FeatureModel, Features, N_FEATURES};
 pub use latent::{entropy_bits, BetaKernel, YieldProxy};

@@ -96,6 +96,10 @@ impl BeliefWeights {
     }
 }
 
+/// The largest risk aversion `planner.cvar.eta_r`: a sanity bound far above the paper's 1.
+/// Near 1e300, μ + η_r σ of finite task costs overflowed, and every rollout was gated.
+pub const MAX_ETA_R: f64 = 1e6;
+
 /// The CVaR gate of eq. task_constraint: M·𝟙[μ + η_r·σ > τ].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -121,7 +125,8 @@ impl Default for CvarConfig {
 impl CvarConfig {
     fn validate(&self) -> Result<(), ConfigError> {
         let c = Checker::new("planner.cvar");
-        c.non_negative("eta_r", self.eta_r)?;
+        // μ + η_r σ of a finite task cost stays finite (task weights are at most 1e15).
+        c.in_range("eta_r", self.eta_r, 0.0, MAX_ETA_R)?;
         c.positive("tau", self.tau)?;
         c.positive("penalty", self.penalty)
     }

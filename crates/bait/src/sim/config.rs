@@ -64,7 +64,7 @@ impl CarConfig {
         c.in_range("y0", self.y0, -far, far)?;
         c.in_range("theta0", self.theta0, -std::f64::consts::PI, std::f64::consts::PI)?;
         c.non_negative("v_min", self.v_min)?;
-        c.in_range("v_max", self.v_max, 0.0, fast)?;
+        c.in_range("v_max", self.v_max, MIN_SPEED_MAX, fast)?;
         c.ordered("v_min", self.v_min, "v_max", self.v_max)?;
         c.in_fields_range("v0", self.v0, ("v_min", self.v_min), ("v_max", self.v_max))?;
         c.in_range("steer_max", self.steer_max, MIN_STEER_MAX, MAX_STEER)?;
@@ -74,10 +74,24 @@ impl CarConfig {
     /// The start position plus the farthest the car can drive in an episode of `steps` steps
     /// of `dt` at `v_max` must stay within the positions a session takes
     /// ([`JointState::MAX_POSITION`]): beyond, a run stops mid-episode on a state out of range.
-    fn validate_reach(&self, prefix: &str, dt: f64, steps: usize) -> Result<(), ConfigError> {
+    fn validate_reach(&self, prefix: &str, dt: f64, steps: usize, l_r: f64) -> Result<(), ConfigError> {
         let c = Checker::new(prefix);
         let far = JointState::MAX_POSITION;
         let travel = self.v_max * dt * steps as f64;
+        // The heading turns by at most v/l_r per unit time (sin β ≤ 1), so by travel/l_r in an
+        // episode: beyond the headings a session takes, a run stopped mid-episode.
+        let turn = self.theta0.abs() + travel / l_r;
+        Checker::new("experiment").require(
+            "steps",
+            turn <= JointState::MAX_HEADING,
+            &format!(
+                "{steps} steps of up to {} m each ({prefix}.v_max · world.dt) can turn the car by {} rad \
+                 (the distance over half world.car_length), beyond the ±{} rad a session takes",
+                ShownNumber(self.v_max * dt),
+                ShownNumber(turn),
+                ShownNumber(JointState::MAX_HEADING)
+            ),
+        )?;
         // An episode too long for any start is the episode's fault, not the start's.
         Checker::new("experiment").require(
             "steps",
@@ -207,6 +221,11 @@ pub const MAX_STEER: f64 = 1.5;
 /// planner's steering effort divide by it (below, a feature table overflows).
 pub const MIN_STEER_MAX: f64 = 1e-3;
 
+/// The smallest top speed `v_max` (m/s) of either car: the human model's progress feature
+/// divides by v_max·Δt (near 1e-308 m per step the feature table was infinite and the filter
+/// refused the first step).
+pub const MIN_SPEED_MAX: f64 = 1e-3;
+
 /// The car footprint's length and width (m) that `world.car_length` and `world.car_width`
 /// accept: a sanity bound (the paper: 8 × 4 m). The bicycle model turns by v/(L/2), so a
 /// shorter car spins its heading out of range; a wider one collides with everything.
@@ -308,7 +327,9 @@ impl WorldConfig {
     /// Checks that neither car can leave the positions a session takes within an episode of
     /// `steps` steps (after [`WorldConfig::validate`]); the error names the start coordinate.
     pub fn validate_reach(&self, steps: usize) -> Result<(), ConfigError> {
-        self.robot.validate_reach("world.robot", self.dt, steps)?;
-        self.human.validate_reach("world.human", self.dt, steps)
+        // The bicycle's rear axle is half the car's length from its centre (`VehicleParams`).
+        let l_r = 0.5 * self.car_length;
+        self.robot.validate_reach("world.robot", self.dt, steps, l_r)?;
+        self.human.validate_reach("world.human", self.dt, steps, l_r)
     }
 }

@@ -8,7 +8,8 @@ pub mod world;
 
 pub use collision::OrientedRect;
 pub use config::{
-    CarConfig, WorldConfig, CAR_SIZE_RANGE, MAX_PENALTY, MAX_STEER, MAX_SUBSTEPS, MIN_DT, MIN_STEER_MAX,
+    CarConfig, WorldConfig, CAR_SIZE_RANGE, MAX_PENALTY, MAX_STEER, MAX_SUBSTEPS, MIN_DT, MIN_SPEED_MAX,
+    MIN_STEER_MAX,
 };
 pub use vehicle::{Control, VehicleParams, VehicleState};
 pub use world::{EpisodeOutcome, JointState, Road, StepEvent, Transition, World};
