@@ -374,14 +374,18 @@ fn publish(path: &Path, bytes: &[u8], replace: bool) -> Result<bool, WriteError>
         let _ = std::fs::remove_file(&tmp);
     }
     let written = written?;
-    // The rename is durable once the folder's entry is on disk too (where the platform can
-    // sync a folder; elsewhere the rename is still atomic).
+    sync_parent(path);
+    Ok(written)
+}
+
+/// Syncs the folder that holds `path`: a rename into it is durable once the folder's entry is
+/// on disk too (where the platform can sync a folder; elsewhere the rename is still atomic).
+fn sync_parent(path: &Path) {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         if let Ok(d) = std::fs::File::open(dir) {
             let _ = d.sync_all();
         }
     }
-    Ok(written)
 }
 
 /// Writes `bytes` into a file created at `path` only where nothing is (Ok(false) where
@@ -435,6 +439,12 @@ fn temporary_writer(name: &str) -> Option<(u64, u32)> {
     Some((u64::from_str_radix(host, 16).ok()?, pid.parse().ok()?))
 }
 
+/// Whether `(host, pid)` (a temporary's or a staging folder's writer) is a process of this
+/// machine that is no longer running (by `/proc`), and not this one.
+fn dead_writer((host, pid): (u64, u32)) -> bool {
+    host == host_tag() && pid != std::process::id() && !Path::new("/proc").join(pid.to_string()).exists()
+}
+
 /// Removes the temporary files [`write_atomic`] left in `dir` and the folders below it (to
 /// `depth` levels) when a process was killed between writing and renaming one: those written
 /// on this machine by a process that is no longer running (by `/proc`; where there is no
@@ -459,12 +469,7 @@ pub fn remove_dead_writers_temporaries(dir: &Path, depth: usize) -> usize {
             continue;
         }
         let writer = entry.file_name().to_str().and_then(temporary_writer);
-        let dead = writer.is_some_and(|(host, pid)| {
-            host == host_tag()
-                && pid != std::process::id()
-                && !Path::new("/proc").join(pid.to_string()).exists()
-        });
-        if kind.is_file() && dead && std::fs::remove_file(&path).is_ok() {
+        if kind.is_file() && writer.is_some_and(dead_writer) && std::fs::remove_file(&path).is_ok() {
             removed += 1;
         }
     }
@@ -711,7 +716,8 @@ pub fn folder_name(out: &Path) -> Option<&std::ffi::OsStr> {
     }
 }
 
-/// A fresh, empty folder beside `out` (`.<name>.<tag>-<pid>-<n>`) to write a folder whole in,
+/// A fresh, empty folder beside `out` (`.<name>.<tag>-<host>-<pid>-<n>`, the host as in a
+/// temporary file's name) to write a folder whole in,
 /// before [`swap_in`] puts it in place of `out`. `out` must name a folder of its own (its
 /// last component a name, not `.`, `..` or a root).
 pub fn staging_folder(out: &Path, tag: &str) -> Result<std::path::PathBuf, WriteError> {
@@ -737,7 +743,11 @@ pub fn staging_folder(out: &Path, tag: &str) -> Result<std::path::PathBuf, Write
     std::fs::create_dir_all(&parent).map_err(|e| io(&parent, e))?;
     loop {
         let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let p = parent.join(format!(".{name}.{tag}-{}-{n}", std::process::id()));
+        let p = parent.join(format!(
+            ".{name}.{tag}-{:016x}-{}-{n}",
+            host_tag(),
+            std::process::id()
+        ));
         match std::fs::create_dir(&p) {
             Ok(()) => return Ok(p),
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
@@ -762,9 +772,13 @@ pub fn swap_in(staged: &Path, out: &Path) -> Result<(), WriteError> {
         source,
     };
     if std::fs::symlink_metadata(out).is_err() {
-        return std::fs::rename(staged, out).map_err(|e| io(out, e));
+        std::fs::rename(staged, out).map_err(|e| io(out, e))?;
+        sync_parent(out);
+        return Ok(());
     }
     if exchange(staged, out).map_err(|e| io(out, e))? {
+        // Durable before the old folder goes: a power cut cannot undo the swap after it.
+        sync_parent(out);
         return std::fs::remove_dir_all(staged).map_err(|e| io(staged, e));
     }
     let old = staging_folder(out, "old")?;
@@ -774,12 +788,14 @@ pub fn swap_in(staged: &Path, out: &Path) -> Result<(), WriteError> {
         let _ = std::fs::rename(&old, out);
         return Err(io(out, e));
     }
+    sync_parent(out);
     std::fs::remove_dir_all(&old).map_err(|e| io(&old, e))
 }
 
 /// Writes the folder `out` whole: `write` fills a fresh folder beside it ([`staging_folder`],
 /// named with `tag`), which then replaces `out` ([`swap_in`]). On any failure the staged
-/// folder is removed and `out` is left as it was.
+/// folder is removed and `out` is left as it was. Once `out` is in place, the staging folders
+/// of `out` that killed writers left beside it are removed ([`remove_dead_writers_staging`]).
 pub fn write_whole<T, E: From<WriteError>>(
     out: &Path,
     tag: &str,
@@ -792,8 +808,53 @@ pub fn write_whole<T, E: From<WriteError>>(
     });
     if written.is_err() {
         let _ = std::fs::remove_dir_all(&staged);
+    } else {
+        remove_dead_writers_staging(out);
     }
     written
+}
+
+/// The writer (host tag, process id) of the staging folder named `entry` of the folder named
+/// `name` ([`staging_folder`]), or None for any other name.
+fn staging_writer(name: &str, entry: &str) -> Option<(u64, u32)> {
+    let rest = entry.strip_prefix('.')?.strip_prefix(name)?.strip_prefix('.')?;
+    let mut parts = rest.rsplitn(4, '-');
+    let (n, pid, host, tag) = (parts.next()?, parts.next()?, parts.next()?, parts.next()?);
+    let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+    // A tag has no dot: `.a.b.export-…` is the staging folder of `a.b`, not of `a`.
+    if tag.is_empty() || tag.contains('.') || host.len() != 16 || !digits(pid) || !digits(n) {
+        return None;
+    }
+    Some((u64::from_str_radix(host, 16).ok()?, pid.parse().ok()?))
+}
+
+/// Removes the staging folders of `out` ([`staging_folder`]) beside it that a process of this
+/// machine left when it was killed before or during its swap (a killed export or analysis);
+/// those of running processes and of other machines are left alone. Returns how many were
+/// removed. Where there is no `/proc`, none is.
+pub fn remove_dead_writers_staging(out: &Path) -> usize {
+    let Some(name) = folder_name(out).and_then(|n| n.to_str()) else {
+        return 0;
+    };
+    if host_tag() == 0 || !Path::new("/proc/self").exists() {
+        return 0;
+    }
+    let parent = match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for entry in entries.flatten() {
+        let writer = entry.file_name().to_str().and_then(|e| staging_writer(name, e));
+        let folder = entry.file_type().is_ok_and(|t| t.is_dir());
+        if folder && writer.is_some_and(dead_writer) && std::fs::remove_dir_all(entry.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
 }
 
 /// Swaps the entries `a` and `b` atomically: Ok(true) when done, Ok(false) where the file
@@ -1173,6 +1234,46 @@ mod tests {
             .map(|e| e.unwrap().file_name())
             .collect();
         assert_eq!(left, ["out"]);
+    }
+
+    #[test]
+    fn a_folder_written_whole_removes_the_staging_folders_killed_writers_left() {
+        if host_tag() == 0 || !Path::new("/proc/self").exists() {
+            eprintln!("skipped: no host name or no /proc to tell a dead writer");
+            return;
+        }
+        let tmp = scratch();
+        let out = tmp.path().join("out");
+        let dead = (100_000..4_194_304u32)
+            .rev()
+            .find(|p| !Path::new("/proc").join(p.to_string()).exists())
+            .unwrap();
+        let host = host_tag();
+        let left = |name: String| {
+            let p = tmp.path().join(name);
+            std::fs::create_dir(&p).unwrap();
+            std::fs::write(p.join("f"), "x").unwrap();
+            p
+        };
+        // A killed export's folder; a running writer's; another machine's; another folder's.
+        let killed = left(format!(".out.export-{host:016x}-{dead}-0"));
+        let running = left(format!(".out.export-{host:016x}-{}-5", std::process::id()));
+        let other_host = left(format!(".out.export-{:016x}-{dead}-0", host ^ 1));
+        let other_folder = left(format!(".out.b.export-{host:016x}-{dead}-0"));
+        write_whole(&out, "test", |d| {
+            std::fs::write(d.join("n"), "1").map_err(io_err(d))
+        })
+        .unwrap();
+        assert_eq!(std::fs::read_to_string(out.join("n")).unwrap(), "1");
+        assert!(!killed.exists());
+        for kept in [running, other_host, other_folder] {
+            assert!(kept.join("f").exists(), "{}", kept.display());
+        }
+        assert_eq!(
+            staging_writer("out", &format!(".out.old-{host:016x}-{dead}-3")),
+            Some((host, dead))
+        );
+        assert_eq!(staging_writer("out", ".out.old-12-3"), None);
     }
 
     #[test]
