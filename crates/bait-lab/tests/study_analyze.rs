@@ -528,12 +528,13 @@ fn a_study_that_holds_no_participants_is_refused_saying_so() {
 #[test]
 fn a_configuration_expecting_absurdly_many_episodes_allocates_nothing_for_them() {
     // The expected episode count comes from the folder's config.toml; once it sized an
-    // allocation (u64::MAX: capacity overflow; 10^8: 2.4 GB).
+    // allocation (u64::MAX: capacity overflow; 10^8: 2.4 GB). The most a configuration
+    // accepts is the largest TOML integer.
     let tmp = temp("episodes");
     let dir = tmp.path().join("study");
     copy_fixture(&dir);
     let cfg = std::fs::read_to_string(dir.join("config.toml")).unwrap();
-    let cfg = cfg.replacen("episodes = 2\n", "episodes = 18446744073709551615\n", 1);
+    let cfg = cfg.replacen("episodes = 2\n", &format!("episodes = {}\n", i64::MAX), 1);
     std::fs::write(dir.join("config.toml"), cfg).unwrap();
     let a = analyze(&dir, &tmp.path().join("out"));
     // Nobody drove that many episodes: every participant is excluded from lane progress,
