@@ -52,13 +52,17 @@ fn the_gate_weighs_the_spread_by_eta_r() {
     assert_eq!((r.value, r.gated), (1.5, false));
 }
 
+/// A session of the built-in controller `kind` on trial 0's streams, as `bait run` makes it.
+fn session_of(cfg: &Config, kind: bait::control::ControllerKind) -> Session {
+    let c = kind.build(cfg, stream(0, 0, kind.stream_id(), Purpose::Controller));
+    Session::new(cfg, c, stream(0, 0, kind.stream_id(), Purpose::Filter)).unwrap()
+}
+
 #[test]
 fn a_collision_ends_the_episode() {
     let mut cfg = Config::default();
     cfg.experiment.steps = 12;
-    let kind = bait::control::ControllerKind::KeepLane;
-    let c = kind.build(&cfg, stream(0, 0, kind.stream_id(), Purpose::Controller));
-    let mut s = Session::new(&cfg, c, stream(0, 0, kind.stream_id(), Purpose::Filter)).unwrap();
+    let mut s = session_of(&cfg, bait::control::ControllerKind::KeepLane);
     let world = World::new(&cfg.world);
     let start = world.reset();
     s.begin_episode(start).unwrap();
@@ -79,9 +83,7 @@ fn an_episode_records_the_beta_in_force_during_it() {
     // planned them (0), the next episode's steps the new one (1).
     let mut cfg = Config::default();
     cfg.experiment.steps = 2;
-    let kind = bait::control::ControllerKind::BaitAdapt;
-    let c = kind.build(&cfg, stream(0, 0, kind.stream_id(), Purpose::Controller));
-    let mut s = Session::new(&cfg, c, stream(0, 0, kind.stream_id(), Purpose::Filter)).unwrap();
+    let mut s = session_of(&cfg, bait::control::ControllerKind::BaitAdapt);
     let world = World::new(&cfg.world);
     let play = |s: &mut Session| {
         let mut state = world.reset();
