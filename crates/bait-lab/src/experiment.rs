@@ -546,29 +546,10 @@ fn load_shard(path: &Path, cfg: &Config, name: &str, trial: usize) -> Option<Tri
                 && s.trial == trial
                 && s.episode < cfg.experiment.episodes
                 && s.step < cfg.experiment.steps
-                && recorded_state(s).is_in_range()
+                && s.state().is_in_range()
                 && crate::label::input::check_step_row(s).is_ok()
         });
     consistent.then_some(t)
-}
-
-/// The joint state a step row records.
-fn recorded_state(s: &StepRecord) -> bait::sim::JointState {
-    use bait::sim::VehicleState;
-    bait::sim::JointState {
-        robot: VehicleState {
-            x: s.robot_x,
-            y: s.robot_y,
-            theta: s.robot_theta,
-            v: s.robot_v,
-        },
-        human: VehicleState {
-            x: s.human_x,
-            y: s.human_y,
-            theta: s.human_theta,
-            v: s.human_v,
-        },
-    }
 }
 
 /// Whether the shard of (`robot`, `trial`) in the plan's folder holds trial `trial` of `cfg`.

@@ -169,6 +169,25 @@ impl StepRecord {
         }
     }
 
+    /// The joint state the row records (both cars after the step).
+    pub fn state(&self) -> bait::sim::JointState {
+        use bait::sim::{JointState, VehicleState};
+        JointState {
+            robot: VehicleState {
+                x: self.robot_x,
+                y: self.robot_y,
+                theta: self.robot_theta,
+                v: self.robot_v,
+            },
+            human: VehicleState {
+                x: self.human_x,
+                y: self.human_y,
+                theta: self.human_theta,
+                v: self.human_v,
+            },
+        }
+    }
+
     /// Every number of the row but the indices and the cost terms' text: the states, the
     /// actions, the belief and the posterior, and the optional columns that are not empty.
     /// A record no NaN or ±∞ has reached has only finite ones.
@@ -432,11 +451,26 @@ fn temporary_writer(name: &str) -> Option<(u64, u32)> {
     let tag = name.strip_suffix(".tmp")?.rsplit_once('.')?.1;
     let mut parts = tag.split('-');
     let (host, pid, n) = (parts.next()?, parts.next()?, parts.next()?);
+    if parts.next().is_some() {
+        return None;
+    }
+    writer_of(host, pid, n)
+}
+
+/// The writer (host tag, process id) that the parts `<host>-<pid>-<n>` of a temporary's or a
+/// staging folder's name name: 16 hexadecimal digits, then two decimal numbers.
+fn writer_of(host: &str, pid: &str, n: &str) -> Option<(u64, u32)> {
     let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
-    if parts.next().is_some() || host.len() != 16 || !digits(pid) || !digits(n) {
+    if host.len() != 16 || !digits(pid) || !digits(n) {
         return None;
     }
     Some((u64::from_str_radix(host, 16).ok()?, pid.parse().ok()?))
+}
+
+/// Whether this machine can tell a dead writer ([`dead_writer`]): it has a host name to tag
+/// with, and `/proc` to look a process up in.
+fn tells_dead_writers() -> bool {
+    host_tag() != 0 && Path::new("/proc/self").exists()
 }
 
 /// Whether `(host, pid)` (a temporary's or a staging folder's writer) is a process of this
@@ -452,7 +486,7 @@ fn dead_writer((host, pid): (u64, u32)) -> bool {
 /// (another shard of a sweep writing into the same folder), is left alone. Returns how many
 /// were removed.
 pub fn remove_dead_writers_temporaries(dir: &Path, depth: usize) -> usize {
-    if host_tag() == 0 || !Path::new("/proc/self").exists() {
+    if !tells_dead_writers() {
         return 0;
     }
     let mut removed = 0;
@@ -716,6 +750,14 @@ pub fn folder_name(out: &Path) -> Option<&std::ffi::OsStr> {
     }
 }
 
+/// The folder that holds `out` (`.` for a bare name).
+fn folder_of(out: &Path) -> &Path {
+    match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    }
+}
+
 /// A fresh, empty folder beside `out` (`.<name>.<tag>-<host>-<pid>-<n>`, the host as in a
 /// temporary file's name) to write a folder whole in,
 /// before [`swap_in`] puts it in place of `out`. `out` must name a folder of its own (its
@@ -736,11 +778,8 @@ pub fn staging_folder(out: &Path, tag: &str) -> Result<std::path::PathBuf, Write
         ));
     };
     let name = name.to_string_lossy();
-    let parent = match out.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => std::path::PathBuf::from("."),
-    };
-    std::fs::create_dir_all(&parent).map_err(|e| io(&parent, e))?;
+    let parent = folder_of(out);
+    std::fs::create_dir_all(parent).map_err(|e| io(parent, e))?;
     loop {
         let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let p = parent.join(format!(
@@ -820,12 +859,11 @@ fn staging_writer(name: &str, entry: &str) -> Option<(u64, u32)> {
     let rest = entry.strip_prefix('.')?.strip_prefix(name)?.strip_prefix('.')?;
     let mut parts = rest.rsplitn(4, '-');
     let (n, pid, host, tag) = (parts.next()?, parts.next()?, parts.next()?, parts.next()?);
-    let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
     // A tag has no dot: `.a.b.export-…` is the staging folder of `a.b`, not of `a`.
-    if tag.is_empty() || tag.contains('.') || host.len() != 16 || !digits(pid) || !digits(n) {
+    if tag.is_empty() || tag.contains('.') {
         return None;
     }
-    Some((u64::from_str_radix(host, 16).ok()?, pid.parse().ok()?))
+    writer_of(host, pid, n)
 }
 
 /// Removes the staging folders of `out` ([`staging_folder`]) beside it that a process of this
@@ -836,14 +874,10 @@ pub fn remove_dead_writers_staging(out: &Path) -> usize {
     let Some(name) = folder_name(out).and_then(|n| n.to_str()) else {
         return 0;
     };
-    if host_tag() == 0 || !Path::new("/proc/self").exists() {
+    if !tells_dead_writers() {
         return 0;
     }
-    let parent = match out.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    let Ok(entries) = std::fs::read_dir(parent) else {
+    let Ok(entries) = std::fs::read_dir(folder_of(out)) else {
         return 0;
     };
     let mut removed = 0;

@@ -34,7 +34,7 @@ use bait::config::Config;
 use bait::human::latent::{sigmoid, StrategyModel};
 use bait::human::policy::SplitRow;
 use bait::human::{FeatureModel, Features, N_FEATURES};
-use bait::sim::{Control, JointState, VehicleState, World};
+use bait::sim::{Control, World};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -269,20 +269,7 @@ pub fn sequence_data(steps: &[&StepRecord], model: &HumanModel) -> Result<Sequen
         if let Some((column, why)) = input::unusable_input(r) {
             return Err(format!("{at}: {column} {why}"));
         }
-        let state = JointState {
-            robot: VehicleState {
-                x: r.robot_x,
-                y: r.robot_y,
-                theta: r.robot_theta,
-                v: r.robot_v,
-            },
-            human: VehicleState {
-                x: r.human_x,
-                y: r.human_y,
-                theta: r.human_theta,
-                v: r.human_v,
-            },
-        };
+        let state = r.state();
         let held = match prev {
             Some(p) if !start => Control::new(p.robot_steer, p.robot_accel),
             _ => Control::default(),
@@ -689,6 +676,7 @@ pub fn render_checks(checks: &[ConditionCheck]) -> String {
 mod tests {
     use super::*;
     use bait::human::policy::log_prob_of;
+    use bait::sim::JointState;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
