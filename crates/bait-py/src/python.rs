@@ -1312,9 +1312,11 @@ fn bench_rust_steps(
         env.reset(Some(seed), false);
         let action = Control::new(0.05, 0.5);
         let started = std::time::Instant::now();
-        for i in 0..n {
-            // Ctrl-C: checked every 1024 steps (well under a millisecond's work each).
-            if i % 1024 == 0 && stop.load(Ordering::Relaxed) {
+        for _ in 0..n {
+            // Ctrl-C: checked every step. An atomic load is nothing beside a step; every 1024
+            // steps was a quarter of a second in a release build but 25 s in a debug one
+            // (`maturin develop`), where the interrupt test's 30 s came near.
+            if stop.load(Ordering::Relaxed) {
                 break;
             }
             match env.step(action) {
