@@ -1,7 +1,7 @@
 //! Settings of the pseudo-label optimisation (eq. pseudo_label): the prior weights, the
 //! smoothness weights and the L-BFGS tolerances. A TOML file holds a `[label]` table with any
 //! subset of the fields; unknown keys and invalid values are rejected with the field's dotted
-//! name. The defaults and how they were chosen are in `docs/model.md` §9.
+//! name. The defaults and how they were chosen are in `docs/model.md` §10.
 
 use bait::config::{Checker, ConfigError};
 use serde::{Deserialize, Serialize};
@@ -19,7 +19,7 @@ pub struct LabelConfig {
     /// λ_z, weight of the coupling ‖ẑ − z_tgt(φ̂)‖²: a tie-breaker well below the actions'
     /// information about z, so the recorded actions decide ẑ where they are informative
     /// (the filter's own prior, 12.5, makes the labels copy the filter's coupling; see
-    /// `docs/model.md` §9).
+    /// `docs/model.md` §10).
     pub lambda_z: f64,
     /// λ_φ, weight of the anchor (φ̂ − b_y)²: 1/(2σ²) for the filter's geometric likelihood
     /// σ = 0.1 (`filter.geo_sigma`).

@@ -183,7 +183,9 @@ impl World {
         self.start
     }
 
-    /// Advances both cars by one decision step (physics only, no outcome bookkeeping).
+    /// Advances both cars by one decision step: f_p of eq. momdp, s^{t+1} = f_p(s^t, a^t) with
+    /// the joint action a^t = [a_R^t, a_H^t] (physics only, no outcome bookkeeping; the latent
+    /// transitions f_s and f_l are eq. z_ou and the filter's φ kernel).
     #[inline]
     pub fn propagate(&self, s: &JointState, a_robot: Control, a_human: Control) -> JointState {
         self.propagate_prepared(s, &self.robot.prepare(a_robot), &self.human.prepare(a_human))
