@@ -182,8 +182,8 @@ impl PredictionObserver {
         }
     }
 
-    /// Step t's errors: rows whose horizon runs past the episode get no H-step errors; the
-    /// last row gets no 1-step error.
+    /// Step t's errors: prediction k of step t is of the position after step t + k; rows whose
+    /// horizon runs past the episode's end get no H-step errors.
     fn resolve(&mut self) {
         let h = self.horizon;
         let steps = self.actual.len().saturating_sub(1);
