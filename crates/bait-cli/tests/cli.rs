@@ -498,16 +498,8 @@ fn absurd_sizes_are_refused_before_anything_is_allocated() {
 
 #[test]
 fn ros_demo_runs_the_nodes_over_dds_in_a_namespace_of_its_own() {
-    let netns = Command::new("unshare")
-        .args(["--net", "true"])
-        .status()
-        .is_ok_and(|s| s.success())
-        || Command::new("unshare")
-            .args(["--map-root-user", "--net", "true"])
-            .status()
-            .is_ok_and(|s| s.success());
-    if !netns {
-        eprintln!("\n*** SKIPPED: no network namespace can be created here (`unshare --net`) ***\n");
+    if netns_args().is_none() {
+        no_netns_here("ros_demo_runs_the_nodes_over_dds_in_a_namespace_of_its_own");
         return;
     }
     let o = bait()
@@ -1178,6 +1170,16 @@ fn netns_args() -> Option<&'static [&'static str]> {
         })
 }
 
+/// The test `name` needs a network namespace and none can be created here: it fails, unless
+/// `BAIT_ROS_SKIP_DDS_TESTS=1` lets the tests that need root skip loudly (as bait-ros's own DDS
+/// tests do).
+fn no_netns_here(name: &str) {
+    bait_ros::netns::cannot_run_here(
+        name,
+        "cannot create a network namespace here (`unshare --net`); DDS never runs on the host's interfaces",
+    );
+}
+
 /// A child process killed (and reaped) when dropped, also when an assertion fails first.
 struct KillOnDrop(std::process::Child);
 
@@ -1194,7 +1196,9 @@ fn ros_run_writes_records_with_their_header_lines_before_any_traffic_and_stops_o
     // `kill` (SIGTERM, what systemd and a launch system send) once ended it mid-command: no
     // final stop, no final records.
     let Some(netns) = netns_args() else {
-        eprintln!("\n*** SKIPPED: no network namespace can be created here (`unshare --net`) ***\n");
+        no_netns_here(
+            "ros_run_writes_records_with_their_header_lines_before_any_traffic_and_stops_on_sigterm",
+        );
         return;
     };
     let tmp = temp("ros-empty");
