@@ -26,8 +26,9 @@
 //!    action is sent instead ([`Session::override_control`], so the filter hears what the car
 //!    did) and the overrun is logged; after `watchdog.max_overruns` in a row, or once that
 //!    plan is used up, the car is stopped ([`StopReason::Overrun`]) and the session
-//!    re-anchored; a re-plan after a stop, or an episode's first plan, that overruns keeps it
-//!    stopped.
+//!    re-anchored; only a step within budget ends the streak (a re-plan skips the filter); a
+//!    re-plan after a stop, or an episode's first plan, that overruns keeps it stopped; a
+//!    step or re-plan after which an odometry is stale is a watchdog stop.
 //!
 //! With an output folder ([`Records`]) every record is written once, as it happens, and
 //! synced to disk: each safety event is appended to `safety.csv` (time, episode, step, event,
@@ -62,7 +63,7 @@ use bait_lab::records::{write_atomic, write_json, CsvLog, EpisodeRecord, StepRec
 use bait_lab::runner::{build_controller, EpisodeContext, PredictionObserver, StepContext, TrialObserver};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// Why the node sends a stop.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -1124,12 +1125,17 @@ impl Bridge {
         self.paused = false;
         self.took_state(now);
         self.last_step_ms = elapsed_ms;
-        if let Some(budget_ms) = self.overran(elapsed_ms) {
+        // A re-plan skips the filter, so one within budget says nothing about the next step:
+        // it leaves a streak of overrunning steps as it is.
+        if let Some(budget_ms) = self.overran(elapsed_ms, false) {
             self.log(
                 "overrun",
                 format!("{what} took {elapsed_ms:.1} ms > {budget_ms:.1} ms; the car stays stopped"),
             );
             return Command::Stop(StopReason::Overrun);
+        }
+        if let Some(detail) = self.stale_by_now(now, elapsed_ms) {
+            return self.watchdog_stop(format!("{what} took {elapsed_ms:.1} ms: {detail}"));
         }
         self.remember_plan(d.control);
         self.drive(d.control, state)
@@ -1156,8 +1162,8 @@ impl Bridge {
 
     /// Counts a step or re-plan that took `elapsed_ms`: Some(the budget) when it overran
     /// `plan_budget · period` (the streak of overruns grows), None when it did not (the streak
-    /// ends).
-    fn overran(&mut self, elapsed_ms: f64) -> Option<f64> {
+    /// ends if `ends_streak`: a step, not a re-plan).
+    fn overran(&mut self, elapsed_ms: f64, ends_streak: bool) -> Option<f64> {
         let budget_ms = self.cfg.watchdog.plan_budget * self.cfg.period * 1e3;
         self.last_overrun = elapsed_ms > budget_ms;
         if self.last_overrun {
@@ -1165,9 +1171,28 @@ impl Bridge {
             self.stats.overruns += 1;
             Some(budget_ms)
         } else {
-            self.overrun_streak = 0;
+            if ends_streak {
+                self.overrun_streak = 0;
+            }
             None
         }
+    }
+
+    /// Why the command of a plan that took `elapsed_ms` from the tick `now` must not drive:
+    /// Some when either car's odometry is no longer fresh once the plan is done (a slow step
+    /// planned from a state older than the watchdog allows by the time the command goes out).
+    fn stale_by_now(&self, now: Instant, elapsed_ms: f64) -> Option<String> {
+        let done = Duration::try_from_secs_f64(elapsed_ms.max(0.0) / 1e3)
+            .ok()
+            .and_then(|d| now.checked_add(d));
+        let Some(done) = done else {
+            return Some("the plan's duration is out of range".into());
+        };
+        let (ego, human) = (self.ego.health(done), self.human.health(done));
+        if ego.fresh().is_some() && human.fresh().is_some() {
+            return None;
+        }
+        Some(format!("by then ego {ego}; human {human}"))
     }
 
     /// Ends the step in flight at the observed `state` (the tick `now`).
@@ -1213,7 +1238,11 @@ impl Bridge {
                 return Command::Stop(StopReason::Idle);
             }
         };
-        let control = if let Some(budget_ms) = self.overran(elapsed_ms) {
+        let overrun = self.overran(elapsed_ms, true);
+        if let Some(detail) = self.stale_by_now(now, elapsed_ms) {
+            return self.watchdog_stop(format!("the step took {elapsed_ms:.1} ms: {detail}"));
+        }
+        let control = if let Some(budget_ms) = overrun {
             // The last safe plan was made one step ago: its second action is the one it meant
             // for now. Once it is used up, or after `max_overruns` overruns in a row (the plan
             // grows older with each), the car is stopped; the session re-anchors after it.
@@ -2497,6 +2526,72 @@ mod tests {
             "after {} overruns in a row the command is still {last:?}",
             b.stats.overruns
         );
+    }
+
+    #[test]
+    fn overrunning_steps_between_fast_re_plans_still_end_in_a_stop() {
+        // A slow step (the filter and the plan) makes the next tick late: it re-plans from a
+        // re-anchor, without the filter, within budget. That re-plan once ended the streak of
+        // overruns, so a car whose every step overran drove on the fallback for ever.
+        let (mut b, cfg, model, mut s, mut t) = started(1.0);
+        let world = World::new(&model.world);
+        let mut last = Command::Stop(StopReason::Idle);
+        let mut stopped_at = None;
+        for round in 0..10 {
+            for (budget, wait) in [(1e-12, 1.0), (1.0, 2.0)] {
+                let control = match last {
+                    Command::Drive { control, .. } => control,
+                    Command::Stop(_) => world.robot.stop(),
+                };
+                s = world.propagate(&s, control, Control::default());
+                t += Duration::from_secs_f64(wait);
+                b.cfg.watchdog.plan_budget = budget;
+                feed(&mut b, &cfg, &s, t);
+                last = b.tick(t);
+            }
+            if b.events().iter().any(|e| e.event == "overrun_stop") {
+                stopped_at = Some(round);
+                break;
+            }
+        }
+        let max = cfg.watchdog.max_overruns as usize;
+        assert_eq!(
+            stopped_at,
+            Some(max),
+            "the step of round {max} is overrun {} in a row: {:?}",
+            max + 1,
+            b.events().iter().map(|e| &e.event).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn a_step_that_outlasts_its_inputs_freshness_stops_the_car() {
+        // The odometry is almost stale when the tick begins; the step takes longer than what
+        // is left, so the command would drive on a state older than the watchdog allows.
+        let mut cfg = RosConfig::default();
+        cfg.watchdog.stale_periods = 1.0;
+        let mut model = Config::default();
+        model.experiment.steps = 40;
+        let mut b = Bridge::new(&cfg, &model, None).unwrap();
+        let world = World::new(&model.world);
+        let mut s = world.reset();
+        let t = Instant::now();
+        feed(&mut b, &cfg, &s, t);
+        b.request_start().unwrap();
+        let Command::Drive { control, .. } = b.tick(t) else {
+            panic!("the episode starts");
+        };
+        s = world.propagate(&s, control, Control::default());
+        let heard = t + Duration::from_millis(1);
+        feed(&mut b, &cfg, &s, heard);
+        // 1 µs of freshness left, within max_tick_gap of the last tick: a step, not a re-anchor.
+        let tick = heard + Duration::from_secs_f64(cfg.period * cfg.watchdog.stale_periods)
+            - Duration::from_micros(1);
+        let steps = b.stats.steps;
+        assert_eq!(b.tick(tick), Command::Stop(StopReason::Watchdog));
+        assert_eq!(b.stats.steps, steps + 1, "the step was taken");
+        let why = &b.events().last().unwrap().detail;
+        assert!(why.contains("the step took") && why.contains("stale"), "{why}");
     }
 
     #[test]
