@@ -1016,6 +1016,9 @@ impl Bridge {
             robot,
             human: human_state,
         };
+        if let Some(detail) = self.outside_the_model(&state) {
+            return self.watchdog_stop(detail);
+        }
         if self.session.state().is_none() {
             if self.start_requested.take().is_none() {
                 return Command::Stop(StopReason::Idle);
@@ -1080,6 +1083,26 @@ impl Bridge {
             self.human.last_stamp().unwrap_or(f64::NAN),
         ];
         self.used_at = Some(now);
+    }
+
+    /// Why `state` is outside what the model can plan with: a car whose speed lies more than
+    /// `watchdog.speed_margin` outside [min(0, v_min), v_max] of its model (the dynamics would
+    /// clamp it at once, so the plan would be made for another car).
+    fn outside_the_model(&self, state: &JointState) -> Option<String> {
+        let margin = self.cfg.watchdog.speed_margin;
+        let cars = [
+            ("ego", state.robot.v, &self.world.robot, "world.robot"),
+            ("human", state.human.v, &self.world.human, "world.human"),
+        ];
+        cars.into_iter().find_map(|(car, v, p, name)| {
+            let (lo, hi) = (p.v_min.min(0.0), p.v_max);
+            (v < lo - margin || v > hi + margin).then(|| {
+                format!(
+                    "{car}: speed {v:.2} m/s outside {name}'s [{lo:.2}, {hi:.2}] m/s by more than \
+                     watchdog.speed_margin ({margin} m/s)"
+                )
+            })
+        })
     }
 
     /// Whether a car moved farther since the session's state than `watchdog.max_speed`
@@ -2592,6 +2615,37 @@ mod tests {
         assert_eq!(b.stats.steps, steps + 1, "the step was taken");
         let why = &b.events().last().unwrap().detail;
         assert!(why.contains("the step took") && why.contains("stale"), "{why}");
+    }
+
+    #[test]
+    fn a_car_faster_than_its_model_allows_stops_the_car() {
+        // 9 m/s is plausible odometry (watchdog.max_speed 10), but the human model's v_max is
+        // 1.75: the planner would predict a car its dynamics clamp to 1.75 at once.
+        let (mut b, cfg, model, s, mut t) = started(1.0);
+        let world = World::new(&model.world);
+        let margin = cfg.watchdog.speed_margin;
+        for (car, v, fine) in [
+            ("human", world.human.v_max + 0.9 * margin, true),
+            ("human", 9.0, false),
+            ("ego", 0.0, true),
+            ("ego", -9.0, false),
+            ("human", -0.9 * margin, true),
+            ("ego", world.robot.v_max + 2.0 * margin, false),
+        ] {
+            let mut at = s;
+            match car {
+                "human" => at.human.v = v,
+                _ => at.robot.v = v,
+            }
+            t += Duration::from_secs(1);
+            feed(&mut b, &cfg, &at, t);
+            let c = b.tick(t);
+            assert_eq!(!c.is_stop(), fine, "{car} at {v} m/s: {c:?}");
+            if !fine {
+                let why = &b.events().last().unwrap().detail;
+                assert!(why.starts_with(&format!("{car}: speed {v:.2} m/s outside")), "{why}");
+            }
+        }
     }
 
     #[test]

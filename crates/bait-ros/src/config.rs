@@ -299,6 +299,11 @@ pub struct WatchdogConfig {
     /// car that moved farther between two session steps than this speed allows over the time
     /// between their stamps (plus `max_jump`).
     pub max_speed: f64,
+    /// How far (m/s, road frame, 0 to 100) a car's measured speed may lie outside its
+    /// model's range, [min(0, v_min), v_max] of `world.robot` / `world.human`, before the
+    /// odometry is out of the model: the planner would predict a car its dynamics clamp to
+    /// v_max, so the node stops instead (at rest is always in range).
+    pub speed_margin: f64,
     /// Deceleration the stop command asks for (m/s², > 0): the Ackermann `acceleration` of a
     /// stop is −stop_decel.
     pub stop_decel: f64,
@@ -330,6 +335,7 @@ impl Default for WatchdogConfig {
             check_stamp_clock: true,
             max_jump: 5.0,
             max_speed: 10.0,
+            speed_margin: 0.25,
             stop_decel: 3.0,
             plan_budget: 1.0,
             max_overruns: 3,
@@ -563,6 +569,7 @@ impl RosConfig {
         watchdog.in_range("max_clock_skew", w.max_clock_skew, 0.0, 60.0)?;
         watchdog.positive("max_jump", w.max_jump)?;
         watchdog.positive("max_speed", w.max_speed)?;
+        watchdog.in_range("speed_margin", w.speed_margin, 0.0, 100.0)?;
         // m/s²: a car brakes at about 10.
         watchdog.in_open_closed("stop_decel", w.stop_decel, 0.0, 100.0)?;
         // A step longer than the period is late for the next tick; a budget below 1 % of it
