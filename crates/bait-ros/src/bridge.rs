@@ -2643,7 +2643,10 @@ mod tests {
             assert_eq!(!c.is_stop(), fine, "{car} at {v} m/s: {c:?}");
             if !fine {
                 let why = &b.events().last().unwrap().detail;
-                assert!(why.starts_with(&format!("{car}: speed {v:.2} m/s outside")), "{why}");
+                assert!(
+                    why.starts_with(&format!("{car}: speed {v:.2} m/s outside")),
+                    "{why}"
+                );
             }
         }
     }
