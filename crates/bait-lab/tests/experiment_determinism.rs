@@ -5,8 +5,9 @@
 
 use bait::control::ControllerKind;
 use bait::Config;
-use bait_lab::experiment::{run_experiment, ExperimentError, RunPlan, MODEL_BUILD};
+use bait_lab::experiment::{run_experiment, ExperimentError, Progress, RunPlan, MODEL_BUILD};
 use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 fn small_config() -> Config {
     let mut cfg = Config::default();
@@ -25,12 +26,20 @@ fn temp_dir(name: &str) -> tempfile::TempDir {
         .unwrap()
 }
 
-fn run(cfg: &Config, controllers: &[ControllerKind], out: &Path, threads: usize) {
+/// Runs the experiment into `out`; returns how many trials it took from their shards.
+fn run(cfg: &Config, controllers: &[ControllerKind], out: &Path, threads: usize) -> usize {
     let plan = RunPlan {
         threads: Some(threads),
         ..RunPlan::new(controllers.iter().copied(), out)
     };
-    run_experiment(cfg, &plan, &|_| {}).expect("experiment runs");
+    let resumed = AtomicUsize::new(0);
+    run_experiment(cfg, &plan, &|p| {
+        if matches!(p, Progress::Resumed) {
+            resumed.fetch_add(1, Ordering::Relaxed);
+        }
+    })
+    .expect("experiment runs");
+    resumed.into_inner()
 }
 
 fn read(path: &Path) -> Vec<u8> {
@@ -124,8 +133,8 @@ fn an_interrupted_run_resumes_to_the_same_bytes() {
     let tmp = temp_dir("resume");
     // The resumed run reuses its own folder, as a rerun after a kill does.
     let (full, resumed) = (tmp.path().join("full"), tmp.path().join("resumed"));
-    run(&cfg, &kinds, &full, 2);
-    run(&cfg, &kinds, &resumed, 2);
+    assert_eq!(run(&cfg, &kinds, &full, 2), 0);
+    assert_eq!(run(&cfg, &kinds, &resumed, 2), 0);
     // Simulate a kill half-way: the final files and half of the shards are gone, and a
     // half-written temp file is left behind.
     for kind in kinds {
@@ -139,7 +148,11 @@ fn an_interrupted_run_resumes_to_the_same_bytes() {
         std::fs::write(dir.join("shards").join("trial-0003.json.tmp"), b"{\"trunc").unwrap();
     }
     std::fs::remove_file(resumed.join("summary.json")).unwrap();
-    run(&cfg, &kinds, &resumed, 1);
+    // Every trial whose shard survived is taken from it, not run again.
+    assert_eq!(
+        run(&cfg, &kinds, &resumed, 1),
+        kinds.len() * (cfg.experiment.trials - 2)
+    );
     for kind in kinds {
         for f in ["episodes.csv", "steps.csv"] {
             let p = Path::new(kind.name()).join(f);
@@ -380,8 +393,6 @@ fn an_edited_shard_is_run_again() {
 fn a_folder_of_other_controllers_is_refused_and_the_same_run_resumes() {
     // Shard names carry only the trial: a run of keep-lane once overwrote bait-adapt's
     // shards in the same folder and exited as if nothing happened.
-    use bait_lab::experiment::Progress;
-    use std::sync::atomic::{AtomicUsize, Ordering};
     let mut cfg = small_config();
     cfg.experiment.trials = 2;
     cfg.experiment.episodes = 1;
