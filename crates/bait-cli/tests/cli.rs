@@ -1807,7 +1807,28 @@ fn a_reproduction_killed_at_any_moment_resumes_to_the_same_bytes() {
         let _ = child.kill();
         child.wait().unwrap();
     }
+    // The trials whose shards the kills left are taken from them, not run again: each such
+    // shard is not written again (the same modification time).
+    let shards = |root: &Path| -> Vec<(PathBuf, std::time::SystemTime)> {
+        files_under(root)
+            .into_iter()
+            .filter(|p| {
+                p.components().any(|c| c.as_os_str() == "shards")
+                    && p.extension().is_some_and(|e| e == "json")
+            })
+            .map(|p| {
+                let modified = std::fs::metadata(&p).and_then(|m| m.modified()).unwrap();
+                (p, modified)
+            })
+            .collect()
+    };
+    let survived = shards(&killed);
+    assert!(!survived.is_empty(), "the kills left no shard to resume from");
     success_stdout(&reproduce(&killed).output().unwrap());
+    for (p, modified) in &survived {
+        let now = std::fs::metadata(p).and_then(|m| m.modified()).unwrap();
+        assert_eq!(&now, modified, "{} was written again, not resumed", p.display());
+    }
 
     // The same files, no half-written one left behind, and the same bytes in every file that
     // holds no wall-clock time.
