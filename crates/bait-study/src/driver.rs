@@ -198,6 +198,11 @@ fn left_page(m: &ClientMsg, begun: bool) -> Option<Stop> {
     })
 }
 
+/// The most characters of a client's user agent that are stored (a browser's is a few hundred;
+/// what a client sends beyond this is cut, so a scripted client cannot grow the database by a
+/// message's worth with every session).
+pub const MAX_USER_AGENT_CHARS: usize = 512;
+
 /// The most characters of a participant's gender that are stored.
 const MAX_GENDER_CHARS: usize = 64;
 
@@ -480,6 +485,7 @@ impl<'a> Driver<'a> {
         };
         self.who = format!("participant {id}");
         let mut session_id = None;
+        let user_agent: String = user_agent.chars().take(MAX_USER_AGENT_CHARS).collect();
         let result = self.participant(&id, bot, &user_agent, &mut session_id);
         let reason = match &result {
             Ok(()) => "done".to_string(),

@@ -570,7 +570,10 @@ async fn demographics_are_plain_text_counted_in_characters_and_a_person_reports_
     let db = tmp.path().join("study.sqlite");
     let server = common::serve(&db, common::small_study("bait-trust", 1, 3, 40)).await;
     let mut c = Client::connect(&server).await;
-    c.send(json!({"type": "hello", "participant": "P1"})).await;
+    // A user agent of 20 KB (within a message's 32 KB) is stored cut to its first characters.
+    let user_agent = "é".repeat(10_000);
+    c.send(json!({"type": "hello", "participant": "P1", "user_agent": user_agent}))
+        .await;
     assert_eq!(c.recv().await.unwrap(), ServerMsg::NeedDemographics);
     for bad in [
         "f\u{1b}[2J",
@@ -618,6 +621,12 @@ async fn demographics_are_plain_text_counted_in_characters_and_a_person_reports_
     server.stop().await;
     let db = StudyDb::open_read_only(&db).unwrap();
     assert_eq!(db.participant("P1").unwrap().unwrap().gender, gender);
+    let sessions = db.sessions().unwrap();
+    assert_eq!(sessions.len(), 1);
+    assert_eq!(
+        sessions[0].user_agent.as_deref(),
+        Some(&user_agent[..2 * bait_study::driver::MAX_USER_AGENT_CHARS])
+    );
     assert_eq!(
         db.count("SELECT count(*) FROM steps WHERE phi_gt IS NOT NULL")
             .unwrap(),
