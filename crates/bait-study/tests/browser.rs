@@ -218,14 +218,20 @@ async fn participant(
     page.goto(url).await.unwrap();
     type_into(page, "#participant", id).await;
     // A second click once the first socket has opened and said hello, before the server's
-    // answer: one session, not a refusal as a second tab shown over the live one.
-    page.evaluate(
-        "(async () => { const b = document.getElementById('connect'); b.click(); \
+    // answer: one socket (a second would take the session over from the first), not a
+    // refusal as a second tab shown over the live one. The page's sockets are counted as
+    // they are made.
+    let sockets = eval_string(
+        page,
+        "(async () => { let made = 0; const Socket = window.WebSocket; \
+         window.WebSocket = class extends Socket { constructor(...a) { super(...a); made++; } }; \
+         const b = document.getElementById('connect'); b.click(); \
          while (app.ws.readyState !== WebSocket.OPEN) await new Promise(r => setTimeout(r, 1)); \
-         b.click(); })()",
+         b.click(); await new Promise(r => setTimeout(r, 50)); \
+         window.WebSocket = Socket; return String(made); })()",
     )
-    .await
-    .unwrap();
+    .await;
+    assert_eq!(sockets, "1", "{id}: sockets made by two clicks of Connect");
     wait_screen(page, "demographics").await;
     type_into(page, "#gender", "female").await;
     page.evaluate("document.getElementById('av').value = 'yes'")
@@ -596,6 +602,12 @@ async fn the_page_runs_the_protocol_in_chromium_with_a_keyboard_and_a_gamepad() 
     for s in &sessions {
         assert!(s.5.contains("Chrome"), "{s:?}");
         assert!(s.3.is_some() && s.4.is_some(), "{s:?}");
+        // The double click of Connect opened one socket: no session was taken over by a
+        // second one of the same page.
+        assert!(
+            !s.4.as_deref().is_some_and(|r| r.starts_with("replaced")),
+            "{s:?}"
+        );
     }
     for id in ["K1", "G1"] {
         assert!(
