@@ -341,6 +341,18 @@ fn watchdog_stops_on_stale_odometry_and_resumes_with_fresh_data() {
         .map(|e| e.detail.clone())
         .unwrap_or_default();
     assert!(why.contains("no new odometry"), "stopped for: {why}");
+    // Once the last message is older than the stale limit, the ticks judge both inputs stale
+    // (the diagnostics say so); until then, and before the outage, they were fresh.
+    assert!(stale_after < 0.6, "the outage outlasts the stale limit");
+    let judged: Vec<String> = rig
+        .diags
+        .iter()
+        .filter_map(|d| d.status.first()?.value("ego_odom").map(str::to_string))
+        .collect();
+    assert!(
+        judged.iter().any(|h| h.starts_with("stale (")),
+        "the ego odometry was never judged stale: {judged:?}"
+    );
     // Over DDS: the stop arrives, and every command from it until fresh data is a stop.
     assert!(first_stop >= first_stop_tick);
     assert!(rig.since(first_stop - 1e-9).all(|(_, c)| rig.is_stop(c)));
