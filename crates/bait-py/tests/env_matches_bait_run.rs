@@ -5,7 +5,8 @@
 //! again with the next one.
 
 use bait::control::ControllerKind;
-use bait::sim::Control;
+use bait::plan::cost::{CostTerm, StepView, TaskTerm};
+use bait::sim::{Control, World};
 use bait::Config;
 use bait_lab::runner::run_trial;
 use bait_py::env::{EnvError, MergeEnv, AGENT_STREAM_ID};
@@ -125,4 +126,43 @@ fn the_reward_is_minus_the_named_task_costs() {
     assert_eq!(out.reward, -total);
     assert!(out.reward < 0.0);
     assert_eq!(out.action.steer, cfg.world.robot.steer_max.min(0.3));
+
+    // Each term is the planner's task term of this step: from the state before to the state
+    // after, with the control applied now and the one held before (the first step's), as a
+    // plan's first step; the two controls differ, so a term that read the held control in
+    // place of the applied one would differ.
+    let first = out;
+    let before = env.state();
+    let out = env.step(Control::new(-0.1, -0.4)).unwrap();
+    assert_ne!(out.action, first.action);
+    let world = World::new(&cfg.world);
+    let view = StepView {
+        step: 0,
+        before: &before,
+        after: &out.state,
+        action: out.action,
+        prev_action: first.action,
+        phi: out.posterior.phi,
+        b_y: out.posterior.b_y,
+        interacting: world.interacting(&out.state),
+        terminal: false,
+        pursuer: None,
+    };
+    let terms = TaskTerm::all(&cfg.planner.task, &world);
+    assert_eq!(terms.len(), out.costs.len());
+    for (term, (name, cost)) in terms.iter().zip(&out.costs) {
+        assert_eq!(term.name(), *name);
+        assert_eq!(term.cost(&view), *cost, "{name}");
+    }
+    let with_held = StepView {
+        action: first.action,
+        ..view
+    };
+    assert!(
+        terms
+            .iter()
+            .zip(&out.costs)
+            .any(|(t, (_, c))| t.cost(&with_held) != *c),
+        "some term reads the control applied now"
+    );
 }
