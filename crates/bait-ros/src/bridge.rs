@@ -2930,6 +2930,39 @@ mod tests {
         m
     }
 
+    /// What the watchdog must make of a message with a defect, by the test's reading of the
+    /// defect and the configuration alone.
+    enum Expect {
+        Rejected,
+        /// Accepted, or dropped as not newer than the last (two messages of a car between
+        /// ticks carry one stamp).
+        Accepted,
+        /// Depends on what came before (a jump needs a reference) or on a bound's edge.
+        Either,
+    }
+
+    fn expected_verdict(cfg: &RosConfig, defect: &Defect) -> Expect {
+        let w = &cfg.watchdog;
+        let rejected = match defect {
+            Defect::None => return Expect::Accepted,
+            // x, y, the orientation, the speed; z (index 4) is not read.
+            Defect::NonFinite(i) => *i < 4,
+            Defect::Frame | Defect::Child => true,
+            // The norm is the scale (the message's quaternion is a unit one); 0.1 off the edge.
+            Defect::Quaternion(scale) => (scale - 1.0).abs() > w.quaternion_tolerance + 0.1,
+            // Beyond the largest position; smaller jumps need a reference.
+            Defect::Jump(d) => *d > JointState::MAX_POSITION,
+            Defect::Speed(v) => v.abs() > w.max_speed * cfg.road.scale,
+            Defect::Stamp(off) => *off > w.max_clock_skew || *off < -(cfg.stale_after() + w.max_clock_skew),
+            Defect::Repeat => false,
+        };
+        if rejected {
+            Expect::Rejected
+        } else {
+            Expect::Either
+        }
+    }
+
     /// What the test saw of one input: when it last accepted a message, and whether a
     /// rejection (other than a repeat) holds it invalid (until a valid message) or was not yet
     /// seen by a tick.
@@ -2991,6 +3024,8 @@ mod tests {
             let (mut ego, mut human) = (Heard::default(), Heard::default());
             let mut last: [Option<Odometry>; 2] = [None, None];
             let mut latched = false;
+            let mut estop_reads = false;
+            let mut last_clean = [true; 2];
             let expanded = events.iter().flat_map(|e| match e {
                 Event::Odoms { ego, human } => vec![
                     Event::Odom { human: false, defect: ego.clone() },
@@ -3009,10 +3044,33 @@ mod tests {
                             (Defect::Repeat, Some(before)) => before.clone(),
                             _ => fuzzed_odometry(&cfg, state, ["base_link", "h"][car], stamp, defect),
                         };
-                        if *is_human {
-                            human.verdict(b.human_odom(&msg, now), now);
+                        let verdict = if *is_human {
+                            b.human_odom(&msg, now)
                         } else {
-                            ego.verdict(b.ego_odom(&msg, now), now);
+                            b.ego_odom(&msg, now)
+                        };
+                        // The test's own reading of the defect, not the bridge's. A clean message
+                        // right after a faulty one may be a jump back from it.
+                        let expected = match expected_verdict(&cfg, defect) {
+                            Expect::Accepted if !last_clean[car] => Expect::Either,
+                            e => e,
+                        };
+                        last_clean[car] = matches!(defect, Defect::None);
+                        match expected {
+                            Expect::Rejected => proptest::prop_assert!(
+                                verdict.is_some(),
+                                "accepted an odometry with {defect:?}: {events:?}"
+                            ),
+                            Expect::Accepted => proptest::prop_assert!(
+                                matches!(verdict, None | Some(Rejection::OutOfOrder)),
+                                "refused a clean odometry ({verdict:?}): {events:?}"
+                            ),
+                            Expect::Either => {}
+                        }
+                        if *is_human {
+                            human.verdict(verdict, now);
+                        } else {
+                            ego.verdict(verdict, now);
                         }
                         last[car] = Some(msg);
                     }
@@ -3036,9 +3094,13 @@ mod tests {
                     Event::EStop(asserted) => {
                         b.estop(*asserted, now);
                         latched |= asserted;
+                        estop_reads = *asserted;
                     }
                     Event::Reset => {
-                        if b.estop_reset().is_ok() {
+                        // A reset releases the latch only while the e-stop reads false.
+                        let released = b.estop_reset().is_ok();
+                        proptest::prop_assert_eq!(released, !(latched && estop_reads), "{:?}", events);
+                        if released {
                             latched = false;
                         }
                     }
