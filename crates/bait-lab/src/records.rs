@@ -1234,10 +1234,15 @@ mod tests {
         let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
         std::fs::create_dir(&a).unwrap();
         std::fs::create_dir(&b).unwrap();
-        if !exchange(&a, &b).unwrap() {
-            eprintln!("skipped: this file system cannot exchange two names (swap_in renames twice)");
-            return;
-        }
+        // Where the file system (or a sandbox) cannot exchange two names, swap_in renames
+        // twice and a reader can find the folder missing in between: the guarantee this test
+        // names does not hold there, so it fails rather than skip.
+        assert!(
+            exchange(&a, &b).unwrap(),
+            "{}: this file system cannot exchange two names (renameat2 RENAME_EXCHANGE), so \
+             swap_in renames twice here",
+            tmp.path().display()
+        );
         std::fs::remove_dir(&a).unwrap();
         std::fs::remove_dir(&b).unwrap();
         let out = tmp.path().join("out");
