@@ -82,6 +82,10 @@ pub enum StopReason {
     /// Planning overran `watchdog.max_overruns` times in a row, or the last safe plan is used
     /// up, or the re-plan after a stop overran.
     Overrun,
+    /// The plan found no rollout within the hard task constraint (eq. task_constraint), or
+    /// none with a finite cost, or could not plan from its input; the planner's least-violating
+    /// rollout is not driven (`watchdog.stop_without_safe_plan`).
+    NoSafePlan,
 }
 
 impl StopReason {
@@ -94,6 +98,7 @@ impl StopReason {
             StopReason::EStop => "estop",
             StopReason::Shutdown => "shutdown",
             StopReason::Overrun => "overrun",
+            StopReason::NoSafePlan => "no_safe_plan",
         }
     }
 }
@@ -408,6 +413,8 @@ pub struct BridgeStats {
     pub estops: usize,
     /// Planning overruns.
     pub overruns: usize,
+    /// Stops begun for a plan without a safe rollout ([`StopReason::NoSafePlan`]).
+    pub no_safe_plans: usize,
     /// Episodes that ended merged.
     pub merged: usize,
     /// Episodes that ended in a collision.
@@ -1160,6 +1167,9 @@ impl Bridge {
         if let Some(detail) = self.stale_by_now(now, elapsed_ms) {
             return self.watchdog_stop(format!("{what} took {elapsed_ms:.1} ms: {detail}"));
         }
+        if let Some(stop) = self.no_safe_plan(what) {
+            return stop;
+        }
         self.remember_plan(d.control);
         self.drive(d.control, state)
     }
@@ -1296,10 +1306,38 @@ impl Bridge {
             self.last_plan.remove(0);
             fallback
         } else {
+            if let Some(stop) = self.no_safe_plan("the step's plan") {
+                return stop;
+            }
             self.remember_plan(next.control);
             next.control
         };
         self.drive(control, &state)
+    }
+
+    /// The stop for a fresh plan (`what`) that is the planner's fallback: no rollout within the
+    /// hard task constraint, none with a finite cost, or no plan at all (a non-finite input).
+    /// None when the plan is safe, the controller has no planner, or
+    /// `watchdog.stop_without_safe_plan` is off. Logged when such a stop begins.
+    fn no_safe_plan(&mut self, what: &str) -> Option<Command> {
+        let fallback = self
+            .session
+            .controller()
+            .diagnostics()
+            .is_some_and(|d| d.fallback);
+        if !(fallback && self.cfg.watchdog.stop_without_safe_plan) {
+            return None;
+        }
+        if self.stopped != Some(StopReason::NoSafePlan) {
+            self.stats.no_safe_plans += 1;
+            self.log(
+                "no_safe_plan",
+                format!(
+                    "{what} has no rollout within the task constraint (or none with a finite cost); stopped"
+                ),
+            );
+        }
+        Some(Command::Stop(StopReason::NoSafePlan))
     }
 
     fn remember_plan(&mut self, control: Control) {
@@ -1398,6 +1436,7 @@ impl Bridge {
             watchdog_stops: self.stats.watchdog_stops,
             estops: self.stats.estops,
             overruns: self.stats.overruns,
+            no_safe_plans: self.stats.no_safe_plans,
             period_s: self.cfg.period,
             step_latency_ms: self.stats.step_ms.latency(),
             rejected_ego: rejected(&self.ego),
@@ -1535,6 +1574,8 @@ pub struct RunSummary {
     pub estops: usize,
     /// Planning overruns.
     pub overruns: usize,
+    /// Stops begun for a plan without a safe rollout.
+    pub no_safe_plans: usize,
     /// Control period (s).
     pub period_s: f64,
     /// Wall time of a session step (filter + plan) over the whole run: median and p99 within
@@ -2652,6 +2693,39 @@ mod tests {
     }
 
     #[test]
+    fn a_plan_without_a_safe_rollout_stops_the_car_unless_told_otherwise() {
+        // The human car on top of the robot: every rollout breaks the task constraint, and the
+        // planner's least-violating rollout is not a plan to drive a real car on.
+        for stop in [true, false] {
+            let (mut b, mut cfg, model) = bridge(1.0);
+            cfg.watchdog.stop_without_safe_plan = stop;
+            b.cfg.watchdog.stop_without_safe_plan = stop;
+            let mut s = World::new(&model.world).reset();
+            s.human.x = s.robot.x;
+            s.human.y = s.robot.y - 1.0;
+            let t = Instant::now();
+            feed(&mut b, &cfg, &s, t);
+            b.request_start().unwrap();
+            let c = b.tick(t);
+            let fallback = b.session.controller().diagnostics().map(|d| d.fallback);
+            assert_eq!(fallback, Some(true), "every rollout breaks the constraint");
+            if stop {
+                assert_eq!(c, Command::Stop(StopReason::NoSafePlan));
+                assert_eq!(b.stats.no_safe_plans, 1);
+                let e = b.events().last().unwrap();
+                assert_eq!(e.event, "no_safe_plan", "{e:?}");
+                // Still none at the next tick: the stop goes on, logged once.
+                let t = t + Duration::from_secs(1);
+                feed(&mut b, &cfg, &s, t);
+                assert_eq!(b.tick(t), Command::Stop(StopReason::NoSafePlan));
+                assert_eq!(b.stats.no_safe_plans, 1);
+            } else {
+                assert!(!c.is_stop(), "{c:?}");
+            }
+        }
+    }
+
+    #[test]
     fn a_start_request_does_not_wait_an_hour_for_odometry() {
         // The operator asks for an episode while the odometry is down (the Trigger service
         // answers success: "the episode starts at the next tick with fresh odometry"). The
@@ -3050,12 +3124,17 @@ mod tests {
                             b.ego_odom(&msg, now)
                         };
                         // The test's own reading of the defect, not the bridge's. A clean message
-                        // right after a faulty one may be a jump back from it.
+                        // right after a faulty one (that was not dropped as a repeat) may be a
+                        // jump back from it.
                         let expected = match expected_verdict(&cfg, defect) {
                             Expect::Accepted if !last_clean[car] => Expect::Either,
                             e => e,
                         };
-                        last_clean[car] = matches!(defect, Defect::None);
+                        // A message dropped as not newer leaves the watchdog's reference as it
+                        // was.
+                        if verdict != Some(Rejection::OutOfOrder) {
+                            last_clean[car] = matches!(defect, Defect::None);
+                        }
                         match expected {
                             Expect::Rejected => proptest::prop_assert!(
                                 verdict.is_some(),

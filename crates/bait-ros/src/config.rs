@@ -307,6 +307,11 @@ pub struct WatchdogConfig {
     /// Deceleration the stop command asks for (m/s², > 0): the Ackermann `acceleration` of a
     /// stop is −stop_decel.
     pub stop_decel: f64,
+    /// Whether a plan that is the planner's fallback (every rollout broke the hard task
+    /// constraint, or none had a finite cost, or the input could not be planned from) stops the
+    /// car instead of driving the least-violating rollout, as a simulated run does (default
+    /// true).
+    pub stop_without_safe_plan: bool,
     /// Planning overruns when the step (filter + plan) takes longer than this fraction of the
     /// control period, in [0.01, 1]; the last safe plan's next action is used instead.
     pub plan_budget: f64,
@@ -337,6 +342,7 @@ impl Default for WatchdogConfig {
             max_speed: 10.0,
             speed_margin: 0.25,
             stop_decel: 3.0,
+            stop_without_safe_plan: true,
             plan_budget: 1.0,
             max_overruns: 3,
             max_tick_gap: 1.5,
