@@ -2329,7 +2329,11 @@ mod tests {
     /// A bridge whose episode has started (within the whole period) and whose steps from
     /// now on have `budget` of the period.
     fn started(budget: f64) -> (Bridge, RosConfig, Config, JointState, Instant) {
-        let mut cfg = RosConfig::default();
+        started_with(RosConfig::default(), budget)
+    }
+
+    /// [`started`] with the node's configuration `cfg`.
+    fn started_with(mut cfg: RosConfig, budget: f64) -> (Bridge, RosConfig, Config, JointState, Instant) {
         let mut model = Config::default();
         model.experiment.steps = 40;
         let mut b = Bridge::new(&cfg, &model, None).unwrap();
@@ -2634,18 +2638,7 @@ mod tests {
         // is left, so the command would drive on a state older than the watchdog allows.
         let mut cfg = RosConfig::default();
         cfg.watchdog.stale_periods = 1.0;
-        let mut model = Config::default();
-        model.experiment.steps = 40;
-        let mut b = Bridge::new(&cfg, &model, None).unwrap();
-        let world = World::new(&model.world);
-        let mut s = world.reset();
-        let t = Instant::now();
-        feed(&mut b, &cfg, &s, t);
-        b.request_start().unwrap();
-        let Command::Drive { control, .. } = b.tick(t) else {
-            panic!("the episode starts");
-        };
-        s = world.propagate(&s, control, Control::default());
+        let (mut b, cfg, _model, s, t) = started_with(cfg, 1.0);
         let heard = t + Duration::from_millis(1);
         feed(&mut b, &cfg, &s, heard);
         // 1 µs of freshness left, within max_tick_gap of the last tick: a step, not a re-anchor.
