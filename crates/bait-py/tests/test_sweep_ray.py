@@ -88,9 +88,28 @@ def test_threads_above_the_clusters_cpus_are_refused(tmp_path, cluster):
     errors) instead of being refused."""
     grid = tmp_path / "grid.toml"
     grid.write_text(GRID)
-    with pytest.raises(ValueError, match=r"threads = 3 per shard .* 2 CPUs"):
+    with pytest.raises(ValueError, match=r"threads = 3 per shard .* 2 CPUs of the Ray cluster's largest node"):
         sweep_ray.run_sweep(str(grid), str(tmp_path / "o"), threads=3)
     assert not (tmp_path / "o").exists()
+
+
+def test_a_shards_threads_are_bounded_by_the_largest_node_not_the_whole_cluster(cluster):
+    """On two nodes of one CPU each, threads = 2 passed the check against the cluster's 2 CPUs
+    and Ray then waited for ever for a node with 2."""
+    one_cpu = {"Alive": True, "Resources": {"CPU": 1.0}}
+    assert sweep_ray.largest_node_cpus([one_cpu, dict(one_cpu)]) == 1
+    dead = {"Alive": False, "Resources": {"CPU": 8.0}}
+    assert sweep_ray.largest_node_cpus([one_cpu, dead, {"Alive": True, "Resources": {}}]) == 1
+    assert sweep_ray.largest_node_cpus([]) == 0
+    assert sweep_ray.largest_node_cpus(ray.nodes()) == 2
+
+
+def test_without_an_address_a_cluster_of_its_own_is_started_whatever_ray_address_says(tmp_path):
+    """With RAY_ADDRESS set, `ray.init(num_cpus=...)` tried to join it and failed."""
+    env = dict(os.environ, RAY_ADDRESS="127.0.0.1:1")
+    done = sweep_ray_command(tmp_path, "--num-cpus", "1", "--shards", "1", env=env)
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "o" / "sweep.csv").exists()
 
 
 def test_numpy_counts_are_taken_as_ints(tmp_path, cluster):

@@ -4,10 +4,10 @@ Cuts the grid's work units into shards (``--shards``, default: one per CPU of th
 runs each shard as a Ray task (``bait.sweep_shard``, the code of ``bait sweep --shard
 K/N``), then merges them (``bait sweep merge``). A rerun resumes: units that any earlier run
 finished are loaded, not recomputed. ``--address`` joins a running cluster (``auto`` or
-``ray://host:port``); without it a local cluster is started with ``--num-cpus`` CPUs.
-Without Ray (``pip install ray``), with no cluster at ``--address`` (found out in about 5 s:
-:data:`CONNECT_SETTINGS`), or with ``--threads`` above the cluster's CPUs (no shard could ever
-be scheduled), the command says so in one line and exits with status 2.
+``ray://host:port``); without it a local cluster of its own is started with ``--num-cpus``
+CPUs (whatever ``RAY_ADDRESS`` says). Without Ray (``pip install ray``), with no cluster at
+``--address`` (found out in about 5 s: :data:`CONNECT_SETTINGS`), or with ``--threads`` above
+the CPUs of the cluster's largest node (no shard could ever be scheduled), the command says so in one line and exits with status 2.
 """
 
 import argparse
@@ -51,12 +51,20 @@ def _check_count(name, value, optional):
     return operator.index(value)
 
 
+def largest_node_cpus(nodes):
+    """The most CPUs one live node of a Ray cluster has (``ray.nodes()``), 0 for none."""
+    return max(
+        (n.get("Resources", {}).get("CPU", 0) for n in nodes if n.get("Alive")),
+        default=0,
+    )
+
+
 def run_sweep(grid, out, shards=None, address=None, num_cpus=None, threads=1):
     """Run the sweep of ``grid`` into ``out`` on Ray and merge it; returns the per-shard
     reports and the path of the tidy table.
 
-    Raises ValueError for a bad grid, or when a shard's ``threads`` are more than the
-    cluster's CPUs (Ray would wait for ever for a node that can take it), and Ray's
+    Raises ValueError for a bad grid, or when a shard's ``threads`` are more than the CPUs of
+    the cluster's largest node (Ray would wait for ever for a node that can take it), and Ray's
     ConnectionError when no cluster runs at ``address`` (within about 5 s if Ray is first
     imported here: :func:`bound_connect`). ``shards`` and ``num_cpus`` (None: the cluster's)
     and ``threads`` must be whole numbers of at least 1, else ValueError naming them, before
@@ -75,12 +83,15 @@ def run_sweep(grid, out, shards=None, address=None, num_cpus=None, threads=1):
         if address:
             ray.init(address=address)
         else:
-            ray.init(num_cpus=num_cpus, include_dashboard=False)
-    cpus = ray.cluster_resources().get("CPU", 0)
+            # "local": a cluster of its own, whatever RAY_ADDRESS or a cluster left on the
+            # machine (/tmp/ray/ray_current_cluster) name.
+            ray.init(address="local", num_cpus=num_cpus, include_dashboard=False)
+    # A shard's threads run on one node: the largest node's CPUs bound them, not the cluster's.
+    cpus = largest_node_cpus(ray.nodes())
     if threads > cpus:
         raise ValueError(
             f"threads = {threads} per shard (--threads) is more than the {cpus:g} CPUs of the Ray "
-            "cluster: no shard could be scheduled"
+            "cluster's largest node: no shard could be scheduled"
         )
     if shards is None:
         shards = max(1, int(ray.cluster_resources().get("CPU", 1)))
