@@ -55,6 +55,34 @@ def test_the_same_seed_and_actions_give_the_trajectory_of_bait_run(small, steps)
         assert ep.merged.any(), "no episode merged: the merge flag was not tested"
 
 
+def test_an_unseeded_first_reset_draws_a_seed_that_reproduces_the_run(small):
+    """Every copy of the environment once started from the configuration's fixed seed, so the
+    copies of a vector environment simulated one human with one noise."""
+
+    def run(env, **reset):
+        obs, info = env.reset(**reset)
+        seen = [obs.copy()]
+        for _ in range(small.experiment.steps):
+            obs, *_ = env.step(np.array([0.0, 0.2], dtype=np.float32))
+            seen.append(obs.copy())
+        return np.array(seen), info["seed"]
+
+    a, seed_a = run(RepeatedMergeEnv(small, posterior=True))
+    b, seed_b = run(RepeatedMergeEnv(small, posterior=True))
+    assert seed_a != seed_b and seed_a != small.experiment.seed
+    assert not np.array_equal(a, b), "two unseeded copies met the same human"
+    again, seed = run(RepeatedMergeEnv(small, posterior=True), seed=seed_a)
+    assert seed == seed_a and np.array_equal(again, a), "info['seed'] reproduces the run"
+    env = RepeatedMergeEnv(small, posterior=True)
+    env.reset(seed=3)
+    assert env.reset()[1]["seed"] == 3, "a later unseeded reset keeps the seed"
+    vec = gymnasium.vector.SyncVectorEnv([lambda: RepeatedMergeEnv(small)] * 2)
+    obs, _ = vec.reset()
+    for _ in range(small.experiment.steps - 1):
+        obs, *_ = vec.step(np.zeros((2, 2), dtype=np.float32))
+    assert not np.array_equal(obs[0], obs[1]), "the copies of a vector environment differ"
+
+
 def test_reset_keeps_the_human_and_new_subject_draws_another(small):
     env = RepeatedMergeEnv(small, posterior=True)
     obs, info = env.reset(seed=5)

@@ -6,7 +6,10 @@ closed loop (``bait::session::Session``: its filter and episode bookkeeping run 
 - **Repeated interaction:** ``reset()`` starts the next episode with the *same* human, whose
   latent state persists (and so does the robot's filter); ``reset(options={"new_subject":
   True})`` meets the next simulated subject; ``reset(seed=s)`` starts again from the first
-  subject of seed ``s``.
+  subject of seed ``s``. The first ``reset()`` without a seed draws one from Gymnasium's
+  ``np_random`` (seeded from the operating system's entropy, as Gymnasium does), so copies of
+  the environment, as in a vector environment, meet different subjects; ``info["seed"]``
+  names the seed in force, which reproduces the run.
 - **Observation:** both cars' states ``[x_R, y_R, theta_R, v_R, x_H, y_H, theta_H, v_H]``,
   followed by the filter's posterior ``[phi, z_0..z_4, b_y, phi_var]`` when ``posterior=True``.
 - **Action:** ``[steer, accel]`` within the robot's bounds (clipped to them).
@@ -53,11 +56,14 @@ class RepeatedMergeEnv(gymnasium.Env):
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float64)
         self.max_episode_steps = self._core.max_steps
         self.cost_names = tuple(self._core.cost_names)
+        # The seed in force once a reset has chosen one (None before the first reset).
+        self._seed = None
 
     def reset(self, *, seed=None, options=None):
         """Start an episode: with the same human, a new one (``options={"new_subject":
         True}``, a bool: anything else is ValueError) or, given ``seed``, the first subject
-        of that seed."""
+        of that seed (the first reset without one draws a seed from ``np_random``);
+        ``info["seed"]`` is the seed in force."""
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or not 0 <= seed <= MAX_SEED):
             # Refused before Gymnasium reseeds `np_random`: a refused reset changes nothing.
             raise ValueError(f"seed must be a whole number from 0 to {MAX_SEED}, got {seed!r}")
@@ -74,7 +80,14 @@ class RepeatedMergeEnv(gymnasium.Env):
         if not isinstance(new_subject, (bool, np.bool_)):
             # bool("no") is True: only a real bool says which human to meet.
             raise ValueError(f"options['new_subject'] must be a bool, got {new_subject!r}")
+        if seed is None and self._seed is None:
+            # Gymnasium's convention: an unseeded first reset seeds from entropy (through
+            # `np_random`), not from the configuration's fixed `experiment.seed`.
+            seed = int(self.np_random.integers(0, MAX_SEED, endpoint=True))
+        if seed is not None:
+            self._seed = seed
         obs, info = self._core.reset(seed, bool(new_subject))
+        info["seed"] = self._seed
         return obs, info
 
     def step(self, action):
