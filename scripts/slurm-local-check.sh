@@ -117,20 +117,23 @@ echo "== the whole grid on this machine"
 "$bait" sweep merge "$work/single" >/dev/null
 
 echo "== the same grid as a Slurm array of 4 tasks and a dependent merge job"
-"$bait" sweep slurm "$grid" --out "$work/slurm-out" --array-size 4
-in_ns bash "$work/slurm-out/slurm/submit.sh"
+# An output folder with a space and a % in its name: the #SBATCH lines must quote it.
+out="$work/slurm out 50%"
+"$bait" sweep slurm "$grid" --out "$out" --array-size 4
+in_ns bash "$out/slurm/submit.sh"
 for _ in $(seq 600); do
     if [ -z "$(in_ns squeue -h 2>/dev/null)" ]; then break; fi
     sleep 1
 done
-cat "$work"/slurm-out/slurm/logs/shard-*.out
-tail -n 1 "$work/slurm-out/slurm/logs/merge.out"
+logs=("$out"/slurm/logs/shard-{0,1,2,3}.out)
+cat "${logs[@]}"
+tail -n 1 "$out/slurm/logs/merge.out"
 
 same=0
 differ=0
 cd "$work/single"
 for f in sweep.csv grid.toml $(find points -name '*.csv' ! -name timing.csv -o -name config.toml -o -name stats.json -o -name summary.json | sort); do
-    if cmp -s "$f" "$work/slurm-out/$f"; then same=$((same + 1)); else differ=$((differ + 1)); echo "DIFFERS: $f"; fi
+    if cmp -s "$f" "$out/$f"; then same=$((same + 1)); else differ=$((differ + 1)); echo "DIFFERS: $f"; fi
 done
 echo "identical files: $same, different: $differ (work folder: $work)"
 [ "$differ" -eq 0 ] && [ "$same" -gt 2 ]

@@ -725,7 +725,7 @@ fn sweep(args: SweepArgs) -> anyhow::Result<()> {
             outln!(
                 "wrote {}; submit with: bash {}",
                 submit.display(),
-                submit.display()
+                sweep::shell_quote(&submit.display().to_string())
             );
             Ok(())
         }

@@ -784,8 +784,24 @@ pub struct SlurmScripts {
 }
 
 /// `s` quoted for a POSIX shell.
-fn shell_quote(s: &str) -> String {
+pub fn shell_quote(s: &str) -> String {
     format!("'{}'", s.replace('\'', r"'\''"))
+}
+
+/// The log file `pattern` (a file name, with Slurm's `%` patterns) in the folder `dir` as the
+/// value of an `#SBATCH --output` line: in double quotes (sbatch splits a directive's
+/// arguments at white space outside quotes), each `%` of the folder doubled (a literal `%` in
+/// Slurm's file name patterns). `dir` must hold no character such a line cannot carry
+/// ([`unfit_for_sbatch`]).
+fn sbatch_log(dir: &Path, pattern: &str) -> String {
+    format!("\"{}/{pattern}\"", dir.display().to_string().replace('%', "%%"))
+}
+
+/// The first character of `path` that an `#SBATCH` line cannot carry even quoted: a double
+/// quote (it would end the quotes), a backslash, `#` or a control character (a line end).
+fn unfit_for_sbatch(path: &str) -> Option<char> {
+    path.chars()
+        .find(|&c| matches!(c, '"' | '\\' | '#') || c.is_control())
 }
 
 /// The Slurm scripts of a sweep of the grid file `grid` into `out` as an array of
@@ -802,24 +818,24 @@ pub fn slurm_scripts(grid: &Path, out: &Path, array_size: usize, bait: &Path) ->
 #SBATCH --job-name=bait-sweep
 #SBATCH --array=0-{last}
 #SBATCH --cpus-per-task=1
-#SBATCH --output={logs}/shard-%a.out
+#SBATCH --output={shard_log}
 # One shard of the sweep per array task: task K runs the work units K, K + {array_size}, K + 2*{array_size}, ...
 # A task that is killed or requeued resumes: finished units are never recomputed.
 set -euo pipefail
 exec {bait} sweep {grid} --out {outq} --shard \"${{SLURM_ARRAY_TASK_ID}}/{array_size}\" --threads \"${{SLURM_CPUS_PER_TASK:-1}}\"
 ",
-        logs = logs.display(),
+        shard_log = sbatch_log(&logs, "shard-%a.out"),
     );
     let merge = format!(
         "#!/usr/bin/env bash
 #SBATCH --job-name=bait-sweep-merge
 #SBATCH --cpus-per-task=1
-#SBATCH --output={logs}/merge.out
+#SBATCH --output={merge_log}
 # Collects the shards into per-point summaries and the tidy table sweep.csv.
 set -euo pipefail
 exec {bait} sweep merge {outq}
 ",
-        logs = logs.display(),
+        merge_log = sbatch_log(&logs, "merge.out"),
     );
     let slurm = out.join("slurm");
     let submit = format!(
@@ -854,6 +870,12 @@ pub fn write_slurm(
     if !(1..=units).contains(&array_size) {
         return Err(SweepError::Grid(format!(
             "invalid value for `--array-size`: must be from 1 to {units} (the grid's units: points × controllers × trials)"
+        )));
+    }
+    if let Some(c) = unfit_for_sbatch(&out.display().to_string()) {
+        return Err(SweepError::Grid(format!(
+            "invalid value for `--out`: {} holds {c:?}, which an #SBATCH --output line cannot carry; choose a folder without it",
+            out.display()
         )));
     }
     claim_grid(&grid, out)?;
@@ -1111,5 +1133,25 @@ controllers = ["keep-lane", "scripted-merge"]
         assert!(s.shard.contains(r"--out '/o/it'\''s'"));
         assert!(s.merge.contains("sweep merge '/o/it'\\''s'"));
         assert!(s.submit.contains("--dependency=afterok:\"$array\""));
+        // The log paths are quoted for sbatch (white space) and keep a literal %.
+        let s = slurm_scripts(
+            Path::new("/g/grid.toml"),
+            Path::new("/o/sw eep/50%"),
+            4,
+            Path::new("/bin/bait"),
+        );
+        assert!(
+            s.shard
+                .contains("#SBATCH --output=\"/o/sw eep/50%%/slurm/logs/shard-%a.out\"\n"),
+            "{}",
+            s.shard
+        );
+        assert!(s
+            .merge
+            .contains("#SBATCH --output=\"/o/sw eep/50%%/slurm/logs/merge.out\"\n"));
+        assert_eq!(unfit_for_sbatch("/o/sw eep/50%"), None);
+        for bad in ["/o/a\"b", "/o/a#b", "/o/a\\b", "/o/a\nb"] {
+            assert!(unfit_for_sbatch(bad).is_some(), "{bad:?}");
+        }
     }
 }
