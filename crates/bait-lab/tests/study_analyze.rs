@@ -1330,3 +1330,98 @@ fn a_participant_number_that_is_no_whole_number_or_is_taken_twice_is_refused_nam
         "{msg}"
     );
 }
+
+#[test]
+fn steps_that_do_not_cover_the_recorded_episodes_exclude_the_participant_from_table_i() {
+    // Table I and the labels once kept a participant whose steps.csv had lost an episode,
+    // or some steps of one, while episodes.csv still recorded them whole.
+    let tmp = temp("steps-lost");
+    let dir = tmp.path();
+    copy_fixture(dir);
+    let steps = dir.join("bait-trust").join("steps.csv");
+    filter_lines(&steps, |l| {
+        !l.starts_with("bait-trust,5,1,") && !l.starts_with("bait-trust,4,0,3,")
+    });
+    let a = analyze(dir, &dir.join("out"));
+    let table: Vec<(&str, &str)> = a
+        .exclusions
+        .iter()
+        .filter(|e| e.analysis == "table I: bait-trust")
+        .map(|e| (e.participant.as_str(), e.reason.as_str()))
+        .collect();
+    assert_eq!(
+        table,
+        [
+            (
+                "4",
+                "steps.csv holds 3 of the 4 steps episodes.csv records for episode 0 of `bait-trust`"
+            ),
+            (
+                "5",
+                "steps.csv holds 0 of the 4 steps episodes.csv records for episode 1 of `bait-trust`"
+            ),
+        ]
+    );
+    // The lane-progress analysis reads episodes.csv, which is whole.
+    assert!(a.exclusions.iter().all(|e| e.analysis.starts_with("table I")));
+    assert_eq!(a.lane_progress.participants.len(), 6);
+}
+
+#[test]
+fn a_registered_participant_without_data_is_noted_and_neither_analysed_nor_counted() {
+    // Someone who gave their demographics and closed the tab is in participants.csv only. They
+    // were counted as analysed, and as the people beside whom every bot was left out.
+    let tmp = temp("registered-only");
+    let dir = tmp.path();
+    copy_fixture(dir);
+    let participants = dir.join("participants.csv");
+    let text = std::fs::read_to_string(&participants).unwrap();
+    let mut lines = text.lines();
+    let mut bots = format!("{},bot\n", lines.next().unwrap());
+    for l in lines {
+        bots.push_str(&format!("{l},true\n"));
+    }
+    bots.push_str("6,bait-trust;bait-infl;bait-adapt,31,false\n");
+    std::fs::write(&participants, bots).unwrap();
+    let a = analyze(dir, &dir.join("out"));
+    assert_eq!(a.participants.len(), 6, "{:?}", a.participants);
+    assert_eq!((a.bots_analysed, a.bots_left_out), (6, 0));
+    assert!(a.exclusions.iter().all(|e| e.participant != "6"));
+    assert!(
+        a.notes
+            .iter()
+            .any(|n| n == "1 registered participant without any episode or rating, not analysed: `6`"),
+        "{:?}",
+        a.notes
+    );
+    assert_eq!(a.lane_progress.participants.len(), 6);
+}
+
+#[test]
+fn a_sequence_reported_converged_meets_the_tolerance_at_the_labels_written() {
+    // Without the cost rule only the gradient can stop the solver; a sequence was reported
+    // converged while its labels, the best iterate and not the last, had a gradient above the
+    // tolerance (bait-trust, trial 0: 3.97e-7 against 1e-7).
+    let tmp = temp("converged");
+    let cfg = LabelConfig {
+        tol_cost: 0.0,
+        ..LabelConfig::default()
+    };
+    let out = tmp.path().join("out");
+    analyze_folder(&fixture(), &out, &cfg).unwrap();
+    let text = std::fs::read_to_string(out.join("labels_convergence.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (converged, grad) = (col("converged"), col("grad_rms"));
+    let mut rows = 0;
+    for l in lines {
+        let cells: Vec<&str> = l.split(',').collect();
+        if cells[converged] == "true" {
+            let g: f64 = cells[grad].parse().unwrap();
+            assert!(g <= cfg.tol_grad, "converged at grad_rms {g}: {l}");
+            rows += 1;
+        }
+    }
+    assert!(rows > 0, "no sequence converged: {text}");
+}

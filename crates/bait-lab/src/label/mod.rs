@@ -231,7 +231,7 @@ fn reject(condition: &str, trial: usize, status: String) -> SequenceLabels {
 
 /// Builds the objective's data from the steps of one sequence (sorted by episode, step).
 ///
-/// Errors (a message) for a gap or a repeated step, an action outside the grid, a state,
+/// Errors (a message) for a gap or a repeated step, a missing episode, an action outside the grid, a state,
 /// control or b_y that is not finite or beyond ±[`crate::stats::MAX_ABS_VALUE`] (naming the
 /// column), or a state whose features are not finite.
 pub fn sequence_data(steps: &[&StepRecord], model: &HumanModel) -> Result<SequenceData, String> {
@@ -251,6 +251,14 @@ pub fn sequence_data(steps: &[&StepRecord], model: &HumanModel) -> Result<Sequen
         let start = prev.is_none_or(|p| p.episode != r.episode);
         if start && r.step != 0 {
             return Err(format!("{at}: the episode does not start at step 0"));
+        }
+        // The φ smoothness joins an episode to the one before: an episode missing between
+        // them would be bridged as if they were consecutive.
+        if let Some(p) = prev.filter(|p| start && r.episode != p.episode + 1) {
+            return Err(format!(
+                "{at}: follows episode {} (an episode is missing)",
+                p.episode
+            ));
         }
         if let Some(p) = prev.filter(|_| !start) {
             if r.step == p.step {
@@ -349,10 +357,13 @@ pub fn solve(data: &SequenceData, model: &HumanModel, cfg: &LabelConfig) -> Resu
     let terms = objective.evaluate(&x, Some(&mut grad));
     let grad_rms = (grad.iter().map(|g| g * g).sum::<f64>() / n).sqrt();
     let status = state.get_termination_status();
+    // The labels are the best (lowest-cost) iterate, which need not be the last one, where
+    // the solver judged convergence: the best one counts as converged when it is the last,
+    // or when its own gradient meets the gradient tolerance.
     let converged = matches!(
         status,
         TerminationStatus::Terminated(TerminationReason::SolverConverged)
-    );
+    ) && (state.get_param() == Some(&x) || grad_rms <= cfg.tol_grad);
     Ok(SolveResult {
         x,
         terms,
@@ -374,7 +385,8 @@ pub struct SolveResult {
     pub iterations: u64,
     /// Root-mean-square gradient per variable at `x`.
     pub grad_rms: f64,
-    /// A tolerance was met.
+    /// A tolerance was met at `x` (the solver converged, and `x` is its last iterate or
+    /// meets the gradient tolerance).
     pub converged: bool,
     /// The solver's termination status.
     pub status: String,
@@ -1027,6 +1039,30 @@ mod tests {
             inf.contains("episode 0 step 1: human_v inf is not a finite number"),
             "{inf}"
         );
+    }
+
+    #[test]
+    fn a_missing_episode_is_rejected_not_bridged_by_the_smoothness() {
+        let m = model();
+        let mut steps = full_throttle_steps(&m, 4);
+        for (episode, rows) in [(0, 0..2), (2, 2..4)] {
+            for (k, r) in steps[rows].iter_mut().enumerate() {
+                (r.episode, r.step) = (episode, k);
+            }
+        }
+        let refs: Vec<&StepRecord> = steps[..4].iter().collect();
+        let status = label_sequence("x", 0, &refs, &m, &LabelConfig::default())
+            .report
+            .status;
+        assert!(
+            status.contains("episode 2 step 0: follows episode 0 (an episode is missing)"),
+            "{status}"
+        );
+        steps[2].episode = 1;
+        steps[3].episode = 1;
+        let refs: Vec<&StepRecord> = steps[..4].iter().collect();
+        let ok = label_sequence("x", 0, &refs, &m, &LabelConfig::default());
+        assert_eq!(ok.labels.len(), 4, "{}", ok.report.status);
     }
 
     #[test]

@@ -633,9 +633,29 @@ impl Study {
             participants.insert(r.participant.clone());
             conditions.insert(r.condition.clone());
         }
-        for (p, order) in &orders {
-            participants.insert(p.clone());
+        for order in orders.values() {
             conditions.extend(order.iter().cloned());
+        }
+        // Registered (participants.csv) but without an episode, a step or a rating: someone
+        // who gave their demographics and left. Not a participant of any analysis, so neither
+        // counted as analysed nor as the people beside whom bots are left out.
+        let registered_only: Vec<String> = orders
+            .keys()
+            .filter(|p| !p.is_empty() && !participants.contains(*p))
+            .cloned()
+            .collect();
+        if !registered_only.is_empty() {
+            notes.push(format!(
+                "{} registered participant{} without any episode or rating, not analysed: {}",
+                registered_only.len(),
+                if registered_only.len() == 1 { "" } else { "s" },
+                registered_only
+                    .iter()
+                    .map(|p| format!("`{}`", ids.get(p).unwrap_or(p)))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ));
+            orders.retain(|p, _| participants.contains(p));
         }
         participants.retain(|p| !p.is_empty());
         if participants.is_empty() {
@@ -765,6 +785,32 @@ impl Study {
             ));
         }
         None
+    }
+
+    /// Why the step rows of participant `p` under condition `c` do not cover the episodes
+    /// `episodes.csv` records for them: an episode with fewer or more rows than its `steps`, or
+    /// rows of an episode it does not record. None when they match (or no episode is recorded:
+    /// [`Study::incomplete`] says so).
+    pub fn steps_incomplete(&self, p: &str, c: &str) -> Option<String> {
+        let eps = self.episodes.get(&(c.to_string(), p.to_string()))?;
+        let mut rows: BTreeMap<usize, usize> = BTreeMap::new();
+        for s in self.records.iter().flat_map(|r| &r.steps) {
+            if s.controller == c && s.trial.to_string() == p {
+                *rows.entry(s.episode).or_default() += 1;
+            }
+        }
+        for e in eps {
+            let n = rows.remove(&e.episode).unwrap_or(0);
+            if n != e.steps {
+                return Some(format!(
+                    "steps.csv holds {n} of the {} steps episodes.csv records for episode {} of `{c}`",
+                    e.steps, e.episode
+                ));
+            }
+        }
+        rows.keys().next().map(|e| {
+            format!("steps.csv holds steps of episode {e} of `{c}`, which episodes.csv does not record")
+        })
     }
 
     /// The participants who completed every recorded condition, and an exclusion for each

@@ -406,6 +406,7 @@ fn estimation_tables(
         for p in &study.participants {
             let reason = study
                 .incomplete(p, c)
+                .or_else(|| study.steps_incomplete(p, c))
                 .or_else(|| match reports.get(&(c.clone(), p.clone())) {
                     None => Some("no steps recorded".to_string()),
                     Some(r) if r.steps == 0 => Some(format!("not labelled: {}", r.status)),
