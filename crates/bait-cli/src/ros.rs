@@ -250,7 +250,8 @@ pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
                 outln!(
                     "bait ros demo ({} in a network namespace with only {:?}): {} episodes, {} steps, \
                      {} commands published ({} stops), merged {}, collisions {}, watchdog stops {}, \
-                     overruns {}; step latency median {:.2} ms, p99 {:.2} ms at a {} s period",
+                     overruns {}, plans without a safe rollout {}; step latency median {:.2} ms, \
+                     p99 {:.2} ms at a {} s period",
                     cfg.controller,
                     summary.interfaces,
                     r.episodes,
@@ -261,6 +262,7 @@ pub(crate) fn ros(action: RosAction) -> anyhow::Result<()> {
                     r.collisions,
                     r.watchdog_stops,
                     r.overruns,
+                    r.no_safe_plans,
                     r.step_latency_ms.median,
                     r.step_latency_ms.p99,
                     r.period_s

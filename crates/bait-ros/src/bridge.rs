@@ -15,8 +15,9 @@
 //!    ([`Session::begin_episode`]); in an episode, the observed state ends the step in flight
 //!    ([`Session::step`] with [`HumanInput::Unknown`]: the human's grid action is inferred
 //!    from its motion) and the report's next control is sent. A step needs a message of each
-//!    car newer than the last step's, and motion since then within `watchdog.max_speed`;
-//!    otherwise it is a watchdog stop. After a stop inside an episode, or a tick more than
+//!    car newer than the last step's, motion since then within `watchdog.max_speed`, and each
+//!    car's speed within `watchdog.speed_margin` of its model's range; otherwise it is a
+//!    watchdog stop. After a stop inside an episode, or a tick more than
 //!    `watchdog.max_tick_gap` periods after the last step, the loop is re-anchored at the
 //!    observed state ([`Session::resync`]) instead;
 //! 3. the episode ends on its step count (or a collision) inside the session, or when the
@@ -26,9 +27,13 @@
 //!    action is sent instead ([`Session::override_control`], so the filter hears what the car
 //!    did) and the overrun is logged; after `watchdog.max_overruns` in a row, or once that
 //!    plan is used up, the car is stopped ([`StopReason::Overrun`]) and the session
-//!    re-anchored; only a step within budget ends the streak (a re-plan skips the filter); a
+//!    re-anchored; a step within budget ends the streak, and so does a re-plan after a stop
+//!    (not one after a late tick: a re-plan skips the filter); a
 //!    re-plan after a stop, or an episode's first plan, that overruns keeps it stopped; a
-//!    step or re-plan after which an odometry is stale is a watchdog stop.
+//!    step or re-plan after which an odometry is stale is a watchdog stop;
+//! 5. a fresh plan that is the planner's fallback (no rollout within the task constraint) is
+//!    counted and logged (`no_safe_plan`) and, with `watchdog.stop_without_safe_plan`, a stop
+//!    ([`StopReason::NoSafePlan`]).
 //!
 //! With an output folder ([`Records`]) every record is written once, as it happens, and
 //! synced to disk: each safety event is appended to `safety.csv` (time, episode, step, event,
@@ -72,7 +77,8 @@ pub enum StopReason {
     Idle,
     /// An input has not delivered its first valid message (startup).
     Startup,
-    /// An input is stale or invalid.
+    /// An input is stale or invalid, a car's speed is outside its model's range, or a step
+    /// outlasted its inputs' freshness.
     Watchdog,
     /// The emergency stop is latched.
     EStop,
@@ -586,6 +592,8 @@ pub struct Bridge {
     used_at: Option<Instant>,
     /// Planning overruns in a row.
     overrun_streak: u32,
+    /// The last fresh plan was the planner's fallback ([`Bridge::no_safe_plan`]).
+    without_safe_plan: bool,
     /// The stop in force at the last tick (None while driving).
     stopped: Option<StopReason>,
     /// The plan behind the last command sent: the fallback when planning overruns.
@@ -668,6 +676,7 @@ impl Bridge {
             used_stamps: [f64::NAN; 2],
             used_at: None,
             overrun_streak: 0,
+            without_safe_plan: false,
             stopped: None,
             last_plan: Vec::new(),
             last_sent: Control::default(),
@@ -956,7 +965,7 @@ impl Bridge {
             self.stopped = Some(reason);
         } else {
             if self.stopped == Some(StopReason::Watchdog) {
-                self.log("resume", "both odometries fresh".into());
+                self.log("resume", "both odometries fresh and within the model".into());
             }
             self.stopped = None;
         }
@@ -1155,9 +1164,11 @@ impl Bridge {
         self.paused = false;
         self.took_state(now);
         self.last_step_ms = elapsed_ms;
-        // A re-plan skips the filter, so one within budget says nothing about the next step:
-        // it leaves a streak of overrunning steps as it is.
-        if let Some(budget_ms) = self.overran(elapsed_ms, false) {
+        // A re-plan skips the filter, so one within budget says nothing about the next step: after
+        // a late tick it leaves a streak of overrunning steps as it is. After a stop the car
+        // starts again from this plan, and a streak from it.
+        let after_stop = self.stopped.is_some();
+        if let Some(budget_ms) = self.overran(elapsed_ms, after_stop) {
             self.log(
                 "overrun",
                 format!("{what} took {elapsed_ms:.1} ms > {budget_ms:.1} ms; the car stays stopped"),
@@ -1316,28 +1327,33 @@ impl Bridge {
     }
 
     /// The stop for a fresh plan (`what`) that is the planner's fallback: no rollout within the
-    /// hard task constraint, none with a finite cost, or no plan at all (a non-finite input).
-    /// None when the plan is safe, the controller has no planner, or
-    /// `watchdog.stop_without_safe_plan` is off. Logged when such a stop begins.
+    /// hard task constraint, none with a finite cost, or no plan at all (a non-finite input),
+    /// when `watchdog.stop_without_safe_plan` is on. None when the plan is safe, the controller
+    /// has no planner, or the setting is off (the fallback is driven). Counted and logged when
+    /// a run of such plans begins, either way.
     fn no_safe_plan(&mut self, what: &str) -> Option<Command> {
         let fallback = self
             .session
             .controller()
             .diagnostics()
             .is_some_and(|d| d.fallback);
-        if !(fallback && self.cfg.watchdog.stop_without_safe_plan) {
-            return None;
-        }
-        if self.stopped != Some(StopReason::NoSafePlan) {
+        let stop = self.cfg.watchdog.stop_without_safe_plan;
+        if fallback && !self.without_safe_plan {
             self.stats.no_safe_plans += 1;
+            let done = if stop {
+                "stopped"
+            } else {
+                "its least-violating rollout is driven (watchdog.stop_without_safe_plan = false)"
+            };
             self.log(
                 "no_safe_plan",
                 format!(
-                    "{what} has no rollout within the task constraint (or none with a finite cost); stopped"
+                    "{what} has no rollout within the task constraint (or none with a finite cost); {done}"
                 ),
             );
         }
-        Some(Command::Stop(StopReason::NoSafePlan))
+        self.without_safe_plan = fallback;
+        (fallback && stop).then_some(Command::Stop(StopReason::NoSafePlan))
     }
 
     fn remember_plan(&mut self, control: Control) {
@@ -2633,6 +2649,36 @@ mod tests {
     }
 
     #[test]
+    fn a_re_plan_after_an_overrun_stop_starts_a_new_streak() {
+        // The car stopped after max_overruns overruns; the re-plan after the stop is the plan
+        // it drives again from, so the next overrunning step falls back on that plan instead
+        // of stopping at once.
+        let (mut b, cfg, model, mut s, mut t) = started(1.0);
+        let world = World::new(&model.world);
+        let mut tick = |b: &mut Bridge, budget: f64, last: &Command| {
+            let control = match last {
+                Command::Drive { control, .. } => *control,
+                Command::Stop(_) => world.robot.stop(),
+            };
+            s = world.propagate(&s, control, Control::default());
+            t += Duration::from_secs(1);
+            b.cfg.watchdog.plan_budget = budget;
+            feed(b, &cfg, &s, t);
+            b.tick(t)
+        };
+        let mut last = Command::Stop(StopReason::Idle);
+        for _ in 0..=cfg.watchdog.max_overruns {
+            last = tick(&mut b, 1e-12, &last);
+        }
+        assert_eq!(last, Command::Stop(StopReason::Overrun));
+        last = tick(&mut b, 1.0, &last);
+        assert!(!last.is_stop(), "the re-plan after the stop drives: {last:?}");
+        last = tick(&mut b, 1e-12, &last);
+        assert!(!last.is_stop(), "an overrun falls back on the re-plan: {last:?}");
+        assert_eq!(b.events().last().unwrap().event, "overrun");
+    }
+
+    #[test]
     fn a_step_that_outlasts_its_inputs_freshness_stops_the_car() {
         // The odometry is almost stale when the tick begins; the step takes longer than what
         // is left, so the command would drive on a state older than the watchdog allows.
@@ -2686,10 +2732,13 @@ mod tests {
     }
 
     #[test]
-    fn a_plan_without_a_safe_rollout_stops_the_car_unless_told_otherwise() {
-        // The human car on top of the robot: every rollout breaks the task constraint, and the
-        // planner's least-violating rollout is not a plan to drive a real car on.
-        for stop in [true, false] {
+    fn a_plan_without_a_safe_rollout_is_logged_and_stops_the_car_only_when_told() {
+        // The human car on top of the robot: every rollout breaks the task constraint. By
+        // default the least-violating rollout is driven, as in simulation (braking with a human
+        // close behind is the hazard the worst-case pursuer guards against), and the run of
+        // such plans is counted and logged; with `stop_without_safe_plan` the car stops.
+        assert!(!RosConfig::default().watchdog.stop_without_safe_plan);
+        for stop in [false, true] {
             let (mut b, mut cfg, model) = bridge(1.0);
             cfg.watchdog.stop_without_safe_plan = stop;
             b.cfg.watchdog.stop_without_safe_plan = stop;
@@ -2702,18 +2751,20 @@ mod tests {
             let c = b.tick(t);
             let fallback = b.session.controller().diagnostics().map(|d| d.fallback);
             assert_eq!(fallback, Some(true), "every rollout breaks the constraint");
+            assert_eq!(c.is_stop(), stop, "{c:?}");
             if stop {
                 assert_eq!(c, Command::Stop(StopReason::NoSafePlan));
-                assert_eq!(b.stats.no_safe_plans, 1);
-                let e = b.events().last().unwrap();
-                assert_eq!(e.event, "no_safe_plan", "{e:?}");
-                // Still none at the next tick: the stop goes on, logged once.
+            }
+            assert_eq!(b.stats.no_safe_plans, 1);
+            let e = b.events().last().unwrap();
+            assert_eq!(e.event, "no_safe_plan", "{e:?}");
+            if stop {
+                // Still none at the re-plan of the next tick: the same run, logged once. (A
+                // car that drove on would step into the collision and end the episode.)
                 let t = t + Duration::from_secs(1);
                 feed(&mut b, &cfg, &s, t);
                 assert_eq!(b.tick(t), Command::Stop(StopReason::NoSafePlan));
                 assert_eq!(b.stats.no_safe_plans, 1);
-            } else {
-                assert!(!c.is_stop(), "{c:?}");
             }
         }
     }
@@ -3019,7 +3070,8 @@ mod tests {
             Defect::Quaternion(scale) => (scale - 1.0).abs() > w.quaternion_tolerance + 0.1,
             // Beyond the largest position; smaller jumps need a reference.
             Defect::Jump(d) => *d > JointState::MAX_POSITION,
-            Defect::Speed(v) => v.abs() > w.max_speed * cfg.road.scale,
+            // A road-frame speed, which the input compares with max_speed as it is.
+            Defect::Speed(v) => v.abs() > w.max_speed,
             Defect::Stamp(off) => *off > w.max_clock_skew || *off < -(cfg.stale_after() + w.max_clock_skew),
             Defect::Repeat => false,
         };

@@ -302,15 +302,19 @@ pub struct WatchdogConfig {
     /// How far (m/s, road frame, 0 to 100) a car's measured speed may lie outside its
     /// model's range, [min(0, v_min), v_max] of `world.robot` / `world.human`, before the
     /// odometry is out of the model: the planner would predict a car its dynamics clamp to
-    /// v_max, so the node stops instead (at rest is always in range).
+    /// v_max, so the node stops instead (at rest is always in range). The default, 1 m/s,
+    /// lets a driver or a speed controller overshoot briefly (a stop brakes hard) and stops
+    /// for a car the prediction would misplace by more than a metre per decision step.
     pub speed_margin: f64,
     /// Deceleration the stop command asks for (m/s², > 0): the Ackermann `acceleration` of a
     /// stop is −stop_decel.
     pub stop_decel: f64,
     /// Whether a plan that is the planner's fallback (every rollout broke the hard task
     /// constraint, or none had a finite cost, or the input could not be planned from) stops the
-    /// car instead of driving the least-violating rollout, as a simulated run does (default
-    /// true).
+    /// car instead of driving the least-violating rollout, as a simulated run does. Off by
+    /// default: every rollout is gated mostly with a human close behind after the merge, where
+    /// braking is what the worst-case pursuer term warns against (docs/model.md §6). Either
+    /// way such plans are counted and logged (`no_safe_plan`).
     pub stop_without_safe_plan: bool,
     /// Planning overruns when the step (filter + plan) takes longer than this fraction of the
     /// control period, in [0.01, 1]; the last safe plan's next action is used instead.
@@ -340,9 +344,9 @@ impl Default for WatchdogConfig {
             check_stamp_clock: true,
             max_jump: 5.0,
             max_speed: 10.0,
-            speed_margin: 0.25,
+            speed_margin: 1.0,
             stop_decel: 3.0,
-            stop_without_safe_plan: true,
+            stop_without_safe_plan: false,
             plan_budget: 1.0,
             max_overruns: 3,
             max_tick_gap: 1.5,
