@@ -1277,7 +1277,7 @@ mod tests {
 
     #[test]
     fn a_folder_written_whole_removes_the_staging_folders_killed_writers_left() {
-        if host_tag() == 0 || !Path::new("/proc/self").exists() {
+        if !tells_dead_writers() {
             eprintln!("skipped: no host name or no /proc to tell a dead writer");
             return;
         }

@@ -787,20 +787,35 @@ impl Study {
         None
     }
 
-    /// Why the step rows of participant `p` under condition `c` do not cover the episodes
-    /// `episodes.csv` records for them: an episode with fewer or more rows than its `steps`, or
-    /// rows of an episode it does not record. None when they match (or no episode is recorded:
-    /// [`Study::incomplete`] says so).
-    pub fn steps_incomplete(&self, p: &str, c: &str) -> Option<String> {
-        let eps = self.episodes.get(&(c.to_string(), p.to_string()))?;
-        let mut rows: BTreeMap<usize, usize> = BTreeMap::new();
+    /// The number of step rows of each (condition, participant number, episode), over every
+    /// condition folder: what [`Study::steps_incomplete`] compares with `episodes.csv`.
+    pub fn step_counts(&self) -> BTreeMap<(&str, usize, usize), usize> {
+        let mut rows = BTreeMap::new();
         for s in self.records.iter().flat_map(|r| &r.steps) {
-            if s.controller == c && s.trial.to_string() == p {
-                *rows.entry(s.episode).or_default() += 1;
-            }
+            *rows
+                .entry((s.controller.as_str(), s.trial, s.episode))
+                .or_default() += 1;
         }
+        rows
+    }
+
+    /// Why the step rows of participant `p` under condition `c` (counted by
+    /// [`Study::step_counts`]) do not cover the episodes `episodes.csv` records for them: an
+    /// episode with fewer or more rows than its `steps`, or rows of an episode it does not
+    /// record. None when they match (or no episode is recorded: [`Study::incomplete`] says so).
+    pub fn steps_incomplete(
+        &self,
+        p: &str,
+        c: &str,
+        counts: &BTreeMap<(&str, usize, usize), usize>,
+    ) -> Option<String> {
+        let eps = self.episodes.get(&(c.to_string(), p.to_string()))?;
+        // Participants are keyed by the records' trial number.
+        let trial: usize = p.parse().ok()?;
+        let rows = counts.range((c, trial, 0)..=(c, trial, usize::MAX));
+        let recorded: BTreeSet<usize> = eps.iter().map(|e| e.episode).collect();
         for e in eps {
-            let n = rows.remove(&e.episode).unwrap_or(0);
+            let n = counts.get(&(c, trial, e.episode)).copied().unwrap_or(0);
             if n != e.steps {
                 return Some(format!(
                     "steps.csv holds {n} of the {} steps episodes.csv records for episode {} of `{c}`",
@@ -808,9 +823,11 @@ impl Study {
                 ));
             }
         }
-        rows.keys().next().map(|e| {
-            format!("steps.csv holds steps of episode {e} of `{c}`, which episodes.csv does not record")
-        })
+        rows.map(|(&(_, _, e), _)| e)
+            .find(|e| !recorded.contains(e))
+            .map(|e| {
+                format!("steps.csv holds steps of episode {e} of `{c}`, which episodes.csv does not record")
+            })
     }
 
     /// The participants who completed every recorded condition, and an exclusion for each

@@ -394,19 +394,20 @@ fn estimation_tables(
         .map(|r| ((r.condition.clone(), r.trial.to_string()), r))
         .collect();
     let mut out = BTreeMap::new();
+    let step_counts = study.step_counts();
     // A condition folder without steps.csv has nothing to score (a note says so).
-    let stepped: BTreeSet<&String> = study
-        .records
+    let stepped: BTreeSet<&str> = step_counts.keys().map(|&(c, _, _)| c).collect();
+    for c in study
+        .recorded_conditions()
         .iter()
-        .flat_map(|r| r.steps.iter().map(|s| &s.controller))
-        .collect();
-    for c in study.recorded_conditions().iter().filter(|c| stepped.contains(c)) {
+        .filter(|c| stepped.contains(c.as_str()))
+    {
         let analysis = format!("table I: {c}");
         let mut keep = BTreeSet::new();
         for p in &study.participants {
             let reason = study
                 .incomplete(p, c)
-                .or_else(|| study.steps_incomplete(p, c))
+                .or_else(|| study.steps_incomplete(p, c, &step_counts))
                 .or_else(|| match reports.get(&(c.clone(), p.clone())) {
                     None => Some("no steps recorded".to_string()),
                     Some(r) if r.steps == 0 => Some(format!("not labelled: {}", r.status)),
