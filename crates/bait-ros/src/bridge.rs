@@ -33,7 +33,10 @@
 //!    step or re-plan after which an odometry is stale is a watchdog stop;
 //! 5. a fresh plan that is the planner's fallback (no rollout within the task constraint) is
 //!    counted and logged (`no_safe_plan`) and, with `watchdog.stop_without_safe_plan`, a stop
-//!    ([`StopReason::NoSafePlan`]).
+//!    ([`StopReason::NoSafePlan`]);
+//! 6. a decision whose control was not finite (a user's own controller returned NaN or ±∞;
+//!    the session puts the model's stop in its place) is logged (`invalid_control`) and a stop
+//!    ([`StopReason::InvalidControl`]).
 //!
 //! With an output folder ([`Records`]) every record is written once, as it happens, and
 //! synced to disk: each safety event is appended to `safety.csv` (time, episode, step, event,
@@ -59,7 +62,7 @@
 use crate::config::RosConfig;
 use crate::input::{Health, OdomInput, Rejection};
 use crate::msg::{DiagnosticStatus, KeyValue, Odometry};
-use bait::control::ControllerKind;
+use bait::control::{Controller, ControllerKind};
 use bait::rng::{stream, Purpose};
 use bait::session::{Decision, HumanInput, Session, SessionError};
 use bait::sim::{Control, JointState, World};
@@ -92,6 +95,9 @@ pub enum StopReason {
     /// none with a finite cost, or could not plan from its input; the planner's least-violating
     /// rollout is not driven (`watchdog.stop_without_safe_plan`).
     NoSafePlan,
+    /// The controller's control was not finite (a user's own controller that returned NaN or
+    /// ±∞): nothing it said is driven.
+    InvalidControl,
 }
 
 impl StopReason {
@@ -105,6 +111,7 @@ impl StopReason {
             StopReason::Shutdown => "shutdown",
             StopReason::Overrun => "overrun",
             StopReason::NoSafePlan => "no_safe_plan",
+            StopReason::InvalidControl => "invalid_control",
         }
     }
 }
@@ -421,6 +428,8 @@ pub struct BridgeStats {
     pub overruns: usize,
     /// Stops begun for a plan without a safe rollout ([`StopReason::NoSafePlan`]).
     pub no_safe_plans: usize,
+    /// Decisions whose control was not finite ([`StopReason::InvalidControl`]).
+    pub invalid_controls: usize,
     /// Episodes that ended merged.
     pub merged: usize,
     /// Episodes that ended in a collision.
@@ -638,10 +647,25 @@ impl Bridge {
     pub fn new(cfg: &RosConfig, model: &Config, out: Option<&Path>) -> Result<Self, BridgeError> {
         let kind = ControllerKind::from_name(&cfg.controller).unwrap_or(ControllerKind::BaitAdapt);
         let controller = build_controller(model, kind, cfg.trial);
+        Self::with_controller(cfg, model, out, controller, kind.name(), kind.stream_id())
+    }
+
+    /// [`Bridge::new`] driving a controller of the caller's own (`cfg.controller` is not read):
+    /// `name` is the controller's name in the records, `stream_id` the id of its random streams
+    /// (the filter's stream of trial `cfg.trial` is derived from it, as in `bait run`). A
+    /// decision whose control is not finite stops the car ([`StopReason::InvalidControl`]).
+    pub fn with_controller(
+        cfg: &RosConfig,
+        model: &Config,
+        out: Option<&Path>,
+        controller: Box<dyn Controller + Sync>,
+        name: &str,
+        stream_id: u64,
+    ) -> Result<Self, BridgeError> {
         let filter_rng = stream(
             model.experiment.seed,
             cfg.trial as u64,
-            kind.stream_id(),
+            stream_id,
             Purpose::Filter,
         );
         let session = Session::new(model, controller, filter_rng)?;
@@ -658,7 +682,7 @@ impl Bridge {
         human.set_jump_check(false);
         let bridge = Self {
             cfg: cfg.clone(),
-            controller: kind.name().to_string(),
+            controller: name.to_string(),
             world: World::new(&model.world),
             session,
             ego,
@@ -1178,6 +1202,9 @@ impl Bridge {
         if let Some(detail) = self.stale_by_now(now, elapsed_ms) {
             return self.watchdog_stop(format!("{what} took {elapsed_ms:.1} ms: {detail}"));
         }
+        if let Some(stop) = self.invalid_control(what, &d) {
+            return stop;
+        }
         if let Some(stop) = self.no_safe_plan(what) {
             return stop;
         }
@@ -1317,6 +1344,9 @@ impl Bridge {
             self.last_plan.remove(0);
             fallback
         } else {
+            if let Some(stop) = self.invalid_control("the step's plan", &next) {
+                return stop;
+            }
             if let Some(stop) = self.no_safe_plan("the step's plan") {
                 return stop;
             }
@@ -1324,6 +1354,21 @@ impl Bridge {
             next.control
         };
         self.drive(control, &state)
+    }
+
+    /// The stop for a decision (`what`) whose control was not finite: the session put the
+    /// model's stop in its place, and the car is stopped instead of driven toward it. Counted
+    /// and logged each time.
+    fn invalid_control(&mut self, what: &str, d: &Decision) -> Option<Command> {
+        if !d.not_finite {
+            return None;
+        }
+        self.stats.invalid_controls += 1;
+        self.log(
+            "invalid_control",
+            format!("{what}: the controller's control is not finite; stopped"),
+        );
+        Some(Command::Stop(StopReason::InvalidControl))
     }
 
     /// The stop for a fresh plan (`what`) that is the planner's fallback: no rollout within the
@@ -1453,6 +1498,7 @@ impl Bridge {
             estops: self.stats.estops,
             overruns: self.stats.overruns,
             no_safe_plans: self.stats.no_safe_plans,
+            invalid_controls: self.stats.invalid_controls,
             period_s: self.cfg.period,
             step_latency_ms: self.stats.step_ms.latency(),
             rejected_ego: rejected(&self.ego),
@@ -1592,6 +1638,8 @@ pub struct RunSummary {
     pub overruns: usize,
     /// Stops begun for a plan without a safe rollout.
     pub no_safe_plans: usize,
+    /// Stops for a controller's control that was not finite.
+    pub invalid_controls: usize,
     /// Control period (s).
     pub period_s: f64,
     /// Wall time of a session step (filter + plan) over the whole run: median and p99 within
@@ -2766,6 +2814,60 @@ mod tests {
                 assert_eq!(b.tick(t), Command::Stop(StopReason::NoSafePlan));
                 assert_eq!(b.stats.no_safe_plans, 1);
             }
+        }
+    }
+
+    /// A controller of a user's own that keeps lane for its first `finite` decisions, then
+    /// answers NaN.
+    struct FailsAfter {
+        finite: usize,
+    }
+
+    impl bait::control::Controller for FailsAfter {
+        fn act(&mut self, _: &bait::control::Observation<'_>) -> Control {
+            match self.finite.checked_sub(1) {
+                Some(left) => {
+                    self.finite = left;
+                    Control::default()
+                }
+                None => Control::new(0.0, f64::NAN),
+            }
+        }
+    }
+
+    #[test]
+    fn a_control_that_is_not_finite_stops_the_car_and_says_why() {
+        // The session puts the model's stop in place of a NaN control (what a simulation
+        // applies); on a car that would be a drive command toward it, unexplained. The bridge
+        // stops instead, logs it, and keeps stopping at each re-plan while the controller fails.
+        for (finite, first_drives) in [(0, false), (1, true)] {
+            let cfg = RosConfig::default();
+            let mut model = Config::default();
+            model.experiment.steps = 40;
+            let own = Box::new(FailsAfter { finite });
+            let mut b = Bridge::with_controller(&cfg, &model, None, own, "fails-after", 99).unwrap();
+            assert_eq!(b.controller, "fails-after");
+            let world = World::new(&model.world);
+            let mut s = world.reset();
+            let mut t = Instant::now();
+            feed(&mut b, &cfg, &s, t);
+            b.request_start().unwrap();
+            let c = b.tick(t);
+            if first_drives {
+                assert!(!c.is_stop(), "{c:?}");
+            } else {
+                assert_eq!(c, Command::Stop(StopReason::InvalidControl));
+            }
+            for n in 1..=2 {
+                s = world.propagate(&s, Control::default(), Control::default());
+                t += Duration::from_secs_f64(cfg.period);
+                feed(&mut b, &cfg, &s, t);
+                assert_eq!(b.tick(t), Command::Stop(StopReason::InvalidControl), "tick {n}");
+                let e = b.events().last().unwrap();
+                assert_eq!(e.event, "invalid_control", "{e:?}");
+            }
+            assert_eq!(b.stats.invalid_controls, if first_drives { 2 } else { 3 });
+            assert_eq!(b.summary().invalid_controls, b.stats.invalid_controls);
         }
     }
 

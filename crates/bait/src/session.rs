@@ -114,6 +114,9 @@ pub struct Decision {
     pub control: Control,
     /// Wall-clock time of the controller's `act` (ms).
     pub plan_ms: f64,
+    /// The controller's control was not finite: `control` is the model's stop in its place
+    /// (what the simulation applies; a vehicle bridge stops the car and says why).
+    pub not_finite: bool,
 }
 
 /// What a plan left for the step it produced: kept while the next plan is made.
@@ -290,6 +293,7 @@ impl<C: Controller> Session<C> {
             decision: Decision {
                 control: Control::default(),
                 plan_ms: 0.0,
+                not_finite: false,
             },
             costs: None,
             beta: None,
@@ -556,6 +560,7 @@ impl<C: Controller> Session<C> {
         });
         let plan_ms = t_plan.elapsed().as_secs_f64() * 1e3;
         let robot = &self.world.robot;
+        let not_finite = !control.is_finite();
         let control = applicable(robot, control);
 
         self.robot_future.clear();
@@ -575,7 +580,11 @@ impl<C: Controller> Session<C> {
         let slot = &mut self.slots[self.current];
         slot.predicted.clear();
         slot.predicted.extend_from_slice(predicted);
-        slot.decision = Decision { control, plan_ms };
+        slot.decision = Decision {
+            control,
+            plan_ms,
+            not_finite,
+        };
         slot.beta = self.controller.beta();
         match (self.controller.diagnostics(), &mut slot.costs) {
             (Some(diag), Some(costs)) => costs.fill_from(diag),

@@ -312,6 +312,19 @@ fn the_session_applies_and_records_only_controls_the_car_can_apply() {
         let controls = episode(&cfg, Wild(wild)).unwrap();
         assert!(controls.iter().all(|c| *c == stop), "{controls:?}");
     }
+    // The decision says when the stop stands in for a control that was not finite (a vehicle
+    // bridge stops the car on it), and only then.
+    let world = World::new(&cfg.world);
+    for (controller, not_finite) in [
+        (Wild(Control::new(0.0, f64::NAN)), true),
+        (Wild(Control::new(3.0, -1e12)), false),
+    ] {
+        let mut s = Session::new(&cfg, controller, stream(0, 0, 5, Purpose::Filter)).unwrap();
+        let first = s.begin_episode(world.reset()).unwrap();
+        assert_eq!(first.not_finite, not_finite);
+        let report = s.step(world.reset(), HumanInput::Grid(7)).unwrap();
+        assert_eq!(report.next.map(|d| d.not_finite), Some(not_finite));
+    }
 }
 
 #[test]
