@@ -230,6 +230,12 @@ impl BaitNode {
     /// Creates the node, its subscriptions and publications. `cfg` and `model` must be
     /// validated; records go to `out` when given.
     pub fn new(cfg: &RosConfig, model: &Config, out: Option<&Path>) -> Result<Self, NodeError> {
+        Self::with_bridge(cfg, Bridge::new(cfg, model, out)?)
+    }
+
+    /// [`BaitNode::new`] around a bridge the caller built from the same `cfg`, e.g. with
+    /// [`Bridge::with_controller`] to drive a controller of one's own.
+    pub fn with_bridge(cfg: &RosConfig, bridge: Bridge) -> Result<Self, NodeError> {
         let ctx = context(cfg.domain_id, cfg.loopback_only)?;
         let mut node = new_node(&ctx, &cfg.node_name)?;
         let t = &cfg.topics;
@@ -242,7 +248,7 @@ impl BaitNode {
             }),
         };
         Ok(Self {
-            bridge: Bridge::new(cfg, model, out)?,
+            bridge,
             frame: RoadFrame::new(cfg.road),
             ego: subscribe(&mut node, &t.ego_odom)?,
             human: subscribe(&mut node, &t.human_odom)?,

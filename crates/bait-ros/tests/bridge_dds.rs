@@ -9,6 +9,7 @@
 //! the timeline (when odometry stops, when the first stop command arrives) is exact.
 
 use bait::sim::{JointState, World};
+use bait_ros::bridge::Bridge;
 use bait_ros::config::Adapter;
 use bait_ros::input::RoadFrame;
 use bait_ros::msg::{
@@ -63,6 +64,17 @@ impl Rig {
 
     /// [`Rig::new`] with the node's configuration changed by `tweak` first.
     fn configured(adapter: Adapter, tweak: impl FnOnce(&mut RosConfig)) -> Self {
+        Self::driving(adapter, tweak, |cfg, model| {
+            BaitNode::new(cfg, model, None).unwrap()
+        })
+    }
+
+    /// [`Rig::configured`] with the node `node` makes from the configuration and the model.
+    fn driving(
+        adapter: Adapter,
+        tweak: impl FnOnce(&mut RosConfig),
+        node: impl FnOnce(&RosConfig, &bait::Config) -> BaitNode,
+    ) -> Self {
         let mut cfg = RosConfig {
             period: PERIOD,
             ..RosConfig::default()
@@ -77,7 +89,7 @@ impl Rig {
         model.experiment.steps = 10_000;
         // A lighter planner: the tests time the loop, not the planner.
         model.planner.samples = 64;
-        let node = BaitNode::new(&cfg, &model, None).unwrap();
+        let node = node(&cfg, &model);
         let ctx = context(cfg.domain_id, true).unwrap();
         let mut test_node = new_node(&ctx, "vehicle_rig").unwrap();
         let t = &cfg.topics;
@@ -754,4 +766,54 @@ fn an_undecodable_emergency_stop_sample_latches_the_stop() {
         .map(|e| e.event.as_str())
         .collect();
     assert!(events.contains(&"estop_latched"), "{events:?}");
+}
+
+/// A controller of a user's own: keeps lane for its first `finite` decisions, then answers
+/// NaN.
+struct FailsAfter {
+    finite: usize,
+}
+
+impl bait::control::Controller for FailsAfter {
+    fn act(&mut self, _: &bait::control::Observation<'_>) -> bait::sim::Control {
+        match self.finite.checked_sub(1) {
+            Some(left) => {
+                self.finite = left;
+                bait::sim::Control::default()
+            }
+            None => bait::sim::Control::new(0.0, f64::NAN),
+        }
+    }
+}
+
+#[test]
+fn a_node_driving_a_controller_of_ones_own_stops_when_its_control_is_not_finite() {
+    if !isolate_test("a_node_driving_a_controller_of_ones_own_stops_when_its_control_is_not_finite") {
+        return;
+    }
+    let mut rig = Rig::driving(
+        Adapter::Ackermann,
+        |_| {},
+        |cfg, model| {
+            let own = Box::new(FailsAfter { finite: 5 });
+            let bridge = Bridge::with_controller(cfg, model, None, own, "fails-after", 99).unwrap();
+            BaitNode::with_bridge(cfg, bridge).unwrap()
+        },
+    );
+    rig.discover();
+    let started = rig.now();
+    rig.start_episode();
+    rig.run(1.5);
+    let drives = rig.since(started).filter(|(_, c)| !rig.is_stop(c)).count();
+    assert!(
+        (1..=5).contains(&drives),
+        "{drives} drive commands from 5 finite decisions"
+    );
+    // Every command after the controller failed is a stop, and the diagnostics say why.
+    assert!(rig.received.iter().rev().take(5).all(|(_, c)| rig.is_stop(c)));
+    let status = &rig.diags.last().unwrap().status[0];
+    assert_eq!(status.value("stop"), Some("invalid_control"), "{status:?}");
+    let b = rig.node.bridge();
+    assert!(b.stats.invalid_controls >= 1);
+    assert_eq!(b.steps()[0].controller, "fails-after");
 }
