@@ -686,6 +686,27 @@ fn label_writes_labels_and_convergence_and_rejects_a_bad_label_config() {
     let stderr = input_error_stderr(&o, "");
     assert!(stderr.contains("not a regular file"), "{stderr}");
     assert!(!blocked.join("labels.csv").exists());
+    // A labels file whose folder is a file, or cannot be written, is refused before the
+    // labelling (it once failed only after labelling every step, minutes on a large folder).
+    let file = dir.join("a-file");
+    std::fs::write(&file, "").unwrap();
+    let mut unwritable = vec![file.join("labels.csv")];
+    if std::path::Path::new("/proc/self").exists() {
+        unwritable.push("/proc/labels.csv".into());
+    }
+    for out in unwritable {
+        let o = bait()
+            .args(["label", study_fixture().to_str().unwrap(), "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        let stderr = input_error_stderr(&o, "");
+        assert!(stderr.contains("--out"), "{stderr}");
+        assert!(
+            !String::from_utf8_lossy(&o.stdout).contains("human model from"),
+            "labelled first"
+        );
+    }
 }
 
 #[test]

@@ -207,9 +207,13 @@ fn filter_bytes(cfg: &Config) -> u64 {
         .saturating_add(window.saturating_mul(FILTER_BYTES_PER_WINDOW_ACTION))
 }
 
-/// The memory of one session's planner: its rollouts and their scores.
+/// The memory of one session's planner: its rollouts and their scores, and what the horizon
+/// alone sizes (the nominal, the chosen plan's rollout and scores, its diagnostics, the
+/// predicted trajectory), counted as three more rollouts: a single long rollout needs about
+/// three times its own bytes.
 fn planner_bytes(cfg: &Config) -> u64 {
     (cfg.planner.samples as u64)
+        .saturating_add(3)
         .saturating_mul(cfg.planner.horizon as u64)
         .saturating_mul(PLANNER_BYTES_PER_SAMPLE_STEP + 16 * PLANNER_BYTES_PER_TERM)
 }
@@ -366,6 +370,21 @@ mod tests {
     }
 
     #[test]
+    fn a_single_long_rollout_counts_what_its_horizon_alone_sizes() {
+        // One sample of 10⁴ steps: the nominal, the chosen plan's rollout, its scores and
+        // diagnostics are as long as the rollout itself (measured: about three times its bytes).
+        let mut cfg = Config::default();
+        cfg.planner.samples = 1;
+        cfg.planner.keep_nominal_sample = false;
+        cfg.planner.horizon = 10_000;
+        let one = estimate_sessions(&cfg, 1, Robot::Planned).planner;
+        assert_eq!(
+            one,
+            4 * 10_000 * (PLANNER_BYTES_PER_SAMPLE_STEP + 16 * PLANNER_BYTES_PER_TERM)
+        );
+    }
+
+    #[test]
     fn absurd_sizes_name_their_field() {
         let mut cfg = Config::default();
         cfg.experiment.steps = 100_000_000_000;
@@ -397,7 +416,7 @@ mod tests {
         // The history window: W feature tables of A rows per filter.
         let mut cfg = Config::default();
         cfg.filter.window = bait::filter::MAX_WINDOW;
-        cfg.human.accel_grid = (0..100).map(|i| i as f64 / 100.0).collect();
+        cfg.human.accel_grid = (0..100).map(|i| i as f64 / 200.0).collect();
         cfg.human.steer_grid = (0..100).map(|i| i as f64 / 1000.0).collect();
         cfg.validate().unwrap();
         assert_eq!(

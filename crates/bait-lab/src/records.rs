@@ -318,6 +318,40 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> WriteError + '_ {
     }
 }
 
+/// Refuses a file `path` that [`write_atomic`] could not write: the nearest of its folders
+/// that exists (the folder itself, or the one the write would create it in) is not a folder,
+/// or a file cannot be made in it (tried with a temporary file, removed at once). A caller
+/// that works for minutes before it writes checks this first.
+pub fn check_writable_folder_of(path: &Path) -> Result<(), WriteError> {
+    let folder = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let existing = folder
+        .ancestors()
+        .filter(|p| !p.as_os_str().is_empty())
+        .find(|p| std::fs::symlink_metadata(p).is_ok())
+        .unwrap_or(Path::new("."));
+    if !existing.is_dir() {
+        return Err(io_err(existing)(std::io::Error::new(
+            std::io::ErrorKind::NotADirectory,
+            format!("is not a folder, so {} cannot be written", path.display()),
+        )));
+    }
+    let probe = existing.join(format!(
+        ".bait-write-check-{:016x}-{}",
+        host_tag(),
+        std::process::id()
+    ));
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .open(&probe)
+        .map_err(io_err(existing))?;
+    std::fs::remove_file(&probe).map_err(io_err(&probe))
+}
+
 /// Writes `value` to `path` as pretty-printed JSON, atomically ([`write_atomic`]).
 pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), WriteError> {
     let bytes = serde_json::to_vec_pretty(value).map_err(|e| io_err(path)(e.into()))?;

@@ -219,9 +219,18 @@ impl Study {
         }
         cfg.experiment.episodes = opts.episodes;
         cfg.validate().map_err(|e| StudyError::Input(e.to_string()))?;
-        // Each participant's closed loop holds a filter and a planner; refuse sizes that
-        // would abort the server (and every live session) on the first one.
-        bait_lab::budget::check_sessions(&cfg, 1, bait_lab::budget::Robot::Planned)?;
+        // Each participant's closed loop holds a filter and a planner, and up to
+        // `--max-connections` run at once; refuse sizes that would abort the server (and
+        // every live session) when the last of them joins.
+        let sessions = opts.max_connections;
+        bait_lab::budget::check_sessions(&cfg, sessions, bait_lab::budget::Robot::Planned).map_err(
+            |mut e| {
+                e.sizes.push_str(&format!(
+                    ", for `--max-connections` = {sessions} participants at once"
+                ));
+                e
+            },
+        )?;
         Ok(Self {
             counterbalance: Counterbalance::new(conditions.len(), opts.max_permutations),
             cfg,
@@ -286,5 +295,36 @@ mod tests {
             other => panic!("{:?}", other.err()),
         }
         Study::new(Config::default(), &StudyOptions::default()).unwrap();
+    }
+
+    #[test]
+    fn the_memory_check_counts_every_participant_the_server_admits() {
+        // Planners of a quarter of the memory available: one fits, the default 32 do not.
+        let Some(available) = bait_lab::budget::available_memory() else {
+            return;
+        };
+        let mut cfg = Config::default();
+        let per_sample = bait_lab::budget::estimate_sessions(&cfg, 1, bait_lab::budget::Robot::Planned)
+            .planner
+            / (cfg.planner.samples as u64 + 3);
+        cfg.planner.samples = (available / 4 / per_sample) as usize;
+        let opts = StudyOptions::default();
+        assert!(opts.max_connections >= 8);
+        match Study::new(cfg.clone(), &opts) {
+            Err(e @ StudyError::Memory(_)) => {
+                let text = e.to_string();
+                assert!(text.contains("planner.samples"), "{text}");
+                assert!(
+                    text.contains(&format!("`--max-connections` = {}", opts.max_connections)),
+                    "{text}"
+                );
+            }
+            other => panic!("{:?}", other.err()),
+        }
+        let one = StudyOptions {
+            max_connections: 1,
+            ..StudyOptions::default()
+        };
+        Study::new(cfg, &one).unwrap();
     }
 }

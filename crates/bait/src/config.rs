@@ -270,6 +270,7 @@ impl Config {
         self.controllers.validate()?;
         // Checks across sections.
         self.world.validate_reach(self.experiment.steps)?;
+        self.human.validate_against(&self.world.human)?;
         self.planner.task.validate_against(&self.world)
     }
 }
@@ -460,7 +461,7 @@ mod tests {
             "[world]\ncar_length = {}\ncar_width = {}\ncollision_penalty = {}\n\
              human_lane_y = 0.0\nroad_y_min = -1e9\n\
              [world.human]\nsteer_max = {}\nx0 = {}\n\
-             [human]\nsteer_grid = [-1.5, 0.0, 1.5]\nz_aggr = [1e6, -1e6]\nsigma_z = 1e6\n\
+             [human]\nsteer_grid = [-{3}, 0.0, {3}]\nz_aggr = [1e6, -1e6]\nsigma_z = 1e6\n\
              safety_far_weight = {}\nsafety_collision = 0.0\n\
              [filter]\nz_prior_std = 1e6\n\
              [planner.task]\nspeed = 1e15\nproximity_length = 0.04\n\
@@ -477,6 +478,11 @@ mod tests {
             crate::plan::MAX_BELIEF_WEIGHT,
         );
         Config::from_toml_str(&toml).unwrap();
+        let widest = format!(
+            "[world.human]\nsteer_max = {0}\n[human]\nsteer_grid = [-{0}, 0.0, {0}]\n",
+            crate::sim::MAX_STEER
+        );
+        Config::from_toml_str(&widest).unwrap();
         let shortest = format!("[world]\ndt = {}\n", crate::sim::MIN_DT);
         Config::from_toml_str(&shortest).unwrap();
         let longest = format!("[experiment]\nsteps = {MAX_STEPS}\n");
@@ -607,11 +613,27 @@ mod tests {
         assert!(err.to_string().contains("human.steer_grid"), "{err}");
         // The bounds themselves are accepted.
         let toml = format!(
-            "[filter]\nwindow = {}\n[world]\nsim_substeps = {}\n",
+            "[filter]\nwindow = {}\n[world]\nsim_substeps = {}\n[planner]\nhorizon = {}\n",
             crate::filter::MAX_WINDOW,
-            crate::sim::MAX_SUBSTEPS
+            crate::sim::MAX_SUBSTEPS,
+            crate::plan::MAX_HORIZON
         );
         Config::from_toml_str(&toml).unwrap();
+        // A grid action beyond the human car's bounds is refused by name: the dynamics clamp it.
+        for (toml, field) in [
+            ("[human]\naccel_grid = [0.5, 1.0, 2.0]\n", "human.accel_grid[1]"),
+            (
+                "[human]\nsteer_grid = [-0.1, 0.0, 0.1]\n[world.human]\nsteer_max = 0.05\n",
+                "human.steer_grid[0]",
+            ),
+        ] {
+            let err = Config::from_toml_str(toml).unwrap_err();
+            assert!(err.to_string().contains(field), "{toml}: {err}");
+            assert!(err.to_string().contains("world.human"), "{err}");
+        }
+        let toml = format!("[planner]\nhorizon = {}\n", crate::plan::MAX_HORIZON + 1);
+        let err = Config::from_toml_str(&toml).unwrap_err();
+        assert!(err.to_string().contains("planner.horizon"), "{err}");
         // Products of counts that size arrays: refused above their bound, without overflowing.
         for (toml, field) in [
             ("[filter]\nn_phi = 1099511627776\nn_z = 2\n", "filter.n_z"),

@@ -26,7 +26,9 @@ pub use objective::{CachedObjective, Objective, SequenceData, Terms, VARS_PER_ST
 
 use crate::experiment::files;
 use crate::metrics::{table1_defined, MeanStd, TABLE1_METRICS};
-use crate::records::{check_replaceable, write_csv, ReadError, StepRecord, WriteError};
+use crate::records::{
+    check_replaceable, check_writable_folder_of, write_csv, ReadError, StepRecord, WriteError,
+};
 use argmin::core::{Executor, State, TerminationReason, TerminationStatus};
 use argmin::solver::linesearch::MoreThuenteLineSearch;
 use argmin::solver::quasinewton::LBFGS;
@@ -539,11 +541,13 @@ pub fn convergence_path(labels: &Path) -> PathBuf {
 }
 
 /// Refuses a labels file `out`, or its convergence file ([`convergence_path`]), that exists
-/// and is not a regular file ([`check_replaceable`]): [`write_labels`] checks so before it
-/// writes either, and a caller that labels for minutes first can check before it starts.
+/// and is not a regular file ([`check_replaceable`]), or whose folder cannot be written
+/// ([`check_writable_folder_of`]): [`write_labels`] checks so before it writes either, and a
+/// caller that labels for minutes first can check before it starts.
 pub fn check_labels_output(out: &Path) -> Result<(), WriteError> {
     check_replaceable(out)?;
-    check_replaceable(&convergence_path(out))
+    check_replaceable(&convergence_path(out))?;
+    check_writable_folder_of(out)
 }
 
 /// Writes `labels` (one row per step) and its convergence file, each atomically and with its

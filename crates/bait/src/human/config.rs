@@ -2,7 +2,7 @@
 //! (SPEC §3).
 
 use crate::sim::MAX_STEER;
-use crate::validate::{Checker, ConfigError};
+use crate::validate::{Checker, ConfigError, ShownNumber};
 use serde::{Deserialize, Serialize};
 
 /// The smallest length or angle scale a feature divides by (m or rad): below it a feature
@@ -161,6 +161,30 @@ impl HumanModelConfig {
         c.in_open_closed("alpha_phi", self.alpha_phi, 0.0, 1.0)?;
         c.in_open_closed("alpha_ou", self.alpha_ou, 0.0, 1.0)?;
         c.in_range("sigma_z", self.sigma_z, 0.0, MAX_Z_WEIGHT)
+    }
+
+    /// Checks the action grid against the human car's bounds (`world.human`, a check across
+    /// sections): the dynamics clamp a control beyond them, so such a grid value would be the
+    /// same motion as the bound (two actions one, the records the value asked for).
+    pub fn validate_against(&self, car: &crate::sim::CarConfig) -> Result<(), ConfigError> {
+        let c = Checker::new("human");
+        for (grid, values, bound, bound_name) in [
+            ("accel_grid", &self.accel_grid, car.accel_max, "accel_max"),
+            ("steer_grid", &self.steer_grid, car.steer_max, "steer_max"),
+        ] {
+            for (i, v) in values.iter().enumerate() {
+                c.require(
+                    &format!("{grid}[{i}]"),
+                    v.abs() <= bound,
+                    &format!(
+                        "must lie within ±`world.human.{bound_name}` = {}, the human car's bound \
+                         (the dynamics would clamp it)",
+                        ShownNumber(bound)
+                    ),
+                )?;
+            }
+        }
+        Ok(())
     }
 
     /// Number of actions A of the grid.

@@ -43,6 +43,11 @@ use std::fmt;
 /// the memory check refuses far fewer).
 pub const MAX_ROLLOUT_STEPS: usize = 1 << 40;
 
+/// The longest `planner.horizon` (10 000 decision steps, the bound of the filter's window): a
+/// sanity bound far beyond any receding horizon, so that a typo is refused by name before the
+/// buffers sized by the horizon alone are allocated.
+pub const MAX_HORIZON: usize = 10_000;
+
 /// The largest weight of a task sub-term (`planner.task.*`): a sanity bound far above the
 /// defaults (at most 100). The CVaR gate squares the per-step task cost (its spread σ), so a
 /// weight beyond about 1e150 reads as an infinite risk in every rollout.
@@ -333,7 +338,7 @@ impl PlannerConfig {
             "must be at least 2 with keep_nominal_sample = true (the one sample would be the \
              nominal itself, so the plan would never move)",
         )?;
-        c.at_least("horizon", self.horizon, 1)?;
+        c.count_in("horizon", self.horizon, 1, MAX_HORIZON)?;
         c.product_at_most(
             "horizon",
             "samples × horizon",
