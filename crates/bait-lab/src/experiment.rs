@@ -4,7 +4,10 @@
 //! and for a resumed run).
 //!
 //! An output folder holds the run of one configuration and one set of controllers
-//! ([`claim_output`]). Its `config.toml` must be the run's resolved configuration (which
+//! ([`claim_output`]). A folder without `config.toml` is claimed only if no file sits where
+//! the run writes its own (a study export's folder is not taken over). Its `config.toml`
+//! names the run's controllers (`# controllers:`, so that a second run of other controllers
+//! started before the first one's first shard is refused) and must be the run's resolved configuration (which
 //! holds the trial and episode counts: `--trials 3` into a folder of `--trials 2` is another
 //! configuration) written by this build of the model ([`MODEL_BUILD`]: a run resumed after
 //! the code changed would mix the old build's trials into the new one's records), and every trial shard in it must be one the run would write: a shard of
@@ -23,8 +26,9 @@
 //! through the same jobs, shards, records and summary ([`Contender`]).
 
 use crate::records::{
-    check_replaceable, holds_exactly, remove_dead_writers_temporaries, write_atomic, write_csv, write_json,
-    write_new_atomic, EpisodeRecord, StepRecord, StepTiming, TimingRow, WriteError,
+    check_replaceable, foreign_entry, holds_exactly, is_temporary, remove_dead_writers_temporaries,
+    write_atomic, write_csv, write_json, write_new_atomic, EpisodeRecord, StepRecord, StepTiming, TimingRow,
+    WriteError,
 };
 use crate::runner::{
     controller_stream, run_trial_against_subject, run_trial_with, Robot, RunError, TrialResult,
@@ -89,6 +93,15 @@ pub enum ExperimentError {
     /// The output folder holds trial shards but no configuration to check them against.
     #[error("{0} holds trial shards but no config.toml, so they cannot be checked against this configuration; choose another --out or delete it")]
     Unclaimed(String),
+    /// The output folder holds files but no `config.toml`: not a run's folder (another
+    /// program's output, a study export), whose files the run would replace or sit beside.
+    #[error("{out} holds {entry} but no config.toml, so it is not a run's folder and its files would be replaced or mixed with the run's; choose another --out or delete it")]
+    Occupied {
+        /// The folder.
+        out: String,
+        /// The first file found in it, relative to it.
+        entry: String,
+    },
     /// The run would not fit in memory.
     #[error(transparent)]
     Memory(#[from] crate::budget::MemoryError),
@@ -124,6 +137,7 @@ impl ExperimentError {
                 | ExperimentError::BuildMismatch { .. }
                 | ExperimentError::OtherControllers { .. }
                 | ExperimentError::Unclaimed(_)
+                | ExperimentError::Occupied { .. }
                 | ExperimentError::SweepFolder(_)
                 | ExperimentError::Blocked(_)
         )
@@ -598,9 +612,10 @@ fn claim_folder(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError> {
     }
     check_outputs_free(plan)?;
     let path = out.join(files::CONFIG);
-    let text = claimed_config(cfg, &plan.subjects);
+    let text = claimed_config(cfg, plan);
     let held = |path: &Path| match holds_exactly(path, text.as_bytes()) {
         Ok(true) => claim_shards(plan, max_shard_bytes(cfg)),
+        Ok(false) if adds_controllers(path, &text) => claim_shards(plan, max_shard_bytes(cfg)),
         Ok(false) => Err(mismatch(path, &text, out)),
         Err(source) => Err(ExperimentError::Write(WriteError::Io {
             path: path.display().to_string(),
@@ -611,6 +626,26 @@ fn claim_folder(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             if holds_shards(out) {
                 return Err(ExperimentError::Unclaimed(out.display().to_string()));
+            }
+            // No file may be where the run writes its own (the folder itself and its
+            // controllers' folders), but a killed claim's temporary; folders, and files in
+            // folders the run does not write (a run kept inside this one), are left to
+            // themselves.
+            let written: Vec<PathBuf> = plan.controllers.iter().map(|c| controller_dir(plan, c)).collect();
+            let owns = |rel: &str, is_dir: bool| {
+                let path = out.join(rel);
+                let folder = path.parent().unwrap_or(out);
+                is_dir
+                    || rel.rsplit('/').next().is_some_and(is_temporary)
+                    || (folder != out.as_path() && !written.iter().any(|d| d == folder))
+            };
+            let foreign = foreign_entry(out, owns)
+                .map_err(|why| ExperimentError::Blocked(format!("{}: {why}", out.display())))?;
+            if let Some(entry) = foreign {
+                return Err(ExperimentError::Occupied {
+                    out: out.display().to_string(),
+                    entry: entry.display().to_string(),
+                });
             }
             // Two runs that claim the folder at once (a sweep's shards, started together):
             // one writes the claim, the other finds it and is judged by it.
@@ -672,19 +707,65 @@ const BUILD_LINE: &str = "# model build: ";
 /// are one's own, a comment naming the model build ([`MODEL_BUILD`]), then the resolved
 /// configuration. The comments make the folder's claim tell other subjects and other builds
 /// apart, and the file still loads as a configuration.
-fn claimed_config(cfg: &Config, subjects: &Subjects) -> String {
-    let subjects = match subjects {
+fn claimed_config(cfg: &Config, plan: &RunPlan) -> String {
+    let subjects = match &plan.subjects {
         Subjects::Simulated => String::new(),
         Subjects::Own(own) => format!(
             "# subjects: {} (humans of one's own, `bait_lab::experiment::OwnSubjects`)\n",
             own.name()
         ),
     };
+    let mut controllers: Vec<&str> = plan.controllers.iter().map(Contender::name).collect();
+    controllers.sort_unstable();
     format!(
-        "{subjects}{BUILD_LINE}{MODEL_BUILD} (bait {}; a run resumes only the trials of its own build)\n{}",
+        "{subjects}{BUILD_LINE}{MODEL_BUILD} (bait {}; a run resumes only the trials of its own build)\n\
+         {CONTROLLERS_LINE}{}\n{}",
         env!("CARGO_PKG_VERSION"),
+        controllers.join(", "),
         cfg.to_toml_string()
     )
+}
+
+/// How a claim names the run's controllers (a folder is claimed for them as for its
+/// configuration, so that a second run of other controllers started before the first one's
+/// first shard is refused instead of writing the same shard files).
+const CONTROLLERS_LINE: &str = "# controllers: ";
+
+/// Whether the claim at `path` is `claim` but for fewer controllers, both runs of several
+/// (each controller in a folder of its own): a run of several controllers may add
+/// controllers to a folder of several, and keeps the claim it found.
+fn adds_controllers(path: &Path, claim: &str) -> bool {
+    let limit = claim.len() as u64 + 64 * 1024;
+    let Some(held) = bait::config::read_bounded(path, limit, "a run's config.toml")
+        .ok()
+        .and_then(|bytes| String::from_utf8(bytes).ok())
+    else {
+        return false;
+    };
+    let (Some(held_names), held_rest) = split_controllers_line(&held) else {
+        return false;
+    };
+    let (Some(names), rest) = split_controllers_line(claim) else {
+        return false;
+    };
+    let held_names: Vec<&str> = held_names.split(", ").collect();
+    let names: Vec<&str> = names.split(", ").collect();
+    held_rest == rest
+        && held_names.len() > 1
+        && names.len() > 1
+        && held_names.iter().all(|n| names.contains(n))
+}
+
+/// A claim's controllers line (what follows [`CONTROLLERS_LINE`]; None without one) and the
+/// rest of its text.
+fn split_controllers_line(claim: &str) -> (Option<&str>, String) {
+    let (named, rest): (Vec<&str>, Vec<&str>) = claim
+        .split_inclusive('\n')
+        .partition(|line| line.starts_with(CONTROLLERS_LINE));
+    let named = named
+        .first()
+        .map(|line| line[CONTROLLERS_LINE.len()..].trim_end());
+    (named, rest.concat())
 }
 
 /// A claim's build lines (what follows [`BUILD_LINE`] on each) and the rest of its text.
@@ -716,6 +797,17 @@ fn mismatch(path: &Path, claim: &str, out: &Path) -> ExperimentError {
     let Some(held) = held else {
         return other_config();
     };
+    let (held_controllers, held_rest) = split_controllers_line(&held);
+    let (controllers, rest) = split_controllers_line(claim);
+    if held_rest == rest && held_controllers != controllers {
+        return ExperimentError::OtherControllers {
+            out: out.display().to_string(),
+            held: held_controllers
+                .unwrap_or("controllers it does not name")
+                .to_string(),
+            planned: controllers.unwrap_or_default().to_string(),
+        };
+    }
     let (builds, rest) = split_build_lines(&held);
     let held_build = match builds[..] {
         [] => "unnamed",
@@ -936,6 +1028,88 @@ mod tests {
     /// A claim that expects bait-adapt's shards.
     fn adapt(name: &str) -> bool {
         name == "bait-adapt"
+    }
+
+    #[test]
+    fn a_folder_of_files_without_a_claim_is_not_taken_over() {
+        use super::{claim_output, ExperimentError, RunPlan};
+        use bait::control::ControllerKind;
+        // A study export's condition folder (steps.csv, episodes.csv, live.csv, no
+        // config.toml) was claimed and its records replaced by the run's.
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("bait-adapt");
+        std::fs::create_dir_all(&out).unwrap();
+        std::fs::write(out.join("steps.csv"), "a study's steps\n").unwrap();
+        std::fs::write(out.join("live.csv"), "x\n").unwrap();
+        let cfg = bait::Config::default();
+        let plan = RunPlan::new([ControllerKind::BaitAdapt], &out);
+        match claim_output(&cfg, &plan) {
+            Err(e @ ExperimentError::Occupied { .. }) => {
+                assert!(e.is_folder_refusal());
+                assert!(e.to_string().contains("no config.toml"), "{e}");
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(!out.join("config.toml").exists());
+        assert_eq!(
+            std::fs::read_to_string(out.join("steps.csv")).unwrap(),
+            "a study's steps\n"
+        );
+        // The export itself, as the folder of a run of several controllers (each in its own
+        // folder, which holds the export's files).
+        let several = RunPlan::new([ControllerKind::BaitAdapt, ControllerKind::BaitTrust], tmp.path());
+        assert!(matches!(
+            claim_output(&cfg, &several),
+            Err(ExperimentError::Occupied { .. })
+        ));
+        // Empty folders (and a folder that does not exist yet) are claimed.
+        let empty = tmp.path().join("empty");
+        std::fs::create_dir_all(empty.join("shards")).unwrap();
+        claim_output(&cfg, &RunPlan::new([ControllerKind::BaitAdapt], &empty)).unwrap();
+        claim_output(
+            &cfg,
+            &RunPlan::new([ControllerKind::BaitAdapt], tmp.path().join("new")),
+        )
+        .unwrap();
+    }
+
+    #[test]
+    fn a_folder_is_claimed_for_its_controllers_before_any_shard_is_written() {
+        use super::{claim_output, ExperimentError, RunPlan};
+        use bait::control::ControllerKind;
+        // Two runs of different controllers into one fresh folder both passed the claim until
+        // the first trial's shard was written, and wrote the same shard files.
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("race");
+        let cfg = bait::Config::default();
+        claim_output(&cfg, &RunPlan::new([ControllerKind::BaitAdapt], &out)).unwrap();
+        match claim_output(&cfg, &RunPlan::new([ControllerKind::BaitTrust], &out)) {
+            Err(e @ ExperimentError::OtherControllers { .. }) => {
+                let text = e.to_string();
+                assert!(
+                    text.contains("a run of bait-adapt (this run: bait-trust)"),
+                    "{text}"
+                );
+            }
+            other => panic!("{other:?}"),
+        }
+        // The same controllers resume.
+        claim_output(&cfg, &RunPlan::new([ControllerKind::BaitAdapt], &out)).unwrap();
+        // A run of several may add controllers to a folder of several, not take some away.
+        let several = tmp.path().join("several");
+        let two = [ControllerKind::BaitAdapt, ControllerKind::BaitTrust];
+        claim_output(&cfg, &RunPlan::new(two, &several)).unwrap();
+        let three = [
+            ControllerKind::BaitTrust,
+            ControllerKind::BaitInfl,
+            ControllerKind::BaitAdapt,
+        ];
+        claim_output(&cfg, &RunPlan::new(three, &several)).unwrap();
+        let fewer = [ControllerKind::BaitAdapt, ControllerKind::BaitInfl];
+        assert!(matches!(
+            claim_output(&cfg, &RunPlan::new(fewer, &several)),
+            Err(ExperimentError::OtherControllers { .. })
+        ));
     }
 
     #[test]

@@ -481,6 +481,12 @@ fn host_tag() -> u64 {
 
 /// The writer of a temporary file of [`write_atomic`] named `name`: (host tag, process id),
 /// or None for any other name.
+/// Whether the file name `name` is that of a temporary file of [`write_atomic`] (by any
+/// writer, running or not).
+pub fn is_temporary(name: &str) -> bool {
+    temporary_writer(name).is_some()
+}
+
 fn temporary_writer(name: &str) -> Option<(u64, u32)> {
     let tag = name.strip_suffix(".tmp")?.rsplit_once('.')?.1;
     let mut parts = tag.split('-');
