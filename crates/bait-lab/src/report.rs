@@ -16,7 +16,7 @@ fn p_text(p: f64) -> String {
     if p < 0.001 {
         "< 0.001".into()
     } else {
-        format!("{p:.3}")
+        p_digits(p)
     }
 }
 
@@ -25,7 +25,17 @@ fn p_relation(p: f64) -> String {
     if p < 0.001 {
         "p < 0.001".into()
     } else {
-        format!("p = {p:.3}")
+        format!("p = {}", p_digits(p))
+    }
+}
+
+/// p to three decimals, or four where three would round it to α = 0.05 (0.0496 and 0.0504
+/// both showed as 0.050, beside opposite verdicts of a p > 0.05 finding).
+fn p_digits(p: f64) -> String {
+    if (p - 0.05).abs() < 0.0005 {
+        format!("{p:.4}")
+    } else {
+        format!("{p:.3}")
     }
 }
 
@@ -385,19 +395,31 @@ fn render_tests(s: &mut String, stats: &Stats) {
         }
         let _ = writeln!(s);
     }
-    let _ = writeln!(s, "Bonferroni-corrected paired t-tests:\n");
-    let _ = writeln!(s, "| a | b | mean a − b | t | p (Bonferroni) |");
-    let _ = writeln!(s, "|---|---|---|---|---|");
-    for t in stats.posthoc.iter().chain(&stats.ablation) {
-        let _ = writeln!(
-            s,
-            "| {} | {} | {:.1} | {:.2} | {} |",
-            t.a,
-            t.b,
-            t.mean_diff,
-            t.t,
-            p_text(t.p_bonferroni)
-        );
+    let _ = writeln!(
+        s,
+        "Bonferroni-corrected paired t-tests (m: the tests the correction counts; the pairs of \
+         the ANOVA's conditions are one family, the ablation pairs another):\n"
+    );
+    let _ = writeln!(s, "| a | b | mean a − b | t | p (Bonferroni) | m |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    // The families as the tests were corrected: every pair of the ANOVA's conditions (its
+    // undefined pairs included) and the ablation's pairs against bait-trust and bait-infl.
+    let k = stats.conditions.len();
+    for (family, m) in [
+        (&stats.posthoc, k * k.saturating_sub(1) / 2),
+        (&stats.ablation, crate::reproduce::ABLATION_PAIRS),
+    ] {
+        for t in family {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {:.1} | {:.2} | {} | {m} |",
+                t.a,
+                t.b,
+                t.mean_diff,
+                t.t,
+                p_text(t.p_bonferroni)
+            );
+        }
     }
 }
 
@@ -579,6 +601,15 @@ mod tests {
     use super::*;
     use crate::reproduce::UndefinedTest;
     use crate::reproduce::ANOVA_CONTROLLERS;
+
+    #[test]
+    fn a_p_value_beside_alpha_is_shown_to_the_digit_that_decides_it() {
+        assert_eq!(p_relation(0.0504), "p = 0.0504");
+        assert_eq!(p_relation(0.0496), "p = 0.0496");
+        assert_eq!(p_relation(0.123), "p = 0.123");
+        assert_eq!(p_text(0.0004), "< 0.001");
+        assert_eq!(p_text(0.057), "0.057");
+    }
     use crate::stats::{bonferroni, pairwise_paired_t, rm_anova, LongTable};
     use crate::summary::{ControllerSummary, MeanSe};
 
@@ -759,6 +790,27 @@ mod tests {
             .iter()
             .filter(|f| f.verdict.is_decided())
             .all(|f| f.verdict == Verdict::Reproduced));
+    }
+
+    #[test]
+    fn the_paired_tests_say_which_family_each_was_corrected_in() {
+        // The post-hoc pairs (over 10, an undefined pair still counted) and the ablation's
+        // (over 2) were listed as one table of "Bonferroni-corrected" tests.
+        let mut tests = stats(&PAPERLIKE);
+        tests
+            .posthoc
+            .retain(|t| !(t.a == "stackelberg" && t.b == "bait-trust"));
+        let report = report_of(&summary_of(&PAPERLIKE, 20), &tests);
+        let rows: Vec<&str> = report
+            .lines()
+            .skip_while(|l| !l.starts_with("| a | b | mean a − b | t | p (Bonferroni) | m |"))
+            .skip(2)
+            .take_while(|l| l.starts_with('|'))
+            .collect();
+        assert_eq!(rows.len(), 9 + tests.ablation.len(), "{report}");
+        assert!(!tests.ablation.is_empty());
+        assert!(rows[..9].iter().all(|r| r.ends_with("| 10 |")), "{rows:#?}");
+        assert!(rows[9..].iter().all(|r| r.ends_with("| 2 |")), "{rows:#?}");
     }
 
     /// The claims of `findings` that are not reproduced.

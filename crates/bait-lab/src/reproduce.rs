@@ -32,6 +32,10 @@ pub const ANOVA_CONTROLLERS: [ControllerKind; 5] = [
 /// The ablation run beside them.
 pub const ABLATION: ControllerKind = ControllerKind::TransparentAssertive;
 
+/// The ablation's paired tests (against bait-trust and bait-infl), the family its
+/// Bonferroni correction counts.
+pub const ABLATION_PAIRS: usize = 2;
+
 /// Every controller `bait reproduce` runs, in report order.
 pub fn paper_controllers() -> Vec<ControllerKind> {
     ANOVA_CONTROLLERS
@@ -159,7 +163,7 @@ pub fn compute_stats(runs: &[ControllerRun]) -> Result<Stats, StatsError> {
         Ok(out)
     };
     let posthoc = pairs(&table)?;
-    let ablation_pairs = [
+    let ablation_pairs: [(ControllerKind, ControllerKind); ABLATION_PAIRS] = [
         (ControllerKind::BaitTrust, ABLATION),
         (ControllerKind::BaitInfl, ABLATION),
     ];

@@ -56,14 +56,20 @@ pub fn paired_t(x: &[f64], y: &[f64]) -> Result<PairedT, StatsError> {
     if n < 2 {
         return Err(StatsError::TooFewSubjects { needed: 2, found: n });
     }
-    if d.iter().all(|&v| v == d[0]) {
+    let m = mean(&d);
+    let ss = d.iter().map(|v| (v - m).powi(2)).sum::<f64>();
+    // Differences equal but for rounding are equal: the tolerance is rm_anova's on the same
+    // two columns (its SS_error is ss / 2, its noise 2n·(64 ε scale)²), so that F = t² holds
+    // and the two tests call the same data undefined.
+    let grand = (x.iter().sum::<f64>() + y.iter().sum::<f64>()) / (2 * n) as f64;
+    let scale = x.iter().chain(y).fold(0.0f64, |a, v| a.max((v - grand).abs()));
+    if ss <= 4.0 * n as f64 * (64.0 * f64::EPSILON * scale).powi(2) {
         return Err(StatsError::ZeroVariance {
             test: "paired t-test",
-            reason: "all paired differences are equal",
+            reason: "all paired differences are equal (to rounding)",
         });
     }
-    let m = mean(&d);
-    let var = d.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n - 1) as f64;
+    let var = ss / (n - 1) as f64;
     let t = m / (var / n as f64).sqrt();
     let df = (n - 1) as f64;
     Ok(PairedT {
@@ -176,6 +182,22 @@ mod tests {
         assert_eq!((r.df, r.n, r.mean_diff), (2.0, 3, 2.0));
         assert!((r.p - (1.0 - t / (t * t + 2.0).sqrt())).abs() < 1e-14);
         assert!(paired_t(&[1.0, 2.0, 3.0], &[2.0, 4.0, 6.0]).unwrap().t < 0.0);
+    }
+
+    #[test]
+    fn differences_equal_but_for_rounding_are_undefined_as_in_the_anova() {
+        // d = 0.1 each, but for rounding: t was 1.2·10¹⁶ (p ≈ 10⁻⁴⁸) while rm_anova on the
+        // same columns called them zero variance.
+        let (x, y) = ([0.1, 0.2, 0.3, 0.7], [0.0, 0.1, 0.2, 0.6]);
+        let e = paired_t(&x, &y).unwrap_err();
+        assert!(matches!(e, StatsError::ZeroVariance { .. }), "{e:?}");
+        let t = table(&[&[x[0], y[0]], &[x[1], y[1]], &[x[2], y[2]], &[x[3], y[3]]]);
+        assert!(matches!(
+            crate::stats::rm_anova(&t),
+            Err(StatsError::ZeroVariance { .. })
+        ));
+        // A real spread, however small against the values, is a test.
+        assert!(paired_t(&[0.1, 0.2, 0.3, 0.7], &[0.0, 0.1, 0.2, 0.6 + 1e-9]).is_ok());
     }
 
     #[test]
