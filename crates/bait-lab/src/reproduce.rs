@@ -210,6 +210,7 @@ pub fn reproduce(
         threads,
         ..RunPlan::new(paper_controllers(), &out)
     };
+    check_report_outputs_free(&out)?;
     let Experiment {
         runs,
         summary,
@@ -232,9 +233,55 @@ pub fn reproduce(
     })
 }
 
+/// Refuses, before any trial runs, a folder where the statistics, the report, the timing
+/// table or the figures folder are taken by something else (a folder where a file goes, a
+/// file where the folder goes): the run's own files are checked by [`run_experiment`]; these
+/// were found only once every trial had run.
+fn check_report_outputs_free(out: &std::path::Path) -> Result<(), ExperimentError> {
+    let blocked = |e: crate::records::WriteError| ExperimentError::Blocked(e.to_string());
+    for file in [files::STATS, files::REPORT, files::TIMING_TABLE] {
+        crate::records::check_replaceable(&out.join(file)).map_err(blocked)?;
+    }
+    let figures = out.join(files::FIGURES);
+    if std::fs::symlink_metadata(&figures).is_ok_and(|m| !m.is_dir()) {
+        return Err(ExperimentError::Blocked(format!(
+            "{}: exists and is not a folder; the figures go there",
+            figures.display()
+        )));
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_report_output_taken_by_something_else_is_refused_before_any_trial() {
+        let tmp = tempfile::tempdir().unwrap();
+        let mut cfg = Config::default();
+        cfg.experiment.trials = 2;
+        for (taken, folder) in [
+            (files::STATS, true),
+            (files::REPORT, true),
+            (files::FIGURES, false),
+        ] {
+            let out = tmp.path().join(taken);
+            std::fs::create_dir_all(&out).unwrap();
+            if folder {
+                std::fs::create_dir(out.join(taken)).unwrap();
+            } else {
+                std::fs::write(out.join(taken), "").unwrap();
+            }
+            match reproduce(&cfg, out.clone(), Some(1), &|_| {}) {
+                Err(ReproduceError::Experiment(e @ ExperimentError::Blocked(_))) => {
+                    assert!(e.is_folder_refusal() && e.to_string().contains(taken), "{e}");
+                }
+                other => panic!("{taken}: {:?}", other.err()),
+            }
+            assert!(!out.join("bait-adapt").exists(), "{taken}: a trial ran");
+        }
+    }
 
     #[test]
     fn a_controller_without_a_run_is_an_error_not_a_missing_column() {
