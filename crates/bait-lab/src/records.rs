@@ -395,7 +395,7 @@ pub fn write_new_atomic(path: &Path, bytes: &[u8]) -> Result<bool, WriteError> {
 /// link that fails where `path` exists (Ok(false)).
 fn publish(path: &Path, bytes: &[u8], replace: bool) -> Result<bool, WriteError> {
     if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+        create_dirs_durably(dir)?;
     }
     // A name of its own per writer, so processes writing the same file at once (the shards
     // of a sweep claiming a shared config) never write into each other's temporary file.
@@ -427,17 +427,50 @@ fn publish(path: &Path, bytes: &[u8], replace: bool) -> Result<bool, WriteError>
         let _ = std::fs::remove_file(&tmp);
     }
     let written = written?;
-    sync_parent(path);
+    sync_parent(path)?;
     Ok(written)
 }
 
+/// Creates the folder `dir` and any missing folder above it, each durable (the folder that
+/// gained its entry synced): a file written into a fresh folder is not lost with the folder
+/// after a power cut.
+fn create_dirs_durably(dir: &Path) -> Result<(), WriteError> {
+    let missing: Vec<&Path> = dir
+        .ancestors()
+        .take_while(|p| !p.as_os_str().is_empty() && std::fs::symlink_metadata(p).is_err())
+        .collect();
+    if missing.is_empty() {
+        return Ok(());
+    }
+    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+    for created in missing.iter().rev() {
+        sync_parent(created)?;
+    }
+    Ok(())
+}
+
 /// Syncs the folder that holds `path`: a rename into it is durable once the folder's entry is
-/// on disk too (where the platform can sync a folder; elsewhere the rename is still atomic).
-fn sync_parent(path: &Path) {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        if let Ok(d) = std::fs::File::open(dir) {
-            let _ = d.sync_all();
+/// on disk too. Where the platform cannot open or sync a folder (it refuses with "invalid
+/// input" or "unsupported") the rename is still atomic and this does nothing; any other
+/// failure of the sync (an I/O error) is an error naming the folder.
+fn sync_parent(path: &Path) -> Result<(), WriteError> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let Ok(d) = std::fs::File::open(dir) else {
+        return Ok(());
+    };
+    match d.sync_all() {
+        Err(e)
+            if !matches!(
+                e.kind(),
+                std::io::ErrorKind::InvalidInput | std::io::ErrorKind::Unsupported
+            ) =>
+        {
+            Err(io_err(dir)(e))
         }
+        _ => Ok(()),
     }
 }
 
@@ -466,7 +499,7 @@ fn create_new(path: &Path, bytes: &[u8]) -> Result<bool, WriteError> {
 /// name (Linux's `/proc/sys/kernel/hostname`; 0 where there is none), so that a folder shared
 /// by several machines (a sweep's shards on a cluster's file system) tells whose process
 /// wrote a temporary.
-fn host_tag() -> u64 {
+pub(crate) fn host_tag() -> u64 {
     static TAG: std::sync::OnceLock<u64> = std::sync::OnceLock::new();
     *TAG.get_or_init(|| {
         let Ok(name) = std::fs::read_to_string("/proc/sys/kernel/hostname") else {
@@ -852,12 +885,11 @@ pub fn swap_in(staged: &Path, out: &Path) -> Result<(), WriteError> {
     };
     if std::fs::symlink_metadata(out).is_err() {
         std::fs::rename(staged, out).map_err(|e| io(out, e))?;
-        sync_parent(out);
-        return Ok(());
+        return sync_parent(out);
     }
     if exchange(staged, out).map_err(|e| io(out, e))? {
         // Durable before the old folder goes: a power cut cannot undo the swap after it.
-        sync_parent(out);
+        sync_parent(out)?;
         return std::fs::remove_dir_all(staged).map_err(|e| io(staged, e));
     }
     let old = staging_folder(out, "old")?;
@@ -867,7 +899,7 @@ pub fn swap_in(staged: &Path, out: &Path) -> Result<(), WriteError> {
         let _ = std::fs::rename(&old, out);
         return Err(io(out, e));
     }
-    sync_parent(out);
+    sync_parent(out)?;
     std::fs::remove_dir_all(&old).map_err(|e| io(&old, e))
 }
 

@@ -558,7 +558,16 @@ fn claim_grid(grid: &Grid, out: &Path) -> Result<(), SweepError> {
     if !check_out(grid, out)? && !records::write_new_atomic(&out.join(GRID_FILE), grid.source.as_bytes())? {
         check_out(grid, out)?;
     }
+    remove_root_temporaries(out);
     Ok(())
+}
+
+/// Removes the temporaries a killed process left in the sweep's own folder and its `slurm`
+/// folder (the grid file, `sweep.csv`, the scripts); the points' folders are cleaned as each
+/// is claimed.
+fn remove_root_temporaries(out: &Path) {
+    records::remove_dead_writers_temporaries(out, 0);
+    records::remove_dead_writers_temporaries(&out.join("slurm"), 0);
 }
 
 fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool, SweepError> {
@@ -677,6 +686,7 @@ pub fn merge_until(out: &Path, threads: Option<usize>, stop: &AtomicBool) -> Res
         });
     }
     let grid = Grid::load(&out.join(GRID_FILE))?;
+    remove_root_temporaries(out);
     let units = grid.units();
     let missing: Vec<&Unit> = units
         .iter()
@@ -900,6 +910,37 @@ trials = 3
 "human.alpha_phi" = [0.2, 0.25, 0.3]
 controllers = ["keep-lane", "scripted-merge"]
 "#;
+
+    #[test]
+    fn a_killed_writers_temporaries_in_the_sweeps_own_folders_are_removed() {
+        // Only the points' folders were cleaned: a killed merge's sweep.csv temporary, or a
+        // killed `sweep slurm`'s script temporary, stayed for good.
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("sw");
+        std::fs::create_dir_all(out.join("slurm")).unwrap();
+        let grid = Grid::from_toml_str(GRID).unwrap();
+        claim_grid(&grid, &out).unwrap();
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let dead = child.id();
+        child.wait().unwrap();
+        let host = records::host_tag();
+        let left = [
+            out.join(format!("sweep.csv.{host:016x}-{dead}-0.tmp")),
+            out.join("slurm")
+                .join(format!("submit.sh.{host:016x}-{dead}-1.tmp")),
+        ];
+        for f in &left {
+            std::fs::write(f, "x").unwrap();
+        }
+        claim_grid(&grid, &out).unwrap();
+        if host == 0 {
+            return; // no host name: no writer can be told dead
+        }
+        for f in &left {
+            assert!(!f.exists(), "{}", f.display());
+        }
+        assert!(out.join(GRID_FILE).is_file());
+    }
 
     #[test]
     fn points_are_the_product_of_the_axes_last_key_fastest() {
