@@ -625,6 +625,9 @@ fn claim_folder(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError> {
     match std::fs::symlink_metadata(&path) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             if holds_shards(out) {
+                if path.exists() {
+                    return held(&path);
+                }
                 return Err(ExperimentError::Unclaimed(out.display().to_string()));
             }
             // No file may be where the run writes its own (the folder itself and its
@@ -635,13 +638,21 @@ fn claim_folder(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError> {
             let owns = |rel: &str, is_dir: bool| {
                 let path = out.join(rel);
                 let folder = path.parent().unwrap_or(out);
+                // config.toml: another run's claim, written since this one looked (it is
+                // judged below, as the claim of a run that got there first).
                 is_dir
+                    || rel == files::CONFIG
                     || rel.rsplit('/').next().is_some_and(is_temporary)
                     || (folder != out.as_path() && !written.iter().any(|d| d == folder))
             };
             let foreign = foreign_entry(out, owns)
                 .map_err(|why| ExperimentError::Blocked(format!("{}: {why}", out.display())))?;
             if let Some(entry) = foreign {
+                // A run that got there first has claimed the folder since (and may have
+                // written into it): judged by its claim.
+                if path.exists() {
+                    return held(&path);
+                }
                 return Err(ExperimentError::Occupied {
                     out: out.display().to_string(),
                     entry: entry.display().to_string(),

@@ -367,6 +367,9 @@ impl Grid {
                 }
             };
             match base.get_path(&key) {
+                // An optional parameter the base leaves unset (`simulated_human.alpha_phi`) is
+                // in no serialised table, but can be set.
+                None if base.is_unset_parameter(&key) => {}
                 None => return Err(bad(format!("`grid.\"{key}\"`: unknown parameter `{key}`"))),
                 Some(toml::Value::Table(_)) => {
                     return Err(bad(format!(
@@ -940,6 +943,28 @@ controllers = ["keep-lane", "scripted-merge"]
             assert!(!f.exists(), "{}", f.display());
         }
         assert!(out.join(GRID_FILE).is_file());
+    }
+
+    #[test]
+    fn an_optional_parameter_the_base_leaves_unset_can_be_swept() {
+        // `simulated_human.alpha_phi` (unset: the modelled human's) was an unknown parameter
+        // to the grid unless the base file set it.
+        let grid = Grid::from_toml_str(
+            "[grid]\n\"simulated_human.alpha_phi\" = [0.2, 0.3]\ncontrollers = [\"keep-lane\"]\n",
+        )
+        .unwrap();
+        let set: Vec<Option<f64>> = grid
+            .points
+            .iter()
+            .map(|p| p.config.simulated_human.alpha_phi)
+            .collect();
+        assert_eq!(set, [Some(0.2), Some(0.3)]);
+        let err = Grid::from_toml_str("[grid]\n\"simulated_human.alpha_ph\" = [0.2]\n").unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("unknown parameter `simulated_human.alpha_ph`"),
+            "{err}"
+        );
     }
 
     #[test]

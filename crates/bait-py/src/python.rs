@@ -392,11 +392,14 @@ pub struct PyConfig {
 
 impl PyConfig {
     fn get_value(&self, py: Python<'_>, path: &str) -> PyResult<Py<PyAny>> {
-        let v = self
-            .inner
-            .get_path(path)
-            .ok_or_else(|| PyAttributeError::new_err(format!("no configuration parameter `{path}`")))?;
-        toml_to_py(py, &v)
+        match self.inner.get_path(path) {
+            Some(v) => toml_to_py(py, &v),
+            // An optional parameter left unset reads as None.
+            None if self.inner.is_unset_parameter(path) => Ok(py.None()),
+            None => Err(PyAttributeError::new_err(format!(
+                "no configuration parameter `{path}`"
+            ))),
+        }
     }
 
     /// Sets `path` of the configuration `slf` to `value`. The value is converted before the

@@ -40,6 +40,19 @@ def test_every_parameter_is_an_attribute_and_can_be_set_back():
     assert cfg == bait.Config.default()
 
 
+def test_an_optional_parameter_left_unset_reads_none_and_can_be_set():
+    # simulated_human.alpha_phi, unset, is the modelled human's: it was "no configuration
+    # parameter" to read, though it could be set.
+    cfg = bait.Config.default()
+    assert cfg.simulated_human.alpha_phi is None
+    assert cfg["simulated_human.alpha_phi"] is None
+    cfg.simulated_human.alpha_phi = 0.2
+    assert cfg.simulated_human.alpha_phi == 0.2
+    assert "alpha_phi = 0.2" in cfg.to_toml()
+    with pytest.raises(AttributeError):
+        cfg.simulated_human.alpha_ph
+
+
 def test_setting_a_parameter_changes_the_config():
     cfg = bait.Config.default()
     cfg.planner.samples = 50

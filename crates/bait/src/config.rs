@@ -219,6 +219,17 @@ impl Config {
         Some(value.clone())
     }
 
+    /// Whether the dotted `path` names a parameter that is unset: an optional one
+    /// (`simulated_human.alpha_phi`), left out of the serialised table, which
+    /// [`Config::get_path`] does not find and [`Config::with_path`] sets.
+    pub fn is_unset_parameter(&self, path: &str) -> bool {
+        self.get_path(path).is_none()
+            && !matches!(
+                self.with_path(path, toml::Value::Float(0.0)),
+                Err(LoadError::Parse(m)) if m.starts_with("unknown parameter")
+            )
+    }
+
     /// A copy with the parameter at the dotted `path` set to `value`, validated as a TOML
     /// file is ([`Config::from_toml_str`]): an unknown path, a value of the wrong type or out
     /// of range is an error naming the field. An integer given for a
@@ -236,13 +247,16 @@ impl Config {
                 .and_then(toml::Value::as_table_mut)
                 .ok_or_else(unknown)?;
         }
-        let slot = section.get_mut(leaf).ok_or_else(unknown)?;
+        let shown = value.to_string();
+        // A parameter that is unset (an optional one, left out of the table) is added, and
+        // the sections' `deny_unknown_fields` judges its name.
+        let added = !section.contains_key(leaf);
+        let slot = section.entry(leaf).or_insert(toml::Value::Float(f64::NAN));
         if slot.is_table() {
             return Err(LoadError::Parse(format!(
                 "`{path}` is a section, not a parameter: set its fields one by one"
             )));
         }
-        let shown = value.to_string();
         *slot = match (&*slot, value) {
             (toml::Value::Float(_), toml::Value::Integer(i)) => toml::Value::Float(i as f64),
             (_, v) => v,
@@ -253,7 +267,11 @@ impl Config {
         let config: Config = toml::Value::Table(table)
             .try_into()
             .map_err(|e: toml::de::Error| {
-                LoadError::Parse(format!("invalid value for `{path}` = {shown}: {}", e.message()))
+                if added && e.message().starts_with("unknown field") {
+                    unknown()
+                } else {
+                    LoadError::Parse(format!("invalid value for `{path}` = {shown}: {}", e.message()))
+                }
             })?;
         config.validate()?;
         Ok(config)
@@ -326,7 +344,25 @@ mod tests {
             .with_path("planner.sample", toml::Value::Integer(5))
             .unwrap_err();
         assert!(err.to_string().contains("planner.sample"), "{err}");
+        assert_eq!(err.to_string(), "unknown parameter `planner.sample`");
         assert!(c.with_path("planner.cvar", toml::Value::Integer(5)).is_err());
+        // An optional parameter left unset (not in the serialised table) can be set.
+        assert_eq!(c.get_path("simulated_human.alpha_phi"), None);
+        assert!(c.is_unset_parameter("simulated_human.alpha_phi"));
+        assert!(!c.is_unset_parameter("simulated_human.alpha_ph"));
+        assert!(!c.is_unset_parameter("planner.samples"));
+        let d = c
+            .with_path("simulated_human.alpha_phi", toml::Value::Float(0.2))
+            .unwrap();
+        assert_eq!(d.simulated_human.alpha_phi, Some(0.2));
+        assert_eq!(
+            d.get_path("simulated_human.alpha_phi"),
+            Some(toml::Value::Float(0.2))
+        );
+        let err = c
+            .with_path("simulated_human.alpha_phi", toml::Value::Float(0.0))
+            .unwrap_err();
+        assert!(err.to_string().contains("simulated_human.alpha_phi"), "{err}");
     }
 
     #[test]
