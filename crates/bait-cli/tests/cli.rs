@@ -1362,6 +1362,26 @@ fn memory_refusals_name_the_config_file_and_its_sizes() {
         );
         assert!(!out.exists());
     }
+    // Under an address-space limit (`ulimit -v`, as a batch job may run) the limit is what
+    // is available: a run that fits the machine but not the limit is refused by name, not
+    // aborted by the allocation (exit 134). The same for a cgroup's limit (unit-tested).
+    let over_limit = write_config(
+        &tmp,
+        "over.toml",
+        "[experiment]\ntrials = 2\nepisodes = 1\nsteps = 1\n[filter]\nn_phi = 4000\nn_z = 4000\n",
+    );
+    let o = std::process::Command::new("bash")
+        .arg("-c")
+        .arg("ulimit -v 1000000 && exec \"$0\" \"$@\"")
+        .arg(env!("CARGO_BIN_EXE_bait"))
+        .args(["run", "--controller", "keep-lane", "--threads", "1", "--out"])
+        .arg(tmp.path().join("limited"))
+        .arg("--config")
+        .arg(&over_limit)
+        .output()
+        .unwrap();
+    let stderr = input_error_stderr(&o, "ulimit -v");
+    assert!(stderr.contains("invalid value for `filter."), "{stderr}");
     // A figure folder that cannot be made is refused before the rows run (it once failed
     // after all of them, exit 1, without naming the flag).
     let file = tmp.path().join("a-file");

@@ -242,13 +242,88 @@ pub fn estimate_sessions(cfg: &Config, sessions: usize, robot: Robot) -> MemoryE
     }
 }
 
-/// The memory the system says is available (`MemAvailable` of /proc/meminfo), or None where
-/// it cannot be read.
+/// The memory this process may still take, or None where none of the limits can be read:
+/// the least of what the system says is available (`MemAvailable` of /proc/meminfo), what
+/// the process's memory cgroup and each cgroup above it leave (its limit less its usage: a
+/// container's, or a Slurm job's `--mem`; cgroup v2 and v1) and what its address-space limit
+/// leaves (`ulimit -v`: the soft limit of /proc/self/limits less the VmSize of
+/// /proc/self/status).
 pub fn available_memory() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let read = |path: &str| std::fs::read_to_string(path).ok();
+    let system = read("/proc/meminfo").and_then(|t| meminfo_available(&t));
+    let cgroup = read("/proc/self/cgroup").and_then(|t| cgroup_headroom(&t, |p| read(p)));
+    let address = match (read("/proc/self/limits"), read("/proc/self/status")) {
+        (Some(limits), Some(status)) => address_space_headroom(&limits, &status),
+        _ => None,
+    };
+    [system, cgroup, address].into_iter().flatten().min()
+}
+
+/// `MemAvailable` of /proc/meminfo's text, in bytes.
+fn meminfo_available(meminfo: &str) -> Option<u64> {
+    let line = meminfo.lines().find(|l| l.starts_with("MemAvailable:"))?;
     let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kib.saturating_mul(1024))
+}
+
+/// The least headroom (limit less usage) of the memory cgroups named by /proc/self/cgroup's
+/// text `cgroups` and of their ancestors, the files read by `read` (None for an unlimited or
+/// unreadable one): cgroup v2 (`0::/path`: `memory.max`, `memory.current`) and v1
+/// (`N:memory:/path`: `memory.limit_in_bytes`, `memory.usage_in_bytes`).
+fn cgroup_headroom(cgroups: &str, read: impl Fn(&str) -> Option<String>) -> Option<u64> {
+    let number = |text: Option<String>| text.and_then(|t| t.trim().parse::<u64>().ok());
+    let mut least: Option<u64> = None;
+    for line in cgroups.lines() {
+        let mut parts = line.splitn(3, ':');
+        let (_, controllers, path) = (
+            parts.next(),
+            parts.next().unwrap_or(""),
+            parts.next().unwrap_or(""),
+        );
+        let (root, limit, usage) = if controllers.is_empty() {
+            ("/sys/fs/cgroup", "memory.max", "memory.current")
+        } else if controllers.split(',').any(|c| c == "memory") {
+            (
+                "/sys/fs/cgroup/memory",
+                "memory.limit_in_bytes",
+                "memory.usage_in_bytes",
+            )
+        } else {
+            continue;
+        };
+        let mut dir = std::path::PathBuf::from(path);
+        loop {
+            let at = format!("{root}{}", dir.display())
+                .trim_end_matches('/')
+                .to_string();
+            // "max" (v2) does not parse: no limit here.
+            if let (Some(l), Some(u)) = (
+                number(read(&format!("{at}/{limit}"))),
+                number(read(&format!("{at}/{usage}"))),
+            ) {
+                let room = l.saturating_sub(u);
+                least = Some(least.map_or(room, |m| m.min(room)));
+            }
+            if !dir.pop() {
+                break;
+            }
+        }
+    }
+    least
+}
+
+/// The soft address-space limit of /proc/self/limits' text less the VmSize of
+/// /proc/self/status's, in bytes (None when unlimited or unreadable).
+fn address_space_headroom(limits: &str, status: &str) -> Option<u64> {
+    let line = limits.lines().find(|l| l.starts_with("Max address space"))?;
+    let soft: u64 = line["Max address space".len()..]
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()?;
+    let size = status.lines().find(|l| l.starts_with("VmSize:"))?;
+    let kib: u64 = size.split_whitespace().nth(1)?.parse().ok()?;
+    Some(soft.saturating_sub(kib.saturating_mul(1024)))
 }
 
 /// The field whose size drives `part` of a run of `cfg`: the one furthest above its default
@@ -367,6 +442,41 @@ mod tests {
     fn the_paper_experiment_fits_in_a_few_hundred_megabytes() {
         let e = check_against(&Config::default(), 6, 2, 4 * GIB).unwrap();
         assert!(e.total() > 100 << 20 && e.total() < GIB, "{e}");
+    }
+
+    #[test]
+    fn the_memory_available_is_the_least_the_system_a_cgroup_or_an_address_limit_leaves() {
+        assert_eq!(
+            meminfo_available("MemTotal: 100 kB\nMemAvailable:   2048 kB\n"),
+            Some(2 << 20)
+        );
+        // v2: the job's cgroup is limited, its parent more tightly; "max" is no limit.
+        let files = |p: &str| -> Option<String> {
+            match p {
+                "/sys/fs/cgroup/slurm/job_1/memory.max" => Some("1000000\n".into()),
+                "/sys/fs/cgroup/slurm/job_1/memory.current" => Some("400000\n".into()),
+                "/sys/fs/cgroup/slurm/memory.max" => Some("700000\n".into()),
+                "/sys/fs/cgroup/slurm/memory.current" => Some("500000\n".into()),
+                "/sys/fs/cgroup/memory.max" => Some("max\n".into()),
+                "/sys/fs/cgroup/memory/docker/x/memory.limit_in_bytes" => Some("300000\n".into()),
+                "/sys/fs/cgroup/memory/docker/x/memory.usage_in_bytes" => Some("100000\n".into()),
+                _ => None,
+            }
+        };
+        assert_eq!(cgroup_headroom("0::/slurm/job_1\n", files), Some(200_000));
+        assert_eq!(
+            cgroup_headroom("4:memory:/docker/x\n1:cpu:/\n", files),
+            Some(200_000)
+        );
+        assert_eq!(cgroup_headroom("0::/elsewhere\n", files), None);
+        let limits = "Limit                     Soft Limit           Hard Limit           Units\n\
+                      Max address space         8000000              unlimited            bytes\n";
+        assert_eq!(
+            address_space_headroom(limits, "VmSize:\t    1000 kB\n"),
+            Some(8_000_000 - 1_024_000)
+        );
+        let unlimited = "Max address space         unlimited            unlimited            bytes\n";
+        assert_eq!(address_space_headroom(unlimited, "VmSize: 1 kB\n"), None);
     }
 
     #[test]
