@@ -49,9 +49,14 @@ pub enum ExperimentError {
     /// Writing a file failed.
     #[error(transparent)]
     Write(#[from] WriteError),
-    /// A trial failed.
-    #[error(transparent)]
-    Run(#[from] RunError),
+    /// A trial of a controller failed.
+    #[error("{controller}, {source}")]
+    Run {
+        /// The controller whose trial it was.
+        controller: String,
+        /// What went wrong, and where (trial, episode, step).
+        source: RunError,
+    },
     /// The output folder holds a run with another configuration.
     #[error("{0} holds a run made with a different configuration; choose another --out or delete it")]
     ConfigMismatch(String),
@@ -584,7 +589,12 @@ pub fn run_or_resume_trial(
     if let Some(done) = load_shard(&path, cfg, robot.name(), trial) {
         return Ok((done, Progress::Resumed));
     }
-    let result = robot.run_trial(cfg, &plan.subjects, trial)?;
+    let result = robot
+        .run_trial(cfg, &plan.subjects, trial)
+        .map_err(|source| ExperimentError::Run {
+            controller: robot.name().to_string(),
+            source,
+        })?;
     let bytes = serde_json::to_vec(&result).expect("trial results always serialise");
     write_atomic(&path, &bytes)?;
     Ok((result, Progress::Finished))

@@ -256,6 +256,43 @@ impl OwnSubjects for SteadyDrivers {
     }
 }
 
+/// Humans who choose an action outside the grid: every trial fails.
+struct OffGrid;
+
+impl OwnSubjects for OffGrid {
+    fn name(&self) -> &str {
+        "off-grid"
+    }
+
+    fn subject(&self, cfg: &Config, _trial: usize, _stream_id: u64) -> Box<dyn HumanAgent> {
+        Box::new(SteadyDriver {
+            action: cfg.human.n_actions(),
+        })
+    }
+}
+
+#[test]
+fn a_failed_trial_names_its_controller() {
+    // "trial 0, episode 0, step 0: …" did not say which of a reproduction's six controllers.
+    let cfg = small_config();
+    let tmp = tempfile::tempdir().unwrap();
+    let plan = RunPlan {
+        subjects: Subjects::Own(Arc::new(OffGrid)),
+        ..plan(
+            vec![ControllerKind::ScriptedMerge.into()],
+            &tmp.path().join("off"),
+            1,
+        )
+    };
+    let err = run_experiment(&cfg, &plan, &|_| {}).unwrap_err();
+    let text = err.to_string();
+    assert!(matches!(err, ExperimentError::Run { ref controller, .. } if controller == "scripted-merge"));
+    assert!(
+        text.starts_with("scripted-merge, trial ") && text.contains("outside the grid"),
+        "{text}"
+    );
+}
+
 #[test]
 fn humans_of_ones_own_meet_every_robot_and_claim_the_folder() {
     let cfg = small_config();
