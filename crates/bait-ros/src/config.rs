@@ -369,6 +369,15 @@ pub enum Adapter {
 /// The largest `output.steering_ratio` (steering-wheel angle per road-wheel angle).
 pub const MAX_STEERING_RATIO: f64 = 1000.0;
 
+/// The range of `output.accel_full` and `output.brake_full` (m/s² at full pedal): a road car
+/// gives a few m/s²; near 0 any command would be a full pedal (the pedal is the acceleration
+/// over this, clamped to 1).
+pub const PEDAL_FULL_RANGE: (f64, f64) = (0.1, 100.0);
+
+/// The range of `output.steering_rate` (rad/s of the steering wheel): a wheel turns at a few
+/// rad/s; near 0 the car could not steer.
+pub const STEERING_RATE_RANGE: (f64, f64) = (0.01, 100.0);
+
 /// The output adapter.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -604,9 +613,10 @@ impl RosConfig {
         // Road cars steer at 10–25 wheel turns per road-wheel turn; a ratio near the largest
         // float made a steering-wheel command of +∞.
         output.in_open_closed("steering_ratio", o.steering_ratio, 0.0, MAX_STEERING_RATIO)?;
-        output.positive("steering_rate", o.steering_rate)?;
-        output.positive("accel_full", o.accel_full)?;
-        output.positive("brake_full", o.brake_full)?;
+        let ((p_lo, p_hi), (s_lo, s_hi)) = (PEDAL_FULL_RANGE, STEERING_RATE_RANGE);
+        output.in_range("steering_rate", o.steering_rate, s_lo, s_hi)?;
+        output.in_range("accel_full", o.accel_full, p_lo, p_hi)?;
+        output.in_range("brake_full", o.brake_full, p_lo, p_hi)?;
         // Durations in periods, checked last: a long period is refused by the field it makes
         // too long, once the fields checked above are known to be valid.
         c.in_range("start_timeout_periods", self.start_timeout_periods, 1.0, 3600.0)?;
@@ -813,8 +823,16 @@ mod tests {
             field("[output]\nsteering_ratio = 1000.5"),
             "output.steering_ratio"
         );
+        // Near 0, any acceleration was a full pedal.
+        assert_eq!(field("[output]\naccel_full = 1e-300"), "output.accel_full");
+        assert_eq!(field("[output]\nbrake_full = 1e-3"), "output.brake_full");
+        assert_eq!(field("[output]\nsteering_rate = 1e-9"), "output.steering_rate");
+        assert_eq!(field("[output]\naccel_full = 1e9"), "output.accel_full");
         let mut at_bound = RosConfig::default();
         at_bound.output.steering_ratio = MAX_STEERING_RATIO;
+        at_bound.output.accel_full = PEDAL_FULL_RANGE.0;
+        at_bound.output.brake_full = PEDAL_FULL_RANGE.1;
+        at_bound.output.steering_rate = STEERING_RATE_RANGE.0;
         at_bound.validate().unwrap();
     }
 
