@@ -907,7 +907,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Study { command } => study(command),
         Command::Config => {
-            out!("{}", Config::default().to_toml_string());
+            out!("{}", Config::default().to_toml_string_with_unset());
             Ok(())
         }
         Command::Controllers => {

@@ -202,6 +202,23 @@ impl Config {
         toml::to_string(self).expect("a Config always serialises to TOML")
     }
 
+    /// [`Config::to_toml_string`] with each optional parameter left unset as a commented line
+    /// of its section, with the value it takes (what `bait config` prints: every parameter).
+    pub fn to_toml_string_with_unset(&self) -> String {
+        let text = self.to_toml_string();
+        match self.simulated_human.alpha_phi {
+            Some(_) => text,
+            None => text.replacen(
+                "[simulated_human]\n",
+                &format!(
+                    "[simulated_human]\n# alpha_phi = {}  (unset: the modelled human's human.alpha_phi)\n",
+                    self.human.alpha_phi
+                ),
+                1,
+            ),
+        }
+    }
+
     /// The configuration as a TOML table (every parameter, sections as sub-tables).
     pub fn to_toml_table(&self) -> toml::Table {
         toml::Table::try_from(self).expect("a Config always serialises to a TOML table")
@@ -346,7 +363,14 @@ mod tests {
         assert!(err.to_string().contains("planner.sample"), "{err}");
         assert_eq!(err.to_string(), "unknown parameter `planner.sample`");
         assert!(c.with_path("planner.cvar", toml::Value::Integer(5)).is_err());
-        // An optional parameter left unset (not in the serialised table) can be set.
+        // An optional parameter left unset (not in the serialised table) can be set, and is
+        // listed, commented, with every parameter.
+        let listed = c.to_toml_string_with_unset();
+        assert!(
+            listed.contains("[simulated_human]\n# alpha_phi = 0.25"),
+            "{listed}"
+        );
+        assert_eq!(Config::from_toml_str(&listed).unwrap(), c);
         assert_eq!(c.get_path("simulated_human.alpha_phi"), None);
         assert!(c.is_unset_parameter("simulated_human.alpha_phi"));
         assert!(!c.is_unset_parameter("simulated_human.alpha_ph"));
