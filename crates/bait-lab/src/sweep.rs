@@ -389,6 +389,21 @@ impl Grid {
                     "the grid has more than {MAX_POINTS} points (the product of its axes' lengths); split it"
                 ))
             })?;
+        let too_many_units = || {
+            bad(format!(
+                "the grid has more than {MAX_UNITS} units (points × controllers × trials); split it"
+            ))
+        };
+        // Unless `experiment.trials` is an axis, every point has the base's trials: a grid of
+        // too many units is refused before its points are built (100 000 of them took 19 s).
+        if !axes.iter().any(|a| a.path == "experiment.trials") {
+            let units = n_points
+                .checked_mul(base.experiment.trials)
+                .and_then(|u| u.checked_mul(controllers.len()));
+            if units.is_none_or(|u| u > MAX_UNITS) {
+                return Err(too_many_units());
+            }
+        }
         let mut points = Vec::with_capacity(n_points);
         for index in 0..n_points {
             let mut rest = index;
@@ -424,9 +439,7 @@ impl Grid {
                 .and_then(|u| n.checked_add(u))
         });
         if units.is_none_or(|u| u > MAX_UNITS) {
-            return Err(bad(format!(
-                "the grid has more than {MAX_UNITS} units (points × controllers × trials); split it"
-            )));
+            return Err(too_many_units());
         }
         Ok(Grid {
             base,
@@ -943,6 +956,21 @@ controllers = ["keep-lane", "scripted-merge"]
             assert!(!f.exists(), "{}", f.display());
         }
         assert!(out.join(GRID_FILE).is_file());
+    }
+
+    #[test]
+    fn a_grid_of_too_many_units_is_refused_whether_or_not_it_sweeps_the_trials() {
+        let samples: Vec<String> = (2..=2001).map(|k| k.to_string()).collect();
+        let axis = format!("\"planner.samples\" = [{}]\n", samples.join(", "));
+        // 2 000 points × 1 000 trials × 6 controllers, the trials the base's (refused before
+        // the points are built) or an axis of their own (after).
+        for text in [
+            format!("[experiment]\ntrials = 1000\n[grid]\n{axis}"),
+            format!("[grid]\n{axis}\"experiment.trials\" = [999, 1000]\n"),
+        ] {
+            let err = Grid::from_toml_str(&text).unwrap_err().to_string();
+            assert!(err.contains(&format!("more than {MAX_UNITS} units")), "{err}");
+        }
     }
 
     #[test]
