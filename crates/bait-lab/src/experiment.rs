@@ -756,11 +756,7 @@ const CONTROLLERS_LINE: &str = "# controllers: ";
 /// (each controller in a folder of its own): a run of several controllers may add
 /// controllers to a folder of several, and keeps the claim it found.
 fn adds_controllers(path: &Path, claim: &str) -> bool {
-    let limit = claim.len() as u64 + 64 * 1024;
-    let Some(held) = bait::config::read_bounded(path, limit, "a run's config.toml")
-        .ok()
-        .and_then(|bytes| String::from_utf8(bytes).ok())
-    else {
+    let Some(held) = read_claim(path, claim) else {
         return false;
     };
     let (Some(held_names), held_rest) = split_controllers_line(&held) else {
@@ -777,28 +773,42 @@ fn adds_controllers(path: &Path, claim: &str) -> bool {
         && held_names.iter().all(|n| names.contains(n))
 }
 
+/// The text of the claim at `path`, read to a little more than the length of `claim` (another
+/// build's configuration may hold more keys than this one's); None if it cannot be read or
+/// is not text.
+fn read_claim(path: &Path, claim: &str) -> Option<String> {
+    let limit = claim.len() as u64 + 64 * 1024;
+    bait::config::read_bounded(path, limit, "a run's config.toml")
+        .ok()
+        .and_then(|bytes| String::from_utf8(bytes).ok())
+}
+
 /// A claim's controllers line (what follows [`CONTROLLERS_LINE`]; None without one) and the
 /// rest of its text.
 fn split_controllers_line(claim: &str) -> (Option<&str>, String) {
-    let (named, rest): (Vec<&str>, Vec<&str>) = claim
+    let (named, rest) = split_lines_after(claim, CONTROLLERS_LINE);
+    (named.first().map(|names| names.trim_end()), rest)
+}
+
+/// What follows `prefix` on each line of `claim` that begins with it, and the other lines.
+fn split_lines_after<'a>(claim: &'a str, prefix: &str) -> (Vec<&'a str>, String) {
+    let (lines, rest): (Vec<&str>, Vec<&str>) = claim
         .split_inclusive('\n')
-        .partition(|line| line.starts_with(CONTROLLERS_LINE));
-    let named = named
-        .first()
-        .map(|line| line[CONTROLLERS_LINE.len()..].trim_end());
-    (named, rest.concat())
+        .partition(|line| line.starts_with(prefix));
+    (
+        lines.iter().map(|line| &line[prefix.len()..]).collect(),
+        rest.concat(),
+    )
 }
 
 /// A claim's build lines (what follows [`BUILD_LINE`] on each) and the rest of its text.
 fn split_build_lines(claim: &str) -> (Vec<&str>, String) {
-    let (builds, rest): (Vec<&str>, Vec<&str>) = claim
-        .split_inclusive('\n')
-        .partition(|line| line.starts_with(BUILD_LINE));
+    let (builds, rest) = split_lines_after(claim, BUILD_LINE);
     let builds = builds
         .iter()
-        .map(|line| line[BUILD_LINE.len()..].split_whitespace().next().unwrap_or(""))
+        .map(|line| line.split_whitespace().next().unwrap_or(""))
         .collect();
-    (builds, rest.concat())
+    (builds, rest)
 }
 
 /// Why a folder's `config.toml` at `path` is not this run's `claim`: another build
@@ -810,12 +820,7 @@ fn split_build_lines(claim: &str) -> (Vec<&str>, String) {
 /// [`holds_exactly`].
 fn mismatch(path: &Path, claim: &str, out: &Path) -> ExperimentError {
     let other_config = || ExperimentError::ConfigMismatch(out.display().to_string());
-    // Another build's configuration may hold more keys than this one's: read a little more.
-    let limit = claim.len() + 64 * 1024;
-    let held = bait::config::read_bounded(path, limit as u64, "a run's config.toml")
-        .ok()
-        .and_then(|bytes| String::from_utf8(bytes).ok());
-    let Some(held) = held else {
+    let Some(held) = read_claim(path, claim) else {
         return other_config();
     };
     let (held_controllers, held_rest) = split_controllers_line(&held);
