@@ -625,8 +625,11 @@ fn claim_folder(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError> {
     let text = claimed_config(cfg, plan);
     let held = |path: &Path| match holds_exactly(path, text.as_bytes()) {
         Ok(true) => claim_shards(plan, max_shard_bytes(cfg)),
-        Ok(false) if adds_controllers(path, &text) => claim_shards(plan, max_shard_bytes(cfg)),
-        Ok(false) => Err(mismatch(path, &text, out)),
+        Ok(false) => match mismatch(path, &text, out) {
+            Some(refusal) => Err(refusal),
+            // The claim of a run of fewer controllers, which this one adds to.
+            None => claim_shards(plan, max_shard_bytes(cfg)),
+        },
         Err(source) => Err(ExperimentError::Write(WriteError::Io {
             path: path.display().to_string(),
             source,
@@ -634,39 +637,10 @@ fn claim_folder(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError> {
     };
     match std::fs::symlink_metadata(&path) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            if holds_shards(out) {
-                if path.exists() {
-                    return held(&path);
-                }
-                return Err(ExperimentError::Unclaimed(out.display().to_string()));
-            }
-            // No file may be where the run writes its own (the folder itself and its
-            // controllers' folders), but a killed claim's temporary; folders, and files in
-            // folders the run does not write (a run kept inside this one), are left to
-            // themselves.
-            let written: Vec<PathBuf> = plan.controllers.iter().map(|c| controller_dir(plan, c)).collect();
-            let owns = |rel: &str, is_dir: bool| {
-                let path = out.join(rel);
-                let folder = path.parent().unwrap_or(out);
-                // config.toml: another run's claim, written since this one looked (it is
-                // judged below, as the claim of a run that got there first).
-                is_dir
-                    || rel == files::CONFIG
-                    || rel.rsplit('/').next().is_some_and(is_temporary)
-                    || (folder != out.as_path() && !written.iter().any(|d| d == folder))
-            };
-            let foreign = foreign_entry(out, owns)
-                .map_err(|why| ExperimentError::Blocked(format!("{}: {why}", out.display())))?;
-            if let Some(entry) = foreign {
+            if let Some(refusal) = unclaimed_refusal(plan)? {
                 // A run that got there first has claimed the folder since (and may have
                 // written into it): judged by its claim.
-                if path.exists() {
-                    return held(&path);
-                }
-                return Err(ExperimentError::Occupied {
-                    out: out.display().to_string(),
-                    entry: entry.display().to_string(),
-                });
+                return if path.exists() { held(&path) } else { Err(refusal) };
             }
             // Two runs that claim the folder at once (a sweep's shards, started together):
             // one writes the claim, the other finds it and is judged by it.
@@ -678,6 +652,32 @@ fn claim_folder(cfg: &Config, plan: &RunPlan) -> Result<(), ExperimentError> {
         }
         _ => held(&path),
     }
+}
+
+/// Why the folder of `plan`, which holds no `config.toml`, is not to be claimed: it holds
+/// trial shards ([`ExperimentError::Unclaimed`]), or a file where the run writes its own (the
+/// folder itself and its controllers' folders; [`ExperimentError::Occupied`]). Folders, a
+/// killed claim's temporary, and files in folders the run does not write (a run kept inside
+/// this one) are left to themselves. None when it may be claimed.
+fn unclaimed_refusal(plan: &RunPlan) -> Result<Option<ExperimentError>, ExperimentError> {
+    let out = &plan.out;
+    if holds_shards(out) {
+        return Ok(Some(ExperimentError::Unclaimed(out.display().to_string())));
+    }
+    let written: Vec<PathBuf> = plan.controllers.iter().map(|c| controller_dir(plan, c)).collect();
+    let owns = |rel: &str, is_dir: bool| {
+        let path = out.join(rel);
+        let folder = path.parent().unwrap_or(out);
+        is_dir
+            || rel.rsplit('/').next().is_some_and(is_temporary)
+            || (folder != out.as_path() && !written.iter().any(|d| d == folder))
+    };
+    let foreign = foreign_entry(out, owns)
+        .map_err(|why| ExperimentError::Blocked(format!("{}: {why}", out.display())))?;
+    Ok(foreign.map(|entry| ExperimentError::Occupied {
+        out: out.display().to_string(),
+        entry: entry.display().to_string(),
+    }))
 }
 
 /// Refuses a plan whose output files (`summary.json`, `timing.json`, each controller's
@@ -752,25 +752,13 @@ fn claimed_config(cfg: &Config, plan: &RunPlan) -> String {
 /// first shard is refused instead of writing the same shard files).
 const CONTROLLERS_LINE: &str = "# controllers: ";
 
-/// Whether the claim at `path` is `claim` but for fewer controllers, both runs of several
-/// (each controller in a folder of its own): a run of several controllers may add
-/// controllers to a folder of several, and keeps the claim it found.
-fn adds_controllers(path: &Path, claim: &str) -> bool {
-    let Some(held) = read_claim(path, claim) else {
-        return false;
-    };
-    let (Some(held_names), held_rest) = split_controllers_line(&held) else {
-        return false;
-    };
-    let (Some(names), rest) = split_controllers_line(claim) else {
-        return false;
-    };
-    let held_names: Vec<&str> = held_names.split(", ").collect();
+/// Whether a run of the controllers `names` adds to a folder claimed for `held` (each a
+/// [`CONTROLLERS_LINE`]'s list): both runs of several (each controller in a folder of its
+/// own), and every held controller among this run's. Such a run keeps the claim it found.
+fn adds_controllers(held: &str, names: &str) -> bool {
+    let held: Vec<&str> = held.split(", ").collect();
     let names: Vec<&str> = names.split(", ").collect();
-    held_rest == rest
-        && held_names.len() > 1
-        && names.len() > 1
-        && held_names.iter().all(|n| names.contains(n))
+    held.len() > 1 && names.len() > 1 && held.iter().all(|n| names.contains(n))
 }
 
 /// The text of the claim at `path`, read to a little more than the length of `claim` (another
@@ -817,22 +805,29 @@ fn split_build_lines(claim: &str) -> (Vec<&str>, String) {
 /// too), or this build with another configuration, or a file that is no claim (unreadable,
 /// not UTF-8, longer than this claim by 64 KiB, two build lines:
 /// [`ExperimentError::ConfigMismatch`]). The file is read no further than that, as in
-/// [`holds_exactly`].
-fn mismatch(path: &Path, claim: &str, out: &Path) -> ExperimentError {
-    let other_config = || ExperimentError::ConfigMismatch(out.display().to_string());
+/// [`holds_exactly`]. None when it is this run's claim but for fewer controllers, which this
+/// run adds to ([`adds_controllers`]); another set of controllers is
+/// [`ExperimentError::OtherControllers`].
+fn mismatch(path: &Path, claim: &str, out: &Path) -> Option<ExperimentError> {
+    let other_config = || Some(ExperimentError::ConfigMismatch(out.display().to_string()));
     let Some(held) = read_claim(path, claim) else {
         return other_config();
     };
     let (held_controllers, held_rest) = split_controllers_line(&held);
     let (controllers, rest) = split_controllers_line(claim);
     if held_rest == rest && held_controllers != controllers {
-        return ExperimentError::OtherControllers {
+        if let (Some(held), Some(names)) = (held_controllers, controllers) {
+            if adds_controllers(held, names) {
+                return None;
+            }
+        }
+        return Some(ExperimentError::OtherControllers {
             out: out.display().to_string(),
             held: held_controllers
                 .unwrap_or("controllers it does not name")
                 .to_string(),
             planned: controllers.unwrap_or_default().to_string(),
-        };
+        });
     }
     let (builds, rest) = split_build_lines(&held);
     let held_build = match builds[..] {
@@ -841,7 +836,7 @@ fn mismatch(path: &Path, claim: &str, out: &Path) -> ExperimentError {
         [build] => build,
         _ => return other_config(),
     };
-    ExperimentError::BuildMismatch {
+    Some(ExperimentError::BuildMismatch {
         out: out.display().to_string(),
         configuration: if rest == split_build_lines(claim).1 {
             "this configuration"
@@ -850,7 +845,7 @@ fn mismatch(path: &Path, claim: &str, out: &Path) -> ExperimentError {
         },
         held: held_build.to_string(),
         this: MODEL_BUILD,
-    }
+    })
 }
 
 /// The folders whose `shards` a run into `out` may have written: `out` itself (a single

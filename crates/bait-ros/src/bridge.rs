@@ -720,6 +720,11 @@ impl Bridge {
         Ok(bridge)
     }
 
+    /// The node configuration the bridge runs under.
+    pub fn config(&self) -> &RosConfig {
+        &self.cfg
+    }
+
     /// The most safety events [`Bridge::events`] holds once they are written (or, without a
     /// records folder, at all).
     pub const EVENTS_KEPT: usize = 1000;

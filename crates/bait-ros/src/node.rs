@@ -230,12 +230,14 @@ impl BaitNode {
     /// Creates the node, its subscriptions and publications. `cfg` and `model` must be
     /// validated; records go to `out` when given.
     pub fn new(cfg: &RosConfig, model: &Config, out: Option<&Path>) -> Result<Self, NodeError> {
-        Self::with_bridge(cfg, Bridge::new(cfg, model, out)?)
+        Self::with_bridge(Bridge::new(cfg, model, out)?)
     }
 
-    /// [`BaitNode::new`] around a bridge the caller built from the same `cfg`, e.g. with
-    /// [`Bridge::with_controller`] to drive a controller of one's own.
-    pub fn with_bridge(cfg: &RosConfig, bridge: Bridge) -> Result<Self, NodeError> {
+    /// [`BaitNode::new`] around a bridge the caller built (e.g. with
+    /// [`Bridge::with_controller`] to drive a controller of one's own), under the bridge's
+    /// node configuration.
+    pub fn with_bridge(bridge: Bridge) -> Result<Self, NodeError> {
+        let cfg = bridge.config().clone();
         let ctx = context(cfg.domain_id, cfg.loopback_only)?;
         let mut node = new_node(&ctx, &cfg.node_name)?;
         let t = &cfg.topics;
@@ -261,7 +263,7 @@ impl BaitNode {
             diagnostics: advertise(&mut node, &t.diagnostics)?,
             pacmod,
             _node: node,
-            cfg: cfg.clone(),
+            cfg,
             read_errors: 0,
             publish_errors: 0,
         })

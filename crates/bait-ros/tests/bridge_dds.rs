@@ -797,7 +797,7 @@ fn a_node_driving_a_controller_of_ones_own_stops_when_its_control_is_not_finite(
         |cfg, model| {
             let own = Box::new(FailsAfter { finite: 5 });
             let bridge = Bridge::with_controller(cfg, model, None, own, "fails-after", 99).unwrap();
-            BaitNode::with_bridge(cfg, bridge).unwrap()
+            BaitNode::with_bridge(bridge).unwrap()
         },
     );
     rig.discover();
