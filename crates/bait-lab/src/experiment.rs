@@ -694,13 +694,20 @@ fn check_outputs_free(plan: &RunPlan) -> Result<(), ExperimentError> {
         for file in CONTROLLER_FILES {
             check_replaceable(&dir.join(file)).map_err(blocked)?;
         }
-        let shards = dir.join(files::SHARDS);
-        if shards.exists() && !shards.is_dir() {
-            return Err(ExperimentError::Blocked(format!(
-                "{}: exists and is not a folder; the trial shards go there",
-                shards.display()
-            )));
-        }
+        check_folder_free(&dir.join(files::SHARDS), "the trial shards")?;
+    }
+    Ok(())
+}
+
+/// Refuses a folder the run writes `what` into (`shards`, `figures`) that exists as
+/// something other than a folder: a file, or a link that leads to no folder (a link to a
+/// folder is one) ([`ExperimentError::Blocked`]).
+pub(crate) fn check_folder_free(folder: &Path, what: &str) -> Result<(), ExperimentError> {
+    if std::fs::symlink_metadata(folder).is_ok() && !folder.is_dir() {
+        return Err(ExperimentError::Blocked(format!(
+            "{}: exists and is not a folder; {what} go there",
+            folder.display()
+        )));
     }
     Ok(())
 }

@@ -327,11 +327,7 @@ pub fn check_writable_folder_of(path: &Path) -> Result<(), WriteError> {
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    let existing = folder
-        .ancestors()
-        .filter(|p| !p.as_os_str().is_empty())
-        .find(|p| std::fs::symlink_metadata(p).is_ok())
-        .unwrap_or(Path::new("."));
+    let existing = nearest_existing(folder).unwrap_or(Path::new("."));
     if !existing.is_dir() {
         return Err(io_err(existing)(std::io::Error::new(
             std::io::ErrorKind::NotADirectory,
@@ -769,15 +765,19 @@ pub fn what_is(path: &Path) -> &'static str {
 /// lies under one: the nearest of `out` and its parents that exists, as a link or not, must
 /// be a folder. A missing `out` is made when it is written.
 pub fn check_output_folder(out: &Path) -> Result<(), String> {
-    let existing = out
-        .ancestors()
-        .filter(|p| !p.as_os_str().is_empty())
-        .find(|p| std::fs::symlink_metadata(p).is_ok());
-    match existing {
+    match nearest_existing(out) {
         Some(p) if !p.is_dir() && p == out => Err(format!("{} {}", out.display(), what_is(p))),
         Some(p) if !p.is_dir() => Err(format!("{}: {} {}", out.display(), p.display(), what_is(p))),
         _ => Ok(()),
     }
+}
+
+/// The nearest of `path` and its parents that exists, as a link or not (None for a relative
+/// path none of whose parents exists).
+fn nearest_existing(path: &Path) -> Option<&Path> {
+    path.ancestors()
+        .filter(|p| !p.as_os_str().is_empty())
+        .find(|p| std::fs::symlink_metadata(p).is_ok())
 }
 
 /// The first entry under the folder `out` that `owns` does not claim, as a path relative to

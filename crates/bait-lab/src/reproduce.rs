@@ -242,14 +242,7 @@ fn check_report_outputs_free(out: &std::path::Path) -> Result<(), ExperimentErro
     for file in [files::STATS, files::REPORT, files::TIMING_TABLE] {
         crate::records::check_replaceable(&out.join(file)).map_err(blocked)?;
     }
-    let figures = out.join(files::FIGURES);
-    if std::fs::symlink_metadata(&figures).is_ok_and(|m| !m.is_dir()) {
-        return Err(ExperimentError::Blocked(format!(
-            "{}: exists and is not a folder; the figures go there",
-            figures.display()
-        )));
-    }
-    Ok(())
+    crate::experiment::check_folder_free(&out.join(files::FIGURES), "the figures")
 }
 
 #[cfg(test)]
