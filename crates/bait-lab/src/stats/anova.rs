@@ -11,7 +11,7 @@
 //!   orthonormal-contrast covariance `M`), capped at 1, and exactly 1 for `k = 2`;
 //! * corrected degrees of freedom `max(ε·df, 1)` (pingouin's floor) and `p_gg` from them.
 
-use super::common::{f_sf, mean};
+use super::common::{f_sf, mean, rounding_noise, spread};
 use super::render::{fmt_df, fmt_p};
 use super::{LongTable, StatsError};
 use serde::Serialize;
@@ -79,9 +79,8 @@ pub fn rm_anova(table: &LongTable) -> Result<RmAnova, StatsError> {
     let ss_condition = n as f64 * condition_means.iter().map(|m| (m - grand).powi(2)).sum::<f64>();
     let ss_error: f64 = resid.iter().flatten().map(|r| r * r).sum();
 
-    let scale = x.iter().flatten().fold(0.0f64, |m, v| m.max((v - grand).abs()));
-    let noise = (n * k) as f64 * (64.0 * f64::EPSILON * scale).powi(2);
-    if ss_error <= noise {
+    let scale = spread(x.iter().flatten().copied(), grand);
+    if ss_error <= rounding_noise(n * k, scale) {
         return Err(StatsError::ZeroVariance {
             test: "rm_anova",
             reason: "the residual (subject × condition) variance is zero",

@@ -122,6 +122,19 @@ pub(crate) fn paired_differences(x: &[f64], y: &[f64]) -> Result<Vec<f64>, Stats
     Ok(x.iter().zip(y).map(|(a, b)| a - b).collect())
 }
 
+/// The rounding noise of a sum of squared residuals over `cells` values whose largest
+/// distance from their grand mean is `scale`: a sum at or below it is zero variance, equal
+/// values but for rounding (the tolerance of [`super::rm_anova`], and of
+/// [`super::paired_t`] on the same two columns, so that F = t²).
+pub(crate) fn rounding_noise(cells: usize, scale: f64) -> f64 {
+    cells as f64 * (64.0 * f64::EPSILON * scale).powi(2)
+}
+
+/// The largest distance of `values` from `grand`.
+pub(crate) fn spread(values: impl IntoIterator<Item = f64>, grand: f64) -> f64 {
+    values.into_iter().fold(0.0f64, |m, v| m.max((v - grand).abs()))
+}
+
 /// Arithmetic mean (callers guarantee a non-empty slice).
 pub(crate) fn mean(values: &[f64]) -> f64 {
     values.iter().sum::<f64>() / values.len() as f64

@@ -4,7 +4,9 @@
 //! `t = mean(d) / (sd(d) / √n)` (`sd` with `n − 1`), `df = n − 1`. The pairwise version
 //! matches `pingouin.pairwise_tests(..., padjust="bonf")`.
 
-use super::common::{bonferroni, for_each_pair_defined, mean, paired_differences, t_two_sided};
+use super::common::{
+    bonferroni, for_each_pair_defined, mean, paired_differences, rounding_noise, spread, t_two_sided,
+};
 use super::render::{fmt_df, fmt_p, text_table};
 use super::{LongTable, StatsError};
 use serde::Serialize;
@@ -58,12 +60,12 @@ pub fn paired_t(x: &[f64], y: &[f64]) -> Result<PairedT, StatsError> {
     }
     let m = mean(&d);
     let ss = d.iter().map(|v| (v - m).powi(2)).sum::<f64>();
-    // Differences equal but for rounding are equal: the tolerance is rm_anova's on the same
-    // two columns (its SS_error is ss / 2, its noise 2n·(64 ε scale)²), so that F = t² holds
-    // and the two tests call the same data undefined.
+    // Differences equal but for rounding are equal: rm_anova's tolerance on the same two
+    // columns (2n cells; its SS_error is ss / 2), so that F = t² holds and the two tests call
+    // the same data undefined.
     let grand = (x.iter().sum::<f64>() + y.iter().sum::<f64>()) / (2 * n) as f64;
-    let scale = x.iter().chain(y).fold(0.0f64, |a, v| a.max((v - grand).abs()));
-    if ss <= 4.0 * n as f64 * (64.0 * f64::EPSILON * scale).powi(2) {
+    let scale = spread(x.iter().chain(y).copied(), grand);
+    if ss / 2.0 <= rounding_noise(2 * n, scale) {
         return Err(StatsError::ZeroVariance {
             test: "paired t-test",
             reason: "all paired differences are equal (to rounding)",
